@@ -1,0 +1,29 @@
+# One entry point: `make setup` (idempotent), `make test`, `make demo`, `make bench`.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.setup-stamp
+
+.PHONY: setup test demo bench clean
+setup: $(STAMP)
+
+$(STAMP): requirements.txt requirements.lock setup.py setup.cfg package.xml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt -c requirements.lock
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+	# setup.cfg puts console scripts in lib/suture_perception (where `ros2 run` looks); link them onto PATH
+	for s in $(VENV)/lib/suture_perception/*; do ln -sf "$$(realpath $$s)" $(VENV)/bin/; done
+	touch $(STAMP)
+
+test: setup
+	$(PY) -m pytest -q test
+
+demo: setup
+	$(PY) -m suture_perception.demo --out demo_out
+
+bench: setup
+	$(PY) benchmarks/bench_left.py --count 20
+	$(PY) benchmarks/bench_stereo.py --count 20
+
+clean:
+	rm -rf $(VENV) build install log *.egg-info demo_out

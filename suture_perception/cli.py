@@ -1,0 +1,55 @@
+"""``suture-perception`` command line: ``synth``, ``replay`` and ``detect`` subcommands.
+
+Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
+``run(args) -> int``. Exit codes: 0 success, 1 nothing found (detect), 2 bad input;
+every error is one line on stderr.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .errors import InputError, NotFoundError
+
+# subcommand -> (module implementing it, one-line help)
+SUBCOMMANDS = {
+    "synth": ("suture_perception.synth.cli", "generate synthetic stereo scenes (and bags) with ground truth"),
+    "replay": ("suture_perception.bag", "publish a rosbag2 bag with its recorded timing"),
+    "detect": ("suture_perception.detect_cli", "detect the thread in an image (pair) offline"),
+}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line and exit code 2."""
+
+    def error(self, message: str):  # noqa: D102
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="suture-perception", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    for name, (module, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(importlib.import_module(args._module).run(args) or 0)
+    except InputError as exc:
+        print(f"suture-perception {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except NotFoundError as exc:
+        print(f"suture-perception {args.command}: not found: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
