@@ -3,18 +3,77 @@
 # Loadable as a ROS 2 parameter file: ros2 run ... --ros-args --params-file this.yaml
 suture_perception:
   ros__parameters:
-    binarize: {}
+    binarize:
+      channel: max
+      kernel_px: 15
+      eps: 8.0
+      threshold_frac: 0.5
+      peak_percentile: 99.5
+      min_contrast: 0.06
+      band_margin: 16
+      max_hole_area: 40.0
+      min_blob_area: 12.0
     contour:
       max_iterations: 50
+      upsample: 2
     ccic:
       eta_1: 8
-      p_1: 20.0
-      p_2: 0.05
-      p_3: 100.0
+      p_1: 10.0
+      p_2: 0.02
+      p_3: 200.0
       roi_size: 200
+      retry_roi_size: 400
+      max_d1: 30.0
+      min_tip_angle: 60.0
+      tip_offset: 0.5
     keypoints:
       eta_2: 25
-      roi_size: 40
-    ipdic: {}
-    reconstruction: {}
-    node: {}
+      roi_size: 160
+      max_width_ratio: 2.5
+      on_edge_direction: tangent
+      profile_refine: true
+    ipdic:
+      vp_depth_min: 0.1
+      vp_depth_max: 0.4
+      vp_depth_layers: 13
+      vp_grid_step_px: 24.0
+      vp_margin_px: 2.0
+      matcher: ipdic
+      variant: epipolar
+      triangle_k: 24
+      triangle_plane: anchor
+      interpolate_depth: true
+      min_triangle_shape: 0.05
+      update_distance_px: 1.0
+      max_epipolar_px: 3.0
+      snap_radius_widths: 2.0
+      max_chord_widths: 6.0
+      search_window_px: 160
+      search_step_px: 80.0
+      tip_epipolar_px: 10.0
+      corr_arc_px: 300.0
+      corr_samples: 64
+      min_correlation: 0.5
+      snap_tip: true
+    reconstruction:
+      max_reprojection_error_px: 3.0
+      smoothing: depth_spline
+      disparity_noise_px: 0.5
+      outlier_sigma: 4.0
+      min_keypoint_spacing_px: 1.0
+      sample_spacing_m: 0.0005
+    node:
+      sync_slop: 0.02
+      sync_queue_size: 10
+      work_queue_size: 2
+      pair_buffer_size: 10
+      click_timeout: 10.0
+      click_stamp_tolerance: 0.5
+      tracking: false
+      lost_after: 3
+      track_max_jump_px: 80.0
+      track_max_length_change: 0.2
+      mouse_click_topic: ""
+      left_camera_info_url: ""
+      right_camera_info_url: ""
+      diagnostics_period: 1.0

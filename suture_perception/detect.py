@@ -12,10 +12,18 @@ Raises ``InputError`` (bad input) or ``NotFoundError`` (no thread near the click
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
+from typing import Any, Mapping
 
+import cv2
 import numpy as np
 
+from . import ccic as ccic_mod
+from .binarize import Band, binarize, darkness_image
+from .contour import three_layer_contour, trace_contours
+from .errors import InputError, NotFoundError
+from .keypoints import plan_keypoints
 from .reconstruction import Pose
 
 
@@ -31,6 +39,10 @@ class LeftDetection:
     tip_index: int                  # index of the contour tip in ``contour``
     roi: tuple[int, int, int, int]  # (x0, y0, x1, y1) of the CCIC RoI
     thread_width: float             # estimated thread width (px)
+    tip_contour: np.ndarray | None = None  # (2,) the contour's sharpest point (Eq. 5), before the centreline offset
+    holes: list = field(default_factory=list)  # closed outlines inside the thread's outline (loops)
+    band: Band | None = None        # the binarised band the contour was found in
+    self_crossing: bool = False     # the thread outline encloses a loop (Fig. 14)
 
 
 @dataclass
@@ -46,6 +58,9 @@ class DetectionResult:
     tip_pose: Pose | None = None
     grasp_pose: Pose | None = None
     reprojection_error: float | None = None    # px, mean over key point pairs
+    keypoints_extra_right: np.ndarray | None = None  # (M, 2) pairs with left.keypoints_extra (self-crossing)
+    right_thread: Any = None                   # ipdic.RightThread: right contour, epipolar curve, Eq. 9 score
+    reconstruction: Any = None                 # reconstruction.Reconstruction (raw points, path orientations)
     timing: dict[str, float] = field(default_factory=dict)  # "<stage>_s" -> seconds, plus "total_s"
 
     def to_json(self) -> dict:
@@ -60,7 +75,8 @@ class DetectionResult:
             out.update(
                 tip_right=self.tip_right.tolist(),
                 grasp_right=self.grasp_right.tolist(),
-                keypoints_right=np.asarray(self.keypoints_right).tolist(),
+                keypoints_right=[p.tolist() if np.all(np.isfinite(p)) else None  # unmatched -> null
+                                 for p in np.asarray(self.keypoints_right, dtype=float)],
                 points=np.asarray(self.points).tolist(),
                 length=float(self.length),
                 grasp_pose=self.grasp_pose.to_json(),
@@ -69,3 +85,179 @@ class DetectionResult:
             )
         out["timing"] = dict(self.timing)
         return out
+
+
+def _as_point(value: Any, name: str, shape: tuple[int, int]) -> np.ndarray:
+    """A finite (u, v) inside an image of ``shape`` (h, w), else ``InputError``."""
+    try:
+        p = np.asarray(value, dtype=np.float64).reshape(2)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a (u, v) pair, got {value!r}") from None
+    if not np.isfinite(p).all():
+        raise InputError(f"{name} must be finite, got {p.tolist()}")
+    h, w = shape
+    if not (0 <= p[0] <= w - 1 and 0 <= p[1] <= h - 1):
+        raise InputError(f"{name} {p.tolist()} is outside the {w}x{h} image")
+    return p
+
+
+def validate_image(image: Any, name: str = "left image") -> np.ndarray:
+    """uint8/uint16, 2-D or H x W x 3 (BGR), at least 16 x 16; else ``InputError``."""
+    if not isinstance(image, np.ndarray):
+        raise InputError(f"{name} must be a numpy array, got {type(image).__name__}")
+    if image.dtype not in (np.uint8, np.uint16):
+        raise InputError(f"{name} must be uint8 or uint16, got {image.dtype}")
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+        raise InputError(f"{name} must be 2-D or H x W x 3, got shape {image.shape}")
+    if min(image.shape[:2]) < 16:
+        raise InputError(f"{name} is too small: {image.shape}")
+    return image
+
+
+def _prior_points(prior: Any) -> tuple[Any, Any]:
+    """(tip, grasp) of a previous result: ``LeftDetection``, ``DetectionResult`` or a mapping."""
+    if prior is None:
+        return None, None
+    if isinstance(prior, DetectionResult):
+        prior = prior.left
+    if isinstance(prior, LeftDetection):
+        return prior.tip, prior.grasp
+    if isinstance(prior, Mapping):
+        return prior.get("tip", prior.get("tip_left")), prior.get("grasp", prior.get("grasp_left"))
+    raise InputError(f"prior must be a detection result or a mapping with 'tip'/'grasp', got {type(prior).__name__}")
+
+
+def _roi_box(click: np.ndarray, size: float) -> tuple[float, float, float, float]:
+    h = size / 2.0
+    return click[0] - h, click[1] - h, click[0] + h, click[1] + h
+
+
+def _tick(timing: dict, key: str, t0: float) -> float:
+    now = time.perf_counter()
+    timing[key] = timing.get(key, 0.0) + now - t0
+    return now
+
+
+def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
+    """Left-image half: binarise -> three-layer contour -> CCIC -> centreline tip -> key points.
+
+    ``tip_click``/``grasp_click`` must already be validated (u, v) arrays. A second pass with
+    the larger RoI ``ccic.retry_roi_size`` runs when the first finds no tip (sudden drop, Fig. 9).
+    Stage times are added to ``timing`` (``binarize_s``, ``contour_s``, ``ccic_s``, ``keypoints_s``).
+    """
+    timing = {} if timing is None else timing
+    t = time.perf_counter()
+    r = darkness_image(left, params)
+    t = _tick(timing, "binarize_s", t)
+    chosen = None
+    for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
+        t = time.perf_counter()
+        band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+        t = _tick(timing, "binarize_s", t)
+        thin = three_layer_contour(band.mask, params.contour.max_iterations)
+        contours = [band.to_original(c) for c in trace_contours(thin)]
+        t = _tick(timing, "contour_s", t)
+        roi = _roi_box(tip_click, roi_size)
+        chosen = ccic_mod.select_candidate(ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale))
+        t = _tick(timing, "ccic_s", t)
+        if chosen is not None:
+            break
+    if chosen is None:
+        raise NotFoundError("no thread tip in the RoI of the tip click")
+    closed = ccic_mod.close_from_tip(contours[chosen.contour], chosen.tip_index)
+    tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset)
+    poly = closed.astype(np.float32)
+    holes = [c for i, c in enumerate(contours) if i != chosen.contour
+             and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
+    t = _tick(timing, "ccic_s", t)
+    kps = plan_keypoints(closed, holes, tip, grasp_click, width, params, darkness=band.darkness,
+                         origin=(band.x0, band.y0), threshold=band.threshold)
+    _tick(timing, "keypoints_s", t)
+    x0, y0, x1, y1 = roi
+    h, w = left.shape[:2]
+    roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), h))
+    return LeftDetection(tip=tip, grasp=kps.grasp, keypoints=kps.keypoints, keypoints_extra=kps.extra,
+                         contour=closed, tip_index=0, roi=roi_int, thread_width=width,
+                         tip_contour=closed[0].copy(), holes=holes, band=band,
+                         self_crossing=len(kps.extra) > 0)
+
+
+def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=None) -> DetectionResult:
+    """Detect the thread: left half always, stereo stages when ``right`` and ``calib`` are given.
+
+    ``prior`` (a previous ``DetectionResult``/``LeftDetection`` or ``{"tip": ..., "grasp": ...}``)
+    replaces missing clicks: the previous tip is used as the tip click (paper Fig. 9).
+    Raises ``InputError`` for bad input and ``NotFoundError`` when no thread is found.
+    ``timing`` holds computation time per stage and ``total_s``.
+    """
+    left = validate_image(left, "left image")
+    prior_tip, prior_grasp = _prior_points(prior)
+    if prior is not None:
+        tip_click = prior_tip if prior_tip is not None else tip_click
+        grasp_click = grasp_click if grasp_click is not None else prior_grasp
+    if tip_click is None or grasp_click is None:
+        raise InputError("both a tip click and a grasp click (or a prior) are needed")
+    shape = left.shape[:2]
+    tip_click = _as_point(tip_click, "tip click", shape)
+    grasp_click = _as_point(grasp_click, "grasp click", shape)
+    if (right is None) != (calib is None):
+        raise InputError("the right image and the calibration must be given together")
+    if right is not None:
+        right = validate_image(right, "right image")
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    left_det = detect_left(left, tip_click, grasp_click, params, timing)
+    result = DetectionResult(left=left_det, timing=timing)
+    # -- stereo stages (Sec. III-B/C) slot in here, after the left stages, when right/calib are given --
+    if right is not None:
+        detect_stereo(result, right, calib, params, timing)
+    timing["total_s"] = time.perf_counter() - t0
+    return result
+
+
+def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, timing: dict) -> None:
+    """Stereo half, filling ``result`` in place: right tip (III-B), key point matching (III-C,
+    ``ipdic.matcher``), reconstruction. Stage times ``right_tip_s``, ``ipdic_s``, ``reconstruction_s``.
+
+    Unmatched inner key points are left out of the reconstruction (NaN in ``keypoints_right``);
+    an unmatched grasp raises ``NotFoundError``.
+    """
+    from . import baseline, ipdic
+    from .calibration import StereoCalibration
+    from .reconstruction import reconstruct
+
+    if not isinstance(calib, StereoCalibration):
+        raise InputError(f"calib must be a StereoCalibration, got {type(calib).__name__}")
+    h, w = right.shape[:2]
+    if (w, h) != tuple(calib.right.size):
+        raise InputError(f"right image is {w}x{h} but the calibration is for {calib.right.size[0]}x{calib.right.size[1]}")
+    left = result.left
+    t = time.perf_counter()
+    geometry = ipdic.stereo_geometry(calib, params.ipdic)
+    thread = ipdic.find_right_tip(right, left, calib, params, geometry)
+    t = _tick(timing, "right_tip_s", t)
+    if params.ipdic.matcher == "baseline":
+        rings = [thread.contour] + list(thread.holes)
+        kr = baseline.match_baseline(calib, left.keypoints, rings, thread.tip, thread.width,
+                                     params.ipdic.max_chord_widths)
+        extra_r = (baseline.match_baseline(calib, np.vstack([left.grasp, left.keypoints_extra]), rings, kr[-1],
+                                           thread.width, params.ipdic.max_chord_widths)[1:]
+                   if len(left.keypoints_extra) else np.zeros((0, 2)))
+    else:
+        kr = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry).keypoints
+        extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
+                                     geometry, start_right=kr[-1]).keypoints[1:]
+                   if len(left.keypoints_extra) and np.all(np.isfinite(kr[-1])) else np.zeros((0, 2)))
+    t = _tick(timing, "ipdic_s", t)
+    if not np.all(np.isfinite(kr[-1])):
+        raise NotFoundError("the grasp point has no match in the right image")
+    ok = np.all(np.isfinite(kr), axis=1)
+    rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction)
+    _tick(timing, "reconstruction_s", t)
+    result.tip_right, result.grasp_right = kr[0].copy(), kr[-1].copy()
+    result.keypoints_right, result.keypoints_extra_right = kr, extra_r
+    result.points, result.length = rec.points, rec.length
+    result.tip_pose, result.grasp_pose = rec.tip_pose, rec.grasp_pose
+    result.reprojection_error = rec.reprojection_error
+    result.right_thread, result.reconstruction = thread, rec
+

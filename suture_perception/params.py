@@ -39,24 +39,120 @@ class Spec:
 
 # Section -> name -> Spec. Paper symbols keep their paper names (eta_1, p_1, ...).
 SCHEMA: dict[str, dict[str, Spec]] = {
-    "binarize": {},
+    "binarize": {
+        "channel": Spec(str, "Grey channel: max (of B, G, R; keeps red vessels bright) or gray (luminance).",
+                        choices=("max", "gray")),
+        "kernel_px": Spec(int, "Side of the closing kernel of the relative black-hat; > thread width (px).", 3, 101),
+        "eps": Spec(float, "Added to the closing in the black-hat ratio; damps dark-pixel noise (grey levels).", 0.0, 255.0),
+        "threshold_frac": Spec(float, "Mask threshold as a fraction of the thread contrast near the tip click.", 0.05, 0.95),
+        "peak_percentile": Spec(float, "Percentile of the black-hat ratio in the tip RoI taken as thread contrast.", 50.0, 100.0),
+        "min_contrast": Spec(float, "Lowest allowed threshold of the black-hat ratio.", 0.0, 1.0),
+        "band_margin": Spec(int, "Margin around the thread pieces of the processed band (px).", 0, 500),
+        "max_hole_area": Spec(float, "Holes in the mask smaller than this are filled (px^2).", 0.0, 1e6),
+        "min_blob_area": Spec(float, "Mask pieces smaller than this are removed (px^2).", 0.0, 1e6),
+    },
     "contour": {
         "max_iterations": Spec(int, "Layer 3: cap on layer-2 repetitions (Alg. 2 step 3).", 1, 1000),
+        "upsample": Spec(int, "Band upsampling before thresholding (1 = none); contours map back subpixel.", 1, 4),
     },
     "ccic": {
-        "eta_1": Spec(int, "Eq. 5: contour sampling step for the angle change (paper: 8).", 2, 64),
-        "p_1": Spec(float, "Eq. 6: weight of the end-to-end width d_1 (px).", 1e-3, 1e4),
+        "eta_1": Spec(int, "Eq. 5: arc length between the three points of the angle change (px, paper: 8).", 2, 64),
+        "p_1": Spec(float, "Eq. 6: scale of the end-to-end width d_1 in exp(d_1/p_1 - 1) (px).", 1e-3, 1e4),
         "p_2": Spec(float, "Eq. 6: weight of the tip-to-click distance d_2 (1/px).", 0.0, 1e3),
-        "p_3": Spec(float, "Eq. 6: weight of 1/n, n = contour element count.", 0.0, 1e6),
+        "p_3": Spec(float, "Eq. 6: weight of 1/n, n = piece length in contour elements (original px).", 0.0, 1e6),
         "roi_size": Spec(int, "Side of the square RoI around the tip click (px).", 16, 2048),
+        "retry_roi_size": Spec(int, "Side of the larger RoI of a second pass when the first finds no tip (px).", 16, 4096),
+        "max_d1": Spec(float, "Property 2: candidates with end-to-end distance d_1 above this are rejected (px).", 1.0, 1e4),
+        "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).", 0.0, 180.0),
+        "tip_offset": Spec(float, "Centreline end = contour tip moved back by this many thread widths.", 0.0, 2.0),
     },
     "keypoints": {
-        "eta_2": Spec(int, "Key point spacing in contour elements (paper: 25).", 2, 500),
-        "roi_size": Spec(int, "Side of the square RoI of Algorithms 3 and 4 (px).", 8, 1024),
+        "eta_2": Spec(int, "Key point spacing, in original pixels of contour length (paper: 25 elements).", 2, 500),
+        "roi_size": Spec(int, "Side of the square RoI of Algorithm 3 around the grasp click (px).", 8, 1024),
+        "max_width_ratio": Spec(float, "Alg. 3/4 pairs farther apart than this many thread widths are rejected.", 1.0, 20.0),
+        "on_edge_direction": Spec(str, "Alg. 4 line: from the last key point (paper) or the local contour tangent.",
+                                  choices=("paper", "tangent")),
+        "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
     },
-    "ipdic": {},
-    "reconstruction": {},
-    "node": {},
+    "ipdic": {
+        # vp_*: the virtual point set V^C of Section III-C (virtual_points.py)
+        "vp_depth_min": Spec(float, "Virtual points: nearest depth layer, Z in the left frame (m).", 1e-3, 100.0),
+        "vp_depth_max": Spec(float, "Virtual points: farthest depth layer, Z in the left frame (m).", 1e-3, 100.0),
+        "vp_depth_layers": Spec(int, "Virtual points: number of depth layers between min and max.", 1, 200),
+        "vp_grid_step_px": Spec(float, "Virtual points: spacing of the left-image grid of each layer (px).", 2.0, 1024.0),
+        "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0, 256.0),
+        # matcher (ipdic.py, baseline.py): Sections III-B (right tip) and III-C (key points)
+        "matcher": Spec(str, "Right key point matcher: ipdic (Sec. III-C) or baseline (epipolar x centreline).",
+                        choices=("ipdic", "baseline")),
+        "variant": Spec(str, "IPdIC flavour: paper (affine prediction + Update 2 only) or epipolar (prediction "
+                             "constrained to, and result slid onto, the key point's epipolar line).",
+                        choices=("paper", "epipolar")),
+        "triangle_k": Spec(int, "Update 1: number of nearest virtual points searched for the max triangle (Eq. 13).",
+                           3, 500),
+        "triangle_plane": Spec(str, "Update 1: use the chosen virtual points as they are (virtual, paper) or slid "
+                                    "along their left rays to the current key point's depth (anchor).",
+                               choices=("virtual", "anchor")),
+        "interpolate_depth": Spec(bool, "epipolar variant: key points without an epipolar crossing get the depth "
+                                        "interpolated from their matched neighbours."),
+        "min_triangle_shape": Spec(float, "Update 1: reject triangles with 2*area/longest_edge^2 below this "
+                                          "(near-collinear).", 0.0, 0.8),
+        "update_distance_px": Spec(float, "Update 2: prediction farther than this from the right contour -> "
+                                          "Alg. 3, else Alg. 4 (paper: 1 px).", 0.0, 100.0),
+        "max_epipolar_px": Spec(float, "epipolar variant: drop a right key point farther than this from its "
+                                       "epipolar line (px).", 0.1, 100.0),
+        "snap_radius_widths": Spec(float, "epipolar variant: slide onto the epipolar line only to a centreline "
+                                          "crossing within this many thread widths.", 0.1, 50.0),
+        "max_chord_widths": Spec(float, "Epipolar chord through the thread longer than this many widths is not "
+                                        "a crossing (line along the thread, loop hole).", 1.0, 100.0),
+        "search_window_px": Spec(int, "Right tip: side of the sliding window moved along the epipolar curve (px).",
+                                 16, 2048),
+        "search_step_px": Spec(float, "Right tip: step of the sliding window along the epipolar curve (px).",
+                               1.0, 2048.0),
+        "tip_epipolar_px": Spec(float, "Right tip: candidate tips farther than this from the epipolar curve are "
+                                       "rejected (px).", 0.5, 500.0),
+        "corr_arc_px": Spec(float, "Eq. 9: contour arc length on each side of the tip compared (left px).",
+                            10.0, 5000.0),
+        "corr_samples": Spec(int, "Eq. 9: points per side of the arc-length-resampled contour signature.", 4, 2000),
+        "min_correlation": Spec(float, "Eq. 9: reject the best right candidate below this correlation.", -1.0, 1.0),
+        "snap_tip": Spec(bool, "Right tip: move the detected tip onto the left tip's epipolar curve."),
+    },
+    "reconstruction": {
+        "max_reprojection_error_px": Spec(
+            float, "Reject the 3D result when the mean key-point reprojection error exceeds this (px).", 0.01, 100.0),
+        "smoothing": Spec(str, "Curve smoothing: depth_spline (smooth depths along the left rays) or none.",
+                          choices=("depth_spline", "none")),
+        "disparity_noise_px": Spec(
+            float, "Expected right key point error along the epipolar line (px): caps the depth smoothing "
+            "and scales the outlier test.", 1e-3, 20.0),
+        "outlier_sigma": Spec(float, "Depth residual (in sigmas) beyond which a key point's depth is refitted.", 1.0, 100.0),
+        "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
+                                        0.0, 100.0),
+        "sample_spacing_m": Spec(float, "Spacing of the published 3D curve samples (m).", 1e-5, 0.05),
+    },
+    "node": {
+        "sync_slop": Spec(float, "Approximate-time sync: max stamp difference of a left/right pair (s).", 0.0, 1.0),
+        "sync_queue_size": Spec(int, "Approximate-time sync: images kept per camera while waiting for a partner.",
+                                1, 100),
+        "work_queue_size": Spec(int, "Pairs waiting for the worker (drop-oldest when full).", 1, 100),
+        "pair_buffer_size": Spec(int, "Recent pairs kept to find the one nearest a click's stamp.", 1, 100),
+        "click_timeout": Spec(float, "A tip click without a grasp click is dropped after this time (s).",
+                              0.1, 3600.0),
+        "click_stamp_tolerance": Spec(float, "Use the pair nearest the click stamp if within this (s), "
+                                             "else the newest pair.", 0.0, 3600.0),
+        "tracking": Spec(bool, "Keep detecting on every new pair, seeded with the previous result."),
+        "lost_after": Spec(int, "Tracking: consecutive failed frames before the state becomes lost.", 1, 1000),
+        "track_max_jump_px": Spec(float, "Tracking: a grasp point moving more than this between frames is a "
+                                         "failure (px).", 1.0, 10000.0),
+        "track_max_length_change": Spec(float, "Tracking: a relative length change above this between frames "
+                                               "is a failure.", 0.001, 10.0),
+        "mouse_click_topic": Spec(str, "Extra unstamped geometry_msgs/Point click topic (rqt_image_view "
+                                       "'<image>_mouse_left'); empty = off."),
+        "left_camera_info_url": Spec(str, "file:// camera_calibration YAML used while no left/camera_info "
+                                          "was received; empty = none."),
+        "right_camera_info_url": Spec(str, "file:// camera_calibration YAML used while no right/camera_info "
+                                           "was received; empty = none."),
+        "diagnostics_period": Spec(float, "Period of the /diagnostics status (s).", 0.05, 60.0),
+    },
 }
 
 

@@ -1,0 +1,170 @@
+#!/usr/bin/env python3
+"""Left-image benchmark (paper Table I style): tip / grasp / key point accuracy and stage times.
+
+    python benchmarks/bench_left.py --count 20 [--scenarios 1x 2x ...] [--seed 0]
+        [--cache DIR] [--failures DIR] [--params P.yaml]
+
+For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) are generated
+(``suture_perception.synth``), ``detect`` runs on the left image with the scene's simulated clicks,
+and the errors against the truth are collected: tip and grasp distance (px) to ``tip_left`` /
+``grasp_left``, the clicks' own errors for comparison, the mean distance of the key points to
+the true centreline polyline, success (tip and grasp both within 15 px) and the median time of
+each stage (computation only, image generation excluded). Prints a Markdown table.
+``--cache`` keeps the generated left images and truths on disk for re-runs; ``--failures``
+writes overlay PNGs of the scenes that failed or missed a target.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from suture_perception.detect import detect  # noqa: E402
+from suture_perception.errors import SuturePerceptionError  # noqa: E402
+from suture_perception.params import load_params  # noqa: E402
+
+STAGES = ("binarize_s", "contour_s", "ccic_s", "keypoints_s", "total_s")
+TRUTH_KEYS = ("tip_left", "grasp_left", "centreline_left", "thread_width_px", "clicks", "self_crossing")
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
+
+
+def load_left(scenario: str, seed: int, cache: Path | None) -> tuple[np.ndarray, dict]:
+    """Left image and the truth keys used here, generated or from the cache."""
+    if cache is not None:
+        d = cache / f"{scenario}_{seed}"
+        if (d / "truth.json").is_file():
+            return cv2.imread(str(d / "left.png"), cv2.IMREAD_UNCHANGED), json.loads((d / "truth.json").read_text())
+    from suture_perception.synth import generate_scene
+
+    scene = generate_scene(scenario, seed)
+    truth = {k: _jsonable(scene.truth[k]) for k in TRUTH_KEYS if k in scene.truth}
+    if cache is not None:
+        d.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(d / "left.png"), scene.left)
+        (d / "truth.json").write_text(json.dumps(truth))
+    return scene.left, truth
+
+
+def evaluate(image: np.ndarray, truth: dict, params) -> dict:
+    """One scene: errors, success and timing (or the failure message)."""
+    clicks = truth["clicks"]
+    tip_t, grasp_t = np.array(truth["tip_left"]), np.array(truth["grasp_left"])
+    row = {"tip_click": float(np.linalg.norm(np.array(clicks["tip"]) - tip_t)),
+           "grasp_click": float(np.linalg.norm(np.array(clicks["grasp"]) - grasp_t))}
+    try:
+        res = detect(image, clicks["tip"], clicks["grasp"], params)
+    except SuturePerceptionError as exc:
+        row.update(ok=False, error=str(exc))
+        return row
+    line = np.array(truth["centreline_left"])
+    dense = _densify(line)
+    kp = np.vstack([res.left.keypoints, res.left.keypoints_extra])
+    row.update(ok=True, tip=float(np.linalg.norm(res.left.tip - tip_t)),
+               grasp=float(np.linalg.norm(res.left.grasp - grasp_t)),
+               kp=float(cKDTree(dense).query(kp)[0].mean()), timing=res.timing, result=res)
+    row["success"] = row["tip"] <= 15.0 and row["grasp"] <= 15.0
+    return row
+
+
+def _densify(line: np.ndarray, step: float = 0.05) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(line, axis=0), axis=1)
+    s = np.concatenate([[0], np.cumsum(seg)])
+    t = np.arange(0, s[-1], step)
+    return np.stack([np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])], 1)
+
+
+def _stats(v: list[float]) -> str:
+    if not v:
+        return "- | - | -"
+    return f"{np.mean(v):.2f} | {np.max(v):.2f} | {np.min(v):.2f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scenarios", nargs="*")
+    ap.add_argument("--params")
+    ap.add_argument("--cache", type=Path, help="keep generated left images + truth here")
+    ap.add_argument("--failures", type=Path, help="write overlays of failed / off-target scenes here")
+    args = ap.parse_args(argv)
+    from suture_perception.synth import SCENARIOS
+
+    params = load_params(args.params)
+    names = args.scenarios or list(SCENARIOS)
+    rows: dict[str, list[dict]] = {n: [] for n in names}
+    jobs = [(n, args.seed + i) for n in names for i in range(args.count)]
+    for name, seed in tqdm(jobs, desc="scenes", unit="scene"):
+        image, truth = load_left(name, seed, args.cache)
+        row = evaluate(image, truth, params)
+        rows[name].append(row)
+        bad = not row["ok"] or row["tip"] > 8 or row["grasp"] > 7 or row["kp"] > 1.5
+        if args.failures is not None and bad:
+            _write_failure(args.failures, name, seed, image, truth, row)
+        row.pop("result", None)
+        if bad:
+            tqdm.write(f"{name} seed {seed}: " + (row.get("error") or
+                       f"tip {row['tip']:.1f} grasp {row['grasp']:.1f} kp {row['kp']:.2f}"))
+    print()
+    print("| scenario | n | tip mean | tip max | tip min | grasp mean | grasp max | grasp min |"
+          " tip click mean | tip click max | tip click min | grasp click mean | grasp click max | grasp click min |"
+          " key points to centreline | success % | binarize / contour / ccic / keypoints / total median (ms) |")
+    print("|---" * 17 + "|")
+    all_rows = []
+    for name in names:
+        rs = rows[name]
+        all_rows += rs
+        print(_line(name, rs))
+    print(_line("**all**", all_rows))
+    return 0
+
+
+def _line(name: str, rs: list[dict]) -> str:
+    ok = [r for r in rs if r["ok"]]
+    succ = 100.0 * sum(r.get("success", False) for r in rs) / max(len(rs), 1)
+    times = " / ".join(f"{1000 * np.median([r['timing'][s] for r in ok]):.1f}" if ok else "-" for s in STAGES)
+    kp = f"{np.mean([r['kp'] for r in ok]):.2f}" if ok else "-"
+    return (f"| {name} | {len(rs)} | {_stats([r['tip'] for r in ok])} | {_stats([r['grasp'] for r in ok])} | "
+            f"{_stats([r['tip_click'] for r in rs])} | {_stats([r['grasp_click'] for r in rs])} | {kp} | "
+            f"{succ:.0f} | {times} |")
+
+
+def _write_failure(folder: Path, name: str, seed: int, image, truth, row) -> None:
+    from suture_perception.overlay import left_overlay
+
+    folder.mkdir(parents=True, exist_ok=True)
+    clicks = truth["clicks"]
+    if row["ok"]:
+        img = left_overlay(image, row["result"].left, clicks["tip"], clicks["grasp"])
+    else:
+        img = image.copy()
+    line = np.round(np.array(truth["centreline_left"]) * 16).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(img, [line], False, (255, 255, 255), 1, cv2.LINE_AA, 4)
+    for key in ("tip_left", "grasp_left"):
+        p = np.round(np.array(truth[key])).astype(int)
+        cv2.drawMarker(img, (int(p[0]), int(p[1])), (255, 255, 255), cv2.MARKER_TILTED_CROSS, 9, 1)
+    cv2.imwrite(str(folder / f"{name}_{seed}.png"), img)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,221 @@
+"""Thread mask before the contour layers (paper Sec. II-A leaves binarisation open).
+
+Choice
+------
+A suture thread is a *thin dark* line; tissue, cloth and light vary on larger scales.
+The response used is a **relative black-hat** on one grey channel ``g``::
+
+    C = closing(g, k x k square)            # the image with dark structures narrower than k filled in
+    r = (C - g) / (C + eps)                 # how much darker than its surroundings, as a fraction
+
+* ``k`` (``binarize.kernel_px``) must exceed the thread width (1X: 2-4 px, 2X: 4-9 px) and
+  stays small enough that shadows and large dark areas (wider than ``k``) give no response.
+* Dividing by ``C`` makes ``r`` a contrast ratio: dark scenes, over-exposure and soft shadows
+  (multiplicative light changes) leave it unchanged. ``eps`` damps the noise of very dark pixels.
+* ``channel = "max"`` (max of B, G, R) keeps dark *red* vessels bright (their R is high) while a
+  blue-black/green-black/brown thread stays dark in every channel; ``"gray"`` is plain luminance.
+
+Threshold: ``t = max(min_contrast, threshold_frac * peak)`` where ``peak`` is a high percentile
+(``peak_percentile``) of ``r`` in a box around the tip click, i.e. the contrast of the thread
+itself. A fraction of about one half cuts the thread profile near half its depth, symmetric on
+both sides, so the mask's mid-line stays on the centreline.
+
+Band
+----
+Only the part of the image that can hold the thread is processed finely: the connected pieces of
+the full-resolution mask that touch the box around the tip click (the thread from its tip onwards,
+however far it runs) or the box around the grasp click, grown by ``band_margin``. In that band ``r``
+is upsampled ``contour.upsample`` times (bilinear) and thresholded again, so the closed outline of
+a 2-4 px thread has room for an inside; the upsampled mask is dilated by one (upsampled) pixel so
+no part of it is thinner than three pixels (a thinner region has no closed one-pixel outline),
+and pieces touching only at a corner are joined (``well_composed``). A 3x3 closing fills one-pixel notches. Outside the band counts as
+background, so every outline closes (along the band edge where the thread leaves it).
+Holes smaller than ``max_hole_area`` (a highlight on the thread) are filled and pieces smaller
+than ``min_blob_area`` (specks) removed. Areas are in original pixels squared.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .errors import InputError, NotFoundError
+
+
+@dataclass
+class Band:
+    """Upsampled binary mask of a rectangle of the image, and how to map it back.
+
+    A band pixel ``(x, y)`` (column, row) covers original pixel
+    ``(x0 + (x + 0.5) / scale - 0.5, y0 + (y + 0.5) / scale - 0.5)``.
+    """
+
+    mask: np.ndarray        # uint8 0/1, (scale*h, scale*w)
+    darkness: np.ndarray    # float32 relative black-hat ``r`` of the band, original resolution (h, w)
+    x0: int
+    y0: int
+    scale: int
+    threshold: float        # the level ``t`` used on ``r``
+
+    @property
+    def box(self) -> tuple[int, int, int, int]:
+        """(x0, y0, x1, y1) of the band in original pixels (x1, y1 exclusive)."""
+        h, w = self.darkness.shape
+        return self.x0, self.y0, self.x0 + w, self.y0 + h
+
+    def to_original(self, xy: np.ndarray) -> np.ndarray:
+        """Band pixel coordinates (N, 2) -> original pixel coordinates (N, 2) float."""
+        xy = np.asarray(xy, dtype=np.float64)
+        return (xy + 0.5) / self.scale - 0.5 + np.array([self.x0, self.y0], dtype=np.float64)
+
+
+def gray_channel(image: np.ndarray, channel: str) -> np.ndarray:
+    """Single channel of the image's own dtype (uint8/uint16): max of B, G, R or luminance."""
+    if image.ndim == 2:
+        return np.ascontiguousarray(image)
+    if channel == "max":
+        b, g, r = cv2.split(image)
+        return cv2.max(cv2.max(b, g), r)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+
+
+@dataclass
+class Darkness:
+    """Relative black-hat of a whole image, kept as integer parts: ``r = diff / (closed + eps)``."""
+
+    closed: np.ndarray      # closing(g), dtype of the image
+    diff: np.ndarray        # closing(g) - g
+    eps: float              # in grey levels of the image's dtype
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.diff.shape
+
+    def ratio(self, box: tuple[int, int, int, int]) -> np.ndarray:
+        """``r`` of a box (x0, y0, x1, y1), float32."""
+        x0, y0, x1, y1 = box
+        c = self.closed[y0:y1, x0:x1].astype(np.float32)
+        return self.diff[y0:y1, x0:x1].astype(np.float32) / (c + np.float32(self.eps))
+
+    def mask(self, t: float) -> np.ndarray:
+        """``r > t`` over the whole image (uint8 0/1), in integer arithmetic (rounded)."""
+        rhs = cv2.addWeighted(self.closed, t, self.closed, 0.0, t * self.eps)
+        return (self.diff > rhs).view(np.uint8)
+
+
+def darkness(gray: np.ndarray, kernel_px: int, eps: float) -> Darkness:
+    """Relative black-hat parts of a grey image; ``eps`` in 8-bit grey levels (scaled for uint16)."""
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (kernel_px, kernel_px))
+    closed = cv2.morphologyEx(gray, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
+    scale = 257.0 if gray.dtype == np.uint16 else 1.0
+    return Darkness(closed=closed, diff=cv2.subtract(closed, gray), eps=eps * scale)
+
+
+def _clip_box(cx: float, cy: float, half: float, w: int, h: int) -> tuple[int, int, int, int]:
+    x0, y0 = max(int(np.floor(cx - half)), 0), max(int(np.floor(cy - half)), 0)
+    x1, y1 = min(int(np.ceil(cx + half)) + 1, w), min(int(np.ceil(cy + half)) + 1, h)
+    return x0, y0, x1, y1
+
+
+def threshold_level(r: Darkness, box: tuple[int, int, int, int], params) -> float:
+    """``max(min_contrast, threshold_frac * percentile(r in box))`` (module docstring)."""
+    patch = r.ratio(box).ravel()
+    if patch.size == 0:
+        raise InputError("tip click box is empty")
+    k = min(int(patch.size * params.peak_percentile / 100.0), patch.size - 1)
+    peak = float(np.partition(patch, k)[k])
+    return max(params.min_contrast, params.threshold_frac * peak)
+
+
+def select_band(mask0: np.ndarray, boxes: list[tuple[int, int, int, int]], margin: int) -> tuple[int, int, int, int]:
+    """Bounding box of the connected pieces of ``mask0`` touching any of ``boxes``, plus margin."""
+    h, w = mask0.shape
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask0, connectivity=8)
+    keep = np.zeros(n, bool)
+    for x0, y0, x1, y1 in boxes:
+        keep[np.unique(labels[y0:y1, x0:x1])] = True
+    keep[0] = False
+    if not keep.any():
+        raise NotFoundError("no dark thin structure near the clicks")
+    st = stats[keep]
+    bx0, by0 = st[:, cv2.CC_STAT_LEFT].min(), st[:, cv2.CC_STAT_TOP].min()
+    bx1 = (st[:, cv2.CC_STAT_LEFT] + st[:, cv2.CC_STAT_WIDTH]).max()
+    by1 = (st[:, cv2.CC_STAT_TOP] + st[:, cv2.CC_STAT_HEIGHT]).max()
+    for x0, y0, x1, y1 in boxes:  # the click boxes themselves stay inside the band
+        bx0, by0, bx1, by1 = min(bx0, x0), min(by0, y0), max(bx1, x1), max(by1, y1)
+    return (max(int(bx0) - margin, 0), max(int(by0) - margin, 0),
+            min(int(bx1) + margin, w), min(int(by1) + margin, h))
+
+
+def well_composed(mask: np.ndarray, max_passes: int = 4) -> np.ndarray:
+    """Fill one pixel of every 2x2 block whose two set pixels touch only diagonally (in place).
+
+    A region joined through a corner has no closed outline with two neighbours per pixel; after
+    this every 8-connection between set pixels is also a 4-connection.
+    """
+    for _ in range(max_passes):
+        a, b = mask[:-1, :-1], mask[:-1, 1:]
+        c, d = mask[1:, :-1], mask[1:, 1:]
+        diag = (a & d & (1 - b) & (1 - c)).astype(bool)
+        anti = (b & c & (1 - a) & (1 - d)).astype(bool)
+        if not (diag.any() or anti.any()):
+            break
+        b[diag] = 1
+        a[anti] = 1
+    return mask
+
+
+def clean_mask(mask: np.ndarray, max_hole_area: float, min_blob_area: float) -> np.ndarray:
+    """Fill holes smaller than ``max_hole_area`` and drop pieces smaller than ``min_blob_area`` (px^2)."""
+    contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    if hierarchy is None:
+        return mask
+    hier = hierarchy[0]
+    areas = np.array([cv2.contourArea(c) for c in contours])
+    holes = [c for c, hr, a in zip(contours, hier, areas) if hr[3] >= 0 and a < max_hole_area]
+    specks = [c for c, hr, a in zip(contours, hier, areas) if hr[3] < 0 and a < min_blob_area]
+    if holes:
+        cv2.drawContours(mask, holes, -1, 1, thickness=cv2.FILLED)
+    if specks:
+        cv2.drawContours(mask, specks, -1, 0, thickness=cv2.FILLED)
+        cv2.drawContours(mask, specks, -1, 0, thickness=1)
+    return mask
+
+
+def darkness_image(image: np.ndarray, params) -> Darkness:
+    """``r`` (module docstring) of the whole image."""
+    b = params.binarize
+    return darkness(gray_channel(image, b.channel), b.kernel_px, b.eps)
+
+
+def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: int | None = None,
+             r: Darkness | None = None) -> Band:
+    """Thread mask of the band around the clicks (module docstring), upsampled ``contour.upsample``x.
+
+    ``tip_click``/``grasp_click`` are original (u, v) pixels; ``roi_size`` is the side of the box
+    around the tip click whose pieces seed the band (default ``ccic.roi_size``). ``r`` may pass a
+    precomputed ``darkness_image`` (e.g. for a second RoI pass). Raises ``NotFoundError`` when
+    nothing dark and thin is near the clicks.
+    """
+    b = params.binarize
+    s = int(params.contour.upsample)
+    if r is None:
+        r = darkness_image(image, params)
+    h, w = r.shape
+    roi = params.ccic.roi_size if roi_size is None else roi_size
+    tip_box = _clip_box(tip_click[0], tip_click[1], roi / 2.0, w, h)
+    t = threshold_level(r, _clip_box(tip_click[0], tip_click[1], params.ccic.roi_size / 2.0, w, h), b)
+    mask0 = r.mask(t)
+    boxes = [tip_box]
+    if grasp_click is not None:
+        boxes.append(_clip_box(grasp_click[0], grasp_click[1], params.keypoints.roi_size / 2.0, w, h))
+    x0, y0, x1, y1 = select_band(mask0, boxes, b.band_margin)
+    band_r = r.ratio((x0, y0, x1, y1))
+    up = band_r if s == 1 else cv2.resize(band_r, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
+    mask = (up > t).astype(np.uint8)
+    mask = cv2.dilate(mask, np.ones((3, 3), np.uint8))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    mask = clean_mask(mask, b.max_hole_area * s * s, b.min_blob_area * s * s)
+    well_composed(mask)
+    return Band(mask=mask, darkness=band_r, x0=x0, y0=y0, scale=s, threshold=t)

@@ -1,0 +1,715 @@
+"""Stereo camera calibration: camera models, undistortion, epipolar geometry, triangulation.
+
+Paper Section III-B (Eq. 8, the fundamental matrix and the epipolar line of the left tip)
+and III-C (Eq. 10, the perspective projection ``s [x, 1]^T = C [R, T] [X, 1]^T`` of a
+calibrated camera, and the triangulation of key point pairs).
+
+Conventions (docs/architecture.md): 3D points in metres, in the *unrectified* left camera
+optical frame; 2D points in pixels of the original (distorted, unrectified) images, arrays
+``(N, 2)`` of ``(u, v)``. ``StereoCalibration.R, T`` map left to right:
+``X_right = R @ X_left + T``.
+
+File formats:
+
+* ROS ``camera_calibration`` YAML (one file per camera, the layout of
+  ``camera_info_manager``): ``image_width``, ``image_height``, ``camera_name``,
+  ``camera_matrix``, ``distortion_model``, ``distortion_coefficients``,
+  ``rectification_matrix``, ``projection_matrix`` (each matrix ``{rows, cols, data}``).
+* OpenCV ``cv2.FileStorage`` YAML/XML (one file for the rig): ``K1, D1, K2, D2, R, T`` and
+  the image size as ``image_width``/``image_height`` or a ``size``/``imageSize`` node.
+
+Distortion models: ``plumb_bob`` (k1, k2, p1, p2, k3) and ``rational_polynomial``
+(k1, k2, p1, p2, k3, k4, k5, k6), both as defined by OpenCV.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import cv2
+import numpy as np
+import yaml
+
+from .errors import InputError
+
+#: distortion model name -> number of coefficients
+DISTORTION_MODELS = {"plumb_bob": 5, "rational_polynomial": 8}
+
+_ORTHO_TOL = 1e-4        # |R^T R - I| accepted from files printed with ~6 decimals
+_RECT_TOL = 1e-6         # relative tolerance on rectified projection matrices
+_UNDISTORT_TOL_PX = 1e-9  # target of the undistortion refinement (pixels)
+_MAX_BASELINE_M = 10.0   # a larger |T| almost surely means millimetres, not metres
+
+
+def _points2(uv: Any, what: str = "points") -> np.ndarray:
+    """``uv`` as a float ``(N, 2)`` array (a single ``(2,)`` point becomes ``(1, 2)``)."""
+    a = np.asarray(uv, dtype=float)
+    if a.ndim == 1 and a.shape[0] == 2:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise InputError(f"{what} must have shape (N, 2), got {a.shape}")
+    return a
+
+
+def _points3(X: Any, what: str = "3D points") -> np.ndarray:
+    a = np.asarray(X, dtype=float)
+    if a.ndim == 1 and a.shape[0] == 3:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise InputError(f"{what} must have shape (N, 3), got {a.shape}")
+    return a
+
+
+def _check_rotation(R: np.ndarray, what: str) -> None:
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise InputError(f"{what} must be a finite 3x3 matrix")
+    if np.abs(R.T @ R - np.eye(3)).max() > _ORTHO_TOL or np.linalg.det(R) < 0:
+        raise InputError(f"{what} is not a rotation matrix (not orthonormal or det < 0)")
+
+
+def _nearest_rotation(R: np.ndarray) -> np.ndarray:
+    """Closest proper rotation to ``R`` (Frobenius norm): removes file rounding."""
+    u, _, vt = np.linalg.svd(R)
+    Q = u @ vt
+    if np.linalg.det(Q) < 0:
+        u[:, -1] *= -1
+        Q = u @ vt
+    return Q
+
+
+def _skew(t: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+
+
+def distort_normalized(xy: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Apply the OpenCV radial-tangential(-rational) distortion to normalised coordinates.
+
+    ``xy`` (N, 2) ideal normalised image coordinates ``(X/Z, Y/Z)``; ``D`` of length 5
+    (plumb_bob) or 8 (rational_polynomial). Returns distorted normalised coordinates.
+    """
+    k1, k2, p1, p2, k3 = D[:5]
+    k4, k5, k6 = D[5:8] if D.shape[0] >= 8 else (0.0, 0.0, 0.0)
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    r4 = r2 * r2
+    r6 = r4 * r2
+    radial = (1.0 + k1 * r2 + k2 * r4 + k3 * r6) / (1.0 + k4 * r2 + k5 * r4 + k6 * r6)
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([xd, yd], axis=1)
+
+
+def _matrix_from_yaml(d: Mapping[str, Any], key: str, shape: tuple[int, ...], source: str) -> np.ndarray:
+    node = d.get(key)
+    if node is None:
+        raise InputError(f"{source}: missing key {key!r}")
+    data = node.get("data") if isinstance(node, Mapping) else node
+    try:
+        arr = np.asarray(data, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"{source}: {key} must hold numbers") from None
+    if isinstance(node, Mapping) and "rows" in node and "cols" in node:
+        try:
+            rows, cols = int(node["rows"]), int(node["cols"])
+        except (TypeError, ValueError):
+            raise InputError(f"{source}: {key} rows/cols must be integers") from None
+        if rows * cols != arr.size:
+            raise InputError(f"{source}: {key} has {arr.size} values, rows x cols = {rows}x{cols}")
+    if shape and arr.size != int(np.prod(shape)):
+        raise InputError(f"{source}: {key} must have {int(np.prod(shape))} values, got {arr.size}")
+    return arr.reshape(shape) if shape else arr
+
+
+@dataclass(eq=False)
+class CameraModel:
+    """One calibrated camera, the fields of sensor_msgs/CameraInfo (like image_geometry's
+    ``PinholeCameraModel``).
+
+    ``K`` intrinsics of the original image, ``D`` distortion coefficients, ``R`` the
+    rectification rotation (rectified frame = ``R @`` camera frame), ``P`` the rectified
+    projection matrix (Eq. 10 with ``C`` = ``P[:, :3]``). Validated on construction.
+    """
+
+    width: int
+    height: int
+    K: np.ndarray
+    D: np.ndarray
+    distortion_model: str = "plumb_bob"
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    P: np.ndarray | None = None
+    name: str = "camera"
+
+    def __post_init__(self) -> None:
+        src = f"camera {self.name!r}"
+        try:
+            self.width, self.height = int(self.width), int(self.height)
+        except (TypeError, ValueError):
+            raise InputError(f"{src}: image width/height must be integers") from None
+        if self.width <= 0 or self.height <= 0:
+            raise InputError(f"{src}: image size must be positive, got {self.width}x{self.height}")
+        if self.distortion_model not in DISTORTION_MODELS:
+            raise InputError(
+                f"{src}: unsupported distortion_model {self.distortion_model!r} "
+                f"(supported: {', '.join(DISTORTION_MODELS)})"
+            )
+        self.K = np.asarray(self.K, dtype=float).reshape(-1)
+        if self.K.size != 9:
+            raise InputError(f"{src}: camera matrix K must have 9 values, got {self.K.size}")
+        self.K = self.K.reshape(3, 3)
+        if not np.all(np.isfinite(self.K)):
+            raise InputError(f"{src}: camera matrix K has non-finite values")
+        if self.K[0, 0] <= 0 or self.K[1, 1] <= 0:
+            raise InputError(f"{src}: focal lengths must be positive, got fx={self.K[0, 0]}, fy={self.K[1, 1]}")
+        if np.abs(self.K[2] - [0.0, 0.0, 1.0]).max() > 1e-9 or self.K[1, 0] != 0.0:
+            raise InputError(f"{src}: camera matrix K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
+        n = DISTORTION_MODELS[self.distortion_model]
+        D = np.asarray(self.D, dtype=float).reshape(-1)
+        if D.size == 0 or (self.distortion_model == "plumb_bob" and D.size == 4):
+            D = np.concatenate([D, np.zeros(n - D.size)])  # no distortion / k3 omitted
+        if D.size != n:
+            raise InputError(f"{src}: {self.distortion_model} needs {n} distortion coefficients, got {D.size}")
+        if not np.all(np.isfinite(D)):
+            raise InputError(f"{src}: distortion coefficients have non-finite values")
+        self.D = D
+        self.R = np.asarray(self.R, dtype=float).reshape(-1)
+        if self.R.size != 9:
+            raise InputError(f"{src}: rectification matrix R must have 9 values")
+        self.R = self.R.reshape(3, 3)
+        _check_rotation(self.R, f"{src}: rectification matrix R")
+        if self.P is None:
+            self.P = np.hstack([self.K, np.zeros((3, 1))])
+        self.P = np.asarray(self.P, dtype=float).reshape(-1)
+        if self.P.size != 12:
+            raise InputError(f"{src}: projection matrix P must have 12 values, got {self.P.size}")
+        self.P = self.P.reshape(3, 4)
+        if not np.all(np.isfinite(self.P)) or self.P[0, 0] <= 0 or self.P[1, 1] <= 0:
+            raise InputError(f"{src}: projection matrix P must be finite with positive focal lengths")
+        self.name = str(self.name)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CameraModel):
+            return NotImplemented
+        return (self.size == other.size and self.name == other.name
+                and self.distortion_model == other.distortion_model
+                and all(np.array_equal(getattr(self, k), getattr(other, k)) for k in ("K", "D", "R", "P")))
+
+    __hash__ = None  # mutable arrays
+
+    # ------------------------------------------------------------------ I/O
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "camera calibration") -> "CameraModel":
+        """From the ROS camera_calibration YAML mapping; ``source`` names the file in errors."""
+        if not isinstance(d, Mapping):
+            raise InputError(f"{source}: must be a YAML mapping")
+        for key in ("image_width", "image_height", "camera_matrix", "distortion_coefficients"):
+            if key not in d:
+                raise InputError(f"{source}: missing key {key!r}")
+        K = _matrix_from_yaml(d, "camera_matrix", (3, 3), source)
+        D = _matrix_from_yaml(d, "distortion_coefficients", (), source)
+        R = _matrix_from_yaml(d, "rectification_matrix", (3, 3), source) if "rectification_matrix" in d else np.eye(3)
+        P = _matrix_from_yaml(d, "projection_matrix", (3, 4), source) if "projection_matrix" in d else None
+        try:
+            return cls(
+                width=d["image_width"], height=d["image_height"], K=K, D=D,
+                distortion_model=str(d.get("distortion_model", "plumb_bob")), R=R, P=P,
+                name=str(d.get("camera_name", "camera")),
+            )
+        except InputError as exc:
+            raise InputError(f"{source}: {exc}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ROS camera_calibration YAML mapping (full float precision)."""
+
+        def mat(a: np.ndarray) -> dict[str, Any]:
+            a2 = np.atleast_2d(a)
+            return {"rows": int(a2.shape[0]), "cols": int(a2.shape[1]), "data": [float(v) for v in a2.ravel()]}
+
+        return {
+            "image_width": self.width,
+            "image_height": self.height,
+            "camera_name": self.name,
+            "camera_matrix": mat(self.K),
+            "distortion_model": self.distortion_model,
+            "distortion_coefficients": mat(self.D[None, :]),
+            "rectification_matrix": mat(self.R),
+            "projection_matrix": mat(self.P),
+        }
+
+    @classmethod
+    def from_yaml(cls, path: str | os.PathLike) -> "CameraModel":
+        """Read a ROS camera_calibration YAML file."""
+        path = Path(path)
+        try:
+            with open(path, encoding="utf-8") as fh:
+                doc = yaml.safe_load(fh)
+        except OSError as exc:
+            raise InputError(f"cannot read camera calibration {path}: {exc.strerror}") from None
+        except yaml.YAMLError as exc:
+            raise InputError(f"camera calibration {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+        return cls.from_dict(doc, source=str(path))
+
+    def to_yaml(self, path: str | os.PathLike) -> None:
+        """Write a ROS camera_calibration YAML file (readable by camera_info_manager)."""
+        with open(path, "w", encoding="utf-8") as fh:
+            yaml.safe_dump(self.to_dict(), fh, sort_keys=False, default_flow_style=None)
+
+    @classmethod
+    def from_camera_info(cls, msg: Any, name: str | None = None) -> "CameraModel":
+        """From a sensor_msgs/CameraInfo (duck-typed: ``width, height, distortion_model, d, k, r, p``;
+        ROS 1 upper-case ``D, K, R, P`` also accepted). The name defaults to ``header.frame_id``."""
+
+        def get(field_name: str) -> Any:
+            for attr in (field_name, field_name.upper()):
+                if hasattr(msg, attr):
+                    return getattr(msg, attr)
+            raise InputError(f"CameraInfo message has no field {field_name!r}")
+
+        if name is None:
+            name = getattr(getattr(msg, "header", None), "frame_id", "") or "camera"
+        try:
+            K = np.asarray(get("k"), dtype=float)
+            D = np.asarray(get("d"), dtype=float)
+            R = np.asarray(get("r"), dtype=float)
+            P = np.asarray(get("p"), dtype=float)
+        except (TypeError, ValueError):
+            raise InputError("CameraInfo message: k, d, r, p must be numeric arrays") from None
+        if not K.any():
+            raise InputError("CameraInfo message is uncalibrated (K is all zeros)")
+        if not R.any():  # an all-zero R means "no rectification" in some drivers
+            R = np.eye(3)
+        if not P.any():
+            P = None
+        try:
+            return cls(width=get("width"), height=get("height"), K=K, D=D,
+                       distortion_model=str(get("distortion_model") or "plumb_bob"), R=R, P=P, name=name)
+        except InputError as exc:
+            raise InputError(f"CameraInfo message: {exc}") from None
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)``."""
+        return self.width, self.height
+
+    def project(self, X_cam: Any) -> np.ndarray:
+        """Eq. 10 plus lens distortion: 3D points of this camera's (unrectified) optical frame
+        -> ``(N, 2)`` original distorted pixels. Points with ``Z <= 0`` give NaN."""
+        X = _points3(X_cam)
+        z = X[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = X[:, :2] / z[:, None]
+        xy[z <= 0] = np.nan
+        return self.distorted_pixels(xy)
+
+    def distorted_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """Ideal normalised coordinates ``(N, 2)`` -> original distorted pixels."""
+        xd = distort_normalized(np.asarray(xy, dtype=float), self.D)
+        K = self.K
+        u = K[0, 0] * xd[:, 0] + K[0, 1] * xd[:, 1] + K[0, 2]
+        v = K[1, 1] * xd[:, 1] + K[1, 2]
+        return np.stack([u, v], axis=1)
+
+    def undistort_normalized(self, uv: Any) -> np.ndarray:
+        """Original pixels -> ideal normalised coordinates ``(X/Z, Y/Z)``, ``(N, 2)``.
+
+        ``cv2.undistortPointsIter`` gives the start; a vectorised Newton refinement on the
+        exact forward model then brings the residual below ~1e-9 px (also for strong
+        rational distortion, where the fixed-point iteration converges slowly).
+        """
+        pts = _points2(uv)
+        out = np.full_like(pts, np.nan)
+        ok = np.all(np.isfinite(pts), axis=1)
+        if not ok.any():
+            return out
+        p = pts[ok]
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+        xy = cv2.undistortPointsIter(p.reshape(-1, 1, 2), self.K, self.D, None, None, crit).reshape(-1, 2)
+        h = 1e-7
+        for _ in range(8):
+            r = self.distorted_pixels(xy) - p
+            if np.nanmax(np.abs(r)) < _UNDISTORT_TOL_PX:
+                break
+            jx = (self.distorted_pixels(xy + [h, 0.0]) - self.distorted_pixels(xy - [h, 0.0])) / (2 * h)
+            jy = (self.distorted_pixels(xy + [0.0, h]) - self.distorted_pixels(xy - [0.0, h])) / (2 * h)
+            J = np.stack([jx, jy], axis=2)  # (N, 2, 2): d(pixel)/d(xy)
+            det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+            good = np.abs(det) > 1e-12
+            dx = np.zeros_like(xy)
+            dx[good, 0] = (J[good, 1, 1] * r[good, 0] - J[good, 0, 1] * r[good, 1]) / det[good]
+            dx[good, 1] = (-J[good, 1, 0] * r[good, 0] + J[good, 0, 0] * r[good, 1]) / det[good]
+            xy = xy - dx
+        out[ok] = xy
+        return out
+
+    def undistort(self, uv: Any) -> np.ndarray:
+        """Original pixels -> ideal (undistorted, unrectified) pixels with the same ``K``."""
+        xy = self.undistort_normalized(uv)
+        K = self.K
+        return np.stack([K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2], K[1, 1] * xy[:, 1] + K[1, 2]], axis=1)
+
+    def distort(self, uv_ideal: Any) -> np.ndarray:
+        """Inverse of ``undistort``: ideal pixels (same ``K``) -> original distorted pixels."""
+        p = _points2(uv_ideal)
+        K = self.K
+        y = (p[:, 1] - K[1, 2]) / K[1, 1]
+        x = (p[:, 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+        return self.distorted_pixels(np.column_stack([x, y]))
+
+    def ray(self, uv: Any) -> np.ndarray:
+        """Unit viewing directions ``(N, 3)`` through original pixels (camera frame)."""
+        xy = self.undistort_normalized(uv)
+        d = np.column_stack([xy, np.ones(len(xy))])
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    def inside(self, uv: Any, margin: float = 0.0) -> np.ndarray:
+        """Boolean ``(N,)``: pixel inside the image (pixel centres at integers, edges at -0.5)."""
+        p = _points2(uv)
+        with np.errstate(invalid="ignore"):
+            return (
+                (p[:, 0] >= -0.5 + margin) & (p[:, 0] <= self.width - 0.5 - margin)
+                & (p[:, 1] >= -0.5 + margin) & (p[:, 1] <= self.height - 0.5 - margin)
+            )
+
+
+class StereoCalibration:
+    """A calibrated stereo pair: ``X_right = R @ X_left + T`` (metres).
+
+    Provides the fundamental matrix of Eq. 8, epipolar lines/curves, projection of left-frame
+    3D points into both original images, and triangulation of pixel pairs.
+    """
+
+    def __init__(self, left: CameraModel, right: CameraModel, R: Any, T: Any):
+        if not isinstance(left, CameraModel) or not isinstance(right, CameraModel):
+            raise InputError("stereo calibration needs two CameraModel objects")
+        if left.size != right.size:
+            raise InputError(f"stereo cameras have different image sizes: {left.size} vs {right.size}")
+        R = np.asarray(R, dtype=float)
+        if R.size == 3:  # Rodrigues vector
+            R = cv2.Rodrigues(R.reshape(3, 1))[0]
+        R = R.reshape(3, 3) if R.size == 9 else R
+        _check_rotation(R, "stereo rotation R")
+        T = np.asarray(T, dtype=float).reshape(-1)
+        if T.size != 3 or not np.all(np.isfinite(T)):
+            raise InputError("stereo translation T must be 3 finite values")
+        baseline = float(np.linalg.norm(T))
+        if baseline < 1e-9:
+            raise InputError("stereo translation T is zero: not a stereo rig")
+        if baseline > _MAX_BASELINE_M:
+            raise InputError(f"stereo baseline {baseline:g} m is implausible: T must be in metres")
+        self.left = left
+        self.right = right
+        self.R = _nearest_rotation(R)
+        self.T = T
+        self.fundamental = self._fundamental()
+
+    def __repr__(self) -> str:
+        return (f"StereoCalibration({self.left.name!r}, {self.right.name!r}, size={self.left.size}, "
+                f"baseline={self.baseline * 1e3:.3f} mm)")
+
+    @property
+    def baseline(self) -> float:
+        """Distance between the optical centres (metres)."""
+        return float(np.linalg.norm(self.T))
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.left.size
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_models(cls, left: CameraModel, right: CameraModel) -> "StereoCalibration":
+        """Recover ``R, T`` from the rectification of a ROS stereo pair.
+
+        With the rectified frames ``Xr1 = R1 X_left``, ``Xr2 = R2 X_right`` and
+        ``P2 = Kr [I | t]`` (``t = Kr^-1 P2[:, 3]``, for a horizontal rig ``t = (Tx/fx', 0, 0)``,
+        ``Tx = -fx' B``): ``Xr2 = Xr1 + t``, hence ``X_right = R2^T R1 X_left + R2^T t``, i.e.
+        ``R = R2^T R1`` and ``T = R2^T t``. The left ``P1`` must have no translation, and both
+        P's must share the rectified focal lengths, skew and cy.
+        """
+        if left.size != right.size:
+            raise InputError(f"stereo cameras have different image sizes: {left.size} vs {right.size}")
+        P1, P2 = left.P, right.P
+        scale = max(abs(P1[0, 0]), 1.0)
+        if np.abs(P1[:, 3]).max() > _RECT_TOL * scale:
+            raise InputError(f"left camera {left.name!r}: projection matrix has a translation column; "
+                             "is it the right camera?")
+        same = [(0, 0), (0, 1), (1, 1), (1, 2), (2, 0), (2, 1), (2, 2)]
+        if any(abs(P1[i, j] - P2[i, j]) > _RECT_TOL * scale for i, j in same) or P1[1, 0] or P2[1, 0]:
+            raise InputError("rectified projection matrices of the two cameras are not consistent "
+                             "(different rectified fx, fy, skew or cy)")
+        Kr = P2[:, :3]
+        t = np.linalg.solve(Kr, P2[:, 3])
+        if abs(t[0]) < 1e-9:
+            raise InputError("right projection matrix has no baseline (P[0,3] = 0): not a stereo pair")
+        if math.hypot(t[1], t[2]) > 1e-6 * abs(t[0]) + 1e-9:
+            raise InputError("rectified translation is not along x: only horizontal rigs are supported")
+        R1 = _nearest_rotation(left.R)
+        R2 = _nearest_rotation(right.R)
+        return cls(left, right, R2.T @ R1, R2.T @ t)
+
+    @classmethod
+    def from_extrinsics(cls, K1: Any, D1: Any, K2: Any, D2: Any, R: Any, T: Any,
+                        image_size: Sequence[int], distortion_model: str = "plumb_bob",
+                        names: tuple[str, str] = ("left", "right")) -> "StereoCalibration":
+        """Build both camera models (R, P via ``cv2.stereoRectify``, alpha 0, zero disparity)
+        from intrinsics and the left->right extrinsics. ``image_size`` is ``(width, height)``."""
+        try:
+            w, h = (int(v) for v in image_size)
+        except (TypeError, ValueError):
+            raise InputError(f"image_size must be (width, height), got {image_size!r}") from None
+        R = np.asarray(R, dtype=float)
+        if R.size == 3:
+            R = cv2.Rodrigues(R.reshape(3, 1))[0]
+        R = R.reshape(3, 3) if R.size == 9 else R
+        _check_rotation(R, "stereo rotation R")
+        T = np.asarray(T, dtype=float).reshape(-1)
+        if T.size != 3 or not np.all(np.isfinite(T)):
+            raise InputError("stereo translation T must be 3 finite values")
+        # validate intrinsics before handing them to OpenCV
+        left = CameraModel(w, h, K1, D1, distortion_model, name=names[0])
+        right = CameraModel(w, h, K2, D2, distortion_model, name=names[1])
+        if np.linalg.norm(T) < 1e-9:
+            raise InputError("stereo translation T is zero: not a stereo rig")
+        R1, R2, P1, P2, *_ = cv2.stereoRectify(left.K, left.D, right.K, right.D, (w, h), R, T,
+                                               flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
+        left = CameraModel(w, h, left.K, left.D, distortion_model, R1, P1, names[0])
+        right = CameraModel(w, h, right.K, right.D, distortion_model, R2, P2, names[1])
+        return cls(left, right, R, T)
+
+    @classmethod
+    def from_yaml_files(cls, left_path: str | os.PathLike, right_path: str | os.PathLike) -> "StereoCalibration":
+        """Two ROS camera_calibration YAML files (e.g. written by ``camera_calibration``)."""
+        return cls.from_models(CameraModel.from_yaml(left_path), CameraModel.from_yaml(right_path))
+
+    @classmethod
+    def from_opencv_yaml(cls, path: str | os.PathLike) -> "StereoCalibration":
+        """OpenCV FileStorage YAML/XML with ``K1, D1, K2, D2, R, T`` (R may be a Rodrigues vector)
+        and ``image_width``/``image_height`` or ``size``/``imageSize`` ``[w, h]``. Optional string
+        ``distortion_model``; otherwise inferred from the length of D (5 or 8)."""
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"cannot read stereo calibration {path}: no such file")
+        try:
+            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        except (cv2.error, SystemError) as exc:  # cv2 parse errors surface as SystemError
+            cause = exc.__cause__ or exc.__context__ or exc
+            detail = (str(cause).strip().splitlines() or ["parse error"])[-1]
+            raise InputError(f"stereo calibration {path} is not a valid OpenCV YAML/XML file: {detail}") from None
+        if not fs.isOpened():
+            raise InputError(f"stereo calibration {path} is not an OpenCV YAML/XML file")
+        try:
+            def mat(key: str) -> np.ndarray:
+                node = fs.getNode(key)
+                if node.empty() or node.isNone():
+                    raise InputError(f"stereo calibration {path}: missing key {key!r}")
+                if node.isSeq():
+                    vals = [node.at(i).real() for i in range(node.size())]
+                    return np.asarray(vals, dtype=float)
+                m = node.mat()
+                if m is None:
+                    raise InputError(f"stereo calibration {path}: {key} is not a matrix")
+                return np.asarray(m, dtype=float)
+
+            def number(key: str) -> float | None:
+                node = fs.getNode(key)
+                return None if node.empty() or node.isNone() else node.real()
+
+            K1, D1, K2, D2, R, T = (mat(k) for k in ("K1", "D1", "K2", "D2", "R", "T"))
+            w, h = number("image_width"), number("image_height")
+            if w is None or h is None:
+                for key in ("size", "imageSize", "image_size"):
+                    if not fs.getNode(key).empty():
+                        s = mat(key).ravel()
+                        if s.size != 2:
+                            raise InputError(f"stereo calibration {path}: {key} must be [width, height]")
+                        w, h = s
+                        break
+                else:
+                    raise InputError(f"stereo calibration {path}: missing key 'image_width'/'image_height' "
+                                     "(or 'size')")
+            model_node = fs.getNode("distortion_model")
+            model = model_node.string() if model_node.isString() else None
+        finally:
+            fs.release()
+        if model is None:
+            n = max(D1.size, D2.size)
+            model = "rational_polynomial" if n == 8 else "plumb_bob"
+        try:
+            return cls.from_extrinsics(K1, D1, K2, D2, R, T, (int(w), int(h)), model)
+        except InputError as exc:
+            raise InputError(f"stereo calibration {path}: {exc}") from None
+
+    def to_opencv_yaml(self, path: str | os.PathLike) -> None:
+        """Write an OpenCV FileStorage file (YAML or XML by extension) readable by
+        ``from_opencv_yaml`` (plus R1, R2, P1, P2 of the rectification)."""
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+        if not fs.isOpened():
+            raise InputError(f"cannot write stereo calibration {path}")
+        try:
+            fs.write("image_width", self.left.width)
+            fs.write("image_height", self.left.height)
+            fs.write("distortion_model", self.left.distortion_model)
+            fs.write("K1", self.left.K)
+            fs.write("D1", self.left.D[None, :])
+            fs.write("K2", self.right.K)
+            fs.write("D2", self.right.D[None, :])
+            fs.write("R", self.R)
+            fs.write("T", self.T.reshape(3, 1))
+            fs.write("R1", self.left.R)
+            fs.write("R2", self.right.R)
+            fs.write("P1", self.left.P)
+            fs.write("P2", self.right.P)
+        finally:
+            fs.release()
+
+    def to_yaml_files(self, left_path: str | os.PathLike, right_path: str | os.PathLike) -> None:
+        """Write both ROS camera_calibration YAML files."""
+        self.left.to_yaml(left_path)
+        self.right.to_yaml(right_path)
+
+    # ------------------------------------------------------------------ geometry
+    def to_right(self, X_left: Any) -> np.ndarray:
+        """Left-frame 3D points -> right camera frame."""
+        return _points3(X_left) @ self.R.T + self.T
+
+    def project(self, X_left: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Left-frame 3D points ``(N, 3)`` -> ``(uv_left, uv_right)`` original pixels (Eq. 10)."""
+        X = _points3(X_left)
+        return self.left.project(X), self.right.project(self.to_right(X))
+
+    def _fundamental(self) -> np.ndarray:
+        """Eq. 8's F for *undistorted* pixels: ``F = K2^-T [T]x R K1^-1``, ``||F|| = 1``."""
+        F = np.linalg.inv(self.right.K).T @ _skew(self.T) @ self.R @ np.linalg.inv(self.left.K)
+        F /= np.linalg.norm(F)
+        if F[2, 2] < 0:
+            F = -F
+        return F
+
+    def epipolar_line(self, uv_left: Any) -> np.ndarray:
+        """Eq. 8: ``l2 = F x_left`` in undistorted right pixels, scaled so ``a^2 + b^2 = 1``
+        (then ``a u + b v + c`` is a signed distance in pixels). ``(3,)`` for one point,
+        ``(N, 3)`` for ``(N, 2)`` input; ``uv_left`` in original left pixels."""
+        single = np.asarray(uv_left).ndim == 1
+        x = self.left.undistort(uv_left)
+        lines = np.column_stack([x, np.ones(len(x))]) @ self.fundamental.T
+        lines /= np.linalg.norm(lines[:, :2], axis=1, keepdims=True)
+        return lines[0] if single else lines
+
+    def epipolar_distance(self, uv_left: Any, uv_right: Any) -> np.ndarray:
+        """Distance (undistorted right pixels) of each right point from its left point's epipolar line."""
+        lines = np.atleast_2d(self.epipolar_line(_points2(uv_left)))
+        xr = self.right.undistort(uv_right)
+        return np.abs(np.einsum("ij,ij->i", lines[:, :2], xr) + lines[:, 2])
+
+    def epipolar_curve(self, uv_left: Any, depths: Any) -> np.ndarray:
+        """The (distorted) epipolar curve of one left pixel: the points of its viewing ray at
+        depths ``Z`` = ``depths`` (metres, left frame) projected into the original right image,
+        ``(M, 2)``; NaN where behind the right camera."""
+        x = self.left.undistort_normalized(_points2(uv_left, "uv_left")[:1])[0]
+        z = np.asarray(depths, dtype=float).reshape(-1)
+        X = np.column_stack([x[0] * z, x[1] * z, z])
+        return self.right.project(self.to_right(X))
+
+    def point_at_depth(self, uv_left: Any, depth: Any) -> np.ndarray:
+        """Left-frame 3D points on the viewing rays of original left pixels at depths ``Z``."""
+        xy = self.left.undistort_normalized(uv_left)
+        z = np.broadcast_to(np.asarray(depth, dtype=float), (len(xy),))
+        return np.column_stack([xy * z[:, None], z])
+
+    def depth_range(self, min_disparity_px: float = 1.0) -> tuple[float, float]:
+        """Depth interval (metres, left Z) over which the central viewing ray of the left image
+        stays inside the right image with at least ``min_disparity_px`` of parallax; a coarse
+        working volume for searches along the epipolar curve."""
+        c = np.array([[self.left.width / 2.0, self.left.height / 2.0]])
+        z = np.geomspace(1e-3, 100.0, 4000)
+        uv = self.epipolar_curve(c, z)
+        inside = self.right.inside(uv)
+        far = self.right.project(self.to_right(self.point_at_depth(c, 1e6)))[0]
+        parallax = np.linalg.norm(uv - far, axis=1)
+        ok = inside & (parallax >= min_disparity_px)
+        if not ok.any():
+            raise InputError("the left image centre is not visible in the right image at any depth")
+        return float(z[ok].min()), float(z[ok].max())
+
+    def triangulate(self, uv_left: Any, uv_right: Any, refine: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel pairs (original pixels, ``(N, 2)`` each) -> ``(X (N, 3), err (N,))``.
+
+        Undistorts both points, solves the linear (DLT) triangulation in normalised coordinates
+        (batched SVD), then Gauss-Newton refines each point on the reprojection error in ideal
+        pixels. ``X`` is in the left (unrectified) optical frame; ``err`` is the mean of the left
+        and right reprojection distances in original pixels (``inf`` for points behind a camera).
+        """
+        pl = _points2(uv_left, "uv_left")
+        pr = _points2(uv_right, "uv_right")
+        if len(pl) != len(pr):
+            raise InputError(f"uv_left and uv_right differ in length: {len(pl)} vs {len(pr)}")
+        n = len(pl)
+        if n == 0:
+            return np.zeros((0, 3)), np.zeros(0)
+        xl = self.left.undistort_normalized(pl)
+        xr = self.right.undistort_normalized(pr)
+        P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
+        P2 = np.hstack([self.R, self.T[:, None]])
+        A = np.empty((n, 4, 4))
+        A[:, 0] = xl[:, :1] * P1[2] - P1[0]
+        A[:, 1] = xl[:, 1:] * P1[2] - P1[1]
+        A[:, 2] = xr[:, :1] * P2[2] - P2[0]
+        A[:, 3] = xr[:, 1:] * P2[2] - P2[1]
+        finite = np.all(np.isfinite(A.reshape(n, -1)), axis=1)
+        A[~finite] = 0.0
+        _, _, vt = np.linalg.svd(A)
+        Xh = vt[:, -1, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            X = Xh[:, :3] / Xh[:, 3:]
+        X[~finite | (np.abs(Xh[:, 3]) < 1e-12)] = np.nan
+        if refine:
+            X = self._refine(X, xl, xr)
+        uvl, uvr = self.project(X)
+        err = 0.5 * (np.linalg.norm(uvl - pl, axis=1) + np.linalg.norm(uvr - pr, axis=1))
+        zr = self.to_right(X)[:, 2]
+        err[~np.isfinite(err) | (X[:, 2] <= 0) | (zr <= 0)] = np.inf
+        return X, err
+
+    def _refine(self, X: np.ndarray, xl: np.ndarray, xr: np.ndarray, iterations: int = 5) -> np.ndarray:
+        """Gauss-Newton on the 4 reprojection residuals (normalised coords weighted by the focal
+        lengths, i.e. ideal pixels) of each point, vectorised over points."""
+        fl = np.array([self.left.K[0, 0], self.left.K[1, 1]])
+        fr = np.array([self.right.K[0, 0], self.right.K[1, 1]])
+        ok = np.all(np.isfinite(X), axis=1) & (X[:, 2] > 0)
+        Xo = X[ok]
+        xl, xr = xl[ok], xr[ok]
+        Rm, T = self.R, self.T
+        for _ in range(iterations):
+            Xc = [Xo, Xo @ Rm.T + T]
+            Rs = [np.eye(3), Rm]
+            res, jac = [], []
+            for Xi, Ri, obs, f in zip(Xc, Rs, (xl, xr), (fl, fr)):
+                z = Xi[:, 2:3]
+                proj = Xi[:, :2] / z
+                res.append((proj - obs) * f)
+                # d(proj)/d(Xcam) = [[1/z, 0, -x/z^2], [0, 1/z, -y/z^2]]
+                d = np.zeros((len(Xi), 2, 3))
+                d[:, 0, 0] = 1.0 / z[:, 0]
+                d[:, 1, 1] = 1.0 / z[:, 0]
+                d[:, :, 2] = -proj / z
+                jac.append((d @ Ri) * f[None, :, None])
+            r = np.concatenate(res, axis=1)           # (M, 4)
+            J = np.concatenate(jac, axis=1)           # (M, 4, 3)
+            JtJ = np.einsum("mki,mkj->mij", J, J)
+            Jtr = np.einsum("mki,mk->mi", J, r)
+            cond_ok = np.abs(np.linalg.det(JtJ)) > 1e-300
+            step = np.zeros_like(Xo)
+            if cond_ok.any():
+                step[cond_ok] = np.linalg.solve(JtJ[cond_ok], Jtr[cond_ok][..., None])[..., 0]
+            Xn = Xo - step
+            bad = ~np.all(np.isfinite(Xn), axis=1) | (Xn[:, 2] <= 0) | ((Xn @ Rm.T + T)[:, 2] <= 0)
+            Xn[bad] = Xo[bad]
+            Xo = Xn
+            if np.abs(step).max(initial=0.0) < 1e-13:
+                break
+        out = X.copy()
+        out[ok] = Xo
+        return out

@@ -1,0 +1,253 @@
+"""Click-based Contour Identification and Closure, CCIC (paper Sec. II-B, Algorithm 2, Eq. 5-7).
+
+Input: the closed one-pixel outlines of the band (``contour.py``), in original pixels, and the
+tip click. Steps:
+
+1. RoI: a square of side ``ccic.roi_size`` centred on the click. Each outline is cut into the runs
+   of its points inside the RoI; a run with both ends on the RoI border (Property 1), or an outline
+   lying wholly inside the RoI, is a candidate.
+2. Tip of a candidate (Eq. 5): the angle between the chords to the contour points ``eta_1`` pixels
+   of arc length before and after. The paper samples every ``eta_1``-th element; here the angle is
+   evaluated at *every* element with the same chord length, and the tip is the centre of the run of
+   elements within 90 % of the largest angle - the same quantity without the ``eta_1`` quantisation.
+   Besides the largest angle, up to three further local maxima of a piece are tip hypotheses too
+   (``_tips_of``), each scored by Eq. 6 on its own.
+   Only convex turns count: the concave corner between two strands of a crossing is no tip.
+3. Penalty (Eq. 6) ``nu = exp(d_1/p_1 - 1) + p_2 d_2 + p_3/n``: ``d_1`` distance between the two
+   border ends - measured at equal arc length from the tip, as far as the shorter side reaches
+   but at most ``3 eta_1``, so that it stays the thread's width when the same outline re-enters the
+   RoI or the tip sticks out of a crossing (``equal_arc_width``; 0 for an outline inside the RoI), ``d_2`` tip-to-click distance, ``n`` the run's
+   element count in original pixels (upsampled elements / scale). Property 2 as a hard limit too:
+   candidates with ``d_1 > max_d1`` (shadows, wide blobs, a thread merely passing through) or an
+   angle below ``min_tip_angle`` (no end of a thin object) or shorter than ``4 eta_1`` (specks: the
+   angle needs ``eta_1`` of arc on both sides of the tip) are not tips. Selection (Eq. 7): the
+   smallest ``nu``.
+4. Closure: the whole outline holding the chosen run, rolled to start at the tip; it runs round
+   the entire thread in the band and returns to the tip.
+
+Defaults of p_1..p_3 (``config/params.yaml``): ``p_1 = 10`` px keeps the first term below 1 for a
+thread end (d_1 about the width, 2-9 px) and makes a 40 px wide dark blob cost ``e^3 = 20``;
+``p_2 = 0.02`` /px makes a 70 px click error cost 1.4, so a true tip is not beaten by a nearer
+speck; ``p_3 = 200`` px makes a 20-px lint fibre cost 10 while a thread end (n > 150) costs < 1.3.
+
+Centreline tip: the contour's sharpest point lies about half a width beyond the end of the
+centreline (round cut). Mid-points of the two thread sides near the tip give the thread axis
+and its width ``w``; the reported tip is the contour tip projected on that axis and moved back
+along it by ``tip_offset * w``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Candidate:
+    """One RoI candidate contour piece and its Eq. 5-6 values."""
+
+    contour: int            # index of its closed outline
+    indices: np.ndarray     # outline indices of the piece, in order
+    tip_index: int          # outline index of its tip (Eq. 5)
+    angle: float            # largest angle change (degrees)
+    d1: float               # end-to-end distance (px)
+    d2: float               # tip-to-click distance (px)
+    n: float                # element count in original pixels
+    penalty: float          # Eq. 6
+    valid: bool             # Property 2 and a tip-like angle
+
+
+def arc_length(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (px) along a polyline, starting at 0."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def angle_change(points: np.ndarray, step: float, signed: bool = False) -> np.ndarray:
+    """Eq. 5 at every point of an open polyline, chords of ``step`` px of arc (radians; NaN at the ends).
+
+    ``signed``: positive for turns in the polyline's rotation sense that makes ``x -> y`` (the
+    image's clockwise, as cv2.findContours traces outer borders' convex corners), negative otherwise.
+    """
+    s = arc_length(points)
+    k = np.arange(len(points))
+    lo = np.searchsorted(s, s - step, side="right") - 1
+    hi = np.searchsorted(s, s + step, side="left")
+    ok = (s - step >= 0) & (s + step <= s[-1])
+    lo, hi = np.clip(lo, 0, len(points) - 1), np.clip(hi, 0, len(points) - 1)
+    v1 = points[k] - points[lo]
+    v2 = points[hi] - points[k]
+    cos = np.einsum("ij,ij->i", v1, v2) / np.maximum(np.linalg.norm(v1, axis=1) * np.linalg.norm(v2, axis=1), 1e-12)
+    out = np.arccos(np.clip(cos, -1.0, 1.0))
+    if signed:
+        out *= np.where(v1[:, 0] * v2[:, 1] - v1[:, 1] * v2[:, 0] >= 0, 1.0, -1.0)
+    out[~ok] = np.nan
+    return out
+
+
+def penalty(d1: float, d2: float, n: float, p_1: float, p_2: float, p_3: float) -> float:
+    """Eq. 6: ``exp(d_1/p_1 - 1) + p_2 d_2 + p_3 / n``."""
+    return float(np.exp(d1 / p_1 - 1.0) + p_2 * d2 + p_3 / max(n, 1e-9))
+
+
+def _runs_inside(inside: np.ndarray) -> list[np.ndarray]:
+    """Index runs (cyclic) where ``inside`` is true; a wholly inside outline is one run."""
+    n = len(inside)
+    if inside.all():
+        return [np.arange(n)]
+    start = int(np.argmin(inside))  # an outside point: runs never wrap past it
+    order = (np.arange(n) + start) % n
+    flags = inside[order].astype(np.int8)
+    d = np.diff(np.concatenate([[0], flags, [0]]))
+    begins, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return [order[b:e] for b, e in zip(begins, ends)]
+
+
+def _tips_of(points: np.ndarray, step: float, sense: float, min_angle: float, max_tips: int = 4) -> list[tuple[int, float]]:
+    """Tip hypotheses of a piece: (index into ``points``, angle in rad), largest first.
+
+    Eq. 5 gives the angle change at every point; only convex turns count (``sense`` = orientation
+    of the outline, +1 or -1): the concave corner where two strands of a crossing meet is not an
+    end of the thread. The largest angle is the paper's tip; further local maxima at least
+    ``2 step`` of arc away and above ``min_angle`` are kept as well (a shadow's end or a clutter
+    corner on the same outline must not hide the thread's own end), each refined to the centre of
+    its run of angles within 90 % of its peak.
+    """
+    ang = sense * angle_change(points, step, signed=True)
+    ang = np.nan_to_num(ang, nan=0.0)
+    ang[ang < 0] = 0.0
+    s = arc_length(points)
+    free = np.ones(len(ang), bool)
+    out: list[tuple[int, float]] = []
+    while len(out) < max_tips and free.any():
+        best = int(np.flatnonzero(free)[np.argmax(ang[free])])
+        if out and ang[best] < min_angle:
+            break
+        near = ang >= 0.9 * ang[best]
+        lo, hi = best, best
+        while lo > 0 and near[lo - 1]:
+            lo -= 1
+        while hi < len(near) - 1 and near[hi + 1]:
+            hi += 1
+        out.append(((lo + hi) // 2, float(ang[best])))
+        free &= np.abs(s - s[best]) > 2 * step
+        free[lo:hi + 1] = False
+    return out
+
+
+def orientation(points: np.ndarray) -> float:
+    """+1 if the closed polyline turns ``x -> y`` overall (positive shoelace area), else -1."""
+    x, y = points[:, 0], points[:, 1]
+    area = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
+    return 1.0 if area >= 0 else -1.0
+
+
+def equal_arc_width(piece: np.ndarray, k: int, reach: float) -> float:
+    """d_1: distance of the two piece points at equal arc length from the tip ``k``, as far out as
+    the shorter side reaches (its RoI border end), at most ``reach``.
+
+    For a thread leaving the RoI this is the distance of the two sides where they leave it (the
+    paper's d_1, the thread width); when the same outline comes back into the RoI (a loop, a bend)
+    or the tip sticks out of a crossing it stays the width instead of the distance between
+    unrelated border crossings.
+    """
+    s = arc_length(piece)
+    a = min(s[k], s[-1] - s[k], reach)
+    p_before = np.array([np.interp(s[k] - a, s, piece[:, 0]), np.interp(s[k] - a, s, piece[:, 1])])
+    p_after = np.array([np.interp(s[k] + a, s, piece[:, 0]), np.interp(s[k] + a, s, piece[:, 1])])
+    return float(np.linalg.norm(p_before - p_after))
+
+
+def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, float],
+                   click: np.ndarray, params, scale: int) -> list[Candidate]:
+    """Algorithm 2 step 4-5: every candidate piece in the RoI with its tip and penalty."""
+    x0, y0, x1, y1 = roi
+    cp = params.ccic
+    min_angle = np.radians(cp.min_tip_angle)
+    out: list[Candidate] = []
+    for ci, pts in enumerate(contours):
+        sense = orientation(pts)
+        inside = (pts[:, 0] >= x0) & (pts[:, 0] < x1) & (pts[:, 1] >= y0) & (pts[:, 1] < y1)
+        if not inside.any():
+            continue
+        closed = bool(inside.all())
+        for idx in _runs_inside(inside):
+            if len(idx) < 4 * scale:
+                continue
+            piece = pts[idx]
+            if closed:  # a closed outline: the angle must be evaluable all round -> pad cyclically
+                m = min(len(idx) // 2, int(np.ceil(2 * cp.eta_1 * scale)) + 2)
+                ext = np.concatenate([piece[-m:], piece, piece[:m]])
+                tips = [((k - m) % len(idx), a) for k, a in _tips_of(ext, cp.eta_1, sense, min_angle)]
+            else:
+                tips = _tips_of(piece, cp.eta_1, sense, min_angle)
+            n = len(idx) / scale
+            for k, ang in tips:
+                d1 = 0.0 if closed else equal_arc_width(piece, k, 3.0 * cp.eta_1)
+                d2 = float(np.linalg.norm(piece[k] - click))
+                nu = penalty(d1, d2, n, cp.p_1, cp.p_2, cp.p_3)
+                valid = d1 <= cp.max_d1 and np.degrees(ang) >= cp.min_tip_angle and n >= 4 * cp.eta_1
+                out.append(Candidate(ci, idx, int(idx[k]), float(np.degrees(ang)), d1, d2, n, nu, bool(valid)))
+    return out
+
+
+def select_candidate(candidates: list[Candidate]) -> Candidate | None:
+    """Eq. 7: the valid candidate of smallest penalty (None if there is none)."""
+    valid = [c for c in candidates if c.valid]
+    return min(valid, key=lambda c: c.penalty) if valid else None
+
+
+def close_from_tip(contour: np.ndarray, tip_index: int) -> np.ndarray:
+    """The closed outline P^S_{1,E} ordered from the tip round the thread back to it."""
+    return np.roll(contour, -int(tip_index), axis=0)
+
+
+def _nearest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each point of ``a``: distance to and index of the nearest point of ``b``."""
+    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    j = np.argmin(d, axis=1)
+    return d[np.arange(len(a)), j], j
+
+
+def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
+
+    ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
+    before it (walked backwards); each A point paired with its nearest B point gives a width and a
+    mid-point. The width is the median over 8-24 px of arc; the axis the principal direction of
+    the mid-points between 1.5 and 4 widths from the tip.
+    """
+    s = arc_length(closed)
+    total = s[-1] + np.linalg.norm(closed[-1] - closed[0])
+    back = total - s  # arc length from the tip going backwards
+    apex = closed[0]
+    half = total / 2.0
+
+    def side(a0: float, a1: float, arcs: np.ndarray) -> np.ndarray:
+        sel = (arcs >= a0) & (arcs <= min(a1, half))
+        return closed[sel]
+
+    a_w, b_w = side(8.0, 24.0, s), side(0.0, 40.0, back)
+    if len(a_w) < 3 or len(b_w) < 3:
+        a_w, b_w = side(1.0, half, s), side(0.0, half, back)
+    if len(a_w) == 0 or len(b_w) == 0:
+        return apex.copy(), 1.0, np.array([1.0, 0.0])
+    dist, _ = _nearest(a_w, b_w)
+    # outline pixels sit half an (upsampled) pixel inside a mask grown by one upsampled pixel
+    width = max(float(np.median(dist)) - 1.0 / scale, 0.5)
+    a_m, b_m = side(max(1.5 * width, 3.0), max(4.0 * width, 12.0), s), side(0.0, max(6.0 * width, 20.0), back)
+    if len(a_m) < 3 or len(b_m) < 3:
+        a_m, b_m = a_w, b_w
+    _, j = _nearest(a_m, b_m)
+    mids = 0.5 * (a_m + b_m[j])
+    centre = mids.mean(axis=0)
+    if len(mids) >= 2:
+        _, _, vt = np.linalg.svd(mids - centre, full_matrices=False)
+        axis = vt[0]
+    else:
+        axis = apex - centre
+    if np.dot(apex - centre, axis) < 0:
+        axis = -axis
+    axis = axis / max(np.linalg.norm(axis), 1e-12)
+    along = float(np.dot(apex - centre, axis)) - 0.5 / scale - tip_offset * width
+    return centre + along * axis, width, axis

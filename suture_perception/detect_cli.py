@@ -1,0 +1,109 @@
+"""``suture-perception detect``: run ``detect`` on image files and print the result as JSON.
+
+    suture-perception detect --left L.png --tip U,V --grasp U,V
+        [--right R.png (--left-info L.yaml --right-info R.yaml | --calibration FILE)]
+        [--params P.yaml] [--json OUT.json] [--overlay OUT.png]
+
+The JSON (``DetectionResult.to_json()``) goes to stdout and to ``--json``. On failure the JSON is
+``{"ok": false, "error": "..."}`` and the exit code is 1 (no thread found) or 2 (bad input:
+unreadable image or calibration, bad click, bad parameter file); see ``cli.py``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .errors import InputError, SuturePerceptionError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--left", required=True, help="left image (PNG/JPEG, 8 or 16 bit)")
+    parser.add_argument("--tip", required=True, help="tip click U,V in left pixels")
+    parser.add_argument("--grasp", required=True, help="grasp click U,V in left pixels")
+    parser.add_argument("--right", help="right image (enables the stereo stages)")
+    parser.add_argument("--left-info", help="left camera_info YAML (ROS camera_calibration format)")
+    parser.add_argument("--right-info", help="right camera_info YAML")
+    parser.add_argument("--calibration", help="OpenCV FileStorage stereo calibration (K1, D1, K2, D2, R, T)")
+    parser.add_argument("--params", help="parameter YAML overriding config/params.yaml")
+    parser.add_argument("--json", dest="json_out", help="also write the JSON result to this file")
+    parser.add_argument("--overlay", help="write an annotated PNG of the detection")
+
+
+def parse_click(text: str, name: str) -> np.ndarray:
+    """``"U,V"`` -> (2,) float array; ``InputError`` on anything else."""
+    parts = str(text).split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        p = np.array([float(parts[0]), float(parts[1])])
+    except ValueError:
+        raise InputError(f"--{name} must be U,V (two numbers), got {text!r}") from None
+    if not np.isfinite(p).all():
+        raise InputError(f"--{name} must be finite, got {text!r}")
+    return p
+
+
+def read_image(path: str, name: str) -> np.ndarray:
+    """Image file -> uint8/uint16 grey or BGR array; ``InputError`` if unreadable."""
+    if not Path(path).is_file():
+        raise InputError(f"{name} image {path} does not exist")
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(f"{name} image {path} cannot be decoded")
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+    return img
+
+
+def _load_calibration(args):
+    if args.right is None:
+        if args.calibration or args.left_info or args.right_info:
+            raise InputError("calibration given without --right")
+        return None, None
+    from .calibration import StereoCalibration
+
+    if args.calibration:
+        calib = StereoCalibration.from_opencv_yaml(args.calibration)
+    elif args.left_info and args.right_info:
+        calib = StereoCalibration.from_yaml_files(args.left_info, args.right_info)
+    else:
+        raise InputError("--right needs --calibration or both --left-info and --right-info")
+    return read_image(args.right, "right"), calib
+
+
+def _emit(doc: dict, json_out: str | None) -> None:
+    text = json.dumps(doc)
+    print(text)
+    if json_out:
+        try:
+            Path(json_out).write_text(text + "\n", encoding="utf-8")
+        except OSError as exc:
+            print(f"suture-perception detect: cannot write {json_out}: {exc.strerror}", file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .detect import detect
+    from .params import load_params
+
+    try:
+        params = load_params(args.params)
+        tip = parse_click(args.tip, "tip")
+        grasp = parse_click(args.grasp, "grasp")
+        left = read_image(args.left, "left")
+        right, calib = _load_calibration(args)
+        result = detect(left, tip, grasp, params, right=right, calib=calib)
+    except SuturePerceptionError as exc:
+        _emit({"ok": False, "error": str(exc)}, args.json_out)
+        raise
+    if args.overlay:
+        from .overlay import left_overlay, write_png
+
+        write_png(args.overlay, left_overlay(left, result.left, tip, grasp))
+    _emit(result.to_json(), args.json_out)
+    return 0
+

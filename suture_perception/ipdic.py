@@ -1,0 +1,598 @@
+"""IPdIC: right-image tip (paper III-B, Eq. 8-9) and iterative key point matching (III-C).
+
+Geometry primitives (this part needs nothing but numpy):
+
+* ``affine_from_pairs`` - the affine map left -> right fixed by three point pairs
+  (Eq. 10-12 and the Corollary: a plane through three 3D points projects to both
+  views related by one 2x3 affine transform).
+* ``triangle_alpha`` / ``max_virtual_triangle`` - Update 1, Eq. 13: for the current
+  key point pair W_k, the two virtual points V_i, V_j whose triangles with W_k have
+  the largest product of (signed, doubled) areas in both images.
+
+Right-image tip (``find_right_tip``, III-B): the left tip's epipolar curve (Eq. 8; the
+distorted curve in original right pixels, over the working depth range ``vp_depth_min``..
+``vp_depth_max``) is walked by a sliding window of side ``search_window_px``. Only windows
+where the curve passes dark thin structure (the binarisation's darkness above the left
+thread's threshold within ``tip_epipolar_px`` of the curve) are evaluated, with the CCIC
+machinery of the left image (``binarize``, three-layer contour, RoI candidates with Eq. 5-7
+validity, closure, centreline tip). Each candidate whose tip lies within ``tip_epipolar_px``
+of the curve is compared with the left thread by Eq. 9, the Pearson correlation of two
+*contour signatures*: the closed contour from its tip, ``corr_arc_px`` of arc length on
+either side, resampled at ``corr_samples`` equal arc steps per side, as (u, v) coordinates
+(both contours oriented the same way by their signed area). Eq. 9 with vector points is
+``sum (p_r - mean_r).(p_l - mean_l) / sqrt(sum|p_r - mean_r|^2 sum|p_l - mean_l|^2)``:
+invariant to the disparity shift and to small scale changes, sensitive to shape.
+The best candidate (>= ``min_correlation``) is the right thread; with ``snap_tip`` its
+centreline tip is moved onto the epipolar curve (the true tip lies on it).
+
+Key points (``match_ipdic``, III-C): W_1 = (left tip, right tip); for each next left key
+point the plane of the current pair and the two virtual points of Update 1 gives the
+affine map (Eq. 12) that predicts its right point; Update 2 refines it onto the right
+thread's centreline with Algorithm 3 (prediction > ``update_distance_px`` from the
+contour) or Algorithm 4 (on the contour), both from ``keypoints.py``; the refined pair is
+the next W_k. ``variant = "paper"`` is exactly that. ``variant = "epipolar"`` (default)
+adds three changes, because the paper's prediction error along the thread turns into
+depth error after triangulation:
+
+1. the prediction is projected onto the left key point's epipolar line before Update 2;
+2. after Update 2 the point slides along the centreline onto the epipolar line: the
+   nearest centreline crossing of the line (``baseline.crossings_of_lines``) within
+   ``snap_radius_widths`` thread widths replaces it, and the darkness profile along the
+   line (``keypoints.profile_centres``) centres it to subpixel;
+3. a right key point still farther than ``max_epipolar_px`` from its line is dropped
+   (NaN) instead of corrupting the next plane.
+
+``triangle_plane = "anchor"`` (default) keeps the paper's choice of the two virtual points
+(Eq. 13 among the ``triangle_k`` nearest in the left image) but slides them along their left
+viewing rays to the depth of the current pair: V^C is a grid of depth layers ~25 mm apart,
+and a plane through the key point and two points of another layer is steeply tilted, which
+biases the prediction by pixels per step. ``"virtual"`` uses the V^C points as they are.
+With ``interpolate_depth`` (epipolar variant), key points whose epipolar line runs along the
+thread (no usable crossing, depth locally unobservable) get their depth interpolated in left
+arc length between the well-matched key points (linear extrapolation at the ends) and their
+right point is re-projected from that depth, instead of keeping the drifting prediction.
+"""
+from __future__ import annotations
+
+import time
+import weakref
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import ccic as ccic_mod
+from .baseline import crossings_of_lines, distort
+from .binarize import Band, Darkness, binarize, darkness_image
+from .calibration import StereoCalibration
+from .contour import three_layer_contour, trace_contours
+from .errors import InputError, NotFoundError
+from .keypoints import on_edge_refinement, out_of_edge_refinement, profile_centres
+from .virtual_points import VirtualPoints
+
+# Shape ratio doubled-area / longest-edge^2 of an equilateral triangle is sqrt(3)/2;
+# below this a triangle is treated as collinear (Update 1: "non-collinear").
+DEFAULT_MIN_SHAPE = 0.05
+
+
+def _as_points(a: np.ndarray, n: int | None, name: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 2 or (n is not None and arr.shape[0] != n):
+        want = f"({n}, 2)" if n is not None else "(N, 2)"
+        raise InputError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} contains non-finite values")
+    return arr
+
+
+def triangle_shape(p: np.ndarray) -> float:
+    """Doubled area of triangle ``p`` (3, 2) divided by its longest edge squared.
+
+    0 for collinear points, sqrt(3)/2 for an equilateral triangle; scale invariant.
+    """
+    e = p[[1, 2, 0]] - p
+    longest = float(np.max(np.einsum("ij,ij->i", e, e)))
+    if longest <= 0.0:
+        return 0.0
+    cross = abs(float(e[0, 0] * e[1, 1] - e[0, 1] * e[1, 0]))
+    return cross / longest
+
+
+def affine_from_pairs(left3: np.ndarray, right3: np.ndarray, min_shape: float = DEFAULT_MIN_SHAPE) -> np.ndarray:
+    """2x3 affine ``H`` with ``right = H @ [left, 1]`` from three pairs (Eq. 12, Corollary).
+
+    Six unknowns, six equations; solved exactly. Raises ``InputError`` when either
+    triangle is nearly collinear (``triangle_shape < min_shape``): the system is then
+    ill-conditioned and the prediction of the next key point would be unreliable.
+    """
+    lp = _as_points(left3, 3, "left3")
+    rp = _as_points(right3, 3, "right3")
+    for name, tri in (("left", lp), ("right", rp)):
+        if triangle_shape(tri) < min_shape:
+            raise InputError(f"{name} triangle is nearly collinear (shape {triangle_shape(tri):.2g} < {min_shape})")
+    a = np.hstack([lp, np.ones((3, 1))])  # (3, 3): rows [u, v, 1]
+    return np.linalg.solve(a, rp).T       # a @ H.T = rp
+
+
+def apply_affine(h: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """``H @ [uv, 1]`` for ``uv`` (N, 2) or (2,)."""
+    uv = np.asarray(uv, dtype=float)
+    return uv @ h[:, :2].T + h[:, 2]
+
+
+def triangle_alpha(w_left: np.ndarray, w_right: np.ndarray, v_left: np.ndarray, v_right: np.ndarray) -> np.ndarray:
+    """Eq. 13 for every pair (i, j) of ``K`` virtual points: (K, K) matrix alpha_{ij,k}.
+
+    alpha_ij = [(V_i^l - W^l) x (V_j^l - W^l)] * [(V_i^r - W^r) x (V_j^r - W^r)],
+    the product over both images of the doubled signed triangle areas. Both views see
+    the same side of the plane, so a good triangle has both areas of equal sign.
+    """
+    def cross_matrix(w: np.ndarray, v: np.ndarray) -> np.ndarray:
+        d = v - w
+        return np.outer(d[:, 0], d[:, 1]) - np.outer(d[:, 1], d[:, 0])
+
+    return cross_matrix(np.asarray(w_left, float), np.asarray(v_left, float)) * cross_matrix(
+        np.asarray(w_right, float), np.asarray(v_right, float)
+    )
+
+
+def _shape_matrix(w: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``triangle_shape`` of (W, V_i, V_j) for every pair, vectorised: (K, K)."""
+    d = v - w
+    cross = np.abs(np.outer(d[:, 0], d[:, 1]) - np.outer(d[:, 1], d[:, 0]))
+    gram = d @ d.T
+    n2 = np.diag(gram)
+    e2 = np.maximum(np.maximum.outer(n2, n2), n2[:, None] + n2[None, :] - 2.0 * gram)
+    return cross / np.maximum(e2, 1e-300)
+
+
+def max_virtual_triangle(
+    w_left: np.ndarray,
+    w_right: np.ndarray,
+    v_left: np.ndarray,
+    v_right: np.ndarray,
+    min_shape: float = DEFAULT_MIN_SHAPE,
+) -> tuple[int, int, float]:
+    """Update 1: indices (i, j) into the candidate virtual points maximising Eq. 13.
+
+    Pairs whose triangle is nearly collinear in either image (shape ratio below
+    ``min_shape``) are excluded, so a long thin sliver never wins by its size.
+    Raises ``InputError`` when fewer than two candidates or no admissible pair exist.
+    """
+    vl = _as_points(v_left, None, "v_left")
+    vr = _as_points(v_right, vl.shape[0], "v_right")
+    if vl.shape[0] < 2:
+        raise InputError("max_virtual_triangle needs at least two virtual points")
+    wl = np.asarray(w_left, float).reshape(2)
+    wr = np.asarray(w_right, float).reshape(2)
+    alpha = triangle_alpha(wl, wr, vl, vr)
+    ok = (_shape_matrix(wl, vl) >= min_shape) & (_shape_matrix(wr, vr) >= min_shape) & (alpha > 0)
+    ok = np.triu(ok, 1)
+    if not ok.any():
+        raise InputError("no non-collinear virtual triangle around the key point")
+    scored = np.where(ok, alpha, -np.inf)
+    i, j = np.unravel_index(int(np.argmax(scored)), scored.shape)
+    return int(i), int(j), float(alpha[i, j])
+
+
+# ---------------------------------------------------------------------------------------
+# helpers on undistorted pixels
+
+
+def _foot_on_line(p: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Orthogonal projection of ``p`` (2,) onto ``line`` (a, b, c), a^2 + b^2 = 1."""
+    return p - (p @ line[:2] + line[2]) * line[:2]
+
+
+def _depth_of_pair(calib: StereoCalibration, xl: np.ndarray, xr: np.ndarray) -> np.ndarray:
+    """3D point (left frame) of one undistorted pixel pair: least-squares depth along the left ray."""
+    return _depths_of_pairs(calib, xl.reshape(1, 2), xr.reshape(1, 2))[0]
+
+
+def _polyline_distance(p: np.ndarray, pts: np.ndarray) -> tuple[float, int]:
+    """Distance from ``p`` to a closed polyline and the index of its nearest vertex."""
+    a = pts
+    b = np.roll(pts, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    d = np.linalg.norm(a + t[:, None] * ab - p, axis=1)
+    k = int(np.argmin(d))
+    return float(d[k]), k if t[k] < 0.5 else (k + 1) % len(pts)
+
+
+@dataclass
+class StereoGeometry:
+    """Per-calibration data of the matcher: the virtual points V^C and their undistorted pixels."""
+
+    calib: StereoCalibration
+    vp: VirtualPoints
+    vp_left_u: np.ndarray
+    vp_right_u: np.ndarray
+    depth_range: tuple[float, float]
+
+    rays: np.ndarray = field(init=False, repr=False)  # (N, 3) left viewing rays with z = 1
+
+    def __post_init__(self) -> None:
+        h = np.column_stack([self.vp_left_u, np.ones(len(self.vp_left_u))])
+        self.rays = np.linalg.solve(self.calib.left.K, h.T).T
+
+    @classmethod
+    def build(cls, calib: StereoCalibration, ipdic) -> "StereoGeometry":
+        vp = VirtualPoints.from_params(calib, ipdic)
+        return cls(calib, vp, calib.left.undistort(vp.left), calib.right.undistort(vp.right),
+                   (float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)))
+
+    def right_at_depth(self, idx: np.ndarray, depth: float) -> np.ndarray:
+        """Undistorted right pixels of virtual points ``idx`` moved along their left rays to ``depth``."""
+        Xr = (self.rays[idx] * depth) @ self.calib.R.T + self.calib.T
+        x = Xr @ self.calib.right.K.T
+        return x[:, :2] / x[:, 2:]
+
+
+_GEOMETRY_CACHE: dict[int, tuple[weakref.ref, tuple, StereoGeometry]] = {}
+
+
+def stereo_geometry(calib: StereoCalibration, ipdic) -> StereoGeometry:
+    """``StereoGeometry`` for ``calib``, built once per calibration object and vp_* values."""
+    key = tuple(sorted((k, v) for k, v in ipdic.items() if k.startswith("vp_")))
+    hit = _GEOMETRY_CACHE.get(id(calib))
+    if hit is not None and hit[0]() is calib and hit[1] == key:
+        return hit[2]
+    geo = StereoGeometry.build(calib, ipdic)
+    for k in [k for k, (ref, _, _) in _GEOMETRY_CACHE.items() if ref() is None]:
+        del _GEOMETRY_CACHE[k]
+    _GEOMETRY_CACHE[id(calib)] = (weakref.ref(calib), key, geo)
+    return geo
+
+
+# ---------------------------------------------------------------------------------------
+# III-B: the right-image tip
+
+
+def contour_signature(closed: np.ndarray, arc: float, samples: int) -> np.ndarray:
+    """Tip-anchored signature of a closed contour for Eq. 9: ``(2 * samples + 1, 2)``.
+
+    ``closed`` starts at the tip. The contour is oriented counter-clockwise in image
+    coordinates (positive shoelace area), then ``arc`` px (at most 45 % of its length) on each
+    side of the tip are resampled at equal arc-length steps, from the backward side through the
+    tip to the forward side.
+    """
+    pts = np.asarray(closed, dtype=float)
+    x, y = pts[:, 0], pts[:, 1]
+    if np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)) < 0:
+        pts = np.roll(pts[::-1], 1, axis=0)  # reverse, keep the tip first
+    ring = np.vstack([pts, pts[:1]])
+    s = ccic_mod.arc_length(ring)
+    total = s[-1]
+    a = min(float(arc), 0.45 * total)
+    fwd = np.linspace(0.0, a, samples + 1)
+    bwd = total - np.linspace(a, 0.0, samples + 1)[:-1]
+    q = np.concatenate([bwd, fwd]) % total
+    return np.column_stack([np.interp(q, s, ring[:, 0]), np.interp(q, s, ring[:, 1])])
+
+
+def pearson(a: np.ndarray, b: np.ndarray) -> float:
+    """Eq. 9 for two equally long point sequences ``(E, 2)`` (vector-valued Pearson correlation)."""
+    da = a - a.mean(axis=0)
+    db = b - b.mean(axis=0)
+    den = np.sqrt(np.sum(da * da) * np.sum(db * db))
+    return float(np.sum(da * db) / den) if den > 0 else 0.0
+
+
+@dataclass
+class RightThread:
+    """The matched right thread (original right pixels)."""
+
+    tip: np.ndarray                 # (2,) centreline tip (on the epipolar curve with ``snap_tip``)
+    tip_contour: np.ndarray         # (2,) the contour's sharpest point (Eq. 5)
+    contour: np.ndarray             # (E, 2) closed outline from the tip
+    holes: list                     # outlines inside it (loops)
+    width: float                    # thread width (px)
+    band: Band
+    correlation: float              # Eq. 9 with the left contour
+    epipolar: np.ndarray            # (M, 2) the tip's epipolar curve over the working depths
+    windows: list = field(default_factory=list)   # centres of the evaluated sliding windows
+    candidates: int = 0             # candidates compared by Eq. 9
+
+
+def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tuple[float, float],
+                  spacing: float = 1.0) -> np.ndarray:
+    """The left pixel's epipolar curve inside the right image, about ``spacing`` px apart, ordered by depth."""
+    z0, z1 = depth_range
+    coarse = np.geomspace(z0, z1, 256)
+    uv = calib.epipolar_curve(uv_left, coarse)
+    ok = np.all(np.isfinite(uv), axis=1) & calib.right.inside(np.nan_to_num(uv, nan=-1e9))
+    if ok.sum() < 2:
+        raise NotFoundError("the tip's epipolar line does not cross the right image in the working depth range")
+    zk = coarse[ok]
+    seg = np.linalg.norm(np.diff(uv[ok], axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = max(int(s[-1] / spacing) + 1, 2)
+    z = np.interp(np.linspace(0.0, s[-1], n), s, np.log(zk))
+    return calib.epipolar_curve(uv_left, np.exp(z))
+
+
+def _window_centres(path: np.ndarray, r: Darkness, level: float, tol: float, step: float) -> np.ndarray:
+    """Sliding-window positions along ``path`` where it passes dark thin structure.
+
+    The darkness ``r`` is sampled on segments of +-``tol`` px across the path; path samples
+    whose maximum exceeds ``level`` form runs; a window is placed at the centre of each run
+    and every ``step`` px along long runs.
+    """
+    d = np.gradient(path, axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    normal = np.column_stack([-d[:, 1], d[:, 0]])
+    offs = np.arange(-np.ceil(tol), np.ceil(tol) + 1.0)
+    xy = path[:, None, :] + offs[None, :, None] * normal[:, None, :]
+    mx, my = xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32)
+    diff = cv2.remap(r.diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    closed = cv2.remap(r.closed, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    prof = diff.astype(np.float32) / (closed.astype(np.float32) + np.float32(r.eps))
+    hot = prof.max(axis=1) > level
+    edges = np.diff(np.concatenate([[0], hot.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    centres = []
+    for a, b in zip(starts, ends):
+        n = max(int(np.ceil((b - a) / step)), 1)
+        for c in np.linspace(a, b - 1, n + 2)[1:-1] if n > 1 else [(a + b - 1) / 2.0]:
+            centres.append(path[int(round(c))])
+    return np.array(centres).reshape(-1, 2)
+
+
+def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
+                   geometry: StereoGeometry | None = None, timing: dict | None = None) -> RightThread:
+    """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
+
+    Raises ``NotFoundError`` when no candidate along the epipolar curve correlates with the
+    left thread by at least ``ipdic.min_correlation``.
+    """
+    ip = params.ipdic
+    geometry = geometry or stereo_geometry(calib, ip)
+    t0 = time.perf_counter()
+    r = darkness_image(right, params)
+    if timing is not None:
+        timing["right_binarize_s"] = time.perf_counter() - t0
+    path = epipolar_path(calib, left.tip, geometry.depth_range)
+    level = float(left.band.threshold) if left.band is not None else float(params.binarize.min_contrast)
+    centres = _window_centres(path, r, level, ip.tip_epipolar_px, ip.search_step_px)
+    if not len(centres):
+        raise NotFoundError("nothing dark crosses the tip's epipolar line in the right image")
+    sig_left = contour_signature(left.contour, ip.corr_arc_px, ip.corr_samples)
+    line = calib.epipolar_line(left.tip)
+    half = ip.search_window_px / 2.0
+    best: tuple[float, RightThread] | None = None
+    seen_tips: list[np.ndarray] = []
+    bands_done: list[tuple[Band, list[np.ndarray]]] = []
+    n_cand = 0
+    for c in centres:
+        band_contours = None
+        for band, contours in bands_done:  # a window inside an already traced band: reuse it
+            x0, y0, x1, y1 = band.box
+            if x0 + half <= c[0] < x1 - half and y0 + half <= c[1] < y1 - half:
+                band_contours = (band, contours)
+                break
+        if band_contours is None:
+            try:
+                band = binarize(right, params, c, None, roi_size=int(ip.search_window_px), r=r)
+            except NotFoundError:
+                continue
+            thin = three_layer_contour(band.mask, params.contour.max_iterations)
+            band_contours = (band, [band.to_original(q) for q in trace_contours(thin)])
+            bands_done.append(band_contours)
+        band, contours = band_contours
+        roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
+        for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale):
+            if not cand.valid:
+                continue
+            tip_c = contours[cand.contour][cand.tip_index]
+            if any(np.linalg.norm(tip_c - q) < 2.0 for q in seen_tips):
+                continue
+            seen_tips.append(tip_c)
+            closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
+            tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset)
+            tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
+            if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
+                continue
+            n_cand += 1
+            cor = pearson(contour_signature(closed, ip.corr_arc_px, ip.corr_samples), sig_left)
+            if best is None or cor > best[0]:
+                poly = closed.astype(np.float32)
+                holes = [q for i, q in enumerate(contours) if i != cand.contour
+                         and cv2.pointPolygonTest(poly, (float(q[0, 0]), float(q[0, 1])), False) > 0]
+                if ip.snap_tip:
+                    tip = distort(calib.right, _foot_on_line(tip_u, line))[0]
+                best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path))
+    if best is None or best[0] < ip.min_correlation:
+        got = "no candidate" if best is None else f"best correlation {best[0]:.2f}"
+        raise NotFoundError(f"no right-image thread matches the left one along the epipolar line ({got})")
+    thread = best[1]
+    thread.windows = [tuple(c) for c in centres]
+    thread.candidates = n_cand
+    return thread
+
+
+# ---------------------------------------------------------------------------------------
+# III-C: iterative key point matching
+
+
+@dataclass
+class KeypointMatch:
+    """Right key points (original pixels, NaN where dropped) and how each one was found."""
+
+    keypoints: np.ndarray      # (G, 2)
+    predicted: np.ndarray      # (G, 2) affine predictions (Eq. 12), tip: the right tip
+    steps: list                # per key point: "tip", "alg3", "alg4", "+epipolar", "dropped"...
+
+
+def _profile_along_lines(calib: StereoCalibration, points_u: np.ndarray, lines: np.ndarray, thread: RightThread,
+                         tangents_u: np.ndarray) -> np.ndarray:
+    """Centre undistorted right points on the darkness profile along their epipolar lines.
+
+    The darkness centroid across the thread along any direction lies on the centreline, so
+    moving along the epipolar line keeps the point on its line and fixes the disparity to
+    subpixel. Returns original right pixels; points whose line runs within ~9 deg of the
+    thread (too long a profile) are only distorted.
+    """
+    n = len(points_u)
+    e = np.column_stack([-lines[:, 1], lines[:, 0]])
+    q = distort(calib.right, np.vstack([points_u, points_u - e, points_u + e]))
+    p, d = q[:n], q[2 * n:] - q[n:2 * n]
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    t = tangents_u / np.maximum(np.linalg.norm(tangents_u, axis=1, keepdims=True), 1e-12)
+    sin = np.abs(d[:, 0] * t[:, 1] - d[:, 1] * t[:, 0])
+    ok = sin >= 0.15
+    if not ok.any():
+        return p
+    band = thread.band
+    # profile_centres scales its samples by one width: per-point widths width/sin go into the
+    # length of the direction vectors instead (shift and clip scale with them)
+    scale = (1.0 / sin[ok])[:, None]
+    out = p.copy()
+    out[ok] = profile_centres(p[ok], d[ok] * scale, band.darkness, np.array([band.x0, band.y0], float),
+                              float(thread.width), band.threshold)
+    return out
+
+
+def _depths_of_pairs(calib: StereoCalibration, xl: np.ndarray, xr: np.ndarray) -> np.ndarray:
+    """Left-frame 3D points of undistorted pixel pairs ``(N, 2)``: least-squares depth on the left ray.
+
+    With ``X = z r`` (left ray ``r``, z = 1) and the right normalised point ``n``:
+    ``(z a + T)_xy = n (z a + T)_z`` for ``a = R r`` is linear in ``z``.
+    """
+    kl_inv, kr_inv = np.linalg.inv(calib.left.K), np.linalg.inv(calib.right.K)
+    rays = xl @ kl_inv[:, :2].T + kl_inv[:, 2]
+    n = (xr @ kr_inv[:, :2].T + kr_inv[:, 2])
+    n = n[:, :2] / n[:, 2:]
+    a = rays @ calib.R.T
+    coef = a[:, :2] - n * a[:, 2:3]
+    rhs = n * calib.T[2] - calib.T[:2]
+    z = np.einsum("ij,ij->i", coef, rhs) / np.maximum(np.einsum("ij,ij->i", coef, coef), 1e-18)
+    return rays * z[:, None]
+
+
+def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.ndarray, good: np.ndarray,
+                        fill: np.ndarray) -> np.ndarray:
+    """Right points (undistorted) of key points ``fill`` from depths interpolated between ``good`` ones.
+
+    Depth is interpolated linearly in the left key points' arc length (held constant beyond the
+    outermost good points); the left ray at that depth is projected into the right camera.
+    """
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
+    z_good = _depths_of_pairs(calib, kl_u[good], kr_u[good])[:, 2]
+    z = np.interp(arc[fill], arc[good], z_good)
+    rays = np.linalg.solve(calib.left.K, np.column_stack([kl_u[fill], np.ones(len(fill))]).T).T
+    x = (rays * z[:, None]) @ calib.R.T + calib.T
+    x = x @ calib.right.K.T
+    return x[:, :2] / x[:, 2:]
+
+
+def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, params,
+                geometry: StereoGeometry | None = None, start_right: np.ndarray | None = None) -> KeypointMatch:
+    """III-C: right key points for the left ones (tip first), Updates 1-2 (see module docstring).
+
+    The loop runs on undistorted pixels (the right outlines are undistorted once); Algorithms 3
+    and 4 of ``keypoints.py`` are applied to the undistorted outlines. In the epipolar variant a
+    centreline crossing of the epipolar line within ``snap_radius_widths`` of the prediction is
+    taken directly (it already is a centreline point on the line); Update 2 runs when there is
+    none, and its result is slid onto the line the same way. ``start_right`` is the right
+    point of the first left key point (default: the right tip; the grasp for the second set
+    of a self-crossing thread).
+    """
+    ip = params.ipdic
+    geometry = geometry or stereo_geometry(calib, ip)
+    epi = ip.variant == "epipolar"
+    kl = np.asarray(keypoints_left, dtype=float)
+    g = len(kl)
+    kl_u = calib.left.undistort(kl)
+    lines = np.atleast_2d(calib.epipolar_line(kl))
+    rings = [calib.right.undistort(q.astype(float)) for q in [thread.contour] + list(thread.holes)]
+    width = float(thread.width)
+    snap = ip.snap_radius_widths * width
+    crossings = crossings_of_lines(rings, lines, ip.max_chord_widths * width) if epi else None
+    tree = cKDTree(rings[0])
+    out_u = np.full((g, 2), np.nan)
+    pred_u_all = np.full((g, 2), np.nan)
+    start = thread.tip if start_right is None else np.asarray(start_right, dtype=float).reshape(2)
+    out_u[0] = pred_u_all[0] = calib.right.undistort(start.reshape(1, 2))[0]
+    steps = ["start"]
+    snapped = np.zeros(g, bool)
+    tangents = np.zeros((g, 2))
+    anchor_l, anchor_r = kl_u[0], out_u[0]
+    anchor_left_px = kl[0]
+    last_r = out_u[0]
+
+    def nearest_crossing(k: int, p: np.ndarray) -> np.ndarray | None:
+        c = crossings[k]
+        if not len(c):
+            return None
+        dc = np.hypot(c[:, 0] - p[0], c[:, 1] - p[1])
+        i = int(np.argmin(dc))
+        return c[i] if dc[i] <= snap else None
+
+    for k in range(1, g):
+        # Update 1: virtual points around the current pair, maximum triangle (Eq. 13)
+        idx = geometry.vp.nearest(anchor_left_px, ip.triangle_k)
+        vl = geometry.vp_left_u[idx]
+        if ip.triangle_plane == "anchor":  # the virtual points slid along their left rays to the anchor depth
+            vr = geometry.right_at_depth(idx, _depth_of_pair(calib, anchor_l, anchor_r)[2])
+        else:
+            vr = geometry.vp_right_u[idx]
+        i, j, _ = max_virtual_triangle(anchor_l, anchor_r, vl, vr, ip.min_triangle_shape)
+        h = affine_from_pairs(np.array([anchor_l, vl[i], vl[j]]), np.array([anchor_r, vr[i], vr[j]]),
+                              ip.min_triangle_shape)
+        pred = apply_affine(h, kl_u[k])
+        point = None
+        if epi:
+            pred = _foot_on_line(pred, lines[k])
+            point = nearest_crossing(k, pred)
+            step = "epipolar"
+        pred_u_all[k] = pred
+        if point is None:
+            # Update 2: Algorithm 3 off the contour, Algorithm 4 on it
+            dist, near = tree.query(pred)
+            if dist > ip.update_distance_px:
+                step = "alg3"
+                try:
+                    point = out_of_edge_refinement(pred, rings, width, params).point
+                except NotFoundError:
+                    point = None
+            else:
+                step = "alg4"
+                res = on_edge_refinement(rings, int(near), last_r, width, params)
+                point = None if res is None else res[0]
+            if point is None:
+                point, step = pred, step + "-failed"
+            if epi:
+                c = nearest_crossing(k, point)
+                if c is not None:
+                    point, step = c, step + "+epipolar"
+        if epi:
+            snapped[k] = step.endswith("epipolar")
+            if abs(point @ lines[k][:2] + lines[k][2]) > ip.max_epipolar_px:
+                steps.append(step + "+dropped")
+                anchor_l, anchor_r = kl_u[k], pred  # go on from the epipolar prediction
+                anchor_left_px = kl[k]
+                continue
+        out_u[k] = point
+        tangents[k] = point - last_r
+        steps.append(step)
+        last_r = point
+        anchor_l, anchor_r = kl_u[k], point
+        anchor_left_px = kl[k]
+    if epi and ip.interpolate_depth:
+        good = snapped.copy()
+        good[0] = True  # the tip: an end point, matched in both directions
+        if (~good).any():
+            fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))
+            out_u[fill] = _interpolated_right(calib, kl_u, out_u, good, fill)
+            for k in fill:
+                steps[k] = steps[k].replace("+dropped", "") + "+depth"
+    ok = np.all(np.isfinite(out_u), axis=1)
+    out = np.full((g, 2), np.nan)
+    out[ok] = distort(calib.right, out_u[ok])
+    out[0] = start
+    if snapped.any():
+        out[snapped] = _profile_along_lines(calib, out_u[snapped], lines[snapped], thread, tangents[snapped])
+    pred_all = distort(calib.right, pred_u_all)
+    return KeypointMatch(out, pred_all, steps)

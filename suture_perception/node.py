@@ -1,0 +1,771 @@
+"""ROS 2 node ``suture_perception``: clicks + synchronised stereo images -> 3D suture thread.
+
+Data flow (issue #5):
+
+* ``left/image_raw`` and ``right/image_raw`` are decoded in their subscription callbacks
+  (``ros_conversions.image_to_numpy``) and paired by an approximate-time synchroniser
+  (``sync.make_synchronizer``; ``node.sync_slop``, ``node.sync_queue_size``). A complete pair
+  gets the newest calibration (``left/camera_info`` + ``right/camera_info``, or the
+  ``node.*_camera_info_url`` YAML files when no CameraInfo has arrived) and goes into a
+  small buffer of recent pairs and into a drop-oldest work queue. Callbacks never run
+  detection, so the executor never blocks.
+* ``clicks`` (``geometry_msgs/PointStamped``, pixels of the left image): the first click is
+  the thread's cut tip, the second the grasp point (Section II-B and III-A of the paper); a
+  lone tip click expires after ``node.click_timeout``. A complete pair is processed on the
+  buffered image pair nearest the click's stamp (within ``node.click_stamp_tolerance``),
+  else on the newest. ``node.mouse_click_topic`` adds an unstamped ``geometry_msgs/Point``
+  click topic (rqt_image_view's ``<image topic>_mouse_left``).
+* One worker thread calls ``detect.detect`` (CCIC, IPdIC, reconstruction) and publishes
+  ``~/thread_path``, ``~/tip_pose``, ``~/grasp_pose``, ``~/markers`` and, while somebody
+  subscribes, ``~/debug_image``; all carry the left image's frame_id and stamp. With
+  ``node.tracking`` it keeps detecting on every new pair, seeded with the previous result
+  (``prior=``, the paper's sudden-drop handling of Fig. 9); a frame whose result jumps more
+  than ``node.track_max_jump_px`` or changes length by more than
+  ``node.track_max_length_change`` counts as a failure, and after ``node.lost_after``
+  consecutive failures the node reports ``lost`` (no Path is published for a failed frame).
+* ``/diagnostics``: state, last error, latency (pair arrival -> published Path), rates,
+  queue sizes; ``~/reset`` (std_srvs/Trigger) drops clicks and tracking.
+
+Every entry of ``params.SCHEMA`` is a ROS parameter with a dotted name (``ccic.eta_1``),
+defaults from ``config/params.yaml``, validated by ``params.coerce`` when set and applied
+to the next detection without restart.
+"""
+from __future__ import annotations
+
+import collections
+import math
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+from urllib.parse import unquote, urlparse
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from . import ros_env
+from .calibration import CameraModel, StereoCalibration
+from .detect import DetectionResult
+from .errors import InputError, NotFoundError
+from .overlay import left_overlay
+from .params import NODE_NAME, SCHEMA, Params, Spec, coerce, load_params
+from .ros_conversions import (camera_info_to_model, delete_markers, image_to_numpy, ns_to_stamp,
+                              numpy_to_image, path_msg, pose_stamped, stamp_to_ns, thread_markers)
+from .sync import make_synchronizer
+
+LEFT, RIGHT = 0, 1
+SIDES = ("left", "right")
+
+
+# ---------------------------------------------------------------------------- plain data
+@dataclass
+class Frame:
+    """One synchronised stereo pair, decoded, with the calibration valid for it."""
+
+    stamp_ns: int
+    frame_id: str
+    left: np.ndarray
+    right: np.ndarray
+    calib: StereoCalibration
+    arrival: float  # time.monotonic() when the pair became complete
+
+
+@dataclass
+class Click:
+    u: float
+    v: float
+    stamp_ns: int | None  # None: unstamped (use the newest pair)
+    received: float       # time.monotonic()
+
+
+@dataclass
+class Target:
+    """A complete click pair waiting for an image pair."""
+
+    tip: np.ndarray
+    grasp: np.ndarray
+    stamp_ns: int | None
+    generation: int
+
+
+@dataclass
+class Track:
+    """State of ``node.tracking`` after a successful detection."""
+
+    result: DetectionResult
+    last_stamp_ns: int
+    failures: int = 0
+
+
+class ClickPairer:
+    """Click protocol: first click = tip, second = grasp; a lone tip expires after ``timeout`` s."""
+
+    def __init__(self, timeout: float):
+        self.timeout = timeout
+        self.tip: Click | None = None
+
+    def expire(self, now: float) -> bool:
+        """Drop a tip click older than the timeout; True if one was dropped."""
+        if self.tip is not None and now - self.tip.received > self.timeout:
+            self.tip = None
+            return True
+        return False
+
+    def add(self, click: Click) -> tuple[Click, Click] | None:
+        """Feed one click; returns ``(tip, grasp)`` when it completes a pair."""
+        self.expire(click.received)
+        if self.tip is None:
+            self.tip = click
+            return None
+        tip, self.tip = self.tip, None
+        return tip, click
+
+    def clear(self) -> None:
+        self.tip = None
+
+
+def nearest_frame(frames: list[Frame], stamp_ns: int | None, tolerance_s: float) -> Frame | None:
+    """The buffered pair whose stamp is nearest ``stamp_ns`` if within ``tolerance_s``, else the
+    newest pair (also for an unstamped click); None when nothing is buffered."""
+    if not frames:
+        return None
+    newest = max(frames, key=lambda f: f.stamp_ns)
+    if stamp_ns is None:
+        return newest
+    best = min(frames, key=lambda f: abs(f.stamp_ns - stamp_ns))
+    return best if abs(best.stamp_ns - stamp_ns) <= tolerance_s * 1e9 else newest
+
+
+def track_jump(previous: DetectionResult, current: DetectionResult, max_jump_px: float,
+               max_length_change: float) -> str | None:
+    """Reason why ``current`` is not a plausible successor of ``previous``, or None.
+
+    The detector is seeded with the previous tip (the paper's Fig. 9 sudden-drop case moves
+    the tip by up to ~130 px), so the tip is not gated; the grasp point and the thread
+    length change little between frames and a large change means a wrong thread was found.
+    """
+    jump = float(np.hypot(*(np.asarray(current.left.grasp) - np.asarray(previous.left.grasp))))
+    if jump > max_jump_px:
+        return f"grasp point jumped {jump:.0f} px (> {max_jump_px:g})"
+    if previous.length and current.length is not None:
+        change = abs(current.length - previous.length) / previous.length
+        if change > max_length_change:
+            return (f"length changed {100 * change:.0f}% ({previous.length * 1e3:.1f} -> "
+                    f"{current.length * 1e3:.1f} mm, > {100 * max_length_change:g}%)")
+    return None
+
+
+def load_camera_url(url: str) -> CameraModel:
+    """``file:///path/left.yaml`` (or a plain path) -> ``CameraModel``; InputError otherwise."""
+    parsed = urlparse(url)
+    if parsed.scheme not in ("", "file"):
+        raise InputError(f"camera_info_url {url!r}: only file:// URLs are supported")
+    path = Path(unquote(parsed.path if parsed.scheme else url)).expanduser()
+    return CameraModel.from_yaml(path)
+
+
+class RateMeter:
+    """Events per second over a sliding window."""
+
+    def __init__(self, window_s: float = 5.0):
+        self.window = window_s
+        self.times: collections.deque[float] = collections.deque(maxlen=2000)
+
+    def tick(self, now: float) -> None:
+        self.times.append(now)
+
+    def rate(self, now: float) -> float:
+        while self.times and now - self.times[0] > self.window:
+            self.times.popleft()
+        if len(self.times) < 2:
+            return 0.0
+        span = max(now - self.times[0], 1e-6)
+        return (len(self.times) - 1) / span if span < self.window else len(self.times) / self.window
+
+
+# ---------------------------------------------------------------------------- parameters
+def parameter_descriptor(key: str, spec: Spec):
+    """ROS ParameterDescriptor of one ``SCHEMA`` entry (description, range, choices)."""
+    text = spec.description
+    if spec.choices:
+        text += f" One of: {', '.join(spec.choices)}."
+    desc = ParameterDescriptor(name=key, description=text)
+    if spec.lo is not None and spec.hi is not None:
+        if spec.type is int:
+            desc.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
+        elif spec.type is float:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.lo),
+                                                            to_value=float(spec.hi), step=0.0)]
+    return desc
+
+
+# ---------------------------------------------------------------------------- the node
+_LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
+
+
+class SuturePerceptionNode(Node):
+    """See the module docstring. ``detector`` is injectable for tests of the plumbing."""
+
+    def __init__(self, detector: Callable[..., DetectionResult] | None = None, **node_kwargs: Any):
+        super().__init__(NODE_NAME, **node_kwargs)
+        if detector is None:
+            from .detect import detect as detector
+        self._detector = detector
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
+        self._params = self._declare_parameters()
+        p = self._params.node
+        # state shared between the executor thread and the worker (guarded by _lock)
+        self._frames: collections.deque[Frame] = collections.deque(maxlen=p.work_queue_size)
+        self._recent: collections.deque[Frame] = collections.deque(maxlen=p.pair_buffer_size)
+        self._clicks: collections.deque[Click] = collections.deque(maxlen=16)
+        self._pairer = ClickPairer(p.click_timeout)
+        self._target: Target | None = None
+        self._track: Track | None = None
+        self._generation = 0
+        self._busy = False  # the worker is running a detection
+        self._state = "waiting_for_tip_click"
+        self._stop = threading.Event()
+        # calibration: newest CameraInfo per side, the URL fallback, the cached rig
+        self._info_models: list[CameraModel | None] = [None, None]
+        self._info_keys: list[bytes | None] = [None, None]
+        self._info_time = [0.0, 0.0]
+        self._url_models: list[CameraModel | None] = [None, None]
+        self._calib_models: list[CameraModel] | None = None
+        self._calib: StereoCalibration | None = None
+        self._left_frame_id: str | None = None
+        self._left_size: tuple[int, int] | None = None  # (width, height)
+        # statistics for /diagnostics
+        self._level, self._message, self._last_error = "ok", "waiting for clicks", ""
+        self._counts = collections.Counter()
+        self._latencies: collections.deque[float] = collections.deque(maxlen=200)
+        self._in_rate, self._out_rate = RateMeter(), RateMeter()
+        self._last_length: float | None = None
+        self._last_diag_pub = 0.0
+        self._last_log: tuple[str, float] = ("", 0.0)
+        self._report_lock = threading.RLock()
+        self._uncalibrated_seen = 0
+        self._uncalibrated: tuple | None = None  # newest pair that had no calibration yet
+
+        self._load_urls()
+        self._sync = make_synchronizer(2, p.sync_queue_size, p.sync_slop, self._on_pair)
+        qos_opts = QoSOverridingOptions.with_default_policies
+        self.create_subscription(Image, "left/image_raw", lambda m: self._on_image(LEFT, m),
+                                 qos_profile_sensor_data, qos_overriding_options=qos_opts())
+        self.create_subscription(Image, "right/image_raw", lambda m: self._on_image(RIGHT, m),
+                                 qos_profile_sensor_data, qos_overriding_options=qos_opts())
+        self.create_subscription(CameraInfo, "left/camera_info", lambda m: self._on_info(LEFT, m),
+                                 qos_profile_sensor_data, qos_overriding_options=qos_opts())
+        self.create_subscription(CameraInfo, "right/camera_info", lambda m: self._on_info(RIGHT, m),
+                                 qos_profile_sensor_data, qos_overriding_options=qos_opts())
+        reliable = QoSProfile(depth=10)
+        self.create_subscription(PointStamped, "clicks", self._on_click, reliable,
+                                 qos_overriding_options=qos_opts())
+        self._mouse_sub = None
+        self._subscribe_mouse(p.mouse_click_topic)
+
+        self._path_pub = self.create_publisher(PathMsg, "~/thread_path", reliable,
+                                               qos_overriding_options=qos_opts())
+        self._tip_pub = self.create_publisher(PoseStamped, "~/tip_pose", reliable,
+                                              qos_overriding_options=qos_opts())
+        self._grasp_pub = self.create_publisher(PoseStamped, "~/grasp_pose", reliable,
+                                                qos_overriding_options=qos_opts())
+        self._marker_pub = self.create_publisher(MarkerArray, "~/markers", reliable,
+                                                 qos_overriding_options=qos_opts())
+        self._debug_pub = self.create_publisher(Image, "~/debug_image", reliable,
+                                                qos_overriding_options=qos_opts())
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
+
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._worker = threading.Thread(target=self._work, name="suture_perception_worker", daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"ready: {len(self._params.flat())} parameters, synchroniser "
+            f"{type(self._sync).__name__}, tracking={'on' if p.tracking else 'off'}")
+
+    # ------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> Params:
+        defaults = load_params().flat()
+        for key, value in defaults.items():
+            sec, _, name = key.partition(".")
+            self.declare_parameter(key, value, parameter_descriptor(key, SCHEMA[sec][name]))
+        current = {key: self.get_parameter(key).value for key in defaults}
+        try:
+            return Params({k: coerce(k, v) for k, v in current.items()})
+        except InputError as exc:
+            raise InputError(f"invalid parameter override: {exc}") from None
+
+    def _validate_parameters(self, parameters) -> SetParametersResult:
+        reasons = []
+        for param in parameters:
+            sec, _, name = param.name.partition(".")
+            if name and name in SCHEMA.get(sec, {}):
+                try:
+                    coerce(param.name, param.value)
+                except InputError as exc:
+                    reasons.append(str(exc))
+        if reasons:
+            reason = "; ".join(reasons)
+            self._report("error", f"parameter rejected: {reason}", log=True)
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters) -> None:
+        changes = {}
+        for param in parameters:
+            sec, _, name = param.name.partition(".")
+            if name and name in SCHEMA.get(sec, {}):
+                changes[f"{sec}__{name}"] = coerce(param.name, param.value)
+        if not changes:
+            return
+        self._params = params = self._params.replace(**changes)
+        p = params.node
+        self._sync.slop = p.sync_slop
+        self._sync.queue_size = p.sync_queue_size
+        with self._lock:
+            self._pairer.timeout = p.click_timeout
+            if self._frames.maxlen != p.work_queue_size:
+                self._frames = collections.deque(self._frames, maxlen=p.work_queue_size)
+            if self._recent.maxlen != p.pair_buffer_size:
+                self._recent = collections.deque(self._recent, maxlen=p.pair_buffer_size)
+            if not p.tracking:
+                self._track = None
+        if {"node__left_camera_info_url", "node__right_camera_info_url"} & changes.keys():
+            self._load_urls()
+        if "node__mouse_click_topic" in changes:
+            self._subscribe_mouse(p.mouse_click_topic)
+        if "node__diagnostics_period" in changes:
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
+        self.get_logger().info(f"parameters applied: {', '.join(k.replace('__', '.') for k in changes)}")
+
+    def _load_urls(self) -> None:
+        p = self._params.node
+        for side, url in enumerate((p.left_camera_info_url, p.right_camera_info_url)):
+            self._url_models[side] = None
+            if not url:
+                continue
+            try:
+                self._url_models[side] = load_camera_url(url)
+            except InputError as exc:
+                self._report("error", f"{SIDES[side]}_camera_info_url: {exc}", log=True)
+
+    def _subscribe_mouse(self, topic: str) -> None:
+        if self._mouse_sub is not None:
+            self.destroy_subscription(self._mouse_sub)
+            self._mouse_sub = None
+        if topic:
+            self._mouse_sub = self.create_subscription(
+                Point, topic, self._on_mouse_click, QoSProfile(depth=10))
+
+    # ------------------------------------------------------------ reporting
+    def _report(self, level: str, message: str, log: bool = False) -> None:
+        """Record a status for /diagnostics (published at once, at most 10 times a second) and
+        optionally log it (identical consecutive lines at most once a second)."""
+        with self._report_lock:
+            self._record(level, message, log)
+
+    def _record(self, level: str, message: str, log: bool) -> None:
+        now = time.monotonic()
+        self._level, self._message = level, message
+        if level != "ok":
+            self._last_error = message
+            self._counts[f"{level}s"] += 1
+        if log:
+            last_text, last_time = self._last_log
+            if message != last_text or now - last_time > 1.0:
+                self._last_log = (message, now)
+                logger = self.get_logger()  # one call site per severity (rclpy requires it)
+                if level == "error":
+                    logger.error(message)
+                elif level == "warn":
+                    logger.warning(message)
+                else:
+                    logger.info(message)
+        if now - self._last_diag_pub > 0.1:
+            self._publish_diagnostics_locked()
+
+    def _bad_input(self, source: str, exc: Exception) -> None:
+        with self._report_lock:
+            self._counts["rejected_messages"] += 1
+            self._record("error", f"{source}: {exc}", log=True)
+
+    def _publish_diagnostics(self) -> None:
+        with self._report_lock:
+            self._publish_diagnostics_locked()
+
+    def _publish_diagnostics_locked(self) -> None:
+        now = time.monotonic()
+        self._last_diag_pub = now
+        self._check_calibration_sources()
+        lat = np.asarray(self._latencies, dtype=float)
+        with self._lock:
+            state, work, buffered = self._state, len(self._frames), len(self._recent)
+        values = {
+            "state": state,
+            "last_error": self._last_error,
+            "latency_ms_last": f"{lat[-1] * 1e3:.1f}" if lat.size else "",
+            "latency_ms_median": f"{np.median(lat) * 1e3:.1f}" if lat.size else "",
+            "input_pair_rate_hz": f"{self._in_rate.rate(now):.2f}",
+            "output_rate_hz": f"{self._out_rate.rate(now):.2f}",
+            "work_queue": str(work),
+            "pair_buffer": str(buffered),
+            "sync_queues": ",".join(map(str, self._sync.queue_lengths())),
+            "thread_length_m": f"{self._last_length:.5f}" if self._last_length is not None else "",
+        }
+        for key in ("images_left", "images_right", "pairs", "frames_dropped", "detections",
+                    "failures", "rejected_messages", "errors", "warns", "debug_images"):
+            values[key] = str(self._counts[key])
+        status = DiagnosticStatus(level=_LEVELS[self._level], name=f"{self.get_name()}: pipeline",
+                                  message=self._message, hardware_id=self.get_fully_qualified_name(),
+                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+    def _check_calibration_sources(self) -> None:
+        """Pairs dropped for want of calibration since the last check: report it (and log)."""
+        dropped = self._counts["pairs_without_calibration"]
+        if dropped == self._uncalibrated_seen:
+            return
+        self._uncalibrated_seen = dropped
+        for side in (LEFT, RIGHT):
+            if self._info_models[side] is None and self._url_models[side] is None:
+                self._record("error", f"no calibration for the {SIDES[side]} camera: nothing received on "
+                                      f"{SIDES[side]}/camera_info and {SIDES[side]}_camera_info_url is "
+                                      f"empty ({dropped} pairs dropped)", log=True)
+                return
+
+    # ------------------------------------------------------------ input callbacks
+    def _on_info(self, side: int, msg) -> None:
+        key = b"".join([bytes(str((msg.width, msg.height, msg.distortion_model)), "ascii"),
+                        np.asarray(msg.d, float).tobytes(), np.asarray(msg.k, float).tobytes(),
+                        np.asarray(msg.r, float).tobytes(), np.asarray(msg.p, float).tobytes()])
+        self._info_time[side] = time.monotonic()
+        if key == self._info_keys[side]:
+            return
+        try:
+            model = camera_info_to_model(msg)
+        except InputError as exc:
+            self._info_keys[side], self._info_models[side] = None, None
+            self._bad_input(f"{SIDES[side]}/camera_info", exc)
+            return
+        self._info_keys[side], self._info_models[side] = key, model
+        pending, self._uncalibrated = self._uncalibrated, None
+        if pending is not None:  # the pair that arrived just before its CameraInfo
+            self._on_pair(*pending)
+
+    def _on_image(self, side: int, msg) -> None:
+        arrival = time.monotonic()
+        self._counts[f"images_{SIDES[side]}"] += 1
+        try:
+            img = image_to_numpy(msg)
+        except InputError as exc:
+            self._bad_input(f"{SIDES[side]}/image_raw", exc)
+            return
+        if side == LEFT:
+            self._left_frame_id = msg.header.frame_id
+            self._left_size = (img.shape[1], img.shape[0])
+        stamp = stamp_to_ns(msg.header.stamp)
+        self._sync.add(side, stamp, (stamp, msg.header.frame_id, img, arrival))
+
+    def _calibration(self) -> StereoCalibration | None:
+        """The rig for the next pair; None while a camera has no calibration yet."""
+        models = [self._info_models[s] or self._url_models[s] for s in (LEFT, RIGHT)]
+        if models[0] is None or models[1] is None:
+            return None
+        cached = self._calib_models
+        if cached is None or cached[0] is not models[0] or cached[1] is not models[1]:
+            self._calib, self._calib_models = StereoCalibration.from_models(models[0], models[1]), models
+        return self._calib
+
+    def _on_pair(self, left, right) -> None:
+        (stamp_ns, frame_id, left_img, t_left), (_, _, right_img, t_right) = left, right
+        try:
+            calib = self._calibration()
+            if calib is None:  # kept until a CameraInfo arrives; reported if it persists
+                self._counts["pairs_without_calibration"] += 1
+                self._uncalibrated = (left, right)
+                return
+            if left_img.shape[:2] != right_img.shape[:2]:
+                raise InputError(f"left and right images differ in size: {left_img.shape[1]}x"
+                                 f"{left_img.shape[0]} vs {right_img.shape[1]}x{right_img.shape[0]}")
+            if (left_img.shape[1], left_img.shape[0]) != calib.left.size:
+                raise InputError(f"image size {left_img.shape[1]}x{left_img.shape[0]} does not match "
+                                 f"camera_info {calib.left.size[0]}x{calib.left.size[1]}")
+        except InputError as exc:
+            self._bad_input("stereo pair", exc)
+            return
+        frame = Frame(stamp_ns, frame_id, left_img, right_img, calib, max(t_left, t_right))
+        now = time.monotonic()
+        self._in_rate.tick(now)
+        self._counts["pairs"] += 1
+        with self._cond:
+            if self._recent and frame.stamp_ns < self._recent[-1].stamp_ns - 1_000_000_000:
+                # time went back by > 1 s (a bag restarted or looped): forget the old pairs
+                self.get_logger().info("image stamps jumped back; clearing buffered pairs and tracking")
+                self._recent.clear()
+                self._frames.clear()
+                if self._track is not None:
+                    self._track, self._state = None, "waiting_for_tip_click"
+            self._recent.append(frame)
+            if self._track is not None or (self._busy and self._params.node.tracking):
+                if len(self._frames) == self._frames.maxlen:
+                    self._counts["frames_dropped"] += 1  # drop-oldest: the worker is behind
+                self._frames.append(frame)
+            self._cond.notify()
+
+    def _validate_click(self, u: float, v: float, frame_id: str) -> None:
+        if not (math.isfinite(u) and math.isfinite(v)):
+            raise InputError(f"click ({u}, {v}) is not finite")
+        if frame_id and self._left_frame_id is not None and frame_id != self._left_frame_id:
+            raise InputError(f"click frame_id {frame_id!r} is not the left image frame "
+                             f"{self._left_frame_id!r}")
+        if self._left_size is not None:
+            w, h = self._left_size
+            if not (0 <= u <= w - 1 and 0 <= v <= h - 1):
+                raise InputError(f"click ({u:.1f}, {v:.1f}) is outside the {w}x{h} left image")
+
+    def _on_click(self, msg) -> None:
+        u, v = float(msg.point.x), float(msg.point.y)
+        try:
+            self._validate_click(u, v, msg.header.frame_id)
+        except InputError as exc:
+            self._bad_input("clicks", exc)
+            return
+        stamp = stamp_to_ns(msg.header.stamp) or None
+        self._enqueue_click(Click(u, v, stamp, time.monotonic()))
+
+    def _on_mouse_click(self, msg) -> None:
+        u, v = float(msg.x), float(msg.y)
+        try:
+            self._validate_click(u, v, "")
+        except InputError as exc:
+            self._bad_input(self._params.node.mouse_click_topic, exc)
+            return
+        self._enqueue_click(Click(u, v, None, time.monotonic()))
+
+    def _enqueue_click(self, click: Click) -> None:
+        with self._cond:
+            self._clicks.append(click)
+            self._cond.notify()
+
+    def _on_reset(self, request, response):
+        with self._lock:
+            self._generation += 1
+            self._pairer.clear()
+            self._target, self._track = None, None
+            self._clicks.clear()
+            self._recent.clear()
+            self._frames.clear()
+            self._state = "waiting_for_tip_click"
+        self._report("ok", "reset: waiting for clicks", log=True)
+        header = Header(frame_id=self._left_frame_id or "")
+        self._marker_pub.publish(delete_markers(header))
+        response.success, response.message = True, "reset: clicks and tracking cleared"
+        return response
+
+    # ------------------------------------------------------------ worker
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            try:
+                job = self._next_job()
+                if job is not None:
+                    try:
+                        self._process(*job)
+                    finally:
+                        self._busy = False
+            except Exception as exc:  # noqa: BLE001 - the worker must survive anything
+                self.get_logger().error(f"internal error: {exc!r}\n{traceback.format_exc()}")
+                self._report("error", f"internal error: {exc!r}")
+
+    def _next_job(self):
+        """Wait for work; returns ``(frame, tip, grasp, prior, generation)`` or None."""
+        with self._cond:
+            self._cond.wait_for(lambda: (self._stop.is_set() or self._clicks
+                                         or (self._target is not None and self._recent)
+                                         or (self._track is not None and self._frames)), timeout=0.2)
+            if self._stop.is_set():
+                return None
+            now = time.monotonic()
+            while self._clicks:
+                click = self._clicks.popleft()
+                pair = self._pairer.add(click)
+                if pair is None:
+                    self.get_logger().info(f"tip click ({click.u:.1f}, {click.v:.1f}); waiting for the grasp click")
+                else:
+                    tip, grasp = pair
+                    self._generation += 1  # a new click pair takes over from tracking / older clicks
+                    self._track = None
+                    self._target = Target(np.array([tip.u, tip.v]), np.array([grasp.u, grasp.v]),
+                                          grasp.stamp_ns, self._generation)
+                    self.get_logger().info(f"grasp click ({grasp.u:.1f}, {grasp.v:.1f}): detecting")
+            if self._pairer.expire(now):
+                self.get_logger().warning("tip click timed out without a grasp click; dropped")
+            self._update_idle_state()
+            if self._target is not None:
+                frame = nearest_frame(list(self._recent), self._target.stamp_ns,
+                                      self._params.node.click_stamp_tolerance)
+                if frame is None:
+                    return None
+                target, self._target = self._target, None
+                self._state = "detecting"
+                self._busy = True
+                return frame, target.tip, target.grasp, None, target.generation
+            if self._track is not None and self._frames:
+                frame = max(self._frames, key=lambda f: f.stamp_ns)
+                self._frames.clear()
+                if frame.stamp_ns <= self._track.last_stamp_ns:
+                    return None
+                prior = self._track.result
+                self._busy = True
+                return frame, prior.left.tip, prior.left.grasp, prior, self._generation
+            self._frames.clear()
+            return None
+
+    def _process(self, frame: Frame, tip, grasp, prior: DetectionResult | None, generation: int) -> None:
+        params = self._params
+        try:
+            result = self._detector(frame.left, tip, grasp, params, right=frame.right,
+                                    calib=frame.calib, prior=prior)
+            if result.points is None or result.length is None:
+                raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
+            if prior is not None:
+                reason = track_jump(prior, result, params.node.track_max_jump_px,
+                                    params.node.track_max_length_change)
+                if reason:
+                    raise NotFoundError(f"implausible tracking step: {reason}")
+        except (InputError, NotFoundError) as exc:
+            self._failed(frame, prior, exc, generation)
+            return
+        with self._lock:
+            if generation != self._generation:
+                return  # reset or a new click pair while detecting: result is stale
+            if params.node.tracking:
+                self._track = Track(result, frame.stamp_ns)
+                self._state = "tracking"
+            else:
+                self._track = None
+                self._state = "detected"
+        self._publish_result(frame, result, np.asarray(tip, float), np.asarray(grasp, float))
+
+    def _failed(self, frame: Frame, prior: DetectionResult | None, exc: Exception,
+                generation: int) -> None:
+        kind = "not found" if isinstance(exc, NotFoundError) else "bad input"
+        level = "warn" if isinstance(exc, NotFoundError) else "error"
+        self._counts["failures"] += 1
+        with self._lock:
+            if generation != self._generation:
+                return
+            if prior is None:
+                self._state = "failed"
+                message = f"detection failed ({kind}): {exc}; click tip and grasp again"
+            else:
+                track = self._track
+                if track is None:
+                    return
+                track.failures += 1
+                track.last_stamp_ns = frame.stamp_ns
+                lost_after = self._params.node.lost_after
+                if track.failures >= lost_after:
+                    self._track = None
+                    self._state = "lost"
+                    message = f"lost: {track.failures} consecutive frames failed, last: {exc}"
+                else:
+                    message = f"tracking frame failed ({track.failures}/{lost_after}, {kind}): {exc}"
+        self._report(level, message, log=True)
+        if self._state == "lost":
+            self._marker_pub.publish(delete_markers(self._header(frame)))
+
+    def _update_idle_state(self) -> None:
+        """State shown while no detection runs (caller holds the lock)."""
+        if self._target is not None:
+            self._state = "waiting_for_images"
+        elif self._pairer.tip is not None and self._track is None:
+            self._state = "waiting_for_grasp_click"
+        elif self._state == "waiting_for_grasp_click":
+            self._state = "waiting_for_tip_click"
+
+    def _header(self, frame: Frame) -> Header:
+        return Header(frame_id=frame.frame_id, stamp=ns_to_stamp(frame.stamp_ns))
+
+    def _publish_result(self, frame: Frame, result: DetectionResult, tip_click: np.ndarray,
+                        grasp_click: np.ndarray) -> None:
+        header = self._header(frame)
+        self._path_pub.publish(path_msg(result.points, result.path_orientations, header))
+        self._tip_pub.publish(pose_stamped(result.tip_pose, header))
+        self._grasp_pub.publish(pose_stamped(result.grasp_pose, header))
+        self._marker_pub.publish(thread_markers(result.points, result.tip_pose.position,
+                                                result.grasp_pose.position, result.length, header))
+        now = time.monotonic()
+        self._latencies.append(now - frame.arrival)
+        self._out_rate.tick(now)
+        self._counts["detections"] += 1
+        self._last_length = float(result.length)
+        if self._debug_pub.get_subscription_count() > 0:  # the overlay costs: only on demand
+            self._publish_debug(frame, result, header, tip_click, grasp_click)
+        self._report("ok", f"{self._state}: thread {result.length * 1e3:.1f} mm, "
+                           f"latency {self._latencies[-1] * 1e3:.0f} ms")
+
+    def _publish_debug(self, frame: Frame, result: DetectionResult, header: Header,
+                       tip_click: np.ndarray, grasp_click: np.ndarray) -> None:
+        image = left_overlay(frame.left, result.left, tip_click, grasp_click)
+        self._debug_pub.publish(numpy_to_image(image, header.frame_id, header.stamp))
+        self._counts["debug_images"] += 1
+
+    # ------------------------------------------------------------ shutdown
+    def destroy_node(self):
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+        self._worker.join(timeout=5.0)
+        return super().destroy_node()
+
+
+
+def main(args: list[str] | None = None) -> int:
+    """``suture_perception_node`` entry point (``ros2 run suture_perception suture_perception_node``).
+
+    Exit code 0 after SIGINT/SIGTERM, 2 when the node cannot start (bad parameter override,
+    unreadable parameter file): one line on stderr.
+    """
+    ros_env.apply()
+    rclpy.init(args=args)
+    try:
+        node = SuturePerceptionNode()
+    except Exception as exc:  # noqa: BLE001 - InputError, rclpy's parameter exceptions, ...
+        print(f"{NODE_NAME}: error: {str(exc).splitlines()[0] if str(exc) else repr(exc)}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""Overlay PNGs of a detection (adapter; OpenCV drawing only).
+
+``left_overlay`` draws on the left image: the CCIC RoI (yellow), the closed thread contour
+(green), the holes of a self-crossing loop (dark green), the clicks (red crosses, tip and grasp),
+the detected tip and grasp (cyan / magenta circles), the key points (orange dots, second set
+blue) and the centreline through them; two zoomed insets (tip and grasp, 4x) sit in the top
+corners, or the bottom ones when the thread is near the top.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .errors import InputError
+
+SHIFT = 4  # subpixel drawing: coordinates in 1/16 px
+_ONE = 1 << SHIFT
+
+
+def _pt(p) -> tuple[int, int]:
+    return int(round(p[0] * _ONE)), int(round(p[1] * _ONE))
+
+
+def _poly(img, pts, colour, closed: bool, thickness: int = 1) -> None:
+    if len(pts) >= 2:
+        arr = np.round(np.asarray(pts) * _ONE).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(img, [arr], closed, colour, thickness, cv2.LINE_AA, SHIFT)
+
+
+def _cross(img, p, colour, size: int = 7) -> None:
+    x, y = p
+    cv2.line(img, _pt((x - size, y - size)), _pt((x + size, y + size)), colour, 2, cv2.LINE_AA, SHIFT)
+    cv2.line(img, _pt((x - size, y + size)), _pt((x + size, y - size)), colour, 2, cv2.LINE_AA, SHIFT)
+
+
+def _to_bgr8(image: np.ndarray) -> np.ndarray:
+    img = image
+    if img.dtype == np.uint16:
+        img = (img / 257.0).astype(np.uint8)
+    if img.ndim == 2:
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    return img.copy()
+
+
+def draw_left(image: np.ndarray, left, tip_click=None, grasp_click=None) -> np.ndarray:
+    """The full-size annotated left image (BGR uint8), without insets."""
+    img = _to_bgr8(image)
+    x0, y0, x1, y1 = left.roi
+    cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), (0, 220, 255), 1)
+    for hole in left.holes:
+        _poly(img, hole, (0, 120, 0), True)
+    _poly(img, left.contour, (0, 255, 0), True)
+    _poly(img, left.keypoints, (0, 140, 255), False)
+    for p in left.keypoints:
+        cv2.circle(img, _pt(p), 2 * _ONE, (0, 140, 255), -1, cv2.LINE_AA, SHIFT)
+    for p in left.keypoints_extra:
+        cv2.circle(img, _pt(p), 2 * _ONE, (255, 80, 0), -1, cv2.LINE_AA, SHIFT)
+    for click in (tip_click, grasp_click):
+        if click is not None:
+            _cross(img, click, (0, 0, 255))
+    cv2.circle(img, _pt(left.tip), 5 * _ONE, (255, 255, 0), 1, cv2.LINE_AA, SHIFT)
+    cv2.circle(img, _pt(left.grasp), 5 * _ONE, (255, 0, 255), 1, cv2.LINE_AA, SHIFT)
+    return img
+
+
+def _inset(base: np.ndarray, left, centre, zoom: int, half: int, tip_click, grasp_click) -> np.ndarray:
+    """A ``zoom``x crop around ``centre``, re-drawn at the zoomed scale so lines stay thin."""
+    h, w = base.shape[:2]
+    cx = int(np.clip(round(centre[0]), half, w - half - 1))
+    cy = int(np.clip(round(centre[1]), half, h - half - 1))
+    crop = base[cy - half:cy + half, cx - half:cx + half]
+    big = cv2.resize(crop, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_NEAREST)
+
+    def z(p):
+        p = np.asarray(p, float)
+        return (p - [cx - half, cy - half] + 0.5) * zoom - 0.5
+
+    _poly(big, z(left.contour), (0, 255, 0), True)
+    for hole in left.holes:
+        _poly(big, z(hole), (0, 120, 0), True)
+    for p in left.keypoints:
+        cv2.circle(big, _pt(z(p)), 3 * _ONE, (0, 140, 255), -1, cv2.LINE_AA, SHIFT)
+    for click in (tip_click, grasp_click):
+        if click is not None:
+            _cross(big, z(click), (0, 0, 255), 10)
+    cv2.circle(big, _pt(z(left.tip)), 4 * _ONE, (255, 255, 0), 2, cv2.LINE_AA, SHIFT)
+    cv2.circle(big, _pt(z(left.grasp)), 4 * _ONE, (255, 0, 255), 2, cv2.LINE_AA, SHIFT)
+    cv2.rectangle(big, (0, 0), (big.shape[1] - 1, big.shape[0] - 1), (255, 255, 255), 2)
+    return big
+
+
+def left_overlay(image: np.ndarray, left, tip_click=None, grasp_click=None, zoom: int = 4) -> np.ndarray:
+    """Annotated left image with 4x insets of the tip and the grasp (BGR uint8)."""
+    base = _to_bgr8(image)
+    img = draw_left(base, left, tip_click, grasp_click)
+    h, w = img.shape[:2]
+    half = max(min(h, w) // (6 * zoom), 8)
+    size = 2 * half * zoom
+    if size + 8 > h or 2 * size + 16 > w:
+        return img
+    top = min(left.tip[1], left.grasp[1]) > size + 20
+    y = 4 if top else h - size - 4
+    for k, centre in enumerate((left.tip, left.grasp)):
+        ins = _inset(base, left, centre, zoom, half, tip_click, grasp_click)
+        x = 4 if k == 0 else w - size - 4
+        img[y:y + size, x:x + size] = ins
+        label = "tip" if k == 0 else "grasp"
+        cv2.putText(img, label, (x + 6, y + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
+    return img
+
+
+def write_png(path: str | Path, image: np.ndarray) -> None:
+    """Write a PNG; ``InputError`` when it cannot be written."""
+    try:
+        ok = cv2.imwrite(str(path), image)
+    except cv2.error as exc:
+        raise InputError(f"cannot write {path}: {str(exc).splitlines()[0]}") from None
+    if not ok:
+        raise InputError(f"cannot write {path}")

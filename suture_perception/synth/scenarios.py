@@ -1,0 +1,68 @@
+"""Scenario specifications: one ``ScenarioSpec`` per experiment condition of paper Section IV.
+
+IV-A (left tip/grasp detection): ``1x``, ``2x``, ``noisy_1x``, ``noisy_2x``, ``dark``,
+``strong``. IV-C (3D on a tilted tissue): ``tilted``. IV-D (lengths on cloth and tissue,
+132 mm shapes, self-intersection): ``cloth_15``, ``cloth_25``, ``cloth_40``, ``tissue_40``,
+``circle_132``, ``heart_132``, ``crossing``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+TISSUES = ("skin", "vessels")
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    name: str
+    description: str
+    magnification: int = 1
+    backgrounds: tuple[str, ...] = TISSUES
+    shape: str = "random"                          # random | straight | crossing | circle | heart
+    tip_to_grasp_mm: tuple[float, float] = (15.0, 40.0)
+    grasp_to_entry_mm: tuple[float, float] = (8.0, 30.0)
+    kappa_max_per_mm: float = 1 / 6.0              # tightest bend of a random thread
+    lift_prob: float = 0.4                         # chance of each of two lifted sections
+    max_lift_mm: float = 3.0
+    frayed: bool = False                           # frayed tip + lint near the tip
+    exposure: tuple[float, float] = (0.85, 1.1)
+    specular: tuple[float, float] = (0.6, 1.3)
+    read_noise: tuple[float, float] = (1.0 / 255, 2.5 / 255)
+    shot_noise: tuple[float, float] = (1e-4, 3e-4)
+    gain: tuple[float, float] = (1.0, 1.0)
+    surface_tilt_deg: tuple[float, float] = (0.0, 10.0)
+
+
+SCENARIOS: dict[str, ScenarioSpec] = {s.name: s for s in [
+    ScenarioSpec("1x", "1X magnification, artificial tissue"),
+    ScenarioSpec("2x", "2X magnification, artificial tissue", magnification=2,
+                 tip_to_grasp_mm=(12.0, 24.0), grasp_to_entry_mm=(5.0, 12.0), kappa_max_per_mm=1 / 4.0,
+                 max_lift_mm=1.5),
+    ScenarioSpec("noisy_1x", "1X, frayed tip and lint near the tip", frayed=True),
+    ScenarioSpec("noisy_2x", "2X, frayed tip and lint near the tip", magnification=2, frayed=True,
+                 tip_to_grasp_mm=(12.0, 24.0), grasp_to_entry_mm=(5.0, 12.0), kappa_max_per_mm=1 / 4.0,
+                 max_lift_mm=1.5),
+    ScenarioSpec("dark", "1X, low exposure (dim light), more noise", exposure=(0.28, 0.42),
+                 read_noise=(2.5 / 255, 4.0 / 255), shot_noise=(4e-4, 8e-4), gain=(1.2, 1.6)),
+    ScenarioSpec("strong", "1X, over-exposure and strong specular highlights", exposure=(1.45, 1.9),
+                 specular=(2.0, 4.0)),
+    ScenarioSpec("tilted", "1X, tissue tilted 25-30 deg, 35 mm tip to grasp", shape="straight",
+                 tip_to_grasp_mm=(35.0, 35.0), grasp_to_entry_mm=(8.0, 20.0), kappa_max_per_mm=1 / 40.0,
+                 lift_prob=0.0, surface_tilt_deg=(25.0, 30.0)),
+    ScenarioSpec("cloth_15", "grained cloth, 15 mm tip to grasp", backgrounds=("cloth",),
+                 tip_to_grasp_mm=(15.0, 15.0)),
+    ScenarioSpec("cloth_25", "grained cloth, 25 mm tip to grasp", backgrounds=("cloth",),
+                 tip_to_grasp_mm=(25.0, 25.0)),
+    ScenarioSpec("cloth_40", "grained cloth, 40 mm tip to grasp", backgrounds=("cloth",),
+                 tip_to_grasp_mm=(40.0, 40.0), grasp_to_entry_mm=(8.0, 20.0)),
+    ScenarioSpec("tissue_40", "artificial tissue, 40 mm tip to grasp", tip_to_grasp_mm=(40.0, 40.0),
+                 grasp_to_entry_mm=(8.0, 20.0)),
+    ScenarioSpec("circle_132", "132 mm quasi-circle from the exit point (grasp) to the tip", shape="circle",
+                 tip_to_grasp_mm=(132.0, 132.0), grasp_to_entry_mm=(0.0, 0.0), lift_prob=0.25,
+                 max_lift_mm=2.0),
+    ScenarioSpec("heart_132", "132 mm heart shape from the exit point (grasp) to the tip", shape="heart",
+                 tip_to_grasp_mm=(132.0, 132.0), grasp_to_entry_mm=(0.0, 0.0), lift_prob=0.25,
+                 max_lift_mm=2.0),
+    ScenarioSpec("crossing", "self-intersecting loop between the tip and the grasp point", shape="crossing",
+                 tip_to_grasp_mm=(35.0, 55.0), grasp_to_entry_mm=(6.0, 15.0), lift_prob=0.0),
+]}

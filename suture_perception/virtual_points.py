@@ -1,0 +1,223 @@
+"""The virtual point set V^C of paper Section III-C.
+
+The paper collects stereo correspondences of chessboard corners before the operation and
+treats them as 3D "virtual points": two of them plus the current key point form the plane
+whose left->right affine map (Eq. 10-12) predicts the next key point, and Eq. 13 picks the
+pair with the largest triangles. Here V^C comes either
+
+* from the calibration (``VirtualPoints.from_calibration``): a pixel grid of the left image
+  back-projected to several depth layers of the working volume, projected into the right
+  image and kept where visible in both images (exact correspondences by construction), or
+* from recorded chessboard corner pairs (``VirtualPoints.from_corner_pairs``), triangulated
+  with the calibration.
+
+Corner pair files (one correspondence per row, original distorted pixels):
+
+* ``.csv`` / ``.txt``: four numbers per row ``u_l v_l u_r v_r``, separated by commas or
+  whitespace; ``#`` starts a comment; a first line of column names is allowed.
+* ``.npz``: array ``pairs`` of shape ``(N, 4)``, or arrays ``left`` and ``right`` ``(N, 2)``.
+* ``.yaml`` / ``.yml``: ``pairs: [[u_l, v_l, u_r, v_r], ...]`` (or the bare list).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+from scipy.spatial import cKDTree
+
+from .calibration import StereoCalibration
+from .errors import InputError
+
+# R2 low-discrepancy sequence (plastic number): well-spread 2D sub-grid offsets of the layers
+_PLASTIC = 1.324717957244746
+_R2 = np.array([1.0 / _PLASTIC, 1.0 / _PLASTIC**2])
+
+
+@dataclass
+class VirtualPoints:
+    """``X`` (N, 3) metres in the left optical frame; ``left``, ``right`` (N, 2) original pixels.
+
+    ``tree`` is a KD-tree over the left pixels (image-space neighbour queries around a key
+    point), ``tree_3d`` one over ``X`` (neighbours at a similar depth).
+    """
+
+    X: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    tree: cKDTree = field(init=False, repr=False)
+    tree_3d: cKDTree = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.X = np.asarray(self.X, dtype=float).reshape(-1, 3)
+        self.left = np.asarray(self.left, dtype=float).reshape(-1, 2)
+        self.right = np.asarray(self.right, dtype=float).reshape(-1, 2)
+        n = len(self.X)
+        if len(self.left) != n or len(self.right) != n:
+            raise InputError(f"virtual points: X, left, right differ in length ({n}, {len(self.left)}, "
+                             f"{len(self.right)})")
+        if n < 3:
+            raise InputError(f"virtual points: need at least 3 points visible in both images, got {n}")
+        if not (np.all(np.isfinite(self.X)) and np.all(np.isfinite(self.left)) and np.all(np.isfinite(self.right))):
+            raise InputError("virtual points must be finite")
+        self.tree = cKDTree(self.left)
+        self.tree_3d = cKDTree(self.X)
+
+    def __len__(self) -> int:
+        return len(self.X)
+
+    @property
+    def depth(self) -> np.ndarray:
+        """``Z`` of every point (metres, left frame)."""
+        return self.X[:, 2]
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_calibration(cls, calib: StereoCalibration, depth_min: float, depth_max: float,
+                         grid_step_px: float = 24.0, layers: int = 8, margin_px: float = 2.0) -> "VirtualPoints":
+        """V^C from the calibration alone.
+
+        A grid of left pixels with spacing ``grid_step_px`` is back-projected to ``layers``
+        depth planes ``Z`` evenly spaced in ``[depth_min, depth_max]`` (metres, left frame).
+        Each layer's grid is shifted by a different sub-step offset so no two points share a
+        left pixel (degenerate triangles in Eq. 13). The points are projected into both original
+        images (Eq. 10) and kept when at least ``margin_px`` inside both.
+        """
+        if not (0.0 < depth_min <= depth_max) or not np.isfinite(depth_max):
+            raise InputError(f"virtual points: need 0 < depth_min <= depth_max, got {depth_min}, {depth_max}")
+        if grid_step_px <= 0 or layers < 1:
+            raise InputError("virtual points: grid_step_px must be > 0 and layers >= 1")
+        w, h = calib.left.size
+        us = np.arange(0.0, w, grid_step_px)
+        vs = np.arange(0.0, h, grid_step_px)
+        gu, gv = np.meshgrid(us, vs)
+        base = np.column_stack([gu.ravel(), gv.ravel()])
+        depths = np.linspace(depth_min, depth_max, layers) if layers > 1 else np.array([depth_min])
+        uv_all, z_all = [], []
+        for li, z in enumerate(depths):
+            shift = ((0.5 + li * _R2) % 1.0) * grid_step_px
+            uv = base + shift
+            uv = uv[(uv[:, 0] <= w - 1) & (uv[:, 1] <= h - 1)]
+            uv_all.append(uv)
+            z_all.append(np.full(len(uv), z))
+        uv = np.concatenate(uv_all)
+        z = np.concatenate(z_all)
+        X = calib.point_at_depth(uv, z)
+        ul, ur = calib.project(X)
+        keep = (np.all(np.isfinite(X), axis=1) & calib.left.inside(ul, margin_px) & calib.right.inside(ur, margin_px)
+                & (calib.to_right(X)[:, 2] > 0))
+        if keep.sum() < 3:
+            raise InputError(f"virtual points: no overlap of the two cameras between {depth_min} and {depth_max} m")
+        return cls(X[keep], ul[keep], ur[keep])
+
+    @classmethod
+    def from_params(cls, calib: StereoCalibration, ipdic: Mapping[str, Any]) -> "VirtualPoints":
+        """``from_calibration`` with the ``vp_*`` entries of ``params.ipdic``."""
+        return cls.from_calibration(calib, ipdic["vp_depth_min"], ipdic["vp_depth_max"],
+                                    ipdic["vp_grid_step_px"], ipdic["vp_depth_layers"], ipdic["vp_margin_px"])
+
+    @classmethod
+    def from_corner_pairs(cls, path: str | os.PathLike, calib: StereoCalibration,
+                          max_reprojection_error_px: float = 2.0) -> "VirtualPoints":
+        """V^C from a file of chessboard corner pairs (format in the module docstring),
+        triangulated with ``calib``. Pairs whose triangulation reprojects worse than
+        ``max_reprojection_error_px`` (mismatched corners) or that lie outside either image are
+        dropped."""
+        pairs = read_corner_pairs(path)
+        inside = calib.left.inside(pairs[:, :2]) & calib.right.inside(pairs[:, 2:])
+        X, err = calib.triangulate(pairs[:, :2], pairs[:, 2:])
+        keep = inside & (err <= max_reprojection_error_px)
+        if keep.sum() < 3:
+            raise InputError(f"corner pairs {path}: only {int(keep.sum())} of {len(pairs)} pairs are consistent "
+                             f"with the calibration (reprojection <= {max_reprojection_error_px} px)")
+        return cls(X[keep], pairs[keep, :2], pairs[keep, 2:])
+
+    def to_corner_pairs(self, path: str | os.PathLike) -> None:
+        """Write ``u_l v_l u_r v_r`` rows as CSV (readable by ``from_corner_pairs``)."""
+        np.savetxt(path, np.hstack([self.left, self.right]), delimiter=",", fmt="%.9f",
+                   header="u_l,v_l,u_r,v_r")
+
+    def subset(self, mask: Any) -> "VirtualPoints":
+        """The points selected by a boolean mask or an index array."""
+        return VirtualPoints(self.X[mask], self.left[mask], self.right[mask])
+
+    # ------------------------------------------------------------------ queries
+    def nearest(self, uv_left: Any, k: int) -> np.ndarray:
+        """Indices of the ``k`` virtual points nearest (left pixels) to ``uv_left``, closest first:
+        ``(k,)`` for one point ``(2,)``, ``(M, k)`` for ``(M, 2)``; ``k`` is capped at ``len(self)``."""
+        q = np.asarray(uv_left, dtype=float)
+        if q.shape[-1] != 2 or not np.all(np.isfinite(q)):
+            raise InputError(f"query point(s) must be finite (u, v), got shape {q.shape}")
+        k = int(min(max(k, 1), len(self)))
+        _, idx = self.tree.query(q, k=k)
+        return np.asarray(idx).reshape(q.shape[:-1] + (k,))
+
+    def within(self, uv_left: Any, radius_px: float) -> np.ndarray:
+        """Indices (sorted by distance) of the virtual points within ``radius_px`` of one left pixel."""
+        q = np.asarray(uv_left, dtype=float).reshape(2)
+        if not np.all(np.isfinite(q)):
+            raise InputError("query point must be finite")
+        idx = np.asarray(self.tree.query_ball_point(q, radius_px), dtype=int)
+        return idx[np.argsort(np.linalg.norm(self.left[idx] - q, axis=1))]
+
+    def nearest_3d(self, X: Any, k: int) -> np.ndarray:
+        """Indices of the ``k`` virtual points nearest in 3D (metres) to ``X`` ``(3,)`` or ``(M, 3)``."""
+        q = np.asarray(X, dtype=float)
+        if q.shape[-1] != 3 or not np.all(np.isfinite(q)):
+            raise InputError(f"3D query point(s) must be finite (x, y, z), got shape {q.shape}")
+        k = int(min(max(k, 1), len(self)))
+        _, idx = self.tree_3d.query(q, k=k)
+        return np.asarray(idx).reshape(q.shape[:-1] + (k,))
+
+
+def read_corner_pairs(path: str | os.PathLike) -> np.ndarray:
+    """``(N, 4)`` rows ``u_l v_l u_r v_r`` from a CSV/TXT, NPZ or YAML file (see module docstring)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"cannot read corner pairs {path}: no such file")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npz":
+            with np.load(path) as z:
+                if "pairs" in z:
+                    pairs = np.asarray(z["pairs"], dtype=float)
+                elif "left" in z and "right" in z:
+                    pairs = np.hstack([np.asarray(z["left"], dtype=float).reshape(-1, 2),
+                                       np.asarray(z["right"], dtype=float).reshape(-1, 2)])
+                else:
+                    raise InputError(f"corner pairs {path}: NPZ needs an array 'pairs' or 'left' and 'right'")
+        elif suffix in (".yaml", ".yml"):
+            with open(path, encoding="utf-8") as fh:
+                doc = yaml.safe_load(fh)
+            if isinstance(doc, Mapping):
+                if "pairs" not in doc:
+                    raise InputError(f"corner pairs {path}: missing key 'pairs'")
+                doc = doc["pairs"]
+            pairs = np.asarray(doc, dtype=float)
+        else:
+            text = path.read_text(encoding="utf-8").replace(",", " ")
+            rows, first = [], True
+            for i, line in enumerate(text.splitlines()):
+                line = line.split("#", 1)[0].strip()
+                if not line:
+                    continue
+                try:
+                    rows.append([float(v) for v in line.split()])
+                except ValueError:
+                    if not first:  # only the first line may be a header of column names
+                        raise InputError(f"corner pairs {path}: line {i + 1} is not numeric") from None
+                first = False
+            pairs = np.asarray(rows, dtype=float)
+    except InputError:
+        raise
+    except (OSError, ValueError, TypeError, yaml.YAMLError) as exc:
+        msg = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise InputError(f"cannot read corner pairs {path}: {msg}") from None
+    if pairs.ndim != 2 or pairs.shape[1] != 4:
+        raise InputError(f"corner pairs {path}: need rows of 4 numbers (u_l v_l u_r v_r), got shape {pairs.shape}")
+    if not np.all(np.isfinite(pairs)):
+        raise InputError(f"corner pairs {path}: non-finite values")
+    return pairs

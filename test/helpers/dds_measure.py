@@ -1,0 +1,114 @@
+"""Delivery and latency of full-size images between two processes over the SHM profile.
+
+``measure()`` starts ``image_pub.py`` as a child (with ``ros_env.local_dds_env()``) and
+subscribes in the calling process; test_dds.py uses it, and run as a script it prints a
+Markdown table for both QoS choices (the numbers quoted in the README):
+
+    .venv/bin/python test/helpers/dds_measure.py --qos reliable sensor --rate 10 15 30
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from suture_perception import ros_env
+
+HERE = Path(__file__).resolve().parent
+
+
+@dataclass
+class Result:
+    sent: int
+    received: int
+    corrupted: list[str]
+    latencies_ms: list[float] = field(default_factory=list)
+    returncode: int = 0
+    stderr: str = ""
+
+    def row(self, qos: str, rate: float) -> str:
+        lat = sorted(self.latencies_ms) or [float("nan")]
+        p95 = lat[int(0.95 * (len(lat) - 1))]
+        return (f"| {qos} | {rate:g} Hz | {self.received}/{self.sent} | {statistics.median(lat):.1f} | "
+                f"{p95:.1f} | {lat[-1]:.1f} |")
+
+
+def measure(qos: str = "reliable", count: int = 50, rate: float = 10.0, width: int = 1536, height: int = 1024,
+            depth: int = 5, on_running: Callable[[int], None] | None = None) -> Result:
+    """Publish ``count`` bgr8 images from a child process, receive them here.
+
+    ``on_running(pid)`` is called once, when the first image has arrived (the child's
+    participant is up and matched), e.g. to inspect the child's sockets and mappings.
+    """
+    env = ros_env.apply()
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("dds_measure_sub", context=ctx)
+    expected = (bytes(range(256)) * (3 * width * height // 256 + 1))[: 3 * width * height]
+    received: dict[int, float] = {}
+    corrupted: list[str] = []
+
+    def on_image(msg: Image) -> None:
+        latency = time.time_ns() - (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        if (msg.width, msg.height, msg.encoding) != (width, height, "bgr8") or bytes(msg.data) != expected:
+            corrupted.append(msg.header.frame_id)
+        received[int(msg.header.frame_id)] = latency / 1e6
+
+    sub_qos = (qos_profile_sensor_data if qos == "sensor" else
+               QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
+    node.create_subscription(Image, "dds_test/image", on_image, sub_qos)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    pub = subprocess.Popen(
+        [sys.executable, str(HERE / "image_pub.py"), "--count", str(count), "--rate", str(rate),
+         "--width", str(width), "--height", str(height), "--qos", qos, "--depth", str(depth)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30.0 + count / rate
+        notified = False
+        while pub.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            if received and not notified and on_running is not None:
+                on_running(pub.pid)
+                notified = True
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:  # drain what is still in flight
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        if pub.poll() is None:
+            pub.kill()
+        out, err = pub.communicate(timeout=10)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    lines = out.splitlines()
+    sent = json.loads(lines[-1]).get("sent", 0) if lines else 0
+    return Result(sent, len(received), corrupted, list(received.values()), pub.returncode, err)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--qos", nargs="+", choices=["reliable", "sensor"], default=["reliable", "sensor"])
+    ap.add_argument("--rate", nargs="+", type=float, default=[10.0, 15.0, 30.0])
+    ap.add_argument("--count", type=int, default=50)
+    args = ap.parse_args()
+    print("| QoS | rate | delivered | median ms | p95 ms | max ms |\n|---|---|---|---|---|---|")
+    for rate in args.rate:
+        for qos in args.qos:
+            print(measure(qos, args.count, rate).row(qos, rate), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""Child process for test_dds.py: publish synthetic bgr8 sensor_msgs/Image at a fixed rate.
+
+header.stamp carries the wall-clock publish time (CLOCK_REALTIME, shared by processes
+on one host) so the subscriber can compute the one-way latency; header.frame_id carries
+the sequence number. Prints one JSON line with what was sent.
+"""
+from __future__ import annotations
+
+import argparse
+import array
+import json
+import sys
+import time
+
+from suture_perception import ros_env
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--topic", default="dds_test/image")
+    ap.add_argument("--count", type=int, default=50)
+    ap.add_argument("--rate", type=float, default=10.0)
+    ap.add_argument("--width", type=int, default=1536)
+    ap.add_argument("--height", type=int, default=1024)
+    ap.add_argument("--qos", choices=["reliable", "sensor"], default="reliable")
+    ap.add_argument("--depth", type=int, default=5)
+    ap.add_argument("--match-timeout", type=float, default=20.0)
+    ap.add_argument("--settle", type=float, default=0.5, help="s to wait after matching")
+    args = ap.parse_args()
+
+    ros_env.apply()
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, qos_profile_sensor_data
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import Image
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("dds_test_image_pub", context=ctx)
+    if args.qos == "sensor":
+        qos = qos_profile_sensor_data
+    else:
+        qos = QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST)
+    pub = node.create_publisher(Image, args.topic, qos)
+
+    deadline = time.monotonic() + args.match_timeout
+    while pub.get_subscription_count() == 0:
+        if time.monotonic() > deadline:
+            print(json.dumps({"error": "no subscriber matched"}), flush=True)
+            return 3
+        time.sleep(0.02)
+    time.sleep(args.settle)
+
+    msg = Image()
+    msg.height, msg.width, msg.encoding, msg.step = args.height, args.width, "bgr8", 3 * args.width
+    pattern = bytes(range(256)) * (3 * args.width * args.height // 256 + 1)
+    msg.data = array.array("B", pattern[: 3 * args.width * args.height])
+
+    period = 1.0 / args.rate
+    t0 = time.monotonic()
+    for i in range(args.count):
+        delay = t0 + i * period - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        msg.header.frame_id = str(i)
+        now = time.time_ns()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
+        pub.publish(msg)
+    # keep the writer alive until reliable samples are acknowledged (bounded)
+    if args.qos == "reliable":
+        pub.wait_for_all_acked(Duration(seconds=3.0))
+    else:
+        time.sleep(0.5)
+    print(json.dumps({"sent": args.count, "duration_s": time.monotonic() - t0}), flush=True)
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""Binarisation before the contour layers: relative black-hat, threshold, band, mask cleaning."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from left_scene import arc, centreline_distance, render
+from suture_perception.binarize import (binarize, clean_mask, darkness, darkness_image, gray_channel,
+                                        threshold_level, well_composed)
+from suture_perception.errors import NotFoundError
+from suture_perception.params import load_params
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+def test_darkness_is_a_contrast_ratio_unchanged_by_exposure():
+    curve = arc()
+    img = render(curve, width=3.0, noise=0.0)
+    g = gray_channel(img, "max")
+    bright = darkness(g, 15, 0.0).ratio((0, 0, 800, 600))
+    dim = darkness((g * 0.3).astype(np.uint8), 15, 0.0).ratio((0, 0, 800, 600))
+    on = np.round(curve[::50]).astype(int)
+    np.testing.assert_allclose(dim[on[:, 1], on[:, 0]], bright[on[:, 1], on[:, 0]], atol=0.03)
+    assert bright[on[:, 1], on[:, 0]].min() > 0.6          # the thread: ~80 % darker than around it
+    assert np.median(bright) < 0.02                         # flat background: no response
+
+
+def test_max_channel_keeps_a_red_vessel_bright_and_a_black_thread_dark():
+    img = np.full((100, 100, 3), (150, 160, 200), np.uint8)
+    cv2.line(img, (10, 30), (90, 30), (40, 40, 150), 3)     # dark red vessel (BGR)
+    cv2.line(img, (10, 70), (90, 70), (30, 30, 30), 3)      # black thread
+    r = darkness(gray_channel(img, "max"), 15, 8.0).ratio((0, 0, 100, 100))
+    assert r[70, 50] > 0.7 and r[30, 50] < 0.3
+    r_gray = darkness(gray_channel(img, "gray"), 15, 8.0).ratio((0, 0, 100, 100))
+    assert r_gray[30, 50] > 0.4                             # luminance would pick the vessel up
+
+
+def test_uint16_and_grey_images_give_the_same_ratio_as_uint8():
+    img = render(arc(), width=3.0, seed=2)
+    r8 = darkness(gray_channel(img, "max"), 15, 8.0).ratio((100, 200, 700, 450))
+    img16 = img.astype(np.uint16) * 257
+    r16 = darkness(gray_channel(img16, "max"), 15, 8.0).ratio((100, 200, 700, 450))
+    np.testing.assert_allclose(r16, r8, atol=1e-3)
+    grey = gray_channel(img, "max")
+    np.testing.assert_array_equal(gray_channel(grey, "max"), grey)
+
+
+def test_threshold_is_half_the_thread_contrast(params):
+    img = render(arc(), width=4.0, noise=2.0)
+    r = darkness_image(img, params)
+    t = threshold_level(r, (50, 200, 250, 400), params.binarize)
+    assert 0.3 < t < 0.45  # the thread is 80 % darker; the threshold cuts it near half depth
+
+
+def test_band_mask_width_and_mid_line_match_the_thread(params):
+    curve = arc()
+    img = render(curve, width=4.0, seed=5)
+    band = binarize(img, params, curve[0] + [25, -20], curve[1200] + [0, 30])
+    assert band.scale == params.contour.upsample
+    x0, y0, x1, y1 = band.box
+    assert x0 <= 150 and x1 >= 650                      # the band follows the whole thread
+    ys, xs = np.nonzero(band.mask)
+    pts = band.to_original(np.stack([xs, ys], 1))
+    d = centreline_distance(pts, curve)
+    assert d.max() < 4.0 / 2 + 1.5                     # nothing but the thread (+ one grown pixel)
+    # area / length ~ mask width: the threshold width plus the 1-upsampled-pixel growth per side
+    width = len(xs) / band.scale ** 2 / 560.0
+    assert 3.5 < width < 5.5
+
+
+def test_band_to_original_maps_pixel_centres():
+    from suture_perception.binarize import Band
+    b = Band(mask=np.zeros((20, 20), np.uint8), darkness=np.zeros((10, 10), np.float32), x0=100, y0=50,
+             scale=2, threshold=0.3)
+    np.testing.assert_allclose(b.to_original([[0, 0], [1, 1], [19, 3]]), [[99.75, 49.75], [100.25, 50.25],
+                                                                          [109.25, 51.25]])
+
+
+def test_clean_mask_fills_small_holes_keeps_loops_and_drops_specks():
+    m = np.zeros((100, 100), np.uint8)
+    cv2.rectangle(m, (10, 10), (40, 20), 1, -1)
+    m[14:16, 20:22] = 0                                   # highlight hole, 4 px
+    cv2.circle(m, (70, 60), 20, 1, 4)                     # a loop: big hole
+    m[90, 10] = m[91, 11] = 1                             # speck
+    out = clean_mask(m.copy(), max_hole_area=40, min_blob_area=12)
+    assert out[14:16, 20:22].all()
+    assert out[60, 70] == 0
+    assert out[90, 10] == 0 and out[91, 11] == 0
+
+
+def test_well_composed_joins_diagonal_contacts():
+    m = np.zeros((6, 6), np.uint8)
+    m[1:3, 1:3] = 1
+    m[3:5, 3:5] = 1                                       # touches only at a corner
+    well_composed(m)
+    a, b, c, d = m[:-1, :-1], m[:-1, 1:], m[1:, :-1], m[1:, 1:]
+    assert not (a & d & (1 - b) & (1 - c)).any() and not (b & c & (1 - a) & (1 - d)).any()
+    assert cv2.connectedComponents(m, connectivity=4)[0] == 2
+
+
+def test_blank_image_has_no_thread(params):
+    img = np.full((300, 400, 3), 120, np.uint8)
+    with pytest.raises(NotFoundError):
+        binarize(img, params, (200, 150), (250, 200))

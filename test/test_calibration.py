@@ -1,0 +1,296 @@
+"""Tests of suture_perception.calibration (camera models, stereo geometry, file formats)."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from suture_perception.calibration import CameraModel, StereoCalibration
+from suture_perception.errors import InputError
+
+K1 = np.array([[2400.0, 0.0, 770.0], [0.0, 2405.0, 515.0], [0.0, 0.0, 1.0]])
+K2 = np.array([[2380.0, 0.0, 760.0], [0.0, 2390.0, 520.0], [0.0, 0.0, 1.0]])
+D1 = np.array([-0.12, 0.3, 0.001, -0.0008, -0.5])
+D2 = np.array([-0.1, 0.2, -0.0005, 0.001, 0.1])
+# strong rational distortion (a wide-angle lens)
+D1R = np.array([0.9, -0.3, 0.001, -0.0008, 0.05, 1.2, 0.1, 0.02])
+D2R = np.array([0.7, -0.2, -0.0005, 0.001, 0.04, 1.0, 0.05, 0.01])
+R_LR = cv2.Rodrigues(np.array([0.02, -0.12, 0.01]))[0]   # converging rig
+T_LR = np.array([-0.03, 0.001, 0.004])
+SIZE = (1536, 1024)
+
+
+def make_rig(model: str = "plumb_bob") -> StereoCalibration:
+    d1, d2 = (D1, D2) if model == "plumb_bob" else (D1R, D2R)
+    return StereoCalibration.from_extrinsics(K1, d1, K2, d2, R_LR, T_LR, SIZE, model)
+
+
+def scene_points(cal: StereoCalibration, n: int = 500, seed: int = 0) -> np.ndarray:
+    """Random points in the working volume that are visible in both images."""
+    rng = np.random.default_rng(seed)
+    X = np.column_stack([rng.uniform(-0.04, 0.04, 4 * n), rng.uniform(-0.03, 0.03, 4 * n),
+                         rng.uniform(0.15, 0.3, 4 * n)])
+    ul, ur = cal.project(X)
+    keep = cal.left.inside(ul) & cal.right.inside(ur)
+    assert keep.sum() >= n
+    return X[keep][:n]
+
+
+@pytest.fixture(scope="module", params=["plumb_bob", "rational_polynomial"])
+def rig(request) -> StereoCalibration:
+    return make_rig(request.param)
+
+
+def test_project_matches_opencv(rig):
+    X = scene_points(rig)
+    ul, ur = rig.project(X)
+    ref_l = cv2.projectPoints(X, np.zeros(3), np.zeros(3), rig.left.K, rig.left.D)[0].reshape(-1, 2)
+    rv = cv2.Rodrigues(rig.R)[0]
+    ref_r = cv2.projectPoints(X, rv, rig.T, rig.right.K, rig.right.D)[0].reshape(-1, 2)
+    assert np.abs(ul - ref_l).max() < 1e-8
+    assert np.abs(ur - ref_r).max() < 1e-8
+    assert np.isnan(rig.left.project([[0.0, 0.0, -1.0]])).all()
+
+
+def test_undistort_accuracy(rig):
+    X = scene_points(rig)
+    ul, _ = rig.project(X)
+    ideal = (X[:, :2] / X[:, 2:]) @ rig.left.K[:2, :2].T + rig.left.K[:2, 2]
+    assert np.abs(rig.left.undistort(ul) - ideal).max() < 1e-6
+    # image corners, where the distortion is largest
+    w, h = SIZE
+    corners = np.array([[0.0, 0.0], [w - 1, 0.0], [0.0, h - 1], [w - 1, h - 1]])
+    back = rig.left.distorted_pixels(rig.left.undistort_normalized(corners))
+    assert np.abs(back - corners).max() < 1e-6
+    assert np.abs(rig.left.distort(rig.left.undistort(corners)) - corners).max() < 1e-6
+    assert np.abs(rig.left.distort(ideal) - ul).max() < 1e-6
+
+
+def test_triangulation_exact(rig):
+    X = scene_points(rig)
+    ul, ur = rig.project(X)
+    Xt, err = rig.triangulate(ul, ur)
+    assert Xt.shape == (len(X), 3) and err.shape == (len(X),)
+    assert np.abs(Xt - X).max() < 1e-6  # < 1 micrometre
+    assert err.max() < 1e-6
+
+
+def test_triangulation_noise_and_degenerate():
+    rig = make_rig()
+    X = scene_points(rig, 50)
+    ul, ur = rig.project(X)
+    ur_noisy = ur + [0.0, 3.0]  # vertical offset: off the epipolar line
+    _, err = rig.triangulate(ul, ur_noisy)
+    assert np.all(err > 0.5) and np.all(np.isfinite(err))
+    Xt, err = rig.triangulate(np.array([[np.nan, 1.0]]), ur[:1])
+    assert np.isinf(err[0])
+    X0, e0 = rig.triangulate(np.zeros((0, 2)), np.zeros((0, 2)))
+    assert X0.shape == (0, 3) and e0.shape == (0,)
+    with pytest.raises(InputError):
+        rig.triangulate(ul, ur[:-1])
+
+
+def test_fundamental_epipolar(rig):
+    X = scene_points(rig)
+    ul, ur = rig.project(X)
+    xl = np.column_stack([rig.left.undistort(ul), np.ones(len(X))])
+    xr = np.column_stack([rig.right.undistort(ur), np.ones(len(X))])
+    F = rig.fundamental
+    assert abs(np.linalg.det(F)) < 1e-12 and np.linalg.matrix_rank(F, tol=1e-9) == 2
+    assert np.abs(np.einsum("ij,jk,ik->i", xr, F, xl)).max() < 1e-9
+    line = rig.epipolar_line(ul[0])
+    assert line.shape == (3,) and abs(np.hypot(line[0], line[1]) - 1.0) < 1e-12
+    assert abs(line @ xr[0]) < 1e-6  # pixels
+    assert rig.epipolar_distance(ul, ur).max() < 1e-6
+    assert rig.epipolar_distance(ul, ur + [0.0, 2.0]).min() > 0.1
+
+
+def test_epipolar_curve_passes_through_match(rig):
+    X = scene_points(rig, 20)
+    ul, ur = rig.project(X)
+    for i in range(len(X)):
+        curve = rig.epipolar_curve(ul[i], [0.1, X[i, 2], 0.5])
+        assert curve.shape == (3, 2)
+        assert np.abs(curve[1] - ur[i]).max() < 1e-6
+    zmin, zmax = rig.depth_range()
+    assert 0 < zmin < 0.15 < 0.3 < zmax
+
+
+def test_from_models_recovers_extrinsics(rig):
+    rec = StereoCalibration.from_models(rig.left, rig.right)
+    assert np.abs(rec.R - R_LR).max() < 1e-9
+    assert np.abs(rec.T - T_LR).max() < 1e-9
+
+
+def test_ros_yaml_round_trip(tmp_path, rig):
+    lp, rp = tmp_path / "left.yaml", tmp_path / "right.yaml"
+    rig.left.to_yaml(lp)
+    rig.right.to_yaml(rp)
+    doc = yaml.safe_load(lp.read_text())
+    assert doc["camera_matrix"]["rows"] == 3 and doc["projection_matrix"]["cols"] == 4
+    assert doc["distortion_model"] == rig.left.distortion_model
+    back = StereoCalibration.from_yaml_files(lp, rp)
+    assert back.left == rig.left and back.right == rig.right
+    assert back.left != rig.right
+    assert np.abs(back.R - R_LR).max() < 1e-9 and np.abs(back.T - T_LR).max() < 1e-9
+    # and again: models -> YAML -> models is a fixed point
+    back.left.to_yaml(tmp_path / "l2.yaml")
+    assert yaml.safe_load((tmp_path / "l2.yaml").read_text()) == doc
+
+
+@pytest.mark.parametrize("ext", ["yaml", "xml"])
+def test_opencv_filestorage_round_trip(tmp_path, rig, ext):
+    path = tmp_path / f"stereo.{ext}"
+    rig.to_opencv_yaml(path)
+    back = StereoCalibration.from_opencv_yaml(path)
+    assert back.left.distortion_model == rig.left.distortion_model
+    assert np.array_equal(back.left.K, rig.left.K) and np.array_equal(back.right.D, rig.right.D)
+    assert np.abs(back.R - rig.R).max() < 1e-12 and np.abs(back.T - rig.T).max() < 1e-15
+    assert np.abs(back.right.P - rig.right.P).max() < 1e-9
+
+
+def test_opencv_file_written_by_opencv(tmp_path):
+    """A file as a typical cv2.stereoCalibrate script writes it: R as a Rodrigues vector,
+    the image size as a ``size`` node, no distortion model (inferred from D)."""
+    path = tmp_path / "calib.yml"
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("K1", K1)
+    fs.write("D1", D1R[None])
+    fs.write("K2", K2)
+    fs.write("D2", D2R[None])
+    fs.write("R", cv2.Rodrigues(R_LR)[0])
+    fs.write("T", T_LR)
+    fs.write("size", np.array([[SIZE[0], SIZE[1]]], dtype=np.int32))
+    fs.release()
+    cal = StereoCalibration.from_opencv_yaml(path)
+    assert cal.left.distortion_model == "rational_polynomial"
+    assert cal.image_size == SIZE
+    assert np.abs(cal.R - R_LR).max() < 1e-12
+
+
+def test_camera_info_duck_typed(rig):
+    m = rig.right
+    msg = SimpleNamespace(width=m.width, height=m.height, distortion_model=m.distortion_model,
+                          d=list(m.D), k=list(m.K.ravel()), r=list(m.R.ravel()), p=list(m.P.ravel()),
+                          header=SimpleNamespace(frame_id="cam_right_optical"))
+    cm = CameraModel.from_camera_info(msg)
+    assert cm.name == "cam_right_optical"
+    assert np.array_equal(cm.K, m.K) and np.array_equal(cm.P, m.P) and np.array_equal(cm.D, m.D)
+    msg.k = [0.0] * 9
+    with pytest.raises(InputError, match="uncalibrated"):
+        CameraModel.from_camera_info(msg)
+
+
+def _one_line(exc: pytest.ExceptionInfo) -> str:
+    text = str(exc.value)
+    assert "\n" not in text and text
+    return text
+
+
+def _good_dict() -> dict:
+    return make_rig().left.to_dict()
+
+
+@pytest.mark.parametrize(
+    "mutate, fragment",
+    [
+        (lambda d: d.pop("camera_matrix"), "camera_matrix"),
+        (lambda d: d["camera_matrix"].update(data=[1.0] * 8), "camera_matrix"),
+        (lambda d: d["camera_matrix"]["data"].__setitem__(0, -5.0), "focal"),
+        (lambda d: d["camera_matrix"]["data"].__setitem__(0, float("nan")), "non-finite"),
+        (lambda d: d.update(image_width=0), "size"),
+        (lambda d: d.update(distortion_model="fisheye9"), "distortion_model"),
+        (lambda d: d["distortion_coefficients"].update(data=[0.1, 0.2, 0.0], cols=3), "distortion coefficients"),
+        (lambda d: d["rectification_matrix"].update(data=[2.0, 0, 0, 0, 1, 0, 0, 0, 1]), "rotation"),
+        (lambda d: d["camera_matrix"].update(data="abc"), "numbers"),
+    ],
+)
+def test_bad_camera_dict_rejected(tmp_path, mutate, fragment):
+    d = _good_dict()
+    mutate(d)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(d))
+    with pytest.raises(InputError) as exc:
+        CameraModel.from_yaml(path)
+    text = _one_line(exc)
+    assert fragment in text and str(path) in text
+
+
+def test_corrupt_or_missing_files(tmp_path):
+    bad = tmp_path / "corrupt.yaml"
+    bad.write_text("image_width: [1, 2\n  camera_matrix: {")
+    with pytest.raises(InputError) as exc:
+        CameraModel.from_yaml(bad)
+    assert str(bad) in _one_line(exc)
+    with pytest.raises(InputError) as exc:
+        CameraModel.from_yaml(tmp_path / "nope.yaml")
+    _one_line(exc)
+    with pytest.raises(InputError) as exc:
+        StereoCalibration.from_opencv_yaml(tmp_path / "nope.yml")
+    _one_line(exc)
+    with pytest.raises(InputError) as exc:
+        StereoCalibration.from_opencv_yaml(bad)
+    _one_line(exc)
+    half = tmp_path / "half.yml"
+    fs = cv2.FileStorage(str(half), cv2.FILE_STORAGE_WRITE)
+    fs.write("K1", K1)
+    fs.release()
+    with pytest.raises(InputError, match="D1"):
+        StereoCalibration.from_opencv_yaml(half)
+
+
+def test_bad_rigs_rejected():
+    rig = make_rig()
+    with pytest.raises(InputError, match="zero"):
+        StereoCalibration.from_extrinsics(K1, D1, K2, D2, R_LR, np.zeros(3), SIZE)
+    with pytest.raises(InputError, match="metres"):
+        StereoCalibration(rig.left, rig.right, R_LR, T_LR * 1000.0)
+    with pytest.raises(InputError, match="rotation"):
+        StereoCalibration(rig.left, rig.right, R_LR * 1.1, T_LR)
+    other = CameraModel(1280, 1024, K2, D2, name="small")
+    with pytest.raises(InputError, match="sizes"):
+        StereoCalibration(rig.left, other, R_LR, T_LR)
+    # swapped cameras: the left P has the baseline column
+    with pytest.raises(InputError, match="translation"):
+        StereoCalibration.from_models(rig.right, rig.left)
+    # two unrectified monocular calibrations: no baseline in P
+    mono_l = CameraModel(*SIZE, K1, D1, name="l")
+    mono_r = CameraModel(*SIZE, K1, D2, name="r")
+    with pytest.raises(InputError, match="baseline"):
+        StereoCalibration.from_models(mono_l, mono_r)
+    # rectified focal lengths differ
+    P2 = rig.right.P.copy()
+    P2[0, 0] *= 1.01
+    bad_r = CameraModel(*SIZE, rig.right.K, rig.right.D, R=rig.right.R, P=P2, name="r")
+    with pytest.raises(InputError, match="consistent"):
+        StereoCalibration.from_models(rig.left, bad_r)
+    # a vertical component in the rectified translation
+    P2 = rig.right.P.copy()
+    P2[1, 3] = 0.5 * P2[0, 3]
+    bad_r = CameraModel(*SIZE, rig.right.K, rig.right.D, R=rig.right.R, P=P2, name="r")
+    with pytest.raises(InputError, match="along x"):
+        StereoCalibration.from_models(rig.left, bad_r)
+
+
+def test_real_camera_info_message(rig):
+    """The same through a real sensor_msgs/CameraInfo (array.array d, numpy k/r/p)."""
+    msgs = pytest.importorskip("sensor_msgs.msg")
+    m = rig.left
+    msg = msgs.CameraInfo(width=m.width, height=m.height, distortion_model=m.distortion_model,
+                          d=m.D.tolist(), k=m.K.ravel(), r=m.R.ravel(), p=m.P.ravel())
+    msg.header.frame_id = "left_optical"
+    cm = CameraModel.from_camera_info(msg)
+    assert cm == CameraModel(m.width, m.height, m.K, m.D, m.distortion_model, m.R, m.P, "left_optical")
+
+
+def test_from_models_without_zero_disparity():
+    """Rectified principal points may differ between the cameras (no CALIB_ZERO_DISPARITY)."""
+    R1, R2, P1, P2, *_ = cv2.stereoRectify(K1, D1, K2, D2, SIZE, R_LR, T_LR, flags=0, alpha=0.5)
+    assert abs(P1[0, 2] - P2[0, 2]) > 1.0
+    left = CameraModel(*SIZE, K1, D1, R=R1, P=P1, name="l")
+    right = CameraModel(*SIZE, K2, D2, R=R2, P=P2, name="r")
+    rec = StereoCalibration.from_models(left, right)
+    assert np.abs(rec.R - R_LR).max() < 1e-9 and np.abs(rec.T - T_LR).max() < 1e-9

@@ -1,0 +1,189 @@
+"""End to end through DDS: rosbag2 recordings of synthetic scenes replayed into
+``suture_perception_node`` running as its own process, outputs checked against the truth.
+
+* static bag: 4 s at 15 pairs/s of one scene with the operator's two clicks inside -> one
+  Path (length within 2%) and grasp pose (within 1 mm), left frame id, clicked frame's stamp;
+* tracking bags (``node.tracking: true``): a thread that moves, then one whose tip suddenly
+  drops (paper Fig. 9) -> every published Path matches that frame's truth (a frame the
+  node cannot follow is reported, never published wrong).
+"""
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from suture_perception import ros_env
+
+ENV = ros_env.apply()
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from nav_msgs.msg import Path as PathMsg  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from suture_perception.bag import Click, StereoFrame, replay, write_stereo_bag  # noqa: E402
+from suture_perception.ros_conversions import stamp_to_ns  # noqa: E402
+from suture_perception.synth import generate_scene, generate_sequence  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+FRAME = "left_camera_optical_frame"
+RATE = 15.0
+PERIOD = int(round(1e9 / RATE))
+T0 = 1_765_000_000_000_000_000
+
+
+def write_bag(path: Path, scenes: list, repeat: int = 1, t0: int = T0) -> tuple[Path, list[int]]:
+    """Each scene ``repeat`` times at 15 Hz from stamp ``t0``; the first scene's clicks on
+    frame 1. Returns the bag and, per recorded pair, the index of its scene."""
+    frames, which = [], []
+    for k, scene in enumerate(scenes):
+        for _ in range(repeat):
+            i = len(frames)
+            frames.append(StereoFrame(t0 + i * PERIOD, scene.left, scene.right, scene.calib.left, scene.calib.right))
+            which.append(k)
+    clicked = t0 + PERIOD
+    clicks = scenes[0].truth["clicks"]
+    write_stereo_bag(path, frames, [Click(clicked + PERIOD // 3, clicked, *clicks["tip"]),
+                                    Click(clicked + 2 * PERIOD, clicked, *clicks["grasp"])])
+    return path, which
+
+
+class NodeProcess:
+    """The node as a child process plus a client node (subscriptions, replay publishers)."""
+
+    def __init__(self, tmp_path: Path, *params: str):
+        self.log_path = tmp_path / "node.log"
+        self.log = open(self.log_path, "w")
+        args = [a for p in params for a in ("-p", p)]
+        self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.node", "--ros-args", *args],
+                                     env=ENV, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.client = rclpy.create_node("bag_test_client", context=self.ctx)
+        self.paths, self.grasps, self.diags = [], [], []
+        self.client.create_subscription(PathMsg, "/suture_perception/thread_path", self.paths.append, 100)
+        self.client.create_subscription(PoseStamped, "/suture_perception/grasp_pose", self.grasps.append, 100)
+        self.client.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 100)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.client)
+        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
+        self.spinner.start()
+
+    def replay(self, bag: Path) -> None:
+        assert self.proc.poll() is None, self.log_path.read_text()
+        replay(bag, node=self.client, wait_for_subscribers=1, wait_timeout=30.0)
+
+    def wait(self, cond, what: str, timeout: float = 20.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if cond():
+                return
+            assert self.proc.poll() is None, f"node died:\n{self.log_path.read_text()}"
+            time.sleep(0.05)
+        raise AssertionError(f"timed out waiting for {what}; node log:\n{self.log_path.read_text()[-3000:]}")
+
+    def reset(self) -> None:
+        cli = self.client.create_client(Trigger, "/suture_perception/reset")
+        assert cli.wait_for_service(timeout_sec=10.0)
+        future = cli.call_async(Trigger.Request())
+        self.wait(future.done, "reset")
+        self.client.destroy_client(cli)
+
+    def messages(self) -> list[str]:
+        return [s.message for d in list(self.diags) for s in d.status]
+
+    def close(self) -> int | None:
+        code = None
+        try:
+            if self.proc.poll() is None:
+                self.proc.send_signal(signal.SIGINT)
+                code = self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+            self.executor.shutdown(timeout_sec=2.0)
+            self.client.destroy_node()
+            self.ctx.try_shutdown()
+            self.log.close()
+        return code
+
+
+def path_points(msg) -> np.ndarray:
+    return np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in msg.poses])
+
+
+def polyline_length(pts: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def distance_to_curve(points: np.ndarray, curve: np.ndarray) -> np.ndarray:
+    """Distance of each point to the dense polyline ``curve`` (its vertices; spacing <= 0.1 mm)."""
+    return np.min(np.linalg.norm(points[:, None, :] - curve[None, :, :], axis=2), axis=1)
+
+
+def test_static_bag_end_to_end(tmp_path):
+    scene = generate_scene("1x", 0)
+    bag, _ = write_bag(tmp_path / "static_bag", [scene], repeat=int(4 * RATE))
+    node = NodeProcess(tmp_path)
+    try:
+        node.replay(bag)
+        node.wait(lambda: node.paths and node.grasps, "thread_path and grasp_pose")
+        time.sleep(0.5)
+        assert len(node.paths) == 1  # tracking off: one detection for one click pair
+        path, grasp = node.paths[0], node.grasps[0]
+        for msg in (path, grasp, path.poses[0], path.poses[-1]):
+            assert msg.header.frame_id == FRAME
+            assert stamp_to_ns(msg.header.stamp) == T0 + PERIOD  # the clicked frame, not now()
+        pts = path_points(path)
+        truth_len = scene.truth["length_tip_to_grasp"]
+        assert abs(polyline_length(pts) - truth_len) / truth_len < 0.02, (polyline_length(pts), truth_len)
+        g = grasp.pose.position
+        grasp_err = np.linalg.norm(np.array([g.x, g.y, g.z]) - np.asarray(scene.truth["grasp"]))
+        assert grasp_err < 1e-3, grasp_err
+        np.testing.assert_allclose(pts[-1], [g.x, g.y, g.z], atol=1e-9)  # Path ends at the grasp point
+        q = grasp.pose.orientation
+        assert np.isclose(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2, 1.0)
+    finally:
+        assert node.close() == 0
+
+
+def test_tracking_bags_moving_and_dropping_thread(tmp_path):
+    moving = generate_sequence("1x", 1, 6, "move")
+    dropping = generate_sequence("1x", 2, 6, "drop")
+    node = NodeProcess(tmp_path, "node.tracking:=true", "node.lost_after:=3")
+    try:
+        for run, (name, scenes) in enumerate((("move", moving), ("drop", dropping))):
+            node.reset()
+            first = len(node.paths)
+            t0 = T0 + run * 10**10
+            bag, which = write_bag(tmp_path / f"{name}_bag", scenes, repeat=2, t0=t0)
+            node.replay(bag)
+            node.wait(lambda: len(node.paths) > first, f"{name}: first Path")
+            time.sleep(1.0)  # the worker finishes the last pairs
+            got = node.paths[first:]
+            stamps = [stamp_to_ns(p.header.stamp) for p in got]
+            assert stamps == sorted(set(stamps)), f"{name}: Paths out of order or repeated"
+            assert len(got) >= 4, f"{name}: only {len(got)} Paths; diagnostics: {node.messages()[-5:]}"
+            for path, stamp in zip(got, stamps):
+                truth = scenes[which[(stamp - t0) // PERIOD]].truth
+                pts = path_points(path)
+                centreline = np.asarray(truth["centreline"])
+                dist = distance_to_curve(pts, centreline)
+                assert dist.max() < 1.5e-3, f"{name}: wrong Path at {stamp}: {dist.max() * 1e3:.2f} mm off"
+                tip_err = np.linalg.norm(pts[0] - np.asarray(truth["tip"]))
+                assert tip_err < 1.5e-3, f"{name}: tip {tip_err * 1e3:.2f} mm off at {stamp}"
+            assert not any("internal error" in m for m in node.messages())
+    finally:
+        assert node.close() == 0

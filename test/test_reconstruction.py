@@ -1,0 +1,168 @@
+"""Tests of suture_perception.reconstruction (triangulated pairs -> curve, length, poses)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from suture_perception.errors import InputError, NotFoundError
+from suture_perception.params import load_params
+from suture_perception.reconstruction import ReconstructionError, reconstruct
+
+from test_calibration import make_rig
+
+CENTRE = np.array([0.0, 0.0, 0.22])
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return make_rig()
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params().reconstruction
+
+
+def _with(params, **changes):
+    return load_params().replace(**{f"reconstruction__{k}": v for k, v in changes.items()}).reconstruction
+
+
+def circle(n=66, frac=0.97, tilt_deg=30.0):
+    """Arc of a 132 mm circle (radius 21 mm), tilted about x; length R * angle."""
+    r = 0.132 / (2 * np.pi)
+    th = np.linspace(0.0, 2 * np.pi * frac, n)
+    tilt = np.deg2rad(tilt_deg)
+    X = np.column_stack([r * np.cos(th), r * np.sin(th) * np.cos(tilt), r * np.sin(th) * np.sin(tilt)]) + CENTRE
+    return X, r * th[-1]
+
+
+def helix(n=40, radius=0.008, pitch=0.01, turns=2.0, axis_tilt=1.0):
+    th = np.linspace(0.0, 2 * np.pi * turns, n)
+    h = pitch * th / (2 * np.pi)
+    c, s = np.cos(axis_tilt), np.sin(axis_tilt)
+    X = np.column_stack([radius * np.cos(th), radius * np.sin(th) * c + h * s, radius * np.sin(th) * s - h * c]) + CENTRE
+    return X, th[-1] * np.hypot(radius, pitch / (2 * np.pi))
+
+
+def line(n=12):
+    a, b = np.array([-0.015, 0.0, 0.20]), np.array([0.02, 0.005, 0.23])  # 35 mm, tilted in depth
+    return np.linspace(a, b, n), float(np.linalg.norm(b - a))
+
+
+@pytest.mark.parametrize("shape", ["circle", "helix", "line", "line2"])
+@pytest.mark.parametrize("smoothing", ["depth_spline", "none"])
+def test_length_of_known_curves(rig, params, shape, smoothing):
+    X, L = {"circle": circle, "helix": helix, "line": line, "line2": lambda: line(2)}[shape]()
+    ul, ur = rig.project(X)
+    rec = reconstruct(rig, ul, ur, _with(params, smoothing=smoothing))
+    assert abs(rec.length - L) / L < 1e-3
+    assert rec.reprojection_error < 1e-6
+    assert np.abs(rec.raw_points - X).max() < 1e-6
+    tol = 1e-6 if smoothing == "none" else 5e-5  # depth smoothing may move the ends slightly
+    assert np.linalg.norm(rec.points[0] - X[0]) < tol and np.linalg.norm(rec.points[-1] - X[-1]) < tol
+    step = np.linalg.norm(np.diff(rec.points, axis=0), axis=1)
+    assert np.abs(step - params.sample_spacing_m).max() < 0.1 * params.sample_spacing_m
+    assert rec.path_orientations.shape == (len(rec.points), 4)
+
+
+def test_depth_smoothing_reduces_noise_lengthening(rig, params):
+    """Right key points with 0.3 px noise: the raw polyline is ~2 % too long, the depth
+    smoothing brings the 132 mm circle back within 0.5 %."""
+    X, L = circle()
+    ul, ur = rig.project(X)
+    raw_err, smooth_err = [], []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        urn = ur + rng.normal(0.0, 0.3, ur.shape)
+        uln = ul + rng.normal(0.0, 0.15, ul.shape)
+        raw_err.append(reconstruct(rig, uln, urn, _with(params, smoothing="none")).length / L - 1)
+        smooth_err.append(reconstruct(rig, uln, urn, params).length / L - 1)
+    assert np.mean(raw_err) > 0.01
+    assert abs(np.mean(smooth_err)) < 0.005
+
+
+def test_outlier_depth_is_refitted(rig, params):
+    X, L = line(15)
+    ul, ur = rig.project(X)
+    ur[7, 0] += 2.5  # one mismatched right key point along the epipolar direction
+    rec = reconstruct(rig, ul, ur, params)
+    assert abs(rec.length - L) / L < 0.003
+    assert np.linalg.norm(rec.keypoints_3d[7] - X[7]) < 1e-4
+    plain = reconstruct(rig, ul, ur, _with(params, smoothing="none"))
+    assert abs(plain.length - L) / L > 0.01
+
+
+def test_poses(rig, params):
+    X, _ = circle(40, 0.6)
+    ul, ur = rig.project(X)
+    rec = reconstruct(rig, ul, ur, params)
+    for q, p in [(rec.tip_pose.orientation, rec.tip_pose.position),
+                 (rec.grasp_pose.orientation, rec.grasp_pose.position)]:
+        assert abs(np.linalg.norm(q) - 1) < 1e-9
+    R = Rotation.from_quat(rec.path_orientations).as_matrix()  # (N, 3, 3), columns = axes
+    assert np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max() < 1e-9
+    assert np.allclose(np.linalg.det(R), 1.0)
+    x, z = R[:, :, 0], R[:, :, 2]
+    # x along the tangent, pointing from tip towards grasp
+    chord = np.gradient(rec.points, axis=0)
+    chord /= np.linalg.norm(chord, axis=1, keepdims=True)
+    assert np.einsum("ij,ij->i", x, chord).min() > 0.999
+    # z towards the camera: the most camera-facing direction orthogonal to x
+    view = -rec.points / np.linalg.norm(rec.points, axis=1, keepdims=True)
+    expect = view - np.einsum("ij,ij->i", view, x)[:, None] * x
+    expect /= np.linalg.norm(expect, axis=1, keepdims=True)
+    assert np.einsum("ij,ij->i", z, expect).min() > 1 - 1e-9
+    assert np.allclose(rec.tip_pose.position, X[0], atol=1e-6)
+    assert np.allclose(rec.grasp_pose.position, X[-1], atol=1e-6)
+    assert np.allclose(rec.tip_pose.orientation, rec.path_orientations[0])
+    js = rec.grasp_pose.to_json()
+    assert len(js["position"]) == 3 and len(js["orientation"]) == 4
+
+
+def test_tangent_along_viewing_ray_still_orthonormal(rig, params):
+    """A thread pointing straight at the camera: z falls back to a valid orthogonal axis."""
+    d = CENTRE / np.linalg.norm(CENTRE)
+    X = CENTRE + np.outer(np.linspace(0, 0.01, 2), d) + [[0.0, 0.0, 0.0], [1e-12, 0.0, 0.0]]
+    from suture_perception.reconstruction import orientations
+
+    q = orientations(X, np.tile(d, (2, 1)))
+    R = Rotation.from_quat(q).as_matrix()
+    assert np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max() < 1e-9
+    assert np.allclose(R[:, :, 0], d)
+
+
+def test_duplicates_merged(rig, params):
+    X, L = line(8)
+    ul, ur = rig.project(X)
+    ul2 = np.insert(ul, [3, 3, 8], ul[[3, 3, 7]] + 0.01, axis=0)
+    ur2 = np.insert(ur, [3, 3, 8], ur[[3, 3, 7]] + 0.01, axis=0)
+    rec = reconstruct(rig, ul2, ur2, params)
+    assert len(rec.raw_points) == 8
+    assert abs(rec.length - L) / L < 1e-3
+
+
+def test_bad_inputs(rig, params):
+    X, _ = line(5)
+    ul, ur = rig.project(X)
+    bad = ul.copy()
+    bad[2, 0] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        reconstruct(rig, bad, ur, params)
+    with pytest.raises(InputError, match="shape"):
+        reconstruct(rig, ul, ur[:-1], params)
+    with pytest.raises(InputError, match="at least 2"):
+        reconstruct(rig, ul[:1], ur[:1], params)
+    with pytest.raises(InputError, match="coincide"):
+        reconstruct(rig, np.repeat(ul[:1], 4, axis=0), np.repeat(ur[:1], 4, axis=0), params)
+
+
+def test_reprojection_error_rejected(rig, params):
+    X, _ = line(6)
+    ul, ur = rig.project(X)
+    ur_bad = ur + [0.0, 12.0]  # 12 px off the epipolar lines: the pairs do not match
+    with pytest.raises(ReconstructionError, match="reprojection") as exc:
+        reconstruct(rig, ul, ur_bad, params)
+    assert isinstance(exc.value, NotFoundError) and "\n" not in str(exc.value)
+    rec = reconstruct(rig, ul, ur_bad, _with(params, max_reprojection_error_px=20.0))
+    assert 5.0 < rec.reprojection_error < 7.0

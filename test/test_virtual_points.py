@@ -1,0 +1,135 @@
+"""Tests of suture_perception.virtual_points (the virtual point set V^C)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from suture_perception.errors import InputError
+from suture_perception.params import load_params
+from suture_perception.virtual_points import VirtualPoints, read_corner_pairs
+
+from test_calibration import make_rig
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return make_rig()
+
+
+@pytest.fixture(scope="module")
+def vp(rig):
+    return VirtualPoints.from_params(rig, load_params().ipdic)
+
+
+def test_from_calibration_visible_and_exact(rig, vp):
+    ipdic = load_params().ipdic
+    assert len(vp) > 1000
+    assert vp.depth.min() >= ipdic.vp_depth_min - 1e-12 and vp.depth.max() <= ipdic.vp_depth_max + 1e-12
+    assert len(np.unique(np.round(vp.depth, 9))) == ipdic.vp_depth_layers
+    m = ipdic.vp_margin_px
+    assert rig.left.inside(vp.left, m).all() and rig.right.inside(vp.right, m).all()
+    ul, ur = rig.project(vp.X)
+    assert np.abs(ul - vp.left).max() < 1e-9 and np.abs(ur - vp.right).max() < 1e-9
+    X, err = rig.triangulate(vp.left, vp.right)
+    assert np.abs(X - vp.X).max() < 1e-6 and err.max() < 1e-6
+    # no two points share a left pixel (the layers are staggered)
+    assert len(np.unique(np.round(vp.left, 6), axis=0)) == len(vp)
+
+
+def test_right_image_coverage(rig, vp):
+    """The set covers the overlap of both images, not only a corner of it."""
+    w, h = rig.left.size
+    for pts in (vp.left, vp.right):
+        hist, _, _ = np.histogram2d(pts[:, 0], pts[:, 1], bins=4, range=[[0, w], [0, h]])
+        assert (hist > 0).sum() >= 10
+
+
+def test_queries(vp):
+    q = np.array([700.0, 480.0])
+    idx = vp.nearest(q, 12)
+    assert idx.shape == (12,)
+    d = np.linalg.norm(vp.left[idx] - q, axis=1)
+    assert np.all(np.diff(d) >= 0)
+    brute = np.sort(np.linalg.norm(vp.left - q, axis=1))[:12]
+    assert np.allclose(d, brute)
+    near = vp.within(q, 40.0)
+    all_d = np.linalg.norm(vp.left - q, axis=1)
+    assert set(near.tolist()) == set(np.flatnonzero(all_d <= 40.0).tolist())
+    assert vp.nearest(np.array([[700.0, 480.0], [100.0, 100.0]]), 5).shape == (2, 5)
+    i3 = vp.nearest_3d(vp.X[7], 3)
+    assert i3[0] == 7
+    with pytest.raises(InputError):
+        vp.nearest([np.nan, 1.0], 3)
+
+
+def test_triangles_not_collinear(vp):
+    """Neighbours of a pixel span a 2D neighbourhood (triangles with area), as Eq. 13 needs."""
+    q = np.array([760.0, 520.0])
+    idx = vp.nearest(q, 10)
+    P = vp.left[idx] - q
+    cross = np.abs(P[:, None, 0] * P[None, :, 1] - P[:, None, 1] * P[None, :, 0])
+    assert cross.max() > 50.0  # px^2
+    sv = np.linalg.svd(P - P.mean(axis=0), compute_uv=False)
+    assert sv[1] > 0.2 * sv[0]
+
+
+@pytest.mark.parametrize("fmt", ["csv", "txt", "npz", "npz_lr", "yaml"])
+def test_corner_pairs_round_trip(tmp_path, rig, vp, fmt):
+    sel = np.arange(0, len(vp), 97)
+    left, right = vp.left[sel], vp.right[sel]
+    pairs = np.hstack([left, right])
+    if fmt == "csv":
+        path = tmp_path / "pairs.csv"
+        vp.subset(sel).to_corner_pairs(path)
+    elif fmt == "txt":
+        path = tmp_path / "pairs.txt"
+        lines = ["u_l v_l u_r v_r", "# a comment"] + [" ".join(f"{v:.9f}" for v in row) for row in pairs]
+        path.write_text("\n".join(lines) + "\n")
+    elif fmt == "npz":
+        path = tmp_path / "pairs.npz"
+        np.savez(path, pairs=pairs)
+    elif fmt == "npz_lr":
+        path = tmp_path / "pairs.npz"
+        np.savez(path, left=left, right=right)
+    else:
+        path = tmp_path / "pairs.yaml"
+        path.write_text(yaml.safe_dump({"pairs": pairs.tolist()}))
+    loaded = VirtualPoints.from_corner_pairs(path, rig)
+    assert len(loaded) == len(sel)
+    assert np.abs(loaded.X - vp.X[sel]).max() < 1e-6
+
+
+def test_corner_pairs_drop_mismatches(tmp_path, rig, vp):
+    sel = np.arange(0, len(vp), 50)
+    pairs = np.hstack([vp.left[sel], vp.right[sel]])
+    pairs[:5, 3] += 25.0  # five pairs off their epipolar lines
+    path = tmp_path / "pairs.npz"
+    np.savez(path, pairs=pairs)
+    loaded = VirtualPoints.from_corner_pairs(path, rig)
+    assert len(loaded) == len(sel) - 5
+
+
+def test_bad_inputs(tmp_path, rig):
+    with pytest.raises(InputError, match="depth_min"):
+        VirtualPoints.from_calibration(rig, 0.3, 0.2)
+    with pytest.raises(InputError, match="overlap"):
+        VirtualPoints.from_calibration(rig, 0.001, 0.002, 24.0, 2)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("1 2 3 4\n5 6 x 8\n")
+    with pytest.raises(InputError, match="line 2"):
+        read_corner_pairs(bad)
+    three = tmp_path / "three.csv"
+    three.write_text("1 2 3\n4 5 6\n")
+    with pytest.raises(InputError, match="4 numbers"):
+        read_corner_pairs(three)
+    with pytest.raises(InputError, match="no such file"):
+        read_corner_pairs(tmp_path / "missing.csv")
+    npz = tmp_path / "other.npz"
+    np.savez(npz, foo=np.zeros((3, 4)))
+    with pytest.raises(InputError, match="pairs"):
+        read_corner_pairs(npz)
+    few = tmp_path / "few.csv"
+    few.write_text("100 100 90 100\n")
+    with pytest.raises(InputError, match="consistent"):
+        VirtualPoints.from_corner_pairs(few, rig)
