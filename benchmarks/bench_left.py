@@ -9,7 +9,8 @@ For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) 
 and the errors against the truth are collected: tip and grasp distance (px) to ``tip_left`` /
 ``grasp_left``, the clicks' own errors for comparison, the mean distance of the key points to
 the true centreline polyline, success (tip and grasp both within 15 px) and the median time of
-each stage (computation only, image generation excluded). Prints a Markdown table.
+each stage (wall clock, computation only, image generation excluded; OpenCV on one thread unless
+``--threads``) plus the median CPU time of ``detect``. Prints a Markdown table.
 ``--cache`` keeps the generated left images and truths on disk for re-runs; ``--failures``
 writes overlay PNGs of the scenes that failed or missed a target.
 """
@@ -32,7 +33,7 @@ from suture_perception.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 
-STAGES = ("binarize_s", "contour_s", "ccic_s", "keypoints_s", "total_s")
+STAGES = ("binarize_s", "contour_s", "ccic_s", "keypoints_s", "total_s", "cpu_s")
 TRUTH_KEYS = ("tip_left", "grasp_left", "centreline_left", "thread_width_px", "clicks", "self_crossing")
 
 
@@ -71,11 +72,13 @@ def evaluate(image: np.ndarray, truth: dict, params) -> dict:
     tip_t, grasp_t = np.array(truth["tip_left"]), np.array(truth["grasp_left"])
     row = {"tip_click": float(np.linalg.norm(np.array(clicks["tip"]) - tip_t)),
            "grasp_click": float(np.linalg.norm(np.array(clicks["grasp"]) - grasp_t))}
+    cpu0 = time.process_time()
     try:
         res = detect(image, clicks["tip"], clicks["grasp"], params)
     except SuturePerceptionError as exc:
         row.update(ok=False, error=str(exc))
         return row
+    res.timing["cpu_s"] = time.process_time() - cpu0
     line = np.array(truth["centreline_left"])
     dense = _densify(line)
     kp = np.vstack([res.left.keypoints, res.left.keypoints_extra])
@@ -107,7 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--params")
     ap.add_argument("--cache", type=Path, help="keep generated left images + truth here")
     ap.add_argument("--failures", type=Path, help="write overlays of failed / off-target scenes here")
+    ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: one core)")
     args = ap.parse_args(argv)
+    cv2.setNumThreads(args.threads)
     from suture_perception.synth import SCENARIOS
 
     params = load_params(args.params)
@@ -115,7 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     rows: dict[str, list[dict]] = {n: [] for n in names}
     jobs = [(n, args.seed + i) for n in names for i in range(args.count)]
     for name, seed in tqdm(jobs, desc="scenes", unit="scene"):
-        image, truth = load_left(name, seed, args.cache)
+        try:
+            image, truth = load_left(name, seed, args.cache)
+        except Exception as exc:  # noqa: BLE001 - a generator failure is reported, not fatal
+            tqdm.write(f"{name} seed {seed}: scene generation failed: {exc!r}")
+            continue
         row = evaluate(image, truth, params)
         rows[name].append(row)
         bad = not row["ok"] or row["tip"] > 8 or row["grasp"] > 7 or row["kp"] > 1.5
@@ -128,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print("| scenario | n | tip mean | tip max | tip min | grasp mean | grasp max | grasp min |"
           " tip click mean | tip click max | tip click min | grasp click mean | grasp click max | grasp click min |"
-          " key points to centreline | success % | binarize / contour / ccic / keypoints / total median (ms) |")
+          " key points to centreline | success % | binarize / contour / ccic / keypoints / total / CPU median (ms) |")
     print("|---" * 17 + "|")
     all_rows = []
     for name in names:

@@ -19,6 +19,7 @@ Prints a Markdown table. Numbers on a loaded 2-core machine are pessimistic.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import subprocess
 import sys
@@ -40,6 +41,12 @@ def rss_mib(pid: int) -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
     return float("nan")
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def main() -> int:
@@ -140,8 +147,9 @@ def main() -> int:
             last = diags[-1]["_message"] if diags else "no diagnostics"
             print(f"the first detection failed: {last}", file=sys.stderr)
             return 1
-        rss_start = rss_mib(proc.pid)
         n_paths0, diag0 = len(paths), len(diags)
+        load = os.getloadavg()[0]
+        cpu0, wall0 = cpu_s(proc.pid), time.monotonic()
         n = int(round(args.seconds * args.rate))
         period = 1.0 / args.rate
         t_next = time.monotonic()
@@ -149,7 +157,10 @@ def main() -> int:
         for k in tqdm(range(1, n + 1), desc=f"streaming {w}x{h} pairs at {args.rate:g} Hz", unit="pair"):
             t_next += period
             stream_stamps.append(publish(k))
+            if k == n // 4:  # the bounded buffers (pair buffer, DDS histories) are full by now
+                rss_start = rss_mib(proc.pid)
             time.sleep(max(0.0, t_next - time.monotonic()))
+        cores = (cpu_s(proc.pid) - cpu0) / (time.monotonic() - wall0)
         time.sleep(1.5)
         rss_end = rss_mib(proc.pid)
     finally:
@@ -163,6 +174,7 @@ def main() -> int:
         executor.shutdown(timeout_sec=2.0)
         node.destroy_node()
         ctx.try_shutdown()
+        spinner.join(timeout=2.0)
         log.close()
 
     stream = set(stream_stamps)
@@ -186,14 +198,18 @@ def main() -> int:
         ("pairs published", f"{n}"),
         ("Paths received (for streamed pairs)", f"{len(got)} ({100 * len(got) / max(n, 1):.0f}%)"),
         ("node latency arrival -> Path, median (ms, last 200)", f"{num('latency_ms_median'):.1f}"),
+        ("of which detect() in the node, median (ms)", f"{num('detect_ms_median'):.1f}"),
         ("end-to-end publish -> Path received, median / p90 / max (ms)",
          f"{np.median(e2e):.1f} / {np.percentile(e2e, 90):.1f} / {e2e.max():.1f}" if e2e.size else "n/a"),
-        ("pairs dropped by the drop-oldest work queue", last.get("frames_dropped", "n/a")),
+        ("pairs pushed out of the drop-oldest work queue / superseded by a newer pair",
+         f"{last.get('frames_dropped', 'n/a')} / {last.get('frames_superseded', 'n/a')}"),
         ("max work queue length sampled (bound = node.work_queue_size)", f"{max_of('work_queue'):.0f}"),
         ("max synchroniser queue length sampled", f"{sync_max:.0f}"),
         ("node output rate (Hz)", f"{num('output_rate_hz'):.2f}"),
-        ("node RSS start -> end (MiB)", f"{rss_start:.0f} -> {rss_end:.0f}"),
-        ("final state", f"{last.get('state', 'n/a')}: {last.get('_message', '')}"),
+        ("node RSS after 1/4 of the stream -> end (MiB)", f"{rss_start:.0f} -> {rss_end:.0f}"),
+        ("node CPU use while streaming (cores)", f"{cores:.2f}"),
+        ("machine load average at start (2 cores, shared)", f"{load:.1f}"),
+        ("final status", last.get("_message", "n/a")),
     ]
     for name, value in rows:
         print(f"| {name} | {value} |")

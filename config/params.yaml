@@ -7,11 +7,16 @@ suture_perception:
       channel: max
       kernel_px: 15
       eps: 8.0
-      threshold_frac: 0.5
-      peak_percentile: 99.5
-      min_contrast: 0.06
+      threshold_frac: 0.7
+      peak_pixels: 40
+      min_contrast: 0.1
+      floor_frac: 0.5
+      retry_floor_frac: 0.25
+      local_px: 31
+      min_peak: 0.3
       band_margin: 16
       max_hole_area: 40.0
+      max_hole_width: 3.0
       min_blob_area: 12.0
     contour:
       max_iterations: 50
@@ -53,7 +58,7 @@ suture_perception:
       tip_epipolar_px: 10.0
       corr_arc_px: 300.0
       corr_samples: 64
-      min_correlation: 0.5
+      min_correlation: 0.8
       snap_tip: true
     reconstruction:
       max_reprojection_error_px: 3.0

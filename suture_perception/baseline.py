@@ -8,12 +8,13 @@ crossing nearest to the previous key point's disparity wins, if it is within
 ``max_chord_widths`` thread widths of it (disparity continuity); otherwise the key point
 stays unmatched. Starts from the matched tip.
 
-Also hosts the small epipolar helpers IPdIC reuses (``centre_crossings``,
-``distort_right``), so the two matchers share one implementation of that geometry.
+Also hosts the small epipolar helpers IPdIC reuses (``ThreadOutline.centre_crossings``,
+``distort``), so the two matchers share one implementation of that geometry.
 """
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .calibration import CameraModel, StereoCalibration
 from .errors import NotFoundError
@@ -31,67 +32,59 @@ def distort_right(calib: StereoCalibration, uv_ideal: np.ndarray) -> np.ndarray:
     return distort(calib.right, uv_ideal)
 
 
-def centre_crossings(contour: np.ndarray, line: np.ndarray, max_chord: float,
-                     edges: np.ndarray | None = None) -> np.ndarray:
-    """Centreline points where ``line`` (a, b, c; a^2+b^2 = 1) crosses a closed contour.
+class ThreadOutline:
+    """The closed outlines bounding one thread region (outer outline, then loop holes), for
+    fast line crossings.
 
-    The signed distances of the contour vertices change sign on every contour edge the
-    line crosses; the crossings, sorted along the line, alternate entering and leaving
-    the thread (Jordan curve), so consecutive pairs are chords through the thread and
-    their midpoints lie on its centreline. Chords longer than ``max_chord`` (the line runs
-    along the thread, or spans a loop's hole) are dropped. ``edges`` may list the indices
-    ``i`` of the edges ``i -> i + 1`` known to be crossed (all edges are tested otherwise).
-    Returns ``(M, 2)`` sorted along the line direction ``(-b, a)``.
+    Each outline is oriented so the thread lies on the left of every edge (positive shoelace
+    area for the outer outline, negative for holes); a KD-tree over all vertices restricts a
+    query to the edges near a point.
     """
-    p = np.asarray(contour, dtype=float)
-    if edges is None:
-        s = p @ line[:2] + line[2]
-        s = np.where(s == 0.0, 1e-12, s)
-        edges = np.flatnonzero(s * np.roll(s, -1) < 0.0)
-    if len(edges) < 2:
-        return np.zeros((0, 2))
-    a, b = p[edges], p[(edges + 1) % len(p)]
-    sa = a @ line[:2] + line[2]
-    sb = b @ line[:2] + line[2]
-    return _chord_midpoints(a + (b - a) * (sa / (sa - sb))[:, None], line, max_chord)
 
+    def __init__(self, rings: list[np.ndarray]):
+        pts, nxt, start = [], [], 0
+        for i, ring in enumerate(rings):
+            r = np.asarray(ring, dtype=float)
+            x, y = r[:, 0], r[:, 1]
+            area = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
+            if (area > 0) != (i == 0):
+                r = r[::-1]
+            pts.append(r)
+            nxt.append(start + (np.arange(len(r)) + 1) % len(r))
+            start += len(r)
+        self.points = np.vstack(pts)
+        self.next = np.concatenate(nxt)
+        self.tree = cKDTree(self.points)
 
-def crossings_of_lines(rings: list[np.ndarray], lines: np.ndarray, max_chord: float) -> list[np.ndarray]:
-    """Centreline crossings of each of ``lines`` (G, 3) with a thread bounded by closed ``rings``.
-
-    ``rings[0]`` is the outer outline, the others its holes (loops of a self-crossing
-    thread): with the holes included the sorted crossings still alternate entering and
-    leaving the thread, so no chord spans a hole. Sign tests are vectorised over all lines.
-    Returns one ``(M, 2)`` array per line (midpoints of the chords, sorted along the line).
-    """
-    per_ring = []
-    for ring in rings:
-        p = np.asarray(ring, dtype=float)
-        s = p @ lines[:, :2].T + lines[:, 2]          # (E, G) signed distances
-        s = np.where(s == 0.0, 1e-12, s)
-        per_ring.append((p, (s * np.roll(s, -1, axis=0)) < 0.0))
-    counts = sum(hit.sum(axis=0) for _, hit in per_ring)
-    out = [np.zeros((0, 2)) for _ in range(len(lines))]
-    for k in np.flatnonzero(counts >= 2):
-        line = lines[k]
-        xs = []
-        for p, hit in per_ring:
-            edges = np.flatnonzero(hit[:, k])
-            if len(edges):
-                a, b = p[edges], p[(edges + 1) % len(p)]
-                sa, sb = a @ line[:2] + line[2], b @ line[:2] + line[2]
-                xs.append(a + (b - a) * (sa / (sa - sb))[:, None])
-        out[k] = _chord_midpoints(np.concatenate(xs), line, max_chord)
-    return out
-
-
-def _chord_midpoints(x: np.ndarray, line: np.ndarray, max_chord: float) -> np.ndarray:
-    t = x @ np.array([-line[1], line[0]])
-    order = np.argsort(t)
-    x, t = x[order], t[order]
-    n = (len(t) // 2) * 2
-    keep = (t[1:n:2] - t[0:n:2]) <= max_chord
-    return 0.5 * (x[0:n:2][keep] + x[1:n:2][keep])
+    def centre_crossings(self, line: np.ndarray, centre: np.ndarray, radius: float, max_chord: float) -> np.ndarray:
+        """Centreline points where ``line`` (a, b, c; a^2 + b^2 = 1) crosses the thread within
+        ``radius`` of ``centre``: midpoints of the chords from an entering to the next leaving
+        crossing (the thread is on the left of the edges), chords up to ``max_chord`` long (a
+        longer one means the line runs along the thread). ``(M, 2)``, sorted along ``(-b, a)``.
+        """
+        idx = np.asarray(self.tree.query_ball_point(centre, radius + max_chord), dtype=np.int64)
+        if idx.size < 2:
+            return np.zeros((0, 2))
+        a, b = self.points[idx], self.points[self.next[idx]]
+        sa = a @ line[:2] + line[2]
+        sb = b @ line[:2] + line[2]
+        hit = (sa * sb < 0.0) | ((sa == 0.0) & (sb != 0.0))
+        if hit.sum() < 2:
+            return np.zeros((0, 2))
+        a, b, sa, sb = a[hit], b[hit], sa[hit], sb[hit]
+        x = a + (b - a) * (sa / (sa - sb))[:, None]
+        d = np.array([-line[1], line[0]])
+        e = b - a
+        entering = (d[0] * e[:, 1] - d[1] * e[:, 0]) < 0.0
+        t = x @ d
+        order = np.argsort(t)
+        x, t, entering = x[order], t[order], entering[order]
+        # pairs: an entering crossing followed directly by a leaving one
+        pair = np.flatnonzero(entering[:-1] & ~entering[1:])
+        chord = t[pair + 1] - t[pair]
+        mid = 0.5 * (x[pair] + x[pair + 1])
+        keep = (chord <= max_chord) & (np.linalg.norm(mid - centre, axis=1) <= radius)
+        return mid[keep]
 
 
 def match_baseline(
@@ -116,16 +109,14 @@ def match_baseline(
     out_u[0] = calib.right.undistort(np.asarray(tip_right, dtype=float).reshape(1, 2))[0]
     disparity = out_u[0] - kl_u[0]
     max_chord = max_chord_widths * max(float(thread_width), 1.0)
-    all_crossings = crossings_of_lines(rings_u, lines, max_chord)
+    outline = ThreadOutline(rings_u)
     for k in range(1, len(kl)):
-        crossings = all_crossings[k]
+        predicted = kl_u[k] + disparity
+        # disparity continuity: only crossings within max_chord of the previous disparity
+        crossings = outline.centre_crossings(lines[k], predicted, max_chord, max_chord)
         if not len(crossings):
             continue
-        predicted = kl_u[k] + disparity
-        jump = np.linalg.norm(crossings - predicted, axis=1)
-        if jump.min() > max_chord:  # disparity continuity: no crossing near the previous disparity
-            continue
-        best = crossings[np.argmin(jump)]
+        best = crossings[np.argmin(np.linalg.norm(crossings - predicted, axis=1))]
         out_u[k] = best
         disparity = best - kl_u[k]
     if not np.all(np.isfinite(out_u[-1])):

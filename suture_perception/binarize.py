@@ -15,10 +15,16 @@ The response used is a **relative black-hat** on one grey channel ``g``::
 * ``channel = "max"`` (max of B, G, R) keeps dark *red* vessels bright (their R is high) while a
   blue-black/green-black/brown thread stays dark in every channel; ``"gray"`` is plain luminance.
 
-Threshold: ``t = max(min_contrast, threshold_frac * peak)`` where ``peak`` is a high percentile
-(``peak_percentile``) of ``r`` in a box around the tip click, i.e. the contrast of the thread
-itself. A fraction of about one half cuts the thread profile near half its depth, symmetric on
-both sides, so the mask's mid-line stays on the centreline.
+Threshold, local: ``t(x) = max(floor, threshold_frac * local_peak(x))`` where ``local_peak`` is
+the largest ``r`` within ``local_px`` (a grey dilation) and ``floor = floor_frac * peak``, ``peak``
+the ``peak_pixels``-th largest ``r`` in the box around the tip click (the thread's own contrast;
+a pixel count, not a percentile: the tip may lie near the box edge). The cut is symmetric on both
+sides of the thread profile, so the mask's mid-line stays on the centreline. A high fraction
+(0.7) keeps the fainter things touching the thread - soft shadows of lifted parts, frayed fibres
+at the tip - out of the mask, while the local peak lets the threshold follow the thread where its
+contrast drops (over-exposure, highlights); the floor keeps texture and noise out. Holes from the
+thread's lighter core highlight are filled (below). With ``peak`` below
+``min_peak`` there is no thread near the click (plain texture or sensor noise) -> NotFoundError.
 
 Band
 ----
@@ -30,8 +36,9 @@ a 2-4 px thread has room for an inside; the upsampled mask is dilated by one (up
 no part of it is thinner than three pixels (a thinner region has no closed one-pixel outline),
 and pieces touching only at a corner are joined (``well_composed``). A 3x3 closing fills one-pixel notches. Outside the band counts as
 background, so every outline closes (along the band edge where the thread leaves it).
-Holes smaller than ``max_hole_area`` (a highlight on the thread) are filled and pieces smaller
-than ``min_blob_area`` (specks) removed. Areas are in original pixels squared.
+Holes smaller than ``max_hole_area`` or thinner on average than ``max_hole_width`` (a highlight
+on the thread) are filled and pieces smaller than ``min_blob_area`` (specks) removed. Areas are
+in original pixels squared.
 """
 from __future__ import annotations
 
@@ -118,30 +125,46 @@ def _clip_box(cx: float, cy: float, half: float, w: int, h: int) -> tuple[int, i
     return x0, y0, x1, y1
 
 
-def threshold_level(r: Darkness, box: tuple[int, int, int, int], params) -> float:
-    """``max(min_contrast, threshold_frac * percentile(r in box))`` (module docstring)."""
+def threshold_level(r: Darkness, box: tuple[int, int, int, int], params) -> tuple[float, float]:
+    """(``t`` = ``max(min_contrast, threshold_frac * peak)``, floor ``max(min_contrast, floor_frac * peak)``),
+    ``peak`` the ``peak_pixels``-th largest ``r`` in the box."""
     patch = r.ratio(box).ravel()
     if patch.size == 0:
         raise InputError("tip click box is empty")
-    k = min(int(patch.size * params.peak_percentile / 100.0), patch.size - 1)
+    k = max(patch.size - int(params.peak_pixels), 0)
     peak = float(np.partition(patch, k)[k])
-    return max(params.min_contrast, params.threshold_frac * peak)
+    if peak < params.min_peak:
+        raise NotFoundError(f"nothing near the tip click is darker than its surroundings by {params.min_peak:.0%}")
+    return (max(params.min_contrast, params.threshold_frac * peak),
+            max(params.min_contrast, params.floor_frac * peak))
+
+
+def local_threshold(band_r: np.ndarray, frac: float, floor: float, size: int) -> np.ndarray:
+    """Per-pixel threshold ``max(floor, frac * local peak)``, local peak = max of ``r`` in a
+    ``size`` x ``size`` window (float32)."""
+    local = cv2.dilate(band_r, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
+    return np.maximum(local * np.float32(frac), np.float32(floor))
 
 
 def select_band(mask0: np.ndarray, boxes: list[tuple[int, int, int, int]], margin: int) -> tuple[int, int, int, int]:
-    """Bounding box of the connected pieces of ``mask0`` touching any of ``boxes``, plus margin."""
+    """Bounding box of the connected pieces of ``mask0`` touching any of ``boxes``, plus margin.
+
+    The pieces are labelled on a 2x2 max-pooled copy (4x fewer pixels; pooling never splits a
+    piece), so the box is exact to within one pixel, which the margin covers.
+    """
     h, w = mask0.shape
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask0, connectivity=8)
+    pooled = cv2.resize(mask0 * np.uint8(255), ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats((pooled > 0).view(np.uint8), connectivity=8)
     keep = np.zeros(n, bool)
     for x0, y0, x1, y1 in boxes:
-        keep[np.unique(labels[y0:y1, x0:x1])] = True
+        keep[np.unique(labels[y0 // 2:(y1 + 1) // 2, x0 // 2:(x1 + 1) // 2])] = True
     keep[0] = False
     if not keep.any():
         raise NotFoundError("no dark thin structure near the clicks")
     st = stats[keep]
-    bx0, by0 = st[:, cv2.CC_STAT_LEFT].min(), st[:, cv2.CC_STAT_TOP].min()
-    bx1 = (st[:, cv2.CC_STAT_LEFT] + st[:, cv2.CC_STAT_WIDTH]).max()
-    by1 = (st[:, cv2.CC_STAT_TOP] + st[:, cv2.CC_STAT_HEIGHT]).max()
+    bx0, by0 = 2 * st[:, cv2.CC_STAT_LEFT].min(), 2 * st[:, cv2.CC_STAT_TOP].min()
+    bx1 = 2 * (st[:, cv2.CC_STAT_LEFT] + st[:, cv2.CC_STAT_WIDTH]).max()
+    by1 = 2 * (st[:, cv2.CC_STAT_TOP] + st[:, cv2.CC_STAT_HEIGHT]).max()
     for x0, y0, x1, y1 in boxes:  # the click boxes themselves stay inside the band
         bx0, by0, bx1, by1 = min(bx0, x0), min(by0, y0), max(bx1, x1), max(by1, y1)
     return (max(int(bx0) - margin, 0), max(int(by0) - margin, 0),
@@ -157,23 +180,30 @@ def well_composed(mask: np.ndarray, max_passes: int = 4) -> np.ndarray:
     for _ in range(max_passes):
         a, b = mask[:-1, :-1], mask[:-1, 1:]
         c, d = mask[1:, :-1], mask[1:, 1:]
-        diag = (a & d & (1 - b) & (1 - c)).astype(bool)
-        anti = (b & c & (1 - a) & (1 - d)).astype(bool)
-        if not (diag.any() or anti.any()):
+        # 2x2 blocks with exactly the two pixels of one diagonal set (OpenCV bitwise ops: fast)
+        same = cv2.bitwise_and(cv2.bitwise_xor(a, b), cv2.bitwise_xor(a, c))
+        same = cv2.bitwise_and(same, cv2.compare(a, d, cv2.CMP_EQ))
+        nz = cv2.findNonZero(same)
+        if nz is None:
             break
-        b[diag] = 1
-        a[anti] = 1
+        x, y = nz[:, 0, 0], nz[:, 0, 1]
+        diag = a[y, x] > 0          # a and d set: fill b; else b and c set: fill a
+        b[y[diag], x[diag]] = 1
+        a[y[~diag], x[~diag]] = 1
     return mask
 
 
-def clean_mask(mask: np.ndarray, max_hole_area: float, min_blob_area: float) -> np.ndarray:
-    """Fill holes smaller than ``max_hole_area`` and drop pieces smaller than ``min_blob_area`` (px^2)."""
+def clean_mask(mask: np.ndarray, max_hole_area: float, min_blob_area: float, max_hole_width: float = 0.0) -> np.ndarray:
+    """Fill holes smaller than ``max_hole_area`` or thinner than ``max_hole_width`` (mean width
+    ``2 area / perimeter``: a highlight stripe along the thread, not the inside of a loop) and drop
+    pieces smaller than ``min_blob_area`` (px^2, px)."""
     contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
     if hierarchy is None:
         return mask
     hier = hierarchy[0]
     areas = np.array([cv2.contourArea(c) for c in contours])
-    holes = [c for c, hr, a in zip(contours, hier, areas) if hr[3] >= 0 and a < max_hole_area]
+    holes = [c for c, hr, a in zip(contours, hier, areas) if hr[3] >= 0 and
+             (a < max_hole_area or 2.0 * a < max_hole_width * cv2.arcLength(c, True))]
     specks = [c for c, hr, a in zip(contours, hier, areas) if hr[3] < 0 and a < min_blob_area]
     if holes:
         cv2.drawContours(mask, holes, -1, 1, thickness=cv2.FILLED)
@@ -205,17 +235,18 @@ def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: i
     h, w = r.shape
     roi = params.ccic.roi_size if roi_size is None else roi_size
     tip_box = _clip_box(tip_click[0], tip_click[1], roi / 2.0, w, h)
-    t = threshold_level(r, _clip_box(tip_click[0], tip_click[1], params.ccic.roi_size / 2.0, w, h), b)
-    mask0 = r.mask(t)
+    t, floor = threshold_level(r, tip_box, b)
+    mask0 = r.mask(floor)
     boxes = [tip_box]
     if grasp_click is not None:
         boxes.append(_clip_box(grasp_click[0], grasp_click[1], params.keypoints.roi_size / 2.0, w, h))
     x0, y0, x1, y1 = select_band(mask0, boxes, b.band_margin)
     band_r = r.ratio((x0, y0, x1, y1))
-    up = band_r if s == 1 else cv2.resize(band_r, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
-    mask = (up > t).astype(np.uint8)
+    q = band_r / local_threshold(band_r, b.threshold_frac, floor, b.local_px)
+    up = q if s == 1 else cv2.resize(q, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
+    mask = (up > 1.0).astype(np.uint8)
     mask = cv2.dilate(mask, np.ones((3, 3), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    mask = clean_mask(mask, b.max_hole_area * s * s, b.min_blob_area * s * s)
+    mask = clean_mask(mask, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s)
     well_composed(mask)
     return Band(mask=mask, darkness=band_r, x0=x0, y0=y0, scale=s, threshold=t)

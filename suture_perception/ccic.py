@@ -159,8 +159,12 @@ def equal_arc_width(piece: np.ndarray, k: int, reach: float) -> float:
 
 
 def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, float],
-                   click: np.ndarray, params, scale: int) -> list[Candidate]:
-    """Algorithm 2 step 4-5: every candidate piece in the RoI with its tip and penalty."""
+                   click: np.ndarray, params, scale: int, other_click: np.ndarray | None = None) -> list[Candidate]:
+    """Algorithm 2 step 4-5: every candidate piece in the RoI with its tip and penalty.
+
+    A tip nearer to ``other_click`` (the grasp click) than to ``click`` is not valid: with the
+    thread's other end near its tip (a closed shape), that end is the one the grasp click meant.
+    """
     x0, y0, x1, y1 = roi
     cp = params.ccic
     min_angle = np.radians(cp.min_tip_angle)
@@ -178,7 +182,7 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
             if closed:  # a closed outline: the angle must be evaluable all round -> pad cyclically
                 m = min(len(idx) // 2, int(np.ceil(2 * cp.eta_1 * scale)) + 2)
                 ext = np.concatenate([piece[-m:], piece, piece[:m]])
-                tips = [((k - m) % len(idx), a) for k, a in _tips_of(ext, cp.eta_1, sense, min_angle)]
+                tips = [(k - m, a) for k, a in _tips_of(ext, cp.eta_1, sense, min_angle) if m <= k < m + len(idx)]
             else:
                 tips = _tips_of(piece, cp.eta_1, sense, min_angle)
             n = len(idx) / scale
@@ -187,6 +191,8 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
                 d2 = float(np.linalg.norm(piece[k] - click))
                 nu = penalty(d1, d2, n, cp.p_1, cp.p_2, cp.p_3)
                 valid = d1 <= cp.max_d1 and np.degrees(ang) >= cp.min_tip_angle and n >= 4 * cp.eta_1
+                if other_click is not None:
+                    valid = valid and d2 < float(np.linalg.norm(piece[k] - other_click))
                 out.append(Candidate(ci, idx, int(idx[k]), float(np.degrees(ang)), d1, d2, n, nu, bool(valid)))
     return out
 

@@ -123,7 +123,10 @@ def three_layer_contour(mask: np.ndarray, max_iterations: int = 50) -> np.ndarra
     """Layers 1-3: one-pixel closed outlines (uint8 0/1) of the regions of ``mask``."""
     rough = layer1_local_scanning(mask)
     padded = np.pad(rough, 1)
-    rows, cols = np.nonzero(padded)
+    nz = cv2.findNonZero(padded)
+    if nz is None:
+        return rough
+    cols, rows = nz[:, 0, 0].astype(np.intp), nz[:, 0, 1].astype(np.intp)
     for _ in range(max_iterations):  # layer 3: until the contour set no longer changes
         rows, cols, removed = layer2_patch_evaluator(padded, rows, cols)
         if removed == 0:

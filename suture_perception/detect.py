@@ -138,31 +138,30 @@ def _tick(timing: dict, key: str, t0: float) -> float:
     return now
 
 
-def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
-    """Left-image half: binarise -> three-layer contour -> CCIC -> centreline tip -> key points.
-
-    ``tip_click``/``grasp_click`` must already be validated (u, v) arrays. A second pass with
-    the larger RoI ``ccic.retry_roi_size`` runs when the first finds no tip (sudden drop, Fig. 9).
-    Stage times are added to ``timing`` (``binarize_s``, ``contour_s``, ``ccic_s``, ``keypoints_s``).
-    """
-    timing = {} if timing is None else timing
-    t = time.perf_counter()
-    r = darkness_image(left, params)
-    t = _tick(timing, "binarize_s", t)
-    chosen = None
+def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDetection:
+    """One attempt of the left half with the given parameters (see ``detect_left``)."""
+    chosen, failure, band = None, None, None
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
         t = time.perf_counter()
-        band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+        try:
+            band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+        except NotFoundError as exc:  # nothing dark in this RoI: try the larger one
+            failure = exc
+            _tick(timing, "binarize_s", t)
+            continue
         t = _tick(timing, "binarize_s", t)
         thin = three_layer_contour(band.mask, params.contour.max_iterations)
         contours = [band.to_original(c) for c in trace_contours(thin)]
         t = _tick(timing, "contour_s", t)
         roi = _roi_box(tip_click, roi_size)
-        chosen = ccic_mod.select_candidate(ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale))
+        chosen = ccic_mod.select_candidate(ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale,
+                                                                   grasp_click))
         t = _tick(timing, "ccic_s", t)
         if chosen is not None:
             break
     if chosen is None:
+        if failure is not None and band is None:
+            raise failure
         raise NotFoundError("no thread tip in the RoI of the tip click")
     closed = ccic_mod.close_from_tip(contours[chosen.contour], chosen.tip_index)
     tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset)
@@ -170,9 +169,11 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
     holes = [c for i, c in enumerate(contours) if i != chosen.contour
              and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
     t = _tick(timing, "ccic_s", t)
-    kps = plan_keypoints(closed, holes, tip, grasp_click, width, params, darkness=band.darkness,
-                         origin=(band.x0, band.y0), threshold=band.threshold)
-    _tick(timing, "keypoints_s", t)
+    try:
+        kps = plan_keypoints(closed, holes, tip, grasp_click, width, params, darkness=band.darkness,
+                             origin=(band.x0, band.y0), threshold=band.threshold)
+    finally:
+        _tick(timing, "keypoints_s", t)
     x0, y0, x1, y1 = roi
     h, w = left.shape[:2]
     roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), h))
@@ -180,6 +181,29 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
                          contour=closed, tip_index=0, roi=roi_int, thread_width=width,
                          tip_contour=closed[0].copy(), holes=holes, band=band,
                          self_crossing=len(kps.extra) > 0)
+
+
+def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
+    """Left-image half: binarise -> three-layer contour -> CCIC -> centreline tip -> key points.
+
+    ``tip_click``/``grasp_click`` must already be validated (u, v) arrays. Within a pass, a second
+    RoI of side ``ccic.retry_roi_size`` is tried when the first holds no tip (sudden drop, Fig. 9).
+    When the thread found does not reach the grasp click (its contrast fades, e.g. in
+    over-exposed light), the whole pass is repeated once with the lower threshold floor
+    ``binarize.retry_floor_frac``. Stage times are added to ``timing`` (``binarize_s``,
+    ``contour_s``, ``ccic_s``, ``keypoints_s``).
+    """
+    timing = {} if timing is None else timing
+    t = time.perf_counter()
+    r = darkness_image(left, params)
+    _tick(timing, "binarize_s", t)
+    try:
+        return _left_pass(left, r, tip_click, grasp_click, params, timing)
+    except NotFoundError:
+        if params.binarize.retry_floor_frac >= params.binarize.floor_frac:
+            raise
+    return _left_pass(left, r, tip_click, grasp_click,
+                      params.replace(binarize__floor_frac=params.binarize.retry_floor_frac), timing)
 
 
 def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=None) -> DetectionResult:
@@ -204,47 +228,62 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
         raise InputError("the right image and the calibration must be given together")
     if right is not None:
         right = validate_image(right, "right image")
+        check_stereo_inputs(left.shape, right, calib)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     left_det = detect_left(left, tip_click, grasp_click, params, timing)
     result = DetectionResult(left=left_det, timing=timing)
     # -- stereo stages (Sec. III-B/C) slot in here, after the left stages, when right/calib are given --
     if right is not None:
-        detect_stereo(result, right, calib, params, timing)
+        detect_stereo(result, right, calib, params, timing, left.shape)
     timing["total_s"] = time.perf_counter() - t0
     return result
 
 
-def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, timing: dict) -> None:
+def check_stereo_inputs(left_shape: tuple[int, ...] | None, right: np.ndarray, calib) -> None:
+    """``InputError`` unless ``calib`` is a ``StereoCalibration`` for images of these sizes."""
+    from .calibration import StereoCalibration
+
+    if not isinstance(calib, StereoCalibration):
+        raise InputError(f"calib must be a StereoCalibration, got {type(calib).__name__}")
+    for name, shape in (("left", left_shape), ("right", right.shape)):
+        if shape is not None and (shape[1], shape[0]) != tuple(calib.right.size):
+            w, h = calib.right.size
+            raise InputError(f"{name} image is {shape[1]}x{shape[0]} but the calibration is for {w}x{h}")
+
+
+def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, timing: dict,
+                  left_shape: tuple[int, ...] | None = None) -> None:
     """Stereo half, filling ``result`` in place: right tip (III-B), key point matching (III-C,
-    ``ipdic.matcher``), reconstruction. Stage times ``right_tip_s``, ``ipdic_s``, ``reconstruction_s``.
+    ``ipdic.matcher``), reconstruction. Stage times ``right_tip_s``, ``ipdic_s``, ``reconstruction_s``;
+    ``setup_s`` is the one-off build of the virtual points for a new calibration (~0 afterwards).
 
     Unmatched inner key points are left out of the reconstruction (NaN in ``keypoints_right``);
     an unmatched grasp raises ``NotFoundError``.
     """
     from . import baseline, ipdic
-    from .calibration import StereoCalibration
     from .reconstruction import reconstruct
 
-    if not isinstance(calib, StereoCalibration):
-        raise InputError(f"calib must be a StereoCalibration, got {type(calib).__name__}")
-    h, w = right.shape[:2]
-    if (w, h) != tuple(calib.right.size):
-        raise InputError(f"right image is {w}x{h} but the calibration is for {calib.right.size[0]}x{calib.right.size[1]}")
+    check_stereo_inputs(left_shape, right, calib)
     left = result.left
     t = time.perf_counter()
-    geometry = ipdic.stereo_geometry(calib, params.ipdic)
+    geometry = ipdic.stereo_geometry(calib, params.ipdic)  # virtual points: built once per calibration
+    t = _tick(timing, "setup_s", t)
     thread = ipdic.find_right_tip(right, left, calib, params, geometry)
     t = _tick(timing, "right_tip_s", t)
     if params.ipdic.matcher == "baseline":
         rings = [thread.contour] + list(thread.holes)
         kr = baseline.match_baseline(calib, left.keypoints, rings, thread.tip, thread.width,
                                      params.ipdic.max_chord_widths)
-        extra_r = (baseline.match_baseline(calib, np.vstack([left.grasp, left.keypoints_extra]), rings, kr[-1],
-                                           thread.width, params.ipdic.max_chord_widths)[1:]
-                   if len(left.keypoints_extra) else np.zeros((0, 2)))
+        extra_r = np.full((len(left.keypoints_extra), 2), np.nan)
+        if len(extra_r) and np.all(np.isfinite(kr[-1])):
+            try:  # the second set continues from the grasp; its own end may stay unmatched
+                extra_r = baseline.match_baseline(calib, np.vstack([left.grasp, left.keypoints_extra]), rings,
+                                                  kr[-1], thread.width, params.ipdic.max_chord_widths)[1:]
+            except NotFoundError:
+                pass
     else:
-        kr = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry).keypoints
+        kr = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left).keypoints
         extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
                                      geometry, start_right=kr[-1]).keypoints[1:]
                    if len(left.keypoints_extra) and np.all(np.isfinite(kr[-1])) else np.zeros((0, 2)))

@@ -4,6 +4,9 @@
         [--right R.png (--left-info L.yaml --right-info R.yaml | --calibration FILE)]
         [--params P.yaml] [--json OUT.json] [--overlay OUT.png]
 
+With ``--right`` the overlay shows both images (matched key points, the tip's epipolar line)
+and a second PNG ``OUT_3d.png`` plots the 3D curve.
+
 The JSON (``DetectionResult.to_json()``) goes to stdout and to ``--json``. On failure the JSON is
 ``{"ok": false, "error": "..."}`` and the exit code is 1 (no thread found) or 2 (bad input:
 unreadable image or calibration, bad click, bad parameter file); see ``cli.py``.
@@ -101,9 +104,14 @@ def run(args: argparse.Namespace) -> int:
         _emit({"ok": False, "error": str(exc)}, args.json_out)
         raise
     if args.overlay:
-        from .overlay import left_overlay, write_png
+        from .overlay import left_overlay, plot_3d, stereo_overlay, write_png
 
-        write_png(args.overlay, left_overlay(left, result.left, tip, grasp))
+        if result.tip_right is None:
+            write_png(args.overlay, left_overlay(left, result.left, tip, grasp))
+        else:  # both images, and the 3D curve next to it: OUT.png -> OUT_3d.png
+            write_png(args.overlay, stereo_overlay(left, right, result, tip, grasp))
+            out = Path(args.overlay)
+            plot_3d(result, out.with_name(out.stem + "_3d.png"))
     _emit(result.to_json(), args.json_out)
     return 0
 

@@ -5,7 +5,7 @@ Geometry primitives (this part needs nothing but numpy):
 * ``affine_from_pairs`` - the affine map left -> right fixed by three point pairs
   (Eq. 10-12 and the Corollary: a plane through three 3D points projects to both
   views related by one 2x3 affine transform).
-* ``triangle_alpha`` / ``max_virtual_triangle`` - Update 1, Eq. 13: for the current
+* ``max_virtual_triangle`` - Update 1, Eq. 13: for the current
   key point pair W_k, the two virtual points V_i, V_j whose triangles with W_k have
   the largest product of (signed, doubled) areas in both images.
 
@@ -31,44 +31,53 @@ affine map (Eq. 12) that predicts its right point; Update 2 refines it onto the 
 thread's centreline with Algorithm 3 (prediction > ``update_distance_px`` from the
 contour) or Algorithm 4 (on the contour), both from ``keypoints.py``; the refined pair is
 the next W_k. ``variant = "paper"`` is exactly that. ``variant = "epipolar"`` (default)
-adds three changes, because the paper's prediction error along the thread turns into
-depth error after triangulation:
+adds these changes, because the paper's prediction error along the thread turns into
+depth error after triangulation and accumulates from step to step:
 
-1. the prediction is projected onto the left key point's epipolar line before Update 2;
-2. after Update 2 the point slides along the centreline onto the epipolar line: the
-   nearest centreline crossing of the line (``baseline.crossings_of_lines``) within
-   ``snap_radius_widths`` thread widths replaces it, and the darkness profile along the
-   line (``keypoints.profile_centres``) centres it to subpixel;
+1. the prediction is projected onto the left key point's epipolar line;
+2. the nearest centreline crossing of that line with the right thread (chord midpoints
+   of the outlines, ``baseline.ThreadOutline``) within ``snap_radius_widths`` thread
+   widths of the prediction is taken as the right key point; only when there is none does
+   Update 2 run (and its result is slid onto the line the same way if possible); matched
+   points are finally centred along the line on the darkness profile
+   (``keypoints.profile_centres``), which fixes the disparity to subpixel;
 3. a right key point still farther than ``max_epipolar_px`` from its line is dropped
-   (NaN) instead of corrupting the next plane.
+   instead of corrupting the next plane (the iteration goes on from the prediction).
 
-``triangle_plane = "anchor"`` (default) keeps the paper's choice of the two virtual points
-(Eq. 13 among the ``triangle_k`` nearest in the left image) but slides them along their left
-viewing rays to the depth of the current pair: V^C is a grid of depth layers ~25 mm apart,
-and a plane through the key point and two points of another layer is steeply tilted, which
-biases the prediction by pixels per step. ``"virtual"`` uses the V^C points as they are.
+``triangle_plane = "virtual"`` takes the ``triangle_k`` V^C points nearest in 3D to the
+triangulated current pair and uses them as they are (the paper's reading; V^C is a grid of
+depth layers ~25 mm apart, so the plane through the key point and two points of a layer is
+tilted and the prediction biased by a fraction of a pixel per step, which accumulates along
+the thread). ``"anchor"`` (default) chooses among the ``triangle_k`` nearest in the left image
+and slides them along their left viewing rays to the current pair's depth, so the virtual
+plane is parallel to the image plane through the key point. Both use Eq. 13 to pick the pair.
 With ``interpolate_depth`` (epipolar variant), key points whose epipolar line runs along the
-thread (no usable crossing, depth locally unobservable) get their depth interpolated in left
-arc length between the well-matched key points (linear extrapolation at the ends) and their
-right point is re-projected from that depth, instead of keeping the drifting prediction.
+thread (no usable crossing, depth locally unobservable) or that were dropped get their depth
+interpolated linearly in left arc length between the crossing-matched key points (held
+constant beyond the outermost ones) and their right point is re-projected from that depth,
+instead of keeping the drifting prediction.
+
+Speed: the right image's darkness is computed once; each sliding window is binarised on a
+crop around the left band shifted to the window (``_window_band``), and a window inside an
+already traced band reuses it.
 """
 from __future__ import annotations
 
 import time
 import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 from . import ccic as ccic_mod
-from .baseline import crossings_of_lines, distort
+from .baseline import ThreadOutline, distort
 from .binarize import Band, Darkness, binarize, darkness_image
 from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
-from .keypoints import on_edge_refinement, out_of_edge_refinement, profile_centres
+from .keypoints import Rings, on_edge_refinement, out_of_edge_refinement, profile_centres
 from .virtual_points import VirtualPoints
 
 # Shape ratio doubled-area / longest-edge^2 of an equilateral triangle is sqrt(3)/2;
@@ -111,40 +120,20 @@ def affine_from_pairs(left3: np.ndarray, right3: np.ndarray, min_shape: float = 
     for name, tri in (("left", lp), ("right", rp)):
         if triangle_shape(tri) < min_shape:
             raise InputError(f"{name} triangle is nearly collinear (shape {triangle_shape(tri):.2g} < {min_shape})")
-    a = np.hstack([lp, np.ones((3, 1))])  # (3, 3): rows [u, v, 1]
-    return np.linalg.solve(a, rp).T       # a @ H.T = rp
+    return _affine_exact(lp, rp)
+
+
+def _affine_exact(lp: np.ndarray, rp: np.ndarray) -> np.ndarray:
+    """The 2x3 affine through three pairs, unchecked: rows [u, v, 1] @ H^T = right."""
+    a = np.ones((3, 3))
+    a[:, :2] = lp
+    return np.linalg.solve(a, rp).T
 
 
 def apply_affine(h: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """``H @ [uv, 1]`` for ``uv`` (N, 2) or (2,)."""
     uv = np.asarray(uv, dtype=float)
     return uv @ h[:, :2].T + h[:, 2]
-
-
-def triangle_alpha(w_left: np.ndarray, w_right: np.ndarray, v_left: np.ndarray, v_right: np.ndarray) -> np.ndarray:
-    """Eq. 13 for every pair (i, j) of ``K`` virtual points: (K, K) matrix alpha_{ij,k}.
-
-    alpha_ij = [(V_i^l - W^l) x (V_j^l - W^l)] * [(V_i^r - W^r) x (V_j^r - W^r)],
-    the product over both images of the doubled signed triangle areas. Both views see
-    the same side of the plane, so a good triangle has both areas of equal sign.
-    """
-    def cross_matrix(w: np.ndarray, v: np.ndarray) -> np.ndarray:
-        d = v - w
-        return np.outer(d[:, 0], d[:, 1]) - np.outer(d[:, 1], d[:, 0])
-
-    return cross_matrix(np.asarray(w_left, float), np.asarray(v_left, float)) * cross_matrix(
-        np.asarray(w_right, float), np.asarray(v_right, float)
-    )
-
-
-def _shape_matrix(w: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``triangle_shape`` of (W, V_i, V_j) for every pair, vectorised: (K, K)."""
-    d = v - w
-    cross = np.abs(np.outer(d[:, 0], d[:, 1]) - np.outer(d[:, 1], d[:, 0]))
-    gram = d @ d.T
-    n2 = np.diag(gram)
-    e2 = np.maximum(np.maximum.outer(n2, n2), n2[:, None] + n2[None, :] - 2.0 * gram)
-    return cross / np.maximum(e2, 1e-300)
 
 
 def max_virtual_triangle(
@@ -164,16 +153,38 @@ def max_virtual_triangle(
     vr = _as_points(v_right, vl.shape[0], "v_right")
     if vl.shape[0] < 2:
         raise InputError("max_virtual_triangle needs at least two virtual points")
-    wl = np.asarray(w_left, float).reshape(2)
-    wr = np.asarray(w_right, float).reshape(2)
-    alpha = triangle_alpha(wl, wr, vl, vr)
-    ok = (_shape_matrix(wl, vl) >= min_shape) & (_shape_matrix(wr, vr) >= min_shape) & (alpha > 0)
-    ok = np.triu(ok, 1)
-    if not ok.any():
+    best = _best_pair(np.asarray(w_left, float).reshape(2), np.asarray(w_right, float).reshape(2), vl, vr, min_shape)
+    if best is None:
         raise InputError("no non-collinear virtual triangle around the key point")
-    scored = np.where(ok, alpha, -np.inf)
-    i, j = np.unravel_index(int(np.argmax(scored)), scored.shape)
-    return int(i), int(j), float(alpha[i, j])
+    return best
+
+
+def _best_pair(wl: np.ndarray, wr: np.ndarray, vl: np.ndarray, vr: np.ndarray,
+               min_shape: float) -> tuple[int, int, float] | None:
+    """``max_virtual_triangle`` on trusted arrays (the iteration's hot path); None if no pair.
+
+    The cross products are antisymmetric, so alpha and the admissibility mask are symmetric
+    with a zero diagonal: the argmax over the full matrix is a pair i != j.
+    """
+    ok = None
+    crosses = []
+    for w, v in ((wl, vl), (wr, vr)):
+        d = v - w
+        c = np.multiply.outer(d[:, 0], d[:, 1])
+        c = c - c.T
+        gram = d @ d.T
+        n2 = gram.diagonal()
+        e2 = np.maximum(np.maximum.outer(n2, n2), np.add.outer(n2, n2) - 2.0 * gram)
+        good = np.abs(c) >= min_shape * e2
+        ok = good if ok is None else ok & good
+        crosses.append(c)
+    alpha = crosses[0] * crosses[1]
+    scored = np.where(ok & (alpha > 0), alpha, -np.inf)
+    k = int(np.argmax(scored))
+    i, j = divmod(k, len(vl))
+    if not np.isfinite(scored.flat[k]):
+        return None
+    return (i, j, float(alpha[i, j])) if i < j else (j, i, float(alpha[i, j]))
 
 
 # ---------------------------------------------------------------------------------------
@@ -183,22 +194,6 @@ def max_virtual_triangle(
 def _foot_on_line(p: np.ndarray, line: np.ndarray) -> np.ndarray:
     """Orthogonal projection of ``p`` (2,) onto ``line`` (a, b, c), a^2 + b^2 = 1."""
     return p - (p @ line[:2] + line[2]) * line[:2]
-
-
-def _depth_of_pair(calib: StereoCalibration, xl: np.ndarray, xr: np.ndarray) -> np.ndarray:
-    """3D point (left frame) of one undistorted pixel pair: least-squares depth along the left ray."""
-    return _depths_of_pairs(calib, xl.reshape(1, 2), xr.reshape(1, 2))[0]
-
-
-def _polyline_distance(p: np.ndarray, pts: np.ndarray) -> tuple[float, int]:
-    """Distance from ``p`` to a closed polyline and the index of its nearest vertex."""
-    a = pts
-    b = np.roll(pts, -1, axis=0)
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
-    d = np.linalg.norm(a + t[:, None] * ab - p, axis=1)
-    k = int(np.argmin(d))
-    return float(d[k]), k if t[k] < 0.5 else (k + 1) % len(pts)
 
 
 @dataclass
@@ -216,6 +211,18 @@ class StereoGeometry:
     def __post_init__(self) -> None:
         h = np.column_stack([self.vp_left_u, np.ones(len(self.vp_left_u))])
         self.rays = np.linalg.solve(self.calib.left.K, h.T).T
+        self._kl_inv = np.linalg.inv(self.calib.left.K)
+        self._kr_inv = np.linalg.inv(self.calib.right.K)
+
+    def point_of_pair(self, xl: np.ndarray, xr: np.ndarray) -> np.ndarray:
+        """``_depths_of_pairs`` (the 3D point) for one undistorted pair; precomputed inverses."""
+        ray = self._kl_inv[:, :2] @ xl + self._kl_inv[:, 2]
+        n = self._kr_inv[:, :2] @ xr + self._kr_inv[:, 2]
+        n = n[:2] / n[2]
+        a = self.calib.R @ ray
+        coef = a[:2] - n * a[2]
+        rhs = n * self.calib.T[2] - self.calib.T[:2]
+        return ray * (float(coef @ rhs) / max(float(coef @ coef), 1e-18))
 
     @classmethod
     def build(cls, calib: StereoCalibration, ipdic) -> "StereoGeometry":
@@ -294,6 +301,7 @@ class RightThread:
     epipolar: np.ndarray            # (M, 2) the tip's epipolar curve over the working depths
     windows: list = field(default_factory=list)   # centres of the evaluated sliding windows
     candidates: int = 0             # candidates compared by Eq. 9
+    scores: list = field(default_factory=list)    # (centreline tip (2,), Eq. 9 correlation) of each candidate
 
 
 def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tuple[float, float],
@@ -340,6 +348,55 @@ def _window_centres(path: np.ndarray, r: Darkness, level: float, tol: float, ste
     return np.array(centres).reshape(-1, 2)
 
 
+def _window_band(image: np.ndarray, r: Darkness, params, centre: np.ndarray, left, window: int) -> Band | None:
+    """``binarize`` for one sliding window, on a crop of the right image where possible.
+
+    The right thread spans about the left band shifted by the window's offset from the left
+    tip; the crop adds a margin of 15 % + 48 px. Binarising (connected pieces, contours) the
+    crop instead of the whole image is several times faster. If the band reaches a crop edge
+    that is not an image edge (thread cut off), the whole image is used instead.
+    """
+    h, w = r.shape
+    full = (0, 0, w, h)
+    crop = full
+    if left.band is not None:
+        x0, y0, x1, y1 = left.band.box
+        dx, dy = centre - left.tip
+        m = 0.15 * max(x1 - x0, y1 - y0) + 48.0
+        half = window / 2.0 + 1.0
+        cx0 = int(max(min(x0 + dx, centre[0] - half) - m, 0))
+        cy0 = int(max(min(y0 + dy, centre[1] - half) - m, 0))
+        cx1 = int(min(max(x1 + dx, centre[0] + half) + m, w))
+        cy1 = int(min(max(y1 + dy, centre[1] + half) + m, h))
+        crop = (cx0, cy0, cx1, cy1)
+    for box in dict.fromkeys([crop, full]):
+        bx0, by0, bx1, by1 = box
+        sub = Darkness(closed=r.closed[by0:by1, bx0:bx1], diff=r.diff[by0:by1, bx0:bx1], eps=r.eps)
+        try:
+            band = binarize(image[by0:by1, bx0:bx1], params, centre - (bx0, by0), None, roi_size=window, r=sub)
+        except NotFoundError:
+            return None
+        ex0, ey0, ex1, ey1 = band.box
+        cut = ((ex0 <= 0 < bx0) or (ey0 <= 0 < by0) or (ex1 >= bx1 - bx0 and bx1 < w)
+               or (ey1 >= by1 - by0 and by1 < h))
+        if not cut or box == full:
+            return replace(band, x0=band.x0 + bx0, y0=band.y0 + by0)
+    return None
+
+
+def _inside(box: tuple[int, int, int, int], roi: tuple[float, float, float, float]) -> bool:
+    return box[0] <= roi[0] and box[1] <= roi[1] and roi[2] <= box[2] and roi[3] <= box[3]
+
+
+def _touches_border(contour: np.ndarray, box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
+    """Outline within 1.5 px of a band edge that is not an image edge (so it was cut off there)."""
+    x0, y0, x1, y1 = box
+    h, w = shape
+    lo, hi = contour.min(axis=0), contour.max(axis=0)
+    return bool((x0 > 0 and lo[0] < x0 + 1.5) or (y0 > 0 and lo[1] < y0 + 1.5)
+                or (x1 < w and hi[0] > x1 - 2.5) or (y1 < h and hi[1] > y1 - 2.5))
+
+
 def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                    geometry: StereoGeometry | None = None, timing: dict | None = None) -> RightThread:
     """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
@@ -364,51 +421,59 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     best: tuple[float, RightThread] | None = None
     seen_tips: list[np.ndarray] = []
     bands_done: list[tuple[Band, list[np.ndarray]]] = []
-    n_cand = 0
+    scores: list = []
+    shape = r.shape
     for c in centres:
-        band_contours = None
-        for band, contours in bands_done:  # a window inside an already traced band: reuse it
-            x0, y0, x1, y1 = band.box
-            if x0 + half <= c[0] < x1 - half and y0 + half <= c[1] < y1 - half:
-                band_contours = (band, contours)
-                break
-        if band_contours is None:
-            try:
-                band = binarize(right, params, c, None, roi_size=int(ip.search_window_px), r=r)
-            except NotFoundError:
-                continue
-            thin = three_layer_contour(band.mask, params.contour.max_iterations)
-            band_contours = (band, [band.to_original(q) for q in trace_contours(thin)])
-            bands_done.append(band_contours)
-        band, contours = band_contours
         roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
-        for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale):
-            if not cand.valid:
+        # a window inside an already traced band reuses it, unless a candidate there is cut off
+        # by that band's border (dark structure not connected to the band's seed)
+        reuse = [bc for bc in bands_done if _inside(bc[0].box, roi)]
+        for attempt in (reuse[:1], [None]):
+            if not attempt:
                 continue
-            tip_c = contours[cand.contour][cand.tip_index]
-            if any(np.linalg.norm(tip_c - q) < 2.0 for q in seen_tips):
-                continue
-            seen_tips.append(tip_c)
-            closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-            tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset)
-            tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
-            if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
-                continue
-            n_cand += 1
-            cor = pearson(contour_signature(closed, ip.corr_arc_px, ip.corr_samples), sig_left)
-            if best is None or cor > best[0]:
-                poly = closed.astype(np.float32)
-                holes = [q for i, q in enumerate(contours) if i != cand.contour
-                         and cv2.pointPolygonTest(poly, (float(q[0, 0]), float(q[0, 1])), False) > 0]
-                if ip.snap_tip:
-                    tip = distort(calib.right, _foot_on_line(tip_u, line))[0]
-                best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path))
+            band_contours = attempt[0]
+            if band_contours is None:
+                band = _window_band(right, r, params, c, left, int(ip.search_window_px))
+                if band is None:
+                    break
+                thin = three_layer_contour(band.mask, params.contour.max_iterations)
+                band_contours = (band, [band.to_original(q) for q in trace_contours(thin)])
+                bands_done.append(band_contours)
+            band, contours = band_contours
+            cut_off = False
+            for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale):
+                if not cand.valid:
+                    continue
+                if _touches_border(contours[cand.contour], band.box, shape):
+                    cut_off = True
+                    continue
+                tip_c = contours[cand.contour][cand.tip_index]
+                if any(np.linalg.norm(tip_c - q) < 2.0 for q in seen_tips):
+                    continue
+                seen_tips.append(tip_c)
+                closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
+                tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset)
+                tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
+                if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
+                    continue
+                cor = pearson(contour_signature(closed, ip.corr_arc_px, ip.corr_samples), sig_left)
+                scores.append((tip.copy(), cor))
+                if best is None or cor > best[0]:
+                    poly = closed.astype(np.float32)
+                    holes = [q for i, q in enumerate(contours) if i != cand.contour
+                             and cv2.pointPolygonTest(poly, (float(q[0, 0]), float(q[0, 1])), False) > 0]
+                    if ip.snap_tip:
+                        tip = distort(calib.right, _foot_on_line(tip_u, line))[0]
+                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path))
+            if not cut_off:
+                break
     if best is None or best[0] < ip.min_correlation:
         got = "no candidate" if best is None else f"best correlation {best[0]:.2f}"
         raise NotFoundError(f"no right-image thread matches the left one along the epipolar line ({got})")
     thread = best[1]
     thread.windows = [tuple(c) for c in centres]
-    thread.candidates = n_cand
+    thread.candidates = len(scores)
+    thread.scores = scores
     return thread
 
 
@@ -422,7 +487,7 @@ class KeypointMatch:
 
     keypoints: np.ndarray      # (G, 2)
     predicted: np.ndarray      # (G, 2) affine predictions (Eq. 12), tip: the right tip
-    steps: list                # per key point: "tip", "alg3", "alg4", "+epipolar", "dropped"...
+    steps: list                # per key point: "start", "epipolar", "alg3", "alg4", "+epipolar", "+depth"...
 
 
 def _profile_along_lines(calib: StereoCalibration, points_u: np.ndarray, lines: np.ndarray, thread: RightThread,
@@ -471,16 +536,78 @@ def _depths_of_pairs(calib: StereoCalibration, xl: np.ndarray, xr: np.ndarray) -
     return rays * z[:, None]
 
 
+def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
+    """Centreline end of the thread's other end (where it enters the tissue), original pixels.
+
+    ``closed`` starts at the tip; the other end is the sharpest convex turn (Eq. 5, signed) of
+    the outline between 30 % and 70 % of its arc length, moved onto the centreline like the tip
+    (``ccic.centreline_tip``). None when no turn there reaches ``ccic.min_tip_angle``.
+    """
+    pts = np.asarray(closed, dtype=float)
+    s = ccic_mod.arc_length(pts)
+    ang = ccic_mod.angle_change(pts, params.ccic.eta_1, signed=True)
+    mid = (s > 0.3 * s[-1]) & (s < 0.7 * s[-1]) & np.isfinite(ang)
+    if not mid.any():
+        return None
+    convex = ang * _convex_sign(pts)  # > 0 at convex turns
+    i = int(np.flatnonzero(mid)[np.argmax(convex[mid])])
+    if np.degrees(convex[i]) < params.ccic.min_tip_angle:
+        return None
+    end, _, _ = ccic_mod.centreline_tip(np.roll(pts, -int(i), axis=0), scale, params.ccic.tip_offset)
+    return end
+
+
+def _convex_sign(pts: np.ndarray) -> float:
+    """+1 if convex turns of this outline have a positive signed ``angle_change``, else -1."""
+    x, y = pts[:, 0], pts[:, 1]
+    area = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
+    return 1.0 if area > 0 else -1.0
+
+
+def far_end_pair(calib: StereoCalibration, left, thread: "RightThread", params) -> np.ndarray | None:
+    """``(2, 2)`` left/right original pixels of the thread's far end, if both views show it
+    consistently (within ``ipdic.tip_epipolar_px`` of each other's epipolar line), else None."""
+    if left.band is None:
+        return None
+    fl = far_end(left.contour, left.band.scale, params)
+    fr = far_end(thread.contour, thread.band.scale, params)
+    if fl is None or fr is None:
+        return None
+    if calib.epipolar_distance(fl.reshape(1, 2), fr.reshape(1, 2))[0] > params.ipdic.tip_epipolar_px:
+        return None
+    return np.array([fl, fr])
+
+
+def _thread_arc(outline: np.ndarray, far_index: int, points: np.ndarray) -> np.ndarray:
+    """Arc position along the thread (tip = 0) of points near a closed outline starting at the tip.
+
+    Each point takes the arc length of its nearest outline vertex; vertices past ``far_index``
+    (the other side of the thread, walked back) are mapped onto the first side's scale.
+    """
+    s = ccic_mod.arc_length(outline)
+    total = s[-1] + np.linalg.norm(outline[-1] - outline[0])
+    _, j = cKDTree(outline).query(points)
+    sf = s[far_index]
+    return np.where(j <= far_index, s[j], sf * (total - s[j]) / max(total - sf, 1e-9))
+
+
 def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.ndarray, good: np.ndarray,
-                        fill: np.ndarray) -> np.ndarray:
+                        fill: np.ndarray, arc: np.ndarray, far: tuple[float, np.ndarray, np.ndarray] | None
+                        ) -> np.ndarray:
     """Right points (undistorted) of key points ``fill`` from depths interpolated between ``good`` ones.
 
-    Depth is interpolated linearly in the left key points' arc length (held constant beyond the
-    outermost good points); the left ray at that depth is projected into the right camera.
+    Depth is interpolated linearly in the thread arc length ``arc`` of the key points (held
+    constant beyond the outermost good points); ``far`` = (arc, left, right undistorted pixels)
+    of the thread's far end adds one more good point beyond the grasp. The left ray at the
+    interpolated depth is projected into the right camera.
     """
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
-    z_good = _depths_of_pairs(calib, kl_u[good], kr_u[good])[:, 2]
-    z = np.interp(arc[fill], arc[good], z_good)
+    a_good, xl, xr = arc[good], kl_u[good], kr_u[good]
+    if far is not None:
+        a_good = np.append(a_good, far[0])
+        xl, xr = np.vstack([xl, far[1]]), np.vstack([xr, far[2]])
+    order = np.argsort(a_good)
+    z_good = _depths_of_pairs(calib, xl, xr)[:, 2]
+    z = np.interp(arc[fill], a_good[order], z_good[order])
     rays = np.linalg.solve(calib.left.K, np.column_stack([kl_u[fill], np.ones(len(fill))]).T).T
     x = (rays * z[:, None]) @ calib.R.T + calib.T
     x = x @ calib.right.K.T
@@ -488,7 +615,8 @@ def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.nda
 
 
 def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, params,
-                geometry: StereoGeometry | None = None, start_right: np.ndarray | None = None) -> KeypointMatch:
+                geometry: StereoGeometry | None = None, start_right: np.ndarray | None = None,
+                left=None) -> KeypointMatch:
     """III-C: right key points for the left ones (tip first), Updates 1-2 (see module docstring).
 
     The loop runs on undistorted pixels (the right outlines are undistorted once); Algorithms 3
@@ -497,7 +625,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     taken directly (it already is a centreline point on the line); Update 2 runs when there is
     none, and its result is slid onto the line the same way. ``start_right`` is the right
     point of the first left key point (default: the right tip; the grasp for the second set
-    of a self-crossing thread).
+    of a self-crossing thread). ``left`` (the ``LeftDetection``) lets the depth interpolation
+    use the thread's far end as a second anchor beyond the grasp (``far_end_pair``).
     """
     ip = params.ipdic
     geometry = geometry or stereo_geometry(calib, ip)
@@ -506,11 +635,24 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     g = len(kl)
     kl_u = calib.left.undistort(kl)
     lines = np.atleast_2d(calib.epipolar_line(kl))
-    rings = [calib.right.undistort(q.astype(float)) for q in [thread.contour] + list(thread.holes)]
+    rings_u = [calib.right.undistort(q.astype(float)) for q in [thread.contour] + list(thread.holes)]
+    arc0 = ccic_mod.arc_length(rings_u[0])
+    near_tip_arc = 3.0 * params.keypoints.eta_2
+    lazy: dict = {}
+
+    def update2_rings(which: str) -> Rings:
+        """``keypoints.Rings`` for Algorithms 3/4, built on first use. Algorithm 3 ignores outline
+        points near the outline's start (the tip, for the grasp click); near the tip the same
+        outline started at its far side ("far") is used instead."""
+        if which not in lazy:
+            main = rings_u[0] if which == "tip" else np.roll(rings_u[0], -(len(rings_u[0]) // 2), axis=0)
+            lazy[which] = Rings([main] + rings_u[1:])
+        return lazy[which]
     width = float(thread.width)
     snap = ip.snap_radius_widths * width
-    crossings = crossings_of_lines(rings, lines, ip.max_chord_widths * width) if epi else None
-    tree = cKDTree(rings[0])
+    outline = ThreadOutline(rings_u) if epi else None
+    max_chord = ip.max_chord_widths * width
+    tree = cKDTree(rings_u[0])
     out_u = np.full((g, 2), np.nan)
     pred_u_all = np.full((g, 2), np.nan)
     start = thread.tip if start_right is None else np.asarray(start_right, dtype=float).reshape(2)
@@ -520,28 +662,32 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     tangents = np.zeros((g, 2))
     anchor_l, anchor_r = kl_u[0], out_u[0]
     anchor_left_px = kl[0]
+    n_tri = int(min(ip.triangle_k, len(geometry.vp)))
     last_r = out_u[0]
 
     def nearest_crossing(k: int, p: np.ndarray) -> np.ndarray | None:
-        c = crossings[k]
+        c = outline.centre_crossings(lines[k], p, snap, max_chord)
         if not len(c):
             return None
-        dc = np.hypot(c[:, 0] - p[0], c[:, 1] - p[1])
-        i = int(np.argmin(dc))
-        return c[i] if dc[i] <= snap else None
+        return c[int(np.argmin(np.hypot(c[:, 0] - p[0], c[:, 1] - p[1])))]
 
     for k in range(1, g):
         # Update 1: virtual points around the current pair, maximum triangle (Eq. 13)
-        idx = geometry.vp.nearest(anchor_left_px, ip.triangle_k)
-        vl = geometry.vp_left_u[idx]
-        if ip.triangle_plane == "anchor":  # the virtual points slid along their left rays to the anchor depth
-            vr = geometry.right_at_depth(idx, _depth_of_pair(calib, anchor_l, anchor_r)[2])
-        else:
+        anchor_3d = geometry.point_of_pair(anchor_l, anchor_r)
+        if ip.triangle_plane == "anchor":  # nearest in the left image, slid along their rays to the anchor depth
+            idx = geometry.vp.tree.query(anchor_left_px, k=n_tri)[1]
+            vr = geometry.right_at_depth(idx, anchor_3d[2])
+        else:  # the virtual points nearest to the current key point in 3D, as they are
+            idx = geometry.vp.tree_3d.query(anchor_3d, k=n_tri)[1]
             vr = geometry.vp_right_u[idx]
-        i, j, _ = max_virtual_triangle(anchor_l, anchor_r, vl, vr, ip.min_triangle_shape)
-        h = affine_from_pairs(np.array([anchor_l, vl[i], vl[j]]), np.array([anchor_r, vr[i], vr[j]]),
-                              ip.min_triangle_shape)
-        pred = apply_affine(h, kl_u[k])
+        vl = geometry.vp_left_u[idx]
+        best = _best_pair(anchor_l, anchor_r, vl, vr, ip.min_triangle_shape)
+        if best is None:  # no admissible triangle (degenerate V^C near the point): keep the disparity
+            pred = kl_u[k] + (anchor_r - anchor_l)
+        else:  # Eq. 12: the affine of the virtual plane (its triangles passed the collinearity test)
+            i, j, _ = best
+            h = _affine_exact(np.array([anchor_l, vl[i], vl[j]]), np.array([anchor_r, vr[i], vr[j]]))
+            pred = apply_affine(h, kl_u[k])
         point = None
         if epi:
             pred = _foot_on_line(pred, lines[k])
@@ -553,13 +699,15 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
             dist, near = tree.query(pred)
             if dist > ip.update_distance_px:
                 step = "alg3"
+                a = arc0[int(near)]
+                use = update2_rings("far" if min(a, arc0[-1] - a) < near_tip_arc else "tip")
                 try:
-                    point = out_of_edge_refinement(pred, rings, width, params).point
+                    point = out_of_edge_refinement(pred, use, width, params).point
                 except NotFoundError:
                     point = None
             else:
                 step = "alg4"
-                res = on_edge_refinement(rings, int(near), last_r, width, params)
+                res = on_edge_refinement(update2_rings("tip"), int(near), last_r, width, params)
                 point = None if res is None else res[0]
             if point is None:
                 point, step = pred, step + "-failed"
@@ -585,7 +733,16 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         good[0] = True  # the tip: an end point, matched in both directions
         if (~good).any():
             fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))
-            out_u[fill] = _interpolated_right(calib, kl_u, out_u, good, fill)
+            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
+            far = None
+            pair = far_end_pair(calib, left, thread, params) if left is not None else None
+            if pair is not None:
+                outline = np.asarray(left.contour, dtype=float)
+                fi = int(cKDTree(outline).query(pair[0])[1])
+                t = _thread_arc(outline, fi, np.vstack([kl, pair[:1]]))
+                arc = t[:-1]
+                far = (t[-1], calib.left.undistort(pair[:1])[0], calib.right.undistort(pair[1:])[0])
+            out_u[fill] = _interpolated_right(calib, kl_u, out_u, good, fill, arc, far)
             for k in fill:
                 steps[k] = steps[k].replace("+dropped", "") + "+depth"
     ok = np.all(np.isfinite(out_u), axis=1)

@@ -1,7 +1,8 @@
 """Key points of the thread in the left image (paper Sec. III-A, Algorithms 3 and 4, stop criteria).
 
 * Algorithm 3, out-of-edge refinement (the grasp click): the contour point ``P_j`` nearest to the
-  click inside the RoI (side ``keypoints.roi_size``), the line through click and ``P_j``, the other
+  click inside the RoI (side ``keypoints.roi_size``) and more than ``2 eta_2`` of outline away from
+  the tip (a thread bending back must not pull the grasp onto its own tip), the line through click and ``P_j``, the other
   crossing ``P_k`` of that line with the thread's outlines nearest to ``P_j``; result
   ``(P_j + P_k) / 2``. ``P_j`` and ``P_k`` give the contour indices ``I_1``, ``I_2``.
 * Algorithm 4, on-edge refinement: from a contour point ``P_i``, a line orthogonal to the
@@ -11,6 +12,9 @@
   Crossings are found with subpixel interpolation on the outline polylines.
   A pair farther apart than ``max_width_ratio`` thread widths (a crossing, a junction with
   clutter) gives no key point.
+* Grasp, made robust: Alg. 3 gives ``I_1``/``I_2``; the reported grasp is the foot of the click on
+  a quadratic fitted to the Alg. 4 mid-points within ``eta_2`` of ``I_1`` (pairs of implausible
+  width - a shadow or clutter bump on the outline - excluded), falling back to Alg. 3's mid-point.
 * Planning: contour points every ``eta_2`` pixels of *arc length* from the contour tip (the paper's
   ``eta_2`` elements of a contour at original resolution; with upsampling the element count would
   change meaning, arc length does not). The walk goes round the outline in the direction that
@@ -29,6 +33,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from scipy.spatial import cKDTree
+
 from .ccic import arc_length
 from .errors import NotFoundError
 
@@ -45,31 +51,54 @@ def _perp(v: np.ndarray) -> np.ndarray:
     return np.array([-v[1], v[0]])
 
 
-def line_crossings(rings: list[np.ndarray], p: np.ndarray, d: np.ndarray, reach: float) -> list[Crossing]:
-    """Crossings of the line ``p + t d`` (unit ``d``) with closed polylines, ``|t| <= reach``."""
-    out: list[Crossing] = []
-    for ri, pts in enumerate(rings):
-        near = np.abs(pts - p).max(axis=1) <= reach + 2.0
-        if not near.any():
-            continue
-        rel = pts - p
-        h = d[0] * rel[:, 1] - d[1] * rel[:, 0]
-        h_next = np.roll(h, -1)
-        cand = np.flatnonzero(near & ((h == 0) | (h * h_next < 0)))
-        for i in cand:
-            j = (i + 1) % len(pts)
-            f = 0.0 if h[i] == 0 else h[i] / (h[i] - h_next[i])
-            x = pts[i] + f * (pts[j] - pts[i])
-            t = float(np.dot(x - p, d))
-            if abs(t) <= reach:
-                out.append(Crossing(t, x, ri, i + f))
-    return out
+class Rings(list):
+    """The thread's closed outlines (``[0]`` = the main outline P^S, then loop holes) with a
+    KD-tree over all their points, so a line's crossings are looked for only near the line's
+    piece of interest instead of along the whole outline."""
+
+    def __init__(self, rings):
+        super().__init__(np.asarray(r, dtype=np.float64) for r in rings)
+        self.points = np.vstack(self)
+        self.ring = np.concatenate([np.full(len(r), i) for i, r in enumerate(self)])
+        self.local = np.concatenate([np.arange(len(r)) for r in self])
+        starts = np.cumsum([0] + [len(r) for r in self])[:-1]
+        nxt = np.arange(len(self.points)) + 1
+        ends = starts + np.array([len(r) for r in self]) - 1
+        nxt[ends] = starts  # closed: the last point links back to the first
+        self.next = nxt
+        self.tree = cKDTree(self.points)
+        # outline elements spanning ~2 px of arc: the chord of the local tangent (Alg. 4 "tangent")
+        main = self[0]
+        length = float(np.linalg.norm(np.diff(main, axis=0), axis=1).sum())
+        self.tangent_step = max(int(round(len(main) / max(length, 1.0) * 2.0)), 1)
+
+
+def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi: float) -> list[Crossing]:
+    """Crossings of the segment ``p + t d`` (unit ``d``, ``t_lo <= t <= t_hi``) with the closed outlines."""
+    centre = p + 0.5 * (t_lo + t_hi) * d
+    idx = np.array(rings.tree.query_ball_point(centre, 0.5 * (t_hi - t_lo) + 2.0), dtype=np.int64)
+    if len(idx) == 0:
+        return []
+    pts, nxt = rings.points, rings.next
+    a, b = pts[idx], pts[nxt[idx]]
+    ha = d[0] * (a[:, 1] - p[1]) - d[1] * (a[:, 0] - p[0])
+    hb = d[0] * (b[:, 1] - p[1]) - d[1] * (b[:, 0] - p[0])
+    hit = (ha == 0) | (ha * hb < 0)
+    if not hit.any():
+        return []
+    idx, a, b, ha, hb = idx[hit], a[hit], b[hit], ha[hit], hb[hit]
+    f = np.where(ha == 0, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
+    x = a + f[:, None] * (b - a)
+    t = (x - p) @ d
+    keep = (t >= t_lo) & (t <= t_hi)
+    return [Crossing(float(t[k]), x[k], int(rings.ring[idx[k]]), float(rings.local[idx[k]] + f[k]))
+            for k in np.flatnonzero(keep)]
 
 
 def _other_crossing(rings, p, d, exclude_t: float, max_gap: float, min_gap: float) -> Crossing | None:
     """Crossing nearest to ``exclude_t`` along the line, at least ``min_gap`` and at most ``max_gap`` from it."""
     best = None
-    for c in line_crossings(rings, p, d, abs(exclude_t) + max_gap):
+    for c in line_crossings(rings, p, d, exclude_t - max_gap, exclude_t + max_gap):
         gap = abs(c.t - exclude_t)
         if min_gap <= gap <= max_gap and (best is None or gap < abs(best.t - exclude_t)):
             best = c
@@ -90,6 +119,10 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     main = rings[0]
     half = kp.roi_size / 2.0
     in_roi = np.abs(main - click).max(axis=1) <= half
+    # the outline starts at the thread's tip: the grasp is not within 2 eta_2 of arc of it
+    s = arc_length(main)
+    total = s[-1] + np.linalg.norm(main[-1] - main[0])
+    in_roi &= np.minimum(s, total - s) > 2.0 * kp.eta_2
     if not in_roi.any():
         raise NotFoundError("the thread does not pass through the RoI of the grasp click")
     idx = np.flatnonzero(in_roi)
@@ -109,15 +142,18 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
 
 
 def on_edge_refinement(rings: list[np.ndarray], index: int, last_keypoint: np.ndarray, width: float,
-                       params) -> tuple[np.ndarray, np.ndarray, Crossing] | None:
-    """Algorithm 4 at outline point ``rings[0][index]``; returns (point, unit normal, opposite crossing)."""
+                       params, tangent: bool = False) -> tuple[np.ndarray, np.ndarray, Crossing] | None:
+    """Algorithm 4 at outline point ``rings[0][index]``; returns (point, unit normal, opposite crossing).
+
+    ``tangent`` forces the local-tangent line whatever ``keypoints.on_edge_direction`` says.
+    """
     kp = params.keypoints
     main = rings[0]
     pi = main[index]
-    if kp.on_edge_direction == "paper":
+    if kp.on_edge_direction == "paper" and not tangent:
         along = pi - last_keypoint
     else:
-        step = max(int(round(len(main) / max(arc_length(main)[-1], 1.0) * 2.0)), 1)
+        step = rings.tangent_step if isinstance(rings, Rings) else 2
         along = main[(index + step) % len(main)] - main[index - step]
     if np.linalg.norm(along) < 1e-9:
         return None
@@ -126,6 +162,53 @@ def on_edge_refinement(rings: list[np.ndarray], index: int, last_keypoint: np.nd
     if pj is None:
         return None
     return 0.5 * (pi + pj.point), n, pj
+
+
+def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, params
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Algorithm 4 ("tangent" line) at many outline points at once.
+
+    Returns mid-points (M, 2), unit normals (M, 2), pair distances (M,) and a validity mask (M,)
+    (False where no opposite crossing lies within ``max_width_ratio`` widths).
+    """
+    kp = params.keypoints
+    main = rings[0]
+    n = len(main)
+    idx = np.asarray(indices, dtype=np.int64) % n
+    m = len(idx)
+    p = main[idx]
+    along = main[(idx + rings.tangent_step) % n] - main[idx - rings.tangent_step]
+    along /= np.maximum(np.linalg.norm(along, axis=1, keepdims=True), 1e-12)
+    nrm = np.stack([-along[:, 1], along[:, 0]], 1)
+    max_gap, min_gap = kp.max_width_ratio * width, 0.5 * min(width, 2.0)
+    mids, gaps, ok = p.copy(), np.zeros(m), np.zeros(m, bool)
+    if m == 0:
+        return mids, nrm, gaps, ok
+    lists = rings.tree.query_ball_point(p, max_gap + 2.0)
+    lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=m)
+    if lens.sum() == 0:
+        return mids, nrm, gaps, ok
+    seg = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+    line = np.repeat(np.arange(m), lens)
+    a, b = rings.points[seg], rings.points[rings.next[seg]]
+    pl, dl = p[line], nrm[line]
+    ha = dl[:, 0] * (a[:, 1] - pl[:, 1]) - dl[:, 1] * (a[:, 0] - pl[:, 0])
+    hb = dl[:, 0] * (b[:, 1] - pl[:, 1]) - dl[:, 1] * (b[:, 0] - pl[:, 0])
+    hit = (ha == 0) | (ha * hb < 0)
+    f = np.where(ha == 0, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
+    x = a + f[:, None] * (b - a)
+    t = np.abs(np.einsum("ij,ij->i", x - pl, dl))
+    good = hit & (t >= min_gap) & (t <= max_gap)
+    if not good.any():
+        return mids, nrm, gaps, ok
+    line, t, x = line[good], t[good], x[good]
+    order = np.lexsort((t, line))
+    first = order[np.concatenate([[True], np.diff(line[order]) != 0])]
+    sel = line[first]
+    ok[sel] = True
+    gaps[sel] = t[first]
+    mids[sel] = 0.5 * (p[sel] + x[first])
+    return mids, nrm, gaps, ok
 
 
 def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarray, origin: np.ndarray,
@@ -152,6 +235,63 @@ def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarra
     return points + shift[:, None] * normals
 
 
+def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: float, width: float,
+                          params) -> tuple[np.ndarray, np.ndarray] | None:
+    """Foot of ``click`` on the thread's centreline near outline index ``index`` (robust Alg. 3).
+
+    Alg. 4 mid-points every 2 px of arc within ``eta_2`` of ``index`` whose pair distance is
+    0.6-1.4 widths (so a bump of clutter or shadow on the outline does not count) are fitted by a
+    quadratic along their principal axis, refitted twice without points off the fit; returns (foot point, unit normal there), or None when
+    fewer than 5 mid-points are valid.
+    """
+    main = rings[0]
+    s = arc_length(main)
+    total = s[-1]
+    i0 = int(round(index)) % len(main)
+    offsets = np.arange(-params.keypoints.eta_2, params.keypoints.eta_2 + 1, 2.0)
+    targets = (s[i0] + offsets) % max(total, 1e-9)
+    idx = np.minimum(np.searchsorted(s, targets), len(main) - 1)
+    mids, _, gaps, ok = on_edge_batch(rings, idx, width, params)
+    mids = mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)]
+    if len(mids) < 5:
+        return None
+    for _ in range(3):  # refit without outliers (mid-points of a side branch, a clutter bump)
+        centre = mids.mean(axis=0)
+        _, _, vt = np.linalg.svd(mids - centre, full_matrices=False)
+        ax, nx = vt[0], vt[1]
+        t = (mids - centre) @ ax
+        h = (mids - centre) @ nx
+        coef = np.polyfit(t, h, 2 if np.ptp(t) > 2 * width else 1)
+        res = np.abs(h - np.polyval(coef, t))
+        good = res <= max(0.75, 3.0 * np.median(res))
+        if good.all() or good.sum() < 5:
+            break
+        mids = mids[good]
+    tt = np.linspace(t.min(), t.max(), 400)
+    curve = centre + tt[:, None] * ax + np.polyval(coef, tt)[:, None] * nx
+    j = int(np.argmin(np.linalg.norm(curve - click, axis=1)))
+    slope = np.polyval(np.polyder(coef), tt[j])
+    tangent = ax + slope * nx
+    tangent /= np.linalg.norm(tangent)
+    return curve[j], _perp(tangent)
+
+
+def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, params
+          ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Algorithm 4 at successive outline indices: (points, normals) of the valid refinements."""
+    if params.keypoints.on_edge_direction == "tangent":
+        mids, nrm, _, ok = on_edge_batch(rings, indices, width, params)
+        return list(mids[ok]), list(nrm[ok])
+    pts, normals = [], []
+    for i in indices:  # the paper's line depends on the previous key point: sequential
+        res = on_edge_refinement(rings, int(i), last, width, params)
+        if res is not None:
+            last = res[0]
+            pts.append(res[0])
+            normals.append(res[1])
+    return pts, normals
+
+
 @dataclass
 class KeyPoints:
     keypoints: np.ndarray        # (G, 2) tip first, grasp last
@@ -168,7 +308,11 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     """Key points from the tip to the grasp (stop criteria), plus the Fig. 14 second set."""
     kp = params.keypoints
     eta = float(kp.eta_2)
-    grasp = out_of_edge_refinement(np.asarray(grasp_click, float), [closed] + holes, width, params)
+    rings = Rings([closed] + holes)
+    grasp = out_of_edge_refinement(np.asarray(grasp_click, float), rings, width, params)
+    foot = local_centreline_foot(np.asarray(grasp_click, float), rings, grasp.i1, width, params)
+    if foot is not None:
+        grasp.point, grasp.normal = foot
     s = arc_length(closed)
     total = s[-1] + np.linalg.norm(closed[-1] - closed[0])
 
@@ -186,32 +330,28 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         closed = np.roll(closed[::-1], 1, axis=0)
         s = arc_length(closed)
         stops = [(total - a) % total for a in stops]
-    rings = [closed] + holes
+        rings = Rings([closed] + holes)
 
-    pts, normals, arcs = [], [], []
+    arcs = np.arange(1, max(int(total // eta), 1) + 1) * eta
+    arcs = arcs[arcs < total - eta]
+    stopped = np.zeros(len(arcs), bool)
+    for st in stops:  # stop criteria |I_c - I_1| < eta_2 or |I_c - I_2| < eta_2
+        stopped |= np.abs(arcs - st) < eta
+    n_walk = int(np.argmax(stopped)) if stopped.any() else len(arcs)
+    walk_idx = np.minimum(np.searchsorted(s, arcs), len(closed) - 1)
     last = np.asarray(tip, float)
-    a = eta
-    while a < total - eta and not any(abs(a - st) < eta for st in stops):
-        i = min(int(np.searchsorted(s, a)), len(closed) - 1)
-        res = on_edge_refinement(rings, i, last, width, params)
-        if res is not None:
-            last = res[0]
-            pts.append(res[0]); normals.append(res[1]); arcs.append(a)
-        a += eta
+    pts, normals = _walk(rings, walk_idx[:n_walk], last, width, params)
     n_main = len(pts)
+    if pts:
+        last = pts[-1]
     extra_pts, extra_n = [], []
     big_holes = [h for h in holes if abs(cv2.contourArea(h.astype(np.float32))) > (2.0 * width) ** 2]
     if big_holes:  # Fig. 14: go on round the rest of the outline
-        a = max(stops) + eta
+        rest = walk_idx[(arcs > max(stops) + 0.5 * eta)]
         known = [np.asarray(tip, float), grasp.point] + pts
-        while a < total - eta:
-            i = min(int(np.searchsorted(s, a)), len(closed) - 1)
-            res = on_edge_refinement(rings, i, last, width, params)
-            if res is not None:
-                last = res[0]
-                if min(np.linalg.norm(np.array(known) - res[0], axis=1)) > 0.6 * eta:
-                    extra_pts.append(res[0]); extra_n.append(res[1]); known.append(res[0])
-            a += eta
+        for q, nq in zip(*_walk(rings, rest, last, width, params)):
+            if min(np.linalg.norm(np.array(known) - q, axis=1)) > 0.6 * eta:
+                extra_pts.append(q); extra_n.append(nq); known.append(q)
     g_point = grasp.point
     if kp.profile_refine and darkness is not None:
         all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)

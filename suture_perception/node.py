@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import collections
 import math
+import os
 import sys
 import threading
 import time
@@ -58,11 +59,11 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from . import ros_env
+from . import ipdic, ros_env
 from .calibration import CameraModel, StereoCalibration
 from .detect import DetectionResult
 from .errors import InputError, NotFoundError
-from .overlay import left_overlay
+from .overlay import stereo_overlay
 from .params import NODE_NAME, SCHEMA, Params, Spec, coerce, load_params
 from .ros_conversions import (camera_info_to_model, delete_markers, image_to_numpy, ns_to_stamp,
                               numpy_to_image, path_msg, pose_stamped, stamp_to_ns, thread_markers)
@@ -101,6 +102,7 @@ class Target:
     grasp: np.ndarray
     stamp_ns: int | None
     generation: int
+    created: float  # time.monotonic() of the grasp click
 
 
 @dataclass
@@ -139,14 +141,19 @@ class ClickPairer:
         self.tip = None
 
 
-def nearest_frame(frames: list[Frame], stamp_ns: int | None, tolerance_s: float) -> Frame | None:
-    """The buffered pair whose stamp is nearest ``stamp_ns`` if within ``tolerance_s``, else the
-    newest pair (also for an unstamped click); None when nothing is buffered."""
+def choose_frame(frames: list[Frame], stamp_ns: int | None, tolerance_s: float,
+                 waited_s: float) -> Frame | None:
+    """The pair a click pair is processed on: the buffered pair nearest the click stamp if it
+    is within ``tolerance_s``, else the newest (also for an unstamped click). None means wait:
+    nothing is buffered yet, or every buffered pair is older than the click and the clicked
+    pair may still be on its way (for at most ``tolerance_s`` after the click pair)."""
     if not frames:
         return None
     newest = max(frames, key=lambda f: f.stamp_ns)
     if stamp_ns is None:
         return newest
+    if newest.stamp_ns < stamp_ns and waited_s < tolerance_s:
+        return None
     best = min(frames, key=lambda f: abs(f.stamp_ns - stamp_ns))
     return best if abs(best.stamp_ns - stamp_ns) <= tolerance_s * 1e9 else newest
 
@@ -222,6 +229,8 @@ class SuturePerceptionNode(Node):
     """See the module docstring. ``detector`` is injectable for tests of the plumbing."""
 
     def __init__(self, detector: Callable[..., DetectionResult] | None = None, **node_kwargs: Any):
+        self._stop = threading.Event()
+        self._worker: threading.Thread | None = None  # destroy_node may run after a failed start
         super().__init__(NODE_NAME, **node_kwargs)
         if detector is None:
             from .detect import detect as detector
@@ -239,21 +248,22 @@ class SuturePerceptionNode(Node):
         self._track: Track | None = None
         self._generation = 0
         self._busy = False  # the worker is running a detection
+        self._wake = False  # a pair or a click arrived since the worker last looked
         self._state = "waiting_for_tip_click"
-        self._stop = threading.Event()
         # calibration: newest CameraInfo per side, the URL fallback, the cached rig
         self._info_models: list[CameraModel | None] = [None, None]
         self._info_keys: list[bytes | None] = [None, None]
-        self._info_time = [0.0, 0.0]
         self._url_models: list[CameraModel | None] = [None, None]
         self._calib_models: list[CameraModel] | None = None
         self._calib: StereoCalibration | None = None
+        self._prepared_calib: StereoCalibration | None = None
         self._left_frame_id: str | None = None
         self._left_size: tuple[int, int] | None = None  # (width, height)
         # statistics for /diagnostics
         self._level, self._message, self._last_error = "ok", "waiting for clicks", ""
         self._counts = collections.Counter()
         self._latencies: collections.deque[float] = collections.deque(maxlen=200)
+        self._detect_times: collections.deque[float] = collections.deque(maxlen=200)
         self._in_rate, self._out_rate = RateMeter(), RateMeter()
         self._last_length: float | None = None
         self._last_diag_pub = 0.0
@@ -293,6 +303,7 @@ class SuturePerceptionNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
 
+        self.add_pre_set_parameters_callback(self._report_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._worker = threading.Thread(target=self._work, name="suture_perception_worker", daemon=True)
@@ -313,7 +324,9 @@ class SuturePerceptionNode(Node):
         except InputError as exc:
             raise InputError(f"invalid parameter override: {exc}") from None
 
-    def _validate_parameters(self, parameters) -> SetParametersResult:
+    @staticmethod
+    def _parameter_problems(parameters) -> list[str]:
+        """``params.coerce`` messages for the invalid ones among ``parameters`` (ours only)."""
         reasons = []
         for param in parameters:
             sec, _, name = param.name.partition(".")
@@ -322,10 +335,20 @@ class SuturePerceptionNode(Node):
                     coerce(param.name, param.value)
                 except InputError as exc:
                     reasons.append(str(exc))
+        return reasons
+
+    def _report_parameters(self, parameters):
+        """Pre-set hook: log and report bad values, including those rclpy's descriptor range
+        check rejects before the on-set callback runs; the list is passed on unchanged."""
+        reasons = self._parameter_problems(parameters)
         if reasons:
-            reason = "; ".join(reasons)
-            self._report("error", f"parameter rejected: {reason}", log=True)
-            return SetParametersResult(successful=False, reason=reason)
+            self._report("error", f"parameter rejected: {'; '.join(reasons)}", log=True)
+        return parameters
+
+    def _validate_parameters(self, parameters) -> SetParametersResult:
+        reasons = self._parameter_problems(parameters)
+        if reasons:
+            return SetParametersResult(successful=False, reason="; ".join(reasons))
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters) -> None:
@@ -424,6 +447,7 @@ class SuturePerceptionNode(Node):
             "last_error": self._last_error,
             "latency_ms_last": f"{lat[-1] * 1e3:.1f}" if lat.size else "",
             "latency_ms_median": f"{np.median(lat) * 1e3:.1f}" if lat.size else "",
+            "detect_ms_median": f"{np.median(self._detect_times) * 1e3:.1f}" if lat.size else "",
             "input_pair_rate_hz": f"{self._in_rate.rate(now):.2f}",
             "output_rate_hz": f"{self._out_rate.rate(now):.2f}",
             "work_queue": str(work),
@@ -431,7 +455,7 @@ class SuturePerceptionNode(Node):
             "sync_queues": ",".join(map(str, self._sync.queue_lengths())),
             "thread_length_m": f"{self._last_length:.5f}" if self._last_length is not None else "",
         }
-        for key in ("images_left", "images_right", "pairs", "frames_dropped", "detections",
+        for key in ("images_left", "images_right", "pairs", "frames_dropped", "frames_superseded", "detections",
                     "failures", "rejected_messages", "errors", "warns", "debug_images"):
             values[key] = str(self._counts[key])
         status = DiagnosticStatus(level=_LEVELS[self._level], name=f"{self.get_name()}: pipeline",
@@ -459,7 +483,6 @@ class SuturePerceptionNode(Node):
         key = b"".join([bytes(str((msg.width, msg.height, msg.distortion_model)), "ascii"),
                         np.asarray(msg.d, float).tobytes(), np.asarray(msg.k, float).tobytes(),
                         np.asarray(msg.r, float).tobytes(), np.asarray(msg.p, float).tobytes()])
-        self._info_time[side] = time.monotonic()
         if key == self._info_keys[side]:
             return
         try:
@@ -531,6 +554,7 @@ class SuturePerceptionNode(Node):
                 if len(self._frames) == self._frames.maxlen:
                     self._counts["frames_dropped"] += 1  # drop-oldest: the worker is behind
                 self._frames.append(frame)
+            self._wake = True
             self._cond.notify()
 
     def _validate_click(self, u: float, v: float, frame_id: str) -> None:
@@ -566,6 +590,7 @@ class SuturePerceptionNode(Node):
     def _enqueue_click(self, click: Click) -> None:
         with self._cond:
             self._clicks.append(click)
+            self._wake = True
             self._cond.notify()
 
     def _on_reset(self, request, response):
@@ -593,16 +618,30 @@ class SuturePerceptionNode(Node):
                         self._process(*job)
                     finally:
                         self._busy = False
+                else:
+                    self._prepare_calibration()
             except Exception as exc:  # noqa: BLE001 - the worker must survive anything
                 self.get_logger().error(f"internal error: {exc!r}\n{traceback.format_exc()}")
                 self._report("error", f"internal error: {exc!r}")
 
+    def _prepare_calibration(self) -> None:
+        """While idle, build the stereo geometry of a new calibration (virtual points, epipolar
+        tables: ``ipdic.stereo_geometry`` caches it per calibration) so the first detection after
+        a click does not pay for it."""
+        calib = self._calib
+        if calib is not None and calib is not self._prepared_calib:
+            self._prepared_calib = calib  # once per calibration, also if it fails
+            try:
+                ipdic.stereo_geometry(calib, self._params.ipdic)
+            except (InputError, NotFoundError) as exc:  # the detection will report it
+                self.get_logger().warning(f"stereo geometry of the new calibration: {exc}")
+
     def _next_job(self):
         """Wait for work; returns ``(frame, tip, grasp, prior, generation)`` or None."""
         with self._cond:
-            self._cond.wait_for(lambda: (self._stop.is_set() or self._clicks
-                                         or (self._target is not None and self._recent)
-                                         or (self._track is not None and self._frames)), timeout=0.2)
+            # woken by a new pair or click; the timeout serves the click timeouts and waits
+            self._cond.wait_for(lambda: self._stop.is_set() or self._wake, timeout=0.2)
+            self._wake = False
             if self._stop.is_set():
                 return None
             now = time.monotonic()
@@ -616,14 +655,14 @@ class SuturePerceptionNode(Node):
                     self._generation += 1  # a new click pair takes over from tracking / older clicks
                     self._track = None
                     self._target = Target(np.array([tip.u, tip.v]), np.array([grasp.u, grasp.v]),
-                                          grasp.stamp_ns, self._generation)
+                                          grasp.stamp_ns, self._generation, grasp.received)
                     self.get_logger().info(f"grasp click ({grasp.u:.1f}, {grasp.v:.1f}): detecting")
             if self._pairer.expire(now):
                 self.get_logger().warning("tip click timed out without a grasp click; dropped")
             self._update_idle_state()
             if self._target is not None:
-                frame = nearest_frame(list(self._recent), self._target.stamp_ns,
-                                      self._params.node.click_stamp_tolerance)
+                frame = choose_frame(list(self._recent), self._target.stamp_ns,
+                                     self._params.node.click_stamp_tolerance, now - self._target.created)
                 if frame is None:
                     return None
                 target, self._target = self._target, None
@@ -632,6 +671,7 @@ class SuturePerceptionNode(Node):
                 return frame, target.tip, target.grasp, None, target.generation
             if self._track is not None and self._frames:
                 frame = max(self._frames, key=lambda f: f.stamp_ns)
+                self._counts["frames_superseded"] += len(self._frames) - 1  # only the newest counts
                 self._frames.clear()
                 if frame.stamp_ns <= self._track.last_stamp_ns:
                     return None
@@ -656,6 +696,10 @@ class SuturePerceptionNode(Node):
         except (InputError, NotFoundError) as exc:
             self._failed(frame, prior, exc, generation)
             return
+        except Exception as exc:  # noqa: BLE001 - a detector bug fails this frame, not the node
+            self.get_logger().error(f"detector raised {exc!r}\n{traceback.format_exc()}")
+            self._failed(frame, prior, exc, generation)
+            return
         with self._lock:
             if generation != self._generation:
                 return  # reset or a new click pair while detecting: result is stale
@@ -669,8 +713,10 @@ class SuturePerceptionNode(Node):
 
     def _failed(self, frame: Frame, prior: DetectionResult | None, exc: Exception,
                 generation: int) -> None:
-        kind = "not found" if isinstance(exc, NotFoundError) else "bad input"
-        level = "warn" if isinstance(exc, NotFoundError) else "error"
+        if isinstance(exc, NotFoundError):
+            kind, level = "not found", "warn"
+        else:
+            kind, level = ("bad input" if isinstance(exc, InputError) else "internal error"), "error"
         self._counts["failures"] += 1
         with self._lock:
             if generation != self._generation:
@@ -710,13 +756,14 @@ class SuturePerceptionNode(Node):
     def _publish_result(self, frame: Frame, result: DetectionResult, tip_click: np.ndarray,
                         grasp_click: np.ndarray) -> None:
         header = self._header(frame)
-        self._path_pub.publish(path_msg(result.points, result.path_orientations, header))
+        self._path_pub.publish(path_msg(result.points, result.reconstruction.path_orientations, header))
         self._tip_pub.publish(pose_stamped(result.tip_pose, header))
         self._grasp_pub.publish(pose_stamped(result.grasp_pose, header))
         self._marker_pub.publish(thread_markers(result.points, result.tip_pose.position,
                                                 result.grasp_pose.position, result.length, header))
         now = time.monotonic()
         self._latencies.append(now - frame.arrival)
+        self._detect_times.append(float(result.timing.get("total_s", float("nan"))))
         self._out_rate.tick(now)
         self._counts["detections"] += 1
         self._last_length = float(result.length)
@@ -727,16 +774,17 @@ class SuturePerceptionNode(Node):
 
     def _publish_debug(self, frame: Frame, result: DetectionResult, header: Header,
                        tip_click: np.ndarray, grasp_click: np.ndarray) -> None:
-        image = left_overlay(frame.left, result.left, tip_click, grasp_click)
+        image = stereo_overlay(frame.left, frame.right, result, tip_click, grasp_click)
         self._debug_pub.publish(numpy_to_image(image, header.frame_id, header.stamp))
         self._counts["debug_images"] += 1
 
     # ------------------------------------------------------------ shutdown
     def destroy_node(self):
         self._stop.set()
-        with self._cond:
-            self._cond.notify_all()
-        self._worker.join(timeout=5.0)
+        if self._worker is not None:
+            with self._cond:
+                self._cond.notify_all()
+            self._worker.join(timeout=5.0)
         return super().destroy_node()
 
 
@@ -745,9 +793,17 @@ def main(args: list[str] | None = None) -> int:
     """``suture_perception_node`` entry point (``ros2 run suture_perception suture_perception_node``).
 
     Exit code 0 after SIGINT/SIGTERM, 2 when the node cannot start (bad parameter override,
-    unreadable parameter file): one line on stderr.
+    unreadable parameter file): one line on stderr. DDS settings come from ``ros_env``; the
+    domain is the environment's ``ROS_DOMAIN_ID`` (ROS's default 0 when unset, so RViz and
+    rqt find the node; tests and the demo hand their private domain down).
     """
-    ros_env.apply()
+    try:
+        domain = int(os.environ.get("ROS_DOMAIN_ID") or 0)
+    except ValueError:
+        print(f"{NODE_NAME}: error: ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']!r} is not an integer",
+              file=sys.stderr)
+        return 2
+    ros_env.apply(domain_id=domain)
     rclpy.init(args=args)
     try:
         node = SuturePerceptionNode()

@@ -5,6 +5,10 @@
 the detected tip and grasp (cyan / magenta circles), the key points (orange dots, second set
 blue) and the centreline through them; two zoomed insets (tip and grasp, 4x) sit in the top
 corners, or the bottom ones when the thread is near the top.
+
+``stereo_overlay`` puts that next to the annotated right image (``draw_right``: the tip's
+epipolar curve and the sliding windows, the matched contour, the right key points) with lines
+joining the key point pairs; ``plot_3d`` renders the reconstructed 3D curve (matplotlib).
 """
 from __future__ import annotations
 
@@ -109,6 +113,92 @@ def left_overlay(image: np.ndarray, left, tip_click=None, grasp_click=None, zoom
         label = "tip" if k == 0 else "grasp"
         cv2.putText(img, label, (x + 6, y + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
     return img
+
+
+def draw_right(image: np.ndarray, result) -> np.ndarray:
+    """The annotated right image (BGR uint8): the tip's epipolar curve over the working depths
+    (yellow), the sliding-window positions evaluated (yellow squares), the matched thread's
+    contour (green), the matched key points (orange; second set blue), right tip and grasp."""
+    img = _to_bgr8(image)
+    thread = result.right_thread
+    if thread is not None:
+        _poly(img, thread.epipolar, (0, 220, 255), False)
+        for c in thread.windows:
+            cv2.rectangle(img, _pt(np.subtract(c, 4)), _pt(np.add(c, 4)), (0, 220, 255), 1, cv2.LINE_AA, SHIFT)
+        for hole in thread.holes:
+            _poly(img, hole, (0, 120, 0), True)
+        _poly(img, thread.contour, (0, 255, 0), True)
+    kr = np.asarray(result.keypoints_right, float)
+    ok = np.all(np.isfinite(kr), axis=1)
+    _poly(img, kr[ok], (0, 140, 255), False)
+    for p in kr[ok]:
+        cv2.circle(img, _pt(p), 2 * _ONE, (0, 140, 255), -1, cv2.LINE_AA, SHIFT)
+    extra = np.asarray(result.keypoints_extra_right if result.keypoints_extra_right is not None else [], float)
+    for p in extra.reshape(-1, 2):
+        if np.all(np.isfinite(p)):
+            cv2.circle(img, _pt(p), 2 * _ONE, (255, 80, 0), -1, cv2.LINE_AA, SHIFT)
+    cv2.circle(img, _pt(result.tip_right), 5 * _ONE, (255, 255, 0), 1, cv2.LINE_AA, SHIFT)
+    cv2.circle(img, _pt(result.grasp_right), 5 * _ONE, (255, 0, 255), 1, cv2.LINE_AA, SHIFT)
+    return img
+
+
+def stereo_overlay(left_image: np.ndarray, right_image: np.ndarray, result, tip_click=None,
+                   grasp_click=None) -> np.ndarray:
+    """Left overlay (with insets) and annotated right image side by side; thin lines join
+    every matched key point pair, and the lengths/correlation are written on top."""
+    left = left_overlay(left_image, result.left, tip_click, grasp_click)
+    right = draw_right(right_image, result)
+    if right.shape[0] != left.shape[0]:
+        right = cv2.resize(right, (int(right.shape[1] * left.shape[0] / right.shape[0]), left.shape[0]))
+    img = np.hstack([left, right])
+    off = np.array([left.shape[1], 0.0])
+    kr = np.asarray(result.keypoints_right, float)
+    for pl, pr in zip(np.asarray(result.left.keypoints, float), kr):
+        if np.all(np.isfinite(pr)):
+            cv2.line(img, _pt(pl), _pt(pr + off), (200, 200, 200), 1, cv2.LINE_AA, SHIFT)
+    text = f"length {result.length * 1e3:.2f} mm   reprojection {result.reprojection_error:.2f} px"
+    if result.right_thread is not None:
+        text += f"   Eq. 9 correlation {result.right_thread.correlation:.3f}"
+    cv2.putText(img, text, (left.shape[1] + 10, left.shape[0] - 14), cv2.FONT_HERSHEY_SIMPLEX, 0.8,
+                (255, 255, 255), 2, cv2.LINE_AA)
+    return img
+
+
+def plot_3d(result, path: str | Path) -> None:
+    """PNG of the 3D curve (matplotlib, Agg): smoothed curve, triangulated key points, tip and
+    grasp, in millimetres of the left camera optical frame (equal axis scales)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = np.asarray(result.points, float) * 1e3
+    fig = plt.figure(figsize=(7, 6), dpi=110)
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], color="tab:orange", lw=2, label="thread (smoothed)")
+    rec = result.reconstruction
+    if rec is not None and len(rec.raw_points):
+        raw = np.asarray(rec.raw_points) * 1e3
+        ax.scatter(raw[:, 0], raw[:, 1], raw[:, 2], s=10, color="tab:blue", label="triangulated key points")
+    ax.scatter(*pts[0], s=50, color="cyan", edgecolor="k", label="tip")
+    ax.scatter(*pts[-1], s=50, color="magenta", edgecolor="k", label="grasp")
+    span = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 + 1e-3
+    mid = (pts.max(axis=0) + pts.min(axis=0)) / 2
+    ax.set_xlim(mid[0] - span, mid[0] + span)
+    ax.set_ylim(mid[1] - span, mid[1] + span)
+    ax.set_zlim(mid[2] - span, mid[2] + span)
+    ax.invert_yaxis()  # optical frame: y down
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.set_title(f"tip to grasp: {result.length * 1e3:.2f} mm")
+    ax.legend(loc="upper left", fontsize=8)
+    try:
+        fig.savefig(str(path))
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror}") from None
+    finally:
+        plt.close(fig)
 
 
 def write_png(path: str | Path, image: np.ndarray) -> None:

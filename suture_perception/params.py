@@ -44,11 +44,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                         choices=("max", "gray")),
         "kernel_px": Spec(int, "Side of the closing kernel of the relative black-hat; > thread width (px).", 3, 101),
         "eps": Spec(float, "Added to the closing in the black-hat ratio; damps dark-pixel noise (grey levels).", 0.0, 255.0),
-        "threshold_frac": Spec(float, "Mask threshold as a fraction of the thread contrast near the tip click.", 0.05, 0.95),
-        "peak_percentile": Spec(float, "Percentile of the black-hat ratio in the tip RoI taken as thread contrast.", 50.0, 100.0),
+        "threshold_frac": Spec(float, "Mask threshold as a fraction of the local thread contrast.", 0.05, 0.95),
+        "peak_pixels": Spec(int, "Thread contrast = this-th largest black-hat ratio in the tip RoI (pixel count).", 1, 100000),
         "min_contrast": Spec(float, "Lowest allowed threshold of the black-hat ratio.", 0.0, 1.0),
+        "floor_frac": Spec(float, "Lowest local threshold as a fraction of the thread contrast near the tip click.", 0.0, 1.0),
+        "retry_floor_frac": Spec(float, "Floor of a second pass when the thread found misses the grasp click.", 0.0, 1.0),
+        "local_px": Spec(int, "Window of the local contrast peak the threshold follows (px).", 3, 301),
+        "min_peak": Spec(float, "Thread contrast (black-hat ratio) below this near the tip click: no thread.", 0.0, 1.0),
         "band_margin": Spec(int, "Margin around the thread pieces of the processed band (px).", 0, 500),
         "max_hole_area": Spec(float, "Holes in the mask smaller than this are filled (px^2).", 0.0, 1e6),
+        "max_hole_width": Spec(float, "Holes thinner on average (2 area / perimeter) are filled too (px).", 0.0, 100.0),
         "min_blob_area": Spec(float, "Mask pieces smaller than this are removed (px^2).", 0.0, 1e6),
     },
     "contour": {
@@ -89,8 +94,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                         choices=("paper", "epipolar")),
         "triangle_k": Spec(int, "Update 1: number of nearest virtual points searched for the max triangle (Eq. 13).",
                            3, 500),
-        "triangle_plane": Spec(str, "Update 1: use the chosen virtual points as they are (virtual, paper) or slid "
-                                    "along their left rays to the current key point's depth (anchor).",
+        "triangle_plane": Spec(str, "Update 1: virtual points nearest in 3D used as they are (virtual, paper) or "
+                                    "nearest in the left image slid to the key point's depth (anchor).",
                                choices=("virtual", "anchor")),
         "interpolate_depth": Spec(bool, "epipolar variant: key points without an epipolar crossing get the depth "
                                         "interpolated from their matched neighbours."),

@@ -1,17 +1,28 @@
 """DDS hygiene: keep every rclpy process of tests, demo and scripts on this machine.
 
-``local_dds_env()`` returns environment variables that pick a ROS domain id unique to the
-calling process tree and select the package's shared-memory-only Fast DDS profile
-(``config/fastdds_shm.xml``). ``apply()`` writes them into ``os.environ``; call it before
-``rclpy.init()``, and pass the same mapping to child processes (``subprocess.Popen(env=...)``)
-so they share the domain.
+``local_dds_env()`` returns environment variables for rmw_fastrtps_cpp: a ROS domain id
+unique to the calling process tree, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (the
+developer guide's rule) and the package's Fast DDS profile ``config/fastdds_shm.xml``.
+``apply()`` writes them into ``os.environ``; call it before ``rclpy.init()``, and pass the
+same mapping to child processes (``subprocess.Popen(env=...)``) so they share the domain.
 
-Why the discovery range is ``SYSTEM_DEFAULT`` and not ``LOCALHOST``: rmw_fastrtps_cpp turns
-``LOCALHOST`` into UDP locators (a 127.0.0.1 initial peer and a UDP metatraffic locator);
-with the SHM-only profile no transport can serve them and Fast DDS falls back to its
-builtin UDPv4 + small-SHM transports, opening UDP sockets on every interface. With
-``SYSTEM_DEFAULT`` the rmw leaves the profile alone: the participant owns a single SHM
-transport (64 MiB segment), so discovery and data can only reach processes on this host.
+What each piece does with rmw_fastrtps_cpp 9.3.3 / Fast DDS 3.2:
+
+* ``LOCALHOST`` makes the rmw drop the multicast discovery locators, add a UDPv4
+  metatraffic unicast locator and 127.0.0.1 initial peers, so discovery only reaches
+  processes of this host.
+* The profile turns Fast DDS's builtin transports off and declares two transports, in
+  this order: shared memory with a 64 MiB segment (a 1536x1024 bgr8 image is 4.7 MB),
+  which carries user data to readers on this host, and UDPv4 allowed only on 127.0.0.1,
+  which serves the rmw's UDPv4 locators, so every listening socket is bound to loopback.
+
+Known limit: under ``LOCALHOST`` this rmw version also appends its own default SHM
+(512 KiB) and unrestricted UDPv4 transports after the profile's, whatever the XML says.
+Their receive ports are already taken by the loopback transport, and locator selection
+prefers the first SHM transport, so neither carries our data, but the extra UDPv4
+transport still opens two send-only sockets: one on 0.0.0.0 and one on each non-loopback
+interface address (kernel-chosen ports; Fast DDS never reads them). test_dds.py measures
+all of this. ``SYSTEM_DEFAULT`` would avoid those two sockets but breaks the guide's rule.
 """
 from __future__ import annotations
 
@@ -50,7 +61,7 @@ def local_dds_env(domain_id: int | None = None, base: Mapping[str, str] | None =
         env.setdefault("ROS_DOMAIN_ID", str(unique_domain_id()))
     for key in _REMOVED:
         env.pop(key, None)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"  # the profile is Fast DDS XML
     profile = str(config_path(PROFILE_FILE))
     env["FASTDDS_DEFAULT_PROFILES_FILE"] = profile

@@ -49,11 +49,29 @@ def test_uint16_and_grey_images_give_the_same_ratio_as_uint8():
     np.testing.assert_array_equal(gray_channel(grey, "max"), grey)
 
 
-def test_threshold_is_half_the_thread_contrast(params):
+def test_threshold_is_a_fraction_of_the_thread_contrast(params):
     img = render(arc(), width=4.0, noise=2.0)
     r = darkness_image(img, params)
-    t = threshold_level(r, (50, 200, 250, 400), params.binarize)
-    assert 0.3 < t < 0.45  # the thread is 80 % darker; the threshold cuts it near half depth
+    t, floor = threshold_level(r, (50, 200, 250, 400), params.binarize)
+    # the thread is 80 % darker than around it; the threshold is threshold_frac of that
+    assert t == pytest.approx(params.binarize.threshold_frac * 0.8, abs=0.03)
+    assert floor == pytest.approx(params.binarize.floor_frac * 0.8, abs=0.03)
+    with pytest.raises(NotFoundError):   # a box of plain background: no thread contrast
+        threshold_level(r, (600, 500, 780, 590), params.binarize)
+
+
+def test_local_threshold_follows_a_fading_thread_but_drops_a_faint_shadow(params):
+    img = np.full((200, 400, 3), 200, np.uint8)
+    fade = np.linspace(40, 100, 300)                        # thread contrast fades from 80 % to 50 %
+    for k, x in enumerate(range(50, 350)):
+        img[99:102, x] = int(fade[k])
+    img[104:110, 60:120] = 150                              # a soft shadow right beside the dark end
+    band = binarize(img, params, (60, 80), (300, 120))
+    m = band.mask
+    s = band.scale
+    cols = (np.arange(55, 345) - band.x0) * s
+    assert m[(100 - band.y0) * s, cols].all()               # the whole thread, faint end included
+    assert not m[(108 - band.y0) * s, (np.arange(70, 110) - band.x0) * s].any()   # no shadow
 
 
 def test_band_mask_width_and_mid_line_match_the_thread(params):

@@ -39,9 +39,12 @@ def test_sharpest_corner_is_the_candidate_tip(params):
     tri = np.array([[20, 60], [20, 140], [150, 100]], np.int32)   # acute corner at (150, 100)
     cv2.fillPoly(m, [tri], 1)
     cands = ccic.roi_candidates(_contours(m), (0, 0, 200, 200), np.array([140.0, 100.0]), params, 1)
-    assert len(cands) == 1
-    tip = _contours(m)[0][cands[0].tip_index]
-    assert np.linalg.norm(tip - [150, 100]) < 3.0
+    cs = _contours(m)
+    corners = sorted(cands, key=lambda c: -c.angle)
+    assert len(corners) == 3                                          # one hypothesis per corner
+    assert np.linalg.norm(cs[0][corners[0].tip_index] - [150, 100]) < 3.0   # the sharpest first
+    assert corners[0].angle > 120 > corners[1].angle
+    assert ccic.select_candidate(cands).tip_index == corners[0].tip_index
 
 
 def _thread_mask(shape, start, end, width):

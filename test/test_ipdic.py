@@ -6,12 +6,11 @@ import itertools
 import numpy as np
 import pytest
 
-from suture_perception.errors import InputError
+from suture_perception.errors import InputError, NotFoundError
 from suture_perception.ipdic import (
     affine_from_pairs,
     apply_affine,
     max_virtual_triangle,
-    triangle_alpha,
     triangle_shape,
 )
 
@@ -75,18 +74,35 @@ def test_triangle_shape_range():
     assert triangle_shape(np.array([[0, 0], [1, 1], [3, 3.0]])) == pytest.approx(0.0)
 
 
-def test_triangle_alpha_matches_loops():
-    rng = np.random.default_rng(3)
-    vl, vr = rng.normal(size=(7, 2)) * 50, rng.normal(size=(7, 2)) * 50
-    wl, wr = rng.normal(size=2), rng.normal(size=2)
-    a = triangle_alpha(wl, wr, vl, vr)
-
+def _alpha_loops(wl, wr, vl, vr):
+    """Eq. 13 written out with loops: alpha[i, j] = cross_left(i, j) * cross_right(i, j)."""
     def cross(p, q):
         return p[0] * q[1] - p[1] * q[0]
 
-    for i, j in itertools.product(range(7), range(7)):
-        ref = cross(vl[i] - wl, vl[j] - wl) * cross(vr[i] - wr, vr[j] - wr)
-        assert a[i, j] == pytest.approx(ref)
+    n = len(vl)
+    out = np.zeros((n, n))
+    for i, j in itertools.product(range(n), range(n)):
+        out[i, j] = cross(vl[i] - wl, vl[j] - wl) * cross(vr[i] - wr, vr[j] - wr)
+    return out
+
+
+def test_max_virtual_triangle_matches_brute_force():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        vl, vr = rng.normal(size=(9, 2)) * 50, rng.normal(size=(9, 2)) * 50
+        wl, wr = rng.normal(size=2), rng.normal(size=2)
+        raw = _alpha_loops(wl, wr, vl, vr)
+        best, pair = -np.inf, None
+        for a, b in itertools.combinations(range(9), 2):
+            shapes = (triangle_shape(np.array([wl, vl[a], vl[b]])), triangle_shape(np.array([wr, vr[a], vr[b]])))
+            if min(shapes) >= 0.05 and raw[a, b] > 0 and raw[a, b] > best:
+                best, pair = raw[a, b], (a, b)
+        if pair is None:
+            with pytest.raises(InputError):
+                max_virtual_triangle(wl, wr, vl, vr)
+            continue
+        i, j, alpha = max_virtual_triangle(wl, wr, vl, vr)
+        assert (i, j) == pair and alpha == pytest.approx(best)
 
 
 def test_max_virtual_triangle_picks_largest_and_avoids_slivers():
@@ -102,7 +118,7 @@ def test_max_virtual_triangle_picks_largest_and_avoids_slivers():
         ]
     )
     v_right = v_left + shift
-    raw = np.triu(triangle_alpha(w, w + shift, v_left, v_right), 1)
+    raw = np.triu(_alpha_loops(w, w + shift, v_left, v_right), 1)
     assert set(np.unravel_index(np.argmax(raw), raw.shape)) == {2, 3}  # Eq. 13 alone picks the sliver
     i, j, alpha = max_virtual_triangle(w, w + shift, v_left, v_right, min_shape=0.05)
     assert {i, j} != {2, 3}
@@ -125,3 +141,137 @@ def test_max_virtual_triangle_all_collinear_raises():
     v = np.array([[1.0, 1.0], [2.0, 2.0], [-3.0, -3.0]])
     with pytest.raises(InputError):
         max_virtual_triangle(w, w, v, v)
+
+
+# ---------------------------------------------------------------------------------------------
+# the iteration and the right tip on small self-made stereo renders (independent of synth/)
+
+from scipy.spatial import cKDTree  # noqa: E402
+
+from suture_perception import ipdic  # noqa: E402
+from suture_perception.calibration import StereoCalibration  # noqa: E402
+from suture_perception.detect import detect_left  # noqa: E402
+from suture_perception.params import load_params  # noqa: E402
+
+
+def _rig(z: float = 0.2, baseline: float = 0.03, f: float = 2300.0) -> StereoCalibration:
+    """Two converging 1536x1024 cameras looking at (0, 0, z), slightly different lenses."""
+    import cv2
+
+    K1 = np.array([[f, 0, 770], [0, f, 510], [0, 0, 1.0]])
+    K2 = np.array([[f * 1.01, 0, 760], [0, f * 1.01, 515], [0, 0, 1.0]])
+    D1 = np.array([-0.04, 0.03, 2e-4, -1e-4, 0.0])
+    D2 = np.array([0.03, -0.02, -1e-4, 2e-4, 0.0])
+    centre = np.array([baseline, 0.0, 0.0])
+    zr = np.array([-baseline, 0.0, z]) / np.hypot(baseline, z)
+    xr = np.cross([0.0, 1.0, 0.0], zr)
+    xr /= np.linalg.norm(xr)
+    R = cv2.Rodrigues(np.array([0.002, 0.001, 0.003]))[0] @ np.vstack([xr, xr * 0 + np.cross(zr, xr), zr])
+    return StereoCalibration.from_extrinsics(K1, D1, K2, D2, R, -R @ centre, (1536, 1024))
+
+
+def _thread(kind: str, n: int = 4000) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)
+    if kind == "straight":
+        p0, p1 = np.array([-0.015, -0.006, 0.195]), np.array([0.02, 0.01, 0.205])
+        return p0 + s[:, None] * (p1 - p0)
+    th = np.pi * (0.2 + 1.2 * s)
+    return np.column_stack([0.018 * np.cos(th), 0.012 * np.sin(th) + 0.002, 0.2 + 0.006 * s])
+
+
+def _draw(img: np.ndarray, uv: np.ndarray, diameter_px: float = 3.2) -> np.ndarray:
+    """Darken ``img`` along the polyline ``uv`` (anti-aliased, subpixel, x4 supersampled)."""
+    import cv2
+
+    h, w = img.shape[:2]
+    canvas = np.zeros((h * 4, w * 4), np.uint8)
+    pts = np.round(((uv + 0.5) * 4 - 0.5) * 16).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(canvas, [pts], False, 255, int(round(diameter_px * 4)), cv2.LINE_AA, shift=4)
+    m = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+    return np.clip(img * (1.0 - 0.8 * m[..., None]), 0, 255).astype(np.uint8)
+
+
+def _background(seed: int) -> np.ndarray:
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    g = cv2.GaussianBlur(rng.normal(0, 4, (1024, 1536)).astype(np.float32), (0, 0), 6) + 170.0
+    g += rng.normal(0, 3, g.shape).astype(np.float32)
+    return np.repeat(g[..., None], 3, axis=2)
+
+
+def _stereo_scene(kind: str):
+    calib = _rig()
+    X = _thread(kind)
+    uvl, uvr = calib.project(X)
+    return calib, X, uvl, uvr, _draw(_background(0), uvl), _draw(_background(1), uvr)
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+@pytest.mark.parametrize("kind", ["straight", "curved"])
+def test_iteration_matches_key_points(kind, params):
+    calib, X, uvl, uvr, left_img, right_img = _stereo_scene(kind)
+    det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
+    thread = ipdic.find_right_tip(right_img, det, calib, params)
+    assert np.linalg.norm(thread.tip - uvr[0]) < 2.0
+    errors = {}
+    for variant, plane in (("paper", "virtual"), ("epipolar", "anchor")):
+        p = params.replace(ipdic__variant=variant, ipdic__triangle_plane=plane)
+        m = ipdic.match_ipdic(calib, det.keypoints, thread, p)
+        ok = np.all(np.isfinite(m.keypoints), axis=1)
+        assert ok.all()
+        # every right key point lies on the right thread's centreline...
+        d2, _ = cKDTree(uvr).query(m.keypoints)
+        assert d2.max() < 1.0
+        # ...and, triangulated with its left partner, on the 3D thread
+        Xk, _ = calib.triangulate(det.keypoints, m.keypoints)
+        errors[variant] = cKDTree(X).query(Xk)[0]
+    assert errors["epipolar"].mean() < 0.3e-3 and errors["epipolar"].max() < 1.0e-3
+    # the epipolar variant is the more accurate one in 3D (the paper's drifts along the thread)
+    assert errors["epipolar"].mean() < errors["paper"].mean()
+
+
+def test_right_tip_ignores_distractor_on_epipolar_line(params):
+    """A second, differently shaped thread whose end lies on the tip's epipolar line."""
+    calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
+    det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
+    path = ipdic.epipolar_path(calib, det.tip, (0.1, 0.4))
+    # distractor end: on the epipolar curve, ~200 px from the true tip; it runs straight up-left
+    far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
+    s = np.linspace(0.0, 1.0, 600)[:, None]
+    distractor = far + s * np.array([-260.0, -330.0])
+    img = _draw(right_img, distractor)
+    thread = ipdic.find_right_tip(img, det, calib, params)
+    assert np.linalg.norm(thread.tip - uvr[0]) < 2.0
+    # the distractor was a valid candidate (tip on the epipolar line) and lost on Eq. 9
+    cors = {("true" if np.linalg.norm(t - uvr[0]) < 5 else "distractor" if np.linalg.norm(t - far) < 8 else "other"): c
+            for t, c in thread.scores}
+    assert set(cors) >= {"true", "distractor"}
+    assert cors["true"] > 0.99 and cors["distractor"] < cors["true"] - 0.05
+    # with the true thread erased the distractor is found but correlates badly: rejected at 0.9
+    only = _draw(_background(1), distractor)
+    alone = ipdic.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=-1.0))
+    assert np.linalg.norm(alone.tip - far) < 8 and alone.correlation < 0.9
+    with pytest.raises(NotFoundError):
+        ipdic.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=0.9))
+
+
+def test_contour_signature_and_pearson():
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    ring = np.column_stack([100 + 40 * np.cos(t), 50 + 10 * np.sin(t)])  # tip = ring[0], the (140, 50) end
+    sig = ipdic.contour_signature(ring, 60.0, 16)
+    assert sig.shape == (33, 2)
+    np.testing.assert_allclose(sig[16], ring[0])
+    # Eq. 9 is invariant to the disparity shift and a small scale change...
+    assert ipdic.pearson(sig, ipdic.contour_signature(ring * 1.02 + 300, 61.2, 16)) > 0.999
+    # ...and to the traversal direction (both contours are oriented by their signed area)
+    reversed_ring = np.roll(ring[::-1], 1, axis=0)
+    np.testing.assert_allclose(ipdic.contour_signature(reversed_ring, 60.0, 16), sig, atol=1e-9)
+    # but not to rotation: the same contour turned by 90 degrees about its tip has zero correlation
+    rot = np.array([[0.0, -1.0], [1.0, 0.0]])
+    turned = (ring - ring[0]) @ rot.T + ring[0]
+    assert abs(ipdic.pearson(sig, ipdic.contour_signature(turned, 60.0, 16))) < 1e-6

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import array
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -28,8 +27,9 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Point, PointStamped, PoseStamped  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import DescribeParameters, SetParameters  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter as RosParameter  # noqa: E402
 from rclpy.qos import QoSProfile, qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -37,10 +37,10 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from suture_perception.calibration import StereoCalibration  # noqa: E402
 from suture_perception.detect import DetectionResult, LeftDetection  # noqa: E402
-from suture_perception.errors import InputError, NotFoundError  # noqa: E402
-from suture_perception.node import Click, ClickPairer, SuturePerceptionNode, nearest_frame, track_jump  # noqa: E402
+from suture_perception.errors import NotFoundError  # noqa: E402
+from suture_perception.node import Click, ClickPairer, SuturePerceptionNode, choose_frame, track_jump  # noqa: E402
 from suture_perception.params import SCHEMA  # noqa: E402
-from suture_perception.reconstruction import Pose, orientations  # noqa: E402
+from suture_perception.reconstruction import Pose, Reconstruction, orientations  # noqa: E402
 from suture_perception.ros_conversions import model_to_camera_info, ns_to_stamp, stamp_to_ns  # noqa: E402
 
 W, H = 320, 240
@@ -72,6 +72,8 @@ class ScriptedDetector:
                                grasp=np.asarray(grasp_click, float), prior=prior, params=params,
                                calib=calib, right=right))
         time.sleep(self.delay)
+        if self.fail == "bug":
+            raise ZeroDivisionError("scripted bug")
         if self.fail:
             raise NotFoundError("scripted failure")
         tip3 = np.array([0.0, 0.0, 0.2])
@@ -82,13 +84,14 @@ class ScriptedDetector:
                                  keypoints=np.array([tip_click, grasp], float),
                                  keypoints_extra=np.zeros((0, 2)), contour=np.zeros((0, 2)), tip_index=0,
                                  roi=(0, 0, 1, 1), thread_width=3.0)
-        result = DetectionResult(left=left_det, tip_right=np.zeros(2), grasp_right=np.zeros(2),
-                                 keypoints_right=np.zeros((2, 2)), points=pts, length=self.length,
-                                 tip_pose=Pose(pts[0], quats[0]), grasp_pose=Pose(pts[-1], quats[-1]),
-                                 reprojection_error=0.1)
-        if not hasattr(result, "path_orientations") or result.path_orientations is None:
-            result.path_orientations = quats
-        return result
+        tip_pose, grasp_pose = Pose(pts[0], quats[0]), Pose(pts[-1], quats[-1])
+        rec = Reconstruction(points=pts, raw_points=pts[[0, -1]], keypoints_3d=pts[[0, -1]], length=self.length,
+                             tip_pose=tip_pose, grasp_pose=grasp_pose, path_orientations=quats,
+                             reprojection_error=0.1, point_errors=np.full(2, 0.1))
+        return DetectionResult(left=left_det, tip_right=np.zeros(2), grasp_right=np.zeros(2),
+                               keypoints_right=np.zeros((2, 2)), points=pts, length=self.length,
+                               tip_pose=tip_pose, grasp_pose=grasp_pose, reprojection_error=0.1,
+                               reconstruction=rec)
 
 
 def image_msg(stamp_ns: int, frame_id: str = FRAME, encoding="mono8", width=W, height=H, value=None):
@@ -108,7 +111,9 @@ class Harness:
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.detector = ScriptedDetector()
-        self.node = SuturePerceptionNode(detector=self.detector, context=self.ctx)
+        fast_diagnostics = [RosParameter("node.diagnostics_period", value=0.2)]
+        self.node = SuturePerceptionNode(detector=self.detector, context=self.ctx,
+                                         parameter_overrides=fast_diagnostics)
         self.client = rclpy.create_node("test_client", context=self.ctx)
         self.got = {"path": [], "tip": [], "grasp": [], "markers": [], "diag": []}
         c = self.client
@@ -234,12 +239,18 @@ def test_click_pairer_and_timeout():
     assert p.expire(4.0) and p.tip is None
 
 
-def test_nearest_frame_rules():
+def test_choose_frame_rules():
     frames = [type("F", (), {"stamp_ns": s})() for s in (100, 300, 200)]
-    assert nearest_frame(frames, 190, 1.0).stamp_ns == 200
-    assert nearest_frame(frames, None, 1.0).stamp_ns == 300
-    assert nearest_frame(frames, 10_000_000_000, 0.5).stamp_ns == 300  # too far: newest
-    assert nearest_frame([], 5, 1.0) is None
+    assert choose_frame(frames, 190, 1.0, 0.0).stamp_ns == 200
+    assert choose_frame(frames, None, 1.0, 0.0).stamp_ns == 300
+    assert choose_frame([], 5, 1.0, 5.0) is None
+    # the clicked pair is newer than everything buffered: wait for it, up to the tolerance
+    assert choose_frame(frames, 400, 1.0, 0.2) is None
+    assert choose_frame(frames, 400, 1.0, 1.5).stamp_ns == 300
+    late = 300 + 2_000_000_000  # beyond the tolerance after waiting: the newest pair
+    assert choose_frame(frames, late, 0.5, 1.0).stamp_ns == 300
+    old = [type("F", (), {"stamp_ns": s})() for s in (5_000_000_000, 6_000_000_000)]
+    assert choose_frame(old, 100, 0.5, 0.0).stamp_ns == 6_000_000_000  # click far older: newest
 
 
 def test_track_jump_gates():
@@ -266,6 +277,9 @@ def test_parameters_declared_validated_and_applied(harness):
                 assert desc.floating_point_range[0].to_value == spec.hi, key
     res = harness.set_params(node__lost_after=0)
     assert not res[0].successful and res[0].reason
+    harness.wait_diag("parameter rejected: parameter node.lost_after=0 outside [1, 1000]")
+    res = harness.set_params(node__mouse_click_topic=5)  # wrong type
+    assert not res[0].successful and node._params.node.mouse_click_topic == ""
     res = harness.set_params(node__sync_slop=0.05, ccic__eta_1=9)
     assert all(r.successful for r in res)
     assert node._params.node.sync_slop == 0.05 and node._sync.slop == pytest.approx(0.05)
@@ -318,7 +332,7 @@ def test_debug_image_only_while_subscribed(harness):
     h.click(200, 150, T0 + PERIOD)
     h.wait(lambda: images, "debug image")
     img = images[0]
-    assert (img.width, img.height, img.encoding) == (W, H, "bgr8")
+    assert (img.width, img.height, img.encoding) == (2 * W, H, "bgr8")  # left | right side by side
     assert img.header.frame_id == FRAME and stamp_to_ns(img.header.stamp) == T0 + PERIOD
     assert h.node._counts["debug_images"] == 1
 
@@ -406,6 +420,11 @@ def test_bad_inputs_are_reported_and_the_node_keeps_running(harness):
     h.click(9, 9, T0 + 10 * PERIOD)
     h.wait_diag("detection failed (not found): scripted failure")
     assert h.got["path"] == []
+    # a detector bug (any exception) fails the detection, not the node
+    h.detector.fail = "bug"
+    h.click(5, 5, T0 + 10 * PERIOD)
+    h.click(9, 9, T0 + 10 * PERIOD)
+    h.wait_diag("detection failed (internal error): scripted bug")
     # still alive: good input gives a Path
     h.detector.fail = False
     h.click(100, 80, T0 + 10 * PERIOD)
@@ -417,7 +436,6 @@ def test_bad_inputs_are_reported_and_the_node_keeps_running(harness):
 def test_missing_camera_info_and_url_fallback(tmp_path):
     h = Harness()
     try:
-        h.set_params(node__diagnostics_period=0.1)
         for i in range(3):
             h.send_pair(i, info=False)
             time.sleep(0.02)
@@ -562,3 +580,11 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
         node.destroy_node()
         ctx.try_shutdown()
         log.close()
+
+
+def test_out_of_range_startup_parameter_exits_2_with_one_line():
+    proc = subprocess.run([sys.executable, "-m", "suture_perception.node", "--ros-args", "-p", "node.sync_slop:=5.0"],
+                          env=ENV, cwd=REPO, capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "node.sync_slop" in lines[0] and "out of range" in lines[0], proc.stderr

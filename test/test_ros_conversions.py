@@ -1,7 +1,6 @@
 """sensor_msgs <-> numpy conversions: every encoding, stride/length validation, outputs."""
 import array
 
-import cv2
 import numpy as np
 import pytest
 from sensor_msgs.msg import Image

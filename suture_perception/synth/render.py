@@ -75,43 +75,39 @@ class SurfaceView:
 
     texel: np.ndarray     # (H, W, 2) float32 texel coordinates of every pixel
     albedo: np.ndarray    # (H, W, 3)
-    ambient: np.ndarray   # (H, W) ambient irradiance
+    ambient: float        # ambient irradiance
     direct: np.ndarray    # (H, W) direct irradiance on the bumpy surface
     spec: np.ndarray      # (H, W) specular radiance
     flat: np.ndarray      # (H, W) irradiance of a surface facing the plane normal (thread lighting)
+    radiance: np.ndarray  # (H, W, 3) unshadowed surface radiance
 
 
 # ---------------------------------------------------------------------- polyline geometry
 def nearest_on_polyline(P: np.ndarray, q: np.ndarray, tree: cKDTree | None = None) -> dict[str, np.ndarray]:
-    """Exact nearest point on the polyline ``P (n, 2)`` for every query ``q (m, 2)``.
+    """Exact nearest point on the densely sampled polyline ``P (n, 2)`` for every ``q (m, 2)``.
 
-    Returns ``d`` (distance), ``k`` (segment index), ``t`` (unclamped parameter on that
-    segment, ``tc`` clamped), ``side`` (+1 left of the direction of travel in image
-    coordinates, -1 right), ``perp`` (distance to the segment's supporting line), ``seg``
-    (segment length)."""
+    The nearest vertex comes from a k-d tree; the foot lies on the segment after it when
+    ``q`` projects forwards onto that segment, else on the segment before it. Returns ``d``
+    (distance), ``k`` (segment index), ``t`` (unclamped parameter on that segment, ``tc``
+    clamped), ``side`` (+1 left of the direction of travel in image coordinates, -1 right),
+    ``perp`` (distance to the segment's supporting line), ``seg`` (segment length)."""
     n = len(P)
     if tree is None:
         tree = cKDTree(P)
     _, j = tree.query(q)
-    best = None
-    for k in (np.clip(j - 1, 0, n - 2), np.clip(j, 0, n - 2)):
-        A, AB = P[k], P[k + 1] - P[k]
-        L2 = np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-18)
-        AQ = q - A
-        t = np.einsum("ij,ij->i", AQ, AB) / L2
-        tc = np.clip(t, 0.0, 1.0)
-        foot = A + tc[:, None] * AB
-        d = np.linalg.norm(q - foot, axis=1)
-        cross = AB[:, 0] * AQ[:, 1] - AB[:, 1] * AQ[:, 0]
-        cand = {"d": d, "k": k, "t": t, "tc": tc, "side": np.where(cross >= 0, 1.0, -1.0),
-                "perp": np.abs(cross) / np.sqrt(L2), "seg": np.sqrt(L2)}
-        if best is None:
-            best = cand
-        else:
-            better = cand["d"] < best["d"]
-            for key in best:
-                best[key] = np.where(better, cand[key], best[key])
-    return best
+    jn = np.minimum(j + 1, n - 1)
+    forward = np.einsum("ij,ij->i", q - P[j], P[jn] - P[j]) > 0
+    k = np.clip(np.where(forward, j, j - 1), 0, n - 2)
+    A, AB = P[k], P[k + 1] - P[k]
+    L2 = np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-18)
+    AQ = q - A
+    t = np.einsum("ij,ij->i", AQ, AB) / L2
+    tc = np.clip(t, 0.0, 1.0)
+    d = np.linalg.norm(AQ - tc[:, None] * AB, axis=1)
+    cross = AB[:, 0] * AQ[:, 1] - AB[:, 1] * AQ[:, 0]
+    seg = np.sqrt(L2)
+    return {"d": d, "k": k, "t": t, "tc": tc, "side": np.where(cross >= 0, 1.0, -1.0),
+            "perp": np.abs(cross) / seg, "seg": seg}
 
 
 def coverage_1d(d: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -121,12 +117,18 @@ def coverage_1d(d: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 def band_pixels(uv: np.ndarray, radius: float, shape: tuple[int, int]) -> np.ndarray:
-    """Integer pixel coordinates ``(m, 2)`` (x, y) within about ``radius`` of the polyline."""
-    mask = np.zeros(shape, np.uint8)
-    pts = np.round(uv * 16).astype(np.int32).reshape(-1, 1, 2)
+    """Integer pixel coordinates ``(m, 2)`` (x, y), sorted by row, within about ``radius`` of
+    the polyline ``uv`` and inside an image of ``shape``; rasterised in the bounding box only."""
+    pad = int(math.ceil(radius)) + 2
+    x0, y0 = np.maximum(np.floor(uv.min(axis=0)).astype(int) - pad, 0)
+    x1, y1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int) + pad, [shape[1] - 1, shape[0] - 1])
+    if x1 < x0 or y1 < y0:
+        return np.zeros((0, 2), int)
+    mask = np.zeros((y1 - y0 + 1, x1 - x0 + 1), np.uint8)
+    pts = np.round((uv - [x0, y0]) * 16).astype(np.int32).reshape(-1, 1, 2)
     cv2.polylines(mask, [pts], False, 255, 2 * int(math.ceil(radius)) + 1, cv2.LINE_8, 4)
     ys, xs = np.nonzero(mask)
-    return np.stack([xs, ys], axis=1)
+    return np.stack([xs + x0, ys + y0], axis=1)
 
 
 # ---------------------------------------------------------------------- surface
@@ -173,45 +175,66 @@ def surface_view(rig: Rig, tex: Texture, cam: int, photo: Photometry) -> Surface
     h_loc /= np.linalg.norm(h_loc, axis=1, keepdims=True)
     falloff = (np.median(dist_l) / dist_l) ** 2
 
-    def up(a: np.ndarray) -> np.ndarray:
-        """Coarse (n, c) values -> full-resolution (H, W[, c]) float32, bilinear."""
+    def up(a: np.ndarray, size: tuple[int, int] = (WIDTH, HEIGHT)) -> np.ndarray:
+        """Coarse (n, c) values -> (H, W[, c]) float32 at ``size``, bilinear (pixel centres
+        stay aligned: cv2.resize maps cell centres to cell centres)."""
         a = a.astype(np.float32).reshape(len(vs), len(us), -1)
+        return cv2.resize(a, size, interpolation=cv2.INTER_LINEAR)
+
+    def full(a: np.ndarray) -> np.ndarray:
         return cv2.resize(a, (WIDTH, HEIGHT), interpolation=cv2.INTER_LINEAR)
 
-    texel_map = up(tex.to_texel(ab))
-    mx, my = cv2.split(texel_map)
-    sampled = cv2.remap(tex.rgbw, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    gx, gy = cv2.split(cv2.remap(tex.gradient, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT))
-    b, g, r, wet = cv2.split(sampled)
+    texel = tex.to_texel(ab)
+    mx, my = up(texel[:, :1]), up(texel[:, 1:])
+    albedo = cv2.remap(tex.albedo, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    # lighting on a half-resolution grid (bump normals, Lambert, Blinn-Phong), then up-sampled:
+    # a quarter of the per-pixel work; the optical blur is wider than the lost detail
+    half = (WIDTH // 2, HEIGHT // 2)
+    hx_map, hy_map = up(texel[:, :1], half), up(texel[:, 1:], half)
+
+    def sample(img: np.ndarray) -> np.ndarray:
+        return cv2.remap(img, hx_map, hy_map, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+    wet, gx, gy = sample(tex.wetness), sample(tex.grad_a), sample(tex.grad_b)
     nz = 1.0 / cv2.sqrt(1.0 + gx * gx + gy * gy)
-    lx, ly, lz = cv2.split(up(l_loc))
-    hx, hy, hz = cv2.split(up(h_loc))
-    fall = up(falloff)
+    lx, ly, lz = (up(l_loc[:, i:i + 1], half) for i in range(3))
+    hx, hy, hz = (up(h_loc[:, i:i + 1], half) for i in range(3))
+    fall = up(falloff, half)
     ndl = np.maximum((lz - gx * lx - gy * ly) * nz, 0.0)   # n = (-gx, -gy, 1) / |.|
     ndh = np.maximum((hz - gx * hx - gy * hy) * nz, 0.0)
     spec = cv2.pow(ndh, tex.shininess)
     spec *= float(photo.specular_scale * tex.specular)
     spec *= wet * fall
-    return SurfaceView(
-        texel=texel_map, albedo=cv2.merge([b, g, r]), ambient=np.full((HEIGHT, WIDTH), photo.ambient, np.float32),
-        direct=(photo.direct * ndl) * fall, spec=spec,
-        flat=photo.ambient + (photo.direct * np.maximum(lz, 0.0)) * fall,
-    )
+    spec, direct = full(spec), full((photo.direct * ndl) * fall)
+    flat = full(photo.ambient + (photo.direct * np.maximum(lz, 0.0)) * fall)
+    radiance = albedo * (photo.ambient + direct)[..., None]
+    radiance += spec[..., None]
+    return SurfaceView(texel=cv2.merge([mx, my]), albedo=albedo, ambient=float(photo.ambient), direct=direct,
+                       spec=spec, flat=flat, radiance=radiance)
 
 
-def shade_surface(view: SurfaceView, shadow: np.ndarray, occlusion: np.ndarray) -> np.ndarray:
-    """Surface radiance (H, W, 3) with the thread's cast shadow and contact occlusion."""
-    irr = view.ambient * (1.0 - occlusion) + view.direct * (1.0 - shadow)
-    return view.albedo * irr[..., None] + (view.spec * (1.0 - shadow))[..., None]
+def shade_surface(view: SurfaceView, shadow: tuple[np.ndarray, np.ndarray],
+                  occlusion: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Surface radiance (H, W, 3) with the thread's cast shadow (removes direct light and
+    speculars) and contact occlusion (removes ambient light); both given sparsely as
+    ``(pixels (m, 2) x/y, strength (m,))``."""
+    img = view.radiance.copy()
+    pix, sh = shadow
+    y, x = pix[:, 1], pix[:, 0]
+    img[y, x] -= (view.albedo[y, x] * view.direct[y, x][:, None] + view.spec[y, x][:, None]) * sh[:, None]
+    pix, ao = occlusion
+    y, x = pix[:, 1], pix[:, 0]
+    img[y, x] -= view.albedo[y, x] * (view.ambient * ao)[:, None]
+    return img
 
 
 def shadow_maps(rig: Rig, cam: int, view: SurfaceView, tex: Texture, X: np.ndarray,
                 radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Cast shadow (lamp of finite size: penumbra grows with the height) and ambient contact
-    occlusion of a tube of ``radius`` along ``X``, evaluated in plane coordinates."""
+    occlusion of a tube of ``radius`` along ``X``, evaluated in plane coordinates. Returns
+    both sparsely: ``(pixels (m, 2), strength (m,))`` each."""
     plane = rig.plane
-    shadow = np.zeros((HEIGHT, WIDTH), np.float32)
-    occl = np.zeros((HEIGHT, WIDTH), np.float32)
+    out = {}
     foot_ab, h = plane.to_plane(X)
     L = rig.light_pos
     t = ((plane.point - L) @ plane.normal) / ((X - L) @ plane.normal)
@@ -232,13 +255,12 @@ def shadow_maps(rig: Rig, cam: int, view: SurfaceView, tex: Texture, X: np.ndarr
         k, tc, d = near["k"], near["tc"], near["d"]
         if kind == "shadow":
             s = sigma[k] * (1 - tc) + sigma[k + 1] * tc
-            val = 0.9 * 0.5 * (erf((radius - d) / (math.sqrt(2) * s)) + erf((radius + d) / (math.sqrt(2) * s)))
-            shadow[pix[:, 1], pix[:, 0]] = val
+            out[kind] = (pix, 0.45 * (erf((radius - d) / (math.sqrt(2) * s)) + erf((radius + d) / (math.sqrt(2) * s))))
         else:
             s = ao_sigma[k] * (1 - tc) + ao_sigma[k + 1] * tc
             a = ao_amp[k] * (1 - tc) + ao_amp[k + 1] * tc
-            occl[pix[:, 1], pix[:, 0]] = a * np.exp(-0.5 * (np.maximum(d - radius, 0.0) / s) ** 2)
-    return shadow, occl
+            out[kind] = (pix, a * np.exp(-0.5 * (np.maximum(d - radius, 0.0) / s) ** 2))
+    return out["shadow"], out["ao"]
 
 
 # ---------------------------------------------------------------------- thread
@@ -268,14 +290,16 @@ def render_tube(uv: np.ndarray, r_px: np.ndarray, depth: np.ndarray, s_arc: np.n
     the distance to the camera; branches more than ``layer_gap`` apart in depth occlude."""
     n = len(uv)
     r_max = float(r_px.max())
-    pix = band_pixels(uv, r_max + 2.0, (HEIGHT, WIDTH))
+    pix = band_pixels(uv, r_max + 2.0, (HEIGHT, WIDTH))  # sorted by row (np.nonzero order)
     q_all = pix.astype(float)
+    rows = pix[:, 1]
     step_px = float(np.median(np.linalg.norm(np.diff(uv, axis=0), axis=1)))
     entries = {key: [] for key in ("pix", "d", "z", "cov", "rho", "s")}
     for lo, hi in _piece_ranges(n, step_px, r_max):
         P = uv[lo:hi]
         bmin, bmax = P.min(axis=0) - r_max - 2.5, P.max(axis=0) + r_max + 2.5
-        sel = np.nonzero(np.all((q_all >= bmin) & (q_all <= bmax), axis=1))[0]
+        r0, r1 = np.searchsorted(rows, [bmin[1], bmax[1]])
+        sel = r0 + np.nonzero((q_all[r0:r1, 0] >= bmin[0]) & (q_all[r0:r1, 0] <= bmax[0]))[0]
         if len(sel) == 0:
             continue
         q = q_all[sel]
@@ -379,17 +403,25 @@ def _gaussian_noise(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndar
 
 
 def develop(radiance: np.ndarray, photo: Photometry, rng: np.random.Generator) -> np.ndarray:
-    """Exposure, white balance, vignetting, optical blur, sensor noise -> uint8 BGR."""
+    """Camera model -> uint8 BGR: exposure, white balance, vignetting, optical blur, an RGGB
+    Bayer sensor (one colour per photosite) with signal-dependent noise, 8-bit quantisation
+    and edge-aware demosaicing (so noise is spatially correlated and edges get the small
+    colour fringes of real single-chip cameras)."""
     cx, cy = (float(c) for c in photo.vignette_centre)
     dx2 = ((np.arange(WIDTH, dtype=np.float32) - cx) ** 2)[None, :]
     dy2 = ((np.arange(HEIGHT, dtype=np.float32) - cy) ** 2)[:, None]
     vig = 1.0 - float(photo.vignette / (0.25 * (WIDTH ** 2 + HEIGHT ** 2))) * (dx2 + dy2)
-    gain = (photo.exposure * photo.white_balance).astype(np.float32)
-    sig = cv2.multiply(radiance.astype(np.float32, copy=False), cv2.merge([vig * gain[0], vig * gain[1], vig * gain[2]]))
-    sig = cv2.GaussianBlur(sig, (0, 0), photo.blur_sigma)
-    np.maximum(sig, 0.0, out=sig)
-    std = cv2.sqrt(sig * np.float32(photo.shot_noise) + np.float32(photo.read_noise ** 2))
-    sig += cv2.multiply(_gaussian_noise(rng, sig.shape), std)
-    sig *= np.float32(255.0 * photo.gain)
-    np.maximum(sig, 0.0, out=sig)
-    return cv2.convertScaleAbs(sig)  # rounded, saturated at 255
+    sig = cv2.GaussianBlur(radiance.astype(np.float32, copy=False), (0, 0), photo.blur_sigma)
+    gain = (photo.exposure * photo.white_balance).astype(np.float32)  # B, G, R
+    raw = np.empty((HEIGHT, WIDTH), np.float32)
+    raw[0::2, 0::2] = sig[0::2, 0::2, 2] * gain[2]   # R
+    raw[0::2, 1::2] = sig[0::2, 1::2, 1] * gain[1]   # G
+    raw[1::2, 0::2] = sig[1::2, 0::2, 1] * gain[1]   # G
+    raw[1::2, 1::2] = sig[1::2, 1::2, 0] * gain[0]   # B
+    raw *= vig
+    np.maximum(raw, 0.0, out=raw)
+    std = cv2.sqrt(raw * np.float32(photo.shot_noise) + np.float32(photo.read_noise ** 2))
+    raw += _gaussian_noise(rng, raw.shape) * std
+    raw *= np.float32(255.0 * photo.gain)
+    np.maximum(raw, 0.0, out=raw)
+    return cv2.cvtColor(cv2.convertScaleAbs(raw), cv2.COLOR_BayerBG2BGR_EA)  # RGGB mosaic

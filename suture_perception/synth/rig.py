@@ -146,7 +146,7 @@ def make_rig(rng: np.random.Generator, magnification: int, surface_tilt_deg: tup
     light_m = p_m + rng.uniform(0.20, 0.40) * up_m
     return Rig(
         calib=calib, plane=plane, centres=(m_to_left(C_l), m_to_left(C_r)),
-        light_pos=m_to_left(light_m), light_radius=rng.uniform(0.005, 0.02), px_per_mm=float(px_per_mm),
+        light_pos=m_to_left(light_m), light_radius=rng.uniform(0.002, 0.012), px_per_mm=float(px_per_mm),
         magnification=int(magnification), working_distance=float(z_work), baseline=float(baseline),
         mount_tilt_deg=float(mount_tilt), surface_tilt_deg=float(math.degrees(tilt)),
     )

@@ -36,11 +36,11 @@ class ScenarioSpec:
 SCENARIOS: dict[str, ScenarioSpec] = {s.name: s for s in [
     ScenarioSpec("1x", "1X magnification, artificial tissue"),
     ScenarioSpec("2x", "2X magnification, artificial tissue", magnification=2,
-                 tip_to_grasp_mm=(12.0, 24.0), grasp_to_entry_mm=(5.0, 12.0), kappa_max_per_mm=1 / 4.0,
+                 tip_to_grasp_mm=(15.0, 28.0), grasp_to_entry_mm=(5.0, 12.0), kappa_max_per_mm=1 / 4.0,
                  max_lift_mm=1.5),
     ScenarioSpec("noisy_1x", "1X, frayed tip and lint near the tip", frayed=True),
     ScenarioSpec("noisy_2x", "2X, frayed tip and lint near the tip", magnification=2, frayed=True,
-                 tip_to_grasp_mm=(12.0, 24.0), grasp_to_entry_mm=(5.0, 12.0), kappa_max_per_mm=1 / 4.0,
+                 tip_to_grasp_mm=(15.0, 28.0), grasp_to_entry_mm=(5.0, 12.0), kappa_max_per_mm=1 / 4.0,
                  max_lift_mm=1.5),
     ScenarioSpec("dark", "1X, low exposure (dim light), more noise", exposure=(0.28, 0.42),
                  read_noise=(2.5 / 255, 4.0 / 255), shot_noise=(4e-4, 8e-4), gain=(1.2, 1.6)),

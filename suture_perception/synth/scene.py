@@ -152,7 +152,7 @@ class _World:
         self.photo = _photometry(rng, spec)
         self.shape = self._place(rng, self._draw_shape(rng))
         extent = texture_extent(self.rig)
-        self.texture = make_texture(rng, self.background, extent, 1e-3 / (1.2 * self.rig.px_per_mm))
+        self.texture = make_texture(rng, self.background, extent, 1e-3 / (1.1 * self.rig.px_per_mm))
         add_puncture(self.texture, self.shape.ab[-1], 1.3 * self.radius)
         self.lint = []
         self.fibres = []
@@ -266,7 +266,8 @@ class _World:
             shadow, occl = shadow_maps(self.rig, cam, view, self.texture, X, self.radius)
             radiance = shade_surface(view, shadow, occl)
             uv, r_px, depth = project_tube(self.rig, cam, X, self.radius)
-            layers = render_tube(uv, r_px, depth, s_arc, self.look, layer_gap=0.5 * self.look.diameter)
+            look = replace(self.look, hl_amp=self.look.hl_amp * math.sqrt(self.photo[cam].specular_scale))
+            layers = render_tube(uv, r_px, depth, s_arc, look, layer_gap=0.5 * self.look.diameter)
             composite_tube(radiance, view.flat, layers)
             for Xf, rf in self._fibre_polylines(shape):
                 uvf, rpf, df = project_tube(self.rig, cam, Xf, rf)
@@ -363,7 +364,8 @@ def generate_scene(scenario: str, seed: int) -> Scene:
 
 def generate_sequence(scenario: str, seed: int, n_frames: int, motion: str = "move") -> list[Scene]:
     """``n_frames`` scenes of one rig and background. ``move``: the thread is dragged smoothly
-    (rotation about the entry point plus a slow bend of the tip part); ``drop``: it rests,
+    (rotation about the entry point by 0.15-0.4 deg per frame plus a slow swing of the tip
+    part, 20-60 px, 30-90 frames per period); ``drop``: it rests,
     then at the middle frame the part near the tip suddenly falls into a new shape (the tip
     moves 60-130 px in the left image, paper Fig. 9) and rests again."""
     if motion not in ("move", "drop"):
@@ -381,9 +383,10 @@ def generate_sequence(scenario: str, seed: int, n_frames: int, motion: str = "mo
         scale = 0.8 ** attempt
         if motion == "move":
             omega = rng.uniform(0.15, 0.4) * math.pi / 180 * rng.choice([-1, 1]) * scale
-            amp = rng.uniform(3, 8) * math.pi / 180 * scale
-            period = rng.uniform(1.0, 2.0) * max(n_frames, 2)
             pivot = int(rng.uniform(0.4, 0.8) * tip_grasp)
+            reach_px = max(float(np.linalg.norm(base.ab[0] - base.ab[pivot])) * ds_px, 1.0)
+            amp = min(rng.uniform(20, 60) / reach_px, 0.3) * scale   # tip swings by 20-60 px
+            period = rng.uniform(30, 90)                              # frames per swing
             frames = []
             for k in range(n_frames):
                 ab = _bend(base.ab, n - 1, omega * k, 1)
@@ -394,7 +397,7 @@ def generate_sequence(scenario: str, seed: int, n_frames: int, motion: str = "mo
             reach_px = np.linalg.norm(base.ab[0] - base.ab[pivot]) * ds_px
             target = rng.uniform(60, 130) * max(0.5, 0.95 ** attempt)
             angle = rng.choice([-1, 1]) * min(2 * math.asin(min(target / max(2 * reach_px, 1e-9), 1.0)), 1.2)
-            dropped = replace(base, ab=_bend(base.ab, pivot, angle, max(int(1.5e-3 / curves.DS), 1)))
+            dropped = replace(base, ab=_bend(base.ab, pivot, angle, max(int(0.4 * pivot), int(3e-3 / curves.DS))))
             k_drop = max(1, n_frames // 2)
             frames = [base if k < k_drop else dropped for k in range(n_frames)]
         ok = all(world._fits(world.rig.plane.to_3d(f.ab, f.h)) for f in frames)

@@ -36,12 +36,10 @@ class Texture:
     specular: float
 
     def __post_init__(self) -> None:
-        #: what the renderer samples: albedo + wetness (4 channels) and the height gradient
-        #: (metres per metre, 2 channels: d/da, d/db)
-        self.rgbw = cv2.merge([self.albedo, self.wetness])
+        #: height gradient (metres per metre) along a and b, for the bump normals
         scale = 1.0 / (8 * self.dt)
-        self.gradient = cv2.merge([cv2.Sobel(self.height, cv2.CV_32F, 1, 0, ksize=3, scale=scale),
-                                   cv2.Sobel(self.height, cv2.CV_32F, 0, 1, ksize=3, scale=scale)])
+        self.grad_a = cv2.Sobel(self.height, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
+        self.grad_b = cv2.Sobel(self.height, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
 
     def to_texel(self, ab: np.ndarray) -> np.ndarray:
         return (np.asarray(ab, dtype=float) - [self.a0, self.b0]) / self.dt
@@ -173,8 +171,8 @@ def _skin(rng, shape, dt):
     wr = _wrinkles(rng, shape, dt)
     pores = _dots(rng, shape, int(rng.uniform(0.5, 2.5) * shape[0] * shape[1] * (dt * 1e3) ** 2),
                   (0.03e-3 / dt, 0.07e-3 / dt))
-    shade = 1.0 + 0.05 * mottle + 0.03 * fine - 0.06 * wr - 0.22 * pores
-    redden = np.array([-0.025, -0.03, 0.01], np.float32)   # darker patches are redder
+    shade = 1.0 + 0.035 * mottle + 0.03 * fine - 0.06 * wr - 0.22 * pores
+    redden = np.array([-0.018, -0.022, 0.006], np.float32)   # darker patches are redder
     albedo = base * shade[..., None] - redden * mottle[..., None]
     drops = _droplets(rng, shape, dt, rng.uniform(0.2, 1.0))
     height = 3e-6 * fbm(rng, shape, 0.8e-3 / dt, 4) - 4e-6 * wr - 10e-6 * pores + 25e-6 * drops
@@ -249,6 +247,8 @@ def make_texture(rng: np.random.Generator, look: str, extent: tuple[float, float
     """Texture of ``look`` over the plane rectangle ``extent = (a_min, b_min, a_max, b_max)``."""
     a0, b0, a1, b1 = extent
     shape = (int(math.ceil((b1 - b0) / dt)) + 1, int(math.ceil((a1 - a0) / dt)) + 1)
+    if look not in LOOKS:
+        raise ValueError(f"unknown surface look {look!r} (one of {LOOKS})")
     make = {"skin": _skin, "vessels": _vessel_tissue, "cloth": _cloth}[look]
     albedo, height, wet, shin, spec = make(rng, shape, dt)
     height = height.astype(np.float32)
@@ -270,7 +270,6 @@ def _crop(tex: Texture, centre_tx: np.ndarray, half: float) -> tuple[slice, slic
 def _blend(tex: Texture, rows: slice, cols: slice, layer: np.ndarray, colour, alpha: float) -> None:
     a = alpha * layer[..., None]
     tex.albedo[rows, cols] = tex.albedo[rows, cols] * (1 - a) + a * np.asarray(colour, np.float32)
-    tex.rgbw[rows, cols, :3] = tex.albedo[rows, cols]
 
 
 def add_lint(rng: np.random.Generator, tex: Texture, centre_ab: np.ndarray, radius: float,

@@ -1,0 +1,170 @@
+#!/usr/bin/env python3
+"""Stereo benchmark (paper Tables II-V style): right tip / grasp, length, 3D centreline, speed.
+
+    python benchmarks/bench_stereo.py --count 20 [--scenarios 1x tilted ...] [--seed 0]
+        [--cache DIR] [--params P.yaml] [--threads 1]
+
+For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) are generated
+(``suture_perception.synth``; ``--cache`` keeps them on disk for re-runs) and the full ``detect``
+runs on the stereo pair with the scene's simulated clicks, once with ``ipdic.matcher = ipdic``
+and once with ``baseline``. Against the truth: right tip and right grasp distance (px) to
+``tip_right`` / ``grasp_right``; tip-to-grasp length error (mm and % of the true length); mean
+distance (mm) of the published 3D curve samples to the true 3D centreline between tip and
+grasp; success = detection returned, right tip and grasp within 15 px and length within 5 %.
+Timing: median per stage of the IPdIC run (wall clock, computation only, image generation
+and file decoding excluded), OpenCV and BLAS limited to ``--threads`` threads (default 1: one
+core); ``cpu`` is the process CPU time of the whole ``detect`` call, which stays meaningful on a
+loaded machine where the wall-clock stage times include waiting for a core; ``setup`` is the
+one-off virtual point build for the scene's calibration (not part of ``total``). Prints
+Markdown tables.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from suture_perception.detect import detect  # noqa: E402
+from suture_perception.errors import SuturePerceptionError  # noqa: E402
+from suture_perception.params import load_params  # noqa: E402
+
+MATCHERS = ("ipdic", "baseline")
+STAGES = ("binarize_s", "contour_s", "ccic_s", "keypoints_s", "right_tip_s", "ipdic_s", "reconstruction_s",
+          "total_s", "cpu_s", "setup_s")
+SUCCESS_PX = 15.0
+SUCCESS_LENGTH = 0.05
+
+
+def get_scene(scenario: str, seed: int, cache: Path | None):
+    from suture_perception.synth import generate_scene, load_scene
+
+    if cache is not None:
+        d = cache / f"{scenario}_{seed}"
+        if (d / "truth.json").is_file():
+            return load_scene(d)
+    scene = generate_scene(scenario, seed)
+    if cache is not None:
+        scene.save(cache / f"{scenario}_{seed}")
+    return scene
+
+
+def evaluate(scene, params) -> dict:
+    """One detect run -> metrics (NaN where it failed)."""
+    tr = scene.truth
+    out = {"ok": False, "tip": np.nan, "grasp": np.nan, "len_mm": np.nan, "len_pct": np.nan, "c3d_mm": np.nan,
+           "timing": {}}
+    from suture_perception.ipdic import stereo_geometry
+
+    # V^C is built once per calibration (offline in the paper; at start-up in the node): keep it
+    # out of the per-frame timing, report it separately
+    t0 = time.perf_counter()
+    stereo_geometry(scene.calib, params.ipdic)
+    out["timing"]["setup_s"] = time.perf_counter() - t0
+    cpu0 = time.process_time()
+    try:
+        res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                     calib=scene.calib)
+    except SuturePerceptionError as exc:
+        out["error"] = str(exc)
+        return out
+    true_len = float(tr["length_tip_to_grasp"])
+    centre = np.asarray(tr["centreline"], float)[: int(tr["grasp_index"]) + 1]
+    d3, _ = cKDTree(centre).query(np.asarray(res.points))
+    out.update(
+        tip=float(np.linalg.norm(res.tip_right - np.asarray(tr["tip_right"]))),
+        grasp=float(np.linalg.norm(res.grasp_right - np.asarray(tr["grasp_right"]))),
+        len_mm=abs(res.length - true_len) * 1e3,
+        len_pct=abs(res.length - true_len) / true_len * 100.0,
+        c3d_mm=float(d3.mean() * 1e3),
+        timing=dict(res.timing, cpu_s=time.process_time() - cpu0, setup_s=out["timing"]["setup_s"]),
+    )
+    out["ok"] = bool(out["tip"] <= SUCCESS_PX and out["grasp"] <= SUCCESS_PX and out["len_pct"] <= SUCCESS_LENGTH * 100)
+    return out
+
+
+def _stat(values: list[float], fn) -> str:
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    return f"{fn(v):.2f}" if len(v) else "-"
+
+
+def table(title: str, rows: dict, key: str, stats=(("mean", np.mean), ("max", np.max), ("min", np.min))) -> str:
+    head = "| scenario | " + " | ".join(f"{m} {s}" for s, _ in stats for m in MATCHERS) + " |"
+    lines = [f"### {title}", "", head, "|" + "---|" * (1 + len(stats) * len(MATCHERS))]
+    for scen, per in rows.items():
+        cells = [_stat([r[key] for r in per[m]], fn) for _, fn in stats for m in MATCHERS]
+        lines.append(f"| {scen} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    from suture_perception.synth import SCENARIOS
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--cache", type=Path, default=None, help="folder keeping generated scenes")
+    ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
+    ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core)")
+    args = ap.parse_args(argv)
+    unknown = [s for s in args.scenarios if s not in SCENARIOS]
+    if unknown:
+        ap.error(f"unknown scenarios {unknown}; known: {list(SCENARIOS)}")
+    cv2.setNumThreads(args.threads)
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(args.threads)
+    except ImportError:  # numpy's BLAS is barely used here; OMP/OPENBLAS env vars work too
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", str(args.threads))
+    base = load_params(args.params)
+    params = {m: base.replace(ipdic__matcher=m) for m in MATCHERS}
+    rows: dict[str, dict[str, list]] = {s: {m: [] for m in MATCHERS} for s in args.scenarios}
+    jobs = [(s, args.seed + i) for s in args.scenarios for i in range(args.count)]
+    for scen, seed in tqdm(jobs, desc="scenes", unit="scene"):
+        scene = get_scene(scen, seed, args.cache)
+        for m in MATCHERS:
+            rows[scen][m].append(evaluate(scene, params[m]))
+    print(f"\n## Stereo benchmark: {args.count} scenes per scenario, seeds {args.seed}..{args.seed + args.count - 1}\n")
+    print(table("Right tip error (px) - Table II", rows, "tip") + "\n")
+    print(table("Right grasp error (px) - Table III", rows, "grasp") + "\n")
+    print(table("Length tip->grasp error (mm) - Table IV", rows, "len_mm", (("mean", np.mean), ("max", np.max)))
+          + "\n")
+    print(table("Length tip->grasp error (%)", rows, "len_pct", (("mean", np.mean), ("max", np.max))) + "\n")
+    print(table("3D centreline mean distance (mm)", rows, "c3d_mm", (("mean", np.mean), ("max", np.max))) + "\n")
+    lines = ["### Success (%) and median stage times of the IPdIC run (ms)", "",
+             "| scenario | success ipdic | success baseline | " + " | ".join(s[:-2] for s in STAGES) + " |",
+             "|" + "---|" * (3 + len(STAGES))]
+    for scen, per in rows.items():
+        succ = [100.0 * np.mean([r["ok"] for r in per[m]]) for m in MATCHERS]
+        times = []
+        for st in STAGES:
+            v = [r["timing"][st] for r in per["ipdic"] if st in r["timing"]]
+            times.append(f"{1e3 * np.median(v):.1f}" if v else "-")
+        lines.append(f"| {scen} | {succ[0]:.0f} | {succ[1]:.0f} | " + " | ".join(times) + " |")
+    print("\n".join(lines))
+    errors = {}
+    for scen, per in rows.items():
+        for m in MATCHERS:
+            for r in per[m]:
+                if "error" in r:
+                    errors.setdefault((scen, m), []).append(r["error"])
+    if errors:
+        print("\nFailures:")
+        for (scen, m), msgs in errors.items():
+            print(f"- {scen} / {m}: {len(msgs)}x, e.g. {msgs[0]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

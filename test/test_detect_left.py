@@ -1,0 +1,123 @@
+"""``detect`` (left path): validation, accuracy on local renders and synthetic scenes, prior, timing."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from left_scene import arc, centreline_distance, render
+from suture_perception.detect import DetectionResult, detect
+from suture_perception.errors import InputError, NotFoundError
+from suture_perception.params import load_params
+
+STAGES = {"binarize_s", "contour_s", "ccic_s", "keypoints_s", "total_s"}
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+@pytest.fixture(scope="module")
+def scene():
+    curve = arc()
+    return curve, render(curve, width=3.0, seed=11)
+
+
+def _normal_click(curve, i, dist):
+    tan = curve[i + 5] - curve[i - 5]
+    tan /= np.linalg.norm(tan)
+    return curve[i] + dist * np.array([-tan[1], tan[0]])
+
+
+@pytest.mark.parametrize("width", [2.5, 4.0, 7.0])
+def test_local_render_accuracy(params, width):
+    curve = arc()
+    img = render(curve, width=width, seed=int(width * 7))
+    res = detect(img, curve[0] + [35.0, -30.0], _normal_click(curve, 1100, -40.0), params)
+    assert isinstance(res, DetectionResult)
+    left = res.left
+    assert np.linalg.norm(left.tip - curve[0]) < 1.5
+    assert centreline_distance(left.grasp, curve)[0] < 0.7
+    assert np.linalg.norm(left.grasp - curve[1100]) < 2.0
+    d = centreline_distance(left.keypoints, curve)
+    assert d.mean() < 0.5
+    assert np.allclose(left.keypoints[0], left.tip) and np.allclose(left.keypoints[-1], left.grasp)
+    assert abs(left.thread_width - width) < 2.5
+    # the closed contour starts at the contour tip and surrounds the thread
+    assert left.tip_index == 0 and np.allclose(left.contour[0], left.tip_contour)
+    assert centreline_distance(left.contour, curve).max() < width / 2 + 2.0
+    assert STAGES <= set(res.timing) and all(v >= 0 for v in res.timing.values())
+    js = res.to_json()
+    assert js["ok"] and len(js["keypoints_left"]) == len(left.keypoints)
+
+
+def test_grey_and_uint16_inputs(params, scene):
+    curve, img = scene
+    tip, grasp = curve[0] + [20.0, 20.0], _normal_click(curve, 900, 30.0)
+    ref = detect(img, tip, grasp, params).left
+    grey = img.max(axis=2)
+    assert np.linalg.norm(detect(grey, tip, grasp, params).left.tip - ref.tip) < 0.2
+    img16 = img.astype(np.uint16) * 257
+    assert np.linalg.norm(detect(img16, tip, grasp, params).left.tip - ref.tip) < 0.2
+
+
+@pytest.mark.parametrize("bad", [
+    lambda img: img.astype(np.float32),
+    lambda img: img[..., :2],
+    lambda img: img[None],
+    lambda img: img[:10, :10],
+    lambda img: "left.png",
+])
+def test_bad_images_raise_input_error(params, scene, bad):
+    curve, img = scene
+    with pytest.raises(InputError):
+        detect(bad(img), curve[0], curve[900], params)
+
+
+@pytest.mark.parametrize("click", [(np.nan, 10.0), (1e9, 5.0), (-1.0, 10.0), (10.0,), "a,b", None])
+def test_bad_clicks_raise_input_error(params, scene, click):
+    curve, img = scene
+    with pytest.raises(InputError):
+        detect(img, click, curve[900], params)
+
+
+def test_blank_and_noise_images_have_no_thread(params):
+    rng = np.random.default_rng(0)
+    blank = np.full((400, 500, 3), 140, np.uint8)
+    noise = np.clip(140 + rng.normal(0, 8, (400, 500, 3)), 0, 255).astype(np.uint8)
+    for img in (blank, noise):
+        with pytest.raises(NotFoundError):
+            detect(img, (250, 200), (300, 250), params)
+
+
+def test_sudden_drop_uses_the_previous_tip(params):
+    """Fig. 9: the tip moves ~120 px; the previous detection is the tip click."""
+    curve = arc()
+    first = detect(render(curve, seed=3), curve[0] + [30.0, 30.0], _normal_click(curve, 1000, 30.0), params)
+    pivot, a = 700, np.radians(-40.0)          # the part before the pivot swings by 40 degrees
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    dropped = curve.copy()
+    dropped[:pivot] = (curve[:pivot] - curve[pivot]) @ rot.T + curve[pivot]
+    img2 = render(dropped, seed=4)
+    assert np.linalg.norm(dropped[0] - first.left.tip) > 100
+    res = detect(img2, None, None, params, prior=first)
+    assert np.linalg.norm(res.left.tip - dropped[0]) < 2.0
+    assert centreline_distance(res.left.keypoints, dropped).mean() < 0.6
+    # a mapping works as prior too
+    res2 = detect(img2, None, None, params, prior={"tip": first.left.tip, "grasp": first.left.grasp})
+    assert np.allclose(res2.left.tip, res.left.tip)
+
+
+SCENARIOS = ["1x", "2x", "noisy_1x", "noisy_2x", "dark", "strong", "tilted", "cloth_15", "cloth_25", "cloth_40",
+             "tissue_40", "circle_132", "heart_132", "crossing"]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_synthetic_scenes_within_8_px(scene_cache, params, scenario):
+    scene = scene_cache.get(scenario, 0)
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params)
+    assert np.linalg.norm(res.left.tip - np.asarray(tr["tip_left"])) < 8.0
+    assert np.linalg.norm(res.left.grasp - np.asarray(tr["grasp_left"])) < 8.0
+    kp = np.vstack([res.left.keypoints, res.left.keypoints_extra])
+    assert centreline_distance(kp, np.asarray(tr["centreline_left"])).mean() < 1.0

@@ -1,0 +1,123 @@
+"""End-to-end stereo ``detect`` on generated scenes, and the stereo CLI (JSON, overlays, exit codes)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from suture_perception import cli
+from suture_perception.detect import detect
+from suture_perception.errors import InputError
+from suture_perception.params import load_params
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+@pytest.mark.parametrize("scenario,seed", [("1x", 1), ("tilted", 0), ("circle_132", 0)])
+def test_detect_stereo_accuracy(scene_cache, params, scenario, seed):
+    scene = scene_cache.get(scenario, seed)
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                 calib=scene.calib)
+    assert np.linalg.norm(res.tip_right - tr["tip_right"]) < 8.0
+    assert np.linalg.norm(res.grasp_right - tr["grasp_right"]) < 9.0
+    true_len = tr["length_tip_to_grasp"]
+    assert abs(res.length - true_len) / true_len < 0.02
+    assert res.keypoints_right.shape == res.left.keypoints.shape
+    for stage in ("right_tip_s", "ipdic_s", "reconstruction_s", "total_s"):
+        assert res.timing[stage] >= 0.0
+    doc = res.to_json()
+    json.dumps(doc)  # NaN-free, serialisable
+    assert len(doc["grasp_pose"]["orientation"]) == 4 and len(doc["points"][0]) == 3
+
+
+def test_detect_stereo_rejects_bad_inputs(scene_cache, params):
+    scene = scene_cache.get("1x", 1)
+    tr = scene.truth
+    with pytest.raises(InputError):  # calibration without the right image
+        detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, calib=scene.calib)
+    with pytest.raises(InputError):  # not a StereoCalibration
+        detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right, calib="rig.yaml")
+    with pytest.raises(InputError):  # right image of another size than the calibration
+        detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right[:512, :768],
+               calib=scene.calib)
+
+
+@pytest.fixture(scope="module")
+def scene_dir(scene_cache, tmp_path_factory):
+    d = tmp_path_factory.mktemp("stereo_cli")
+    scene = scene_cache.get("1x", 1)
+    scene.save(d)
+    scene.calib.to_opencv_yaml(d / "rig.yaml")
+    return d, scene.truth
+
+
+def _clicks(truth):
+    return ["--tip", "{:.2f},{:.2f}".format(*truth["clicks"]["tip"]),
+            "--grasp", "{:.2f},{:.2f}".format(*truth["clicks"]["grasp"])]
+
+
+def test_cli_stereo_json_and_overlays(scene_dir, capsys):
+    d, truth = scene_dir
+    out = d / "ov.png"
+    rc = cli.main(["detect", "--left", str(d / "left.png"), "--right", str(d / "right.png"),
+                   "--calibration", str(d / "rig.yaml"), *_clicks(truth), "--overlay", str(out),
+                   "--json", str(d / "out.json")])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc == json.loads((d / "out.json").read_text())
+    for key in ("tip_right", "grasp_right", "keypoints_right", "points", "length", "grasp_pose"):
+        assert key in doc
+    assert set(doc["grasp_pose"]) == {"position", "orientation"}
+    assert np.linalg.norm(np.array(doc["grasp_right"]) - truth["grasp_right"]) < 9.0
+    assert abs(doc["length"] - truth["length_tip_to_grasp"]) / truth["length_tip_to_grasp"] < 0.02
+    import cv2
+
+    ov = cv2.imread(str(out))
+    assert ov.shape[1] == 2 * 1536  # both images side by side
+    assert cv2.imread(str(d / "ov_3d.png")) is not None
+
+
+def test_cli_stereo_with_camera_info_files(scene_dir, capsys):
+    d, truth = scene_dir
+    rc = cli.main(["detect", "--left", str(d / "left.png"), "--right", str(d / "right.png"),
+                   "--left-info", str(d / "left.yaml"), "--right-info", str(d / "right.yaml"), *_clicks(truth)])
+    assert rc == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True
+
+
+@pytest.mark.parametrize("case", ["corrupt", "missing_key", "no_file", "info_missing_right", "wrong_size"])
+def test_cli_bad_calibration_exit_2(scene_dir, tmp_path, capsys, case):
+    d, truth = scene_dir
+    calib_args: list[str]
+    if case == "corrupt":
+        bad = tmp_path / "bad.yaml"
+        bad.write_text("%YAML:1.0\nK1: [this is not: a matrix\n")
+        calib_args = ["--calibration", str(bad)]
+    elif case == "missing_key":
+        text = (d / "rig.yaml").read_text()
+        bad = tmp_path / "no_t.yaml"
+        start = text.index("\nT:")
+        end = text.find("\n", text.index("]", start))
+        bad.write_text(text[:start] + text[end:])
+        calib_args = ["--calibration", str(bad)]
+    elif case == "no_file":
+        calib_args = ["--calibration", str(tmp_path / "missing.yaml")]
+    elif case == "info_missing_right":
+        calib_args = ["--left-info", str(d / "left.yaml")]
+    else:  # a calibration for another image size
+        text = (d / "left.yaml").read_text().replace("image_width: 1536", "image_width: 1280")
+        (tmp_path / "l.yaml").write_text(text)
+        (tmp_path / "r.yaml").write_text((d / "right.yaml").read_text().replace("image_width: 1536",
+                                                                                 "image_width: 1280"))
+        calib_args = ["--left-info", str(tmp_path / "l.yaml"), "--right-info", str(tmp_path / "r.yaml")]
+    rc = cli.main(["detect", "--left", str(d / "left.png"), "--right", str(d / "right.png"), *calib_args,
+                   *_clicks(truth)])
+    captured = capsys.readouterr()
+    assert rc == 2
+    assert json.loads(captured.out)["ok"] is False
+    assert len(captured.err.strip().splitlines()) == 1

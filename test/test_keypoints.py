@@ -1,0 +1,107 @@
+"""Key points (Sec. III-A): Algorithms 3 and 4, stop criteria, self-intersecting thread (Fig. 14)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from left_scene import arc, centreline_distance, loop, outline, render
+from suture_perception import keypoints as K
+from suture_perception.ccic import arc_length
+from suture_perception.params import load_params
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+def straight(n=800):
+    t = np.linspace(0, 1, n)
+    return np.stack([100 + 400 * t, 200 + 150 * t], 1)
+
+
+def _normal_at(curve, i):
+    tan = curve[i + 5] - curve[i - 5]
+    tan /= np.linalg.norm(tan)
+    return np.array([-tan[1], tan[0]]), tan
+
+
+def test_line_crossings_of_a_square():
+    sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    rings = K.Rings([sq])
+    cs = sorted(K.line_crossings(rings, np.array([5.0, 5.0]), np.array([1.0, 0.0]), -20, 20), key=lambda c: c.t)
+    assert [round(c.t, 6) for c in cs] == [-5.0, 5.0]
+    assert cs[1].index == pytest.approx(1.5)       # half way along the side from vertex 1 to 2
+
+
+@pytest.mark.parametrize("shape", ["straight", "curved"])
+@pytest.mark.parametrize("side", [1, -1])
+def test_out_of_edge_refinement_lands_on_the_centreline(params, shape, side):
+    curve = straight() if shape == "straight" else arc()
+    ring = outline(curve, 4.0)
+    i = len(curve) // 2
+    n, tan = _normal_at(curve, i)
+    click = curve[i] + side * 35.0 * n + 4.0 * tan
+    g = K.out_of_edge_refinement(click, K.Rings([ring]), 4.0, params)
+    assert centreline_distance(g.point, curve)[0] < 0.5
+    assert abs(np.dot(g.normal, tan)) < 0.1        # the refinement line crosses the thread
+    assert g.i2 is not None and abs(g.i1 - g.i2) > 100  # I_1 and I_2 on the two sides
+
+
+@pytest.mark.parametrize("mode", ["paper", "tangent"])
+def test_on_edge_refinement_lands_on_the_centreline(params, mode):
+    p = params.replace(keypoints__on_edge_direction=mode)
+    curve = arc()
+    ring = outline(curve, 5.0)
+    rings = K.Rings([ring])
+    dists = []
+    for i in range(60, len(ring) // 2 - 60, 50):
+        last = curve[np.argmin(np.linalg.norm(curve - ring[i], axis=1)) - 50]   # a key point 25 px before
+        res = K.on_edge_refinement(rings, i, last, 5.0, p)
+        assert res is not None
+        assert np.linalg.norm(res[2].point - ring[i]) < 6.0                   # the opposite edge
+        dists.append(centreline_distance(res[0], curve)[0])
+    assert max(dists) < 0.5
+
+
+def test_stop_criteria_and_order(params):
+    curve = straight()
+    ring = outline(curve, 4.0)
+    i = 500
+    n, tan = _normal_at(curve, i)
+    click = curve[i] + 30.0 * n
+    kp = K.plan_keypoints(ring, [], curve[0], click, 4.0, params)
+    pts = kp.keypoints
+    assert np.allclose(pts[0], curve[0])
+    assert centreline_distance(pts, curve).max() < 0.5
+    # ordered from the tip, spaced by about eta_2, grasp last
+    along = (pts - curve[0]) @ tan
+    assert np.all(np.diff(along) > 0)
+    eta = params.keypoints.eta_2
+    assert np.allclose(np.diff(along[1:-1]), eta, atol=1.5)
+    assert np.allclose(pts[-1], kp.grasp)
+    # stop: the last planned point is >= eta_2 of arc before the grasp's crossing, the next would not be
+    s = arc_length(ring)
+    stop = min(s[int(kp.i1)], s[int(kp.i2)]) if not kp.reversed else None
+    gap = (pts[-1] - pts[-2]) @ tan
+    assert eta * 0.9 <= gap < 2 * eta + 1.5
+    if stop is not None:
+        assert len(pts) - 2 == int((stop - eta) // eta)  # every eta_2 step before |I_c - I_1| < eta_2
+    assert len(kp.extra) == 0
+
+
+def test_self_crossing_thread_gives_two_key_point_sets(params):
+    from suture_perception.detect import detect
+
+    curve = loop()
+    img = render(curve, width=3.5, seed=4)
+    g = len(curve) // 2
+    n, _ = _normal_at(curve, g)
+    res = detect(img, curve[0] + [20.0, -25.0], curve[g] + 30.0 * n, params)
+    left = res.left
+    assert left.holes and left.self_crossing
+    assert len(left.keypoints) >= 5 and len(left.keypoints_extra) >= 3
+    d = centreline_distance(np.vstack([left.keypoints, left.keypoints_extra]), curve)
+    assert np.median(d) < 0.5 and d.max() < 3.0
+    assert np.linalg.norm(left.tip - curve[0]) < 2.0
+    assert centreline_distance(left.grasp, curve)[0] < 1.0

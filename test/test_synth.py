@@ -1,0 +1,158 @@
+"""Synthetic scene generator: exact truth, every scenario, determinism, sequences, CLI."""
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from suture_perception.calibration import StereoCalibration
+from suture_perception.cli import main as cli_main
+from suture_perception.errors import InputError
+from suture_perception.synth import SCENARIOS, generate_scene, generate_sequence, load_scene
+
+W, H = 1536, 1024
+
+
+def _gray(img: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY).astype(float)
+
+
+def _sample(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    uv = np.round(uv).astype(int)
+    ok = (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H)
+    return gray[uv[ok, 1], uv[ok, 0]]
+
+
+@pytest.mark.parametrize("scenario,seed", [("1x", 0), ("2x", 0), ("tilted", 0)])
+def test_truth_triangulates_through_saved_calibration(tmp_path, scene_cache, scenario, seed):
+    scene = scene_cache.get(scenario, seed)
+    folder = scene.save(tmp_path / "scene")
+    calib = StereoCalibration.from_yaml_files(folder / "left.yaml", folder / "right.yaml")
+    t = json.loads((folder / "truth.json").read_text())
+    for uv_l, uv_r, X in ((t["tip_left"], t["tip_right"], t["tip"]),
+                          (t["grasp_left"], t["grasp_right"], t["grasp"]),
+                          (t["centreline_left"], t["centreline_right"], t["centreline"])):
+        Xt, _ = calib.triangulate(np.atleast_2d(uv_l), np.atleast_2d(uv_r))
+        assert np.abs(Xt - np.atleast_2d(X)).max() < 1e-6
+    loaded = load_scene(folder)
+    assert np.array_equal(loaded.left, scene.left) and np.array_equal(loaded.right, scene.right)
+    assert loaded.truth == t and loaded.scenario == scenario and loaded.seed == seed
+
+
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_every_scenario_renders(scene_cache, scenario):
+    scene = scene_cache.get(scenario, 0)
+    t = scene.truth
+    spec = SCENARIOS[scenario]
+    for img in (scene.left, scene.right):
+        assert img.shape == (H, W, 3) and img.dtype == np.uint8
+    X = np.asarray(t["centreline"])
+    g = t["grasp_index"]
+    step = np.linalg.norm(np.diff(X, axis=0), axis=1)
+    assert step.max() <= 1e-4 + 1e-9
+    assert t["length_tip_to_grasp"] == pytest.approx(step[:g].sum(), rel=1e-9)
+    lo, hi = spec.tip_to_grasp_mm
+    assert lo - 0.05 <= t["length_tip_to_grasp"] * 1e3 <= hi + 0.05
+    if spec.shape in ("circle", "heart"):
+        assert g == len(X) - 1
+    assert t["self_crossing"] == (spec.shape == "crossing")
+    assert (10 * spec.magnification <= t["px_per_mm"] <= 12 * spec.magnification)
+    assert 1.5 < t["thread_width_px"] < 10
+    for side, img in (("left", scene.left), ("right", scene.right)):
+        cl = np.asarray(t[f"centreline_{side}"])
+        assert cl.min() > 0 and cl[:, 0].max() < W and cl[:, 1].max() < H
+        tip = np.asarray(t[f"tip_{side}"])
+        assert 40 <= tip[0] <= W - 40 and 40 <= tip[1] <= H - 40
+        # the thread is darker than the background next to it
+        gray = cv2.GaussianBlur(_gray(img), (0, 0), 0.7)
+        body = cl[int(0.1 * g): g]
+        tang = np.gradient(body, axis=0)
+        normal = np.stack([-tang[:, 1], tang[:, 0]], 1) / np.linalg.norm(tang, axis=1, keepdims=True)
+        off = 2.5 * t["thread_width_px"] + 6
+        bg = np.concatenate([_sample(gray, body + off * normal), _sample(gray, body - off * normal)])
+        assert np.median(_sample(gray, body)) < 0.75 * np.median(bg)
+    clicks = t["clicks"]
+    tip_err = np.linalg.norm(np.subtract(clicks["tip"], t["tip_left"]))
+    assert 20 - 1e-6 <= tip_err <= 70 + 1e-6
+    cl = np.asarray(t["centreline_left"])
+    tangent = cl[min(g + 20, len(cl) - 1)] - cl[max(g - 20, 0)]
+    tangent /= np.linalg.norm(tangent)
+    d = np.subtract(clicks["grasp"], t["grasp_left"])
+    assert 20 - 1e-6 <= abs(d[0] * tangent[1] - d[1] * tangent[0]) <= 60 + 1e-6
+    assert abs(d @ tangent) <= 6 + 1e-6
+    for p in clicks.values():
+        assert 0 <= p[0] < W and 0 <= p[1] < H
+
+
+def test_deterministic_from_seed(scene_cache):
+    a = scene_cache.get("noisy_1x", 0)
+    b = generate_scene("noisy_1x", 0)
+    c = scene_cache.get("noisy_1x", 1)
+    assert np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+    assert a.truth == b.truth
+    assert not np.array_equal(a.left, c.left) and a.truth["tip"] != c.truth["tip"]
+    assert a.truth["frayed_fibres"] > 0 and a.truth["lint_items"] > 0
+
+
+def test_bad_scenario_and_seed():
+    with pytest.raises(InputError):
+        generate_scene("nope", 0)
+    with pytest.raises(InputError):
+        generate_scene("1x", -1)
+    with pytest.raises(InputError):
+        generate_sequence("1x", 0, 3, "wobble")
+
+
+def test_sequence_drop_and_move(scene_cache):
+    drop = scene_cache.sequence("1x", 5, 3, "drop")  # rests, drops at frame 1, rests
+    assert len(drop) == 3
+    assert all(s.calib is drop[0].calib for s in drop)
+    tips = np.array([s.truth["tip_left"] for s in drop])
+    grasps = np.array([s.truth["grasp_left"] for s in drop])
+    assert np.allclose(tips[1], tips[2])
+    assert not np.array_equal(drop[1].left, drop[2].left)  # fresh sensor noise every frame
+    jump = np.linalg.norm(tips[1] - tips[0])
+    assert 25 <= jump <= 135
+    assert np.abs(grasps - grasps[0]).max() < 1e-6  # the part beyond the bend stays
+    assert drop[2].truth["length_tip_to_grasp"] == pytest.approx(drop[0].truth["length_tip_to_grasp"], rel=1e-6)
+    move = scene_cache.sequence("2x", 6, 2, "move")
+    tips = np.array([s.truth["tip_left"] for s in move])
+    steps = np.linalg.norm(np.diff(tips, axis=0), axis=1)
+    assert np.all(steps > 0.2) and np.all(steps < 40)
+    entries = np.array([s.truth["centreline_left"][-1] for s in move])
+    assert np.abs(entries - entries[0]).max() < 1e-6  # the thread stays in the tissue
+
+
+def test_cli_writes_scenes_and_bag(tmp_path, capsys):
+    from suture_perception.bag import read_bag
+
+    rc = cli_main(["synth", "--scenario", "cloth_15", "--count", "1", "--seed", "7", "--out", str(tmp_path / "s"),
+                   "--bag", str(tmp_path / "b"), "--frames", "2", "--rate", "10", "--motion", "drop"])
+    assert rc == 0
+    folder = tmp_path / "s" / "cloth_15_7"
+    for name in ("left.png", "right.png", "left.yaml", "right.yaml", "truth.json", "sequence.json"):
+        assert (folder / name).is_file()
+    topics = [m[0] for m in read_bag(tmp_path / "b")]
+    assert sum(tp.endswith("left/image_raw") for tp in topics) == 2
+    assert sum(tp.endswith("clicks") for tp in topics) == 2
+
+
+@pytest.mark.parametrize("argv", [
+    ["synth", "--scenario", "nope", "--out", "{tmp}"],
+    ["synth", "--scenario", "1x", "--out", "{tmp}/file.txt/sub"],
+    ["synth", "--scenario", "1x", "--count", "0", "--out", "{tmp}"],
+    ["synth", "--scenario", "1x", "--motion", "wobble", "--bag", "{tmp}/b"],
+    ["synth", "--scenario", "1x"],
+])
+def test_cli_bad_arguments_exit_2_one_line(tmp_path, capsys, argv):
+    (tmp_path / "file.txt").write_text("x")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    try:
+        rc = cli_main(argv)
+    except SystemExit as exc:  # argparse usage errors
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert err and len(err.splitlines()) == 1
