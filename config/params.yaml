@@ -52,7 +52,7 @@ suture_perception:
       update_distance_px: 1.0
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
-      max_chord_widths: 6.0
+      max_chord_widths: 4.0
       search_window_px: 160
       search_step_px: 80.0
       tip_epipolar_px: 10.0

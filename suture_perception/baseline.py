@@ -93,7 +93,7 @@ def match_baseline(
     right_rings: list[np.ndarray],
     tip_right: np.ndarray,
     thread_width: float,
-    max_chord_widths: float = 6.0,
+    max_chord_widths: float = 4.0,
 ) -> np.ndarray:
     """Right key points ``(G, 2)`` (original pixels) for ``keypoints_left`` (tip first).
 

@@ -183,9 +183,9 @@ def well_composed(mask: np.ndarray, max_passes: int = 4) -> np.ndarray:
         # 2x2 blocks with exactly the two pixels of one diagonal set (OpenCV bitwise ops: fast)
         same = cv2.bitwise_and(cv2.bitwise_xor(a, b), cv2.bitwise_xor(a, c))
         same = cv2.bitwise_and(same, cv2.compare(a, d, cv2.CMP_EQ))
-        nz = cv2.findNonZero(same)
-        if nz is None:
+        if cv2.countNonZero(same) == 0:
             break
+        nz = cv2.findNonZero(same)
         x, y = nz[:, 0, 0], nz[:, 0, 1]
         diag = a[y, x] > 0          # a and d set: fill b; else b and c set: fill a
         b[y[diag], x[diag]] = 1

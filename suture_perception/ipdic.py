@@ -63,7 +63,6 @@ already traced band reuses it.
 """
 from __future__ import annotations
 
-import time
 import weakref
 from dataclasses import dataclass, field, replace
 
@@ -398,7 +397,7 @@ def _touches_border(contour: np.ndarray, box: tuple[int, int, int, int], shape: 
 
 
 def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
-                   geometry: StereoGeometry | None = None, timing: dict | None = None) -> RightThread:
+                   geometry: StereoGeometry | None = None) -> RightThread:
     """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
 
     Raises ``NotFoundError`` when no candidate along the epipolar curve correlates with the
@@ -406,10 +405,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     """
     ip = params.ipdic
     geometry = geometry or stereo_geometry(calib, ip)
-    t0 = time.perf_counter()
     r = darkness_image(right, params)
-    if timing is not None:
-        timing["right_binarize_s"] = time.perf_counter() - t0
     path = epipolar_path(calib, left.tip, geometry.depth_range)
     level = float(left.band.threshold) if left.band is not None else float(params.binarize.min_contrast)
     centres = _window_centres(path, r, level, ip.tip_epipolar_px, ip.search_step_px)
@@ -496,8 +492,8 @@ def _profile_along_lines(calib: StereoCalibration, points_u: np.ndarray, lines: 
 
     The darkness centroid across the thread along any direction lies on the centreline, so
     moving along the epipolar line keeps the point on its line and fixes the disparity to
-    subpixel. Returns original right pixels; points whose line runs within ~9 deg of the
-    thread (too long a profile) are only distorted.
+    subpixel. Returns original right pixels; points whose line runs within 30 deg of the
+    thread (profile longer than ~5 widths: bends bias it) are only distorted.
     """
     n = len(points_u)
     e = np.column_stack([-lines[:, 1], lines[:, 0]])
@@ -506,7 +502,7 @@ def _profile_along_lines(calib: StereoCalibration, points_u: np.ndarray, lines: 
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
     t = tangents_u / np.maximum(np.linalg.norm(tangents_u, axis=1, keepdims=True), 1e-12)
     sin = np.abs(d[:, 0] * t[:, 1] - d[:, 1] * t[:, 0])
-    ok = sin >= 0.15
+    ok = sin >= 0.5
     if not ok.any():
         return p
     band = thread.band

@@ -1,7 +1,7 @@
 """Key points of the thread in the left image (paper Sec. III-A, Algorithms 3 and 4, stop criteria).
 
 * Algorithm 3, out-of-edge refinement (the grasp click): the contour point ``P_j`` nearest to the
-  click inside the RoI (side ``keypoints.roi_size``) and more than ``2 eta_2`` of outline away from
+  click inside the RoI (within ``keypoints.roi_size / 2`` of it) and more than ``2 eta_2`` of outline away from
   the tip (a thread bending back must not pull the grasp onto its own tip), the line through click and ``P_j``, the other
   crossing ``P_k`` of that line with the thread's outlines nearest to ``P_j``; result
   ``(P_j + P_k) / 2``. ``P_j`` and ``P_k`` give the contour indices ``I_1``, ``I_2``.
@@ -118,7 +118,7 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     kp = params.keypoints
     main = rings[0]
     half = kp.roi_size / 2.0
-    in_roi = np.abs(main - click).max(axis=1) <= half
+    in_roi = np.linalg.norm(main - click, axis=1) <= half
     # the outline starts at the thread's tip: the grasp is not within 2 eta_2 of arc of it
     s = arc_length(main)
     total = s[-1] + np.linalg.norm(main[-1] - main[0])

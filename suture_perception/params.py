@@ -73,7 +73,7 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     },
     "keypoints": {
         "eta_2": Spec(int, "Key point spacing, in original pixels of contour length (paper: 25 elements).", 2, 500),
-        "roi_size": Spec(int, "Side of the square RoI of Algorithm 3 around the grasp click (px).", 8, 1024),
+        "roi_size": Spec(int, "RoI of Algorithm 3: contour points within half of this of the grasp click (px).", 8, 1024),
         "max_width_ratio": Spec(float, "Alg. 3/4 pairs farther apart than this many thread widths are rejected.", 1.0, 20.0),
         "on_edge_direction": Spec(str, "Alg. 4 line: from the last key point (paper) or the local contour tangent.",
                                   choices=("paper", "tangent")),
@@ -90,7 +90,7 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "matcher": Spec(str, "Right key point matcher: ipdic (Sec. III-C) or baseline (epipolar x centreline).",
                         choices=("ipdic", "baseline")),
         "variant": Spec(str, "IPdIC flavour: paper (affine prediction + Update 2 only) or epipolar (prediction "
-                             "constrained to, and result slid onto, the key point's epipolar line).",
+                             "on the key point's epipolar line, the nearest centreline crossing of that line).",
                         choices=("paper", "epipolar")),
         "triangle_k": Spec(int, "Update 1: number of nearest virtual points searched for the max triangle (Eq. 13).",
                            3, 500),
@@ -98,15 +98,15 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                     "nearest in the left image slid to the key point's depth (anchor).",
                                choices=("virtual", "anchor")),
         "interpolate_depth": Spec(bool, "epipolar variant: key points without an epipolar crossing get the depth "
-                                        "interpolated from their matched neighbours."),
+                                        "interpolated from matched neighbours and the thread's far end."),
         "min_triangle_shape": Spec(float, "Update 1: reject triangles with 2*area/longest_edge^2 below this "
                                           "(near-collinear).", 0.0, 0.8),
         "update_distance_px": Spec(float, "Update 2: prediction farther than this from the right contour -> "
                                           "Alg. 3, else Alg. 4 (paper: 1 px).", 0.0, 100.0),
         "max_epipolar_px": Spec(float, "epipolar variant: drop a right key point farther than this from its "
                                        "epipolar line (px).", 0.1, 100.0),
-        "snap_radius_widths": Spec(float, "epipolar variant: slide onto the epipolar line only to a centreline "
-                                          "crossing within this many thread widths.", 0.1, 50.0),
+        "snap_radius_widths": Spec(float, "epipolar variant: use a centreline crossing of the epipolar line only "
+                                          "within this many thread widths of the prediction.", 0.1, 50.0),
         "max_chord_widths": Spec(float, "Epipolar chord through the thread longer than this many widths is not "
                                         "a crossing (line along the thread, loop hole).", 1.0, 100.0),
         "search_window_px": Spec(int, "Right tip: side of the sliding window moved along the epipolar curve (px).",

@@ -157,7 +157,10 @@ def test_static_bag_end_to_end(tmp_path):
     offline = detect(scene.left, scene.truth["clicks"]["tip"], scene.truth["clicks"]["grasp"], load_params(),
                      right=scene.right, calib=calib)
     bag, _ = write_bag(tmp_path / "static_bag", [scene], repeat=int(4 * RATE))
-    node = NodeProcess(tmp_path)
+    # With the reliable, 30-deep image queues of RELIABLE_IMAGES a starved executor can lag
+    # the bag by up to 30 pairs (best effort depth 5 would drop instead); the pair buffer must
+    # still hold the clicked pair when the clicks get through: 30 pairs (~280 MB).
+    node = NodeProcess(tmp_path, "node.pair_buffer_size:=30")
     try:
         node.replay(bag)
         node.wait(lambda: node.paths and node.grasps, "thread_path and grasp_pose")
@@ -201,7 +204,7 @@ def test_tracking_bags_moving_and_dropping_thread(tmp_path):
             t0 = T0 + run * 10**10
             # 5 pairs/s: a detection takes 0.1-0.6 s on the loaded 2-core test machine, and a
             # frame the worker is too slow for is skipped (drop-oldest), not queued
-            bag, which = write_bag(tmp_path / f"{name}_bag", scenes, repeat=2, t0=t0, period=TRACK_PERIOD)
+            bag, which = write_bag(tmp_path / f"{name}_bag", scenes, repeat=3, t0=t0, period=TRACK_PERIOD)
             node.replay(bag)
             node.wait(lambda: len(node.paths) > first, f"{name}: first Path")
             time.sleep(1.0)  # the worker finishes the last pairs
