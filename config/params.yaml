@@ -45,14 +45,14 @@ suture_perception:
       vp_margin_px: 2.0
       matcher: ipdic
       variant: epipolar
-      triangle_k: 24
+      triangle_k: 12
       triangle_plane: anchor
       interpolate_depth: true
       min_triangle_shape: 0.05
       update_distance_px: 1.0
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
-      max_chord_widths: 4.0
+      max_chord_widths: 6.0
       search_window_px: 160
       search_step_px: 80.0
       tip_epipolar_px: 10.0

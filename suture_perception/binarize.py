@@ -15,16 +15,19 @@ The response used is a **relative black-hat** on one grey channel ``g``::
 * ``channel = "max"`` (max of B, G, R) keeps dark *red* vessels bright (their R is high) while a
   blue-black/green-black/brown thread stays dark in every channel; ``"gray"`` is plain luminance.
 
-Threshold, local: ``t(x) = max(floor, threshold_frac * local_peak(x))`` where ``local_peak`` is
-the largest ``r`` within ``local_px`` (a grey dilation) and ``floor = floor_frac * peak``, ``peak``
+Threshold, local: ``t(x) = max(floor, threshold_frac * min(local_peak(x), peak))`` where
+``local_peak`` is the largest ``r`` within ``local_px`` (a grey dilation; capped at ``peak`` so the
+dark gaps between specular highlights cannot lift it) and ``floor = floor_frac * peak``, ``peak``
 the ``peak_pixels``-th largest ``r`` in the box around the tip click (the thread's own contrast;
 a pixel count, not a percentile: the tip may lie near the box edge). The cut is symmetric on both
 sides of the thread profile, so the mask's mid-line stays on the centreline. A high fraction
 (0.7) keeps the fainter things touching the thread - soft shadows of lifted parts, frayed fibres
 at the tip - out of the mask, while the local peak lets the threshold follow the thread where its
 contrast drops (over-exposure, highlights); the floor keeps texture and noise out. Holes from the
-thread's lighter core highlight are filled (below). With ``peak`` below
-``min_peak`` there is no thread near the click (plain texture or sensor noise) -> NotFoundError.
+thread's lighter core highlight are filled (below). With ``peak`` below ``min_peak`` there is no
+thread near the click (plain texture or sensor noise) -> NotFoundError. The full-resolution mask
+that selects the band (below) uses ``floor`` alone. ``detect`` repeats the left half once with
+``retry_floor_frac`` when the thread found does not reach the grasp click.
 
 Band
 ----
@@ -34,8 +37,8 @@ however far it runs) or the box around the grasp click, grown by ``band_margin``
 is upsampled ``contour.upsample`` times (bilinear) and thresholded again, so the closed outline of
 a 2-4 px thread has room for an inside; the upsampled mask is dilated by one (upsampled) pixel so
 no part of it is thinner than three pixels (a thinner region has no closed one-pixel outline),
-and pieces touching only at a corner are joined (``well_composed``). A 3x3 closing fills one-pixel notches. Outside the band counts as
-background, so every outline closes (along the band edge where the thread leaves it).
+and pieces touching only at a corner are joined (``well_composed``). Outside the band counts as background, so every outline closes (along the
+band edge where the thread leaves it).
 Holes smaller than ``max_hole_area`` or thinner on average than ``max_hole_width`` (a highlight
 on the thread) are filled and pieces smaller than ``min_blob_area`` (specks) removed. Areas are
 in original pixels squared.
@@ -139,11 +142,13 @@ def threshold_level(r: Darkness, box: tuple[int, int, int, int], params) -> tupl
             max(params.min_contrast, params.floor_frac * peak))
 
 
-def local_threshold(band_r: np.ndarray, frac: float, floor: float, size: int) -> np.ndarray:
-    """Per-pixel threshold ``max(floor, frac * local peak)``, local peak = max of ``r`` in a
-    ``size`` x ``size`` window (float32)."""
+def local_threshold(band_r: np.ndarray, frac: float, floor: float, size: int, peak: float) -> np.ndarray:
+    """Per-pixel threshold ``max(floor, frac * min(local peak, peak))``, local peak = max of ``r``
+    in a ``size`` x ``size`` window (float32). The cap at the thread's own contrast ``peak`` stops
+    the dark gaps between specular highlights (very high ``r``) from raising the threshold over
+    the thread next to them."""
     local = cv2.dilate(band_r, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
-    return np.maximum(local * np.float32(frac), np.float32(floor))
+    return np.maximum(np.minimum(local, np.float32(peak)) * np.float32(frac), np.float32(floor))
 
 
 def select_band(mask0: np.ndarray, boxes: list[tuple[int, int, int, int]], margin: int) -> tuple[int, int, int, int]:
@@ -242,11 +247,10 @@ def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: i
         boxes.append(_clip_box(grasp_click[0], grasp_click[1], params.keypoints.roi_size / 2.0, w, h))
     x0, y0, x1, y1 = select_band(mask0, boxes, b.band_margin)
     band_r = r.ratio((x0, y0, x1, y1))
-    q = band_r / local_threshold(band_r, b.threshold_frac, floor, b.local_px)
+    q = band_r / local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
     up = q if s == 1 else cv2.resize(q, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
     mask = (up > 1.0).astype(np.uint8)
     mask = cv2.dilate(mask, np.ones((3, 3), np.uint8))
-    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     mask = clean_mask(mask, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s)
     well_composed(mask)
     return Band(mask=mask, darkness=band_r, x0=x0, y0=y0, scale=s, threshold=t)

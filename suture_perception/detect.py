@@ -70,6 +70,7 @@ class DetectionResult:
             "tip_left": self.left.tip.tolist(),
             "grasp_left": self.left.grasp.tolist(),
             "keypoints_left": np.asarray(self.left.keypoints).tolist(),
+            "keypoints_extra_left": np.asarray(self.left.keypoints_extra).reshape(-1, 2).tolist(),
         }
         if self.tip_right is not None:
             out.update(

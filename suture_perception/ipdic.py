@@ -39,8 +39,9 @@ depth error after triangulation and accumulates from step to step:
    of the outlines, ``baseline.ThreadOutline``) within ``snap_radius_widths`` thread
    widths of the prediction is taken as the right key point; only when there is none does
    Update 2 run (and its result is slid onto the line the same way if possible); matched
-   points are finally centred along the line on the darkness profile
-   (``keypoints.profile_centres``), which fixes the disparity to subpixel;
+   points are finally refined to subpixel: the local centreline (three samples centred on
+   the darkness profile across the thread, ``keypoints.profile_centres``) is intersected
+   with the epipolar line;
 3. a right key point still farther than ``max_epipolar_px`` from its line is dropped
    instead of corrupting the next plane (the iteration goes on from the prediction).
 
@@ -57,9 +58,9 @@ interpolated linearly in left arc length between the crossing-matched key points
 constant beyond the outermost ones) and their right point is re-projected from that depth,
 instead of keeping the drifting prediction.
 
-Speed: the right image's darkness is computed once; each sliding window is binarised on a
-crop around the left band shifted to the window (``_window_band``), and a window inside an
-already traced band reuses it.
+Speed: the right image's darkness is computed only on the epipolar curve's bounding box and
+on the crops: each sliding window is binarised on a crop around the left band shifted to the
+window (``_window_band``), and a window inside an already traced band reuses it.
 """
 from __future__ import annotations
 
@@ -320,18 +321,52 @@ def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tu
     return calib.epipolar_curve(uv_left, np.exp(z))
 
 
-def _window_centres(path: np.ndarray, r: Darkness, level: float, tol: float, step: float) -> np.ndarray:
+class _BoxDarkness:
+    """``binarize.darkness`` of rectangles of one image, computed on demand.
+
+    A rectangle is processed with a margin of one kernel size, so its values equal those of the
+    whole-image darkness (the closing reaches at most one kernel); the whole image is computed
+    at most once, only if needed.
+    """
+
+    def __init__(self, image: np.ndarray, params):
+        self.image, self.params = image, params
+        self.h, self.w = image.shape[:2]
+        self._full: Darkness | None = None
+
+    def full(self) -> Darkness:
+        if self._full is None:
+            self._full = darkness_image(self.image, self.params)
+        return self._full
+
+    def box(self, box: tuple[int, int, int, int]) -> Darkness:
+        x0, y0, x1, y1 = box
+        if (x1 - x0) * (y1 - y0) > 0.5 * self.w * self.h or self._full is not None:
+            f = self.full()
+            return Darkness(closed=f.closed[y0:y1, x0:x1], diff=f.diff[y0:y1, x0:x1], eps=f.eps)
+        m = int(self.params.binarize.kernel_px)
+        ex0, ey0, ex1, ey1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, self.w), min(y1 + m, self.h)
+        d = darkness_image(self.image[ey0:ey1, ex0:ex1], self.params)
+        sl = (slice(y0 - ey0, y1 - ey0), slice(x0 - ex0, x1 - ex0))
+        return Darkness(closed=d.closed[sl], diff=d.diff[sl], eps=d.eps)
+
+
+def _window_centres(path: np.ndarray, source: _BoxDarkness, level: float, tol: float, step: float) -> np.ndarray:
     """Sliding-window positions along ``path`` where it passes dark thin structure.
 
-    The darkness ``r`` is sampled on segments of +-``tol`` px across the path; path samples
-    whose maximum exceeds ``level`` form runs; a window is placed at the centre of each run
-    and every ``step`` px along long runs.
+    The darkness (of the path's bounding box) is sampled on segments of +-``tol`` px across the
+    path; path samples whose maximum exceeds ``level`` form runs; a window is placed at the
+    centre of each run and every ``step`` px along long runs.
     """
+    pad = int(np.ceil(tol)) + 2
+    lo = np.maximum(np.floor(path.min(axis=0)).astype(int) - pad, 0)
+    hi = np.minimum(np.ceil(path.max(axis=0)).astype(int) + pad + 1, [source.w, source.h])
+    r = source.box((int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])))
     d = np.gradient(path, axis=0)
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
     normal = np.column_stack([-d[:, 1], d[:, 0]])
     offs = np.arange(-np.ceil(tol), np.ceil(tol) + 1.0)
-    xy = path[:, None, :] + offs[None, :, None] * normal[:, None, :]
+    xy = path[:, None, :] + offs[None, :, None] * normal[:, None, :] - lo
     mx, my = xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32)
     diff = cv2.remap(r.diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     closed = cv2.remap(r.closed, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -347,7 +382,8 @@ def _window_centres(path: np.ndarray, r: Darkness, level: float, tol: float, ste
     return np.array(centres).reshape(-1, 2)
 
 
-def _window_band(image: np.ndarray, r: Darkness, params, centre: np.ndarray, left, window: int) -> Band | None:
+def _window_band(image: np.ndarray, source: _BoxDarkness, params, centre: np.ndarray, left,
+                 window: int) -> Band | None:
     """``binarize`` for one sliding window, on a crop of the right image where possible.
 
     The right thread spans about the left band shifted by the window's offset from the left
@@ -355,7 +391,7 @@ def _window_band(image: np.ndarray, r: Darkness, params, centre: np.ndarray, lef
     crop instead of the whole image is several times faster. If the band reaches a crop edge
     that is not an image edge (thread cut off), the whole image is used instead.
     """
-    h, w = r.shape
+    h, w = source.h, source.w
     full = (0, 0, w, h)
     crop = full
     if left.band is not None:
@@ -370,7 +406,7 @@ def _window_band(image: np.ndarray, r: Darkness, params, centre: np.ndarray, lef
         crop = (cx0, cy0, cx1, cy1)
     for box in dict.fromkeys([crop, full]):
         bx0, by0, bx1, by1 = box
-        sub = Darkness(closed=r.closed[by0:by1, bx0:bx1], diff=r.diff[by0:by1, bx0:bx1], eps=r.eps)
+        sub = source.box(box)
         try:
             band = binarize(image[by0:by1, bx0:bx1], params, centre - (bx0, by0), None, roi_size=window, r=sub)
         except NotFoundError:
@@ -405,10 +441,10 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     """
     ip = params.ipdic
     geometry = geometry or stereo_geometry(calib, ip)
-    r = darkness_image(right, params)
+    source = _BoxDarkness(right, params)
     path = epipolar_path(calib, left.tip, geometry.depth_range)
     level = float(left.band.threshold) if left.band is not None else float(params.binarize.min_contrast)
-    centres = _window_centres(path, r, level, ip.tip_epipolar_px, ip.search_step_px)
+    centres = _window_centres(path, source, level, ip.tip_epipolar_px, ip.search_step_px)
     if not len(centres):
         raise NotFoundError("nothing dark crosses the tip's epipolar line in the right image")
     sig_left = contour_signature(left.contour, ip.corr_arc_px, ip.corr_samples)
@@ -418,7 +454,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     seen_tips: list[np.ndarray] = []
     bands_done: list[tuple[Band, list[np.ndarray]]] = []
     scores: list = []
-    shape = r.shape
+    shape = (source.h, source.w)
     for c in centres:
         roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
         # a window inside an already traced band reuses it, unless a candidate there is cut off
@@ -429,7 +465,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                 continue
             band_contours = attempt[0]
             if band_contours is None:
-                band = _window_band(right, r, params, c, left, int(ip.search_window_px))
+                band = _window_band(right, source, params, c, left, int(ip.search_window_px))
                 if band is None:
                     break
                 thin = three_layer_contour(band.mask, params.contour.max_iterations)
@@ -486,33 +522,38 @@ class KeypointMatch:
     steps: list                # per key point: "start", "epipolar", "alg3", "alg4", "+epipolar", "+depth"...
 
 
-def _profile_along_lines(calib: StereoCalibration, points_u: np.ndarray, lines: np.ndarray, thread: RightThread,
+def _centreline_on_lines(calib: StereoCalibration, points_u: np.ndarray, lines: np.ndarray, thread: RightThread,
                          tangents_u: np.ndarray) -> np.ndarray:
-    """Centre undistorted right points on the darkness profile along their epipolar lines.
+    """Subpixel right key points: the local centreline intersected with each epipolar line.
 
-    The darkness centroid across the thread along any direction lies on the centreline, so
-    moving along the epipolar line keeps the point on its line and fixes the disparity to
-    subpixel. Returns original right pixels; points whose line runs within 30 deg of the
-    thread (profile longer than ~5 widths: bends bias it) are only distorted.
+    Around each point (undistorted, on its line) three samples one width apart along the thread
+    tangent are centred across the thread on the darkness profile (``keypoints.profile_centres``,
+    the same refinement as the left key points); the line through them is intersected with the
+    epipolar line. This fixes the disparity to subpixel without a long profile along an oblique
+    line. Points whose line meets the local centreline at less than ~9 deg, or whose
+    intersection falls beyond the samples, keep their crossing. Returns original right pixels.
     """
     n = len(points_u)
-    e = np.column_stack([-lines[:, 1], lines[:, 0]])
-    q = distort(calib.right, np.vstack([points_u, points_u - e, points_u + e]))
-    p, d = q[:n], q[2 * n:] - q[n:2 * n]
-    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    w = float(thread.width)
     t = tangents_u / np.maximum(np.linalg.norm(tangents_u, axis=1, keepdims=True), 1e-12)
-    sin = np.abs(d[:, 0] * t[:, 1] - d[:, 1] * t[:, 0])
-    ok = sin >= 0.5
-    if not ok.any():
-        return p
+    nrm = np.column_stack([-t[:, 1], t[:, 0]])
+    offs = np.array([-w, 0.0, w])
+    samples = (points_u[:, None, :] + offs[None, :, None] * t[:, None, :]).reshape(-1, 2)
+    q = distort(calib.right, np.vstack([samples, samples + np.repeat(nrm, 3, axis=0)]))
+    s_o, d_o = q[:3 * n], q[3 * n:] - q[:3 * n]
+    d_o /= np.maximum(np.linalg.norm(d_o, axis=1, keepdims=True), 1e-12)
     band = thread.band
-    # profile_centres scales its samples by one width: per-point widths width/sin go into the
-    # length of the direction vectors instead (shift and clip scale with them)
-    scale = (1.0 / sin[ok])[:, None]
-    out = p.copy()
-    out[ok] = profile_centres(p[ok], d[ok] * scale, band.darkness, np.array([band.x0, band.y0], float),
-                              float(thread.width), band.threshold)
-    return out
+    centred = profile_centres(s_o, d_o, band.darkness, np.array([band.x0, band.y0], float), w, band.threshold)
+    c = calib.right.undistort(centred).reshape(n, 3, 2)
+    m = c.mean(axis=1)
+    u = c[:, 2] - c[:, 0]
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    den = np.einsum("ij,ij->i", lines[:, :2], u)
+    ok = np.abs(den) >= 0.15
+    step = -(np.einsum("ij,ij->i", lines[:, :2], m) + lines[:, 2]) / np.where(ok, den, 1.0)
+    ok &= np.abs(step) <= 1.5 * w
+    out_u = np.where(ok[:, None], m + step[:, None] * u, points_u)
+    return distort(calib.right, out_u)
 
 
 def _depths_of_pairs(calib: StereoCalibration, xl: np.ndarray, xr: np.ndarray) -> np.ndarray:
@@ -746,6 +787,13 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     out[ok] = distort(calib.right, out_u[ok])
     out[0] = start
     if snapped.any():
-        out[snapped] = _profile_along_lines(calib, out_u[snapped], lines[snapped], thread, tangents[snapped])
+        valid = np.flatnonzero(np.all(np.isfinite(out_u), axis=1))
+        k = np.flatnonzero(snapped)
+        pos = np.searchsorted(valid, k)
+        prev = valid[np.clip(pos - 1, 0, len(valid) - 1)]
+        nxt = valid[np.clip(pos + 1, 0, len(valid) - 1)]
+        tang = out_u[nxt] - out_u[prev]  # central difference over the matched neighbours
+        tang = np.where(np.linalg.norm(tang, axis=1, keepdims=True) > 1e-9, tang, tangents[snapped])
+        out[snapped] = _centreline_on_lines(calib, out_u[snapped], lines[snapped], thread, tang)
     pred_all = distort(calib.right, pred_u_all)
     return KeypointMatch(out, pred_all, steps)
