@@ -25,15 +25,18 @@ sides of the thread profile, so the mask's mid-line stays on the centreline. A h
 at the tip - out of the mask, while the local peak lets the threshold follow the thread where its
 contrast drops (over-exposure, highlights); the floor keeps texture and noise out. Holes from the
 thread's lighter core highlight are filled (below). With ``peak`` below ``min_peak`` there is no
-thread near the click (plain texture or sensor noise) -> NotFoundError. The full-resolution mask
-that selects the band (below) uses ``floor`` alone. ``detect`` repeats the left half once with
+thread near the click (plain texture or sensor noise) -> NotFoundError. The coarse mask that
+selects the band (below) uses ``floor`` alone. ``detect`` repeats the left half once with
 ``retry_floor_frac`` when the thread found does not reach the grasp click.
 
 Band
 ----
 Only the part of the image that can hold the thread is processed finely: the connected pieces of
-the full-resolution mask that touch the box around the tip click (the thread from its tip onwards,
-however far it runs) or the box around the grasp click, grown by ``band_margin``. In that band ``r``
+a coarse mask that touch the box around the tip click (the thread from its tip onwards, however
+far it runs) or the box around the grasp click, grown by ``band_margin``. The coarse mask is ``r >
+floor`` at half resolution (2x2 minimum of the grey channel, half the closing kernel: a thin dark
+line keeps its contrast), so the whole image is never processed at full resolution; the exact
+``r`` is computed only in the tip box and the band (``ImageDarkness``). In that band ``r``
 is upsampled ``contour.upsample`` times (bilinear) and thresholded again, so the closed outline of
 a 2-4 px thread has room for an inside; the upsampled mask is dilated by one (upsampled) pixel so
 no part of it is thinner than three pixels (a thinner region has no closed one-pixel outline),
@@ -122,13 +125,87 @@ def darkness(gray: np.ndarray, kernel_px: int, eps: float) -> Darkness:
     return Darkness(closed=closed, diff=cv2.subtract(closed, gray), eps=eps * scale)
 
 
+_POOL = np.ones((2, 2), np.uint8)  # 2x2 minimum (erode anchored at the block's corner)
+
+
+class ImageDarkness:
+    """``r`` of one image (or of the rectangle ``region`` of it), computed per box on demand.
+
+    ``box`` gives the exact values of the whole-image darkness: a box is processed with a margin
+    of one kernel (the closing reaches less than that), and the whole image at most once, when a
+    box covers more than half of it. ``coarse`` is a half-resolution copy (2x2 minimum of the grey
+    channel, so a thread of any width stays at full contrast; closing kernel halved) used only to
+    find the band's extent. Box coordinates are relative to ``region``.
+    """
+
+    def __init__(self, image: np.ndarray, params, region: tuple[int, int, int, int] | None = None,
+                 _gray: np.ndarray | None = None, _shared: dict | None = None):
+        b = params.binarize
+        self.gray = gray_channel(image, b.channel) if _gray is None else _gray
+        self.kernel_px, self.eps = int(b.kernel_px), float(b.eps)
+        full_h, full_w = self.gray.shape
+        self.region = (0, 0, full_w, full_h) if region is None else tuple(int(v) for v in region)
+        self._shared = {} if _shared is None else _shared  # whole-image darkness, shared by views
+        self._coarse: Darkness | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        x0, y0, x1, y1 = self.region
+        return y1 - y0, x1 - x0
+
+    def view(self, box: tuple[int, int, int, int]) -> "ImageDarkness":
+        """The darkness of the rectangle ``box`` (relative to this one) as an ``ImageDarkness`` of its own."""
+        ox, oy = self.region[:2]
+        x0, y0, x1, y1 = box
+        out = ImageDarkness.__new__(ImageDarkness)
+        out.gray, out.kernel_px, out.eps, out._shared, out._coarse = self.gray, self.kernel_px, self.eps, self._shared, None
+        out.region = (ox + x0, oy + y0, ox + x1, oy + y1)
+        return out
+
+    def _full(self) -> Darkness:
+        if "full" not in self._shared:
+            self._shared["full"] = darkness(self.gray, self.kernel_px, self.eps)
+        return self._shared["full"]
+
+    def box(self, box: tuple[int, int, int, int]) -> Darkness:
+        """Exact ``Darkness`` parts of ``box`` (x0, y0, x1, y1)."""
+        ox, oy = self.region[:2]
+        x0, y0, x1, y1 = box[0] + ox, box[1] + oy, box[2] + ox, box[3] + oy
+        h, w = self.gray.shape
+        if "full" in self._shared or (x1 - x0) * (y1 - y0) > 0.5 * w * h:
+            f = self._full()
+            return Darkness(closed=f.closed[y0:y1, x0:x1], diff=f.diff[y0:y1, x0:x1], eps=f.eps)
+        m = self.kernel_px
+        ex0, ey0, ex1, ey1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, w), min(y1 + m, h)
+        d = darkness(self.gray[ey0:ey1, ex0:ex1], self.kernel_px, self.eps)
+        sl = (slice(y0 - ey0, y1 - ey0), slice(x0 - ex0, x1 - ex0))
+        return Darkness(closed=d.closed[sl], diff=d.diff[sl], eps=d.eps)
+
+    def ratio(self, box: tuple[int, int, int, int]) -> np.ndarray:
+        """``r`` of a box (x0, y0, x1, y1), float32, exact."""
+        d = self.box(box)
+        return d.ratio((0, 0, d.diff.shape[1], d.diff.shape[0]))
+
+    def coarse(self) -> Darkness:
+        """Half-resolution darkness of the region: pixel (i, j) covers pixels (2i..2i+1, 2j..2j+1)."""
+        if self._coarse is None:
+            x0, y0, x1, y1 = self.region
+            g = self.gray[y0:y1, x0:x1]
+            h, w = g.shape
+            if h % 2 or w % 2:  # odd size: repeat the last row / column
+                g = cv2.copyMakeBorder(g, 0, h % 2, 0, w % 2, cv2.BORDER_REPLICATE)
+            g2 = cv2.erode(g, _POOL, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[0::2, 0::2].copy()
+            self._coarse = darkness(g2, self.kernel_px // 2 + 1, self.eps)
+        return self._coarse
+
+
 def _clip_box(cx: float, cy: float, half: float, w: int, h: int) -> tuple[int, int, int, int]:
     x0, y0 = max(int(np.floor(cx - half)), 0), max(int(np.floor(cy - half)), 0)
     x1, y1 = min(int(np.ceil(cx + half)) + 1, w), min(int(np.ceil(cy + half)) + 1, h)
     return x0, y0, x1, y1
 
 
-def threshold_level(r: Darkness, box: tuple[int, int, int, int], params) -> tuple[float, float]:
+def threshold_level(r: ImageDarkness, box: tuple[int, int, int, int], params) -> tuple[float, float]:
     """(``t`` = ``max(min_contrast, threshold_frac * peak)``, floor ``max(min_contrast, floor_frac * peak)``),
     ``peak`` the ``peak_pixels``-th largest ``r`` in the box."""
     patch = r.ratio(box).ravel()
@@ -151,15 +228,16 @@ def local_threshold(band_r: np.ndarray, frac: float, floor: float, size: int, pe
     return np.maximum(np.minimum(local, np.float32(peak)) * np.float32(frac), np.float32(floor))
 
 
-def select_band(mask0: np.ndarray, boxes: list[tuple[int, int, int, int]], margin: int) -> tuple[int, int, int, int]:
-    """Bounding box of the connected pieces of ``mask0`` touching any of ``boxes``, plus margin.
+def select_band(mask_half: np.ndarray, boxes: list[tuple[int, int, int, int]], margin: int,
+                shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """Bounding box (original pixels) of the connected pieces of the half-resolution mask
+    ``mask_half`` touching any of ``boxes``, plus margin; ``shape`` = (h, w) of the original.
 
-    The pieces are labelled on a 2x2 max-pooled copy (4x fewer pixels; pooling never splits a
-    piece), so the box is exact to within one pixel, which the margin covers.
+    Labelling at half resolution (4x fewer pixels) gives the box to within one pixel, which the
+    margin covers.
     """
-    h, w = mask0.shape
-    pooled = cv2.resize(mask0 * np.uint8(255), ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats((pooled > 0).view(np.uint8), connectivity=8)
+    h, w = shape
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask_half, connectivity=8)
     keep = np.zeros(n, bool)
     for x0, y0, x1, y1 in boxes:
         keep[np.unique(labels[y0 // 2:(y1 + 1) // 2, x0 // 2:(x1 + 1) // 2])] = True
@@ -218,14 +296,13 @@ def clean_mask(mask: np.ndarray, max_hole_area: float, min_blob_area: float, max
     return mask
 
 
-def darkness_image(image: np.ndarray, params) -> Darkness:
-    """``r`` (module docstring) of the whole image."""
-    b = params.binarize
-    return darkness(gray_channel(image, b.channel), b.kernel_px, b.eps)
+def darkness_image(image: np.ndarray, params) -> ImageDarkness:
+    """``r`` (module docstring) of the whole image, computed lazily per box (``ImageDarkness``)."""
+    return ImageDarkness(image, params)
 
 
 def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: int | None = None,
-             r: Darkness | None = None) -> Band:
+             r: ImageDarkness | None = None) -> Band:
     """Thread mask of the band around the clicks (module docstring), upsampled ``contour.upsample``x.
 
     ``tip_click``/``grasp_click`` are original (u, v) pixels; ``roi_size`` is the side of the box
@@ -241,11 +318,10 @@ def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: i
     roi = params.ccic.roi_size if roi_size is None else roi_size
     tip_box = _clip_box(tip_click[0], tip_click[1], roi / 2.0, w, h)
     t, floor = threshold_level(r, tip_box, b)
-    mask0 = r.mask(floor)
     boxes = [tip_box]
     if grasp_click is not None:
         boxes.append(_clip_box(grasp_click[0], grasp_click[1], params.keypoints.roi_size / 2.0, w, h))
-    x0, y0, x1, y1 = select_band(mask0, boxes, b.band_margin)
+    x0, y0, x1, y1 = select_band(r.coarse().mask(floor), boxes, b.band_margin, (h, w))
     band_r = r.ratio((x0, y0, x1, y1))
     q = band_r / local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
     up = q if s == 1 else cv2.resize(q, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)

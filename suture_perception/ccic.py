@@ -159,11 +159,11 @@ def equal_arc_width(piece: np.ndarray, k: int, reach: float) -> float:
 
 
 def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, float],
-                   click: np.ndarray, params, scale: int, other_click: np.ndarray | None = None) -> list[Candidate]:
+                   click: np.ndarray, params, scale: int) -> list[Candidate]:
     """Algorithm 2 step 4-5: every candidate piece in the RoI with its tip and penalty.
 
-    A tip nearer to ``other_click`` (the grasp click) than to ``click`` is not valid: with the
-    thread's other end near its tip (a closed shape), that end is the one the grasp click meant.
+    Which of two ends of one thread is the tip is decided with the grasp click as well, by
+    ``detect`` (``_choose_hypothesis``), not here.
     """
     x0, y0, x1, y1 = roi
     cp = params.ccic
@@ -191,8 +191,6 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
                 d2 = float(np.linalg.norm(piece[k] - click))
                 nu = penalty(d1, d2, n, cp.p_1, cp.p_2, cp.p_3)
                 valid = d1 <= cp.max_d1 and np.degrees(ang) >= cp.min_tip_angle and n >= 4 * cp.eta_1
-                if other_click is not None:
-                    valid = valid and d2 < float(np.linalg.norm(piece[k] - other_click))
                 out.append(Candidate(ci, idx, int(idx[k]), float(np.degrees(ang)), d1, d2, n, nu, bool(valid)))
     return out
 

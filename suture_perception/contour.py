@@ -120,13 +120,21 @@ def layer2_patch_evaluator(padded: np.ndarray, rows: np.ndarray, cols: np.ndarra
 
 
 def three_layer_contour(mask: np.ndarray, max_iterations: int = 50) -> np.ndarray:
-    """Layers 1-3: one-pixel closed outlines (uint8 0/1) of the regions of ``mask``."""
-    rough = layer1_local_scanning(mask)
-    padded = np.pad(rough, 1)
+    """Layers 1-3: one-pixel closed outlines (uint8 0/1) of the regions of ``mask``.
+
+    Layer 1 is evaluated on the set pixels only (a thread mask fills a few % of its band);
+    equal to ``layer1_local_scanning``.
+    """
+    b = mask if mask.dtype == np.uint8 and mask.max(initial=0) <= 1 else (mask > 0).astype(np.uint8)
+    padded = cv2.copyMakeBorder(b, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
     nz = cv2.findNonZero(padded)
     if nz is None:
-        return rough
+        return padded[1:-1, 1:-1]
     cols, rows = nz[:, 0, 0].astype(np.intp), nz[:, 0, 1].astype(np.intp)
+    inner = (padded[rows, cols - 1] & padded[rows, cols + 1]) & (padded[rows - 1, cols] & padded[rows + 1, cols])
+    drop = inner.astype(bool)  # Eq. 1-2: no background 4-neighbour -> not on the boundary
+    padded[rows[drop], cols[drop]] = 0
+    rows, cols = rows[~drop], cols[~drop]
     for _ in range(max_iterations):  # layer 3: until the contour set no longer changes
         rows, cols, removed = layer2_patch_evaluator(padded, rows, cols)
         if removed == 0:
@@ -140,7 +148,7 @@ def trace_contours(contour_img: np.ndarray, min_length: int = 8) -> list[np.ndar
     Border following (cv2.findContours, outer borders only, no approximation) visits each pixel
     of a one-pixel closed curve once, in order; outlines shorter than ``min_length`` are dropped.
     """
-    padded = np.pad(contour_img, 1)  # outlines along the image edge are followed too
+    padded = cv2.copyMakeBorder(contour_img, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)  # edge outlines too
     contours, hierarchy = cv2.findContours(padded, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if hierarchy is None:
         return []

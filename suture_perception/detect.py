@@ -23,8 +23,11 @@ from . import ccic as ccic_mod
 from .binarize import Band, binarize, darkness_image
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
-from .keypoints import plan_keypoints
+from .ccic import arc_length
+from .keypoints import Rings, plan_keypoints, refine_grasp
 from .reconstruction import Pose
+
+_MAX_HYPOTHESES = 4  # CCIC candidates closed and given a grasp per RoI (least Eq. 6 penalty first)
 
 
 @dataclass
@@ -139,9 +142,77 @@ def _tick(timing: dict, key: str, t0: float) -> float:
     return now
 
 
+@dataclass
+class _Hypothesis:
+    """One tip candidate closed into its outline, with the grasp found on that outline."""
+
+    cand: ccic_mod.Candidate
+    closed: np.ndarray
+    tip: np.ndarray
+    width: float
+    holes: list
+    grasp: Any  # keypoints.GraspRefinement
+    axis: np.ndarray  # thread axis at the tip, pointing out of it
+
+
+def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
+    """Close the candidate's outline from its tip and refine the grasp on it (``NotFoundError``
+    when the outline does not pass the grasp click's RoI)."""
+    closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
+    tip, width, axis = ccic_mod.centreline_tip(closed, scale, params.ccic.tip_offset)
+    poly = closed.astype(np.float32)
+    holes = [c for i, c in enumerate(contours) if i != cand.contour
+             and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
+    grasp = refine_grasp(Rings([closed] + holes), grasp_click, width, params)
+    return _Hypothesis(cand, closed, tip, width, holes, grasp, axis)
+
+
+def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) -> _Hypothesis:
+    """Both clicks decide jointly which candidate is the tip (extends Eq. 7).
+
+    0. A candidate whose grasp is no foot of the grasp click (``GraspRefinement.foot``: the
+       click's only feet on that outline lie within the tip zone, i.e. the grasp click points at
+       that very end) is dropped while others remain.
+    1. The thread: the candidate of least Eq. 6 penalty plus ``p_2`` times the distance from the
+       grasp click to the grasp found on that candidate's outline (a candidate whose outline
+       misses the grasp click's RoI has no hypothesis at all).
+    2. Its end: when the same outline holds another candidate more than ``4 eta_2`` of outline
+       away on both sides, the two are the thread's two ends (a long thread laid in a closed
+       shape, with the grasp at its exit point near the cut tip, paper Sec. IV-D). Each click is
+       20-70 px off, so the tip click alone can be nearer the wrong end; the assignment with the
+       smaller sum of click distances, |tip click - tip| + |grasp click - grasp|, wins. Eq. 6's
+       ``n`` and ``d_1`` terms are left out here: for two ends of one thread they measure where the
+       RoI cuts the outline, not which end was clicked.
+    """
+    cp = params.ccic
+    if any(h.grasp.foot for h in hyps):  # a grasp click aimed at a candidate's own tip rules it out
+        hyps = [h for h in hyps if h.grasp.foot]
+    score = [h.cand.penalty + cp.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)) for h in hyps]
+    best = hyps[int(np.argmin(score))]
+    ring = best.closed
+    s = arc_length(ring)
+    total = s[-1] + float(np.linalg.norm(ring[-1] - ring[0]))
+    sep = 4.0 * params.keypoints.eta_2
+    n = len(ring)
+    ends = [best]
+    for h in hyps:
+        if h is best or h.cand.contour != best.cand.contour:
+            continue
+        a = s[(h.cand.tip_index - best.cand.tip_index) % n]  # arc from best's tip to h's tip
+        if min(a, total - a) > sep:
+            ends.append(h)
+    cost = [float(np.linalg.norm(tip_click - h.tip) + np.linalg.norm(grasp_click - h.grasp.point)) for h in ends]
+    return ends[int(np.argmin(cost))]
+
+
 def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDetection:
-    """One attempt of the left half with the given parameters (see ``detect_left``)."""
-    chosen, failure, band = None, None, None
+    """One attempt of the left half with the given parameters (see ``detect_left``).
+
+    Every valid CCIC candidate (at most ``_MAX_HYPOTHESES``, least penalty first) is closed and
+    gets its grasp; ``_choose_hypothesis`` picks one. A RoI where no candidate reaches the grasp
+    click gives way to the larger retry RoI.
+    """
+    hyps, failure, band, roi = [], None, None, None
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
         t = time.perf_counter()
         try:
@@ -155,33 +226,44 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
         contours = [band.to_original(c) for c in trace_contours(thin)]
         t = _tick(timing, "contour_s", t)
         roi = _roi_box(tip_click, roi_size)
-        chosen = ccic_mod.select_candidate(ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale,
-                                                                   grasp_click))
+        cands = sorted((c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid),
+                       key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
+        failure = None if cands else NotFoundError("no thread tip in the RoI of the tip click")
+        for cand in cands:
+            try:
+                hyps.append(_hypothesis(contours, cand, grasp_click, params, band.scale))
+            except NotFoundError as exc:
+                failure = exc
         t = _tick(timing, "ccic_s", t)
-        if chosen is not None:
+        if hyps:
             break
-    if chosen is None:
-        if failure is not None and band is None:
-            raise failure
-        raise NotFoundError("no thread tip in the RoI of the tip click")
-    closed = ccic_mod.close_from_tip(contours[chosen.contour], chosen.tip_index)
-    tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset)
-    poly = closed.astype(np.float32)
-    holes = [c for i, c in enumerate(contours) if i != chosen.contour
-             and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
-    t = _tick(timing, "ccic_s", t)
+    if not hyps:
+        raise failure if failure is not None else NotFoundError("no thread tip in the RoI of the tip click")
+    h = _choose_hypothesis(hyps, tip_click, grasp_click, params)
+    no_foot = not h.grasp.foot
     try:
-        kps = plan_keypoints(closed, holes, tip, grasp_click, width, params, darkness=band.darkness,
-                             origin=(band.x0, band.y0), threshold=band.threshold)
+        kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params, darkness=band.darkness,
+                             origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp, tip_axis=h.axis)
     finally:
         _tick(timing, "keypoints_s", t)
     x0, y0, x1, y1 = roi
-    h, w = left.shape[:2]
-    roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), h))
-    return LeftDetection(tip=tip, grasp=kps.grasp, keypoints=kps.keypoints, keypoints_extra=kps.extra,
-                         contour=closed, tip_index=0, roi=roi_int, thread_width=width,
-                         tip_contour=closed[0].copy(), holes=holes, band=band,
-                         self_crossing=len(kps.extra) > 0)
+    hh, w = left.shape[:2]
+    roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), hh))
+    result = LeftDetection(tip=h.tip, grasp=kps.grasp, keypoints=kps.keypoints, keypoints_extra=kps.extra,
+                           contour=h.closed, tip_index=0, roi=roi_int, thread_width=h.width,
+                           tip_contour=h.closed[0].copy(), holes=h.holes, band=band,
+                           self_crossing=len(kps.extra) > 0)
+    if no_foot:
+        raise _NoFootGrasp(result)
+    return result
+
+
+class _NoFootGrasp(NotFoundError):
+    """A pass whose best hypothesis has no foot of the grasp click; ``result`` is kept as fallback."""
+
+    def __init__(self, result: LeftDetection):
+        super().__init__("the grasp click points at the end found as the tip")
+        self.result = result
 
 
 def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
@@ -190,21 +272,35 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
     ``tip_click``/``grasp_click`` must already be validated (u, v) arrays. Within a pass, a second
     RoI of side ``ccic.retry_roi_size`` is tried when the first holds no tip (sudden drop, Fig. 9).
     When the thread found does not reach the grasp click (its contrast fades, e.g. in
-    over-exposed light), the whole pass is repeated once with the lower threshold floor
-    ``binarize.retry_floor_frac``. Stage times are added to ``timing`` (``binarize_s``,
+    over-exposed light), or when its only grasp is no foot of the grasp click (the click points
+    at the end found as the tip: the thread's outline is likely broken between the clicks), the
+    whole pass is repeated once with the lower threshold floor ``binarize.retry_floor_frac``;
+    the first pass's result stands when the second finds nothing better. Stage times are added to ``timing`` (``binarize_s``,
     ``contour_s``, ``ccic_s``, ``keypoints_s``).
     """
     timing = {} if timing is None else timing
     t = time.perf_counter()
     r = darkness_image(left, params)
     _tick(timing, "binarize_s", t)
+    fallback = None
     try:
         return _left_pass(left, r, tip_click, grasp_click, params, timing)
+    except _NoFootGrasp as exc:
+        fallback = exc.result
+        if params.binarize.retry_floor_frac >= params.binarize.floor_frac:
+            return fallback
     except NotFoundError:
         if params.binarize.retry_floor_frac >= params.binarize.floor_frac:
             raise
-    return _left_pass(left, r, tip_click, grasp_click,
-                      params.replace(binarize__floor_frac=params.binarize.retry_floor_frac), timing)
+    try:
+        return _left_pass(left, r, tip_click, grasp_click,
+                          params.replace(binarize__floor_frac=params.binarize.retry_floor_frac), timing)
+    except _NoFootGrasp as exc:
+        return fallback if fallback is not None else exc.result
+    except NotFoundError:
+        if fallback is None:
+            raise
+    return fallback
 
 
 def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=None) -> DetectionResult:

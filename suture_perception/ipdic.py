@@ -73,7 +73,7 @@ from scipy.spatial import cKDTree
 
 from . import ccic as ccic_mod
 from .baseline import ThreadOutline, distort
-from .binarize import Band, Darkness, binarize, darkness_image
+from .binarize import Band, ImageDarkness, binarize
 from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
@@ -321,37 +321,7 @@ def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tu
     return calib.epipolar_curve(uv_left, np.exp(z))
 
 
-class _BoxDarkness:
-    """``binarize.darkness`` of rectangles of one image, computed on demand.
-
-    A rectangle is processed with a margin of one kernel size, so its values equal those of the
-    whole-image darkness (the closing reaches at most one kernel); the whole image is computed
-    at most once, only if needed.
-    """
-
-    def __init__(self, image: np.ndarray, params):
-        self.image, self.params = image, params
-        self.h, self.w = image.shape[:2]
-        self._full: Darkness | None = None
-
-    def full(self) -> Darkness:
-        if self._full is None:
-            self._full = darkness_image(self.image, self.params)
-        return self._full
-
-    def box(self, box: tuple[int, int, int, int]) -> Darkness:
-        x0, y0, x1, y1 = box
-        if (x1 - x0) * (y1 - y0) > 0.5 * self.w * self.h or self._full is not None:
-            f = self.full()
-            return Darkness(closed=f.closed[y0:y1, x0:x1], diff=f.diff[y0:y1, x0:x1], eps=f.eps)
-        m = int(self.params.binarize.kernel_px)
-        ex0, ey0, ex1, ey1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, self.w), min(y1 + m, self.h)
-        d = darkness_image(self.image[ey0:ey1, ex0:ex1], self.params)
-        sl = (slice(y0 - ey0, y1 - ey0), slice(x0 - ex0, x1 - ex0))
-        return Darkness(closed=d.closed[sl], diff=d.diff[sl], eps=d.eps)
-
-
-def _window_centres(path: np.ndarray, source: _BoxDarkness, level: float, tol: float, step: float) -> np.ndarray:
+def _window_centres(path: np.ndarray, source: ImageDarkness, level: float, tol: float, step: float) -> np.ndarray:
     """Sliding-window positions along ``path`` where it passes dark thin structure.
 
     The darkness (of the path's bounding box) is sampled on segments of +-``tol`` px across the
@@ -360,7 +330,7 @@ def _window_centres(path: np.ndarray, source: _BoxDarkness, level: float, tol: f
     """
     pad = int(np.ceil(tol)) + 2
     lo = np.maximum(np.floor(path.min(axis=0)).astype(int) - pad, 0)
-    hi = np.minimum(np.ceil(path.max(axis=0)).astype(int) + pad + 1, [source.w, source.h])
+    hi = np.minimum(np.ceil(path.max(axis=0)).astype(int) + pad + 1, source.shape[::-1])
     r = source.box((int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])))
     d = np.gradient(path, axis=0)
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
@@ -382,7 +352,7 @@ def _window_centres(path: np.ndarray, source: _BoxDarkness, level: float, tol: f
     return np.array(centres).reshape(-1, 2)
 
 
-def _window_band(image: np.ndarray, source: _BoxDarkness, params, centre: np.ndarray, left,
+def _window_band(source: ImageDarkness, params, centre: np.ndarray, left,
                  window: int) -> Band | None:
     """``binarize`` for one sliding window, on a crop of the right image where possible.
 
@@ -391,7 +361,7 @@ def _window_band(image: np.ndarray, source: _BoxDarkness, params, centre: np.nda
     crop instead of the whole image is several times faster. If the band reaches a crop edge
     that is not an image edge (thread cut off), the whole image is used instead.
     """
-    h, w = source.h, source.w
+    h, w = source.shape
     full = (0, 0, w, h)
     crop = full
     if left.band is not None:
@@ -406,9 +376,8 @@ def _window_band(image: np.ndarray, source: _BoxDarkness, params, centre: np.nda
         crop = (cx0, cy0, cx1, cy1)
     for box in dict.fromkeys([crop, full]):
         bx0, by0, bx1, by1 = box
-        sub = source.box(box)
         try:
-            band = binarize(image[by0:by1, bx0:bx1], params, centre - (bx0, by0), None, roi_size=window, r=sub)
+            band = binarize(None, params, centre - (bx0, by0), None, roi_size=window, r=source.view(box))
         except NotFoundError:
             return None
         ex0, ey0, ex1, ey1 = band.box
@@ -441,7 +410,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     """
     ip = params.ipdic
     geometry = geometry or stereo_geometry(calib, ip)
-    source = _BoxDarkness(right, params)
+    source = ImageDarkness(right, params)
     path = epipolar_path(calib, left.tip, geometry.depth_range)
     level = float(left.band.threshold) if left.band is not None else float(params.binarize.min_contrast)
     centres = _window_centres(path, source, level, ip.tip_epipolar_px, ip.search_step_px)
@@ -454,7 +423,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     seen_tips: list[np.ndarray] = []
     bands_done: list[tuple[Band, list[np.ndarray]]] = []
     scores: list = []
-    shape = (source.h, source.w)
+    shape = source.shape
     for c in centres:
         roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
         # a window inside an already traced band reuses it, unless a candidate there is cut off
@@ -465,7 +434,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                 continue
             band_contours = attempt[0]
             if band_contours is None:
-                band = _window_band(right, source, params, c, left, int(ip.search_window_px))
+                band = _window_band(source, params, c, left, int(ip.search_window_px))
                 if band is None:
                     break
                 thin = three_layer_contour(band.mask, params.contour.max_iterations)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from scipy.ndimage import minimum_filter1d
 from scipy.spatial import cKDTree
 
 from .ccic import arc_length
@@ -111,6 +112,8 @@ class GraspRefinement:
     i1: float                  # outline index of P_j (on the main outline, ring 0)
     i2: float | None           # outline index of P_k when it is on the main outline
     normal: np.ndarray         # unit direction of the refinement line
+    foot: bool = True          # P_j is a foot of the click (a local minimum of its distance), not
+                               # just the allowed outline point nearest to a click aimed at the tip
 
 
 def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, params) -> GraspRefinement:
@@ -125,9 +128,17 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     in_roi &= np.minimum(s, total - s) > 2.0 * kp.eta_2
     if not in_roi.any():
         raise NotFoundError("the thread does not pass through the RoI of the grasp click")
-    idx = np.flatnonzero(in_roi)
-    dist = np.linalg.norm(main[idx] - click, axis=1)
-    j = int(idx[np.argmin(dist)])
+    dist_all = np.linalg.norm(main - click, axis=1)
+    # P_j is a foot of the click on the outline: a local minimum of the click distance along the
+    # closed outline (about 5 px of arc either side), not a point where the allowed stretch of
+    # outline is merely cut off by the tip zone or the RoI border
+    half_win = max(int(round(5.0 * len(main) / max(total, 1.0))), 1)
+    foot = dist_all <= minimum_filter1d(dist_all, 2 * half_win + 1, mode="wrap")
+    idx = np.flatnonzero(in_roi & foot)
+    is_foot = len(idx) > 0
+    if not is_foot:  # the click's feet are all near the tip: the nearest allowed point
+        idx = np.flatnonzero(in_roi)
+    j = int(idx[np.argmin(dist_all[idx])])
     pj = main[j]
     v = pj - click
     if np.linalg.norm(v) < 1e-6:  # click exactly on the outline: use the outline normal
@@ -138,7 +149,7 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     if pk is None:
         raise NotFoundError("no opposite thread edge found at the grasp click")
     i2 = pk.index if pk.ring == 0 else None
-    return GraspRefinement(0.5 * (pj + pk.point), float(j), i2, d)
+    return GraspRefinement(0.5 * (pj + pk.point), float(j), i2, d, is_foot)
 
 
 def on_edge_refinement(rings: list[np.ndarray], index: int, last_keypoint: np.ndarray, width: float,
@@ -292,6 +303,96 @@ def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, par
     return pts, normals
 
 
+def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, width: float,
+                     stop: np.ndarray | None = None, max_length: float = 1e5
+                     ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Follow the thread's centreline from ``start`` along ``direction`` through self-crossings.
+
+    Every step of about one width predicts the next centre with the recent curvature, then
+    centres it on the cross-section orthogonal to the heading (the two outline crossings
+    nearest to the prediction, one on each side, an Alg. 4 pair). A cross-section that is no
+    single thread (pair wider than 1.4 running widths, or off-centre by more than 0.4 width: a
+    crossing, where the other strand widens it) is bridged along the prediction, i.e. straight
+    on through the crossing, for at most ``5`` widths; beyond that the thread has ended (the
+    bridged tail is dropped). With ``stop`` the trace ends where it passes within 1.5 widths of
+    it. Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
+    """
+    step = max(float(width), 2.5)
+    blind_max = max(int(np.ceil(5.0 * width / step)), 3)
+    p = np.asarray(start, float)
+    d = np.asarray(direction, float) / max(np.linalg.norm(direction), 1e-12)
+    pts, heads, seen = [p], [d], [True]
+    w_run, turn, blind, length = float(width), 0.0, 0, 0.0
+    reached = False
+    while length < max_length:
+        c, s_ = np.cos(turn), np.sin(turn)
+        dp = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
+        q = p + step * dp
+        n = _perp(dp)
+        ts = [x.t for x in line_crossings(rings, q, n, -2.0 * w_run, 2.0 * w_run)]
+        neg, pos = [t for t in ts if t < 0], [t for t in ts if t > 0]
+        ok = False
+        if neg and pos:
+            a, b = max(neg), min(pos)
+            mid = 0.5 * (a + b)
+            ok = 0.5 * w_run <= b - a <= 1.4 * w_run and abs(mid) <= 0.4 * w_run
+        if ok:
+            centre = q + mid * n
+            nd = centre - p
+            nd /= max(np.linalg.norm(nd), 1e-12)
+            dt = float(np.arctan2(d[0] * nd[1] - d[1] * nd[0], d @ nd))
+            turn = 0.6 * turn + 0.4 * dt
+            w_run = 0.9 * w_run + 0.1 * (b - a)
+            blind = 0
+        else:
+            centre, nd = q, dp
+            blind += 1
+            if blind > blind_max:
+                break
+        length += float(np.linalg.norm(centre - p))
+        if stop is not None:
+            seg = centre - p
+            f = np.clip(np.dot(stop - p, seg) / max(seg @ seg, 1e-12), 0.0, 1.0)
+            if np.linalg.norm(p + f * seg - stop) < 1.5 * w_run:
+                pts.append(np.asarray(stop, float)); heads.append(nd); seen.append(True)
+                reached = True
+                break
+        p, d = centre, nd
+        pts.append(p); heads.append(d); seen.append(ok)
+    last = len(seen) - 1
+    while last > 0 and not seen[last]:  # the bridged run past the thread's end
+        last -= 1
+    return np.array(pts[:last + 1]), np.array(heads[:last + 1]), reached
+
+
+def _resample(points: np.ndarray, heads: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points every ``spacing`` px of arc along a traced polyline (its first point excluded)."""
+    s = arc_length(points)
+    at = np.arange(spacing, s[-1] - 0.5 * spacing, spacing) if s[-1] > spacing else np.zeros(0)
+    j = np.clip(np.searchsorted(s, at), 1, len(points) - 1)
+    f = ((at - s[j - 1]) / np.maximum(s[j] - s[j - 1], 1e-12))[:, None]
+    pts = points[j - 1] + f * (points[j] - points[j - 1])
+    h = heads[j]
+    nrm = np.stack([-h[:, 1], h[:, 0]], 1) if len(h) else np.zeros((0, 2))
+    return pts, nrm
+
+
+def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndarray, width: float, eta: float,
+                 max_length: float):
+    """(points, normals) tip->grasp and grasp->end along the traced centreline, or None when the
+    trace from the tip does not reach the grasp."""
+    tr, hd, reached = trace_centreline(rings, tip, into, width, stop=grasp, max_length=max_length)
+    if not reached:
+        return None
+    pts, nrm = _resample(tr, hd, eta)
+    tail, thd, _ = trace_centreline(rings, grasp, hd[-1], width, max_length=max_length)
+    e_pts, e_nrm = _resample(tail, thd, eta)
+    if len(tail) > 1 and np.linalg.norm(tail[-1] - (e_pts[-1] if len(e_pts) else grasp)) > 0.5 * eta:
+        e_pts = np.vstack([e_pts, tail[-1]])
+        e_nrm = np.vstack([e_nrm, _perp(thd[-1])])
+    return list(pts), list(nrm), list(e_pts), list(e_nrm)
+
+
 @dataclass
 class KeyPoints:
     keypoints: np.ndarray        # (G, 2) tip first, grasp last
@@ -302,17 +403,38 @@ class KeyPoints:
     reversed: bool               # True if the walk went backwards along the outline
 
 
+def refine_grasp(rings: Rings, grasp_click: np.ndarray, width: float, params) -> GraspRefinement:
+    """The grasp on the thread whose outline ``rings[0]`` starts at its tip: Algorithm 3, then the
+    foot of the click on the local centreline fit (``local_centreline_foot``) when there is one."""
+    click = np.asarray(grasp_click, float)
+    grasp = out_of_edge_refinement(click, rings, width, params)
+    foot = local_centreline_foot(click, rings, grasp.i1, width, params)
+    if foot is not None:
+        grasp.point, grasp.normal = foot
+    return grasp
+
+
 def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray, grasp_click: np.ndarray,
                    width: float, params, darkness: np.ndarray | None = None, origin=(0.0, 0.0),
-                   threshold: float = 0.0) -> KeyPoints:
-    """Key points from the tip to the grasp (stop criteria), plus the Fig. 14 second set."""
+                   threshold: float = 0.0, grasp: GraspRefinement | None = None,
+                   tip_axis: np.ndarray | None = None) -> KeyPoints:
+    """Key points from the tip to the grasp (stop criteria), plus the Fig. 14 second set.
+
+    ``grasp``: a ``refine_grasp`` result for this outline, computed here when not given.
+    ``tip_axis``: unit thread axis at the tip pointing out of it (``ccic.centreline_tip``).
+
+    When the outline encloses a loop (a hole larger than ``(2 w)^2``), the key points are not
+    taken along the outline, which runs round the outside of the loop on one side and skips it
+    on the other: the thread is traced from the tip through the crossing (``trace_centreline``)
+    to the grasp, key points every ``eta_2`` of traced arc, and on from the grasp to the
+    thread's other end for the second set (Fig. 14). If the trace misses the grasp, the outline
+    walk is used.
+    """
     kp = params.keypoints
     eta = float(kp.eta_2)
     rings = Rings([closed] + holes)
-    grasp = out_of_edge_refinement(np.asarray(grasp_click, float), rings, width, params)
-    foot = local_centreline_foot(np.asarray(grasp_click, float), rings, grasp.i1, width, params)
-    if foot is not None:
-        grasp.point, grasp.normal = foot
+    if grasp is None:
+        grasp = refine_grasp(rings, grasp_click, width, params)
     s = arc_length(closed)
     total = s[-1] + np.linalg.norm(closed[-1] - closed[0])
 
@@ -346,7 +468,15 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         last = pts[-1]
     extra_pts, extra_n = [], []
     big_holes = [h for h in holes if abs(cv2.contourArea(h.astype(np.float32))) > (2.0 * width) ** 2]
-    if big_holes:  # Fig. 14: go on round the rest of the outline
+    traced = None
+    if big_holes:  # a loop: the outline walk would skip it, follow the thread itself instead
+        into = -np.asarray(tip_axis, float) if tip_axis is not None else (pts[0] - tip if pts else None)
+        if into is not None and np.linalg.norm(into) > 1e-9:
+            traced = _traced_sets(rings, np.asarray(tip, float), into, grasp.point, width, eta, total)
+    if traced is not None:
+        pts, normals, extra_pts, extra_n = traced
+        n_main = len(pts)
+    elif big_holes:  # Fig. 14: go on round the rest of the outline
         rest = walk_idx[(arcs > max(stops) + 0.5 * eta)]
         known = [np.asarray(tip, float), grasp.point] + pts
         for q, nq in zip(*_walk(rings, rest, last, width, params)):
