@@ -87,6 +87,36 @@ class ThreadOutline:
         return mid[keep]
 
 
+    def chords_of_lines(self, lines: np.ndarray, max_chord: float) -> list[np.ndarray]:
+        """``centre_crossings`` for many lines ``(G, 3)`` at once, without the radius limit: for
+        each line the midpoints ``(M_k, 2)`` of its chords up to ``max_chord`` long, sorted along
+        ``(-b, a)``. Picking from these the ones within ``radius`` of a centre gives exactly
+        ``centre_crossings(line, centre, radius, max_chord)`` (both ends of such a chord, and every
+        crossing between them, lie within ``radius + max_chord`` of the centre)."""
+        lines = np.atleast_2d(np.asarray(lines, dtype=float))
+        g = len(lines)
+        a, b = self.points, self.points[self.next]
+        sa = a @ lines[:, :2].T + lines[:, 2]          # (E, G)
+        sb = b @ lines[:, :2].T + lines[:, 2]
+        edge, li = np.nonzero((sa * sb < 0.0) | ((sa == 0.0) & (sb != 0.0)))
+        if not len(edge):
+            return [np.zeros((0, 2)) for _ in range(g)]
+        fa, fb = sa[edge, li], sb[edge, li]
+        pa, pb = a[edge], b[edge]
+        x = pa + (pb - pa) * (fa / (fa - fb))[:, None]
+        d = np.column_stack([-lines[li, 1], lines[li, 0]])
+        e = pb - pa
+        entering = (d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]) < 0.0
+        t = np.einsum("ij,ij->i", x, d)
+        order = np.lexsort((t, li))
+        x, t, entering, li = x[order], t[order], entering[order], li[order]
+        pair = np.flatnonzero(entering[:-1] & ~entering[1:] & (li[:-1] == li[1:]))
+        pair = pair[t[pair + 1] - t[pair] <= max_chord]
+        mid = 0.5 * (x[pair] + x[pair + 1])
+        bounds = np.searchsorted(li[pair], np.arange(g + 1))
+        return [mid[bounds[k]:bounds[k + 1]] for k in range(g)]
+
+
 def match_baseline(
     calib: StereoCalibration,
     keypoints_left: np.ndarray,

@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from .errors import InputError
+from .yaml_io import read_yaml
 
 #: distortion model name -> number of coefficients
 DISTORTION_MODELS = {"plumb_bob": 5, "rational_polynomial": 8}
@@ -44,23 +45,22 @@ _UNDISTORT_TOL_PX = 1e-9  # target of the undistortion refinement (pixels)
 _MAX_BASELINE_M = 10.0   # a larger |T| almost surely means millimetres, not metres
 
 
-def _points2(uv: Any, what: str = "points") -> np.ndarray:
-    """``uv`` as a float ``(N, 2)`` array (a single ``(2,)`` point becomes ``(1, 2)``)."""
-    a = np.asarray(uv, dtype=float)
-    if a.ndim == 1 and a.shape[0] == 2:
+def _points(a: Any, dim: int, what: str) -> np.ndarray:
+    """``a`` as a float ``(N, dim)`` array (a single ``(dim,)`` point becomes ``(1, dim)``)."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 1 and a.shape[0] == dim:
         a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 2:
-        raise InputError(f"{what} must have shape (N, 2), got {a.shape}")
+    if a.ndim != 2 or a.shape[1] != dim:
+        raise InputError(f"{what} must have shape (N, {dim}), got {a.shape}")
     return a
+
+
+def _points2(uv: Any, what: str = "points") -> np.ndarray:
+    return _points(uv, 2, what)
 
 
 def _points3(X: Any, what: str = "3D points") -> np.ndarray:
-    a = np.asarray(X, dtype=float)
-    if a.ndim == 1 and a.shape[0] == 3:
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise InputError(f"{what} must have shape (N, 3), got {a.shape}")
-    return a
+    return _points(X, 3, what)
 
 
 def _check_rotation(R: np.ndarray, what: str) -> None:
@@ -242,13 +242,7 @@ class CameraModel:
     def from_yaml(cls, path: str | os.PathLike) -> "CameraModel":
         """Read a ROS camera_calibration YAML file."""
         path = Path(path)
-        try:
-            with open(path, encoding="utf-8") as fh:
-                doc = yaml.safe_load(fh)
-        except OSError as exc:
-            raise InputError(f"cannot read camera calibration {path}: {exc.strerror}") from None
-        except yaml.YAMLError as exc:
-            raise InputError(f"camera calibration {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+        doc = read_yaml(path, "camera calibration")
         return cls.from_dict(doc, source=str(path))
 
     def to_yaml(self, path: str | os.PathLike) -> None:

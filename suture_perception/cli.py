@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from typing import Callable
 
 from .errors import InputError, NotFoundError
 
@@ -47,13 +48,19 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     args = build_parser(command if command in SUBCOMMANDS else "").parse_args(argv)
+    return run_reporting(f"suture-perception {args.command}",
+                         lambda: importlib.import_module(args._module).run(args))
+
+
+def run_reporting(prog: str, func: Callable[[], int | None]) -> int:
+    """Run ``func`` and map the package's errors to one stderr line and an exit code."""
     try:
-        return int(importlib.import_module(args._module).run(args) or 0)
+        return int(func() or 0)
     except InputError as exc:
-        print(f"suture-perception {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except NotFoundError as exc:
-        print(f"suture-perception {args.command}: not found: {exc}", file=sys.stderr)
+        print(f"{prog}: not found: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import ros_env
+from .cli import run_reporting
 from .errors import InputError, NotFoundError
 
 
@@ -180,16 +181,7 @@ def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    try:
-        return run(args)
-    except InputError as exc:
-        print(f"demo: error: {exc}", file=sys.stderr)
-        return 2
-    except NotFoundError as exc:
-        print(f"demo: not found: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 130
+    return run_reporting("demo", lambda: run(args))
 
 
 if __name__ == "__main__":

@@ -159,27 +159,31 @@ def max_virtual_triangle(
     return best
 
 
+def _triangle_terms(w: np.ndarray, v: np.ndarray, min_shape: float) -> tuple[np.ndarray, np.ndarray]:
+    """Doubled signed areas ``c[i, j]`` of the triangles (w, v_i, v_j) and their admissibility
+    (shape ratio >= ``min_shape``), for ``w`` (..., 2) and ``v`` (..., n, 2) (batched over ``...``)."""
+    d = v - w[..., None, :]
+    c = d[..., :, None, 0] * d[..., None, :, 1]
+    c = c - np.swapaxes(c, -1, -2)
+    gram = d @ np.swapaxes(d, -1, -2)
+    n2 = np.diagonal(gram, axis1=-2, axis2=-1)
+    e2 = np.maximum(np.maximum(n2[..., :, None], n2[..., None, :]), n2[..., :, None] + n2[..., None, :] - 2.0 * gram)
+    return c, np.abs(c) >= min_shape * e2
+
+
 def _best_pair(wl: np.ndarray, wr: np.ndarray, vl: np.ndarray, vr: np.ndarray,
-               min_shape: float) -> tuple[int, int, float] | None:
+               min_shape: float, left_terms: tuple[np.ndarray, np.ndarray] | None = None
+               ) -> tuple[int, int, float] | None:
     """``max_virtual_triangle`` on trusted arrays (the iteration's hot path); None if no pair.
+    ``left_terms`` may pass ``_triangle_terms(wl, vl, min_shape)`` computed beforehand.
 
     The cross products are antisymmetric, so alpha and the admissibility mask are symmetric
     with a zero diagonal: the argmax over the full matrix is a pair i != j.
     """
-    ok = None
-    crosses = []
-    for w, v in ((wl, vl), (wr, vr)):
-        d = v - w
-        c = np.multiply.outer(d[:, 0], d[:, 1])
-        c = c - c.T
-        gram = d @ d.T
-        n2 = gram.diagonal()
-        e2 = np.maximum(np.maximum.outer(n2, n2), np.add.outer(n2, n2) - 2.0 * gram)
-        good = np.abs(c) >= min_shape * e2
-        ok = good if ok is None else ok & good
-        crosses.append(c)
-    alpha = crosses[0] * crosses[1]
-    scored = np.where(ok & (alpha > 0), alpha, -np.inf)
+    cl, okl = _triangle_terms(wl, vl, min_shape) if left_terms is None else left_terms
+    cr, okr = _triangle_terms(wr, vr, min_shape)
+    alpha = cl * cr
+    scored = np.where(okl & okr & (alpha > 0), alpha, -np.inf)
     k = int(np.argmax(scored))
     i, j = divmod(k, len(vl))
     if not np.isfinite(scored.flat[k]):
@@ -656,9 +660,9 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         return lazy[which]
     width = float(thread.width)
     snap = ip.snap_radius_widths * width
-    outline = ThreadOutline(rings_u) if epi else None
     max_chord = ip.max_chord_widths * width
-    tree = cKDTree(rings_u[0])
+    # the centreline crossings of every key point's epipolar line, computed in one batch
+    chords = ThreadOutline(rings_u).chords_of_lines(lines, max_chord) if epi else None
     out_u = np.full((g, 2), np.nan)
     pred_u_all = np.full((g, 2), np.nan)
     start = thread.tip if start_right is None else np.asarray(start_right, dtype=float).reshape(2)
@@ -666,28 +670,38 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     steps = ["start"]
     snapped = np.zeros(g, bool)
     tangents = np.zeros((g, 2))
-    anchor_l, anchor_r = kl_u[0], out_u[0]
-    anchor_left_px = kl[0]
+    anchor_r = out_u[0]
     n_tri = int(min(ip.triangle_k, len(geometry.vp)))
     last_r = out_u[0]
+    lazy_tree: list = []
+    # the anchor of step k is always left key point k - 1 (matched or dropped): its virtual
+    # point neighbours in the left image and their left-image triangle terms, in one batch
+    anchor_plane = ip.triangle_plane == "anchor"
+    if anchor_plane and g > 1:
+        idx_all = np.asarray(geometry.vp.tree.query(kl[:-1], k=n_tri)[1]).reshape(g - 1, n_tri)
+        vl_all = geometry.vp_left_u[idx_all]
+        left_terms = _triangle_terms(kl_u[:-1], vl_all, ip.min_triangle_shape)
 
     def nearest_crossing(k: int, p: np.ndarray) -> np.ndarray | None:
-        c = outline.centre_crossings(lines[k], p, snap, max_chord)
+        c = chords[k]
         if not len(c):
             return None
-        return c[int(np.argmin(np.hypot(c[:, 0] - p[0], c[:, 1] - p[1])))]
+        dist = np.hypot(c[:, 0] - p[0], c[:, 1] - p[1])
+        j = int(np.argmin(dist))
+        return c[j] if dist[j] <= snap else None
 
     for k in range(1, g):
         # Update 1: virtual points around the current pair, maximum triangle (Eq. 13)
+        anchor_l = kl_u[k - 1]
         anchor_3d = geometry.point_of_pair(anchor_l, anchor_r)
-        if ip.triangle_plane == "anchor":  # nearest in the left image, slid along their rays to the anchor depth
-            idx = geometry.vp.tree.query(anchor_left_px, k=n_tri)[1]
+        if anchor_plane:  # nearest in the left image, slid along their rays to the anchor depth
+            idx, vl = idx_all[k - 1], vl_all[k - 1]
             vr = geometry.right_at_depth(idx, anchor_3d[2])
+            terms = (left_terms[0][k - 1], left_terms[1][k - 1])
         else:  # the virtual points nearest to the current key point in 3D, as they are
             idx = geometry.vp.tree_3d.query(anchor_3d, k=n_tri)[1]
-            vr = geometry.vp_right_u[idx]
-        vl = geometry.vp_left_u[idx]
-        best = _best_pair(anchor_l, anchor_r, vl, vr, ip.min_triangle_shape)
+            vr, vl, terms = geometry.vp_right_u[idx], geometry.vp_left_u[idx], None
+        best = _best_pair(anchor_l, anchor_r, vl, vr, ip.min_triangle_shape, terms)
         if best is None:  # no admissible triangle (degenerate V^C near the point): keep the disparity
             pred = kl_u[k] + (anchor_r - anchor_l)
         else:  # Eq. 12: the affine of the virtual plane (its triangles passed the collinearity test)
@@ -702,7 +716,9 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         pred_u_all[k] = pred
         if point is None:
             # Update 2: Algorithm 3 off the contour, Algorithm 4 on it
-            dist, near = tree.query(pred)
+            if not lazy_tree:
+                lazy_tree.append(cKDTree(rings_u[0]))
+            dist, near = lazy_tree[0].query(pred)
             if dist > ip.update_distance_px:
                 step = "alg3"
                 a = arc0[int(near)]

@@ -312,9 +312,10 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     centres it on the cross-section orthogonal to the heading (the two outline crossings
     nearest to the prediction, one on each side, an Alg. 4 pair). A cross-section that is no
     single thread (pair wider than 1.4 running widths, or off-centre by more than 0.4 width: a
-    crossing, where the other strand widens it) is bridged along the prediction, i.e. straight
-    on through the crossing, for at most ``5`` widths; beyond that the thread has ended (the
-    bridged tail is dropped). With ``stop`` the trace ends where it passes within 1.5 widths of
+    crossing, where the other strand widens it), or whose centre lies on a stretch traced
+    before (the loop's first pass), is retried with a straight prediction; failing that the
+    step is bridged (half the recent turn), for at most ``5`` widths, so the trace goes on
+    through the crossing; beyond that the thread has ended (the bridged tail is dropped). With ``stop`` the trace ends where it passes within 1.5 widths of
     it. Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
     """
     step = max(float(width), 2.5)
@@ -324,18 +325,29 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     pts, heads, seen = [p], [d], [True]
     w_run, turn, blind, length = float(width), 0.0, 0, 0.0
     reached = False
+    recent = blind_max + 4  # steps behind the head that may lie within a width of it
     while length < max_length:
-        c, s_ = np.cos(turn), np.sin(turn)
-        dp = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
-        q = p + step * dp
-        n = _perp(dp)
-        ts = [x.t for x in line_crossings(rings, q, n, -2.0 * w_run, 2.0 * w_run)]
-        neg, pos = [t for t in ts if t < 0], [t for t in ts if t > 0]
         ok = False
-        if neg and pos:
-            a, b = max(neg), min(pos)
-            mid = 0.5 * (a + b)
-            ok = 0.5 * w_run <= b - a <= 1.4 * w_run and abs(mid) <= 0.4 * w_run
+        for tr in dict.fromkeys((turn, 0.0, 0.5 * turn)):  # curved on, else straight through
+            c, s_ = np.cos(tr), np.sin(tr)
+            dp = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
+            q = p + step * dp
+            n = _perp(dp)
+            ts = [x.t for x in line_crossings(rings, q, n, -2.0 * w_run, 2.0 * w_run)]
+            neg, pos = [t for t in ts if t < 0], [t for t in ts if t > 0]
+            if neg and pos:
+                a, b = max(neg), min(pos)
+                mid = 0.5 * (a + b)
+                ok = 0.5 * w_run <= b - a <= 1.4 * w_run and abs(mid) <= 0.4 * w_run
+                if ok and len(pts) > recent:  # not back onto a strand already traced (the loop)
+                    old = np.asarray(pts[:-recent])
+                    ok = np.min(np.linalg.norm(old - (q + mid * n), axis=1)) > w_run
+            if ok:
+                break
+        if not ok:  # bridge half-way between the curved and the straight prediction
+            c, s_ = np.cos(0.5 * turn), np.sin(0.5 * turn)
+            dp = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
+            q = p + step * dp
         if ok:
             centre = q + mid * n
             nd = centre - p

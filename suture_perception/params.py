@@ -19,9 +19,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
-import yaml
-
 from .errors import InputError
+from .yaml_io import read_yaml
 
 NODE_NAME = "suture_perception"
 
@@ -291,13 +290,7 @@ def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def read_yaml_overrides(path: str | os.PathLike) -> dict[str, Any]:
     """Flat ``{dotted: value}`` from a params YAML (ROS format or a bare section tree)."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as exc:
-        raise InputError(f"cannot read parameter file {path}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise InputError(f"parameter file {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+    doc = read_yaml(path, "parameter file")
     if not isinstance(doc, Mapping):
         raise InputError(f"parameter file {path} must hold a mapping")
     for node_key in (NODE_NAME, f"/{NODE_NAME}", "/**"):

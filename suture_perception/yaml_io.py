@@ -1,0 +1,20 @@
+"""Reading YAML files with one-line ``InputError`` messages (parameters, camera calibrations)."""
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import yaml
+
+from .errors import InputError
+
+
+def read_yaml(path: str | os.PathLike, what: str) -> Any:
+    """Parsed content of ``path``; ``what`` names the file's role in the error message."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return yaml.safe_load(fh)
+    except OSError as exc:
+        raise InputError(f"cannot read {what} {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise InputError(f"{what} {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
