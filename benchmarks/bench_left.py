@@ -2,7 +2,7 @@
 """Left-image benchmark (paper Table I style): tip / grasp / key point accuracy and stage times.
 
     python benchmarks/bench_left.py --count 20 [--scenarios 1x 2x ...] [--seed 0]
-        [--cache DIR] [--failures DIR] [--params P.yaml]
+        [--cache DIR] [--failures DIR] [--params P.yaml] [--detail]
 
 For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) are generated
 (``suture_perception.synth``), ``detect`` runs on the left image with the scene's simulated clicks,
@@ -12,7 +12,11 @@ the true centreline polyline, success (tip and grasp both within 15 px) and the 
 each stage (wall clock, computation only, image generation excluded; OpenCV on one thread unless
 ``--threads``) plus the median CPU time of ``detect``. Prints a Markdown table.
 ``--cache`` keeps the generated left images and truths on disk for re-runs; ``--failures``
-writes overlay PNGs of the scenes that failed or missed a target.
+writes overlay PNGs of the scenes that failed or missed a target. ``--detail`` adds a table of
+the grasp error split along / across the true thread (next to the grasp click's own along
+offset) and the share of scenes whose tip..grasp key points follow the true centreline in order
+(arc length increasing by at most 2 eta_2 + 5 px per key point, through self-crossings; a
+failed detection counts as out of order).
 """
 from __future__ import annotations
 
@@ -86,7 +90,38 @@ def evaluate(image: np.ndarray, truth: dict, params) -> dict:
                grasp=float(np.linalg.norm(res.left.grasp - grasp_t)),
                kp=float(cKDTree(dense).query(kp)[0].mean()), timing=res.timing, result=res)
     row["success"] = row["tip"] <= 15.0 and row["grasp"] <= 15.0
+    row.update(_grasp_split(res.left.grasp, tip_t, grasp_t, line, np.array(clicks["grasp"])))
+    row["order_ok"] = _in_thread_order(res.left.keypoints, dense, 2.0 * params.keypoints.eta_2 + 5.0)
     return row
+
+
+def _grasp_split(grasp, tip_t, grasp_t, line, click) -> dict:
+    """Grasp error (and the grasp click's own offset) along / across the true thread tangent at the grasp."""
+    g = int(np.argmin(np.linalg.norm(line - grasp_t, axis=1)))
+    tan = line[min(g + 20, len(line) - 1)] - line[max(g - 20, 0)]
+    tan /= max(np.linalg.norm(tan), 1e-12)
+    nrm = np.array([-tan[1], tan[0]])
+    e, c = grasp - grasp_t, click - grasp_t
+    return {"grasp_along": float(abs(e @ tan)), "grasp_across": float(abs(e @ nrm)),
+            "click_along": float(abs(c @ tan))}
+
+
+def _in_thread_order(keypoints, dense, max_step: float, tol: float = 3.0) -> bool:
+    """Key points tip..grasp lie on the true centreline (within ``tol`` px) at increasing arc
+    length, consecutive ones at most ``max_step`` px of arc apart (no stretch such as a loop
+    skipped): each is matched to the first centreline pass after the previous one's (so a point
+    at a self-crossing is not mistaken for the other pass). ``dense``: 0.05 px samples."""
+    tree, prev = cKDTree(dense), None
+    for q in keypoints:
+        near = np.array(tree.query_ball_point(q, tol), dtype=np.int64)
+        later = near[near > (-1 if prev is None else prev)]
+        if len(later) == 0:
+            return False
+        k = int(later.min())
+        if prev is not None and (k - prev) * 0.05 > max_step:
+            return False
+        prev = k
+    return True
 
 
 def _densify(line: np.ndarray, step: float = 0.05) -> np.ndarray:
@@ -111,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", type=Path, help="keep generated left images + truth here")
     ap.add_argument("--failures", type=Path, help="write overlays of failed / off-target scenes here")
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: one core)")
+    ap.add_argument("--detail", action="store_true",
+                    help="also print grasp error along / across the thread and key point order per scenario")
     args = ap.parse_args(argv)
     cv2.setNumThreads(args.threads)
     from suture_perception.synth import SCENARIOS
@@ -145,6 +182,16 @@ def main(argv: list[str] | None = None) -> int:
         all_rows += rs
         print(_line(name, rs))
     print(_line("**all**", all_rows))
+    if args.detail:
+        print()
+        print("| scenario | grasp along mean | grasp along max | grasp across mean | grasp across max |"
+              " grasp click along mean | grasp click along max | key points in thread order % |")
+        print("|---" * 8 + "|")
+        for name, rs in list(rows.items()) + [("**all**", all_rows)]:
+            ok = [r for r in rs if r["ok"]]
+            f = lambda k: f"{np.mean([r[k] for r in ok]):.2f} | {np.max([r[k] for r in ok]):.2f}" if ok else "- | -"  # noqa: E731
+            order = 100.0 * sum(r.get("order_ok", False) for r in rs) / max(len(rs), 1)
+            print(f"| {name} | {f('grasp_along')} | {f('grasp_across')} | {f('click_along')} | {order:.0f} |")
     return 0
 
 

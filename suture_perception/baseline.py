@@ -46,7 +46,7 @@ class ThreadOutline:
         for i, ring in enumerate(rings):
             r = np.asarray(ring, dtype=float)
             x, y = r[:, 0], r[:, 1]
-            area = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
+            area = x[:-1] @ y[1:] - y[:-1] @ x[1:] + x[-1] * y[0] - y[-1] * x[0]
             if (area > 0) != (i == 0):
                 r = r[::-1]
             pts.append(r)
@@ -54,7 +54,14 @@ class ThreadOutline:
             start += len(r)
         self.points = np.vstack(pts)
         self.next = np.concatenate(nxt)
-        self.tree = cKDTree(self.points)
+        self._tree: cKDTree | None = None
+
+    @property
+    def tree(self) -> cKDTree:
+        """KD-tree over all vertices, built on first use."""
+        if self._tree is None:
+            self._tree = cKDTree(self.points)
+        return self._tree
 
     def centre_crossings(self, line: np.ndarray, centre: np.ndarray, radius: float, max_chord: float) -> np.ndarray:
         """Centreline points where ``line`` (a, b, c; a^2 + b^2 = 1) crosses the thread within

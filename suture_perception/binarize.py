@@ -42,6 +42,8 @@ a 2-4 px thread has room for an inside; the upsampled mask is dilated by one (up
 no part of it is thinner than three pixels (a thinner region has no closed one-pixel outline),
 and pieces touching only at a corner are joined (``well_composed``). Outside the band counts as background, so every outline closes (along the
 band edge where the thread leaves it).
+Only the bounding box of the band pixels above the threshold is upsampled and cleaned (upsampled
+pixels between sub-threshold pixels cannot pass it), which gives the same mask.
 Holes smaller than ``max_hole_area`` or thinner on average than ``max_hole_width`` (a highlight
 on the thread) are filled and pieces smaller than ``min_blob_area`` (specks) removed. Areas are
 in original pixels squared.
@@ -132,21 +134,23 @@ class ImageDarkness:
     """``r`` of one image (or of the rectangle ``region`` of it), computed per box on demand.
 
     ``box`` gives the exact values of the whole-image darkness: a box is processed with a margin
-    of one kernel (the closing reaches less than that), and the whole image at most once, when a
-    box covers more than half of it. ``coarse`` is a half-resolution copy (2x2 minimum of the grey
-    channel, so a thread of any width stays at full contrast; closing kernel halved) used only to
-    find the band's extent. Box coordinates are relative to ``region``.
+    of one kernel (the closing reaches less than that); the grey channel and the darkness of the
+    whole image are computed at most once, when a box covers more than half of it. ``coarse`` is
+    a half-resolution copy (2x2 minimum of the grey channel, so a thin dark line stays at full
+    contrast; closing kernel halved) used only to find the band's extent.
+    Box coordinates are relative to ``region``.
     """
 
-    def __init__(self, image: np.ndarray, params, region: tuple[int, int, int, int] | None = None,
-                 _gray: np.ndarray | None = None, _shared: dict | None = None):
+    def __init__(self, image: np.ndarray, params, region: tuple[int, int, int, int] | None = None):
         b = params.binarize
-        self.gray = gray_channel(image, b.channel) if _gray is None else _gray
+        self.image, self.channel = image, b.channel
         self.kernel_px, self.eps = int(b.kernel_px), float(b.eps)
-        full_h, full_w = self.gray.shape
+        full_h, full_w = image.shape[:2]
         self.region = (0, 0, full_w, full_h) if region is None else tuple(int(v) for v in region)
-        self._shared = {} if _shared is None else _shared  # whole-image darkness, shared by views
+        self._shared: dict = {}  # whole-image grey channel / darkness, shared with the views
         self._coarse: Darkness | None = None
+        self._gray_crop: tuple | None = None  # (x0, y0, x1, y1, grey) of the region plus a margin
+        self._region_dark: Darkness | None = None  # darkness of a view's whole region
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -156,28 +160,58 @@ class ImageDarkness:
     def view(self, box: tuple[int, int, int, int]) -> "ImageDarkness":
         """The darkness of the rectangle ``box`` (relative to this one) as an ``ImageDarkness`` of its own."""
         ox, oy = self.region[:2]
-        x0, y0, x1, y1 = box
         out = ImageDarkness.__new__(ImageDarkness)
-        out.gray, out.kernel_px, out.eps, out._shared, out._coarse = self.gray, self.kernel_px, self.eps, self._shared, None
-        out.region = (ox + x0, oy + y0, ox + x1, oy + y1)
+        out.__dict__.update(self.__dict__)
+        out.region = (ox + box[0], oy + box[1], ox + box[2], oy + box[3])
+        out._coarse = out._gray_crop = out._region_dark = None
         return out
 
-    def _full(self) -> Darkness:
-        if "full" not in self._shared:
-            self._shared["full"] = darkness(self.gray, self.kernel_px, self.eps)
-        return self._shared["full"]
+    def _gray(self, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+        """Grey channel of a rectangle of the whole image: of the whole image once a request is
+        large, else of this view's region plus one kernel (every box of the view lies in it)."""
+        h, w = self.image.shape[:2]
+        if "gray" not in self._shared and (x1 - x0) * (y1 - y0) > 0.5 * w * h:
+            self._shared["gray"] = gray_channel(self.image, self.channel)
+        if "gray" in self._shared:
+            return self._shared["gray"][y0:y1, x0:x1]
+        rx0, ry0, rx1, ry1 = self.region
+        if (rx1 - rx0) * (ry1 - ry0) >= w * h:  # the whole image: just this rectangle
+            return gray_channel(self.image[y0:y1, x0:x1], self.channel)
+        cx0, cy0, cx1, cy1, g = self._gray_crop or (0, 0, 0, 0, None)
+        if not (cx0 <= x0 and cy0 <= y0 and x1 <= cx1 and y1 <= cy1):
+            m = self.kernel_px
+            cx0, cy0 = max(min(rx0 - m, x0), 0), max(min(ry0 - m, y0), 0)
+            cx1, cy1 = min(max(rx1 + m, x1), w), min(max(ry1 + m, y1), h)
+            g = gray_channel(self.image[cy0:cy1, cx0:cx1], self.channel)
+            self._gray_crop = (cx0, cy0, cx1, cy1, g)
+        return g[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0]
 
     def box(self, box: tuple[int, int, int, int]) -> Darkness:
         """Exact ``Darkness`` parts of ``box`` (x0, y0, x1, y1)."""
         ox, oy = self.region[:2]
         x0, y0, x1, y1 = box[0] + ox, box[1] + oy, box[2] + ox, box[3] + oy
-        h, w = self.gray.shape
+        h, w = self.image.shape[:2]
         if "full" in self._shared or (x1 - x0) * (y1 - y0) > 0.5 * w * h:
-            f = self._full()
+            if "full" not in self._shared:
+                self._shared["full"] = darkness(self._gray(0, 0, w, h), self.kernel_px, self.eps)
+            f = self._shared["full"]
             return Darkness(closed=f.closed[y0:y1, x0:x1], diff=f.diff[y0:y1, x0:x1], eps=f.eps)
+        rx0, ry0, rx1, ry1 = self.region
+        if self._region_dark is None and (rx1 - rx0) * (ry1 - ry0) < w * h:
+            # a view (a crop): its boxes overlap, so its whole darkness is computed once
+            self._region_dark = self._box_exact(rx0, ry0, rx1, ry1)
+        if self._region_dark is not None and rx0 <= x0 and ry0 <= y0 and x1 <= rx1 and y1 <= ry1:
+            f = self._region_dark
+            sl = (slice(y0 - ry0, y1 - ry0), slice(x0 - rx0, x1 - rx0))
+            return Darkness(closed=f.closed[sl], diff=f.diff[sl], eps=f.eps)
+        return self._box_exact(x0, y0, x1, y1)
+
+    def _box_exact(self, x0: int, y0: int, x1: int, y1: int) -> Darkness:
+        """Darkness of a rectangle of the whole image, processed with a margin of one kernel."""
+        h, w = self.image.shape[:2]
         m = self.kernel_px
         ex0, ey0, ex1, ey1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, w), min(y1 + m, h)
-        d = darkness(self.gray[ey0:ey1, ex0:ex1], self.kernel_px, self.eps)
+        d = darkness(self._gray(ex0, ey0, ex1, ey1), self.kernel_px, self.eps)
         sl = (slice(y0 - ey0, y1 - ey0), slice(x0 - ex0, x1 - ex0))
         return Darkness(closed=d.closed[sl], diff=d.diff[sl], eps=d.eps)
 
@@ -189,8 +223,7 @@ class ImageDarkness:
     def coarse(self) -> Darkness:
         """Half-resolution darkness of the region: pixel (i, j) covers pixels (2i..2i+1, 2j..2j+1)."""
         if self._coarse is None:
-            x0, y0, x1, y1 = self.region
-            g = self.gray[y0:y1, x0:x1]
+            g = self._gray(*self.region)
             h, w = g.shape
             if h % 2 or w % 2:  # odd size: repeat the last row / column
                 g = cv2.copyMakeBorder(g, 0, h % 2, 0, w % 2, cv2.BORDER_REPLICATE)
@@ -234,20 +267,42 @@ def select_band(mask_half: np.ndarray, boxes: list[tuple[int, int, int, int]], m
     ``mask_half`` touching any of ``boxes``, plus margin; ``shape`` = (h, w) of the original.
 
     Labelling at half resolution (4x fewer pixels) gives the box to within one pixel, which the
-    margin covers.
+    margin covers. The pieces are found by their outer outlines (a thin-structure mask is sparse:
+    far cheaper than labelling every pixel); a piece touches a box when its outline does, or -
+    only if some box holds mask pixels but no outline point - by connected-component labels.
     """
     h, w = shape
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask_half, connectivity=8)
-    keep = np.zeros(n, bool)
-    for x0, y0, x1, y1 in boxes:
-        keep[np.unique(labels[y0 // 2:(y1 + 1) // 2, x0 // 2:(x1 + 1) // 2])] = True
-    keep[0] = False
-    if not keep.any():
-        raise NotFoundError("no dark thin structure near the clicks")
-    st = stats[keep]
-    bx0, by0 = 2 * st[:, cv2.CC_STAT_LEFT].min(), 2 * st[:, cv2.CC_STAT_TOP].min()
-    bx1 = 2 * (st[:, cv2.CC_STAT_LEFT] + st[:, cv2.CC_STAT_WIDTH]).max()
-    by1 = 2 * (st[:, cv2.CC_STAT_TOP] + st[:, cv2.CC_STAT_HEIGHT]).max()
+    cboxes = [(x0 // 2, y0 // 2, (x1 + 1) // 2, (y1 + 1) // 2) for x0, y0, x1, y1 in boxes]
+    outlines, _ = cv2.findContours(mask_half, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if outlines:
+        pts = np.concatenate(outlines)[:, 0, :]
+        ids = np.repeat(np.arange(len(outlines)), [len(c) for c in outlines])
+    else:
+        pts, ids = np.zeros((0, 2), np.int32), np.zeros(0, np.int64)
+    keep = np.zeros(len(outlines), bool)
+    exact = True
+    for x0, y0, x1, y1 in cboxes:
+        inside = (pts[:, 0] >= x0) & (pts[:, 0] < x1) & (pts[:, 1] >= y0) & (pts[:, 1] < y1)
+        if inside.any():
+            keep[ids[inside]] = True
+        elif cv2.countNonZero(mask_half[y0:y1, x0:x1]):  # a box inside a piece, away from its outline
+            exact = False
+    if exact:
+        if not keep.any():
+            raise NotFoundError("no dark thin structure near the clicks")
+        sel = pts[keep[ids]]
+        bx0, by0 = 2 * sel.min(axis=0)
+        bx1, by1 = 2 * (sel.max(axis=0) + 1)
+    else:
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask_half, connectivity=8)
+        keep = np.zeros(n, bool)
+        for x0, y0, x1, y1 in cboxes:
+            keep[np.unique(labels[y0:y1, x0:x1])] = True
+        keep[0] = False
+        st = stats[keep]
+        bx0, by0 = 2 * st[:, cv2.CC_STAT_LEFT].min(), 2 * st[:, cv2.CC_STAT_TOP].min()
+        bx1 = 2 * (st[:, cv2.CC_STAT_LEFT] + st[:, cv2.CC_STAT_WIDTH]).max()
+        by1 = 2 * (st[:, cv2.CC_STAT_TOP] + st[:, cv2.CC_STAT_HEIGHT]).max()
     for x0, y0, x1, y1 in boxes:  # the click boxes themselves stay inside the band
         bx0, by0, bx1, by1 = min(bx0, x0), min(by0, y0), max(bx1, x1), max(by1, y1)
     return (max(int(bx0) - margin, 0), max(int(by0) - margin, 0),
@@ -324,9 +379,16 @@ def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: i
     x0, y0, x1, y1 = select_band(r.coarse().mask(floor), boxes, b.band_margin, (h, w))
     band_r = r.ratio((x0, y0, x1, y1))
     q = band_r / local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
-    up = q if s == 1 else cv2.resize(q, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
-    mask = (up > 1.0).astype(np.uint8)
-    mask = cv2.dilate(mask, np.ones((3, 3), np.uint8))
-    mask = clean_mask(mask, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s)
-    well_composed(mask)
+    # upsampled pixels between band pixels that are all below the threshold stay background:
+    # upsample and clean only the bounding box of the pixels above it (plus two pixels)
+    bh, bw = q.shape
+    mask = np.zeros((bh * s, bw * s), np.uint8)
+    hx, hy, hw, hh = cv2.boundingRect((q > 1.0).view(np.uint8))
+    if hw > 0:
+        cx0, cy0, cx1, cy1 = max(hx - 2, 0), max(hy - 2, 0), min(hx + hw + 2, bw), min(hy + hh + 2, bh)
+        qc = q[cy0:cy1, cx0:cx1]
+        up = qc if s == 1 else cv2.resize(qc, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
+        crop = cv2.dilate((up > 1.0).view(np.uint8), np.ones((3, 3), np.uint8))
+        crop = clean_mask(crop, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s)
+        mask[cy0 * s:cy1 * s, cx0 * s:cx1 * s] = well_composed(crop)
     return Band(mask=mask, darkness=band_r, x0=x0, y0=y0, scale=s, threshold=t)

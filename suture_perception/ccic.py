@@ -21,7 +21,9 @@ tip click. Steps:
    candidates with ``d_1 > max_d1`` (shadows, wide blobs, a thread merely passing through) or an
    angle below ``min_tip_angle`` (no end of a thin object) or shorter than ``4 eta_1`` (specks: the
    angle needs ``eta_1`` of arc on both sides of the tip) are not tips. Selection (Eq. 7): the
-   smallest ``nu``.
+   smallest ``nu`` (``select_candidate``); ``detect`` extends it with the grasp click
+   (``detect._choose_hypothesis``: each candidate's outline must reach the grasp click, and of
+   a thread's two ends the one that fits both clicks best is the tip).
 4. Closure: the whole outline holding the chosen run, rolled to start at the tip; it runs round
    the entire thread in the band and returns to the tip.
 

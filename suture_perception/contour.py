@@ -91,32 +91,34 @@ def layer1_local_scanning(mask: np.ndarray) -> np.ndarray:
     return b & (1 - (h_min & v_min))
 
 
-def _codes_at(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Neighbourhood codes at the given pixels of a 0/1 image padded by one pixel of zeros."""
-    code = np.zeros(rows.shape, np.uint8)
+def _codes_at(flat: np.ndarray, width: int, idx: np.ndarray) -> np.ndarray:
+    """Neighbourhood codes at the flat indices ``idx`` of a 0/1 image (rows of ``width``, raveled)
+    padded by one pixel of zeros."""
+    code = np.zeros(idx.shape, np.uint8)
     for k, (dr, dc) in enumerate(OFFSETS):
-        code |= img[rows + dr, cols + dc] << k
+        code |= flat.take(idx + (dr * width + dc)) << k
     return code
 
 
-def layer2_patch_evaluator(padded: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+def layer2_patch_evaluator(padded: np.ndarray, idx: np.ndarray, parity: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """One pass of Eq. 4 over the contour pixels, in two checkerboard sub-passes (in place).
 
-    ``padded`` is the contour image with a one-pixel zero border; ``rows``/``cols`` index the
-    contour pixels in it. Returns the remaining pixels and the number removed.
+    ``padded`` is the (C-contiguous) contour image with a one-pixel zero border; ``idx`` are the
+    flat indices of the contour pixels in it, ``parity`` their ``(row + col) & 1``. Returns the
+    remaining pixels (indices, parities) and the number removed.
     """
+    flat, width = padded.reshape(-1), padded.shape[1]
     removed = 0
     for colour in (0, 1):
-        sel = ((rows + cols) & 1) == colour
-        r, c = rows[sel], cols[sel]
-        drop = LUT_KEEP[_codes_at(padded, r, c)] == 0
+        sel = parity == colour
+        drop = LUT_KEEP[_codes_at(flat, width, idx[sel])] == 0
         if drop.any():
-            padded[r[drop], c[drop]] = 0
+            flat[idx[sel][drop]] = 0
             removed += int(drop.sum())
-            keep = np.ones(rows.shape, bool)
+            keep = np.ones(idx.shape, bool)
             keep[np.flatnonzero(sel)[drop]] = False
-            rows, cols = rows[keep], cols[keep]
-    return rows, cols, removed
+            idx, parity = idx[keep], parity[keep]
+    return idx, parity, removed
 
 
 def three_layer_contour(mask: np.ndarray, max_iterations: int = 50) -> np.ndarray:
@@ -126,20 +128,26 @@ def three_layer_contour(mask: np.ndarray, max_iterations: int = 50) -> np.ndarra
     equal to ``layer1_local_scanning``.
     """
     b = mask if mask.dtype == np.uint8 and mask.max(initial=0) <= 1 else (mask > 0).astype(np.uint8)
-    padded = cv2.copyMakeBorder(b, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    nz = cv2.findNonZero(padded)
-    if nz is None:
-        return padded[1:-1, 1:-1]
-    cols, rows = nz[:, 0, 0].astype(np.intp), nz[:, 0, 1].astype(np.intp)
-    inner = (padded[rows, cols - 1] & padded[rows, cols + 1]) & (padded[rows - 1, cols] & padded[rows + 1, cols])
+    h, w = b.shape
+    # zero border of one pixel, the right one widened so that rows are whole 8-byte words
+    padded = cv2.copyMakeBorder(b, 1, 1, 1, 1 + (-(w + 2)) % 8, cv2.BORDER_CONSTANT, value=0)
+    flat, width = padded.reshape(-1), padded.shape[1]
+    words = np.flatnonzero(flat.view(np.uint64))  # set pixels: 8 at a time, then the bytes
+    idx = (words[:, None] * 8 + np.arange(8)).ravel()
+    idx = idx[flat[idx] != 0]
+    if not len(idx):
+        return padded[1:h + 1, 1:w + 1]
+    inner = (flat.take(idx - 1) & flat.take(idx + 1)) & (flat.take(idx - width) & flat.take(idx + width))
     drop = inner.astype(bool)  # Eq. 1-2: no background 4-neighbour -> not on the boundary
-    padded[rows[drop], cols[drop]] = 0
-    rows, cols = rows[~drop], cols[~drop]
+    flat[idx[drop]] = 0
+    idx = idx[~drop]
+    rows, cols = np.divmod(idx, width)
+    parity = ((rows + cols) & 1).astype(np.uint8)
     for _ in range(max_iterations):  # layer 3: until the contour set no longer changes
-        rows, cols, removed = layer2_patch_evaluator(padded, rows, cols)
+        idx, parity, removed = layer2_patch_evaluator(padded, idx, parity)
         if removed == 0:
             break
-    return padded[1:-1, 1:-1]
+    return padded[1:h + 1, 1:w + 1]
 
 
 def trace_contours(contour_img: np.ndarray, min_length: int = 8) -> list[np.ndarray]:

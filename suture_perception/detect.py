@@ -167,6 +167,14 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
     return _Hypothesis(cand, closed, tip, width, holes, grasp, axis)
 
 
+def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:
+    """Outline elements ``i`` and ``j`` of a closed contour are more than ``sep`` px of arc apart both ways."""
+    s = arc_length(contour)
+    total = s[-1] + float(np.linalg.norm(contour[-1] - contour[0]))
+    a = abs(s[i] - s[j])
+    return min(a, total - a) > sep
+
+
 def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) -> _Hypothesis:
     """Both clicks decide jointly which candidate is the tip (extends Eq. 7).
 
@@ -177,7 +185,8 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
        grasp click to the grasp found on that candidate's outline (a candidate whose outline
        misses the grasp click's RoI has no hypothesis at all).
     2. Its end: when the same outline holds another candidate more than ``4 eta_2`` of outline
-       away on both sides, the two are the thread's two ends (a long thread laid in a closed
+       away on both sides and as narrow as a thread end (``d_1`` at most two widths), the two
+       are the thread's two ends (a long thread laid in a closed
        shape, with the grasp at its exit point near the cut tip, paper Sec. IV-D). Each click is
        20-70 px off, so the tip click alone can be nearer the wrong end; the assignment with the
        smaller sum of click distances, |tip click - tip| + |grasp click - grasp|, wins. Eq. 6's
@@ -199,7 +208,7 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
         if h is best or h.cand.contour != best.cand.contour:
             continue
         a = s[(h.cand.tip_index - best.cand.tip_index) % n]  # arc from best's tip to h's tip
-        if min(a, total - a) > sep:
+        if min(a, total - a) > sep and h.cand.d1 <= 2.0 * best.width:  # a thread end: d_1 ~ one width
             ends.append(h)
     cost = [float(np.linalg.norm(tip_click - h.tip) + np.linalg.norm(grasp_click - h.grasp.point)) for h in ends]
     return ends[int(np.argmin(cost))]
@@ -209,8 +218,9 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
     """One attempt of the left half with the given parameters (see ``detect_left``).
 
     Every valid CCIC candidate (at most ``_MAX_HYPOTHESES``, least penalty first) is closed and
-    gets its grasp; ``_choose_hypothesis`` picks one. A RoI where no candidate reaches the grasp
-    click gives way to the larger retry RoI.
+    gets its grasp; ``_choose_hypothesis`` picks one. Only a RoI without any valid candidate
+    gives way to the larger retry RoI; candidates none of which reaches the grasp click's RoI
+    raise ``NotFoundError``.
     """
     hyps, failure, band, roi = [], None, None, None
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
@@ -229,13 +239,25 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
         cands = sorted((c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid),
                        key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
         failure = None if cands else NotFoundError("no thread tip in the RoI of the tip click")
+        bound = np.inf  # best stage-1 score among hypotheses with a foot
         for cand in cands:
+            # a candidate of penalty >= bound cannot win stage 1 of _choose_hypothesis; it is
+            # needed only as the possible other end of an outline already holding a hypothesis
+            if cand.penalty >= bound and not any(
+                    h.cand.contour == cand.contour and _far_apart(contours[cand.contour], h.cand.tip_index,
+                                                                  cand.tip_index, 4.0 * params.keypoints.eta_2)
+                    for h in hyps):
+                continue
             try:
-                hyps.append(_hypothesis(contours, cand, grasp_click, params, band.scale))
+                h = _hypothesis(contours, cand, grasp_click, params, band.scale)
             except NotFoundError as exc:
                 failure = exc
+                continue
+            hyps.append(h)
+            if h.grasp.foot:
+                bound = min(bound, cand.penalty + params.ccic.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)))
         t = _tick(timing, "ccic_s", t)
-        if hyps:
+        if cands:  # the larger RoI is for a tip that left the first one (Fig. 9), not for a broken thread
             break
     if not hyps:
         raise failure if failure is not None else NotFoundError("no thread tip in the RoI of the tip click")

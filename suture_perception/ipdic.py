@@ -58,9 +58,14 @@ interpolated linearly in left arc length between the crossing-matched key points
 constant beyond the outermost ones) and their right point is re-projected from that depth,
 instead of keeping the drifting prediction.
 
-Speed: the right image's darkness is computed only on the epipolar curve's bounding box and
-on the crops: each sliding window is binarised on a crop around the left band shifted to the
-window (``_window_band``), and a window inside an already traced band reuses it.
+Speed: the right image's darkness (``binarize.ImageDarkness``) is computed only on the
+epipolar curve's bounding box and on the crops: each sliding window is binarised
+on a crop around the left band shifted to the window (``_window_band``), and a window inside an
+already traced band reuses it. In the matching loop everything that does not depend on the
+previous right key point is computed for all key points at once (the centreline crossings of
+every epipolar line, the virtual point neighbours of every anchor and their left-image triangle
+terms); the loop itself only slides the neighbours to the current depth, picks Eq. 13's pair and
+applies the affine map in scalar arithmetic.
 """
 from __future__ import annotations
 
@@ -128,6 +133,18 @@ def _affine_exact(lp: np.ndarray, rp: np.ndarray) -> np.ndarray:
     a = np.ones((3, 3))
     a[:, :2] = lp
     return np.linalg.solve(a, rp).T
+
+
+def _affine_point(left3: np.ndarray, right3: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``apply_affine(_affine_exact(left3, right3), p)`` for one point, in scalar arithmetic: the
+    barycentric coordinates of ``p`` in the left triangle applied to the right one (the hot path)."""
+    (x0, y0), (x1, y1), (x2, y2) = left3.tolist()
+    px, py = float(p[0]) - x0, float(p[1]) - y0
+    ux, uy, vx, vy = x1 - x0, y1 - y0, x2 - x0, y2 - y0
+    det = ux * vy - vx * uy
+    b1, b2 = (px * vy - vx * py) / det, (ux * py - px * uy) / det
+    r0, r1, r2 = right3
+    return r0 + b1 * (r1 - r0) + b2 * (r2 - r0)
 
 
 def apply_affine(h: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -555,14 +572,22 @@ def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
     """
     pts = np.asarray(closed, dtype=float)
     s = ccic_mod.arc_length(pts)
-    ang = ccic_mod.angle_change(pts, params.ccic.eta_1, signed=True)
-    mid = (s > 0.3 * s[-1]) & (s < 0.7 * s[-1]) & np.isfinite(ang)
+    # Eq. 5 needs eta_1 of arc on both sides: evaluate it on the middle part plus that margin only
+    reach = 2.0 * params.ccic.eta_1 + 2.0
+    lo = int(np.searchsorted(s, 0.3 * s[-1] - reach))
+    hi = int(np.searchsorted(s, 0.7 * s[-1] + reach, side="right"))
+    part, s_part = pts[lo:hi], s[lo:hi]
+    if len(part) < 3:
+        return None
+    ang = ccic_mod.angle_change(part, params.ccic.eta_1, signed=True)
+    mid = (s_part > 0.3 * s[-1]) & (s_part < 0.7 * s[-1]) & np.isfinite(ang)
     if not mid.any():
         return None
     convex = ang * _convex_sign(pts)  # > 0 at convex turns
-    i = int(np.flatnonzero(mid)[np.argmax(convex[mid])])
-    if np.degrees(convex[i]) < params.ccic.min_tip_angle:
+    j = int(np.flatnonzero(mid)[np.argmax(convex[mid])])
+    if np.degrees(convex[j]) < params.ccic.min_tip_angle:
         return None
+    i = lo + j
     end, _, _ = ccic_mod.centreline_tip(np.roll(pts, -int(i), axis=0), scale, params.ccic.tip_offset)
     return end
 
@@ -681,6 +706,25 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         idx_all = np.asarray(geometry.vp.tree.query(kl[:-1], k=n_tri)[1]).reshape(g - 1, n_tri)
         vl_all = geometry.vp_left_u[idx_all]
         left_terms = _triangle_terms(kl_u[:-1], vl_all, ip.min_triangle_shape)
+        # right pixels of the neighbours at depth z: (z * proj + q)[:2] / (z * proj + q)[2]
+        proj_all = (geometry.rays[idx_all] @ calib.R.T) @ calib.right.K.T
+        q_right = calib.right.K @ calib.T
+        # depth of a pair (geometry.point_of_pair): the anchor's left ray and R @ ray, per step
+        kl_inv, kr_inv = np.linalg.inv(calib.left.K), np.linalg.inv(calib.right.K)
+        rays_anchor = kl_u[:-1] @ kl_inv[:, :2].T + kl_inv[:, 2]
+        rot_anchor = (rays_anchor @ calib.R.T).tolist()
+        ray_z = rays_anchor[:, 2].tolist()
+        (ka, kb, kc), (kd, ke, kf), (kg, kh, ki) = kr_inv.tolist()
+        tx, ty, tz = (float(v) for v in calib.T)
+
+        def anchor_depth(k: int, xr: np.ndarray) -> float:
+            u, v = float(xr[0]), float(xr[1])
+            w = kg * u + kh * v + ki
+            nx, ny = (ka * u + kb * v + kc) / w, (kd * u + ke * v + kf) / w
+            ax, ay, az = rot_anchor[k]
+            cx, cy = ax - nx * az, ay - ny * az
+            rx, ry = nx * tz - tx, ny * tz - ty
+            return ray_z[k] * (cx * rx + cy * ry) / max(cx * cx + cy * cy, 1e-18)
 
     def nearest_crossing(k: int, p: np.ndarray) -> np.ndarray | None:
         c = chords[k]
@@ -693,21 +737,19 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     for k in range(1, g):
         # Update 1: virtual points around the current pair, maximum triangle (Eq. 13)
         anchor_l = kl_u[k - 1]
-        anchor_3d = geometry.point_of_pair(anchor_l, anchor_r)
         if anchor_plane:  # nearest in the left image, slid along their rays to the anchor depth
-            idx, vl = idx_all[k - 1], vl_all[k - 1]
-            vr = geometry.right_at_depth(idx, anchor_3d[2])
+            x = proj_all[k - 1] * anchor_depth(k - 1, anchor_r) + q_right
+            vl, vr = vl_all[k - 1], x[:, :2] / x[:, 2:]
             terms = (left_terms[0][k - 1], left_terms[1][k - 1])
         else:  # the virtual points nearest to the current key point in 3D, as they are
-            idx = geometry.vp.tree_3d.query(anchor_3d, k=n_tri)[1]
+            idx = geometry.vp.tree_3d.query(geometry.point_of_pair(anchor_l, anchor_r), k=n_tri)[1]
             vr, vl, terms = geometry.vp_right_u[idx], geometry.vp_left_u[idx], None
         best = _best_pair(anchor_l, anchor_r, vl, vr, ip.min_triangle_shape, terms)
         if best is None:  # no admissible triangle (degenerate V^C near the point): keep the disparity
             pred = kl_u[k] + (anchor_r - anchor_l)
         else:  # Eq. 12: the affine of the virtual plane (its triangles passed the collinearity test)
             i, j, _ = best
-            h = _affine_exact(np.array([anchor_l, vl[i], vl[j]]), np.array([anchor_r, vr[i], vr[j]]))
-            pred = apply_affine(h, kl_u[k])
+            pred = _affine_point(np.array([anchor_l, vl[i], vl[j]]), (anchor_r, vr[i], vr[j]), kl_u[k])
         point = None
         if epi:
             pred = _foot_on_line(pred, lines[k])
@@ -741,15 +783,13 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
             snapped[k] = step.endswith("epipolar")
             if abs(point @ lines[k][:2] + lines[k][2]) > ip.max_epipolar_px:
                 steps.append(step + "+dropped")
-                anchor_l, anchor_r = kl_u[k], pred  # go on from the epipolar prediction
-                anchor_left_px = kl[k]
+                anchor_r = pred  # go on from the epipolar prediction
                 continue
         out_u[k] = point
         tangents[k] = point - last_r
         steps.append(step)
         last_r = point
-        anchor_l, anchor_r = kl_u[k], point
-        anchor_left_px = kl[k]
+        anchor_r = point
     if epi and ip.interpolate_depth:
         good = snapped.copy()
         good[0] = True  # the tip: an end point, matched in both directions

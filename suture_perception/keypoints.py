@@ -5,6 +5,10 @@
   the tip (a thread bending back must not pull the grasp onto its own tip), the line through click and ``P_j``, the other
   crossing ``P_k`` of that line with the thread's outlines nearest to ``P_j``; result
   ``(P_j + P_k) / 2``. ``P_j`` and ``P_k`` give the contour indices ``I_1``, ``I_2``.
+  ``P_j`` is taken among the *feet* of the click (local minima of its distance along the
+  outline): where the nearest allowed point merely borders the tip zone, the click aims at the
+  tip's own end, and the grasp belongs elsewhere (e.g. the other end of a thread laid in a
+  closed shape); ``GraspRefinement.foot`` is False when the click has no foot outside the zone.
 * Algorithm 4, on-edge refinement: from a contour point ``P_i``, a line orthogonal to the
   direction from the last key point to ``P_i`` (``on_edge_direction = "paper"``) or to the local
   contour tangent (``"tangent"``, insensitive to the half-width offset of ``P_i``); its other
@@ -21,13 +25,19 @@
   meets the grasp's crossings first; stop criterion ``|I_c - I_1| < eta_2`` or
   ``|I_c - I_2| < eta_2`` (in arc length). Key points: tip, refined points, grasp last.
 * Self-intersecting thread (Fig. 14): when the thread's outline encloses another outline (the
-  hole of a loop), the walk continues past the grasp round the rest of the outline and the new
-  points (not already represented) form a second set, ``keypoints_extra``.
+  hole of a loop), the outline walk would skip the loop (the outer outline runs round it on one
+  side only). The centreline is traced instead (``trace_centreline``) from the tip straight on
+  through the crossing to the grasp: key points every ``eta_2`` of traced arc, in the thread's
+  order; tracing on from the grasp to the thread's other end gives the second set,
+  ``keypoints_extra`` (ordered from the grasp). When no trace reaches the grasp covering the
+  loop, the walk continues past the grasp round the rest of the outline and the new points
+  (not already represented) form the second set.
 * ``profile_refine``: each key point is finally moved along the thread normal to the centroid of
   the black-hat darkness across the thread (subpixel; the binary mask is quantised).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -303,78 +313,140 @@ def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, par
     return pts, normals
 
 
+BRIDGE_WIDTHS = 14.0  # longest stretch (thread widths) the tracer crosses without a single-thread section
+
+
+class _Sections:
+    """Cross-sections for the tracer: the outline segments near the trace head, fetched from the
+    k-d tree once per ``radius / 2`` of head movement instead of once per section."""
+
+    def __init__(self, rings: Rings, radius: float):
+        self.rings, self.radius = rings, float(radius)
+        self.centre = (math.inf, math.inf)
+
+    def __call__(self, qx: float, qy: float, n0: float, n1: float, reach: float
+                 ) -> tuple[float | None, float | None]:
+        """Signed positions of the outline crossings of the line ``q + t n`` nearest to ``q`` on
+        either side within ``reach`` (None for a side without one; ``line_crossings`` reduced
+        to what the tracer needs)."""
+        if math.hypot(qx - self.centre[0], qy - self.centre[1]) > 0.5 * self.radius - reach - 2.0:
+            self.centre = (qx, qy)
+            idx = np.asarray(self.rings.tree.query_ball_point((qx, qy), self.radius, return_sorted=False),
+                             dtype=np.int64)
+            a, b = self.rings.points[idx], self.rings.points[self.rings.next[idx]]
+            self.ax, self.ay, self.bx, self.by = (np.ascontiguousarray(v) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
+        c = n0 * qy - n1 * qx
+        ha = n0 * self.ay - n1 * self.ax - c   # signed distances of the segment ends from the line
+        hb = n0 * self.by - n1 * self.bx - c
+        lo, hi = -reach, reach
+        neg, pos = None, None
+        for k in np.flatnonzero(ha * hb <= 0).tolist():
+            fa, fb = ha[k], hb[k]
+            f = 0.0 if fa == fb else fa / (fa - fb)
+            x = self.ax[k] + f * (self.bx[k] - self.ax[k]) - qx
+            y = self.ay[k] + f * (self.by[k] - self.ay[k]) - qy
+            t = x * n0 + y * n1
+            if lo <= t < 0 and (neg is None or t > neg):
+                neg = t
+            elif 0 < t <= hi and (pos is None or t < pos):
+                pos = t
+        return neg, pos
+
+
 def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, width: float,
-                     stop: np.ndarray | None = None, max_length: float = 1e5
-                     ) -> tuple[np.ndarray, np.ndarray, bool]:
+                     stop: np.ndarray | None = None, max_length: float = 1e5, one_sided: bool = True,
+                     curved: bool = True, step_widths: float = 1.0) -> tuple[np.ndarray, np.ndarray, bool]:
     """Follow the thread's centreline from ``start`` along ``direction`` through self-crossings.
 
-    Every step of about one width predicts the next centre with the recent curvature, then
-    centres it on the cross-section orthogonal to the heading (the two outline crossings
-    nearest to the prediction, one on each side, an Alg. 4 pair). A cross-section that is no
-    single thread (pair wider than 1.4 running widths, or off-centre by more than 0.4 width: a
-    crossing, where the other strand widens it), or whose centre lies on a stretch traced
-    before (the loop's first pass), is retried with a straight prediction; failing that the
-    step is bridged (half the recent turn), for at most ``5`` widths, so the trace goes on
-    through the crossing; beyond that the thread has ended (the bridged tail is dropped). With ``stop`` the trace ends where it passes within 1.5 widths of
+    Every step of ``step_widths`` widths predicts the next centre with the recent curvature
+    (``curved``; else straight), then centres it on the cross-section orthogonal to the heading:
+    the outline crossings nearest to the prediction on either side (an Alg. 4 pair). A pair
+    0.6-1.4 running widths apart and centred within 0.4 width is a single thread: position,
+    heading, curvature and width follow it. With ``one_sided``, a section with only one edge at
+    its expected half-width offset (the other replaced by a crossing strand's rim) keeps the
+    heading and shifts by at most 0.2 width. A centre on a stretch traced before (the loop's
+    first pass) does not count. Otherwise the prediction is retried straight, then the step is
+    bridged (half the recent turn), starting two steps back (their sections may already lean
+    towards the other strand) along the chord of the four steps before, for at most
+    ``BRIDGE_WIDTHS`` widths (a shallow crossing with a wider, lifted strand is that long), so
+    the trace goes straight on through a crossing; beyond that the thread has ended and the
+    bridged tail is dropped. With ``stop`` the trace ends where it passes within 1.5 widths of
     it. Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
     """
-    step = max(float(width), 2.5)
-    blind_max = max(int(np.ceil(5.0 * width / step)), 3)
-    p = np.asarray(start, float)
-    d = np.asarray(direction, float) / max(np.linalg.norm(direction), 1e-12)
-    pts, heads, seen = [p], [d], [True]
-    w_run, turn, blind, length = float(width), 0.0, 0, 0.0
-    reached = False
+    step = max(step_widths * float(width), 2.5 * step_widths)
+    blind_max = max(int(np.ceil(BRIDGE_WIDTHS * width / step)), 3)
     recent = blind_max + 4  # steps behind the head that may lie within a width of it
-    while length < max_length:
+    px, py = (float(v) for v in start)
+    dx, dy = (float(v) for v in np.asarray(direction, float) / max(np.linalg.norm(direction), 1e-12))
+    cap = int(max_length / (0.25 * step)) + 4  # a bound on the steps
+    pts, heads, seen, turns = np.empty((cap, 2)), np.empty((cap, 2)), np.zeros(cap, bool), np.zeros(cap)
+    pts[0], heads[0], seen[0], k = (px, py), (dx, dy), True, 1
+    w_run, turn, blind, length, reached, rolled = float(width), 0.0, 0, 0.0, False, 0
+    section = _Sections(rings, 10.0 * max(width, 2.5) + 4.0)
+    while length < max_length and k < cap - 1:
         ok = False
         for tr in dict.fromkeys((turn, 0.0, 0.5 * turn)):  # curved on, else straight through
-            c, s_ = np.cos(tr), np.sin(tr)
-            dp = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
-            q = p + step * dp
-            n = _perp(dp)
-            ts = [x.t for x in line_crossings(rings, q, n, -2.0 * w_run, 2.0 * w_run)]
-            neg, pos = [t for t in ts if t < 0], [t for t in ts if t > 0]
-            if neg and pos:
-                a, b = max(neg), min(pos)
-                mid = 0.5 * (a + b)
-                ok = 0.5 * w_run <= b - a <= 1.4 * w_run and abs(mid) <= 0.4 * w_run
-                if ok and len(pts) > recent:  # not back onto a strand already traced (the loop)
-                    old = np.asarray(pts[:-recent])
-                    ok = np.min(np.linalg.norm(old - (q + mid * n), axis=1)) > w_run
+            c, sn = math.cos(tr), math.sin(tr)
+            ex, ey = c * dx - sn * dy, sn * dx + c * dy
+            qx, qy = px + step * ex, py + step * ey
+            a, b = section(qx, qy, -ey, ex, 2.0 * w_run)
+            tol = 0.25 * w_run + 0.6 + (0.5 * w_run if blind else 0.0)  # after a bridge: its drift
+            ok_a = a is not None and abs(a + 0.5 * w_run) <= tol
+            ok_b = b is not None and abs(b - 0.5 * w_run) <= tol
+            both = (a is not None and b is not None and 0.6 * w_run <= b - a <= 1.4 * w_run
+                    and abs(a + b) <= (1.6 if blind else 0.8) * w_run)  # centred within 0.4 (0.8) w
+            # one edge where the other strand's outline replaced the second: centre from that edge
+            ok = both or (one_sided and (ok_a or ok_b) and not blind)
+            mid = 0.5 * (a + b) if both else (a + 0.5 * w_run if ok_a else (b - 0.5 * w_run if ok_b else 0.0))
+            if ok and k > recent:  # not back onto a strand already traced (the loop)
+                cx, cy = qx - mid * ey, qy + mid * ex
+                old = pts[:k - recent]
+                ok = bool(np.min((old[:, 0] - cx) ** 2 + (old[:, 1] - cy) ** 2) > w_run * w_run)
             if ok:
                 break
-        if not ok:  # bridge half-way between the curved and the straight prediction
-            c, s_ = np.cos(0.5 * turn), np.sin(0.5 * turn)
-            dp = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
-            q = p + step * dp
-        if ok:
-            centre = q + mid * n
-            nd = centre - p
-            nd /= max(np.linalg.norm(nd), 1e-12)
-            dt = float(np.arctan2(d[0] * nd[1] - d[1] * nd[0], d @ nd))
-            turn = 0.6 * turn + 0.4 * dt
+        if ok and not both:  # one edge only (a crossing's rim): hold the heading, shift at most 0.2 w
+            mid = min(max(mid, -0.2 * w_run), 0.2 * w_run)
+            cx, cy, nx, ny = qx - mid * ey, qy + mid * ex, ex, ey
+        elif ok:
+            cx, cy = qx - mid * ey, qy + mid * ex
+            nx, ny = cx - px, cy - py
+            nn = max(math.hypot(nx, ny), 1e-12)
+            nx, ny = nx / nn, ny / nn
+            turn = (0.6 * turn + 0.4 * math.atan2(dx * ny - dy * nx, dx * nx + dy * ny)) if curved else 0.0
             w_run = 0.9 * w_run + 0.1 * (b - a)
             blind = 0
-        else:
-            centre, nd = q, dp
+        else:  # bridge half-way between the curved and the straight prediction
+            if blind == 0 and k > max(3, rolled + 2):  # entering a crossing: the last two centres may lean
+                k -= 2
+                rolled = k
+                length = max(length - 2.0 * step, 0.0)
+                px, py = pts[k - 1]
+                m = min(4, k - 1)
+                hx, hy = pts[k - 1] - pts[k - 1 - m]
+                hn = max(math.hypot(hx, hy), 1e-12)
+                dx, dy, turn = hx / hn, hy / hn, turns[k - 1]
+            c, sn = math.cos(0.5 * turn), math.sin(0.5 * turn)
+            nx, ny = c * dx - sn * dy, sn * dx + c * dy
+            cx, cy = px + step * nx, py + step * ny
             blind += 1
             if blind > blind_max:
                 break
-        length += float(np.linalg.norm(centre - p))
+        length += math.hypot(cx - px, cy - py)
         if stop is not None:
-            seg = centre - p
-            f = np.clip(np.dot(stop - p, seg) / max(seg @ seg, 1e-12), 0.0, 1.0)
-            if np.linalg.norm(p + f * seg - stop) < 1.5 * w_run:
-                pts.append(np.asarray(stop, float)); heads.append(nd); seen.append(True)
+            sx, sy = cx - px, cy - py
+            f = min(max(((stop[0] - px) * sx + (stop[1] - py) * sy) / max(sx * sx + sy * sy, 1e-12), 0.0), 1.0)
+            if math.hypot(px + f * sx - stop[0], py + f * sy - stop[1]) < 1.5 * w_run:
+                pts[k], heads[k], seen[k] = stop, (nx, ny), True
+                k += 1
                 reached = True
                 break
-        p, d = centre, nd
-        pts.append(p); heads.append(d); seen.append(ok)
-    last = len(seen) - 1
+        px, py, dx, dy = cx, cy, nx, ny
+        pts[k], heads[k], seen[k], turns[k] = (px, py), (dx, dy), ok, turn
+        k += 1
+    last = k - 1
     while last > 0 and not seen[last]:  # the bridged run past the thread's end
         last -= 1
-    return np.array(pts[:last + 1]), np.array(heads[:last + 1]), reached
+    return pts[:last + 1].copy(), heads[:last + 1].copy(), reached
 
 
 def _resample(points: np.ndarray, heads: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -391,13 +463,36 @@ def _resample(points: np.ndarray, heads: np.ndarray, spacing: float) -> tuple[np
 
 def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndarray, width: float, eta: float,
                  max_length: float):
-    """(points, normals) tip->grasp and grasp->end along the traced centreline, or None when the
-    trace from the tip does not reach the grasp."""
-    tr, hd, reached = trace_centreline(rings, tip, into, width, stop=grasp, max_length=max_length)
-    if not reached:
+    """(points, normals) tip->grasp and grasp->end along the traced centreline, or None.
+
+    The trace is run in four variants (``trace_centreline``: with one-edge sections and the
+    curvature prediction; without one-edge sections; with straight predictions; with half-width
+    steps), since which one gets through a given crossing differs;
+    of the traces that reach the grasp and whose centreline (tip -> grasp -> end) passes within
+    ``w + 1`` px (half a width + tolerance) of at least 90 % of the points of the loops' inner
+    outlines (the holes; a trace that turned onto the other strand at a crossing leaves the
+    loop uncovered), the one passing near the most outline points of all wins (the first
+    passing near 98 % of them ends the search). None when no trace qualifies (the caller walks the outline instead).
+    """
+    best, best_cover = None, 0.0
+    for one_sided, curved, sw in ((True, True, 1.0), (False, True, 1.0), (True, False, 1.0), (True, True, 0.5)):
+        tr, hd, reached = trace_centreline(rings, tip, into, width, stop=grasp, max_length=max_length,
+                                           one_sided=one_sided, curved=curved, step_widths=sw)
+        if not reached:
+            continue
+        tail, thd, _ = trace_centreline(rings, grasp, hd[-1], width, max_length=max_length, one_sided=one_sided,
+                                        curved=curved, step_widths=sw)
+        near, _ = cKDTree(np.vstack([tr, tail])).query(rings.points, distance_upper_bound=width + 1.0)
+        near = np.isfinite(near)
+        cover = float(np.mean(near))
+        if np.mean(near[len(rings[0]):]) >= 0.9 and cover > best_cover:
+            best, best_cover = (tr, hd, tail, thd), cover
+            if cover >= 0.98:  # the whole thread is accounted for: no variant can do better
+                break
+    if best is None:
         return None
+    tr, hd, tail, thd = best
     pts, nrm = _resample(tr, hd, eta)
-    tail, thd, _ = trace_centreline(rings, grasp, hd[-1], width, max_length=max_length)
     e_pts, e_nrm = _resample(tail, thd, eta)
     if len(tail) > 1 and np.linalg.norm(tail[-1] - (e_pts[-1] if len(e_pts) else grasp)) > 0.5 * eta:
         e_pts = np.vstack([e_pts, tail[-1]])
@@ -484,7 +579,9 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     if big_holes:  # a loop: the outline walk would skip it, follow the thread itself instead
         into = -np.asarray(tip_axis, float) if tip_axis is not None else (pts[0] - tip if pts else None)
         if into is not None and np.linalg.norm(into) > 1e-9:
-            traced = _traced_sets(rings, np.asarray(tip, float), into, grasp.point, width, eta, total)
+            # the centreline is about half as long as the outline round it
+            traced = _traced_sets(rings, np.asarray(tip, float), into, grasp.point, width, eta,
+                                  0.5 * total + 4.0 * eta)
     if traced is not None:
         pts, normals, extra_pts, extra_n = traced
         n_main = len(pts)

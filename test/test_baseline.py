@@ -94,3 +94,23 @@ def test_baseline_vs_ipdic_on_generated_scene(scene_cache, params):
     d_base, _, ok_base = out["baseline"]
     assert ok_base.sum() >= 0.5 * len(ok_base)
     assert d_base.mean() < 1.5e-3
+
+
+def test_chords_of_many_lines_equal_centre_crossings_per_line():
+    t = np.linspace(0, 2 * np.pi, 800, endpoint=False)
+    outer = np.column_stack([200 + 150 * np.cos(t) + 20 * np.cos(7 * t), 200 + 100 * np.sin(t)])
+    hole = np.column_stack([200 + 40 * np.cos(t[::4]), 200 + 30 * np.sin(t[::4])])
+    outline = ThreadOutline([outer, hole])
+    rng = np.random.default_rng(0)
+    ang = rng.uniform(0, np.pi, 60)
+    points = rng.uniform(50, 350, (60, 2))
+    lines = np.column_stack([np.cos(ang), np.sin(ang), -(np.cos(ang) * points[:, 0] + np.sin(ang) * points[:, 1])])
+    chords = outline.chords_of_lines(lines, 120.0)
+    found = 0
+    for line, p, c in zip(lines, points, chords):
+        centre = p + rng.normal(0, 20, 2)
+        want = outline.centre_crossings(line, centre, 60.0, 120.0)
+        got = c[np.linalg.norm(c - centre, axis=1) <= 60.0]
+        np.testing.assert_allclose(got, want)
+        found += len(want)
+    assert found >= 5

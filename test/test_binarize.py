@@ -124,3 +124,14 @@ def test_blank_image_has_no_thread(params):
     img = np.full((300, 400, 3), 120, np.uint8)
     with pytest.raises(NotFoundError):
         binarize(img, params, (200, 150), (250, 200))
+
+
+def test_band_of_a_box_inside_a_dark_piece_uses_labels(params):
+    from suture_perception.binarize import select_band
+    m = np.zeros((100, 100), np.uint8)
+    m[10:90, 10:90] = 1                                  # a box inside the piece, away from its outline
+    m[5, 95] = 1                                         # a speck elsewhere
+    assert select_band(m, [(60, 60, 100, 100)], 4, (200, 200)) == (16, 16, 184, 184)
+    assert select_band(m, [(188, 8, 194, 14)], 4, (200, 200)) == (184, 4, 198, 18)
+    with pytest.raises(NotFoundError):
+        select_band(m, [(0, 190, 10, 200)], 4, (200, 200))

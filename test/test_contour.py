@@ -116,3 +116,11 @@ def test_binarised_noisy_thread_outline_meets_criteria(width):
     c = three_layer_contour(band.mask)
     _check_criteria(c)
     assert len(trace_contours(c)) == 1     # the thread: one closed outline
+
+
+def test_sparse_layer1_equals_the_dense_eq_1_2():
+    rng = np.random.default_rng(3)
+    for shape in ((40, 53), (64, 64), (17, 120)):  # widths not a multiple of 8 too
+        m = (cv2.GaussianBlur(rng.random(shape), (5, 5), 0) > 0.5).astype(np.uint8)
+        m[0, :] = m[:, -1] = 1                                  # regions touching the image edge
+        np.testing.assert_array_equal(three_layer_contour(m, 0), layer1_local_scanning(m))

@@ -121,3 +121,23 @@ def test_synthetic_scenes_within_8_px(scene_cache, params, scenario):
     assert np.linalg.norm(res.left.grasp - np.asarray(tr["grasp_left"])) < 8.0
     kp = np.vstack([res.left.keypoints, res.left.keypoints_extra])
     assert centreline_distance(kp, np.asarray(tr["centreline_left"])).mean() < 1.0
+
+
+def test_closed_shape_both_clicks_pick_the_ends(params):
+    """A long thread laid round with its exit point (the grasp) near its cut tip (Sec. IV-D):
+    the tip click is nearer the grasp end than the tip, but the two clicks jointly still assign
+    tip and grasp to the right ends."""
+    a = np.radians(np.linspace(0.0, 330.0, 3000))
+    centre, radius = np.array([400.0, 300.0]), 110.0
+    curve = centre + radius * np.stack([np.cos(a), np.sin(a)], 1)
+    img = render(curve, width=3.5, seed=6)
+    tip, grasp = curve[0], curve[-1]
+    tip_click = 0.3 * tip + 0.7 * grasp + 20.0 * (tip - centre) / radius
+    grasp_click = grasp + 50.0 * (grasp - centre) / radius
+    assert np.linalg.norm(tip_click - grasp) < np.linalg.norm(tip_click - tip)
+    left = detect(img, tip_click, grasp_click, params).left
+    assert np.linalg.norm(left.tip - tip) < 1.5
+    assert np.linalg.norm(left.grasp - grasp) < 1.5
+    assert centreline_distance(left.keypoints, curve).max() < 1.0
+    along = np.unwrap(np.arctan2(*(left.keypoints - centre).T[::-1]))  # angle along the circle
+    assert np.all(np.diff(along) > 0)

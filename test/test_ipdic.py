@@ -8,6 +8,8 @@ import pytest
 
 from suture_perception.errors import InputError, NotFoundError
 from suture_perception.ipdic import (
+    _affine_exact,
+    _affine_point,
     affine_from_pairs,
     apply_affine,
     max_virtual_triangle,
@@ -275,3 +277,11 @@ def test_contour_signature_and_pearson():
     rot = np.array([[0.0, -1.0], [1.0, 0.0]])
     turned = (ring - ring[0]) @ rot.T + ring[0]
     assert abs(ipdic.pearson(sig, ipdic.contour_signature(turned, 60.0, 16))) < 1e-6
+
+
+def test_scalar_affine_prediction_equals_the_affine_map():
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        left3, right3, p = rng.uniform(0, 1000, (3, 2)), rng.uniform(0, 1000, (3, 2)), rng.uniform(0, 1000, 2)
+        want = apply_affine(_affine_exact(left3, right3), p)
+        np.testing.assert_allclose(_affine_point(left3, tuple(right3), p), want, rtol=1e-9, atol=1e-6)

@@ -105,3 +105,51 @@ def test_self_crossing_thread_gives_two_key_point_sets(params):
     assert np.median(d) < 0.5 and d.max() < 3.0
     assert np.linalg.norm(left.tip - curve[0]) < 2.0
     assert centreline_distance(left.grasp, curve)[0] < 1.0
+
+
+def _ordered_arcs(points, curve, tol=3.0):
+    """Arc position of each point on ``curve``, each the first one after the previous point's
+    (so a point at a crossing maps to the pass that comes next); -1 when there is none."""
+    from scipy.spatial import cKDTree
+
+    s = arc_length(curve)
+    tree, prev, out = cKDTree(curve), -1.0, []
+    for q in points:
+        cand = np.sort(s[tree.query_ball_point(q, tol)])
+        cand = cand[cand > prev]
+        out.append(cand[0] if len(cand) else -1.0)
+        prev = out[-1] if len(cand) else prev
+    return np.array(out)
+
+
+def test_key_points_follow_the_thread_through_its_loop(params):
+    """Tip -> grasp key points go round the loop (not along the outline past it), in order."""
+    from suture_perception.detect import detect
+
+    curve = loop()
+    s = arc_length(curve)
+    img = render(curve, width=3.5, seed=4)
+    g = int(0.85 * len(curve))  # the loop lies between the tip and the grasp
+    n, _ = _normal_at(curve, g)
+    res = detect(img, curve[0] + [20.0, -25.0], curve[g] + 30.0 * n, params)
+    arcs = _ordered_arcs(res.left.keypoints, curve)
+    assert np.all(arcs >= 0) and np.all(np.diff(arcs) > 0)
+    assert arcs[0] < 3.0 and abs(arcs[-1] - s[g]) < 5.0
+    eta = params.keypoints.eta_2
+    assert np.diff(arcs).max() < 2 * eta + 2       # no stretch (the loop) skipped
+    # the second set runs on from the grasp to the thread's other end
+    extra = _ordered_arcs(np.vstack([res.left.grasp, res.left.keypoints_extra]), curve)[1:]
+    assert len(extra) >= 3 and np.all(np.diff(extra) > 0) and extra[0] > s[g]
+    assert extra[-1] > s[-1] - eta
+
+
+def test_grasp_click_aimed_at_the_tip_has_no_foot(params):
+    """Alg. 3's P_j is a foot of the click; a click whose feet are all in the tip zone is flagged."""
+    curve = straight()
+    ring = outline(curve, 4.0)
+    n, tan = _normal_at(curve, 400)
+    beside_tip = curve[0] + 10.0 * tan + 30.0 * n   # nearest to the thread 10 px from its tip
+    g = K.out_of_edge_refinement(beside_tip, K.Rings([ring]), 4.0, params)
+    assert not g.foot
+    beside_middle = curve[400] + 30.0 * n
+    assert K.out_of_edge_refinement(beside_middle, K.Rings([ring]), 4.0, params).foot
