@@ -22,9 +22,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
+
+# One core: BLAS sizes its thread pool when numpy loads, so the limit must precede that import
+# (an explicit OPENBLAS_NUM_THREADS / OMP_NUM_THREADS in the environment wins).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import cv2
 import numpy as np

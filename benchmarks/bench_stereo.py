@@ -26,6 +26,11 @@ import sys
 import time
 from pathlib import Path
 
+# One core: BLAS sizes its thread pool when numpy loads, so the limit must precede that import
+# (an explicit OPENBLAS_NUM_THREADS / OMP_NUM_THREADS in the environment wins).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
@@ -115,18 +120,12 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     ap.add_argument("--cache", type=Path, default=None, help="folder keeping generated scenes")
     ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
-    ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core)")
+    ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core; BLAS always 1 unless set in the environment)")
     args = ap.parse_args(argv)
     unknown = [s for s in args.scenarios if s not in SCENARIOS]
     if unknown:
         ap.error(f"unknown scenarios {unknown}; known: {list(SCENARIOS)}")
     cv2.setNumThreads(args.threads)
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(args.threads)
-    except ImportError:  # numpy's BLAS is barely used here; OMP/OPENBLAS env vars work too
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", str(args.threads))
     base = load_params(args.params)
     params = {m: base.replace(ipdic__matcher=m) for m in MATCHERS}
     rows: dict[str, dict[str, list]] = {s: {m: [] for m in MATCHERS} for s in args.scenarios}
