@@ -63,6 +63,19 @@ def _points3(X: Any, what: str = "3D points") -> np.ndarray:
     return _points(X, 3, what)
 
 
+def _extrinsics(R: Any, T: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Checked right-from-left rotation (3x3 matrix or Rodrigues vector) and translation (3,)."""
+    R = np.asarray(R, dtype=float)
+    if R.size == 3:  # Rodrigues vector
+        R = cv2.Rodrigues(R.reshape(3, 1))[0]
+    R = R.reshape(3, 3) if R.size == 9 else R
+    _check_rotation(R, "stereo rotation R")
+    T = np.asarray(T, dtype=float).reshape(-1)
+    if T.size != 3 or not np.all(np.isfinite(T)):
+        raise InputError("stereo translation T must be 3 finite values")
+    return R, T
+
+
 def _check_rotation(R: np.ndarray, what: str) -> None:
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
         raise InputError(f"{what} must be a finite 3x3 matrix")
@@ -380,14 +393,7 @@ class StereoCalibration:
             raise InputError("stereo calibration needs two CameraModel objects")
         if left.size != right.size:
             raise InputError(f"stereo cameras have different image sizes: {left.size} vs {right.size}")
-        R = np.asarray(R, dtype=float)
-        if R.size == 3:  # Rodrigues vector
-            R = cv2.Rodrigues(R.reshape(3, 1))[0]
-        R = R.reshape(3, 3) if R.size == 9 else R
-        _check_rotation(R, "stereo rotation R")
-        T = np.asarray(T, dtype=float).reshape(-1)
-        if T.size != 3 or not np.all(np.isfinite(T)):
-            raise InputError("stereo translation T must be 3 finite values")
+        R, T = _extrinsics(R, T)
         baseline = float(np.linalg.norm(T))
         if baseline < 1e-9:
             raise InputError("stereo translation T is zero: not a stereo rig")
@@ -454,14 +460,7 @@ class StereoCalibration:
             w, h = (int(v) for v in image_size)
         except (TypeError, ValueError):
             raise InputError(f"image_size must be (width, height), got {image_size!r}") from None
-        R = np.asarray(R, dtype=float)
-        if R.size == 3:
-            R = cv2.Rodrigues(R.reshape(3, 1))[0]
-        R = R.reshape(3, 3) if R.size == 9 else R
-        _check_rotation(R, "stereo rotation R")
-        T = np.asarray(T, dtype=float).reshape(-1)
-        if T.size != 3 or not np.all(np.isfinite(T)):
-            raise InputError("stereo translation T must be 3 finite values")
+        R, T = _extrinsics(R, T)
         # validate intrinsics before handing them to OpenCV
         left = CameraModel(w, h, K1, D1, distortion_model, name=names[0])
         right = CameraModel(w, h, K2, D2, distortion_model, name=names[1])
