@@ -80,8 +80,14 @@ class Rings(list):
         self.tree = cKDTree(self.points)
         # outline elements spanning ~2 px of arc: the chord of the local tangent (Alg. 4 "tangent")
         main = self[0]
-        length = float(np.linalg.norm(np.diff(main, axis=0), axis=1).sum())
+        seg = np.linalg.norm(np.diff(main, axis=0), axis=1)
+        length = float(seg.sum())
         self.tangent_step = max(int(round(len(main) / max(length, 1.0) * 2.0)), 1)
+        # per-outline data reused by every Algorithm 3 call on this outline (IPdIC Update 2 calls
+        # it many times): cumulative arc length of the main outline (``ccic.arc_length``) and its
+        # closed length
+        self.arc = np.concatenate([[0.0], np.cumsum(seg)])
+        self.closed_length = self.arc[-1] + np.linalg.norm(main[-1] - main[0])
 
 
 def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi: float) -> list[Crossing]:
@@ -127,28 +133,41 @@ class GraspRefinement:
 
 
 def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, params) -> GraspRefinement:
-    """Algorithm 3 for a point off the contour (the grasp click); ``rings[0]`` is the thread's outline."""
+    """Algorithm 3 for a point off the contour (the grasp click); ``rings[0]`` is the thread's outline.
+
+    Distances to the click are computed only for the outline points in the RoI (found with the
+    ``Rings`` k-d tree); the arc length comes precomputed with ``Rings``.
+    """
     kp = params.keypoints
+    if not isinstance(rings, Rings):
+        rings = Rings(rings)
     main = rings[0]
+    n = len(main)
     half = kp.roi_size / 2.0
-    in_roi = np.linalg.norm(main - click, axis=1) <= half
+    # candidates of the RoI from the tree (a hair wider), then the exact test on them
+    near = np.asarray(rings.tree.query_ball_point(click, half * (1.0 + 1e-9) + 1e-9, return_sorted=False),
+                      dtype=np.int64)
+    near = np.sort(near[near < n])
+    near = near[np.linalg.norm(main[near] - click, axis=1) <= half]
     # the outline starts at the thread's tip: the grasp is not within 2 eta_2 of arc of it
-    s = arc_length(main)
-    total = s[-1] + np.linalg.norm(main[-1] - main[0])
-    in_roi &= np.minimum(s, total - s) > 2.0 * kp.eta_2
-    if not in_roi.any():
+    s, total = rings.arc, rings.closed_length
+    sn = s[near]
+    in_roi = near[np.minimum(sn, total - sn) > 2.0 * kp.eta_2]
+    if not len(in_roi):
         raise NotFoundError("the thread does not pass through the RoI of the grasp click")
-    dist_all = np.linalg.norm(main - click, axis=1)
     # P_j is a foot of the click on the outline: a local minimum of the click distance along the
     # closed outline (about 5 px of arc either side), not a point where the allowed stretch of
     # outline is merely cut off by the tip zone or the RoI border
-    half_win = max(int(round(5.0 * len(main) / max(total, 1.0))), 1)
-    foot = dist_all <= minimum_filter1d(dist_all, 2 * half_win + 1, mode="wrap")
-    idx = np.flatnonzero(in_roi & foot)
-    is_foot = len(idx) > 0
-    if not is_foot:  # the click's feet are all near the tip: the nearest allowed point
-        idx = np.flatnonzero(in_roi)
-    j = int(idx[np.argmin(dist_all[idx])])
+    half_win = max(int(round(5.0 * n / max(total, 1.0))), 1)
+    # outline points outside the RoI are farther from the click than any candidate: they never
+    # decide the local minimum, so their distance is left infinite
+    dist_all = np.full(n, np.inf)
+    dist_all[near] = np.linalg.norm(main[near] - click, axis=1)
+    dist = dist_all[in_roi]
+    foot = dist <= minimum_filter1d(dist_all, 2 * half_win + 1, mode="wrap")[in_roi]
+    is_foot = bool(foot.any())
+    pick = np.flatnonzero(foot) if is_foot else np.arange(len(in_roi))  # else: the nearest allowed point
+    j = int(in_roi[pick[np.argmin(dist[pick])]])
     pj = main[j]
     v = pj - click
     if np.linalg.norm(v) < 1e-6:  # click exactly on the outline: use the outline normal
@@ -266,7 +285,7 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
     fewer than 5 mid-points are valid.
     """
     main = rings[0]
-    s = arc_length(main)
+    s = rings.arc if isinstance(rings, Rings) else arc_length(main)
     total = s[-1]
     i0 = int(round(index)) % len(main)
     offsets = np.arange(-params.keypoints.eta_2, params.keypoints.eta_2 + 1, 2.0)
@@ -318,33 +337,40 @@ BRIDGE_WIDTHS = 14.0  # longest stretch (thread widths) the tracer crosses witho
 
 class _Sections:
     """Cross-sections for the tracer: the outline segments near the trace head, fetched from the
-    k-d tree once per ``radius / 2`` of head movement instead of once per section."""
+    k-d tree only when the head has moved so far that a segment crossing a section within
+    ``reach`` of it could lie outside the fetched disc (its start point farther than the reach
+    plus the longest outline segment from the head)."""
 
     def __init__(self, rings: Rings, radius: float):
         self.rings, self.radius = rings, float(radius)
         self.centre = (math.inf, math.inf)
+        if not hasattr(rings, "longest_segment"):
+            rings.longest_segment = float(np.linalg.norm(rings.points[rings.next] - rings.points, axis=1).max())
+        self.margin = self.radius - rings.longest_segment - 2.0
 
     def __call__(self, qx: float, qy: float, n0: float, n1: float, reach: float
                  ) -> tuple[float | None, float | None]:
         """Signed positions of the outline crossings of the line ``q + t n`` nearest to ``q`` on
         either side within ``reach`` (None for a side without one; ``line_crossings`` reduced
         to what the tracer needs)."""
-        if math.hypot(qx - self.centre[0], qy - self.centre[1]) > 0.5 * self.radius - reach - 2.0:
+        if math.hypot(qx - self.centre[0], qy - self.centre[1]) > self.margin - reach:
             self.centre = (qx, qy)
             idx = np.asarray(self.rings.tree.query_ball_point((qx, qy), self.radius, return_sorted=False),
                              dtype=np.int64)
             a, b = self.rings.points[idx], self.rings.points[self.rings.next[idx]]
-            self.ax, self.ay, self.bx, self.by = (np.ascontiguousarray(v) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
+            # the segments' end points a then b, x and y apart (one array operation for both ends)
+            self.xs, self.ys = np.concatenate([a[:, 0], b[:, 0]]), np.concatenate([a[:, 1], b[:, 1]])
+            self.ends = np.hstack([a, b])  # rows (ax, ay, bx, by)
         c = n0 * qy - n1 * qx
-        ha = n0 * self.ay - n1 * self.ax - c   # signed distances of the segment ends from the line
-        hb = n0 * self.by - n1 * self.bx - c
+        h = (n0 * self.ys - n1 * self.xs - c).reshape(2, -1)  # signed distances of the ends from the line
         lo, hi = -reach, reach
         neg, pos = None, None
-        for k in np.flatnonzero(ha * hb <= 0).tolist():
-            fa, fb = ha[k], hb[k]
+        hit = np.flatnonzero(h[0] * h[1] <= 0)
+        # the few crossings in Python floats (the same IEEE arithmetic, without numpy scalar overhead)
+        for (fa, fb), (ax, ay, bx, by) in zip(h[:, hit].T.tolist(), self.ends[hit].tolist()):
             f = 0.0 if fa == fb else fa / (fa - fb)
-            x = self.ax[k] + f * (self.bx[k] - self.ax[k]) - qx
-            y = self.ay[k] + f * (self.by[k] - self.ay[k]) - qy
+            x = ax + f * (bx - ax) - qx
+            y = ay + f * (by - ay) - qy
             t = x * n0 + y * n1
             if lo <= t < 0 and (neg is None or t > neg):
                 neg = t
@@ -400,8 +426,8 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
             mid = 0.5 * (a + b) if both else (a + 0.5 * w_run if ok_a else (b - 0.5 * w_run if ok_b else 0.0))
             if ok and k > recent:  # not back onto a strand already traced (the loop)
                 cx, cy = qx - mid * ey, qy + mid * ex
-                old = pts[:k - recent]
-                ok = bool(np.min((old[:, 0] - cx) ** 2 + (old[:, 1] - cy) ** 2) > w_run * w_run)
+                off = pts[:k - recent] - (cx, cy)
+                ok = bool((off * off).sum(axis=1).min() > w_run * w_run)
             if ok:
                 break
         if ok and not both:  # one edge only (a crossing's rim): hold the heading, shift at most 0.2 w
