@@ -6,15 +6,17 @@
 
 For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) are generated
 (``suture_perception.synth``), ``detect`` runs on the left image with the scene's simulated clicks,
-and the errors against the truth are collected: tip and grasp distance (px) to ``tip_left`` /
-``grasp_left``, the clicks' own errors for comparison, the mean distance of the key points to
+and the errors against the truth are collected: tip distance (px) to ``tip_left``, grasp
+distance to the centreline point the grasp click designates (``synth.grasp_truth``: the click's
+foot on the true centreline, since its offset along the thread is unobservable), the clicks' own
+errors (to ``tip_left`` / the intended ``grasp_left``) for comparison, the mean distance of the key points to
 the true centreline polyline, success (tip and grasp both within 15 px) and the median time of
 each stage (wall clock, computation only, image generation excluded; OpenCV on one thread unless
 ``--threads``) plus the median CPU time of ``detect``. Prints a Markdown table.
 ``--cache`` keeps the generated left images and truths on disk for re-runs; ``--failures``
 writes overlay PNGs of the scenes that failed or missed a target. ``--detail`` adds a table of
-the grasp error split along / across the true thread (next to the grasp click's own along
-offset) and the share of scenes whose tip..grasp key points follow the true centreline in order
+the grasp error split along / across the true thread, the error to the generator's intended
+grasp point (next to the grasp click's own offset along the thread from it) and the share of scenes whose tip..grasp key points follow the true centreline in order
 (arc length increasing by at most 2 eta_2 + 5 px per key point, through self-crossings; a
 failed detection counts as out of order).
 """
@@ -44,7 +46,8 @@ from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 
 STAGES = ("binarize_s", "contour_s", "ccic_s", "keypoints_s", "total_s", "cpu_s")
-TRUTH_KEYS = ("tip_left", "grasp_left", "centreline_left", "thread_width_px", "clicks", "self_crossing")
+TRUTH_KEYS = ("tip_left", "grasp_left", "centreline_left", "thread_width_px", "clicks", "self_crossing",
+              "grasp_designated")
 
 
 def _jsonable(x):
@@ -78,10 +81,13 @@ def load_left(scenario: str, seed: int, cache: Path | None) -> tuple[np.ndarray,
 
 def evaluate(image: np.ndarray, truth: dict, params) -> dict:
     """One scene: errors, success and timing (or the failure message)."""
+    from suture_perception.synth import grasp_truth
+
     clicks = truth["clicks"]
-    tip_t, grasp_t = np.array(truth["tip_left"]), np.array(truth["grasp_left"])
+    tip_t, intended = np.array(truth["tip_left"]), np.array(truth["grasp_left"])
+    grasp_t = np.array(grasp_truth(truth)["left"])
     row = {"tip_click": float(np.linalg.norm(np.array(clicks["tip"]) - tip_t)),
-           "grasp_click": float(np.linalg.norm(np.array(clicks["grasp"]) - grasp_t))}
+           "grasp_click": float(np.linalg.norm(np.array(clicks["grasp"]) - intended))}
     cpu0 = time.process_time()
     try:
         res = detect(image, clicks["tip"], clicks["grasp"], params)
@@ -94,20 +100,22 @@ def evaluate(image: np.ndarray, truth: dict, params) -> dict:
     kp = np.vstack([res.left.keypoints, res.left.keypoints_extra])
     row.update(ok=True, tip=float(np.linalg.norm(res.left.tip - tip_t)),
                grasp=float(np.linalg.norm(res.left.grasp - grasp_t)),
+               grasp_intended=float(np.linalg.norm(res.left.grasp - intended)),
                kp=float(cKDTree(dense).query(kp)[0].mean()), timing=res.timing, result=res)
     row["success"] = row["tip"] <= 15.0 and row["grasp"] <= 15.0
-    row.update(_grasp_split(res.left.grasp, tip_t, grasp_t, line, np.array(clicks["grasp"])))
+    row.update(_grasp_split(res.left.grasp, grasp_t, intended, line, np.array(clicks["grasp"])))
     row["order_ok"] = _in_thread_order(res.left.keypoints, dense, 2.0 * params.keypoints.eta_2 + 5.0)
     return row
 
 
-def _grasp_split(grasp, tip_t, grasp_t, line, click) -> dict:
-    """Grasp error (and the grasp click's own offset) along / across the true thread tangent at the grasp."""
+def _grasp_split(grasp, grasp_t, intended, line, click) -> dict:
+    """Grasp error along / across the true thread tangent at the designated grasp, and the grasp
+    click's own offset along the thread from the intended grasp point."""
     g = int(np.argmin(np.linalg.norm(line - grasp_t, axis=1)))
     tan = line[min(g + 20, len(line) - 1)] - line[max(g - 20, 0)]
     tan /= max(np.linalg.norm(tan), 1e-12)
     nrm = np.array([-tan[1], tan[0]])
-    e, c = grasp - grasp_t, click - grasp_t
+    e, c = grasp - grasp_t, click - intended
     return {"grasp_along": float(abs(e @ tan)), "grasp_across": float(abs(e @ nrm)),
             "click_along": float(abs(c @ tan))}
 
@@ -191,13 +199,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.detail:
         print()
         print("| scenario | grasp along mean | grasp along max | grasp across mean | grasp across max |"
+              " grasp to intended mean | grasp to intended max |"
               " grasp click along mean | grasp click along max | key points in thread order % |")
-        print("|---" * 8 + "|")
+        print("|---" * 10 + "|")
         for name, rs in list(rows.items()) + [("**all**", all_rows)]:
             ok = [r for r in rs if r["ok"]]
             f = lambda k: f"{np.mean([r[k] for r in ok]):.2f} | {np.max([r[k] for r in ok]):.2f}" if ok else "- | -"  # noqa: E731
             order = 100.0 * sum(r.get("order_ok", False) for r in rs) / max(len(rs), 1)
-            print(f"| {name} | {f('grasp_along')} | {f('grasp_across')} | {f('click_along')} | {order:.0f} |")
+            print(f"| {name} | {f('grasp_along')} | {f('grasp_across')} | {f('grasp_intended')} | "
+                  f"{f('click_along')} | {order:.0f} |")
     return 0
 
 

@@ -7,10 +7,12 @@
 For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) are generated
 (``suture_perception.synth``; ``--cache`` keeps them on disk for re-runs) and the full ``detect``
 runs on the stereo pair with the scene's simulated clicks, once with ``ipdic.matcher = ipdic``
-and once with ``baseline``. Against the truth: right tip and right grasp distance (px) to
-``tip_right`` / ``grasp_right``; tip-to-grasp length error (mm and % of the true length); mean
-distance (mm) of the published 3D curve samples to the true 3D centreline between tip and
-grasp; success = detection returned, right tip and grasp within 15 px and length within 5 %.
+and once with ``baseline``. Against the truth: right tip distance (px) to ``tip_right``; the
+grasp is the centreline point the grasp click designates (``synth.grasp_truth``: the click's
+foot on the true left centreline, since its offset along the thread is unobservable): right
+grasp distance (px) to its right image, tip-to-grasp length error (mm and % of the true 3D
+arc length from the tip to it); mean distance (mm) of the published 3D curve samples to the
+true 3D centreline between tip and that grasp; success = detection returned, right tip and grasp within 15 px and length within 5 %.
 Timing: median per stage of the IPdIC run (wall clock, computation only, image generation
 and file decoding excluded), OpenCV and BLAS limited to ``--threads`` threads (default 1: one
 core); ``cpu`` is the process CPU time of the whole ``detect`` call, which stays meaningful on a
@@ -81,12 +83,15 @@ def evaluate(scene, params) -> dict:
     except SuturePerceptionError as exc:
         out["error"] = str(exc)
         return out
-    true_len = float(tr["length_tip_to_grasp"])
-    centre = np.asarray(tr["centreline"], float)[: int(tr["grasp_index"]) + 1]
+    from suture_perception.synth import grasp_truth
+
+    g = grasp_truth(tr)
+    true_len = g["length"]
+    centre = np.vstack([np.asarray(tr["centreline"], float)[: int(g["index"]) + 1], g["point"]])
     d3, _ = cKDTree(centre).query(np.asarray(res.points))
     out.update(
         tip=float(np.linalg.norm(res.tip_right - np.asarray(tr["tip_right"]))),
-        grasp=float(np.linalg.norm(res.grasp_right - np.asarray(tr["grasp_right"]))),
+        grasp=float(np.linalg.norm(res.grasp_right - np.asarray(g["right"]))),
         len_mm=abs(res.length - true_len) * 1e3,
         len_pct=abs(res.length - true_len) / true_len * 100.0,
         c3d_mm=float(d3.mean() * 1e3),

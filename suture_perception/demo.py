@@ -82,7 +82,7 @@ def plot_3d(path_points: np.ndarray, truth: np.ndarray, out: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .overlay import write_png
-    from .synth import generate_scene
+    from .synth import generate_scene, grasp_truth
 
     if args.frames < 3 or not 0.5 <= args.rate <= 60:
         raise InputError("need --frames >= 3 and 0.5 <= --rate <= 60")
@@ -109,10 +109,11 @@ def run(args: argparse.Namespace) -> int:
     path_msg, grasp_msg, debug = received
     pts = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in path_msg.poses])
     length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-    truth_len = float(scene.truth["length_tip_to_grasp"])
+    designated = grasp_truth(scene.truth)  # the centreline point the grasp click designates
+    truth_len = designated["length"]
     g = grasp_msg.pose
     grasp = np.array([g.position.x, g.position.y, g.position.z])
-    grasp_err = float(np.linalg.norm(grasp - np.asarray(scene.truth["grasp"])))
+    grasp_err = float(np.linalg.norm(grasp - np.asarray(designated["point"])))
     q = g.orientation
     print(f"frame {path_msg.header.frame_id!r}, stamp {path_msg.header.stamp.sec}.{path_msg.header.stamp.nanosec:09d}")
     print(f"thread length (polyline of ~/thread_path): {length * 1e3:.2f} mm   truth {truth_len * 1e3:.2f} mm"
@@ -124,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         from .ros_conversions import image_to_numpy
 
         write_png(out / "overlay.png", image_to_numpy(debug))
-    plot_3d(pts, np.asarray(scene.truth["centreline"])[: int(scene.truth["grasp_index"]) + 1], out / "thread_3d.png")
+    plot_3d(pts, np.asarray(scene.truth["centreline"])[: int(designated["index"]) + 1], out / "thread_3d.png")
     print(f"wrote {out / 'overlay.png'}, {out / 'thread_3d.png'} and {out / 'node.log'}")
     return 0
 

@@ -36,7 +36,7 @@ from suture_perception.calibration import StereoCalibration  # noqa: E402
 from suture_perception.detect import detect  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.ros_conversions import stamp_to_ns  # noqa: E402
-from suture_perception.synth import generate_scene, generate_sequence  # noqa: E402
+from suture_perception.synth import generate_scene, generate_sequence, grasp_truth  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 FRAME = "left_camera_optical_frame"
@@ -172,11 +172,12 @@ def test_static_bag_end_to_end(tmp_path):
             assert stamp_to_ns(msg.header.stamp) == T0 + PERIOD  # the clicked frame, not now()
         pts = path_points(path)
         np.testing.assert_allclose(pts, offline.points, atol=1e-6)
-        truth_len = scene.truth["length_tip_to_grasp"]
+        designated = grasp_truth(scene.truth)
+        truth_len = designated["length"]
         assert abs(polyline_length(pts) - truth_len) / truth_len < 0.02, (polyline_length(pts), truth_len)
         g = grasp.pose.position
-        grasp_err = np.linalg.norm(np.array([g.x, g.y, g.z]) - np.asarray(scene.truth["grasp"]))
-        assert grasp_err < 1e-3, grasp_err
+        grasp_err = np.linalg.norm(np.array([g.x, g.y, g.z]) - np.asarray(designated["point"]))
+        assert grasp_err < 0.5e-3, grasp_err
         np.testing.assert_allclose(pts[-1], [g.x, g.y, g.z], atol=1e-9)  # Path ends at the grasp point
         q = grasp.pose.orientation
         assert np.isclose(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2, 1.0)

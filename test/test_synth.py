@@ -10,7 +10,7 @@ import pytest
 from suture_perception.calibration import StereoCalibration
 from suture_perception.cli import main as cli_main
 from suture_perception.errors import InputError
-from suture_perception.synth import SCENARIOS, generate_scene, generate_sequence, load_scene
+from suture_perception.synth import SCENARIOS, designated_grasp, generate_scene, generate_sequence, load_scene
 
 W, H = 1536, 1024
 
@@ -84,6 +84,28 @@ def test_every_scenario_renders(scene_cache, scenario):
     assert abs(d @ tangent) <= 6 + 1e-6
     for p in clicks.values():
         assert 0 <= p[0] < W and 0 <= p[1] < H
+
+
+@pytest.mark.parametrize("scenario,seed", [("1x", 0), ("2x", 1), ("crossing", 0), ("circle_132", 0)])
+def test_designated_grasp_is_the_click_foot_on_the_centreline(scene_cache, scenario, seed):
+    t = scene_cache.get(scenario, seed).truth
+    d = t["grasp_designated"]
+    assert d == designated_grasp(t)  # stored at generation, recomputable from an older truth.json
+    cl, X = np.asarray(t["centreline_left"]), np.asarray(t["centreline"])
+    i, f = int(d["index"]), d["index"] % 1.0
+    click = np.asarray(t["clicks"]["grasp"])
+    # the foot: on the centreline, and no centreline point near the intended grasp is nearer the click
+    assert np.linalg.norm(d["left"] - ((1 - f) * cl[i] + f * cl[min(i + 1, len(cl) - 1)])) < 1e-9
+    g = t["grasp_index"]
+    near = cl[max(g - 40, 0): g + 41]
+    dense = near[:-1, None] + np.linspace(0, 1, 50)[None, :, None] * np.diff(near, axis=0)[:, None]
+    assert np.linalg.norm(click - d["left"]) <= np.linalg.norm(dense - click, axis=2).min() + 1e-9
+    assert abs(d["offset_px"]) <= 15.0  # the click's tangential error is at most 6 px
+    calib = scene_cache.get(scenario, seed).calib
+    uv_l, uv_r = calib.project(np.asarray(d["point"])[None])
+    assert np.linalg.norm(uv_l[0] - d["left"]) < 0.05 and np.linalg.norm(uv_r[0] - d["right"]) < 0.05
+    steps = np.linalg.norm(np.diff(X, axis=0), axis=1)
+    assert d["length"] == pytest.approx(steps[:i].sum() + f * (steps[i] if i < len(steps) else 0.0), rel=1e-9)
 
 
 def test_deterministic_from_seed(scene_cache):

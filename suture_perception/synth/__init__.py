@@ -1,11 +1,13 @@
 """Synthetic stereo scenes of a suture thread with exact ground truth (test and benchmark data).
 
 ``SCENARIOS`` (paper Section IV conditions), ``generate_scene(scenario, seed) -> Scene``,
-``generate_sequence(scenario, seed, n_frames, motion)``, ``load_scene(dir)``. Modules: ``rig``
+``generate_sequence(scenario, seed, n_frames, motion)``, ``load_scene(dir)``,
+``grasp_truth(truth)`` (the centreline point the grasp click designates). Modules: ``rig``
 (cameras, plane, lamp), ``curves`` (thread shapes), ``texture`` (backgrounds), ``render``
 (both views), ``scenarios``, ``scene`` (assembly, truth, clicks, I/O), ``cli``.
 """
 from .scenarios import SCENARIOS, ScenarioSpec
-from .scene import Scene, generate_scene, generate_sequence, load_scene
+from .scene import Scene, designated_grasp, generate_scene, generate_sequence, grasp_truth, load_scene
 
-__all__ = ["SCENARIOS", "ScenarioSpec", "Scene", "generate_scene", "generate_sequence", "load_scene"]
+__all__ = ["SCENARIOS", "ScenarioSpec", "Scene", "designated_grasp", "generate_scene", "generate_sequence",
+           "grasp_truth", "load_scene"]

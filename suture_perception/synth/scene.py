@@ -6,7 +6,8 @@ procedural background (``texture.py``), a thread shape (``curves.py``) placed so
 whole thread is inside both images, rendered in both views (``render.py``). The truth
 (metres in the left optical frame, pixels of the original images) is the exact geometry the
 images were rendered from. The clicks imitate the operator of paper Section IV-A: the tip
-click 20-70 px off in a random direction, the grasp click 20-60 px to the side of the thread.
+click 20-70 px off in a random direction, the grasp click 20-60 px to the side of the thread;
+``grasp_designated`` is the centreline point that grasp click designates (``designated_grasp``).
 """
 from __future__ import annotations
 
@@ -298,6 +299,8 @@ class _World:
             "clicks": clicks,
             "click_error_px": {k: float(np.linalg.norm(np.subtract(clicks[k], uv_l[0 if k == "tip" else g])))
                                for k in clicks},
+            "grasp_designated": designated_grasp({"centreline": X, "centreline_left": uv_l, "centreline_right": uv_r,
+                                                  "grasp_index": g, "clicks": clicks}),
             "self_crossing": shape.crossing is not None,
             "crossing_indices": list(shape.crossing) if shape.crossing is not None else None,
             "lifted_sections": shape.lifts,
@@ -318,6 +321,44 @@ class _World:
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def designated_grasp(truth: dict, window_px: float = 100.0) -> dict:
+    """The grasp point the grasp click designates: the foot of the click on the true left
+    centreline, searched within ``window_px`` of arc (left pixels) around the intended grasp
+    sample ``grasp_index`` (so another pass of a looped thread is never taken).
+
+    The click's offset along the thread is not observable in the image (Algorithm 3 moves a
+    click across the thread, onto the centreline), so the grasp accuracy, the right-image grasp
+    and the tip-to-grasp length are scored against this point. Returns ``index`` (fractional
+    centreline sample), ``left`` / ``right`` (px), ``point`` (m, left optical frame), ``length``
+    (m of 3D arc from the tip) and ``offset_px`` (left-image arc from the intended sample, signed).
+    Works on a ``truth.json`` dict written before this field existed.
+    """
+    X = np.asarray(truth["centreline"], dtype=float)
+    uv = np.asarray(truth["centreline_left"], dtype=float)
+    g = int(truth["grasp_index"])
+    click = np.asarray(truth["clicks"]["grasp"], dtype=float)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
+    seg = np.flatnonzero(np.abs(s[:-1] - s[g]) <= window_px)
+    seg = seg[seg < len(uv) - 1]
+    a, d = uv[seg], uv[seg + 1] - uv[seg]
+    t = np.clip(np.einsum("ij,ij->i", click - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0.0, 1.0)
+    k = int(np.argmin(np.linalg.norm(a + t[:, None] * d - click, axis=1)))
+    i, f = int(seg[k]), float(t[k])
+
+    def at(arr) -> list[float]:
+        arr = np.asarray(arr, dtype=float)
+        return ((1.0 - f) * arr[i] + f * arr[i + 1]).tolist()
+
+    steps = np.linalg.norm(np.diff(X[: i + 2], axis=0), axis=1)
+    return {"index": i + f, "left": at(uv), "right": at(truth["centreline_right"]), "point": at(X),
+            "length": float(steps[:i].sum() + f * steps[i]), "offset_px": float(s[i] + f * (s[i + 1] - s[i]) - s[g])}
+
+
+def grasp_truth(truth: dict) -> dict:
+    """``truth["grasp_designated"]``, computed by ``designated_grasp`` for older truth files."""
+    return truth.get("grasp_designated") or designated_grasp(truth)
 
 
 def _clicks(rng: np.random.Generator, uv: np.ndarray, g: int) -> dict:
