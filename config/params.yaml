@@ -18,6 +18,8 @@ suture_perception:
       max_hole_area: 40.0
       max_hole_width: 3.0
       min_blob_area: 12.0
+      hysteresis: 1.0
+      retry_hysteresis: 0.75
     contour:
       max_iterations: 50
       upsample: 2
@@ -26,11 +28,14 @@ suture_perception:
       p_1: 10.0
       p_2: 0.02
       p_3: 200.0
+      p_4: 5.0
       roi_size: 200
       retry_roi_size: 400
       max_d1: 30.0
       min_tip_angle: 60.0
       tip_offset: 0.5
+      fibre_ratio: 0.5
+      exit_widths: 2.0
     keypoints:
       eta_2: 25
       roi_size: 160

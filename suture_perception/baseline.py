@@ -32,6 +32,10 @@ def distort_right(calib: StereoCalibration, uv_ideal: np.ndarray) -> np.ndarray:
     return distort(calib.right, uv_ideal)
 
 
+# below this many edge x line tests the dense test is faster than the pencil search (measured)
+_PENCIL_MIN_TESTS = 50_000
+
+
 class ThreadOutline:
     """The closed outlines bounding one thread region (outer outline, then loop holes), for
     fast line crossings.
@@ -94,22 +98,38 @@ class ThreadOutline:
         return mid[keep]
 
 
-    def chords_of_lines(self, lines: np.ndarray, max_chord: float) -> list[np.ndarray]:
+    def chords_of_lines(self, lines: np.ndarray, max_chord: float, epipole: np.ndarray | None = None
+                        ) -> list[np.ndarray]:
         """``centre_crossings`` for many lines ``(G, 3)`` at once, without the radius limit: for
         each line the midpoints ``(M_k, 2)`` of its chords up to ``max_chord`` long, sorted along
         ``(-b, a)``. Picking from these the ones within ``radius`` of a centre gives exactly
         ``centre_crossings(line, centre, radius, max_chord)`` (both ends of such a chord, and every
-        crossing between them, lie within ``radius + max_chord`` of the centre)."""
+        crossing between them, lie within ``radius + max_chord`` of the centre).
+
+        ``epipole`` (homogeneous, optional): a point all the lines pass through (the right epipole
+        for epipolar lines, Eq. 8). The crossing edges are then found in ``O(E log G)`` through the
+        pencil's parameter (``_pencil_candidates``) instead of testing every edge against every line
+        (for large outlines and many lines; the result is the same).
+        """
         lines = np.atleast_2d(np.asarray(lines, dtype=float))
         g = len(lines)
-        a, b = self.points, self.points[self.next]
-        sa = a @ lines[:, :2].T + lines[:, 2]          # (E, G)
-        sb = b @ lines[:, :2].T + lines[:, 2]
-        edge, li = np.nonzero((sa * sb < 0.0) | ((sa == 0.0) & (sb != 0.0)))
+        cand = (None if epipole is None or len(self.points) * g < _PENCIL_MIN_TESTS
+                else self._pencil_candidates(lines, np.asarray(epipole, dtype=float)))
+        if cand is None:  # every edge against every line
+            sa = self.points @ lines[:, :2].T + lines[:, 2]          # (E, G)
+            sb = sa[self.next]
+            edge, li = np.nonzero((sa * sb < 0.0) | ((sa == 0.0) & (sb != 0.0)))
+            fa, fb = sa[edge, li], sb[edge, li]
+        else:  # the same signed distances as above (same matrix product), for the candidates' vertices
+            edge, li = cand
+            verts, inv = np.unique(np.concatenate([edge, self.next[edge], [0, 1]]), return_inverse=True)
+            s = self.points[verts] @ lines[:, :2].T + lines[:, 2]   # >= 2 rows: the same kernel as (E, G)
+            fa, fb = s[inv[:len(edge)], li], s[inv[len(edge):2 * len(edge)], li]
+            hit = (fa * fb < 0.0) | ((fa == 0.0) & (fb != 0.0))
+            edge, li, fa, fb = edge[hit], li[hit], fa[hit], fb[hit]
         if not len(edge):
             return [np.zeros((0, 2)) for _ in range(g)]
-        fa, fb = sa[edge, li], sb[edge, li]
-        pa, pb = a[edge], b[edge]
+        pa, pb = self.points[edge], self.points[self.next[edge]]
         x = pa + (pb - pa) * (fa / (fa - fb))[:, None]
         d = np.column_stack([-lines[li, 1], lines[li, 0]])
         e = pb - pa
@@ -123,6 +143,45 @@ class ThreadOutline:
         bounds = np.searchsorted(li[pair], np.arange(g + 1))
         return [mid[bounds[k]:bounds[k + 1]] for k in range(g)]
 
+    def _pencil_candidates(self, lines: np.ndarray, epipole: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(edge, line) index pairs that may cross, for lines through the common point ``epipole``.
+
+        The lines through a point form a pencil ``l = alpha m0 + beta m1``; with ``m1`` a pencil line
+        clear of all outline points (``m1 . p > 0``), ``l . p = (m1 . p) (alpha t(p) + beta)`` for
+        ``t(p) = (m0 . p) / (m1 . p)``, so an edge ``(a, b)`` crosses exactly the lines whose parameter
+        ``-beta / alpha`` lies between ``t(a)`` and ``t(b)``: a binary search over the sorted line
+        parameters per vertex. The range is widened by a relative 1e-9 so the exact sign test that
+        follows sees every crossing. None when no such ``m1`` exists (use the dense test).
+        """
+        pts = self.points
+        ref = np.append(pts.mean(axis=0), 1.0)
+        m0 = np.cross(epipole, ref)                       # the pencil line through the centroid
+        d = np.array([-m0[1], m0[0]]) / max(np.hypot(m0[0], m0[1]), 1e-300)  # along m0
+        m1 = np.array([d[0] * epipole[2], d[1] * epipole[2], -(d @ epipole[:2])])  # through e, normal d
+        m0, m1 = m0 / np.linalg.norm(m0), m1 / np.linalg.norm(m1)
+        den = pts @ m1[:2] + m1[2]
+        if den @ den == 0.0:
+            return None
+        if den[0] < 0:
+            m1, den = -m1, -den
+        if den.min() <= 1e-6 * np.abs(den).max():
+            return None
+        t = (pts @ m0[:2] + m0[2]) / den
+        ab = np.linalg.pinv(np.column_stack([m0, m1])) @ lines.T  # (alpha, beta) of every line
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = -ab[1] / ab[0]
+        tau = np.where(np.isfinite(tau), tau, np.inf)
+        order = np.argsort(tau)
+        ts = tau[order]
+        tb = t[self.next]
+        eps = 1e-9 * (np.abs(t).max() + 1e-12)
+        lo = np.searchsorted(ts, np.minimum(t, tb) - eps, side="left")
+        hi = np.searchsorted(ts, np.maximum(t, tb) + eps, side="right")
+        count = hi - lo
+        edge = np.repeat(np.arange(len(pts)), count)
+        start = np.cumsum(count) - count
+        k = lo[edge] + (np.arange(len(edge)) - start[edge])
+        return edge, order[k]
 
 def match_baseline(
     calib: StereoCalibration,

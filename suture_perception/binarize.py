@@ -27,7 +27,14 @@ contrast drops (over-exposure, highlights); the floor keeps texture and noise ou
 thread's lighter core highlight are filled (below). With ``peak`` below ``min_peak`` there is no
 thread near the click (plain texture or sensor noise) -> NotFoundError. The coarse mask that
 selects the band (below) uses ``floor`` alone. ``detect`` repeats the left half once with
-``retry_floor_frac`` when the thread found does not reach the grasp click.
+``retry_floor_frac`` when the thread found does not reach the grasp click; that pass is meant to
+use hysteresis too (``retry_hysteresis``, below).
+
+Hysteresis (``hysteresis`` < 1): band pixels above ``hysteresis * t(x)`` that are connected to
+pixels above ``t(x)`` join the mask. It bridges a stretch of the thread whose contrast dips below
+``t`` (a highlight on an over-exposed thread cuts the mask there), at the price of a slightly
+wider mask and of faint things touching the thread (shadows) joining it - hence off in the first
+pass and on in the second, which runs only when the first pass's thread misses the grasp click.
 
 Band
 ----
@@ -89,9 +96,9 @@ def gray_channel(image: np.ndarray, channel: str) -> np.ndarray:
     """Single channel of the image's own dtype (uint8/uint16): max of B, G, R or luminance."""
     if image.ndim == 2:
         return np.ascontiguousarray(image)
-    if channel == "max":
-        b, g, r = cv2.split(image)
-        return cv2.max(cv2.max(b, g), r)
+    if channel == "max":  # extractChannel: a third of the time of cv2.split on a full frame
+        return cv2.max(cv2.max(cv2.extractChannel(image, 0), cv2.extractChannel(image, 1)),
+                       cv2.extractChannel(image, 2))
     return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
@@ -261,6 +268,28 @@ def local_threshold(band_r: np.ndarray, frac: float, floor: float, size: int, pe
     return np.maximum(np.minimum(local, np.float32(peak)) * np.float32(frac), np.float32(floor))
 
 
+def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
+    """Hysteresis on ``q = r / t(x)`` (mask = ``q > 1``): pixels above ``low`` joined (8-connected,
+    through pixels above ``low``) to a pixel above 1 have their ``q`` divided by ``low``, i.e. the
+    threshold drops to ``low t(x)`` along the thread, so a stretch whose contrast dips (a highlight
+    on an over-exposed thread) does not cut the mask; unattached faint things keep ``t(x)``.
+    ``low >= 1``: no change."""
+    if low >= 1.0:
+        return q
+    weak = (q > low).view(np.uint8)
+    x, y, w, h = cv2.boundingRect(weak)
+    if w == 0:
+        return q
+    n, labels = cv2.connectedComponents(weak[y:y + h, x:x + w], connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[labels[q[y:y + h, x:x + w] > 1.0]] = True
+    keep[0] = False
+    out = q.copy()
+    sub = out[y:y + h, x:x + w]
+    np.divide(sub, np.float32(low), out=sub, where=keep[labels])
+    return out
+
+
 def select_band(mask_half: np.ndarray, boxes: list[tuple[int, int, int, int]], margin: int,
                 shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """Bounding box (original pixels) of the connected pieces of the half-resolution mask
@@ -378,7 +407,8 @@ def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: i
         boxes.append(_clip_box(grasp_click[0], grasp_click[1], params.keypoints.roi_size / 2.0, w, h))
     x0, y0, x1, y1 = select_band(r.coarse().mask(floor), boxes, b.band_margin, (h, w))
     band_r = r.ratio((x0, y0, x1, y1))
-    q = band_r / local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
+    q = hysteresis(band_r / local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac),
+                   b.hysteresis)
     # upsampled pixels between band pixels that are all below the threshold stay background:
     # upsample and clean only the bounding box of the pixels above it (plus two pixels)
     bh, bw = q.shape

@@ -586,10 +586,20 @@ class StereoCalibration:
         (then ``a u + b v + c`` is a signed distance in pixels). ``(3,)`` for one point,
         ``(N, 3)`` for ``(N, 2)`` input; ``uv_left`` in original left pixels."""
         single = np.asarray(uv_left).ndim == 1
-        x = self.left.undistort(uv_left)
-        lines = np.column_stack([x, np.ones(len(x))]) @ self.fundamental.T
-        lines /= np.linalg.norm(lines[:, :2], axis=1, keepdims=True)
+        lines = self.epipolar_lines_undistorted(self.left.undistort(uv_left))
         return lines[0] if single else lines
+
+    def epipolar_lines_undistorted(self, x_left: np.ndarray) -> np.ndarray:
+        """``epipolar_line`` for left points already undistorted (ideal pixels, ``(N, 2)``) -> ``(N, 3)``."""
+        lines = np.column_stack([x_left, np.ones(len(x_left))]) @ self.fundamental.T
+        lines /= np.linalg.norm(lines[:, :2], axis=1, keepdims=True)
+        return lines
+
+    @property
+    def epipole_right(self) -> np.ndarray:
+        """The right epipole (image of the left optical centre, ``K2 T``), homogeneous undistorted
+        right pixels ``(3,)``: every epipolar line passes through it (last entry 0: at infinity)."""
+        return self.right.K @ self.T
 
     def epipolar_distance(self, uv_left: Any, uv_right: Any) -> np.ndarray:
         """Distance (undistorted right pixels) of each right point from its left point's epipolar line."""

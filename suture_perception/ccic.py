@@ -16,14 +16,21 @@ tip click. Steps:
 3. Penalty (Eq. 6) ``nu = exp(d_1/p_1 - 1) + p_2 d_2 + p_3/n``: ``d_1`` distance between the two
    border ends - measured at equal arc length from the tip, as far as the shorter side reaches
    but at most ``3 eta_1``, so that it stays the thread's width when the same outline re-enters the
-   RoI or the tip sticks out of a crossing (``equal_arc_width``; 0 for an outline inside the RoI), ``d_2`` tip-to-click distance, ``n`` the run's
-   element count in original pixels (upsampled elements / scale). Property 2 as a hard limit too:
+   RoI or the tip sticks out of a crossing (``equal_arc_width``). An outline lying wholly inside
+   the RoI has no border ends; its ``d_1`` is the same equal-arc width around its tip (taken
+   cyclically), so a short wide blob (a vessel piece) is not favoured over a thread end by a zero
+   ``d_1``. ``d_2`` tip-to-click distance, ``n`` the run's element count in original pixels
+   (upsampled elements / scale). Property 2 as a hard limit too:
    candidates with ``d_1 > max_d1`` (shadows, wide blobs, a thread merely passing through) or an
    angle below ``min_tip_angle`` (no end of a thin object) or shorter than ``4 eta_1`` (specks: the
-   angle needs ``eta_1`` of arc on both sides of the tip) are not tips. Selection (Eq. 7): the
-   smallest ``nu`` (``select_candidate``); ``detect`` extends it with the grasp click
-   (``detect._choose_hypothesis``: each candidate's outline must reach the grasp click, and of
-   a thread's two ends the one that fits both clicks best is the tip).
+   angle needs ``eta_1`` of arc on both sides of the tip) are not tips. Addition to Eq. 6 (the
+   paper scores the binary image only): ``p_4 max(0, 1 - c/peak)`` (``with_contrast``), ``c`` the
+   darkness on the candidate's mid-line near its tip, ``peak`` the thread contrast at the tip
+   click - a paler structure that passed the threshold (a vessel end right at the click) no
+   longer beats the thread's end. Selection (Eq. 7): the smallest ``nu`` (``select_candidate``);
+   ``detect`` extends it with the grasp click (``detect._choose_hypothesis``: each candidate's
+   outline must reach the grasp click, and of a thread's two ends the one that fits both clicks
+   best is the tip).
 4. Closure: the whole outline holding the chosen run, rolled to start at the tip; it runs round
    the entire thread in the band and returns to the tip.
 
@@ -35,12 +42,15 @@ speck; ``p_3 = 200`` px makes a 20-px lint fibre cost 10 while a thread end (n >
 Centreline tip: the contour's sharpest point lies about half a width beyond the end of the
 centreline (round cut). Mid-points of the two thread sides near the tip give the thread axis
 and its width ``w``; the reported tip is the contour tip projected on that axis and moved back
-along it by ``tip_offset * w``.
+along it by ``tip_offset * w``. A frayed tip (loose fibres longer than a width, narrower than
+``fibre_ratio * w``) is measured from where the full-width thread ends (``fibre_end``), not from
+the fibre's point - an addition to the paper, whose noisy-tip scenes have such fibres.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 
 
@@ -55,8 +65,9 @@ class Candidate:
     d1: float               # end-to-end distance (px)
     d2: float               # tip-to-click distance (px)
     n: float                # element count in original pixels
-    penalty: float          # Eq. 6
+    penalty: float          # Eq. 6 (plus the contrast term of ``with_contrast``)
     valid: bool             # Property 2 and a tip-like angle
+    contrast: float = 1.0   # darkness inside it near the tip / the thread contrast (``with_contrast``)
 
 
 def arc_length(points: np.ndarray) -> np.ndarray:
@@ -181,19 +192,54 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
             if len(idx) < 4 * scale:
                 continue
             piece = pts[idx]
-            if closed:  # a closed outline: the angle must be evaluable all round -> pad cyclically
-                m = min(len(idx) // 2, int(np.ceil(2 * cp.eta_1 * scale)) + 2)
-                ext = np.concatenate([piece[-m:], piece, piece[:m]])
-                tips = [(k - m, a) for k, a in _tips_of(ext, cp.eta_1, sense, min_angle) if m <= k < m + len(idx)]
-            else:
-                tips = _tips_of(piece, cp.eta_1, sense, min_angle)
+            m = 0
+            if closed:  # a closed outline: angle and width must be evaluable all round -> pad cyclically
+                m = min(len(idx) // 2, int(np.ceil(3 * cp.eta_1 * scale)) + 2)
+                piece = np.concatenate([piece[-m:], piece, piece[:m]])
+            tips = [(k, a) for k, a in _tips_of(piece, cp.eta_1, sense, min_angle) if m <= k < m + len(idx)]
             n = len(idx) / scale
             for k, ang in tips:
-                d1 = 0.0 if closed else equal_arc_width(piece, k, 3.0 * cp.eta_1)
+                d1 = equal_arc_width(piece, k, 3.0 * cp.eta_1)
                 d2 = float(np.linalg.norm(piece[k] - click))
                 nu = penalty(d1, d2, n, cp.p_1, cp.p_2, cp.p_3)
                 valid = d1 <= cp.max_d1 and np.degrees(ang) >= cp.min_tip_angle and n >= 4 * cp.eta_1
-                out.append(Candidate(ci, idx, int(idx[k]), float(np.degrees(ang)), d1, d2, n, nu, bool(valid)))
+                out.append(Candidate(ci, idx, int(idx[k - m]), float(np.degrees(ang)), d1, d2, n, nu, bool(valid)))
+    return out
+
+
+def tip_contrast(contour: np.ndarray, tip_index: int, darkness: np.ndarray, origin: tuple[float, float],
+                 eta_1: float) -> float:
+    """Median darkness ``r`` (``binarize``) on the mid-line of a candidate, ``eta_1`` to ``3 eta_1`` px
+    of arc from its tip: the mid-points of the two outline sides at equal arc length from the tip
+    (cyclic along the closed outline). ``darkness`` covers the band whose corner is ``origin``."""
+    ring = close_from_tip(contour, tip_index)
+    s = arc_length(ring)
+    total = s[-1] + float(np.linalg.norm(ring[-1] - ring[0]))
+    a = np.arange(eta_1, min(3.0 * eta_1, 0.5 * total) + 1e-9, 1.0)
+    if len(a) == 0:
+        return 0.0
+    sc = np.concatenate([s, [total]])
+    rc = np.vstack([ring, ring[:1]])
+    fwd = np.stack([np.interp(a, sc, rc[:, 0]), np.interp(a, sc, rc[:, 1])], 1)
+    bwd = np.stack([np.interp(total - a, sc, rc[:, 0]), np.interp(total - a, sc, rc[:, 1])], 1)
+    mid = (0.5 * (fwd + bwd) - np.asarray(origin, float)).astype(np.float32)
+    vals = cv2.remap(darkness, mid[:, 0].reshape(1, -1), mid[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return float(np.median(vals))
+
+
+def with_contrast(candidates: list[Candidate], contours: list[np.ndarray], darkness: np.ndarray,
+                  origin: tuple[float, float], peak: float, params) -> list[Candidate]:
+    """Eq. 6 plus a contrast term (addition to the paper): ``p_4 max(0, 1 - c / peak)``, ``c`` the
+    candidate's ``tip_contrast`` and ``peak`` the thread contrast found near the tip click
+    (``binarize``). A fainter dark structure that passed the threshold - a vessel, a soft shadow,
+    a stain - is penalised for being paler than the thread; the thread itself (c/peak ~ 0.9-1)
+    is hardly affected."""
+    cp = params.ccic
+    out = []
+    for c in candidates:
+        ratio = tip_contrast(contours[c.contour], c.tip_index, darkness, origin, cp.eta_1) / max(peak, 1e-9)
+        out.append(replace(c, contrast=ratio, penalty=c.penalty + cp.p_4 * max(0.0, 1.0 - ratio)))
     return out
 
 
@@ -215,13 +261,19 @@ def _nearest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d[np.arange(len(a)), j], j
 
 
-def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float) -> tuple[np.ndarray, float, np.ndarray]:
+def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float,
+                   fibre_ratio: float | None = None) -> tuple[np.ndarray, float, np.ndarray]:
     """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
 
     ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
     before it (walked backwards); each A point paired with its nearest B point gives a width and a
     mid-point. The width is the median over 8-24 px of arc; the axis the principal direction of
     the mid-points between 1.5 and 4 widths from the tip.
+
+    Frayed tip (improvement over the paper, whose Eq. 5 tip is the sharpest contour point): with
+    ``fibre_ratio`` given, a protrusion at the tip narrower than ``fibre_ratio`` widths and longer
+    than one width (``fibre_end``) is a loose fibre, not the thread; the tip is then measured from
+    the point where the full-width thread ends instead of from the fibre's point.
     """
     s = arc_length(closed)
     total = s[-1] + np.linalg.norm(closed[-1] - closed[0])
@@ -238,10 +290,24 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float) -> tuple[n
         a_w, b_w = side(1.0, half, s), side(0.0, half, back)
     if len(a_w) == 0 or len(b_w) == 0:
         return apex.copy(), 1.0, np.array([1.0, 0.0])
-    dist, _ = _nearest(a_w, b_w)
-    # outline pixels sit half an (upsampled) pixel inside a mask grown by one upsampled pixel
-    width = max(float(np.median(dist)) - 1.0 / scale, 0.5)
-    a_m, b_m = side(max(1.5 * width, 3.0), max(4.0 * width, 12.0), s), side(0.0, max(6.0 * width, 20.0), back)
+
+    def median_width(a_pts: np.ndarray, b_pts: np.ndarray) -> float:
+        # outline pixels sit half an (upsampled) pixel inside a mask grown by one upsampled pixel
+        return max(float(np.median(_nearest(a_pts, b_pts)[0])) - 1.0 / scale, 0.5)
+
+    width = median_width(a_w, b_w)
+    shift = 0.0  # arc from the contour tip to where the full-width thread starts
+    if fibre_ratio:
+        # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
+        a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
+        ref = max(width, median_width(a_r, b_r)) if len(a_r) >= 3 and len(b_r) >= 3 else width
+        shift, body_end = fibre_end(closed, s, back, half, ref, fibre_ratio)
+        if shift > 0.0:
+            apex = body_end
+            a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + 40.0, back)
+            width = median_width(a_f, b_f) if len(a_f) >= 3 and len(b_f) >= 3 else ref
+    a_m = side(shift + max(1.5 * width, 3.0), shift + max(4.0 * width, 12.0), s)
+    b_m = side(0.0, shift + max(6.0 * width, 20.0), back)
     if len(a_m) < 3 or len(b_m) < 3:
         a_m, b_m = a_w, b_w
     _, j = _nearest(a_m, b_m)
@@ -257,3 +323,26 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float) -> tuple[n
     axis = axis / max(np.linalg.norm(axis), 1e-12)
     along = float(np.dot(apex - centre, axis)) - 0.5 / scale - tip_offset * width
     return centre + along * axis, width, axis
+
+
+def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, width: float,
+              ratio: float) -> tuple[float, np.ndarray]:
+    """(arc, point) where a fibre sticking out of the tip joins the full-width thread; (0, tip) if none.
+
+    Along side A within four widths of the contour tip, the distance to side B is the local
+    width. A thread end - round, flat or an oblique cut (corner angle above 30 deg) - is at least
+    ``ratio`` widths wide less than one width of arc from its tip; a frayed fibre stays narrower for
+    longer. The join is the first side-A point after the last narrow one, and the reported point
+    the mid-point between it and its nearest side-B point (the middle of the thread's end).
+    """
+    sel_a = (s <= min(4.0 * width, half))
+    sel_b = (back <= min(4.0 * width + 2.0, half))
+    a_pts, a_arc, b_pts = closed[sel_a], s[sel_a], closed[sel_b]
+    if len(a_pts) < 2 or len(b_pts) < 2:
+        return 0.0, closed[0]
+    d, j = _nearest(a_pts, b_pts)
+    narrow = np.flatnonzero(d < ratio * width)
+    if len(narrow) == 0 or narrow[-1] + 1 >= len(a_pts) or a_arc[narrow[-1] + 1] <= width:
+        return 0.0, closed[0]
+    k = narrow[-1] + 1
+    return float(a_arc[k]), 0.5 * (a_pts[k] + b_pts[j[k]])

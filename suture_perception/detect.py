@@ -46,6 +46,7 @@ class LeftDetection:
     holes: list = field(default_factory=list)  # closed outlines inside the thread's outline (loops)
     band: Band | None = None        # the binarised band the contour was found in
     self_crossing: bool = False     # the thread outline encloses a loop (Fig. 14)
+    grasp_edges: tuple | None = None  # outline indices of the grasp's Alg. 3 edge points (P_j, P_k or None)
 
 
 @dataclass
@@ -62,6 +63,7 @@ class DetectionResult:
     grasp_pose: Pose | None = None
     reprojection_error: float | None = None    # px, mean over key point pairs
     keypoints_extra_right: np.ndarray | None = None  # (M, 2) pairs with left.keypoints_extra (self-crossing)
+    points_extra: np.ndarray | None = None     # (K, 3) triangulated matched pairs of the second set, in order
     right_thread: Any = None                   # ipdic.RightThread: right contour, epipolar curve, Eq. 9 score
     reconstruction: Any = None                 # reconstruction.Reconstruction (raw points, path orientations)
     timing: dict[str, float] = field(default_factory=dict)  # "<stage>_s" -> seconds, plus "total_s"
@@ -86,6 +88,9 @@ class DetectionResult:
                 grasp_pose=self.grasp_pose.to_json(),
                 tip_pose=self.tip_pose.to_json(),
                 reprojection_error=float(self.reprojection_error),
+                keypoints_extra_right=[p.tolist() if np.all(np.isfinite(p)) else None
+                                       for p in np.asarray(self.keypoints_extra_right, dtype=float).reshape(-1, 2)],
+                points_extra=np.asarray(self.points_extra, dtype=float).reshape(-1, 3).tolist(),
             )
         out["timing"] = dict(self.timing)
         return out
@@ -159,7 +164,7 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
     """Close the candidate's outline from its tip and refine the grasp on it (``NotFoundError``
     when the outline does not pass the grasp click's RoI)."""
     closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-    tip, width, axis = ccic_mod.centreline_tip(closed, scale, params.ccic.tip_offset)
+    tip, width, axis = ccic_mod.centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio)
     poly = closed.astype(np.float32)
     holes = [c for i, c in enumerate(contours) if i != cand.contour
              and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
@@ -184,14 +189,20 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
     1. The thread: the candidate of least Eq. 6 penalty plus ``p_2`` times the distance from the
        grasp click to the grasp found on that candidate's outline (a candidate whose outline
        misses the grasp click's RoI has no hypothesis at all).
-    2. Its end: when the same outline holds another candidate more than ``4 eta_2`` of outline
+    2. Its ends: when the same outline holds another candidate more than ``4 eta_2`` of outline
        away on both sides and as narrow as a thread end (``d_1`` at most two widths), the two
-       are the thread's two ends (a long thread laid in a closed
-       shape, with the grasp at its exit point near the cut tip, paper Sec. IV-D). Each click is
-       20-70 px off, so the tip click alone can be nearer the wrong end; the assignment with the
-       smaller sum of click distances, |tip click - tip| + |grasp click - grasp|, wins. Eq. 6's
-       ``n`` and ``d_1`` terms are left out here: for two ends of one thread they measure where the
-       RoI cuts the outline, not which end was clicked.
+       are the thread's two ends (a long thread laid in a closed shape, with the grasp at its exit
+       point near the cut tip, paper Sec. IV-D).
+    3. Exit point (addition to the paper, from that protocol: the grasp is set at the exit point,
+       where the thread leaves the tissue, and no grasp is planned within a cut tip's zone of
+       ``2 eta_2`` of arc): an assignment whose grasp lies in that zone of the thread's other end
+       but more than ``ccic.exit_widths`` of its widths short of it is dropped while another
+       assignment has its grasp at its other end (within ``exit_widths``) - that end is the exit
+       point, and the end the grasp falls just short of is the cut tip.
+    4. Each click is 20-70 px off, so the tip click alone can be nearer the wrong end; of the
+       remaining assignments the one with the smaller sum of click distances, |tip click - tip| +
+       |grasp click - grasp|, wins. Eq. 6's ``n`` and ``d_1`` terms are left out here: for two
+       ends of one thread they measure where the RoI cuts the outline, not which end was clicked.
     """
     cp = params.ccic
     if any(h.grasp.foot for h in hyps):  # a grasp click aimed at a candidate's own tip rules it out
@@ -210,6 +221,15 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
         a = s[(h.cand.tip_index - best.cand.tip_index) % n]  # arc from best's tip to h's tip
         if min(a, total - a) > sep and h.cand.d1 <= 2.0 * best.width:  # a thread end: d_1 ~ one width
             ends.append(h)
+    if len(ends) > 1:
+        zone = 2.0 * params.keypoints.eta_2
+        # distance from each assignment's grasp to the thread's other end, px and in that end's widths
+        far = [min((float(np.linalg.norm(h.grasp.point - e.tip)), e.width) for e in ends if e is not h)
+               for h in ends]
+        at_exit = [d <= cp.exit_widths * w for d, w in far]
+        short = [not a and d < zone for a, (d, _) in zip(at_exit, far)]
+        if any(at_exit) and any(short):
+            ends = [h for h, sh in zip(ends, short) if not sh]
     cost = [float(np.linalg.norm(tip_click - h.tip) + np.linalg.norm(grasp_click - h.grasp.point)) for h in ends]
     return ends[int(np.argmin(cost))]
 
@@ -217,10 +237,11 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
 def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDetection:
     """One attempt of the left half with the given parameters (see ``detect_left``).
 
-    Every valid CCIC candidate (at most ``_MAX_HYPOTHESES``, least penalty first) is closed and
-    gets its grasp; ``_choose_hypothesis`` picks one. Only a RoI without any valid candidate
-    gives way to the larger retry RoI; candidates none of which reaches the grasp click's RoI
-    raise ``NotFoundError``.
+    Every valid CCIC candidate (at most ``_MAX_HYPOTHESES``, least penalty - Eq. 6 plus the
+    contrast term ``ccic.with_contrast`` - first) is closed and gets its grasp;
+    ``_choose_hypothesis`` picks one. Only a RoI without any valid candidate gives way to the
+    larger retry RoI; candidates none of which reaches the grasp click's RoI raise
+    ``NotFoundError``.
     """
     hyps, failure, band, roi = [], None, None, None
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
@@ -236,8 +257,11 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
         contours = [band.to_original(c) for c in trace_contours(thin)]
         t = _tick(timing, "contour_s", t)
         roi = _roi_box(tip_click, roi_size)
-        cands = sorted((c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid),
-                       key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
+        cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
+        if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
+            cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
+                                           band.threshold / params.binarize.threshold_frac, params)
+        cands = sorted(cands, key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
         failure = None if cands else NotFoundError("no thread tip in the RoI of the tip click")
         bound = np.inf  # best stage-1 score among hypotheses with a foot
         for cand in cands:
@@ -274,7 +298,7 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
     result = LeftDetection(tip=h.tip, grasp=kps.grasp, keypoints=kps.keypoints, keypoints_extra=kps.extra,
                            contour=h.closed, tip_index=0, roi=roi_int, thread_width=h.width,
                            tip_contour=h.closed[0].copy(), holes=h.holes, band=band,
-                           self_crossing=len(kps.extra) > 0)
+                           self_crossing=len(kps.extra) > 0, grasp_edges=(h.grasp.i1, h.grasp.i2))
     if no_foot:
         raise _NoFootGrasp(result)
     return result
@@ -288,41 +312,79 @@ class _NoFootGrasp(NotFoundError):
         self.result = result
 
 
+def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
+    """The thread's outline ends at the grasp while the grasp click lies beyond that end: the
+    mask is likely broken there, the thread going on with less contrast. The outline ends at the
+    grasp when its arc from the grasp's edge point P_j round the far side to P_k (Algorithm 3)
+    is under four widths and turns convexly, its two sides a width of arc from the apex at least
+    0.6 widths apart (a thread's end cap, not a notch or a thin sliver where the thread meets its
+    shadow); the click lies beyond it when it is more than a width past the apex along the
+    thread's axis there. (At a real end, e.g. the exit point of a closed shape, the grasp click
+    is beside the thread: within a quarter width of the apex or short of it on every such scene.)"""
+    i1, i2 = res.grasp_edges if res.grasp_edges is not None else (None, None)
+    if i2 is None:
+        return False
+    c, w = res.contour, res.thread_width
+    s = arc_length(c)
+    a1, a2 = np.interp([i1, i2], np.arange(len(s)), s)
+    if abs(a1 - a2) >= 4.0 * w:
+        return False
+    mid = 0.5 * (a1 + a2)
+    at = np.array([mid - w, mid, mid + w])
+    a, m, b = np.stack([np.interp(at, s, c[:, 0]), np.interp(at, s, c[:, 1])], axis=1)
+    turn = (m[0] - a[0]) * (b[1] - m[1]) - (m[1] - a[1]) * (b[0] - m[0])
+    area = float(np.sum(c[:, 0] * np.roll(c[:, 1], -1) - np.roll(c[:, 0], -1) * c[:, 1]))  # 2x signed area
+    if turn * area <= 0.0 or float(np.linalg.norm(a - b)) < 0.6 * w:
+        return False
+    axis = m - res.grasp
+    norm = float(np.linalg.norm(axis))
+    return norm > 1e-9 and float((np.asarray(grasp_click, float) - m) @ axis) / norm > w
+
+
 def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
     """Left-image half: binarise -> three-layer contour -> CCIC -> centreline tip -> key points.
 
     ``tip_click``/``grasp_click`` must already be validated (u, v) arrays. Within a pass, a second
     RoI of side ``ccic.retry_roi_size`` is tried when the first holds no tip (sudden drop, Fig. 9).
-    When the thread found does not reach the grasp click (its contrast fades, e.g. in
-    over-exposed light), or when its only grasp is no foot of the grasp click (the click points
-    at the end found as the tip: the thread's outline is likely broken between the clicks), the
-    whole pass is repeated once with the lower threshold floor ``binarize.retry_floor_frac``;
-    the first pass's result stands when the second finds nothing better. Stage times are added to ``timing`` (``binarize_s``,
-    ``contour_s``, ``ccic_s``, ``keypoints_s``).
+    The whole pass is repeated once with the lower threshold floor ``binarize.retry_floor_frac``
+    and the hysteresis ``binarize.retry_hysteresis`` when the thread's contrast may have faded
+    (e.g. in over-exposed light) so that its mask broke: the thread found does not reach the grasp
+    click, or its only grasp is no foot of the grasp click (the click points at the end found as
+    the tip), or its outline ends at the grasp short of the grasp click (``_broken_at_grasp``).
+    The first pass's result stands when the second finds nothing better (no result, no foot, or
+    again an outline broken there). Stage times are added to ``timing`` (``binarize_s``, ``contour_s``, ``ccic_s``,
+    ``keypoints_s``).
     """
     timing = {} if timing is None else timing
     t = time.perf_counter()
     r = darkness_image(left, params)
     _tick(timing, "binarize_s", t)
+    b = params.binarize
+    can_retry = b.retry_floor_frac < b.floor_frac or b.retry_hysteresis < b.hysteresis
     fallback = None
     try:
-        return _left_pass(left, r, tip_click, grasp_click, params, timing)
+        first = _left_pass(left, r, tip_click, grasp_click, params, timing)
+        if not can_retry or not _broken_at_grasp(first, grasp_click):
+            return first
+        fallback = first
     except _NoFootGrasp as exc:
         fallback = exc.result
-        if params.binarize.retry_floor_frac >= params.binarize.floor_frac:
+        if not can_retry:
             return fallback
     except NotFoundError:
-        if params.binarize.retry_floor_frac >= params.binarize.floor_frac:
+        if not can_retry:
             raise
+    retry = params.replace(binarize__floor_frac=min(b.retry_floor_frac, b.floor_frac),
+                           binarize__hysteresis=min(b.retry_hysteresis, b.hysteresis))
     try:
-        return _left_pass(left, r, tip_click, grasp_click,
-                          params.replace(binarize__floor_frac=params.binarize.retry_floor_frac), timing)
+        second = _left_pass(left, r, tip_click, grasp_click, retry, timing)
     except _NoFootGrasp as exc:
         return fallback if fallback is not None else exc.result
     except NotFoundError:
         if fallback is None:
             raise
-    return fallback
+        return fallback
+    return fallback if fallback is not None and _broken_at_grasp(second, grasp_click) else second
 
 
 def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=None) -> DetectionResult:
@@ -414,6 +476,9 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     _tick(timing, "reconstruction_s", t)
     result.tip_right, result.grasp_right = kr[0].copy(), kr[-1].copy()
     result.keypoints_right, result.keypoints_extra_right = kr, extra_r
+    ok_extra = np.all(np.isfinite(extra_r), axis=1)
+    result.points_extra = calib.triangulate(left.keypoints_extra[ok_extra], extra_r[ok_extra])[0] \
+        if ok_extra.any() else np.zeros((0, 3))
     result.points, result.length = rec.points, rec.length
     result.tip_pose, result.grasp_pose = rec.tip_pose, rec.grasp_pose
     result.reprojection_error = rec.reprojection_error

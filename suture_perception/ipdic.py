@@ -63,9 +63,13 @@ epipolar curve's bounding box and on the crops: each sliding window is binarised
 on a crop around the left band shifted to the window (``_window_band``), and a window inside an
 already traced band reuses it. In the matching loop everything that does not depend on the
 previous right key point is computed for all key points at once (the centreline crossings of
-every epipolar line, the virtual point neighbours of every anchor and their left-image triangle
-terms); the loop itself only slides the neighbours to the current depth, picks Eq. 13's pair and
-applies the affine map in scalar arithmetic.
+every epipolar line - found through the pencil of epipolar lines, ``ThreadOutline.chords_of_lines``
+-, the virtual point neighbours of every anchor and their left-image triangle terms). The
+iteration itself stays sequential in effect: in the epipolar variant the remaining steps are
+evaluated in one batch from guessed anchors, and only the leading steps whose anchor turned out
+right are kept (the same results as one step after the other, in a few passes instead of G).
+The undistorted right outlines and their search structures are kept on the ``RightThread`` for
+the second key point set of a self-crossing thread.
 """
 from __future__ import annotations
 
@@ -135,16 +139,16 @@ def _affine_exact(lp: np.ndarray, rp: np.ndarray) -> np.ndarray:
     return np.linalg.solve(a, rp).T
 
 
-def _affine_point(left3: np.ndarray, right3: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """``apply_affine(_affine_exact(left3, right3), p)`` for one point, in scalar arithmetic: the
-    barycentric coordinates of ``p`` in the left triangle applied to the right one (the hot path)."""
-    (x0, y0), (x1, y1), (x2, y2) = left3.tolist()
-    px, py = float(p[0]) - x0, float(p[1]) - y0
-    ux, uy, vx, vy = x1 - x0, y1 - y0, x2 - x0, y2 - y0
-    det = ux * vy - vx * uy
-    b1, b2 = (px * vy - vx * py) / det, (ux * py - px * uy) / det
-    r0, r1, r2 = right3
-    return r0 + b1 * (r1 - r0) + b2 * (r2 - r0)
+def _affine_points(left3: tuple, right3: tuple, p: np.ndarray) -> np.ndarray:
+    """``apply_affine(_affine_exact(left3[:, n], right3[:, n]), p[n])`` for a batch: ``left3`` and
+    ``right3`` are three ``(n, 2)`` arrays (the triangles' corners), ``p`` is ``(n, 2)``. The
+    barycentric coordinates of ``p`` in each left triangle applied to the right one."""
+    o, r0 = left3[0], right3[0]
+    u, v, q = left3[1] - o, left3[2] - o, p - o
+    det = u[:, 0] * v[:, 1] - v[:, 0] * u[:, 1]
+    b1 = (q[:, 0] * v[:, 1] - v[:, 0] * q[:, 1]) / det
+    b2 = (u[:, 0] * q[:, 1] - q[:, 0] * u[:, 1]) / det
+    return r0 + b1[:, None] * (right3[1] - r0) + b2[:, None] * (right3[2] - r0)
 
 
 def apply_affine(h: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -232,30 +236,12 @@ class StereoGeometry:
     def __post_init__(self) -> None:
         h = np.column_stack([self.vp_left_u, np.ones(len(self.vp_left_u))])
         self.rays = np.linalg.solve(self.calib.left.K, h.T).T
-        self._kl_inv = np.linalg.inv(self.calib.left.K)
-        self._kr_inv = np.linalg.inv(self.calib.right.K)
-
-    def point_of_pair(self, xl: np.ndarray, xr: np.ndarray) -> np.ndarray:
-        """``_depths_of_pairs`` (the 3D point) for one undistorted pair; precomputed inverses."""
-        ray = self._kl_inv[:, :2] @ xl + self._kl_inv[:, 2]
-        n = self._kr_inv[:, :2] @ xr + self._kr_inv[:, 2]
-        n = n[:2] / n[2]
-        a = self.calib.R @ ray
-        coef = a[:2] - n * a[2]
-        rhs = n * self.calib.T[2] - self.calib.T[:2]
-        return ray * (float(coef @ rhs) / max(float(coef @ coef), 1e-18))
 
     @classmethod
     def build(cls, calib: StereoCalibration, ipdic) -> "StereoGeometry":
         vp = VirtualPoints.from_params(calib, ipdic)
         return cls(calib, vp, calib.left.undistort(vp.left), calib.right.undistort(vp.right),
                    (float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)))
-
-    def right_at_depth(self, idx: np.ndarray, depth: float) -> np.ndarray:
-        """Undistorted right pixels of virtual points ``idx`` moved along their left rays to ``depth``."""
-        Xr = (self.rays[idx] * depth) @ self.calib.R.T + self.calib.T
-        x = Xr @ self.calib.right.K.T
-        return x[:, :2] / x[:, 2:]
 
 
 _GEOMETRY_CACHE: dict[int, tuple[weakref.ref, tuple, StereoGeometry]] = {}
@@ -323,6 +309,7 @@ class RightThread:
     windows: list = field(default_factory=list)   # centres of the evaluated sliding windows
     candidates: int = 0             # candidates compared by Eq. 9
     scores: list = field(default_factory=list)    # (centreline tip (2,), Eq. 9 correlation) of each candidate
+    cache: dict = field(default_factory=dict, repr=False)  # match_ipdic's per-calibration outline data
 
 
 def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tuple[float, float],
@@ -417,9 +404,9 @@ def _touches_border(contour: np.ndarray, box: tuple[int, int, int, int], shape: 
     """Outline within 1.5 px of a band edge that is not an image edge (so it was cut off there)."""
     x0, y0, x1, y1 = box
     h, w = shape
-    lo, hi = contour.min(axis=0), contour.max(axis=0)
-    return bool((x0 > 0 and lo[0] < x0 + 1.5) or (y0 > 0 and lo[1] < y0 + 1.5)
-                or (x1 < w and hi[0] > x1 - 2.5) or (y1 < h and hi[1] > y1 - 2.5))
+    u, v = contour[:, 0], contour[:, 1]
+    return bool((x0 > 0 and u.min() < x0 + 1.5) or (y0 > 0 and v.min() < y0 + 1.5)
+                or (x1 < w and u.max() > x1 - 2.5) or (y1 < h and v.max() > y1 - 2.5))
 
 
 def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
@@ -546,13 +533,21 @@ def _centreline_on_lines(calib: StereoCalibration, points_u: np.ndarray, lines: 
     return distort(calib.right, out_u)
 
 
-def _depths_of_pairs(calib: StereoCalibration, xl: np.ndarray, xr: np.ndarray) -> np.ndarray:
+def _undistort_rings(camera, rings: list[np.ndarray]) -> list[np.ndarray]:
+    """``camera.undistort`` of several outlines in one batch."""
+    pts = camera.undistort(np.vstack(rings).astype(float))
+    return np.split(pts, np.cumsum([len(q) for q in rings])[:-1])
+
+
+def _depths_of_pairs(calib: StereoCalibration, xl: np.ndarray, xr: np.ndarray,
+                     k_inv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Left-frame 3D points of undistorted pixel pairs ``(N, 2)``: least-squares depth on the left ray.
 
     With ``X = z r`` (left ray ``r``, z = 1) and the right normalised point ``n``:
-    ``(z a + T)_xy = n (z a + T)_z`` for ``a = R r`` is linear in ``z``.
+    ``(z a + T)_xy = n (z a + T)_z`` for ``a = R r`` is linear in ``z``. ``k_inv`` may pass the
+    inverses of the left and right ``K``.
     """
-    kl_inv, kr_inv = np.linalg.inv(calib.left.K), np.linalg.inv(calib.right.K)
+    kl_inv, kr_inv = k_inv or (np.linalg.inv(calib.left.K), np.linalg.inv(calib.right.K))
     rays = xl @ kl_inv[:, :2].T + kl_inv[:, 2]
     n = (xr @ kr_inv[:, :2].T + kr_inv[:, 2])
     n = n[:, :2] / n[:, 2:]
@@ -599,29 +594,35 @@ def _convex_sign(pts: np.ndarray) -> float:
     return 1.0 if area > 0 else -1.0
 
 
-def far_end_pair(calib: StereoCalibration, left, thread: "RightThread", params) -> np.ndarray | None:
-    """``(2, 2)`` left/right original pixels of the thread's far end, if both views show it
-    consistently (within ``ipdic.tip_epipolar_px`` of each other's epipolar line), else None."""
+def far_end_pair(calib: StereoCalibration, left, thread: "RightThread", params
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Left/right pixels of the thread's far end, ``(2, 2)`` original and ``(2, 2)`` undistorted, if
+    both views show it consistently (within ``ipdic.tip_epipolar_px`` of each other's epipolar line),
+    else None."""
     if left.band is None:
         return None
     fl = far_end(left.contour, left.band.scale, params)
-    fr = far_end(thread.contour, thread.band.scale, params)
-    if fl is None or fr is None:
+    fr = None if fl is None else far_end(thread.contour, thread.band.scale, params)
+    if fr is None:
         return None
-    if calib.epipolar_distance(fl.reshape(1, 2), fr.reshape(1, 2))[0] > params.ipdic.tip_epipolar_px:
+    pair_u = np.vstack([calib.left.undistort(fl.reshape(1, 2)), calib.right.undistort(fr.reshape(1, 2))])
+    line = calib.epipolar_lines_undistorted(pair_u[:1])[0]
+    if abs(line[:2] @ pair_u[1] + line[2]) > params.ipdic.tip_epipolar_px:
         return None
-    return np.array([fl, fr])
+    return np.array([fl, fr]), pair_u
 
 
-def _thread_arc(outline: np.ndarray, far_index: int, points: np.ndarray) -> np.ndarray:
+def _thread_arc(outline: np.ndarray, far_point: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Arc position along the thread (tip = 0) of points near a closed outline starting at the tip.
 
-    Each point takes the arc length of its nearest outline vertex; vertices past ``far_index``
-    (the other side of the thread, walked back) are mapped onto the first side's scale.
+    Each point takes the arc length of its nearest outline vertex; vertices past the one nearest
+    to ``far_point`` (the other side of the thread, walked back) are mapped onto the first side's
+    scale. The last entry is ``far_point``'s own position.
     """
     s = ccic_mod.arc_length(outline)
     total = s[-1] + np.linalg.norm(outline[-1] - outline[0])
-    _, j = cKDTree(outline).query(points)
+    _, j = cKDTree(outline).query(np.vstack([points, far_point]))
+    far_index = j[-1]
     sf = s[far_index]
     return np.where(j <= far_index, s[j], sf * (total - s[j]) / max(total - sf, 1e-9))
 
@@ -669,11 +670,102 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     kl = np.asarray(keypoints_left, dtype=float)
     g = len(kl)
     kl_u = calib.left.undistort(kl)
-    lines = np.atleast_2d(calib.epipolar_line(kl))
-    rings_u = [calib.right.undistort(q.astype(float)) for q in [thread.contour] + list(thread.holes)]
-    arc0 = ccic_mod.arc_length(rings_u[0])
+    lines = calib.epipolar_lines_undistorted(kl_u)
+    # per-thread data, shared by the calls for both key point sets of a self-crossing thread
+    lazy = thread.cache.setdefault(id(calib), {})
+    if "rings" not in lazy:
+        lazy["rings"] = _undistort_rings(calib.right, [thread.contour] + list(thread.holes))
+        lazy["arc"] = ccic_mod.arc_length(lazy["rings"][0])
+        lazy["outline"] = ThreadOutline(lazy["rings"])
+    rings_u, arc0 = lazy["rings"], lazy["arc"]
     near_tip_arc = 3.0 * params.keypoints.eta_2
-    lazy: dict = {}
+    width = float(thread.width)
+    snap = ip.snap_radius_widths * width
+    max_chord = ip.max_chord_widths * width
+    out_u = np.full((g, 2), np.nan)
+    pred_u_all = np.full((g, 2), np.nan)
+    start = thread.tip if start_right is None else np.asarray(start_right, dtype=float).reshape(2)
+    out_u[0] = pred_u_all[0] = calib.right.undistort(start.reshape(1, 2))[0]
+    steps = ["start"]
+    snapped = np.zeros(g, bool)
+    tangents = np.zeros((g, 2))
+    n_tri = int(min(ip.triangle_k, len(geometry.vp)))
+    anchor_plane = ip.triangle_plane == "anchor"
+    k_inv = (np.linalg.inv(calib.left.K), np.linalg.inv(calib.right.K))
+    if anchor_plane and g > 1:
+        # the anchor of step k is always left key point k - 1 (matched or dropped): its virtual
+        # point neighbours in the left image and their left-image triangle terms, in one batch
+        idx_all = np.asarray(geometry.vp.tree.query(kl[:-1], k=n_tri)[1]).reshape(g - 1, n_tri)
+        vl_all = geometry.vp_left_u[idx_all]
+        left_terms = _triangle_terms(kl_u[:-1], vl_all, ip.min_triangle_shape)
+        # right pixels of the neighbours at depth z: (z * proj + q)[:2] / (z * proj + q)[2]
+        proj_all = (geometry.rays[idx_all] @ calib.R.T) @ calib.right.K.T
+        q_right = calib.right.K @ calib.T
+        # the anchors' left rays, for their depths (``_depths_of_pairs``) in every pass
+        rays_anchor = kl_u[:-1] @ k_inv[0][:, :2].T + k_inv[0][:, 2]
+        rot_anchor = rays_anchor @ calib.R.T
+
+        def anchor_depths(ks: np.ndarray, xr: np.ndarray) -> np.ndarray:
+            """``_depths_of_pairs(calib, kl_u[ks - 1], xr)[:, 2]`` with the anchors' rays precomputed."""
+            n = xr @ k_inv[1][:, :2].T + k_inv[1][:, 2]
+            n = n[:, :2] / n[:, 2:]
+            a = rot_anchor[ks - 1]
+            coef = a[:, :2] - n * a[:, 2:3]
+            rhs = n * calib.T[2] - calib.T[:2]
+            z = np.einsum("ij,ij->i", coef, rhs) / np.maximum(np.einsum("ij,ij->i", coef, coef), 1e-18)
+            return rays_anchor[ks - 1, 2] * z
+
+    def predict(ks: np.ndarray, anchor_r: np.ndarray) -> np.ndarray:
+        """Update 1 and Eq. 12 for the steps ``ks`` from the right points ``anchor_r`` (n, 2) of
+        their anchors (left key points ``ks - 1``), batched: the right key point predictions (on
+        the epipolar line in the epipolar variant)."""
+        anchor_l = kl_u[ks - 1]
+        if anchor_plane:  # nearest in the left image, slid along their rays to the anchor depth
+            z = anchor_depths(ks, anchor_r)
+            x = proj_all[ks - 1] * z[:, None, None] + q_right
+            vl, vr = vl_all[ks - 1], x[..., :2] / x[..., 2:]
+            cl, okl = left_terms[0][ks - 1], left_terms[1][ks - 1]
+        else:  # the virtual points nearest to the current key point in 3D, as they are
+            near = geometry.vp.tree_3d.query(_depths_of_pairs(calib, anchor_l, anchor_r, k_inv), k=n_tri)[1]
+            near = np.asarray(near).reshape(len(ks), n_tri)
+            vl, vr = geometry.vp_left_u[near], geometry.vp_right_u[near]
+            cl, okl = _triangle_terms(anchor_l, vl, ip.min_triangle_shape)
+        cr, okr = _triangle_terms(anchor_r, vr, ip.min_triangle_shape)
+        alpha = cl * cr
+        scored = np.where(okl & okr & (alpha > 0), alpha, -np.inf).reshape(len(ks), -1)
+        best = np.argmax(scored, axis=1)  # Eq. 13; alpha is symmetric, the first maximum has i < j
+        i, j = np.divmod(best, n_tri)
+        rows = np.arange(len(ks))
+        # Eq. 12: the affine of the virtual plane (its triangles passed the collinearity test)
+        with np.errstate(divide="ignore", invalid="ignore"):  # rows without a triangle: replaced below
+            pred = _affine_points((anchor_l, vl[rows, i], vl[rows, j]), (anchor_r, vr[rows, i], vr[rows, j]), kl_u[ks])
+        none = ~np.isfinite(scored[rows, best])  # no admissible triangle (degenerate V^C): keep the disparity
+        pred[none] = kl_u[ks[none]] + (anchor_r[none] - anchor_l[none])
+        if epi:
+            ln = lines[ks]
+            pred = pred - (np.einsum("ij,ij->i", pred, ln[:, :2]) + ln[:, 2])[:, None] * ln[:, :2]
+        return pred
+
+    if epi:  # the centreline crossings of every key point's epipolar line, computed in one batch
+        chords = lazy["outline"].chords_of_lines(lines, max_chord, calib.epipole_right)
+        chord_pts = np.vstack(chords)
+        chord_bounds = np.cumsum([0] + [len(c) for c in chords])
+        chord_line = np.repeat(np.arange(g), np.diff(chord_bounds))
+
+    def nearest_crossings(k0: int, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For steps ``k0 .. k0 + n - 1`` (``pred`` (n, 2) their predictions): the centreline crossing
+        of each epipolar line nearest to its prediction (NaN if none) and whether it lies within the
+        snap radius."""
+        sel = slice(chord_bounds[k0], chord_bounds[k0 + len(pred)])
+        c, own = chord_pts[sel], chord_line[sel] - k0
+        dist = np.hypot(c[:, 0] - pred[own, 0], c[:, 1] - pred[own, 1])
+        order = np.lexsort((dist, own))  # per line by distance; stable: ties keep the first
+        first = order[np.concatenate([[True], own[order][1:] != own[order][:-1]])] if len(order) else order
+        point = np.full_like(pred, np.nan)
+        ok = np.zeros(len(pred), bool)
+        point[own[first]] = c[first]
+        ok[own[first]] = dist[first] <= snap
+        return point, ok
 
     def update2_rings(which: str) -> Rings:
         """``keypoints.Rings`` for Algorithms 3/4, built on first use. Algorithm 3 ignores outline
@@ -683,113 +775,98 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
             main = rings_u[0] if which == "tip" else np.roll(rings_u[0], -(len(rings_u[0]) // 2), axis=0)
             lazy[which] = Rings([main] + rings_u[1:])
         return lazy[which]
-    width = float(thread.width)
-    snap = ip.snap_radius_widths * width
-    max_chord = ip.max_chord_widths * width
-    # the centreline crossings of every key point's epipolar line, computed in one batch
-    chords = ThreadOutline(rings_u).chords_of_lines(lines, max_chord) if epi else None
-    out_u = np.full((g, 2), np.nan)
-    pred_u_all = np.full((g, 2), np.nan)
-    start = thread.tip if start_right is None else np.asarray(start_right, dtype=float).reshape(2)
-    out_u[0] = pred_u_all[0] = calib.right.undistort(start.reshape(1, 2))[0]
-    steps = ["start"]
-    snapped = np.zeros(g, bool)
-    tangents = np.zeros((g, 2))
-    anchor_r = out_u[0]
-    n_tri = int(min(ip.triangle_k, len(geometry.vp)))
-    last_r = out_u[0]
-    lazy_tree: list = []
-    # the anchor of step k is always left key point k - 1 (matched or dropped): its virtual
-    # point neighbours in the left image and their left-image triangle terms, in one batch
-    anchor_plane = ip.triangle_plane == "anchor"
-    if anchor_plane and g > 1:
-        idx_all = np.asarray(geometry.vp.tree.query(kl[:-1], k=n_tri)[1]).reshape(g - 1, n_tri)
-        vl_all = geometry.vp_left_u[idx_all]
-        left_terms = _triangle_terms(kl_u[:-1], vl_all, ip.min_triangle_shape)
-        # right pixels of the neighbours at depth z: (z * proj + q)[:2] / (z * proj + q)[2]
-        proj_all = (geometry.rays[idx_all] @ calib.R.T) @ calib.right.K.T
-        q_right = calib.right.K @ calib.T
-        # depth of a pair (geometry.point_of_pair): the anchor's left ray and R @ ray, per step
-        kl_inv, kr_inv = np.linalg.inv(calib.left.K), np.linalg.inv(calib.right.K)
-        rays_anchor = kl_u[:-1] @ kl_inv[:, :2].T + kl_inv[:, 2]
-        rot_anchor = (rays_anchor @ calib.R.T).tolist()
-        ray_z = rays_anchor[:, 2].tolist()
-        (ka, kb, kc), (kd, ke, kf), (kg, kh, ki) = kr_inv.tolist()
-        tx, ty, tz = (float(v) for v in calib.T)
 
-        def anchor_depth(k: int, xr: np.ndarray) -> float:
-            u, v = float(xr[0]), float(xr[1])
-            w = kg * u + kh * v + ki
-            nx, ny = (ka * u + kb * v + kc) / w, (kd * u + ke * v + kf) / w
-            ax, ay, az = rot_anchor[k]
-            cx, cy = ax - nx * az, ay - ny * az
-            rx, ry = nx * tz - tx, ny * tz - ty
-            return ray_z[k] * (cx * rx + cy * ry) / max(cx * cx + cy * cy, 1e-18)
-
-    def nearest_crossing(k: int, p: np.ndarray) -> np.ndarray | None:
-        c = chords[k]
-        if not len(c):
-            return None
-        dist = np.hypot(c[:, 0] - p[0], c[:, 1] - p[1])
-        j = int(np.argmin(dist))
-        return c[j] if dist[j] <= snap else None
-
-    for k in range(1, g):
-        # Update 1: virtual points around the current pair, maximum triangle (Eq. 13)
-        anchor_l = kl_u[k - 1]
-        if anchor_plane:  # nearest in the left image, slid along their rays to the anchor depth
-            x = proj_all[k - 1] * anchor_depth(k - 1, anchor_r) + q_right
-            vl, vr = vl_all[k - 1], x[:, :2] / x[:, 2:]
-            terms = (left_terms[0][k - 1], left_terms[1][k - 1])
-        else:  # the virtual points nearest to the current key point in 3D, as they are
-            idx = geometry.vp.tree_3d.query(geometry.point_of_pair(anchor_l, anchor_r), k=n_tri)[1]
-            vr, vl, terms = geometry.vp_right_u[idx], geometry.vp_left_u[idx], None
-        best = _best_pair(anchor_l, anchor_r, vl, vr, ip.min_triangle_shape, terms)
-        if best is None:  # no admissible triangle (degenerate V^C near the point): keep the disparity
-            pred = kl_u[k] + (anchor_r - anchor_l)
-        else:  # Eq. 12: the affine of the virtual plane (its triangles passed the collinearity test)
-            i, j, _ = best
-            pred = _affine_point(np.array([anchor_l, vl[i], vl[j]]), (anchor_r, vr[i], vr[j]), kl_u[k])
-        point = None
-        if epi:
-            pred = _foot_on_line(pred, lines[k])
-            point = nearest_crossing(k, pred)
-            step = "epipolar"
-        pred_u_all[k] = pred
+    def update2(k: int, pred: np.ndarray, last_r: np.ndarray) -> tuple[np.ndarray, str]:
+        """Update 2 for step ``k``: Algorithm 3 off the contour, Algorithm 4 on it (the prediction
+        when both fail); in the epipolar variant slid onto the nearest crossing where there is one."""
+        main = rings_u[0]  # nearest main outline point: a tree when every step runs Update 2
+        if epi:  # a few queries per thread: cheaper without one
+            d2 = (main[:, 0] - pred[0]) ** 2 + (main[:, 1] - pred[1]) ** 2
+            near = int(np.argmin(d2))
+            dist = float(np.sqrt(d2[near]))
+        else:
+            if "tree" not in lazy:
+                lazy["tree"] = cKDTree(main)
+            dist, near = lazy["tree"].query(pred)
+        if dist > ip.update_distance_px:
+            step = "alg3"
+            a = arc0[int(near)]
+            use = update2_rings("far" if min(a, arc0[-1] - a) < near_tip_arc else "tip")
+            try:
+                point = out_of_edge_refinement(pred, use, width, params).point
+            except NotFoundError:
+                point = None
+        else:
+            step = "alg4"
+            res = on_edge_refinement(update2_rings("tip"), int(near), last_r, width, params)
+            point = None if res is None else res[0]
         if point is None:
-            # Update 2: Algorithm 3 off the contour, Algorithm 4 on it
-            if not lazy_tree:
-                lazy_tree.append(cKDTree(rings_u[0]))
-            dist, near = lazy_tree[0].query(pred)
-            if dist > ip.update_distance_px:
-                step = "alg3"
-                a = arc0[int(near)]
-                use = update2_rings("far" if min(a, arc0[-1] - a) < near_tip_arc else "tip")
-                try:
-                    point = out_of_edge_refinement(pred, use, width, params).point
-                except NotFoundError:
-                    point = None
-            else:
-                step = "alg4"
-                res = on_edge_refinement(update2_rings("tip"), int(near), last_r, width, params)
-                point = None if res is None else res[0]
-            if point is None:
-                point, step = pred, step + "-failed"
-            if epi:
-                c = nearest_crossing(k, point)
-                if c is not None:
-                    point, step = c, step + "+epipolar"
+            point, step = pred, step + "-failed"
+        if epi:
+            c, ok = nearest_crossings(k, point[None])
+            if ok[0]:
+                point, step = c[0], step + "+epipolar"
+        return point, step
+
+    # The iteration W_k -> W_{k+1} (Update 1, Eq. 12, Update 2). In the epipolar variant most steps
+    # end on a centreline crossing, a discrete choice: all remaining steps are evaluated at once
+    # from guessed anchors (the previous pass's crossings, at first those nearest to the tip's
+    # disparity, else the disparity of the closest guess before); the leading
+    # steps whose anchors were right are final, exactly as if run one by one. A step that needs
+    # more (Update 2, or a drop) runs on its own; ``variant = "paper"`` runs every step on its own.
+    anchor = np.full((g, 2), np.nan)  # the right point each step goes on from (matched or predicted)
+    anchor[0] = last_r = out_u[0]
+    crossing = np.zeros(g, bool)  # anchor[k] (k not final yet) is a crossing from the last pass
+    if epi:  # first guesses: the crossings nearest to the tip's disparity
+        first, crossing[:] = nearest_crossings(0, kl_u + (out_u[0] - kl_u[0]))
+        anchor[1:][crossing[1:]] = first[1:][crossing[1:]]
+    k = 1
+    while k < g:
+        if epi:
+            # all remaining steps, or only step k when the last pass found no crossing for it either
+            ks = np.arange(k, g if crossing[k] else k + 1)
+            # guesses: the last pass's crossings, else the disparity of the closest one before
+            src = np.maximum.accumulate(np.where(crossing[k - 1:], np.arange(k - 1, g), k - 1))
+            anchor[k:] = np.where(crossing[k:, None], anchor[k:], anchor[src[1:]] + kl_u[k:] - kl_u[src[1:]])
+            used = anchor[ks - 1]
+            pred = predict(ks, used)
+            point, ok = nearest_crossings(k, pred)
+            on_line = np.abs(np.einsum("ij,ij->i", np.nan_to_num(point), lines[ks, :2]) + lines[ks, 2])
+            right_input = np.concatenate([[True], np.all(point[:-1] == used[1:], axis=1)])
+            chain = ok & (on_line <= ip.max_epipolar_px) & right_input
+            n_final = len(chain) if chain.all() else int(np.argmin(chain))
+            if n_final:
+                fin = ks[:n_final]
+                out_u[fin], pred_u_all[fin], snapped[fin] = point[:n_final], pred[:n_final], True
+                tangents[fin] = point[:n_final] - np.vstack([last_r, point[:n_final - 1]])
+                steps.extend(["epipolar"] * n_final)
+                anchor[fin] = point[:n_final]
+                last_r = point[n_final - 1]
+                k += n_final
+            rest = ks[n_final:]  # the later steps' crossings: the next pass's guesses
+            crossing[rest] = ok[n_final:]
+            anchor[rest[ok[n_final:]]] = point[n_final:][ok[n_final:]]
+            if n_final == len(ks) or not right_input[n_final]:
+                continue
+            # step k had its right anchor, but no crossing near the prediction (or one off its line)
+            pred_k = pred[n_final]
+            point, step = (point[n_final], "epipolar") if ok[n_final] else update2(k, pred_k, last_r)
+        else:
+            pred_k = predict(np.array([k]), anchor[k - 1][None])[0]
+            point, step = update2(k, pred_k, last_r)
+        pred_u_all[k] = pred_k
         if epi:
             snapped[k] = step.endswith("epipolar")
             if abs(point @ lines[k][:2] + lines[k][2]) > ip.max_epipolar_px:
                 steps.append(step + "+dropped")
-                anchor_r = pred  # go on from the epipolar prediction
+                anchor[k] = pred_k  # go on from the epipolar prediction
+                k += 1
                 continue
         out_u[k] = point
         tangents[k] = point - last_r
         steps.append(step)
-        last_r = point
-        anchor_r = point
+        last_r = anchor[k] = point
+        k += 1
     if epi and ip.interpolate_depth:
         good = snapped.copy()
         good[0] = True  # the tip: an end point, matched in both directions
@@ -797,13 +874,11 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
             fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))
             arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
             far = None
-            pair = far_end_pair(calib, left, thread, params) if left is not None else None
-            if pair is not None:
-                outline = np.asarray(left.contour, dtype=float)
-                fi = int(cKDTree(outline).query(pair[0])[1])
-                t = _thread_arc(outline, fi, np.vstack([kl, pair[:1]]))
+            ends = far_end_pair(calib, left, thread, params) if left is not None else None
+            if ends is not None:
+                t = _thread_arc(np.asarray(left.contour, dtype=float), ends[0][0], kl)
                 arc = t[:-1]
-                far = (t[-1], calib.left.undistort(pair[:1])[0], calib.right.undistort(pair[1:])[0])
+                far = (t[-1], ends[1][0], ends[1][1])
             out_u[fill] = _interpolated_right(calib, kl_u, out_u, good, fill, arc, far)
             for k in fill:
                 steps[k] = steps[k].replace("+dropped", "") + "+depth"

@@ -38,7 +38,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -77,7 +77,8 @@ class Rings(list):
         ends = starts + np.array([len(r) for r in self]) - 1
         nxt[ends] = starts  # closed: the last point links back to the first
         self.next = nxt
-        self.tree = cKDTree(self.points)
+        # an unbalanced tree without compacted nodes builds ~40 % faster and answers ball queries as fast
+        self.tree = cKDTree(self.points, balanced_tree=False, compact_nodes=False)
         # outline elements spanning ~2 px of arc: the chord of the local tangent (Alg. 4 "tangent")
         main = self[0]
         seg = np.linalg.norm(np.diff(main, axis=0), axis=1)
@@ -130,6 +131,8 @@ class GraspRefinement:
     normal: np.ndarray         # unit direction of the refinement line
     foot: bool = True          # P_j is a foot of the click (a local minimum of its distance), not
                                # just the allowed outline point nearest to a click aimed at the tip
+    rings: "Rings | None" = field(default=None, repr=False, compare=False)  # the outlines it was
+                               # found on (reused by ``plan_keypoints``)
 
 
 def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, params) -> GraspRefinement:
@@ -178,7 +181,7 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     if pk is None:
         raise NotFoundError("no opposite thread edge found at the grasp click")
     i2 = pk.index if pk.ring == 0 else None
-    return GraspRefinement(0.5 * (pj + pk.point), float(j), i2, d, is_foot)
+    return GraspRefinement(0.5 * (pj + pk.point), float(j), i2, d, is_foot, rings)
 
 
 def on_edge_refinement(rings: list[np.ndarray], index: int, last_keypoint: np.ndarray, width: float,
@@ -361,13 +364,17 @@ class _Sections:
             # the segments' end points a then b, x and y apart (one array operation for both ends)
             self.xs, self.ys = np.concatenate([a[:, 0], b[:, 0]]), np.concatenate([a[:, 1], b[:, 1]])
             self.ends = np.hstack([a, b])  # rows (ax, ay, bx, by)
+            self.m = len(a)
         c = n0 * qy - n1 * qx
-        h = (n0 * self.ys - n1 * self.xs - c).reshape(2, -1)  # signed distances of the ends from the line
+        h = n0 * self.ys  # signed distances of the ends from the line, n0 y - n1 x - c (in place)
+        h -= n1 * self.xs
+        h -= c
+        ha, hb = h[:self.m], h[self.m:]
         lo, hi = -reach, reach
         neg, pos = None, None
-        hit = np.flatnonzero(h[0] * h[1] <= 0)
+        hit = (ha * hb <= 0).nonzero()[0]
         # the few crossings in Python floats (the same IEEE arithmetic, without numpy scalar overhead)
-        for (fa, fb), (ax, ay, bx, by) in zip(h[:, hit].T.tolist(), self.ends[hit].tolist()):
+        for fa, fb, (ax, ay, bx, by) in zip(ha[hit].tolist(), hb[hit].tolist(), self.ends[hit].tolist()):
             f = 0.0 if fa == fb else fa / (fa - fb)
             x = ax + f * (bx - ax) - qx
             y = ay + f * (by - ay) - qy
@@ -381,7 +388,8 @@ class _Sections:
 
 def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, width: float,
                      stop: np.ndarray | None = None, max_length: float = 1e5, one_sided: bool = True,
-                     curved: bool = True, step_widths: float = 1.0) -> tuple[np.ndarray, np.ndarray, bool]:
+                     curved: bool = True, step_widths: float = 1.0, bridge_turn: float = 0.5
+                     ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Follow the thread's centreline from ``start`` along ``direction`` through self-crossings.
 
     Every step of ``step_widths`` widths predicts the next centre with the recent curvature
@@ -392,7 +400,7 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     its expected half-width offset (the other replaced by a crossing strand's rim) keeps the
     heading and shifts by at most 0.2 width. A centre on a stretch traced before (the loop's
     first pass) does not count. Otherwise the prediction is retried straight, then the step is
-    bridged (half the recent turn), starting two steps back (their sections may already lean
+    bridged (turning by ``bridge_turn`` times the recent turn per step), starting two steps back (their sections may already lean
     towards the other strand) along the chord of the four steps before, for at most
     ``BRIDGE_WIDTHS`` widths (a shallow crossing with a wider, lifted strand is that long), so
     the trace goes straight on through a crossing; beyond that the thread has ended and the
@@ -403,6 +411,7 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     blind_max = max(int(np.ceil(BRIDGE_WIDTHS * width / step)), 3)
     recent = blind_max + 4  # steps behind the head that may lie within a width of it
     px, py = (float(v) for v in start)
+    gx, gy = (float(v) for v in stop) if stop is not None else (0.0, 0.0)  # Python floats: cheaper per step
     dx, dy = (float(v) for v in np.asarray(direction, float) / max(np.linalg.norm(direction), 1e-12))
     cap = int(max_length / (0.25 * step)) + 4  # a bound on the steps
     pts, heads, seen, turns = np.empty((cap, 2)), np.empty((cap, 2)), np.zeros(cap, bool), np.zeros(cap)
@@ -427,7 +436,8 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
             if ok and k > recent:  # not back onto a strand already traced (the loop)
                 cx, cy = qx - mid * ey, qy + mid * ex
                 off = pts[:k - recent] - (cx, cy)
-                ok = bool((off * off).sum(axis=1).min() > w_run * w_run)
+                off *= off
+                ok = bool((off[:, 0] + off[:, 1]).min() > w_run * w_run)
             if ok:
                 break
         if ok and not both:  # one edge only (a crossing's rim): hold the heading, shift at most 0.2 w
@@ -438,7 +448,10 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
             nx, ny = cx - px, cy - py
             nn = max(math.hypot(nx, ny), 1e-12)
             nx, ny = nx / nn, ny / nn
-            turn = (0.6 * turn + 0.4 * math.atan2(dx * ny - dy * nx, dx * nx + dy * ny)) if curved else 0.0
+            if not curved:
+                turn = 0.0
+            elif not blind:  # the first section after a bridge may still lean: keep the turn from before it
+                turn = 0.6 * turn + 0.4 * math.atan2(dx * ny - dy * nx, dx * nx + dy * ny)
             w_run = 0.9 * w_run + 0.1 * (b - a)
             blind = 0
         else:  # bridge half-way between the curved and the straight prediction
@@ -451,7 +464,7 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
                 hx, hy = pts[k - 1] - pts[k - 1 - m]
                 hn = max(math.hypot(hx, hy), 1e-12)
                 dx, dy, turn = hx / hn, hy / hn, turns[k - 1]
-            c, sn = math.cos(0.5 * turn), math.sin(0.5 * turn)
+            c, sn = math.cos(bridge_turn * turn), math.sin(bridge_turn * turn)
             nx, ny = c * dx - sn * dy, sn * dx + c * dy
             cx, cy = px + step * nx, py + step * ny
             blind += 1
@@ -460,8 +473,8 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
         length += math.hypot(cx - px, cy - py)
         if stop is not None:
             sx, sy = cx - px, cy - py
-            f = min(max(((stop[0] - px) * sx + (stop[1] - py) * sy) / max(sx * sx + sy * sy, 1e-12), 0.0), 1.0)
-            if math.hypot(px + f * sx - stop[0], py + f * sy - stop[1]) < 1.5 * w_run:
+            f = min(max(((gx - px) * sx + (gy - py) * sy) / max(sx * sx + sy * sy, 1e-12), 0.0), 1.0)
+            if math.hypot(px + f * sx - gx, py + f * sy - gy) < 1.5 * w_run:
                 pts[k], heads[k], seen[k] = stop, (nx, ny), True
                 k += 1
                 reached = True
@@ -491,9 +504,10 @@ def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndar
                  max_length: float):
     """(points, normals) tip->grasp and grasp->end along the traced centreline, or None.
 
-    The trace is run in four variants (``trace_centreline``: with one-edge sections and the
+    The trace is run in five variants (``trace_centreline``: with one-edge sections and the
     curvature prediction; without one-edge sections; with straight predictions; with half-width
-    steps), since which one gets through a given crossing differs;
+    steps; bridging a crossing along the full recent turn, for a small loop whose strand leaves
+    the crossing still curving), since which one gets through a given crossing differs;
     of the traces that reach the grasp and whose centreline (tip -> grasp -> end) passes within
     ``w + 1`` px (half a width + tolerance) of at least 90 % of the points of the loops' inner
     outlines (the holes; a trace that turned onto the other strand at a crossing leaves the
@@ -501,13 +515,14 @@ def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndar
     passing near 98 % of them ends the search). None when no trace qualifies (the caller walks the outline instead).
     """
     best, best_cover = None, 0.0
-    for one_sided, curved, sw in ((True, True, 1.0), (False, True, 1.0), (True, False, 1.0), (True, True, 0.5)):
+    for one_sided, curved, sw, bt in ((True, True, 1.0, 0.5), (False, True, 1.0, 0.5), (True, False, 1.0, 0.5),
+                                      (True, True, 0.5, 0.5), (True, True, 1.0, 1.0)):
         tr, hd, reached = trace_centreline(rings, tip, into, width, stop=grasp, max_length=max_length,
-                                           one_sided=one_sided, curved=curved, step_widths=sw)
+                                           one_sided=one_sided, curved=curved, step_widths=sw, bridge_turn=bt)
         if not reached:
             continue
         tail, thd, _ = trace_centreline(rings, grasp, hd[-1], width, max_length=max_length, one_sided=one_sided,
-                                        curved=curved, step_widths=sw)
+                                        curved=curved, step_widths=sw, bridge_turn=bt)
         near, _ = cKDTree(np.vstack([tr, tail])).query(rings.points, distance_upper_bound=width + 1.0)
         near = np.isfinite(near)
         cover = float(np.mean(near))
@@ -547,13 +562,36 @@ def refine_grasp(rings: Rings, grasp_click: np.ndarray, width: float, params) ->
     return grasp
 
 
+def _loop_side(closed: np.ndarray, s: np.ndarray, first_stop: float, last_stop: float, loops: list[np.ndarray],
+               width: float, shorter_rev: bool) -> bool:
+    """Which way to walk the outline from the tip to the grasp when it encloses loops (Fig. 14):
+    reversed or not. A loop between the tip and the grasp is part of the thread up to the
+    grasp, and only one side of the outline runs round it (the other cuts across the crossing);
+    the side passing within ``1.5 w + 1`` px of more of the loops' inner outlines wins, when
+    one of them passes near at least half of them. Otherwise the shorter side
+    (``shorter_rev``), as without loops."""
+    inner = np.vstack(loops)
+    reach = 1.5 * width + 1.0
+    cover = []
+    for side in (closed[s <= first_stop], closed[s >= last_stop]):
+        if len(side) == 0:
+            cover.append(0.0)
+            continue
+        d, _ = cKDTree(side).query(inner, distance_upper_bound=reach)
+        cover.append(float(np.mean(np.isfinite(d))))
+    if max(cover) < 0.5 or abs(cover[0] - cover[1]) < 0.1:
+        return shorter_rev
+    return cover[1] > cover[0]
+
+
 def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray, grasp_click: np.ndarray,
                    width: float, params, darkness: np.ndarray | None = None, origin=(0.0, 0.0),
                    threshold: float = 0.0, grasp: GraspRefinement | None = None,
                    tip_axis: np.ndarray | None = None) -> KeyPoints:
     """Key points from the tip to the grasp (stop criteria), plus the Fig. 14 second set.
 
-    ``grasp``: a ``refine_grasp`` result for this outline, computed here when not given.
+    ``grasp``: a ``refine_grasp`` result for this outline, computed here when not given (its
+    ``Rings`` are reused when they hold these outlines).
     ``tip_axis``: unit thread axis at the tip pointing out of it (``ccic.centreline_tip``).
 
     When the outline encloses a loop (a hole larger than ``(2 w)^2``), the key points are not
@@ -561,11 +599,15 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     on the other: the thread is traced from the tip through the crossing (``trace_centreline``)
     to the grasp, key points every ``eta_2`` of traced arc, and on from the grasp to the
     thread's other end for the second set (Fig. 14). If the trace misses the grasp, the outline
-    walk is used.
+    walk is used, on the side that runs round a loop lying between the tip and the grasp
+    (``_loop_side``).
     """
     kp = params.keypoints
     eta = float(kp.eta_2)
-    rings = Rings([closed] + holes)
+    given = [closed] + list(holes)
+    rings = grasp.rings if grasp is not None else None
+    if rings is None or len(rings) != len(given) or not all(np.array_equal(a, b) for a, b in zip(given, rings)):
+        rings = Rings(given)  # the grasp was refined on other outlines (or not at all)
     if grasp is None:
         grasp = refine_grasp(rings, grasp_click, width, params)
     s = arc_length(closed)
@@ -581,6 +623,9 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     forward = min(stops)
     backward = total - max(stops)
     rev = backward < forward
+    big_holes = [h for h in holes if abs(cv2.contourArea(h.astype(np.float32))) > (2.0 * width) ** 2]
+    if big_holes:  # should the trace below fail: walk the side that runs round the loop(s)
+        rev = _loop_side(closed, s, min(stops), max(stops), big_holes, width, rev)
     if rev:  # walk the other way: same outline, reversed, still starting at the tip
         closed = np.roll(closed[::-1], 1, axis=0)
         s = arc_length(closed)
@@ -600,7 +645,6 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     if pts:
         last = pts[-1]
     extra_pts, extra_n = [], []
-    big_holes = [h for h in holes if abs(cv2.contourArea(h.astype(np.float32))) > (2.0 * width) ** 2]
     traced = None
     if big_holes:  # a loop: the outline walk would skip it, follow the thread itself instead
         into = -np.asarray(tip_axis, float) if tip_axis is not None else (pts[0] - tip if pts else None)

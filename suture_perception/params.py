@@ -54,6 +54,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "max_hole_area": Spec(float, "Holes in the mask smaller than this are filled (px^2).", 0.0, 1e6),
         "max_hole_width": Spec(float, "Holes thinner on average (2 area / perimeter) are filled too (px).", 0.0, 100.0),
         "min_blob_area": Spec(float, "Mask pieces smaller than this are removed (px^2).", 0.0, 1e6),
+        "hysteresis": Spec(float, "Mask pixels down to this fraction of the local threshold are kept when joined "
+                           "to pixels above it (1 = no hysteresis).", 0.1, 1.0),
+        "retry_hysteresis": Spec(float, "hysteresis of the second pass (thread found misses the grasp click).",
+                                 0.1, 1.0),
     },
     "contour": {
         "max_iterations": Spec(int, "Layer 3: cap on layer-2 repetitions (Alg. 2 step 3).", 1, 1000),
@@ -64,11 +68,19 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "p_1": Spec(float, "Eq. 6: scale of the end-to-end width d_1 in exp(d_1/p_1 - 1) (px).", 1e-3, 1e4),
         "p_2": Spec(float, "Eq. 6: weight of the tip-to-click distance d_2 (1/px).", 0.0, 1e3),
         "p_3": Spec(float, "Eq. 6: weight of 1/n, n = piece length in contour elements (original px).", 0.0, 1e6),
+        "p_4": Spec(float, "Added to Eq. 6: weight of a candidate's contrast deficit 1 - c/peak (darkness on its "
+                           "mid-line near the tip over the thread contrast at the tip click; 0 = off).", 0.0, 1e3),
         "roi_size": Spec(int, "Side of the square RoI around the tip click (px).", 16, 2048),
         "retry_roi_size": Spec(int, "Side of the larger RoI of a second pass when the first finds no tip (px).", 16, 4096),
         "max_d1": Spec(float, "Property 2: candidates with end-to-end distance d_1 above this are rejected (px).", 1.0, 1e4),
         "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).", 0.0, 180.0),
         "tip_offset": Spec(float, "Centreline end = contour tip moved back by this many thread widths.", 0.0, 2.0),
+        "fibre_ratio": Spec(float, "A tip protrusion narrower than this many thread widths for more than one width of "
+                                   "arc is a frayed fibre: the tip is taken where the full-width thread ends (0 = off).",
+                            0.0, 1.0),
+        "exit_widths": Spec(float, "Two ends of one thread in the tip RoI: a grasp within this many widths of the "
+                                   "other end is at the exit point; one short of an end by more (within 2 eta_2) "
+                                   "marks that end as the cut tip (0 = off).", 0.0, 20.0),
     },
     "keypoints": {
         "eta_2": Spec(int, "Key point spacing, in original pixels of contour length (paper: 25 elements).", 2, 500),

@@ -100,6 +100,8 @@ def _merge_duplicates(kl: np.ndarray, kr: np.ndarray, min_spacing_px: float) -> 
     The tip (first) and the grasp (last) are always kept; inner points too close to the grasp
     are dropped instead."""
     sp = max(min_spacing_px, 1e-9)
+    if np.all(np.linalg.norm(np.diff(kl, axis=0), axis=1) >= sp):
+        return kl, kr  # every point is far enough from its predecessor: nothing to merge
     keep = [0]
     for i in range(1, len(kl) - 1):
         if np.linalg.norm(kl[i] - kl[keep[-1]]) >= sp:

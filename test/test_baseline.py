@@ -114,3 +114,27 @@ def test_chords_of_many_lines_equal_centre_crossings_per_line():
         np.testing.assert_allclose(got, want)
         found += len(want)
     assert found >= 5
+
+
+@pytest.mark.parametrize("epipole", [[-4000.0, 300.0, 1.0], [1.0, 0.02, 0.0], [210.0, 190.0, 1.0]],
+                         ids=["finite", "at-infinity", "inside-outline"])
+def test_chords_through_a_common_point_equal_the_dense_test(epipole):
+    # many epipolar-like lines through one point: the pencil search must give exactly the dense result
+    t = np.linspace(0, 2 * np.pi, 6000, endpoint=False)
+    outer = np.column_stack([200 + 150 * np.cos(t) + 20 * np.cos(7 * t), 200 + 100 * np.sin(t)])
+    hole = np.column_stack([200 + 40 * np.cos(t[::4]), 200 + 30 * np.sin(t[::4])])
+    outline = ThreadOutline([outer, hole])
+    e = np.asarray(epipole, float)
+    rng = np.random.default_rng(1)
+    through = np.column_stack([rng.uniform(60, 340, 40), rng.uniform(110, 290, 40), np.ones(40)])
+    lines = np.cross(e, through)  # the line through e and each point
+    lines /= np.linalg.norm(lines[:, :2], axis=1, keepdims=True)
+    lines[5] = np.nan  # an undefined line crosses nothing and spoils nothing
+    dense = outline.chords_of_lines(lines, 400.0)
+    pencil = outline.chords_of_lines(lines, 400.0, epipole=e)
+    assert sum(len(c) for c in dense) >= 40
+    assert len(dense[5]) == 0
+    for a, b in zip(dense, pencil):
+        np.testing.assert_array_equal(a, b)
+    # the pencil search proper runs only where a pencil line clears the outline
+    assert (outline._pencil_candidates(lines, e) is None) == (epipole[2] == 1.0 and epipole[0] > 0)

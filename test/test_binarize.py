@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from left_scene import arc, centreline_distance, render
+from suture_perception import binarize as binarize_module
 from suture_perception.binarize import (binarize, clean_mask, darkness, darkness_image, gray_channel,
                                         threshold_level, well_composed)
 from suture_perception.errors import NotFoundError
@@ -135,3 +136,28 @@ def test_band_of_a_box_inside_a_dark_piece_uses_labels(params):
     assert select_band(m, [(188, 8, 194, 14)], 4, (200, 200)) == (184, 4, 198, 18)
     with pytest.raises(NotFoundError):
         select_band(m, [(0, 190, 10, 200)], 4, (200, 200))
+
+
+def test_hysteresis_keeps_pixels_joined_to_the_mask_and_drops_detached_ones():
+    q = np.zeros((9, 30), np.float32)
+    q[4, 2:10] = 1.5                                        # the thread
+    q[4, 10:18] = 0.8                                       # a stretch of lower contrast (highlight)
+    q[4, 18:28] = 1.5                                       # the thread again
+    q[7, 5:12] = 0.9                                        # something faint, not touching it
+    assert binarize_module.hysteresis(q, 1.0) is q          # 1 = off
+    out = binarize_module.hysteresis(q, 0.75)
+    assert (out[4, 2:28] > 1.0).all()                       # the dip is bridged
+    np.testing.assert_array_equal(out[7], q[7])             # detached faint pixels unchanged
+    assert not (binarize_module.hysteresis(q, 0.85)[4, 10:18] > 1.0).any()  # dip below the low level
+
+
+def test_retry_hysteresis_joins_a_thread_cut_by_a_low_contrast_stretch(params):
+    img = np.full((200, 400, 3), 200, np.uint8)
+    img[99:102, 50:350] = 40                                # a thread 80 % darker than the background
+    img[99:102, 180:220] = 100                              # a stretch of 50 % contrast (highlight)
+    tip, grasp = (60, 80), (300, 120)
+    s = params.contour.upsample
+    row = lambda band: band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
+    assert not row(binarize(img, params, tip, grasp)).all()     # the first pass: cut
+    retry = params.replace(binarize__hysteresis=params.binarize.retry_hysteresis)
+    assert row(binarize(img, retry, tip, grasp)).all()          # with hysteresis: continuous

@@ -108,3 +108,49 @@ def test_centreline_tip_is_half_a_width_behind_the_contour_tip(width):
     assert abs(w - width) < 0.1
     t0 = curve[0] - curve[20]
     assert np.dot(axis, t0 / np.linalg.norm(t0)) > 0.99
+
+
+def test_blob_inside_the_roi_is_scored_by_its_width(params):
+    """Eq. 6's d_1 of an outline wholly inside the RoI is its width at the tip, not 0: a short
+    wide dark piece (a vessel) right at the click loses to the thread end leaving the RoI."""
+    m = _thread_mask((300, 300), (150, 160), (150, 299), 4)          # thread ending at (150, 160)
+    cv2.line(m, (95, 95), (135, 125), 1, 13)                          # 13 px wide blob, all inside
+    click = np.array([128.0, 125.0])
+    cs = _contours(m)
+    cands = ccic.roi_candidates(cs, (28, 25, 228, 225), click, params, 1)
+    blob = [c for c in cands if np.all(cs[c.contour][:, 0] < 145)]
+    assert blob and min(c.d1 for c in blob) > 8.0
+    best = ccic.select_candidate(cands)
+    assert np.linalg.norm(cs[best.contour][best.tip_index] - [150, 158]) < 3.0
+
+
+@pytest.mark.parametrize("ratio, near", [(0.5, True), (0.0, False)])
+def test_frayed_fibre_is_not_the_tip(params, ratio, near):
+    """A thin fibre sticking 18 px out of a 7 px thread: with ``fibre_ratio`` the tip is where the
+    full-width thread ends; without it, the fibre's point is taken (the paper's sharpest point)."""
+    m = _thread_mask((300, 300), (150, 150), (150, 299), 7)           # round end, centreline end (150, 150)
+    cv2.line(m, (151, 149), (157, 132), 1, 2)                         # the fibre
+    cs = _contours(m)
+    best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([140.0, 130.0]), params, 1))
+    closed = ccic.close_from_tip(cs[best.contour], best.tip_index)
+    assert np.linalg.norm(closed[0] - [157, 132]) < 3.0               # Eq. 5: the fibre's point is sharpest
+    tip, width, _ = ccic.centreline_tip(closed, 1, params.ccic.tip_offset, ratio)
+    assert (np.linalg.norm(tip - [150, 150]) < 2.0) == near
+    assert (abs(width - 7.0) < 1.5) == near                           # the fibre's width is no thread width
+
+
+@pytest.mark.parametrize("p_4, dark_wins", [(None, True), (0.0, False)])
+def test_pale_candidate_loses_by_contrast(params, p_4, dark_wins):
+    """``with_contrast``: a pale end (a vessel, r = 0.4) right at the click against the thread's
+    end (r = 0.8) 30 px away; Eq. 6 alone takes the pale one, the contrast term the thread."""
+    pale = _thread_mask((300, 300), (120, 120), (120, 299), 4)
+    dark = _thread_mask((300, 300), (170, 100), (170, 299), 4)
+    darkness = (0.4 * pale + 0.8 * dark).astype(np.float32)
+    cs = _contours(pale | dark)
+    click = np.array([122.0, 118.0])
+    p = params if p_4 is None else params.replace(ccic__p_4=p_4)
+    cands = [c for c in ccic.roi_candidates(cs, (22, 18, 222, 218), click, p, 1) if c.valid]
+    cands = ccic.with_contrast(cands, cs, darkness, (0.0, 0.0), 0.8, p)
+    best = ccic.select_candidate(cands)
+    assert best.contrast == pytest.approx(1.0 if dark_wins else 0.5, abs=0.05)
+    assert (np.linalg.norm(cs[best.contour][best.tip_index] - [170, 100]) < 3.0) == dark_wins

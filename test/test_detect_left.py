@@ -8,6 +8,7 @@ from left_scene import arc, centreline_distance, render
 from suture_perception.detect import DetectionResult, detect
 from suture_perception.errors import InputError, NotFoundError
 from suture_perception.params import load_params
+from suture_perception.synth import grasp_truth
 
 STAGES = {"binarize_s", "contour_s", "ccic_s", "keypoints_s", "total_s"}
 
@@ -118,9 +119,23 @@ def test_synthetic_scenes_within_8_px(scene_cache, params, scenario):
     tr = scene.truth
     res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params)
     assert np.linalg.norm(res.left.tip - np.asarray(tr["tip_left"])) < 8.0
-    assert np.linalg.norm(res.left.grasp - np.asarray(tr["grasp_left"])) < 8.0
+    assert np.linalg.norm(res.left.grasp - np.asarray(grasp_truth(tr)["left"])) < 7.0
     kp = np.vstack([res.left.keypoints, res.left.keypoints_extra])
     assert centreline_distance(kp, np.asarray(tr["centreline_left"])).mean() < 1.0
+
+
+def test_mask_broken_short_of_the_grasp_click_is_retried(scene_cache, params):
+    """1x seed 17: the thread fades just before the grasp click's foot; the first pass's outline
+    ends there, the retry (lower floor, hysteresis) follows the thread on to the foot."""
+    tr = scene_cache.get("1x", 17).truth
+    left = scene_cache.get("1x", 17).left
+    foot = np.asarray(grasp_truth(tr)["left"])
+    no_retry = params.replace(binarize__retry_floor_frac=params.binarize.floor_frac,
+                              binarize__retry_hysteresis=params.binarize.hysteresis)
+    first = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], no_retry)
+    assert np.linalg.norm(first.left.grasp - foot) > 5.0
+    res = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params)
+    assert np.linalg.norm(res.left.grasp - foot) < 3.0
 
 
 def test_closed_shape_both_clicks_pick_the_ends(params):
@@ -141,3 +156,36 @@ def test_closed_shape_both_clicks_pick_the_ends(params):
     assert centreline_distance(left.keypoints, curve).max() < 1.0
     along = np.unwrap(np.arctan2(*(left.keypoints - centre).T[::-1]))  # angle along the circle
     assert np.all(np.diff(along) > 0)
+
+
+def _exit_scene():
+    """A thread laid round so that its exit point (the grasp, thread below it) lies about 65 px
+    from its cut tip (thread to the left of it), the two ends at a right angle (as in a heart)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    corners = np.array([[400.0, 300.0], [200.0, 300.0], [200.0, 550.0], [440.0, 550.0], [440.0, 340.0]])
+    seg = np.linalg.norm(np.diff(corners, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.arange(0.0, s[-1], 0.25)
+    curve = np.stack([np.interp(t, s, corners[:, 0]), np.interp(t, s, corners[:, 1])], 1)
+    curve = gaussian_filter1d(curve, 60, axis=0, mode="nearest")   # round corners, straight ends
+    return curve, render(curve, width=3.5, seed=9)
+
+
+@pytest.mark.parametrize("exit_widths, at_tip", [(None, True), (0.0, False)])
+def test_grasp_short_of_an_end_marks_it_as_the_cut_tip(params, exit_widths, at_tip):
+    """The grasp click lies beside the exit end; its foot on the tip's strand is 9 px (3 widths)
+    short of the tip. By click distances alone the exit end would be the tip; the exit-point
+    rule (Sec. IV-D: grasp at the exit point, never just short of a cut tip) assigns the ends
+    right. ``0`` turns the rule off (the click-distance assignment, wrong here)."""
+    curve, img = _exit_scene()
+    tip, exit_point = curve[0], curve[-1]
+    tip_click, grasp_click = np.array([433.0, 310.0]), np.array([385.0, 343.0])
+    assert np.linalg.norm(tip_click - exit_point) < np.linalg.norm(tip_click - tip)
+    p = params if exit_widths is None else params.replace(ccic__exit_widths=exit_widths)
+    left = detect(img, tip_click, grasp_click, p).left
+    assert (np.linalg.norm(left.tip - tip) < 1.5) == at_tip
+    if at_tip:
+        assert np.linalg.norm(left.grasp - exit_point) < 6.0
+        assert centreline_distance(left.keypoints, curve).max() < 1.0
+

@@ -9,7 +9,7 @@ import pytest
 from suture_perception.errors import InputError, NotFoundError
 from suture_perception.ipdic import (
     _affine_exact,
-    _affine_point,
+    _affine_points,
     affine_from_pairs,
     apply_affine,
     max_virtual_triangle,
@@ -279,9 +279,25 @@ def test_contour_signature_and_pearson():
     assert abs(ipdic.pearson(sig, ipdic.contour_signature(turned, 60.0, 16))) < 1e-6
 
 
-def test_scalar_affine_prediction_equals_the_affine_map():
+def test_batched_affine_prediction_equals_the_affine_map():
     rng = np.random.default_rng(7)
-    for _ in range(20):
-        left3, right3, p = rng.uniform(0, 1000, (3, 2)), rng.uniform(0, 1000, (3, 2)), rng.uniform(0, 1000, 2)
-        want = apply_affine(_affine_exact(left3, right3), p)
-        np.testing.assert_allclose(_affine_point(left3, tuple(right3), p), want, rtol=1e-9, atol=1e-6)
+    left3, right3, p = rng.uniform(0, 1000, (20, 3, 2)), rng.uniform(0, 1000, (20, 3, 2)), rng.uniform(0, 1000, (20, 2))
+    want = np.array([apply_affine(_affine_exact(a, b), q) for a, b, q in zip(left3, right3, p)])
+    got = _affine_points(tuple(left3.transpose(1, 0, 2)), tuple(right3.transpose(1, 0, 2)), p)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-6)
+
+
+def test_batched_iteration_equals_step_by_step(params):
+    # Each step depends only on the steps before it (the iteration is sequential): matching a prefix
+    # of the key points must reproduce the same predictions and steps as matching all of them, even
+    # though the epipolar variant evaluates later steps in batches from guessed anchors.
+    calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
+    det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
+    thread = ipdic.find_right_tip(right_img, det, calib, params)
+    p = params.replace(ipdic__interpolate_depth=False)
+    full = ipdic.match_ipdic(calib, det.keypoints, thread, p)
+    assert len(det.keypoints) >= 12 and full.steps.count("epipolar") >= 8
+    for m in (2, 5, len(det.keypoints) // 2):
+        part = ipdic.match_ipdic(calib, det.keypoints[:m], thread, p)
+        assert part.steps == full.steps[:m]
+        np.testing.assert_allclose(part.predicted, full.predicted[:m], atol=1e-9)

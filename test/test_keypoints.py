@@ -153,3 +153,22 @@ def test_grasp_click_aimed_at_the_tip_has_no_foot(params):
     assert not g.foot
     beside_middle = curve[400] + 30.0 * n
     assert K.out_of_edge_refinement(beside_middle, K.Rings([ring]), 4.0, params).foot
+
+
+def test_plan_keypoints_reuses_the_grasp_outlines_with_the_same_result(params):
+    from suture_perception import detect as D
+
+    curve = loop()
+    img = render(curve, width=3.5, seed=4)
+    g = int(0.85 * len(curve))
+    n, _ = _normal_at(curve, g)
+    left = D.detect(img, curve[0] + [20.0, -25.0], curve[g] + 30.0 * n, params).left
+    closed, holes, click = left.contour, left.holes, curve[g] + 30.0 * n
+    rings = K.Rings([closed] + holes)
+    grasp = K.refine_grasp(rings, click, left.thread_width, params)
+    assert grasp.rings is rings
+    shared = K.plan_keypoints(closed, holes, left.tip, click, left.thread_width, params, grasp=grasp)
+    own = K.plan_keypoints(closed, holes, left.tip, click, left.thread_width, params)
+    assert len(shared.keypoints) >= 5 and len(shared.extra) >= 3       # the traced (loop) path
+    np.testing.assert_array_equal(shared.keypoints, own.keypoints)
+    np.testing.assert_array_equal(shared.extra, own.extra)

@@ -82,6 +82,10 @@ def test_every_scenario_renders(scene_cache, scenario):
     d = np.subtract(clicks["grasp"], t["grasp_left"])
     assert 20 - 1e-6 <= abs(d[0] * tangent[1] - d[1] * tangent[0]) <= 60 + 1e-6
     assert abs(d @ tangent) <= 6 + 1e-6
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(cl, axis=0), axis=1))])
+    for key, target in (("tip", 0), ("grasp", g)):  # no other stretch of thread nearer a click
+        nearest = int(np.argmin(np.linalg.norm(cl - clicks[key], axis=1)))
+        assert abs(arc[nearest] - arc[target]) <= 100.0
     for p in clicks.values():
         assert 0 <= p[0] < W and 0 <= p[1] < H
 

@@ -6,8 +6,9 @@ procedural background (``texture.py``), a thread shape (``curves.py``) placed so
 whole thread is inside both images, rendered in both views (``render.py``). The truth
 (metres in the left optical frame, pixels of the original images) is the exact geometry the
 images were rendered from. The clicks imitate the operator of paper Section IV-A: the tip
-click 20-70 px off in a random direction, the grasp click 20-60 px to the side of the thread;
-``grasp_designated`` is the centreline point that grasp click designates (``designated_grasp``).
+click 20-70 px off in a random direction, the grasp click 20-60 px to the side of the thread,
+each nearer its target's stretch of thread than any other; ``grasp_designated`` is the
+centreline point that grasp click designates (``designated_grasp``).
 """
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ from .texture import add_lint, add_puncture, make_texture
 
 THREAD_MARGIN_PX = 25.0   # whole thread at least this far inside both images
 TIP_MARGIN_PX = 45.0      # the tip at least this far from every border
+GRASP_WINDOW_PX = 100.0   # a click designates a centreline point within this arc of the intended one
 
 # BGR reflectance of dyed silk / braided polyester threads
 _THREAD_COLOURS = {
@@ -323,7 +325,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-12)
 
 
-def designated_grasp(truth: dict, window_px: float = 100.0) -> dict:
+def designated_grasp(truth: dict, window_px: float = GRASP_WINDOW_PX) -> dict:
     """The grasp point the grasp click designates: the foot of the click on the true left
     centreline, searched within ``window_px`` of arc (left pixels) around the intended grasp
     sample ``grasp_index`` (so another pass of a looped thread is never taken).
@@ -363,19 +365,28 @@ def grasp_truth(truth: dict) -> dict:
 
 def _clicks(rng: np.random.Generator, uv: np.ndarray, g: int) -> dict:
     """Operator clicks: tip 20-70 px off in a random direction; grasp 20-60 px to the side of
-    the thread (perpendicular to its image tangent) with a small tangential error."""
+    the thread (perpendicular to its image tangent) with a small tangential error. Each click is
+    nearer the intended stretch of the thread (within ``GRASP_WINDOW_PX`` of arc of its target)
+    than any other: an operator does not click closer to another strand of a looped or closed
+    thread, or to its other end, than to the point meant - such a click designates that other
+    point (Algorithm 3 refines a click onto the nearest contour)."""
     inside = lambda p: 5 <= p[0] <= WIDTH - 6 and 5 <= p[1] <= HEIGHT - 6  # noqa: E731
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
+
+    def designates(click: np.ndarray, target: int) -> bool:  # no other stretch nearer the click
+        return abs(s[int(np.argmin(np.linalg.norm(uv - click, axis=1)))] - s[target]) <= GRASP_WINDOW_PX
+
     for _ in range(1000):
         a = rng.uniform(0, 2 * math.pi)
         tip = uv[0] + rng.uniform(20, 70) * np.array([math.cos(a), math.sin(a)])
-        if inside(tip):
+        if inside(tip) and designates(tip, 0):
             break
     k = 20
     tangent = _unit(uv[min(g + k, len(uv) - 1)] - uv[max(g - k, 0)])
     normal = np.array([-tangent[1], tangent[0]])
     for _ in range(1000):
         grasp = uv[g] + rng.choice([-1, 1]) * rng.uniform(20, 60) * normal + rng.uniform(-6, 6) * tangent
-        if inside(grasp):
+        if inside(grasp) and designates(grasp, g):
             break
     return {"tip": tip.tolist(), "grasp": grasp.tolist()}
 
