@@ -400,12 +400,18 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     its expected half-width offset (the other replaced by a crossing strand's rim) keeps the
     heading and shifts by at most 0.2 width. A centre on a stretch traced before (the loop's
     first pass) does not count. Otherwise the prediction is retried straight, then the step is
-    bridged (turning by ``bridge_turn`` times the recent turn per step), starting two steps back (their sections may already lean
-    towards the other strand) along the chord of the four steps before, for at most
+    bridged (turning by ``bridge_turn`` times the recent turn per step), starting two steps back
+    (their sections may already lean towards the other strand; only when both are centres on
+    the thread, not right after a bridge) along the chord of the four steps before, for at most
     ``BRIDGE_WIDTHS`` widths (a shallow crossing with a wider, lifted strand is that long), so
     the trace goes straight on through a crossing; beyond that the thread has ended and the
-    bridged tail is dropped. With ``stop`` the trace ends where it passes within 1.5 widths of
-    it. Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
+    bridged tail is dropped. While bridging, a section meeting a single edge within a width of
+    the prediction (the bridge drifted off beside a curving thread) is taken again half a width
+    beyond that edge; the first single-thread section after a bridge moves the centre onto the
+    thread but keeps the bridge's heading and turn (that offset is the bridge's drift, not the
+    thread's direction); unless the next step finds the thread too, it was the other strand's
+    rims and the bridge goes on from before it. With ``stop`` the trace ends where it passes
+    within 1.5 widths of it. Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
     """
     step = max(step_widths * float(width), 2.5 * step_widths)
     blind_max = max(int(np.ceil(BRIDGE_WIDTHS * width / step)), 3)
@@ -416,7 +422,7 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     cap = int(max_length / (0.25 * step)) + 4  # a bound on the steps
     pts, heads, seen, turns = np.empty((cap, 2)), np.empty((cap, 2)), np.zeros(cap, bool), np.zeros(cap)
     pts[0], heads[0], seen[0], k = (px, py), (dx, dy), True, 1
-    w_run, turn, blind, length, reached, rolled = float(width), 0.0, 0, 0.0, False, 0
+    w_run, turn, blind, length, reached, recaptured = float(width), 0.0, 0, 0.0, False, 0
     section = _Sections(rings, 10.0 * max(width, 2.5) + 4.0)
     while length < max_length and k < cap - 1:
         ok = False
@@ -425,11 +431,19 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
             ex, ey = c * dx - sn * dy, sn * dx + c * dy
             qx, qy = px + step * ex, py + step * ey
             a, b = section(qx, qy, -ey, ex, 2.0 * w_run)
+            centred = 1.6 if blind else 0.8  # after a bridge: its drift
+            if blind and (a is None) != (b is None) and abs(a if b is None else b) <= w_run:
+                # a bridge drifting off beside the thread: its one edge in reach is the near rim,
+                # the thread lies half a width beyond it (a section there must find both rims)
+                t = a - 0.5 * w_run if b is None else b + 0.5 * w_run
+                qx, qy = qx - t * ey, qy + t * ex
+                a, b = section(qx, qy, -ey, ex, 2.0 * w_run)
+                centred = 0.8  # aimed at the centre: no drift to allow for
             tol = 0.25 * w_run + 0.6 + (0.5 * w_run if blind else 0.0)  # after a bridge: its drift
             ok_a = a is not None and abs(a + 0.5 * w_run) <= tol
             ok_b = b is not None and abs(b - 0.5 * w_run) <= tol
             both = (a is not None and b is not None and 0.6 * w_run <= b - a <= 1.4 * w_run
-                    and abs(a + b) <= (1.6 if blind else 0.8) * w_run)  # centred within 0.4 (0.8) w
+                    and abs(a + b) <= centred * w_run)  # centred within 0.4 (0.8) w
             # one edge where the other strand's outline replaced the second: centre from that edge
             ok = both or (one_sided and (ok_a or ok_b) and not blind)
             mid = 0.5 * (a + b) if both else (a + 0.5 * w_run if ok_a else (b - 0.5 * w_run if ok_b else 0.0))
@@ -442,7 +456,11 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
                 break
         if ok and not both:  # one edge only (a crossing's rim): hold the heading, shift at most 0.2 w
             mid = min(max(mid, -0.2 * w_run), 0.2 * w_run)
+            cx, cy, nx, ny, recaptured = qx - mid * ey, qy + mid * ex, ex, ey, 0
+        elif ok and blind:  # recaptured after a bridge: its lateral drift is corrected, the heading kept
             cx, cy, nx, ny = qx - mid * ey, qy + mid * ex, ex, ey
+            w_run = 0.9 * w_run + 0.1 * (b - a)
+            blind, recaptured = 0, blind
         elif ok:
             cx, cy = qx - mid * ey, qy + mid * ex
             nx, ny = cx - px, cy - py
@@ -450,14 +468,18 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
             nx, ny = nx / nn, ny / nn
             if not curved:
                 turn = 0.0
-            elif not blind:  # the first section after a bridge may still lean: keep the turn from before it
+            else:
                 turn = 0.6 * turn + 0.4 * math.atan2(dx * ny - dy * nx, dx * nx + dy * ny)
-            w_run = 0.9 * w_run + 0.1 * (b - a)
-            blind = 0
+            w_run, recaptured = 0.9 * w_run + 0.1 * (b - a), 0
         else:  # bridge half-way between the curved and the straight prediction
-            if blind == 0 and k > max(3, rolled + 2):  # entering a crossing: the last two centres may lean
+            if recaptured:  # the recapture just before is not confirmed: the bridge goes on from before it
+                k -= 1
+                length = max(length - step, 0.0)
+                px, py = pts[k - 1]
+                dx, dy = heads[k - 1]
+                blind, recaptured = recaptured, 0
+            elif blind == 0 and k > 3 and seen[k - 2]:  # entering a crossing: the last two centres may lean
                 k -= 2
-                rolled = k
                 length = max(length - 2.0 * step, 0.0)
                 px, py = pts[k - 1]
                 m = min(4, k - 1)
@@ -501,25 +523,27 @@ def _resample(points: np.ndarray, heads: np.ndarray, spacing: float) -> tuple[np
 
 
 def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndarray, width: float, eta: float,
-                 max_length: float):
+                 max_length: float, min_length: float):
     """(points, normals) tip->grasp and grasp->end along the traced centreline, or None.
 
     The trace is run in five variants (``trace_centreline``: with one-edge sections and the
     curvature prediction; without one-edge sections; with straight predictions; with half-width
     steps; bridging a crossing along the full recent turn, for a small loop whose strand leaves
     the crossing still curving), since which one gets through a given crossing differs;
-    of the traces that reach the grasp and whose centreline (tip -> grasp -> end) passes within
-    ``w + 1`` px (half a width + tolerance) of at least 90 % of the points of the loops' inner
-    outlines (the holes; a trace that turned onto the other strand at a crossing leaves the
-    loop uncovered), the one passing near the most outline points of all wins (the first
-    passing near 98 % of them ends the search). None when no trace qualifies (the caller walks the outline instead).
+    of the traces that reach the grasp at least ``min_length`` px of arc from the tip (a grasp
+    at the crossing is also passed at its other strand, before the loop) and whose centreline
+    (tip -> grasp -> end) passes within ``w + 1`` px (half a width + tolerance) of at least
+    90 % of the points of the loops' inner outlines (the holes; a trace that turned onto the
+    other strand at a crossing leaves the loop uncovered), the one passing near the most outline
+    points of all wins (the first passing near 98 % of them ends the search). None when no trace
+    qualifies (the caller walks the outline instead).
     """
     best, best_cover = None, 0.0
     for one_sided, curved, sw, bt in ((True, True, 1.0, 0.5), (False, True, 1.0, 0.5), (True, False, 1.0, 0.5),
                                       (True, True, 0.5, 0.5), (True, True, 1.0, 1.0)):
         tr, hd, reached = trace_centreline(rings, tip, into, width, stop=grasp, max_length=max_length,
                                            one_sided=one_sided, curved=curved, step_widths=sw, bridge_turn=bt)
-        if not reached:
+        if not reached or arc_length(tr)[-1] < min_length:
             continue
         tail, thd, _ = trace_centreline(rings, grasp, hd[-1], width, max_length=max_length, one_sided=one_sided,
                                         curved=curved, step_widths=sw, bridge_turn=bt)
@@ -649,9 +673,10 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     if big_holes:  # a loop: the outline walk would skip it, follow the thread itself instead
         into = -np.asarray(tip_axis, float) if tip_axis is not None else (pts[0] - tip if pts else None)
         if into is not None and np.linalg.norm(into) > 1e-9:
-            # the centreline is about half as long as the outline round it
+            # the centreline is about half as long as the outline round it, and about as long as
+            # the side of the outline walked up to the grasp (its inner edge is shorter on bends)
             traced = _traced_sets(rings, np.asarray(tip, float), into, grasp.point, width, eta,
-                                  0.5 * total + 4.0 * eta)
+                                  0.5 * total + 4.0 * eta, 0.75 * min(stops))
     if traced is not None:
         pts, normals, extra_pts, extra_n = traced
         n_main = len(pts)

@@ -172,3 +172,22 @@ def test_plan_keypoints_reuses_the_grasp_outlines_with_the_same_result(params):
     assert len(shared.keypoints) >= 5 and len(shared.extra) >= 3       # the traced (loop) path
     np.testing.assert_array_equal(shared.keypoints, own.keypoints)
     np.testing.assert_array_equal(shared.extra, own.extra)
+
+
+@pytest.mark.parametrize("seed", [8, 15])
+def test_trace_recaptures_the_thread_after_a_curving_crossing(params, scene_cache, seed):
+    """Synthetic crossings whose strand leaves the crossing curving (the bridge drifts off beside
+    it, the recapture section is off-centre): the tip -> grasp key points still follow the thread
+    round its loop and through both passes of the crossing, in order, without a stretch skipped."""
+    from suture_perception.detect import detect
+
+    tr = scene_cache.get("crossing", seed).truth
+    curve = np.asarray(tr["centreline_left"], float)
+    seg = np.linalg.norm(np.diff(curve, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    at = np.arange(0.0, s[-1], 0.1)
+    dense = np.stack([np.interp(at, s, curve[:, 0]), np.interp(at, s, curve[:, 1])], 1)
+    res = detect(scene_cache.get("crossing", seed).left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params)
+    arcs = _ordered_arcs(res.left.keypoints, dense)
+    assert np.all(arcs >= 0) and np.all(np.diff(arcs) > 0)
+    assert np.diff(arcs).max() < 2 * params.keypoints.eta_2 + 5
