@@ -148,10 +148,10 @@ class Harness:
 
     def close(self):
         self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=2.0)  # the spin loop is out before the context goes
         self.node.destroy_node()
         self.client.destroy_node()
         self.ctx.try_shutdown()
-        self.thread.join(timeout=2.0)
 
     @staticmethod
     def wait(cond, what, timeout=5.0):

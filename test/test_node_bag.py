@@ -127,9 +127,9 @@ class NodeProcess:
                 self.proc.kill()
                 self.proc.wait()
             self.executor.shutdown(timeout_sec=2.0)
+            self.spinner.join(timeout=2.0)  # the spin loop is out before the context goes
             self.client.destroy_node()
             self.ctx.try_shutdown()
-            self.spinner.join(timeout=2.0)
             self.log.close()
         return code
 
