@@ -333,8 +333,7 @@ def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
     at = np.array([mid - w, mid, mid + w])
     a, m, b = np.stack([np.interp(at, s, c[:, 0]), np.interp(at, s, c[:, 1])], axis=1)
     turn = (m[0] - a[0]) * (b[1] - m[1]) - (m[1] - a[1]) * (b[0] - m[0])
-    area = float(np.sum(c[:, 0] * np.roll(c[:, 1], -1) - np.roll(c[:, 0], -1) * c[:, 1]))  # 2x signed area
-    if turn * area <= 0.0 or float(np.linalg.norm(a - b)) < 0.6 * w:
+    if turn * ccic_mod.orientation(c) <= 0.0 or float(np.linalg.norm(a - b)) < 0.6 * w:
         return False
     axis = m - res.grasp
     norm = float(np.linalg.norm(axis))

@@ -549,13 +549,17 @@ def _depths_of_pairs(calib: StereoCalibration, xl: np.ndarray, xr: np.ndarray,
     """
     kl_inv, kr_inv = k_inv or (np.linalg.inv(calib.left.K), np.linalg.inv(calib.right.K))
     rays = xl @ kl_inv[:, :2].T + kl_inv[:, 2]
+    return rays * _ray_scales(calib, rays @ calib.R.T, xr, kr_inv)[:, None]
+
+
+def _ray_scales(calib: StereoCalibration, a: np.ndarray, xr: np.ndarray, kr_inv: np.ndarray) -> np.ndarray:
+    """The ``z`` of ``_depths_of_pairs`` for left rays already rotated into the right frame
+    (``a = R r``, (N, 3)) and undistorted right pixels ``xr`` (N, 2); ``kr_inv`` the right ``K^-1``."""
     n = (xr @ kr_inv[:, :2].T + kr_inv[:, 2])
     n = n[:, :2] / n[:, 2:]
-    a = rays @ calib.R.T
     coef = a[:, :2] - n * a[:, 2:3]
     rhs = n * calib.T[2] - calib.T[:2]
-    z = np.einsum("ij,ij->i", coef, rhs) / np.maximum(np.einsum("ij,ij->i", coef, coef), 1e-18)
-    return rays * z[:, None]
+    return np.einsum("ij,ij->i", coef, rhs) / np.maximum(np.einsum("ij,ij->i", coef, coef), 1e-18)
 
 
 def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
@@ -707,13 +711,7 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
 
         def anchor_depths(ks: np.ndarray, xr: np.ndarray) -> np.ndarray:
             """``_depths_of_pairs(calib, kl_u[ks - 1], xr)[:, 2]`` with the anchors' rays precomputed."""
-            n = xr @ k_inv[1][:, :2].T + k_inv[1][:, 2]
-            n = n[:, :2] / n[:, 2:]
-            a = rot_anchor[ks - 1]
-            coef = a[:, :2] - n * a[:, 2:3]
-            rhs = n * calib.T[2] - calib.T[:2]
-            z = np.einsum("ij,ij->i", coef, rhs) / np.maximum(np.einsum("ij,ij->i", coef, coef), 1e-18)
-            return rays_anchor[ks - 1, 2] * z
+            return rays_anchor[ks - 1, 2] * _ray_scales(calib, rot_anchor[ks - 1], xr, k_inv[1])
 
     def predict(ks: np.ndarray, anchor_r: np.ndarray) -> np.ndarray:
         """Update 1 and Eq. 12 for the steps ``ks`` from the right points ``anchor_r`` (n, 2) of

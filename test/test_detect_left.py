@@ -127,8 +127,8 @@ def test_synthetic_scenes_within_8_px(scene_cache, params, scenario):
 def test_mask_broken_short_of_the_grasp_click_is_retried(scene_cache, params):
     """1x seed 17: the thread fades just before the grasp click's foot; the first pass's outline
     ends there, the retry (lower floor, hysteresis) follows the thread on to the foot."""
-    tr = scene_cache.get("1x", 17).truth
-    left = scene_cache.get("1x", 17).left
+    scene = scene_cache.get("1x", 17)
+    tr, left = scene.truth, scene.left
     foot = np.asarray(grasp_truth(tr)["left"])
     no_retry = params.replace(binarize__retry_floor_frac=params.binarize.floor_frac,
                               binarize__retry_hysteresis=params.binarize.hysteresis)
