@@ -636,6 +636,10 @@ class SuturePerceptionNode(Node):
             except (InputError, NotFoundError) as exc:  # the detection will report it
                 self.get_logger().warning(f"stereo geometry of the new calibration: {exc}")
 
+    def _expire_tip(self, now: float) -> None:
+        if self._pairer.expire(now):
+            self.get_logger().warning("tip click timed out without a grasp click; dropped")
+
     def _next_job(self):
         """Wait for work; returns ``(frame, tip, grasp, prior, generation)`` or None."""
         with self._cond:
@@ -647,6 +651,7 @@ class SuturePerceptionNode(Node):
             now = time.monotonic()
             while self._clicks:
                 click = self._clicks.popleft()
+                self._expire_tip(click.received)
                 pair = self._pairer.add(click)
                 if pair is None:
                     self.get_logger().info(f"tip click ({click.u:.1f}, {click.v:.1f}); waiting for the grasp click")
@@ -657,8 +662,7 @@ class SuturePerceptionNode(Node):
                     self._target = Target(np.array([tip.u, tip.v]), np.array([grasp.u, grasp.v]),
                                           grasp.stamp_ns, self._generation, grasp.received)
                     self.get_logger().info(f"grasp click ({grasp.u:.1f}, {grasp.v:.1f}): detecting")
-            if self._pairer.expire(now):
-                self.get_logger().warning("tip click timed out without a grasp click; dropped")
+            self._expire_tip(now)
             self._update_idle_state()
             if self._target is not None:
                 frame = choose_frame(list(self._recent), self._target.stamp_ns,

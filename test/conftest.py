@@ -1,4 +1,4 @@
-"""Shared pytest fixtures.
+"""Shared pytest fixtures; puts ``test/helpers`` on ``sys.path`` for the test modules.
 
 ``scene_cache``: session-wide cache of synthetic scenes, ``scene_cache.get(scenario, seed)``
 renders a scene once per test session (about a second each) and hands out the same
@@ -6,7 +6,12 @@ renders a scene once per test session (about a second each) and hands out the sa
 """
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
 
 class SceneCache:

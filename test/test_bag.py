@@ -15,6 +15,7 @@ from suture_perception import ros_env
 from suture_perception.bag import (Click, StereoFrame, bag_info, read_bag, replay, write_stereo_bag)
 from suture_perception.calibration import CameraModel
 from suture_perception.errors import InputError
+from spinning import spin_while
 
 HELPERS = Path(__file__).resolve().parent / "helpers"
 PERIOD_NS = 66_666_667  # 15 Hz
@@ -211,12 +212,7 @@ def test_replay_through_dds_complete_and_in_order(bags):
     proc = _replay_cli(str(bags["mcap"]), "--wait-for-subscribers", "1", "--remap", "/clicks:=/operator/clicks",
                        env=env)
     try:
-        deadline = time.monotonic() + 60
-        while proc.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
+        spin_while(executor, lambda: proc.poll() is None, 60, drain=0.5)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -249,9 +245,7 @@ def test_cli_sigint_stops_looping_replay(bags):
     executor.add_node(node)
     proc = _replay_cli(str(bags["mcap"]), "--loop", "--rate", "5", env=env)
     try:
-        deadline = time.monotonic() + 30
-        while len(infos) < 2 * 5 and proc.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)  # wait for more than one pass
+        spin_while(executor, lambda: len(infos) < 2 * 5 and proc.poll() is None, 30)  # more than one pass
         assert proc.poll() is None, "replay --loop ended by itself"
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=15)

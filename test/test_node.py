@@ -11,7 +11,6 @@ import math
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -42,6 +41,7 @@ from suture_perception.node import Click, ClickPairer, SuturePerceptionNode, cho
 from suture_perception.params import SCHEMA  # noqa: E402
 from suture_perception.reconstruction import Pose, Reconstruction, orientations  # noqa: E402
 from suture_perception.ros_conversions import model_to_camera_info, ns_to_stamp, stamp_to_ns  # noqa: E402
+from spinning import Spinner, spin_while  # noqa: E402
 
 W, H = 320, 240
 FRAME = "left_camera_optical_frame"
@@ -132,8 +132,7 @@ class Harness:
         self.executor = MultiThreadedExecutor(num_threads=2, context=self.ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(c)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
         self.rig = small_rig()
         self.wait(lambda: all(p.get_subscription_count() > 0 for p in self.pub.values()), "subscriptions")
 
@@ -147,8 +146,7 @@ class Harness:
         self.wait(received, "camera infos")
 
     def close(self):
-        self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(timeout=2.0)  # the spin loop is out before the context goes
+        self.spinner.close()  # the spin loop is out before the nodes and the context go
         self.node.destroy_node()
         self.client.destroy_node()
         self.ctx.try_shutdown()
@@ -341,10 +339,11 @@ def test_debug_image_only_while_subscribed(harness):
 
 
 def test_lone_tip_click_times_out(harness):
-    harness.set_params(node__click_timeout=0.3)
+    harness.set_params(node__click_timeout=1.0)
     harness.send_pairs([0])
     harness.click(10, 10)
-    time.sleep(0.8)
+    harness.wait(lambda: harness.node._pairer.tip is not None, "the lone tip click")
+    harness.wait(lambda: harness.node._pairer.tip is None, "the tip click to expire")
     harness.click(100, 80)
     harness.click(200, 150)
     harness.wait(lambda: harness.detector.calls, "detection")
@@ -524,9 +523,7 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
         node.create_subscription(DiagnosticArray, "/diagnostics", got.append, 50)
         pub = node.create_publisher(Image, "left/image_raw", QoSProfile(depth=1000))
         clicks = node.create_publisher(PointStamped, "clicks", QoSProfile(depth=1000))
-        deadline = time.monotonic() + 20
-        while (pub.get_subscription_count() == 0 or clicks.get_subscription_count() == 0) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        spin_while(executor, lambda: pub.get_subscription_count() == 0 or clicks.get_subscription_count() == 0, 20)
         assert proc.poll() is None and pub.get_subscription_count() > 0, (tmp_path / "node.log").read_text()
 
         def blast(n):
@@ -553,9 +550,7 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
                         if kv.key == "rejected_messages"), default=0)
 
         def settle(count):
-            end = time.monotonic() + 15
-            while time.monotonic() < end and rejected() < count:
-                executor.spin_once(timeout_sec=0.05)
+            spin_while(executor, lambda: rejected() < count, 15)
             time.sleep(0.5)
 
         blast(1000)  # warm-up: DDS history and allocator pools, logging, diagnostics

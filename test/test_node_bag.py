@@ -13,7 +13,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -37,6 +36,7 @@ from suture_perception.detect import detect  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.ros_conversions import stamp_to_ns  # noqa: E402
 from suture_perception.synth import generate_scene, generate_sequence, grasp_truth  # noqa: E402
+from spinning import Spinner  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 FRAME = "left_camera_optical_frame"
@@ -88,8 +88,7 @@ class NodeProcess:
         self.client.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 100)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.client)
-        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
-        self.spinner.start()
+        self.spinner = Spinner(self.executor)
 
     def replay(self, bag: Path) -> None:
         assert self.proc.poll() is None, self.log_path.read_text()
@@ -126,8 +125,7 @@ class NodeProcess:
             if self.proc.poll() is None:
                 self.proc.kill()
                 self.proc.wait()
-            self.executor.shutdown(timeout_sec=2.0)
-            self.spinner.join(timeout=2.0)  # the spin loop is out before the context goes
+            self.spinner.close()  # the spin loop is out before the node and the context go
             self.client.destroy_node()
             self.ctx.try_shutdown()
             self.log.close()

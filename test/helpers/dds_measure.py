@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from spinning import spin_while
 from suture_perception import ros_env
 
 HERE = Path(__file__).resolve().parent
@@ -75,16 +76,11 @@ def measure(qos: str = "reliable", count: int = 50, rate: float = 10.0, width: i
          "--width", str(width), "--height", str(height), "--qos", qos, "--depth", str(depth)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 30.0 + count / rate
-        notified = False
-        while pub.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-            if received and not notified and on_running is not None:
+        if on_running is not None:  # tell the caller once the first image is in
+            spin_while(executor, lambda: pub.poll() is None and not received, 30.0)
+            if received:
                 on_running(pub.pid)
-                notified = True
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:  # drain what is still in flight
-            executor.spin_once(timeout_sec=0.05)
+        spin_while(executor, lambda: pub.poll() is None, 30.0 + count / rate, drain=1.0)
     finally:
         if pub.poll() is None:
             pub.kill()
