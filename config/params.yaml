@@ -58,6 +58,7 @@ suture_perception:
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
       max_chord_widths: 6.0
+      min_crossing_angle: 5.0
       search_window_px: 160
       search_step_px: 80.0
       tip_epipolar_px: 10.0

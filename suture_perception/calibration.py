@@ -596,6 +596,12 @@ class StereoCalibration:
         return lines
 
     @property
+    def epipole_left(self) -> np.ndarray:
+        """The left epipole (image of the right optical centre, ``-K1 R^T T``), homogeneous undistorted
+        left pixels ``(3,)``: every left epipolar line passes through it."""
+        return -self.left.K @ (self.R.T @ self.T)
+
+    @property
     def epipole_right(self) -> np.ndarray:
         """The right epipole (image of the left optical centre, ``K2 T``), homogeneous undistorted
         right pixels ``(3,)``: every epipolar line passes through it (last entry 0: at infinity)."""

@@ -56,7 +56,10 @@ With ``interpolate_depth`` (epipolar variant), key points whose epipolar line ru
 thread (no usable crossing, depth locally unobservable) or that were dropped get their depth
 interpolated linearly in left arc length between the crossing-matched key points (held
 constant beyond the outermost ones) and their right point is re-projected from that depth,
-instead of keeping the drifting prediction.
+instead of keeping the drifting prediction. A crossing is not used where the left thread meets
+the key point's epipolar line at less than ``min_crossing_angle`` (``crossing_angles``): there an
+error across the thread (outline jaggedness, a line grazing one side) moves the crossing
+``1 / sin(angle)`` times as far along the line, e.g. a thread lying along the baseline.
 
 Speed: the right image's darkness (``binarize.ImageDarkness``) is computed only on the
 epipolar curve's bounding box and on the crops: each sliding window is binarised
@@ -654,6 +657,27 @@ def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.nda
     return x[:, :2] / x[:, 2:]
 
 
+def crossing_angles(calib: StereoCalibration, kl_u: np.ndarray) -> np.ndarray:
+    """Angle (rad, 0..pi/2) at which the left thread, through its key points ``kl_u`` (undistorted,
+    in thread order), meets each key point's epipolar line (through the left epipole); the thread's
+    direction at a key point is the chord from the one before, so a step's angle does not depend on
+    the key points after it.
+
+    Where the thread runs almost along the epipolar lines, the crossing of the line with the right
+    thread is ill-conditioned: an error ``e`` across the thread moves it by ``e / sin(angle)``
+    along the line (and the depth with it).
+    """
+    if len(kl_u) < 2:
+        return np.full(len(kl_u), np.pi / 2)
+    tangent = np.diff(kl_u, axis=0)
+    tangent = np.vstack([tangent[:1], tangent])  # from the key point before (the first: to the next)
+    e = calib.epipole_left
+    along = e[2] * kl_u - e[:2]  # direction of each key point's epipolar line
+    cross = np.abs(tangent[:, 0] * along[:, 1] - tangent[:, 1] * along[:, 0])
+    norm = np.linalg.norm(tangent, axis=1) * np.linalg.norm(along, axis=1)
+    return np.arcsin(np.clip(cross / np.maximum(norm, 1e-12), 0.0, 1.0))
+
+
 def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, params,
                 geometry: StereoGeometry | None = None, start_right: np.ndarray | None = None,
                 left=None) -> KeypointMatch:
@@ -746,6 +770,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
 
     if epi:  # the centreline crossings of every key point's epipolar line, computed in one batch
         chords = lazy["outline"].chords_of_lines(lines, max_chord, calib.epipole_right)
+        shallow = crossing_angles(calib, kl_u) < np.radians(ip.min_crossing_angle)
+        chords = [np.zeros((0, 2)) if flat else c for c, flat in zip(chords, shallow)]
         chord_pts = np.vstack(chords)
         chord_bounds = np.cumsum([0] + [len(c) for c in chords])
         chord_line = np.repeat(np.arange(g), np.diff(chord_bounds))

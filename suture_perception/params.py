@@ -120,6 +120,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                           "within this many thread widths of the prediction.", 0.1, 50.0),
         "max_chord_widths": Spec(float, "Epipolar chord through the thread longer than this many widths is not "
                                         "a crossing (line along the thread, loop hole).", 1.0, 100.0),
+        "min_crossing_angle": Spec(float, "epipolar variant: no centreline crossing is taken where the left thread "
+                                          "meets its key point's epipolar line at less than this angle (deg): an "
+                                          "error across the thread moves the crossing 1/sin(angle) times as far "
+                                          "along the line; the depth is interpolated there.", 0.0, 60.0),
         "search_window_px": Spec(int, "Right tip: side of the sliding window moved along the epipolar curve (px).",
                                  16, 2048),
         "search_step_px": Spec(float, "Right tip: step of the sliding window along the epipolar curve (px).",

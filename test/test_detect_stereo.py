@@ -121,3 +121,26 @@ def test_cli_bad_calibration_exit_2(scene_dir, tmp_path, capsys, case):
     assert rc == 2
     assert json.loads(captured.out)["ok"] is False
     assert len(captured.err.strip().splitlines()) == 1
+
+
+def test_thread_along_the_epipolar_lines(scene_cache, params):
+    """tilted seed 6: the thread runs within 5 deg of its epipolar lines, where a line's crossing with
+    the right thread slides along it; such crossings are not taken (``ipdic.min_crossing_angle``), the
+    depths come from the tip and the thread's far end instead. With them taken, the right grasp was
+    30 px off and the 3D curve up to 12 mm."""
+    from scipy.spatial import cKDTree
+
+    from suture_perception.ipdic import crossing_angles
+    from suture_perception.synth import grasp_truth
+
+    scene = scene_cache.get("tilted", 6)
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                 calib=scene.calib)
+    angles = np.degrees(crossing_angles(scene.calib, scene.calib.left.undistort(res.left.keypoints)))
+    assert np.median(angles) < 5.0
+    g = grasp_truth(tr)
+    assert np.linalg.norm(res.grasp_right - g["right"]) < 5.0
+    assert abs(res.length - g["length"]) / g["length"] < 0.02
+    centre = np.asarray(tr["centreline"], float)[: int(g["index"]) + 1]
+    assert cKDTree(centre).query(res.points)[0].mean() < 0.5e-3

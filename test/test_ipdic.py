@@ -12,6 +12,7 @@ from suture_perception.ipdic import (
     _affine_points,
     affine_from_pairs,
     apply_affine,
+    crossing_angles,
     max_virtual_triangle,
     triangle_shape,
 )
@@ -301,3 +302,17 @@ def test_batched_iteration_equals_step_by_step(params):
         part = ipdic.match_ipdic(calib, det.keypoints[:m], thread, p)
         assert part.steps == full.steps[:m]
         np.testing.assert_allclose(part.predicted, full.predicted[:m], atol=1e-9)
+
+
+def test_crossing_angles_along_and_across_the_epipolar_lines():
+    calib = _rig()
+    e = calib.epipole_left
+    x0 = np.array([700.0, 500.0])
+    toward = (e[:2] / e[2] - x0) if abs(e[2]) > 1e-12 else e[:2]
+    toward /= np.linalg.norm(toward)
+    along = x0 + np.outer(np.arange(10) * 12.0, toward)  # on the epipolar line of x0
+    across = x0 + np.outer(np.arange(10) * 12.0, [-toward[1], toward[0]])
+    assert np.degrees(crossing_angles(calib, along)).max() < 0.5
+    assert np.degrees(crossing_angles(calib, across)).min() > 85.0
+    # the left epipole is the image of the right camera's centre: F^T-null
+    assert np.linalg.norm(calib.fundamental @ e) < 1e-9 * np.linalg.norm(calib.fundamental) * np.linalg.norm(e)
