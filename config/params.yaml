@@ -45,7 +45,7 @@ suture_perception:
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4
-      vp_depth_layers: 13
+      vp_depth_layers: 4
       vp_grid_step_px: 24.0
       vp_margin_px: 2.0
       matcher: ipdic

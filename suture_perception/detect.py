@@ -19,13 +19,15 @@ from typing import Any, Mapping
 import cv2
 import numpy as np
 
+from . import baseline, ipdic
 from . import ccic as ccic_mod
 from .binarize import Band, binarize, darkness_image
+from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
 from .ccic import arc_length
 from .keypoints import Rings, plan_keypoints, refine_grasp
-from .reconstruction import Pose
+from .reconstruction import Pose, reconstruct
 
 _MAX_HYPOTHESES = 4  # CCIC candidates closed and given a grasp per RoI (least Eq. 6 penalty first)
 
@@ -422,8 +424,6 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
 
 def check_stereo_inputs(left_shape: tuple[int, ...] | None, right: np.ndarray, calib) -> None:
     """``InputError`` unless ``calib`` is a ``StereoCalibration`` for images of these sizes."""
-    from .calibration import StereoCalibration
-
     if not isinstance(calib, StereoCalibration):
         raise InputError(f"calib must be a StereoCalibration, got {type(calib).__name__}")
     for name, shape in (("left", left_shape), ("right", right.shape)):
@@ -441,9 +441,6 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     Unmatched inner key points are left out of the reconstruction (NaN in ``keypoints_right``);
     an unmatched grasp raises ``NotFoundError``.
     """
-    from . import baseline, ipdic
-    from .reconstruction import reconstruct
-
     check_stereo_inputs(left_shape, right, calib)
     left = result.left
     t = time.perf_counter()

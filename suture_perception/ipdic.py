@@ -237,14 +237,21 @@ class StereoGeometry:
     rays: np.ndarray = field(init=False, repr=False)  # (N, 3) left viewing rays with z = 1
 
     def __post_init__(self) -> None:
-        h = np.column_stack([self.vp_left_u, np.ones(len(self.vp_left_u))])
-        self.rays = np.linalg.solve(self.calib.left.K, h.T).T
+        self.rays = self.vp.X / self.vp.X[:, 2:]
 
     @classmethod
     def build(cls, calib: StereoCalibration, ipdic) -> "StereoGeometry":
+        """V^C from the calibration (``virtual_points``); its undistorted pixels are the pinhole
+        projections (Eq. 10 without distortion) of the points, in closed form."""
         vp = VirtualPoints.from_params(calib, ipdic)
-        return cls(calib, vp, calib.left.undistort(vp.left), calib.right.undistort(vp.right),
+        return cls(calib, vp, _pinhole(calib.left.K, vp.X), _pinhole(calib.right.K, calib.to_right(vp.X)),
                    (float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)))
+
+
+def _pinhole(K: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Undistorted pixels ``(N, 2)`` of camera-frame points ``X`` ``(N, 3)`` (Eq. 10)."""
+    x = X @ K.T
+    return x[:, :2] / x[:, 2:]
 
 
 _GEOMETRY_CACHE: dict[int, tuple[weakref.ref, tuple, StereoGeometry]] = {}

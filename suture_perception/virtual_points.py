@@ -21,7 +21,8 @@ Corner pair files (one correspondence per row, original distorted pixels):
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -42,14 +43,12 @@ class VirtualPoints:
     """``X`` (N, 3) metres in the left optical frame; ``left``, ``right`` (N, 2) original pixels.
 
     ``tree`` is a KD-tree over the left pixels (image-space neighbour queries around a key
-    point), ``tree_3d`` one over ``X`` (neighbours at a similar depth).
+    point), ``tree_3d`` one over ``X`` (neighbours at a similar depth); each is built on first use.
     """
 
     X: np.ndarray
     left: np.ndarray
     right: np.ndarray
-    tree: cKDTree = field(init=False, repr=False)
-    tree_3d: cKDTree = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.X = np.asarray(self.X, dtype=float).reshape(-1, 3)
@@ -61,10 +60,16 @@ class VirtualPoints:
                              f"{len(self.right)})")
         if n < 3:
             raise InputError(f"virtual points: need at least 3 points visible in both images, got {n}")
-        if not (np.all(np.isfinite(self.X)) and np.all(np.isfinite(self.left)) and np.all(np.isfinite(self.right))):
+        if not (np.isfinite(self.X).all() and np.isfinite(self.left).all() and np.isfinite(self.right).all()):
             raise InputError("virtual points must be finite")
-        self.tree = cKDTree(self.left)
-        self.tree_3d = cKDTree(self.X)
+
+    @cached_property
+    def tree(self) -> cKDTree:
+        return cKDTree(self.left, balanced_tree=False, compact_nodes=False)  # same queries, half the build
+
+    @cached_property
+    def tree_3d(self) -> cKDTree:
+        return cKDTree(self.X, balanced_tree=False, compact_nodes=False)
 
     def __len__(self) -> int:
         return len(self.X)
@@ -80,34 +85,39 @@ class VirtualPoints:
                          grid_step_px: float = 24.0, layers: int = 8, margin_px: float = 2.0) -> "VirtualPoints":
         """V^C from the calibration alone.
 
-        A grid of left pixels with spacing ``grid_step_px`` is back-projected to ``layers``
-        depth planes ``Z`` evenly spaced in ``[depth_min, depth_max]`` (metres, left frame).
-        Each layer's grid is shifted by a different sub-step offset so no two points share a
-        left pixel (degenerate triangles in Eq. 13). The points are projected into both original
-        images (Eq. 10) and kept when at least ``margin_px`` inside both.
+        A grid of ideal (undistorted) left pixels with spacing ``grid_step_px``, covering the
+        original image, is back-projected to ``layers`` depth planes ``Z`` evenly spaced in
+        ``[depth_min, depth_max]`` (metres, left frame). Each layer's grid is shifted by a different
+        sub-step offset so no two points share a left pixel (degenerate triangles in Eq. 13). The
+        points are projected into both original images (Eq. 10 and the lens distortion, closed form:
+        no iterative undistortion) and kept when at least ``margin_px`` inside both.
         """
         if not (0.0 < depth_min <= depth_max) or not np.isfinite(depth_max):
             raise InputError(f"virtual points: need 0 < depth_min <= depth_max, got {depth_min}, {depth_max}")
         if grid_step_px <= 0 or layers < 1:
             raise InputError("virtual points: grid_step_px must be > 0 and layers >= 1")
         w, h = calib.left.size
-        us = np.arange(0.0, w, grid_step_px)
-        vs = np.arange(0.0, h, grid_step_px)
-        gu, gv = np.meshgrid(us, vs)
+        # the original image's border in ideal pixels: the grid's extent
+        t = np.linspace(0.0, 1.0, 64)
+        border = np.vstack([np.column_stack([t * (w - 1), np.zeros_like(t)]),
+                            np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
+                            np.column_stack([np.zeros_like(t), t * (h - 1)]),
+                            np.column_stack([np.full_like(t, w - 1), t * (h - 1)])])
+        K = calib.left.K
+        ideal = calib.left.undistort_normalized(border) @ K[:2, :2].T + K[:2, 2]
+        (u0, v0), (u1, v1) = np.floor(ideal.min(axis=0)), np.ceil(ideal.max(axis=0))
+        gu, gv = np.meshgrid(np.arange(u0, u1 + 1.0, grid_step_px), np.arange(v0, v1 + 1.0, grid_step_px))
         base = np.column_stack([gu.ravel(), gv.ravel()])
         depths = np.linspace(depth_min, depth_max, layers) if layers > 1 else np.array([depth_min])
-        uv_all, z_all = [], []
-        for li, z in enumerate(depths):
-            shift = ((0.5 + li * _R2) % 1.0) * grid_step_px
-            uv = base + shift
-            uv = uv[(uv[:, 0] <= w - 1) & (uv[:, 1] <= h - 1)]
-            uv_all.append(uv)
-            z_all.append(np.full(len(uv), z))
-        uv = np.concatenate(uv_all)
-        z = np.concatenate(z_all)
-        X = calib.point_at_depth(uv, z)
+        shifts = ((0.5 + np.arange(len(depths))[:, None] * _R2) % 1.0) * grid_step_px
+        uv = (base[None, :, :] + shifts[:, None, :]).reshape(-1, 2)
+        z = np.repeat(depths, len(base))
+        k_inv = np.linalg.inv(K)
+        xy = uv @ k_inv[:2, :2].T + k_inv[:2, 2]
+        X = np.column_stack([xy * z[:, None], z])
         ul, ur = calib.project(X)
-        keep = (np.all(np.isfinite(X), axis=1) & calib.left.inside(ul, margin_px) & calib.right.inside(ur, margin_px)
+        keep = (np.all(np.isfinite(ul), axis=1) & np.all(np.isfinite(ur), axis=1)
+                & calib.left.inside(ul, margin_px) & calib.right.inside(ur, margin_px)
                 & (calib.to_right(X)[:, 2] > 0))
         if keep.sum() < 3:
             raise InputError(f"virtual points: no overlap of the two cameras between {depth_min} and {depth_max} m")
