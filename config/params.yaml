@@ -66,6 +66,7 @@ suture_perception:
       corr_samples: 64
       min_correlation: 0.8
       snap_tip: true
+      retry_outline_ratio: 0.6
     reconstruction:
       max_reprojection_error_px: 3.0
       smoothing: depth_spline

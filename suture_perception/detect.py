@@ -342,6 +342,26 @@ def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
     return norm > 1e-9 and float((np.asarray(grasp_click, float) - m) @ axis) / norm > w
 
 
+def _can_retry(params) -> bool:
+    """Whether a second binarisation pass (``binarize.retry_floor_frac``, ``retry_hysteresis``) is
+    any lower than the first."""
+    b = params.binarize
+    return b.retry_floor_frac < b.floor_frac or b.retry_hysteresis < b.hysteresis
+
+
+def _retry_params(params):
+    """Parameters of the second binarisation pass."""
+    b = params.binarize
+    return params.replace(binarize__floor_frac=min(b.retry_floor_frac, b.floor_frac),
+                          binarize__hysteresis=min(b.retry_hysteresis, b.hysteresis))
+
+
+def _outline_length(closed: np.ndarray) -> float:
+    """Perimeter (px) of a closed outline."""
+    pts = np.asarray(closed, dtype=float)
+    return float(arc_length(pts)[-1] + np.linalg.norm(pts[-1] - pts[0]))
+
+
 def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
     """Left-image half: binarise -> three-layer contour -> CCIC -> centreline tip -> key points.
 
@@ -360,8 +380,7 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
     t = time.perf_counter()
     r = darkness_image(left, params)
     _tick(timing, "binarize_s", t)
-    b = params.binarize
-    can_retry = b.retry_floor_frac < b.floor_frac or b.retry_hysteresis < b.hysteresis
+    can_retry = _can_retry(params)
     fallback = None
     try:
         first = _left_pass(left, r, tip_click, grasp_click, params, timing)
@@ -375,10 +394,8 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
     except NotFoundError:
         if not can_retry:
             raise
-    retry = params.replace(binarize__floor_frac=min(b.retry_floor_frac, b.floor_frac),
-                           binarize__hysteresis=min(b.retry_hysteresis, b.hysteresis))
     try:
-        second = _left_pass(left, r, tip_click, grasp_click, retry, timing)
+        second = _left_pass(left, r, tip_click, grasp_click, _retry_params(params), timing)
     except _NoFootGrasp as exc:
         return fallback if fallback is not None else exc.result
     except NotFoundError:
@@ -447,6 +464,15 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     geometry = ipdic.stereo_geometry(calib, params.ipdic)  # virtual points: built once per calibration
     t = _tick(timing, "setup_s", t)
     thread = ipdic.find_right_tip(right, left, calib, params, geometry)
+    if (_can_retry(params) and _outline_length(thread.contour)
+            < params.ipdic.retry_outline_ratio * _outline_length(left.contour)):
+        # the right mask broke (a highlight, a fade): search again with the left retry pass's threshold
+        try:
+            second = ipdic.find_right_tip(right, left, calib, _retry_params(params), geometry)
+            if _outline_length(second.contour) > _outline_length(thread.contour):
+                thread = second
+        except NotFoundError:
+            pass
     t = _tick(timing, "right_tip_s", t)
     if params.ipdic.matcher == "baseline":
         rings = [thread.contour] + list(thread.holes)

@@ -120,6 +120,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                           "within this many thread widths of the prediction.", 0.1, 50.0),
         "max_chord_widths": Spec(float, "Epipolar chord through the thread longer than this many widths is not "
                                         "a crossing (line along the thread, loop hole).", 1.0, 100.0),
+        "retry_outline_ratio": Spec(float, "Right tip: search again with the retry threshold "
+                                           "(binarize.retry_*) when the right outline is shorter than this "
+                                           "fraction of the left one (the right mask broke).", 0.0, 1.0),
         "min_crossing_angle": Spec(float, "epipolar variant: no centreline crossing is taken where the left thread "
                                           "meets its key point's epipolar line at less than this angle (deg): an "
                                           "error across the thread moves the crossing 1/sin(angle) times as far "

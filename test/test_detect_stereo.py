@@ -144,3 +144,35 @@ def test_thread_along_the_epipolar_lines(scene_cache, params):
     assert abs(res.length - g["length"]) / g["length"] < 0.02
     centre = np.asarray(tr["centreline"], float)[: int(g["index"]) + 1]
     assert cKDTree(centre).query(res.points)[0].mean() < 0.5e-3
+
+
+def test_right_mask_broken_by_a_fade_is_searched_again(params):
+    """A stretch of the right thread faded to 60 % of its contrast breaks the right mask (the left
+    one is whole): the right tip search runs again with the retry threshold
+    (``ipdic.retry_outline_ratio``) and the right outline covers the thread again."""
+    import cv2
+    from scipy.spatial import cKDTree
+
+    from test_ipdic import _background, _draw, _rig, _thread
+
+    from suture_perception.detect import _outline_length
+
+    calib = _rig()
+    X = _thread("curved")
+    uvl, uvr = calib.project(X)
+    left = _draw(_background(0), uvl)
+    bg = _background(1)
+    right = _draw(bg, uvr)
+    n = len(uvr)
+    stretch = np.zeros(right.shape[:2], np.uint8)
+    cv2.polylines(stretch, [np.round(uvr[int(0.35 * n):int(0.42 * n)]).astype(np.int32).reshape(-1, 1, 2)], False, 1, 12)
+    faded = (bg + 0.6 * (right.astype(float) - bg)).clip(0, 255).astype(np.uint8)
+    right[stretch > 0] = faded[stretch > 0]
+    clicks = (uvl[0] + [25.0, -20.0], uvl[int(0.7 * n)] + [10.0, 12.0])
+    once = detect(left, *clicks, params.replace(ipdic__retry_outline_ratio=0.0), right=right, calib=calib)
+    res = detect(left, *clicks, params, right=right, calib=calib)
+    whole = _outline_length(res.left.contour)
+    assert _outline_length(once.right_thread.contour) < 0.5 * whole
+    assert _outline_length(res.right_thread.contour) > 0.9 * whole
+    ok = np.all(np.isfinite(res.keypoints_right), axis=1)
+    assert ok.all() and cKDTree(uvr).query(res.keypoints_right)[0].max() < 1.5
