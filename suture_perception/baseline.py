@@ -154,7 +154,8 @@ class ThreadOutline:
         follows sees every crossing. None when no such ``m1`` exists (use the dense test).
         """
         pts = self.points
-        ref = np.append(pts.mean(axis=0), 1.0)
+        # any point inside gives a valid pencil; column means are much faster than pts.mean(axis=0)
+        ref = np.array([pts[:, 0].mean(), pts[:, 1].mean(), 1.0])
         m0 = np.cross(epipole, ref)                       # the pencil line through the centroid
         d = np.array([-m0[1], m0[0]]) / max(np.hypot(m0[0], m0[1]), 1e-300)  # along m0
         m1 = np.array([d[0] * epipole[2], d[1] * epipole[2], -(d @ epipole[:2])])  # through e, normal d
@@ -177,10 +178,10 @@ class ThreadOutline:
         eps = 1e-9 * (np.abs(t).max() + 1e-12)
         lo = np.searchsorted(ts, np.minimum(t, tb) - eps, side="left")
         hi = np.searchsorted(ts, np.maximum(t, tb) + eps, side="right")
-        count = hi - lo
-        edge = np.repeat(np.arange(len(pts)), count)
-        start = np.cumsum(count) - count
-        k = lo[edge] + (np.arange(len(edge)) - start[edge])
+        cross = np.flatnonzero(hi > lo)  # the few edges with candidates
+        count = hi[cross] - lo[cross]
+        edge = np.repeat(cross, count)
+        k = np.repeat(lo[cross] - (np.cumsum(count) - count), count) + np.arange(len(edge))
         return edge, order[k]
 
 def match_baseline(

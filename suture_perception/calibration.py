@@ -103,16 +103,20 @@ def distort_normalized(xy: np.ndarray, D: np.ndarray) -> np.ndarray:
     ``xy`` (N, 2) ideal normalised image coordinates ``(X/Z, Y/Z)``; ``D`` of length 5
     (plumb_bob) or 8 (rational_polynomial). Returns distorted normalised coordinates.
     """
+    return np.stack(_distort_xy(xy[:, 0], xy[:, 1], D), axis=1)
+
+
+def _distort_xy(x: np.ndarray, y: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``distort_normalized`` on separate coordinate arrays ``x, y`` (N,) -> ``(xd, yd)``."""
     k1, k2, p1, p2, k3 = D[:5]
     k4, k5, k6 = D[5:8] if D.shape[0] >= 8 else (0.0, 0.0, 0.0)
-    x, y = xy[:, 0], xy[:, 1]
     r2 = x * x + y * y
     r4 = r2 * r2
     r6 = r4 * r2
     radial = (1.0 + k1 * r2 + k2 * r4 + k3 * r6) / (1.0 + k4 * r2 + k5 * r4 + k6 * r6)
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    return np.stack([xd, yd], axis=1)
+    return xd, yd
 
 
 def _matrix_from_yaml(d: Mapping[str, Any], key: str, shape: tuple[int, ...], source: str) -> np.ndarray:
@@ -313,11 +317,13 @@ class CameraModel:
 
     def distorted_pixels(self, xy: np.ndarray) -> np.ndarray:
         """Ideal normalised coordinates ``(N, 2)`` -> original distorted pixels."""
-        xd = distort_normalized(np.asarray(xy, dtype=float), self.D)
+        xy = np.asarray(xy, dtype=float)
+        xd, yd = _distort_xy(np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), self.D)
         K = self.K
-        u = K[0, 0] * xd[:, 0] + K[0, 1] * xd[:, 1] + K[0, 2]
-        v = K[1, 1] * xd[:, 1] + K[1, 2]
-        return np.stack([u, v], axis=1)
+        out = np.empty((len(xd), 2))
+        out[:, 0] = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
+        out[:, 1] = K[1, 1] * yd + K[1, 2]
+        return out
 
     def undistort_normalized(self, uv: Any) -> np.ndarray:
         """Original pixels -> ideal normalised coordinates ``(X/Z, Y/Z)``, ``(N, 2)``.
@@ -327,11 +333,17 @@ class CameraModel:
         rational distortion, where the fixed-point iteration converges slowly).
         """
         pts = _points2(uv)
+        finite = np.isfinite(pts)
+        if len(pts) and finite.all():  # the usual case: no rows to leave out
+            return self._undistort_finite(pts)
         out = np.full_like(pts, np.nan)
-        ok = np.all(np.isfinite(pts), axis=1)
-        if not ok.any():
-            return out
-        p = pts[ok]
+        ok = finite[:, 0] & finite[:, 1]
+        if ok.any():
+            out[ok] = self._undistort_finite(pts[ok])
+        return out
+
+    def _undistort_finite(self, p: np.ndarray) -> np.ndarray:
+        """``undistort_normalized`` of finite pixels ``p`` (N, 2)."""
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
         xy = cv2.undistortPointsIter(p.reshape(-1, 1, 2), self.K, self.D, None, None, crit).reshape(-1, 2)
         h = 1e-7
@@ -348,14 +360,16 @@ class CameraModel:
             dx[good, 0] = (J[good, 1, 1] * r[good, 0] - J[good, 0, 1] * r[good, 1]) / det[good]
             dx[good, 1] = (-J[good, 1, 0] * r[good, 0] + J[good, 0, 0] * r[good, 1]) / det[good]
             xy = xy - dx
-        out[ok] = xy
-        return out
+        return xy
 
     def undistort(self, uv: Any) -> np.ndarray:
         """Original pixels -> ideal (undistorted, unrectified) pixels with the same ``K``."""
         xy = self.undistort_normalized(uv)
         K = self.K
-        return np.stack([K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2], K[1, 1] * xy[:, 1] + K[1, 2]], axis=1)
+        out = np.empty_like(xy)
+        out[:, 0] = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
+        out[:, 1] = K[1, 1] * xy[:, 1] + K[1, 2]
+        return out
 
     def distort(self, uv_ideal: Any) -> np.ndarray:
         """Inverse of ``undistort``: ideal pixels (same ``K``) -> original distorted pixels."""
@@ -643,13 +657,15 @@ class StereoCalibration:
             raise InputError("the left image centre is not visible in the right image at any depth")
         return float(z[ok].min()), float(z[ok].max())
 
-    def triangulate(self, uv_left: Any, uv_right: Any, refine: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def triangulate(self, uv_left: Any, uv_right: Any, refine: bool = True,
+                    left_normalized: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Pixel pairs (original pixels, ``(N, 2)`` each) -> ``(X (N, 3), err (N,))``.
 
         Undistorts both points, solves the linear (DLT) triangulation in normalised coordinates
         (batched SVD), then Gauss-Newton refines each point on the reprojection error in ideal
         pixels. ``X`` is in the left (unrectified) optical frame; ``err`` is the mean of the left
         and right reprojection distances in original pixels (``inf`` for points behind a camera).
+        ``left_normalized`` may pass ``left.undistort_normalized(uv_left)`` if already computed.
         """
         pl = _points2(uv_left, "uv_left")
         pr = _points2(uv_right, "uv_right")
@@ -658,7 +674,7 @@ class StereoCalibration:
         n = len(pl)
         if n == 0:
             return np.zeros((0, 3)), np.zeros(0)
-        xl = self.left.undistort_normalized(pl)
+        xl = self.left.undistort_normalized(pl) if left_normalized is None else _points2(left_normalized)
         xr = self.right.undistort_normalized(pr)
         P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
         P2 = np.hstack([self.R, self.T[:, None]])
@@ -676,10 +692,10 @@ class StereoCalibration:
         X[~finite | (np.abs(Xh[:, 3]) < 1e-12)] = np.nan
         if refine:
             X = self._refine(X, xl, xr)
-        uvl, uvr = self.project(X)
+        Xr = self.to_right(X)
+        uvl, uvr = self.left.project(X), self.right.project(Xr)
         err = 0.5 * (np.linalg.norm(uvl - pl, axis=1) + np.linalg.norm(uvr - pr, axis=1))
-        zr = self.to_right(X)[:, 2]
-        err[~np.isfinite(err) | (X[:, 2] <= 0) | (zr <= 0)] = np.inf
+        err[~np.isfinite(err) | (X[:, 2] <= 0) | (Xr[:, 2] <= 0)] = np.inf
         return X, err
 
     def _refine(self, X: np.ndarray, xl: np.ndarray, xr: np.ndarray, iterations: int = 5) -> np.ndarray:

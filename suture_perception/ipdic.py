@@ -572,12 +572,20 @@ def _ray_scales(calib: StereoCalibration, a: np.ndarray, xr: np.ndarray, kr_inv:
     return np.einsum("ij,ij->i", coef, rhs) / np.maximum(np.einsum("ij,ij->i", coef, coef), 1e-18)
 
 
+# ``far_end``: outline arc (px) kept on either side of the far end for ``ccic.centreline_tip``, whose
+# width and axis windows reach at most 40 px or 6 widths from the end (a wider thread: whole outline)
+_END_WINDOW_PX = 64.0
+
+
 def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
     """Centreline end of the thread's other end (where it enters the tissue), original pixels.
 
     ``closed`` starts at the tip; the other end is the sharpest convex turn (Eq. 5, signed) of
     the outline between 30 % and 70 % of its arc length, moved onto the centreline like the tip
-    (``ccic.centreline_tip``). None when no turn there reaches ``ccic.min_tip_angle``.
+    (``ccic.centreline_tip``, given only the outline within ``_END_WINDOW_PX`` of arc of the turn:
+    it selects the same outline points as on the whole outline - barring an arc length that equals
+    one of its window bounds to the last bit - at a fraction of the cost on long threads). None
+    when no turn there reaches ``ccic.min_tip_angle``.
     """
     pts = np.asarray(closed, dtype=float)
     s = ccic_mod.arc_length(pts)
@@ -597,6 +605,13 @@ def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
     if np.degrees(convex[j]) < params.ccic.min_tip_angle:
         return None
     i = lo + j
+    w = _END_WINDOW_PX
+    if 0.3 * s[-1] > 2.0 * w:  # the window does not wrap round the outline's start
+        head = int(np.searchsorted(s, s[i] + w, side="right"))
+        tail = int(np.searchsorted(s, s[i] - w, side="left"))
+        end, width, _ = ccic_mod.centreline_tip(np.vstack([pts[i:head], pts[tail:i]]), scale, params.ccic.tip_offset)
+        if 6.0 * width < w - 2.0:
+            return end
     end, _, _ = ccic_mod.centreline_tip(np.roll(pts, -int(i), axis=0), scale, params.ccic.tip_offset)
     return end
 
@@ -604,7 +619,7 @@ def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
 def _convex_sign(pts: np.ndarray) -> float:
     """+1 if convex turns of this outline have a positive signed ``angle_change``, else -1."""
     x, y = pts[:, 0], pts[:, 1]
-    area = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
+    area = x[:-1] @ y[1:] - y[:-1] @ x[1:] + x[-1] * y[0] - y[-1] * x[0]
     return 1.0 if area > 0 else -1.0
 
 
@@ -851,6 +866,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     if epi:  # first guesses: the crossings nearest to the tip's disparity
         first, crossing[:] = nearest_crossings(0, kl_u + (out_u[0] - kl_u[0]))
         anchor[1:][crossing[1:]] = first[1:][crossing[1:]]
+        # a step's prediction depends only on its anchor's right point: kept from pass to pass
+        pred_of, pred_from = np.full((g, 2), np.nan), np.full((g, 2), np.nan)
     k = 1
     while k < g:
         if epi:
@@ -860,9 +877,12 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
             src = np.maximum.accumulate(np.where(crossing[k - 1:], np.arange(k - 1, g), k - 1))
             anchor[k:] = np.where(crossing[k:, None], anchor[k:], anchor[src[1:]] + kl_u[k:] - kl_u[src[1:]])
             used = anchor[ks - 1]
-            pred = predict(ks, used)
+            fresh = ~np.all(used == pred_from[ks], axis=1)
+            if fresh.any():
+                pred_of[ks[fresh]], pred_from[ks[fresh]] = predict(ks[fresh], used[fresh]), used[fresh]
+            pred = pred_of[ks]
             point, ok = nearest_crossings(k, pred)
-            on_line = np.abs(np.einsum("ij,ij->i", np.nan_to_num(point), lines[ks, :2]) + lines[ks, 2])
+            on_line = np.abs(np.einsum("ij,ij->i", point, lines[ks, :2]) + lines[ks, 2])  # NaN: no crossing
             right_input = np.concatenate([[True], np.all(point[:-1] == used[1:], axis=1)])
             chain = ok & (on_line <= ip.max_epipolar_px) & right_input
             n_final = len(chain) if chain.all() else int(np.argmin(chain))

@@ -207,7 +207,8 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
     """
     kl, kr = _check_pairs(kp_left, kp_right)
     kl, kr = _merge_duplicates(kl, kr, float(params["min_keypoint_spacing_px"]))
-    raw, err = calib.triangulate(kl, kr)
+    xl = calib.left.undistort_normalized(kl)
+    raw, err = calib.triangulate(kl, kr, left_normalized=xl)
     if not np.all(np.isfinite(err)):
         raise ReconstructionError(f"{int((~np.isfinite(err)).sum())} key point pair(s) triangulate behind a camera")
     mean_err = float(err.mean())
@@ -217,7 +218,7 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
                                   "left and right key points do not match")
 
     if params["smoothing"] == "depth_spline":
-        rays = calib.point_at_depth(kl, 1.0)          # left viewing rays, Z = 1
+        rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
         depth = raw[:, 2]
         f_b = calib.right.K[0, 0] * calib.baseline
         sigma = np.maximum(depth**2 / f_b * float(params["disparity_noise_px"]), 1e-9)
@@ -235,7 +236,8 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
     frac = np.arange(_LENGTH_SAMPLES_PER_SEGMENT) / _LENGTH_SAMPLES_PER_SEGMENT
     dense_u = np.append((u[:-1, None] + np.diff(u)[:, None] * frac[None, :]).ravel(), u[-1])
     dense = curve(dense_u)
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+    step = np.diff(dense, axis=0)  # segment lengths: np.linalg.norm(step, axis=1), ~5x faster
+    cum = np.concatenate([[0.0], np.cumsum(np.sqrt(step[:, 0] ** 2 + step[:, 1] ** 2 + step[:, 2] ** 2))])
     length = float(cum[-1])
 
     n_out = max(2, int(np.ceil(length / float(params["sample_spacing_m"]))) + 1)

@@ -69,6 +69,20 @@ def test_undistort_accuracy(rig):
     assert np.abs(rig.left.distort(ideal) - ul).max() < 1e-6
 
 
+def test_undistort_non_finite_rows(rig):
+    """NaN rows stay NaN and leave the other rows as they are; no points: an empty result."""
+    X = scene_points(rig, n=20)
+    ul, _ = rig.project(X)
+    mixed = ul.copy()
+    mixed[[3, 11]] = np.nan
+    out = rig.left.undistort(mixed)
+    assert np.isnan(out[[3, 11]]).all()
+    keep = np.isfinite(mixed[:, 0])
+    assert np.array_equal(out[keep], rig.left.undistort(mixed[keep]))
+    assert rig.left.undistort(np.zeros((0, 2))).shape == (0, 2)
+    assert np.isnan(rig.left.undistort_normalized([[np.nan, 1.0]])).all()
+
+
 def test_triangulation_exact(rig):
     X = scene_points(rig)
     ul, ur = rig.project(X)

@@ -316,3 +316,28 @@ def test_crossing_angles_along_and_across_the_epipolar_lines():
     assert np.degrees(crossing_angles(calib, across)).min() > 85.0
     # the left epipole is the image of the right camera's centre: F^T-null
     assert np.linalg.norm(calib.fundamental @ e) < 1e-9 * np.linalg.norm(calib.fundamental) * np.linalg.norm(e)
+
+
+def test_far_end_window_equals_whole_outline(params, monkeypatch):
+    """``far_end`` gives ``centreline_tip`` only the outline near the far end: the same end as with
+    the whole (long) outline, at the thread's other end."""
+    t = np.linspace(0.0, 1.0, 1500)
+    c = np.column_stack([200.0 + 700.0 * t, 300.0 + 120.0 * np.sin(3.0 * t)])  # centreline, tip at t = 0
+    tang = np.gradient(c, axis=0)
+    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+    nrm = np.column_stack([-tang[:, 1], tang[:, 0]])
+    r = 3.0
+    a = np.linspace(0.0, np.pi, 21)[1:-1, None]
+
+    def cap(k: int, sign: float) -> np.ndarray:  # half circle round the end c[k], from +normal to -normal
+        return c[k] + r * (np.cos(a) * nrm[k] + sign * np.sin(a) * tang[k])
+
+    # tip apex first, then side +n to the far cap, side -n back, the rest of the tip cap
+    tip_cap = cap(0, -1.0)[::-1]
+    ring = np.vstack([tip_cap[9:], c + r * nrm, cap(-1, 1.0), (c - r * nrm)[::-1], tip_cap[:9]])
+    scale = 2
+    windowed = ipdic.far_end(ring, scale, params)
+    monkeypatch.setattr(ipdic, "_END_WINDOW_PX", np.inf)  # whole outline
+    whole = ipdic.far_end(ring, scale, params)
+    assert np.array_equal(windowed, whole)
+    assert np.linalg.norm(whole - c[-1]) < r
