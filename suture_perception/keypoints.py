@@ -37,8 +37,10 @@
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -64,8 +66,8 @@ def _perp(v: np.ndarray) -> np.ndarray:
 
 class Rings(list):
     """The thread's closed outlines (``[0]`` = the main outline P^S, then loop holes) with a
-    KD-tree over all their points, so a line's crossings are looked for only near the line's
-    piece of interest instead of along the whole outline."""
+    KD-tree over all their points (built on first use), so a line's crossings are looked for only
+    near the line's piece of interest instead of along the whole outline."""
 
     def __init__(self, rings):
         super().__init__(np.asarray(r, dtype=np.float64) for r in rings)
@@ -77,8 +79,6 @@ class Rings(list):
         ends = starts + np.array([len(r) for r in self]) - 1
         nxt[ends] = starts  # closed: the last point links back to the first
         self.next = nxt
-        # an unbalanced tree without compacted nodes builds ~40 % faster and answers ball queries as fast
-        self.tree = cKDTree(self.points, balanced_tree=False, compact_nodes=False)
         # outline elements spanning ~2 px of arc: the chord of the local tangent (Alg. 4 "tangent")
         main = self[0]
         seg = np.linalg.norm(np.diff(main, axis=0), axis=1)
@@ -89,6 +89,24 @@ class Rings(list):
         # closed length
         self.arc = np.concatenate([[0.0], np.cumsum(seg)])
         self.closed_length = self.arc[-1] + np.linalg.norm(main[-1] - main[0])
+
+    @cached_property
+    def tree(self) -> cKDTree:
+        """k-d tree over all outline points, built on first use (the tracer does without it)."""
+        # an unbalanced tree without compacted nodes builds ~40 % faster and answers ball queries as fast
+        return cKDTree(self.points, balanced_tree=False, compact_nodes=False)
+
+    @cached_property
+    def segments(self) -> np.ndarray:
+        """(4, N) end points of every outline segment (point ``i`` to ``next[i]``), rows
+        ``x_a, x_b, y_a, y_b`` (the tracer's layout, ``_Sections``)."""
+        return np.stack([self.points[:, 0], self.points[self.next, 0], self.points[:, 1], self.points[self.next, 1]])
+
+    @cached_property
+    def longest_segment(self) -> float:
+        """Length of the longest outline segment (px)."""
+        sg = self.segments
+        return float(np.hypot(sg[1] - sg[0], sg[3] - sg[2]).max())
 
 
 def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi: float) -> list[Crossing]:
@@ -228,20 +246,22 @@ def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, params
     if m == 0:
         return mids, nrm, gaps, ok
     lists = rings.tree.query_ball_point(p, max_gap + 2.0)
-    lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=m)
+    lens = np.fromiter(map(len, lists), dtype=np.int64, count=m)
     if lens.sum() == 0:
         return mids, nrm, gaps, ok
-    seg = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+    seg = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lens.sum()))
     line = np.repeat(np.arange(m), lens)
-    a, b = rings.points[seg], rings.points[rings.next[seg]]
+    ends = rings.segments.take(seg, 1)  # rows x_a, x_b, y_a, y_b
     pl, dl = p[line], nrm[line]
-    ha = dl[:, 0] * (a[:, 1] - pl[:, 1]) - dl[:, 1] * (a[:, 0] - pl[:, 0])
-    hb = dl[:, 0] * (b[:, 1] - pl[:, 1]) - dl[:, 1] * (b[:, 0] - pl[:, 0])
-    hit = (ha == 0) | (ha * hb < 0)
+    ha = dl[:, 0] * (ends[2] - pl[:, 1]) - dl[:, 1] * (ends[0] - pl[:, 0])
+    hb = dl[:, 0] * (ends[3] - pl[:, 1]) - dl[:, 1] * (ends[1] - pl[:, 0])
+    hit = ((ha == 0) | (ha * hb < 0)).nonzero()[0]  # the crossing segments: only these get a crossing point
+    line, pl, dl, ha, hb = line[hit], pl[hit], dl[hit], ha[hit], hb[hit]
+    a, b = ends[0:4:2, hit].T, ends[1:4:2, hit].T
     f = np.where(ha == 0, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
     x = a + f[:, None] * (b - a)
     t = np.abs(np.einsum("ij,ij->i", x - pl, dl))
-    good = hit & (t >= min_gap) & (t <= max_gap)
+    good = (t >= min_gap) & (t <= max_gap)
     if not good.any():
         return mids, nrm, gaps, ok
     line, t, x = line[good], t[good], x[good]
@@ -339,17 +359,33 @@ BRIDGE_WIDTHS = 14.0  # longest stretch (thread widths) the tracer crosses witho
 
 
 class _Sections:
-    """Cross-sections for the tracer: the outline segments near the trace head, fetched from the
-    k-d tree only when the head has moved so far that a segment crossing a section within
-    ``reach`` of it could lie outside the fetched disc (its start point farther than the reach
-    plus the longest outline segment from the head)."""
+    """Cross-sections for the tracer: the outline segments near the trace head (those starting in
+    a disc round it), fetched again only when the head has moved so far that a segment crossing a
+    section within ``reach`` of it could lie outside the fetched disc (its start point farther
+    than the reach plus the longest outline segment from the head).
+
+    The fetched segments are kept as one (6, m) array, rows ``ax, bx, ay, by`` (their end points)
+    and ``ha, hb`` (the ends' signed distances from the current section line, written in place),
+    so that a section costs a fixed handful of array operations."""
 
     def __init__(self, rings: Rings, radius: float):
         self.rings, self.radius = rings, float(radius)
         self.centre = (math.inf, math.inf)
-        if not hasattr(rings, "longest_segment"):
-            rings.longest_segment = float(np.linalg.norm(rings.points[rings.next] - rings.points, axis=1).max())
         self.margin = self.radius - rings.longest_segment - 2.0
+
+    def _fetch(self, qx: float, qy: float) -> None:
+        self.centre = (qx, qy)
+        ends = self.rings.segments
+        d = ends[0] - qx  # squared distances of all segment starts (cheaper here than a tree query)
+        d *= d
+        e = ends[2] - qy
+        e *= e
+        d += e
+        idx = (d <= self.radius * self.radius).nonzero()[0]
+        seg = np.empty((6, len(idx)))
+        ends.take(idx, 1, seg[:4])
+        self.seg, self.xs, self.ys, self.h, self.ha, self.hb = seg, seg[0:2], seg[2:4], seg[4:6], seg[4], seg[5]
+        self.tmp, self.prod, self.hit = np.empty((2, len(idx))), np.empty(len(idx)), np.empty(len(idx), bool)
 
     def __call__(self, qx: float, qy: float, n0: float, n1: float, reach: float
                  ) -> tuple[float | None, float | None]:
@@ -357,24 +393,19 @@ class _Sections:
         either side within ``reach`` (None for a side without one; ``line_crossings`` reduced
         to what the tracer needs)."""
         if math.hypot(qx - self.centre[0], qy - self.centre[1]) > self.margin - reach:
-            self.centre = (qx, qy)
-            idx = np.asarray(self.rings.tree.query_ball_point((qx, qy), self.radius, return_sorted=False),
-                             dtype=np.int64)
-            a, b = self.rings.points[idx], self.rings.points[self.rings.next[idx]]
-            # the segments' end points a then b, x and y apart (one array operation for both ends)
-            self.xs, self.ys = np.concatenate([a[:, 0], b[:, 0]]), np.concatenate([a[:, 1], b[:, 1]])
-            self.ends = np.hstack([a, b])  # rows (ax, ay, bx, by)
-            self.m = len(a)
-        c = n0 * qy - n1 * qx
-        h = n0 * self.ys  # signed distances of the ends from the line, n0 y - n1 x - c (in place)
-        h -= n1 * self.xs
-        h -= c
-        ha, hb = h[:self.m], h[self.m:]
+            self._fetch(qx, qy)
+        # signed distances of the ends from the line, n0 y - n1 x - c, into the buffers (the
+        # output passed positionally: cheaper than out=); the segments with ha hb <= 0 cross it
+        h, mul, sub = self.h, np.multiply, np.subtract
+        mul(self.ys, n0, h)
+        mul(self.xs, n1, self.tmp)
+        sub(h, self.tmp, h)
+        sub(h, n0 * qy - n1 * qx, h)
+        np.less_equal(mul(self.ha, self.hb, self.prod), 0.0, self.hit)
         lo, hi = -reach, reach
         neg, pos = None, None
-        hit = (ha * hb <= 0).nonzero()[0]
         # the few crossings in Python floats (the same IEEE arithmetic, without numpy scalar overhead)
-        for fa, fb, (ax, ay, bx, by) in zip(ha[hit].tolist(), hb[hit].tolist(), self.ends[hit].tolist()):
+        for ax, bx, ay, by, fa, fb in self.seg.take(self.hit.nonzero()[0], 1).T.tolist():
             f = 0.0 if fa == fb else fa / (fa - fb)
             x = ax + f * (bx - ax) - qx
             y = ay + f * (by - ay) - qy
@@ -384,6 +415,44 @@ class _Sections:
             elif 0 < t <= hi and (pos is None or t < pos):
                 pos = t
         return neg, pos
+
+
+class _PastCentres:
+    """The tracer's centres older than its recent steps, in a uniform grid of ``cell`` px: the
+    loop test (does a new centre come within ``r`` of a stretch traced before?) looks at the few
+    centres in the cells around it instead of measuring the distance to every earlier centre.
+
+    Between two loop tests the tracer steps back at most two centres (fewer than its recent
+    steps), so it never rewrites a centre while it is held."""
+
+    def __init__(self, pts: list, cell: float):
+        self.pts, self.cell = pts, float(cell)  # the tracer's list of centres (read, not copied)
+        self.grid: dict[tuple[int, int], list[tuple[float, float]]] = {}
+        self.keys: list[tuple[int, int]] = []  # cell of each held centre, in order
+
+    def hold(self, n: int) -> None:
+        """Hold exactly the centres ``0 .. n - 1`` (the tracer may step back and overwrite later ones)."""
+        grid, keys, g = self.grid, self.keys, self.cell
+        while len(keys) > n:
+            grid[keys.pop()].pop()  # a cell's centres are appended in order: its last is the latest
+        while len(keys) < n:
+            x, y = self.pts[len(keys)]
+            key = (math.floor(x / g), math.floor(y / g))
+            grid.setdefault(key, []).append((x, y))
+            keys.append(key)
+
+    def clear_of(self, cx: float, cy: float, r: float) -> bool:
+        """No held centre within ``r`` of ``(cx, cy)`` (squared distances compared with ``r * r``)."""
+        g, rr, m = self.cell, r * r, r * (1.0 + 1e-9) + 1e-9  # cells reaching a hair beyond r
+        get = self.grid.get
+        for i in range(math.floor((cx - m) / g), math.floor((cx + m) / g) + 1):
+            for j in range(math.floor((cy - m) / g), math.floor((cy + m) / g) + 1):
+                for x, y in get((i, j), ()):
+                    x -= cx
+                    y -= cy
+                    if x * x + y * y <= rr:
+                        return False
+        return True
 
 
 def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, width: float,
@@ -420,8 +489,10 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     gx, gy = (float(v) for v in stop) if stop is not None else (0.0, 0.0)  # Python floats: cheaper per step
     dx, dy = (float(v) for v in np.asarray(direction, float) / max(np.linalg.norm(direction), 1e-12))
     cap = int(max_length / (0.25 * step)) + 4  # a bound on the steps
-    pts, heads, seen, turns = np.empty((cap, 2)), np.empty((cap, 2)), np.zeros(cap, bool), np.zeros(cap)
+    # per step: centre, heading, on the thread (not bridged), turn; Python lists, cheaper per item
+    pts, heads, seen, turns = [None] * cap, [None] * cap, [False] * cap, [0.0] * cap
     pts[0], heads[0], seen[0], k = (px, py), (dx, dy), True, 1
+    past = _PastCentres(pts, 2.0 * max(float(width), 1.0))
     w_run, turn, blind, length, reached, recaptured = float(width), 0.0, 0, 0.0, False, 0
     section = _Sections(rings, 10.0 * max(width, 2.5) + 4.0)
     while length < max_length and k < cap - 1:
@@ -448,10 +519,8 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
             ok = both or (one_sided and (ok_a or ok_b) and not blind)
             mid = 0.5 * (a + b) if both else (a + 0.5 * w_run if ok_a else (b - 0.5 * w_run if ok_b else 0.0))
             if ok and k > recent:  # not back onto a strand already traced (the loop)
-                cx, cy = qx - mid * ey, qy + mid * ex
-                off = pts[:k - recent] - (cx, cy)
-                off *= off
-                ok = bool((off[:, 0] + off[:, 1]).min() > w_run * w_run)
+                past.hold(k - recent)
+                ok = past.clear_of(qx - mid * ey, qy + mid * ex, w_run)
             if ok:
                 break
         if ok and not both:  # one edge only (a crossing's rim): hold the heading, shift at most 0.2 w
@@ -483,7 +552,7 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
                 length = max(length - 2.0 * step, 0.0)
                 px, py = pts[k - 1]
                 m = min(4, k - 1)
-                hx, hy = pts[k - 1] - pts[k - 1 - m]
+                hx, hy = pts[k - 1][0] - pts[k - 1 - m][0], pts[k - 1][1] - pts[k - 1 - m][1]
                 hn = max(math.hypot(hx, hy), 1e-12)
                 dx, dy, turn = hx / hn, hy / hn, turns[k - 1]
             c, sn = math.cos(bridge_turn * turn), math.sin(bridge_turn * turn)
@@ -497,7 +566,7 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
             sx, sy = cx - px, cy - py
             f = min(max(((gx - px) * sx + (gy - py) * sy) / max(sx * sx + sy * sy, 1e-12), 0.0), 1.0)
             if math.hypot(px + f * sx - gx, py + f * sy - gy) < 1.5 * w_run:
-                pts[k], heads[k], seen[k] = stop, (nx, ny), True
+                pts[k], heads[k], seen[k] = (gx, gy), (nx, ny), True
                 k += 1
                 reached = True
                 break
@@ -507,7 +576,7 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     last = k - 1
     while last > 0 and not seen[last]:  # the bridged run past the thread's end
         last -= 1
-    return pts[:last + 1].copy(), heads[:last + 1].copy(), reached
+    return np.array(pts[:last + 1], dtype=float), np.array(heads[:last + 1], dtype=float), reached
 
 
 def _resample(points: np.ndarray, heads: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -520,6 +589,26 @@ def _resample(points: np.ndarray, heads: np.ndarray, spacing: float) -> tuple[np
     h = heads[j]
     nrm = np.stack([-h[:, 1], h[:, 0]], 1) if len(h) else np.zeros((0, 2))
     return pts, nrm
+
+
+def _within(tree: cKDTree, pts: np.ndarray, r: float, stride: int = 4) -> np.ndarray:
+    """``np.isfinite(tree.query(pts, distance_upper_bound=r)[0])``, the points of ``pts`` closer
+    than ``r`` to the tree's, for outline points (neighbours in ``pts`` lie close together) with
+    about one query in ``stride``: by the triangle inequality a point is within ``r`` when the
+    sample before it is closer than ``r`` by more than their distance, beyond ``r`` when farther
+    by more; only the points in between (margins far above the rounding) are queried as before,
+    so the mask is the same."""
+    if len(pts) == 0:
+        return np.zeros(0, bool)
+    sample = np.arange(len(pts)) // stride * stride
+    gap = np.linalg.norm(pts - pts[sample], axis=1)
+    dist = tree.query(pts[::stride], distance_upper_bound=r + float(gap.max()) + 1.0)[0][sample // stride]
+    margin = 1e-9 * (r + 1.0)
+    near = dist + gap < r - margin
+    unsure = np.flatnonzero(~near & (dist - gap <= r + margin))
+    if len(unsure):
+        near[unsure] = np.isfinite(tree.query(pts[unsure], distance_upper_bound=r)[0])
+    return near
 
 
 def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndarray, width: float, eta: float,
@@ -547,8 +636,7 @@ def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndar
             continue
         tail, thd, _ = trace_centreline(rings, grasp, hd[-1], width, max_length=max_length, one_sided=one_sided,
                                         curved=curved, step_widths=sw, bridge_turn=bt)
-        near, _ = cKDTree(np.vstack([tr, tail])).query(rings.points, distance_upper_bound=width + 1.0)
-        near = np.isfinite(near)
+        near = _within(cKDTree(np.vstack([tr, tail])), rings.points, width + 1.0)
         cover = float(np.mean(near))
         if np.mean(near[len(rings[0]):]) >= 0.9 and cover > best_cover:
             best, best_cover = (tr, hd, tail, thd), cover
@@ -601,8 +689,7 @@ def _loop_side(closed: np.ndarray, s: np.ndarray, first_stop: float, last_stop: 
         if len(side) == 0:
             cover.append(0.0)
             continue
-        d, _ = cKDTree(side).query(inner, distance_upper_bound=reach)
-        cover.append(float(np.mean(np.isfinite(d))))
+        cover.append(float(np.mean(_within(cKDTree(side), inner, reach))))
     if max(cover) < 0.5 or abs(cover[0] - cover[1]) < 0.1:
         return shorter_rev
     return cover[1] > cover[0]
@@ -634,8 +721,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         rings = Rings(given)  # the grasp was refined on other outlines (or not at all)
     if grasp is None:
         grasp = refine_grasp(rings, grasp_click, width, params)
-    s = arc_length(closed)
-    total = s[-1] + np.linalg.norm(closed[-1] - closed[0])
+    closed, s, total = rings[0], rings.arc, rings.closed_length  # (``ccic.arc_length`` of the outline)
 
     def arc_at(index: float) -> float:
         i = int(np.floor(index)) % len(closed)
@@ -651,10 +737,9 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     if big_holes:  # should the trace below fail: walk the side that runs round the loop(s)
         rev = _loop_side(closed, s, min(stops), max(stops), big_holes, width, rev)
     if rev:  # walk the other way: same outline, reversed, still starting at the tip
-        closed = np.roll(closed[::-1], 1, axis=0)
-        s = arc_length(closed)
+        rings = Rings([np.roll(closed[::-1], 1, axis=0)] + holes)
+        closed, s = rings[0], rings.arc
         stops = [(total - a) % total for a in stops]
-        rings = Rings([closed] + holes)
 
     arcs = np.arange(1, max(int(total // eta), 1) + 1) * eta
     arcs = arcs[arcs < total - eta]
@@ -663,29 +748,32 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         stopped |= np.abs(arcs - st) < eta
     n_walk = int(np.argmax(stopped)) if stopped.any() else len(arcs)
     walk_idx = np.minimum(np.searchsorted(s, arcs), len(closed) - 1)
-    last = np.asarray(tip, float)
-    pts, normals = _walk(rings, walk_idx[:n_walk], last, width, params)
-    n_main = len(pts)
-    if pts:
-        last = pts[-1]
+    tip = np.asarray(tip, float)
+    walked = None  # the outline walk (Alg. 4 up to the stop criteria): only when no trace replaces it
     extra_pts, extra_n = [], []
     traced = None
     if big_holes:  # a loop: the outline walk would skip it, follow the thread itself instead
-        into = -np.asarray(tip_axis, float) if tip_axis is not None else (pts[0] - tip if pts else None)
+        if tip_axis is not None:
+            into = -np.asarray(tip_axis, float)
+        else:
+            walked = _walk(rings, walk_idx[:n_walk], tip, width, params)
+            into = walked[0][0] - tip if walked[0] else None
         if into is not None and np.linalg.norm(into) > 1e-9:
             # the centreline is about half as long as the outline round it, and about as long as
             # the side of the outline walked up to the grasp (its inner edge is shorter on bends)
-            traced = _traced_sets(rings, np.asarray(tip, float), into, grasp.point, width, eta,
-                                  0.5 * total + 4.0 * eta, 0.75 * min(stops))
+            traced = _traced_sets(rings, tip, into, grasp.point, width, eta, 0.5 * total + 4.0 * eta,
+                                  0.75 * min(stops))
     if traced is not None:
         pts, normals, extra_pts, extra_n = traced
-        n_main = len(pts)
-    elif big_holes:  # Fig. 14: go on round the rest of the outline
+    else:
+        pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, params)
+    if traced is None and big_holes:  # Fig. 14: go on round the rest of the outline
         rest = walk_idx[(arcs > max(stops) + 0.5 * eta)]
-        known = [np.asarray(tip, float), grasp.point] + pts
-        for q, nq in zip(*_walk(rings, rest, last, width, params)):
+        known = [tip, grasp.point] + pts
+        for q, nq in zip(*_walk(rings, rest, pts[-1] if pts else tip, width, params)):
             if min(np.linalg.norm(np.array(known) - q, axis=1)) > 0.6 * eta:
                 extra_pts.append(q); extra_n.append(nq); known.append(q)
+    n_main = len(pts)
     g_point = grasp.point
     if kp.profile_refine and darkness is not None:
         all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)

@@ -191,3 +191,56 @@ def test_trace_recaptures_the_thread_after_a_curving_crossing(params, scene_cach
     arcs = _ordered_arcs(res.left.keypoints, dense)
     assert np.all(arcs >= 0) and np.all(np.diff(arcs) > 0)
     assert np.diff(arcs).max() < 2 * params.keypoints.eta_2 + 5
+
+
+def test_within_is_the_tree_query_mask():
+    """``_within`` (one query in four, the rest by the triangle inequality) gives the mask of
+    ``cKDTree.query`` with ``distance_upper_bound``, also for points exactly at the radius."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(3)
+    ring = outline(arc(), 4.0)
+    centres = arc()[::25] + rng.normal(0.0, 1.5, (len(arc()[::25]), 2))
+    tree = cKDTree(centres)
+    on_circle = centres[7] + 5.0 * np.array([[0.6, 0.8], [-0.8, 0.6], [1.0, 0.0]])  # |d| = 5 exactly
+    for pts in (ring, np.vstack([ring[:40], on_circle, ring[40:80]])):
+        for r in (2.0, 5.0, 9.5):
+            expect = np.isfinite(tree.query(pts, distance_upper_bound=r)[0])
+            np.testing.assert_array_equal(K._within(tree, pts, r), expect)
+    assert K._within(tree, np.zeros((0, 2)), 3.0).shape == (0,)
+
+
+def test_past_centres_loop_test_is_the_distance_to_every_held_centre():
+    """``_PastCentres`` (a grid) answers as the distance to every held centre, while the tracer
+    holds more centres, steps back and rewrites the later ones."""
+    rng = np.random.default_rng(5)
+    pts = [tuple(p) for p in np.cumsum(rng.normal(0.0, 2.0, (300, 2)), axis=0) + 50.0]
+    past = K._PastCentres(pts, 8.0)
+    n = 0
+    for _ in range(600):
+        n = int(np.clip(n + rng.integers(-2, 4), 0, len(pts) - 1))
+        past.hold(n)
+        if rng.random() < 0.2:  # the tracer rewrites a centre it no longer holds
+            j = int(rng.integers(n, len(pts)))
+            pts[j] = tuple(np.asarray(pts[j]) + rng.normal(0.0, 3.0, 2))
+        c, r = np.asarray(pts[int(rng.integers(len(pts)))]) + rng.normal(0.0, 3.0, 2), float(rng.uniform(1.0, 12.0))
+        held = np.array(pts[:n]).reshape(-1, 2) - c
+        assert past.clear_of(float(c[0]), float(c[1]), r) == bool(np.all((held ** 2).sum(axis=1) > r * r))
+
+
+def test_tracer_sections_are_the_nearest_line_crossings():
+    """The tracer's cross-sections give the outline crossings nearest to the section centre on
+    either side within reach, as ``line_crossings`` finds them."""
+    rng = np.random.default_rng(7)
+    ring = outline(arc(), 4.0)
+    rings = K.Rings([ring])
+    sections = K._Sections(rings, 30.0)
+    for q in ring[::37] + rng.normal(0.0, 3.0, (len(ring[::37]), 2)):
+        ang = rng.uniform(0, 2 * np.pi)
+        n = np.array([np.cos(ang), np.sin(ang)])
+        neg, pos = sections(float(q[0]), float(q[1]), float(n[0]), float(n[1]), 8.0)
+        ts = np.array([c.t for c in K.line_crossings(rings, q, n, -8.0, 8.0)])
+        want_neg, want_pos = ts[ts < 0].max(initial=-np.inf), ts[ts > 0].min(initial=np.inf)
+        assert (neg is None) == np.isinf(want_neg) and (pos is None) == np.isinf(want_pos)
+        assert neg is None or neg == pytest.approx(want_neg, abs=1e-9)
+        assert pos is None or pos == pytest.approx(want_pos, abs=1e-9)
