@@ -72,7 +72,8 @@ class Candidate:
 
 def arc_length(points: np.ndarray) -> np.ndarray:
     """Cumulative arc length (px) along a polyline, starting at 0."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    d = np.diff(points, axis=0)
+    seg = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
@@ -90,7 +91,9 @@ def angle_change(points: np.ndarray, step: float, signed: bool = False) -> np.nd
     lo, hi = np.clip(lo, 0, len(points) - 1), np.clip(hi, 0, len(points) - 1)
     v1 = points[k] - points[lo]
     v2 = points[hi] - points[k]
-    cos = np.einsum("ij,ij->i", v1, v2) / np.maximum(np.linalg.norm(v1, axis=1) * np.linalg.norm(v2, axis=1), 1e-12)
+    n1 = np.sqrt(v1[:, 0] * v1[:, 0] + v1[:, 1] * v1[:, 1])
+    n2 = np.sqrt(v2[:, 0] * v2[:, 0] + v2[:, 1] * v2[:, 1])
+    cos = np.einsum("ij,ij->i", v1, v2) / np.maximum(n1 * n2, 1e-12)
     out = np.arccos(np.clip(cos, -1.0, 1.0))
     if signed:
         out *= np.where(v1[:, 0] * v2[:, 1] - v1[:, 1] * v2[:, 0] >= 0, 1.0, -1.0)
