@@ -77,6 +77,13 @@ def arc_length(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
+def closed_length(points: np.ndarray, s: np.ndarray | None = None) -> float:
+    """Perimeter (px) of a closed outline: its ``arc_length`` (``s``, when already computed) plus the
+    segment from its last point back to its first."""
+    s = arc_length(points) if s is None else s
+    return float(s[-1] + np.linalg.norm(points[-1] - points[0]))
+
+
 def angle_change(points: np.ndarray, step: float, signed: bool = False) -> np.ndarray:
     """Eq. 5 at every point of an open polyline, chords of ``step`` px of arc (radians; NaN at the ends).
 
@@ -217,7 +224,7 @@ def tip_contrast(contour: np.ndarray, tip_index: int, darkness: np.ndarray, orig
     (cyclic along the closed outline). ``darkness`` covers the band whose corner is ``origin``."""
     ring = close_from_tip(contour, tip_index)
     s = arc_length(ring)
-    total = s[-1] + float(np.linalg.norm(ring[-1] - ring[0]))
+    total = closed_length(ring, s)
     a = np.arange(eta_1, min(3.0 * eta_1, 0.5 * total) + 1e-9, 1.0)
     if len(a) == 0:
         return 0.0
@@ -279,7 +286,7 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float,
     the point where the full-width thread ends instead of from the fibre's point.
     """
     s = arc_length(closed)
-    total = s[-1] + np.linalg.norm(closed[-1] - closed[0])
+    total = closed_length(closed, s)
     back = total - s  # arc length from the tip going backwards
     apex = closed[0]
     half = total / 2.0

@@ -25,7 +25,7 @@ from .binarize import Band, binarize, darkness_image
 from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
-from .ccic import arc_length
+from .ccic import arc_length, closed_length
 from .keypoints import Rings, plan_keypoints, refine_grasp
 from .reconstruction import Pose, reconstruct
 
@@ -177,7 +177,7 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
 def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:
     """Outline elements ``i`` and ``j`` of a closed contour are more than ``sep`` px of arc apart both ways."""
     s = arc_length(contour)
-    total = s[-1] + float(np.linalg.norm(contour[-1] - contour[0]))
+    total = closed_length(contour, s)
     a = abs(s[i] - s[j])
     return min(a, total - a) > sep
 
@@ -213,7 +213,7 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
     best = hyps[int(np.argmin(score))]
     ring = best.closed
     s = arc_length(ring)
-    total = s[-1] + float(np.linalg.norm(ring[-1] - ring[0]))
+    total = closed_length(ring, s)
     sep = 4.0 * params.keypoints.eta_2
     n = len(ring)
     ends = [best]
@@ -356,12 +356,6 @@ def _retry_params(params):
                           binarize__hysteresis=min(b.retry_hysteresis, b.hysteresis))
 
 
-def _outline_length(closed: np.ndarray) -> float:
-    """Perimeter (px) of a closed outline."""
-    pts = np.asarray(closed, dtype=float)
-    return float(arc_length(pts)[-1] + np.linalg.norm(pts[-1] - pts[0]))
-
-
 def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
     """Left-image half: binarise -> three-layer contour -> CCIC -> centreline tip -> key points.
 
@@ -464,12 +458,12 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     geometry = ipdic.stereo_geometry(calib, params.ipdic)  # virtual points: built once per calibration
     t = _tick(timing, "setup_s", t)
     thread = ipdic.find_right_tip(right, left, calib, params, geometry)
-    if (_can_retry(params) and _outline_length(thread.contour)
-            < params.ipdic.retry_outline_ratio * _outline_length(left.contour)):
+    if (_can_retry(params) and closed_length(thread.contour)
+            < params.ipdic.retry_outline_ratio * closed_length(left.contour)):
         # the right mask broke (a highlight, a fade): search again with the left retry pass's threshold
         try:
             second = ipdic.find_right_tip(right, left, calib, _retry_params(params), geometry)
-            if _outline_length(second.contour) > _outline_length(thread.contour):
+            if closed_length(second.contour) > closed_length(thread.contour):
                 thread = second
         except NotFoundError:
             pass

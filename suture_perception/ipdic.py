@@ -649,7 +649,7 @@ def _thread_arc(outline: np.ndarray, far_point: np.ndarray, points: np.ndarray) 
     scale. The last entry is ``far_point``'s own position.
     """
     s = ccic_mod.arc_length(outline)
-    total = s[-1] + np.linalg.norm(outline[-1] - outline[0])
+    total = ccic_mod.closed_length(outline, s)
     _, j = cKDTree(outline).query(np.vstack([points, far_point]))
     far_index = j[-1]
     sf = s[far_index]

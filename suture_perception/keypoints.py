@@ -48,7 +48,7 @@ import numpy as np
 from scipy.ndimage import minimum_filter1d
 from scipy.spatial import cKDTree
 
-from .ccic import arc_length
+from .ccic import arc_length, closed_length
 from .errors import NotFoundError
 
 
@@ -88,7 +88,7 @@ class Rings(list):
         # it many times): cumulative arc length of the main outline (``ccic.arc_length``) and its
         # closed length
         self.arc = np.concatenate([[0.0], np.cumsum(seg)])
-        self.closed_length = self.arc[-1] + np.linalg.norm(main[-1] - main[0])
+        self.closed_length = closed_length(main, self.arc)
 
     @cached_property
     def tree(self) -> cKDTree:

@@ -155,7 +155,7 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
 
     from test_ipdic import _background, _draw, _rig, _thread
 
-    from suture_perception.detect import _outline_length
+    from suture_perception.ccic import closed_length
 
     calib = _rig()
     X = _thread("curved")
@@ -171,8 +171,8 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
     clicks = (uvl[0] + [25.0, -20.0], uvl[int(0.7 * n)] + [10.0, 12.0])
     once = detect(left, *clicks, params.replace(ipdic__retry_outline_ratio=0.0), right=right, calib=calib)
     res = detect(left, *clicks, params, right=right, calib=calib)
-    whole = _outline_length(res.left.contour)
-    assert _outline_length(once.right_thread.contour) < 0.5 * whole
-    assert _outline_length(res.right_thread.contour) > 0.9 * whole
+    whole = closed_length(res.left.contour)
+    assert closed_length(once.right_thread.contour) < 0.5 * whole
+    assert closed_length(res.right_thread.contour) > 0.9 * whole
     ok = np.all(np.isfinite(res.keypoints_right), axis=1)
     assert ok.all() and cKDTree(uvr).query(res.keypoints_right)[0].max() < 1.5
