@@ -118,7 +118,9 @@ class Darkness:
         """``r`` of a box (x0, y0, x1, y1), float32."""
         x0, y0, x1, y1 = box
         c = self.closed[y0:y1, x0:x1].astype(np.float32)
-        return self.diff[y0:y1, x0:x1].astype(np.float32) / (c + np.float32(self.eps))
+        c += np.float32(self.eps)
+        d = self.diff[y0:y1, x0:x1].astype(np.float32)
+        return np.divide(d, c, out=d)
 
     def mask(self, t: float) -> np.ndarray:
         """``r > t`` over the whole image (uint8 0/1), in integer arithmetic (rounded)."""
@@ -157,7 +159,6 @@ class ImageDarkness:
         self._shared: dict = {}  # whole-image grey channel / darkness, shared with the views
         self._coarse: Darkness | None = None
         self._gray_crop: tuple | None = None  # (x0, y0, x1, y1, grey) of the region plus a margin
-        self._region_dark: Darkness | None = None  # darkness of a view's whole region
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -170,7 +171,7 @@ class ImageDarkness:
         out = ImageDarkness.__new__(ImageDarkness)
         out.__dict__.update(self.__dict__)
         out.region = (ox + box[0], oy + box[1], ox + box[2], oy + box[3])
-        out._coarse = out._gray_crop = out._region_dark = None
+        out._coarse = out._gray_crop = None
         return out
 
     def _gray(self, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
@@ -203,14 +204,6 @@ class ImageDarkness:
                 self._shared["full"] = darkness(self._gray(0, 0, w, h), self.kernel_px, self.eps)
             f = self._shared["full"]
             return Darkness(closed=f.closed[y0:y1, x0:x1], diff=f.diff[y0:y1, x0:x1], eps=f.eps)
-        rx0, ry0, rx1, ry1 = self.region
-        if self._region_dark is None and (rx1 - rx0) * (ry1 - ry0) < w * h:
-            # a view (a crop): its boxes overlap, so its whole darkness is computed once
-            self._region_dark = self._box_exact(rx0, ry0, rx1, ry1)
-        if self._region_dark is not None and rx0 <= x0 and ry0 <= y0 and x1 <= rx1 and y1 <= ry1:
-            f = self._region_dark
-            sl = (slice(y0 - ry0, y1 - ry0), slice(x0 - rx0, x1 - rx0))
-            return Darkness(closed=f.closed[sl], diff=f.diff[sl], eps=f.eps)
         return self._box_exact(x0, y0, x1, y1)
 
     def _box_exact(self, x0: int, y0: int, x1: int, y1: int) -> Darkness:
@@ -265,7 +258,9 @@ def local_threshold(band_r: np.ndarray, frac: float, floor: float, size: int, pe
     the dark gaps between specular highlights (very high ``r``) from raising the threshold over
     the thread next to them."""
     local = cv2.dilate(band_r, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
-    return np.maximum(np.minimum(local, np.float32(peak)) * np.float32(frac), np.float32(floor))
+    np.minimum(local, np.float32(peak), out=local)
+    local *= np.float32(frac)
+    return np.maximum(local, np.float32(floor), out=local)
 
 
 def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
@@ -385,19 +380,12 @@ def darkness_image(image: np.ndarray, params) -> ImageDarkness:
     return ImageDarkness(image, params)
 
 
-def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: int | None = None,
-             r: ImageDarkness | None = None) -> Band:
-    """Thread mask of the band around the clicks (module docstring), upsampled ``contour.upsample``x.
-
-    ``tip_click``/``grasp_click`` are original (u, v) pixels; ``roi_size`` is the side of the box
-    around the tip click whose pieces seed the band (default ``ccic.roi_size``). ``r`` may pass a
-    precomputed ``darkness_image`` (e.g. for a second RoI pass). Raises ``NotFoundError`` when
-    nothing dark and thin is near the clicks.
-    """
+def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size: int | None = None
+                ) -> tuple[float, float, tuple[int, int, int, int]]:
+    """The coarse stage of ``binarize``: ``(t, floor, (x0, y0, x1, y1))``, the threshold, its floor and
+    the band (module docstring, "Band") for the clicks, in the coordinates of ``r``. Raises
+    ``NotFoundError`` when nothing dark and thin is near the clicks."""
     b = params.binarize
-    s = int(params.contour.upsample)
-    if r is None:
-        r = darkness_image(image, params)
     h, w = r.shape
     roi = params.ccic.roi_size if roi_size is None else roi_size
     tip_box = _clip_box(tip_click[0], tip_click[1], roi / 2.0, w, h)
@@ -405,10 +393,17 @@ def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: i
     boxes = [tip_box]
     if grasp_click is not None:
         boxes.append(_clip_box(grasp_click[0], grasp_click[1], params.keypoints.roi_size / 2.0, w, h))
-    x0, y0, x1, y1 = select_band(r.coarse().mask(floor), boxes, b.band_margin, (h, w))
-    band_r = r.ratio((x0, y0, x1, y1))
-    q = hysteresis(band_r / local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac),
-                   b.hysteresis)
+    return t, floor, select_band(r.coarse().mask(floor), boxes, b.band_margin, (h, w))
+
+
+def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, int, int, int]) -> Band:
+    """The fine stage of ``binarize``: the thresholded, upsampled and cleaned mask of the band ``box``
+    of ``r`` for the threshold ``t`` and floor ``floor`` of ``band_extent``."""
+    b = params.binarize
+    s = int(params.contour.upsample)
+    band_r = r.ratio(box)
+    local = local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
+    q = hysteresis(np.divide(band_r, local, out=local), b.hysteresis)
     # upsampled pixels between band pixels that are all below the threshold stay background:
     # upsample and clean only the bounding box of the pixels above it (plus two pixels)
     bh, bw = q.shape
@@ -421,4 +416,20 @@ def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: i
         crop = cv2.dilate((up > 1.0).view(np.uint8), np.ones((3, 3), np.uint8))
         crop = clean_mask(crop, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s)
         mask[cy0 * s:cy1 * s, cx0 * s:cx1 * s] = well_composed(crop)
-    return Band(mask=mask, darkness=band_r, x0=x0, y0=y0, scale=s, threshold=t)
+    return Band(mask=mask, darkness=band_r, x0=box[0], y0=box[1], scale=s, threshold=t)
+
+
+def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: int | None = None,
+             r: ImageDarkness | None = None) -> Band:
+    """Thread mask of the band around the clicks (module docstring), upsampled ``contour.upsample``x:
+    ``band_mask`` of ``band_extent``.
+
+    ``tip_click``/``grasp_click`` are original (u, v) pixels; ``roi_size`` is the side of the box
+    around the tip click whose pieces seed the band (default ``ccic.roi_size``). ``r`` may pass a
+    precomputed ``darkness_image`` (e.g. for a second RoI pass). Raises ``NotFoundError`` when
+    nothing dark and thin is near the clicks.
+    """
+    if r is None:
+        r = darkness_image(image, params)
+    t, floor, box = band_extent(r, params, tip_click, grasp_click, roi_size)
+    return band_mask(r, params, t, floor, box)

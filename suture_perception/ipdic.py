@@ -62,8 +62,8 @@ error across the thread (outline jaggedness, a line grazing one side) moves the 
 ``1 / sin(angle)`` times as far along the line, e.g. a thread lying along the baseline.
 
 Speed: the right image's darkness (``binarize.ImageDarkness``) is computed only on the
-epipolar curve's bounding box and on the crops: each sliding window is binarised
-on a crop around the left band shifted to the window (``_window_band``), and a window inside an
+epipolar curve's bounding box and on one crop, the union of the left band shifted to each
+sliding window (``_search_crop``): all windows are binarised on it (``_window_band``), and a window inside an
 already traced band reuses it. In the matching loop everything that does not depend on the
 previous right key point is computed for all key points at once (the centreline crossings of
 every epipolar line - found through the pencil of epipolar lines, ``ThreadOutline.chords_of_lines``
@@ -85,7 +85,7 @@ from scipy.spatial import cKDTree
 
 from . import ccic as ccic_mod
 from .baseline import ThreadOutline, distort
-from .binarize import Band, ImageDarkness, binarize
+from .binarize import Band, ImageDarkness, band_extent, band_mask
 from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
@@ -354,8 +354,7 @@ def _window_centres(path: np.ndarray, source: ImageDarkness, level: float, tol: 
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
     normal = np.column_stack([-d[:, 1], d[:, 0]])
     offs = np.arange(-np.ceil(tol), np.ceil(tol) + 1.0)
-    xy = path[:, None, :] + offs[None, :, None] * normal[:, None, :] - lo
-    mx, my = xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32)
+    mx, my = ((path[:, k, None] + offs * normal[:, k, None] - lo[k]).astype(np.float32) for k in (0, 1))
     diff = cv2.remap(r.diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     closed = cv2.remap(r.closed, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     prof = diff.astype(np.float32) / (closed.astype(np.float32) + np.float32(r.eps))
@@ -370,38 +369,49 @@ def _window_centres(path: np.ndarray, source: ImageDarkness, level: float, tol: 
     return np.array(centres).reshape(-1, 2)
 
 
-def _window_band(source: ImageDarkness, params, centre: np.ndarray, left,
-                 window: int) -> Band | None:
-    """``binarize`` for one sliding window, on a crop of the right image where possible.
+def _search_crop(centres: np.ndarray, left, window: int, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The crop of the right image (x0, y0, x1, y1) that should hold the band of every sliding window.
 
-    The right thread spans about the left band shifted by the window's offset from the left
-    tip; the crop adds a margin of 15 % + 48 px. Binarising (connected pieces, contours) the
-    crop instead of the whole image is several times faster. If the band reaches a crop edge
-    that is not an image edge (thread cut off), the whole image is used instead.
+    A window either holds the right thread's tip or crosses the thread elsewhere, so the right
+    thread spans about the left band shifted by the offset of one of the windows from the left
+    tip: the crop is the union of those shifted bands and of the windows, plus a margin of
+    10 % + 32 px (the whole image without a left band). Its corner is on even pixels, so the
+    half-resolution stage of ``binarize`` (2x2 blocks) has the blocks of the whole image and the
+    band is the one the whole image would give.
+    """
+    h, w = shape
+    if left.band is None:
+        return 0, 0, w, h
+    x0, y0, x1, y1 = left.band.box
+    m = 0.1 * max(x1 - x0, y1 - y0) + 32.0
+    half = window / 2.0 + 1.0
+    shift = centres - left.tip
+    lo = np.minimum(np.array([x0, y0]) + shift, centres - half).min(axis=0) - m
+    hi = np.maximum(np.array([x1, y1]) + shift, centres + half).max(axis=0) + m
+    return int(max(lo[0], 0)) & ~1, int(max(lo[1], 0)) & ~1, int(min(hi[0], w)), int(min(hi[1], h))
+
+
+def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.ndarray,
+                 window: int) -> Band | None:
+    """``binarize`` for one sliding window, on the crop ``crop`` (a view of ``source``) where possible.
+
+    Binarising (connected pieces, contours) the crop instead of the whole image is several times
+    faster; the windows share the crop's grey channel and coarse darkness. If the band reaches a
+    crop edge that is not an image edge (thread cut off), the whole image is used instead: only the
+    band's extent (``binarize.band_extent``) has then been computed in vain.
     """
     h, w = source.shape
-    full = (0, 0, w, h)
-    crop = full
-    if left.band is not None:
-        x0, y0, x1, y1 = left.band.box
-        dx, dy = centre - left.tip
-        m = 0.15 * max(x1 - x0, y1 - y0) + 48.0
-        half = window / 2.0 + 1.0
-        cx0 = int(max(min(x0 + dx, centre[0] - half) - m, 0))
-        cy0 = int(max(min(y0 + dy, centre[1] - half) - m, 0))
-        cx1 = int(min(max(x1 + dx, centre[0] + half) + m, w))
-        cy1 = int(min(max(y1 + dy, centre[1] + half) + m, h))
-        crop = (cx0, cy0, cx1, cy1)
-    for box in dict.fromkeys([crop, full]):
-        bx0, by0, bx1, by1 = box
+    for r in (crop, source) if crop is not source else (source,):
+        bx0, by0, bx1, by1 = r.region
         try:
-            band = binarize(None, params, centre - (bx0, by0), None, roi_size=window, r=source.view(box))
+            t, floor, extent = band_extent(r, params, centre - (bx0, by0), None, roi_size=window)
         except NotFoundError:
             return None
-        ex0, ey0, ex1, ey1 = band.box
+        ex0, ey0, ex1, ey1 = extent
         cut = ((ex0 <= 0 < bx0) or (ey0 <= 0 < by0) or (ex1 >= bx1 - bx0 and bx1 < w)
                or (ey1 >= by1 - by0 and by1 < h))
-        if not cut or box == full:
+        if not cut or r is source:
+            band = band_mask(r, params, t, floor, extent)
             return replace(band, x0=band.x0 + bx0, y0=band.y0 + by0)
     return None
 
@@ -442,6 +452,8 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     bands_done: list[tuple[Band, list[np.ndarray]]] = []
     scores: list = []
     shape = source.shape
+    box = _search_crop(centres, left, int(ip.search_window_px), shape)
+    crop = source if box == (0, 0, shape[1], shape[0]) else source.view(box)
     for c in centres:
         roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
         # a window inside an already traced band reuses it, unless a candidate there is cut off
@@ -452,7 +464,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                 continue
             band_contours = attempt[0]
             if band_contours is None:
-                band = _window_band(source, params, c, left, int(ip.search_window_px))
+                band = _window_band(source, crop, params, c, int(ip.search_window_px))
                 if band is None:
                     break
                 thin = three_layer_contour(band.mask, params.contour.max_iterations)

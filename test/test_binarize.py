@@ -91,6 +91,23 @@ def test_band_mask_width_and_mid_line_match_the_thread(params):
     assert 3.5 < width < 5.5
 
 
+def test_band_of_an_even_cornered_view_is_the_whole_image_band(params):
+    # binarize = band_mask(band_extent); on a view (crop) whose corner is on even pixels the
+    # half-resolution blocks are those of the whole image, so a band inside it is the same
+    from suture_perception.binarize import band_extent, band_mask
+    curve = arc()
+    img = render(curve, width=4.0, seed=5)
+    tip, grasp = curve[0] + [25, -20], curve[1200] + [0, 30]
+    whole = binarize(img, params, tip, grasp)
+    corner = np.array([whole.x0 - 40, whole.y0 - 30]) // 2 * 2
+    view = darkness_image(img, params).view((*corner, whole.box[2] + 40, whole.box[3] + 30))
+    t, floor, box = band_extent(view, params, tip - corner, grasp - corner)
+    band = band_mask(view, params, t, floor, box)
+    assert (band.x0 + corner[0], band.y0 + corner[1]) == (whole.x0, whole.y0) and band.threshold == whole.threshold
+    np.testing.assert_array_equal(band.darkness, whole.darkness)
+    np.testing.assert_array_equal(band.mask, whole.mask)
+
+
 def test_band_to_original_maps_pixel_centres():
     from suture_perception.binarize import Band
     b = Band(mask=np.zeros((20, 20), np.uint8), darkness=np.zeros((10, 10), np.float32), x0=100, y0=50,

@@ -263,6 +263,31 @@ def test_right_tip_ignores_distractor_on_epipolar_line(params):
         ipdic.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=0.9))
 
 
+def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
+    """Every sliding window is binarised on one crop of the right image (even corner, the left band
+    shifted to each window plus a margin): the bands are those of the whole image."""
+    from suture_perception.binarize import ImageDarkness, binarize
+    calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
+    det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
+    path = ipdic.epipolar_path(calib, det.tip, (0.1, 0.4))
+    far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
+    img = _draw(right_img, far + np.linspace(0.0, 1.0, 600)[:, None] * np.array([-260.0, -330.0]))
+    source = ImageDarkness(img, params)
+    window = int(params.ipdic.search_window_px)
+    centres = ipdic._window_centres(path, source, float(det.band.threshold), params.ipdic.tip_epipolar_px,
+                                    params.ipdic.search_step_px)
+    box = ipdic._search_crop(centres, det, window, source.shape)
+    assert len(centres) >= 2 and box[0] % 2 == 0 and box[1] % 2 == 0
+    assert (box[2] - box[0]) * (box[3] - box[1]) < 0.5 * img.shape[0] * img.shape[1]
+    crop = source.view(box)
+    for c in centres:
+        band = ipdic._window_band(source, crop, params, c, window)
+        whole = binarize(img, params, c, None, roi_size=window)
+        assert band.box == whole.box and band.threshold == whole.threshold
+        np.testing.assert_array_equal(band.mask, whole.mask)
+        np.testing.assert_array_equal(band.darkness, whole.darkness)
+
+
 def test_contour_signature_and_pearson():
     t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
     ring = np.column_stack([100 + 40 * np.cos(t), 50 + 10 * np.sin(t)])  # tip = ring[0], the (140, 50) end
