@@ -483,7 +483,8 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                     continue
                 seen_tips.append(tip_c)
                 closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-                tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset)
+                tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
+                                                        params.ccic.fibre_ratio)
                 tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
                 if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                     continue
