@@ -931,6 +931,16 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         steps.append(step)
         last_r = anchor[k] = point
         k += 1
+    if snapped.any():  # subpixel: the local centreline on each snapped key point's epipolar line
+        valid = np.flatnonzero(np.all(np.isfinite(out_u), axis=1))
+        k = np.flatnonzero(snapped)
+        pos = np.searchsorted(valid, k)
+        prev = valid[np.clip(pos - 1, 0, len(valid) - 1)]
+        nxt = valid[np.clip(pos + 1, 0, len(valid) - 1)]
+        tang = out_u[nxt] - out_u[prev]  # central difference over the matched neighbours
+        tang = np.where(np.linalg.norm(tang, axis=1, keepdims=True) > 1e-9, tang, tangents[snapped])
+        refined = _centreline_on_lines(calib, out_u[snapped], lines[snapped], thread, tang)
+        out_u[snapped] = calib.right.undistort(refined)  # the depths interpolated below start from these
     if epi and ip.interpolate_depth:
         good = snapped.copy()
         good[0] = True  # the tip: an end point, matched in both directions
@@ -949,15 +959,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     ok = np.all(np.isfinite(out_u), axis=1)
     out = np.full((g, 2), np.nan)
     out[ok] = distort(calib.right, out_u[ok])
-    out[0] = start
     if snapped.any():
-        valid = np.flatnonzero(np.all(np.isfinite(out_u), axis=1))
-        k = np.flatnonzero(snapped)
-        pos = np.searchsorted(valid, k)
-        prev = valid[np.clip(pos - 1, 0, len(valid) - 1)]
-        nxt = valid[np.clip(pos + 1, 0, len(valid) - 1)]
-        tang = out_u[nxt] - out_u[prev]  # central difference over the matched neighbours
-        tang = np.where(np.linalg.norm(tang, axis=1, keepdims=True) > 1e-9, tang, tangents[snapped])
-        out[snapped] = _centreline_on_lines(calib, out_u[snapped], lines[snapped], thread, tang)
+        out[snapped] = refined
+    out[0] = start
     pred_all = distort(calib.right, pred_u_all)
     return KeypointMatch(out, pred_all, steps)
