@@ -24,6 +24,7 @@ demo: setup
 bench: setup
 	$(PY) benchmarks/bench_left.py --count 20
 	$(PY) benchmarks/bench_stereo.py --count 20
+	$(PY) benchmarks/bench_cli.py --count 5 --cache .bench_cache
 	$(PY) benchmarks/bench_node.py
 
 clean:
