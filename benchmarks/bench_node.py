@@ -109,7 +109,13 @@ def main() -> int:
     clicks = node.create_publisher(PointStamped, "clicks", QoSProfile(depth=10))
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
+    stop = threading.Event()  # the spin loop ends (and is joined) before the executor shuts down
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     try:
         deadline = time.monotonic() + 30
@@ -160,7 +166,8 @@ def main() -> int:
             if k == n // 4:  # the bounded buffers (pair buffer, DDS histories) are full by now
                 rss_start = rss_mib(proc.pid)
             time.sleep(max(0.0, t_next - time.monotonic()))
-        cores = (cpu_s(proc.pid) - cpu0) / (time.monotonic() - wall0)
+        stream_s = time.monotonic() - wall0
+        cores = (cpu_s(proc.pid) - cpu0) / stream_s
         time.sleep(1.5)
         rss_end = rss_mib(proc.pid)
     finally:
@@ -171,10 +178,11 @@ def main() -> int:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+        stop.set()
+        spinner.join(timeout=2.0)
         executor.shutdown(timeout_sec=2.0)
         node.destroy_node()
         ctx.try_shutdown()
-        spinner.join(timeout=2.0)
         log.close()
 
     stream = set(stream_stamps)
@@ -205,7 +213,7 @@ def main() -> int:
          f"{last.get('frames_dropped', 'n/a')} / {last.get('frames_superseded', 'n/a')}"),
         ("max work queue length sampled (bound = node.work_queue_size)", f"{max_of('work_queue'):.0f}"),
         ("max synchroniser queue length sampled", f"{sync_max:.0f}"),
-        ("node output rate (Hz)", f"{num('output_rate_hz'):.2f}"),
+        ("Paths per second of stream (Hz)", f"{len(got) / stream_s:.2f}"),
         ("node RSS after 1/4 of the stream -> end (MiB)", f"{rss_start:.0f} -> {rss_end:.0f}"),
         ("node CPU use while streaming (cores)", f"{cores:.2f}"),
         ("machine load average at start (2 cores, shared)", f"{load:.1f}"),
