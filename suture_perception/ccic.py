@@ -266,7 +266,8 @@ def close_from_tip(contour: np.ndarray, tip_index: int) -> np.ndarray:
 
 def _nearest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each point of ``a``: distance to and index of the nearest point of ``b``."""
-    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    dx, dy = a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1]
+    d = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm(axis=2), several times faster
     j = np.argmin(d, axis=1)
     return d[np.arange(len(a)), j], j
 
