@@ -458,12 +458,12 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     geometry = ipdic.stereo_geometry(calib, params.ipdic)  # virtual points: built once per calibration
     t = _tick(timing, "setup_s", t)
     thread = ipdic.find_right_tip(right, left, calib, params, geometry)
-    if (_can_retry(params) and closed_length(thread.contour)
-            < params.ipdic.retry_outline_ratio * closed_length(left.contour)):
+    right_length = closed_length(thread.contour)
+    if _can_retry(params) and right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
         # the right mask broke (a highlight, a fade): search again with the left retry pass's threshold
         try:
             second = ipdic.find_right_tip(right, left, calib, _retry_params(params), geometry)
-            if closed_length(second.contour) > closed_length(thread.contour):
+            if closed_length(second.contour) > right_length:
                 thread = second
         except NotFoundError:
             pass

@@ -219,9 +219,9 @@ def _best_pair(wl: np.ndarray, wr: np.ndarray, vl: np.ndarray, vr: np.ndarray,
 # helpers on undistorted pixels
 
 
-def _foot_on_line(p: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """Orthogonal projection of ``p`` (2,) onto ``line`` (a, b, c), a^2 + b^2 = 1."""
-    return p - (p @ line[:2] + line[2]) * line[:2]
+def _foot_on_line(p: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """Orthogonal projections of points ``p`` (N, 2) onto their ``lines`` (N, 3) (a, b, c), a^2 + b^2 = 1."""
+    return p - (np.einsum("ij,ij->i", p, lines[:, :2]) + lines[:, 2])[:, None] * lines[:, :2]
 
 
 @dataclass
@@ -495,7 +495,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                     holes = [q for i, q in enumerate(contours) if i != cand.contour
                              and cv2.pointPolygonTest(poly, (float(q[0, 0]), float(q[0, 1])), False) > 0]
                     if ip.snap_tip:
-                        tip = distort(calib.right, _foot_on_line(tip_u, line))[0]
+                        tip = distort(calib.right, _foot_on_line(tip_u[None], line[None]))[0]
                     best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path))
             if not cut_off:
                 break
@@ -687,9 +687,7 @@ def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.nda
     z_good = _depths_of_pairs(calib, xl, xr)[:, 2]
     z = np.interp(arc[fill], a_good[order], z_good[order])
     rays = np.linalg.solve(calib.left.K, np.column_stack([kl_u[fill], np.ones(len(fill))]).T).T
-    x = (rays * z[:, None]) @ calib.R.T + calib.T
-    x = x @ calib.right.K.T
-    return x[:, :2] / x[:, 2:]
+    return _pinhole(calib.right.K, calib.to_right(rays * z[:, None]))
 
 
 def crossing_angles(calib: StereoCalibration, kl_u: np.ndarray) -> np.ndarray:
@@ -798,10 +796,7 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
             pred = _affine_points((anchor_l, vl[rows, i], vl[rows, j]), (anchor_r, vr[rows, i], vr[rows, j]), kl_u[ks])
         none = ~np.isfinite(scored[rows, best])  # no admissible triangle (degenerate V^C): keep the disparity
         pred[none] = kl_u[ks[none]] + (anchor_r[none] - anchor_l[none])
-        if epi:
-            ln = lines[ks]
-            pred = pred - (np.einsum("ij,ij->i", pred, ln[:, :2]) + ln[:, 2])[:, None] * ln[:, :2]
-        return pred
+        return _foot_on_line(pred, lines[ks]) if epi else pred
 
     if epi:  # the centreline crossings of every key point's epipolar line, computed in one batch
         chords = lazy["outline"].chords_of_lines(lines, max_chord, calib.epipole_right)

@@ -81,14 +81,11 @@ class Rings(list):
         self.next = nxt
         # outline elements spanning ~2 px of arc: the chord of the local tangent (Alg. 4 "tangent")
         main = self[0]
-        seg = np.linalg.norm(np.diff(main, axis=0), axis=1)
-        length = float(seg.sum())
-        self.tangent_step = max(int(round(len(main) / max(length, 1.0) * 2.0)), 1)
         # per-outline data reused by every Algorithm 3 call on this outline (IPdIC Update 2 calls
-        # it many times): cumulative arc length of the main outline (``ccic.arc_length``) and its
-        # closed length
-        self.arc = np.concatenate([[0.0], np.cumsum(seg)])
+        # it many times): cumulative arc length of the main outline and its closed length
+        self.arc = arc_length(main)
         self.closed_length = closed_length(main, self.arc)
+        self.tangent_step = max(int(round(len(main) / max(float(self.arc[-1]), 1.0) * 2.0)), 1)
 
     @cached_property
     def tree(self) -> cKDTree:

@@ -103,8 +103,7 @@ class VirtualPoints:
                             np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
                             np.column_stack([np.zeros_like(t), t * (h - 1)]),
                             np.column_stack([np.full_like(t, w - 1), t * (h - 1)])])
-        K = calib.left.K
-        ideal = calib.left.undistort_normalized(border) @ K[:2, :2].T + K[:2, 2]
+        ideal = calib.left.undistort(border)
         (u0, v0), (u1, v1) = np.floor(ideal.min(axis=0)), np.ceil(ideal.max(axis=0))
         gu, gv = np.meshgrid(np.arange(u0, u1 + 1.0, grid_step_px), np.arange(v0, v1 + 1.0, grid_step_px))
         base = np.column_stack([gu.ravel(), gv.ravel()])
@@ -112,13 +111,14 @@ class VirtualPoints:
         shifts = ((0.5 + np.arange(len(depths))[:, None] * _R2) % 1.0) * grid_step_px
         uv = (base[None, :, :] + shifts[:, None, :]).reshape(-1, 2)
         z = np.repeat(depths, len(base))
-        k_inv = np.linalg.inv(K)
+        k_inv = np.linalg.inv(calib.left.K)
         xy = uv @ k_inv[:2, :2].T + k_inv[:2, 2]
         X = np.column_stack([xy * z[:, None], z])
-        ul, ur = calib.project(X)
+        X_right = calib.to_right(X)
+        ul, ur = calib.left.project(X), calib.right.project(X_right)  # ``calib.project``
         keep = (np.all(np.isfinite(ul), axis=1) & np.all(np.isfinite(ur), axis=1)
                 & calib.left.inside(ul, margin_px) & calib.right.inside(ur, margin_px)
-                & (calib.to_right(X)[:, 2] > 0))
+                & (X_right[:, 2] > 0))
         if keep.sum() < 3:
             raise InputError(f"virtual points: no overlap of the two cameras between {depth_min} and {depth_max} m")
         return cls(X[keep], ul[keep], ur[keep])
