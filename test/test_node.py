@@ -443,6 +443,10 @@ def test_missing_camera_info_and_url_fallback(tmp_path):
             time.sleep(0.02)
         h.wait_diag("nothing received on left/camera_info and left_camera_info_url is empty")
         assert h.node._counts["pairs"] == 0
+        corrupt = tmp_path / "corrupt.yaml"
+        corrupt.write_text("image_width: [1, 2\n  camera_matrix: {")
+        assert h.set_params(node__left_camera_info_url=f"file://{corrupt}")[0].successful
+        h.wait_diag(f"left_camera_info_url: camera calibration {corrupt} is not valid YAML")  # the node goes on
         rig = small_rig()
         rig.left.to_yaml(tmp_path / "l.yaml")
         rig.right.to_yaml(tmp_path / "r.yaml")
