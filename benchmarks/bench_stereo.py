@@ -2,7 +2,7 @@
 """Stereo benchmark (paper Tables II-V style): right tip / grasp, length, 3D centreline, speed.
 
     python benchmarks/bench_stereo.py --count 20 [--scenarios 1x tilted ...] [--seed 0]
-        [--cache DIR] [--params P.yaml] [--threads 1]
+        [--cache DIR] [--params P.yaml] [--threads 1] [--per-scene]
 
 For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) are generated
 (``suture_perception.synth``; ``--cache`` keeps them on disk for re-runs) and the full ``detect``
@@ -18,7 +18,7 @@ and file decoding excluded), OpenCV and BLAS limited to ``--threads`` threads (d
 core); ``cpu`` is the process CPU time of the whole ``detect`` call, which stays meaningful on a
 loaded machine where the wall-clock stage times include waiting for a core; ``setup`` is the
 one-off virtual point build for the scene's calibration (not part of ``total``). Prints
-Markdown tables.
+Markdown tables (``--per-scene``: also a row per scene of the IPdIC run, the length error signed).
 """
 from __future__ import annotations
 
@@ -94,6 +94,7 @@ def evaluate(scene, params) -> dict:
         grasp=float(np.linalg.norm(res.grasp_right - np.asarray(g["right"]))),
         len_mm=abs(res.length - true_len) * 1e3,
         len_pct=abs(res.length - true_len) / true_len * 100.0,
+        len_signed_pct=(res.length - true_len) / true_len * 100.0,
         c3d_mm=float(d3.mean() * 1e3),
         timing=dict(res.timing, cpu_s=time.process_time() - cpu0, setup_s=out["timing"]["setup_s"]),
     )
@@ -126,6 +127,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", type=Path, default=None, help="folder keeping generated scenes")
     ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core; BLAS always 1 unless set in the environment)")
+    ap.add_argument("--per-scene", action="store_true", help="also print every IPdIC scene's errors (a row per seed)")
     args = ap.parse_args(argv)
     unknown = [s for s in args.scenarios if s not in SCENARIOS]
     if unknown:
@@ -157,6 +159,15 @@ def main(argv=None) -> int:
             times.append(f"{1e3 * np.median(v):.1f}" if v else "-")
         lines.append(f"| {scen} | {succ[0]:.0f} | {succ[1]:.0f} | " + " | ".join(times) + " |")
     print("\n".join(lines))
+    if args.per_scene:
+        print("\n### Per scene, IPdIC\n")
+        print("| scenario | seed | right tip (px) | right grasp (px) | length error (%) | 3D centreline (mm) | success |")
+        print("|---|---|---|---|---|---|---|")
+        for scen, per in rows.items():
+            for i, r in enumerate(per["ipdic"]):
+                signed = r.get("len_signed_pct", np.nan)
+                print(f"| {scen} | {args.seed + i} | {r['tip']:.2f} | {r['grasp']:.2f} | {signed:+.2f} | "
+                      f"{r['c3d_mm']:.2f} | {'yes' if r['ok'] else r.get('error', 'no')} |")
     errors = {}
     for scen, per in rows.items():
         for m in MATCHERS:
