@@ -96,6 +96,7 @@ def evaluate(scene, params) -> dict:
         len_pct=abs(res.length - true_len) / true_len * 100.0,
         len_signed_pct=(res.length - true_len) / true_len * 100.0,
         c3d_mm=float(d3.mean() * 1e3),
+        scale=res.working_scale,
         timing=dict(res.timing, cpu_s=time.process_time() - cpu0, setup_s=out["timing"]["setup_s"]),
     )
     out["ok"] = bool(out["tip"] <= SUCCESS_PX and out["grasp"] <= SUCCESS_PX and out["len_pct"] <= SUCCESS_LENGTH * 100)

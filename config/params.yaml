@@ -5,6 +5,7 @@ suture_perception:
   ros__parameters:
     binarize:
       channel: max
+      polarity: dark
       kernel_px: 15
       eps: 8.0
       threshold_frac: 0.7
@@ -67,6 +68,9 @@ suture_perception:
       min_correlation: 0.8
       snap_tip: true
       retry_outline_ratio: 0.6
+    scale:
+      max_width_px: 12.0
+      target_width_px: 6.0
     reconstruction:
       max_reprojection_error_px: 3.0
       smoothing: depth_spline

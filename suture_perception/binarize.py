@@ -14,6 +14,10 @@ The response used is a **relative black-hat** on one grey channel ``g``::
   (multiplicative light changes) leave it unchanged. ``eps`` damps the noise of very dark pixels.
 * ``channel = "max"`` (max of B, G, R) keeps dark *red* vessels bright (their R is high) while a
   blue-black/green-black/brown thread stays dark in every channel; ``"gray"`` is plain luminance.
+* ``polarity = "bright"`` detects a thread lighter than its surroundings (undyed, white) in the
+  mirrored min of B, G, R (or luminance), where it is dark. Not automatic: specular highlights on
+  tissue and on a dark thread's own core are bright, thin and frequent, so "the brighter of the two"
+  would often pick them.
 
 Threshold, local: ``t(x) = max(floor, threshold_frac * min(local_peak(x), peak))`` where
 ``local_peak`` is the largest ``r`` within ``local_px`` (a grey dilation; capped at ``peak`` so the
@@ -92,14 +96,19 @@ class Band:
         return (xy + 0.5) / self.scale - 0.5 + np.array([self.x0, self.y0], dtype=np.float64)
 
 
-def gray_channel(image: np.ndarray, channel: str) -> np.ndarray:
-    """Single channel of the image's own dtype (uint8/uint16): max of B, G, R or luminance."""
+def gray_channel(image: np.ndarray, channel: str, polarity: str = "dark") -> np.ndarray:
+    """Single channel of the image's own dtype (uint8/uint16) in which the thread is dark: max of
+    B, G, R or luminance; for a ``bright`` thread (undyed, white) the mirror image of the min of
+    B, G, R or of the luminance (a white thread is bright in every channel, red tissue is not)."""
+    bright = polarity == "bright"
     if image.ndim == 2:
-        return np.ascontiguousarray(image)
-    if channel == "max":  # extractChannel: a third of the time of cv2.split on a full frame
-        return cv2.max(cv2.max(cv2.extractChannel(image, 0), cv2.extractChannel(image, 1)),
-                       cv2.extractChannel(image, 2))
-    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        g = np.ascontiguousarray(image)
+    elif channel == "max":  # extractChannel: a third of the time of cv2.split on a full frame
+        pick = cv2.min if bright else cv2.max
+        g = pick(pick(cv2.extractChannel(image, 0), cv2.extractChannel(image, 1)), cv2.extractChannel(image, 2))
+    else:
+        g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    return cv2.bitwise_not(g) if bright else g
 
 
 @dataclass
@@ -152,7 +161,7 @@ class ImageDarkness:
 
     def __init__(self, image: np.ndarray, params, region: tuple[int, int, int, int] | None = None):
         b = params.binarize
-        self.image, self.channel = image, b.channel
+        self.image, self.channel, self.polarity = image, b.channel, b.polarity
         self.kernel_px, self.eps = int(b.kernel_px), float(b.eps)
         full_h, full_w = image.shape[:2]
         self.region = (0, 0, full_w, full_h) if region is None else tuple(int(v) for v in region)
@@ -179,18 +188,18 @@ class ImageDarkness:
         large, else of this view's region plus one kernel (every box of the view lies in it)."""
         h, w = self.image.shape[:2]
         if "gray" not in self._shared and (x1 - x0) * (y1 - y0) > 0.5 * w * h:
-            self._shared["gray"] = gray_channel(self.image, self.channel)
+            self._shared["gray"] = gray_channel(self.image, self.channel, self.polarity)
         if "gray" in self._shared:
             return self._shared["gray"][y0:y1, x0:x1]
         rx0, ry0, rx1, ry1 = self.region
         if (rx1 - rx0) * (ry1 - ry0) >= w * h:  # the whole image: just this rectangle
-            return gray_channel(self.image[y0:y1, x0:x1], self.channel)
+            return gray_channel(self.image[y0:y1, x0:x1], self.channel, self.polarity)
         cx0, cy0, cx1, cy1, g = self._gray_crop or (0, 0, 0, 0, None)
         if not (cx0 <= x0 and cy0 <= y0 and x1 <= cx1 and y1 <= cy1):
             m = self.kernel_px
             cx0, cy0 = max(min(rx0 - m, x0), 0), max(min(ry0 - m, y0), 0)
             cx1, cy1 = min(max(rx1 + m, x1), w), min(max(ry1 + m, y1), h)
-            g = gray_channel(self.image[cy0:cy1, cx0:cx1], self.channel)
+            g = gray_channel(self.image[cy0:cy1, cx0:cx1], self.channel, self.polarity)
             self._gray_crop = (cx0, cy0, cx1, cy1, g)
         return g[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0]
 

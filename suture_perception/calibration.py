@@ -15,8 +15,9 @@ File formats:
   ``camera_info_manager``): ``image_width``, ``image_height``, ``camera_name``,
   ``camera_matrix``, ``distortion_model``, ``distortion_coefficients``,
   ``rectification_matrix``, ``projection_matrix`` (each matrix ``{rows, cols, data}``).
-* OpenCV ``cv2.FileStorage`` YAML/XML (one file for the rig): ``K1, D1, K2, D2, R, T`` and
-  the image size as ``image_width``/``image_height`` or a ``size``/``imageSize`` node.
+* OpenCV ``cv2.FileStorage`` YAML/XML (one file for the rig, or several read as one):
+  ``K1, D1, K2, D2, R, T`` (or ``M1, M2`` / ``cameraMatrix1, distCoeffs1, ...``) and the image
+  size as ``image_width``/``image_height`` or a ``size``/``imageSize`` node.
 
 Distortion models: ``plumb_bob`` (k1, k2, p1, p2, k3) and ``rational_polynomial``
 (k1, k2, p1, p2, k3, k4, k5, k6), both as defined by OpenCV.
@@ -43,6 +44,30 @@ _ORTHO_TOL = 1e-4        # |R^T R - I| accepted from files printed with ~6 decim
 _RECT_TOL = 1e-6         # relative tolerance on rectified projection matrices
 _UNDISTORT_TOL_PX = 1e-9  # target of the undistortion refinement (pixels)
 _MAX_BASELINE_M = 10.0   # a larger |T| almost surely means millimetres, not metres
+
+#: OpenCV FileStorage names of the stereo calibration entries (first found wins)
+_OPENCV_KEYS = {
+    "K1": ("K1", "M1", "cameraMatrix1", "camera_matrix_1"),
+    "K2": ("K2", "M2", "cameraMatrix2", "camera_matrix_2"),
+    "D1": ("D1", "distCoeffs1", "dist_coeffs_1"),
+    "D2": ("D2", "distCoeffs2", "dist_coeffs_2"),
+    "size": ("size", "imageSize", "image_size"),
+}
+
+
+def _open_filestorage(path: Path) -> "cv2.FileStorage":
+    """A ``cv2.FileStorage`` opened for reading, or ``InputError`` (missing file, parse error)."""
+    if not path.is_file():
+        raise InputError(f"cannot read stereo calibration {path}: no such file")
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError) as exc:  # cv2 parse errors surface as SystemError
+        cause = exc.__cause__ or exc.__context__ or exc
+        detail = (str(cause).strip().splitlines() or ["parse error"])[-1]
+        raise InputError(f"stereo calibration {path} is not a valid OpenCV YAML/XML file: {detail}") from None
+    if not fs.isOpened():
+        raise InputError(f"stereo calibration {path} is not an OpenCV YAML/XML file")
+    return fs
 
 
 def _points(a: Any, dim: int, what: str) -> np.ndarray:
@@ -492,62 +517,71 @@ class StereoCalibration:
         return cls.from_models(CameraModel.from_yaml(left_path), CameraModel.from_yaml(right_path))
 
     @classmethod
-    def from_opencv_yaml(cls, path: str | os.PathLike) -> "StereoCalibration":
+    def from_opencv_yaml(cls, path: str | os.PathLike | Sequence[str | os.PathLike],
+                         image_size: Sequence[int] | None = None) -> "StereoCalibration":
         """OpenCV FileStorage YAML/XML with ``K1, D1, K2, D2, R, T`` (R may be a Rodrigues vector)
         and ``image_width``/``image_height`` or ``size``/``imageSize`` ``[w, h]``. Optional string
-        ``distortion_model``; otherwise inferred from the length of D (5 or 8)."""
-        path = Path(path)
-        if not path.is_file():
-            raise InputError(f"cannot read stereo calibration {path}: no such file")
+        ``distortion_model``; otherwise inferred from the length of D (4 or 5: plumb_bob, 8:
+        rational_polynomial).
+
+        ``path`` may be several files read as one (OpenCV's stereo_calib sample writes
+        ``intrinsics.yml`` and ``extrinsics.yml``); the camera matrices may also be named ``M1``/``M2``
+        or ``cameraMatrix1``/``cameraMatrix2``, the distortion ``distCoeffs1``/``distCoeffs2``
+        (``_OPENCV_KEYS``). ``image_size`` (w, h) is used when the files hold no size.
+        """
+        paths = [Path(path)] if isinstance(path, (str, os.PathLike)) else [Path(p) for p in path]
+        if not paths:
+            raise InputError("stereo calibration: no file given")
+        name = ", ".join(str(p) for p in paths)
+        storages = []
         try:
-            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-        except (cv2.error, SystemError) as exc:  # cv2 parse errors surface as SystemError
-            cause = exc.__cause__ or exc.__context__ or exc
-            detail = (str(cause).strip().splitlines() or ["parse error"])[-1]
-            raise InputError(f"stereo calibration {path} is not a valid OpenCV YAML/XML file: {detail}") from None
-        if not fs.isOpened():
-            raise InputError(f"stereo calibration {path} is not an OpenCV YAML/XML file")
-        try:
+            for p in paths:
+                storages.append(_open_filestorage(p))
+
+            def node(key: str):
+                for k in _OPENCV_KEYS.get(key, (key,)):
+                    for fs in storages:
+                        n = fs.getNode(k)
+                        if not (n.empty() or n.isNone()):
+                            return n
+                return None
+
             def mat(key: str) -> np.ndarray:
-                node = fs.getNode(key)
-                if node.empty() or node.isNone():
-                    raise InputError(f"stereo calibration {path}: missing key {key!r}")
-                if node.isSeq():
-                    vals = [node.at(i).real() for i in range(node.size())]
-                    return np.asarray(vals, dtype=float)
-                m = node.mat()
+                n = node(key)
+                if n is None:
+                    raise InputError(f"stereo calibration {name}: missing key {key!r}")
+                if n.isSeq():
+                    return np.asarray([n.at(i).real() for i in range(n.size())], dtype=float)
+                m = n.mat()
                 if m is None:
-                    raise InputError(f"stereo calibration {path}: {key} is not a matrix")
+                    raise InputError(f"stereo calibration {name}: {key} is not a matrix")
                 return np.asarray(m, dtype=float)
 
-            def number(key: str) -> float | None:
-                node = fs.getNode(key)
-                return None if node.empty() or node.isNone() else node.real()
-
             K1, D1, K2, D2, R, T = (mat(k) for k in ("K1", "D1", "K2", "D2", "R", "T"))
-            w, h = number("image_width"), number("image_height")
+            w, h = (None if node(k) is None else node(k).real() for k in ("image_width", "image_height"))
             if w is None or h is None:
-                for key in ("size", "imageSize", "image_size"):
-                    if not fs.getNode(key).empty():
-                        s = mat(key).ravel()
-                        if s.size != 2:
-                            raise InputError(f"stereo calibration {path}: {key} must be [width, height]")
-                        w, h = s
-                        break
+                if node("size") is not None:
+                    size = mat("size").ravel()
+                    if size.size != 2:
+                        raise InputError(f"stereo calibration {name}: the image size must be [width, height]")
+                    w, h = size
+                elif image_size is not None:
+                    w, h = image_size
                 else:
-                    raise InputError(f"stereo calibration {path}: missing key 'image_width'/'image_height' "
+                    raise InputError(f"stereo calibration {name}: missing key 'image_width'/'image_height' "
                                      "(or 'size')")
-            model_node = fs.getNode("distortion_model")
-            model = model_node.string() if model_node.isString() else None
+            model_node = node("distortion_model")
+            model = model_node.string() if model_node is not None and model_node.isString() else None
         finally:
-            fs.release()
+            for fs in storages:
+                fs.release()
         if model is None:
             n = max(D1.size, D2.size)
             model = "rational_polynomial" if n == 8 else "plumb_bob"
         try:
             return cls.from_extrinsics(K1, D1, K2, D2, R, T, (int(w), int(h)), model)
         except InputError as exc:
-            raise InputError(f"stereo calibration {path}: {exc}") from None
+            raise InputError(f"stereo calibration {name}: {exc}") from None
 
     def to_opencv_yaml(self, path: str | os.PathLike) -> None:
         """Write an OpenCV FileStorage file (YAML or XML by extension) readable by

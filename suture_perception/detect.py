@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from . import baseline, ipdic
+from . import working_scale as scale_mod
 from . import ccic as ccic_mod
 from .binarize import Band, binarize, darkness_image
 from .calibration import StereoCalibration
@@ -69,6 +70,7 @@ class DetectionResult:
     right_thread: Any = None                   # ipdic.RightThread: right contour, epipolar curve, Eq. 9 score
     reconstruction: Any = None                 # reconstruction.Reconstruction (raw points, path orientations)
     timing: dict[str, float] = field(default_factory=dict)  # "<stage>_s" -> seconds, plus "total_s"
+    working_scale: int = 1                     # the images were reduced by this factor (``working_scale``)
 
     def to_json(self) -> dict:
         """The CLI's JSON shape (stable across issues): see README, "Offline CLI"."""
@@ -94,6 +96,7 @@ class DetectionResult:
                                        for p in np.asarray(self.keypoints_extra_right, dtype=float).reshape(-1, 2)],
                 points_extra=np.asarray(self.points_extra, dtype=float).reshape(-1, 3).tolist(),
             )
+        out["working_scale"] = int(self.working_scale)
         out["timing"] = dict(self.timing)
         return out
 
@@ -424,11 +427,24 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
         check_stereo_inputs(left.shape, right, calib)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
+    factor = scale_mod.working_scale(left, tip_click, params)
+    if factor > 1:  # a thread too wide for the paper's pixel sizes: run on reduced copies
+        full, size = (left.shape[1], left.shape[0]), scale_mod.reduced_size(left.shape, factor)
+        s = np.array([size[0] / full[0], size[1] / full[1]])
+        left = scale_mod.reduce_image(left, size)
+        tip_click, grasp_click = scale_mod.to_reduced(tip_click, s), scale_mod.to_reduced(grasp_click, s)
+        if right is not None:
+            right, calib = scale_mod.reduce_image(right, size), scale_mod.reduced_calibration(calib, size)
+    _tick(timing, "scale_s", t0)
     left_det = detect_left(left, tip_click, grasp_click, params, timing)
     result = DetectionResult(left=left_det, timing=timing)
     # -- stereo stages (Sec. III-B/C) slot in here, after the left stages, when right/calib are given --
     if right is not None:
         detect_stereo(result, right, calib, params, timing, left.shape)
+    if factor > 1:
+        t = time.perf_counter()
+        scale_mod.result_to_original(result, full, size, factor)
+        _tick(timing, "scale_s", t)
     timing["total_s"] = time.perf_counter() - t0
     return result
 

@@ -1,7 +1,7 @@
 """``suture-perception detect``: run ``detect`` on image files and print the result as JSON.
 
     suture-perception detect --left L.png --tip U,V --grasp U,V
-        [--right R.png (--left-info L.yaml --right-info R.yaml | --calibration FILE)]
+        [--right R.png (--left-info L.yaml --right-info R.yaml | --calibration FILE [FILE ...])]
         [--params P.yaml] [--json OUT.json] [--overlay OUT.png]
 
 With ``--right`` the overlay shows both images (matched key points, the tip's epipolar line)
@@ -31,7 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--right", help="right image (enables the stereo stages)")
     parser.add_argument("--left-info", help="left camera_info YAML (ROS camera_calibration format)")
     parser.add_argument("--right-info", help="right camera_info YAML")
-    parser.add_argument("--calibration", help="OpenCV FileStorage stereo calibration (K1, D1, K2, D2, R, T)")
+    parser.add_argument("--calibration", nargs="+", metavar="FILE",
+                        help="OpenCV FileStorage stereo calibration (K1, D1, K2, D2, R, T), one file or several "
+                             "read as one (e.g. intrinsics.yml extrinsics.yml)")
     parser.add_argument("--params", help="parameter YAML overriding config/params.yaml")
     parser.add_argument("--json", dest="json_out", help="also write the JSON result to this file")
     parser.add_argument("--overlay", help="write an annotated PNG of the detection")
@@ -63,7 +65,7 @@ def read_image(path: str, name: str) -> np.ndarray:
     return img
 
 
-def _load_calibration(args):
+def _load_calibration(args, left_shape: tuple[int, ...]):
     if args.right is None:
         if args.calibration or args.left_info or args.right_info:
             raise InputError("calibration given without --right")
@@ -71,7 +73,7 @@ def _load_calibration(args):
     from .calibration import StereoCalibration
 
     if args.calibration:
-        calib = StereoCalibration.from_opencv_yaml(args.calibration)
+        calib = StereoCalibration.from_opencv_yaml(args.calibration, image_size=(left_shape[1], left_shape[0]))
     elif args.left_info and args.right_info:
         calib = StereoCalibration.from_yaml_files(args.left_info, args.right_info)
     else:
@@ -98,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         tip = parse_click(args.tip, "tip")
         grasp = parse_click(args.grasp, "grasp")
         left = read_image(args.left, "left")
-        right, calib = _load_calibration(args)
+        right, calib = _load_calibration(args, left.shape)
         result = detect(left, tip, grasp, params, right=right, calib=calib)
     except SuturePerceptionError as exc:
         _emit({"ok": False, "error": str(exc)}, args.json_out)

@@ -41,6 +41,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     "binarize": {
         "channel": Spec(str, "Grey channel: max (of B, G, R; keeps red vessels bright) or gray (luminance).",
                         choices=("max", "gray")),
+        "polarity": Spec(str, "Thread darker (dark: dyed threads) or lighter (bright: undyed/white threads) than "
+                         "its surroundings.", choices=("dark", "bright")),
         "kernel_px": Spec(int, "Side of the closing kernel of the relative black-hat; > thread width (px).", 3, 101),
         "eps": Spec(float, "Added to the closing in the black-hat ratio; damps dark-pixel noise (grey levels).", 0.0, 255.0),
         "threshold_frac": Spec(float, "Mask threshold as a fraction of the local thread contrast.", 0.05, 0.95),
@@ -138,6 +140,13 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "corr_samples": Spec(int, "Eq. 9: points per side of the arc-length-resampled contour signature.", 4, 2000),
         "min_correlation": Spec(float, "Eq. 9: reject the best right candidate below this correlation.", -1.0, 1.0),
         "snap_tip": Spec(bool, "Right tip: move the detected tip onto the left tip's epipolar curve."),
+    },
+    "scale": {
+        "max_width_px": Spec(
+            float, "Working scale: a thread estimated wider than this near the tip click (px) is detected in "
+            "images reduced by an integer factor (the paper's pixel sizes assume 2-9 px threads).", 1.0, 1e4),
+        "target_width_px": Spec(float, "Working scale: the reduction brings the thread's width to about this (px).",
+                                1.0, 1e4),
     },
     "reconstruction": {
         "max_reprojection_error_px": Spec(

@@ -185,6 +185,25 @@ def test_opencv_file_written_by_opencv(tmp_path):
     assert np.abs(cal.R - R_LR).max() < 1e-12
 
 
+def test_opencv_files_with_other_key_names(tmp_path, rig):
+    """``M1``/``cameraMatrix1`` names, the rig split over two files, the size passed by the caller."""
+    intr, extr = tmp_path / "intrinsics.yml", tmp_path / "extrinsics.xml"
+    for path, entries in ((intr, {"cameraMatrix1": rig.left.K, "distCoeffs1": rig.left.D[None], "M2": rig.right.K,
+                                  "D2": rig.right.D[None]}), (extr, {"R": rig.R, "T": rig.T.reshape(3, 1)})):
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+        for key, value in entries.items():
+            fs.write(key, value)
+        fs.release()
+    with pytest.raises(InputError, match="image_width"):
+        StereoCalibration.from_opencv_yaml([intr, extr])
+    back = StereoCalibration.from_opencv_yaml([intr, extr], image_size=rig.image_size)
+    assert back.image_size == rig.image_size
+    assert np.array_equal(back.left.K, rig.left.K) and np.array_equal(back.right.D, rig.right.D)
+    assert np.abs(back.R - rig.R).max() < 1e-12 and np.abs(back.T - rig.T).max() < 1e-15
+    with pytest.raises(InputError, match="K1"):  # the extrinsics file alone: R and T, no K1
+        StereoCalibration.from_opencv_yaml([extr], image_size=rig.image_size)
+
+
 def test_camera_info_duck_typed(rig):
     m = rig.right
     msg = SimpleNamespace(width=m.width, height=m.height, distortion_model=m.distortion_model,

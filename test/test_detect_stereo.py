@@ -8,7 +8,7 @@ import pytest
 
 from suture_perception import cli
 from suture_perception.detect import detect
-from suture_perception.errors import InputError
+from suture_perception.errors import InputError, NotFoundError
 from suture_perception.params import load_params
 
 
@@ -88,6 +88,34 @@ def test_cli_stereo_with_camera_info_files(scene_dir, capsys):
                    "--left-info", str(d / "left.yaml"), "--right-info", str(d / "right.yaml"), *_clicks(truth)])
     assert rc == 0
     assert json.loads(capsys.readouterr().out)["ok"] is True
+
+
+def test_cli_stereo_with_opencv_sample_files(scene_dir, tmp_path, capsys):
+    """The layout of OpenCV's stereo_calib sample: intrinsics.yml (M1, D1, M2, D2) and extrinsics.yml
+    (R, T, ...), no image size (taken from the images): the same result as the one-file rig."""
+    import cv2
+
+    from suture_perception.calibration import StereoCalibration
+
+    d, truth = scene_dir
+    rig = StereoCalibration.from_opencv_yaml(d / "rig.yaml")
+    for name, entries in (("intrinsics.yml", {"M1": rig.left.K, "D1": rig.left.D[None], "M2": rig.right.K,
+                                              "D2": rig.right.D[None]}),
+                          ("extrinsics.yml", {"R": rig.R, "T": rig.T.reshape(3, 1), "R1": rig.left.R,
+                                              "P1": rig.left.P})):
+        fs = cv2.FileStorage(str(tmp_path / name), cv2.FILE_STORAGE_WRITE)
+        for key, value in entries.items():
+            fs.write(key, value)
+        fs.release()
+    docs = []
+    for calib_args in (["--calibration", str(d / "rig.yaml")],
+                       ["--calibration", str(tmp_path / "intrinsics.yml"), str(tmp_path / "extrinsics.yml")]):
+        rc = cli.main(["detect", "--left", str(d / "left.png"), "--right", str(d / "right.png"), *calib_args,
+                       *_clicks(truth)])
+        assert rc == 0
+        docs.append(json.loads(capsys.readouterr().out))
+    assert abs(docs[0]["length"] - docs[1]["length"]) < 1e-9
+    assert np.allclose(docs[0]["points"], docs[1]["points"], atol=1e-9)
 
 
 @pytest.mark.parametrize("case", ["corrupt", "missing_key", "no_file", "info_missing_right", "wrong_size"])
@@ -176,3 +204,21 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
     assert closed_length(res.right_thread.contour) > 0.9 * whole
     ok = np.all(np.isfinite(res.keypoints_right), axis=1)
     assert ok.all() and cKDTree(uvr).query(res.keypoints_right)[0].max() < 1.5
+
+
+def test_bright_thread_polarity(scene_cache, params):
+    """``binarize.polarity: bright`` finds a thread lighter than its surroundings: on the negative of a
+    scene (a light thread on dark tissue) it sees exactly what ``dark`` sees on the scene itself."""
+    import cv2
+
+    scene = scene_cache.get("1x", 3)
+    tr = scene.truth
+    clicks = tr["clicks"]["tip"], tr["clicks"]["grasp"]
+    ref = detect(scene.left, *clicks, params, right=scene.right, calib=scene.calib).to_json()
+    neg_l, neg_r = cv2.bitwise_not(scene.left), cv2.bitwise_not(scene.right)
+    got = detect(neg_l, *clicks, params.replace(binarize__polarity="bright"), right=neg_r, calib=scene.calib).to_json()
+    for doc in (ref, got):
+        doc.pop("timing")
+    assert got == ref
+    with pytest.raises(NotFoundError):  # the dark default finds nothing dark and thin at the negative's tip
+        detect(neg_l, *clicks, params, right=neg_r, calib=scene.calib)

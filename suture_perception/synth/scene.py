@@ -90,6 +90,31 @@ def load_scene(directory: str | os.PathLike) -> Scene:
     return Scene(imgs[0], imgs[1], calib, truth, str(truth.get("scenario", "")), int(truth.get("seed", 0)))
 
 
+def enlarged_scene(scene: Scene, factor: float) -> Scene:
+    """The scene as a camera with ``factor`` times the resolution sees it: both images resampled
+    (cubic), intrinsics and pixel truth scaled (pixel centres: ``u' = (u + 0.5) factor - 0.5``), the
+    thread ``factor`` times as wide in pixels, the 3D truth unchanged. The operator's clicks keep
+    their pixel offsets from their targets (a GUI click error does not grow with the sensor)."""
+    c = scene.calib
+    w, h = c.left.size
+    size = (int(round(w * factor)), int(round(h * factor)))
+    S = np.array([[factor, 0.0, 0.5 * (factor - 1.0)], [0.0, factor, 0.5 * (factor - 1.0)], [0.0, 0.0, 1.0]])
+    calib = StereoCalibration.from_extrinsics(S @ c.left.K, c.left.D, S @ c.right.K, c.right.D, c.R, c.T, size,
+                                              c.left.distortion_model)
+    up = lambda uv: ((np.asarray(uv, dtype=float) + 0.5) * factor - 0.5).tolist()  # noqa: E731
+    tr = json.loads(json.dumps(scene.truth))
+    for key in ("tip_left", "tip_right", "grasp_left", "grasp_right", "centreline_left", "centreline_right"):
+        tr[key] = up(tr[key])
+    for key in ("thread_width_px", "thread_width_px_tip", "px_per_mm"):
+        tr[key] = tr[key] * factor
+    g = grasp_truth(scene.truth)
+    tr["grasp_designated"] = dict(g, left=up(g["left"]), right=up(g["right"]), offset_px=g.get("offset_px", 0.0) * factor)
+    for name, target in (("tip", scene.truth["tip_left"]), ("grasp", g["left"])):
+        tr["clicks"][name] = (np.asarray(up(target)) + np.subtract(scene.truth["clicks"][name], target)).tolist()
+    images = [cv2.resize(im, size, interpolation=cv2.INTER_CUBIC) for im in (scene.left, scene.right)]
+    return Scene(images[0], images[1], calib, tr, scene.scenario, scene.seed)
+
+
 # ---------------------------------------------------------------------- world
 @dataclass
 class _Shape:

@@ -1,0 +1,83 @@
+"""Working scale: thick threads are detected in reduced images, results mapped back (working_scale.py)."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from suture_perception.detect import detect
+from suture_perception.params import load_params
+from suture_perception.synth import enlarged_scene, grasp_truth
+from suture_perception.working_scale import (reduced_calibration, thread_width_estimate, to_original, to_reduced,
+                                             working_scale)
+
+
+def test_pixel_maps_round_trip():
+    s = np.array([0.5, 0.25])
+    p = np.array([[0.0, 0.0], [-0.5, -0.5], [1535.25, 1023.0]])
+    np.testing.assert_allclose(to_original(to_reduced(p, s), s), p, atol=1e-12)
+    np.testing.assert_allclose(to_reduced([-0.5, -0.5], s), [-0.5, -0.5])  # the image corner stays the corner
+
+
+def test_reduced_calibration_sees_the_same_rays(scene_cache):
+    calib = scene_cache.get("tilted", 0).calib
+    size = (768, 512)
+    small = reduced_calibration(calib, size)
+    assert reduced_calibration(calib, size) is small  # one object per calibration: V^C is built once
+    s = np.array([768 / calib.left.size[0], 512 / calib.left.size[1]])
+    rng = np.random.default_rng(0)
+    X = np.column_stack([rng.uniform(-0.02, 0.02, (50, 2)), rng.uniform(0.15, 0.3, 50)])
+    ul, ur = calib.project(X)
+    sl, sr = small.project(X)
+    np.testing.assert_allclose(sl, to_reduced(ul, s), atol=1e-9)
+    np.testing.assert_allclose(sr, to_reduced(ur, s), atol=1e-9)
+    X2, err = small.triangulate(sl, sr)
+    np.testing.assert_allclose(X2, X, atol=1e-9)
+    assert err.max() < 1e-6
+
+
+@pytest.mark.parametrize("width", [3.0, 8.0, 20.0])
+def test_width_estimate_of_a_dark_line(width):
+    rng = np.random.default_rng(1)
+    img = np.clip(rng.normal(170, 6, (600, 600)), 0, 255).astype(np.uint8)
+    cv2.line(img, (40, 120), (560, 470), 40, thickness=int(width), lineType=cv2.LINE_AA)
+    est = thread_width_estimate(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), np.array([300.0, 300.0]), load_params())
+    assert 0.7 * width <= est <= 1.5 * width + 1.0
+
+
+def test_thin_threads_keep_the_original_images(scene_cache):
+    params = load_params()
+    for scenario in ("1x", "2x", "noisy_2x"):
+        scene = scene_cache.get(scenario, 0)
+        assert working_scale(scene.left, np.asarray(scene.truth["clicks"]["tip"]), params) == 1
+    scene = scene_cache.get("2x", 0)
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                 calib=scene.calib)
+    assert res.working_scale == 1 and res.to_json()["working_scale"] == 1
+
+
+def test_a_thick_thread_is_found_at_a_reduced_scale(scene_cache):
+    """2x scene seen with 2.5 times the resolution: a 10-20 px thread, too wide for the closing of
+    ``binarize`` at full size. Detected on copies reduced by 2-3, reported in original pixels."""
+    big = enlarged_scene(scene_cache.get("2x", 1), 2.5)
+    left, right, calib, tr = big.left, big.right, big.calib, big.truth
+    tip, grasp = tr["clicks"]["tip"], tr["clicks"]["grasp"]
+    params = load_params()
+    res = detect(left, tip, grasp, params, right=right, calib=calib)
+    assert res.working_scale >= 2
+    assert np.linalg.norm(res.left.tip - tr["tip_left"]) < 8.0
+    assert np.linalg.norm(res.tip_right - tr["tip_right"]) < 8.0
+    g = grasp_truth(tr)
+    assert np.linalg.norm(res.grasp_right - g["right"]) < 15.0
+    assert abs(res.length - g["length"]) / g["length"] < 0.05
+    assert res.left.thread_width > 10.0  # in original pixels
+    _, err = calib.triangulate(res.left.keypoints, res.keypoints_right)  # the pairs are original pixels
+    assert np.nanmedian(err) < 2.0
+    # the same pair with the working scale off: the hollow mask of the full-size images fails or misleads
+    off = params.replace(scale__max_width_px=1e4)
+    try:
+        full = detect(left, tip, grasp, off, right=right, calib=calib)
+        assert abs(full.length - g["length"]) / g["length"] > abs(res.length - g["length"]) / g["length"]
+    except Exception as exc:  # noqa: BLE001 - any detection failure shows the point
+        assert "thread" in str(exc) or "grasp" in str(exc)
