@@ -21,6 +21,8 @@ suture_perception:
       min_blob_area: 12.0
       hysteresis: 1.0
       retry_hysteresis: 0.75
+      rescue_hysteresis: 0.4
+      rescue_min_ridge: 0.99
     contour:
       max_iterations: 50
       upsample: 2

@@ -173,8 +173,21 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
     poly = closed.astype(np.float32)
     holes = [c for i, c in enumerate(contours) if i != cand.contour
              and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
-    grasp = refine_grasp(Rings([closed] + holes), grasp_click, width, params)
+    try:
+        grasp = refine_grasp(Rings([closed] + holes), grasp_click, width, params)
+    except NotFoundError as exc:
+        raise _MissedGrasp(str(exc), [(tip, width)]) from None
     return _Hypothesis(cand, closed, tip, width, holes, grasp, axis)
+
+
+class _MissedGrasp(NotFoundError):
+    """No grasp for the grasp click on the outlines of the tip candidates (the outline misses the
+    click's RoI or has no opposite edge there): ``pieces`` holds the (centreline tip, width) of
+    each outline (``_rescue`` bridges from one of them)."""
+
+    def __init__(self, message: str, pieces: list):
+        super().__init__(message)
+        self.pieces = pieces
 
 
 def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:
@@ -248,7 +261,7 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
     larger retry RoI; candidates none of which reaches the grasp click's RoI raise
     ``NotFoundError``.
     """
-    hyps, failure, band, roi = [], None, None, None
+    hyps, failure, band, roi, missed = [], None, None, None, []
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
         t = time.perf_counter()
         try:
@@ -281,6 +294,7 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
                 h = _hypothesis(contours, cand, grasp_click, params, band.scale)
             except NotFoundError as exc:
                 failure = exc
+                missed += exc.pieces if isinstance(exc, _MissedGrasp) else []
                 continue
             hyps.append(h)
             if h.grasp.foot:
@@ -289,6 +303,8 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
         if cands:  # the larger RoI is for a tip that left the first one (Fig. 9), not for a broken thread
             break
     if not hyps:
+        if missed and failure is not None:
+            raise _MissedGrasp(str(failure), missed)
         raise failure if failure is not None else NotFoundError("no thread tip in the RoI of the tip click")
     h = _choose_hypothesis(hyps, tip_click, grasp_click, params)
     no_foot = not h.grasp.foot
@@ -345,6 +361,81 @@ def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
     return norm > 1e-9 and float((np.asarray(grasp_click, float) - m) @ axis) / norm > w
 
 
+def _ridge_share(keypoints: np.ndarray, darkness: np.ndarray, origin, width: float, level: float) -> float:
+    """Share of the key point chain that runs on a darkness ridge of about the thread's width.
+
+    The polyline W_1..W_G is sampled every pixel, a ``width`` clear of its ends; at each sample
+    the darkness ``r`` (``darkness``, whose pixel (0, 0) is ``origin`` in the image) is read across
+    the chain out to two widths. A sample is on the ridge when that profile peaks within one
+    ``width`` of the chain and is lower by at least ``level`` somewhere between one and two widths
+    out on both sides (a thin line, not an edge, a wide smear or a gap in the thread).
+    """
+    kp = np.asarray(keypoints, float)
+    seg = np.diff(kp, axis=0)
+    length = np.linalg.norm(seg, axis=1)
+    s = np.concatenate([[0.0], np.cumsum(length)])
+    at = np.arange(width, s[-1] - width, 1.0)
+    if len(at) == 0:
+        return 0.0
+    i = np.clip(np.searchsorted(s, at, side="right") - 1, 0, len(seg) - 1)
+    tan = seg[i] / np.maximum(length[i], 1e-9)[:, None]
+    normal = np.stack([-tan[:, 1], tan[:, 0]], axis=1)
+    taus = np.linspace(-2.0 * width, 2.0 * width, 17)
+    centre = kp[i] + (at - s[i])[:, None] * tan - np.asarray(origin, float)
+    xy = centre[:, None, :] + taus[None, :, None] * normal[:, None, :]
+    prof = cv2.remap(darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    centred = np.abs(taus[np.argmax(prof, axis=1)]) <= width
+    sides = np.maximum(prof[:, taus <= -width].min(axis=1), prof[:, taus >= width].min(axis=1))
+    return float(np.mean(centred & (prof.max(axis=1) - sides >= level)))
+
+
+def _rescue(left, r, tip_click, grasp_click, params, timing: dict, missed: _MissedGrasp) -> LeftDetection:
+    """Third pass, for a thread whose contrast faded over a long stretch (strong light): neither
+    pass reached the grasp click from the tip, so the retry pass is repeated with the lower
+    hysteresis ``binarize.rescue_hysteresis``, which can bridge the stretch - or join the thread to
+    shadows and texture. Its result stands only when it is the thread the retry pass found,
+    bridged along the thread:
+
+    * its grasp is a foot of the grasp click and its outline does not end there short of the
+      click (``_broken_at_grasp``);
+    * its tip lies within one width of the tip of an outline of the retry pass that missed the
+      grasp click (the same thread end, extended - not another piece that the lower threshold
+      made the better candidate);
+    * its key points follow each other without a jump: at most ``3 eta_2`` apart (Alg. 4 places
+      them ``eta_2`` of outline apart, the stop criteria leave under ``2 eta_2`` to the grasp; a
+      longer step skips where the outline was too wide for a thread);
+    * at least ``binarize.rescue_min_ridge`` of its key point chain runs on a darkness ridge of
+      that outline's width (``_ridge_share``), the ridge rising by the lowest contrast the
+      rescue mask admits (``rescue_hysteresis`` times the retry floor) above both sides.
+
+    Otherwise ``missed`` (the retry pass's failure) is raised: a failure is safer for the robot
+    than a wrong grasp.
+    """
+    b = params.binarize
+    retry = _retry_params(params)
+    if b.rescue_hysteresis >= retry.binarize.hysteresis:
+        raise missed
+    rescue = retry.replace(binarize__hysteresis=b.rescue_hysteresis)
+    try:
+        res = _left_pass(left, r, tip_click, grasp_click, rescue, timing)
+    except NotFoundError:  # also a grasp that is no foot of the click (_NoFootGrasp)
+        raise missed from None
+    if _broken_at_grasp(res, grasp_click):
+        raise missed
+    tip, width = min(missed.pieces, key=lambda pw: float(np.linalg.norm(res.tip - pw[0])))
+    if float(np.linalg.norm(res.tip - tip)) > width:
+        raise missed
+    if np.linalg.norm(np.diff(res.keypoints, axis=0), axis=1).max() > 3.0 * params.keypoints.eta_2:
+        raise missed
+    band = res.band
+    peak = band.threshold / b.threshold_frac
+    level = b.rescue_hysteresis * max(b.min_contrast, retry.binarize.floor_frac * peak)
+    if _ridge_share(res.keypoints, band.darkness, (band.x0, band.y0), width, level) < b.rescue_min_ridge:
+        raise missed
+    return res
+
+
 def _can_retry(params) -> bool:
     """Whether a second binarisation pass (``binarize.retry_floor_frac``, ``retry_hysteresis``) is
     any lower than the first."""
@@ -370,8 +461,10 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
     click, or its only grasp is no foot of the grasp click (the click points at the end found as
     the tip), or its outline ends at the grasp short of the grasp click (``_broken_at_grasp``).
     The first pass's result stands when the second finds nothing better (no result, no foot, or
-    again an outline broken there). Stage times are added to ``timing`` (``binarize_s``, ``contour_s``, ``ccic_s``,
-    ``keypoints_s``).
+    again an outline broken there). When neither pass has any result and the second's outlines
+    miss the grasp click, a third pass with a lower hysteresis may bridge a long faded stretch
+    (``_rescue``; it stands only when it verifiably follows the thread). Stage times are added
+    to ``timing`` (``binarize_s``, ``contour_s``, ``ccic_s``, ``keypoints_s``).
     """
     timing = {} if timing is None else timing
     t = time.perf_counter()
@@ -395,6 +488,8 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
         second = _left_pass(left, r, tip_click, grasp_click, _retry_params(params), timing)
     except _NoFootGrasp as exc:
         return fallback if fallback is not None else exc.result
+    except _MissedGrasp as exc:
+        return fallback if fallback is not None else _rescue(left, r, tip_click, grasp_click, params, timing, exc)
     except NotFoundError:
         if fallback is None:
             raise

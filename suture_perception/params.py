@@ -60,6 +60,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                            "to pixels above it (1 = no hysteresis).", 0.1, 1.0),
         "retry_hysteresis": Spec(float, "hysteresis of the second pass (thread found misses the grasp click).",
                                  0.1, 1.0),
+        "rescue_hysteresis": Spec(float, "hysteresis of a third pass when neither pass reaches the grasp click "
+                                         "(a long faded stretch; >= retry_hysteresis = no third pass).", 0.1, 1.0),
+        "rescue_min_ridge": Spec(float, "The third pass stands only when this share of its key point chain runs "
+                                        "on a thread-wide darkness ridge.", 0.0, 1.0),
     },
     "contour": {
         "max_iterations": Spec(int, "Layer 3: cap on layer-2 repetitions (Alg. 2 step 3).", 1, 1000),

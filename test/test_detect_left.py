@@ -189,3 +189,55 @@ def test_grasp_short_of_an_end_marks_it_as_the_cut_tip(params, exit_widths, at_t
         assert np.linalg.norm(left.grasp - exit_point) < 6.0
         assert centreline_distance(left.keypoints, curve).max() < 1.0
 
+
+
+def _gap_scene(fade: float = 0.0, smear_width: float = 0.0, smear_depth: float = 0.0):
+    """The arc with a long stretch (30-55 % of it, about 150 px) at ``fade`` of the thread's
+    contrast, optionally with a dark smear ``smear_width`` px wide along the straight chord of the
+    stretch (up to 8 px off the thread). Returns the curve, the image and the clicks."""
+    import cv2
+
+    curve = arc()
+    n = len(curve)
+    part = curve[int(0.3 * n):int(0.55 * n)]
+    full = render(curve, width=3.0, seed=5).astype(float)
+    bg = render(curve, width=3.0, seed=5, depth=0.0).astype(float)  # the same background, no thread
+    stretch = np.zeros(full.shape[:2], np.uint8)
+    cv2.polylines(stretch, [np.round(part).astype(np.int32).reshape(-1, 1, 2)], False, 1, 12)
+    img = full.copy()
+    img[stretch > 0] = (bg + fade * (full - bg))[stretch > 0]
+    if smear_width > 0:
+        chord = part[0] + np.linspace(0.0, 1.0, 400)[:, None] * (part[-1] - part[0])
+        img *= render(chord, width=smear_width, seed=5, depth=smear_depth).astype(float) / np.maximum(bg, 1.0)
+    clicks = (curve[0] + [30.0, -25.0], curve[int(0.8 * n)] + [0.0, 30.0])
+    return curve, np.clip(img, 0, 255).astype(np.uint8), clicks
+
+
+def test_long_faded_stretch_is_rescued(params):
+    """A long stretch at 45 % contrast (strong light) breaks the mask in both passes; the third
+    pass (``binarize.rescue_hysteresis``) bridges it, and its key point chain follows the thread's
+    darkness ridge, so it stands."""
+    curve, img, clicks = _gap_scene(fade=0.45)
+    with pytest.raises(NotFoundError):  # no third pass: both passes miss the grasp click
+        detect(img, *clicks, params.replace(binarize__rescue_hysteresis=params.binarize.retry_hysteresis))
+    left = detect(img, *clicks, params).left
+    assert np.linalg.norm(left.tip - curve[0]) < 1.5
+    assert centreline_distance(left.grasp, curve).max() < 1.0
+    assert np.linalg.norm(left.grasp - clicks[1]) < 35.0
+    assert centreline_distance(left.keypoints, curve).max() < 1.0
+    assert np.linalg.norm(np.diff(left.keypoints, axis=0), axis=1).max() < 2.0 * params.keypoints.eta_2
+
+
+@pytest.mark.parametrize("smear_width", [9.0, 12.0])
+def test_bridge_that_is_no_thread_is_rejected(params, smear_width):
+    """The thread is missing over the stretch and a smear 3-4 thread widths wide lies across the
+    gap. The rescue's hysteresis joins the thread's two pieces through it (used as the second
+    pass, unchecked, it gives a thread), but the bridge is no thread-wide ridge followed by key
+    points: the rescue is rejected and ``detect`` fails rather than return it."""
+    curve, img, clicks = _gap_scene(smear_width=smear_width, smear_depth=0.4)
+    rescue_h = params.binarize.rescue_hysteresis
+    unchecked = detect(img, *clicks, params.replace(binarize__retry_hysteresis=rescue_h,
+                                                    binarize__rescue_hysteresis=rescue_h)).left
+    assert np.linalg.norm(unchecked.tip - curve[0]) < 1.5  # the same thread end, bridged to the grasp
+    with pytest.raises(NotFoundError):
+        detect(img, *clicks, params)
