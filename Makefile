@@ -26,6 +26,8 @@ bench: setup
 	$(PY) benchmarks/bench_stereo.py --count 20
 	$(PY) benchmarks/bench_cli.py --count 5 --cache .bench_cache
 	$(PY) benchmarks/bench_node.py
+	$(PY) benchmarks/bench_scale.py --count 10 --cache .bench_cache
+	$(PY) benchmarks/bench_robustness.py --count 5 --cache .bench_cache
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info demo_out
