@@ -64,10 +64,15 @@ def _perp(v: np.ndarray) -> np.ndarray:
     return np.array([-v[1], v[0]])
 
 
+# ``Rings.near_many``: up to this many centre x point tests by brute force rather than building the tree
+_BRUTE_FORCE_PAIRS = 100_000
+
+
 class Rings(list):
-    """The thread's closed outlines (``[0]`` = the main outline P^S, then loop holes) with a
-    KD-tree over all their points (built on first use), so a line's crossings are looked for only
-    near the line's piece of interest instead of along the whole outline."""
+    """The thread's closed outlines (``[0]`` = the main outline P^S, then loop holes) with the
+    points near a given one (``near``, ``near_many``; a KD-tree over all points for many queries,
+    built on first use), so a line's crossings are looked for only near the line's piece of
+    interest instead of along the whole outline."""
 
     def __init__(self, rings):
         super().__init__(np.asarray(r, dtype=np.float64) for r in rings)
@@ -93,6 +98,40 @@ class Rings(list):
         # an unbalanced tree without compacted nodes builds ~40 % faster and answers ball queries as fast
         return cKDTree(self.points, balanced_tree=False, compact_nodes=False)
 
+    def near(self, centre: np.ndarray, radius: float, among: np.ndarray | None = None) -> np.ndarray:
+        """Indices (ascending) of the outline points within ``radius`` of one ``centre``.
+
+        A single query scans the points: cheaper than building the k-d tree for the few
+        queries of Algorithms 3 and 4 at one point, and even than one tree query of a large
+        RoI. The test is the tree's (squared distance, x then y, against ``radius**2``).
+        ``among`` (ascending indices, a superset of the answer) restricts the scan to them.
+        """
+        q = self.points if among is None else self.points[among]
+        dx, dy = q[:, 0] - centre[0], q[:, 1] - centre[1]
+        hit = np.flatnonzero(dx * dx + dy * dy <= radius * radius)
+        return hit if among is None else among[hit]
+
+    def near_many(self, centres: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """``near`` for each of ``centres`` (M, 2): the indices concatenated and the count per centre.
+
+        Through the k-d tree (built on first use) unless it is not built yet and the centres lie
+        close together (the centreline fit round one outline point): then every centre is tested
+        against the points near all of them only, with ``near``'s test.
+        """
+        c = np.asarray(centres, dtype=np.float64)
+        if "tree" not in self.__dict__ and len(c):
+            mid = 0.5 * (c.min(axis=0) + c.max(axis=0))
+            spread = float(np.hypot(*(c.max(axis=0) - mid)))
+            crop = self.near(mid, radius + spread + 1.0)  # a point within radius of a centre is in it
+            if len(c) * len(crop) <= _BRUTE_FORCE_PAIRS:
+                q = self.points[crop]
+                dx, dy = q[None, :, 0] - c[:, None, 0], q[None, :, 1] - c[:, None, 1]
+                row, col = np.nonzero(dx * dx + dy * dy <= radius * radius)
+                return crop[col], np.bincount(row, minlength=len(c))
+        lists = self.tree.query_ball_point(c, radius)
+        lens = np.fromiter(map(len, lists), dtype=np.int64, count=len(c))
+        return np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lens.sum())), lens
+
     @cached_property
     def segments(self) -> np.ndarray:
         """(4, N) end points of every outline segment (point ``i`` to ``next[i]``), rows
@@ -106,10 +145,11 @@ class Rings(list):
         return float(np.hypot(sg[1] - sg[0], sg[3] - sg[2]).max())
 
 
-def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi: float) -> list[Crossing]:
-    """Crossings of the segment ``p + t d`` (unit ``d``, ``t_lo <= t <= t_hi``) with the closed outlines."""
-    centre = p + 0.5 * (t_lo + t_hi) * d
-    idx = np.array(rings.tree.query_ball_point(centre, 0.5 * (t_hi - t_lo) + 2.0), dtype=np.int64)
+def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi: float,
+                   among: np.ndarray | None = None) -> list[Crossing]:
+    """Crossings of the segment ``p + t d`` (unit ``d``, ``t_lo <= t <= t_hi``) with the closed outlines
+    (the outline segments starting near it; ``among`` as in ``Rings.near``)."""
+    idx = rings.near(p + 0.5 * (t_lo + t_hi) * d, 0.5 * (t_hi - t_lo) + 2.0, among)
     if len(idx) == 0:
         return []
     pts, nxt = rings.points, rings.next
@@ -128,10 +168,11 @@ def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi
             for k in np.flatnonzero(keep)]
 
 
-def _other_crossing(rings, p, d, exclude_t: float, max_gap: float, min_gap: float) -> Crossing | None:
+def _other_crossing(rings, p, d, exclude_t: float, max_gap: float, min_gap: float,
+                    among: np.ndarray | None = None) -> Crossing | None:
     """Crossing nearest to ``exclude_t`` along the line, at least ``min_gap`` and at most ``max_gap`` from it."""
     best = None
-    for c in line_crossings(rings, p, d, exclude_t - max_gap, exclude_t + max_gap):
+    for c in line_crossings(rings, p, d, exclude_t - max_gap, exclude_t + max_gap, among):
         gap = abs(c.t - exclude_t)
         if min_gap <= gap <= max_gap and (best is None or gap < abs(best.t - exclude_t)):
             best = c
@@ -153,8 +194,10 @@ class GraspRefinement:
 def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, params) -> GraspRefinement:
     """Algorithm 3 for a point off the contour (the grasp click); ``rings[0]`` is the thread's outline.
 
-    Distances to the click are computed only for the outline points in the RoI (found with the
-    ``Rings`` k-d tree); the arc length comes precomputed with ``Rings``.
+    Distances to the click are computed only for the outline points in the RoI (``Rings.near``);
+    the arc length comes precomputed with ``Rings``. The outline is scanned once, for the points
+    within reach of both the RoI and the crossings of the line through the click and ``P_j`` (which
+    lies in the RoI).
     """
     kp = params.keypoints
     if not isinstance(rings, Rings):
@@ -162,11 +205,13 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     main = rings[0]
     n = len(main)
     half = kp.roi_size / 2.0
-    # candidates of the RoI from the tree (a hair wider), then the exact test on them
-    near = np.asarray(rings.tree.query_ball_point(click, half * (1.0 + 1e-9) + 1e-9, return_sorted=False),
-                      dtype=np.int64)
-    near = np.sort(near[near < n])
-    near = near[np.linalg.norm(main[near] - click, axis=1) <= half]
+    max_gap = kp.max_width_ratio * width
+    # line_crossings' disc (radius max_gap + 2 round a point within ``half`` of the click) lies in it
+    reach = rings.near(click, half + max_gap + 3.0)
+    # the RoI: the exact test on these candidates
+    near = reach[reach < n]
+    dist_near = np.linalg.norm(main[near] - click, axis=1)
+    near, dist_near = near[dist_near <= half], dist_near[dist_near <= half]
     # the outline starts at the thread's tip: the grasp is not within 2 eta_2 of arc of it
     s, total = rings.arc, rings.closed_length
     sn = s[near]
@@ -180,7 +225,7 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     # outline points outside the RoI are farther from the click than any candidate: they never
     # decide the local minimum, so their distance is left infinite
     dist_all = np.full(n, np.inf)
-    dist_all[near] = np.linalg.norm(main[near] - click, axis=1)
+    dist_all[near] = dist_near
     dist = dist_all[in_roi]
     foot = dist <= minimum_filter1d(dist_all, 2 * half_win + 1, mode="wrap")[in_roi]
     is_foot = bool(foot.any())
@@ -192,7 +237,7 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
         v = _perp(main[(j + 2) % len(main)] - main[j - 2])
     d = v / np.linalg.norm(v)
     t_j = float(np.dot(pj - click, d))
-    pk = _other_crossing(rings, click, d, t_j, kp.max_width_ratio * width, 0.5 * min(width, 2.0))
+    pk = _other_crossing(rings, click, d, t_j, max_gap, 0.5 * min(width, 2.0), reach)
     if pk is None:
         raise NotFoundError("no opposite thread edge found at the grasp click")
     i2 = pk.index if pk.ring == 0 else None
@@ -242,11 +287,9 @@ def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, params
     mids, gaps, ok = p.copy(), np.zeros(m), np.zeros(m, bool)
     if m == 0:
         return mids, nrm, gaps, ok
-    lists = rings.tree.query_ball_point(p, max_gap + 2.0)
-    lens = np.fromiter(map(len, lists), dtype=np.int64, count=m)
+    seg, lens = rings.near_many(p, max_gap + 2.0)
     if lens.sum() == 0:
         return mids, nrm, gaps, ok
-    seg = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lens.sum()))
     line = np.repeat(np.arange(m), lens)
     ends = rings.segments.take(seg, 1)  # rows x_a, x_b, y_a, y_b
     pl, dl = p[line], nrm[line]

@@ -30,6 +30,7 @@ from .calibration import StereoCalibration
 from .errors import InputError, NotFoundError
 
 _LENGTH_SAMPLES_PER_SEGMENT = 64  # dense sampling of each key point interval for the length
+_GCV_LAMBDAS = np.logspace(-14, 4, 91)  # ``_smooth_depths``: the log grid of smoothing weights, ascending
 
 
 @dataclass
@@ -184,14 +185,13 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     mu, U = np.linalg.eigh(D.T @ D)
     mu = np.clip(mu, 0.0, None)
     c = U.T @ (depth[keep] / s_k)
-    lams = np.logspace(-14, 4, 91)
-    shrink = 1.0 / (1.0 + lams[:, None] * mu[None, :])       # (L, m)
+    shrink = 1.0 / (1.0 + _GCV_LAMBDAS[:, None] * mu[None, :])  # (L, m)
     rss = np.sum(((1.0 - shrink) * c[None, :]) ** 2, axis=1)  # weighted residual, in sigmas^2
     dof = m - shrink.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         gcv = np.where(dof > 1e-9, m * rss / dof**2, np.inf)
     best = int(np.argmin(gcv))
-    allowed = np.flatnonzero(rss <= m)  # discrepancy principle (lams ascending)
+    allowed = np.flatnonzero(rss <= m)  # discrepancy principle (weights ascending)
     best = min(best, int(allowed.max())) if allowed.size else 0
     fit_k = (U @ (shrink[best] * c)) * s_k
     return np.interp(tn, tn[keep], fit_k)  # left-out points: from their kept neighbours

@@ -210,6 +210,31 @@ def test_within_is_the_tree_query_mask():
     assert K._within(tree, np.zeros((0, 2)), 3.0).shape == (0,)
 
 
+def test_rings_near_is_the_tree_ball_query():
+    """``Rings.near`` (a scan, optionally of a candidate subset) and ``Rings.near_many`` (a scan of
+    a crop round close centres, else the tree) give the tree's ball query, sorted, also for points
+    exactly at the radius."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(5)
+    rings = K.Rings([outline(arc(), 4.0), loop()[::3]])
+    tree = cKDTree(rings.points)
+    centres = rings.points[::97] + rng.normal(0.0, 2.0, (len(rings.points[::97]), 2))
+    on_circle = rings.points[11] + 5.0 * np.array([[0.6, 0.8], [-0.8, 0.6]])  # |d| = 5 exactly
+    for r in (3.0, 5.0, 12.5):
+        for c in np.vstack([centres, on_circle]):
+            expect = np.sort(tree.query_ball_point(c, r))
+            np.testing.assert_array_equal(rings.near(c, r), expect)
+            np.testing.assert_array_equal(rings.near(c, r, rings.near(c, r + 4.0)), expect)
+    for cs in (on_circle, rings.points[200:230], centres):  # close together (a crop), spread out
+        for r in (5.0, 9.5):
+            fresh = K.Rings(list(rings))
+            idx, lens = fresh.near_many(cs, r)
+            expect = [np.sort(q) for q in tree.query_ball_point(cs, r)]
+            np.testing.assert_array_equal(lens, [len(q) for q in expect])
+            np.testing.assert_array_equal(idx, np.concatenate(expect))
+
+
 def test_past_centres_loop_test_is_the_distance_to_every_held_centre():
     """``_PastCentres`` (a grid) answers as the distance to every held centre, while the tracer
     holds more centres, steps back and rewrites the later ones."""
