@@ -96,6 +96,9 @@ class Band:
         return (xy + 0.5) / self.scale - 0.5 + np.array([self.x0, self.y0], dtype=np.float64)
 
 
+_CHUNK_BYTES = 1 << 19  # image rows taken at a time by ``gray_channel``: they stay in the cache
+
+
 def gray_channel(image: np.ndarray, channel: str, polarity: str = "dark") -> np.ndarray:
     """Single channel of the image's own dtype (uint8/uint16) in which the thread is dark: max of
     B, G, R or luminance; for a ``bright`` thread (undyed, white) the mirror image of the min of
@@ -103,11 +106,21 @@ def gray_channel(image: np.ndarray, channel: str, polarity: str = "dark") -> np.
     bright = polarity == "bright"
     if image.ndim == 2:
         g = np.ascontiguousarray(image)
-    elif channel == "max":  # extractChannel: a third of the time of cv2.split on a full frame
-        pick = cv2.min if bright else cv2.max
-        g = pick(pick(cv2.extractChannel(image, 0), cv2.extractChannel(image, 1)), cv2.extractChannel(image, 2))
-    else:
+    elif channel != "max":
         g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    else:
+        # extractChannel: a third of the time of cv2.split on a full frame; a block of rows at a
+        # time, so that the three passes over it read it from the cache
+        pick = cv2.min if bright else cv2.max
+        h, w = image.shape[:2]
+        g = np.empty((h, w), image.dtype)
+        rows = max(_CHUNK_BYTES // max(image[:1].nbytes, 1), 1)
+        spare = np.empty((min(rows, h), w), image.dtype)
+        for y in range(0, h, rows):
+            block, o, other = image[y:y + rows], g[y:y + rows], spare[:min(rows, h - y)]
+            cv2.extractChannel(block, 0, dst=o)
+            pick(o, cv2.extractChannel(block, 1, dst=other), dst=o)
+            pick(o, cv2.extractChannel(block, 2, dst=other), dst=o)
     return cv2.bitwise_not(g) if bright else g
 
 
@@ -143,9 +156,6 @@ def darkness(gray: np.ndarray, kernel_px: int, eps: float) -> Darkness:
     closed = cv2.morphologyEx(gray, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
     scale = 257.0 if gray.dtype == np.uint16 else 1.0
     return Darkness(closed=closed, diff=cv2.subtract(closed, gray), eps=eps * scale)
-
-
-_POOL = np.ones((2, 2), np.uint8)  # 2x2 minimum (erode anchored at the block's corner)
 
 
 class ImageDarkness:
@@ -236,7 +246,8 @@ class ImageDarkness:
             h, w = g.shape
             if h % 2 or w % 2:  # odd size: repeat the last row / column
                 g = cv2.copyMakeBorder(g, 0, h % 2, 0, w % 2, cv2.BORDER_REPLICATE)
-            g2 = cv2.erode(g, _POOL, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[0::2, 0::2].copy()
+            rows = np.minimum(g[0::2], g[1::2])               # 2x2 minimum: of each pair of rows,
+            g2 = np.minimum(rows[:, 0::2], rows[:, 1::2])     # then of each pair of columns
             self._coarse = darkness(g2, self.kernel_px // 2 + 1, self.eps)
         return self._coarse
 

@@ -132,7 +132,7 @@ def three_layer_contour(mask: np.ndarray, max_iterations: int = 50) -> np.ndarra
     # zero border of one pixel, the right one widened so that rows are whole 8-byte words
     padded = cv2.copyMakeBorder(b, 1, 1, 1, 1 + (-(w + 2)) % 8, cv2.BORDER_CONSTANT, value=0)
     flat, width = padded.reshape(-1), padded.shape[1]
-    words = np.flatnonzero(flat.view(np.uint64))  # set pixels: 8 at a time, then the bytes
+    words = np.flatnonzero(flat.view(np.uint64) != 0)  # set pixels: 8 at a time, then the bytes
     idx = (words[:, None] * 8 + np.arange(8)).ravel()
     idx = idx[flat[idx] != 0]
     if not len(idx):

@@ -50,6 +50,20 @@ def test_uint16_and_grey_images_give_the_same_ratio_as_uint8():
     np.testing.assert_array_equal(gray_channel(grey, "max"), grey)
 
 
+def test_max_channel_is_taken_in_blocks_of_rows_exactly(params):
+    # taller than one block of rows, odd sizes, uint8 and uint16, a view of a larger image, BGRA
+    rng = np.random.default_rng(4)
+    big = rng.integers(0, 256, (1031, 777, 3), dtype=np.uint8)
+    for img in (big, big[5:1030, 3:700], big.astype(np.uint16) * 257, big[:1, :1]):
+        np.testing.assert_array_equal(gray_channel(img, "max"), img.max(axis=2))
+    np.testing.assert_array_equal(gray_channel(np.dstack([big, big[:, :, :1] // 2 + 128]), "max"), big.max(axis=2))
+    # the half-resolution darkness starts from the 2x2 minimum of that channel
+    r = binarize_module.ImageDarkness(big, params, (1, 2, 600, 1031))
+    g = np.pad(big[2:1031, 1:600].max(axis=2), ((0, 1), (0, 1)), mode="edge")
+    g2 = g.reshape(515, 2, 300, 2).min(axis=(1, 3))
+    np.testing.assert_array_equal(r.coarse().diff, darkness(g2, params.binarize.kernel_px // 2 + 1, 0.0).diff)
+
+
 def test_threshold_is_a_fraction_of_the_thread_contrast(params):
     img = render(arc(), width=4.0, noise=2.0)
     r = darkness_image(img, params)
