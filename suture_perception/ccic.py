@@ -84,27 +84,38 @@ def closed_length(points: np.ndarray, s: np.ndarray | None = None) -> float:
     return float(s[-1] + np.linalg.norm(points[-1] - points[0]))
 
 
-def angle_change(points: np.ndarray, step: float, signed: bool = False) -> np.ndarray:
+def median(values: np.ndarray) -> float:
+    """``np.median`` of a non-empty 1-D array without NaNs, at a fraction of its overhead on the short
+    arrays here: the same value (the middle element, or the mean ``(a + b) / 2`` of the middle pair)."""
+    h = len(values) // 2
+    if len(values) % 2:
+        return float(np.partition(values, h)[h])
+    part = np.partition(values, (h - 1, h))
+    return float((part[h - 1] + part[h]) / 2)
+
+
+def angle_change(points: np.ndarray, step: float, signed: bool = False, s: np.ndarray | None = None) -> np.ndarray:
     """Eq. 5 at every point of an open polyline, chords of ``step`` px of arc (radians; NaN at the ends).
 
     ``signed``: positive for turns in the polyline's rotation sense that makes ``x -> y`` (the
     image's clockwise, as cv2.findContours traces outer borders' convex corners), negative otherwise.
+    ``s``: the polyline's ``arc_length``, when already computed.
     """
-    s = arc_length(points)
-    k = np.arange(len(points))
-    lo = np.searchsorted(s, s - step, side="right") - 1
-    hi = np.searchsorted(s, s + step, side="left")
-    ok = (s - step >= 0) & (s + step <= s[-1])
-    lo, hi = np.clip(lo, 0, len(points) - 1), np.clip(hi, 0, len(points) - 1)
-    v1 = points[k] - points[lo]
-    v2 = points[hi] - points[k]
-    n1 = np.sqrt(v1[:, 0] * v1[:, 0] + v1[:, 1] * v1[:, 1])
-    n2 = np.sqrt(v2[:, 0] * v2[:, 0] + v2[:, 1] * v2[:, 1])
-    cos = np.einsum("ij,ij->i", v1, v2) / np.maximum(n1 * n2, 1e-12)
+    s = arc_length(points) if s is None else s
+    last = len(points) - 1
+    before, after = s - step, s + step
+    lo = np.maximum(np.searchsorted(s, before, side="right") - 1, 0)  # within the polyline (NaN there)
+    hi = np.minimum(np.searchsorted(s, after, side="left"), last)
+    x, y = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])  # fast 1-D gathers
+    x1, y1 = x - x[lo], y - y[lo]
+    x2, y2 = x[hi] - x, y[hi] - y
+    n1 = np.sqrt(x1 * x1 + y1 * y1)
+    n2 = np.sqrt(x2 * x2 + y2 * y2)
+    cos = (x1 * x2 + y1 * y2) / np.maximum(n1 * n2, 1e-12)
     out = np.arccos(np.clip(cos, -1.0, 1.0))
     if signed:
-        out *= np.where(v1[:, 0] * v2[:, 1] - v1[:, 1] * v2[:, 0] >= 0, 1.0, -1.0)
-    out[~ok] = np.nan
+        out *= np.where(x1 * y2 - y1 * x2 >= 0, 1.0, -1.0)
+    out[(before < 0) | (after > s[-1])] = np.nan
     return out
 
 
@@ -126,8 +137,9 @@ def _runs_inside(inside: np.ndarray) -> list[np.ndarray]:
     return [order[b:e] for b, e in zip(begins, ends)]
 
 
-def _tips_of(points: np.ndarray, step: float, sense: float, min_angle: float, max_tips: int = 4) -> list[tuple[int, float]]:
-    """Tip hypotheses of a piece: (index into ``points``, angle in rad), largest first.
+def _tips_of(points: np.ndarray, s: np.ndarray, step: float, sense: float, min_angle: float,
+             max_tips: int = 4) -> list[tuple[int, float]]:
+    """Tip hypotheses of a piece (``s`` its ``arc_length``): (index into ``points``, angle in rad), largest first.
 
     Eq. 5 gives the angle change at every point; only convex turns count (``sense`` = orientation
     of the outline, +1 or -1): the concave corner where two strands of a crossing meet is not an
@@ -136,10 +148,9 @@ def _tips_of(points: np.ndarray, step: float, sense: float, min_angle: float, ma
     corner on the same outline must not hide the thread's own end), each refined to the centre of
     its run of angles within 90 % of its peak.
     """
-    ang = sense * angle_change(points, step, signed=True)
+    ang = sense * angle_change(points, step, signed=True, s=s)
     ang = np.nan_to_num(ang, nan=0.0)
     ang[ang < 0] = 0.0
-    s = arc_length(points)
     free = np.ones(len(ang), bool)
     out: list[tuple[int, float]] = []
     while len(out) < max_tips and free.any():
@@ -165,16 +176,16 @@ def orientation(points: np.ndarray) -> float:
     return 1.0 if area >= 0 else -1.0
 
 
-def equal_arc_width(piece: np.ndarray, k: int, reach: float) -> float:
+def equal_arc_width(piece: np.ndarray, k: int, reach: float, s: np.ndarray | None = None) -> float:
     """d_1: distance of the two piece points at equal arc length from the tip ``k``, as far out as
     the shorter side reaches (its RoI border end), at most ``reach``.
 
     For a thread leaving the RoI this is the distance of the two sides where they leave it (the
     paper's d_1, the thread width); when the same outline comes back into the RoI (a loop, a bend)
     or the tip sticks out of a crossing it stays the width instead of the distance between
-    unrelated border crossings.
+    unrelated border crossings. ``s``: the piece's ``arc_length``, when already computed.
     """
-    s = arc_length(piece)
+    s = arc_length(piece) if s is None else s
     a = min(s[k], s[-1] - s[k], reach)
     p_before = np.array([np.interp(s[k] - a, s, piece[:, 0]), np.interp(s[k] - a, s, piece[:, 1])])
     p_after = np.array([np.interp(s[k] + a, s, piece[:, 0]), np.interp(s[k] + a, s, piece[:, 1])])
@@ -206,10 +217,11 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
             if closed:  # a closed outline: angle and width must be evaluable all round -> pad cyclically
                 m = min(len(idx) // 2, int(np.ceil(3 * cp.eta_1 * scale)) + 2)
                 piece = np.concatenate([piece[-m:], piece, piece[:m]])
-            tips = [(k, a) for k, a in _tips_of(piece, cp.eta_1, sense, min_angle) if m <= k < m + len(idx)]
+            s = arc_length(piece)
+            tips = [(k, a) for k, a in _tips_of(piece, s, cp.eta_1, sense, min_angle) if m <= k < m + len(idx)]
             n = len(idx) / scale
             for k, ang in tips:
-                d1 = equal_arc_width(piece, k, 3.0 * cp.eta_1)
+                d1 = equal_arc_width(piece, k, 3.0 * cp.eta_1, s)
                 d2 = float(np.linalg.norm(piece[k] - click))
                 nu = penalty(d1, d2, n, cp.p_1, cp.p_2, cp.p_3)
                 valid = d1 <= cp.max_d1 and np.degrees(ang) >= cp.min_tip_angle and n >= 4 * cp.eta_1
@@ -235,7 +247,7 @@ def tip_contrast(contour: np.ndarray, tip_index: int, darkness: np.ndarray, orig
     mid = (0.5 * (fwd + bwd) - np.asarray(origin, float)).astype(np.float32)
     vals = cv2.remap(darkness, mid[:, 0].reshape(1, -1), mid[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-    return float(np.median(vals))
+    return median(vals[0])
 
 
 def with_contrast(candidates: list[Candidate], contours: list[np.ndarray], darkness: np.ndarray,
@@ -289,12 +301,16 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float,
     s = arc_length(closed)
     total = closed_length(closed, s)
     back = total - s  # arc length from the tip going backwards
+    rise = -back  # ascending, like ``s``: a window of ``back`` is found by bisection too
     apex = closed[0]
     half = total / 2.0
 
     def side(a0: float, a1: float, arcs: np.ndarray) -> np.ndarray:
-        sel = (arcs >= a0) & (arcs <= min(a1, half))
-        return closed[sel]
+        # the points with a0 <= arcs <= min(a1, half): a slice, both arcs being monotone
+        a1 = min(a1, half)
+        if arcs is s:
+            return closed[np.searchsorted(s, a0, "left"):np.searchsorted(s, a1, "right")]
+        return closed[np.searchsorted(rise, -a1, "left"):np.searchsorted(rise, -a0, "right")]
 
     a_w, b_w = side(8.0, 24.0, s), side(0.0, 40.0, back)
     if len(a_w) < 3 or len(b_w) < 3:
@@ -304,7 +320,7 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float,
 
     def median_width(a_pts: np.ndarray, b_pts: np.ndarray) -> float:
         # outline pixels sit half an (upsampled) pixel inside a mask grown by one upsampled pixel
-        return max(float(np.median(_nearest(a_pts, b_pts)[0])) - 1.0 / scale, 0.5)
+        return max(median(_nearest(a_pts, b_pts)[0]) - 1.0 / scale, 0.5)
 
     width = median_width(a_w, b_w)
     shift = 0.0  # arc from the contour tip to where the full-width thread starts
@@ -346,9 +362,10 @@ def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, 
     longer. The join is the first side-A point after the last narrow one, and the reported point
     the mid-point between it and its nearest side-B point (the middle of the thread's end).
     """
-    sel_a = (s <= min(4.0 * width, half))
-    sel_b = (back <= min(4.0 * width + 2.0, half))
-    a_pts, a_arc, b_pts = closed[sel_a], s[sel_a], closed[sel_b]
+    # s ascends and back descends: both stretches are slices
+    n_a = int(np.searchsorted(s, min(4.0 * width, half), "right"))
+    b0 = int(np.searchsorted(-back, -min(4.0 * width + 2.0, half), "left"))
+    a_pts, a_arc, b_pts = closed[:n_a], s[:n_a], closed[b0:]
     if len(a_pts) < 2 or len(b_pts) < 2:
         return 0.0, closed[0]
     d, j = _nearest(a_pts, b_pts)

@@ -71,6 +71,9 @@ class DetectionResult:
     reconstruction: Any = None                 # reconstruction.Reconstruction (raw points, path orientations)
     timing: dict[str, float] = field(default_factory=dict)  # "<stage>_s" -> seconds, plus "total_s"
     working_scale: int = 1                     # the images were reduced by this factor (``working_scale``)
+    # share of the key points whose right point (hence depth) IPdIC interpolated along the thread, where
+    # it runs along the epipolar lines: no stereo measurement there, the length tends to come out short
+    depth_interpolated: float | None = None
 
     def to_json(self) -> dict:
         """The CLI's JSON shape (stable across issues): see README, "Offline CLI"."""
@@ -95,6 +98,7 @@ class DetectionResult:
                 keypoints_extra_right=[p.tolist() if np.all(np.isfinite(p)) else None
                                        for p in np.asarray(self.keypoints_extra_right, dtype=float).reshape(-1, 2)],
                 points_extra=np.asarray(self.points_extra, dtype=float).reshape(-1, 3).tolist(),
+                depth_interpolated=None if self.depth_interpolated is None else float(self.depth_interpolated),
             )
         out["working_scale"] = int(self.working_scale)
         out["timing"] = dict(self.timing)
@@ -591,7 +595,9 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
             except NotFoundError:
                 pass
     else:
-        kr = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left).keypoints
+        match = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left)
+        kr = match.keypoints
+        result.depth_interpolated = float(np.mean(["+depth" in step for step in match.steps]))
         extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
                                      geometry, start_right=kr[-1]).keypoints[1:]
                    if len(left.keypoints_extra) and np.all(np.isfinite(kr[-1])) else np.zeros((0, 2)))

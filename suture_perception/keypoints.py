@@ -48,7 +48,7 @@ import numpy as np
 from scipy.ndimage import minimum_filter1d
 from scipy.spatial import cKDTree
 
-from .ccic import arc_length, closed_length
+from .ccic import arc_length, closed_length, median
 from .errors import NotFoundError
 
 
@@ -366,7 +366,7 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
         h = (mids - centre) @ nx
         coef = np.polyfit(t, h, 2 if np.ptp(t) > 2 * width else 1)
         res = np.abs(h - np.polyval(coef, t))
-        good = res <= max(0.75, 3.0 * np.median(res))
+        good = res <= max(0.75, 3.0 * median(res))
         if good.all() or good.sum() < 5:
             break
         mids = mids[good]

@@ -30,6 +30,13 @@ def test_angle_change_eq5_at_a_right_angle():
     assert np.nanmax(signed) > 0 > np.nanmin(-signed)     # x -> y turn is positive
 
 
+def test_median_is_numpys():
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 16, 17, 40):
+        for values in (rng.random(n) * 30.0, np.round(rng.random(n) * 4.0), rng.random(n).astype(np.float32)):
+            assert ccic.median(values) == float(np.median(values))
+
+
 def test_penalty_eq6():
     assert ccic.penalty(10.0, 20.0, 100.0, 10.0, 0.05, 200.0) == pytest.approx(1.0 + 1.0 + 2.0)
 

@@ -167,6 +167,12 @@ def test_thread_along_the_epipolar_lines(scene_cache, params):
                  calib=scene.calib)
     angles = np.degrees(crossing_angles(scene.calib, scene.calib.left.undistort(res.left.keypoints)))
     assert np.median(angles) < 5.0
+    assert res.depth_interpolated > 0.5 and res.to_json()["depth_interpolated"] == res.depth_interpolated
+    other = scene_cache.get("1x", 1)  # a thread across the epipolar lines: its depths are measured
+    tr1 = other.truth
+    across = detect(other.left, tr1["clicks"]["tip"], tr1["clicks"]["grasp"], params, right=other.right,
+                    calib=other.calib)
+    assert across.depth_interpolated < 0.2
     g = grasp_truth(tr)
     assert np.linalg.norm(res.grasp_right - g["right"]) < 5.0
     assert abs(res.length - g["length"]) / g["length"] < 0.02
