@@ -242,8 +242,11 @@ class StereoGeometry:
     @classmethod
     def build(cls, calib: StereoCalibration, ipdic) -> "StereoGeometry":
         """V^C from the calibration (``virtual_points``); its undistorted pixels are the pinhole
-        projections (Eq. 10 without distortion) of the points, in closed form."""
+        projections (Eq. 10 without distortion) of the points, in closed form. The k-d tree of
+        Update 1's neighbour queries (left pixels for ``triangle_plane: anchor``, else 3D) is built
+        here too: it belongs to the calibration, not to a frame."""
         vp = VirtualPoints.from_params(calib, ipdic)
+        _ = vp.tree if ipdic.triangle_plane == "anchor" else vp.tree_3d
         return cls(calib, vp, _pinhole(calib.left.K, vp.X), _pinhole(calib.right.K, calib.to_right(vp.X)),
                    (float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)))
 
