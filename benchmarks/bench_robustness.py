@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -75,8 +76,7 @@ def main(argv=None) -> int:
         scene = get_scene(scen, seed, args.cache)
         for name in args.degradations:
             left, right = DEGRADATIONS[name][1](scene.left, scene.right, 1000 * seed + 7)
-            rows[name].append(evaluate(type(scene)(left, right, scene.calib, scene.truth, scene.scenario, seed),
-                                       params))
+            rows[name].append(evaluate(replace(scene, left=left, right=right), params))
     n = len(jobs)
     print(f"\n## Degraded images: {', '.join(args.scenarios)}, seeds {args.seed}..{args.seed + args.count - 1} "
           f"({n} scenes)\n")

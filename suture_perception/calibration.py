@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import os
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -68,6 +69,25 @@ def _open_filestorage(path: Path) -> "cv2.FileStorage":
     if not fs.isOpened():
         raise InputError(f"stereo calibration {path} is not an OpenCV YAML/XML file")
     return fs
+
+
+class CalibrationCache:
+    """Values derived from a calibration object, one per object and key, kept while the object lives
+    (entries of calibrations gone are dropped on the next build)."""
+
+    def __init__(self) -> None:
+        self._entries: dict[int, tuple[weakref.ref, Any, Any]] = {}
+
+    def get(self, calib: Any, key: Any, build) -> Any:
+        """The value for ``calib`` and ``key``; ``build()`` makes it when there is none yet."""
+        hit = self._entries.get(id(calib))
+        if hit is not None and hit[0]() is calib and hit[1] == key:
+            return hit[2]
+        value = build()
+        for k in [k for k, (ref, _, _) in self._entries.items() if ref() is None]:
+            del self._entries[k]
+        self._entries[id(calib)] = (weakref.ref(calib), key, value)
+        return value
 
 
 def _points(a: Any, dim: int, what: str) -> np.ndarray:
@@ -558,8 +578,9 @@ class StereoCalibration:
                 return np.asarray(m, dtype=float)
 
             K1, D1, K2, D2, R, T = (mat(k) for k in ("K1", "D1", "K2", "D2", "R", "T"))
-            w, h = (None if node(k) is None else node(k).real() for k in ("image_width", "image_height"))
-            if w is None or h is None:
+            wn, hn = node("image_width"), node("image_height")
+            w, h = (None, None) if wn is None or hn is None else (wn.real(), hn.real())
+            if w is None:
                 if node("size") is not None:
                     size = mat("size").ravel()
                     if size.size != 2:

@@ -376,8 +376,8 @@ def _ridge_share(keypoints: np.ndarray, darkness: np.ndarray, origin, width: flo
     """
     kp = np.asarray(keypoints, float)
     seg = np.diff(kp, axis=0)
-    length = np.linalg.norm(seg, axis=1)
-    s = np.concatenate([[0.0], np.cumsum(length)])
+    s = arc_length(kp)
+    length = np.diff(s)
     at = np.arange(width, s[-1] - width, 1.0)
     if len(at) == 0:
         return 0.0
@@ -529,9 +529,9 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     factor = scale_mod.working_scale(left, tip_click, params)
     if factor > 1:  # a thread too wide for the paper's pixel sizes: run on reduced copies
         full, size = (left.shape[1], left.shape[0]), scale_mod.reduced_size(left.shape, factor)
-        s = np.array([size[0] / full[0], size[1] / full[1]])
+        s = scale_mod.pixel_factors(full, size)
         left = scale_mod.reduce_image(left, size)
-        tip_click, grasp_click = scale_mod.to_reduced(tip_click, s), scale_mod.to_reduced(grasp_click, s)
+        tip_click, grasp_click = scale_mod.to_scaled(tip_click, s), scale_mod.to_scaled(grasp_click, s)
         if right is not None:
             right, calib = scale_mod.reduce_image(right, size), scale_mod.reduced_calibration(calib, size)
     _tick(timing, "scale_s", t0)

@@ -76,7 +76,6 @@ the second key point set of a self-crossing thread.
 """
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -86,7 +85,7 @@ from scipy.spatial import cKDTree
 from . import ccic as ccic_mod
 from .baseline import ThreadOutline, distort
 from .binarize import Band, ImageDarkness, band_extent, band_mask
-from .calibration import StereoCalibration
+from .calibration import CalibrationCache, StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
 from .keypoints import Rings, on_edge_refinement, out_of_edge_refinement, profile_centres
@@ -257,20 +256,13 @@ def _pinhole(K: np.ndarray, X: np.ndarray) -> np.ndarray:
     return x[:, :2] / x[:, 2:]
 
 
-_GEOMETRY_CACHE: dict[int, tuple[weakref.ref, tuple, StereoGeometry]] = {}
+_GEOMETRY_CACHE = CalibrationCache()
 
 
 def stereo_geometry(calib: StereoCalibration, ipdic) -> StereoGeometry:
     """``StereoGeometry`` for ``calib``, built once per calibration object and vp_* values."""
     key = tuple(sorted((k, v) for k, v in ipdic.items() if k.startswith("vp_")))
-    hit = _GEOMETRY_CACHE.get(id(calib))
-    if hit is not None and hit[0]() is calib and hit[1] == key:
-        return hit[2]
-    geo = StereoGeometry.build(calib, ipdic)
-    for k in [k for k, (ref, _, _) in _GEOMETRY_CACHE.items() if ref() is None]:
-        del _GEOMETRY_CACHE[k]
-    _GEOMETRY_CACHE[id(calib)] = (weakref.ref(calib), key, geo)
-    return geo
+    return _GEOMETRY_CACHE.get(calib, key, lambda: StereoGeometry.build(calib, ipdic))
 
 
 # ---------------------------------------------------------------------------------------

@@ -11,21 +11,21 @@ the width becomes about ``scale.target_width_px``), the pipeline runs on the red
 every 2D result is mapped back to original pixels (``to_original``). 3D results need no mapping:
 the reduced calibration describes the same rays (``reduced_calibration``).
 
-Pixel ``u`` of the original maps to ``(u + 0.5) s - 0.5`` in a copy reduced by ``s = w' / w``
-(pixel centres, as ``cv2.resize`` samples them); intrinsics and projection matrices change by
+Pixel ``u`` of the original maps to ``(u + 0.5) s - 0.5`` in a copy resized by ``s = w' / w``
+(``to_scaled``; pixel centres, as ``cv2.resize`` samples them; ``s > 1`` enlarges, as
+``synth.enlarged_scene`` does); intrinsics and projection matrices change by
 ``S = [[s_x, 0, (s_x - 1) / 2], [0, s_y, (s_y - 1) / 2], [0, 0, 1]]`` from the left, the distortion
 coefficients (normalised coordinates) not at all.
 """
 from __future__ import annotations
 
-import weakref
 from dataclasses import replace
 
 import cv2
 import numpy as np
 
 from .binarize import _clip_box, darkness, gray_channel
-from .calibration import CameraModel, StereoCalibration
+from .calibration import CalibrationCache, CameraModel, StereoCalibration
 
 _WIDE_KERNELS = 4  # the width estimate's closing is this many times ``binarize.kernel_px`` (plus one)
 
@@ -80,43 +80,41 @@ def reduce_image(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
-def _factors(full: tuple[int, int], size: tuple[int, int]) -> np.ndarray:
-    """(s_x, s_y) = reduced / original size."""
+def pixel_factors(full: tuple[int, int], size: tuple[int, int]) -> np.ndarray:
+    """(s_x, s_y) = resized / original size ((width, height) each)."""
     return np.array([size[0] / full[0], size[1] / full[1]], dtype=float)
 
 
-def to_reduced(points, s: np.ndarray) -> np.ndarray:
-    """Original pixels -> pixels of the copy reduced by ``s`` = (s_x, s_y) (module docstring)."""
+def to_scaled(points, s: np.ndarray) -> np.ndarray:
+    """Original pixels -> pixels of the copy resized by ``s`` = (s_x, s_y) (module docstring)."""
     return (np.asarray(points, dtype=float) + 0.5) * s - 0.5
 
 
 def to_original(points, s: np.ndarray) -> np.ndarray:
-    """Pixels of the copy reduced by ``s`` -> original pixels (NaN rows stay NaN)."""
+    """Pixels of the copy resized by ``s`` -> original pixels (NaN rows stay NaN)."""
     return (np.asarray(points, dtype=float) + 0.5) / s - 0.5
 
 
-def _reduced_camera(cam: CameraModel, size: tuple[int, int], s: np.ndarray) -> CameraModel:
+def _scaled_camera(cam: CameraModel, size: tuple[int, int], s: np.ndarray) -> CameraModel:
     S = np.array([[s[0], 0.0, 0.5 * (s[0] - 1.0)], [0.0, s[1], 0.5 * (s[1] - 1.0)], [0.0, 0.0, 1.0]])
     return CameraModel(size[0], size[1], S @ cam.K, cam.D, cam.distortion_model, cam.R, S @ cam.P, cam.name)
 
 
-_REDUCED: dict[int, tuple[weakref.ref, tuple[int, int], StereoCalibration]] = {}
+def scaled_calibration(calib: StereoCalibration, size: tuple[int, int]) -> StereoCalibration:
+    """The calibration of both cameras for images resized to ``size`` (same rays, same ``R, T``)."""
+    s = pixel_factors(calib.left.size, size)
+    return StereoCalibration(_scaled_camera(calib.left, size, s), _scaled_camera(calib.right, size, s),
+                             calib.R, calib.T)
+
+
+_REDUCED = CalibrationCache()
 
 
 def reduced_calibration(calib: StereoCalibration, size: tuple[int, int]) -> StereoCalibration:
-    """The calibration of both cameras for images reduced to ``size`` (same rays, same ``R, T``).
-    One object per calibration and size (kept while ``calib`` lives), so the virtual points built
-    for it (``ipdic.stereo_geometry``) are reused from frame to frame."""
-    hit = _REDUCED.get(id(calib))
-    if hit is not None and hit[0]() is calib and hit[1] == size:
-        return hit[2]
-    s = _factors(calib.left.size, size)
-    out = StereoCalibration(_reduced_camera(calib.left, size, s), _reduced_camera(calib.right, size, s),
-                            calib.R, calib.T)
-    for k in [k for k, (ref, _, _) in _REDUCED.items() if ref() is None]:
-        del _REDUCED[k]
-    _REDUCED[id(calib)] = (weakref.ref(calib), size, out)
-    return out
+    """``scaled_calibration`` for the working scale, one object per calibration and size (kept while
+    ``calib`` lives), so the virtual points built for it (``ipdic.stereo_geometry``) are reused from
+    frame to frame."""
+    return _REDUCED.get(calib, size, lambda: scaled_calibration(calib, size))
 
 
 def _outlines(rings: list, s: np.ndarray) -> list:
@@ -128,7 +126,8 @@ def result_to_original(result, full: tuple[int, int], size: tuple[int, int], fac
     pixels, in place (widths and the reprojection error scale with ``1 / s``). The binarised
     bands (``left.band``, ``right_thread.band``) stay in reduced pixels; ``result.working_scale``
     records ``factor``."""
-    s = _factors(full, size)
+    result.working_scale = factor
+    s = pixel_factors(full, size)
     left = result.left
     x0, y0, x1, y1 = left.roi
     lo, hi = to_original([x0, y0], s), to_original([x1, y1], s)
@@ -142,7 +141,6 @@ def result_to_original(result, full: tuple[int, int], size: tuple[int, int], fac
         thread_width=float(left.thread_width / s.mean()),
         tip_contour=None if left.tip_contour is None else to_original(left.tip_contour, s))
     if result.tip_right is None:
-        result.working_scale = factor
         return
     result.tip_right, result.grasp_right = to_original(result.tip_right, s), to_original(result.grasp_right, s)
     result.keypoints_right = to_original(result.keypoints_right, s)
@@ -157,4 +155,3 @@ def result_to_original(result, full: tuple[int, int], size: tuple[int, int], fac
     rec = result.reconstruction
     result.reconstruction = replace(rec, reprojection_error=result.reprojection_error,
                                     point_errors=np.asarray(rec.point_errors) / s.mean())
-    result.working_scale = factor

@@ -8,15 +8,15 @@ import pytest
 from suture_perception.detect import detect
 from suture_perception.params import load_params
 from suture_perception.synth import enlarged_scene, grasp_truth
-from suture_perception.working_scale import (reduced_calibration, thread_width_estimate, to_original, to_reduced,
+from suture_perception.working_scale import (reduced_calibration, thread_width_estimate, to_original, to_scaled,
                                              working_scale)
 
 
 def test_pixel_maps_round_trip():
     s = np.array([0.5, 0.25])
     p = np.array([[0.0, 0.0], [-0.5, -0.5], [1535.25, 1023.0]])
-    np.testing.assert_allclose(to_original(to_reduced(p, s), s), p, atol=1e-12)
-    np.testing.assert_allclose(to_reduced([-0.5, -0.5], s), [-0.5, -0.5])  # the image corner stays the corner
+    np.testing.assert_allclose(to_original(to_scaled(p, s), s), p, atol=1e-12)
+    np.testing.assert_allclose(to_scaled([-0.5, -0.5], s), [-0.5, -0.5])  # the image corner stays the corner
 
 
 def test_reduced_calibration_sees_the_same_rays(scene_cache):
@@ -29,8 +29,8 @@ def test_reduced_calibration_sees_the_same_rays(scene_cache):
     X = np.column_stack([rng.uniform(-0.02, 0.02, (50, 2)), rng.uniform(0.15, 0.3, 50)])
     ul, ur = calib.project(X)
     sl, sr = small.project(X)
-    np.testing.assert_allclose(sl, to_reduced(ul, s), atol=1e-9)
-    np.testing.assert_allclose(sr, to_reduced(ur, s), atol=1e-9)
+    np.testing.assert_allclose(sl, to_scaled(ul, s), atol=1e-9)
+    np.testing.assert_allclose(sr, to_scaled(ur, s), atol=1e-9)
     X2, err = small.triangulate(sl, sr)
     np.testing.assert_allclose(X2, X, atol=1e-9)
     assert err.max() < 1e-6

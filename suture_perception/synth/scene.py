@@ -24,6 +24,7 @@ import numpy as np
 
 from ..calibration import StereoCalibration
 from ..errors import InputError
+from ..working_scale import scaled_calibration, to_scaled
 from . import curves
 from .render import (Photometry, ThreadLook, composite_tube, develop, project_tube, render_tube,
                      shade_surface, shadow_maps, surface_view, texture_extent)
@@ -95,13 +96,10 @@ def enlarged_scene(scene: Scene, factor: float) -> Scene:
     (cubic), intrinsics and pixel truth scaled (pixel centres: ``u' = (u + 0.5) factor - 0.5``), the
     thread ``factor`` times as wide in pixels, the 3D truth unchanged. The operator's clicks keep
     their pixel offsets from their targets (a GUI click error does not grow with the sensor)."""
-    c = scene.calib
-    w, h = c.left.size
+    w, h = scene.calib.left.size
     size = (int(round(w * factor)), int(round(h * factor)))
-    S = np.array([[factor, 0.0, 0.5 * (factor - 1.0)], [0.0, factor, 0.5 * (factor - 1.0)], [0.0, 0.0, 1.0]])
-    calib = StereoCalibration.from_extrinsics(S @ c.left.K, c.left.D, S @ c.right.K, c.right.D, c.R, c.T, size,
-                                              c.left.distortion_model)
-    up = lambda uv: ((np.asarray(uv, dtype=float) + 0.5) * factor - 0.5).tolist()  # noqa: E731
+    calib = scaled_calibration(scene.calib, size)
+    up = lambda uv: to_scaled(uv, np.array([factor, factor])).tolist()  # noqa: E731
     tr = json.loads(json.dumps(scene.truth))
     for key in ("tip_left", "tip_right", "grasp_left", "grasp_right", "centreline_left", "centreline_right"):
         tr[key] = up(tr[key])
