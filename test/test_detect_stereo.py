@@ -118,7 +118,8 @@ def test_cli_stereo_with_opencv_sample_files(scene_dir, tmp_path, capsys):
     assert np.allclose(docs[0]["points"], docs[1]["points"], atol=1e-9)
 
 
-@pytest.mark.parametrize("case", ["corrupt", "missing_key", "no_file", "info_missing_right", "wrong_size"])
+@pytest.mark.parametrize("case", ["corrupt", "missing_key", "no_file", "second_file_missing", "info_missing_right",
+                                  "wrong_size"])
 def test_cli_bad_calibration_exit_2(scene_dir, tmp_path, capsys, case):
     d, truth = scene_dir
     calib_args: list[str]
@@ -135,6 +136,8 @@ def test_cli_bad_calibration_exit_2(scene_dir, tmp_path, capsys, case):
         calib_args = ["--calibration", str(bad)]
     elif case == "no_file":
         calib_args = ["--calibration", str(tmp_path / "missing.yaml")]
+    elif case == "second_file_missing":  # intrinsics + extrinsics, the second one absent
+        calib_args = ["--calibration", str(d / "rig.yaml"), str(tmp_path / "extrinsics.yml")]
     elif case == "info_missing_right":
         calib_args = ["--left-info", str(d / "left.yaml")]
     else:  # a calibration for another image size

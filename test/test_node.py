@@ -281,6 +281,8 @@ def test_parameters_declared_validated_and_applied(harness):
     harness.wait_diag("parameter rejected: parameter node.lost_after=0 outside [1, 1000]")
     res = harness.set_params(node__mouse_click_topic=5)  # wrong type
     assert not res[0].successful and node._params.node.mouse_click_topic == ""
+    res = harness.set_params(binarize__polarity="purple")  # not one of the choices
+    assert not res[0].successful and node._params.binarize.polarity == "dark"
     res = harness.set_params(node__sync_slop=0.05, ccic__eta_1=9)
     assert all(r.successful for r in res)
     assert node._params.node.sync_slop == 0.05 and node._sync.slop == pytest.approx(0.05)
