@@ -170,8 +170,9 @@ class Harness:
         return stamp
 
     def send_pairs(self, indices, min_pairs=None, **kw):
-        """Publish pairs and wait until the node has buffered them (at least ``min_pairs`` of them:
-        a burst over best-effort sensor-data QoS may lose some on a loaded machine)."""
+        """Publish pairs and wait until the node has buffered them: every one of them, publishing
+        again the pairs that a burst over best-effort sensor-data QoS lost on a loaded machine, or
+        with ``min_pairs``, at least that many of the burst (losses are the point there)."""
         if kw.get("info", True):
             self.send_infos()
         before = self.node._counts["pairs"]
@@ -179,8 +180,20 @@ class Harness:
         for i in indices:
             self.send_pair(i, **kw)
             time.sleep(0.005)
-        need = len(indices) if min_pairs is None else min_pairs
-        self.wait(lambda: self.node._counts["pairs"] >= before + need, "pairs to be synchronised")
+        if min_pairs is not None:
+            self.wait(lambda: self.node._counts["pairs"] >= before + min_pairs, "pairs to be synchronised")
+            return
+
+        def buffered():
+            have = {f.stamp_ns for f in list(self.node._recent)}
+            missing = [i for i in indices if T0 + i * PERIOD not in have]
+            for i in missing:  # lost on the way: the same pair once more
+                self.send_pair(i, **kw)
+                time.sleep(0.005)
+            if missing:
+                time.sleep(0.05)
+            return not missing
+        self.wait(buffered, "pairs to be synchronised")
 
     def click(self, u, v, stamp_ns=0, frame_id=FRAME):
         msg = PointStamped()
