@@ -204,10 +204,10 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
     min_angle = np.radians(cp.min_tip_angle)
     out: list[Candidate] = []
     for ci, pts in enumerate(contours):
-        sense = orientation(pts)
         inside = (pts[:, 0] >= x0) & (pts[:, 0] < x1) & (pts[:, 1] >= y0) & (pts[:, 1] < y1)
         if not inside.any():
             continue
+        sense = orientation(pts)
         closed = bool(inside.all())
         for idx in _runs_inside(inside):
             if len(idx) < 4 * scale:

@@ -19,7 +19,9 @@ Removing neighbours simultaneously could cut the curve, so each pass of layer 2 
 checkerboard colours ((row + col) even, then odd) one after the other; two pixels of one colour
 are never 4-adjacent.
 
-Layer 3: repeat layer 2 until no pixel changes (or ``contour.max_iterations``).
+Layer 3: repeat layer 2 until no pixel changes (or ``contour.max_iterations``). A pixel's verdict
+depends on its 8 neighbours only, so a pass re-evaluates just the pixels next to one removed since
+their last evaluation; the others would be kept again (the first pass evaluates all).
 
 Result: every closed outline is one pixel wide, 8-connected, without zigzags; away from junctions
 every contour pixel has exactly two 8-neighbours. ``trace_contours`` returns each closed outline
@@ -91,62 +93,70 @@ def layer1_local_scanning(mask: np.ndarray) -> np.ndarray:
     return b & (1 - (h_min & v_min))
 
 
-def _codes_at(flat: np.ndarray, width: int, idx: np.ndarray) -> np.ndarray:
-    """Neighbourhood codes at the flat indices ``idx`` of a 0/1 image (rows of ``width``, raveled)
-    padded by one pixel of zeros."""
+def _codes_at(flat: np.ndarray, around: list[int], idx: np.ndarray) -> np.ndarray:
+    """Neighbourhood codes at the flat indices ``idx`` of a raveled 0/1 image padded by one pixel
+    of zeros, ``around`` the flat offsets of the neighbours in ``OFFSETS`` order."""
     code = np.zeros(idx.shape, np.uint8)
-    for k, (dr, dc) in enumerate(OFFSETS):
-        code |= flat.take(idx + (dr * width + dc)) << k
+    for k, off in enumerate(around):
+        code |= flat.take(idx + off) << k
     return code
 
 
-def layer2_patch_evaluator(padded: np.ndarray, idx: np.ndarray, parity: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """One pass of Eq. 4 over the contour pixels, in two checkerboard sub-passes (in place).
+def layer2_patch_evaluator(padded: np.ndarray, todo: np.ndarray) -> np.ndarray:
+    """One pass of Eq. 4, in two checkerboard sub-passes (in place), over the contour pixels ``todo``.
 
-    ``padded`` is the (C-contiguous) contour image with a one-pixel zero border; ``idx`` are the
-    flat indices of the contour pixels in it, ``parity`` their ``(row + col) & 1``. Returns the
-    remaining pixels (indices, parities) and the number removed.
+    ``padded`` is the (C-contiguous) contour image with a one-pixel zero border and an even row
+    length; ``todo`` are flat indices in it of the pixels to evaluate (entries no longer set are
+    skipped, repeated ones evaluated alike). Returns the pixels to evaluate in the next pass:
+    those of the first colour evaluated before a neighbour was removed, and the neighbours of the
+    pixels removed here.
     """
     flat, width = padded.reshape(-1), padded.shape[1]
-    removed = 0
+    around = [int(dr) * width + int(dc) for dr, dc in OFFSETS]
     for colour in (0, 1):
-        sel = parity == colour
-        drop = LUT_KEEP[_codes_at(flat, width, idx[sel])] == 0
-        if drop.any():
-            flat[idx[sel][drop]] = 0
-            removed += int(drop.sum())
-            keep = np.ones(idx.shape, bool)
-            keep[np.flatnonzero(sel)[drop]] = False
-            idx, parity = idx[keep], parity[keep]
-    return idx, parity, removed
+        todo = todo[flat[todo] != 0]
+        sel = ((todo // width + todo) & 1) == colour  # (row + col) & 1, as the row length is even
+        now = todo[sel]
+        drop = now[LUT_KEEP[_codes_at(flat, around, now)] == 0]
+        todo = todo[~sel]
+        if len(drop):
+            flat[drop] = 0
+            todo = np.concatenate([todo, np.unique(drop[:, None] + np.array(around))])
+    return todo
 
 
 def three_layer_contour(mask: np.ndarray, max_iterations: int = 50) -> np.ndarray:
     """Layers 1-3: one-pixel closed outlines (uint8 0/1) of the regions of ``mask``.
 
-    Layer 1 is evaluated on the set pixels only (a thread mask fills a few % of its band);
-    equal to ``layer1_local_scanning``.
+    Layer 1 is evaluated eight pixels at a time, on the 8-byte words of the image holding set
+    pixels only (a thread mask fills a few % of its band); equal to ``layer1_local_scanning``.
     """
-    b = mask if mask.dtype == np.uint8 and mask.max(initial=0) <= 1 else (mask > 0).astype(np.uint8)
+    b = mask if mask.dtype == np.uint8 else (mask > 0).astype(np.uint8)
     h, w = b.shape
     # zero border of one pixel, the right one widened so that rows are whole 8-byte words
     padded = cv2.copyMakeBorder(b, 1, 1, 1, 1 + (-(w + 2)) % 8, cv2.BORDER_CONSTANT, value=0)
-    flat, width = padded.reshape(-1), padded.shape[1]
-    words = np.flatnonzero(flat.view(np.uint64) != 0)  # set pixels: 8 at a time, then the bytes
-    idx = (words[:, None] * 8 + np.arange(8)).ravel()
-    idx = idx[flat[idx] != 0]
-    if not len(idx):
+    words = padded.reshape(-1).view("<u8")  # byte j of word i: pixel 8 i + j
+    at = np.flatnonzero(words != 0)
+    if not len(at):
         return padded[1:h + 1, 1:w + 1]
-    inner = (flat.take(idx - 1) & flat.take(idx + 1)) & (flat.take(idx - width) & flat.take(idx + width))
-    drop = inner.astype(bool)  # Eq. 1-2: no background 4-neighbour -> not on the boundary
-    flat[idx[drop]] = 0
-    idx = idx[~drop]
-    rows, cols = np.divmod(idx, width)
-    parity = ((rows + cols) & 1).astype(np.uint8)
+    row = padded.shape[1] // 8  # words per row
+    pix = words[at]
+    if pix.view(np.uint8).max() > 1:  # e.g. a 0/255 mask: its set pixels become 1
+        pix = (pix.view(np.uint8) != 0).view("<u8")
+        words[at] = pix
+    # each byte's left / right neighbour: the word shifted by a byte, the byte crossing from the
+    # word before / after (the zero border keeps rows apart); up / down: the words a row away
+    left = (pix << np.uint64(8)) | (words.take(at - 1) >> np.uint64(56))
+    right = (pix >> np.uint64(8)) | (words.take(at + 1) << np.uint64(56))
+    inner = pix & left & right & words.take(at - row) & words.take(at + row)
+    pix ^= inner  # Eq. 1-2: a pixel without a background 4-neighbour is not on the boundary
+    words[at] = pix
+    byte = np.flatnonzero(pix.view(np.uint8))
+    todo = at[byte >> 3] * 8 + (byte & 7)
     for _ in range(max_iterations):  # layer 3: until the contour set no longer changes
-        idx, parity, removed = layer2_patch_evaluator(padded, idx, parity)
-        if removed == 0:
+        if not len(todo):
             break
+        todo = layer2_patch_evaluator(padded, todo)
     return padded[1:h + 1, 1:w + 1]
 
 
@@ -155,13 +165,13 @@ def trace_contours(contour_img: np.ndarray, min_length: int = 8) -> list[np.ndar
 
     Border following (cv2.findContours, outer borders only, no approximation) visits each pixel
     of a one-pixel closed curve once, in order; outlines shorter than ``min_length`` are dropped.
+    cv2.findContours pads its own copy of the image with zeros, so outlines on the image edge are whole.
     """
-    padded = cv2.copyMakeBorder(contour_img, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)  # edge outlines too
-    contours, hierarchy = cv2.findContours(padded, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    contours, hierarchy = cv2.findContours(contour_img, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if hierarchy is None:
         return []
     out = []
     for c, hr in zip(contours, hierarchy[0]):
         if hr[3] < 0 and len(c) >= min_length:
-            out.append(c[:, 0, :].astype(np.int64) - 1)
+            out.append(c[:, 0, :].astype(np.int64))
     return out

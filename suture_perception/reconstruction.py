@@ -24,7 +24,6 @@ from typing import Any, Mapping
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
-from scipy.spatial.transform import Rotation
 
 from .calibration import StereoCalibration
 from .errors import InputError, NotFoundError
@@ -63,6 +62,29 @@ class Reconstruction:
     point_errors: np.ndarray       # (G,) per pair reprojection error (px)
 
 
+def _quaternions(m: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(N, 4)`` (x, y, z, w) of rotation matrices ``(N, 3, 3)``.
+
+    A matrix gives its quaternion, up to scale, in four ways: led by ``4 w^2 = 1 + trace`` or by
+    ``4 q_i^2 = 1 - trace + 2 m_ii``, the other components being sums and differences of opposite
+    off-diagonal elements. The one with the largest leading term (the best conditioned) is taken
+    per matrix and normalised: the choice and arithmetic of scipy's ``Rotation.from_matrix`` (the
+    same values, checked bit for bit with scipy 1.17), without its per-call overhead."""
+    m00, m01, m02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+    m10, m11, m12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
+    m20, m21, m22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+    trace = m00 + m11 + m22
+    cases = np.stack([  # (4 cases, 4 components, N)
+        [1.0 - trace + 2.0 * m00, m10 + m01, m20 + m02, m21 - m12],
+        [m01 + m10, 1.0 - trace + 2.0 * m11, m21 + m12, m02 - m20],
+        [m02 + m20, m12 + m21, 1.0 - trace + 2.0 * m22, m10 - m01],
+        [m21 - m12, m02 - m20, m10 - m01, 1.0 + trace],
+    ])
+    choice = np.argmax(np.stack([m00, m11, m22, trace]), axis=0)
+    q = cases[choice, :, np.arange(len(m))]  # (N, 4)
+    return q / np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3])[:, None]
+
+
 def orientations(points: np.ndarray, tangents: np.ndarray) -> np.ndarray:
     """Quaternions ``(N, 4)`` (x, y, z, w): x axis along ``tangents``, z axis towards the
     camera (``-points``, the reversed viewing ray) made orthogonal to x, y = z cross x."""
@@ -81,7 +103,7 @@ def orientations(points: np.ndarray, tangents: np.ndarray) -> np.ndarray:
             degenerate[idx] = False
     z /= nz[:, None]
     y = np.cross(z, x)
-    return Rotation.from_matrix(np.stack([x, y, z], axis=2)).as_quat()
+    return _quaternions(np.stack([x, y, z], axis=2))
 
 
 def _check_pairs(kp_left: Any, kp_right: Any) -> tuple[np.ndarray, np.ndarray]:

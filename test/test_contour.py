@@ -118,9 +118,42 @@ def test_binarised_noisy_thread_outline_meets_criteria(width):
     assert len(trace_contours(c)) == 1     # the thread: one closed outline
 
 
-def test_sparse_layer1_equals_the_dense_eq_1_2():
+def test_word_layer1_equals_the_dense_eq_1_2():
     rng = np.random.default_rng(3)
     for shape in ((40, 53), (64, 64), (17, 120)):  # widths not a multiple of 8 too
         m = (cv2.GaussianBlur(rng.random(shape), (5, 5), 0) > 0.5).astype(np.uint8)
         m[0, :] = m[:, -1] = 1                                  # regions touching the image edge
         np.testing.assert_array_equal(three_layer_contour(m, 0), layer1_local_scanning(m))
+
+
+def _dense_layers_2_3(m: np.ndarray, max_iterations: int) -> np.ndarray:
+    """Reference: every pass of layer 2 evaluates every contour pixel of each checkerboard colour."""
+    c = layer1_local_scanning(m)
+    colour = np.add.outer(np.arange(m.shape[0]), np.arange(m.shape[1])) & 1
+    for _ in range(max_iterations):
+        removed = 0
+        for k in (0, 1):
+            drop = (c > 0) & (colour == k) & (LUT_KEEP[neighbour_codes(c)] == 0)
+            c[drop] = 0
+            removed += int(drop.sum())
+        if removed == 0:
+            break
+    return c
+
+
+def test_passes_re_evaluating_only_pixels_next_to_a_removal_equal_full_passes():
+    rng = np.random.default_rng(5)
+    for shape, p in (((40, 53), 0.5), ((33, 70), 0.35), ((25, 31), 0.6)):
+        for _ in range(5):
+            m = (cv2.GaussianBlur(rng.random(shape), (3, 3), 0) > p).astype(np.uint8)
+            for it in (1, 2, 50):
+                np.testing.assert_array_equal(three_layer_contour(m, it), _dense_layers_2_3(m, it))
+
+
+def test_outlines_on_the_image_edge_are_traced_whole():
+    m = np.zeros((12, 15), np.uint8)
+    m[0:6, 0:7] = 1                 # a block in the corner: two of its sides on the image edge
+    c = three_layer_contour(m)
+    (outline,) = trace_contours(c)
+    assert len(outline) == int(c.sum())
+    assert outline[:, 0].min() == 0 and outline[:, 1].min() == 0

@@ -166,3 +166,19 @@ def test_reprojection_error_rejected(rig, params):
     assert isinstance(exc.value, NotFoundError) and "\n" not in str(exc.value)
     rec = reconstruct(rig, ul, ur_bad, _with(params, max_reprojection_error_px=20.0))
     assert 5.0 < rec.reprojection_error < 7.0
+
+
+def test_quaternions_of_rotation_matrices_in_every_branch():
+    """``_quaternions``: unit quaternions of the given rotations, for matrices where the trace
+    leads and where each of the three diagonal elements does (half turns about x, y and z)."""
+    from suture_perception.reconstruction import _quaternions
+
+    rng = np.random.default_rng(11)
+    near_half_turns = [Rotation.from_rotvec(np.pi * 0.98 * np.eye(3)[i] + rng.normal(0.0, 0.05, 3)) for i in range(3)]
+    m = np.concatenate([Rotation.random(200, random_state=3).as_matrix(), np.eye(3)[None]]
+                       + [r.as_matrix()[None] for r in near_half_turns])
+    leading = np.argmax(np.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2], np.trace(m, axis1=1, axis2=2)]), axis=0)
+    assert set(leading) == {0, 1, 2, 3}
+    q = _quaternions(m)
+    assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-15)
+    assert np.allclose(Rotation.from_quat(q).as_matrix(), m, atol=1e-12)
