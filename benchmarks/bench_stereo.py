@@ -2,7 +2,7 @@
 """Stereo benchmark (paper Tables II-V style): right tip / grasp, length, 3D centreline, speed.
 
     python benchmarks/bench_stereo.py --count 20 [--scenarios 1x tilted ...] [--seed 0]
-        [--cache DIR] [--params P.yaml] [--threads 1] [--per-scene]
+        [--cache DIR] [--params P.yaml] [--threads 1] [--per-scene] [--system-malloc]
 
 For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) are generated
 (``suture_perception.synth``; ``--cache`` keeps them on disk for re-runs) and the full ``detect``
@@ -17,7 +17,9 @@ Timing: median per stage of the IPdIC run (wall clock, computation only, image g
 and file decoding excluded), OpenCV and BLAS limited to ``--threads`` threads (default 1: one
 core); ``cpu`` is the process CPU time of the whole ``detect`` call, which stays meaningful on a
 loaded machine where the wall-clock stage times include waiting for a core; ``setup`` is the
-one-off virtual point build for the scene's calibration (not part of ``total``). Prints
+one-off virtual point build for the scene's calibration (not part of ``total``). The process
+keeps freed memory for the next arrays as the node and the CLI do (``suture_perception.allocator``;
+``--system-malloc``: glibc's defaults, to measure what that saves). Prints
 Markdown tables (``--per-scene``: also a row per scene of the IPdIC run, the length error signed).
 """
 from __future__ import annotations
@@ -40,6 +42,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from suture_perception import allocator  # noqa: E402
 from suture_perception.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
@@ -129,11 +132,15 @@ def main(argv=None) -> int:
     ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core; BLAS always 1 unless set in the environment)")
     ap.add_argument("--per-scene", action="store_true", help="also print every IPdIC scene's errors (a row per seed)")
+    ap.add_argument("--system-malloc", action="store_true",
+                    help="keep glibc's default malloc thresholds (suture_perception.allocator) to measure their cost")
     args = ap.parse_args(argv)
     unknown = [s for s in args.scenarios if s not in SCENARIOS]
     if unknown:
         ap.error(f"unknown scenarios {unknown}; known: {list(SCENARIOS)}")
     cv2.setNumThreads(args.threads)
+    if not args.system_malloc:
+        allocator.keep_freed_memory()  # as the node and the CLI do
     base = load_params(args.params)
     params = {m: base.replace(ipdic__matcher=m) for m in MATCHERS}
     rows: dict[str, dict[str, list]] = {s: {m: [] for m in MATCHERS} for s in args.scenarios}
