@@ -357,18 +357,21 @@ def well_composed(mask: np.ndarray, max_passes: int = 4) -> np.ndarray:
     """Fill one pixel of every 2x2 block whose two set pixels touch only diagonally (in place).
 
     A region joined through a corner has no closed outline with two neighbours per pixel; after
-    this every 8-connection between set pixels is also a 4-connection.
+    this every 8-connection between set pixels is also a 4-connection. ``mask`` is uint8 0/1.
     """
     for _ in range(max_passes):
         a, b = mask[:-1, :-1], mask[:-1, 1:]
         c, d = mask[1:, :-1], mask[1:, 1:]
-        # 2x2 blocks with exactly the two pixels of one diagonal set (OpenCV bitwise ops: fast)
-        same = cv2.bitwise_and(cv2.bitwise_xor(a, b), cv2.bitwise_xor(a, c))
-        same = cv2.bitwise_and(same, cv2.compare(a, d, cv2.CMP_EQ))
-        if cv2.countNonZero(same) == 0:
+        # |a + d - b - c| is 2 exactly in the 2x2 blocks with only the two pixels of one diagonal
+        # set (three OpenCV passes; the maximum tells whether there is any); the few such blocks
+        # are listed within their bounding box (findNonZero is slow on a large image)
+        s = cv2.absdiff(cv2.add(a, d), cv2.add(b, c))
+        if cv2.minMaxLoc(s)[1] < 2:
             break
-        nz = cv2.findNonZero(same)
-        x, y = nz[:, 0, 0], nz[:, 0, 1]
+        hit = cv2.threshold(s, 1, 1, cv2.THRESH_BINARY)[1]
+        bx, by, bw, bh = cv2.boundingRect(hit)
+        nz = cv2.findNonZero(hit[by:by + bh, bx:bx + bw])
+        x, y = nz[:, 0, 0] + bx, nz[:, 0, 1] + by
         diag = a[y, x] > 0          # a and d set: fill b; else b and c set: fill a
         b[y[diag], x[diag]] = 1
         a[y[~diag], x[~diag]] = 1

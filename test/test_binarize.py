@@ -152,6 +152,16 @@ def test_well_composed_joins_diagonal_contacts():
     assert cv2.connectedComponents(m, connectivity=4)[0] == 2
 
 
+def test_well_composed_fixes_both_diagonals_anywhere_and_only_adds_pixels():
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        m = (rng.random((120, 90)) < 0.15).astype(np.uint8)
+        out = well_composed(m.copy(), max_passes=50)
+        a, b, c, d = out[:-1, :-1], out[:-1, 1:], out[1:, :-1], out[1:, 1:]
+        assert not (a & d & (1 - b) & (1 - c)).any() and not (b & c & (1 - a) & (1 - d)).any()
+        assert (out >= m).all() and set(np.unique(out)) <= {0, 1}
+
+
 def test_blank_image_has_no_thread(params):
     img = np.full((300, 400, 3), 120, np.uint8)
     with pytest.raises(NotFoundError):
