@@ -154,11 +154,13 @@ def distort_normalized(xy: np.ndarray, D: np.ndarray) -> np.ndarray:
 def _distort_xy(x: np.ndarray, y: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``distort_normalized`` on separate coordinate arrays ``x, y`` (N,) -> ``(xd, yd)``."""
     k1, k2, p1, p2, k3 = D[:5]
-    k4, k5, k6 = D[5:8] if D.shape[0] >= 8 else (0.0, 0.0, 0.0)
     r2 = x * x + y * y
     r4 = r2 * r2
     r6 = r4 * r2
-    radial = (1.0 + k1 * r2 + k2 * r4 + k3 * r6) / (1.0 + k4 * r2 + k5 * r4 + k6 * r6)
+    radial = 1.0 + k1 * r2 + k2 * r4 + k3 * r6
+    if D.shape[0] >= 8 and np.any(D[5:8]):  # the rational model's denominator (else exactly 1)
+        k4, k5, k6 = D[5:8]
+        radial = radial / (1.0 + k4 * r2 + k5 * r4 + k6 * r6)
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
     return xd, yd
@@ -394,7 +396,7 @@ class CameraModel:
         h = 1e-7
         for _ in range(8):
             r = self.distorted_pixels(xy) - p
-            if np.nanmax(np.abs(r)) < _UNDISTORT_TOL_PX:
+            if not (np.abs(r) >= _UNDISTORT_TOL_PX).any():  # converged; NaN rows (Newton leaves them) do not count
                 break
             jx = (self.distorted_pixels(xy + [h, 0.0]) - self.distorted_pixels(xy - [h, 0.0])) / (2 * h)
             jy = (self.distorted_pixels(xy + [0.0, h]) - self.distorted_pixels(xy - [0.0, h])) / (2 * h)

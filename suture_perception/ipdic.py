@@ -665,21 +665,21 @@ def _thread_arc(outline: np.ndarray, far_point: np.ndarray, points: np.ndarray) 
 
 
 def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.ndarray, good: np.ndarray,
-                        fill: np.ndarray, arc: np.ndarray, far: tuple[float, np.ndarray, np.ndarray] | None
-                        ) -> np.ndarray:
+                        fill: np.ndarray, arc: np.ndarray, far: tuple[float, np.ndarray, np.ndarray] | None,
+                        k_inv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Right points (undistorted) of key points ``fill`` from depths interpolated between ``good`` ones.
 
     Depth is interpolated linearly in the thread arc length ``arc`` of the key points (held
     constant beyond the outermost good points); ``far`` = (arc, left, right undistorted pixels)
     of the thread's far end adds one more good point beyond the grasp. The left ray at the
-    interpolated depth is projected into the right camera.
+    interpolated depth is projected into the right camera. ``k_inv`` as in ``_depths_of_pairs``.
     """
     a_good, xl, xr = arc[good], kl_u[good], kr_u[good]
     if far is not None:
         a_good = np.append(a_good, far[0])
         xl, xr = np.vstack([xl, far[1]]), np.vstack([xr, far[2]])
     order = np.argsort(a_good)
-    z_good = _depths_of_pairs(calib, xl, xr)[:, 2]
+    z_good = _depths_of_pairs(calib, xl, xr, k_inv)[:, 2]
     z = np.interp(arc[fill], a_good[order], z_good[order])
     rays = np.linalg.solve(calib.left.K, np.column_stack([kl_u[fill], np.ones(len(fill))]).T).T
     return _pinhole(calib.right.K, calib.to_right(rays * z[:, None]))
@@ -731,9 +731,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     lazy = thread.cache.setdefault(id(calib), {})
     if "rings" not in lazy:
         lazy["rings"] = _undistort_rings(calib.right, [thread.contour] + list(thread.holes))
-        lazy["arc"] = ccic_mod.arc_length(lazy["rings"][0])
         lazy["outline"] = ThreadOutline(lazy["rings"])
-    rings_u, arc0 = lazy["rings"], lazy["arc"]
+    rings_u = lazy["rings"]
     near_tip_arc = 3.0 * params.keypoints.eta_2
     width = float(thread.width)
     snap = ip.snap_radius_widths * width
@@ -761,20 +760,20 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         rays_anchor = kl_u[:-1] @ k_inv[0][:, :2].T + k_inv[0][:, 2]
         rot_anchor = rays_anchor @ calib.R.T
 
-        def anchor_depths(ks: np.ndarray, xr: np.ndarray) -> np.ndarray:
-            """``_depths_of_pairs(calib, kl_u[ks - 1], xr)[:, 2]`` with the anchors' rays precomputed."""
-            return rays_anchor[ks - 1, 2] * _ray_scales(calib, rot_anchor[ks - 1], xr, k_inv[1])
+        def anchor_depths(a: np.ndarray, xr: np.ndarray) -> np.ndarray:
+            """``_depths_of_pairs(calib, kl_u[a], xr)[:, 2]`` with the anchors' rays precomputed."""
+            return rays_anchor[a, 2] * _ray_scales(calib, rot_anchor[a], xr, k_inv[1])
 
     def predict(ks: np.ndarray, anchor_r: np.ndarray) -> np.ndarray:
         """Update 1 and Eq. 12 for the steps ``ks`` from the right points ``anchor_r`` (n, 2) of
         their anchors (left key points ``ks - 1``), batched: the right key point predictions (on
         the epipolar line in the epipolar variant)."""
-        anchor_l = kl_u[ks - 1]
+        a = ks - 1
+        anchor_l = kl_u[a]
         if anchor_plane:  # nearest in the left image, slid along their rays to the anchor depth
-            z = anchor_depths(ks, anchor_r)
-            x = proj_all[ks - 1] * z[:, None, None] + q_right
-            vl, vr = vl_all[ks - 1], x[..., :2] / x[..., 2:]
-            cl, okl = left_terms[0][ks - 1], left_terms[1][ks - 1]
+            x = proj_all[a] * anchor_depths(a, anchor_r)[:, None, None] + q_right
+            vl, vr = vl_all[a], x[..., :2] / x[..., 2:]
+            cl, okl = left_terms[0][a], left_terms[1][a]
         else:  # the virtual points nearest to the current key point in 3D, as they are
             near = geometry.vp.tree_3d.query(_depths_of_pairs(calib, anchor_l, anchor_r, k_inv), k=n_tri)[1]
             near = np.asarray(near).reshape(len(ks), n_tri)
@@ -790,7 +789,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         with np.errstate(divide="ignore", invalid="ignore"):  # rows without a triangle: replaced below
             pred = _affine_points((anchor_l, vl[rows, i], vl[rows, j]), (anchor_r, vr[rows, i], vr[rows, j]), kl_u[ks])
         none = ~np.isfinite(scored[rows, best])  # no admissible triangle (degenerate V^C): keep the disparity
-        pred[none] = kl_u[ks[none]] + (anchor_r[none] - anchor_l[none])
+        if none.any():
+            pred[none] = kl_u[ks[none]] + (anchor_r[none] - anchor_l[none])
         return _foot_on_line(pred, lines[ks]) if epi else pred
 
     if epi:  # the centreline crossings of every key point's epipolar line, computed in one batch
@@ -806,6 +806,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         of each epipolar line nearest to its prediction (NaN if none) and whether it lies within the
         snap radius."""
         sel = slice(chord_bounds[k0], chord_bounds[k0 + len(pred)])
+        if sel.start == sel.stop:  # no crossings on these lines (e.g. along the thread)
+            return np.full_like(pred, np.nan), np.zeros(len(pred), bool)
         c, own = chord_pts[sel], chord_line[sel] - k0
         dist = np.hypot(c[:, 0] - pred[own, 0], c[:, 1] - pred[own, 1])
         order = np.lexsort((dist, own))  # per line by distance; stable: ties keep the first
@@ -828,26 +830,28 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     def update2(k: int, pred: np.ndarray, last_r: np.ndarray) -> tuple[np.ndarray, str]:
         """Update 2 for step ``k``: Algorithm 3 off the contour, Algorithm 4 on it (the prediction
         when both fail); in the epipolar variant slid onto the nearest crossing where there is one."""
-        main = rings_u[0]  # nearest main outline point: a tree when every step runs Update 2
-        if epi:  # a few queries per thread: cheaper without one
-            d2 = (main[:, 0] - pred[0]) ** 2 + (main[:, 1] - pred[1]) ** 2
+        tip = update2_rings("tip")
+        n = len(tip[0])
+        # nearest main outline point: a tree when every step runs Update 2
+        if epi:  # a few queries per thread: cheaper without one (contiguous coordinate columns)
+            d2 = (tip.x[:n] - pred[0]) ** 2 + (tip.y[:n] - pred[1]) ** 2
             near = int(np.argmin(d2))
             dist = float(np.sqrt(d2[near]))
         else:
             if "tree" not in lazy:
-                lazy["tree"] = cKDTree(main)
+                lazy["tree"] = cKDTree(tip[0])
             dist, near = lazy["tree"].query(pred)
         if dist > ip.update_distance_px:
             step = "alg3"
-            a = arc0[int(near)]
-            use = update2_rings("far" if min(a, arc0[-1] - a) < near_tip_arc else "tip")
+            a = tip.arc[int(near)]
+            use = update2_rings("far") if min(a, tip.arc[-1] - a) < near_tip_arc else tip
             try:
                 point = out_of_edge_refinement(pred, use, width, params).point
             except NotFoundError:
                 point = None
         else:
             step = "alg4"
-            res = on_edge_refinement(update2_rings("tip"), int(near), last_r, width, params)
+            res = on_edge_refinement(tip, int(near), last_r, width, params)
             point = None if res is None else res[0]
         if point is None:
             point, step = pred, step + "-failed"
@@ -876,9 +880,9 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         if epi:
             # all remaining steps, or only step k when the last pass found no crossing for it either
             ks = np.arange(k, g if crossing[k] else k + 1)
-            # guesses: the last pass's crossings, else the disparity of the closest one before
-            src = np.maximum.accumulate(np.where(crossing[k - 1:], np.arange(k - 1, g), k - 1))
-            anchor[k:] = np.where(crossing[k:, None], anchor[k:], anchor[src[1:]] + kl_u[k:] - kl_u[src[1:]])
+            if len(ks) > 1:  # guesses: the last pass's crossings, else the disparity of the closest one before
+                src = np.maximum.accumulate(np.where(crossing[k - 1:], np.arange(k - 1, g), k - 1))
+                anchor[k:] = np.where(crossing[k:, None], anchor[k:], anchor[src[1:]] + kl_u[k:] - kl_u[src[1:]])
             used = anchor[ks - 1]
             fresh = ~np.all(used == pred_from[ks], axis=1)
             if fresh.any():
@@ -943,7 +947,7 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
                 t = _thread_arc(np.asarray(left.contour, dtype=float), ends[0][0], kl)
                 arc = t[:-1]
                 far = (t[-1], ends[1][0], ends[1][1])
-            out_u[fill] = _interpolated_right(calib, kl_u, out_u, good, fill, arc, far)
+            out_u[fill] = _interpolated_right(calib, kl_u, out_u, good, fill, arc, far, k_inv)
             for k in fill:
                 steps[k] = steps[k].replace("+dropped", "") + "+depth"
     ok = np.all(np.isfinite(out_u), axis=1)

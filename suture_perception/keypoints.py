@@ -77,6 +77,7 @@ class Rings(list):
     def __init__(self, rings):
         super().__init__(np.asarray(r, dtype=np.float64) for r in rings)
         self.points = np.vstack(self)
+        self.x, self.y = np.ascontiguousarray(self.points.T)  # contiguous columns: faster scans
         self.ring = np.concatenate([np.full(len(r), i) for i, r in enumerate(self)])
         self.local = np.concatenate([np.arange(len(r)) for r in self])
         starts = np.cumsum([0] + [len(r) for r in self])[:-1]
@@ -106,8 +107,8 @@ class Rings(list):
         RoI. The test is the tree's (squared distance, x then y, against ``radius**2``).
         ``among`` (ascending indices, a superset of the answer) restricts the scan to them.
         """
-        q = self.points if among is None else self.points[among]
-        dx, dy = q[:, 0] - centre[0], q[:, 1] - centre[1]
+        x, y = (self.x, self.y) if among is None else (self.x[among], self.y[among])
+        dx, dy = x - centre[0], y - centre[1]
         hit = np.flatnonzero(dx * dx + dy * dy <= radius * radius)
         return hit if among is None else among[hit]
 
@@ -152,14 +153,14 @@ def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi
     idx = rings.near(p + 0.5 * (t_lo + t_hi) * d, 0.5 * (t_hi - t_lo) + 2.0, among)
     if len(idx) == 0:
         return []
-    pts, nxt = rings.points, rings.next
-    a, b = pts[idx], pts[nxt[idx]]
-    ha = d[0] * (a[:, 1] - p[1]) - d[1] * (a[:, 0] - p[0])
-    hb = d[0] * (b[:, 1] - p[1]) - d[1] * (b[:, 0] - p[0])
+    nxt = rings.next[idx]
+    ha = d[0] * (rings.y[idx] - p[1]) - d[1] * (rings.x[idx] - p[0])
+    hb = d[0] * (rings.y[nxt] - p[1]) - d[1] * (rings.x[nxt] - p[0])
     hit = (ha == 0) | (ha * hb < 0)
     if not hit.any():
         return []
-    idx, a, b, ha, hb = idx[hit], a[hit], b[hit], ha[hit], hb[hit]
+    idx, ha, hb = idx[hit], ha[hit], hb[hit]
+    a, b = rings.points[idx], rings.points[rings.next[idx]]
     f = np.where(ha == 0, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
     x = a + f[:, None] * (b - a)
     t = (x - p) @ d
@@ -210,27 +211,33 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     reach = rings.near(click, half + max_gap + 3.0)
     # the RoI: the exact test on these candidates
     near = reach[reach < n]
-    dist_near = np.linalg.norm(main[near] - click, axis=1)
+    dx, dy = main[near, 0] - click[0], main[near, 1] - click[1]
+    dist_near = np.sqrt(dx * dx + dy * dy)
     near, dist_near = near[dist_near <= half], dist_near[dist_near <= half]
     # the outline starts at the thread's tip: the grasp is not within 2 eta_2 of arc of it
     s, total = rings.arc, rings.closed_length
     sn = s[near]
-    in_roi = near[np.minimum(sn, total - sn) > 2.0 * kp.eta_2]
+    allowed = np.minimum(sn, total - sn) > 2.0 * kp.eta_2
+    in_roi, dist = near[allowed], dist_near[allowed]
     if not len(in_roi):
         raise NotFoundError("the thread does not pass through the RoI of the grasp click")
     # P_j is a foot of the click on the outline: a local minimum of the click distance along the
     # closed outline (about 5 px of arc either side), not a point where the allowed stretch of
     # outline is merely cut off by the tip zone or the RoI border
     half_win = max(int(round(5.0 * n / max(total, 1.0))), 1)
-    # outline points outside the RoI are farther from the click than any candidate: they never
-    # decide the local minimum, so their distance is left infinite
-    dist_all = np.full(n, np.inf)
-    dist_all[near] = dist_near
-    dist = dist_all[in_roi]
-    foot = dist <= minimum_filter1d(dist_all, 2 * half_win + 1, mode="wrap")[in_roi]
-    is_foot = bool(foot.any())
-    pick = np.flatnonzero(foot) if is_foot else np.arange(len(in_roi))  # else: the nearest allowed point
-    j = int(in_roi[pick[np.argmin(dist[pick])]])
+    # the nearest allowed point, the answer when it is a foot (outline points outside the RoI are
+    # farther from the click than it: their distance cannot break the minimum)
+    j = int(in_roi[np.argmin(dist)])
+    win = main[(j + np.arange(-half_win, half_win + 1)) % n] - click
+    is_foot = bool(dist.min() <= np.sqrt(win[:, 0] * win[:, 0] + win[:, 1] * win[:, 1]).min())
+    if not is_foot:  # the nearest foot elsewhere in the RoI, if any
+        # points outside the RoI never decide a local minimum: their distance is left infinite
+        dist_all = np.full(n, np.inf)
+        dist_all[near] = dist_near
+        foot = dist <= minimum_filter1d(dist_all, 2 * half_win + 1, mode="wrap")[in_roi]
+        if foot.any():
+            is_foot = True
+            j = int(in_roi[np.flatnonzero(foot)[np.argmin(dist[foot])]])
     pj = main[j]
     v = pj - click
     if np.linalg.norm(v) < 1e-6:  # click exactly on the outline: use the outline normal

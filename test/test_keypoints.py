@@ -155,6 +155,46 @@ def test_grasp_click_aimed_at_the_tip_has_no_foot(params):
     assert K.out_of_edge_refinement(beside_middle, K.Rings([ring]), 4.0, params).foot
 
 
+def _nearest_foot(click, ring, params):
+    """Reference for Algorithm 3's P_j: the nearest local minimum (about 5 px of arc either side)
+    of the click distance among the allowed RoI points of the whole outline, else the nearest
+    allowed point; (index, is a foot, index of the nearest allowed point)."""
+    kp, n = params.keypoints, len(ring)
+    s = arc_length(ring)
+    total = s[-1] + np.linalg.norm(ring[-1] - ring[0])
+    dist = np.linalg.norm(ring - click, axis=1)
+    allowed = (dist <= kp.roi_size / 2.0) & (np.minimum(s, total - s) > 2.0 * kp.eta_2)
+    dist_roi = np.where(dist <= kp.roi_size / 2.0, dist, np.inf)
+    h = max(int(round(5.0 * n / total)), 1)
+    window = (np.arange(n)[:, None] + np.arange(-h, h + 1)) % n
+    foot = allowed & (dist_roi <= dist_roi[window].min(axis=1))
+    pick = foot if foot.any() else allowed
+    nearest = int(np.flatnonzero(allowed)[np.argmin(dist[allowed])])
+    return int(np.flatnonzero(pick)[np.argmin(dist[pick])]), bool(foot.any()), nearest
+
+
+def test_out_of_edge_foot_is_the_nearest_local_minimum_of_the_roi(params):
+    """Alg. 3 checks only whether the nearest allowed outline point is a foot of the click; when it
+    is not (cut off by the tip zone or the RoI border), it takes the nearest foot elsewhere in the
+    RoI: the same P_j as the local minima of the whole outline (here a hairpin whose two strands
+    are both in reach of clicks near the tip zone)."""
+    t = np.linspace(0.0, 1.0, 1500)
+    curve = np.stack([200 + 150 * np.cos(np.pi * t), 300 + 40 * np.sin(np.pi * t) + 60 * t], 1)
+    ring = outline(curve, 4.0)
+    rings = K.Rings([ring])
+    rng = np.random.default_rng(3)
+    cases = set()
+    for click in np.array([330.0, 320.0]) + rng.uniform(-90.0, 90.0, (300, 2)):
+        try:
+            g = K.out_of_edge_refinement(click, rings, 4.0, params)
+        except Exception:
+            continue
+        j, is_foot, nearest = _nearest_foot(click, ring, params)
+        assert (int(g.i1), g.foot) == (j, is_foot)
+        cases.add((is_foot, j == nearest))
+    assert {(True, True), (True, False), (False, True)} <= cases  # incl. a foot other than the nearest point
+
+
 def test_plan_keypoints_reuses_the_grasp_outlines_with_the_same_result(params):
     from suture_perception import detect as D
 
