@@ -284,8 +284,8 @@ def _nearest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d[np.arange(len(a)), j], j
 
 
-def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float,
-                   fibre_ratio: float | None = None) -> tuple[np.ndarray, float, np.ndarray]:
+def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_ratio: float | None = None,
+                   s: np.ndarray | None = None) -> tuple[np.ndarray, float, np.ndarray]:
     """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
 
     ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
@@ -297,8 +297,9 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float,
     ``fibre_ratio`` given, a protrusion at the tip narrower than ``fibre_ratio`` widths and longer
     than one width (``fibre_end``) is a loose fibre, not the thread; the tip is then measured from
     the point where the full-width thread ends instead of from the fibre's point.
+    ``s``: the outline's ``arc_length``, when already computed.
     """
-    s = arc_length(closed)
+    s = arc_length(closed) if s is None else s
     total = closed_length(closed, s)
     back = total - s  # arc length from the tip going backwards
     rise = -back  # ascending, like ``s``: a window of ``back`` is found by bisection too

@@ -37,7 +37,6 @@
 """
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -64,15 +63,16 @@ def _perp(v: np.ndarray) -> np.ndarray:
     return np.array([-v[1], v[0]])
 
 
-# ``Rings.near_many``: up to this many centre x point tests by brute force rather than building the tree
+# ``Rings.near_many``: up to this many centre x point tests by brute force rather than by runs of
+# ``_RUN`` consecutive outline points sharing a bounding box
 _BRUTE_FORCE_PAIRS = 100_000
+_RUN = 32
 
 
 class Rings(list):
     """The thread's closed outlines (``[0]`` = the main outline P^S, then loop holes) with the
-    points near a given one (``near``, ``near_many``; a KD-tree over all points for many queries,
-    built on first use), so a line's crossings are looked for only near the line's piece of
-    interest instead of along the whole outline."""
+    points near a given one (``near``, ``near_many``), so a line's crossings are looked for only
+    near the line's piece of interest instead of along the whole outline."""
 
     def __init__(self, rings):
         super().__init__(np.asarray(r, dtype=np.float64) for r in rings)
@@ -94,17 +94,18 @@ class Rings(list):
         self.tangent_step = max(int(round(len(main) / max(float(self.arc[-1]), 1.0) * 2.0)), 1)
 
     @cached_property
-    def tree(self) -> cKDTree:
-        """k-d tree over all outline points, built on first use (the tracer does without it)."""
-        # an unbalanced tree without compacted nodes builds ~40 % faster and answers ball queries as fast
-        return cKDTree(self.points, balanced_tree=False, compact_nodes=False)
+    def runs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Bounding boxes ``x_min, x_max, y_min, y_max`` of the runs of ``_RUN`` consecutive outline
+        points (the last run may be shorter), built on first use."""
+        starts = np.arange(0, len(self.points), _RUN)
+        return tuple(f.reduceat(v, starts) for v in (self.x, self.y) for f in (np.minimum, np.maximum))
 
     def near(self, centre: np.ndarray, radius: float, among: np.ndarray | None = None) -> np.ndarray:
         """Indices (ascending) of the outline points within ``radius`` of one ``centre``.
 
-        A single query scans the points: cheaper than building the k-d tree for the few
-        queries of Algorithms 3 and 4 at one point, and even than one tree query of a large
-        RoI. The test is the tree's (squared distance, x then y, against ``radius**2``).
+        A single query scans the points: cheaper than building an index for the few queries
+        of Algorithms 3 and 4 at one point, and even than one k-d tree query of a large RoI.
+        The test is scipy's k-d tree's (squared distance, x then y, against ``radius**2``).
         ``among`` (ascending indices, a superset of the answer) restricts the scan to them.
         """
         x, y = (self.x, self.y) if among is None else (self.x[among], self.y[among])
@@ -115,23 +116,36 @@ class Rings(list):
     def near_many(self, centres: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
         """``near`` for each of ``centres`` (M, 2): the indices concatenated and the count per centre.
 
-        Through the k-d tree (built on first use) unless it is not built yet and the centres lie
-        close together (the centreline fit round one outline point): then every centre is tested
-        against the points near all of them only, with ``near``'s test.
+        Every centre is tested with ``near``'s test: when the centres lie close together (the
+        centreline fit round one outline point), against the points near all of them; else
+        against the points of the runs (``runs``) whose box comes within ``radius`` of it.
+        Consecutive outline points lie close together, so a disc meets few runs, and taken in
+        order the runs give each centre's points ascending. The box test drops no point within
+        ``radius``: per axis, a point's rounded distance from the centre is at least its box's.
         """
-        c = np.asarray(centres, dtype=np.float64)
-        if "tree" not in self.__dict__ and len(c):
-            mid = 0.5 * (c.min(axis=0) + c.max(axis=0))
-            spread = float(np.hypot(*(c.max(axis=0) - mid)))
-            crop = self.near(mid, radius + spread + 1.0)  # a point within radius of a centre is in it
-            if len(c) * len(crop) <= _BRUTE_FORCE_PAIRS:
-                q = self.points[crop]
-                dx, dy = q[None, :, 0] - c[:, None, 0], q[None, :, 1] - c[:, None, 1]
-                row, col = np.nonzero(dx * dx + dy * dy <= radius * radius)
-                return crop[col], np.bincount(row, minlength=len(c))
-        lists = self.tree.query_ball_point(c, radius)
-        lens = np.fromiter(map(len, lists), dtype=np.int64, count=len(c))
-        return np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lens.sum())), lens
+        c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+        if len(c) == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        mid = 0.5 * (c.min(axis=0) + c.max(axis=0))
+        spread = float(np.hypot(*(c.max(axis=0) - mid)))
+        crop = self.near(mid, radius + spread + 1.0)  # a point within radius of a centre is in it
+        if len(c) * len(crop) <= _BRUTE_FORCE_PAIRS:
+            q = self.points[crop]
+            dx, dy = q[None, :, 0] - c[:, None, 0], q[None, :, 1] - c[:, None, 1]
+            row, col = np.nonzero(dx * dx + dy * dy <= radius * radius)
+            return crop[col], np.bincount(row, minlength=len(c))
+        cx, cy = np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1])
+        x0, x1, y0, y1 = self.runs
+        gx = np.maximum(np.maximum(x0 - cx[:, None], cx[:, None] - x1), 0.0)  # box to centre, per axis
+        gy = np.maximum(np.maximum(y0 - cy[:, None], cy[:, None] - y1), 0.0)
+        row, run = np.nonzero(gx * gx + gy * gy <= radius * radius)
+        size = np.minimum(_RUN, len(self.points) - run * _RUN)  # the runs' point indices, in order
+        last = np.cumsum(size)
+        idx = np.arange(int(last[-1]) if len(last) else 0) + np.repeat(run * _RUN - (last - size), size)
+        row = np.repeat(row, size)
+        dx, dy = self.x[idx] - cx[row], self.y[idx] - cy[row]
+        keep = np.flatnonzero(dx * dx + dy * dy <= radius * radius)
+        return idx[keep], np.bincount(row[keep], minlength=len(c))
 
     @cached_property
     def segments(self) -> np.ndarray:
@@ -299,11 +313,14 @@ def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, params
         return mids, nrm, gaps, ok
     line = np.repeat(np.arange(m), lens)
     ends = rings.segments.take(seg, 1)  # rows x_a, x_b, y_a, y_b
+    # every candidate segment against its line: gathers of 1-D columns (several times faster
+    # than of (M, 2) rows); a crossing point only for the crossing segments
+    px, py, nx, ny = (np.ascontiguousarray(v)[line] for v in (p[:, 0], p[:, 1], nrm[:, 0], nrm[:, 1]))
+    ha = nx * (ends[2] - py) - ny * (ends[0] - px)
+    hb = nx * (ends[3] - py) - ny * (ends[1] - px)
+    hit = ((ha == 0) | (ha * hb < 0)).nonzero()[0]
+    line, ha, hb = line[hit], ha[hit], hb[hit]
     pl, dl = p[line], nrm[line]
-    ha = dl[:, 0] * (ends[2] - pl[:, 1]) - dl[:, 1] * (ends[0] - pl[:, 0])
-    hb = dl[:, 0] * (ends[3] - pl[:, 1]) - dl[:, 1] * (ends[1] - pl[:, 0])
-    hit = ((ha == 0) | (ha * hb < 0)).nonzero()[0]  # the crossing segments: only these get a crossing point
-    line, pl, dl, ha, hb = line[hit], pl[hit], dl[hit], ha[hit], hb[hit]
     a, b = ends[0:4:2, hit].T, ends[1:4:2, hit].T
     f = np.where(ha == 0, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
     x = a + f[:, None] * (b - a)

@@ -115,6 +115,10 @@ def test_centreline_tip_is_half_a_width_behind_the_contour_tip(width):
     assert abs(w - width) < 0.1
     t0 = curve[0] - curve[20]
     assert np.dot(axis, t0 / np.linalg.norm(t0)) > 0.99
+    # the outline's arc length passed in (as ``Rings`` holds it) gives the same result, bit for bit
+    again = ccic.centreline_tip(ring, 10 ** 6, 0.5, 0.5, ccic.arc_length(ring))
+    for a, b in zip(again, ccic.centreline_tip(ring, 10 ** 6, 0.5, 0.5)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_blob_inside_the_roi_is_scored_by_its_width(params):

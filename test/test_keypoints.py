@@ -252,8 +252,8 @@ def test_within_is_the_tree_query_mask():
 
 def test_rings_near_is_the_tree_ball_query():
     """``Rings.near`` (a scan, optionally of a candidate subset) and ``Rings.near_many`` (a scan of
-    a crop round close centres, else the tree) give the tree's ball query, sorted, also for points
-    exactly at the radius."""
+    a crop round close centres, else of the runs of outline points near each centre) give the
+    tree's ball query, sorted, also for points exactly at the radius."""
     from scipy.spatial import cKDTree
 
     rng = np.random.default_rng(5)
@@ -266,7 +266,8 @@ def test_rings_near_is_the_tree_ball_query():
             expect = np.sort(tree.query_ball_point(c, r))
             np.testing.assert_array_equal(rings.near(c, r), expect)
             np.testing.assert_array_equal(rings.near(c, r, rings.near(c, r + 4.0)), expect)
-    for cs in (on_circle, rings.points[200:230], centres):  # close together (a crop), spread out
+    # close together (a crop), spread out, many (runs; on the circle too)
+    for cs in (on_circle, rings.points[200:230], centres, np.vstack([rings.points[::3], on_circle])):
         for r in (5.0, 9.5):
             fresh = K.Rings(list(rings))
             idx, lens = fresh.near_many(cs, r)
