@@ -358,14 +358,20 @@ class CameraModel:
         X = _points3(X_cam)
         z = X[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            xy = X[:, :2] / z[:, None]
-        xy[z <= 0] = np.nan
-        return self.distorted_pixels(xy)
+            x, y = X[:, 0] / z, X[:, 1] / z
+        behind = z <= 0
+        x[behind] = np.nan
+        y[behind] = np.nan
+        return self._distorted_pixels_xy(x, y)
 
     def distorted_pixels(self, xy: np.ndarray) -> np.ndarray:
         """Ideal normalised coordinates ``(N, 2)`` -> original distorted pixels."""
         xy = np.asarray(xy, dtype=float)
-        xd, yd = _distort_xy(np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), self.D)
+        return self._distorted_pixels_xy(np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]))
+
+    def _distorted_pixels_xy(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``distorted_pixels`` of separate coordinate arrays ``x, y`` (N,)."""
+        xd, yd = _distort_xy(x, y, self.D)
         K = self.K
         out = np.empty((len(xd), 2))
         out[:, 0] = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]

@@ -77,6 +77,7 @@ the second key point set of a self-crossing thread.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -230,13 +231,18 @@ class StereoGeometry:
     calib: StereoCalibration
     vp: VirtualPoints
     vp_left_u: np.ndarray
-    vp_right_u: np.ndarray
     depth_range: tuple[float, float]
 
     rays: np.ndarray = field(init=False, repr=False)  # (N, 3) left viewing rays with z = 1
 
     def __post_init__(self) -> None:
         self.rays = self.vp.X / self.vp.X[:, 2:]
+
+    @cached_property
+    def vp_right_u(self) -> np.ndarray:
+        """Undistorted right pixels of the virtual points, made on first use (only
+        ``triangle_plane: virtual`` takes them as they are)."""
+        return _pinhole(self.calib.right.K, self.calib.to_right(self.vp.X))
 
     @classmethod
     def build(cls, calib: StereoCalibration, ipdic) -> "StereoGeometry":
@@ -246,14 +252,13 @@ class StereoGeometry:
         here too: it belongs to the calibration, not to a frame."""
         vp = VirtualPoints.from_params(calib, ipdic)
         _ = vp.tree if ipdic.triangle_plane == "anchor" else vp.tree_3d
-        return cls(calib, vp, _pinhole(calib.left.K, vp.X), _pinhole(calib.right.K, calib.to_right(vp.X)),
-                   (float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)))
+        return cls(calib, vp, _pinhole(calib.left.K, vp.X), (float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)))
 
 
 def _pinhole(K: np.ndarray, X: np.ndarray) -> np.ndarray:
     """Undistorted pixels ``(N, 2)`` of camera-frame points ``X`` ``(N, 3)`` (Eq. 10)."""
     x = X @ K.T
-    return x[:, :2] / x[:, 2:]
+    return np.column_stack([x[:, 0] / x[:, 2], x[:, 1] / x[:, 2]])
 
 
 _GEOMETRY_CACHE = CalibrationCache()

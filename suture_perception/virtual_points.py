@@ -106,22 +106,24 @@ class VirtualPoints:
         ideal = calib.left.undistort(border)
         (u0, v0), (u1, v1) = np.floor(ideal.min(axis=0)), np.ceil(ideal.max(axis=0))
         gu, gv = np.meshgrid(np.arange(u0, u1 + 1.0, grid_step_px), np.arange(v0, v1 + 1.0, grid_step_px))
-        base = np.column_stack([gu.ravel(), gv.ravel()])
         depths = np.linspace(depth_min, depth_max, layers) if layers > 1 else np.array([depth_min])
         shifts = ((0.5 + np.arange(len(depths))[:, None] * _R2) % 1.0) * grid_step_px
-        uv = (base[None, :, :] + shifts[:, None, :]).reshape(-1, 2)
-        z = np.repeat(depths, len(base))
+        uv = np.empty((len(depths), gu.size, 2))  # the shifted grid of every layer, layer after layer
+        uv[..., 0] = gu.ravel() + shifts[:, :1]
+        uv[..., 1] = gv.ravel() + shifts[:, 1:]
+        uv = uv.reshape(-1, 2)
+        z = np.repeat(depths, gu.size)
         k_inv = np.linalg.inv(calib.left.K)
         xy = uv @ k_inv[:2, :2].T + k_inv[:2, 2]
-        X = np.column_stack([xy * z[:, None], z])
+        X = np.empty((len(uv), 3))
+        X[:, 0], X[:, 1], X[:, 2] = xy[:, 0] * z, xy[:, 1] * z, z
         X_right = calib.to_right(X)
         ul, ur = calib.left.project(X), calib.right.project(X_right)  # ``calib.project``
-        keep = (np.all(np.isfinite(ul), axis=1) & np.all(np.isfinite(ur), axis=1)
-                & calib.left.inside(ul, margin_px) & calib.right.inside(ur, margin_px)
-                & (X_right[:, 2] > 0))
+        # ``inside`` is False for NaN and infinite pixels: no separate finiteness test
+        keep = calib.left.inside(ul, margin_px) & calib.right.inside(ur, margin_px) & (X_right[:, 2] > 0)
         if keep.sum() < 3:
             raise InputError(f"virtual points: no overlap of the two cameras between {depth_min} and {depth_max} m")
-        return cls(X[keep], ul[keep], ur[keep])
+        return cls(X.compress(keep, axis=0), ul.compress(keep, axis=0), ur.compress(keep, axis=0))
 
     @classmethod
     def from_params(cls, calib: StereoCalibration, ipdic: Mapping[str, Any]) -> "VirtualPoints":

@@ -8,12 +8,16 @@ import yaml
 
 from .errors import InputError
 
+# libyaml's parser when PyYAML was built with it (~8x faster on params.yaml), the same safe
+# constructor: the same Python objects
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 
 def read_yaml(path: str | os.PathLike, what: str) -> Any:
     """Parsed content of ``path``; ``what`` names the file's role in the error message."""
     try:
         with open(path, encoding="utf-8") as fh:
-            return yaml.safe_load(fh)
+            return yaml.load(fh, Loader=_SAFE_LOADER)
     except OSError as exc:
         raise InputError(f"cannot read {what} {path}: {exc.strerror}") from None
     except yaml.YAMLError as exc:

@@ -305,6 +305,18 @@ def test_contour_signature_and_pearson():
     assert abs(ipdic.pearson(sig, ipdic.contour_signature(turned, 60.0, 16))) < 1e-6
 
 
+def test_stereo_geometry_undistorted_pixels_of_the_virtual_points(params):
+    # the closed-form pinhole pixels equal the undistorted original pixels; the right ones, which only
+    # ``triangle_plane: virtual`` uses, are made on first use
+    calib = _rig()
+    geometry = ipdic.StereoGeometry.build(calib, params.ipdic)
+    vp = geometry.vp
+    np.testing.assert_allclose(geometry.vp_left_u, calib.left.undistort(vp.left), atol=1e-6)
+    assert "vp_right_u" not in vars(geometry)
+    np.testing.assert_allclose(geometry.vp_right_u, calib.right.undistort(vp.right), atol=1e-6)
+    np.testing.assert_allclose(geometry.rays * vp.depth[:, None], vp.X, rtol=1e-12)
+
+
 def test_batched_affine_prediction_equals_the_affine_map():
     rng = np.random.default_rng(7)
     left3, right3, p = rng.uniform(0, 1000, (20, 3, 2)), rng.uniform(0, 1000, (20, 3, 2)), rng.uniform(0, 1000, (20, 2))
