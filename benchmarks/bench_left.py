@@ -12,9 +12,7 @@ foot on the true centreline, since its offset along the thread is unobservable),
 errors (to ``tip_left`` / the intended ``grasp_left``) for comparison, the mean distance of the key points to
 the true centreline polyline, success (tip and grasp both within 15 px) and the median time of
 each stage (wall clock, computation only, image generation excluded; OpenCV on one thread unless
-``--threads``) plus the median CPU time of ``detect``; freed memory is kept for the next arrays as
-in the node and the CLI (``suture_perception.allocator``; ``--system-malloc``: glibc's defaults).
-Prints a Markdown table.
+``--threads``) plus the median CPU time of ``detect``. Prints a Markdown table.
 ``--cache`` keeps the generated left images and truths on disk for re-runs; ``--failures``
 writes overlay PNGs of the scenes that failed or missed a target. ``--detail`` adds a table of
 the grasp error split along / across the true thread, the error to the generator's intended
@@ -43,7 +41,6 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from suture_perception import allocator  # noqa: E402
 from suture_perception.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
@@ -165,12 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: one core)")
     ap.add_argument("--detail", action="store_true",
                     help="also print grasp error along / across the thread and key point order per scenario")
-    ap.add_argument("--system-malloc", action="store_true",
-                    help="keep glibc's default malloc thresholds (suture_perception.allocator) to measure their cost")
     args = ap.parse_args(argv)
     cv2.setNumThreads(args.threads)
-    if not args.system_malloc:
-        allocator.keep_freed_memory()  # as the node and the CLI do
     from suture_perception.synth import SCENARIOS
 
     params = load_params(args.params)

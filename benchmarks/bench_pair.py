@@ -11,9 +11,7 @@ package names; on every scene their stereo ``detect`` runs back to back, in alte
 ``--reps`` times (after one warm-up pass), and each stage is compared by the median of the
 per-scene differences. The virtual points are built beforehand (``setup`` is not compared).
 Scenes come from ``--cache`` (generated there when missing, as in ``bench_stereo.py``; each
-checkout loads its own copy); OpenCV
-and BLAS on one thread; the process keeps freed memory (``suture_perception.allocator``), so
-the comparison is of the code alone. Prints a Markdown table: per scenario and stage the old and
+checkout loads its own copy); OpenCV and BLAS on one thread. Prints a Markdown table: per scenario and stage the old and
 new medians and the median paired difference (ms, wall clock; ``cpu``: process CPU time).
 """
 from __future__ import annotations
@@ -36,7 +34,6 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench_stereo import get_scene  # noqa: E402
-from suture_perception import allocator  # noqa: E402
 
 STAGES = ("binarize_s", "contour_s", "ccic_s", "keypoints_s", "right_tip_s", "ipdic_s", "reconstruction_s",
           "total_s", "cpu")
@@ -81,7 +78,6 @@ def main(argv=None) -> int:
     if unknown:
         ap.error(f"unknown scenarios {unknown}; known: {list(SCENARIOS)}")
     cv2.setNumThreads(1)
-    allocator.keep_freed_memory()
     code = {"old": load_checkout(args.old.resolve(), "_sp_old"), "new": load_checkout(args.new.resolve(), "_sp_new")}
     params = {k: c["params"].load_params(None) for k, c in code.items()}
     print(f"## Paired speed: old = {args.old}, new = {args.new}; {args.count} scenes x {args.reps} repetitions\n")

@@ -27,7 +27,6 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench_stereo import evaluate, get_scene  # noqa: E402
-from suture_perception import allocator  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 
 
@@ -70,7 +69,6 @@ def main(argv=None) -> int:
     ap.add_argument("--degradations", nargs="+", default=list(DEGRADATIONS), choices=list(DEGRADATIONS))
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
-    allocator.keep_freed_memory()  # as the node and the CLI do
     params = load_params()
     rows: dict[str, list] = {d: [] for d in args.degradations}
     jobs = [(s, args.seed + i) for s in args.scenarios for i in range(args.count)]

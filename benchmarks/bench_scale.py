@@ -28,7 +28,6 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench_stereo import SUCCESS_LENGTH, SUCCESS_PX, evaluate, get_scene  # noqa: E402
-from suture_perception import allocator  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.synth import enlarged_scene  # noqa: E402
 
@@ -44,7 +43,6 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", type=Path, default=None, help="folder keeping generated scenes")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
-    allocator.keep_freed_memory()  # as the node and the CLI do
     base = load_params()
     params = {"on": base, "off": base.replace(scale__max_width_px=1e4)}
     rows = {}

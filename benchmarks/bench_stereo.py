@@ -2,7 +2,7 @@
 """Stereo benchmark (paper Tables II-V style): right tip / grasp, length, 3D centreline, speed.
 
     python benchmarks/bench_stereo.py --count 20 [--scenarios 1x tilted ...] [--seed 0]
-        [--cache DIR] [--params P.yaml] [--threads 1] [--per-scene] [--system-malloc]
+        [--cache DIR] [--params P.yaml] [--threads 1] [--per-scene]
 
 For every synthetic scenario, ``count`` scenes (seeds ``seed .. seed+count-1``) are generated
 (``suture_perception.synth``; ``--cache`` keeps them on disk for re-runs) and the full ``detect``
@@ -17,15 +17,15 @@ Timing: median per stage of the IPdIC run (wall clock, computation only, image g
 and file decoding excluded), OpenCV and BLAS limited to ``--threads`` threads (default 1: one
 core); ``cpu`` is the process CPU time of the whole ``detect`` call, which stays meaningful on a
 loaded machine where the wall-clock stage times include waiting for a core; ``setup`` is the
-one-off virtual point build for the scene's calibration (not part of ``total``). The process
-keeps freed memory for the next arrays as the node and the CLI do (``suture_perception.allocator``;
-``--system-malloc``: glibc's defaults, to measure what that saves). Prints
+one-off virtual point build for the scene's calibration (not part of ``total``); ``page faults``
+the median of the process's minor page faults during ``detect``. Prints
 Markdown tables (``--per-scene``: also a row per scene of the IPdIC run, the length error signed).
 """
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -42,7 +42,6 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from suture_perception import allocator  # noqa: E402
 from suture_perception.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
@@ -79,7 +78,7 @@ def evaluate(scene, params) -> dict:
     t0 = time.perf_counter()
     stereo_geometry(scene.calib, params.ipdic)
     out["timing"]["setup_s"] = time.perf_counter() - t0
-    cpu0 = time.process_time()
+    cpu0, faults0 = time.process_time(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     try:
         res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
                      calib=scene.calib)
@@ -101,6 +100,7 @@ def evaluate(scene, params) -> dict:
         c3d_mm=float(d3.mean() * 1e3),
         scale=res.working_scale,
         timing=dict(res.timing, cpu_s=time.process_time() - cpu0, setup_s=out["timing"]["setup_s"]),
+        faults=resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults0,
     )
     out["ok"] = bool(out["tip"] <= SUCCESS_PX and out["grasp"] <= SUCCESS_PX and out["len_pct"] <= SUCCESS_LENGTH * 100)
     return out
@@ -132,15 +132,11 @@ def main(argv=None) -> int:
     ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core; BLAS always 1 unless set in the environment)")
     ap.add_argument("--per-scene", action="store_true", help="also print every IPdIC scene's errors (a row per seed)")
-    ap.add_argument("--system-malloc", action="store_true",
-                    help="keep glibc's default malloc thresholds (suture_perception.allocator) to measure their cost")
     args = ap.parse_args(argv)
     unknown = [s for s in args.scenarios if s not in SCENARIOS]
     if unknown:
         ap.error(f"unknown scenarios {unknown}; known: {list(SCENARIOS)}")
     cv2.setNumThreads(args.threads)
-    if not args.system_malloc:
-        allocator.keep_freed_memory()  # as the node and the CLI do
     base = load_params(args.params)
     params = {m: base.replace(ipdic__matcher=m) for m in MATCHERS}
     rows: dict[str, dict[str, list]] = {s: {m: [] for m in MATCHERS} for s in args.scenarios}
@@ -157,14 +153,17 @@ def main(argv=None) -> int:
     print(table("Length tip->grasp error (%)", rows, "len_pct", (("mean", np.mean), ("max", np.max))) + "\n")
     print(table("3D centreline mean distance (mm)", rows, "c3d_mm", (("mean", np.mean), ("max", np.max))) + "\n")
     lines = ["### Success (%) and median stage times of the IPdIC run (ms)", "",
-             "| scenario | success ipdic | success baseline | " + " | ".join(s[:-2] for s in STAGES) + " |",
-             "|" + "---|" * (3 + len(STAGES))]
+             "| scenario | success ipdic | success baseline | " + " | ".join(s[:-2] for s in STAGES)
+             + " | page faults |",
+             "|" + "---|" * (4 + len(STAGES))]
     for scen, per in rows.items():
         succ = [100.0 * np.mean([r["ok"] for r in per[m]]) for m in MATCHERS]
         times = []
         for st in STAGES:
             v = [r["timing"][st] for r in per["ipdic"] if st in r["timing"]]
             times.append(f"{1e3 * np.median(v):.1f}" if v else "-")
+        faults = [r["faults"] for r in per["ipdic"] if "faults" in r]
+        times.append(f"{np.median(faults):.0f}" if faults else "-")
         lines.append(f"| {scen} | {succ[0]:.0f} | {succ[1]:.0f} | " + " | ".join(times) + " |")
     print("\n".join(lines))
     if args.per_scene:

@@ -11,7 +11,6 @@ import importlib
 import sys
 from typing import Callable
 
-from . import allocator
 from .errors import InputError, NotFoundError
 
 # subcommand -> (module implementing it, one-line help)
@@ -49,7 +48,6 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     args = build_parser(command if command in SUBCOMMANDS else "").parse_args(argv)
-    allocator.keep_freed_memory()
     return run_reporting(f"suture-perception {args.command}",
                          lambda: importlib.import_module(args._module).run(args))
 

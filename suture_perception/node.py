@@ -59,7 +59,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from . import allocator, ipdic, ros_env
+from . import ipdic, ros_env
 from .calibration import CameraModel, StereoCalibration
 from .detect import DetectionResult
 from .errors import InputError, NotFoundError
@@ -797,8 +797,7 @@ def main(args: list[str] | None = None) -> int:
     """``suture_perception_node`` entry point (``ros2 run suture_perception suture_perception_node``).
 
     Exit code 0 after SIGINT/SIGTERM, 2 when the node cannot start (bad parameter override,
-    unreadable parameter file): one line on stderr. DDS settings come from ``ros_env``, the
-    allocator setting from ``allocator``; the
+    unreadable parameter file): one line on stderr. DDS settings come from ``ros_env``; the
     domain is the environment's ``ROS_DOMAIN_ID`` (ROS's default 0 when unset, so RViz and
     rqt find the node; tests and the demo hand their private domain down).
     """
@@ -809,7 +808,6 @@ def main(args: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     ros_env.apply(domain_id=domain)
-    allocator.keep_freed_memory()
     rclpy.init(args=args)
     try:
         node = SuturePerceptionNode()
