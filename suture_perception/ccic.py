@@ -276,6 +276,14 @@ def close_from_tip(contour: np.ndarray, tip_index: int) -> np.ndarray:
     return np.roll(contour, -int(tip_index), axis=0)
 
 
+def holes_of(contours: list[np.ndarray], index: int, closed: np.ndarray) -> list[np.ndarray]:
+    """The outlines among ``contours`` (other than ``contours[index]``) inside the closed outline
+    ``closed``: the holes of the thread's loops (each tested by its first point)."""
+    poly = closed.astype(np.float32)
+    return [c for i, c in enumerate(contours)
+            if i != index and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
+
+
 def _nearest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each point of ``a``: distance to and index of the nearest point of ``b``."""
     dx, dy = a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1]

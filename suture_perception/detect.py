@@ -173,9 +173,7 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
     """Close the candidate's outline from its tip and refine the grasp on it (``NotFoundError``
     when the outline does not pass the grasp click's RoI)."""
     closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-    poly = closed.astype(np.float32)
-    holes = [c for i, c in enumerate(contours) if i != cand.contour
-             and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
+    holes = ccic_mod.holes_of(contours, cand.contour, closed)
     rings = Rings([closed] + holes)
     tip, width, axis = ccic_mod.centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
                                                rings.arc)

@@ -491,9 +491,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                 cor = pearson(contour_signature(closed, ip.corr_arc_px, ip.corr_samples), sig_left)
                 scores.append((tip.copy(), cor))
                 if best is None or cor > best[0]:
-                    poly = closed.astype(np.float32)
-                    holes = [q for i, q in enumerate(contours) if i != cand.contour
-                             and cv2.pointPolygonTest(poly, (float(q[0, 0]), float(q[0, 1])), False) > 0]
+                    holes = ccic_mod.holes_of(contours, cand.contour, closed)
                     if ip.snap_tip:
                         tip = distort(calib.right, _foot_on_line(tip_u[None], line[None]))[0]
                     best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path))

@@ -151,7 +151,7 @@ class Rings(list):
     def segments(self) -> np.ndarray:
         """(4, N) end points of every outline segment (point ``i`` to ``next[i]``), rows
         ``x_a, x_b, y_a, y_b`` (the tracer's layout, ``_Sections``)."""
-        return np.stack([self.points[:, 0], self.points[self.next, 0], self.points[:, 1], self.points[self.next, 1]])
+        return np.stack([self.x, self.x[self.next], self.y, self.y[self.next]])
 
     @cached_property
     def longest_segment(self) -> float:
