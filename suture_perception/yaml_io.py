@@ -20,5 +20,7 @@ def read_yaml(path: str | os.PathLike, what: str) -> Any:
             return yaml.load(fh, Loader=_SAFE_LOADER)
     except OSError as exc:
         raise InputError(f"cannot read {what} {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{what} {path} is not UTF-8 text (byte {exc.start})") from None
     except yaml.YAMLError as exc:
         raise InputError(f"{what} {path} is not valid YAML: {str(exc).splitlines()[0]}") from None

@@ -261,6 +261,11 @@ def test_corrupt_or_missing_files(tmp_path):
     with pytest.raises(InputError) as exc:
         CameraModel.from_yaml(tmp_path / "nope.yaml")
     _one_line(exc)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"image_width: \x9c\xff\x00")
+    with pytest.raises(InputError) as exc:
+        CameraModel.from_yaml(binary)
+    assert "not UTF-8" in _one_line(exc)
     with pytest.raises(InputError) as exc:
         StereoCalibration.from_opencv_yaml(tmp_path / "nope.yml")
     _one_line(exc)

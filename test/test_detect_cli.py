@@ -51,8 +51,8 @@ def test_detect_prints_json_and_writes_files(files, capsys, monkeypatch):
     assert code == 0 and len(json.loads(out2)["keypoints_left"]) < len(doc["keypoints_left"])
 
 
-@pytest.mark.parametrize("case", ["missing", "corrupt", "click_syntax", "click_outside", "bad_yaml", "bad_range",
-                                  "right_without_calibration"])
+@pytest.mark.parametrize("case", ["missing", "corrupt", "click_syntax", "click_outside", "bad_yaml", "binary_yaml",
+                                  "bad_range", "right_without_calibration"])
 def test_bad_input_exits_2_with_json(files, capsys, monkeypatch, case):
     d, curve = files
     args = {"--left": d / "left.png", "--tip": "180,275", "--grasp": "400,455"}
@@ -67,6 +67,9 @@ def test_bad_input_exits_2_with_json(files, capsys, monkeypatch, case):
         args["--grasp"] = "400,4550"
     elif case == "bad_yaml":
         extra = ["--params", d / "bad.yaml"]
+    elif case == "binary_yaml":
+        (d / "binary.yaml").write_bytes(b"\x9c\xff\x00 not text")
+        extra = ["--params", d / "binary.yaml"]
     elif case == "bad_range":
         extra = ["--params", d / "range.yaml"]
     else:
