@@ -365,7 +365,8 @@ def well_composed(mask: np.ndarray, max_passes: int = 4) -> np.ndarray:
         # |a + d - b - c| is 2 exactly in the 2x2 blocks with only the two pixels of one diagonal
         # set (three OpenCV passes; the maximum tells whether there is any); the few such blocks
         # are listed within their bounding box (findNonZero is slow on a large image)
-        s = cv2.absdiff(cv2.add(a, d), cv2.add(b, c))
+        s = cv2.add(a, d)
+        cv2.absdiff(s, cv2.add(b, c), dst=s)
         if cv2.minMaxLoc(s)[1] < 2:
             break
         hit = cv2.threshold(s, 1, 1, cv2.THRESH_BINARY)[1]
@@ -436,9 +437,9 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
         cx0, cy0, cx1, cy1 = max(hx - 2, 0), max(hy - 2, 0), min(hx + hw + 2, bw), min(hy + hh + 2, bh)
         qc = q[cy0:cy1, cx0:cx1]
         up = qc if s == 1 else cv2.resize(qc, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
-        crop = cv2.dilate((up > 1.0).view(np.uint8), np.ones((3, 3), np.uint8))
-        crop = clean_mask(crop, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s)
-        mask[cy0 * s:cy1 * s, cx0 * s:cx1 * s] = well_composed(crop)
+        crop = mask[cy0 * s:cy1 * s, cx0 * s:cx1 * s]  # a view: dilated into and cleaned in place
+        cv2.dilate((up > 1.0).view(np.uint8), np.ones((3, 3), np.uint8), dst=crop)
+        well_composed(clean_mask(crop, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s))
     return Band(mask=mask, darkness=band_r, x0=box[0], y0=box[1], scale=s, threshold=t)
 
 

@@ -72,9 +72,11 @@ class Candidate:
 
 def arc_length(points: np.ndarray) -> np.ndarray:
     """Cumulative arc length (px) along a polyline, starting at 0."""
-    d = np.diff(points, axis=0)
-    seg = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    return np.concatenate([[0.0], np.cumsum(seg)])
+    d = points[1:] - points[:-1]  # ``np.diff``, squared in place below
+    d *= d
+    s = np.zeros(max(len(points), 1))
+    s[1:] = np.cumsum(np.sqrt(d[:, 0] + d[:, 1]))
+    return s
 
 
 def closed_length(points: np.ndarray, s: np.ndarray | None = None) -> float:
@@ -112,9 +114,9 @@ def angle_change(points: np.ndarray, step: float, signed: bool = False, s: np.nd
     n1 = np.sqrt(x1 * x1 + y1 * y1)
     n2 = np.sqrt(x2 * x2 + y2 * y2)
     cos = (x1 * x2 + y1 * y2) / np.maximum(n1 * n2, 1e-12)
-    out = np.arccos(np.clip(cos, -1.0, 1.0))
+    out = np.arccos(np.minimum(np.maximum(cos, -1.0), 1.0))
     if signed:
-        out *= np.where(x1 * y2 - y1 * x2 >= 0, 1.0, -1.0)
+        np.negative(out, out=out, where=x1 * y2 - y1 * x2 < 0)
     out[(before < 0) | (after > s[-1])] = np.nan
     return out
 
@@ -130,11 +132,9 @@ def _runs_inside(inside: np.ndarray) -> list[np.ndarray]:
     if inside.all():
         return [np.arange(n)]
     start = int(np.argmin(inside))  # an outside point: runs never wrap past it
-    order = (np.arange(n) + start) % n
-    flags = inside[order].astype(np.int8)
-    d = np.diff(np.concatenate([[0], flags, [0]]))
-    begins, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    return [order[b:e] for b, e in zip(begins, ends)]
+    flags = np.concatenate((inside[start:], inside[:start], [False]))  # starts and ends outside
+    edges = np.flatnonzero(flags[1:] != flags[:-1]) + 1  # alternately a run's first and past-last
+    return [(np.arange(b, e) + start) % n for b, e in zip(edges[0::2], edges[1::2])]
 
 
 def _tips_of(points: np.ndarray, s: np.ndarray, step: float, sense: float, min_angle: float,
@@ -149,12 +149,11 @@ def _tips_of(points: np.ndarray, s: np.ndarray, step: float, sense: float, min_a
     its run of angles within 90 % of its peak.
     """
     ang = sense * angle_change(points, step, signed=True, s=s)
-    ang = np.nan_to_num(ang, nan=0.0)
-    ang[ang < 0] = 0.0
+    ang[~(ang >= 0)] = 0.0  # concave turns, and the ends without a chord (NaN): no tip
     free = np.ones(len(ang), bool)
     out: list[tuple[int, float]] = []
     while len(out) < max_tips and free.any():
-        best = int(np.flatnonzero(free)[np.argmax(ang[free])])
+        best = int(np.argmax(np.where(free, ang, -1.0)))  # the first largest free angle
         if out and ang[best] < min_angle:
             break
         near = ang >= 0.9 * ang[best]
@@ -172,7 +171,8 @@ def _tips_of(points: np.ndarray, s: np.ndarray, step: float, sense: float, min_a
 def orientation(points: np.ndarray) -> float:
     """+1 if the closed polyline turns ``x -> y`` overall (positive shoelace area), else -1."""
     x, y = points[:, 0], points[:, 1]
-    area = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
+    # each coordinate against the next point's (``np.roll(v, -1)``, by a cheaper concatenation)
+    area = np.dot(x, np.concatenate((y[1:], y[:1]))) - np.dot(y, np.concatenate((x[1:], x[:1])))
     return 1.0 if area >= 0 else -1.0
 
 
@@ -187,9 +187,9 @@ def equal_arc_width(piece: np.ndarray, k: int, reach: float, s: np.ndarray | Non
     """
     s = arc_length(piece) if s is None else s
     a = min(s[k], s[-1] - s[k], reach)
-    p_before = np.array([np.interp(s[k] - a, s, piece[:, 0]), np.interp(s[k] - a, s, piece[:, 1])])
-    p_after = np.array([np.interp(s[k] + a, s, piece[:, 0]), np.interp(s[k] + a, s, piece[:, 1])])
-    return float(np.linalg.norm(p_before - p_after))
+    at = np.array([s[k] - a, s[k] + a])  # before and after the tip
+    x, y = np.interp(at, s, piece[:, 0]), np.interp(at, s, piece[:, 1])
+    return float(np.linalg.norm(np.array([x[0] - x[1], y[0] - y[1]])))
 
 
 def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, float],
@@ -242,8 +242,9 @@ def tip_contrast(contour: np.ndarray, tip_index: int, darkness: np.ndarray, orig
         return 0.0
     sc = np.concatenate([s, [total]])
     rc = np.vstack([ring, ring[:1]])
-    fwd = np.stack([np.interp(a, sc, rc[:, 0]), np.interp(a, sc, rc[:, 1])], 1)
-    bwd = np.stack([np.interp(total - a, sc, rc[:, 0]), np.interp(total - a, sc, rc[:, 1])], 1)
+    at = np.concatenate([a, total - a])  # both sides: forward from the tip, then backward
+    both = np.stack([np.interp(at, sc, rc[:, 0]), np.interp(at, sc, rc[:, 1])], 1)
+    fwd, bwd = both[:len(a)], both[len(a):]
     mid = (0.5 * (fwd + bwd) - np.asarray(origin, float)).astype(np.float32)
     vals = cv2.remap(darkness, mid[:, 0].reshape(1, -1), mid[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
@@ -284,12 +285,23 @@ def holes_of(contours: list[np.ndarray], index: int, closed: np.ndarray) -> list
             if i != index and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
 
 
+def _squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a), len(b)) squared distances between the points of ``a`` and ``b``."""
+    dx, dy = a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1]
+    return dx * dx + dy * dy
+
+
 def _nearest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each point of ``a``: distance to and index of the nearest point of ``b``."""
-    dx, dy = a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1]
-    d = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm(axis=2), several times faster
+    d = np.sqrt(_squared_distances(a, b))  # np.linalg.norm(axis=2), several times faster
     j = np.argmin(d, axis=1)
     return d[np.arange(len(a)), j], j
+
+
+def _nearest_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``_nearest(a, b)[0]`` without the indices, at a fraction of the cost: the root of the least
+    squared distance (the same value, the square root being monotonic)."""
+    return np.sqrt(_squared_distances(a, b).min(axis=1))
 
 
 def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_ratio: float | None = None,
@@ -329,7 +341,7 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
 
     def median_width(a_pts: np.ndarray, b_pts: np.ndarray) -> float:
         # outline pixels sit half an (upsampled) pixel inside a mask grown by one upsampled pixel
-        return max(median(_nearest(a_pts, b_pts)[0]) - 1.0 / scale, 0.5)
+        return max(median(_nearest_distance(a_pts, b_pts)) - 1.0 / scale, 0.5)
 
     width = median_width(a_w, b_w)
     shift = 0.0  # arc from the contour tip to where the full-width thread starts
@@ -377,9 +389,9 @@ def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, 
     a_pts, a_arc, b_pts = closed[:n_a], s[:n_a], closed[b0:]
     if len(a_pts) < 2 or len(b_pts) < 2:
         return 0.0, closed[0]
-    d, j = _nearest(a_pts, b_pts)
-    narrow = np.flatnonzero(d < ratio * width)
+    narrow = np.flatnonzero(_nearest_distance(a_pts, b_pts) < ratio * width)
     if len(narrow) == 0 or narrow[-1] + 1 >= len(a_pts) or a_arc[narrow[-1] + 1] <= width:
         return 0.0, closed[0]
     k = narrow[-1] + 1
-    return float(a_arc[k]), 0.5 * (a_pts[k] + b_pts[j[k]])
+    j = _nearest(a_pts[k:k + 1], b_pts)[1][0]
+    return float(a_arc[k]), 0.5 * (a_pts[k] + b_pts[j])

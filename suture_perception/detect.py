@@ -167,6 +167,7 @@ class _Hypothesis:
     holes: list
     grasp: Any  # keypoints.GraspRefinement
     axis: np.ndarray  # thread axis at the tip, pointing out of it
+    rings: Rings  # ``closed`` and ``holes``, with the arc length of ``closed``
 
 
 def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
@@ -181,7 +182,7 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
         grasp = refine_grasp(rings, grasp_click, width, params)
     except NotFoundError as exc:
         raise _MissedGrasp(str(exc), [(tip, width)]) from None
-    return _Hypothesis(cand, closed, tip, width, holes, grasp, axis)
+    return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)
 
 
 class _MissedGrasp(NotFoundError):
@@ -232,8 +233,7 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
     score = [h.cand.penalty + cp.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)) for h in hyps]
     best = hyps[int(np.argmin(score))]
     ring = best.closed
-    s = arc_length(ring)
-    total = closed_length(ring, s)
+    s, total = best.rings.arc, best.rings.closed_length  # ``arc_length`` and ``closed_length`` of ``ring``
     sep = 4.0 * params.keypoints.eta_2
     n = len(ring)
     ends = [best]

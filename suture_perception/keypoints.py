@@ -426,50 +426,67 @@ class _Sections:
     """Cross-sections for the tracer: the outline segments near the trace head (those starting in
     a disc round it), fetched again only when the head has moved so far that a segment crossing a
     section within ``reach`` of it could lie outside the fetched disc (its start point farther
-    than the reach plus the longest outline segment from the head).
+    than the reach plus the longest outline segment from the head). A new disc is centred ahead
+    of the head along its heading, within that bound: the head stays inside it for longer.
 
-    The fetched segments are kept as one (6, m) array, rows ``ax, bx, ay, by`` (their end points)
-    and ``ha, hb`` (the ends' signed distances from the current section line, written in place),
-    so that a section costs a fixed handful of array operations."""
+    A section costs a fixed handful of array operations: one matrix product gives the signed
+    distances of all fetched segment ends from the section line, and the segments whose ends it
+    puts on both sides of the line (within ``slack``, far above the product's rounding error)
+    are the candidates. Only for these are the distances computed again, term by term in Python
+    floats (``n0 y - n1 x - c``), and these decide which of them cross and where."""
 
     def __init__(self, rings: Rings, radius: float):
         self.rings, self.radius = rings, float(radius)
         self.centre = (math.inf, math.inf)
         self.margin = self.radius - rings.longest_segment - 2.0
+        self.line = np.empty(3)  # (n0, -n1, -c) of the current section line n0 y - n1 x - c = 0
+        # for a crossing (exact distances of opposite signs, or zero) the product's distances,
+        # each within 1e-6 px of the exact one and none beyond two radii and a segment (the head
+        # lies in the disc), multiply to at most this
+        self.slack = 1e-6 * (2.0 * self.radius + rings.longest_segment + 1.0)
 
-    def _fetch(self, qx: float, qy: float) -> None:
-        self.centre = (qx, qy)
+    def _fetch(self, cx: float, cy: float) -> None:
+        self.centre = (cx, cy)
         ends = self.rings.segments
-        d = ends[0] - qx  # squared distances of all segment starts (cheaper here than a tree query)
+        d = ends[0] - cx  # squared distances of all segment starts (cheaper here than a tree query)
         d *= d
-        e = ends[2] - qy
+        e = ends[2] - cy
         e *= e
         d += e
         idx = (d <= self.radius * self.radius).nonzero()[0]
-        seg = np.empty((6, len(idx)))
-        ends.take(idx, 1, seg[:4])
-        self.seg, self.xs, self.ys, self.h, self.ha, self.hb = seg, seg[0:2], seg[2:4], seg[4:6], seg[4], seg[5]
-        self.tmp, self.prod, self.hit = np.empty((2, len(idx))), np.empty(len(idx)), np.empty(len(idx), bool)
+        m = len(idx)
+        self.ends = ends.take(idx, 1)  # rows x_a, x_b, y_a, y_b
+        # columns: the ends a then b as (y, x, 1), for the product with ``line``
+        self.coords = np.ones((3, 2 * m))
+        self.coords[0] = self.ends[2:4].reshape(-1)
+        self.coords[1] = self.ends[0:2].reshape(-1)
+        self.h = np.empty(2 * m)
+        self.ha, self.hb = self.h[:m], self.h[m:]
+        self.prod, self.hit = np.empty(m), np.empty(m, bool)
 
     def __call__(self, qx: float, qy: float, n0: float, n1: float, reach: float
                  ) -> tuple[float | None, float | None]:
         """Signed positions of the outline crossings of the line ``q + t n`` nearest to ``q`` on
         either side within ``reach`` (None for a side without one; ``line_crossings`` reduced
         to what the tracer needs)."""
-        if math.hypot(qx - self.centre[0], qy - self.centre[1]) > self.margin - reach:
-            self._fetch(qx, qy)
-        # signed distances of the ends from the line, n0 y - n1 x - c, into the buffers (the
-        # output passed positionally: cheaper than out=); the segments with ha hb <= 0 cross it
-        h, mul, sub = self.h, np.multiply, np.subtract
-        mul(self.ys, n0, h)
-        mul(self.xs, n1, self.tmp)
-        sub(h, self.tmp, h)
-        sub(h, n0 * qy - n1 * qx, h)
-        np.less_equal(mul(self.ha, self.hb, self.prod), 0.0, self.hit)
+        allowed = self.margin - reach  # farthest the head may be from the disc's centre
+        if math.hypot(qx - self.centre[0], qy - self.centre[1]) > allowed:
+            lead = 0.8 * max(allowed, 0.0)  # the new centre, ahead along the heading (n1, -n0)
+            self._fetch(qx + lead * n1, qy - lead * n0)
+        c = n0 * qy - n1 * qx
+        line = self.line
+        line[0], line[1], line[2] = n0, -n1, -c
+        np.dot(line, self.coords, self.h)
+        np.less_equal(np.multiply(self.ha, self.hb, self.prod), self.slack, self.hit)
         lo, hi = -reach, reach
         neg, pos = None, None
-        # the few crossings in Python floats (the same IEEE arithmetic, without numpy scalar overhead)
-        for ax, bx, ay, by, fa, fb in self.seg.take(self.hit.nonzero()[0], 1).T.tolist():
+        # the candidates in Python floats: signed distances n0 y - n1 x - c, a crossing where
+        # their product is not positive, then its position along the line
+        for ax, bx, ay, by in self.ends.take(self.hit.nonzero()[0], 1).T.tolist():
+            fa = ay * n0 - ax * n1 - c
+            fb = by * n0 - bx * n1 - c
+            if fa * fb > 0:
+                continue
             f = 0.0 if fa == fb else fa / (fa - fb)
             x = ax + f * (bx - ax) - qx
             y = ay + f * (by - ay) - qy

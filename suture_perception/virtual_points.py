@@ -65,7 +65,8 @@ class VirtualPoints:
 
     @cached_property
     def tree(self) -> cKDTree:
-        return cKDTree(self.left, balanced_tree=False, compact_nodes=False)  # same queries, half the build
+        # same queries: half the build unbalanced, and a little less with leaves of 64 (a few queries per frame)
+        return cKDTree(self.left, leafsize=64, balanced_tree=False, compact_nodes=False)
 
     @cached_property
     def tree_3d(self) -> cKDTree:

@@ -37,6 +37,28 @@ def test_median_is_numpys():
             assert ccic.median(values) == float(np.median(values))
 
 
+def test_runs_inside_are_the_cyclic_runs():
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 7, 40):
+        for inside in (rng.random(n) < 0.6, np.ones(n, bool), np.zeros(n, bool)):
+            runs = ccic._runs_inside(inside)
+            # every inside index once, each run consecutive (cyclically) and bounded by outside points
+            got = np.concatenate(runs) if runs else np.zeros(0, int)
+            assert sorted(got.tolist()) == np.flatnonzero(inside).tolist()
+            for r in runs:
+                assert np.all(np.diff(r) % n == 1)
+                if not inside.all():
+                    assert not inside[(r[0] - 1) % n] and not inside[(r[-1] + 1) % n]
+
+
+def test_nearest_distance_is_nearests():
+    rng = np.random.default_rng(6)
+    a, b = np.round(rng.random((30, 2)) * 20.0, 1), np.round(rng.random((50, 2)) * 20.0, 1)
+    d, j = ccic._nearest(a, b)
+    assert np.array_equal(ccic._nearest_distance(a, b), d)
+    assert np.array_equal(d, np.linalg.norm(a - b[j], axis=1))
+
+
 def test_penalty_eq6():
     assert ccic.penalty(10.0, 20.0, 100.0, 10.0, 0.05, 200.0) == pytest.approx(1.0 + 1.0 + 2.0)
 

@@ -310,3 +310,33 @@ def test_tracer_sections_are_the_nearest_line_crossings():
         assert (neg is None) == np.isinf(want_neg) and (pos is None) == np.isinf(want_pos)
         assert neg is None or neg == pytest.approx(want_neg, abs=1e-9)
         assert pos is None or pos == pytest.approx(want_pos, abs=1e-9)
+
+
+def _section_elementwise(rings, qx, qy, n0, n1, reach):
+    """A tracer section evaluated element by element over every outline segment."""
+    xa, xb, ya, yb = rings.segments
+    c = n0 * qy - n1 * qx
+    ha, hb = ya * n0 - xa * n1 - c, yb * n0 - xb * n1 - c
+    hit = ha * hb <= 0
+    ha, hb, xa, xb, ya, yb = (v[hit] for v in (ha, hb, xa, xb, ya, yb))
+    f = np.where(ha == hb, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
+    t = (xa + f * (xb - xa) - qx) * n0 + (ya + f * (yb - ya) - qy) * n1
+    neg, pos = t[(t >= -reach) & (t < 0)], t[(t > 0) & (t <= reach)]
+    return float(neg.max()) if len(neg) else None, float(pos.min()) if len(pos) else None
+
+
+def test_tracer_sections_equal_the_elementwise_evaluation():
+    """The sections' candidates (a matrix product, within its slack) miss no crossing: the result
+    is, bit for bit, the element-wise evaluation's, also for lines through outline vertices
+    (a distance exactly zero) and along an outline edge, and after the disc moves ahead."""
+    rng = np.random.default_rng(3)
+    ring = np.round(outline(arc(), 4.0) * 2.0) / 2.0  # half-pixel vertices, like upsampled contours
+    rings = K.Rings([ring])
+    sections = K._Sections(rings, 30.0)
+    for i in range(0, len(ring), 23):
+        edge = ring[(i + 1) % len(ring)] - ring[i]
+        for n in (edge[::-1] * (1.0, -1.0), edge, rng.normal(size=2), np.array([0.0, 1.0])):
+            n0, n1 = (float(v) for v in n / max(np.linalg.norm(n), 1e-12))
+            for q in (ring[i], ring[i] + rng.normal(0.0, 2.0, 2)):
+                qx, qy = float(q[0]), float(q[1])
+                assert sections(qx, qy, n0, n1, 8.0) == _section_elementwise(rings, qx, qy, n0, n1, 8.0)
