@@ -11,7 +11,8 @@ CPU cores ``--cores`` (``taskset``; default one core), with OpenCV and BLAS on o
 Reported per scenario: success (exit code 0, length within 5 % of the truth, as in
 ``bench_stereo.py``), the median of the JSON's ``timing`` entries (computation only: the one-off
 virtual point build for the calibration, ``setup``, is part of ``total`` here, since every
-process starts without it) and the median wall time of the whole process (interpreter start,
+process starts without it; a fresh process builds only the part of V^C around the key points,
+``ipdic.stereo_geometry``) and the median wall time of the whole process (interpreter start,
 imports, file decoding, JSON output). Prints a Markdown table.
 """
 from __future__ import annotations

@@ -17,8 +17,9 @@ Timing: median per stage of the IPdIC run (wall clock, computation only, image g
 and file decoding excluded), OpenCV and BLAS limited to ``--threads`` threads (default 1: one
 core); ``cpu`` is the process CPU time of the whole ``detect`` call, which stays meaningful on a
 loaded machine where the wall-clock stage times include waiting for a core; ``setup`` is the
-one-off virtual point build for the scene's calibration (not part of ``total``); ``page faults``
-the median of the process's minor page faults during ``detect``. Prints
+one-off build of the whole virtual point set for the scene's calibration, as the node makes it
+while idle (not part of ``total``; the CLI's smaller one around the key points: ``bench_cli.py``);
+``page faults`` the median of the process's minor page faults during ``detect``. Prints
 Markdown tables (``--per-scene``: also a row per scene of the IPdIC run, the length error signed).
 """
 from __future__ import annotations

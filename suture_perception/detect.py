@@ -562,7 +562,8 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
                   left_shape: tuple[int, ...] | None = None) -> None:
     """Stereo half, filling ``result`` in place: right tip (III-B), key point matching (III-C,
     ``ipdic.matcher``), reconstruction. Stage times ``right_tip_s``, ``ipdic_s``, ``reconstruction_s``;
-    ``setup_s`` is the one-off build of the virtual points for a new calibration (~0 afterwards).
+    ``setup_s`` is the one-off build of the virtual points for a new calibration, only around the key
+    points if that gives the same match (``ipdic.stereo_geometry``; ~0 once the full set exists).
 
     Unmatched inner key points are left out of the reconstruction (NaN in ``keypoints_right``);
     an unmatched grasp raises ``NotFoundError``.
@@ -570,7 +571,8 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     check_stereo_inputs(left_shape, right, calib)
     left = result.left
     t = time.perf_counter()
-    geometry = ipdic.stereo_geometry(calib, params.ipdic)  # virtual points: built once per calibration
+    # virtual points: built once per calibration (a new one: only around the key points)
+    geometry = ipdic.stereo_geometry(calib, params.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
     t = _tick(timing, "setup_s", t)
     thread = ipdic.find_right_tip(right, left, calib, params, geometry)
     right_length = closed_length(thread.contour)

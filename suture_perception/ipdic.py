@@ -226,7 +226,8 @@ def _foot_on_line(p: np.ndarray, lines: np.ndarray) -> np.ndarray:
 
 @dataclass
 class StereoGeometry:
-    """Per-calibration data of the matcher: the virtual points V^C and their undistorted pixels."""
+    """Per-calibration data of the matcher: the virtual points V^C and their undistorted pixels
+    (all of V^C, or the part ``vp.box`` of it: ``stereo_geometry``)."""
 
     calib: StereoCalibration
     vp: VirtualPoints
@@ -245,12 +246,14 @@ class StereoGeometry:
         return _pinhole(self.calib.right.K, self.calib.to_right(self.vp.X))
 
     @classmethod
-    def build(cls, calib: StereoCalibration, ipdic) -> "StereoGeometry":
-        """V^C from the calibration (``virtual_points``); its undistorted pixels are the pinhole
-        projections (Eq. 10 without distortion) of the points, in closed form. The k-d tree of
-        Update 1's neighbour queries (left pixels for ``triangle_plane: anchor``, else 3D) is built
-        here too: it belongs to the calibration, not to a frame."""
-        vp = VirtualPoints.from_params(calib, ipdic)
+    def build(cls, calib: StereoCalibration, ipdic, box: tuple[float, float, float, float] | None = None
+              ) -> "StereoGeometry":
+        """V^C from the calibration (``virtual_points``; only the part around the left ``box``
+        if given); its undistorted pixels are the pinhole projections (Eq. 10 without distortion)
+        of the points, in closed form. The k-d tree of Update 1's neighbour queries (left pixels
+        for ``triangle_plane: anchor``, else 3D) is built here too: it belongs to the calibration,
+        not to a frame."""
+        vp = VirtualPoints.from_params(calib, ipdic, box)
         _ = vp.tree if ipdic.triangle_plane == "anchor" else vp.tree_3d
         return cls(calib, vp, _pinhole(calib.left.K, vp.X), (float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)))
 
@@ -264,10 +267,35 @@ def _pinhole(K: np.ndarray, X: np.ndarray) -> np.ndarray:
 _GEOMETRY_CACHE = CalibrationCache()
 
 
-def stereo_geometry(calib: StereoCalibration, ipdic) -> StereoGeometry:
-    """``StereoGeometry`` for ``calib``, built once per calibration object and vp_* values."""
+def stereo_geometry(calib: StereoCalibration, ipdic, near: np.ndarray | None = None) -> StereoGeometry:
+    """``StereoGeometry`` for ``calib``, built once per calibration object and vp_* values.
+
+    ``near`` (M, 2), the left key points of a frame: while no full geometry of the calibration
+    exists and ``triangle_plane`` is ``anchor`` (Update 1 then only needs the ``triangle_k``
+    nearest virtual points of each key point in the left image), a first call builds V^C only
+    around them (a margin of ``vp_grid_step_px * sqrt(triangle_k / vp_depth_layers)``, ~1.8 times
+    the radius holding ``triangle_k`` points at the grid's density): a one-pair process such as
+    the CLI saves most of the build. That part serves a frame only if it gives each of its key
+    points the same neighbours as the full set (``VirtualPoints.covers``); otherwise, and for any
+    call without ``near``, the full geometry is built, kept and used from then on.
+    """
     key = tuple(sorted((k, v) for k, v in ipdic.items() if k.startswith("vp_")))
-    return _GEOMETRY_CACHE.get(calib, key, lambda: StereoGeometry.build(calib, ipdic))
+    built = _GEOMETRY_CACHE.get(calib, key, dict)  # "full" and/or "part" of this calibration
+    if "full" not in built and near is not None and len(near) and ipdic.triangle_plane == "anchor":
+        near = np.asarray(near, dtype=float).reshape(-1, 2)
+        if "part" not in built:
+            margin = ipdic.vp_grid_step_px * np.sqrt(ipdic.triangle_k / ipdic.vp_depth_layers)
+            (u0, v0), (u1, v1) = near.min(axis=0) - margin, near.max(axis=0) + margin
+            try:
+                built["part"] = StereoGeometry.build(calib, ipdic, (u0, v0, u1, v1))
+            except InputError:  # fewer than 3 points around them: the full set decides
+                built["part"] = None
+        if built["part"] is not None and built["part"].vp.covers(near, ipdic.triangle_k):
+            return built["part"]
+    if "full" not in built:
+        built["full"] = StereoGeometry.build(calib, ipdic)
+        built.pop("part", None)
+    return built["full"]
 
 
 # ---------------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ Corner pair files (one correspondence per row, original distorted pixels):
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any, Mapping
@@ -44,11 +44,15 @@ class VirtualPoints:
 
     ``tree`` is a KD-tree over the left pixels (image-space neighbour queries around a key
     point), ``tree_3d`` one over ``X`` (neighbours at a similar depth); each is built on first use.
+    ``box`` ``(u0, v0, u1, v1)`` (left original pixels) marks a part of V^C: the points of
+    ``from_calibration(..., box=box)``, which include every point of the full set whose left pixel
+    lies in the box (``covers``); None for a set taken as it is.
     """
 
     X: np.ndarray
     left: np.ndarray
     right: np.ndarray
+    box: tuple[float, float, float, float] | None = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:
         self.X = np.asarray(self.X, dtype=float).reshape(-1, 3)
@@ -83,7 +87,8 @@ class VirtualPoints:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_calibration(cls, calib: StereoCalibration, depth_min: float, depth_max: float,
-                         grid_step_px: float = 24.0, layers: int = 8, margin_px: float = 2.0) -> "VirtualPoints":
+                         grid_step_px: float = 24.0, layers: int = 8, margin_px: float = 2.0,
+                         box: tuple[float, float, float, float] | None = None) -> "VirtualPoints":
         """V^C from the calibration alone.
 
         A grid of ideal (undistorted) left pixels with spacing ``grid_step_px``, covering the
@@ -92,6 +97,11 @@ class VirtualPoints:
         sub-step offset so no two points share a left pixel (degenerate triangles in Eq. 13). The
         points are projected into both original images (Eq. 10 and the lens distortion, closed form:
         no iterative undistortion) and kept when at least ``margin_px`` inside both.
+
+        ``box`` ``(u0, v0, u1, v1)`` (left original pixels) builds only the grid points whose
+        ideal pixel lies within one grid step (far more than the sides bulge between their
+        samples) of the box's ideal extent: a part of the full set (same order, same values)
+        holding every point whose left pixel is in the box.
         """
         if not (0.0 < depth_min <= depth_max) or not np.isfinite(depth_max):
             raise InputError(f"virtual points: need 0 < depth_min <= depth_max, got {depth_min}, {depth_max}")
@@ -99,21 +109,23 @@ class VirtualPoints:
             raise InputError("virtual points: grid_step_px must be > 0 and layers >= 1")
         w, h = calib.left.size
         # the original image's border in ideal pixels: the grid's extent
-        t = np.linspace(0.0, 1.0, 64)
-        border = np.vstack([np.column_stack([t * (w - 1), np.zeros_like(t)]),
-                            np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
-                            np.column_stack([np.zeros_like(t), t * (h - 1)]),
-                            np.column_stack([np.full_like(t, w - 1), t * (h - 1)])])
-        ideal = calib.left.undistort(border)
+        ideal = calib.left.undistort(_rectangle_border((0.0, 0.0, w - 1.0, h - 1.0), 64))
         (u0, v0), (u1, v1) = np.floor(ideal.min(axis=0)), np.ceil(ideal.max(axis=0))
-        gu, gv = np.meshgrid(np.arange(u0, u1 + 1.0, grid_step_px), np.arange(v0, v1 + 1.0, grid_step_px))
+        lo, hi = np.full(2, -np.inf), np.full(2, np.inf)
+        if box is not None:  # the box's ideal extent, padded; no visible pixel lies beyond [-0.5, size - 0.5]
+            inner = (max(box[0], -0.5), max(box[1], -0.5), min(box[2], w - 0.5), min(box[3], h - 0.5))
+            part = calib.left.undistort(_rectangle_border(inner, 8))
+            lo, hi = part.min(axis=0) - grid_step_px, part.max(axis=0) + grid_step_px
+        cols, rows = np.arange(u0, u1 + 1.0, grid_step_px), np.arange(v0, v1 + 1.0, grid_step_px)
         depths = np.linspace(depth_min, depth_max, layers) if layers > 1 else np.array([depth_min])
         shifts = ((0.5 + np.arange(len(depths))[:, None] * _R2) % 1.0) * grid_step_px
-        uv = np.empty((len(depths), gu.size, 2))  # the shifted grid of every layer, layer after layer
-        uv[..., 0] = gu.ravel() + shifts[:, :1]
-        uv[..., 1] = gv.ravel() + shifts[:, 1:]
-        uv = uv.reshape(-1, 2)
-        z = np.repeat(depths, gu.size)
+        uv, z = [], []
+        for depth, (su, sv) in zip(depths, shifts):  # the shifted grid of every layer (within lo, hi), in turn
+            cu, cv = cols + su, rows + sv
+            gu, gv = np.meshgrid(cu[(cu >= lo[0]) & (cu <= hi[0])], cv[(cv >= lo[1]) & (cv <= hi[1])])
+            uv.append(np.column_stack([gu.ravel(), gv.ravel()]))
+            z.append(np.full(gu.size, depth))
+        uv, z = np.vstack(uv), np.concatenate(z)
         k_inv = np.linalg.inv(calib.left.K)
         xy = uv @ k_inv[:2, :2].T + k_inv[:2, 2]
         X = np.empty((len(uv), 3))
@@ -123,14 +135,17 @@ class VirtualPoints:
         # ``inside`` is False for NaN and infinite pixels: no separate finiteness test
         keep = calib.left.inside(ul, margin_px) & calib.right.inside(ur, margin_px) & (X_right[:, 2] > 0)
         if keep.sum() < 3:
-            raise InputError(f"virtual points: no overlap of the two cameras between {depth_min} and {depth_max} m")
-        return cls(X.compress(keep, axis=0), ul.compress(keep, axis=0), ur.compress(keep, axis=0))
+            raise InputError(f"virtual points: no overlap of the two cameras between {depth_min} and {depth_max} m"
+                             + ("" if box is None else f" in the left box {tuple(box)}"))
+        return cls(X.compress(keep, axis=0), ul.compress(keep, axis=0), ur.compress(keep, axis=0),
+                   box=None if box is None else tuple(float(b) for b in box))
 
     @classmethod
-    def from_params(cls, calib: StereoCalibration, ipdic: Mapping[str, Any]) -> "VirtualPoints":
+    def from_params(cls, calib: StereoCalibration, ipdic: Mapping[str, Any],
+                    box: tuple[float, float, float, float] | None = None) -> "VirtualPoints":
         """``from_calibration`` with the ``vp_*`` entries of ``params.ipdic``."""
         return cls.from_calibration(calib, ipdic["vp_depth_min"], ipdic["vp_depth_max"],
-                                    ipdic["vp_grid_step_px"], ipdic["vp_depth_layers"], ipdic["vp_margin_px"])
+                                    ipdic["vp_grid_step_px"], ipdic["vp_depth_layers"], ipdic["vp_margin_px"], box)
 
     @classmethod
     def from_corner_pairs(cls, path: str | os.PathLike, calib: StereoCalibration,
@@ -158,6 +173,20 @@ class VirtualPoints:
         return VirtualPoints(self.X[mask], self.left[mask], self.right[mask])
 
     # ------------------------------------------------------------------ queries
+    def covers(self, uv_left: Any, k: int) -> bool:
+        """Whether ``nearest(uv_left, k)`` gives the same points here as in the full set: always
+        for a set without ``box``; for a part built in ``box``, when every query point ``(M, 2)`` has its
+        ``k``-th neighbour strictly nearer than the box's edge (the points left out lie beyond it)."""
+        if self.box is None:
+            return True
+        q = np.asarray(uv_left, dtype=float).reshape(-1, 2)
+        if len(self) < k:
+            return False
+        u0, v0, u1, v1 = self.box
+        edge = np.minimum(np.minimum(q[:, 0] - u0, u1 - q[:, 0]), np.minimum(q[:, 1] - v0, v1 - q[:, 1]))
+        kth = np.asarray(self.tree.query(q, k=k)[0]).reshape(len(q), -1)[:, -1]
+        return bool(np.all(kth < edge))
+
     def nearest(self, uv_left: Any, k: int) -> np.ndarray:
         """Indices of the ``k`` virtual points nearest (left pixels) to ``uv_left``, closest first:
         ``(k,)`` for one point ``(2,)``, ``(M, k)`` for ``(M, 2)``; ``k`` is capped at ``len(self)``."""
@@ -184,6 +213,15 @@ class VirtualPoints:
         k = int(min(max(k, 1), len(self)))
         _, idx = self.tree_3d.query(q, k=k)
         return np.asarray(idx).reshape(q.shape[:-1] + (k,))
+
+
+def _rectangle_border(box: tuple[float, float, float, float], n: int) -> np.ndarray:
+    """``4 n`` points ``(u, v)`` along the four sides of the rectangle ``(u0, v0, u1, v1)``."""
+    u0, v0, u1, v1 = box
+    t = np.linspace(0.0, 1.0, n)
+    u, v = u0 + t * (u1 - u0), v0 + t * (v1 - v0)
+    return np.vstack([np.column_stack([u, np.full_like(t, v0)]), np.column_stack([u, np.full_like(t, v1)]),
+                      np.column_stack([np.full_like(t, u0), v]), np.column_stack([np.full_like(t, u1), v])])
 
 
 def read_corner_pairs(path: str | os.PathLike) -> np.ndarray:

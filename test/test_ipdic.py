@@ -317,6 +317,48 @@ def test_stereo_geometry_undistorted_pixels_of_the_virtual_points(params):
     np.testing.assert_allclose(geometry.rays * vp.depth[:, None], vp.X, rtol=1e-12)
 
 
+def test_stereo_geometry_around_the_key_points_matches_like_the_full_one(params):
+    # a new calibration with key points gets V^C only around them (one pair per process: the CLI);
+    # Update 1 finds the same neighbours, so the match is the same to the bit; where a key point's
+    # neighbours could lie outside that part (near the image border here), the full set is built
+    calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
+    det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
+    full = ipdic.StereoGeometry.build(calib, params.ipdic)
+    thread = ipdic.find_right_tip(right_img, det, calib, params, full)
+    want = ipdic.match_ipdic(calib, det.keypoints, thread, params, full)
+
+    fresh = _rig  # the same calibration as a new object: nothing cached for it yet
+    new = fresh()
+    part = ipdic.stereo_geometry(new, params.ipdic, det.keypoints)
+    assert part.vp.box is not None and len(part.vp) < len(full.vp) / 4
+    got = ipdic.match_ipdic(new, det.keypoints, thread, params, part)
+    np.testing.assert_array_equal(got.keypoints, want.keypoints)
+    np.testing.assert_array_equal(got.predicted, want.predicted)
+    assert got.steps == want.steps
+    assert ipdic.stereo_geometry(new, params.ipdic, det.keypoints) is part  # served again through the guard
+    # a call without key points (the node, while idle) builds the full set, used from then on
+    whole = ipdic.stereo_geometry(new, params.ipdic)
+    assert whole.vp.box is None and len(whole.vp) == len(full.vp)
+    assert ipdic.stereo_geometry(new, params.ipdic, det.keypoints) is whole
+    # a part too tight around the key points fails the guard...
+    lo, hi = det.keypoints.min(axis=0), det.keypoints.max(axis=0)
+    tight = ipdic.StereoGeometry.build(calib, params.ipdic, (*(lo - 2.0), *(hi + 2.0)))
+    assert not tight.vp.covers(det.keypoints, params.ipdic.triangle_k)
+    # ...as does a key point near the right border (few virtual points there): the full set is used
+    w, h = calib.left.size
+    near_border = np.vstack([det.keypoints, [w - 3.0, h / 2.0]])
+    assert not ipdic.StereoGeometry.build(calib, params.ipdic, (*(near_border.min(axis=0) - 40.0),
+                                          *(near_border.max(axis=0) + 40.0))).vp.covers(near_border, 12)
+    new = fresh()
+    fallback = ipdic.stereo_geometry(new, params.ipdic, near_border)
+    assert fallback.vp.box is None and ipdic.stereo_geometry(new, params.ipdic) is fallback
+    got = ipdic.match_ipdic(new, det.keypoints, thread, params, fallback)
+    np.testing.assert_array_equal(got.keypoints, want.keypoints)
+    # ``triangle_plane: virtual`` (3D neighbours) always takes the full set
+    virtual = params.replace(ipdic__triangle_plane="virtual").ipdic
+    assert ipdic.stereo_geometry(fresh(), virtual, det.keypoints).vp.box is None
+
+
 def test_batched_affine_prediction_equals_the_affine_map():
     rng = np.random.default_rng(7)
     left3, right3, p = rng.uniform(0, 1000, (20, 3, 2)), rng.uniform(0, 1000, (20, 3, 2)), rng.uniform(0, 1000, (20, 2))

@@ -63,6 +63,25 @@ def test_queries(vp):
         vp.nearest([np.nan, 1.0], 3)
 
 
+def test_box_builds_the_part_of_the_full_set_around_it(rig, vp):
+    box = (600.0, 350.0, 820.0, 560.0)
+    part = VirtualPoints.from_params(rig, load_params().ipdic, box)
+    assert part.box == box and vp.box is None
+    # the same points with the same values, in the same order, a few beyond the box included
+    rows = {tuple(p): i for i, p in enumerate(vp.left)}
+    idx = np.array([rows[tuple(p)] for p in part.left])
+    assert np.all(np.diff(idx) > 0) and len(idx) < len(vp) / 10
+    for name in ("X", "left", "right"):
+        np.testing.assert_array_equal(getattr(part, name), getattr(vp, name)[idx])
+    inside = (vp.left >= box[:2]).all(axis=1) & (vp.left <= box[2:]).all(axis=1)
+    assert set(np.flatnonzero(inside)) < set(idx)
+    # covers: the neighbours of a query are those of the full set when its k-th is nearer than the box edge
+    centre, edge = np.array([[710.0, 455.0]]), np.array([[605.0, 455.0]])
+    assert part.covers(centre, 12) and vp.covers(edge, 12) and not part.covers(edge, 12)
+    assert not part.covers(np.vstack([centre, edge]), 12) and not part.covers(centre, len(part) + 1)
+    np.testing.assert_array_equal(idx[part.nearest(centre, 12)], vp.nearest(centre, 12))
+
+
 def test_triangles_not_collinear(vp):
     """Neighbours of a pixel span a 2D neighbourhood (triangles with area), as Eq. 13 needs."""
     q = np.array([760.0, 520.0])
