@@ -343,9 +343,14 @@ def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
     grasp when its arc from the grasp's edge point P_j round the far side to P_k (Algorithm 3)
     is under four widths and turns convexly, its two sides a width of arc from the apex at least
     0.6 widths apart (a thread's end cap, not a notch or a thin sliver where the thread meets its
-    shadow); the click lies beyond it when it is more than a width past the apex along the
-    thread's axis there. (At a real end, e.g. the exit point of a closed shape, the grasp click
-    is beside the thread: within a quarter width of the apex or short of it on every such scene.)"""
+    shadow), and the grasp lies within two widths of its apex (so does the midpoint of P_j and P_k,
+    under four widths of arc apart; a centreline foot farther off is on the thread beside a bump
+    of the outline, not at its end). The click lies beyond it when it is more than a width past
+    the apex along the thread's axis there, which points from the midpoint of those two sides to
+    the apex (the grasp, that near the apex, gives no reliable direction; on a defocused thread
+    it sent the axis across the thread). (At a real end, e.g. the exit point of a closed shape,
+    the grasp click is beside the thread: at most about half a width past the apex on 39 of the
+    40 heart and circle benchmark scenes.)"""
     i1, i2 = res.grasp_edges if res.grasp_edges is not None else (None, None)
     if i2 is None:
         return False
@@ -360,7 +365,9 @@ def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
     turn = (m[0] - a[0]) * (b[1] - m[1]) - (m[1] - a[1]) * (b[0] - m[0])
     if turn * ccic_mod.orientation(c) <= 0.0 or float(np.linalg.norm(a - b)) < 0.6 * w:
         return False
-    axis = m - res.grasp
+    if float(np.linalg.norm(m - res.grasp)) > 2.0 * w:  # the centreline foot left the cap: not its end
+        return False
+    axis = m - 0.5 * (a + b)  # out of the end cap, from the midpoint of its two sides
     norm = float(np.linalg.norm(axis))
     return norm > 1e-9 and float((np.asarray(grasp_click, float) - m) @ axis) / norm > w
 

@@ -138,6 +138,23 @@ def test_mask_broken_short_of_the_grasp_click_is_retried(scene_cache, params):
     assert np.linalg.norm(res.left.grasp - foot) < 3.0
 
 
+def test_defocused_thread_broken_at_the_grasp_is_retried(scene_cache, params):
+    """tissue_40 seed 1 defocused (Gaussian blur, sigma 1.5 px): the lifted thread's contrast dips
+    at the grasp click's foot and the first pass's outline ends there, its end cap pointing at the
+    click beyond it (``_broken_at_grasp``); the retry pass follows the thread on to the foot."""
+    import cv2
+
+    scene = scene_cache.get("tissue_40", 1)
+    tr, left = scene.truth, cv2.GaussianBlur(scene.left, (0, 0), 1.5)
+    foot = np.asarray(grasp_truth(tr)["left"])
+    no_retry = params.replace(binarize__retry_floor_frac=params.binarize.floor_frac,
+                              binarize__retry_hysteresis=params.binarize.hysteresis)
+    first = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], no_retry)
+    assert np.linalg.norm(first.left.grasp - foot) > 20.0
+    res = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params)
+    assert np.linalg.norm(res.left.grasp - foot) < 3.0
+
+
 def test_closed_shape_both_clicks_pick_the_ends(params):
     """A long thread laid round with its exit point (the grasp) near its cut tip (Sec. IV-D):
     the tip click is nearer the grasp end than the tip, but the two clicks jointly still assign
