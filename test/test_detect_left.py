@@ -1,6 +1,7 @@
 """``detect`` (left path): validation, accuracy on local renders and synthetic scenes, prior, timing."""
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -124,33 +125,20 @@ def test_synthetic_scenes_within_8_px(scene_cache, params, scenario):
     assert centreline_distance(kp, np.asarray(tr["centreline_left"])).mean() < 1.0
 
 
-def test_mask_broken_short_of_the_grasp_click_is_retried(scene_cache, params):
-    """1x seed 17: the thread fades just before the grasp click's foot; the first pass's outline
-    ends there, the retry (lower floor, hysteresis) follows the thread on to the foot."""
-    scene = scene_cache.get("1x", 17)
-    tr, left = scene.truth, scene.left
+@pytest.mark.parametrize("scenario, seed, blur, first_off", [("1x", 17, 0.0, 5.0), ("tissue_40", 1, 1.5, 20.0)])
+def test_mask_broken_at_the_grasp_is_retried(scene_cache, params, scenario, seed, blur, first_off):
+    """The mask breaks just before the grasp click's foot and the first pass's outline ends there:
+    1x seed 17, where the thread fades, and tissue_40 seed 1 defocused (Gaussian blur, sigma 1.5 px),
+    where the lifted thread's contrast dips and the end cap points at the click beyond it
+    (``_broken_at_grasp``). The retry (lower floor, hysteresis) follows the thread on to the foot."""
+    scene = scene_cache.get(scenario, seed)
+    tr = scene.truth
+    left = cv2.GaussianBlur(scene.left, (0, 0), blur) if blur else scene.left
     foot = np.asarray(grasp_truth(tr)["left"])
     no_retry = params.replace(binarize__retry_floor_frac=params.binarize.floor_frac,
                               binarize__retry_hysteresis=params.binarize.hysteresis)
     first = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], no_retry)
-    assert np.linalg.norm(first.left.grasp - foot) > 5.0
-    res = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params)
-    assert np.linalg.norm(res.left.grasp - foot) < 3.0
-
-
-def test_defocused_thread_broken_at_the_grasp_is_retried(scene_cache, params):
-    """tissue_40 seed 1 defocused (Gaussian blur, sigma 1.5 px): the lifted thread's contrast dips
-    at the grasp click's foot and the first pass's outline ends there, its end cap pointing at the
-    click beyond it (``_broken_at_grasp``); the retry pass follows the thread on to the foot."""
-    import cv2
-
-    scene = scene_cache.get("tissue_40", 1)
-    tr, left = scene.truth, cv2.GaussianBlur(scene.left, (0, 0), 1.5)
-    foot = np.asarray(grasp_truth(tr)["left"])
-    no_retry = params.replace(binarize__retry_floor_frac=params.binarize.floor_frac,
-                              binarize__retry_hysteresis=params.binarize.hysteresis)
-    first = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], no_retry)
-    assert np.linalg.norm(first.left.grasp - foot) > 20.0
+    assert np.linalg.norm(first.left.grasp - foot) > first_off
     res = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params)
     assert np.linalg.norm(res.left.grasp - foot) < 3.0
 
@@ -212,8 +200,6 @@ def _gap_scene(fade: float = 0.0, smear_width: float = 0.0, smear_depth: float =
     """The arc with a long stretch (30-55 % of it, about 150 px) at ``fade`` of the thread's
     contrast, optionally with a dark smear ``smear_width`` px wide along the straight chord of the
     stretch (up to 8 px off the thread). Returns the curve, the image and the clicks."""
-    import cv2
-
     curve = arc()
     n = len(curve)
     part = curve[int(0.3 * n):int(0.55 * n)]
