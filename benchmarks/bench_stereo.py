@@ -21,6 +21,8 @@ one-off build of the whole virtual point set for the scene's calibration, as the
 while idle (not part of ``total``; the CLI's smaller one around the key points: ``bench_cli.py``);
 ``page faults`` the median of the process's minor page faults during ``detect``. Prints
 Markdown tables (``--per-scene``: also a row per scene of the IPdIC run, the length error signed).
+The run starts and ends with a fixed reference workload (``reference_ms``): this VM's speed drifts
+by up to 2x within an hour, and the reference tells a slow machine from slow code.
 """
 from __future__ import annotations
 
@@ -122,6 +124,24 @@ def table(title: str, rows: dict, key: str, stats=(("mean", np.mean), ("max", np
     return "\n".join(lines)
 
 
+def reference_ms(reps: int = 7) -> float:
+    """Median wall time (ms) of a fixed workload in the proportions ``detect`` spends its time on:
+    a 15x15 closing of a 1536x1024 grey image (OpenCV, memory-bound) and 3,000 numpy calls on
+    small arrays (interpreter-bound). It does not depend on this package's code."""
+    gray = np.random.default_rng(0).integers(0, 256, (1024, 1536), dtype=np.uint8)
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (15, 15))
+    small = np.linspace(0.0, 1.0, 64)
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        cv2.morphologyEx(gray, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
+        a = small
+        for _ in range(1000):
+            a = np.sqrt(a * a + 1.0) - 1.0
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
 def main(argv=None) -> int:
     from suture_perception.synth import SCENARIOS
 
@@ -142,11 +162,14 @@ def main(argv=None) -> int:
     params = {m: base.replace(ipdic__matcher=m) for m in MATCHERS}
     rows: dict[str, dict[str, list]] = {s: {m: [] for m in MATCHERS} for s in args.scenarios}
     jobs = [(s, args.seed + i) for s in args.scenarios for i in range(args.count)]
+    ref_before = reference_ms()
     for scen, seed in tqdm(jobs, desc="scenes", unit="scene"):
         scene = get_scene(scen, seed, args.cache)
         for m in MATCHERS:
             rows[scen][m].append(evaluate(scene, params[m]))
+    ref_after = reference_ms()
     print(f"\n## Stereo benchmark: {args.count} scenes per scenario, seeds {args.seed}..{args.seed + args.count - 1}\n")
+    print(f"Machine reference workload (``reference_ms``): {ref_before:.1f} ms before, {ref_after:.1f} ms after.\n")
     print(table("Right tip error (px) - Table II", rows, "tip") + "\n")
     print(table("Right grasp error (px) - Table III", rows, "grasp") + "\n")
     print(table("Length tip->grasp error (mm) - Table IV", rows, "len_mm", (("mean", np.mean), ("max", np.max)))

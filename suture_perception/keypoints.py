@@ -160,6 +160,15 @@ class Rings(list):
         return float(np.hypot(sg[1] - sg[0], sg[3] - sg[2]).max())
 
 
+def _segment_crossings(ha: np.ndarray, hb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Outline segments crossing a line, from the signed distances ``ha``, ``hb`` of their start and
+    end points from it: the indices of those whose ends lie on opposite sides (or whose start lies
+    on it), and for each the fraction of the way from start to end where it meets the line."""
+    hit = ((ha == 0) | (ha * hb < 0)).nonzero()[0]
+    ha, hb = ha[hit], hb[hit]
+    return hit, np.where(ha == 0, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
+
+
 def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi: float,
                    among: np.ndarray | None = None) -> list[Crossing]:
     """Crossings of the segment ``p + t d`` (unit ``d``, ``t_lo <= t <= t_hi``) with the closed outlines
@@ -170,12 +179,11 @@ def line_crossings(rings: Rings, p: np.ndarray, d: np.ndarray, t_lo: float, t_hi
     nxt = rings.next[idx]
     ha = d[0] * (rings.y[idx] - p[1]) - d[1] * (rings.x[idx] - p[0])
     hb = d[0] * (rings.y[nxt] - p[1]) - d[1] * (rings.x[nxt] - p[0])
-    hit = (ha == 0) | (ha * hb < 0)
-    if not hit.any():
+    hit, f = _segment_crossings(ha, hb)
+    if not len(hit):
         return []
-    idx, ha, hb = idx[hit], ha[hit], hb[hit]
+    idx = idx[hit]
     a, b = rings.points[idx], rings.points[rings.next[idx]]
-    f = np.where(ha == 0, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
     x = a + f[:, None] * (b - a)
     t = (x - p) @ d
     keep = (t >= t_lo) & (t <= t_hi)
@@ -318,11 +326,10 @@ def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, params
     px, py, nx, ny = (np.ascontiguousarray(v)[line] for v in (p[:, 0], p[:, 1], nrm[:, 0], nrm[:, 1]))
     ha = nx * (ends[2] - py) - ny * (ends[0] - px)
     hb = nx * (ends[3] - py) - ny * (ends[1] - px)
-    hit = ((ha == 0) | (ha * hb < 0)).nonzero()[0]
-    line, ha, hb = line[hit], ha[hit], hb[hit]
+    hit, f = _segment_crossings(ha, hb)
+    line = line[hit]
     pl, dl = p[line], nrm[line]
     a, b = ends[0:4:2, hit].T, ends[1:4:2, hit].T
-    f = np.where(ha == 0, 0.0, ha / np.where(ha == hb, 1.0, ha - hb))
     x = a + f[:, None] * (b - a)
     t = np.abs(np.einsum("ij,ij->i", x - pl, dl))
     good = (t >= min_gap) & (t <= max_gap)
