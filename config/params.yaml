@@ -4,7 +4,8 @@
 suture_perception:
   ros__parameters:
     binarize:
-      channel: max
+      channel: auto
+      auto_margin: 1.3
       polarity: dark
       kernel_px: 15
       eps: 8.0

@@ -13,7 +13,11 @@ The response used is a **relative black-hat** on one grey channel ``g``::
 * Dividing by ``C`` makes ``r`` a contrast ratio: dark scenes, over-exposure and soft shadows
   (multiplicative light changes) leave it unchanged. ``eps`` damps the noise of very dark pixels.
 * ``channel = "max"`` (max of B, G, R) keeps dark *red* vessels bright (their R is high) while a
-  blue-black/green-black/brown thread stays dark in every channel; ``"gray"`` is plain luminance.
+  blue-black/green-black/brown thread stays dark in every channel; ``"gray"`` is plain luminance,
+  ``"b"``, ``"g"``, ``"r"`` one colour channel. ``"auto"`` (``detect`` resolves it per detection,
+  ``choose_channel``) takes a colour channel instead of max only where the thread at the tip click
+  has a clearly higher contrast in it: a brightly dyed thread (violet, blue, green) on red tissue
+  is bright in B or G, hence in max, but dark in G or R.
 * ``polarity = "bright"`` detects a thread lighter than its surroundings (undyed, white) in the
   mirrored min of B, G, R (or luminance), where it is dark. Not automatic: specular highlights on
   tissue and on a dark thread's own core are bright, thin and frequent, so "the brighter of the two"
@@ -97,16 +101,22 @@ class Band:
 
 
 _CHUNK_BYTES = 1 << 19  # image rows taken at a time by ``gray_channel``: they stay in the cache
+_COLOUR_INDEX = {"b": 0, "g": 1, "r": 2}
+AUTO_CHANNELS = ("b", "g", "r", "max")  # the choices of ``binarize.channel: auto``
 
 
 def gray_channel(image: np.ndarray, channel: str, polarity: str = "dark") -> np.ndarray:
     """Single channel of the image's own dtype (uint8/uint16) in which the thread is dark: max of
-    B, G, R or luminance; for a ``bright`` thread (undyed, white) the mirror image of the min of
-    B, G, R or of the luminance (a white thread is bright in every channel, red tissue is not)."""
+    B, G, R, luminance or one colour channel (``b``, ``g``, ``r``); for a ``bright`` thread (undyed,
+    white) the mirror image of the min of B, G, R, of the luminance or of the colour channel (a
+    white thread is bright in every channel, red tissue is not). ``auto`` not resolved by ``detect``
+    (``choose_channel``), e.g. in a direct call of ``binarize``, is max."""
     bright = polarity == "bright"
     if image.ndim == 2:
         g = np.ascontiguousarray(image)
-    elif channel != "max":
+    elif channel in _COLOUR_INDEX:
+        g = cv2.extractChannel(image, _COLOUR_INDEX[channel])
+    elif channel == "gray":
         g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     else:
         # extractChannel: a third of the time of cv2.split on a full frame; a block of rows at a
@@ -258,14 +268,55 @@ def _clip_box(cx: float, cy: float, half: float, w: int, h: int) -> tuple[int, i
     return x0, y0, x1, y1
 
 
+def contrast_peak(r: np.ndarray, peak_pixels: int) -> float | np.ndarray:
+    """The ``peak_pixels``-th largest value of ``r`` (h, w) (the thread's own contrast), or of each
+    channel of ``r`` (h, w, c)."""
+    flat = r.reshape(1, -1) if r.ndim == 2 else r.reshape(-1, r.shape[2]).T.copy()  # a row per channel
+    if flat.size == 0:
+        raise InputError("tip click box is empty")
+    k = max(flat.shape[1] - int(peak_pixels), 0)
+    peak = np.partition(flat, k, axis=1)[:, k]
+    return float(peak[0]) if r.ndim == 2 else peak
+
+
+def choose_channel(image: np.ndarray, tip_click, params) -> str:
+    """The channel for ``binarize.channel: auto``: of ``AUTO_CHANNELS``, the one in which the thread
+    at the tip click stands out most, i.e. with the highest ``contrast_peak`` in the tip click's box
+    (``ccic.roi_size``); ``max`` unless another beats it by the factor ``binarize.auto_margin``.
+    A brightly dyed thread (violet, blue, green) on red tissue is bright in B or G and shows
+    little contrast in ``max``; one colour channel shows it far better. The contrasts are compared
+    at half resolution, as ``ImageDarkness.coarse`` has them (2x2 minimum, half the closing kernel,
+    a quarter of ``peak_pixels``), on the box plus one kernel only, all channels at once. A
+    single-channel image has only one choice (``max``)."""
+    b = params.binarize
+    if image.ndim == 2:
+        return "max"
+    h, w = image.shape[:2]
+    x0, y0, x1, y1 = _clip_box(tip_click[0], tip_click[1], params.ccic.roi_size / 2.0, w, h)
+    m = int(b.kernel_px)
+    cx0, cy0 = max(x0 - m, 0), max(y0 - m, 0)
+    cx1, cy1 = min(x1 + m, w), min(y1 + m, h)
+    cx1, cy1 = cx1 - (cx1 - cx0) % 2, cy1 - (cy1 - cy0) % 2  # even sides: exact halving below
+    crop = image[cy0:cy1, cx0:cx1]
+    if b.polarity == "bright":  # the thread dark in the mirror image (``gray_channel``)
+        crop = cv2.bitwise_not(crop)
+    planes = cv2.cvtColor(crop, cv2.COLOR_BGR2BGRA)  # B, G, R and their max: ``AUTO_CHANNELS``
+    cv2.insertChannel(gray_channel(crop, "max"), planes, 3)
+    # 2x2 minimum (as ``ImageDarkness.coarse``; OpenCV is faster on four channels): the minimum of
+    # the block from each pixel, taken at the even pixels
+    planes = cv2.erode(planes, np.ones((2, 2), np.uint8), anchor=(0, 0))
+    planes = cv2.resize(planes, ((cx1 - cx0) // 2, (cy1 - cy0) // 2), interpolation=cv2.INTER_NEAREST)
+    box = ((x0 - cx0) // 2, (y0 - cy0) // 2, (min(x1, cx1) - cx0 + 1) // 2, (min(y1, cy1) - cy0 + 1) // 2)
+    r = darkness(planes, m // 2 + 1, float(b.eps)).ratio(box)
+    peaks = contrast_peak(r, max(int(b.peak_pixels) // 4, 1))
+    best = int(np.argmax(peaks))
+    return AUTO_CHANNELS[best] if peaks[best] > b.auto_margin * peaks[-1] else "max"
+
+
 def threshold_level(r: ImageDarkness, box: tuple[int, int, int, int], params) -> tuple[float, float]:
     """(``t`` = ``max(min_contrast, threshold_frac * peak)``, floor ``max(min_contrast, floor_frac * peak)``),
-    ``peak`` the ``peak_pixels``-th largest ``r`` in the box."""
-    patch = r.ratio(box).ravel()
-    if patch.size == 0:
-        raise InputError("tip click box is empty")
-    k = max(patch.size - int(params.peak_pixels), 0)
-    peak = float(np.partition(patch, k)[k])
+    ``peak`` the ``contrast_peak`` of ``r`` in the box."""
+    peak = contrast_peak(r.ratio(box), params.peak_pixels)
     if peak < params.min_peak:
         raise NotFoundError(f"nothing near the tip click is darker than its surroundings by {params.min_peak:.0%}")
     return (max(params.min_contrast, params.threshold_frac * peak),

@@ -12,6 +12,7 @@ Raises ``InputError`` (bad input) or ``NotFoundError`` (no thread near the click
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -22,7 +23,7 @@ import numpy as np
 from . import baseline, ipdic
 from . import working_scale as scale_mod
 from . import ccic as ccic_mod
-from .binarize import Band, binarize, darkness_image
+from .binarize import Band, binarize, choose_channel, darkness_image
 from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
@@ -508,6 +509,12 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
     return fallback if fallback is not None and _broken_at_grasp(second, grasp_click) else second
 
 
+@functools.lru_cache(maxsize=16)
+def _with_channel(params, channel: str):
+    """``params`` with ``binarize.channel`` = ``channel`` (kept: a replace validates every parameter)."""
+    return params.replace(binarize__channel=channel)
+
+
 def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=None) -> DetectionResult:
     """Detect the thread: left half always, stereo stages when ``right`` and ``calib`` are given.
 
@@ -533,6 +540,8 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
         check_stereo_inputs(left.shape, right, calib)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
+    if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click
+        params = _with_channel(params, choose_channel(left, tip_click, params))
     factor = scale_mod.working_scale(left, tip_click, params)
     if factor > 1:  # a thread too wide for the paper's pixel sizes: run on reduced copies
         full, size = (left.shape[1], left.shape[0]), scale_mod.reduced_size(left.shape, factor)

@@ -39,8 +39,12 @@ class Spec:
 # Section -> name -> Spec. Paper symbols keep their paper names (eta_1, p_1, ...).
 SCHEMA: dict[str, dict[str, Spec]] = {
     "binarize": {
-        "channel": Spec(str, "Grey channel: max (of B, G, R; keeps red vessels bright) or gray (luminance).",
-                        choices=("max", "gray")),
+        "channel": Spec(str, "Grey channel: max (of B, G, R; keeps red vessels bright), gray (luminance), one "
+                        "colour channel (b, g, r) or auto (per detection, of b, g, r and max the one where the "
+                        "thread at the tip click has the highest contrast, max unless beaten by auto_margin: a "
+                        "brightly dyed thread).", choices=("max", "gray", "b", "g", "r", "auto")),
+        "auto_margin": Spec(float, "channel auto: another channel replaces max only when its contrast is this "
+                            "many times that of max.", 1.0, 10.0),
         "polarity": Spec(str, "Thread darker (dark: dyed threads) or lighter (bright: undyed/white threads) than "
                          "its surroundings.", choices=("dark", "bright")),
         "kernel_px": Spec(int, "Side of the closing kernel of the relative black-hat; > thread width (px).", 3, 101),

@@ -7,8 +7,9 @@ import pytest
 
 from left_scene import arc, centreline_distance, render
 from suture_perception import binarize as binarize_module
-from suture_perception.binarize import (binarize, clean_mask, darkness, darkness_image, gray_channel,
+from suture_perception.binarize import (binarize, choose_channel, clean_mask, darkness, darkness_image, gray_channel,
                                         threshold_level, well_composed)
+from suture_perception.detect import detect
 from suture_perception.errors import NotFoundError
 from suture_perception.params import load_params
 
@@ -62,6 +63,45 @@ def test_max_channel_is_taken_in_blocks_of_rows_exactly(params):
     g = np.pad(big[2:1031, 1:600].max(axis=2), ((0, 1), (0, 1)), mode="edge")
     g2 = g.reshape(515, 2, 300, 2).min(axis=(1, 3))
     np.testing.assert_array_equal(r.coarse().diff, darkness(g2, params.binarize.kernel_px // 2 + 1, 0.0).diff)
+
+
+def test_colour_channels_and_their_mirror_images():
+    img = np.random.default_rng(3).integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    for i, name in enumerate("bgr"):
+        np.testing.assert_array_equal(gray_channel(img, name), img[..., i])
+        np.testing.assert_array_equal(gray_channel(img, name, "bright"), 255 - img[..., i])
+    np.testing.assert_array_equal(gray_channel(img, "auto"), img.max(axis=2))  # not resolved by detect: max
+
+
+def _dyed_thread(colour) -> np.ndarray:
+    """A 3 px thread of BGR ``colour`` along ``arc()`` on red tissue (BGR 150, 160, 200)."""
+    img = np.full((600, 800, 3), (150, 160, 200), np.float32) + np.random.default_rng(1).normal(0, 3, (600, 800, 3))
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    cv2.polylines(img, [np.round(arc()).astype(np.int32)], False, colour, 3, cv2.LINE_AA)
+    return img
+
+
+@pytest.mark.parametrize("colour, channel", [((190, 110, 30), "r"), ((175, 50, 130), "g"), ((80, 150, 40), "r")])
+def test_auto_channel_finds_a_dyed_thread_that_max_misses(params, colour, channel):
+    # blue, violet, green on red tissue: bright in B or G (so in max), dark in R or G
+    img = _dyed_thread(colour)
+    curve = arc()
+    tip, grasp = curve[0] + (25, 30), curve[1200] + (0, 30)
+    auto = params.replace(binarize__channel="auto")
+    assert choose_channel(img, tip, auto) == channel
+    with pytest.raises(NotFoundError):                      # too little contrast in max
+        detect(img, tip, grasp, params.replace(binarize__channel="max", binarize__min_peak=0.4))
+    res = detect(img, tip, grasp, auto.replace(binarize__min_peak=0.4))
+    assert np.linalg.norm(res.left.tip - curve[0]) < 3.0
+    assert centreline_distance(res.left.grasp, curve).max() < 1.0
+
+
+def test_auto_channel_keeps_max_for_a_dark_thread_and_a_mono_image(params):
+    auto = params.replace(binarize__channel="auto")
+    img = render(arc(), width=3.0)
+    tip = arc()[0] + (25, 30)
+    assert choose_channel(img, tip, auto) == "max"
+    assert choose_channel(cv2.cvtColor(_dyed_thread((190, 110, 30)), cv2.COLOR_BGR2GRAY), tip, auto) == "max"
 
 
 def test_threshold_is_a_fraction_of_the_thread_contrast(params):

@@ -112,6 +112,15 @@ def test_designated_grasp_is_the_click_foot_on_the_centreline(scene_cache, scena
     assert d["length"] == pytest.approx(steps[:i].sum() + f * (steps[i] if i < len(steps) else 0.0), rel=1e-9)
 
 
+@pytest.mark.parametrize("scenario, dyed", [("1x", False), ("dyed", True)])
+def test_thread_colour_sets(scene_cache, scenario, dyed):
+    colour = np.asarray(scene_cache.get(scenario, 0).truth["thread_colour"])
+    if dyed:  # violet, blue or green: bright in one channel, dark in another
+        assert colour.max() > 0.25 > colour.min()
+    else:     # blue-black, green-black, dark brown, black: dark in every channel
+        assert colour.max() < 0.25
+
+
 def test_deterministic_from_seed(scene_cache):
     a = scene_cache.get("noisy_1x", 0)
     b = generate_scene("noisy_1x", 0)

@@ -3,7 +3,8 @@
 IV-A (left tip/grasp detection): ``1x``, ``2x``, ``noisy_1x``, ``noisy_2x``, ``dark``,
 ``strong``. IV-C (3D on a tilted tissue): ``tilted``. IV-D (lengths on cloth and tissue,
 132 mm shapes, self-intersection): ``cloth_15``, ``cloth_25``, ``cloth_40``, ``tissue_40``,
-``circle_132``, ``heart_132``, ``crossing``.
+``circle_132``, ``heart_132``, ``crossing``. Beyond the paper: ``dyed``, brightly dyed threads
+(violet, blue, green) on tissue and cloth.
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ class ScenarioSpec:
     shot_noise: tuple[float, float] = (1e-4, 3e-4)
     gain: tuple[float, float] = (1.0, 1.0)
     surface_tilt_deg: tuple[float, float] = (0.0, 10.0)
+    thread_colours: str = "dark"                   # dark | dyed (``scene.THREAD_COLOURS``)
 
 
 SCENARIOS: dict[str, ScenarioSpec] = {s.name: s for s in [
@@ -65,4 +67,6 @@ SCENARIOS: dict[str, ScenarioSpec] = {s.name: s for s in [
                  max_lift_mm=2.0),
     ScenarioSpec("crossing", "self-intersecting loop between the tip and the grasp point", shape="crossing",
                  tip_to_grasp_mm=(35.0, 55.0), grasp_to_entry_mm=(6.0, 15.0), lift_prob=0.0),
+    ScenarioSpec("dyed", "1X, violet, blue or green thread on tissue or cloth",
+                 backgrounds=TISSUES + ("cloth",), thread_colours="dyed"),
 ]}

@@ -36,12 +36,20 @@ THREAD_MARGIN_PX = 25.0   # whole thread at least this far inside both images
 TIP_MARGIN_PX = 45.0      # the tip at least this far from every border
 GRASP_WINDOW_PX = 100.0   # a click designates a centreline point within this arc of the intended one
 
-# BGR reflectance of dyed silk / braided polyester threads
-_THREAD_COLOURS = {
-    "blue_black": (0.13, 0.08, 0.06),
-    "green_black": (0.07, 0.11, 0.06),
-    "dark_brown": (0.05, 0.08, 0.14),
-    "black": (0.065, 0.065, 0.07),
+# BGR reflectance of the threads of each ``ScenarioSpec.thread_colours`` set: dark dyed silk / braided
+# polyester; brightly dyed sutures (violet polyglactin, blue polypropylene, green polyester)
+THREAD_COLOURS = {
+    "dark": {
+        "blue_black": (0.13, 0.08, 0.06),
+        "green_black": (0.07, 0.11, 0.06),
+        "dark_brown": (0.05, 0.08, 0.14),
+        "black": (0.065, 0.065, 0.07),
+    },
+    "dyed": {
+        "violet": (0.45, 0.15, 0.35),
+        "blue": (0.55, 0.3, 0.1),
+        "green": (0.25, 0.4, 0.15),
+    },
 }
 
 
@@ -135,10 +143,12 @@ def _rng(scenario: str, seed: int, stream: int = 0) -> np.random.Generator:
     return np.random.default_rng([zlib.crc32(scenario.encode()), int(seed), stream])
 
 
-def _thread_look(rng: np.random.Generator) -> ThreadLook:
-    name = list(_THREAD_COLOURS)[int(rng.integers(len(_THREAD_COLOURS)))]
+def _thread_look(rng: np.random.Generator, colours: str) -> ThreadLook:
+    """A random thread of the colour set ``colours`` (``THREAD_COLOURS``)."""
+    palette = THREAD_COLOURS[colours]
+    name = list(palette)[int(rng.integers(len(palette)))]
     return ThreadLook(
-        colour=np.clip(np.array(_THREAD_COLOURS[name]) * rng.uniform(0.8, 1.25, 3), 0, 1),
+        colour=np.clip(np.array(palette[name]) * rng.uniform(0.8, 1.25, 3), 0, 1),
         diameter=rng.uniform(0.20e-3, 0.35e-3), braid_pitch=rng.uniform(0.25e-3, 0.5e-3),
         braid_amp=rng.uniform(0.12, 0.3), braid_slant=rng.uniform(-0.6, 0.6), hl_amp=rng.uniform(0.06, 0.2),
         hl_offset=rng.uniform(-0.35, 0.35), hl_width=rng.uniform(0.25, 0.45),
@@ -172,7 +182,7 @@ class _World:
         self.scenario, self.seed = scenario, int(seed)
         rng = _rng(scenario, seed)
         self.rig = make_rig(rng, spec.magnification, spec.surface_tilt_deg)
-        self.look = _thread_look(rng)
+        self.look = _thread_look(rng, spec.thread_colours)
         self.radius = self.look.diameter / 2
         self.background = str(spec.backgrounds[int(rng.integers(len(spec.backgrounds)))])
         self.photo = _photometry(rng, spec)
