@@ -24,6 +24,10 @@ suture_perception:
       retry_hysteresis: 0.75
       rescue_hysteresis: 0.4
       rescue_min_ridge: 0.99
+      haze_percentile: 0.1
+      haze_max_range: 0.5
+      haze_min_peak: 0.65
+      haze_min_snr: 8.0
     contour:
       max_iterations: 50
       upsample: 2

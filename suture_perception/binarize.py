@@ -33,8 +33,15 @@ sides of the thread profile, so the mask's mid-line stays on the centreline. A h
 at the tip - out of the mask, while the local peak lets the threshold follow the thread where its
 contrast drops (over-exposure, highlights); the floor keeps texture and noise out. Holes from the
 thread's lighter core highlight are filled (below). With ``peak`` below ``min_peak`` there is no
-thread near the click (plain texture or sensor noise) -> NotFoundError. The coarse mask that
-selects the band (below) uses ``floor`` alone. ``detect`` repeats the left half once with
+thread near the click (plain texture or sensor noise) -> NotFoundError. Haze (smoke, a fogged
+lens: ``I -> a I + b``) lifts every grey level by ``b``, which a ratio does not cancel: ``r``
+shrinks by about ``a C / (a C + b)``; ``detect`` then repeats a failed detection on
+``remove_black_level`` copies of the images whose grey range is compressed that way
+(``haze_max_range``), their grey channel starting at zero again, with ``haze_min_peak`` for
+``min_peak`` (the removal lifts textures too), and only when the thread's contrast in grey levels,
+which the removal does not change, stands out of the image's noise (``noise_contrast``,
+``haze_min_snr``): a flat, noisy image has a compressed range too. The coarse mask that selects
+the band (below) uses ``floor`` alone. ``detect`` repeats the left half once with
 ``retry_floor_frac`` when the thread found does not reach the grasp click; that pass is meant to
 use hysteresis too (``retry_hysteresis``, below).
 
@@ -132,6 +139,31 @@ def gray_channel(image: np.ndarray, channel: str, polarity: str = "dark") -> np.
             pick(o, cv2.extractChannel(block, 1, dst=other), dst=o)
             pick(o, cv2.extractChannel(block, 2, dst=other), dst=o)
     return cv2.bitwise_not(g) if bright else g
+
+
+def remove_black_level(image: np.ndarray, params) -> np.ndarray | None:
+    """The image with its black level taken off every channel (saturating), or ``None`` when it
+    does not look hazy or ``binarize.haze_percentile`` is 0. The black level ``L`` and the white
+    level ``W`` are that percentile of the grey channel (``gray_channel``, every second row and
+    column) from below and from above; the grey channel drops by ``L``, so that an additive haze
+    offset is removed and ``r`` measures the contrast above the darkest part of the scene again.
+    Hazy means a compressed range: ``(W - L) / W``, the largest ``r`` the image can hold, at most
+    ``binarize.haze_max_range`` (haze ``a I + b`` turns a range ``L0..W0`` into ``a (W0 - L0) /
+    (a W0 + b)``: 0.53 for ``0.4 I + 90`` on a full range, less on a scene with no black or no
+    white). A clear scene with a high black level keeps its image: the removal would lift the
+    contrast of every texture near a stray click over the thresholds, not only the thread's."""
+    b = params.binarize
+    if b.haze_percentile <= 0:
+        return None
+    g = gray_channel(image[::2, ::2], b.channel, b.polarity).ravel()
+    k = min(int(b.haze_percentile / 100.0 * g.size), g.size - 1)
+    part = np.partition(g, (k, g.size - 1 - k))
+    level, white = float(part[k]), float(part[g.size - 1 - k])
+    if level == 0 or white - level > b.haze_max_range * white:
+        return None
+    # the grey channel of a bright thread is mirrored: its black level is the image's white level
+    op = cv2.add if b.polarity == "bright" else cv2.subtract
+    return op(image, (level,) * 4)
 
 
 @dataclass
@@ -311,6 +343,22 @@ def choose_channel(image: np.ndarray, tip_click, params) -> str:
     peaks = contrast_peak(r, max(int(b.peak_pixels) // 4, 1))
     best = int(np.argmax(peaks))
     return AUTO_CHANNELS[best] if peaks[best] > b.auto_margin * peaks[-1] else "max"
+
+
+def noise_contrast(image: np.ndarray, tip_click, params) -> float:
+    """The thread's black-hat contrast in grey levels at the tip click (the ``peak_pixels``-th
+    largest ``closing(g) - g`` in its box, ``ccic.roi_size``) over the noise of the grey channel
+    ``g`` there (robust: ``1.4826 median |g(x + 1) - g(x)| / sqrt(2)``, at least one grey level).
+    Taking a black level off (``remove_black_level``) changes neither (but for pixels under the
+    level, clipped at 0), while it lifts the relative darkness ``r`` of plain sensor noise as
+    much as a thread's: noise peaks at about 5 times its own level in a box of 200 x 200 pixels."""
+    h, w = image.shape[:2]
+    box = _clip_box(tip_click[0], tip_click[1], params.ccic.roi_size / 2.0, w, h)
+    d = ImageDarkness(image, params).box(box)
+    g = d.closed.astype(np.int32) - d.diff               # the grey channel of the box
+    step = 257.0 if image.dtype == np.uint16 else 1.0
+    noise = max(1.4826 / np.sqrt(2.0) * float(np.median(np.abs(np.diff(g, axis=1)))), step)
+    return contrast_peak(d.diff.astype(np.float32), params.binarize.peak_pixels) / noise
 
 
 def threshold_level(r: ImageDarkness, box: tuple[int, int, int, int], params) -> tuple[float, float]:

@@ -23,7 +23,7 @@ import numpy as np
 from . import baseline, ipdic
 from . import working_scale as scale_mod
 from . import ccic as ccic_mod
-from .binarize import Band, binarize, choose_channel, darkness_image
+from .binarize import Band, binarize, choose_channel, darkness_image, noise_contrast, remove_black_level
 from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
@@ -520,6 +520,12 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
 
     ``prior`` (a previous ``DetectionResult``/``LeftDetection`` or ``{"tip": ..., "grasp": ...}``)
     replaces missing clicks: the previous tip is used as the tip click (paper Fig. 9).
+    A detection that finds no thread is repeated once with the black level removed from each
+    image whose grey range is compressed (``binarize.remove_black_level``: haze), when
+    ``binarize.haze_percentile`` > 0 and one of them is, and when the thread's contrast at the tip
+    click in grey levels is ``binarize.haze_min_snr`` times the noise there (``noise_contrast``);
+    that repeat needs the thread's contrast near the tip click to reach ``binarize.haze_min_peak``
+    instead of ``min_peak``.
     Raises ``InputError`` for bad input and ``NotFoundError`` when no thread is found.
     ``timing`` holds computation time per stage and ``total_s``.
     """
@@ -551,16 +557,36 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
         if right is not None:
             right, calib = scale_mod.reduce_image(right, size), scale_mod.reduced_calibration(calib, size)
     _tick(timing, "scale_s", t0)
-    left_det = detect_left(left, tip_click, grasp_click, params, timing)
-    result = DetectionResult(left=left_det, timing=timing)
-    # -- stereo stages (Sec. III-B/C) slot in here, after the left stages, when right/calib are given --
-    if right is not None:
-        detect_stereo(result, right, calib, params, timing, left.shape)
+    try:
+        result = _detect_pair(left, right, calib, tip_click, grasp_click, params, timing)
+    except NotFoundError:
+        # haze lifts the grey levels and the thread's relative darkness drops under the thresholds:
+        # once more on the hazy images with their black level removed (module binarize, "Threshold")
+        t = time.perf_counter()
+        clear = [None if im is None else remove_black_level(im, params) for im in (left, right)]
+        if all(im is None for im in clear):
+            raise
+        left, right = (im if c is None else c for im, c in zip((left, right), clear))
+        if noise_contrast(left, tip_click, params) < params.binarize.haze_min_snr:  # sensor noise, no thread
+            raise
+        _tick(timing, "binarize_s", t)
+        # the removal lifts the contrast of textures too (stray clicks): a thread must stand out more
+        strict = params.replace(binarize__min_peak=params.binarize.haze_min_peak)
+        result = _detect_pair(left, right, calib, tip_click, grasp_click, strict, timing)
     if factor > 1:
         t = time.perf_counter()
         scale_mod.result_to_original(result, full, size, factor)
         _tick(timing, "scale_s", t)
     timing["total_s"] = time.perf_counter() - t0
+    return result
+
+
+def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dict) -> DetectionResult:
+    """Left half, then the stereo half when ``right`` is given, on validated inputs."""
+    result = DetectionResult(left=detect_left(left, tip_click, grasp_click, params, timing), timing=timing)
+    # -- stereo stages (Sec. III-B/C) slot in here, after the left stages, when right/calib are given --
+    if right is not None:
+        detect_stereo(result, right, calib, params, timing, left.shape)
     return result
 
 

@@ -68,6 +68,19 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                          "(a long faded stretch; >= retry_hysteresis = no third pass).", 0.1, 1.0),
         "rescue_min_ridge": Spec(float, "The third pass stands only when this share of its key point chain runs "
                                         "on a thread-wide darkness ridge.", 0.0, 1.0),
+        "haze_percentile": Spec(float, "A detection that finds no thread is repeated with a hazy image's black level "
+                                       "(this percentile of its grey channel) subtracted (0 = no repeat).",
+                                0.0, 50.0),
+        "haze_max_range": Spec(float, "That repeat takes off an image's black level L only when its grey range "
+                                      "(W - L) / W, W its white level (the same percentile from above), is at most "
+                                      "this: a hazy, compressed range, not a clear scene with a high black level.",
+                               0.0, 1.0),
+        "haze_min_peak": Spec(float, "min_peak of that repeat: the removal also lifts the contrast of textures "
+                                     "near a stray click (to about 0.4-0.55), a hazy thread's comes back near its "
+                                     "clear value.", 0.0, 1.0),
+        "haze_min_snr": Spec(float, "That repeat runs only when the thread's contrast at the tip click in grey "
+                                    "levels (closing - grey) is at least this many times the grey channel's noise "
+                                    "there: the removal lifts the relative darkness of sensor noise too.", 0.0, 1000.0),
     },
     "contour": {
         "max_iterations": Spec(int, "Layer 3: cap on layer-2 repetitions (Alg. 2 step 3).", 1, 1000),

@@ -8,7 +8,7 @@ import pytest
 from left_scene import arc, centreline_distance, render
 from suture_perception import binarize as binarize_module
 from suture_perception.binarize import (binarize, choose_channel, clean_mask, darkness, darkness_image, gray_channel,
-                                        threshold_level, well_composed)
+                                        noise_contrast, remove_black_level, threshold_level, well_composed)
 from suture_perception.detect import detect
 from suture_perception.errors import NotFoundError
 from suture_perception.params import load_params
@@ -29,6 +29,43 @@ def test_darkness_is_a_contrast_ratio_unchanged_by_exposure():
     np.testing.assert_allclose(dim[on[:, 1], on[:, 0]], bright[on[:, 1], on[:, 0]], atol=0.03)
     assert bright[on[:, 1], on[:, 0]].min() > 0.6          # the thread: ~80 % darker than around it
     assert np.median(bright) < 0.02                         # flat background: no response
+
+
+def test_black_level_removal_restores_the_contrast_haze_takes(params):
+    """Haze (``0.3 I + 120``) more than halves the ratio on the thread, below ``min_peak``; with the
+    black level removed the thread is at least as dark relative to its surroundings as before."""
+    curve = arc()
+    img = render(curve, width=3.0, noise=0.0)
+    on = np.round(curve[::50]).astype(int)
+
+    def ratio(im):
+        return darkness(gray_channel(im, "max"), 15, params.binarize.eps).ratio((0, 0, 800, 600))[on[:, 1], on[:, 0]]
+
+    hazy = cv2.convertScaleAbs(img, alpha=0.3, beta=120)
+    assert ratio(hazy).max() < params.binarize.min_peak < 0.5 * ratio(img).min()
+    assert ratio(remove_black_level(hazy, params)).min() >= ratio(img).min()
+
+
+def test_black_level_is_kept_on_a_clear_scene_with_a_wide_range(params):
+    """A clear, bright scene (``1.2 I + 50``: its black level near 100, its white saturated) spans
+    more than half its white level: its image is kept; the same scene in haze (``0.3 I + 120``,
+    compressed under half its white level) loses its black level."""
+    img = render(arc(), width=3.0, noise=0.0)
+    bright = cv2.convertScaleAbs(img, alpha=1.2, beta=50)
+    floor, white = np.percentile(bright.max(axis=2), [0.1, 99.9])
+    assert floor > 90 and white - floor > params.binarize.haze_max_range * white
+    assert remove_black_level(bright, params) is None
+    assert remove_black_level(cv2.convertScaleAbs(img, alpha=0.3, beta=120), params) is not None
+
+
+def test_plain_noise_stands_out_of_itself_alike_at_any_level_and_a_thread_far_more(params):
+    """``noise_contrast`` of plain noise: about 5 whatever its sigma (under ``haze_min_snr``); a
+    thread's contrast in grey levels is many times the noise beside it."""
+    rng = np.random.default_rng(2)
+    for sigma in (3.0, 8.0, 20.0):
+        noise = np.clip(128 + rng.normal(0, sigma, (300, 300)), 0, 255).astype(np.uint8)
+        assert 4.0 < noise_contrast(noise, (150, 150), params) < 6.5 < params.binarize.haze_min_snr
+    assert noise_contrast(render(arc(), noise=4.0), arc()[0] + (25, 30), params) > 3 * params.binarize.haze_min_snr
 
 
 def test_max_channel_keeps_a_red_vessel_bright_and_a_black_thread_dark():
@@ -89,8 +126,10 @@ def test_auto_channel_finds_a_dyed_thread_that_max_misses(params, colour, channe
     tip, grasp = curve[0] + (25, 30), curve[1200] + (0, 30)
     auto = params.replace(binarize__channel="auto")
     assert choose_channel(img, tip, auto) == channel
-    with pytest.raises(NotFoundError):                      # too little contrast in max
-        detect(img, tip, grasp, params.replace(binarize__channel="max", binarize__min_peak=0.4))
+    # too little contrast in max, without the black level repeat (the flat red tissue's range looks hazy)
+    plain_max = params.replace(binarize__channel="max", binarize__min_peak=0.4, binarize__haze_percentile=0.0)
+    with pytest.raises(NotFoundError):
+        detect(img, tip, grasp, plain_max)
     res = detect(img, tip, grasp, auto.replace(binarize__min_peak=0.4))
     assert np.linalg.norm(res.left.tip - curve[0]) < 3.0
     assert centreline_distance(res.left.grasp, curve).max() < 1.0

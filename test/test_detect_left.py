@@ -92,6 +92,26 @@ def test_blank_and_noise_images_have_no_thread(params):
             detect(img, (250, 200), (300, 250), params)
 
 
+def test_noise_is_no_hazy_thread_but_a_hazy_mono_thread_is_found(params):
+    """Flat grey with noise N(0, 8) has a compressed grey range, like haze: with its black level
+    removed (the haze repeat) the noise is as dark relative to its surroundings as a thread, but
+    its contrast in grey levels stays about 5 times its noise (``binarize.noise_contrast``), under
+    ``haze_min_snr``. A mono thread in haze (``0.3 I + 120``) stands out far more: found."""
+    noise = np.clip(140 + np.random.default_rng(0).normal(0, 8, (400, 500)), 0, 255).astype(np.uint8)
+    clicks = (250, 200), (300, 250)
+    detect(noise, *clicks, params.replace(binarize__haze_min_snr=0.0))     # a "thread" in plain noise
+    with pytest.raises(NotFoundError):
+        detect(noise, *clicks, params)
+    curve = arc()
+    hazy = cv2.convertScaleAbs(cv2.cvtColor(render(curve, seed=5), cv2.COLOR_BGR2GRAY), alpha=0.3, beta=120)
+    tip, grasp = curve[0] + [20.0, 20.0], _normal_click(curve, 900, 30.0)
+    with pytest.raises(NotFoundError):
+        detect(hazy, tip, grasp, params.replace(binarize__haze_percentile=0.0))
+    res = detect(hazy, tip, grasp, params)
+    assert np.linalg.norm(res.left.tip - curve[0]) < 3.0
+    assert centreline_distance(res.left.keypoints, curve).mean() < 1.0
+
+
 def test_sudden_drop_uses_the_previous_tip(params):
     """Fig. 9: the tip moves ~120 px; the previous detection is the tip click."""
     curve = arc()

@@ -231,3 +231,37 @@ def test_bright_thread_polarity(scene_cache, params):
     assert got == ref
     with pytest.raises(NotFoundError):  # the dark default finds nothing dark and thin at the negative's tip
         detect(neg_l, *clicks, params, right=neg_r, calib=scene.calib)
+
+
+def test_hazy_pair_is_detected_after_its_black_level_is_removed(scene_cache, params):
+    """Strong haze (``0.4 I + 90`` on both images) drops the thread's relative darkness under
+    ``binarize.min_peak``: no detection, unless the failed detection is repeated with each image's
+    black level removed (``binarize.haze_percentile``), which finds the thread as in the clear pair."""
+    import cv2
+
+    scene = scene_cache.get("cloth_25", 0)
+    tr = scene.truth
+    clicks = tr["clicks"]["tip"], tr["clicks"]["grasp"]
+    left, right = (cv2.convertScaleAbs(im, alpha=0.4, beta=90) for im in (scene.left, scene.right))
+    with pytest.raises(NotFoundError):
+        detect(left, *clicks, params.replace(binarize__haze_percentile=0.0), right=right, calib=scene.calib)
+    res = detect(left, *clicks, params, right=right, calib=scene.calib)
+    assert np.linalg.norm(res.tip_right - tr["tip_right"]) < 8.0
+    assert np.linalg.norm(res.grasp_right - tr["grasp_right"]) < 9.0
+    true_len = tr["length_tip_to_grasp"]
+    assert abs(res.length - true_len) / true_len < 0.05
+
+
+def test_hazy_off_thread_clicks_fail_despite_the_black_level_repeat(scene_cache, params):
+    """Clicks beside the thread on a hazy pair (dark seed 1, ``0.4 I + 90``): the black level's
+    removal lifts the texture there to about 0.47 of its surroundings, over ``min_peak``; the
+    repeat's own ``haze_min_peak`` keeps it from becoming a detection."""
+    import cv2
+
+    scene = scene_cache.get("dark", 1)
+    left, right = (cv2.convertScaleAbs(im, alpha=0.4, beta=90) for im in (scene.left, scene.right))
+    clicks = np.array([152.0, 534.3]), np.array([101.4, 519.0])
+    loose = params.replace(binarize__haze_min_peak=params.binarize.min_peak)
+    detect(left, *clicks, loose, right=right, calib=scene.calib)
+    with pytest.raises(NotFoundError):
+        detect(left, *clicks, params, right=right, calib=scene.calib)
