@@ -584,7 +584,6 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
 def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dict) -> DetectionResult:
     """Left half, then the stereo half when ``right`` is given, on validated inputs."""
     result = DetectionResult(left=detect_left(left, tip_click, grasp_click, params, timing), timing=timing)
-    # -- stereo stages (Sec. III-B/C) slot in here, after the left stages, when right/calib are given --
     if right is not None:
         detect_stereo(result, right, calib, params, timing, left.shape)
     return result

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -75,8 +76,6 @@ def test_cli_stereo_json_and_overlays(scene_dir, capsys):
     assert set(doc["grasp_pose"]) == {"position", "orientation"}
     assert np.linalg.norm(np.array(doc["grasp_right"]) - truth["grasp_right"]) < 9.0
     assert abs(doc["length"] - truth["length_tip_to_grasp"]) / truth["length_tip_to_grasp"] < 0.02
-    import cv2
-
     ov = cv2.imread(str(out))
     assert ov.shape[1] == 2 * 1536  # both images side by side
     assert cv2.imread(str(d / "ov_3d.png")) is not None
@@ -93,8 +92,6 @@ def test_cli_stereo_with_camera_info_files(scene_dir, capsys):
 def test_cli_stereo_with_opencv_sample_files(scene_dir, tmp_path, capsys):
     """The layout of OpenCV's stereo_calib sample: intrinsics.yml (M1, D1, M2, D2) and extrinsics.yml
     (R, T, ...), no image size (taken from the images): the same result as the one-file rig."""
-    import cv2
-
     from suture_perception.calibration import StereoCalibration
 
     d, truth = scene_dir
@@ -187,7 +184,6 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
     """A stretch of the right thread faded to 60 % of its contrast breaks the right mask (the left
     one is whole): the right tip search runs again with the retry threshold
     (``ipdic.retry_outline_ratio``) and the right outline covers the thread again."""
-    import cv2
     from scipy.spatial import cKDTree
 
     from test_ipdic import _background, _draw, _rig, _thread
@@ -218,8 +214,6 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
 def test_bright_thread_polarity(scene_cache, params):
     """``binarize.polarity: bright`` finds a thread lighter than its surroundings: on the negative of a
     scene (a light thread on dark tissue) it sees exactly what ``dark`` sees on the scene itself."""
-    import cv2
-
     scene = scene_cache.get("1x", 3)
     tr = scene.truth
     clicks = tr["clicks"]["tip"], tr["clicks"]["grasp"]
@@ -237,8 +231,6 @@ def test_hazy_pair_is_detected_after_its_black_level_is_removed(scene_cache, par
     """Strong haze (``0.4 I + 90`` on both images) drops the thread's relative darkness under
     ``binarize.min_peak``: no detection, unless the failed detection is repeated with each image's
     black level removed (``binarize.haze_percentile``), which finds the thread as in the clear pair."""
-    import cv2
-
     scene = scene_cache.get("cloth_25", 0)
     tr = scene.truth
     clicks = tr["clicks"]["tip"], tr["clicks"]["grasp"]
@@ -256,8 +248,6 @@ def test_hazy_off_thread_clicks_fail_despite_the_black_level_repeat(scene_cache,
     """Clicks beside the thread on a hazy pair (dark seed 1, ``0.4 I + 90``): the black level's
     removal lifts the texture there to about 0.47 of its surroundings, over ``min_peak``; the
     repeat's own ``haze_min_peak`` keeps it from becoming a detection."""
-    import cv2
-
     scene = scene_cache.get("dark", 1)
     left, right = (cv2.convertScaleAbs(im, alpha=0.4, beta=90) for im in (scene.left, scene.right))
     clicks = np.array([152.0, 534.3]), np.array([101.4, 519.0])
