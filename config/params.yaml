@@ -5,7 +5,8 @@ suture_perception:
   ros__parameters:
     binarize:
       channel: auto
-      auto_margin: 1.3
+      auto_margin: 1.2
+      auto_clip_gap: 0.1
       polarity: dark
       kernel_px: 15
       eps: 8.0
@@ -20,6 +21,7 @@ suture_perception:
       max_hole_area: 40.0
       max_hole_width: 3.0
       min_blob_area: 12.0
+      max_mask_share: 0.3
       hysteresis: 1.0
       retry_hysteresis: 0.75
       rescue_hysteresis: 0.4
@@ -69,6 +71,7 @@ suture_perception:
       min_crossing_angle: 5.0
       search_window_px: 160
       search_step_px: 80.0
+      max_windows: 12
       tip_epipolar_px: 10.0
       corr_arc_px: 300.0
       corr_samples: 64

@@ -319,7 +319,10 @@ def choose_channel(image: np.ndarray, tip_click, params) -> str:
     little contrast in ``max``; one colour channel shows it far better. The contrasts are compared
     at half resolution, as ``ImageDarkness.coarse`` has them (2x2 minimum, half the closing kernel,
     a quarter of ``peak_pixels``), on the box plus one kernel only, all channels at once. A
-    single-channel image has only one choice (``max``)."""
+    single-channel image has only one choice (``max``). A colour channel clipped at its top level
+    on a share of the box more than ``binarize.auto_clip_gap`` below max's is left out: over-exposed
+    tissue is flat white in max, the thread dark against it, while a channel that clips less
+    there shows the tissue's texture and highlights with a contrast close to the thread's."""
     b = params.binarize
     if image.ndim == 2:
         return "max"
@@ -332,8 +335,14 @@ def choose_channel(image: np.ndarray, tip_click, params) -> str:
     crop = image[cy0:cy1, cx0:cx1]
     if b.polarity == "bright":  # the thread dark in the mirror image (``gray_channel``)
         crop = cv2.bitwise_not(crop)
+    grey = gray_channel(crop, "max")
     planes = cv2.cvtColor(crop, cv2.COLOR_BGR2BGRA)  # B, G, R and their max: ``AUTO_CHANNELS``
-    cv2.insertChannel(gray_channel(crop, "max"), planes, 3)
+    cv2.insertChannel(grey, planes, 3)
+    # share of each channel clipped at its top level (none in a colour channel where max has none)
+    top = float(np.iinfo(grey.dtype).max)
+    clipped = np.zeros(4)
+    if cv2.countNonZero(cv2.compare(grey, top, cv2.CMP_GE)) > b.auto_clip_gap * grey.size:
+        clipped = np.array(cv2.mean(cv2.compare(planes, np.full(4, top), cv2.CMP_GE))) / 255.0
     # 2x2 minimum (as ``ImageDarkness.coarse``; OpenCV is faster on four channels): the minimum of
     # the block from each pixel, taken at the even pixels
     planes = cv2.erode(planes, np.ones((2, 2), np.uint8), anchor=(0, 0))
@@ -341,6 +350,7 @@ def choose_channel(image: np.ndarray, tip_click, params) -> str:
     box = ((x0 - cx0) // 2, (y0 - cy0) // 2, (min(x1, cx1) - cx0 + 1) // 2, (min(y1, cy1) - cy0 + 1) // 2)
     r = darkness(planes, m // 2 + 1, float(b.eps)).ratio(box)
     peaks = contrast_peak(r, max(int(b.peak_pixels) // 4, 1))
+    peaks[:3][clipped[:3] < clipped[3] - b.auto_clip_gap] = -np.inf  # texture that max clips away
     best = int(np.argmax(peaks))
     return AUTO_CHANNELS[best] if peaks[best] > b.auto_margin * peaks[-1] else "max"
 
@@ -521,7 +531,11 @@ def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size:
 
 def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, int, int, int]) -> Band:
     """The fine stage of ``binarize``: the thresholded, upsampled and cleaned mask of the band ``box``
-    of ``r`` for the threshold ``t`` and floor ``floor`` of ``band_extent``."""
+    of ``r`` for the threshold ``t`` and floor ``floor`` of ``band_extent``. Raises ``NotFoundError``
+    when the mask covers more than ``binarize.max_mask_share`` of the band: a thread is thin, and
+    its band is its bounding box plus ``band_margin`` (a straight 12 px thread along the image axes,
+    the widest at the working scale, covers about 27 %); texture at the clicks (cloth, tissue at a
+    low threshold) covers more, and its thousands of pieces would cost seconds in every later stage."""
     b = params.binarize
     s = int(params.contour.upsample)
     band_r = r.ratio(box)
@@ -538,6 +552,10 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
         up = qc if s == 1 else cv2.resize(qc, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
         crop = mask[cy0 * s:cy1 * s, cx0 * s:cx1 * s]  # a view: dilated into and cleaned in place
         cv2.dilate((up > 1.0).view(np.uint8), np.ones((3, 3), np.uint8), dst=crop)
+        share = cv2.countNonZero(crop) / mask.size
+        if share > b.max_mask_share:  # before the cleaning, whose cost grows with the pieces of texture
+            raise NotFoundError(f"the clicks are on texture, not on a thread: the mask covers {share:.0%} of "
+                                "the band around them")
         well_composed(clean_mask(crop, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s))
     return Band(mask=mask, darkness=band_r, x0=box[0], y0=box[1], scale=s, threshold=t)
 

@@ -192,18 +192,31 @@ def equal_arc_width(piece: np.ndarray, k: int, reach: float, s: np.ndarray | Non
     return float(np.linalg.norm(np.array([x[0] - x[1], y[0] - y[1]])))
 
 
+def contour_boxes(contours: list[np.ndarray]) -> np.ndarray:
+    """(n, 4) bounding boxes ``(u_min, v_min, u_max, v_max)`` of non-empty contours, in one pass."""
+    if not contours:
+        return np.zeros((0, 4))
+    pts = np.concatenate(contours)
+    starts = np.cumsum([0] + [len(c) for c in contours[:-1]])
+    return np.hstack([np.minimum.reduceat(pts, starts), np.maximum.reduceat(pts, starts)])
+
+
 def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, float],
-                   click: np.ndarray, params, scale: int) -> list[Candidate]:
+                   click: np.ndarray, params, scale: int, boxes: np.ndarray | None = None) -> list[Candidate]:
     """Algorithm 2 step 4-5: every candidate piece in the RoI with its tip and penalty.
 
     Which of two ends of one thread is the tip is decided with the grasp click as well, by
-    ``detect`` (``_choose_hypothesis``), not here.
+    ``detect`` (``_choose_hypothesis``), not here. ``boxes``: the ``contour_boxes`` of
+    ``contours``, to skip the contours outside the RoI at once (many RoIs on one band of texture).
     """
     x0, y0, x1, y1 = roi
     cp = params.ccic
     min_angle = np.radians(cp.min_tip_angle)
     out: list[Candidate] = []
-    for ci, pts in enumerate(contours):
+    near = range(len(contours)) if boxes is None else np.flatnonzero(
+        (boxes[:, 2] >= x0) & (boxes[:, 0] < x1) & (boxes[:, 3] >= y0) & (boxes[:, 1] < y1))
+    for ci in near:
+        ci, pts = int(ci), contours[ci]
         inside = (pts[:, 0] >= x0) & (pts[:, 0] < x1) & (pts[:, 1] >= y0) & (pts[:, 1] < y1)
         if not inside.any():
             continue

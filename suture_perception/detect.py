@@ -520,6 +520,9 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
 
     ``prior`` (a previous ``DetectionResult``/``LeftDetection`` or ``{"tip": ..., "grasp": ...}``)
     replaces missing clicks: the previous tip is used as the tip click (paper Fig. 9).
+    With ``binarize.channel: auto`` a colour channel chosen by ``choose_channel`` that finds no
+    thread gives way to max (the channel's statistic is taken at the tip click only, and compressed
+    images add chroma artefacts to it).
     A detection that finds no thread is repeated once with the black level removed from each
     image whose grey range is compressed (``binarize.remove_black_level``: haze), when
     ``binarize.haze_percentile`` > 0 and one of them is, and when the thread's contrast at the tip
@@ -546,8 +549,10 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
         check_stereo_inputs(left.shape, right, calib)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
-    if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click
-        params = _with_channel(params, choose_channel(left, tip_click, params))
+    options = [params]
+    if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click; max next
+        options = [_with_channel(params, c) for c in dict.fromkeys((choose_channel(left, tip_click, params), "max"))]
+    params = options[0]
     factor = scale_mod.working_scale(left, tip_click, params)
     if factor > 1:  # a thread too wide for the paper's pixel sizes: run on reduced copies
         full, size = (left.shape[1], left.shape[0]), scale_mod.reduced_size(left.shape, factor)
@@ -558,7 +563,7 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
             right, calib = scale_mod.reduce_image(right, size), scale_mod.reduced_calibration(calib, size)
     _tick(timing, "scale_s", t0)
     try:
-        result = _detect_pair(left, right, calib, tip_click, grasp_click, params, timing)
+        result = _detect_channels(left, right, calib, tip_click, grasp_click, options, timing)
     except NotFoundError:
         # haze lifts the grey levels and the thread's relative darkness drops under the thresholds:
         # once more on the hazy images with their black level removed (module binarize, "Threshold")
@@ -571,14 +576,26 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
             raise
         _tick(timing, "binarize_s", t)
         # the removal lifts the contrast of textures too (stray clicks): a thread must stand out more
-        strict = params.replace(binarize__min_peak=params.binarize.haze_min_peak)
-        result = _detect_pair(left, right, calib, tip_click, grasp_click, strict, timing)
+        strict = [o.replace(binarize__min_peak=o.binarize.haze_min_peak) for o in options]
+        result = _detect_channels(left, right, calib, tip_click, grasp_click, strict, timing)
     if factor > 1:
         t = time.perf_counter()
         scale_mod.result_to_original(result, full, size, factor)
         _tick(timing, "scale_s", t)
     timing["total_s"] = time.perf_counter() - t0
     return result
+
+
+def _detect_channels(left, right, calib, tip_click, grasp_click, options: list, timing: dict) -> DetectionResult:
+    """``_detect_pair`` with the first parameter set of ``options`` (they differ in ``binarize.channel``)
+    that finds the thread; the first one's ``NotFoundError`` when none does."""
+    first = None
+    for params in options:
+        try:
+            return _detect_pair(left, right, calib, tip_click, grasp_click, params, timing)
+        except NotFoundError as exc:
+            first = exc if first is None else first
+    raise first
 
 
 def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dict) -> DetectionResult:

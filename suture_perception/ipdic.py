@@ -439,7 +439,10 @@ def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.
         cut = ((ex0 <= 0 < bx0) or (ey0 <= 0 < by0) or (ex1 >= bx1 - bx0 and bx1 < w)
                or (ey1 >= by1 - by0 and by1 < h))
         if not cut or r is source:
-            band = band_mask(r, params, t, floor, extent)
+            try:
+                band = band_mask(r, params, t, floor, extent)
+            except NotFoundError:  # texture in this window
+                return None
             return replace(band, x0=band.x0 + bx0, y0=band.y0 + by0)
     return None
 
@@ -457,9 +460,31 @@ def _touches_border(contour: np.ndarray, box: tuple[int, int, int, int], shape: 
                 or (x1 < w and u.max() > x1 - 2.5) or (y1 < h and v.max() > y1 - 2.5))
 
 
+class _PointSet:
+    """Points seen so far, with a vectorised nearness test (texture: thousands of tip candidates)."""
+
+    def __init__(self) -> None:
+        self._pts = np.empty((64, 2))
+        self._n = 0
+
+    def near(self, p: np.ndarray, radius: float) -> bool:
+        d = self._pts[:self._n] - p
+        return bool(np.any(np.einsum("ij,ij->i", d, d) < radius * radius))
+
+    def add(self, p: np.ndarray) -> None:
+        if self._n == len(self._pts):
+            self._pts = np.vstack([self._pts, np.empty_like(self._pts)])
+        self._pts[self._n] = p
+        self._n += 1
+
+
 def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                    geometry: StereoGeometry | None = None) -> RightThread:
     """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
+
+    The sliding windows are taken in order along the epipolar curve, at most ``ipdic.max_windows``
+    of them (a thread gives one to six; texture crossing the curve gives dozens, each costing a
+    pass over the image); a window inside a band already traced reuses it.
 
     Raises ``NotFoundError`` when no candidate along the epipolar curve correlates with the
     left thread by at least ``ipdic.min_correlation``.
@@ -476,13 +501,13 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     line = calib.epipolar_line(left.tip)
     half = ip.search_window_px / 2.0
     best: tuple[float, RightThread] | None = None
-    seen_tips: list[np.ndarray] = []
-    bands_done: list[tuple[Band, list[np.ndarray]]] = []
+    seen_tips = _PointSet()
+    bands_done: list[tuple[Band, list[np.ndarray], np.ndarray]] = []
     scores: list = []
     shape = source.shape
     box = _search_crop(centres, left, int(ip.search_window_px), shape)
     crop = source if box == (0, 0, shape[1], shape[0]) else source.view(box)
-    for c in centres:
+    for c in centres[:ip.max_windows]:  # more: texture along the curve, and each window costs a pass
         roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
         # a window inside an already traced band reuses it, unless a candidate there is cut off
         # by that band's border (dark structure not connected to the band's seed)
@@ -496,20 +521,21 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                 if band is None:
                     break
                 thin = three_layer_contour(band.mask, params.contour.max_iterations)
-                band_contours = (band, [band.to_original(q) for q in trace_contours(thin)])
+                traced = [band.to_original(q) for q in trace_contours(thin)]
+                band_contours = (band, traced, ccic_mod.contour_boxes(traced))
                 bands_done.append(band_contours)
-            band, contours = band_contours
+            band, contours, boxes = band_contours
             cut_off = False
-            for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale):
+            for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
                 if not cand.valid:
                     continue
                 if _touches_border(contours[cand.contour], band.box, shape):
                     cut_off = True
                     continue
                 tip_c = contours[cand.contour][cand.tip_index]
-                if any(np.linalg.norm(tip_c - q) < 2.0 for q in seen_tips):
+                if seen_tips.near(tip_c, 2.0):
                     continue
-                seen_tips.append(tip_c)
+                seen_tips.add(tip_c)
                 closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
                 tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
                                                         params.ccic.fibre_ratio)
@@ -529,7 +555,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
         got = "no candidate" if best is None else f"best correlation {best[0]:.2f}"
         raise NotFoundError(f"no right-image thread matches the left one along the epipolar line ({got})")
     thread = best[1]
-    thread.windows = [tuple(c) for c in centres]
+    thread.windows = [tuple(c) for c in centres[:ip.max_windows]]
     thread.candidates = len(scores)
     thread.scores = scores
     return thread

@@ -45,6 +45,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                         "brightly dyed thread).", choices=("max", "gray", "b", "g", "r", "auto")),
         "auto_margin": Spec(float, "channel auto: another channel replaces max only when its contrast is this "
                             "many times that of max.", 1.0, 10.0),
+        "auto_clip_gap": Spec(float, "channel auto: a colour channel clipped at its top level on a share of the "
+                              "tip click's box more than this below max's is left out (over-exposure).", 0.0, 1.0),
         "polarity": Spec(str, "Thread darker (dark: dyed threads) or lighter (bright: undyed/white threads) than "
                          "its surroundings.", choices=("dark", "bright")),
         "kernel_px": Spec(int, "Side of the closing kernel of the relative black-hat; > thread width (px).", 3, 101),
@@ -60,6 +62,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "max_hole_area": Spec(float, "Holes in the mask smaller than this are filled (px^2).", 0.0, 1e6),
         "max_hole_width": Spec(float, "Holes thinner on average (2 area / perimeter) are filled too (px).", 0.0, 100.0),
         "min_blob_area": Spec(float, "Mask pieces smaller than this are removed (px^2).", 0.0, 1e6),
+        "max_mask_share": Spec(float, "A band whose mask covers more than this share of it is texture, not a "
+                               "thread: no thread there.", 0.01, 1.0),
         "hysteresis": Spec(float, "Mask pixels down to this fraction of the local threshold are kept when joined "
                            "to pixels above it (1 = no hysteresis).", 0.1, 1.0),
         "retry_hysteresis": Spec(float, "hysteresis of the second pass (thread found misses the grasp click).",
@@ -154,6 +158,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                  16, 2048),
         "search_step_px": Spec(float, "Right tip: step of the sliding window along the epipolar curve (px).",
                                1.0, 2048.0),
+        "max_windows": Spec(int, "Right tip: at most this many sliding windows, in order along the epipolar "
+                            "curve (a thread gives 1-6; texture crossing it dozens).", 1, 1000),
         "tip_epipolar_px": Spec(float, "Right tip: candidate tips farther than this from the epipolar curve are "
                                        "rejected (px).", 0.5, 500.0),
         "corr_arc_px": Spec(float, "Eq. 9: contour arc length on each side of the tip compared (left px).",

@@ -7,6 +7,7 @@ import pytest
 
 from left_scene import arc, centreline_distance, render
 from suture_perception import binarize as binarize_module
+from suture_perception import detect as detect_module
 from suture_perception.binarize import (binarize, choose_channel, clean_mask, darkness, darkness_image, gray_channel,
                                         noise_contrast, remove_black_level, threshold_level, well_composed)
 from suture_perception.detect import detect
@@ -141,6 +142,50 @@ def test_auto_channel_keeps_max_for_a_dark_thread_and_a_mono_image(params):
     tip = arc()[0] + (25, 30)
     assert choose_channel(img, tip, auto) == "max"
     assert choose_channel(cv2.cvtColor(_dyed_thread((190, 110, 30)), cv2.COLOR_BGR2GRAY), tip, auto) == "max"
+
+
+def test_auto_channel_leaves_out_a_channel_that_clips_far_less_than_max(params):
+    # over-exposed tissue: G and R clipped at 255, B not (with its texture); a thread darker in B.
+    # B beats max by far, but it would show the texture that max clips away: max is kept
+    rng = np.random.default_rng(5)
+    img = np.full((600, 800, 3), 255, np.uint8)
+    img[..., 0] = np.clip(200 + rng.normal(0, 6, (600, 800)), 0, 255).astype(np.uint8)
+    cv2.polylines(img, [np.round(arc()).astype(np.int32)], False, (40, 120, 120), 3, cv2.LINE_AA)
+    tip = arc()[0] + (25, 30)
+    auto = params.replace(binarize__channel="auto")
+    assert choose_channel(img, tip, auto) == "max"
+    assert choose_channel(img, tip, auto.replace(binarize__auto_clip_gap=1.0)) == "b"
+    # every channel clipped alike (a white background): the colour channel with the contrast wins
+    white = np.full((600, 800, 3), 255, np.uint8)
+    cv2.polylines(white, [np.round(arc()).astype(np.int32)], False, (190, 110, 30), 3, cv2.LINE_AA)
+    assert choose_channel(white, tip, auto) == "r"
+
+
+def test_auto_channel_that_finds_no_thread_gives_way_to_max(params, monkeypatch):
+    # a dark thread on tissue whose B is as dark as the thread: no thread in B, one in max
+    img = np.full((600, 800, 3), (40, 200, 200), np.uint8)
+    cv2.polylines(img, [np.round(arc()).astype(np.int32)], False, (40, 40, 40), 3, cv2.LINE_AA)
+    curve = arc()
+    tip, grasp = curve[0] + (25, 30), curve[1200] + (0, 30)
+    with pytest.raises(NotFoundError):
+        detect(img, tip, grasp, params.replace(binarize__channel="b"))
+    monkeypatch.setattr(detect_module, "choose_channel", lambda *a: "b")  # as if the statistic chose B
+    res = detect(img, tip, grasp, params.replace(binarize__channel="auto"))
+    assert np.linalg.norm(res.left.tip - curve[0]) < 3.0
+    assert centreline_distance(res.left.grasp, curve).max() < 1.0
+
+
+def test_texture_at_the_clicks_is_no_thread(params):
+    # a dense dark weave (a line every 5 px both ways): its mask covers far more of the band than
+    # a thread's could; without the limit its pieces go on to the contour stages
+    img = np.full((600, 800, 3), 200, np.uint8)
+    img[::5, :] = 60
+    img[:, ::5] = 60
+    with pytest.raises(NotFoundError, match="texture"):
+        detect(img, (400, 300), (450, 330), params)
+    r = darkness_image(img, params)
+    t, floor, box = binarize_module.band_extent(r, params, (400, 300), (450, 330))
+    assert binarize_module.band_mask(r, params.replace(binarize__max_mask_share=1.0), t, floor, box).mask.mean() > 0.5
 
 
 def test_threshold_is_a_fraction_of_the_thread_contrast(params):

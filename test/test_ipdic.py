@@ -263,6 +263,24 @@ def test_right_tip_ignores_distractor_on_epipolar_line(params):
         ipdic.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=0.9))
 
 
+def test_right_tip_searches_at_most_max_windows(params):
+    """Texture crossing the epipolar curve gives dozens of windows: only the first
+    ``ipdic.max_windows`` along it are searched."""
+    calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
+    det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
+    path = ipdic.epipolar_path(calib, det.tip, (0.1, 0.4))
+    far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
+    img = _draw(right_img, far + np.linspace(0.0, 1.0, 600)[:, None] * np.array([-260.0, -330.0]))
+    full = ipdic.find_right_tip(img, det, calib, params)
+    assert np.linalg.norm(full.tip - uvr[0]) < 2.0
+    # the windows in order along the curve: the distractor's tip comes before the true tip
+    k = int(np.argmin([np.linalg.norm(np.asarray(c) - uvr[0]) for c in full.windows]))
+    assert k >= 1 and np.linalg.norm(np.asarray(full.windows[k - 1]) - far) < 10
+    cut = ipdic.find_right_tip(img, det, calib, params.replace(ipdic__max_windows=k, ipdic__min_correlation=-1.0))
+    assert cut.windows == full.windows[:k]
+    assert np.linalg.norm(cut.tip - far) < 8 and len(cut.scores) < len(full.scores)
+
+
 def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
     """Every sliding window is binarised on one crop of the right image (even corner, the left band
     shifted to each window plus a margin): the bands are those of the whole image."""
