@@ -10,13 +10,15 @@ v), both at least 60 px from the true left centreline; the pair is run through `
 scene's images after each degradation (``bench_robustness.DEGRADATIONS``), with the default
 parameters and with the haze repeat off (``binarize.haze_percentile: 0``). The same clicks are used
 for every degradation (one random stream per degradation, seed 5). Prints a Markdown table of the
-detections returned: every one is a false detection.
+detections returned (every one is a false detection) and of the wall time of each ``detect`` call,
+median and maximum: a stray click must fail fast, not stall the node.
 """
 from __future__ import annotations
 
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -46,12 +48,14 @@ def off_thread_clicks(rng: np.random.Generator, centreline: np.ndarray, shape: t
             return tip, grasp
 
 
-def detects(left, right, calib, tip, grasp, params) -> bool:
+def detects(left, right, calib, tip, grasp, params) -> tuple[bool, float]:
+    """(whether ``detect`` returned a result, its wall time in seconds)."""
+    t = time.perf_counter()
     try:
         detect(left, tip, grasp, params, right=right, calib=calib)
-        return True
+        return True, time.perf_counter() - t
     except SuturePerceptionError:
-        return False
+        return False, time.perf_counter() - t
 
 
 def main(argv=None) -> int:
@@ -70,6 +74,7 @@ def main(argv=None) -> int:
     for deg in args.degradations:
         rng = np.random.default_rng(5)
         hits = dict.fromkeys(settings, 0)
+        times: dict[str, list[float]] = {k: [] for k in settings}
         for scen, seed in tqdm(jobs, desc=deg, unit="scene"):
             scene = get_scene(scen, seed, args.cache)
             left, right = DEGRADATIONS[deg][1](scene.left, scene.right, seed)
@@ -77,15 +82,18 @@ def main(argv=None) -> int:
             for _ in range(args.pairs):
                 tip, grasp = off_thread_clicks(rng, centreline, scene.left.shape[:2])
                 for name, p in settings.items():
-                    hits[name] += detects(left, right, scene.calib, tip, grasp, p)
-        rows.append((deg, hits))
+                    hit, seconds = detects(left, right, scene.calib, tip, grasp, p)
+                    hits[name] += hit
+                    times[name].append(seconds)
+        rows.append((deg, hits, times))
     n = len(jobs) * args.pairs
     print(f"\n## Clicks on no thread: {n} click pairs per degradation ({', '.join(args.scenarios)}, "
           f"seeds 0..{args.count - 1}, {args.pairs} per scene)\n")
-    print("| degradation | " + " | ".join(f"detections, {k}" for k in settings) + " |")
-    print("|---|" + "---|" * len(settings))
-    for deg, hits in rows:
-        print(f"| {deg} ({DEGRADATIONS[deg][0]}) | " + " | ".join(f"{hits[k]} of {n}" for k in settings) + " |")
+    print("| degradation | " + " | ".join(f"detections, {k} | time median / max (s)" for k in settings) + " |")
+    print("|---|" + "---|---|" * len(settings))
+    for deg, hits, times in rows:
+        print(f"| {deg} ({DEGRADATIONS[deg][0]}) | " + " | ".join(
+            f"{hits[k]} of {n} | {np.median(times[k]):.2f} / {max(times[k]):.2f}" for k in settings) + " |")
     return 0
 
 
