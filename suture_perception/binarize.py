@@ -532,9 +532,9 @@ def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size:
 def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, int, int, int]) -> Band:
     """The fine stage of ``binarize``: the thresholded, upsampled and cleaned mask of the band ``box``
     of ``r`` for the threshold ``t`` and floor ``floor`` of ``band_extent``. Raises ``NotFoundError``
-    when the mask covers more than ``binarize.max_mask_share`` of the band: a thread is thin, and
-    its band is its bounding box plus ``band_margin`` (a straight 12 px thread along the image axes,
-    the widest at the working scale, covers about 27 %); texture at the clicks (cloth, tissue at a
+    when the mask covers more than ``binarize.max_mask_share`` of the band: a thread is thin, and its
+    band holds at least the click boxes (a straight thread of 12 px, the widest the working scale
+    keeps, covers under a tenth of it: test_binarize); texture at the clicks (cloth, tissue at a
     low threshold) covers more, and its thousands of pieces would cost seconds in every later stage."""
     b = params.binarize
     s = int(params.contour.upsample)

@@ -186,6 +186,10 @@ def test_texture_at_the_clicks_is_no_thread(params):
     r = darkness_image(img, params)
     t, floor, box = binarize_module.band_extent(r, params, (400, 300), (450, 330))
     assert binarize_module.band_mask(r, params.replace(binarize__max_mask_share=1.0), t, floor, box).mask.mean() > 0.5
+    # a straight thread as wide as the working scale keeps (12 px) covers little of its band
+    line = np.column_stack([np.linspace(100, 700, 1200), np.full(1200, 300.0)])
+    band = binarize(render(line, width=12.0), params, line[0] + (20, 15), line[900] + (0, 15))
+    assert 0.02 < band.mask.mean() < 0.1
 
 
 def test_threshold_is_a_fraction_of_the_thread_contrast(params):
