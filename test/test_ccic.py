@@ -95,6 +95,24 @@ def test_wide_shadow_loses_by_d1(params):
     assert shadow and min(c.d1 for c in shadow) > 20.0
 
 
+def test_contour_boxes_skip_only_contours_outside_the_roi(params):
+    # many small pieces (texture) and two threads: the box test gives the same candidates for any RoI
+    rng = np.random.default_rng(2)
+    m = _thread_mask((300, 400), (100, 120), (100, 299), 4) | _thread_mask((300, 400), (250, 40), (390, 200), 5)
+    for x, y in rng.integers(0, (400, 300), (60, 2)):
+        cv2.circle(m, (int(x), int(y)), int(rng.integers(2, 6)), 1, -1)
+    cs = _contours(m)
+    boxes = ccic.contour_boxes(cs)
+    np.testing.assert_array_equal(boxes, [[*c.min(axis=0), *c.max(axis=0)] for c in cs])
+    for roi in ((0, 0, 400, 300), (60, 80, 260, 280), (240, 30, 300, 90), (0, 0, 5, 5)):
+        click = np.array([(roi[0] + roi[2]) / 2.0, (roi[1] + roi[3]) / 2.0])
+        got, all_ = (ccic.roi_candidates(cs, roi, click, params, 1, b) for b in (boxes, None))
+        key = [(c.contour, c.tip_index, c.penalty, c.valid, c.indices.tolist()) for c in all_]
+        assert [(c.contour, c.tip_index, c.penalty, c.valid, c.indices.tolist()) for c in got] == key
+        assert roi[2] < 10 or key  # the RoIs other than the empty corner hold candidates
+    assert len(ccic.contour_boxes([])) == 0
+
+
 def test_near_tip_beats_far_tip(params):
     m = _thread_mask((300, 300), (100, 120), (100, 299), 4)
     m |= _thread_mask((300, 300), (200, 200), (200, 299), 4)
