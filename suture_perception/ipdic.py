@@ -451,13 +451,14 @@ def _inside(box: tuple[int, int, int, int], roi: tuple[float, float, float, floa
     return box[0] <= roi[0] and box[1] <= roi[1] and roi[2] <= box[2] and roi[3] <= box[3]
 
 
-def _touches_border(contour: np.ndarray, box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
-    """Outline within 1.5 px of a band edge that is not an image edge (so it was cut off there)."""
+def _touches_border(extent: np.ndarray, box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
+    """An outline whose bounding box ``extent`` (u_min, v_min, u_max, v_max: ``ccic.contour_boxes``) comes
+    within 1.5 px of a band edge that is not an image edge (so it was cut off there)."""
     x0, y0, x1, y1 = box
     h, w = shape
-    u, v = contour[:, 0], contour[:, 1]
-    return bool((x0 > 0 and u.min() < x0 + 1.5) or (y0 > 0 and v.min() < y0 + 1.5)
-                or (x1 < w and u.max() > x1 - 2.5) or (y1 < h and v.max() > y1 - 2.5))
+    u0, v0, u1, v1 = extent
+    return bool((x0 > 0 and u0 < x0 + 1.5) or (y0 > 0 and v0 < y0 + 1.5)
+                or (x1 < w and u1 > x1 - 2.5) or (y1 < h and v1 > y1 - 2.5))
 
 
 class _PointSet:
@@ -494,7 +495,8 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     source = ImageDarkness(right, params)
     path = epipolar_path(calib, left.tip, geometry.depth_range)
     level = float(left.band.threshold) if left.band is not None else float(params.binarize.min_contrast)
-    centres = _window_centres(path, source, level, ip.tip_epipolar_px, ip.search_step_px)
+    # at most max_windows: more means texture along the curve, and each window costs a pass
+    centres = _window_centres(path, source, level, ip.tip_epipolar_px, ip.search_step_px)[:ip.max_windows]
     if not len(centres):
         raise NotFoundError("nothing dark crosses the tip's epipolar line in the right image")
     sig_left = contour_signature(left.contour, ip.corr_arc_px, ip.corr_samples)
@@ -507,7 +509,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     shape = source.shape
     box = _search_crop(centres, left, int(ip.search_window_px), shape)
     crop = source if box == (0, 0, shape[1], shape[0]) else source.view(box)
-    for c in centres[:ip.max_windows]:  # more: texture along the curve, and each window costs a pass
+    for c in centres:
         roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
         # a window inside an already traced band reuses it, unless a candidate there is cut off
         # by that band's border (dark structure not connected to the band's seed)
@@ -529,7 +531,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
             for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
                 if not cand.valid:
                     continue
-                if _touches_border(contours[cand.contour], band.box, shape):
+                if _touches_border(boxes[cand.contour], band.box, shape):
                     cut_off = True
                     continue
                 tip_c = contours[cand.contour][cand.tip_index]
@@ -555,7 +557,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
         got = "no candidate" if best is None else f"best correlation {best[0]:.2f}"
         raise NotFoundError(f"no right-image thread matches the left one along the epipolar line ({got})")
     thread = best[1]
-    thread.windows = [tuple(c) for c in centres[:ip.max_windows]]
+    thread.windows = [tuple(c) for c in centres]
     thread.candidates = len(scores)
     thread.scores = scores
     return thread
