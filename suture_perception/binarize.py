@@ -414,32 +414,43 @@ def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
     return out
 
 
+class TextureError(NotFoundError):
+    """The mask at the clicks is texture (cloth weave, dark clutter), not a thread
+    (``binarize.max_mask_share``); a larger RoI around the same clicks holds the same texture."""
+
+
+_OUTLINE_DENSITY = 0.02  # ``select_band``: a half-resolution mask denser than this is labelled, not outlined
+
+
 def select_band(mask_half: np.ndarray, boxes: list[tuple[int, int, int, int]], margin: int,
                 shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """Bounding box (original pixels) of the connected pieces of the half-resolution mask
     ``mask_half`` touching any of ``boxes``, plus margin; ``shape`` = (h, w) of the original.
 
     Labelling at half resolution (4x fewer pixels) gives the box to within one pixel, which the
-    margin covers. The pieces are found by their outer outlines (a thin-structure mask is sparse:
-    far cheaper than labelling every pixel); a piece touches a box when its outline does, or -
-    only if some box holds mask pixels but no outline point - by connected-component labels.
+    margin covers. In a sparse mask (at most ``_OUTLINE_DENSITY`` of it set: a thin structure) the
+    pieces are found by their outer outlines, far cheaper than labelling every pixel; a piece
+    touches a box when its outline does, or - only if some box holds mask pixels but no outline
+    point - by connected-component labels. A denser mask (clutter: thousands of pieces, whose
+    outlines cost up to a hundred times the labelling) is labelled at once; both give the same box.
     """
     h, w = shape
     cboxes = [(x0 // 2, y0 // 2, (x1 + 1) // 2, (y1 + 1) // 2) for x0, y0, x1, y1 in boxes]
-    outlines, _ = cv2.findContours(mask_half, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if outlines:
-        pts = np.concatenate(outlines)[:, 0, :]
-        ids = np.repeat(np.arange(len(outlines)), [len(c) for c in outlines])
-    else:
-        pts, ids = np.zeros((0, 2), np.int32), np.zeros(0, np.int64)
-    keep = np.zeros(len(outlines), bool)
-    exact = True
-    for x0, y0, x1, y1 in cboxes:
-        inside = (pts[:, 0] >= x0) & (pts[:, 0] < x1) & (pts[:, 1] >= y0) & (pts[:, 1] < y1)
-        if inside.any():
-            keep[ids[inside]] = True
-        elif cv2.countNonZero(mask_half[y0:y1, x0:x1]):  # a box inside a piece, away from its outline
-            exact = False
+    exact = cv2.countNonZero(mask_half) <= _OUTLINE_DENSITY * mask_half.size
+    if exact:
+        outlines, _ = cv2.findContours(mask_half, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if outlines:
+            pts = np.concatenate(outlines)[:, 0, :]
+            ids = np.repeat(np.arange(len(outlines)), [len(c) for c in outlines])
+        else:
+            pts, ids = np.zeros((0, 2), np.int32), np.zeros(0, np.int64)
+        keep = np.zeros(len(outlines), bool)
+        for x0, y0, x1, y1 in cboxes:
+            inside = (pts[:, 0] >= x0) & (pts[:, 0] < x1) & (pts[:, 1] >= y0) & (pts[:, 1] < y1)
+            if inside.any():
+                keep[ids[inside]] = True
+            elif cv2.countNonZero(mask_half[y0:y1, x0:x1]):  # a box inside a piece, away from its outline
+                exact = False
     if exact:
         if not keep.any():
             raise NotFoundError("no dark thin structure near the clicks")
@@ -452,6 +463,8 @@ def select_band(mask_half: np.ndarray, boxes: list[tuple[int, int, int, int]], m
         for x0, y0, x1, y1 in cboxes:
             keep[np.unique(labels[y0:y1, x0:x1])] = True
         keep[0] = False
+        if not keep.any():
+            raise NotFoundError("no dark thin structure near the clicks")
         st = stats[keep]
         bx0, by0 = 2 * st[:, cv2.CC_STAT_LEFT].min(), 2 * st[:, cv2.CC_STAT_TOP].min()
         bx1 = 2 * (st[:, cv2.CC_STAT_LEFT] + st[:, cv2.CC_STAT_WIDTH]).max()
@@ -517,7 +530,10 @@ def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size:
                 ) -> tuple[float, float, tuple[int, int, int, int]]:
     """The coarse stage of ``binarize``: ``(t, floor, (x0, y0, x1, y1))``, the threshold, its floor and
     the band (module docstring, "Band") for the clicks, in the coordinates of ``r``. Raises
-    ``NotFoundError`` when nothing dark and thin is near the clicks."""
+    ``NotFoundError`` when nothing dark and thin is near the clicks, or when the coarse mask covers
+    more than ``binarize.max_mask_share`` of the tip click's box: texture (cloth weave, dark
+    clutter), whose thousands of pieces would cost seconds in the later stages (a thread covers a
+    tenth of its box at most: the true clicks of the benchmark scenes)."""
     b = params.binarize
     h, w = r.shape
     roi = params.ccic.roi_size if roi_size is None else roi_size
@@ -526,7 +542,14 @@ def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size:
     boxes = [tip_box]
     if grasp_click is not None:
         boxes.append(_clip_box(grasp_click[0], grasp_click[1], params.keypoints.roi_size / 2.0, w, h))
-    return t, floor, select_band(r.coarse().mask(floor), boxes, b.band_margin, (h, w))
+    mask = r.coarse().mask(floor)
+    x0, y0, x1, y1 = tip_box
+    in_box = mask[y0 // 2:(y1 + 1) // 2, x0 // 2:(x1 + 1) // 2]
+    share = cv2.countNonZero(in_box) / max(in_box.size, 1)
+    if share > b.max_mask_share:
+        raise TextureError(f"the clicks are on texture, not on a thread: dark structure covers {share:.0%} of "
+                           "the tip click's box")
+    return t, floor, select_band(mask, boxes, b.band_margin, (h, w))
 
 
 def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, int, int, int]) -> Band:
@@ -554,8 +577,8 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
         cv2.dilate((up > 1.0).view(np.uint8), np.ones((3, 3), np.uint8), dst=crop)
         share = cv2.countNonZero(crop) / mask.size
         if share > b.max_mask_share:  # before the cleaning, whose cost grows with the pieces of texture
-            raise NotFoundError(f"the clicks are on texture, not on a thread: the mask covers {share:.0%} of "
-                                "the band around them")
+            raise TextureError(f"the clicks are on texture, not on a thread: the mask covers {share:.0%} of "
+                               "the band around them")
         well_composed(clean_mask(crop, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s))
     return Band(mask=mask, darkness=band_r, x0=box[0], y0=box[1], scale=s, threshold=t)
 

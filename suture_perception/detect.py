@@ -23,7 +23,7 @@ import numpy as np
 from . import baseline, ipdic
 from . import working_scale as scale_mod
 from . import ccic as ccic_mod
-from .binarize import Band, binarize, choose_channel, darkness_image, noise_contrast, remove_black_level
+from .binarize import Band, TextureError, binarize, choose_channel, darkness_image, noise_contrast, remove_black_level
 from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
@@ -263,14 +263,17 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
     Every valid CCIC candidate (at most ``_MAX_HYPOTHESES``, least penalty - Eq. 6 plus the
     contrast term ``ccic.with_contrast`` - first) is closed and gets its grasp;
     ``_choose_hypothesis`` picks one. Only a RoI without any valid candidate gives way to the
-    larger retry RoI; candidates none of which reaches the grasp click's RoI raise
-    ``NotFoundError``.
+    larger retry RoI (texture at the clicks does not); candidates none of which reaches the grasp
+    click's RoI raise ``NotFoundError``.
     """
     hyps, failure, band, roi, missed = [], None, None, None, []
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
         t = time.perf_counter()
         try:
             band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+        except TextureError:  # a larger RoI holds the same texture at the clicks (and dilutes its share)
+            _tick(timing, "binarize_s", t)
+            raise
         except NotFoundError as exc:  # nothing dark in this RoI: try the larger one
             failure = exc
             _tick(timing, "binarize_s", t)

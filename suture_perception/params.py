@@ -62,8 +62,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "max_hole_area": Spec(float, "Holes in the mask smaller than this are filled (px^2).", 0.0, 1e6),
         "max_hole_width": Spec(float, "Holes thinner on average (2 area / perimeter) are filled too (px).", 0.0, 100.0),
         "min_blob_area": Spec(float, "Mask pieces smaller than this are removed (px^2).", 0.0, 1e6),
-        "max_mask_share": Spec(float, "A band whose mask covers more than this share of it is texture, not a "
-                               "thread: no thread there.", 0.01, 1.0),
+        "max_mask_share": Spec(float, "A mask covering more than this share of its band (fine stage) or of the "
+                               "tip click's box (coarse stage) is texture, not a thread: no thread there.", 0.01, 1.0),
         "hysteresis": Spec(float, "Mask pixels down to this fraction of the local threshold are kept when joined "
                            "to pixels above it (1 = no hysteresis).", 0.1, 1.0),
         "retry_hysteresis": Spec(float, "hysteresis of the second pass (thread found misses the grasp click).",

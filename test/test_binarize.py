@@ -176,19 +176,28 @@ def test_auto_channel_that_finds_no_thread_gives_way_to_max(params, monkeypatch)
 
 
 def test_texture_at_the_clicks_is_no_thread(params):
-    # a dense dark weave (a line every 5 px both ways): its mask covers far more of the band than
-    # a thread's could; without the limit its pieces go on to the contour stages
+    # a dense dark weave (a line every 5 px both ways): its mask covers far more of the tip click's
+    # box and of the band than a thread's could; without the limit its pieces go on to the contour stages
     img = np.full((600, 800, 3), 200, np.uint8)
     img[::5, :] = 60
     img[:, ::5] = 60
     with pytest.raises(NotFoundError, match="texture"):
         detect(img, (400, 300), (450, 330), params)
     r = darkness_image(img, params)
-    t, floor, box = binarize_module.band_extent(r, params, (400, 300), (450, 330))
-    assert binarize_module.band_mask(r, params.replace(binarize__max_mask_share=1.0), t, floor, box).mask.mean() > 0.5
-    # a straight thread as wide as the working scale keeps (12 px) covers little of its band
+    with pytest.raises(NotFoundError, match="tip click's box"):  # the coarse stage already
+        binarize_module.band_extent(r, params, (400, 300), (450, 330))
+    loose = params.replace(binarize__max_mask_share=1.0)
+    t, floor, box = binarize_module.band_extent(r, loose, (400, 300), (450, 330))
+    with pytest.raises(NotFoundError, match="of the band"):     # and the fine stage
+        binarize_module.band_mask(r, params, t, floor, box)
+    assert binarize_module.band_mask(r, loose, t, floor, box).mask.mean() > 0.5
+    # a straight thread as wide as the working scale keeps (12 px) covers little of its band,
+    # and under a tenth of the tip click's box in the coarse stage
     line = np.column_stack([np.linspace(100, 700, 1200), np.full(1200, 300.0)])
-    band = binarize(render(line, width=12.0), params, line[0] + (20, 15), line[900] + (0, 15))
+    thread = render(line, width=12.0)
+    clicks = line[0] + (20, 15), line[900] + (0, 15)
+    binarize_module.band_extent(darkness_image(thread, params), params.replace(binarize__max_mask_share=0.1), *clicks)
+    band = binarize(thread, params, *clicks)
     assert 0.02 < band.mask.mean() < 0.1
 
 
@@ -298,13 +307,36 @@ def test_blank_image_has_no_thread(params):
 
 def test_band_of_a_box_inside_a_dark_piece_uses_labels(params):
     from suture_perception.binarize import select_band
-    m = np.zeros((100, 100), np.uint8)
-    m[10:90, 10:90] = 1                                  # a box inside the piece, away from its outline
-    m[5, 95] = 1                                         # a speck elsewhere
-    assert select_band(m, [(60, 60, 100, 100)], 4, (200, 200)) == (16, 16, 184, 184)
-    assert select_band(m, [(188, 8, 194, 14)], 4, (200, 200)) == (184, 4, 198, 18)
+    m = np.zeros((400, 400), np.uint8)                   # sparse (1 %): outlines first
+    m[10:50, 10:50] = 1                                  # a box inside the piece, away from its outline
+    m[5, 395] = 1                                        # a speck elsewhere
+    assert select_band(m, [(40, 40, 60, 60)], 4, (800, 800)) == (16, 16, 104, 104)
+    assert select_band(m, [(788, 8, 794, 14)], 4, (800, 800)) == (784, 4, 798, 18)
     with pytest.raises(NotFoundError):
-        select_band(m, [(0, 190, 10, 200)], 4, (200, 200))
+        select_band(m, [(0, 790, 10, 800)], 4, (800, 800))
+
+
+def test_band_of_a_dense_mask_is_labelled_with_the_same_result(monkeypatch):
+    """Clutter (a mask denser than ``_OUTLINE_DENSITY``) is labelled instead of outlined: same boxes."""
+    from suture_perception.binarize import select_band
+    rng = np.random.default_rng(3)
+    m = (rng.random((300, 400)) < 0.04).astype(np.uint8)   # specks, 4 % of the mask
+    m[150, 20:380] = 1                                       # a line through them
+    m[30:90, 300:360] = 1                                    # a piece holding a box away from its outline
+    boxes = [[(100, 280, 140, 320)], [(620, 100, 660, 140)], [(5, 5, 9, 9)], [(100, 280, 140, 320), (640, 500, 700, 560)]]
+    for dense in (False, True):
+        monkeypatch.setattr(binarize_module, "_OUTLINE_DENSITY", 0.0 if dense else 1.0)
+        got = []
+        for b in boxes:
+            try:
+                got.append(select_band(m, b, 4, (600, 800)))
+            except NotFoundError:
+                got.append(None)
+        if not dense:
+            expected = got
+    assert got == expected
+    assert expected[0][0] <= 36 and expected[0][2] >= 764        # the band spans the line (and what it touches)
+    assert None not in expected[:2]
 
 
 def test_hysteresis_keeps_pixels_joined_to_the_mask_and_drops_detached_ones():

@@ -92,6 +92,24 @@ def test_blank_and_noise_images_have_no_thread(params):
             detect(img, (250, 200), (300, 250), params)
 
 
+def test_texture_at_the_clicks_does_not_give_way_to_the_larger_roi(params):
+    """A weave patch at the clicks, joined to long dark lines: the tip click's box is texture
+    (``binarize.max_mask_share``); the retry RoI twice as large would dilute the patch's share
+    under the limit and send its pieces on to the contour stages (a quarter of a second here,
+    seconds on clutter), so the texture verdict of the first RoI stands."""
+    from suture_perception.binarize import TextureError, band_extent, darkness_image
+    img = np.full((800, 1200, 3), 200, np.uint8)
+    patch = img[300:520, 400:620]
+    patch[::5, :] = 60
+    patch[:, ::5] = 60
+    img[410:414, 100:1150] = 60
+    img[50:780, 500:504] = 60
+    tip, grasp = np.array([510.0, 410.0]), np.array([560.0, 450.0])
+    band_extent(darkness_image(img, params), params, tip, grasp, roi_size=params.ccic.retry_roi_size)  # diluted
+    with pytest.raises(TextureError):
+        detect(img, tip, grasp, params)
+
+
 def test_noise_is_no_hazy_thread_but_a_hazy_mono_thread_is_found(params):
     """Flat grey with noise N(0, 8) has a compressed grey range, like haze: with its black level
     removed (the haze repeat) the noise is as dark relative to its surroundings as a thread, but
