@@ -216,6 +216,8 @@ class GraspRefinement:
 
 def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, params) -> GraspRefinement:
     """Algorithm 3 for a point off the contour (the grasp click); ``rings[0]`` is the thread's outline.
+    A click within ``ipdic.update_distance_px`` of ``P_j`` (on the edge) takes the outline normal
+    at ``P_j`` as its line instead (Algorithm 4's).
 
     Distances to the click are computed only for the outline points in the RoI (``Rings.near``);
     the arc length comes precomputed with ``Rings``. The outline is scanned once, for the points
@@ -262,8 +264,10 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
             j = int(in_roi[np.flatnonzero(foot)[np.argmin(dist[foot])]])
     pj = main[j]
     v = pj - click
-    if np.linalg.norm(v) < 1e-6:  # click exactly on the outline: use the outline normal
-        v = _perp(main[(j + 2) % len(main)] - main[j - 2])
+    if np.linalg.norm(v) <= params.ipdic.update_distance_px:
+        # a click on the edge (the paper's 1 px, as in Update 2): the direction to P_j is noise
+        # there, so the line is Algorithm 4's, along the outline normal at P_j
+        v = _perp(main[(j + rings.tangent_step) % n] - main[j - rings.tangent_step])
     d = v / np.linalg.norm(v)
     t_j = float(np.dot(pj - click, d))
     pk = _other_crossing(rings, click, d, t_j, max_gap, 0.5 * min(width, 2.0), reach)

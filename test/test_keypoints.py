@@ -7,6 +7,7 @@ import pytest
 from left_scene import arc, centreline_distance, loop, outline, render
 from suture_perception import keypoints as K
 from suture_perception.ccic import arc_length
+from suture_perception.errors import NotFoundError
 from suture_perception.params import load_params
 
 
@@ -46,6 +47,22 @@ def test_out_of_edge_refinement_lands_on_the_centreline(params, shape, side):
     assert centreline_distance(g.point, curve)[0] < 0.5
     assert abs(np.dot(g.normal, tan)) < 0.1        # the refinement line crosses the thread
     assert g.i2 is not None and abs(g.i1 - g.i2) > 100  # I_1 and I_2 on the two sides
+
+
+def test_grasp_click_on_the_edge_takes_the_outline_normal(params):
+    """A click a fraction of a pixel outside the edge, between two outline vertices: the direction
+    to the nearest one runs almost along the thread and misses the opposite edge within
+    ``max_width_ratio`` widths; within ``ipdic.update_distance_px`` (the paper's 1 px) the line is
+    the outline normal instead (Algorithm 4's)."""
+    top = np.column_stack([np.arange(0.0, 201.0), np.zeros(201)])
+    ring = np.vstack([top, top[::-1] + (0.0, 4.0)])          # a straight thread 4 px wide, 1 px vertices
+    click = np.array([100.5, -0.2])
+    g = K.out_of_edge_refinement(click, K.Rings([ring]), 4.0, params)
+    assert g.point[1] == pytest.approx(2.0, abs=1e-6) and 99.5 <= g.point[0] <= 101.0
+    assert abs(g.normal[0]) < 1e-6                             # across the thread
+    far = params.replace(ipdic__update_distance_px=0.1)        # Algorithm 3's own line: no opposite edge
+    with pytest.raises(NotFoundError, match="opposite"):
+        K.out_of_edge_refinement(click, K.Rings([ring]), 4.0, far)
 
 
 @pytest.mark.parametrize("mode", ["paper", "tangent"])
