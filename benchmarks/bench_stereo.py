@@ -79,7 +79,10 @@ def evaluate(scene, params) -> dict:
     # V^C is built once per calibration (offline in the paper; at start-up in the node): keep it
     # out of the per-frame timing, report it separately
     t0 = time.perf_counter()
-    stereo_geometry(scene.calib, params.ipdic)
+    try:
+        stereo_geometry(scene.calib, params.ipdic)
+    except SuturePerceptionError:  # no virtual points for this rig: ``detect`` fails the same way below
+        pass
     out["timing"]["setup_s"] = time.perf_counter() - t0
     cpu0, faults0 = time.process_time(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     try:

@@ -76,6 +76,7 @@ suture_perception:
       corr_arc_px: 300.0
       corr_samples: 64
       min_correlation: 0.8
+      min_correlation_beyond: 0.95
       snap_tip: true
       retry_outline_ratio: 0.6
     scale:

@@ -90,6 +90,9 @@ class CalibrationCache:
         return value
 
 
+_DEPTH_RANGES = CalibrationCache()  # ``StereoCalibration.depth_range`` per calibration object
+
+
 def _points(a: Any, dim: int, what: str) -> np.ndarray:
     """``a`` as a float ``(N, dim)`` array (a single ``(dim,)`` point becomes ``(1, dim)``)."""
     a = np.asarray(a, dtype=float)
@@ -706,19 +709,28 @@ class StereoCalibration:
         return np.column_stack([xy * z[:, None], z])
 
     def depth_range(self, min_disparity_px: float = 1.0) -> tuple[float, float]:
-        """Depth interval (metres, left Z) over which the central viewing ray of the left image
-        stays inside the right image with at least ``min_disparity_px`` of parallax; a coarse
-        working volume for searches along the epipolar curve."""
-        c = np.array([[self.left.width / 2.0, self.left.height / 2.0]])
-        z = np.geomspace(1e-3, 100.0, 4000)
-        uv = self.epipolar_curve(c, z)
-        inside = self.right.inside(uv)
-        far = self.right.project(self.to_right(self.point_at_depth(c, 1e6)))[0]
-        parallax = np.linalg.norm(uv - far, axis=1)
-        ok = inside & (parallax >= min_disparity_px)
+        """Depth interval (metres, left Z, 1 mm to 100 m, about 1 % steps) over which the viewing
+        rays of the left image's centre, corners and edge midpoints are seen in the right image with
+        at least ``min_disparity_px`` of parallax (each ray for a part of the interval): where the
+        two views overlap, the working volume of searches along epipolar curves on a rig of any
+        size. Computed once per calibration object."""
+        return _DEPTH_RANGES.get(self, float(min_disparity_px), lambda: self._depth_range(float(min_disparity_px)))
+
+    def _depth_range(self, min_disparity_px: float) -> tuple[float, float]:
+        w, h = self.left.width - 1.0, self.left.height - 1.0
+        rays = self.left.undistort_normalized(np.array([[u, v] for v in (0.0, h / 2.0, h) for u in (0.0, w / 2.0, w)]))
+        z = np.geomspace(1e-3, 100.0, 1000)
+        X = np.concatenate([np.column_stack([x * z, y * z, z]) for x, y in rays]
+                           + [np.array([[x * 1e6, y * 1e6, 1e6] for x, y in rays])])
+        uv = self.right.project(self.to_right(X))
+        far = uv[-len(rays):]
+        uv = uv[:-len(rays)].reshape(len(rays), len(z), 2)
+        ok = self.right.inside(np.nan_to_num(uv.reshape(-1, 2), nan=-1e9)).reshape(len(rays), len(z))
+        ok &= np.linalg.norm(uv - far[:, None, :], axis=2) >= min_disparity_px
         if not ok.any():
-            raise InputError("the left image centre is not visible in the right image at any depth")
-        return float(z[ok].min()), float(z[ok].max())
+            raise InputError("the left image is not visible in the right image at any depth")
+        seen = z[ok.any(axis=0)]
+        return float(seen.min()), float(seen.max())
 
     def triangulate(self, uv_left: Any, uv_right: Any, refine: bool = True,
                     left_normalized: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

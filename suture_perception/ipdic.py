@@ -10,8 +10,10 @@ Geometry primitives (this part needs nothing but numpy):
   the largest product of (signed, doubled) areas in both images.
 
 Right-image tip (``find_right_tip``, III-B): the left tip's epipolar curve (Eq. 8; the
-distorted curve in original right pixels, over the working depth range ``vp_depth_min``..
-``vp_depth_max``) is walked by a sliding window of side ``search_window_px``. Only windows
+distorted curve in original right pixels, over the working volume of the virtual points first
+and, when no candidate there matches, over the other depths at which the two views overlap:
+``StereoGeometry.search_depths``; a match there needs ``min_correlation_beyond``) is walked by
+a sliding window of side ``search_window_px``. Only windows
 where the curve passes dark thin structure (the binarisation's darkness above the left
 thread's threshold within ``tip_epipolar_px`` of the curve) are evaluated, with the CCIC
 machinery of the left image (``binarize``, three-layer contour, RoI candidates with Eq. 5-7
@@ -90,7 +92,7 @@ from .calibration import CalibrationCache, StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
 from .keypoints import Rings, on_edge_refinement, out_of_edge_refinement, profile_centres
-from .virtual_points import VirtualPoints
+from .virtual_points import VirtualPoints, working_volume
 
 # Shape ratio doubled-area / longest-edge^2 of an equilateral triangle is sqrt(3)/2;
 # below this a triangle is treated as collinear (Update 1: "non-collinear").
@@ -227,12 +229,15 @@ def _foot_on_line(p: np.ndarray, lines: np.ndarray) -> np.ndarray:
 @dataclass
 class StereoGeometry:
     """Per-calibration data of the matcher: the virtual points V^C and their undistorted pixels
-    (all of V^C, or the part ``vp.box`` of it: ``stereo_geometry``)."""
+    (all of V^C, or the part ``vp.box`` of it: ``stereo_geometry``), and the depth ranges the
+    right-tip search walks, stage by stage: the working volume of V^C, then the rest of the depths
+    at which the views overlap (the paper walks the whole epipolar line; the working volume first
+    saves the windows beyond it, a rig of another size still finds its thread)."""
 
     calib: StereoCalibration
     vp: VirtualPoints
     vp_left_u: np.ndarray
-    depth_range: tuple[float, float]
+    search_depths: tuple[tuple[tuple[float, float], ...], ...]
 
     rays: np.ndarray = field(init=False, repr=False)  # (N, 3) left viewing rays with z = 1
 
@@ -255,7 +260,13 @@ class StereoGeometry:
         not to a frame."""
         vp = VirtualPoints.from_params(calib, ipdic, box)
         _ = vp.tree if ipdic.triangle_plane == "anchor" else vp.tree_3d
-        return cls(calib, vp, _pinhole(calib.left.K, vp.X), (float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)))
+        lo, hi = working_volume(calib, ipdic)
+        try:
+            near, far = calib.depth_range()
+        except InputError:  # no overlap of the image centres: the working volume as given
+            near, far = lo, hi
+        rest = tuple(r for r in ((near, lo), (hi, far)) if r[1] > r[0])
+        return cls(calib, vp, _pinhole(calib.left.K, vp.X), (((lo, hi),),) + ((rest,) if rest else ()))
 
 
 def _pinhole(K: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -483,22 +494,50 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                    geometry: StereoGeometry | None = None) -> RightThread:
     """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
 
-    The sliding windows are taken in order along the epipolar curve, at most ``ipdic.max_windows``
-    of them (a thread gives one to six; texture crossing the curve gives dozens, each costing a
-    pass over the image); a window inside a band already traced reuses it.
+    The epipolar curve is walked over the depths of ``geometry.search_depths``, stage by stage:
+    the next stage only when nothing in the last one matches (``_right_tip_along``).
 
-    Raises ``NotFoundError`` when no candidate along the epipolar curve correlates with the
-    left thread by at least ``ipdic.min_correlation``.
+    Raises ``NotFoundError`` (the first stage's) when no candidate along the epipolar curve
+    correlates with the left thread by at least ``ipdic.min_correlation`` in the working volume,
+    ``ipdic.min_correlation_beyond`` in the later stages.
+    """
+    geometry = geometry or stereo_geometry(calib, params.ipdic)
+    source = ImageDarkness(right, params)
+    failure = None
+    for stage, ranges in enumerate(geometry.search_depths):
+        paths = []
+        for depths in ranges:
+            try:
+                paths.append(epipolar_path(calib, left.tip, depths))
+            except NotFoundError as exc:  # this stretch of the curve lies outside the right image
+                failure = failure or exc
+        # beyond the working volume a match must be surer: it is where a thread is not expected
+        least = params.ipdic.min_correlation if stage == 0 else params.ipdic.min_correlation_beyond
+        try:
+            if paths:
+                return _right_tip_along(paths, source, left, calib, params, least)
+        except NotFoundError as exc:
+            failure = failure or exc
+    raise failure
+
+
+def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib: StereoCalibration, params,
+                     min_correlation: float) -> RightThread:
+    """``find_right_tip`` along the stretches ``paths`` of the epipolar curve (original right pixels),
+    the best candidate of Eq. 9 at least ``min_correlation``.
+
+    The sliding windows are taken in order along the curve, at most ``ipdic.max_windows`` of them
+    (a thread gives one to six; texture crossing the curve gives dozens, each costing a pass over
+    the image); a window inside a band already traced reuses it.
     """
     ip = params.ipdic
-    geometry = geometry or stereo_geometry(calib, ip)
-    source = ImageDarkness(right, params)
-    path = epipolar_path(calib, left.tip, geometry.depth_range)
     level = float(left.band.threshold) if left.band is not None else float(params.binarize.min_contrast)
     # at most max_windows: more means texture along the curve, and each window costs a pass
-    centres = _window_centres(path, source, level, ip.tip_epipolar_px, ip.search_step_px)[:ip.max_windows]
+    centres = np.vstack([_window_centres(p, source, level, ip.tip_epipolar_px, ip.search_step_px)
+                         for p in paths])[:ip.max_windows]
     if not len(centres):
         raise NotFoundError("nothing dark crosses the tip's epipolar line in the right image")
+    path = np.vstack(paths)
     sig_left = contour_signature(left.contour, ip.corr_arc_px, ip.corr_samples)
     line = calib.epipolar_line(left.tip)
     half = ip.search_window_px / 2.0
@@ -553,7 +592,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                     best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path))
             if not cut_off:
                 break
-    if best is None or best[0] < ip.min_correlation:
+    if best is None or best[0] < min_correlation:
         got = "no candidate" if best is None else f"best correlation {best[0]:.2f}"
         raise NotFoundError(f"no right-image thread matches the left one along the epipolar line ({got})")
     thread = best[1]

@@ -119,8 +119,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     },
     "ipdic": {
         # vp_*: the virtual point set V^C of Section III-C (virtual_points.py)
-        "vp_depth_min": Spec(float, "Virtual points: nearest depth layer, Z in the left frame (m).", 1e-3, 100.0),
-        "vp_depth_max": Spec(float, "Virtual points: farthest depth layer, Z in the left frame (m).", 1e-3, 100.0),
+        "vp_depth_min": Spec(float, "Virtual points: nearest depth layer, Z in the left frame (m); 0: the nearest "
+                             "depth at which the two views overlap.", 0.0, 100.0),
+        "vp_depth_max": Spec(float, "Virtual points: farthest depth layer, Z in the left frame (m); 0: the farthest "
+                             "depth with 1 px of parallax.", 0.0, 100.0),
         "vp_depth_layers": Spec(int, "Virtual points: number of depth layers between min and max.", 1, 200),
         "vp_grid_step_px": Spec(float, "Virtual points: spacing of the left-image grid of each layer (px).", 2.0, 1024.0),
         "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0, 256.0),
@@ -166,6 +168,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                             10.0, 5000.0),
         "corr_samples": Spec(int, "Eq. 9: points per side of the arc-length-resampled contour signature.", 4, 2000),
         "min_correlation": Spec(float, "Eq. 9: reject the best right candidate below this correlation.", -1.0, 1.0),
+        "min_correlation_beyond": Spec(float, "Eq. 9: the same beyond the working volume (vp_depth_min..max), "
+                                       "searched when nothing within it matches.", -1.0, 1.0),
         "snap_tip": Spec(bool, "Right tip: move the detected tip onto the left tip's epipolar curve."),
     },
     "scale": {

@@ -38,6 +38,22 @@ _PLASTIC = 1.324717957244746
 _R2 = np.array([1.0 / _PLASTIC, 1.0 / _PLASTIC**2])
 
 
+def working_volume(calib: StereoCalibration, ipdic: Mapping[str, Any]) -> tuple[float, float]:
+    """The depths (m, left Z) of V^C: ``vp_depth_min`` .. ``vp_depth_max`` within the depths at which
+    the two views overlap (``StereoCalibration.depth_range``); a bound of 0 is the overlap's own,
+    and a range outside the overlap (a rig far larger or smaller than the one it was set for) gives
+    way to the whole overlap. Without an overlap of the image centres, the range as given."""
+    lo, hi = float(ipdic["vp_depth_min"]), float(ipdic["vp_depth_max"])
+    try:
+        near, far = calib.depth_range()
+    except InputError:
+        if lo == 0 or hi == 0:
+            raise
+        return lo, hi
+    lo, hi = max(lo or near, near), min(hi or far, far)
+    return (lo, hi) if lo < hi else (near, far)
+
+
 @dataclass
 class VirtualPoints:
     """``X`` (N, 3) metres in the left optical frame; ``left``, ``right`` (N, 2) original pixels.
@@ -143,9 +159,17 @@ class VirtualPoints:
     @classmethod
     def from_params(cls, calib: StereoCalibration, ipdic: Mapping[str, Any],
                     box: tuple[float, float, float, float] | None = None) -> "VirtualPoints":
-        """``from_calibration`` with the ``vp_*`` entries of ``params.ipdic``."""
-        return cls.from_calibration(calib, ipdic["vp_depth_min"], ipdic["vp_depth_max"],
-                                    ipdic["vp_grid_step_px"], ipdic["vp_depth_layers"], ipdic["vp_margin_px"], box)
+        """``from_calibration`` with the ``vp_*`` entries of ``params.ipdic`` over ``working_volume``;
+        the whole set (no ``box``) over the whole overlap of the views when no grid point of the
+        working volume is seen by both cameras (a rig far larger than the one it was set for)."""
+        lo, hi = working_volume(calib, ipdic)
+        args = ipdic["vp_grid_step_px"], ipdic["vp_depth_layers"], ipdic["vp_margin_px"], box
+        try:
+            return cls.from_calibration(calib, lo, hi, *args)
+        except InputError:
+            if box is not None or (lo, hi) == calib.depth_range():
+                raise
+            return cls.from_calibration(calib, *calib.depth_range(), *args)
 
     @classmethod
     def from_corner_pairs(cls, path: str | os.PathLike, calib: StereoCalibration,

@@ -36,6 +36,28 @@ def test_detect_stereo_accuracy(scene_cache, params, scenario, seed):
     assert len(doc["grasp_pose"]["orientation"]) == 4 and len(doc["points"][0]) == 3
 
 
+@pytest.mark.parametrize("factor", [0.1, 0.25, 4.0])
+def test_detect_stereo_on_a_rig_of_another_size(scene_cache, params, factor):
+    """The same images seen by a rig ``factor`` times as large (an endoscope 2-3 cm from the thread,
+    a rig over a metre away): the default working volume (0.1-0.4 m) misses the thread's depth,
+    the right-tip search goes on over the rest of the views' overlap and the length comes out as
+    on the original rig."""
+    from suture_perception.synth import scaled_world
+    scene = scaled_world(scene_cache.get("1x", 1), factor)
+    tr = scene.truth
+    assert not params.ipdic.vp_depth_min <= tr["tip"][2] <= params.ipdic.vp_depth_max
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                 calib=scene.calib)
+    assert np.linalg.norm(res.tip_right - tr["tip_right"]) < 8.0
+    true_len = tr["length_tip_to_grasp"]
+    assert abs(res.length - true_len) / true_len < 0.02
+    assert res.points[0][2] == pytest.approx(tr["tip"][2], rel=0.05)
+    # found beyond the working volume, where a match must reach ``min_correlation_beyond``
+    with pytest.raises(NotFoundError):
+        detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params.replace(ipdic__min_correlation_beyond=1.0),
+               right=scene.right, calib=scene.calib)
+
+
 def test_detect_stereo_rejects_bad_inputs(scene_cache, params):
     scene = scene_cache.get("1x", 1)
     tr = scene.truth

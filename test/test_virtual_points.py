@@ -37,6 +37,22 @@ def test_from_calibration_visible_and_exact(rig, vp):
     assert len(np.unique(np.round(vp.left, 6), axis=0)) == len(vp)
 
 
+def test_working_volume_within_the_overlap_of_the_views(rig):
+    from suture_perception.virtual_points import working_volume
+    near, far = rig.depth_range()
+    params = load_params()
+    lo, hi = params.ipdic.vp_depth_min, params.ipdic.vp_depth_max
+
+    def volume(**vp):
+        return working_volume(rig, params.replace(**{f"ipdic__vp_depth_{k}": v for k, v in vp.items()}).ipdic)
+
+    assert volume() == (lo, hi)                                  # inside the overlap: as set
+    assert volume(min=0.0, max=0.0) == (near, far)               # 0: the overlap's own bounds
+    assert volume(min=0.0) == (near, hi)
+    assert volume(min=1e-3) == (near, hi)                        # clipped to the overlap
+    assert volume(min=1e-3, max=0.5 * near) == (near, far)      # outside it: the whole overlap
+
+
 def test_right_image_coverage(rig, vp):
     """The set covers the overlap of both images, not only a corner of it."""
     w, h = rig.left.size

@@ -3,12 +3,14 @@
 ``SCENARIOS`` (paper Section IV conditions), ``generate_scene(scenario, seed) -> Scene``,
 ``generate_sequence(scenario, seed, n_frames, motion)``, ``load_scene(dir)``,
 ``grasp_truth(truth)`` (the centreline point the grasp click designates), ``enlarged_scene(scene, f)``
-(the scene at ``f`` times the resolution). Modules: ``rig``
+(the scene at ``f`` times the resolution), ``scaled_world(scene, f)`` (the same images from a rig
+``f`` times as large). Modules: ``rig``
 (cameras, plane, lamp), ``curves`` (thread shapes), ``texture`` (backgrounds), ``render``
 (both views), ``scenarios``, ``scene`` (assembly, truth, clicks, I/O), ``cli``.
 """
 from .scenarios import SCENARIOS, ScenarioSpec
-from .scene import Scene, designated_grasp, enlarged_scene, generate_scene, generate_sequence, grasp_truth, load_scene
+from .scene import (Scene, designated_grasp, enlarged_scene, generate_scene, generate_sequence, grasp_truth, load_scene,
+                    scaled_world)
 
 __all__ = ["SCENARIOS", "ScenarioSpec", "Scene", "designated_grasp", "enlarged_scene", "generate_scene", "generate_sequence",
-           "grasp_truth", "load_scene"]
+           "grasp_truth", "load_scene", "scaled_world"]

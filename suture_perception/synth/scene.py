@@ -121,6 +121,26 @@ def enlarged_scene(scene: Scene, factor: float) -> Scene:
     return Scene(images[0], images[1], calib, tr, scene.scenario, scene.seed)
 
 
+_LENGTH_KEYS = ("tip", "grasp", "entry", "centreline", "length_tip_to_grasp", "length_total", "thread_diameter_m",
+                "max_height_m")  # truth fields in metres
+
+
+def scaled_world(scene: Scene, factor: float) -> Scene:
+    """The same images as seen by a rig ``factor`` times as large: baseline, working distance and
+    thread all ``factor`` times the size (an endoscope's few millimetres of baseline for a small
+    factor, a rig a metre away for a large one). The pixels, the intrinsics and the operator's
+    clicks are unchanged; the stereo translation and every 3D truth value scale by ``factor``."""
+    c = scene.calib
+    calib = StereoCalibration.from_extrinsics(c.left.K, c.left.D, c.right.K, c.right.D, c.R, np.asarray(c.T) * factor,
+                                              c.left.size, c.left.distortion_model)
+    tr = json.loads(json.dumps(scene.truth))
+    for key in _LENGTH_KEYS:
+        tr[key] = (np.asarray(tr[key], float) * factor).tolist()
+    g = grasp_truth(scene.truth)
+    tr["grasp_designated"] = dict(g, point=(np.asarray(g["point"]) * factor).tolist(), length=g["length"] * factor)
+    return Scene(scene.left, scene.right, calib, tr, scene.scenario, scene.seed)
+
+
 # ---------------------------------------------------------------------- world
 @dataclass
 class _Shape:
