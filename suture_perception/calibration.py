@@ -495,7 +495,7 @@ class StereoCalibration:
 
         With the rectified frames ``Xr1 = R1 X_left``, ``Xr2 = R2 X_right`` and
         ``P2 = Kr [I | t]`` (``t = Kr^-1 P2[:, 3]``, for a horizontal rig ``t = (Tx/fx', 0, 0)``,
-        ``Tx = -fx' B``): ``Xr2 = Xr1 + t``, hence ``X_right = R2^T R1 X_left + R2^T t``, i.e.
+        ``Tx = -fx' B``, for a vertical one ``t = (0, Ty/fy', 0)``): ``Xr2 = Xr1 + t``, hence ``X_right = R2^T R1 X_left + R2^T t``, i.e.
         ``R = R2^T R1`` and ``T = R2^T t``. The left ``P1`` must have no translation, and both
         P's must share the rectified focal lengths, skew and cy.
         """
@@ -512,10 +512,11 @@ class StereoCalibration:
                              "(different rectified fx, fy, skew or cy)")
         Kr = P2[:, :3]
         t = np.linalg.solve(Kr, P2[:, 3])
-        if abs(t[0]) < 1e-9:
-            raise InputError("right projection matrix has no baseline (P[0,3] = 0): not a stereo pair")
-        if math.hypot(t[1], t[2]) > 1e-6 * abs(t[0]) + 1e-9:
-            raise InputError("rectified translation is not along x: only horizontal rigs are supported")
+        axis = int(abs(t[1]) > abs(t[0]))  # 0: a horizontal rig (Tx), 1: a vertical one (Ty)
+        if abs(t[axis]) < 1e-9:
+            raise InputError("right projection matrix has no baseline (P[0,3] = P[1,3] = 0): not a stereo pair")
+        if math.hypot(t[1 - axis], t[2]) > 1e-6 * abs(t[axis]) + 1e-9:
+            raise InputError("rectified translation is neither along x nor along y: not a rectified stereo pair")
         R1 = _nearest_rotation(left.R)
         R2 = _nearest_rotation(right.R)
         return cls(left, right, R2.T @ R1, R2.T @ t)

@@ -155,6 +155,20 @@ def test_ros_yaml_round_trip(tmp_path, rig):
     assert yaml.safe_load((tmp_path / "l2.yaml").read_text()) == doc
 
 
+def test_ros_yaml_round_trip_of_a_vertical_rig(tmp_path):
+    """A rig with the right camera below the left (the rectified translation along y, ``P[1,3]``)."""
+    T = np.array([0.001, -0.03, 0.004])
+    rig = StereoCalibration.from_extrinsics(K1, D1, K2, D2, R_LR, T, SIZE)
+    assert abs(rig.right.P[1, 3]) > 10.0 * abs(rig.right.P[0, 3])
+    rig.left.to_yaml(tmp_path / "left.yaml")
+    rig.right.to_yaml(tmp_path / "right.yaml")
+    back = StereoCalibration.from_yaml_files(tmp_path / "left.yaml", tmp_path / "right.yaml")
+    assert np.abs(back.R - R_LR).max() < 1e-9 and np.abs(back.T - T).max() < 1e-9
+    X = scene_points(back, 10)
+    ul, ur = back.project(X)
+    assert back.epipolar_distance(ul, ur).max() < 1e-6
+
+
 @pytest.mark.parametrize("ext", ["yaml", "xml"])
 def test_opencv_filestorage_round_trip(tmp_path, rig, ext):
     path = tmp_path / f"stereo.{ext}"
@@ -309,7 +323,7 @@ def test_bad_rigs_rejected():
     P2 = rig.right.P.copy()
     P2[1, 3] = 0.5 * P2[0, 3]
     bad_r = CameraModel(*SIZE, rig.right.K, rig.right.D, R=rig.right.R, P=P2, name="r")
-    with pytest.raises(InputError, match="along x"):
+    with pytest.raises(InputError, match="neither along x nor along y"):
         StereoCalibration.from_models(rig.left, bad_r)
 
 

@@ -58,6 +58,42 @@ def test_detect_stereo_on_a_rig_of_another_size(scene_cache, params, factor):
                right=scene.right, calib=scene.calib)
 
 
+def test_detect_stereo_on_a_vertical_rig(scene_cache, params, tmp_path):
+    """The scene's pair turned a quarter turn (the right camera below the left; both images, the
+    intrinsics, the tangential distortion and the extrinsics rotated with it), through ROS YAML
+    files, whose rectified translation is then along y: the same length."""
+    from suture_perception.calibration import StereoCalibration
+    from suture_perception.synth import grasp_truth
+    scene = scene_cache.get("1x", 1)
+    c, tr = scene.calib, scene.truth
+    h = c.left.height
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])   # x' = -y, y' = x
+
+    def lens(cam):
+        K, D = cam.K, np.asarray(cam.D, float).copy()
+        D[2], D[3] = D[3], -D[2]                                           # p1' = p2, p2' = -p1
+        return np.array([[K[1, 1], 0.0, h - 1 - K[1, 2]], [0.0, K[0, 0], K[0, 2]], [0.0, 0.0, 1.0]]), D
+
+    rig = StereoCalibration.from_extrinsics(*lens(c.left), *lens(c.right), turn @ c.R @ turn.T, turn @ c.T,
+                                            (h, c.left.width))
+    rig.left.to_yaml(tmp_path / "left.yaml")
+    rig.right.to_yaml(tmp_path / "right.yaml")
+    calib = StereoCalibration.from_yaml_files(tmp_path / "left.yaml", tmp_path / "right.yaml")
+    assert abs(calib.right.P[1, 3]) > 10.0 * abs(calib.right.P[0, 3])
+
+    def image(im):
+        return np.ascontiguousarray(np.rot90(im, -1))                      # (u, v) -> (h - 1 - v, u)
+
+    def pixel(uv):
+        return np.array([h - 1 - uv[1], uv[0]])
+
+    res = detect(image(scene.left), pixel(tr["clicks"]["tip"]), pixel(tr["clicks"]["grasp"]), params,
+                 right=image(scene.right), calib=calib)
+    assert np.linalg.norm(res.tip_right - pixel(tr["tip_right"])) < 8.0
+    true_len = grasp_truth(tr)["length"]
+    assert abs(res.length - true_len) / true_len < 0.02
+
+
 def test_detect_stereo_rejects_bad_inputs(scene_cache, params):
     scene = scene_cache.get("1x", 1)
     tr = scene.truth
