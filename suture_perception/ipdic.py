@@ -12,7 +12,7 @@ Geometry primitives (this part needs nothing but numpy):
 Right-image tip (``find_right_tip``, III-B): the left tip's epipolar curve (Eq. 8; the
 distorted curve in original right pixels, over the working volume of the virtual points first
 and, when no candidate there matches, over the other depths at which the two views overlap:
-``StereoGeometry.search_depths``; a match there needs ``min_correlation_beyond``) is walked by
+``StereoGeometry.search_stages``; a match there needs ``min_correlation_beyond``) is walked by
 a sliding window of side ``search_window_px``. Only windows
 where the curve passes dark thin structure (the binarisation's darkness above the left
 thread's threshold within ``tip_epipolar_px`` of the curve) are evaluated, with the CCIC
@@ -229,15 +229,13 @@ def _foot_on_line(p: np.ndarray, lines: np.ndarray) -> np.ndarray:
 @dataclass
 class StereoGeometry:
     """Per-calibration data of the matcher: the virtual points V^C and their undistorted pixels
-    (all of V^C, or the part ``vp.box`` of it: ``stereo_geometry``), and the depth ranges the
-    right-tip search walks, stage by stage: the working volume of V^C, then the rest of the depths
-    at which the views overlap (the paper walks the whole epipolar line; the working volume first
-    saves the windows beyond it, a rig of another size still finds its thread)."""
+    (all of V^C, or the part ``vp.box`` of it: ``stereo_geometry``), and the working volume
+    ``depth_range`` that the right-tip search walks first (``search_stages``)."""
 
     calib: StereoCalibration
     vp: VirtualPoints
     vp_left_u: np.ndarray
-    search_depths: tuple[tuple[tuple[float, float], ...], ...]
+    depth_range: tuple[float, float]
 
     rays: np.ndarray = field(init=False, repr=False)  # (N, 3) left viewing rays with z = 1
 
@@ -260,13 +258,23 @@ class StereoGeometry:
         not to a frame."""
         vp = VirtualPoints.from_params(calib, ipdic, box)
         _ = vp.tree if ipdic.triangle_plane == "anchor" else vp.tree_3d
-        lo, hi = working_volume(calib, ipdic)
+        return cls(calib, vp, _pinhole(calib.left.K, vp.X), working_volume(calib, ipdic))
+
+    def search_stages(self):
+        """The depth ranges of the right-tip search, stage by stage (a generator: each stage is
+        made only when the one before found nothing): the working volume, then the rest of the
+        depths at which the views overlap (``StereoCalibration.depth_range``, made once per
+        calibration). The paper walks the whole epipolar line; the working volume first saves the
+        windows beyond it, and a rig of another size still finds its thread."""
+        lo, hi = self.depth_range
+        yield ((lo, hi),)
         try:
-            near, far = calib.depth_range()
-        except InputError:  # no overlap of the image centres: the working volume as given
-            near, far = lo, hi
-        rest = tuple(r for r in ((near, lo), (hi, far)) if r[1] > r[0])
-        return cls(calib, vp, _pinhole(calib.left.K, vp.X), (((lo, hi),),) + ((rest,) if rest else ()))
+            near, far = self.calib.depth_range()
+        except InputError:  # the views do not overlap at the sampled rays: nothing more to search
+            return
+        rest = tuple(r for r in ((near, min(lo, far)), (max(hi, near), far)) if r[1] > r[0])
+        if rest:
+            yield rest
 
 
 def _pinhole(K: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -494,7 +502,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                    geometry: StereoGeometry | None = None) -> RightThread:
     """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
 
-    The epipolar curve is walked over the depths of ``geometry.search_depths``, stage by stage:
+    The epipolar curve is walked over the depths of ``geometry.search_stages``, stage by stage:
     the next stage only when nothing in the last one matches (``_right_tip_along``).
 
     Raises ``NotFoundError`` (the first stage's) when no candidate along the epipolar curve
@@ -504,7 +512,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     geometry = geometry or stereo_geometry(calib, params.ipdic)
     source = ImageDarkness(right, params)
     failure = None
-    for stage, ranges in enumerate(geometry.search_depths):
+    for stage, ranges in enumerate(geometry.search_stages()):
         paths = []
         for depths in ranges:
             try:

@@ -39,19 +39,14 @@ _R2 = np.array([1.0 / _PLASTIC, 1.0 / _PLASTIC**2])
 
 
 def working_volume(calib: StereoCalibration, ipdic: Mapping[str, Any]) -> tuple[float, float]:
-    """The depths (m, left Z) of V^C: ``vp_depth_min`` .. ``vp_depth_max`` within the depths at which
-    the two views overlap (``StereoCalibration.depth_range``); a bound of 0 is the overlap's own,
-    and a range outside the overlap (a rig far larger or smaller than the one it was set for) gives
-    way to the whole overlap. Without an overlap of the image centres, the range as given."""
+    """The depths (m, left Z) of V^C and of the right-tip search's first stage: ``vp_depth_min`` ..
+    ``vp_depth_max``, a bound of 0 being that of the depths at which the two views overlap
+    (``StereoCalibration.depth_range``)."""
     lo, hi = float(ipdic["vp_depth_min"]), float(ipdic["vp_depth_max"])
-    try:
+    if lo == 0 or hi == 0:
         near, far = calib.depth_range()
-    except InputError:
-        if lo == 0 or hi == 0:
-            raise
-        return lo, hi
-    lo, hi = max(lo or near, near), min(hi or far, far)
-    return (lo, hi) if lo < hi else (near, far)
+        lo, hi = lo or near, hi or far
+    return lo, hi
 
 
 @dataclass
@@ -160,8 +155,8 @@ class VirtualPoints:
     def from_params(cls, calib: StereoCalibration, ipdic: Mapping[str, Any],
                     box: tuple[float, float, float, float] | None = None) -> "VirtualPoints":
         """``from_calibration`` with the ``vp_*`` entries of ``params.ipdic`` over ``working_volume``;
-        the whole set (no ``box``) over the whole overlap of the views when no grid point of the
-        working volume is seen by both cameras (a rig far larger than the one it was set for)."""
+        the whole set (no ``box``) over the depths at which the views overlap when no grid point of
+        the working volume is seen by both cameras (a rig far larger than the one it was set for)."""
         lo, hi = working_volume(calib, ipdic)
         args = ipdic["vp_grid_step_px"], ipdic["vp_depth_layers"], ipdic["vp_margin_px"], box
         try:

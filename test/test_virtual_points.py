@@ -46,11 +46,12 @@ def test_working_volume_within_the_overlap_of_the_views(rig):
     def volume(**vp):
         return working_volume(rig, params.replace(**{f"ipdic__vp_depth_{k}": v for k, v in vp.items()}).ipdic)
 
-    assert volume() == (lo, hi)                                  # inside the overlap: as set
+    assert volume() == (lo, hi)                                  # as set
     assert volume(min=0.0, max=0.0) == (near, far)               # 0: the overlap's own bounds
     assert volume(min=0.0) == (near, hi)
-    assert volume(min=1e-3) == (near, hi)                        # clipped to the overlap
-    assert volume(min=1e-3, max=0.5 * near) == (near, far)      # outside it: the whole overlap
+    # a working volume no grid point of which both cameras see: V^C over the whole overlap
+    beyond = VirtualPoints.from_params(rig, params.replace(ipdic__vp_depth_min=1e-3, ipdic__vp_depth_max=2e-3).ipdic)
+    assert near - 1e-12 <= beyond.depth.min() and beyond.depth.max() <= far + 1e-12
 
 
 def test_right_image_coverage(rig, vp):
