@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench_stereo import evaluate, get_scene  # noqa: E402
+from bench_stereo import evaluate, finite_stat, get_scene  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.synth import SCENARIOS, designated_grasp  # noqa: E402
 
@@ -87,9 +87,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|---|---|")
     for (e, d), res in rows.items():
         def stat(key):
-            v = np.array([r[key] for r in res], float)
-            v = v[np.isfinite(v)]
-            return f"{np.mean(v):.2f}" if len(v) else "-"
+            return finite_stat([r[key] for r in res], np.mean)
         none = sum(not np.isfinite(r["tip"]) for r in res)
         print(f"| {e:g} | {d:g} | {len(res)} | {100.0 * np.mean([r['ok'] for r in res]):.0f} | {stat('tip')} | {stat('grasp')} "
               f"| {stat('len_pct')} | {none} |")

@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench_stereo import evaluate, get_scene  # noqa: E402
+from bench_stereo import evaluate, finite_stat, get_scene  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.synth import scaled_world  # noqa: E402
 
@@ -63,15 +63,10 @@ def main(argv=None) -> int:
           "| total ms (median) |")
     print("|---|---|---|---|---|---|---|")
     for f, res in rows.items():
-        def stat(key, fn):
-            v = np.array([r[key] for r in res], float)
-            v = v[np.isfinite(v)]
-            return f"{fn(v):.2f}" if len(v) else "-"
-        t = np.array([r["timing"].get("total_s", np.nan) for r in res], float)
-        t = t[np.isfinite(t)]
-        ms = f"{1e3 * np.median(t):.1f}" if len(t) else "-"
+        tip, length = [r["tip"] for r in res], [r["len_pct"] for r in res]
+        ms = finite_stat([1e3 * r["timing"].get("total_s", np.nan) for r in res], np.median)
         print(f"| {f:g} | {min(depths[f]):.3f}-{max(depths[f]):.3f} | {100.0 * np.mean([r['ok'] for r in res]):.0f} "
-              f"| {stat('tip', np.mean)} | {stat('len_pct', np.mean)} | {stat('len_pct', np.max)} | {ms} |")
+              f"| {finite_stat(tip, np.mean)} | {finite_stat(length, np.mean)} | {finite_stat(length, np.max)} | {ms} |")
     print("\nFailures:")
     for f, fl in fails.items():
         for x in fl:

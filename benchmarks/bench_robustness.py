@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench_stereo import evaluate, get_scene  # noqa: E402
+from bench_stereo import evaluate, finite_stat, get_scene  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 
 
@@ -85,9 +85,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|---|")
     for name, res in rows.items():
         def stat(key, fn):
-            v = np.array([r[key] for r in res], float)
-            v = v[np.isfinite(v)]
-            return f"{fn(v):.2f}" if len(v) else "-"
+            return finite_stat([r[key] for r in res], fn)
         fails = sum(not np.isfinite(r["tip"]) for r in res)
         print(f"| {name} ({DEGRADATIONS[name][0]}) | {100.0 * np.mean([r['ok'] for r in res]):.0f} | "
               f"{stat('tip', np.mean)} | {stat('grasp', np.mean)} | {stat('len_pct', np.mean)} | "

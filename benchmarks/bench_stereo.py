@@ -112,7 +112,8 @@ def evaluate(scene, params) -> dict:
     return out
 
 
-def _stat(values: list[float], fn) -> str:
+def finite_stat(values: list[float], fn) -> str:
+    """``fn`` of the finite ``values`` (NaN marks a failed scene), two decimals; "-" when none is finite."""
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
     return f"{fn(v):.2f}" if len(v) else "-"
@@ -122,7 +123,7 @@ def table(title: str, rows: dict, key: str, stats=(("mean", np.mean), ("max", np
     head = "| scenario | " + " | ".join(f"{m} {s}" for s, _ in stats for m in MATCHERS) + " |"
     lines = [f"### {title}", "", head, "|" + "---|" * (1 + len(stats) * len(MATCHERS))]
     for scen, per in rows.items():
-        cells = [_stat([r[key] for r in per[m]], fn) for _, fn in stats for m in MATCHERS]
+        cells = [finite_stat([r[key] for r in per[m]], fn) for _, fn in stats for m in MATCHERS]
         lines.append(f"| {scen} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
