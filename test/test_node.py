@@ -228,7 +228,8 @@ class Harness:
             params.append(Parameter(name=name, value=pv))
         future = cli.call_async(SetParameters.Request(parameters=params))
         self.wait(future.done, "set_parameters")
-        self.client.destroy_client(cli)
+        with self.spinner.paused():
+            self.client.destroy_client(cli)
         return future.result().results
 
 

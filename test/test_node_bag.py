@@ -89,10 +89,12 @@ class NodeProcess:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.client)
         self.spinner = Spinner(self.executor)
+        # the bag is played from a node nobody spins: replay destroys its publishers at the end
+        self.player = rclpy.create_node("bag_test_player", context=self.ctx)
 
     def replay(self, bag: Path) -> None:
         assert self.proc.poll() is None, self.log_path.read_text()
-        replay(bag, node=self.client, wait_for_subscribers=1, wait_timeout=30.0)
+        replay(bag, node=self.player, wait_for_subscribers=1, wait_timeout=30.0)
 
     def wait(self, cond, what: str, timeout: float = 20.0) -> None:
         deadline = time.monotonic() + timeout
@@ -108,7 +110,8 @@ class NodeProcess:
         assert cli.wait_for_service(timeout_sec=10.0)
         future = cli.call_async(Trigger.Request())
         self.wait(future.done, "reset")
-        self.client.destroy_client(cli)
+        with self.spinner.paused():
+            self.client.destroy_client(cli)
 
     def messages(self) -> list[str]:
         return [s.message for d in list(self.diags) for s in d.status]
@@ -127,6 +130,7 @@ class NodeProcess:
                 self.proc.wait()
             self.spinner.close()  # the spin loop is out before the node and the context go
             self.client.destroy_node()
+            self.player.destroy_node()
             self.ctx.try_shutdown()
             self.log.close()
         return code

@@ -31,12 +31,19 @@ class Spinner:
     def __init__(self, executor):
         self.executor = executor
         self._stop = threading.Event()
+        self._step = threading.Lock()  # held during each spin_once (``paused``)
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=STEP_S)
+            with self._step:
+                self.executor.spin_once(timeout_sec=STEP_S)
+
+    def paused(self):
+        """A context in which the loop is between steps: destroying an entity of a spun node
+        (a client, a publisher) there cannot race with the wait set being built."""
+        return self._step
 
     def close(self) -> None:
         """Stop the loop, wait for it, then shut the executor down."""
