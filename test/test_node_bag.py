@@ -89,12 +89,10 @@ class NodeProcess:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.client)
         self.spinner = Spinner(self.executor)
-        # the bag is played from a node nobody spins: replay destroys its publishers at the end
-        self.player = rclpy.create_node("bag_test_player", context=self.ctx)
 
     def replay(self, bag: Path) -> None:
         assert self.proc.poll() is None, self.log_path.read_text()
-        replay(bag, node=self.player, wait_for_subscribers=1, wait_timeout=30.0)
+        replay(bag, node=self.client, wait_for_subscribers=1, wait_timeout=30.0)
 
     def wait(self, cond, what: str, timeout: float = 20.0) -> None:
         deadline = time.monotonic() + timeout
@@ -130,7 +128,6 @@ class NodeProcess:
                 self.proc.wait()
             self.spinner.close()  # the spin loop is out before the node and the context go
             self.client.destroy_node()
-            self.player.destroy_node()
             self.ctx.try_shutdown()
             self.log.close()
         return code
