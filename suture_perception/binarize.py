@@ -419,6 +419,14 @@ class TextureError(NotFoundError):
     (``binarize.max_mask_share``); a larger RoI around the same clicks holds the same texture."""
 
 
+def _refuse_texture(mask: np.ndarray, size: int, params, covers: str) -> None:
+    """``TextureError`` when ``mask`` covers more than ``binarize.max_mask_share`` of ``size`` pixels;
+    ``covers`` (with ``{:.0%}`` for the share) completes the message."""
+    share = cv2.countNonZero(mask) / max(size, 1)
+    if share > params.binarize.max_mask_share:
+        raise TextureError("the clicks are on texture, not on a thread: " + covers.format(share))
+
+
 _OUTLINE_DENSITY = 0.02  # ``select_band``: a half-resolution mask denser than this is labelled, not outlined
 
 
@@ -530,7 +538,7 @@ def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size:
                 ) -> tuple[float, float, tuple[int, int, int, int]]:
     """The coarse stage of ``binarize``: ``(t, floor, (x0, y0, x1, y1))``, the threshold, its floor and
     the band (module docstring, "Band") for the clicks, in the coordinates of ``r``. Raises
-    ``NotFoundError`` when nothing dark and thin is near the clicks, or when the coarse mask covers
+    ``NotFoundError`` when nothing dark and thin is near the clicks, ``TextureError`` when the coarse mask covers
     more than ``binarize.max_mask_share`` of the tip click's box: texture (cloth weave, dark
     clutter), whose thousands of pieces would cost seconds in the later stages (a thread covers a
     tenth of its box at most: the true clicks of the benchmark scenes)."""
@@ -545,16 +553,13 @@ def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size:
     mask = r.coarse().mask(floor)
     x0, y0, x1, y1 = tip_box
     in_box = mask[y0 // 2:(y1 + 1) // 2, x0 // 2:(x1 + 1) // 2]
-    share = cv2.countNonZero(in_box) / max(in_box.size, 1)
-    if share > b.max_mask_share:
-        raise TextureError(f"the clicks are on texture, not on a thread: dark structure covers {share:.0%} of "
-                           "the tip click's box")
+    _refuse_texture(in_box, in_box.size, params, "dark structure covers {:.0%} of the tip click's box")
     return t, floor, select_band(mask, boxes, b.band_margin, (h, w))
 
 
 def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, int, int, int]) -> Band:
     """The fine stage of ``binarize``: the thresholded, upsampled and cleaned mask of the band ``box``
-    of ``r`` for the threshold ``t`` and floor ``floor`` of ``band_extent``. Raises ``NotFoundError``
+    of ``r`` for the threshold ``t`` and floor ``floor`` of ``band_extent``. Raises ``TextureError``
     when the mask covers more than ``binarize.max_mask_share`` of the band: a thread is thin, and its
     band holds at least the click boxes (a straight thread of 12 px, the widest the working scale
     keeps, covers under a tenth of it: test_binarize); texture at the clicks (cloth, tissue at a
@@ -575,10 +580,8 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
         up = qc if s == 1 else cv2.resize(qc, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
         crop = mask[cy0 * s:cy1 * s, cx0 * s:cx1 * s]  # a view: dilated into and cleaned in place
         cv2.dilate((up > 1.0).view(np.uint8), np.ones((3, 3), np.uint8), dst=crop)
-        share = cv2.countNonZero(crop) / mask.size
-        if share > b.max_mask_share:  # before the cleaning, whose cost grows with the pieces of texture
-            raise TextureError(f"the clicks are on texture, not on a thread: the mask covers {share:.0%} of "
-                               "the band around them")
+        # before the cleaning, whose cost grows with the pieces of texture
+        _refuse_texture(crop, mask.size, params, "the mask covers {:.0%} of the band around them")
         well_composed(clean_mask(crop, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s))
     return Band(mask=mask, darkness=band_r, x0=box[0], y0=box[1], scale=s, threshold=t)
 

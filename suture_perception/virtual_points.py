@@ -162,9 +162,10 @@ class VirtualPoints:
         try:
             return cls.from_calibration(calib, lo, hi, *args)
         except InputError:
-            if box is not None or (lo, hi) == calib.depth_range():
+            overlap = calib.depth_range() if box is None else None
+            if overlap is None or (lo, hi) == overlap:
                 raise
-            return cls.from_calibration(calib, *calib.depth_range(), *args)
+            return cls.from_calibration(calib, *overlap, *args)
 
     @classmethod
     def from_corner_pairs(cls, path: str | os.PathLike, calib: StereoCalibration,
