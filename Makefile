@@ -1,10 +1,11 @@
 # One entry point: `make setup` (idempotent), `make test`, `make demo`, `make bench`.
+# `make test-unit`: the tests without DDS/colcon (under a minute); `make docs`: docs/parameters.md from the schema.
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.setup-stamp
 
-.PHONY: setup test demo bench clean
+.PHONY: setup test test-unit test-integration docs demo bench clean
 setup: $(STAMP)
 
 $(STAMP): requirements.txt requirements.lock setup.py setup.cfg package.xml
@@ -17,6 +18,15 @@ $(STAMP): requirements.txt requirements.lock setup.py setup.cfg package.xml
 
 test: setup
 	$(PY) -m pytest -q test
+
+test-unit: setup
+	$(PY) -m pytest -q -m unit test
+
+test-integration: setup
+	$(PY) -m pytest -q -m integration test
+
+docs: setup
+	$(PY) scripts/gen_param_docs.py
 
 demo: setup
 	$(PY) -m suture_perception.demo --out demo_out

@@ -3,15 +3,54 @@
 ``scene_cache``: session-wide cache of synthetic scenes, ``scene_cache.get(scenario, seed)``
 renders a scene once per test session (about a second each) and hands out the same
 ``Scene`` object afterwards; treat it as read-only (copy images before modifying them).
+
+Test kinds (markers registered in setup.cfg), set here so that no test file needs a marker:
+``integration`` for tests that bring up DDS (the node, bag replay, two processes), build with
+colcon or need a ROS environment; ``unit`` for everything else (``pytest -m unit``, well
+under a minute). A test is integration when its file is in ``INTEGRATION_FILES``, its id is in
+``INTEGRATION_TESTS``, or its own source or its module's top level calls ``ros_env.apply()`` or
+``rclpy.init()`` (the rule for every test that starts rclpy); an explicit
+``@pytest.mark.integration`` / ``unit`` on a test wins.
 """
 from __future__ import annotations
 
+import inspect
+import re
 import sys
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
+
+INTEGRATION_FILES = {"test_colcon.py", "test_dds.py", "test_node.py", "test_node_bag.py"}
+# tests in otherwise unit files that publish over DDS inside a library call
+INTEGRATION_TESTS = {"test_bag.py::test_replay_timing_rate_offset_loop"}
+_STARTS_DDS = re.compile(r"\b(ros_env\.apply|rclpy\.init)\(")
+_STARTS_DDS_AT_TOP = re.compile(r"^\S.*\b(ros_env\.apply|rclpy\.init)\(", re.MULTILINE)
+
+
+def _source(obj) -> str:
+    try:
+        return inspect.getsource(obj)
+    except (OSError, TypeError):
+        return ""
+
+
+def _is_integration(item: pytest.Item) -> bool:
+    path = Path(str(item.fspath))
+    if path.name in INTEGRATION_FILES or f"{path.name}::{item.originalname}" in INTEGRATION_TESTS:
+        return True
+    function = getattr(item, "function", None)
+    module = getattr(item, "module", None)
+    return bool(_STARTS_DDS.search(_source(function)) or _STARTS_DDS_AT_TOP.search(_source(module)))
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("integration") or item.get_closest_marker("unit"):
+            continue
+        item.add_marker(pytest.mark.integration if _is_integration(item) else pytest.mark.unit)
 
 
 class SceneCache:
