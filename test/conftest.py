@@ -6,10 +6,10 @@ renders a scene once per test session (about a second each) and hands out the sa
 
 Test kinds (markers registered in setup.cfg), set here so that no test file needs a marker:
 ``integration`` for tests that bring up DDS (the node, bag replay, two processes), build with
-colcon or need a ROS environment; ``unit`` for everything else (``pytest -m unit``, well
-under a minute). A test is integration when its file is in ``INTEGRATION_FILES``, its id is in
-``INTEGRATION_TESTS``, or its own source or its module's top level calls ``ros_env.apply()`` or
-``rclpy.init()`` (the rule for every test that starts rclpy); an explicit
+colcon or need a ROS environment; ``unit`` for everything else (``pytest -m unit``, under a
+minute on an idle machine). A test is integration when its file is in ``INTEGRATION_FILES``, its id is in
+``INTEGRATION_TESTS``, or its own source, a fixture it uses or its module's top level calls
+``ros_env.apply()`` or ``rclpy.init()`` (the rule for every test that starts rclpy); an explicit
 ``@pytest.mark.integration`` / ``unit`` on a test wins.
 """
 from __future__ import annotations
@@ -41,9 +41,11 @@ def _is_integration(item: pytest.Item) -> bool:
     path = Path(str(item.fspath))
     if path.name in INTEGRATION_FILES or f"{path.name}::{item.originalname}" in INTEGRATION_TESTS:
         return True
-    function = getattr(item, "function", None)
-    module = getattr(item, "module", None)
-    return bool(_STARTS_DDS.search(_source(function)) or _STARTS_DDS_AT_TOP.search(_source(module)))
+    fixture_defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
+    functions = [getattr(item, "function", None)] + [d.func for defs in fixture_defs.values() for d in defs]
+    if any(_STARTS_DDS.search(_source(f)) for f in functions):
+        return True
+    return bool(_STARTS_DDS_AT_TOP.search(_source(getattr(item, "module", None))))
 
 
 def pytest_collection_modifyitems(config, items):
