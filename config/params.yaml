@@ -1,7 +1,8 @@
 # Every algorithm parameter of suture_perception, with its default value.
 # Schema (types, ranges, descriptions): suture_perception/params.py.
 # Loadable as a ROS 2 parameter file: ros2 run ... --ros-args --params-file this.yaml
-suture_perception:
+# Keyed /** so that it applies to the node under any name and namespace (-r __ns:=/stereo, launch namespace).
+/**:
   ros__parameters:
     binarize:
       channel: auto

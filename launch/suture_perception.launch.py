@@ -7,13 +7,13 @@
 
 Every topic argument defaults to the node's own (relative) name, so without arguments the
 node subscribes ``<namespace>/left/image_raw`` etc. ``params_file`` defaults to the
-installed ``config/params.yaml``; ``tracking`` overrides ``node.tracking``.
+installed ``config/params.yaml`` (keyed ``/**``, so it applies under any namespace);
+``tracking:=true|false`` overrides ``node.tracking`` only when given, else the file's value holds.
 """
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
 PACKAGE = "suture_perception"
@@ -33,24 +33,34 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument(
             "params_file",
             default_value=PathJoinSubstitution([FindPackageShare(PACKAGE), "config", "params.yaml"]),
-            description="ROS 2 parameter file (suture_perception: ros__parameters: ...)"),
+            description="ROS 2 parameter file (/**: ros__parameters: ...)"),
         DeclareLaunchArgument("namespace", default_value="", description="namespace of the node"),
-        DeclareLaunchArgument("tracking", default_value="false",
-                              description="keep detecting on every new stereo pair (node.tracking)"),
+        DeclareLaunchArgument("tracking", default_value="",
+                              description="true|false: override node.tracking (keep detecting on every new "
+                                          "stereo pair); empty: the parameter file's value"),
         DeclareLaunchArgument("log_level", default_value="info", description="ROS log level"),
     ]
     arguments += [DeclareLaunchArgument(arg, default_value=topic, description=text)
                   for arg, (topic, text) in TOPICS.items()]
-    node = Node(
+    return LaunchDescription(arguments + [OpaqueFunction(function=_node)])
+
+
+def _node(context) -> list:
+    """The node action, with a ``node.tracking`` override only when the ``tracking`` argument is set."""
+    parameters = [LaunchConfiguration("params_file")]
+    tracking = context.launch_configurations.get("tracking", "").strip().lower()
+    if tracking:
+        if tracking not in ("true", "false"):
+            raise ValueError(f"tracking:={tracking!r}: expected true or false")
+        parameters.append({"node.tracking": tracking == "true"})
+    return [Node(
         package=PACKAGE,
         executable="suture_perception_node",
         name="suture_perception",
         namespace=LaunchConfiguration("namespace"),
-        parameters=[LaunchConfiguration("params_file"),
-                    {"node.tracking": ParameterValue(LaunchConfiguration("tracking"), value_type=bool)}],
+        parameters=parameters,
         remappings=[(topic, LaunchConfiguration(arg)) for arg, (topic, _) in TOPICS.items()],
         ros_arguments=["--log-level", LaunchConfiguration("log_level")],
         output="screen",
         emulate_tty=True,
-    )
-    return LaunchDescription(arguments + [node])
+    )]

@@ -16,6 +16,7 @@ import argparse
 import contextlib
 import importlib
 import math
+import os
 import shutil
 import signal
 import sys
@@ -307,6 +308,29 @@ def _message_class(msgtype: str):
         raise InputError(f"message type {msgtype} is not available in this ROS installation") from None
 
 
+def _playable_topics(specs: Iterable[TopicSpec], topics: Iterable[str] | None,
+                     exclude: Iterable[str]) -> dict[str, Any]:
+    """Topic -> message class of the topics to play: those in ``topics`` (all when None) and not in
+    ``exclude``; a topic whose type is not installed here is skipped with one warning line."""
+    wanted = None if topics is None else {_absolute(t) for t in topics}
+    unwanted = {_absolute(t) for t in exclude}
+    known = {_absolute(s.name) for s in specs}
+    for name in sorted((wanted or set()) - known):
+        print(f"replay: warning: topic {name} is not in the bag", file=sys.stderr)
+    classes = {}
+    for s in specs:
+        name = _absolute(s.name)
+        if (wanted is not None and name not in wanted) or name in unwanted:
+            continue
+        try:
+            classes[s.name] = _message_class(s.msgtype)
+        except InputError as exc:
+            print(f"replay: warning: skipping {s.name}: {exc}", file=sys.stderr)
+    if not classes:
+        raise InputError("no topic of the bag is left to play (--topics/--exclude, or no known type)")
+    return classes
+
+
 def _absolute(topic: str) -> str:
     return topic if topic.startswith("/") else "/" + topic
 
@@ -351,7 +375,9 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
            remap: Mapping[str, str] | None = None, qos: Any = "auto", node: Any = None,
            stop_event: threading.Event | None = None,
            on_published: Callable[[str, int, int], None] | None = None,
-           wait_for_subscribers: int = 0, wait_timeout: float = 10.0) -> ReplayStats:
+           wait_for_subscribers: int = 0, wait_timeout: float = 10.0,
+           topics: Iterable[str] | None = None, exclude: Iterable[str] = (),
+           clock_hz: float = 0.0) -> ReplayStats:
     """Publish the bag at ``path`` with its recorded timing, like ``ros2 bag play``.
 
     One publisher per topic, created from the type name (``sensor_msgs/msg/Image`` ->
@@ -367,33 +393,41 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
 
     ``wait_for_subscribers`` > 0: before the first message, wait (at most ``wait_timeout`` s)
     until every publisher has that many subscribers. ``node``: an existing rclpy node to
-    publish from; without one, a private context and node are created (after
-    ``ros_env.apply()``) and destroyed at the end. ``on_published(topic, record_ns, count)``
+    publish from; without one, a private context and node are created with the DDS settings
+    of the environment as they are, and destroyed at the end. ``on_published(topic, record_ns, count)``
     is called after each message. Returns ``ReplayStats``.
+
+    ``topics`` / ``exclude``: play only these topics / not these; a topic whose message type is
+    not installed here (``tf2_msgs`` on a bare install, a vendor type) is skipped with one warning
+    line, the rest plays. ``clock_hz`` > 0: ``/clock`` (rosgraph_msgs/Clock) carries the bag's
+    record time, at most ``clock_hz`` times a second and before every message, for nodes run
+    with ``use_sim_time``.
     """
     _check_replay_args(rate, start_offset, remap or {}, qos)
     remap = {_absolute(k): _absolute(v) for k, v in (remap or {}).items()}
+    if not (isinstance(clock_hz, (int, float)) and math.isfinite(clock_hz) and clock_hz >= 0):
+        raise InputError(f"clock rate must be >= 0 Hz, got {clock_hz!r}")
     specs = _playable_info(path, start_offset).topics
-    classes = {s.name: _message_class(s.msgtype) for s in specs}
+    classes = _playable_topics(specs, topics, exclude)
+    specs = [s for s in specs if s.name in classes]
     stop = stop_event or threading.Event()
 
     own = node is None
     ctx = None
     if own:
-        from . import ros_env
-
-        ros_env.apply()
         import rclpy
         from rclpy.signals import SignalHandlerOptions
 
         ctx = rclpy.Context()
         rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("suture_perception_replay", context=ctx)
-    pubs = {}
+    pubs, clock = {}, None
     try:
         for s in specs:
             pubs[s.name] = node.create_publisher(classes[s.name], remap.get(_absolute(s.name), s.name),
                                                  _publisher_qos(s, qos))
+        if clock_hz > 0:
+            clock = _Clock(node, clock_hz)
         if wait_for_subscribers > 0:
             _wait_for_subscribers(list(pubs.values()), wait_for_subscribers, wait_timeout, stop)
         published, loops, t_start = 0, 0, time.monotonic()
@@ -404,12 +438,14 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
                     if first_ns is None:
                         first_ns = record_ns
                     bag_t = (record_ns - first_ns) / 1e9 - start_offset
-                    if bag_t < 0:
+                    if bag_t < 0 or topic not in pubs:
                         continue
                     if wall0 is None:  # the first message to publish goes out now
                         wall0 = time.monotonic() - bag_t / rate
                     if stop.wait(max(0.0, wall0 + bag_t / rate - time.monotonic())):
                         break
+                    if clock is not None:
+                        clock.tick(record_ns)
                     pubs[topic].publish(raw)
                     published += 1
                     if on_published is not None:
@@ -423,9 +459,28 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
     finally:
         for pub in pubs.values():
             node.destroy_publisher(pub)
+        if clock is not None:
+            node.destroy_publisher(clock.pub)
         if own:
             node.destroy_node()
             ctx.try_shutdown()
+
+
+class _Clock:
+    """``/clock`` publisher of a replay: the bag time, at most ``hz`` times a second."""
+
+    def __init__(self, node: Any, hz: float):
+        from rosgraph_msgs.msg import Clock
+
+        self._msg, self._period_ns, self._last_ns = Clock(), int(1e9 / hz), None
+        self.pub = node.create_publisher(Clock, "/clock", QOS_DEPTH)
+
+    def tick(self, bag_ns: int) -> None:
+        if self._last_ns is not None and 0 <= bag_ns - self._last_ns < self._period_ns:
+            return
+        self._msg.clock.sec, self._msg.clock.nanosec = divmod(int(bag_ns), 1_000_000_000)
+        self.pub.publish(self._msg)
+        self._last_ns = bag_ns
 
 
 def _wait_for_subscribers(pubs: list, count: int, timeout: float, stop: threading.Event) -> None:
@@ -480,14 +535,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="wait until every topic has N subscribers before starting")
     parser.add_argument("--wait-timeout", type=float, default=10.0, metavar="S",
                         help="longest wait for subscribers (default 10 s)")
-    parser.add_argument("--domain-id", type=int, default=None, metavar="D", help="ROS domain id")
+    parser.add_argument("--topics", nargs="+", action="extend", default=None, metavar="TOPIC",
+                        help="play only these topics (default: every topic of a known type)")
+    parser.add_argument("--exclude", nargs="+", action="extend", default=[], metavar="TOPIC",
+                        help="do not play these topics")
+    parser.add_argument("--clock", type=float, nargs="?", const=40.0, default=0.0, metavar="HZ",
+                        help="publish /clock with the bag time (default 40 Hz when given), for use_sim_time")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="D",
+                        help="ROS domain id (default: the environment's ROS_DOMAIN_ID, else 0)")
 
 
 def run(args: argparse.Namespace) -> int:
     """``suture-perception replay``: progress on stderr; SIGINT/SIGTERM stop cleanly (exit 0)."""
     from tqdm import tqdm
-
-    from . import ros_env
 
     if args.wait_for_subscribers < 0 or not (args.wait_timeout >= 0):
         raise InputError("--wait-for-subscribers and --wait-timeout must be >= 0")
@@ -496,7 +556,8 @@ def run(args: argparse.Namespace) -> int:
     _check_replay_args(args.rate, args.start_offset, dict(args.remap), args.qos)
     info = _playable_info(args.bag, args.start_offset)
     total = info.message_count if not args.loop and args.start_offset == 0 else None
-    ros_env.apply(args.domain_id)
+    if args.domain_id is not None:  # else the environment's ROS_DOMAIN_ID (ROS's default 0), as the node's
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
 
     stop = threading.Event()
     handlers = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -505,7 +566,8 @@ def run(args: argparse.Namespace) -> int:
         stats = replay(args.bag, rate=args.rate, loop=args.loop, start_offset=args.start_offset,
                        remap=dict(args.remap), qos=args.qos, stop_event=stop,
                        on_published=lambda *_: bar.update(1),
-                       wait_for_subscribers=args.wait_for_subscribers, wait_timeout=args.wait_timeout)
+                       wait_for_subscribers=args.wait_for_subscribers, wait_timeout=args.wait_timeout,
+                       topics=args.topics, exclude=args.exclude, clock_hz=args.clock)
     finally:
         bar.close()
         for sig, handler in handlers.items():

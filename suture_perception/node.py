@@ -59,7 +59,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from . import ipdic, ros_env
+from . import ipdic
 from .calibration import CameraModel, StereoCalibration
 from .detect import DetectionResult
 from .errors import InputError, NotFoundError
@@ -797,18 +797,20 @@ def main(args: list[str] | None = None) -> int:
     """``suture_perception_node`` entry point (``ros2 run suture_perception suture_perception_node``).
 
     Exit code 0 after SIGINT/SIGTERM, 2 when the node cannot start (bad parameter override,
-    unreadable parameter file): one line on stderr. DDS settings come from ``ros_env``; the
-    domain is the environment's ``ROS_DOMAIN_ID`` (ROS's default 0 when unset, so RViz and
-    rqt find the node; tests and the demo hand their private domain down).
+    unreadable parameter file): one line on stderr. The DDS settings are the user's, as given in
+    the environment (``ROS_DOMAIN_ID``, default 0; ``RMW_IMPLEMENTATION``, discovery range, static
+    peers, discovery server, vendor profiles): nothing here changes them. Tests, the demo and the
+    benchmarks start the node with ``ros_env.local_dds_env()`` to keep their traffic on this host.
     """
-    try:
-        domain = int(os.environ.get("ROS_DOMAIN_ID") or 0)
-    except ValueError:
+    if os.environ.get("ROS_DOMAIN_ID", "").strip() and not os.environ["ROS_DOMAIN_ID"].strip().isdigit():
         print(f"{NODE_NAME}: error: ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']!r} is not an integer",
               file=sys.stderr)
         return 2
-    ros_env.apply(domain_id=domain)
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - an unloadable RMW, a bad --ros-args, ...
+        print(f"{NODE_NAME}: error: {str(exc).splitlines()[0] if str(exc) else repr(exc)}", file=sys.stderr)
+        return 2
     try:
         node = SuturePerceptionNode()
     except Exception as exc:  # noqa: BLE001 - InputError, rclpy's parameter exceptions, ...

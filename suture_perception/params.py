@@ -1,7 +1,7 @@
 """All algorithm parameters in one place.
 
 This module holds the *schema* (name, type, valid range, description); the default
-*values* live only in ``config/params.yaml`` (ROS 2 ``suture_perception: ros__parameters:``
+*values* live only in ``config/params.yaml`` (ROS 2 ``/**: ros__parameters:``
 format, one nested mapping per section). ``load_params()`` reads that file, checks
 every value against the schema and returns a frozen ``Params`` tree. The node declares
 every entry of ``SCHEMA`` as a ROS parameter (dotted names, e.g. ``ccic.eta_1``).

@@ -17,6 +17,7 @@ from suture_perception.calibration import CameraModel
 from suture_perception.errors import InputError
 from spinning import spin_while
 
+ENV = ros_env.apply()  # replay() itself keeps the environment's DDS settings: keep them on this host
 HELPERS = Path(__file__).resolve().parent / "helpers"
 PERIOD_NS = 66_666_667  # 15 Hz
 T0 = 1_700_000_000_000_000_000

@@ -46,10 +46,9 @@ class Recorder:
 def fake_modules():
     names = {
         "launch": ["LaunchDescription"],
-        "launch.actions": ["DeclareLaunchArgument"],
+        "launch.actions": ["DeclareLaunchArgument", "OpaqueFunction"],
         "launch.substitutions": ["LaunchConfiguration", "PathJoinSubstitution"],
         "launch_ros.actions": ["Node"],
-        "launch_ros.parameter_descriptions": ["ParameterValue"],
         "launch_ros.substitutions": ["FindPackageShare"],
         "launch_ros": [],
     }
@@ -62,30 +61,55 @@ def fake_modules():
     return mods
 
 
-def test_node_action_with_stand_in_launch_classes(monkeypatch):
+class FakeContext:
+    def __init__(self, **configurations):
+        self.launch_configurations = configurations
+
+
+def _described(monkeypatch, **configurations):
+    """(declared argument -> default, the Node action) with the given launch arguments."""
     for name, module in fake_modules().items():
         monkeypatch.setitem(sys.modules, name, module)
     description = load(LAUNCH_FILE).generate_launch_description()
     entities = description.args[0]
     declared = {e.args[0]: e.kwargs.get("default_value") for e in entities
                 if type(e).__name__ == "DeclareLaunchArgument"}
-    (node,) = [e for e in entities if type(e).__name__ == "Node"]
+    (opaque,) = [e for e in entities if type(e).__name__ == "OpaqueFunction"]
+    context = FakeContext(**{**{k: v for k, v in declared.items() if isinstance(v, str)}, **configurations})
+    (node,) = opaque.kwargs["function"](context)
+    return declared, node
+
+
+def test_node_action_with_stand_in_launch_classes(monkeypatch):
+    declared, node = _described(monkeypatch)
     kw = node.kwargs
     assert (kw["package"], kw["executable"], kw["name"]) == ("suture_perception", "suture_perception_node", NODE_NAME)
-    # parameters: the params file argument first, defaulting to <share>/config/params.yaml
-    params_file = kw["parameters"][0]
+    # parameters: only the params file argument, defaulting to <share>/config/params.yaml
+    (params_file,) = kw["parameters"]
     assert type(params_file).__name__ == "LaunchConfiguration" and params_file.args[0] == "params_file"
     default = declared["params_file"]
     share, *rest = default.args[0]
     assert share.args[0] == "suture_perception" and rest == ["config", "params.yaml"]
-    assert set(kw["parameters"][1]) == {"node.tracking"}
     # every node topic is remappable through a declared argument whose default is the topic itself
     remapped = {topic: conf.args[0] for topic, conf in kw["remappings"]}
     assert set(remapped) == NODE_TOPICS
     assert all(declared[arg] == topic for topic, arg in remapped.items())
     # every LaunchConfiguration used is declared
     used = re.findall(r'LaunchConfiguration\("([a-z_]+)"\)', LAUNCH_FILE.read_text())
+    used += re.findall(r'launch_configurations.get\("([a-z_]+)"', LAUNCH_FILE.read_text())
     assert set(used) <= set(declared)
+
+
+@pytest.mark.parametrize("value, expected", [("true", True), ("False", False)])
+def test_tracking_argument_overrides_only_when_given(monkeypatch, value, expected):
+    _, node = _described(monkeypatch, tracking=value)
+    params_file, override = node.kwargs["parameters"]
+    assert params_file.args[0] == "params_file" and override == {"node.tracking": expected}
+
+
+def test_tracking_argument_rejects_other_values(monkeypatch):
+    with pytest.raises(ValueError, match="tracking"):
+        _described(monkeypatch, tracking="yes please")
 
 
 def test_with_real_launch_packages():
