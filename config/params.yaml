@@ -90,6 +90,7 @@
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
+      pose_z: towards_camera
     node:
       sync_slop: 0.02
       sync_queue_size: 10
@@ -105,3 +106,6 @@
       left_camera_info_url: ""
       right_camera_info_url: ""
       diagnostics_period: 1.0
+      input_rectified: false
+      image_transport: raw
+      output_durability: volatile

@@ -39,6 +39,9 @@ TOPIC_CLICKS = "clicks"
 MSG_IMAGE = "sensor_msgs/msg/Image"
 MSG_INFO = "sensor_msgs/msg/CameraInfo"
 MSG_POINT = "geometry_msgs/msg/PointStamped"
+MSG_COMPRESSED = "sensor_msgs/msg/CompressedImage"
+MSG_TF = "tf2_msgs/msg/TFMessage"
+IMAGE_FORMATS = ("raw", "png", "jpeg")  # write_stereo_bag: Image, or CompressedImage on <image>/compressed
 
 STORAGES = ("mcap", "sqlite3")
 BAG_VERSION = 9            # rosbag2 metadata format of Jazzy/Kilted
@@ -91,12 +94,13 @@ def _typestore():
     return get_typestore(Stores.ROS2_KILTED)
 
 
-def _reliable_qos(depth: int = QOS_DEPTH):
-    """QoS metadata of a reliable, volatile, keep-last publisher (what ``replay`` offers)."""
+def _reliable_qos(depth: int = QOS_DEPTH, durability: str = "volatile"):
+    """QoS metadata of a reliable, keep-last publisher (volatile: what ``replay`` offers)."""
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
     infinite = QosTime(9223372036, 854775807)  # rmw's "infinite" duration
-    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, QosDurability.VOLATILE,
+    kind = QosDurability.TRANSIENT_LOCAL if durability == "transient_local" else QosDurability.VOLATILE
+    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, kind,
                infinite, infinite, QosLiveliness.AUTOMATIC, infinite, False)
 
 
@@ -120,6 +124,30 @@ def _image_msg(ts, img: Any, stamp_ns: int, frame_id: str, what: str):
     return ts.types[MSG_IMAGE](
         header=_header(ts, stamp_ns, frame_id), height=h, width=w, encoding=encoding, is_bigendian=0,
         step=w * (3 if img.ndim == 3 else 1), data=np.ascontiguousarray(img).reshape(-1))
+
+
+def _compressed_msg(ts, img: Any, stamp_ns: int, frame_id: str, codec: str, what: str):
+    """image_transport's ``compressed`` message of ``img`` (as ``_image_msg`` checks it)."""
+    import cv2
+
+    raw = _image_msg(ts, img, stamp_ns, frame_id, what)
+    ok, data = cv2.imencode(".png" if codec == "png" else ".jpg", np.asarray(img),
+                            [cv2.IMWRITE_JPEG_QUALITY, 95] if codec == "jpeg" else [])
+    if not ok:
+        raise InputError(f"{what}: OpenCV could not encode it as {codec}")
+    return ts.types[MSG_COMPRESSED](header=raw.header, format=f"{raw.encoding}; {codec} compressed {raw.encoding}",
+                                    data=data.reshape(-1))
+
+
+def _static_tf_msg(ts, stamp_ns: int, parent: str, child: str):
+    """``/tf_static`` as a recording holds it: one identity transform ``parent`` -> ``child``."""
+    t = ts.types
+    transform = t["geometry_msgs/msg/Transform"](
+        translation=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+        rotation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+    stamped = t["geometry_msgs/msg/TransformStamped"](header=_header(ts, stamp_ns, parent), child_frame_id=child,
+                                                      transform=transform)
+    return t[MSG_TF](transforms=[stamped])
 
 
 def _info_msg(ts, cam: Any, stamp_ns: int, frame_id: str, what: str):
@@ -150,7 +178,8 @@ def _click_msg(ts, click: Click, frame_id: str):
 
 def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], clicks: Iterable[Click],
                      storage: str = "mcap", left_frame_id: str = "left_camera_optical_frame",
-                     right_frame_id: str = "right_camera_optical_frame", namespace: str = "") -> Path:
+                     right_frame_id: str = "right_camera_optical_frame", namespace: str = "",
+                     image_format: str = "raw", static_tf: bool = False, compress: bool = False) -> Path:
     """Write a stereo recording as a rosbag2 directory at ``path`` (must not exist yet).
 
     Topics (under ``namespace``): ``left/image_raw``, ``left/camera_info``,
@@ -158,11 +187,19 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], clicks: It
     frame) and ``clicks`` (recorded at ``Click.record_ns``; header stamp = the clicked
     frame's stamp, ``point.x, point.y`` = ``u, v`` in original left pixels, frame id of the
     left camera). Frame stamps must increase. Images must match their camera's size.
+
+    As a camera recording on a robot often is: ``image_format`` png or jpeg writes the images as
+    image_transport's ``sensor_msgs/CompressedImage`` on ``<side>/image_raw/compressed``;
+    ``static_tf`` adds a latched ``/tf_static`` (``tf2_msgs/TFMessage``, the left camera frame under
+    ``world``); ``compress`` zstd-compresses the mcap chunks, as the mcap storage of
+    ``ros2 bag record`` does with its zstd presets (mcap only).
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
 
     if storage not in STORAGES:
         raise InputError(f"storage must be one of {STORAGES}, got {storage!r}")
+    if image_format not in IMAGE_FORMATS:
+        raise InputError(f"image format must be one of {IMAGE_FORMATS}, got {image_format!r}")
     path = Path(path)
     if path.exists():
         raise InputError(f"bag {path} exists already; not overwriting")
@@ -170,17 +207,27 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], clicks: It
     pending = sorted(clicks, key=lambda c: c.record_ns)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     writer = Writer(path, version=BAG_VERSION, storage_plugin=plugin)
+    if compress and storage != "mcap":
+        raise InputError("chunk compression is an mcap feature; write sqlite3 bags uncompressed")
+    if compress:
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    image_type, image_suffix = (MSG_IMAGE, "") if image_format == "raw" else (MSG_COMPRESSED, "/compressed")
     try:
         writer.open()
         qos = [_reliable_qos()]
-        conns = {name: writer.add_connection(_topic(namespace, name), msgtype, typestore=ts,
-                                             offered_qos_profiles=qos)
-                 for name, msgtype in ((TOPIC_LEFT_IMAGE, MSG_IMAGE), (TOPIC_LEFT_INFO, MSG_INFO),
-                                       (TOPIC_RIGHT_IMAGE, MSG_IMAGE), (TOPIC_RIGHT_INFO, MSG_INFO),
-                                       (TOPIC_CLICKS, MSG_POINT))}
+        topics = ((TOPIC_LEFT_IMAGE, image_type), (TOPIC_LEFT_INFO, MSG_INFO),
+                  (TOPIC_RIGHT_IMAGE, image_type), (TOPIC_RIGHT_INFO, MSG_INFO), (TOPIC_CLICKS, MSG_POINT))
+        conns = {name: writer.add_connection(_topic(namespace, name) + (image_suffix if msgtype == image_type else ""),
+                                             msgtype, typestore=ts, offered_qos_profiles=qos)
+                 for name, msgtype in topics}
 
         def put(name: str, record_ns: int, msg: Any, msgtype: str) -> None:
             writer.write(conns[name], int(record_ns), bytes(ts.serialize_cdr(msg, msgtype)))
+
+        def image(img: Any, stamp: int, fid: str, what: str):
+            if image_format == "raw":
+                return _image_msg(ts, img, stamp, fid, what)
+            return _compressed_msg(ts, img, stamp, fid, image_format, what)
 
         def flush_clicks(until_ns: float) -> None:
             while pending and pending[0].record_ns <= until_ns:
@@ -190,18 +237,23 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], clicks: It
         last = None
         for frame in frames:
             stamp = int(frame.stamp_ns)
+            if static_tf and last is None:
+                latched = [_reliable_qos(durability="transient_local")]
+                conns["tf_static"] = writer.add_connection("/tf_static", MSG_TF, typestore=ts,
+                                                           offered_qos_profiles=latched)
+                put("tf_static", stamp, _static_tf_msg(ts, stamp, "world", left_frame_id), MSG_TF)
             if stamp < 0 or (last is not None and stamp <= last):
                 raise InputError(f"frame stamps must be non-negative and increasing, got {stamp} after {last}")
             last = stamp
             flush_clicks(stamp)
             for side, img, cam, fid in (("left", frame.left, frame.left_info, left_frame_id),
                                         ("right", frame.right, frame.right_info, right_frame_id)):
-                image = _image_msg(ts, img, stamp, fid, f"{side} image at {stamp}")
                 info = _info_msg(ts, cam, stamp, fid, f"{side} camera info at {stamp}")
-                if (image.width, image.height) != (info.width, info.height):
-                    raise InputError(f"{side} image at {stamp} is {image.width}x{image.height} but its "
+                height, width = np.asarray(img).shape[:2]
+                if (width, height) != (info.width, info.height):
+                    raise InputError(f"{side} image at {stamp} is {width}x{height} but its "
                                      f"camera is {info.width}x{info.height}")
-                put(f"{side}/image_raw", stamp, image, MSG_IMAGE)
+                put(f"{side}/image_raw", stamp, image(img, stamp, fid, f"{side} image at {stamp}"), image_type)
                 put(f"{side}/camera_info", stamp, info, MSG_INFO)
         flush_clicks(math.inf)
         writer.close()

@@ -1,7 +1,7 @@
 """``suture-perception detect``: run ``detect`` on image files and print the result as JSON.
 
     suture-perception detect --left L.png --tip U,V --grasp U,V
-        [--right R.png (--left-info L.yaml --right-info R.yaml | --calibration FILE [FILE ...])]
+        [--right R.png (--left-info L.yaml --right-info R.yaml [--rectified] | --calibration FILE [FILE ...])]
         [--params P.yaml] [--json OUT.json] [--overlay OUT.png]
 
 With ``--right`` the overlay shows both images (matched key points, the tip's epipolar line)
@@ -34,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", nargs="+", metavar="FILE",
                         help="OpenCV FileStorage stereo calibration (K1, D1, K2, D2, R, T), one file or several "
                              "read as one (e.g. intrinsics.yml extrinsics.yml)")
+    parser.add_argument("--rectified", action="store_true",
+                        help="the images are rectified with the camera_info YAMLs' R and P (image_proc's image_rect); "
+                             "clicks and 2D output in rectified pixels, 3D in the left optical frame")
     parser.add_argument("--params", help="parameter YAML overriding config/params.yaml")
     parser.add_argument("--json", dest="json_out", help="also write the JSON result to this file")
     parser.add_argument("--overlay", help="write an annotated PNG of the detection")
@@ -66,19 +69,28 @@ def read_image(path: str, name: str) -> np.ndarray:
 
 
 def _load_calibration(args, left_shape: tuple[int, ...]):
+    """(right image, calibration, rotation of the 3D output into the left optical frame or None)."""
     if args.right is None:
-        if args.calibration or args.left_info or args.right_info:
-            raise InputError("calibration given without --right")
-        return None, None
-    from .calibration import StereoCalibration
+        if args.calibration or args.left_info or args.right_info or args.rectified:
+            raise InputError("calibration or --rectified given without --right")
+        return None, None, None
+    from .calibration import CameraModel, StereoCalibration
 
+    if args.rectified:
+        if not (args.left_info and args.right_info) or args.calibration:
+            raise InputError("--rectified needs --left-info and --right-info (the R and P the images were "
+                             "rectified with)")
+        from .rectified import rectified_calibration
+
+        rig = rectified_calibration(CameraModel.from_yaml(args.left_info), CameraModel.from_yaml(args.right_info))
+        return read_image(args.right, "right"), rig.calib, rig.to_optical
     if args.calibration:
         calib = StereoCalibration.from_opencv_yaml(args.calibration, image_size=(left_shape[1], left_shape[0]))
     elif args.left_info and args.right_info:
         calib = StereoCalibration.from_yaml_files(args.left_info, args.right_info)
     else:
         raise InputError("--right needs --calibration or both --left-info and --right-info")
-    return read_image(args.right, "right"), calib
+    return read_image(args.right, "right"), calib, None
 
 
 def _emit(doc: dict, json_out: str | None) -> None:
@@ -100,8 +112,12 @@ def run(args: argparse.Namespace) -> int:
         tip = parse_click(args.tip, "tip")
         grasp = parse_click(args.grasp, "grasp")
         left = read_image(args.left, "left")
-        right, calib = _load_calibration(args, left.shape)
+        right, calib, to_optical = _load_calibration(args, left.shape)
         result = detect(left, tip, grasp, params, right=right, calib=calib)
+        if to_optical is not None:
+            from .rectified import to_optical_frame
+
+            result = to_optical_frame(result, to_optical)
     except SuturePerceptionError as exc:
         _emit({"ok": False, "error": str(exc)}, args.json_out)
         raise

@@ -52,9 +52,9 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -65,8 +65,9 @@ from .detect import DetectionResult
 from .errors import InputError, NotFoundError
 from .overlay import stereo_overlay
 from .params import NODE_NAME, SCHEMA, Params, Spec, coerce, load_params
-from .ros_conversions import (camera_info_to_model, delete_markers, image_to_numpy, ns_to_stamp,
-                              numpy_to_image, path_msg, pose_stamped, stamp_to_ns, thread_markers)
+from .rectified import rectified_calibration, to_optical_frame
+from .ros_conversions import (camera_info_to_model, compressed_to_numpy, delete_markers, image_to_numpy,
+                              ns_to_stamp, numpy_to_image, path_msg, pose_stamped, stamp_to_ns, thread_markers)
 from .sync import make_synchronizer
 
 LEFT, RIGHT = 0, 1
@@ -84,6 +85,7 @@ class Frame:
     right: np.ndarray
     calib: StereoCalibration
     arrival: float  # time.monotonic() when the pair became complete
+    to_optical: np.ndarray | None = None  # rectified input: rotation of the 3D results to the optical frame
 
 
 @dataclass
@@ -206,12 +208,16 @@ class RateMeter:
 
 
 # ---------------------------------------------------------------------------- parameters
+#: parameters that shape subscriptions and publishers: set at start-up only (read-only afterwards)
+STARTUP_ONLY = frozenset({"node.image_transport", "node.output_durability"})
+
+
 def parameter_descriptor(key: str, spec: Spec):
     """ROS ParameterDescriptor of one ``SCHEMA`` entry (description, range, choices)."""
     text = spec.description
     if spec.choices:
         text += f" One of: {', '.join(spec.choices)}."
-    desc = ParameterDescriptor(name=key, description=text)
+    desc = ParameterDescriptor(name=key, description=text, read_only=key in STARTUP_ONLY)
     if spec.lo is not None and spec.hi is not None:
         if spec.type is int:
             desc.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
@@ -256,6 +262,7 @@ class SuturePerceptionNode(Node):
         self._url_models: list[CameraModel | None] = [None, None]
         self._calib_models: list[CameraModel] | None = None
         self._calib: StereoCalibration | None = None
+        self._to_optical: np.ndarray | None = None  # node.input_rectified: see rectified.RectifiedRig
         self._prepared_calib: StereoCalibration | None = None
         self._left_frame_id: str | None = None
         self._left_size: tuple[int, int] | None = None  # (width, height)
@@ -275,10 +282,7 @@ class SuturePerceptionNode(Node):
         self._load_urls()
         self._sync = make_synchronizer(2, p.sync_queue_size, p.sync_slop, self._on_pair)
         qos_opts = QoSOverridingOptions.with_default_policies
-        self.create_subscription(Image, "left/image_raw", lambda m: self._on_image(LEFT, m),
-                                 qos_profile_sensor_data, qos_overriding_options=qos_opts())
-        self.create_subscription(Image, "right/image_raw", lambda m: self._on_image(RIGHT, m),
-                                 qos_profile_sensor_data, qos_overriding_options=qos_opts())
+        self._subscribe_images(p.image_transport, qos_opts)
         self.create_subscription(CameraInfo, "left/camera_info", lambda m: self._on_info(LEFT, m),
                                  qos_profile_sensor_data, qos_overriding_options=qos_opts())
         self.create_subscription(CameraInfo, "right/camera_info", lambda m: self._on_info(RIGHT, m),
@@ -289,13 +293,16 @@ class SuturePerceptionNode(Node):
         self._mouse_sub = None
         self._subscribe_mouse(p.mouse_click_topic)
 
-        self._path_pub = self.create_publisher(PathMsg, "~/thread_path", reliable,
+        durability = (DurabilityPolicy.TRANSIENT_LOCAL if p.output_durability == "transient_local"
+                      else DurabilityPolicy.VOLATILE)
+        output = QoSProfile(depth=10, durability=durability)
+        self._path_pub = self.create_publisher(PathMsg, "~/thread_path", output,
                                                qos_overriding_options=qos_opts())
-        self._tip_pub = self.create_publisher(PoseStamped, "~/tip_pose", reliable,
+        self._tip_pub = self.create_publisher(PoseStamped, "~/tip_pose", output,
                                               qos_overriding_options=qos_opts())
-        self._grasp_pub = self.create_publisher(PoseStamped, "~/grasp_pose", reliable,
+        self._grasp_pub = self.create_publisher(PoseStamped, "~/grasp_pose", output,
                                                 qos_overriding_options=qos_opts())
-        self._marker_pub = self.create_publisher(MarkerArray, "~/markers", reliable,
+        self._marker_pub = self.create_publisher(MarkerArray, "~/markers", output,
                                                  qos_overriding_options=qos_opts())
         self._debug_pub = self.create_publisher(Image, "~/debug_image", reliable,
                                                 qos_overriding_options=qos_opts())
@@ -373,6 +380,8 @@ class SuturePerceptionNode(Node):
                 self._track = None
         if {"node__left_camera_info_url", "node__right_camera_info_url"} & changes.keys():
             self._load_urls()
+        if "node__input_rectified" in changes:
+            self._calib_models = None  # the rig is rebuilt for the next pair
         if "node__mouse_click_topic" in changes:
             self._subscribe_mouse(p.mouse_click_topic)
         if "node__diagnostics_period" in changes:
@@ -496,11 +505,24 @@ class SuturePerceptionNode(Node):
         if pending is not None:  # the pair that arrived just before its CameraInfo
             self._on_pair(*pending)
 
-    def _on_image(self, side: int, msg) -> None:
+    def _subscribe_images(self, transport: str, qos_opts) -> None:
+        """``left|right/image_raw`` (raw), or their ``/compressed`` topics as image_transport names
+        them: the resolved (remapped) image topic plus ``/compressed``."""
+        for side in (LEFT, RIGHT):
+            topic = f"{SIDES[side]}/image_raw"
+            if transport == "compressed":
+                self.create_subscription(CompressedImage, self.resolve_topic_name(topic) + "/compressed",
+                                         lambda m, s=side: self._on_image(s, m, compressed_to_numpy),
+                                         qos_profile_sensor_data, qos_overriding_options=qos_opts())
+            else:
+                self.create_subscription(Image, topic, lambda m, s=side: self._on_image(s, m),
+                                         qos_profile_sensor_data, qos_overriding_options=qos_opts())
+
+    def _on_image(self, side: int, msg, decode: Callable[[Any], np.ndarray] = image_to_numpy) -> None:
         arrival = time.monotonic()
         self._counts[f"images_{SIDES[side]}"] += 1
         try:
-            img = image_to_numpy(msg)
+            img = decode(msg)
         except InputError as exc:
             self._bad_input(f"{SIDES[side]}/image_raw", exc)
             return
@@ -517,7 +539,12 @@ class SuturePerceptionNode(Node):
             return None
         cached = self._calib_models
         if cached is None or cached[0] is not models[0] or cached[1] is not models[1]:
-            self._calib, self._calib_models = StereoCalibration.from_models(models[0], models[1]), models
+            if self._params.node.input_rectified:
+                rig = rectified_calibration(models[0], models[1])
+                self._calib, self._to_optical = rig.calib, rig.to_optical
+            else:
+                self._calib, self._to_optical = StereoCalibration.from_models(models[0], models[1]), None
+            self._calib_models = models
         return self._calib
 
     def _on_pair(self, left, right) -> None:
@@ -537,7 +564,7 @@ class SuturePerceptionNode(Node):
         except InputError as exc:
             self._bad_input("stereo pair", exc)
             return
-        frame = Frame(stamp_ns, frame_id, left_img, right_img, calib, max(t_left, t_right))
+        frame = Frame(stamp_ns, frame_id, left_img, right_img, calib, max(t_left, t_right), self._to_optical)
         now = time.monotonic()
         self._in_rate.tick(now)
         self._counts["pairs"] += 1
@@ -692,6 +719,8 @@ class SuturePerceptionNode(Node):
                                     calib=frame.calib, prior=prior)
             if result.points is None or result.length is None:
                 raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
+            if frame.to_optical is not None:  # rectified input: 3D back into the left optical frame
+                result = to_optical_frame(result, frame.to_optical)
             if prior is not None:
                 reason = track_jump(prior, result, params.node.track_max_jump_px,
                                     params.node.track_max_length_change)

@@ -191,6 +191,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
                                         0.0, 100.0),
         "sample_spacing_m": Spec(float, "Spacing of the published 3D curve samples (m).", 1e-5, 0.05),
+        "pose_z": Spec(str, "z axis of the tip, grasp and path poses (x is along the thread, tip to grasp): "
+                       "towards_camera (the reversed viewing ray) or into_scene (along the viewing ray, a "
+                       "gripper's approach axis; y reversed too).", choices=("towards_camera", "into_scene")),
     },
     "node": {
         "sync_slop": Spec(float, "Approximate-time sync: max stamp difference of a left/right pair (s).", 0.0, 1.0),
@@ -215,6 +218,15 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "right_camera_info_url": Spec(str, "file:// camera_calibration YAML used while no right/camera_info "
                                            "was received; empty = none."),
         "diagnostics_period": Spec(float, "Period of the /diagnostics status (s).", 0.05, 60.0),
+        "input_rectified": Spec(bool, "The images are rectified (image_proc's image_rect) with the CameraInfo's "
+                                "R and P: detection works on rectified pixels (clicks too), the 3D output is "
+                                "turned back into the left optical frame."),
+        "image_transport": Spec(str, "Image input: raw (sensor_msgs/Image on left|right/image_raw) or compressed "
+                                "(sensor_msgs/CompressedImage, JPEG or PNG, on <image topic>/compressed; the "
+                                "image topic's remapping applies). Read at start-up.", choices=("raw", "compressed")),
+        "output_durability": Spec(str, "Durability of the Path, pose and marker outputs: volatile, or "
+                                  "transient_local (a subscriber that starts later gets the last result). "
+                                  "Read at start-up.", choices=("volatile", "transient_local")),
     },
 }
 

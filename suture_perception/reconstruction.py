@@ -85,11 +85,19 @@ def _quaternions(m: np.ndarray) -> np.ndarray:
     return q / np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3])[:, None]
 
 
-def orientations(points: np.ndarray, tangents: np.ndarray) -> np.ndarray:
+#: ``reconstruction.pose_z``: where the z axis of the poses points (x is along the thread)
+POSE_Z_AXES = ("towards_camera", "into_scene")
+
+
+def orientations(points: np.ndarray, tangents: np.ndarray, z_axis: str = "towards_camera") -> np.ndarray:
     """Quaternions ``(N, 4)`` (x, y, z, w): x axis along ``tangents``, z axis towards the
-    camera (``-points``, the reversed viewing ray) made orthogonal to x, y = z cross x."""
+    camera (``-points``, the reversed viewing ray) made orthogonal to x, y = z cross x.
+    ``z_axis="into_scene"``: z along the viewing ray instead (a gripper's approach axis), y
+    reversed with it so that the frame stays right-handed."""
+    if z_axis not in POSE_Z_AXES:
+        raise InputError(f"pose z axis must be one of {POSE_Z_AXES}, got {z_axis!r}")
     x = tangents / np.linalg.norm(tangents, axis=1, keepdims=True)
-    view = -points / np.linalg.norm(points, axis=1, keepdims=True)
+    view = (-1.0 if z_axis == "towards_camera" else 1.0) * points / np.linalg.norm(points, axis=1, keepdims=True)
     z = view - np.einsum("ij,ij->i", view, x)[:, None] * x
     nz = np.linalg.norm(z, axis=1)
     degenerate = nz < 1e-6  # tangent along the viewing ray: use "up" (-y of the camera) instead
@@ -267,7 +275,7 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
     points = curve(u_out)
     points[0], points[-1] = nodes[0], nodes[-1]
     tangents = curve.derivative()(u_out)
-    quats = orientations(points, tangents)
+    quats = orientations(points, tangents, params["pose_z"])
     return Reconstruction(
         points=points, raw_points=raw, keypoints_3d=nodes, length=length,
         tip_pose=Pose(points[0].copy(), quats[0].copy()),

@@ -107,6 +107,35 @@ def image_to_numpy(msg: Any) -> np.ndarray:
     return img
 
 
+def compressed_to_numpy(msg: Any) -> np.ndarray:
+    """Decode a ``sensor_msgs/CompressedImage`` (image_transport's ``compressed``: JPEG or PNG) into
+    the core's image layout, as ``image_to_numpy`` does for raw images.
+
+    ``format`` is image_transport's ``"<original encoding>; <jpeg|png> compressed <encoding>"`` or a
+    bare ``"jpeg"``/``"png"``; the pixels are taken as BGR unless the compressed encoding is RGB(A).
+    Raises ``InputError`` for ``compressedDepth`` (depth maps are no camera image) and for data
+    OpenCV cannot decode.
+    """
+    fmt = str(getattr(msg, "format", "")).strip()
+    if "compresseddepth" in fmt.lower():
+        raise InputError(f"compressedDepth images are depth maps, not camera images (format {fmt!r})")
+    buf = _buffer(msg.data)
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
+    if img is None or img.size == 0:
+        raise InputError(f"compressed image ({fmt or 'no format'}, {buf.size} bytes) cannot be decoded")
+    if img.dtype == np.uint16:
+        img = (img.astype(np.float32) * (255.0 / 65535.0) + 0.5).astype(np.uint8)
+    elif img.dtype != np.uint8:
+        raise InputError(f"compressed image of depth {img.dtype} is not supported ({fmt!r})")
+    packed = fmt.rpartition("compressed")[2].strip().lower()
+    rgb = packed.startswith("rgb")
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_RGBA2BGR if rgb else cv2.COLOR_BGRA2BGR)
+    elif img.ndim == 3 and rgb:
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+    return np.ascontiguousarray(img)
+
+
 def numpy_to_image(img: np.ndarray, frame_id: str = "", stamp: Time | None = None,
                    encoding: str | None = None) -> Image:
     """Array -> ``sensor_msgs/Image``. ``encoding`` defaults to mono8 (2D uint8), bgr8 (3

@@ -120,6 +120,22 @@ def test_poses(rig, params):
     assert len(js["position"]) == 3 and len(js["orientation"]) == 4
 
 
+def test_pose_z_into_scene_is_the_approach_axis(rig, params):
+    """``pose_z: into_scene``: the same x, z along the viewing ray (away from the camera), right-handed."""
+    X, _ = circle(40, 0.6)
+    ul, ur = rig.project(X)
+    towards = reconstruct(rig, ul, ur, params)
+    into = reconstruct(rig, ul, ur, _with(params, pose_z="into_scene"))
+    Rt = Rotation.from_quat(towards.path_orientations).as_matrix()
+    Ri = Rotation.from_quat(into.path_orientations).as_matrix()
+    assert np.allclose(np.linalg.det(Ri), 1.0)
+    assert np.allclose(Ri[:, :, 0], Rt[:, :, 0], atol=1e-9)
+    assert np.allclose(Ri[:, :, 1:], -Rt[:, :, 1:], atol=1e-9)
+    ray = into.points / np.linalg.norm(into.points, axis=1, keepdims=True)
+    assert np.einsum("ij,ij->i", Ri[:, :, 2], ray).min() > 0.5  # pointing into the scene
+    assert np.allclose(Rotation.from_quat(into.grasp_pose.orientation).as_matrix(), Ri[-1])
+
+
 def test_tangent_along_viewing_ray_still_orthonormal(rig, params):
     """A thread pointing straight at the camera: z falls back to a valid orthogonal axis."""
     d = CENTRE / np.linalg.norm(CENTRE)

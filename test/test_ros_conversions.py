@@ -142,3 +142,36 @@ def test_pose_path_and_markers():
     assert len(markers[0].points) == 3 and markers[3].text == "20.1 mm"
     assert all(m.header.frame_id == "left_optical" for m in markers)
     assert rc.delete_markers(header).markers[0].action == 3  # DELETEALL
+
+
+def test_compressed_images_decode_like_raw_ones():
+    """image_transport's compressed PNG/JPEG (bgr8, rgb8, mono8) -> the core's layout; depth maps
+    and undecodable data are one-line input errors."""
+    import cv2
+    from sensor_msgs.msg import CompressedImage
+
+    from suture_perception.ros_conversions import compressed_to_numpy
+
+    def compressed(img, codec="png", quality=95):
+        enc = "mono8" if img.ndim == 2 else "bgr8"
+        data = cv2.imencode("." + codec, img, [cv2.IMWRITE_JPEG_QUALITY, quality] if codec == "jpeg" else [])[1]
+        return CompressedImage(format=f"{enc}; {codec} compressed {enc}", data=data.tobytes())
+
+    rng = np.random.default_rng(0)
+    bgr = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)
+    grey = bgr[..., 1].copy()
+    assert np.array_equal(compressed_to_numpy(compressed(bgr)), bgr)
+    assert np.array_equal(compressed_to_numpy(compressed(grey)), grey)
+    smooth = cv2.GaussianBlur(bgr, (0, 0), 3)  # JPEG is lossy: compare on a smooth image
+    jpeg = compressed_to_numpy(compressed(smooth, "jpeg", 100))
+    assert jpeg.shape == smooth.shape and np.abs(jpeg.astype(int) - smooth).mean() < 2
+    msg = CompressedImage(format="rgb8; png compressed rgb8")  # pixels packed as RGB
+    msg.data = cv2.imencode(".png", bgr[..., ::-1])[1].tobytes()
+    assert np.array_equal(compressed_to_numpy(msg), bgr)
+    deep = CompressedImage(format="png")
+    deep.data = cv2.imencode(".png", (grey.astype(np.uint16) * 257))[1].tobytes()
+    assert np.array_equal(compressed_to_numpy(deep), grey)
+    for fmt, data in (("16UC1; compressedDepth png", deep.data), ("jpeg", b"not an image"), ("png", b"")):
+        with pytest.raises(InputError) as err:
+            compressed_to_numpy(CompressedImage(format=fmt, data=data))
+        assert "\n" not in str(err.value)
