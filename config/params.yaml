@@ -1,7 +1,8 @@
 # Every algorithm parameter of suture_perception, with its default value.
 # Schema (types, ranges, descriptions): suture_perception/params.py.
 # Loadable as a ROS 2 parameter file: ros2 run ... --ros-args --params-file this.yaml
-suture_perception:
+# Keyed /** so that it applies to the node under any name and namespace (-r __ns:=/stereo, launch namespace).
+/**:
   ros__parameters:
     binarize:
       channel: auto
@@ -89,6 +90,7 @@ suture_perception:
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
+      pose_z: towards_camera
     node:
       sync_slop: 0.02
       sync_queue_size: 10
@@ -104,3 +106,6 @@ suture_perception:
       left_camera_info_url: ""
       right_camera_info_url: ""
       diagnostics_period: 1.0
+      input_rectified: false
+      image_transport: raw
+      output_durability: volatile

@@ -16,6 +16,7 @@ import argparse
 import contextlib
 import importlib
 import math
+import os
 import shutil
 import signal
 import sys
@@ -38,6 +39,9 @@ TOPIC_CLICKS = "clicks"
 MSG_IMAGE = "sensor_msgs/msg/Image"
 MSG_INFO = "sensor_msgs/msg/CameraInfo"
 MSG_POINT = "geometry_msgs/msg/PointStamped"
+MSG_COMPRESSED = "sensor_msgs/msg/CompressedImage"
+MSG_TF = "tf2_msgs/msg/TFMessage"
+IMAGE_FORMATS = ("raw", "png", "jpeg")  # write_stereo_bag: Image, or CompressedImage on <image>/compressed
 
 STORAGES = ("mcap", "sqlite3")
 BAG_VERSION = 9            # rosbag2 metadata format of Jazzy/Kilted
@@ -90,12 +94,13 @@ def _typestore():
     return get_typestore(Stores.ROS2_KILTED)
 
 
-def _reliable_qos(depth: int = QOS_DEPTH):
-    """QoS metadata of a reliable, volatile, keep-last publisher (what ``replay`` offers)."""
+def _reliable_qos(depth: int = QOS_DEPTH, durability: str = "volatile"):
+    """QoS metadata of a reliable, keep-last publisher (volatile: what ``replay`` offers)."""
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
     infinite = QosTime(9223372036, 854775807)  # rmw's "infinite" duration
-    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, QosDurability.VOLATILE,
+    kind = QosDurability.TRANSIENT_LOCAL if durability == "transient_local" else QosDurability.VOLATILE
+    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, kind,
                infinite, infinite, QosLiveliness.AUTOMATIC, infinite, False)
 
 
@@ -119,6 +124,30 @@ def _image_msg(ts, img: Any, stamp_ns: int, frame_id: str, what: str):
     return ts.types[MSG_IMAGE](
         header=_header(ts, stamp_ns, frame_id), height=h, width=w, encoding=encoding, is_bigendian=0,
         step=w * (3 if img.ndim == 3 else 1), data=np.ascontiguousarray(img).reshape(-1))
+
+
+def _compressed_msg(ts, img: Any, stamp_ns: int, frame_id: str, codec: str, what: str):
+    """image_transport's ``compressed`` message of ``img`` (as ``_image_msg`` checks it)."""
+    import cv2
+
+    raw = _image_msg(ts, img, stamp_ns, frame_id, what)
+    ok, data = cv2.imencode(".png" if codec == "png" else ".jpg", np.asarray(img),
+                            [cv2.IMWRITE_JPEG_QUALITY, 95] if codec == "jpeg" else [])
+    if not ok:
+        raise InputError(f"{what}: OpenCV could not encode it as {codec}")
+    return ts.types[MSG_COMPRESSED](header=raw.header, format=f"{raw.encoding}; {codec} compressed {raw.encoding}",
+                                    data=data.reshape(-1))
+
+
+def _static_tf_msg(ts, stamp_ns: int, parent: str, child: str):
+    """``/tf_static`` as a recording holds it: one identity transform ``parent`` -> ``child``."""
+    t = ts.types
+    transform = t["geometry_msgs/msg/Transform"](
+        translation=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+        rotation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+    stamped = t["geometry_msgs/msg/TransformStamped"](header=_header(ts, stamp_ns, parent), child_frame_id=child,
+                                                      transform=transform)
+    return t[MSG_TF](transforms=[stamped])
 
 
 def _info_msg(ts, cam: Any, stamp_ns: int, frame_id: str, what: str):
@@ -149,7 +178,8 @@ def _click_msg(ts, click: Click, frame_id: str):
 
 def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], clicks: Iterable[Click],
                      storage: str = "mcap", left_frame_id: str = "left_camera_optical_frame",
-                     right_frame_id: str = "right_camera_optical_frame", namespace: str = "") -> Path:
+                     right_frame_id: str = "right_camera_optical_frame", namespace: str = "",
+                     image_format: str = "raw", static_tf: bool = False, compress: bool = False) -> Path:
     """Write a stereo recording as a rosbag2 directory at ``path`` (must not exist yet).
 
     Topics (under ``namespace``): ``left/image_raw``, ``left/camera_info``,
@@ -157,11 +187,19 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], clicks: It
     frame) and ``clicks`` (recorded at ``Click.record_ns``; header stamp = the clicked
     frame's stamp, ``point.x, point.y`` = ``u, v`` in original left pixels, frame id of the
     left camera). Frame stamps must increase. Images must match their camera's size.
+
+    As a camera recording on a robot often is: ``image_format`` png or jpeg writes the images as
+    image_transport's ``sensor_msgs/CompressedImage`` on ``<side>/image_raw/compressed``;
+    ``static_tf`` adds a latched ``/tf_static`` (``tf2_msgs/TFMessage``, the left camera frame under
+    ``world``); ``compress`` zstd-compresses the mcap chunks, as the mcap storage of
+    ``ros2 bag record`` does with its zstd presets (mcap only).
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
 
     if storage not in STORAGES:
         raise InputError(f"storage must be one of {STORAGES}, got {storage!r}")
+    if image_format not in IMAGE_FORMATS:
+        raise InputError(f"image format must be one of {IMAGE_FORMATS}, got {image_format!r}")
     path = Path(path)
     if path.exists():
         raise InputError(f"bag {path} exists already; not overwriting")
@@ -169,17 +207,27 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], clicks: It
     pending = sorted(clicks, key=lambda c: c.record_ns)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     writer = Writer(path, version=BAG_VERSION, storage_plugin=plugin)
+    if compress and storage != "mcap":
+        raise InputError("chunk compression is an mcap feature; write sqlite3 bags uncompressed")
+    if compress:
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    image_type, image_suffix = (MSG_IMAGE, "") if image_format == "raw" else (MSG_COMPRESSED, "/compressed")
     try:
         writer.open()
         qos = [_reliable_qos()]
-        conns = {name: writer.add_connection(_topic(namespace, name), msgtype, typestore=ts,
-                                             offered_qos_profiles=qos)
-                 for name, msgtype in ((TOPIC_LEFT_IMAGE, MSG_IMAGE), (TOPIC_LEFT_INFO, MSG_INFO),
-                                       (TOPIC_RIGHT_IMAGE, MSG_IMAGE), (TOPIC_RIGHT_INFO, MSG_INFO),
-                                       (TOPIC_CLICKS, MSG_POINT))}
+        topics = ((TOPIC_LEFT_IMAGE, image_type), (TOPIC_LEFT_INFO, MSG_INFO),
+                  (TOPIC_RIGHT_IMAGE, image_type), (TOPIC_RIGHT_INFO, MSG_INFO), (TOPIC_CLICKS, MSG_POINT))
+        conns = {name: writer.add_connection(_topic(namespace, name) + (image_suffix if msgtype == image_type else ""),
+                                             msgtype, typestore=ts, offered_qos_profiles=qos)
+                 for name, msgtype in topics}
 
         def put(name: str, record_ns: int, msg: Any, msgtype: str) -> None:
             writer.write(conns[name], int(record_ns), bytes(ts.serialize_cdr(msg, msgtype)))
+
+        def image(img: Any, stamp: int, fid: str, what: str):
+            if image_format == "raw":
+                return _image_msg(ts, img, stamp, fid, what)
+            return _compressed_msg(ts, img, stamp, fid, image_format, what)
 
         def flush_clicks(until_ns: float) -> None:
             while pending and pending[0].record_ns <= until_ns:
@@ -189,18 +237,23 @@ def write_stereo_bag(path: str | Path, frames: Iterable[StereoFrame], clicks: It
         last = None
         for frame in frames:
             stamp = int(frame.stamp_ns)
+            if static_tf and last is None:
+                latched = [_reliable_qos(durability="transient_local")]
+                conns["tf_static"] = writer.add_connection("/tf_static", MSG_TF, typestore=ts,
+                                                           offered_qos_profiles=latched)
+                put("tf_static", stamp, _static_tf_msg(ts, stamp, "world", left_frame_id), MSG_TF)
             if stamp < 0 or (last is not None and stamp <= last):
                 raise InputError(f"frame stamps must be non-negative and increasing, got {stamp} after {last}")
             last = stamp
             flush_clicks(stamp)
             for side, img, cam, fid in (("left", frame.left, frame.left_info, left_frame_id),
                                         ("right", frame.right, frame.right_info, right_frame_id)):
-                image = _image_msg(ts, img, stamp, fid, f"{side} image at {stamp}")
                 info = _info_msg(ts, cam, stamp, fid, f"{side} camera info at {stamp}")
-                if (image.width, image.height) != (info.width, info.height):
-                    raise InputError(f"{side} image at {stamp} is {image.width}x{image.height} but its "
+                height, width = np.asarray(img).shape[:2]
+                if (width, height) != (info.width, info.height):
+                    raise InputError(f"{side} image at {stamp} is {width}x{height} but its "
                                      f"camera is {info.width}x{info.height}")
-                put(f"{side}/image_raw", stamp, image, MSG_IMAGE)
+                put(f"{side}/image_raw", stamp, image(img, stamp, fid, f"{side} image at {stamp}"), image_type)
                 put(f"{side}/camera_info", stamp, info, MSG_INFO)
         flush_clicks(math.inf)
         writer.close()
@@ -307,6 +360,29 @@ def _message_class(msgtype: str):
         raise InputError(f"message type {msgtype} is not available in this ROS installation") from None
 
 
+def _playable_topics(specs: Iterable[TopicSpec], topics: Iterable[str] | None,
+                     exclude: Iterable[str]) -> dict[str, Any]:
+    """Topic -> message class of the topics to play: those in ``topics`` (all when None) and not in
+    ``exclude``; a topic whose type is not installed here is skipped with one warning line."""
+    wanted = None if topics is None else {_absolute(t) for t in topics}
+    unwanted = {_absolute(t) for t in exclude}
+    known = {_absolute(s.name) for s in specs}
+    for name in sorted((wanted or set()) - known):
+        print(f"replay: warning: topic {name} is not in the bag", file=sys.stderr)
+    classes = {}
+    for s in specs:
+        name = _absolute(s.name)
+        if (wanted is not None and name not in wanted) or name in unwanted:
+            continue
+        try:
+            classes[s.name] = _message_class(s.msgtype)
+        except InputError as exc:
+            print(f"replay: warning: skipping {s.name}: {exc}", file=sys.stderr)
+    if not classes:
+        raise InputError("no topic of the bag is left to play (--topics/--exclude, or no known type)")
+    return classes
+
+
 def _absolute(topic: str) -> str:
     return topic if topic.startswith("/") else "/" + topic
 
@@ -351,7 +427,9 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
            remap: Mapping[str, str] | None = None, qos: Any = "auto", node: Any = None,
            stop_event: threading.Event | None = None,
            on_published: Callable[[str, int, int], None] | None = None,
-           wait_for_subscribers: int = 0, wait_timeout: float = 10.0) -> ReplayStats:
+           wait_for_subscribers: int = 0, wait_timeout: float = 10.0,
+           topics: Iterable[str] | None = None, exclude: Iterable[str] = (),
+           clock_hz: float = 0.0) -> ReplayStats:
     """Publish the bag at ``path`` with its recorded timing, like ``ros2 bag play``.
 
     One publisher per topic, created from the type name (``sensor_msgs/msg/Image`` ->
@@ -367,33 +445,41 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
 
     ``wait_for_subscribers`` > 0: before the first message, wait (at most ``wait_timeout`` s)
     until every publisher has that many subscribers. ``node``: an existing rclpy node to
-    publish from; without one, a private context and node are created (after
-    ``ros_env.apply()``) and destroyed at the end. ``on_published(topic, record_ns, count)``
+    publish from; without one, a private context and node are created with the DDS settings
+    of the environment as they are, and destroyed at the end. ``on_published(topic, record_ns, count)``
     is called after each message. Returns ``ReplayStats``.
+
+    ``topics`` / ``exclude``: play only these topics / not these; a topic whose message type is
+    not installed here (``tf2_msgs`` on a bare install, a vendor type) is skipped with one warning
+    line, the rest plays. ``clock_hz`` > 0: ``/clock`` (rosgraph_msgs/Clock) carries the bag's
+    record time, at most ``clock_hz`` times a second and before every message, for nodes run
+    with ``use_sim_time``.
     """
     _check_replay_args(rate, start_offset, remap or {}, qos)
     remap = {_absolute(k): _absolute(v) for k, v in (remap or {}).items()}
+    if not (isinstance(clock_hz, (int, float)) and math.isfinite(clock_hz) and clock_hz >= 0):
+        raise InputError(f"clock rate must be >= 0 Hz, got {clock_hz!r}")
     specs = _playable_info(path, start_offset).topics
-    classes = {s.name: _message_class(s.msgtype) for s in specs}
+    classes = _playable_topics(specs, topics, exclude)
+    specs = [s for s in specs if s.name in classes]
     stop = stop_event or threading.Event()
 
     own = node is None
     ctx = None
     if own:
-        from . import ros_env
-
-        ros_env.apply()
         import rclpy
         from rclpy.signals import SignalHandlerOptions
 
         ctx = rclpy.Context()
         rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("suture_perception_replay", context=ctx)
-    pubs = {}
+    pubs, clock = {}, None
     try:
         for s in specs:
             pubs[s.name] = node.create_publisher(classes[s.name], remap.get(_absolute(s.name), s.name),
                                                  _publisher_qos(s, qos))
+        if clock_hz > 0:
+            clock = _Clock(node, clock_hz)
         if wait_for_subscribers > 0:
             _wait_for_subscribers(list(pubs.values()), wait_for_subscribers, wait_timeout, stop)
         published, loops, t_start = 0, 0, time.monotonic()
@@ -404,12 +490,14 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
                     if first_ns is None:
                         first_ns = record_ns
                     bag_t = (record_ns - first_ns) / 1e9 - start_offset
-                    if bag_t < 0:
+                    if bag_t < 0 or topic not in pubs:
                         continue
                     if wall0 is None:  # the first message to publish goes out now
                         wall0 = time.monotonic() - bag_t / rate
                     if stop.wait(max(0.0, wall0 + bag_t / rate - time.monotonic())):
                         break
+                    if clock is not None:
+                        clock.tick(record_ns)
                     pubs[topic].publish(raw)
                     published += 1
                     if on_published is not None:
@@ -423,9 +511,28 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
     finally:
         for pub in pubs.values():
             node.destroy_publisher(pub)
+        if clock is not None:
+            node.destroy_publisher(clock.pub)
         if own:
             node.destroy_node()
             ctx.try_shutdown()
+
+
+class _Clock:
+    """``/clock`` publisher of a replay: the bag time, at most ``hz`` times a second."""
+
+    def __init__(self, node: Any, hz: float):
+        from rosgraph_msgs.msg import Clock
+
+        self._msg, self._period_ns, self._last_ns = Clock(), int(1e9 / hz), None
+        self.pub = node.create_publisher(Clock, "/clock", QOS_DEPTH)
+
+    def tick(self, bag_ns: int) -> None:
+        if self._last_ns is not None and 0 <= bag_ns - self._last_ns < self._period_ns:
+            return
+        self._msg.clock.sec, self._msg.clock.nanosec = divmod(int(bag_ns), 1_000_000_000)
+        self.pub.publish(self._msg)
+        self._last_ns = bag_ns
 
 
 def _wait_for_subscribers(pubs: list, count: int, timeout: float, stop: threading.Event) -> None:
@@ -480,14 +587,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="wait until every topic has N subscribers before starting")
     parser.add_argument("--wait-timeout", type=float, default=10.0, metavar="S",
                         help="longest wait for subscribers (default 10 s)")
-    parser.add_argument("--domain-id", type=int, default=None, metavar="D", help="ROS domain id")
+    parser.add_argument("--topics", nargs="+", action="extend", default=None, metavar="TOPIC",
+                        help="play only these topics (default: every topic of a known type)")
+    parser.add_argument("--exclude", nargs="+", action="extend", default=[], metavar="TOPIC",
+                        help="do not play these topics")
+    parser.add_argument("--clock", type=float, nargs="?", const=40.0, default=0.0, metavar="HZ",
+                        help="publish /clock with the bag time (default 40 Hz when given), for use_sim_time")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="D",
+                        help="ROS domain id (default: the environment's ROS_DOMAIN_ID, else 0)")
 
 
 def run(args: argparse.Namespace) -> int:
     """``suture-perception replay``: progress on stderr; SIGINT/SIGTERM stop cleanly (exit 0)."""
     from tqdm import tqdm
-
-    from . import ros_env
 
     if args.wait_for_subscribers < 0 or not (args.wait_timeout >= 0):
         raise InputError("--wait-for-subscribers and --wait-timeout must be >= 0")
@@ -496,7 +608,8 @@ def run(args: argparse.Namespace) -> int:
     _check_replay_args(args.rate, args.start_offset, dict(args.remap), args.qos)
     info = _playable_info(args.bag, args.start_offset)
     total = info.message_count if not args.loop and args.start_offset == 0 else None
-    ros_env.apply(args.domain_id)
+    if args.domain_id is not None:  # else the environment's ROS_DOMAIN_ID (ROS's default 0), as the node's
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
 
     stop = threading.Event()
     handlers = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -505,7 +618,8 @@ def run(args: argparse.Namespace) -> int:
         stats = replay(args.bag, rate=args.rate, loop=args.loop, start_offset=args.start_offset,
                        remap=dict(args.remap), qos=args.qos, stop_event=stop,
                        on_published=lambda *_: bar.update(1),
-                       wait_for_subscribers=args.wait_for_subscribers, wait_timeout=args.wait_timeout)
+                       wait_for_subscribers=args.wait_for_subscribers, wait_timeout=args.wait_timeout,
+                       topics=args.topics, exclude=args.exclude, clock_hz=args.clock)
     finally:
         bar.close()
         for sig, handler in handlers.items():
