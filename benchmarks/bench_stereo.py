@@ -12,7 +12,10 @@ grasp is the centreline point the grasp click designates (``synth.grasp_truth``:
 foot on the true left centreline, since its offset along the thread is unobservable): right
 grasp distance (px) to its right image, tip-to-grasp length error (mm and % of the true 3D
 arc length from the tip to it); mean distance (mm) of the published 3D curve samples to the
-true 3D centreline between tip and that grasp; success = detection returned, right tip and grasp within 15 px and length within 5 %.
+true 3D centreline between tip and that grasp; 3D grasp error (mm): the published grasp pose's position to that
+point, and the share of scenes with it within 1 mm; success = detection returned, right tip and grasp within 15 px and
+length within 5 %. A scene whose calibration is written in millimetres (``mm_calib``) is read back from its files, as a
+user's would be.
 Timing: median per stage of the IPdIC run (wall clock, computation only, image generation
 and file decoding excluded), OpenCV and BLAS limited to ``--threads`` threads (default 1: one
 core); ``cpu`` is the process CPU time of the whole ``detect`` call, which stays meaningful on a
@@ -54,9 +57,13 @@ STAGES = ("binarize_s", "contour_s", "ccic_s", "keypoints_s", "right_tip_s", "ip
           "total_s", "cpu_s", "setup_s")
 SUCCESS_PX = 15.0
 SUCCESS_LENGTH = 0.05
+GRASP_3D_MM = 1.0  # the 3D grasp target: within this of the designated point (issue #15)
 
 
 def get_scene(scenario: str, seed: int, cache: Path | None):
+    """Scene ``seed`` of ``scenario``; one whose calibration files are not in metres is read back from them."""
+    import tempfile
+
     from suture_perception.synth import generate_scene, load_scene
 
     if cache is not None:
@@ -66,14 +73,24 @@ def get_scene(scenario: str, seed: int, cache: Path | None):
     scene = generate_scene(scenario, seed)
     if cache is not None:
         scene.save(cache / f"{scenario}_{seed}")
+        return load_scene(cache / f"{scenario}_{seed}") if scene.calibration_unit != "m" else scene
+    if scene.calibration_unit != "m":
+        with tempfile.TemporaryDirectory() as tmp:
+            return load_scene(scene.save(Path(tmp) / "scene"))
     return scene
+
+
+def failed(error: str | None = None) -> dict:
+    """The metrics of a scene without a result (NaN)."""
+    out = {"ok": False, "tip": np.nan, "grasp": np.nan, "len_mm": np.nan, "len_pct": np.nan, "c3d_mm": np.nan,
+           "grasp3d_mm": np.nan, "timing": {}}
+    return out if error is None else dict(out, error=error)
 
 
 def evaluate(scene, params) -> dict:
     """One detect run -> metrics (NaN where it failed)."""
     tr = scene.truth
-    out = {"ok": False, "tip": np.nan, "grasp": np.nan, "len_mm": np.nan, "len_pct": np.nan, "c3d_mm": np.nan,
-           "timing": {}}
+    out = failed()
     from suture_perception.ipdic import stereo_geometry
 
     # V^C is built once per calibration (offline in the paper; at start-up in the node): keep it
@@ -104,7 +121,9 @@ def evaluate(scene, params) -> dict:
         len_pct=abs(res.length - true_len) / true_len * 100.0,
         len_signed_pct=(res.length - true_len) / true_len * 100.0,
         c3d_mm=float(d3.mean() * 1e3),
+        grasp3d_mm=float(np.linalg.norm(res.grasp_pose.position - np.asarray(g["point"])) * 1e3),
         scale=res.working_scale,
+        interp=np.nan if res.depth_interpolated is None else res.depth_interpolated,
         timing=dict(res.timing, cpu_s=time.process_time() - cpu0, setup_s=out["timing"]["setup_s"]),
         faults=resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults0,
     )
@@ -168,7 +187,12 @@ def main(argv=None) -> int:
     jobs = [(s, args.seed + i) for s in args.scenarios for i in range(args.count)]
     ref_before = reference_ms()
     for scen, seed in tqdm(jobs, desc="scenes", unit="scene"):
-        scene = get_scene(scen, seed, args.cache)
+        try:
+            scene = get_scene(scen, seed, args.cache)
+        except SuturePerceptionError as exc:  # e.g. calibration files the reader refuses
+            for m in MATCHERS:
+                rows[scen][m].append(failed(str(exc)))
+            continue
         for m in MATCHERS:
             rows[scen][m].append(evaluate(scene, params[m]))
     ref_after = reference_ms()
@@ -180,29 +204,33 @@ def main(argv=None) -> int:
           + "\n")
     print(table("Length tip->grasp error (%)", rows, "len_pct", (("mean", np.mean), ("max", np.max))) + "\n")
     print(table("3D centreline mean distance (mm)", rows, "c3d_mm", (("mean", np.mean), ("max", np.max))) + "\n")
+    print(table("3D grasp error (mm)", rows, "grasp3d_mm", (("mean", np.mean), ("max", np.max))) + "\n")
     lines = ["### Success (%) and median stage times of the IPdIC run (ms)", "",
-             "| scenario | success ipdic | success baseline | " + " | ".join(s[:-2] for s in STAGES)
-             + " | page faults |",
-             "|" + "---|" * (4 + len(STAGES))]
+             "| scenario | success ipdic | success baseline | 3D grasp <= 1 mm ipdic (%) | "
+             + " | ".join(s[:-2] for s in STAGES) + " | page faults |",
+             "|" + "---|" * (5 + len(STAGES))]
     for scen, per in rows.items():
         succ = [100.0 * np.mean([r["ok"] for r in per[m]]) for m in MATCHERS]
+        succ.append(100.0 * np.mean([r["grasp3d_mm"] <= GRASP_3D_MM for r in per["ipdic"]]))
         times = []
         for st in STAGES:
             v = [r["timing"][st] for r in per["ipdic"] if st in r["timing"]]
             times.append(f"{1e3 * np.median(v):.1f}" if v else "-")
         faults = [r["faults"] for r in per["ipdic"] if "faults" in r]
         times.append(f"{np.median(faults):.0f}" if faults else "-")
-        lines.append(f"| {scen} | {succ[0]:.0f} | {succ[1]:.0f} | " + " | ".join(times) + " |")
+        lines.append(f"| {scen} | {succ[0]:.0f} | {succ[1]:.0f} | {succ[2]:.0f} | " + " | ".join(times) + " |")
     print("\n".join(lines))
     if args.per_scene:
         print("\n### Per scene, IPdIC\n")
-        print("| scenario | seed | right tip (px) | right grasp (px) | length error (%) | 3D centreline (mm) | success |")
-        print("|---|---|---|---|---|---|---|")
+        print("| scenario | seed | right tip (px) | right grasp (px) | length error (%) | 3D centreline (mm) "
+              "| 3D grasp (mm) | depth interpolated | success |")
+        print("|---|---|---|---|---|---|---|---|---|")
         for scen, per in rows.items():
             for i, r in enumerate(per["ipdic"]):
                 signed = r.get("len_signed_pct", np.nan)
                 print(f"| {scen} | {args.seed + i} | {r['tip']:.2f} | {r['grasp']:.2f} | {signed:+.2f} | "
-                      f"{r['c3d_mm']:.2f} | {'yes' if r['ok'] else r.get('error', 'no')} |")
+                      f"{r['c3d_mm']:.2f} | {r['grasp3d_mm']:.2f} | {r.get('interp', np.nan):.2f} | "
+                      f"{'yes' if r['ok'] else r.get('error', 'no')} |")
     errors = {}
     for scen, per in rows.items():
         for m in MATCHERS:

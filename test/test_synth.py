@@ -46,6 +46,7 @@ def test_every_scenario_renders(scene_cache, scenario):
     scene = scene_cache.get(scenario, 0)
     t = scene.truth
     spec = SCENARIOS[scenario]
+    W, H = spec.image_size  # noqa: N806
     for img in (scene.left, scene.right):
         assert img.shape == (H, W, 3) and img.dtype == np.uint8
     X = np.asarray(t["centreline"])
@@ -191,3 +192,72 @@ def test_cli_bad_arguments_exit_2_one_line(tmp_path, capsys, argv):
     assert rc == 2
     err = capsys.readouterr().err.strip()
     assert err and len(err.splitlines()) == 1
+
+
+def test_new_scenario_fields_change_nothing_by_default():
+    """The fields added for the user-data scenarios (image size, thread diameter, glints, epipolar
+    placement, depth in baselines, calibration unit) default to the old draws: the paper's
+    scenarios render as before (their images and truth are pinned by these digests)."""
+    import hashlib
+
+    digest = {("1x", 0): "53809b3f5fb23bb673b4062c1572adfb", ("tilted", 7): "2f6c28515aefa2d3d7af41476c1f6c17",
+              ("crossing", 0): "2be37179c421b2121cfd5799e6cc3c0e", ("dyed", 7): "17d3968dfadf83e645fcdc6c44bb1411"}
+    for (name, seed), want in digest.items():
+        s = generate_scene(name, seed)
+        got = hashlib.md5(s.left.tobytes() + s.right.tobytes() + json.dumps(s.truth, sort_keys=True).encode())
+        assert got.hexdigest() == want, (name, seed)
+
+
+def test_user_data_scenarios(scene_cache):
+    """glints (bright across the whole thread for 2-8 px), 640x480 with 3-5 / 2-3 px threads, a white
+    drape, 20-25 baselines away."""
+    g = scene_cache.get("glints", 0)
+    t = g.truth
+    X = np.asarray(t["centreline"])
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
+    assert sum(len(v) for v in t["glints_m"]) >= 1
+    for cam, img in enumerate((g.left, g.right)):
+        uv = np.asarray(t["centreline_left" if cam == 0 else "centreline_right"])
+        gray = _gray(img)
+        for centre, half, _ in t["glints_m"][cam]:
+            at = uv[np.searchsorted(s, centre)]
+            ahead = uv[np.searchsorted(s, centre + half + 1e-3)]  # 1 mm on: the dark thread again
+            assert _sample(gray, at[None])[0] > 1.5 * _sample(gray, ahead[None])[0]
+            length_px = 2 * (half - 0.5 * t["thread_diameter_m"]) * t["px_per_mm"] * 1e3
+            assert 2.0 - 1e-6 <= length_px <= 8.0 + 1e-6
+    for name, lo, hi in (("vga", 3.0, 5.0), ("vga_thin", 1.8, 3.2)):
+        v = scene_cache.get(name, 0)
+        assert v.left.shape == (480, 640, 3) and v.calib.image_size == (640, 480)
+        assert lo <= v.truth["thread_width_px"] <= hi
+    d = scene_cache.get("drape", 0)
+    assert d.truth["background"] == "drape" and np.median(_gray(d.left)) > 170
+    f = scene_cache.get("far", 0).truth["rig"]
+    assert 20.0 <= f["working_distance_m"] / f["baseline_m"] <= 25.0
+
+
+def test_epipolar_scenario_runs_along_the_epipolar_lines(scene_cache):
+    """Most of the thread from the tip to the grasp within 15 deg of its epipolar lines."""
+    from suture_perception.ipdic import crossing_angles
+
+    shares = []
+    for seed in range(4):
+        sc = scene_cache.get("epipolar", seed)
+        uv = np.asarray(sc.truth["centreline_left"])[: sc.truth["grasp_index"] + 1: 10]
+        shares.append(np.mean(np.degrees(crossing_angles(sc.calib, sc.calib.left.undistort(uv)))[1:] < 15.0))
+    assert min(shares) > 0.5 and np.mean(shares) > 0.65
+
+
+def test_calibration_written_in_millimetres(scene_cache, tmp_path):
+    """mm_calib: the right camera's projection matrix and the OpenCV stereo.yaml hold the baseline in mm;
+    the scene's own calibration and truth stay in metres."""
+    import yaml
+
+    sc = scene_cache.get("mm_calib", 0)
+    d = sc.save(tmp_path / "s")
+    P = np.asarray(yaml.safe_load((d / "right.yaml").read_text())["projection_matrix"]["data"]).reshape(3, 4)
+    assert P[0, 3] == pytest.approx(sc.calib.right.P[0, 3] * 1e3)
+    fs = cv2.FileStorage(str(d / "stereo.yaml"), cv2.FILE_STORAGE_READ)
+    T = fs.getNode("T").mat().ravel()
+    fs.release()
+    assert np.allclose(T, np.asarray(sc.calib.T) * 1e3)
+    assert 0.02 <= sc.calib.baseline <= 0.04 and json.loads((d / "truth.json").read_text())["calibration_unit"] == "mm"

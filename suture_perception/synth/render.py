@@ -52,6 +52,7 @@ class ThreadLook:
     cap: str                # "round" or "flat"
     cap_offset: float       # flat cut: distance beyond the centreline end, in radii
     cap_angle: float        # flat cut obliquity (radians)
+    glints: tuple = ()      # (arc length, half length, strength) of specular glints across the thread (metres)
 
 
 @dataclass
@@ -135,9 +136,10 @@ def band_pixels(uv: np.ndarray, radius: float, shape: tuple[int, int]) -> np.nda
 def texture_extent(rig: Rig, margin: float = 3e-3) -> tuple[float, float, float, float]:
     """Plane rectangle (a_min, b_min, a_max, b_max) seen by either camera, plus a margin."""
     g = np.linspace(-0.5, 1.0, 13)
-    border = np.concatenate([np.stack([g * WIDTH, np.full_like(g, y)], 1) for y in (-0.5, HEIGHT - 0.5)]
-                            + [np.stack([np.full_like(g, x), g * HEIGHT], 1) for x in (-0.5, WIDTH - 0.5)])
-    border = np.clip(border, -0.5, [WIDTH - 0.5, HEIGHT - 0.5])
+    width, height = rig.size
+    border = np.concatenate([np.stack([g * width, np.full_like(g, y)], 1) for y in (-0.5, height - 0.5)]
+                            + [np.stack([np.full_like(g, x), g * height], 1) for x in (-0.5, width - 0.5)])
+    border = np.clip(border, -0.5, [width - 0.5, height - 0.5])
     ab = []
     for cam in (0, 1):
         origin, dirs = _rays_left(rig, cam, border)
@@ -158,8 +160,9 @@ def _rays_left(rig: Rig, cam: int, uv: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 def surface_view(rig: Rig, tex: Texture, cam: int, photo: Photometry) -> SurfaceView:
     """Texture sampling maps and static shading of camera ``cam``."""
-    us = np.arange(_COARSE / 2 - 0.5, WIDTH, _COARSE)
-    vs = np.arange(_COARSE / 2 - 0.5, HEIGHT, _COARSE)
+    width, height = rig.size
+    us = np.arange(_COARSE / 2 - 0.5, width, _COARSE)
+    vs = np.arange(_COARSE / 2 - 0.5, height, _COARSE)
     uu, vv = np.meshgrid(us, vs)
     uv = np.stack([uu.ravel(), vv.ravel()], axis=1)
     origin, dirs = _rays_left(rig, cam, uv)
@@ -175,21 +178,21 @@ def surface_view(rig: Rig, tex: Texture, cam: int, photo: Photometry) -> Surface
     h_loc /= np.linalg.norm(h_loc, axis=1, keepdims=True)
     falloff = (np.median(dist_l) / dist_l) ** 2
 
-    def up(a: np.ndarray, size: tuple[int, int] = (WIDTH, HEIGHT)) -> np.ndarray:
+    def up(a: np.ndarray, size: tuple[int, int] = (width, height)) -> np.ndarray:
         """Coarse (n, c) values -> (H, W[, c]) float32 at ``size``, bilinear (pixel centres
         stay aligned: cv2.resize maps cell centres to cell centres)."""
         a = a.astype(np.float32).reshape(len(vs), len(us), -1)
         return cv2.resize(a, size, interpolation=cv2.INTER_LINEAR)
 
     def full(a: np.ndarray) -> np.ndarray:
-        return cv2.resize(a, (WIDTH, HEIGHT), interpolation=cv2.INTER_LINEAR)
+        return cv2.resize(a, (width, height), interpolation=cv2.INTER_LINEAR)
 
     texel = tex.to_texel(ab)
     mx, my = up(texel[:, :1]), up(texel[:, 1:])
     albedo = cv2.remap(tex.albedo, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     # lighting on a half-resolution grid (bump normals, Lambert, Blinn-Phong), then up-sampled:
     # a quarter of the per-pixel work; the optical blur is wider than the lost detail
-    half = (WIDTH // 2, HEIGHT // 2)
+    half = (width // 2, height // 2)
     hx_map, hy_map = up(texel[:, :1], half), up(texel[:, 1:], half)
 
     def sample(img: np.ndarray) -> np.ndarray:
@@ -249,7 +252,7 @@ def shadow_maps(rig: Rig, cam: int, view: SurfaceView, tex: Texture, X: np.ndarr
                                            (foot_ab, plane.to_3d(foot_ab), 3 * ao_sigma, "ao")):
         uv = model.project(rig.to_camera(curve_X, cam))
         px_per_m = np.median(np.linalg.norm(np.diff(uv, axis=0), axis=1) / np.linalg.norm(np.diff(curve_X, axis=0), axis=1))
-        pix = band_pixels(uv, float(width.max() * px_per_m) + 2, (HEIGHT, WIDTH))
+        pix = band_pixels(uv, float(width.max() * px_per_m) + 2, rig.size[::-1])
         q_ab = view.texel[pix[:, 1], pix[:, 0]].astype(float) * tex.dt + [tex.a0, tex.b0]
         near = nearest_on_polyline(curve_ab, q_ab)
         k, tc, d = near["k"], near["tc"], near["d"]
@@ -272,6 +275,9 @@ def _thread_colour(look: ThreadLook, rho: np.ndarray, s: np.ndarray) -> np.ndarr
     tone = 1.0 + 0.08 * np.sin(2 * math.pi * s / look.tone_period + look.tone_phase)
     col = look.colour[None, :] * (body * (1.0 + look.braid_amp * np.cos(phase)) * tone)[:, None]
     hl = look.hl_amp * np.exp(-(((rho - look.hl_offset) / look.hl_width) ** 2)) * (0.55 + 0.45 * np.cos(phase))
+    for centre, half, strength in look.glints:  # a flat top over the glint, soft ends, across the whole width
+        along = np.clip((half + 0.5 * look.diameter - np.abs(s - centre)) / look.diameter, 0.0, 1.0)
+        hl = hl + strength * along * (1.0 - 0.3 * rho ** 2)
     return col + hl[:, None] * np.array([0.85, 0.9, 1.0])
 
 
@@ -281,16 +287,18 @@ def _piece_ranges(n: int, step_px: float, r_max: float, piece: int = 96) -> list
 
 
 def render_tube(uv: np.ndarray, r_px: np.ndarray, depth: np.ndarray, s_arc: np.ndarray, look: ThreadLook,
-                layer_gap: float, cap_first: bool = True, open_last: bool = True):
+                layer_gap: float, cap_first: bool = True, open_last: bool = True,
+                shape: tuple[int, int] = (HEIGHT, WIDTH)):
     """Rasterise a tube along the projected polyline ``uv`` (n, 2).
 
     Returns ``(pix (m, 2), cov_front, col_front (m, 3), cov_back, col_back)``: for every
     pixel of the band, the coverage and colour of the nearest visible branch, and of a
     branch hidden behind it (self-crossing) to be composited underneath. ``depth`` (n,) is
-    the distance to the camera; branches more than ``layer_gap`` apart in depth occlude."""
+    the distance to the camera; branches more than ``layer_gap`` apart in depth occlude. ``shape``:
+    the image's (height, width)."""
     n = len(uv)
     r_max = float(r_px.max())
-    pix = band_pixels(uv, r_max + 2.0, (HEIGHT, WIDTH))  # sorted by row (np.nonzero order)
+    pix = band_pixels(uv, r_max + 2.0, shape)  # sorted by row (np.nonzero order)
     q_all = pix.astype(float)
     rows = pix[:, 1]
     step_px = float(np.median(np.linalg.norm(np.diff(uv, axis=0), axis=1)))
@@ -407,13 +415,14 @@ def develop(radiance: np.ndarray, photo: Photometry, rng: np.random.Generator) -
     Bayer sensor (one colour per photosite) with signal-dependent noise, 8-bit quantisation
     and edge-aware demosaicing (so noise is spatially correlated and edges get the small
     colour fringes of real single-chip cameras)."""
+    height, width = radiance.shape[:2]
     cx, cy = (float(c) for c in photo.vignette_centre)
-    dx2 = ((np.arange(WIDTH, dtype=np.float32) - cx) ** 2)[None, :]
-    dy2 = ((np.arange(HEIGHT, dtype=np.float32) - cy) ** 2)[:, None]
-    vig = 1.0 - float(photo.vignette / (0.25 * (WIDTH ** 2 + HEIGHT ** 2))) * (dx2 + dy2)
+    dx2 = ((np.arange(width, dtype=np.float32) - cx) ** 2)[None, :]
+    dy2 = ((np.arange(height, dtype=np.float32) - cy) ** 2)[:, None]
+    vig = 1.0 - float(photo.vignette / (0.25 * (width ** 2 + height ** 2))) * (dx2 + dy2)
     sig = cv2.GaussianBlur(radiance.astype(np.float32, copy=False), (0, 0), photo.blur_sigma)
     gain = (photo.exposure * photo.white_balance).astype(np.float32)  # B, G, R
-    raw = np.empty((HEIGHT, WIDTH), np.float32)
+    raw = np.empty((height, width), np.float32)
     raw[0::2, 0::2] = sig[0::2, 0::2, 2] * gain[2]   # R
     raw[0::2, 1::2] = sig[0::2, 1::2, 1] * gain[1]   # G
     raw[1::2, 0::2] = sig[1::2, 0::2, 1] * gain[1]   # G

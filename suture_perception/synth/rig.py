@@ -76,20 +76,28 @@ class Rig:
     def model(self, cam: int):
         return self.calib.left if cam == 0 else self.calib.right
 
+    @property
+    def size(self) -> tuple[int, int]:
+        """Image (width, height) of both cameras."""
+        return self.calib.left.size
+
 
 def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
     axis = np.asarray(axis, dtype=float)
     return cv2.Rodrigues((axis / np.linalg.norm(axis) * angle).reshape(3, 1))[0]
 
 
-def _lens(rng: np.random.Generator, f: float, jitter: float) -> tuple[np.ndarray, np.ndarray]:
-    """Intrinsics and a small monotonic plumb_bob distortion for one camera."""
+def _lens(rng: np.random.Generator, f: float, jitter: float, size: tuple[int, int] = (WIDTH, HEIGHT)
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Intrinsics and a small monotonic plumb_bob distortion for one camera of ``size`` (w, h)."""
+    w, h = size
+    shift = w / WIDTH  # the principal point's offset scales with the sensor
     fx = f * (1.0 + rng.uniform(-jitter, jitter))
     fy = fx * (1.0 + rng.uniform(-0.003, 0.003))
-    cx = (WIDTH - 1) / 2.0 + rng.uniform(-25.0, 25.0)
-    cy = (HEIGHT - 1) / 2.0 + rng.uniform(-20.0, 20.0)
+    cx = (w - 1) / 2.0 + rng.uniform(-25.0 * shift, 25.0 * shift)
+    cy = (h - 1) / 2.0 + rng.uniform(-20.0 * shift, 20.0 * shift)
     K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    r_max = 1.15 * math.hypot(WIDTH, HEIGHT) / 2.0 / fx
+    r_max = 1.15 * math.hypot(w, h) / 2.0 / fx
     r = np.linspace(0.0, r_max, 200)
     while True:
         D = np.array([rng.uniform(-0.08, 0.08), rng.uniform(-0.10, 0.10),
@@ -99,12 +107,17 @@ def _lens(rng: np.random.Generator, f: float, jitter: float) -> tuple[np.ndarray
             return K, D
 
 
-def make_rig(rng: np.random.Generator, magnification: int, surface_tilt_deg: tuple[float, float]) -> Rig:
-    """Draw a rig: lenses, converging stereo pair, tissue plane and lamp."""
+def make_rig(rng: np.random.Generator, magnification: int, surface_tilt_deg: tuple[float, float],
+             size: tuple[int, int] = (WIDTH, HEIGHT), depth_baselines: tuple[float, float] | None = None) -> Rig:
+    """Draw a rig: lenses, converging stereo pair, tissue plane and lamp. Images of ``size``
+    (w, h); ``depth_baselines``: the working distance this many baselines (default: a 20-40 mm
+    baseline, 4-15 baselines)."""
     px_per_mm = rng.uniform(10.0, 12.0) * magnification
     z_work = rng.uniform(0.15, 0.30)
     f = px_per_mm * 1000.0 * z_work
     baseline = rng.uniform(0.020, 0.040)
+    if depth_baselines is not None:
+        baseline = z_work / rng.uniform(*depth_baselines)
     z_conv = z_work * (1.0 + rng.uniform(-0.05, 0.05))
     toe = math.atan2(baseline / 2.0, z_conv)
     # camera -> mount rotations (columns: camera axes in M) and centres in M
@@ -115,11 +128,11 @@ def make_rig(rng: np.random.Generator, magnification: int, surface_tilt_deg: tup
         C = np.array([side * baseline / 2.0, rng.uniform(-2e-4, 2e-4), rng.uniform(-3e-4, 3e-4)])
         poses.append((R_cm, C))
     (R_l, C_l), (R_r, C_r) = poses
-    K1, D1 = _lens(rng, f, 0.01)
-    K2, D2 = _lens(rng, f, 0.02)
+    K1, D1 = _lens(rng, f, 0.01, size)
+    K2, D2 = _lens(rng, f, 0.02, size)
     R = R_r.T @ R_l
     T = R_r.T @ (C_l - C_r)
-    calib = StereoCalibration.from_extrinsics(K1, D1, K2, D2, R, T, (WIDTH, HEIGHT), "plumb_bob")
+    calib = StereoCalibration.from_extrinsics(K1, D1, K2, D2, R, T, tuple(size), "plumb_bob")
 
     def m_to_left(X_m: np.ndarray) -> np.ndarray:
         return R_l.T @ (X_m - C_l)

@@ -4,7 +4,10 @@ IV-A (left tip/grasp detection): ``1x``, ``2x``, ``noisy_1x``, ``noisy_2x``, ``d
 ``strong``. IV-C (3D on a tilted tissue): ``tilted``. IV-D (lengths on cloth and tissue,
 132 mm shapes, self-intersection): ``cloth_15``, ``cloth_25``, ``cloth_40``, ``tissue_40``,
 ``circle_132``, ``heart_132``, ``crossing``. Beyond the paper: ``dyed``, brightly dyed threads
-(violet, blue, green) on tissue and cloth.
+(violet, blue, green) on tissue and cloth; what users' data shows: ``glints`` (specular glints
+breaking the thread), ``epipolar`` (a thread along the epipolar lines), ``vga`` / ``vga_thin``
+(640x480, 3-5 / 2-3 px threads), ``drape`` (a coloured thread on a white drape), ``mm_calib`` (the
+calibration files in millimetres), ``far`` (20-25 baselines away).
 """
 from __future__ import annotations
 
@@ -32,7 +35,14 @@ class ScenarioSpec:
     shot_noise: tuple[float, float] = (1e-4, 3e-4)
     gain: tuple[float, float] = (1.0, 1.0)
     surface_tilt_deg: tuple[float, float] = (0.0, 10.0)
-    thread_colours: str = "dark"                   # dark | dyed (``scene.THREAD_COLOURS``)
+    thread_colours: str = "dark"                   # dark | dyed | coloured (``scene.THREAD_COLOURS``)
+    thread_diameter_m: tuple[float, float] = (0.20e-3, 0.35e-3)
+    image_size: tuple[int, int] = (1536, 1024)     # (width, height) of both cameras
+    glints_per_view: tuple[int, int] = (0, 0)      # specular glints across the thread, per image (at least one in all)
+    glint_px: tuple[float, float] = (2.0, 8.0)     # their length along the thread in the image
+    epipolar_deg: float | None = None              # the tip-grasp chord within this of the epipolar lines
+    depth_baselines: tuple[float, float] | None = None  # working distance in baselines (default 4-15)
+    calibration_unit: str = "m"                    # the stereo translation's unit in the written files
 
 
 SCENARIOS: dict[str, ScenarioSpec] = {s.name: s for s in [
@@ -69,4 +79,19 @@ SCENARIOS: dict[str, ScenarioSpec] = {s.name: s for s in [
                  tip_to_grasp_mm=(35.0, 55.0), grasp_to_entry_mm=(6.0, 15.0), lift_prob=0.0),
     ScenarioSpec("dyed", "1X, violet, blue or green thread on tissue or cloth",
                  backgrounds=TISSUES + ("cloth",), thread_colours="dyed"),
+    # what users' data shows (issue #15)
+    ScenarioSpec("glints", "1X, strong glints across the thread breaking it for 2-8 px in either image",
+                 backgrounds=TISSUES + ("cloth",), glints_per_view=(0, 2), specular=(1.0, 2.0)),
+    # (most of it within 15 deg of the epipolar lines; lifts kept low: a lift along them is unobservable)
+    ScenarioSpec("epipolar", "1X, a bent thread whose tip-grasp chord runs within 12 deg of the epipolar lines",
+                 tip_to_grasp_mm=(20.0, 40.0), kappa_max_per_mm=1 / 20.0, max_lift_mm=1.0, epipolar_deg=12.0),
+    ScenarioSpec("vga", "640x480, a 3-5 px thread", image_size=(640, 480), thread_diameter_m=(0.30e-3, 0.42e-3),
+                 tip_to_grasp_mm=(15.0, 28.0), grasp_to_entry_mm=(6.0, 12.0)),
+    ScenarioSpec("vga_thin", "640x480, a 2-3 px thread", image_size=(640, 480), thread_diameter_m=(0.19e-3, 0.26e-3),
+                 tip_to_grasp_mm=(15.0, 28.0), grasp_to_entry_mm=(6.0, 12.0)),
+    ScenarioSpec("drape", "1X, a red, violet or blue thread on a white surgical drape", backgrounds=("drape",),
+                 thread_colours="coloured"),
+    ScenarioSpec("mm_calib", "1X, the calibration files written with the stereo translation in millimetres",
+                 calibration_unit="mm"),
+    ScenarioSpec("far", "1X, a working distance of 20-25 baselines (a 6-15 mm baseline)", depth_baselines=(20.0, 25.0)),
 ]}

@@ -28,7 +28,7 @@ from ..working_scale import scaled_calibration, to_scaled
 from . import curves
 from .render import (Photometry, ThreadLook, composite_tube, develop, project_tube, render_tube,
                      shade_surface, shadow_maps, surface_view, texture_extent)
-from .rig import HEIGHT, WIDTH, make_rig
+from .rig import make_rig
 from .scenarios import SCENARIOS, ScenarioSpec
 from .texture import add_lint, add_puncture, make_texture
 
@@ -50,6 +50,11 @@ THREAD_COLOURS = {
         "blue": (0.55, 0.3, 0.1),
         "green": (0.25, 0.4, 0.15),
     },
+    "coloured": {  # on a white drape: red (as in the public UCSD recordings) or dyed
+        "red": (0.12, 0.1, 0.55),
+        "violet": (0.45, 0.15, 0.35),
+        "blue": (0.55, 0.3, 0.1),
+    },
 }
 
 
@@ -63,9 +68,13 @@ class Scene:
     truth: dict
     scenario: str
     seed: int
+    calibration_unit: str = "m"   # the translation's unit in the written calibration files (``save``)
 
     def save(self, directory: str | os.PathLike) -> Path:
-        """Write ``left.png``, ``right.png``, ``left.yaml``, ``right.yaml``, ``truth.json``."""
+        """Write ``left.png``, ``right.png``, ``left.yaml``, ``right.yaml``, ``truth.json``; with
+        ``calibration_unit`` "mm" the right camera's projection matrix holds the baseline in
+        millimetres and an OpenCV ``stereo.yaml`` (K1, D1, K2, D2, R, T) with T in millimetres is
+        added, as many calibration tools write them (``self.calib`` and the truth stay in metres)."""
         d = Path(directory)
         try:
             d.mkdir(parents=True, exist_ok=True)
@@ -73,12 +82,33 @@ class Scene:
                 if not cv2.imwrite(str(d / name), img):
                     raise OSError(f"cannot write {d / name}")
             self.calib.left.to_yaml(d / "left.yaml")
-            self.calib.right.to_yaml(d / "right.yaml")
+            if self.calibration_unit == "mm":
+                _write_mm_calibration(self.calib, d)
+            else:
+                self.calib.right.to_yaml(d / "right.yaml")
             with open(d / "truth.json", "w", encoding="utf-8") as fh:
                 json.dump(self.truth, fh)
         except OSError as exc:
             raise InputError(f"cannot write scene to {d}: {exc.strerror or exc}") from None
         return d
+
+
+def _write_mm_calibration(calib: StereoCalibration, d: Path) -> None:
+    """``right.yaml`` and an OpenCV ``stereo.yaml`` with the stereo translation in millimetres."""
+    P = calib.right.P.copy()
+    P[:, 3] *= 1e3
+    replace(calib.right, P=P).to_yaml(d / "right.yaml")
+    fs = cv2.FileStorage(str(d / "stereo.yaml"), cv2.FILE_STORAGE_WRITE)
+    if not fs.isOpened():
+        raise OSError(f"cannot write {d / 'stereo.yaml'}")
+    try:
+        for key, value in (("image_width", calib.left.width), ("image_height", calib.left.height),
+                           ("distortion_model", calib.left.distortion_model), ("K1", calib.left.K),
+                           ("D1", calib.left.D[None, :]), ("K2", calib.right.K), ("D2", calib.right.D[None, :]),
+                           ("R", calib.R), ("T", np.asarray(calib.T, float).reshape(3, 1) * 1e3)):
+            fs.write(key, value)
+    finally:
+        fs.release()
 
 
 def load_scene(directory: str | os.PathLike) -> Scene:
@@ -96,7 +126,8 @@ def load_scene(directory: str | os.PathLike) -> Scene:
             truth = json.load(fh)
     except (OSError, json.JSONDecodeError) as exc:
         raise InputError(f"cannot read {d / 'truth.json'}: {exc}") from None
-    return Scene(imgs[0], imgs[1], calib, truth, str(truth.get("scenario", "")), int(truth.get("seed", 0)))
+    return Scene(imgs[0], imgs[1], calib, truth, str(truth.get("scenario", "")), int(truth.get("seed", 0)),
+                 str(truth.get("calibration_unit", "m")))
 
 
 def enlarged_scene(scene: Scene, factor: float) -> Scene:
@@ -163,13 +194,13 @@ def _rng(scenario: str, seed: int, stream: int = 0) -> np.random.Generator:
     return np.random.default_rng([zlib.crc32(scenario.encode()), int(seed), stream])
 
 
-def _thread_look(rng: np.random.Generator, colours: str) -> ThreadLook:
-    """A random thread of the colour set ``colours`` (``THREAD_COLOURS``)."""
+def _thread_look(rng: np.random.Generator, colours: str, diameter: tuple[float, float]) -> ThreadLook:
+    """A random thread of the colour set ``colours`` (``THREAD_COLOURS``), ``diameter`` range in metres."""
     palette = THREAD_COLOURS[colours]
     name = list(palette)[int(rng.integers(len(palette)))]
     return ThreadLook(
         colour=np.clip(np.array(palette[name]) * rng.uniform(0.8, 1.25, 3), 0, 1),
-        diameter=rng.uniform(0.20e-3, 0.35e-3), braid_pitch=rng.uniform(0.25e-3, 0.5e-3),
+        diameter=rng.uniform(*diameter), braid_pitch=rng.uniform(0.25e-3, 0.5e-3),
         braid_amp=rng.uniform(0.12, 0.3), braid_slant=rng.uniform(-0.6, 0.6), hl_amp=rng.uniform(0.06, 0.2),
         hl_offset=rng.uniform(-0.35, 0.35), hl_width=rng.uniform(0.25, 0.45),
         tone_period=rng.uniform(3e-3, 10e-3), tone_phase=rng.uniform(0, 2 * math.pi),
@@ -179,17 +210,18 @@ def _thread_look(rng: np.random.Generator, colours: str) -> ThreadLook:
 
 
 def _photometry(rng: np.random.Generator, spec: ScenarioSpec) -> tuple[Photometry, Photometry]:
+    w, h = spec.image_size
     base = Photometry(
         exposure=rng.uniform(*spec.exposure), white_balance=rng.uniform(0.95, 1.05, 3), ambient=rng.uniform(0.3, 0.45),
         direct=1.0, specular_scale=rng.uniform(*spec.specular), vignette=rng.uniform(0.08, 0.22),
-        vignette_centre=np.array([WIDTH / 2, HEIGHT / 2]) + rng.uniform(-60, 60, 2),
+        vignette_centre=np.array([w / 2, h / 2]) + rng.uniform(-60, 60, 2),
         blur_sigma=rng.uniform(0.5, 0.9), shot_noise=rng.uniform(*spec.shot_noise),
         read_noise=rng.uniform(*spec.read_noise), gain=rng.uniform(*spec.gain),
     )
     base.direct = 1.0 - base.ambient
     right = replace(base, exposure=base.exposure * rng.uniform(0.95, 1.05),
                     white_balance=base.white_balance * rng.uniform(0.97, 1.03, 3),
-                    vignette_centre=np.array([WIDTH / 2, HEIGHT / 2]) + rng.uniform(-60, 60, 2),
+                    vignette_centre=np.array([w / 2, h / 2]) + rng.uniform(-60, 60, 2),
                     blur_sigma=base.blur_sigma * rng.uniform(0.85, 1.15))
     return base, right
 
@@ -201,8 +233,8 @@ class _World:
         self.spec = spec = _spec(scenario)
         self.scenario, self.seed = scenario, int(seed)
         rng = _rng(scenario, seed)
-        self.rig = make_rig(rng, spec.magnification, spec.surface_tilt_deg)
-        self.look = _thread_look(rng, spec.thread_colours)
+        self.rig = make_rig(rng, spec.magnification, spec.surface_tilt_deg, spec.image_size, spec.depth_baselines)
+        self.look = _thread_look(rng, spec.thread_colours, spec.thread_diameter_m)
         self.radius = self.look.diameter / 2
         self.background = str(spec.backgrounds[int(rng.integers(len(spec.backgrounds)))])
         self.photo = _photometry(rng, spec)
@@ -216,6 +248,7 @@ class _World:
             self.lint = add_lint(rng, self.texture, self.shape.ab[0], 4e-3, self.look.colour)
             self.fibres = self._fibres(rng)
         self.views = [surface_view(self.rig, self.texture, cam, self.photo[cam]) for cam in (0, 1)]
+        self.glints = self._glints(_rng(scenario, seed, 3)) if spec.glints_per_view[1] > 0 else ((), ())
 
     # -- shape ---------------------------------------------------------------------------
     def _draw_shape(self, rng: np.random.Generator) -> _Shape:
@@ -266,20 +299,54 @@ class _World:
             z_dir = np.array([0.0, 0.0, 1.0])
             g = np.array([z_dir @ plane.e1, z_dir @ plane.e2])
             slope = math.atan2(g[1], g[0]) if np.linalg.norm(g) > 1e-6 else None
-            chord = shape.ab[shape.grasp_index] - shape.ab[0]
-            chord_angle = math.atan2(chord[1], chord[0])
+        chord = shape.ab[shape.grasp_index] - shape.ab[0]
+        chord_angle = math.atan2(chord[1], chord[0])
+        w, h = self.rig.size
         for _ in range(400):
             if slope is not None:
                 angle = slope - chord_angle + rng.choice([0.0, math.pi]) + math.radians(rng.uniform(-35, 35))
-            else:
+            elif self.spec.epipolar_deg is None:
                 angle = rng.uniform(0, 2 * math.pi)
-            uv = rng.uniform([0.3 * WIDTH, 0.3 * HEIGHT], [0.7 * WIDTH, 0.7 * HEIGHT])[None]
+            uv = rng.uniform([0.3 * w, 0.3 * h], [0.7 * w, 0.7 * h])[None]
             origin, d = self.rig.centres[0], self.rig.model(0).ray(uv)
             centre = plane.to_plane(origin + plane.intersect(origin, d)[:, None] * d)[0][0]
+            if self.spec.epipolar_deg is not None:  # the chord tip-grasp along the epipolar lines there
+                angle = (self._epipolar_angle(centre) - chord_angle + rng.choice([0.0, math.pi])
+                         + math.radians(rng.uniform(-1.0, 1.0) * self.spec.epipolar_deg))
             ab = curves.rigid(shape.ab, angle, centre, np.zeros(2))
             if self._fits(plane.to_3d(ab, shape.h)):
                 return replace(shape, ab=ab)
         raise RuntimeError(f"{self.scenario}/{self.seed}: no placement inside both images")
+
+    def _epipolar_angle(self, centre: np.ndarray) -> float:
+        """Direction (plane angle) of the epipolar plane's trace on the tissue plane at ``centre``."""
+        plane = self.rig.plane
+        X = plane.to_3d(centre[None])[0]
+        c_l, c_r = self.rig.centres
+        trace = np.cross(np.cross(c_r - c_l, X - c_l), plane.normal)
+        return math.atan2(float(trace @ plane.e2), float(trace @ plane.e1))
+
+    def _glints(self, rng: np.random.Generator) -> tuple[tuple, tuple]:
+        """Specular glints across the thread in each view, independently (a glint moves with the
+        viewpoint): ``ScenarioSpec.glints_per_view`` (at most two) of them between 2 mm from the tip and
+        1 mm before the grasp, at least 2 mm apart, each ``glint_px`` long in the image (``ThreadLook.glints``)."""
+        X = self.rig.plane.to_3d(self.shape.ab, self.shape.h)
+        s = curves.arc_length(X)
+        lo, hi = 2e-3, max(s[self.shape.grasp_index] - 1e-3, 2.5e-3)
+        px_per_m = self.rig.px_per_mm * 1e3
+        counts = rng.integers(self.spec.glints_per_view[0], self.spec.glints_per_view[1] + 1, 2)
+        if counts.sum() == 0:
+            counts[rng.integers(2)] = 1
+        out = []
+        for n in counts:
+            at = [float(rng.uniform(lo, hi))]
+            before, after = max(at[0] - 2e-3 - lo, 0.0), max(hi - at[0] - 2e-3, 0.0)
+            if n > 1 and before + after > 0:  # each gap stays one glint long: the next one 2 mm or more away
+                u = rng.uniform(0.0, before + after)
+                at.append(float(lo + u if u < before else at[0] + 2e-3 + (u - before)))
+            out.append(tuple((c, 0.5 * rng.uniform(*self.spec.glint_px) / px_per_m + 0.5 * self.look.diameter,
+                              float(rng.uniform(1.2, 2.5))) for c in at[:n]))
+        return out[0], out[1]
 
     def _fibres(self, rng: np.random.Generator) -> list[dict]:
         """A few thin fibres splaying from the last millimetre of a frayed tip, described
@@ -322,14 +389,17 @@ class _World:
             shadow, occl = shadow_maps(self.rig, cam, view, self.texture, X, self.radius)
             radiance = shade_surface(view, shadow, occl)
             uv, r_px, depth = project_tube(self.rig, cam, X, self.radius)
-            look = replace(self.look, hl_amp=self.look.hl_amp * math.sqrt(self.photo[cam].specular_scale))
-            layers = render_tube(uv, r_px, depth, s_arc, look, layer_gap=0.5 * self.look.diameter)
+            look = replace(self.look, hl_amp=self.look.hl_amp * math.sqrt(self.photo[cam].specular_scale),
+                           glints=self.glints[cam])
+            layers = render_tube(uv, r_px, depth, s_arc, look, layer_gap=0.5 * self.look.diameter,
+                                 shape=self.rig.size[::-1])
             composite_tube(radiance, view.flat, layers)
             for Xf, rf in self._fibre_polylines(shape):
                 uvf, rpf, df = project_tube(self.rig, cam, Xf, rf)
                 flook = replace(self.look, colour=self.look.colour * 1.3, braid_amp=0.0, hl_amp=0.03, cap="round")
                 composite_tube(radiance, view.flat, render_tube(uvf, rpf, df, curves.arc_length(Xf), flook,
-                                                                layer_gap=1.0, open_last=False))
+                                                                layer_gap=1.0, open_last=False,
+                                                                shape=self.rig.size[::-1]))
             images.append(develop(radiance, self.photo[cam], rng))
         return images, X
 
@@ -339,8 +409,11 @@ class _World:
         g = shape.grasp_index
         seg = np.linalg.norm(np.diff(X, axis=0), axis=1)
         _, r_px, _ = project_tube(self.rig, 0, X, self.radius)
-        clicks = _clicks(rng, uv_l, g)
-        return {
+        clicks = _clicks(rng, uv_l, g, self.rig.size)
+        extra = {} if self.spec.calibration_unit == "m" else {"calibration_unit": self.spec.calibration_unit}
+        if any(self.glints):
+            extra["glints_m"] = [list(map(list, g_cam)) for g_cam in self.glints]
+        return extra | {
             "scenario": self.scenario, "seed": self.seed, "magnification": self.rig.magnification,
             "px_per_mm": self.rig.px_per_mm,
             "centreline": X.tolist(), "grasp_index": int(g),
@@ -371,7 +444,8 @@ class _World:
     def scene(self, shape: _Shape, stream: int) -> Scene:
         rng = _rng(self.scenario, self.seed, stream)
         (left, right), X = self.render(shape, rng)
-        return Scene(left, right, self.rig.calib, self.truth(shape, X, rng), self.scenario, self.seed)
+        return Scene(left, right, self.rig.calib, self.truth(shape, X, rng), self.scenario, self.seed,
+                     self.spec.calibration_unit)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -416,14 +490,14 @@ def grasp_truth(truth: dict) -> dict:
     return truth.get("grasp_designated") or designated_grasp(truth)
 
 
-def _clicks(rng: np.random.Generator, uv: np.ndarray, g: int) -> dict:
+def _clicks(rng: np.random.Generator, uv: np.ndarray, g: int, size: tuple[int, int]) -> dict:
     """Operator clicks: tip 20-70 px off in a random direction; grasp 20-60 px to the side of
     the thread (perpendicular to its image tangent) with a small tangential error. Each click is
     nearer the intended stretch of the thread (within ``GRASP_WINDOW_PX`` of arc of its target)
     than any other: an operator does not click closer to another strand of a looped or closed
     thread, or to its other end, than to the point meant - such a click designates that other
     point (Algorithm 3 refines a click onto the nearest contour)."""
-    inside = lambda p: 5 <= p[0] <= WIDTH - 6 and 5 <= p[1] <= HEIGHT - 6  # noqa: E731
+    inside = lambda p: 5 <= p[0] <= size[0] - 6 and 5 <= p[1] <= size[1] - 6  # noqa: E731
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
 
     def designates(click: np.ndarray, target: int) -> bool:  # no other stretch nearer the click

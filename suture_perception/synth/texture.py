@@ -8,7 +8,8 @@ same raster (see ``render.py``), so the two views are consistent.
 
 Looks: ``skin`` (pinkish, mottled, pores, fine wrinkles, moist), ``vessels`` (reddish, wet,
 dark branching red vessels, some thin and thread-like), ``cloth`` (woven yarn, plain or
-twill weave, slubs and fuzz, matte).
+twill weave, slubs and fuzz, matte), ``drape`` (a white surgical drape: near-uniform, soft folds,
+a faint non-woven grain, matte).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-LOOKS = ("skin", "vessels", "cloth")
+LOOKS = ("skin", "vessels", "cloth", "drape")
 
 
 @dataclass
@@ -234,6 +235,17 @@ def _cloth(rng, shape, dt):
     return albedo, height, wet, rng.uniform(8, 20), rng.uniform(0.03, 0.08)
 
 
+def _drape(rng, shape, dt):
+    """White non-woven drape: bright, soft folds (shading and height), a faint fibre grain."""
+    colour = _jitter(rng, (0.86, 0.88, 0.9), 0.03)
+    folds = fbm(rng, shape, rng.uniform(8e-3, 20e-3) / dt, 3)
+    grain = fbm(rng, shape, max(2.0, 0.15e-3 / dt), 2)
+    shade = 1.0 + 0.05 * folds + 0.02 * grain
+    height = 150e-6 * folds + 2e-6 * grain
+    wet = np.full(shape, 0.15, np.float32)
+    return colour * shade[..., None], height, wet, rng.uniform(5, 12), rng.uniform(0.02, 0.05)
+
+
 def _per_yarn(rng, coord: np.ndarray) -> np.ndarray:
     """A random value per yarn (integer part of ``coord``): slubs, thickness variation."""
     index = np.floor(coord).astype(np.int64)
@@ -249,7 +261,7 @@ def make_texture(rng: np.random.Generator, look: str, extent: tuple[float, float
     shape = (int(math.ceil((b1 - b0) / dt)) + 1, int(math.ceil((a1 - a0) / dt)) + 1)
     if look not in LOOKS:
         raise ValueError(f"unknown surface look {look!r} (one of {LOOKS})")
-    make = {"skin": _skin, "vessels": _vessel_tissue, "cloth": _cloth}[look]
+    make = {"skin": _skin, "vessels": _vessel_tissue, "cloth": _cloth, "drape": _drape}[look]
     albedo, height, wet, shin, spec = make(rng, shape, dt)
     height = height.astype(np.float32)
     # a few dark specks anywhere (dust, pigment): background distractors of every scene
