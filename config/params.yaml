@@ -53,6 +53,8 @@
       max_width_ratio: 2.5
       on_edge_direction: tangent
       profile_refine: true
+      bridge_widths: 4.0
+      bridge_angle: 30.0
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4

@@ -28,7 +28,7 @@ from .calibration import StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
 from .ccic import arc_length, closed_length
-from .keypoints import Rings, plan_keypoints, refine_grasp
+from .keypoints import Rings, bridge_gaps, plan_keypoints, refine_grasp
 from .reconstruction import Pose, reconstruct
 
 _MAX_HYPOTHESES = 4  # CCIC candidates closed and given a grasp per RoI (least Eq. 6 penalty first)
@@ -281,6 +281,7 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
         t = _tick(timing, "binarize_s", t)
         thin = three_layer_contour(band.mask, params.contour.max_iterations)
         contours = [band.to_original(c) for c in trace_contours(thin)]
+        band, contours = bridge_gaps(band, contours, params)  # a glint or lint across the thread
         t = _tick(timing, "contour_s", t)
         roi = _roi_box(tip_click, roi_size)
         cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
@@ -642,7 +643,15 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
         try:
             second = ipdic.find_right_tip(right, left, calib, _retry_params(params), geometry)
             if closed_length(second.contour) > right_length:
-                thread = second
+                thread, right_length = second, closed_length(second.contour)
+        except NotFoundError:
+            pass
+    if right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
+        # still short: a gap (a glint) the windows' bands cut off; bands reaching the grasp's side
+        try:
+            third = ipdic.find_right_tip(right, left, calib, params, geometry, reach=True)
+            if closed_length(third.contour) > right_length:
+                thread = third
         except NotFoundError:
             pass
     t = _tick(timing, "right_tip_s", t)

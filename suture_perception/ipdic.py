@@ -91,7 +91,7 @@ from .binarize import Band, ImageDarkness, band_extent, band_mask
 from .calibration import CalibrationCache, StereoCalibration
 from .contour import three_layer_contour, trace_contours
 from .errors import InputError, NotFoundError
-from .keypoints import Rings, on_edge_refinement, out_of_edge_refinement, profile_centres
+from .keypoints import Rings, bridge_gaps, on_edge_refinement, out_of_edge_refinement, profile_centres
 from .virtual_points import VirtualPoints, working_volume
 
 # Shape ratio doubled-area / longest-edge^2 of an equilateral triangle is sqrt(3)/2;
@@ -367,6 +367,7 @@ class RightThread:
     candidates: int = 0             # candidates compared by Eq. 9
     scores: list = field(default_factory=list)    # (centreline tip (2,), Eq. 9 correlation) of each candidate
     cache: dict = field(default_factory=dict, repr=False)  # match_ipdic's per-calibration outline data
+    gaps: list = field(default_factory=list)      # (2, 2) apexes of the mask gaps bridged in its band
 
 
 def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tuple[float, float],
@@ -439,8 +440,9 @@ def _search_crop(centres: np.ndarray, left, window: int, shape: tuple[int, int])
 
 
 def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.ndarray,
-                 window: int) -> Band | None:
-    """``binarize`` for one sliding window, on the crop ``crop`` (a view of ``source``) where possible.
+                 window: int, reach: np.ndarray | None = None) -> Band | None:
+    """``binarize`` for one sliding window, on the crop ``crop`` (a view of ``source``) where possible;
+    ``reach``: a second point whose box's pieces join the band (as the grasp click's in ``binarize``).
 
     Binarising (connected pieces, contours) the crop instead of the whole image is several times
     faster; the windows share the crop's grey channel and coarse darkness. If the band reaches a
@@ -451,7 +453,8 @@ def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.
     for r in (crop, source) if crop is not source else (source,):
         bx0, by0, bx1, by1 = r.region
         try:
-            t, floor, extent = band_extent(r, params, centre - (bx0, by0), None, roi_size=window)
+            t, floor, extent = band_extent(r, params, centre - (bx0, by0), None if reach is None else reach - (bx0, by0),
+                                           roi_size=window)
         except NotFoundError:
             return None
         ex0, ey0, ex1, ey1 = extent
@@ -499,8 +502,11 @@ class _PointSet:
 
 
 def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
-                   geometry: StereoGeometry | None = None) -> RightThread:
+                   geometry: StereoGeometry | None = None, reach: bool = False) -> RightThread:
     """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
+
+    ``reach``: every window's band also holds the pieces near the left grasp shifted by the window's
+    disparity (a right thread broken by a gap, whose pieces beyond it the window's band cut off).
 
     The epipolar curve is walked over the depths of ``geometry.search_stages``, stage by stage:
     the next stage only when nothing in the last one matches (``_right_tip_along``).
@@ -523,14 +529,14 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
         least = params.ipdic.min_correlation if stage == 0 else params.ipdic.min_correlation_beyond
         try:
             if paths:
-                return _right_tip_along(paths, source, left, calib, params, least)
+                return _right_tip_along(paths, source, left, calib, params, least, reach)
         except NotFoundError as exc:
             failure = failure or exc
     raise failure
 
 
 def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib: StereoCalibration, params,
-                     min_correlation: float) -> RightThread:
+                     min_correlation: float, reach: bool = False) -> RightThread:
     """``find_right_tip`` along the stretches ``paths`` of the epipolar curve (original right pixels),
     the best candidate of Eq. 9 at least ``min_correlation``.
 
@@ -551,7 +557,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
     half = ip.search_window_px / 2.0
     best: tuple[float, RightThread] | None = None
     seen_tips = _PointSet()
-    bands_done: list[tuple[Band, list[np.ndarray], np.ndarray]] = []
+    bands_done: list[tuple[Band, list[np.ndarray], np.ndarray, list]] = []
     scores: list = []
     shape = source.shape
     box = _search_crop(centres, left, int(ip.search_window_px), shape)
@@ -560,20 +566,26 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
         roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
         # a window inside an already traced band reuses it, unless a candidate there is cut off
         # by that band's border (dark structure not connected to the band's seed)
+        # (a last attempt: the band reaching the left grasp shifted by this window's disparity, for a
+        # candidate bridged across a gap to a piece the window's band cut off)
         reuse = [bc for bc in bands_done if _inside(bc[0].box, roi)]
-        for attempt in (reuse[:1], [None]):
+        shifted = left.grasp + (c - left.tip)
+        for attempt in ((reuse[:1], [shifted]) if reach else (reuse[:1], [None], [shifted])):
             if not attempt:
                 continue
             band_contours = attempt[0]
-            if band_contours is None:
-                band = _window_band(source, crop, params, c, int(ip.search_window_px))
+            if band_contours is None or isinstance(band_contours, np.ndarray):
+                reach = band_contours
+                band = _window_band(source, crop if reach is None else source, params, c, int(ip.search_window_px),
+                                    reach)
                 if band is None:
                     break
                 thin = three_layer_contour(band.mask, params.contour.max_iterations)
-                traced = [band.to_original(q) for q in trace_contours(thin)]
-                band_contours = (band, traced, ccic_mod.contour_boxes(traced))
+                gaps: list = []
+                band, traced = bridge_gaps(band, [band.to_original(q) for q in trace_contours(thin)], params, gaps)
+                band_contours = (band, traced, ccic_mod.contour_boxes(traced), gaps)
                 bands_done.append(band_contours)
-            band, contours, boxes = band_contours
+            band, contours, boxes, gaps = band_contours
             cut_off = False
             for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
                 if not cand.valid:
@@ -597,7 +609,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                     holes = ccic_mod.holes_of(contours, cand.contour, closed)
                     if ip.snap_tip:
                         tip = distort(calib.right, _foot_on_line(tip_u[None], line[None]))[0]
-                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path))
+                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path, gaps=gaps))
             if not cut_off:
                 break
     if best is None or best[0] < min_correlation:
@@ -789,6 +801,16 @@ def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.nda
     z = np.interp(arc[fill], a_good[order], z_good[order])
     rays = np.linalg.solve(calib.left.K, np.column_stack([kl_u[fill], np.ones(len(fill))]).T).T
     return _pinhole(calib.right.K, calib.to_right(rays * z[:, None]))
+
+
+def _near_gaps(points: np.ndarray, gaps: list, radius: float) -> np.ndarray:
+    """Which ``points`` (N, 2) lie within ``radius`` of a bridged gap (segments apex to apex, ``RightThread.gaps``)."""
+    near = np.zeros(len(points), bool)
+    for a, b in gaps:
+        d = b - a
+        t = np.clip((points - a) @ d / max(float(d @ d), 1e-12), 0.0, 1.0)
+        near |= np.linalg.norm(points - (a + t[:, None] * d), axis=1) <= radius
+    return near
 
 
 def crossing_angles(calib: StereoCalibration, kl_u: np.ndarray) -> np.ndarray:
@@ -1043,6 +1065,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         out_u[snapped] = calib.right.undistort(refined)  # the depths interpolated below start from these
     if epi and ip.interpolate_depth:
         good = snapped.copy()
+        if thread.gaps:  # a crossing on a bridged gap measures the bridge, not the thread: continuity instead
+            good &= ~_near_gaps(distort(calib.right, np.nan_to_num(out_u)), thread.gaps, width)
         good[0] = True  # the tip: an end point, matched in both directions
         if (~good).any():
             fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))

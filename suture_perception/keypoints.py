@@ -38,7 +38,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import cv2
@@ -47,7 +47,9 @@ import numpy as np
 from scipy.ndimage import minimum_filter1d
 from scipy.spatial import cKDTree
 
-from .ccic import arc_length, closed_length, median
+from .binarize import well_composed
+from .ccic import angle_change, arc_length, closed_length, median, orientation
+from .contour import three_layer_contour, trace_contours
 from .errors import NotFoundError
 
 
@@ -428,6 +430,114 @@ def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, par
             pts.append(res[0])
             normals.append(res[1])
     return pts, normals
+
+
+@dataclass
+class ThreadEnd:
+    """An end cap of a mask outline: where a thread piece stops (its tip, its far end, or a gap)."""
+
+    contour: int        # index of the outline in the list searched
+    apex: np.ndarray    # (2,) the middle of the cap
+    axis: np.ndarray    # (2,) unit, out of the end, from the midpoint of its two sides
+    width: float        # distance of the two sides ``step`` px of arc from the apex
+    sides: np.ndarray   # (2, 2) those two side points
+
+
+def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) -> list[ThreadEnd]:
+    """End caps of a closed outline: convex turns (Eq. 5 over chords of ``step`` px of arc) of at
+    least ``min_angle`` rad, each at the middle of its run of angles within 90 % of its peak, peaks
+    more than ``step`` of arc apart."""
+    pts = np.asarray(contour, float)
+    n = len(pts)
+    m = min(n // 2, int(np.ceil(2.0 * step)) + 2)
+    if n < 8 or closed_length(pts) < 3.0 * step:
+        return []
+    ring = np.concatenate([pts[-m:], pts, pts[:m]])
+    s = arc_length(ring)
+    ang = np.nan_to_num(orientation(pts) * angle_change(ring, step, signed=True, s=s), nan=0.0)
+    out: list[ThreadEnd] = []
+    free = np.zeros(len(ring), bool)
+    free[m:m + n] = True
+    while free.any():
+        best = int(np.argmax(np.where(free, ang, -1.0)))
+        if ang[best] < min_angle:
+            break
+        run = np.flatnonzero(ang >= 0.9 * ang[best])
+        split = np.flatnonzero(np.diff(run) > 1)
+        lo = np.concatenate([[0], split + 1])
+        k = int(np.searchsorted(run[lo], best, side="right")) - 1
+        hi = split[k] if k < len(split) else len(run) - 1
+        i = (run[lo[k]] + run[hi]) // 2
+        free &= np.abs(s - s[best]) > step
+        at = np.array([s[i] - step, s[i] + step])
+        sides = np.stack([np.interp(at, s, ring[:, 0]), np.interp(at, s, ring[:, 1])], axis=1)
+        axis = ring[i] - sides.mean(axis=0)
+        norm = float(np.linalg.norm(axis))
+        if norm > 1e-9:
+            out.append(ThreadEnd(index, ring[i].copy(), axis / norm, float(np.linalg.norm(sides[0] - sides[1])), sides))
+    return out
+
+
+def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6
+                ) -> list[tuple[ThreadEnd, ThreadEnd]]:
+    """Pairs of ends of different outlines that continue each other across a gap: at most
+    ``max_widths`` of their mean width apart, each one's axis within ``max_angle`` (rad) of the
+    direction to the other, widths within ``max_ratio`` of each other. Nearest pairs first, each
+    end in one pair at most."""
+    if len(ends) < 2:
+        return []
+    P = np.array([e.apex for e in ends])
+    A = np.array([e.axis for e in ends])
+    W = np.array([max(e.width, 1.0) for e in ends])
+    C = np.array([e.contour for e in ends])
+    d = P[None, :, :] - P[:, None, :]
+    dist = np.linalg.norm(d, axis=2)
+    u = d / np.maximum(dist, 1e-9)[..., None]
+    cos = np.cos(max_angle)
+    ok = (C[:, None] != C[None, :]) & (dist <= max_widths * 0.5 * (W[:, None] + W[None, :]))
+    ok &= np.maximum(W[:, None], W[None, :]) <= max_ratio * np.minimum(W[:, None], W[None, :])
+    ok &= (np.einsum("ijk,ik->ij", u, A) >= cos) & (np.einsum("ijk,jk->ij", -u, A) >= cos)
+    pairs, used = [], set()
+    for i, j in zip(*np.unravel_index(np.argsort(np.where(ok, dist, np.inf), axis=None), dist.shape)):
+        if not ok[i, j]:
+            break
+        if i < j and i not in used and j not in used:
+            pairs.append((ends[i], ends[j]))
+            used.update((i, j))
+    return pairs
+
+
+def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = None
+                ) -> tuple[object, list[np.ndarray]]:
+    """Follow the thread across short gaps of its mask (a specular glint, a light fibre across it,
+    a short occlusion): end caps of different outlines of the band that face each other within
+    ``keypoints.bridge_widths`` of their width (``facing_ends``) are joined in the mask by the convex
+    hull of their apexes and side points, and the outlines traced again. Returns ``(band, contours)``,
+    the same objects when there is nothing to bridge. ``gaps``: a list that receives each bridged
+    gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement inside)."""
+    kp = params.keypoints
+    if kp.bridge_widths <= 0 or len(contours) < 2:
+        return band, contours
+    step = float(params.ccic.eta_1)
+    ends = [e for i, c in enumerate(contours) for e in thread_ends(c, i, step, np.radians(_END_ANGLE_DEG))]
+    pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle))
+    if not pairs:
+        return band, contours
+    mask = band.mask.copy()
+    origin = np.array([band.x0, band.y0], float)
+    for a, b in pairs:
+        pts = np.vstack([a.sides, a.apex, b.sides, b.apex])
+        px = np.round(((pts - origin + 0.5) * band.scale - 0.5) * 16).astype(np.int32)
+        cv2.fillConvexPoly(mask, cv2.convexHull(px), 1, cv2.LINE_8, 4)
+        if gaps is not None:
+            gaps.append(np.vstack([a.apex, b.apex]))
+    well_composed(mask)
+    band = replace(band, mask=mask)
+    thin = three_layer_contour(mask, params.contour.max_iterations)
+    return band, [band.to_original(c) for c in trace_contours(thin)]
+
+
+_END_ANGLE_DEG = 120.0  # an end cap turns the outline by about 180 deg over two chords; a bend, far less
 
 
 BRIDGE_WIDTHS = 14.0  # longest stretch (thread widths) the tracer crosses without a single-thread section

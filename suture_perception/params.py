@@ -116,6 +116,11 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "on_edge_direction": Spec(str, "Alg. 4 line: from the last key point (paper) or the local contour tangent.",
                                   choices=("paper", "tangent")),
         "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
+        "bridge_widths": Spec(float, "Follow the thread across a gap of its mask (glint, lint, occlusion): two piece "
+                                     "ends facing each other at most this many thread widths apart are joined (0 = off).",
+                              0.0, 20.0),
+        "bridge_angle": Spec(float, "Gap bridging: each end's axis within this of the direction to the other (deg).",
+                             0.0, 90.0),
     },
     "ipdic": {
         # vp_*: the virtual point set V^C of Section III-C (virtual_points.py)

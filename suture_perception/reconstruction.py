@@ -164,9 +164,12 @@ def _second_difference(t: np.ndarray) -> np.ndarray:
 def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float) -> np.ndarray:
     """Boolean mask of depth outliers (mismatched right key points).
 
-    Each kept point is predicted from its two nearest kept neighbours (linear interpolation,
-    or extrapolation at the ends); the worst prediction error, in units of its propagated
-    sigma, is dropped while it exceeds ``outlier_sigma``, at most a quarter of the points.
+    Each kept inner point is predicted from its two nearest kept neighbours (linear
+    interpolation, or extrapolation next to the ends); the worst prediction error, in units of
+    its propagated sigma, is dropped while it exceeds ``outlier_sigma``, at most a quarter of the
+    points. The two end points (the tip and the grasp, matched where the thread ends or was
+    clicked) are never dropped: a linear extrapolation to them from two neighbours is no test of
+    a bend in depth there (it dropped well-matched grasps 2-3 mm off).
     """
     n = len(t)
     out = np.zeros(n, dtype=bool)
@@ -186,6 +189,7 @@ def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier
         pred = wa * depth[idx[a]] + wb * depth[idx[b]]
         s = np.sqrt(sigma[idx] ** 2 + (wa * sigma[idx[a]]) ** 2 + (wb * sigma[idx[b]]) ** 2)
         score = np.abs(depth[idx] - pred) / s
+        score[[0, -1]] = 0.0  # the tip and the grasp: the ends' matches, their neighbours only extrapolate to them
         worst = int(np.argmax(score))
         if score[worst] <= outlier_sigma:
             break

@@ -313,3 +313,56 @@ def test_hazy_off_thread_clicks_fail_despite_the_black_level_repeat(scene_cache,
     detect(left, *clicks, loose, right=right, calib=scene.calib)
     with pytest.raises(NotFoundError):
         detect(left, *clicks, params, right=right, calib=scene.calib)
+
+
+def _grasp_3d_error(scene, res) -> float:
+    from suture_perception.synth import grasp_truth
+
+    return float(np.linalg.norm(res.grasp_pose.position - np.asarray(grasp_truth(scene.truth)["point"])))
+
+
+def test_glints_break_the_left_thread(scene_cache, params):
+    """glints seed 4: two specular glints cut the left thread (the right one is whole). The left outline
+    is followed across both gaps (``keypoints.bridge_gaps``) to the grasp click; without that the thread
+    'did not pass through the RoI of the grasp click' and the lower retry threshold found texture."""
+    scene = scene_cache.get("glints", 4)
+    tr = scene.truth
+    assert [len(g) for g in tr["glints_m"]] == [2, 0]
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                 calib=scene.calib)
+    from suture_perception.synth import grasp_truth
+
+    g = grasp_truth(tr)
+    assert np.linalg.norm(res.left.grasp - g["left"]) < 3.0 and np.linalg.norm(res.grasp_right - g["right"]) < 3.0
+    assert _grasp_3d_error(scene, res) < 1e-3
+    assert abs(res.length - g["length"]) / g["length"] < 0.03
+
+
+@pytest.mark.parametrize("seed", [3, 6])
+def test_glints_break_the_right_thread(scene_cache, params, seed):
+    """glints seeds 3 and 6: glints cut the right thread. The right outline is followed across the gaps
+    (bridged in the window's band, which reaches the grasp's side when the outline stays short), so
+    the key points beyond them are matched instead of given the depth of the last one before the gap:
+    before, seed 6 had 43 % of its depths interpolated and its 3D grasp 1.7 mm off, seed 3 found no
+    right thread at all. A key point on a bridged gap takes its depth from its neighbours."""
+    scene = scene_cache.get("glints", seed)
+    tr = scene.truth
+    assert len(tr["glints_m"][1]) >= 1
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                 calib=scene.calib)
+    assert res.right_thread.gaps and res.depth_interpolated < 0.2
+    assert _grasp_3d_error(scene, res) < 1e-3
+
+
+@pytest.mark.xfail(reason="reading a calibration in millimetres (calibration.translation_unit: auto) comes "
+                          "with the public-data branch", raises=InputError, strict=False)
+def test_detect_stereo_with_a_calibration_in_millimetres(scene_cache, params, tmp_path):
+    """mm_calib: the scene's calibration files hold the stereo translation in millimetres, as many tools
+    write it; read back from them, the detection is the same as with the metre calibration."""
+    from suture_perception.synth import load_scene
+
+    scene = load_scene(scene_cache.get("mm_calib", 0).save(tmp_path / "s"))
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                 calib=scene.calib)
+    assert _grasp_3d_error(scene, res) < 1e-3

@@ -357,3 +357,67 @@ def test_tracer_sections_equal_the_elementwise_evaluation():
             for q in (ring[i], ring[i] + rng.normal(0.0, 2.0, 2)):
                 qx, qy = float(q[0]), float(q[1])
                 assert sections(qx, qy, n0, n1, 8.0) == _section_elementwise(rings, qx, qy, n0, n1, 8.0)
+
+
+def _band_of(mask):
+    from suture_perception.binarize import Band
+
+    return Band(mask=mask, darkness=mask.astype(np.float32), x0=0, y0=0, scale=1, threshold=0.5)
+
+
+def _outlines(mask):
+    from suture_perception.contour import three_layer_contour, trace_contours
+
+    return [c.astype(float) for c in trace_contours(three_layer_contour(mask, 50))]
+
+
+def _pieces(segments, width=4, shape=(120, 260)):
+    import cv2
+
+    mask = np.zeros(shape, np.uint8)
+    for a, b in segments:
+        cv2.line(mask, a, b, 1, width)
+    return mask
+
+
+@pytest.mark.parametrize("gap", [3, 6, 10])
+def test_bridge_gaps_joins_a_thread_broken_by_a_short_gap(params, gap):
+    """A 4 px thread with a 3-10 px gap (a glint): the two pieces' facing ends are joined in the mask
+    and traced again as one outline running the whole thread."""
+    mask = _pieces([((20, 60), (120, 61)), ((120, 61), (230, 64))])
+    mask[:, 120:120 + gap] = 0
+    band = _band_of(mask)
+    contours = _outlines(band.mask)
+    assert len(contours) == 2
+    bridged, out = K.bridge_gaps(band, contours, params)
+    assert len(out) == 1 and bridged.mask[61, 120 + gap // 2] == 1
+    xs = out[0][:, 0]
+    assert xs.min() < 20 and xs.max() > 229
+
+
+@pytest.mark.parametrize("case", ["too_far", "side_by_side", "end_at_a_side", "off"])
+def test_bridge_gaps_leaves_pieces_that_do_not_continue_each_other(params, case):
+    """No bridge across more than ``bridge_widths`` widths, between parallel pieces side by side, from an
+    end to the side of another piece, or with bridging off."""
+    segments = {
+        "too_far": [((20, 60), (108, 60)), ((132, 60), (230, 60))],       # 20 px: five widths
+        "side_by_side": [((20, 40), (120, 40)), ((20, 52), (120, 52))],
+        "end_at_a_side": [((20, 60), (120, 60)), ((126, 20), (126, 100))],
+        "off": [((20, 60), (118, 60)), ((128, 60), (230, 60))],
+    }[case]
+    p = params.replace(keypoints__bridge_widths=0.0) if case == "off" else params
+    band = _band_of(_pieces(segments))
+    contours = _outlines(band.mask)
+    bridged, out = K.bridge_gaps(band, contours, p)
+    assert bridged is band and out is contours
+
+
+def test_thread_ends_of_a_straight_piece(params):
+    """Both ends of a straight piece: apex at the cap, axis out of it, width the piece's."""
+    band = _band_of(_pieces([((40, 60), (200, 60))], width=5))
+    (outline,) = _outlines(band.mask)
+    ends = sorted(K.thread_ends(outline, 0, 8.0, np.radians(120.0)), key=lambda e: e.apex[0])
+    assert len(ends) == 2
+    assert ends[0].apex[0] < 40 and ends[1].apex[0] > 200
+    assert ends[0].axis[0] < -0.95 and ends[1].axis[0] > 0.95
+    assert 4.0 <= ends[0].width <= 6.5
