@@ -575,9 +575,9 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                 continue
             band_contours = attempt[0]
             if band_contours is None or isinstance(band_contours, np.ndarray):
-                reach = band_contours
-                band = _window_band(source, crop if reach is None else source, params, c, int(ip.search_window_px),
-                                    reach)
+                towards = band_contours
+                band = _window_band(source, crop if towards is None else source, params, c,
+                                    int(ip.search_window_px), towards)
                 if band is None:
                     break
                 thin = three_layer_contour(band.mask, params.contour.max_iterations)
