@@ -55,6 +55,7 @@
       profile_refine: true
       bridge_widths: 4.0
       bridge_angle: 30.0
+      bridge_end_angle: 120.0
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4

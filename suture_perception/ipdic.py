@@ -803,16 +803,6 @@ def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.nda
     return _pinhole(calib.right.K, calib.to_right(rays * z[:, None]))
 
 
-def _near_gaps(points: np.ndarray, gaps: list, radius: float) -> np.ndarray:
-    """Which ``points`` (N, 2) lie within ``radius`` of a bridged gap (segments apex to apex, ``RightThread.gaps``)."""
-    near = np.zeros(len(points), bool)
-    for a, b in gaps:
-        d = b - a
-        t = np.clip((points - a) @ d / max(float(d @ d), 1e-12), 0.0, 1.0)
-        near |= np.linalg.norm(points - (a + t[:, None] * d), axis=1) <= radius
-    return near
-
-
 def crossing_angles(calib: StereoCalibration, kl_u: np.ndarray) -> np.ndarray:
     """Angle (rad, 0..pi/2) at which the left thread, through its key points ``kl_u`` (undistorted,
     in thread order), meets each key point's epipolar line (through the left epipole); the thread's
@@ -1065,8 +1055,6 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
         out_u[snapped] = calib.right.undistort(refined)  # the depths interpolated below start from these
     if epi and ip.interpolate_depth:
         good = snapped.copy()
-        if thread.gaps:  # a crossing on a bridged gap measures the bridge, not the thread: continuity instead
-            good &= ~_near_gaps(distort(calib.right, np.nan_to_num(out_u)), thread.gaps, width)
         good[0] = True  # the tip: an end point, matched in both directions
         if (~good).any():
             fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))

@@ -519,7 +519,7 @@ def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = No
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return band, contours
     step = float(params.ccic.eta_1)
-    ends = [e for i, c in enumerate(contours) for e in thread_ends(c, i, step, np.radians(_END_ANGLE_DEG))]
+    ends = [e for i, c in enumerate(contours) for e in thread_ends(c, i, step, np.radians(kp.bridge_end_angle))]
     pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle))
     if not pairs:
         return band, contours
@@ -535,9 +535,6 @@ def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = No
     band = replace(band, mask=mask)
     thin = three_layer_contour(mask, params.contour.max_iterations)
     return band, [band.to_original(c) for c in trace_contours(thin)]
-
-
-_END_ANGLE_DEG = 120.0  # an end cap turns the outline by about 180 deg over two chords; a bend, far less
 
 
 BRIDGE_WIDTHS = 14.0  # longest stretch (thread widths) the tracer crosses without a single-thread section

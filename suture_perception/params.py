@@ -121,6 +121,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                               0.0, 20.0),
         "bridge_angle": Spec(float, "Gap bridging: each end's axis within this of the direction to the other (deg).",
                              0.0, 90.0),
+        "bridge_end_angle": Spec(float, "Gap bridging: a piece ends where its outline turns by at least this over "
+                                        "two ccic.eta_1 chords (deg; an end cap turns ~180, a bend far less).",
+                                 60.0, 180.0),
     },
     "ipdic": {
         # vp_*: the virtual point set V^C of Section III-C (virtual_points.py)

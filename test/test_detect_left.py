@@ -177,8 +177,9 @@ def test_mask_broken_at_the_grasp_is_retried(scene_cache, params, scenario, seed
     tr = scene.truth
     left = cv2.GaussianBlur(scene.left, (0, 0), blur) if blur else scene.left
     foot = np.asarray(grasp_truth(tr)["left"])
-    no_retry = params.replace(binarize__retry_floor_frac=params.binarize.floor_frac,
-                              binarize__retry_hysteresis=params.binarize.hysteresis)
+    no_retry = params.replace(binarize__retry_floor_frac=params.binarize.floor_frac,  # (no gap bridging either:
+                              binarize__retry_hysteresis=params.binarize.hysteresis,  # it closes the break
+                              keypoints__bridge_widths=0.0)                           # in the first pass)
     first = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], no_retry)
     assert np.linalg.norm(first.left.grasp - foot) > first_off
     res = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params)
@@ -263,8 +264,9 @@ def test_long_faded_stretch_is_rescued(params):
     pass (``binarize.rescue_hysteresis``) bridges it, and its key point chain follows the thread's
     darkness ridge, so it stands."""
     curve, img, clicks = _gap_scene(fade=0.45)
-    with pytest.raises(NotFoundError):  # no third pass: both passes miss the grasp click
-        detect(img, *clicks, params.replace(binarize__rescue_hysteresis=params.binarize.retry_hysteresis))
+    with pytest.raises(NotFoundError):  # no third pass (nor gap bridging): both passes miss the grasp click
+        detect(img, *clicks, params.replace(binarize__rescue_hysteresis=params.binarize.retry_hysteresis,
+                                            keypoints__bridge_widths=0.0))
     left = detect(img, *clicks, params).left
     assert np.linalg.norm(left.tip - curve[0]) < 1.5
     assert centreline_distance(left.grasp, curve).max() < 1.0

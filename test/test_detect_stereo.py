@@ -260,7 +260,8 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
     faded = (bg + 0.6 * (right.astype(float) - bg)).clip(0, 255).astype(np.uint8)
     right[stretch > 0] = faded[stretch > 0]
     clicks = (uvl[0] + [25.0, -20.0], uvl[int(0.7 * n)] + [10.0, 12.0])
-    once = detect(left, *clicks, params.replace(ipdic__retry_outline_ratio=0.0), right=right, calib=calib)
+    once = detect(left, *clicks, params.replace(ipdic__retry_outline_ratio=0.0, keypoints__bridge_widths=0.0),
+                  right=right, calib=calib)
     res = detect(left, *clicks, params, right=right, calib=calib)
     whole = closed_length(res.left.contour)
     assert closed_length(once.right_thread.contour) < 0.5 * whole
@@ -309,7 +310,8 @@ def test_hazy_off_thread_clicks_fail_despite_the_black_level_repeat(scene_cache,
     scene = scene_cache.get("dark", 1)
     left, right = (cv2.convertScaleAbs(im, alpha=0.4, beta=90) for im in (scene.left, scene.right))
     clicks = np.array([152.0, 534.3]), np.array([101.4, 519.0])
-    loose = params.replace(binarize__haze_min_peak=params.binarize.min_peak)
+    # (without gap bridging: with it, the loose repeat's texture finds no right thread either)
+    loose = params.replace(binarize__haze_min_peak=params.binarize.min_peak, keypoints__bridge_widths=0.0)
     detect(left, *clicks, loose, right=right, calib=scene.calib)
     with pytest.raises(NotFoundError):
         detect(left, *clicks, params, right=right, calib=scene.calib)
@@ -344,7 +346,7 @@ def test_glints_break_the_right_thread(scene_cache, params, seed):
     (bridged in the window's band, which reaches the grasp's side when the outline stays short), so
     the key points beyond them are matched instead of given the depth of the last one before the gap:
     before, seed 6 had 43 % of its depths interpolated and its 3D grasp 1.7 mm off, seed 3 found no
-    right thread at all. A key point on a bridged gap takes its depth from its neighbours."""
+    right thread at all."""
     scene = scene_cache.get("glints", seed)
     tr = scene.truth
     assert len(tr["glints_m"][1]) >= 1
