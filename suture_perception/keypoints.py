@@ -48,7 +48,7 @@ from scipy.ndimage import minimum_filter1d
 from scipy.spatial import cKDTree
 
 from .binarize import well_composed
-from .ccic import angle_change, arc_length, closed_length, median, orientation
+from .ccic import angle_change, arc_length, closed_length, contour_boxes, median, orientation
 from .contour import three_layer_contour, trace_contours
 from .errors import NotFoundError
 
@@ -458,7 +458,7 @@ def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) 
     out: list[ThreadEnd] = []
     free = np.zeros(len(ring), bool)
     free[m:m + n] = True
-    while free.any():
+    while free.any() and len(out) < _MAX_ENDS:
         best = int(np.argmax(np.where(free, ang, -1.0)))
         if ang[best] < min_angle:
             break
@@ -472,10 +472,14 @@ def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) 
         at = np.array([s[i] - step, s[i] + step])
         sides = np.stack([np.interp(at, s, ring[:, 0]), np.interp(at, s, ring[:, 1])], axis=1)
         axis = ring[i] - sides.mean(axis=0)
-        norm = float(np.linalg.norm(axis))
+        norm = math.hypot(axis[0], axis[1])
         if norm > 1e-9:
-            out.append(ThreadEnd(index, ring[i].copy(), axis / norm, float(np.linalg.norm(sides[0] - sides[1])), sides))
+            width = math.hypot(*(sides[0] - sides[1]))
+            out.append(ThreadEnd(index, ring[i].copy(), axis / norm, width, sides))
     return out
+
+
+_MAX_ENDS = 4  # ends looked for per outline (a thread piece has two; a clutter outline is no piece to follow)
 
 
 def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6
@@ -490,27 +494,31 @@ def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_
     A = np.array([e.axis for e in ends])
     W = np.array([max(e.width, 1.0) for e in ends])
     C = np.array([e.contour for e in ends])
-    d = P[None, :, :] - P[:, None, :]
-    dist = np.linalg.norm(d, axis=2)
-    u = d / np.maximum(dist, 1e-9)[..., None]
+    ij = cKDTree(P).query_pairs(max_widths * float(W.max()), output_type="ndarray")  # texture: many ends, few near
+    if not len(ij):
+        return []
+    i, j = ij[:, 0], ij[:, 1]
+    d = P[j] - P[i]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    u = d / np.maximum(dist, 1e-9)[:, None]
+    wi, wj = W[i], W[j]
     cos = np.cos(max_angle)
-    ok = (C[:, None] != C[None, :]) & (dist <= max_widths * 0.5 * (W[:, None] + W[None, :]))
-    ok &= np.maximum(W[:, None], W[None, :]) <= max_ratio * np.minimum(W[:, None], W[None, :])
-    ok &= (np.einsum("ijk,ik->ij", u, A) >= cos) & (np.einsum("ijk,jk->ij", -u, A) >= cos)
+    ok = (C[i] != C[j]) & (dist <= max_widths * 0.5 * (wi + wj))
+    ok &= np.maximum(wi, wj) <= max_ratio * np.minimum(wi, wj)
+    ok &= (np.einsum("ij,ij->i", u, A[i]) >= cos) & (np.einsum("ij,ij->i", -u, A[j]) >= cos)
     pairs, used = [], set()
-    for i, j in zip(*np.unravel_index(np.argsort(np.where(ok, dist, np.inf), axis=None), dist.shape)):
-        if not ok[i, j]:
-            break
-        if i < j and i not in used and j not in used:
-            pairs.append((ends[i], ends[j]))
-            used.update((i, j))
+    for k in np.flatnonzero(ok)[np.argsort(dist[ok], kind="stable")]:
+        if i[k] not in used and j[k] not in used:
+            pairs.append((ends[i[k]], ends[j[k]]))
+            used.update((int(i[k]), int(j[k])))
     return pairs
 
 
 def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = None
                 ) -> tuple[object, list[np.ndarray]]:
     """Follow the thread across short gaps of its mask (a specular glint, a light fibre across it,
-    a short occlusion): end caps of different outlines of the band that face each other within
+    a short occlusion): end caps of different outlines of the band (spanning at least ``2 ccic.eta_1``) that
+    face each other within
     ``keypoints.bridge_widths`` of their width (``facing_ends``) are joined in the mask by the convex
     hull of their apexes and side points, and the outlines traced again. Returns ``(band, contours)``,
     the same objects when there is nothing to bridge. ``gaps``: a list that receives each bridged
@@ -519,7 +527,9 @@ def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = No
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return band, contours
     step = float(params.ccic.eta_1)
-    ends = [e for i, c in enumerate(contours) for e in thread_ends(c, i, step, np.radians(kp.bridge_end_angle))]
+    box = contour_boxes(contours)
+    long = np.flatnonzero(np.max(box[:, 2:] - box[:, :2], axis=1) >= 2.0 * step)  # clutter specks: no piece to follow
+    ends = [e for i in long for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle))]
     pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle))
     if not pairs:
         return band, contours
