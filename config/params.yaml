@@ -91,6 +91,34 @@
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
       pose_z: towards_camera
+    verify:
+      min_confidence: 0.5
+      mask_level: 0.4
+      tolerance_px: 1.5
+      end_widths: 4.0
+      bend_arc_mm: 1.5
+      patch_widths: 4.0
+      patch_search_mm: 6.0
+      right_on_thread_fail: 0.6
+      right_on_thread_pass: 0.95
+      right_distance_fail: 1.0
+      right_distance_pass: 0.1
+      left_on_thread_fail: 0.7
+      left_on_thread_pass: 0.95
+      grasp_end_fail: 0.0
+      grasp_end_pass: 1.0
+      depth_interpolated_fail: 0.8
+      depth_interpolated_pass: 0.3
+      tip_correlation_fail: 0.8
+      tip_correlation_pass: 0.95
+      bend_fail: 90.0
+      bend_pass: 30.0
+      grasp_depth_fail: 10.0
+      grasp_depth_pass: 1.0
+      grasp_patch_fail: 3.0
+      grasp_patch_pass: 1.0
+      grasp_click_fail: 6.0
+      grasp_click_pass: 2.0
     node:
       sync_slop: 0.02
       sync_queue_size: 10

@@ -30,6 +30,7 @@ from .errors import InputError, NotFoundError
 from .ccic import arc_length, closed_length
 from .keypoints import Rings, plan_keypoints, refine_grasp
 from .reconstruction import Pose, reconstruct
+from .verify import verify
 
 _MAX_HYPOTHESES = 4  # CCIC candidates closed and given a grasp per RoI (least Eq. 6 penalty first)
 
@@ -75,6 +76,7 @@ class DetectionResult:
     # share of the key points whose right point (hence depth) IPdIC interpolated along the thread, where
     # it runs along the epipolar lines: no stereo measurement there, the length tends to come out short
     depth_interpolated: float | None = None
+    verdict: Any = None  # verify.Verdict: the self-check of a stereo result (confidence, checks), else None
 
     def to_json(self) -> dict:
         """The CLI's JSON shape (stable across issues): see README, "Offline CLI"."""
@@ -101,6 +103,10 @@ class DetectionResult:
                 points_extra=np.asarray(self.points_extra, dtype=float).reshape(-1, 3).tolist(),
                 depth_interpolated=None if self.depth_interpolated is None else float(self.depth_interpolated),
             )
+        if self.verdict is not None:
+            out.update(confidence=round(float(self.verdict.confidence), 4), checks=self.verdict.to_json())
+            if self.verdict.failed:
+                out.update(ok=False, error=self.verdict.reason())
         out["working_scale"] = int(self.working_scale)
         out["timing"] = dict(self.timing)
         return out
@@ -584,6 +590,8 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     if factor > 1:
         t = time.perf_counter()
         scale_mod.result_to_original(result, full, size, factor)
+        if result.verdict is not None:  # the verdict's right projection, for the overlay
+            result.verdict.uv_right = scale_mod.to_original(result.verdict.uv_right, s)
         _tick(timing, "scale_s", t)
     timing["total_s"] = time.perf_counter() - t0
     return result
@@ -606,6 +614,9 @@ def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dic
     result = DetectionResult(left=detect_left(left, tip_click, grasp_click, params, timing), timing=timing)
     if right is not None:
         detect_stereo(result, right, calib, params, timing, left.shape)
+        t = time.perf_counter()
+        result.verdict = verify(result, left, right, calib, params, grasp_click)
+        _tick(timing, "verify_s", t)
     return result
 
 

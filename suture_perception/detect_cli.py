@@ -9,7 +9,10 @@ and a second PNG ``OUT_3d.png`` plots the 3D curve.
 
 The JSON (``DetectionResult.to_json()``) goes to stdout and to ``--json``. On failure the JSON is
 ``{"ok": false, "error": "..."}`` and the exit code is 1 (no thread found) or 2 (bad input:
-unreadable image or calibration, bad click, bad parameter file); see ``cli.py``.
+unreadable image or calibration, bad click, bad parameter file); see ``cli.py``. A stereo result
+carries ``"confidence"`` and ``"checks"`` (``verify.py``); one below ``verify.min_confidence`` also
+exits 1 with ``"ok": false`` and ``"error": "low confidence ...: <failed checks>"``, and keeps the
+detection and the overlay for inspection.
 """
 from __future__ import annotations
 
@@ -131,5 +134,8 @@ def run(args: argparse.Namespace) -> int:
             out = Path(args.overlay)
             plot_3d(result, out.with_name(out.stem + "_3d.png"))
     _emit(result.to_json(), args.json_out)
+    if result.verdict is not None and result.verdict.failed:  # the detection is in the JSON, for inspection
+        print(f"suture-perception detect: not found: {result.verdict.reason()}", file=sys.stderr)
+        return 1
     return 0
 

@@ -23,6 +23,12 @@ Data flow (issue #5):
   than ``node.track_max_jump_px`` or changes length by more than
   ``node.track_max_length_change`` counts as a failure, and after ``node.lost_after``
   consecutive failures the node reports ``lost`` (no Path is published for a failed frame).
+* Every stereo result checks itself (``verify.py``): one below ``verify.min_confidence``
+  publishes no Path and no pose; it logs one line, sets /diagnostics WARN with the failed
+  checks and publishes the debug overlay with them drawn; in tracking it counts as a failed frame.
+* ``~/result`` (std_msgs/String, JSON of ``verify.status_document``; reliable, transient local,
+  depth 1, so a late subscriber gets the last one): the verdict of every processed frame - stamp,
+  ok, confidence, failed checks, length, grasp pose or the error.
 * ``/diagnostics``: state, last error, latency (pair arrival -> published Path), rates,
   queue sizes; ``~/reset`` (std_srvs/Trigger) drops clicks and tracking.
 
@@ -33,6 +39,7 @@ to the next detection without restart.
 from __future__ import annotations
 
 import collections
+import json
 import math
 import os
 import sys
@@ -52,10 +59,10 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -69,6 +76,7 @@ from .rectified import rectified_calibration, to_optical_frame
 from .ros_conversions import (camera_info_to_model, compressed_to_numpy, delete_markers, image_to_numpy,
                               ns_to_stamp, numpy_to_image, path_msg, pose_stamped, stamp_to_ns, thread_markers)
 from .sync import make_synchronizer
+from .verify import LowConfidenceError, status_document
 
 LEFT, RIGHT = 0, 1
 SIDES = ("left", "right")
@@ -307,6 +315,9 @@ class SuturePerceptionNode(Node):
         self._debug_pub = self.create_publisher(Image, "~/debug_image", reliable,
                                                 qos_overriding_options=qos_opts())
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._result_pub = self.create_publisher(String, "~/result", latched)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
 
@@ -726,6 +737,9 @@ class SuturePerceptionNode(Node):
                                     params.node.track_max_length_change)
                 if reason:
                     raise NotFoundError(f"implausible tracking step: {reason}")
+            verdict = getattr(result, "verdict", None)
+            if verdict is not None and verdict.failed:
+                raise LowConfidenceError(result)
         except (InputError, NotFoundError) as exc:
             self._failed(frame, prior, exc, generation)
             return
@@ -773,6 +787,14 @@ class SuturePerceptionNode(Node):
         self._report(level, message, log=True)
         if self._state == "lost":
             self._marker_pub.publish(delete_markers(self._header(frame)))
+        result = exc.result if isinstance(exc, LowConfidenceError) else None
+        if result is not None and self._debug_pub.get_subscription_count() > 0:  # the evidence, for inspection
+            self._publish_debug(frame, result, self._header(frame), None, None)
+        self._publish_status(frame, result, str(exc))
+
+    def _publish_status(self, frame: Frame, result: DetectionResult | None, error: str | None) -> None:
+        doc = status_document(frame.stamp_ns, frame.frame_id, result, error)
+        self._result_pub.publish(String(data=json.dumps(doc)))
 
     def _update_idle_state(self) -> None:
         """State shown while no detection runs (caller holds the lock)."""
@@ -802,6 +824,7 @@ class SuturePerceptionNode(Node):
         self._last_length = float(result.length)
         if self._debug_pub.get_subscription_count() > 0:  # the overlay costs: only on demand
             self._publish_debug(frame, result, header, tip_click, grasp_click)
+        self._publish_status(frame, result, None)
         self._report("ok", f"{self._state}: thread {result.length * 1e3:.1f} mm, "
                            f"latency {self._latencies[-1] * 1e3:.0f} ms")
 

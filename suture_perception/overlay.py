@@ -7,7 +7,8 @@ blue) and the centreline through them; two zoomed insets (tip and grasp, 4x) sit
 corners, or the bottom ones when the thread is near the top.
 
 ``stereo_overlay`` puts that next to the annotated right image (``draw_right``: the tip's
-epipolar curve and the sliding windows, the matched contour, the right key points) with lines
+epipolar curve and the sliding windows, the matched contour, the right key points, and the
+self-check's evidence, ``draw_verdict``) with lines
 joining the key point pairs; ``plot_3d`` renders the reconstructed 3D curve (matplotlib).
 """
 from __future__ import annotations
@@ -139,7 +140,27 @@ def draw_right(image: np.ndarray, result) -> np.ndarray:
             cv2.circle(img, _pt(p), 2 * _ONE, (255, 80, 0), -1, cv2.LINE_AA, SHIFT)
     cv2.circle(img, _pt(result.tip_right), 5 * _ONE, (255, 255, 0), 1, cv2.LINE_AA, SHIFT)
     cv2.circle(img, _pt(result.grasp_right), 5 * _ONE, (255, 0, 255), 1, cv2.LINE_AA, SHIFT)
+    draw_verdict(img, getattr(result, "verdict", None))
     return img
+
+
+def draw_verdict(img: np.ndarray, verdict) -> None:
+    """The 3D curve projected into the right image, a piece on the right thread light green, off it
+    red (``verify.Verdict``), and the confidence with the failed checks (red) in the top left corner."""
+    if verdict is None:
+        return
+    uv, on = np.asarray(verdict.uv_right, float), np.asarray(verdict.on_thread, bool)
+    if len(uv) >= 2:
+        cut = np.flatnonzero(np.diff(on.astype(np.int8))) + 1  # runs of equal flags
+        for a, b in zip(np.r_[0, cut], np.r_[cut, len(uv)]):
+            colour = (120, 255, 120) if on[a] else (0, 0, 255)
+            _poly(img, uv[max(a - 1, 0):b], colour, False, 2)
+    text = f"confidence {verdict.confidence:.2f}"
+    colour = (120, 255, 120) if not verdict.failed else (0, 0, 255)
+    cv2.putText(img, text, (10, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.8, colour, 2, cv2.LINE_AA)
+    for k, name in enumerate(verdict.failed):
+        cv2.putText(img, f"failed: {name} {verdict.checks[name].value:.3g}", (10, 60 + 28 * k),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 255), 2, cv2.LINE_AA)
 
 
 def stereo_overlay(left_image: np.ndarray, right_image: np.ndarray, result, tip_click=None,

@@ -195,6 +195,53 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                        "towards_camera (the reversed viewing ray) or into_scene (along the viewing ray, a "
                        "gripper's approach axis; y reversed too).", choices=("towards_camera", "into_scene")),
     },
+    "verify": {
+        # the self-check of a stereo result (verify.py): every check's value maps to a score, 0 at
+        # its *_fail level and 1 at its *_pass level; confidence = the least score
+        "min_confidence": Spec(float, "A stereo result is published only when every check scores at least this "
+                               "(else: ok false, 'low confidence', no grasp pose); 0 = publish everything.",
+                               0.0, 1.0),
+        "mask_level": Spec(float, "Independent thread mask of each image: relative darkness above this fraction "
+                           "of the left thread's contrast at the tip click.", 0.01, 1.0),
+        "tolerance_px": Spec(float, "A projected curve sample is on the thread when the mask is within half a "
+                             "thread width plus this (px).", 0.0, 20.0),
+        "end_widths": Spec(float, "Grasp end check: the thread goes on when the mask is found between one and "
+                           "this many widths beyond the grasp.", 1.5, 20.0),
+        "bend_arc_mm": Spec(float, "Bend check: the turn of the 3D curve is measured between chords of this "
+                            "arc length (mm).", 0.1, 50.0),
+        "patch_widths": Spec(float, "Grasp patch check: half side of the left darkness patch around the grasp, in "
+                             "thread widths (at least 8 px).", 1.0, 50.0),
+        "patch_search_mm": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
+                                "this far (mm) in depth on either side of the grasp.", 0.5, 100.0),
+        "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
+                                     "thread scoring 0.", 0.0, 1.0),
+        "right_on_thread_pass": Spec(float, "... scoring 1.", 0.0, 1.0),
+        "right_distance_fail": Spec(float, "Mean distance of that projection to the right thread (widths) "
+                                    "scoring 0.", 0.0, 100.0),
+        "right_distance_pass": Spec(float, "... scoring 1.", 0.0, 100.0),
+        "left_on_thread_fail": Spec(float, "Share of the curve projected into the left image on the left thread "
+                                    "scoring 0.", 0.0, 1.0),
+        "left_on_thread_pass": Spec(float, "... scoring 1.", 0.0, 1.0),
+        "grasp_end_fail": Spec(float, "Right grasp at a broken end of the right thread (value 0) or not (1): "
+                               "the value scoring 0.", 0.0, 1.0),
+        "grasp_end_pass": Spec(float, "... scoring 1.", 0.0, 1.0),
+        "depth_interpolated_fail": Spec(float, "Share of key points with an interpolated depth scoring 0.",
+                                        0.0, 1.0),
+        "depth_interpolated_pass": Spec(float, "... scoring 1.", 0.0, 1.0),
+        "tip_correlation_fail": Spec(float, "Eq. 9 correlation of the right tip scoring 0.", -1.0, 1.0),
+        "tip_correlation_pass": Spec(float, "... scoring 1.", -1.0, 1.0),
+        "bend_fail": Spec(float, "Sharpest turn of the 3D curve (deg over bend_arc_mm) scoring 0.", 0.0, 180.0),
+        "bend_pass": Spec(float, "... scoring 1.", 0.0, 180.0),
+        "grasp_depth_fail": Spec(float, "Depth uncertainty of the grasp (mm; thread along the epipolar line) "
+                                 "scoring 0.", 0.0, 1000.0),
+        "grasp_depth_pass": Spec(float, "... scoring 1.", 0.0, 1000.0),
+        "grasp_patch_fail": Spec(float, "Depth change to the best match of the grasp patch (mm) scoring 0.",
+                                 0.0, 1000.0),
+        "grasp_patch_pass": Spec(float, "... scoring 1.", 0.0, 1000.0),
+        "grasp_click_fail": Spec(float, "How much farther the left grasp is from the grasp click than the left "
+                                 "outline is, less half a width (widths), scoring 0.", 0.0, 1000.0),
+        "grasp_click_pass": Spec(float, "... scoring 1.", 0.0, 1000.0),
+    },
     "node": {
         "sync_slop": Spec(float, "Approximate-time sync: max stamp difference of a left/right pair (s).", 0.0, 1.0),
         "sync_queue_size": Spec(int, "Approximate-time sync: images kept per camera while waiting for a partner.",

@@ -1,0 +1,237 @@
+#!/usr/bin/env python3
+"""Self-check benchmark: is a result that passes verification right, and is a right one passed?
+
+    python benchmarks/bench_verify.py [--count 10] [--seed 0] [--scenarios ...] [--variants ...]
+        [--cache DIR] [--records OUT.json] [--from-records IN.json ...] [--params P.yaml]
+
+Every synthetic scenario (``bench_stereo.get_scene``, seeds ``seed..seed+count-1``) is detected in
+variants (``VARIANTS``) of its pair: as rendered, with a glint (a bright stripe) or a cut painted across
+the right thread only (the left image untouched: the right match may stop at the break), after image
+degradations of ``bench_robustness``, with clicks on or next to the thread (``bench_clicks.near_clicks``)
+and with clicks on no thread (``bench_false_clicks.off_thread_clicks``: any detection is wrong).
+Against the truth (``synth.grasp_truth``): a detection is *wrong* when its 3D grasp is more than 2 mm from
+the true one (or it came from off-thread clicks), *correct* when within 1 mm with the tip-to-grasp
+length within 3 %. For each ``verify.min_confidence`` of ``THRESHOLDS`` the check values stored per
+detection are judged again (``verify.judge``): passed results, silent wrong ones (passed and wrong),
+false alarms (correct and rejected). ``--records`` keeps the per-detection values so that
+``--from-records`` can rescore other levels (``--params``) without detecting again. Timing: median of
+``verify_s`` and of ``total_s`` over the detections of the rendered pairs.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench_clicks import near_clicks  # noqa: E402
+from bench_false_clicks import off_thread_clicks  # noqa: E402
+from bench_robustness import DEGRADATIONS  # noqa: E402
+from bench_stereo import get_scene  # noqa: E402
+from suture_perception.detect import detect  # noqa: E402
+from suture_perception.errors import SuturePerceptionError  # noqa: E402
+from suture_perception.params import load_params  # noqa: E402
+from suture_perception.synth import SCENARIOS, grasp_truth  # noqa: E402
+from suture_perception.verify import VerifyConfig, judge  # noqa: E402
+
+WRONG_MM, CORRECT_MM, CORRECT_LENGTH = 2.0, 1.0, 0.03
+THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
+def _stretch(truth: dict, rng: np.random.Generator, length_widths: tuple[float, float]):
+    """A random stretch of the right centreline between 25 % and 75 % of the tip-to-grasp part:
+    (centre, unit tangent, length along the thread in px, thread width in px)."""
+    uv = np.asarray(truth["centreline_right"], float)[: int(truth["grasp_index"]) + 1]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
+    at = rng.uniform(0.25, 0.75) * s[-1]
+    i = int(np.clip(np.searchsorted(s, at), 1, len(uv) - 2))
+    t = uv[i + 1] - uv[i - 1]
+    w = float(truth["thread_width_px"])
+    return uv[i], t / np.linalg.norm(t), rng.uniform(*length_widths) * w, w
+
+
+def _box_mask(shape, centre, tangent, length, across) -> np.ndarray:
+    normal = np.array([-tangent[1], tangent[0]])
+    corners = [centre + a * 0.5 * length * tangent + b * 0.5 * across * normal for a, b in
+               ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    mask = np.zeros(shape[:2], np.uint8)
+    cv2.fillConvexPoly(mask, np.round(np.array(corners) * 16).astype(np.int32), 1, cv2.LINE_AA, 4)
+    return mask
+
+
+def glint(right: np.ndarray, truth: dict, rng: np.random.Generator) -> np.ndarray:
+    """A specular glint across the right thread: a near-white stripe 1.5-4 widths long, on the thread only."""
+    c, t, length, w = _stretch(truth, rng, (1.5, 4.0))
+    mask = _box_mask(right.shape, c, t, length, 1.3 * w).astype(bool)
+    out = right.copy()
+    out[mask] = (0.15 * out[mask] + 0.85 * 245).astype(np.uint8)
+    return out
+
+
+def cut(right: np.ndarray, truth: dict, rng: np.random.Generator) -> np.ndarray:
+    """The right thread cut: a stretch 1-3 widths long replaced by the surrounding background."""
+    c, t, length, w = _stretch(truth, rng, (1.0, 3.0))
+    return cv2.inpaint(right, _box_mask(right.shape, c, t, length, 3.0 * w), 3, cv2.INPAINT_TELEA)
+
+
+def _degraded(name):
+    fn = DEGRADATIONS[name][1]
+    return lambda scene, rng: (*fn(scene.left, scene.right, scene.seed), scene.truth)
+
+
+def _near(tip_px, grasp_px):
+    return lambda scene, rng: (scene.left, scene.right,
+                               near_clicks(scene.truth, tip_px, grasp_px, rng.choice([-1, 1]), scene.seed))
+
+
+def _off_thread(scene, rng):
+    tip, grasp = off_thread_clicks(rng, np.asarray(scene.truth["centreline_left"]), scene.left.shape[:2])
+    return scene.left, scene.right, dict(scene.truth, clicks={"tip": tip.tolist(), "grasp": grasp.tolist()},
+                                         off_thread=True)
+
+
+# name -> (scene, rng) -> (left, right, truth with the clicks)
+VARIANTS = {
+    "none": lambda scene, rng: (scene.left, scene.right, scene.truth),
+    "glint": lambda scene, rng: (scene.left, glint(scene.right, scene.truth, rng), scene.truth),
+    "cut": lambda scene, rng: (scene.left, cut(scene.right, scene.truth, rng), scene.truth),
+    **{d: _degraded(d) for d in ("jpeg20", "blur1.5", "haze0.4", "right0.6", "noise12")},
+    "clicks_near": _near(5.0, 3.0),
+    "off_thread": _off_thread,
+}
+
+
+def record(scene, variant: str, params, rng) -> dict:
+    """One detection of a variant of ``scene``: check values, grasp error (mm), length error, timing."""
+    left, right, truth = VARIANTS[variant](scene, rng)
+    out = {"scenario": scene.scenario, "seed": scene.seed, "variant": variant, "detected": False}
+    try:
+        res = detect(left, truth["clicks"]["tip"], truth["clicks"]["grasp"], params, right=right, calib=scene.calib)
+    except SuturePerceptionError as exc:
+        out["error"] = str(exc)
+        return out
+    out.update(detected=True, values={n: c.value for n, c in res.verdict.checks.items()},
+               verify_s=res.timing.get("verify_s"), total_s=res.timing["total_s"])
+    if truth.get("off_thread"):
+        out.update(grasp_mm=float("inf"), len_pct=float("inf"))
+        return out
+    g = grasp_truth(truth)
+    out["grasp_mm"] = float(np.linalg.norm(res.grasp_pose.position - np.asarray(g["point"]))) * 1e3
+    out["len_pct"] = abs(res.length - g["length"]) / g["length"] * 100.0
+    return out
+
+
+def score(records: list[dict], cfg: VerifyConfig) -> dict:
+    """Counts at ``cfg``: detections, wrong, correct, passed, silent wrong, false alarms."""
+    n = dict.fromkeys(("detected", "wrong", "correct", "passed", "silent_wrong", "false_alarms"), 0)
+    for r in records:
+        if not r["detected"]:
+            continue
+        ok = judge(r["values"], cfg).ok
+        wrong = r["grasp_mm"] > WRONG_MM
+        correct = r["grasp_mm"] <= CORRECT_MM and r["len_pct"] <= CORRECT_LENGTH * 100
+        n["detected"] += 1
+        n["wrong"] += wrong
+        n["correct"] += correct
+        n["passed"] += ok
+        n["silent_wrong"] += ok and wrong
+        n["false_alarms"] += correct and not ok
+    return n
+
+
+def roc_table(records: list[dict], cfg: VerifyConfig) -> str:
+    lines = ["| min_confidence | passed | silent wrong | silent wrong per 500 passed | false alarms | "
+             "false alarms (% of correct) |", "|---|---|---|---|---|---|"]
+    for thr in THRESHOLDS:
+        n = score(records, replace(cfg, min_confidence=thr))
+        per500 = 500.0 * n["silent_wrong"] / max(n["passed"], 1)
+        fa = 100.0 * n["false_alarms"] / max(n["correct"], 1)
+        lines.append(f"| {thr:.1f} | {n['passed']} | {n['silent_wrong']} | {per500:.2f} | {n['false_alarms']} | "
+                     f"{fa:.1f} |")
+    return "\n".join(lines)
+
+
+def group_table(records: list[dict], cfg: VerifyConfig, key: str) -> str:
+    lines = [f"| {key} | detected | wrong | correct | passed | silent wrong | false alarms |",
+             "|---|---|---|---|---|---|---|"]
+    for k in dict.fromkeys(r[key] for r in records):
+        n = score([r for r in records if r[key] == k], cfg)
+        lines.append(f"| {k} | {n['detected']} | {n['wrong']} | {n['correct']} | {n['passed']} | "
+                     f"{n['silent_wrong']} | {n['false_alarms']} |")
+    return "\n".join(lines)
+
+
+def failed_checks_table(records: list[dict], cfg: VerifyConfig) -> str:
+    """How often each check fails on wrong and on correct detections."""
+    lines = ["| check | fails on wrong | fails on correct |", "|---|---|---|"]
+    counts: dict = {}
+    for r in records:
+        if not r["detected"]:
+            continue
+        wrong = r["grasp_mm"] > WRONG_MM
+        correct = r["grasp_mm"] <= CORRECT_MM and r["len_pct"] <= CORRECT_LENGTH * 100
+        for name in judge(r["values"], cfg).failed:
+            c = counts.setdefault(name, [0, 0])
+            c[0] += wrong
+            c[1] += correct
+    for name, (w, c) in counts.items():
+        lines.append(f"| {name} | {w} | {c} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--count", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cache", type=Path, default=None, help="folder keeping generated scenes")
+    ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
+    ap.add_argument("--records", type=Path, default=None, help="write the per-detection records (JSON)")
+    ap.add_argument("--from-records", type=Path, nargs="+", default=None, help="rescore stored records")
+    args = ap.parse_args(argv)
+    cv2.setNumThreads(1)
+    params = load_params(args.params)
+    cfg = VerifyConfig.from_params(params)
+    if args.from_records:
+        records = [r for p in args.from_records for r in json.loads(p.read_text())]
+    else:
+        records = []
+        jobs = [(s, args.seed + i) for s in args.scenarios for i in range(args.count)]
+        for scen, seed in tqdm(jobs, desc="scenes", unit="scene"):
+            scene = get_scene(scen, seed, args.cache)
+            for k, variant in enumerate(args.variants):
+                rng = np.random.default_rng([seed, k, 16])
+                records.append(record(scene, variant, params, rng))
+        if args.records:
+            args.records.write_text(json.dumps(records))
+    print(f"\n## Verification: {len(records)} runs, {sum(r['detected'] for r in records)} detections\n")
+    print(f"Wrong: 3D grasp > {WRONG_MM:g} mm from the truth (or off-thread clicks); correct: within "
+          f"{CORRECT_MM:g} mm and length within {CORRECT_LENGTH:.0%}.\n")
+    print(roc_table(records, cfg) + "\n")
+    print(f"### At min_confidence {cfg.min_confidence:g}, per scenario\n")
+    print(group_table(records, cfg, "scenario") + "\n")
+    print(f"### At min_confidence {cfg.min_confidence:g}, per variant\n")
+    print(group_table(records, cfg, "variant") + "\n")
+    print(f"### Failed checks at min_confidence {cfg.min_confidence:g}\n")
+    print(failed_checks_table(records, cfg) + "\n")
+    base = [r for r in records if r["detected"] and r["variant"] == "none" and r.get("verify_s") is not None]
+    if base:
+        print(f"Median verify {1e3 * np.median([r['verify_s'] for r in base]):.2f} ms, median detect "
+              f"{1e3 * np.median([r['total_s'] for r in base]):.1f} ms (rendered pairs, {len(base)} detections).")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

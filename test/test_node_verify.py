@@ -1,0 +1,63 @@
+"""The node publishes only what its self-check stands behind: a bag whose right image makes a wrong
+match (the thread moved along the epipolar line past a glint) gives no grasp pose and no Path, a WARN
+on /diagnostics naming the failed checks, and a ``~/result`` verdict that a subscriber started after
+the detection still receives (transient local)."""
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import replace
+
+from test_node_bag import PERIOD, RATE, T0, NodeProcess, write_bag
+
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from suture_perception.calibration import StereoCalibration  # noqa: E402
+from suture_perception.detect import detect  # noqa: E402
+from suture_perception.params import load_params  # noqa: E402
+from suture_perception.synth import generate_scene  # noqa: E402
+from suture_perception.verify import status_document  # noqa: E402
+from wrong_match import shifted_past_glint  # noqa: E402
+
+
+def _rejected_scene():
+    scene = generate_scene("1x", 1)
+    return replace(scene, right=shifted_past_glint(scene))
+
+
+def test_rejected_result_publishes_no_pose_and_a_latched_verdict(tmp_path):
+    scene = _rejected_scene()
+    calib = StereoCalibration.from_models(scene.calib.left, scene.calib.right)  # what CameraInfo gives
+    offline = detect(scene.left, scene.truth["clicks"]["tip"], scene.truth["clicks"]["grasp"], load_params(),
+                     right=scene.right, calib=calib)
+    assert offline.verdict.failed  # the premise: the check rejects this pair
+    bag, _ = write_bag(tmp_path / "rejected_bag", [scene], repeat=int(2 * RATE))
+    node = NodeProcess(tmp_path, "node.pair_buffer_size:=30")
+    try:
+        node.replay(bag)
+
+        def warned():
+            return [s for d in list(node.diags) for s in d.status
+                    if s.level == DiagnosticStatus.WARN and "low confidence" in s.message]
+
+        node.wait(warned, "a low-confidence WARN on /diagnostics", timeout=60.0)
+        # a controller started after the detection still gets the verdict
+        got = []
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        with node.spinner.paused():
+            node.client.create_subscription(String, "/suture_perception/result", got.append, latched)
+        node.wait(lambda: got, "the latched ~/result")
+        doc = json.loads(got[-1].data)
+        assert doc["ok"] is False and doc["failed_checks"]
+        assert doc["stamp"] == status_document(T0 + PERIOD, "")["stamp"]  # the clicked frame's stamp
+        assert doc["confidence"] < load_params().verify.min_confidence
+        assert doc["error"].startswith("low confidence") and doc["grasp"] is not None
+        message = warned()[-1].message
+        assert all(name in message for name in doc["failed_checks"]), message
+        assert node.grasps == [] and node.paths == []  # nothing for a controller to act on
+    finally:
+        node.close()
+        shutil.rmtree(bag, ignore_errors=True)
