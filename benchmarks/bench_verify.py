@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench_clicks import near_clicks  # noqa: E402
 from bench_false_clicks import off_thread_clicks  # noqa: E402
 from bench_robustness import DEGRADATIONS  # noqa: E402
-from bench_stereo import get_scene  # noqa: E402
+from bench_stereo import get_scene, reference_ms  # noqa: E402
 from suture_perception.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
@@ -204,9 +204,11 @@ def main(argv=None) -> int:
     cv2.setNumThreads(1)
     params = load_params(args.params)
     cfg = VerifyConfig.from_params(params)
+    refs = ()
     if args.from_records:
         records = [r for p in args.from_records for r in json.loads(p.read_text())]
     else:
+        refs = (reference_ms(),)
         records = []
         jobs = [(s, args.seed + i) for s in args.scenarios for i in range(args.count)]
         for scen, seed in tqdm(jobs, desc="scenes", unit="scene"):
@@ -214,9 +216,13 @@ def main(argv=None) -> int:
             for k, variant in enumerate(args.variants):
                 rng = np.random.default_rng([seed, k, 16])
                 records.append(record(scene, variant, params, rng))
+        refs += (reference_ms(),)
         if args.records:
             args.records.write_text(json.dumps(records))
     print(f"\n## Verification: {len(records)} runs, {sum(r['detected'] for r in records)} detections\n")
+    if refs:
+        print(f"Machine reference workload (``bench_stereo.reference_ms``): {refs[0]:.1f} ms before, "
+              f"{refs[1]:.1f} ms after.\n")
     print(f"Wrong: 3D grasp > {WRONG_MM:g} mm from the truth (or off-thread clicks); correct: within "
           f"{CORRECT_MM:g} mm and length within {CORRECT_LENGTH:.0%}.\n")
     print(roc_table(records, cfg) + "\n")
@@ -228,8 +234,10 @@ def main(argv=None) -> int:
     print(failed_checks_table(records, cfg) + "\n")
     base = [r for r in records if r["detected"] and r["variant"] == "none" and r.get("verify_s") is not None]
     if base:
-        print(f"Median verify {1e3 * np.median([r['verify_s'] for r in base]):.2f} ms, median detect "
-              f"{1e3 * np.median([r['total_s'] for r in base]):.1f} ms (rendered pairs, {len(base)} detections).")
+        v = 1e3 * np.array([r["verify_s"] for r in base])
+        print(f"Verification time on the rendered pairs ({len(base)} detections): median {np.median(v):.2f} ms, "
+              f"90th percentile {np.percentile(v, 90):.2f} ms; median detect (verification included) "
+              f"{1e3 * np.median([r['total_s'] for r in base]):.1f} ms.")
     return 0
 
 

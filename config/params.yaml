@@ -99,23 +99,23 @@
       bend_arc_mm: 1.5
       patch_widths: 4.0
       patch_search_mm: 6.0
-      right_on_thread_fail: 0.6
-      right_on_thread_pass: 0.95
-      right_distance_fail: 1.0
-      right_distance_pass: 0.1
-      left_on_thread_fail: 0.7
-      left_on_thread_pass: 0.95
+      right_on_thread_fail: 0.8
+      right_on_thread_pass: 1.0
+      right_distance_fail: 0.8
+      right_distance_pass: 0.2
+      left_on_thread_fail: 0.9
+      left_on_thread_pass: 1.0
       grasp_end_fail: 0.0
       grasp_end_pass: 1.0
-      depth_interpolated_fail: 0.8
-      depth_interpolated_pass: 0.3
+      depth_interpolated_fail: 0.95
+      depth_interpolated_pass: 0.75
       tip_correlation_fail: 0.8
-      tip_correlation_pass: 0.95
-      bend_fail: 90.0
-      bend_pass: 30.0
-      grasp_depth_fail: 10.0
-      grasp_depth_pass: 1.0
-      grasp_patch_fail: 3.0
+      tip_correlation_pass: 0.9
+      bend_fail: 170.0
+      bend_pass: 130.0
+      grasp_depth_fail: 500.0
+      grasp_depth_pass: 250.0
+      grasp_patch_fail: 2.0
       grasp_patch_pass: 1.0
       grasp_click_fail: 6.0
       grasp_click_pass: 2.0

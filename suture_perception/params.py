@@ -197,7 +197,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     },
     "verify": {
         # the self-check of a stereo result (verify.py): every check's value maps to a score, 0 at
-        # its *_fail level and 1 at its *_pass level; confidence = the least score
+        # its *_fail level and 1 at its *_pass level (equal levels: the check is off); confidence =
+        # the least score; levels chosen with benchmarks/bench_verify.py (docs/verification.md)
         "min_confidence": Spec(float, "A stereo result is published only when every check scores at least this "
                                "(else: ok false, 'low confidence', no grasp pose); 0 = publish everything.",
                                0.0, 1.0),

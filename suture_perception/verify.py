@@ -32,8 +32,9 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   depth between well-matched neighbours makes a kink no thread makes.
 
 Each value maps to a score in [0, 1], linear between its ``*_fail`` level (0) and its ``*_pass`` level
-(1); ``confidence`` is the least score, and a check fails when its score is below
-``verify.min_confidence``. Pure core: numpy + OpenCV.
+(1; both equal: the check is off); ``confidence`` is the least score, and a check fails when its score
+is below ``verify.min_confidence``. The default levels come from ``benchmarks/bench_verify.py``
+(docs/verification.md). Pure core: numpy + OpenCV.
 """
 from __future__ import annotations
 
@@ -91,7 +92,7 @@ class Check:
 @dataclass
 class Verdict:
     """``confidence`` in [0, 1]; ``checks``: name -> ``Check``; ``failed``: the names of the failed checks.
-    ``uv_right`` (M, 2) is the 3D curve projected into the right image (about a pixel apart) and
+    ``uv_right`` (M, 2) is the 3D curve projected into the right image (2 px apart at most) and
     ``on_thread`` (M,) says which of its samples lie on the right thread (for the overlay)."""
 
     confidence: float
@@ -116,15 +117,15 @@ class Verdict:
 
 
 def _score(value: float, fail: float, sure: float) -> float:
-    """0 at ``fail``, 1 at ``sure``, linear between (either order)."""
+    """0 at ``fail``, 1 at ``sure``, linear between (either order); equal levels: the check is off (1)."""
+    if sure == fail:
+        return 1.0
     if not np.isfinite(value):
         return 0.0
-    if sure == fail:
-        return float(value >= sure) if sure >= 0 else 1.0
     return float(np.clip((value - fail) / (sure - fail), 0.0, 1.0))
 
 
-def densify(points: np.ndarray, uv: np.ndarray, step_px: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
+def densify(points: np.ndarray, uv: np.ndarray, step_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
     """The 3D polyline ``points`` and its image ``uv`` resampled so that image steps are <= ``step_px``."""
     seg = np.linalg.norm(np.diff(uv, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -148,12 +149,19 @@ def darkness(image: np.ndarray, params, box: tuple[int, int, int, int], band=Non
 
 class ThreadMask:
     """Independent thread mask of one image, ``r > level`` over a box around some image points
-    (``band``: a ``binarize.Band`` whose darkness may serve, see ``darkness``)."""
+    ``uv`` plus ``margin``. When ``band`` (a ``binarize.Band``) holds the points, the box is cut to
+    it and its darkness serves (the band holds every dark piece connected to the thread there plus
+    a margin: outside it no thread goes on)."""
 
     def __init__(self, image: np.ndarray, params, uv: np.ndarray, level: float, margin: float, band=None):
         h, w = image.shape[:2]
         lo = np.floor(np.nanmin(uv, axis=0) - margin).astype(int)
         hi = np.ceil(np.nanmax(uv, axis=0) + margin).astype(int) + 1
+        if band is not None:
+            bx0, by0, bx1, by1 = band.box
+            if bx0 <= uv[:, 0].min() - 2 and by0 <= uv[:, 1].min() - 2 and uv[:, 0].max() + 3 <= bx1 \
+                    and uv[:, 1].max() + 3 <= by1:
+                lo, hi = np.maximum(lo, (bx0, by0)), np.minimum(hi, (bx1, by1))
         self.x0, self.y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
         x1, y1 = int(np.clip(hi[0], self.x0 + 1, w)), int(np.clip(hi[1], self.y0 + 1, h))
         self.r = np.ascontiguousarray(darkness(image, params, (self.x0, self.y0, x1, y1), band), np.float32)
@@ -268,7 +276,7 @@ def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: flo
     tol = 0.5 * width + cfg.tolerance_px
     margin = (cfg.end_widths + 2.0) * width + tol + 2.0
     mask = ThreadMask(image, params, uv, level, margin, band)
-    reach = 4.0 * width + tol
+    reach = 2.0 * width + tol
     dist = mask.distance(uv, normals(uv), reach)
     return dist <= tol, np.minimum(dist, reach) / width, mask, tol
 
