@@ -134,7 +134,8 @@ def record(scene, variant: str, params, rng) -> dict:
 
 def score(records: list[dict], cfg: VerifyConfig) -> dict:
     """Counts at ``cfg``: detections, wrong, correct, passed, silent wrong, false alarms."""
-    n = dict.fromkeys(("detected", "wrong", "correct", "passed", "silent_wrong", "false_alarms"), 0)
+    n = dict.fromkeys(("detected", "wrong", "correct", "passed", "silent_wrong", "silent_off_thread",
+                       "false_alarms"), 0)
     for r in records:
         if not r["detected"]:
             continue
@@ -146,19 +147,23 @@ def score(records: list[dict], cfg: VerifyConfig) -> dict:
         n["correct"] += correct
         n["passed"] += ok
         n["silent_wrong"] += ok and wrong
+        n["silent_off_thread"] += ok and r["variant"] == "off_thread"
         n["false_alarms"] += correct and not ok
     return n
 
 
 def roc_table(records: list[dict], cfg: VerifyConfig) -> str:
-    lines = ["| min_confidence | passed | silent wrong | silent wrong per 500 passed | false alarms | "
-             "false alarms (% of correct) |", "|---|---|---|---|---|---|"]
+    lines = ["| min_confidence | passed | silent wrong | of which off-thread clicks | silent wrong per 500 passed "
+             "| the same without off-thread clicks | false alarms | false alarms (% of correct) |",
+             "|---|---|---|---|---|---|---|---|"]
     for thr in THRESHOLDS:
         n = score(records, replace(cfg, min_confidence=thr))
         per500 = 500.0 * n["silent_wrong"] / max(n["passed"], 1)
+        stereo = n["silent_wrong"] - n["silent_off_thread"]
+        per500_stereo = 500.0 * stereo / max(n["passed"] - n["silent_off_thread"], 1)
         fa = 100.0 * n["false_alarms"] / max(n["correct"], 1)
-        lines.append(f"| {thr:.1f} | {n['passed']} | {n['silent_wrong']} | {per500:.2f} | {n['false_alarms']} | "
-                     f"{fa:.1f} |")
+        lines.append(f"| {thr:.1f} | {n['passed']} | {n['silent_wrong']} | {n['silent_off_thread']} | {per500:.2f} | "
+                     f"{per500_stereo:.2f} | {n['false_alarms']} | {fa:.1f} |")
     return "\n".join(lines)
 
 

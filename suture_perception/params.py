@@ -216,32 +216,32 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                 "this far (mm) in depth on either side of the grasp.", 0.5, 100.0),
         "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
                                      "thread scoring 0.", 0.0, 1.0),
-        "right_on_thread_pass": Spec(float, "... scoring 1.", 0.0, 1.0),
+        "right_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
         "right_distance_fail": Spec(float, "Mean distance of that projection to the right thread (widths) "
                                     "scoring 0.", 0.0, 100.0),
-        "right_distance_pass": Spec(float, "... scoring 1.", 0.0, 100.0),
+        "right_distance_pass": Spec(float, "The same distance scoring 1 (a sure pass).", 0.0, 100.0),
         "left_on_thread_fail": Spec(float, "Share of the curve projected into the left image on the left thread "
                                     "scoring 0.", 0.0, 1.0),
-        "left_on_thread_pass": Spec(float, "... scoring 1.", 0.0, 1.0),
+        "left_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
         "grasp_end_fail": Spec(float, "Right grasp at a broken end of the right thread (value 0) or not (1): "
                                "the value scoring 0.", 0.0, 1.0),
-        "grasp_end_pass": Spec(float, "... scoring 1.", 0.0, 1.0),
+        "grasp_end_pass": Spec(float, "The value scoring 1 (a sure pass).", 0.0, 1.0),
         "depth_interpolated_fail": Spec(float, "Share of key points with an interpolated depth scoring 0.",
                                         0.0, 1.0),
-        "depth_interpolated_pass": Spec(float, "... scoring 1.", 0.0, 1.0),
+        "depth_interpolated_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
         "tip_correlation_fail": Spec(float, "Eq. 9 correlation of the right tip scoring 0.", -1.0, 1.0),
-        "tip_correlation_pass": Spec(float, "... scoring 1.", -1.0, 1.0),
+        "tip_correlation_pass": Spec(float, "The same correlation scoring 1 (a sure pass).", -1.0, 1.0),
         "bend_fail": Spec(float, "Sharpest turn of the 3D curve (deg over bend_arc_mm) scoring 0.", 0.0, 180.0),
-        "bend_pass": Spec(float, "... scoring 1.", 0.0, 180.0),
+        "bend_pass": Spec(float, "The same turn scoring 1 (a sure pass).", 0.0, 180.0),
         "grasp_depth_fail": Spec(float, "Depth uncertainty of the grasp (mm; thread along the epipolar line) "
                                  "scoring 0.", 0.0, 1000.0),
-        "grasp_depth_pass": Spec(float, "... scoring 1.", 0.0, 1000.0),
+        "grasp_depth_pass": Spec(float, "The same uncertainty scoring 1 (a sure pass).", 0.0, 1000.0),
         "grasp_patch_fail": Spec(float, "Depth change to the best match of the grasp patch (mm) scoring 0.",
                                  0.0, 1000.0),
-        "grasp_patch_pass": Spec(float, "... scoring 1.", 0.0, 1000.0),
+        "grasp_patch_pass": Spec(float, "The same depth change scoring 1 (a sure pass).", 0.0, 1000.0),
         "grasp_click_fail": Spec(float, "How much farther the left grasp is from the grasp click than the left "
                                  "outline is, less half a width (widths), scoring 0.", 0.0, 1000.0),
-        "grasp_click_pass": Spec(float, "... scoring 1.", 0.0, 1000.0),
+        "grasp_click_pass": Spec(float, "The same excess scoring 1 (a sure pass).", 0.0, 1000.0),
     },
     "node": {
         "sync_slop": Spec(float, "Approximate-time sync: max stamp difference of a left/right pair (s).", 0.0, 1.0),

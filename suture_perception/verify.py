@@ -38,6 +38,7 @@ is below ``verify.min_confidence``. The default levels come from ``benchmarks/be
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import cv2
@@ -76,10 +77,16 @@ class VerifyConfig:
 
     @classmethod
     def from_params(cls, params) -> "VerifyConfig":
-        v = params.verify
-        levels = {name: (float(v[f"{name}_fail"]), float(v[f"{name}_pass"])) for name in CHECKS}
-        return cls(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
-                   float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_mm), levels)
+        return _config(params)
+
+
+@functools.lru_cache(maxsize=16)
+def _config(params) -> VerifyConfig:
+    """``VerifyConfig`` of a (frozen) parameter tree, built once per tree."""
+    v = params.verify
+    levels = {name: (float(v[f"{name}_fail"]), float(v[f"{name}_pass"])) for name in CHECKS}
+    return VerifyConfig(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
+                        float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_mm), levels)
 
 
 @dataclass
@@ -164,7 +171,7 @@ class ThreadMask:
                 lo, hi = np.maximum(lo, (bx0, by0)), np.minimum(hi, (bx1, by1))
         self.x0, self.y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
         x1, y1 = int(np.clip(hi[0], self.x0 + 1, w)), int(np.clip(hi[1], self.y0 + 1, h))
-        self.r = np.ascontiguousarray(darkness(image, params, (self.x0, self.y0, x1, y1), band), np.float32)
+        self.r = darkness(image, params, (self.x0, self.y0, x1, y1), band)  # float32
         self.level = level
 
     def distance(self, uv: np.ndarray, normal: np.ndarray, reach: float) -> np.ndarray:
@@ -204,17 +211,15 @@ def goes_on(mask: ThreadMask, uv: np.ndarray, width: float, tol: float, end_widt
 
 
 def max_bend_deg(points: np.ndarray, arc_m: float) -> float:
-    """Sharpest turn of a 3D polyline: the largest angle between the chords over ``arc_m`` of arc
-    before and after a sample (degrees); 0 for a curve shorter than two such arcs."""
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-    mid = (s >= arc_m) & (s <= s[-1] - arc_m)
-    if not mid.any():
+    """Sharpest turn of a 3D polyline of about equally spaced samples (the published curve): the
+    largest angle between the chords over ``arc_m`` of arc before and after a sample (degrees); 0 for
+    a curve shorter than two such arcs."""
+    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    k = max(int(round(arc_m / max(float(step.mean()), 1e-12))), 1)
+    if len(points) <= 2 * k:
         return 0.0
-    at = s[mid]
-    before = np.stack([np.interp(at - arc_m, s, points[:, k]) for k in range(3)], axis=1)
-    after = np.stack([np.interp(at + arc_m, s, points[:, k]) for k in range(3)], axis=1)
-    a, b = points[mid] - before, after - points[mid]
-    cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-18)
+    a, b = points[k:-k] - points[:-2 * k], points[2 * k:] - points[k:-k]
+    cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-30)
     return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
 
 
@@ -223,7 +228,7 @@ def grasp_depth_mm(calib, keypoints_left: np.ndarray, depth: float, params) -> f
     ``reconstruction.disparity_noise_px`` across the thread (module docstring)."""
     from .ipdic import crossing_angles
 
-    angle = crossing_angles(calib, calib.left.undistort(np.asarray(keypoints_left, float)))[-1]
+    angle = crossing_angles(calib, calib.left.undistort(np.asarray(keypoints_left, float)[-2:]))[-1]
     disparity = params.reconstruction.disparity_noise_px / max(np.sin(angle), 1e-3)
     return float(depth ** 2 / (calib.right.K[0, 0] * calib.baseline) * disparity * 1e3)
 
@@ -254,7 +259,7 @@ def grasp_patch_mm(left_image, right_image, calib, grasp_left: np.ndarray, depth
         return float("inf")
     tpl = darkness(left_image, params, (gx - half, gy - half, gx + half + 1, gy + half + 1), bands[0])
     span = cfg.patch_search_mm * 1e-3
-    z = np.linspace(max(depth - span, 1e-3), depth + span, 121)
+    z = np.linspace(max(depth - span, 1e-3), depth + span, int(round(20 * cfg.patch_search_mm)) + 1)
     path = calib.epipolar_curve(np.array([gx, gy], float), z)  # the patch centre's curve
     if not np.all(np.isfinite(path)):
         return float("inf")
@@ -263,10 +268,20 @@ def grasp_patch_mm(left_image, right_image, calib, grasp_left: np.ndarray, depth
     if lo.min() < 0 or hi[0] > right_image.shape[1] or hi[1] > right_image.shape[0]:
         return float("inf")
     r = darkness(right_image, params, (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])), bands[1])
-    resp = cv2.matchTemplate(r, tpl, cv2.TM_CCOEFF_NORMED)  # resp[y, x]: patch centred at (x, y) + lo + half
-    at = (path - lo - half).astype(np.float32)
-    score = cv2.remap(resp, at[:, 0].reshape(1, -1), at[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)[0]
+    # normalised cross-correlation at the pixels next to the curve only, bilinear in between
+    at = path - lo - half  # top-left corner of each patch in ``r`` (subpixel)
+    base = np.floor(at).astype(int)
+    corners = np.unique(np.vstack([base + d for d in ((0, 0), (1, 0), (0, 1), (1, 1))]), axis=0)
+    windows = np.lib.stride_tricks.sliding_window_view(r, tpl.shape)[corners[:, 1], corners[:, 0]]
+    a = windows.reshape(len(corners), -1)
+    a = a - a.mean(axis=1, keepdims=True)
+    t = (tpl - tpl.mean()).ravel()
+    ncc = np.full((corners[:, 1].max() + 1, corners[:, 0].max() + 1), -1.0, np.float32)
+    ncc[corners[:, 1], corners[:, 0]] = a @ t / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(t), 1e-12)
+    f = at - base
+    x, y = base[:, 0], base[:, 1]
+    score = ((1 - f[:, 0]) * (1 - f[:, 1]) * ncc[y, x] + f[:, 0] * (1 - f[:, 1]) * ncc[y, x + 1]
+             + (1 - f[:, 0]) * f[:, 1] * ncc[y + 1, x] + f[:, 0] * f[:, 1] * ncc[y + 1, x + 1])
     return float(abs(z[int(np.argmax(score))] - depth) * 1e3)
 
 

@@ -8,6 +8,7 @@ import json
 import shutil
 from dataclasses import replace
 
+import pytest
 from test_node_bag import PERIOD, RATE, T0, NodeProcess, write_bag
 
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
@@ -27,6 +28,7 @@ def _rejected_scene():
     return replace(scene, right=shifted_past_glint(scene))
 
 
+@pytest.mark.integration
 def test_rejected_result_publishes_no_pose_and_a_latched_verdict(tmp_path):
     scene = _rejected_scene()
     calib = StereoCalibration.from_models(scene.calib.left, scene.calib.right)  # what CameraInfo gives
@@ -61,3 +63,46 @@ def test_rejected_result_publishes_no_pose_and_a_latched_verdict(tmp_path):
     finally:
         node.close()
         shutil.rmtree(bag, ignore_errors=True)
+
+
+class _FailingVerdicts:
+    """Wraps test_node's scripted detector: from ``fail_from`` calls on, its results carry a verdict
+    whose ``right_on_thread`` check failed."""
+
+    def __init__(self, inner, fail_from: int):
+        self.inner, self.fail_from, self.calls = inner, fail_from, 0
+
+    def __call__(self, *args, **kwargs):
+        from suture_perception.verify import VerifyConfig, judge
+
+        res = self.inner(*args, **kwargs)
+        self.calls += 1
+        cfg = VerifyConfig.from_params(args[3])
+        values = {name: level for name, (_, level) in cfg.levels.items()}
+        if self.calls >= self.fail_from:
+            values["right_on_thread"] = cfg.levels["right_on_thread"][0]
+        res.verdict = judge(values, cfg)
+        return res
+
+
+@pytest.mark.integration
+def test_tracking_counts_a_frame_that_fails_verification_as_lost():
+    import test_node
+
+    h = test_node.Harness()
+    try:
+        h.detector = h.node._detector = _FailingVerdicts(h.detector, fail_from=3)
+        assert all(r.successful for r in h.set_params(node__tracking=True, node__lost_after=2))
+        h.send_pairs([0])
+        h.click(100, 80, test_node.T0)
+        h.click(200, 150, test_node.T0)
+        h.wait(lambda: len(h.got["path"]) == 1, "first path")
+        h.send_pair(1)
+        h.wait(lambda: len(h.got["path"]) == 2, "tracked path")
+        h.send_pair(2)  # the third detection fails its self-check
+        h.wait_diag("tracking frame failed (1/2, not found): low confidence")
+        h.send_pair(3)
+        h.wait_diag("lost: 2 consecutive frames failed, last: low confidence")
+        assert len(h.got["path"]) == 2 and len(h.got["grasp"]) == 2
+    finally:
+        h.close()
