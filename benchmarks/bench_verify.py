@@ -132,6 +132,12 @@ def record(scene, variant: str, params, rng) -> dict:
     return out
 
 
+def labels(r: dict) -> tuple[bool, bool]:
+    """(wrong, correct) of a detection record against the truth (module docstring)."""
+    return (r["grasp_mm"] > WRONG_MM,
+            r["grasp_mm"] <= CORRECT_MM and r["len_pct"] <= CORRECT_LENGTH * 100)
+
+
 def score(records: list[dict], cfg: VerifyConfig) -> dict:
     """Counts at ``cfg``: detections, wrong, correct, passed, silent wrong, false alarms."""
     n = dict.fromkeys(("detected", "wrong", "correct", "passed", "silent_wrong", "silent_off_thread",
@@ -140,8 +146,7 @@ def score(records: list[dict], cfg: VerifyConfig) -> dict:
         if not r["detected"]:
             continue
         ok = judge(r["values"], cfg).ok
-        wrong = r["grasp_mm"] > WRONG_MM
-        correct = r["grasp_mm"] <= CORRECT_MM and r["len_pct"] <= CORRECT_LENGTH * 100
+        wrong, correct = labels(r)
         n["detected"] += 1
         n["wrong"] += wrong
         n["correct"] += correct
@@ -184,8 +189,7 @@ def failed_checks_table(records: list[dict], cfg: VerifyConfig) -> str:
     for r in records:
         if not r["detected"]:
             continue
-        wrong = r["grasp_mm"] > WRONG_MM
-        correct = r["grasp_mm"] <= CORRECT_MM and r["len_pct"] <= CORRECT_LENGTH * 100
+        wrong, correct = labels(r)
         for name in judge(r["values"], cfg).failed:
             c = counts.setdefault(name, [0, 0])
             c[0] += wrong
