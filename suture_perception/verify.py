@@ -129,7 +129,7 @@ def _score(value: float, fail: float, sure: float) -> float:
         return 1.0
     if not np.isfinite(value):
         return 0.0
-    return float(np.clip((value - fail) / (sure - fail), 0.0, 1.0))
+    return min(max((float(value) - fail) / (sure - fail), 0.0), 1.0)
 
 
 def densify(points: np.ndarray, uv: np.ndarray, step_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
