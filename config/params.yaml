@@ -92,7 +92,7 @@
       sample_spacing_m: 0.0005
       pose_z: towards_camera
     verify:
-      min_confidence: 0.5
+      min_confidence: 0.7
       mask_level: 0.4
       tolerance_px: 1.5
       end_widths: 4.0

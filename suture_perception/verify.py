@@ -235,14 +235,19 @@ def grasp_depth_mm(calib, keypoints_left: np.ndarray, depth: float, params) -> f
 
 def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> float:
     """(|click - grasp| - distance from the click to the left thread - width / 2) / width (module
-    docstring); the thread: the left darkness above ``level`` within |click - grasp| of the click."""
+    docstring); the thread: the left darkness above ``level`` within |click - grasp| of the click,
+    without pieces smaller than ``binarize.min_blob_area`` (noise)."""
     click = np.asarray(grasp_click, float)
     reach = float(np.linalg.norm(click - left.grasp))
     w = max(float(left.thread_width), 1e-6)
     h, wd = left_image.shape[:2]
     x0, y0 = int(max(np.floor(click[0] - reach), 0)), int(max(np.floor(click[1] - reach), 0))
     x1, y1 = int(min(np.ceil(click[0] + reach) + 1, wd)), int(min(np.ceil(click[1] + reach) + 1, h))
-    ys, xs = np.nonzero(darkness(left_image, params, (x0, y0, x1, y1), left.band) > level)
+    mask = (darkness(left_image, params, (x0, y0, x1, y1), left.band) > level).view(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    small = stats[:, cv2.CC_STAT_AREA] < params.binarize.min_blob_area  # specks of noise, as binarize drops
+    small[0] = True
+    ys, xs = np.nonzero(~small[labels])
     near = float(np.min(np.hypot(xs + x0 - click[0], ys + y0 - click[1]))) if len(xs) else reach
     return (reach - min(near + 0.5 * w, reach)) / w
 
