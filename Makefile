@@ -41,6 +41,7 @@ bench: setup
 	$(PY) benchmarks/bench_false_clicks.py --cache .bench_cache
 	$(PY) benchmarks/bench_clicks.py --cache .bench_cache
 	$(PY) benchmarks/bench_rig.py --cache .bench_cache
+	$(PY) benchmarks/bench_verify.py --count 10 --cache .bench_cache
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info demo_out
