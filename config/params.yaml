@@ -94,6 +94,34 @@
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
       pose_z: towards_camera
+    verify:
+      min_confidence: 0.7
+      mask_level: 0.4
+      tolerance_px: 1.5
+      end_widths: 4.0
+      bend_arc_mm: 1.5
+      patch_widths: 4.0
+      patch_search_mm: 4.0
+      right_on_thread_fail: 0.8
+      right_on_thread_pass: 1.0
+      right_distance_fail: 0.8
+      right_distance_pass: 0.2
+      left_on_thread_fail: 0.9
+      left_on_thread_pass: 1.0
+      grasp_end_fail: 0.0
+      grasp_end_pass: 1.0
+      depth_interpolated_fail: 0.95
+      depth_interpolated_pass: 0.75
+      tip_correlation_fail: 0.8
+      tip_correlation_pass: 0.9
+      bend_fail: 170.0
+      bend_pass: 130.0
+      grasp_depth_fail: 500.0
+      grasp_depth_pass: 250.0
+      grasp_patch_fail: 2.0
+      grasp_patch_pass: 1.0
+      grasp_click_fail: 6.0
+      grasp_click_pass: 2.0
     node:
       sync_slop: 0.02
       sync_queue_size: 10
