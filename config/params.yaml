@@ -110,6 +110,8 @@
       left_on_thread_pass: 1.0
       grasp_end_fail: 0.0
       grasp_end_pass: 1.0
+      gap_measured_fail: 0.0
+      gap_measured_pass: 1.0
       depth_interpolated_fail: 0.95
       depth_interpolated_pass: 0.75
       tip_correlation_fail: 0.8

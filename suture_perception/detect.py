@@ -76,6 +76,7 @@ class DetectionResult:
     # share of the key points whose right point (hence depth) IPdIC interpolated along the thread, where
     # it runs along the epipolar lines: no stereo measurement there, the length tends to come out short
     depth_interpolated: float | None = None
+    depth_filled: np.ndarray | None = None     # (G,) bool: that key point's depth was interpolated
     verdict: Any = None  # verify.Verdict: the self-check of a stereo result (confidence, checks), else None
 
     def to_json(self) -> dict:
@@ -680,7 +681,8 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     else:
         match = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left)
         kr = match.keypoints
-        result.depth_interpolated = float(np.mean(["+depth" in step for step in match.steps]))
+        result.depth_filled = np.array(["+depth" in step for step in match.steps], bool)
+        result.depth_interpolated = float(np.mean(result.depth_filled))
         extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
                                      geometry, start_right=kr[-1]).keypoints[1:]
                    if len(left.keypoints_extra) and np.all(np.isfinite(kr[-1])) else np.zeros((0, 2)))

@@ -234,6 +234,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "grasp_end_fail": Spec(float, "Right grasp at a broken end of the right thread (value 0) or not (1): "
                                "the value scoring 0.", 0.0, 1.0),
         "grasp_end_pass": Spec(float, "The value scoring 1 (a sure pass).", 0.0, 1.0),
+        "gap_measured_fail": Spec(float, "A gap bridged in the right thread next to a key point of interpolated "
+                                  "depth (value 0) or none (1): the value scoring 0.", 0.0, 1.0),
+        "gap_measured_pass": Spec(float, "The value scoring 1 (a sure pass).", 0.0, 1.0),
         "depth_interpolated_fail": Spec(float, "Share of key points with an interpolated depth scoring 0.",
                                         0.0, 1.0),
         "depth_interpolated_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),

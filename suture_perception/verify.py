@@ -59,6 +59,7 @@ CHECKS = {
     "grasp_depth": "depth uncertainty of the grasp from the angle between thread and epipolar line (mm)",
     "grasp_patch": "depth change (mm) to where the left grasp's darkness patch best matches the right image",
     "grasp_click": "how much farther the grasp is from the grasp click than the left thread's outline (widths)",
+    "gap_measured": "every gap bridged in the right thread lies between key points of measured depth (1) or not (0)",
 }
 
 
@@ -210,6 +211,29 @@ def goes_on(mask: ThreadMask, uv: np.ndarray, width: float, tol: float, end_widt
     return bool(np.any(mask.distance(probe, normal, tol) <= tol))
 
 
+def gaps_measured(gaps: list, keypoints_right: np.ndarray, filled: np.ndarray | None) -> bool:
+    """No gap bridged in the right thread (glint, lint) lies next to a key point whose depth was
+    interpolated: across such a gap the right image says nothing about the depth, and the pieces
+    beyond it may be another stretch of thread (the gap's side of the nearest segment of the right
+    key points decides)."""
+    if not gaps or filled is None or not filled.any():
+        return True
+    kr = np.asarray(keypoints_right, float)
+    good = np.all(np.isfinite(kr), axis=1)
+    idx, pts = np.flatnonzero(good), kr[good]
+    if len(pts) < 2:
+        return True
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    for gap in gaps:
+        mid = np.asarray(gap, float).reshape(2, 2).mean(axis=0)
+        t = np.clip(np.einsum("ij,ij->i", mid - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+        seg = int(np.argmin(np.linalg.norm(a + t[:, None] * ab - mid, axis=1)))
+        if filled[idx[seg]] or filled[idx[seg + 1]]:
+            return False
+    return True
+
+
 def max_bend_deg(points: np.ndarray, arc_m: float) -> float:
     """Sharpest turn of a 3D polyline of about equally spaced samples (the published curve): the
     largest angle between the chords over ``arc_m`` of arc before and after a sample (degrees); 0 for
@@ -333,6 +357,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
                                       left.thread_width, params, cfg, (left.band, thread.band)),
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), params),
+        "gap_measured": 1.0 if gaps_measured(thread.gaps, result.keypoints_right, result.depth_filled) else 0.0,
     }
     return judge(values, cfg, uv_r, on_r)
 

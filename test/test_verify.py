@@ -17,7 +17,7 @@ from suture_perception.synth import grasp_truth
 from suture_perception.verify import CHECKS, VerifyConfig, judge
 from wrong_match import cut_right, shifted_past_glint
 
-IMAGE_EVIDENCE = {"right_on_thread", "right_distance", "grasp_end", "grasp_patch"}
+IMAGE_EVIDENCE = {"right_on_thread", "right_distance", "grasp_end", "grasp_patch", "gap_measured"}
 
 
 @pytest.fixture(scope="module")
