@@ -222,6 +222,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                              "thread widths (at least 8 px).", 1.0, 50.0),
         "patch_search_mm": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
                                 "this far (mm) in depth on either side of the grasp.", 0.5, 100.0),
+        "gap_epipolar_deg": Spec(float, "Gap check: a gap bridged in the right thread whose direction is within "
+                                 "this angle of the epipolar line hides a possible shift along it.", 0.0, 90.0),
         "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
                                      "thread scoring 0.", 0.0, 1.0),
         "right_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),

@@ -74,6 +74,7 @@ class VerifyConfig:
     bend_arc_mm: float
     patch_widths: float
     patch_search_mm: float
+    gap_epipolar_deg: float
     levels: dict
 
     @classmethod
@@ -87,7 +88,8 @@ def _config(params) -> VerifyConfig:
     v = params.verify
     levels = {name: (float(v[f"{name}_fail"]), float(v[f"{name}_pass"])) for name in CHECKS}
     return VerifyConfig(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
-                        float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_mm), levels)
+                        float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_mm),
+                        float(v.gap_epipolar_deg), levels)
 
 
 @dataclass
@@ -211,11 +213,25 @@ def goes_on(mask: ThreadMask, uv: np.ndarray, width: float, tol: float, end_widt
     return bool(np.any(mask.distance(probe, normal, tol) <= tol))
 
 
-def gaps_measured(gaps: list, keypoints_right: np.ndarray, filled: np.ndarray | None) -> bool:
-    """No gap bridged in the right thread (glint, lint) lies next to a key point whose depth was
-    interpolated: across such a gap the right image says nothing about the depth, and the pieces
-    beyond it may be another stretch of thread (the gap's side of the nearest segment of the right
-    key points decides)."""
+def _along_epipolar(calib, gap: np.ndarray, max_deg: float) -> bool:
+    """The right-image gap ``gap`` ((2, 2) original pixels) runs within ``max_deg`` of the epipolar line
+    through it (the line to the right epipole, the left centre's image ``K2 T``)."""
+    ends = calib.right.undistort(np.asarray(gap, float).reshape(2, 2))
+    epipole = calib.right.K @ np.asarray(calib.T, float)
+    mid = ends.mean(axis=0)
+    line = epipole[:2] - mid * epipole[2]
+    d = ends[1] - ends[0]
+    cos = abs(float(d @ line)) / max(float(np.linalg.norm(d) * np.linalg.norm(line)), 1e-12)
+    return cos >= np.cos(np.radians(max_deg))
+
+
+def gaps_measured(gaps: list, keypoints_right: np.ndarray, filled: np.ndarray | None, calib,
+                  max_deg: float) -> bool:
+    """No gap bridged in the right thread (glint, lint) along the epipolar lines (within ``max_deg``)
+    lies next to a key point whose depth was interpolated: across such a gap the right image says
+    nothing about the depth, and the pieces beyond it may be another stretch of thread shifted along
+    the epipolar line (the gap's side of the nearest segment of the right key points decides)."""
+    gaps = [g for g in gaps if _along_epipolar(calib, g, max_deg)]
     if not gaps or filled is None or not filled.any():
         return True
     kr = np.asarray(keypoints_right, float)
@@ -357,7 +373,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
                                       left.thread_width, params, cfg, (left.band, thread.band)),
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), params),
-        "gap_measured": 1.0 if gaps_measured(thread.gaps, result.keypoints_right, result.depth_filled) else 0.0,
+        "gap_measured": 1.0 if gaps_measured(thread.gaps, result.keypoints_right, result.depth_filled, calib,
+                                             cfg.gap_epipolar_deg) else 0.0,
     }
     return judge(values, cfg, uv_r, on_r)
 
