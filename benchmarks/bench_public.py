@@ -7,7 +7,7 @@
 ``DIR`` is the dataset's ``data/`` folder (github ucsdarclab/thread-reconstruction); nothing of it is
 kept in this repository. Every scene runs through the same ``detect`` as the CLI, with the
 calibration read as the CLI reads ``--calibration`` (``StereoCalibration.from_opencv_yaml``, the
-image size from the images) and the images as the CLI reads them (``detect_cli.read_image``).
+image size from the images, ``calibration.translation_unit``) and the images as the CLI reads them (``detect_cli.read_image``).
 
 Simulated (``simulated/blendN/blendN_k.{jpg,png}``: left | right side by side, 640x480 each; 40
 scenes). The truth is the clamped cubic B-spline with uniform knots whose control points
@@ -117,7 +117,7 @@ def _seed(base: int, name: str) -> int:
 
 
 # ------------------------------------------------------------------ simulated set
-def simulated_cases(root: Path, seed: int, only: set | None):
+def simulated_cases(root: Path, seed: int, only: set | None, unit: str):
     sim = root / "simulated"
     for group in sorted((p for p in sim.glob("blend*") if p.is_dir()), key=lambda p: int(p.name[5:])):
         n = int(group.name[5:])
@@ -129,7 +129,7 @@ def simulated_cases(root: Path, seed: int, only: set | None):
             pair = read_image(str(image), "pair")
             w = pair.shape[1] // 2
             left, right = np.ascontiguousarray(pair[:, :w]), np.ascontiguousarray(pair[:, w:])
-            calib = StereoCalibration.from_opencv_yaml(yaml, image_size=(w, pair.shape[0]))
+            calib = StereoCalibration.from_opencv_yaml(yaml, image_size=(w, pair.shape[0]), translation_unit=unit)
             X = bspline_points(np.load(npy))
             uv_l, uv_r = calib.project(X)
             yield Case(npy.stem, left, right, calib, _truth(np.random.default_rng(_seed(seed, npy.stem)), uv_l, uv_r, X))
@@ -184,7 +184,7 @@ def _border_distance(p: np.ndarray, shape) -> float:
     return float(min(p[0], p[1], w - 1 - p[0], h - 1 - p[1]))
 
 
-def real_cases(root: Path, seed: int, only: set | None):
+def real_cases(root: Path, seed: int, only: set | None, unit: str):
     real = root / "real"
     yaml = real / "camera_calibration.yaml"
     for lp in sorted(real.glob("thread_*_seg/*_left_*_final.png")):
@@ -193,7 +193,8 @@ def real_cases(root: Path, seed: int, only: set | None):
         if only and name not in only:
             continue
         left, right = read_image(str(lp), "left"), read_image(str(lp).replace("_left_", "_right_"), "right")
-        calib = StereoCalibration.from_opencv_yaml(yaml, image_size=(left.shape[1], left.shape[0]))
+        calib = StereoCalibration.from_opencv_yaml(yaml, image_size=(left.shape[1], left.shape[0]),
+                                                   translation_unit=unit)
         line_l, line_r = traced_centreline(thread_mask(left)), traced_centreline(thread_mask(right))
         if _border_distance(line_l[0], left.shape) < _border_distance(line_l[-1], left.shape):
             line_l = line_l[::-1]  # tip first: the end farther from the border
@@ -321,7 +322,7 @@ def main(argv=None) -> int:
     for name, simulated, cases in (("simulated", True, simulated_cases), ("real", False, real_cases)):
         if args.set in (name, "all"):
             print(f"{name}:", flush=True)
-            rows = run_set(cases(args.ucsd, args.seed, only), params, simulated,
+            rows = run_set(cases(args.ucsd, args.seed, only, params.calibration.translation_unit), params, simulated,
                            None if args.out is None else args.out / name)
             out.append(report(f"UCSD {name} (seed {args.seed})", rows, simulated))
     print("\n\n".join(out))

@@ -55,6 +55,7 @@ suture_perception:
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4
+      vp_refit_factor: 1.5
       vp_depth_layers: 4
       vp_grid_step_px: 24.0
       vp_margin_px: 2.0
@@ -72,6 +73,7 @@ suture_perception:
       search_window_px: 160
       search_step_px: 80.0
       max_windows: 12
+      window_level_frac: 0.5
       tip_epipolar_px: 10.0
       corr_arc_px: 300.0
       corr_samples: 64
@@ -89,6 +91,8 @@ suture_perception:
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
+    calibration:
+      translation_unit: auto
     node:
       sync_slop: 0.02
       sync_queue_size: 10

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import os
 import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -188,6 +188,29 @@ def _matrix_from_yaml(d: Mapping[str, Any], key: str, shape: tuple[int, ...], so
     if shape and arr.size != int(np.prod(shape)):
         raise InputError(f"{source}: {key} must have {int(np.prod(shape))} values, got {arr.size}")
     return arr.reshape(shape) if shape else arr
+
+
+TRANSLATION_UNITS = ("auto", "m", "mm")
+_AUTO_MM_ABOVE = 1.0  # translation_unit auto: a baseline longer than this (in the file's unit) is millimetres
+
+
+def resolve_translation_unit(baseline: float, unit: str = "auto") -> str:
+    """The unit ("m" or "mm") of a stereo translation whose length is ``baseline`` in its file:
+    ``unit`` itself, or for ``auto`` millimetres when the baseline exceeds 1 (no stereo endoscope
+    or surgical microscope has a baseline of a metre; one of 1 mm or more written in millimetres
+    reads above 1)."""
+    if unit not in TRANSLATION_UNITS:
+        raise InputError(f"translation unit must be one of {', '.join(TRANSLATION_UNITS)}, got {unit!r}")
+    if unit != "auto":
+        return unit
+    return "mm" if baseline > _AUTO_MM_ABOVE else "m"
+
+
+def describe_translation_unit(calib: "StereoCalibration") -> str:
+    """One log line: which unit the calibration's translation was read in."""
+    mm = calib.translation_unit == "mm"
+    return (f"calibration: translation T read in {'millimetres' if mm else 'metres'} "
+            f"(baseline {calib.baseline:g} m), 3D output in metres")
 
 
 @dataclass(eq=False)
@@ -458,7 +481,7 @@ class StereoCalibration:
     3D points into both original images, and triangulation of pixel pairs.
     """
 
-    def __init__(self, left: CameraModel, right: CameraModel, R: Any, T: Any):
+    def __init__(self, left: CameraModel, right: CameraModel, R: Any, T: Any, translation_unit: str = "m"):
         if not isinstance(left, CameraModel) or not isinstance(right, CameraModel):
             raise InputError("stereo calibration needs two CameraModel objects")
         if left.size != right.size:
@@ -467,8 +490,16 @@ class StereoCalibration:
         baseline = float(np.linalg.norm(T))
         if baseline < 1e-9:
             raise InputError("stereo translation T is zero: not a stereo rig")
+        # the unit T (and the right P's translation column) came in; everything is kept in metres
+        self.translation_unit = resolve_translation_unit(baseline, translation_unit)
+        if self.translation_unit == "mm":
+            T, baseline = T * 1e-3, baseline * 1e-3
+            P = right.P.copy()
+            P[:, 3] *= 1e-3
+            right = replace(right, P=P)
         if baseline > _MAX_BASELINE_M:
-            raise InputError(f"stereo baseline {baseline:g} m is implausible: T must be in metres")
+            raise InputError(f"stereo baseline {baseline:g} m is implausible: T must be in metres "
+                             "(or set calibration.translation_unit: mm)")
         self.left = left
         self.right = right
         self.R = _nearest_rotation(R)
@@ -490,7 +521,7 @@ class StereoCalibration:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_models(cls, left: CameraModel, right: CameraModel) -> "StereoCalibration":
+    def from_models(cls, left: CameraModel, right: CameraModel, translation_unit: str = "m") -> "StereoCalibration":
         """Recover ``R, T`` from the rectification of a ROS stereo pair.
 
         With the rectified frames ``Xr1 = R1 X_left``, ``Xr2 = R2 X_right`` and
@@ -519,12 +550,12 @@ class StereoCalibration:
             raise InputError("rectified translation is neither along x nor along y: not a rectified stereo pair")
         R1 = _nearest_rotation(left.R)
         R2 = _nearest_rotation(right.R)
-        return cls(left, right, R2.T @ R1, R2.T @ t)
+        return cls(left, right, R2.T @ R1, R2.T @ t, translation_unit)
 
     @classmethod
     def from_extrinsics(cls, K1: Any, D1: Any, K2: Any, D2: Any, R: Any, T: Any,
                         image_size: Sequence[int], distortion_model: str = "plumb_bob",
-                        names: tuple[str, str] = ("left", "right")) -> "StereoCalibration":
+                        names: tuple[str, str] = ("left", "right"), translation_unit: str = "m") -> "StereoCalibration":
         """Build both camera models (R, P via ``cv2.stereoRectify``, alpha 0, zero disparity)
         from intrinsics and the left->right extrinsics. ``image_size`` is ``(width, height)``."""
         try:
@@ -541,16 +572,17 @@ class StereoCalibration:
                                                flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
         left = CameraModel(w, h, left.K, left.D, distortion_model, R1, P1, names[0])
         right = CameraModel(w, h, right.K, right.D, distortion_model, R2, P2, names[1])
-        return cls(left, right, R, T)
+        return cls(left, right, R, T, translation_unit)
 
     @classmethod
-    def from_yaml_files(cls, left_path: str | os.PathLike, right_path: str | os.PathLike) -> "StereoCalibration":
+    def from_yaml_files(cls, left_path: str | os.PathLike, right_path: str | os.PathLike,
+                        translation_unit: str = "m") -> "StereoCalibration":
         """Two ROS camera_calibration YAML files (e.g. written by ``camera_calibration``)."""
-        return cls.from_models(CameraModel.from_yaml(left_path), CameraModel.from_yaml(right_path))
+        return cls.from_models(CameraModel.from_yaml(left_path), CameraModel.from_yaml(right_path), translation_unit)
 
     @classmethod
     def from_opencv_yaml(cls, path: str | os.PathLike | Sequence[str | os.PathLike],
-                         image_size: Sequence[int] | None = None) -> "StereoCalibration":
+                         image_size: Sequence[int] | None = None, translation_unit: str = "m") -> "StereoCalibration":
         """OpenCV FileStorage YAML/XML with ``K1, D1, K2, D2, R, T`` (R may be a Rodrigues vector)
         and ``image_width``/``image_height`` or ``size``/``imageSize`` ``[w, h]``. Optional string
         ``distortion_model``; otherwise inferred from the length of D (4 or 5: plumb_bob, 8:
@@ -560,6 +592,8 @@ class StereoCalibration:
         ``intrinsics.yml`` and ``extrinsics.yml``); the camera matrices may also be named ``M1``/``M2``
         or ``cameraMatrix1``/``cameraMatrix2``, the distortion ``distCoeffs1``/``distCoeffs2``
         (``_OPENCV_KEYS``). ``image_size`` (w, h) is used when the files hold no size.
+        ``translation_unit`` (m, mm or auto: ``resolve_translation_unit``) is the unit of ``T``;
+        the calibration is kept in metres.
         """
         paths = [Path(path)] if isinstance(path, (str, os.PathLike)) else [Path(p) for p in path]
         if not paths:
@@ -612,7 +646,8 @@ class StereoCalibration:
             n = max(D1.size, D2.size)
             model = "rational_polynomial" if n == 8 else "plumb_bob"
         try:
-            return cls.from_extrinsics(K1, D1, K2, D2, R, T, (int(w), int(h)), model)
+            return cls.from_extrinsics(K1, D1, K2, D2, R, T, (int(w), int(h)), model,
+                                       translation_unit=translation_unit)
         except InputError as exc:
             raise InputError(f"stereo calibration {name}: {exc}") from None
 

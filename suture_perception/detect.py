@@ -609,6 +609,25 @@ def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dic
     return result
 
 
+def _geometry_at_tip(calib, params, geometry, left: LeftDetection, thread):
+    """The virtual points V^C for matching: ``geometry`` when the right tip's depth lies within its
+    working volume (``ipdic.vp_depth_min..max``), else a V^C around that depth (a rig of another
+    size, or a thread beyond the volume: V^C's affine predictions extrapolated from other depths
+    miss the thread). Its bounds are powers of ``ipdic.vp_refit_factor`` with the tip's depth
+    at least a factor inside, so nearby depths share one cached V^C."""
+    lo, hi = geometry.depth_range
+    z = float(calib.triangulate(left.tip[None], np.asarray(thread.tip, float)[None])[0][0, 2])
+    if not np.isfinite(z) or z <= 0.0 or lo <= z <= hi:
+        return geometry
+    f = params.ipdic.vp_refit_factor
+    k = np.floor(np.log(z) / np.log(f))
+    try:
+        near = params.replace(ipdic__vp_depth_min=float(f ** (k - 1)), ipdic__vp_depth_max=float(f ** (k + 2)))
+    except InputError:  # beyond the depths a working volume may have (T in the wrong unit)
+        return geometry
+    return ipdic.stereo_geometry(calib, near.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
+
+
 def check_stereo_inputs(left_shape: tuple[int, ...] | None, right: np.ndarray, calib) -> None:
     """``InputError`` unless ``calib`` is a ``StereoCalibration`` for images of these sizes."""
     if not isinstance(calib, StereoCalibration):
@@ -645,6 +664,7 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
                 thread = second
         except NotFoundError:
             pass
+    geometry = _geometry_at_tip(calib, params, geometry, left, thread)
     t = _tick(timing, "right_tip_s", t)
     if params.ipdic.matcher == "baseline":
         rings = [thread.contour] + list(thread.holes)

@@ -65,7 +65,9 @@ def read_image(path: str, name: str) -> np.ndarray:
     return img
 
 
-def _load_calibration(args, left_shape: tuple[int, ...]):
+def _load_calibration(args, left_shape: tuple[int, ...], unit: str = "auto"):
+    """(right image, calibration in metres) or (None, None) without ``--right``; ``unit`` is
+    ``calibration.translation_unit``."""
     if args.right is None:
         if args.calibration or args.left_info or args.right_info:
             raise InputError("calibration given without --right")
@@ -73,9 +75,10 @@ def _load_calibration(args, left_shape: tuple[int, ...]):
     from .calibration import StereoCalibration
 
     if args.calibration:
-        calib = StereoCalibration.from_opencv_yaml(args.calibration, image_size=(left_shape[1], left_shape[0]))
+        calib = StereoCalibration.from_opencv_yaml(args.calibration, image_size=(left_shape[1], left_shape[0]),
+                                                   translation_unit=unit)
     elif args.left_info and args.right_info:
-        calib = StereoCalibration.from_yaml_files(args.left_info, args.right_info)
+        calib = StereoCalibration.from_yaml_files(args.left_info, args.right_info, translation_unit=unit)
     else:
         raise InputError("--right needs --calibration or both --left-info and --right-info")
     return read_image(args.right, "right"), calib
@@ -100,8 +103,12 @@ def run(args: argparse.Namespace) -> int:
         tip = parse_click(args.tip, "tip")
         grasp = parse_click(args.grasp, "grasp")
         left = read_image(args.left, "left")
-        right, calib = _load_calibration(args, left.shape)
+        right, calib = _load_calibration(args, left.shape, params.calibration.translation_unit)
         result = detect(left, tip, grasp, params, right=right, calib=calib)
+        if calib is not None and params.calibration.translation_unit == "auto":  # the choice, once
+            from .calibration import describe_translation_unit
+
+            print(f"suture-perception detect: {describe_translation_unit(calib)}", file=sys.stderr)
     except SuturePerceptionError as exc:
         _emit({"ok": False, "error": str(exc)}, args.json_out)
         raise

@@ -79,7 +79,7 @@ the second key point set of a self-crossing thread.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import cv2
 import numpy as np
@@ -505,20 +505,20 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     The epipolar curve is walked over the depths of ``geometry.search_stages``, stage by stage:
     the next stage only when nothing in the last one matches (``_right_tip_along``).
 
-    Raises ``NotFoundError`` (the first stage's) when no candidate along the epipolar curve
+    Raises ``NotFoundError`` (of the first stage that searched the right image; that the curve misses it only when no stage does) when no candidate along the epipolar curve
     correlates with the left thread by at least ``ipdic.min_correlation`` in the working volume,
     ``ipdic.min_correlation_beyond`` in the later stages.
     """
     geometry = geometry or stereo_geometry(calib, params.ipdic)
     source = ImageDarkness(right, params)
-    failure = None
+    outside, failure = None, None  # the curve outside the right image; the first search that failed
     for stage, ranges in enumerate(geometry.search_stages()):
         paths = []
         for depths in ranges:
             try:
                 paths.append(epipolar_path(calib, left.tip, depths))
             except NotFoundError as exc:  # this stretch of the curve lies outside the right image
-                failure = failure or exc
+                outside = outside or exc
         # beyond the working volume a match must be surer: it is where a thread is not expected
         least = params.ipdic.min_correlation if stage == 0 else params.ipdic.min_correlation_beyond
         try:
@@ -526,7 +526,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                 return _right_tip_along(paths, source, left, calib, params, least)
         except NotFoundError as exc:
             failure = failure or exc
-    raise failure
+    raise failure or outside
 
 
 def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib: StereoCalibration, params,
@@ -539,14 +539,16 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
     the image); a window inside a band already traced reuses it.
     """
     ip = params.ipdic
-    level = float(left.band.threshold) if left.band is not None else float(params.binarize.min_contrast)
+    level = (ip.window_level_frac * float(left.band.threshold) if left.band is not None
+             else float(params.binarize.min_contrast))
     # at most max_windows: more means texture along the curve, and each window costs a pass
     centres = np.vstack([_window_centres(p, source, level, ip.tip_epipolar_px, ip.search_step_px)
                          for p in paths])[:ip.max_windows]
     if not len(centres):
         raise NotFoundError("nothing dark crosses the tip's epipolar line in the right image")
     path = np.vstack(paths)
-    sig_left = contour_signature(left.contour, ip.corr_arc_px, ip.corr_samples)
+    left_arc = min(float(ip.corr_arc_px), 0.45 * ccic_mod.closed_length(left.contour))
+    sig_left = lru_cache(maxsize=None)(lambda a: contour_signature(left.contour, a, ip.corr_samples))
     line = calib.epipolar_line(left.tip)
     half = ip.search_window_px / 2.0
     best: tuple[float, RightThread] | None = None
@@ -591,7 +593,10 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                 tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
                 if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                     continue
-                cor = pearson(contour_signature(closed, ip.corr_arc_px, ip.corr_samples), sig_left)
+                # Eq. 9 over the same arc on both sides: a right outline shorter than the left one
+                # (its mask broke further along) is compared over the arc it has
+                arc = min(left_arc, 0.45 * ccic_mod.closed_length(closed))
+                cor = pearson(contour_signature(closed, arc, ip.corr_samples), sig_left(arc))
                 scores.append((tip.copy(), cor))
                 if best is None or cor > best[0]:
                     holes = ccic_mod.holes_of(contours, cand.contour, closed)

@@ -60,7 +60,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from . import ipdic, ros_env
-from .calibration import CameraModel, StereoCalibration
+from .calibration import CameraModel, StereoCalibration, describe_translation_unit
 from .detect import DetectionResult
 from .errors import InputError, NotFoundError
 from .overlay import stereo_overlay
@@ -254,7 +254,8 @@ class SuturePerceptionNode(Node):
         self._info_models: list[CameraModel | None] = [None, None]
         self._info_keys: list[bytes | None] = [None, None]
         self._url_models: list[CameraModel | None] = [None, None]
-        self._calib_models: list[CameraModel] | None = None
+        self._calib_models: tuple | None = None  # (left model, right model, translation unit) of self._calib
+        self._unit_logged: str | None = None  # the last translation-unit log line
         self._calib: StereoCalibration | None = None
         self._prepared_calib: StereoCalibration | None = None
         self._left_frame_id: str | None = None
@@ -515,9 +516,15 @@ class SuturePerceptionNode(Node):
         models = [self._info_models[s] or self._url_models[s] for s in (LEFT, RIGHT)]
         if models[0] is None or models[1] is None:
             return None
+        unit = self._params.calibration.translation_unit
         cached = self._calib_models
-        if cached is None or cached[0] is not models[0] or cached[1] is not models[1]:
-            self._calib, self._calib_models = StereoCalibration.from_models(models[0], models[1]), models
+        if cached is None or cached[0] is not models[0] or cached[1] is not models[1] or cached[2] != unit:
+            self._calib = StereoCalibration.from_models(models[0], models[1], translation_unit=unit)
+            self._calib_models = (models[0], models[1], unit)
+            line = describe_translation_unit(self._calib)
+            if line != self._unit_logged:  # once, and again only when the choice changes
+                self._unit_logged = line
+                self.get_logger().info(line)
         return self._calib
 
     def _on_pair(self, left, right) -> None:

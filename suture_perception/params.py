@@ -123,6 +123,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                              "depth at which the two views overlap.", 0.0, 100.0),
         "vp_depth_max": Spec(float, "Virtual points: farthest depth layer, Z in the left frame (m); 0: the farthest "
                              "depth with 1 px of parallax.", 0.0, 100.0),
+        "vp_refit_factor": Spec(float, "Virtual points: a right tip found outside vp_depth_min..max gets a V^C from "
+                                       "about its depth / this factor to its depth x this factor (bounds are "
+                                       "powers of it, so nearby depths share one V^C).", 1.05, 10.0),
         "vp_depth_layers": Spec(int, "Virtual points: number of depth layers between min and max.", 1, 200),
         "vp_grid_step_px": Spec(float, "Virtual points: spacing of the left-image grid of each layer (px).", 2.0, 1024.0),
         "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0, 256.0),
@@ -162,6 +165,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                1.0, 2048.0),
         "max_windows": Spec(int, "Right tip: at most this many sliding windows, in order along the epipolar "
                             "curve (a thread gives 1-6; texture crossing it dozens).", 1, 1000),
+        "window_level_frac": Spec(float, "Right tip: a sliding window goes where the epipolar curve passes darkness "
+                                         "of at least this share of the left threshold (a thin thread's peak "
+                                         "darkness depends on its sub-pixel phase and fades at its end; the right "
+                                         "view may be fainter). Each window is binarised on its own.", 0.05, 2.0),
         "tip_epipolar_px": Spec(float, "Right tip: candidate tips farther than this from the epipolar curve are "
                                        "rejected (px).", 0.5, 500.0),
         "corr_arc_px": Spec(float, "Eq. 9: contour arc length on each side of the tip compared (left px).",
@@ -191,6 +198,11 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
                                         0.0, 100.0),
         "sample_spacing_m": Spec(float, "Spacing of the published 3D curve samples (m).", 1e-5, 0.05),
+    },
+    "calibration": {
+        "translation_unit": Spec(str, "Unit of the stereo translation T (OpenCV files, camera_info P[0,3]): m, mm, "
+                                      "or auto (millimetres when |T| > 1). 3D output is in metres either way.",
+                                 choices=("auto", "m", "mm")),
     },
     "node": {
         "sync_slop": Spec(float, "Approximate-time sync: max stamp difference of a left/right pair (s).", 0.0, 1.0),

@@ -1,0 +1,91 @@
+"""Cases of the public UCSD dataset imitated on our own generated scenes (none of its data here):
+a calibration file with the translation in millimetres, a right view whose thread is shorter than
+the left one's (its mask breaks further along)."""
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from suture_perception import cli, ipdic
+from suture_perception.calibration import StereoCalibration, resolve_translation_unit
+from suture_perception.detect import detect_left
+from suture_perception.errors import InputError
+from suture_perception.params import load_params
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+def _write_opencv(path, calib: StereoCalibration, t_scale: float) -> None:
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for key, value in (("K1", calib.left.K), ("D1", calib.left.D.reshape(1, -1)), ("K2", calib.right.K),
+                       ("D2", calib.right.D.reshape(1, -1)), ("R", calib.R),
+                       ("T", np.asarray(calib.T, float).reshape(3, 1) * t_scale)):
+        fs.write(key, np.asarray(value, float))
+    fs.write("image_width", calib.left.width)
+    fs.write("image_height", calib.left.height)
+    fs.release()
+
+
+def test_translation_unit_rules():
+    assert resolve_translation_unit(5.9, "auto") == "mm"
+    assert resolve_translation_unit(0.5, "auto") == "m"
+    assert resolve_translation_unit(0.5, "mm") == "mm"
+    with pytest.raises(InputError):
+        resolve_translation_unit(0.5, "inch")
+
+
+def test_mm_calibration_file_gives_metres(scene_cache, tmp_path, capsys):
+    """An OpenCV file with T in millimetres (the UCSD real set's): the CLI's 3D output is in metres
+    and it says which unit it took; forcing metres on such a file is refused with a hint."""
+    scene = scene_cache.get("1x", 1)
+    scene.save(tmp_path)
+    _write_opencv(tmp_path / "rig_mm.yaml", scene.calib, 1000.0)
+    tr = scene.truth
+    rc = cli.main(["detect", "--left", str(tmp_path / "left.png"), "--right", str(tmp_path / "right.png"),
+                   "--calibration", str(tmp_path / "rig_mm.yaml"),
+                   "--tip", "{:.2f},{:.2f}".format(*tr["clicks"]["tip"]),
+                   "--grasp", "{:.2f},{:.2f}".format(*tr["clicks"]["grasp"])])
+    assert rc == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert abs(doc["length"] - tr["length_tip_to_grasp"]) / tr["length_tip_to_grasp"] < 0.02
+    assert "millimetres" in captured.err
+    calib = StereoCalibration.from_opencv_yaml(tmp_path / "rig_mm.yaml", translation_unit="mm")
+    assert calib.baseline == pytest.approx(scene.calib.baseline, rel=1e-9)
+    big = StereoCalibration.from_extrinsics(scene.calib.left.K, scene.calib.left.D, scene.calib.right.K,
+                                            scene.calib.right.D, scene.calib.R, np.array([-60.0, 0, 0]),
+                                            scene.calib.left.size, translation_unit="auto")
+    assert big.baseline == pytest.approx(0.06)
+    with pytest.raises(InputError, match="translation_unit"):
+        StereoCalibration.from_extrinsics(scene.calib.left.K, scene.calib.left.D, scene.calib.right.K,
+                                          scene.calib.right.D, scene.calib.R, np.array([-60.0, 0, 0]),
+                                          scene.calib.left.size, translation_unit="m")
+
+
+def _cut_right_thread(scene, keep: float) -> np.ndarray:
+    """The right image with the thread beyond the first ``keep`` of its length painted out."""
+    uv = np.asarray(scene.truth["centreline_right"], float)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
+    gone = uv[s > keep * s[-1]]
+    mask = np.zeros(scene.right.shape[:2], np.uint8)
+    cv2.polylines(mask, [np.round(gone).astype(np.int32).reshape(-1, 1, 2)], False, 255,
+                  int(np.ceil(scene.truth["thread_width_px"] * 2 + 6)))
+    return cv2.inpaint(scene.right, mask, 5, cv2.INPAINT_TELEA)
+
+
+def test_right_tip_when_the_right_thread_is_shorter(scene_cache, params):
+    """The right mask breaks well before the left one's end (a glint, a fade): Eq. 9 compares the
+    two outlines over the arc both have, and the right tip is still found."""
+    scene = scene_cache.get("1x", 3)
+    tr = scene.truth
+    left = detect_left(scene.left, np.asarray(tr["clicks"]["tip"]), np.asarray(tr["clicks"]["grasp"]), params)
+    right = _cut_right_thread(scene, 0.15)
+    thread = ipdic.find_right_tip(right, left, scene.calib, params)
+    assert np.linalg.norm(thread.tip - np.asarray(tr["tip_right"])) < 4.0
+    assert thread.correlation >= params.ipdic.min_correlation
