@@ -16,10 +16,12 @@ camera 180 deg about x first, so the frame is already OpenCV's: x right, y down,
 checked by projecting the spline with K1 onto both images: it lies on the thread with no sign
 change, see ``--out``). Blender units count as metres (only relative errors are scored). The tip
 is the spline's first end (its first control point); the grasp the curve point at a seeded 30-70 %
-of the arc length; each click is 8-20 px off its target in a seeded random direction (redrawn
-while it lies nearer another stretch of the thread than the intended one). Scores: result or
-the error text; length error (tip-to-grasp 3D arc length against the truth's up to the grasp the
-click designates, ``synth.designated_grasp``), mean distance of the 3D curve to the true
+of the arc length; each click is 8-20 px off its target in a seeded random direction, redrawn
+while the nearest centreline point to it lies more than ``WINDOW_PX`` (40 px, twice the largest
+click error) of arc from the target (at a sharp bend or a crossing another stretch is nearer: such
+a click designates that stretch). Scores: result or the error text; length error (tip-to-grasp 3D
+arc length against the truth's up to the grasp the click designates, ``synth.designated_grasp``
+within ``WINDOW_PX`` of the target), mean distance of the 3D curve to the true
 centreline and the 3D grasp error, all in % of the true tip-to-grasp length.
 
 Real (``real/thread_*_seg/*_{left,right}_*_final.png``: rectified pairs, a red thread segmented
@@ -63,6 +65,7 @@ from suture_perception.synth import designated_grasp  # noqa: E402
 CLICK_PX = (8.0, 20.0)      # click error range
 GRASP_SHARE = (0.3, 0.7)    # grasp target: this share of the arc length from the tip
 WITHIN_PCT = 5.0            # "within 5 %" column
+WINDOW_PX = 2.0 * CLICK_PX[1]  # a click designates a centreline point within this arc (left px) of its target
 RIGHT_PX = 2.0              # real set: a right key point this close to the right centreline (and row)
 
 
@@ -97,7 +100,7 @@ def _click(rng, target: np.ndarray, uv: np.ndarray, index: int) -> np.ndarray:
         a = rng.uniform(0.0, 2.0 * np.pi)
         click = target + rng.uniform(*CLICK_PX) * np.array([np.cos(a), np.sin(a)])
         nearest = int(np.argmin(np.linalg.norm(uv - click, axis=1)))
-        if abs(s[nearest] - s[index]) <= 3.0 * CLICK_PX[1] and 2 <= click[0] <= 637 and 2 <= click[1] <= 477:
+        if abs(s[nearest] - s[index]) <= WINDOW_PX and 2 <= click[0] <= 637 and 2 <= click[1] <= 477:
             break
     return click
 
@@ -108,7 +111,7 @@ def _truth(rng, uv_l: np.ndarray, uv_r: np.ndarray, X: np.ndarray | None) -> dic
     tr = {"centreline_left": uv_l, "centreline_right": uv_r, "grasp_index": g,
           "tip_left": uv_l[0], "tip_right": uv_r[0], "centreline": X if X is not None else np.zeros((len(uv_l), 3))}
     tr["clicks"] = {"tip": _click(rng, uv_l[0], uv_l, 0), "grasp": _click(rng, uv_l[g], uv_l, g)}
-    tr["grasp_designated"] = designated_grasp(tr)
+    tr["grasp_designated"] = designated_grasp(tr, WINDOW_PX)
     return tr
 
 

@@ -23,6 +23,9 @@ suture_perception:
       min_blob_area: 12.0
       max_mask_share: 0.3
       hysteresis: 1.0
+      plain_hysteresis: 0.5
+      plain_margin: 3.0
+      plain_quantile: 0.99
       retry_hysteresis: 0.75
       rescue_hysteresis: 0.4
       rescue_min_ridge: 0.99
@@ -76,6 +79,7 @@ suture_perception:
       window_level_frac: 0.5
       tip_epipolar_px: 10.0
       corr_arc_px: 300.0
+      corr_min_arc_share: 0.1
       corr_samples: 64
       min_correlation: 0.8
       min_correlation_beyond: 0.95

@@ -414,6 +414,23 @@ def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
     return out
 
 
+def band_hysteresis(band_r: np.ndarray, t: float, b) -> float:
+    """The hysteresis of a band: ``b.hysteresis``, or lower down to ``b.plain_hysteresis`` where the
+    background is plain: ``plain_margin`` times the ``plain_quantile`` of the darkness of the band's
+    pixels under the threshold ``t`` (every other pixel of each axis), over ``t``. Texture and
+    noise put that level near the threshold (tissue, cloth: 0.26-0.66 t), and the hysteresis
+    stays; a flat grey or white background leaves it near 0 (0-0.17 t), and a thin thread whose
+    contrast fades along it (shading, a glint) stays one piece down to the lower level."""
+    if b.plain_hysteresis >= b.hysteresis:
+        return float(b.hysteresis)
+    sample = band_r[::2, ::2]
+    below = sample[sample < t]
+    if below.size == 0:
+        return float(b.hysteresis)
+    level = b.plain_margin * float(np.quantile(below, b.plain_quantile)) / t
+    return float(min(b.hysteresis, max(b.plain_hysteresis, level)))
+
+
 class TextureError(NotFoundError):
     """The mask at the clicks is texture (cloth weave, dark clutter), not a thread
     (``binarize.max_mask_share``); a larger RoI around the same clicks holds the same texture."""
@@ -568,7 +585,7 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
     s = int(params.contour.upsample)
     band_r = r.ratio(box)
     local = local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
-    q = hysteresis(np.divide(band_r, local, out=local), b.hysteresis)
+    q = hysteresis(np.divide(band_r, local, out=local), band_hysteresis(band_r, t, b))
     # upsampled pixels between band pixels that are all below the threshold stay background:
     # upsample and clean only the bounding box of the pixels above it (plus two pixels)
     bh, bw = q.shape

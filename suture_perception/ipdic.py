@@ -505,41 +505,46 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     The epipolar curve is walked over the depths of ``geometry.search_stages``, stage by stage:
     the next stage only when nothing in the last one matches (``_right_tip_along``).
 
-    Raises ``NotFoundError`` (of the first stage that searched the right image; that the curve misses it only when no stage does) when no candidate along the epipolar curve
+    Raises ``NotFoundError`` (of the first search of the right image; that the curve misses the
+    image only when no stage reaches it) when no candidate along the epipolar curve
     correlates with the left thread by at least ``ipdic.min_correlation`` in the working volume,
     ``ipdic.min_correlation_beyond`` in the later stages.
     """
     geometry = geometry or stereo_geometry(calib, params.ipdic)
     source = ImageDarkness(right, params)
     outside, failure = None, None  # the curve outside the right image; the first search that failed
-    for stage, ranges in enumerate(geometry.search_stages()):
-        paths = []
-        for depths in ranges:
+    # windows where the curve passes the left threshold's darkness first; a fainter crossing
+    # (``ipdic.window_level_frac``) only when none of those matches (texture would take the windows)
+    for frac in dict.fromkeys((1.0, min(1.0, params.ipdic.window_level_frac))):
+        for stage, ranges in enumerate(geometry.search_stages()):
+            paths = []
+            for depths in ranges:
+                try:
+                    paths.append(epipolar_path(calib, left.tip, depths))
+                except NotFoundError as exc:  # this stretch of the curve lies outside the right image
+                    outside = outside or exc
+            # beyond the working volume a match must be surer: it is where a thread is not expected
+            least = params.ipdic.min_correlation if stage == 0 else params.ipdic.min_correlation_beyond
             try:
-                paths.append(epipolar_path(calib, left.tip, depths))
-            except NotFoundError as exc:  # this stretch of the curve lies outside the right image
-                outside = outside or exc
-        # beyond the working volume a match must be surer: it is where a thread is not expected
-        least = params.ipdic.min_correlation if stage == 0 else params.ipdic.min_correlation_beyond
-        try:
-            if paths:
-                return _right_tip_along(paths, source, left, calib, params, least)
-        except NotFoundError as exc:
-            failure = failure or exc
+                if paths:
+                    return _right_tip_along(paths, source, left, calib, params, least, frac)
+            except NotFoundError as exc:
+                failure = failure or exc
     raise failure or outside
 
 
 def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib: StereoCalibration, params,
-                     min_correlation: float) -> RightThread:
+                     min_correlation: float, level_frac: float = 1.0) -> RightThread:
     """``find_right_tip`` along the stretches ``paths`` of the epipolar curve (original right pixels),
-    the best candidate of Eq. 9 at least ``min_correlation``.
+    the best candidate of Eq. 9 at least ``min_correlation``; windows where the curve passes
+    ``level_frac`` times the left threshold's darkness.
 
     The sliding windows are taken in order along the curve, at most ``ipdic.max_windows`` of them
     (a thread gives one to six; texture crossing the curve gives dozens, each costing a pass over
     the image); a window inside a band already traced reuses it.
     """
     ip = params.ipdic
-    level = (ip.window_level_frac * float(left.band.threshold) if left.band is not None
+    level = (level_frac * float(left.band.threshold) if left.band is not None
              else float(params.binarize.min_contrast))
     # at most max_windows: more means texture along the curve, and each window costs a pass
     centres = np.vstack([_window_centres(p, source, level, ip.tip_epipolar_px, ip.search_step_px)
@@ -594,8 +599,9 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                 if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                     continue
                 # Eq. 9 over the same arc on both sides: a right outline shorter than the left one
-                # (its mask broke further along) is compared over the arc it has
-                arc = min(left_arc, 0.45 * ccic_mod.closed_length(closed))
+                # (its mask broke further along) is compared over the arc it has, down to
+                # corr_min_arc_share of the left's (a short blob does not match over a few px)
+                arc = max(min(left_arc, 0.45 * ccic_mod.closed_length(closed)), ip.corr_min_arc_share * left_arc)
                 cor = pearson(contour_signature(closed, arc, ip.corr_samples), sig_left(arc))
                 scores.append((tip.copy(), cor))
                 if best is None or cor > best[0]:

@@ -66,6 +66,14 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                "tip click's box (coarse stage) is texture, not a thread: no thread there.", 0.01, 1.0),
         "hysteresis": Spec(float, "Mask pixels down to this fraction of the local threshold are kept when joined "
                            "to pixels above it (1 = no hysteresis).", 0.1, 1.0),
+        "plain_hysteresis": Spec(float, "On a plain background the hysteresis drops to as low as this (1 = never): "
+                                        "to plain_margin times the noise_quantile of the darkness of the band's "
+                                        "pixels under the threshold, over the threshold (texture keeps it high; a "
+                                        "faint thin thread on flat grey or white stays joined).", 0.1, 1.0),
+        "plain_margin": Spec(float, "plain_hysteresis: the kept level is at least this many times the background's "
+                                    "darkness quantile.", 1.0, 100.0),
+        "plain_quantile": Spec(float, "plain_hysteresis: the quantile of the darkness of the band's pixels under the "
+                                      "threshold taken as the background's level.", 0.5, 1.0),
         "retry_hysteresis": Spec(float, "hysteresis of the second pass (thread found misses the grasp click).",
                                  0.1, 1.0),
         "rescue_hysteresis": Spec(float, "hysteresis of a third pass when neither pass reaches the grasp click "
@@ -165,14 +173,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                1.0, 2048.0),
         "max_windows": Spec(int, "Right tip: at most this many sliding windows, in order along the epipolar "
                             "curve (a thread gives 1-6; texture crossing it dozens).", 1, 1000),
-        "window_level_frac": Spec(float, "Right tip: a sliding window goes where the epipolar curve passes darkness "
-                                         "of at least this share of the left threshold (a thin thread's peak "
+        "window_level_frac": Spec(float, "Right tip, when nothing matches at the left threshold: a sliding window "
+                                         "goes where the epipolar curve passes darkness of this share of it (a thin thread's peak "
                                          "darkness depends on its sub-pixel phase and fades at its end; the right "
                                          "view may be fainter). Each window is binarised on its own.", 0.05, 2.0),
         "tip_epipolar_px": Spec(float, "Right tip: candidate tips farther than this from the epipolar curve are "
                                        "rejected (px).", 0.5, 500.0),
         "corr_arc_px": Spec(float, "Eq. 9: contour arc length on each side of the tip compared (left px).",
                             10.0, 5000.0),
+        "corr_min_arc_share": Spec(float, "Eq. 9: a right outline shorter than the left one is compared over the arc "
+                                          "both have, but over at least this share of the left's arc.", 0.05, 1.0),
         "corr_samples": Spec(int, "Eq. 9: points per side of the arc-length-resampled contour signature.", 4, 2000),
         "min_correlation": Spec(float, "Eq. 9: reject the best right candidate below this correlation.", -1.0, 1.0),
         "min_correlation_beyond": Spec(float, "Eq. 9: the same beyond the working volume (vp_depth_min..max), "

@@ -8,7 +8,7 @@ import pytest
 from left_scene import arc, centreline_distance, render
 from suture_perception import binarize as binarize_module
 from suture_perception import detect as detect_module
-from suture_perception.binarize import (binarize, choose_channel, clean_mask, darkness, darkness_image, gray_channel,
+from suture_perception.binarize import (band_hysteresis, binarize, choose_channel, clean_mask, darkness, darkness_image, gray_channel,
                                         noise_contrast, remove_black_level, threshold_level, well_composed)
 from suture_perception.detect import detect
 from suture_perception.errors import NotFoundError
@@ -359,6 +359,26 @@ def test_retry_hysteresis_joins_a_thread_cut_by_a_low_contrast_stretch(params):
     tip, grasp = (60, 80), (300, 120)
     s = params.contour.upsample
     row = lambda band: band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
-    assert not row(binarize(img, params, tip, grasp)).all()     # the first pass: cut
-    retry = params.replace(binarize__hysteresis=params.binarize.retry_hysteresis)
+    textured = params.replace(binarize__plain_hysteresis=1.0)  # as on texture: no plain-background hysteresis
+    assert not row(binarize(img, textured, tip, grasp)).all()     # the first pass: cut
+    retry = textured.replace(binarize__hysteresis=params.binarize.retry_hysteresis)
     assert row(binarize(img, retry, tip, grasp)).all()          # with hysteresis: continuous
+
+
+def test_plain_background_hysteresis_follows_texture(params):
+    """On a plain background the first pass already joins a thread across a low-contrast stretch
+    (binarize.plain_hysteresis); on texture whose darkness reaches a third of the threshold it
+    does not (the hysteresis would join the texture)."""
+    img = np.full((200, 400, 3), 200, np.uint8)
+    img[99:102, 50:350] = 40
+    img[99:102, 180:220] = 100
+    tip, grasp = (60, 80), (300, 120)
+    s = params.contour.upsample
+    row = lambda band: band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
+    assert row(binarize(img, params, tip, grasp)).all()
+    rng = np.random.default_rng(0)
+    spots = cv2.GaussianBlur(rng.normal(0.0, 60.0, (200, 400)).astype(np.float32), (0, 0), 1.5)
+    tex = np.clip(img.astype(np.float32) + spots[..., None], 0, 255).astype(np.uint8)
+    tex[99:102, 50:350] = img[99:102, 50:350]
+    band = binarize(tex, params, tip, grasp)
+    assert band_hysteresis(band.darkness, band.threshold, params.binarize) > 0.9

@@ -260,11 +260,16 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
     faded = (bg + 0.6 * (right.astype(float) - bg)).clip(0, 255).astype(np.uint8)
     right[stretch > 0] = faded[stretch > 0]
     clicks = (uvl[0] + [25.0, -20.0], uvl[int(0.7 * n)] + [10.0, 12.0])
-    once = detect(left, *clicks, params.replace(ipdic__retry_outline_ratio=0.0), right=right, calib=calib)
-    res = detect(left, *clicks, params, right=right, calib=calib)
+    # the background is plain enough for binarize.plain_hysteresis to join the fade in one pass:
+    # without it (as on texture) the retry is what joins it
+    textured = params.replace(binarize__plain_hysteresis=1.0)
+    once = detect(left, *clicks, textured.replace(ipdic__retry_outline_ratio=0.0), right=right, calib=calib)
+    res = detect(left, *clicks, textured, right=right, calib=calib)
     whole = closed_length(res.left.contour)
     assert closed_length(once.right_thread.contour) < 0.5 * whole
     assert closed_length(res.right_thread.contour) > 0.9 * whole
+    plain = detect(left, *clicks, params.replace(ipdic__retry_outline_ratio=0.0), right=right, calib=calib)
+    assert closed_length(plain.right_thread.contour) > 0.9 * whole
     ok = np.all(np.isfinite(res.keypoints_right), axis=1)
     assert ok.all() and cKDTree(uvr).query(res.keypoints_right)[0].max() < 1.5
 
