@@ -23,7 +23,7 @@ suture_perception:
       min_blob_area: 12.0
       max_mask_share: 0.3
       hysteresis: 1.0
-      plain_hysteresis: 0.5
+      plain_hysteresis: 0.6
       plain_margin: 3.0
       plain_quantile: 0.99
       retry_hysteresis: 0.75

@@ -371,12 +371,27 @@ def noise_contrast(image: np.ndarray, tip_click, params) -> float:
     return contrast_peak(d.diff.astype(np.float32), params.binarize.peak_pixels) / noise
 
 
+def plain_min_peak(box_r: np.ndarray, params) -> float:
+    """The contrast a thread needs near the tip click: ``min_peak``, or on a plain background
+    less, down to ``min_contrast``: ``plain_margin`` times the ``plain_quantile`` of the box's
+    darkness ``box_r`` (thread included: a thread covers about a hundredth of its box), when
+    ``plain_hysteresis`` < 1 (the plain-background rules are on). A faint thin thread on flat
+    grey (0.14 of relative darkness, the background's 99th percentile 0.01) is found; on tissue
+    or cloth that level is above ``min_peak``, which stays."""
+    if params.plain_hysteresis >= 1.0:
+        return float(params.min_peak)
+    level = params.plain_margin * float(np.quantile(box_r[::2, ::2], params.plain_quantile))
+    return float(max(params.min_contrast, min(params.min_peak, level)))
+
+
 def threshold_level(r: ImageDarkness, box: tuple[int, int, int, int], params) -> tuple[float, float]:
     """(``t`` = ``max(min_contrast, threshold_frac * peak)``, floor ``max(min_contrast, floor_frac * peak)``),
     ``peak`` the ``contrast_peak`` of ``r`` in the box."""
-    peak = contrast_peak(r.ratio(box), params.peak_pixels)
-    if peak < params.min_peak:
-        raise NotFoundError(f"nothing near the tip click is darker than its surroundings by {params.min_peak:.0%}")
+    box_r = r.ratio(box)
+    peak = contrast_peak(box_r, params.peak_pixels)
+    least = plain_min_peak(box_r, params)
+    if peak < least:
+        raise NotFoundError(f"nothing near the tip click is darker than its surroundings by {least:.0%}")
     return (max(params.min_contrast, params.threshold_frac * peak),
             max(params.min_contrast, params.floor_frac * peak))
 

@@ -66,7 +66,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                "tip click's box (coarse stage) is texture, not a thread: no thread there.", 0.01, 1.0),
         "hysteresis": Spec(float, "Mask pixels down to this fraction of the local threshold are kept when joined "
                            "to pixels above it (1 = no hysteresis).", 0.1, 1.0),
-        "plain_hysteresis": Spec(float, "On a plain background the hysteresis drops to as low as this (1 = never): "
+        "plain_hysteresis": Spec(float, "On a plain background the hysteresis drops to as low as this (1 = never; also "
+                                        "lets min_peak drop there, see binarize.plain_min_peak): "
                                         "to plain_margin times the noise_quantile of the darkness of the band's "
                                         "pixels under the threshold, over the threshold (texture keeps it high; a "
                                         "faint thin thread on flat grey or white stays joined).", 0.1, 1.0),

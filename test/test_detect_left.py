@@ -127,8 +127,8 @@ def test_noise_is_no_hazy_thread_but_a_hazy_mono_thread_is_found(params):
     curve = arc()
     hazy = cv2.convertScaleAbs(cv2.cvtColor(render(curve, seed=5), cv2.COLOR_BGR2GRAY), alpha=0.3, beta=120)
     tip, grasp = curve[0] + [20.0, 20.0], _normal_click(curve, 900, 30.0)
-    with pytest.raises(NotFoundError):
-        detect(hazy, tip, grasp, params.replace(binarize__haze_percentile=0.0))
+    with pytest.raises(NotFoundError):  # without the haze repeat (and the plain-background rules)
+        detect(hazy, tip, grasp, params.replace(binarize__haze_percentile=0.0, binarize__plain_hysteresis=1.0))
     res = detect(hazy, tip, grasp, params)
     assert np.linalg.norm(res.left.tip - curve[0]) < 3.0
     assert centreline_distance(res.left.keypoints, curve).mean() < 1.0

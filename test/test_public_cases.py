@@ -11,7 +11,7 @@ import pytest
 
 from suture_perception import cli, ipdic
 from suture_perception.calibration import StereoCalibration, resolve_translation_unit
-from suture_perception.detect import detect_left
+from suture_perception.detect import detect, detect_left
 from suture_perception.errors import InputError
 from suture_perception.params import load_params
 
@@ -89,3 +89,44 @@ def test_right_tip_when_the_right_thread_is_shorter(scene_cache, params):
     thread = ipdic.find_right_tip(right, left, scene.calib, params)
     assert np.linalg.norm(thread.tip - np.asarray(tr["tip_right"])) < 4.0
     assert thread.correlation >= params.ipdic.min_correlation
+
+
+def _flat_grey_scene(baseline: float, faint: float):
+    """A UCSD-like simulated pair: 640x480 pinhole cameras (f 889 px, R = I), a thin (1.6 px)
+    grey thread 12 m away (``baseline`` m apart: 12 / baseline baselines) on flat grey, its
+    middle third ``faint`` times as dark as the rest. Returns calib, 3D centreline, left, right."""
+    K = np.array([[888.9, 0.0, 320.0], [0.0, 888.9, 240.0], [0.0, 0.0, 1.0]])
+    calib = StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3),
+                                              np.array([-baseline, 0.0, 0.0]), (640, 480))
+    s = np.linspace(0.0, 1.0, 3000)
+    X = np.column_stack([-2.0 + 3.5 * s + 0.5 * np.sin(3.0 * np.pi * s), -1.5 + 3.0 * s, 12.0 + 1.5 * s])
+    images = []
+    for uv, seed in zip(calib.project(X), (0, 1)):
+        rng = np.random.default_rng(seed)
+        img = np.full((480, 640, 3), 206.0, np.float32) + rng.normal(0.0, 0.8, (480, 640, 1)).astype(np.float32)
+        canvas = np.zeros((480 * 4, 640 * 4), np.float32)
+        depth = np.where((s > 0.35) & (s < 0.65), faint, 1.0)
+        for a in range(0, len(uv) - 10, 10):  # darkness per stretch
+            pts = np.round(((uv[a:a + 11] + 0.5) * 4 - 0.5) * 16).astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(canvas, [pts], False, float(depth[a]), 6, cv2.LINE_AA, shift=4)
+        m = cv2.resize(canvas, (640, 480), interpolation=cv2.INTER_AREA)
+        images.append(np.clip(img * (1.0 - 0.4 * m[..., None]), 0, 255).astype(np.uint8))
+    return calib, X, images[0], images[1]
+
+
+@pytest.mark.parametrize("faint", [0.5, 1.0])
+def test_thin_faint_thread_on_flat_grey_far_from_a_small_rig(params, faint):
+    """The UCSD simulated set's case: a 1.6 px thread 80 baselines away (far beyond the working
+    volume), its middle third at half its contrast (or not faded), clicks 14 px off obliquely:
+    found whole (binarize.plain_hysteresis), matched beyond the working volume (Eq. 9 over the
+    common arc, V^C around the tip's depth), length within 5 %."""
+    calib, X, left, right = _flat_grey_scene(0.15, faint)
+    uv = calib.project(X)[0]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
+    g = int(np.searchsorted(s, 0.8 * s[-1]))
+    tip_click = uv[0] + 14.0 * np.array([np.cos(2.0), np.sin(2.0)])
+    grasp_click = uv[g] + 14.0 * np.array([np.cos(-1.2), np.sin(-1.2)])
+    res = detect(left, tip_click, grasp_click, params, right=right, calib=calib)
+    assert np.linalg.norm(res.left.tip - uv[0]) < 3.0
+    near = int(np.argmin(np.linalg.norm(uv - res.left.grasp, axis=1)))  # the grasp's foot on the truth
+    assert abs(res.length - s[near]) / s[near] < 0.05
