@@ -371,6 +371,12 @@ def noise_contrast(image: np.ndarray, tip_click, params) -> float:
     return contrast_peak(d.diff.astype(np.float32), params.binarize.peak_pixels) / noise
 
 
+def _quantile(values: np.ndarray, q: float) -> float:
+    """The ``q`` quantile of a 1-D array (lower value; a partition, ~50x faster than ``np.quantile``)."""
+    k = int(q * (values.size - 1))
+    return float(np.partition(values, k)[k])
+
+
 def plain_min_peak(box_r: np.ndarray, params) -> float:
     """The contrast a thread needs near the tip click: ``min_peak``, or on a plain background
     less, down to ``min_contrast``: ``plain_margin`` times the ``plain_quantile`` of the box's
@@ -380,7 +386,7 @@ def plain_min_peak(box_r: np.ndarray, params) -> float:
     or cloth that level is above ``min_peak``, which stays."""
     if params.plain_hysteresis >= 1.0:
         return float(params.min_peak)
-    level = params.plain_margin * float(np.quantile(box_r[::2, ::2], params.plain_quantile))
+    level = params.plain_margin * _quantile(box_r[::2, ::2].ravel(), params.plain_quantile)
     return float(max(params.min_contrast, min(params.min_peak, level)))
 
 
@@ -432,17 +438,17 @@ def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
 def band_hysteresis(band_r: np.ndarray, t: float, b) -> float:
     """The hysteresis of a band: ``b.hysteresis``, or lower down to ``b.plain_hysteresis`` where the
     background is plain: ``plain_margin`` times the ``plain_quantile`` of the darkness of the band's
-    pixels under the threshold ``t`` (every other pixel of each axis), over ``t``. Texture and
+    pixels under the threshold ``t`` (every fourth pixel of each axis), over ``t``. Texture and
     noise put that level near the threshold (tissue, cloth: 0.26-0.66 t), and the hysteresis
     stays; a flat grey or white background leaves it near 0 (0-0.17 t), and a thin thread whose
     contrast fades along it (shading, a glint) stays one piece down to the lower level."""
     if b.plain_hysteresis >= b.hysteresis:
         return float(b.hysteresis)
-    sample = band_r[::2, ::2]
+    sample = band_r[::4, ::4]
     below = sample[sample < t]
     if below.size == 0:
         return float(b.hysteresis)
-    level = b.plain_margin * float(np.quantile(below, b.plain_quantile)) / t
+    level = b.plain_margin * _quantile(below, b.plain_quantile) / t
     return float(min(b.hysteresis, max(b.plain_hysteresis, level)))
 
 
