@@ -24,6 +24,7 @@ suture_perception:
       max_mask_share: 0.3
       hysteresis: 1.0
       plain_hysteresis: 0.6
+      plain_level: 0.2
       plain_margin: 3.0
       plain_quantile: 0.99
       retry_hysteresis: 0.75

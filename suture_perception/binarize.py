@@ -436,20 +436,20 @@ def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
 
 
 def band_hysteresis(band_r: np.ndarray, t: float, b) -> float:
-    """The hysteresis of a band: ``b.hysteresis``, or lower down to ``b.plain_hysteresis`` where the
-    background is plain: ``plain_margin`` times the ``plain_quantile`` of the darkness of the band's
-    pixels under the threshold ``t`` (every fourth pixel of each axis), over ``t``. Texture and
-    noise put that level near the threshold (tissue, cloth: 0.26-0.66 t), and the hysteresis
-    stays; a flat grey or white background leaves it near 0 (0-0.17 t), and a thin thread whose
-    contrast fades along it (shading, a glint) stays one piece down to the lower level."""
+    """The hysteresis of a band: ``b.hysteresis``, or ``b.plain_hysteresis`` where the background
+    is plain: the ``plain_quantile`` of the darkness of the band's pixels under the threshold ``t``
+    (every fourth pixel of each axis) is under ``plain_level`` times ``t``. Texture and noise put
+    that quantile near the threshold (tissue, cloth: 0.26-0.66 t), and the hysteresis stays (it
+    would join texture and widen the mask); a flat grey or white background leaves it near 0
+    (0-0.17 t), and a thin thread whose contrast fades along it (shading, a glint) stays one
+    piece down to the lower level."""
     if b.plain_hysteresis >= b.hysteresis:
         return float(b.hysteresis)
     sample = band_r[::4, ::4]
     below = sample[sample < t]
-    if below.size == 0:
+    if below.size == 0 or _quantile(below, b.plain_quantile) >= b.plain_level * t:
         return float(b.hysteresis)
-    level = b.plain_margin * _quantile(below, b.plain_quantile) / t
-    return float(min(b.hysteresis, max(b.plain_hysteresis, level)))
+    return float(b.plain_hysteresis)
 
 
 class TextureError(NotFoundError):

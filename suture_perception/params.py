@@ -66,15 +66,15 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                "tip click's box (coarse stage) is texture, not a thread: no thread there.", 0.01, 1.0),
         "hysteresis": Spec(float, "Mask pixels down to this fraction of the local threshold are kept when joined "
                            "to pixels above it (1 = no hysteresis).", 0.1, 1.0),
-        "plain_hysteresis": Spec(float, "On a plain background the hysteresis drops to as low as this (1 = never; also "
-                                        "lets min_peak drop there, see binarize.plain_min_peak): "
-                                        "to plain_margin times the noise_quantile of the darkness of the band's "
-                                        "pixels under the threshold, over the threshold (texture keeps it high; a "
-                                        "faint thin thread on flat grey or white stays joined).", 0.1, 1.0),
-        "plain_margin": Spec(float, "plain_hysteresis: the kept level is at least this many times the background's "
-                                    "darkness quantile.", 1.0, 100.0),
-        "plain_quantile": Spec(float, "plain_hysteresis: the quantile of the darkness of the band's pixels under the "
-                                      "threshold taken as the background's level.", 0.5, 1.0),
+        "plain_hysteresis": Spec(float, "Hysteresis of a band on a plain background (1 = never; also lets min_peak "
+                                        "drop, binarize.plain_min_peak): a faint stretch of a thin thread on flat "
+                                        "grey or white stays joined.", 0.1, 1.0),
+        "plain_level": Spec(float, "plain_hysteresis: a background is plain when the plain_quantile of the darkness "
+                                   "of the band's pixels under the threshold is below this share of it.", 0.0, 1.0),
+        "plain_margin": Spec(float, "plain_min_peak: on a plain background a thread needs this many times the tip "
+                                    "box's plain_quantile of darkness (at least min_contrast).", 1.0, 100.0),
+        "plain_quantile": Spec(float, "plain_hysteresis / plain_min_peak: the quantile of the darkness taken as the "
+                                      "background's level.", 0.5, 1.0),
         "retry_hysteresis": Spec(float, "hysteresis of the second pass (thread found misses the grasp click).",
                                  0.1, 1.0),
         "rescue_hysteresis": Spec(float, "hysteresis of a third pass when neither pass reaches the grasp click "

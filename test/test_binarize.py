@@ -381,4 +381,4 @@ def test_plain_background_hysteresis_follows_texture(params):
     tex = np.clip(img.astype(np.float32) + spots[..., None], 0, 255).astype(np.uint8)
     tex[99:102, 50:350] = img[99:102, 50:350]
     band = binarize(tex, params, tip, grasp)
-    assert band_hysteresis(band.darkness, band.threshold, params.binarize) > 0.9
+    assert band_hysteresis(band.darkness, band.threshold, params.binarize) == params.binarize.hysteresis
