@@ -80,7 +80,7 @@ suture_perception:
       window_level_frac: 0.5
       tip_epipolar_px: 10.0
       corr_arc_px: 300.0
-      corr_min_arc_share: 0.1
+      corr_min_arc_share: 0.3
       corr_samples: 64
       min_correlation: 0.8
       min_correlation_beyond: 0.95
