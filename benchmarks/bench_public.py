@@ -32,8 +32,8 @@ leaves the frame), the grasp the centreline point at a seeded 30-70 % of its len
 px off as above. Score: result, and whether every right key point lies within 2 px of the right
 thread's centreline (traced the same way) and within 2 px of its left key point's row.
 
-Prints a line per scene as it runs (with the error text of each refusal), then a Markdown table
-per set. ``--out`` writes an overlay PNG per scene: truth / traced centreline green, clicks
+Prints a line per scene as it runs (with the error text of each refusal, and of a result whose
+self-check, ``verify``, failed: the CLI reports those as not found), then a Markdown table per set. ``--out`` writes an overlay PNG per scene: truth / traced centreline green, clicks
 yellow, the detection's key points red (left) and blue (right).
 """
 from __future__ import annotations
@@ -265,11 +265,18 @@ def run_set(cases, params, simulated: bool, out: Path | None) -> list[dict]:
             res = detect(case.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=case.right,
                          calib=case.calib)
             row.update(ok=True, **score(case, res, simulated))
+            verdict = getattr(res, "verdict", None)  # the self-check (verify): a failed one is a refusal
+            row["checked"] = verdict is None or verdict.ok
+            if not row["checked"]:
+                row["check_error"] = verdict.reason()
         except SuturePerceptionError as exc:
             res, row["error"] = None, str(exc)
         if out is not None:
             overlay(case, res, out / f"{case.name}.png")
-        print(f"  {case.name:14s} " + (_row_text(row) if row["ok"] else f"REFUSED: {row['error']}"), flush=True)
+        text = _row_text(row) if row["ok"] else f"REFUSED: {row['error']}"
+        if row["ok"] and not row["checked"]:
+            text += f"  [self-check failed: {row['check_error']}]"
+        print(f"  {case.name:14s} {text}", flush=True)
         rows.append(row)
     return rows
 
@@ -289,8 +296,12 @@ def _stat(rows, key, fn) -> str:
 
 def report(title: str, rows: list[dict], simulated: bool) -> str:
     n, ok = len(rows), [r for r in rows if r["ok"]]
-    lines = [f"### {title}", "", f"result: {len(ok)} of {n}"]
+    checked = [r for r in ok if r["checked"]]
+    lines = [f"### {title}", "", f"result: {len(ok)} of {n} (passing the self-check: {len(checked)}; the "
+             "metrics below are over every result)"]
     if simulated:
+        lines.append(f"length error over the self-checked results: median {_stat(checked, 'len_pct', np.median)} %, "
+                     f"mean {_stat(checked, 'len_pct', np.mean)} %, max {_stat(checked, 'len_pct', np.max)} %")
         lines += ["", "| metric (% of the true tip-to-grasp length) | median | mean | max | within 5 % |",
                   "|---|---|---|---|---|"]
         for key, label in (("len_pct", "length error"), ("c3d_pct", "3D centreline mean distance"),
@@ -300,7 +311,8 @@ def report(title: str, rows: list[dict], simulated: bool) -> str:
                          f"{_stat(rows, key, np.max)} | {within} of {n} |")
     else:
         lines.append(f"every right key point within {RIGHT_PX:g} px of the right centreline (and row): "
-                     f"{sum(r.get('right_ok', False) for r in rows)} of {n}")
+                     f"{sum(r.get('right_ok', False) for r in rows)} of {n} "
+                     f"(of those passing the self-check: {sum(r.get('right_ok', False) for r in checked)})")
     errors: dict[str, int] = {}
     for r in rows:
         if not r["ok"]:

@@ -1,7 +1,8 @@
 # Every algorithm parameter of suture_perception, with its default value.
 # Schema (types, ranges, descriptions): suture_perception/params.py.
 # Loadable as a ROS 2 parameter file: ros2 run ... --ros-args --params-file this.yaml
-suture_perception:
+# Keyed /** so that it applies to the node under any name and namespace (-r __ns:=/stereo, launch namespace).
+/**:
   ros__parameters:
     binarize:
       channel: auto
@@ -56,6 +57,9 @@ suture_perception:
       max_width_ratio: 2.5
       on_edge_direction: tangent
       profile_refine: true
+      bridge_widths: 4.0
+      bridge_angle: 30.0
+      bridge_end_angle: 120.0
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4
@@ -96,6 +100,35 @@ suture_perception:
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
+      pose_z: towards_camera
+    verify:
+      min_confidence: 0.7
+      mask_level: 0.4
+      tolerance_px: 1.5
+      end_widths: 4.0
+      bend_arc_mm: 1.5
+      patch_widths: 4.0
+      patch_search_mm: 4.0
+      right_on_thread_fail: 0.8
+      right_on_thread_pass: 1.0
+      right_distance_fail: 0.8
+      right_distance_pass: 0.2
+      left_on_thread_fail: 0.9
+      left_on_thread_pass: 1.0
+      grasp_end_fail: 0.0
+      grasp_end_pass: 1.0
+      depth_interpolated_fail: 0.95
+      depth_interpolated_pass: 0.75
+      tip_correlation_fail: 0.8
+      tip_correlation_pass: 0.9
+      bend_fail: 170.0
+      bend_pass: 130.0
+      grasp_depth_fail: 500.0
+      grasp_depth_pass: 250.0
+      grasp_patch_fail: 2.0
+      grasp_patch_pass: 1.0
+      grasp_click_fail: 6.0
+      grasp_click_pass: 2.0
     calibration:
       translation_unit: auto
     node:
@@ -113,3 +146,6 @@ suture_perception:
       left_camera_info_url: ""
       right_camera_info_url: ""
       diagnostics_period: 1.0
+      input_rectified: false
+      image_transport: raw
+      output_durability: volatile

@@ -1,7 +1,7 @@
 """All algorithm parameters in one place.
 
 This module holds the *schema* (name, type, valid range, description); the default
-*values* live only in ``config/params.yaml`` (ROS 2 ``suture_perception: ros__parameters:``
+*values* live only in ``config/params.yaml`` (ROS 2 ``/**: ros__parameters:``
 format, one nested mapping per section). ``load_params()`` reads that file, checks
 every value against the schema and returns a frozen ``Params`` tree. The node declares
 every entry of ``SCHEMA`` as a ROS parameter (dotted names, e.g. ``ccic.eta_1``).
@@ -125,6 +125,14 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "on_edge_direction": Spec(str, "Alg. 4 line: from the last key point (paper) or the local contour tangent.",
                                   choices=("paper", "tangent")),
         "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
+        "bridge_widths": Spec(float, "Follow the thread across a gap of its mask (glint, lint, occlusion): two piece "
+                                     "ends facing each other at most this many thread widths apart are joined (0 = off).",
+                              0.0, 20.0),
+        "bridge_angle": Spec(float, "Gap bridging: each end's axis within this of the direction to the other (deg).",
+                             0.0, 90.0),
+        "bridge_end_angle": Spec(float, "Gap bridging: a piece ends where its outline turns by at least this over "
+                                        "two ccic.eta_1 chords (deg; an end cap turns ~180, a bend far less).",
+                                 60.0, 180.0),
     },
     "ipdic": {
         # vp_*: the virtual point set V^C of Section III-C (virtual_points.py)
@@ -209,6 +217,57 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
                                         0.0, 100.0),
         "sample_spacing_m": Spec(float, "Spacing of the published 3D curve samples (m).", 1e-5, 0.05),
+        "pose_z": Spec(str, "z axis of the tip, grasp and path poses (x is along the thread, tip to grasp): "
+                       "towards_camera (the reversed viewing ray) or into_scene (along the viewing ray, a "
+                       "gripper's approach axis; y reversed too).", choices=("towards_camera", "into_scene")),
+    },
+    "verify": {
+        # the self-check of a stereo result (verify.py): every check's value maps to a score, 0 at
+        # its *_fail level and 1 at its *_pass level (equal levels: the check is off); confidence =
+        # the least score; levels chosen with benchmarks/bench_verify.py (docs/verification.md)
+        "min_confidence": Spec(float, "A stereo result is published only when every check scores at least this "
+                               "(else: ok false, 'low confidence', no grasp pose); 0 = publish everything.",
+                               0.0, 1.0),
+        "mask_level": Spec(float, "Independent thread mask of each image: relative darkness above this fraction "
+                           "of the left thread's contrast at the tip click.", 0.01, 1.0),
+        "tolerance_px": Spec(float, "A projected curve sample is on the thread when the mask is within half a "
+                             "thread width plus this (px).", 0.0, 20.0),
+        "end_widths": Spec(float, "Grasp end check: the thread goes on when the mask is found between one and "
+                           "this many widths beyond the grasp.", 1.5, 20.0),
+        "bend_arc_mm": Spec(float, "Bend check: the turn of the 3D curve is measured between chords of this "
+                            "arc length (mm).", 0.1, 50.0),
+        "patch_widths": Spec(float, "Grasp patch check: half side of the left darkness patch around the grasp, in "
+                             "thread widths (at least 8 px).", 1.0, 50.0),
+        "patch_search_mm": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
+                                "this far (mm) in depth on either side of the grasp.", 0.5, 100.0),
+        "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
+                                     "thread scoring 0.", 0.0, 1.0),
+        "right_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
+        "right_distance_fail": Spec(float, "Mean distance of that projection to the right thread (widths) "
+                                    "scoring 0.", 0.0, 100.0),
+        "right_distance_pass": Spec(float, "The same distance scoring 1 (a sure pass).", 0.0, 100.0),
+        "left_on_thread_fail": Spec(float, "Share of the curve projected into the left image on the left thread "
+                                    "scoring 0.", 0.0, 1.0),
+        "left_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
+        "grasp_end_fail": Spec(float, "Right grasp at a broken end of the right thread (value 0) or not (1): "
+                               "the value scoring 0.", 0.0, 1.0),
+        "grasp_end_pass": Spec(float, "The value scoring 1 (a sure pass).", 0.0, 1.0),
+        "depth_interpolated_fail": Spec(float, "Share of key points with an interpolated depth scoring 0.",
+                                        0.0, 1.0),
+        "depth_interpolated_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
+        "tip_correlation_fail": Spec(float, "Eq. 9 correlation of the right tip scoring 0.", -1.0, 1.0),
+        "tip_correlation_pass": Spec(float, "The same correlation scoring 1 (a sure pass).", -1.0, 1.0),
+        "bend_fail": Spec(float, "Sharpest turn of the 3D curve (deg over bend_arc_mm) scoring 0.", 0.0, 180.0),
+        "bend_pass": Spec(float, "The same turn scoring 1 (a sure pass).", 0.0, 180.0),
+        "grasp_depth_fail": Spec(float, "Depth uncertainty of the grasp (mm; thread along the epipolar line) "
+                                 "scoring 0.", 0.0, 1000.0),
+        "grasp_depth_pass": Spec(float, "The same uncertainty scoring 1 (a sure pass).", 0.0, 1000.0),
+        "grasp_patch_fail": Spec(float, "Depth change to the best match of the grasp patch (mm) scoring 0.",
+                                 0.0, 1000.0),
+        "grasp_patch_pass": Spec(float, "The same depth change scoring 1 (a sure pass).", 0.0, 1000.0),
+        "grasp_click_fail": Spec(float, "How much farther the left grasp is from the grasp click than the left "
+                                 "outline is, less half a width (widths), scoring 0.", 0.0, 1000.0),
+        "grasp_click_pass": Spec(float, "The same excess scoring 1 (a sure pass).", 0.0, 1000.0),
     },
     "calibration": {
         "translation_unit": Spec(str, "Unit of the stereo translation T (OpenCV files, camera_info P[0,3]): m, mm, "
@@ -238,6 +297,15 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "right_camera_info_url": Spec(str, "file:// camera_calibration YAML used while no right/camera_info "
                                            "was received; empty = none."),
         "diagnostics_period": Spec(float, "Period of the /diagnostics status (s).", 0.05, 60.0),
+        "input_rectified": Spec(bool, "The images are rectified (image_proc's image_rect) with the CameraInfo's "
+                                "R and P: detection works on rectified pixels (clicks too), the 3D output is "
+                                "turned back into the left optical frame."),
+        "image_transport": Spec(str, "Image input: raw (sensor_msgs/Image on left|right/image_raw) or compressed "
+                                "(sensor_msgs/CompressedImage, JPEG or PNG, on <image topic>/compressed; the "
+                                "image topic's remapping applies). Read at start-up.", choices=("raw", "compressed")),
+        "output_durability": Spec(str, "Durability of the Path, pose and marker outputs: volatile, or "
+                                  "transient_local (a subscriber that starts later gets the last result). "
+                                  "Read at start-up.", choices=("volatile", "transient_local")),
     },
 }
 
