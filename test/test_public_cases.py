@@ -130,3 +130,16 @@ def test_thin_faint_thread_on_flat_grey_far_from_a_small_rig(params, faint):
     assert np.linalg.norm(res.left.tip - uv[0]) < 3.0
     near = int(np.argmin(np.linalg.norm(uv - res.left.grasp, axis=1)))  # the grasp's foot on the truth
     assert abs(res.length - s[near]) / s[near] < 0.05
+
+
+def test_mm_calib_scene_reads_back_in_metres(tmp_path):
+    """A scene saved with its calibration in millimetres (synth ``mm_calib``) reads back as the CLI
+    reads it (``translation_unit: auto``): the same rig, in metres."""
+    from suture_perception.synth import generate_scene, load_scene
+
+    scene = generate_scene("mm_calib", 0)
+    back = load_scene(scene.save(tmp_path / "scene"))
+    assert back.calib.translation_unit == "mm"
+    assert back.calib.baseline == pytest.approx(scene.calib.baseline, rel=1e-9)
+    assert StereoCalibration.from_opencv_yaml(tmp_path / "scene" / "stereo.yaml",
+                                              translation_unit="auto").baseline == pytest.approx(scene.calib.baseline)

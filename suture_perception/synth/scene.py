@@ -120,7 +120,9 @@ def load_scene(directory: str | os.PathLike) -> Scene:
         if img is None:
             raise InputError(f"cannot read image {d / name}")
         imgs.append(img)
-    calib = StereoCalibration.from_yaml_files(d / "left.yaml", d / "right.yaml")
+    # as the CLI and the node read them (calibration.translation_unit auto): a mm_calib scene's
+    # files hold the translation in millimetres
+    calib = StereoCalibration.from_yaml_files(d / "left.yaml", d / "right.yaml", translation_unit="auto")
     try:
         with open(d / "truth.json", encoding="utf-8") as fh:
             truth = json.load(fh)
