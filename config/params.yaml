@@ -24,6 +24,10 @@
       min_blob_area: 12.0
       max_mask_share: 0.3
       hysteresis: 1.0
+      plain_hysteresis: 0.6
+      plain_level: 0.2
+      plain_margin: 3.0
+      plain_quantile: 0.99
       retry_hysteresis: 0.75
       rescue_hysteresis: 0.4
       rescue_min_ridge: 0.99
@@ -59,6 +63,7 @@
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4
+      vp_refit_factor: 1.5
       vp_depth_layers: 4
       vp_grid_step_px: 24.0
       vp_margin_px: 2.0
@@ -76,8 +81,10 @@
       search_window_px: 160
       search_step_px: 80.0
       max_windows: 12
+      window_level_frac: 0.5
       tip_epipolar_px: 10.0
       corr_arc_px: 300.0
+      corr_min_arc_share: 0.3
       corr_samples: 64
       min_correlation: 0.8
       min_correlation_beyond: 0.95
@@ -125,6 +132,8 @@
       grasp_patch_pass: 1.0
       grasp_click_fail: 6.0
       grasp_click_pass: 2.0
+    calibration:
+      translation_unit: auto
     node:
       sync_slop: 0.02
       sync_queue_size: 10

@@ -371,12 +371,33 @@ def noise_contrast(image: np.ndarray, tip_click, params) -> float:
     return contrast_peak(d.diff.astype(np.float32), params.binarize.peak_pixels) / noise
 
 
+def _quantile(values: np.ndarray, q: float) -> float:
+    """The ``q`` quantile of a 1-D array (lower value; a partition, ~50x faster than ``np.quantile``)."""
+    k = int(q * (values.size - 1))
+    return float(np.partition(values, k)[k])
+
+
+def plain_min_peak(box_r: np.ndarray, params) -> float:
+    """The contrast a thread needs near the tip click: ``min_peak``, or on a plain background
+    less, down to ``min_contrast``: ``plain_margin`` times the ``plain_quantile`` of the box's
+    darkness ``box_r`` (thread included: a thread covers about a hundredth of its box), when
+    ``plain_hysteresis`` < 1 (the plain-background rules are on). A faint thin thread on flat
+    grey (0.14 of relative darkness, the background's 99th percentile 0.01) is found; on tissue
+    or cloth that level is above ``min_peak``, which stays."""
+    if params.plain_hysteresis >= 1.0:
+        return float(params.min_peak)
+    level = params.plain_margin * _quantile(box_r[::2, ::2].ravel(), params.plain_quantile)
+    return float(max(params.min_contrast, min(params.min_peak, level)))
+
+
 def threshold_level(r: ImageDarkness, box: tuple[int, int, int, int], params) -> tuple[float, float]:
     """(``t`` = ``max(min_contrast, threshold_frac * peak)``, floor ``max(min_contrast, floor_frac * peak)``),
     ``peak`` the ``contrast_peak`` of ``r`` in the box."""
-    peak = contrast_peak(r.ratio(box), params.peak_pixels)
-    if peak < params.min_peak:
-        raise NotFoundError(f"nothing near the tip click is darker than its surroundings by {params.min_peak:.0%}")
+    box_r = r.ratio(box)
+    peak = contrast_peak(box_r, params.peak_pixels)
+    least = plain_min_peak(box_r, params)
+    if peak < least:
+        raise NotFoundError(f"nothing near the tip click is darker than its surroundings by {least:.0%}")
     return (max(params.min_contrast, params.threshold_frac * peak),
             max(params.min_contrast, params.floor_frac * peak))
 
@@ -412,6 +433,23 @@ def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
     sub = out[y:y + h, x:x + w]
     np.divide(sub, np.float32(low), out=sub, where=keep[labels])
     return out
+
+
+def band_hysteresis(band_r: np.ndarray, t: float, b) -> float:
+    """The hysteresis of a band: ``b.hysteresis``, or ``b.plain_hysteresis`` where the background
+    is plain: the ``plain_quantile`` of the darkness of the band's pixels under the threshold ``t``
+    (every fourth pixel of each axis) is under ``plain_level`` times ``t``. Texture and noise put
+    that quantile near the threshold (tissue, cloth: 0.26-0.66 t), and the hysteresis stays (it
+    would join texture and widen the mask); a flat grey or white background leaves it near 0
+    (0-0.17 t), and a thin thread whose contrast fades along it (shading, a glint) stays one
+    piece down to the lower level."""
+    if b.plain_hysteresis >= b.hysteresis:
+        return float(b.hysteresis)
+    sample = band_r[::4, ::4]
+    below = sample[sample < t]
+    if below.size == 0 or _quantile(below, b.plain_quantile) >= b.plain_level * t:
+        return float(b.hysteresis)
+    return float(b.plain_hysteresis)
 
 
 class TextureError(NotFoundError):
@@ -568,7 +606,7 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
     s = int(params.contour.upsample)
     band_r = r.ratio(box)
     local = local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
-    q = hysteresis(np.divide(band_r, local, out=local), b.hysteresis)
+    q = hysteresis(np.divide(band_r, local, out=local), band_hysteresis(band_r, t, b))
     # upsampled pixels between band pixels that are all below the threshold stay background:
     # upsample and clean only the bounding box of the pixels above it (plus two pixels)
     bh, bw = q.shape

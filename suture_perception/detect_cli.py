@@ -71,8 +71,9 @@ def read_image(path: str, name: str) -> np.ndarray:
     return img
 
 
-def _load_calibration(args, left_shape: tuple[int, ...]):
-    """(right image, calibration, rotation of the 3D output into the left optical frame or None)."""
+def _load_calibration(args, left_shape: tuple[int, ...], unit: str = "auto"):
+    """(right image, calibration in metres, rotation of the 3D output into the left optical frame or
+    None); ``unit`` is ``calibration.translation_unit``."""
     if args.right is None:
         if args.calibration or args.left_info or args.right_info or args.rectified:
             raise InputError("calibration or --rectified given without --right")
@@ -88,9 +89,10 @@ def _load_calibration(args, left_shape: tuple[int, ...]):
         rig = rectified_calibration(CameraModel.from_yaml(args.left_info), CameraModel.from_yaml(args.right_info))
         return read_image(args.right, "right"), rig.calib, rig.to_optical
     if args.calibration:
-        calib = StereoCalibration.from_opencv_yaml(args.calibration, image_size=(left_shape[1], left_shape[0]))
+        calib = StereoCalibration.from_opencv_yaml(args.calibration, image_size=(left_shape[1], left_shape[0]),
+                                                   translation_unit=unit)
     elif args.left_info and args.right_info:
-        calib = StereoCalibration.from_yaml_files(args.left_info, args.right_info)
+        calib = StereoCalibration.from_yaml_files(args.left_info, args.right_info, translation_unit=unit)
     else:
         raise InputError("--right needs --calibration or both --left-info and --right-info")
     return read_image(args.right, "right"), calib, None
@@ -115,8 +117,12 @@ def run(args: argparse.Namespace) -> int:
         tip = parse_click(args.tip, "tip")
         grasp = parse_click(args.grasp, "grasp")
         left = read_image(args.left, "left")
-        right, calib, to_optical = _load_calibration(args, left.shape)
+        right, calib, to_optical = _load_calibration(args, left.shape, params.calibration.translation_unit)
         result = detect(left, tip, grasp, params, right=right, calib=calib)
+        if calib is not None and params.calibration.translation_unit == "auto":  # the choice, once
+            from .calibration import describe_translation_unit
+
+            print(f"suture-perception detect: {describe_translation_unit(calib)}", file=sys.stderr)
         if to_optical is not None:
             from .rectified import to_optical_frame
 

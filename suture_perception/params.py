@@ -66,6 +66,15 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                "tip click's box (coarse stage) is texture, not a thread: no thread there.", 0.01, 1.0),
         "hysteresis": Spec(float, "Mask pixels down to this fraction of the local threshold are kept when joined "
                            "to pixels above it (1 = no hysteresis).", 0.1, 1.0),
+        "plain_hysteresis": Spec(float, "Hysteresis of a band on a plain background (1 = never; also lets min_peak "
+                                        "drop, binarize.plain_min_peak): a faint stretch of a thin thread on flat "
+                                        "grey or white stays joined.", 0.1, 1.0),
+        "plain_level": Spec(float, "plain_hysteresis: a background is plain when the plain_quantile of the darkness "
+                                   "of the band's pixels under the threshold is below this share of it.", 0.0, 1.0),
+        "plain_margin": Spec(float, "plain_min_peak: on a plain background a thread needs this many times the tip "
+                                    "box's plain_quantile of darkness (at least min_contrast).", 1.0, 100.0),
+        "plain_quantile": Spec(float, "plain_hysteresis / plain_min_peak: the quantile of the darkness taken as the "
+                                      "background's level.", 0.5, 1.0),
         "retry_hysteresis": Spec(float, "hysteresis of the second pass (thread found misses the grasp click).",
                                  0.1, 1.0),
         "rescue_hysteresis": Spec(float, "hysteresis of a third pass when neither pass reaches the grasp click "
@@ -131,6 +140,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                              "depth at which the two views overlap.", 0.0, 100.0),
         "vp_depth_max": Spec(float, "Virtual points: farthest depth layer, Z in the left frame (m); 0: the farthest "
                              "depth with 1 px of parallax.", 0.0, 100.0),
+        "vp_refit_factor": Spec(float, "Virtual points: a right tip found outside vp_depth_min..max gets a V^C from "
+                                       "about its depth / this factor to its depth x this factor (bounds are "
+                                       "powers of it, so nearby depths share one V^C).", 1.05, 10.0),
         "vp_depth_layers": Spec(int, "Virtual points: number of depth layers between min and max.", 1, 200),
         "vp_grid_step_px": Spec(float, "Virtual points: spacing of the left-image grid of each layer (px).", 2.0, 1024.0),
         "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0, 256.0),
@@ -170,10 +182,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                1.0, 2048.0),
         "max_windows": Spec(int, "Right tip: at most this many sliding windows, in order along the epipolar "
                             "curve (a thread gives 1-6; texture crossing it dozens).", 1, 1000),
+        "window_level_frac": Spec(float, "Right tip, when nothing matches at the left threshold: a sliding window "
+                                         "goes where the epipolar curve passes darkness of this share of it (a thin thread's peak "
+                                         "darkness depends on its sub-pixel phase and fades at its end; the right "
+                                         "view may be fainter). Each window is binarised on its own.", 0.05, 2.0),
         "tip_epipolar_px": Spec(float, "Right tip: candidate tips farther than this from the epipolar curve are "
                                        "rejected (px).", 0.5, 500.0),
         "corr_arc_px": Spec(float, "Eq. 9: contour arc length on each side of the tip compared (left px).",
                             10.0, 5000.0),
+        "corr_min_arc_share": Spec(float, "Eq. 9: a right outline shorter than the left one is compared over the arc "
+                                          "both have, but over at least this share of the left's arc.", 0.05, 1.0),
         "corr_samples": Spec(int, "Eq. 9: points per side of the arc-length-resampled contour signature.", 4, 2000),
         "min_correlation": Spec(float, "Eq. 9: reject the best right candidate below this correlation.", -1.0, 1.0),
         "min_correlation_beyond": Spec(float, "Eq. 9: the same beyond the working volume (vp_depth_min..max), "
@@ -255,6 +273,11 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "grasp_click_fail": Spec(float, "How much farther the left grasp is from the grasp click than the left "
                                  "outline is, less half a width (widths), scoring 0.", 0.0, 1000.0),
         "grasp_click_pass": Spec(float, "The same excess scoring 1 (a sure pass).", 0.0, 1000.0),
+    },
+    "calibration": {
+        "translation_unit": Spec(str, "Unit of the stereo translation T (OpenCV files, camera_info P[0,3]): m, mm, "
+                                      "or auto (millimetres when |T| > 1). 3D output is in metres either way.",
+                                 choices=("auto", "m", "mm")),
     },
     "node": {
         "sync_slop": Spec(float, "Approximate-time sync: max stamp difference of a left/right pair (s).", 0.0, 1.0),
