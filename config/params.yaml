@@ -108,7 +108,7 @@
       end_widths: 4.0
       bend_arc_mm: 1.5
       patch_widths: 4.0
-      patch_search_mm: 4.0
+      patch_search_px: 4.0
       gap_epipolar_deg: 15.0
       right_on_thread_fail: 0.8
       right_on_thread_pass: 1.0

@@ -86,7 +86,8 @@ def _load_calibration(args, left_shape: tuple[int, ...], unit: str = "auto"):
                              "rectified with)")
         from .rectified import rectified_calibration
 
-        rig = rectified_calibration(CameraModel.from_yaml(args.left_info), CameraModel.from_yaml(args.right_info))
+        rig = rectified_calibration(CameraModel.from_yaml(args.left_info), CameraModel.from_yaml(args.right_info),
+                                    translation_unit=unit)
         return read_image(args.right, "right"), rig.calib, rig.to_optical
     if args.calibration:
         calib = StereoCalibration.from_opencv_yaml(args.calibration, image_size=(left_shape[1], left_shape[0]),
@@ -119,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
         left = read_image(args.left, "left")
         right, calib, to_optical = _load_calibration(args, left.shape, params.calibration.translation_unit)
         result = detect(left, tip, grasp, params, right=right, calib=calib)
-        if calib is not None and params.calibration.translation_unit == "auto":  # the choice, once
+        if calib is not None and params.calibration.translation_unit == "auto" and calib.translation_unit == "mm":
+            # the conversion auto chose, once (metres, the ROS convention, go without a note)
             from .calibration import describe_translation_unit
 
             print(f"suture-perception detect: {describe_translation_unit(calib)}", file=sys.stderr)

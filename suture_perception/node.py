@@ -553,7 +553,7 @@ class SuturePerceptionNode(Node):
         cached = self._calib_models
         if cached is None or cached[0] is not models[0] or cached[1] is not models[1] or cached[2] != unit:
             if self._params.node.input_rectified:
-                rig = rectified_calibration(models[0], models[1])
+                rig = rectified_calibration(models[0], models[1], translation_unit=unit)
                 self._calib, self._to_optical = rig.calib, rig.to_optical
             else:
                 self._calib = StereoCalibration.from_models(models[0], models[1], translation_unit=unit)

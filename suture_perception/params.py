@@ -238,8 +238,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                             "arc length (mm).", 0.1, 50.0),
         "patch_widths": Spec(float, "Grasp patch check: half side of the left darkness patch around the grasp, in "
                              "thread widths (at least 8 px).", 1.0, 50.0),
-        "patch_search_mm": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
-                                "this far (mm) in depth on either side of the grasp.", 0.5, 100.0),
+        "patch_search_px": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
+                                "this far (px of disparity) on either side of the grasp's depth.", 0.5, 100.0),
         "gap_epipolar_deg": Spec(float, "Gap check: a gap bridged in the right thread whose direction is within "
                                  "this angle of the epipolar line hides a possible shift along it.", 0.0, 90.0),
         "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
@@ -264,12 +264,12 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "tip_correlation_pass": Spec(float, "The same correlation scoring 1 (a sure pass).", -1.0, 1.0),
         "bend_fail": Spec(float, "Sharpest turn of the 3D curve (deg over bend_arc_mm) scoring 0.", 0.0, 180.0),
         "bend_pass": Spec(float, "The same turn scoring 1 (a sure pass).", 0.0, 180.0),
-        "grasp_depth_fail": Spec(float, "Depth uncertainty of the grasp (mm; thread along the epipolar line) "
+        "grasp_depth_fail": Spec(float, "Disparity uncertainty of the grasp (px; thread along the epipolar line) "
                                  "scoring 0.", 0.0, 1000.0),
         "grasp_depth_pass": Spec(float, "The same uncertainty scoring 1 (a sure pass).", 0.0, 1000.0),
-        "grasp_patch_fail": Spec(float, "Depth change to the best match of the grasp patch (mm) scoring 0.",
+        "grasp_patch_fail": Spec(float, "Disparity change to the best match of the grasp patch (px) scoring 0.",
                                  0.0, 1000.0),
-        "grasp_patch_pass": Spec(float, "The same depth change scoring 1 (a sure pass).", 0.0, 1000.0),
+        "grasp_patch_pass": Spec(float, "The same disparity change scoring 1 (a sure pass).", 0.0, 1000.0),
         "grasp_click_fail": Spec(float, "How much farther the left grasp is from the grasp click than the left "
                                  "outline is, less half a width (widths), scoring 0.", 0.0, 1000.0),
         "grasp_click_pass": Spec(float, "The same excess scoring 1 (a sure pass).", 0.0, 1000.0),

@@ -36,9 +36,10 @@ def _pinhole(model: CameraModel, side: str) -> CameraModel:
                        distortion_model="plumb_bob", R=np.eye(3), P=model.P, name=f"{model.name} (rectified)")
 
 
-def rectified_calibration(left: CameraModel, right: CameraModel) -> RectifiedRig:
-    """The rig of a rectified pair from the two cameras' CameraInfo (``R``, ``P``)."""
-    calib = StereoCalibration.from_models(_pinhole(left, "left"), _pinhole(right, "right"))
+def rectified_calibration(left: CameraModel, right: CameraModel, translation_unit: str = "m") -> RectifiedRig:
+    """The rig of a rectified pair from the two cameras' CameraInfo (``R``, ``P``); ``translation_unit``
+    as for ``StereoCalibration.from_models``."""
+    calib = StereoCalibration.from_models(_pinhole(left, "left"), _pinhole(right, "right"), translation_unit)
     return RectifiedRig(calib=calib, to_optical=np.asarray(left.R, float).T.copy())
 
 

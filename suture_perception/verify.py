@@ -17,14 +17,15 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 * ``tip_correlation``: Eq. 9's correlation of the right tip.
 * ``grasp_depth``: how well the grasp's depth is measured: a right point's error across the thread
   (``reconstruction.disparity_noise_px``) moves it ``1 / sin(angle)`` times as far along the epipolar
-  line, ``angle`` between the left thread at the grasp and its epipolar line; that disparity error in
-  depth at the grasp (mm). A thread running along the epipolar lines at the grasp leaves its depth
-  to the interpolation, which a lifted stretch defeats.
+  line, ``angle`` between the left thread at the grasp and its epipolar line: that disparity error (px).
+  A thread running along the epipolar lines at the grasp leaves its depth to the interpolation, which
+  a lifted stretch defeats.
 * ``grasp_patch``: a patch of the left darkness ``r`` around the grasp (``verify.patch_widths``
   widths each side; ``r`` is the thread, not the tissue under it at another depth) is correlated with
-  the right ``r`` along the grasp's epipolar curve within ``verify.patch_search_mm`` of its depth: the
-  depth change (mm) to the best position. A match elsewhere on the thread, or a thread so straight
-  along the epipolar line that nothing fixes the position, moves it away.
+  the right ``r`` along the grasp's epipolar curve within ``verify.patch_search_px`` of disparity of
+  its depth: the disparity change (px) to the best position. A match elsewhere on the thread, or a
+  thread so straight along the epipolar line that nothing fixes the position, moves it away.
+  Both grasp checks are in disparity pixels, so they mean the same on any rig and in any unit of length.
 * ``grasp_click``: the left grasp should be the click's foot on the thread: its distance from the grasp
   click less the distance from the click to the left outline and half a width, in widths (a grasp
   that went on along the thread, or to another piece, is farther from the click than the thread is).
@@ -56,8 +57,8 @@ CHECKS = {
     "depth_interpolated": "share of the key points whose depth was interpolated",
     "tip_correlation": "Eq. 9 correlation of the right tip",
     "bend": "sharpest turn of the 3D curve (deg over verify.bend_arc_mm)",
-    "grasp_depth": "depth uncertainty of the grasp from the angle between thread and epipolar line (mm)",
-    "grasp_patch": "depth change (mm) to where the left grasp's darkness patch best matches the right image",
+    "grasp_depth": "disparity uncertainty of the grasp from the angle between thread and epipolar line (px)",
+    "grasp_patch": "disparity change (px) to where the left grasp's darkness patch best matches the right image",
     "grasp_click": "how much farther the grasp is from the grasp click than the left thread's outline (widths)",
     "gap_measured": "every gap bridged in the right thread lies between key points of measured depth (1) or not (0)",
 }
@@ -73,7 +74,7 @@ class VerifyConfig:
     end_widths: float
     bend_arc_mm: float
     patch_widths: float
-    patch_search_mm: float
+    patch_search_px: float
     gap_epipolar_deg: float
     levels: dict
 
@@ -88,7 +89,7 @@ def _config(params) -> VerifyConfig:
     v = params.verify
     levels = {name: (float(v[f"{name}_fail"]), float(v[f"{name}_pass"])) for name in CHECKS}
     return VerifyConfig(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
-                        float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_mm),
+                        float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_px),
                         float(v.gap_epipolar_deg), levels)
 
 
@@ -263,14 +264,14 @@ def max_bend_deg(points: np.ndarray, arc_m: float) -> float:
     return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
 
 
-def grasp_depth_mm(calib, keypoints_left: np.ndarray, depth: float, params) -> float:
-    """Depth error (mm) at the grasp, the last of ``keypoints_left``, for a right point error of
-    ``reconstruction.disparity_noise_px`` across the thread (module docstring)."""
+def grasp_depth_px(calib, keypoints_left: np.ndarray, params) -> float:
+    """Disparity error (px along the epipolar line) at the grasp, the last of ``keypoints_left``, for
+    a right point error of ``reconstruction.disparity_noise_px`` across the thread (module docstring).
+    In disparity pixels, so that the check means the same on any rig and in any unit of length."""
     from .ipdic import crossing_angles
 
     angle = crossing_angles(calib, calib.left.undistort(np.asarray(keypoints_left, float)[-2:]))[-1]
-    disparity = params.reconstruction.disparity_noise_px / max(np.sin(angle), 1e-3)
-    return float(depth ** 2 / (calib.right.K[0, 0] * calib.baseline) * disparity * 1e3)
+    return float(params.reconstruction.disparity_noise_px / max(np.sin(angle), 1e-3))
 
 
 def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> float:
@@ -292,19 +293,22 @@ def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> f
     return (reach - min(near + 0.5 * w, reach)) / w
 
 
-def grasp_patch_mm(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
+def grasp_patch_px(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
                    params, cfg: "VerifyConfig", bands=(None, None)) -> float:
-    """Depth change (mm) from ``depth`` to the best match of the left darkness patch around
+    """Disparity change (px) from ``depth`` to the best match of the left darkness patch around
     ``grasp_left`` along its epipolar curve in the right image (module docstring); inf when the
-    patch or the curve leaves an image."""
+    patch or the curve leaves an image. In disparity pixels (``f B / z``), so that it means the same
+    on any rig and in any unit of length."""
     half = int(np.ceil(max(cfg.patch_widths * width, 8.0)))
     h, w = left_image.shape[:2]
     gx, gy = int(round(grasp_left[0])), int(round(grasp_left[1]))
     if not (half <= gx < w - half and half <= gy < h - half):
         return float("inf")
     tpl = darkness(left_image, params, (gx - half, gy - half, gx + half + 1, gy + half + 1), bands[0])
-    span = cfg.patch_search_mm * 1e-3
-    z = np.linspace(max(depth - span, 1e-3), depth + span, int(round(20 * cfg.patch_search_mm)) + 1)
+    fb = float(calib.right.K[0, 0] * calib.baseline)
+    shift = np.linspace(-cfg.patch_search_px, cfg.patch_search_px, int(round(40 * cfg.patch_search_px)) + 1)
+    disparity = fb / depth + shift
+    shift, z = shift[disparity > 0], fb / disparity[disparity > 0]
     path = calib.epipolar_curve(np.array([gx, gy], float), z)  # the patch centre's curve
     if not np.all(np.isfinite(path)):
         return float("inf")
@@ -327,7 +331,7 @@ def grasp_patch_mm(left_image, right_image, calib, grasp_left: np.ndarray, depth
     x, y = base[:, 0], base[:, 1]
     score = ((1 - f[:, 0]) * (1 - f[:, 1]) * ncc[y, x] + f[:, 0] * (1 - f[:, 1]) * ncc[y, x + 1]
              + (1 - f[:, 0]) * f[:, 1] * ncc[y + 1, x] + f[:, 0] * f[:, 1] * ncc[y + 1, x + 1])
-    return float(abs(z[int(np.argmax(score))] - depth) * 1e3)
+    return float(abs(shift[int(np.argmax(score))]))
 
 
 def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: float, level: float, band):
@@ -368,8 +372,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_mm * 1e-3),
-        "grasp_depth": grasp_depth_mm(calib, left.keypoints, float(points[-1, 2]), params),
-        "grasp_patch": grasp_patch_mm(left_image, right_image, calib, left.grasp, float(points[-1, 2]),
+        "grasp_depth": grasp_depth_px(calib, left.keypoints, params),
+        "grasp_patch": grasp_patch_px(left_image, right_image, calib, left.grasp, float(points[-1, 2]),
                                       left.thread_width, params, cfg, (left.band, thread.band)),
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), params),

@@ -362,8 +362,6 @@ def test_glints_break_the_right_thread(scene_cache, params, seed):
     assert _grasp_3d_error(scene, res) < 1e-3
 
 
-@pytest.mark.xfail(reason="reading a calibration in millimetres (calibration.translation_unit: auto) comes "
-                          "with the public-data branch", raises=InputError, strict=False)
 def test_detect_stereo_with_a_calibration_in_millimetres(scene_cache, params, tmp_path):
     """mm_calib: the scene's calibration files hold the stereo translation in millimetres, as many tools
     write it; read back from them, the detection is the same as with the metre calibration."""
