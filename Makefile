@@ -5,8 +5,17 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.setup-stamp
 
-.PHONY: setup test test-unit test-integration docs demo bench clean
+.PHONY: setup browser test test-unit test-integration docs demo bench clean
 setup: $(STAMP)
+
+# Headless Chromium for test/test_console_browser.py (Debian packages; nothing downloads a
+# browser at run time). Installs only when /usr/bin/chromedriver is missing, and needs root.
+browser:
+	@if [ ! -x /usr/bin/chromedriver ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver; \
+	  else echo "make browser: /usr/bin/chromedriver missing; as root: apt-get install chromium chromium-driver"; fi; \
+	fi
 
 $(STAMP): requirements.txt requirements.lock setup.py setup.cfg package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -42,6 +51,7 @@ bench: setup
 	$(PY) benchmarks/bench_clicks.py --cache .bench_cache
 	$(PY) benchmarks/bench_rig.py --cache .bench_cache
 	$(PY) benchmarks/bench_verify.py --count 10 --cache .bench_cache
+	$(PY) benchmarks/bench_console.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info demo_out

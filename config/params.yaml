@@ -142,3 +142,17 @@
       input_rectified: false
       image_transport: raw
       output_durability: volatile
+# The operator console (suture_perception_console, in any namespace); schema: params.CONSOLE_SCHEMA.
+/**/suture_perception_console:
+  ros__parameters:
+    console:
+      host: 127.0.0.1
+      port: 8088
+      node: /suture_perception
+      max_rate: 15.0
+      max_width: 1280
+      jpeg_quality: 80
+      double_click_s: 0.4
+      double_click_px: 8.0
+      camera_timeout: 2.0
+      node_timeout: 5.0

@@ -9,9 +9,12 @@ Every topic argument defaults to the node's own (relative) name, so without argu
 node subscribes ``<namespace>/left/image_raw`` etc. ``params_file`` defaults to the
 installed ``config/params.yaml`` (keyed ``/**``, so it applies under any namespace);
 ``tracking:=true|false`` overrides ``node.tracking`` only when given, else the file's value holds.
+``console:=true`` also starts the operator console (``suture_perception_console``, on
+http://127.0.0.1:8088/) on the same image and click topics.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
@@ -39,10 +42,22 @@ def generate_launch_description() -> LaunchDescription:
                               description="true|false: override node.tracking (keep detecting on every new "
                                           "stereo pair); empty: the parameter file's value"),
         DeclareLaunchArgument("log_level", default_value="info", description="ROS log level"),
+        DeclareLaunchArgument("console", default_value="false",
+                              description="true: also start the operator console in the browser"),
     ]
     arguments += [DeclareLaunchArgument(arg, default_value=topic, description=text)
                   for arg, (topic, text) in TOPICS.items()]
-    return LaunchDescription(arguments + [OpaqueFunction(function=_node)])
+    console = Node(
+        package=PACKAGE,
+        executable="suture_perception_console",
+        name="suture_perception_console",
+        namespace=LaunchConfiguration("namespace"),
+        parameters=[LaunchConfiguration("params_file")],
+        remappings=[(TOPICS[arg][0], LaunchConfiguration(arg)) for arg in ("left_image", "right_image", "clicks")],
+        output="screen",
+        condition=IfCondition(LaunchConfiguration("console")),
+    )
+    return LaunchDescription(arguments + [OpaqueFunction(function=_node), console])
 
 
 def _node(context) -> list:

@@ -1,4 +1,4 @@
-"""``suture-perception`` command line: ``synth``, ``replay`` and ``detect`` subcommands.
+"""``suture-perception`` command line: ``synth``, ``replay``, ``detect`` and ``console`` subcommands.
 
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
 ``run(args) -> int``. Exit codes: 0 success, 1 nothing found (detect), 2 bad input;
@@ -18,6 +18,7 @@ SUBCOMMANDS = {
     "synth": ("suture_perception.synth.cli", "generate synthetic stereo scenes (and bags) with ground truth"),
     "replay": ("suture_perception.bag", "publish a rosbag2 bag with its recorded timing"),
     "detect": ("suture_perception.detect_cli", "detect the thread in an image (pair) offline"),
+    "console": ("suture_perception.console", "operator console in the browser: live view, clicks, results"),
 }
 
 

@@ -23,6 +23,7 @@ from .errors import InputError
 from .yaml_io import read_yaml
 
 NODE_NAME = "suture_perception"
+CONSOLE_NODE_NAME = "suture_perception_console"
 
 
 @dataclass(frozen=True)
@@ -289,6 +290,29 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     },
 }
 
+# The operator console (``suture_perception_console``, its own node and ROS parameters): values
+# under its own node name in ``config/params.yaml``; ``load_console_params`` reads them.
+CONSOLE_SCHEMA: dict[str, dict[str, Spec]] = {
+    "console": {
+        "host": Spec(str, "Address the console's web server binds to (127.0.0.1: this machine only)."),
+        "port": Spec(int, "TCP port of the console's web server (0: any free port, printed at start).", 0, 65535),
+        "node": Spec(str, "Fully qualified name of the perception node whose outputs are shown and whose "
+                          "~/reset the r key calls."),
+        "max_rate": Spec(float, "At most this many frames per second go to each page (below the camera rate "
+                                "frames are skipped, never queued).", 0.5, 120.0),
+        "max_width": Spec(int, "Frames are scaled down by an integer factor to about the page's width, and "
+                               "to at most this many pixels across, before JPEG encoding.", 64, 8192),
+        "jpeg_quality": Spec(int, "JPEG quality of the streamed frames (OpenCV, 1-100).", 1, 100),
+        "double_click_s": Spec(float, "A click this soon after the previous one and near it is a double click "
+                                      "and ignored (s).", 0.0, 5.0),
+        "double_click_px": Spec(float, "... near it: within this distance on the page (CSS px).", 0.0, 100.0),
+        "camera_timeout": Spec(float, "No left image for this long: the page says the camera is not running (s).",
+                               0.1, 3600.0),
+        "node_timeout": Spec(float, "No /diagnostics from the node for this long: the page says the node is not "
+                                    "running (s).", 0.1, 3600.0),
+    },
+}
+
 
 def _share_dirs() -> list[Path]:
     dirs: list[Path] = []
@@ -369,10 +393,10 @@ class Params:
         return f"Params({self.flat()})"
 
 
-def coerce(key: str, value: Any) -> Any:
-    """Check one dotted parameter against ``SCHEMA``; return it as the right type."""
+def coerce(key: str, value: Any, schema: Mapping[str, Mapping[str, Spec]] = SCHEMA) -> Any:
+    """Check one dotted parameter against ``schema``; return it as the right type."""
     sec, _, name = key.partition(".")
-    spec = SCHEMA.get(sec, {}).get(name)
+    spec = schema.get(sec, {}).get(name)
     if spec is None:
         raise InputError(f"unknown parameter {key!r}")
     if spec.type is bool:
@@ -418,12 +442,12 @@ def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
-def read_yaml_overrides(path: str | os.PathLike) -> dict[str, Any]:
+def read_yaml_overrides(path: str | os.PathLike, node_name: str = NODE_NAME) -> dict[str, Any]:
     """Flat ``{dotted: value}`` from a params YAML (ROS format or a bare section tree)."""
     doc = read_yaml(path, "parameter file")
     if not isinstance(doc, Mapping):
         raise InputError(f"parameter file {path} must hold a mapping")
-    for node_key in (NODE_NAME, f"/{NODE_NAME}", "/**"):
+    for node_key in (node_name, f"/{node_name}", f"/**/{node_name}", "/**"):
         if isinstance(doc.get(node_key), Mapping) and "ros__parameters" in doc[node_key]:
             doc = doc[node_key]["ros__parameters"]
             break
@@ -442,3 +466,16 @@ def load_params(path: str | os.PathLike | None = None) -> Params:
     if path is not None:
         flat.update(read_yaml_overrides(path))
     return Params(validate_flat(flat))
+
+
+def load_console_params(path: str | os.PathLike | None = None) -> Section:
+    """The console's ``console`` section: defaults of ``config/params.yaml`` (under
+    ``CONSOLE_NODE_NAME``), then overrides from ``path``, checked against ``CONSOLE_SCHEMA``."""
+    flat = read_yaml_overrides(config_path("params.yaml"), CONSOLE_NODE_NAME)
+    if path is not None:
+        flat.update(read_yaml_overrides(path, CONSOLE_NODE_NAME))
+    values = {k: coerce(k, v, CONSOLE_SCHEMA) for k, v in flat.items()}
+    missing = [f"console.{n}" for n in CONSOLE_SCHEMA["console"] if f"console.{n}" not in values]
+    if missing:
+        raise InputError(f"missing parameters: {', '.join(missing)}")
+    return Section("console", {k.partition(".")[2]: v for k, v in values.items()})

@@ -47,6 +47,7 @@ def fake_modules():
     names = {
         "launch": ["LaunchDescription"],
         "launch.actions": ["DeclareLaunchArgument", "OpaqueFunction"],
+        "launch.conditions": ["IfCondition"],
         "launch.substitutions": ["LaunchConfiguration", "PathJoinSubstitution"],
         "launch_ros.actions": ["Node"],
         "launch_ros.substitutions": ["FindPackageShare"],
@@ -77,11 +78,11 @@ def _described(monkeypatch, **configurations):
     (opaque,) = [e for e in entities if type(e).__name__ == "OpaqueFunction"]
     context = FakeContext(**{**{k: v for k, v in declared.items() if isinstance(v, str)}, **configurations})
     (node,) = opaque.kwargs["function"](context)
-    return declared, node
+    return declared, node, [e for e in entities if type(e).__name__ == "Node"]
 
 
 def test_node_action_with_stand_in_launch_classes(monkeypatch):
-    declared, node = _described(monkeypatch)
+    declared, node, _ = _described(monkeypatch)
     kw = node.kwargs
     assert (kw["package"], kw["executable"], kw["name"]) == ("suture_perception", "suture_perception_node", NODE_NAME)
     # parameters: only the params file argument, defaulting to <share>/config/params.yaml
@@ -102,9 +103,23 @@ def test_node_action_with_stand_in_launch_classes(monkeypatch):
 
 @pytest.mark.parametrize("value, expected", [("true", True), ("False", False)])
 def test_tracking_argument_overrides_only_when_given(monkeypatch, value, expected):
-    _, node = _described(monkeypatch, tracking=value)
+    _, node, _ = _described(monkeypatch, tracking=value)
     params_file, override = node.kwargs["parameters"]
     assert params_file.args[0] == "params_file" and override == {"node.tracking": expected}
+
+
+def test_console_argument_adds_the_console_on_the_node_topics(monkeypatch):
+    declared, node, (console,) = _described(monkeypatch)
+    kw = console.kwargs
+    assert (kw["executable"], kw["name"]) == ("suture_perception_console", "suture_perception_console")
+    assert declared["console"] == "false"  # off unless console:=true
+    condition = kw["condition"]
+    assert type(condition).__name__ == "IfCondition" and condition.args[0].args[0] == "console"
+    node_remaps = {topic: conf.args[0] for topic, conf in node.kwargs["remappings"]}
+    assert {topic: conf.args[0] for topic, conf in kw["remappings"]} == {
+        t: a for t, a in node_remaps.items() if t in ("left/image_raw", "right/image_raw", "clicks")}
+    assert kw["parameters"][0].args[0] == "params_file"
+    assert re.search(r"suture_perception_console = suture_perception\.console:main", (REPO / "setup.py").read_text())
 
 
 def test_tracking_argument_rejects_other_values(monkeypatch):
@@ -119,4 +134,4 @@ def test_with_real_launch_packages():
     description = load(LAUNCH_FILE).generate_launch_description()
     assert isinstance(description, launch.LaunchDescription)
     nodes = [e for e in description.entities if type(e).__name__ == "Node"]
-    assert len(nodes) == 1
+    assert len(nodes) == 1  # the console (behind console:=true); the node is built by the OpaqueFunction
