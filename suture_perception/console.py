@@ -137,7 +137,8 @@ def _node_class():
                 future.cancel()
                 return False, f"reset: {self._reset_name} did not answer within {RESET_TIMEOUT_S:g} s"
             response = future.result()
-            return bool(response.success), f"reset: {response.message}"
+            message = response.message if response.message.startswith("reset") else f"reset: {response.message}"
+            return bool(response.success), message
 
     return ConsoleNode
 
@@ -152,7 +153,10 @@ def serve(ros_args: list[str] | None = None) -> int:
     rclpy.init(args=ros_args)
     node = server = None
     try:
-        node = _node_class()()
+        try:
+            node = _node_class()()
+        except Exception as exc:  # noqa: BLE001 - rclpy's parameter exceptions and the like: one line
+            raise InputError(str(exc).splitlines()[0] if str(exc) else repr(exc)) from None
         server = ConsoleServer(node.model, node, node.cfg.host, node.cfg.port)
         threading.Thread(target=server.serve_forever, name="console_http", daemon=True).start()
         node.get_logger().info(f"operator console on {server.url}")
@@ -197,15 +201,7 @@ def main(args: list[str] | None = None) -> int:
     """``suture_perception_console`` (``ros2 run suture_perception suture_perception_console``)."""
     from .cli import run_reporting
 
-    def start() -> int:
-        try:
-            return serve(sys.argv if args is None else args)
-        except InputError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - rclpy's parameter exceptions and the like: one line
-            raise InputError(str(exc).splitlines()[0] if str(exc) else repr(exc)) from None
-
-    return run_reporting(CONSOLE_NODE_NAME, start)
+    return run_reporting(CONSOLE_NODE_NAME, lambda: serve(sys.argv if args is None else args))
 
 
 if __name__ == "__main__":

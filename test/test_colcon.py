@@ -21,6 +21,7 @@ IGNORE = shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "*.e
 EXPECTED = [
     f"lib/{PKG}/suture-perception",
     f"lib/{PKG}/suture_perception_node",
+    f"lib/{PKG}/suture_perception_console",
     f"share/{PKG}/package.xml",
     f"share/{PKG}/config/params.yaml",
     f"share/{PKG}/config/fastdds_shm.xml",
@@ -51,7 +52,7 @@ def test_colcon_build_install_tree(tmp_path):
 
     missing = [p for p in EXPECTED if not (install / p).is_file()]
     assert not missing, f"missing from the install tree: {missing}"
-    for script in EXPECTED[:2]:
+    for script in EXPECTED[:3]:
         assert os.access(install / script, os.X_OK), f"{script} is not executable"
 
     site = install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
@@ -61,8 +62,9 @@ def test_colcon_build_install_tree(tmp_path):
     module_file, profile = probe.stdout.split()
     assert Path(module_file).is_relative_to(site), f"imported from {module_file}, not the install"
     assert Path(profile) == install / "share" / PKG / "config" / "fastdds_shm.xml"
+    assert (site / PKG / "console_page.html").is_file()  # the console's page (package_data)
 
     help_run = _in_install(install, f"'{install}/lib/{PKG}/suture-perception' --help")
     assert help_run.returncode == 0, help_run.stderr[-2000:]
-    for sub in ("synth", "replay", "detect"):
+    for sub in ("synth", "replay", "detect", "console"):
         assert sub in help_run.stdout
