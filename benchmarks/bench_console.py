@@ -43,8 +43,10 @@ def watch(rig: ConsoleRig, seconds: float) -> dict:
     shown1, cpu1, t1 = rig.page("S.framesShown"), cpu_seconds(pid), time.monotonic()
     with urllib.request.urlopen(rig.console.url + "state") as r:
         camera = json.load(r)["camera"]
+    node_hz = [kv.value for d in rig.node.diags[-3:] for st in d.status for kv in st.values
+               if kv.key == "input_pair_rate_hz"]
     return {"shown_hz": (shown1 - shown0) / (t1 - t0), "cpu_share": (cpu1 - cpu0) / (t1 - t0),
-            "camera_hz": camera.get("rate_hz", 0.0)}
+            "camera_hz": camera.get("rate_hz", 0.0), "node_hz": float(node_hz[-1]) if node_hz else float("nan")}
 
 
 def click_once(rig: ConsoleRig, truth: dict) -> tuple[float, float]:
@@ -94,6 +96,7 @@ def main() -> int:
     print(f"\nbench_console: scene {args.scenario}/{args.seed} 1536x1024, camera {args.rate:g} Hz, "
           f"{args.clicks} click pairs, load average {load0[0]:.1f} -> {load1[0]:.1f} (2 cores)\n")
     print("| measure | value |\n|---|---|")
+    print(f"| stereo pairs per second reaching the node (replay under this load) | {view['node_hz']:.1f} Hz |")
     print(f"| camera rate seen by the console | {view['camera_hz']:.1f} Hz |")
     print(f"| frames shown by the page (live view, {args.watch:g} s) | {view['shown_hz']:.1f} Hz |")
     print(f"| console CPU, live view | {100 * view['cpu_share']:.0f} % of one core |")

@@ -2,7 +2,7 @@
 
 ``ConsoleRig``: ``suture_perception_node`` (``test_node_bag.NodeProcess``, with its client node
 that records Paths and also the clicks), the console as its own process on a free port, a
-looping replay of a bag of one synthetic scene (``suture_perception.bag``) and headless
+looping ``suture-perception replay`` process of a bag of one synthetic scene and headless
 Chromium (Debian's ``chromium`` + ``chromium-driver``, driven by Selenium; nothing is
 downloaded) showing the page. The caller has called ``ros_env.apply()``.
 """
@@ -14,7 +14,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -111,13 +110,9 @@ class ConsoleRig:
         from nav_msgs.msg import Path as PathMsg
         from test_node_bag import ENV, NodeProcess
 
-        from suture_perception.bag import replay
-
         self.tmp, self.scene = tmp, scene
         self.bag, self.stamps = write_frames_bag(tmp / "console_bag", scene, seconds, rate, t0)
-        self.node = self.console = self.driver = None
-        self._stop = threading.Event()
-        self._player = None
+        self.node = self.console = self.driver = self._player = None
         try:
             self.node = NodeProcess(tmp, *node_params)
             # (arrival time.time(), message): the page's event times are on the same clock
@@ -129,9 +124,13 @@ class ConsoleRig:
                 self.node.client.create_subscription(
                     PathMsg, "/suture_perception/thread_path", lambda m: self.paths.append((time.time(), m)), 10)
             self.console = ConsoleProcess(tmp / "console.log", ENV)
-            self._player = threading.Thread(target=replay, args=(self.bag,), daemon=True, kwargs=dict(
-                node=self.node.client, loop=True, stop_event=self._stop, wait_for_subscribers=1, wait_timeout=30.0))
-            self._player.start()
+            # the player is a process of its own: in this one it would share the GIL with the
+            # client's spinner and Selenium and fall behind the camera rate on a loaded machine
+            self._player_log = open(tmp / "replay.log", "w")
+            self._player = subprocess.Popen(
+                [sys.executable, "-m", "suture_perception.cli", "replay", str(self.bag), "--loop",
+                 "--wait-for-subscribers", "1", "--wait-timeout", "30"],
+                env=ENV, stdout=self._player_log, stderr=subprocess.STDOUT, cwd=REPO)
             self.driver = chrome()
             self.driver.get(self.console.url)
         except BaseException:
@@ -175,11 +174,16 @@ class ConsoleRig:
 
     def close(self) -> dict[str, int | None]:
         codes = {}
-        self._stop.set()
         if self.driver is not None:
             self.driver.quit()
         if self._player is not None:
-            self._player.join(timeout=15)
+            self._player.send_signal(signal.SIGINT)
+            try:
+                self._player.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self._player.kill()
+                self._player.wait()
+            self._player_log.close()
         if self.console is not None:
             codes["console"] = self.console.close()
         if self.node is not None:
