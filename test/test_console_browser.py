@@ -2,7 +2,7 @@
 synthetic scene replays into ``suture_perception_node``; the test clicks tip and grasp where
 the page shows the scene's truth clicks and checks the published clicks (stamp and frame id
 of a shown frame, full-resolution pixels) and the node's Path (length within 2 %, grasp
-within 1 mm), then the page's result panel, its messages for bad input and the reset key.
+within 1 mm), then the page's result panel, its messages for bad input, the reset key and a second page.
 
 Skipped only when Chromium cannot be installed here; under CI (``CI`` set) a missing
 browser fails the test (``.ci/run`` installs it).
@@ -86,6 +86,14 @@ def test_clicks_in_the_browser_give_the_path(tmp_path):
         rig.wait_page("document.getElementById('msg').textContent.includes('reset: clicks and tracking cleared')",
                       "reset answer")
         assert len(rig.clicks) == 2
+        # a second page at the same time: both stream
+        first = rig.driver.current_window_handle
+        rig.driver.switch_to.new_window("window")
+        rig.driver.get(rig.console.url)
+        rig.wait_page("S.framesShown >= 3", "frames on the second page")
+        rig.driver.switch_to.window(first)
+        shown = rig.page("S.framesShown")
+        rig.wait_page(f"S.framesShown >= {shown + 3}", "frames on the first page with two open")
         assert not any("internal error" in m for m in rig.node.messages())
     finally:
         codes = rig.close()
