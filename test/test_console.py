@@ -292,3 +292,20 @@ def test_two_pages_both_get_the_next_frame_and_a_vanished_page_does_no_harm(serv
     assert [(s, h["X-Seq"]) for s, h, _ in results] == [(200, str(second.seq))] * 2
     assert results[0][2] == results[1][2]  # one encoding for both
     assert request(srv, "GET", "/state")[0] == 200  # the server still serves
+
+
+def test_model_reports_a_stopped_camera_and_the_node_state():
+    model = ConsoleModel(load_console_params(), "/left/image_raw")
+    now = 1000.0
+    model.live.put(image(), None, 5, "f", now - 10.0)  # the last image came 10 s ago
+    camera = model.camera(now)
+    assert not camera["ok"] and "for 10 s" in camera["text"]
+    model.set_diagnostics(1, "tracking frame failed", {"state": "tracking", "last_error": "x"}, now - 1.0)
+    model.set_result('{"ok": true, "confidence": 0.9}', now)
+    model.set_path(path_summary(np.array([[0, 0, 0.1], [0, 0.01, 0.1]])))
+    state = model.state(now, path_after=0)
+    assert state["node"] == {"state": "tracking", "level": "warn", "text": "tracking", "message": "tracking frame failed",
+                             "last_error": "x", "latency_ms": ""}
+    assert state["result"]["confidence"] == 0.9 and state["path"]["length"] == pytest.approx(0.01)
+    assert model.state(now, path_after=state["path_seq"])["path"] is None  # sent once per new Path
+    assert model.state(now + 60.0, 0)["node"]["state"] == "unknown"  # diagnostics stopped
