@@ -317,9 +317,10 @@ def _float_or_none(value: Any) -> float | None:
 
 
 def _point(value: Any) -> list[float] | None:
+    """[x, y, z] of a point or pose: a list, {x, y, z} or {"position": either}."""
+    if isinstance(value, Mapping) and "position" in value:
+        value = value["position"]
     if isinstance(value, Mapping):
-        if isinstance(value.get("position"), Mapping):
-            value = value["position"]
         value = [value.get(k) for k in ("x", "y", "z")]
     if isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 3:
         xyz = [_float_or_none(c) for c in value]
@@ -343,11 +344,22 @@ def _failed_checks(doc: Mapping[str, Any]) -> list[str]:
     return []
 
 
+def _stamp_ns(value: Any) -> int | None:
+    """Nanoseconds of a ``{sec, nanosec}`` stamp (``verify.status_document``) or of a number."""
+    if isinstance(value, Mapping):
+        sec, nsec = value.get("sec"), value.get("nanosec", 0)
+        if all(isinstance(v, int) and not isinstance(v, bool) for v in (sec, nsec)):
+            return sec * 1_000_000_000 + nsec
+        return None
+    return int(value) if isinstance(value, int) and not isinstance(value, bool) else None
+
+
 def parse_result(text: str) -> dict[str, Any]:
-    """The node's ``~/result`` JSON -> ``{ok, confidence, failed, length, grasp, stamp, error}``;
-    anything missing or malformed becomes None / [] and ``error`` says why (never raises)."""
+    """The node's ``~/result`` JSON (``verify.status_document``) -> ``{ok, confidence, failed,
+    length, grasp, stamp_ns, error}``; anything missing or malformed becomes None / [] and a
+    document that cannot be read says why in ``error`` (never raises)."""
     out: dict[str, Any] = {"ok": None, "confidence": None, "failed": [], "length": None, "grasp": None,
-                           "stamp": None, "error": ""}
+                           "stamp_ns": None, "error": ""}
     try:
         doc = json.loads(text)
     except (ValueError, TypeError) as exc:
@@ -362,8 +374,10 @@ def parse_result(text: str) -> dict[str, Any]:
     out["failed"] = _failed_checks(doc)
     out["length"] = _float_or_none(doc.get("length", doc.get("length_m")))
     out["grasp"] = _point(doc.get("grasp", doc.get("grasp_point")))
-    stamp = doc.get("stamp")
-    out["stamp"] = stamp if isinstance(stamp, (int, float, str)) and not isinstance(stamp, bool) else None
+    stamp = _stamp_ns(doc.get("stamp"))
+    out["stamp_ns"] = None if stamp is None else str(stamp)  # text: JSON numbers lose nanoseconds
+    error = doc.get("error")
+    out["error"] = error if isinstance(error, str) else ""
     return out
 
 

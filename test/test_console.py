@@ -7,6 +7,7 @@ import json
 import socket
 import threading
 import time
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -19,6 +20,7 @@ from suture_perception.console_core import (ClickRole, ClickSequencer, FrameMeta
 from suture_perception.console_http import ConsoleModel, ConsoleServer
 from suture_perception.errors import InputError
 from suture_perception.params import load_console_params
+from suture_perception.verify import status_document
 
 W, H = 1536, 1024
 
@@ -158,12 +160,27 @@ def test_node_status_from_diagnostics():
     assert not is_node_status("other: pipeline", "/other", "/suture_perception")
 
 
+def test_parse_result_reads_the_nodes_status_document():
+    verdict = SimpleNamespace(confidence=0.4213, failed=["right_on_thread", "grasp_end"])
+    grasp = SimpleNamespace(to_json=lambda: {"position": [0.1, 0.2, 0.3], "orientation": [0, 0, 0, 1]})
+    result = SimpleNamespace(verdict=verdict, grasp_pose=grasp, length=0.039)
+    doc = status_document(1_765_000_000_123_456_789, "left", result, "low confidence: right_on_thread 0.41")
+    assert parse_result(json.dumps(doc)) == {
+        "ok": False, "confidence": 0.4213, "failed": ["right_on_thread", "grasp_end"], "length": 0.039,
+        "grasp": [0.1, 0.2, 0.3], "stamp_ns": "1765000000123456789", "error": "low confidence: right_on_thread 0.41"}
+    ok = parse_result(json.dumps(status_document(5, "left", result)))
+    assert ok["ok"] is True and ok["error"] == "" and ok["stamp_ns"] == "5"
+    none = parse_result(json.dumps(status_document(5, "left", None, "no thread at the tip click")))
+    assert none["grasp"] is None and none["length"] is None and none["error"] == "no thread at the tip click"
+
+
 def test_parse_result_is_defensive():
     good = parse_result(json.dumps({"stamp": 12, "ok": False, "confidence": 0.42, "length": 0.039,
                                     "failed_checks": ["reprojection", "length"],
                                     "grasp": {"x": 0.1, "y": 0.2, "z": 0.3}}))
     assert good == {"ok": False, "confidence": 0.42, "failed": ["reprojection", "length"], "length": 0.039,
-                    "grasp": [0.1, 0.2, 0.3], "stamp": 12, "error": ""}
+                    "grasp": [0.1, 0.2, 0.3], "stamp_ns": "12", "error": ""}
+    assert parse_result('{"stamp": {"sec": "x"}, "error": 3}')["stamp_ns"] is None
     assert parse_result('{"checks": {"a": true, "b": false, "c": {"ok": false}}}')["failed"] == ["b", "c"]
     assert parse_result('{"grasp": [1, 2, "x"], "confidence": NaN, "ok": "yes"}')["grasp"] is None
     assert parse_result('{"confidence": NaN}')["confidence"] is None

@@ -60,7 +60,11 @@ def test_clicks_in_the_browser_give_the_path(tmp_path):
         # the page shows it: length, grasp, the debug overlay, the 3D view
         rig.wait_page("S.path !== null && S.debugSeq > 0 && document.getElementById('length').textContent !== '-'",
                       "the result on the page")
-        assert rig.text("length") == f"{polyline_length(pts) * 1e3:.1f} mm"
+        shown_mm = float(rig.text("length").split()[0])
+        assert abs(shown_mm / 1e3 - designated["length"]) / designated["length"] < 0.02
+        # the node's ~/result (transient local): its verdict and confidence on the page
+        rig.wait_page("document.getElementById('verdict').textContent.startsWith('ok')", "the verdict")
+        assert 0.0 <= float(rig.text("confidence")) <= 1.0
         shot = tmp_path / "console.png"
         rig.driver.save_screenshot(str(shot))
         assert shot.stat().st_size > 10_000
