@@ -4,7 +4,7 @@
     python scripts/gen_param_docs.py            # (re)write docs/parameters.md
     python scripts/gen_param_docs.py --check    # exit 1 when the committed file is stale
 
-The table comes from ``suture_perception.params.SCHEMA`` (type, range, description) and
+The table comes from ``suture_perception.params.SCHEMA`` and ``CONSOLE_SCHEMA`` (type, range, description) and
 ``config/params.yaml`` (default); nothing in docs/parameters.md is edited by hand.
 ``test/test_docs.py`` fails when the committed file differs from what this prints.
 """
@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "docs" / "parameters.md"
 sys.path.insert(0, str(REPO))
 
-from suture_perception.params import SCHEMA, Spec, read_yaml_overrides  # noqa: E402
+from suture_perception.params import CONSOLE_NODE_NAME, CONSOLE_SCHEMA, SCHEMA, Spec, read_yaml_overrides  # noqa: E402
 
 HEADER = """\
 # Parameter reference
@@ -64,11 +64,17 @@ def _cell(text: str) -> str:
 
 def render() -> str:
     """The whole of docs/parameters.md."""
-    defaults = read_yaml_overrides(REPO / "config" / "params.yaml")  # the checkout's, not an installed copy
+    params = REPO / "config" / "params.yaml"  # the checkout's, not an installed copy
+    defaults = read_yaml_overrides(params)
+    defaults.update(read_yaml_overrides(params, CONSOLE_NODE_NAME))
     lines = [HEADER]
-    lines.append("Sections: " + ", ".join(f"[`{s}`](#{s})" for s in SCHEMA) + ".\n")
-    for section, specs in SCHEMA.items():
-        lines += [f"## {section}\n", "| parameter | type | default | range | meaning |", "|---|---|---|---|---|"]
+    lines.append("Sections: " + ", ".join(f"[`{s}`](#{s})" for s in {**SCHEMA, **CONSOLE_SCHEMA}) + ".\n")
+    for section, specs in {**SCHEMA, **CONSOLE_SCHEMA}.items():
+        lines.append(f"## {section}\n")
+        if section in CONSOLE_SCHEMA:
+            lines.append(f"Parameters of the operator console `{CONSOLE_NODE_NAME}` (`suture-perception console`), "
+                         f"not of the node; keyed `/**/{CONSOLE_NODE_NAME}` in `config/params.yaml`.\n")
+        lines += ["| parameter | type | default | range | meaning |", "|---|---|---|---|---|"]
         for name, spec in specs.items():
             default = defaults.get(f"{section}.{name}")
             lines.append(f"| `{section}.{name}` | {spec.type.__name__} | {_default(default)} | {_range(spec)} "

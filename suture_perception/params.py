@@ -298,14 +298,15 @@ CONSOLE_SCHEMA: dict[str, dict[str, Spec]] = {
         "port": Spec(int, "TCP port of the console's web server (0: any free port, printed at start).", 0, 65535),
         "node": Spec(str, "Fully qualified name of the perception node whose outputs are shown and whose "
                           "~/reset the r key calls."),
-        "max_rate": Spec(float, "At most this many frames per second go to each page (below the camera rate "
-                                "frames are skipped, never queued).", 0.5, 120.0),
+        "max_rate": Spec(float, "On average at most this many frames per second go to each page; a page that "
+                                "cannot keep up skips frames, never queues them.", 0.5, 120.0),
         "max_width": Spec(int, "Frames are scaled down by an integer factor to about the page's width, and "
                                "to at most this many pixels across, before JPEG encoding.", 64, 8192),
         "jpeg_quality": Spec(int, "JPEG quality of the streamed frames (OpenCV, 1-100).", 1, 100),
         "double_click_s": Spec(float, "A click this soon after the previous one and near it is a double click "
                                       "and ignored (s).", 0.0, 5.0),
-        "double_click_px": Spec(float, "... near it: within this distance on the page (CSS px).", 0.0, 100.0),
+        "double_click_px": Spec(float, "Near for double_click_s: within this distance on the page (CSS px).",
+                                0.0, 100.0),
         "camera_timeout": Spec(float, "No left image for this long: the page says the camera is not running (s).",
                                0.1, 3600.0),
         "node_timeout": Spec(float, "No /diagnostics from the node for this long: the page says the node is not "

@@ -34,12 +34,13 @@ def test_parameter_reference_is_current():
 
 
 def test_parameter_reference_lists_every_parameter_with_its_default():
-    from suture_perception.params import SCHEMA, load_params
+    from suture_perception.params import CONSOLE_SCHEMA, SCHEMA, load_console_params, load_params
 
     text = (REPO / "docs" / "parameters.md").read_text(encoding="utf-8")
     rows = dict(re.findall(r"^\| `([a-z_0-9]+\.[a-z_0-9]+)` \| \w+ \| `([^`]*)` \|", text, re.MULTILINE))
     flat = load_params().flat()
-    assert set(rows) == {f"{s}.{n}" for s, names in SCHEMA.items() for n in names}
+    flat.update({f"console.{k}": v for k, v in load_console_params().items()})
+    assert set(rows) == {f"{s}.{n}" for s, names in {**SCHEMA, **CONSOLE_SCHEMA}.items() for n in names}
     for key, shown in rows.items():
         value = flat[key]
         want = ("true" if value else "false") if isinstance(value, bool) else ('""' if value == "" else str(value))
