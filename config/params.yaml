@@ -110,6 +110,7 @@
       patch_widths: 4.0
       patch_search_px: 4.0
       gap_epipolar_deg: 15.0
+      gap_max_slope: 1.0
       right_on_thread_fail: 0.8
       right_on_thread_pass: 1.0
       right_distance_fail: 0.8

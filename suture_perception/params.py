@@ -243,6 +243,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                 "this far (px of disparity) on either side of the grasp's depth.", 0.5, 100.0),
         "gap_epipolar_deg": Spec(float, "Gap check: a gap bridged in the right thread whose direction is within "
                                  "this angle of the epipolar line hides a possible shift along it.", 0.0, 90.0),
+        "gap_max_slope": Spec(float, "Gap check: such a gap fails when the interpolated run around it rises more "
+                              "than this depth per lateral distance between its measured ends.", 0.0, 100.0),
         "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
                                      "thread scoring 0.", 0.0, 1.0),
         "right_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),

@@ -76,6 +76,7 @@ class VerifyConfig:
     patch_widths: float
     patch_search_px: float
     gap_epipolar_deg: float
+    gap_max_slope: float
     levels: dict
 
     @classmethod
@@ -90,7 +91,7 @@ def _config(params) -> VerifyConfig:
     levels = {name: (float(v[f"{name}_fail"]), float(v[f"{name}_pass"])) for name in CHECKS}
     return VerifyConfig(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
                         float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_px),
-                        float(v.gap_epipolar_deg), levels)
+                        float(v.gap_epipolar_deg), float(v.gap_max_slope), levels)
 
 
 @dataclass
@@ -226,28 +227,45 @@ def _along_epipolar(calib, gap: np.ndarray, max_deg: float) -> bool:
     return cos >= np.cos(np.radians(max_deg))
 
 
-def gaps_measured(gaps: list, keypoints_right: np.ndarray, filled: np.ndarray | None, calib,
-                  max_deg: float) -> bool:
+def _run_slope(calib, keypoints_left: np.ndarray, kr: np.ndarray, filled: np.ndarray, i: int) -> float:
+    """Depth change per lateral distance between the measured key points that bound the run of
+    interpolated key points at or next to index ``i`` (0 when the run reaches an end of the thread)."""
+    lo, hi = i, i
+    while lo > 0 and filled[lo]:
+        lo -= 1
+    while hi < len(filled) - 1 and filled[hi]:
+        hi += 1
+    if filled[lo] or filled[hi] or lo == hi:
+        return 0.0
+    X = calib.triangulate(np.asarray(keypoints_left, float)[[lo, hi]], kr[[lo, hi]])[0]
+    lateral = float(np.linalg.norm(X[1, :2] - X[0, :2]))
+    return abs(float(X[1, 2] - X[0, 2])) / max(lateral, 1e-12)
+
+
+def gaps_measured(gaps: list, keypoints_left: np.ndarray, keypoints_right: np.ndarray,
+                  filled: np.ndarray | None, calib, max_deg: float, max_slope: float) -> bool:
     """No gap bridged in the right thread (glint, lint) along the epipolar lines (within ``max_deg``)
-    lies next to a key point whose depth was interpolated: across such a gap the right image says
-    nothing about the depth, and the pieces beyond it may be another stretch of thread shifted along
-    the epipolar line (the gap's side of the nearest segment of the right key points decides)."""
+    lies in a run of key points with interpolated depth whose measured ends differ in depth by more
+    than ``max_slope`` times their lateral distance: across such a gap the right image says nothing
+    about the depth, and a steep rise there is more likely pieces of another stretch, shifted along
+    the epipolar line, than a thread standing up where no camera sees it."""
     gaps = [g for g in gaps if _along_epipolar(calib, g, max_deg)]
     if not gaps or filled is None or not filled.any():
         return True
     kr = np.asarray(keypoints_right, float)
     good = np.all(np.isfinite(kr), axis=1)
-    idx, pts = np.flatnonzero(good), kr[good]
-    if len(pts) < 2:
+    if good.sum() < 2:
         return True
+    idx, pts = np.flatnonzero(good), kr[good]
     a, b = pts[:-1], pts[1:]
     ab = b - a
     for gap in gaps:
         mid = np.asarray(gap, float).reshape(2, 2).mean(axis=0)
         t = np.clip(np.einsum("ij,ij->i", mid - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
         seg = int(np.argmin(np.linalg.norm(a + t[:, None] * ab - mid, axis=1)))
-        if filled[idx[seg]] or filled[idx[seg + 1]]:
-            return False
+        for i in (idx[seg], idx[seg + 1]):
+            if filled[i] and _run_slope(calib, keypoints_left, kr, filled & good, i) > max_slope:
+                return False
     return True
 
 
@@ -377,8 +395,9 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
                                       left.thread_width, params, cfg, (left.band, thread.band)),
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), params),
-        "gap_measured": 1.0 if gaps_measured(thread.gaps, result.keypoints_right, result.depth_filled, calib,
-                                             cfg.gap_epipolar_deg) else 0.0,
+        "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
+                                             result.depth_filled, calib, cfg.gap_epipolar_deg,
+                                             cfg.gap_max_slope) else 0.0,
     }
     return judge(values, cfg, uv_r, on_r)
 
