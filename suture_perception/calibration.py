@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import weakref
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -45,6 +47,8 @@ _ORTHO_TOL = 1e-4        # |R^T R - I| accepted from files printed with ~6 decim
 _RECT_TOL = 1e-6         # relative tolerance on rectified projection matrices
 _UNDISTORT_TOL_PX = 1e-9  # target of the undistortion refinement (pixels)
 _MAX_BASELINE_M = 10.0   # a larger |T| almost surely means millimetres, not metres
+_MAX_RADIAL_STRETCH = 5.0  # the undistorted image corner at most this many times as far out (or in)
+_RADIAL_SAMPLES = 2048     # radii sampled by the distortion's monotonicity check
 
 #: OpenCV FileStorage names of the stereo calibration entries (first found wins)
 _OPENCV_KEYS = {
@@ -72,22 +76,39 @@ def _open_filestorage(path: Path) -> "cv2.FileStorage":
 
 
 class CalibrationCache:
-    """Values derived from a calibration object, one per object and key, kept while the object lives
-    (entries of calibrations gone are dropped on the next build)."""
+    """Values derived from a calibration object, one per object and key, for at most ``size``
+    calibrations (least recently used dropped first; entries of calibrations gone are dropped on
+    the next build). A value may hold its calibration (a ``StereoGeometry`` does): the bound, not
+    the weak reference, is what lets such a calibration go."""
 
-    def __init__(self) -> None:
-        self._entries: dict[int, tuple[weakref.ref, Any, Any]] = {}
+    def __init__(self, size: int = 4) -> None:
+        self.size = int(size)
+        self._entries: OrderedDict[int, tuple[weakref.ref, Any, Any]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._entries)
 
     def get(self, calib: Any, key: Any, build) -> Any:
         """The value for ``calib`` and ``key``; ``build()`` makes it when there is none yet."""
-        hit = self._entries.get(id(calib))
-        if hit is not None and hit[0]() is calib and hit[1] == key:
-            return hit[2]
+        with self._lock:
+            hit = self._entries.get(id(calib))
+            if hit is not None and hit[0]() is calib and hit[1] == key:
+                self._entries.move_to_end(id(calib))
+                return hit[2]
         value = build()
-        for k in [k for k, (ref, _, _) in self._entries.items() if ref() is None]:
-            del self._entries[k]
-        self._entries[id(calib)] = (weakref.ref(calib), key, value)
+        with self._lock:
+            for k in [k for k, (ref, _, _) in self._entries.items() if ref() is None]:
+                del self._entries[k]
+            self._entries[id(calib)] = (weakref.ref(calib), key, value)
+            self._entries.move_to_end(id(calib))
+            while len(self._entries) > self.size:
+                self._entries.popitem(last=False)
         return value
+
+    def clear(self) -> None:
+        with self._lock:
+            self._entries.clear()
 
 
 _DEPTH_RANGES = CalibrationCache()  # ``StereoCalibration.depth_range`` per calibration object
@@ -167,6 +188,38 @@ def _distort_xy(x: np.ndarray, y: np.ndarray, D: np.ndarray) -> tuple[np.ndarray
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
     return xd, yd
+
+
+def _check_radial_distortion(K: np.ndarray, D: np.ndarray, size: tuple[int, int], src: str) -> None:
+    """InputError unless the radial distortion maps ``[0, r]`` one to one onto the radii out to the
+    image's farthest corner (normalised), with ``r`` within ``_MAX_RADIAL_STRETCH`` times that
+    corner's radius either way: a lens model that folds the image (``r_d(r)`` turning back before
+    the corner) or blows it up has no inverse there, and the undistorted image, V^C's grid, would
+    be unbounded. ``_RADIAL_SAMPLES`` radii: the same cost whatever the numbers."""
+    w, h = size
+    corners = np.array([[0.0, 0.0, 1.0], [w - 1.0, 0.0, 1.0], [0.0, h - 1.0, 1.0], [w - 1.0, h - 1.0, 1.0]])
+    xy = corners @ np.linalg.inv(K).T
+    corner = float(np.hypot(xy[:, 0], xy[:, 1]).max())
+    if corner == 0.0:
+        return
+    radial = D.copy()
+    radial[2:4] = 0.0  # tangential terms are small and do not fold the image
+    r = np.linspace(0.0, _MAX_RADIAL_STRETCH * corner, _RADIAL_SAMPLES)
+    with np.errstate(all="ignore"):
+        rd = _distort_xy(r, np.zeros_like(r), radial)[0]
+    reached = np.flatnonzero(~(rd < corner))  # the first radius at or beyond the corner (NaN stops too)
+    end = int(reached[0]) if reached.size else len(r) - 1
+    step = np.diff(rd[: end + 1])
+    if not np.all(np.isfinite(rd[: end + 1])) or np.any(step <= 0.0):
+        bad = int(np.argmax(~(step > 0.0))) if step.size else 0
+        raise InputError(f"{src}: the radial distortion {tuple(float(v) for v in D)} folds the image: the "
+                         f"distorted radius stops growing at r = {r[bad]:.3g} (normalised), before the image "
+                         f"corner at {corner:.3g}")
+    if not reached.size or r[end] < corner / _MAX_RADIAL_STRETCH:
+        where = f"beyond {r[-1]:.3g}" if not reached.size else f"r = {r[end]:.3g}"
+        raise InputError(f"{src}: the radial distortion {tuple(float(v) for v in D)} is implausible: the image "
+                         f"corner (radius {corner:.3g}, normalised) comes from {where}, not within "
+                         f"1/{_MAX_RADIAL_STRETCH:g}..{_MAX_RADIAL_STRETCH:g} times its radius")
 
 
 def _matrix_from_yaml(d: Mapping[str, Any], key: str, shape: tuple[int, ...], source: str) -> np.ndarray:
@@ -254,6 +307,10 @@ class CameraModel:
         self.P = self.P.reshape(3, 4)
         if not np.all(np.isfinite(self.P)) or self.P[0, 0] <= 0 or self.P[1, 1] <= 0:
             raise InputError(f"{src}: projection matrix P must be finite with positive focal lengths")
+        if np.abs(self.P[2, :3] - [0.0, 0.0, 1.0]).max() > 1e-6 or self.P[1, 0] != 0.0:
+            raise InputError(f"{src}: projection matrix P must be [[fx', s, cx', Tx], [0, fy', cy', Ty], "
+                             f"[0, 0, 1, 0]] (a singular or non-rectified projection)")
+        _check_radial_distortion(self.K, self.D, (self.width, self.height), src)
         self.name = str(self.name)
 
     def __eq__(self, other: object) -> bool:
@@ -451,6 +508,26 @@ class CameraModel:
             )
 
 
+def _rectified_translation(right: CameraModel) -> np.ndarray:
+    """``t = Kr^-1 P2[:, 3]`` of the right camera's rectified projection (ROS: ``Tx = -fx' B``):
+    along x (a horizontal rig) or y (a vertical one) and negative, the right camera lying at +x
+    (+y) of the left in the rectified frame; InputError naming the calibration otherwise."""
+    P2 = right.P
+    t = np.linalg.solve(P2[:, :3], P2[:, 3])  # P2[:, :3] is upper triangular with fx', fy' > 0
+    axis = int(abs(t[1]) > abs(t[0]))  # 0: a horizontal rig (Tx), 1: a vertical one (Ty)
+    name = f"right camera {right.name!r}: projection matrix P[{axis},3] = {P2[axis, 3]:g}"
+    if abs(t[axis]) < 1e-9:
+        raise InputError("right projection matrix has no baseline (P[0,3] = P[1,3] = 0): not a stereo pair")
+    if math.hypot(t[1 - axis], t[2]) > 1e-6 * abs(t[axis]) + 1e-9:
+        raise InputError("rectified translation is neither along x nor along y: not a rectified stereo pair")
+    if t[axis] > 0:
+        raise InputError(f"stereo calibration: {name} is positive, the baseline has the wrong sign (it puts the "
+                         f"right camera {'left of' if axis == 0 else 'above'} the left one: swapped cameras "
+                         f"or a sign error in the calibration; ROS wants {'Tx' if axis == 0 else 'Ty'} = -f' * "
+                         "baseline)")
+    return t
+
+
 class StereoCalibration:
     """A calibrated stereo pair: ``X_right = R @ X_left + T`` (metres).
 
@@ -510,13 +587,7 @@ class StereoCalibration:
         if any(abs(P1[i, j] - P2[i, j]) > _RECT_TOL * scale for i, j in same) or P1[1, 0] or P2[1, 0]:
             raise InputError("rectified projection matrices of the two cameras are not consistent "
                              "(different rectified fx, fy, skew or cy)")
-        Kr = P2[:, :3]
-        t = np.linalg.solve(Kr, P2[:, 3])
-        axis = int(abs(t[1]) > abs(t[0]))  # 0: a horizontal rig (Tx), 1: a vertical one (Ty)
-        if abs(t[axis]) < 1e-9:
-            raise InputError("right projection matrix has no baseline (P[0,3] = P[1,3] = 0): not a stereo pair")
-        if math.hypot(t[1 - axis], t[2]) > 1e-6 * abs(t[axis]) + 1e-9:
-            raise InputError("rectified translation is neither along x nor along y: not a rectified stereo pair")
+        t = _rectified_translation(right)
         R1 = _nearest_rotation(left.R)
         R2 = _nearest_rotation(right.R)
         return cls(left, right, R2.T @ R1, R2.T @ t)
@@ -541,6 +612,7 @@ class StereoCalibration:
                                                flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
         left = CameraModel(w, h, left.K, left.D, distortion_model, R1, P1, names[0])
         right = CameraModel(w, h, right.K, right.D, distortion_model, R2, P2, names[1])
+        _rectified_translation(right)
         return cls(left, right, R, T)
 
     @classmethod

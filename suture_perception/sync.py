@@ -6,7 +6,10 @@
 otherwise uses ``ApproximateTimeSync`` below, which follows the same policy:
 
 * every input keeps at most ``queue_size`` items keyed by stamp (a repeated stamp
-  replaces the older item; beyond the bound the oldest stamp is dropped);
+  replaces the older item; beyond the bound the item that arrived first is dropped, which
+  for a stream in stamp order is the oldest stamp, and whatever the stamps are, so a few
+  stray stamps, far in the future or the past, are pushed out by the next ``queue_size``
+  items instead of holding the queue);
 * when an item arrives, each other input contributes its items within ``slop`` of the new
   stamp; among those combinations the one with the smallest spread (max - min stamp) is
   emitted if that spread is <= ``slop`` (inclusive; message_filters uses ``<``), and its
@@ -75,9 +78,10 @@ class ApproximateTimeSync:
     def _insert_and_match(self, index: int, stamp: int, item: Any) -> list[Any] | None:
         queues, slop = self._queues, self._slop_ns
         mine = queues[index]
-        mine[stamp] = item
+        mine.pop(stamp, None)  # a repeated stamp arrives anew
+        mine[stamp] = item     # dicts keep insertion order: the first key arrived first
         while len(mine) > self._queue_size:
-            del mine[min(mine)]
+            del mine[next(iter(mine))]
         candidates: list[list[int]] = []
         for i, q in enumerate(queues):
             if i == index:

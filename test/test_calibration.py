@@ -346,3 +346,88 @@ def test_from_models_without_zero_disparity():
     right = CameraModel(*SIZE, K2, D2, R=R2, P=P2, name="r")
     rec = StereoCalibration.from_models(left, right)
     assert np.abs(rec.R - R_LR).max() < 1e-9 and np.abs(rec.T - T_LR).max() < 1e-9
+
+
+# ------------------------------------------------------------------ degenerate and absurd models
+def _info(model: CameraModel, **changes) -> SimpleNamespace:
+    fields = dict(width=model.width, height=model.height, distortion_model=model.distortion_model,
+                  d=list(model.D), k=list(model.K.ravel()), r=list(model.R.ravel()), p=list(model.P.ravel()))
+    fields.update(changes)
+    return SimpleNamespace(**fields)
+
+
+def test_singular_projections_are_rejected_up_front():
+    """Both P's with an all-zero third row were consistent with each other and crashed
+    ``from_models`` with LinAlgError (issue #20); such a P is not a projection."""
+    rig = make_rig()
+    for side in (rig.left, rig.right):
+        p = side.P.copy()
+        p[2] = 0.0
+        with pytest.raises(InputError, match="singular or non-rectified projection"):
+            CameraModel.from_camera_info(_info(side, p=list(p.ravel())))
+    p = rig.right.P.copy()
+    p[1, 0] = 5.0
+    with pytest.raises(InputError, match="singular or non-rectified"):
+        CameraModel(*SIZE, K2, D2, P=p)
+
+
+def test_baselines_of_the_wrong_sign_or_zero_name_the_calibration():
+    rig = make_rig()
+    for axis in (0, 1):
+        p = rig.right.P.copy()
+        p[0, 3], p[1, 3] = 0.0, 0.0
+        p[axis, 3] = 50.0  # positive: the right camera left of (above) the left one
+        right = CameraModel(*SIZE, rig.right.K, rig.right.D, R=rig.right.R, P=p, name="cam_r")
+        with pytest.raises(InputError, match=rf"'cam_r'.*P\[{axis},3\] = 50 is positive.*wrong sign"):
+            StereoCalibration.from_models(rig.left, right)
+    p[0, 3] = p[1, 3] = 0.0
+    with pytest.raises(InputError, match="no baseline"):
+        StereoCalibration.from_models(rig.left, CameraModel(*SIZE, rig.right.K, rig.right.D, R=rig.right.R, P=p))
+    with pytest.raises(InputError, match="wrong sign"):  # swapped cameras in an extrinsic calibration
+        StereoCalibration.from_extrinsics(K1, D1, K2, D2, np.eye(3), [0.03, 0.0, 0.0], SIZE)
+
+
+@pytest.mark.parametrize("D, what", [
+    ([-5.0, 0.0, 0.0, 0.0, 0.0], "folds the image"),      # the issue's k1 = -5: 175 million grid points
+    ([-0.5, 0.0, 0.0, 0.0, 0.0], "folds the image"),      # turns back just before the corner
+    ([0.0, 0.0, 0.0, 0.0, -40.0], "folds the image"),
+    ([1e6, 0.0, 0.0, 0.0, 0.0], "implausible"),           # the whole image from a pinhole's speck
+    ([0.0, 0.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0], "folds the image"),   # a denominator that wins
+])
+def test_distortions_that_fold_or_blow_up_the_image_are_rejected(D, what):
+    K = np.array([[1000.0, 0.0, 768.0], [0.0, 1000.0, 512.0], [0.0, 0.0, 1.0]])
+    model = "plumb_bob" if len(D) == 5 else "rational_polynomial"
+    with pytest.raises(InputError, match=what):
+        CameraModel(*SIZE, K, D, model)
+
+
+def test_real_lenses_pass_the_distortion_check():
+    make_rig("plumb_bob"), make_rig("rational_polynomial")  # the strong wide-angle D1R, D2R included
+    K = np.array([[1000.0, 0.0, 768.0], [0.0, 1000.0, 512.0], [0.0, 0.0, 1.0]])
+    for D in ([-0.3, 0.1, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0], [-0.4, 0.15, 0.001, 0.001, -0.02]):
+        CameraModel(*SIZE, K, D)
+
+
+def test_derived_caches_are_bounded_and_free_what_they_drop():
+    """A value that holds its calibration (ipdic's geometry does) kept the calibration alive for
+    ever: 1.2 MB per new calibration (issue #20). The cache keeps a few, least recently used out."""
+    import gc
+    import weakref
+
+    from suture_perception.calibration import CalibrationCache
+
+    cache = CalibrationCache(size=3)
+    refs = []
+    for i in range(10):
+        rig = make_rig()
+        refs.append(weakref.ref(rig))
+        assert cache.get(rig, "k", lambda: {"calib": rig, "blob": np.zeros(100_000)})["calib"] is rig
+        del rig
+    gc.collect()
+    alive = [i for i, r in enumerate(refs) if r() is not None]
+    assert alive == [7, 8, 9] and len(cache) == 3
+    kept = refs[8]()
+    assert cache.get(kept, "k", lambda: None)["calib"] is kept  # a hit refreshes it
+    cache.get(make_rig(), "k", lambda: {})
+    gc.collect()
+    assert refs[7]() is None and refs[8]() is not None

@@ -162,3 +162,34 @@ def test_message_filters_wrapper_uses_keywords_only(monkeypatch):
     s.add(0, 1_500_000_000, "L")
     s.add(1, 1_500_000_000, "R")
     assert out == [("L", "R")]
+
+
+def test_stray_stamps_do_not_hold_the_queue_and_never_break_matching():
+    """Far-future stamps fill one input: the next ``queue_size`` items push them out (arrival
+    order), a new item is never dropped while it is matched (was: KeyError), and pairs flow."""
+    far = 10**9 * MS
+    for side in (0, 1):
+        s, out = collector(queue_size=10, slop=0.005)
+        for k in range(10):
+            s.add(side, far + k * MS, f"future{k}")
+        for t in range(15):
+            s.add(0, t * 100 * MS, f"L{t}")
+            s.add(1, t * 100 * MS + MS, f"R{t}")
+        assert out == [(f"L{t}", f"R{t}") for t in range(15)]
+        assert max(s.queue_lengths()) <= 10
+
+
+def test_any_stamp_order_keeps_pairing():
+    import random
+    rng = random.Random(3)
+    s, out = collector(queue_size=4, slop=0.001)
+    for _ in range(2000):  # random stamps on both inputs, some of them equal
+        side, stamp = rng.randrange(2), rng.randrange(50) * 10 * MS
+        s.add(side, stamp, (side, stamp))
+        assert max(s.queue_lengths()) <= 4
+    for left, right in out:
+        assert left[0] == 0 and right[0] == 1 and abs(left[1] - right[1]) <= MS
+    s.clear()
+    s.add(0, 5 * MS, "L")
+    s.add(1, 5 * MS, "R")
+    assert out[-1] == ("L", "R")
