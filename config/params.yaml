@@ -142,3 +142,5 @@
       input_rectified: false
       image_transport: raw
       output_durability: volatile
+      stream_timeout: 1.0
+      max_future_stamp: 5.0

@@ -125,22 +125,32 @@ class Track:
 
 
 class ClickPairer:
-    """Click protocol: first click = tip, second = grasp; a lone tip expires after ``timeout`` s."""
+    """Click protocol: first click = tip, second = grasp; a lone tip expires after ``timeout`` s,
+    by the clock or by stamps (a later stamp, of a click or an image, ``timeout`` past its own)."""
 
     def __init__(self, timeout: float):
         self.timeout = timeout
         self.tip: Click | None = None
 
-    def expire(self, now: float) -> bool:
-        """Drop a tip click older than the timeout; True if one was dropped."""
-        if self.tip is not None and now - self.tip.received > self.timeout:
+    def expire(self, now: float, stamp_ns: int | None = None) -> bool:
+        """Drop a tip click received more than the timeout before ``now``, or stamped more than the
+        timeout before ``stamp_ns`` (a stamp seen since); True if one was dropped."""
+        tip = self.tip
+        if tip is None:
+            return False
+        later = stamp_ns is not None and tip.stamp_ns is not None and stamp_ns - tip.stamp_ns > self.timeout * 1e9
+        if later or now - tip.received > self.timeout:
             self.tip = None
             return True
         return False
 
     def add(self, click: Click) -> tuple[Click, Click] | None:
-        """Feed one click; returns ``(tip, grasp)`` when it completes a pair."""
-        self.expire(click.received)
+        """Feed one click; returns ``(tip, grasp)`` when it completes a pair. Clicks stamped more than
+        the timeout apart (either way) are not a pair: the new one is the tip."""
+        self.expire(click.received, click.stamp_ns)
+        if self.tip is not None and click.stamp_ns is not None and self.tip.stamp_ns is not None \
+                and self.tip.stamp_ns - click.stamp_ns > self.timeout * 1e9:
+            self.tip = None
         if self.tip is None:
             self.tip = click
             return None
@@ -154,9 +164,10 @@ class ClickPairer:
 def choose_frame(frames: list[Frame], stamp_ns: int | None, tolerance_s: float,
                  waited_s: float) -> Frame | None:
     """The pair a click pair is processed on: the buffered pair nearest the click stamp if it
-    is within ``tolerance_s``, else the newest (also for an unstamped click). None means wait:
-    nothing is buffered yet, or every buffered pair is older than the click and the clicked
-    pair may still be on its way (for at most ``tolerance_s`` after the click pair)."""
+    is within ``tolerance_s``, never one farther (a stale pair); the newest for an unstamped click.
+    None means not now (``target_expiry`` says whether to wait): no pair within the tolerance,
+    or every buffered pair is older than the click and the clicked pair may still be on its way
+    (for at most ``tolerance_s`` after the click pair)."""
     if not frames:
         return None
     newest = max(frames, key=lambda f: f.stamp_ns)
@@ -165,7 +176,31 @@ def choose_frame(frames: list[Frame], stamp_ns: int | None, tolerance_s: float,
     if newest.stamp_ns < stamp_ns and waited_s < tolerance_s:
         return None
     best = min(frames, key=lambda f: abs(f.stamp_ns - stamp_ns))
-    return best if abs(best.stamp_ns - stamp_ns) <= tolerance_s * 1e9 else newest
+    return best if abs(best.stamp_ns - stamp_ns) <= tolerance_s * 1e9 else None
+
+
+def target_expiry(stamp_ns: int | None, left_stamp_ns: int | None, waited_s: float, tolerance_s: float,
+                  timeout_s: float) -> str | None:
+    """Why a click pair that ``choose_frame`` has no pair for is dropped, or None (it waits): the left
+    images (``left_stamp_ns``, the last one's stamp) are past its stamp by more than the tolerance, so
+    its pair will not come; or it waited ``timeout_s`` (``node.click_timeout``) for one."""
+    if stamp_ns is not None and left_stamp_ns is not None and left_stamp_ns - stamp_ns > tolerance_s * 1e9:
+        return (f"no image pair within {tolerance_s:g} s of its stamp, and the left images are "
+                f"{(left_stamp_ns - stamp_ns) / 1e9:.1f} s past it")
+    if stamp_ns is None and waited_s > tolerance_s:
+        return f"unstamped, and no image pair had arrived within {tolerance_s:g} s of it"
+    if waited_s > timeout_s:
+        return f"no image pair within {tolerance_s:g} s of its stamp arrived in {timeout_s:g} s"
+    return None
+
+
+def check_frame_id(frame_id: str, what: str) -> str:
+    """``frame_id`` if it names a frame; InputError for an empty one or one with whitespace or
+    control characters (outputs carry the left image's frame_id)."""
+    if not frame_id or any(c.isspace() or not c.isprintable() for c in frame_id):
+        raise InputError(f"{what} frame_id {frame_id!r} is not a frame name (empty, whitespace or "
+                         "control characters)")
+    return frame_id
 
 
 def track_jump(previous: DetectionResult, current: DetectionResult, max_jump_px: float,
@@ -286,17 +321,28 @@ class SuturePerceptionNode(Node):
         self._report_lock = threading.RLock()
         self._uncalibrated_seen = 0
         self._uncalibrated: tuple | None = None  # newest pair that had no calibration yet
+        self._calib_error: tuple | None = None  # (models, InputError) of the last rig that failed
+        # stream health: monotonic arrival and stamp of each side's last valid image
+        self._started = time.monotonic()
+        self._last_image: list[float | None] = [None, None]
+        self._last_stamp: list[int | None] = [None, None]
+        self._stopped_side: int | None = None  # the side whose images stopped (a WARN), if any
+        self._tracebacks: dict[tuple, int] = {}  # unexpected exceptions seen (logged once each)
+        self._notes: list[tuple[str, str]] = []  # (level, message) noted by the worker under the lock
 
         self._load_urls()
         self._sync = make_synchronizer(2, p.sync_queue_size, p.sync_slop, self._on_pair)
         qos_opts = QoSOverridingOptions.with_default_policies
+        guard = self._guarded
         self._subscribe_images(p.image_transport, qos_opts)
-        self.create_subscription(CameraInfo, "left/camera_info", lambda m: self._on_info(LEFT, m),
+        self.create_subscription(CameraInfo, "left/camera_info",
+                                 guard("left/camera_info", lambda m: self._on_info(LEFT, m)),
                                  qos_profile_sensor_data, qos_overriding_options=qos_opts())
-        self.create_subscription(CameraInfo, "right/camera_info", lambda m: self._on_info(RIGHT, m),
+        self.create_subscription(CameraInfo, "right/camera_info",
+                                 guard("right/camera_info", lambda m: self._on_info(RIGHT, m)),
                                  qos_profile_sensor_data, qos_overriding_options=qos_opts())
         reliable = QoSProfile(depth=10)
-        self.create_subscription(PointStamped, "clicks", self._on_click, reliable,
+        self.create_subscription(PointStamped, "clicks", guard("clicks", self._on_click), reliable,
                                  qos_overriding_options=qos_opts())
         self._mouse_sub = None
         self._subscribe_mouse(p.mouse_click_topic)
@@ -318,12 +364,13 @@ class SuturePerceptionNode(Node):
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._result_pub = self.create_publisher(String, "~/result", latched)
-        self.create_service(Trigger, "~/reset", self._on_reset)
-        self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
+        self.create_service(Trigger, "~/reset", self._on_reset_guarded)
+        self._diag_timer = self.create_timer(p.diagnostics_period, guard("diagnostics", self._publish_diagnostics))
 
-        self.add_pre_set_parameters_callback(self._report_parameters)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.add_pre_set_parameters_callback(guard("parameters", self._report_parameters, lambda a: a[0]))
+        refused = SetParametersResult(successful=False, reason="internal error while validating (see /diagnostics)")
+        self.add_on_set_parameters_callback(guard("parameters", self._validate_parameters, lambda a: refused))
+        self.add_post_set_parameters_callback(guard("parameters", self._apply_parameters))
         self._worker = threading.Thread(target=self._work, name="suture_perception_worker", daemon=True)
         self._worker.start()
         self.get_logger().info(
@@ -397,7 +444,8 @@ class SuturePerceptionNode(Node):
             self._subscribe_mouse(p.mouse_click_topic)
         if "node__diagnostics_period" in changes:
             self.destroy_timer(self._diag_timer)
-            self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
+            self._diag_timer = self.create_timer(p.diagnostics_period,
+                                                 self._guarded("diagnostics", self._publish_diagnostics))
         self.get_logger().info(f"parameters applied: {', '.join(k.replace('__', '.') for k in changes)}")
 
     def _load_urls(self) -> None:
@@ -417,7 +465,7 @@ class SuturePerceptionNode(Node):
             self._mouse_sub = None
         if topic:
             self._mouse_sub = self.create_subscription(
-                Point, topic, self._on_mouse_click, QoSProfile(depth=10))
+                Point, topic, self._guarded(topic, self._on_mouse_click), QoSProfile(depth=10))
 
     # ------------------------------------------------------------ reporting
     def _report(self, level: str, message: str, log: bool = False) -> None:
@@ -446,6 +494,36 @@ class SuturePerceptionNode(Node):
         if now - self._last_diag_pub > 0.1:
             self._publish_diagnostics_locked()
 
+    def _guarded(self, where: str, callback: Callable, fallback: Callable[[tuple], Any] | None = None) -> Callable:
+        """``callback`` for the executor: an unexpected exception is ``_internal_error`` and the
+        callback returns ``fallback(args)`` (None without one) instead of killing the executor."""
+        def run(*args):
+            try:
+                return callback(*args)
+            except Exception as exc:  # noqa: BLE001 - a callback must never take the executor down
+                self._internal_error(where, exc)
+                return fallback(args) if fallback is not None else None
+        return run
+
+    def _internal_error(self, where: str, exc: Exception, report: bool = True) -> None:
+        """An unexpected exception: its traceback logged the first time (per place, type and message),
+        ERROR on /diagnostics every time (``report``); the node goes on."""
+        key = (where, type(exc).__name__, str(exc)[:200])
+        with self._report_lock:
+            seen = self._tracebacks.get(key, 0)
+            if seen == 0 and len(self._tracebacks) < 1000:  # a bounded record of what was logged
+                self.get_logger().error(f"internal error in {where}: {exc!r} (logged once; the node goes on)\n"
+                                        f"{traceback.format_exc()}")
+            if seen or len(self._tracebacks) < 1000:
+                self._tracebacks[key] = seen + 1
+            self._counts["internal_errors"] += 1
+            if not report:
+                return
+            try:
+                self._record("error", f"internal error in {where}: {exc!r}", log=False)
+            except Exception:  # noqa: BLE001 - publishing the status failed too: the log line stands
+                pass
+
     def _bad_input(self, source: str, exc: Exception) -> None:
         with self._report_lock:
             self._counts["rejected_messages"] += 1
@@ -462,6 +540,11 @@ class SuturePerceptionNode(Node):
         lat = np.asarray(self._latencies, dtype=float)
         with self._lock:
             state, work, buffered = self._state, len(self._frames), len(self._recent)
+        level, message = self._level, self._message
+        stopped = self._stopped_stream(now)
+        if stopped:  # a warning while it lasts, over whatever was reported last
+            level, message = ("warn" if level == "ok" else level), f"{stopped}; {message}"
+        ages = [now - (t if t is not None else self._started) for t in self._last_image]
         values = {
             "state": state,
             "last_error": self._last_error,
@@ -474,16 +557,41 @@ class SuturePerceptionNode(Node):
             "pair_buffer": str(buffered),
             "sync_queues": ",".join(map(str, self._sync.queue_lengths())),
             "thread_length_m": f"{self._last_length:.5f}" if self._last_length is not None else "",
+            "left_image_age_s": f"{ages[LEFT]:.2f}",
+            "right_image_age_s": f"{ages[RIGHT]:.2f}",
         }
         for key in ("images_left", "images_right", "pairs", "frames_dropped", "frames_superseded", "detections",
-                    "failures", "rejected_messages", "errors", "warns", "debug_images"):
+                    "failures", "rejected_messages", "errors", "warns", "debug_images", "clicks_expired",
+                    "internal_errors"):
             values[key] = str(self._counts[key])
-        status = DiagnosticStatus(level=_LEVELS[self._level], name=f"{self.get_name()}: pipeline",
-                                  message=self._message, hardware_id=self.get_fully_qualified_name(),
+        status = DiagnosticStatus(level=_LEVELS[level], name=f"{self.get_name()}: pipeline",
+                                  message=message, hardware_id=self.get_fully_qualified_name(),
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
+
+    def _stopped_stream(self, now: float) -> str | None:
+        """"right images stopped 3.0 s ago" while one camera's images (valid ones) have not come for
+        ``node.stream_timeout`` and the other's still arrive (both quiet is a stream at rest); the
+        start and the end of it are logged once (caller holds the report lock)."""
+        timeout = self._params.node.stream_timeout
+        ages = [now - (t if t is not None else self._started) for t in self._last_image]
+        quiet = [a > timeout for a in ages]
+        side = (LEFT if quiet[LEFT] else RIGHT) if quiet[LEFT] != quiet[RIGHT] else None
+        text = None
+        if side is not None:
+            never = self._last_image[side] is None
+            text = (f"no {SIDES[side]} images for {ages[side]:.1f} s" if never
+                    else f"{SIDES[side]} images stopped {ages[side]:.1f} s ago")
+            text += f" ({SIDES[1 - side]} images arrive): no stereo pairs"
+        if side != self._stopped_side:
+            if side is not None:
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(f"{SIDES[self._stopped_side]} images flow again")
+            self._stopped_side = side
+        return text
 
     def _check_calibration_sources(self) -> None:
         """Pairs dropped for want of calibration since the last check: report it (and log)."""
@@ -500,7 +608,7 @@ class SuturePerceptionNode(Node):
 
     # ------------------------------------------------------------ input callbacks
     def _on_info(self, side: int, msg) -> None:
-        key = b"".join([bytes(str((msg.width, msg.height, msg.distortion_model)), "ascii"),
+        key = b"".join([str((msg.width, msg.height, msg.distortion_model)).encode(),
                         np.asarray(msg.d, float).tobytes(), np.asarray(msg.k, float).tobytes(),
                         np.asarray(msg.r, float).tobytes(), np.asarray(msg.p, float).tobytes()])
         if key == self._info_keys[side]:
@@ -523,38 +631,61 @@ class SuturePerceptionNode(Node):
             topic = f"{SIDES[side]}/image_raw"
             if transport == "compressed":
                 self.create_subscription(CompressedImage, self.resolve_topic_name(topic) + "/compressed",
-                                         lambda m, s=side: self._on_image(s, m, compressed_to_numpy),
+                                         self._guarded(topic, lambda m, s=side: self._on_image(s, m, compressed_to_numpy)),
                                          qos_profile_sensor_data, qos_overriding_options=qos_opts())
             else:
-                self.create_subscription(Image, topic, lambda m, s=side: self._on_image(s, m),
+                self.create_subscription(Image, topic, self._guarded(topic, lambda m, s=side: self._on_image(s, m)),
                                          qos_profile_sensor_data, qos_overriding_options=qos_opts())
 
     def _on_image(self, side: int, msg, decode: Callable[[Any], np.ndarray] = image_to_numpy) -> None:
         arrival = time.monotonic()
         self._counts[f"images_{SIDES[side]}"] += 1
+        stamp = stamp_to_ns(msg.header.stamp)
         try:
+            frame_id = check_frame_id(msg.header.frame_id, f"{SIDES[side]} image")
+            self._check_stamp(stamp)
             img = decode(msg)
         except InputError as exc:
             self._bad_input(f"{SIDES[side]}/image_raw", exc)
             return
         if side == LEFT:
-            self._left_frame_id = msg.header.frame_id
+            self._left_frame_id = frame_id
             self._left_size = (img.shape[1], img.shape[0])
-        stamp = stamp_to_ns(msg.header.stamp)
-        self._sync.add(side, stamp, (stamp, msg.header.frame_id, img, arrival))
+        self._last_image[side], self._last_stamp[side] = arrival, stamp
+        self._sync.add(side, stamp, (stamp, frame_id, img, arrival))
+
+    def _check_stamp(self, stamp_ns: int) -> None:
+        """InputError for a stamp more than ``node.max_future_stamp`` ahead of the node's clock (not
+        checked while a simulated clock reads 0): it would sit in the synchroniser for nothing."""
+        now = self.get_clock().now().nanoseconds
+        ahead = (stamp_ns - now) / 1e9
+        limit = self._params.node.max_future_stamp
+        if now > 0 and ahead > limit:
+            raise InputError(f"stamp {stamp_ns / 1e9:.3f} s is {ahead:.3g} s ahead of the clock "
+                             f"(node.max_future_stamp {limit:g} s); refused")
 
     def _calibration(self) -> StereoCalibration | None:
-        """The rig for the next pair; None while a camera has no calibration yet."""
+        """The rig for the next pair; None while a camera has no calibration yet. A rig that fails
+        raises an InputError naming its sources, once built per pair of models (bounded work)."""
         models = [self._info_models[s] or self._url_models[s] for s in (LEFT, RIGHT)]
         if models[0] is None or models[1] is None:
             return None
         cached = self._calib_models
         if cached is None or cached[0] is not models[0] or cached[1] is not models[1]:
-            if self._params.node.input_rectified:
-                rig = rectified_calibration(models[0], models[1])
-                self._calib, self._to_optical = rig.calib, rig.to_optical
-            else:
-                self._calib, self._to_optical = StereoCalibration.from_models(models[0], models[1]), None
+            failed = self._calib_error
+            if failed is not None and failed[0][0] is models[0] and failed[0][1] is models[1]:
+                raise failed[1]
+            try:
+                if self._params.node.input_rectified:
+                    rig = rectified_calibration(models[0], models[1])
+                    self._calib, self._to_optical = rig.calib, rig.to_optical
+                else:
+                    self._calib, self._to_optical = StereoCalibration.from_models(models[0], models[1]), None
+            except InputError as exc:
+                sources = " + ".join(f"{SIDES[s]}/camera_info" if self._info_models[s] is not None
+                                     else f"{SIDES[s]}_camera_info_url" for s in (LEFT, RIGHT))
+                self._calib_error = (models, InputError(f"calibration from {sources}: {exc}"))
+                raise self._calib_error[1] from None
             self._calib_models = models
         return self._calib
 
@@ -640,17 +771,27 @@ class SuturePerceptionNode(Node):
             self._recent.clear()
             self._frames.clear()
             self._state = "waiting_for_tip_click"
+        self._sync.clear()  # images waiting for a partner, whatever their stamps
         self._report("ok", "reset: waiting for clicks", log=True)
         header = Header(frame_id=self._left_frame_id or "")
         self._marker_pub.publish(delete_markers(header))
-        response.success, response.message = True, "reset: clicks and tracking cleared"
+        response.success, response.message = True, "reset: clicks, tracking and image queues cleared"
         return response
+
+    def _on_reset_guarded(self, request, response):
+        try:
+            return self._on_reset(request, response)
+        except Exception as exc:  # noqa: BLE001 - the service answers, the executor lives
+            self._internal_error("~/reset", exc)
+            response.success, response.message = False, f"internal error: {exc!r}"
+            return response
 
     # ------------------------------------------------------------ worker
     def _work(self) -> None:
         while not self._stop.is_set():
             try:
                 job = self._next_job()
+                self._flush_notes()
                 if job is not None:
                     try:
                         self._process(*job)
@@ -659,8 +800,7 @@ class SuturePerceptionNode(Node):
                 else:
                     self._prepare_calibration()
             except Exception as exc:  # noqa: BLE001 - the worker must survive anything
-                self.get_logger().error(f"internal error: {exc!r}\n{traceback.format_exc()}")
-                self._report("error", f"internal error: {exc!r}")
+                self._internal_error("worker", exc)
 
     def _prepare_calibration(self) -> None:
         """While idle, build the stereo geometry of a new calibration (virtual points, epipolar
@@ -674,9 +814,35 @@ class SuturePerceptionNode(Node):
             except (InputError, NotFoundError) as exc:  # the detection will report it
                 self.get_logger().warning(f"stereo geometry of the new calibration: {exc}")
 
-    def _expire_tip(self, now: float) -> None:
-        if self._pairer.expire(now):
+    def _expire_tip(self, now: float, stamp_ns: int | None = None) -> None:
+        if self._pairer.expire(now, stamp_ns):
             self.get_logger().warning("tip click timed out without a grasp click; dropped")
+
+    def _expire_target(self, now: float) -> Frame | None:
+        """The pair for the waiting click pair, or None; drops the click pair (with a log line and a
+        WARN, ``target_expiry``) when its pair will not come (caller holds the lock)."""
+        target, p = self._target, self._params.node
+        waited = now - target.created
+        frames = list(self._recent)
+        if target.stamp_ns is None:  # unstamped: the pairs that had arrived by the click (+ tolerance)
+            frames = [f for f in frames if f.arrival <= target.created + p.click_stamp_tolerance]
+        frame = choose_frame(frames, target.stamp_ns, p.click_stamp_tolerance, waited)
+        if frame is not None:
+            return frame
+        reason = target_expiry(target.stamp_ns, self._last_stamp[LEFT], waited, p.click_stamp_tolerance,
+                               p.click_timeout)
+        if reason:
+            self._target = None
+            self._counts["clicks_expired"] += 1
+            self._state = "waiting_for_tip_click" if self._track is None else self._state
+            stamp = "unstamped" if target.stamp_ns is None else f"stamped {target.stamp_ns / 1e9:.3f}"
+            self._notes.append(("warn", f"click pair ({stamp}) expired: {reason}; click tip and grasp again"))
+        return None
+
+    def _flush_notes(self) -> None:
+        """Report what ``_next_job`` noted under the lock (reporting takes the lock itself)."""
+        while self._notes:
+            self._report(*self._notes.pop(0), log=True)
 
     def _next_job(self):
         """Wait for work; returns ``(frame, tip, grasp, prior, generation)`` or None."""
@@ -689,7 +855,7 @@ class SuturePerceptionNode(Node):
             now = time.monotonic()
             while self._clicks:
                 click = self._clicks.popleft()
-                self._expire_tip(click.received)
+                self._expire_tip(click.received, click.stamp_ns)
                 pair = self._pairer.add(click)
                 if pair is None:
                     self.get_logger().info(f"tip click ({click.u:.1f}, {click.v:.1f}); waiting for the grasp click")
@@ -700,11 +866,10 @@ class SuturePerceptionNode(Node):
                     self._target = Target(np.array([tip.u, tip.v]), np.array([grasp.u, grasp.v]),
                                           grasp.stamp_ns, self._generation, grasp.received)
                     self.get_logger().info(f"grasp click ({grasp.u:.1f}, {grasp.v:.1f}): detecting")
-            self._expire_tip(now)
+            self._expire_tip(now, self._last_stamp[LEFT])
             self._update_idle_state()
             if self._target is not None:
-                frame = choose_frame(list(self._recent), self._target.stamp_ns,
-                                     self._params.node.click_stamp_tolerance, now - self._target.created)
+                frame = self._expire_target(now)
                 if frame is None:
                     return None
                 target, self._target = self._target, None
@@ -744,7 +909,7 @@ class SuturePerceptionNode(Node):
             self._failed(frame, prior, exc, generation)
             return
         except Exception as exc:  # noqa: BLE001 - a detector bug fails this frame, not the node
-            self.get_logger().error(f"detector raised {exc!r}\n{traceback.format_exc()}")
+            self._internal_error("detector", exc, report=False)  # _failed reports it
             self._failed(frame, prior, exc, generation)
             return
         with self._lock:

@@ -262,10 +262,10 @@ def test_choose_frame_rules():
     # the clicked pair is newer than everything buffered: wait for it, up to the tolerance
     assert choose_frame(frames, 400, 1.0, 0.2) is None
     assert choose_frame(frames, 400, 1.0, 1.5).stamp_ns == 300
-    late = 300 + 2_000_000_000  # beyond the tolerance after waiting: the newest pair
-    assert choose_frame(frames, late, 0.5, 1.0).stamp_ns == 300
+    late = 300 + 2_000_000_000  # beyond the tolerance after waiting: no pair (never a stale one)
+    assert choose_frame(frames, late, 0.5, 1.0) is None
     old = [type("F", (), {"stamp_ns": s})() for s in (5_000_000_000, 6_000_000_000)]
-    assert choose_frame(old, 100, 0.5, 0.0).stamp_ns == 6_000_000_000  # click far older: newest
+    assert choose_frame(old, 100, 0.5, 0.0) is None  # click far older than every pair: none
 
 
 def test_track_jump_gates():
