@@ -26,7 +26,10 @@ all of this. ``SYSTEM_DEFAULT`` would avoid those two sockets but breaks the gui
 """
 from __future__ import annotations
 
+import fcntl
 import os
+import time
+from pathlib import Path
 from typing import Mapping
 
 from .params import config_path
@@ -76,3 +79,81 @@ def apply(domain_id: int | None = None) -> dict[str, str]:
         os.environ.pop(key, None)
     os.environ.update(env)
     return env
+
+
+SHM_DIR = Path("/dev/shm")
+_SHM_PREFIXES = ("fastdds_", "fastrtps_")
+
+
+def _shm_in_use(shm_dir: Path) -> set[str]:
+    """Names of the files in ``shm_dir`` that a readable process maps or holds open (``/proc``)."""
+    used, prefix = set(), str(shm_dir) + "/"
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            for line in (entry / "maps").read_text().splitlines():
+                path = line.split(None, 5)[-1] if line.count(" ") >= 5 else ""
+                if path.startswith(prefix):
+                    used.add(path[len(prefix):].split(" ")[0])
+            for fd in (entry / "fd").iterdir():
+                target = os.readlink(fd)
+                if target.startswith(prefix):
+                    used.add(target[len(prefix):].split(" ")[0])
+        except (FileNotFoundError, PermissionError):  # ended meanwhile, or not ours to read
+            continue
+    return used
+
+
+def _unlocked(path: Path) -> bool:
+    """True if nobody holds a lock on ``path``: Fast DDS keeps one on a segment's or port's ``_el``
+    file for as long as its process lives."""
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
+def stale_shm_segments(shm_dir: Path = SHM_DIR, min_age_s: float = 2.0) -> list[Path]:
+    """Fast DDS shared-memory files (``fastdds_*``/``fastrtps_*`` segments and ports with their ``_el``
+    lock files and ``sem.*_mutex`` semaphores) of this user whose lock file nobody holds and that no
+    readable process maps or holds open, older than ``min_age_s``: what a killed or crashed process
+    left behind (a segment is the profile's 64 MiB). A family goes as a whole or not at all."""
+    try:
+        names = {p.name: p for p in shm_dir.iterdir()}
+    except OSError:
+        return []
+    used, now, uid, stale = _shm_in_use(shm_dir), time.time(), os.getuid(), []
+    for name, path in names.items():
+        if not name.startswith(_SHM_PREFIXES) or name.endswith("_el") or f"{name}_el" not in names:
+            continue
+        family = [names[n] for n in (name, f"{name}_el", f"sem.{name}_mutex") if n in names]
+        try:
+            if any(p.stat().st_uid != uid for p in family) or now - path.stat().st_mtime < min_age_s:
+                continue
+        except FileNotFoundError:
+            continue
+        if not any(p.name in used for p in family) and _unlocked(names[f"{name}_el"]):
+            stale.extend(family)
+    return stale
+
+
+def remove_stale_shm(shm_dir: Path = SHM_DIR, min_age_s: float = 2.0) -> int:
+    """Remove ``stale_shm_segments``; returns the bytes freed."""
+    freed = 0
+    for path in stale_shm_segments(shm_dir, min_age_s):
+        try:
+            size = path.stat().st_size
+            path.unlink()
+            freed += size
+        except FileNotFoundError:
+            pass
+    return freed

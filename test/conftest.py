@@ -1,5 +1,8 @@
 """Shared pytest fixtures; puts ``test/helpers`` on ``sys.path`` for the test modules.
 
+``shm_cleanup`` (automatic): at the end of the session, failed or not, the Fast DDS shared-memory
+files that killed or crashed processes left in /dev/shm are removed (``ros_env.remove_stale_shm``).
+
 ``scene_cache``: session-wide cache of synthetic scenes, ``scene_cache.get(scenario, seed)``
 renders a scene once per test session (about a second each) and hands out the same
 ``Scene`` object afterwards; treat it as read-only (copy images before modifying them).
@@ -84,3 +87,11 @@ class SceneCache:
 @pytest.fixture(scope="session")
 def scene_cache() -> SceneCache:
     return SceneCache()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def shm_cleanup():
+    yield
+    from suture_perception import ros_env
+
+    ros_env.remove_stale_shm(min_age_s=0.0)
