@@ -438,3 +438,22 @@ def test_far_end_window_equals_whole_outline(params, monkeypatch):
     whole = ipdic.far_end(ring, scale, params)
     assert np.array_equal(windowed, whole)
     assert np.linalg.norm(whole - c[-1]) < r
+
+
+def test_geometry_cache_keeps_a_few_calibrations_and_frees_the_others(params):
+    """The geometry holds its calibration: with a weak-keyed cache that never let one go (1.2 MB per
+    new calibration in a node whose CameraInfo changes, issue #20). Now an LRU of a few."""
+    import gc
+    import weakref
+
+    K = np.array([[400.0, 0, 160], [0, 400.0, 120], [0, 0, 1]])
+    refs = []
+    for i in range(8):
+        calib = StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3),
+                                                  [-0.03 - 0.001 * i, 0.0, 0.0], (320, 240))
+        assert ipdic.stereo_geometry(calib, params.ipdic).calib is calib
+        refs.append(weakref.ref(calib))
+        del calib
+    gc.collect()
+    alive = sum(r() is not None for r in refs)
+    assert refs[-1]() is not None and alive <= ipdic._GEOMETRY_CACHE.size < len(refs)
