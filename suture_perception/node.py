@@ -11,9 +11,12 @@ Data flow (issue #5):
   detection, so the executor never blocks.
 * ``clicks`` (``geometry_msgs/PointStamped``, pixels of the left image): the first click is
   the thread's cut tip, the second the grasp point (Section II-B and III-A of the paper); a
-  lone tip click expires after ``node.click_timeout``. A complete pair is processed on the
-  buffered image pair nearest the click's stamp (within ``node.click_stamp_tolerance``),
-  else on the newest. ``node.mouse_click_topic`` adds an unstamped ``geometry_msgs/Point``
+  lone tip click expires after ``node.click_timeout`` (by the clock, or by a later stamp of a
+  click or a left image). A complete pair is processed on the buffered image pair nearest the
+  click's stamp if within ``node.click_stamp_tolerance``, never on a farther (stale) one: it
+  waits, and expires with a log line and a WARN once the left images are past its stamp by
+  the tolerance or after ``node.click_timeout``. An unstamped pair takes the newest pair that
+  had arrived by it. ``node.mouse_click_topic`` adds an unstamped ``geometry_msgs/Point``
   click topic (rqt_image_view's ``<image topic>_mouse_left``).
 * One worker thread calls ``detect.detect`` (CCIC, IPdIC, reconstruction) and publishes
   ``~/thread_path``, ``~/tip_pose``, ``~/grasp_pose``, ``~/markers`` and, while somebody
@@ -30,7 +33,13 @@ Data flow (issue #5):
   depth 1, so a late subscriber gets the last one): the verdict of every processed frame - stamp,
   ok, confidence, failed checks, length, grasp pose or the error.
 * ``/diagnostics``: state, last error, latency (pair arrival -> published Path), rates,
-  queue sizes; ``~/reset`` (std_srvs/Trigger) drops clicks and tracking.
+  queue sizes, image ages; a WARN while one camera's images have stopped for
+  ``node.stream_timeout`` and the other's arrive; ``~/reset`` (std_srvs/Trigger) drops clicks,
+  tracking, buffered pairs and the synchroniser's queues.
+* Hostile input: images with a blank frame_id or stamped more than ``node.max_future_stamp``
+  ahead of the clock are bad input like undecodable ones (one log line, ERROR on
+  /diagnostics); every executor callback is guarded, so an unexpected exception is logged once
+  with its traceback, reported as ERROR and the node goes on.
 
 Every entry of ``params.SCHEMA`` is a ROS parameter with a dotted name (``ccic.eta_1``),
 defaults from ``config/params.yaml``, validated by ``params.coerce`` when set and applied
@@ -739,12 +748,14 @@ class SuturePerceptionNode(Node):
 
     def _on_click(self, msg) -> None:
         u, v = float(msg.point.x), float(msg.point.y)
+        stamp = stamp_to_ns(msg.header.stamp) or None
         try:
             self._validate_click(u, v, msg.header.frame_id)
+            if stamp is not None:
+                self._check_stamp(stamp)
         except InputError as exc:
             self._bad_input("clicks", exc)
             return
-        stamp = stamp_to_ns(msg.header.stamp) or None
         self._enqueue_click(Click(u, v, stamp, time.monotonic()))
 
     def _on_mouse_click(self, msg) -> None:
@@ -805,8 +816,10 @@ class SuturePerceptionNode(Node):
     def _prepare_calibration(self) -> None:
         """While idle, build the stereo geometry of a new calibration (virtual points, epipolar
         tables: ``ipdic.stereo_geometry`` caches it per calibration) so the first detection after
-        a click does not pay for it."""
-        calib = self._calib
+        a click does not pay for it. Only the calibration of a pair that was accepted (its images
+        of its size): a CameraInfo whose pairs all fail costs nothing here."""
+        with self._lock:
+            calib = self._recent[-1].calib if self._recent else None
         if calib is not None and calib is not self._prepared_calib:
             self._prepared_calib = calib  # once per calibration, also if it fails
             try:
@@ -1010,6 +1023,22 @@ class SuturePerceptionNode(Node):
 
 
 
+def spin_guarded(executor, node: SuturePerceptionNode) -> None:
+    """``executor.spin()`` that goes on after an exception the executor raises outside the node's
+    (guarded) callbacks: rclpy failing to convert a taken message to Python ("Unable to convert
+    call argument '0' to Python object", seen in the fuzz run) ended the process. The message is
+    consumed; the exception is an ``_internal_error`` (logged once, ERROR on /diagnostics)."""
+    while executor.context.ok():
+        try:
+            executor.spin_once(timeout_sec=1.0)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception as exc:  # noqa: BLE001 - the node outlives a message it cannot take
+            if not executor.context.ok():
+                raise
+            node._internal_error("executor", exc)
+
+
 def main(args: list[str] | None = None) -> int:
     """``suture_perception_node`` entry point (``ros2 run suture_perception suture_perception_node``).
 
@@ -1037,7 +1066,7 @@ def main(args: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        spin_guarded(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

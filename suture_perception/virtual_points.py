@@ -20,6 +20,7 @@ Corner pair files (one correspondence per row, original distorted pixels):
 """
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -36,6 +37,7 @@ from .errors import InputError
 # R2 low-discrepancy sequence (plastic number): well-spread 2D sub-grid offsets of the layers
 _PLASTIC = 1.324717957244746
 _R2 = np.array([1.0 / _PLASTIC, 1.0 / _PLASTIC**2])
+_MAX_GRID_POINTS = 500_000  # V^C grid points before the step is widened (1536x1024, 24 px, 8 layers: 22k)
 
 
 def working_volume(calib: StereoCalibration, ipdic: Mapping[str, Any]) -> tuple[float, float]:
@@ -127,6 +129,8 @@ class VirtualPoints:
             inner = (max(box[0], -0.5), max(box[1], -0.5), min(box[2], w - 0.5), min(box[3], h - 0.5))
             part = calib.left.undistort(_rectangle_border(inner, 8))
             lo, hi = part.min(axis=0) - grid_step_px, part.max(axis=0) + grid_step_px
+        # a bounded grid whatever the image size: a coarser step beyond _MAX_GRID_POINTS
+        grid_step_px = max(grid_step_px, math.sqrt((u1 - u0 + 1.0) * (v1 - v0 + 1.0) * layers / _MAX_GRID_POINTS))
         cols, rows = np.arange(u0, u1 + 1.0, grid_step_px), np.arange(v0, v1 + 1.0, grid_step_px)
         depths = np.linspace(depth_min, depth_max, layers) if layers > 1 else np.array([depth_min])
         shifts = ((0.5 + np.arange(len(depths))[:, None] * _R2) % 1.0) * grid_step_px

@@ -169,3 +169,20 @@ def test_bad_inputs(tmp_path, rig):
     few.write_text("100 100 90 100\n")
     with pytest.raises(InputError, match="consistent"):
         VirtualPoints.from_corner_pairs(few, rig)
+
+
+def test_the_grid_is_bounded_whatever_the_image_size():
+    """A CameraInfo of 100000 x 100000 px (the fuzz run's) asked for 139 million grid points
+    (13 GB); the step widens instead, so the work per calibration is bounded."""
+    import time
+
+    from suture_perception import virtual_points
+    from suture_perception.calibration import StereoCalibration
+
+    n = 100_000
+    K = np.array([[60_000.0, 0.0, n / 2], [0.0, 60_000.0, n / 2], [0.0, 0.0, 1.0]])
+    calib = StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.03, 0.0, 0.0], (n, n))
+    t0 = time.perf_counter()
+    vp = VirtualPoints.from_params(calib, load_params().ipdic)
+    assert 1000 < len(vp) <= virtual_points._MAX_GRID_POINTS
+    assert time.perf_counter() - t0 < 30.0
