@@ -33,6 +33,7 @@ import array
 import collections
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -203,8 +204,17 @@ class NodeProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def cpu_s(self) -> float:
+        """User + system CPU seconds of the node process so far."""
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (FileNotFoundError, ProcessLookupError):
+            return math.nan
+
     def stop(self) -> int | None:
         self._stop.set()
+        self.cpu_at_stop = self.cpu_s()
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
@@ -466,12 +476,13 @@ def report(args, run: dict, case: dict, node: NodeProcess, client: Client, shm_l
         "rss_mib": figures(1), "rss_anon_mib": figures(2), "rss_shmem_mib": figures(3),
         "diagnostics_by_level": dict(client.levels),
         "top_statuses": [[lvl, text, n] for (lvl, text), n in client.messages.most_common(12)],
-        "valid_case": case, "shm_left_bytes": shm_left, "publish_failures": client.publish_failures,
+        "node_cpu_s": round(node.cpu_at_stop, 1), "valid_case": case, "shm_left_bytes": shm_left, "publish_failures": client.publish_failures,
     }
     r, a, m = result["rss_mib"], result["rss_anon_mib"], result["rss_shmem_mib"]
     rows = [("hostile messages sent", result["messages"]), ("valid pairs interleaved", result["valid_pairs"]),
             ("new calibrations (--calibration-every)", result["new_calibrations"]),
-            ("flood duration (s)", result["flood_s"]), ("crashes", result["crashes"]),
+            ("flood duration (s) / node CPU (s)", f"{result['flood_s']} / {result['node_cpu_s']}"),
+            ("crashes", result["crashes"]),
             ("publishes that failed in the fuzzer (reliable clicks while the node is behind)",
              result["publish_failures"]),
             ("internal errors caught by the node / tracebacks in its log",
