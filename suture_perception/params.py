@@ -288,8 +288,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                   "Read at start-up.", choices=("volatile", "transient_local")),
         "stream_timeout": Spec(float, "One camera's images stopped (none for this long while the other's "
                                       "arrive) is a WARN on /diagnostics (s).", 0.05, 3600.0),
-        "max_future_stamp": Spec(float, "Images stamped more than this ahead of the node's clock are refused "
-                                        "as bad input (s).", 0.0, 1e6),
+        "max_future_stamp": Spec(float, "Images and clicks stamped more than this ahead of the node's clock are "
+                                        "refused as bad input (s).", 0.0, 1e9),
     },
 }
 

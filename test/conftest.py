@@ -26,7 +26,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
-INTEGRATION_FILES = {"test_colcon.py", "test_dds.py", "test_node.py", "test_node_bag.py"}
+INTEGRATION_FILES = {"test_colcon.py", "test_dds.py", "test_node.py", "test_node_bag.py", "test_node_faults.py",
+                     "test_fuzz.py"}
 # tests in otherwise unit files that publish over DDS inside a library call
 INTEGRATION_TESTS = {"test_bag.py::test_replay_timing_rate_offset_loop"}
 _STARTS_DDS = re.compile(r"\b(ros_env\.apply|rclpy\.init)\(")
