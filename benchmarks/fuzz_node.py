@@ -428,11 +428,23 @@ def reset(client: Client) -> bool:
 
 
 def valid_case(client: Client, valid: ValidScene, timeout: float) -> dict:
-    """~/reset (drops a hostile lone tip click the operator would not know of), then the scene's
-    pair and its true clicks; the Path scored against the truth."""
+    """Once the node has drained the flood (its count of rejected messages still for 2 s), ~/reset
+    (drops a hostile lone tip click the operator would not know of), then the scene's CameraInfos,
+    pair and true clicks; the Path scored against the truth."""
     from suture_perception.synth import grasp_truth
 
+    def rejected() -> int:
+        return int(client.values.get("rejected_messages") or 0)
+
+    last, quiet_since, deadline = rejected(), time.monotonic(), time.monotonic() + timeout
+    while time.monotonic() - quiet_since < 2.0 and time.monotonic() < deadline:  # the node has drained
+        time.sleep(0.25)
+        if rejected() != last:
+            last, quiet_since = rejected(), time.monotonic()
     out = {"reset": reset(client)}
+    for side in (0, 1):  # the calibration ahead of the pair (best effort: again with the pair)
+        client.send(client.infos[side], valid.infos[side])
+    time.sleep(0.3)
     stamp = time.time_ns()
     for _ in range(3):  # best-effort images: the same pair (same stamp) a few times
         valid.publish(client, stamp)
@@ -476,7 +488,8 @@ def report(args, run: dict, case: dict, node: NodeProcess, client: Client, shm_l
         "rss_mib": figures(1), "rss_anon_mib": figures(2), "rss_shmem_mib": figures(3),
         "diagnostics_by_level": dict(client.levels),
         "top_statuses": [[lvl, text, n] for (lvl, text), n in client.messages.most_common(12)],
-        "node_cpu_s": round(node.cpu_at_stop, 1), "valid_case": case, "shm_left_bytes": shm_left, "publish_failures": client.publish_failures,
+        "node_cpu_s": round(node.cpu_at_stop, 1), "valid_case": case, "shm_left_bytes": shm_left,
+        "publish_failures": client.publish_failures,
     }
     r, a, m = result["rss_mib"], result["rss_anon_mib"], result["rss_shmem_mib"]
     rows = [("hostile messages sent", result["messages"]), ("valid pairs interleaved", result["valid_pairs"]),
@@ -504,7 +517,8 @@ def report(args, run: dict, case: dict, node: NodeProcess, client: Client, shm_l
           f"{args.calibration_every:g} | value |\n|---|---|")
     for name, value in rows:
         print(f"| {name} | {value} |")
-    print("\nmost frequent statuses:", *(f"  {lvl} {n:6d}  {text}" for lvl, text, n in result["top_statuses"]), sep="\n")
+    print("\nmost frequent statuses:", *(f"  {lvl} {n:6d}  {text}" for lvl, text, n in result["top_statuses"]),
+          sep="\n")
     return result
 
 

@@ -49,6 +49,8 @@ _UNDISTORT_TOL_PX = 1e-9  # target of the undistortion refinement (pixels)
 _MAX_BASELINE_M = 10.0   # a larger |T| almost surely means millimetres, not metres
 _MAX_RADIAL_STRETCH = 5.0  # the undistorted image corner at most this many times as far out (or in)
 _RADIAL_SAMPLES = 2048     # radii sampled by the distortion's monotonicity check
+_MAX_TANGENTIAL = 1.0      # |p1|, |p2| beyond this are no lens (real ones: < 0.01)
+_MAX_FOCAL_SIZES = 1e4     # focal lengths beyond this many image sizes (a field of view < 0.006 deg)
 
 #: OpenCV FileStorage names of the stereo calibration entries (first found wins)
 _OPENCV_KEYS = {
@@ -190,6 +192,18 @@ def _distort_xy(x: np.ndarray, y: np.ndarray, D: np.ndarray) -> tuple[np.ndarray
     return xd, yd
 
 
+def _check_intrinsics(M: np.ndarray, size: tuple[int, int], what: str) -> None:
+    """InputError unless the upper-left 3x3 of K or P is a camera a lens can make: the principal point
+    within one image size of the image, the skew at most fx, fx/fy within 1/10..10 and the focal
+    lengths at most ``_MAX_FOCAL_SIZES`` image sizes (the sizes and the work built on them stay bounded)."""
+    w, h = size
+    fx, s, cx, fy, cy = M[0, 0], M[0, 1], M[0, 2], M[1, 1], M[1, 2]
+    if not (-w <= cx <= 2 * w and -h <= cy <= 2 * h):
+        raise InputError(f"{what}: principal point ({cx:g}, {cy:g}) is far outside the {w}x{h} image")
+    if abs(s) > fx or not 0.1 <= fx / fy <= 10.0 or max(fx, fy) > _MAX_FOCAL_SIZES * max(w, h):
+        raise InputError(f"{what}: fx = {fx:g}, fy = {fy:g}, skew {s:g} are implausible for a {w}x{h} image")
+
+
 def _check_radial_distortion(K: np.ndarray, D: np.ndarray, size: tuple[int, int], src: str) -> None:
     """InputError unless the radial distortion maps ``[0, r]`` one to one onto the radii out to the
     image's farthest corner (normalised), with ``r`` within ``_MAX_RADIAL_STRETCH`` times that
@@ -310,6 +324,11 @@ class CameraModel:
         if np.abs(self.P[2, :3] - [0.0, 0.0, 1.0]).max() > 1e-6 or self.P[1, 0] != 0.0:
             raise InputError(f"{src}: projection matrix P must be [[fx', s, cx', Tx], [0, fy', cy', Ty], "
                              f"[0, 0, 1, 0]] (a singular or non-rectified projection)")
+        _check_intrinsics(self.K, (self.width, self.height), f"{src}: camera matrix K")
+        _check_intrinsics(self.P[:, :3], (self.width, self.height), f"{src}: projection matrix P")
+        if np.abs(self.D[2:4]).max() > _MAX_TANGENTIAL:
+            raise InputError(f"{src}: tangential distortion p1, p2 = {self.D[2]:g}, {self.D[3]:g} is implausible "
+                             f"(|p| > {_MAX_TANGENTIAL:g})")
         _check_radial_distortion(self.K, self.D, (self.width, self.height), src)
         self.name = str(self.name)
 

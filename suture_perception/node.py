@@ -184,7 +184,7 @@ def choose_frame(frames: list[Frame], stamp_ns: int | None, tolerance_s: float,
         return newest
     if newest.stamp_ns < stamp_ns and waited_s < tolerance_s:
         return None
-    best = min(frames, key=lambda f: abs(f.stamp_ns - stamp_ns))
+    best = min(reversed(frames), key=lambda f: abs(f.stamp_ns - stamp_ns))  # a tie: the newest arrival
     return best if abs(best.stamp_ns - stamp_ns) <= tolerance_s * 1e9 else None
 
 
@@ -311,6 +311,7 @@ class SuturePerceptionNode(Node):
         # calibration: newest CameraInfo per side, the URL fallback, the cached rig
         self._info_models: list[CameraModel | None] = [None, None]
         self._info_keys: list[bytes | None] = [None, None]
+        self._info_errors: list[str | None] = [None, None]  # why the newest CameraInfo was refused
         self._url_models: list[CameraModel | None] = [None, None]
         self._calib_models: list[CameraModel] | None = None
         self._calib: StereoCalibration | None = None
@@ -610,9 +611,11 @@ class SuturePerceptionNode(Node):
         self._uncalibrated_seen = dropped
         for side in (LEFT, RIGHT):
             if self._info_models[side] is None and self._url_models[side] is None:
-                self._record("error", f"no calibration for the {SIDES[side]} camera: nothing received on "
-                                      f"{SIDES[side]}/camera_info and {SIDES[side]}_camera_info_url is "
-                                      f"empty ({dropped} pairs dropped)", log=True)
+                refused = self._info_errors[side]
+                why = (f"its newest CameraInfo was refused: {refused}" if refused else
+                       f"nothing received on {SIDES[side]}/camera_info")
+                self._record("error", f"no calibration for the {SIDES[side]} camera: {why} and "
+                                      f"{SIDES[side]}_camera_info_url is empty ({dropped} pairs dropped)", log=True)
                 return
 
     # ------------------------------------------------------------ input callbacks
@@ -625,10 +628,10 @@ class SuturePerceptionNode(Node):
         try:
             model = camera_info_to_model(msg)
         except InputError as exc:
-            self._info_keys[side], self._info_models[side] = None, None
+            self._info_keys[side], self._info_models[side], self._info_errors[side] = None, None, str(exc)
             self._bad_input(f"{SIDES[side]}/camera_info", exc)
             return
-        self._info_keys[side], self._info_models[side] = key, model
+        self._info_keys[side], self._info_models[side], self._info_errors[side] = key, model, None
         pending, self._uncalibrated = self._uncalibrated, None
         if pending is not None:  # the pair that arrived just before its CameraInfo
             self._on_pair(*pending)
@@ -639,12 +642,13 @@ class SuturePerceptionNode(Node):
         for side in (LEFT, RIGHT):
             topic = f"{SIDES[side]}/image_raw"
             if transport == "compressed":
-                self.create_subscription(CompressedImage, self.resolve_topic_name(topic) + "/compressed",
-                                         self._guarded(topic, lambda m, s=side: self._on_image(s, m, compressed_to_numpy)),
+                on_image = self._guarded(topic, lambda m, s=side: self._on_image(s, m, compressed_to_numpy))
+                self.create_subscription(CompressedImage, self.resolve_topic_name(topic) + "/compressed", on_image,
                                          qos_profile_sensor_data, qos_overriding_options=qos_opts())
             else:
-                self.create_subscription(Image, topic, self._guarded(topic, lambda m, s=side: self._on_image(s, m)),
-                                         qos_profile_sensor_data, qos_overriding_options=qos_opts())
+                on_image = self._guarded(topic, lambda m, s=side: self._on_image(s, m))
+                self.create_subscription(Image, topic, on_image, qos_profile_sensor_data,
+                                         qos_overriding_options=qos_opts())
 
     def _on_image(self, side: int, msg, decode: Callable[[Any], np.ndarray] = image_to_numpy) -> None:
         arrival = time.monotonic()

@@ -37,7 +37,7 @@ from .errors import InputError
 # R2 low-discrepancy sequence (plastic number): well-spread 2D sub-grid offsets of the layers
 _PLASTIC = 1.324717957244746
 _R2 = np.array([1.0 / _PLASTIC, 1.0 / _PLASTIC**2])
-_MAX_GRID_POINTS = 500_000  # V^C grid points before the step is widened (1536x1024, 24 px, 8 layers: 22k)
+_MAX_GRID_POINTS = 100_000  # V^C grid points before the step is widened (1536x1024, 24 px, 8 layers: 22k)
 
 
 def working_volume(calib: StereoCalibration, ipdic: Mapping[str, Any]) -> tuple[float, float]:
@@ -124,6 +124,9 @@ class VirtualPoints:
         # the original image's border in ideal pixels: the grid's extent
         ideal = calib.left.undistort(_rectangle_border((0.0, 0.0, w - 1.0, h - 1.0), 64))
         (u0, v0), (u1, v1) = np.floor(ideal.min(axis=0)), np.ceil(ideal.max(axis=0))
+        if not np.isfinite([u0, v0, u1, v1]).all():
+            raise InputError("virtual points: the image border has no undistorted position (a lens model without "
+                             "an inverse there)")
         lo, hi = np.full(2, -np.inf), np.full(2, np.inf)
         if box is not None:  # the box's ideal extent, padded; no visible pixel lies beyond [-0.5, size - 0.5]
             inner = (max(box[0], -0.5), max(box[1], -0.5), min(box[2], w - 0.5), min(box[3], h - 0.5))

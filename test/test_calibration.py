@@ -431,3 +431,18 @@ def test_derived_caches_are_bounded_and_free_what_they_drop():
     cache.get(make_rig(), "k", lambda: {})
     gc.collect()
     assert refs[7]() is None and refs[8]() is not None
+
+
+@pytest.mark.parametrize("change, what", [
+    (dict(K=[[1000.0, 1e300, 768.0], [0.0, 1000.0, 512.0], [0.0, 0.0, 1.0]]), "implausible"),   # the fuzz run's
+    (dict(K=[[1000.0, 0.0, -1e300], [0.0, 1000.0, 512.0], [0.0, 0.0, 1.0]]), "principal point"),
+    (dict(K=[[1000.0, 0.0, 768.0], [0.0, 1e-3, 512.0], [0.0, 0.0, 1.0]]), "implausible"),
+    (dict(D=[0.0, 0.0, 1e300, 0.0, 0.0]), "tangential distortion"),
+])
+def test_absurd_intrinsics_are_rejected(change, what):
+    """Values that passed and then made V^C's grid or the undistortion unbounded (60 MB per geometry,
+    'arange: cannot compute length' in the fuzz run)."""
+    args = dict(K=[[1000.0, 0.0, 768.0], [0.0, 1000.0, 512.0], [0.0, 0.0, 1.0]], D=np.zeros(5))
+    args.update(change)
+    with pytest.raises(InputError, match=what):
+        CameraModel(*SIZE, **args)

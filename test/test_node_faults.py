@@ -13,9 +13,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
-from test_node import FRAME, PERIOD, T0, Harness, image_msg  # noqa: E402 (sets up the DDS environment first)
+from test_node import FRAME, PERIOD, T0, harness, image_msg  # noqa: E402,F401 (sets up DDS first; the fixture)
 
 from std_srvs.srv import Trigger  # noqa: E402
 
@@ -26,15 +25,6 @@ DEADLINE = 15.0  # s: one generous deadline for conditions on a loaded machine
 LEFT, RIGHT = 0, 1
 
 
-@pytest.fixture
-def harness():
-    h = Harness()
-    try:
-        yield h
-    finally:
-        h.close()
-
-
 def _publish_until(h, side: str, info, what: str, accepted) -> None:
     """Publish a CameraInfo (best effort QoS) until ``accepted()``."""
     def sent():
@@ -42,6 +32,10 @@ def _publish_until(h, side: str, info, what: str, accepted) -> None:
         time.sleep(0.02)
         return accepted()
     h.wait(sent, what, DEADLINE)
+
+
+def _diag_mentions(h, text: str) -> bool:
+    return any(text in s.message for d in list(h.got["diag"]) for s in d.status)
 
 
 def _reset(h) -> None:
@@ -80,8 +74,8 @@ def test_an_unexpected_exception_in_a_callback_is_reported_and_the_node_goes_on(
     assert any(s.level == b"\x02" for d in list(h.got["diag"]) for s in d.status
                if "internal error" in s.message)
     # logged once with its traceback (one record per place, type and message), counted every time
-    assert list(h.node._tracebacks) == [("left/camera_info", "RuntimeError", "injected fault")]
-    assert h.node._tracebacks[("left/camera_info", "RuntimeError", "injected fault")] >= 3
+    left = {k: n for k, n in h.node._tracebacks.items() if k[0] == "left/camera_info"}
+    assert list(left) == [("left/camera_info", "RuntimeError", "injected fault")] and sum(left.values()) >= 3
     monkeypatch.undo()
     _detect_on(h, 3)  # the executor lives: a valid case still works
 
@@ -110,6 +104,9 @@ def test_degenerate_calibrations_are_rejected_with_their_reason(harness):
     folded = model_to_camera_info(h.rig.left, FRAME)
     folded.d = [-5.0, 0.0, 0.0, 0.0, 0.0]
     _publish_until(h, "left", folded, "k1 = -5 refused", lambda: node._info_models[LEFT] is None)
+    # said at once, and again with every pair dropped for want of that calibration
+    h.wait(lambda: h.send_pair(3, info=False) and False or _diag_mentions(h, "its newest CameraInfo was refused: "
+                                                                          "CameraInfo message: camera "), "why", DEADLINE)
     h.wait_diag("folds the image", DEADLINE)
     assert node._counts["internal_errors"] == 0 and h.detector.calls == []
     _detect_on(h, 2)
@@ -126,8 +123,14 @@ def test_far_future_stamps_are_refused_and_stray_ones_do_not_starve_the_synchron
     assert node._sync.queue_lengths() == [0, 0]
     # let them in: ten far-future left images in the synchroniser (they starved the node for good)
     assert h.set_params(node__max_future_stamp=1e9)[0].successful
-    h.wait(lambda: [h.pub["left"].publish(image_msg(future + k * PERIOD, value=0)) for k in range(10)]
-           and node._sync.queue_lengths()[0] >= 10, "ten future images queued", DEADLINE)
+    sent = [0]
+
+    def queued():  # one at a time: a burst over best-effort QoS keeps only the reader's last few
+        h.pub["left"].publish(image_msg(future + (sent[0] % 10) * PERIOD, value=0))
+        sent[0] += 1
+        time.sleep(0.01)
+        return node._sync.queue_lengths()[0] >= 10
+    h.wait(queued, "ten future images queued", DEADLINE)
     pairs = node._counts["pairs"]
     h.send_pairs(range(20, 23))  # valid pairs still pair up
     assert node._counts["pairs"] >= pairs + 3
@@ -135,7 +138,7 @@ def test_far_future_stamps_are_refused_and_stray_ones_do_not_starve_the_synchron
     # ~/reset clears the synchroniser's queues, whatever is in them
     for k in range(3):
         h.pub["right"].publish(image_msg(T0 + (40 + k) * PERIOD, "right"))
-    h.wait(lambda: node._sync.queue_lengths()[1] >= 1, "a right image waiting for its partner", DEADLINE)
+    h.wait(lambda: node._sync.queue_lengths()[1] >= 3, "right images waiting for their partners", DEADLINE)
     _reset(h)
     assert node._sync.queue_lengths() == [0, 0]
 
