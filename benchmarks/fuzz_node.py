@@ -20,7 +20,8 @@ images at most ``MAX_IMAGE_BYTES`` unless they have the valid size):
 each time) with a valid pair every ``S`` seconds. A crash (the process ends) is counted and the
 node restarted. The node's RSS is sampled every 0.25 s. After the flood one valid case is sent
 (the scene's pair and CameraInfos, then its true clicks stamped with the pair) and its Path is
-scored against the scene's truth: length within 2 %, grasp within 1 mm. Prints one table (and
+scored against the scene's truth: length within 2 %, grasp within 1 mm (the same case opens the
+run: the warm-up then holds a detection's working set). Prints one table (and
 ``--json``): messages, crashes, internal errors the node caught, RSS start (the largest in the
 warm-up, the first ``--warmup`` share of the messages: full buffers and a detection's working
 set) / peak after it / end and the growth peak - start, /diagnostics statuses by level,
@@ -473,13 +474,15 @@ def report(args, run: dict, case: dict, node: NodeProcess, client: Client, shm_l
         flood_part = [r[column] for r in node.rss if run["warm_t"] <= r[0] <= run["end_t"]]
         peak = max(flood_part or [math.nan])
         start = max(warm or [math.nan])
+        half = len(flood_part) // 2
         return {"first": node.rss[0][column] if node.rss else math.nan, "start": start, "peak": peak,
-                "end": node.rss[-1][column] if node.rss else math.nan, "growth": peak - start}
+                "end": node.rss[-1][column] if node.rss else math.nan, "growth": peak - start,
+                "halves": [max(flood_part[:half] or [math.nan]), max(flood_part[half:] or [math.nan])]}
     values = client.values
     result = {
         "seed": args.seed, "messages": run["messages"], "valid_pairs": run["valid_pairs"],
         "new_calibrations": run["new_calibrations"], "flood_s": round(run["flood_s"], 1),
-        "crashes": len(run["crashes"]), "crash_details": run["crashes"],
+        "crashes": len(run["crashes"]), "crash_details": run["crashes"], "first_case_ok": run["first_case_ok"],
         "internal_errors_caught": int(values.get("internal_errors") or 0),
         "tracebacks_in_log": log_text.count("Traceback"),
         "node_rejected_messages": int(values.get("rejected_messages") or 0),
@@ -507,6 +510,8 @@ def report(args, run: dict, case: dict, node: NodeProcess, client: Client, shm_l
              f"{r['first']:.0f} / {r['start']:.0f} / {r['peak']:.0f} / {r['end']:.0f}; {r['growth']:+.0f}"),
             ("of which private (RssAnon)",
              f"{a['first']:.0f} / {a['start']:.0f} / {a['peak']:.0f} / {a['end']:.0f}; {a['growth']:+.0f}"),
+            ("RSS MiB, largest in the 1st / 2nd half of the flood after the warm-up",
+             f"{r['halves'][0]:.0f} / {r['halves'][1]:.0f}; RssAnon {a['halves'][0]:.0f} / {a['halves'][1]:.0f}"),
             ("of which DDS shared memory (RssShmem)",
              f"{m['first']:.0f} / {m['start']:.0f} / {m['peak']:.0f} / {m['end']:.0f}; {m['growth']:+.0f}"),
             ("/diagnostics statuses by level", ", ".join(f"{k} {v}" for k, v in sorted(client.levels.items()))),
@@ -548,7 +553,9 @@ def main() -> int:
         if not wait_for(client.matched, 60.0) or not node.alive():
             print(f"the node did not come up; see {args.log}", file=sys.stderr)
             return 1
+        first = valid_case(client, valid, args.valid_timeout)  # warm-up: a detection's working set
         run = flood(args, client, node, valid)
+        run["first_case_ok"] = bool(first.get("ok"))
         case = valid_case(client, valid, args.valid_timeout)
         if not node.alive():
             restart_after_crash(node, client, run["crashes"], run["messages"])
