@@ -6,7 +6,6 @@ with a small ``node.stream_timeout`` and waits on /diagnostics with one generous
 """
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import time
@@ -218,28 +217,34 @@ def test_stale_shared_memory_of_a_killed_process_is_removed(tmp_path):
     child.write_text("from suture_perception import ros_env\nros_env.apply()\nimport rclpy, sys, time\n"
                      "from std_msgs.msg import Header\nrclpy.init()\nn = rclpy.create_node('shm_probe')\n"
                      "n.create_publisher(Header, 'shm_probe', 10)\nprint('up', flush=True)\ntime.sleep(60)\n")
-    # each in a domain of its own: a peer maps the other's segment, which then is not stale
-    procs = [subprocess.Popen([sys.executable, str(child)], stdout=subprocess.PIPE,
-                              env=ros_env.local_dds_env(ros_env.unique_domain_id(os.getpid() + offset)))
-             for offset in (37, 53)]
+    # discovery off: a peer (any process in the same domain) would map the segment, which then is
+    # rightly not stale; one participant at a time for the same reason
+    env = ros_env.local_dds_env() | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}
+
+    def participant():
+        proc = subprocess.Popen([sys.executable, str(child)], stdout=subprocess.PIPE, env=env)
+        assert proc.stdout.readline().strip() == b"up"
+        segments = {line.split()[-1] for line in open(f"/proc/{proc.pid}/maps") if "/dev/shm/fastdds_" in line}
+        assert segments
+        return proc, {m for m in segments if "_port" not in m}  # ports may be shared with others
+
+    procs = []
     try:
-        for p in procs:
-            assert p.stdout.readline().strip() == b"up"
-        mapped = [{line.split()[-1] for line in open(f"/proc/{p.pid}/maps") if "/dev/shm/fastdds_" in line}
-                  for p in procs]
-        assert all(mapped)
-        procs[0].kill()
-        procs[0].wait()
-        stale = {str(p) for p in ros_env.stale_shm_segments(min_age_s=0.0)}
-        own_segments = {m for m in mapped[0] if "_port" not in m}  # ports may be shared with others
-        assert own_segments <= stale and not (mapped[1] & stale)
+        killed, own = participant()
+        procs.append(killed)
+        killed.kill()
+        killed.wait()
+        assert own <= {str(p) for p in ros_env.stale_shm_segments(min_age_s=0.0)}
         assert ros_env.remove_stale_shm(min_age_s=0.0) > 60e6  # the 64 MiB segment at least
-        assert not any(Path(m).exists() for m in own_segments)
-        assert all(Path(m).exists() for m in mapped[1])
+        assert not any(Path(m).exists() for m in own)
+        alive, live = participant()
+        procs.append(alive)
+        assert not live & {str(p) for p in ros_env.stale_shm_segments(min_age_s=0.0)}
+        ros_env.remove_stale_shm(min_age_s=0.0)
+        assert all(Path(m).exists() for m in live)
     finally:
         for p in procs:
             if p.poll() is None:
                 p.kill()
                 p.wait()
         ros_env.remove_stale_shm(min_age_s=0.0)
-
