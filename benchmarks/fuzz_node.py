@@ -25,7 +25,8 @@ run: the warm-up then holds a detection's working set). Prints one table (and
 ``--json``): messages, crashes, internal errors the node caught, RSS start (the largest in the
 warm-up, the first ``--warmup`` share of the messages: full buffers and a detection's working
 set) / peak after it / end and the growth peak - start, /diagnostics statuses by level,
-the valid case, and the Fast DDS shared memory left in /dev/shm by the node.
+the valid case, and the Fast DDS shared memory the node's processes left in /dev/shm (then
+every stale segment is removed, ``ros_env.remove_stale_shm``).
 """
 from __future__ import annotations
 
@@ -178,6 +179,15 @@ def rss_mib(pid: int, key: str = "VmRSS") -> float:
     return float("nan")
 
 
+def own_segments(pid: int) -> set[str]:
+    """The Fast DDS shared-memory segments (not the ports, which peers share) process ``pid`` maps."""
+    try:
+        lines = Path(f"/proc/{pid}/maps").read_text().splitlines()
+    except (FileNotFoundError, ProcessLookupError):
+        return set()
+    return {line.split()[-1] for line in lines if "/dev/shm/fastdds_" in line and "_port" not in line}
+
+
 class NodeProcess:
     """``suture_perception_node`` as a child process, its log appended to ``log``; RSS sampled."""
 
@@ -186,6 +196,7 @@ class NodeProcess:
         self.log = open(log, "a")
         self.proc: subprocess.Popen | None = None
         self.rss: list[tuple[float, ...]] = []  # (time.monotonic(), VmRSS, RssAnon, RssShmem MiB)
+        self.segments: set[str] = set()  # the node's own Fast DDS segments in /dev/shm (not ports)
         self._stop = threading.Event()
         self.start()
         threading.Thread(target=self._sample, daemon=True).start()
@@ -201,6 +212,8 @@ class NodeProcess:
             if proc is not None and proc.poll() is None:
                 self.rss.append((time.monotonic(), rss_mib(proc.pid), rss_mib(proc.pid, "RssAnon"),
                                  rss_mib(proc.pid, "RssShmem")))
+                if len(self.rss) % 20 == 1:
+                    self.segments |= own_segments(proc.pid)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -492,6 +505,7 @@ def report(args, run: dict, case: dict, node: NodeProcess, client: Client, shm_l
         "diagnostics_by_level": dict(client.levels),
         "top_statuses": [[lvl, text, n] for (lvl, text), n in client.messages.most_common(12)],
         "node_cpu_s": round(node.cpu_at_stop, 1), "valid_case": case, "shm_left_bytes": shm_left,
+        "node_segments_seen": len(node.segments),
         "publish_failures": client.publish_failures,
     }
     r, a, m = result["rss_mib"], result["rss_anon_mib"], result["rss_shmem_mib"]
@@ -563,8 +577,8 @@ def main() -> int:
     finally:
         node.stop()
         client.close()
-    stale = ros_env.stale_shm_segments(min_age_s=0.0)
-    shm_left = sum(p.stat().st_size for p in stale if p.exists())
+    left = [Path(m) for m in node.segments if Path(m).exists()]  # what the node's processes left
+    shm_left = sum(p.stat().st_size for p in left)
     ros_env.remove_stale_shm(min_age_s=0.0)
     result = report(args, run, case, node, client, shm_left, args.log.read_text(errors="replace"))
     if args.json:

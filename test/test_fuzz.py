@@ -33,5 +33,5 @@ def test_short_fuzz_run_over_dds(tmp_path):
     case = result["valid_case"]
     assert case["ok"], case
     assert case["length_error_pct"] <= 2.0 and case["grasp_error_mm"] <= 1.0
-    assert result["shm_left_bytes"] == 0
+    assert result["node_segments_seen"] >= 1 and result["shm_left_bytes"] == 0
     assert proc.returncode == 0, proc.stdout[-3000:]
