@@ -153,6 +153,9 @@
       input_rectified: false
       image_transport: raw
       output_durability: volatile
+      stream_timeout: 1.0
+      max_future_stamp: 5.0
+
 # The operator console (suture_perception_console, in any namespace); schema: params.CONSOLE_SCHEMA.
 /**/suture_perception_console:
   ros__parameters:
