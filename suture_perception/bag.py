@@ -85,6 +85,20 @@ class ReplayStats:
     stopped: bool
 
 
+class WallClock:
+    """``replay``'s time source: monotonic seconds and an interruptible wait (a test passes a
+    simulated one to check the schedule exactly, whatever the machine's load)."""
+
+    @staticmethod
+    def now() -> float:
+        return time.monotonic()
+
+    @staticmethod
+    def wait(stop: threading.Event, seconds: float) -> bool:
+        """Wait ``seconds`` or until ``stop`` is set; True if it was."""
+        return stop.wait(seconds)
+
+
 # --------------------------------------------------------------------------- writing
 
 
@@ -429,7 +443,7 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
            on_published: Callable[[str, int, int], None] | None = None,
            wait_for_subscribers: int = 0, wait_timeout: float = 10.0,
            topics: Iterable[str] | None = None, exclude: Iterable[str] = (),
-           clock_hz: float = 0.0) -> ReplayStats:
+           clock_hz: float = 0.0, timer: Any = None) -> ReplayStats:
     """Publish the bag at ``path`` with its recorded timing, like ``ros2 bag play``.
 
     One publisher per topic, created from the type name (``sensor_msgs/msg/Image`` ->
@@ -453,7 +467,7 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
     not installed here (``tf2_msgs`` on a bare install, a vendor type) is skipped with one warning
     line, the rest plays. ``clock_hz`` > 0: ``/clock`` (rosgraph_msgs/Clock) carries the bag's
     record time, at most ``clock_hz`` times a second and before every message, for nodes run
-    with ``use_sim_time``.
+    with ``use_sim_time``. ``timer``: time source of the schedule (default ``WallClock``).
     """
     _check_replay_args(rate, start_offset, remap or {}, qos)
     remap = {_absolute(k): _absolute(v) for k, v in (remap or {}).items()}
@@ -463,6 +477,7 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
     classes = _playable_topics(specs, topics, exclude)
     specs = [s for s in specs if s.name in classes]
     stop = stop_event or threading.Event()
+    timer = timer or WallClock()
 
     own = node is None
     ctx = None
@@ -482,7 +497,7 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
             clock = _Clock(node, clock_hz)
         if wait_for_subscribers > 0:
             _wait_for_subscribers(list(pubs.values()), wait_for_subscribers, wait_timeout, stop)
-        published, loops, t_start = 0, 0, time.monotonic()
+        published, loops, t_start = 0, 0, timer.now()
         while not stop.is_set():
             first_ns = wall0 = None
             with contextlib.closing(read_bag(path)) as messages:
@@ -493,8 +508,8 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
                     if bag_t < 0 or topic not in pubs:
                         continue
                     if wall0 is None:  # the first message to publish goes out now
-                        wall0 = time.monotonic() - bag_t / rate
-                    if stop.wait(max(0.0, wall0 + bag_t / rate - time.monotonic())):
+                        wall0 = timer.now() - bag_t / rate
+                    if timer.wait(stop, max(0.0, wall0 + bag_t / rate - timer.now())):
                         break
                     if clock is not None:
                         clock.tick(record_ns)
@@ -507,7 +522,7 @@ def replay(path: str | Path, rate: float = 1.0, loop: bool = False, start_offset
             if not loop or first_ns is None:
                 break
         _wait_acked(list(pubs.values()), stop)
-        return ReplayStats(published, loops, time.monotonic() - t_start, stop.is_set())
+        return ReplayStats(published, loops, timer.now() - t_start, stop.is_set())
     finally:
         for pub in pubs.values():
             node.destroy_publisher(pub)

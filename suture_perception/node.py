@@ -450,9 +450,10 @@ class SuturePerceptionNode(Node):
         self._check_calibration_sources()
         lat = np.asarray(self._latencies, dtype=float)
         with self._lock:
-            state, work, buffered = self._state, len(self._frames), len(self._recent)
+            state, work, buffered, busy = self._state, len(self._frames), len(self._recent), self._busy
         values = {
             "state": state,
+            "worker": "busy" if busy else "idle",  # idle with work_queue 0: every pair taken in is done
             "last_error": self._last_error,
             "latency_ms_last": f"{lat[-1] * 1e3:.1f}" if lat.size else "",
             "latency_ms_median": f"{np.median(lat) * 1e3:.1f}" if lat.size else "",

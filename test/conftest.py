@@ -11,6 +11,10 @@ minute on an idle machine). A test is integration when its file is in ``INTEGRAT
 ``INTEGRATION_TESTS``, or its own source, a fixture it uses or its module's top level calls
 ``ros_env.apply()`` or ``rclpy.init()`` (the rule for every test that starts rclpy); an explicit
 ``@pytest.mark.integration`` / ``unit`` on a test wins.
+
+``fastdds_shm_cleanup`` (session, automatic): at the end of the session, the Fast DDS
+shared-memory files in /dev/shm that appeared during it and that no live process uses
+(left by a killed child, after a failure too) are removed (``helpers/fastdds_shm.py``).
 """
 from __future__ import annotations
 
@@ -22,6 +26,8 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
+
+import fastdds_shm  # noqa: E402
 
 INTEGRATION_FILES = {"test_colcon.py", "test_dds.py", "test_node.py", "test_node_bag.py"}
 # tests in otherwise unit files that publish over DDS inside a library call
@@ -84,3 +90,10 @@ class SceneCache:
 @pytest.fixture(scope="session")
 def scene_cache() -> SceneCache:
     return SceneCache()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def fastdds_shm_cleanup():
+    before = fastdds_shm.entries()
+    yield
+    fastdds_shm.remove_zombies(fastdds_shm.entries() - before)

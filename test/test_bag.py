@@ -5,7 +5,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,8 @@ from suture_perception import ros_env
 from suture_perception.bag import (Click, StereoFrame, bag_info, read_bag, replay, write_stereo_bag)
 from suture_perception.calibration import CameraModel
 from suture_perception.errors import InputError
-from spinning import spin_while
+from spinning import drain, spin_until
+from waiting import DEADLINE_S
 
 ENV = ros_env.apply()  # replay() itself keeps the environment's DDS settings: keep them on this host
 HELPERS = Path(__file__).resolve().parent / "helpers"
@@ -156,7 +156,7 @@ def test_read_broken_bag(broken, case):
     assert "\n" not in str(info.value) and str(broken[case]) in str(info.value)
 
 
-def _replay_cli(*args: str, env=None, timeout: float = 60.0) -> subprocess.Popen:
+def _replay_cli(*args: str, env=None) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, str(HELPERS / "replay_cli.py"), "replay", *args],
                             env=env or ros_env.local_dds_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -165,7 +165,7 @@ def _replay_cli(*args: str, env=None, timeout: float = 60.0) -> subprocess.Popen
 @pytest.mark.parametrize("case", ["nonexistent", "truncated_mcap"])
 def test_cli_broken_bag_exit_2(broken, case):
     proc = _replay_cli(str(broken[case]))
-    out, err = proc.communicate(timeout=60)
+    out, err = proc.communicate(timeout=DEADLINE_S)
     assert proc.returncode == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("suture-perception replay: error: "), err
@@ -174,7 +174,7 @@ def test_cli_broken_bag_exit_2(broken, case):
 def test_cli_bad_arguments_exit_2(bags):
     for args in (["--rate", "0"], ["--start-offset", "-1"], ["--remap", "nocolon"], ["--start-offset", "99"]):
         proc = _replay_cli(str(bags["mcap"]), *args)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=DEADLINE_S)
         assert proc.returncode == 2 and len(err.strip().splitlines()) == 1, (args, err)
 
 
@@ -201,23 +201,30 @@ def test_replay_through_dds_complete_and_in_order(bags):
     rclpy.init(context=ctx)
     node = rclpy.create_node("bag_test_recorder", context=ctx)
     got: dict[str, list[bytes]] = {t: [] for t in expected}
-    for spec in bag_info(bags["mcap"]).topics:
-        name = "/operator/clicks" if spec.name == "/clicks" else spec.name
-        # images: a best-effort (sensor-data) reader must match the reliable replay writer too
-        qos = (qos_profile_sensor_data if spec.name == "/left/image_raw"
-               else QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
-        node.create_subscription(_message_class(spec.msgtype), name,
-                                 lambda raw, n=name: got[n].append(raw), qos, raw=True)
+    specs = {("/operator/clicks" if spec.name == "/clicks" else spec.name): spec
+             for spec in bag_info(bags["mcap"]).topics}
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    proc = _replay_cli(str(bags["mcap"]), "--wait-for-subscribers", "1", "--remap", "/clicks:=/operator/clicks",
-                       env=env)
+    proc = _replay_cli(str(bags["mcap"]), "--wait-for-subscribers", "1", "--wait-timeout", str(DEADLINE_S),
+                       "--remap", "/clicks:=/operator/clicks", env=env)
     try:
-        spin_while(executor, lambda: proc.poll() is None, 60, drain=0.5)
+        # Subscribe once this participant knows the replay's writers: a new reader matches the
+        # writers already known, so when the replay sees its writers matched (and starts), every
+        # reader takes its messages, also the best-effort one that would drop an unknown writer's.
+        spin_until(executor, lambda: all(node.count_publishers(n) for n in specs) or proc.poll() is not None,
+                   "the replay's publishers")
+        for name, spec in specs.items():
+            # images: a best-effort (sensor-data) reader must match the reliable replay writer too
+            qos = (qos_profile_sensor_data if spec.name == "/left/image_raw"
+                   else QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+            node.create_subscription(_message_class(spec.msgtype), name,
+                                     lambda raw, n=name: got[n].append(raw), qos, raw=True)
+        spin_until(executor, lambda: proc.poll() is not None, "the replay to finish")
+        drain(executor)  # it ends once the reliable readers acknowledged everything
     finally:
         if proc.poll() is None:
             proc.kill()
-        out, err = proc.communicate(timeout=10)
+        out, err = proc.communicate(timeout=DEADLINE_S)
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
@@ -246,10 +253,10 @@ def test_cli_sigint_stops_looping_replay(bags):
     executor.add_node(node)
     proc = _replay_cli(str(bags["mcap"]), "--loop", "--rate", "5", env=env)
     try:
-        spin_while(executor, lambda: len(infos) < 2 * 5 and proc.poll() is None, 30)  # more than one pass
+        spin_until(executor, lambda: len(infos) >= 2 * 5 or proc.poll() is not None, "two passes")
         assert proc.poll() is None, "replay --loop ended by itself"
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=15)
+        _, err = proc.communicate(timeout=DEADLINE_S)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -261,10 +268,27 @@ def test_cli_sigint_stops_looping_replay(bags):
     assert "replay: interrupted:" in err and "Traceback" not in err
 
 
+class SimClock:
+    """Simulated time for ``replay``: a wait advances it at once by exactly the time asked, so
+    the schedule is checked exactly instead of against a loaded machine's sleeps."""
+
+    def __init__(self):
+        self.t = 1000.0
+
+    def now(self) -> float:
+        return self.t
+
+    def wait(self, stop: threading.Event, seconds: float) -> bool:
+        self.t += seconds
+        return stop.is_set()
+
+
 def _publish_times(bag: Path, **kwargs) -> tuple[list[tuple[str, int, float]], object]:
-    """Run ``replay`` in this process; (topic, record_ns, wall time) of every publish."""
+    """Run ``replay`` in this process on a ``SimClock``; (topic, record_ns, time) of every publish."""
     log: list[tuple[str, int, float]] = []
-    stats = replay(bag, on_published=lambda topic, ns, _: log.append((topic, ns, time.monotonic())), **kwargs)
+    clock = SimClock()
+    stats = replay(bag, on_published=lambda topic, ns, _: log.append((topic, ns, clock.now())), timer=clock,
+                   **kwargs)
     return log, stats
 
 
@@ -280,11 +304,11 @@ def test_replay_timing_rate_offset_loop(tmp_path):
     log2, _ = _publish_times(bag, rate=2.0)
     span1, span2 = log1[-1][2] - log1[0][2], log2[-1][2] - log2[0][2]
     assert stats1.published == 40 and stats1.loops == 1 and not stats1.stopped
-    assert abs(span1 - span_bag) < 0.1, span1
-    assert abs(span2 - span_bag / 2) < 0.1, span2
-    # every message of the rate-1 run went out close to its recorded time
+    assert span1 == pytest.approx(span_bag, abs=1e-9) and stats1.duration_s == pytest.approx(span_bag, abs=1e-9)
+    assert span2 == pytest.approx(span_bag / 2, abs=1e-9)
+    # every message of the rate-1 run went out at its recorded time
     lag = [(t - log1[0][2]) - (ns - T0) / 1e9 for _, ns, t in log1]
-    assert max(lag) < 0.1 and min(lag) > -0.01, (min(lag), max(lag))
+    assert max(map(abs, lag)) < 1e-9, lag
 
     log_off, _ = _publish_times(bag, start_offset=0.3)
     assert {ns for _, ns, _ in log_off} == {f.stamp_ns for f in frames if f.stamp_ns - T0 >= 0.3e9}
@@ -295,7 +319,7 @@ def test_replay_timing_rate_offset_loop(tmp_path):
         if published == 100:
             stop.set()
 
-    stats = replay(bag, rate=4.0, loop=True, stop_event=stop, on_published=stop_after)
+    stats = replay(bag, rate=4.0, loop=True, stop_event=stop, on_published=stop_after, timer=SimClock())
     assert stats.stopped and stats.published == 100 and stats.loops == 2
 
 

@@ -11,7 +11,7 @@ import math
 import signal
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa:
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter as RosParameter  # noqa: E402
-from rclpy.qos import QoSProfile, qos_profile_sensor_data  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
@@ -41,13 +41,25 @@ from suture_perception.node import Click, ClickPairer, SuturePerceptionNode, cho
 from suture_perception.params import SCHEMA  # noqa: E402
 from suture_perception.reconstruction import Pose, Reconstruction, orientations  # noqa: E402
 from suture_perception.ros_conversions import model_to_camera_info, ns_to_stamp, stamp_to_ns  # noqa: E402
-from spinning import Spinner, spin_while  # noqa: E402
+from spinning import Spinner, spin_until  # noqa: E402
+from waiting import DEADLINE_S, wait_until  # noqa: E402
 
 W, H = 320, 240
 FRAME = "left_camera_optical_frame"
 T0 = 1_700_000_000_000_000_000
 PERIOD = 66_666_667  # 15 Hz
 REPO = Path(__file__).resolve().parent.parent
+INPUTS = ("left/image_raw", "right/image_raw", "left/camera_info", "right/camera_info")
+DEPTH = 100  # every image and CameraInfo of a test's burst fits into writer and reader history
+RELIABLE_DEEP = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def reliable_input_overrides() -> list[RosParameter]:
+    """QoS overrides (read-only ROS parameters) that make the node's image and CameraInfo
+    subscriptions reliable and deep: every message a test publishes is taken in. The default
+    sensor-data QoS may drop messages on a loaded machine, and no test here is about that."""
+    return [RosParameter(f"qos_overrides./{topic}.subscription.{policy}", value=value)
+            for topic in INPUTS for policy, value in (("reliability", "reliable"), ("depth", DEPTH))]
 
 
 def small_rig() -> StereoCalibration:
@@ -65,13 +77,14 @@ class ScriptedDetector:
         self.fail = False
         self.length = 0.02
         self.grasp_offset = np.zeros(2)
-        self.delay = 0.0
+        self.hold = threading.Event()  # cleared: a call blocks inside the detector until set
+        self.hold.set()
 
     def __call__(self, left, tip_click, grasp_click, params, right=None, calib=None, prior=None):
         self.calls.append(dict(stamp=int(left[0, 0]), tip=np.asarray(tip_click, float),
                                grasp=np.asarray(grasp_click, float), prior=prior, params=params,
                                calib=calib, right=right))
-        time.sleep(self.delay)
+        self.hold.wait(DEADLINE_S)
         if self.fail == "bug":
             raise ZeroDivisionError("scripted bug")
         if self.fail:
@@ -105,15 +118,21 @@ def image_msg(stamp_ns: int, frame_id: str = FRAME, encoding="mono8", width=W, h
 
 
 class Harness:
-    """The node under test plus a client node, spun by a background executor."""
+    """The node under test plus a client node, spun by a background executor.
+
+    Inputs are reliable (``reliable_input_overrides``) and a lone tip click waits
+    ``DEADLINE_S`` for its grasp click, so no test depends on how fast a loaded machine
+    delivers; the harness is ready once every input and output is matched and the node has
+    reported its state on /diagnostics."""
 
     def __init__(self):
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.detector = ScriptedDetector()
-        fast_diagnostics = [RosParameter("node.diagnostics_period", value=0.2)]
+        overrides = [RosParameter("node.diagnostics_period", value=0.2),
+                     RosParameter("node.click_timeout", value=DEADLINE_S)] + reliable_input_overrides()
         self.node = SuturePerceptionNode(detector=self.detector, context=self.ctx,
-                                         parameter_overrides=fast_diagnostics)
+                                         parameter_overrides=overrides)
         self.client = rclpy.create_node("test_client", context=self.ctx)
         self.got = {"path": [], "tip": [], "grasp": [], "markers": [], "diag": []}
         c = self.client
@@ -123,10 +142,10 @@ class Harness:
         c.create_subscription(MarkerArray, "/suture_perception/markers", self.got["markers"].append, 10)
         c.create_subscription(DiagnosticArray, "/diagnostics", self.got["diag"].append, 50)
         self.pub = {
-            "left": c.create_publisher(Image, "left/image_raw", qos_profile_sensor_data),
-            "right": c.create_publisher(Image, "right/image_raw", qos_profile_sensor_data),
-            "left_info": c.create_publisher(CameraInfo, "left/camera_info", qos_profile_sensor_data),
-            "right_info": c.create_publisher(CameraInfo, "right/camera_info", qos_profile_sensor_data),
+            "left": c.create_publisher(Image, "left/image_raw", RELIABLE_DEEP),
+            "right": c.create_publisher(Image, "right/image_raw", RELIABLE_DEEP),
+            "left_info": c.create_publisher(CameraInfo, "left/camera_info", RELIABLE_DEEP),
+            "right_info": c.create_publisher(CameraInfo, "right/camera_info", RELIABLE_DEEP),
             "clicks": c.create_publisher(PointStamped, "clicks", QoSProfile(depth=10)),
         }
         self.executor = MultiThreadedExecutor(num_threads=2, context=self.ctx)
@@ -134,31 +153,31 @@ class Harness:
         self.executor.add_node(c)
         self.spinner = Spinner(self.executor)
         self.rig = small_rig()
-        self.wait(lambda: all(p.get_subscription_count() > 0 for p in self.pub.values()), "subscriptions")
+        n = self.node
+        outputs = (n._path_pub, n._tip_pub, n._grasp_pub, n._marker_pub, n._diag_pub)
+        self.wait(lambda: all(p.get_subscription_count() > 0 for p in (*self.pub.values(), *outputs))
+                  and self.got["diag"], "matched inputs and outputs and the node's first diagnostics")
 
     def send_infos(self):
-        """Publish both CameraInfos until the node has them (they are not part of the image sync)."""
-        def received():
-            self.pub["left_info"].publish(model_to_camera_info(self.rig.left, FRAME))
-            self.pub["right_info"].publish(model_to_camera_info(self.rig.right, "right"))
-            time.sleep(0.02)
-            return all(m is not None for m in self.node._info_models)
-        self.wait(received, "camera infos")
+        """Publish both CameraInfos and wait until the node has them (they are not part of the image sync)."""
+        self.pub["left_info"].publish(model_to_camera_info(self.rig.left, FRAME))
+        self.pub["right_info"].publish(model_to_camera_info(self.rig.right, "right"))
+        self.wait(lambda: all(m is not None for m in self.node._info_models), "camera infos")
 
     def close(self):
+        self.detector.hold.set()  # a detector call still blocked returns, the worker can stop
         self.spinner.close()  # the spin loop is out before the nodes and the context go
         self.node.destroy_node()
         self.client.destroy_node()
         self.ctx.try_shutdown()
 
-    @staticmethod
-    def wait(cond, what, timeout=5.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if cond():
-                return
-            time.sleep(0.01)
-        raise AssertionError(f"timed out waiting for {what}")
+    def wait(self, cond, what):
+        wait_until(cond, what, poll=self.spinner.check)
+
+    def worker_idle(self) -> bool:
+        """The worker has taken in every pair and click that arrived and runs no detection."""
+        with self.node._lock:
+            return not self.node._wake and not self.node._busy
 
     def send_pair(self, index: int, info=True, left=None, right=None):
         stamp = T0 + index * PERIOD
@@ -169,31 +188,21 @@ class Harness:
         self.pub["right"].publish(right or image_msg(stamp, "right"))
         return stamp
 
-    def send_pairs(self, indices, min_pairs=None, **kw):
-        """Publish pairs and wait until the node has buffered them: every one of them, publishing
-        again the pairs that a burst over best-effort sensor-data QoS lost on a loaded machine, or
-        with ``min_pairs``, at least that many of the burst (losses are the point there)."""
+    def send_pairs(self, indices, **kw):
+        """Publish pairs and wait until the node has synchronised every one of them (and, as
+        far as its pair buffer holds them, buffered them)."""
         if kw.get("info", True):
             self.send_infos()
         before = self.node._counts["pairs"]
         indices = list(indices)
         for i in indices:
             self.send_pair(i, **kw)
-            time.sleep(0.005)
-        if min_pairs is not None:
-            self.wait(lambda: self.node._counts["pairs"] >= before + min_pairs, "pairs to be synchronised")
-            return
+        stamps = {T0 + i * PERIOD for i in indices[-self.node._recent.maxlen:]}
 
-        def buffered():
-            have = {f.stamp_ns for f in list(self.node._recent)}
-            missing = [i for i in indices if T0 + i * PERIOD not in have]
-            for i in missing:  # lost on the way: the same pair once more
-                self.send_pair(i, **kw)
-                time.sleep(0.005)
-            if missing:
-                time.sleep(0.05)
-            return not missing
-        self.wait(buffered, "pairs to be synchronised")
+        def synchronised():
+            return (self.node._counts["pairs"] >= before + len(indices)
+                    and stamps <= {f.stamp_ns for f in list(self.node._recent)})
+        self.wait(synchronised, f"{len(indices)} pairs to be synchronised")
 
     def click(self, u, v, stamp_ns=0, frame_id=FRAME):
         msg = PointStamped()
@@ -205,15 +214,15 @@ class Harness:
         msg = self.got["diag"][-1].status[0]
         return msg, {kv.key: kv.value for kv in msg.values}
 
-    def wait_diag(self, text, timeout=5.0):
+    def wait_diag(self, text):
         def seen():
             return any(text in s.message or text in {kv.key: kv.value for kv in s.values}.get("last_error", "")
                        for d in list(self.got["diag"]) for s in d.status)
-        self.wait(seen, f"diagnostics mentioning {text!r}", timeout)
+        self.wait(seen, f"diagnostics mentioning {text!r}")
 
     def set_params(self, **values):
         cli = self.client.create_client(SetParameters, "/suture_perception/set_parameters")
-        assert cli.wait_for_service(timeout_sec=5.0)
+        assert cli.wait_for_service(timeout_sec=DEADLINE_S)
         params = []
         for name, value in values.items():
             name = name.replace("__", ".")
@@ -355,11 +364,15 @@ def test_debug_image_only_while_subscribed(harness):
 
 
 def test_lone_tip_click_times_out(harness):
-    harness.set_params(node__click_timeout=1.0)
+    # the harness's click_timeout (DEADLINE_S) keeps the lone tip until the test sees it; a
+    # shorter timeout then expires it; a long one again lets the next pair complete however
+    # slowly the machine delivers its two clicks
     harness.send_pairs([0])
     harness.click(10, 10)
     harness.wait(lambda: harness.node._pairer.tip is not None, "the lone tip click")
+    assert harness.set_params(node__click_timeout=0.1)[0].successful
     harness.wait(lambda: harness.node._pairer.tip is None, "the tip click to expire")
+    assert harness.set_params(node__click_timeout=DEADLINE_S)[0].successful
     harness.click(100, 80)
     harness.click(200, 150)
     harness.wait(lambda: harness.detector.calls, "detection")
@@ -390,9 +403,9 @@ def test_tracking_follows_then_reports_lost(harness):
     assert len(harness.got["path"]) == 3
     n_calls = len(harness.detector.calls)
     harness.send_pairs([5, 6])
-    time.sleep(0.2)
+    harness.wait(harness.worker_idle, "the worker to take in pairs 5 and 6")
     assert len(harness.detector.calls) == n_calls  # lost: waits for new clicks
-    assert harness.got["markers"][-1].markers[0].action == 3  # markers deleted
+    harness.wait(lambda: harness.got["markers"][-1].markers[0].action == 3, "markers deleted")
     # a new click pair takes over
     harness.detector.fail = False
     harness.click(50, 50, T0 + 6 * PERIOD)
@@ -456,7 +469,6 @@ def test_missing_camera_info_and_url_fallback(tmp_path):
     try:
         for i in range(3):
             h.send_pair(i, info=False)
-            time.sleep(0.02)
         h.wait_diag("nothing received on left/camera_info and left_camera_info_url is empty")
         assert h.node._counts["pairs"] == 0
         corrupt = tmp_path / "corrupt.yaml"
@@ -482,8 +494,9 @@ def test_reset_and_mouse_clicks(harness):
     h = harness
     h.send_pairs([0])
     h.click(100, 80)  # a lone tip ...
+    h.wait(lambda: h.node._pairer.tip is not None, "the lone tip click")
     cli = h.client.create_client(Trigger, "/suture_perception/reset")
-    assert cli.wait_for_service(timeout_sec=5.0)
+    assert cli.wait_for_service(timeout_sec=DEADLINE_S)
     future = cli.call_async(Trigger.Request())
     h.wait(future.done, "reset")
     assert future.result().success
@@ -500,19 +513,23 @@ def test_reset_and_mouse_clicks(harness):
 
 
 def test_worker_never_blocks_the_callbacks(harness):
-    """With a slow detector, pairs keep being received and the work queue stays bounded."""
+    """While a detection runs, pairs keep being received; the work queue stays bounded (drop
+    oldest) and tracking goes on with the newest pair, never with a backlog."""
     h = harness
-    h.detector.delay = 0.3
+    queue = h.node._params.node.work_queue_size
+    h.detector.hold.clear()  # the first detection blocks until the test releases it
     assert h.set_params(node__tracking=True)[0].successful
     h.send_pairs([0])
     h.click(100, 80)
     h.click(200, 150)
     h.wait(lambda: h.detector.calls, "first detection")
-    h.send_pairs(range(1, 31), min_pairs=10)  # a burst of pairs arrives while the worker sleeps
-    assert len(h.node._frames) <= h.node._params.node.work_queue_size
-    h.wait(lambda: len(h.got["path"]) >= 2, "tracked paths")
-    assert len(h.detector.calls) < 10  # most pairs were dropped, never queued up
-    assert h.node._counts["frames_dropped"] > 0
+    h.send_pairs(range(1, 31))  # all 30 are taken in while the worker is inside the detector
+    assert len(h.node._frames) == queue and h.node._counts["frames_dropped"] == 30 - queue
+    h.detector.hold.set()
+    h.wait(lambda: len(h.got["path"]) == 2, "the tracked path")
+    h.wait(h.worker_idle, "the worker to be idle")
+    assert [c["stamp"] for c in h.detector.calls] == [0, 30]  # the backlog was dropped, not queued up
+    assert h.node._counts["frames_superseded"] == queue - 1
 
 
 # ------------------------------------------------------------------ subprocess
@@ -543,8 +560,11 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
         node.create_subscription(DiagnosticArray, "/diagnostics", got.append, 50)
         pub = node.create_publisher(Image, "left/image_raw", QoSProfile(depth=1000))
         clicks = node.create_publisher(PointStamped, "clicks", QoSProfile(depth=1000))
-        spin_while(executor, lambda: pub.get_subscription_count() == 0 or clicks.get_subscription_count() == 0, 20)
-        assert proc.poll() is None and pub.get_subscription_count() > 0, (tmp_path / "node.log").read_text()
+        def alive():
+            assert proc.poll() is None, (tmp_path / "node.log").read_text()
+        # ready: both inputs matched (reliable: nothing sent after this is lost) and the node's state seen
+        spin_until(executor, lambda: pub.get_subscription_count() and clicks.get_subscription_count() and got,
+                   "the node's subscriptions and first diagnostics", poll=alive)
 
         def blast(n):
             for i in range(n):
@@ -570,8 +590,7 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
                         if kv.key == "rejected_messages"), default=0)
 
         def settle(count):
-            spin_while(executor, lambda: rejected() < count, 15)
-            time.sleep(0.5)
+            spin_until(executor, lambda: rejected() >= count, f"{count} rejected messages", poll=alive)
 
         blast(1000)  # warm-up: DDS history and allocator pools, logging, diagnostics
         settle(1000)
@@ -586,7 +605,7 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
         assert rss_after - rss_before < 1024, (rss_before, rss_after)  # < 1 MiB growth
         assert any(s.level == b"\x02" for d in got for s in d.status)
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=10) == 0
+        assert proc.wait(timeout=DEADLINE_S) == 0
         text = (tmp_path / "node.log").read_text()
         assert "unsupported image encoding 'nonsense'" in text and "is not finite" in text
         assert "Traceback" not in text
@@ -602,7 +621,7 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
 
 def test_out_of_range_startup_parameter_exits_2_with_one_line():
     proc = subprocess.run([sys.executable, "-m", "suture_perception.node", "--ros-args", "-p", "node.sync_slop:=5.0"],
-                          env=ENV, cwd=REPO, capture_output=True, text=True, timeout=30)
+                          env=ENV, cwd=REPO, capture_output=True, text=True, timeout=DEADLINE_S)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "node.sync_slop" in lines[0] and "out of range" in lines[0], proc.stderr

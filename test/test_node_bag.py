@@ -6,14 +6,20 @@
 * tracking bags (``node.tracking: true``): a thread that moves, then one whose tip suddenly
   drops (paper Fig. 9) -> every published Path matches that frame's truth (a frame the
   node cannot follow is reported, never published wrong).
+
+The bags are replayed paced by the node (``NodeProcess.replay``): after each pair, and after
+the grasp click, the replay waits until the node's /diagnostics show it took that in and its
+worker is idle. So the node sees every pair in order whatever the machine's load, the clicks
+meet their pair, and tracking follows pair by pair (the drop-oldest queue under a fast
+camera is test_node.py's test_worker_never_blocks_the_callbacks).
 """
 from __future__ import annotations
 
+import collections
 import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +43,7 @@ from suture_perception.params import load_params  # noqa: E402
 from suture_perception.ros_conversions import stamp_to_ns  # noqa: E402
 from suture_perception.synth import generate_scene, generate_sequence, grasp_truth  # noqa: E402
 from spinning import Spinner  # noqa: E402
+from waiting import DEADLINE_S, wait_until  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 FRAME = "left_camera_optical_frame"
@@ -47,10 +54,11 @@ SEED_STATIC = 2
 TRACK_PERIOD = 200_000_000  # 5 pairs/s
 # The test machine is shared and loaded: with the default sensor-data (best-effort) QoS the
 # node may lose images it cannot take in time. The node's QoS overrides make the image
-# subscriptions reliable and deep, so every recorded pair arrives (replay publishes reliable).
-RELIABLE_IMAGES = tuple(f"qos_overrides./{side}/image_raw.subscription.{policy}"
-                        for side in ("left", "right")
-                        for policy in ("reliability:=reliable", "depth:=30"))
+# subscriptions reliable and deep, so every recorded pair arrives (replay publishes reliable);
+# the paced replay needs its fast /diagnostics.
+NODE_PARAMS = tuple(f"qos_overrides./{side}/image_raw.subscription.{policy}"
+                    for side in ("left", "right")
+                    for policy in ("reliability:=reliable", "depth:=30")) + ("node.diagnostics_period:=0.1",)
 
 
 def write_bag(path: Path, scenes: list, repeat: int = 1, t0: int = T0,
@@ -76,36 +84,76 @@ class NodeProcess:
     def __init__(self, tmp_path: Path, *params: str):
         self.log_path = tmp_path / "node.log"
         self.log = open(self.log_path, "w")
-        args = [a for p in params + RELIABLE_IMAGES for a in ("-p", p)]
+        args = [a for p in params + NODE_PARAMS for a in ("-p", p)]
         self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.node", "--ros-args", *args],
                                      env=ENV, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.client = rclpy.create_node("bag_test_client", context=self.ctx)
         self.paths, self.grasps, self.diags = [], [], []
+        # /diagnostics last: the node's first status proves it matched the two readers before it
+        # (discovery announces a participant's endpoints in order), so no Path can be lost
         self.client.create_subscription(PathMsg, "/suture_perception/thread_path", self.paths.append, 100)
         self.client.create_subscription(PoseStamped, "/suture_perception/grasp_pose", self.grasps.append, 100)
         self.client.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 100)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.client)
         self.spinner = Spinner(self.executor)
+        self.wait(lambda: self.diags, "the node's first diagnostics")
+
+    def status(self) -> dict[str, str]:
+        """Values of the node's newest /diagnostics status."""
+        return {kv.key: kv.value for kv in self.diags[-1].status[0].values}
+
+    def counts(self) -> tuple[int, int, int]:
+        """(pairs taken in, detections, detections + failures) so far."""
+        v = self.status()
+        return int(v["pairs"]), int(v["detections"]), int(v["detections"]) + int(v["failures"])
+
+    def idle(self, pairs: int, processed: int = 0) -> bool:
+        """The node took in ``pairs`` pairs, finished ``processed`` detections, and its worker has
+        nothing left (an idle status is published by the executor thread that counts pairs)."""
+        v, (n_pairs, _, n_processed) = self.status(), self.counts()
+        return (n_pairs >= pairs and n_processed >= processed and v["work_queue"] == "0"
+                and v["worker"] == "idle")
 
     def replay(self, bag: Path) -> None:
+        """Replay ``bag`` paced by the node: after each complete pair the replay waits until the node
+        took it in and is idle, after the grasp click until that detection is done."""
         assert self.proc.poll() is None, self.log_path.read_text()
-        replay(bag, node=self.client, wait_for_subscribers=1, wait_timeout=30.0)
+        pairs0, _, processed0 = self.counts()
+        per_stamp, frames, clicks = collections.Counter(), [0], [0]
 
-    def wait(self, cond, what: str, timeout: float = 20.0) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if cond():
+        def pace(topic: str, record_ns: int, _count: int) -> None:
+            if topic.endswith("/clicks"):
+                clicks[0] += 1
+                if clicks[0] == 2:
+                    self.wait(lambda: self.idle(pairs0 + frames[0], processed0 + 1), "the clicked detection")
                 return
+            per_stamp[record_ns] += 1
+            if per_stamp[record_ns] == 4:  # both images and both CameraInfos of this pair
+                frames[0] += 1
+                self.wait(lambda: self.idle(pairs0 + frames[0]), f"the node to take in pair {frames[0]}")
+        replay(bag, node=self.spinner.guarded(self.client), wait_for_subscribers=1, wait_timeout=DEADLINE_S,
+               on_published=pace)
+
+    def wait(self, cond, what: str) -> None:
+        def alive() -> None:
+            self.spinner.check()
             assert self.proc.poll() is None, f"node died:\n{self.log_path.read_text()}"
-            time.sleep(0.05)
-        raise AssertionError(f"timed out waiting for {what}; node log:\n{self.log_path.read_text()[-3000:]}")
+        wait_until(cond, what, poll=alive, detail=lambda: f"node log:\n{self.log_path.read_text()[-3000:]}")
+
+    def wait_published(self) -> int:
+        """Wait until every Path and grasp pose the node reports as published has arrived; their count."""
+        def arrived() -> bool:
+            detections = self.counts()[1]
+            return len(self.paths) == len(self.grasps) == detections
+        self.wait(arrived, "the published Paths and grasp poses")
+        return len(self.paths)
 
     def reset(self) -> None:
         cli = self.client.create_client(Trigger, "/suture_perception/reset")
-        assert cli.wait_for_service(timeout_sec=10.0)
+        assert cli.wait_for_service(timeout_sec=DEADLINE_S)
         future = cli.call_async(Trigger.Request())
         self.wait(future.done, "reset")
         with self.spinner.paused():
@@ -119,7 +167,7 @@ class NodeProcess:
         try:
             if self.proc.poll() is None:
                 self.proc.send_signal(signal.SIGINT)
-                code = self.proc.wait(timeout=10)
+                code = self.proc.wait(timeout=DEADLINE_S)
         except subprocess.TimeoutExpired:
             pass
         finally:
@@ -156,15 +204,10 @@ def test_static_bag_end_to_end(tmp_path):
     offline = detect(scene.left, scene.truth["clicks"]["tip"], scene.truth["clicks"]["grasp"], load_params(),
                      right=scene.right, calib=calib)
     bag, _ = write_bag(tmp_path / "static_bag", [scene], repeat=int(4 * RATE))
-    # With the reliable, 30-deep image queues of RELIABLE_IMAGES a starved executor can lag
-    # the bag by up to 30 pairs (best effort depth 5 would drop instead); the pair buffer must
-    # still hold the clicked pair when the clicks get through: 30 pairs (~280 MB).
-    node = NodeProcess(tmp_path, "node.pair_buffer_size:=30")
+    node = NodeProcess(tmp_path)
     try:
-        node.replay(bag)
-        node.wait(lambda: node.paths and node.grasps, "thread_path and grasp_pose")
-        time.sleep(0.5)
-        assert len(node.paths) == 1  # tracking off: one detection for one click pair
+        node.replay(bag)  # returns when the node has taken in every pair and is idle
+        assert node.wait_published() == 1  # tracking off: one detection for one click pair
         path, grasp = node.paths[0], node.grasps[0]
         for msg in (path, grasp, path.poses[0], path.poses[-1]):
             assert msg.header.frame_id == FRAME
@@ -200,17 +243,18 @@ def test_tracking_bags_moving_and_dropping_thread(tmp_path):
     try:
         for run, (name, scenes) in enumerate((("move", moving), ("drop", dropping))):
             node.reset()
-            first = len(node.paths)
+            first, diag0, (_, _, done0) = len(node.paths), len(node.diags), node.counts()
             t0 = T0 + run * 10**10
-            # 5 pairs/s: a detection takes 0.1-0.6 s on the loaded 2-core test machine, and a
-            # frame the worker is too slow for is skipped (drop-oldest), not queued
+            # stamps 0.2 s apart (a 5 Hz camera); the paced replay hands the node one pair at a time
             bag, which = write_bag(tmp_path / f"{name}_bag", scenes, repeat=3, t0=t0, period=TRACK_PERIOD)
-            node.replay(bag)
-            node.wait(lambda: len(node.paths) > first, f"{name}: first Path")
-            time.sleep(1.0)  # the worker finishes the last pairs
+            node.replay(bag)  # pair by pair: returns when the node has done the last one
+            node.wait_published()
             got = node.paths[first:]
             stamps = [stamp_to_ns(p.header.stamp) for p in got]
             assert stamps == sorted(set(stamps)), f"{name}: Paths out of order or repeated"
+            # paced: the clicked pair and each one after it was detected or reported (unless lost)
+            lost = any(s.message.startswith("lost") for d in node.diags[diag0:] for s in d.status)
+            assert lost or node.counts()[2] - done0 == len(which) - 1, f"{name}: {node.counts()}, {done0}"
             assert len(got) >= 3, f"{name}: only {len(got)} Paths; diagnostics: {node.messages()[-5:]}"
             for path, stamp in zip(got, stamps):
                 truth = scenes[which[(stamp - t0) // TRACK_PERIOD]].truth

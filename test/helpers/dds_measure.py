@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from spinning import spin_while
+from spinning import drain, spin_until
 from suture_perception import ros_env
 
 HERE = Path(__file__).resolve().parent
@@ -68,23 +68,30 @@ def measure(qos: str = "reliable", count: int = 50, rate: float = 10.0, width: i
 
     sub_qos = (qos_profile_sensor_data if qos == "sensor" else
                QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
-    node.create_subscription(Image, "dds_test/image", on_image, sub_qos)
+    sub = node.create_subscription(Image, "dds_test/image", on_image, sub_qos)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     pub = subprocess.Popen(
         [sys.executable, str(HERE / "image_pub.py"), "--count", str(count), "--rate", str(rate),
          "--width", str(width), "--height", str(height), "--qos", qos, "--depth", str(depth)],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        # the child publishes once its writer matched this reader and this reader matched it
+        spin_until(executor, lambda: sub.get_publisher_count() > 0 or pub.poll() is not None,
+                   "the image publisher to be matched")
+        if pub.poll() is None:
+            pub.stdin.write("go\n")
+            pub.stdin.flush()
         if on_running is not None:  # tell the caller once the first image is in
-            spin_while(executor, lambda: pub.poll() is None and not received, 30.0)
+            spin_until(executor, lambda: pub.poll() is not None or received, "the first image")
             if received:
                 on_running(pub.pid)
-        spin_while(executor, lambda: pub.poll() is None, 30.0 + count / rate, drain=1.0)
+        spin_until(executor, lambda: pub.poll() is not None, "the publisher to finish")
+        drain(executor)  # it exits once this reader acknowledged every image: take what is waiting
     finally:
         if pub.poll() is None:
             pub.kill()
-        out, err = pub.communicate(timeout=10)
+        out, err = pub.communicate()
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)

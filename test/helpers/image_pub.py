@@ -2,13 +2,17 @@
 
 header.stamp carries the wall-clock publish time (CLOCK_REALTIME, shared by processes
 on one host) so the subscriber can compute the one-way latency; header.frame_id carries
-the sequence number. Prints one JSON line with what was sent.
+the sequence number. Publishing starts once the writer has matched a reader and the parent
+has written a line to stdin (it does when its reader has matched this writer: both sides
+know each other, so even the first image cannot be dropped for want of discovery). Prints
+one JSON line with what was sent and whether every reliable reader acknowledged it.
 """
 from __future__ import annotations
 
 import argparse
 import array
 import json
+import select
 import sys
 import time
 
@@ -24,8 +28,8 @@ def main() -> int:
     ap.add_argument("--height", type=int, default=1024)
     ap.add_argument("--qos", choices=["reliable", "sensor"], default="reliable")
     ap.add_argument("--depth", type=int, default=5)
-    ap.add_argument("--match-timeout", type=float, default=20.0)
-    ap.add_argument("--settle", type=float, default=0.5, help="s to wait after matching")
+    ap.add_argument("--match-timeout", type=float, default=120.0,
+                    help="s to wait for the reader and the parent's go (and, at the end, for acks)")
     args = ap.parse_args()
 
     ros_env.apply()
@@ -50,7 +54,9 @@ def main() -> int:
             print(json.dumps({"error": "no subscriber matched"}), flush=True)
             return 3
         time.sleep(0.02)
-    time.sleep(args.settle)
+    if not select.select([sys.stdin], [], [], max(0.0, deadline - time.monotonic()))[0] or not sys.stdin.readline():
+        print(json.dumps({"error": "no go from the parent"}), flush=True)
+        return 3
 
     msg = Image()
     msg.height, msg.width, msg.encoding, msg.step = args.height, args.width, "bgr8", 3 * args.width
@@ -68,11 +74,12 @@ def main() -> int:
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
         pub.publish(msg)
     # keep the writer alive until reliable samples are acknowledged (bounded)
+    acked = False
     if args.qos == "reliable":
-        pub.wait_for_all_acked(Duration(seconds=3.0))
+        acked = pub.wait_for_all_acked(Duration(seconds=args.match_timeout))
     else:
-        time.sleep(0.5)
-    print(json.dumps({"sent": args.count, "duration_s": time.monotonic() - t0}), flush=True)
+        time.sleep(0.5)  # best effort: no acknowledgement to wait for (README table only)
+    print(json.dumps({"sent": args.count, "acked": acked, "duration_s": time.monotonic() - t0}), flush=True)
     node.destroy_node()
     rclpy.shutdown(context=ctx)
     return 0

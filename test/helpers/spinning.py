@@ -4,27 +4,45 @@
 inside ``spin_once`` when shutdown destroys the executor's guard condition, and the thread then
 dies with ``InvalidHandle``. ``Spinner`` spins in short ``spin_once`` steps and stops the loop
 (and joins its thread) before the executor is shut down; ``Spinner.paused`` holds it between steps
-while a test destroys an entity of a spun node; ``spin_while`` is the foreground form.
+while a test destroys an entity of a spun node (``Spinner.guarded`` wraps a node so that its
+``destroy_*`` calls do that, e.g. for ``bag.replay``); ``spin_until`` is the foreground form and
+``drain`` takes what has arrived.
+A callback that raises stops the loop; ``Spinner.check`` (run by every wait of the harnesses)
+then fails the test at once with that error instead of a later timeout.
 """
 from __future__ import annotations
 
 import contextlib
 import threading
-import time
 from typing import Callable
+
+from waiting import DEADLINE_S, wait_until
 
 STEP_S = 0.05
 
 
-def spin_while(executor, keep_going: Callable[[], bool], timeout: float, drain: float = 0.0) -> None:
-    """Spin while ``keep_going()`` holds (at most ``timeout`` s), then ``drain`` s more for
-    messages still in flight."""
-    deadline = time.monotonic() + timeout
-    while keep_going() and time.monotonic() < deadline:
+def spin_until(executor, cond: Callable[[], object], what: str, timeout: float = DEADLINE_S,
+               poll: Callable[[], None] | None = None) -> None:
+    """Spin ``executor`` in this thread until ``cond()`` holds; AssertionError after ``timeout``."""
+    def step() -> None:
+        if poll is not None:
+            poll()
         executor.spin_once(timeout_sec=STEP_S)
-    end = time.monotonic() + drain
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=STEP_S)
+    wait_until(cond, what, timeout, poll=step)
+
+
+def drain(executor) -> None:
+    """Run every callback that is ready, until nothing is: whatever has arrived is taken."""
+    from rclpy.executors import TimeoutException
+
+    while True:
+        try:
+            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except TimeoutException:
+            return
+        handler()
+        if handler.exception() is not None:
+            raise handler.exception()
 
 
 class Spinner:
@@ -32,6 +50,7 @@ class Spinner:
 
     def __init__(self, executor):
         self.executor = executor
+        self.error: BaseException | None = None
         self._stop = threading.Event()
         self._cond = threading.Condition()
         self._holds = 0          # ``paused`` contexts open
@@ -47,10 +66,18 @@ class Spinner:
                 self._spinning = True
             try:
                 self.executor.spin_once(timeout_sec=STEP_S)
+            except BaseException as exc:  # noqa: BLE001 - reported by check()
+                self.error = exc
+                return
             finally:
                 with self._cond:
                     self._spinning = False
                     self._cond.notify_all()
+
+    def check(self) -> None:
+        """Raise if the spin loop died (a callback raised, a handle was invalid)."""
+        if self.error is not None:
+            raise AssertionError(f"the spin thread died: {self.error!r}") from self.error
 
     @contextlib.contextmanager
     def paused(self):
@@ -67,8 +94,27 @@ class Spinner:
                 self._holds -= 1
                 self._cond.notify_all()
 
+    def guarded(self, node) -> "_Guarded":
+        """``node`` whose ``destroy_publisher``/``destroy_subscription``/``destroy_client`` run paused."""
+        return _Guarded(node, self)
+
     def close(self) -> None:
         """Stop the loop, wait for it, then shut the executor down."""
         self._stop.set()
         self._thread.join(timeout=10.0)
         self.executor.shutdown(timeout_sec=2.0)
+
+
+class _Guarded:
+    def __init__(self, node, spinner: Spinner):
+        self._node, self._spinner = node, spinner
+
+    def __getattr__(self, name):
+        attr = getattr(self._node, name)
+        if not name.startswith("destroy_"):
+            return attr
+
+        def paused(*args, **kwargs):
+            with self._spinner.paused():
+                return attr(*args, **kwargs)
+        return paused

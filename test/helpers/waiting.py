@@ -1,0 +1,31 @@
+"""The one way tests wait: poll a condition until it holds, with one generous deadline.
+
+Tests never sleep a fixed time and never retry: they wait until what they need is true
+(a subscription matched, a message counted, the node's state on /diagnostics) with
+``wait_until``. ``DEADLINE_S`` is the same for every wait of every test and far above what
+any condition takes on a loaded 2-core machine (the deadline only bounds a broken run).
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+DEADLINE_S = 120.0
+POLL_S = 0.01
+
+
+def wait_until(cond: Callable[[], object], what: str, timeout: float = DEADLINE_S,
+               detail: Callable[[], str] | None = None, poll: Callable[[], None] | None = None) -> None:
+    """Return as soon as ``cond()`` is true; AssertionError naming ``what`` (and ``detail()``,
+    e.g. a log tail) after ``timeout`` s. ``poll()`` runs before each check and may raise to
+    stop early (a dead child process, a dead spin thread)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if poll is not None:
+            poll()
+        if cond():
+            return
+        if time.monotonic() > deadline:
+            extra = f"\n{detail()}" if detail is not None else ""
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}{extra}")
+        time.sleep(POLL_S)
