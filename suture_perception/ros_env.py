@@ -27,6 +27,7 @@ all of this. ``SYSTEM_DEFAULT`` would avoid those two sockets but breaks the gui
 from __future__ import annotations
 
 import os
+import socket
 from typing import Mapping
 
 from .params import config_path
@@ -37,14 +38,58 @@ _REMOVED = ("ROS_LOCALHOST_ONLY", "ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER",
             "FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE")
 
 
+# RTPS well-known ports: domain d owns [PORT_BASE + DOMAIN_GAIN * d, ... + DOMAIN_GAIN)
+PORT_BASE, DOMAIN_GAIN = 7400, 250
+_reserved: dict[int, socket.socket] = {}  # domain -> socket held for this process's lifetime
+
+
+def _bound_udp_ports() -> set[int]:
+    """Local ports of every UDP socket on this host (/proc/net/udp, udp6)."""
+    ports = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            lines = open(table).read().splitlines()[1:]
+        except OSError:
+            continue
+        ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in lines)
+    return ports
+
+
+def _domain_in_use(domain: int, bound: set[int]) -> bool:
+    low = PORT_BASE + DOMAIN_GAIN * domain
+    return any(low <= port < low + DOMAIN_GAIN for port in bound)
+
+
 def unique_domain_id(seed: int | None = None) -> int:
-    """A domain id in [1, 100] derived from ``seed`` (default: this process id).
+    """A domain id in [1, 100] that no process on this host uses, tried from ``seed`` on
+    (default: this process id); ``1 + seed % 100`` if all are taken.
 
     Domain ids above 101 collide with the ephemeral port range on Linux for Fast DDS
-    unicast ports, so the range is kept small; the pid makes parallel runs distinct.
+    unicast ports, so the range is kept small. A domain is in use when a UDP socket is bound
+    to one of its RTPS ports: a participant, or the reservation ``apply()`` holds so that
+    parallel runs (other test sessions, a demo) never share a domain, even between two tests.
     """
     seed = os.getpid() if seed is None else seed
+    bound = _bound_udp_ports()
+    for k in range(100):
+        domain = 1 + (seed + k) % 100
+        if domain in _reserved or not _domain_in_use(domain, bound):
+            return domain
     return 1 + (seed % 100)
+
+
+def _reserve(domain: int) -> None:
+    """Bind the domain's last RTPS port (participant 119's, never used) on loopback for the
+    rest of this process: ``unique_domain_id`` elsewhere then sees the domain taken."""
+    if domain in _reserved or not 0 < domain <= 101:
+        return
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind(("127.0.0.1", PORT_BASE + DOMAIN_GAIN * domain + DOMAIN_GAIN - 1))
+    except OSError:  # held already (a parent of this process tree) or taken
+        sock.close()
+        return
+    _reserved[domain] = sock
 
 
 def local_dds_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -57,8 +102,8 @@ def local_dds_env(domain_id: int | None = None, base: Mapping[str, str] | None =
     env = dict(os.environ if base is None else base)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
-    else:
-        env.setdefault("ROS_DOMAIN_ID", str(unique_domain_id()))
+    elif "ROS_DOMAIN_ID" not in env:
+        env["ROS_DOMAIN_ID"] = str(unique_domain_id())
     for key in _REMOVED:
         env.pop(key, None)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -70,9 +115,15 @@ def local_dds_env(domain_id: int | None = None, base: Mapping[str, str] | None =
 
 
 def apply(domain_id: int | None = None) -> dict[str, str]:
-    """Put ``local_dds_env()`` into ``os.environ`` and return it."""
+    """Put ``local_dds_env()`` into ``os.environ`` and return it; the domain stays reserved
+    (``_reserve``) while this process lives."""
     env = local_dds_env(domain_id)
     for key in _REMOVED:
         os.environ.pop(key, None)
     os.environ.update(env)
+    if domain_id is None:
+        try:
+            _reserve(int(env["ROS_DOMAIN_ID"]))
+        except ValueError:  # not an integer: rclpy reports it
+            pass
     return env

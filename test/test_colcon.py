@@ -14,6 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from waiting import DEADLINE_S
+
 ROOT = Path(__file__).resolve().parent.parent
 PKG = "suture_perception"
 IGNORE = shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "*.egg-info", "__pycache__",
@@ -32,7 +34,7 @@ def _in_install(install: Path, code: str) -> subprocess.CompletedProcess:
     """Run ``sh -c`` with ``install/setup.sh`` sourced, from a neutral directory."""
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH")}
     return subprocess.run(["sh", "-c", f". '{install}/setup.sh' && {code}"], cwd="/", env=env,
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=DEADLINE_S)
 
 
 def test_colcon_build_install_tree(tmp_path):
@@ -45,7 +47,7 @@ def test_colcon_build_install_tree(tmp_path):
         [sys.executable, "-m", "colcon", "--log-base", str(tmp_path / "log"), "build", "--merge-install",
          "--base-paths", str(tmp_path / "src"), "--build-base", str(tmp_path / "build"),
          "--install-base", str(install)],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=DEADLINE_S)
     assert build.returncode == 0, build.stdout[-2000:] + build.stderr[-2000:]
     assert f"Finished <<< {PKG}" in build.stdout, build.stdout[-1000:]
 

@@ -155,8 +155,12 @@ class Harness:
         self.rig = small_rig()
         n = self.node
         outputs = (n._path_pub, n._tip_pub, n._grasp_pub, n._marker_pub, n._diag_pub)
-        self.wait(lambda: all(p.get_subscription_count() > 0 for p in (*self.pub.values(), *outputs))
-                  and self.got["diag"], "matched inputs and outputs and the node's first diagnostics")
+        try:
+            self.wait(lambda: all(p.get_subscription_count() > 0 for p in (*self.pub.values(), *outputs))
+                      and self.got["diag"], "matched inputs and outputs and the node's first diagnostics")
+        except BaseException:
+            self.close()
+            raise
 
     def send_infos(self):
         """Publish both CameraInfos and wait until the node has them (they are not part of the image sync)."""

@@ -99,7 +99,11 @@ class NodeProcess:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.client)
         self.spinner = Spinner(self.executor)
-        self.wait(lambda: self.diags, "the node's first diagnostics")
+        try:
+            self.wait(lambda: self.diags, "the node's first diagnostics")
+        except BaseException:
+            self.close()
+            raise
 
     def status(self) -> dict[str, str]:
         """Values of the node's newest /diagnostics status."""
