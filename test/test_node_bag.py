@@ -110,9 +110,14 @@ class NodeProcess:
         return {kv.key: kv.value for kv in self.diags[-1].status[0].values}
 
     def counts(self) -> tuple[int, int, int]:
-        """(pairs taken in, detections, detections + failures) so far."""
+        """(pairs taken in or rejected, detections, detections + failures) so far.
+
+        A pair counts when rejected too: CameraInfo is not synchronised with the images, so the
+        first pair after the rig changed (the second tracking bag) may meet the old right
+        camera's CameraInfo and be refused as inconsistent, once."""
         v = self.status()
-        return int(v["pairs"]), int(v["detections"]), int(v["detections"]) + int(v["failures"])
+        return (int(v["pairs"]) + int(v["rejected_messages"]), int(v["detections"]),
+                int(v["detections"]) + int(v["failures"]))
 
     def idle(self, pairs: int, processed: int = 0) -> bool:
         """The node took in ``pairs`` pairs, finished ``processed`` detections, and its worker has
