@@ -14,8 +14,8 @@ from __future__ import annotations
 import ipaddress
 import os
 import sys
-import threading
 from pathlib import Path
+from typing import Callable
 
 import pytest
 
@@ -75,11 +75,12 @@ def _fastdds_segments(pid: int) -> dict[str, int]:
     return sizes
 
 
-def _inspect(pid: int, seen: dict) -> threading.Thread:
+def _inspect(pid: int, seen: dict) -> Callable[[], None]:
     """Record the running publisher's sockets and SHM segments into ``seen``.
 
-    The segments are opened now (they stay readable after the publisher unlinks them) and
-    searched for image bytes in a thread, so the subscriber keeps spinning meanwhile.
+    The segments are opened now (they stay readable after the publisher unlinks them); the
+    returned function searches them for image bytes, called after the measurement so the
+    search never holds the GIL while the subscriber must keep up with the images.
     """
     seen["udp"], seen["segments"] = _udp_sockets(pid), _fastdds_segments(pid)
     files = {}
@@ -96,9 +97,7 @@ def _inspect(pid: int, seen: dict) -> threading.Thread:
                 if PATTERN in f.read():
                     seen["with_images"].add(name)
 
-    thread = threading.Thread(target=scan)
-    thread.start()
-    return thread
+    return scan
 
 
 def _loopback_tx_bytes() -> int:
@@ -114,7 +113,7 @@ def _off_loopback(sockets: list[tuple[str, int]]) -> list[tuple[str, int]]:
 @pytest.fixture(scope="module")
 def reliable_run():
     seen: dict = {}
-    scans: list[threading.Thread] = []
+    scans: list[Callable[[], None]] = []
 
     def inspect(pid: int) -> None:  # the publisher is up, matched, and has sent images
         scans.append(_inspect(pid, seen))
@@ -122,8 +121,8 @@ def reliable_run():
     lo_before = _loopback_tx_bytes()
     res = measure("reliable", count=COUNT, rate=RATE, width=WIDTH, height=HEIGHT, depth=5, on_running=inspect)
     seen["lo_tx_bytes"] = _loopback_tx_bytes() - lo_before
-    for thread in scans:
-        thread.join()
+    for scan in scans:
+        scan()
     return res, seen
 
 

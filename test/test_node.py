@@ -27,7 +27,7 @@ from geometry_msgs.msg import Point, PointStamped, PoseStamped  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter as RosParameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
@@ -148,7 +148,8 @@ class Harness:
             "right_info": c.create_publisher(CameraInfo, "right/camera_info", RELIABLE_DEEP),
             "clicks": c.create_publisher(PointStamped, "clicks", QoSProfile(depth=10)),
         }
-        self.executor = MultiThreadedExecutor(num_threads=2, context=self.ctx)
+        # one thread: a callback runs inside spin_once, so Spinner.paused really has none in flight
+        self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(c)
         self.spinner = Spinner(self.executor)
@@ -473,7 +474,8 @@ def test_missing_camera_info_and_url_fallback(tmp_path):
     try:
         for i in range(3):
             h.send_pair(i, info=False)
-        h.wait_diag("nothing received on left/camera_info and left_camera_info_url is empty")
+        # all three reported: a later count would replace the URL error below before it is published
+        h.wait_diag("nothing received on left/camera_info and left_camera_info_url is empty (3 pairs dropped)")
         assert h.node._counts["pairs"] == 0
         corrupt = tmp_path / "corrupt.yaml"
         corrupt.write_text("image_width: [1, 2\n  camera_matrix: {")

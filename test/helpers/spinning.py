@@ -14,21 +14,26 @@ from __future__ import annotations
 
 import contextlib
 import threading
+import time
 from typing import Callable
 
-from waiting import DEADLINE_S, wait_until
+from waiting import DEADLINE_S
 
 STEP_S = 0.05
 
 
 def spin_until(executor, cond: Callable[[], object], what: str, timeout: float = DEADLINE_S,
                poll: Callable[[], None] | None = None) -> None:
-    """Spin ``executor`` in this thread until ``cond()`` holds; AssertionError after ``timeout``."""
-    def step() -> None:
+    """Spin ``executor`` in this thread until ``cond()`` holds; AssertionError after ``timeout``.
+    No sleep between steps: ``spin_once`` itself waits for work, and a process that gave up its
+    core between two images would fall behind a camera on a loaded machine."""
+    deadline = time.monotonic() + timeout
+    while not cond():
         if poll is not None:
             poll()
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
         executor.spin_once(timeout_sec=STEP_S)
-    wait_until(cond, what, timeout, poll=step)
 
 
 def drain(executor) -> None:
