@@ -242,7 +242,7 @@ def test_static_bag_end_to_end(tmp_path):
     finally:
         code = node.close()
         shutil.rmtree(bag, ignore_errors=True)  # 0.5 GB of images
-    assert code == 0  # SIGINT: clean shutdown
+    assert code == 0, node.log_path.read_text()[-3000:]  # SIGINT: clean shutdown
 
 
 def test_tracking_bags_moving_and_dropping_thread(tmp_path):
@@ -286,4 +286,4 @@ def test_tracking_bags_moving_and_dropping_thread(tmp_path):
         code = node.close()
         for name in ("move", "drop"):
             shutil.rmtree(tmp_path / f"{name}_bag", ignore_errors=True)
-    assert code == 0  # SIGINT: clean shutdown
+    assert code == 0, node.log_path.read_text()[-3000:]  # SIGINT: clean shutdown
