@@ -611,8 +611,10 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
         assert rss_after - rss_before < 1024, (rss_before, rss_after)  # < 1 MiB growth
         assert any(s.level == b"\x02" for d in got for s in d.status)
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=DEADLINE_S) == 0
+        code = proc.wait(timeout=DEADLINE_S)
+        log.flush()
         text = (tmp_path / "node.log").read_text()
+        assert code == 0, text[-3000:]
         assert "unsupported image encoding 'nonsense'" in text and "is not finite" in text
         assert "Traceback" not in text
     finally:
