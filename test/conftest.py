@@ -14,6 +14,10 @@ minute on an idle machine). A test is integration when its file is in ``INTEGRAT
 ``INTEGRATION_TESTS``, or its own source, a fixture it uses or its module's top level calls
 ``ros_env.apply()`` or ``rclpy.init()`` (the rule for every test that starts rclpy); an explicit
 ``@pytest.mark.integration`` / ``unit`` on a test wins.
+
+``shm_cleanup`` (session, automatic): at the end of the session, the Fast DDS shared-memory
+files in /dev/shm that no live process uses or locks (left by a killed child, after a failure
+too) are removed (``ros_env.remove_stale_shm``; files younger than 2 s are left to their maker).
 """
 from __future__ import annotations
 
@@ -95,4 +99,4 @@ def shm_cleanup():
     yield
     from suture_perception import ros_env
 
-    ros_env.remove_stale_shm(min_age_s=0.0)
+    ros_env.remove_stale_shm()
