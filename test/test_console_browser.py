@@ -87,7 +87,7 @@ def test_clicks_in_the_browser_give_the_path(tmp_path):
                                   "clientY: document.getElementById('live').getBoundingClientRect().top + 5}))")
         rig.wait_page("document.getElementById('msg').textContent.includes('right image')", "right-image message")
         rig.key("r")
-        rig.wait_page("document.getElementById('msg').textContent.includes('reset: clicks and tracking cleared')",
+        rig.wait_page("document.getElementById('msg').textContent.includes('reset: clicks, tracking and image queues cleared')",
                       "reset answer")
         assert len(rig.clicks) == 2
         # a second page at the same time: both stream

@@ -81,10 +81,11 @@ def write_bag(path: Path, scenes: list, repeat: int = 1, t0: int = T0,
 class NodeProcess:
     """The node as a child process plus a client node (subscriptions, replay publishers)."""
 
-    def __init__(self, tmp_path: Path, *params: str):
+    def __init__(self, tmp_path: Path, *params: str, namespace: str = ""):
         self.log_path = tmp_path / "node.log"
         self.log = open(self.log_path, "w")
-        args = [a for p in params + NODE_PARAMS for a in ("-p", p)]
+        self.ns = namespace
+        args = [a for p in params + NODE_PARAMS for a in ("-p", p)] + (["-r", f"__ns:={namespace}"] if namespace else [])
         self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.node", "--ros-args", *args],
                                      env=ENV, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
         self.ctx = rclpy.Context()
@@ -93,8 +94,9 @@ class NodeProcess:
         self.paths, self.grasps, self.diags = [], [], []
         # /diagnostics last: the node's first status proves it matched the two readers before it
         # (discovery announces a participant's endpoints in order), so no Path can be lost
-        self.client.create_subscription(PathMsg, "/suture_perception/thread_path", self.paths.append, 100)
-        self.client.create_subscription(PoseStamped, "/suture_perception/grasp_pose", self.grasps.append, 100)
+        self.client.create_subscription(PathMsg, f"{namespace}/suture_perception/thread_path", self.paths.append, 100)
+        self.client.create_subscription(PoseStamped, f"{namespace}/suture_perception/grasp_pose", self.grasps.append,
+                                        100)
         self.client.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 100)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.client)
@@ -161,7 +163,7 @@ class NodeProcess:
         return len(self.paths)
 
     def reset(self) -> None:
-        cli = self.client.create_client(Trigger, "/suture_perception/reset")
+        cli = self.client.create_client(Trigger, f"{self.ns}/suture_perception/reset")
         assert cli.wait_for_service(timeout_sec=DEADLINE_S)
         future = cli.call_async(Trigger.Request())
         self.wait(future.done, "reset")
@@ -287,3 +289,38 @@ def test_tracking_bags_moving_and_dropping_thread(tmp_path):
         for name in ("move", "drop"):
             shutil.rmtree(tmp_path / f"{name}_bag", ignore_errors=True)
     assert code == 0, node.log_path.read_text()[-3000:]  # SIGINT: clean shutdown
+
+
+def test_recorded_style_bag_compressed_rectified_in_a_namespace(tmp_path):
+    """A bag as a robot records it: image_transport's compressed (PNG) rectified images under
+    /stereo, a latched /tf_static of a type not installed here, zstd mcap chunks. The node runs in
+    namespace /stereo with node.image_transport compressed and node.input_rectified: the Path is
+    the truth's, in the left optical frame."""
+    from test_rectified import _rectified_point, _rectify
+
+    scene = generate_scene("1x", 1)  # both clicks stay inside the rectified image
+    cams = (scene.calib.left, scene.calib.right)
+    left, right = _rectify(scene.left, cams[0]), _rectify(scene.right, cams[1])
+    frames = [StereoFrame(T0 + i * PERIOD, left, right, *cams) for i in range(8)]
+    clicked = T0 + PERIOD
+    tip, grasp = (_rectified_point(scene.truth["clicks"][k], cams[0]) for k in ("tip", "grasp"))
+    bag = write_stereo_bag(tmp_path / "recorded", frames, [Click(clicked + PERIOD // 3, clicked, *tip),
+                                                            Click(clicked + PERIOD // 2, clicked, *grasp)],
+                           namespace="stereo", image_format="png", static_tf=True, compress=True)
+    reliable = tuple(f"qos_overrides./stereo/{side}/image_raw/compressed.subscription.{policy}"
+                     for side in ("left", "right") for policy in ("reliability:=reliable", "depth:=30"))
+    node = NodeProcess(tmp_path, "node.image_transport:=compressed", "node.input_rectified:=true", *reliable,
+                       namespace="/stereo")
+    try:
+        node.replay(bag)
+        assert node.wait_published() == 1
+        path, grasp_msg = node.paths[0], node.grasps[0]
+        assert path.header.frame_id == FRAME and stamp_to_ns(path.header.stamp) == clicked
+        pts = path_points(path)
+        designated = grasp_truth(scene.truth)
+        assert abs(polyline_length(pts) - designated["length"]) / designated["length"] < 0.02
+        g = grasp_msg.pose.position
+        assert np.linalg.norm(np.array([g.x, g.y, g.z]) - np.asarray(designated["point"])) < 1e-3
+    finally:
+        code = node.close()
+    assert code == 0, node.log_path.read_text()[-3000:]

@@ -20,7 +20,6 @@ from std_srvs.srv import Trigger  # noqa: E402
 from suture_perception import ros_env  # noqa: E402
 from suture_perception.ros_conversions import model_to_camera_info, stamp_to_ns  # noqa: E402
 
-DEADLINE = 15.0  # s: one generous deadline for conditions on a loaded machine
 LEFT, RIGHT = 0, 1
 
 
@@ -30,7 +29,7 @@ def _publish_until(h, side: str, info, what: str, accepted) -> None:
         h.pub[f"{side}_info"].publish(info)
         time.sleep(0.02)
         return accepted()
-    h.wait(sent, what, DEADLINE)
+    h.wait(sent, what)
 
 
 def _diag_mentions(h, text: str) -> bool:
@@ -41,7 +40,7 @@ def _reset(h) -> None:
     cli = h.client.create_client(Trigger, "/suture_perception/reset")
     assert cli.wait_for_service(timeout_sec=5.0)
     future = cli.call_async(Trigger.Request())
-    h.wait(future.done, "reset", DEADLINE)
+    h.wait(future.done, "reset")
     assert future.result().success
     with h.spinner.paused():
         h.client.destroy_client(cli)
@@ -53,7 +52,7 @@ def _detect_on(h, index: int) -> None:
     before = len(h.got["path"])
     h.click(100, 80, T0 + index * PERIOD)
     h.click(200, 150, T0 + index * PERIOD)
-    h.wait(lambda: len(h.got["path"]) > before, f"a Path from pair {index}", DEADLINE)
+    h.wait(lambda: len(h.got["path"]) > before, f"a Path from pair {index}")
     assert h.detector.calls[-1]["stamp"] == index % 256
     assert stamp_to_ns(h.got["path"][-1].header.stamp) == T0 + index * PERIOD
 
@@ -68,8 +67,8 @@ def test_an_unexpected_exception_in_a_callback_is_reported_and_the_node_goes_on(
     bad = model_to_camera_info(h.rig.left, FRAME)
     bad.k[0] = 401.0  # a new CameraInfo, so it is not skipped as a repeat
     h.wait(lambda: h.pub["left_info"].publish(bad) or h.node._counts["internal_errors"] >= 3,
-           "three internal errors", DEADLINE)
-    h.wait_diag("internal error in left/camera_info: RuntimeError('injected fault')", DEADLINE)
+           "three internal errors")
+    h.wait_diag("internal error in left/camera_info: RuntimeError('injected fault')")
     assert any(s.level == b"\x02" for d in list(h.got["diag"]) for s in d.status
                if "internal error" in s.message)
     # logged once with its traceback (one record per place, type and message), counted every time
@@ -91,13 +90,13 @@ def test_degenerate_calibrations_are_rejected_with_their_reason(harness):
     for side, info in zip(("left", "right"), zero_row):
         _publish_until(h, side, info, f"{side} singular P refused",
                        lambda s=side: node._info_models[("left", "right").index(s)] is None)
-    h.wait_diag("singular or non-rectified projection", DEADLINE)
+    h.wait_diag("singular or non-rectified projection")
     h.send_infos()
     swapped = model_to_camera_info(h.rig.right, "right")
     swapped.p[3] = -swapped.p[3]
     _publish_until(h, "right", swapped, "the wrong-sign CameraInfo", lambda: node._info_models[RIGHT].P[0, 3] > 0)
     h.wait(lambda: h.send_pair(1, info=False) and False or "wrong sign" in node._last_error,
-           "the wrong-sign baseline reported", DEADLINE)
+           "the wrong-sign baseline reported")
     assert node._last_error.startswith("stereo pair: calibration from left/camera_info + right/camera_info: "
                                        "stereo calibration: right camera 'right'")
     folded = model_to_camera_info(h.rig.left, FRAME)
@@ -105,8 +104,8 @@ def test_degenerate_calibrations_are_rejected_with_their_reason(harness):
     _publish_until(h, "left", folded, "k1 = -5 refused", lambda: node._info_models[LEFT] is None)
     # said at once, and again with every pair dropped for want of that calibration
     h.wait(lambda: h.send_pair(3, info=False) and False or _diag_mentions(h, "its newest CameraInfo was refused: "
-                                                                          "CameraInfo message: camera "), "why", DEADLINE)
-    h.wait_diag("folds the image", DEADLINE)
+                                                                          "CameraInfo message: camera "), "why")
+    h.wait_diag("folds the image")
     assert node._counts["internal_errors"] == 0 and h.detector.calls == []
     _detect_on(h, 2)
 
@@ -118,7 +117,7 @@ def test_far_future_stamps_are_refused_and_stray_ones_do_not_starve_the_synchron
     future = time.time_ns() + 10**6 * 10**9
     for k in range(10):
         h.pub["left"].publish(image_msg(future + k * PERIOD, value=0))
-    h.wait_diag("ahead of the clock (node.max_future_stamp 5 s); refused", DEADLINE)
+    h.wait_diag("ahead of the clock (node.max_future_stamp 5 s); refused")
     assert node._sync.queue_lengths() == [0, 0]
     # let them in: ten far-future left images in the synchroniser (they starved the node for good)
     assert h.set_params(node__max_future_stamp=1e9)[0].successful
@@ -129,7 +128,7 @@ def test_far_future_stamps_are_refused_and_stray_ones_do_not_starve_the_synchron
         sent[0] += 1
         time.sleep(0.01)
         return node._sync.queue_lengths()[0] >= 10
-    h.wait(queued, "ten future images queued", DEADLINE)
+    h.wait(queued, "ten future images queued")
     pairs = node._counts["pairs"]
     h.send_pairs(range(20, 23))  # valid pairs still pair up
     assert node._counts["pairs"] >= pairs + 3
@@ -137,7 +136,7 @@ def test_far_future_stamps_are_refused_and_stray_ones_do_not_starve_the_synchron
     # ~/reset clears the synchroniser's queues, whatever is in them
     for k in range(3):
         h.pub["right"].publish(image_msg(T0 + (40 + k) * PERIOD, "right"))
-    h.wait(lambda: node._sync.queue_lengths()[1] >= 3, "right images waiting for their partners", DEADLINE)
+    h.wait(lambda: node._sync.queue_lengths()[1] >= 3, "right images waiting for their partners")
     _reset(h)
     assert node._sync.queue_lengths() == [0, 0]
 
@@ -147,7 +146,7 @@ def test_blank_frame_ids_are_bad_input_and_outputs_keep_the_left_frame(harness):
     h.send_infos()
     for frame_id in (" ", "", "left\tframe"):
         h.pub["left"].publish(image_msg(T0 + 5 * PERIOD, frame_id=frame_id))
-        h.wait_diag(f"left/image_raw: left image frame_id {frame_id!r} is not a frame name", DEADLINE)
+        h.wait_diag(f"left/image_raw: left image frame_id {frame_id!r} is not a frame name")
     assert h.node._counts["pairs"] == 0
     _detect_on(h, 6)
     assert {p.header.frame_id for p in h.got["path"]} == {FRAME}
@@ -159,9 +158,9 @@ def test_clicks_before_any_image_expire_by_their_stamps(harness):
     h.send_infos()
     h.click(100, 80, T0)
     h.click(200, 150, T0)
-    h.wait(lambda: h.node._target is not None, "the click pair to wait for images", DEADLINE)
+    h.wait(lambda: h.node._target is not None, "the click pair to wait for images")
     h.send_pairs(range(45, 48))
-    h.wait_diag("expired: no image pair within 0.5 s of its stamp, and the left images are 3.0 s past it", DEADLINE)
+    h.wait_diag("expired: no image pair within 0.5 s of its stamp, and the left images are 3.0 s past it")
     assert h.detector.calls == [] and h.node._counts["clicks_expired"] == 1
     _detect_on(h, 48)
 
@@ -173,7 +172,7 @@ def test_a_lone_tip_expires_by_the_next_clicks_stamp(harness):
     h.click(10, 10, T0)                    # a tip ...
     h.click(100, 80, T0 + 30 * PERIOD)     # ... and a click 2 s later by the stamps: a new tip
     h.click(200, 150, T0 + 30 * PERIOD)
-    h.wait(lambda: h.detector.calls, "detection", DEADLINE)
+    h.wait(lambda: h.detector.calls, "detection")
     np.testing.assert_allclose(h.detector.calls[0]["tip"], [100, 80])
     np.testing.assert_allclose(h.detector.calls[0]["grasp"], [200, 150])
 
@@ -197,19 +196,19 @@ def test_a_stopped_camera_is_reported_and_its_stale_pairs_never_answer_a_click(h
     def stopped():
         return any("right images stopped" in s.message and s.level == b"\x01"
                    for d in list(h.got["diag"]) for s in d.status)
-    h.wait(left_only(lambda: stopped() and index[0] > 20), "a WARN that the right images stopped", DEADLINE)
+    h.wait(left_only(lambda: stopped() and index[0] > 20), "a WARN that the right images stopped")
     click = T0 + (index[0] - 1) * PERIOD  # on the newest left image: the newest pair is >1 s older
     h.click(100, 80, click)
     h.click(200, 150, click)
-    h.wait(lambda: h.node._target is not None, "the click pair to wait", DEADLINE)
-    h.wait(left_only(lambda: h.node._counts["clicks_expired"] >= 1), "the click pair to expire", DEADLINE)
-    h.wait_diag("expired: no image pair within 0.5 s of its stamp", DEADLINE)
+    h.wait(lambda: h.node._target is not None, "the click pair to wait")
+    h.wait(left_only(lambda: h.node._counts["clicks_expired"] >= 1), "the click pair to expire")
+    h.wait_diag("expired: no image pair within 0.5 s of its stamp")
     assert h.detector.calls == [] and h.got["path"] == []
     _, values = h.diag_values()
     assert float(values["right_image_age_s"]) > 0.3
     # the right camera comes back: pairs again, the warning goes
     _detect_on(h, index[0] + 5)
-    h.wait(lambda: "images stopped" not in h.diag_values()[0].message, "the warning to clear", DEADLINE)
+    h.wait(lambda: "images stopped" not in h.diag_values()[0].message, "the warning to clear")
 
 
 def test_stale_shared_memory_of_a_killed_process_is_removed(tmp_path):

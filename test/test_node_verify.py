@@ -44,7 +44,7 @@ def test_rejected_result_publishes_no_pose_and_a_latched_verdict(tmp_path):
             return [s for d in list(node.diags) for s in d.status
                     if s.level == DiagnosticStatus.WARN and "low confidence" in s.message]
 
-        node.wait(warned, "a low-confidence WARN on /diagnostics", timeout=60.0)
+        node.wait(warned, "a low-confidence WARN on /diagnostics")
         # a controller started after the detection still gets the verdict
         got = []
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -71,6 +71,9 @@ class _FailingVerdicts:
 
     def __init__(self, inner, fail_from: int):
         self.inner, self.fail_from, self.calls = inner, fail_from, 0
+
+    def __getattr__(self, name):  # the harness's controls of the scripted detector (``hold``, ...)
+        return getattr(self.inner, name)
 
     def __call__(self, *args, **kwargs):
         from suture_perception.verify import VerifyConfig, judge
