@@ -82,15 +82,15 @@ def main(argv=None) -> int:
                 failures[(e, d)].append(f"{scen} {seed} (side {side:+.0f}): {why}")
     print(f"\n## Clicks on or next to the thread: {', '.join(args.scenarios)}, seeds {args.seed}.."
           f"{args.seed + args.count - 1} ({len(jobs)} scenes)\n")
-    print("| tip click offset (px) | grasp click offset (px) | runs | success % | right tip mean px | right grasp mean px "
-          "| length error mean % | failures (no detection) |")
+    print("| tip click offset (px) | grasp click offset (px) | runs | success % | right tip mean px "
+          "| right grasp mean px | length error mean % | failures (no detection) |")
     print("|---|---|---|---|---|---|---|---|")
     for (e, d), res in rows.items():
         def stat(key):
             return finite_stat([r[key] for r in res], np.mean)
         none = sum(not np.isfinite(r["tip"]) for r in res)
-        print(f"| {e:g} | {d:g} | {len(res)} | {100.0 * np.mean([r['ok'] for r in res]):.0f} | {stat('tip')} | {stat('grasp')} "
-              f"| {stat('len_pct')} | {none} |")
+        print(f"| {e:g} | {d:g} | {len(res)} | {100.0 * np.mean([r['ok'] for r in res]):.0f} | {stat('tip')} "
+              f"| {stat('grasp')} | {stat('len_pct')} | {none} |")
     print("\nFailures:")
     for (e, d), fl in failures.items():
         for f in fl:

@@ -44,7 +44,8 @@ def off_thread_clicks(rng: np.random.Generator, centreline: np.ndarray, shape: t
     while True:
         tip = rng.uniform([50, 50], [w - 50, h - 50])
         grasp = tip + rng.uniform(-80, 80, 2)
-        if min(np.min(np.linalg.norm(centreline - tip, axis=1)), np.min(np.linalg.norm(centreline - grasp, axis=1))) > 60:
+        if min(np.min(np.linalg.norm(centreline - tip, axis=1)), np.min(np.linalg.norm(centreline - grasp,
+                                                                                       axis=1))) > 60:
             return tip, grasp
 
 

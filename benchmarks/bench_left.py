@@ -16,7 +16,8 @@ each stage (wall clock, computation only, image generation excluded; OpenCV on o
 ``--cache`` keeps the generated left images and truths on disk for re-runs; ``--failures``
 writes overlay PNGs of the scenes that failed or missed a target. ``--detail`` adds a table of
 the grasp error split along / across the true thread, the error to the generator's intended
-grasp point (next to the grasp click's own offset along the thread from it) and the share of scenes whose tip..grasp key points follow the true centreline in order
+grasp point (next to the grasp click's own offset along the thread from it) and the share of
+scenes whose tip..grasp key points follow the true centreline in order
 (arc length increasing by at most 2 eta_2 + 5 px per key point, through self-crossings; a
 failed detection counts as out of order).
 """
@@ -204,7 +205,9 @@ def main(argv: list[str] | None = None) -> int:
         print("|---" * 10 + "|")
         for name, rs in list(rows.items()) + [("**all**", all_rows)]:
             ok = [r for r in rs if r["ok"]]
-            f = lambda k: f"{np.mean([r[k] for r in ok]):.2f} | {np.max([r[k] for r in ok]):.2f}" if ok else "- | -"  # noqa: E731
+
+            def f(k):
+                return f"{np.mean([r[k] for r in ok]):.2f} | {np.max([r[k] for r in ok]):.2f}" if ok else "- | -"
             order = 100.0 * sum(r.get("order_ok", False) for r in rs) / max(len(rs), 1)
             print(f"| {name} | {f('grasp_along')} | {f('grasp_across')} | {f('grasp_intended')} | "
                   f"{f('click_along')} | {order:.0f} |")

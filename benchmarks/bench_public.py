@@ -7,7 +7,8 @@
 ``DIR`` is the dataset's ``data/`` folder (github ucsdarclab/thread-reconstruction); nothing of it is
 kept in this repository. Every scene runs through the same ``detect`` as the CLI, with the
 calibration read as the CLI reads ``--calibration`` (``StereoCalibration.from_opencv_yaml``, the
-image size from the images, ``calibration.translation_unit``) and the images as the CLI reads them (``detect_cli.read_image``).
+image size from the images, ``calibration.translation_unit``) and the images as the CLI reads
+them (``detect_cli.read_image``).
 
 Simulated (``simulated/blendN/blendN_k.{jpg,png}``: left | right side by side, 640x480 each; 40
 scenes). The truth is the clamped cubic B-spline with uniform knots whose control points
@@ -33,7 +34,8 @@ px off as above. Score: result, and whether every right key point lies within 2 
 thread's centreline (traced the same way) and within 2 px of its left key point's row.
 
 Prints a line per scene as it runs (with the error text of each refusal, and of a result whose
-self-check, ``verify``, failed: the CLI reports those as not found), then a Markdown table per set. ``--out`` writes an overlay PNG per scene: truth / traced centreline green, clicks
+self-check, ``verify``, failed: the CLI reports those as not found), then a Markdown table per
+set. ``--out`` writes an overlay PNG per scene: truth / traced centreline green, clicks
 yellow, the detection's key points red (left) and blue (right).
 """
 from __future__ import annotations
@@ -135,7 +137,8 @@ def simulated_cases(root: Path, seed: int, only: set | None, unit: str):
             calib = StereoCalibration.from_opencv_yaml(yaml, image_size=(w, pair.shape[0]), translation_unit=unit)
             X = bspline_points(np.load(npy))
             uv_l, uv_r = calib.project(X)
-            yield Case(npy.stem, left, right, calib, _truth(np.random.default_rng(_seed(seed, npy.stem)), uv_l, uv_r, X))
+            yield Case(npy.stem, left, right, calib, _truth(np.random.default_rng(_seed(seed, npy.stem)), uv_l, uv_r,
+                                                            X))
 
 
 # ------------------------------------------------------------------ real set
@@ -240,7 +243,7 @@ def overlay(case: Case, res, path: Path) -> None:
     w = case.left.shape[1]
     tr = case.truth
     for line, dx in ((tr["centreline_left"], 0), (case.right_line if case.right_line is not None
-                                                   else tr["centreline_right"], w)):
+                                                  else tr["centreline_right"], w)):
         pts = np.round(np.asarray(line) + [dx, 0]).astype(np.int32)
         cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, (0, 200, 0), 1)
     for p in tr["clicks"].values():

@@ -66,7 +66,8 @@ def main(argv=None) -> int:
         tip, length = [r["tip"] for r in res], [r["len_pct"] for r in res]
         ms = finite_stat([1e3 * r["timing"].get("total_s", np.nan) for r in res], np.median)
         print(f"| {f:g} | {min(depths[f]):.3f}-{max(depths[f]):.3f} | {100.0 * np.mean([r['ok'] for r in res]):.0f} "
-              f"| {finite_stat(tip, np.mean)} | {finite_stat(length, np.mean)} | {finite_stat(length, np.max)} | {ms} |")
+              f"| {finite_stat(tip, np.mean)} | {finite_stat(length, np.mean)} | {finite_stat(length, np.max)} "
+              f"| {ms} |")
     print("\nFailures:")
     for f, fl in fails.items():
         for x in fl:

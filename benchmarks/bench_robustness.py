@@ -45,7 +45,7 @@ def _both(fn):
 
 # name -> (description, (left, right, seed) -> (left, right))
 DEGRADATIONS = {
-    "none": ("the rendered pair", lambda l, r, s: (l, r)),
+    "none": ("the rendered pair", lambda left, r, s: (left, r)),
     "jpeg50": ("JPEG quality 50", _both(lambda x: _jpeg(x, 50))),
     "jpeg20": ("JPEG quality 20", _both(lambda x: _jpeg(x, 20))),
     "blur1.5": ("defocus: Gaussian blur, sigma 1.5 px", _both(lambda x: cv2.GaussianBlur(x, (0, 0), 1.5))),
@@ -55,8 +55,8 @@ DEGRADATIONS = {
     "haze0.4": ("haze: 0.4 I + 90", _both(lambda x: cv2.convertScaleAbs(x, alpha=0.4, beta=90))),
     "lowlight0.4": ("low light: 0.4 I", _both(lambda x: cv2.convertScaleAbs(x, alpha=0.4, beta=0))),
     "gamma2": ("gamma 2", _both(lambda x: np.clip(255.0 * (x / 255.0) ** 2.0, 0, 255).astype(np.uint8))),
-    "right0.6": ("right camera exposed 0.6x", lambda l, r, s: (l, cv2.convertScaleAbs(r, alpha=0.6))),
-    "noise12": ("Gaussian sensor noise, sigma 12", lambda l, r, s: (_noise(l, 12.0, s), _noise(r, 12.0, s + 1))),
+    "right0.6": ("right camera exposed 0.6x", lambda left, r, s: (left, cv2.convertScaleAbs(r, alpha=0.6))),
+    "noise12": ("Gaussian sensor noise, sigma 12", lambda left, r, s: (_noise(left, 12.0, s), _noise(r, 12.0, s + 1))),
 }
 
 

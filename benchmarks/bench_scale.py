@@ -57,7 +57,8 @@ def main(argv=None) -> int:
             rows.setdefault((scen, f, mode), []).append((ok, out["len_pct"], out.get("scale", 1),
                                                          out["timing"].get("total_s", np.nan),
                                                          big.truth["thread_width_px"]))
-    print(f"\n## Resolution benchmark: {args.count} scenes per scenario, seeds {args.seed}..{args.seed + args.count - 1}\n")
+    print(f"\n## Resolution benchmark: {args.count} scenes per scenario, "
+          f"seeds {args.seed}..{args.seed + args.count - 1}\n")
     print("| scenario | factor | thread width px | working scale | success % on / off | length error mean % on / off "
           "| length error max % on / off | total ms on / off |")
     print("|---|---|---|---|---|---|---|---|")
@@ -82,7 +83,8 @@ def main(argv=None) -> int:
                 cells.append(" / ".join(vals))
             scales = sorted({int(x[2]) for x in rows[(scen, f, "on")]})
             w = [x[4] for x in rows[(scen, f, "on")]]
-            print(f"| {scen} | {f:g} | {min(w):.1f}-{max(w):.1f} | {', '.join(map(str, scales))} | " + " | ".join(cells) + " |")
+            head = f"| {scen} | {f:g} | {min(w):.1f}-{max(w):.1f} | {', '.join(map(str, scales))} | "
+            print(head + " | ".join(cells) + " |")
     return 0
 
 

@@ -174,7 +174,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     ap.add_argument("--cache", type=Path, default=None, help="folder keeping generated scenes")
     ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
-    ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core; BLAS always 1 unless set in the environment)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="OpenCV threads (1 = one core; BLAS always 1 unless set in the environment)")
     ap.add_argument("--per-scene", action="store_true", help="also print every IPdIC scene's errors (a row per seed)")
     args = ap.parse_args(argv)
     unknown = [s for s in args.scenarios if s not in SCENARIOS]

@@ -530,7 +530,7 @@ def report(args, run: dict, case: dict, node: NodeProcess, client: Client, shm_l
              f"{m['first']:.0f} / {m['start']:.0f} / {m['peak']:.0f} / {m['end']:.0f}; {m['growth']:+.0f}"),
             ("/diagnostics statuses by level", ", ".join(f"{k} {v}" for k, v in sorted(client.levels.items()))),
             ("valid case after the flood", json.dumps({k: (round(v, 3) if isinstance(v, float) else v)
-                                                        for k, v in case.items()})),
+                                                       for k, v in case.items()})),
             ("Fast DDS shared memory left in /dev/shm (bytes)", shm_left)]
     print(f"\n| fuzz_node.py --count {args.count} --seed {args.seed} --calibration-every "
           f"{args.calibration_every:g} | value |\n|---|---|")

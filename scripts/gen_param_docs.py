@@ -54,7 +54,7 @@ def _default(value) -> str:
     if isinstance(value, bool):
         return "`true`" if value else "`false`"
     if isinstance(value, str):
-        return f"`{value}`" if value else "`\"\"`"
+        return f"`{value}`" if value else '`""`'
     return f"`{value}`"
 
 

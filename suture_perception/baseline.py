@@ -97,7 +97,6 @@ class ThreadOutline:
         keep = (chord <= max_chord) & (np.linalg.norm(mid - centre, axis=1) <= radius)
         return mid[keep]
 
-
     def chords_of_lines(self, lines: np.ndarray, max_chord: float, epipole: np.ndarray | None = None
                         ) -> list[np.ndarray]:
         """``centre_crossings`` for many lines ``(G, 3)`` at once, without the radius limit: for
@@ -183,6 +182,7 @@ class ThreadOutline:
         edge = np.repeat(cross, count)
         k = np.repeat(lo[cross] - (np.cumsum(count) - count), count) + np.arange(len(edge))
         return edge, order[k]
+
 
 def match_baseline(
     calib: StereoCalibration,

@@ -62,8 +62,8 @@ line keeps its contrast), so the whole image is never processed at full resoluti
 is upsampled ``contour.upsample`` times (bilinear) and thresholded again, so the closed outline of
 a 2-4 px thread has room for an inside; the upsampled mask is dilated by one (upsampled) pixel so
 no part of it is thinner than three pixels (a thinner region has no closed one-pixel outline),
-and pieces touching only at a corner are joined (``well_composed``). Outside the band counts as background, so every outline closes (along the
-band edge where the thread leaves it).
+and pieces touching only at a corner are joined (``well_composed``). Outside the band counts as
+background, so every outline closes (along the band edge where the thread leaves it).
 Only the bounding box of the band pixels above the threshold is upsampled and cleaned (upsampled
 pixels between sub-threshold pixels cannot pass it), which gives the same mask.
 Holes smaller than ``max_hole_area`` or thinner on average than ``max_hole_width`` (a highlight

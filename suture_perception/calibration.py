@@ -622,7 +622,8 @@ class StereoCalibration:
 
         With the rectified frames ``Xr1 = R1 X_left``, ``Xr2 = R2 X_right`` and
         ``P2 = Kr [I | t]`` (``t = Kr^-1 P2[:, 3]``, for a horizontal rig ``t = (Tx/fx', 0, 0)``,
-        ``Tx = -fx' B``, for a vertical one ``t = (0, Ty/fy', 0)``): ``Xr2 = Xr1 + t``, hence ``X_right = R2^T R1 X_left + R2^T t``, i.e.
+        ``Tx = -fx' B``, for a vertical one ``t = (0, Ty/fy', 0)``): ``Xr2 = Xr1 + t``, hence
+        ``X_right = R2^T R1 X_left + R2^T t``, i.e.
         ``R = R2^T R1`` and ``T = R2^T t``. The left ``P1`` must have no translation, and both
         P's must share the rectified focal lengths, skew and cy.
         """

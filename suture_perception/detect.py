@@ -721,4 +721,3 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     result.tip_pose, result.grasp_pose = rec.tip_pose, rec.grasp_pose
     result.reprojection_error = rec.reprojection_error
     result.right_thread, result.reconstruction = thread, rec
-

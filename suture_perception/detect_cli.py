@@ -146,4 +146,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"suture-perception detect: not found: {result.verdict.reason()}", file=sys.stderr)
         return 1
     return 0
-

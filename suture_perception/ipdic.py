@@ -453,7 +453,8 @@ def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.
     for r in (crop, source) if crop is not source else (source,):
         bx0, by0, bx1, by1 = r.region
         try:
-            t, floor, extent = band_extent(r, params, centre - (bx0, by0), None if reach is None else reach - (bx0, by0),
+            t, floor, extent = band_extent(r, params, centre - (bx0, by0), None if reach is None else reach - (bx0,
+                                                                                                               by0),
                                            roi_size=window)
         except NotFoundError:
             return None

@@ -2,7 +2,8 @@
 
 * Algorithm 3, out-of-edge refinement (the grasp click): the contour point ``P_j`` nearest to the
   click inside the RoI (within ``keypoints.roi_size / 2`` of it) and more than ``2 eta_2`` of outline away from
-  the tip (a thread bending back must not pull the grasp onto its own tip), the line through click and ``P_j``, the other
+  the tip (a thread bending back must not pull the grasp onto its own tip), the line through click
+  and ``P_j``, the other
   crossing ``P_k`` of that line with the thread's outlines nearest to ``P_j``; result
   ``(P_j + P_k) / 2``. ``P_j`` and ``P_k`` give the contour indices ``I_1``, ``I_2``.
   ``P_j`` is taken among the *feet* of the click (local minima of its distance along the
@@ -210,10 +211,11 @@ class GraspRefinement:
     i1: float                  # outline index of P_j (on the main outline, ring 0)
     i2: float | None           # outline index of P_k when it is on the main outline
     normal: np.ndarray         # unit direction of the refinement line
-    foot: bool = True          # P_j is a foot of the click (a local minimum of its distance), not
-                               # just the allowed outline point nearest to a click aimed at the tip
-    rings: "Rings | None" = field(default=None, repr=False, compare=False)  # the outlines it was
-                               # found on (reused by ``plan_keypoints``)
+    # P_j is a foot of the click (a local minimum of its distance), not just the allowed outline
+    # point nearest to a click aimed at the tip
+    foot: bool = True
+    # the outlines it was found on (reused by ``plan_keypoints``)
+    rings: "Rings | None" = field(default=None, repr=False, compare=False)
 
 
 def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, params) -> GraspRefinement:
@@ -381,8 +383,8 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
 
     Alg. 4 mid-points every 2 px of arc within ``eta_2`` of ``index`` whose pair distance is
     0.6-1.4 widths (so a bump of clutter or shadow on the outline does not count) are fitted by a
-    quadratic along their principal axis, refitted twice without points off the fit; returns (foot point, unit normal there), or None when
-    fewer than 5 mid-points are valid.
+    quadratic along their principal axis, refitted twice without points off the fit; returns (foot
+    point, unit normal there), or None when fewer than 5 mid-points are valid.
     """
     main = rings[0]
     s = rings.arc if isinstance(rings, Rings) else arc_length(main)
@@ -981,14 +983,18 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         known = [tip, grasp.point] + pts
         for q, nq in zip(*_walk(rings, rest, pts[-1] if pts else tip, width, params)):
             if min(np.linalg.norm(np.array(known) - q, axis=1)) > 0.6 * eta:
-                extra_pts.append(q); extra_n.append(nq); known.append(q)
+                extra_pts.append(q)
+                extra_n.append(nq)
+                known.append(q)
     n_main = len(pts)
     g_point = grasp.point
     if kp.profile_refine and darkness is not None:
         all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)
         all_n = np.array(normals + extra_n + [grasp.normal]).reshape(-1, 2)
         ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold)
-        pts = list(ref[:n_main]); extra_pts = list(ref[n_main:-1]); g_point = ref[-1]
+        pts = list(ref[:n_main])
+        extra_pts = list(ref[n_main:-1])
+        g_point = ref[-1]
     key = np.array([np.asarray(tip, float)] + list(pts) + [g_point]).reshape(-1, 2)
     extra = np.array(extra_pts).reshape(-1, 2)
     return KeyPoints(key, extra, np.asarray(g_point, float), grasp.i1, grasp.i2, rev)

@@ -589,7 +589,7 @@ class SuturePerceptionNode(Node):
         self._diag_pub.publish(msg)
 
     def _stopped_stream(self, now: float) -> str | None:
-        """"right images stopped 3.0 s ago" while one camera's images (valid ones) have not come for
+        """The text "right images stopped 3.0 s ago" while one camera's images (valid ones) have not come for
         ``node.stream_timeout`` and the other's still arrive (both quiet is a stream at rest); the
         start and the end of it are logged once (caller holds the report lock)."""
         timeout = self._params.node.stream_timeout
@@ -1043,7 +1043,6 @@ class SuturePerceptionNode(Node):
                 self._cond.notify_all()
             self._worker.join(timeout=5.0)
         return super().destroy_node()
-
 
 
 def spin_guarded(executor, node: SuturePerceptionNode) -> None:

@@ -51,14 +51,19 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "polarity": Spec(str, "Thread darker (dark: dyed threads) or lighter (bright: undyed/white threads) than "
                          "its surroundings.", choices=("dark", "bright")),
         "kernel_px": Spec(int, "Side of the closing kernel of the relative black-hat; > thread width (px).", 3, 101),
-        "eps": Spec(float, "Added to the closing in the black-hat ratio; damps dark-pixel noise (grey levels).", 0.0, 255.0),
+        "eps": Spec(float, "Added to the closing in the black-hat ratio; damps dark-pixel noise (grey levels).", 0.0,
+                    255.0),
         "threshold_frac": Spec(float, "Mask threshold as a fraction of the local thread contrast.", 0.05, 0.95),
-        "peak_pixels": Spec(int, "Thread contrast = this-th largest black-hat ratio in the tip RoI (pixel count).", 1, 100000),
+        "peak_pixels": Spec(int, "Thread contrast = this-th largest black-hat ratio in the tip RoI (pixel count).", 1,
+                            100000),
         "min_contrast": Spec(float, "Lowest allowed threshold of the black-hat ratio.", 0.0, 1.0),
-        "floor_frac": Spec(float, "Lowest local threshold as a fraction of the thread contrast near the tip click.", 0.0, 1.0),
-        "retry_floor_frac": Spec(float, "Floor of a second pass when the thread found misses the grasp click.", 0.0, 1.0),
+        "floor_frac": Spec(float, "Lowest local threshold as a fraction of the thread contrast near the tip click.",
+                           0.0, 1.0),
+        "retry_floor_frac": Spec(float, "Floor of a second pass when the thread found misses the grasp click.", 0.0,
+                                 1.0),
         "local_px": Spec(int, "Window of the local contrast peak the threshold follows (px).", 3, 301),
-        "min_peak": Spec(float, "Thread contrast (black-hat ratio) below this near the tip click: no thread.", 0.0, 1.0),
+        "min_peak": Spec(float, "Thread contrast (black-hat ratio) below this near the tip click: no thread.", 0.0,
+                         1.0),
         "band_margin": Spec(int, "Margin around the thread pieces of the processed band (px).", 0, 500),
         "max_hole_area": Spec(float, "Holes in the mask smaller than this are filled (px^2).", 0.0, 1e6),
         "max_hole_width": Spec(float, "Holes thinner on average (2 area / perimeter) are filled too (px).", 0.0, 100.0),
@@ -108,12 +113,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "p_4": Spec(float, "Added to Eq. 6: weight of a candidate's contrast deficit 1 - c/peak (darkness on its "
                            "mid-line near the tip over the thread contrast at the tip click; 0 = off).", 0.0, 1e3),
         "roi_size": Spec(int, "Side of the square RoI around the tip click (px).", 16, 2048),
-        "retry_roi_size": Spec(int, "Side of the larger RoI of a second pass when the first finds no tip (px).", 16, 4096),
-        "max_d1": Spec(float, "Property 2: candidates with end-to-end distance d_1 above this are rejected (px).", 1.0, 1e4),
-        "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).", 0.0, 180.0),
+        "retry_roi_size": Spec(int, "Side of the larger RoI of a second pass when the first finds no tip (px).", 16,
+                               4096),
+        "max_d1": Spec(float, "Property 2: candidates with end-to-end distance d_1 above this are rejected (px).", 1.0,
+                       1e4),
+        "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).",
+                              0.0, 180.0),
         "tip_offset": Spec(float, "Centreline end = contour tip moved back by this many thread widths.", 0.0, 2.0),
-        "fibre_ratio": Spec(float, "A tip protrusion narrower than this many thread widths for more than one width of "
-                                   "arc is a frayed fibre: the tip is taken where the full-width thread ends (0 = off).",
+        "fibre_ratio": Spec(float, "A tip protrusion narrower than this many thread widths for more than one width "
+                                   "of arc is a frayed fibre: the tip is taken where the full-width thread ends "
+                                   "(0 = off).",
                             0.0, 1.0),
         "exit_widths": Spec(float, "Two ends of one thread in the tip RoI: a grasp within this many widths of the "
                                    "other end is at the exit point; one short of an end by more (within 2 eta_2) "
@@ -121,13 +130,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     },
     "keypoints": {
         "eta_2": Spec(int, "Key point spacing, in original pixels of contour length (paper: 25 elements).", 2, 500),
-        "roi_size": Spec(int, "RoI of Algorithm 3: contour points within half of this of the grasp click (px).", 8, 1024),
-        "max_width_ratio": Spec(float, "Alg. 3/4 pairs farther apart than this many thread widths are rejected.", 1.0, 20.0),
+        "roi_size": Spec(int, "RoI of Algorithm 3: contour points within half of this of the grasp click (px).", 8,
+                         1024),
+        "max_width_ratio": Spec(float, "Alg. 3/4 pairs farther apart than this many thread widths are rejected.", 1.0,
+                                20.0),
         "on_edge_direction": Spec(str, "Alg. 4 line: from the last key point (paper) or the local contour tangent.",
                                   choices=("paper", "tangent")),
         "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
-        "bridge_widths": Spec(float, "Follow the thread across a gap of its mask (glint, lint, occlusion): two piece "
-                                     "ends facing each other at most this many thread widths apart are joined (0 = off).",
+        "bridge_widths": Spec(float, "Follow the thread across a gap of its mask (glint, lint, occlusion): two "
+                                     "piece ends facing each other at most this many thread widths apart are "
+                                     "joined (0 = off).",
                               0.0, 20.0),
         "bridge_angle": Spec(float, "Gap bridging: each end's axis within this of the direction to the other (deg).",
                              0.0, 90.0),
@@ -145,8 +157,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                        "about its depth / this factor to its depth x this factor (bounds are "
                                        "powers of it, so nearby depths share one V^C).", 1.05, 10.0),
         "vp_depth_layers": Spec(int, "Virtual points: number of depth layers between min and max.", 1, 200),
-        "vp_grid_step_px": Spec(float, "Virtual points: spacing of the left-image grid of each layer (px).", 2.0, 1024.0),
-        "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0, 256.0),
+        "vp_grid_step_px": Spec(float, "Virtual points: spacing of the left-image grid of each layer (px).", 2.0,
+                                1024.0),
+        "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0,
+                             256.0),
         # matcher (ipdic.py, baseline.py): Sections III-B (right tip) and III-C (key points)
         "matcher": Spec(str, "Right key point matcher: ipdic (Sec. III-C) or baseline (epipolar x centreline).",
                         choices=("ipdic", "baseline")),
@@ -184,7 +198,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "max_windows": Spec(int, "Right tip: at most this many sliding windows, in order along the epipolar "
                             "curve (a thread gives 1-6; texture crossing it dozens).", 1, 1000),
         "window_level_frac": Spec(float, "Right tip, when nothing matches at the left threshold: a sliding window "
-                                         "goes where the epipolar curve passes darkness of this share of it (a thin thread's peak "
+                                         "goes where the epipolar curve passes darkness of this share of it (a "
+                                         "thin thread's peak "
                                          "darkness depends on its sub-pixel phase and fades at its end; the right "
                                          "view may be fainter). Each window is binarised on its own.", 0.05, 2.0),
         "tip_epipolar_px": Spec(float, "Right tip: candidate tips farther than this from the epipolar curve are "
@@ -214,7 +229,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "disparity_noise_px": Spec(
             float, "Expected right key point error along the epipolar line (px): caps the depth smoothing "
             "and scales the outlier test.", 1e-3, 20.0),
-        "outlier_sigma": Spec(float, "Depth residual (in sigmas) beyond which a key point's depth is refitted.", 1.0, 100.0),
+        "outlier_sigma": Spec(float, "Depth residual (in sigmas) beyond which a key point's depth is refitted.", 1.0,
+                              100.0),
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
                                         0.0, 100.0),
         "sample_spacing_m": Spec(float, "Spacing of the published 3D curve samples (m).", 1e-5, 0.05),

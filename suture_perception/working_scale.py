@@ -137,7 +137,8 @@ def result_to_original(result, full: tuple[int, int], size: tuple[int, int], fac
         keypoints=to_original(left.keypoints, s),
         keypoints_extra=to_original(np.asarray(left.keypoints_extra, dtype=float).reshape(-1, 2), s),
         contour=to_original(left.contour, s), holes=_outlines(left.holes, s),
-        roi=(max(int(round(lo[0])), 0), max(int(round(lo[1])), 0), min(int(round(hi[0])), w), min(int(round(hi[1])), h)),
+        roi=(max(int(round(lo[0])), 0), max(int(round(lo[1])), 0),
+             min(int(round(hi[0])), w), min(int(round(hi[1])), h)),
         thread_width=float(left.thread_width / s.mean()),
         tip_contour=None if left.tip_contour is None else to_original(left.tip_contour, s))
     if result.tip_right is None:

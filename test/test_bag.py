@@ -28,7 +28,7 @@ def _camera(width: int, height: int, k1: float) -> CameraModel:
     f = 1.2 * width
     return CameraModel(width=width, height=height, K=[[f, 0, width / 2], [0, f, height / 2], [0, 0, 1]],
                        D=[k1, 0.01, 0.0, 0.0, 0.0], P=[[f, 0, width / 2, -0.05 * f], [0, f, height / 2, 0],
-                                                     [0, 0, 1, 0]])
+                                                       [0, 0, 1, 0]])
 
 
 def _frames(rng: np.random.Generator) -> list[StereoFrame]:

@@ -8,7 +8,8 @@ import pytest
 from left_scene import arc, centreline_distance, render
 from suture_perception import binarize as binarize_module
 from suture_perception import detect as detect_module
-from suture_perception.binarize import (band_hysteresis, binarize, choose_channel, clean_mask, darkness, darkness_image, gray_channel,
+from suture_perception.binarize import (band_hysteresis, binarize, choose_channel, clean_mask, darkness, darkness_image,
+                                        gray_channel,
                                         noise_contrast, remove_black_level, threshold_level, well_composed)
 from suture_perception.detect import detect
 from suture_perception.errors import NotFoundError
@@ -323,7 +324,8 @@ def test_band_of_a_dense_mask_is_labelled_with_the_same_result(monkeypatch):
     m = (rng.random((300, 400)) < 0.04).astype(np.uint8)   # specks, 4 % of the mask
     m[150, 20:380] = 1                                       # a line through them
     m[30:90, 300:360] = 1                                    # a piece holding a box away from its outline
-    boxes = [[(100, 280, 140, 320)], [(620, 100, 660, 140)], [(5, 5, 9, 9)], [(100, 280, 140, 320), (640, 500, 700, 560)]]
+    boxes = [[(100, 280, 140, 320)], [(620, 100, 660, 140)], [(5, 5, 9, 9)],
+             [(100, 280, 140, 320), (640, 500, 700, 560)]]
     for dense in (False, True):
         monkeypatch.setattr(binarize_module, "_OUTLINE_DENSITY", 0.0 if dense else 1.0)
         got = []
@@ -358,7 +360,9 @@ def test_retry_hysteresis_joins_a_thread_cut_by_a_low_contrast_stretch(params):
     img[99:102, 180:220] = 100                              # a stretch of 50 % contrast (highlight)
     tip, grasp = (60, 80), (300, 120)
     s = params.contour.upsample
-    row = lambda band: band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
+
+    def row(band):
+        return band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
     textured = params.replace(binarize__plain_hysteresis=1.0)  # as on texture: no plain-background hysteresis
     assert not row(binarize(img, textured, tip, grasp)).all()     # the first pass: cut
     retry = textured.replace(binarize__hysteresis=params.binarize.retry_hysteresis)
@@ -374,7 +378,9 @@ def test_plain_background_hysteresis_follows_texture(params):
     img[99:102, 180:220] = 100
     tip, grasp = (60, 80), (300, 120)
     s = params.contour.upsample
-    row = lambda band: band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
+
+    def row(band):
+        return band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
     assert row(binarize(img, params, tip, grasp)).all()
     rng = np.random.default_rng(0)
     spots = cv2.GaussianBlur(rng.normal(0.0, 60.0, (200, 400)).astype(np.float32), (0, 0), 1.5)

@@ -21,7 +21,8 @@ def _contours(mask: np.ndarray) -> list[np.ndarray]:
 
 
 def test_angle_change_eq5_at_a_right_angle():
-    pts = np.vstack([np.stack([np.arange(0, 20.0), np.zeros(20)], 1), np.stack([np.full(20, 20.0), np.arange(0, 20.0)], 1)])
+    pts = np.vstack([np.stack([np.arange(0, 20.0), np.zeros(20)], 1),
+                     np.stack([np.full(20, 20.0), np.arange(0, 20.0)], 1)])
     ang = np.degrees(ccic.angle_change(pts, 8.0))
     k = int(np.nanargmax(ang))
     assert abs(ang[k] - 90.0) < 1e-6 and np.allclose(pts[k], [20, 0])

@@ -321,7 +321,8 @@ def test_model_reports_a_stopped_camera_and_the_node_state():
     model.set_result('{"ok": true, "confidence": 0.9}', now)
     model.set_path(path_summary(np.array([[0, 0, 0.1], [0, 0.01, 0.1]])))
     state = model.state(now, path_after=0)
-    assert state["node"] == {"state": "tracking", "level": "warn", "text": "tracking", "message": "tracking frame failed",
+    assert state["node"] == {"state": "tracking", "level": "warn", "text": "tracking",
+                             "message": "tracking frame failed",
                              "last_error": "x", "latency_ms": ""}
     assert state["result"]["confidence"] == 0.9 and state["path"]["length"] == pytest.approx(0.01)
     assert model.state(now, path_after=state["path_seq"])["path"] is None  # sent once per new Path

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -87,8 +86,8 @@ def test_clicks_in_the_browser_give_the_path(tmp_path):
                                   "clientY: document.getElementById('live').getBoundingClientRect().top + 5}))")
         rig.wait_page("document.getElementById('msg').textContent.includes('right image')", "right-image message")
         rig.key("r")
-        rig.wait_page("document.getElementById('msg').textContent.includes('reset: clicks, tracking and image queues cleared')",
-                      "reset answer")
+        rig.wait_page("document.getElementById('msg').textContent"
+                      ".includes('reset: clicks, tracking and image queues cleared')", "reset answer")
         assert len(rig.clicks) == 2
         # a second page at the same time: both stream
         first = rig.driver.current_window_handle

@@ -238,7 +238,6 @@ def test_grasp_short_of_an_end_marks_it_as_the_cut_tip(params, exit_widths, at_t
         assert centreline_distance(left.keypoints, curve).max() < 1.0
 
 
-
 def _gap_scene(fade: float = 0.0, smear_width: float = 0.0, smear_depth: float = 0.0):
     """The arc with a long stretch (30-55 % of it, about 150 px) at ``fade`` of the thread's
     contrast, optionally with a dark smear ``smear_width`` px wide along the straight chord of the

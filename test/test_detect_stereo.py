@@ -54,7 +54,8 @@ def test_detect_stereo_on_a_rig_of_another_size(scene_cache, params, factor):
     assert res.points[0][2] == pytest.approx(tr["tip"][2], rel=0.05)
     # found beyond the working volume, where a match must reach ``min_correlation_beyond``
     with pytest.raises(NotFoundError):
-        detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params.replace(ipdic__min_correlation_beyond=1.0),
+        detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"],
+               params.replace(ipdic__min_correlation_beyond=1.0),
                right=scene.right, calib=scene.calib)
 
 
@@ -199,7 +200,7 @@ def test_cli_bad_calibration_exit_2(scene_dir, tmp_path, capsys, case):
         text = (d / "left.yaml").read_text().replace("image_width: 1536", "image_width: 1280")
         (tmp_path / "l.yaml").write_text(text)
         (tmp_path / "r.yaml").write_text((d / "right.yaml").read_text().replace("image_width: 1536",
-                                                                                 "image_width: 1280"))
+                                                                                "image_width: 1280"))
         calib_args = ["--left-info", str(tmp_path / "l.yaml"), "--right-info", str(tmp_path / "r.yaml")]
     rc = cli.main(["detect", "--left", str(d / "left.png"), "--right", str(d / "right.png"), *calib_args,
                    *_clicks(truth)])
@@ -256,7 +257,8 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
     right = _draw(bg, uvr)
     n = len(uvr)
     stretch = np.zeros(right.shape[:2], np.uint8)
-    cv2.polylines(stretch, [np.round(uvr[int(0.35 * n):int(0.42 * n)]).astype(np.int32).reshape(-1, 1, 2)], False, 1, 12)
+    piece = np.round(uvr[int(0.35 * n):int(0.42 * n)]).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(stretch, [piece], False, 1, 12)
     faded = (bg + 0.6 * (right.astype(float) - bg)).clip(0, 255).astype(np.uint8)
     right[stretch > 0] = faded[stretch > 0]
     clicks = (uvl[0] + [25.0, -20.0], uvl[int(0.7 * n)] + [10.0, 12.0])

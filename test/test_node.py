@@ -566,6 +566,7 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
         node.create_subscription(DiagnosticArray, "/diagnostics", got.append, 50)
         pub = node.create_publisher(Image, "left/image_raw", QoSProfile(depth=1000))
         clicks = node.create_publisher(PointStamped, "clicks", QoSProfile(depth=1000))
+
         def alive():
             assert proc.poll() is None, (tmp_path / "node.log").read_text()
         # ready: both inputs matched (reliable: nothing sent after this is lost) and the node's state seen

@@ -85,7 +85,8 @@ class NodeProcess:
         self.log_path = tmp_path / "node.log"
         self.log = open(self.log_path, "w")
         self.ns = namespace
-        args = [a for p in params + NODE_PARAMS for a in ("-p", p)] + (["-r", f"__ns:={namespace}"] if namespace else [])
+        args = [a for p in params + NODE_PARAMS for a in ("-p", p)]
+        args += ["-r", f"__ns:={namespace}"] if namespace else []
         self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.node", "--ros-args", *args],
                                      env=ENV, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
         self.ctx = rclpy.Context()
@@ -305,7 +306,7 @@ def test_recorded_style_bag_compressed_rectified_in_a_namespace(tmp_path):
     clicked = T0 + PERIOD
     tip, grasp = (_rectified_point(scene.truth["clicks"][k], cams[0]) for k in ("tip", "grasp"))
     bag = write_stereo_bag(tmp_path / "recorded", frames, [Click(clicked + PERIOD // 3, clicked, *tip),
-                                                            Click(clicked + PERIOD // 2, clicked, *grasp)],
+                                                           Click(clicked + PERIOD // 2, clicked, *grasp)],
                            namespace="stereo", image_format="png", static_tf=True, compress=True)
     reliable = tuple(f"qos_overrides./stereo/{side}/image_raw/compressed.subscription.{policy}"
                      for side in ("left", "right") for policy in ("reliability:=reliable", "depth:=30"))

@@ -41,7 +41,8 @@ def helix(n=40, radius=0.008, pitch=0.01, turns=2.0, axis_tilt=1.0):
     th = np.linspace(0.0, 2 * np.pi * turns, n)
     h = pitch * th / (2 * np.pi)
     c, s = np.cos(axis_tilt), np.sin(axis_tilt)
-    X = np.column_stack([radius * np.cos(th), radius * np.sin(th) * c + h * s, radius * np.sin(th) * s - h * c]) + CENTRE
+    X = np.column_stack([radius * np.cos(th), radius * np.sin(th) * c + h * s,
+                         radius * np.sin(th) * s - h * c]) + CENTRE
     return X, th[-1] * np.hypot(radius, pitch / (2 * np.pi))
 
 

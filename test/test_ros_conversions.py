@@ -91,7 +91,7 @@ def test_numpy_data_field_is_accepted():
     grey = RNG.integers(0, 256, (H, W), dtype=np.uint8)
     msg = raw_image("mono8", grey)
     msg_like = type("Img", (), dict(height=H, width=W, encoding="mono8", step=W, is_bigendian=0,
-                                     data=grey.reshape(-1).copy()))
+                                    data=grey.reshape(-1).copy()))
     np.testing.assert_array_equal(rc.image_to_numpy(msg_like), rc.image_to_numpy(msg))
 
 

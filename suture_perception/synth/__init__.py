@@ -12,5 +12,6 @@ from .scenarios import SCENARIOS, ScenarioSpec
 from .scene import (Scene, designated_grasp, enlarged_scene, generate_scene, generate_sequence, grasp_truth, load_scene,
                     scaled_world)
 
-__all__ = ["SCENARIOS", "ScenarioSpec", "Scene", "designated_grasp", "enlarged_scene", "generate_scene", "generate_sequence",
+__all__ = ["SCENARIOS", "ScenarioSpec", "Scene", "designated_grasp", "enlarged_scene", "generate_scene",
+           "generate_sequence",
            "grasp_truth", "load_scene", "scaled_world"]

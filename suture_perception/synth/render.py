@@ -251,7 +251,8 @@ def shadow_maps(rig: Rig, cam: int, view: SurfaceView, tex: Texture, X: np.ndarr
     for curve_ab, curve_X, width, kind in ((shadow_ab, Xs, radius + 3 * sigma, "shadow"),
                                            (foot_ab, plane.to_3d(foot_ab), 3 * ao_sigma, "ao")):
         uv = model.project(rig.to_camera(curve_X, cam))
-        px_per_m = np.median(np.linalg.norm(np.diff(uv, axis=0), axis=1) / np.linalg.norm(np.diff(curve_X, axis=0), axis=1))
+        px_per_m = np.median(np.linalg.norm(np.diff(uv, axis=0), axis=1) / np.linalg.norm(np.diff(curve_X, axis=0),
+                                                                                          axis=1))
         pix = band_pixels(uv, float(width.max() * px_per_m) + 2, rig.size[::-1])
         q_ab = view.texel[pix[:, 1], pix[:, 0]].astype(float) * tex.dt + [tex.a0, tex.b0]
         near = nearest_on_polyline(curve_ab, q_ab)

@@ -147,7 +147,8 @@ def enlarged_scene(scene: Scene, factor: float) -> Scene:
     for key in ("thread_width_px", "thread_width_px_tip", "px_per_mm"):
         tr[key] = tr[key] * factor
     g = grasp_truth(scene.truth)
-    tr["grasp_designated"] = dict(g, left=up(g["left"]), right=up(g["right"]), offset_px=g.get("offset_px", 0.0) * factor)
+    tr["grasp_designated"] = dict(g, left=up(g["left"]), right=up(g["right"]), offset_px=g.get("offset_px",
+                                                                                               0.0) * factor)
     for name, target in (("tip", scene.truth["tip_left"]), ("grasp", g["left"])):
         tr["clicks"][name] = (np.asarray(up(target)) + np.subtract(scene.truth["clicks"][name], target)).tolist()
     images = [cv2.resize(im, size, interpolation=cv2.INTER_CUBIC) for im in (scene.left, scene.right)]

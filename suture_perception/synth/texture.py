@@ -72,7 +72,8 @@ def fbm(rng: np.random.Generator, shape: tuple[int, int], period: float, octaves
 
 
 def _jitter(rng: np.random.Generator, colour, spread: float) -> np.ndarray:
-    return np.clip(np.asarray(colour, dtype=float) * rng.uniform(1 - spread, 1 + spread, 3), 0.0, 1.0).astype(np.float32)
+    scaled = np.asarray(colour, dtype=float) * rng.uniform(1 - spread, 1 + spread, 3)
+    return np.clip(scaled, 0.0, 1.0).astype(np.float32)
 
 
 def _dots(rng, shape, count: int, radius_tx: tuple[float, float]) -> np.ndarray:
