@@ -1,3 +1,17 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """The ament_python lint tests (REP 2004): ament_flake8 and ament_pep257 over the package, its tests,
 benchmarks, scripts and launch file, with the project's settings from setup.cfg."""
 from pathlib import Path
@@ -25,3 +39,18 @@ def test_pep257():
     from ament_pep257.main import main
 
     assert main(argv=["--ignore", *PEP257_IGNORE, "--", *PATHS]) == 0, "pep257 findings (printed above)"
+
+
+@pytest.mark.linter
+def test_copyright():
+    """Every Python file carries the Apache-2.0 header (ament_copyright's check where it is installed:
+    it is not on PyPI for this distribution, so the same rule is checked here too)."""
+    files = [p for d in PATHS[:-1] for p in Path(d).rglob("*.py")] + [Path(PATHS[-1])]
+    missing = [str(p.relative_to(REPO)) for p in files
+               if "Copyright" not in p.read_text()[:300] or "Apache License, Version 2.0" not in p.read_text()[:1000]]
+    assert not missing, f"no copyright / license header: {missing}"
+    try:
+        from ament_copyright.main import main
+    except ImportError:
+        return
+    assert main(argv=PATHS) == 0
