@@ -1063,7 +1063,9 @@ def spin_guarded(executor, node: SuturePerceptionNode) -> None:
     """``executor.spin()`` that goes on after an exception the executor raises outside the node's
     (guarded) callbacks: rclpy failing to convert a taken message to Python ("Unable to convert
     call argument '0' to Python object", seen in the fuzz run) ended the process. The message is
-    consumed; the exception is an ``_internal_error`` (logged once, ERROR on /diagnostics)."""
+    consumed; the exception is an ``_internal_error`` (logged once, ERROR on /diagnostics). An
+    exception raised while the context is being shut down (SIGINT arriving during a wait: the wait
+    set's handles go away under it) ends the spin like a shutdown, not the process with a traceback."""
     while executor.context.ok():
         try:
             executor.spin_once(timeout_sec=1.0)
@@ -1071,7 +1073,7 @@ def spin_guarded(executor, node: SuturePerceptionNode) -> None:
             raise
         except Exception as exc:  # noqa: BLE001 - the node outlives a message it cannot take
             if not executor.context.ok():
-                raise
+                return  # shutting down
             node._internal_error("executor", exc)
 
 

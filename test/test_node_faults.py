@@ -261,3 +261,37 @@ def test_stale_shared_memory_of_a_killed_process_is_removed(tmp_path):
                 p.kill()
                 p.wait()
         ros_env.remove_stale_shm(min_age_s=0.0)
+
+
+def test_spin_survives_a_bad_message_and_ends_quietly_at_shutdown():
+    """``spin_guarded``: an exception while the context is up is an internal error and the spin goes
+    on; one raised as the context shuts down (SIGINT during a wait) ends the spin, not the process."""
+    from suture_perception.node import spin_guarded
+
+    class Context:
+        def __init__(self):
+            self.up = True
+
+        def ok(self):
+            return self.up
+
+    class Executor:
+        def __init__(self):
+            self.context, self.calls = Context(), 0
+
+        def spin_once(self, timeout_sec):
+            self.calls += 1
+            if self.calls == 1:
+                raise RuntimeError("Unable to convert call argument '0' to Python object")
+            self.context.up = False  # SIGINT: rclpy's handler shut the context down during the wait
+            raise RuntimeError("wait set handle destroyed")
+
+    class Node:
+        errors = []
+
+        def _internal_error(self, where, exc):
+            self.errors.append((where, str(exc)))
+
+    node, executor = Node(), Executor()
+    spin_guarded(executor, node)  # returns: no exception out of a shutdown
+    assert executor.calls == 2 and node.errors == [("executor", "Unable to convert call argument '0' to Python object")]
