@@ -85,6 +85,11 @@ def _buffer(data: Any) -> np.ndarray:
         return np.asarray(data, dtype=np.uint8)
 
 
+def _to_8bit(img16: np.ndarray) -> np.ndarray:
+    """16-bit grey levels -> uint8, 65535 -> 255 (rounded)."""
+    return (img16.astype(np.float32) * (255.0 / 65535.0) + 0.5).astype(np.uint8)
+
+
 def image_to_numpy(msg: Any) -> np.ndarray:
     """Decode a ``sensor_msgs/Image`` (duck-typed) into the core's image layout.
 
@@ -114,7 +119,7 @@ def image_to_numpy(msg: Any) -> np.ndarray:
                     if itemsize > 1 else dtype)
     img = img.reshape((height, width) if channels == 1 else (height, width, channels))
     if itemsize > 1:
-        img = (img.astype(np.float32) * (255.0 / 65535.0) + 0.5).astype(np.uint8)
+        img = _to_8bit(img)
     img = np.ascontiguousarray(img)
     if conversion is not None:
         img = cv2.cvtColor(img, conversion)
@@ -138,7 +143,7 @@ def compressed_to_numpy(msg: Any) -> np.ndarray:
     if img is None or img.size == 0:
         raise InputError(f"compressed image ({fmt or 'no format'}, {buf.size} bytes) cannot be decoded")
     if img.dtype == np.uint16:
-        img = (img.astype(np.float32) * (255.0 / 65535.0) + 0.5).astype(np.uint8)
+        img = _to_8bit(img)
     elif img.dtype != np.uint8:
         raise InputError(f"compressed image of depth {img.dtype} is not supported ({fmt!r})")
     packed = fmt.rpartition("compressed")[2].strip().lower()

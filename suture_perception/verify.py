@@ -231,9 +231,9 @@ def goes_on(mask: ThreadMask, uv: np.ndarray, width: float, tol: float, end_widt
 
 def _along_epipolar(calib, gap: np.ndarray, max_deg: float) -> bool:
     """The right-image gap ``gap`` ((2, 2) original pixels) runs within ``max_deg`` of the epipolar line
-    through it (the line to the right epipole, the left centre's image ``K2 T``)."""
+    through it (the line to ``calib.epipole_right``)."""
     ends = calib.right.undistort(np.asarray(gap, float).reshape(2, 2))
-    epipole = calib.right.K @ np.asarray(calib.T, float)
+    epipole = calib.epipole_right
     mid = ends.mean(axis=0)
     line = epipole[:2] - mid * epipole[2]
     d = ends[1] - ends[0]
