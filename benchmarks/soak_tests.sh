@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Soak the timing-dependent tests: run the DDS, node and bag tests N times, every other run
+# Soak the timing-dependent tests: run every DDS, node, bag, console and launch test N times, every other run
 # with all cores kept busy by a CPU hog this script starts and stops itself, then print the
 # failures per test (from each run's pytest junit xml).
 #
@@ -16,7 +16,10 @@ N=$1
 shift
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
-TESTS=(test/test_dds.py test/test_node.py test/test_node_bag.py test/test_bag.py)
+# every test that runs a graph, a node, a server or a child process
+TESTS=(test/test_dds.py test/test_node.py test/test_node_bag.py test/test_node_faults.py
+       test/test_node_verify.py test/test_bag.py test/test_bag_recorded.py test/test_fuzz.py
+       test/test_ros_workstation.py test/test_console.py test/test_console_browser.py test/test_launch.py)
 [[ $# -gt 0 ]] && TESTS=("$@")
 SOAK_DIR=${SOAK_DIR:-$(mktemp -d /tmp/soak_tests.XXXXXX)}
 mkdir -p "$SOAK_DIR"

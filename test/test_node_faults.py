@@ -173,7 +173,7 @@ def test_clicks_before_any_image_expire_by_their_stamps(harness):
     h.click(100, 80, T0)
     h.click(200, 150, T0)
     h.wait(lambda: h.node._target is not None, "the click pair to wait for images")
-    h.send_pairs(range(45, 48))
+    h.send_pairs([45])  # one pair: the left images are exactly 3.0 s past the click when it expires
     h.wait_diag("expired: no image pair within 0.5 s of its stamp, and the left images are 3.0 s past it")
     assert h.detector.calls == [] and h.node._counts["clicks_expired"] == 1
     _detect_on(h, 48)
