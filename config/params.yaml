@@ -100,6 +100,11 @@
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
+      depth_fit: false
+      depth_fit_iterations: 4
+      depth_fit_spacing_widths: 2.0
+      depth_fit_max_turn_deg: 60.0
+      depth_fit_min_sine: 0.2
       pose_z: towards_camera
     verify:
       min_confidence: 0.7

@@ -34,7 +34,7 @@ from typing import Any, Mapping
 import cv2
 import numpy as np
 
-from . import baseline, ipdic
+from . import baseline, depth_fit, ipdic
 from . import working_scale as scale_mod
 from . import ccic as ccic_mod
 from .binarize import Band, TextureError, binarize, choose_channel, darkness_image, noise_contrast, remove_black_level
@@ -723,8 +723,18 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     t = _tick(timing, "ipdic_s", t)
     if not np.all(np.isfinite(kr[-1])):
         raise NotFoundError("the grasp point has no match in the right image")
+    fit = None
+    if params.reconstruction.depth_fit:
+        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, right, params)
+        if fit is not None:
+            kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
+            result.depth_interpolated = float(np.mean(fit.depth_filled))
+        t = _tick(timing, "depth_fit_s", t)
     ok = np.all(np.isfinite(kr), axis=1)
-    rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction)
+    if params.reconstruction.depth_fit and fit is not None:  # the curve through the dense samples: the bends too
+        rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction)
+    else:
+        rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction)
     _tick(timing, "reconstruction_s", t)
     result.tip_right, result.grasp_right = kr[0].copy(), kr[-1].copy()
     result.keypoints_right, result.keypoints_extra_right = kr, extra_r

@@ -248,6 +248,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
                                         0.0, 100.0),
         "sample_spacing_m": Spec(float, "Spacing of the published 3D curve samples (m).", 1e-5, 0.05),
+        "depth_fit": Spec(bool, "Refit the depth along the thread so the 3D curve reprojects onto the right thread "
+                          "everywhere (depth_fit.py) before the reconstruction."),
+        "depth_fit_iterations": Spec(int, "depth_fit: re-projection passes.", 1, 20),
+        "depth_fit_spacing_widths": Spec(float, "depth_fit: left samples this many thread widths apart (at least 2 px).",
+                                         0.25, 20.0),
+        "depth_fit_max_turn_deg": Spec(float, "depth_fit: no right-image measurement at a left sample where the "
+                                       "thread turns by more than this (deg): a kink has no across direction.",
+                                       1.0, 180.0),
+        "depth_fit_min_sine": Spec(float, "depth_fit: a sample measures depth only where the right thread crosses "
+                                   "the epipolar direction at more than this sine of the angle.", 0.0, 1.0),
         "pose_z": Spec(str, "z axis of the tip, grasp and path poses (x is along the thread, tip to grasp): "
                        "towards_camera (the reversed viewing ray) or into_scene (along the viewing ray, a "
                        "gripper's approach axis; y reversed too).", choices=("towards_camera", "into_scene")),

@@ -157,3 +157,38 @@ def test_mm_calib_scene_reads_back_in_metres(tmp_path):
     assert back.calib.baseline == pytest.approx(scene.calib.baseline, rel=1e-9)
     assert StereoCalibration.from_opencv_yaml(tmp_path / "scene" / "stereo.yaml",
                                               translation_unit="auto").baseline == pytest.approx(scene.calib.baseline)
+
+
+def _polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    a, d = line[:-1], np.diff(line, axis=0)
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    t = np.clip(np.einsum("kij,ij->ki", points[:, None, :] - a[None], d) / dd, 0.0, 1.0)
+    return np.linalg.norm(points[:, None, :] - (a[None] + t[..., None] * d[None]), axis=2).min(axis=1)
+
+
+@pytest.mark.parametrize("scenario", ["vga_thin", "epipolar"])
+def test_depth_fit_reprojects_onto_both_threads(scene_cache, params, scenario):
+    """reconstruction.depth_fit (the UCSD simulated set: 2-3 px threads at 640x480, 20-100 baselines
+    deep, threads along the epipolar lines, a right band ending before the thread does): the fitted
+    right key points lie on the true right centreline, the dense samples follow the left thread, and
+    the length stays within 3 % of the truth's up to the designated grasp."""
+    from suture_perception import depth_fit
+    from suture_perception.synth import grasp_truth
+
+    on = params.replace(reconstruction__depth_fit=True)
+    scene = scene_cache.get(scenario, 2)
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], on, right=scene.right, calib=scene.calib)
+    assert "depth_fit_s" in res.timing
+    kr = np.asarray(res.keypoints_right, float)
+    assert np.all(np.isfinite(kr))
+    # the grasp inherits the left grasp's own offset along the thread: the others lie on the right thread
+    assert np.max(_polyline_distance(kr[:-1], np.asarray(tr["centreline_right"], float))) < 1.0
+    g = grasp_truth(tr)
+    assert abs(res.length - g["length"]) / g["length"] < 0.03
+    samples, _, ok = depth_fit.dense_samples(np.asarray(res.left.keypoints, float), res.left.band,
+                                             float(res.left.thread_width), 2.0 * float(res.left.thread_width))
+    inner = ok.copy()
+    inner[[0, -1]] = False  # the tip and the grasp are the left detection's
+    assert inner.sum() > len(res.left.keypoints)
+    assert np.max(_polyline_distance(samples[inner], np.asarray(tr["centreline_left"], float))) < 1.0

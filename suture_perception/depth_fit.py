@@ -1,0 +1,288 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Depth along the thread fitted so the 3D curve reprojects onto the thread in both images.
+
+IPdIC matches the right key points one by one; a key point where the thread runs near the
+epipolar lines, or where the right outline ends (a thread leaving the band, the grasp), gets a
+depth that is interpolated or pinned to an outline end. Here the depth is a smooth function of
+the left arc length instead, fitted to what the right image shows along the whole thread:
+
+- the left thread is sampled densely between the key points (each sample centred across the
+  thread on the left darkness profile);
+- each sample, at its current depth, projects into the right image; the right darkness profile
+  across the projected curve there gives the offset of the right thread's centre. Moving the
+  depth moves the projection along the epipolar direction ``J`` (px per depth unit), so an
+  across offset ``d`` along the curve's normal ``n`` asks for a depth change ``d / (n . J)``
+  with the sigma ``disparity_noise_px / |n . J|``: well conditioned where the thread crosses
+  the epipolar lines, no measurement where it runs within ``depth_fit_min_sine`` of them;
+- the right tip (an end, found along the tip's epipolar curve) measures the tip's depth along
+  ``J`` itself, so a thread that starts along the epipolar lines still has its first depth;
+- the measured depths are smoothed (``reconstruction._smooth_depths``: weights, GCV, outliers
+  left out) and the samples between measured stretches take the smooth curve's depths, so an
+  ambiguous stretch is bridged by 3D continuity from its well-conditioned neighbours (the tip,
+  the bends, the grasp side) and no key point is pinned to where the right outline ends.
+
+The fit is iterated (each pass re-projects with the new depths). Output: right key points at
+the fitted depths, and which of them had no right-image measurement nearby.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .binarize import ImageDarkness
+from .calibration import StereoCalibration
+from .reconstruction import _smooth_depths
+
+
+@dataclass
+class DepthFit:
+    """Right key points (original pixels) at the fitted depths and the share that was measured."""
+
+    keypoints_right: np.ndarray   # (G, 2)
+    samples_left: np.ndarray      # (S, 2) the dense left samples on the thread (the key points among them)
+    samples_right: np.ndarray     # (S, 2) their right pixels at the fitted depths
+    depth_filled: np.ndarray      # (G,) bool: no right-image measurement within a key point spacing
+    measured: float               # share of the dense samples with a right-image measurement
+
+
+def _perp(v: np.ndarray) -> np.ndarray:
+    n = np.column_stack([-v[:, 1], v[:, 0]])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+
+def _tangents(p: np.ndarray) -> np.ndarray:
+    return np.gradient(p, axis=0) if len(p) > 1 else np.array([[1.0, 0.0]])
+
+
+def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, reach: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Signed offset (px, along ``normals``) of the thread's centre from each point, and validity.
+
+    The darkness of ``band`` (a ``binarize.Band``) is sampled across the thread over
+    ``+-reach``; the run of darkness above half the band's threshold nearest the point gives
+    the centre (its darkness-weighted centroid). A run cut by the profile's end, or none, is
+    not valid.
+    """
+    taus = np.linspace(-reach, reach, 2 * int(np.ceil(2.0 * reach)) + 1)
+    xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - np.array([band.x0, band.y0], float)
+    prof = cv2.remap(band.darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    w = np.maximum(prof.astype(np.float64) - 0.5 * band.threshold, 0.0)
+    pos = w > 0
+    # run labels along each profile: a new run starts where pos switches on
+    starts = pos & ~np.concatenate([np.zeros((len(w), 1), bool), pos[:, :-1]], axis=1)
+    label = np.where(pos, np.cumsum(starts, axis=1), 0)
+    n_runs = int(label.max()) if label.size else 0
+    offs = np.zeros(len(w))
+    ok = np.zeros(len(w), bool)
+    best = np.full(len(w), np.inf)
+    for k in range(1, n_runs + 1):
+        wk = np.where(label == k, w, 0.0)
+        tot = wk.sum(axis=1)
+        c = (wk * taus).sum(axis=1) / np.maximum(tot, 1e-12)
+        cut = (wk[:, 0] > 0) | (wk[:, -1] > 0)
+        take = (tot > 0) & ~cut & (np.abs(c) < best)
+        offs, best, ok = np.where(take, c, offs), np.where(take, np.abs(c), best), ok | take
+    return offs, ok & (best <= reach - 0.5 * width)
+
+
+def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Samples from key point ``a`` towards ``b`` (``a`` included, ``b`` not) about ``spacing`` px apart,
+    each step ahead along the heading (turned half-way towards ``b``) centred across the thread on
+    the left darkness: the thread between key points may bend away from their chord. Returns
+    (samples, on the thread); off-thread steps keep the chord."""
+    chord = np.linalg.norm(b - a)
+    n = max(1, int(np.ceil(chord / spacing)))
+    if band is None or n == 1:
+        return a + (b - a) * (np.arange(n) / n)[:, None], np.ones(n, bool)
+    pts, on = [a], [True]
+    cur, head = a.astype(float), (b - a) / max(chord, 1e-12)
+    for _ in range(3 * n):
+        to_b = b - cur
+        dist = float(np.linalg.norm(to_b))
+        if dist <= 1.5 * spacing:
+            break
+        head = head + 0.25 * to_b / dist
+        head /= max(np.linalg.norm(head), 1e-12)
+        p = cur + spacing * head
+        nrm = _perp(head[None])
+        off, ok = across_offsets(p[None], nrm, band, width, max(1.25 * width, 3.0))
+        ok_i = bool(ok[0] and abs(off[0]) <= 0.75 * width)
+        p = p + (off[0] if ok_i else 0.0) * nrm[0]
+        head = (p - cur) / max(np.linalg.norm(p - cur), 1e-12)
+        pts.append(p)
+        on.append(ok_i)
+        cur = p
+    if np.linalg.norm(b - cur) > 1.5 * spacing or not all(on):  # lost the thread: the chord, unmeasured
+        return a + (b - a) * (np.arange(n) / n)[:, None], np.arange(n) == 0
+    if len(pts) > 1 and np.linalg.norm(b - cur) < 0.5 * spacing:  # no near-duplicate of ``b``
+        pts, on = pts[:-1], on[:-1]
+    return np.asarray(pts), np.asarray(on)
+
+
+def dense_samples(keypoints: np.ndarray, band, width: float, spacing: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Left centreline samples about ``spacing`` px apart from key point to key point (``_trace_segment``;
+    the key points kept exactly); returns (samples (S, 2), key point indices (G,), on the thread (S,))."""
+    pts, on, idx = [], [], []
+    for a, b in zip(keypoints[:-1], keypoints[1:]):
+        p, o = _trace_segment(a, b, band, width, spacing)
+        idx.append(sum(len(q) for q in pts))
+        pts.append(p)
+        on.append(o)
+    idx.append(sum(len(q) for q in pts))
+    pts.append(keypoints[-1:])
+    on.append(np.ones(1, bool))
+    return np.vstack(pts), np.asarray(idx), np.concatenate(on)
+
+
+def _turn_deg(p: np.ndarray) -> np.ndarray:
+    """Turn of the polyline ``p`` at each vertex (deg; 0 at the ends)."""
+    d = np.diff(p, axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    cos = np.clip(np.einsum("ij,ij->i", d[:-1], d[1:]), -1.0, 1.0)
+    return np.concatenate([[0.0], np.degrees(np.arccos(cos)), [0.0]]) if len(p) > 2 else np.zeros(len(p))
+
+
+def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Right pixels of the points at depth ``z`` on the left ``rays`` and ``J``, their px per depth unit."""
+    q = calib.right.project(calib.to_right(rays * z[:, None]))
+    dz = 1e-4 * z
+    q2 = calib.right.project(calib.to_right(rays * (z + dz)[:, None]))
+    return q, (q2 - q) / dz[:, None]
+
+
+def _measure(calib, rays, z, thread, dark, params, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Measured depths (NaN: none) and their sigmas at the samples (module docstring)."""
+    q, J = _project_right(calib, rays, z)
+    n = _perp(_tangents(q))
+    g = np.einsum("ij,ij->i", n, J)
+    sine = np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
+    off, ok = across_offsets(q, n, dark, float(thread.width), reach)
+    ok &= sine >= float(params["depth_fit_min_sine"])
+    noise = np.sqrt(2.0) * float(params["disparity_noise_px"])  # the left sample's own error too
+    zm = np.where(ok, z + off / np.where(ok, g, 1.0), np.nan)
+    sig = noise / np.maximum(np.abs(g), 1e-12)
+    jj = float(J[0] @ J[0])
+    if jj > 0:  # the right tip: an end, along J itself
+        zt = z[0] + float((thread.tip - q[0]) @ J[0]) / jj
+        st = noise / np.sqrt(jj)
+        if ok[0]:
+            wt = 1.0 / st**2 + 1.0 / sig[0] ** 2
+            zt, st = (zt / st**2 + zm[0] / sig[0] ** 2) / wt, 1.0 / np.sqrt(wt)
+        zm[0], sig[0] = zt, st
+    return zm, sig
+
+
+@dataclass
+class _Darkness:
+    """The right image's darkness over a box, shaped like a ``binarize.Band`` for ``across_offsets``."""
+
+    darkness: np.ndarray
+    x0: int
+    y0: int
+    threshold: float
+
+
+def _right_darkness(right: np.ndarray, q: np.ndarray, margin: float, threshold: float, params) -> _Darkness:
+    """Darkness (``binarize.ImageDarkness``) of the right image around the points ``q``: the match's
+    band may end before the thread does (the grasp side of a thread leaving the band)."""
+    h, w = right.shape[:2]
+    lo = np.floor(np.nanmin(q, axis=0) - margin).astype(int)
+    hi = np.ceil(np.nanmax(q, axis=0) + margin).astype(int) + 1
+    x0, y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
+    x1, y1 = int(np.clip(hi[0], x0 + 1, w)), int(np.clip(hi[1], y0 + 1, h))
+    return _Darkness(ImageDarkness(right, params).ratio((x0, y0, x1, y1)), x0, y0, threshold)
+
+
+def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left, thread,
+               right: np.ndarray, params) -> DepthFit | None:
+    """Refit the right key points (module docstring). ``params`` the full parameters (the fit's in
+    ``params.reconstruction``); ``left`` a ``detect.LeftDetection``, ``thread`` an ``ipdic.RightThread``,
+    ``right`` the right image. None when fewer than three matched key points give a start or too few
+    samples are measured."""
+    kl = np.asarray(keypoints_left, float)
+    kr = np.asarray(keypoints_right, float)
+    good = np.all(np.isfinite(kr), axis=1)
+    if good.sum() < 3 or thread.band is None:
+        return None
+    rp = params
+    params = params.reconstruction
+    width = float(left.thread_width)
+    samples, kidx, on = dense_samples(kl, left.band, width, max(float(params["depth_fit_spacing_widths"]) * width, 2.0))
+    t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))])
+    on &= _turn_deg(samples) <= float(params["depth_fit_max_turn_deg"])  # a kink has no across direction
+    xl = calib.left.undistort_normalized(samples)
+    rays = np.column_stack([xl, np.ones(len(xl))])
+    z0 = calib.triangulate(kl[good], kr[good])[0][:, 2]
+    z = np.interp(t, t[kidx[good]], z0)
+    reach = max(2.0 * float(thread.width), 3.0)
+    q0 = _project_right(calib, rays, z)[0]
+    if not np.all(np.isfinite(q0)):
+        return None
+    dark = _right_darkness(right, q0, 4.0 * reach, float(thread.band.threshold), rp)
+    measured = np.zeros(len(t), bool)
+    for _ in range(int(params["depth_fit_iterations"])):
+        zm, sig = _measure(calib, rays, z, thread, dark, params, reach)
+        zm[~on] = np.nan
+        fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]))
+        if fit is None:
+            return None
+        z_new, measured = fit
+        # trust region: no sample moves farther than ``reach`` from the IPdIC start in the right image
+        moved = np.linalg.norm(_project_right(calib, rays, z_new)[0] - q0, axis=1)
+        if not np.all(np.isfinite(moved)):
+            return None
+        z = np.where(moved <= reach, z_new, z)
+        reach = max(1.25 * float(thread.width), 2.5)
+    # the dense curve takes the key points' depths (monotone cubic between them): the left samples add
+    # the bends between key points, not the sample-to-sample noise of the fitted depths
+    q = _project_right(calib, rays, _bridge(t, t[kidx], z[kidx]))[0]
+    near = np.interp(t[kidx], t, measured.astype(float))
+    keep = on.copy()
+    keep[kidx] = True
+    return DepthFit(keypoints_right=q[kidx], samples_left=samples[keep], samples_right=q[keep],
+                    depth_filled=near < 0.5, measured=float(measured.mean()))
+
+
+def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+    """``_smooth_depths`` of the measured samples, refitted once without those (the ends too) beyond
+    ``outlier_sigma`` of the fit; (depths at every ``t``, measured mask) or None (< 4 measured)."""
+    keep = np.isfinite(zm)
+    for _ in range(2):
+        if keep.sum() < 4:
+            return None
+        fit = _smooth_depths(t[keep], zm[keep], sig[keep], outlier_sigma)
+        z = _bridge(t, t[keep], fit)
+        bad = keep & (np.abs(np.nan_to_num(zm) - z) > outlier_sigma * sig)
+        if not bad.any():
+            break
+        keep &= ~bad
+    return z, keep
+
+
+def _bridge(t: np.ndarray, tm: np.ndarray, zm: np.ndarray) -> np.ndarray:
+    """Depths at every ``t`` from the fitted depths at ``tm``: a monotone cubic between them (no
+    overshoot across a long unmeasured stretch), constant beyond the first and last."""
+    if len(tm) < 3:
+        return np.interp(t, tm, zm)
+    from scipy.interpolate import PchipInterpolator
+
+    return PchipInterpolator(tm, zm, extrapolate=False)(np.clip(t, tm[0], tm[-1]))
