@@ -100,11 +100,13 @@
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
-      depth_fit: false
+      depth_fit: true
+      depth_fit_max_disparity_px: 60.0
       depth_fit_iterations: 4
       depth_fit_spacing_widths: 2.0
+      depth_fit_beyond_widths: 20.0
       depth_fit_max_turn_deg: 60.0
-      depth_fit_min_sine: 0.2
+      depth_fit_min_sine: 0.3
       pose_z: towards_camera
     verify:
       min_confidence: 0.7

@@ -17,25 +17,37 @@
 IPdIC matches the right key points one by one; a key point where the thread runs near the
 epipolar lines, or where the right outline ends (a thread leaving the band, the grasp), gets a
 depth that is interpolated or pinned to an outline end. Here the depth is a smooth function of
-the left arc length instead, fitted to what the right image shows along the whole thread:
+the left arc length instead, fitted to what the right image shows along the whole thread. It
+runs where the thread has few pixels of disparity (``depth_fit_max_disparity_px``; a rig 20-100
+baselines away, a 640x480 camera): there a subpixel error is a large share of the depth, and a
+sample every two widths measures far more than a key point every 20 px. With hundreds of pixels
+of disparity IPdIC's key points are already precise and the result is left as it is.
 
-- the left thread is sampled densely between the key points (each sample centred across the
-  thread on the left darkness profile);
+- the left thread is traced densely from key point to key point (each step centred across the
+  thread on the left darkness, following the bends between key points), and on past the grasp
+  (``depth_fit_beyond_widths``): the grasp is no end of the thread, a bend just past it tells
+  the grasp's depth;
 - each sample, at its current depth, projects into the right image; the right darkness profile
   across the projected curve there gives the offset of the right thread's centre. Moving the
   depth moves the projection along the epipolar direction ``J`` (px per depth unit), so an
   across offset ``d`` along the curve's normal ``n`` asks for a depth change ``d / (n . J)``
   with the sigma ``disparity_noise_px / |n . J|``: well conditioned where the thread crosses
-  the epipolar lines, no measurement where it runs within ``depth_fit_min_sine`` of them;
+  the epipolar lines, no measurement where it runs within ``depth_fit_min_sine`` of them, at a
+  kink (``depth_fit_max_turn_deg``) or where the profile holds a second dark run (a shadow, a
+  vessel, another strand);
 - the right tip (an end, found along the tip's epipolar curve) measures the tip's depth along
   ``J`` itself, so a thread that starts along the epipolar lines still has its first depth;
-- the measured depths are smoothed (``reconstruction._smooth_depths``: weights, GCV, outliers
-  left out) and the samples between measured stretches take the smooth curve's depths, so an
-  ambiguous stretch is bridged by 3D continuity from its well-conditioned neighbours (the tip,
-  the bends, the grasp side) and no key point is pinned to where the right outline ends.
+  IPdIC's measured key points count as measurements too;
+- the measurements are cleaned of single spikes (a running median), smoothed
+  (``reconstruction._smooth_depths``: weights, GCV) and refitted without outliers; an unmeasured
+  stretch keeps IPdIC's depths plus the correction bridged from its measured neighbours, so an
+  ambiguous stretch follows 3D continuity from the well-conditioned parts (the tip, the bends,
+  past the grasp) and no key point is pinned to where the right outline ends.
 
-The fit is iterated (each pass re-projects with the new depths). Output: right key points at
-the fitted depths, and which of them had no right-image measurement nearby.
+The fit is iterated (each pass re-projects with the new depths), no sample moving farther than
+two widths from IPdIC's start in the right image. Output: right key points at the fitted depths,
+the dense samples (the reconstruction's curve follows the left thread's bends between key
+points), and which key points had no right-image measurement nearby.
 """
 from __future__ import annotations
 
@@ -54,7 +66,7 @@ class DepthFit:
     """Right key points (original pixels) at the fitted depths and the share that was measured."""
 
     keypoints_right: np.ndarray   # (G, 2)
-    samples_left: np.ndarray      # (S, 2) the dense left samples on the thread (the key points among them)
+    samples_left: np.ndarray      # (S, 2) the dense left samples (the key points among them)
     samples_right: np.ndarray     # (S, 2) their right pixels at the fitted depths
     depth_filled: np.ndarray      # (G,) bool: no right-image measurement within a key point spacing
     measured: float               # share of the dense samples with a right-image measurement
@@ -69,14 +81,15 @@ def _tangents(p: np.ndarray) -> np.ndarray:
     return np.gradient(p, axis=0) if len(p) > 1 else np.array([[1.0, 0.0]])
 
 
-def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, reach: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, reach: float,
+                   unique: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Signed offset (px, along ``normals``) of the thread's centre from each point, and validity.
 
     The darkness of ``band`` (a ``binarize.Band``) is sampled across the thread over
     ``+-reach``; the run of darkness above half the band's threshold nearest the point gives
     the centre (its darkness-weighted centroid). A run cut by the profile's end, or none, is
-    not valid.
+    not valid. ``unique``: valid only when that run is the profile's only one and at most two
+    widths wide (a shadow beside the thread, a crossing vessel or strand make it ambiguous).
     """
     taus = np.linspace(-reach, reach, 2 * int(np.ceil(2.0 * reach)) + 1)
     xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - np.array([band.x0, band.y0], float)
@@ -98,7 +111,11 @@ def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, 
         cut = (wk[:, 0] > 0) | (wk[:, -1] > 0)
         take = (tot > 0) & ~cut & (np.abs(c) < best)
         offs, best, ok = np.where(take, c, offs), np.where(take, np.abs(c), best), ok | take
-    return offs, ok & (best <= reach - 0.5 * width)
+    ok &= best <= reach - 0.5 * width
+    if unique:
+        runs = starts.sum(axis=1)
+        ok &= (runs == 1) & (pos.sum(axis=1) * (taus[1] - taus[0]) <= 2.0 * width)
+    return offs, ok
 
 
 def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: float
@@ -136,6 +153,28 @@ def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: fl
     return np.asarray(pts), np.asarray(on)
 
 
+def trace_beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spacing: float, length: float
+                 ) -> np.ndarray:
+    """Left samples past the grasp ``end`` along the thread (``heading``: its direction there), each
+    step centred across the thread, for at most ``length`` px; stops where the thread is lost. The
+    grasp is no end of the thread: a bend just past it tells the grasp's depth."""
+    pts = []
+    cur, head = np.asarray(end, float), heading / max(np.linalg.norm(heading), 1e-12)
+    if band is None:
+        return np.zeros((0, 2))
+    for _ in range(int(length / spacing)):
+        p = cur + spacing * head
+        nrm = _perp(head[None])
+        off, ok = across_offsets(p[None], nrm, band, width, max(1.25 * width, 3.0))
+        if not ok[0] or abs(off[0]) > 0.75 * width:
+            break
+        p = p + off[0] * nrm[0]
+        head = (p - cur) / max(np.linalg.norm(p - cur), 1e-12)
+        pts.append(p)
+        cur = p
+    return np.asarray(pts).reshape(-1, 2)
+
+
 def dense_samples(keypoints: np.ndarray, band, width: float, spacing: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Left centreline samples about ``spacing`` px apart from key point to key point (``_trace_segment``;
@@ -168,26 +207,36 @@ def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) ->
     return q, (q2 - q) / dz[:, None]
 
 
-def _measure(calib, rays, z, thread, dark, params, reach: float) -> tuple[np.ndarray, np.ndarray]:
-    """Measured depths (NaN: none) and their sigmas at the samples (module docstring)."""
+def _measure(calib, rays, z, thread, dark, params, reach: float, anchors: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Measured depths (NaN: none) and their sigmas at the samples (module docstring); ``anchors``
+    (sample indices, depths): IPdIC's matched key points, merged in where the thread crosses the
+    epipolar direction well enough."""
     q, J = _project_right(calib, rays, z)
     n = _perp(_tangents(q))
     g = np.einsum("ij,ij->i", n, J)
     sine = np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
-    off, ok = across_offsets(q, n, dark, float(thread.width), reach)
-    ok &= sine >= float(params["depth_fit_min_sine"])
+    off, ok = across_offsets(q, n, dark, float(thread.width), reach, unique=True)
+    well = sine >= float(params["depth_fit_min_sine"])
+    ok &= well
     noise = np.sqrt(2.0) * float(params["disparity_noise_px"])  # the left sample's own error too
     zm = np.where(ok, z + off / np.where(ok, g, 1.0), np.nan)
     sig = noise / np.maximum(np.abs(g), 1e-12)
+    idx, za = anchors
+    use = well[idx]
+    _merge(zm, sig, idx[use], za[use], sig[idx[use]])
     jj = float(J[0] @ J[0])
     if jj > 0:  # the right tip: an end, along J itself
-        zt = z[0] + float((thread.tip - q[0]) @ J[0]) / jj
-        st = noise / np.sqrt(jj)
-        if ok[0]:
-            wt = 1.0 / st**2 + 1.0 / sig[0] ** 2
-            zt, st = (zt / st**2 + zm[0] / sig[0] ** 2) / wt, 1.0 / np.sqrt(wt)
-        zm[0], sig[0] = zt, st
+        _merge(zm, sig, np.array([0]), np.array([z[0] + float((thread.tip - q[0]) @ J[0]) / jj]),
+               np.array([noise / np.sqrt(jj)]))
     return zm, sig
+
+
+def _merge(zm: np.ndarray, sig: np.ndarray, idx: np.ndarray, za: np.ndarray, sa: np.ndarray) -> None:
+    """Inverse-variance merge of the measurements ``za`` (sigmas ``sa``) at ``idx`` into ``zm``, ``sig``."""
+    have = np.isfinite(zm[idx])
+    wa, wm = 1.0 / sa**2, np.where(have, 1.0 / sig[idx] ** 2, 0.0)
+    zm[idx] = (za * wa + np.where(have, zm[idx], 0.0) * wm) / (wa + wm)
+    sig[idx] = 1.0 / np.sqrt(wa + wm)
 
 
 @dataclass
@@ -212,11 +261,12 @@ def _right_darkness(right: np.ndarray, q: np.ndarray, margin: float, threshold: 
 
 
 def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left, thread,
-               right: np.ndarray, params) -> DepthFit | None:
+               right: np.ndarray, params, filled: np.ndarray | None = None) -> DepthFit | None:
     """Refit the right key points (module docstring). ``params`` the full parameters (the fit's in
     ``params.reconstruction``); ``left`` a ``detect.LeftDetection``, ``thread`` an ``ipdic.RightThread``,
-    ``right`` the right image. None when fewer than three matched key points give a start or too few
-    samples are measured."""
+    ``right`` the right image; ``filled`` IPdIC's key points without a measured depth (the others are
+    measurements too). None when fewer than three matched key points give a start, their disparity
+    exceeds ``depth_fit_max_disparity_px`` or too few samples are measured."""
     kl = np.asarray(keypoints_left, float)
     kr = np.asarray(keypoints_right, float)
     good = np.all(np.isfinite(kr), axis=1)
@@ -224,24 +274,27 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
         return None
     rp = params
     params = params.reconstruction
-    width = float(left.thread_width)
-    samples, kidx, on = dense_samples(kl, left.band, width, max(float(params["depth_fit_spacing_widths"]) * width, 2.0))
+    z0 = calib.triangulate(kl[good], kr[good])[0][:, 2]
+    if calib.right.K[0, 0] * calib.baseline / float(np.median(z0)) > float(params["depth_fit_max_disparity_px"]):
+        return None  # many pixels of disparity: IPdIC's key points are precise, dense profiles add texture noise
+    samples, kidx, on = _left_samples(kl, left, params)
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))])
-    on &= _turn_deg(samples) <= float(params["depth_fit_max_turn_deg"])  # a kink has no across direction
     xl = calib.left.undistort_normalized(samples)
     rays = np.column_stack([xl, np.ones(len(xl))])
-    z0 = calib.triangulate(kl[good], kr[good])[0][:, 2]
     z = np.interp(t, t[kidx[good]], z0)
-    reach = max(2.0 * float(thread.width), 3.0)
+    measured_kp = good if filled is None else good & ~np.asarray(filled, bool)
+    anchors = (kidx[measured_kp], np.interp(t[kidx[measured_kp]], t[kidx[good]], z0))
+    z_prior = z.copy()
+    reach = trust = max(2.0 * float(thread.width), 3.0)
     q0 = _project_right(calib, rays, z)[0]
     if not np.all(np.isfinite(q0)):
         return None
     dark = _right_darkness(right, q0, 4.0 * reach, float(thread.band.threshold), rp)
     measured = np.zeros(len(t), bool)
     for _ in range(int(params["depth_fit_iterations"])):
-        zm, sig = _measure(calib, rays, z, thread, dark, params, reach)
+        zm, sig = _measure(calib, rays, z, thread, dark, params, reach, anchors)
         zm[~on] = np.nan
-        fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]))
+        fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]), z_prior)
         if fit is None:
             return None
         z_new, measured = fit
@@ -249,28 +302,45 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
         moved = np.linalg.norm(_project_right(calib, rays, z_new)[0] - q0, axis=1)
         if not np.all(np.isfinite(moved)):
             return None
-        z = np.where(moved <= reach, z_new, z)
+        z = np.where(moved <= trust, z_new, z)
         reach = max(1.25 * float(thread.width), 2.5)
     # the dense curve takes the key points' depths (monotone cubic between them): the left samples add
     # the bends between key points, not the sample-to-sample noise of the fitted depths
-    q = _project_right(calib, rays, _bridge(t, t[kidx], z[kidx]))[0]
+    g = int(kidx[-1]) + 1  # the samples past the grasp only measured
+    q = _project_right(calib, rays[:g], z_prior[:g] + _bridge(t[:g], t[kidx], z[kidx] - z_prior[kidx]))[0]
     near = np.interp(t[kidx], t, measured.astype(float))
-    keep = on.copy()
-    keep[kidx] = True
-    return DepthFit(keypoints_right=q[kidx], samples_left=samples[keep], samples_right=q[keep],
-                    depth_filled=near < 0.5, measured=float(measured.mean()))
+    # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot
+    return DepthFit(keypoints_right=q[kidx], samples_left=samples[:g], samples_right=q,
+                    depth_filled=near < 0.5, measured=float(measured[:g].mean()))
 
 
-def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float
+def _left_samples(kl: np.ndarray, left, params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``dense_samples`` from tip to grasp, then ``trace_beyond`` the grasp; kinks (``_turn_deg``) are
+    not measured. Returns (samples, key point indices, measured there)."""
+    width = float(left.thread_width)
+    spacing = max(float(params["depth_fit_spacing_widths"]) * width, 2.0)
+    samples, kidx, on = dense_samples(kl, left.band, width, spacing)
+    past = trace_beyond(samples[-1], samples[-1] - samples[-2], left.band, width, spacing,
+                        float(params["depth_fit_beyond_widths"]) * width)
+    samples, on = np.vstack([samples, past]), np.concatenate([on, np.ones(len(past), bool)])
+    on &= _turn_deg(samples) <= float(params["depth_fit_max_turn_deg"])  # a kink has no across direction
+    return samples, kidx, on
+
+
+def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float, prior: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray] | None:
     """``_smooth_depths`` of the measured samples, refitted once without those (the ends too) beyond
-    ``outlier_sigma`` of the fit; (depths at every ``t``, measured mask) or None (< 4 measured)."""
+    ``outlier_sigma`` of the fit; the unmeasured samples keep IPdIC's depths ``prior`` plus the fit's
+    correction bridged from their measured neighbours (``_bridge``). Returns (depths at every ``t``,
+    measured mask) or None (fewer than 2 measured)."""
     keep = np.isfinite(zm)
+    zm = zm.copy()
+    zm[keep] = _running_median(zm[keep])
     for _ in range(2):
-        if keep.sum() < 4:
+        if keep.sum() < 2:
             return None
         fit = _smooth_depths(t[keep], zm[keep], sig[keep], outlier_sigma)
-        z = _bridge(t, t[keep], fit)
+        z = prior + _bridge(t, t[keep], fit - prior[keep])
         bad = keep & (np.abs(np.nan_to_num(zm) - z) > outlier_sigma * sig)
         if not bad.any():
             break
@@ -278,11 +348,28 @@ def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: f
     return z, keep
 
 
-def _bridge(t: np.ndarray, tm: np.ndarray, zm: np.ndarray) -> np.ndarray:
-    """Depths at every ``t`` from the fitted depths at ``tm``: a monotone cubic between them (no
-    overshoot across a long unmeasured stretch), constant beyond the first and last."""
-    if len(tm) < 3:
-        return np.interp(t, tm, zm)
-    from scipy.interpolate import PchipInterpolator
+def _running_median(z: np.ndarray, half: int = 2) -> np.ndarray:
+    """Median of each measurement and its ``half`` measured neighbours on either side (fewer at the
+    ends): one profile caught by texture or a neighbouring strand makes no dip in the curve."""
+    if len(z) < 2 * half + 1:
+        return z
+    pad = np.concatenate([np.full(half, np.nan), z, np.full(half, np.nan)])
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
+    out = np.nanmedian(win, axis=1)
+    out[0], out[-1] = z[0], z[-1]  # the tip's end measurement and the last one stay
+    return out
 
-    return PchipInterpolator(tm, zm, extrapolate=False)(np.clip(t, tm[0], tm[-1]))
+
+def _bridge(t: np.ndarray, tm: np.ndarray, cm: np.ndarray) -> np.ndarray:
+    """Values at every ``t`` from those at ``tm``: a monotone cubic between them (no overshoot across a
+    long unmeasured stretch); beyond the first and last a linear ramp to 0 at the ends of ``t``
+    (there only the prior's own match, e.g. IPdIC's grasp, tells the depth)."""
+    if len(tm) < 3:
+        inner = np.interp(t, tm, cm)
+    else:
+        from scipy.interpolate import PchipInterpolator
+
+        inner = PchipInterpolator(tm, cm, extrapolate=False)(np.clip(t, tm[0], tm[-1]))
+    head = np.clip((t - t[0]) / max(tm[0] - t[0], 1e-12), 0.0, 1.0) if tm[0] > t[0] else 1.0
+    tail = np.clip((t[-1] - t) / max(t[-1] - tm[-1], 1e-12), 0.0, 1.0) if tm[-1] < t[-1] else 1.0
+    return inner * head * tail

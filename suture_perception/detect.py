@@ -725,7 +725,7 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
         raise NotFoundError("the grasp point has no match in the right image")
     fit = None
     if params.reconstruction.depth_fit:
-        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, right, params)
+        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, right, params, result.depth_filled)
         if fit is not None:
             kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
             result.depth_interpolated = float(np.mean(fit.depth_filled))

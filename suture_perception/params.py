@@ -249,10 +249,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                         0.0, 100.0),
         "sample_spacing_m": Spec(float, "Spacing of the published 3D curve samples (m).", 1e-5, 0.05),
         "depth_fit": Spec(bool, "Refit the depth along the thread so the 3D curve reprojects onto the right thread "
-                          "everywhere (depth_fit.py) before the reconstruction."),
+                          "everywhere (depth_fit.py) before the reconstruction, at small disparities."),
+        "depth_fit_max_disparity_px": Spec(
+            float, "depth_fit: only where the thread's median disparity is below this (px): with few pixels "
+            "of disparity a subpixel error is a large share of the depth and every sample along the thread "
+            "counts; with many, IPdIC's key points are already precise.", 0.0, 1e6),
         "depth_fit_iterations": Spec(int, "depth_fit: re-projection passes.", 1, 20),
-        "depth_fit_spacing_widths": Spec(float, "depth_fit: left samples this many thread widths apart (at least 2 px).",
-                                         0.25, 20.0),
+        "depth_fit_spacing_widths": Spec(float, "depth_fit: left samples this many thread widths apart "
+                                         "(at least 2 px).", 0.25, 20.0),
+        "depth_fit_beyond_widths": Spec(float, "depth_fit: the left thread is followed this many widths past the "
+                                        "grasp and measured there too (0: not).", 0.0, 1000.0),
         "depth_fit_max_turn_deg": Spec(float, "depth_fit: no right-image measurement at a left sample where the "
                                        "thread turns by more than this (deg): a kink has no across direction.",
                                        1.0, 180.0),

@@ -170,12 +170,13 @@ def _polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
 def test_depth_fit_reprojects_onto_both_threads(scene_cache, params, scenario):
     """reconstruction.depth_fit (the UCSD simulated set: 2-3 px threads at 640x480, 20-100 baselines
     deep, threads along the epipolar lines, a right band ending before the thread does): the fitted
-    right key points lie on the true right centreline, the dense samples follow the left thread, and
-    the length stays within 3 % of the truth's up to the designated grasp."""
+    right key points lie on the true right centreline, the dense samples follow the left thread
+    between the key points, and the length stays within 3 % of the truth's up to the designated grasp."""
     from suture_perception import depth_fit
     from suture_perception.synth import grasp_truth
 
-    on = params.replace(reconstruction__depth_fit=True)
+    # our scenes have 200-400 px of disparity: the fit is forced (the UCSD rigs have 9-40 px)
+    on = params.replace(reconstruction__depth_fit=True, reconstruction__depth_fit_max_disparity_px=1e6)
     scene = scene_cache.get(scenario, 2)
     tr = scene.truth
     res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], on, right=scene.right, calib=scene.calib)
@@ -192,3 +193,14 @@ def test_depth_fit_reprojects_onto_both_threads(scene_cache, params, scenario):
     inner[[0, -1]] = False  # the tip and the grasp are the left detection's
     assert inner.sum() > len(res.left.keypoints)
     assert np.max(_polyline_distance(samples[inner], np.asarray(tr["centreline_left"], float))) < 1.0
+
+
+def test_depth_fit_skipped_at_large_disparity(scene_cache, params):
+    """Our scenes' hundreds of pixels of disparity: the default leaves IPdIC's key points as they are."""
+    scene = scene_cache.get("1x", 0)
+    tr = scene.truth
+    off = params.replace(reconstruction__depth_fit=False)
+    a = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right, calib=scene.calib)
+    b = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], off, right=scene.right, calib=scene.calib)
+    np.testing.assert_array_equal(a.keypoints_right, b.keypoints_right)
+    assert a.length == b.length
