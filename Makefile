@@ -38,7 +38,7 @@ docs: setup
 	$(PY) scripts/gen_param_docs.py
 
 demo: setup
-	$(PY) -m suture_perception.demo --out demo_out
+	$(PY) -m suture_perception.tools.demo --out demo_out
 
 bench: setup
 	$(PY) benchmarks/bench_left.py --count 20

@@ -22,7 +22,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "benchmarks"]),
-    package_data={PACKAGE: ["console_page.html"]},
+    package_data={PACKAGE: ["tools/console_page.html"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -38,9 +38,9 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "suture-perception = suture_perception.cli:main",
-            "suture_perception_node = suture_perception.node:main",
-            "suture_perception_console = suture_perception.console:main",
+            "suture-perception = suture_perception.tools.cli:main",
+            "suture_perception_node = suture_perception.ros.node:main",
+            "suture_perception_console = suture_perception.ros.console:main",
         ],
     },
 )

@@ -54,7 +54,7 @@ STAGES = ("binarize_s", "contour_s", "ccic_s", "keypoints_s", "setup_s", "right_
 def run_cli(scene_dir: Path, truth: dict, cores: str | None) -> dict:
     """One CLI process on a saved scene -> {"ok", "timing", "wall_s", "error"}."""
     tip, grasp = truth["clicks"]["tip"], truth["clicks"]["grasp"]
-    cmd = [sys.executable, "-m", "suture_perception.cli", "detect",
+    cmd = [sys.executable, "-m", "suture_perception.tools.cli", "detect",
            "--left", str(scene_dir / "left.png"), "--right", str(scene_dir / "right.png"),
            "--left-info", str(scene_dir / "left.yaml"), "--right-info", str(scene_dir / "right.yaml"),
            "--tip", f"{tip[0]:.3f},{tip[1]:.3f}", "--grasp", f"{grasp[0]:.3f},{grasp[1]:.3f}"]

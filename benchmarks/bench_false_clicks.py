@@ -46,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench_robustness import DEGRADATIONS  # noqa: E402
 from bench_stereo import get_scene  # noqa: E402
-from suture_perception.detect import detect  # noqa: E402
+from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 

@@ -56,7 +56,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from suture_perception.detect import detect  # noqa: E402
+from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 
@@ -239,7 +239,7 @@ def _line(name: str, rs: list[dict]) -> str:
 
 
 def _write_failure(folder: Path, name: str, seed: int, image, truth, row) -> None:
-    from suture_perception.overlay import left_overlay
+    from suture_perception.tools.overlay import left_overlay
 
     folder.mkdir(parents=True, exist_ok=True)
     clicks = truth["clicks"]

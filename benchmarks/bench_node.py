@@ -47,7 +47,7 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from suture_perception import ros_env  # noqa: E402
+from suture_perception.ros import ros_env  # noqa: E402
 
 
 def rss_mib(pid: int) -> float:
@@ -81,7 +81,7 @@ def main() -> int:
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
 
-    from suture_perception.ros_conversions import model_to_camera_info, ns_to_stamp, numpy_to_image, stamp_to_ns
+    from suture_perception.ros.conversions import model_to_camera_info, ns_to_stamp, numpy_to_image, stamp_to_ns
     from suture_perception.synth import generate_sequence
 
     print(f"rendering {args.distinct} frames of a moving thread ({args.scenario}, seed {args.seed}) ...",
@@ -96,7 +96,7 @@ def main() -> int:
     h, w = scenes[0].left.shape[:2]
 
     log = open("/tmp/bench_node.log", "w")
-    proc = subprocess.Popen([sys.executable, "-m", "suture_perception.node", "--ros-args",
+    proc = subprocess.Popen([sys.executable, "-m", "suture_perception.ros.node", "--ros-args",
                              "-p", "node.tracking:=true", "-p", "node.diagnostics_period:=0.5"],
                             env=env, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
     ctx = rclpy.Context()

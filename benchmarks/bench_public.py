@@ -71,9 +71,9 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from suture_perception.calibration import StereoCalibration  # noqa: E402
-from suture_perception.detect import detect  # noqa: E402
-from suture_perception.detect_cli import read_image  # noqa: E402
+from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
+from suture_perception.pipeline.detect import detect  # noqa: E402
+from suture_perception.tools.detect_cli import read_image  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.synth import designated_grasp  # noqa: E402

@@ -36,7 +36,7 @@ from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from suture_perception.params import load_params
-from suture_perception.reconstruction import reconstruct
+from suture_perception.stereo.reconstruction import reconstruct
 from suture_perception.synth import SCENARIOS, generate_scene
 
 DEFAULT_SCENARIOS = ["1x", "2x", "tilted", "cloth_40", "circle_132", "heart_132", "crossing"]

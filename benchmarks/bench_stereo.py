@@ -62,7 +62,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from suture_perception.detect import detect  # noqa: E402
+from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 
@@ -105,7 +105,7 @@ def evaluate(scene, params) -> dict:
     """One detect run -> metrics (NaN where it failed)."""
     tr = scene.truth
     out = failed()
-    from suture_perception.ipdic import stereo_geometry
+    from suture_perception.stereo.rig_geometry import stereo_geometry
 
     # V^C is built once per calibration (offline in the paper; at start-up in the node): keep it
     # out of the per-frame timing, report it separately

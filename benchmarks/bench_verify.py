@@ -53,11 +53,11 @@ from bench_clicks import near_clicks  # noqa: E402
 from bench_false_clicks import off_thread_clicks  # noqa: E402
 from bench_robustness import DEGRADATIONS  # noqa: E402
 from bench_stereo import get_scene, reference_ms  # noqa: E402
-from suture_perception.detect import detect  # noqa: E402
+from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.synth import SCENARIOS, grasp_truth  # noqa: E402
-from suture_perception.verify import VerifyConfig, judge  # noqa: E402
+from suture_perception.stereo.verify import VerifyConfig, judge  # noqa: E402
 
 WRONG_MM, CORRECT_MM, CORRECT_LENGTH = 2.0, 1.0, 0.03
 THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)

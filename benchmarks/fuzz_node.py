@@ -62,7 +62,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from suture_perception import ros_env  # noqa: E402
+from suture_perception.ros import ros_env  # noqa: E402
 
 FRAME = "left_camera_optical_frame"
 MAX_IMAGE_BYTES = 1 << 18  # hostile images of other sizes stay small: the flood is bounded
@@ -216,7 +216,7 @@ class NodeProcess:
         threading.Thread(target=self._sample, daemon=True).start()
 
     def start(self) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.node", "--ros-args",
+        self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.ros.node", "--ros-args",
                                       "-p", "node.diagnostics_period:=0.5"],
                                      env=self.env, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
 
@@ -296,7 +296,7 @@ class Client:
             self.executor.spin_once(timeout_sec=0.05)
 
     def _keep(self, store: dict, msg) -> None:
-        from suture_perception.ros_conversions import stamp_to_ns
+        from suture_perception.ros.conversions import stamp_to_ns
 
         with self._lock:
             store[stamp_to_ns(msg.header.stamp)] = msg
@@ -344,7 +344,7 @@ class ValidScene:
     variant (baseline x (1 + 1e-4 k)), a new calibration for the node each time."""
 
     def __init__(self, scene):
-        from suture_perception.ros_conversions import model_to_camera_info, numpy_to_image
+        from suture_perception.ros.conversions import model_to_camera_info, numpy_to_image
 
         self.scene = scene
         self.left = numpy_to_image(scene.left, FRAME)
@@ -363,7 +363,7 @@ class ValidScene:
         return self.infos[0], right
 
     def publish(self, client: Client, stamp_ns: int, infos=None) -> None:
-        from suture_perception.ros_conversions import ns_to_stamp
+        from suture_perception.ros.conversions import ns_to_stamp
 
         infos = infos or self.infos
         for m in (self.left, self.right, *infos):
@@ -374,7 +374,7 @@ class ValidScene:
     def click(self, client: Client, stamp_ns: int) -> None:
         from geometry_msgs.msg import PointStamped
 
-        from suture_perception.ros_conversions import ns_to_stamp
+        from suture_perception.ros.conversions import ns_to_stamp
 
         for name in ("tip", "grasp"):
             msg = PointStamped()

@@ -2,7 +2,7 @@
 <!--
   suture_perception: Fast DDS 3.x profile for one machine.
 
-  Selected by suture_perception.ros_env (FASTDDS_DEFAULT_PROFILES_FILE) together with
+  Selected by suture_perception.ros.ros_env (FASTDDS_DEFAULT_PROFILES_FILE) together with
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. The participant profile is the default one, so
   every rmw_fastrtps_cpp participant of the process starts from it. Fast DDS's builtin
   transports are off; two user transports replace them, in this order:
@@ -16,7 +16,7 @@
      with the "any" address, no multicast); this transport serves them, binds every
      listening socket to 127.0.0.1 and carries discovery (PDP/EDP) between processes.
 
-  Known limit of rmw_fastrtps_cpp 9.3.3 (see ros_env.py): under LOCALHOST the rmw also
+  Known limit of rmw_fastrtps_cpp 9.3.3 (see ros/ros_env.py): under LOCALHOST the rmw also
   appends its own default SHM (512 KiB) and unrestricted UDPv4 transports after these.
   Their listening sockets lose to ours (the ports are already bound to 127.0.0.1), but
   the extra UDPv4 transport still opens two send-only sockets (0.0.0.0:ephemeral and one

@@ -47,8 +47,11 @@ import cv2  # noqa: E402
 def _detect():
     try:
         from suture_perception.pipeline.detect import detect
-    except ImportError:  # the flat layout before the subpackages
-        from suture_perception.detect import detect
+    except ModuleNotFoundError as exc:  # the flat layout before the subpackages
+        if exc.name not in ("suture_perception.pipeline", "suture_perception.pipeline.detect"):
+            raise
+        import importlib
+        detect = importlib.import_module("suture_perception.detect").detect
     return detect
 
 

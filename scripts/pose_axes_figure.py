@@ -32,7 +32,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from suture_perception.reconstruction import POSE_Z_AXES, orientations  # noqa: E402
+from suture_perception.stereo.reconstruction import POSE_Z_AXES, orientations  # noqa: E402
 
 AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")  # x, y, z as RViz draws them
 

@@ -14,10 +14,11 @@
 
 """Suture thread detection and 3D reconstruction (CCIC + IPdIC) for ROS 2.
 
-Pure core modules (numpy + OpenCV only): ``params``, ``calibration``, ``binarize``,
-``contour``, ``ccic``, ``keypoints``, ``virtual_points``, ``ipdic``, ``reconstruction``,
-``baseline``, ``detect``. Adapters: ``ros_conversions``, ``sync``, ``node``, ``cli``,
-``bag``, ``synth``, ``overlay``, ``ros_env``.
+Pure core (numpy + OpenCV only): ``params``, ``errors``, ``yaml_io`` and the subpackages ``geometry`` (polylines,
+cameras, calibration), ``left`` (binarize, contour, CCIC, key points), ``stereo`` (virtual points, IPdIC,
+baseline, reconstruction, verify) and ``pipeline`` (``detect``, the single entry point). Adapters: ``ros`` (node,
+console node, conversions, sync, bags, DDS environment), ``tools`` (CLI, overlay, demo, console web server) and
+``synth`` (synthetic scenes).
 """
 
 __version__ = "0.1.0"

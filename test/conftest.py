@@ -111,6 +111,6 @@ def scene_cache() -> SceneCache:
 @pytest.fixture(scope="session", autouse=True)
 def shm_cleanup():
     yield
-    from suture_perception import ros_env
+    from suture_perception.ros import ros_env
 
     ros_env.remove_stale_shm()

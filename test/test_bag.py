@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""rosbag2 writing (mcap, sqlite3), reading, and replay through DDS (suture_perception.bag)."""
+"""rosbag2 writing (mcap, sqlite3), reading, and replay through DDS (suture_perception.ros.bag)."""
 from __future__ import annotations
 
 import signal
@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from suture_perception import ros_env
-from suture_perception.bag import (Click, StereoFrame, bag_info, read_bag, replay, write_stereo_bag)
-from suture_perception.calibration import CameraModel
+from suture_perception.ros import ros_env
+from suture_perception.ros.bag import Click, StereoFrame, bag_info, read_bag, replay, write_stereo_bag
+from suture_perception.geometry.camera import CameraModel
 from suture_perception.errors import InputError
 from spinning import drain, spin_until
 from waiting import DEADLINE_S
@@ -204,7 +204,7 @@ def test_replay_through_dds_complete_and_in_order(bags):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
-    from suture_perception.bag import _message_class
+    from suture_perception.ros.bag import _message_class
 
     expected: dict[str, list[bytes]] = {}
     for topic, _, _, raw in read_bag(bags["sqlite3"]):  # the same content as the mcap bag

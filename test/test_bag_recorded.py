@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from suture_perception import ros_env
-from suture_perception.bag import _Clock, replay
+from suture_perception.ros import ros_env
+from suture_perception.ros.bag import _Clock, replay
 from suture_perception.errors import InputError
 
 ENV = ros_env.apply()

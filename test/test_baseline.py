@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from suture_perception.baseline import ThreadOutline, distort
-from suture_perception.detect import detect
+from suture_perception.geometry.outline import ThreadOutline
+from suture_perception.pipeline.detect import detect
 from suture_perception.params import load_params
 
 
@@ -75,7 +75,7 @@ def test_crossings_with_a_hole_do_not_span_it():
 
 
 def test_distort_inverts_undistort():
-    from suture_perception.calibration import CameraModel
+    from suture_perception.geometry.camera import CameraModel, distort
 
     cam = CameraModel(1536, 1024, np.array([[2200.0, 0, 770], [0, 2210.0, 515], [0, 0, 1]]),
                       np.array([-0.06, 0.05, 3e-4, -2e-4, -0.01]), "plumb_bob")

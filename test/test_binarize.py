@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 
 from left_scene import arc, centreline_distance, render
-from suture_perception import binarize as binarize_module
-from suture_perception import detect as detect_module
-from suture_perception.binarize import (band_hysteresis, binarize, choose_channel, clean_mask, darkness, darkness_image,
-                                        gray_channel,
-                                        noise_contrast, remove_black_level, threshold_level, well_composed)
-from suture_perception.detect import detect
+from suture_perception.left import binarize as binarize_module
+from suture_perception.pipeline import detect as detect_module
+from suture_perception.left.binarize import (band_hysteresis, binarize, choose_channel, clean_mask, darkness,
+                                             darkness_image, gray_channel, noise_contrast, remove_black_level,
+                                             threshold_level, well_composed)
+from suture_perception.pipeline.detect import detect
 from suture_perception.errors import NotFoundError
 from suture_perception.params import load_params
 
@@ -260,7 +260,7 @@ def test_band_mask_width_and_mid_line_match_the_thread(params):
 def test_band_of_an_even_cornered_view_is_the_whole_image_band(params):
     # binarize = band_mask(band_extent); on a view (crop) whose corner is on even pixels the
     # half-resolution blocks are those of the whole image, so a band inside it is the same
-    from suture_perception.binarize import band_extent, band_mask
+    from suture_perception.left.binarize import band_extent, band_mask
     curve = arc()
     img = render(curve, width=4.0, seed=5)
     tip, grasp = curve[0] + [25, -20], curve[1200] + [0, 30]
@@ -275,7 +275,7 @@ def test_band_of_an_even_cornered_view_is_the_whole_image_band(params):
 
 
 def test_band_to_original_maps_pixel_centres():
-    from suture_perception.binarize import Band
+    from suture_perception.left.binarize import Band
     b = Band(mask=np.zeros((20, 20), np.uint8), darkness=np.zeros((10, 10), np.float32), x0=100, y0=50,
              scale=2, threshold=0.3)
     np.testing.assert_allclose(b.to_original([[0, 0], [1, 1], [19, 3]]), [[99.75, 49.75], [100.25, 50.25],
@@ -321,7 +321,7 @@ def test_blank_image_has_no_thread(params):
 
 
 def test_band_of_a_box_inside_a_dark_piece_uses_labels(params):
-    from suture_perception.binarize import select_band
+    from suture_perception.left.binarize import select_band
     m = np.zeros((400, 400), np.uint8)                   # sparse (1 %): outlines first
     m[10:50, 10:50] = 1                                  # a box inside the piece, away from its outline
     m[5, 395] = 1                                        # a speck elsewhere
@@ -333,7 +333,7 @@ def test_band_of_a_box_inside_a_dark_piece_uses_labels(params):
 
 def test_band_of_a_dense_mask_is_labelled_with_the_same_result(monkeypatch):
     """Clutter (a mask denser than ``_OUTLINE_DENSITY``) is labelled instead of outlined: same boxes."""
-    from suture_perception.binarize import select_band
+    from suture_perception.left.binarize import select_band
     rng = np.random.default_rng(3)
     m = (rng.random((300, 400)) < 0.04).astype(np.uint8)   # specks, 4 % of the mask
     m[150, 20:380] = 1                                       # a line through them

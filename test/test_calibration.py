@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of suture_perception.calibration (camera models, stereo geometry, file formats)."""
+"""Tests of suture_perception.geometry.calibration (camera models, stereo geometry, file formats)."""
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 import yaml
 
-from suture_perception.calibration import CameraModel, StereoCalibration
+from suture_perception.geometry.camera import CameraModel
+from suture_perception.geometry.calibration import StereoCalibration
 from suture_perception.errors import InputError
 
 K1 = np.array([[2400.0, 0.0, 770.0], [0.0, 2405.0, 515.0], [0.0, 0.0, 1.0]])
@@ -428,7 +429,7 @@ def test_derived_caches_are_bounded_and_free_what_they_drop():
     import gc
     import weakref
 
-    from suture_perception.calibration import CalibrationCache
+    from suture_perception.geometry.calibration import CalibrationCache
 
     cache = CalibrationCache(size=3)
     refs = []

@@ -20,8 +20,9 @@ import numpy as np
 import pytest
 
 from left_scene import arc, outline
-from suture_perception import ccic
-from suture_perception.contour import three_layer_contour, trace_contours
+from suture_perception.left import ccic
+from suture_perception.geometry import polyline
+from suture_perception.left.contour import three_layer_contour, trace_contours
 from suture_perception.params import load_params
 
 
@@ -171,7 +172,7 @@ def test_centreline_tip_is_half_a_width_behind_the_contour_tip(width):
     t0 = curve[0] - curve[20]
     assert np.dot(axis, t0 / np.linalg.norm(t0)) > 0.99
     # the outline's arc length passed in (as ``Rings`` holds it) gives the same result, bit for bit
-    again = ccic.centreline_tip(ring, 10 ** 6, 0.5, 0.5, ccic.arc_length(ring))
+    again = ccic.centreline_tip(ring, 10 ** 6, 0.5, 0.5, polyline.arc_length(ring))
     for a, b in zip(again, ccic.centreline_tip(ring, 10 ** 6, 0.5, 0.5)):
         np.testing.assert_array_equal(a, b)
 

@@ -72,13 +72,13 @@ def test_colcon_build_install_tree(tmp_path):
         assert os.access(install / script, os.X_OK), f"{script} is not executable"
 
     site = install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
-    probe = _in_install(install, f"'{sys.executable}' -c 'import {PKG}, {PKG}.ros_env as r; "
+    probe = _in_install(install, f"'{sys.executable}' -c 'import {PKG}, {PKG}.ros.ros_env as r; "
                                  f"print({PKG}.__file__); print(r.local_dds_env()[\"FASTDDS_DEFAULT_PROFILES_FILE\"])'")
     assert probe.returncode == 0, probe.stderr[-2000:]
     module_file, profile = probe.stdout.split()
     assert Path(module_file).is_relative_to(site), f"imported from {module_file}, not the install"
     assert Path(profile) == install / "share" / PKG / "config" / "fastdds_shm.xml"
-    assert (site / PKG / "console_page.html").is_file()  # the console's page (package_data)
+    assert (site / PKG / "tools" / "console_page.html").is_file()  # the console's page (package_data)
 
     help_run = _in_install(install, f"'{install}/lib/{PKG}/suture-perception' --help")
     assert help_run.returncode == 0, help_run.stderr[-2000:]

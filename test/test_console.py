@@ -27,14 +27,14 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception import console_http
-from suture_perception.console_core import (ClickRole, ClickSequencer, FrameMeta, FrameStore, Layout, NodeState,
-                                            PageClick, encode_jpeg, is_node_status, node_status, page_to_pixels,
-                                            parse_page_click, parse_result, path_summary, stream_factor)
-from suture_perception.console_http import ConsoleModel, ConsoleServer
+from suture_perception.tools import console_http
+from suture_perception.tools.console_core import (ClickRole, ClickSequencer, FrameMeta, FrameStore, Layout, NodeState,
+                                                  PageClick, encode_jpeg, is_node_status, node_status, page_to_pixels,
+                                                  parse_page_click, parse_result, path_summary, stream_factor)
+from suture_perception.tools.console_http import ConsoleModel, ConsoleServer
 from suture_perception.errors import InputError
 from suture_perception.params import load_console_params
-from suture_perception.verify import status_document
+from suture_perception.stereo.verify import status_document
 
 W, H = 1536, 1024
 

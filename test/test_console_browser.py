@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 from console_rig import ConsoleRig, browser_missing, until
-from suture_perception.ros_conversions import stamp_to_ns
+from suture_perception.ros.conversions import stamp_to_ns
 from suture_perception.synth import generate_scene, grasp_truth
 
 MISSING = browser_missing()

@@ -19,8 +19,8 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception.contour import (LUT_F1, LUT_F2, LUT_KEEP, layer1_local_scanning, local_patch_evaluator,
-                                       neighbour_codes, neighbour_count, three_layer_contour, trace_contours)
+from suture_perception.left.contour import (LUT_F1, LUT_F2, LUT_KEEP, layer1_local_scanning, local_patch_evaluator,
+                                            neighbour_codes, neighbour_count, three_layer_contour, trace_contours)
 
 
 def _check_criteria(c: np.ndarray) -> None:
@@ -121,7 +121,7 @@ def test_zigzag_is_straightened_and_spur_removed():
 @pytest.mark.parametrize("width", [2.0, 3.0, 6.0])
 def test_binarised_noisy_thread_outline_meets_criteria(width):
     from left_scene import arc, render
-    from suture_perception.binarize import binarize
+    from suture_perception.left.binarize import binarize
     from suture_perception.params import load_params
 
     curve = arc()

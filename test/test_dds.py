@@ -33,7 +33,7 @@ from typing import Callable
 
 import pytest
 
-from suture_perception import ros_env
+from suture_perception.ros import ros_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 from dds_measure import measure  # noqa: E402

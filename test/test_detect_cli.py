@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from left_scene import arc, render
-from suture_perception import cli
+from suture_perception.tools import cli
 
 
 @pytest.fixture(scope="module")

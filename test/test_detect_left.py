@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from left_scene import arc, centreline_distance, render
-from suture_perception.detect import DetectionResult, detect
+from suture_perception.pipeline.results import DetectionResult
+from suture_perception.pipeline.detect import detect
 from suture_perception.errors import InputError, NotFoundError
 from suture_perception.params import load_params
 from suture_perception.synth import grasp_truth
@@ -111,7 +112,7 @@ def test_texture_at_the_clicks_does_not_give_way_to_the_larger_roi(params):
     (``binarize.max_mask_share``); the retry RoI twice as large would dilute the patch's share
     under the limit and send its pieces on to the contour stages (a quarter of a second here,
     seconds on clutter), so the texture verdict of the first RoI stands."""
-    from suture_perception.binarize import TextureError, band_extent, darkness_image
+    from suture_perception.left.binarize import TextureError, band_extent, darkness_image
     img = np.full((800, 1200, 3), 200, np.uint8)
     patch = img[300:520, 400:620]
     patch[::5, :] = 60

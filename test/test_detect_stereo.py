@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception import cli
-from suture_perception.detect import detect
+from suture_perception.tools import cli
+from suture_perception.pipeline.detect import detect
 from suture_perception.errors import InputError, NotFoundError
 from suture_perception.params import load_params
 
@@ -77,7 +77,7 @@ def test_detect_stereo_on_a_vertical_rig(scene_cache, params, tmp_path):
     """The scene's pair turned a quarter turn (the right camera below the left; both images, the
     intrinsics, the tangential distortion and the extrinsics rotated with it), through ROS YAML
     files, whose rectified translation is then along y: the same length."""
-    from suture_perception.calibration import StereoCalibration
+    from suture_perception.geometry.calibration import StereoCalibration
     from suture_perception.synth import grasp_truth
     scene = scene_cache.get("1x", 1)
     c, tr = scene.calib, scene.truth
@@ -165,7 +165,7 @@ def test_cli_stereo_with_camera_info_files(scene_dir, capsys):
 def test_cli_stereo_with_opencv_sample_files(scene_dir, tmp_path, capsys):
     """The layout of OpenCV's stereo_calib sample: intrinsics.yml (M1, D1, M2, D2) and extrinsics.yml
     (R, T, ...), no image size (taken from the images): the same result as the one-file rig."""
-    from suture_perception.calibration import StereoCalibration
+    from suture_perception.geometry.calibration import StereoCalibration
 
     d, truth = scene_dir
     rig = StereoCalibration.from_opencv_yaml(d / "rig.yaml")
@@ -231,7 +231,7 @@ def test_thread_along_the_epipolar_lines(scene_cache, params):
     30 px off and the 3D curve up to 12 mm."""
     from scipy.spatial import cKDTree
 
-    from suture_perception.ipdic import crossing_angles
+    from suture_perception.stereo.depth_fill import crossing_angles
     from suture_perception.synth import grasp_truth
 
     scene = scene_cache.get("tilted", 6)
@@ -261,7 +261,7 @@ def test_right_mask_broken_by_a_fade_is_searched_again(params):
 
     from test_ipdic import _background, _draw, _rig, _thread
 
-    from suture_perception.ccic import closed_length
+    from suture_perception.geometry.polyline import closed_length
 
     calib = _rig()
     X = _thread("curved")

@@ -23,7 +23,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from suture_perception import ros_env
+from suture_perception.ros import ros_env
 
 REPO = Path(__file__).resolve().parent.parent
 

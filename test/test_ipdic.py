@@ -21,15 +21,9 @@ import numpy as np
 import pytest
 
 from suture_perception.errors import InputError, NotFoundError
-from suture_perception.ipdic import (
-    _affine_exact,
-    _affine_points,
-    affine_from_pairs,
-    apply_affine,
-    crossing_angles,
-    max_virtual_triangle,
-    triangle_shape,
-)
+from suture_perception.stereo.affine import (_affine_exact, _affine_points, affine_from_pairs, apply_affine,
+                                             max_virtual_triangle, triangle_shape)
+from suture_perception.stereo.depth_fill import crossing_angles
 
 
 def _affine_camera(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -165,9 +159,9 @@ def test_max_virtual_triangle_all_collinear_raises():
 
 from scipy.spatial import cKDTree  # noqa: E402
 
-from suture_perception import ipdic  # noqa: E402
-from suture_perception.calibration import StereoCalibration  # noqa: E402
-from suture_perception.detect import detect_left  # noqa: E402
+from suture_perception.stereo import far_end, ipdic, rig_geometry, right_tip  # noqa: E402
+from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
+from suture_perception.pipeline.left_pass import detect_left  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 
 
@@ -233,7 +227,7 @@ def params():
 def test_iteration_matches_key_points(kind, params):
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene(kind)
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    thread = ipdic.find_right_tip(right_img, det, calib, params)
+    thread = right_tip.find_right_tip(right_img, det, calib, params)
     assert np.linalg.norm(thread.tip - uvr[0]) < 2.0
     errors = {}
     for variant, plane in (("paper", "virtual"), ("epipolar", "anchor")):
@@ -256,13 +250,13 @@ def test_right_tip_ignores_distractor_on_epipolar_line(params):
     """A second, differently shaped thread whose end lies on the tip's epipolar line."""
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    path = ipdic.epipolar_path(calib, det.tip, (0.1, 0.4))
+    path = right_tip.epipolar_path(calib, det.tip, (0.1, 0.4))
     # distractor end: on the epipolar curve, ~200 px from the true tip; it runs straight up-left
     far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
     s = np.linspace(0.0, 1.0, 600)[:, None]
     distractor = far + s * np.array([-260.0, -330.0])
     img = _draw(right_img, distractor)
-    thread = ipdic.find_right_tip(img, det, calib, params)
+    thread = right_tip.find_right_tip(img, det, calib, params)
     assert np.linalg.norm(thread.tip - uvr[0]) < 2.0
     # the distractor was a valid candidate (tip on the epipolar line) and lost on Eq. 9
     cors = {("true" if np.linalg.norm(t - uvr[0]) < 5 else "distractor" if np.linalg.norm(t - far) < 8 else "other"): c
@@ -271,10 +265,10 @@ def test_right_tip_ignores_distractor_on_epipolar_line(params):
     assert cors["true"] > 0.99 and cors["distractor"] < cors["true"] - 0.05
     # with the true thread erased the distractor is found but correlates badly: rejected at 0.9
     only = _draw(_background(1), distractor)
-    alone = ipdic.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=-1.0))
+    alone = right_tip.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=-1.0))
     assert np.linalg.norm(alone.tip - far) < 8 and alone.correlation < 0.9
     with pytest.raises(NotFoundError):
-        ipdic.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=0.9))
+        right_tip.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=0.9))
 
 
 def test_right_tip_searches_at_most_max_windows(params):
@@ -282,15 +276,15 @@ def test_right_tip_searches_at_most_max_windows(params):
     ``ipdic.max_windows`` along it are searched."""
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    path = ipdic.epipolar_path(calib, det.tip, (0.1, 0.4))
+    path = right_tip.epipolar_path(calib, det.tip, (0.1, 0.4))
     far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
     img = _draw(right_img, far + np.linspace(0.0, 1.0, 600)[:, None] * np.array([-260.0, -330.0]))
-    full = ipdic.find_right_tip(img, det, calib, params)
+    full = right_tip.find_right_tip(img, det, calib, params)
     assert np.linalg.norm(full.tip - uvr[0]) < 2.0
     # the windows in order along the curve: the distractor's tip comes before the true tip
     k = int(np.argmin([np.linalg.norm(np.asarray(c) - uvr[0]) for c in full.windows]))
     assert k >= 1 and np.linalg.norm(np.asarray(full.windows[k - 1]) - far) < 10
-    cut = ipdic.find_right_tip(img, det, calib, params.replace(ipdic__max_windows=k, ipdic__min_correlation=-1.0))
+    cut = right_tip.find_right_tip(img, det, calib, params.replace(ipdic__max_windows=k, ipdic__min_correlation=-1.0))
     assert cut.windows == full.windows[:k]
     assert np.linalg.norm(cut.tip - far) < 8 and len(cut.scores) < len(full.scores)
 
@@ -298,22 +292,22 @@ def test_right_tip_searches_at_most_max_windows(params):
 def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
     """Every sliding window is binarised on one crop of the right image (even corner, the left band
     shifted to each window plus a margin): the bands are those of the whole image."""
-    from suture_perception.binarize import ImageDarkness, binarize
+    from suture_perception.left.binarize import ImageDarkness, binarize
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    path = ipdic.epipolar_path(calib, det.tip, (0.1, 0.4))
+    path = right_tip.epipolar_path(calib, det.tip, (0.1, 0.4))
     far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
     img = _draw(right_img, far + np.linspace(0.0, 1.0, 600)[:, None] * np.array([-260.0, -330.0]))
     source = ImageDarkness(img, params)
     window = int(params.ipdic.search_window_px)
-    centres = ipdic._window_centres(path, source, float(det.band.threshold), params.ipdic.tip_epipolar_px,
-                                    params.ipdic.search_step_px)
-    box = ipdic._search_crop(centres, det, window, source.shape)
+    centres = right_tip._window_centres(path, source, float(det.band.threshold), params.ipdic.tip_epipolar_px,
+                                        params.ipdic.search_step_px)
+    box = right_tip._search_crop(centres, det, window, source.shape)
     assert len(centres) >= 2 and box[0] % 2 == 0 and box[1] % 2 == 0
     assert (box[2] - box[0]) * (box[3] - box[1]) < 0.5 * img.shape[0] * img.shape[1]
     crop = source.view(box)
     for c in centres:
-        band = ipdic._window_band(source, crop, params, c, window)
+        band = right_tip._window_band(source, crop, params, c, window)
         whole = binarize(img, params, c, None, roi_size=window)
         assert band.box == whole.box and band.threshold == whole.threshold
         np.testing.assert_array_equal(band.mask, whole.mask)
@@ -323,25 +317,25 @@ def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
 def test_contour_signature_and_pearson():
     t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
     ring = np.column_stack([100 + 40 * np.cos(t), 50 + 10 * np.sin(t)])  # tip = ring[0], the (140, 50) end
-    sig = ipdic.contour_signature(ring, 60.0, 16)
+    sig = right_tip.contour_signature(ring, 60.0, 16)
     assert sig.shape == (33, 2)
     np.testing.assert_allclose(sig[16], ring[0])
     # Eq. 9 is invariant to the disparity shift and a small scale change...
-    assert ipdic.pearson(sig, ipdic.contour_signature(ring * 1.02 + 300, 61.2, 16)) > 0.999
+    assert right_tip.pearson(sig, right_tip.contour_signature(ring * 1.02 + 300, 61.2, 16)) > 0.999
     # ...and to the traversal direction (both contours are oriented by their signed area)
     reversed_ring = np.roll(ring[::-1], 1, axis=0)
-    np.testing.assert_allclose(ipdic.contour_signature(reversed_ring, 60.0, 16), sig, atol=1e-9)
+    np.testing.assert_allclose(right_tip.contour_signature(reversed_ring, 60.0, 16), sig, atol=1e-9)
     # but not to rotation: the same contour turned by 90 degrees about its tip has zero correlation
     rot = np.array([[0.0, -1.0], [1.0, 0.0]])
     turned = (ring - ring[0]) @ rot.T + ring[0]
-    assert abs(ipdic.pearson(sig, ipdic.contour_signature(turned, 60.0, 16))) < 1e-6
+    assert abs(right_tip.pearson(sig, right_tip.contour_signature(turned, 60.0, 16))) < 1e-6
 
 
 def test_stereo_geometry_undistorted_pixels_of_the_virtual_points(params):
     # the closed-form pinhole pixels equal the undistorted original pixels; the right ones, which only
     # ``triangle_plane: virtual`` uses, are made on first use
     calib = _rig()
-    geometry = ipdic.StereoGeometry.build(calib, params.ipdic)
+    geometry = rig_geometry.StereoGeometry.build(calib, params.ipdic)
     vp = geometry.vp
     np.testing.assert_allclose(geometry.vp_left_u, calib.left.undistort(vp.left), atol=1e-6)
     assert "vp_right_u" not in vars(geometry)
@@ -355,40 +349,40 @@ def test_stereo_geometry_around_the_key_points_matches_like_the_full_one(params)
     # neighbours could lie outside that part (near the image border here), the full set is built
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    full = ipdic.StereoGeometry.build(calib, params.ipdic)
-    thread = ipdic.find_right_tip(right_img, det, calib, params, full)
+    full = rig_geometry.StereoGeometry.build(calib, params.ipdic)
+    thread = right_tip.find_right_tip(right_img, det, calib, params, full)
     want = ipdic.match_ipdic(calib, det.keypoints, thread, params, full)
 
     fresh = _rig  # the same calibration as a new object: nothing cached for it yet
     new = fresh()
-    part = ipdic.stereo_geometry(new, params.ipdic, det.keypoints)
+    part = rig_geometry.stereo_geometry(new, params.ipdic, det.keypoints)
     assert part.vp.box is not None and len(part.vp) < len(full.vp) / 4
     got = ipdic.match_ipdic(new, det.keypoints, thread, params, part)
     np.testing.assert_array_equal(got.keypoints, want.keypoints)
     np.testing.assert_array_equal(got.predicted, want.predicted)
     assert got.steps == want.steps
-    assert ipdic.stereo_geometry(new, params.ipdic, det.keypoints) is part  # served again through the guard
+    assert rig_geometry.stereo_geometry(new, params.ipdic, det.keypoints) is part  # served again through the guard
     # a call without key points (the node, while idle) builds the full set, used from then on
-    whole = ipdic.stereo_geometry(new, params.ipdic)
+    whole = rig_geometry.stereo_geometry(new, params.ipdic)
     assert whole.vp.box is None and len(whole.vp) == len(full.vp)
-    assert ipdic.stereo_geometry(new, params.ipdic, det.keypoints) is whole
+    assert rig_geometry.stereo_geometry(new, params.ipdic, det.keypoints) is whole
     # a part too tight around the key points fails the guard...
     lo, hi = det.keypoints.min(axis=0), det.keypoints.max(axis=0)
-    tight = ipdic.StereoGeometry.build(calib, params.ipdic, (*(lo - 2.0), *(hi + 2.0)))
+    tight = rig_geometry.StereoGeometry.build(calib, params.ipdic, (*(lo - 2.0), *(hi + 2.0)))
     assert not tight.vp.covers(det.keypoints, params.ipdic.triangle_k)
     # ...as does a key point near the right border (few virtual points there): the full set is used
     w, h = calib.left.size
     near_border = np.vstack([det.keypoints, [w - 3.0, h / 2.0]])
-    assert not ipdic.StereoGeometry.build(calib, params.ipdic, (*(near_border.min(axis=0) - 40.0),
-                                          *(near_border.max(axis=0) + 40.0))).vp.covers(near_border, 12)
+    box = (*(near_border.min(axis=0) - 40.0), *(near_border.max(axis=0) + 40.0))
+    assert not rig_geometry.StereoGeometry.build(calib, params.ipdic, box).vp.covers(near_border, 12)
     new = fresh()
-    fallback = ipdic.stereo_geometry(new, params.ipdic, near_border)
-    assert fallback.vp.box is None and ipdic.stereo_geometry(new, params.ipdic) is fallback
+    fallback = rig_geometry.stereo_geometry(new, params.ipdic, near_border)
+    assert fallback.vp.box is None and rig_geometry.stereo_geometry(new, params.ipdic) is fallback
     got = ipdic.match_ipdic(new, det.keypoints, thread, params, fallback)
     np.testing.assert_array_equal(got.keypoints, want.keypoints)
     # ``triangle_plane: virtual`` (3D neighbours) always takes the full set
     virtual = params.replace(ipdic__triangle_plane="virtual").ipdic
-    assert ipdic.stereo_geometry(fresh(), virtual, det.keypoints).vp.box is None
+    assert rig_geometry.stereo_geometry(fresh(), virtual, det.keypoints).vp.box is None
 
 
 def test_batched_affine_prediction_equals_the_affine_map():
@@ -405,7 +399,7 @@ def test_batched_iteration_equals_step_by_step(params):
     # though the epipolar variant evaluates later steps in batches from guessed anchors.
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    thread = ipdic.find_right_tip(right_img, det, calib, params)
+    thread = right_tip.find_right_tip(right_img, det, calib, params)
     p = params.replace(ipdic__interpolate_depth=False)
     full = ipdic.match_ipdic(calib, det.keypoints, thread, p)
     assert len(det.keypoints) >= 12 and full.steps.count("epipolar") >= 8
@@ -447,9 +441,9 @@ def test_far_end_window_equals_whole_outline(params, monkeypatch):
     tip_cap = cap(0, -1.0)[::-1]
     ring = np.vstack([tip_cap[9:], c + r * nrm, cap(-1, 1.0), (c - r * nrm)[::-1], tip_cap[:9]])
     scale = 2
-    windowed = ipdic.far_end(ring, scale, params)
-    monkeypatch.setattr(ipdic, "_END_WINDOW_PX", np.inf)  # whole outline
-    whole = ipdic.far_end(ring, scale, params)
+    windowed = far_end.far_end(ring, scale, params)
+    monkeypatch.setattr(far_end, "_END_WINDOW_PX", np.inf)  # whole outline
+    whole = far_end.far_end(ring, scale, params)
     assert np.array_equal(windowed, whole)
     assert np.linalg.norm(whole - c[-1]) < r
 
@@ -465,9 +459,9 @@ def test_geometry_cache_keeps_a_few_calibrations_and_frees_the_others(params):
     for i in range(8):
         calib = StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3),
                                                   [-0.03 - 0.001 * i, 0.0, 0.0], (320, 240))
-        assert ipdic.stereo_geometry(calib, params.ipdic).calib is calib
+        assert rig_geometry.stereo_geometry(calib, params.ipdic).calib is calib
         refs.append(weakref.ref(calib))
         del calib
     gc.collect()
     alive = sum(r() is not None for r in refs)
-    assert refs[-1]() is not None and alive <= ipdic._GEOMETRY_CACHE.size < len(refs)
+    assert refs[-1]() is not None and alive <= rig_geometry._GEOMETRY_CACHE.size < len(refs)

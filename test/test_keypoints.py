@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 
 from left_scene import arc, centreline_distance, loop, outline, render
-from suture_perception import keypoints as K
-from suture_perception.ccic import arc_length
+from suture_perception.left import centreline, gaps, grasp as grasp_mod, keypoints as K
+from suture_perception.geometry import rings as rings_mod
+from suture_perception.geometry.polyline import arc_length
 from suture_perception.errors import NotFoundError
 from suture_perception.params import load_params
 
@@ -43,8 +44,8 @@ def _normal_at(curve, i):
 
 def test_line_crossings_of_a_square():
     sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
-    rings = K.Rings([sq])
-    cs = sorted(K.line_crossings(rings, np.array([5.0, 5.0]), np.array([1.0, 0.0]), -20, 20), key=lambda c: c.t)
+    rings = rings_mod.Rings([sq])
+    cs = sorted(rings_mod.line_crossings(rings, np.array([5.0, 5.0]), np.array([1.0, 0.0]), -20, 20), key=lambda c: c.t)
     assert [round(c.t, 6) for c in cs] == [-5.0, 5.0]
     assert cs[1].index == pytest.approx(1.5)       # half way along the side from vertex 1 to 2
 
@@ -57,7 +58,7 @@ def test_out_of_edge_refinement_lands_on_the_centreline(params, shape, side):
     i = len(curve) // 2
     n, tan = _normal_at(curve, i)
     click = curve[i] + side * 35.0 * n + 4.0 * tan
-    g = K.out_of_edge_refinement(click, K.Rings([ring]), 4.0, params)
+    g = grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, params)
     assert centreline_distance(g.point, curve)[0] < 0.5
     assert abs(np.dot(g.normal, tan)) < 0.1        # the refinement line crosses the thread
     assert g.i2 is not None and abs(g.i1 - g.i2) > 100  # I_1 and I_2 on the two sides
@@ -71,12 +72,12 @@ def test_grasp_click_on_the_edge_takes_the_outline_normal(params):
     top = np.column_stack([np.arange(0.0, 201.0), np.zeros(201)])
     ring = np.vstack([top, top[::-1] + (0.0, 4.0)])          # a straight thread 4 px wide, 1 px vertices
     click = np.array([100.5, -0.2])
-    g = K.out_of_edge_refinement(click, K.Rings([ring]), 4.0, params)
+    g = grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, params)
     assert g.point[1] == pytest.approx(2.0, abs=1e-6) and 99.5 <= g.point[0] <= 101.0
     assert abs(g.normal[0]) < 1e-6                             # across the thread
     far = params.replace(ipdic__update_distance_px=0.1)        # Algorithm 3's own line: no opposite edge
     with pytest.raises(NotFoundError, match="opposite"):
-        K.out_of_edge_refinement(click, K.Rings([ring]), 4.0, far)
+        grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, far)
 
 
 @pytest.mark.parametrize("mode", ["paper", "tangent"])
@@ -84,11 +85,11 @@ def test_on_edge_refinement_lands_on_the_centreline(params, mode):
     p = params.replace(keypoints__on_edge_direction=mode)
     curve = arc()
     ring = outline(curve, 5.0)
-    rings = K.Rings([ring])
+    rings = rings_mod.Rings([ring])
     dists = []
     for i in range(60, len(ring) // 2 - 60, 50):
         last = curve[np.argmin(np.linalg.norm(curve - ring[i], axis=1)) - 50]   # a key point 25 px before
-        res = K.on_edge_refinement(rings, i, last, 5.0, p)
+        res = grasp_mod.on_edge_refinement(rings, i, last, 5.0, p)
         assert res is not None
         assert np.linalg.norm(res[2].point - ring[i]) < 6.0                   # the opposite edge
         dists.append(centreline_distance(res[0], curve)[0])
@@ -122,7 +123,7 @@ def test_stop_criteria_and_order(params):
 
 
 def test_self_crossing_thread_gives_two_key_point_sets(params):
-    from suture_perception.detect import detect
+    from suture_perception.pipeline.detect import detect
 
     curve = loop()
     img = render(curve, width=3.5, seed=4)
@@ -155,7 +156,7 @@ def _ordered_arcs(points, curve, tol=3.0):
 
 def test_key_points_follow_the_thread_through_its_loop(params):
     """Tip -> grasp key points go round the loop (not along the outline past it), in order."""
-    from suture_perception.detect import detect
+    from suture_perception.pipeline.detect import detect
 
     curve = loop()
     s = arc_length(curve)
@@ -180,10 +181,10 @@ def test_grasp_click_aimed_at_the_tip_has_no_foot(params):
     ring = outline(curve, 4.0)
     n, tan = _normal_at(curve, 400)
     beside_tip = curve[0] + 10.0 * tan + 30.0 * n   # nearest to the thread 10 px from its tip
-    g = K.out_of_edge_refinement(beside_tip, K.Rings([ring]), 4.0, params)
+    g = grasp_mod.out_of_edge_refinement(beside_tip, rings_mod.Rings([ring]), 4.0, params)
     assert not g.foot
     beside_middle = curve[400] + 30.0 * n
-    assert K.out_of_edge_refinement(beside_middle, K.Rings([ring]), 4.0, params).foot
+    assert grasp_mod.out_of_edge_refinement(beside_middle, rings_mod.Rings([ring]), 4.0, params).foot
 
 
 def _nearest_foot(click, ring, params):
@@ -212,12 +213,12 @@ def test_out_of_edge_foot_is_the_nearest_local_minimum_of_the_roi(params):
     t = np.linspace(0.0, 1.0, 1500)
     curve = np.stack([200 + 150 * np.cos(np.pi * t), 300 + 40 * np.sin(np.pi * t) + 60 * t], 1)
     ring = outline(curve, 4.0)
-    rings = K.Rings([ring])
+    rings = rings_mod.Rings([ring])
     rng = np.random.default_rng(3)
     cases = set()
     for click in np.array([330.0, 320.0]) + rng.uniform(-90.0, 90.0, (300, 2)):
         try:
-            g = K.out_of_edge_refinement(click, rings, 4.0, params)
+            g = grasp_mod.out_of_edge_refinement(click, rings, 4.0, params)
         except Exception:
             continue
         j, is_foot, nearest = _nearest_foot(click, ring, params)
@@ -227,7 +228,7 @@ def test_out_of_edge_foot_is_the_nearest_local_minimum_of_the_roi(params):
 
 
 def test_plan_keypoints_reuses_the_grasp_outlines_with_the_same_result(params):
-    from suture_perception import detect as D
+    from suture_perception.pipeline import detect as D
 
     curve = loop()
     img = render(curve, width=3.5, seed=4)
@@ -235,8 +236,8 @@ def test_plan_keypoints_reuses_the_grasp_outlines_with_the_same_result(params):
     n, _ = _normal_at(curve, g)
     left = D.detect(img, curve[0] + [20.0, -25.0], curve[g] + 30.0 * n, params).left
     closed, holes, click = left.contour, left.holes, curve[g] + 30.0 * n
-    rings = K.Rings([closed] + holes)
-    grasp = K.refine_grasp(rings, click, left.thread_width, params)
+    rings = rings_mod.Rings([closed] + holes)
+    grasp = grasp_mod.refine_grasp(rings, click, left.thread_width, params)
     assert grasp.rings is rings
     shared = K.plan_keypoints(closed, holes, left.tip, click, left.thread_width, params, grasp=grasp)
     own = K.plan_keypoints(closed, holes, left.tip, click, left.thread_width, params)
@@ -250,7 +251,7 @@ def test_trace_recaptures_the_thread_after_a_curving_crossing(params, scene_cach
     """Synthetic crossings whose strand leaves the crossing curving (the bridge drifts off beside
     it, the recapture section is off-centre): the tip -> grasp key points still follow the thread
     round its loop and through both passes of the crossing, in order, without a stretch skipped."""
-    from suture_perception.detect import detect
+    from suture_perception.pipeline.detect import detect
 
     tr = scene_cache.get("crossing", seed).truth
     curve = np.asarray(tr["centreline_left"], float)
@@ -277,8 +278,8 @@ def test_within_is_the_tree_query_mask():
     for pts in (ring, np.vstack([ring[:40], on_circle, ring[40:80]])):
         for r in (2.0, 5.0, 9.5):
             expect = np.isfinite(tree.query(pts, distance_upper_bound=r)[0])
-            np.testing.assert_array_equal(K._within(tree, pts, r), expect)
-    assert K._within(tree, np.zeros((0, 2)), 3.0).shape == (0,)
+            np.testing.assert_array_equal(centreline._within(tree, pts, r), expect)
+    assert centreline._within(tree, np.zeros((0, 2)), 3.0).shape == (0,)
 
 
 def test_rings_near_is_the_tree_ball_query():
@@ -288,7 +289,7 @@ def test_rings_near_is_the_tree_ball_query():
     from scipy.spatial import cKDTree
 
     rng = np.random.default_rng(5)
-    rings = K.Rings([outline(arc(), 4.0), loop()[::3]])
+    rings = rings_mod.Rings([outline(arc(), 4.0), loop()[::3]])
     tree = cKDTree(rings.points)
     centres = rings.points[::97] + rng.normal(0.0, 2.0, (len(rings.points[::97]), 2))
     on_circle = rings.points[11] + 5.0 * np.array([[0.6, 0.8], [-0.8, 0.6]])  # |d| = 5 exactly
@@ -300,7 +301,7 @@ def test_rings_near_is_the_tree_ball_query():
     # close together (a crop), spread out, many (runs; on the circle too)
     for cs in (on_circle, rings.points[200:230], centres, np.vstack([rings.points[::3], on_circle])):
         for r in (5.0, 9.5):
-            fresh = K.Rings(list(rings))
+            fresh = rings_mod.Rings(list(rings))
             idx, lens = fresh.near_many(cs, r)
             expect = [np.sort(q) for q in tree.query_ball_point(cs, r)]
             np.testing.assert_array_equal(lens, [len(q) for q in expect])
@@ -312,7 +313,7 @@ def test_past_centres_loop_test_is_the_distance_to_every_held_centre():
     holds more centres, steps back and rewrites the later ones."""
     rng = np.random.default_rng(5)
     pts = [tuple(p) for p in np.cumsum(rng.normal(0.0, 2.0, (300, 2)), axis=0) + 50.0]
-    past = K._PastCentres(pts, 8.0)
+    past = centreline._PastCentres(pts, 8.0)
     n = 0
     for _ in range(600):
         n = int(np.clip(n + rng.integers(-2, 4), 0, len(pts) - 1))
@@ -330,13 +331,13 @@ def test_tracer_sections_are_the_nearest_line_crossings():
     either side within reach, as ``line_crossings`` finds them."""
     rng = np.random.default_rng(7)
     ring = outline(arc(), 4.0)
-    rings = K.Rings([ring])
-    sections = K._Sections(rings, 30.0)
+    rings = rings_mod.Rings([ring])
+    sections = centreline._Sections(rings, 30.0)
     for q in ring[::37] + rng.normal(0.0, 3.0, (len(ring[::37]), 2)):
         ang = rng.uniform(0, 2 * np.pi)
         n = np.array([np.cos(ang), np.sin(ang)])
         neg, pos = sections(float(q[0]), float(q[1]), float(n[0]), float(n[1]), 8.0)
-        ts = np.array([c.t for c in K.line_crossings(rings, q, n, -8.0, 8.0)])
+        ts = np.array([c.t for c in rings_mod.line_crossings(rings, q, n, -8.0, 8.0)])
         want_neg, want_pos = ts[ts < 0].max(initial=-np.inf), ts[ts > 0].min(initial=np.inf)
         assert (neg is None) == np.isinf(want_neg) and (pos is None) == np.isinf(want_pos)
         assert neg is None or neg == pytest.approx(want_neg, abs=1e-9)
@@ -362,8 +363,8 @@ def test_tracer_sections_equal_the_elementwise_evaluation():
     (a distance exactly zero) and along an outline edge, and after the disc moves ahead."""
     rng = np.random.default_rng(3)
     ring = np.round(outline(arc(), 4.0) * 2.0) / 2.0  # half-pixel vertices, like upsampled contours
-    rings = K.Rings([ring])
-    sections = K._Sections(rings, 30.0)
+    rings = rings_mod.Rings([ring])
+    sections = centreline._Sections(rings, 30.0)
     for i in range(0, len(ring), 23):
         edge = ring[(i + 1) % len(ring)] - ring[i]
         for n in (edge[::-1] * (1.0, -1.0), edge, rng.normal(size=2), np.array([0.0, 1.0])):
@@ -374,13 +375,13 @@ def test_tracer_sections_equal_the_elementwise_evaluation():
 
 
 def _band_of(mask):
-    from suture_perception.binarize import Band
+    from suture_perception.left.binarize import Band
 
     return Band(mask=mask, darkness=mask.astype(np.float32), x0=0, y0=0, scale=1, threshold=0.5)
 
 
 def _outlines(mask):
-    from suture_perception.contour import three_layer_contour, trace_contours
+    from suture_perception.left.contour import three_layer_contour, trace_contours
 
     return [c.astype(float) for c in trace_contours(three_layer_contour(mask, 50))]
 
@@ -403,7 +404,7 @@ def test_bridge_gaps_joins_a_thread_broken_by_a_short_gap(params, gap):
     band = _band_of(mask)
     contours = _outlines(band.mask)
     assert len(contours) == 2
-    bridged, out = K.bridge_gaps(band, contours, params)
+    bridged, out = gaps.bridge_gaps(band, contours, params)
     assert len(out) == 1 and bridged.mask[61, 120 + gap // 2] == 1
     xs = out[0][:, 0]
     assert xs.min() < 20 and xs.max() > 229
@@ -422,7 +423,7 @@ def test_bridge_gaps_leaves_pieces_that_do_not_continue_each_other(params, case)
     p = params.replace(keypoints__bridge_widths=0.0) if case == "off" else params
     band = _band_of(_pieces(segments))
     contours = _outlines(band.mask)
-    bridged, out = K.bridge_gaps(band, contours, p)
+    bridged, out = gaps.bridge_gaps(band, contours, p)
     assert bridged is band and out is contours
 
 
@@ -430,7 +431,7 @@ def test_thread_ends_of_a_straight_piece(params):
     """Both ends of a straight piece: apex at the cap, axis out of it, width the piece's."""
     band = _band_of(_pieces([((40, 60), (200, 60))], width=5))
     (outline,) = _outlines(band.mask)
-    ends = sorted(K.thread_ends(outline, 0, 8.0, np.radians(120.0)), key=lambda e: e.apex[0])
+    ends = sorted(gaps.thread_ends(outline, 0, 8.0, np.radians(120.0)), key=lambda e: e.apex[0])
     assert len(ends) == 2
     assert ends[0].apex[0] < 40 and ends[1].apex[0] > 200
     assert ends[0].axis[0] < -0.95 and ends[1].axis[0] > 0.95

@@ -48,7 +48,7 @@ def test_launch_file_compiles_and_defines_generate_launch_description():
     assert "generate_launch_description" in {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
     # the executable it starts is a console script of setup.py
     setup = (REPO / "setup.py").read_text()
-    assert re.search(r"suture_perception_node = suture_perception\.node:main", setup)
+    assert re.search(r"suture_perception_node = suture_perception\.ros\.node:main", setup)
     assert '"suture_perception_node"' in source
 
 
@@ -133,7 +133,8 @@ def test_console_argument_adds_the_console_on_the_node_topics(monkeypatch):
     assert {topic: conf.args[0] for topic, conf in kw["remappings"]} == {
         t: a for t, a in node_remaps.items() if t in ("left/image_raw", "right/image_raw", "clicks")}
     assert kw["parameters"][0].args[0] == "params_file"
-    assert re.search(r"suture_perception_console = suture_perception\.console:main", (REPO / "setup.py").read_text())
+    assert re.search(r"suture_perception_console = suture_perception\.ros\.console:main",
+                     (REPO / "setup.py").read_text())
 
 
 def test_tracking_argument_rejects_other_values(monkeypatch):

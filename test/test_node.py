@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from suture_perception import ros_env
+from suture_perception.ros import ros_env
 
 ENV = ros_env.apply()  # before rclpy initialises anything: localhost, private domain, SHM profile
 
@@ -48,13 +48,14 @@ from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
-from suture_perception.calibration import StereoCalibration  # noqa: E402
-from suture_perception.detect import DetectionResult, LeftDetection  # noqa: E402
+from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
+from suture_perception.pipeline.results import DetectionResult, LeftDetection  # noqa: E402
 from suture_perception.errors import NotFoundError  # noqa: E402
-from suture_perception.node import Click, ClickPairer, SuturePerceptionNode, choose_frame, track_jump  # noqa: E402
+from suture_perception.ros.node import Click, ClickPairer, SuturePerceptionNode, choose_frame, track_jump  # noqa: E402
 from suture_perception.params import SCHEMA  # noqa: E402
-from suture_perception.reconstruction import Pose, Reconstruction, orientations  # noqa: E402
-from suture_perception.ros_conversions import model_to_camera_info, ns_to_stamp, stamp_to_ns  # noqa: E402
+from suture_perception.geometry.pose import Pose
+from suture_perception.stereo.reconstruction import Reconstruction, orientations  # noqa: E402
+from suture_perception.ros.conversions import model_to_camera_info, ns_to_stamp, stamp_to_ns  # noqa: E402
 from spinning import Spinner, spin_until  # noqa: E402
 from waiting import DEADLINE_S, wait_until  # noqa: E402
 
@@ -567,7 +568,7 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
     qos = ["qos_overrides./left/image_raw.subscription.reliability:=reliable",
            "qos_overrides./left/image_raw.subscription.depth:=1000",
            "qos_overrides./clicks.subscription.depth:=1000"]
-    proc = subprocess.Popen([sys.executable, "-m", "suture_perception.node", "--ros-args"]
+    proc = subprocess.Popen([sys.executable, "-m", "suture_perception.ros.node", "--ros-args"]
                             + [a for q in qos for a in ("-p", q)], env=ENV, stdout=log,
                             stderr=subprocess.STDOUT, cwd=REPO)
     ctx = rclpy.Context()
@@ -643,7 +644,8 @@ def test_process_survives_1000_malformed_messages_and_sigint(tmp_path):
 
 
 def test_out_of_range_startup_parameter_exits_2_with_one_line():
-    proc = subprocess.run([sys.executable, "-m", "suture_perception.node", "--ros-args", "-p", "node.sync_slop:=5.0"],
+    proc = subprocess.run([sys.executable, "-m", "suture_perception.ros.node", "--ros-args", "-p",
+                           "node.sync_slop:=5.0"],
                           env=ENV, cwd=REPO, capture_output=True, text=True, timeout=DEADLINE_S)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()

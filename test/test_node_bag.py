@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from suture_perception import ros_env
+from suture_perception.ros import ros_env
 
 ENV = ros_env.apply()
 
@@ -50,11 +50,11 @@ from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from suture_perception.bag import Click, StereoFrame, replay, write_stereo_bag  # noqa: E402
-from suture_perception.calibration import StereoCalibration  # noqa: E402
-from suture_perception.detect import detect  # noqa: E402
+from suture_perception.ros.bag import Click, StereoFrame, replay, write_stereo_bag  # noqa: E402
+from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
+from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
-from suture_perception.ros_conversions import stamp_to_ns  # noqa: E402
+from suture_perception.ros.conversions import stamp_to_ns  # noqa: E402
 from suture_perception.synth import generate_scene, generate_sequence, grasp_truth  # noqa: E402
 from spinning import Spinner  # noqa: E402
 from waiting import DEADLINE_S, wait_until  # noqa: E402
@@ -101,7 +101,7 @@ class NodeProcess:
         self.ns = namespace
         args = [a for p in params + NODE_PARAMS for a in ("-p", p)]
         args += ["-r", f"__ns:={namespace}"] if namespace else []
-        self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.node", "--ros-args", *args],
+        self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.ros.node", "--ros-args", *args],
                                      env=ENV, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)

@@ -31,8 +31,8 @@ from test_node import FRAME, PERIOD, T0, harness, image_msg  # noqa: E402,F401 (
 
 from std_srvs.srv import Trigger  # noqa: E402
 
-from suture_perception import ros_env  # noqa: E402
-from suture_perception.ros_conversions import model_to_camera_info, stamp_to_ns  # noqa: E402
+from suture_perception.ros import ros_env  # noqa: E402
+from suture_perception.ros.conversions import model_to_camera_info, stamp_to_ns  # noqa: E402
 
 LEFT, RIGHT = 0, 1
 
@@ -266,7 +266,7 @@ def test_stale_shared_memory_of_a_killed_process_is_removed(tmp_path):
 def test_spin_survives_a_bad_message_and_ends_quietly_at_shutdown():
     """``spin_guarded``: an exception while the context is up is an internal error and the spin goes
     on; one raised as the context shuts down (SIGINT during a wait) ends the spin, not the process."""
-    from suture_perception.node import spin_guarded
+    from suture_perception.ros.node import spin_guarded
 
     class Context:
         def __init__(self):

@@ -29,11 +29,11 @@ from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-from suture_perception.calibration import StereoCalibration  # noqa: E402
-from suture_perception.detect import detect  # noqa: E402
+from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
+from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.synth import generate_scene  # noqa: E402
-from suture_perception.verify import status_document  # noqa: E402
+from suture_perception.stereo.verify import status_document  # noqa: E402
 from wrong_match import shifted_past_glint  # noqa: E402
 
 
@@ -90,7 +90,7 @@ class _FailingVerdicts:
         return getattr(self.inner, name)
 
     def __call__(self, *args, **kwargs):
-        from suture_perception.verify import VerifyConfig, judge
+        from suture_perception.stereo.verify import VerifyConfig, judge
 
         res = self.inner(*args, **kwargs)
         self.calls += 1

@@ -23,9 +23,12 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception import cli, ipdic
-from suture_perception.calibration import StereoCalibration, resolve_translation_unit
-from suture_perception.detect import detect, detect_left
+from suture_perception.tools import cli
+from suture_perception.stereo import right_tip
+from suture_perception.geometry.calibration import StereoCalibration
+from suture_perception.geometry.calibration_files import resolve_translation_unit
+from suture_perception.pipeline.detect import detect
+from suture_perception.pipeline.left_pass import detect_left
 from suture_perception.errors import InputError
 from suture_perception.params import load_params
 
@@ -100,7 +103,7 @@ def test_right_tip_when_the_right_thread_is_shorter(scene_cache, params):
     tr = scene.truth
     left = detect_left(scene.left, np.asarray(tr["clicks"]["tip"]), np.asarray(tr["clicks"]["grasp"]), params)
     right = _cut_right_thread(scene, 0.15)
-    thread = ipdic.find_right_tip(right, left, scene.calib, params)
+    thread = right_tip.find_right_tip(right, left, scene.calib, params)
     assert np.linalg.norm(thread.tip - np.asarray(tr["tip_right"])) < 4.0
     assert thread.correlation >= params.ipdic.min_correlation
 

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of suture_perception.reconstruction (triangulated pairs -> curve, length, poses)."""
+"""Tests of suture_perception.stereo.reconstruction (triangulated pairs -> curve, length, poses)."""
 from __future__ import annotations
 
 import numpy as np
@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from suture_perception.errors import InputError, NotFoundError
 from suture_perception.params import load_params
-from suture_perception.reconstruction import ReconstructionError, reconstruct
+from suture_perception.stereo.reconstruction import ReconstructionError, reconstruct
 
 from test_calibration import make_rig
 
@@ -155,7 +155,7 @@ def test_tangent_along_viewing_ray_still_orthonormal(rig, params):
     """A thread pointing straight at the camera: z falls back to a valid orthogonal axis."""
     d = CENTRE / np.linalg.norm(CENTRE)
     X = CENTRE + np.outer(np.linspace(0, 0.01, 2), d) + [[0.0, 0.0, 0.0], [1e-12, 0.0, 0.0]]
-    from suture_perception.reconstruction import orientations
+    from suture_perception.stereo.reconstruction import orientations
 
     q = orientations(X, np.tile(d, (2, 1)))
     R = Rotation.from_quat(q).as_matrix()
@@ -202,7 +202,7 @@ def test_reprojection_error_rejected(rig, params):
 def test_quaternions_of_rotation_matrices_in_every_branch():
     """``_quaternions``: unit quaternions of the given rotations, for matrices where the trace
     leads and where each of the three diagonal elements does (half turns about x, y and z)."""
-    from suture_perception.reconstruction import _quaternions
+    from suture_perception.stereo.reconstruction import _quaternions
 
     rng = np.random.default_rng(11)
     near_half_turns = [Rotation.from_rotvec(np.pi * 0.98 * np.eye(3)[i] + rng.normal(0.0, 0.05, 3)) for i in range(3)]

@@ -19,9 +19,9 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception.detect import detect
+from suture_perception.pipeline.detect import detect
 from suture_perception.params import load_params
-from suture_perception.rectified import rectified_calibration, to_optical_frame
+from suture_perception.geometry.rectified import rectified_calibration, to_optical_frame
 from suture_perception.synth import grasp_truth
 
 
@@ -65,7 +65,7 @@ def test_cli_rectified_pair(scene_cache, tmp_path, capsys):
     """``detect --rectified`` with the camera_info YAMLs the pair was rectified with."""
     import json
 
-    from suture_perception import cli
+    from suture_perception.tools import cli
 
     scene = scene_cache.get("1x", 1)
     scene.save(tmp_path)

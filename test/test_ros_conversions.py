@@ -20,10 +20,10 @@ import pytest
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from suture_perception.calibration import CameraModel
+from suture_perception.geometry.camera import CameraModel
 from suture_perception.errors import InputError
-from suture_perception.reconstruction import Pose
-from suture_perception import ros_conversions as rc
+from suture_perception.geometry.pose import Pose
+from suture_perception.ros import conversions as rc
 
 RNG = np.random.default_rng(3)
 H, W = 6, 5
@@ -164,7 +164,7 @@ def test_compressed_images_decode_like_raw_ones():
     import cv2
     from sensor_msgs.msg import CompressedImage
 
-    from suture_perception.ros_conversions import compressed_to_numpy
+    from suture_perception.ros.conversions import compressed_to_numpy
 
     def compressed(img, codec="png", quality=95):
         enc = "mono8" if img.ndim == 2 else "bgr8"

@@ -19,7 +19,7 @@ import os
 
 import pytest
 
-from suture_perception import bag, node, ros_env
+from suture_perception.ros import bag, node, ros_env
 from suture_perception.params import config_path
 
 #: what a workstation user may have set; none of it may be changed by the entry points

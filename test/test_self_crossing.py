@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from suture_perception.detect import detect
+from suture_perception.pipeline.detect import detect
 from suture_perception.params import load_params
 
 

@@ -18,8 +18,8 @@ import types
 
 import pytest
 
-from suture_perception import sync
-from suture_perception.sync import ApproximateTimeSync, make_synchronizer
+from suture_perception.ros import sync
+from suture_perception.ros.sync import ApproximateTimeSync, make_synchronizer
 
 MS = 1_000_000
 

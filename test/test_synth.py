@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception.calibration import StereoCalibration
-from suture_perception.cli import main as cli_main
+from suture_perception.geometry.calibration import StereoCalibration
+from suture_perception.tools.cli import main as cli_main
 from suture_perception.errors import InputError
 from suture_perception.synth import SCENARIOS, designated_grasp, generate_scene, generate_sequence, load_scene
 
@@ -176,7 +176,7 @@ def test_sequence_drop_and_move(scene_cache):
 
 
 def test_cli_writes_scenes_and_bag(tmp_path, capsys):
-    from suture_perception.bag import read_bag
+    from suture_perception.ros.bag import read_bag
 
     rc = cli_main(["synth", "--scenario", "cloth_15", "--count", "1", "--seed", "7", "--out", str(tmp_path / "s"),
                    "--bag", str(tmp_path / "b"), "--frames", "2", "--rate", "10", "--motion", "drop"])
@@ -251,7 +251,7 @@ def test_user_data_scenarios(scene_cache):
 
 def test_epipolar_scenario_runs_along_the_epipolar_lines(scene_cache):
     """Most of the thread from the tip to the grasp within 15 deg of its epipolar lines."""
-    from suture_perception.ipdic import crossing_angles
+    from suture_perception.stereo.depth_fill import crossing_angles
 
     shares = []
     for seed in range(4):

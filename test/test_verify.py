@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The self-check of a stereo result (``suture_perception.verify``): right results pass, constructed
+"""The self-check of a stereo result (``suture_perception.stereo.verify``): right results pass, constructed
 wrong matches are rejected, and the CLI reports a rejection with the detection kept for inspection."""
 from __future__ import annotations
 
@@ -23,12 +23,12 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception import cli
-from suture_perception.detect import detect
-from suture_perception.overlay import stereo_overlay
+from suture_perception.tools import cli
+from suture_perception.pipeline.detect import detect
+from suture_perception.tools.overlay import stereo_overlay
 from suture_perception.params import load_params
 from suture_perception.synth import grasp_truth
-from suture_perception.verify import CHECKS, VerifyConfig, judge
+from suture_perception.stereo.verify import CHECKS, VerifyConfig, judge
 from wrong_match import cut_right, shifted_past_glint
 
 IMAGE_EVIDENCE = {"right_on_thread", "right_distance", "grasp_end", "grasp_patch", "gap_measured"}
@@ -126,7 +126,7 @@ def test_cli_low_confidence_exits_1_with_the_detection(scene_cache, tmp_path, ca
 
 
 def test_status_document_of_a_published_and_of_a_failed_result(scene_cache, params):
-    from suture_perception.verify import status_document
+    from suture_perception.stereo.verify import status_document
 
     scene = scene_cache.get("1x", 1)
     res = _detect(scene, params)

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of suture_perception.virtual_points (the virtual point set V^C)."""
+"""Tests of suture_perception.stereo.virtual_points (the virtual point set V^C)."""
 from __future__ import annotations
 
 import numpy as np
@@ -21,7 +21,7 @@ import yaml
 
 from suture_perception.errors import InputError
 from suture_perception.params import load_params
-from suture_perception.virtual_points import VirtualPoints, read_corner_pairs
+from suture_perception.stereo.virtual_points import VirtualPoints, read_corner_pairs
 
 from test_calibration import make_rig
 
@@ -52,7 +52,7 @@ def test_from_calibration_visible_and_exact(rig, vp):
 
 
 def test_working_volume_within_the_overlap_of_the_views(rig):
-    from suture_perception.virtual_points import working_volume
+    from suture_perception.stereo.virtual_points import working_volume
     near, far = rig.depth_range()
     params = load_params()
     lo, hi = params.ipdic.vp_depth_min, params.ipdic.vp_depth_max
@@ -190,8 +190,8 @@ def test_the_grid_is_bounded_whatever_the_image_size():
     (13 GB); the step widens instead, so the work per calibration is bounded."""
     import time
 
-    from suture_perception import virtual_points
-    from suture_perception.calibration import StereoCalibration
+    from suture_perception.stereo import virtual_points
+    from suture_perception.geometry.calibration import StereoCalibration
 
     n = 100_000
     K = np.array([[60_000.0, 0.0, n / 2], [0.0, 60_000.0, n / 2], [0.0, 0.0, 1.0]])

@@ -19,11 +19,11 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception.detect import detect
+from suture_perception.pipeline.detect import detect
 from suture_perception.params import load_params
 from suture_perception.synth import enlarged_scene, grasp_truth
-from suture_perception.working_scale import (reduced_calibration, thread_width_estimate, to_original, to_scaled,
-                                             working_scale)
+from suture_perception.pipeline.working_scale import (reduced_calibration, thread_width_estimate, to_original,
+                                                      to_scaled, working_scale)
 
 
 def test_pixel_maps_round_trip():

@@ -73,7 +73,7 @@ def _jobs(args: argparse.Namespace) -> list[tuple[str, int]]:
 
 
 def _write_bag(path: Path, scenes: list, rate: float, storage: str) -> int:
-    from ..bag import Click, StereoFrame, write_stereo_bag
+    from ..ros.bag import Click, StereoFrame, write_stereo_bag
 
     period = int(round(1e9 / rate))
     stamps = [START_NS + k * period for k in range(len(scenes))]

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..calibration import StereoCalibration
+from ..geometry.calibration import StereoCalibration
 
 WIDTH, HEIGHT = 1536, 1024
 

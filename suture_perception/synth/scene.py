@@ -36,9 +36,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..calibration import StereoCalibration
+from ..geometry.calibration import StereoCalibration
 from ..errors import InputError
-from ..working_scale import scaled_calibration, to_scaled
+from ..pipeline.working_scale import scaled_calibration, to_scaled
 from . import curves
 from .render import (Photometry, ThreadLook, composite_tube, develop, project_tube, render_tube,
                      shade_surface, shadow_maps, surface_view, texture_extent)

@@ -60,7 +60,7 @@ def until(cond, what: str, timeout: float, alive=lambda: None) -> None:
 
 def write_frames_bag(path: Path, scene, seconds: float, rate: float, t0: int) -> tuple[Path, list[int]]:
     """A bag of ``scene``'s pair repeated at ``rate`` for ``seconds``, without clicks."""
-    from suture_perception.bag import StereoFrame, write_stereo_bag
+    from suture_perception.ros.bag import StereoFrame, write_stereo_bag
 
     period = int(round(1e9 / rate))
     stamps = [t0 + i * period for i in range(max(2, int(seconds * rate)))]
@@ -69,13 +69,13 @@ def write_frames_bag(path: Path, scene, seconds: float, rate: float, t0: int) ->
 
 
 class ConsoleProcess:
-    """``python -m suture_perception.console`` on a free port; ``url`` once it serves."""
+    """``python -m suture_perception.ros.console`` on a free port; ``url`` once it serves."""
 
     def __init__(self, log_path: Path, env: dict, *params: str):
         self.log_path = log_path
         self.log = open(log_path, "w")
         args = [a for p in ("console.port:=0",) + params for a in ("-p", p)]
-        self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.console", "--ros-args", *args],
+        self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.ros.console", "--ros-args", *args],
                                      env=env, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
         self.url = ""
         until(self._serving, "the console's URL", 60.0, self.alive)
@@ -142,7 +142,7 @@ class ConsoleRig:
             # client's spinner and Selenium and fall behind the camera rate on a loaded machine
             self._player_log = open(tmp / "replay.log", "w")
             self._player = subprocess.Popen(
-                [sys.executable, "-m", "suture_perception.cli", "replay", str(self.bag), "--loop",
+                [sys.executable, "-m", "suture_perception.tools.cli", "replay", str(self.bag), "--loop",
                  "--wait-for-subscribers", "1", "--wait-timeout", "30"],
                 env=ENV, stdout=self._player_log, stderr=subprocess.STDOUT, cwd=REPO)
             self.driver = chrome()

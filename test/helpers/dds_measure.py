@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Callable
 
 from spinning import drain, spin_until
-from suture_perception import ros_env
+from suture_perception.ros import ros_env
 
 HERE = Path(__file__).resolve().parent
 

@@ -30,7 +30,7 @@ import select
 import sys
 import time
 
-from suture_perception import ros_env
+from suture_perception.ros import ros_env
 
 
 def main() -> int:

@@ -20,7 +20,7 @@ depending on the other subcommands' modules. The full CLI is covered by test_col
 """
 import sys
 
-from suture_perception import cli
+from suture_perception.tools import cli
 
 cli.SUBCOMMANDS = {"replay": cli.SUBCOMMANDS["replay"]}
 sys.exit(cli.main(sys.argv[1:]))

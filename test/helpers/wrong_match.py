@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """Right images that make a wrong match: the right thread cut, or moved along the epipolar line past a
-glint (the left image untouched). For the self-check tests (``suture_perception.verify``)."""
+glint (the left image untouched). For the self-check tests (``suture_perception.stereo.verify``)."""
 from __future__ import annotations
 
 import cv2

@@ -1,0 +1,34 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Polyline arc length and closed length (shared by the left and stereo stages)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def arc_length(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (px) along a polyline, starting at 0."""
+    d = points[1:] - points[:-1]  # ``np.diff``, squared in place below
+    d *= d
+    s = np.zeros(max(len(points), 1))
+    s[1:] = np.cumsum(np.sqrt(d[:, 0] + d[:, 1]))
+    return s
+
+
+def closed_length(points: np.ndarray, s: np.ndarray | None = None) -> float:
+    """Perimeter (px) of a closed outline: its ``arc_length`` (``s``, when already computed) plus the
+    segment from its last point back to its first."""
+    s = arc_length(points) if s is None else s
+    return float(s[-1] + np.linalg.norm(points[-1] - points[0]))

@@ -1,0 +1,144 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Gaps in the thread's contour: thread ends facing each other and the bridges across them."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from scipy.spatial import cKDTree
+
+from .binarize import well_composed
+from .ccic import angle_change, contour_boxes, orientation
+from ..geometry.polyline import arc_length, closed_length
+from .contour import three_layer_contour, trace_contours
+
+
+@dataclass
+class ThreadEnd:
+    """An end cap of a mask outline: where a thread piece stops (its tip, its far end, or a gap)."""
+
+    contour: int        # index of the outline in the list searched
+    apex: np.ndarray    # (2,) the middle of the cap
+    axis: np.ndarray    # (2,) unit, out of the end, from the midpoint of its two sides
+    width: float        # distance of the two sides ``step`` px of arc from the apex
+    sides: np.ndarray   # (2, 2) those two side points
+
+
+def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) -> list[ThreadEnd]:
+    """End caps of a closed outline: convex turns (Eq. 5 over chords of ``step`` px of arc) of at
+    least ``min_angle`` rad, each at the middle of its run of angles within 90 % of its peak, peaks
+    more than ``step`` of arc apart."""
+    pts = np.asarray(contour, float)
+    n = len(pts)
+    m = min(n // 2, int(np.ceil(2.0 * step)) + 2)
+    if n < 8 or closed_length(pts) < 3.0 * step:
+        return []
+    ring = np.concatenate([pts[-m:], pts, pts[:m]])
+    s = arc_length(ring)
+    ang = np.nan_to_num(orientation(pts) * angle_change(ring, step, signed=True, s=s), nan=0.0)
+    out: list[ThreadEnd] = []
+    free = np.zeros(len(ring), bool)
+    free[m:m + n] = True
+    while free.any() and len(out) < _MAX_ENDS:
+        best = int(np.argmax(np.where(free, ang, -1.0)))
+        if ang[best] < min_angle:
+            break
+        run = np.flatnonzero(ang >= 0.9 * ang[best])
+        split = np.flatnonzero(np.diff(run) > 1)
+        lo = np.concatenate([[0], split + 1])
+        k = int(np.searchsorted(run[lo], best, side="right")) - 1
+        hi = split[k] if k < len(split) else len(run) - 1
+        i = (run[lo[k]] + run[hi]) // 2
+        free &= np.abs(s - s[best]) > step
+        at = np.array([s[i] - step, s[i] + step])
+        sides = np.stack([np.interp(at, s, ring[:, 0]), np.interp(at, s, ring[:, 1])], axis=1)
+        axis = ring[i] - sides.mean(axis=0)
+        norm = math.hypot(axis[0], axis[1])
+        if norm > 1e-9:
+            width = math.hypot(*(sides[0] - sides[1]))
+            out.append(ThreadEnd(index, ring[i].copy(), axis / norm, width, sides))
+    return out
+
+
+_MAX_ENDS = 4  # ends looked for per outline (a thread piece has two; a clutter outline is no piece to follow)
+
+
+def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6
+                ) -> list[tuple[ThreadEnd, ThreadEnd]]:
+    """Pairs of ends of different outlines that continue each other across a gap: at most
+    ``max_widths`` of their mean width apart, each one's axis within ``max_angle`` (rad) of the
+    direction to the other, widths within ``max_ratio`` of each other. Nearest pairs first, each
+    end in one pair at most."""
+    if len(ends) < 2:
+        return []
+    P = np.array([e.apex for e in ends])
+    A = np.array([e.axis for e in ends])
+    W = np.array([max(e.width, 1.0) for e in ends])
+    C = np.array([e.contour for e in ends])
+    ij = cKDTree(P).query_pairs(max_widths * float(W.max()), output_type="ndarray")  # texture: many ends, few near
+    if not len(ij):
+        return []
+    i, j = ij[:, 0], ij[:, 1]
+    d = P[j] - P[i]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    u = d / np.maximum(dist, 1e-9)[:, None]
+    wi, wj = W[i], W[j]
+    cos = np.cos(max_angle)
+    ok = (C[i] != C[j]) & (dist <= max_widths * 0.5 * (wi + wj))
+    ok &= np.maximum(wi, wj) <= max_ratio * np.minimum(wi, wj)
+    ok &= (np.einsum("ij,ij->i", u, A[i]) >= cos) & (np.einsum("ij,ij->i", -u, A[j]) >= cos)
+    pairs, used = [], set()
+    for k in np.flatnonzero(ok)[np.argsort(dist[ok], kind="stable")]:
+        if i[k] not in used and j[k] not in used:
+            pairs.append((ends[i[k]], ends[j[k]]))
+            used.update((int(i[k]), int(j[k])))
+    return pairs
+
+
+def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = None
+                ) -> tuple[object, list[np.ndarray]]:
+    """Follow the thread across short gaps of its mask (a specular glint, a light fibre across it,
+    a short occlusion): end caps of different outlines of the band (spanning at least ``2 ccic.eta_1``) that
+    face each other within
+    ``keypoints.bridge_widths`` of their width (``facing_ends``) are joined in the mask by the convex
+    hull of their apexes and side points, and the outlines traced again. Returns ``(band, contours)``,
+    the same objects when there is nothing to bridge. ``gaps``: a list that receives each bridged
+    gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement inside)."""
+    kp = params.keypoints
+    if kp.bridge_widths <= 0 or len(contours) < 2:
+        return band, contours
+    step = float(params.ccic.eta_1)
+    box = contour_boxes(contours)
+    long = np.flatnonzero(np.max(box[:, 2:] - box[:, :2], axis=1) >= 2.0 * step)  # clutter specks: no piece to follow
+    ends = [e for i in long for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle))]
+    pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle))
+    if not pairs:
+        return band, contours
+    mask = band.mask.copy()
+    origin = np.array([band.x0, band.y0], float)
+    for a, b in pairs:
+        pts = np.vstack([a.sides, a.apex, b.sides, b.apex])
+        px = np.round(((pts - origin + 0.5) * band.scale - 0.5) * 16).astype(np.int32)
+        cv2.fillConvexPoly(mask, cv2.convexHull(px), 1, cv2.LINE_8, 4)
+        if gaps is not None:
+            gaps.append(np.vstack([a.apex, b.apex]))
+    well_composed(mask)
+    band = replace(band, mask=mask)
+    thin = three_layer_contour(mask, params.contour.max_iterations)
+    return band, [band.to_original(c) for c in trace_contours(thin)]

@@ -1,0 +1,252 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The grasp point: refinement of the grasp click onto the thread's centreline (on and off the edge)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from scipy.ndimage import minimum_filter1d
+
+from ..geometry.polyline import arc_length
+from .ccic import median
+from ..errors import NotFoundError
+from ..geometry.rings import Crossing, Rings, _other_crossing, _perp, _segment_crossings
+
+
+@dataclass
+class GraspRefinement:
+    point: np.ndarray          # (2,) refined grasp
+    i1: float                  # outline index of P_j (on the main outline, ring 0)
+    i2: float | None           # outline index of P_k when it is on the main outline
+    normal: np.ndarray         # unit direction of the refinement line
+    # P_j is a foot of the click (a local minimum of its distance), not just the allowed outline
+    # point nearest to a click aimed at the tip
+    foot: bool = True
+    # the outlines it was found on (reused by ``plan_keypoints``)
+    rings: "Rings | None" = field(default=None, repr=False, compare=False)
+
+
+def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, params) -> GraspRefinement:
+    """Algorithm 3 for a point off the contour (the grasp click); ``rings[0]`` is the thread's outline.
+    A click within ``ipdic.update_distance_px`` of ``P_j`` (on the edge) takes the outline normal
+    at ``P_j`` as its line instead (Algorithm 4's).
+
+    Distances to the click are computed only for the outline points in the RoI (``Rings.near``);
+    the arc length comes precomputed with ``Rings``. The outline is scanned once, for the points
+    within reach of both the RoI and the crossings of the line through the click and ``P_j`` (which
+    lies in the RoI).
+    """
+    kp = params.keypoints
+    if not isinstance(rings, Rings):
+        rings = Rings(rings)
+    main = rings[0]
+    n = len(main)
+    half = kp.roi_size / 2.0
+    max_gap = kp.max_width_ratio * width
+    # line_crossings' disc (radius max_gap + 2 round a point within ``half`` of the click) lies in it
+    reach = rings.near(click, half + max_gap + 3.0)
+    # the RoI: the exact test on these candidates
+    near = reach[reach < n]
+    dx, dy = main[near, 0] - click[0], main[near, 1] - click[1]
+    dist_near = np.sqrt(dx * dx + dy * dy)
+    near, dist_near = near[dist_near <= half], dist_near[dist_near <= half]
+    # the outline starts at the thread's tip: the grasp is not within 2 eta_2 of arc of it
+    s, total = rings.arc, rings.closed_length
+    sn = s[near]
+    allowed = np.minimum(sn, total - sn) > 2.0 * kp.eta_2
+    in_roi, dist = near[allowed], dist_near[allowed]
+    if not len(in_roi):
+        raise NotFoundError("the thread does not pass through the RoI of the grasp click")
+    # P_j is a foot of the click on the outline: a local minimum of the click distance along the
+    # closed outline (about 5 px of arc either side), not a point where the allowed stretch of
+    # outline is merely cut off by the tip zone or the RoI border
+    half_win = max(int(round(5.0 * n / max(total, 1.0))), 1)
+    # the nearest allowed point, the answer when it is a foot (outline points outside the RoI are
+    # farther from the click than it: their distance cannot break the minimum)
+    j = int(in_roi[np.argmin(dist)])
+    win = main[(j + np.arange(-half_win, half_win + 1)) % n] - click
+    is_foot = bool(dist.min() <= np.sqrt(win[:, 0] * win[:, 0] + win[:, 1] * win[:, 1]).min())
+    if not is_foot:  # the nearest foot elsewhere in the RoI, if any
+        # points outside the RoI never decide a local minimum: their distance is left infinite
+        dist_all = np.full(n, np.inf)
+        dist_all[near] = dist_near
+        foot = dist <= minimum_filter1d(dist_all, 2 * half_win + 1, mode="wrap")[in_roi]
+        if foot.any():
+            is_foot = True
+            j = int(in_roi[np.flatnonzero(foot)[np.argmin(dist[foot])]])
+    pj = main[j]
+    v = pj - click
+    if np.linalg.norm(v) <= params.ipdic.update_distance_px:
+        # a click on the edge (the paper's 1 px, as in Update 2): the direction to P_j is noise
+        # there, so the line is Algorithm 4's, along the outline normal at P_j
+        v = _perp(main[(j + rings.tangent_step) % n] - main[j - rings.tangent_step])
+    d = v / np.linalg.norm(v)
+    t_j = float(np.dot(pj - click, d))
+    pk = _other_crossing(rings, click, d, t_j, max_gap, 0.5 * min(width, 2.0), reach)
+    if pk is None:
+        raise NotFoundError("no opposite thread edge found at the grasp click")
+    i2 = pk.index if pk.ring == 0 else None
+    return GraspRefinement(0.5 * (pj + pk.point), float(j), i2, d, is_foot, rings)
+
+
+def on_edge_refinement(rings: list[np.ndarray], index: int, last_keypoint: np.ndarray, width: float,
+                       params, tangent: bool = False) -> tuple[np.ndarray, np.ndarray, Crossing] | None:
+    """Algorithm 4 at outline point ``rings[0][index]``; returns (point, unit normal, opposite crossing).
+
+    ``tangent`` forces the local-tangent line whatever ``keypoints.on_edge_direction`` says.
+    """
+    kp = params.keypoints
+    main = rings[0]
+    pi = main[index]
+    if kp.on_edge_direction == "paper" and not tangent:
+        along = pi - last_keypoint
+    else:
+        step = rings.tangent_step if isinstance(rings, Rings) else 2
+        along = main[(index + step) % len(main)] - main[index - step]
+    if np.linalg.norm(along) < 1e-9:
+        return None
+    n = _perp(along / np.linalg.norm(along))
+    pj = _other_crossing(rings, pi, n, 0.0, kp.max_width_ratio * width, 0.5 * min(width, 2.0))
+    if pj is None:
+        return None
+    return 0.5 * (pi + pj.point), n, pj
+
+
+def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, params
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Algorithm 4 ("tangent" line) at many outline points at once.
+
+    Returns mid-points (M, 2), unit normals (M, 2), pair distances (M,) and a validity mask (M,)
+    (False where no opposite crossing lies within ``max_width_ratio`` widths).
+    """
+    kp = params.keypoints
+    main = rings[0]
+    n = len(main)
+    idx = np.asarray(indices, dtype=np.int64) % n
+    m = len(idx)
+    p = main[idx]
+    along = main[(idx + rings.tangent_step) % n] - main[idx - rings.tangent_step]
+    along /= np.maximum(np.linalg.norm(along, axis=1, keepdims=True), 1e-12)
+    nrm = np.stack([-along[:, 1], along[:, 0]], 1)
+    max_gap, min_gap = kp.max_width_ratio * width, 0.5 * min(width, 2.0)
+    mids, gaps, ok = p.copy(), np.zeros(m), np.zeros(m, bool)
+    if m == 0:
+        return mids, nrm, gaps, ok
+    seg, lens = rings.near_many(p, max_gap + 2.0)
+    if lens.sum() == 0:
+        return mids, nrm, gaps, ok
+    line = np.repeat(np.arange(m), lens)
+    ends = rings.segments.take(seg, 1)  # rows x_a, x_b, y_a, y_b
+    # every candidate segment against its line: gathers of 1-D columns (several times faster
+    # than of (M, 2) rows); a crossing point only for the crossing segments
+    px, py, nx, ny = (np.ascontiguousarray(v)[line] for v in (p[:, 0], p[:, 1], nrm[:, 0], nrm[:, 1]))
+    ha = nx * (ends[2] - py) - ny * (ends[0] - px)
+    hb = nx * (ends[3] - py) - ny * (ends[1] - px)
+    hit, f = _segment_crossings(ha, hb)
+    line = line[hit]
+    pl, dl = p[line], nrm[line]
+    a, b = ends[0:4:2, hit].T, ends[1:4:2, hit].T
+    x = a + f[:, None] * (b - a)
+    t = np.abs(np.einsum("ij,ij->i", x - pl, dl))
+    good = (t >= min_gap) & (t <= max_gap)
+    if not good.any():
+        return mids, nrm, gaps, ok
+    line, t, x = line[good], t[good], x[good]
+    order = np.lexsort((t, line))
+    first = order[np.concatenate([[True], np.diff(line[order]) != 0])]
+    sel = line[first]
+    ok[sel] = True
+    gaps[sel] = t[first]
+    mids[sel] = 0.5 * (p[sel] + x[first])
+    return mids, nrm, gaps, ok
+
+
+def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarray, origin: np.ndarray,
+                    width: float, threshold: float) -> np.ndarray:
+    """Move points along their normals to the darkness centroid across the thread (vectorised)."""
+    if len(points) == 0:
+        return points
+    taus = np.linspace(-1.25 * width, 1.25 * width, 21)
+    xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - origin
+    mx = xy[..., 0].astype(np.float32)
+    my = xy[..., 1].astype(np.float32)
+    prof = cv2.remap(darkness, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    w = np.maximum(prof - 0.5 * threshold, 0.0).astype(np.float64)
+    # keep only the run of positive weight containing the current centre
+    pos = w > 0
+    mid = len(taus) // 2
+    left = np.cumprod(pos[:, mid::-1], axis=1)[:, ::-1]
+    right = np.cumprod(pos[:, mid:], axis=1)
+    run = np.concatenate([left[:, :-1], right], axis=1).astype(bool)
+    w = np.where(run, w, 0.0)
+    tot = w.sum(axis=1)
+    shift = np.where(tot > 0, (w * taus).sum(axis=1) / np.maximum(tot, 1e-12), 0.0)
+    shift = np.clip(shift, -0.5 * width, 0.5 * width)
+    return points + shift[:, None] * normals
+
+
+def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: float, width: float,
+                          params) -> tuple[np.ndarray, np.ndarray] | None:
+    """Foot of ``click`` on the thread's centreline near outline index ``index`` (robust Alg. 3).
+
+    Alg. 4 mid-points every 2 px of arc within ``eta_2`` of ``index`` whose pair distance is
+    0.6-1.4 widths (so a bump of clutter or shadow on the outline does not count) are fitted by a
+    quadratic along their principal axis, refitted twice without points off the fit; returns (foot
+    point, unit normal there), or None when fewer than 5 mid-points are valid.
+    """
+    main = rings[0]
+    s = rings.arc if isinstance(rings, Rings) else arc_length(main)
+    total = s[-1]
+    i0 = int(round(index)) % len(main)
+    offsets = np.arange(-params.keypoints.eta_2, params.keypoints.eta_2 + 1, 2.0)
+    targets = (s[i0] + offsets) % max(total, 1e-9)
+    idx = np.minimum(np.searchsorted(s, targets), len(main) - 1)
+    mids, _, gaps, ok = on_edge_batch(rings, idx, width, params)
+    mids = mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)]
+    if len(mids) < 5:
+        return None
+    for _ in range(3):  # refit without outliers (mid-points of a side branch, a clutter bump)
+        centre = mids.mean(axis=0)
+        _, _, vt = np.linalg.svd(mids - centre, full_matrices=False)
+        ax, nx = vt[0], vt[1]
+        t = (mids - centre) @ ax
+        h = (mids - centre) @ nx
+        coef = np.polyfit(t, h, 2 if np.ptp(t) > 2 * width else 1)
+        res = np.abs(h - np.polyval(coef, t))
+        good = res <= max(0.75, 3.0 * median(res))
+        if good.all() or good.sum() < 5:
+            break
+        mids = mids[good]
+    tt = np.linspace(t.min(), t.max(), 400)
+    curve = centre + tt[:, None] * ax + np.polyval(coef, tt)[:, None] * nx
+    j = int(np.argmin(np.linalg.norm(curve - click, axis=1)))
+    slope = np.polyval(np.polyder(coef), tt[j])
+    tangent = ax + slope * nx
+    tangent /= np.linalg.norm(tangent)
+    return curve[j], _perp(tangent)
+
+
+def refine_grasp(rings: Rings, grasp_click: np.ndarray, width: float, params) -> GraspRefinement:
+    """The grasp on the thread whose outline ``rings[0]`` starts at its tip: Algorithm 3, then the
+    foot of the click on the local centreline fit (``local_centreline_foot``) when there is one."""
+    click = np.asarray(grasp_click, float)
+    grasp = out_of_edge_refinement(click, rings, width, params)
+    foot = local_centreline_foot(click, rings, grasp.i1, width, params)
+    if foot is not None:
+        grasp.point, grasp.normal = foot
+    return grasp

@@ -1,0 +1,204 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Key points of the thread in the left image (paper Sec. III-A, Algorithms 3 and 4, stop criteria).
+
+* Algorithm 3, out-of-edge refinement (the grasp click): the contour point ``P_j`` nearest to the
+  click inside the RoI (within ``keypoints.roi_size / 2`` of it) and more than ``2 eta_2`` of outline away from
+  the tip (a thread bending back must not pull the grasp onto its own tip), the line through click
+  and ``P_j``, the other
+  crossing ``P_k`` of that line with the thread's outlines nearest to ``P_j``; result
+  ``(P_j + P_k) / 2``. ``P_j`` and ``P_k`` give the contour indices ``I_1``, ``I_2``.
+  ``P_j`` is taken among the *feet* of the click (local minima of its distance along the
+  outline): where the nearest allowed point merely borders the tip zone, the click aims at the
+  tip's own end, and the grasp belongs elsewhere (e.g. the other end of a thread laid in a
+  closed shape); ``GraspRefinement.foot`` is False when the click has no foot outside the zone.
+* Algorithm 4, on-edge refinement: from a contour point ``P_i``, a line orthogonal to the
+  direction from the last key point to ``P_i`` (``on_edge_direction = "paper"``) or to the local
+  contour tangent (``"tangent"``, insensitive to the half-width offset of ``P_i``); its other
+  crossing ``P_j`` with the outlines nearest to ``P_i``; result ``(P_i + P_j) / 2``.
+  Crossings are found with subpixel interpolation on the outline polylines.
+  A pair farther apart than ``max_width_ratio`` thread widths (a crossing, a junction with
+  clutter) gives no key point.
+* Grasp, made robust: Alg. 3 gives ``I_1``/``I_2``; the reported grasp is the foot of the click on
+  a quadratic fitted to the Alg. 4 mid-points within ``eta_2`` of ``I_1`` (pairs of implausible
+  width - a shadow or clutter bump on the outline - excluded), falling back to Alg. 3's mid-point.
+* Planning: contour points every ``eta_2`` pixels of *arc length* from the contour tip (the paper's
+  ``eta_2`` elements of a contour at original resolution; with upsampling the element count would
+  change meaning, arc length does not). The walk goes round the outline in the direction that
+  meets the grasp's crossings first; stop criterion ``|I_c - I_1| < eta_2`` or
+  ``|I_c - I_2| < eta_2`` (in arc length). Key points: tip, refined points, grasp last.
+* Self-intersecting thread (Fig. 14): when the thread's outline encloses another outline (the
+  hole of a loop), the outline walk would skip the loop (the outer outline runs round it on one
+  side only). The centreline is traced instead (``trace_centreline``) from the tip straight on
+  through the crossing to the grasp: key points every ``eta_2`` of traced arc, in the thread's
+  order; tracing on from the grasp to the thread's other end gives the second set,
+  ``keypoints_extra`` (ordered from the grasp). When no trace reaches the grasp covering the
+  loop, the walk continues past the grasp round the rest of the outline and the new points
+  (not already represented) form the second set.
+* ``profile_refine``: each key point is finally moved along the thread normal to the centroid of
+  the black-hat darkness across the thread (subpixel; the binary mask is quantised).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from scipy.spatial import cKDTree
+from .grasp import GraspRefinement, on_edge_batch, on_edge_refinement, profile_centres, refine_grasp
+from ..geometry.rings import Rings
+from .centreline import _traced_sets, _within
+
+
+def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, params
+          ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Algorithm 4 at successive outline indices: (points, normals) of the valid refinements."""
+    if params.keypoints.on_edge_direction == "tangent":
+        mids, nrm, _, ok = on_edge_batch(rings, indices, width, params)
+        return list(mids[ok]), list(nrm[ok])
+    pts, normals = [], []
+    for i in indices:  # the paper's line depends on the previous key point: sequential
+        res = on_edge_refinement(rings, int(i), last, width, params)
+        if res is not None:
+            last = res[0]
+            pts.append(res[0])
+            normals.append(res[1])
+    return pts, normals
+
+
+@dataclass
+class KeyPoints:
+    keypoints: np.ndarray        # (G, 2) tip first, grasp last
+    extra: np.ndarray            # (M, 2) second set (self-intersection), may be empty
+    grasp: np.ndarray            # (2,)
+    i1: float
+    i2: float | None
+    reversed: bool               # True if the walk went backwards along the outline
+
+
+def _loop_side(closed: np.ndarray, s: np.ndarray, first_stop: float, last_stop: float, loops: list[np.ndarray],
+               width: float, shorter_rev: bool) -> bool:
+    """Which way to walk the outline from the tip to the grasp when it encloses loops (Fig. 14):
+    reversed or not. A loop between the tip and the grasp is part of the thread up to the
+    grasp, and only one side of the outline runs round it (the other cuts across the crossing);
+    the side passing within ``1.5 w + 1`` px of more of the loops' inner outlines wins, when
+    one of them passes near at least half of them. Otherwise the shorter side
+    (``shorter_rev``), as without loops."""
+    inner = np.vstack(loops)
+    reach = 1.5 * width + 1.0
+    cover = []
+    for side in (closed[s <= first_stop], closed[s >= last_stop]):
+        if len(side) == 0:
+            cover.append(0.0)
+            continue
+        cover.append(float(np.mean(_within(cKDTree(side), inner, reach))))
+    if max(cover) < 0.5 or abs(cover[0] - cover[1]) < 0.1:
+        return shorter_rev
+    return cover[1] > cover[0]
+
+
+def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray, grasp_click: np.ndarray,
+                   width: float, params, darkness: np.ndarray | None = None, origin=(0.0, 0.0),
+                   threshold: float = 0.0, grasp: GraspRefinement | None = None,
+                   tip_axis: np.ndarray | None = None) -> KeyPoints:
+    """Key points from the tip to the grasp (stop criteria), plus the Fig. 14 second set.
+
+    ``grasp``: a ``refine_grasp`` result for this outline, computed here when not given (its
+    ``Rings`` are reused when they hold these outlines).
+    ``tip_axis``: unit thread axis at the tip pointing out of it (``ccic.centreline_tip``).
+
+    When the outline encloses a loop (a hole larger than ``(2 w)^2``), the key points are not
+    taken along the outline, which runs round the outside of the loop on one side and skips it
+    on the other: the thread is traced from the tip through the crossing (``trace_centreline``)
+    to the grasp, key points every ``eta_2`` of traced arc, and on from the grasp to the
+    thread's other end for the second set (Fig. 14). If the trace misses the grasp, the outline
+    walk is used, on the side that runs round a loop lying between the tip and the grasp
+    (``_loop_side``).
+    """
+    kp = params.keypoints
+    eta = float(kp.eta_2)
+    given = [closed] + list(holes)
+    rings = grasp.rings if grasp is not None else None
+    if rings is None or len(rings) != len(given) or not all(np.array_equal(a, b) for a, b in zip(given, rings)):
+        rings = Rings(given)  # the grasp was refined on other outlines (or not at all)
+    if grasp is None:
+        grasp = refine_grasp(rings, grasp_click, width, params)
+    closed, s, total = rings[0], rings.arc, rings.closed_length  # (``ccic.arc_length`` of the outline)
+
+    def arc_at(index: float) -> float:
+        i = int(np.floor(index)) % len(closed)
+        f = index - np.floor(index)
+        nxt = s[i + 1] if i + 1 < len(s) else total
+        return s[i] + f * (nxt - s[i])
+
+    stops = [arc_at(grasp.i1)] + ([arc_at(grasp.i2)] if grasp.i2 is not None else [])
+    forward = min(stops)
+    backward = total - max(stops)
+    rev = backward < forward
+    big_holes = [h for h in holes if abs(cv2.contourArea(h.astype(np.float32))) > (2.0 * width) ** 2]
+    if big_holes:  # should the trace below fail: walk the side that runs round the loop(s)
+        rev = _loop_side(closed, s, min(stops), max(stops), big_holes, width, rev)
+    if rev:  # walk the other way: same outline, reversed, still starting at the tip
+        rings = Rings([np.roll(closed[::-1], 1, axis=0)] + holes)
+        closed, s = rings[0], rings.arc
+        stops = [(total - a) % total for a in stops]
+
+    arcs = np.arange(1, max(int(total // eta), 1) + 1) * eta
+    arcs = arcs[arcs < total - eta]
+    stopped = np.zeros(len(arcs), bool)
+    for st in stops:  # stop criteria |I_c - I_1| < eta_2 or |I_c - I_2| < eta_2
+        stopped |= np.abs(arcs - st) < eta
+    n_walk = int(np.argmax(stopped)) if stopped.any() else len(arcs)
+    walk_idx = np.minimum(np.searchsorted(s, arcs), len(closed) - 1)
+    tip = np.asarray(tip, float)
+    walked = None  # the outline walk (Alg. 4 up to the stop criteria): only when no trace replaces it
+    extra_pts, extra_n = [], []
+    traced = None
+    if big_holes:  # a loop: the outline walk would skip it, follow the thread itself instead
+        if tip_axis is not None:
+            into = -np.asarray(tip_axis, float)
+        else:
+            walked = _walk(rings, walk_idx[:n_walk], tip, width, params)
+            into = walked[0][0] - tip if walked[0] else None
+        if into is not None and np.linalg.norm(into) > 1e-9:
+            # the centreline is about half as long as the outline round it, and about as long as
+            # the side of the outline walked up to the grasp (its inner edge is shorter on bends)
+            traced = _traced_sets(rings, tip, into, grasp.point, width, eta, 0.5 * total + 4.0 * eta,
+                                  0.75 * min(stops))
+    if traced is not None:
+        pts, normals, extra_pts, extra_n = traced
+    else:
+        pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, params)
+    if traced is None and big_holes:  # Fig. 14: go on round the rest of the outline
+        rest = walk_idx[(arcs > max(stops) + 0.5 * eta)]
+        known = [tip, grasp.point] + pts
+        for q, nq in zip(*_walk(rings, rest, pts[-1] if pts else tip, width, params)):
+            if min(np.linalg.norm(np.array(known) - q, axis=1)) > 0.6 * eta:
+                extra_pts.append(q)
+                extra_n.append(nq)
+                known.append(q)
+    n_main = len(pts)
+    g_point = grasp.point
+    if kp.profile_refine and darkness is not None:
+        all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)
+        all_n = np.array(normals + extra_n + [grasp.normal]).reshape(-1, 2)
+        ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold)
+        pts = list(ref[:n_main])
+        extra_pts = list(ref[n_main:-1])
+        g_point = ref[-1]
+    key = np.array([np.asarray(tip, float)] + list(pts) + [g_point]).reshape(-1, 2)
+    extra = np.array(extra_pts).reshape(-1, 2)
+    return KeyPoints(key, extra, np.asarray(g_point, float), grasp.i1, grasp.i2, rev)

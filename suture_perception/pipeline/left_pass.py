@@ -1,0 +1,404 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The left passes of ``detect``: hypotheses per tip, the retry and the rescue pass."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..left import ccic as ccic_mod
+from ..left.binarize import TextureError, binarize, darkness_image
+from ..left.contour import three_layer_contour, trace_contours
+from ..errors import NotFoundError
+from ..geometry.polyline import arc_length, closed_length
+from ..geometry.rings import Rings
+from ..left.gaps import bridge_gaps
+from ..left.keypoints import plan_keypoints
+from ..left.grasp import refine_grasp
+from .results import LeftDetection
+
+
+_MAX_HYPOTHESES = 4  # CCIC candidates closed and given a grasp per RoI (least Eq. 6 penalty first)
+
+
+def _roi_box(click: np.ndarray, size: float) -> tuple[float, float, float, float]:
+    h = size / 2.0
+    return click[0] - h, click[1] - h, click[0] + h, click[1] + h
+
+
+def _tick(timing: dict, key: str, t0: float) -> float:
+    now = time.perf_counter()
+    timing[key] = timing.get(key, 0.0) + now - t0
+    return now
+
+
+@dataclass
+class _Hypothesis:
+    """One tip candidate closed into its outline, with the grasp found on that outline."""
+
+    cand: ccic_mod.Candidate
+    closed: np.ndarray
+    tip: np.ndarray
+    width: float
+    holes: list
+    grasp: Any  # keypoints.GraspRefinement
+    axis: np.ndarray  # thread axis at the tip, pointing out of it
+    rings: Rings  # ``closed`` and ``holes``, with the arc length of ``closed``
+
+
+def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
+    """Close the candidate's outline from its tip and refine the grasp on it (``NotFoundError``
+    when the outline does not pass the grasp click's RoI)."""
+    closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
+    holes = ccic_mod.holes_of(contours, cand.contour, closed)
+    rings = Rings([closed] + holes)
+    tip, width, axis = ccic_mod.centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
+                                               rings.arc)
+    try:
+        grasp = refine_grasp(rings, grasp_click, width, params)
+    except NotFoundError as exc:
+        raise _MissedGrasp(str(exc), [(tip, width)]) from None
+    return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)
+
+
+class _MissedGrasp(NotFoundError):
+    """No grasp for the grasp click on the outlines of the tip candidates (the outline misses the
+    click's RoI or has no opposite edge there): ``pieces`` holds the (centreline tip, width) of
+    each outline (``_rescue`` bridges from one of them)."""
+
+    def __init__(self, message: str, pieces: list):
+        super().__init__(message)
+        self.pieces = pieces
+
+
+def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:
+    """Outline elements ``i`` and ``j`` of a closed contour are more than ``sep`` px of arc apart both ways."""
+    s = arc_length(contour)
+    total = closed_length(contour, s)
+    a = abs(s[i] - s[j])
+    return min(a, total - a) > sep
+
+
+def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) -> _Hypothesis:
+    """Both clicks decide jointly which candidate is the tip (extends Eq. 7).
+
+    0. A candidate whose grasp is no foot of the grasp click (``GraspRefinement.foot``: the
+       click's only feet on that outline lie within the tip zone, i.e. the grasp click points at
+       that very end) is dropped while others remain.
+    1. The thread: the candidate of least Eq. 6 penalty plus ``p_2`` times the distance from the
+       grasp click to the grasp found on that candidate's outline (a candidate whose outline
+       misses the grasp click's RoI has no hypothesis at all).
+    2. Its ends: when the same outline holds another candidate more than ``4 eta_2`` of outline
+       away on both sides and as narrow as a thread end (``d_1`` at most two widths), the two
+       are the thread's two ends (a long thread laid in a closed shape, with the grasp at its exit
+       point near the cut tip, paper Sec. IV-D).
+    3. Exit point (addition to the paper, from that protocol: the grasp is set at the exit point,
+       where the thread leaves the tissue, and no grasp is planned within a cut tip's zone of
+       ``2 eta_2`` of arc): an assignment whose grasp lies in that zone of the thread's other end
+       but more than ``ccic.exit_widths`` of its widths short of it is dropped while another
+       assignment has its grasp at its other end (within ``exit_widths``) - that end is the exit
+       point, and the end the grasp falls just short of is the cut tip.
+    4. Each click is 20-70 px off, so the tip click alone can be nearer the wrong end; of the
+       remaining assignments the one with the smaller sum of click distances, |tip click - tip| +
+       |grasp click - grasp|, wins. Eq. 6's ``n`` and ``d_1`` terms are left out here: for two
+       ends of one thread they measure where the RoI cuts the outline, not which end was clicked.
+    """
+    cp = params.ccic
+    if any(h.grasp.foot for h in hyps):  # a grasp click aimed at a candidate's own tip rules it out
+        hyps = [h for h in hyps if h.grasp.foot]
+    score = [h.cand.penalty + cp.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)) for h in hyps]
+    best = hyps[int(np.argmin(score))]
+    ring = best.closed
+    s, total = best.rings.arc, best.rings.closed_length  # ``arc_length`` and ``closed_length`` of ``ring``
+    sep = 4.0 * params.keypoints.eta_2
+    n = len(ring)
+    ends = [best]
+    for h in hyps:
+        if h is best or h.cand.contour != best.cand.contour:
+            continue
+        a = s[(h.cand.tip_index - best.cand.tip_index) % n]  # arc from best's tip to h's tip
+        if min(a, total - a) > sep and h.cand.d1 <= 2.0 * best.width:  # a thread end: d_1 ~ one width
+            ends.append(h)
+    if len(ends) > 1:
+        zone = 2.0 * params.keypoints.eta_2
+        # distance from each assignment's grasp to the thread's other end, px and in that end's widths
+        far = [min((float(np.linalg.norm(h.grasp.point - e.tip)), e.width) for e in ends if e is not h)
+               for h in ends]
+        at_exit = [d <= cp.exit_widths * w for d, w in far]
+        short = [not a and d < zone for a, (d, _) in zip(at_exit, far)]
+        if any(at_exit) and any(short):
+            ends = [h for h, sh in zip(ends, short) if not sh]
+    cost = [float(np.linalg.norm(tip_click - h.tip) + np.linalg.norm(grasp_click - h.grasp.point)) for h in ends]
+    return ends[int(np.argmin(cost))]
+
+
+def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDetection:
+    """One attempt of the left half with the given parameters (see ``detect_left``).
+
+    Every valid CCIC candidate (at most ``_MAX_HYPOTHESES``, least penalty - Eq. 6 plus the
+    contrast term ``ccic.with_contrast`` - first) is closed and gets its grasp;
+    ``_choose_hypothesis`` picks one. Only a RoI without any valid candidate gives way to the
+    larger retry RoI (texture at the clicks does not); candidates none of which reaches the grasp
+    click's RoI raise ``NotFoundError``.
+    """
+    hyps, failure, band, roi, missed = [], None, None, None, []
+    for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
+        t = time.perf_counter()
+        try:
+            band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+        except TextureError:  # a larger RoI holds the same texture at the clicks (and dilutes its share)
+            _tick(timing, "binarize_s", t)
+            raise
+        except NotFoundError as exc:  # nothing dark in this RoI: try the larger one
+            failure = exc
+            _tick(timing, "binarize_s", t)
+            continue
+        t = _tick(timing, "binarize_s", t)
+        thin = three_layer_contour(band.mask, params.contour.max_iterations)
+        contours = [band.to_original(c) for c in trace_contours(thin)]
+        band, contours = bridge_gaps(band, contours, params)  # a glint or lint across the thread
+        t = _tick(timing, "contour_s", t)
+        roi = _roi_box(tip_click, roi_size)
+        cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
+        if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
+            cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
+                                           band.threshold / params.binarize.threshold_frac, params)
+        cands = sorted(cands, key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
+        failure = None if cands else NotFoundError("no thread tip in the RoI of the tip click")
+        bound = np.inf  # best stage-1 score among hypotheses with a foot
+        for cand in cands:
+            # a candidate of penalty >= bound cannot win stage 1 of _choose_hypothesis; it is
+            # needed only as the possible other end of an outline already holding a hypothesis
+            if cand.penalty >= bound and not any(
+                    h.cand.contour == cand.contour and _far_apart(contours[cand.contour], h.cand.tip_index,
+                                                                  cand.tip_index, 4.0 * params.keypoints.eta_2)
+                    for h in hyps):
+                continue
+            try:
+                h = _hypothesis(contours, cand, grasp_click, params, band.scale)
+            except NotFoundError as exc:
+                failure = exc
+                missed += exc.pieces if isinstance(exc, _MissedGrasp) else []
+                continue
+            hyps.append(h)
+            if h.grasp.foot:
+                bound = min(bound, cand.penalty + params.ccic.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)))
+        t = _tick(timing, "ccic_s", t)
+        if cands:  # the larger RoI is for a tip that left the first one (Fig. 9), not for a broken thread
+            break
+    if not hyps:
+        if missed and failure is not None:
+            raise _MissedGrasp(str(failure), missed)
+        raise failure if failure is not None else NotFoundError("no thread tip in the RoI of the tip click")
+    h = _choose_hypothesis(hyps, tip_click, grasp_click, params)
+    no_foot = not h.grasp.foot
+    try:
+        kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params, darkness=band.darkness,
+                             origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp, tip_axis=h.axis)
+    finally:
+        _tick(timing, "keypoints_s", t)
+    x0, y0, x1, y1 = roi
+    hh, w = left.shape[:2]
+    roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), hh))
+    result = LeftDetection(tip=h.tip, grasp=kps.grasp, keypoints=kps.keypoints, keypoints_extra=kps.extra,
+                           contour=h.closed, tip_index=0, roi=roi_int, thread_width=h.width,
+                           tip_contour=h.closed[0].copy(), holes=h.holes, band=band,
+                           self_crossing=len(kps.extra) > 0, grasp_edges=(h.grasp.i1, h.grasp.i2))
+    if no_foot:
+        raise _NoFootGrasp(result)
+    return result
+
+
+class _NoFootGrasp(NotFoundError):
+    """A pass whose best hypothesis has no foot of the grasp click; ``result`` is kept as fallback."""
+
+    def __init__(self, result: LeftDetection):
+        super().__init__("the grasp click points at the end found as the tip")
+        self.result = result
+
+
+def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
+    """The thread's outline ends at the grasp while the grasp click lies beyond that end: the
+    mask is likely broken there, the thread going on with less contrast. The outline ends at the
+    grasp when its arc from the grasp's edge point P_j round the far side to P_k (Algorithm 3)
+    is under four widths and turns convexly, its two sides a width of arc from the apex at least
+    0.6 widths apart (a thread's end cap, not a notch or a thin sliver where the thread meets its
+    shadow), and the grasp lies within two widths of its apex (so does the midpoint of P_j and P_k,
+    under four widths of arc apart; a centreline foot farther off is on the thread beside a bump
+    of the outline, not at its end). The click lies beyond it when it is more than a width past
+    the apex along the thread's axis there, which points from the midpoint of those two sides to
+    the apex (the grasp, that near the apex, gives no reliable direction; on a defocused thread
+    it sent the axis across the thread). (At a real end, e.g. the exit point of a closed shape,
+    the grasp click is beside the thread: at most about half a width past the apex on 39 of the
+    40 heart and circle benchmark scenes.)"""
+    i1, i2 = res.grasp_edges if res.grasp_edges is not None else (None, None)
+    if i2 is None:
+        return False
+    c, w = res.contour, res.thread_width
+    s = arc_length(c)
+    a1, a2 = np.interp([i1, i2], np.arange(len(s)), s)
+    if abs(a1 - a2) >= 4.0 * w:
+        return False
+    mid = 0.5 * (a1 + a2)
+    at = np.array([mid - w, mid, mid + w])
+    a, m, b = np.stack([np.interp(at, s, c[:, 0]), np.interp(at, s, c[:, 1])], axis=1)
+    turn = (m[0] - a[0]) * (b[1] - m[1]) - (m[1] - a[1]) * (b[0] - m[0])
+    if turn * ccic_mod.orientation(c) <= 0.0 or float(np.linalg.norm(a - b)) < 0.6 * w:
+        return False
+    if float(np.linalg.norm(m - res.grasp)) > 2.0 * w:  # the centreline foot left the cap: not its end
+        return False
+    axis = m - 0.5 * (a + b)  # out of the end cap, from the midpoint of its two sides
+    norm = float(np.linalg.norm(axis))
+    return norm > 1e-9 and float((np.asarray(grasp_click, float) - m) @ axis) / norm > w
+
+
+def _ridge_share(keypoints: np.ndarray, darkness: np.ndarray, origin, width: float, level: float) -> float:
+    """Share of the key point chain that runs on a darkness ridge of about the thread's width.
+
+    The polyline W_1..W_G is sampled every pixel, a ``width`` clear of its ends; at each sample
+    the darkness ``r`` (``darkness``, whose pixel (0, 0) is ``origin`` in the image) is read across
+    the chain out to two widths. A sample is on the ridge when that profile peaks within one
+    ``width`` of the chain and is lower by at least ``level`` somewhere between one and two widths
+    out on both sides (a thin line, not an edge, a wide smear or a gap in the thread).
+    """
+    kp = np.asarray(keypoints, float)
+    seg = np.diff(kp, axis=0)
+    s = arc_length(kp)
+    length = np.diff(s)
+    at = np.arange(width, s[-1] - width, 1.0)
+    if len(at) == 0:
+        return 0.0
+    i = np.clip(np.searchsorted(s, at, side="right") - 1, 0, len(seg) - 1)
+    tan = seg[i] / np.maximum(length[i], 1e-9)[:, None]
+    normal = np.stack([-tan[:, 1], tan[:, 0]], axis=1)
+    taus = np.linspace(-2.0 * width, 2.0 * width, 17)
+    centre = kp[i] + (at - s[i])[:, None] * tan - np.asarray(origin, float)
+    xy = centre[:, None, :] + taus[None, :, None] * normal[:, None, :]
+    prof = cv2.remap(darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    centred = np.abs(taus[np.argmax(prof, axis=1)]) <= width
+    sides = np.maximum(prof[:, taus <= -width].min(axis=1), prof[:, taus >= width].min(axis=1))
+    return float(np.mean(centred & (prof.max(axis=1) - sides >= level)))
+
+
+def _rescue(left, r, tip_click, grasp_click, params, timing: dict, missed: _MissedGrasp) -> LeftDetection:
+    """Third pass, for a thread whose contrast faded over a long stretch (strong light): neither
+    pass reached the grasp click from the tip, so the retry pass is repeated with the lower
+    hysteresis ``binarize.rescue_hysteresis``, which can bridge the stretch - or join the thread to
+    shadows and texture. Its result stands only when it is the thread the retry pass found,
+    bridged along the thread:
+
+    * its grasp is a foot of the grasp click and its outline does not end there short of the
+      click (``_broken_at_grasp``);
+    * its tip lies within one width of the tip of an outline of the retry pass that missed the
+      grasp click (the same thread end, extended - not another piece that the lower threshold
+      made the better candidate);
+    * its key points follow each other without a jump: at most ``3 eta_2`` apart (Alg. 4 places
+      them ``eta_2`` of outline apart, the stop criteria leave under ``2 eta_2`` to the grasp; a
+      longer step skips where the outline was too wide for a thread);
+    * at least ``binarize.rescue_min_ridge`` of its key point chain runs on a darkness ridge of
+      that outline's width (``_ridge_share``), the ridge rising by the lowest contrast the
+      rescue mask admits (``rescue_hysteresis`` times the retry floor) above both sides.
+
+    Otherwise ``missed`` (the retry pass's failure) is raised: a failure is safer for the robot
+    than a wrong grasp.
+    """
+    b = params.binarize
+    retry = _retry_params(params)
+    if b.rescue_hysteresis >= retry.binarize.hysteresis:
+        raise missed
+    rescue = retry.replace(binarize__hysteresis=b.rescue_hysteresis)
+    try:
+        res = _left_pass(left, r, tip_click, grasp_click, rescue, timing)
+    except NotFoundError:  # also a grasp that is no foot of the click (_NoFootGrasp)
+        raise missed from None
+    if _broken_at_grasp(res, grasp_click):
+        raise missed
+    tip, width = min(missed.pieces, key=lambda pw: float(np.linalg.norm(res.tip - pw[0])))
+    if float(np.linalg.norm(res.tip - tip)) > width:
+        raise missed
+    if np.linalg.norm(np.diff(res.keypoints, axis=0), axis=1).max() > 3.0 * params.keypoints.eta_2:
+        raise missed
+    band = res.band
+    peak = band.threshold / b.threshold_frac
+    level = b.rescue_hysteresis * max(b.min_contrast, retry.binarize.floor_frac * peak)
+    if _ridge_share(res.keypoints, band.darkness, (band.x0, band.y0), width, level) < b.rescue_min_ridge:
+        raise missed
+    return res
+
+
+def _can_retry(params) -> bool:
+    """Whether a second binarisation pass (``binarize.retry_floor_frac``, ``retry_hysteresis``) is
+    any lower than the first."""
+    b = params.binarize
+    return b.retry_floor_frac < b.floor_frac or b.retry_hysteresis < b.hysteresis
+
+
+def _retry_params(params):
+    """Parameters of the second binarisation pass."""
+    b = params.binarize
+    return params.replace(binarize__floor_frac=min(b.retry_floor_frac, b.floor_frac),
+                          binarize__hysteresis=min(b.retry_hysteresis, b.hysteresis))
+
+
+def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
+    """Left-image half: binarise -> three-layer contour -> CCIC -> centreline tip -> key points.
+
+    ``tip_click``/``grasp_click`` must already be validated (u, v) arrays. Within a pass, a second
+    RoI of side ``ccic.retry_roi_size`` is tried when the first holds no tip (sudden drop, Fig. 9).
+    The whole pass is repeated once with the lower threshold floor ``binarize.retry_floor_frac``
+    and the hysteresis ``binarize.retry_hysteresis`` when the thread's contrast may have faded
+    (e.g. in over-exposed light) so that its mask broke: the thread found does not reach the grasp
+    click, or its only grasp is no foot of the grasp click (the click points at the end found as
+    the tip), or its outline ends at the grasp short of the grasp click (``_broken_at_grasp``).
+    The first pass's result stands when the second finds nothing better (no result, no foot, or
+    again an outline broken there). When neither pass has any result and the second's outlines
+    miss the grasp click, a third pass with a lower hysteresis may bridge a long faded stretch
+    (``_rescue``; it stands only when it verifiably follows the thread). Stage times are added
+    to ``timing`` (``binarize_s``, ``contour_s``, ``ccic_s``, ``keypoints_s``).
+    """
+    timing = {} if timing is None else timing
+    t = time.perf_counter()
+    r = darkness_image(left, params)
+    _tick(timing, "binarize_s", t)
+    can_retry = _can_retry(params)
+    fallback = None
+    try:
+        first = _left_pass(left, r, tip_click, grasp_click, params, timing)
+        if not can_retry or not _broken_at_grasp(first, grasp_click):
+            return first
+        fallback = first
+    except _NoFootGrasp as exc:
+        fallback = exc.result
+        if not can_retry:
+            return fallback
+    except NotFoundError:
+        if not can_retry:
+            raise
+    try:
+        second = _left_pass(left, r, tip_click, grasp_click, _retry_params(params), timing)
+    except _NoFootGrasp as exc:
+        return fallback if fallback is not None else exc.result
+    except _MissedGrasp as exc:
+        return fallback if fallback is not None else _rescue(left, r, tip_click, grasp_click, params, timing, exc)
+    except NotFoundError:
+        if fallback is None:
+            raise
+        return fallback
+    return fallback if fallback is not None and _broken_at_grasp(second, grasp_click) else second

@@ -1,0 +1,129 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The stereo pass of ``detect``: right tip, IPdIC or baseline matching, reconstruction, checks."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..stereo import baseline, ipdic, rig_geometry, right_tip
+from ..geometry.calibration import StereoCalibration
+from ..errors import InputError, NotFoundError
+from ..geometry.polyline import closed_length
+from ..stereo.reconstruction import reconstruct
+from .results import DetectionResult, LeftDetection
+from .left_pass import _can_retry, _retry_params, _tick
+
+
+def _geometry_at_tip(calib, params, geometry, left: LeftDetection, thread):
+    """The virtual points V^C for matching: ``geometry`` when the right tip's depth lies within its
+    working volume (``ipdic.vp_depth_min..max``), else a V^C around that depth (a rig of another
+    size, or a thread beyond the volume: V^C's affine predictions extrapolated from other depths
+    miss the thread). Its bounds are powers of ``ipdic.vp_refit_factor`` with the tip's depth
+    at least a factor inside, so nearby depths share one cached V^C."""
+    lo, hi = geometry.depth_range
+    z = float(calib.triangulate(left.tip[None], np.asarray(thread.tip, float)[None])[0][0, 2])
+    if not np.isfinite(z) or z <= 0.0 or lo <= z <= hi:
+        return geometry
+    f = params.ipdic.vp_refit_factor
+    k = np.floor(np.log(z) / np.log(f))
+    try:
+        near = params.replace(ipdic__vp_depth_min=float(f ** (k - 1)), ipdic__vp_depth_max=float(f ** (k + 2)))
+    except InputError:  # beyond the depths a working volume may have (T in the wrong unit)
+        return geometry
+    return rig_geometry.stereo_geometry(calib, near.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
+
+
+def check_stereo_inputs(left_shape: tuple[int, ...] | None, right: np.ndarray, calib) -> None:
+    """``InputError`` unless ``calib`` is a ``StereoCalibration`` for images of these sizes."""
+    if not isinstance(calib, StereoCalibration):
+        raise InputError(f"calib must be a StereoCalibration, got {type(calib).__name__}")
+    for name, shape in (("left", left_shape), ("right", right.shape)):
+        if shape is not None and (shape[1], shape[0]) != tuple(calib.right.size):
+            w, h = calib.right.size
+            raise InputError(f"{name} image is {shape[1]}x{shape[0]} but the calibration is for {w}x{h}")
+
+
+def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, timing: dict,
+                  left_shape: tuple[int, ...] | None = None) -> None:
+    """Stereo half, filling ``result`` in place: right tip (III-B), key point matching (III-C,
+    ``ipdic.matcher``), reconstruction. Stage times ``right_tip_s``, ``ipdic_s``, ``reconstruction_s``;
+    ``setup_s`` is the one-off build of the virtual points for a new calibration, only around the key
+    points if that gives the same match (``rig_geometry.stereo_geometry``; ~0 once the full set exists).
+
+    Unmatched inner key points are left out of the reconstruction (NaN in ``keypoints_right``);
+    an unmatched grasp raises ``NotFoundError``.
+    """
+    check_stereo_inputs(left_shape, right, calib)
+    left = result.left
+    t = time.perf_counter()
+    # virtual points: built once per calibration (a new one: only around the key points)
+    geometry = rig_geometry.stereo_geometry(calib, params.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
+    t = _tick(timing, "setup_s", t)
+    thread = right_tip.find_right_tip(right, left, calib, params, geometry)
+    right_length = closed_length(thread.contour)
+    if _can_retry(params) and right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
+        # the right mask broke (a highlight, a fade): search again with the left retry pass's threshold
+        try:
+            second = right_tip.find_right_tip(right, left, calib, _retry_params(params), geometry)
+            if closed_length(second.contour) > right_length:
+                thread, right_length = second, closed_length(second.contour)
+        except NotFoundError:
+            pass
+    if right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
+        # still short: a gap (a glint) the windows' bands cut off; bands reaching the grasp's side
+        try:
+            third = right_tip.find_right_tip(right, left, calib, params, geometry, reach=True)
+            if closed_length(third.contour) > right_length:
+                thread = third
+        except NotFoundError:
+            pass
+    geometry = _geometry_at_tip(calib, params, geometry, left, thread)
+    t = _tick(timing, "right_tip_s", t)
+    if params.ipdic.matcher == "baseline":
+        rings = [thread.contour] + list(thread.holes)
+        kr = baseline.match_baseline(calib, left.keypoints, rings, thread.tip, thread.width,
+                                     params.ipdic.max_chord_widths)
+        extra_r = np.full((len(left.keypoints_extra), 2), np.nan)
+        if len(extra_r) and np.all(np.isfinite(kr[-1])):
+            try:  # the second set continues from the grasp; its own end may stay unmatched
+                extra_r = baseline.match_baseline(calib, np.vstack([left.grasp, left.keypoints_extra]), rings,
+                                                  kr[-1], thread.width, params.ipdic.max_chord_widths)[1:]
+            except NotFoundError:
+                pass
+    else:
+        match = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left)
+        kr = match.keypoints
+        result.depth_filled = np.array(["+depth" in step for step in match.steps], bool)
+        result.depth_interpolated = float(np.mean(result.depth_filled))
+        extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
+                                     geometry, start_right=kr[-1]).keypoints[1:]
+                   if len(left.keypoints_extra) and np.all(np.isfinite(kr[-1])) else np.zeros((0, 2)))
+    t = _tick(timing, "ipdic_s", t)
+    if not np.all(np.isfinite(kr[-1])):
+        raise NotFoundError("the grasp point has no match in the right image")
+    ok = np.all(np.isfinite(kr), axis=1)
+    rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction)
+    _tick(timing, "reconstruction_s", t)
+    result.tip_right, result.grasp_right = kr[0].copy(), kr[-1].copy()
+    result.keypoints_right, result.keypoints_extra_right = kr, extra_r
+    ok_extra = np.all(np.isfinite(extra_r), axis=1)
+    result.points_extra = calib.triangulate(left.keypoints_extra[ok_extra], extra_r[ok_extra])[0] \
+        if ok_extra.any() else np.zeros((0, 3))
+    result.points, result.length = rec.points, rec.length
+    result.tip_pose, result.grasp_pose = rec.tip_pose, rec.grasp_pose
+    result.reprojection_error = rec.reprojection_error
+    result.right_thread, result.reconstruction = thread, rec

@@ -1,0 +1,295 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""3D reconstruction: triangulated key point pairs -> smooth curve, length, poses.
+
+Paper Section III-C (end): the key point correspondences W^{S,l}_{1,G} <-> W^{S,r}_{1,G} are
+triangulated with the calibration and "connected and smoothed in sequence" into the thread's
+spatial shape; Section IV-C measures the tip-to-grasp length along it.
+
+Smoothing (``smoothing: depth_spline``): the left key points lie on the thread's centreline
+to a fraction of a pixel, whereas a right-image error along the epipolar line moves the
+triangulated point along the left viewing ray (depth error ~ Z^2 / (f B) per pixel of
+disparity, often a few tenths of a millimetre, which zig-zags the curve and lengthens it).
+So only the depth is smoothed: each key point keeps its left viewing ray, and its depth
+along that ray is fitted, as a function of the left-image arc length, with a penalised cubic
+smoothing spline (weights 1 / sigma_Z^2, sigma_Z = Z^2 / (f B) * ``disparity_noise_px``;
+smoothing strength by generalised cross-validation, capped so the fit stays within the
+expected noise; key points beyond ``outlier_sigma`` sigmas are refitted without them). An
+interpolating cubic spline (chord-length parameter) through the corrected points gives the
+curve. Curvature in the image is untouched, so curved threads are not shortened.
+``smoothing: none`` interpolates the raw triangulated points (the paper's plain version).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+from ..geometry.calibration import StereoCalibration
+from ..errors import InputError, NotFoundError
+from ..geometry.pose import Pose
+
+
+_LENGTH_SAMPLES_PER_SEGMENT = 64  # dense sampling of each key point interval for the length
+
+
+_GCV_LAMBDAS = np.logspace(-14, 4, 91)  # ``_smooth_depths``: the log grid of smoothing weights, ascending
+
+
+class ReconstructionError(NotFoundError):
+    """The key point pairs do not give a trustworthy 3D curve (reprojection error too large)."""
+
+
+@dataclass
+class Reconstruction:
+    """3D thread from tip to grasp (metres, left optical frame)."""
+
+    points: np.ndarray             # (N, 3) smoothed curve samples, tip first, grasp last
+    raw_points: np.ndarray         # (G, 3) triangulated key point pairs (after merging duplicates)
+    keypoints_3d: np.ndarray       # (G, 3) the key points on the smoothed curve
+    length: float                  # metres along the smoothed curve, tip to grasp
+    tip_pose: Pose
+    grasp_pose: Pose
+    path_orientations: np.ndarray  # (N, 4) quaternions x, y, z, w, same convention as the poses
+    reprojection_error: float      # mean over key point pairs (original pixels)
+    point_errors: np.ndarray       # (G,) per pair reprojection error (px)
+
+
+def _quaternions(m: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(N, 4)`` (x, y, z, w) of rotation matrices ``(N, 3, 3)``.
+
+    A matrix gives its quaternion, up to scale, in four ways: led by ``4 w^2 = 1 + trace`` or by
+    ``4 q_i^2 = 1 - trace + 2 m_ii``, the other components being sums and differences of opposite
+    off-diagonal elements. The one with the largest leading term (the best conditioned) is taken
+    per matrix and normalised: the choice and arithmetic of scipy's ``Rotation.from_matrix`` (the
+    same values, checked bit for bit with scipy 1.17), without its per-call overhead."""
+    m00, m01, m02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+    m10, m11, m12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
+    m20, m21, m22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+    trace = m00 + m11 + m22
+    cases = np.stack([  # (4 cases, 4 components, N)
+        [1.0 - trace + 2.0 * m00, m10 + m01, m20 + m02, m21 - m12],
+        [m01 + m10, 1.0 - trace + 2.0 * m11, m21 + m12, m02 - m20],
+        [m02 + m20, m12 + m21, 1.0 - trace + 2.0 * m22, m10 - m01],
+        [m21 - m12, m02 - m20, m10 - m01, 1.0 + trace],
+    ])
+    choice = np.argmax(np.stack([m00, m11, m22, trace]), axis=0)
+    q = cases[choice, :, np.arange(len(m))]  # (N, 4)
+    return q / np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3])[:, None]
+
+
+#: ``reconstruction.pose_z``: where the z axis of the poses points (x is along the thread)
+POSE_Z_AXES = ("towards_camera", "into_scene")
+
+
+def orientations(points: np.ndarray, tangents: np.ndarray, z_axis: str = "towards_camera") -> np.ndarray:
+    """Quaternions ``(N, 4)`` (x, y, z, w): x axis along ``tangents``, z axis towards the
+    camera (``-points``, the reversed viewing ray) made orthogonal to x, y = z cross x.
+    ``z_axis="into_scene"``: z along the viewing ray instead (a gripper's approach axis), y
+    reversed with it so that the frame stays right-handed."""
+    if z_axis not in POSE_Z_AXES:
+        raise InputError(f"pose z axis must be one of {POSE_Z_AXES}, got {z_axis!r}")
+    x = tangents / np.linalg.norm(tangents, axis=1, keepdims=True)
+    view = (-1.0 if z_axis == "towards_camera" else 1.0) * points / np.linalg.norm(points, axis=1, keepdims=True)
+    z = view - np.einsum("ij,ij->i", view, x)[:, None] * x
+    nz = np.linalg.norm(z, axis=1)
+    degenerate = nz < 1e-6  # tangent along the viewing ray: use "up" (-y of the camera) instead
+    if degenerate.any():
+        for fallback in (np.array([0.0, -1.0, 0.0]), np.array([1.0, 0.0, 0.0])):
+            zf = fallback - (x[degenerate] @ fallback)[:, None] * x[degenerate]
+            nf = np.linalg.norm(zf, axis=1)
+            ok = nf > 1e-6
+            idx = np.flatnonzero(degenerate)[ok]
+            z[idx], nz[idx] = zf[ok], nf[ok]
+            degenerate[idx] = False
+    z /= nz[:, None]
+    y = np.cross(z, x)
+    return _quaternions(np.stack([x, y, z], axis=2))
+
+
+def _check_pairs(kp_left: Any, kp_right: Any) -> tuple[np.ndarray, np.ndarray]:
+    kl = np.asarray(kp_left, dtype=float)
+    kr = np.asarray(kp_right, dtype=float)
+    if kl.ndim != 2 or kl.shape[1] != 2 or kr.shape != kl.shape:
+        raise InputError(f"key points must be two (G, 2) arrays of equal shape, got {kl.shape} and {kr.shape}")
+    if len(kl) < 2:
+        raise InputError(f"need at least 2 key point pairs (tip and grasp), got {len(kl)}")
+    if not (np.all(np.isfinite(kl)) and np.all(np.isfinite(kr))):
+        raise InputError("key points contain NaN or infinite values")
+    return kl, kr
+
+
+def _merge_duplicates(kl: np.ndarray, kr: np.ndarray, min_spacing_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Drop key points closer than ``min_spacing_px`` (left image) to the previous kept one.
+    The tip (first) and the grasp (last) are always kept; inner points too close to the grasp
+    are dropped instead."""
+    sp = max(min_spacing_px, 1e-9)
+    if np.all(np.linalg.norm(np.diff(kl, axis=0), axis=1) >= sp):
+        return kl, kr  # every point is far enough from its predecessor: nothing to merge
+    keep = [0]
+    for i in range(1, len(kl) - 1):
+        if np.linalg.norm(kl[i] - kl[keep[-1]]) >= sp:
+            keep.append(i)
+    last = len(kl) - 1
+    while len(keep) > 1 and np.linalg.norm(kl[last] - kl[keep[-1]]) < sp:
+        keep.pop()
+    if np.linalg.norm(kl[last] - kl[keep[-1]]) < sp:
+        raise InputError("tip and grasp key points coincide: no thread to reconstruct")
+    keep.append(last)
+    return kl[keep], kr[keep]
+
+
+def _second_difference(t: np.ndarray) -> np.ndarray:
+    """``(N-2, N)`` operator: second derivative at the inner nodes of the non-uniform grid
+    ``t``, rows scaled by sqrt of their interval so ``||D f||^2 ~ integral f''^2 dt``."""
+    n = len(t)
+    h = np.diff(t)
+    h1, h2 = h[:-1], h[1:]
+    D = np.zeros((n - 2, n))
+    rows = np.arange(n - 2)
+    scale = np.sqrt(0.5 * (h1 + h2)) * 2.0 / (h1 + h2)
+    D[rows, rows] = scale / h1
+    D[rows, rows + 1] = -scale * (1.0 / h1 + 1.0 / h2)
+    D[rows, rows + 2] = scale / h2
+    return D
+
+
+def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float) -> np.ndarray:
+    """Boolean mask of depth outliers (mismatched right key points).
+
+    Each kept inner point is predicted from its two nearest kept neighbours (linear
+    interpolation, or extrapolation next to the ends); the worst prediction error, in units of
+    its propagated sigma, is dropped while it exceeds ``outlier_sigma``, at most a quarter of the
+    points. The two end points (the tip and the grasp, matched where the thread ends or was
+    clicked) are never dropped: a linear extrapolation to them from two neighbours is no test of
+    a bend in depth there (it dropped well-matched grasps 2-3 mm off).
+    """
+    n = len(t)
+    out = np.zeros(n, dtype=bool)
+    for _ in range(n // 4):
+        idx = np.flatnonzero(~out)
+        if len(idx) < 5:
+            break
+        i = np.arange(len(idx))
+        a = np.clip(i - 1, 0, len(idx) - 3)       # neighbours: (i-1, i+1) inside, (i+1, i+2) / (i-2, i-1) at the ends
+        a[0], a[-1] = 1, len(idx) - 3
+        b = a + 1
+        b[1:-1] = i[1:-1] + 1
+        b[-1] = len(idx) - 2
+        ta, tb, tt = t[idx[a]], t[idx[b]], t[idx]
+        wb = (tt - ta) / (tb - ta)
+        wa = 1.0 - wb
+        pred = wa * depth[idx[a]] + wb * depth[idx[b]]
+        s = np.sqrt(sigma[idx] ** 2 + (wa * sigma[idx[a]]) ** 2 + (wb * sigma[idx[b]]) ** 2)
+        score = np.abs(depth[idx] - pred) / s
+        score[[0, -1]] = 0.0  # the tip and the grasp: the ends' matches, their neighbours only extrapolate to them
+        worst = int(np.argmax(score))
+        if score[worst] <= outlier_sigma:
+            break
+        out[idx[worst]] = True
+    return out
+
+
+def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float) -> np.ndarray:
+    """Penalised smoothing of ``depth(t)``: minimise ``sum(((f - z)/sigma)^2) + lam ||D f||^2``
+    (``D`` the second derivative, the discrete form of a cubic smoothing spline).
+
+    ``lam`` is chosen on a log grid by generalised cross-validation (exact data -> almost no
+    smoothing, noisy data -> smoother) and capped by the discrepancy principle
+    (``sum(((f - z)/sigma)^2) <= N``), so a coarsely sampled depth profile is not flattened as if
+    it were noise. All ``lam`` at once through one eigendecomposition. Depth outliers
+    (``_depth_outliers``) are left out; their depth comes from the fit of their neighbours.
+    """
+    n = len(t)
+    if n < 4:  # a second-difference penalty needs a few points: keep the measurements
+        return depth
+    tn = (t - t[0]) / (t[-1] - t[0])
+    keep = ~_depth_outliers(tn, depth, sigma, outlier_sigma)
+    m = int(keep.sum())
+    s_k = sigma[keep]
+    # whitened problem: g = W^1/2 f, y = W^1/2 z, M = W^-1/2 D'D W^-1/2 = U diag(mu) U'
+    D = _second_difference(tn[keep]) * s_k[None, :]
+    mu, U = np.linalg.eigh(D.T @ D)
+    mu = np.clip(mu, 0.0, None)
+    c = U.T @ (depth[keep] / s_k)
+    shrink = 1.0 / (1.0 + _GCV_LAMBDAS[:, None] * mu[None, :])  # (L, m)
+    rss = np.sum(((1.0 - shrink) * c[None, :]) ** 2, axis=1)  # weighted residual, in sigmas^2
+    dof = m - shrink.sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gcv = np.where(dof > 1e-9, m * rss / dof**2, np.inf)
+    best = int(np.argmin(gcv))
+    allowed = np.flatnonzero(rss <= m)  # discrepancy principle (weights ascending)
+    best = min(best, int(allowed.max())) if allowed.size else 0
+    fit_k = (U @ (shrink[best] * c)) * s_k
+    return np.interp(tn, tn[keep], fit_k)  # left-out points: from their kept neighbours
+
+
+def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
+                params: Mapping[str, Any]) -> Reconstruction:
+    """Key point pairs (original pixels, tip first, grasp last) -> ``Reconstruction``.
+
+    ``params`` is ``params.reconstruction``. Raises ``InputError`` for malformed key points
+    and ``ReconstructionError`` (a ``NotFoundError``) when the mean reprojection error of the
+    triangulated pairs exceeds ``max_reprojection_error_px`` or a point lies behind a camera.
+    """
+    kl, kr = _check_pairs(kp_left, kp_right)
+    kl, kr = _merge_duplicates(kl, kr, float(params["min_keypoint_spacing_px"]))
+    xl = calib.left.undistort_normalized(kl)
+    raw, err = calib.triangulate(kl, kr, left_normalized=xl)
+    if not np.all(np.isfinite(err)):
+        raise ReconstructionError(f"{int((~np.isfinite(err)).sum())} key point pair(s) triangulate behind a camera")
+    mean_err = float(err.mean())
+    limit = float(params["max_reprojection_error_px"])
+    if mean_err > limit:
+        raise ReconstructionError(f"mean reprojection error {mean_err:.2f} px exceeds {limit:g} px: "
+                                  "left and right key points do not match")
+
+    if params["smoothing"] == "depth_spline":
+        rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
+        depth = raw[:, 2]
+        f_b = calib.right.K[0, 0] * calib.baseline
+        sigma = np.maximum(depth**2 / f_b * float(params["disparity_noise_px"]), 1e-9)
+        t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
+        depth = _smooth_depths(t, depth, sigma, float(params["outlier_sigma"]))
+        nodes = rays * depth[:, None]
+    else:
+        nodes = raw.copy()
+
+    seg = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    if np.any(seg < 1e-12):
+        raise InputError("consecutive key points triangulate to the same 3D point")
+    u = np.concatenate([[0.0], np.cumsum(seg)])
+    curve = make_interp_spline(u, nodes, k=min(3, len(u) - 1))
+    frac = np.arange(_LENGTH_SAMPLES_PER_SEGMENT) / _LENGTH_SAMPLES_PER_SEGMENT
+    dense_u = np.append((u[:-1, None] + np.diff(u)[:, None] * frac[None, :]).ravel(), u[-1])
+    dense = curve(dense_u)
+    step = np.diff(dense, axis=0)  # segment lengths: np.linalg.norm(step, axis=1), ~5x faster
+    cum = np.concatenate([[0.0], np.cumsum(np.sqrt(step[:, 0] ** 2 + step[:, 1] ** 2 + step[:, 2] ** 2))])
+    length = float(cum[-1])
+
+    n_out = max(2, int(np.ceil(length / float(params["sample_spacing_m"]))) + 1)
+    u_out = np.interp(np.linspace(0.0, length, n_out), cum, dense_u)  # equal arc length spacing
+    points = curve(u_out)
+    points[0], points[-1] = nodes[0], nodes[-1]
+    tangents = curve.derivative()(u_out)
+    quats = orientations(points, tangents, params["pose_z"])
+    return Reconstruction(
+        points=points, raw_points=raw, keypoints_3d=nodes, length=length,
+        tip_pose=Pose(points[0].copy(), quats[0].copy()),
+        grasp_pose=Pose(points[-1].copy(), quats[-1].copy()),
+        path_orientations=quats, reprojection_error=mean_err, point_errors=err,
+    )

@@ -1,0 +1,350 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The tip in the right image: search along the tip's epipolar line by contour correlation."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from ..left import ccic as ccic_mod
+from ..geometry import polyline
+from ..left.binarize import Band, ImageDarkness, band_extent, band_mask
+from ..geometry.camera import distort
+from ..geometry.calibration import StereoCalibration
+from ..left.contour import three_layer_contour, trace_contours
+from ..errors import NotFoundError
+from ..left.gaps import bridge_gaps
+from .rig_geometry import StereoGeometry, stereo_geometry
+from .affine import _foot_on_line
+
+
+# ---------------------------------------------------------------------------------------
+# III-B: the right-image tip
+
+
+def contour_signature(closed: np.ndarray, arc: float, samples: int) -> np.ndarray:
+    """Tip-anchored signature of a closed contour for Eq. 9: ``(2 * samples + 1, 2)``.
+
+    ``closed`` starts at the tip. The contour is oriented counter-clockwise in image
+    coordinates (positive shoelace area), then ``arc`` px (at most 45 % of its length) on each
+    side of the tip are resampled at equal arc-length steps, from the backward side through the
+    tip to the forward side.
+    """
+    pts = np.asarray(closed, dtype=float)
+    x, y = pts[:, 0], pts[:, 1]
+    if np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)) < 0:
+        pts = np.roll(pts[::-1], 1, axis=0)  # reverse, keep the tip first
+    ring = np.vstack([pts, pts[:1]])
+    s = polyline.arc_length(ring)
+    total = s[-1]
+    a = min(float(arc), 0.45 * total)
+    fwd = np.linspace(0.0, a, samples + 1)
+    bwd = total - np.linspace(a, 0.0, samples + 1)[:-1]
+    q = np.concatenate([bwd, fwd]) % total
+    return np.column_stack([np.interp(q, s, ring[:, 0]), np.interp(q, s, ring[:, 1])])
+
+
+def pearson(a: np.ndarray, b: np.ndarray) -> float:
+    """Eq. 9 for two equally long point sequences ``(E, 2)`` (vector-valued Pearson correlation)."""
+    da = a - a.mean(axis=0)
+    db = b - b.mean(axis=0)
+    den = np.sqrt(np.sum(da * da) * np.sum(db * db))
+    return float(np.sum(da * db) / den) if den > 0 else 0.0
+
+
+@dataclass
+class RightThread:
+    """The matched right thread (original right pixels)."""
+
+    tip: np.ndarray                 # (2,) centreline tip (on the epipolar curve with ``snap_tip``)
+    tip_contour: np.ndarray         # (2,) the contour's sharpest point (Eq. 5)
+    contour: np.ndarray             # (E, 2) closed outline from the tip
+    holes: list                     # outlines inside it (loops)
+    width: float                    # thread width (px)
+    band: Band
+    correlation: float              # Eq. 9 with the left contour
+    epipolar: np.ndarray            # (M, 2) the tip's epipolar curve over the working depths
+    windows: list = field(default_factory=list)   # centres of the evaluated sliding windows
+    candidates: int = 0             # candidates compared by Eq. 9
+    scores: list = field(default_factory=list)    # (centreline tip (2,), Eq. 9 correlation) of each candidate
+    cache: dict = field(default_factory=dict, repr=False)  # match_ipdic's per-calibration outline data
+    gaps: list = field(default_factory=list)      # (2, 2) apexes of the mask gaps bridged in its band
+
+
+def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tuple[float, float],
+                  spacing: float = 1.0) -> np.ndarray:
+    """The left pixel's epipolar curve inside the right image, about ``spacing`` px apart, ordered by depth."""
+    z0, z1 = depth_range
+    coarse = np.geomspace(z0, z1, 256)
+    uv = calib.epipolar_curve(uv_left, coarse)
+    ok = np.all(np.isfinite(uv), axis=1) & calib.right.inside(np.nan_to_num(uv, nan=-1e9))
+    if ok.sum() < 2:
+        raise NotFoundError("the tip's epipolar line does not cross the right image in the working depth range")
+    zk = coarse[ok]
+    seg = np.linalg.norm(np.diff(uv[ok], axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = max(int(s[-1] / spacing) + 1, 2)
+    z = np.interp(np.linspace(0.0, s[-1], n), s, np.log(zk))
+    return calib.epipolar_curve(uv_left, np.exp(z))
+
+
+def _window_centres(path: np.ndarray, source: ImageDarkness, level: float, tol: float, step: float) -> np.ndarray:
+    """Sliding-window positions along ``path`` where it passes dark thin structure.
+
+    The darkness (of the path's bounding box) is sampled on segments of +-``tol`` px across the
+    path; path samples whose maximum exceeds ``level`` form runs; a window is placed at the
+    centre of each run and every ``step`` px along long runs.
+    """
+    pad = int(np.ceil(tol)) + 2
+    lo = np.maximum(np.floor(path.min(axis=0)).astype(int) - pad, 0)
+    hi = np.minimum(np.ceil(path.max(axis=0)).astype(int) + pad + 1, source.shape[::-1])
+    r = source.box((int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])))
+    d = np.gradient(path, axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    normal = np.column_stack([-d[:, 1], d[:, 0]])
+    offs = np.arange(-np.ceil(tol), np.ceil(tol) + 1.0)
+    mx, my = ((path[:, k, None] + offs * normal[:, k, None] - lo[k]).astype(np.float32) for k in (0, 1))
+    diff = cv2.remap(r.diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    closed = cv2.remap(r.closed, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    prof = diff.astype(np.float32) / (closed.astype(np.float32) + np.float32(r.eps))
+    hot = prof.max(axis=1) > level
+    edges = np.diff(np.concatenate([[0], hot.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    centres = []
+    for a, b in zip(starts, ends):
+        n = max(int(np.ceil((b - a) / step)), 1)
+        for c in np.linspace(a, b - 1, n + 2)[1:-1] if n > 1 else [(a + b - 1) / 2.0]:
+            centres.append(path[int(round(c))])
+    return np.array(centres).reshape(-1, 2)
+
+
+def _search_crop(centres: np.ndarray, left, window: int, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The crop of the right image (x0, y0, x1, y1) that should hold the band of every sliding window.
+
+    A window either holds the right thread's tip or crosses the thread elsewhere, so the right
+    thread spans about the left band shifted by the offset of one of the windows from the left
+    tip: the crop is the union of those shifted bands and of the windows, plus a margin of
+    10 % + 32 px (the whole image without a left band). Its corner is on even pixels, so the
+    half-resolution stage of ``binarize`` (2x2 blocks) has the blocks of the whole image and the
+    band is the one the whole image would give.
+    """
+    h, w = shape
+    if left.band is None:
+        return 0, 0, w, h
+    x0, y0, x1, y1 = left.band.box
+    m = 0.1 * max(x1 - x0, y1 - y0) + 32.0
+    half = window / 2.0 + 1.0
+    shift = centres - left.tip
+    lo = np.minimum(np.array([x0, y0]) + shift, centres - half).min(axis=0) - m
+    hi = np.maximum(np.array([x1, y1]) + shift, centres + half).max(axis=0) + m
+    return int(max(lo[0], 0)) & ~1, int(max(lo[1], 0)) & ~1, int(min(hi[0], w)), int(min(hi[1], h))
+
+
+def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.ndarray,
+                 window: int, reach: np.ndarray | None = None) -> Band | None:
+    """``binarize`` for one sliding window, on the crop ``crop`` (a view of ``source``) where possible;
+    ``reach``: a second point whose box's pieces join the band (as the grasp click's in ``binarize``).
+
+    Binarising (connected pieces, contours) the crop instead of the whole image is several times
+    faster; the windows share the crop's grey channel and coarse darkness. If the band reaches a
+    crop edge that is not an image edge (thread cut off), the whole image is used instead: only the
+    band's extent (``binarize.band_extent``) has then been computed in vain.
+    """
+    h, w = source.shape
+    for r in (crop, source) if crop is not source else (source,):
+        bx0, by0, bx1, by1 = r.region
+        try:
+            t, floor, extent = band_extent(r, params, centre - (bx0, by0), None if reach is None else reach - (bx0,
+                                                                                                               by0),
+                                           roi_size=window)
+        except NotFoundError:
+            return None
+        ex0, ey0, ex1, ey1 = extent
+        cut = ((ex0 <= 0 < bx0) or (ey0 <= 0 < by0) or (ex1 >= bx1 - bx0 and bx1 < w)
+               or (ey1 >= by1 - by0 and by1 < h))
+        if not cut or r is source:
+            try:
+                band = band_mask(r, params, t, floor, extent)
+            except NotFoundError:  # texture in this window
+                return None
+            return replace(band, x0=band.x0 + bx0, y0=band.y0 + by0)
+    return None
+
+
+def _inside(box: tuple[int, int, int, int], roi: tuple[float, float, float, float]) -> bool:
+    return box[0] <= roi[0] and box[1] <= roi[1] and roi[2] <= box[2] and roi[3] <= box[3]
+
+
+def _touches_border(extent: np.ndarray, box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
+    """An outline whose bounding box ``extent`` (u_min, v_min, u_max, v_max: ``ccic.contour_boxes``) comes
+    within 1.5 px of a band edge that is not an image edge (so it was cut off there)."""
+    x0, y0, x1, y1 = box
+    h, w = shape
+    u0, v0, u1, v1 = extent
+    return bool((x0 > 0 and u0 < x0 + 1.5) or (y0 > 0 and v0 < y0 + 1.5)
+                or (x1 < w and u1 > x1 - 2.5) or (y1 < h and v1 > y1 - 2.5))
+
+
+class _PointSet:
+    """Points seen so far, with a vectorised nearness test (texture: thousands of tip candidates)."""
+
+    def __init__(self) -> None:
+        self._pts = np.empty((64, 2))
+        self._n = 0
+
+    def near(self, p: np.ndarray, radius: float) -> bool:
+        d = self._pts[:self._n] - p
+        return bool(np.any(np.einsum("ij,ij->i", d, d) < radius * radius))
+
+    def add(self, p: np.ndarray) -> None:
+        if self._n == len(self._pts):
+            self._pts = np.vstack([self._pts, np.empty_like(self._pts)])
+        self._pts[self._n] = p
+        self._n += 1
+
+
+def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
+                   geometry: StereoGeometry | None = None, reach: bool = False) -> RightThread:
+    """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
+
+    ``reach``: every window's band also holds the pieces near the left grasp shifted by the window's
+    disparity (a right thread broken by a gap, whose pieces beyond it the window's band cut off).
+
+    The epipolar curve is walked over the depths of ``geometry.search_stages``, stage by stage:
+    the next stage only when nothing in the last one matches (``_right_tip_along``).
+
+    Raises ``NotFoundError`` (of the first search of the right image; that the curve misses the
+    image only when no stage reaches it) when no candidate along the epipolar curve
+    correlates with the left thread by at least ``ipdic.min_correlation`` in the working volume,
+    ``ipdic.min_correlation_beyond`` in the later stages.
+    """
+    geometry = geometry or stereo_geometry(calib, params.ipdic)
+    source = ImageDarkness(right, params)
+    outside, failure = None, None  # the curve outside the right image; the first search that failed
+    # windows where the curve passes the left threshold's darkness first; a fainter crossing
+    # (``ipdic.window_level_frac``) only when none of those matches (texture would take the windows)
+    for frac in dict.fromkeys((1.0, min(1.0, params.ipdic.window_level_frac))):
+        for stage, ranges in enumerate(geometry.search_stages()):
+            paths = []
+            for depths in ranges:
+                try:
+                    paths.append(epipolar_path(calib, left.tip, depths))
+                except NotFoundError as exc:  # this stretch of the curve lies outside the right image
+                    outside = outside or exc
+            # beyond the working volume a match must be surer: it is where a thread is not expected
+            least = params.ipdic.min_correlation if stage == 0 else params.ipdic.min_correlation_beyond
+            try:
+                if paths:
+                    return _right_tip_along(paths, source, left, calib, params, least, frac, reach)
+            except NotFoundError as exc:
+                failure = failure or exc
+    raise failure or outside
+
+
+def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib: StereoCalibration, params,
+                     min_correlation: float, level_frac: float = 1.0, reach: bool = False) -> RightThread:
+    """``find_right_tip`` along the stretches ``paths`` of the epipolar curve (original right pixels),
+    the best candidate of Eq. 9 at least ``min_correlation``; windows where the curve passes
+    ``level_frac`` times the left threshold's darkness.
+
+    The sliding windows are taken in order along the curve, at most ``ipdic.max_windows`` of them
+    (a thread gives one to six; texture crossing the curve gives dozens, each costing a pass over
+    the image); a window inside a band already traced reuses it.
+    """
+    ip = params.ipdic
+    level = (level_frac * float(left.band.threshold) if left.band is not None
+             else float(params.binarize.min_contrast))
+    # at most max_windows: more means texture along the curve, and each window costs a pass
+    centres = np.vstack([_window_centres(p, source, level, ip.tip_epipolar_px, ip.search_step_px)
+                         for p in paths])[:ip.max_windows]
+    if not len(centres):
+        raise NotFoundError("nothing dark crosses the tip's epipolar line in the right image")
+    path = np.vstack(paths)
+    left_arc = min(float(ip.corr_arc_px), 0.45 * polyline.closed_length(left.contour))
+    sig_left = lru_cache(maxsize=None)(lambda a: contour_signature(left.contour, a, ip.corr_samples))
+    line = calib.epipolar_line(left.tip)
+    half = ip.search_window_px / 2.0
+    best: tuple[float, RightThread] | None = None
+    seen_tips = _PointSet()
+    bands_done: list[tuple[Band, list[np.ndarray], np.ndarray, list]] = []
+    scores: list = []
+    shape = source.shape
+    box = _search_crop(centres, left, int(ip.search_window_px), shape)
+    crop = source if box == (0, 0, shape[1], shape[0]) else source.view(box)
+    for c in centres:
+        roi = (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
+        # a window inside an already traced band reuses it, unless a candidate there is cut off
+        # by that band's border (dark structure not connected to the band's seed)
+        # (a last attempt: the band reaching the left grasp shifted by this window's disparity, for a
+        # candidate bridged across a gap to a piece the window's band cut off)
+        reuse = [bc for bc in bands_done if _inside(bc[0].box, roi)]
+        shifted = left.grasp + (c - left.tip)
+        for attempt in ((reuse[:1], [shifted]) if reach else (reuse[:1], [None], [shifted])):
+            if not attempt:
+                continue
+            band_contours = attempt[0]
+            if band_contours is None or isinstance(band_contours, np.ndarray):
+                towards = band_contours
+                band = _window_band(source, crop if towards is None else source, params, c,
+                                    int(ip.search_window_px), towards)
+                if band is None:
+                    break
+                thin = three_layer_contour(band.mask, params.contour.max_iterations)
+                gaps: list = []
+                band, traced = bridge_gaps(band, [band.to_original(q) for q in trace_contours(thin)], params, gaps)
+                band_contours = (band, traced, ccic_mod.contour_boxes(traced), gaps)
+                bands_done.append(band_contours)
+            band, contours, boxes, gaps = band_contours
+            cut_off = False
+            for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
+                if not cand.valid:
+                    continue
+                if _touches_border(boxes[cand.contour], band.box, shape):
+                    cut_off = True
+                    continue
+                tip_c = contours[cand.contour][cand.tip_index]
+                if seen_tips.near(tip_c, 2.0):
+                    continue
+                seen_tips.add(tip_c)
+                closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
+                tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
+                                                        params.ccic.fibre_ratio)
+                tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
+                if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
+                    continue
+                # Eq. 9 over the same arc on both sides: a right outline shorter than the left one
+                # (its mask broke further along) is compared over the arc it has, down to
+                # corr_min_arc_share of the left's (a short blob does not match over a few px)
+                arc = max(min(left_arc, 0.45 * polyline.closed_length(closed)), ip.corr_min_arc_share * left_arc)
+                cor = pearson(contour_signature(closed, arc, ip.corr_samples), sig_left(arc))
+                scores.append((tip.copy(), cor))
+                if best is None or cor > best[0]:
+                    holes = ccic_mod.holes_of(contours, cand.contour, closed)
+                    if ip.snap_tip:
+                        tip = distort(calib.right, _foot_on_line(tip_u[None], line[None]))[0]
+                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path, gaps=gaps))
+            if not cut_off:
+                break
+    if best is None or best[0] < min_correlation:
+        got = "no candidate" if best is None else f"best correlation {best[0]:.2f}"
+        raise NotFoundError(f"no right-image thread matches the left one along the epipolar line ({got})")
+    thread = best[1]
+    thread.windows = [tuple(c) for c in centres]
+    thread.candidates = len(scores)
+    thread.scores = scores
+    return thread
