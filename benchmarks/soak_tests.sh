@@ -46,7 +46,7 @@ stop_hog() {
 trap stop_hog EXIT
 trap 'exit 130' INT TERM
 
-shm() { "$PY" -c 'from suture_perception import ros_env; print(*sorted(p.name for p in ros_env.stale_shm_segments()), sep="\n")'; }
+shm() { "$PY" -c 'from suture_perception.ros import ros_env; print(*sorted(p.name for p in ros_env.stale_shm_segments()), sep="\n")'; }
 shm >"$SOAK_DIR/shm_before.txt"
 echo "soak: $N runs of ${TESTS[*]} (even runs under a $(nproc)-core CPU hog); output in $SOAK_DIR"
 for ((i = 1; i <= N; i++)); do
@@ -61,7 +61,7 @@ for ((i = 1; i <= N; i++)); do
 done
 "$PY" - "$SOAK_DIR/shm_before.txt" <<'PY'
 import sys
-from suture_perception import ros_env
+from suture_perception.ros import ros_env
 before = set(open(sys.argv[1]).read().split())
 left = {p.name for p in ros_env.stale_shm_segments()} - before
 print(f"Fast DDS files in /dev/shm left behind by the runs (no live process uses them): {len(left)}")

@@ -112,22 +112,20 @@ def main(argv=None) -> int:
     from suture_perception.params import load_params
     from suture_perception.synth import SCENARIOS
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog="Example: identity_dump.py /tmp/ref --cache /tmp/scenes; change the code; "
                                         "identity_dump.py /tmp/new --cache /tmp/scenes --compare /tmp/ref")
     ap.add_argument("out", type=Path, help="folder for the JSON files (created)")
     ap.add_argument("--compare", type=Path, metavar="REF_DIR", help="report every difference from this earlier dump")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="seeds per scenario (default 0 1)")
-    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), help="default: every synthetic scenario")
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS), metavar="SCENARIO",
+                    help="default: every synthetic scenario")
     ap.add_argument("--cache", type=Path, default=None, help="folder keeping the generated scenes between runs")
     ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
     args = ap.parse_args(argv)
-    unknown = [s for s in args.scenarios if s not in SCENARIOS]
-    if unknown:
-        ap.error(f"unknown scenarios {unknown}; known: {list(SCENARIOS)}")
+    args.out.mkdir(parents=True, exist_ok=True)
     cv2.setNumThreads(1)
     params = load_params(args.params)
-    args.out.mkdir(parents=True, exist_ok=True)
     n_diff = n = 0
     for scenario in args.scenarios:
         for seed in args.seeds:

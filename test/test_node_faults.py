@@ -227,7 +227,7 @@ def test_a_stopped_camera_is_reported_and_its_stale_pairs_never_answer_a_click(h
 
 def test_stale_shared_memory_of_a_killed_process_is_removed(tmp_path):
     child = tmp_path / "participant.py"
-    child.write_text("from suture_perception import ros_env\nros_env.apply()\nimport rclpy, sys, time\n"
+    child.write_text("from suture_perception.ros import ros_env\nros_env.apply()\nimport rclpy, sys, time\n"
                      "from std_msgs.msg import Header\nrclpy.init()\nn = rclpy.create_node('shm_probe')\n"
                      "n.create_publisher(Header, 'shm_probe', 10)\nprint('up', flush=True)\ntime.sleep(60)\n")
     # discovery off: a peer (any process in the same domain) would map the segment, which then is

@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Stereo camera calibration: camera models, undistortion, epipolar geometry, triangulation.
+"""Stereo camera calibration: epipolar geometry, triangulation (camera models: ``geometry.camera``; file
+readers: ``geometry.calibration_files``).
 
 Paper Section III-B (Eq. 8, the fundamental matrix and the epipolar line of the left tip)
 and III-C (Eq. 10, the perspective projection ``s [x, 1]^T = C [R, T] [X, 1]^T`` of a

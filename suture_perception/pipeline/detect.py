@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The single entry point of the pure core: ``detect(...)`` and its result dataclass.
+"""The single entry point of the pure core: ``detect(...)`` (results: ``pipeline.results``; the passes:
+``pipeline.left_pass``, ``pipeline.stereo_pass``).
 
 Pipeline (paper section in brackets):
   left:  binarize -> three-layer contour [II-A] -> CCIC [II-B, Alg. 2] -> centreline tip
