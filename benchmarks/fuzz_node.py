@@ -15,7 +15,7 @@
 """Fuzz the real node over real DDS: hostile images, CameraInfos and clicks, valid pairs between.
 
     .venv/bin/python benchmarks/fuzz_node.py --count 100000 --seed 0 [--calibration-every 1.0]
-        [--rate 1500] [--valid-share 0.01] [--json out.json] [--log /tmp/fuzz_node.log]
+        [--rate 1500] [--valid-share 0.01] [--min-rejected 0] [--json out.json] [--log /tmp/fuzz_node.log]
 
 Starts ``suture_perception_node`` as its own process (DDS kept on this machine by
 ``ros_env.apply()``) and sends it ``--count`` hostile messages, seeded and bounded (``--seed``;
@@ -318,6 +318,11 @@ class Client:
         except Exception:  # noqa: BLE001 - rclpy's RCLError
             self.publish_failures += 1
 
+    def rejected(self) -> int:
+        """The node's count of rejected messages, from its last /diagnostics."""
+        with self._lock:
+            return int(self.values.get("rejected_messages") or 0)
+
     def matched(self) -> bool:
         return all(p.get_subscription_count() > 0 for p in self.images + self.infos + [self.clicks])
 
@@ -409,6 +414,20 @@ def restart_after_crash(node: NodeProcess, client: Client, crashes: list, sent: 
     wait_for(client.matched, 30.0)
 
 
+class Extension:
+    """Past ``--count``: go on until the node has rejected ``min_rejected`` messages (its
+    diagnostics count), at most ``timeout`` s more, so a loaded machine that loses most of the
+    best-effort flood still delivers the hostile input the run is about."""
+
+    def __init__(self, min_rejected: int, timeout: float):
+        self.min_rejected, self.timeout, self.deadline = min_rejected, timeout, None
+
+    def wanted(self, client: Client) -> bool:
+        if self.deadline is None:
+            self.deadline = time.monotonic() + self.timeout
+        return client.rejected() < self.min_rejected and time.monotonic() < self.deadline
+
+
 def flood(args, client: Client, node: NodeProcess, valid: ValidScene) -> dict:
     rng = np.random.default_rng(args.seed)
     sent, valid_pairs, calibrations, crashes, steps = 0, 0, 0, [], 0
@@ -416,7 +435,8 @@ def flood(args, client: Client, node: NodeProcess, valid: ValidScene) -> dict:
     t0 = time.monotonic()
     warm_t, next_calib = None, t0 + (args.calibration_every or math.inf)
     next_valid = int(rng.geometric(args.valid_share)) if args.valid_share > 0 else math.inf
-    while sent < args.count:
+    more = Extension(args.min_rejected, args.min_rejected_timeout)
+    while sent < args.count or more.wanted(client):
         if sent >= next_valid:  # a valid pair, now and then with the true clicks
             stamp = time.time_ns()
             valid.publish(client, stamp)
@@ -448,10 +468,10 @@ def reset(client: Client) -> bool:
     from std_srvs.srv import Trigger
 
     cli = client.node.create_client(Trigger, "/suture_perception/reset")
-    ok = cli.wait_for_service(timeout_sec=10.0)
+    ok = cli.wait_for_service(timeout_sec=60.0)
     if ok:
         future = cli.call_async(Trigger.Request())
-        ok = wait_for(future.done, 10.0) and future.result().success
+        ok = wait_for(future.done, 60.0) and future.result().success
     return ok
 
 
@@ -461,9 +481,7 @@ def valid_case(client: Client, valid: ValidScene, timeout: float) -> dict:
     pair and true clicks; the Path scored against the truth."""
     from suture_perception.synth import grasp_truth
 
-    def rejected() -> int:
-        return int(client.values.get("rejected_messages") or 0)
-
+    rejected = client.rejected
     last, quiet_since, deadline = rejected(), time.monotonic(), time.monotonic() + timeout
     while time.monotonic() - quiet_since < 2.0 and time.monotonic() < deadline:  # the node has drained
         time.sleep(0.25)
@@ -561,6 +579,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rate", type=float, default=1500.0, help="hostile messages per second (at most)")
     ap.add_argument("--valid-share", type=float, default=0.01, help="valid pairs per hostile message (on average)")
+    ap.add_argument("--min-rejected", type=int, default=0,
+                    help="after --count, go on until the node has rejected this many messages")
+    ap.add_argument("--min-rejected-timeout", type=float, default=120.0, help="s to go on at most for --min-rejected")
     ap.add_argument("--calibration-every", type=float, default=0.0, help="s between new calibrations (0: none)")
     ap.add_argument("--warmup", type=float, default=0.2, help="share of the messages before RSS 'start'")
     ap.add_argument("--scenario", default="1x")

@@ -156,6 +156,7 @@ class PageClick:
     shown_h: float
     layout: Layout
     frame: FrameMeta
+    page_time_s: float | None = None  # when the operator clicked, by the browser's clock (epoch s)
 
 
 def _number(body: Mapping[str, Any], key: str) -> float:
@@ -187,8 +188,9 @@ def parse_page_click(body: Any) -> PageClick:
     if min(size) < 1:
         raise InputError(f"click: frame size {size} is empty")
     meta = FrameMeta(int(_number(f, "seq")), stamp, f["frame_id"], int(size[0]), int(size[1]))
+    page_time = _number(body, "t_ms") / 1e3 if "t_ms" in body else None
     return PageClick(_number(body, "x"), _number(body, "y"), _number(body, "shown_w"),
-                     _number(body, "shown_h"), layout, meta)
+                     _number(body, "shown_h"), layout, meta, page_time)
 
 
 def page_to_pixels(click: PageClick) -> tuple[float, float]:
@@ -229,23 +231,27 @@ class PixelClick:
 class ClickSequencer:
     """Tip, then grasp. The tip is held until the grasp click, so ``cancel`` (Esc) drops it
     without touching the node; both go out together. A click within ``double_click_s`` and
-    ``double_click_px`` (page px) of the previous one is refused as a double click."""
+    ``double_click_px`` (page px) of the previous one is refused as a double click. The time
+    between them is the page's (when the operator clicked) if both clicks carry it, so a slow
+    server does not turn a double click into two clicks; otherwise their arrival times."""
 
     def __init__(self, double_click_s: float, double_click_px: float):
         self.double_click_s, self.double_click_px = double_click_s, double_click_px
         self.tip: PixelClick | None = None
-        self._last: tuple[float, float, float] | None = None  # time, page x, page y
+        self._last: tuple[float, float, float, bool] | None = None  # time, page x, page y, page clock?
         self._lock = threading.Lock()
 
     def add(self, click: PageClick, now: float) -> tuple[ClickRole, list[PixelClick]]:
         """Role of the click and the clicks to publish now (none for a tip, tip + grasp for a grasp)."""
         u, v = page_to_pixels(click)
+        page_clock = click.page_time_s is not None
+        when = click.page_time_s if page_clock else now
         with self._lock:
             last = self._last
-            if last is not None and now - last[0] < self.double_click_s and \
+            if last is not None and last[3] == page_clock and abs(when - last[0]) < self.double_click_s and \
                     math.hypot(click.x - last[1], click.y - last[2]) <= self.double_click_px:
                 raise InputError("double click ignored: click the tip once, then the grasp point once")
-            self._last = (now, click.x, click.y)
+            self._last = (when, click.x, click.y, page_clock)
             pixel = PixelClick(u, v, click.frame)
             if self.tip is None:
                 self.tip = pixel

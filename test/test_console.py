@@ -157,6 +157,23 @@ def test_click_sequencer_holds_the_tip_refuses_double_clicks_and_drops_a_lone_ti
     assert seq.cancel() and seq.tip is None and not seq.cancel()
 
 
+def test_a_double_click_is_judged_by_the_page_clock_when_the_clicks_carry_it():
+    """A loaded server gets the second click of a double click late: the page's times decide."""
+    seq = ClickSequencer(double_click_s=0.4, double_click_px=8.0)
+
+    def click(x, t):
+        return PageClick(x, 100, 768.0, 512.0, Layout.LEFT, meta(), t)
+    assert seq.add(click(100, 50.0), now=0.0)[0] is ClickRole.TIP
+    with pytest.raises(InputError, match="double click"):
+        seq.add(click(101, 50.1), now=2.0)  # 0.1 s apart on the page, 2 s apart at the server
+    assert seq.add(click(101, 51.0), now=2.1)[0] is ClickRole.GRASP  # 1 s on the page: a click
+    assert seq.add(click(101, 60.0), now=3.0)[0] is ClickRole.TIP
+    assert seq.add(click(101, None), now=3.1)[0] is ClickRole.GRASP  # clocks differ: not compared
+    assert parse_page_click(dict(page_body(), t_ms=1500.0)).page_time_s == pytest.approx(1.5)
+    with pytest.raises(InputError, match="t_ms"):
+        parse_page_click(dict(page_body(), t_ms="soon"))
+
+
 # ---------------------------------------------------------------------------- node state, results
 def test_node_status_from_diagnostics():
     for state in NodeState:

@@ -55,7 +55,7 @@ def test_clicks_in_the_browser_give_the_path(tmp_path):
         rig.wait_page("S.tip !== null", "the tip click acknowledged")
         assert "tip at" in rig.text("msg")
         rig.click_pixel(*truth["clicks"]["grasp"])
-        until(lambda: rig.node.paths and len(rig.clicks) >= 2, "a Path", 60.0, rig.alive)
+        until(lambda: rig.node.paths and len(rig.clicks) >= 2, "a Path", alive=rig.alive)
 
         # the clicks: full-resolution pixels within a CSS pixel of the truth, on a shown frame
         (_, tip), (_, grasp) = rig.clicks[:2]

@@ -33,8 +33,9 @@ def test_short_fuzz_run_over_dds(tmp_path):
     env = ros_env.local_dds_env()
     proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "fuzz_node.py"), "--count", "2000",
                            "--seed", "7", "--rate", "500", "--calibration-every", "1", "--valid-share", "0.005",
+                           "--min-rejected", "250", "--valid-timeout", "120",
                            "--json", str(out), "--log", str(tmp_path / "node.log")],
-                          env=env, cwd=REPO, capture_output=True, text=True, timeout=150)
+                          env=env, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert out.exists(), proc.stdout[-3000:] + proc.stderr[-3000:]
     result = json.loads(out.read_text())
     log = (tmp_path / "node.log").read_text(errors="replace")

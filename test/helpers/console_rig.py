@@ -36,6 +36,8 @@ CHROMIUM = Path("/usr/bin/chromium")
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "test"))
 
+from waiting import DEADLINE_S  # noqa: E402  (the one deadline of every wait)
+
 
 def browser_missing() -> str | None:
     """Why no browser test can run here, or None."""
@@ -48,7 +50,7 @@ def browser_missing() -> str | None:
     return None
 
 
-def until(cond, what: str, timeout: float, alive=lambda: None) -> None:
+def until(cond, what: str, timeout: float = DEADLINE_S, alive=lambda: None) -> None:
     """Wait for ``cond()`` (polled every 50 ms), at most ``timeout`` s; ``alive()`` may raise."""
     deadline = time.monotonic() + timeout
     while not cond():
@@ -78,7 +80,7 @@ class ConsoleProcess:
         self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.console", "--ros-args", *args],
                                      env=env, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
         self.url = ""
-        until(self._serving, "the console's URL", 60.0, self.alive)
+        until(self._serving, "the console's URL", DEADLINE_S, self.alive)
 
     def _serving(self) -> bool:
         found = re.search(r"serving (http://\S+)", self.log_path.read_text())
@@ -143,7 +145,7 @@ class ConsoleRig:
             self._player_log = open(tmp / "replay.log", "w")
             self._player = subprocess.Popen(
                 [sys.executable, "-m", "suture_perception.cli", "replay", str(self.bag), "--loop",
-                 "--wait-for-subscribers", "1", "--wait-timeout", "30"],
+                 "--wait-for-subscribers", "1", "--wait-timeout", f"{DEADLINE_S:g}"],
                 env=ENV, stdout=self._player_log, stderr=subprocess.STDOUT, cwd=REPO)
             self.driver = chrome()
             self.driver.get(self.console.url)
@@ -162,7 +164,7 @@ class ConsoleRig:
     def text(self, element_id: str) -> str:
         return self.page(f"document.getElementById({element_id!r}).textContent")
 
-    def wait_page(self, expr: str, what: str, timeout: float = 60.0) -> None:
+    def wait_page(self, expr: str, what: str, timeout: float = DEADLINE_S) -> None:
         until(lambda: bool(self.page(expr)), what, timeout, self.alive)
 
     def click_pixel(self, u: float, v: float) -> tuple[float, float]:
