@@ -55,6 +55,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.interpolate import make_interp_spline
 
 from ..geometry.calibration import StereoCalibration
 from ..left.binarize import ImageDarkness
@@ -123,7 +124,7 @@ def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: fl
     """Samples from key point ``a`` towards ``b`` (``a`` included, ``b`` not) about ``spacing`` px apart,
     each step ahead along the heading (turned half-way towards ``b``) centred across the thread on
     the left darkness: the thread between key points may bend away from their chord. Returns
-    (samples, on the thread); off-thread steps keep the chord."""
+    (samples, on the thread); a lost thread gives the chord and no flags (``dense_samples`` replaces it)."""
     chord = np.linalg.norm(b - a)
     n = max(1, int(np.ceil(chord / spacing)))
     if band is None or n == 1:
@@ -147,7 +148,7 @@ def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: fl
         on.append(ok_i)
         cur = p
     if np.linalg.norm(b - cur) > 1.5 * spacing or not all(on):  # lost the thread: the chord, unmeasured
-        return a + (b - a) * (np.arange(n) / n)[:, None], np.arange(n) == 0
+        return a + (b - a) * (np.arange(n) / n)[:, None], np.zeros(0, bool)
     if len(pts) > 1 and np.linalg.norm(b - cur) < 0.5 * spacing:  # no near-duplicate of ``b``
         pts, on = pts[:-1], on[:-1]
     return np.asarray(pts), np.asarray(on)
@@ -180,8 +181,14 @@ def dense_samples(keypoints: np.ndarray, band, width: float, spacing: float
     """Left centreline samples about ``spacing`` px apart from key point to key point (``_trace_segment``;
     the key points kept exactly); returns (samples (S, 2), key point indices (G,), on the thread (S,))."""
     pts, on, idx = [], [], []
-    for a, b in zip(keypoints[:-1], keypoints[1:]):
+    u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(keypoints, axis=0), axis=1))])
+    curve = make_interp_spline(u, keypoints, k=min(3, len(u) - 1)) if np.all(np.diff(u) > 0) else None
+    for i, (a, b) in enumerate(zip(keypoints[:-1], keypoints[1:])):
         p, o = _trace_segment(a, b, band, width, spacing)
+        if len(o) == 0:  # lost the thread: the key points' interpolating curve (as the reconstruction's), unmeasured
+            if curve is not None:
+                p = curve(u[i] + (u[i + 1] - u[i]) * np.arange(len(p)) / len(p))
+            o = np.arange(len(p)) == 0
         idx.append(sum(len(q) for q in pts))
         pts.append(p)
         on.append(o)
