@@ -192,12 +192,13 @@ def _inside(box: tuple[int, int, int, int], roi: tuple[float, float, float, floa
 
 def _touches_border(extent: np.ndarray, box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
     """An outline whose bounding box ``extent`` (u_min, v_min, u_max, v_max: ``ccic.contour_boxes``) comes
-    within 1.5 px of a band edge that is not an image edge (so it was cut off there)."""
+    within 1.5 px of a band edge that is not an image edge (so it was cut off there). A band edge that
+    tolerance away from the image's is the image's: a thread leaving the image is not cut off."""
     x0, y0, x1, y1 = box
     h, w = shape
     u0, v0, u1, v1 = extent
-    return bool((x0 > 0 and u0 < x0 + 1.5) or (y0 > 0 and v0 < y0 + 1.5)
-                or (x1 < w and u1 > x1 - 2.5) or (y1 < h and v1 > y1 - 2.5))
+    return bool((x0 > 2.5 and u0 < x0 + 1.5) or (y0 > 2.5 and v0 < y0 + 1.5)
+                or (x1 < w - 2.5 and u1 > x1 - 2.5) or (y1 < h - 2.5 and v1 > y1 - 2.5))
 
 
 class _PointSet:
