@@ -104,6 +104,7 @@
       depth_fit_max_disparity_px: 60.0
       depth_fit_iterations: 4
       depth_fit_spacing_widths: 2.0
+      depth_fit_max_samples: 150
       depth_fit_beyond_widths: 20.0
       depth_fit_max_turn_deg: 60.0
       depth_fit_min_sine: 0.3

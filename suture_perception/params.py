@@ -257,6 +257,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "depth_fit_iterations": Spec(int, "depth_fit: re-projection passes.", 1, 20),
         "depth_fit_spacing_widths": Spec(float, "depth_fit: left samples this many thread widths apart "
                                          "(at least 2 px).", 0.25, 20.0),
+        "depth_fit_max_samples": Spec(int, "depth_fit: at most about this many left samples from tip to grasp "
+                                      "(a longer thread spaces them wider; the fit's cost grows with their cube).",
+                                      8, 2000),
         "depth_fit_beyond_widths": Spec(float, "depth_fit: the left thread is followed this many widths past the "
                                         "grasp and measured there too (0: not).", 0.0, 1000.0),
         "depth_fit_max_turn_deg": Spec(float, "depth_fit: no right-image measurement at a left sample where the "

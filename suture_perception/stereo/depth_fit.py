@@ -325,7 +325,9 @@ def _left_samples(kl: np.ndarray, left, params) -> tuple[np.ndarray, np.ndarray,
     """``dense_samples`` from tip to grasp, then ``trace_beyond`` the grasp; kinks (``_turn_deg``) are
     not measured. Returns (samples, key point indices, measured there)."""
     width = float(left.thread_width)
-    spacing = max(float(params["depth_fit_spacing_widths"]) * width, 2.0)
+    chain = float(np.linalg.norm(np.diff(kl, axis=0), axis=1).sum())
+    spacing = max(float(params["depth_fit_spacing_widths"]) * width, 2.0,
+                  chain / float(params["depth_fit_max_samples"]))  # a long thread: fewer, wider-spaced samples
     samples, kidx, on = dense_samples(kl, left.band, width, spacing)
     past = trace_beyond(samples[-1], samples[-1] - samples[-2], left.band, width, spacing,
                         float(params["depth_fit_beyond_widths"]) * width)
