@@ -281,7 +281,7 @@ def run_set(cases, params, simulated: bool, out: Path | None) -> list[dict]:
         try:
             res = detect(case.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=case.right,
                          calib=case.calib)
-            row.update(ok=True, **score(case, res, simulated))
+            row.update(ok=True, detect_ms=1e3 * float(res.timing.get("total_s", np.nan)), **score(case, res, simulated))
             verdict = getattr(res, "verdict", None)  # the self-check (verify): a failed one is a refusal
             row["checked"] = verdict is None or verdict.ok
             if not row["checked"]:
@@ -315,7 +315,9 @@ def report(title: str, rows: list[dict], simulated: bool) -> str:
     n, ok = len(rows), [r for r in rows if r["ok"]]
     checked = [r for r in ok if r["checked"]]
     lines = [f"### {title}", "", f"result: {len(ok)} of {n} (passing the self-check: {len(checked)}; the "
-             "metrics below are over every result)"]
+             "metrics below are over every result)",
+             f"detect time of the results: median {_stat(rows, 'detect_ms', np.median)} ms, "
+             f"max {_stat(rows, 'detect_ms', np.max)} ms"]
     if simulated:
         lines.append(f"length error over the self-checked results: median {_stat(checked, 'len_pct', np.median)} %, "
                      f"mean {_stat(checked, 'len_pct', np.mean)} %, max {_stat(checked, 'len_pct', np.max)} %")
