@@ -51,7 +51,8 @@ def thread_width_estimate(image: np.ndarray, tip_click: np.ndarray, params) -> f
     thread too wide for that kernel), in the box of ``ccic.roi_size`` around the click, at half
     resolution (2 x 2 pixel means: a rough figure for ``working_scale``, a quarter of the work).
     For an elongated piece of width ``w`` and length ``L``, ``2 L w / (2 L + 2 w)`` is close to
-    ``w``. 0 when nothing in the box is darker than its surroundings."""
+    ``w``; the thread's body without its loose fibres (``_body_width``) when that is wider.
+    0 when nothing in the box is darker than its surroundings."""
     b = params.binarize
     h, w = image.shape[:2]
     kernel = _WIDE_KERNELS * int(b.kernel_px) + 1
@@ -68,9 +69,31 @@ def thread_width_estimate(image: np.ndarray, tip_click: np.ndarray, params) -> f
     if peak <= 0.0:
         return 0.0
     mask = (r > 0.5 * peak).view(np.uint8)
+    return max(_mean_width(mask), _body_width(mask, params.scale.max_width_px / 2.0))
+
+
+def _mean_width(mask: np.ndarray) -> float:
+    """``4 area / perimeter`` of a half-resolution mask: the mean width in original pixels (0: empty)."""
     outlines, _ = cv2.findContours(mask, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     perimeter = sum(cv2.arcLength(c, True) for c in outlines)
     return 4.0 * float(cv2.countNonZero(mask)) / perimeter if perimeter > 0 else 0.0
+
+
+def _body_width(mask: np.ndarray, diameter: float) -> float:
+    """The mean width (``_mean_width``) of what an opening with a disc of ``diameter`` (half-resolution
+    px) keeps of ``mask``, when that holds at least half of its area, else 0. Loose fibres and
+    frayed strands splaying from a thick thread's tip (1-4 px) add perimeter but little area and
+    pull ``4 area / perimeter`` far under the thread's width (8-12 px for a 16 px thread); the
+    opening removes everything thinner than the working scale's limit (``scale.max_width_px``) and
+    keeps the thread's body. A thread thinner than that limit loses most of its area, so a dark
+    speck beside it cannot speak for it."""
+    k = int(diameter) - 1 + int(diameter) % 2  # the odd side below the diameter
+    if k < 3:
+        return 0.0
+    body = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    if 2 * cv2.countNonZero(body) < cv2.countNonZero(mask):
+        return 0.0
+    return _mean_width(body)
 
 
 def working_scale(image: np.ndarray, tip_click: np.ndarray, params) -> int:

@@ -43,6 +43,10 @@ class ScenarioSpec:
     lift_prob: float = 0.4                         # chance of each of two lifted sections
     max_lift_mm: float = 3.0
     frayed: bool = False                           # frayed tip + lint near the tip
+    fibre_count: tuple[int, int] = (3, 8)          # loose fibres splaying from a frayed tip (high exclusive)
+    fibre_length_mm: tuple[float, float] = (0.4, 2.0)
+    fibre_radius_mm: tuple[float, float] = (0.012, 0.03)
+    fray_mm: float = 1.0                           # the fibres leave the thread within this of the tip
     exposure: tuple[float, float] = (0.85, 1.1)
     specular: tuple[float, float] = (0.6, 1.3)
     read_noise: tuple[float, float] = (1.0 / 255, 2.5 / 255)
@@ -108,4 +112,8 @@ SCENARIOS: dict[str, ScenarioSpec] = {s.name: s for s in [
     ScenarioSpec("mm_calib", "1X, the calibration files written with the stereo translation in millimetres",
                  calibration_unit="mm"),
     ScenarioSpec("far", "1X, a working distance of 20-25 baselines (a 6-15 mm baseline)", depth_baselines=(20.0, 25.0)),
+    ScenarioSpec("thick_frayed", "2X, a 12-20 px thread with a frayed tip and long loose fibres", magnification=2,
+                 frayed=True, thread_diameter_m=(0.58e-3, 0.85e-3), tip_to_grasp_mm=(15.0, 28.0),
+                 grasp_to_entry_mm=(5.0, 12.0), kappa_max_per_mm=1 / 5.0, max_lift_mm=1.5, fibre_count=(4, 10),
+                 fibre_length_mm=(1.0, 3.5), fibre_radius_mm=(0.03, 0.08), fray_mm=2.0),
 ]}

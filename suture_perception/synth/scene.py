@@ -368,17 +368,17 @@ class _World:
     def _fibres(self, rng: np.random.Generator) -> list[dict]:
         """A few thin fibres splaying from the last millimetre of a frayed tip, described
         relative to the tip so that they follow it in sequences (see ``_fibre_polylines``)."""
-        out = []
-        for _ in range(int(rng.integers(3, 8))):
-            length = rng.uniform(0.4e-3, 2.0e-3)
+        spec, out = self.spec, []
+        for _ in range(int(rng.integers(*spec.fibre_count))):
+            length = rng.uniform(*spec.fibre_length_mm) * 1e-3
             m = max(4, int(length / 2e-5))
             out.append({
-                "index": int(rng.uniform(0, 1e-3) / curves.DS),
+                "index": int(rng.uniform(0, spec.fray_mm * 1e-3) / curves.DS),
                 "offset": rng.choice([-1, 1]) * rng.uniform(0.2, 0.9) * self.radius,
                 "heading": math.radians(rng.uniform(-55, 55)),
                 "bend": np.cumsum(np.full(m, rng.normal(0, 0.6e3) * 2e-5)),
                 "h0": rng.uniform(0.6, 1.4), "h1": rng.uniform(0.01e-3, 0.05e-3),
-                "radius": rng.uniform(0.012e-3, 0.03e-3),
+                "radius": rng.uniform(*spec.fibre_radius_mm) * 1e-3,
             })
         return out
 
