@@ -120,6 +120,17 @@ class Band:
         xy = np.asarray(xy, dtype=np.float64)
         return (xy + 0.5) / self.scale - 0.5 + np.array([self.x0, self.y0], dtype=np.float64)
 
+    def may_hold(self, uv: np.ndarray) -> np.ndarray:
+        """(N,) bool: the original pixels ``uv`` (N, 2) are on the mask, or outside the band (where it cannot tell)."""
+        xy = np.rint((np.asarray(uv, dtype=np.float64) - [self.x0, self.y0] + 0.5) * self.scale - 0.5)
+        h, w = self.mask.shape
+        ok = np.all(np.isfinite(xy), axis=1)
+        xy = np.where(ok[:, None], xy, -1).astype(np.int64)
+        inside = (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
+        out = ~inside
+        out[inside] = self.mask[xy[inside, 1], xy[inside, 0]] > 0
+        return out & ok | ~ok
+
 
 _CHUNK_BYTES = 1 << 19  # image rows taken at a time by ``gray_channel``: they stay in the cache
 _COLOUR_INDEX = {"b": 0, "g": 1, "r": 2}
@@ -449,21 +460,54 @@ def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
     return out
 
 
-def band_hysteresis(band_r: np.ndarray, t: float, b) -> float:
+def band_hysteresis(band_r: np.ndarray, t: float, b, hidden: np.ndarray | None = None) -> float:
     """The hysteresis of a band: ``b.hysteresis``, or ``b.plain_hysteresis`` where the background
     is plain: the ``plain_quantile`` of the darkness of the band's pixels under the threshold ``t``
     (every fourth pixel of each axis) is under ``plain_level`` times ``t``. Texture and noise put
     that quantile near the threshold (tissue, cloth: 0.26-0.66 t), and the hysteresis stays (it
     would join texture and widen the mask); a flat grey or white background leaves it near 0
     (0-0.17 t), and a thin thread whose contrast fades along it (shading, a glint) stays one
-    piece down to the lower level."""
+    piece down to the lower level. ``hidden`` (uint8): the band's pixels whose texture the
+    exposure clipped away (``exposure_clipped``), left out of the sample (``plain_sample``)."""
     if b.plain_hysteresis >= b.hysteresis:
         return float(b.hysteresis)
-    sample = band_r[::4, ::4]
-    below = sample[sample < t]
+    below = plain_sample(band_r, t, hidden)
     if below.size == 0 or _quantile(below, b.plain_quantile) >= b.plain_level * t:
         return float(b.hysteresis)
     return float(b.plain_hysteresis)
+
+
+def plain_sample(band_r: np.ndarray, t: float, hidden: np.ndarray | None) -> np.ndarray:
+    """The darkness of the band's pixels under ``t`` that ``band_hysteresis`` judges: every fourth
+    pixel of each axis, or, when some are ``hidden`` (clipped by the exposure: flat whatever the
+    surface holds, their darkness 0 would make textured tissue under a bright light look plain),
+    every pixel that is not (they may be few). Empty: nothing to judge by, no plain background."""
+    sample = band_r[::4, ::4]
+    if hidden is None or not cv2.countNonZero(hidden[::4, ::4]):
+        return sample[sample < t]
+    return band_r[(band_r < t) & (hidden == 0)]
+
+
+def exposure_clipped(image: np.ndarray, box: tuple[int, int, int, int], params) -> np.ndarray | None:
+    """uint8 mask of the pixels of ``image[box]`` (x0, y0, x1, y1) whose grey channel
+    (``gray_channel``) is clipped at its top level while another colour channel is not: an
+    over-exposed coloured surface (tissue), whose texture the clipping hid, not a white (or, for
+    ``polarity: bright``, black) background, which is flat in every channel. ``None`` for a
+    single-channel image or when nothing is clipped."""
+    if image.ndim == 2:
+        return None
+    b = params.binarize
+    x0, y0, x1, y1 = box
+    crop = image[y0:y1, x0:x1]
+    grey = gray_channel(crop, b.channel, b.polarity)
+    top = np.iinfo(grey.dtype).max
+    clipped = cv2.compare(grey, top, cv2.CMP_GE)
+    if not cv2.countNonZero(clipped):
+        return None
+    # the other extreme of the channels, mirrored when the grey channel is not: flat where it is 0
+    # (a dark thread: not(min(B, G, R)), the min at the top level; a bright one: max(B, G, R) at 0)
+    flat = cv2.compare(gray_channel(crop, "max", "bright" if b.polarity == "dark" else "dark"), 0, cv2.CMP_LE)
+    return cv2.bitwise_and(clipped, cv2.bitwise_not(flat))
 
 
 class TextureError(NotFoundError):
@@ -609,6 +653,10 @@ def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size:
     return t, floor, select_band(mask, boxes, b.band_margin, (h, w))
 
 
+def _offset(box: tuple[int, int, int, int], region: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    return box[0] + region[0], box[1] + region[1], box[2] + region[0], box[3] + region[1]
+
+
 def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, int, int, int]) -> Band:
     """The fine stage of ``binarize``: the thresholded, upsampled and cleaned mask of the band ``box``
     of ``r`` for the threshold ``t`` and floor ``floor`` of ``band_extent``. Raises ``TextureError``
@@ -620,7 +668,8 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
     s = int(params.contour.upsample)
     band_r = r.ratio(box)
     local = local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
-    q = hysteresis(np.divide(band_r, local, out=local), band_hysteresis(band_r, t, b))
+    hidden = exposure_clipped(r.image, _offset(box, r.region), params) if b.plain_hysteresis < b.hysteresis else None
+    q = hysteresis(np.divide(band_r, local, out=local), band_hysteresis(band_r, t, b, hidden))
     # upsampled pixels between band pixels that are all below the threshold stay background:
     # upsample and clean only the bounding box of the pixels above it (plus two pixels)
     bh, bw = q.shape

@@ -402,3 +402,38 @@ def test_plain_background_hysteresis_follows_texture(params):
     tex[99:102, 50:350] = img[99:102, 50:350]
     band = binarize(tex, params, tip, grasp)
     assert band_hysteresis(band.darkness, band.threshold, params.binarize) == params.binarize.hysteresis
+
+
+def _thread_with_shadow(background: np.ndarray) -> np.ndarray:
+    """A dark thread along row 100 and, beside it, a fainter line (a lifted stretch's shadow) joined
+    to it at both ends, on ``background`` (200 x 400 x 3)."""
+    img = background.copy()
+    img[99:102, 50:350] = 40
+    img[106:108, 120:280] = (150, 150, 150)
+    img[101:107, 118:121] = (150, 150, 150)
+    img[101:107, 279:282] = (150, 150, 150)
+    return img
+
+
+def test_exposure_clipped_tissue_is_not_a_plain_background(params):
+    """Over-exposed tissue (red clipped at 255, texture left in green and blue) is as flat as a
+    white background in the max channel; the plain-background hysteresis joins the faint line to
+    the thread on white but not on the clipped tissue, whose texture the clipping hid
+    (binarize.exposure_clipped)."""
+    from suture_perception.binarize import exposure_clipped
+    rng = np.random.default_rng(1)
+    white = np.full((200, 400, 3), 255, np.uint8)
+    tissue = white.copy()
+    spots = cv2.GaussianBlur(rng.normal(0.0, 40.0, (200, 400)).astype(np.float32), (0, 0), 2.0)
+    tissue[..., :2] = np.clip(170.0 + spots[..., None], 0, 255).astype(np.uint8)
+    tip, grasp = (60, 80), (300, 120)
+    s = params.contour.upsample
+    for background, joined in ((white, True), (tissue, False)):
+        img = _thread_with_shadow(background)
+        band = binarize(img, params, tip, grasp)
+        hidden = exposure_clipped(img, band.box, params)
+        level = band_hysteresis(band.darkness, band.threshold, params.binarize, hidden)
+        assert level == (params.binarize.plain_hysteresis if joined else params.binarize.hysteresis)
+        shadow = band.mask[(106 - band.y0) * s, (np.arange(140, 260) - band.x0) * s]
+        assert shadow.all() == joined
+    assert exposure_clipped(np.full((50, 50), 255, np.uint8), (0, 0, 50, 50), params) is None  # no colour: no hint
