@@ -724,7 +724,7 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     if not np.all(np.isfinite(kr[-1])):
         raise NotFoundError("the grasp point has no match in the right image")
     ok = np.all(np.isfinite(kr), axis=1)
-    rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction)
+    rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
     _tick(timing, "reconstruction_s", t)
     result.tip_right, result.grasp_right = kr[0].copy(), kr[-1].copy()
     result.keypoints_right, result.keypoints_extra_right = kr, extra_r

@@ -175,7 +175,8 @@ def _second_difference(t: np.ndarray) -> np.ndarray:
     return D
 
 
-def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float) -> np.ndarray:
+def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
+                    refuted=None) -> np.ndarray:
     """Boolean mask of depth outliers (mismatched right key points).
 
     Each kept inner point is predicted from its two nearest kept neighbours (linear
@@ -184,10 +185,15 @@ def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier
     points. The two end points (the tip and the grasp, matched where the thread ends or was
     clicked) are never dropped: a linear extrapolation to them from two neighbours is no test of
     a bend in depth there (it dropped well-matched grasps 2-3 mm off).
+    ``refuted(i, z)`` (optional) tells whether the right image rules out depth ``z`` for point
+    ``i``; a point whose predicted depth it rules out is kept (a lifted stretch sampled once at
+    its top looks like a mismatch to its neighbours, but the depth they give it puts its right
+    image off the thread) and the next worst is tried.
     """
     n = len(t)
     out = np.zeros(n, dtype=bool)
-    for _ in range(n // 4):
+    kept = np.zeros(n, dtype=bool)  # confirmed by the right image
+    for _ in range(n):
         idx = np.flatnonzero(~out)
         if len(idx) < 5:
             break
@@ -204,14 +210,19 @@ def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier
         s = np.sqrt(sigma[idx] ** 2 + (wa * sigma[idx[a]]) ** 2 + (wb * sigma[idx[b]]) ** 2)
         score = np.abs(depth[idx] - pred) / s
         score[[0, -1]] = 0.0  # the tip and the grasp: the ends' matches, their neighbours only extrapolate to them
+        score[kept[idx]] = 0.0
         worst = int(np.argmax(score))
-        if score[worst] <= outlier_sigma:
+        if score[worst] <= outlier_sigma or out.sum() >= n // 4:
             break
+        if refuted is not None and refuted(int(idx[worst]), float(pred[worst])):
+            kept[idx[worst]] = True
+            continue
         out[idx[worst]] = True
     return out
 
 
-def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float) -> np.ndarray:
+def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
+                   refuted=None) -> np.ndarray:
     """Penalised smoothing of ``depth(t)``: minimise ``sum(((f - z)/sigma)^2) + lam ||D f||^2``
     (``D`` the second derivative, the discrete form of a cubic smoothing spline).
 
@@ -219,13 +230,13 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     smoothing, noisy data -> smoother) and capped by the discrepancy principle
     (``sum(((f - z)/sigma)^2) <= N``), so a coarsely sampled depth profile is not flattened as if
     it were noise. All ``lam`` at once through one eigendecomposition. Depth outliers
-    (``_depth_outliers``) are left out; their depth comes from the fit of their neighbours.
+    (``_depth_outliers``, with ``refuted``) are left out; their depth comes from the fit of their neighbours.
     """
     n = len(t)
     if n < 4:  # a second-difference penalty needs a few points: keep the measurements
         return depth
     tn = (t - t[0]) / (t[-1] - t[0])
-    keep = ~_depth_outliers(tn, depth, sigma, outlier_sigma)
+    keep = ~_depth_outliers(tn, depth, sigma, outlier_sigma, refuted)
     m = int(keep.sum())
     s_k = sigma[keep]
     # whitened problem: g = W^1/2 f, y = W^1/2 z, M = W^-1/2 D'D W^-1/2 = U diag(mu) U'
@@ -245,9 +256,21 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     return np.interp(tn, tn[keep], fit_k)  # left-out points: from their kept neighbours
 
 
+def _right_refutes(calib: StereoCalibration, rays: np.ndarray, on_right_thread):
+    """``refuted(i, z)`` of ``_depth_outliers``: the right image of the left ray ``rays[i]`` (Z = 1)
+    at depth ``z`` is off the right thread."""
+    def refuted(i: int, z: float) -> bool:
+        return not bool(on_right_thread(calib.project(rays[i:i + 1] * z)[1])[0])
+    return refuted
+
+
 def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
-                params: Mapping[str, Any]) -> Reconstruction:
+                params: Mapping[str, Any], on_right_thread=None) -> Reconstruction:
     """Key point pairs (original pixels, tip first, grasp last) -> ``Reconstruction``.
+
+    ``on_right_thread(uv (N, 2)) -> (N,) bool`` (optional): whether original right pixels lie on
+    the right thread; a key point is then not taken for a depth outlier when the depth its
+    neighbours give it would put its right image off the thread (``_depth_outliers``).
 
     ``params`` is ``params.reconstruction``. Raises ``InputError`` for malformed key points
     and ``ReconstructionError`` (a ``NotFoundError``) when the mean reprojection error of the
@@ -271,7 +294,8 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
         f_b = calib.right.K[0, 0] * calib.baseline
         sigma = np.maximum(depth**2 / f_b * float(params["disparity_noise_px"]), 1e-9)
         t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
-        depth = _smooth_depths(t, depth, sigma, float(params["outlier_sigma"]))
+        refuted = None if on_right_thread is None else _right_refutes(calib, rays, on_right_thread)
+        depth = _smooth_depths(t, depth, sigma, float(params["outlier_sigma"]), refuted)
         nodes = rays * depth[:, None]
     else:
         nodes = raw.copy()

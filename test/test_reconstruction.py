@@ -108,6 +108,31 @@ def test_outlier_depth_is_refitted(rig, params):
     assert abs(plain.length - L) / L > 0.01
 
 
+def test_lifted_key_point_the_right_image_confirms_is_kept(rig, params):
+    """A stretch lifted 2 mm towards the camera and sampled once at its top looks like a depth
+    outlier to its neighbours; when the depth they give it would put its right image off the
+    right thread (``on_right_thread``), it is kept, and a mismatch the right image cannot refute is still refitted."""
+    X, _ = line(15)
+    X[7, 2] -= 0.002
+    ul, ur = rig.project(X)
+    true_length = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum())
+
+    def on_thread(uv):  # the right thread: the true right key points and 1.5 px round them
+        return np.min(np.linalg.norm(np.asarray(uv)[:, None] - ur[None], axis=2), axis=1) <= 1.5
+    flattened = reconstruct(rig, ul, ur, params)
+    flat_error = np.linalg.norm(flattened.keypoints_3d[7] - X[7])
+    assert flat_error > 1.5e-3  # taken for an outlier without the right image: its neighbours' depth
+    kept = reconstruct(rig, ul, ur, params, on_thread)  # kept (the smoothing still pulls a lone spike)
+    assert np.linalg.norm(kept.keypoints_3d[7] - X[7]) < 0.5 * flat_error
+    assert flattened.length < kept.length < true_length * 1.01  # the lift lengthens the thread
+    X, L = line(15)
+    ul, ur = rig.project(X)
+    bad = ur.copy()
+    bad[7, 0] += 2.5  # a mismatch: the neighbours' depth puts it back on the thread
+    rec = reconstruct(rig, ul, bad, params, on_thread)
+    assert np.linalg.norm(rec.keypoints_3d[7] - X[7]) < 1e-4
+
+
 def test_poses(rig, params):
     X, _ = circle(40, 0.6)
     ul, ur = rig.project(X)

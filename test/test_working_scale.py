@@ -59,6 +59,25 @@ def test_width_estimate_of_a_dark_line(width):
     assert 0.7 * width <= est <= 1.5 * width + 1.0
 
 
+@pytest.mark.parametrize("width", [4.0, 16.0])
+def test_width_estimate_ignores_loose_fibres(width):
+    """Thin fibres (2 px) splaying from a thread's end add perimeter but little area: the estimate
+    is the thread's body (working_scale._body_width), so a 16 px frayed thread is reduced and a
+    4 px one with the same fibres is not."""
+    rng = np.random.default_rng(2)
+    img = np.clip(rng.normal(170, 6, (600, 600)), 0, 255).astype(np.uint8)
+    cv2.line(img, (60, 420), (330, 300), 40, thickness=int(width), lineType=cv2.LINE_AA)
+    for angle in np.linspace(-1.2, 1.2, 9):  # a brush of fibres 40-110 px long from the end at (330, 300)
+        d = np.array([np.cos(angle - 0.42), np.sin(angle - 0.42)])
+        end = np.array([330.0, 300.0]) + rng.uniform(40, 110) * d
+        cv2.line(img, (330, 300), tuple(int(v) for v in end), 60, thickness=2, lineType=cv2.LINE_AA)
+    params = load_params()
+    bgr = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    est = thread_width_estimate(bgr, np.array([320.0, 290.0]), params)
+    assert 0.7 * width <= est <= 1.5 * width + 1.0
+    assert (working_scale(bgr, np.array([320.0, 290.0]), params) > 1) == (width > params.scale.max_width_px)
+
+
 def test_thin_threads_keep_the_original_images(scene_cache):
     params = load_params()
     for scenario in ("1x", "2x", "noisy_2x"):
