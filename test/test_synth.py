@@ -74,7 +74,7 @@ def test_every_scenario_renders(scene_cache, scenario):
         assert g == len(X) - 1
     assert t["self_crossing"] == (spec.shape == "crossing")
     assert (10 * spec.magnification <= t["px_per_mm"] <= 12 * spec.magnification)
-    assert 1.5 < t["thread_width_px"] < 10
+    assert 1.5 < t["thread_width_px"] < (21 if spec.thread_diameter_m[1] > 0.5e-3 else 10)
     for side, img in (("left", scene.left), ("right", scene.right)):
         cl = np.asarray(t[f"centreline_{side}"])
         assert cl.min() > 0 and cl[:, 0].max() < W and cl[:, 1].max() < H
@@ -210,12 +210,13 @@ def test_cli_bad_arguments_exit_2_one_line(tmp_path, capsys, argv):
 
 def test_new_scenario_fields_change_nothing_by_default():
     """The fields added for the user-data scenarios (image size, thread diameter, glints, epipolar
-    placement, depth in baselines, calibration unit) default to the old draws: the paper's
+    placement, depth in baselines, calibration unit, the frayed tip's fibres) default to the old draws: the paper's
     scenarios render as before (their images and truth are pinned by these digests)."""
     import hashlib
 
     digest = {("1x", 0): "53809b3f5fb23bb673b4062c1572adfb", ("tilted", 7): "2f6c28515aefa2d3d7af41476c1f6c17",
-              ("crossing", 0): "2be37179c421b2121cfd5799e6cc3c0e", ("dyed", 7): "17d3968dfadf83e645fcdc6c44bb1411"}
+              ("crossing", 0): "2be37179c421b2121cfd5799e6cc3c0e", ("dyed", 7): "17d3968dfadf83e645fcdc6c44bb1411",
+              ("noisy_1x", 0): "fe9ed3947118cd4d2e3027e4aaeba66b", ("noisy_2x", 3): "1adc171f66f5f290cc217c31fbae0aa9"}
     for (name, seed), want in digest.items():
         s = generate_scene(name, seed)
         got = hashlib.md5(s.left.tobytes() + s.right.tobytes() + json.dumps(s.truth, sort_keys=True).encode())
@@ -247,6 +248,19 @@ def test_user_data_scenarios(scene_cache):
     assert d.truth["background"] == "drape" and np.median(_gray(d.left)) > 170
     f = scene_cache.get("far", 0).truth["rig"]
     assert 20.0 <= f["working_distance_m"] / f["baseline_m"] <= 25.0
+
+
+def test_thick_frayed_scenarios(scene_cache):
+    """thick_frayed: 12-20 px threads at 2X with 4-9 long loose fibres at the tip; frayed_1x: the same
+    fibres at 1X; the operator's clicks as far off as Table I's manual errors (tip 20-70 px, grasp
+    20-60 px to the side)."""
+    for name, lo, hi in (("thick_frayed", 11.5, 20.5), ("frayed_1x", 1.8, 4.5)):
+        for seed in (0, 1):
+            t = scene_cache.get(name, seed).truth
+            assert lo <= t["thread_width_px"] <= hi and 4 <= t["frayed_fibres"] <= 9
+            assert 20.0 - 1e-6 <= t["click_error_px"]["tip"] <= 70.0 + 1e-6
+            assert 19.0 <= t["click_error_px"]["grasp"] <= 61.0
+    assert scene_cache.get("thick_frayed", 0).truth["magnification"] == 2
 
 
 def test_epipolar_scenario_runs_along_the_epipolar_lines(scene_cache):
