@@ -129,7 +129,7 @@ class Band:
         inside = (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
         out = ~inside
         out[inside] = self.mask[xy[inside, 1], xy[inside, 0]] > 0
-        return out & ok | ~ok
+        return out | ~ok
 
 
 _CHUNK_BYTES = 1 << 19  # image rows taken at a time by ``gray_channel``: they stay in the cache
@@ -460,20 +460,23 @@ def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
     return out
 
 
-def band_hysteresis(band_r: np.ndarray, t: float, b, hidden: np.ndarray | None = None) -> float:
+def band_hysteresis(band_r: np.ndarray, t: float, b, hidden=None) -> float:
     """The hysteresis of a band: ``b.hysteresis``, or ``b.plain_hysteresis`` where the background
     is plain: the ``plain_quantile`` of the darkness of the band's pixels under the threshold ``t``
     (every fourth pixel of each axis) is under ``plain_level`` times ``t``. Texture and noise put
     that quantile near the threshold (tissue, cloth: 0.26-0.66 t), and the hysteresis stays (it
     would join texture and widen the mask); a flat grey or white background leaves it near 0
     (0-0.17 t), and a thin thread whose contrast fades along it (shading, a glint) stays one
-    piece down to the lower level. ``hidden`` (uint8): the band's pixels whose texture the
-    exposure clipped away (``exposure_clipped``), left out of the sample (``plain_sample``)."""
+    piece down to the lower level. ``hidden() -> uint8 | None``: the band's pixels whose texture
+    the exposure clipped away (``exposure_clipped``), asked for only when the band looks plain, and
+    left out of the sample (``plain_sample``; their darkness is 0, so leaving them out can only
+    show texture)."""
     if b.plain_hysteresis >= b.hysteresis:
         return float(b.hysteresis)
-    below = plain_sample(band_r, t, hidden)
-    if below.size == 0 or _quantile(below, b.plain_quantile) >= b.plain_level * t:
-        return float(b.hysteresis)
+    for mask in (None, hidden):
+        below = plain_sample(band_r, t, mask() if callable(mask) else mask)
+        if below.size == 0 or _quantile(below, b.plain_quantile) >= b.plain_level * t:
+            return float(b.hysteresis)
     return float(b.plain_hysteresis)
 
 
@@ -501,9 +504,9 @@ def exposure_clipped(image: np.ndarray, box: tuple[int, int, int, int], params) 
     crop = image[y0:y1, x0:x1]
     grey = gray_channel(crop, b.channel, b.polarity)
     top = np.iinfo(grey.dtype).max
-    clipped = cv2.compare(grey, top, cv2.CMP_GE)
-    if not cv2.countNonZero(clipped):
+    if cv2.minMaxLoc(grey)[1] < top:
         return None
+    clipped = cv2.compare(grey, top, cv2.CMP_GE)
     # the other extreme of the channels, mirrored when the grey channel is not: flat where it is 0
     # (a dark thread: not(min(B, G, R)), the min at the top level; a bright one: max(B, G, R) at 0)
     flat = cv2.compare(gray_channel(crop, "max", "bright" if b.polarity == "dark" else "dark"), 0, cv2.CMP_LE)
@@ -668,7 +671,9 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
     s = int(params.contour.upsample)
     band_r = r.ratio(box)
     local = local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
-    hidden = exposure_clipped(r.image, _offset(box, r.region), params) if b.plain_hysteresis < b.hysteresis else None
+
+    def hidden():
+        return exposure_clipped(r.image, _offset(box, r.region), params)
     q = hysteresis(np.divide(band_r, local, out=local), band_hysteresis(band_r, t, b, hidden))
     # upsampled pixels between band pixels that are all below the threshold stay background:
     # upsample and clean only the bounding box of the pixels above it (plus two pixels)

@@ -431,8 +431,8 @@ def test_exposure_clipped_tissue_is_not_a_plain_background(params):
     for background, joined in ((white, True), (tissue, False)):
         img = _thread_with_shadow(background)
         band = binarize(img, params, tip, grasp)
-        hidden = exposure_clipped(img, band.box, params)
-        level = band_hysteresis(band.darkness, band.threshold, params.binarize, hidden)
+        level = band_hysteresis(band.darkness, band.threshold, params.binarize,
+                                lambda: exposure_clipped(img, band.box, params))
         assert level == (params.binarize.plain_hysteresis if joined else params.binarize.hysteresis)
         shadow = band.mask[(106 - band.y0) * s, (np.arange(140, 260) - band.x0) * s]
         assert shadow.all() == joined

@@ -112,7 +112,7 @@ SCENARIOS: dict[str, ScenarioSpec] = {s.name: s for s in [
     ScenarioSpec("mm_calib", "1X, the calibration files written with the stereo translation in millimetres",
                  calibration_unit="mm"),
     ScenarioSpec("far", "1X, a working distance of 20-25 baselines (a 6-15 mm baseline)", depth_baselines=(20.0, 25.0)),
-    ScenarioSpec("frayed_1x", "1X, a frayed tip with long loose strands (a quarter to three quarters of the thread's width)",
+    ScenarioSpec("frayed_1x", "1X, a frayed tip with long loose strands (a quarter to three quarters of its width)",
                  frayed=True, fibre_count=(4, 10), fibre_length_mm=(1.0, 3.5), fibre_radius_mm=(0.04, 0.08),
                  fray_mm=2.0),
     ScenarioSpec("thick_frayed", "2X, a 12-20 px thread with a frayed tip and long loose fibres", magnification=2,
