@@ -124,9 +124,9 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
         t = _tick(timing, "depth_fit_s", t)
     ok = np.all(np.isfinite(kr), axis=1)
     if fit is not None:  # the curve through the dense samples: the bends between key points too
-        rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction)
+        rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction, thread.band.may_hold)
     else:
-        rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction)
+        rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
     _tick(timing, "reconstruction_s", t)
     result.tip_right, result.grasp_right = kr[0].copy(), kr[-1].copy()
     result.keypoints_right, result.keypoints_extra_right = kr, extra_r
