@@ -146,6 +146,7 @@
       lost_after: 3
       track_max_jump_px: 80.0
       track_max_length_change: 0.2
+      track_drop_px: 160.0
       mouse_click_topic: ""
       left_camera_info_url: ""
       right_camera_info_url: ""

@@ -544,7 +544,7 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     """Detect the thread: left half always, stereo stages when ``right`` and ``calib`` are given.
 
     ``prior`` (a previous ``DetectionResult``/``LeftDetection`` or ``{"tip": ..., "grasp": ...}``)
-    replaces missing clicks: the previous tip is used as the tip click (paper Fig. 9).
+    replaces missing clicks: the previous tip is used as the tip click (paper Fig. 9) when none is given.
     With ``binarize.channel: auto`` a colour channel chosen by ``choose_channel`` that finds no
     thread gives way to max (the channel's statistic is taken at the tip click only, and compressed
     images add chroma artefacts to it).
@@ -559,8 +559,8 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     """
     left = validate_image(left, "left image")
     prior_tip, prior_grasp = _prior_points(prior)
-    if prior is not None:
-        tip_click = prior_tip if prior_tip is not None else tip_click
+    if prior is not None:  # the clicks given (tracking: the predicted tip and grasp) come first
+        tip_click = tip_click if tip_click is not None else prior_tip
         grasp_click = grasp_click if grasp_click is not None else prior_grasp
     if tip_click is None or grasp_click is None:
         raise InputError("both a tip click and a grasp click (or a prior) are needed")

@@ -93,9 +93,10 @@ from . import ipdic
 from .calibration import CameraModel, StereoCalibration, describe_translation_unit
 from .detect import DetectionResult
 from .errors import InputError, NotFoundError
+from .operator import Click, Job, Operator, State, detect_job
 from .overlay import stereo_overlay
 from .params import NODE_NAME, SCHEMA, Params, Spec, coerce, load_params
-from .rectified import rectified_calibration, to_optical_frame
+from .rectified import rectified_calibration
 from .ros_conversions import (camera_info_to_model, compressed_to_numpy, delete_markers, image_to_numpy,
                               ns_to_stamp, numpy_to_image, path_msg, pose_stamped, stamp_to_ns, thread_markers)
 from .sync import make_synchronizer
@@ -119,104 +120,6 @@ class Frame:
     to_optical: np.ndarray | None = None  # rectified input: rotation of the 3D results to the optical frame
 
 
-@dataclass
-class Click:
-    u: float
-    v: float
-    stamp_ns: int | None  # None: unstamped (use the newest pair)
-    received: float       # time.monotonic()
-
-
-@dataclass
-class Target:
-    """A complete click pair waiting for an image pair."""
-
-    tip: np.ndarray
-    grasp: np.ndarray
-    stamp_ns: int | None
-    generation: int
-    created: float  # time.monotonic() of the grasp click
-
-
-@dataclass
-class Track:
-    """State of ``node.tracking`` after a successful detection."""
-
-    result: DetectionResult
-    last_stamp_ns: int
-    failures: int = 0
-
-
-class ClickPairer:
-    """Click protocol: first click = tip, second = grasp; a lone tip expires after ``timeout`` s,
-    by the clock or by stamps (a later stamp, of a click or an image, ``timeout`` past its own)."""
-
-    def __init__(self, timeout: float):
-        self.timeout = timeout
-        self.tip: Click | None = None
-
-    def expire(self, now: float, stamp_ns: int | None = None) -> bool:
-        """Drop a tip click received more than the timeout before ``now``, or stamped more than the
-        timeout before ``stamp_ns`` (a stamp seen since); True if one was dropped."""
-        tip = self.tip
-        if tip is None:
-            return False
-        later = stamp_ns is not None and tip.stamp_ns is not None and stamp_ns - tip.stamp_ns > self.timeout * 1e9
-        if later or now - tip.received > self.timeout:
-            self.tip = None
-            return True
-        return False
-
-    def add(self, click: Click) -> tuple[Click, Click] | None:
-        """Feed one click; returns ``(tip, grasp)`` when it completes a pair. Clicks stamped more than
-        the timeout apart (either way) are not a pair: the new one is the tip."""
-        self.expire(click.received, click.stamp_ns)
-        if self.tip is not None and click.stamp_ns is not None and self.tip.stamp_ns is not None \
-                and self.tip.stamp_ns - click.stamp_ns > self.timeout * 1e9:
-            self.tip = None
-        if self.tip is None:
-            self.tip = click
-            return None
-        tip, self.tip = self.tip, None
-        return tip, click
-
-    def clear(self) -> None:
-        self.tip = None
-
-
-def choose_frame(frames: list[Frame], stamp_ns: int | None, tolerance_s: float,
-                 waited_s: float) -> Frame | None:
-    """The pair a click pair is processed on: the buffered pair nearest the click stamp if it
-    is within ``tolerance_s``, never one farther (a stale pair); the newest for an unstamped click.
-    None means not now (``target_expiry`` says whether to wait): no pair within the tolerance,
-    or every buffered pair is older than the click and the clicked pair may still be on its way
-    (for at most ``tolerance_s`` after the click pair)."""
-    if not frames:
-        return None
-    newest = max(frames, key=lambda f: f.stamp_ns)
-    if stamp_ns is None:
-        return newest
-    if newest.stamp_ns < stamp_ns and waited_s < tolerance_s:
-        return None
-    best = min(reversed(frames), key=lambda f: abs(f.stamp_ns - stamp_ns))  # a tie: the newest arrival
-    return best if abs(best.stamp_ns - stamp_ns) <= tolerance_s * 1e9 else None
-
-
-def target_expiry(stamp_ns: int | None, left_stamp_ns: int | None, waited_s: float, tolerance_s: float,
-                  timeout_s: float) -> str | None:
-    """Why a click pair that ``choose_frame`` has no pair for is dropped, or None (it waits): the left
-    images (``left_stamp_ns``, the last one's stamp) are past its stamp by more than the tolerance, so
-    its pair will not come; or it waited ``timeout_s`` (``node.click_timeout``) for one."""
-    if stamp_ns is not None and left_stamp_ns is not None and left_stamp_ns - stamp_ns > tolerance_s * 1e9:
-        return (f"no image pair within {tolerance_s:g} s of its stamp, and the left images are "
-                f"{(left_stamp_ns - stamp_ns) / 1e9:.1f} s past it")
-    if stamp_ns is None and waited_s > tolerance_s:
-        return f"unstamped, and no image pair had arrived within {tolerance_s:g} s of it"
-    if waited_s > timeout_s:
-        return f"no image pair within {tolerance_s:g} s of its stamp arrived in {timeout_s:g} s"
-    return None
-
-
 def check_frame_id(frame_id: str, what: str) -> str:
     """``frame_id`` if it names a frame; InputError for an empty one or one with whitespace or
     control characters (outputs carry the left image's frame_id)."""
@@ -224,25 +127,6 @@ def check_frame_id(frame_id: str, what: str) -> str:
         raise InputError(f"{what} frame_id {frame_id!r} is not a frame name (empty, whitespace or "
                          "control characters)")
     return frame_id
-
-
-def track_jump(previous: DetectionResult, current: DetectionResult, max_jump_px: float,
-               max_length_change: float) -> str | None:
-    """Reason why ``current`` is not a plausible successor of ``previous``, or None.
-
-    The detector is seeded with the previous tip (the paper's Fig. 9 sudden-drop case moves
-    the tip by up to ~130 px), so the tip is not gated; the grasp point and the thread
-    length change little between frames and a large change means a wrong thread was found.
-    """
-    jump = float(np.hypot(*(np.asarray(current.left.grasp) - np.asarray(previous.left.grasp))))
-    if jump > max_jump_px:
-        return f"grasp point jumped {jump:.0f} px (> {max_jump_px:g})"
-    if previous.length and current.length is not None:
-        change = abs(current.length - previous.length) / previous.length
-        if change > max_length_change:
-            return (f"length changed {100 * change:.0f}% ({previous.length * 1e3:.1f} -> "
-                    f"{current.length * 1e3:.1f} mm, > {100 * max_length_change:g}%)")
-    return None
 
 
 def load_camera_url(url: str) -> CameraModel:
@@ -320,13 +204,9 @@ class SuturePerceptionNode(Node):
         self._frames: collections.deque[Frame] = collections.deque(maxlen=p.work_queue_size)
         self._recent: collections.deque[Frame] = collections.deque(maxlen=p.pair_buffer_size)
         self._clicks: collections.deque[Click] = collections.deque(maxlen=16)
-        self._pairer = ClickPairer(p.click_timeout)
-        self._target: Target | None = None
-        self._track: Track | None = None
-        self._generation = 0
+        self.operator = Operator(self._params)  # clicks, tracking, lost (guarded by _lock)
         self._busy = False  # the worker is running a detection
         self._wake = False  # a pair or a click arrived since the worker last looked
-        self._state = "waiting_for_tip_click"
         # calibration: newest CameraInfo per side, the URL fallback, the cached rig
         self._info_models: list[CameraModel | None] = [None, None]
         self._info_keys: list[bytes | None] = [None, None]
@@ -459,13 +339,11 @@ class SuturePerceptionNode(Node):
         self._sync.slop = p.sync_slop
         self._sync.queue_size = p.sync_queue_size
         with self._lock:
-            self._pairer.timeout = p.click_timeout
+            self.operator.configure(params)
             if self._frames.maxlen != p.work_queue_size:
                 self._frames = collections.deque(self._frames, maxlen=p.work_queue_size)
             if self._recent.maxlen != p.pair_buffer_size:
                 self._recent = collections.deque(self._recent, maxlen=p.pair_buffer_size)
-            if not p.tracking:
-                self._track = None
         if {"node__left_camera_info_url", "node__right_camera_info_url"} & changes.keys():
             self._load_urls()
         if "node__input_rectified" in changes:
@@ -569,7 +447,7 @@ class SuturePerceptionNode(Node):
         self._check_calibration_sources()
         lat = np.asarray(self._latencies, dtype=float)
         with self._lock:
-            state, work, buffered, busy = self._state, len(self._frames), len(self._recent), self._busy
+            state, work, buffered, busy = self.operator.state.value, len(self._frames), len(self._recent), self._busy
         level, message = self._level, self._message
         stopped = self._stopped_stream(now)
         if stopped:  # a warning while it lasts, over whatever was reported last
@@ -762,10 +640,9 @@ class SuturePerceptionNode(Node):
                 self.get_logger().info("image stamps jumped back; clearing buffered pairs and tracking")
                 self._recent.clear()
                 self._frames.clear()
-                if self._track is not None:
-                    self._track, self._state = None, "waiting_for_tip_click"
+                self.operator.forget_track()
             self._recent.append(frame)
-            if self._track is not None or (self._busy and self._params.node.tracking):
+            if self.operator.wants_frames:
                 if len(self._frames) == self._frames.maxlen:
                     self._counts["frames_dropped"] += 1  # drop-oldest: the worker is behind
                 self._frames.append(frame)
@@ -812,13 +689,10 @@ class SuturePerceptionNode(Node):
 
     def _on_reset(self, request, response):
         with self._lock:
-            self._generation += 1
-            self._pairer.clear()
-            self._target, self._track = None, None
+            self.operator.reset()
             self._clicks.clear()
             self._recent.clear()
             self._frames.clear()
-            self._state = "waiting_for_tip_click"
         self._sync.clear()  # images waiting for a partner, whatever their stamps
         self._report("ok", "reset: waiting for clicks", log=True)
         header = Header(frame_id=self._left_frame_id or "")
@@ -842,7 +716,7 @@ class SuturePerceptionNode(Node):
                 self._flush_notes()
                 if job is not None:
                     try:
-                        self._process(*job)
+                        self._process(job)
                     finally:
                         self._busy = False
                 else:
@@ -864,143 +738,81 @@ class SuturePerceptionNode(Node):
             except (InputError, NotFoundError) as exc:  # the detection will report it
                 self.get_logger().warning(f"stereo geometry of the new calibration: {exc}")
 
-    def _expire_tip(self, now: float, stamp_ns: int | None = None) -> None:
-        if self._pairer.expire(now, stamp_ns):
-            self.get_logger().warning("tip click timed out without a grasp click; dropped")
-
-    def _expire_target(self, now: float) -> Frame | None:
-        """The pair for the waiting click pair, or None; drops the click pair (with a log line and a
-        WARN, ``target_expiry``) when its pair will not come (caller holds the lock)."""
-        target, p = self._target, self._params.node
-        waited = now - target.created
-        frames = list(self._recent)
-        if target.stamp_ns is None:  # unstamped: the pairs that had arrived by the click (+ tolerance)
-            frames = [f for f in frames if f.arrival <= target.created + p.click_stamp_tolerance]
-        frame = choose_frame(frames, target.stamp_ns, p.click_stamp_tolerance, waited)
-        if frame is not None:
-            return frame
-        reason = target_expiry(target.stamp_ns, self._last_stamp[LEFT], waited, p.click_stamp_tolerance,
-                               p.click_timeout)
-        if reason:
-            self._target = None
-            self._counts["clicks_expired"] += 1
-            self._state = "waiting_for_tip_click" if self._track is None else self._state
-            stamp = "unstamped" if target.stamp_ns is None else f"stamped {target.stamp_ns / 1e9:.3f}"
-            self._notes.append(("warn", f"click pair ({stamp}) expired: {reason}; click tip and grasp again"))
-        return None
+    def _log_notes(self, notes) -> None:
+        """The operator's notes: a line to /diagnostics later (``_flush_notes``, outside the lock) or a log line."""
+        for note in notes:
+            if note.report:
+                self._notes.append((note.level, note.text))
+            elif note.level == "warn":
+                self.get_logger().warning(note.text)
+            else:
+                self.get_logger().info(note.text)
 
     def _flush_notes(self) -> None:
         """Report what ``_next_job`` noted under the lock (reporting takes the lock itself)."""
         while self._notes:
             self._report(*self._notes.pop(0), log=True)
 
-    def _next_job(self):
-        """Wait for work; returns ``(frame, tip, grasp, prior, generation)`` or None."""
+    def _next_job(self) -> Job | None:
+        """Wait for work: the operator's next detection, or None."""
         with self._cond:
             # woken by a new pair or click; the timeout serves the click timeouts and waits
             self._cond.wait_for(lambda: self._stop.is_set() or self._wake, timeout=0.2)
             self._wake = False
             if self._stop.is_set():
                 return None
-            now = time.monotonic()
+            now, op = time.monotonic(), self.operator
             while self._clicks:
-                click = self._clicks.popleft()
-                self._expire_tip(click.received, click.stamp_ns)
-                pair = self._pairer.add(click)
-                if pair is None:
-                    self.get_logger().info(f"tip click ({click.u:.1f}, {click.v:.1f}); waiting for the grasp click")
-                else:
-                    tip, grasp = pair
-                    self._generation += 1  # a new click pair takes over from tracking / older clicks
-                    self._track = None
-                    self._target = Target(np.array([tip.u, tip.v]), np.array([grasp.u, grasp.v]),
-                                          grasp.stamp_ns, self._generation, grasp.received)
-                    self.get_logger().info(f"grasp click ({grasp.u:.1f}, {grasp.v:.1f}): detecting")
-            self._expire_tip(now, self._last_stamp[LEFT])
-            self._update_idle_state()
-            if self._target is not None:
-                frame = self._expire_target(now)
-                if frame is None:
-                    return None
-                target, self._target = self._target, None
-                self._state = "detecting"
-                self._busy = True
-                return frame, target.tip, target.grasp, None, target.generation
-            if self._track is not None and self._frames:
+                self._log_notes(op.add_click(self._clicks.popleft()))
+            self._log_notes(op.expire_tip(now, self._last_stamp[LEFT]))
+            op.update_idle_state()
+            if op.target is not None:
+                job, notes = op.target_job(now, self._recent, self._last_stamp[LEFT])
+                self._log_notes(notes)
+                if job is None and op.target is None:
+                    self._counts["clicks_expired"] += 1
+                self._busy = job is not None
+                return job
+            if op.track is not None and self._frames:
                 frame = max(self._frames, key=lambda f: f.stamp_ns)
                 self._counts["frames_superseded"] += len(self._frames) - 1  # only the newest counts
                 self._frames.clear()
-                if frame.stamp_ns <= self._track.last_stamp_ns:
-                    return None
-                prior = self._track.result
-                self._busy = True
-                return frame, prior.left.tip, prior.left.grasp, prior, self._generation
+                job = op.track_job(frame)
+                self._busy = job is not None
+                return job
             self._frames.clear()
             return None
 
-    def _process(self, frame: Frame, tip, grasp, prior: DetectionResult | None, generation: int) -> None:
-        params = self._params
+    def _process(self, job: Job) -> None:
+        frame, params = job.frame, self._params
         try:
-            result = self._detector(frame.left, tip, grasp, params, right=frame.right,
-                                    calib=frame.calib, prior=prior)
-            if result.points is None or result.length is None:
-                raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
-            if frame.to_optical is not None:  # rectified input: 3D back into the left optical frame
-                result = to_optical_frame(result, frame.to_optical)
-            if prior is not None:
-                reason = track_jump(prior, result, params.node.track_max_jump_px,
-                                    params.node.track_max_length_change)
-                if reason:
-                    raise NotFoundError(f"implausible tracking step: {reason}")
-            verdict = getattr(result, "verdict", None)
-            if verdict is not None and verdict.failed:
-                raise LowConfidenceError(result)
+            result = detect_job(self.operator, job, self._detector, params, frame.to_optical, self._lock)
         except (InputError, NotFoundError) as exc:
-            self._failed(frame, prior, exc, generation)
+            self._failed(job, exc)
             return
         except Exception as exc:  # noqa: BLE001 - a detector bug fails this frame, not the node
             self._internal_error("detector", exc, report=False)  # _failed reports it
-            self._failed(frame, prior, exc, generation)
+            self._failed(job, exc)
             return
         with self._lock:
-            if generation != self._generation:
+            if not self.operator.succeeded(job, result):
                 return  # reset or a new click pair while detecting: result is stale
-            if params.node.tracking:
-                self._track = Track(result, frame.stamp_ns)
-                self._state = "tracking"
-            else:
-                self._track = None
-                self._state = "detected"
-        self._publish_result(frame, result, np.asarray(tip, float), np.asarray(grasp, float))
+        self._publish_result(frame, result, np.asarray(job.tip, float), np.asarray(job.grasp, float))
 
-    def _failed(self, frame: Frame, prior: DetectionResult | None, exc: Exception,
-                generation: int) -> None:
+    def _failed(self, job: Job, exc: Exception) -> None:
+        frame = job.frame
         if isinstance(exc, NotFoundError):
             kind, level = "not found", "warn"
         else:
             kind, level = ("bad input" if isinstance(exc, InputError) else "internal error"), "error"
         self._counts["failures"] += 1
         with self._lock:
-            if generation != self._generation:
-                return
-            if prior is None:
-                self._state = "failed"
-                message = f"detection failed ({kind}): {exc}; click tip and grasp again"
-            else:
-                track = self._track
-                if track is None:
-                    return
-                track.failures += 1
-                track.last_stamp_ns = frame.stamp_ns
-                lost_after = self._params.node.lost_after
-                if track.failures >= lost_after:
-                    self._track = None
-                    self._state = "lost"
-                    message = f"lost: {track.failures} consecutive frames failed, last: {exc}"
-                else:
-                    message = f"tracking frame failed ({track.failures}/{lost_after}, {kind}): {exc}"
+            message = self.operator.failed(job, frame.stamp_ns, kind, exc)
+            lost = self.operator.state is State.LOST
+        if message is None:
+            return
         self._report(level, message, log=True)
-        if self._state == "lost":
+        if lost:
             self._marker_pub.publish(delete_markers(self._header(frame)))
         result = exc.result if isinstance(exc, LowConfidenceError) else None
         if result is not None and self._debug_pub.get_subscription_count() > 0:  # the evidence, for inspection
@@ -1010,15 +822,6 @@ class SuturePerceptionNode(Node):
     def _publish_status(self, frame: Frame, result: DetectionResult | None, error: str | None) -> None:
         doc = status_document(frame.stamp_ns, frame.frame_id, result, error)
         self._result_pub.publish(String(data=json.dumps(doc)))
-
-    def _update_idle_state(self) -> None:
-        """State shown while no detection runs (caller holds the lock)."""
-        if self._target is not None:
-            self._state = "waiting_for_images"
-        elif self._pairer.tip is not None and self._track is None:
-            self._state = "waiting_for_grasp_click"
-        elif self._state == "waiting_for_grasp_click":
-            self._state = "waiting_for_tip_click"
 
     def _header(self, frame: Frame) -> Header:
         return Header(frame_id=frame.frame_id, stamp=ns_to_stamp(frame.stamp_ns))
@@ -1040,7 +843,7 @@ class SuturePerceptionNode(Node):
         if self._debug_pub.get_subscription_count() > 0:  # the overlay costs: only on demand
             self._publish_debug(frame, result, header, tip_click, grasp_click)
         self._publish_status(frame, result, None)
-        self._report("ok", f"{self._state}: thread {result.length * 1e3:.1f} mm, "
+        self._report("ok", f"{self.operator.state.value}: thread {result.length * 1e3:.1f} mm, "
                            f"latency {self._latencies[-1] * 1e3:.0f} ms")
 
     def _publish_debug(self, frame: Frame, result: DetectionResult, header: Header,

@@ -51,7 +51,7 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from suture_perception.calibration import StereoCalibration  # noqa: E402
 from suture_perception.detect import DetectionResult, LeftDetection  # noqa: E402
 from suture_perception.errors import NotFoundError  # noqa: E402
-from suture_perception.node import Click, ClickPairer, SuturePerceptionNode, choose_frame, track_jump  # noqa: E402
+from suture_perception.node import SuturePerceptionNode  # noqa: E402
 from suture_perception.params import SCHEMA  # noqa: E402
 from suture_perception.reconstruction import Pose, Reconstruction, orientations  # noqa: E402
 from suture_perception.ros_conversions import model_to_camera_info, ns_to_stamp, stamp_to_ns  # noqa: E402
@@ -270,41 +270,6 @@ def harness():
         h.close()
 
 
-# ------------------------------------------------------------------ pure helpers
-def test_click_pairer_and_timeout():
-    p = ClickPairer(timeout=1.0)
-    assert p.add(Click(1, 1, None, 0.0)) is None
-    tip, grasp = p.add(Click(2, 2, None, 0.5))
-    assert (tip.u, grasp.u) == (1, 2)
-    assert p.add(Click(3, 3, None, 1.0)) is None
-    assert p.add(Click(4, 4, None, 2.5)) is None  # 1.5 s later: old tip dropped, this is the new tip
-    assert p.tip.u == 4
-    assert p.expire(4.0) and p.tip is None
-
-
-def test_choose_frame_rules():
-    frames = [type("F", (), {"stamp_ns": s})() for s in (100, 300, 200)]
-    assert choose_frame(frames, 190, 1.0, 0.0).stamp_ns == 200
-    assert choose_frame(frames, None, 1.0, 0.0).stamp_ns == 300
-    assert choose_frame([], 5, 1.0, 5.0) is None
-    # the clicked pair is newer than everything buffered: wait for it, up to the tolerance
-    assert choose_frame(frames, 400, 1.0, 0.2) is None
-    assert choose_frame(frames, 400, 1.0, 1.5).stamp_ns == 300
-    late = 300 + 2_000_000_000  # beyond the tolerance after waiting: no pair (never a stale one)
-    assert choose_frame(frames, late, 0.5, 1.0) is None
-    old = [type("F", (), {"stamp_ns": s})() for s in (5_000_000_000, 6_000_000_000)]
-    assert choose_frame(old, 100, 0.5, 0.0) is None  # click far older than every pair: none
-
-
-def test_track_jump_gates():
-    det = ScriptedDetector()
-    a = det(np.zeros((2, 2), np.uint8), (10, 10), (100, 100), None)
-    assert track_jump(a, det(np.zeros((2, 2), np.uint8), (60, 10), (110, 100), None), 50, 0.2) is None
-    assert "grasp point jumped" in track_jump(a, det(np.zeros((2, 2), np.uint8), (10, 10), (300, 100), None), 50, 0.2)
-    det.length = 0.03
-    assert "length changed 50%" in track_jump(a, det(np.zeros((2, 2), np.uint8), (10, 10), (100, 100), None), 50, 0.2)
-
-
 # ------------------------------------------------------------------ node
 def test_parameters_declared_validated_and_applied(harness):
     node = harness.node
@@ -388,9 +353,9 @@ def test_lone_tip_click_times_out(harness):
     # slowly the machine delivers its two clicks
     harness.send_pairs([0])
     harness.click(10, 10)
-    harness.wait(lambda: harness.node._pairer.tip is not None, "the lone tip click")
+    harness.wait(lambda: harness.node.operator.pairer.tip is not None, "the lone tip click")
     assert harness.set_params(node__click_timeout=0.1)[0].successful
-    harness.wait(lambda: harness.node._pairer.tip is None, "the tip click to expire")
+    harness.wait(lambda: harness.node.operator.pairer.tip is None, "the tip click to expire")
     assert harness.set_params(node__click_timeout=DEADLINE_S)[0].successful
     harness.click(100, 80)
     harness.click(200, 150)
@@ -514,7 +479,7 @@ def test_reset_and_mouse_clicks(harness):
     h = harness
     h.send_pairs([0])
     h.click(100, 80)  # a lone tip ...
-    h.wait(lambda: h.node._pairer.tip is not None, "the lone tip click")
+    h.wait(lambda: h.node.operator.pairer.tip is not None, "the lone tip click")
     cli = h.client.create_client(Trigger, "/suture_perception/reset")
     assert cli.wait_for_service(timeout_sec=DEADLINE_S)
     future = cli.call_async(Trigger.Request())

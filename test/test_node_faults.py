@@ -172,7 +172,7 @@ def test_clicks_before_any_image_expire_by_their_stamps(harness):
     h.send_infos()
     h.click(100, 80, T0)
     h.click(200, 150, T0)
-    h.wait(lambda: h.node._target is not None, "the click pair to wait for images")
+    h.wait(lambda: h.node.operator.target is not None, "the click pair to wait for images")
     h.send_pairs([45])  # one pair: the left images are exactly 3.0 s past the click when it expires
     h.wait_diag("expired: no image pair within 0.5 s of its stamp, and the left images are 3.0 s past it")
     assert h.detector.calls == [] and h.node._counts["clicks_expired"] == 1
@@ -214,7 +214,7 @@ def test_a_stopped_camera_is_reported_and_its_stale_pairs_never_answer_a_click(h
     click = T0 + (index[0] - 1) * PERIOD  # on the newest left image: the newest pair is >1 s older
     h.click(100, 80, click)
     h.click(200, 150, click)
-    h.wait(lambda: h.node._target is not None, "the click pair to wait")
+    h.wait(lambda: h.node.operator.target is not None, "the click pair to wait")
     h.wait(left_only(lambda: h.node._counts["clicks_expired"] >= 1), "the click pair to expire")
     h.wait_diag("expired: no image pair within 0.5 s of its stamp")
     assert h.detector.calls == [] and h.got["path"] == []

@@ -1,0 +1,222 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The node's click and tracking state machine without rclpy: ``operator.Operator`` driven by stamps."""
+from __future__ import annotations
+
+import ast
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from suture_perception import operator as op_mod
+from suture_perception.detect import DetectionResult, LeftDetection
+from suture_perception.errors import NotFoundError
+from suture_perception.operator import (Click, ClickPairer, Operator, State, choose_frame, grasp_seed, job_params,
+                                        keep_arc, track_jump)
+from suture_perception.params import load_params
+from suture_perception.reconstruction import Pose, Reconstruction, orientations
+
+S = 1_000_000_000  # ns per s
+PERIOD = S // 15
+
+
+@dataclass
+class Frame:
+    stamp_ns: int
+    arrival: float
+    left: np.ndarray = None
+    right: np.ndarray = None
+    calib: object = None
+
+
+def frame(k: int, arrival: float | None = None) -> Frame:
+    return Frame(k * PERIOD, k / 15 if arrival is None else arrival, np.zeros((480, 640), np.uint8))
+
+
+def result(tip, grasp, length=0.02, n=21) -> DetectionResult:
+    """A straight thread: 3D along x from the tip, ``length`` m; 2D key points from ``tip`` to ``grasp``."""
+    pts = np.array([0.0, 0.0, 0.2]) + np.linspace(0.0, length, n)[:, None] * np.array([1.0, 0.0, 0.0])
+    quats = orientations(pts, np.tile([1.0, 0.0, 0.0], (n, 1)))
+    kp = np.linspace(tip, grasp, n)
+    left = LeftDetection(tip=np.asarray(tip, float), grasp=np.asarray(grasp, float), keypoints=kp,
+                         keypoints_extra=np.zeros((0, 2)), contour=np.zeros((0, 2)), tip_index=0, roi=(0, 0, 1, 1),
+                         thread_width=3.0)
+    tip_pose, grasp_pose = Pose(pts[0], quats[0]), Pose(pts[-1], quats[-1])
+    rec = Reconstruction(points=pts, raw_points=pts, keypoints_3d=pts, length=length, tip_pose=tip_pose,
+                         grasp_pose=grasp_pose, path_orientations=quats, reprojection_error=0.1,
+                         point_errors=np.full(n, 0.1))
+    return DetectionResult(left=left, tip_right=np.zeros(2), grasp_right=np.zeros(2), keypoints_right=kp + [-20, 0],
+                           points=pts, length=length, tip_pose=tip_pose, grasp_pose=grasp_pose,
+                           reprojection_error=0.1, reconstruction=rec)
+
+
+def tracking_operator(**node) -> Operator:
+    params = load_params().replace(node__tracking=True, **{f"node__{k}": v for k, v in node.items()})
+    return Operator(params)
+
+
+def clicked(op: Operator, at: Frame, tip=(100.0, 100.0), grasp=(300.0, 100.0)):
+    """Click tip and grasp stamped with ``at`` and return the job the operator makes of them."""
+    op.add_click(Click(*tip, at.stamp_ns, at.arrival))
+    op.add_click(Click(*grasp, at.stamp_ns, at.arrival))
+    job, notes = op.target_job(at.arrival, [at], at.stamp_ns)
+    assert job is not None and job.frame is at and not notes
+    return job
+
+
+def test_no_rclpy_in_the_operator():
+    tree = ast.parse(Path(op_mod.__file__).read_text())
+    names = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names}
+    modules = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    assert not any(m.startswith("rclpy") for m in names | modules)
+
+
+def test_click_pairer_and_timeout():
+    p = ClickPairer(timeout=1.0)
+    assert p.add(Click(1, 1, None, 0.0)) is None
+    tip, grasp = p.add(Click(2, 2, None, 0.5))
+    assert (tip.u, grasp.u) == (1, 2)
+    assert p.add(Click(3, 3, None, 1.0)) is None
+    assert p.add(Click(4, 4, None, 2.5)) is None  # 1.5 s later: old tip dropped, this is the new tip
+    assert p.tip.u == 4
+    assert p.expire(4.0) and p.tip is None
+
+
+def test_choose_frame_rules():
+    frames = [type("F", (), {"stamp_ns": s})() for s in (100, 300, 200)]
+    assert choose_frame(frames, 190, 1.0, 0.0).stamp_ns == 200
+    assert choose_frame(frames, None, 1.0, 0.0).stamp_ns == 300
+    assert choose_frame([], 5, 1.0, 5.0) is None
+    # the clicked pair is newer than everything buffered: wait for it, up to the tolerance
+    assert choose_frame(frames, 400, 1.0, 0.2) is None
+    assert choose_frame(frames, 400, 1.0, 1.5).stamp_ns == 300
+    late = 300 + 2_000_000_000  # beyond the tolerance after waiting: no pair (never a stale one)
+    assert choose_frame(frames, late, 0.5, 1.0) is None
+    old = [type("F", (), {"stamp_ns": s})() for s in (5_000_000_000, 6_000_000_000)]
+    assert choose_frame(old, 100, 0.5, 0.0) is None  # click far older than every pair: none
+
+
+def test_track_jump_gates():
+    a = result((10, 10), (100, 100))
+    assert track_jump(a, result((60, 10), (110, 100)), 50, 0.2) is None
+    assert "grasp point jumped" in track_jump(a, result((10, 10), (300, 100)), 50, 0.2)
+    assert "length changed 50%" in track_jump(a, result((10, 10), (100, 100), length=0.03), 50, 0.2)
+    # the grasp is gated against where it was expected to be (its predicted motion), not where it was
+    assert track_jump(a, result((10, 10), (300, 100)), 50, 0.2, expected_grasp=np.array([290.0, 100.0])) is None
+
+
+def test_states_of_the_click_protocol_by_stamps():
+    op = Operator(load_params())
+    assert op.state is State.WAITING_FOR_TIP
+    notes = op.add_click(Click(10, 10, 5 * S, 0.0))
+    op.update_idle_state()
+    assert op.state is State.WAITING_FOR_GRASP and "waiting for the grasp click" in notes[-1].text
+    # a left image stamped past the tip by the click timeout expires it, whatever the clock says
+    assert op.expire_tip(0.0, 5 * S + int(op.params.node.click_timeout * S) + 1)[0].level == "warn"
+    op.update_idle_state()
+    assert op.pairer.tip is None and op.state is State.WAITING_FOR_TIP
+    # a click pair stamped before every left image by more than the tolerance expires with a report
+    op.add_click(Click(10, 10, S, 0.0))
+    op.add_click(Click(20, 20, S, 0.0))
+    op.update_idle_state()
+    assert op.state is State.WAITING_FOR_IMAGES
+    job, notes = op.target_job(0.1, [frame(60)], 4 * S)
+    assert job is None and op.target is None and notes[0].report and "3.0 s past it" in notes[0].text
+    assert op.state is State.WAITING_FOR_TIP
+
+
+def test_clicked_detection_without_tracking():
+    op = Operator(load_params())
+    f = frame(3)
+    job = clicked(op, f)
+    assert op.state is State.DETECTING and job.prior is None and job.roi_sizes is None
+    assert not op.wants_frames
+    assert op.succeeded(job, result(job.tip, job.grasp))
+    assert op.state is State.DETECTED and op.track is None
+    job = clicked(op, frame(4))
+    assert "click tip and grasp again" in op.failed(job, job.frame.stamp_ns, "not found", NotFoundError("x"))
+    assert op.state is State.FAILED
+
+
+def test_tracking_predicts_the_seeds_and_scales_the_search_region():
+    op = tracking_operator()
+    p = op.params
+    job = clicked(op, frame(0))
+    assert op.wants_frames  # a detection that may start tracking runs: new pairs are queued
+    assert op.succeeded(job, result((100, 100), (300, 100)))
+    assert op.state is State.TRACKING and op.track.grasp_arc == pytest.approx(0.02)
+    job = op.track_job(frame(1))
+    np.testing.assert_allclose(job.tip, [100, 100])  # no velocity yet
+    assert job.roi_sizes == (p.ccic.roi_size, max(p.ccic.retry_roi_size, int(2 * p.node.track_drop_px)))
+    assert op.succeeded(job, op.accept(job, result((106, 100), (306, 100))))  # 6 px per frame to the right
+    assert op.track_job(frame(1)) is None  # not newer than the last frame tried
+    job = op.track_job(frame(2))
+    np.testing.assert_allclose(job.tip, [112, 100], atol=1e-6)
+    np.testing.assert_allclose(job.grasp, [312, 100], atol=1e-6)
+    assert job.prior is op.track.result and job.roi_sizes[0] == p.ccic.roi_size + 12
+    # two frames later (one failed): the travel and with it the region grow
+    op.failed(job, job.frame.stamp_ns, "not found", NotFoundError("x"))
+    job = op.track_job(frame(3))
+    np.testing.assert_allclose(job.tip, [118, 100], atol=1e-6)
+    assert job.roi_sizes[0] == p.ccic.roi_size + 24
+    assert job_params(job, p).ccic.roi_size == job.roi_sizes[0]
+
+
+def test_a_drop_is_not_a_velocity_and_failures_end_in_lost():
+    op = tracking_operator(lost_after=2)
+    job = clicked(op, frame(0))
+    op.succeeded(job, result((100, 100), (300, 100)))
+    job = op.track_job(frame(1))
+    op.succeeded(job, op.accept(job, result((100, 230), (300, 100))))  # the tip dropped 130 px
+    np.testing.assert_allclose(op.track.tip_velocity, [0, 0])
+    job = op.track_job(frame(2))
+    np.testing.assert_allclose(job.tip, [100, 230])
+    with pytest.raises(NotFoundError, match="grasp point jumped"):
+        op.accept(job, result((100, 230), (500, 100)))
+    assert "tracking frame failed (1/2" in op.failed(job, job.frame.stamp_ns, "not found", NotFoundError("x"))
+    assert op.state is State.TRACKING
+    job = op.track_job(frame(3))
+    assert op.failed(job, job.frame.stamp_ns, "not found", NotFoundError("y")).startswith("lost: 2 consecutive")
+    assert op.state is State.LOST and op.track is None and not op.wants_frames
+    assert op.track_job(frame(4)) is None  # lost: waits for clicks
+
+
+def test_a_new_click_pair_or_a_reset_makes_a_running_job_stale():
+    op = tracking_operator()
+    job = clicked(op, frame(0))
+    op.reset()
+    assert not op.succeeded(job, result((100, 100), (300, 100)))
+    assert op.failed(job, 0, "not found", NotFoundError("x")) is None
+    assert op.state is State.WAITING_FOR_TIP and op.track is None
+
+
+def test_the_grasp_stays_the_same_point_by_arc_length():
+    op = tracking_operator()
+    job = clicked(op, frame(0))
+    op.succeeded(job, result((100, 100), (300, 100), length=0.02))
+    # the next detection reached further along the thread (25 mm): cut back to the clicked 20 mm
+    job = op.track_job(frame(1))
+    got = op.accept(job, result((100, 100), (350, 100), length=0.025))
+    assert got.length == pytest.approx(0.02)
+    np.testing.assert_allclose(got.points[-1], [0.02, 0.0, 0.2], atol=1e-9)
+    np.testing.assert_allclose(got.grasp_pose.position, got.points[-1])
+    np.testing.assert_allclose(got.left.grasp, [300, 100], atol=1e-6)  # 2D grasp at the same arc
+    assert len(got.reconstruction.path_orientations) == len(got.points)
+    # one that fell 2 mm short is kept, and the next grasp seed goes on along the thread by 2 mm
+    short = result((100, 100), (280, 100), length=0.018)
+    assert keep_arc(short, 0.02) is short
+    np.testing.assert_allclose(grasp_seed(short, 0.02), [300, 100], atol=1e-6)
