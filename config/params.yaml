@@ -147,6 +147,7 @@
       track_max_jump_px: 80.0
       track_max_length_change: 0.2
       track_drop_px: 160.0
+      track_grasp_lead_px: 20.0
       mouse_click_topic: ""
       left_camera_info_url: ""
       right_camera_info_url: ""

@@ -35,11 +35,13 @@ Data flow (issue #5):
 * One worker thread calls ``detect.detect`` (CCIC, IPdIC, reconstruction) and publishes
   ``~/thread_path``, ``~/tip_pose``, ``~/grasp_pose``, ``~/markers`` and, while somebody
   subscribes, ``~/debug_image``; all carry the left image's frame_id and stamp. With
-  ``node.tracking`` it keeps detecting on every new pair, seeded with the previous result
-  (``prior=``, the paper's sudden-drop handling of Fig. 9); a frame whose result jumps more
-  than ``node.track_max_jump_px`` or changes length by more than
-  ``node.track_max_length_change`` counts as a failure, and after ``node.lost_after``
-  consecutive failures the node reports ``lost`` (no Path is published for a failed frame).
+  ``node.tracking`` it keeps detecting on every new pair (the paper's sudden-drop handling of
+  Fig. 9), seeded with the tip and grasp predicted from the previous result, in a search region
+  that grows with the expected motion (``node.track_drop_px``), the grasp kept at the clicked
+  arc length from the tip; a frame whose result jumps more than ``node.track_max_jump_px`` or
+  changes length by more than ``node.track_max_length_change`` counts as a failure, and after
+  ``node.lost_after`` consecutive failures the node reports ``lost`` (no Path is published for a
+  failed frame). The click protocol and tracking are ``operator.Operator`` (pure, no rclpy).
 * Every stereo result checks itself (``verify.py``): one below ``verify.min_confidence``
   publishes no Path and no pose; it logs one line, sets /diagnostics WARN with the failed
   checks and publishes the debug overlay with them drawn; in tracking it counts as a failed frame.

@@ -30,9 +30,11 @@ predicted from the last result and the image velocity of each, and searched in a
 grows with the expected motion: the first pass's side is ``ccic.roi_size`` plus twice the
 predicted travel, the retry pass's side twice ``node.track_drop_px`` plus twice the travel, so a
 sudden drop within the paper's range (~100-150 px) is still inside it. The grasp is the same
-point of the thread by 3D arc length from the tip (``keep_arc``), not the nearest pixel to the old
-one. A frame whose result jumps implausibly (``track_jump``) or fails its self-check is not
-published and counts as a failure; ``node.lost_after`` failures in a row end in ``State.LOST``.
+point of the thread by 3D arc length from the tip, not the nearest pixel to the old one: its seed
+lies ``node.track_grasp_lead_px`` further along the thread (``grasp_seed``) and the result is cut
+back to the clicked arc (``keep_arc``) and checked again there. A frame whose result jumps
+implausibly (``track_jump``) or fails its self-check is not published and counts as a failure;
+``node.lost_after`` failures in a row end in ``State.LOST``.
 """
 from __future__ import annotations
 
@@ -243,18 +245,20 @@ def keep_arc(result, arc: float, tolerance: float = 0.005):
                    left=replace(left, grasp=np.asarray(grasp_left, float)), grasp_right=grasp_right)
 
 
-def grasp_seed(result, arc: float | None) -> np.ndarray:
+def grasp_seed(result, arc: float | None, lead_px: float = 0.0) -> np.ndarray:
     """Where the next frame's grasp click goes before the motion: ``result``'s grasp, moved on along the
     thread's image tangent at the grasp by what ``result`` fell short of ``arc`` (pixels per metre from
-    its own left key points), so the next detection reaches the same point of the thread again."""
+    its own left key points) plus ``lead_px``. The detection then reaches past the tracked point and
+    ``keep_arc`` cuts it back there: the grasp is found by arc length, not by where the click landed."""
     grasp = np.asarray(result.left.grasp, float)
     kp = np.asarray(result.left.keypoints, float)
-    if arc is None or result.length is None or result.length >= arc or len(kp) < 2:
+    if arc is None or result.length is None or len(kp) < 2:
         return grasp
     tangent = kp[-1] - kp[max(len(kp) - 4, 0)]
     norm = float(np.linalg.norm(tangent))
     px_per_m = _arc(kp)[-1] / max(result.length, 1e-9)
-    return grasp if norm == 0 else grasp + tangent / norm * (arc - result.length) * px_per_m
+    ahead = max(arc - result.length, 0.0) * px_per_m + lead_px
+    return grasp if norm == 0 else grasp + tangent / norm * ahead
 
 
 def _inside(point: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -359,26 +363,29 @@ class Operator:
             return None
         dt = (frame.stamp_ns - track.success_stamp_ns) / 1e9
         prior = track.result
-        tip, grasp = np.asarray(prior.left.tip, float), grasp_seed(prior, track.grasp_arc)
-        travel = 0.0
+        p, travel = self.params, 0.0
+        tip, grasp = np.asarray(prior.left.tip, float), grasp_seed(prior, track.grasp_arc, p.node.track_grasp_lead_px)
         if track.tip_velocity is not None:
             tip, grasp = tip + track.tip_velocity * dt, grasp + track.grasp_velocity * dt
             travel = float(np.linalg.norm(track.tip_velocity)) * dt
         shape = np.shape(frame.left)
-        p = self.params
         first = min(int(round(p.ccic.roi_size + 2 * travel)), _MAX_ROI)
         retry = min(int(round(max(p.ccic.retry_roi_size, 2 * (p.node.track_drop_px + travel)))), _MAX_ROI)
         return Job(frame, _inside(tip, shape), _inside(grasp, shape), prior, self.generation, (first, retry))
 
     # ------------------------------------------------------------ outcomes
-    def accept(self, job: Job, result):
-        """``result`` of a tracking ``job`` kept at the tracked grasp (``keep_arc``) and checked against
-        the previous result (``track_jump``: NotFoundError); a clicked job's result as it is."""
+    def tracked_arc(self, job: Job) -> float | None:
+        """The 3D arc (m) from the tip at which a tracking ``job``'s grasp is kept; None for a clicked job."""
         track = self.track
         if job.prior is None or track is None or job.generation != self.generation:
+            return None
+        return track.grasp_arc
+
+    def accept(self, job: Job, result):
+        """``result`` of a tracking ``job`` checked against the previous result (``track_jump``:
+        NotFoundError); a clicked job's result as it is."""
+        if job.prior is None or self.track is None or job.generation != self.generation:
             return result
-        if track.grasp_arc is not None:
-            result = keep_arc(result, track.grasp_arc)
         p = self.params.node
         reason = track_jump(job.prior, result, p.track_max_jump_px, p.track_max_length_change, job.grasp)
         if reason:
@@ -442,20 +449,30 @@ def job_params(job: Job, params):
 
 def detect_job(operator: Operator, job: Job, detector, params, to_optical=None, lock=None):
     """Run ``job``: ``detector`` (``detect.detect``'s signature) on its frame with its seeds and search
-    regions, the 3D result turned into the left optical frame (``to_optical``: rectified input), kept at
-    the tracked grasp and checked (``Operator.accept``, under ``lock`` when given), its self-check
-    applied. Returns the result to publish; NotFoundError (``LowConfidenceError`` for a failed
-    self-check) or InputError otherwise. ``operator.succeeded`` / ``failed`` is the caller's next step."""
+    regions; a tracking result cut at the tracked grasp (``keep_arc``) and checked again there
+    (``verify.verify``: the self-check is of what is published); the 3D result turned into the left
+    optical frame (``to_optical``: rectified input); checked against the last one (``Operator.accept``).
+    ``lock`` guards the operator's state when given. Returns the result to publish; NotFoundError
+    (``LowConfidenceError`` for a failed self-check) or InputError otherwise. ``operator.succeeded`` /
+    ``failed`` is the caller's next step."""
     from .rectified import to_optical_frame
-    from .verify import LowConfidenceError
-    frame = job.frame
-    result = detector(frame.left, job.tip, job.grasp, job_params(job, params), right=frame.right,
-                      calib=frame.calib, prior=job.prior)
+    from .verify import LowConfidenceError, verify
+    frame, lock = job.frame, lock if lock is not None else contextlib.nullcontext()
+    run_params = job_params(job, params)
+    result = detector(frame.left, job.tip, job.grasp, run_params, right=frame.right, calib=frame.calib,
+                      prior=job.prior)
     if result.points is None or result.length is None:
         raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
+    with lock:
+        arc = operator.tracked_arc(job)
+    if arc is not None:
+        cut = keep_arc(result, arc)
+        if cut is not result and result.verdict is not None:
+            cut.verdict = verify(cut, frame.left, frame.right, frame.calib, run_params)
+        result = cut
     if to_optical is not None:  # rectified input: 3D back into the left optical frame
         result = to_optical_frame(result, to_optical)
-    with lock if lock is not None else contextlib.nullcontext():
+    with lock:
         result = operator.accept(job, result)
     verdict = getattr(result, "verdict", None)
     if verdict is not None and verdict.failed:

@@ -328,8 +328,11 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                          "failure (px).", 1.0, 10000.0),
         "track_max_length_change": Spec(float, "Tracking: a relative length change above this between frames "
                                                "is a failure.", 0.001, 10.0),
-        "track_drop_px": Spec(float, "Tracking: a sudden drop of the tip (px, paper Fig. 9: ~100-150) the search region "
-                              "covers, on top of the predicted motion.", 0.0, 1000.0),
+        "track_grasp_lead_px": Spec(float, "Tracking: the grasp seed lies this far (px) along the thread past the "
+                                           "tracked grasp; the result is cut back to the clicked arc length.",
+                                    0.0, 1000.0),
+        "track_drop_px": Spec(float, "Tracking: a sudden drop of the tip (px, paper Fig. 9: ~100-150) that the "
+                                     "search region covers, on top of the predicted motion.", 0.0, 1000.0),
         "mouse_click_topic": Spec(str, "Extra unstamped geometry_msgs/Point click topic (rqt_image_view "
                                        "'<image>_mouse_left'); empty = off."),
         "left_camera_info_url": Spec(str, "file:// camera_calibration YAML used while no left/camera_info "

@@ -166,7 +166,8 @@ def test_tracking_predicts_the_seeds_and_scales_the_search_region():
     assert op.track_job(frame(1)) is None  # not newer than the last frame tried
     job = op.track_job(frame(2))
     np.testing.assert_allclose(job.tip, [112, 100], atol=1e-6)
-    np.testing.assert_allclose(job.grasp, [312, 100], atol=1e-6)
+    lead = p.node.track_grasp_lead_px  # the grasp seed lies past the tracked point along the thread (+x)
+    np.testing.assert_allclose(job.grasp, [312 + lead, 100], atol=1e-6)
     assert job.prior is op.track.result and job.roi_sizes[0] == p.ccic.roi_size + 12
     # two frames later (one failed): the travel and with it the region grow
     op.failed(job, job.frame.stamp_ns, "not found", NotFoundError("x"))
@@ -210,7 +211,7 @@ def test_the_grasp_stays_the_same_point_by_arc_length():
     op.succeeded(job, result((100, 100), (300, 100), length=0.02))
     # the next detection reached further along the thread (25 mm): cut back to the clicked 20 mm
     job = op.track_job(frame(1))
-    got = op.accept(job, result((100, 100), (350, 100), length=0.025))
+    got = keep_arc(result((100, 100), (350, 100), length=0.025), op.tracked_arc(job))
     assert got.length == pytest.approx(0.02)
     np.testing.assert_allclose(got.points[-1], [0.02, 0.0, 0.2], atol=1e-9)
     np.testing.assert_allclose(got.grasp_pose.position, got.points[-1])
@@ -220,3 +221,4 @@ def test_the_grasp_stays_the_same_point_by_arc_length():
     short = result((100, 100), (280, 100), length=0.018)
     assert keep_arc(short, 0.02) is short
     np.testing.assert_allclose(grasp_seed(short, 0.02), [300, 100], atol=1e-6)
+    np.testing.assert_allclose(grasp_seed(short, 0.02, lead_px=15.0), [315, 100], atol=1e-6)

@@ -23,7 +23,7 @@ in every frame. Phases, in order:
 * ``slide``: the thread slides across the tissue (translation 2-5 px per frame plus a slow
   rotation); one frame moves four times as far and is rendered with motion blur (the mean of
   five renders over the exposure, the truth at its middle);
-* ``swing``: the grasp point is lifted by a tool (3-6 mm over 10 frames) while the part before it
+* ``swing``: the grasp point is lifted by a tool (2-4 mm over 10 frames) while the part before it
   swings (+-5-10 deg about the grasp); the tip part, nearer the grasp, shortens in the image;
 * ``drop``: the lifted thread falls back onto the tissue at once and its tip part bends into a new
   shape: the tip moves 100-150 px in the left image between two frames (paper Fig. 9); two drops;
@@ -71,11 +71,10 @@ def _keep_lengths(ab: np.ndarray, h: np.ndarray, steps3d: np.ndarray, anchor: in
 
 def _lift_profile(n: int, g: int, lift: float) -> np.ndarray:
     """Extra height of a thread held at sample ``g`` and lifted by ``lift``: a smooth rise from the tip
-    (which stays near the tissue) to the grasp, and down again to the entry point."""
+    (which stays near the tissue) to the grasp and down again to the entry point, level at the grasp."""
     i = np.arange(n, dtype=float)
-    up = np.clip(i / max(g, 1), 0.0, 1.0) ** 1.5
-    down = np.clip((n - 1 - i) / max(n - 1 - g, 1), 0.0, 1.0)
-    return lift * np.where(i <= g, up, 0.5 - 0.5 * np.cos(math.pi * down))
+    u = np.where(i <= g, i / max(g, 1), (n - 1 - i) / max(n - 1 - g, 1))
+    return lift * (0.5 - 0.5 * np.cos(math.pi * np.clip(u, 0.0, 1.0)))
 
 
 class _Plan:
@@ -120,13 +119,21 @@ class _Plan:
                 best, best_err = cand, err
         return best
 
+    def short(self) -> list[tuple[_Shape, str, str | None]]:
+        """A short sequence (13 frames): slide 6, a drop of 100-150 px, rest 3, a far drop, rest 2."""
+        out = [(self.slide(self.base, k), "slide", None) for k in range(6)]
+        s = self.dropped(out[-1][0], 100, 150, (0.35, 0.7))
+        out += [(s, "drop", "drop")] + [(self.slide(s, 0.5 * (k + 1)), "rest", None) for k in range(3)]
+        s = self.dropped(out[-1][0], 230, 320, (0.85, 1.0))
+        return out + [(s, "far_drop", "far_drop")] + [(s, "rest", None) for _ in range(2)]
+
     def shapes(self) -> list[tuple[_Shape, str, str | None]]:
         out, s = [], self.base
         for k in range(SLIDE):  # one fast frame (blurred) in the middle
             kk = k + (3 if k >= SLIDE // 2 else 0)
             out.append((self.slide(s, kk), "blur" if k == SLIDE // 2 else "slide", None))
         s = out[-1][0]
-        lift, amp = self.rng.uniform(3e-3, 6e-3) * self.scale, math.radians(self.rng.uniform(5, 10))
+        lift, amp = self.rng.uniform(2e-3, 4e-3) * self.scale, math.radians(self.rng.uniform(5, 10))
         for k in range(SWING):
             out.append((self.lifted(s, lift * min(1.0, (k + 1) / 10), amp * math.sin(2 * math.pi * k / 20)),
                         "swing", None))
@@ -208,13 +215,14 @@ def _render(world: _World, shapes: list[_Shape], stream: int, occluder=None) -> 
     return scene
 
 
-def generate_motion(scenario: str, seed: int) -> list[MotionFrame]:
-    """The motion sequence ``seed`` of ``scenario`` (deterministic; module docstring)."""
+def generate_motion(scenario: str, seed: int, short: bool = False) -> list[MotionFrame]:
+    """The motion sequence ``seed`` of ``scenario`` (deterministic; module docstring); ``short``: 13
+    frames (``_Plan.short``: slide, a drop, rest, a far drop) for a node test."""
     world = _World(scenario, seed)
     for attempt in range(40):
         plan_rng = _rng(scenario, seed, 100 + attempt)
         planner = _Plan(world, plan_rng, 0.9 ** attempt)
-        plan = planner.shapes()
+        plan = planner.short() if short else planner.shapes()
         if _admissible(world, plan):
             break
     else:
@@ -235,16 +243,31 @@ def generate_motion(scenario: str, seed: int) -> list[MotionFrame]:
     return frames
 
 
+def grasp_at_arc(truth: dict, arc: float) -> dict:
+    """The point of the thread ``arc`` metres of 3D arc from the tip in the frame of ``truth``:
+    ``point`` (m, left optical frame), ``length`` (= ``arc``), ``left`` (px)."""
+    X = np.asarray(truth["centreline"], float)
+    uv = np.asarray(truth["centreline_left"], float)
+    s = curves.arc_length(X)
+    return {"point": [float(np.interp(arc, s, X[:, k])) for k in range(3)], "length": float(arc),
+            "left": [float(np.interp(arc, s, uv[:, k])) for k in range(2)]}
+
+
 def tracked_grasp(frames: list[MotionFrame]) -> list[dict]:
     """Per frame, the truth of the clicked grasp point (``grasp_truth`` of the first frame) by arc
-    length from the tip: ``point`` (m, left optical frame), ``length`` (m of 3D arc), ``left`` (px)."""
+    length from the tip (``grasp_at_arc``): the same point of the (inextensible) thread in every frame."""
     arc = grasp_truth(frames[0].scene.truth)["length"]
-    out = []
-    for f in frames:
-        X = np.asarray(f.scene.truth["centreline"], float)
-        uv = np.asarray(f.scene.truth["centreline_left"], float)
-        s = curves.arc_length(X)
-        point = [float(np.interp(arc, s, X[:, k])) for k in range(3)]
-        left = [float(np.interp(arc, s, uv[:, k])) for k in range(2)]
-        out.append({"point": point, "length": float(arc), "left": left})
-    return out
+    return [grasp_at_arc(f.scene.truth, arc) for f in frames]
+
+
+def write_motion_bag(path, frames: list[MotionFrame], t0_ns: int, storage: str = "mcap") -> list[int]:
+    """``frames`` as a rosbag2 recording at ``path`` (``bag.write_stereo_bag``), one pair per 1/15 s from
+    ``t0_ns``, the first frame's truth clicks on it; returns the stamps."""
+    from ..bag import Click, StereoFrame, write_stereo_bag
+    period = int(round(1e9 / RATE_HZ))
+    stamps = [t0_ns + k * period for k in range(len(frames))]
+    clicks = [Click(t0_ns + int(frac * period), t0_ns, *frames[0].scene.truth["clicks"][name])
+              for frac, name in ((0.2, "tip"), (0.4, "grasp"))]
+    write_stereo_bag(path, (StereoFrame(st, f.scene.left, f.scene.right, f.scene.calib.left, f.scene.calib.right)
+                            for st, f in zip(stamps, frames)), clicks, storage=storage)
+    return stamps
