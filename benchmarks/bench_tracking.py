@@ -14,7 +14,8 @@
 
 """Tracking benchmark: the node's tracking (``operator.Operator`` + ``detect``) over rendered motion.
 
-    python benchmarks/bench_tracking.py [--count 5] [--seed 0] [--scenarios 1x] [--cache DIR] [--params P.yaml]
+    python benchmarks/bench_tracking.py [--count 5] [--seed 0] [--scenarios 1x] [--cache DIR] [--reference]
+        [--params P.yaml]
 
 Each sequence is ``synth.motion.generate_motion(scenario, seed)`` (15 Hz: slide with a motion-blurred
 frame, lift and swing, two drops of 100-150 px, an instrument over a stretch, a far drop of 230-320 px).
@@ -29,7 +30,9 @@ A published Path is *false* when its grasp or its tip is more than ``FALSE_MM`` 
 thread or wrong stretch), *good* when the grasp is within 1 mm and the length within 3 %. Smooth frames:
 slide, blur, swing, rest and occluded frames before the far drop, less the two frames that start at each
 drop. A drop is re-acquired within 2 frames when the drop frame or the next one has a good Path; it
-counts only when tracking was on when it happened. Progress on stderr, the table on stdout.
+counts only when tracking was on when it happened. ``--reference``: every frame is also detected from its
+own truth clicks (no tracking), the share a fresh click on each frame would give. Progress on stderr, the
+table on stdout.
 """
 from __future__ import annotations
 
@@ -81,6 +84,7 @@ class Record:
     grasp_mm: float = float("nan")
     tip_mm: float = float("nan")
     error: str = ""
+    clicked_good: bool | None = None  # reference: a detection from this frame's own clicks is verified and good
 
     @property
     def false(self) -> bool:
@@ -117,6 +121,22 @@ def _score(rec: Record, result, truth: dict, grasp: dict) -> None:
     rec.length_err = abs(float(result.length) - grasp["length"]) / grasp["length"]
     rec.grasp_mm = 1e3 * float(np.linalg.norm(np.asarray(result.grasp_pose.position) - grasp["point"]))
     rec.tip_mm = 1e3 * float(np.linalg.norm(np.asarray(result.points[0]) - truth["tip"]))
+
+
+def clicked_reference(frames: list, params, records: list[Record]) -> None:
+    """``Record.clicked_good`` of every frame: the static detector with that frame's own truth clicks (what
+    clicking each frame anew would give, the bound for tracking on these images)."""
+    for k, (mf, rec) in enumerate(zip(frames, records)):
+        sc = mf.scene
+        op = Operator(params.replace(node__tracking=False))
+        frame = TrackFrame(k * PERIOD_NS + 1, k / RATE_HZ, sc.left, sc.right, sc.calib)
+        job = _click(op, frame, sc.truth["clicks"]["tip"], sc.truth["clicks"]["grasp"])
+        ref = Record(mf.phase, mf.event, tracking=False)
+        try:
+            _score(ref, detect_job(op, job, detect, params), sc.truth, grasp_truth(sc.truth))
+        except (InputError, NotFoundError):
+            pass
+        rec.clicked_good = ref.good
 
 
 def run_sequence(frames: list, params) -> list[Record]:
@@ -187,7 +207,9 @@ def _errors(pub: list[Record]) -> list[str]:
 
 def _smooth_lines(smooth: list[Record], what: str) -> list[str]:
     pub = [r for r in smooth if r.published]
+    reference = [r.clicked_good for r in smooth if r.clicked_good is not None]
     return [f"smooth frames{what} with a verified Path {_share(r.published for r in smooth)}",
+            f"  reference: clicked on each frame, verified and good {_share(reference)}",
             f"  of them length within 3 %             {_share(r.length_err <= GOOD_LENGTH for r in pub)}",
             f"  of them grasp within 1 mm             {_share(r.grasp_mm <= GOOD_MM for r in pub)}"] + _errors(pub)
 
@@ -221,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="first seed")
     ap.add_argument("--scenarios", nargs="+", default=["1x"])
     ap.add_argument("--cache", type=Path, default=None, help="keep the rendered sequences here")
+    ap.add_argument("--reference", action="store_true",
+                    help="also detect every frame from its own clicks (the static detector's share, for comparison)")
     ap.add_argument("--params", type=Path, default=None, help="parameter YAML (default config/params.yaml)")
     args = ap.parse_args(argv)
     params = load_params(args.params) if args.params else load_params()
@@ -231,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{scenario}/{seed}: rendering", file=sys.stderr, flush=True)
             frames = sequence(scenario, seed, args.cache)
             records = run_sequence(frames, params)
+            if args.reference:
+                clicked_reference(frames, params, records)
             all_records.append(records)
             print(f"{scenario}/{seed}: " + "".join("F" if r.false else "+" if r.good else "p" if r.published
                                                    else "C" if r.clicked else "." for r in records),
