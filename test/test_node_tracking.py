@@ -34,7 +34,8 @@ ENV = ros_env.apply()
 
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.ros_conversions import stamp_to_ns  # noqa: E402
-from suture_perception.synth.motion import generate_motion, tracked_grasp, write_motion_bag  # noqa: E402
+from suture_perception.synth.cli import write_scenes_bag  # noqa: E402
+from suture_perception.synth.motion import RATE_HZ, generate_motion, tracked_grasp  # noqa: E402
 from test_node_bag import NodeProcess, path_points, polyline_length  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
@@ -54,7 +55,8 @@ def test_node_tracks_a_short_motion_sequence_and_reports_lost(tmp_path):
     assert [d for d, _ in drop_outcomes(expected, "drop")] in ([0], [1])
     assert not any(r.false for r in expected)
     bag = tmp_path / "motion_bag"
-    stamps = write_motion_bag(bag, frames, T0)
+    write_scenes_bag(bag, [f.scene for f in frames], RATE_HZ, k=0, t0_ns=T0)  # clicked on the first frame
+    stamps = [T0 + k * int(round(1e9 / RATE_HZ)) for k in range(len(frames))]
     node = NodeProcess(tmp_path, "node.tracking:=true", "node.lost_after:=3")
     try:
         node.replay(bag)  # pair by pair: returns when the node has done the last one

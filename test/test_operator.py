@@ -25,10 +25,11 @@ import pytest
 from suture_perception import operator as op_mod
 from suture_perception.detect import DetectionResult, LeftDetection
 from suture_perception.errors import NotFoundError
-from suture_perception.operator import (Click, ClickPairer, Operator, State, choose_frame, grasp_seed, job_params,
-                                        keep_arc, track_jump)
+from suture_perception.operator import (Click, ClickPairer, Operator, State, choose_frame, detect_job, grasp_seed,
+                                        job_params, keep_arc, track_jump)
 from suture_perception.params import load_params
 from suture_perception.reconstruction import Pose, Reconstruction, orientations
+from suture_perception.verify import LowConfidenceError
 
 S = 1_000_000_000  # ns per s
 PERIOD = S // 15
@@ -222,3 +223,34 @@ def test_the_grasp_stays_the_same_point_by_arc_length():
     assert keep_arc(short, 0.02) is short
     np.testing.assert_allclose(grasp_seed(short, 0.02), [300, 100], atol=1e-6)
     np.testing.assert_allclose(grasp_seed(short, 0.02, lead_px=15.0), [315, 100], atol=1e-6)
+
+
+def test_detect_job_cuts_at_the_tracked_arc_and_refuses_a_failed_self_check():
+    op = tracking_operator()
+    calls = []
+
+    def detector(left, tip, grasp, params, right=None, calib=None, prior=None):
+        calls.append((np.asarray(tip, float), np.asarray(grasp, float), params.ccic.roi_size, prior))
+        return result(tip, grasp, length=0.02 if prior is None else 0.024)
+
+    job = clicked(op, frame(0))
+    op.succeeded(job, detect_job(op, job, detector, op.params))
+    job = op.track_job(frame(1))
+    got = detect_job(op, job, detector, op.params)
+    assert got.length == pytest.approx(0.02) and calls[-1][3] is op.track.result
+    assert calls[-1][2] == job.roi_sizes[0]  # the job's search region reaches the detector
+
+    class Failed:
+        failed = True
+
+        @staticmethod
+        def reason():
+            return "low confidence 0.10: scripted"
+
+    def rejecting(left, tip, grasp, params, right=None, calib=None, prior=None):
+        out = result(tip, grasp, length=0.02)  # at the tracked arc: nothing to cut, the detector's verdict stands
+        out.verdict = Failed()
+        return out
+
+    with pytest.raises(LowConfidenceError, match="scripted"):
+        detect_job(op, op.track_job(frame(2)), rejecting, op.params)

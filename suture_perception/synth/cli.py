@@ -20,7 +20,9 @@ Scenes go to ``OUT/<scenario>_<seed>/`` (``left.png``, ``right.png``, ``left.yam
 ``bag.write_stereo_bag``; the two operator clicks (tip, then grasp) are recorded shortly
 after the second frame (the first one if there is only one), stamped with that frame's
 stamp. The scene folder then holds the clicked frame and ``sequence.json`` (per-frame stamp
-and truth).
+and truth). ``--motion tracking`` / ``tracking_short`` write the motion sequences of
+``synth.motion.generate_motion`` (15 Hz, their own length; ``--frames`` is not used) clicked on
+the first frame, with each frame's phase and event in ``sequence.json``.
 """
 from __future__ import annotations
 
@@ -44,8 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                       "or a folder of bags <scenario>_<seed> (several)")
     parser.add_argument("--frames", type=int, default=30, help="frames per bag")
     parser.add_argument("--rate", type=float, default=15.0, help="frame rate of the bag (Hz)")
-    parser.add_argument("--motion", choices=("move", "drop"), default="move",
-                        help="move: thread dragged smoothly; drop: sudden shape change near the tip")
+    parser.add_argument("--motion", choices=("move", "drop", "tracking", "tracking_short"), default="move",
+                        help="move: thread dragged smoothly; drop: sudden shape change near the tip; tracking "
+                             "(_short): slide, lift and swing, drops, occlusion (synth.motion)")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage plugin")
 
 
@@ -72,12 +75,15 @@ def _jobs(args: argparse.Namespace) -> list[tuple[str, int]]:
     return [(name, args.seed + i) for name in names for i in range(args.count)]
 
 
-def _write_bag(path: Path, scenes: list, rate: float, storage: str) -> int:
+def write_scenes_bag(path: Path, scenes: list, rate: float, storage: str = "mcap", k: int | None = None,
+                     t0_ns: int = START_NS) -> int:
+    """``scenes`` as a rosbag2 recording, one pair per 1/``rate`` s from ``t0_ns``, the clicks of scene
+    ``k`` (default: the second, the first if there is one) on it; returns ``k``."""
     from ..bag import Click, StereoFrame, write_stereo_bag
 
     period = int(round(1e9 / rate))
-    stamps = [START_NS + k * period for k in range(len(scenes))]
-    k = 1 if len(scenes) > 1 else 0
+    stamps = [t0_ns + k * period for k in range(len(scenes))]
+    k = (1 if len(scenes) > 1 else 0) if k is None else k
     clicks = [Click(stamps[k] + int(frac * period), stamps[k], *scenes[k].truth["clicks"][name])
               for frac, name in ((0.2, "tip"), (0.6, "grasp"))]
     frames = (StereoFrame(stamp, s.left, s.right, s.calib.left, s.calib.right) for stamp, s in zip(stamps, scenes))
@@ -88,6 +94,7 @@ def _write_bag(path: Path, scenes: list, rate: float, storage: str) -> int:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from .motion import RATE_HZ, generate_motion
     from .scene import generate_scene, generate_sequence
 
     jobs = _jobs(args)
@@ -108,13 +115,21 @@ def run(args: argparse.Namespace) -> int:
         if not args.bag:
             generate_scene(name, seed).save(out / f"{name}_{seed}")
             continue
-        scenes = generate_sequence(name, seed, args.frames, args.motion)
+        phases = None
+        if args.motion.startswith("tracking"):
+            motion = generate_motion(name, seed, short=args.motion == "tracking_short")
+            scenes, phases = [f.scene for f in motion], [(f.phase, f.event) for f in motion]
+        else:
+            scenes = generate_sequence(name, seed, args.frames, args.motion)
         path = bag_dir / f"{name}_{seed}" if bag_dir is not None else Path(args.bag)
-        k = _write_bag(path, scenes, args.rate, args.storage)
+        rate = RATE_HZ if phases else args.rate
+        k = write_scenes_bag(path, scenes, rate, args.storage, 0 if phases else None)
         if out is not None:
             folder = scenes[k].save(out / f"{name}_{seed}")
-            period = 1e9 / args.rate
+            period = 1e9 / rate
             seq = [{"stamp_ns": START_NS + int(round(period)) * i, "truth": s.truth} for i, s in enumerate(scenes)]
+            for item, (phase, event) in zip(seq, phases or ()):
+                item.update(phase=phase, event=event)
             with open(folder / "sequence.json", "w", encoding="utf-8") as fh:
                 json.dump({"clicked_frame": k, "motion": args.motion, "frames": seq}, fh)
     where = ", ".join(str(p) for p in (out, bag_dir or (args.bag and Path(args.bag))) if p)

@@ -31,7 +31,8 @@ in every frame. Phases, in order:
 * ``far_drop``: a last drop of 230-320 px, beyond the tracker's search region.
 
 ``MotionFrame.event`` marks the first frame after each drop; ``tip_step_px`` is the tip's move
-in the left image since the previous frame.
+in the left image since the previous frame. ``suture-perception synth --motion tracking --bag B``
+writes a sequence as a rosbag2 recording (``cli.write_scenes_bag``).
 """
 from __future__ import annotations
 
@@ -258,16 +259,3 @@ def tracked_grasp(frames: list[MotionFrame]) -> list[dict]:
     length from the tip (``grasp_at_arc``): the same point of the (inextensible) thread in every frame."""
     arc = grasp_truth(frames[0].scene.truth)["length"]
     return [grasp_at_arc(f.scene.truth, arc) for f in frames]
-
-
-def write_motion_bag(path, frames: list[MotionFrame], t0_ns: int, storage: str = "mcap") -> list[int]:
-    """``frames`` as a rosbag2 recording at ``path`` (``bag.write_stereo_bag``), one pair per 1/15 s from
-    ``t0_ns``, the first frame's truth clicks on it; returns the stamps."""
-    from ..bag import Click, StereoFrame, write_stereo_bag
-    period = int(round(1e9 / RATE_HZ))
-    stamps = [t0_ns + k * period for k in range(len(frames))]
-    clicks = [Click(t0_ns + int(frac * period), t0_ns, *frames[0].scene.truth["clicks"][name])
-              for frac, name in ((0.2, "tip"), (0.4, "grasp"))]
-    write_stereo_bag(path, (StereoFrame(st, f.scene.left, f.scene.right, f.scene.calib.left, f.scene.calib.right)
-                            for st, f in zip(stamps, frames)), clicks, storage=storage)
-    return stamps
