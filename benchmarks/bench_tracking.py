@@ -178,12 +178,15 @@ def smooth_records(records: list[Record]) -> list[Record]:
     return out
 
 
-def drop_outcomes(records: list[Record], event: str) -> list[tuple[int | None, bool]]:
+def drop_outcomes(records: list[Record], event: str, detectable: bool = False) -> list[tuple[int | None, bool]]:
     """Per ``event`` frame with tracking on: (frames until a good Path, None if never before the next
-    click; a false Path among them)."""
+    click; a false Path among them). ``detectable``: only drops after which a click on the drop frame or
+    the next would give a good result (``Record.clicked_good``)."""
     out = []
     for d, rec in enumerate(records):
         if rec.event != event or not rec.tracking:
+            continue
+        if detectable and not any(r.clicked_good for r in records[d:d + 2]):
             continue
         delay, false = None, False
         for j, later in enumerate(records[d:]):
@@ -219,11 +222,14 @@ def report(all_records: list[list[Record]]) -> str:
     smooth = [r for recs in all_records for r in smooth_records(recs)]
     drops = [o for recs in all_records for o in drop_outcomes(recs, "drop")]
     far = [o for recs in all_records for o in drop_outcomes(recs, "far_drop")]
+    resolvable = [o for recs in all_records for o in drop_outcomes(recs, "drop", detectable=True)]
     lines = [f"sequences {len(all_records)}, frames {len(flat)}"]
     lines += _smooth_lines(smooth, "")
     lines += _smooth_lines([r for r in smooth if r.phase != "occluded"], " but occluded")
     lines += [f"drops of 100-150 px re-acquired within 2 frames {_share(d is not None and d <= 1 for d, _ in drops)}",
               f"  delays (frames; None: not before lost) {[d for d, _ in drops]}",
+              f"  of the drops a click would resolve    {_share(d is not None and d <= 1 for d, _ in resolvable)}"
+              if any(r.clicked_good is not None for r in flat) else "",
               f"far drops (230-320 px): lost {sum(d is None and not f for d, f in far)}, followed "
               f"{sum(d is not None for d, _ in far)}, false {sum(f for _, f in far)} of {len(far)}",
               f"false tracks (tracked Paths)           {sum(r.false and not r.clicked for r in flat)} of "
@@ -234,7 +240,7 @@ def report(all_records: list[list[Record]]) -> str:
     for phase in ("slide", "blur", "swing", "drop", "rest", "occluded", "far_drop"):
         recs = [r for r in flat if r.phase == phase and not r.clicked]
         lines.append(f"  {phase:9s} Path {_share(r.published for r in recs):22s} good {_share(r.good for r in recs)}")
-    return "\n".join(lines)
+    return "\n".join(line for line in lines if line)
 
 
 def main(argv: list[str] | None = None) -> int:

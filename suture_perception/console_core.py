@@ -36,6 +36,7 @@ import cv2
 import numpy as np
 
 from .errors import InputError
+from .operator import State
 
 
 class Layout(Enum):
@@ -261,18 +262,9 @@ class ClickSequencer:
 
 
 # ---------------------------------------------------------------------------- node state
-class NodeState(Enum):
-    """The perception node's ``state`` diagnostics value, plus what the console can tell alone."""
-
-    UNKNOWN = "unknown"                     # no /diagnostics from the node (yet, or for too long)
-    WAITING_FOR_TIP = "waiting_for_tip_click"
-    WAITING_FOR_GRASP = "waiting_for_grasp_click"
-    WAITING_FOR_IMAGES = "waiting_for_images"
-    DETECTING = "detecting"
-    DETECTED = "detected"
-    TRACKING = "tracking"
-    LOST = "lost"
-    FAILED = "failed"
+#: The perception node's ``state`` diagnostics value (``operator.State``), plus UNKNOWN: no /diagnostics
+#: from the node (yet, or for too long), what the console can tell alone.
+NodeState = Enum("NodeState", [("UNKNOWN", "unknown")] + [(s.name, s.value) for s in State])
 
 
 STATE_TEXT = {
