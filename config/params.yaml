@@ -144,8 +144,8 @@
       click_stamp_tolerance: 0.5
       tracking: false
       lost_after: 3
-      track_max_jump_px: 80.0
-      track_max_length_change: 0.2
+      track_max_jump_px: 25.0
+      track_max_length_change: 0.08
       track_drop_px: 160.0
       track_grasp_lead_px: 20.0
       mouse_click_topic: ""

@@ -38,8 +38,9 @@ Data flow (issue #5):
   ``node.tracking`` it keeps detecting on every new pair (the paper's sudden-drop handling of
   Fig. 9), seeded with the tip and grasp predicted from the previous result, in a search region
   that grows with the expected motion (``node.track_drop_px``), the grasp kept at the clicked
-  arc length from the tip; a frame whose result jumps more than ``node.track_max_jump_px`` or
-  changes length by more than ``node.track_max_length_change`` counts as a failure, and after
+  arc length from the tip; a frame whose grasp lands more than ``node.track_max_jump_px`` (plus its
+  predicted travel) from where it was predicted or whose length
+  changes by more than ``node.track_max_length_change`` counts as a failure, and after
   ``node.lost_after`` consecutive failures the node reports ``lost`` (no Path is published for a
   failed frame). The click protocol and tracking are ``operator.Operator`` (pure, no rclpy).
 * Every stereo result checks itself (``verify.py``): one below ``verify.min_confidence``

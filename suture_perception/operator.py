@@ -94,11 +94,13 @@ class Track:
     tip_velocity: np.ndarray | None = None    # px/s in the left image
     grasp_velocity: np.ndarray | None = None  # px/s
     grasp_arc: float | None = None  # m of 3D arc from the tip to the grasp, set by the clicked detection
+    grasp_arc_px: float | None = None  # the same along the left image in the clicked frame (``left_arc``)
 
 
 @dataclass(frozen=True)
 class Job:
-    """One detection to run: on ``frame``, from these seeds; ``roi_sizes`` (first, retry) or None."""
+    """One detection to run: on ``frame``, from these seeds; tracking: ``roi_sizes`` (first, retry), where
+    the grasp is expected (``expected_grasp``, px) and how far it may be predicted to travel (px)."""
 
     frame: Any
     tip: np.ndarray
@@ -106,6 +108,8 @@ class Job:
     prior: Any
     generation: int
     roi_sizes: tuple[int, int] | None = None
+    expected_grasp: np.ndarray | None = None
+    grasp_travel: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -187,13 +191,15 @@ def target_expiry(stamp_ns: int | None, left_stamp_ns: int | None, waited_s: flo
 
 
 def track_jump(previous, current, max_jump_px: float, max_length_change: float,
-               expected_grasp: np.ndarray | None = None) -> str | None:
+               expected_grasp: np.ndarray | None = None, image_length: float | None = None) -> str | None:
     """Reason why ``current`` is not a plausible successor of ``previous``, or None.
 
     The detector is seeded with the predicted tip and searches a region as large as a sudden
     drop (paper Fig. 9: up to ~130 px), so the tip is not gated; the grasp point (held by the
     tool: it moves as predicted, ``expected_grasp``, by default where it was) and the thread
-    length change little between frames, and a large change means a wrong thread was found.
+    length, in 3D and along the left image (``left_arc``, against ``image_length`` when given: the
+    clicked frame's, so that no drift adds up; the thread is inextensible, its image length changes
+    little), change little, and a large change means a wrong thread or a wrong stretch was found.
     """
     ref = np.asarray(previous.left.grasp if expected_grasp is None else expected_grasp, float)
     jump = float(np.hypot(*(np.asarray(current.left.grasp, float) - ref)))
@@ -204,7 +210,24 @@ def track_jump(previous, current, max_jump_px: float, max_length_change: float,
         if change > max_length_change:
             return (f"length changed {100 * change:.0f}% ({previous.length * 1e3:.1f} -> "
                     f"{current.length * 1e3:.1f} mm, > {100 * max_length_change:g}%)")
+    before, after = left_arc(previous) if image_length is None else image_length, left_arc(current)
+    if before > 0 and abs(after - before) / before > max_length_change:
+        return (f"image length changed {100 * abs(after - before) / before:.0f}% ({before:.0f} -> {after:.0f} px, "
+                f"> {100 * max_length_change:g}%)")
     return None
+
+
+def left_arc(result) -> float:
+    """Length (px) along ``result``'s left key points from the tip to its grasp (the foot of the grasp on
+    them: a cut result's key points run on past it); 0 without key points."""
+    kp = np.asarray(result.left.keypoints, float)
+    if len(kp) < 2:
+        return 0.0
+    a, d = kp[:-1], np.diff(kp, axis=0)
+    g = np.asarray(result.left.grasp, float)
+    t = np.clip(np.einsum("ij,ij->i", g - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0.0, 1.0)
+    j = int(np.argmin(np.linalg.norm(a + t[:, None] * d - g, axis=1)))
+    return float(_arc(kp)[j] + t[j] * np.linalg.norm(d[j]))
 
 
 def _arc(points: np.ndarray) -> np.ndarray:
@@ -245,20 +268,33 @@ def keep_arc(result, arc: float, tolerance: float = 0.005):
                    left=replace(left, grasp=np.asarray(grasp_left, float)), grasp_right=grasp_right)
 
 
-def grasp_seed(result, arc: float | None, lead_px: float = 0.0) -> np.ndarray:
-    """Where the next frame's grasp click goes before the motion: ``result``'s grasp, moved on along the
-    thread's image tangent at the grasp by what ``result`` fell short of ``arc`` (pixels per metre from
-    its own left key points) plus ``lead_px``. The detection then reaches past the tracked point and
-    ``keep_arc`` cuts it back there: the grasp is found by arc length, not by where the click landed."""
-    grasp = np.asarray(result.left.grasp, float)
+def _tangent(result) -> np.ndarray:
+    """Unit image tangent of ``result``'s left thread at its grasp (zero when it has none)."""
     kp = np.asarray(result.left.keypoints, float)
-    if arc is None or result.length is None or len(kp) < 2:
-        return grasp
+    if len(kp) < 2:
+        return np.zeros(2)
     tangent = kp[-1] - kp[max(len(kp) - 4, 0)]
     norm = float(np.linalg.norm(tangent))
+    return tangent / norm if norm > 0 else np.zeros(2)
+
+
+def _along(result, px: float) -> np.ndarray:
+    """``px`` pixels along ``result``'s thread past its grasp, as an image offset."""
+    return _tangent(result) * px
+
+
+def grasp_seed(result, arc: float | None) -> np.ndarray:
+    """Where the tracked grasp point is expected before the motion: ``result``'s grasp, moved on along the
+    thread's image tangent by what ``result`` fell short of ``arc`` (pixels per metre from its own left
+    key points). The grasp click goes ``node.track_grasp_lead_px`` further, the detection reaches past the
+    tracked point and ``keep_arc`` cuts it back there: the grasp is found by arc length, not by where the
+    click landed."""
+    grasp = np.asarray(result.left.grasp, float)
+    kp = np.asarray(result.left.keypoints, float)
+    if arc is None or result.length is None or result.length >= arc or len(kp) < 2:
+        return grasp
     px_per_m = _arc(kp)[-1] / max(result.length, 1e-9)
-    ahead = max(arc - result.length, 0.0) * px_per_m + lead_px
-    return grasp if norm == 0 else grasp + tangent / norm * ahead
+    return grasp + _along(result, (arc - result.length) * px_per_m)
 
 
 def _inside(point: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -363,15 +399,18 @@ class Operator:
             return None
         dt = (frame.stamp_ns - track.success_stamp_ns) / 1e9
         prior = track.result
-        p, travel = self.params, 0.0
-        tip, grasp = np.asarray(prior.left.tip, float), grasp_seed(prior, track.grasp_arc, p.node.track_grasp_lead_px)
+        p, travel, grasp_travel = self.params, 0.0, 0.0
+        tip, grasp = np.asarray(prior.left.tip, float), grasp_seed(prior, track.grasp_arc)
         if track.tip_velocity is not None:
             tip, grasp = tip + track.tip_velocity * dt, grasp + track.grasp_velocity * dt
             travel = float(np.linalg.norm(track.tip_velocity)) * dt
+            grasp_travel = float(np.linalg.norm(track.grasp_velocity)) * dt
         shape = np.shape(frame.left)
         first = min(int(round(p.ccic.roi_size + 2 * travel)), _MAX_ROI)
         retry = min(int(round(max(p.ccic.retry_roi_size, 2 * (p.node.track_drop_px + travel)))), _MAX_ROI)
-        return Job(frame, _inside(tip, shape), _inside(grasp, shape), prior, self.generation, (first, retry))
+        seed = grasp + _along(prior, p.node.track_grasp_lead_px)
+        return Job(frame, _inside(tip, shape), _inside(seed, shape), prior, self.generation, (first, retry),
+                   grasp, grasp_travel)
 
     # ------------------------------------------------------------ outcomes
     def tracked_arc(self, job: Job) -> float | None:
@@ -387,7 +426,8 @@ class Operator:
         if job.prior is None or self.track is None or job.generation != self.generation:
             return result
         p = self.params.node
-        reason = track_jump(job.prior, result, p.track_max_jump_px, p.track_max_length_change, job.grasp)
+        reason = track_jump(job.prior, result, p.track_max_jump_px + job.grasp_travel, p.track_max_length_change,
+                            job.expected_grasp, self.track.grasp_arc_px)
         if reason:
             raise NotFoundError(f"implausible tracking step: {reason}")
         return result
@@ -401,12 +441,12 @@ class Operator:
             self.track, self.state = None, State.DETECTED
             return True
         stamp, old = job.frame.stamp_ns, self.track if job.prior is not None else None
-        track = Track(result, stamp, stamp, grasp_arc=result.length if old is None else old.grasp_arc)
+        track = Track(result, stamp, stamp, grasp_arc=result.length if old is None else old.grasp_arc,
+                      grasp_arc_px=left_arc(result) if old is None else old.grasp_arc_px)
         if old is not None and stamp > old.success_stamp_ns:
-            dt = (stamp - old.success_stamp_ns) / 1e9
-            track.tip_velocity = _velocity(old.result.left.tip, result.left.tip, dt, self.params.node.track_drop_px)
-            track.grasp_velocity = _velocity(old.result.left.grasp, result.left.grasp, dt,
-                                             self.params.node.track_drop_px)
+            dt, drop = (stamp - old.success_stamp_ns) / 1e9, self.params.node.track_drop_px
+            track.tip_velocity = _velocity(old.result.left.tip, result.left.tip, dt, drop, old.tip_velocity)
+            track.grasp_velocity = _velocity(old.result.left.grasp, result.left.grasp, dt, drop, old.grasp_velocity)
         self.track, self.state = track, State.TRACKING
         return True
 
@@ -430,11 +470,14 @@ class Operator:
         return f"tracking frame failed ({track.failures}/{lost_after}, {kind}): {error}"
 
 
-def _velocity(before, after, dt: float, drop_px: float) -> np.ndarray:
-    """Image velocity (px/s) from two positions ``dt`` s apart; a step of half a drop or more is a
-    drop, not a motion that goes on (zero)."""
+def _velocity(before, after, dt: float, drop_px: float, previous: np.ndarray | None = None) -> np.ndarray:
+    """Image velocity (px/s) from two positions ``dt`` s apart, averaged with the ``previous`` estimate
+    (half each: a detection's jitter is not a motion); a step of half a drop or more is a drop, not a
+    motion that goes on (zero)."""
     step = np.asarray(after, float) - np.asarray(before, float)
-    return np.zeros(2) if float(np.linalg.norm(step)) >= 0.5 * drop_px else step / dt
+    if float(np.linalg.norm(step)) >= 0.5 * drop_px:
+        return np.zeros(2)
+    return step / dt if previous is None else 0.5 * (step / dt + previous)
 
 
 def job_params(job: Job, params):

@@ -324,8 +324,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                              "else the newest pair.", 0.0, 3600.0),
         "tracking": Spec(bool, "Keep detecting on every new pair, seeded with the previous result."),
         "lost_after": Spec(int, "Tracking: consecutive failed frames before the state becomes lost.", 1, 1000),
-        "track_max_jump_px": Spec(float, "Tracking: a grasp point moving more than this between frames is a "
-                                         "failure (px).", 1.0, 10000.0),
+        "track_max_jump_px": Spec(float, "Tracking: a grasp point more than this (px) plus its predicted travel "
+                                         "from where it was predicted is a failure.", 1.0, 10000.0),
         "track_max_length_change": Spec(float, "Tracking: a relative length change above this between frames "
                                                "is a failure.", 0.001, 10.0),
         "track_grasp_lead_px": Spec(float, "Tracking: the grasp seed lies this far (px) along the thread past the "

@@ -113,11 +113,13 @@ def test_choose_frame_rules():
 
 def test_track_jump_gates():
     a = result((10, 10), (100, 100))
-    assert track_jump(a, result((60, 10), (110, 100)), 50, 0.2) is None
+    assert track_jump(a, result((20, 10), (110, 100)), 50, 0.2) is None
     assert "grasp point jumped" in track_jump(a, result((10, 10), (300, 100)), 50, 0.2)
     assert "length changed 50%" in track_jump(a, result((10, 10), (100, 100), length=0.03), 50, 0.2)
     # the grasp is gated against where it was expected to be (its predicted motion), not where it was
-    assert track_jump(a, result((10, 10), (300, 100)), 50, 0.2, expected_grasp=np.array([290.0, 100.0])) is None
+    assert track_jump(a, result((200, 10), (290, 100)), 50, 0.2, expected_grasp=np.array([290.0, 100.0])) is None
+    # the same 3D length along a thread that is half as long in the image: a wrong stretch
+    assert "image length changed 50%" in track_jump(a, result((55, 55), (100, 100)), 50, 0.2)
 
 
 def test_states_of_the_click_protocol_by_stamps():
@@ -169,6 +171,8 @@ def test_tracking_predicts_the_seeds_and_scales_the_search_region():
     np.testing.assert_allclose(job.tip, [112, 100], atol=1e-6)
     lead = p.node.track_grasp_lead_px  # the grasp seed lies past the tracked point along the thread (+x)
     np.testing.assert_allclose(job.grasp, [312 + lead, 100], atol=1e-6)
+    np.testing.assert_allclose(job.expected_grasp, [312, 100], atol=1e-6)
+    assert job.grasp_travel == pytest.approx(6.0)
     assert job.prior is op.track.result and job.roi_sizes[0] == p.ccic.roi_size + 12
     # two frames later (one failed): the travel and with it the region grow
     op.failed(job, job.frame.stamp_ns, "not found", NotFoundError("x"))
@@ -183,12 +187,13 @@ def test_a_drop_is_not_a_velocity_and_failures_end_in_lost():
     job = clicked(op, frame(0))
     op.succeeded(job, result((100, 100), (300, 100)))
     job = op.track_job(frame(1))
-    op.succeeded(job, op.accept(job, result((100, 230), (300, 100))))  # the tip dropped 130 px
+    dropped = (146.8, 228.6)  # the tip fell 137 px, the thread (200 px) turned about the held grasp
+    op.succeeded(job, op.accept(job, result(dropped, (300, 100))))
     np.testing.assert_allclose(op.track.tip_velocity, [0, 0])
     job = op.track_job(frame(2))
-    np.testing.assert_allclose(job.tip, [100, 230])
+    np.testing.assert_allclose(job.tip, dropped)
     with pytest.raises(NotFoundError, match="grasp point jumped"):
-        op.accept(job, result((100, 230), (500, 100)))
+        op.accept(job, result(dropped, (500, 100)))
     assert "tracking frame failed (1/2" in op.failed(job, job.frame.stamp_ns, "not found", NotFoundError("x"))
     assert op.state is State.TRACKING
     job = op.track_job(frame(3))
@@ -222,7 +227,6 @@ def test_the_grasp_stays_the_same_point_by_arc_length():
     short = result((100, 100), (280, 100), length=0.018)
     assert keep_arc(short, 0.02) is short
     np.testing.assert_allclose(grasp_seed(short, 0.02), [300, 100], atol=1e-6)
-    np.testing.assert_allclose(grasp_seed(short, 0.02, lead_px=15.0), [315, 100], atol=1e-6)
 
 
 def test_detect_job_cuts_at_the_tracked_arc_and_refuses_a_failed_self_check():
@@ -231,7 +235,8 @@ def test_detect_job_cuts_at_the_tracked_arc_and_refuses_a_failed_self_check():
 
     def detector(left, tip, grasp, params, right=None, calib=None, prior=None):
         calls.append((np.asarray(tip, float), np.asarray(grasp, float), params.ccic.roi_size, prior))
-        return result(tip, grasp, length=0.02 if prior is None else 0.024)
+        # tracked: the seed is 20 px past the grasp of a 200 px, 20 mm thread: 22 mm to cut back
+        return result(tip, grasp, length=0.02 if prior is None else 0.022)
 
     job = clicked(op, frame(0))
     op.succeeded(job, detect_job(op, job, detector, op.params))
@@ -248,7 +253,7 @@ def test_detect_job_cuts_at_the_tracked_arc_and_refuses_a_failed_self_check():
             return "low confidence 0.10: scripted"
 
     def rejecting(left, tip, grasp, params, right=None, calib=None, prior=None):
-        out = result(tip, grasp, length=0.02)  # at the tracked arc: nothing to cut, the detector's verdict stands
+        out = result(tip, np.asarray(grasp) - [20, 0], length=0.02)  # at the tracked arc: nothing to cut
         out.verdict = Failed()
         return out
 
