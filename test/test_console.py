@@ -27,14 +27,14 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception import console_http
-from suture_perception.console_core import (ClickRole, ClickSequencer, FrameMeta, FrameStore, Layout, NodeState,
-                                            PageClick, encode_jpeg, is_node_status, node_status, page_to_pixels,
-                                            parse_page_click, parse_result, path_summary, stream_factor)
-from suture_perception.console_http import ConsoleModel, ConsoleServer
+from suture_perception.tools import console_http
+from suture_perception.tools.console_core import (ClickRole, ClickSequencer, FrameMeta, FrameStore, Layout, NodeState,
+                                                  PageClick, encode_jpeg, is_node_status, node_status, page_to_pixels,
+                                                  parse_page_click, parse_result, path_summary, stream_factor)
+from suture_perception.tools.console_http import ConsoleModel, ConsoleServer
 from suture_perception.errors import InputError
 from suture_perception.params import load_console_params
-from suture_perception.verify import status_document
+from suture_perception.stereo.verify import status_document
 
 W, H = 1536, 1024
 
@@ -155,6 +155,23 @@ def test_click_sequencer_holds_the_tip_refuses_double_clicks_and_drops_a_lone_ti
     assert out[1].frame.stamp_ns == meta().stamp_ns and seq.tip is None
     assert seq.add(click(300, 200), now=1.0)[0] is ClickRole.TIP  # same place, later: a new tip
     assert seq.cancel() and seq.tip is None and not seq.cancel()
+
+
+def test_a_double_click_is_judged_by_the_page_clock_when_the_clicks_carry_it():
+    """A loaded server gets the second click of a double click late: the page's times decide."""
+    seq = ClickSequencer(double_click_s=0.4, double_click_px=8.0)
+
+    def click(x, t):
+        return PageClick(x, 100, 768.0, 512.0, Layout.LEFT, meta(), t)
+    assert seq.add(click(100, 50.0), now=0.0)[0] is ClickRole.TIP
+    with pytest.raises(InputError, match="double click"):
+        seq.add(click(101, 50.1), now=2.0)  # 0.1 s apart on the page, 2 s apart at the server
+    assert seq.add(click(101, 51.0), now=2.1)[0] is ClickRole.GRASP  # 1 s on the page: a click
+    assert seq.add(click(101, 60.0), now=3.0)[0] is ClickRole.TIP
+    assert seq.add(click(101, None), now=3.1)[0] is ClickRole.GRASP  # clocks differ: not compared
+    assert parse_page_click(dict(page_body(), t_ms=1500.0)).page_time_s == pytest.approx(1.5)
+    with pytest.raises(InputError, match="t_ms"):
+        parse_page_click(dict(page_body(), t_ms="soon"))
 
 
 # ---------------------------------------------------------------------------- node state, results

@@ -31,8 +31,8 @@ from test_node import FRAME, PERIOD, T0, harness, image_msg  # noqa: E402,F401 (
 
 from std_srvs.srv import Trigger  # noqa: E402
 
-from suture_perception import ros_env  # noqa: E402
-from suture_perception.ros_conversions import model_to_camera_info, stamp_to_ns  # noqa: E402
+from suture_perception.ros import ros_env  # noqa: E402
+from suture_perception.ros.conversions import model_to_camera_info, stamp_to_ns  # noqa: E402
 
 LEFT, RIGHT = 0, 1
 
@@ -227,7 +227,7 @@ def test_a_stopped_camera_is_reported_and_its_stale_pairs_never_answer_a_click(h
 
 def test_stale_shared_memory_of_a_killed_process_is_removed(tmp_path):
     child = tmp_path / "participant.py"
-    child.write_text("from suture_perception import ros_env\nros_env.apply()\nimport rclpy, sys, time\n"
+    child.write_text("from suture_perception.ros import ros_env\nros_env.apply()\nimport rclpy, sys, time\n"
                      "from std_msgs.msg import Header\nrclpy.init()\nn = rclpy.create_node('shm_probe')\n"
                      "n.create_publisher(Header, 'shm_probe', 10)\nprint('up', flush=True)\ntime.sleep(60)\n")
     # discovery off: a peer (any process in the same domain) would map the segment, which then is
@@ -266,7 +266,7 @@ def test_stale_shared_memory_of_a_killed_process_is_removed(tmp_path):
 def test_spin_survives_a_bad_message_and_ends_quietly_at_shutdown():
     """``spin_guarded``: an exception while the context is up is an internal error and the spin goes
     on; one raised as the context shuts down (SIGINT during a wait) ends the spin, not the process."""
-    from suture_perception.node import spin_guarded
+    from suture_perception.ros.node import spin_guarded
 
     class Context:
         def __init__(self):

@@ -28,12 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from suture_perception import ros_env
+from suture_perception.ros import ros_env
 
 ENV = ros_env.apply()
 
 from suture_perception.params import load_params  # noqa: E402
-from suture_perception.ros_conversions import stamp_to_ns  # noqa: E402
+from suture_perception.ros.conversions import stamp_to_ns  # noqa: E402
 from suture_perception.synth.cli import write_scenes_bag  # noqa: E402
 from suture_perception.synth.motion import RATE_HZ, generate_motion, tracked_grasp  # noqa: E402
 from test_node_bag import NodeProcess, path_points, polyline_length  # noqa: E402

@@ -22,14 +22,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from suture_perception import operator as op_mod
-from suture_perception.detect import DetectionResult, LeftDetection
+from suture_perception.ros import operator as op_mod
+from suture_perception.pipeline.results import DetectionResult, LeftDetection
 from suture_perception.errors import NotFoundError
-from suture_perception.operator import (Click, ClickPairer, Operator, State, choose_frame, detect_job, grasp_seed,
-                                        job_params, keep_arc, track_jump)
+from suture_perception.ros.operator import (Click, ClickPairer, Operator, State, choose_frame, detect_job, grasp_seed,
+                                            job_params, keep_arc, track_jump)
 from suture_perception.params import load_params
-from suture_perception.reconstruction import Pose, Reconstruction, orientations
-from suture_perception.verify import LowConfidenceError
+from suture_perception.geometry.pose import Pose
+from suture_perception.stereo.reconstruction import Reconstruction, orientations
+from suture_perception.stereo.verify import LowConfidenceError
 
 S = 1_000_000_000  # ns per s
 PERIOD = S // 15

@@ -79,7 +79,7 @@ def write_scenes_bag(path: Path, scenes: list, rate: float, storage: str = "mcap
                      t0_ns: int = START_NS) -> int:
     """``scenes`` as a rosbag2 recording, one pair per 1/``rate`` s from ``t0_ns``, the clicks of scene
     ``k`` (default: the second, the first if there is one) on it; returns ``k``."""
-    from ..bag import Click, StereoFrame, write_stereo_bag
+    from ..ros.bag import Click, StereoFrame, write_stereo_bag
 
     period = int(round(1e9 / rate))
     stamps = [t0_ns + k * period for k in range(len(scenes))]
