@@ -96,11 +96,15 @@ class Record:
 
 
 def sequence(scenario: str, seed: int, cache: Path | None) -> list:
-    """``generate_motion(scenario, seed)``, kept in ``cache`` (pickle) when given."""
+    """``generate_motion(scenario, seed)``, kept in ``cache`` (pickle) when given; a cached file this checkout
+    cannot read (its classes moved) is rendered again."""
     path = cache / f"motion_{scenario}_{seed}.pkl" if cache is not None else None
     if path is not None and path.exists():
-        with open(path, "rb") as fh:
-            return pickle.load(fh)
+        try:
+            with open(path, "rb") as fh:
+                return pickle.load(fh)
+        except (pickle.UnpicklingError, EOFError, ImportError, AttributeError):  # another checkout's: render again
+            pass
     frames = generate_motion(scenario, seed)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
