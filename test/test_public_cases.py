@@ -14,10 +14,12 @@
 
 """Cases of the public UCSD dataset imitated on our own generated scenes (none of its data here):
 a calibration file with the translation in millimetres, a right view whose thread is shorter than
-the left one's (its mask breaks further along)."""
+the left one's (its mask breaks further along), a thin thread wider at the grasp than its tip
+width, a rescue pass carrying the thread on to a tip the retry mask lost."""
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -28,8 +30,10 @@ from suture_perception.stereo import right_tip
 from suture_perception.geometry.calibration import StereoCalibration
 from suture_perception.geometry.calibration_files import resolve_translation_unit
 from suture_perception.pipeline.detect import detect
+from suture_perception.pipeline import left_pass
 from suture_perception.pipeline.left_pass import detect_left
-from suture_perception.errors import InputError
+from suture_perception.left import grasp as grasp_mod
+from suture_perception.errors import InputError, NotFoundError
 from suture_perception.params import load_params
 
 
@@ -218,3 +222,38 @@ def test_thread_leaving_the_image_is_not_cut_off_by_the_band():
     assert not right_tip._touches_border(leaving, (58, 43, 608, 478), shape)
     assert right_tip._touches_border(leaving, (58, 43, 608, 400), shape)
     assert right_tip._touches_border(np.array([81.0, 44.0, 523.0, 300.0]), (58, 43, 608, 478), shape)
+
+
+def _strip_outline(length: float, gap: float, y0: float = 100.0) -> np.ndarray:
+    """Closed outline of a straight thread piece ``gap`` px across, starting at its tip (x = 0)."""
+    top = np.column_stack([np.arange(0.0, length, 0.5), np.full(int(length / 0.5), y0)])
+    far = np.column_stack([np.full(int(gap / 0.5), length), y0 + np.arange(0.0, gap, 0.5)])
+    bottom = np.column_stack([np.arange(length, 0.0, -0.5), np.full(int(length / 0.5), y0 + gap)])
+    near = np.column_stack([np.zeros(int(gap / 0.5)), y0 + gap - np.arange(0.0, gap, 0.5)])
+    outline = np.vstack([top, far, bottom, near])
+    return np.roll(outline, -int(np.argmin(np.linalg.norm(outline - [0.0, y0 + gap / 2], axis=1))), axis=0)
+
+
+def test_grasp_edge_pair_on_a_thread_a_pixel_wider_than_its_tip_width(params):
+    """UCSD blend5_4: a 2 px thread whose tip-end width comes out 1 px (outline pairs 2 px apart less
+    the outline's 1 px offset) while its mask is 3 px across at the grasp: the opposite edge there
+    is found (the pair bound adds the outline's offset back) and the grasp lies between the edges."""
+    outline = _strip_outline(200.0, 3.0)
+    grasp = grasp_mod.out_of_edge_refinement(np.array([120.0, 113.0]), [outline], 1.0, params)
+    assert grasp.point == pytest.approx([120.0, 101.5], abs=0.3)
+    with pytest.raises(NotFoundError):  # a pair farther apart than the bound is no thread
+        grasp_mod.out_of_edge_refinement(np.array([120.0, 113.0]), [_strip_outline(200.0, 4.5)], 1.0, params)
+
+
+def test_rescue_extends_the_retry_piece_to_the_tip_its_mask_lost():
+    """UCSD thread2_116: the retry pass's outline ends 12 px short of the thread's tip (its last
+    pixels fell below the retry threshold); the rescue's thread reaching on to the tip extends that
+    piece (its tip lies inside the rescue's outline, within the first key point step). A piece off
+    the rescue's outline, or farther along it than that step, is another piece."""
+    outline = _strip_outline(200.0, 3.0)
+    res = SimpleNamespace(tip=np.array([0.5, 101.5]), contour=outline,
+                          keypoints=np.array([[0.5, 101.5], [20.0, 101.5], [40.0, 101.5]]))
+    assert left_pass._extended_piece(res, [(np.array([12.0, 101.5]), 3.0)]) == 3.0
+    assert left_pass._extended_piece(res, [(np.array([1.5, 101.0]), 2.0)]) == 2.0
+    assert left_pass._extended_piece(res, [(np.array([12.0, 120.0]), 3.0)]) is None
+    assert left_pass._extended_piece(res, [(np.array([30.0, 101.5]), 3.0)]) is None

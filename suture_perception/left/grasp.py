@@ -57,7 +57,10 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     main = rings[0]
     n = len(main)
     half = kp.roi_size / 2.0
-    max_gap = kp.max_width_ratio * width
+    # ``width`` is the outline pairs' distance less the outline's offset into the mask (at most
+    # one pixel, ``ccic.centreline_tip``): the pair distance bound adds it back, which matters only
+    # for a thread a few pixels wide
+    max_gap = kp.max_width_ratio * width + 1.0
     # line_crossings' disc (radius max_gap + 2 round a point within ``half`` of the click) lies in it
     reach = rings.near(click, half + max_gap + 3.0)
     # the RoI: the exact test on these candidates

@@ -297,6 +297,23 @@ def _ridge_share(keypoints: np.ndarray, darkness: np.ndarray, origin, width: flo
     return float(np.mean(centred & (prof.max(axis=1) - sides >= level)))
 
 
+def _extended_piece(res: LeftDetection, pieces: list) -> float | None:
+    """Width of the retry pass's piece that ``res`` extends, None if it extends none: a piece whose
+    tip lies within one of its widths of ``res``'s tip (the same end), or inside ``res``'s outline
+    (within a width of it) and no farther from ``res``'s tip along its key point chain than the
+    chain's first step (the lower threshold carried the same thread on past where its mask ended:
+    a faded or thinner last stretch before the tip)."""
+    first = float(np.linalg.norm(res.keypoints[1] - res.keypoints[0])) if len(res.keypoints) > 1 else 0.0
+    for tip, width in sorted(pieces, key=lambda pw: float(np.linalg.norm(res.tip - pw[0]))):
+        gap = float(np.linalg.norm(res.tip - tip))
+        if gap <= width:
+            return width
+        inside = float(np.min(np.linalg.norm(res.contour - tip, axis=1))) <= width
+        if inside and gap <= first:
+            return width
+    return None
+
+
 def _rescue(left, r, tip_click, grasp_click, params, timing: dict, missed: _MissedGrasp) -> LeftDetection:
     """Third pass, for a thread whose contrast faded over a long stretch (strong light): neither
     pass reached the grasp click from the tip, so the retry pass is repeated with the lower
@@ -306,9 +323,9 @@ def _rescue(left, r, tip_click, grasp_click, params, timing: dict, missed: _Miss
 
     * its grasp is a foot of the grasp click and its outline does not end there short of the
       click (``_broken_at_grasp``);
-    * its tip lies within one width of the tip of an outline of the retry pass that missed the
-      grasp click (the same thread end, extended - not another piece that the lower threshold
-      made the better candidate);
+    * it extends an outline of the retry pass that missed the grasp click (``_extended_piece``:
+      the same thread end, or that end carried on to a tip the retry mask lost - not another
+      piece that the lower threshold made the better candidate);
     * its key points follow each other without a jump: at most ``3 eta_2`` apart (Alg. 4 places
       them ``eta_2`` of outline apart, the stop criteria leave under ``2 eta_2`` to the grasp; a
       longer step skips where the outline was too wide for a thread);
@@ -330,8 +347,8 @@ def _rescue(left, r, tip_click, grasp_click, params, timing: dict, missed: _Miss
         raise missed from None
     if _broken_at_grasp(res, grasp_click):
         raise missed
-    tip, width = min(missed.pieces, key=lambda pw: float(np.linalg.norm(res.tip - pw[0])))
-    if float(np.linalg.norm(res.tip - tip)) > width:
+    width = _extended_piece(res, missed.pieces)
+    if width is None:
         raise missed
     if np.linalg.norm(np.diff(res.keypoints, axis=0), axis=1).max() > 3.0 * params.keypoints.eta_2:
         raise missed
