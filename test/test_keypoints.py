@@ -66,12 +66,12 @@ def test_out_of_edge_refinement_lands_on_the_centreline(params, shape, side):
 
 def test_grasp_click_on_the_edge_takes_the_outline_normal(params):
     """A click a fraction of a pixel outside the edge, between two outline vertices: the direction
-    to the nearest one runs almost along the thread and misses the opposite edge within
-    ``max_width_ratio`` widths; within ``ipdic.update_distance_px`` (the paper's 1 px) the line is
-    the outline normal instead (Algorithm 4's)."""
+    to the nearest one runs almost along the thread and misses the opposite edge within the pair
+    bound (``max_width_ratio`` widths plus the outline offset); within ``ipdic.update_distance_px``
+    (the paper's 1 px) the line is the outline normal instead (Algorithm 4's)."""
     top = np.column_stack([np.arange(0.0, 201.0), np.zeros(201)])
     ring = np.vstack([top, top[::-1] + (0.0, 4.0)])          # a straight thread 4 px wide, 1 px vertices
-    click = np.array([100.5, -0.2])
+    click = np.array([100.5, -0.15])
     g = grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, params)
     assert g.point[1] == pytest.approx(2.0, abs=1e-6) and 99.5 <= g.point[0] <= 101.0
     assert abs(g.normal[0]) < 1e-6                             # across the thread
