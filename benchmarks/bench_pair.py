@@ -63,7 +63,8 @@ def load_checkout(root: Path, name: str) -> dict:
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
-    return {m: importlib.import_module(f"{name}.{m}") for m in ("detect", "ipdic", "params", "synth")}
+    paths = {"detect": "pipeline.detect", "ipdic": "stereo.ipdic", "params": "params", "synth": "synth"}
+    return {m: importlib.import_module(f"{name}.{p}") for m, p in paths.items()}
 
 
 def timed_detect(code: dict, params, scene) -> dict:
