@@ -17,6 +17,7 @@
 
     python benchmarks/bench_verify.py [--count 10] [--seed 0] [--scenarios ...] [--variants ...]
         [--cache DIR] [--records OUT.json] [--from-records IN.json ...] [--params P.yaml]
+        [--ucsd DIR [--ucsd-seeds 5] [--no-synthetic]] [--store DIR]
 
 Every synthetic scenario (``bench_stereo.get_scene``, seeds ``seed..seed+count-1``) is detected in
 variants (``VARIANTS``) of its pair: as rendered, with a glint (a bright stripe) or a cut painted across
@@ -28,13 +29,28 @@ the true one (or it came from off-thread clicks), *correct* when within 1 mm wit
 length within 3 %. For each ``verify.min_confidence`` of ``THRESHOLDS`` the check values stored per
 detection are judged again (``verify.judge``): passed results, silent wrong ones (passed and wrong),
 false alarms (correct and rejected). ``--records`` keeps the per-detection values so that
-``--from-records`` can rescore other levels (``--params``) without detecting again. Timing: median of
-``verify_s`` and of ``total_s`` over the detections of the rendered pairs.
+``--from-records`` can rescore other levels (``--params``) without detecting again; ``--store DIR``
+keeps what each detection passed to ``verify`` (pickles, the images only where they are not the
+variant's own), and ``--from-records ... --store DIR`` runs the current checks on them again (a
+changed check, not only its levels, without detecting again; the synthetic variants are rebuilt from
+the scene cache). Timing: median of ``verify_s`` and of ``total_s`` over the detections of the
+rendered pairs.
+
+``--ucsd DIR`` adds the public UCSD sets (``bench_public``: its scenes, calibration, clicks and scores;
+``--ucsd-seeds`` click draws per scene), scored by the same verdict: on the simulated set, in units
+that are not metric, wrong is a 3D grasp more than 2 % of the true tip-to-grasp length from the truth
+and correct within 1 % with the length within 3 %; the real set has no 3D truth: wrong is a right
+key point more than 2 px from the right thread's centreline or its left point's row, correct is none.
+Nothing of the dataset is written unless ``--records``/``--store`` name a place for it (keep those
+out of the repository).
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import json
+import pickle
+import time
 import os
 import sys
 from dataclasses import replace
@@ -53,6 +69,7 @@ from bench_clicks import near_clicks  # noqa: E402
 from bench_false_clicks import off_thread_clicks  # noqa: E402
 from bench_robustness import DEGRADATIONS  # noqa: E402
 from bench_stereo import get_scene, reference_ms  # noqa: E402
+import suture_perception.detect as detect_mod  # noqa: E402
 from suture_perception.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
@@ -60,6 +77,7 @@ from suture_perception.synth import SCENARIOS, grasp_truth  # noqa: E402
 from suture_perception.verify import VerifyConfig, judge  # noqa: E402
 
 WRONG_MM, CORRECT_MM, CORRECT_LENGTH = 2.0, 1.0, 0.03
+WRONG_PCT, CORRECT_PCT = 2.0, 1.0  # the same for data without a metric unit, in % of the thread's length
 THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
@@ -126,15 +144,50 @@ VARIANTS = {
 }
 
 
-def record(scene, variant: str, params, rng) -> dict:
-    """One detection of a variant of ``scene``: check values, grasp error (mm), length error, timing."""
+class VerifyInputs:
+    """Keeps what ``detect`` passed to ``verify`` in its last call (the result as it was then, the
+    images, calibration, parameters and grasp click), so that ``--reverify`` can run the current
+    checks on a stored detection without detecting again."""
+
+    def __init__(self):
+        self.args = None
+        self._verify = detect_mod.verify
+
+    def __enter__(self):
+        def wrapped(result, left, right, calib, params, grasp_click=None):
+            self.args = (copy.deepcopy(result), left, right, calib, params, grasp_click)
+            return self._verify(result, left, right, calib, params, grasp_click)
+
+        detect_mod.verify = wrapped
+        return self
+
+    def __exit__(self, *exc):
+        detect_mod.verify = self._verify
+
+    def save(self, path: Path, left: np.ndarray | None = None, right: np.ndarray | None = None) -> None:
+        """Pickle the inputs to ``path``; the images only where they are not ``left``/``right``
+        (reduced by the working scale, or with the black level removed; always without them)."""
+        res, lv, rv, calib, params, click = self.args
+        same = [b is not None and a.shape == b.shape and np.array_equal(a, b) for a, b in ((lv, left), (rv, right))]
+        images = [None if s else im for s, im in zip(same, (lv, rv))]
+        chosen = {"binarize__channel": params.binarize.channel, "binarize__min_peak": params.binarize.min_peak}
+        path.write_bytes(pickle.dumps((res, images, calib, chosen, click), protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def record(scene, variant: str, params, rng, store: Path | None = None) -> dict:
+    """One detection of a variant of ``scene``: check values, grasp error (mm), length error, timing;
+    with ``store`` the verification inputs go to ``store/<scenario>_<seed>_<variant>.pkl``."""
     left, right, truth = VARIANTS[variant](scene, rng)
     out = {"scenario": scene.scenario, "seed": scene.seed, "variant": variant, "detected": False}
     try:
-        res = detect(left, truth["clicks"]["tip"], truth["clicks"]["grasp"], params, right=right, calib=scene.calib)
+        with VerifyInputs() as inputs:
+            res = detect(left, truth["clicks"]["tip"], truth["clicks"]["grasp"], params, right=right,
+                         calib=scene.calib)
     except SuturePerceptionError as exc:
         out["error"] = str(exc)
         return out
+    if store is not None:
+        inputs.save(store / f"{scene.scenario}_{scene.seed}_{variant}.pkl", left, right)
     out.update(detected=True, values={n: c.value for n, c in res.verdict.checks.items()},
                verify_s=res.timing.get("verify_s"), total_s=res.timing["total_s"])
     if truth.get("off_thread"):
@@ -146,8 +199,69 @@ def record(scene, variant: str, params, rng) -> dict:
     return out
 
 
+def reverify(records: list[dict], store: Path, cache: Path | None, params) -> None:
+    """The check values of the stored detections (``--store``) again, with the current ``verify`` and
+    its levels in ``params``: the variant's images rebuilt from the scene (same seeds), the
+    detection's own binarize channel and peak kept."""
+    from suture_perception.verify import verify
+
+    scenes: dict = {}
+    for r in tqdm([r for r in records if r["detected"]], desc="reverify", unit="result"):
+        res, images, calib, stored, click = pickle.loads(
+            (store / f"{r['scenario']}_{r['seed']}_{r['variant']}.pkl").read_bytes())
+        if any(im is None for im in images):  # a synthetic scene's variant: rebuilt
+            key = (r["scenario"], r["seed"])
+            if key not in scenes:
+                scenes = {key: get_scene(r["scenario"], r["seed"], cache)}
+            rng = np.random.default_rng([r["seed"], list(VARIANTS).index(r["variant"]), 16])
+            images = [im if im is not None else base for im, base
+                      in zip(images, VARIANTS[r["variant"]](scenes[key], rng)[:2])]
+        left, right = images
+        p = params.replace(**stored)
+        t = time.perf_counter()
+        verdict = verify(res, left, right, calib, p, click)
+        r["reverify_s"] = time.perf_counter() - t
+        r["values"] = {n: c.value for n, c in verdict.checks.items()}
+
+
+def public_records(root: Path, seeds: list[int], params, store: Path | None) -> list[dict]:
+    """Detections of the UCSD sets (``bench_public``: its scenes, clicks and scores; ``seeds`` vary the
+    clicks and grasp targets), labelled as the module docstring says: scenario ``ucsd_simulated`` or
+    ``ucsd_real``, variant the scene's name."""
+    from bench_public import real_cases, score as public_score, simulated_cases
+
+    out = []
+    for seed in seeds:
+        for name, simulated, cases in (("simulated", True, simulated_cases), ("real", False, real_cases)):
+            for case in cases(root, seed, None, params.calibration.translation_unit):
+                r = {"scenario": f"ucsd_{name}", "seed": seed, "variant": case.name, "detected": False}
+                tr = case.truth
+                try:
+                    with VerifyInputs() as inputs:
+                        res = detect(case.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params,
+                                     right=case.right, calib=case.calib)
+                except SuturePerceptionError as exc:
+                    out.append(dict(r, error=str(exc)))
+                    continue
+                if store is not None:
+                    inputs.save(store / f"{r['scenario']}_{seed}_{case.name}.pkl")
+                s = public_score(case, res, simulated)
+                if simulated:  # no metric unit: per cent of the true tip-to-grasp length
+                    wrong = s["grasp3d_pct"] > WRONG_PCT
+                    correct = s["grasp3d_pct"] <= CORRECT_PCT and s["len_pct"] <= CORRECT_LENGTH * 100
+                else:  # no 3D truth: the right key points on the right thread, in its rows
+                    wrong, correct = not s["right_ok"], s["right_ok"]
+                r.update(detected=True, values={n: c.value for n, c in res.verdict.checks.items()},
+                         verify_s=res.timing.get("verify_s"), total_s=res.timing["total_s"],
+                         wrong=bool(wrong), correct=bool(correct), **{k: s[k] for k in s if k != "right_ok"})
+                out.append(r)
+    return out
+
+
 def labels(r: dict) -> tuple[bool, bool]:
     """(wrong, correct) of a detection record against the truth (module docstring)."""
+    if "wrong" in r:  # public data: labelled when it ran
+        return r["wrong"], r["correct"]
     return (r["grasp_mm"] > WRONG_MM,
             r["grasp_mm"] <= CORRECT_MM and r["len_pct"] <= CORRECT_LENGTH * 100)
 
@@ -223,22 +337,38 @@ def main(argv=None) -> int:
     ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
     ap.add_argument("--records", type=Path, default=None, help="write the per-detection records (JSON)")
     ap.add_argument("--from-records", type=Path, nargs="+", default=None, help="rescore stored records")
+    ap.add_argument("--ucsd", type=Path, default=None, help="the UCSD dataset's data/ folder: its sets too")
+    ap.add_argument("--ucsd-seeds", type=int, default=5, help="click draws per UCSD scene (bench_public --seed)")
+    ap.add_argument("--synthetic", action=argparse.BooleanOptionalAction, default=True,
+                    help="the synthetic scenarios (--no-synthetic: only the public sets)")
+    ap.add_argument("--store", type=Path, default=None,
+                    help="folder for each detection's verification inputs (pickles; with --from-records: "
+                         "run the current checks on them again)")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     params = load_params(args.params)
     cfg = VerifyConfig.from_params(params)
+    if args.store:
+        args.store.mkdir(parents=True, exist_ok=True)
     refs = ()
     if args.from_records:
         records = [r for p in args.from_records for r in json.loads(p.read_text())]
+        if args.store:
+            reverify(records, args.store, args.cache, params)
+            if args.records:
+                args.records.write_text(json.dumps(records))
     else:
         refs = (reference_ms(),)
         records = []
-        jobs = [(s, args.seed + i) for s in args.scenarios for i in range(args.count)]
+        jobs = [(s, args.seed + i) for s in args.scenarios for i in range(args.count) if args.synthetic]
         for scen, seed in tqdm(jobs, desc="scenes", unit="scene"):
             scene = get_scene(scen, seed, args.cache)
-            for k, variant in enumerate(args.variants):
-                rng = np.random.default_rng([seed, k, 16])
-                records.append(record(scene, variant, params, rng))
+            for variant in args.variants:
+                rng = np.random.default_rng([seed, list(VARIANTS).index(variant), 16])
+                records.append(record(scene, variant, params, rng, args.store))
+        if args.ucsd is not None:
+            records += public_records(args.ucsd, list(range(args.seed, args.seed + args.ucsd_seeds)), params,
+                                      args.store)
         refs += (reference_ms(),)
         if args.records:
             args.records.write_text(json.dumps(records))
@@ -252,7 +382,7 @@ def main(argv=None) -> int:
     print(f"### At min_confidence {cfg.min_confidence:g}, per scenario\n")
     print(group_table(records, cfg, "scenario") + "\n")
     print(f"### At min_confidence {cfg.min_confidence:g}, per variant\n")
-    print(group_table(records, cfg, "variant") + "\n")
+    print(group_table([r for r in records if r["scenario"] in SCENARIOS], cfg, "variant") + "\n")
     print(f"### Failed checks at min_confidence {cfg.min_confidence:g}\n")
     print(failed_checks_table(records, cfg) + "\n")
     base = [r for r in records if r["detected"] and r["variant"] == "none" and r.get("verify_s") is not None]

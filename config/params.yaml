@@ -111,6 +111,8 @@
       patch_search_px: 4.0
       gap_epipolar_deg: 15.0
       gap_max_slope: 1.0
+      grasp_tolerance_m: 0.002
+      grasp_tolerance_share: 0.02
       right_on_thread_fail: 0.8
       right_on_thread_pass: 1.0
       right_distance_fail: 0.8
@@ -121,18 +123,20 @@
       grasp_end_pass: 1.0
       gap_measured_fail: 0.0
       gap_measured_pass: 1.0
-      depth_interpolated_fail: 0.95
-      depth_interpolated_pass: 0.75
+      depth_interpolated_fail: 1.0
+      depth_interpolated_pass: 1.0
       tip_correlation_fail: 0.8
       tip_correlation_pass: 0.9
       bend_fail: 170.0
       bend_pass: 130.0
-      grasp_depth_fail: 500.0
-      grasp_depth_pass: 250.0
-      grasp_patch_fail: 2.0
-      grasp_patch_pass: 1.0
+      grasp_depth_fail: 100.0
+      grasp_depth_pass: 50.0
+      grasp_patch_fail: 0.7
+      grasp_patch_pass: 0.3
       grasp_click_fail: 6.0
       grasp_click_pass: 2.0
+      grasp_resolution_fail: 1.5
+      grasp_resolution_pass: 0.75
     calibration:
       translation_unit: auto
     node:

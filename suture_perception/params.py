@@ -270,11 +270,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "patch_widths": Spec(float, "Grasp patch check: half side of the left darkness patch around the grasp, in "
                              "thread widths (at least 8 px).", 1.0, 50.0),
         "patch_search_px": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
-                                "this far (px of disparity) on either side of the grasp's depth.", 0.5, 100.0),
+                                "this far (px of disparity) on either side of the grasp's depth, and at least out to "
+                                "grasp_patch_fail widths.", 0.5, 100.0),
         "gap_epipolar_deg": Spec(float, "Gap check: a gap bridged in the right thread whose direction is within "
                                  "this angle of the epipolar line hides a possible shift along it.", 0.0, 90.0),
         "gap_max_slope": Spec(float, "Gap check: such a gap fails when the interpolated run around it rises more "
                               "than this depth per lateral distance between its measured ends.", 0.0, 100.0),
+        "grasp_tolerance_m": Spec(float, "Grasp resolution check: the grasp error a controller tolerates (m); "
+                                  "the larger of this and grasp_tolerance_share of the length counts.", 0.0, 1.0),
+        "grasp_tolerance_share": Spec(float, "Grasp resolution check: the same tolerance as a share of the "
+                                      "tip-to-grasp length (for a rig in units that are not metric).", 0.0, 1.0),
         "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
                                      "thread scoring 0.", 0.0, 1.0),
         "right_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
@@ -300,12 +305,16 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "grasp_depth_fail": Spec(float, "Disparity uncertainty of the grasp (px; thread along the epipolar line) "
                                  "scoring 0.", 0.0, 1000.0),
         "grasp_depth_pass": Spec(float, "The same uncertainty scoring 1 (a sure pass).", 0.0, 1000.0),
-        "grasp_patch_fail": Spec(float, "Disparity change to the best match of the grasp patch (px) scoring 0.",
+        "grasp_patch_fail": Spec(float, "Disparity change to the best match of the grasp patch (thread widths) "
+                                 "scoring 0.",
                                  0.0, 1000.0),
         "grasp_patch_pass": Spec(float, "The same disparity change scoring 1 (a sure pass).", 0.0, 1000.0),
         "grasp_click_fail": Spec(float, "How much farther the left grasp is from the grasp click than the left "
                                  "outline is, less half a width (widths), scoring 0.", 0.0, 1000.0),
         "grasp_click_pass": Spec(float, "The same excess scoring 1 (a sure pass).", 0.0, 1000.0),
+        "grasp_resolution_fail": Spec(float, "Depth error of the grasp from reconstruction.disparity_noise_px "
+                                      "(Z^2 / (f B) times it), in grasp tolerances, scoring 0.", 0.0, 1000.0),
+        "grasp_resolution_pass": Spec(float, "The same error scoring 1 (a sure pass).", 0.0, 1000.0),
     },
     "calibration": {
         "translation_unit": Spec(str, "Unit of the stereo translation T (OpenCV files, camera_info P[0,3]): m, mm, "

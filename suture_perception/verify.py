@@ -18,7 +18,8 @@ The reprojection error of the triangulated key point pairs is ~0 by construction
 right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, name -> ``Check``):
 
 * ``right_on_thread``: the share of the 3D curve, projected into the right image, that lies on the
-  right thread. The thread there is an independent mask: the right image's relative darkness ``r``
+  right thread, short runs where the thread is unseen left out (no thread within reach, or a glint:
+  lighter than the tissue on both sides; ``bridged``). The thread there is an independent mask: the right image's relative darkness ``r``
   (the ``binarize`` stage's black-hat ratio, same channel) over the curve's box, above
   ``verify.mask_level`` times the left thread's contrast - not the matched right outline. A curve
   sample is on it when the mask is within half a width plus ``verify.tolerance_px``.
@@ -37,9 +38,14 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 * ``grasp_patch``: a patch of the left darkness ``r`` around the grasp (``verify.patch_widths``
   widths each side; ``r`` is the thread, not the tissue under it at another depth) is correlated with
   the right ``r`` along the grasp's epipolar curve within ``verify.patch_search_px`` of disparity of
-  its depth: the disparity change (px) to the best position. A match elsewhere on the thread, or a
-  thread so straight along the epipolar line that nothing fixes the position, moves it away.
-  Both grasp checks are in disparity pixels, so they mean the same on any rig and in any unit of length.
+  its depth (at least out to the fail level): the disparity change to the best position, in thread
+  widths (the correlation peak is as broad as the thread is wide, so its position wanders in
+  proportion). A match elsewhere on the thread moves it away. In disparity along the thread's
+  width, it means the same on any rig and in any unit of length.
+* ``grasp_resolution``: the grasp's depth error from the rig alone, ``Z^2 / (f B)`` times
+  ``reconstruction.disparity_noise_px``, in grasp tolerances (the larger of ``verify.grasp_tolerance_m``
+  and ``verify.grasp_tolerance_share`` of the tip-to-grasp length): where a pixel of disparity spans
+  more depth than the grasp may miss by, image evidence that agrees to a pixel proves nothing.
 * ``grasp_click``: the left grasp should be the click's foot on the thread: its distance from the grasp
   click less the distance from the click to the left outline and half a width, in widths (a grasp
   that went on along the thread, or to another piece, is farther from the click than the thread is).
@@ -59,7 +65,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .binarize import ImageDarkness
+from .binarize import ImageDarkness, gray_channel
 from .errors import NotFoundError
 
 # check name -> (value key of the verify section's pass/fail levels, one-line meaning)
@@ -72,9 +78,10 @@ CHECKS = {
     "tip_correlation": "Eq. 9 correlation of the right tip",
     "bend": "sharpest turn of the 3D curve (deg over verify.bend_arc_mm)",
     "grasp_depth": "disparity uncertainty of the grasp from the angle between thread and epipolar line (px)",
-    "grasp_patch": "disparity change (px) to where the left grasp's darkness patch best matches the right image",
+    "grasp_patch": "disparity change to where the left grasp's darkness patch best matches the right image (widths)",
     "grasp_click": "how much farther the grasp is from the grasp click than the left thread's outline (widths)",
     "gap_measured": "every gap bridged in the right thread lies between key points of measured depth (1) or not (0)",
+    "grasp_resolution": "depth error of the grasp from the rig's disparity noise, in grasp tolerances",
 }
 
 
@@ -91,6 +98,8 @@ class VerifyConfig:
     patch_search_px: float
     gap_epipolar_deg: float
     gap_max_slope: float
+    grasp_tolerance_m: float
+    grasp_tolerance_share: float
     levels: dict
 
     @classmethod
@@ -105,7 +114,8 @@ def _config(params) -> VerifyConfig:
     levels = {name: (float(v[f"{name}_fail"]), float(v[f"{name}_pass"])) for name in CHECKS}
     return VerifyConfig(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
                         float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_px),
-                        float(v.gap_epipolar_deg), float(v.gap_max_slope), levels)
+                        float(v.gap_epipolar_deg), float(v.gap_max_slope), float(v.grasp_tolerance_m),
+                        float(v.grasp_tolerance_share), levels)
 
 
 @dataclass
@@ -192,6 +202,19 @@ class ThreadMask:
         x1, y1 = int(np.clip(hi[0], self.x0 + 1, w)), int(np.clip(hi[1], self.y0 + 1, h))
         self.r = darkness(image, params, (self.x0, self.y0, x1, y1), band)  # float32
         self.level = level
+        self._image, self._box, self._params = image, (self.x0, self.y0, x1, y1), params
+
+    def highlight(self, uv: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+        """Which points of ``uv`` are lighter, in the channel where the thread is dark, than the image
+        ``offset`` px to both sides along their ``normal`` by the mask's level (a share): a glint,
+        where the thread cannot be seen, not tissue beside it."""
+        x0, y0, x1, y1 = self._box
+        b = self._params.binarize
+        grey = gray_channel(self._image[y0:y1, x0:x1], b.channel, b.polarity).astype(np.float32)
+        at = np.stack([uv, uv + offset * normal, uv - offset * normal]) - (x0, y0)
+        v = cv2.remap(grey, at[..., 0].astype(np.float32), at[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE)
+        return v[0] >= (1.0 + self.level) * np.maximum(v[1], v[2])
 
     def distance(self, uv: np.ndarray, normal: np.ndarray, reach: float) -> np.ndarray:
         """Distance (px) from each point of ``uv`` along its unit ``normal`` to the mask, searched
@@ -306,6 +329,15 @@ def grasp_depth_px(calib, keypoints_left: np.ndarray, params) -> float:
     return float(params.reconstruction.disparity_noise_px / max(np.sin(angle), 1e-3))
 
 
+def grasp_resolution(calib, depth: float, length: float, params, cfg: "VerifyConfig") -> float:
+    """The grasp's depth error from the rig alone, ``Z^2 / (f B)`` times ``reconstruction.disparity_noise_px``,
+    in grasp tolerances (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share``
+    of the tip-to-grasp ``length``): a rig whose pixel of disparity spans more depth than the grasp may
+    miss by cannot stand behind any grasp, however well the images agree with it."""
+    sigma = depth ** 2 / max(float(calib.right.K[0, 0] * calib.baseline), 1e-12) * params.reconstruction.disparity_noise_px
+    return float(sigma / max(cfg.grasp_tolerance_m, cfg.grasp_tolerance_share * length, 1e-12))
+
+
 def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> float:
     """(|click - grasp| - distance from the click to the left thread - width / 2) / width (module
     docstring); the thread: the left darkness above ``level`` within |click - grasp| of the click,
@@ -325,12 +357,11 @@ def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> f
     return (reach - min(near + 0.5 * w, reach)) / w
 
 
-def grasp_patch_px(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
-                   params, cfg: "VerifyConfig", bands=(None, None)) -> float:
-    """Disparity change (px) from ``depth`` to the best match of the left darkness patch around
-    ``grasp_left`` along its epipolar curve in the right image (module docstring); inf when the
-    patch or the curve leaves an image. In disparity pixels (``f B / z``), so that it means the same
-    on any rig and in any unit of length."""
+def grasp_patch_widths(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
+                       params, cfg: "VerifyConfig", bands=(None, None)) -> float:
+    """Disparity change from ``depth`` to the best match of the left darkness patch around
+    ``grasp_left`` along its epipolar curve in the right image, in thread widths ``width`` (module
+    docstring); inf when the patch or the curve leaves an image."""
     half = int(np.ceil(max(cfg.patch_widths * width, 8.0)))
     h, w = left_image.shape[:2]
     gx, gy = int(round(grasp_left[0])), int(round(grasp_left[1]))
@@ -338,7 +369,8 @@ def grasp_patch_px(left_image, right_image, calib, grasp_left: np.ndarray, depth
         return float("inf")
     tpl = darkness(left_image, params, (gx - half, gy - half, gx + half + 1, gy + half + 1), bands[0])
     fb = float(calib.right.K[0, 0] * calib.baseline)
-    shift = np.linspace(-cfg.patch_search_px, cfg.patch_search_px, int(round(40 * cfg.patch_search_px)) + 1)
+    reach = max(cfg.patch_search_px, cfg.levels["grasp_patch"][0] * width)  # at least out to the fail level
+    shift = np.linspace(-reach, reach, 2 * int(round(10 * reach)) + 1)  # 0.1 px apart
     disparity = fb / depth + shift
     shift, z = shift[disparity > 0], fb / disparity[disparity > 0]
     path = calib.epipolar_curve(np.array([gx, gy], float), z)  # the patch centre's curve
@@ -352,7 +384,10 @@ def grasp_patch_px(left_image, right_image, calib, grasp_left: np.ndarray, depth
     # normalised cross-correlation at the pixels next to the curve only, bilinear in between
     at = path - lo - half  # top-left corner of each patch in ``r`` (subpixel)
     base = np.floor(at).astype(int)
-    corners = np.unique(np.vstack([base + d for d in ((0, 0), (1, 0), (0, 1), (1, 1))]), axis=0)
+    cols = r.shape[1] - tpl.shape[1] + 1  # window corners per row: a corner is one integer key
+    keys = np.unique(np.concatenate([(base[:, 1] + dy) * cols + base[:, 0] + dx for dx, dy in
+                                     ((0, 0), (1, 0), (0, 1), (1, 1))]))
+    corners = np.column_stack([keys % cols, keys // cols])
     windows = np.lib.stride_tricks.sliding_window_view(r, tpl.shape)[corners[:, 1], corners[:, 0]]
     a = windows.reshape(len(corners), -1)
     a = a - a.mean(axis=1, keepdims=True)
@@ -363,18 +398,37 @@ def grasp_patch_px(left_image, right_image, calib, grasp_left: np.ndarray, depth
     x, y = base[:, 0], base[:, 1]
     score = ((1 - f[:, 0]) * (1 - f[:, 1]) * ncc[y, x] + f[:, 0] * (1 - f[:, 1]) * ncc[y, x + 1]
              + (1 - f[:, 0]) * f[:, 1] * ncc[y + 1, x] + f[:, 0] * f[:, 1] * ncc[y + 1, x + 1])
-    return float(abs(shift[int(np.argmax(score))]))
+    return float(abs(shift[int(np.argmax(score))])) / width
+
+
+def bridged(unseen: np.ndarray, uv: np.ndarray, max_px: float) -> np.ndarray:
+    """The samples of ``uv`` in runs of ``unseen`` ones (no thread at all within reach, or a glint)
+    that span at most ``max_px``: a glint or a cut breaking the thread that the detection bridged,
+    not a curve beside the thread (which finds the thread farther off, on tissue)."""
+    out = np.zeros(len(unseen), bool)
+    none = np.asarray(unseen, bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], none.view(np.int8), [0]])))
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
+    for a, b in zip(edges[::2], edges[1::2]):
+        if s[b - 1] - s[a] <= max_px:
+            out[a:b] = True
+    return out
 
 
 def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: float, level: float, band):
-    """(on-thread flags, distances in widths, mask, tolerance) of the image points ``uv`` against an
-    independent thread mask of ``image``."""
+    """(share on the thread, on-thread flags, distances in widths, mask, tolerance) of the image points
+    ``uv`` against an independent thread mask of ``image``; the share leaves out short runs where the
+    thread is unseen (``bridged``)."""
     tol = 0.5 * width + cfg.tolerance_px
     margin = (cfg.end_widths + 2.0) * width + tol + 2.0
     mask = ThreadMask(image, params, uv, level, margin, band)
     reach = 2.0 * width + tol
-    dist = mask.distance(uv, normals(uv), reach)
-    return dist <= tol, np.minimum(dist, reach) / width, mask, tol
+    normal = normals(uv)
+    dist = mask.distance(uv, normal, reach)
+    on = dist <= tol
+    unseen = ~on & (~np.isfinite(dist) | mask.highlight(uv, normal, width + tol))
+    gap = bridged(unseen, uv, cfg.end_widths * width)
+    return float(on.sum() / max(int((~gap).sum()), 1)), on, np.minimum(dist, reach) / width, mask, tol
 
 
 def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, params,
@@ -391,24 +445,27 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     points = np.asarray(result.points, float)
     uv_l, uv_r = calib.project(points)
     _, uv_r = densify(points, uv_r)
-    on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, params, cfg, uv_r, thread.width, level, thread.band)
+    share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, params, cfg, uv_r, thread.width, level,
+                                                           thread.band)
     _, uv_l = densify(points, uv_l)
-    on_l, _, mask_l, tol_l = _image_evidence(left_image, params, cfg, uv_l, left.thread_width, level, left.band)
+    share_l, _, _, mask_l, tol_l = _image_evidence(left_image, params, cfg, uv_l, left.thread_width, level,
+                                                   left.band)
     broken = (goes_on(mask_l, uv_l, left.thread_width, tol_l, cfg.end_widths)
               and not goes_on(mask_r, uv_r, thread.width, tol_r, cfg.end_widths))
     values = {
-        "right_on_thread": float(on_r.mean()),
+        "right_on_thread": share_r,
         "right_distance": float(dist_r.mean()),
-        "left_on_thread": float(on_l.mean()),
+        "left_on_thread": share_l,
         "grasp_end": 0.0 if broken else 1.0,
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_mm * 1e-3),
         "grasp_depth": grasp_depth_px(calib, left.keypoints, params),
-        "grasp_patch": grasp_patch_px(left_image, right_image, calib, left.grasp, float(points[-1, 2]),
+        "grasp_patch": grasp_patch_widths(left_image, right_image, calib, left.grasp, float(points[-1, 2]),
                                       left.thread_width, params, cfg, (left.band, thread.band)),
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), params),
+        "grasp_resolution": grasp_resolution(calib, float(points[-1, 2]), float(result.length), params, cfg),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,
                                              cfg.gap_max_slope) else 0.0,

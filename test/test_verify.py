@@ -136,3 +136,38 @@ def test_status_document_of_a_published_and_of_a_failed_result(scene_cache, para
     failed = status_document(1, "left", None, "no thread tip in the RoI of the tip click")
     assert failed["ok"] is False and failed["grasp"] is None and failed["confidence"] is None
     json.dumps(doc), json.dumps(failed)
+
+
+def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_tolerance(params):
+    from types import SimpleNamespace
+
+    from suture_perception.verify import grasp_resolution
+
+    cfg = VerifyConfig.from_params(params)
+
+    def rig(f, baseline):
+        return SimpleNamespace(right=SimpleNamespace(K=np.diag([f, f, 1.0])), baseline=baseline)
+
+    noise = params.reconstruction.disparity_noise_px
+    # a 5 mm baseline at 100 mm, f = 1000 px: 2 mm of depth per pixel of disparity
+    near = grasp_resolution(rig(1000.0, 0.005), 0.1, 0.03, params, cfg)
+    assert near == pytest.approx(0.1 ** 2 / (1000.0 * 0.005) * noise / cfg.grasp_tolerance_m)
+    assert judge(dict({n: cfg.levels[n][1] for n in CHECKS}, grasp_resolution=near), cfg).ok
+    # four times as far: 16 times the depth per pixel
+    far = grasp_resolution(rig(1000.0, 0.005), 0.4, 0.03, params, cfg)
+    assert far == pytest.approx(16 * near)
+    assert "grasp_resolution" in judge(dict({n: cfg.levels[n][1] for n in CHECKS}, grasp_resolution=far), cfg).failed
+    # a rig in units that are not metric (a thread 4 units long): its tolerance is a share of the length
+    blender = grasp_resolution(rig(889.0, 0.1), 9.0, 4.0, params, cfg)
+    assert blender == pytest.approx(81.0 / 88.9 * noise / (cfg.grasp_tolerance_share * 4.0))
+
+
+def test_left_samples_in_a_short_gap_of_the_thread_are_not_counted_off_it():
+    from suture_perception.verify import bridged
+
+    uv = np.column_stack([np.arange(40.0), np.zeros(40)])  # 1 px apart
+    unseen = np.zeros(40, bool)
+    unseen[5:9] = True      # 3 px with no thread within reach, or a glint: bridged by the detection
+    unseen[15:35] = True    # 19 px: longer than allowed
+    gap = bridged(unseen, uv, 6.0)
+    assert gap[5:9].all() and not gap[15:35].any() and gap.sum() == 4
