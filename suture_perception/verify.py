@@ -426,7 +426,10 @@ def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: flo
     normal = normals(uv)
     dist = mask.distance(uv, normal, reach)
     on = dist <= tol
-    unseen = ~on & (~np.isfinite(dist) | mask.highlight(uv, normal, width + tol))
+    unseen = ~np.isfinite(dist)
+    beside = np.flatnonzero(~on & ~unseen)  # the thread found, but off the curve: unless a glint is there
+    if len(beside):
+        unseen[beside] = mask.highlight(uv[beside], normal[beside], width + tol)
     gap = bridged(unseen, uv, cfg.end_widths * width)
     return float(on.sum() / max(int((~gap).sum()), 1)), on, np.minimum(dist, reach) / width, mask, tol
 
