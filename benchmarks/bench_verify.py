@@ -69,12 +69,12 @@ from bench_clicks import near_clicks  # noqa: E402
 from bench_false_clicks import off_thread_clicks  # noqa: E402
 from bench_robustness import DEGRADATIONS  # noqa: E402
 from bench_stereo import get_scene, reference_ms  # noqa: E402
-import suture_perception.detect as detect_mod  # noqa: E402
-from suture_perception.detect import detect  # noqa: E402
+import suture_perception.pipeline.detect as detect_mod  # noqa: E402
+from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.synth import SCENARIOS, grasp_truth  # noqa: E402
-from suture_perception.verify import VerifyConfig, judge  # noqa: E402
+from suture_perception.stereo.verify import VerifyConfig, judge  # noqa: E402
 
 WRONG_MM, CORRECT_MM, CORRECT_LENGTH = 2.0, 1.0, 0.03
 WRONG_PCT, CORRECT_PCT = 2.0, 1.0  # the same for data without a metric unit, in % of the thread's length
@@ -203,7 +203,7 @@ def reverify(records: list[dict], store: Path, cache: Path | None, params) -> No
     """The check values of the stored detections (``--store``) again, with the current ``verify`` and
     its levels in ``params``: the variant's images rebuilt from the scene (same seeds), the
     detection's own binarize channel and peak kept."""
-    from suture_perception.verify import verify
+    from suture_perception.stereo.verify import verify
 
     scenes: dict = {}
     for r in tqdm([r for r in records if r["detected"]], desc="reverify", unit="result"):

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The self-check of a stereo result (``suture_perception.verify``): right results pass, constructed
+"""The self-check of a stereo result (``suture_perception.stereo.verify``): right results pass, constructed
 wrong matches are rejected, and the CLI reports a rejection with the detection kept for inspection."""
 from __future__ import annotations
 
@@ -23,12 +23,12 @@ import cv2
 import numpy as np
 import pytest
 
-from suture_perception import cli
-from suture_perception.detect import detect
-from suture_perception.overlay import stereo_overlay
+from suture_perception.tools import cli
+from suture_perception.pipeline.detect import detect
+from suture_perception.tools.overlay import stereo_overlay
 from suture_perception.params import load_params
 from suture_perception.synth import grasp_truth
-from suture_perception.verify import CHECKS, VerifyConfig, judge
+from suture_perception.stereo.verify import CHECKS, VerifyConfig, judge
 from wrong_match import cut_right, shifted_past_glint
 
 IMAGE_EVIDENCE = {"right_on_thread", "right_distance", "grasp_end", "grasp_patch", "gap_measured"}
@@ -126,7 +126,7 @@ def test_cli_low_confidence_exits_1_with_the_detection(scene_cache, tmp_path, ca
 
 
 def test_status_document_of_a_published_and_of_a_failed_result(scene_cache, params):
-    from suture_perception.verify import status_document
+    from suture_perception.stereo.verify import status_document
 
     scene = scene_cache.get("1x", 1)
     res = _detect(scene, params)
@@ -141,7 +141,7 @@ def test_status_document_of_a_published_and_of_a_failed_result(scene_cache, para
 def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_tolerance(params):
     from types import SimpleNamespace
 
-    from suture_perception.verify import grasp_resolution
+    from suture_perception.stereo.verify import grasp_resolution
 
     cfg = VerifyConfig.from_params(params)
 
@@ -163,7 +163,7 @@ def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_toleranc
 
 
 def test_left_samples_in_a_short_gap_of_the_thread_are_not_counted_off_it():
-    from suture_perception.verify import bridged
+    from suture_perception.stereo.verify import bridged
 
     uv = np.column_stack([np.arange(40.0), np.zeros(40)])  # 1 px apart
     unseen = np.zeros(40, bool)
