@@ -19,8 +19,9 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 
 * ``right_on_thread``: the share of the 3D curve, projected into the right image, that lies on the
   right thread, short runs where the thread is unseen left out (no thread within reach, or a glint:
-  lighter than the tissue on both sides; ``bridged``). The thread there is an independent mask: the right image's relative darkness ``r``
-  (the ``binarize`` stage's black-hat ratio, same channel) over the curve's box, above
+  lighter than the tissue on both sides; ``bridged``). The thread there is an independent mask: the
+  right image's relative darkness ``r`` (the ``binarize`` stage's black-hat ratio, same channel) over
+  the curve's box, above
   ``verify.mask_level`` times the left thread's contrast - not the matched right outline. A curve
   sample is on it when the mask is within half a width plus ``verify.tolerance_px``.
 * ``right_distance``: the curve's mean distance to that mask, in right thread widths.
@@ -334,7 +335,8 @@ def grasp_resolution(calib, depth: float, length: float, params, cfg: "VerifyCon
     in grasp tolerances (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share``
     of the tip-to-grasp ``length``): a rig whose pixel of disparity spans more depth than the grasp may
     miss by cannot stand behind any grasp, however well the images agree with it."""
-    sigma = depth ** 2 / max(float(calib.right.K[0, 0] * calib.baseline), 1e-12) * params.reconstruction.disparity_noise_px
+    fb = max(float(calib.right.K[0, 0] * calib.baseline), 1e-12)
+    sigma = depth ** 2 / fb * params.reconstruction.disparity_noise_px
     return float(sigma / max(cfg.grasp_tolerance_m, cfg.grasp_tolerance_share * length, 1e-12))
 
 
@@ -465,7 +467,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "bend": max_bend_deg(points, cfg.bend_arc_mm * 1e-3),
         "grasp_depth": grasp_depth_px(calib, left.keypoints, params),
         "grasp_patch": grasp_patch_widths(left_image, right_image, calib, left.grasp, float(points[-1, 2]),
-                                      left.thread_width, params, cfg, (left.band, thread.band)),
+                                          left.thread_width, params, cfg, (left.band, thread.band)),
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), params),
         "grasp_resolution": grasp_resolution(calib, float(points[-1, 2]), float(result.length), params, cfg),
