@@ -15,7 +15,8 @@
 """Fuzz the real node over real DDS: hostile images, CameraInfos and clicks, valid pairs between.
 
     .venv/bin/python benchmarks/fuzz_node.py --count 100000 --seed 0 [--calibration-every 1.0]
-        [--rate 1500] [--valid-share 0.01] [--json out.json] [--log /tmp/fuzz_node.log]
+        [--rate 1500] [--valid-share 0.01] [--node-env NAME=VALUE ...] [--json out.json]
+        [--log /tmp/fuzz_node.log]
 
 Starts ``suture_perception_node`` as its own process (DDS kept on this machine by
 ``ros_env.apply()``) and sends it ``--count`` hostile messages, seeded and bounded (``--seed``;
@@ -40,7 +41,8 @@ run: the warm-up then holds a detection's working set). Prints one table (and
 warm-up, the first ``--warmup`` share of the messages: full buffers and a detection's working
 set) / peak after it / end and the growth peak - start, /diagnostics statuses by level,
 the valid case, and the Fast DDS shared memory the node's processes left in /dev/shm (then
-every stale segment is removed, ``ros_env.remove_stale_shm``).
+every stale segment is removed, ``ros_env.remove_stale_shm``). ``--node-env`` adds an environment
+variable to the node's process only (an allocator or DDS setting to compare).
 """
 from __future__ import annotations
 
@@ -555,6 +557,11 @@ def report(args, run: dict, case: dict, node: NodeProcess, client: Client, shm_l
     return result
 
 
+def node_env(env: dict, items: list[str]) -> dict:
+    """``env`` plus the ``NAME=VALUE`` items of ``--node-env``."""
+    return dict(env, **dict(item.split("=", 1) for item in items))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=10000, help="hostile messages to send")
@@ -566,6 +573,8 @@ def main() -> int:
     ap.add_argument("--scenario", default="1x")
     ap.add_argument("--scene-seed", type=int, default=1)
     ap.add_argument("--valid-timeout", type=float, default=60.0, help="s to wait for the valid case's Path")
+    ap.add_argument("--node-env", action="append", default=[], metavar="NAME=VALUE",
+                    help="environment variable for the node's process only (repeatable)")
     ap.add_argument("--json", type=Path, help="write the figures here")
     ap.add_argument("--log", type=Path, default=Path("/tmp/fuzz_node.log"), help="the node's log")
     args = ap.parse_args()
@@ -575,7 +584,7 @@ def main() -> int:
 
     valid = ValidScene(generate_scene(args.scenario, args.scene_seed))
     args.log.write_text("")
-    node = NodeProcess(env, args.log)
+    node = NodeProcess(node_env(env, args.node_env), args.log)
     client = Client()
     try:
         if not wait_for(client.matched, 60.0) or not node.alive():
