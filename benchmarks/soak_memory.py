@@ -177,8 +177,8 @@ def main() -> int:
     result = report(args, run, node, client)
     if args.json:
         args.json.write_text(json.dumps(result, indent=1, default=float))
-    ok = not run["crashed"] and result["paths"] == result["click_pairs"] and result["rss_mib"]["growth"] <= args.max_growth
-    return 0 if ok else 3
+    ok = not run["crashed"] and result["paths"] == result["click_pairs"]
+    return 0 if ok and result["rss_mib"]["growth"] <= args.max_growth else 3
 
 
 if __name__ == "__main__":

@@ -351,7 +351,7 @@ class SuturePerceptionNode(Node):
         self._report_lock = threading.RLock()
         self._uncalibrated_seen = 0
         self._uncalibrated: tuple | None = None  # newest pair that had no calibration yet
-        self._calib_error: tuple | None = None  # (models, InputError) of the last rig that failed
+        self._calib_error: tuple | None = None  # (models, error message) of the last rig that failed
         # stream health: monotonic arrival and stamp of each side's last valid image
         self._started = time.monotonic()
         self._last_image: list[float | None] = [None, None]
@@ -710,14 +710,14 @@ class SuturePerceptionNode(Node):
         if not _same_rig(cached, key):
             failed = self._calib_error
             if failed is not None and _same_rig(failed[0], key):
-                raise failed[1]
+                raise InputError(failed[1])  # a new one: a stored exception re-raised keeps every pair's frames
             try:
                 self._build_rig(models, unit)
             except InputError as exc:
                 sources = " + ".join(f"{SIDES[s]}/camera_info" if self._info_models[s] is not None
                                      else f"{SIDES[s]}_camera_info_url" for s in (LEFT, RIGHT))
-                self._calib_error = (key, InputError(f"calibration from {sources}: {exc}"))
-                raise self._calib_error[1] from None
+                self._calib_error = (key, f"calibration from {sources}: {exc}")
+                raise InputError(self._calib_error[1]) from None
             self._calib_models = key
         return self._calib
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -122,6 +123,29 @@ def test_degenerate_calibrations_are_rejected_with_their_reason(harness):
     h.wait_diag("folds the image")
     assert node._counts["internal_errors"] == 0 and h.detector.calls == []
     _detect_on(h, 2)
+
+
+def test_pairs_dropped_for_a_failed_calibration_are_freed(harness):
+    """A pair refused because its calibration failed keeps no memory: the one stored error was
+    re-raised for each such pair and its traceback grew by that pair's frames, holding every image
+    (fuzz_node: +300 MB in 30 s of hostile CameraInfos between valid pairs)."""
+    h = harness
+    h.send_infos()
+    node = h.node
+    swapped = model_to_camera_info(h.rig.right, "right")
+    swapped.p[3] = -swapped.p[3]
+    _publish_until(h, "right", swapped, "the wrong-sign CameraInfo", lambda: node._info_models[RIGHT].P[0, 3] > 0)
+    width, height = h.rig.left.size
+    refs = []
+    with h.spinner.paused():  # the executor thread runs no callback meanwhile
+        for i in range(3):
+            left, right = (np.zeros((height, width), np.uint8) for _ in range(2))
+            refs += [weakref.ref(left), weakref.ref(right)]
+            stamp = T0 + i * PERIOD
+            node._on_pair((stamp, FRAME, left, time.monotonic()), (stamp, "right", right, time.monotonic()))
+            del left, right
+        assert "wrong sign" in node._last_error
+    assert [r() is None for r in refs] == [True] * 6
 
 
 def test_far_future_stamps_are_refused_and_stray_ones_do_not_starve_the_synchroniser(harness):
