@@ -49,7 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fuzz_node import Client, NodeProcess, ValidScene, node_env, wait_for  # noqa: E402
 
-from suture_perception import ros_env  # noqa: E402
+from suture_perception.ros import ros_env  # noqa: E402
 
 
 def stream(args, client: Client, node: NodeProcess, valid: ValidScene) -> dict:
