@@ -348,6 +348,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                       "arrive) is a WARN on /diagnostics (s).", 0.05, 3600.0),
         "max_future_stamp": Spec(float, "Images and clicks stamped more than this ahead of the node's clock are "
                                         "refused as bad input (s).", 0.0, 1e9),
+        "malloc_mmap_threshold": Spec(int, "glibc only: heap blocks of at least this many bytes (images) go back "
+                                           "to the system when freed, so images of changing sizes do not grow "
+                                           "the node's memory; 0 = glibc's own rule. Read at start-up.",
+                                      0, 33554432),
     },
 }
 

@@ -100,6 +100,7 @@ from ..params import NODE_NAME, Params, SCHEMA, Spec, coerce, load_params
 from ..geometry.rectified import rectified_calibration, to_optical_frame
 from .conversions import (camera_info_to_model, compressed_to_numpy, delete_markers, image_to_numpy, ns_to_stamp,
                           numpy_to_image, path_msg, pose_stamped, stamp_to_ns, thread_markers)
+from . import heap
 from .sync import make_synchronizer
 from ..stereo.verify import LowConfidenceError, status_document
 
@@ -318,6 +319,7 @@ class SuturePerceptionNode(Node):
         self._cond = threading.Condition(self._lock)
         self._params = self._declare_parameters()
         p = self._params.node
+        heap.set_mmap_threshold(p.malloc_mmap_threshold)  # before the subscriptions' buffers
         # state shared between the executor thread and the worker (guarded by _lock)
         self._frames: collections.deque[Frame] = collections.deque(maxlen=p.work_queue_size)
         self._recent: collections.deque[Frame] = collections.deque(maxlen=p.pair_buffer_size)
