@@ -207,8 +207,8 @@ def own_segments(pid: int) -> set[str]:
 class NodeProcess:
     """``suture_perception_node`` as a child process, its log appended to ``log``; RSS sampled."""
 
-    def __init__(self, env: dict, log: Path):
-        self.env, self.log_path = env, log
+    def __init__(self, env: dict, log: Path, params: tuple[str, ...] = ()):
+        self.env, self.log_path, self.params = env, log, params  # params: extra NAME:=VALUE ROS parameters
         self.log = open(log, "a")
         self.proc: subprocess.Popen | None = None
         self.rss: list[tuple[float, ...]] = []  # (time.monotonic(), VmRSS, RssAnon, RssShmem MiB)
@@ -218,8 +218,9 @@ class NodeProcess:
         threading.Thread(target=self._sample, daemon=True).start()
 
     def start(self) -> None:
+        extra = [a for p in self.params for a in ("-p", p)]
         self.proc = subprocess.Popen([sys.executable, "-m", "suture_perception.ros.node", "--ros-args",
-                                      "-p", "node.diagnostics_period:=0.5"],
+                                      "-p", "node.diagnostics_period:=0.5", *extra],
                                      env=self.env, stdout=self.log, stderr=subprocess.STDOUT, cwd=REPO)
 
     def _sample(self) -> None:

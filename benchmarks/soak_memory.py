@@ -15,7 +15,8 @@
 """Memory of the real node under a realistic stream: RSS over minutes with a new calibration every second.
 
     .venv/bin/python benchmarks/soak_memory.py --minutes 10 --calibration-every 1.0
-        [--rate 15] [--click-every 5] [--warmup 60] [--max-growth 50] [--node-env NAME=VALUE ...]
+        [--rate 15] [--click-every 5] [--warmup 60] [--max-growth 50] [--node-param NAME:=VALUE ...]
+        [--node-env NAME=VALUE ...]
         [--json out.json] [--log /tmp/soak_memory.log]
 
 Starts ``suture_perception_node`` as its own process (DDS kept on this machine by
@@ -29,9 +30,10 @@ the Fast DDS shared memory it touched, RssShmem) is sampled every 0.25 s.
 Prints RSS start (first sample) / after warm-up (the median of the last 5 s of the first
 ``--warmup`` seconds) / peak after the warm-up / end, the growth peak - after warm-up, the
 largest RSS of each tenth of the run, the pairs and Paths, node CPU and /diagnostics by level;
-progress goes to stderr. ``--node-env`` adds an environment variable to the node's process only
-(an allocator setting to compare, say). Exit code 0 when the growth is at most ``--max-growth``
-MiB, the node never crashed and every click pair got its Path; else 3.
+progress goes to stderr. ``--node-param`` sets a ROS parameter of the node and ``--node-env`` an
+environment variable of its process only (an allocator setting to compare, say). Exit code 0 when
+the growth is at most ``--max-growth`` MiB, the node never crashed and every click pair got its
+Path; else 3.
 """
 from __future__ import annotations
 
@@ -116,7 +118,8 @@ def report(args, run: dict, node: NodeProcess, client: Client) -> dict:
               "node_pairs": int(values.get("pairs") or 0), "node_detections": int(values.get("detections") or 0),
               "click_pairs": len(run["clicks"]), "paths": answered, "crashed": run["crashed"],
               "node_cpu_s": round(node.cpu_at_stop, 1), "rss_mib": rss, "rss_anon_mib": anon,
-              "rss_shmem_mib": shm, "diagnostics_by_level": dict(client.levels), "node_env": args.node_env}
+              "rss_shmem_mib": shm, "diagnostics_by_level": dict(client.levels), "node_env": args.node_env,
+              "node_params": args.node_param}
 
     def line(f: dict) -> str:
         return (f"{f['start']:.0f} / {f['after_warmup']:.0f} / {f['peak']:.0f} / {f['end']:.0f}; "
@@ -130,9 +133,9 @@ def report(args, run: dict, node: NodeProcess, client: Client) -> dict:
             ("of which private (RssAnon)", line(anon)), ("of which DDS shared memory (RssShmem)", line(shm)),
             ("RSS MiB, peak of each tenth of the run", " ".join(f"{v:.0f}" for v in rss["tenths"])),
             ("/diagnostics statuses by level", ", ".join(f"{k} {v}" for k, v in sorted(client.levels.items())))]
-    env = " ".join(args.node_env)
+    env = " ".join(args.node_env + args.node_param)
     print(f"\n| soak_memory.py --minutes {args.minutes:g} --rate {args.rate:g} --calibration-every "
-          f"{args.calibration_every:g}{' (node env ' + env + ')' if env else ''} | value |\n|---|---|")
+          f"{args.calibration_every:g}{' (node ' + env + ')' if env else ''} | value |\n|---|---|")
     for name, value in rows:
         print(f"| {name} | {value} |")
     return result
@@ -149,6 +152,8 @@ def main() -> int:
     ap.add_argument("--progress-every", type=float, default=30.0, help="s between progress lines on stderr")
     ap.add_argument("--node-env", action="append", default=[], metavar="NAME=VALUE",
                     help="environment variable for the node's process only (repeatable)")
+    ap.add_argument("--node-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="ROS parameter of the node (repeatable), e.g. node.malloc_mmap_threshold:=0")
     ap.add_argument("--scenario", default="1x")
     ap.add_argument("--scene-seed", type=int, default=1)
     ap.add_argument("--json", type=Path, help="write the figures here")
@@ -161,7 +166,7 @@ def main() -> int:
 
     valid = ValidScene(generate_scene(args.scenario, args.scene_seed))
     args.log.write_text("")
-    node = NodeProcess(node_env(env, args.node_env), args.log)
+    node = NodeProcess(node_env(env, args.node_env), args.log, tuple(args.node_param))
     client = Client()
     try:
         if not wait_for(client.matched, 60.0) or not node.alive():
