@@ -24,8 +24,10 @@ Starts ``suture_perception_node`` as its own process (DDS kept on this machine b
 ``--rate`` stereo pairs per second (the synthetic scene's 1536x1024 bgr8 images, stamped now)
 with their CameraInfos, a new calibration (the baseline changed by 0.01 %) every
 ``--calibration-every`` seconds, and the scene's true clicks every ``--click-every`` seconds
-(a detection each time; its Path is counted). The node's RSS (and its private part, RssAnon, and
-the Fast DDS shared memory it touched, RssShmem) is sampled every 0.25 s.
+(a detection each time; a Path stamped within ``--click-tolerance`` of the clicks answers them:
+the node may answer from a neighbouring pair when DDS dropped the clicked one). The node's RSS
+(and its private part, RssAnon, and the Fast DDS shared memory it touched, RssShmem) is sampled
+every 0.25 s.
 
 Prints RSS start (first sample) / after warm-up (the median of the last 5 s of the first
 ``--warmup`` seconds) / peak after the warm-up / end, the growth peak - after warm-up, the
@@ -111,7 +113,8 @@ def figures(rss: list, column: int, t0: float, warm_end: float, end_t: float) ->
 def report(args, run: dict, node: NodeProcess, client: Client) -> dict:
     warm_end = run["t0"] + args.warmup
     rss, anon, shm = (figures(node.rss, c, run["t0"], warm_end, run["end_t"]) for c in (1, 2, 3))
-    answered = sum(1 for s in run["clicks"] if s in client.paths)
+    stamps = sorted(client.paths)  # a click pair is answered from a pair within the click stamp tolerance
+    answered = sum(1 for s in run["clicks"] if any(abs(p - s) <= args.click_tolerance * 1e9 for p in stamps))
     values = client.values
     result = {"minutes": args.minutes, "rate": args.rate, "calibration_every": args.calibration_every,
               "frames_sent": run["frames"], "new_calibrations": run["new_calibrations"],
@@ -132,7 +135,9 @@ def report(args, run: dict, node: NodeProcess, client: Client) -> dict:
             ("RSS MiB: start / after warm-up / peak after / end; growth", line(rss)),
             ("of which private (RssAnon)", line(anon)), ("of which DDS shared memory (RssShmem)", line(shm)),
             ("RSS MiB, peak of each tenth of the run", " ".join(f"{v:.0f}" for v in rss["tenths"])),
-            ("/diagnostics statuses by level", ", ".join(f"{k} {v}" for k, v in sorted(client.levels.items())))]
+            ("/diagnostics statuses by level", ", ".join(f"{k} {v}" for k, v in sorted(client.levels.items()))),
+            ("WARN and ERROR statuses", "; ".join(f"{lvl} {n} {text}" for (lvl, text), n
+                                                  in client.messages.most_common() if lvl != "OK") or "none")]
     env = " ".join(args.node_env + args.node_param)
     print(f"\n| soak_memory.py --minutes {args.minutes:g} --rate {args.rate:g} --calibration-every "
           f"{args.calibration_every:g}{' (node ' + env + ')' if env else ''} | value |\n|---|---|")
@@ -147,6 +152,8 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=15.0, help="stereo pairs per second")
     ap.add_argument("--calibration-every", type=float, default=1.0, help="s between new calibrations (0: none)")
     ap.add_argument("--click-every", type=float, default=5.0, help="s between click pairs (0: none)")
+    ap.add_argument("--click-tolerance", type=float, default=0.5,
+                    help="s between a click's stamp and its Path's (the node's node.click_stamp_tolerance)")
     ap.add_argument("--warmup", type=float, default=60.0, help="s before the 'after warm-up' RSS")
     ap.add_argument("--max-growth", type=float, default=50.0, help="MiB of RSS growth allowed after the warm-up")
     ap.add_argument("--progress-every", type=float, default=30.0, help="s between progress lines on stderr")
@@ -173,7 +180,7 @@ def main() -> int:
             print(f"the node did not come up; see {args.log}", file=sys.stderr)
             return 1
         run = stream(args, client, node, valid)
-        wait_for(lambda: all(s in client.paths for s in run["clicks"][-1:]), 30.0)  # the last click's Path
+        wait_for(lambda: len(client.paths) >= len(run["clicks"]), 30.0)  # the last click's Path
         time.sleep(1.0)  # the last /diagnostics and RSS samples
     finally:
         node.stop()

@@ -155,7 +155,7 @@
       output_durability: volatile
       stream_timeout: 1.0
       max_future_stamp: 5.0
-      malloc_mmap_threshold: 1048576
+      malloc_mmap_threshold: 0
 
 # The operator console (suture_perception_console, in any namespace); schema: params.CONSOLE_SCHEMA.
 /**/suture_perception_console:

@@ -349,9 +349,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "max_future_stamp": Spec(float, "Images and clicks stamped more than this ahead of the node's clock are "
                                         "refused as bad input (s).", 0.0, 1e9),
         "malloc_mmap_threshold": Spec(int, "glibc only: heap blocks of at least this many bytes (images) go back "
-                                           "to the system when freed, so images of changing sizes do not grow "
-                                           "the node's memory; 0 = glibc's own rule. Read at start-up.",
-                                      0, 33554432),
+                                           "to the system when freed, so images of changing sizes do not stay in "
+                                           "the node's memory, at a CPU cost per image (page faults); 0 = glibc's "
+                                           "own rule. Read at start-up.", 0, 33554432),
     },
 }
 
