@@ -100,6 +100,14 @@
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
+      depth_fit: true
+      depth_fit_max_disparity_px: 60.0
+      depth_fit_iterations: 4
+      depth_fit_spacing_widths: 2.0
+      depth_fit_max_samples: 150
+      depth_fit_beyond_widths: 20.0
+      depth_fit_max_turn_deg: 60.0
+      depth_fit_min_sine: 0.3
       pose_z: towards_camera
     verify:
       min_confidence: 0.7
@@ -144,8 +152,10 @@
       click_stamp_tolerance: 0.5
       tracking: false
       lost_after: 3
-      track_max_jump_px: 80.0
-      track_max_length_change: 0.2
+      track_max_jump_px: 25.0
+      track_max_length_change: 0.08
+      track_drop_px: 160.0
+      track_grasp_lead_px: 20.0
       mouse_click_topic: ""
       left_camera_info_url: ""
       right_camera_info_url: ""

@@ -248,6 +248,25 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
                                         0.0, 100.0),
         "sample_spacing_m": Spec(float, "Spacing of the published 3D curve samples (m).", 1e-5, 0.05),
+        "depth_fit": Spec(bool, "Refit the depth along the thread so the 3D curve reprojects onto the right thread "
+                          "everywhere (depth_fit.py) before the reconstruction, at small disparities."),
+        "depth_fit_max_disparity_px": Spec(
+            float, "depth_fit: only where the thread's median disparity is below this (px): with few pixels "
+            "of disparity a subpixel error is a large share of the depth and every sample along the thread "
+            "counts; with many, IPdIC's key points are already precise.", 0.0, 1e6),
+        "depth_fit_iterations": Spec(int, "depth_fit: re-projection passes.", 1, 20),
+        "depth_fit_spacing_widths": Spec(float, "depth_fit: left samples this many thread widths apart "
+                                         "(at least 2 px).", 0.25, 20.0),
+        "depth_fit_max_samples": Spec(int, "depth_fit: at most about this many left samples from tip to grasp "
+                                      "(a longer thread spaces them wider; the fit's cost grows with their cube).",
+                                      8, 2000),
+        "depth_fit_beyond_widths": Spec(float, "depth_fit: the left thread is followed this many widths past the "
+                                        "grasp and measured there too (0: not).", 0.0, 1000.0),
+        "depth_fit_max_turn_deg": Spec(float, "depth_fit: no right-image measurement at a left sample where the "
+                                       "thread turns by more than this (deg): a kink has no across direction.",
+                                       1.0, 180.0),
+        "depth_fit_min_sine": Spec(float, "depth_fit: a sample measures depth only where the right thread crosses "
+                                   "the epipolar direction at more than this sine of the angle.", 0.0, 1.0),
         "pose_z": Spec(str, "z axis of the tip, grasp and path poses (x is along the thread, tip to grasp): "
                        "towards_camera (the reversed viewing ray) or into_scene (along the viewing ray, a "
                        "gripper's approach axis; y reversed too).", choices=("towards_camera", "into_scene")),
@@ -324,10 +343,15 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                              "else the newest pair.", 0.0, 3600.0),
         "tracking": Spec(bool, "Keep detecting on every new pair, seeded with the previous result."),
         "lost_after": Spec(int, "Tracking: consecutive failed frames before the state becomes lost.", 1, 1000),
-        "track_max_jump_px": Spec(float, "Tracking: a grasp point moving more than this between frames is a "
-                                         "failure (px).", 1.0, 10000.0),
+        "track_max_jump_px": Spec(float, "Tracking: a grasp point more than this (px) plus its predicted travel "
+                                         "from where it was predicted is a failure.", 1.0, 10000.0),
         "track_max_length_change": Spec(float, "Tracking: a relative length change above this between frames "
                                                "is a failure.", 0.001, 10.0),
+        "track_grasp_lead_px": Spec(float, "Tracking: the grasp seed lies this far (px) along the thread past the "
+                                           "tracked grasp; the result is cut back to the clicked arc length.",
+                                    0.0, 1000.0),
+        "track_drop_px": Spec(float, "Tracking: a sudden drop of the tip (px, paper Fig. 9: ~100-150) that the "
+                                     "search region covers, on top of the predicted motion.", 0.0, 1000.0),
         "mouse_click_topic": Spec(str, "Extra unstamped geometry_msgs/Point click topic (rqt_image_view "
                                        "'<image>_mouse_left'); empty = off."),
         "left_camera_info_url": Spec(str, "file:// camera_calibration YAML used while no left/camera_info "

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from ..stereo import baseline, ipdic, rig_geometry, right_tip
+from ..stereo import baseline, depth_fit, ipdic, rig_geometry, right_tip
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
@@ -115,8 +115,18 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     t = _tick(timing, "ipdic_s", t)
     if not np.all(np.isfinite(kr[-1])):
         raise NotFoundError("the grasp point has no match in the right image")
+    fit = None
+    if params.reconstruction.depth_fit:
+        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, right, params, result.depth_filled)
+        if fit is not None:
+            kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
+            result.depth_interpolated = float(np.mean(fit.depth_filled))
+        t = _tick(timing, "depth_fit_s", t)
     ok = np.all(np.isfinite(kr), axis=1)
-    rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction)
+    if fit is not None:  # the curve through the dense samples: the bends between key points too
+        rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction, thread.band.may_hold)
+    else:
+        rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
     _tick(timing, "reconstruction_s", t)
     result.tip_right, result.grasp_right = kr[0].copy(), kr[-1].copy()
     result.keypoints_right, result.keypoints_extra_right = kr, extra_r
