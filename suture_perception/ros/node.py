@@ -104,6 +104,7 @@ from ..params import NODE_NAME, Params, SCHEMA, Spec, coerce, load_params
 from ..geometry.rectified import rectified_calibration
 from .conversions import (camera_info_to_model, compressed_to_numpy, delete_markers, image_to_numpy, ns_to_stamp,
                           numpy_to_image, path_msg, pose_stamped, stamp_to_ns, thread_markers)
+from . import heap
 from .sync import make_synchronizer
 from ..stereo.verify import LowConfidenceError, status_document
 
@@ -205,6 +206,7 @@ class SuturePerceptionNode(Node):
         self._cond = threading.Condition(self._lock)
         self._params = self._declare_parameters()
         p = self._params.node
+        heap.set_mmap_threshold(p.malloc_mmap_threshold)  # before the subscriptions' buffers
         # state shared between the executor thread and the worker (guarded by _lock)
         self._frames: collections.deque[Frame] = collections.deque(maxlen=p.work_queue_size)
         self._recent: collections.deque[Frame] = collections.deque(maxlen=p.pair_buffer_size)
@@ -236,7 +238,7 @@ class SuturePerceptionNode(Node):
         self._report_lock = threading.RLock()
         self._uncalibrated_seen = 0
         self._uncalibrated: tuple | None = None  # newest pair that had no calibration yet
-        self._calib_error: tuple | None = None  # (models, InputError) of the last rig that failed
+        self._calib_error: tuple | None = None  # (models, error message) of the last rig that failed
         # stream health: monotonic arrival and stamp of each side's last valid image
         self._started = time.monotonic()
         self._last_image: list[float | None] = [None, None]
@@ -593,14 +595,14 @@ class SuturePerceptionNode(Node):
         if not _same_rig(cached, key):
             failed = self._calib_error
             if failed is not None and _same_rig(failed[0], key):
-                raise failed[1]
+                raise InputError(failed[1])  # a new one: a stored exception re-raised keeps every pair's frames
             try:
                 self._build_rig(models, unit)
             except InputError as exc:
                 sources = " + ".join(f"{SIDES[s]}/camera_info" if self._info_models[s] is not None
                                      else f"{SIDES[s]}_camera_info_url" for s in (LEFT, RIGHT))
-                self._calib_error = (key, InputError(f"calibration from {sources}: {exc}"))
-                raise self._calib_error[1] from None
+                self._calib_error = (key, f"calibration from {sources}: {exc}")
+                raise InputError(self._calib_error[1]) from None
             self._calib_models = key
         return self._calib
 
