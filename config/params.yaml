@@ -50,6 +50,8 @@
       min_tip_angle: 60.0
       tip_offset: 0.5
       fibre_ratio: 0.5
+      body_width_px: 0.0
+      fibre_reach: 8.0
       exit_widths: 2.0
     keypoints:
       eta_2: 25

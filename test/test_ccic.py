@@ -206,6 +206,24 @@ def test_frayed_fibre_is_not_the_tip(params, ratio, near):
     assert (abs(width - 7.0) < 1.5) == near                           # the fibre's width is no thread width
 
 
+@pytest.mark.parametrize("body, near", [((9.0, 8.0), True), ((0.0, 0.0), False)])
+def test_fibre_bundle_longer_than_four_widths_is_not_the_tip(params, body, near):
+    """Two fibres laid side by side stick 45 px out of a 9 px thread: the bundle (4 px) is wider
+    than a fibre and longer than four of its own widths, so against the width at the tip it looks
+    like the thread; against the body's width (``body``: the working scale's estimate) and followed
+    eight body widths, it is a fibre and the tip is where the body ends."""
+    m = _thread_mask((300, 300), (150, 150), (150, 299), 9)           # body end (150, 150)
+    cv2.line(m, (149, 152), (147, 105), 1, 2)
+    cv2.line(m, (151, 152), (151, 105), 1, 2)                         # a 4-5 px bundle up to y = 105
+    cs = _contours(m)
+    best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([150.0, 110.0]), params, 1))
+    closed = ccic.close_from_tip(cs[best.contour], best.tip_index)
+    assert closed[0][1] < 110.0                                       # the outline's apex is the bundle's end
+    tip, width, _ = ccic.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio, body=body)
+    assert (np.linalg.norm(tip - [150, 150]) < 3.0) == near
+    assert (abs(width - 9.0) < 1.5) == near
+
+
 @pytest.mark.parametrize("p_4, dark_wins", [(None, True), (0.0, False)])
 def test_pale_candidate_loses_by_contrast(params, p_4, dark_wins):
     """``with_contrast``: a pale end (a vessel, r = 0.4) right at the click against the thread's

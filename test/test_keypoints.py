@@ -436,3 +436,29 @@ def test_thread_ends_of_a_straight_piece(params):
     assert ends[0].apex[0] < 40 and ends[1].apex[0] > 200
     assert ends[0].axis[0] < -0.95 and ends[1].axis[0] > 0.95
     assert 4.0 <= ends[0].width <= 6.5
+
+
+@pytest.mark.parametrize("given_axis", [True, False])
+def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis):
+    """A 9 px thread whose outline's apex is a 45 px bundle of loose fibres: the walk starts at that
+    apex; with the thread's axis at the tip given, the key points on the fibres ahead of the
+    centreline's end are dropped (``_behind_tip``); without it, the first one lies on them."""
+    import cv2
+
+    from suture_perception.left import ccic
+
+    params = load_params()
+    m = np.zeros((300, 300), np.uint8)
+    cv2.line(m, (150, 150), (150, 299), 1, 9)
+    cv2.line(m, (149, 152), (147, 105), 1, 2)
+    cv2.line(m, (151, 152), (151, 105), 1, 2)
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    ring = max(contours, key=len)[:, 0, :].astype(float)
+    closed = ccic.close_from_tip(ring, int(np.argmin(ring[:, 1])))
+    tip, width, axis = ccic.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio,
+                                           body=(9.0, 8.0))
+    kp = K.plan_keypoints(closed, [], tip, np.array([165.0, 260.0]), width, params,
+                          tip_axis=axis if given_axis else None)
+    ahead = kp.keypoints[1:-1, 1] < tip[1]
+    assert (not ahead.any()) == given_axis
+    assert len(kp.keypoints) >= 4

@@ -114,3 +114,17 @@ def test_a_thick_thread_is_found_at_a_reduced_scale(scene_cache):
         assert abs(full.length - g["length"]) / g["length"] > abs(res.length - g["length"]) / g["length"]
     except Exception as exc:  # noqa: BLE001 - any detection failure shows the point
         assert "thread" in str(exc) or "grasp" in str(exc)
+
+
+def test_body_width_reaches_the_tip_finder_in_working_pixels():
+    """``detect`` hands the working scale's body width (original px) to the fibre test in the pixels
+    of the reduced images; a width given in ``ccic.body_width_px`` wins; a thread with no body
+    estimate at full resolution keeps the parameters as they are."""
+    from suture_perception.pipeline.detect import _with_body_width
+    from suture_perception.pipeline.working_scale import ScaleEstimate
+
+    params = load_params()
+    assert _with_body_width([params], ScaleEstimate(2, 16.0))[0].ccic.body_width_px == 8.0
+    given = params.replace(ccic__body_width_px=20.0)
+    assert _with_body_width([given], ScaleEstimate(2, 16.0))[0].ccic.body_width_px == 10.0
+    assert _with_body_width([params], ScaleEstimate(1, 0.0))[0] is params

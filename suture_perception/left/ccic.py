@@ -317,7 +317,7 @@ def _nearest_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_ratio: float | None = None,
-                   s: np.ndarray | None = None) -> tuple[np.ndarray, float, np.ndarray]:
+                   s: np.ndarray | None = None, body: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, float, np.ndarray]:
     """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
 
     ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
@@ -330,6 +330,10 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     than one width (``fibre_end``) is a loose fibre, not the thread; the tip is then measured from
     the point where the full-width thread ends instead of from the fibre's point.
     ``s``: the outline's ``arc_length``, when already computed.
+    ``body``: (width, reach) - the thread body's width (px, from the working scale's estimate;
+    0: unknown) and how many such widths a fibre may stick out: fibres laid side by side can be
+    wider than a fibre and longer than the four local widths looked at otherwise, so the test
+    compares with the body's width and follows the outline that far (``fibre_end``).
     """
     s = arc_length(closed) if s is None else s
     total = closed_length(closed, s)
@@ -361,10 +365,13 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
         # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
         a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
         ref = max(width, median_width(a_r, b_r)) if len(a_r) >= 3 and len(b_r) >= 3 else width
-        shift, body_end = fibre_end(closed, s, back, half, ref, fibre_ratio)
+        reach = 4.0 * ref
+        if body[0] > 0.0:
+            ref, reach = body[0], max(body[1], 4.0) * body[0]
+        shift, body_end = fibre_end(closed, s, back, half, ref, fibre_ratio, reach)
         if shift > 0.0:
             apex = body_end
-            a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + 40.0, back)
+            a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + reach + 40.0, back)
             width = median_width(a_f, b_f) if len(a_f) >= 3 and len(b_f) >= 3 else ref
     a_m = side(shift + max(1.5 * width, 3.0), shift + max(4.0 * width, 12.0), s)
     b_m = side(0.0, shift + max(6.0 * width, 20.0), back)
@@ -385,19 +392,25 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     return centre + along * axis, width, axis
 
 
+def body_of(ccic_params) -> tuple[float, float]:
+    """``centreline_tip``'s ``body``: (``ccic.body_width_px``, ``ccic.fibre_reach``)."""
+    return float(ccic_params.body_width_px), float(ccic_params.fibre_reach)
+
+
 def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, width: float,
-              ratio: float) -> tuple[float, np.ndarray]:
+              ratio: float, reach: float | None = None) -> tuple[float, np.ndarray]:
     """(arc, point) where a fibre sticking out of the tip joins the full-width thread; (0, tip) if none.
 
-    Along side A within four widths of the contour tip, the distance to side B is the local
+    Along side A within ``reach`` px of arc (default four widths) of the contour tip, the distance to side B is the local
     width. A thread end - round, flat or an oblique cut (corner angle above 30 deg) - is at least
     ``ratio`` widths wide less than one width of arc from its tip; a frayed fibre stays narrower for
     longer. The join is the first side-A point after the last narrow one, and the reported point
     the mid-point between it and its nearest side-B point (the middle of the thread's end).
     """
     # s ascends and back descends: both stretches are slices
-    n_a = int(np.searchsorted(s, min(4.0 * width, half), "right"))
-    b0 = int(np.searchsorted(-back, -min(4.0 * width + 2.0, half), "left"))
+    reach = 4.0 * width if reach is None else reach
+    n_a = int(np.searchsorted(s, min(reach, half), "right"))
+    b0 = int(np.searchsorted(-back, -min(reach + 2.0, half), "left"))
     a_pts, a_arc, b_pts = closed[:n_a], s[:n_a], closed[b0:]
     if len(a_pts) < 2 or len(b_pts) < 2:
         return 0.0, closed[0]

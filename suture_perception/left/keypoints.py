@@ -79,6 +79,19 @@ def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, par
     return pts, normals
 
 
+def _behind_tip(pts: list, normals: list, tip: np.ndarray, tip_axis: np.ndarray | None) -> tuple[list, list]:
+    """The outline walk's points without the leading ones that lie ahead of the centreline's end
+    along the thread's axis (``tip_axis``, pointing out of the tip): the walk starts at the outline's
+    apex, which on a frayed tip is a loose fibre's end (``ccic.fibre_end``), and the fibres are not
+    the thread."""
+    if tip_axis is None:
+        return pts, normals
+    k = 0
+    while k < len(pts) and float(np.dot(np.asarray(pts[k]) - tip, tip_axis)) > 0.0:
+        k += 1
+    return pts[k:], normals[k:]
+
+
 @dataclass
 class KeyPoints:
     keypoints: np.ndarray        # (G, 2) tip first, grasp last
@@ -182,6 +195,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         pts, normals, extra_pts, extra_n = traced
     else:
         pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, params)
+        pts, normals = _behind_tip(pts, normals, tip, tip_axis)
     if traced is None and big_holes:  # Fig. 14: go on round the rest of the outline
         rest = walk_idx[(arcs > max(stops) + 0.5 * eta)]
         known = [tip, grasp.point] + pts

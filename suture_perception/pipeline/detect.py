@@ -88,6 +88,15 @@ def _with_channel(params, channel: str):
     return params.replace(binarize__channel=channel)
 
 
+def _with_body_width(options: list, est) -> list:
+    """``options`` with ``ccic.body_width_px`` (given, else the working scale's estimate ``est``) in
+    the pixels of the images ``detect`` works on (reduced by ``est.factor``)."""
+    body = options[0].ccic.body_width_px or est.body_width_px
+    if body <= 0.0 and est.factor == 1:
+        return options
+    return [o.replace(ccic__body_width_px=body / est.factor) for o in options]
+
+
 def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=None) -> DetectionResult:
     """Detect the thread: left half always, stereo stages when ``right`` and ``calib`` are given.
 
@@ -126,7 +135,9 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click; max next
         options = [_with_channel(params, c) for c in dict.fromkeys((choose_channel(left, tip_click, params), "max"))]
     params = options[0]
-    factor = scale_mod.working_scale(left, tip_click, params)
+    est = scale_mod.scale_estimate(left, tip_click, params)
+    factor = est.factor
+    options = _with_body_width(options, est)
     if factor > 1:  # a thread too wide for the paper's pixel sizes: run on reduced copies
         full, size = (left.shape[1], left.shape[0]), scale_mod.reduced_size(left.shape, factor)
         s = scale_mod.pixel_factors(full, size)

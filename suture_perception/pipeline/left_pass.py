@@ -69,7 +69,7 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
     holes = ccic_mod.holes_of(contours, cand.contour, closed)
     rings = Rings([closed] + holes)
     tip, width, axis = ccic_mod.centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
-                                               rings.arc)
+                                               rings.arc, ccic_mod.body_of(params.ccic))
     try:
         grasp = refine_grasp(rings, grasp_click, width, params)
     except NotFoundError as exc:

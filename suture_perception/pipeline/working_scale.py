@@ -33,7 +33,7 @@ coefficients (normalised coordinates) not at all.
 """
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -54,6 +54,12 @@ def thread_width_estimate(image: np.ndarray, tip_click: np.ndarray, params) -> f
     For an elongated piece of width ``w`` and length ``L``, ``2 L w / (2 L + 2 w)`` is close to
     ``w``; the thread's body without its loose fibres (``_body_width``) when that is wider.
     0 when nothing in the box is darker than its surroundings."""
+    return max(thread_widths(image, tip_click, params))
+
+
+def thread_widths(image: np.ndarray, tip_click: np.ndarray, params) -> tuple[float, float]:
+    """(mean width, body width) of ``thread_width_estimate`` (px; the body's 0 when the opening
+    leaves less than half of the dark structure: a thread no wider than ``scale.max_width_px``)."""
     b = params.binarize
     h, w = image.shape[:2]
     kernel = _WIDE_KERNELS * int(b.kernel_px) + 1
@@ -68,9 +74,9 @@ def thread_width_estimate(image: np.ndarray, tip_click: np.ndarray, params) -> f
     k = max(flat.size - int(b.peak_pixels) // 4, 0)
     peak = float(np.partition(flat, k)[k]) if flat.size else 0.0
     if peak <= 0.0:
-        return 0.0
+        return 0.0, 0.0
     mask = (r > 0.5 * peak).view(np.uint8)
-    return max(_mean_width(mask), _body_width(mask, params.scale.max_width_px / 2.0))
+    return _mean_width(mask), _body_width(mask, params.scale.max_width_px / 2.0)
 
 
 def _mean_width(mask: np.ndarray) -> float:
@@ -100,11 +106,26 @@ def _body_width(mask: np.ndarray, diameter: float) -> float:
 def working_scale(image: np.ndarray, tip_click: np.ndarray, params) -> int:
     """The reduction factor ``f`` (1: the original images) for the thread at the tip click:
     ``round(width / scale.target_width_px)``, at least 2, when the estimated width exceeds ``scale.max_width_px``."""
+    return scale_estimate(image, tip_click, params).factor
+
+
+@dataclass(frozen=True)
+class ScaleEstimate:
+    """The working scale's reduction ``factor`` and the thread body's width (``body_width_px``,
+    original px; 0 when the estimate has none: ``thread_widths``)."""
+
+    factor: int
+    body_width_px: float
+
+
+def scale_estimate(image: np.ndarray, tip_click: np.ndarray, params) -> ScaleEstimate:
+    """``working_scale``'s factor with the body width it saw."""
     s = params.scale
-    width = thread_width_estimate(image, tip_click, params)
+    mean, body = thread_widths(image, tip_click, params)
+    width = max(mean, body)
     if width <= s.max_width_px:
-        return 1
-    return max(int(round(width / s.target_width_px)), 2)
+        return ScaleEstimate(1, body)
+    return ScaleEstimate(max(int(round(width / s.target_width_px)), 2), body)
 
 
 def reduced_size(shape: tuple[int, ...], factor: int) -> tuple[int, int]:

@@ -323,7 +323,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                 seen_tips.add(tip_c)
                 closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
                 tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
-                                                        params.ccic.fibre_ratio)
+                                                        params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
                 tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
                 if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                     continue
