@@ -462,3 +462,17 @@ def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis):
     ahead = kp.keypoints[1:-1, 1] < tip[1]
     assert (not ahead.any()) == given_axis
     assert len(kp.keypoints) >= 4
+
+
+
+@pytest.mark.parametrize("apex_x, dropped", [(102.5, 0), (140.0, 2)])
+def test_points_ahead_of_the_tip_are_dropped_only_after_a_fibre(apex_x, dropped):
+    """A thread that curls back right after its tip (the outline's apex half a width from the
+    centreline's end) has walk points ahead of the tip along its axis, and keeps them; with the apex
+    on a fibre 40 px out (more than 1.5 widths), the leading points ahead of the tip are dropped."""
+    tip, axis, width = np.array([100.0, 50.0]), np.array([1.0, 0.0]), 5.0
+    pts = [np.array([110.0, 60.0]), np.array([104.0, 48.0]), np.array([90.0, 50.0]), np.array([120.0, 70.0])]
+    normals = [np.array([0.0, 1.0])] * len(pts)
+    kept, kept_n = K._behind_tip(pts, normals, tip, axis, np.array([apex_x, 50.0]), width)
+    assert len(kept) == len(pts) - dropped and len(kept_n) == len(kept)
+    np.testing.assert_array_equal(kept[0], pts[dropped])

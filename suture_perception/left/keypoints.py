@@ -79,12 +79,14 @@ def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, par
     return pts, normals
 
 
-def _behind_tip(pts: list, normals: list, tip: np.ndarray, tip_axis: np.ndarray | None) -> tuple[list, list]:
+def _behind_tip(pts: list, normals: list, tip: np.ndarray, tip_axis: np.ndarray | None, apex: np.ndarray,
+                width: float) -> tuple[list, list]:
     """The outline walk's points without the leading ones that lie ahead of the centreline's end
-    along the thread's axis (``tip_axis``, pointing out of the tip): the walk starts at the outline's
-    apex, which on a frayed tip is a loose fibre's end (``ccic.fibre_end``), and the fibres are not
-    the thread."""
-    if tip_axis is None:
+    along the thread's axis (``tip_axis``, pointing out of the tip) when the outline's ``apex``, where
+    the walk starts, is more than 1.5 widths from that end (``ccic.centreline_tip`` puts it half a
+    width behind the apex): a frayed tip's loose fibre ends there (``ccic.fibre_end``), and the
+    fibres are not the thread. Otherwise (a thread that curls back right after its tip) they stay."""
+    if tip_axis is None or float(np.linalg.norm(np.asarray(apex, float) - tip)) <= 1.5 * width:
         return pts, normals
     k = 0
     while k < len(pts) and float(np.dot(np.asarray(pts[k]) - tip, tip_axis)) > 0.0:
@@ -195,7 +197,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         pts, normals, extra_pts, extra_n = traced
     else:
         pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, params)
-        pts, normals = _behind_tip(pts, normals, tip, tip_axis)
+        pts, normals = _behind_tip(pts, normals, tip, tip_axis, closed[0], width)
     if traced is None and big_holes:  # Fig. 14: go on round the rest of the outline
         rest = walk_idx[(arcs > max(stops) + 0.5 * eta)]
         known = [tip, grasp.point] + pts
