@@ -138,9 +138,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                    "of arc is a frayed fibre: the tip is taken where the full-width thread ends "
                                    "(0 = off).",
                             0.0, 1.0),
-        "body_width_px": Spec(float, "The thread body's width (px) the frayed-fibre test compares with; 0 = the working "
-                                     "scale's estimate of the body (a thread wider than scale.max_width_px), else the "
-                                     "width at the tip.", 0.0, 1e4),
+        "body_width_px": Spec(float, "The thread body's width (px) the frayed-fibre test compares with; 0 = the "
+                                     "working scale's estimate of the body (a thread wider than "
+                                     "scale.max_width_px), else the width at the tip.", 0.0, 1e4),
         "fibre_reach": Spec(float, "With the body's width known, the fibre test follows the tip's outline this many "
                                    "body widths: fibres laid side by side can stick out that far.", 0.0, 100.0),
         "exit_widths": Spec(float, "Two ends of one thread in the tip RoI: a grasp within this many widths of the "

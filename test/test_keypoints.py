@@ -464,7 +464,6 @@ def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis):
     assert len(kp.keypoints) >= 4
 
 
-
 @pytest.mark.parametrize("apex_x, dropped", [(102.5, 0), (140.0, 2)])
 def test_points_ahead_of_the_tip_are_dropped_only_after_a_fibre(apex_x, dropped):
     """A thread that curls back right after its tip (the outline's apex half a width from the

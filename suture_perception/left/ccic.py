@@ -317,7 +317,8 @@ def _nearest_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_ratio: float | None = None,
-                   s: np.ndarray | None = None, body: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, float, np.ndarray]:
+                   s: np.ndarray | None = None,
+                   body: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, float, np.ndarray]:
     """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
 
     ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
@@ -401,11 +402,12 @@ def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, 
               ratio: float, reach: float | None = None) -> tuple[float, np.ndarray]:
     """(arc, point) where a fibre sticking out of the tip joins the full-width thread; (0, tip) if none.
 
-    Along side A within ``reach`` px of arc (default four widths) of the contour tip, the distance to side B is the local
-    width. A thread end - round, flat or an oblique cut (corner angle above 30 deg) - is at least
-    ``ratio`` widths wide less than one width of arc from its tip; a frayed fibre stays narrower for
-    longer. The join is the first side-A point after the last narrow one, and the reported point
-    the mid-point between it and its nearest side-B point (the middle of the thread's end).
+    Along side A within ``reach`` px of arc (default four widths) of the contour tip, the distance to
+    side B is the local width. A thread end - round, flat or an oblique cut (corner angle above
+    30 deg) - is at least ``ratio`` widths wide less than one width of arc from its tip; a frayed
+    fibre stays narrower for longer. The join is the first side-A point after the last narrow one,
+    and the reported point the mid-point between it and its nearest side-B point (the middle of
+    the thread's end).
     """
     # s ascends and back descends: both stretches are slices
     reach = 4.0 * width if reach is None else reach
