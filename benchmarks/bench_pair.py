@@ -63,7 +63,20 @@ def load_checkout(root: Path, name: str) -> dict:
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
-    return {m: importlib.import_module(f"{name}.{m}") for m in ("detect", "ipdic", "params", "synth")}
+    # each module at its place in the subpackages (``pipeline/``, ``stereo/``), else in a flat older checkout
+    places = {"detect": ("pipeline.detect", "detect"), "ipdic": ("stereo.rig_geometry", "ipdic"),
+              "params": ("params",), "synth": ("synth",)}
+    return {m: _first_module(name, paths) for m, paths in places.items()}
+
+
+def _first_module(package: str, paths: tuple):
+    """The first of ``package``'s modules ``paths`` that exists."""
+    for i, path in enumerate(paths):
+        try:
+            return importlib.import_module(f"{package}.{path}")
+        except ModuleNotFoundError:
+            if i == len(paths) - 1:
+                raise
 
 
 def timed_detect(code: dict, params, scene) -> dict:
