@@ -402,7 +402,7 @@ def test_batched_iteration_equals_step_by_step(params):
     thread = right_tip.find_right_tip(right_img, det, calib, params)
     p = params.replace(ipdic__interpolate_depth=False)
     full = ipdic.match_ipdic(calib, det.keypoints, thread, p)
-    assert len(det.keypoints) >= 12 and full.steps.count("epipolar") >= 8
+    assert len(det.keypoints) >= 12 and full.steps.count(ipdic.MatchStep(ipdic.StepKind.EPIPOLAR)) >= 8
     for m in (2, 5, len(det.keypoints) // 2):
         part = ipdic.match_ipdic(calib, det.keypoints[:m], thread, p)
         assert part.steps == full.steps[:m]
@@ -465,3 +465,11 @@ def test_geometry_cache_keeps_a_few_calibrations_and_frees_the_others(params):
     gc.collect()
     alive = sum(r() is not None for r in refs)
     assert refs[-1]() is not None and alive <= rig_geometry._GEOMETRY_CACHE.size < len(refs)
+
+
+def test_match_steps_are_typed_and_print_their_short_form():
+    step = ipdic.MatchStep(ipdic.StepKind.ALG3, failed=True, snapped=True)
+    assert str(step) == "alg3-failed+epipolar" and step.on_crossing
+    assert str(ipdic.MatchStep(ipdic.StepKind.ALG4, dropped=True)) == "alg4+dropped"
+    assert str(ipdic.MatchStep(ipdic.StepKind.EPIPOLAR, depth=True)) == "epipolar+depth"
+    assert not ipdic.MatchStep(ipdic.StepKind.ALG4).on_crossing

@@ -107,7 +107,7 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     else:
         match = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left)
         kr = match.keypoints
-        result.depth_filled = np.array(["+depth" in step for step in match.steps], bool)
+        result.depth_filled = np.array([step.depth for step in match.steps], bool)
         result.depth_interpolated = float(np.mean(result.depth_filled))
         extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
                                      geometry, start_right=kr[-1]).keypoints[1:]

@@ -92,7 +92,8 @@ the second key point set of a self-crossing thread.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from enum import Enum
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -115,13 +116,43 @@ from .far_end import _thread_arc, far_end_pair
 # III-C: iterative key point matching
 
 
+class StepKind(Enum):
+    """The update that placed a right key point."""
+
+    START = "start"        # the right tip
+    EPIPOLAR = "epipolar"  # the centreline crossing of its epipolar line nearest the prediction
+    ALG3 = "alg3"          # Update 2 off the contour: Algorithm 3 (out-of-edge refinement)
+    ALG4 = "alg4"          # Update 2 on the contour: Algorithm 4 (on-edge refinement)
+
+
+@dataclass(frozen=True)
+class MatchStep:
+    """How one right key point was found; ``str`` gives its short form (``"alg3-failed+epipolar"``)."""
+
+    kind: StepKind
+    failed: bool = False   # Algorithm 3/4 found nothing: the prediction stands
+    snapped: bool = False  # then slid onto the nearest centreline crossing (epipolar variant)
+    dropped: bool = False  # off its epipolar line: not matched
+    depth: bool = False    # its depth interpolated from its neighbours instead
+
+    @property
+    def on_crossing(self) -> bool:
+        """Placed on a centreline crossing of its epipolar line."""
+        return self.kind is StepKind.EPIPOLAR or self.snapped
+
+    def __str__(self) -> str:
+        flags = (("-failed", self.failed), ("+epipolar", self.snapped), ("+dropped", self.dropped),
+                 ("+depth", self.depth))
+        return self.kind.value + "".join(text for text, on in flags if on)
+
+
 @dataclass
 class KeypointMatch:
     """Right key points (original pixels, NaN where dropped) and how each one was found."""
 
     keypoints: np.ndarray      # (G, 2)
     predicted: np.ndarray      # (G, 2) affine predictions (Eq. 12), tip: the right tip
-    steps: list                # per key point: "start", "epipolar", "alg3", "alg4", "+epipolar", "+depth"...
+    steps: list                # per key point, a MatchStep
 
 
 def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, params,
@@ -159,7 +190,7 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     pred_u_all = np.full((g, 2), np.nan)
     start = thread.tip if start_right is None else np.asarray(start_right, dtype=float).reshape(2)
     out_u[0] = pred_u_all[0] = calib.right.undistort(start.reshape(1, 2))[0]
-    steps = ["start"]
+    steps = [MatchStep(StepKind.START)]
     snapped = np.zeros(g, bool)
     tangents = np.zeros((g, 2))
     n_tri = int(min(ip.triangle_k, len(geometry.vp)))
@@ -245,7 +276,7 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
             lazy[which] = Rings([main] + rings_u[1:])
         return lazy[which]
 
-    def update2(k: int, pred: np.ndarray, last_r: np.ndarray) -> tuple[np.ndarray, str]:
+    def update2(k: int, pred: np.ndarray, last_r: np.ndarray) -> tuple[np.ndarray, MatchStep]:
         """Update 2 for step ``k``: Algorithm 3 off the contour, Algorithm 4 on it (the prediction
         when both fail); in the epipolar variant slid onto the nearest crossing where there is one."""
         tip = update2_rings("tip")
@@ -260,7 +291,7 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
                 lazy["tree"] = cKDTree(tip[0])
             dist, near = lazy["tree"].query(pred)
         if dist > ip.update_distance_px:
-            step = "alg3"
+            kind = StepKind.ALG3
             a = tip.arc[int(near)]
             use = update2_rings("far") if min(a, tip.arc[-1] - a) < near_tip_arc else tip
             try:
@@ -268,16 +299,17 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
             except NotFoundError:
                 point = None
         else:
-            step = "alg4"
+            kind = StepKind.ALG4
             res = on_edge_refinement(tip, int(near), last_r, width, params)
             point = None if res is None else res[0]
-        if point is None:
-            point, step = pred, step + "-failed"
+        failed, snapped = point is None, False
+        if failed:
+            point = pred
         if epi:
             c, ok = nearest_crossings(k, point[None])
             if ok[0]:
-                point, step = c[0], step + "+epipolar"
-        return point, step
+                point, snapped = c[0], True
+        return point, MatchStep(kind, failed=failed, snapped=snapped)
 
     # The iteration W_k -> W_{k+1} (Update 1, Eq. 12, Update 2). In the epipolar variant most steps
     # end on a centreline crossing, a discrete choice: all remaining steps are evaluated at once
@@ -315,7 +347,7 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
                 fin = ks[:n_final]
                 out_u[fin], pred_u_all[fin], snapped[fin] = point[:n_final], pred[:n_final], True
                 tangents[fin] = point[:n_final] - np.vstack([last_r, point[:n_final - 1]])
-                steps.extend(["epipolar"] * n_final)
+                steps.extend([MatchStep(StepKind.EPIPOLAR)] * n_final)
                 anchor[fin] = point[:n_final]
                 last_r = point[n_final - 1]
                 k += n_final
@@ -326,15 +358,15 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
                 continue
             # step k had its right anchor, but no crossing near the prediction (or one off its line)
             pred_k = pred[n_final]
-            point, step = (point[n_final], "epipolar") if ok[n_final] else update2(k, pred_k, last_r)
+            point, step = (point[n_final], MatchStep(StepKind.EPIPOLAR)) if ok[n_final] else update2(k, pred_k, last_r)
         else:
             pred_k = predict(np.array([k]), anchor[k - 1][None])[0]
             point, step = update2(k, pred_k, last_r)
         pred_u_all[k] = pred_k
         if epi:
-            snapped[k] = step.endswith("epipolar")
+            snapped[k] = step.on_crossing
             if abs(point @ lines[k][:2] + lines[k][2]) > ip.max_epipolar_px:
-                steps.append(step + "+dropped")
+                steps.append(replace(step, dropped=True))
                 anchor[k] = pred_k  # go on from the epipolar prediction
                 k += 1
                 continue
@@ -367,7 +399,7 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
                 far = (t[-1], ends[1][0], ends[1][1])
             out_u[fill] = _interpolated_right(calib, kl_u, out_u, good, fill, arc, far, k_inv)
             for k in fill:
-                steps[k] = steps[k].replace("+dropped", "") + "+depth"
+                steps[k] = replace(steps[k], dropped=False, depth=True)
     ok = np.all(np.isfinite(out_u), axis=1)
     out = np.full((g, 2), np.nan)
     out[ok] = distort(calib.right, out_u[ok])
