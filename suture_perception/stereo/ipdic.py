@@ -93,57 +93,22 @@ the second key point set of a self-crossing thread.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from enum import Enum
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..geometry.camera import distort
-from ..geometry.outline import ThreadOutline
 from ..geometry.calibration import StereoCalibration
-from ..errors import NotFoundError
-from ..geometry.rings import Rings
-from ..left.grasp import on_edge_refinement, out_of_edge_refinement
 from .right_tip import RightThread
 from .rig_geometry import StereoGeometry, stereo_geometry
-from .affine import _affine_points, _foot_on_line, _triangle_terms
-from .depth_fill import (_centreline_on_lines, _depths_of_pairs, _interpolated_right, _ray_scales, _undistort_rings,
-                         crossing_angles)
+from .depth_fill import _centreline_on_lines, _interpolated_right
 from .far_end import _thread_arc, far_end_pair
+from .ipdic_steps import MatchContext, MatchStep, StepKind, match_context, nearest_crossings, predict, update2
+
+__all__ = ["KeypointMatch", "MatchStep", "StepKind", "match_ipdic"]
 
 
 # ---------------------------------------------------------------------------------------
 # III-C: iterative key point matching
-
-
-class StepKind(Enum):
-    """The update that placed a right key point."""
-
-    START = "start"        # the right tip
-    EPIPOLAR = "epipolar"  # the centreline crossing of its epipolar line nearest the prediction
-    ALG3 = "alg3"          # Update 2 off the contour: Algorithm 3 (out-of-edge refinement)
-    ALG4 = "alg4"          # Update 2 on the contour: Algorithm 4 (on-edge refinement)
-
-
-@dataclass(frozen=True)
-class MatchStep:
-    """How one right key point was found; ``str`` gives its short form (``"alg3-failed+epipolar"``)."""
-
-    kind: StepKind
-    failed: bool = False   # Algorithm 3/4 found nothing: the prediction stands
-    snapped: bool = False  # then slid onto the nearest centreline crossing (epipolar variant)
-    dropped: bool = False  # off its epipolar line: not matched
-    depth: bool = False    # its depth interpolated from its neighbours instead
-
-    @property
-    def on_crossing(self) -> bool:
-        """Placed on a centreline crossing of its epipolar line."""
-        return self.kind is StepKind.EPIPOLAR or self.snapped
-
-    def __str__(self) -> str:
-        flags = (("-failed", self.failed), ("+epipolar", self.snapped), ("+dropped", self.dropped),
-                 ("+depth", self.depth))
-        return self.kind.value + "".join(text for text, on in flags if on)
 
 
 @dataclass
@@ -153,6 +118,149 @@ class KeypointMatch:
     keypoints: np.ndarray      # (G, 2)
     predicted: np.ndarray      # (G, 2) affine predictions (Eq. 12), tip: the right tip
     steps: list                # per key point, a MatchStep
+
+
+@dataclass
+class _MatchState:
+    """The matching loop's state (undistorted right pixels)."""
+
+    out_u: np.ndarray       # (G, 2) right key points, NaN until matched
+    pred_u: np.ndarray      # (G, 2) their predictions
+    steps: list             # MatchStep per final key point
+    snapped: np.ndarray     # (G,) on a centreline crossing of its epipolar line
+    tangents: np.ndarray    # (G, 2) right key point minus the previous one
+    anchor: np.ndarray      # (G, 2) the right point each step goes on from (matched or predicted)
+    crossing: np.ndarray    # (G,) anchor[k] (k not final yet) is a crossing from the last pass
+    last_r: np.ndarray      # the right key point of the last step placed (at first the start)
+    pred_of: np.ndarray     # (G, 2) a step's prediction depends only on its anchor's right point:
+    pred_from: np.ndarray   # kept from pass to pass with the anchor it came from
+
+
+def _start_state(ctx: MatchContext, start: np.ndarray) -> _MatchState:
+    g = len(ctx.kl)
+    out_u = np.full((g, 2), np.nan)
+    pred_u_all = np.full((g, 2), np.nan)
+    out_u[0] = pred_u_all[0] = ctx.calib.right.undistort(start.reshape(1, 2))[0]
+    anchor = np.full((g, 2), np.nan)
+    anchor[0] = last_r = out_u[0]
+    st = _MatchState(out_u, pred_u_all, [MatchStep(StepKind.START)], np.zeros(g, bool), np.zeros((g, 2)), anchor,
+                     np.zeros(g, bool), last_r, np.full((g, 2), np.nan), np.full((g, 2), np.nan))
+    if ctx.epi:  # first guesses: the crossings nearest to the tip's disparity
+        first, st.crossing[:] = nearest_crossings(ctx, 0, ctx.kl_u + (out_u[0] - ctx.kl_u[0]))
+        anchor[1:][st.crossing[1:]] = first[1:][st.crossing[1:]]
+    return st
+
+
+def _epipolar_pass(ctx: MatchContext, st: _MatchState, k: int) -> tuple[int, tuple | None]:
+    """One batched pass from step ``k``: the leading steps whose anchors were right are final; returns
+    the next step and, when that step needs to be placed on its own, (its prediction, point, MatchStep)."""
+    g, kl_u, lines, anchor, crossing = len(ctx.kl), ctx.kl_u, ctx.lines, st.anchor, st.crossing
+    # all remaining steps, or only step k when the last pass found no crossing for it either
+    ks = np.arange(k, g if crossing[k] else k + 1)
+    if len(ks) > 1:  # guesses: the last pass's crossings, else the disparity of the closest one before
+        src = np.maximum.accumulate(np.where(crossing[k - 1:], np.arange(k - 1, g), k - 1))
+        anchor[k:] = np.where(crossing[k:, None], anchor[k:], anchor[src[1:]] + kl_u[k:] - kl_u[src[1:]])
+    used = anchor[ks - 1]
+    fresh = ~np.all(used == st.pred_from[ks], axis=1)
+    if fresh.any():
+        st.pred_of[ks[fresh]], st.pred_from[ks[fresh]] = predict(ctx, ks[fresh], used[fresh]), used[fresh]
+    pred = st.pred_of[ks]
+    point, ok = nearest_crossings(ctx, k, pred)
+    on_line = np.abs(np.einsum("ij,ij->i", point, lines[ks, :2]) + lines[ks, 2])  # NaN: no crossing
+    right_input = np.concatenate([[True], np.all(point[:-1] == used[1:], axis=1)])
+    chain = ok & (on_line <= ctx.params.ipdic.max_epipolar_px) & right_input
+    n_final = len(chain) if chain.all() else int(np.argmin(chain))
+    if n_final:
+        fin = ks[:n_final]
+        st.out_u[fin], st.pred_u[fin], st.snapped[fin] = point[:n_final], pred[:n_final], True
+        st.tangents[fin] = point[:n_final] - np.vstack([st.last_r, point[:n_final - 1]])
+        st.steps.extend([MatchStep(StepKind.EPIPOLAR)] * n_final)
+        anchor[fin] = point[:n_final]
+        st.last_r = point[n_final - 1]
+        k += n_final
+    rest = ks[n_final:]  # the later steps' crossings: the next pass's guesses
+    crossing[rest] = ok[n_final:]
+    anchor[rest[ok[n_final:]]] = point[n_final:][ok[n_final:]]
+    if n_final == len(ks) or not right_input[n_final]:
+        return k, None
+    # step k had its right anchor, but no crossing near the prediction (or one off its line)
+    pred_k = pred[n_final]
+    point, step = (point[n_final], MatchStep(StepKind.EPIPOLAR)) if ok[n_final] else update2(ctx, k, pred_k, st.last_r)
+    return k, (pred_k, point, step)
+
+
+def _place(ctx: MatchContext, st: _MatchState, k: int, pred_k: np.ndarray, point: np.ndarray,
+           step: MatchStep) -> None:
+    """Step ``k`` on its own: its right key point, or (epipolar variant, off its line) dropped."""
+    st.pred_u[k] = pred_k
+    if ctx.epi:
+        st.snapped[k] = step.on_crossing
+        if abs(point @ ctx.lines[k][:2] + ctx.lines[k][2]) > ctx.params.ipdic.max_epipolar_px:
+            st.steps.append(replace(step, dropped=True))
+            st.anchor[k] = pred_k  # go on from the epipolar prediction
+            return
+    st.out_u[k] = point
+    st.tangents[k] = point - st.last_r
+    st.steps.append(step)
+    st.last_r = st.anchor[k] = point
+
+
+def _iterate(ctx: MatchContext, st: _MatchState) -> None:
+    """The iteration W_k -> W_{k+1} (Update 1, Eq. 12, Update 2). In the epipolar variant most steps
+    end on a centreline crossing, a discrete choice: all remaining steps are evaluated at once
+    from guessed anchors (the previous pass's crossings, at first those nearest to the tip's
+    disparity, else the disparity of the closest guess before); the leading
+    steps whose anchors were right are final, exactly as if run one by one. A step that needs
+    more (Update 2, or a drop) runs on its own; ``variant = "paper"`` runs every step on its own."""
+    k = 1
+    while k < len(ctx.kl):
+        if ctx.epi:
+            k, single = _epipolar_pass(ctx, st, k)
+            if single is None:
+                continue
+            pred_k, point, step = single
+        else:
+            pred_k = predict(ctx, np.array([k]), st.anchor[k - 1][None])[0]
+            point, step = update2(ctx, k, pred_k, st.last_r)
+        _place(ctx, st, k, pred_k, point, step)
+        k += 1
+
+
+def _subpixel(ctx: MatchContext, st: _MatchState) -> np.ndarray:
+    """The local centreline on each snapped key point's epipolar line (original right pixels); the
+    undistorted ones replace ``st.out_u`` (the depths interpolated after start from these)."""
+    out_u, snapped = st.out_u, st.snapped
+    valid = np.flatnonzero(np.all(np.isfinite(out_u), axis=1))
+    k = np.flatnonzero(snapped)
+    pos = np.searchsorted(valid, k)
+    prev = valid[np.clip(pos - 1, 0, len(valid) - 1)]
+    nxt = valid[np.clip(pos + 1, 0, len(valid) - 1)]
+    tang = out_u[nxt] - out_u[prev]  # central difference over the matched neighbours
+    tang = np.where(np.linalg.norm(tang, axis=1, keepdims=True) > 1e-9, tang, st.tangents[snapped])
+    refined = _centreline_on_lines(ctx.calib, out_u[snapped], ctx.lines[snapped], ctx.thread, tang)
+    out_u[snapped] = ctx.calib.right.undistort(refined)
+    return refined
+
+
+def _fill_depths(ctx: MatchContext, st: _MatchState, left) -> None:
+    """``interpolate_depth``: key points not on a crossing get their depth from the crossing-matched
+    ones (and the thread's far end, given ``left``), their right point re-projected from it."""
+    good = st.snapped.copy()
+    good[0] = True  # the tip: an end point, matched in both directions
+    if not (~good).any():
+        return
+    kl, kl_u = ctx.kl, ctx.kl_u
+    fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
+    far = None
+    ends = far_end_pair(ctx.calib, left, ctx.thread, ctx.params) if left is not None else None
+    if ends is not None:
+        t = _thread_arc(np.asarray(left.contour, dtype=float), ends[0][0], kl)
+        arc = t[:-1]
+        far = (t[-1], ends[1][0], ends[1][1])
+    st.out_u[fill] = _interpolated_right(ctx.calib, kl_u, st.out_u, good, fill, arc, far, ctx.k_inv)
+    for k in fill:
+        st.steps[k] = replace(st.steps[k], dropped=False, depth=True)
 
 
 def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, params,
@@ -170,241 +278,18 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     use the thread's far end as a second anchor beyond the grasp (``far_end_pair``).
     """
     ip = params.ipdic
-    geometry = geometry or stereo_geometry(calib, ip)
-    epi = ip.variant == "epipolar"
-    kl = np.asarray(keypoints_left, dtype=float)
-    g = len(kl)
-    kl_u = calib.left.undistort(kl)
-    lines = calib.epipolar_lines_undistorted(kl_u)
-    # per-thread data, shared by the calls for both key point sets of a self-crossing thread
-    lazy = thread.cache.setdefault(id(calib), {})
-    if "rings" not in lazy:
-        lazy["rings"] = _undistort_rings(calib.right, [thread.contour] + list(thread.holes))
-        lazy["outline"] = ThreadOutline(lazy["rings"])
-    rings_u = lazy["rings"]
-    near_tip_arc = 3.0 * params.keypoints.eta_2
-    width = float(thread.width)
-    snap = ip.snap_radius_widths * width
-    max_chord = ip.max_chord_widths * width
-    out_u = np.full((g, 2), np.nan)
-    pred_u_all = np.full((g, 2), np.nan)
+    ctx = match_context(calib, keypoints_left, thread, params, geometry or stereo_geometry(calib, ip))
     start = thread.tip if start_right is None else np.asarray(start_right, dtype=float).reshape(2)
-    out_u[0] = pred_u_all[0] = calib.right.undistort(start.reshape(1, 2))[0]
-    steps = [MatchStep(StepKind.START)]
-    snapped = np.zeros(g, bool)
-    tangents = np.zeros((g, 2))
-    n_tri = int(min(ip.triangle_k, len(geometry.vp)))
-    anchor_plane = ip.triangle_plane == "anchor"
-    k_inv = (np.linalg.inv(calib.left.K), np.linalg.inv(calib.right.K))
-    if anchor_plane and g > 1:
-        # the anchor of step k is always left key point k - 1 (matched or dropped): its virtual
-        # point neighbours in the left image and their left-image triangle terms, in one batch
-        idx_all = np.asarray(geometry.vp.tree.query(kl[:-1], k=n_tri)[1]).reshape(g - 1, n_tri)
-        vl_all = geometry.vp_left_u[idx_all]
-        left_terms = _triangle_terms(kl_u[:-1], vl_all, ip.min_triangle_shape)
-        # right pixels of the neighbours at depth z: (z * proj + q)[:2] / (z * proj + q)[2]
-        proj_all = (geometry.rays[idx_all] @ calib.R.T) @ calib.right.K.T
-        q_right = calib.right.K @ calib.T
-        # the anchors' left rays, for their depths (``_depths_of_pairs``) in every pass
-        rays_anchor = kl_u[:-1] @ k_inv[0][:, :2].T + k_inv[0][:, 2]
-        rot_anchor = rays_anchor @ calib.R.T
-
-        def anchor_depths(a: np.ndarray, xr: np.ndarray) -> np.ndarray:
-            """``_depths_of_pairs(calib, kl_u[a], xr)[:, 2]`` with the anchors' rays precomputed."""
-            return rays_anchor[a, 2] * _ray_scales(calib, rot_anchor[a], xr, k_inv[1])
-
-    def predict(ks: np.ndarray, anchor_r: np.ndarray) -> np.ndarray:
-        """Update 1 and Eq. 12 for the steps ``ks`` from the right points ``anchor_r`` (n, 2) of
-        their anchors (left key points ``ks - 1``), batched: the right key point predictions (on
-        the epipolar line in the epipolar variant)."""
-        a = ks - 1
-        anchor_l = kl_u[a]
-        if anchor_plane:  # nearest in the left image, slid along their rays to the anchor depth
-            x = proj_all[a] * anchor_depths(a, anchor_r)[:, None, None] + q_right
-            vl, vr = vl_all[a], x[..., :2] / x[..., 2:]
-            cl, okl = left_terms[0][a], left_terms[1][a]
-        else:  # the virtual points nearest to the current key point in 3D, as they are
-            near = geometry.vp.tree_3d.query(_depths_of_pairs(calib, anchor_l, anchor_r, k_inv), k=n_tri)[1]
-            near = np.asarray(near).reshape(len(ks), n_tri)
-            vl, vr = geometry.vp_left_u[near], geometry.vp_right_u[near]
-            cl, okl = _triangle_terms(anchor_l, vl, ip.min_triangle_shape)
-        cr, okr = _triangle_terms(anchor_r, vr, ip.min_triangle_shape)
-        alpha = cl * cr
-        scored = np.where(okl & okr & (alpha > 0), alpha, -np.inf).reshape(len(ks), -1)
-        best = np.argmax(scored, axis=1)  # Eq. 13; alpha is symmetric, the first maximum has i < j
-        i, j = np.divmod(best, n_tri)
-        rows = np.arange(len(ks))
-        # Eq. 12: the affine of the virtual plane (its triangles passed the collinearity test)
-        with np.errstate(divide="ignore", invalid="ignore"):  # rows without a triangle: replaced below
-            pred = _affine_points((anchor_l, vl[rows, i], vl[rows, j]), (anchor_r, vr[rows, i], vr[rows, j]), kl_u[ks])
-        none = ~np.isfinite(scored[rows, best])  # no admissible triangle (degenerate V^C): keep the disparity
-        if none.any():
-            pred[none] = kl_u[ks[none]] + (anchor_r[none] - anchor_l[none])
-        return _foot_on_line(pred, lines[ks]) if epi else pred
-
-    if epi:  # the centreline crossings of every key point's epipolar line, computed in one batch
-        chords = lazy["outline"].chords_of_lines(lines, max_chord, calib.epipole_right)
-        shallow = crossing_angles(calib, kl_u) < np.radians(ip.min_crossing_angle)
-        chords = [np.zeros((0, 2)) if flat else c for c, flat in zip(chords, shallow)]
-        chord_pts = np.vstack(chords)
-        chord_bounds = np.cumsum([0] + [len(c) for c in chords])
-        chord_line = np.repeat(np.arange(g), np.diff(chord_bounds))
-
-    def nearest_crossings(k0: int, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """For steps ``k0 .. k0 + n - 1`` (``pred`` (n, 2) their predictions): the centreline crossing
-        of each epipolar line nearest to its prediction (NaN if none) and whether it lies within the
-        snap radius."""
-        sel = slice(chord_bounds[k0], chord_bounds[k0 + len(pred)])
-        if sel.start == sel.stop:  # no crossings on these lines (e.g. along the thread)
-            return np.full_like(pred, np.nan), np.zeros(len(pred), bool)
-        c, own = chord_pts[sel], chord_line[sel] - k0
-        dist = np.hypot(c[:, 0] - pred[own, 0], c[:, 1] - pred[own, 1])
-        order = np.lexsort((dist, own))  # per line by distance; stable: ties keep the first
-        first = order[np.concatenate([[True], own[order][1:] != own[order][:-1]])] if len(order) else order
-        point = np.full_like(pred, np.nan)
-        ok = np.zeros(len(pred), bool)
-        point[own[first]] = c[first]
-        ok[own[first]] = dist[first] <= snap
-        return point, ok
-
-    def update2_rings(which: str) -> Rings:
-        """``keypoints.Rings`` for Algorithms 3/4, built on first use. Algorithm 3 ignores outline
-        points near the outline's start (the tip, for the grasp click); near the tip the same
-        outline started at its far side ("far") is used instead."""
-        if which not in lazy:
-            main = rings_u[0] if which == "tip" else np.roll(rings_u[0], -(len(rings_u[0]) // 2), axis=0)
-            lazy[which] = Rings([main] + rings_u[1:])
-        return lazy[which]
-
-    def update2(k: int, pred: np.ndarray, last_r: np.ndarray) -> tuple[np.ndarray, MatchStep]:
-        """Update 2 for step ``k``: Algorithm 3 off the contour, Algorithm 4 on it (the prediction
-        when both fail); in the epipolar variant slid onto the nearest crossing where there is one."""
-        tip = update2_rings("tip")
-        n = len(tip[0])
-        # nearest main outline point: a tree when every step runs Update 2
-        if epi:  # a few queries per thread: cheaper without one (contiguous coordinate columns)
-            d2 = (tip.x[:n] - pred[0]) ** 2 + (tip.y[:n] - pred[1]) ** 2
-            near = int(np.argmin(d2))
-            dist = float(np.sqrt(d2[near]))
-        else:
-            if "tree" not in lazy:
-                lazy["tree"] = cKDTree(tip[0])
-            dist, near = lazy["tree"].query(pred)
-        if dist > ip.update_distance_px:
-            kind = StepKind.ALG3
-            a = tip.arc[int(near)]
-            use = update2_rings("far") if min(a, tip.arc[-1] - a) < near_tip_arc else tip
-            try:
-                point = out_of_edge_refinement(pred, use, width, params).point
-            except NotFoundError:
-                point = None
-        else:
-            kind = StepKind.ALG4
-            res = on_edge_refinement(tip, int(near), last_r, width, params)
-            point = None if res is None else res[0]
-        failed, snapped = point is None, False
-        if failed:
-            point = pred
-        if epi:
-            c, ok = nearest_crossings(k, point[None])
-            if ok[0]:
-                point, snapped = c[0], True
-        return point, MatchStep(kind, failed=failed, snapped=snapped)
-
-    # The iteration W_k -> W_{k+1} (Update 1, Eq. 12, Update 2). In the epipolar variant most steps
-    # end on a centreline crossing, a discrete choice: all remaining steps are evaluated at once
-    # from guessed anchors (the previous pass's crossings, at first those nearest to the tip's
-    # disparity, else the disparity of the closest guess before); the leading
-    # steps whose anchors were right are final, exactly as if run one by one. A step that needs
-    # more (Update 2, or a drop) runs on its own; ``variant = "paper"`` runs every step on its own.
-    anchor = np.full((g, 2), np.nan)  # the right point each step goes on from (matched or predicted)
-    anchor[0] = last_r = out_u[0]
-    crossing = np.zeros(g, bool)  # anchor[k] (k not final yet) is a crossing from the last pass
-    if epi:  # first guesses: the crossings nearest to the tip's disparity
-        first, crossing[:] = nearest_crossings(0, kl_u + (out_u[0] - kl_u[0]))
-        anchor[1:][crossing[1:]] = first[1:][crossing[1:]]
-        # a step's prediction depends only on its anchor's right point: kept from pass to pass
-        pred_of, pred_from = np.full((g, 2), np.nan), np.full((g, 2), np.nan)
-    k = 1
-    while k < g:
-        if epi:
-            # all remaining steps, or only step k when the last pass found no crossing for it either
-            ks = np.arange(k, g if crossing[k] else k + 1)
-            if len(ks) > 1:  # guesses: the last pass's crossings, else the disparity of the closest one before
-                src = np.maximum.accumulate(np.where(crossing[k - 1:], np.arange(k - 1, g), k - 1))
-                anchor[k:] = np.where(crossing[k:, None], anchor[k:], anchor[src[1:]] + kl_u[k:] - kl_u[src[1:]])
-            used = anchor[ks - 1]
-            fresh = ~np.all(used == pred_from[ks], axis=1)
-            if fresh.any():
-                pred_of[ks[fresh]], pred_from[ks[fresh]] = predict(ks[fresh], used[fresh]), used[fresh]
-            pred = pred_of[ks]
-            point, ok = nearest_crossings(k, pred)
-            on_line = np.abs(np.einsum("ij,ij->i", point, lines[ks, :2]) + lines[ks, 2])  # NaN: no crossing
-            right_input = np.concatenate([[True], np.all(point[:-1] == used[1:], axis=1)])
-            chain = ok & (on_line <= ip.max_epipolar_px) & right_input
-            n_final = len(chain) if chain.all() else int(np.argmin(chain))
-            if n_final:
-                fin = ks[:n_final]
-                out_u[fin], pred_u_all[fin], snapped[fin] = point[:n_final], pred[:n_final], True
-                tangents[fin] = point[:n_final] - np.vstack([last_r, point[:n_final - 1]])
-                steps.extend([MatchStep(StepKind.EPIPOLAR)] * n_final)
-                anchor[fin] = point[:n_final]
-                last_r = point[n_final - 1]
-                k += n_final
-            rest = ks[n_final:]  # the later steps' crossings: the next pass's guesses
-            crossing[rest] = ok[n_final:]
-            anchor[rest[ok[n_final:]]] = point[n_final:][ok[n_final:]]
-            if n_final == len(ks) or not right_input[n_final]:
-                continue
-            # step k had its right anchor, but no crossing near the prediction (or one off its line)
-            pred_k = pred[n_final]
-            point, step = (point[n_final], MatchStep(StepKind.EPIPOLAR)) if ok[n_final] else update2(k, pred_k, last_r)
-        else:
-            pred_k = predict(np.array([k]), anchor[k - 1][None])[0]
-            point, step = update2(k, pred_k, last_r)
-        pred_u_all[k] = pred_k
-        if epi:
-            snapped[k] = step.on_crossing
-            if abs(point @ lines[k][:2] + lines[k][2]) > ip.max_epipolar_px:
-                steps.append(replace(step, dropped=True))
-                anchor[k] = pred_k  # go on from the epipolar prediction
-                k += 1
-                continue
-        out_u[k] = point
-        tangents[k] = point - last_r
-        steps.append(step)
-        last_r = anchor[k] = point
-        k += 1
-    if snapped.any():  # subpixel: the local centreline on each snapped key point's epipolar line
-        valid = np.flatnonzero(np.all(np.isfinite(out_u), axis=1))
-        k = np.flatnonzero(snapped)
-        pos = np.searchsorted(valid, k)
-        prev = valid[np.clip(pos - 1, 0, len(valid) - 1)]
-        nxt = valid[np.clip(pos + 1, 0, len(valid) - 1)]
-        tang = out_u[nxt] - out_u[prev]  # central difference over the matched neighbours
-        tang = np.where(np.linalg.norm(tang, axis=1, keepdims=True) > 1e-9, tang, tangents[snapped])
-        refined = _centreline_on_lines(calib, out_u[snapped], lines[snapped], thread, tang)
-        out_u[snapped] = calib.right.undistort(refined)  # the depths interpolated below start from these
-    if epi and ip.interpolate_depth:
-        good = snapped.copy()
-        good[0] = True  # the tip: an end point, matched in both directions
-        if (~good).any():
-            fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))
-            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
-            far = None
-            ends = far_end_pair(calib, left, thread, params) if left is not None else None
-            if ends is not None:
-                t = _thread_arc(np.asarray(left.contour, dtype=float), ends[0][0], kl)
-                arc = t[:-1]
-                far = (t[-1], ends[1][0], ends[1][1])
-            out_u[fill] = _interpolated_right(calib, kl_u, out_u, good, fill, arc, far, k_inv)
-            for k in fill:
-                steps[k] = replace(steps[k], dropped=False, depth=True)
-    ok = np.all(np.isfinite(out_u), axis=1)
-    out = np.full((g, 2), np.nan)
-    out[ok] = distort(calib.right, out_u[ok])
+    st = _start_state(ctx, start)
+    _iterate(ctx, st)
+    snapped = st.snapped
+    refined = _subpixel(ctx, st) if snapped.any() else None
+    if ctx.epi and ip.interpolate_depth:
+        _fill_depths(ctx, st, left)
+    ok = np.all(np.isfinite(st.out_u), axis=1)
+    out = np.full((len(ctx.kl), 2), np.nan)
+    out[ok] = distort(calib.right, st.out_u[ok])
     if snapped.any():
         out[snapped] = refined
     out[0] = start
-    pred_all = distort(calib.right, pred_u_all)
-    return KeypointMatch(out, pred_all, steps)
+    return KeypointMatch(out, distort(calib.right, st.pred_u), st.steps)
