@@ -17,8 +17,8 @@
 The publisher is a child process (``test/helpers/image_pub.py``) started with
 ``ros_env.local_dds_env()``; the subscriber lives in this test process
 (``test/helpers/dds_measure.py``, which also prints the latency table). Checked, with
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: >= 95 % of 50 bgr8 1536x1024 images at 10 Hz
-arrive intact; the publisher maps the 64 MiB SHM segment of ``config/fastdds_shm.xml`` and
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: all 50 bgr8 1536x1024 images (at most 10 Hz, each acknowledged
+before the next) arrive intact; the publisher maps the 64 MiB SHM segment of ``config/fastdds_shm.xml`` and
 the image bytes are found in it (user data went over SHM, not UDP); every UDP socket it
 listens on is bound to loopback. The rmw_fastrtps_cpp 9.3.3 limit (two send-only sockets
 off loopback, see ``ros_env``) is pinned by a strict xfail test.
@@ -133,7 +133,10 @@ def reliable_run():
         scans.append(_inspect(pid, seen))
 
     lo_before = _loopback_tx_bytes()
-    res = measure("reliable", count=COUNT, rate=RATE, width=WIDTH, height=HEIGHT, depth=5, on_running=inspect)
+    # flow-controlled (each image acknowledged before the next, a reader history for all of them):
+    # a reader starved of CPU by a loaded machine delays the images but cannot lose one
+    res = measure("reliable", count=COUNT, rate=RATE, width=WIDTH, height=HEIGHT, depth=5, on_running=inspect,
+                  reader_depth=COUNT, ack_each=True)
     seen["lo_tx_bytes"] = _loopback_tx_bytes() - lo_before
     for scan in scans:
         scan()
@@ -141,12 +144,13 @@ def reliable_run():
 
 
 def test_full_size_images_between_processes(reliable_run):
-    """Reliable depth 5 (the QoS chosen: it stays at 100 % on a loaded machine), over SHM."""
+    """Reliable, writer depth 5, each image acknowledged before the next, over SHM: every image arrives
+    intact (at most 10 Hz: a loaded machine only slows it down)."""
     res, seen = reliable_run
     assert res.returncode == 0, f"publisher failed: {res.stderr[-500:]}"
     assert res.sent == COUNT
     assert not res.corrupted, f"corrupted images: {res.corrupted}"
-    assert res.received >= 0.95 * COUNT, f"only {res.received}/{COUNT} images arrived"
+    assert res.received == COUNT, f"only {res.received}/{COUNT} images arrived"
     segments = seen.get("segments", {})
     big = {name for name, size in segments.items() if size >= SEGMENT_BYTES}
     assert big, f"no 64 MiB SHM segment mapped by the publisher ({segments})"

@@ -55,8 +55,12 @@ class Result:
 
 
 def measure(qos: str = "reliable", count: int = 50, rate: float = 10.0, width: int = 1536, height: int = 1024,
-            depth: int = 5, on_running: Callable[[int], None] | None = None) -> Result:
+            depth: int = 5, on_running: Callable[[int], None] | None = None, reader_depth: int | None = None,
+            ack_each: bool = False) -> Result:
     """Publish ``count`` bgr8 images from a child process, receive them here.
+
+    ``depth`` is the writer's (and by default the reader's) KEEP_LAST history; ``reader_depth``
+    sets the reader's own; ``ack_each`` makes the writer wait for each image's acknowledgement.
 
     ``on_running(pid)`` is called once, when the first image has arrived (the child's
     participant is up and matched), e.g. to inspect the child's sockets and mappings.
@@ -81,13 +85,15 @@ def measure(qos: str = "reliable", count: int = 50, rate: float = 10.0, width: i
         received[int(msg.header.frame_id)] = latency / 1e6
 
     sub_qos = (qos_profile_sensor_data if qos == "sensor" else
-               QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
+               QoSProfile(depth=reader_depth or depth, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_LAST))
     sub = node.create_subscription(Image, "dds_test/image", on_image, sub_qos)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     pub = subprocess.Popen(
         [sys.executable, str(HERE / "image_pub.py"), "--count", str(count), "--rate", str(rate),
-         "--width", str(width), "--height", str(height), "--qos", qos, "--depth", str(depth)],
+         "--width", str(width), "--height", str(height), "--qos", qos, "--depth", str(depth)]
+        + (["--ack-each"] if ack_each else []),
         env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         # the child publishes once its writer matched this reader and this reader matched it

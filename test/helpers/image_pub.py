@@ -18,7 +18,9 @@ header.stamp carries the wall-clock publish time (CLOCK_REALTIME, shared by proc
 on one host) so the subscriber can compute the one-way latency; header.frame_id carries
 the sequence number. Publishing starts once the writer has matched a reader and the parent
 has written a line to stdin (it does when its reader has matched this writer: both sides
-know each other, so even the first image cannot be dropped for want of discovery). Prints
+know each other, so even the first image cannot be dropped for want of discovery). With
+``--ack-each`` every image is acknowledged before the next goes out, so a reader that falls
+behind on a loaded machine slows the writer down instead of losing images from its history. Prints
 one JSON line with what was sent and whether every reliable reader acknowledged it.
 """
 from __future__ import annotations
@@ -42,6 +44,8 @@ def main() -> int:
     ap.add_argument("--height", type=int, default=1024)
     ap.add_argument("--qos", choices=["reliable", "sensor"], default="reliable")
     ap.add_argument("--depth", type=int, default=5)
+    ap.add_argument("--ack-each", action="store_true",
+                    help="reliable: wait until every reader acknowledged an image before the next (at most --rate)")
     ap.add_argument("--match-timeout", type=float, default=120.0,
                     help="s to wait for the reader and the parent's go (and, at the end, for acks)")
     args = ap.parse_args()
@@ -87,6 +91,8 @@ def main() -> int:
         now = time.time_ns()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
         pub.publish(msg)
+        if args.ack_each and args.qos == "reliable":  # flow control: never overwrite an unacknowledged image
+            pub.wait_for_all_acked(Duration(seconds=args.match_timeout))
     # keep the writer alive until reliable samples are acknowledged (bounded)
     acked = False
     if args.qos == "reliable":
