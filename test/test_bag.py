@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""rosbag2 writing (mcap, sqlite3), reading, and replay through DDS (suture_perception.ros.bag)."""
+"""rosbag2 writing (mcap, sqlite3), reading, and replay through DDS (ros.bag_write, ros.bag_read, ros.replay)."""
 from __future__ import annotations
 
 import signal
@@ -25,7 +25,9 @@ import numpy as np
 import pytest
 
 from suture_perception.ros import ros_env
-from suture_perception.ros.bag import Click, StereoFrame, bag_info, read_bag, replay, write_stereo_bag
+from suture_perception.ros.bag_read import bag_info, read_bag
+from suture_perception.ros.bag_write import Click, StereoFrame, write_stereo_bag
+from suture_perception.ros.replay import replay
 from suture_perception.geometry.camera import CameraModel
 from suture_perception.errors import InputError
 from spinning import drain, spin_until
@@ -204,7 +206,7 @@ def test_replay_through_dds_complete_and_in_order(bags):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
-    from suture_perception.ros.bag import _message_class
+    from suture_perception.ros.replay import _message_class
 
     expected: dict[str, list[bytes]] = {}
     for topic, _, _, raw in read_bag(bags["sqlite3"]):  # the same content as the mcap bag

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from suture_perception.ros import ros_env
-from suture_perception.ros.bag import _Clock, replay
+from suture_perception.ros.replay import _Clock, replay
 from suture_perception.errors import InputError
 
 ENV = ros_env.apply()

@@ -18,7 +18,7 @@
 The core (``geometry``, ``left``, ``stereo``, ``pipeline`` and the top-level modules) never imports rclpy, a ROS
 message package or the adapters (``ros``, ``tools``); ``geometry`` imports none of ``left``, ``stereo`` and
 ``pipeline``; ``left`` imports neither ``stereo`` nor ``pipeline``; ``stereo`` does not import ``pipeline``.
-``synth.cli`` writes bags (``ros.bag``) and counts as an adapter.
+``synth.cli`` writes bags (``ros.bag_write``) and counts as an adapter.
 """
 from __future__ import annotations
 
@@ -107,10 +107,10 @@ def test_each_rule_catches_a_bad_import():
 def test_adapters_and_allowed_directions_pass():
     good = {
         f"{PKG}.ros.node": "import rclpy\nfrom ..pipeline.detect import detect\nfrom ..tools.overlay import x\n",
-        f"{PKG}.tools.cli": "from ..ros import bag\n",
+        f"{PKG}.tools.cli": "from ..ros import replay\n",
         f"{PKG}.pipeline.detect": "from ..stereo import ipdic\nfrom ..left import ccic\nfrom ..geometry import pose\n",
         f"{PKG}.stereo.ipdic": "from ..left.keypoints import x\nfrom ..geometry.rings import Rings\n",
         f"{PKG}.left.ccic": "from ..geometry.polyline import arc_length\nfrom ..errors import InputError\n",
-        f"{PKG}.synth.cli": "from ..ros.bag import write_stereo_bag\n",
+        f"{PKG}.synth.cli": "from ..ros.bag_write import write_stereo_bag\n",
     }
     assert violations(good) == []

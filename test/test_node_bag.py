@@ -50,7 +50,8 @@ from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from suture_perception.ros.bag import Click, StereoFrame, replay, write_stereo_bag  # noqa: E402
+from suture_perception.ros.bag_write import Click, StereoFrame, write_stereo_bag  # noqa: E402
+from suture_perception.ros.replay import replay  # noqa: E402
 from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
 from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402

@@ -19,7 +19,8 @@ import os
 
 import pytest
 
-from suture_perception.ros import bag, node, ros_env
+from suture_perception.ros import node, ros_env
+from suture_perception.ros import replay as replay_cli
 from suture_perception.params import config_path
 
 #: what a workstation user may have set; none of it may be changed by the entry points
@@ -46,7 +47,7 @@ def _user_env(monkeypatch):
 
 
 def _recorder(seen: dict):
-    """A stand-in for rclpy.init / bag.replay: records the DDS environment, then stops."""
+    """A stand-in for rclpy.init / replay.replay: records the DDS environment, then stops."""
     def record(*args, **kwargs):
         seen.update({k: os.environ.get(k) for k in USER_DDS})
         raise _Stop("stopped before any DDS traffic")
@@ -54,11 +55,11 @@ def _recorder(seen: dict):
 
 
 def _run_replay_cli(monkeypatch, argv: list[str]) -> None:
-    monkeypatch.setattr(bag, "_playable_info", lambda path, offset: argparse.Namespace(message_count=1))
+    monkeypatch.setattr(replay_cli, "_playable_info", lambda path, offset: argparse.Namespace(message_count=1))
     parser = argparse.ArgumentParser()
-    bag.add_arguments(parser)
+    replay_cli.add_arguments(parser)
     with pytest.raises(_Stop):
-        bag.run(parser.parse_args(argv))
+        replay_cli.run(parser.parse_args(argv))
 
 
 def test_node_main_hands_the_users_dds_environment_to_rclpy(monkeypatch):
@@ -72,7 +73,7 @@ def test_node_main_hands_the_users_dds_environment_to_rclpy(monkeypatch):
 def test_replay_cli_hands_the_users_dds_environment_to_rclpy(monkeypatch, tmp_path):
     _user_env(monkeypatch)
     seen = {}
-    monkeypatch.setattr(bag, "replay", _recorder(seen))
+    monkeypatch.setattr(replay_cli, "replay", _recorder(seen))
     _run_replay_cli(monkeypatch, [str(tmp_path)])
     assert seen == USER_DDS
 
@@ -80,7 +81,7 @@ def test_replay_cli_hands_the_users_dds_environment_to_rclpy(monkeypatch, tmp_pa
 def test_replay_domain_id_argument_sets_only_the_domain(monkeypatch, tmp_path):
     _user_env(monkeypatch)
     seen = {}
-    monkeypatch.setattr(bag, "replay", _recorder(seen))
+    monkeypatch.setattr(replay_cli, "replay", _recorder(seen))
     _run_replay_cli(monkeypatch, [str(tmp_path), "--domain-id", "7"])
     assert seen == {**USER_DDS, "ROS_DOMAIN_ID": "7"}
 

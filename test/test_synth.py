@@ -176,7 +176,7 @@ def test_sequence_drop_and_move(scene_cache):
 
 
 def test_cli_writes_scenes_and_bag(tmp_path, capsys):
-    from suture_perception.ros.bag import read_bag
+    from suture_perception.ros.bag_read import read_bag
 
     rc = cli_main(["synth", "--scenario", "cloth_15", "--count", "1", "--seed", "7", "--out", str(tmp_path / "s"),
                    "--bag", str(tmp_path / "b"), "--frames", "2", "--rate", "10", "--motion", "drop"])

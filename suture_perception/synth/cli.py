@@ -17,7 +17,7 @@
 Scenes go to ``OUT/<scenario>_<seed>/`` (``left.png``, ``right.png``, ``left.yaml``,
 ``right.yaml``, ``truth.json``). With ``--bag``, each scene becomes a sequence of
 ``--frames`` stereo pairs at ``--rate`` Hz (``--motion move|drop``) written with
-``bag.write_stereo_bag``; the two operator clicks (tip, then grasp) are recorded shortly
+``bag_write.write_stereo_bag``; the two operator clicks (tip, then grasp) are recorded shortly
 after the second frame (the first one if there is only one), stamped with that frame's
 stamp. The scene folder then holds the clicked frame and ``sequence.json`` (per-frame stamp
 and truth). ``--motion tracking`` / ``tracking_short`` write the motion sequences of
@@ -79,7 +79,7 @@ def write_scenes_bag(path: Path, scenes: list, rate: float, storage: str = "mcap
                      t0_ns: int = START_NS) -> int:
     """``scenes`` as a rosbag2 recording, one pair per 1/``rate`` s from ``t0_ns``, the clicks of scene
     ``k`` (default: the second, the first if there is one) on it; returns ``k``."""
-    from ..ros.bag import Click, StereoFrame, write_stereo_bag
+    from ..ros.bag_write import Click, StereoFrame, write_stereo_bag
 
     period = int(round(1e9 / rate))
     stamps = [t0_ns + k * period for k in range(len(scenes))]

@@ -30,7 +30,7 @@ from ..errors import InputError, NotFoundError
 # subcommand -> (module implementing it, one-line help)
 SUBCOMMANDS = {
     "synth": ("suture_perception.synth.cli", "generate synthetic stereo scenes (and bags) with ground truth"),
-    "replay": ("suture_perception.ros.bag", "publish a rosbag2 bag with its recorded timing"),
+    "replay": ("suture_perception.ros.replay", "publish a rosbag2 bag with its recorded timing"),
     "detect": ("suture_perception.tools.detect_cli", "detect the thread in an image (pair) offline"),
     "console": ("suture_perception.ros.console", "operator console in the browser: live view, clicks, results"),
 }

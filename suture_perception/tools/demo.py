@@ -17,11 +17,11 @@
     python -m suture_perception.tools.demo --out demo_out     (``make demo``)
 
 1. renders a synthetic stereo scene (``synth.generate_scene``) and writes a bag of it
-   (``bag.write_stereo_bag``: ``--frames`` pairs at ``--rate`` Hz, the tip and grasp clicks
+   (``bag_write.write_stereo_bag``: ``--frames`` pairs at ``--rate`` Hz, the tip and grasp clicks
    of the scene's simulated operator inside, on frame 1);
 2. starts the node as its own process (``ros_env.local_dds_env()``: localhost, private
    domain, shared-memory transport; its log goes to ``OUT/node.log``);
-3. replays the bag through DDS (``bag.replay``) while subscribed to the node's outputs;
+3. replays the bag through DDS (``replay.replay``) while subscribed to the node's outputs;
 4. prints the thread length and the grasp pose next to the ground truth and saves
    ``OUT/overlay.png`` (the node's ``~/debug_image``) and ``OUT/thread_3d.png`` (received
    Path against the true centreline).
@@ -57,7 +57,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def make_bag(path: Path, scene, frames: int, rate: float) -> int:
     """Write the demo bag; returns the stamp (ns) of the clicked frame."""
-    from ..ros.bag import Click, StereoFrame, write_stereo_bag
+    from ..ros.bag_write import Click, StereoFrame, write_stereo_bag
 
     period = int(round(1e9 / rate))
     t0 = time.time_ns() // period * period
@@ -152,7 +152,7 @@ def replay_and_collect(bag: Path, timeout: float, node_proc: subprocess.Popen):
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import Image
 
-    from ..ros.bag import replay
+    from ..ros.replay import replay
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

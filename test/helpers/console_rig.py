@@ -62,7 +62,7 @@ def until(cond, what: str, timeout: float = DEADLINE_S, alive=lambda: None) -> N
 
 def write_frames_bag(path: Path, scene, seconds: float, rate: float, t0: int) -> tuple[Path, list[int]]:
     """A bag of ``scene``'s pair repeated at ``rate`` for ``seconds``, without clicks."""
-    from suture_perception.ros.bag import StereoFrame, write_stereo_bag
+    from suture_perception.ros.bag_write import StereoFrame, write_stereo_bag
 
     period = int(round(1e9 / rate))
     stamps = [t0 + i * period for i in range(max(2, int(seconds * rate)))]

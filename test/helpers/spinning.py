@@ -19,7 +19,7 @@ inside ``spin_once`` when shutdown destroys the executor's guard condition, and 
 dies with ``InvalidHandle``. ``Spinner`` spins in short ``spin_once`` steps and stops the loop
 (and joins its thread) before the executor is shut down; ``Spinner.paused`` holds it between steps
 while a test destroys an entity of a spun node (``Spinner.guarded`` wraps a node so that its
-``destroy_*`` calls do that, e.g. for ``bag.replay``); ``spin_until`` is the foreground form and
+``destroy_*`` calls do that, e.g. for ``replay.replay``); ``spin_until`` is the foreground form and
 ``drain`` takes what has arrived.
 A callback that raises stops the loop; ``Spinner.check`` (run by every wait of the harnesses)
 then fails the test at once with that error instead of a later timeout.
