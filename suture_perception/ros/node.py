@@ -207,6 +207,26 @@ class SuturePerceptionNode(Node):
         self._params = self._declare_parameters()
         p = self._params.node
         heap.set_mmap_threshold(p.malloc_mmap_threshold)  # before the subscriptions' buffers
+        self._init_state(p)
+        self._init_statistics()
+
+        self._load_urls()
+        self._sync = make_synchronizer(2, p.sync_queue_size, p.sync_slop, self._on_pair)
+        self._create_subscriptions(p)
+        self._create_publishers(p)
+        self.create_service(Trigger, "~/reset", self._on_reset_guarded)
+        self._diag_timer = self.create_timer(p.diagnostics_period,
+                                             self._guarded("diagnostics", self._publish_diagnostics))
+        self._add_parameter_callbacks()
+        self._worker = threading.Thread(target=self._work, name="suture_perception_worker", daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"ready: {len(self._params.flat())} parameters, synchroniser "
+            f"{type(self._sync).__name__}, tracking={'on' if p.tracking else 'off'}")
+
+    # ------------------------------------------------------------ set-up (in __init__'s order)
+    def _init_state(self, p) -> None:
+        """The frame, click, operator and calibration state (``p``: the node section of the parameters)."""
         # state shared between the executor thread and the worker (guarded by _lock)
         self._frames: collections.deque[Frame] = collections.deque(maxlen=p.work_queue_size)
         self._recent: collections.deque[Frame] = collections.deque(maxlen=p.pair_buffer_size)
@@ -226,6 +246,9 @@ class SuturePerceptionNode(Node):
         self._prepared_calib: StereoCalibration | None = None
         self._left_frame_id: str | None = None
         self._left_size: tuple[int, int] | None = None  # (width, height)
+
+    def _init_statistics(self) -> None:
+        """Counters, rates and stream health for /diagnostics."""
         # statistics for /diagnostics
         self._level, self._message, self._last_error = "ok", "waiting for clicks", ""
         self._counts = collections.Counter()
@@ -247,8 +270,8 @@ class SuturePerceptionNode(Node):
         self._tracebacks: dict[tuple, int] = {}  # unexpected exceptions seen (logged once each)
         self._notes: list[tuple[str, str]] = []  # (level, message) noted by the worker under the lock
 
-        self._load_urls()
-        self._sync = make_synchronizer(2, p.sync_queue_size, p.sync_slop, self._on_pair)
+    def _create_subscriptions(self, p) -> None:
+        """Images (``image_transport``), both camera infos, the clicks and the optional mouse-click topic."""
         qos_opts = QoSOverridingOptions.with_default_policies
         guard = self._guarded
         self._subscribe_images(p.image_transport, qos_opts)
@@ -264,6 +287,10 @@ class SuturePerceptionNode(Node):
         self._mouse_sub = None
         self._subscribe_mouse(p.mouse_click_topic)
 
+    def _create_publishers(self, p) -> None:
+        """The outputs (``output_durability``), the debug image, /diagnostics and the latched ``~/result``."""
+        qos_opts = QoSOverridingOptions.with_default_policies
+        reliable = QoSProfile(depth=10)
         durability = (DurabilityPolicy.TRANSIENT_LOCAL if p.output_durability == "transient_local"
                       else DurabilityPolicy.VOLATILE)
         output = QoSProfile(depth=10, durability=durability)
@@ -281,18 +308,14 @@ class SuturePerceptionNode(Node):
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._result_pub = self.create_publisher(String, "~/result", latched)
-        self.create_service(Trigger, "~/reset", self._on_reset_guarded)
-        self._diag_timer = self.create_timer(p.diagnostics_period, guard("diagnostics", self._publish_diagnostics))
 
+    def _add_parameter_callbacks(self) -> None:
+        """Pre-set (report), on-set (validate) and post-set (apply) parameter callbacks."""
+        guard = self._guarded
         self.add_pre_set_parameters_callback(guard("parameters", self._report_parameters, lambda a: a[0]))
         refused = SetParametersResult(successful=False, reason="internal error while validating (see /diagnostics)")
         self.add_on_set_parameters_callback(guard("parameters", self._validate_parameters, lambda a: refused))
         self.add_post_set_parameters_callback(guard("parameters", self._apply_parameters))
-        self._worker = threading.Thread(target=self._work, name="suture_perception_worker", daemon=True)
-        self._worker.start()
-        self.get_logger().info(
-            f"ready: {len(self._params.flat())} parameters, synchroniser "
-            f"{type(self._sync).__name__}, tracking={'on' if p.tracking else 'off'}")
 
     # ------------------------------------------------------------ parameters
     def _declare_parameters(self) -> Params:
