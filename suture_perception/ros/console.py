@@ -53,7 +53,7 @@ def _node_class():
 
     from ..tools.console_core import is_node_status, path_summary
     from ..tools.console_http import ConsoleModel
-    from .node import parameter_descriptor
+    from .node_params import parameter_descriptor
     from .conversions import image_to_numpy, ns_to_stamp, stamp_to_ns
 
     class ConsoleNode(Node):
