@@ -31,8 +31,7 @@ File formats:
   ``camera_matrix``, ``distortion_model``, ``distortion_coefficients``,
   ``rectification_matrix``, ``projection_matrix`` (each matrix ``{rows, cols, data}``).
 * OpenCV ``cv2.FileStorage`` YAML/XML (one file for the rig, or several read as one):
-  ``K1, D1, K2, D2, R, T`` (or ``M1, M2`` / ``cameraMatrix1, distCoeffs1, ...``) and the image
-  size as ``image_width``/``image_height`` or a ``size``/``imageSize`` node.
+  ``geometry.opencv_calibration``.
 
 Distortion models: ``plumb_bob`` (k1, k2, p1, p2, k3) and ``rational_polynomial``
 (k1, k2, p1, p2, k3, k4, k5, k6), both as defined by OpenCV.
@@ -41,9 +40,6 @@ from __future__ import annotations
 
 import math
 import os
-import threading
-import weakref
-from collections import OrderedDict
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Sequence
@@ -53,49 +49,15 @@ import numpy as np
 
 from ..errors import InputError
 from .camera import CameraModel, _check_rotation, _points2, _points3
-from .calibration_files import _OPENCV_KEYS, _open_filestorage, resolve_translation_unit
+from .calibration_cache import CalibrationCache
+from .calibration_files import resolve_translation_unit
+from .opencv_calibration import read_opencv_rig, write_opencv_rig
 
 
 _RECT_TOL = 1e-6         # relative tolerance on rectified projection matrices
 
 
 _MAX_BASELINE_M = 10.0   # a larger |T| almost surely means millimetres, not metres
-
-
-class CalibrationCache:
-    """Values derived from a calibration object, one per object and key, for at most ``size``
-    calibrations (least recently used dropped first; entries of calibrations gone are dropped on
-    the next build). A value may hold its calibration (a ``StereoGeometry`` does): the bound, not
-    the weak reference, is what lets such a calibration go."""
-
-    def __init__(self, size: int = 4) -> None:
-        self.size = int(size)
-        self._entries: OrderedDict[int, tuple[weakref.ref, Any, Any]] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    def get(self, calib: Any, key: Any, build) -> Any:
-        """The value for ``calib`` and ``key``; ``build()`` makes it when there is none yet."""
-        with self._lock:
-            hit = self._entries.get(id(calib))
-            if hit is not None and hit[0]() is calib and hit[1] == key:
-                self._entries.move_to_end(id(calib))
-                return hit[2]
-        value = build()
-        with self._lock:
-            for k in [k for k, (ref, _, _) in self._entries.items() if ref() is None]:
-                del self._entries[k]
-            self._entries[id(calib)] = (weakref.ref(calib), key, value)
-            self._entries.move_to_end(id(calib))
-            while len(self._entries) > self.size:
-                self._entries.popitem(last=False)
-        return value
-
-    def clear(self) -> None:
-        with self._lock:
-            self._entries.clear()
 
 
 _DEPTH_RANGES = CalibrationCache()  # ``StereoCalibration.depth_range`` per calibration object
@@ -269,54 +231,9 @@ class StereoCalibration:
         if not paths:
             raise InputError("stereo calibration: no file given")
         name = ", ".join(str(p) for p in paths)
-        storages = []
+        m, (w, h), model = read_opencv_rig(paths, name, image_size)
         try:
-            for p in paths:
-                storages.append(_open_filestorage(p))
-
-            def node(key: str):
-                for k in _OPENCV_KEYS.get(key, (key,)):
-                    for fs in storages:
-                        n = fs.getNode(k)
-                        if not (n.empty() or n.isNone()):
-                            return n
-                return None
-
-            def mat(key: str) -> np.ndarray:
-                n = node(key)
-                if n is None:
-                    raise InputError(f"stereo calibration {name}: missing key {key!r}")
-                if n.isSeq():
-                    return np.asarray([n.at(i).real() for i in range(n.size())], dtype=float)
-                m = n.mat()
-                if m is None:
-                    raise InputError(f"stereo calibration {name}: {key} is not a matrix")
-                return np.asarray(m, dtype=float)
-
-            K1, D1, K2, D2, R, T = (mat(k) for k in ("K1", "D1", "K2", "D2", "R", "T"))
-            wn, hn = node("image_width"), node("image_height")
-            w, h = (None, None) if wn is None or hn is None else (wn.real(), hn.real())
-            if w is None:
-                if node("size") is not None:
-                    size = mat("size").ravel()
-                    if size.size != 2:
-                        raise InputError(f"stereo calibration {name}: the image size must be [width, height]")
-                    w, h = size
-                elif image_size is not None:
-                    w, h = image_size
-                else:
-                    raise InputError(f"stereo calibration {name}: missing key 'image_width'/'image_height' "
-                                     "(or 'size')")
-            model_node = node("distortion_model")
-            model = model_node.string() if model_node is not None and model_node.isString() else None
-        finally:
-            for fs in storages:
-                fs.release()
-        if model is None:
-            n = max(D1.size, D2.size)
-            model = "rational_polynomial" if n == 8 else "plumb_bob"
-        try:
-            return cls.from_extrinsics(K1, D1, K2, D2, R, T, (int(w), int(h)), model,
+            return cls.from_extrinsics(m["K1"], m["D1"], m["K2"], m["D2"], m["R"], m["T"], (int(w), int(h)), model,
                                        translation_unit=translation_unit)
         except InputError as exc:
             raise InputError(f"stereo calibration {name}: {exc}") from None
@@ -324,25 +241,7 @@ class StereoCalibration:
     def to_opencv_yaml(self, path: str | os.PathLike) -> None:
         """Write an OpenCV FileStorage file (YAML or XML by extension) readable by
         ``from_opencv_yaml`` (plus R1, R2, P1, P2 of the rectification)."""
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-        if not fs.isOpened():
-            raise InputError(f"cannot write stereo calibration {path}")
-        try:
-            fs.write("image_width", self.left.width)
-            fs.write("image_height", self.left.height)
-            fs.write("distortion_model", self.left.distortion_model)
-            fs.write("K1", self.left.K)
-            fs.write("D1", self.left.D[None, :])
-            fs.write("K2", self.right.K)
-            fs.write("D2", self.right.D[None, :])
-            fs.write("R", self.R)
-            fs.write("T", self.T.reshape(3, 1))
-            fs.write("R1", self.left.R)
-            fs.write("R2", self.right.R)
-            fs.write("P1", self.left.P)
-            fs.write("P2", self.right.P)
-        finally:
-            fs.release()
+        write_opencv_rig(self, path)
 
     def to_yaml_files(self, left_path: str | os.PathLike, right_path: str | os.PathLike) -> None:
         """Write both ROS camera_calibration YAML files."""

@@ -12,44 +12,18 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Calibration file formats (OpenCV FileStorage, ROS camera_info YAML) and the translation unit."""
+"""ROS camera_info YAML matrices (``CameraModel.from_yaml``) and the translation unit of a stereo calibration
+(OpenCV FileStorage files: ``geometry.opencv_calibration``)."""
 from __future__ import annotations
 
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
-import cv2
 import numpy as np
 
 from ..errors import InputError
 
 if TYPE_CHECKING:  # only named in an annotation; calibration imports this module
     from .calibration import StereoCalibration
-
-
-#: OpenCV FileStorage names of the stereo calibration entries (first found wins)
-_OPENCV_KEYS = {
-    "K1": ("K1", "M1", "cameraMatrix1", "camera_matrix_1"),
-    "K2": ("K2", "M2", "cameraMatrix2", "camera_matrix_2"),
-    "D1": ("D1", "distCoeffs1", "dist_coeffs_1"),
-    "D2": ("D2", "distCoeffs2", "dist_coeffs_2"),
-    "size": ("size", "imageSize", "image_size"),
-}
-
-
-def _open_filestorage(path: Path) -> "cv2.FileStorage":
-    """A ``cv2.FileStorage`` opened for reading, or ``InputError`` (missing file, parse error)."""
-    if not path.is_file():
-        raise InputError(f"cannot read stereo calibration {path}: no such file")
-    try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:  # cv2 parse errors surface as SystemError
-        cause = exc.__cause__ or exc.__context__ or exc
-        detail = (str(cause).strip().splitlines() or ["parse error"])[-1]
-        raise InputError(f"stereo calibration {path} is not a valid OpenCV YAML/XML file: {detail}") from None
-    if not fs.isOpened():
-        raise InputError(f"stereo calibration {path} is not an OpenCV YAML/XML file")
-    return fs
 
 
 def _matrix_from_yaml(d: Mapping[str, Any], key: str, shape: tuple[int, ...], source: str) -> np.ndarray:
