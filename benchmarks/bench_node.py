@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -48,6 +47,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from suture_perception.ros import ros_env  # noqa: E402
+from suture_perception.tools.processes import stop_process  # noqa: E402
 
 
 def rss_mib(pid: int) -> float:
@@ -185,13 +185,7 @@ def main() -> int:
         time.sleep(1.5)
         rss_end = rss_mib(proc.pid)
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_process(proc, timeout=10)
         stop.set()
         spinner.join(timeout=2.0)
         executor.shutdown(timeout_sec=2.0)

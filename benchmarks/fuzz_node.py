@@ -52,7 +52,6 @@ import collections
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -65,6 +64,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from suture_perception.ros import ros_env  # noqa: E402
+from suture_perception.tools.processes import stop_process  # noqa: E402
 
 FRAME = "left_camera_optical_frame"
 MAX_IMAGE_BYTES = 1 << 18  # hostile images of other sizes stay small: the flood is bounded
@@ -246,13 +246,7 @@ class NodeProcess:
     def stop(self) -> int | None:
         self._stop.set()
         self.cpu_at_stop = self.cpu_s()
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        stop_process(self.proc, timeout=15)
         self.log.close()
         return self.proc.returncode
 

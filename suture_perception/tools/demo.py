@@ -29,7 +29,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import subprocess
 import sys
 import tempfile
@@ -41,6 +40,7 @@ import numpy as np
 
 from ..ros import ros_env
 from .cli import run_reporting
+from .processes import stop_process
 from ..errors import InputError, NotFoundError
 
 
@@ -181,17 +181,6 @@ def replay_and_collect(bag: Path, timeout: float, node_proc: subprocess.Popen):
         client.destroy_node()
         ctx.try_shutdown()
         spinner.join(timeout=2.0)
-
-
-def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> None:
-    """SIGINT, then SIGKILL after ``timeout``."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,7 +25,6 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -37,6 +36,8 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "test"))
 
 from waiting import DEADLINE_S  # noqa: E402  (the one deadline of every wait)
+
+from suture_perception.tools.processes import stop_process  # noqa: E402
 
 
 def browser_missing() -> str | None:
@@ -91,17 +92,10 @@ class ConsoleProcess:
         assert self.proc.poll() is None, f"console died:\n{self.log_path.read_text()[-3000:]}"
 
     def close(self) -> int | None:
-        code = None
         try:
-            if self.proc.poll() is None:
-                self.proc.send_signal(signal.SIGINT)
-                code = self.proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+            return stop_process(self.proc, timeout=15)
         finally:
             self.log.close()
-        return code
 
 
 def chrome(width: int = 1400, height: int = 900):
@@ -193,12 +187,7 @@ class ConsoleRig:
         if self.driver is not None:
             self.driver.quit()
         if self._player is not None:
-            self._player.send_signal(signal.SIGINT)
-            try:
-                self._player.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                self._player.kill()
-                self._player.wait()
+            stop_process(self._player, timeout=15)
             self._player_log.close()
         if self.console is not None:
             codes["console"] = self.console.close()
