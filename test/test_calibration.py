@@ -461,3 +461,11 @@ def test_absurd_intrinsics_are_rejected(change, what):
     args.update(change)
     with pytest.raises(InputError, match=what):
         CameraModel(*SIZE, **args)
+
+
+@pytest.mark.parametrize("value", ["abc", "3.5", "{a: 1}"])
+def test_opencv_file_with_a_non_matrix_where_a_matrix_belongs(tmp_path, value):
+    path = tmp_path / "calib.yml"
+    path.write_text(f"%YAML:1.0\n---\nK1: {value}\n")
+    with pytest.raises(InputError, match="K1 is not a matrix"):
+        StereoCalibration.from_opencv_yaml(path)

@@ -76,7 +76,10 @@ class _Storages:
             raise InputError(f"stereo calibration {self.name}: missing key {key!r}")
         if n.isSeq():
             return np.asarray([n.at(i).real() for i in range(n.size())], dtype=float)
-        m = n.mat()
+        try:
+            m = n.mat() if n.isMap() else None  # a string or a number where a matrix belongs
+        except cv2.error:  # a map that is not an opencv-matrix
+            m = None
         if m is None:
             raise InputError(f"stereo calibration {self.name}: {key} is not a matrix")
         return np.asarray(m, dtype=float)
