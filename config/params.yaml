@@ -91,6 +91,7 @@
       min_correlation: 0.8
       min_correlation_beyond: 0.95
       snap_tip: true
+      tip_crossing_angle: 30.0
       retry_outline_ratio: 0.6
     scale:
       max_width_px: 12.0

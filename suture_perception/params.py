@@ -232,6 +232,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_correlation_beyond": Spec(float, "Eq. 9: the same beyond the working volume (vp_depth_min..max), "
                                        "searched when nothing within it matches.", -1.0, 1.0),
         "snap_tip": Spec(bool, "Right tip: move the detected tip onto the left tip's epipolar curve."),
+        "tip_crossing_angle": Spec(float, "Right tip: where the left tip's epipolar line crosses the right centreline "
+                                   "within three widths of its end at least this steeply (deg), the crossing is the "
+                                   "tip, else the foot of the end on the line.", 0.0, 90.0),
     },
     "scale": {
         "max_width_px": Spec(

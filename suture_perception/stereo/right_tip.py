@@ -29,6 +29,7 @@ from ..geometry.calibration import StereoCalibration
 from ..left.contour import three_layer_contour, trace_contours
 from ..errors import NotFoundError
 from ..left.gaps import bridge_gaps
+from ..left.grasp import profile_centres
 from .rig_geometry import StereoGeometry, stereo_geometry
 from .affine import _foot_on_line
 
@@ -84,6 +85,12 @@ class RightThread:
     scores: list = field(default_factory=list)    # (centreline tip (2,), Eq. 9 correlation) of each candidate
     cache: dict = field(default_factory=dict, repr=False)  # match_ipdic's per-calibration outline data
     gaps: list = field(default_factory=list)      # (2, 2) apexes of the mask gaps bridged in its band
+    pieces: list = field(default_factory=list)    # the band's other outlines: the thread beyond gaps not bridged
+
+    @property
+    def coverage(self) -> float:
+        """Arc length of the outline and of the pieces beyond its gaps (px)."""
+        return polyline.closed_length(self.contour) + sum(polyline.closed_length(p) for p in self.pieces)
 
 
 def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tuple[float, float],
@@ -199,6 +206,78 @@ def _touches_border(extent: np.ndarray, box: tuple[int, int, int, int], shape: t
     u0, v0, u1, v1 = extent
     return bool((x0 > 2.5 and u0 < x0 + 1.5) or (y0 > 2.5 and v0 < y0 + 1.5)
                 or (x1 < w - 2.5 and u1 > x1 - 2.5) or (y1 < h - 2.5 and v1 > y1 - 2.5))
+
+
+def _pieces(contours: list[np.ndarray], boxes: np.ndarray, index: int, holes: list, width: float) -> list:
+    """The band's outlines other than the thread's (``index``) and its holes that span at least two thread
+    widths: the pieces of the thread beyond gaps of its mask that ``bridge_gaps`` did not join (a run of
+    glints). The band holds only what the coarse mask connects to the window, so they continue the thread
+    (or touch it); the matching takes a crossing on one only near its prediction."""
+    hole_ids = {id(h) for h in holes}
+    span = np.max(boxes[:, 2:] - boxes[:, :2], axis=1)
+    return [c for i, c in enumerate(contours) if i != index and id(c) not in hole_ids and span[i] >= 2.0 * width]
+
+
+def tip_on_line(calib: StereoCalibration, tip: np.ndarray, axis: np.ndarray, line: np.ndarray, band: Band,
+                width: float, min_angle: float) -> np.ndarray:
+    """``snap_tip``: the right tip moved onto the left tip's epipolar ``line`` (undistorted right pixels).
+
+    The foot of the centreline end ``tip`` (axis ``axis`` out of it) on the line, unless that end lies
+    more than half a width and a pixel off the line (the foot beside the thread) and the line crosses
+    the right thread's centreline within three widths in from the end, at least ``min_angle`` (deg)
+    from it: the right view shows the thread's end farther out than the left one (a cut end, a fibre,
+    the segmentation), and the crossing is the match of the left tip. The centreline there: four
+    points a width apart, each centred across the thread on the darkness profile (``profile_centres``)."""
+    w = max(float(width), 1.0)
+    pts = tip - np.arange(4.0)[:, None] * w * axis
+    normal = np.tile([-axis[1], axis[0]], (4, 1))
+    pts = calib.right.undistort(profile_centres(pts, normal, band.darkness, np.array([band.x0, band.y0], float), w,
+                                                band.threshold))
+    side = pts @ line[:2] + line[2]
+    foot = _foot_on_line(calib.right.undistort(tip[None]), line[None])
+    for k in range(3 if abs(side[0]) > 0.5 * w + 1.0 else 0):
+        seg = pts[k + 1] - pts[k]
+        norm = float(np.hypot(seg[0], seg[1]))
+        if side[k] * side[k + 1] <= 0 and norm > 1e-9 and side[k] != side[k + 1]:
+            if abs(seg @ line[:2]) >= np.sin(np.radians(min_angle)) * norm:
+                foot = (pts[k] + side[k] / (side[k] - side[k + 1]) * seg)[None]
+            break
+    return distort(calib.right, foot)[0]
+
+
+def tip_across_gaps(tip: np.ndarray, axis: np.ndarray, width: float, others: list[np.ndarray], scale: int,
+                    params) -> np.ndarray:
+    """The centreline tip ``tip`` (axis ``axis`` out of it) moved to the end of the mask pieces among
+    ``others`` that continue the thread beyond it across short gaps (a glint of a pixel or two cuts
+    off the last few pixels of a thin thread): a piece counts when it is too short for ``bridge_gaps``
+    (spans less than ``2 ccic.eta_1``), lies wholly ahead of the end, within ``keypoints.bridge_angle``
+    of the axis, and comes within ``keypoints.bridge_widths`` widths of it. The new tip lies on the
+    piece's mid-line, as far in from its end as the centreline tip is from the outline's
+    (``ccic.tip_offset``)."""
+    kp = params.keypoints
+    if kp.bridge_widths <= 0 or not others:
+        return tip
+    w = max(float(width), 1.0)
+    inset = 0.5 / scale + params.ccic.tip_offset * w
+    reach, cos = kp.bridge_widths * w + inset, np.cos(np.radians(kp.bridge_angle))
+    normal = np.array([-axis[1], axis[0]])
+    short = 2.0 * float(params.ccic.eta_1)
+    left = [c for c in others if np.max(c.max(axis=0) - c.min(axis=0)) < short]
+    for _ in range(len(left)):
+        best = None
+        for i, piece in enumerate(left):
+            rel = piece - tip
+            dist = np.hypot(rel[:, 0], rel[:, 1])
+            if np.all(rel @ axis >= cos * dist) and inset < dist.min() <= reach and (best is None or dist.min() < best[0]):
+                best = (dist.min(), i)
+        if best is None:
+            return tip
+        piece = left.pop(best[1]) - tip
+        along, across = piece @ axis, piece @ normal
+        far = float(along.max())
+        lateral = float(np.mean(across[along >= far - w]))
+        tip = tip + (far - inset) * axis + lateral * normal
+    return tip
 
 
 class _PointSet:
@@ -323,8 +402,10 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                     continue
                 seen_tips.add(tip_c)
                 closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-                tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
-                                                        params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
+                tip, width, axis = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
+                                                           params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
+                tip = tip_across_gaps(tip, axis, width, [contours[i] for i in range(len(contours)) if i != cand.contour],
+                                      band.scale, params)
                 tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
                 if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                     continue
@@ -337,8 +418,9 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                 if best is None or cor > best[0]:
                     holes = ccic_mod.holes_of(contours, cand.contour, closed)
                     if ip.snap_tip:
-                        tip = distort(calib.right, _foot_on_line(tip_u[None], line[None]))[0]
-                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path, gaps=gaps))
+                        tip = tip_on_line(calib, tip, axis, line, band, width, ip.tip_crossing_angle)
+                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path, gaps=gaps,
+                                             pieces=_pieces(contours, boxes, cand.contour, holes, width)))
             if not cut_off:
                 break
     if best is None or best[0] < min_correlation:
