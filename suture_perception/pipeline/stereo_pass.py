@@ -47,17 +47,6 @@ def _geometry_at_tip(calib, params, geometry, left: LeftDetection, thread):
     return rig_geometry.stereo_geometry(calib, near.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
 
 
-def _longer(thread, search):
-    """``thread`` or the right thread ``search()`` finds, whichever has the longer outline; for the same
-    outline, the one whose band holds more of the thread beyond its gaps (``RightThread.coverage``)."""
-    try:
-        other = search()
-    except NotFoundError:
-        return thread
-    a, b = closed_length(thread.contour), closed_length(other.contour)
-    return other if b > a + 0.5 or (b > a - 0.5 and other.coverage > thread.coverage) else thread
-
-
 def check_stereo_inputs(left_shape: tuple[int, ...] | None, right: np.ndarray, calib) -> None:
     """``InputError`` unless ``calib`` is a ``StereoCalibration`` for images of these sizes."""
     if not isinstance(calib, StereoCalibration):
@@ -85,13 +74,23 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     geometry = rig_geometry.stereo_geometry(calib, params.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
     t = _tick(timing, "setup_s", t)
     thread = right_tip.find_right_tip(right, left, calib, params, geometry)
-    least = params.ipdic.retry_outline_ratio * closed_length(left.contour)
-    if _can_retry(params) and closed_length(thread.contour) < least:
+    right_length = closed_length(thread.contour)
+    if _can_retry(params) and right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
         # the right mask broke (a highlight, a fade): search again with the left retry pass's threshold
-        thread = _longer(thread, lambda: right_tip.find_right_tip(right, left, calib, _retry_params(params), geometry))
-    if closed_length(thread.contour) < least:
+        try:
+            second = right_tip.find_right_tip(right, left, calib, _retry_params(params), geometry)
+            if closed_length(second.contour) > right_length:
+                thread, right_length = second, closed_length(second.contour)
+        except NotFoundError:
+            pass
+    if right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
         # still short: a gap (a glint) the windows' bands cut off; bands reaching the grasp's side
-        thread = _longer(thread, lambda: right_tip.find_right_tip(right, left, calib, params, geometry, reach=True))
+        try:
+            third = right_tip.find_right_tip(right, left, calib, params, geometry, reach=True)
+            if closed_length(third.contour) > right_length:
+                thread = third
+        except NotFoundError:
+            pass
     geometry = _geometry_at_tip(calib, params, geometry, left, thread)
     t = _tick(timing, "right_tip_s", t)
     if params.ipdic.matcher == "baseline":

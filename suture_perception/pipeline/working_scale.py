@@ -209,7 +209,7 @@ def result_to_original(result, full: tuple[int, int], size: tuple[int, int], fac
     th = result.right_thread
     result.right_thread = replace(
         th, tip=to_original(th.tip, s), tip_contour=to_original(th.tip_contour, s),
-        contour=to_original(th.contour, s), holes=_outlines(th.holes, s), pieces=_outlines(th.pieces, s), width=float(th.width / s.mean()),
+        contour=to_original(th.contour, s), holes=_outlines(th.holes, s), width=float(th.width / s.mean()),
         epipolar=to_original(th.epipolar, s), windows=[to_original(c, s) for c in th.windows],
         scores=[(to_original(p, s), c) for p, c in th.scores], cache={})
     rec = result.reconstruction

@@ -128,7 +128,7 @@ def match_context(calib: StereoCalibration, keypoints_left: np.ndarray, thread: 
     lines = calib.epipolar_lines_undistorted(kl_u)
     lazy = thread.cache.setdefault(id(calib), {})
     if "rings" not in lazy:
-        lazy["rings"] = _undistort_rings(calib.right, [thread.contour] + list(thread.holes) + list(thread.pieces))
+        lazy["rings"] = _undistort_rings(calib.right, [thread.contour] + list(thread.holes))
         lazy["outline"] = ThreadOutline(lazy["rings"])
     width = float(thread.width)
     n_tri = int(min(ip.triangle_k, len(geometry.vp)))

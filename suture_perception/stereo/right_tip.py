@@ -85,12 +85,6 @@ class RightThread:
     scores: list = field(default_factory=list)    # (centreline tip (2,), Eq. 9 correlation) of each candidate
     cache: dict = field(default_factory=dict, repr=False)  # match_ipdic's per-calibration outline data
     gaps: list = field(default_factory=list)      # (2, 2) apexes of the mask gaps bridged in its band
-    pieces: list = field(default_factory=list)    # the band's other outlines: the thread beyond gaps not bridged
-
-    @property
-    def coverage(self) -> float:
-        """Arc length of the outline and of the pieces beyond its gaps (px)."""
-        return polyline.closed_length(self.contour) + sum(polyline.closed_length(p) for p in self.pieces)
 
 
 def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tuple[float, float],
@@ -208,16 +202,6 @@ def _touches_border(extent: np.ndarray, box: tuple[int, int, int, int], shape: t
                 or (x1 < w - 2.5 and u1 > x1 - 2.5) or (y1 < h - 2.5 and v1 > y1 - 2.5))
 
 
-def _pieces(contours: list[np.ndarray], boxes: np.ndarray, index: int, holes: list, width: float) -> list:
-    """The band's outlines other than the thread's (``index``) and its holes that span at least two thread
-    widths: the pieces of the thread beyond gaps of its mask that ``bridge_gaps`` did not join (a run of
-    glints). The band holds only what the coarse mask connects to the window, so they continue the thread
-    (or touch it); the matching takes a crossing on one only near its prediction."""
-    hole_ids = {id(h) for h in holes}
-    span = np.max(boxes[:, 2:] - boxes[:, :2], axis=1)
-    return [c for i, c in enumerate(contours) if i != index and id(c) not in hole_ids and span[i] >= 2.0 * width]
-
-
 def tip_on_line(calib: StereoCalibration, tip: np.ndarray, axis: np.ndarray, line: np.ndarray, band: Band,
                 width: float, min_angle: float) -> np.ndarray:
     """``snap_tip``: the right tip moved onto the left tip's epipolar ``line`` (undistorted right pixels).
@@ -229,54 +213,73 @@ def tip_on_line(calib: StereoCalibration, tip: np.ndarray, axis: np.ndarray, lin
     the segmentation), and the crossing is the match of the left tip. The centreline there: four
     points a width apart, each centred across the thread on the darkness profile (``profile_centres``)."""
     w = max(float(width), 1.0)
+    tip_u = calib.right.undistort(tip[None])
+    foot = _foot_on_line(tip_u, line[None])
+    if abs(tip_u[0] @ line[:2] + line[2]) <= 0.5 * w + 1.0:
+        return distort(calib.right, foot)[0]
     pts = tip - np.arange(4.0)[:, None] * w * axis
     normal = np.tile([-axis[1], axis[0]], (4, 1))
     pts = calib.right.undistort(profile_centres(pts, normal, band.darkness, np.array([band.x0, band.y0], float), w,
                                                 band.threshold))
     side = pts @ line[:2] + line[2]
-    foot = _foot_on_line(calib.right.undistort(tip[None]), line[None])
-    for k in range(3 if abs(side[0]) > 0.5 * w + 1.0 else 0):
+    change = np.flatnonzero(side[:-1] * side[1:] <= 0)
+    if len(change) and side[change[0]] != side[change[0] + 1]:
+        k = int(change[0])
         seg = pts[k + 1] - pts[k]
-        norm = float(np.hypot(seg[0], seg[1]))
-        if side[k] * side[k + 1] <= 0 and norm > 1e-9 and side[k] != side[k + 1]:
-            if abs(seg @ line[:2]) >= np.sin(np.radians(min_angle)) * norm:
-                foot = (pts[k] + side[k] / (side[k] - side[k + 1]) * seg)[None]
-            break
+        if abs(seg @ line[:2]) >= np.sin(np.radians(min_angle)) * max(float(np.hypot(seg[0], seg[1])), 1e-9):
+            foot = (pts[k] + side[k] / (side[k] - side[k + 1]) * seg)[None]
     return distort(calib.right, foot)[0]
 
 
-def tip_across_gaps(tip: np.ndarray, axis: np.ndarray, width: float, others: list[np.ndarray], scale: int,
-                    params) -> np.ndarray:
-    """The centreline tip ``tip`` (axis ``axis`` out of it) moved to the end of the mask pieces among
-    ``others`` that continue the thread beyond it across short gaps (a glint of a pixel or two cuts
-    off the last few pixels of a thin thread): a piece counts when it is too short for ``bridge_gaps``
-    (spans less than ``2 ccic.eta_1``), lies wholly ahead of the end, within ``keypoints.bridge_angle``
-    of the axis, and comes within ``keypoints.bridge_widths`` widths of it. The new tip lies on the
-    piece's mid-line, as far in from its end as the centreline tip is from the outline's
-    (``ccic.tip_offset``)."""
+_MAX_TIP_PIECES = 3  # ``tip_across_gaps``: pieces followed beyond the tip (a run of glints at a thread's end)
+
+
+def _blob_width(outline: np.ndarray) -> float:
+    """Width of an elongated blob from its outline: the rectangle of the same area and perimeter."""
+    c = outline.astype(np.float32).reshape(-1, 1, 2)
+    area, half = abs(cv2.contourArea(c)), 0.5 * cv2.arcLength(c, True)
+    return 0.5 * (half - np.sqrt(max(half * half - 4.0 * area, 0.0)))
+
+
+def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours: list[np.ndarray], boxes: np.ndarray,
+                    index: int, scale: int, params) -> np.ndarray:
+    """The centreline tip ``tip`` of the outline ``closed`` (from its contour tip; ``contours[index]``)
+    moved to the end of the band's other outlines (``boxes``: their ``ccic.contour_boxes``) that
+    continue the thread beyond it across short gaps (glints of a pixel or two cut off the last pixels
+    of a thin thread): a piece counts when it is too short for ``bridge_gaps`` (spans less than
+    ``2 ccic.eta_1``), is no loose fibre (at least ``ccic.fibre_ratio`` widths wide, ``_blob_width``),
+    comes within ``keypoints.bridge_widths`` widths of the outline's end (its last three widths of arc
+    on either side of the tip) and lies nearer to that end than to the rest of the outline (off the
+    end, not beside the thread). The new tip lies on the piece's mid-line, as far in from its end as
+    the centreline tip is from the outline's (``ccic.tip_offset``); pieces beyond it are followed the
+    same way, up to ``_MAX_TIP_PIECES``."""
     kp = params.keypoints
-    if kp.bridge_widths <= 0 or not others:
+    if kp.bridge_widths <= 0 or len(contours) < 2:
         return tip
     w = max(float(width), 1.0)
     inset = 0.5 / scale + params.ccic.tip_offset * w
-    reach, cos = kp.bridge_widths * w + inset, np.cos(np.radians(kp.bridge_angle))
-    normal = np.array([-axis[1], axis[0]])
-    short = 2.0 * float(params.ccic.eta_1)
-    left = [c for c in others if np.max(c.max(axis=0) - c.min(axis=0)) < short]
-    for _ in range(len(left)):
-        best = None
-        for i, piece in enumerate(left):
-            rel = piece - tip
-            dist = np.hypot(rel[:, 0], rel[:, 1])
-            if np.all(rel @ axis >= cos * dist) and inset < dist.min() <= reach and (best is None or dist.min() < best[0]):
-                best = (dist.min(), i)
-        if best is None:
+    reach, span = kp.bridge_widths * w + inset, 2.0 * float(params.ccic.eta_1)
+    window = _MAX_TIP_PIECES * (reach + span)  # how far the pieces followed can reach
+    short = np.max(boxes[:, 2:] - boxes[:, :2], axis=1) < span
+    short &= np.all((boxes[:, :2] - window <= tip) & (tip <= boxes[:, 2:] + window), axis=1)
+    short[index] = False
+    pieces = [contours[i] for i in np.flatnonzero(short) if _blob_width(contours[i]) >= params.ccic.fibre_ratio * w]
+    s = polyline.arc_length(closed)
+    at_end = np.minimum(s, polyline.closed_length(closed, s) - s) <= 3.0 * w
+    end, body = closed[at_end], closed[~at_end]
+    for _ in range(min(len(pieces), _MAX_TIP_PIECES)):
+        gaps = [(ccic_mod._nearest_distance(p, end).min(), i) for i, p in enumerate(pieces)]
+        gaps = [(g, i) for g, i in gaps if g <= reach and (not len(body) or ccic_mod._nearest_distance(
+            pieces[i], body).min() > g)]
+        if not gaps:
             return tip
-        piece = left.pop(best[1]) - tip
-        along, across = piece @ axis, piece @ normal
+        piece = pieces.pop(min(gaps)[1])
+        axis = piece.mean(axis=0) - tip
+        axis /= max(float(np.hypot(axis[0], axis[1])), 1e-9)
+        along, across = (piece - tip) @ axis, (piece - tip) @ np.array([-axis[1], axis[0]])
         far = float(along.max())
-        lateral = float(np.mean(across[along >= far - w]))
-        tip = tip + (far - inset) * axis + lateral * normal
+        tip = tip + (far - inset) * axis + float(np.mean(across[along >= far - w])) * np.array([-axis[1], axis[0]])
+        body, end = np.vstack([body, end]), piece
     return tip
 
 
@@ -404,8 +407,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                 closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
                 tip, width, axis = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
                                                            params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
-                tip = tip_across_gaps(tip, axis, width, [contours[i] for i in range(len(contours)) if i != cand.contour],
-                                      band.scale, params)
+                tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params)
                 tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
                 if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                     continue
@@ -419,8 +421,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                     holes = ccic_mod.holes_of(contours, cand.contour, closed)
                     if ip.snap_tip:
                         tip = tip_on_line(calib, tip, axis, line, band, width, ip.tip_crossing_angle)
-                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path, gaps=gaps,
-                                             pieces=_pieces(contours, boxes, cand.contour, holes, width)))
+                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path, gaps=gaps))
             if not cut_off:
                 break
     if best is None or best[0] < min_correlation:
