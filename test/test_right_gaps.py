@@ -44,11 +44,10 @@ def _rig() -> StereoCalibration:
 
 
 def _curve() -> np.ndarray:
-    """The thread in 3D (m): an S over the image, 90-130 mm deep (disparities 44-31 px), tip first."""
-    s = np.linspace(0.0, 1.0, 4000)[:, None]
-    x = 0.03 - 0.055 * s[:, 0] + 0.0115 * np.sin(2.5 * np.pi * s[:, 0])
-    y = -0.02 + 0.035 * s[:, 0] + 0.006 * np.cos(2.0 * np.pi * s[:, 0])
-    return np.column_stack([x, y, 0.09 + 0.04 * s[:, 0]])
+    """The thread in 3D (m): a gentle arc over the image, 90-130 mm deep (disparities 44-31 px), tip
+    first, leaving the tip at about 60 deg to the rows."""
+    s = np.linspace(0.0, 1.0, 4000)
+    return np.column_stack([0.03 - 0.02 * s - 0.035 * s * s, -0.012 + 0.04 * s - 0.01 * s * s, 0.09 + 0.04 * s])
 
 
 def _arc(uv: np.ndarray) -> np.ndarray:

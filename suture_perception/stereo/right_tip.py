@@ -249,8 +249,10 @@ def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours:
     of a thin thread): a piece counts when it is too short for ``bridge_gaps`` (spans less than
     ``2 ccic.eta_1``), is no loose fibre (at least ``ccic.fibre_ratio`` widths wide, ``_blob_width``),
     comes within ``keypoints.bridge_widths`` widths of the outline's end (its last three widths of arc
-    on either side of the tip) and lies nearer to that end than to the rest of the outline (off the
-    end, not beside the thread). The new tip lies on the piece's mid-line, as far in from its end as
+    on either side of the tip), lies nearer to that end than to the rest of the outline (off the end,
+    not beside the thread) and has its centre within ``keypoints.bridge_angle`` of the thread's axis
+    there (from the outline two to five widths in; a fibre fanning out of a frayed end does not). The
+    new tip lies on the piece's mid-line, as far in from its end as
     the centreline tip is from the outline's (``ccic.tip_offset``); pieces beyond it are followed the
     same way, up to ``_MAX_TIP_PIECES``."""
     kp = params.keypoints
@@ -265,12 +267,19 @@ def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours:
     short[index] = False
     pieces = [contours[i] for i in np.flatnonzero(short) if _blob_width(contours[i]) >= params.ccic.fibre_ratio * w]
     s = polyline.arc_length(closed)
-    at_end = np.minimum(s, polyline.closed_length(closed, s) - s) <= 3.0 * w
+    from_tip = np.minimum(s, polyline.closed_length(closed, s) - s)
+    at_end = from_tip <= 3.0 * w
     end, body = closed[at_end], closed[~at_end]
+    inner = closed[(from_tip >= 2.0 * w) & (from_tip <= 5.0 * w)]
+    axis = tip - (inner.mean(axis=0) if len(inner) else closed.mean(axis=0))  # out of the end
+    cos = np.cos(np.radians(kp.bridge_angle))
     for _ in range(min(len(pieces), _MAX_TIP_PIECES)):
-        gaps = [(ccic_mod._nearest_distance(p, end).min(), i) for i, p in enumerate(pieces)]
-        gaps = [(g, i) for g, i in gaps if g <= reach and (not len(body) or ccic_mod._nearest_distance(
-            pieces[i], body).min() > g)]
+        gaps = []
+        for i, piece in enumerate(pieces):
+            gap, way = float(ccic_mod._nearest_distance(piece, end).min()), piece.mean(axis=0) - tip
+            if (gap <= reach and way @ axis >= cos * np.hypot(*way) * np.hypot(*axis)
+                    and (not len(body) or ccic_mod._nearest_distance(piece, body).min() > gap)):
+                gaps.append((gap, i))
         if not gaps:
             return tip
         piece = pieces.pop(min(gaps)[1])
