@@ -38,8 +38,10 @@ either side, resampled at ``corr_samples`` equal arc steps per side, as (u, v) c
 (both contours oriented the same way by their signed area). Eq. 9 with vector points is
 ``sum (p_r - mean_r).(p_l - mean_l) / sqrt(sum|p_r - mean_r|^2 sum|p_l - mean_l|^2)``:
 invariant to the disparity shift and to small scale changes, sensitive to shape.
-The best candidate (>= ``min_correlation``) is the right thread; with ``snap_tip`` its
-centreline tip is moved onto the epipolar curve (the true tip lies on it).
+The best candidate (>= ``min_correlation``) is the right thread; its centreline tip follows the
+thread across glints that cut off its last pixels (``right_tip.tip_across_gaps``), and with
+``snap_tip`` it is moved onto the epipolar curve (the true tip lies on it): the foot of the end, or
+where the right end reaches past the line, the crossing of the centreline (``tip_on_line``).
 
 Key points (``match_ipdic``, III-C): W_1 = (left tip, right tip); for each next left key
 point the plane of the current pair and the two virtual points of Update 1 gives the

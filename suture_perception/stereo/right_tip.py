@@ -252,9 +252,9 @@ def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours:
     on either side of the tip), lies nearer to that end than to the rest of the outline (off the end,
     not beside the thread) and has its centre within ``keypoints.bridge_angle`` of the thread's axis
     there (from the outline two to five widths in; a fibre fanning out of a frayed end does not). The
-    new tip lies on the piece's mid-line, as far in from its end as
-    the centreline tip is from the outline's (``ccic.tip_offset``); pieces beyond it are followed the
-    same way, up to ``_MAX_TIP_PIECES``."""
+    new tip lies on the piece's mid-line, as far in from its end as the centreline tip is from the
+    outline's (``ccic.tip_offset``); pieces beyond it are followed the same way, up to
+    ``_MAX_TIP_PIECES``."""
     kp = params.keypoints
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return tip
