@@ -29,6 +29,7 @@ from ..geometry.calibration import StereoCalibration
 from ..left.contour import three_layer_contour, trace_contours
 from ..errors import NotFoundError
 from ..left.gaps import bridge_gaps
+from ..left.grasp import profile_centres
 from .rig_geometry import StereoGeometry, stereo_geometry
 from .affine import _foot_on_line
 
@@ -201,6 +202,96 @@ def _touches_border(extent: np.ndarray, box: tuple[int, int, int, int], shape: t
                 or (x1 < w - 2.5 and u1 > x1 - 2.5) or (y1 < h - 2.5 and v1 > y1 - 2.5))
 
 
+def tip_on_line(calib: StereoCalibration, tip: np.ndarray, axis: np.ndarray, line: np.ndarray, band: Band,
+                width: float, min_angle: float) -> np.ndarray:
+    """``snap_tip``: the right tip moved onto the left tip's epipolar ``line`` (undistorted right pixels).
+
+    The foot of the centreline end ``tip`` (axis ``axis`` out of it) on the line, unless that end lies
+    more than half a width and a pixel off the line (the foot beside the thread) and the line crosses
+    the right thread's centreline within three widths in from the end, at least ``min_angle`` (deg)
+    from it: the right view shows the thread's end farther out than the left one (a cut end, a fibre,
+    the segmentation), and the crossing is the match of the left tip. The centreline there: four
+    points a width apart, each centred across the thread on the darkness profile (``profile_centres``)."""
+    w = max(float(width), 1.0)
+    tip_u = calib.right.undistort(tip[None])
+    foot = _foot_on_line(tip_u, line[None])
+    if abs(tip_u[0] @ line[:2] + line[2]) <= 0.5 * w + 1.0:
+        return distort(calib.right, foot)[0]
+    pts = tip - np.arange(4.0)[:, None] * w * axis
+    normal = np.tile([-axis[1], axis[0]], (4, 1))
+    pts = calib.right.undistort(profile_centres(pts, normal, band.darkness, np.array([band.x0, band.y0], float), w,
+                                                band.threshold))
+    side = pts @ line[:2] + line[2]
+    change = np.flatnonzero(side[:-1] * side[1:] <= 0)
+    if len(change) and side[change[0]] != side[change[0] + 1]:
+        k = int(change[0])
+        seg = pts[k + 1] - pts[k]
+        if abs(seg @ line[:2]) >= np.sin(np.radians(min_angle)) * max(float(np.hypot(seg[0], seg[1])), 1e-9):
+            foot = (pts[k] + side[k] / (side[k] - side[k + 1]) * seg)[None]
+    return distort(calib.right, foot)[0]
+
+
+_MAX_TIP_PIECES = 3  # ``tip_across_gaps``: pieces followed beyond the tip (a run of glints at a thread's end)
+
+
+def _blob_width(outline: np.ndarray) -> float:
+    """Width of an elongated blob from its outline: the rectangle of the same area and perimeter."""
+    c = outline.astype(np.float32).reshape(-1, 1, 2)
+    area, half = abs(cv2.contourArea(c)), 0.5 * cv2.arcLength(c, True)
+    return 0.5 * (half - np.sqrt(max(half * half - 4.0 * area, 0.0)))
+
+
+def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours: list[np.ndarray], boxes: np.ndarray,
+                    index: int, scale: int, params) -> np.ndarray:
+    """The centreline tip ``tip`` of the outline ``closed`` (from its contour tip; ``contours[index]``)
+    moved to the end of the band's other outlines (``boxes``: their ``ccic.contour_boxes``) that
+    continue the thread beyond it across short gaps (glints of a pixel or two cut off the last pixels
+    of a thin thread): a piece counts when it is too short for ``bridge_gaps`` (spans less than
+    ``2 ccic.eta_1``), is no loose fibre (at least ``ccic.fibre_ratio`` widths wide, ``_blob_width``),
+    comes within ``keypoints.bridge_widths`` widths of the outline's end (its last three widths of arc
+    on either side of the tip), lies nearer to that end than to the rest of the outline (off the end,
+    not beside the thread) and has its centre within ``keypoints.bridge_angle`` of the thread's axis
+    there (from the outline two to five widths in; a fibre fanning out of a frayed end does not). The
+    new tip lies on the piece's mid-line, as far in from its end as the centreline tip is from the
+    outline's (``ccic.tip_offset``); pieces beyond it are followed the same way, up to
+    ``_MAX_TIP_PIECES``."""
+    kp = params.keypoints
+    if kp.bridge_widths <= 0 or len(contours) < 2:
+        return tip
+    w = max(float(width), 1.0)
+    inset = 0.5 / scale + params.ccic.tip_offset * w
+    reach, span = kp.bridge_widths * w + inset, 2.0 * float(params.ccic.eta_1)
+    window = _MAX_TIP_PIECES * (reach + span)  # how far the pieces followed can reach
+    short = np.max(boxes[:, 2:] - boxes[:, :2], axis=1) < span
+    short &= np.all((boxes[:, :2] - window <= tip) & (tip <= boxes[:, 2:] + window), axis=1)
+    short[index] = False
+    pieces = [contours[i] for i in np.flatnonzero(short) if _blob_width(contours[i]) >= params.ccic.fibre_ratio * w]
+    s = polyline.arc_length(closed)
+    from_tip = np.minimum(s, polyline.closed_length(closed, s) - s)
+    at_end = from_tip <= 3.0 * w
+    end, body = closed[at_end], closed[~at_end]
+    inner = closed[(from_tip >= 2.0 * w) & (from_tip <= 5.0 * w)]
+    axis = tip - (inner.mean(axis=0) if len(inner) else closed.mean(axis=0))  # out of the end
+    cos = np.cos(np.radians(kp.bridge_angle))
+    for _ in range(min(len(pieces), _MAX_TIP_PIECES)):
+        gaps = []
+        for i, piece in enumerate(pieces):
+            gap, way = float(ccic_mod._nearest_distance(piece, end).min()), piece.mean(axis=0) - tip
+            if (gap <= reach and way @ axis >= cos * np.hypot(*way) * np.hypot(*axis)
+                    and (not len(body) or ccic_mod._nearest_distance(piece, body).min() > gap)):
+                gaps.append((gap, i))
+        if not gaps:
+            return tip
+        piece = pieces.pop(min(gaps)[1])
+        axis = piece.mean(axis=0) - tip
+        axis /= max(float(np.hypot(axis[0], axis[1])), 1e-9)
+        along, across = (piece - tip) @ axis, (piece - tip) @ np.array([-axis[1], axis[0]])
+        far = float(along.max())
+        tip = tip + (far - inset) * axis + float(np.mean(across[along >= far - w])) * np.array([-axis[1], axis[0]])
+        body, end = np.vstack([body, end]), piece
+    return tip
+
+
 class _PointSet:
     """Points seen so far, with a vectorised nearness test (texture: thousands of tip candidates)."""
 
@@ -323,8 +414,9 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                     continue
                 seen_tips.add(tip_c)
                 closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-                tip, width, _ = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
-                                                        params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
+                tip, width, axis = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
+                                                           params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
+                tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params)
                 tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
                 if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                     continue
@@ -337,7 +429,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
                 if best is None or cor > best[0]:
                     holes = ccic_mod.holes_of(contours, cand.contour, closed)
                     if ip.snap_tip:
-                        tip = distort(calib.right, _foot_on_line(tip_u[None], line[None]))[0]
+                        tip = tip_on_line(calib, tip, axis, line, band, width, ip.tip_crossing_angle)
                     best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path, gaps=gaps))
             if not cut_off:
                 break
