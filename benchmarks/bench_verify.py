@@ -40,7 +40,10 @@ rendered pairs.
 ``--ucsd-seeds`` click draws per scene), scored by the same verdict: on the simulated set, in units
 that are not metric, wrong is a 3D grasp more than 2 % of the true tip-to-grasp length from the truth
 and correct within 1 % with the length within 3 %; the real set has no 3D truth: wrong is a right
-key point more than 2 px from the right thread's centreline or its left point's row, correct is none.
+key point more than 2 px from the right thread's centreline or its left point's row; correct only
+when 2 px of disparity move the grasp at most 1 mm (``real_correct``), which the real rig's 5.9 mm
+baseline never allows (2 px is 8-12 mm of depth there): its results within 2 px are counted apart
+("right in 2D"), not as correct.
 Nothing of the dataset is written unless ``--records``/``--store`` name a place for it (keep those
 out of the repository).
 """
@@ -146,7 +149,7 @@ VARIANTS = {
 
 class VerifyInputs:
     """Keeps what ``detect`` passed to ``verify`` in its last call (the result as it was then, the
-    images, calibration, parameters and grasp click), so that ``--reverify`` can run the current
+    images, calibration, parameters, grasp click and tip click), so that ``--reverify`` can run the current
     checks on a stored detection without detecting again."""
 
     def __init__(self):
@@ -154,9 +157,9 @@ class VerifyInputs:
         self._verify = detect_mod.verify
 
     def __enter__(self):
-        def wrapped(result, left, right, calib, params, grasp_click=None):
-            self.args = (copy.deepcopy(result), left, right, calib, params, grasp_click)
-            return self._verify(result, left, right, calib, params, grasp_click)
+        def wrapped(result, left, right, calib, params, grasp_click=None, tip_click=None):
+            self.args = (copy.deepcopy(result), left, right, calib, params, grasp_click, tip_click)
+            return self._verify(result, left, right, calib, params, grasp_click, tip_click)
 
         detect_mod.verify = wrapped
         return self
@@ -167,11 +170,12 @@ class VerifyInputs:
     def save(self, path: Path, left: np.ndarray | None = None, right: np.ndarray | None = None) -> None:
         """Pickle the inputs to ``path``; the images only where they are not ``left``/``right``
         (reduced by the working scale, or with the black level removed; always without them)."""
-        res, lv, rv, calib, params, click = self.args
+        res, lv, rv, calib, params, click, tip_click = self.args
         same = [b is not None and a.shape == b.shape and np.array_equal(a, b) for a, b in ((lv, left), (rv, right))]
         images = [None if s else im for s, im in zip(same, (lv, rv))]
         chosen = {"binarize__channel": params.binarize.channel, "binarize__min_peak": params.binarize.min_peak}
-        path.write_bytes(pickle.dumps((res, images, calib, chosen, click), protocol=pickle.HIGHEST_PROTOCOL))
+        path.write_bytes(pickle.dumps((res, images, calib, chosen, click, tip_click),
+                                      protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def record(scene, variant: str, params, rng, store: Path | None = None) -> dict:
@@ -207,7 +211,7 @@ def reverify(records: list[dict], store: Path, cache: Path | None, params) -> No
 
     scenes: dict = {}
     for r in tqdm([r for r in records if r["detected"]], desc="reverify", unit="result"):
-        res, images, calib, stored, click = pickle.loads(
+        res, images, calib, stored, click, *tip_click = pickle.loads(
             (store / f"{r['scenario']}_{r['seed']}_{r['variant']}.pkl").read_bytes())
         if any(im is None for im in images):  # a synthetic scene's variant: rebuilt
             key = (r["scenario"], r["seed"])
@@ -219,9 +223,23 @@ def reverify(records: list[dict], store: Path, cache: Path | None, params) -> No
         left, right = images
         p = params.replace(**stored)
         t = time.perf_counter()
-        verdict = verify(res, left, right, calib, p, click)
+        verdict = verify(res, left, right, calib, p, click, *tip_click)
         r["reverify_s"] = time.perf_counter() - t
         r["values"] = {n: c.value for n, c in verdict.checks.items()}
+
+
+def depth_per_px(res, calib) -> float:
+    """Depth change of the grasp per pixel of disparity, Z^2 / (f B), in the calibration's unit."""
+    return float(res.points[-1, 2]) ** 2 / float(calib.right.K[0, 0] * calib.baseline)
+
+
+def real_correct(right_ok: bool, per_px: float) -> bool:
+    """A real-set result (2D truth only, metres) is correct when its right key points are within
+    ``bench_public.RIGHT_PX`` of the right thread and that many pixels of disparity move the grasp
+    at most ``CORRECT_MM``: only then does the 2D truth show the 3D grasp within the correct tolerance."""
+    from bench_public import RIGHT_PX
+
+    return bool(right_ok) and RIGHT_PX * per_px <= CORRECT_MM * 1e-3
 
 
 def public_records(root: Path, seeds: list[int], params, store: Path | None) -> list[dict]:
@@ -250,7 +268,9 @@ def public_records(root: Path, seeds: list[int], params, store: Path | None) -> 
                     wrong = s["grasp3d_pct"] > WRONG_PCT
                     correct = s["grasp3d_pct"] <= CORRECT_PCT and s["len_pct"] <= CORRECT_LENGTH * 100
                 else:  # no 3D truth: the right key points on the right thread, in its rows
-                    wrong, correct = not s["right_ok"], s["right_ok"]
+                    r["depth_per_px"] = depth_per_px(res, case.calib)
+                    wrong, correct = not s["right_ok"], real_correct(s["right_ok"], r["depth_per_px"])
+                    r["right_2d"] = bool(s["right_ok"])
                 r.update(detected=True, values={n: c.value for n, c in res.verdict.checks.items()},
                          verify_s=res.timing.get("verify_s"), total_s=res.timing["total_s"],
                          wrong=bool(wrong), correct=bool(correct), **{k: s[k] for k in s if k != "right_ok"})
@@ -383,6 +403,12 @@ def main(argv=None) -> int:
     print(group_table(records, cfg, "scenario") + "\n")
     print(f"### At min_confidence {cfg.min_confidence:g}, per variant\n")
     print(group_table([r for r in records if r["scenario"] in SCENARIOS], cfg, "variant") + "\n")
+    flat = [r for r in records if r.get("right_2d")]
+    if flat:
+        print(f"UCSD real set: {len(flat)} results right in 2D (every right key point within 2 px), "
+              f"{sum(not judge(r['values'], cfg).ok for r in flat)} of them rejected; not counted as correct: "
+              f"2 px of disparity move their grasps {1e3 * min(r['depth_per_px'] for r in flat) * 2:.0f}-"
+              f"{1e3 * max(r['depth_per_px'] for r in flat) * 2:.0f} mm.\n")
     print(f"### Failed checks at min_confidence {cfg.min_confidence:g}\n")
     print(failed_checks_table(records, cfg) + "\n")
     base = [r for r in records if r["detected"] and r["variant"] == "none" and r.get("verify_s") is not None]

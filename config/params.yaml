@@ -123,6 +123,7 @@
       gap_max_slope: 1.0
       grasp_tolerance_m: 0.002
       grasp_tolerance_share: 0.02
+      click_error_px: 75.0
       right_on_thread_fail: 0.8
       right_on_thread_pass: 1.0
       right_distance_fail: 0.8
@@ -147,6 +148,8 @@
       grasp_click_pass: 2.0
       grasp_resolution_fail: 1.5
       grasp_resolution_pass: 0.75
+      click_distance_fail: 1.2
+      click_distance_pass: 1.0
     calibration:
       translation_unit: auto
     node:

@@ -304,6 +304,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                   "the larger of this and grasp_tolerance_share of the length counts.", 0.0, 1.0),
         "grasp_tolerance_share": Spec(float, "Grasp resolution check: the same tolerance as a share of the "
                                       "tip-to-grasp length (for a rig in units that are not metric).", 0.0, 1.0),
+        "click_error_px": Spec(float, "Click distance check: the largest error of an operator's click (px of the "
+                               "image the detection ran on; the paper's manual clicks were at most 73 px off).",
+                               1.0, 10000.0),
         "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
                                      "thread scoring 0.", 0.0, 1.0),
         "right_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
@@ -339,6 +342,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "grasp_resolution_fail": Spec(float, "Depth error of the grasp from reconstruction.disparity_noise_px "
                                       "(Z^2 / (f B) times it), in grasp tolerances, scoring 0.", 0.0, 1000.0),
         "grasp_resolution_pass": Spec(float, "The same error scoring 1 (a sure pass).", 0.0, 1000.0),
+        "click_distance_fail": Spec(float, "Larger distance of a click from the point it designates (tip, grasp), "
+                                    "in click_error_px, scoring 0.", 0.0, 1000.0),
+        "click_distance_pass": Spec(float, "The same distance scoring 1 (a sure pass).", 0.0, 1000.0),
     },
     "calibration": {
         "translation_unit": Spec(str, "Unit of the stereo translation T (OpenCV files, camera_info P[0,3]): m, mm, "

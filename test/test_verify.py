@@ -171,3 +171,40 @@ def test_left_samples_in_a_short_gap_of_the_thread_are_not_counted_off_it():
     unseen[15:35] = True    # 19 px: longer than allowed
     gap = bridged(unseen, uv, 6.0)
     assert gap[5:9].all() and not gap[15:35].any() and gap.sum() == 4
+
+
+def test_a_result_farther_from_its_clicks_than_a_click_error_is_refused(scene_cache, params):
+    """A click on no thread finds the nearest dark curve (CCIC's RoI is wider than a click error): the
+    same right result checked against a tip or grasp click farther off than ``verify.click_error_px``
+    fails ``click_distance``; with the clicks it was found with it passes."""
+    from suture_perception.stereo.verify import verify
+
+    scene = scene_cache.get("1x", 1)
+    tr = scene.truth
+    res = _detect(scene, params)
+    assert not res.verdict.failed, res.verdict.reason()  # a right result (the premise)
+    err = params.verify.click_error_px
+    tip, grasp = np.asarray(res.left.tip), np.asarray(res.left.grasp)
+    away = (tip - grasp) / np.linalg.norm(tip - grasp)
+    args = (scene.left, scene.right, scene.calib, params)
+    at_clicks = verify(res, *args, tr["clicks"]["grasp"], tr["clicks"]["tip"])
+    assert at_clicks.ok, at_clicks.reason()
+    nearest = max(np.linalg.norm(np.subtract(tr["clicks"]["tip"], tip)),
+                  np.linalg.norm(np.subtract(tr["clicks"]["grasp"], grasp)))
+    assert at_clicks.checks["click_distance"].value == pytest.approx(nearest / err)
+    far_tip = verify(res, *args, tr["clicks"]["grasp"], tip + 1.5 * err * away)
+    assert far_tip.failed == ["click_distance"], far_tip.to_json()
+    normal = np.array([-away[1], away[0]])
+    far_grasp = verify(res, *args, grasp + 1.5 * err * normal, tr["clicks"]["tip"])
+    assert "click_distance" in far_grasp.failed, far_grasp.to_json()
+
+
+def test_tracking_predictions_are_not_held_to_the_click_error(scene_cache, params):
+    """With a prior (tracking) the clicks are predictions, not the operator's: ``click_distance`` passes."""
+    scene = scene_cache.get("1x", 1)
+    tr = scene.truth
+    first = _detect(scene, params)
+    assert first.verdict.checks["click_distance"].value > 0.0  # the operator's clicks are 20-70 px off
+    tracked = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
+                     calib=scene.calib, prior=first)
+    assert tracked.verdict.checks["click_distance"].value == 0.0

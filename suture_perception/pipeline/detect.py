@@ -147,7 +147,7 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
             right, calib = scale_mod.reduce_image(right, size), scale_mod.reduced_calibration(calib, size)
     _tick(timing, "scale_s", t0)
     try:
-        result = _detect_channels(left, right, calib, tip_click, grasp_click, options, timing)
+        result = _detect_channels(left, right, calib, tip_click, grasp_click, options, timing, prior is None)
     except NotFoundError:
         # haze lifts the grey levels and the thread's relative darkness drops under the thresholds:
         # once more on the hazy images with their black level removed (module binarize, "Threshold")
@@ -161,7 +161,7 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
         _tick(timing, "binarize_s", t)
         # the removal lifts the contrast of textures too (stray clicks): a thread must stand out more
         strict = [o.replace(binarize__min_peak=o.binarize.haze_min_peak) for o in options]
-        result = _detect_channels(left, right, calib, tip_click, grasp_click, strict, timing)
+        result = _detect_channels(left, right, calib, tip_click, grasp_click, strict, timing, prior is None)
     if factor > 1:
         t = time.perf_counter()
         scale_mod.result_to_original(result, full, size, factor)
@@ -172,24 +172,27 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     return result
 
 
-def _detect_channels(left, right, calib, tip_click, grasp_click, options: list, timing: dict) -> DetectionResult:
+def _detect_channels(left, right, calib, tip_click, grasp_click, options: list, timing: dict,
+                     clicked: bool = True) -> DetectionResult:
     """``_detect_pair`` with the first parameter set of ``options`` (they differ in ``binarize.channel``)
     that finds the thread; the first one's ``NotFoundError`` when none does."""
     first = None
     for params in options:
         try:
-            return _detect_pair(left, right, calib, tip_click, grasp_click, params, timing)
+            return _detect_pair(left, right, calib, tip_click, grasp_click, params, timing, clicked)
         except NotFoundError as exc:
             first = exc if first is None else first
     raise first
 
 
-def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dict) -> DetectionResult:
-    """Left half, then the stereo half when ``right`` is given, on validated inputs."""
+def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dict,
+                 clicked: bool = True) -> DetectionResult:
+    """Left half, then the stereo half when ``right`` is given, on validated inputs; ``clicked``: the
+    clicks are the operator's (no tracking prior), which ``verify`` holds the result to."""
     result = DetectionResult(left=detect_left(left, tip_click, grasp_click, params, timing), timing=timing)
     if right is not None:
         detect_stereo(result, right, calib, params, timing, left.shape)
         t = time.perf_counter()
-        result.verdict = verify(result, left, right, calib, params, grasp_click)
+        result.verdict = verify(result, left, right, calib, params, grasp_click, tip_click if clicked else None)
         _tick(timing, "verify_s", t)
     return result

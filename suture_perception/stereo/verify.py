@@ -50,6 +50,12 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 * ``grasp_click``: the left grasp should be the click's foot on the thread: its distance from the grasp
   click less the distance from the click to the left outline and half a width, in widths (a grasp
   that went on along the thread, or to another piece, is farther from the click than the thread is).
+* ``click_distance``: the operator's clicks designate the thread: the tip click's distance from the left
+  tip and the grasp click's from the left grasp (pixels of the image the detection ran on), the larger,
+  in ``verify.click_error_px`` (the largest error of a manual click). CCIC takes the best candidate in a
+  RoI wider than that, so a click on no thread finds the nearest dark curve (a vessel, a piece of the
+  thread far off); a found point farther from its click than any click error is not what was clicked.
+  Without the operator's tip click (tracking: the clicks are predictions) it passes.
 * ``bend``: the sharpest turn of the 3D curve (degrees over ``verify.bend_arc_mm`` of arc), a wrong
   depth between well-matched neighbours makes a kink no thread makes.
 
@@ -83,6 +89,8 @@ CHECKS = {
     "grasp_click": "how much farther the grasp is from the grasp click than the left thread's outline (widths)",
     "gap_measured": "every gap bridged in the right thread lies between key points of measured depth (1) or not (0)",
     "grasp_resolution": "depth error of the grasp from the rig's disparity noise, in grasp tolerances",
+    "click_distance": "larger distance of the tip click from the left tip and of the grasp click from the left grasp, "
+                      "in verify.click_error_px",
 }
 
 
@@ -101,6 +109,7 @@ class VerifyConfig:
     gap_max_slope: float
     grasp_tolerance_m: float
     grasp_tolerance_share: float
+    click_error_px: float
     levels: dict
 
     @classmethod
@@ -116,7 +125,7 @@ def _config(params) -> VerifyConfig:
     return VerifyConfig(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
                         float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_px),
                         float(v.gap_epipolar_deg), float(v.gap_max_slope), float(v.grasp_tolerance_m),
-                        float(v.grasp_tolerance_share), levels)
+                        float(v.grasp_tolerance_share), float(v.click_error_px), levels)
 
 
 @dataclass
@@ -340,6 +349,16 @@ def grasp_resolution(calib, depth: float, length: float, params, cfg: "VerifyCon
     return float(sigma / max(cfg.grasp_tolerance_m, cfg.grasp_tolerance_share * length, 1e-12))
 
 
+def click_distance(left, tip_click, grasp_click, click_error_px: float) -> float:
+    """max(|tip click - left tip|, |grasp click - left grasp|) / ``click_error_px`` (module docstring);
+    0 without a tip click."""
+    if tip_click is None or grasp_click is None:
+        return 0.0
+    far = max(float(np.linalg.norm(np.subtract(tip_click, left.tip))),
+              float(np.linalg.norm(np.subtract(grasp_click, left.grasp))))
+    return far / max(click_error_px, 1e-9)
+
+
 def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> float:
     """(|click - grasp| - distance from the click to the left thread - width / 2) / width (module
     docstring); the thread: the left darkness above ``level`` within |click - grasp| of the click,
@@ -437,10 +456,10 @@ def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: flo
 
 
 def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, params,
-           grasp_click=None) -> Verdict | None:
+           grasp_click=None, tip_click=None) -> Verdict | None:
     """The ``Verdict`` of a stereo ``DetectionResult`` (module docstring), ``None`` without a 3D curve.
-    Images, calibration and the grasp click are those the result was found with (pixels of
-    ``result``); without the click ``grasp_click`` passes."""
+    Images, calibration and the clicks are those the result was found with (pixels of ``result``);
+    without the grasp click ``grasp_click`` passes, without the operator's tip click ``click_distance``."""
     if result.points is None or result.right_thread is None or len(result.points) < 2:
         return None
     cfg = VerifyConfig.from_params(params)
@@ -471,6 +490,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), params),
         "grasp_resolution": grasp_resolution(calib, float(points[-1, 2]), float(result.length), params, cfg),
+        "click_distance": click_distance(left, tip_click, grasp_click, cfg.click_error_px),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,
                                              cfg.gap_max_slope) else 0.0,
