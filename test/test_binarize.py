@@ -22,9 +22,10 @@ import pytest
 from left_scene import arc, centreline_distance, render
 from suture_perception.left import binarize as binarize_module
 from suture_perception.pipeline import detect as detect_module
-from suture_perception.left.binarize import (band_hysteresis, binarize, choose_channel, clean_mask, darkness,
-                                             darkness_image, gray_channel, noise_contrast, remove_black_level,
-                                             threshold_level, well_composed)
+from suture_perception.left.binarize import binarize, clean_mask, darkness_image, well_composed
+from suture_perception.left.channel import choose_channel, noise_contrast, remove_black_level
+from suture_perception.left.darkness import ImageDarkness, darkness, gray_channel
+from suture_perception.left.threshold import band_hysteresis, exposure_clipped, hysteresis, threshold_level
 from suture_perception.pipeline.detect import detect
 from suture_perception.errors import NotFoundError
 from suture_perception.params import load_params
@@ -112,7 +113,7 @@ def test_max_channel_is_taken_in_blocks_of_rows_exactly(params):
         np.testing.assert_array_equal(gray_channel(img, "max"), img.max(axis=2))
     np.testing.assert_array_equal(gray_channel(np.dstack([big, big[:, :, :1] // 2 + 128]), "max"), big.max(axis=2))
     # the half-resolution darkness starts from the 2x2 minimum of that channel
-    r = binarize_module.ImageDarkness(big, params, (1, 2, 600, 1031))
+    r = ImageDarkness(big, params, (1, 2, 600, 1031))
     g = np.pad(big[2:1031, 1:600].max(axis=2), ((0, 1), (0, 1)), mode="edge")
     g2 = g.reshape(515, 2, 300, 2).min(axis=(1, 3))
     np.testing.assert_array_equal(r.coarse().diff, darkness(g2, params.binarize.kernel_px // 2 + 1, 0.0).diff)
@@ -361,11 +362,11 @@ def test_hysteresis_keeps_pixels_joined_to_the_mask_and_drops_detached_ones():
     q[4, 10:18] = 0.8                                       # a stretch of lower contrast (highlight)
     q[4, 18:28] = 1.5                                       # the thread again
     q[7, 5:12] = 0.9                                        # something faint, not touching it
-    assert binarize_module.hysteresis(q, 1.0) is q          # 1 = off
-    out = binarize_module.hysteresis(q, 0.75)
+    assert hysteresis(q, 1.0) is q          # 1 = off
+    out = hysteresis(q, 0.75)
     assert (out[4, 2:28] > 1.0).all()                       # the dip is bridged
     np.testing.assert_array_equal(out[7], q[7])             # detached faint pixels unchanged
-    assert not (binarize_module.hysteresis(q, 0.85)[4, 10:18] > 1.0).any()  # dip below the low level
+    assert not (hysteresis(q, 0.85)[4, 10:18] > 1.0).any()  # dip below the low level
 
 
 def test_retry_hysteresis_joins_a_thread_cut_by_a_low_contrast_stretch(params):
@@ -420,7 +421,6 @@ def test_exposure_clipped_tissue_is_not_a_plain_background(params):
     white background in the max channel; the plain-background hysteresis joins the faint line to
     the thread on white but not on the clipped tissue, whose texture the clipping hid
     (binarize.exposure_clipped)."""
-    from suture_perception.left.binarize import exposure_clipped
     rng = np.random.default_rng(1)
     white = np.full((200, 400, 3), 255, np.uint8)
     tissue = white.copy()

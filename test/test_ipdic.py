@@ -292,7 +292,8 @@ def test_right_tip_searches_at_most_max_windows(params):
 def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
     """Every sliding window is binarised on one crop of the right image (even corner, the left band
     shifted to each window plus a margin): the bands are those of the whole image."""
-    from suture_perception.left.binarize import ImageDarkness, binarize
+    from suture_perception.left.binarize import binarize
+    from suture_perception.left.darkness import ImageDarkness
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
     path = right_tip.epipolar_path(calib, det.tip, (0.1, 0.4))

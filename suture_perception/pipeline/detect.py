@@ -34,7 +34,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import working_scale as scale_mod
-from ..left.binarize import choose_channel, noise_contrast, remove_black_level
+from ..left.channel import choose_channel, noise_contrast, remove_black_level
 from ..errors import InputError, NotFoundError
 from ..stereo.verify import verify
 from .results import DetectionResult, LeftDetection

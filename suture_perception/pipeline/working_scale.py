@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from ..left.binarize import _clip_box, darkness, gray_channel
+from ..left.darkness import clip_box, darkness, gray_channel
 from ..geometry.calibration import CalibrationCache, StereoCalibration
 from ..geometry.camera import CameraModel
 
@@ -64,8 +64,8 @@ def thread_widths(image: np.ndarray, tip_click: np.ndarray, params) -> tuple[flo
     h, w = image.shape[:2]
     kernel = _WIDE_KERNELS * int(b.kernel_px) + 1
     half = params.ccic.roi_size / 2.0
-    x0, y0, x1, y1 = _clip_box(tip_click[0], tip_click[1], half + kernel, w, h)  # the box plus one kernel
-    bx0, by0, bx1, by1 = _clip_box(tip_click[0], tip_click[1], half, w, h)
+    x0, y0, x1, y1 = clip_box(tip_click[0], tip_click[1], half + kernel, w, h)  # the box plus one kernel
+    bx0, by0, bx1, by1 = clip_box(tip_click[0], tip_click[1], half, w, h)
     g = cv2.resize(gray_channel(image[y0:y1, x0:x1], b.channel, b.polarity), ((x1 - x0) // 2, (y1 - y0) // 2),
                    interpolation=cv2.INTER_AREA)
     d = darkness(g, kernel // 2 + 1, float(b.eps))

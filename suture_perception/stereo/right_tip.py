@@ -23,7 +23,8 @@ import numpy as np
 
 from ..left import ccic as ccic_mod
 from ..geometry import polyline
-from ..left.binarize import Band, ImageDarkness, band_extent, band_mask
+from ..left.binarize import Band, band_extent, band_mask
+from ..left.darkness import ImageDarkness
 from ..geometry.camera import distort
 from ..geometry.calibration import StereoCalibration
 from ..left.contour import three_layer_contour, trace_contours

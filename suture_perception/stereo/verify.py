@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from ..left.binarize import ImageDarkness, gray_channel
+from ..left.darkness import ImageDarkness, gray_channel
 from ..errors import NotFoundError
 
 # check name -> (value key of the verify section's pass/fail levels, one-line meaning)
