@@ -12,21 +12,19 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``CameraModel``: one camera's intrinsics and distortion, with the checks of a plausible model."""
+"""``CameraModel``: one camera's intrinsics and distortion, with the checks of a plausible model (its camera_info
+files and messages: ``geometry.calibration_files``)."""
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Mapping
 
 import cv2
 import numpy as np
-import yaml
 
 from ..errors import InputError
-from ..yaml_io import read_yaml
-from .calibration_files import _matrix_from_yaml
+from .calibration_files import camera_from_dict, camera_from_info, camera_to_dict, read_camera_yaml, write_camera_yaml
 
 
 #: distortion model name -> number of coefficients
@@ -231,86 +229,28 @@ class CameraModel:
     # ------------------------------------------------------------------ I/O
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "camera calibration") -> "CameraModel":
-        """From the ROS camera_calibration YAML mapping; ``source`` names the file in errors."""
-        if not isinstance(d, Mapping):
-            raise InputError(f"{source}: must be a YAML mapping")
-        for key in ("image_width", "image_height", "camera_matrix", "distortion_coefficients"):
-            if key not in d:
-                raise InputError(f"{source}: missing key {key!r}")
-        K = _matrix_from_yaml(d, "camera_matrix", (3, 3), source)
-        D = _matrix_from_yaml(d, "distortion_coefficients", (), source)
-        R = _matrix_from_yaml(d, "rectification_matrix", (3, 3), source) if "rectification_matrix" in d else np.eye(3)
-        P = _matrix_from_yaml(d, "projection_matrix", (3, 4), source) if "projection_matrix" in d else None
-        try:
-            return cls(
-                width=d["image_width"], height=d["image_height"], K=K, D=D,
-                distortion_model=str(d.get("distortion_model", "plumb_bob")), R=R, P=P,
-                name=str(d.get("camera_name", "camera")),
-            )
-        except InputError as exc:
-            raise InputError(f"{source}: {exc}") from None
+        """From the ROS camera_calibration YAML mapping; ``source`` names the file in errors
+        (``calibration_files.camera_from_dict``)."""
+        return camera_from_dict(cls, d, source)
 
     def to_dict(self) -> dict[str, Any]:
-        """The ROS camera_calibration YAML mapping (full float precision)."""
-
-        def mat(a: np.ndarray) -> dict[str, Any]:
-            a2 = np.atleast_2d(a)
-            return {"rows": int(a2.shape[0]), "cols": int(a2.shape[1]), "data": [float(v) for v in a2.ravel()]}
-
-        return {
-            "image_width": self.width,
-            "image_height": self.height,
-            "camera_name": self.name,
-            "camera_matrix": mat(self.K),
-            "distortion_model": self.distortion_model,
-            "distortion_coefficients": mat(self.D[None, :]),
-            "rectification_matrix": mat(self.R),
-            "projection_matrix": mat(self.P),
-        }
+        """The ROS camera_calibration YAML mapping (full float precision; ``calibration_files.camera_to_dict``)."""
+        return camera_to_dict(self)
 
     @classmethod
     def from_yaml(cls, path: str | os.PathLike) -> "CameraModel":
-        """Read a ROS camera_calibration YAML file."""
-        path = Path(path)
-        doc = read_yaml(path, "camera calibration")
-        return cls.from_dict(doc, source=str(path))
+        """Read a ROS camera_calibration YAML file (``calibration_files.read_camera_yaml``)."""
+        return read_camera_yaml(cls, path)
 
     def to_yaml(self, path: str | os.PathLike) -> None:
-        """Write a ROS camera_calibration YAML file (readable by camera_info_manager)."""
-        with open(path, "w", encoding="utf-8") as fh:
-            yaml.safe_dump(self.to_dict(), fh, sort_keys=False, default_flow_style=None)
+        """Write a ROS camera_calibration YAML file, readable by camera_info_manager
+        (``calibration_files.write_camera_yaml``)."""
+        write_camera_yaml(self, path)
 
     @classmethod
     def from_camera_info(cls, msg: Any, name: str | None = None) -> "CameraModel":
-        """From a sensor_msgs/CameraInfo (duck-typed: ``width, height, distortion_model, d, k, r, p``;
-        ROS 1 upper-case ``D, K, R, P`` also accepted). The name defaults to ``header.frame_id``."""
-
-        def get(field_name: str) -> Any:
-            for attr in (field_name, field_name.upper()):
-                if hasattr(msg, attr):
-                    return getattr(msg, attr)
-            raise InputError(f"CameraInfo message has no field {field_name!r}")
-
-        if name is None:
-            name = getattr(getattr(msg, "header", None), "frame_id", "") or "camera"
-        try:
-            K = np.asarray(get("k"), dtype=float)
-            D = np.asarray(get("d"), dtype=float)
-            R = np.asarray(get("r"), dtype=float)
-            P = np.asarray(get("p"), dtype=float)
-        except (TypeError, ValueError):
-            raise InputError("CameraInfo message: k, d, r, p must be numeric arrays") from None
-        if not K.any():
-            raise InputError("CameraInfo message is uncalibrated (K is all zeros)")
-        if not R.any():  # an all-zero R means "no rectification" in some drivers
-            R = np.eye(3)
-        if not P.any():
-            P = None
-        try:
-            return cls(width=get("width"), height=get("height"), K=K, D=D,
-                       distortion_model=str(get("distortion_model") or "plumb_bob"), R=R, P=P, name=name)
-        except InputError as exc:
-            raise InputError(f"CameraInfo message: {exc}") from None
+        """From a sensor_msgs/CameraInfo, duck-typed (``calibration_files.camera_from_info``)."""
+        return camera_from_info(cls, msg, name)
 
     # ------------------------------------------------------------------ geometry
     @property
