@@ -85,6 +85,7 @@
       max_windows: 12
       window_level_frac: 0.5
       tip_epipolar_px: 10.0
+      image_edge_px: 2.5
       corr_arc_px: 300.0
       corr_min_arc_share: 0.3
       corr_samples: 64

@@ -213,15 +213,15 @@ def test_depth_fit_skipped_at_large_disparity(scene_cache, params):
     assert a.length == b.length
 
 
-def test_thread_leaving_the_image_is_not_cut_off_by_the_band():
+def test_thread_leaving_the_image_is_not_cut_off_by_the_band(params):
     """The UCSD real set's threads leave the image: a right window's band ending 2 px short of the image
     edge (its clipping) must not count the thread reaching that edge as cut off by the band, or no
     right tip candidate is left; a band edge inside the image still cuts."""
-    shape = (480, 640)
+    shape, edge = (480, 640), params.ipdic.image_edge_px
     leaving = np.array([81.0, 71.0, 523.0, 477.0])
-    assert not right_tip._touches_border(leaving, (58, 43, 608, 478), shape)
-    assert right_tip._touches_border(leaving, (58, 43, 608, 400), shape)
-    assert right_tip._touches_border(np.array([81.0, 44.0, 523.0, 300.0]), (58, 43, 608, 478), shape)
+    assert not right_tip._touches_border(leaving, (58, 43, 608, 478), shape, edge)
+    assert right_tip._touches_border(leaving, (58, 43, 608, 400), shape, edge)
+    assert right_tip._touches_border(np.array([81.0, 44.0, 523.0, 300.0]), (58, 43, 608, 478), shape, edge)
 
 
 def _strip_outline(length: float, gap: float, y0: float = 100.0) -> np.ndarray:

@@ -209,6 +209,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                          "view may be fainter). Each window is binarised on its own.", 0.05, 2.0),
         "tip_epipolar_px": Spec(float, "Right tip: candidate tips farther than this from the epipolar curve are "
                                        "rejected (px).", 0.5, 500.0),
+        "image_edge_px": Spec(float, "Right tip: a sliding window's band edge this near the image edge counts as "
+                                     "the image edge, so a thread reaching it leaves the image and is not taken "
+                                     "for cut off by the band (px).", 0.0, 50.0),
         "corr_arc_px": Spec(float, "Eq. 9: contour arc length on each side of the tip compared (left px).",
                             10.0, 5000.0),
         "corr_min_arc_share": Spec(float, "Eq. 9: a right outline shorter than the left one is compared over the arc "

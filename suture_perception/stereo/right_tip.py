@@ -192,15 +192,24 @@ def _inside(box: tuple[int, int, int, int], roi: tuple[float, float, float, floa
     return box[0] <= roi[0] and box[1] <= roi[1] and roi[2] <= box[2] and roi[3] <= box[3]
 
 
-def _touches_border(extent: np.ndarray, box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
+#: an outline whose bounding box comes this near a band's first or last pixel (px) reaches the band's edge: a
+#: mask piece the band edge cuts has its outline on or next to the band's outermost pixels (a geometric
+#: tolerance of pixel quantisation, a pixel and a half, not a property of the scene)
+_BAND_EDGE_PX = 1.5
+
+
+def _touches_border(extent: np.ndarray, box: tuple[int, int, int, int], shape: tuple[int, int],
+                    image_edge: float) -> bool:
     """An outline whose bounding box ``extent`` (u_min, v_min, u_max, v_max: ``ccic.contour_boxes``) comes
-    within 1.5 px of a band edge that is not an image edge (so it was cut off there). A band edge that
-    tolerance away from the image's is the image's: a thread leaving the image is not cut off."""
+    within ``_BAND_EDGE_PX`` of the first or last pixel of a band edge that is not an image edge (so it was cut
+    off there). A band edge within ``image_edge`` (``ipdic.image_edge_px``) of the image's is the image's: a
+    thread leaving the image is not cut off. ``box`` (x0, y0, x1, y1) has its last pixel at x1 - 1, y1 - 1."""
     x0, y0, x1, y1 = box
     h, w = shape
     u0, v0, u1, v1 = extent
-    return bool((x0 > 2.5 and u0 < x0 + 1.5) or (y0 > 2.5 and v0 < y0 + 1.5)
-                or (x1 < w - 2.5 and u1 > x1 - 2.5) or (y1 < h - 2.5 and v1 > y1 - 2.5))
+    return bool((x0 > image_edge and u0 < x0 + _BAND_EDGE_PX) or (y0 > image_edge and v0 < y0 + _BAND_EDGE_PX)
+                or (x1 < w - image_edge and u1 > x1 - 1 - _BAND_EDGE_PX)
+                or (y1 < h - image_edge and v1 > y1 - 1 - _BAND_EDGE_PX))
 
 
 def tip_on_line(calib: StereoCalibration, tip: np.ndarray, axis: np.ndarray, line: np.ndarray, band: Band,
@@ -407,7 +416,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
             for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
                 if not cand.valid:
                     continue
-                if _touches_border(boxes[cand.contour], band.box, shape):
+                if _touches_border(boxes[cand.contour], band.box, shape, ip.image_edge_px):
                     cut_off = True
                     continue
                 tip_c = contours[cand.contour][cand.tip_index]
