@@ -58,7 +58,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from ..geometry.calibration import StereoCalibration
-from ..left.darkness import ImageDarkness
+from ..left.binarize import ImageDarkness
 from .reconstruction import _smooth_depths
 
 
