@@ -420,7 +420,7 @@ def test_exposure_clipped_tissue_is_not_a_plain_background(params):
     """Over-exposed tissue (red clipped at 255, texture left in green and blue) is as flat as a
     white background in the max channel; the plain-background hysteresis joins the faint line to
     the thread on white but not on the clipped tissue, whose texture the clipping hid
-    (binarize.exposure_clipped)."""
+    (threshold.exposure_clipped)."""
     rng = np.random.default_rng(1)
     white = np.full((200, 400, 3), 255, np.uint8)
     tissue = white.copy()

@@ -128,7 +128,7 @@ def test_texture_at_the_clicks_does_not_give_way_to_the_larger_roi(params):
 def test_noise_is_no_hazy_thread_but_a_hazy_mono_thread_is_found(params):
     """Flat grey with noise N(0, 8) has a compressed grey range, like haze: with its black level
     removed (the haze repeat) the noise is as dark relative to its surroundings as a thread, but
-    its contrast in grey levels stays about 5 times its noise (``binarize.noise_contrast``), under
+    its contrast in grey levels stays about 5 times its noise (``channel.noise_contrast``), under
     ``haze_min_snr``. A mono thread in haze (``0.3 I + 120``) stands out far more: found."""
     noise = np.clip(140 + np.random.default_rng(0).normal(0, 8, (400, 500)), 0, 255).astype(np.uint8)
     clicks = (250, 200), (300, 250)

@@ -106,7 +106,7 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     thread gives way to max (the channel's statistic is taken at the tip click only, and compressed
     images add chroma artefacts to it).
     A detection that finds no thread is repeated once with the black level removed from each
-    image whose grey range is compressed (``binarize.remove_black_level``: haze), when
+    image whose grey range is compressed (``channel.remove_black_level``: haze), when
     ``binarize.haze_percentile`` > 0 and one of them is, and when the thread's contrast at the tip
     click in grey levels is ``binarize.haze_min_snr`` times the noise there (``noise_contrast``);
     that repeat needs the thread's contrast near the tip click to reach ``binarize.haze_min_peak``
