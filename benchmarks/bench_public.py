@@ -252,6 +252,56 @@ def score(case: Case, res, simulated: bool) -> dict:
             "tip_right_px": float(np.linalg.norm(res.tip_right - np.asarray(tr["tip_right"])))}
 
 
+def _truth_depth_on(case: Case, uv: np.ndarray, upto: float) -> np.ndarray:
+    """Truth depth at the left pixels ``uv`` (a detected curve, tip first): each point's foot on the
+    true left centreline (its depth interpolated on the segment), searched within ``3 WINDOW_PX`` of
+    arc around its expected place (the detected arc scaled to the truth's up to sample ``upto``), so
+    a spiral's other turn is never taken."""
+    tr = case.truth
+    X, tl = np.asarray(tr["centreline"], float), np.asarray(tr["centreline_left"], float)
+    s_t, s_d = _arc(tl), _arc(uv)
+    scale = s_t[min(len(tl) - 1, int(np.ceil(upto)))] / max(s_d[-1], 1e-9)
+    a, d = tl[:-1], np.diff(tl, axis=0)
+    z = np.empty(len(uv))
+    for i, p in enumerate(uv):
+        near = np.flatnonzero(np.abs(s_t[:-1] - s_d[i] * scale) <= 3.0 * WINDOW_PX)
+        f = np.clip(np.einsum("ij,ij->i", p - a[near], d[near]) / np.maximum(np.einsum("ij,ij->i", d[near], d[near]),
+                                                                             1e-12), 0.0, 1.0)
+        k = int(np.argmin(np.linalg.norm(a[near] + f[:, None] * d[near] - p, axis=1)))
+        z[i] = (1.0 - f[k]) * X[near[k], 2] + f[k] * X[near[k] + 1, 2]
+    return z
+
+
+def diagnose(case: Case, res) -> dict:
+    """Where the length error comes from (``--diagnose``): the left 2D curve, the end points, or the depth.
+
+    ``len2d``: the detected curve's left-image length against the truth's (tip to the designated
+    grasp); ``tip_px`` / ``grasp_px``: its ends from the truth's; ``len_zt``: the 3D length of the
+    detected left curve at the truth's depths (the error a perfect depth profile would leave);
+    ``len_dz``: the detection's length minus that one (the depth profile's share); ``dz_px``: the
+    RMS depth error along the curve in pixels of disparity, ``dz_mean_px`` its mean (signed)."""
+    tr, g = case.truth, case.truth["grasp_designated"]
+    calib = case.calib
+    P = np.asarray(res.points, float)
+    uv = calib.left.project(P)
+    keep = np.unique(np.searchsorted(_arc(uv), np.arange(0.0, _arc(uv)[-1], 2.0)))  # ~2 px apart: no sub-pixel jitter
+    P, uv = np.vstack([P[keep], P[-1]]), np.vstack([uv[keep], uv[-1]])
+    tl = np.asarray(tr["centreline_left"], float)
+    gi = float(g["index"])
+    true2d = _arc(np.vstack([tl[: int(gi) + 1], g["left"]]))[-1]
+    zt = _truth_depth_on(case, uv, gi)
+    xl = calib.left.undistort_normalized(uv)
+    Pt = np.column_stack([xl, np.ones(len(xl))]) * zt[:, None]
+    fb = calib.right.K[0, 0] * calib.baseline
+    dpx = fb / P[:, 2] - fb / zt
+    L = g["length"]
+    return {"len2d": (_arc(uv)[-1] - true2d) / true2d * 100.0,
+            "tip_px": float(np.linalg.norm(uv[0] - tl[0])), "grasp_px": float(np.linalg.norm(uv[-1] - g["left"])),
+            "len_zt": (_arc(Pt)[-1] - L) / L * 100.0, "len_dz": (_arc(P)[-1] - _arc(Pt)[-1]) / L * 100.0,
+            "dz_px": float(np.sqrt(np.mean(dpx**2))), "dz_mean_px": float(np.mean(dpx)),
+            "disp_px": float(np.median(fb / zt))}
+
+
 def overlay(case: Case, res, path: Path) -> None:
     img = np.hstack([case.left, case.right]).copy()
     w = case.left.shape[1]
@@ -273,7 +323,7 @@ def overlay(case: Case, res, path: Path) -> None:
     cv2.imwrite(str(path), big)
 
 
-def run_set(cases, params, simulated: bool, out: Path | None) -> list[dict]:
+def run_set(cases, params, simulated: bool, out: Path | None, diag: bool = False) -> list[dict]:
     rows = []
     for case in cases:
         tr = case.truth
@@ -293,6 +343,11 @@ def run_set(cases, params, simulated: bool, out: Path | None) -> list[dict]:
         text = _row_text(row) if row["ok"] else f"REFUSED: {row['error']}"
         if row["ok"] and not row["checked"]:
             text += f"  [self-check failed: {row['check_error']}]"
+        if diag and simulated and row["ok"]:
+            d = diagnose(case, res)
+            text += ("\n      diag: 2D length {len2d:+6.2f} %  tip {tip_px:4.1f} px  grasp {grasp_px:5.1f} px  "
+                     "3D length at true depth {len_zt:+6.2f} %  depth share {len_dz:+6.2f} %  depth rms {dz_px:4.2f} px"
+                     " (mean {dz_mean_px:+5.2f}) of {disp_px:4.1f} px disparity").format(**d)
         print(f"  {case.name:14s} {text}", flush=True)
         rows.append(row)
     return rows
@@ -347,6 +402,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None, help="folder for overlay PNGs")
     ap.add_argument("--params", default=None)
+    ap.add_argument("--diagnose", action="store_true",
+                    help="simulated: per scene, the length error split into the left 2D curve, ends and depth")
     ap.add_argument("--scenes", nargs="+", default=None, help="only these (blendN_k, threadN_F)")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
@@ -357,7 +414,7 @@ def main(argv=None) -> int:
         if args.set in (name, "all"):
             print(f"{name}:", flush=True)
             rows = run_set(cases(args.ucsd, args.seed, only, params.calibration.translation_unit), params, simulated,
-                           None if args.out is None else args.out / name)
+                           None if args.out is None else args.out / name, args.diagnose)
             out.append(report(f"UCSD {name} (seed {args.seed})", rows, simulated))
     print("\n\n".join(out))
     return 0

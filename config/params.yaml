@@ -111,6 +111,7 @@
       depth_fit_beyond_widths: 20.0
       depth_fit_max_turn_deg: 60.0
       depth_fit_min_sine: 0.3
+      depth_fit_gcv_gamma: 1.4
       pose_z: towards_camera
     verify:
       min_confidence: 0.7

@@ -261,6 +261,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                        1.0, 180.0),
         "depth_fit_min_sine": Spec(float, "depth_fit: a sample measures depth only where the right thread crosses "
                                    "the epipolar direction at more than this sine of the angle.", 0.0, 1.0),
+        "depth_fit_gcv_gamma": Spec(float, "depth_fit: cost of each degree of freedom of the depth curve in its "
+                                    "cross-validation (1: plain GCV; more: smoother, for the neighbouring samples' "
+                                    "correlated errors).", 1.0, 10.0),
         "pose_z": Spec(str, "z axis of the tip, grasp and path poses (x is along the thread, tip to grasp): "
                        "towards_camera (the reversed viewing ray) or into_scene (along the viewing ray, a "
                        "gripper's approach axis; y reversed too).", choices=("towards_camera", "into_scene")),

@@ -301,20 +301,20 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     for _ in range(int(params["depth_fit_iterations"])):
         zm, sig = _measure(calib, rays, z, thread, dark, params, reach, anchors)
         zm[~on] = np.nan
-        fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]), z_prior)
+        fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]), float(params["depth_fit_gcv_gamma"]))
         if fit is None:
             return None
         z_new, measured = fit
-        # trust region: no sample moves farther than ``reach`` from the IPdIC start in the right image
-        moved = np.linalg.norm(_project_right(calib, rays, z_new)[0] - q0, axis=1)
-        if not np.all(np.isfinite(moved)):
+        # trust region: no sample moves farther than ``trust`` from the IPdIC start in the right image (a
+        # continuous clamp of the depth change: an extrapolated stretch bends no kink into the curve)
+        q_new, J = _project_right(calib, rays, z_new)
+        if not np.all(np.isfinite(q_new)):
             return None
-        z = np.where(moved <= trust, z_new, z)
+        step = trust / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
+        z = z_prior + np.clip(z_new - z_prior, -step, step)
         reach = max(1.25 * float(thread.width), 2.5)
-    # the dense curve takes the key points' depths (monotone cubic between them): the left samples add
-    # the bends between key points, not the sample-to-sample noise of the fitted depths
     g = int(kidx[-1]) + 1  # the samples past the grasp only measured
-    q = _project_right(calib, rays[:g], z_prior[:g] + _bridge(t[:g], t[kidx], z[kidx] - z_prior[kidx]))[0]
+    q = _project_right(calib, rays[:g], z[:g])[0]
     near = np.interp(t[kidx], t, measured.astype(float))
     # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot
     return DepthFit(keypoints_right=q[kidx], samples_left=samples[:g], samples_right=q,
@@ -336,49 +336,20 @@ def _left_samples(kl: np.ndarray, left, params) -> tuple[np.ndarray, np.ndarray,
     return samples, kidx, on
 
 
-def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float, prior: np.ndarray
+def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float, gamma: float
                 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """``_smooth_depths`` of the measured samples, refitted once without those (the ends too) beyond
-    ``outlier_sigma`` of the fit; the unmeasured samples keep IPdIC's depths ``prior`` plus the fit's
-    correction bridged from their measured neighbours (``_bridge``). Returns (depths at every ``t``,
-    measured mask) or None (fewer than 2 measured)."""
+    """``_smooth_depths`` (modified GCV ``gamma``) of the measured samples over every ``t``, refitted once
+    without those (the ends too) beyond ``outlier_sigma`` of the fit; an unmeasured stretch takes the
+    least bent curve through the fit (3D continuity from its measured neighbours, on past the last
+    ones). Returns (depths at every ``t``, measured mask) or None (fewer than 2 measured)."""
     keep = np.isfinite(zm)
-    zm = zm.copy()
-    zm[keep] = _running_median(zm[keep])
+    z = zm
     for _ in range(2):
         if keep.sum() < 2:
             return None
-        fit = _smooth_depths(t[keep], zm[keep], sig[keep], outlier_sigma)
-        z = prior + _bridge(t, t[keep], fit - prior[keep])
+        z = _smooth_depths(t, np.where(keep, zm, 0.0), sig, outlier_sigma, measured=keep, gamma=gamma)
         bad = keep & (np.abs(np.nan_to_num(zm) - z) > outlier_sigma * sig)
         if not bad.any():
             break
         keep &= ~bad
     return z, keep
-
-
-def _running_median(z: np.ndarray, half: int = 2) -> np.ndarray:
-    """Median of each measurement and its ``half`` measured neighbours on either side (fewer at the
-    ends): one profile caught by texture or a neighbouring strand makes no dip in the curve."""
-    if len(z) < 2 * half + 1:
-        return z
-    pad = np.concatenate([np.full(half, np.nan), z, np.full(half, np.nan)])
-    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
-    out = np.nanmedian(win, axis=1)
-    out[0], out[-1] = z[0], z[-1]  # the tip's end measurement and the last one stay
-    return out
-
-
-def _bridge(t: np.ndarray, tm: np.ndarray, cm: np.ndarray) -> np.ndarray:
-    """Values at every ``t`` from those at ``tm``: a monotone cubic between them (no overshoot across a
-    long unmeasured stretch); beyond the first and last a linear ramp to 0 at the ends of ``t``
-    (there only the prior's own match, e.g. IPdIC's grasp, tells the depth)."""
-    if len(tm) < 3:
-        inner = np.interp(t, tm, cm)
-    else:
-        from scipy.interpolate import PchipInterpolator
-
-        inner = PchipInterpolator(tm, cm, extrapolate=False)(np.clip(t, tm[0], tm[-1]))
-    head = np.clip((t - t[0]) / max(tm[0] - t[0], 1e-12), 0.0, 1.0) if tm[0] > t[0] else 1.0
-    tail = np.clip((t[-1] - t) / max(t[-1] - tm[-1], 1e-12), 0.0, 1.0) if tm[-1] < t[-1] else 1.0
-    return inner * head * tail

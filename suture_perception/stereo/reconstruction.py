@@ -215,7 +215,7 @@ def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier
 
 
 def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
-                   refuted=None) -> np.ndarray:
+                   refuted=None, measured: np.ndarray | None = None, gamma: float = 1.0) -> np.ndarray:
     """Penalised smoothing of ``depth(t)``: minimise ``sum(((f - z)/sigma)^2) + lam ||D f||^2``
     (``D`` the second derivative, the discrete form of a cubic smoothing spline).
 
@@ -223,30 +223,54 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     smoothing, noisy data -> smoother) and capped by the discrepancy principle
     (``sum(((f - z)/sigma)^2) <= N``), so a coarsely sampled depth profile is not flattened as if
     it were noise. All ``lam`` at once through one eigendecomposition. Depth outliers
-    (``_depth_outliers``, with ``refuted``) are left out; their depth comes from the fit of their neighbours.
+    (``_depth_outliers``, with ``refuted``) are left out. ``measured`` (optional): only those
+    samples are data. The samples without data (and the outliers) take the curve that bends least
+    through the fit (3D continuity): a cubic across a gap, a straight line past the data's ends.
+    ``gamma``: the GCV's cost per degree of freedom (``_gcv_fit``; > 1 where neighbouring samples'
+    errors are correlated: plain GCV takes that for signal and follows it).
     """
-    n = len(t)
-    if n < 4:  # a second-difference penalty needs a few points: keep the measurements
+    data = np.ones(len(t), bool) if measured is None else np.asarray(measured, bool).copy()
+    if data.sum() < 2 or (measured is None and len(t) < 4):  # a penalty needs a few points: keep the measurements
         return depth
-    tn = (t - t[0]) / (t[-1] - t[0])
-    keep = ~_depth_outliers(tn, depth, sigma, outlier_sigma, refuted)
-    m = int(keep.sum())
-    s_k = sigma[keep]
-    # whitened problem: g = W^1/2 f, y = W^1/2 z, M = W^-1/2 D'D W^-1/2 = U diag(mu) U'
-    D = _second_difference(tn[keep]) * s_k[None, :]
-    mu, U = np.linalg.eigh(D.T @ D)
+    span = max(t[data][-1] - t[data][0], 1e-12)
+    tn = (t - t[data][0]) / span
+    idx = np.flatnonzero(data)
+    if len(idx) >= 4:
+        data[idx[_depth_outliers(tn[idx], depth[idx], sigma[idx], outlier_sigma,
+                                 None if refuted is None else lambda i, z: refuted(int(idx[i]), z))]] = False
+    P = _second_difference(tn).T @ _second_difference(tn)
+    free = ~data
+    S = P[np.ix_(data, data)]
+    if free.any():  # the samples without data minimise the penalty given the others: its Schur complement
+        solve = np.linalg.solve(P[np.ix_(free, free)], P[np.ix_(free, data)])
+        S = S - P[np.ix_(data, free)] @ solve
+    s_k = sigma[data]
+    fit = np.empty(len(t))
+    fit[data] = _gcv_fit(depth[data] / s_k, S * s_k[:, None] * s_k[None, :], gamma) * s_k
+    if free.any():
+        fit[free] = -solve @ fit[data]
+    return fit
+
+
+def _gcv_fit(y: np.ndarray, M: np.ndarray, gamma: float = 1.0) -> np.ndarray:
+    """The whitened fit ``g = (I + lam M)^-1 y`` (``M`` the penalty in sigma units), ``lam`` by GCV capped
+    by the discrepancy principle (``_smooth_depths``); ``M = U diag(mu) U'`` gives every ``lam`` at once.
+    ``gamma`` > 1: modified GCV (each degree of freedom of the fit costs ``gamma``), smoother."""
+    m = len(y)
+    if m < 4:  # too few for cross-validation: the least bent curve through them
+        return y
+    mu, U = np.linalg.eigh(M)
     mu = np.clip(mu, 0.0, None)
-    c = U.T @ (depth[keep] / s_k)
+    c = U.T @ y
     shrink = 1.0 / (1.0 + _GCV_LAMBDAS[:, None] * mu[None, :])  # (L, m)
     rss = np.sum(((1.0 - shrink) * c[None, :]) ** 2, axis=1)  # weighted residual, in sigmas^2
-    dof = m - shrink.sum(axis=1)
+    dof = m - gamma * shrink.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         gcv = np.where(dof > 1e-9, m * rss / dof**2, np.inf)
     best = int(np.argmin(gcv))
     allowed = np.flatnonzero(rss <= m)  # discrepancy principle (weights ascending)
     best = min(best, int(allowed.max())) if allowed.size else 0
-    fit_k = (U @ (shrink[best] * c)) * s_k
-    return np.interp(tn, tn[keep], fit_k)  # left-out points: from their kept neighbours
+    return U @ (shrink[best] * c)
 
 
 def _right_refutes(calib: StereoCalibration, rays: np.ndarray, on_right_thread):
