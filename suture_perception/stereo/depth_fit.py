@@ -119,39 +119,70 @@ def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, 
     return offs, ok
 
 
-def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: float,
+                   heading: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Samples from key point ``a`` towards ``b`` (``a`` included, ``b`` not) about ``spacing`` px apart,
-    each step ahead along the heading (turned half-way towards ``b``) centred across the thread on
-    the left darkness: the thread between key points may bend away from their chord. Returns
-    (samples, on the thread); a lost thread gives the chord and no flags (``dense_samples`` replaces it)."""
+    each step ahead along the thread's own direction (at first ``heading``, the key points' curve's
+    tangent at ``a``, else the chord; then the last step's, turned on by the recent turn and a little
+    towards ``b``) centred across the thread on the left darkness: the thread between key points may
+    bend away from their chord. Returns (samples, on the thread); a lost thread gives the chord and no
+    flags (``dense_samples`` replaces it)."""
     chord = np.linalg.norm(b - a)
     n = max(1, int(np.ceil(chord / spacing)))
     if band is None or n == 1:
         return a + (b - a) * (np.arange(n) / n)[:, None], np.ones(n, bool)
-    pts, on = [a], [True]
-    cur, head = a.astype(float), (b - a) / max(chord, 1e-12)
+    pts = [a]
+    cur, head, turn = a.astype(float), (b - a) if heading is None else np.asarray(heading, float), 0.0
+    head = head / max(np.linalg.norm(head), 1e-12)
+    lost = a + (b - a) * (np.arange(n) / n)[:, None], np.zeros(0, bool)
     for _ in range(3 * n):
         to_b = b - cur
         dist = float(np.linalg.norm(to_b))
         if dist <= 1.5 * spacing:
             break
-        head = head + 0.25 * to_b / dist
+        c, sn = np.cos(turn), np.sin(turn)
+        head = np.array([c * head[0] - sn * head[1], sn * head[0] + c * head[1]]) + 0.1 * to_b / dist
         head /= max(np.linalg.norm(head), 1e-12)
         p = cur + spacing * head
-        nrm = _perp(head[None])
-        off, ok = across_offsets(p[None], nrm, band, width, max(1.25 * width, 3.0))
-        ok_i = bool(ok[0] and abs(off[0]) <= 0.75 * width)
-        p = p + (off[0] if ok_i else 0.0) * nrm[0]
-        head = (p - cur) / max(np.linalg.norm(p - cur), 1e-12)
-        pts.append(p)
-        on.append(ok_i)
-        cur = p
-    if np.linalg.norm(b - cur) > 1.5 * spacing or not all(on):  # lost the thread: the chord, unmeasured
-        return a + (b - a) * (np.arange(n) / n)[:, None], np.zeros(0, bool)
+        off, ok = _centred(p[None], head[None], band, width)
+        if not ok[0]:
+            return lost
+        step = (off[0] - cur) / max(np.linalg.norm(off[0] - cur), 1e-12)
+        turn = 0.6 * turn + 0.4 * float(np.arctan2(head[0] * step[1] - head[1] * step[0], head @ step))
+        head, cur = step, off[0]
+        pts.append(cur)
+    if np.linalg.norm(b - cur) > 1.5 * spacing:  # lost the thread: the chord, unmeasured
+        return lost
     if len(pts) > 1 and np.linalg.norm(b - cur) < 0.5 * spacing:  # no near-duplicate of ``b``
-        pts, on = pts[:-1], on[:-1]
-    return np.asarray(pts), np.asarray(on)
+        pts = pts[:-1]
+    return np.asarray(pts), np.ones(len(pts), bool)
+
+
+def _centred(points: np.ndarray, tangents: np.ndarray, band, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """``points`` moved across ``tangents`` onto the left thread's centre (``across_offsets``) and whether
+    each found it within ``max(0.75 width, 1.5 px)`` (the others are returned unmoved)."""
+    nrm = _perp(tangents)
+    off, ok = across_offsets(points, nrm, band, width, max(1.25 * width, 3.0))
+    ok &= np.abs(off) <= max(0.75 * width, 1.5)
+    return points + np.where(ok, off, 0.0)[:, None] * nrm, ok
+
+
+def _centred_curve(curve, u0: float, u1: float, n: int, band, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` samples of the key points' interpolating ``curve`` from ``u0`` (included) towards ``u1``, each
+    centred across the thread where it finds it (``_centred``); the others shifted by their centred
+    neighbours' offsets interpolated along the curve (no zig-zag) and not flagged."""
+    uu = u0 + (u1 - u0) * np.arange(n) / n
+    p, tang = curve(uu), curve.derivative()(uu)
+    if band is None:
+        return p, np.arange(n) == 0
+    moved, ok = _centred(p, tang, band, width)
+    ok[0] = True  # the key point itself
+    moved[0] = p[0]
+    idx = np.arange(n + 1)
+    shift = np.vstack([moved - p, np.zeros((1, 2))])  # the next key point: no shift
+    known = np.append(ok, True)
+    fill = np.column_stack([np.interp(idx, idx[known], shift[known, k]) for k in range(2)])[:n]
+    return p + fill, ok
 
 
 def trace_beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spacing: float, length: float
@@ -183,12 +214,14 @@ def dense_samples(keypoints: np.ndarray, band, width: float, spacing: float
     pts, on, idx = [], [], []
     u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(keypoints, axis=0), axis=1))])
     curve = make_interp_spline(u, keypoints, k=min(3, len(u) - 1)) if np.all(np.diff(u) > 0) else None
+    tangent = None if curve is None else curve.derivative()
     for i, (a, b) in enumerate(zip(keypoints[:-1], keypoints[1:])):
-        p, o = _trace_segment(a, b, band, width, spacing)
-        if len(o) == 0:  # lost the thread: the key points' interpolating curve (as the reconstruction's), unmeasured
+        p, o = _trace_segment(a, b, band, width, spacing, None if tangent is None else tangent(u[i]))
+        if len(o) == 0:  # lost the thread: the key points' interpolating curve (as the reconstruction's), centred
             if curve is not None:
-                p = curve(u[i] + (u[i + 1] - u[i]) * np.arange(len(p)) / len(p))
-            o = np.arange(len(p)) == 0
+                p, o = _centred_curve(curve, u[i], u[i + 1], len(p), band, width)
+            else:
+                o = np.arange(len(p)) == 0
         idx.append(sum(len(q) for q in pts))
         pts.append(p)
         on.append(o)
