@@ -56,8 +56,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.interpolate import make_interp_spline
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from ..geometry.calibration import StereoCalibration
+from ..geometry.polyline import arc_length
 from ..left.binarize import ImageDarkness
 from .reconstruction import _smooth_depths
 
@@ -167,15 +170,56 @@ def _centred(points: np.ndarray, tangents: np.ndarray, band, width: float) -> tu
     return points + np.where(ok, off, 0.0)[:, None] * nrm, ok
 
 
-def _centred_curve(curve, u0: float, u1: float, n: int, band, width: float) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` samples of the key points' interpolating ``curve`` from ``u0`` (included) towards ``u1``, each
-    centred across the thread where it finds it (``_centred``); the others shifted by their centred
-    neighbours' offsets interpolated along the curve (no zig-zag) and not flagged."""
-    uu = u0 + (u1 - u0) * np.arange(n) / n
-    p, tang = curve(uu), curve.derivative()(uu)
-    if band is None:
-        return p, np.arange(n) == 0
-    moved, ok = _centred(p, tang, band, width)
+def _darkest_path(a: np.ndarray, b: np.ndarray, band, width: float) -> np.ndarray | None:
+    """The left thread's pixels from ``a`` to ``b``: the cheapest 8-connected path over the band's darkness
+    around them (a pixel below the band's threshold costs ``(threshold / darkness)^2``, at most 400 times
+    a pixel on the thread), so it follows a bend of any sharpness between two key points. None when the
+    path leaves the thread for more than a width or runs over three times the chord (another strand)."""
+    chord = float(np.linalg.norm(b - a))
+    margin = int(np.ceil(0.75 * chord + 3.0 * width))
+    h, w = band.darkness.shape
+    lo = np.floor(np.minimum(a, b)).astype(int) - margin - np.array([band.x0, band.y0])
+    hi = np.ceil(np.maximum(a, b)).astype(int) + margin + 1 - np.array([band.x0, band.y0])
+    x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+    x1, y1 = min(int(hi[0]), w), min(int(hi[1]), h)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    dark = band.darkness[y0:y1, x0:x1].astype(np.float64) / max(float(band.threshold), 1e-12)
+    cost = 1.0 / np.clip(dark, 0.05, 1.0) ** 2
+    ph, pw = cost.shape
+    node = np.arange(ph * pw).reshape(ph, pw)
+    rows, cols, wts = [], [], []
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        src = node[0:ph - dy, max(0, -dx):pw - max(0, dx)]
+        dst = node[dy:ph, max(0, dx):pw - max(0, -dx)]
+        c = 0.5 * (cost.ravel()[src.ravel()] + cost.ravel()[dst.ravel()]) * np.hypot(dx, dy)
+        rows.append(src.ravel())
+        cols.append(dst.ravel())
+        wts.append(c)
+    graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(ph * pw,) * 2)
+    off = np.array([band.x0 + x0, band.y0 + y0])
+    ia, ib = (np.clip(np.round(p - off).astype(int), 0, [pw - 1, ph - 1]) for p in (a, b))
+    _, pred = dijkstra(graph.tocsr(), directed=False, indices=int(node[ia[1], ia[0]]), return_predecessors=True)
+    path, k = [], int(node[ib[1], ib[0]])
+    while k >= 0 and len(path) <= ph * pw:
+        path.append(k)
+        k = int(pred[k])
+    path = np.array(path[::-1])
+    if path[0] != node[ia[1], ia[0]]:
+        return None
+    xy = np.vstack([a, (np.column_stack([path % pw, path // pw]).astype(float) + off)[1:-1], b])
+    steps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    if steps[dark.ravel()[path[1:]] < 0.5].sum() > width + 1.0 or steps.sum() > 3.0 * chord + 2.0 * width:
+        return None
+    return xy
+
+
+def _centred_samples(p: np.ndarray, tangents: np.ndarray, band, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples ``p`` (a key point first, the next one after the last) each centred across the thread where
+    it finds it (``_centred``); the others shifted by their centred neighbours' offsets interpolated along
+    the samples (no zig-zag) and not flagged."""
+    n = len(p)
+    moved, ok = _centred(p, tangents, band, width)
     ok[0] = True  # the key point itself
     moved[0] = p[0]
     idx = np.arange(n + 1)
@@ -183,6 +227,27 @@ def _centred_curve(curve, u0: float, u1: float, n: int, band, width: float) -> t
     known = np.append(ok, True)
     fill = np.column_stack([np.interp(idx, idx[known], shift[known, k]) for k in range(2)])[:n]
     return p + fill, ok
+
+
+def _segment_samples(a: np.ndarray, b: np.ndarray, band, width: float, spacing: float, curve, u0: float,
+                     u1: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples from key point ``a`` (included) to ``b`` (not): traced (``_trace_segment``), else along the
+    darkest path (``_darkest_path``), else along the key points' ``curve`` (``u0`` .. ``u1``), the last two
+    centred where they find the thread (``_centred_samples``). Returns (samples, on the thread)."""
+    p, o = _trace_segment(a, b, band, width, spacing, None if curve is None else curve.derivative()(u0))
+    if len(o) or band is None:
+        return p, o
+    path = _darkest_path(a, b, band, width)
+    if path is not None:
+        s = arc_length(path)
+        n = max(1, int(round(s[-1] / spacing)))
+        at = s[-1] * np.arange(n + 1) / n
+        q = np.column_stack([np.interp(at, s, path[:, k]) for k in range(2)])
+        return _centred_samples(q[:-1], np.gradient(q, axis=0)[:-1], band, width)
+    if curve is None:
+        return p, np.arange(len(p)) == 0
+    uu = u0 + (u1 - u0) * np.arange(len(p)) / len(p)
+    return _centred_samples(curve(uu), curve.derivative()(uu), band, width)
 
 
 def trace_beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spacing: float, length: float
@@ -214,14 +279,8 @@ def dense_samples(keypoints: np.ndarray, band, width: float, spacing: float
     pts, on, idx = [], [], []
     u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(keypoints, axis=0), axis=1))])
     curve = make_interp_spline(u, keypoints, k=min(3, len(u) - 1)) if np.all(np.diff(u) > 0) else None
-    tangent = None if curve is None else curve.derivative()
     for i, (a, b) in enumerate(zip(keypoints[:-1], keypoints[1:])):
-        p, o = _trace_segment(a, b, band, width, spacing, None if tangent is None else tangent(u[i]))
-        if len(o) == 0:  # lost the thread: the key points' interpolating curve (as the reconstruction's), centred
-            if curve is not None:
-                p, o = _centred_curve(curve, u[i], u[i + 1], len(p), band, width)
-            else:
-                o = np.arange(len(p)) == 0
+        p, o = _segment_samples(a, b, band, width, spacing, curve, u[i], u[i + 1])
         idx.append(sum(len(q) for q in pts))
         pts.append(p)
         on.append(o)
