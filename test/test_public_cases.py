@@ -24,6 +24,7 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from suture_perception.tools import cli
 from suture_perception.stereo import right_tip
@@ -112,27 +113,35 @@ def test_right_tip_when_the_right_thread_is_shorter(scene_cache, params):
     assert thread.correlation >= params.ipdic.min_correlation
 
 
-def _flat_grey_scene(baseline: float, faint: float):
-    """A UCSD-like simulated pair: 640x480 pinhole cameras (f 889 px, R = I), a thin (1.6 px)
-    grey thread 12 m away (``baseline`` m apart: 12 / baseline baselines) on flat grey, its
-    middle third ``faint`` times as dark as the rest. Returns calib, 3D centreline, left, right."""
-    K = np.array([[888.9, 0.0, 320.0], [0.0, 888.9, 240.0], [0.0, 0.0, 1.0]])
-    calib = StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3),
-                                              np.array([-baseline, 0.0, 0.0]), (640, 480))
-    s = np.linspace(0.0, 1.0, 3000)
-    X = np.column_stack([-2.0 + 3.5 * s + 0.5 * np.sin(3.0 * np.pi * s), -1.5 + 3.0 * s, 12.0 + 1.5 * s])
+_UCSD_K = np.array([[888.9, 0.0, 320.0], [0.0, 888.9, 240.0], [0.0, 0.0, 1.0]])
+
+
+def _grey_pair(calib: StereoCalibration, X: np.ndarray, dark: np.ndarray, line_px: int = 6):
+    """Left and right 640x480 images of the 3D centreline ``X`` drawn as a thin grey thread on flat
+    grey (``dark``: its darkness per sample; ``line_px`` its width at 4x, anti-aliased, then reduced)."""
     images = []
     for uv, seed in zip(calib.project(X), (0, 1)):
         rng = np.random.default_rng(seed)
         img = np.full((480, 640, 3), 206.0, np.float32) + rng.normal(0.0, 0.8, (480, 640, 1)).astype(np.float32)
         canvas = np.zeros((480 * 4, 640 * 4), np.float32)
-        depth = np.where((s > 0.35) & (s < 0.65), faint, 1.0)
         for a in range(0, len(uv) - 10, 10):  # darkness per stretch
             pts = np.round(((uv[a:a + 11] + 0.5) * 4 - 0.5) * 16).astype(np.int32).reshape(-1, 1, 2)
-            cv2.polylines(canvas, [pts], False, float(depth[a]), 6, cv2.LINE_AA, shift=4)
+            cv2.polylines(canvas, [pts], False, float(dark[a]), line_px, cv2.LINE_AA, shift=4)
         m = cv2.resize(canvas, (640, 480), interpolation=cv2.INTER_AREA)
         images.append(np.clip(img * (1.0 - 0.4 * m[..., None]), 0, 255).astype(np.uint8))
-    return calib, X, images[0], images[1]
+    return images[0], images[1]
+
+
+def _flat_grey_scene(baseline: float, faint: float):
+    """A UCSD-like simulated pair: 640x480 pinhole cameras (f 889 px, R = I), a thin (1.6 px)
+    grey thread 12 m away (``baseline`` m apart: 12 / baseline baselines) on flat grey, its
+    middle third ``faint`` times as dark as the rest. Returns calib, 3D centreline, left, right."""
+    calib = StereoCalibration.from_extrinsics(_UCSD_K, np.zeros(5), _UCSD_K, np.zeros(5), np.eye(3),
+                                              np.array([-baseline, 0.0, 0.0]), (640, 480))
+    s = np.linspace(0.0, 1.0, 3000)
+    X = np.column_stack([-2.0 + 3.5 * s + 0.5 * np.sin(3.0 * np.pi * s), -1.5 + 3.0 * s, 12.0 + 1.5 * s])
+    left, right = _grey_pair(calib, X, np.where((s > 0.35) & (s < 0.65), faint, 1.0))
+    return calib, X, left, right
 
 
 @pytest.mark.parametrize("faint", [0.5, 1.0])
@@ -257,3 +266,30 @@ def test_rescue_extends_the_retry_piece_to_the_tip_its_mask_lost():
     assert left_pass._extended_piece(res, [(np.array([1.5, 101.0]), 2.0)]) == 2.0
     assert left_pass._extended_piece(res, [(np.array([12.0, 120.0]), 3.0)]) is None
     assert left_pass._extended_piece(res, [(np.array([30.0, 101.5]), 3.0)]) is None
+
+
+def test_far_rig_depth_wiggle_along_the_epipolar_lines(params):
+    """A UCSD-like far rig (640x480, f 889 px, 22 baselines away: 40 px of disparity) and a thread
+    whose depth rises and falls by 6 % while it runs along the epipolar lines at its crests, through
+    an S-bend tighter than the key point spacing, and on along them to the grasp: the right image
+    measures no depth there, so the depth fit bridges those stretches with the least bent curve
+    through the measured ones (3D continuity; IPdIC's depths plus a bridged correction shortened the
+    thread by ~5 %) and samples the S-bend on the thread (the key points' curve cuts it). Length
+    within 2.5 % of the truth's up to the grasp's foot, 3D curve within 1 % of that length of the
+    true centreline on average."""
+    calib = StereoCalibration.from_extrinsics(_UCSD_K, np.zeros(5), _UCSD_K, np.zeros(5), np.eye(3),
+                                              np.array([-0.1, 0.0, 0.0]), (640, 480))
+    s = np.linspace(0.0, 1.0, 4000)
+    bend = 0.03 * np.exp(-(((s - 0.7) / 0.04) ** 2)) * np.sin(np.pi * (s - 0.7) / 0.04)  # an S-bend across it
+    X = np.column_stack([-0.35 + 0.7 * s, 0.12 * np.sin(2.5 * np.pi * s) + bend,
+                         2.2 + 0.13 * np.sin(3.0 * np.pi * s + 0.4)])
+    left, right = _grey_pair(calib, X, np.ones(len(s)), 7)
+    uv = calib.project(X)[0]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
+    g = int(np.searchsorted(arc, 0.92 * arc[-1]))
+    res = detect(left, uv[0] + 10.0 * np.array([np.cos(2.0), np.sin(2.0)]),
+                 uv[g] + 10.0 * np.array([np.cos(-1.2), np.sin(-1.2)]), params, right=right, calib=calib)
+    assert "depth_fit_s" in res.timing
+    near = int(np.argmin(np.linalg.norm(uv - res.left.grasp, axis=1)))  # the grasp's foot on the truth
+    assert abs(res.length - arc[near]) / arc[near] < 0.025
+    assert cKDTree(X[: near + 1]).query(res.points)[0].mean() / arc[near] < 0.01
