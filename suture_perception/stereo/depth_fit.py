@@ -19,14 +19,17 @@ epipolar lines, or where the right outline ends (a thread leaving the band, the 
 depth that is interpolated or pinned to an outline end. Here the depth is a smooth function of
 the left arc length instead, fitted to what the right image shows along the whole thread. It
 runs where the thread has few pixels of disparity (``depth_fit_max_disparity_px``; a rig 20-100
-baselines away, a 640x480 camera): there a subpixel error is a large share of the depth, and a
-sample every two widths measures far more than a key point every 20 px. With hundreds of pixels
-of disparity IPdIC's key points are already precise and the result is left as it is.
+baselines away, a 640x480 camera): there one pixel of disparity is ``1/d`` of the depth (over
+1.7 % below 60 px), a subpixel error is a large share of it, and a sample every two widths
+measures far more than a key point every 20 px. With hundreds of pixels of disparity IPdIC's
+key points are already precise and the result is left as it is (the dense profiles there cost
+about twice the detection's time and add the texture's noise: bench_stereo with the limit off).
 
-- the left thread is traced densely from key point to key point (each step centred across the
-  thread on the left darkness, following the bends between key points), and on past the grasp
-  (``depth_fit_beyond_widths``): the grasp is no end of the thread, a bend just past it tells
-  the grasp's depth;
+- the left thread is traced densely from key point to key point (each step along the thread's
+  own direction, centred across the thread on the left darkness; a segment the trace loses
+  follows the darkest path over the left darkness between its key points, a bend sharper than
+  their spacing included), and on past the grasp (``depth_fit_beyond_widths``): the grasp is no
+  end of the thread, a bend just past it tells the grasp's depth;
 - each sample, at its current depth, projects into the right image; the right darkness profile
   across the projected curve there gives the offset of the right thread's centre. Moving the
   depth moves the projection along the epipolar direction ``J`` (px per depth unit), so an
@@ -38,16 +41,20 @@ of disparity IPdIC's key points are already precise and the result is left as it
 - the right tip (an end, found along the tip's epipolar curve) measures the tip's depth along
   ``J`` itself, so a thread that starts along the epipolar lines still has its first depth;
   IPdIC's measured key points count as measurements too;
-- the measurements are cleaned of single spikes (a running median), smoothed
-  (``reconstruction._smooth_depths``: weights, GCV) and refitted without outliers; an unmeasured
-  stretch keeps IPdIC's depths plus the correction bridged from its measured neighbours, so an
-  ambiguous stretch follows 3D continuity from the well-conditioned parts (the tip, the bends,
-  past the grasp) and no key point is pinned to where the right outline ends.
+- one penalised smoothing spline over all the samples fits the measurements
+  (``reconstruction._smooth_depths`` with the measured ones marked: weights, modified GCV
+  ``depth_fit_gcv_gamma`` for the neighbouring samples' correlated errors) and is refitted
+  without outliers; an unmeasured stretch takes the least bent curve through the fit, a cubic
+  matching the depth and its slope on both sides of a gap and a straight continuation past the
+  last measurement, so an ambiguous stretch follows 3D continuity from the well-conditioned
+  parts (the tip, the bends, past the grasp) and no key point is pinned to where the right
+  outline ends or held at IPdIC's interpolated depth.
 
 The fit is iterated (each pass re-projects with the new depths), no sample moving farther than
-two widths from IPdIC's start in the right image. Output: right key points at the fitted depths,
-the dense samples (the reconstruction's curve follows the left thread's bends between key
-points), and which key points had no right-image measurement nearby.
+two widths from IPdIC's start in the right image (a continuous clamp of the depth change).
+Output: right key points at the fitted depths, the dense samples at the fitted depths (the
+reconstruction's curve follows the left thread's bends between key points), and which key
+points had no right-image measurement nearby.
 """
 from __future__ import annotations
 
