@@ -16,7 +16,7 @@
 """Public data: the UCSD thread-reconstruction dataset (simulated and real stereo pairs).
 
     python benchmarks/bench_public.py --ucsd DIR [--set simulated|real|all] [--seed S] [--out DIR]
-        [--params P.yaml] [--scenes blend5_1 thread2_59 ...]
+        [--params P.yaml] [--scenes blend5_1 thread2_59 ...] [--diagnose]
 
 ``DIR`` is the dataset's ``data/`` folder (github ucsdarclab/thread-reconstruction); nothing of it is
 kept in this repository. Every scene runs through the same ``detect`` as the CLI, with the
@@ -46,6 +46,10 @@ level averaged). The tip is the end farther from the image border (the free end:
 leaves the frame), the grasp the centreline point at a seeded 30-70 % of its length, clicks 8-20
 px off as above. Score: result, and whether every right key point lies within 2 px of the right
 thread's centreline (traced the same way) and within 2 px of its left key point's row.
+
+``--diagnose`` (simulated): per scene, where the length error comes from (``diagnose``): the
+detected curve's left-image length and ends against the truth's, the 3D length that curve would
+have at the truth's depths, and the share of the depth profile (its RMS error in px of disparity).
 
 Prints a line per scene as it runs (with the error text of each refusal, and of a result whose
 self-check, ``verify``, failed: the CLI reports those as not found), then a Markdown table per
