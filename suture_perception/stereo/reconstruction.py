@@ -238,7 +238,8 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     if len(idx) >= 4:
         data[idx[_depth_outliers(tn[idx], depth[idx], sigma[idx], outlier_sigma,
                                  None if refuted is None else lambda i, z: refuted(int(idx[i]), z))]] = False
-    P = _second_difference(tn).T @ _second_difference(tn)
+    D = _second_difference(tn)
+    P = D.T @ D
     free = ~data
     S = P[np.ix_(data, data)]
     if free.any():  # the samples without data minimise the penalty given the others: its Schur complement
