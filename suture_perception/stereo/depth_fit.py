@@ -19,14 +19,17 @@ epipolar lines, or where the right outline ends (a thread leaving the band, the 
 depth that is interpolated or pinned to an outline end. Here the depth is a smooth function of
 the left arc length instead, fitted to what the right image shows along the whole thread. It
 runs where the thread has few pixels of disparity (``depth_fit_max_disparity_px``; a rig 20-100
-baselines away, a 640x480 camera): there a subpixel error is a large share of the depth, and a
-sample every two widths measures far more than a key point every 20 px. With hundreds of pixels
-of disparity IPdIC's key points are already precise and the result is left as it is.
+baselines away, a 640x480 camera): there one pixel of disparity is ``1/d`` of the depth (over
+1.7 % below 60 px), a subpixel error is a large share of it, and a sample every two widths
+measures far more than a key point every 20 px. With hundreds of pixels of disparity IPdIC's
+key points are already precise and the result is left as it is (the dense profiles there cost
+about twice the detection's time and add the texture's noise: bench_stereo with the limit off).
 
-- the left thread is traced densely from key point to key point (each step centred across the
-  thread on the left darkness, following the bends between key points), and on past the grasp
-  (``depth_fit_beyond_widths``): the grasp is no end of the thread, a bend just past it tells
-  the grasp's depth;
+- the left thread is traced densely from key point to key point (each step along the thread's
+  own direction, centred across the thread on the left darkness; a segment the trace loses
+  follows the darkest path over the left darkness between its key points, a bend sharper than
+  their spacing included), and on past the grasp (``depth_fit_beyond_widths``): the grasp is no
+  end of the thread, a bend just past it tells the grasp's depth;
 - each sample, at its current depth, projects into the right image; the right darkness profile
   across the projected curve there gives the offset of the right thread's centre. Moving the
   depth moves the projection along the epipolar direction ``J`` (px per depth unit), so an
@@ -38,16 +41,20 @@ of disparity IPdIC's key points are already precise and the result is left as it
 - the right tip (an end, found along the tip's epipolar curve) measures the tip's depth along
   ``J`` itself, so a thread that starts along the epipolar lines still has its first depth;
   IPdIC's measured key points count as measurements too;
-- the measurements are cleaned of single spikes (a running median), smoothed
-  (``reconstruction._smooth_depths``: weights, GCV) and refitted without outliers; an unmeasured
-  stretch keeps IPdIC's depths plus the correction bridged from its measured neighbours, so an
-  ambiguous stretch follows 3D continuity from the well-conditioned parts (the tip, the bends,
-  past the grasp) and no key point is pinned to where the right outline ends.
+- one penalised smoothing spline over all the samples fits the measurements
+  (``reconstruction._smooth_depths`` with the measured ones marked: weights, modified GCV
+  ``depth_fit_gcv_gamma`` for the neighbouring samples' correlated errors) and is refitted
+  without outliers; an unmeasured stretch takes the least bent curve through the fit, a cubic
+  matching the depth and its slope on both sides of a gap and a straight continuation past the
+  last measurement, so an ambiguous stretch follows 3D continuity from the well-conditioned
+  parts (the tip, the bends, past the grasp) and no key point is pinned to where the right
+  outline ends or held at IPdIC's interpolated depth.
 
 The fit is iterated (each pass re-projects with the new depths), no sample moving farther than
-two widths from IPdIC's start in the right image. Output: right key points at the fitted depths,
-the dense samples (the reconstruction's curve follows the left thread's bends between key
-points), and which key points had no right-image measurement nearby.
+two widths from IPdIC's start in the right image (a continuous clamp of the depth change).
+Output: right key points at the fitted depths, the dense samples at the fitted depths (the
+reconstruction's curve follows the left thread's bends between key points), and which key
+points had no right-image measurement nearby.
 """
 from __future__ import annotations
 
@@ -56,8 +63,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.interpolate import make_interp_spline
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from ..geometry.calibration import StereoCalibration
+from ..geometry.polyline import arc_length
 from ..left.binarize import ImageDarkness
 from .reconstruction import _smooth_depths
 
@@ -119,39 +129,132 @@ def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, 
     return offs, ok
 
 
-def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: float,
+                   heading: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Samples from key point ``a`` towards ``b`` (``a`` included, ``b`` not) about ``spacing`` px apart,
-    each step ahead along the heading (turned half-way towards ``b``) centred across the thread on
-    the left darkness: the thread between key points may bend away from their chord. Returns
-    (samples, on the thread); a lost thread gives the chord and no flags (``dense_samples`` replaces it)."""
+    each step ahead along the thread's own direction (at first ``heading``, the key points' curve's
+    tangent at ``a``, else the chord; then the last step's, turned on by the recent turn and a little
+    towards ``b``) centred across the thread on the left darkness: the thread between key points may
+    bend away from their chord. Returns (samples, on the thread); a lost thread gives the chord and no
+    flags (``dense_samples`` replaces it)."""
     chord = np.linalg.norm(b - a)
     n = max(1, int(np.ceil(chord / spacing)))
     if band is None or n == 1:
         return a + (b - a) * (np.arange(n) / n)[:, None], np.ones(n, bool)
-    pts, on = [a], [True]
-    cur, head = a.astype(float), (b - a) / max(chord, 1e-12)
+    pts = [a]
+    cur, head, turn = a.astype(float), (b - a) if heading is None else np.asarray(heading, float), 0.0
+    head = head / max(np.linalg.norm(head), 1e-12)
+    lost = a + (b - a) * (np.arange(n) / n)[:, None], np.zeros(0, bool)
     for _ in range(3 * n):
         to_b = b - cur
         dist = float(np.linalg.norm(to_b))
         if dist <= 1.5 * spacing:
             break
-        head = head + 0.25 * to_b / dist
+        c, sn = np.cos(turn), np.sin(turn)
+        head = np.array([c * head[0] - sn * head[1], sn * head[0] + c * head[1]]) + 0.1 * to_b / dist
         head /= max(np.linalg.norm(head), 1e-12)
         p = cur + spacing * head
-        nrm = _perp(head[None])
-        off, ok = across_offsets(p[None], nrm, band, width, max(1.25 * width, 3.0))
-        ok_i = bool(ok[0] and abs(off[0]) <= 0.75 * width)
-        p = p + (off[0] if ok_i else 0.0) * nrm[0]
-        head = (p - cur) / max(np.linalg.norm(p - cur), 1e-12)
-        pts.append(p)
-        on.append(ok_i)
-        cur = p
-    if np.linalg.norm(b - cur) > 1.5 * spacing or not all(on):  # lost the thread: the chord, unmeasured
-        return a + (b - a) * (np.arange(n) / n)[:, None], np.zeros(0, bool)
+        off, ok = _centred(p[None], head[None], band, width)
+        if not ok[0]:
+            return lost
+        step = (off[0] - cur) / max(np.linalg.norm(off[0] - cur), 1e-12)
+        turn = 0.6 * turn + 0.4 * float(np.arctan2(head[0] * step[1] - head[1] * step[0], head @ step))
+        head, cur = step, off[0]
+        pts.append(cur)
+    if np.linalg.norm(b - cur) > 1.5 * spacing:  # lost the thread: the chord, unmeasured
+        return lost
     if len(pts) > 1 and np.linalg.norm(b - cur) < 0.5 * spacing:  # no near-duplicate of ``b``
-        pts, on = pts[:-1], on[:-1]
-    return np.asarray(pts), np.asarray(on)
+        pts = pts[:-1]
+    return np.asarray(pts), np.ones(len(pts), bool)
+
+
+def _centred(points: np.ndarray, tangents: np.ndarray, band, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """``points`` moved across ``tangents`` onto the left thread's centre (``across_offsets``) and whether
+    each found it within ``max(0.75 width, 1.5 px)`` (the others are returned unmoved)."""
+    nrm = _perp(tangents)
+    off, ok = across_offsets(points, nrm, band, width, max(1.25 * width, 3.0))
+    ok &= np.abs(off) <= max(0.75 * width, 1.5)
+    return points + np.where(ok, off, 0.0)[:, None] * nrm, ok
+
+
+def _darkest_path(a: np.ndarray, b: np.ndarray, band, width: float) -> np.ndarray | None:
+    """The left thread's pixels from ``a`` to ``b``: the cheapest 8-connected path over the band's darkness
+    around them (a pixel below the band's threshold costs ``(threshold / darkness)^2``, at most 400 times
+    a pixel on the thread), so it follows a bend of any sharpness between two key points. None when the
+    path leaves the thread for more than a width or runs over three times the chord (another strand)."""
+    chord = float(np.linalg.norm(b - a))
+    margin = int(np.ceil(0.75 * chord + 3.0 * width))
+    h, w = band.darkness.shape
+    lo = np.floor(np.minimum(a, b)).astype(int) - margin - np.array([band.x0, band.y0])
+    hi = np.ceil(np.maximum(a, b)).astype(int) + margin + 1 - np.array([band.x0, band.y0])
+    x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+    x1, y1 = min(int(hi[0]), w), min(int(hi[1]), h)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    dark = band.darkness[y0:y1, x0:x1].astype(np.float64) / max(float(band.threshold), 1e-12)
+    cost = 1.0 / np.clip(dark, 0.05, 1.0) ** 2
+    ph, pw = cost.shape
+    node = np.arange(ph * pw).reshape(ph, pw)
+    rows, cols, wts = [], [], []
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        src = node[0:ph - dy, max(0, -dx):pw - max(0, dx)]
+        dst = node[dy:ph, max(0, dx):pw - max(0, -dx)]
+        c = 0.5 * (cost.ravel()[src.ravel()] + cost.ravel()[dst.ravel()]) * np.hypot(dx, dy)
+        rows.append(src.ravel())
+        cols.append(dst.ravel())
+        wts.append(c)
+    graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(ph * pw,) * 2)
+    off = np.array([band.x0 + x0, band.y0 + y0])
+    ia, ib = (np.clip(np.round(p - off).astype(int), 0, [pw - 1, ph - 1]) for p in (a, b))
+    _, pred = dijkstra(graph.tocsr(), directed=False, indices=int(node[ia[1], ia[0]]), return_predecessors=True)
+    path, k = [], int(node[ib[1], ib[0]])
+    while k >= 0 and len(path) <= ph * pw:
+        path.append(k)
+        k = int(pred[k])
+    path = np.array(path[::-1])
+    if path[0] != node[ia[1], ia[0]]:
+        return None
+    xy = np.vstack([a, (np.column_stack([path % pw, path // pw]).astype(float) + off)[1:-1], b])
+    steps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    if steps[dark.ravel()[path[1:]] < 0.5].sum() > width + 1.0 or steps.sum() > 3.0 * chord + 2.0 * width:
+        return None
+    return xy
+
+
+def _centred_samples(p: np.ndarray, tangents: np.ndarray, band, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples ``p`` (a key point first, the next one after the last) each centred across the thread where
+    it finds it (``_centred``); the others shifted by their centred neighbours' offsets interpolated along
+    the samples (no zig-zag) and not flagged."""
+    n = len(p)
+    moved, ok = _centred(p, tangents, band, width)
+    ok[0] = True  # the key point itself
+    moved[0] = p[0]
+    idx = np.arange(n + 1)
+    shift = np.vstack([moved - p, np.zeros((1, 2))])  # the next key point: no shift
+    known = np.append(ok, True)
+    fill = np.column_stack([np.interp(idx, idx[known], shift[known, k]) for k in range(2)])[:n]
+    return p + fill, ok
+
+
+def _segment_samples(a: np.ndarray, b: np.ndarray, band, width: float, spacing: float, curve, u0: float,
+                     u1: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples from key point ``a`` (included) to ``b`` (not): traced (``_trace_segment``), else along the
+    darkest path (``_darkest_path``), else along the key points' ``curve`` (``u0`` .. ``u1``), the last two
+    centred where they find the thread (``_centred_samples``). Returns (samples, on the thread)."""
+    p, o = _trace_segment(a, b, band, width, spacing, None if curve is None else curve.derivative()(u0))
+    if len(o) or band is None:
+        return p, o
+    path = _darkest_path(a, b, band, width)
+    if path is not None:
+        s = arc_length(path)
+        n = max(1, int(round(s[-1] / spacing)))
+        at = s[-1] * np.arange(n + 1) / n
+        q = np.column_stack([np.interp(at, s, path[:, k]) for k in range(2)])
+        return _centred_samples(q[:-1], np.gradient(q, axis=0)[:-1], band, width)
+    if curve is None:
+        return p, np.arange(len(p)) == 0
+    uu = u0 + (u1 - u0) * np.arange(len(p)) / len(p)
+    return _centred_samples(curve(uu), curve.derivative()(uu), band, width)
 
 
 def trace_beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spacing: float, length: float
@@ -184,11 +287,7 @@ def dense_samples(keypoints: np.ndarray, band, width: float, spacing: float
     u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(keypoints, axis=0), axis=1))])
     curve = make_interp_spline(u, keypoints, k=min(3, len(u) - 1)) if np.all(np.diff(u) > 0) else None
     for i, (a, b) in enumerate(zip(keypoints[:-1], keypoints[1:])):
-        p, o = _trace_segment(a, b, band, width, spacing)
-        if len(o) == 0:  # lost the thread: the key points' interpolating curve (as the reconstruction's), unmeasured
-            if curve is not None:
-                p = curve(u[i] + (u[i + 1] - u[i]) * np.arange(len(p)) / len(p))
-            o = np.arange(len(p)) == 0
+        p, o = _segment_samples(a, b, band, width, spacing, curve, u[i], u[i + 1])
         idx.append(sum(len(q) for q in pts))
         pts.append(p)
         on.append(o)
@@ -301,20 +400,20 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     for _ in range(int(params["depth_fit_iterations"])):
         zm, sig = _measure(calib, rays, z, thread, dark, params, reach, anchors)
         zm[~on] = np.nan
-        fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]), z_prior)
+        fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]), float(params["depth_fit_gcv_gamma"]))
         if fit is None:
             return None
         z_new, measured = fit
-        # trust region: no sample moves farther than ``reach`` from the IPdIC start in the right image
-        moved = np.linalg.norm(_project_right(calib, rays, z_new)[0] - q0, axis=1)
-        if not np.all(np.isfinite(moved)):
+        # trust region: no sample moves farther than ``trust`` from the IPdIC start in the right image (a
+        # continuous clamp of the depth change: an extrapolated stretch bends no kink into the curve)
+        q_new, J = _project_right(calib, rays, z_new)
+        if not np.all(np.isfinite(q_new)):
             return None
-        z = np.where(moved <= trust, z_new, z)
+        step = trust / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
+        z = z_prior + np.clip(z_new - z_prior, -step, step)
         reach = max(1.25 * float(thread.width), 2.5)
-    # the dense curve takes the key points' depths (monotone cubic between them): the left samples add
-    # the bends between key points, not the sample-to-sample noise of the fitted depths
     g = int(kidx[-1]) + 1  # the samples past the grasp only measured
-    q = _project_right(calib, rays[:g], z_prior[:g] + _bridge(t[:g], t[kidx], z[kidx] - z_prior[kidx]))[0]
+    q = _project_right(calib, rays[:g], z[:g])[0]
     near = np.interp(t[kidx], t, measured.astype(float))
     # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot
     return DepthFit(keypoints_right=q[kidx], samples_left=samples[:g], samples_right=q,
@@ -336,49 +435,20 @@ def _left_samples(kl: np.ndarray, left, params) -> tuple[np.ndarray, np.ndarray,
     return samples, kidx, on
 
 
-def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float, prior: np.ndarray
+def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float, gamma: float
                 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """``_smooth_depths`` of the measured samples, refitted once without those (the ends too) beyond
-    ``outlier_sigma`` of the fit; the unmeasured samples keep IPdIC's depths ``prior`` plus the fit's
-    correction bridged from their measured neighbours (``_bridge``). Returns (depths at every ``t``,
-    measured mask) or None (fewer than 2 measured)."""
+    """``_smooth_depths`` (modified GCV ``gamma``) of the measured samples over every ``t``, refitted once
+    without those (the ends too) beyond ``outlier_sigma`` of the fit; an unmeasured stretch takes the
+    least bent curve through the fit (3D continuity from its measured neighbours, on past the last
+    ones). Returns (depths at every ``t``, measured mask) or None (fewer than 2 measured)."""
     keep = np.isfinite(zm)
-    zm = zm.copy()
-    zm[keep] = _running_median(zm[keep])
+    z = zm
     for _ in range(2):
         if keep.sum() < 2:
             return None
-        fit = _smooth_depths(t[keep], zm[keep], sig[keep], outlier_sigma)
-        z = prior + _bridge(t, t[keep], fit - prior[keep])
+        z = _smooth_depths(t, np.where(keep, zm, 0.0), sig, outlier_sigma, measured=keep, gamma=gamma)
         bad = keep & (np.abs(np.nan_to_num(zm) - z) > outlier_sigma * sig)
         if not bad.any():
             break
         keep &= ~bad
     return z, keep
-
-
-def _running_median(z: np.ndarray, half: int = 2) -> np.ndarray:
-    """Median of each measurement and its ``half`` measured neighbours on either side (fewer at the
-    ends): one profile caught by texture or a neighbouring strand makes no dip in the curve."""
-    if len(z) < 2 * half + 1:
-        return z
-    pad = np.concatenate([np.full(half, np.nan), z, np.full(half, np.nan)])
-    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
-    out = np.nanmedian(win, axis=1)
-    out[0], out[-1] = z[0], z[-1]  # the tip's end measurement and the last one stay
-    return out
-
-
-def _bridge(t: np.ndarray, tm: np.ndarray, cm: np.ndarray) -> np.ndarray:
-    """Values at every ``t`` from those at ``tm``: a monotone cubic between them (no overshoot across a
-    long unmeasured stretch); beyond the first and last a linear ramp to 0 at the ends of ``t``
-    (there only the prior's own match, e.g. IPdIC's grasp, tells the depth)."""
-    if len(tm) < 3:
-        inner = np.interp(t, tm, cm)
-    else:
-        from scipy.interpolate import PchipInterpolator
-
-        inner = PchipInterpolator(tm, cm, extrapolate=False)(np.clip(t, tm[0], tm[-1]))
-    head = np.clip((t - t[0]) / max(tm[0] - t[0], 1e-12), 0.0, 1.0) if tm[0] > t[0] else 1.0
-    tail = np.clip((t[-1] - t) / max(t[-1] - tm[-1], 1e-12), 0.0, 1.0) if tm[-1] < t[-1] else 1.0
-    return inner * head * tail
