@@ -68,7 +68,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from ..geometry.calibration import StereoCalibration
 from ..geometry.polyline import arc_length
-from ..left.binarize import ImageDarkness
+from ..left.darkness import ImageDarkness
 from .reconstruction import _smooth_depths
 
 
@@ -356,7 +356,7 @@ class _Darkness:
 
 
 def _right_darkness(right: np.ndarray, q: np.ndarray, margin: float, threshold: float, params) -> _Darkness:
-    """Darkness (``binarize.ImageDarkness``) of the right image around the points ``q``: the match's
+    """Darkness (``darkness.ImageDarkness``) of the right image around the points ``q``: the match's
     band may end before the thread does (the grasp side of a thread leaving the band)."""
     h, w = right.shape[:2]
     lo = np.floor(np.nanmin(q, axis=0) - margin).astype(int)

@@ -79,7 +79,7 @@ the key point's epipolar line at less than ``min_crossing_angle`` (``crossing_an
 error across the thread (outline jaggedness, a line grazing one side) moves the crossing
 ``1 / sin(angle)`` times as far along the line, e.g. a thread lying along the baseline.
 
-Speed: the right image's darkness (``binarize.ImageDarkness``) is computed only on the
+Speed: the right image's darkness (``darkness.ImageDarkness``) is computed only on the
 epipolar curve's bounding box and on one crop, the union of the left band shifted to each
 sliding window (``_search_crop``): all windows are binarised on it (``_window_band``), and a window inside an
 already traced band reuses it. In the matching loop everything that does not depend on the
