@@ -80,6 +80,7 @@
       snap_radius_widths: 2.0
       max_chord_widths: 6.0
       min_crossing_angle: 5.0
+      past_grasp_widths: 20.0
       search_window_px: 160
       search_step_px: 80.0
       max_windows: 12

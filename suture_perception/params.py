@@ -206,6 +206,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "retry_outline_ratio": Spec(float, "Right tip: search again with the retry threshold "
                                            "(binarize.retry_*) when the right outline is shorter than this "
                                            "fraction of the left one (the right mask broke).", 0.0, 1.0),
+        "past_grasp_widths": Spec(float, "epipolar variant: a grasp without a crossing takes depths measured on the "
+                                         "thread traced past it, up to this many widths (0: off).", 0.0, 200.0),
         "min_crossing_angle": Spec(float, "epipolar variant: no centreline crossing is taken where the left thread "
                                           "meets its key point's epipolar line at less than this angle (deg): an "
                                           "error across the thread moves the crossing 1/sin(angle) times as far "

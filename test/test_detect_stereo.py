@@ -388,3 +388,19 @@ def test_detect_stereo_with_a_calibration_in_millimetres(scene_cache, params, tm
     res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
                  calib=scene.calib)
     assert _grasp_3d_error(scene, res) < 1e-3
+
+
+def test_grasp_along_the_epipolar_lines_takes_depths_past_it(scene_cache, params):
+    """1x seed 10: the last two key points and the grasp lie where the thread runs along the epipolar
+    lines, so their depths are interpolated, between the last measured key point and the thread's far
+    end 170 px beyond the grasp: the grasp came out 2.6 mm off in 3D. The thread traced on past the
+    grasp crosses the epipolar lines again within 20 widths, and those crossings
+    (``ipdic.past_grasp_widths``) give the grasp's depth from both sides of it: within 1 mm."""
+    scene = scene_cache.get("1x", 10)
+    tr = scene.truth
+    args = (scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"])
+    res = detect(*args, params.replace(ipdic__past_grasp_widths=20.0), right=scene.right, calib=scene.calib)
+    assert res.depth_filled[-1]
+    assert _grasp_3d_error(scene, res) < 1e-3
+    off = detect(*args, params.replace(ipdic__past_grasp_widths=0.0), right=scene.right, calib=scene.calib)
+    assert _grasp_3d_error(scene, off) > 2e-3

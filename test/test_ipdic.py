@@ -473,3 +473,23 @@ def test_match_steps_are_typed_and_print_their_short_form():
     assert str(ipdic.MatchStep(ipdic.StepKind.ALG4, dropped=True)) == "alg4+dropped"
     assert str(ipdic.MatchStep(ipdic.StepKind.EPIPOLAR, depth=True)) == "epipolar+depth"
     assert not ipdic.MatchStep(ipdic.StepKind.ALG4).on_crossing
+
+
+def test_past_grasp_pairs_keep_the_longest_smooth_run(params):
+    """``past_grasp.consistent_pairs``: of crossings past the grasp, one caught by texture (its depth
+    several mm off its neighbours) breaks the run and is left out; fewer than three smooth ones give
+    none (two points do not tell which one is wrong)."""
+    from suture_perception.stereo.past_grasp import consistent_pairs
+
+    calib = _rig()
+    X = _thread("straight")[::40][:6]  # about 4 px apart, as the samples past a grasp
+    X_bad = X.copy()
+    X_bad[1, 2] += 0.005  # 5 mm deeper: a crossing of something else
+    uvl, uvr = calib.project(X_bad)
+    xl, xr = calib.left.undistort(uvl), calib.right.undistort(uvr)
+    arcs = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xl, axis=0), axis=1))])
+    kept, kl, kr = consistent_pairs(calib, (arcs, xl, xr), params)
+    assert np.array_equal(kept, arcs[2:])
+    assert len(consistent_pairs(calib, (arcs[:3], xl[:3], xr[:3]), params)[0]) == 0
+    smooth_l, smooth_r = (calib.left.undistort(p) for p in calib.project(X))
+    assert len(consistent_pairs(calib, (arcs, smooth_l, smooth_r), params)[0]) == 6

@@ -94,7 +94,8 @@ def _interpolated_right(calib: StereoCalibration, kl_u: np.ndarray, kr_u: np.nda
 
     Depth is interpolated linearly in the thread arc length ``arc`` of the key points (held
     constant beyond the outermost good points); ``far`` = (arc, left, right undistorted pixels)
-    of the thread's far end adds one more good point beyond the grasp. The left ray at the
+    of the thread's far end adds one more good point beyond the grasp (or several: arcs (M,),
+    left and right (M, 2), e.g. the thread's crossings past the grasp, ``past_grasp``). The left ray at the
     interpolated depth is projected into the right camera. ``k_inv`` as in ``_depths_of_pairs``.
     """
     a_good, xl, xr = arc[good], kl_u[good], kr_u[good]

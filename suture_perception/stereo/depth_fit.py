@@ -154,11 +154,13 @@ def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: fl
     return np.asarray(pts), np.asarray(on)
 
 
-def trace_beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spacing: float, length: float
-                 ) -> np.ndarray:
+def trace_beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spacing: float, length: float,
+                 reach: float | None = None) -> np.ndarray:
     """Left samples past the grasp ``end`` along the thread (``heading``: its direction there), each
     step centred across the thread, for at most ``length`` px; stops where the thread is lost. The
-    grasp is no end of the thread: a bend just past it tells the grasp's depth."""
+    grasp is no end of the thread: a bend just past it tells the grasp's depth. ``reach``: half
+    the across profile (default ``max(1.25 width, 3)``)."""
+    reach = max(1.25 * width, 3.0) if reach is None else reach
     pts = []
     cur, head = np.asarray(end, float), heading / max(np.linalg.norm(heading), 1e-12)
     if band is None:
@@ -166,7 +168,7 @@ def trace_beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spaci
     for _ in range(int(length / spacing)):
         p = cur + spacing * head
         nrm = _perp(head[None])
-        off, ok = across_offsets(p[None], nrm, band, width, max(1.25 * width, 3.0))
+        off, ok = across_offsets(p[None], nrm, band, width, reach)
         if not ok[0] or abs(off[0]) > 0.75 * width:
             break
         p = p + off[0] * nrm[0]
@@ -267,6 +269,14 @@ def _right_darkness(right: np.ndarray, q: np.ndarray, margin: float, threshold: 
     return _Darkness(ImageDarkness(right, params).ratio((x0, y0, x1, y1)), x0, y0, threshold)
 
 
+def fits(calib: StereoCalibration, depth: float, params) -> bool:
+    """Whether the fit runs for a thread at ``depth`` (``params`` the full parameters): enabled
+    (``reconstruction.depth_fit``) and at most ``depth_fit_max_disparity_px`` of disparity there."""
+    rec = params.reconstruction
+    return bool(rec["depth_fit"]) and \
+        calib.right.K[0, 0] * calib.baseline / depth <= float(rec["depth_fit_max_disparity_px"])
+
+
 def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left, thread,
                right: np.ndarray, params, filled: np.ndarray | None = None) -> DepthFit | None:
     """Refit the right key points (module docstring). ``params`` the full parameters (the fit's in
@@ -282,7 +292,7 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     rp = params
     params = params.reconstruction
     z0 = calib.triangulate(kl[good], kr[good])[0][:, 2]
-    if calib.right.K[0, 0] * calib.baseline / float(np.median(z0)) > float(params["depth_fit_max_disparity_px"]):
+    if not fits(calib, float(np.median(z0)), rp):
         return None  # many pixels of disparity: IPdIC's key points are precise, dense profiles add texture noise
     samples, kidx, on = _left_samples(kl, left, params)
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))])

@@ -99,9 +99,11 @@ import numpy as np
 from ..geometry.camera import distort
 from ..geometry.calibration import StereoCalibration
 from .right_tip import RightThread
-from .rig_geometry import StereoGeometry, stereo_geometry
-from .depth_fill import _centreline_on_lines, _interpolated_right
+from .rig_geometry import StereoGeometry, _pinhole, stereo_geometry
+from .depth_fill import _centreline_on_lines, _depths_of_pairs, _interpolated_right
 from .far_end import _thread_arc, far_end_pair
+from . import depth_fit
+from .past_grasp import consistent_pairs, past_grasp_pairs
 from .ipdic_steps import MatchContext, MatchStep, StepKind, match_context, nearest_crossings, predict, update2
 
 __all__ = ["KeypointMatch", "MatchStep", "StepKind", "match_ipdic"]
@@ -259,8 +261,35 @@ def _fill_depths(ctx: MatchContext, st: _MatchState, left) -> None:
         arc = t[:-1]
         far = (t[-1], ends[1][0], ends[1][1])
     st.out_u[fill] = _interpolated_right(ctx.calib, kl_u, st.out_u, good, fill, arc, far, ctx.k_inv)
+    anchors = _past_grasp(ctx, st, left, arc, far) if left is not None and not good[-1] else None
+    if anchors is not None:  # the thread past the grasp measured: the grasp's depth from both sides
+        st.out_u[fill] = _interpolated_right(ctx.calib, kl_u, st.out_u, good, fill, arc, anchors, ctx.k_inv)
     for k in fill:
         st.steps[k] = replace(st.steps[k], dropped=False, depth=True)
+
+
+def _past_grasp(ctx: MatchContext, st: _MatchState, left, arc: np.ndarray, far) -> tuple | None:
+    """Anchors for the depth interpolation of a grasp without a crossing: the ``past_grasp`` pairs
+    (searched around the right points the grasp's interpolated depth gives, those following one smooth
+    depth) at their arcs past the grasp's ``arc[-1]``, with the far end ``far``; None when there are
+    none, ``ipdic.past_grasp_widths`` is 0 or the depth fit runs on this thread (``depth_fit.fits``:
+    it traces past the grasp itself)."""
+    calib = ctx.calib
+    z = _depths_of_pairs(calib, ctx.kl_u[-1:], st.out_u[-1:], ctx.k_inv)[0, 2]
+    if ctx.params.ipdic.past_grasp_widths <= 0 or not z > 0 or depth_fit.fits(calib, z, ctx.params):
+        return None  # off, or the depth fit will measure past the grasp itself (few pixels of disparity)
+
+    def predict_right(xl_u: np.ndarray) -> np.ndarray:
+        rays = xl_u @ ctx.k_inv[0][:, :2].T + ctx.k_inv[0][:, 2]
+        return _pinhole(calib.right.K, calib.to_right(rays * z))
+
+    a, xl, xr = past_grasp_pairs(calib, left, ctx.lazy["outline"], ctx.width, predict_right, ctx.params, ctx.snap)
+    a, xl, xr = consistent_pairs(calib, (arc[-1] + a, xl, xr), ctx.params)
+    if len(a) == 0:
+        return None
+    if far is None:
+        return a, xl, xr
+    return np.append(a, far[0]), np.vstack([xl, far[1]]), np.vstack([xr, far[2]])
 
 
 def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, params,
