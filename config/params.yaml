@@ -162,6 +162,8 @@
       track_max_jump_px: 25.0
       track_max_length_change: 0.08
       track_drop_px: 160.0
+      track_hidden_widths: 12.0
+      track_prior_tolerance_m: 0.001
       track_grasp_lead_px: 20.0
       mouse_click_topic: ""
       left_camera_info_url: ""

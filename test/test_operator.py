@@ -260,3 +260,49 @@ def test_detect_job_cuts_at_the_tracked_arc_and_refuses_a_failed_self_check():
 
     with pytest.raises(LowConfidenceError, match="scripted"):
         detect_job(op, op.track_job(frame(2)), rejecting, op.params)
+
+
+def test_curve_deviation_follows_the_ends_and_sees_a_changed_shape():
+    before = result((100.0, 100.0), (300.0, 100.0))
+    moved = result((100.0, 100.0), (300.0, 100.0))
+    moved.points = before.points + [0.3e-3, -0.2e-3, 0.1e-3]  # slid as a whole
+    assert op_mod.curve_deviation(moved, before) == pytest.approx(0.0, abs=1e-12)
+    bent = result((100.0, 100.0), (300.0, 100.0))
+    bump = np.sin(np.linspace(0.0, np.pi, len(bent.points)))  # 2 mm out of line in the middle, ends kept
+    bent.points = before.points + np.outer(bump, [0.0, 2e-3, 0.0])
+    assert op_mod.curve_deviation(bent, before) == pytest.approx(2e-3, rel=0.02)
+
+
+class _Verdict:
+    def __init__(self, failed: bool):
+        self.failed = ["left_on_thread"] if failed else []
+
+    def reason(self):
+        return "low confidence 0.20: left_on_thread 0.93"
+
+
+def test_a_hidden_stretch_is_bridged_only_where_the_curve_keeps_to_the_previous_frame(monkeypatch):
+    op = tracking_operator(track_hidden_widths=12.0, track_prior_tolerance_m=1e-3)
+    bridges, checked = [], []
+
+    def detector(left, tip, grasp, params, right=None, calib=None, prior=None):
+        bridges.append(params.keypoints.bridge_widths)
+        out = result(tip, np.asarray(grasp) - [20, 0], length=0.02)  # at the tracked arc: nothing to cut
+        out.points = out.points + np.outer(np.sin(np.linspace(0.0, np.pi, len(out.points))), [0.0, detector.bend, 0])
+        out.verdict = _Verdict(failed=True)  # an instrument hides a stretch: the on-thread shares fail
+        return out
+
+    def verify(result, left, right, calib, params, grasp_click=None, bridge_widths=None):
+        checked.append(bridge_widths)
+        return _Verdict(failed=bridge_widths is None)
+
+    monkeypatch.setattr("suture_perception.stereo.verify.verify", verify)
+    detector.bend = 0.0
+    job = clicked(op, frame(0))
+    op.succeeded(job, result((100.0, 100.0), (300.0, 100.0)))
+    got = detect_job(op, op.track_job(frame(1)), detector, op.params)  # the shape of the previous frame
+    assert bridges == [op.params.keypoints.bridge_widths, 12.0] and checked == [12.0] and not got.verdict.failed
+    detector.bend, bridges[:], checked[:] = 2e-3, [], []  # 2 mm off the previous curve: not vouched for
+    with pytest.raises(LowConfidenceError, match="left_on_thread"):
+        detect_job(op, op.track_job(frame(2)), detector, op.params)
+    assert bridges == [op.params.keypoints.bridge_widths, 12.0] and checked == []

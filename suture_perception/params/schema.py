@@ -353,6 +353,13 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "track_grasp_lead_px": Spec(float, "Tracking: the grasp seed lies this far (px) along the thread past the "
                                            "tracked grasp; the result is cut back to the clicked arc length.",
                                     0.0, 1000.0),
+        "track_hidden_widths": Spec(float, "Tracking: a stretch hidden (an instrument over it) up to this many "
+                                           "thread widths is bridged and left out of the self-check, when the 3D "
+                                           "curve keeps to the previous frame's (node.track_prior_tolerance_m).",
+                                    0.0, 1000.0),
+        "track_prior_tolerance_m": Spec(float, "Tracking: largest distance (m) of a tracked 3D curve from the previous "
+                                               "frame's, moved with its tip and grasp, that vouches for a hidden "
+                                               "stretch.", 0.0, 1.0),
         "track_drop_px": Spec(float, "Tracking: a sudden drop of the tip (px, paper Fig. 9: ~100-150) that the "
                                      "search region covers, on top of the predicted motion.", 0.0, 1000.0),
         "mouse_click_topic": Spec(str, "Extra unstamped geometry_msgs/Point click topic (rqt_image_view "

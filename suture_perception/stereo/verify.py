@@ -417,10 +417,11 @@ def bridged(unseen: np.ndarray, uv: np.ndarray, max_px: float) -> np.ndarray:
     return out
 
 
-def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: float, level: float, band):
+def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: float, level: float, band,
+                    bridge_widths: float | None = None):
     """(share on the thread, on-thread flags, distances in widths, mask, tolerance) of the image points
     ``uv`` against an independent thread mask of ``image``; the share leaves out short runs where the
-    thread is unseen (``bridged``)."""
+    thread is unseen (``bridged``: up to ``bridge_widths`` widths, default ``verify.end_widths``)."""
     tol = 0.5 * width + cfg.tolerance_px
     margin = (cfg.end_widths + 2.0) * width + tol + 2.0
     mask = ThreadMask(image, params, uv, level, margin, band)
@@ -432,15 +433,17 @@ def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: flo
     beside = np.flatnonzero(~on & ~unseen)  # the thread found, but off the curve: unless a glint is there
     if len(beside):
         unseen[beside] = mask.highlight(uv[beside], normal[beside], width + tol)
-    gap = bridged(unseen, uv, cfg.end_widths * width)
+    gap = bridged(unseen, uv, (cfg.end_widths if bridge_widths is None else bridge_widths) * width)
     return float(on.sum() / max(int((~gap).sum()), 1)), on, np.minimum(dist, reach) / width, mask, tol
 
 
 def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, params,
-           grasp_click=None) -> Verdict | None:
+           grasp_click=None, bridge_widths: float | None = None) -> Verdict | None:
     """The ``Verdict`` of a stereo ``DetectionResult`` (module docstring), ``None`` without a 3D curve.
     Images, calibration and the grasp click are those the result was found with (pixels of
-    ``result``); without the click ``grasp_click`` passes."""
+    ``result``); without the click ``grasp_click`` passes. ``bridge_widths``: unseen runs the on-thread
+    shares leave out, in widths (default ``verify.end_widths``; tracking passes more where the previous
+    frame's curve vouches for a stretch an instrument hides, ``ros.operator.detect_job``)."""
     if result.points is None or result.right_thread is None or len(result.points) < 2:
         return None
     cfg = VerifyConfig.from_params(params)
@@ -451,10 +454,10 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     uv_l, uv_r = calib.project(points)
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, params, cfg, uv_r, thread.width, level,
-                                                           thread.band)
+                                                           thread.band, bridge_widths)
     _, uv_l = densify(points, uv_l)
     share_l, _, _, mask_l, tol_l = _image_evidence(left_image, params, cfg, uv_l, left.thread_width, level,
-                                                   left.band)
+                                                   left.band, bridge_widths)
     broken = (goes_on(mask_l, uv_l, left.thread_width, tol_l, cfg.end_widths)
               and not goes_on(mask_r, uv_r, thread.width, tol_r, cfg.end_widths))
     values = {
