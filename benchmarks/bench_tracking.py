@@ -15,7 +15,7 @@
 """Tracking benchmark: the node's tracking (``ros.operator.Operator`` + ``detect``) over rendered motion.
 
     python benchmarks/bench_tracking.py [--count 5] [--seed 0] [--scenarios 1x] [--cache DIR] [--reference]
-        [--params P.yaml]
+        [--params P.yaml] [--why]
 
 Each sequence is ``synth.motion.generate_motion(scenario, seed)`` (15 Hz: slide with a motion-blurred
 frame, lift and swing, two drops of 100-150 px, an instrument over a stretch, a far drop of 230-320 px).
@@ -31,8 +31,9 @@ thread or wrong stretch), *good* when the grasp is within 1 mm and the length wi
 slide, blur, swing, rest and occluded frames before the far drop, less the two frames that start at each
 drop. A drop is re-acquired within 2 frames when the drop frame or the next one has a good Path; it
 counts only when tracking was on when it happened. ``--reference``: every frame is also detected from its
-own truth clicks (no tracking), the share a fresh click on each frame would give. Progress on stderr, the
-table on stdout.
+own truth clicks (no tracking), the share a fresh click on each frame would give. ``--why``: one line per
+smooth frame without a good Path and per drop (``why_lines``: what was published or why nothing was, and
+for a result its self-check refused, how far off its grasp was). Progress on stderr, the table on stdout.
 """
 from __future__ import annotations
 
@@ -54,6 +55,7 @@ from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import InputError, NotFoundError  # noqa: E402
 from suture_perception.ros.operator import Click, Operator, detect_job  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
+from suture_perception.stereo.verify import LowConfidenceError  # noqa: E402
 from suture_perception.synth import grasp_truth  # noqa: E402
 from suture_perception.synth.motion import RATE_HZ, generate_motion, grasp_at_arc  # noqa: E402
 
@@ -85,6 +87,7 @@ class Record:
     tip_mm: float = float("nan")
     error: str = ""
     clicked_good: bool | None = None  # reference: a detection from this frame's own clicks is verified and good
+    refused_mm: float = float("nan")  # grasp error of a result the self-check refused (``LowConfidenceError``)
 
     @property
     def false(self) -> bool:
@@ -162,8 +165,29 @@ def run_sequence(frames: list, params) -> list[Record]:
         except (InputError, NotFoundError) as exc:
             kind = "not found" if isinstance(exc, NotFoundError) else "bad input"
             rec.error = op.failed(job, frame.stamp_ns, kind, exc) or str(exc)
+            if isinstance(exc, LowConfidenceError):
+                refused = Record(mf.phase, mf.event, rec.tracking)
+                _score(refused, exc.result, sc.truth, grasp_at_arc(sc.truth, arc))
+                rec.refused_mm = refused.grasp_mm
         records.append(rec)
     return records
+
+
+def why_lines(name: str, records: list[Record]) -> list[str]:
+    """Per smooth frame without a good Path and per drop: frame, phase, what was published (grasp and
+    length errors) or the failure, with the refused grasp's error for a failed self-check."""
+    smooth, out = {id(r) for r in smooth_records(records)}, []
+    for k, rec in enumerate(records):
+        if not ((id(rec) in smooth and not rec.good) or rec.event == "drop"):
+            continue
+        if rec.published:
+            what = (f"{'good' if rec.good else 'published'}: grasp {rec.grasp_mm:.2f} mm, "
+                    f"length {100 * rec.length_err:.1f} %")
+        else:
+            refused = f" [refused grasp {rec.refused_mm:.2f} mm]" if np.isfinite(rec.refused_mm) else ""
+            what = f"{rec.error}{refused}"
+        out.append(f"{name} {k:2d} {rec.phase:8s}{' clicked' if rec.clicked else ''} {what}")
+    return out
 
 
 def _share(flags) -> str:
@@ -256,10 +280,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference", action="store_true",
                     help="also detect every frame from its own clicks (the static detector's share, for comparison)")
     ap.add_argument("--params", type=Path, default=None, help="parameter YAML (default config/params.yaml)")
+    ap.add_argument("--why", action="store_true", help="one line per smooth frame without a good Path and per drop")
     args = ap.parse_args(argv)
     params = load_params(args.params) if args.params else load_params()
     params = params.replace(node__tracking=True)
-    all_records = []
+    all_records, why = [], []
     for scenario in args.scenarios:
         for seed in range(args.seed, args.seed + args.count):
             print(f"{scenario}/{seed}: rendering", file=sys.stderr, flush=True)
@@ -268,10 +293,11 @@ def main(argv: list[str] | None = None) -> int:
             if args.reference:
                 clicked_reference(frames, params, records)
             all_records.append(records)
+            why += why_lines(f"{scenario}/{seed}", records) if args.why else []
             print(f"{scenario}/{seed}: " + "".join("F" if r.false else "+" if r.good else "p" if r.published
                                                    else "C" if r.clicked else "." for r in records),
                   file=sys.stderr, flush=True)
-    print(report(all_records))
+    print("\n".join(why + [report(all_records)]))
     return 0
 
 
