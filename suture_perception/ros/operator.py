@@ -34,7 +34,9 @@ point of the thread by 3D arc length from the tip, not the nearest pixel to the 
 lies ``node.track_grasp_lead_px`` further along the thread (``grasp_seed``) and the result is cut
 back to the clicked arc (``keep_arc``) and checked again there. A frame whose result jumps
 implausibly (``track_jump``) or fails its self-check is not published and counts as a failure;
-``node.lost_after`` failures in a row end in ``State.LOST``.
+``node.lost_after`` failures in a row end in ``State.LOST``. A frame that fails runs once more across a
+stretch an instrument may hide (``node.track_hidden_widths``): published only if its 3D curve keeps to
+the previous frame's (``curve_deviation``), which saw that stretch, and the rest passes the self-check.
 """
 from __future__ import annotations
 
