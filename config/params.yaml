@@ -59,6 +59,7 @@
       max_width_ratio: 2.5
       on_edge_direction: tangent
       profile_refine: true
+      nearer_ratio: 0.5
       bridge_widths: 4.0
       bridge_angle: 30.0
       bridge_end_angle: 120.0

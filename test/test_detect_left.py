@@ -302,3 +302,50 @@ def test_bridge_that_is_no_thread_is_rejected(params, smear_width):
     assert np.linalg.norm(unchecked.tip - curve[0]) < 1.5  # the same thread end, bridged to the grasp
     with pytest.raises(NotFoundError):
         detect(img, *clicks, params)
+
+
+def _spiral_scene(fade: float, lo: float, hi: float):
+    """A thread spiralling out from its tip (turns 63 px apart), the stretch ``lo``-``hi`` of it
+    at ``fade`` of its contrast; the grasp click 12 px inside the outer turn at 85 % of the thread,
+    so the inner turn passes 50 px from it. Returns the curve, the image, the clicks and the
+    grasp's true place."""
+    th = np.linspace(0.6 * np.pi, 4.0 * np.pi, 4000)
+    curve = np.stack([400 + 10.0 * th * np.cos(th), 300 + 10.0 * th * np.sin(th)], 1)
+    n = len(curve)
+    full = render(curve, width=3.0, seed=5).astype(float)
+    bg = render(curve, width=3.0, seed=5, depth=0.0).astype(float)  # the same background, no thread
+    stretch = np.zeros(full.shape[:2], np.uint8)
+    cv2.polylines(stretch, [np.round(curve[int(lo * n):int(hi * n)]).astype(np.int32).reshape(-1, 1, 2)], False, 1,
+                  12)
+    img = full.copy()
+    img[stretch > 0] = (bg + fade * (full - bg))[stretch > 0]
+    grasp = curve[int(0.85 * n)]
+    inward = (np.array([400.0, 300.0]) - grasp) / np.linalg.norm(np.array([400.0, 300.0]) - grasp)
+    clicks = (curve[0] + [15.0, -12.0], grasp + 12.0 * inward)
+    return curve, np.clip(img, 0, 255).astype(np.uint8), clicks, grasp
+
+
+@pytest.mark.parametrize("fade, lo, hi", [(0.6, 0.35, 0.5),   # a faded stretch: the outer turn its own piece
+                                          (0.45, 0.4, 1.0)])  # the outer turn fainter: not in the first mask
+def test_spiral_grasp_is_on_the_turn_nearest_the_grasp_click(params, fade, lo, hi):
+    """The first pass's outline ends where the spiral fades, holding only the inner turn, 50 px
+    from the grasp click; the outer turn 12 px from it is the thread the click designates. The
+    retry pass joins it to the tip, and the grasp lands there, not on the inner turn."""
+    curve, img, clicks, grasp = _spiral_scene(fade, lo, hi)
+    off = detect(img, *clicks, params.replace(keypoints__nearer_ratio=0.0)).left  # without the check
+    assert np.linalg.norm(off.grasp - grasp) > 40.0  # on the inner turn
+    left = detect(img, *clicks, params).left
+    assert np.linalg.norm(left.tip - curve[0]) < 1.5
+    assert np.linalg.norm(left.grasp - grasp) < 3.0
+    assert centreline_distance(left.keypoints, curve).max() < 1.5
+
+
+def test_spiral_outer_turn_not_connected_to_the_tip_is_refused(params):
+    """The spiral is missing over a long stretch (no pass bridges it): the grasp click's nearest
+    thread, the outer turn, is not reachable from the tip, so ``detect`` refuses with that reason
+    instead of answering on the inner turn."""
+    curve, img, clicks, grasp = _spiral_scene(0.0, 0.35, 0.5)
+    off = detect(img, *clicks, params.replace(keypoints__nearer_ratio=0.0)).left
+    assert np.linalg.norm(off.grasp - grasp) > 40.0
+    with pytest.raises(NotFoundError, match="nearest the grasp click"):
+        detect(img, *clicks, params)

@@ -142,6 +142,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "on_edge_direction": Spec(str, "Alg. 4 line: from the last key point (paper) or the local contour tangent.",
                                   choices=("paper", "tangent")),
         "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
+        "nearer_ratio": Spec(float, "A thread piece not connected to the tip's outline and nearer the grasp click "
+                                    "than this share of the grasp's distance (and by over two widths) is the "
+                                    "thread the click designates: retry, else refuse (0 = off).", 0.0, 1.0),
         "bridge_widths": Spec(float, "Follow the thread across a gap of its mask (glint, lint, occlusion): two "
                                      "piece ends facing each other at most this many thread widths apart are "
                                      "joined (0 = off).",
