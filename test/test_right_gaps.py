@@ -111,7 +111,7 @@ def _tip_error(params, gaps) -> tuple[float, np.ndarray, np.ndarray]:
 
 def test_right_tip_follows_the_thread_across_a_glint_next_to_it(params):
     """A glint 2-3 px wide cuts the last 6 px off the right thread's mask, out of reach of the left
-    tip's epipolar line: the right tip is the end beyond it (``right_tip.tip_across_gaps``; before,
+    tip's epipolar line: the right tip is the end beyond it (``gaps.tip_across_gaps``; before,
     no candidate's tip lay on the line and the pair was refused), and every right key point lies on
     the right centreline, in its left key point's row."""
     err, dist, rows = _tip_error(params, [(6.0, 6.0)])

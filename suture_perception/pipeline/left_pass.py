@@ -28,7 +28,7 @@ from ..left.contour import three_layer_contour, trace_contours
 from ..errors import NotFoundError
 from ..geometry.polyline import arc_length, closed_length
 from ..geometry.rings import Rings
-from ..left.gaps import bridge_gaps
+from ..left.gaps import bridge_gaps, tip_across_gaps
 from ..left.keypoints import plan_keypoints
 from ..left.grasp import refine_grasp
 from .results import LeftDetection
@@ -155,7 +155,8 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
     contrast term ``ccic.with_contrast`` - first) is closed and gets its grasp;
     ``_choose_hypothesis`` picks one. Only a RoI without any valid candidate gives way to the
     larger retry RoI (texture at the clicks does not); candidates none of which reaches the grasp
-    click's RoI raise ``NotFoundError``.
+    click's RoI raise ``NotFoundError``. The chosen tip is followed across glints that cut the last
+    pixels off the thread (``gaps.tip_across_gaps``, not farther from the tip click).
     """
     hyps, failure, band, roi, missed = [], None, None, None, []
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
@@ -207,6 +208,9 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
             raise _MissedGrasp(str(failure), missed)
         raise failure if failure is not None else NotFoundError("no thread tip in the RoI of the tip click")
     h = _choose_hypothesis(hyps, tip_click, grasp_click, params)
+    # glints that cut the last pixels off the thread leave pieces too short to bridge beyond its end
+    h.tip = tip_across_gaps(h.tip, h.closed, h.width, contours, ccic_mod.contour_boxes(contours), h.cand.contour,
+                            band.scale, params, tip_click)
     no_foot = not h.grasp.foot
     try:
         kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params, darkness=band.darkness,

@@ -39,7 +39,7 @@ either side, resampled at ``corr_samples`` equal arc steps per side, as (u, v) c
 ``sum (p_r - mean_r).(p_l - mean_l) / sqrt(sum|p_r - mean_r|^2 sum|p_l - mean_l|^2)``:
 invariant to the disparity shift and to small scale changes, sensitive to shape.
 The best candidate (>= ``min_correlation``) is the right thread; its centreline tip follows the
-thread across glints that cut off its last pixels (``right_tip.tip_across_gaps``), and with
+thread across glints that cut off its last pixels (``gaps.tip_across_gaps``), and with
 ``snap_tip`` it is moved onto the epipolar curve (the true tip lies on it): the foot of the end, or
 where the right end reaches past the line, the crossing of the centreline (``tip_on_line``).
 

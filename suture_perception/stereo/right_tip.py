@@ -28,7 +28,7 @@ from ..geometry.camera import distort
 from ..geometry.calibration import StereoCalibration
 from ..left.contour import three_layer_contour, trace_contours
 from ..errors import NotFoundError
-from ..left.gaps import bridge_gaps
+from ..left.gaps import bridge_gaps, tip_across_gaps
 from ..left.grasp import profile_centres
 from .rig_geometry import StereoGeometry, stereo_geometry
 from .affine import _foot_on_line
@@ -229,67 +229,6 @@ def tip_on_line(calib: StereoCalibration, tip: np.ndarray, axis: np.ndarray, lin
         if abs(seg @ line[:2]) >= np.sin(np.radians(min_angle)) * max(float(np.hypot(seg[0], seg[1])), 1e-9):
             foot = (pts[k] + side[k] / (side[k] - side[k + 1]) * seg)[None]
     return distort(calib.right, foot)[0]
-
-
-_MAX_TIP_PIECES = 3  # ``tip_across_gaps``: pieces followed beyond the tip (a run of glints at a thread's end)
-
-
-def _blob_width(outline: np.ndarray) -> float:
-    """Width of an elongated blob from its outline: the rectangle of the same area and perimeter."""
-    c = outline.astype(np.float32).reshape(-1, 1, 2)
-    area, half = abs(cv2.contourArea(c)), 0.5 * cv2.arcLength(c, True)
-    return 0.5 * (half - np.sqrt(max(half * half - 4.0 * area, 0.0)))
-
-
-def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours: list[np.ndarray], boxes: np.ndarray,
-                    index: int, scale: int, params) -> np.ndarray:
-    """The centreline tip ``tip`` of the outline ``closed`` (from its contour tip; ``contours[index]``)
-    moved to the end of the band's other outlines (``boxes``: their ``ccic.contour_boxes``) that
-    continue the thread beyond it across short gaps (glints of a pixel or two cut off the last pixels
-    of a thin thread): a piece counts when it is too short for ``bridge_gaps`` (spans less than
-    ``2 ccic.eta_1``), is no loose fibre (at least ``ccic.fibre_ratio`` widths wide, ``_blob_width``),
-    comes within ``keypoints.bridge_widths`` widths of the outline's end (its last three widths of arc
-    on either side of the tip), lies nearer to that end than to the rest of the outline (off the end,
-    not beside the thread) and has its centre within ``keypoints.bridge_angle`` of the thread's axis
-    there (from the outline two to five widths in; a fibre fanning out of a frayed end does not). The
-    new tip lies on the piece's mid-line, as far in from its end as the centreline tip is from the
-    outline's (``ccic.tip_offset``); pieces beyond it are followed the same way, up to
-    ``_MAX_TIP_PIECES``."""
-    kp = params.keypoints
-    if kp.bridge_widths <= 0 or len(contours) < 2:
-        return tip
-    w = max(float(width), 1.0)
-    inset = 0.5 / scale + params.ccic.tip_offset * w
-    reach, span = kp.bridge_widths * w + inset, 2.0 * float(params.ccic.eta_1)
-    window = _MAX_TIP_PIECES * (reach + span)  # how far the pieces followed can reach
-    short = np.max(boxes[:, 2:] - boxes[:, :2], axis=1) < span
-    short &= np.all((boxes[:, :2] - window <= tip) & (tip <= boxes[:, 2:] + window), axis=1)
-    short[index] = False
-    pieces = [contours[i] for i in np.flatnonzero(short) if _blob_width(contours[i]) >= params.ccic.fibre_ratio * w]
-    s = polyline.arc_length(closed)
-    from_tip = np.minimum(s, polyline.closed_length(closed, s) - s)
-    at_end = from_tip <= 3.0 * w
-    end, body = closed[at_end], closed[~at_end]
-    inner = closed[(from_tip >= 2.0 * w) & (from_tip <= 5.0 * w)]
-    axis = tip - (inner.mean(axis=0) if len(inner) else closed.mean(axis=0))  # out of the end
-    cos = np.cos(np.radians(kp.bridge_angle))
-    for _ in range(min(len(pieces), _MAX_TIP_PIECES)):
-        gaps = []
-        for i, piece in enumerate(pieces):
-            gap, way = float(ccic_mod._nearest_distance(piece, end).min()), piece.mean(axis=0) - tip
-            if (gap <= reach and way @ axis >= cos * np.hypot(*way) * np.hypot(*axis)
-                    and (not len(body) or ccic_mod._nearest_distance(piece, body).min() > gap)):
-                gaps.append((gap, i))
-        if not gaps:
-            return tip
-        piece = pieces.pop(min(gaps)[1])
-        axis = piece.mean(axis=0) - tip
-        axis /= max(float(np.hypot(axis[0], axis[1])), 1e-9)
-        along, across = (piece - tip) @ axis, (piece - tip) @ np.array([-axis[1], axis[0]])
-        far = float(along.max())
-        tip = tip + (far - inset) * axis + float(np.mean(across[along >= far - w])) * np.array([-axis[1], axis[0]])
-        body, end = np.vstack([body, end]), piece
-    return tip
 
 
 class _PointSet:
