@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 from left_scene import arc, render
+from suture_perception.left.gaps import ThreadEnd, facing_ends
 from suture_perception.params import load_params
 from suture_perception.pipeline.detect import detect
 
@@ -79,3 +80,43 @@ def test_left_tip_does_not_follow_a_piece_away_from_the_click(params):
     near = int(np.argmin(np.linalg.norm(curve - res.tip, axis=1)))
     assert np.linalg.norm(curve[near] - res.tip) < 1.0
     assert 17.0 <= s[near] <= 17.0 + 4.0 + 2.0  # the glint's end (painted 3 px past it) and the round cap's inset
+
+
+def _with_oblique_glint(curve: np.ndarray, width: float, start: float, seed: int = 3) -> np.ndarray:
+    """The thread along ``curve`` with a glint crossing it obliquely ``start`` px of arc from its tip:
+    a 2 px wide band of light at 30 deg to the thread, so each piece ends in a taper and the two
+    tapers overlap along the thread."""
+    img = render(curve, width=width, seed=seed).astype(np.float32)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    k = int(np.searchsorted(s, start))
+    tan = (curve[k + 5] - curve[k - 5]) / np.linalg.norm(curve[k + 5] - curve[k - 5])
+    rot = np.array([[np.cos(np.pi / 6), -np.sin(np.pi / 6)], [np.sin(np.pi / 6), np.cos(np.pi / 6)]])
+    d = rot @ tan
+    a, b = curve[k] - 2.0 * width * d, curve[k] + 2.0 * width * d
+    glint = np.zeros(img.shape[:2], np.uint8)
+    cv2.line(glint, tuple(np.round(a * 16).astype(int)), tuple(np.round(b * 16).astype(int)), 1, 2, cv2.LINE_AA, 4)
+    img[glint > 0] = (190.0, 200.0, 240.0)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("width", [3.0, 4.0, 5.0])
+def test_left_tip_follows_the_thread_across_an_oblique_glint(params, width):
+    """An oblique glint 30 px from the tip: the piece beyond it is too long to be followed as a speck,
+    and its tapered end is not facing the other across the gap (the apexes lie side by side) - before,
+    the tip was the gap's end (about 30 px off); ``bridge_gaps(short=True)`` joins the two."""
+    curve = arc()
+    img = _with_oblique_glint(curve, width, 30.0)
+    res = detect(img, curve[0] + [12.0, -10.0], curve[1000] + [0.0, 8.0], params).left
+    assert np.linalg.norm(res.tip - curve[0]) < 1.5
+
+
+def test_facing_ends_pairs_tapered_ends_side_by_side_only_near_the_click():
+    """Two tapering ends 2 px apart, side by side (the direction between the apexes across the
+    thread) and of widths 2.4 and 0.4 px (a sliver along a glint's edge): paired with ``short`` when
+    both lie within its box round the tip click, not otherwise (nor by the plain facing test)."""
+    a = ThreadEnd(0, np.array([100.0, 100.0]), np.array([1.0, 0.0]), 2.4, np.zeros((2, 2)))
+    b = ThreadEnd(1, np.array([101.0, 98.3]), np.array([-0.94, 0.34]), 0.4, np.zeros((2, 2)))
+    angle = np.radians(30.0)
+    assert facing_ends([a, b], 4.0, angle) == []
+    assert facing_ends([a, b], 4.0, angle, short=(np.array([150.0, 120.0]), 100.0)) == [(a, b)]
+    assert facing_ends([a, b], 4.0, angle, short=(np.array([250.0, 120.0]), 100.0)) == []

@@ -80,12 +80,19 @@ def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) 
 _MAX_ENDS = 4  # ends looked for per outline (a thread piece has two; a clutter outline is no piece to follow)
 
 
-def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6
-                ) -> list[tuple[ThreadEnd, ThreadEnd]]:
+def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6,
+                short: tuple[np.ndarray, float] | None = None) -> list[tuple[ThreadEnd, ThreadEnd]]:
     """Pairs of ends of different outlines that continue each other across a gap: at most
     ``max_widths`` of their mean width apart, each one's axis within ``max_angle`` (rad) of the
     direction to the other, widths within ``max_ratio`` of each other. Nearest pairs first, each
-    end in one pair at most."""
+    end in one pair at most.
+
+    ``short`` ``(centre, half)`` (the left image: the tip click and half the CCIC RoI): ends within
+    ``half`` (either coordinate) of ``centre`` and closer than the wider one's width (a glint lying
+    obliquely or along a thread core: both sides taper, and the direction between the apexes is
+    mostly across the thread) pair without the width ratio, their axes within ``max_angle`` of
+    opposite directions instead of towards each other. Only near the tip click, where the thread's
+    free end is looked for: elsewhere it joined the thread to the ends of vessels beside it."""
     if len(ends) < 2:
         return []
     P = np.array([e.apex for e in ends])
@@ -102,8 +109,15 @@ def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_
     wi, wj = W[i], W[j]
     cos = np.cos(max_angle)
     ok = (C[i] != C[j]) & (dist <= max_widths * 0.5 * (wi + wj))
-    ok &= np.maximum(wi, wj) <= max_ratio * np.minimum(wi, wj)
-    ok &= (np.einsum("ij,ij->i", u, A[i]) >= cos) & (np.einsum("ij,ij->i", -u, A[j]) >= cos)
+    close = dist <= np.maximum(wi, wj)
+    if short is None:
+        close[:] = False
+    else:
+        near = np.all(np.abs(P - np.asarray(short[0], float)) <= short[1], axis=1)
+        close &= near[i] & near[j]
+    ok &= (np.maximum(wi, wj) <= max_ratio * np.minimum(wi, wj)) | close
+    facing = (np.einsum("ij,ij->i", u, A[i]) >= cos) & (np.einsum("ij,ij->i", -u, A[j]) >= cos)
+    ok &= facing | (close & (np.einsum("ij,ij->i", A[i], A[j]) <= -cos))
     pairs, used = [], set()
     for k in np.flatnonzero(ok)[np.argsort(dist[ok], kind="stable")]:
         if i[k] not in used and j[k] not in used:
@@ -112,15 +126,16 @@ def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_
     return pairs
 
 
-def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = None
-                ) -> tuple[object, list[np.ndarray]]:
+def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = None,
+                short: tuple[np.ndarray, float] | None = None) -> tuple[object, list[np.ndarray]]:
     """Follow the thread across short gaps of its mask (a specular glint, a light fibre across it,
     a short occlusion): end caps of different outlines of the band (spanning at least ``2 ccic.eta_1``) that
     face each other within
     ``keypoints.bridge_widths`` of their width (``facing_ends``) are joined in the mask by the convex
     hull of their apexes and side points, and the outlines traced again. Returns ``(band, contours)``,
     the same objects when there is nothing to bridge. ``gaps``: a list that receives each bridged
-    gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement inside)."""
+    gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement inside). ``short``: see
+    ``facing_ends`` (the left image's mask; on the right it broke the match of a real pair)."""
     kp = params.keypoints
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return band, contours
@@ -128,7 +143,7 @@ def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = No
     box = contour_boxes(contours)
     long = np.flatnonzero(np.max(box[:, 2:] - box[:, :2], axis=1) >= 2.0 * step)  # clutter specks: no piece to follow
     ends = [e for i in long for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle))]
-    pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle))
+    pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle), short=short)
     if not pairs:
         return band, contours
     mask = band.mask.copy()

@@ -173,7 +173,8 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
         t = _tick(timing, "binarize_s", t)
         thin = three_layer_contour(band.mask, params.contour.max_iterations)
         contours = [band.to_original(c) for c in trace_contours(thin)]
-        band, contours = bridge_gaps(band, contours, params)  # a glint or lint across the thread
+        # a glint or lint across the thread; one that tapers both sides near the tip click too
+        band, contours = bridge_gaps(band, contours, params, short=(tip_click, roi_size / 2.0))
         t = _tick(timing, "contour_s", t)
         roi = _roi_box(tip_click, roi_size)
         cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
