@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Gaps in the thread's contour: thread ends facing each other and the bridges across them."""
+"""Gaps in the thread's contour: thread ends facing each other and the bridges across them, and the
+tip followed across gaps too short to bridge (left and right image)."""
 from __future__ import annotations
 
 import math
@@ -24,7 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .binarize import well_composed
-from .ccic import angle_change, contour_boxes, orientation
+from .ccic import _nearest_distance, angle_change, contour_boxes, orientation
 from ..geometry.polyline import arc_length, closed_length
 from .contour import three_layer_contour, trace_contours
 
@@ -79,12 +80,19 @@ def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) 
 _MAX_ENDS = 4  # ends looked for per outline (a thread piece has two; a clutter outline is no piece to follow)
 
 
-def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6
-                ) -> list[tuple[ThreadEnd, ThreadEnd]]:
+def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6,
+                short: tuple[np.ndarray, float] | None = None) -> list[tuple[ThreadEnd, ThreadEnd]]:
     """Pairs of ends of different outlines that continue each other across a gap: at most
     ``max_widths`` of their mean width apart, each one's axis within ``max_angle`` (rad) of the
     direction to the other, widths within ``max_ratio`` of each other. Nearest pairs first, each
-    end in one pair at most."""
+    end in one pair at most.
+
+    ``short`` ``(centre, half)`` (the left image: the tip click and half the CCIC RoI): ends within
+    ``half`` (either coordinate) of ``centre`` and closer than the wider one's width (a glint lying
+    obliquely or along a thread core: both sides taper, and the direction between the apexes is
+    mostly across the thread) pair without the width ratio, their axes within ``max_angle`` of
+    opposite directions instead of towards each other. Only near the tip click, where the thread's
+    free end is looked for: elsewhere it joined the thread to the ends of vessels beside it."""
     if len(ends) < 2:
         return []
     P = np.array([e.apex for e in ends])
@@ -101,8 +109,15 @@ def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_
     wi, wj = W[i], W[j]
     cos = np.cos(max_angle)
     ok = (C[i] != C[j]) & (dist <= max_widths * 0.5 * (wi + wj))
-    ok &= np.maximum(wi, wj) <= max_ratio * np.minimum(wi, wj)
-    ok &= (np.einsum("ij,ij->i", u, A[i]) >= cos) & (np.einsum("ij,ij->i", -u, A[j]) >= cos)
+    close = dist <= np.maximum(wi, wj)
+    if short is None:
+        close[:] = False
+    else:
+        near = np.all(np.abs(P - np.asarray(short[0], float)) <= short[1], axis=1)
+        close &= near[i] & near[j]
+    ok &= (np.maximum(wi, wj) <= max_ratio * np.minimum(wi, wj)) | close
+    facing = (np.einsum("ij,ij->i", u, A[i]) >= cos) & (np.einsum("ij,ij->i", -u, A[j]) >= cos)
+    ok &= facing | (close & (np.einsum("ij,ij->i", A[i], A[j]) <= -cos))
     pairs, used = [], set()
     for k in np.flatnonzero(ok)[np.argsort(dist[ok], kind="stable")]:
         if i[k] not in used and j[k] not in used:
@@ -111,15 +126,16 @@ def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_
     return pairs
 
 
-def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = None
-                ) -> tuple[object, list[np.ndarray]]:
+def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = None,
+                short: tuple[np.ndarray, float] | None = None) -> tuple[object, list[np.ndarray]]:
     """Follow the thread across short gaps of its mask (a specular glint, a light fibre across it,
     a short occlusion): end caps of different outlines of the band (spanning at least ``2 ccic.eta_1``) that
     face each other within
     ``keypoints.bridge_widths`` of their width (``facing_ends``) are joined in the mask by the convex
     hull of their apexes and side points, and the outlines traced again. Returns ``(band, contours)``,
     the same objects when there is nothing to bridge. ``gaps``: a list that receives each bridged
-    gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement inside)."""
+    gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement inside). ``short``: see
+    ``facing_ends`` (the left image's mask; on the right it broke the match of a real pair)."""
     kp = params.keypoints
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return band, contours
@@ -127,7 +143,7 @@ def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = No
     box = contour_boxes(contours)
     long = np.flatnonzero(np.max(box[:, 2:] - box[:, :2], axis=1) >= 2.0 * step)  # clutter specks: no piece to follow
     ends = [e for i in long for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle))]
-    pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle))
+    pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle), short=short)
     if not pairs:
         return band, contours
     mask = band.mask.copy()
@@ -142,3 +158,69 @@ def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = No
     band = replace(band, mask=mask)
     thin = three_layer_contour(mask, params.contour.max_iterations)
     return band, [band.to_original(c) for c in trace_contours(thin)]
+
+
+_MAX_TIP_PIECES = 3  # ``tip_across_gaps``: pieces followed beyond the tip (a run of glints at a thread's end)
+
+
+def _blob_width(outline: np.ndarray) -> float:
+    """Width of an elongated blob from its outline: the rectangle of the same area and perimeter."""
+    c = outline.astype(np.float32).reshape(-1, 1, 2)
+    area, half = abs(cv2.contourArea(c)), 0.5 * cv2.arcLength(c, True)
+    return 0.5 * (half - np.sqrt(max(half * half - 4.0 * area, 0.0)))
+
+
+def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours: list[np.ndarray], boxes: np.ndarray,
+                    index: int, scale: int, params, click: np.ndarray | None = None) -> np.ndarray:
+    """The centreline tip ``tip`` of the outline ``closed`` (from its contour tip; ``contours[index]``)
+    moved to the end of the band's other outlines (``boxes``: their ``ccic.contour_boxes``) that
+    continue the thread beyond it across short gaps (glints of a pixel or two cut off the last pixels
+    of a thin thread): a piece counts when it is too short for ``bridge_gaps`` (spans less than
+    ``2 ccic.eta_1``), is no loose fibre (at least ``ccic.fibre_ratio`` widths wide, ``_blob_width``),
+    comes within ``keypoints.bridge_widths`` widths of the outline's end (its last three widths of arc
+    on either side of the tip), lies nearer to that end than to the rest of the outline (off the end,
+    not beside the thread) and has its centre within ``keypoints.bridge_angle`` of the thread's axis
+    there (from the outline two to five widths in; a fibre fanning out of a frayed end does not). The
+    new tip lies on the piece's mid-line, as far in from its end as the centreline tip is from the
+    outline's (``ccic.tip_offset``); pieces beyond it are followed the same way, up to
+    ``_MAX_TIP_PIECES``. ``click``: the tip click (left image), evidence for where the tip is: a piece
+    that would take the tip farther from it is not followed (a vessel or a strand beyond the end
+    while the click points at the end itself)."""
+    kp = params.keypoints
+    if kp.bridge_widths <= 0 or len(contours) < 2:
+        return tip
+    w = max(float(width), 1.0)
+    inset = 0.5 / scale + params.ccic.tip_offset * w
+    reach, span = kp.bridge_widths * w + inset, 2.0 * float(params.ccic.eta_1)
+    window = _MAX_TIP_PIECES * (reach + span)  # how far the pieces followed can reach
+    short = np.max(boxes[:, 2:] - boxes[:, :2], axis=1) < span
+    short &= np.all((boxes[:, :2] - window <= tip) & (tip <= boxes[:, 2:] + window), axis=1)
+    short[index] = False
+    pieces = [contours[i] for i in np.flatnonzero(short) if _blob_width(contours[i]) >= params.ccic.fibre_ratio * w]
+    s = arc_length(closed)
+    from_tip = np.minimum(s, closed_length(closed, s) - s)
+    at_end = from_tip <= 3.0 * w
+    end, body = closed[at_end], closed[~at_end]
+    inner = closed[(from_tip >= 2.0 * w) & (from_tip <= 5.0 * w)]
+    axis = tip - (inner.mean(axis=0) if len(inner) else closed.mean(axis=0))  # out of the end
+    cos = np.cos(np.radians(kp.bridge_angle))
+    for _ in range(min(len(pieces), _MAX_TIP_PIECES)):
+        gaps = []
+        for i, piece in enumerate(pieces):
+            gap, way = float(_nearest_distance(piece, end).min()), piece.mean(axis=0) - tip
+            if (gap <= reach and way @ axis >= cos * np.hypot(*way) * np.hypot(*axis)
+                    and (not len(body) or _nearest_distance(piece, body).min() > gap)):
+                gaps.append((gap, i))
+        if not gaps:
+            return tip
+        piece = pieces.pop(min(gaps)[1])
+        axis = piece.mean(axis=0) - tip
+        axis /= max(float(np.hypot(axis[0], axis[1])), 1e-9)
+        along, across = (piece - tip) @ axis, (piece - tip) @ np.array([-axis[1], axis[0]])
+        far = float(along.max())
+        new = tip + (far - inset) * axis + float(np.mean(across[along >= far - w])) * np.array([-axis[1], axis[0]])
+        if click is not None and np.hypot(*(new - click)) > np.hypot(*(tip - click)):
+            return tip
+        tip = new
+        body, end = np.vstack([body, end]), piece
+    return tip

@@ -28,7 +28,7 @@ from ..left.contour import three_layer_contour, trace_contours
 from ..errors import NotFoundError
 from ..geometry.polyline import arc_length, closed_length
 from ..geometry.rings import Rings
-from ..left.gaps import bridge_gaps
+from ..left.gaps import bridge_gaps, tip_across_gaps
 from ..left.keypoints import plan_keypoints
 from ..left.grasp import refine_grasp
 from ..left.darkness import clip_box
@@ -250,7 +250,8 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
     contrast term ``ccic.with_contrast`` - first) is closed and gets its grasp;
     ``_choose_hypothesis`` picks one. Only a RoI without any valid candidate gives way to the
     larger retry RoI (texture at the clicks does not); candidates none of which reaches the grasp
-    click's RoI raise ``NotFoundError``.
+    click's RoI raise ``NotFoundError``. The chosen tip is followed across glints that cut the last
+    pixels off the thread (``gaps.tip_across_gaps``, not farther from the tip click).
     """
     hyps, failure, band, roi, missed = [], None, None, None, []
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
@@ -267,7 +268,8 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
         t = _tick(timing, "binarize_s", t)
         thin = three_layer_contour(band.mask, params.contour.max_iterations)
         contours = [band.to_original(c) for c in trace_contours(thin)]
-        band, contours = bridge_gaps(band, contours, params)  # a glint or lint across the thread
+        # a glint or lint across the thread; one that tapers both sides near the tip click too
+        band, contours = bridge_gaps(band, contours, params, short=(tip_click, roi_size / 2.0))
         t = _tick(timing, "contour_s", t)
         roi = _roi_box(tip_click, roi_size)
         cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
@@ -304,6 +306,9 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
     h = _choose_hypothesis(hyps, tip_click, grasp_click, params)
     if params.keypoints.nearer_ratio > 0.0:
         _check_nearest_thread(h, contours, grasp_click, params, band)
+    # glints that cut the last pixels off the thread leave pieces too short to bridge beyond its end
+    h.tip = tip_across_gaps(h.tip, h.closed, h.width, contours, ccic_mod.contour_boxes(contours), h.cand.contour,
+                            band.scale, params, tip_click)
     no_foot = not h.grasp.foot
     try:
         kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params, darkness=band.darkness,
