@@ -18,7 +18,7 @@
     python benchmarks/bench_pair.py --old DIR [--new DIR] --cache DIR [--count 10] [--reps 2]
         [--scenarios heart_132 1x ...] [--seed 0]
 
-This VM's speed drifts by up to 1.5x within minutes, so two runs of ``bench_stereo.py`` at
+A shared machine's speed drifts by up to 1.5x within minutes, so two runs of ``bench_stereo.py`` at
 different times do not compare code. Here both checkouts (``--old``, e.g. a ``git worktree`` of an
 earlier commit, and ``--new``, default this one) are imported side by side under different
 package names; on every scene their stereo ``detect`` runs back to back, in alternating order,
