@@ -123,6 +123,7 @@
       bend_arc_mm: 1.5
       patch_widths: 4.0
       patch_search_px: 4.0
+      patch_noise: 0.003
       gap_epipolar_deg: 15.0
       gap_max_slope: 1.0
       grasp_tolerance_m: 0.002
@@ -148,6 +149,8 @@
       grasp_depth_pass: 50.0
       grasp_patch_fail: 0.7
       grasp_patch_pass: 0.3
+      grasp_patch_span_fail: 0.0
+      grasp_patch_span_pass: 0.0
       grasp_click_fail: 6.0
       grasp_click_pass: 2.0
       grasp_resolution_fail: 1.5

@@ -208,3 +208,48 @@ def test_tracking_predictions_are_not_held_to_the_click_error(scene_cache, param
     tracked = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
                      calib=scene.calib, prior=first)
     assert tracked.verdict.checks["click_distance"].value == 0.0
+
+
+def _patch_pair(vertical: bool, seed: int = 3):
+    """A rectified rig (f 800 px, 20 mm baseline) and a left/right pair of one straight dark thread
+    (Gaussian profile, sigma 2.5 px) 80 mm deep through the left pixel (420, 240): 200 px of disparity,
+    0.4 mm of depth per pixel. ``vertical``: across the epipolar lines (rows), else along one."""
+    from suture_perception.geometry.calibration import StereoCalibration
+
+    K = np.array([[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]])
+    rig = StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3), np.array([-0.02, 0.0, 0.0]),
+                                            (640, 480))
+    yy, xx = np.mgrid[0:480, 0:640].astype(float)
+    rng = np.random.default_rng(seed)
+
+    def image(centre_x):
+        off = xx - centre_x if vertical else yy - 240.0
+        grey = 180.0 - 100.0 * np.exp(-0.5 * (off / 2.5) ** 2) + rng.normal(0.0, 2.0, xx.shape)
+        return np.repeat(np.clip(grey, 0, 255).astype(np.uint8)[:, :, None], 3, axis=2)
+
+    return rig, image(420.0), image(220.0)
+
+
+def test_grasp_patch_judges_the_depth_by_the_breadth_of_the_match(params):
+    """A grasp whose thread runs along its epipolar line matches equally well at every disparity: refused
+    (grasp_patch_span) though its depth is right; across the lines the match is narrow: a grasp a pixel
+    of disparity (0.4 mm) off the discrete peak passes, one 3 mm off is refused (grasp_patch).
+    grasp_patch_span is off by default (docs/verification.md): here on, at 4 and 2 tolerances."""
+    from suture_perception.stereo.verify import grasp_patch_interval
+
+    cfg = VerifyConfig.from_params(params)
+    cfg = replace(cfg, levels=dict(cfg.levels, grasp_patch_span=(4.0, 2.0)))
+    fb = 800.0 * 0.02
+    grasp, width = np.array([420.0, 240.0]), 6.0
+
+    def failed(vertical, disparity):
+        rig, left, right = _patch_pair(vertical)
+        near, span = grasp_patch_interval(left, right, rig, grasp, fb / disparity, width, cfg.grasp_tolerance_m,
+                                          params, cfg)
+        sure = {n: cfg.levels[n][1] for n in CHECKS}
+        return judge(dict(sure, grasp_patch=near, grasp_patch_span=span), cfg).failed
+
+    assert failed(False, 200.0) == ["grasp_patch_span"]  # right depth, but the images cannot fix it
+    assert failed(True, 201.0) == []  # the discrete peak a pixel from the result's disparity
+    assert failed(True, 200.0) == []
+    assert "grasp_patch" in failed(True, fb / (0.08 + 0.003))  # 3 mm deeper than the thread

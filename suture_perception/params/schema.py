@@ -291,8 +291,13 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "patch_widths": Spec(float, "Grasp patch check: half side of the left darkness patch around the grasp, in "
                              "thread widths (at least 8 px).", 1.0, 50.0),
         "patch_search_px": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
-                                "this far (px of disparity) on either side of the grasp's depth, and at least out to "
-                                "grasp_patch_fail widths.", 0.5, 100.0),
+                                "at least this far (px of disparity) on either side of the grasp's depth, and out to "
+                                "grasp_patch_fail widths and grasp_patch_span_fail tolerances of depth (at most 4 "
+                                "times this plus 2 widths).",
+                                0.5, 100.0),
+        "patch_noise": Spec(float, "Grasp patch check: correlation below the best that still matches as well "
+                            "within the image noise (the disparities that score so are the grasp's possible depths).",
+                            0.0, 1.0),
         "gap_epipolar_deg": Spec(float, "Gap check: a gap bridged in the right thread whose direction is within "
                                  "this angle of the epipolar line hides a possible shift along it.", 0.0, 90.0),
         "gap_max_slope": Spec(float, "Gap check: such a gap fails when the interpolated run around it rises more "
@@ -329,10 +334,12 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "grasp_depth_fail": Spec(float, "Disparity uncertainty of the grasp (px; thread along the epipolar line) "
                                  "scoring 0.", 0.0, 1000.0),
         "grasp_depth_pass": Spec(float, "The same uncertainty scoring 1 (a sure pass).", 0.0, 1000.0),
-        "grasp_patch_fail": Spec(float, "Disparity change to the best match of the grasp patch (thread widths) "
-                                 "scoring 0.",
-                                 0.0, 1000.0),
+        "grasp_patch_fail": Spec(float, "Disparity change to the nearest disparity where the grasp patch matches "
+                                 "as well as the best within patch_noise (thread widths) scoring 0.", 0.0, 1000.0),
         "grasp_patch_pass": Spec(float, "The same disparity change scoring 1 (a sure pass).", 0.0, 1000.0),
+        "grasp_patch_span_fail": Spec(float, "Largest depth change to such a disparity (grasp tolerances) scoring 0.",
+                                      0.0, 1000.0),
+        "grasp_patch_span_pass": Spec(float, "The same depth change scoring 1 (a sure pass).", 0.0, 1000.0),
         "grasp_click_fail": Spec(float, "How much farther the left grasp is from the grasp click than the left "
                                  "outline is, less half a width (widths), scoring 0.", 0.0, 1000.0),
         "grasp_click_pass": Spec(float, "The same excess scoring 1 (a sure pass).", 0.0, 1000.0),

@@ -38,11 +38,16 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   a lifted stretch defeats.
 * ``grasp_patch``: a patch of the left darkness ``r`` around the grasp (``verify.patch_widths``
   widths each side; ``r`` is the thread, not the tissue under it at another depth) is correlated with
-  the right ``r`` along the grasp's epipolar curve within ``verify.patch_search_px`` of disparity of
-  its depth (at least out to the fail level): the disparity change to the best position, in thread
-  widths (the correlation peak is as broad as the thread is wide, so its position wanders in
-  proportion). A match elsewhere on the thread moves it away. In disparity along the thread's
-  width, it means the same on any rig and in any unit of length.
+  the right ``r`` along the grasp's epipolar curve, at least ``verify.patch_search_px`` of disparity
+  either side of its depth and out to both fail levels. Every disparity scoring within
+  ``verify.patch_noise`` of the best matches as well within the image noise: the value is the
+  disparity change from the grasp's to the nearest of them, in thread widths (0 inside that set,
+  however the discrete peak moved within it; the peak is as broad as the thread is wide). A match
+  elsewhere on the thread moves it away.
+* ``grasp_patch_span``: how well that set fixes the depth: the largest depth change from the grasp
+  to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
+  set reaches the end of the search). A thread running along the epipolar line at the grasp matches
+  about equally far along it: an honest "the images cannot fix this grasp's depth".
 * ``grasp_resolution``: the grasp's depth error from the rig alone, ``Z^2 / (f B)`` times
   ``reconstruction.disparity_noise_px``, in grasp tolerances (the larger of ``verify.grasp_tolerance_m``
   and ``verify.grasp_tolerance_share`` of the tip-to-grasp length): where a pixel of disparity spans
@@ -85,7 +90,9 @@ CHECKS = {
     "tip_correlation": "Eq. 9 correlation of the right tip",
     "bend": "sharpest turn of the 3D curve (deg over verify.bend_arc_mm)",
     "grasp_depth": "disparity uncertainty of the grasp from the angle between thread and epipolar line (px)",
-    "grasp_patch": "disparity change to where the left grasp's darkness patch best matches the right image (widths)",
+    "grasp_patch": "disparity change to the nearest disparity where the left grasp's darkness patch matches the "
+                   "right image as well as the best within verify.patch_noise (widths)",
+    "grasp_patch_span": "largest depth change to such a disparity, in grasp tolerances",
     "grasp_click": "how much farther the grasp is from the grasp click than the left thread's outline (widths)",
     "gap_measured": "every gap bridged in the right thread lies between key points of measured depth (1) or not (0)",
     "grasp_resolution": "depth error of the grasp from the rig's disparity noise, in grasp tolerances",
@@ -111,6 +118,7 @@ class VerifyConfig:
     grasp_tolerance_share: float
     click_error_px: float
     levels: dict
+    patch_noise: float = 0.02
 
     @classmethod
     def from_params(cls, params) -> "VerifyConfig":
@@ -125,7 +133,8 @@ def _config(params) -> VerifyConfig:
     return VerifyConfig(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
                         float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_px),
                         float(v.gap_epipolar_deg), float(v.gap_max_slope), float(v.grasp_tolerance_m),
-                        float(v.grasp_tolerance_share), float(v.click_error_px), levels)
+                        float(v.grasp_tolerance_share), float(v.click_error_px), levels,
+                        float(v.patch_noise))
 
 
 @dataclass
@@ -346,7 +355,13 @@ def grasp_resolution(calib, depth: float, length: float, params, cfg: "VerifyCon
     miss by cannot stand behind any grasp, however well the images agree with it."""
     fb = max(float(calib.right.K[0, 0] * calib.baseline), 1e-12)
     sigma = depth ** 2 / fb * params.reconstruction.disparity_noise_px
-    return float(sigma / max(cfg.grasp_tolerance_m, cfg.grasp_tolerance_share * length, 1e-12))
+    return float(sigma / grasp_tolerance(length, cfg))
+
+
+def grasp_tolerance(length: float, cfg: "VerifyConfig") -> float:
+    """The grasp error a controller tolerates: the larger of ``verify.grasp_tolerance_m`` and
+    ``verify.grasp_tolerance_share`` of the tip-to-grasp ``length``."""
+    return max(cfg.grasp_tolerance_m, cfg.grasp_tolerance_share * length, 1e-12)
 
 
 def click_distance(left, tip_click, grasp_click, click_error_px: float) -> float:
@@ -378,29 +393,45 @@ def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> f
     return (reach - min(near + 0.5 * w, reach)) / w
 
 
-def grasp_patch_widths(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
-                       params, cfg: "VerifyConfig", bands=(None, None)) -> float:
-    """Disparity change from ``depth`` to the best match of the left darkness patch around
-    ``grasp_left`` along its epipolar curve in the right image, in thread widths ``width`` (module
-    docstring); inf when the patch or the curve leaves an image."""
+def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
+                         tolerance: float, params, cfg: "VerifyConfig", bands=(None, None)) -> tuple[float, float]:
+    """The disparities where the left darkness patch around ``grasp_left`` matches the right image along
+    its epipolar curve as well as at the best one within ``verify.patch_noise`` (module docstring):
+    (disparity from ``depth``'s to the nearest of them, in thread widths ``width``; largest depth change
+    from ``depth`` to one of them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
+    fb = float(calib.right.K[0, 0] * calib.baseline)
+    d0 = fb / depth
+    far = cfg.levels["grasp_patch_span"][0] * tolerance  # out to the fail levels' disparity and depth
+    reach = max(cfg.patch_search_px, cfg.levels["grasp_patch"][0] * width, d0 - fb / (depth + far),
+                fb / max(depth - far, 1e-3 * depth) - d0)
+    reach = min(reach, 4.0 * cfg.patch_search_px + 2.0 * width, 0.9 * d0)
+    shift = np.linspace(-reach, reach, 2 * int(round(10 * reach)) + 1)  # 0.1 px apart
+    score = patch_scores(left_image, right_image, calib, grasp_left, fb / (d0 + shift), width, params, cfg, bands)
+    if score is None:
+        return float("inf"), float("inf")
+    near = shift[score >= score.max() - cfg.patch_noise]
+    return (float(np.min(np.abs(near))) / width,
+            float(np.max(np.abs(fb / (d0 + near) - depth))) / max(tolerance, 1e-12))
+
+
+def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.ndarray, width: float,
+                 params, cfg: "VerifyConfig", bands=(None, None)) -> np.ndarray | None:
+    """Normalised cross-correlation of the left darkness patch around ``grasp_left`` with the right
+    darkness at the grasp's epipolar curve at depths ``z`` (``verify.patch_widths`` widths each side);
+    None when the patch or the curve leaves an image."""
     half = int(np.ceil(max(cfg.patch_widths * width, 8.0)))
     h, w = left_image.shape[:2]
     gx, gy = int(round(grasp_left[0])), int(round(grasp_left[1]))
     if not (half <= gx < w - half and half <= gy < h - half):
-        return float("inf")
+        return None
     tpl = darkness(left_image, params, (gx - half, gy - half, gx + half + 1, gy + half + 1), bands[0])
-    fb = float(calib.right.K[0, 0] * calib.baseline)
-    reach = max(cfg.patch_search_px, cfg.levels["grasp_patch"][0] * width)  # at least out to the fail level
-    shift = np.linspace(-reach, reach, 2 * int(round(10 * reach)) + 1)  # 0.1 px apart
-    disparity = fb / depth + shift
-    shift, z = shift[disparity > 0], fb / disparity[disparity > 0]
     path = calib.epipolar_curve(np.array([gx, gy], float), z)  # the patch centre's curve
     if not np.all(np.isfinite(path)):
-        return float("inf")
+        return None
     lo = np.floor(path.min(axis=0)).astype(int) - half
     hi = np.ceil(path.max(axis=0)).astype(int) + half + 2
     if lo.min() < 0 or hi[0] > right_image.shape[1] or hi[1] > right_image.shape[0]:
-        return float("inf")
+        return None
     r = darkness(right_image, params, (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])), bands[1])
     # normalised cross-correlation at the pixels next to the curve only, bilinear in between
     at = path - lo - half  # top-left corner of each patch in ``r`` (subpixel)
@@ -417,9 +448,8 @@ def grasp_patch_widths(left_image, right_image, calib, grasp_left: np.ndarray, d
     ncc[corners[:, 1], corners[:, 0]] = a @ t / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(t), 1e-12)
     f = at - base
     x, y = base[:, 0], base[:, 1]
-    score = ((1 - f[:, 0]) * (1 - f[:, 1]) * ncc[y, x] + f[:, 0] * (1 - f[:, 1]) * ncc[y, x + 1]
-             + (1 - f[:, 0]) * f[:, 1] * ncc[y + 1, x] + f[:, 0] * f[:, 1] * ncc[y + 1, x + 1])
-    return float(abs(shift[int(np.argmax(score))])) / width
+    return ((1 - f[:, 0]) * (1 - f[:, 1]) * ncc[y, x] + f[:, 0] * (1 - f[:, 1]) * ncc[y, x + 1]
+            + (1 - f[:, 0]) * f[:, 1] * ncc[y + 1, x] + f[:, 0] * f[:, 1] * ncc[y + 1, x + 1])
 
 
 def bridged(unseen: np.ndarray, uv: np.ndarray, max_px: float) -> np.ndarray:
@@ -471,6 +501,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     peak = float(left.band.threshold) / params.binarize.threshold_frac if left.band is not None else 1.0
     level = max(params.binarize.min_contrast, cfg.mask_level * peak)
     points = np.asarray(result.points, float)
+    patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
+                                 grasp_tolerance(float(result.length), cfg), params, cfg, (left.band, thread.band))
     uv_l, uv_r = calib.project(points)
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, params, cfg, uv_r, thread.width, level,
@@ -489,8 +521,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_mm * 1e-3),
         "grasp_depth": grasp_depth_px(calib, left.keypoints, params),
-        "grasp_patch": grasp_patch_widths(left_image, right_image, calib, left.grasp, float(points[-1, 2]),
-                                          left.thread_width, params, cfg, (left.band, thread.band)),
+        "grasp_patch": patch[0],
+        "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), params),
         "grasp_resolution": grasp_resolution(calib, float(points[-1, 2]), float(result.length), params, cfg),
