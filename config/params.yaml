@@ -1,5 +1,5 @@
 # Every algorithm parameter of suture_perception, with its default value.
-# Schema (types, ranges, descriptions): suture_perception/params.py.
+# Schema (types, ranges, descriptions): suture_perception/params/schema.py.
 # Loadable as a ROS 2 parameter file: ros2 run ... --ros-args --params-file this.yaml
 # Keyed /** so that it applies to the node under any name and namespace (-r __ns:=/stereo, launch namespace).
 /**:
