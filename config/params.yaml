@@ -124,7 +124,7 @@
       bend_arc_mm: 1.5
       patch_widths: 4.0
       patch_search_px: 4.0
-      patch_noise: 0.003
+      patch_noise: 0.0
       gap_epipolar_deg: 15.0
       gap_max_slope: 1.0
       grasp_tolerance_m: 0.002

@@ -234,11 +234,12 @@ def test_grasp_patch_judges_the_depth_by_the_breadth_of_the_match(params):
     """A grasp whose thread runs along its epipolar line matches equally well at every disparity: refused
     (grasp_patch_span) though its depth is right; across the lines the match is narrow: a grasp a pixel
     of disparity (0.4 mm) off the discrete peak passes, one 3 mm off is refused (grasp_patch).
-    grasp_patch_span is off by default (docs/verification.md): here on, at 4 and 2 tolerances."""
+    grasp_patch_span is off by default (docs/verification.md): here on, at 4 and 2 tolerances, with
+    verify.patch_noise 0.003 (its default is 0: the peak alone)."""
     from suture_perception.stereo.verify import grasp_patch_interval
 
     cfg = VerifyConfig.from_params(params)
-    cfg = replace(cfg, levels=dict(cfg.levels, grasp_patch_span=(4.0, 2.0)))
+    cfg = replace(cfg, patch_noise=0.003, levels=dict(cfg.levels, grasp_patch_span=(4.0, 2.0)))
     fb = 800.0 * 0.02
     grasp, width = np.array([420.0, 240.0]), 6.0
 
