@@ -155,19 +155,15 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     heading, curvature and width follow it. With ``one_sided``, a section with only one edge at
     its expected half-width offset (the other replaced by a crossing strand's rim) keeps the
     heading and shifts by at most 0.2 width. A centre on a stretch traced before (the loop's
-    first pass) does not count. Otherwise the prediction is retried straight, then the step is
-    bridged (turning by ``bridge_turn`` times the recent turn per step), starting two steps back
-    (their sections may already lean towards the other strand; only when both are centres on
-    the thread, not right after a bridge) along the chord of the four steps before, for at most
-    ``BRIDGE_WIDTHS`` widths (a shallow crossing with a wider, lifted strand is that long), so
-    the trace goes straight on through a crossing; beyond that the thread has ended and the
-    bridged tail is dropped. While bridging, a section meeting a single edge within a width of
-    the prediction (the bridge drifted off beside a curving thread) is taken again half a width
-    beyond that edge; the first single-thread section after a bridge moves the centre onto the
-    thread but keeps the bridge's heading and turn (that offset is the bridge's drift, not the
-    thread's direction); unless the next step finds the thread too, it was the other strand's
-    rims and the bridge goes on from before it. With ``stop`` the trace ends where it passes
-    within 1.5 widths of it. Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
+    first pass) does not count (``_probe``). Otherwise the prediction is retried straight, then
+    the step is bridged (turning by ``bridge_turn`` times the recent turn per step; where it
+    starts: ``_rewind``) for at most ``BRIDGE_WIDTHS`` widths (a shallow crossing with a wider,
+    lifted strand is that long), so the trace goes straight on through a crossing; beyond that
+    the thread has ended and the bridged tail is dropped. The first single-thread section after
+    a bridge moves the centre onto the thread but keeps the bridge's heading and turn (``_take``);
+    unless the next step finds the thread too, it was the other strand's rims and the bridge goes
+    on from before it. With ``stop`` the trace ends where it passes within 1.5 widths of it.
+    Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
     """
     step = max(step_widths * float(width), 2.5 * step_widths)
     blind_max = max(int(np.ceil(BRIDGE_WIDTHS * width / step)), 3)
@@ -183,80 +179,24 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     w_run, turn, blind, length, reached, recaptured = float(width), 0.0, 0, 0.0, False, 0
     section = _Sections(rings, 10.0 * max(width, 2.5) + 4.0)
     while length < max_length and k < cap - 1:
-        ok = False
-        for tr in dict.fromkeys((turn, 0.0, 0.5 * turn)):  # curved on, else straight through
-            c, sn = math.cos(tr), math.sin(tr)
-            ex, ey = c * dx - sn * dy, sn * dx + c * dy
-            qx, qy = px + step * ex, py + step * ey
-            a, b = section(qx, qy, -ey, ex, 2.0 * w_run)
-            centred = 1.6 if blind else 0.8  # after a bridge: its drift
-            if blind and (a is None) != (b is None) and abs(a if b is None else b) <= w_run:
-                # a bridge drifting off beside the thread: its one edge in reach is the near rim,
-                # the thread lies half a width beyond it (a section there must find both rims)
-                t = a - 0.5 * w_run if b is None else b + 0.5 * w_run
-                qx, qy = qx - t * ey, qy + t * ex
-                a, b = section(qx, qy, -ey, ex, 2.0 * w_run)
-                centred = 0.8  # aimed at the centre: no drift to allow for
-            tol = 0.25 * w_run + 0.6 + (0.5 * w_run if blind else 0.0)  # after a bridge: its drift
-            ok_a = a is not None and abs(a + 0.5 * w_run) <= tol
-            ok_b = b is not None and abs(b - 0.5 * w_run) <= tol
-            both = (a is not None and b is not None and 0.6 * w_run <= b - a <= 1.4 * w_run
-                    and abs(a + b) <= centred * w_run)  # centred within 0.4 (0.8) w
-            # one edge where the other strand's outline replaced the second: centre from that edge
-            ok = both or (one_sided and (ok_a or ok_b) and not blind)
-            mid = 0.5 * (a + b) if both else (a + 0.5 * w_run if ok_a else (b - 0.5 * w_run if ok_b else 0.0))
-            if ok and k > recent:  # not back onto a strand already traced (the loop)
-                past.hold(k - recent)
-                ok = past.clear_of(qx - mid * ey, qy + mid * ex, w_run)
-            if ok:
-                break
-        if ok and not both:  # one edge only (a crossing's rim): hold the heading, shift at most 0.2 w
-            mid = min(max(mid, -0.2 * w_run), 0.2 * w_run)
-            cx, cy, nx, ny, recaptured = qx - mid * ey, qy + mid * ex, ex, ey, 0
-        elif ok and blind:  # recaptured after a bridge: its lateral drift is corrected, the heading kept
-            cx, cy, nx, ny = qx - mid * ey, qy + mid * ex, ex, ey
-            w_run = 0.9 * w_run + 0.1 * (b - a)
-            blind, recaptured = 0, blind
-        elif ok:
-            cx, cy = qx - mid * ey, qy + mid * ex
-            nx, ny = cx - px, cy - py
-            nn = max(math.hypot(nx, ny), 1e-12)
-            nx, ny = nx / nn, ny / nn
-            if not curved:
-                turn = 0.0
-            else:
-                turn = 0.6 * turn + 0.4 * math.atan2(dx * ny - dy * nx, dx * nx + dy * ny)
-            w_run, recaptured = 0.9 * w_run + 0.1 * (b - a), 0
+        ok, both, mid, qx, qy, ex, ey, a, b = _probe(section, past, (px, py, dx, dy), turn, step, w_run,
+                                                     blind, one_sided, k - recent)
+        if ok:
+            cx, cy, nx, ny, turn, w_run, blind, recaptured = _take(
+                both, blind, mid, (qx, qy, ex, ey), a, b, (px, py, dx, dy), turn, w_run, curved)
         else:  # bridge half-way between the curved and the straight prediction
-            if recaptured:  # the recapture just before is not confirmed: the bridge goes on from before it
-                k -= 1
-                length = max(length - step, 0.0)
-                px, py = pts[k - 1]
-                dx, dy = heads[k - 1]
-                blind, recaptured = recaptured, 0
-            elif blind == 0 and k > 3 and seen[k - 2]:  # entering a crossing: the last two centres may lean
-                k -= 2
-                length = max(length - 2.0 * step, 0.0)
-                px, py = pts[k - 1]
-                m = min(4, k - 1)
-                hx, hy = pts[k - 1][0] - pts[k - 1 - m][0], pts[k - 1][1] - pts[k - 1 - m][1]
-                hn = max(math.hypot(hx, hy), 1e-12)
-                dx, dy, turn = hx / hn, hy / hn, turns[k - 1]
-            c, sn = math.cos(bridge_turn * turn), math.sin(bridge_turn * turn)
-            nx, ny = c * dx - sn * dy, sn * dx + c * dy
-            cx, cy = px + step * nx, py + step * ny
+            k, length, px, py, dx, dy, turn, blind, recaptured = _rewind(
+                pts, heads, turns, seen, k, length, step, (px, py, dx, dy), turn, blind, recaptured)
+            cx, cy, nx, ny = _ahead(px, py, dx, dy, bridge_turn * turn, step)
             blind += 1
             if blind > blind_max:
                 break
         length += math.hypot(cx - px, cy - py)
-        if stop is not None:
-            sx, sy = cx - px, cy - py
-            f = min(max(((gx - px) * sx + (gy - py) * sy) / max(sx * sx + sy * sy, 1e-12), 0.0), 1.0)
-            if math.hypot(px + f * sx - gx, py + f * sy - gy) < 1.5 * w_run:
-                pts[k], heads[k], seen[k] = (gx, gy), (nx, ny), True
-                k += 1
-                reached = True
-                break
+        reached = stop is not None and _passes(px, py, cx, cy, gx, gy, 1.5 * w_run)
+        if reached:
+            pts[k], heads[k], seen[k] = (gx, gy), (nx, ny), True
+            k += 1
+            break
         px, py, dx, dy = cx, cy, nx, ny
         pts[k], heads[k], seen[k], turns[k] = (px, py), (dx, dy), ok, turn
         k += 1
@@ -264,6 +204,106 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     while last > 0 and not seen[last]:  # the bridged run past the thread's end
         last -= 1
     return np.array(pts[:last + 1], dtype=float), np.array(heads[:last + 1], dtype=float), reached
+
+
+def _probe(section, past, head, turn, step, w_run, blind, one_sided, hold_to):
+    """One step's cross-section: the curved prediction, else straight, else half-way.
+
+    While bridging (``blind``), a section meeting a single edge within a width of the prediction
+    (the bridge drifted off beside a curving thread) is taken again half a width beyond that edge.
+    Returns (ok, both edges, centre offset, prediction and heading (qx, qy, ex, ey), edges a, b)
+    of the first accepted section (one_sided: a single edge at its half-width offset will do;
+    hold_to > 0: a centre on the past trace up to that step is refused), else of the last tried.
+    """
+    px, py, dx, dy = head
+    ok = False
+    for tr in dict.fromkeys((turn, 0.0, 0.5 * turn)):  # curved on, else straight through
+        qx, qy, ex, ey = _ahead(px, py, dx, dy, tr, step)
+        a, b = section(qx, qy, -ey, ex, 2.0 * w_run)
+        centred = 1.6 if blind else 0.8  # after a bridge: its drift
+        if blind and (a is None) != (b is None) and abs(a if b is None else b) <= w_run:
+            # a bridge drifting off beside the thread: its one edge in reach is the near rim,
+            # the thread lies half a width beyond it (a section there must find both rims)
+            t = a - 0.5 * w_run if b is None else b + 0.5 * w_run
+            qx, qy = qx - t * ey, qy + t * ex
+            a, b = section(qx, qy, -ey, ex, 2.0 * w_run)
+            centred = 0.8  # aimed at the centre: no drift to allow for
+        tol = 0.25 * w_run + 0.6 + (0.5 * w_run if blind else 0.0)  # after a bridge: its drift
+        ok_a = a is not None and abs(a + 0.5 * w_run) <= tol
+        ok_b = b is not None and abs(b - 0.5 * w_run) <= tol
+        both = (a is not None and b is not None and 0.6 * w_run <= b - a <= 1.4 * w_run
+                and abs(a + b) <= centred * w_run)  # centred within 0.4 (0.8) w
+        # one edge where the other strand's outline replaced the second: centre from that edge
+        ok = both or (one_sided and (ok_a or ok_b) and not blind)
+        mid = 0.5 * (a + b) if both else (a + 0.5 * w_run if ok_a else (b - 0.5 * w_run if ok_b else 0.0))
+        if ok and hold_to > 0:  # not back onto a strand already traced (the loop)
+            past.hold(hold_to)
+            ok = past.clear_of(qx - mid * ey, qy + mid * ex, w_run)
+        if ok:
+            break
+    return ok, both, mid, qx, qy, ex, ey, a, b
+
+
+def _take(both, blind, mid, probe, a, b, head, turn, w_run, curved):
+    """The next centre and heading from an accepted section (returns cx, cy, nx, ny, turn, w_run, blind,
+    recaptured): one edge only holds the heading, a recapture after a bridge keeps it too."""
+    qx, qy, ex, ey = probe
+    px, py, dx, dy = head
+    if not both:  # one edge only (a crossing's rim): hold the heading, shift at most 0.2 w
+        mid = min(max(mid, -0.2 * w_run), 0.2 * w_run)
+        cx, cy, nx, ny, recaptured = qx - mid * ey, qy + mid * ex, ex, ey, 0
+    elif blind:  # recaptured after a bridge: its lateral drift is corrected, the heading kept
+        cx, cy, nx, ny = qx - mid * ey, qy + mid * ex, ex, ey
+        w_run = 0.9 * w_run + 0.1 * (b - a)
+        blind, recaptured = 0, blind
+    else:
+        cx, cy = qx - mid * ey, qy + mid * ex
+        nx, ny = cx - px, cy - py
+        nn = max(math.hypot(nx, ny), 1e-12)
+        nx, ny = nx / nn, ny / nn
+        if not curved:
+            turn = 0.0
+        else:
+            turn = 0.6 * turn + 0.4 * math.atan2(dx * ny - dy * nx, dx * nx + dy * ny)
+        w_run, recaptured = 0.9 * w_run + 0.1 * (b - a), 0
+    return cx, cy, nx, ny, turn, w_run, blind, recaptured
+
+
+def _rewind(pts, heads, turns, seen, k, length, step, head, turn, blind, recaptured):
+    """Where a bridge starts: before an unconfirmed recapture, or two steps back on entering a
+    crossing (their sections may already lean towards the other strand; only when both are centres
+    on the thread, not right after a bridge) along the chord of the four steps before.
+    Returns (k, length, px, py, dx, dy, turn, blind, recaptured)."""
+    px, py, dx, dy = head
+    if recaptured:  # the recapture just before is not confirmed: the bridge goes on from before it
+        k -= 1
+        length = max(length - step, 0.0)
+        px, py = pts[k - 1]
+        dx, dy = heads[k - 1]
+        blind, recaptured = recaptured, 0
+    elif blind == 0 and k > 3 and seen[k - 2]:  # entering a crossing: the last two centres may lean
+        k -= 2
+        length = max(length - 2.0 * step, 0.0)
+        px, py = pts[k - 1]
+        m = min(4, k - 1)
+        hx, hy = pts[k - 1][0] - pts[k - 1 - m][0], pts[k - 1][1] - pts[k - 1 - m][1]
+        hn = max(math.hypot(hx, hy), 1e-12)
+        dx, dy, turn = hx / hn, hy / hn, turns[k - 1]
+    return k, length, px, py, dx, dy, turn, blind, recaptured
+
+
+def _ahead(px, py, dx, dy, turn, step):
+    """The point one ``step`` ahead of (px, py) along (dx, dy) turned by ``turn``, and that heading."""
+    c, sn = math.cos(turn), math.sin(turn)
+    ex, ey = c * dx - sn * dy, sn * dx + c * dy
+    return px + step * ex, py + step * ey, ex, ey
+
+
+def _passes(px, py, cx, cy, gx, gy, reach):
+    """Whether the step from (px, py) to (cx, cy) passes within ``reach`` of (gx, gy)."""
+    sx, sy = cx - px, cy - py
+    f = min(max(((gx - px) * sx + (gy - py) * sy) / max(sx * sx + sy * sy, 1e-12), 0.0), 1.0)
+    return math.hypot(px + f * sx - gx, py + f * sy - gy) < reach
 
 
 def _resample(points: np.ndarray, heads: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
