@@ -297,6 +297,80 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     raise failure or outside
 
 
+def _band_for(band_contours, source, crop, params, c, bands_done):
+    """One attempt's band for the window at ``c``: a band already traced (a tuple), else the window's
+    own band grown from ``c`` (None: within ``crop``) or towards a point, traced, its gaps bridged and
+    added to ``bands_done``; None where no band grows."""
+    ip = params.ipdic
+    if band_contours is None or isinstance(band_contours, np.ndarray):
+        towards = band_contours
+        band = _window_band(source, crop if towards is None else source, params, c,
+                            int(ip.search_window_px), towards)
+        if band is None:
+            return None
+        thin = three_layer_contour(band.mask, params.contour.max_iterations)
+        gaps: list = []
+        band, traced = bridge_gaps(band, [band.to_original(q) for q in trace_contours(thin)], params, gaps)
+        band_contours = (band, traced, ccic_mod.contour_boxes(traced), gaps)
+        bands_done.append(band_contours)
+    return band_contours
+
+
+@dataclass
+class _Scorer:
+    """The running search of ``_right_tip_along``: the best match of Eq. 9 so far, every score, tips seen."""
+
+    params: object
+    calib: StereoCalibration
+    line: np.ndarray
+    left_arc: float
+    sig_left: object
+    path: np.ndarray
+    shape: tuple
+    best: tuple | None = None
+    seen_tips: _PointSet = field(default_factory=_PointSet)
+    scores: list = field(default_factory=list)
+
+    def window(self, band_contours, roi, c) -> bool:
+        """Score the valid candidates of one band in the window ``roi`` around ``c``; whether one was cut
+        off by the band's border."""
+        params, calib, line = self.params, self.calib, self.line
+        ip = params.ipdic
+        band, contours, boxes, gaps = band_contours
+        cut_off = False
+        for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
+            if not cand.valid:
+                continue
+            if _touches_border(boxes[cand.contour], band.box, self.shape, ip.image_edge_px):
+                cut_off = True
+                continue
+            tip_c = contours[cand.contour][cand.tip_index]
+            if self.seen_tips.near(tip_c, 2.0):
+                continue
+            self.seen_tips.add(tip_c)
+            closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
+            tip, width, axis = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
+                                                       params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
+            tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params)
+            tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
+            if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
+                continue
+            # Eq. 9 over the same arc on both sides: a right outline shorter than the left one
+            # (its mask broke further along) is compared over the arc it has, down to
+            # corr_min_arc_share of the left's (a short blob does not match over a few px)
+            arc = max(min(self.left_arc, 0.45 * polyline.closed_length(closed)),
+                      ip.corr_min_arc_share * self.left_arc)
+            cor = pearson(contour_signature(closed, arc, ip.corr_samples), self.sig_left(arc))
+            self.scores.append((tip.copy(), cor))
+            if self.best is None or cor > self.best[0]:
+                holes = ccic_mod.holes_of(contours, cand.contour, closed)
+                if ip.snap_tip:
+                    tip = tip_on_line(calib, tip, axis, line, band, width, ip.tip_crossing_angle)
+                self.best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, self.path,
+                                              gaps=gaps))
+        return cut_off
+
+
 def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib: StereoCalibration, params,
                      min_correlation: float, level_frac: float = 1.0, reach: bool = False) -> RightThread:
     """``find_right_tip`` along the stretches ``paths`` of the epipolar curve (original right pixels),
@@ -318,13 +392,10 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
     path = np.vstack(paths)
     left_arc = min(float(ip.corr_arc_px), 0.45 * polyline.closed_length(left.contour))
     sig_left = lru_cache(maxsize=None)(lambda a: contour_signature(left.contour, a, ip.corr_samples))
-    line = calib.epipolar_line(left.tip)
     half = ip.search_window_px / 2.0
-    best: tuple[float, RightThread] | None = None
-    seen_tips = _PointSet()
     bands_done: list[tuple[Band, list[np.ndarray], np.ndarray, list]] = []
-    scores: list = []
     shape = source.shape
+    scorer = _Scorer(params, calib, calib.epipolar_line(left.tip), left_arc, sig_left, path, shape)
     box = _search_crop(centres, left, int(ip.search_window_px), shape)
     crop = source if box == (0, 0, shape[1], shape[0]) else source.view(box)
     for c in centres:
@@ -338,50 +409,12 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
         for attempt in ((reuse[:1], [shifted]) if reach else (reuse[:1], [None], [shifted])):
             if not attempt:
                 continue
-            band_contours = attempt[0]
-            if band_contours is None or isinstance(band_contours, np.ndarray):
-                towards = band_contours
-                band = _window_band(source, crop if towards is None else source, params, c,
-                                    int(ip.search_window_px), towards)
-                if band is None:
-                    break
-                thin = three_layer_contour(band.mask, params.contour.max_iterations)
-                gaps: list = []
-                band, traced = bridge_gaps(band, [band.to_original(q) for q in trace_contours(thin)], params, gaps)
-                band_contours = (band, traced, ccic_mod.contour_boxes(traced), gaps)
-                bands_done.append(band_contours)
-            band, contours, boxes, gaps = band_contours
-            cut_off = False
-            for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
-                if not cand.valid:
-                    continue
-                if _touches_border(boxes[cand.contour], band.box, shape, ip.image_edge_px):
-                    cut_off = True
-                    continue
-                tip_c = contours[cand.contour][cand.tip_index]
-                if seen_tips.near(tip_c, 2.0):
-                    continue
-                seen_tips.add(tip_c)
-                closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-                tip, width, axis = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
-                                                           params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
-                tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params)
-                tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
-                if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
-                    continue
-                # Eq. 9 over the same arc on both sides: a right outline shorter than the left one
-                # (its mask broke further along) is compared over the arc it has, down to
-                # corr_min_arc_share of the left's (a short blob does not match over a few px)
-                arc = max(min(left_arc, 0.45 * polyline.closed_length(closed)), ip.corr_min_arc_share * left_arc)
-                cor = pearson(contour_signature(closed, arc, ip.corr_samples), sig_left(arc))
-                scores.append((tip.copy(), cor))
-                if best is None or cor > best[0]:
-                    holes = ccic_mod.holes_of(contours, cand.contour, closed)
-                    if ip.snap_tip:
-                        tip = tip_on_line(calib, tip, axis, line, band, width, ip.tip_crossing_angle)
-                    best = (cor, RightThread(tip, closed[0].copy(), closed, holes, width, band, cor, path, gaps=gaps))
-            if not cut_off:
+            band_contours = _band_for(attempt[0], source, crop, params, c, bands_done)
+            if band_contours is None:
                 break
+            if not scorer.window(band_contours, roi, c):
+                break
+    best, scores = scorer.best, scorer.scores
     if best is None or best[0] < min_correlation:
         got = "no candidate" if best is None else f"best correlation {best[0]:.2f}"
         raise NotFoundError(f"no right-image thread matches the left one along the epipolar line ({got})")
