@@ -145,39 +145,9 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     """
     kp = params.keypoints
     eta = float(kp.eta_2)
-    given = [closed] + list(holes)
-    rings = grasp.rings if grasp is not None else None
-    if rings is None or len(rings) != len(given) or not all(np.array_equal(a, b) for a, b in zip(given, rings)):
-        rings = Rings(given)  # the grasp was refined on other outlines (or not at all)
-    if grasp is None:
-        grasp = refine_grasp(rings, grasp_click, width, params)
-    closed, s, total = rings[0], rings.arc, rings.closed_length  # (``ccic.arc_length`` of the outline)
-
-    def arc_at(index: float) -> float:
-        i = int(np.floor(index)) % len(closed)
-        f = index - np.floor(index)
-        nxt = s[i + 1] if i + 1 < len(s) else total
-        return s[i] + f * (nxt - s[i])
-
-    stops = [arc_at(grasp.i1)] + ([arc_at(grasp.i2)] if grasp.i2 is not None else [])
-    forward = min(stops)
-    backward = total - max(stops)
-    rev = backward < forward
-    big_holes = [h for h in holes if abs(cv2.contourArea(h.astype(np.float32))) > (2.0 * width) ** 2]
-    if big_holes:  # should the trace below fail: walk the side that runs round the loop(s)
-        rev = _loop_side(closed, s, min(stops), max(stops), big_holes, width, rev)
-    if rev:  # walk the other way: same outline, reversed, still starting at the tip
-        rings = Rings([np.roll(closed[::-1], 1, axis=0)] + holes)
-        closed, s = rings[0], rings.arc
-        stops = [(total - a) % total for a in stops]
-
-    arcs = np.arange(1, max(int(total // eta), 1) + 1) * eta
-    arcs = arcs[arcs < total - eta]
-    stopped = np.zeros(len(arcs), bool)
-    for st in stops:  # stop criteria |I_c - I_1| < eta_2 or |I_c - I_2| < eta_2
-        stopped |= np.abs(arcs - st) < eta
-    n_walk = int(np.argmax(stopped)) if stopped.any() else len(arcs)
-    walk_idx = np.minimum(np.searchsorted(s, arcs), len(closed) - 1)
+    rings, grasp = _rings_for(closed, holes, grasp, grasp_click, width, params)
+    rings, closed, s, total, stops, rev, big_holes = _walk_side(rings, holes, grasp, width)
+    arcs, n_walk, walk_idx = _stop_arcs(s, total, stops, eta, len(closed))
     tip = np.asarray(tip, float)
     walked = None  # the outline walk (Alg. 4 up to the stop criteria): only when no trace replaces it
     extra_pts, extra_n = [], []
@@ -199,22 +169,86 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, params)
         pts, normals = _behind_tip(pts, normals, tip, tip_axis, closed[0], width)
     if traced is None and big_holes:  # Fig. 14: go on round the rest of the outline
-        rest = walk_idx[(arcs > max(stops) + 0.5 * eta)]
-        known = [tip, grasp.point] + pts
-        for q, nq in zip(*_walk(rings, rest, pts[-1] if pts else tip, width, params)):
-            if min(np.linalg.norm(np.array(known) - q, axis=1)) > 0.6 * eta:
-                extra_pts.append(q)
-                extra_n.append(nq)
-                known.append(q)
-    n_main = len(pts)
+        _rest_of_outline(rings, walk_idx[(arcs > max(stops) + 0.5 * eta)], tip, grasp, pts, extra_pts, extra_n,
+                         eta, width, params)
     g_point = grasp.point
     if kp.profile_refine and darkness is not None:
-        all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)
-        all_n = np.array(normals + extra_n + [grasp.normal]).reshape(-1, 2)
-        ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold)
-        pts = list(ref[:n_main])
-        extra_pts = list(ref[n_main:-1])
-        g_point = ref[-1]
+        pts, extra_pts, g_point = _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin,
+                                                   width, threshold)
     key = np.array([np.asarray(tip, float)] + list(pts) + [g_point]).reshape(-1, 2)
     extra = np.array(extra_pts).reshape(-1, 2)
     return KeyPoints(key, extra, np.asarray(g_point, float), grasp.i1, grasp.i2, rev)
+
+
+def _rings_for(closed, holes, grasp, grasp_click, width, params):
+    """The outline and holes' ``Rings`` (the grasp's when it was refined on these outlines) and the
+    grasp refinement (computed when not given)."""
+    given = [closed] + list(holes)
+    rings = grasp.rings if grasp is not None else None
+    if rings is None or len(rings) != len(given) or not all(np.array_equal(a, b) for a, b in zip(given, rings)):
+        rings = Rings(given)  # the grasp was refined on other outlines (or not at all)
+    if grasp is None:
+        grasp = refine_grasp(rings, grasp_click, width, params)
+    return rings, grasp
+
+
+def _walk_side(rings, holes, grasp, width):
+    """Which way round the outline to walk (the shorter side to the grasp, or the one round a loop):
+    (rings, closed, arc, closed length, stop arcs, reversed, holes large enough to be loops),
+    the outline reversed (still from the tip) when walked the other way."""
+    closed, s, total = rings[0], rings.arc, rings.closed_length  # (``ccic.arc_length`` of the outline)
+
+    def arc_at(index: float) -> float:
+        i = int(np.floor(index)) % len(closed)
+        f = index - np.floor(index)
+        nxt = s[i + 1] if i + 1 < len(s) else total
+        return s[i] + f * (nxt - s[i])
+
+    stops = [arc_at(grasp.i1)] + ([arc_at(grasp.i2)] if grasp.i2 is not None else [])
+    forward = min(stops)
+    backward = total - max(stops)
+    rev = backward < forward
+    big_holes = [h for h in holes if abs(cv2.contourArea(h.astype(np.float32))) > (2.0 * width) ** 2]
+    if big_holes:  # should the trace below fail: walk the side that runs round the loop(s)
+        rev = _loop_side(closed, s, min(stops), max(stops), big_holes, width, rev)
+    if rev:  # walk the other way: same outline, reversed, still starting at the tip
+        rings = Rings([np.roll(closed[::-1], 1, axis=0)] + holes)
+        closed, s = rings[0], rings.arc
+        stops = [(total - a) % total for a in stops]
+    return rings, closed, s, total, stops, rev, big_holes
+
+
+def _stop_arcs(s, total, stops, eta, n_closed):
+    """Arcs every ``eta`` along the outline, how many precede the first stop, their outline indices."""
+    arcs = np.arange(1, max(int(total // eta), 1) + 1) * eta
+    arcs = arcs[arcs < total - eta]
+    stopped = np.zeros(len(arcs), bool)
+    for st in stops:  # stop criteria |I_c - I_1| < eta_2 or |I_c - I_2| < eta_2
+        stopped |= np.abs(arcs - st) < eta
+    n_walk = int(np.argmax(stopped)) if stopped.any() else len(arcs)
+    walk_idx = np.minimum(np.searchsorted(s, arcs), n_closed - 1)
+    return arcs, n_walk, walk_idx
+
+
+def _rest_of_outline(rings, rest, tip, grasp, pts, extra_pts, extra_n, eta, width, params):
+    """Fig. 14's second set: the outline walked on past the grasp (indices ``rest``), appended to
+    ``extra_pts``/``extra_n`` where farther than 0.6 eta from every key point."""
+    known = [tip, grasp.point] + pts
+    for q, nq in zip(*_walk(rings, rest, pts[-1] if pts else tip, width, params)):
+        if min(np.linalg.norm(np.array(known) - q, axis=1)) > 0.6 * eta:
+            extra_pts.append(q)
+            extra_n.append(nq)
+            known.append(q)
+
+
+def _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin, width, threshold):
+    """Key points, second set and grasp moved onto the darkness profile's centres."""
+    n_main = len(pts)
+    g_point = grasp.point
+    all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)
+    all_n = np.array(normals + extra_n + [grasp.normal]).reshape(-1, 2)
+    ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold)
+    pts = list(ref[:n_main])
+    extra_pts = list(ref[n_main:-1])
+    g_point = ref[-1]
+    return pts, extra_pts, g_point
