@@ -255,47 +255,17 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
     """
     hyps, failure, band, roi, missed = [], None, None, None, []
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
-        t = time.perf_counter()
         try:
-            band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+            band, contours, t = _traced_band(left, r, tip_click, grasp_click, params, roi_size, timing)
         except TextureError:  # a larger RoI holds the same texture at the clicks (and dilutes its share)
-            _tick(timing, "binarize_s", t)
             raise
         except NotFoundError as exc:  # nothing dark in this RoI: try the larger one
             failure = exc
-            _tick(timing, "binarize_s", t)
             continue
-        t = _tick(timing, "binarize_s", t)
-        thin = three_layer_contour(band.mask, params.contour.max_iterations)
-        contours = [band.to_original(c) for c in trace_contours(thin)]
-        # a glint or lint across the thread; one that tapers both sides near the tip click too
-        band, contours = bridge_gaps(band, contours, params, short=(tip_click, roi_size / 2.0))
-        t = _tick(timing, "contour_s", t)
         roi = _roi_box(tip_click, roi_size)
-        cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
-        if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
-            cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
-                                           band.threshold / params.binarize.threshold_frac, params)
-        cands = sorted(cands, key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
-        failure = None if cands else NotFoundError("no thread tip in the RoI of the tip click")
-        bound = np.inf  # best stage-1 score among hypotheses with a foot
-        for cand in cands:
-            # a candidate of penalty >= bound cannot win stage 1 of _choose_hypothesis; it is
-            # needed only as the possible other end of an outline already holding a hypothesis
-            if cand.penalty >= bound and not any(
-                    h.cand.contour == cand.contour and _far_apart(contours[cand.contour], h.cand.tip_index,
-                                                                  cand.tip_index, 4.0 * params.keypoints.eta_2)
-                    for h in hyps):
-                continue
-            try:
-                h = _hypothesis(contours, cand, grasp_click, params, band.scale)
-            except NotFoundError as exc:
-                failure = exc
-                missed += exc.pieces if isinstance(exc, _MissedGrasp) else []
-                continue
-            hyps.append(h)
-            if h.grasp.foot:
-                bound = min(bound, cand.penalty + params.ccic.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)))
+        cands = _candidates(contours, roi, tip_click, params, band)
+        failure = (_add_hypotheses(cands, contours, grasp_click, params, band, hyps, missed) if cands
+                   else NotFoundError("no thread tip in the RoI of the tip click"))
         t = _tick(timing, "ccic_s", t)
         if cands:  # the larger RoI is for a tip that left the first one (Fig. 9), not for a broken thread
             break
@@ -315,16 +285,77 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
                              origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp, tip_axis=h.axis)
     finally:
         _tick(timing, "keypoints_s", t)
-    x0, y0, x1, y1 = roi
-    hh, w = left.shape[:2]
-    roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), hh))
-    result = LeftDetection(tip=h.tip, grasp=kps.grasp, keypoints=kps.keypoints, keypoints_extra=kps.extra,
-                           contour=h.closed, tip_index=0, roi=roi_int, thread_width=h.width,
-                           tip_contour=h.closed[0].copy(), holes=h.holes, band=band,
-                           self_crossing=len(kps.extra) > 0, grasp_edges=(h.grasp.i1, h.grasp.i2))
+    result = _detection(left, roi, h, kps, band)
     if no_foot:
         raise _NoFootGrasp(result)
     return result
+
+
+def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timing: dict):
+    """The band binarized in the RoI of ``roi_size`` (``NotFoundError`` when nothing dark), its outlines
+    traced and bridged across gaps: (band, outlines, time after the contour step)."""
+    t = time.perf_counter()
+    try:
+        band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+    except TextureError:  # a larger RoI holds the same texture at the clicks (and dilutes its share)
+        _tick(timing, "binarize_s", t)
+        raise
+    except NotFoundError:  # nothing dark in this RoI
+        _tick(timing, "binarize_s", t)
+        raise
+    t = _tick(timing, "binarize_s", t)
+    thin = three_layer_contour(band.mask, params.contour.max_iterations)
+    contours = [band.to_original(c) for c in trace_contours(thin)]
+    # a glint or lint across the thread; one that tapers both sides near the tip click too
+    band, contours = bridge_gaps(band, contours, params, short=(tip_click, roi_size / 2.0))
+    t = _tick(timing, "contour_s", t)
+    return band, contours, t
+
+
+def _candidates(contours, roi, tip_click, params, band) -> list:
+    """The valid CCIC candidates in ``roi``, least penalty first, at most ``_MAX_HYPOTHESES``."""
+    cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
+    if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
+        cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
+                                       band.threshold / params.binarize.threshold_frac, params)
+    cands = sorted(cands, key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
+    return cands
+
+
+def _add_hypotheses(cands, contours, grasp_click, params, band, hyps: list, missed: list):
+    """Append to ``hyps`` a hypothesis per candidate that can still win (``missed``: grasp pieces no
+    hypothesis reached); returns the last candidate's ``NotFoundError``, else None."""
+    failure = None
+    bound = np.inf  # best stage-1 score among hypotheses with a foot
+    for cand in cands:
+        # a candidate of penalty >= bound cannot win stage 1 of _choose_hypothesis; it is
+        # needed only as the possible other end of an outline already holding a hypothesis
+        if cand.penalty >= bound and not any(
+                h.cand.contour == cand.contour and _far_apart(contours[cand.contour], h.cand.tip_index,
+                                                              cand.tip_index, 4.0 * params.keypoints.eta_2)
+                for h in hyps):
+            continue
+        try:
+            h = _hypothesis(contours, cand, grasp_click, params, band.scale)
+        except NotFoundError as exc:
+            failure = exc
+            missed += exc.pieces if isinstance(exc, _MissedGrasp) else []
+            continue
+        hyps.append(h)
+        if h.grasp.foot:
+            bound = min(bound, cand.penalty + params.ccic.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)))
+    return failure
+
+
+def _detection(left, roi, h, kps, band) -> LeftDetection:
+    """The ``LeftDetection`` of hypothesis ``h`` with its key points ``kps`` (the RoI clipped to the image)."""
+    x0, y0, x1, y1 = roi
+    hh, w = left.shape[:2]
+    roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), hh))
+    return LeftDetection(tip=h.tip, grasp=kps.grasp, keypoints=kps.keypoints, keypoints_extra=kps.extra,
+                         contour=h.closed, tip_index=0, roi=roi_int, thread_width=h.width,
+                         tip_contour=h.closed[0].copy(), holes=h.holes, band=band,
+                         self_crossing=len(kps.extra) > 0, grasp_edges=(h.grasp.i1, h.grasp.i2))
 
 
 class _NoFootGrasp(NotFoundError):
