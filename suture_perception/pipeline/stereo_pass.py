@@ -73,6 +73,35 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     # virtual points: built once per calibration (a new one: only around the key points)
     geometry = rig_geometry.stereo_geometry(calib, params.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
     t = _tick(timing, "setup_s", t)
+    thread = _right_thread(right, left, calib, params, geometry)
+    geometry = _geometry_at_tip(calib, params, geometry, left, thread)
+    t = _tick(timing, "right_tip_s", t)
+    if params.ipdic.matcher == "baseline":
+        kr, extra_r = _match_baseline(calib, left, thread, params)
+    else:
+        kr, extra_r = _match_ipdic(result, calib, left, thread, params, geometry)
+    t = _tick(timing, "ipdic_s", t)
+    if not np.all(np.isfinite(kr[-1])):
+        raise NotFoundError("the grasp point has no match in the right image")
+    fit = None
+    if params.reconstruction.depth_fit:
+        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, right, params, result.depth_filled)
+        if fit is not None:
+            kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
+            result.depth_interpolated = float(np.mean(fit.depth_filled))
+        t = _tick(timing, "depth_fit_s", t)
+    ok = np.all(np.isfinite(kr), axis=1)
+    if fit is not None:  # the curve through the dense samples: the bends between key points too
+        rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction, thread.band.may_hold)
+    else:
+        rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
+    _tick(timing, "reconstruction_s", t)
+    _fill(result, calib, left, kr, extra_r, thread, rec)
+
+
+def _right_thread(right, left, calib, params, geometry):
+    """The right thread (``right_tip.find_right_tip``), searched again when its outline is much shorter
+    than the left one: with the left retry pass's threshold, then with bands reaching the grasp's side."""
     thread = right_tip.find_right_tip(right, left, calib, params, geometry)
     right_length = closed_length(thread.contour)
     if _can_retry(params) and right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
@@ -91,43 +120,38 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
                 thread = third
         except NotFoundError:
             pass
-    geometry = _geometry_at_tip(calib, params, geometry, left, thread)
-    t = _tick(timing, "right_tip_s", t)
-    if params.ipdic.matcher == "baseline":
-        rings = [thread.contour] + list(thread.holes)
-        kr = baseline.match_baseline(calib, left.keypoints, rings, thread.tip, thread.width,
-                                     params.ipdic.max_chord_widths)
-        extra_r = np.full((len(left.keypoints_extra), 2), np.nan)
-        if len(extra_r) and np.all(np.isfinite(kr[-1])):
-            try:  # the second set continues from the grasp; its own end may stay unmatched
-                extra_r = baseline.match_baseline(calib, np.vstack([left.grasp, left.keypoints_extra]), rings,
-                                                  kr[-1], thread.width, params.ipdic.max_chord_widths)[1:]
-            except NotFoundError:
-                pass
-    else:
-        match = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left)
-        kr = match.keypoints
-        result.depth_filled = np.array([step.depth for step in match.steps], bool)
-        result.depth_interpolated = float(np.mean(result.depth_filled))
-        extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
-                                     geometry, start_right=kr[-1]).keypoints[1:]
-                   if len(left.keypoints_extra) and np.all(np.isfinite(kr[-1])) else np.zeros((0, 2)))
-    t = _tick(timing, "ipdic_s", t)
-    if not np.all(np.isfinite(kr[-1])):
-        raise NotFoundError("the grasp point has no match in the right image")
-    fit = None
-    if params.reconstruction.depth_fit:
-        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, right, params, result.depth_filled)
-        if fit is not None:
-            kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
-            result.depth_interpolated = float(np.mean(fit.depth_filled))
-        t = _tick(timing, "depth_fit_s", t)
-    ok = np.all(np.isfinite(kr), axis=1)
-    if fit is not None:  # the curve through the dense samples: the bends between key points too
-        rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction, thread.band.may_hold)
-    else:
-        rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
-    _tick(timing, "reconstruction_s", t)
+    return thread
+
+
+def _match_baseline(calib, left, thread, params):
+    """Right key points and second set by the baseline matcher (``ipdic.matcher`` baseline)."""
+    rings = [thread.contour] + list(thread.holes)
+    kr = baseline.match_baseline(calib, left.keypoints, rings, thread.tip, thread.width,
+                                 params.ipdic.max_chord_widths)
+    extra_r = np.full((len(left.keypoints_extra), 2), np.nan)
+    if len(extra_r) and np.all(np.isfinite(kr[-1])):
+        try:  # the second set continues from the grasp; its own end may stay unmatched
+            extra_r = baseline.match_baseline(calib, np.vstack([left.grasp, left.keypoints_extra]), rings,
+                                              kr[-1], thread.width, params.ipdic.max_chord_widths)[1:]
+        except NotFoundError:
+            pass
+    return kr, extra_r
+
+
+def _match_ipdic(result, calib, left, thread, params, geometry):
+    """Right key points and second set by IPdIC; fills ``result``'s depth_filled and depth_interpolated."""
+    match = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left)
+    kr = match.keypoints
+    result.depth_filled = np.array([step.depth for step in match.steps], bool)
+    result.depth_interpolated = float(np.mean(result.depth_filled))
+    extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
+                                 geometry, start_right=kr[-1]).keypoints[1:]
+               if len(left.keypoints_extra) and np.all(np.isfinite(kr[-1])) else np.zeros((0, 2)))
+    return kr, extra_r
+
+
+def _fill(result, calib, left, kr, extra_r, thread, rec) -> None:
+    """Copy the right key points, the second set's points and the reconstruction into ``result``."""
     result.tip_right, result.grasp_right = kr[0].copy(), kr[-1].copy()
     result.keypoints_right, result.keypoints_extra_right = kr, extra_r
     ok_extra = np.all(np.isfinite(extra_r), axis=1)
