@@ -342,38 +342,67 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     rise = -back  # ascending, like ``s``: a window of ``back`` is found by bisection too
     apex = closed[0]
     half = total / 2.0
-
-    def side(a0: float, a1: float, arcs: np.ndarray) -> np.ndarray:
-        # the points with a0 <= arcs <= min(a1, half): a slice, both arcs being monotone
-        a1 = min(a1, half)
-        if arcs is s:
-            return closed[np.searchsorted(s, a0, "left"):np.searchsorted(s, a1, "right")]
-        return closed[np.searchsorted(rise, -a1, "left"):np.searchsorted(rise, -a0, "right")]
-
+    side = _TipSides(closed, s, back, rise, half)  # the outline after (s) and before (back) the tip
     a_w, b_w = side(8.0, 24.0, s), side(0.0, 40.0, back)
     if len(a_w) < 3 or len(b_w) < 3:
         a_w, b_w = side(1.0, half, s), side(0.0, half, back)
     if len(a_w) == 0 or len(b_w) == 0:
         return apex.copy(), 1.0, np.array([1.0, 0.0])
 
-    def median_width(a_pts: np.ndarray, b_pts: np.ndarray) -> float:
-        # outline pixels sit half an (upsampled) pixel inside a mask grown by one upsampled pixel
-        return max(median(_nearest_distance(a_pts, b_pts)) - 1.0 / scale, 0.5)
-
-    width = median_width(a_w, b_w)
+    width = _median_width(a_w, b_w, scale)
     shift = 0.0  # arc from the contour tip to where the full-width thread starts
     if fibre_ratio:
-        # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
-        a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
-        ref = max(width, median_width(a_r, b_r)) if len(a_r) >= 3 and len(b_r) >= 3 else width
-        reach = 4.0 * ref
-        if body[0] > 0.0:
-            ref, reach = body[0], max(body[1], 4.0) * body[0]
-        shift, body_end = fibre_end(closed, s, back, half, ref, fibre_ratio, reach)
-        if shift > 0.0:
-            apex = body_end
-            a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + reach + 40.0, back)
-            width = median_width(a_f, b_f) if len(a_f) >= 3 and len(b_f) >= 3 else ref
+        shift, apex, width = _fibre_shift(side, width, scale, fibre_ratio, body, apex)
+    return _tip_axis(side, a_w, b_w, apex, width, shift, scale, tip_offset)
+
+
+@dataclass
+class _TipSides:
+    """The outline ``closed`` (from its contour tip) as two sides: A after the tip (arc ``s``), B
+    before it (arc ``back`` from the tip going backwards, ``rise`` = -back), each up to ``half``."""
+
+    closed: np.ndarray
+    s: np.ndarray
+    back: np.ndarray
+    rise: np.ndarray
+    half: float
+
+    def __call__(self, a0: float, a1: float, arcs: np.ndarray) -> np.ndarray:
+        """The points of the side of ``arcs`` (``s`` or ``back``) with a0 <= arcs <= min(a1, half)."""
+        # a slice, both arcs being monotone
+        a1 = min(a1, self.half)
+        if arcs is self.s:
+            return self.closed[np.searchsorted(self.s, a0, "left"):np.searchsorted(self.s, a1, "right")]
+        return self.closed[np.searchsorted(self.rise, -a1, "left"):np.searchsorted(self.rise, -a0, "right")]
+
+
+def _median_width(a_pts: np.ndarray, b_pts: np.ndarray, scale: int) -> float:
+    """The median distance from the A points to the nearest B points, as a thread width (px)."""
+    # outline pixels sit half an (upsampled) pixel inside a mask grown by one upsampled pixel
+    return max(median(_nearest_distance(a_pts, b_pts)) - 1.0 / scale, 0.5)
+
+
+def _fibre_shift(side: _TipSides, width: float, scale: int, fibre_ratio: float, body, apex: np.ndarray):
+    """``centreline_tip``'s frayed tip: (arc from the contour tip to the full-width thread, the tip
+    measured from there, the width there)."""
+    s, back = side.s, side.back
+    # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
+    a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
+    ref = max(width, _median_width(a_r, b_r, scale)) if len(a_r) >= 3 and len(b_r) >= 3 else width
+    reach = 4.0 * ref
+    if body[0] > 0.0:
+        ref, reach = body[0], max(body[1], 4.0) * body[0]
+    shift, body_end = fibre_end(side.closed, s, back, side.half, ref, fibre_ratio, reach)
+    if shift > 0.0:
+        apex = body_end
+        a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + reach + 40.0, back)
+        width = _median_width(a_f, b_f, scale) if len(a_f) >= 3 and len(b_f) >= 3 else ref
+    return shift, apex, width
+
+
+def _tip_axis(side: _TipSides, a_w, b_w, apex, width: float, shift: float, scale: int, tip_offset: float):
+    """``centreline_tip``'s result from the mid-points between 1.5 and 4 widths past ``shift``."""
+    s, back = side.s, side.back
     a_m = side(shift + max(1.5 * width, 3.0), shift + max(4.0 * width, 12.0), s)
     b_m = side(0.0, shift + max(6.0 * width, 20.0), back)
     if len(a_m) < 3 or len(b_m) < 3:
