@@ -114,21 +114,7 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     Raises ``InputError`` for bad input and ``NotFoundError`` when no thread is found.
     ``timing`` holds computation time per stage and ``total_s``.
     """
-    left = validate_image(left, "left image")
-    prior_tip, prior_grasp = _prior_points(prior)
-    if prior is not None:  # the clicks given (tracking: the predicted tip and grasp) come first
-        tip_click = tip_click if tip_click is not None else prior_tip
-        grasp_click = grasp_click if grasp_click is not None else prior_grasp
-    if tip_click is None or grasp_click is None:
-        raise InputError("both a tip click and a grasp click (or a prior) are needed")
-    shape = left.shape[:2]
-    tip_click = _as_point(tip_click, "tip click", shape)
-    grasp_click = _as_point(grasp_click, "grasp click", shape)
-    if (right is None) != (calib is None):
-        raise InputError("the right image and the calibration must be given together")
-    if right is not None:
-        right = validate_image(right, "right image")
-        check_stereo_inputs(left.shape, right, calib)
+    left, tip_click, grasp_click, right = _checked_inputs(left, tip_click, grasp_click, right, calib, prior)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     options = [params]
@@ -151,25 +137,61 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     except NotFoundError:
         # haze lifts the grey levels and the thread's relative darkness drops under the thresholds:
         # once more on the hazy images with their black level removed (module binarize, "Threshold")
-        t = time.perf_counter()
-        clear = [None if im is None else remove_black_level(im, params) for im in (left, right)]
-        if all(im is None for im in clear):
+        hazy = _dehazed(left, right, tip_click, params, timing)
+        if hazy is None:
             raise
-        left, right = (im if c is None else c for im, c in zip((left, right), clear))
-        if noise_contrast(left, tip_click, params) < params.binarize.haze_min_snr:  # sensor noise, no thread
-            raise
-        _tick(timing, "binarize_s", t)
+        left, right = hazy
         # the removal lifts the contrast of textures too (stray clicks): a thread must stand out more
         strict = [o.replace(binarize__min_peak=o.binarize.haze_min_peak) for o in options]
         result = _detect_channels(left, right, calib, tip_click, grasp_click, strict, timing, prior is None)
     if factor > 1:
-        t = time.perf_counter()
-        scale_mod.result_to_original(result, full, size, factor)
-        if result.verdict is not None:  # the verdict's right projection, for the overlay
-            result.verdict.uv_right = scale_mod.to_original(result.verdict.uv_right, s)
-        _tick(timing, "scale_s", t)
+        _scaled_back(result, full, size, factor, s, timing)
     timing["total_s"] = time.perf_counter() - t0
     return result
+
+
+def _checked_inputs(left, tip_click, grasp_click, right, calib, prior):
+    """``detect``'s inputs validated (``InputError``), the clicks missing taken from ``prior``:
+    (left, tip click, grasp click, right)."""
+    left = validate_image(left, "left image")
+    prior_tip, prior_grasp = _prior_points(prior)
+    if prior is not None:  # the clicks given (tracking: the predicted tip and grasp) come first
+        tip_click = tip_click if tip_click is not None else prior_tip
+        grasp_click = grasp_click if grasp_click is not None else prior_grasp
+    if tip_click is None or grasp_click is None:
+        raise InputError("both a tip click and a grasp click (or a prior) are needed")
+    shape = left.shape[:2]
+    tip_click = _as_point(tip_click, "tip click", shape)
+    grasp_click = _as_point(grasp_click, "grasp click", shape)
+    if (right is None) != (calib is None):
+        raise InputError("the right image and the calibration must be given together")
+    if right is not None:
+        right = validate_image(right, "right image")
+        check_stereo_inputs(left.shape, right, calib)
+    return left, tip_click, grasp_click, right
+
+
+def _dehazed(left, right, tip_click, params, timing: dict):
+    """The images with the black level removed (``remove_black_level``), or None when neither is hazy
+    or the contrast at the tip click is sensor noise (below ``binarize.haze_min_snr``)."""
+    t = time.perf_counter()
+    clear = [None if im is None else remove_black_level(im, params) for im in (left, right)]
+    if all(im is None for im in clear):
+        return None
+    left, right = (im if c is None else c for im, c in zip((left, right), clear))
+    if noise_contrast(left, tip_click, params) < params.binarize.haze_min_snr:  # sensor noise, no thread
+        return None
+    _tick(timing, "binarize_s", t)
+    return left, right
+
+
+def _scaled_back(result, full, size, factor: int, s, timing: dict) -> None:
+    """Move a result found on the reduced copies back to the original pixels."""
+    t = time.perf_counter()
+    scale_mod.result_to_original(result, full, size, factor)
+    if result.verdict is not None:  # the verdict's right projection, for the overlay
+        result.verdict.uv_right = scale_mod.to_original(result.verdict.uv_right, s)
+    _tick(timing, "scale_s", t)
 
 
 def _detect_channels(left, right, calib, tip_click, grasp_click, options: list, timing: dict,
