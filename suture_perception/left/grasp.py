@@ -63,6 +63,32 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     max_gap = kp.max_width_ratio * width + 1.0
     # line_crossings' disc (radius max_gap + 2 round a point within ``half`` of the click) lies in it
     reach = rings.near(click, half + max_gap + 3.0)
+    near, dist_near, in_roi, dist = _roi_points(rings, reach, click, half, kp.eta_2)
+    # P_j is a foot of the click on the outline: a local minimum of the click distance along the
+    # closed outline (about 5 px of arc either side), not a point where the allowed stretch of
+    # outline is merely cut off by the tip zone or the RoI border
+    j, is_foot = _foot(main, rings.closed_length, click, near, dist_near, in_roi, dist)
+    pj = main[j]
+    v = pj - click
+    if np.linalg.norm(v) <= params.ipdic.update_distance_px:
+        # a click on the edge (the paper's 1 px, as in Update 2): the direction to P_j is noise
+        # there, so the line is Algorithm 4's, along the outline normal at P_j
+        v = _perp(main[(j + rings.tangent_step) % n] - main[j - rings.tangent_step])
+    d = v / np.linalg.norm(v)
+    t_j = float(np.dot(pj - click, d))
+    pk = _other_crossing(rings, click, d, t_j, max_gap, 0.5 * min(width, 2.0), reach)
+    if pk is None:
+        raise NotFoundError("no opposite thread edge found at the grasp click")
+    i2 = pk.index if pk.ring == 0 else None
+    return GraspRefinement(0.5 * (pj + pk.point), float(j), i2, d, is_foot, rings)
+
+
+def _roi_points(rings: Rings, reach: np.ndarray, click: np.ndarray, half: float, eta_2: float):
+    """The outline points among ``reach`` in the grasp click's RoI (``half`` its half size) and their
+    distances to the click: (near, dist_near), and those farther than 2 ``eta_2`` of arc from the tip:
+    (in_roi, dist); ``NotFoundError`` when there are none."""
+    main = rings[0]
+    n = len(main)
     # the RoI: the exact test on these candidates
     near = reach[reach < n]
     dx, dy = main[near, 0] - click[0], main[near, 1] - click[1]
@@ -71,13 +97,17 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     # the outline starts at the thread's tip: the grasp is not within 2 eta_2 of arc of it
     s, total = rings.arc, rings.closed_length
     sn = s[near]
-    allowed = np.minimum(sn, total - sn) > 2.0 * kp.eta_2
+    allowed = np.minimum(sn, total - sn) > 2.0 * eta_2
     in_roi, dist = near[allowed], dist_near[allowed]
     if not len(in_roi):
         raise NotFoundError("the thread does not pass through the RoI of the grasp click")
-    # P_j is a foot of the click on the outline: a local minimum of the click distance along the
-    # closed outline (about 5 px of arc either side), not a point where the allowed stretch of
-    # outline is merely cut off by the tip zone or the RoI border
+    return near, dist_near, in_roi, dist
+
+
+def _foot(main: np.ndarray, total: float, click: np.ndarray, near, dist_near, in_roi, dist) -> tuple[int, bool]:
+    """P_j: the index of the nearest foot of the ``click`` on the outline ``main`` (of length ``total``)
+    in the RoI, else of the nearest allowed point; and whether it is a foot."""
+    n = len(main)
     half_win = max(int(round(5.0 * n / max(total, 1.0))), 1)
     # the nearest allowed point, the answer when it is a foot (outline points outside the RoI are
     # farther from the click than it: their distance cannot break the minimum)
@@ -92,19 +122,7 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
         if foot.any():
             is_foot = True
             j = int(in_roi[np.flatnonzero(foot)[np.argmin(dist[foot])]])
-    pj = main[j]
-    v = pj - click
-    if np.linalg.norm(v) <= params.ipdic.update_distance_px:
-        # a click on the edge (the paper's 1 px, as in Update 2): the direction to P_j is noise
-        # there, so the line is Algorithm 4's, along the outline normal at P_j
-        v = _perp(main[(j + rings.tangent_step) % n] - main[j - rings.tangent_step])
-    d = v / np.linalg.norm(v)
-    t_j = float(np.dot(pj - click, d))
-    pk = _other_crossing(rings, click, d, t_j, max_gap, 0.5 * min(width, 2.0), reach)
-    if pk is None:
-        raise NotFoundError("no opposite thread edge found at the grasp click")
-    i2 = pk.index if pk.ring == 0 else None
-    return GraspRefinement(0.5 * (pj + pk.point), float(j), i2, d, is_foot, rings)
+    return j, is_foot
 
 
 def on_edge_refinement(rings: list[np.ndarray], index: int, last_keypoint: np.ndarray, width: float,
