@@ -16,8 +16,6 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from typing import Any
 
 import cv2
 import numpy as np
@@ -26,16 +24,12 @@ from ..left import ccic as ccic_mod
 from ..left.binarize import TextureError, binarize, darkness_image
 from ..left.contour import three_layer_contour, trace_contours
 from ..errors import NotFoundError
-from ..geometry.polyline import arc_length, closed_length
-from ..geometry.rings import Rings
+from ..geometry.polyline import arc_length
 from ..left.gaps import bridge_gaps, tip_across_gaps
 from ..left.keypoints import plan_keypoints
-from ..left.grasp import refine_grasp
-from ..left.darkness import clip_box
+from .hypotheses import _MissedGrasp, _NearerThread, _add_hypotheses, _candidates, _choose_hypothesis
+from .nearest_thread import _check_nearest_thread, _faint_nearer, _on_path
 from .results import LeftDetection
-
-
-_MAX_HYPOTHESES = 4  # CCIC candidates closed and given a grasp per RoI (least Eq. 6 penalty first)
 
 
 def _roi_box(click: np.ndarray, size: float) -> tuple[float, float, float, float]:
@@ -47,200 +41,6 @@ def _tick(timing: dict, key: str, t0: float) -> float:
     now = time.perf_counter()
     timing[key] = timing.get(key, 0.0) + now - t0
     return now
-
-
-@dataclass
-class _Hypothesis:
-    """One tip candidate closed into its outline, with the grasp found on that outline."""
-
-    cand: ccic_mod.Candidate
-    closed: np.ndarray
-    tip: np.ndarray
-    width: float
-    holes: list
-    grasp: Any  # keypoints.GraspRefinement
-    axis: np.ndarray  # thread axis at the tip, pointing out of it
-    rings: Rings  # ``closed`` and ``holes``, with the arc length of ``closed``
-
-
-def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
-    """Close the candidate's outline from its tip and refine the grasp on it (``NotFoundError``
-    when the outline does not pass the grasp click's RoI)."""
-    closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-    holes = ccic_mod.holes_of(contours, cand.contour, closed)
-    rings = Rings([closed] + holes)
-    tip, width, axis = ccic_mod.centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
-                                               rings.arc, ccic_mod.body_of(params.ccic))
-    try:
-        grasp = refine_grasp(rings, grasp_click, width, params)
-    except NotFoundError as exc:
-        raise _MissedGrasp(str(exc), [(tip, width)]) from None
-    return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)
-
-
-class _MissedGrasp(NotFoundError):
-    """No grasp for the grasp click on the outlines of the tip candidates (the outline misses the
-    click's RoI or has no opposite edge there): ``pieces`` holds the (centreline tip, width) of
-    each outline (``_rescue`` bridges from one of them)."""
-
-    def __init__(self, message: str, pieces: list):
-        super().__init__(message)
-        self.pieces = pieces
-
-
-class _NearerThread(_MissedGrasp):
-    """The thread nearest the grasp click is in the band's mask but not connected to the tip's outline."""
-
-
-def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:
-    """Outline elements ``i`` and ``j`` of a closed contour are more than ``sep`` px of arc apart both ways."""
-    s = arc_length(contour)
-    total = closed_length(contour, s)
-    a = abs(s[i] - s[j])
-    return min(a, total - a) > sep
-
-
-def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) -> _Hypothesis:
-    """Both clicks decide jointly which candidate is the tip (extends Eq. 7).
-
-    0. A candidate whose grasp is no foot of the grasp click (``GraspRefinement.foot``: the
-       click's only feet on that outline lie within the tip zone, i.e. the grasp click points at
-       that very end) is dropped while others remain.
-    1. The thread: the candidate of least Eq. 6 penalty plus ``p_2`` times the distance from the
-       grasp click to the grasp found on that candidate's outline (a candidate whose outline
-       misses the grasp click's RoI has no hypothesis at all).
-    2. Its ends: when the same outline holds another candidate more than ``4 eta_2`` of outline
-       away on both sides and as narrow as a thread end (``d_1`` at most two widths), the two
-       are the thread's two ends (a long thread laid in a closed shape, with the grasp at its exit
-       point near the cut tip, paper Sec. IV-D).
-    3. Exit point (addition to the paper, from that protocol: the grasp is set at the exit point,
-       where the thread leaves the tissue, and no grasp is planned within a cut tip's zone of
-       ``2 eta_2`` of arc): an assignment whose grasp lies in that zone of the thread's other end
-       but more than ``ccic.exit_widths`` of its widths short of it is dropped while another
-       assignment has its grasp at its other end (within ``exit_widths``) - that end is the exit
-       point, and the end the grasp falls just short of is the cut tip.
-    4. Each click is 20-70 px off, so the tip click alone can be nearer the wrong end; of the
-       remaining assignments the one with the smaller sum of click distances, |tip click - tip| +
-       |grasp click - grasp|, wins. Eq. 6's ``n`` and ``d_1`` terms are left out here: for two
-       ends of one thread they measure where the RoI cuts the outline, not which end was clicked.
-    """
-    cp = params.ccic
-    if any(h.grasp.foot for h in hyps):  # a grasp click aimed at a candidate's own tip rules it out
-        hyps = [h for h in hyps if h.grasp.foot]
-    score = [h.cand.penalty + cp.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)) for h in hyps]
-    best = hyps[int(np.argmin(score))]
-    ring = best.closed
-    s, total = best.rings.arc, best.rings.closed_length  # ``arc_length`` and ``closed_length`` of ``ring``
-    sep = 4.0 * params.keypoints.eta_2
-    n = len(ring)
-    ends = [best]
-    for h in hyps:
-        if h is best or h.cand.contour != best.cand.contour:
-            continue
-        a = s[(h.cand.tip_index - best.cand.tip_index) % n]  # arc from best's tip to h's tip
-        if min(a, total - a) > sep and h.cand.d1 <= 2.0 * best.width:  # a thread end: d_1 ~ one width
-            ends.append(h)
-    if len(ends) > 1:
-        zone = 2.0 * params.keypoints.eta_2
-        # distance from each assignment's grasp to the thread's other end, px and in that end's widths
-        far = [min((float(np.linalg.norm(h.grasp.point - e.tip)), e.width) for e in ends if e is not h)
-               for h in ends]
-        at_exit = [d <= cp.exit_widths * w for d, w in far]
-        short = [not a and d < zone for a, (d, _) in zip(at_exit, far)]
-        if any(at_exit) and any(short):
-            ends = [h for h, sh in zip(ends, short) if not sh]
-    cost = [float(np.linalg.norm(tip_click - h.tip) + np.linalg.norm(grasp_click - h.grasp.point)) for h in ends]
-    return ends[int(np.argmin(cost))]
-
-
-def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, params, band) -> float | None:
-    """Distance from the grasp click to a thread nearer it than ``h``'s grasp on another outline
-    of the band, None if there is none.
-
-    The grasp click designates the thread nearest it; ``h``'s outline runs from the tip, so a
-    thread nearer the click that is not on it (nor one of its loop holes) is a part the mask
-    did not connect to the tip - a spiral's outer turn past a faded stretch - or another thread.
-    It counts when it is nearer than ``keypoints.nearer_ratio`` of the distance from the click
-    to ``h``'s grasp and by more than two widths (the click errs by far more than the width; a
-    shadow beside the thread lies within a width or two), and when it is a stretch of thread:
-    an outline of at least ``4 eta_2`` (two key point spacings of thread) on which the click has
-    a foot with an opposite edge within ``max_width_ratio`` of ``h``'s width (Algorithm 3, as
-    for the grasp itself), the foot's mid-point within that reach, and as dark as the thread:
-    its darkness there at least ``binarize.threshold_frac`` of the thread's at ``h``'s grasp (the
-    mask's own relative cut; fainter thin lines near a click are vessels and tissue folds as often
-    as a faded turn of the thread, which the retry pass may join to the tip: ``_nearer_retry``).
-    """
-    kp = params.keypoints
-    d_h = float(np.linalg.norm(grasp_click - h.grasp.point))
-    reach = min(kp.nearer_ratio * d_h, d_h - 2.0 * h.width)
-    if reach <= 0.0:
-        return None
-    own = {id(contours[h.cand.contour])} | {id(c) for c in h.holes}
-    dark = _peak_near(band, h.grasp.point, h.width)
-    for c in contours:
-        if id(c) in own:
-            continue
-        d = np.hypot(c[:, 0] - grasp_click[0], c[:, 1] - grasp_click[1])
-        if d.min() >= reach:
-            continue
-        ring = np.roll(c, -int(np.argmax(d)), axis=0)  # the tip zone of Algorithm 3 far from the click
-        if closed_length(ring, arc_length(ring)) < 4.0 * kp.eta_2:
-            continue
-        try:
-            g = refine_grasp(Rings([ring]), grasp_click, h.width, params)
-        except NotFoundError:
-            continue
-        dist = float(np.linalg.norm(grasp_click - g.point))
-        if g.foot and dist < reach and _peak_near(band, g.point, h.width) >= params.binarize.threshold_frac * dark:
-            return dist
-    return None
-
-
-def _peak_near(band, point: np.ndarray, width: float) -> float:
-    """The largest darkness of ``band`` within ``width`` of ``point`` (original pixels)."""
-    h, w = band.darkness.shape
-    x0, y0, x1, y1 = clip_box(point[0] - band.x0, point[1] - band.y0, max(width, 1.0), w, h)
-    patch = band.darkness[y0:y1, x0:x1]
-    return float(patch.max()) if patch.size else 0.0
-
-
-def _faint_nearer(res: LeftDetection, r, grasp_click: np.ndarray, params) -> bool:
-    """Whether a faint thread, too faint for this pass's mask, may lie nearer the grasp click
-    than ``res``'s grasp (``_nearer_thread``'s reach): pixels darker than the retry pass's floor
-    (``binarize.retry_floor_frac`` of the thread's contrast, at least ``min_contrast``) within that
-    reach of the click, more than two widths off ``res``'s outline, forming a piece of at least
-    ``eta_2`` pixels. Only a hint that the retry pass, whose mask holds such a thread, is needed."""
-    b, kp = params.binarize, params.keypoints
-    w = res.thread_width
-    d_h = float(np.linalg.norm(grasp_click - res.grasp))
-    reach = min(kp.nearer_ratio * d_h, d_h - 2.0 * w)
-    if reach <= 0.0:
-        return False
-    h, wd = r.shape
-    x0, y0, x1, y1 = clip_box(grasp_click[0], grasp_click[1], reach, wd, h)
-    level = max(b.min_contrast, min(b.retry_floor_frac, b.floor_frac) * res.band.threshold / b.threshold_frac)
-    dark = (r.ratio((x0, y0, x1, y1)) > level).astype(np.uint8)
-    own = np.zeros_like(dark)
-    rings = [np.round(c - [x0, y0]).astype(np.int32).reshape(-1, 1, 2) for c in [res.contour] + list(res.holes)]
-    cv2.fillPoly(own, rings[:1], 1)
-    cv2.polylines(own, rings, True, 1, thickness=2 * int(np.ceil(2.0 * w)) + 1)
-    dark[own > 0] = 0
-    yy, xx = np.mgrid[y0:y1, x0:x1]
-    dark[np.hypot(xx - grasp_click[0], yy - grasp_click[1]) >= reach] = 0
-    n, _, stats, _ = cv2.connectedComponentsWithStats(dark, connectivity=8)
-    return bool(n > 1 and stats[1:, cv2.CC_STAT_AREA].max() >= kp.eta_2)
-
-
-def _check_nearest_thread(h: _Hypothesis, contours: list, grasp_click, params, band) -> None:
-    """``_NearerThread`` when the thread nearest the grasp click (``_nearer_thread``) is not on
-    ``h``'s outline: the tip is not connected to the thread the click designates along the mask.
-    (Another tip candidate on that thread is no way out: the tip click chose ``h``'s end.)"""
-    nearer = _nearer_thread(contours, h, grasp_click, params, band)
-    if nearer is not None:
-        d_h = float(np.linalg.norm(grasp_click - h.grasp.point))
-        raise _NearerThread(f"the thread nearest the grasp click ({nearer:.0f} px from it) is not connected "
-                            f"to the tip along the thread (the tip's thread passes {d_h:.0f} px from the click)",
-                            [(h.tip, h.width)])
 
 
 def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDetection:
@@ -310,41 +110,6 @@ def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timin
     band, contours = bridge_gaps(band, contours, params, short=(tip_click, roi_size / 2.0))
     t = _tick(timing, "contour_s", t)
     return band, contours, t
-
-
-def _candidates(contours, roi, tip_click, params, band) -> list:
-    """The valid CCIC candidates in ``roi``, least penalty first, at most ``_MAX_HYPOTHESES``."""
-    cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
-    if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
-        cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
-                                       band.threshold / params.binarize.threshold_frac, params)
-    cands = sorted(cands, key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
-    return cands
-
-
-def _add_hypotheses(cands, contours, grasp_click, params, band, hyps: list, missed: list):
-    """Append to ``hyps`` a hypothesis per candidate that can still win (``missed``: grasp pieces no
-    hypothesis reached); returns the last candidate's ``NotFoundError``, else None."""
-    failure = None
-    bound = np.inf  # best stage-1 score among hypotheses with a foot
-    for cand in cands:
-        # a candidate of penalty >= bound cannot win stage 1 of _choose_hypothesis; it is
-        # needed only as the possible other end of an outline already holding a hypothesis
-        if cand.penalty >= bound and not any(
-                h.cand.contour == cand.contour and _far_apart(contours[cand.contour], h.cand.tip_index,
-                                                              cand.tip_index, 4.0 * params.keypoints.eta_2)
-                for h in hyps):
-            continue
-        try:
-            h = _hypothesis(contours, cand, grasp_click, params, band.scale)
-        except NotFoundError as exc:
-            failure = exc
-            missed += exc.pieces if isinstance(exc, _MissedGrasp) else []
-            continue
-        hyps.append(h)
-        if h.grasp.foot:
-            bound = min(bound, cand.penalty + params.ccic.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)))
-    return failure
 
 
 def _detection(left, roi, h, kps, band) -> LeftDetection:
@@ -525,19 +290,6 @@ def _nearer_retry(left, r, tip_click, grasp_click, params, timing: dict, first: 
     reach = min(params.keypoints.nearer_ratio * d_1, d_1 - 2.0 * first.thread_width)
     near = float(np.linalg.norm(grasp_click - second.grasp)) < reach
     return second if near and _on_path(second, first.grasp, first.thread_width) else first
-
-
-def _on_path(res: LeftDetection, point: np.ndarray, width: float) -> bool:
-    """``point`` lies on ``res``'s thread between its tip and its grasp: both stretches of its
-    outline from the tip to the grasp's edge points (``grasp_edges``, the outline's two sides of
-    that path) pass within a width of it. A side branch off the path - the thread beyond a crossing
-    where the path turned onto a vessel - has both its sides on one of those stretches."""
-    i1, i2 = res.grasp_edges if res.grasp_edges is not None else (None, None)
-    if i2 is None:
-        return False
-    lo, hi = int(np.ceil(min(i1, i2))), int(np.floor(max(i1, i2)))
-    d = np.linalg.norm(res.contour - np.asarray(point, float), axis=1)
-    return bool(lo > 0 and hi < len(d) - 1 and d[:lo].min() <= width + 1.0 and d[hi:].min() <= width + 1.0)
 
 
 def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
