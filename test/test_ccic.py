@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from left_scene import arc, outline
-from suture_perception.left import ccic
+from suture_perception.left import ccic, ccic_tip
 from suture_perception.geometry import polyline
 from suture_perception.left.contour import three_layer_contour, trace_contours
 from suture_perception.params import load_params
@@ -50,7 +50,7 @@ def test_median_is_numpys():
     rng = np.random.default_rng(3)
     for n in (1, 2, 3, 16, 17, 40):
         for values in (rng.random(n) * 30.0, np.round(rng.random(n) * 4.0), rng.random(n).astype(np.float32)):
-            assert ccic.median(values) == float(np.median(values))
+            assert ccic_tip.median(values) == float(np.median(values))
 
 
 def test_runs_inside_are_the_cyclic_runs():
@@ -70,8 +70,8 @@ def test_runs_inside_are_the_cyclic_runs():
 def test_nearest_distance_is_nearests():
     rng = np.random.default_rng(6)
     a, b = np.round(rng.random((30, 2)) * 20.0, 1), np.round(rng.random((50, 2)) * 20.0, 1)
-    d, j = ccic._nearest(a, b)
-    assert np.array_equal(ccic._nearest_distance(a, b), d)
+    d, j = ccic_tip._nearest(a, b)
+    assert np.array_equal(ccic_tip._nearest_distance(a, b), d)
     assert np.array_equal(d, np.linalg.norm(a - b[j], axis=1))
 
 
@@ -166,14 +166,14 @@ def test_closure_starts_and_ends_at_the_tip():
 def test_centreline_tip_is_half_a_width_behind_the_contour_tip(width):
     curve = arc()
     ring = outline(curve, width)
-    tip, w, axis = ccic.centreline_tip(ring, scale=10 ** 6, tip_offset=0.5)   # exact outline: no pixel offsets
+    tip, w, axis = ccic_tip.centreline_tip(ring, scale=10 ** 6, tip_offset=0.5)   # exact outline: no pixel offsets
     assert np.linalg.norm(tip - curve[0]) < 0.35
     assert abs(w - width) < 0.1
     t0 = curve[0] - curve[20]
     assert np.dot(axis, t0 / np.linalg.norm(t0)) > 0.99
     # the outline's arc length passed in (as ``Rings`` holds it) gives the same result, bit for bit
-    again = ccic.centreline_tip(ring, 10 ** 6, 0.5, 0.5, polyline.arc_length(ring))
-    for a, b in zip(again, ccic.centreline_tip(ring, 10 ** 6, 0.5, 0.5)):
+    again = ccic_tip.centreline_tip(ring, 10 ** 6, 0.5, 0.5, polyline.arc_length(ring))
+    for a, b in zip(again, ccic_tip.centreline_tip(ring, 10 ** 6, 0.5, 0.5)):
         np.testing.assert_array_equal(a, b)
 
 
@@ -201,7 +201,7 @@ def test_frayed_fibre_is_not_the_tip(params, ratio, near):
     best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([140.0, 130.0]), params, 1))
     closed = ccic.close_from_tip(cs[best.contour], best.tip_index)
     assert np.linalg.norm(closed[0] - [157, 132]) < 3.0               # Eq. 5: the fibre's point is sharpest
-    tip, width, _ = ccic.centreline_tip(closed, 1, params.ccic.tip_offset, ratio)
+    tip, width, _ = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, ratio)
     assert (np.linalg.norm(tip - [150, 150]) < 2.0) == near
     assert (abs(width - 7.0) < 1.5) == near                           # the fibre's width is no thread width
 
@@ -219,7 +219,7 @@ def test_fibre_bundle_longer_than_four_widths_is_not_the_tip(params, body, near)
     best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([150.0, 110.0]), params, 1))
     closed = ccic.close_from_tip(cs[best.contour], best.tip_index)
     assert closed[0][1] < 110.0                                       # the outline's apex is the bundle's end
-    tip, width, _ = ccic.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio, body=body)
+    tip, width, _ = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio, body=body)
     assert (np.linalg.norm(tip - [150, 150]) < 3.0) == near
     assert (abs(width - 9.0) < 1.5) == near
 

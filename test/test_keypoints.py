@@ -445,7 +445,7 @@ def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis):
     centreline's end are dropped (``_behind_tip``); without it, the first one lies on them."""
     import cv2
 
-    from suture_perception.left import ccic
+    from suture_perception.left import ccic, ccic_tip
 
     params = load_params()
     m = np.zeros((300, 300), np.uint8)
@@ -455,8 +455,8 @@ def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis):
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     ring = max(contours, key=len)[:, 0, :].astype(float)
     closed = ccic.close_from_tip(ring, int(np.argmin(ring[:, 1])))
-    tip, width, axis = ccic.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio,
-                                           body=(9.0, 8.0))
+    tip, width, axis = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio,
+                                               body=(9.0, 8.0))
     kp = K.plan_keypoints(closed, [], tip, np.array([165.0, 260.0]), width, params,
                           tip_axis=axis if given_axis else None)
     ahead = kp.keypoints[1:-1, 1] < tip[1]

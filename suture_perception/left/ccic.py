@@ -42,7 +42,7 @@ tip click. Steps:
    darkness on the candidate's mid-line near its tip, ``peak`` the thread contrast at the tip
    click - a paler structure that passed the threshold (a vessel end right at the click) no
    longer beats the thread's end. Selection (Eq. 7): the smallest ``nu`` (``select_candidate``);
-   ``detect`` extends it with the grasp click (``detect._choose_hypothesis``: each candidate's
+   ``detect`` extends it with the grasp click (``pipeline.hypotheses._choose_hypothesis``: each candidate's
    outline must reach the grasp click, and of a thread's two ends the one that fits both clicks
    best is the tip).
 4. Closure: the whole outline holding the chosen run, rolled to start at the tip; it runs round
@@ -53,12 +53,7 @@ thread end (d_1 about the width, 2-9 px) and makes a 40 px wide dark blob cost `
 ``p_2 = 0.02`` /px makes a 70 px click error cost 1.4, so a true tip is not beaten by a nearer
 speck; ``p_3 = 200`` px makes a 20-px lint fibre cost 10 while a thread end (n > 150) costs < 1.3.
 
-Centreline tip: the contour's sharpest point lies about half a width beyond the end of the
-centreline (round cut). Mid-points of the two thread sides near the tip give the thread axis
-and its width ``w``; the reported tip is the contour tip projected on that axis and moved back
-along it by ``tip_offset * w``. A frayed tip (loose fibres longer than a width, narrower than
-``fibre_ratio * w``) is measured from where the full-width thread ends (``fibre_end``), not from
-the fibre's point - an addition to the paper, whose noisy-tip scenes have such fibres.
+The centreline tip, width and axis of the closed outline: ``ccic_tip.py``.
 """
 from __future__ import annotations
 
@@ -67,6 +62,8 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 from ..geometry.polyline import arc_length, closed_length
+from .ccic_tip import median
+from .ccic_tip import body_of, centreline_tip  # noqa: F401 - stereo/right_tip.py calls them as ccic.*
 
 
 @dataclass
@@ -83,16 +80,6 @@ class Candidate:
     penalty: float          # Eq. 6 (plus the contrast term of ``with_contrast``)
     valid: bool             # Property 2 and a tip-like angle
     contrast: float = 1.0   # darkness inside it near the tip / the thread contrast (``with_contrast``)
-
-
-def median(values: np.ndarray) -> float:
-    """``np.median`` of a non-empty 1-D array without NaNs, at a fraction of its overhead on the short
-    arrays here: the same value (the middle element, or the mean ``(a + b) / 2`` of the middle pair)."""
-    h = len(values) // 2
-    if len(values) % 2:
-        return float(np.partition(values, h)[h])
-    part = np.partition(values, (h - 1, h))
-    return float((part[h - 1] + part[h]) / 2)
 
 
 def angle_change(points: np.ndarray, step: float, signed: bool = False, s: np.ndarray | None = None) -> np.ndarray:
@@ -295,159 +282,3 @@ def holes_of(contours: list[np.ndarray], index: int, closed: np.ndarray) -> list
     poly = closed.astype(np.float32)
     return [c for i, c in enumerate(contours)
             if i != index and cv2.pointPolygonTest(poly, (float(c[0, 0]), float(c[0, 1])), False) > 0]
-
-
-def _squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(len(a), len(b)) squared distances between the points of ``a`` and ``b``."""
-    dx, dy = a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1]
-    return dx * dx + dy * dy
-
-
-def _nearest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For each point of ``a``: distance to and index of the nearest point of ``b``."""
-    d = np.sqrt(_squared_distances(a, b))  # np.linalg.norm(axis=2), several times faster
-    j = np.argmin(d, axis=1)
-    return d[np.arange(len(a)), j], j
-
-
-def _nearest_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``_nearest(a, b)[0]`` without the indices, at a fraction of the cost: the root of the least
-    squared distance (the same value, the square root being monotonic)."""
-    return np.sqrt(_squared_distances(a, b).min(axis=1))
-
-
-def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_ratio: float | None = None,
-                   s: np.ndarray | None = None,
-                   body: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, float, np.ndarray]:
-    """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
-
-    ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
-    before it (walked backwards); each A point paired with its nearest B point gives a width and a
-    mid-point. The width is the median over 8-24 px of arc; the axis the principal direction of
-    the mid-points between 1.5 and 4 widths from the tip.
-
-    Frayed tip (improvement over the paper, whose Eq. 5 tip is the sharpest contour point): with
-    ``fibre_ratio`` given, a protrusion at the tip narrower than ``fibre_ratio`` widths and longer
-    than one width (``fibre_end``) is a loose fibre, not the thread; the tip is then measured from
-    the point where the full-width thread ends instead of from the fibre's point.
-    ``s``: the outline's ``arc_length``, when already computed.
-    ``body``: (width, reach) - the thread body's width (px, from the working scale's estimate;
-    0: unknown) and how many such widths a fibre may stick out: fibres laid side by side can be
-    wider than a fibre and longer than the four local widths looked at otherwise, so the test
-    compares with the body's width and follows the outline that far (``fibre_end``).
-    """
-    s = arc_length(closed) if s is None else s
-    total = closed_length(closed, s)
-    back = total - s  # arc length from the tip going backwards
-    rise = -back  # ascending, like ``s``: a window of ``back`` is found by bisection too
-    apex = closed[0]
-    half = total / 2.0
-    side = _TipSides(closed, s, back, rise, half)  # the outline after (s) and before (back) the tip
-    a_w, b_w = side(8.0, 24.0, s), side(0.0, 40.0, back)
-    if len(a_w) < 3 or len(b_w) < 3:
-        a_w, b_w = side(1.0, half, s), side(0.0, half, back)
-    if len(a_w) == 0 or len(b_w) == 0:
-        return apex.copy(), 1.0, np.array([1.0, 0.0])
-
-    width = _median_width(a_w, b_w, scale)
-    shift = 0.0  # arc from the contour tip to where the full-width thread starts
-    if fibre_ratio:
-        shift, apex, width = _fibre_shift(side, width, scale, fibre_ratio, body, apex)
-    return _tip_axis(side, a_w, b_w, apex, width, shift, scale, tip_offset)
-
-
-@dataclass
-class _TipSides:
-    """The outline ``closed`` (from its contour tip) as two sides: A after the tip (arc ``s``), B
-    before it (arc ``back`` from the tip going backwards, ``rise`` = -back), each up to ``half``."""
-
-    closed: np.ndarray
-    s: np.ndarray
-    back: np.ndarray
-    rise: np.ndarray
-    half: float
-
-    def __call__(self, a0: float, a1: float, arcs: np.ndarray) -> np.ndarray:
-        """The points of the side of ``arcs`` (``s`` or ``back``) with a0 <= arcs <= min(a1, half)."""
-        # a slice, both arcs being monotone
-        a1 = min(a1, self.half)
-        if arcs is self.s:
-            return self.closed[np.searchsorted(self.s, a0, "left"):np.searchsorted(self.s, a1, "right")]
-        return self.closed[np.searchsorted(self.rise, -a1, "left"):np.searchsorted(self.rise, -a0, "right")]
-
-
-def _median_width(a_pts: np.ndarray, b_pts: np.ndarray, scale: int) -> float:
-    """The median distance from the A points to the nearest B points, as a thread width (px)."""
-    # outline pixels sit half an (upsampled) pixel inside a mask grown by one upsampled pixel
-    return max(median(_nearest_distance(a_pts, b_pts)) - 1.0 / scale, 0.5)
-
-
-def _fibre_shift(side: _TipSides, width: float, scale: int, fibre_ratio: float, body, apex: np.ndarray):
-    """``centreline_tip``'s frayed tip: (arc from the contour tip to the full-width thread, the tip
-    measured from there, the width there)."""
-    s, back = side.s, side.back
-    # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
-    a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
-    ref = max(width, _median_width(a_r, b_r, scale)) if len(a_r) >= 3 and len(b_r) >= 3 else width
-    reach = 4.0 * ref
-    if body[0] > 0.0:
-        ref, reach = body[0], max(body[1], 4.0) * body[0]
-    shift, body_end = fibre_end(side.closed, s, back, side.half, ref, fibre_ratio, reach)
-    if shift > 0.0:
-        apex = body_end
-        a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + reach + 40.0, back)
-        width = _median_width(a_f, b_f, scale) if len(a_f) >= 3 and len(b_f) >= 3 else ref
-    return shift, apex, width
-
-
-def _tip_axis(side: _TipSides, a_w, b_w, apex, width: float, shift: float, scale: int, tip_offset: float):
-    """``centreline_tip``'s result from the mid-points between 1.5 and 4 widths past ``shift``."""
-    s, back = side.s, side.back
-    a_m = side(shift + max(1.5 * width, 3.0), shift + max(4.0 * width, 12.0), s)
-    b_m = side(0.0, shift + max(6.0 * width, 20.0), back)
-    if len(a_m) < 3 or len(b_m) < 3:
-        a_m, b_m = a_w, b_w
-    _, j = _nearest(a_m, b_m)
-    mids = 0.5 * (a_m + b_m[j])
-    centre = mids.mean(axis=0)
-    if len(mids) >= 2:
-        _, _, vt = np.linalg.svd(mids - centre, full_matrices=False)
-        axis = vt[0]
-    else:
-        axis = apex - centre
-    if np.dot(apex - centre, axis) < 0:
-        axis = -axis
-    axis = axis / max(np.linalg.norm(axis), 1e-12)
-    along = float(np.dot(apex - centre, axis)) - 0.5 / scale - tip_offset * width
-    return centre + along * axis, width, axis
-
-
-def body_of(ccic_params) -> tuple[float, float]:
-    """``centreline_tip``'s ``body``: (``ccic.body_width_px``, ``ccic.fibre_reach``)."""
-    return float(ccic_params.body_width_px), float(ccic_params.fibre_reach)
-
-
-def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, width: float,
-              ratio: float, reach: float | None = None) -> tuple[float, np.ndarray]:
-    """(arc, point) where a fibre sticking out of the tip joins the full-width thread; (0, tip) if none.
-
-    Along side A within ``reach`` px of arc (default four widths) of the contour tip, the distance to
-    side B is the local width. A thread end - round, flat or an oblique cut (corner angle above
-    30 deg) - is at least ``ratio`` widths wide less than one width of arc from its tip; a frayed
-    fibre stays narrower for longer. The join is the first side-A point after the last narrow one,
-    and the reported point the mid-point between it and its nearest side-B point (the middle of
-    the thread's end).
-    """
-    # s ascends and back descends: both stretches are slices
-    reach = 4.0 * width if reach is None else reach
-    n_a = int(np.searchsorted(s, min(reach, half), "right"))
-    b0 = int(np.searchsorted(-back, -min(reach + 2.0, half), "left"))
-    a_pts, a_arc, b_pts = closed[:n_a], s[:n_a], closed[b0:]
-    if len(a_pts) < 2 or len(b_pts) < 2:
-        return 0.0, closed[0]
-    narrow = np.flatnonzero(_nearest_distance(a_pts, b_pts) < ratio * width)
-    if len(narrow) == 0 or narrow[-1] + 1 >= len(a_pts) or a_arc[narrow[-1] + 1] <= width:
-        return 0.0, closed[0]
-    k = narrow[-1] + 1
-    j = _nearest(a_pts[k:k + 1], b_pts)[1][0]
-    return float(a_arc[k]), 0.5 * (a_pts[k] + b_pts[j])

@@ -25,7 +25,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .binarize import well_composed
-from .ccic import _nearest_distance, angle_change, contour_boxes, orientation
+from .ccic import angle_change, contour_boxes, orientation
+from .ccic_tip import _nearest_distance
 from ..geometry.polyline import arc_length, closed_length
 from .contour import three_layer_contour, trace_contours
 

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.ndimage import minimum_filter1d
 
 from ..geometry.polyline import arc_length
-from .ccic import median
+from .ccic_tip import median
 from ..errors import NotFoundError
 from ..geometry.rings import Crossing, Rings, _other_crossing, _perp, _segment_crossings
 
@@ -58,7 +58,7 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     n = len(main)
     half = kp.roi_size / 2.0
     # ``width`` is the outline pairs' distance less the outline's offset into the mask (at most
-    # one pixel, ``ccic.centreline_tip``): the pair distance bound adds it back, which matters only
+    # one pixel, ``ccic_tip.centreline_tip``): the pair distance bound adds it back, which matters only
     # for a thread a few pixels wide
     max_gap = kp.max_width_ratio * width + 1.0
     # line_crossings' disc (radius max_gap + 2 round a point within ``half`` of the click) lies in it

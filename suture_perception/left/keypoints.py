@@ -83,8 +83,8 @@ def _behind_tip(pts: list, normals: list, tip: np.ndarray, tip_axis: np.ndarray 
                 width: float) -> tuple[list, list]:
     """The outline walk's points without the leading ones that lie ahead of the centreline's end
     along the thread's axis (``tip_axis``, pointing out of the tip) when the outline's ``apex``, where
-    the walk starts, is more than 1.5 widths from that end (``ccic.centreline_tip`` puts it half a
-    width behind the apex): a frayed tip's loose fibre ends there (``ccic.fibre_end``), and the
+    the walk starts, is more than 1.5 widths from that end (``ccic_tip.centreline_tip`` puts it half a
+    width behind the apex): a frayed tip's loose fibre ends there (``ccic_tip.fibre_end``), and the
     fibres are not the thread. Otherwise (a thread that curls back right after its tip) they stay."""
     if tip_axis is None or float(np.linalg.norm(np.asarray(apex, float) - tip)) <= 1.5 * width:
         return pts, normals
@@ -133,7 +133,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
 
     ``grasp``: a ``refine_grasp`` result for this outline, computed here when not given (its
     ``Rings`` are reused when they hold these outlines).
-    ``tip_axis``: unit thread axis at the tip pointing out of it (``ccic.centreline_tip``).
+    ``tip_axis``: unit thread axis at the tip pointing out of it (``ccic_tip.centreline_tip``).
 
     When the outline encloses a loop (a hole larger than ``(2 w)^2``), the key points are not
     taken along the outline, which runs round the outside of the loop on one side and skips it

@@ -24,6 +24,7 @@ from ..errors import NotFoundError
 from ..geometry.polyline import arc_length, closed_length
 from ..geometry.rings import Rings
 from ..left import ccic as ccic_mod
+from ..left.ccic_tip import body_of, centreline_tip
 from ..left.grasp import refine_grasp
 
 
@@ -50,8 +51,8 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
     closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
     holes = ccic_mod.holes_of(contours, cand.contour, closed)
     rings = Rings([closed] + holes)
-    tip, width, axis = ccic_mod.centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
-                                               rings.arc, ccic_mod.body_of(params.ccic))
+    tip, width, axis = centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
+                                      rings.arc, body_of(params.ccic))
     try:
         grasp = refine_grasp(rings, grasp_click, width, params)
     except NotFoundError as exc:

@@ -19,12 +19,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..left import ccic as ccic_mod
+from ..left.ccic_tip import centreline_tip
 from ..geometry import polyline
 from ..geometry.calibration import StereoCalibration
 from .right_tip import RightThread
 
 
-# ``far_end``: outline arc (px) kept on either side of the far end for ``ccic.centreline_tip``, whose
+# ``far_end``: outline arc (px) kept on either side of the far end for ``ccic_tip.centreline_tip``, whose
 # width and axis windows reach at most 40 px or 6 widths from the end (a wider thread: whole outline)
 _END_WINDOW_PX = 64.0
 
@@ -34,7 +35,7 @@ def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
 
     ``closed`` starts at the tip; the other end is the sharpest convex turn (Eq. 5, signed) of
     the outline between 30 % and 70 % of its arc length, moved onto the centreline like the tip
-    (``ccic.centreline_tip``, given only the outline within ``_END_WINDOW_PX`` of arc of the turn:
+    (``ccic_tip.centreline_tip``, given only the outline within ``_END_WINDOW_PX`` of arc of the turn:
     it selects the same outline points as on the whole outline - barring an arc length that equals
     one of its window bounds to the last bit - at a fraction of the cost on long threads). None
     when no turn there reaches ``ccic.min_tip_angle``.
@@ -61,10 +62,10 @@ def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
     if 0.3 * s[-1] > 2.0 * w:  # the window does not wrap round the outline's start
         head = int(np.searchsorted(s, s[i] + w, side="right"))
         tail = int(np.searchsorted(s, s[i] - w, side="left"))
-        end, width, _ = ccic_mod.centreline_tip(np.vstack([pts[i:head], pts[tail:i]]), scale, params.ccic.tip_offset)
+        end, width, _ = centreline_tip(np.vstack([pts[i:head], pts[tail:i]]), scale, params.ccic.tip_offset)
         if 6.0 * width < w - 2.0:
             return end
-    end, _, _ = ccic_mod.centreline_tip(np.roll(pts, -int(i), axis=0), scale, params.ccic.tip_offset)
+    end, _, _ = centreline_tip(np.roll(pts, -int(i), axis=0), scale, params.ccic.tip_offset)
     return end
 
 
