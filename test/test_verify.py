@@ -141,7 +141,7 @@ def test_status_document_of_a_published_and_of_a_failed_result(scene_cache, para
 def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_tolerance(params):
     from types import SimpleNamespace
 
-    from suture_perception.stereo.verify import grasp_resolution
+    from suture_perception.stereo.verify_grasp import grasp_resolution
 
     cfg = VerifyConfig.from_params(params)
 
@@ -163,7 +163,7 @@ def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_toleranc
 
 
 def test_left_samples_in_a_short_gap_of_the_thread_are_not_counted_off_it():
-    from suture_perception.stereo.verify import bridged
+    from suture_perception.stereo.verify_image import bridged
 
     uv = np.column_stack([np.arange(40.0), np.zeros(40)])  # 1 px apart
     unseen = np.zeros(40, bool)
@@ -236,7 +236,7 @@ def test_grasp_patch_judges_the_depth_by_the_breadth_of_the_match(params):
     of disparity (0.4 mm) off the discrete peak passes, one 3 mm off is refused (grasp_patch).
     grasp_patch_span is off by default (docs/verification.md): here on, at 4 and 2 tolerances, with
     verify.patch_noise 0.003 (its default is 0: the peak alone)."""
-    from suture_perception.stereo.verify import grasp_patch_interval
+    from suture_perception.stereo.verify_grasp import grasp_patch_interval
 
     cfg = VerifyConfig.from_params(params)
     cfg = replace(cfg, patch_noise=0.003, levels=dict(cfg.levels, grasp_patch_span=(4.0, 2.0)))

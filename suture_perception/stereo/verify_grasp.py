@@ -1,0 +1,210 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The depth and grasp checks of ``verify``: gaps bridged across interpolated depth (``gaps_measured``), the
+3D curve's bend, the grasp's depth error (``grasp_depth_px``, ``grasp_resolution``), the clicks (``click_distance``,
+``grasp_click_excess``) and the grasp patch along its epipolar curve (``grasp_patch_interval``). What each check
+measures: the ``verify`` module docstring (the "module docstring" below). Pure core: numpy + OpenCV."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from .verify_image import darkness
+
+if TYPE_CHECKING:  # only named in annotations; verify imports this module
+    from .verify import VerifyConfig
+
+
+def _along_epipolar(calib, gap: np.ndarray, max_deg: float) -> bool:
+    """The right-image gap ``gap`` ((2, 2) original pixels) runs within ``max_deg`` of the epipolar line
+    through it (the line to ``calib.epipole_right``)."""
+    ends = calib.right.undistort(np.asarray(gap, float).reshape(2, 2))
+    epipole = calib.epipole_right
+    mid = ends.mean(axis=0)
+    line = epipole[:2] - mid * epipole[2]
+    d = ends[1] - ends[0]
+    cos = abs(float(d @ line)) / max(float(np.linalg.norm(d) * np.linalg.norm(line)), 1e-12)
+    return cos >= np.cos(np.radians(max_deg))
+
+
+def _run_slope(calib, keypoints_left: np.ndarray, kr: np.ndarray, filled: np.ndarray, i: int) -> float:
+    """Depth change per lateral distance between the measured key points that bound the run of
+    interpolated key points at or next to index ``i`` (0 when the run reaches an end of the thread)."""
+    lo, hi = i, i
+    while lo > 0 and filled[lo]:
+        lo -= 1
+    while hi < len(filled) - 1 and filled[hi]:
+        hi += 1
+    if filled[lo] or filled[hi] or lo == hi:
+        return 0.0
+    X = calib.triangulate(np.asarray(keypoints_left, float)[[lo, hi]], kr[[lo, hi]])[0]
+    lateral = float(np.linalg.norm(X[1, :2] - X[0, :2]))
+    return abs(float(X[1, 2] - X[0, 2])) / max(lateral, 1e-12)
+
+
+def gaps_measured(gaps: list, keypoints_left: np.ndarray, keypoints_right: np.ndarray,
+                  filled: np.ndarray | None, calib, max_deg: float, max_slope: float) -> bool:
+    """No gap bridged in the right thread (glint, lint) along the epipolar lines (within ``max_deg``)
+    lies in a run of key points with interpolated depth whose measured ends differ in depth by more
+    than ``max_slope`` times their lateral distance: across such a gap the right image says nothing
+    about the depth, and a steep rise there is more likely pieces of another stretch, shifted along
+    the epipolar line, than a thread standing up where no camera sees it."""
+    gaps = [g for g in gaps if _along_epipolar(calib, g, max_deg)]
+    if not gaps or filled is None or not filled.any():
+        return True
+    kr = np.asarray(keypoints_right, float)
+    good = np.all(np.isfinite(kr), axis=1)
+    if good.sum() < 2:
+        return True
+    idx, pts = np.flatnonzero(good), kr[good]
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    for gap in gaps:
+        mid = np.asarray(gap, float).reshape(2, 2).mean(axis=0)
+        t = np.clip(np.einsum("ij,ij->i", mid - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+        seg = int(np.argmin(np.linalg.norm(a + t[:, None] * ab - mid, axis=1)))
+        for i in (idx[seg], idx[seg + 1]):
+            if filled[i] and _run_slope(calib, keypoints_left, kr, filled & good, i) > max_slope:
+                return False
+    return True
+
+
+def max_bend_deg(points: np.ndarray, arc_m: float) -> float:
+    """Sharpest turn of a 3D polyline of about equally spaced samples (the published curve): the
+    largest angle between the chords over ``arc_m`` of arc before and after a sample (degrees); 0 for
+    a curve shorter than two such arcs."""
+    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    k = max(int(round(arc_m / max(float(step.mean()), 1e-12))), 1)
+    if len(points) <= 2 * k:
+        return 0.0
+    a, b = points[k:-k] - points[:-2 * k], points[2 * k:] - points[k:-k]
+    cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-30)
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
+
+
+def grasp_depth_px(calib, keypoints_left: np.ndarray, params) -> float:
+    """Disparity error (px along the epipolar line) at the grasp, the last of ``keypoints_left``, for
+    a right point error of ``reconstruction.disparity_noise_px`` across the thread (module docstring).
+    In disparity pixels, so that the check means the same on any rig and in any unit of length."""
+    from .depth_fill import crossing_angles
+
+    angle = crossing_angles(calib, calib.left.undistort(np.asarray(keypoints_left, float)[-2:]))[-1]
+    return float(params.reconstruction.disparity_noise_px / max(np.sin(angle), 1e-3))
+
+
+def grasp_resolution(calib, depth: float, length: float, params, cfg: "VerifyConfig") -> float:
+    """The grasp's depth error from the rig alone, ``Z^2 / (f B)`` times ``reconstruction.disparity_noise_px``,
+    in grasp tolerances (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share``
+    of the tip-to-grasp ``length``): a rig whose pixel of disparity spans more depth than the grasp may
+    miss by cannot stand behind any grasp, however well the images agree with it."""
+    fb = max(float(calib.right.K[0, 0] * calib.baseline), 1e-12)
+    sigma = depth ** 2 / fb * params.reconstruction.disparity_noise_px
+    return float(sigma / grasp_tolerance(length, cfg))
+
+
+def grasp_tolerance(length: float, cfg: "VerifyConfig") -> float:
+    """The grasp error a controller tolerates: the larger of ``verify.grasp_tolerance_m`` and
+    ``verify.grasp_tolerance_share`` of the tip-to-grasp ``length``."""
+    return max(cfg.grasp_tolerance_m, cfg.grasp_tolerance_share * length, 1e-12)
+
+
+def click_distance(left, tip_click, grasp_click, click_error_px: float) -> float:
+    """max(|tip click - left tip|, |grasp click - left grasp|) / ``click_error_px`` (module docstring);
+    0 without a tip click."""
+    if tip_click is None or grasp_click is None:
+        return 0.0
+    far = max(float(np.linalg.norm(np.subtract(tip_click, left.tip))),
+              float(np.linalg.norm(np.subtract(grasp_click, left.grasp))))
+    return far / max(click_error_px, 1e-9)
+
+
+def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> float:
+    """(|click - grasp| - distance from the click to the left thread - width / 2) / width (module
+    docstring); the thread: the left darkness above ``level`` within |click - grasp| of the click,
+    without pieces smaller than ``binarize.min_blob_area`` (noise)."""
+    click = np.asarray(grasp_click, float)
+    reach = float(np.linalg.norm(click - left.grasp))
+    w = max(float(left.thread_width), 1e-6)
+    h, wd = left_image.shape[:2]
+    x0, y0 = int(max(np.floor(click[0] - reach), 0)), int(max(np.floor(click[1] - reach), 0))
+    x1, y1 = int(min(np.ceil(click[0] + reach) + 1, wd)), int(min(np.ceil(click[1] + reach) + 1, h))
+    mask = (darkness(left_image, params, (x0, y0, x1, y1), left.band) > level).view(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    small = stats[:, cv2.CC_STAT_AREA] < params.binarize.min_blob_area  # specks of noise, as binarize drops
+    small[0] = True
+    ys, xs = np.nonzero(~small[labels])
+    near = float(np.min(np.hypot(xs + x0 - click[0], ys + y0 - click[1]))) if len(xs) else reach
+    return (reach - min(near + 0.5 * w, reach)) / w
+
+
+def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
+                         tolerance: float, params, cfg: "VerifyConfig", bands=(None, None)) -> tuple[float, float]:
+    """The disparities where the left darkness patch around ``grasp_left`` matches the right image along
+    its epipolar curve as well as at the best one within ``verify.patch_noise`` (module docstring):
+    (disparity from ``depth``'s to the nearest of them, in thread widths ``width``; largest depth change
+    from ``depth`` to one of them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
+    fb = float(calib.right.K[0, 0] * calib.baseline)
+    d0 = fb / depth
+    far = cfg.levels["grasp_patch_span"][0] * tolerance  # out to the fail levels' disparity and depth
+    reach = max(cfg.patch_search_px, cfg.levels["grasp_patch"][0] * width, d0 - fb / (depth + far),
+                fb / max(depth - far, 1e-3 * depth) - d0)
+    reach = min(reach, 4.0 * cfg.patch_search_px + 2.0 * width, 0.9 * d0)
+    shift = np.linspace(-reach, reach, 2 * int(round(10 * reach)) + 1)  # 0.1 px apart
+    score = patch_scores(left_image, right_image, calib, grasp_left, fb / (d0 + shift), width, params, cfg, bands)
+    if score is None:
+        return float("inf"), float("inf")
+    near = shift[score >= score.max() - cfg.patch_noise]
+    return (float(np.min(np.abs(near))) / width,
+            float(np.max(np.abs(fb / (d0 + near) - depth))) / max(tolerance, 1e-12))
+
+
+def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.ndarray, width: float,
+                 params, cfg: "VerifyConfig", bands=(None, None)) -> np.ndarray | None:
+    """Normalised cross-correlation of the left darkness patch around ``grasp_left`` with the right
+    darkness at the grasp's epipolar curve at depths ``z`` (``verify.patch_widths`` widths each side);
+    None when the patch or the curve leaves an image."""
+    half = int(np.ceil(max(cfg.patch_widths * width, 8.0)))
+    h, w = left_image.shape[:2]
+    gx, gy = int(round(grasp_left[0])), int(round(grasp_left[1]))
+    if not (half <= gx < w - half and half <= gy < h - half):
+        return None
+    tpl = darkness(left_image, params, (gx - half, gy - half, gx + half + 1, gy + half + 1), bands[0])
+    path = calib.epipolar_curve(np.array([gx, gy], float), z)  # the patch centre's curve
+    if not np.all(np.isfinite(path)):
+        return None
+    lo = np.floor(path.min(axis=0)).astype(int) - half
+    hi = np.ceil(path.max(axis=0)).astype(int) + half + 2
+    if lo.min() < 0 or hi[0] > right_image.shape[1] or hi[1] > right_image.shape[0]:
+        return None
+    r = darkness(right_image, params, (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])), bands[1])
+    # normalised cross-correlation at the pixels next to the curve only, bilinear in between
+    at = path - lo - half  # top-left corner of each patch in ``r`` (subpixel)
+    base = np.floor(at).astype(int)
+    cols = r.shape[1] - tpl.shape[1] + 1  # window corners per row: a corner is one integer key
+    keys = np.unique(np.concatenate([(base[:, 1] + dy) * cols + base[:, 0] + dx for dx, dy in
+                                     ((0, 0), (1, 0), (0, 1), (1, 1))]))
+    corners = np.column_stack([keys % cols, keys // cols])
+    windows = np.lib.stride_tricks.sliding_window_view(r, tpl.shape)[corners[:, 1], corners[:, 0]]
+    a = windows.reshape(len(corners), -1)
+    a = a - a.mean(axis=1, keepdims=True)
+    t = (tpl - tpl.mean()).ravel()
+    ncc = np.full((corners[:, 1].max() + 1, corners[:, 0].max() + 1), -1.0, np.float32)
+    ncc[corners[:, 1], corners[:, 0]] = a @ t / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(t), 1e-12)
+    f = at - base
+    x, y = base[:, 0], base[:, 1]
+    return ((1 - f[:, 0]) * (1 - f[:, 1]) * ncc[y, x] + f[:, 0] * (1 - f[:, 1]) * ncc[y, x + 1]
+            + (1 - f[:, 0]) * f[:, 1] * ncc[y + 1, x] + f[:, 0] * f[:, 1] * ncc[y + 1, x + 1])
