@@ -19,7 +19,7 @@
 
 Each sequence is ``synth.motion.generate_motion(scenario, seed)`` (15 Hz: slide with a motion-blurred
 frame, lift and swing, two drops of 100-150 px, an instrument over a stretch, a far drop of 230-320 px).
-It runs in this process, as the node runs it with ``node.tracking`` on (``ros.operator.detect_job``: the same
+It runs in this process, as the node runs it with ``node.tracking`` on (``ros.operator_job.detect_job``: the same
 seeds, search regions, grasp by arc length, gates and self-check), without DDS: deterministic. The
 operator clicks the first frame's truth clicks; after ``lost`` it clicks again on the next frame (that
 frame's truth clicks: the grasp click designates about the same point of the thread).
@@ -53,7 +53,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import InputError, NotFoundError  # noqa: E402
-from suture_perception.ros.operator import Click, Operator, detect_job  # noqa: E402
+from suture_perception.ros.operator import Click, Operator  # noqa: E402
+from suture_perception.ros.operator_job import detect_job  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.stereo.verify import LowConfidenceError  # noqa: E402
 from suture_perception.synth import grasp_truth  # noqa: E402

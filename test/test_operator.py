@@ -23,10 +23,12 @@ import numpy as np
 import pytest
 
 from suture_perception.ros import operator as op_mod
+from suture_perception.ros import operator_job, tracking
 from suture_perception.pipeline.results import DetectionResult, LeftDetection
 from suture_perception.errors import NotFoundError
-from suture_perception.ros.operator import (Click, ClickPairer, Operator, State, choose_frame, detect_job, grasp_seed,
-                                            job_params, keep_arc, track_jump)
+from suture_perception.ros.operator import Click, ClickPairer, Operator, State, choose_frame
+from suture_perception.ros.operator_job import detect_job, job_params
+from suture_perception.ros.tracking import grasp_seed, keep_arc, track_jump
 from suture_perception.params import load_params
 from suture_perception.geometry.pose import Pose
 from suture_perception.stereo.reconstruction import Reconstruction, orientations
@@ -80,8 +82,9 @@ def clicked(op: Operator, at: Frame, tip=(100.0, 100.0), grasp=(300.0, 100.0)):
     return job
 
 
-def test_no_rclpy_in_the_operator():
-    tree = ast.parse(Path(op_mod.__file__).read_text())
+@pytest.mark.parametrize("module", [op_mod, tracking, operator_job])
+def test_no_rclpy_in_the_operator(module):
+    tree = ast.parse(Path(module.__file__).read_text())
     names = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names}
     modules = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
     assert not any(m.startswith("rclpy") for m in names | modules)
@@ -266,11 +269,11 @@ def test_curve_deviation_follows_the_ends_and_sees_a_changed_shape():
     before = result((100.0, 100.0), (300.0, 100.0))
     moved = result((100.0, 100.0), (300.0, 100.0))
     moved.points = before.points + [0.3e-3, -0.2e-3, 0.1e-3]  # slid as a whole
-    assert op_mod.curve_deviation(moved, before) == pytest.approx(0.0, abs=1e-12)
+    assert tracking.curve_deviation(moved, before) == pytest.approx(0.0, abs=1e-12)
     bent = result((100.0, 100.0), (300.0, 100.0))
     bump = np.sin(np.linspace(0.0, np.pi, len(bent.points)))  # 2 mm out of line in the middle, ends kept
     bent.points = before.points + np.outer(bump, [0.0, 2e-3, 0.0])
-    assert op_mod.curve_deviation(bent, before) == pytest.approx(2e-3, rel=0.02)
+    assert tracking.curve_deviation(bent, before) == pytest.approx(2e-3, rel=0.02)
 
 
 class _Verdict:

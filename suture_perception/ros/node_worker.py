@@ -32,7 +32,8 @@ from ..stereo.verify import LowConfidenceError, status_document
 from ..tools.overlay import stereo_overlay
 from .conversions import delete_markers, ns_to_stamp, numpy_to_image, path_msg, pose_stamped, thread_markers
 from .node_inputs import LEFT, Frame
-from .operator import Job, State, detect_job
+from .operator import Job, State
+from .operator_job import detect_job
 
 
 class NodeWorker:

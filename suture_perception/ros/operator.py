@@ -37,17 +37,19 @@ implausibly (``track_jump``) or fails its self-check is not published and counts
 ``node.lost_after`` failures in a row end in ``State.LOST``. A frame that fails runs once more across a
 stretch an instrument may hide (``node.track_hidden_widths``): published only if its 3D curve keeps to
 the previous frame's (``curve_deviation``), which saw that stretch, and the rest passes the self-check.
+The tracking geometry (``track_jump``, ``keep_arc``, ``grasp_seed``, ``curve_deviation``) is ``ros.tracking``; a
+job is run by ``ros.operator_job.detect_job``.
 """
 from __future__ import annotations
 
-import contextlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from enum import Enum
 from typing import Any, Sequence
 
 import numpy as np
 
 from ..errors import NotFoundError
+from .tracking import _along, grasp_seed, left_arc, track_jump
 
 
 _MAX_ROI = 2048  # the largest ``ccic.roi_size`` the schema allows (px)
@@ -190,113 +192,6 @@ def target_expiry(stamp_ns: int | None, left_stamp_ns: int | None, waited_s: flo
     if waited_s > timeout_s:
         return f"no image pair within {tolerance_s:g} s of its stamp arrived in {timeout_s:g} s"
     return None
-
-
-def track_jump(previous, current, max_jump_px: float, max_length_change: float,
-               expected_grasp: np.ndarray | None = None, image_length: float | None = None) -> str | None:
-    """Reason why ``current`` is not a plausible successor of ``previous``, or None.
-
-    The detector is seeded with the predicted tip and searches a region as large as a sudden
-    drop (paper Fig. 9: up to ~130 px), so the tip is not gated; the grasp point (held by the
-    tool: it moves as predicted, ``expected_grasp``, by default where it was) and the thread
-    length, in 3D and along the left image (``left_arc``, against ``image_length`` when given: the
-    clicked frame's, so that no drift adds up; the thread is inextensible, its image length changes
-    little), change little, and a large change means a wrong thread or a wrong stretch was found.
-    """
-    ref = np.asarray(previous.left.grasp if expected_grasp is None else expected_grasp, float)
-    jump = float(np.hypot(*(np.asarray(current.left.grasp, float) - ref)))
-    if jump > max_jump_px:
-        return f"grasp point jumped {jump:.0f} px (> {max_jump_px:g})"
-    if previous.length and current.length is not None:
-        change = abs(current.length - previous.length) / previous.length
-        if change > max_length_change:
-            return (f"length changed {100 * change:.0f}% ({previous.length * 1e3:.1f} -> "
-                    f"{current.length * 1e3:.1f} mm, > {100 * max_length_change:g}%)")
-    before, after = left_arc(previous) if image_length is None else image_length, left_arc(current)
-    if before > 0 and abs(after - before) / before > max_length_change:
-        return (f"image length changed {100 * abs(after - before) / before:.0f}% ({before:.0f} -> {after:.0f} px, "
-                f"> {100 * max_length_change:g}%)")
-    return None
-
-
-def left_arc(result) -> float:
-    """Length (px) along ``result``'s left key points from the tip to its grasp (the foot of the grasp on
-    them: a cut result's key points run on past it); 0 without key points."""
-    kp = np.asarray(result.left.keypoints, float)
-    if len(kp) < 2:
-        return 0.0
-    a, d = kp[:-1], np.diff(kp, axis=0)
-    g = np.asarray(result.left.grasp, float)
-    t = np.clip(np.einsum("ij,ij->i", g - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0.0, 1.0)
-    j = int(np.argmin(np.linalg.norm(a + t[:, None] * d - g, axis=1)))
-    return float(_arc(kp)[j] + t[j] * np.linalg.norm(d[j]))
-
-
-def _arc(points: np.ndarray) -> np.ndarray:
-    """Cumulative arc length along a polyline, from 0."""
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-
-
-def _at_arc(s: np.ndarray, values: np.ndarray, target: float) -> np.ndarray:
-    """``values`` (rows paired with the arc ``s``) linearly interpolated at arc ``target``."""
-    return np.array([np.interp(target, s, values[:, k]) for k in range(values.shape[1])])
-
-
-def keep_arc(result, arc: float, tolerance: float = 0.005):
-    """``result`` ending at the point ``arc`` metres of 3D arc from its tip: the grasp is the same point
-    of the thread as when it was clicked. A result longer than ``arc`` (by more than ``tolerance`` of
-    it) is cut there: Path, grasp pose and the 2D grasp (interpolated between the key points that the
-    3D key points pair with); a shorter one is returned unchanged (``grasp_seed`` carries on from it)."""
-    if result.points is None or result.length is None or result.length <= arc * (1 + tolerance):
-        return result
-    pts, rec = np.asarray(result.points, float), result.reconstruction
-    s = _arc(pts)
-    keep = int(np.searchsorted(s, arc))  # points[:keep] are before the cut
-    end = _at_arc(s, pts, arc)
-    quats = np.asarray(rec.path_orientations, float)
-    new_quats = np.vstack([quats[:keep], quats[min(keep, len(quats) - 1)]])
-    new_pts = np.vstack([pts[:keep], end])
-    grasp_pose = replace(result.grasp_pose, position=end, orientation=new_quats[-1])
-    left = result.left
-    k3 = getattr(rec, "keypoints_3d", None)
-    grasp_left, grasp_right = left.grasp, result.grasp_right
-    if k3 is not None and len(k3) == len(left.keypoints) >= 2:
-        ks = _arc(np.asarray(k3, float))
-        grasp_left = _at_arc(ks, np.asarray(left.keypoints, float), arc * ks[-1] / max(s[-1], 1e-12))
-        if result.keypoints_right is not None and np.isfinite(result.keypoints_right).all():
-            grasp_right = _at_arc(ks, np.asarray(result.keypoints_right, float), arc * ks[-1] / max(s[-1], 1e-12))
-    rec = replace(rec, points=new_pts, path_orientations=new_quats, grasp_pose=grasp_pose, length=float(arc))
-    return replace(result, points=new_pts, length=float(arc), grasp_pose=grasp_pose, reconstruction=rec,
-                   left=replace(left, grasp=np.asarray(grasp_left, float)), grasp_right=grasp_right)
-
-
-def _tangent(result) -> np.ndarray:
-    """Unit image tangent of ``result``'s left thread at its grasp (zero when it has none)."""
-    kp = np.asarray(result.left.keypoints, float)
-    if len(kp) < 2:
-        return np.zeros(2)
-    tangent = kp[-1] - kp[max(len(kp) - 4, 0)]
-    norm = float(np.linalg.norm(tangent))
-    return tangent / norm if norm > 0 else np.zeros(2)
-
-
-def _along(result, px: float) -> np.ndarray:
-    """``px`` pixels along ``result``'s thread past its grasp, as an image offset."""
-    return _tangent(result) * px
-
-
-def grasp_seed(result, arc: float | None) -> np.ndarray:
-    """Where the tracked grasp point is expected before the motion: ``result``'s grasp, moved on along the
-    thread's image tangent by what ``result`` fell short of ``arc`` (pixels per metre from its own left
-    key points). The grasp click goes ``node.track_grasp_lead_px`` further, the detection reaches past the
-    tracked point and ``keep_arc`` cuts it back there: the grasp is found by arc length, not by where the
-    click landed."""
-    grasp = np.asarray(result.left.grasp, float)
-    kp = np.asarray(result.left.keypoints, float)
-    if arc is None or result.length is None or result.length >= arc or len(kp) < 2:
-        return grasp
-    px_per_m = _arc(kp)[-1] / max(result.length, 1e-9)
-    return grasp + _along(result, (arc - result.length) * px_per_m)
 
 
 def _inside(point: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -480,88 +375,3 @@ def _velocity(before, after, dt: float, drop_px: float, previous: np.ndarray | N
     if float(np.linalg.norm(step)) >= 0.5 * drop_px:
         return np.zeros(2)
     return step / dt if previous is None else 0.5 * (step / dt + previous)
-
-
-def job_params(job: Job, params):
-    """``params`` with the job's search regions (``ccic.roi_size``, ``ccic.retry_roi_size``)."""
-    if job.roi_sizes is None:
-        return params
-    first, retry = job.roi_sizes
-    if (first, retry) == (params.ccic.roi_size, params.ccic.retry_roi_size):
-        return params
-    return params.replace(ccic__roi_size=first, ccic__retry_roi_size=max(retry, first))
-
-
-def curve_deviation(result, prior) -> float:
-    """Largest distance (m) between ``result``'s 3D curve and ``prior``'s at the same share of their arc from
-    the tip, ``prior`` moved by the displacement of the tips blended along the arc into that of the grasps
-    (a thread that slides and turns a little keeps it near 0; a stretch bridged to another shape does not)."""
-    u = np.linspace(0.0, 1.0, 64)
-    a, b = (_at_shares(np.asarray(r.points, float), u) for r in (result, prior))
-    moved = b + np.outer(1.0 - u, a[0] - b[0]) + np.outer(u, a[-1] - b[-1])
-    return float(np.max(np.linalg.norm(a - moved, axis=1)))
-
-
-def _at_shares(points: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``points`` (a polyline) at the shares ``u`` of its arc length."""
-    s = _arc(points)
-    return np.column_stack([np.interp(u * s[-1], s, points[:, k]) for k in range(points.shape[1])])
-
-
-def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, bridge_widths=None):
-    """One detection of ``job`` with ``params`` (``detect_job``); ``bridge_widths``: a tracking result that
-    keeps to the previous frame's curve (``curve_deviation`` within ``node.track_prior_tolerance_m``) is
-    verified with hidden runs up to that many widths left out."""
-    from ..geometry.rectified import to_optical_frame
-    from ..stereo.verify import LowConfidenceError, verify
-    frame = job.frame
-    result = detector(frame.left, job.tip, job.grasp, params, right=frame.right, calib=frame.calib,
-                      prior=job.prior)
-    if result.points is None or result.length is None:
-        raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
-    with lock:
-        arc = operator.tracked_arc(job)
-    if arc is not None:
-        cut = keep_arc(result, arc)
-        if cut is not result and result.verdict is not None:
-            cut.verdict = verify(cut, frame.left, frame.right, frame.calib, params)
-        result = cut
-    raw = result
-    if to_optical is not None:  # rectified input: 3D back into the left optical frame
-        result = to_optical_frame(result, to_optical)
-    if bridge_widths is not None and result.verdict is not None and result.verdict.failed \
-            and curve_deviation(result, job.prior) <= params.node.track_prior_tolerance_m:
-        hidden = verify(raw, frame.left, frame.right, frame.calib, params, bridge_widths=bridge_widths)
-        result.verdict = hidden if hidden is not None else result.verdict
-    with lock:
-        result = operator.accept(job, result)
-    verdict = getattr(result, "verdict", None)
-    if verdict is not None and verdict.failed:
-        raise LowConfidenceError(result)
-    return result
-
-
-def detect_job(operator: Operator, job: Job, detector, params, to_optical=None, lock=None):
-    """Run ``job``: ``detector`` (``detect.detect``'s signature) on its frame with its seeds and search
-    regions; a tracking result cut at the tracked grasp (``keep_arc``) and checked again there
-    (``verify.verify``: the self-check is of what is published); the 3D result turned into the left
-    optical frame (``to_optical``: rectified input); checked against the last one (``Operator.accept``).
-    A tracking frame that fails so runs once more across a stretch hidden by an instrument (gap bridging
-    and the self-check's unseen runs up to ``node.track_hidden_widths`` widths), verified only where its
-    3D curve keeps to the previous frame's (``curve_deviation``): that frame saw the hidden stretch.
-    ``lock`` guards the operator's state when given. Returns the result to publish; NotFoundError
-    (``LowConfidenceError`` for a failed self-check; the first attempt's) or InputError otherwise.
-    ``operator.succeeded`` / ``failed`` is the caller's next step."""
-    lock = lock if lock is not None else contextlib.nullcontext()
-    run_params = job_params(job, params)
-    try:
-        return _attempt(operator, job, detector, run_params, to_optical, lock)
-    except NotFoundError as first:
-        hidden = params.node.track_hidden_widths
-        if job.prior is None or hidden <= params.keypoints.bridge_widths:
-            raise
-        wide = run_params.replace(keypoints__bridge_widths=hidden)
-        try:
-            return _attempt(operator, job, detector, wide, to_optical, lock, hidden)
-        except NotFoundError:
-            raise first from None

@@ -208,7 +208,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     without the grasp click ``grasp_click`` passes, without the operator's tip click ``click_distance``.
     ``bridge_widths``: unseen runs the on-thread shares leave out, in widths (default ``verify.end_widths``;
     tracking passes more where the previous frame's curve vouches for a stretch an instrument hides,
-    ``ros.operator.detect_job``)."""
+    ``ros.operator_job.detect_job``)."""
     if result.points is None or result.right_thread is None or len(result.points) < 2:
         return None
     cfg = VerifyConfig.from_params(params)

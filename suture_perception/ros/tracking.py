@@ -1,0 +1,146 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Tracking from the previous result (``node.tracking``, the ``operator`` module docstring): whether a result is
+a plausible successor (``track_jump``), its left image length (``left_arc``), a result cut back to the clicked arc
+(``keep_arc``), the grasp's seed along the thread (``grasp_seed``) and how far a 3D curve strays from the previous
+frame's (``curve_deviation``). Pure (no rclpy)."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+
+def track_jump(previous, current, max_jump_px: float, max_length_change: float,
+               expected_grasp: np.ndarray | None = None, image_length: float | None = None) -> str | None:
+    """Reason why ``current`` is not a plausible successor of ``previous``, or None.
+
+    The detector is seeded with the predicted tip and searches a region as large as a sudden
+    drop (paper Fig. 9: up to ~130 px), so the tip is not gated; the grasp point (held by the
+    tool: it moves as predicted, ``expected_grasp``, by default where it was) and the thread
+    length, in 3D and along the left image (``left_arc``, against ``image_length`` when given: the
+    clicked frame's, so that no drift adds up; the thread is inextensible, its image length changes
+    little), change little, and a large change means a wrong thread or a wrong stretch was found.
+    """
+    ref = np.asarray(previous.left.grasp if expected_grasp is None else expected_grasp, float)
+    jump = float(np.hypot(*(np.asarray(current.left.grasp, float) - ref)))
+    if jump > max_jump_px:
+        return f"grasp point jumped {jump:.0f} px (> {max_jump_px:g})"
+    if previous.length and current.length is not None:
+        change = abs(current.length - previous.length) / previous.length
+        if change > max_length_change:
+            return (f"length changed {100 * change:.0f}% ({previous.length * 1e3:.1f} -> "
+                    f"{current.length * 1e3:.1f} mm, > {100 * max_length_change:g}%)")
+    before, after = left_arc(previous) if image_length is None else image_length, left_arc(current)
+    if before > 0 and abs(after - before) / before > max_length_change:
+        return (f"image length changed {100 * abs(after - before) / before:.0f}% ({before:.0f} -> {after:.0f} px, "
+                f"> {100 * max_length_change:g}%)")
+    return None
+
+
+def left_arc(result) -> float:
+    """Length (px) along ``result``'s left key points from the tip to its grasp (the foot of the grasp on
+    them: a cut result's key points run on past it); 0 without key points."""
+    kp = np.asarray(result.left.keypoints, float)
+    if len(kp) < 2:
+        return 0.0
+    a, d = kp[:-1], np.diff(kp, axis=0)
+    g = np.asarray(result.left.grasp, float)
+    t = np.clip(np.einsum("ij,ij->i", g - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0.0, 1.0)
+    j = int(np.argmin(np.linalg.norm(a + t[:, None] * d - g, axis=1)))
+    return float(_arc(kp)[j] + t[j] * np.linalg.norm(d[j]))
+
+
+def _arc(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length along a polyline, from 0."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+
+def _at_arc(s: np.ndarray, values: np.ndarray, target: float) -> np.ndarray:
+    """``values`` (rows paired with the arc ``s``) linearly interpolated at arc ``target``."""
+    return np.array([np.interp(target, s, values[:, k]) for k in range(values.shape[1])])
+
+
+def keep_arc(result, arc: float, tolerance: float = 0.005):
+    """``result`` ending at the point ``arc`` metres of 3D arc from its tip: the grasp is the same point
+    of the thread as when it was clicked. A result longer than ``arc`` (by more than ``tolerance`` of
+    it) is cut there: Path, grasp pose and the 2D grasp (interpolated between the key points that the
+    3D key points pair with); a shorter one is returned unchanged (``grasp_seed`` carries on from it)."""
+    if result.points is None or result.length is None or result.length <= arc * (1 + tolerance):
+        return result
+    pts, rec = np.asarray(result.points, float), result.reconstruction
+    s = _arc(pts)
+    keep = int(np.searchsorted(s, arc))  # points[:keep] are before the cut
+    end = _at_arc(s, pts, arc)
+    quats = np.asarray(rec.path_orientations, float)
+    new_quats = np.vstack([quats[:keep], quats[min(keep, len(quats) - 1)]])
+    new_pts = np.vstack([pts[:keep], end])
+    grasp_pose = replace(result.grasp_pose, position=end, orientation=new_quats[-1])
+    left = result.left
+    k3 = getattr(rec, "keypoints_3d", None)
+    grasp_left, grasp_right = left.grasp, result.grasp_right
+    if k3 is not None and len(k3) == len(left.keypoints) >= 2:
+        ks = _arc(np.asarray(k3, float))
+        grasp_left = _at_arc(ks, np.asarray(left.keypoints, float), arc * ks[-1] / max(s[-1], 1e-12))
+        if result.keypoints_right is not None and np.isfinite(result.keypoints_right).all():
+            grasp_right = _at_arc(ks, np.asarray(result.keypoints_right, float), arc * ks[-1] / max(s[-1], 1e-12))
+    rec = replace(rec, points=new_pts, path_orientations=new_quats, grasp_pose=grasp_pose, length=float(arc))
+    return replace(result, points=new_pts, length=float(arc), grasp_pose=grasp_pose, reconstruction=rec,
+                   left=replace(left, grasp=np.asarray(grasp_left, float)), grasp_right=grasp_right)
+
+
+def _tangent(result) -> np.ndarray:
+    """Unit image tangent of ``result``'s left thread at its grasp (zero when it has none)."""
+    kp = np.asarray(result.left.keypoints, float)
+    if len(kp) < 2:
+        return np.zeros(2)
+    tangent = kp[-1] - kp[max(len(kp) - 4, 0)]
+    norm = float(np.linalg.norm(tangent))
+    return tangent / norm if norm > 0 else np.zeros(2)
+
+
+def _along(result, px: float) -> np.ndarray:
+    """``px`` pixels along ``result``'s thread past its grasp, as an image offset."""
+    return _tangent(result) * px
+
+
+def grasp_seed(result, arc: float | None) -> np.ndarray:
+    """Where the tracked grasp point is expected before the motion: ``result``'s grasp, moved on along the
+    thread's image tangent by what ``result`` fell short of ``arc`` (pixels per metre from its own left
+    key points). The grasp click goes ``node.track_grasp_lead_px`` further, the detection reaches past the
+    tracked point and ``keep_arc`` cuts it back there: the grasp is found by arc length, not by where the
+    click landed."""
+    grasp = np.asarray(result.left.grasp, float)
+    kp = np.asarray(result.left.keypoints, float)
+    if arc is None or result.length is None or result.length >= arc or len(kp) < 2:
+        return grasp
+    px_per_m = _arc(kp)[-1] / max(result.length, 1e-9)
+    return grasp + _along(result, (arc - result.length) * px_per_m)
+
+
+def curve_deviation(result, prior) -> float:
+    """Largest distance (m) between ``result``'s 3D curve and ``prior``'s at the same share of their arc from
+    the tip, ``prior`` moved by the displacement of the tips blended along the arc into that of the grasps
+    (a thread that slides and turns a little keeps it near 0; a stretch bridged to another shape does not)."""
+    u = np.linspace(0.0, 1.0, 64)
+    a, b = (_at_shares(np.asarray(r.points, float), u) for r in (result, prior))
+    moved = b + np.outer(1.0 - u, a[0] - b[0]) + np.outer(u, a[-1] - b[-1])
+    return float(np.max(np.linalg.norm(a - moved, axis=1)))
+
+
+def _at_shares(points: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``points`` (a polyline) at the shares ``u`` of its arc length."""
+    s = _arc(points)
+    return np.column_stack([np.interp(u * s[-1], s, points[:, k]) for k in range(points.shape[1])])
