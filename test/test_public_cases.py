@@ -188,7 +188,7 @@ def test_depth_fit_reprojects_onto_both_threads(scene_cache, params, scenario):
     deep, threads along the epipolar lines, a right band ending before the thread does): the fitted
     right key points lie on the true right centreline, the dense samples follow the left thread
     between the key points, and the length stays within 3 % of the truth's up to the designated grasp."""
-    from suture_perception.stereo import depth_fit
+    from suture_perception.stereo import thread_trace
     from suture_perception.synth import grasp_truth
 
     # our scenes have 200-400 px of disparity: the fit is forced (the UCSD rigs have 9-40 px)
@@ -203,8 +203,8 @@ def test_depth_fit_reprojects_onto_both_threads(scene_cache, params, scenario):
     assert np.max(_polyline_distance(kr[:-1], np.asarray(tr["centreline_right"], float))) < 1.0
     g = grasp_truth(tr)
     assert abs(res.length - g["length"]) / g["length"] < 0.03
-    samples, _, ok = depth_fit.dense_samples(np.asarray(res.left.keypoints, float), res.left.band,
-                                             float(res.left.thread_width), 2.0 * float(res.left.thread_width))
+    samples, _, ok = thread_trace.dense_samples(np.asarray(res.left.keypoints, float), res.left.band,
+                                                float(res.left.thread_width), 2.0 * float(res.left.thread_width))
     inner = ok.copy()
     inner[[0, -1]] = False  # the tip and the grasp are the left detection's
     assert inner.sum() > len(res.left.keypoints)

@@ -17,7 +17,7 @@
 Where the thread runs along the epipolar lines up to the grasp, IPdIC has no crossing for the
 last key points and their depth is interpolated: held from the last measured key point, or
 ramped towards the thread's far end, which may lie far beyond. The grasp is no end of the
-thread: the thread goes on past it (``depth_fit.trace_beyond`` follows it on the left darkness)
+thread: the thread goes on past it (``thread_trace.trace_beyond`` follows it on the left darkness)
 and where it bends across the epipolar lines, the right thread's crossings measure its depth
 again, close to the grasp. Those measured points join the interpolation as anchors, so the grasp's
 depth comes from the thread on both sides of it (3D continuity) instead of from one side only.
@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from .depth_fill import _depths_of_pairs, crossing_angles
-from .depth_fit import trace_beyond
+from .thread_trace import trace_beyond
 
 
 def past_grasp_pairs(calib, left, outline, right_width: float, predict_right, params, snap: float
