@@ -159,7 +159,7 @@ def test_max_virtual_triangle_all_collinear_raises():
 
 from scipy.spatial import cKDTree  # noqa: E402
 
-from suture_perception.stereo import far_end, ipdic, rig_geometry, right_tip  # noqa: E402
+from suture_perception.stereo import far_end, ipdic, rig_geometry, right_tip, tip_windows  # noqa: E402
 from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
 from suture_perception.pipeline.left_pass import detect_left  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
@@ -250,7 +250,7 @@ def test_right_tip_ignores_distractor_on_epipolar_line(params):
     """A second, differently shaped thread whose end lies on the tip's epipolar line."""
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    path = right_tip.epipolar_path(calib, det.tip, (0.1, 0.4))
+    path = tip_windows.epipolar_path(calib, det.tip, (0.1, 0.4))
     # distractor end: on the epipolar curve, ~200 px from the true tip; it runs straight up-left
     far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
     s = np.linspace(0.0, 1.0, 600)[:, None]
@@ -276,7 +276,7 @@ def test_right_tip_searches_at_most_max_windows(params):
     ``ipdic.max_windows`` along it are searched."""
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    path = right_tip.epipolar_path(calib, det.tip, (0.1, 0.4))
+    path = tip_windows.epipolar_path(calib, det.tip, (0.1, 0.4))
     far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
     img = _draw(right_img, far + np.linspace(0.0, 1.0, 600)[:, None] * np.array([-260.0, -330.0]))
     full = right_tip.find_right_tip(img, det, calib, params)
@@ -296,19 +296,19 @@ def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
     from suture_perception.left.darkness import ImageDarkness
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    path = right_tip.epipolar_path(calib, det.tip, (0.1, 0.4))
+    path = tip_windows.epipolar_path(calib, det.tip, (0.1, 0.4))
     far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
     img = _draw(right_img, far + np.linspace(0.0, 1.0, 600)[:, None] * np.array([-260.0, -330.0]))
     source = ImageDarkness(img, params)
     window = int(params.ipdic.search_window_px)
-    centres = right_tip._window_centres(path, source, float(det.band.threshold), params.ipdic.tip_epipolar_px,
-                                        params.ipdic.search_step_px)
-    box = right_tip._search_crop(centres, det, window, source.shape)
+    centres = tip_windows._window_centres(path, source, float(det.band.threshold), params.ipdic.tip_epipolar_px,
+                                          params.ipdic.search_step_px)
+    box = tip_windows._search_crop(centres, det, window, source.shape)
     assert len(centres) >= 2 and box[0] % 2 == 0 and box[1] % 2 == 0
     assert (box[2] - box[0]) * (box[3] - box[1]) < 0.5 * img.shape[0] * img.shape[1]
     crop = source.view(box)
     for c in centres:
-        band = right_tip._window_band(source, crop, params, c, window)
+        band = tip_windows._window_band(source, crop, params, c, window)
         whole = binarize(img, params, c, None, roi_size=window)
         assert band.box == whole.box and band.threshold == whole.threshold
         np.testing.assert_array_equal(band.mask, whole.mask)
