@@ -63,7 +63,6 @@ import cv2
 import numpy as np
 from ..geometry.polyline import arc_length, closed_length
 from .ccic_tip import median
-from .ccic_tip import body_of, centreline_tip  # noqa: F401 - stereo/right_tip.py calls them as ccic.*
 
 
 @dataclass

@@ -79,17 +79,16 @@ the key point's epipolar line at less than ``min_crossing_angle`` (``crossing_an
 error across the thread (outline jaggedness, a line grazing one side) moves the crossing
 ``1 / sin(angle)`` times as far along the line, e.g. a thread lying along the baseline.
 
-Speed: the right image's darkness (``darkness.ImageDarkness``) is computed only on the
-epipolar curve's bounding box and on one crop, the union of the left band shifted to each
-sliding window (``_search_crop``): all windows are binarised on it (``_window_band``), and a window inside an
-already traced band reuses it. In the matching loop everything that does not depend on the
-previous right key point is computed for all key points at once (the centreline crossings of
-every epipolar line - found through the pencil of epipolar lines, ``ThreadOutline.chords_of_lines``
--, the virtual point neighbours of every anchor and their left-image triangle terms). The
-iteration itself stays sequential in effect: in the epipolar variant the remaining steps are
-evaluated in one batch from guessed anchors, and only the leading steps whose anchor turned out
-right are kept (the same results as one step after the other, in a few passes instead of G).
-The undistorted right outlines and their search structures are kept on the ``RightThread`` for
+Speed: the right image's darkness (``darkness.ImageDarkness``) is computed only on the epipolar curve's
+bounding box and on one crop, the union of the left band shifted to each sliding window
+(``tip_windows._search_crop``): all windows are binarised on it (``tip_windows._window_band``), and a window
+inside an already traced band reuses it. In the matching loop everything that does not depend on the previous
+right key point is computed for all key points at once (the centreline crossings of every epipolar line -
+found through the pencil of epipolar lines, ``ThreadOutline.chords_of_lines`` -, the virtual point neighbours
+of every anchor and their left-image triangle terms). The iteration itself stays sequential in effect: in the
+epipolar variant the remaining steps are evaluated in one batch from guessed anchors, and only the leading
+steps whose anchor turned out right are kept (the same results as one step after the other, in a few passes
+instead of G). The undistorted right outlines and their search structures are kept on the ``RightThread`` for
 the second key point set of a self-crossing thread.
 """
 from __future__ import annotations

@@ -21,6 +21,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..left import ccic as ccic_mod
+from ..left.ccic_tip import body_of, centreline_tip
 from ..geometry import polyline
 from ..left.binarize import Band
 from ..left.darkness import ImageDarkness
@@ -245,8 +246,8 @@ class _Scorer:
                 continue
             self.seen_tips.add(tip_c)
             closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-            tip, width, axis = ccic_mod.centreline_tip(closed, band.scale, params.ccic.tip_offset,
-                                                       params.ccic.fibre_ratio, body=ccic_mod.body_of(params.ccic))
+            tip, width, axis = centreline_tip(closed, band.scale, params.ccic.tip_offset,
+                                              params.ccic.fibre_ratio, body=body_of(params.ccic))
             tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params)
             tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
             if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
