@@ -296,7 +296,7 @@ def diagnose(case: Case, res) -> dict:
     zt = _truth_depth_on(case, uv, gi)
     xl = calib.left.undistort_normalized(uv)
     Pt = np.column_stack([xl, np.ones(len(xl))]) * zt[:, None]
-    fb = calib.right.K[0, 0] * calib.baseline
+    fb = calib.focal_baseline
     dpx = fb / P[:, 2] - fb / zt
     L = g["length"]
     return {"len2d": (_arc(uv)[-1] - true2d) / true2d * 100.0,

@@ -230,7 +230,7 @@ def reverify(records: list[dict], store: Path, cache: Path | None, params) -> No
 
 def depth_per_px(res, calib) -> float:
     """Depth change of the grasp per pixel of disparity, Z^2 / (f B), in the calibration's unit."""
-    return float(res.points[-1, 2]) ** 2 / float(calib.right.K[0, 0] * calib.baseline)
+    return float(res.points[-1, 2]) ** 2 / calib.focal_baseline
 
 
 def real_correct(right_ok: bool, per_px: float) -> bool:

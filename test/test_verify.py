@@ -139,14 +139,15 @@ def test_status_document_of_a_published_and_of_a_failed_result(scene_cache, para
 
 
 def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_tolerance(params):
-    from types import SimpleNamespace
-
+    from suture_perception.geometry.calibration import StereoCalibration
     from suture_perception.stereo.verify_grasp import grasp_resolution
 
     cfg = VerifyConfig.from_params(params)
 
     def rig(f, baseline):
-        return SimpleNamespace(right=SimpleNamespace(K=np.diag([f, f, 1.0])), baseline=baseline)
+        K = np.array([[f, 0.0, 320.0], [0.0, f, 240.0], [0.0, 0.0, 1.0]])
+        return StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3),
+                                                 np.array([-baseline, 0.0, 0.0]), (640, 480))
 
     noise = params.reconstruction.disparity_noise_px
     # a 5 mm baseline at 100 mm, f = 1000 px: 2 mm of depth per pixel of disparity

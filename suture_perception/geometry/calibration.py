@@ -152,6 +152,17 @@ class StereoCalibration:
         return float(np.linalg.norm(self.T))
 
     @property
+    def focal_baseline(self) -> float:
+        """f B: the right camera's focal length (px) times the baseline; a point at depth Z has a
+        disparity of about f B / Z px."""
+        return float(self.right.K[0, 0] * self.baseline)
+
+    def depth_error(self, depth, disparity_px: float):
+        """The depth change ``Z^2 / (f B)`` times ``disparity_px`` that an error of ``disparity_px``
+        pixels of disparity makes at ``depth`` (scalar or array, the unit of the calibration)."""
+        return depth ** 2 / self.focal_baseline * disparity_px
+
+    @property
     def image_size(self) -> tuple[int, int]:
         return self.left.size
 

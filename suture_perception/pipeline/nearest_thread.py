@@ -45,8 +45,7 @@ def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, para
     as a faded turn of the thread, which the retry pass may join to the tip: ``_nearer_retry``).
     """
     kp = params.keypoints
-    d_h = float(np.linalg.norm(grasp_click - h.grasp.point))
-    reach = min(kp.nearer_ratio * d_h, d_h - 2.0 * h.width)
+    reach = _nearer_reach(float(np.linalg.norm(grasp_click - h.grasp.point)), h.width, kp)
     if reach <= 0.0:
         return None
     own = {id(contours[h.cand.contour])} | {id(c) for c in h.holes}
@@ -70,6 +69,12 @@ def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, para
     return None
 
 
+def _nearer_reach(d_h: float, width: float, kp) -> float:
+    """How near the grasp click a thread must be to count as nearer it than a grasp ``d_h`` from it:
+    ``keypoints.nearer_ratio`` of ``d_h``, and more than two widths nearer (``_nearer_thread``)."""
+    return min(kp.nearer_ratio * d_h, d_h - 2.0 * width)
+
+
 def _peak_near(band, point: np.ndarray, width: float) -> float:
     """The largest darkness of ``band`` within ``width`` of ``point`` (original pixels)."""
     h, w = band.darkness.shape
@@ -86,8 +91,7 @@ def _faint_nearer(res: LeftDetection, r, grasp_click: np.ndarray, params) -> boo
     ``eta_2`` pixels. Only a hint that the retry pass, whose mask holds such a thread, is needed."""
     b, kp = params.binarize, params.keypoints
     w = res.thread_width
-    d_h = float(np.linalg.norm(grasp_click - res.grasp))
-    reach = min(kp.nearer_ratio * d_h, d_h - 2.0 * w)
+    reach = _nearer_reach(float(np.linalg.norm(grasp_click - res.grasp)), w, kp)
     if reach <= 0.0:
         return False
     h, wd = r.shape

@@ -153,7 +153,7 @@ def fits(calib: StereoCalibration, depth: float, params) -> bool:
     (``reconstruction.depth_fit``) and at most ``depth_fit_max_disparity_px`` of disparity there."""
     rec = params.reconstruction
     return bool(rec["depth_fit"]) and \
-        calib.right.K[0, 0] * calib.baseline / depth <= float(rec["depth_fit_max_disparity_px"])
+        calib.focal_baseline / depth <= float(rec["depth_fit_max_disparity_px"])
 
 
 def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left, thread,

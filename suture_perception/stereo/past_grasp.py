@@ -85,7 +85,7 @@ def consistent_pairs(calib, past: tuple, params) -> tuple:
         return empty
     z = _depths_of_pairs(calib, xl, xr)[:, 2]
     rec = params.reconstruction
-    sigma = z**2 / (calib.right.K[0, 0] * calib.baseline) * float(rec["disparity_noise_px"])
+    sigma = calib.depth_error(z, float(rec["disparity_noise_px"]))
     step = np.abs(np.diff(z))
     allowed = float(rec["outlier_sigma"]) * np.hypot(sigma[1:], sigma[:-1]) + np.diff(arcs) * z[1:] / calib.left.K[0, 0]
     breaks = np.flatnonzero(step > allowed) + 1

@@ -309,8 +309,7 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
     if params["smoothing"] == "depth_spline":
         rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
         depth = raw[:, 2]
-        f_b = calib.right.K[0, 0] * calib.baseline
-        sigma = np.maximum(depth**2 / f_b * float(params["disparity_noise_px"]), 1e-9)
+        sigma = np.maximum(calib.depth_error(depth, float(params["disparity_noise_px"])), 1e-9)
         t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
         refuted = None if on_right_thread is None else _right_refutes(calib, rays, on_right_thread)
         depth = _smooth_depths(t, depth, sigma, float(params["outlier_sigma"]), refuted)

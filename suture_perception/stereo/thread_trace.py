@@ -229,15 +229,16 @@ def dense_samples(keypoints: np.ndarray, band, width: float, spacing: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Left centreline samples about ``spacing`` px apart from key point to key point (``_trace_segment``;
     the key points kept exactly); returns (samples (S, 2), key point indices (G,), on the thread (S,))."""
-    pts, on, idx = [], [], []
+    pts, on, idx, count = [], [], [], 0
     u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(keypoints, axis=0), axis=1))])
     curve = make_interp_spline(u, keypoints, k=min(3, len(u) - 1)) if np.all(np.diff(u) > 0) else None
     for i, (a, b) in enumerate(zip(keypoints[:-1], keypoints[1:])):
         p, o = _segment_samples(a, b, band, width, spacing, curve, u[i], u[i + 1])
-        idx.append(sum(len(q) for q in pts))
+        idx.append(count)
+        count += len(p)
         pts.append(p)
         on.append(o)
-    idx.append(sum(len(q) for q in pts))
+    idx.append(count)
     pts.append(keypoints[-1:])
     on.append(np.ones(1, bool))
     return np.vstack(pts), np.asarray(idx), np.concatenate(on)

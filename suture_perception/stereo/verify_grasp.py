@@ -111,8 +111,7 @@ def grasp_resolution(calib, depth: float, length: float, params, cfg: "VerifyCon
     in grasp tolerances (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share``
     of the tip-to-grasp ``length``): a rig whose pixel of disparity spans more depth than the grasp may
     miss by cannot stand behind any grasp, however well the images agree with it."""
-    fb = max(float(calib.right.K[0, 0] * calib.baseline), 1e-12)
-    sigma = depth ** 2 / fb * params.reconstruction.disparity_noise_px
+    sigma = calib.depth_error(depth, params.reconstruction.disparity_noise_px)
     return float(sigma / grasp_tolerance(length, cfg))
 
 
@@ -157,7 +156,7 @@ def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray,
     its epipolar curve as well as at the best one within ``verify.patch_noise`` (module docstring):
     (disparity from ``depth``'s to the nearest of them, in thread widths ``width``; largest depth change
     from ``depth`` to one of them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
-    fb = float(calib.right.K[0, 0] * calib.baseline)
+    fb = calib.focal_baseline
     d0 = fb / depth
     far = cfg.levels["grasp_patch_span"][0] * tolerance  # out to the fail levels' disparity and depth
     reach = max(cfg.patch_search_px, cfg.levels["grasp_patch"][0] * width, d0 - fb / (depth + far),
