@@ -24,12 +24,18 @@ To add a parameter: add a ``Spec`` to the right section of ``SCHEMA`` (``params/
 to ``config/params.yaml``. Nothing else.
 
 The modules: ``schema`` (``SCHEMA``, ``CONSOLE_SCHEMA``, ``Spec``), ``values`` (``coerce``, ``Params``,
-``Section``), ``files`` (``config_path``, ``load_params``, ``load_console_params``); import the names from
-the package (``from suture_perception.params import load_params``).
+``Section``), ``configs`` (the typed stage configs ``BinarizeConfig``, ...), ``files`` (``config_path``,
+``load_params``, ``load_console_params``); import the names from the package
+(``from suture_perception.params import load_params``).
 """
 from .files import config_path, load_console_params, load_params, read_yaml_overrides
 from .schema import CONSOLE_NODE_NAME, CONSOLE_SCHEMA, NODE_NAME, SCHEMA, Spec
-from .values import Params, Section, coerce, validate_flat
+from .configs import (BinarizeConfig, CalibrationConfig, CcicConfig, ConsoleConfig, ContourConfig, IpdicConfig,
+                      KeypointsConfig, NodeConfig, ReconstructionConfig, ScaleConfig, VerifyConfig)
+from .values import Params, Section, coerce, config_class, make_section, validate_flat
 
-__all__ = ["CONSOLE_NODE_NAME", "CONSOLE_SCHEMA", "NODE_NAME", "Params", "SCHEMA", "Section", "Spec", "coerce",
+__all__ = ["BinarizeConfig", "CalibrationConfig", "CcicConfig", "ConsoleConfig", "ContourConfig", "IpdicConfig",
+           "KeypointsConfig", "NodeConfig", "ReconstructionConfig", "ScaleConfig", "VerifyConfig", "config_class",
+           "make_section", "CONSOLE_NODE_NAME", "CONSOLE_SCHEMA", "NODE_NAME", "Params", "SCHEMA", "Section", "Spec",
+           "coerce",
            "config_path", "load_console_params", "load_params", "read_yaml_overrides", "validate_flat"]

@@ -24,7 +24,7 @@ from typing import Any, Mapping
 from ..errors import InputError
 from ..yaml_io import read_yaml
 from .schema import CONSOLE_NODE_NAME, CONSOLE_SCHEMA, NODE_NAME
-from .values import Params, Section, coerce, validate_flat
+from .values import Params, Section, coerce, make_section, validate_flat
 
 
 def _share_dirs() -> list[Path]:
@@ -96,4 +96,4 @@ def load_console_params(path: str | os.PathLike | None = None) -> Section:
     missing = [f"console.{n}" for n in CONSOLE_SCHEMA["console"] if f"console.{n}" not in values]
     if missing:
         raise InputError(f"missing parameters: {', '.join(missing)}")
-    return Section("console", {k.partition(".")[2]: v for k, v in values.items()})
+    return make_section("console", {k.partition(".")[2]: v for k, v in values.items()}, CONSOLE_SCHEMA)

@@ -13,52 +13,80 @@
 # limitations under the License.
 
 """Validated parameter values: ``coerce`` checks one value against the schema, ``Params`` is the frozen tree
-of every parameter (``params.ccic.eta_1``), ``Section`` one section of it."""
+of every parameter (``params.ccic.eta_1``); each section of it is a typed, frozen stage config (``Section``)."""
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
-from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 from ..errors import InputError
-from .schema import SCHEMA, Spec
+from .schema import CONSOLE_SCHEMA, SCHEMA, Spec
+
+
+CONFIGS_MODULE = __name__.rpartition(".")[0] + ".configs"  # where the config classes are named (and pickled)
 
 
 class Section(Mapping[str, Any]):
-    """Read-only attribute/mapping view of one parameter section."""
+    """Base of the typed, frozen stage configs (``BinarizeConfig``, ``IpdicConfig``, ...): one dataclass per
+    schema section, its fields the section's parameters with their types. Read as attributes
+    (``cfg.eta_1``) or as a read-only mapping (``cfg["eta_1"]``, ``dict(cfg)``)."""
 
-    def __init__(self, name: str, values: Mapping[str, Any]):
-        self._name = name
-        self._values = MappingProxyType(dict(values))
-
-    def __getattr__(self, key: str) -> Any:
-        try:
-            return self._values[key]
-        except KeyError:
-            raise AttributeError(f"no parameter {self._name}.{key}") from None
+    section: ClassVar[str] = ""
 
     def __getitem__(self, key: str) -> Any:
-        return self._values[key]
+        if key not in self.__dataclass_fields__:
+            raise KeyError(key)
+        return getattr(self, key)
 
     def __iter__(self):
-        return iter(self._values)
+        return iter(self.__dataclass_fields__)
 
     def __len__(self) -> int:
-        return len(self._values)
+        return len(self.__dataclass_fields__)
 
-    def __repr__(self) -> str:
-        return f"Section({self._name}, {dict(self._values)})"
+
+def config_class(name: str, schema: Mapping[str, Mapping[str, Spec]] = SCHEMA) -> type:
+    """The frozen dataclass of section ``name`` of ``schema`` (``SCHEMA`` or ``CONSOLE_SCHEMA``), named
+    ``<Name>Config`` in ``params.configs``; its docstring lists each field's meaning."""
+    return _config_class(name, schema is CONSOLE_SCHEMA)
+
+
+@functools.lru_cache(maxsize=None)
+def _config_class(name: str, console: bool) -> type:
+    schema = CONSOLE_SCHEMA if console else SCHEMA
+    specs = schema[name]
+    doc = f"The ``{name}`` parameters, typed and frozen.\n\n" + "\n".join(
+        f"``{key}`` ({spec.type.__name__}): {spec.description}" for key, spec in specs.items())
+    cls_name = "".join(part.title() for part in name.split("_")) + "Config"
+    namespace = {"__doc__": doc, "section": name, "__module__": CONFIGS_MODULE}
+    return dataclasses.make_dataclass(cls_name, [(key, spec.type) for key, spec in specs.items()], bases=(Section,),
+                                      frozen=True, namespace=namespace)
+
+
+def make_section(name: str, values: Mapping[str, Any], schema: Mapping[str, Mapping[str, Spec]] = SCHEMA
+                 ) -> Section:
+    """The typed config of section ``name`` holding ``values`` (already coerced, every parameter present)."""
+    return config_class(name, schema)(**values)
 
 
 class Params:
-    """Validated parameter tree: ``params.ccic.eta_1``; immutable, use ``replace()``."""
+    """Validated parameter tree: ``params.ccic`` is the frozen ``CcicConfig``, ``params.ccic.eta_1`` one value;
+    immutable, use ``replace()``."""
 
     def __init__(self, flat: Mapping[str, Any]):
         sections: dict[str, dict[str, Any]] = {s: {} for s in SCHEMA}
         for key, value in flat.items():
             sec, _, name = key.partition(".")
             sections[sec][name] = value
-        self._sections = {s: Section(s, v) for s, v in sections.items()}
+        self._sections = {s: make_section(s, v) for s, v in sections.items()}
+
+    @classmethod
+    def _of(cls, sections: Mapping[str, Section]) -> "Params":
+        tree = cls.__new__(cls)
+        tree._sections = dict(sections)
+        return tree
 
     def __getattr__(self, key: str) -> Section:
         try:
@@ -71,11 +99,17 @@ class Params:
         return {f"{s}.{k}": v for s, sec in self._sections.items() for k, v in sec.items()}
 
     def replace(self, **changes: Any) -> "Params":
-        """New tree with ``changes`` (dotted keys given with ``__``: ``ccic__eta_1=9``)."""
-        flat = self.flat()
+        """New tree with ``changes`` (dotted keys given with ``__``: ``ccic__eta_1=9``); only the changed values
+        are validated, the other sections are shared."""
+        by_section: dict[str, dict[str, Any]] = {}
         for key, value in changes.items():
-            flat[key.replace("__", ".", 1)] = value
-        return Params(validate_flat(flat))
+            dotted = key.replace("__", ".", 1)
+            sec, _, name = dotted.partition(".")
+            by_section.setdefault(sec, {})[name] = coerce(dotted, value)
+        sections = dict(self._sections)
+        for sec, values in by_section.items():
+            sections[sec] = dataclasses.replace(sections[sec], **values)
+        return Params._of(sections)
 
     def __repr__(self) -> str:
         return f"Params({self.flat()})"

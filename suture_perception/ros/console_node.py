@@ -32,7 +32,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from ..errors import InputError
-from ..params import CONSOLE_NODE_NAME, CONSOLE_SCHEMA, Section, coerce, load_console_params
+from ..params import CONSOLE_NODE_NAME, CONSOLE_SCHEMA, Section, coerce, load_console_params, make_section
 from ..tools.console_core import is_node_status, path_summary
 from ..tools.console_http import ConsoleModel
 from .conversions import image_to_numpy, ns_to_stamp, stamp_to_ns
@@ -66,7 +66,8 @@ class ConsoleNode(Node):
             key = f"console.{name}"
             self.declare_parameter(key, value, parameter_descriptor(key, CONSOLE_SCHEMA["console"][name]))
             values[name] = self.get_parameter(key).value
-        return Section("console", {k: coerce(f"console.{k}", v, CONSOLE_SCHEMA) for k, v in values.items()})
+        return make_section("console", {k: coerce(f"console.{k}", v, CONSOLE_SCHEMA) for k, v in values.items()},
+                            CONSOLE_SCHEMA)
 
     def _subscribe(self, node: str) -> None:
         """The camera images and the outputs of the perception node ``node`` (its name with namespace)."""
