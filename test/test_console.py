@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The operator console without rclpy or a browser: the pure part (console_core) and the web
+"""The operator console without rclpy or a browser: the pure part (console_core, console_frames) and the web
 server (console_http) against a stand-in for the ROS side."""
 from __future__ import annotations
 
@@ -28,9 +28,10 @@ import numpy as np
 import pytest
 
 from suture_perception.tools import console_http
-from suture_perception.tools.console_core import (ClickRole, ClickSequencer, FrameMeta, FrameStore, Layout, NodeState,
-                                                  PageClick, encode_jpeg, is_node_status, node_status, page_to_pixels,
-                                                  parse_page_click, parse_result, path_summary, stream_factor)
+from suture_perception.tools.console_core import (ClickRole, ClickSequencer, NodeState, PageClick, is_node_status,
+                                                  node_status, page_to_pixels, parse_page_click, parse_result,
+                                                  path_summary)
+from suture_perception.tools.console_frames import FrameMeta, FrameStore, Layout, encode_jpeg, stream_factor
 from suture_perception.tools.console_http import ConsoleModel, ConsoleServer
 from suture_perception.errors import InputError
 from suture_perception.params import load_console_params

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """Stereo camera calibration: epipolar geometry, triangulation (camera models: ``geometry.camera``; file
-readers: ``geometry.calibration_files``).
+readers: ``geometry.calibration_files``; checks of R, T and the rectified baseline: ``geometry.stereo_extrinsics``).
 
 Paper Section III-B (Eq. 8, the fundamental matrix and the epipolar line of the left tip)
 and III-C (Eq. 10, the perspective projection ``s [x, 1]^T = C [R, T] [X, 1]^T`` of a
@@ -38,7 +38,6 @@ Distortion models: ``plumb_bob`` (k1, k2, p1, p2, k3) and ``rational_polynomial`
 """
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -48,66 +47,18 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from .camera import CameraModel, _check_rotation, _points2, _points3
+from .camera import CameraModel, _points2, _points3
 from .calibration_cache import CalibrationCache
 from .calibration_files import resolve_translation_unit
 from .opencv_calibration import read_opencv_rig, write_opencv_rig
-
-
-_RECT_TOL = 1e-6         # relative tolerance on rectified projection matrices
-
-
-_MAX_BASELINE_M = 10.0   # a larger |T| almost surely means millimetres, not metres
+from .stereo_extrinsics import _MAX_BASELINE_M, _RECT_TOL, _extrinsics, _nearest_rotation, _rectified_translation
 
 
 _DEPTH_RANGES = CalibrationCache()  # ``StereoCalibration.depth_range`` per calibration object
 
 
-def _extrinsics(R: Any, T: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Checked right-from-left rotation (3x3 matrix or Rodrigues vector) and translation (3,)."""
-    R = np.asarray(R, dtype=float)
-    if R.size == 3:  # Rodrigues vector
-        R = cv2.Rodrigues(R.reshape(3, 1))[0]
-    R = R.reshape(3, 3) if R.size == 9 else R
-    _check_rotation(R, "stereo rotation R")
-    T = np.asarray(T, dtype=float).reshape(-1)
-    if T.size != 3 or not np.all(np.isfinite(T)):
-        raise InputError("stereo translation T must be 3 finite values")
-    return R, T
-
-
-def _nearest_rotation(R: np.ndarray) -> np.ndarray:
-    """Closest proper rotation to ``R`` (Frobenius norm): removes file rounding."""
-    u, _, vt = np.linalg.svd(R)
-    Q = u @ vt
-    if np.linalg.det(Q) < 0:
-        u[:, -1] *= -1
-        Q = u @ vt
-    return Q
-
-
 def _skew(t: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-
-
-def _rectified_translation(right: CameraModel) -> np.ndarray:
-    """``t = Kr^-1 P2[:, 3]`` of the right camera's rectified projection (ROS: ``Tx = -fx' B``):
-    along x (a horizontal rig) or y (a vertical one) and negative, the right camera lying at +x
-    (+y) of the left in the rectified frame; InputError naming the calibration otherwise."""
-    P2 = right.P
-    t = np.linalg.solve(P2[:, :3], P2[:, 3])  # P2[:, :3] is upper triangular with fx', fy' > 0
-    axis = int(abs(t[1]) > abs(t[0]))  # 0: a horizontal rig (Tx), 1: a vertical one (Ty)
-    name = f"right camera {right.name!r}: projection matrix P[{axis},3] = {P2[axis, 3]:g}"
-    if abs(t[axis]) < 1e-9:
-        raise InputError("right projection matrix has no baseline (P[0,3] = P[1,3] = 0): not a stereo pair")
-    if math.hypot(t[1 - axis], t[2]) > 1e-6 * abs(t[axis]) + 1e-9:
-        raise InputError("rectified translation is neither along x nor along y: not a rectified stereo pair")
-    if t[axis] > 0:
-        raise InputError(f"stereo calibration: {name} is positive, the baseline has the wrong sign (it puts the "
-                         f"right camera {'left of' if axis == 0 else 'above'} the left one: swapped cameras "
-                         f"or a sign error in the calibration; ROS wants {'Tx' if axis == 0 else 'Ty'} = -f' * "
-                         "baseline)")
-    return t
 
 
 class StereoCalibration:

@@ -36,8 +36,8 @@ from pathlib import Path
 from typing import Any, Callable, Protocol
 from urllib.parse import parse_qs, urlparse
 
-from .console_core import (ClickSequencer, FrameStore, Layout, PixelClick, encode_jpeg, node_status,
-                           parse_page_click, parse_result, stream_factor)
+from .console_core import ClickSequencer, PixelClick, node_status, parse_page_click, parse_result
+from .console_frames import FrameStore, Layout, encode_jpeg, stream_factor
 from ..errors import InputError
 
 PAGE = Path(__file__).resolve().parent / "console_page.html"
