@@ -200,6 +200,12 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
         px, py, dx, dy = cx, cy, nx, ny
         pts[k], heads[k], seen[k], turns[k] = (px, py), (dx, dy), ok, turn
         k += 1
+    return _without_bridged_tail(pts, heads, seen, k, reached)
+
+
+def _without_bridged_tail(pts, heads, seen, k, reached):
+    """The trace's first ``k`` centres and headings as arrays, without the bridged run past the
+    thread's end (the centres after the last one seen on the thread), and ``reached``."""
     last = k - 1
     while last > 0 and not seen[last]:  # the bridged run past the thread's end
         last -= 1
