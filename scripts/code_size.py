@@ -46,16 +46,24 @@ def functions(tree: ast.AST, prefix: str = ""):
             yield from functions(node, prefix)
 
 
+def module_sizes(root: Path) -> list[tuple[int, Path]]:
+    """(lines, path relative to ``root``'s parent) of every module under ``root`` outside synth/, longest first."""
+    return sorted(((len(p.read_text(encoding="utf-8").splitlines()), p.relative_to(root.parent))
+                   for p in modules(root)), reverse=True)
+
+
+def function_sizes(root: Path) -> list[tuple[int, str]]:
+    """(lines, ``module:qualified.name``) of every function under ``root`` outside synth/, longest first."""
+    return sorted(((n, f"{p.relative_to(root.parent)}:{name}") for p in modules(root)
+                   for name, n in functions(ast.parse(p.read_text(encoding="utf-8")))), reverse=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--top", type=int, default=10, help="how many of each (default 10)")
     ap.add_argument("--root", type=Path, default=REPO / "suture_perception", help="package folder")
     args = ap.parse_args(argv)
-    files = modules(args.root)
-    sizes = sorted(((len(p.read_text(encoding="utf-8").splitlines()), p.relative_to(args.root.parent)) for p in files),
-                   reverse=True)
-    funcs = sorted(((n, f"{p.relative_to(args.root.parent)}:{name}") for p in files
-                    for name, n in functions(ast.parse(p.read_text(encoding="utf-8")))), reverse=True)
+    sizes, funcs = module_sizes(args.root), function_sizes(args.root)
     print("| module | lines |\n|---|---|")
     for n, p in sizes[: args.top]:
         print(f"| `{p}` | {n} |")

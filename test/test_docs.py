@@ -16,12 +16,13 @@
 repository and free of words about how they were made, and the license matches package.xml."""
 from __future__ import annotations
 
-import importlib.util
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+
+from repo_scripts import load_script
 
 REPO = Path(__file__).resolve().parent.parent
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
@@ -34,10 +35,7 @@ LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
 def _generator():
-    spec = importlib.util.spec_from_file_location("gen_param_docs", REPO / "scripts" / "gen_param_docs.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("gen_param_docs")
 
 
 def test_parameter_reference_is_current():
