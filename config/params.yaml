@@ -46,6 +46,7 @@
       p_4: 5.0
       roi_size: 200
       retry_roi_size: 400
+      max_hypotheses: 4
       max_d1: 30.0
       min_tip_angle: 60.0
       tip_offset: 0.5
@@ -99,6 +100,7 @@
     scale:
       max_width_px: 12.0
       target_width_px: 6.0
+      wide_kernels: 4
     reconstruction:
       max_reprojection_error_px: 3.0
       smoothing: depth_spline

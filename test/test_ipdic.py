@@ -161,7 +161,7 @@ from scipy.spatial import cKDTree  # noqa: E402
 
 from suture_perception.stereo import far_end, ipdic, rig_geometry, right_tip, tip_windows  # noqa: E402
 from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
-from suture_perception.pipeline.left_pass import detect_left  # noqa: E402
+from suture_perception.pipeline.passes import detect_left  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 
 

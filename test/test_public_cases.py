@@ -32,7 +32,7 @@ from suture_perception.geometry.calibration import StereoCalibration
 from suture_perception.geometry.calibration_files import resolve_translation_unit
 from suture_perception.pipeline.detect import detect
 from suture_perception.pipeline import left_pass
-from suture_perception.pipeline.left_pass import detect_left
+from suture_perception.pipeline.passes import detect_left
 from suture_perception.left import grasp as grasp_mod
 from suture_perception.errors import InputError, NotFoundError
 from suture_perception.params import load_params

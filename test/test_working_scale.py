@@ -55,7 +55,9 @@ def test_width_estimate_of_a_dark_line(width):
     rng = np.random.default_rng(1)
     img = np.clip(rng.normal(170, 6, (600, 600)), 0, 255).astype(np.uint8)
     cv2.line(img, (40, 120), (560, 470), 40, thickness=int(width), lineType=cv2.LINE_AA)
-    est = thread_width_estimate(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), np.array([300.0, 300.0]), load_params())
+    p = load_params()
+    est = thread_width_estimate(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), np.array([300.0, 300.0]), p.binarize, p.ccic,
+                                p.scale)
     assert 0.7 * width <= est <= 1.5 * width + 1.0
 
 
@@ -73,16 +75,18 @@ def test_width_estimate_ignores_loose_fibres(width):
         cv2.line(img, (330, 300), tuple(int(v) for v in end), 60, thickness=2, lineType=cv2.LINE_AA)
     params = load_params()
     bgr = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
-    est = thread_width_estimate(bgr, np.array([320.0, 290.0]), params)
+    configs = params.binarize, params.ccic, params.scale
+    est = thread_width_estimate(bgr, np.array([320.0, 290.0]), *configs)
     assert 0.7 * width <= est <= 1.5 * width + 1.0
-    assert (working_scale(bgr, np.array([320.0, 290.0]), params) > 1) == (width > params.scale.max_width_px)
+    assert (working_scale(bgr, np.array([320.0, 290.0]), *configs) > 1) == (width > params.scale.max_width_px)
 
 
 def test_thin_threads_keep_the_original_images(scene_cache):
     params = load_params()
     for scenario in ("1x", "2x", "noisy_2x"):
         scene = scene_cache.get(scenario, 0)
-        assert working_scale(scene.left, np.asarray(scene.truth["clicks"]["tip"]), params) == 1
+        assert working_scale(scene.left, np.asarray(scene.truth["clicks"]["tip"]), params.binarize, params.ccic,
+                             params.scale) == 1
     scene = scene_cache.get("2x", 0)
     tr = scene.truth
     res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right,
@@ -124,7 +128,7 @@ def test_body_width_reaches_the_tip_finder_in_working_pixels():
     from suture_perception.pipeline.working_scale import ScaleEstimate
 
     params = load_params()
-    assert _with_body_width([params], ScaleEstimate(2, 16.0))[0].ccic.body_width_px == 8.0
+    assert _with_body_width(params, ScaleEstimate(2, 16.0)).ccic.body_width_px == 8.0
     given = params.replace(ccic__body_width_px=20.0)
-    assert _with_body_width([given], ScaleEstimate(2, 16.0))[0].ccic.body_width_px == 10.0
-    assert _with_body_width([params], ScaleEstimate(1, 0.0))[0] is params
+    assert _with_body_width(given, ScaleEstimate(2, 16.0)).ccic.body_width_px == 10.0
+    assert _with_body_width(params, ScaleEstimate(1, 0.0)) is params

@@ -115,6 +115,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "roi_size": Spec(int, "Side of the square RoI around the tip click (px).", 16, 2048),
         "retry_roi_size": Spec(int, "Side of the larger RoI of a second pass when the first finds no tip (px).", 16,
                                4096),
+        "max_hypotheses": Spec(int, "Tip hypotheses per RoI: this many valid candidates (least Eq. 6 penalty first) "
+                                    "are closed and given a grasp, for both clicks to choose from.", 1, 64),
         "max_d1": Spec(float, "Property 2: candidates with end-to-end distance d_1 above this are rejected (px).", 1.0,
                        1e4),
         "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).",
@@ -236,6 +238,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
             "images reduced by an integer factor (the paper's pixel sizes assume 2-9 px threads).", 1.0, 1e4),
         "target_width_px": Spec(float, "Working scale: the reduction brings the thread's width to about this (px).",
                                 1.0, 1e4),
+        "wide_kernels": Spec(int, "Working scale: the width estimate's closing is this many times binarize.kernel_px "
+                                  "(plus one), so it also fills a thread too wide for that kernel.", 1, 32),
     },
     "reconstruction": {
         "max_reprojection_error_px": Spec(

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """The single entry point of the pure core: ``detect(...)`` (results: ``pipeline.results``; the passes:
-``pipeline.left_pass``, ``pipeline.stereo_pass``).
+``pipeline.passes``, one left pass ``pipeline.left_pass``, the stereo half ``pipeline.stereo_pass``).
 
 Pipeline (paper section in brackets):
   left:  binarize -> three-layer contour [II-A] -> CCIC [II-B, Alg. 2] -> centreline tip
@@ -27,18 +27,18 @@ Raises ``InputError`` (bad input) or ``NotFoundError`` (no thread near the click
 """
 from __future__ import annotations
 
-import functools
 import time
 from typing import Any, Mapping
 
 import numpy as np
 
 from . import working_scale as scale_mod
-from ..left.channel import choose_channel, noise_contrast, remove_black_level
+from ..left.channel import choose_channel
 from ..errors import InputError, NotFoundError
 from ..stereo.verify import verify
-from .results import DetectionResult, LeftDetection
-from .left_pass import _tick, detect_left
+from .results import DetectionResult, LeftDetection, Outcome, PassResult
+from .left_pass import _tick
+from .passes import DetectionWalk, Level, walk, walk_left
 from .stereo_pass import check_stereo_inputs, detect_stereo
 
 
@@ -82,19 +82,13 @@ def _prior_points(prior: Any) -> tuple[Any, Any]:
     raise InputError(f"prior must be a detection result or a mapping with 'tip'/'grasp', got {type(prior).__name__}")
 
 
-@functools.lru_cache(maxsize=16)
-def _with_channel(params, channel: str):
-    """``params`` with ``binarize.channel`` = ``channel`` (kept: a replace validates every parameter)."""
-    return params.replace(binarize__channel=channel)
-
-
-def _with_body_width(options: list, est) -> list:
-    """``options`` with ``ccic.body_width_px`` (given, else the working scale's estimate ``est``) in
+def _with_body_width(params, est):
+    """``params`` with ``ccic.body_width_px`` (given, else the working scale's estimate ``est``) in
     the pixels of the images ``detect`` works on (reduced by ``est.factor``)."""
-    body = options[0].ccic.body_width_px or est.body_width_px
+    body = params.ccic.body_width_px or est.body_width_px
     if body <= 0.0 and est.factor == 1:
-        return options
-    return [o.replace(ccic__body_width_px=body / est.factor) for o in options]
+        return params
+    return params.replace(ccic__body_width_px=body / est.factor)
 
 
 def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=None) -> DetectionResult:
@@ -102,9 +96,9 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
 
     ``prior`` (a previous ``DetectionResult``/``LeftDetection`` or ``{"tip": ..., "grasp": ...}``)
     replaces missing clicks: the previous tip is used as the tip click (paper Fig. 9) when none is given.
-    With ``binarize.channel: auto`` a colour channel chosen by ``choose_channel`` that finds no
-    thread gives way to max (the channel's statistic is taken at the tip click only, and compressed
-    images add chroma artefacts to it).
+    The detection passes (``passes.PASSES``, level DETECTION): with ``binarize.channel: auto`` a colour
+    channel chosen by ``choose_channel`` that finds no thread gives way to max (the channel's statistic
+    is taken at the tip click only, and compressed images add chroma artefacts to it).
     A detection that finds no thread is repeated once with the black level removed from each
     image whose grey range is compressed (``channel.remove_black_level``: haze), when
     ``binarize.haze_percentile`` > 0 and one of them is, and when the thread's contrast at the tip
@@ -117,13 +111,13 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     left, tip_click, grasp_click, right = _checked_inputs(left, tip_click, grasp_click, right, calib, prior)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
-    options = [params]
+    other_channel = False
     if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click; max next
-        options = [_with_channel(params, c) for c in dict.fromkeys((choose_channel(left, tip_click, params), "max"))]
-    params = options[0]
-    est = scale_mod.scale_estimate(left, tip_click, params)
+        chosen = choose_channel(left, tip_click, params)
+        params, other_channel = params.replace(binarize__channel=chosen), chosen != "max"
+    est = scale_mod.scale_estimate(left, tip_click, params.binarize, params.ccic, params.scale)
     factor = est.factor
-    options = _with_body_width(options, est)
+    params = _with_body_width(params, est)
     if factor > 1:  # a thread too wide for the paper's pixel sizes: run on reduced copies
         full, size = (left.shape[1], left.shape[0]), scale_mod.reduced_size(left.shape, factor)
         s = scale_mod.pixel_factors(full, size)
@@ -132,18 +126,15 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
         if right is not None:
             right, calib = scale_mod.reduce_image(right, size), scale_mod.reduced_calibration(calib, size)
     _tick(timing, "scale_s", t0)
-    try:
-        result = _detect_channels(left, right, calib, tip_click, grasp_click, options, timing, prior is None)
-    except NotFoundError:
-        # haze lifts the grey levels and the thread's relative darkness drops under the thresholds:
-        # once more on the hazy images with their black level removed (module binarize, "Threshold")
-        hazy = _dehazed(left, right, tip_click, params, timing)
-        if hazy is None:
-            raise
-        left, right = hazy
-        # the removal lifts the contrast of textures too (stray clicks): a thread must stand out more
-        strict = [o.replace(binarize__min_peak=o.binarize.haze_min_peak) for o in options]
-        result = _detect_channels(left, right, calib, tip_click, grasp_click, strict, timing, prior is None)
+
+    def attempt(left_image, right_image, p) -> PassResult:
+        return _detect_pair(left_image, right_image, calib, tip_click, grasp_click, p, timing, prior is None)
+
+    answer = walk(Level.DETECTION, DetectionWalk(params=params, left=left, right=right, tip_click=tip_click,
+                                                 timing=timing, attempt=attempt, other_channel=other_channel))
+    if answer.found is None:
+        raise answer.error
+    result = answer.found
     if factor > 1:
         _scaled_back(result, full, size, factor, s, timing)
     timing["total_s"] = time.perf_counter() - t0
@@ -171,20 +162,6 @@ def _checked_inputs(left, tip_click, grasp_click, right, calib, prior):
     return left, tip_click, grasp_click, right
 
 
-def _dehazed(left, right, tip_click, params, timing: dict):
-    """The images with the black level removed (``remove_black_level``), or None when neither is hazy
-    or the contrast at the tip click is sensor noise (below ``binarize.haze_min_snr``)."""
-    t = time.perf_counter()
-    clear = [None if im is None else remove_black_level(im, params) for im in (left, right)]
-    if all(im is None for im in clear):
-        return None
-    left, right = (im if c is None else c for im, c in zip((left, right), clear))
-    if noise_contrast(left, tip_click, params) < params.binarize.haze_min_snr:  # sensor noise, no thread
-        return None
-    _tick(timing, "binarize_s", t)
-    return left, right
-
-
 def _scaled_back(result, full, size, factor: int, s, timing: dict) -> None:
     """Move a result found on the reduced copies back to the original pixels."""
     t = time.perf_counter()
@@ -194,27 +171,22 @@ def _scaled_back(result, full, size, factor: int, s, timing: dict) -> None:
     _tick(timing, "scale_s", t)
 
 
-def _detect_channels(left, right, calib, tip_click, grasp_click, options: list, timing: dict,
-                     clicked: bool = True) -> DetectionResult:
-    """``_detect_pair`` with the first parameter set of ``options`` (they differ in ``binarize.channel``)
-    that finds the thread; the first one's ``NotFoundError`` when none does."""
-    first = None
-    for params in options:
-        try:
-            return _detect_pair(left, right, calib, tip_click, grasp_click, params, timing, clicked)
-        except NotFoundError as exc:
-            first = exc if first is None else first
-    raise first
-
-
 def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dict,
-                 clicked: bool = True) -> DetectionResult:
+                 clicked: bool = True) -> PassResult:
     """Left half, then the stereo half when ``right`` is given, on validated inputs; ``clicked``: the
-    clicks are the operator's (no tracking prior), which ``verify`` holds the result to."""
-    result = DetectionResult(left=detect_left(left, tip_click, grasp_click, params, timing), timing=timing)
-    if right is not None:
-        detect_stereo(result, right, calib, params, timing, left.shape)
-        t = time.perf_counter()
-        result.verdict = verify(result, left, right, calib, params, grasp_click, tip_click if clicked else None)
-        _tick(timing, "verify_s", t)
-    return result
+    clicks are the operator's (no tracking prior), which ``verify`` holds the result to. A detection
+    pass: FOUND with the ``DetectionResult``, else the left half's failure or ``left/``'s and
+    ``stereo/``'s ``NotFoundError`` (NOT_FOUND)."""
+    try:
+        found = walk_left(left, tip_click, grasp_click, params, timing)
+        if found.found is None:
+            return found
+        result = DetectionResult(left=found.found, timing=timing)
+        if right is not None:
+            detect_stereo(result, right, calib, params, timing, left.shape)
+            t = time.perf_counter()
+            result.verdict = verify(result, left, right, calib, params, grasp_click, tip_click if clicked else None)
+            _tick(timing, "verify_s", t)
+    except NotFoundError as exc:  # no thread in this pass (its right match, its reconstruction, ...)
+        return PassResult(Outcome.NOT_FOUND, error=exc)
+    return PassResult(Outcome.FOUND, found=result)

@@ -26,9 +26,7 @@ from ..geometry.rings import Rings
 from ..left import ccic as ccic_mod
 from ..left.ccic_tip import body_of, centreline_tip
 from ..left.grasp import refine_grasp
-
-
-_MAX_HYPOTHESES = 4  # CCIC candidates closed and given a grasp per RoI (least Eq. 6 penalty first)
+from ..params import CcicConfig, KeypointsConfig
 
 
 @dataclass
@@ -45,9 +43,19 @@ class _Hypothesis:
     rings: Rings  # ``closed`` and ``holes``, with the arc length of ``closed``
 
 
-def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
-    """Close the candidate's outline from its tip and refine the grasp on it (``NotFoundError``
-    when the outline does not pass the grasp click's RoI)."""
+@dataclass(frozen=True)
+class _Missed:
+    """A candidate's outline without a grasp for the grasp click (it misses the click's RoI or has no
+    opposite edge there): ``refine_grasp``'s ``error`` and the outline's (centreline tip, width), a
+    piece the rescue pass may bridge from (``left_pass._rescue_holds``)."""
+
+    error: NotFoundError
+    piece: tuple
+
+
+def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis | _Missed:
+    """Close the candidate's outline from its tip and refine the grasp on it (``_Missed`` when the
+    outline does not pass the grasp click's RoI)."""
     closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
     holes = ccic_mod.holes_of(contours, cand.contour, closed)
     rings = Rings([closed] + holes)
@@ -55,23 +63,9 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
                                       rings.arc, body_of(params.ccic))
     try:
         grasp = refine_grasp(rings, grasp_click, width, params)
-    except NotFoundError as exc:
-        raise _MissedGrasp(str(exc), [(tip, width)]) from None
+    except NotFoundError as exc:  # no grasp on this outline
+        return _Missed(exc, (tip, width))
     return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)
-
-
-class _MissedGrasp(NotFoundError):
-    """No grasp for the grasp click on the outlines of the tip candidates (the outline misses the
-    click's RoI or has no opposite edge there): ``pieces`` holds the (centreline tip, width) of
-    each outline (``_rescue`` bridges from one of them)."""
-
-    def __init__(self, message: str, pieces: list):
-        super().__init__(message)
-        self.pieces = pieces
-
-
-class _NearerThread(_MissedGrasp):
-    """The thread nearest the grasp click is in the band's mask but not connected to the tip's outline."""
 
 
 def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:
@@ -82,7 +76,8 @@ def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:
     return min(a, total - a) > sep
 
 
-def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) -> _Hypothesis:
+def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, cp: CcicConfig,
+                       kp: KeypointsConfig) -> _Hypothesis:
     """Both clicks decide jointly which candidate is the tip (extends Eq. 7).
 
     0. A candidate whose grasp is no foot of the grasp click (``GraspRefinement.foot``: the
@@ -106,14 +101,13 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
        |grasp click - grasp|, wins. Eq. 6's ``n`` and ``d_1`` terms are left out here: for two
        ends of one thread they measure where the RoI cuts the outline, not which end was clicked.
     """
-    cp = params.ccic
     if any(h.grasp.foot for h in hyps):  # a grasp click aimed at a candidate's own tip rules it out
         hyps = [h for h in hyps if h.grasp.foot]
     score = [h.cand.penalty + cp.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)) for h in hyps]
     best = hyps[int(np.argmin(score))]
     ring = best.closed
     s, total = best.rings.arc, best.rings.closed_length  # ``arc_length`` and ``closed_length`` of ``ring``
-    sep = 4.0 * params.keypoints.eta_2
+    sep = 4.0 * kp.eta_2
     n = len(ring)
     ends = [best]
     for h in hyps:
@@ -123,7 +117,7 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
         if min(a, total - a) > sep and h.cand.d1 <= 2.0 * best.width:  # a thread end: d_1 ~ one width
             ends.append(h)
     if len(ends) > 1:
-        zone = 2.0 * params.keypoints.eta_2
+        zone = 2.0 * kp.eta_2
         # distance from each assignment's grasp to the thread's other end, px and in that end's widths
         far = [min((float(np.linalg.norm(h.grasp.point - e.tip)), e.width) for e in ends if e is not h)
                for h in ends]
@@ -136,18 +130,18 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
 
 
 def _candidates(contours, roi, tip_click, params, band) -> list:
-    """The valid CCIC candidates in ``roi``, least penalty first, at most ``_MAX_HYPOTHESES``."""
+    """The valid CCIC candidates in ``roi``, least penalty first, at most ``ccic.max_hypotheses``."""
     cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
     if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
         cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
                                        band.threshold / params.binarize.threshold_frac, params)
-    cands = sorted(cands, key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
+    cands = sorted(cands, key=lambda c: c.penalty)[:params.ccic.max_hypotheses]
     return cands
 
 
 def _add_hypotheses(cands, contours, grasp_click, params, band, hyps: list, missed: list):
-    """Append to ``hyps`` a hypothesis per candidate that can still win (``missed``: grasp pieces no
-    hypothesis reached); returns the last candidate's ``NotFoundError``, else None."""
+    """Append to ``hyps`` a hypothesis per candidate that can still win and to ``missed`` the piece of
+    each candidate without a grasp (``_Missed``); returns the last such candidate's ``NotFoundError``, else None."""
     failure = None
     bound = np.inf  # best stage-1 score among hypotheses with a foot
     for cand in cands:
@@ -158,11 +152,10 @@ def _add_hypotheses(cands, contours, grasp_click, params, band, hyps: list, miss
                                                               cand.tip_index, 4.0 * params.keypoints.eta_2)
                 for h in hyps):
             continue
-        try:
-            h = _hypothesis(contours, cand, grasp_click, params, band.scale)
-        except NotFoundError as exc:
-            failure = exc
-            missed += exc.pieces if isinstance(exc, _MissedGrasp) else []
+        h = _hypothesis(contours, cand, grasp_click, params, band.scale)
+        if isinstance(h, _Missed):
+            failure = h.error
+            missed.append(h.piece)
             continue
         hyps.append(h)
         if h.grasp.foot:

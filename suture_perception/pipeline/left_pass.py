@@ -12,7 +12,8 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The left passes of ``detect``: hypotheses per tip, the retry and the rescue pass."""
+"""One left pass of ``detect`` (``_left_pass``), the parameters of the retry pass and the checks the
+passes' results are held to (``pipeline.passes`` declares the passes)."""
 from __future__ import annotations
 
 import time
@@ -21,15 +22,16 @@ import cv2
 import numpy as np
 
 from ..left import ccic as ccic_mod
-from ..left.binarize import TextureError, binarize, darkness_image
+from ..left.binarize import TextureError, binarize
 from ..left.contour import three_layer_contour, trace_contours
 from ..errors import NotFoundError
 from ..geometry.polyline import arc_length
 from ..left.gaps import bridge_gaps, tip_across_gaps
 from ..left.keypoints import plan_keypoints
-from .hypotheses import _MissedGrasp, _NearerThread, _add_hypotheses, _candidates, _choose_hypothesis
-from .nearest_thread import _check_nearest_thread, _faint_nearer, _on_path
-from .results import LeftDetection
+from ..params import BinarizeConfig, KeypointsConfig
+from .hypotheses import _add_hypotheses, _candidates, _choose_hypothesis
+from .nearest_thread import _check_nearest_thread
+from .results import LeftDetection, Outcome, PassResult
 
 
 def _roi_box(click: np.ndarray, size: float) -> tuple[float, float, float, float]:
@@ -43,15 +45,17 @@ def _tick(timing: dict, key: str, t0: float) -> float:
     return now
 
 
-def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDetection:
-    """One attempt of the left half with the given parameters (see ``detect_left``).
+def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> PassResult:
+    """One attempt of the left half with the given parameters (see ``passes.detect_left``).
 
-    Every valid CCIC candidate (at most ``_MAX_HYPOTHESES``, least penalty - Eq. 6 plus the
+    Every valid CCIC candidate (at most ``ccic.max_hypotheses``, least penalty - Eq. 6 plus the
     contrast term ``ccic.with_contrast`` - first) is closed and gets its grasp;
     ``_choose_hypothesis`` picks one. Only a RoI without any valid candidate gives way to the
     larger retry RoI (texture at the clicks does not); candidates none of which reaches the grasp
-    click's RoI raise ``NotFoundError``. The chosen tip is followed across glints that cut the last
-    pixels off the thread (``gaps.tip_across_gaps``, not farther from the tip click).
+    click's RoI end in MISSED_GRASP. The chosen tip is followed across glints that cut the last
+    pixels off the thread (``gaps.tip_across_gaps``, not farther from the tip click). A result whose
+    grasp is no foot of the grasp click is NO_FOOT. ``NotFoundError`` of ``left/`` (nothing dark,
+    texture, no key points) is not caught.
     """
     hyps, failure, band, roi, missed = [], None, None, None, []
     for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
@@ -71,24 +75,24 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
             break
     if not hyps:
         if missed and failure is not None:
-            raise _MissedGrasp(str(failure), missed)
-        raise failure if failure is not None else NotFoundError("no thread tip in the RoI of the tip click")
-    h = _choose_hypothesis(hyps, tip_click, grasp_click, params)
+            return PassResult(Outcome.MISSED_GRASP, error=failure, pieces=tuple(missed))
+        return PassResult(Outcome.NOT_FOUND, error=failure if failure is not None
+                          else NotFoundError("no thread tip in the RoI of the tip click"))
+    h = _choose_hypothesis(hyps, tip_click, grasp_click, params.ccic, params.keypoints)
     if params.keypoints.nearer_ratio > 0.0:
-        _check_nearest_thread(h, contours, grasp_click, params, band)
+        nearer = _check_nearest_thread(h, contours, grasp_click, params, band)
+        if nearer is not None:
+            return nearer
     # glints that cut the last pixels off the thread leave pieces too short to bridge beyond its end
     h.tip = tip_across_gaps(h.tip, h.closed, h.width, contours, ccic_mod.contour_boxes(contours), h.cand.contour,
                             band.scale, params, tip_click)
-    no_foot = not h.grasp.foot
+    outcome = Outcome.FOUND if h.grasp.foot else Outcome.NO_FOOT
     try:
         kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params, darkness=band.darkness,
                              origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp, tip_axis=h.axis)
     finally:
         _tick(timing, "keypoints_s", t)
-    result = _detection(left, roi, h, kps, band)
-    if no_foot:
-        raise _NoFootGrasp(result)
-    return result
+    return PassResult(outcome, found=_detection(left, roi, h, kps, band))
 
 
 def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timing: dict):
@@ -97,13 +101,8 @@ def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timin
     t = time.perf_counter()
     try:
         band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
-    except TextureError:  # a larger RoI holds the same texture at the clicks (and dilutes its share)
-        _tick(timing, "binarize_s", t)
-        raise
-    except NotFoundError:  # nothing dark in this RoI
-        _tick(timing, "binarize_s", t)
-        raise
-    t = _tick(timing, "binarize_s", t)
+    finally:
+        t = _tick(timing, "binarize_s", t)
     thin = three_layer_contour(band.mask, params.contour.max_iterations)
     contours = [band.to_original(c) for c in trace_contours(thin)]
     # a glint or lint across the thread; one that tapers both sides near the tip click too
@@ -121,14 +120,6 @@ def _detection(left, roi, h, kps, band) -> LeftDetection:
                          contour=h.closed, tip_index=0, roi=roi_int, thread_width=h.width,
                          tip_contour=h.closed[0].copy(), holes=h.holes, band=band,
                          self_crossing=len(kps.extra) > 0, grasp_edges=(h.grasp.i1, h.grasp.i2))
-
-
-class _NoFootGrasp(NotFoundError):
-    """A pass whose best hypothesis has no foot of the grasp click; ``result`` is kept as fallback."""
-
-    def __init__(self, result: LeftDetection):
-        super().__init__("the grasp click points at the end found as the tip")
-        self.result = result
 
 
 def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
@@ -212,18 +203,19 @@ def _extended_piece(res: LeftDetection, pieces: list) -> float | None:
     return None
 
 
-def _rescue(left, r, tip_click, grasp_click, params, timing: dict, missed: _MissedGrasp) -> LeftDetection:
-    """Third pass, for a thread whose contrast faded over a long stretch (strong light): neither
-    pass reached the grasp click from the tip, so the retry pass is repeated with the lower
-    hysteresis ``binarize.rescue_hysteresis``, which can bridge the stretch - or join the thread to
-    shadows and texture. Its result stands only when it is the thread the retry pass found,
-    bridged along the thread:
+def _rescue_holds(res: LeftDetection, pieces, grasp_click: np.ndarray, b: BinarizeConfig,
+                  kp: KeypointsConfig) -> bool:
+    """Whether the rescue pass's result ``res`` stands. That pass is for a thread whose contrast faded over
+    a long stretch (strong light): neither earlier pass reached the grasp click from the tip, so the retry
+    pass is repeated with the lower hysteresis ``binarize.rescue_hysteresis``, which can bridge the
+    stretch - or join the thread to shadows and texture. Its result stands only when it is the thread
+    the retry pass found, bridged along the thread:
 
-    * its grasp is a foot of the grasp click and its outline does not end there short of the
+    * its grasp is a foot of the grasp click (FOUND) and its outline does not end there short of the
       click (``_broken_at_grasp``);
-    * it extends an outline of the retry pass that missed the grasp click (``_extended_piece``:
-      the same thread end, or that end carried on to a tip the retry mask lost - not another
-      piece that the lower threshold made the better candidate);
+    * it extends an outline of the retry pass that missed the grasp click (``_extended_piece`` of the
+      retry's ``pieces``: the same thread end, or that end carried on to a tip the retry mask lost - not
+      another piece that the lower threshold made the better candidate);
     * its key points follow each other without a jump: at most ``3 eta_2`` apart (Alg. 4 places
       them ``eta_2`` of outline apart, the stop criteria leave under ``2 eta_2`` to the grasp; a
       longer step skips where the outline was too wide for a thread);
@@ -231,119 +223,37 @@ def _rescue(left, r, tip_click, grasp_click, params, timing: dict, missed: _Miss
       that outline's width (``_ridge_share``), the ridge rising by the lowest contrast the
       rescue mask admits (``rescue_hysteresis`` times the retry floor) above both sides.
 
-    Otherwise ``missed`` (the retry pass's failure) is raised: a failure is safer for the robot
-    than a wrong grasp.
+    Otherwise the retry pass's failure stands: a failure is safer for the robot than a wrong grasp.
     """
-    b = params.binarize
-    retry = _retry_params(params)
-    if b.rescue_hysteresis >= retry.binarize.hysteresis:
-        raise missed
-    rescue = retry.replace(binarize__hysteresis=b.rescue_hysteresis)
-    try:
-        res = _left_pass(left, r, tip_click, grasp_click, rescue, timing)
-    except NotFoundError:  # also a grasp that is no foot of the click (_NoFootGrasp)
-        raise missed from None
     if _broken_at_grasp(res, grasp_click):
-        raise missed
-    width = _extended_piece(res, missed.pieces)
+        return False
+    width = _extended_piece(res, pieces)
     if width is None:
-        raise missed
-    if np.linalg.norm(np.diff(res.keypoints, axis=0), axis=1).max() > 3.0 * params.keypoints.eta_2:
-        raise missed
+        return False
+    if np.linalg.norm(np.diff(res.keypoints, axis=0), axis=1).max() > 3.0 * kp.eta_2:
+        return False
     band = res.band
     peak = band.threshold / b.threshold_frac
-    level = b.rescue_hysteresis * max(b.min_contrast, retry.binarize.floor_frac * peak)
-    if _ridge_share(res.keypoints, band.darkness, (band.x0, band.y0), width, level) < b.rescue_min_ridge:
-        raise missed
-    return res
+    level = b.rescue_hysteresis * max(b.min_contrast, min(b.retry_floor_frac, b.floor_frac) * peak)
+    return _ridge_share(res.keypoints, band.darkness, (band.x0, band.y0), width, level) >= b.rescue_min_ridge
 
 
-def _can_retry(params) -> bool:
+def _can_retry(b: BinarizeConfig) -> bool:
     """Whether a second binarisation pass (``binarize.retry_floor_frac``, ``retry_hysteresis``) is
     any lower than the first."""
-    b = params.binarize
     return b.retry_floor_frac < b.floor_frac or b.retry_hysteresis < b.hysteresis
 
 
+# the parameters the retry pass changes ("section.name" -> its value from the first pass's parameters)
+RETRY = {"binarize.floor_frac": lambda p: min(p.binarize.retry_floor_frac, p.binarize.floor_frac),
+         "binarize.hysteresis": lambda p: min(p.binarize.retry_hysteresis, p.binarize.hysteresis)}
+
+
+def changed_values(params, changes) -> dict:
+    """The ``params.replace`` keywords of ``changes`` ("section.name" -> its value from ``params``)."""
+    return {key.replace(".", "__"): value(params) for key, value in changes.items()}
+
+
 def _retry_params(params):
-    """Parameters of the second binarisation pass."""
-    b = params.binarize
-    return params.replace(binarize__floor_frac=min(b.retry_floor_frac, b.floor_frac),
-                          binarize__hysteresis=min(b.retry_hysteresis, b.hysteresis))
-
-
-def _nearer_retry(left, r, tip_click, grasp_click, params, timing: dict, first: LeftDetection) -> LeftDetection:
-    """The retry pass after a first pass that may have missed a fainter thread nearer the grasp
-    click (``_faint_nearer``). Its result stands when it continues the first one's thread to that
-    nearer thread: its grasp within ``_faint_nearer``'s reach of the click and the first grasp on
-    its path from the tip (``_on_path``: the thread from the tip passes the first grasp on to the
-    new one - a spiral's turns - rather than turning off it onto a vessel at a crossing). A
-    refusal when its mask holds that nearer thread unconnected to the tip (``_check_nearest_thread``:
-    the click designates it); else the first pass's result stands."""
-    try:
-        second = _left_pass(left, r, tip_click, grasp_click, _retry_params(params), timing)
-    except _NearerThread:
-        raise
-    except NotFoundError:
-        return first
-    d_1 = float(np.linalg.norm(grasp_click - first.grasp))
-    reach = min(params.keypoints.nearer_ratio * d_1, d_1 - 2.0 * first.thread_width)
-    near = float(np.linalg.norm(grasp_click - second.grasp)) < reach
-    return second if near and _on_path(second, first.grasp, first.thread_width) else first
-
-
-def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict | None = None) -> LeftDetection:
-    """Left-image half: binarise -> three-layer contour -> CCIC -> centreline tip -> key points.
-
-    ``tip_click``/``grasp_click`` must already be validated (u, v) arrays. Within a pass, a second
-    RoI of side ``ccic.retry_roi_size`` is tried when the first holds no tip (sudden drop, Fig. 9).
-    The whole pass is repeated once with the lower threshold floor ``binarize.retry_floor_frac``
-    and the hysteresis ``binarize.retry_hysteresis`` when the thread's contrast may have faded
-    (e.g. in over-exposed light) so that its mask broke: the thread found does not reach the grasp
-    click, or its only grasp is no foot of the grasp click (the click points at the end found as
-    the tip), or its outline ends at the grasp short of the grasp click (``_broken_at_grasp``).
-    The first pass's result stands when the second finds nothing better (no result, no foot, or
-    again an outline broken there). When neither pass has any result and the second's outlines
-    miss the grasp click, a third pass with a lower hysteresis may bridge a long faded stretch
-    (``_rescue``; it stands only when it verifiably follows the thread). The grasp is on the thread
-    nearest the grasp click: a pass whose chosen outline has a thread piece much nearer the click
-    beside it fails (``_check_nearest_thread``: retry, rescue, else refuse), and a first result
-    with faint thin pixels much nearer the click (``_faint_nearer``) gives way to the retry pass
-    when that pass carries the same thread on to them (``_nearer_retry``). Stage times are added
-    to ``timing`` (``binarize_s``, ``contour_s``, ``ccic_s``, ``keypoints_s``).
-    """
-    timing = {} if timing is None else timing
-    t = time.perf_counter()
-    r = darkness_image(left, params)
-    _tick(timing, "binarize_s", t)
-    can_retry = _can_retry(params)
-    fallback = None
-    try:
-        first = _left_pass(left, r, tip_click, grasp_click, params, timing)
-        if not can_retry:
-            return first
-        if params.keypoints.nearer_ratio > 0.0 and _faint_nearer(first, r, grasp_click, params):
-            better = _nearer_retry(left, r, tip_click, grasp_click, params, timing, first)
-            if better is not first:
-                return better
-        if not _broken_at_grasp(first, grasp_click):
-            return first
-        fallback = first
-    except _NoFootGrasp as exc:
-        fallback = exc.result
-        if not can_retry:
-            return fallback
-    except NotFoundError:
-        if not can_retry:
-            raise
-    try:
-        second = _left_pass(left, r, tip_click, grasp_click, _retry_params(params), timing)
-    except _NoFootGrasp as exc:
-        return fallback if fallback is not None else exc.result
-    except _MissedGrasp as exc:
-        return fallback if fallback is not None else _rescue(left, r, tip_click, grasp_click, params, timing, exc)
-    except NotFoundError:
-        if fallback is None:
-            raise
-        return fallback
-    return fallback if fallback is not None and _broken_at_grasp(second, grasp_click) else second
+    """Parameters of the second binarisation pass (``RETRY``)."""
+    return params.replace(**changed_values(params, RETRY))

@@ -23,8 +23,9 @@ from ..geometry.polyline import arc_length, closed_length
 from ..geometry.rings import Rings
 from ..left.darkness import clip_box
 from ..left.grasp import refine_grasp
-from .hypotheses import _Hypothesis, _NearerThread
-from .results import LeftDetection
+from ..params import BinarizeConfig, KeypointsConfig
+from .hypotheses import _Hypothesis
+from .results import LeftDetection, Outcome, PassResult
 
 
 def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, params, band) -> float | None:
@@ -42,7 +43,7 @@ def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, para
     for the grasp itself), the foot's mid-point within that reach, and as dark as the thread:
     its darkness there at least ``binarize.threshold_frac`` of the thread's at ``h``'s grasp (the
     mask's own relative cut; fainter thin lines near a click are vessels and tissue folds as often
-    as a faded turn of the thread, which the retry pass may join to the tip: ``_nearer_retry``).
+    as a faded turn of the thread, which the retry pass may join to the tip: the nearer pass, ``_carries_on``).
     """
     kp = params.keypoints
     reach = _nearer_reach(float(np.linalg.norm(grasp_click - h.grasp.point)), h.width, kp)
@@ -83,13 +84,12 @@ def _peak_near(band, point: np.ndarray, width: float) -> float:
     return float(patch.max()) if patch.size else 0.0
 
 
-def _faint_nearer(res: LeftDetection, r, grasp_click: np.ndarray, params) -> bool:
+def _faint_nearer(res: LeftDetection, r, grasp_click: np.ndarray, b: BinarizeConfig, kp: KeypointsConfig) -> bool:
     """Whether a faint thread, too faint for this pass's mask, may lie nearer the grasp click
     than ``res``'s grasp (``_nearer_thread``'s reach): pixels darker than the retry pass's floor
     (``binarize.retry_floor_frac`` of the thread's contrast, at least ``min_contrast``) within that
     reach of the click, more than two widths off ``res``'s outline, forming a piece of at least
     ``eta_2`` pixels. Only a hint that the retry pass, whose mask holds such a thread, is needed."""
-    b, kp = params.binarize, params.keypoints
     w = res.thread_width
     reach = _nearer_reach(float(np.linalg.norm(grasp_click - res.grasp)), w, kp)
     if reach <= 0.0:
@@ -109,16 +109,28 @@ def _faint_nearer(res: LeftDetection, r, grasp_click: np.ndarray, params) -> boo
     return bool(n > 1 and stats[1:, cv2.CC_STAT_AREA].max() >= kp.eta_2)
 
 
-def _check_nearest_thread(h: _Hypothesis, contours: list, grasp_click, params, band) -> None:
-    """``_NearerThread`` when the thread nearest the grasp click (``_nearer_thread``) is not on
+def _check_nearest_thread(h: _Hypothesis, contours: list, grasp_click, params, band) -> PassResult | None:
+    """A NEARER_THREAD result when the thread nearest the grasp click (``_nearer_thread``) is not on
     ``h``'s outline: the tip is not connected to the thread the click designates along the mask.
-    (Another tip candidate on that thread is no way out: the tip click chose ``h``'s end.)"""
+    (Another tip candidate on that thread is no way out: the tip click chose ``h``'s end.) None otherwise."""
     nearer = _nearer_thread(contours, h, grasp_click, params, band)
-    if nearer is not None:
-        d_h = float(np.linalg.norm(grasp_click - h.grasp.point))
-        raise _NearerThread(f"the thread nearest the grasp click ({nearer:.0f} px from it) is not connected "
-                            f"to the tip along the thread (the tip's thread passes {d_h:.0f} px from the click)",
-                            [(h.tip, h.width)])
+    if nearer is None:
+        return None
+    d_h = float(np.linalg.norm(grasp_click - h.grasp.point))
+    error = NotFoundError(f"the thread nearest the grasp click ({nearer:.0f} px from it) is not connected "
+                          f"to the tip along the thread (the tip's thread passes {d_h:.0f} px from the click)")
+    return PassResult(Outcome.NEARER_THREAD, error=error, pieces=((h.tip, h.width),))
+
+
+def _carries_on(first: LeftDetection, second: LeftDetection, grasp_click: np.ndarray, kp: KeypointsConfig) -> bool:
+    """Whether ``second`` (the retry pass after a ``_faint_nearer`` hint) continues ``first``'s thread to
+    the nearer thread: its grasp within ``_nearer_reach`` of the click (as ``_faint_nearer`` measured
+    from ``first``) and ``first``'s grasp on its path from the tip (``_on_path``: the thread from the tip
+    passes the first grasp on to the new one - a spiral's turns - rather than turning off it onto a
+    vessel at a crossing)."""
+    reach = _nearer_reach(float(np.linalg.norm(grasp_click - first.grasp)), first.thread_width, kp)
+    near = float(np.linalg.norm(grasp_click - second.grasp)) < reach
+    return near and _on_path(second, first.grasp, first.thread_width)
 
 
 def _on_path(res: LeftDetection, point: np.ndarray, width: float) -> bool:

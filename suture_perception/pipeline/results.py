@@ -12,14 +12,17 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The result types of ``detect``: ``LeftDetection`` and ``DetectionResult`` (with its JSON)."""
+"""The result types of ``detect``: ``LeftDetection`` and ``DetectionResult`` (with its JSON); a pass's
+``PassResult`` and its ``Outcome``."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any
 
 import numpy as np
 
+from ..errors import NotFoundError
 from ..left.binarize import Band
 from ..geometry.pose import Pose
 
@@ -100,3 +103,31 @@ class DetectionResult:
         out["working_scale"] = int(self.working_scale)
         out["timing"] = dict(self.timing)
         return out
+
+
+class Outcome(Enum):
+    """How a pass of ``detect`` ended (``pipeline.passes``)."""
+
+    FOUND = "found"                  # the thread, its grasp a foot of the grasp click
+    NO_FOOT = "no foot"              # the thread, but its grasp is no foot of the grasp click (the click points at
+    #                                  the end found as the tip)
+    MISSED_GRASP = "missed grasp"    # tip candidates, none of whose outlines reaches the grasp click
+    NEARER_THREAD = "nearer thread"  # a thread nearer the grasp click that the tip's outline does not reach
+    NOT_FOUND = "not found"          # no thread
+
+
+@dataclass(frozen=True)
+class PassResult:
+    """One pass's result: ``found`` (a ``LeftDetection`` of a left pass, a ``DetectionResult`` of a detection
+    pass) for FOUND and NO_FOOT; else ``error``, what ``detect`` raises when this result stands, and for
+    MISSED_GRASP and NEARER_THREAD the (centreline tip, width) of the outlines that missed (``pieces``)."""
+
+    outcome: Outcome
+    found: Any = None
+    error: NotFoundError | None = None
+    pieces: tuple = ()
+
+    @property
+    def missed(self) -> bool:
+        """Tip outlines were found but none reaches the grasp click (the rescue pass bridges from them)."""
+        return self.outcome in (Outcome.MISSED_GRASP, Outcome.NEARER_THREAD)

@@ -104,7 +104,7 @@ def _right_thread(right, left, calib, params, geometry):
     than the left one: with the left retry pass's threshold, then with bands reaching the grasp's side."""
     thread = right_tip.find_right_tip(right, left, calib, params, geometry)
     right_length = closed_length(thread.contour)
-    if _can_retry(params) and right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
+    if _can_retry(params.binarize) and right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
         # the right mask broke (a highlight, a fade): search again with the left retry pass's threshold
         try:
             second = right_tip.find_right_tip(right, left, calib, _retry_params(params), geometry)

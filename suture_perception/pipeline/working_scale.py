@@ -41,29 +41,29 @@ import numpy as np
 from ..left.darkness import clip_box, darkness, gray_channel
 from ..geometry.calibration import CalibrationCache, StereoCalibration
 from ..geometry.camera import CameraModel
+from ..params import BinarizeConfig, CcicConfig, ScaleConfig
 
-_WIDE_KERNELS = 4  # the width estimate's closing is this many times ``binarize.kernel_px`` (plus one)
 
-
-def thread_width_estimate(image: np.ndarray, tip_click: np.ndarray, params) -> float:
+def thread_width_estimate(image: np.ndarray, tip_click: np.ndarray, b: BinarizeConfig, cc: CcicConfig,
+                          sc: ScaleConfig) -> float:
     """Width (px) of the dark structure near the tip click: ``2 area / perimeter`` of the pixels
     darker than their surroundings by more than half the box's peak contrast, the darkness taken
-    with a closing ``_WIDE_KERNELS`` times as wide as ``binarize.kernel_px`` (so it also fills a
+    with a closing ``scale.wide_kernels`` times as wide as ``binarize.kernel_px`` (so it also fills a
     thread too wide for that kernel), in the box of ``ccic.roi_size`` around the click, at half
     resolution (2 x 2 pixel means: a rough figure for ``working_scale``, a quarter of the work).
     For an elongated piece of width ``w`` and length ``L``, ``2 L w / (2 L + 2 w)`` is close to
     ``w``; the thread's body without its loose fibres (``_body_width``) when that is wider.
     0 when nothing in the box is darker than its surroundings."""
-    return max(thread_widths(image, tip_click, params))
+    return max(thread_widths(image, tip_click, b, cc, sc))
 
 
-def thread_widths(image: np.ndarray, tip_click: np.ndarray, params) -> tuple[float, float]:
+def thread_widths(image: np.ndarray, tip_click: np.ndarray, b: BinarizeConfig, cc: CcicConfig,
+                  sc: ScaleConfig) -> tuple[float, float]:
     """(mean width, body width) of ``thread_width_estimate`` (px; the body's 0 when the opening
     leaves less than half of the dark structure: a thread no wider than ``scale.max_width_px``)."""
-    b = params.binarize
     h, w = image.shape[:2]
-    kernel = _WIDE_KERNELS * int(b.kernel_px) + 1
-    half = params.ccic.roi_size / 2.0
+    kernel = sc.wide_kernels * int(b.kernel_px) + 1
+    half = cc.roi_size / 2.0
     x0, y0, x1, y1 = clip_box(tip_click[0], tip_click[1], half + kernel, w, h)  # the box plus one kernel
     bx0, by0, bx1, by1 = clip_box(tip_click[0], tip_click[1], half, w, h)
     g = cv2.resize(gray_channel(image[y0:y1, x0:x1], b.channel, b.polarity), ((x1 - x0) // 2, (y1 - y0) // 2),
@@ -76,7 +76,7 @@ def thread_widths(image: np.ndarray, tip_click: np.ndarray, params) -> tuple[flo
     if peak <= 0.0:
         return 0.0, 0.0
     mask = (r > 0.5 * peak).view(np.uint8)
-    return _mean_width(mask), _body_width(mask, params.scale.max_width_px / 2.0)
+    return _mean_width(mask), _body_width(mask, sc.max_width_px / 2.0)
 
 
 def _mean_width(mask: np.ndarray) -> float:
@@ -103,10 +103,11 @@ def _body_width(mask: np.ndarray, diameter: float) -> float:
     return _mean_width(body)
 
 
-def working_scale(image: np.ndarray, tip_click: np.ndarray, params) -> int:
+def working_scale(image: np.ndarray, tip_click: np.ndarray, b: BinarizeConfig, cc: CcicConfig,
+                  sc: ScaleConfig) -> int:
     """The reduction factor ``f`` (1: the original images) for the thread at the tip click:
     ``round(width / scale.target_width_px)``, at least 2, when the estimated width exceeds ``scale.max_width_px``."""
-    return scale_estimate(image, tip_click, params).factor
+    return scale_estimate(image, tip_click, b, cc, sc).factor
 
 
 @dataclass(frozen=True)
@@ -118,14 +119,14 @@ class ScaleEstimate:
     body_width_px: float
 
 
-def scale_estimate(image: np.ndarray, tip_click: np.ndarray, params) -> ScaleEstimate:
+def scale_estimate(image: np.ndarray, tip_click: np.ndarray, b: BinarizeConfig, cc: CcicConfig,
+                   sc: ScaleConfig) -> ScaleEstimate:
     """``working_scale``'s factor with the body width it saw."""
-    s = params.scale
-    mean, body = thread_widths(image, tip_click, params)
+    mean, body = thread_widths(image, tip_click, b, cc, sc)
     width = max(mean, body)
-    if width <= s.max_width_px:
+    if width <= sc.max_width_px:
         return ScaleEstimate(1, body)
-    return ScaleEstimate(max(int(round(width / s.target_width_px)), 2), body)
+    return ScaleEstimate(max(int(round(width / sc.target_width_px)), 2), body)
 
 
 def reduced_size(shape: tuple[int, ...], factor: int) -> tuple[int, int]:
