@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import NotFoundError
 from ..left.binarize import darkness_image
 from ..left.channel import noise_contrast, remove_black_level
+from ..params import Params
 from .left_pass import RETRY, _broken_at_grasp, _can_retry, _left_pass, _rescue_holds, _tick, changed_values
 from .nearest_thread import _carries_on, _faint_nearer
 from .results import LeftDetection, Outcome, PassResult
@@ -52,7 +53,7 @@ class Walk:
     """A walk of one level's passes: the parameters it starts from, the result of every pass that ran
     (by name), the result that stands (``answer``) and its pass (``kept``)."""
 
-    params: Any
+    params: Params
     results: dict[str, PassResult] = field(default_factory=dict)
     answer: PassResult | None = None
     kept: str = ""
@@ -81,7 +82,7 @@ class DetectionWalk(Walk):
     right: np.ndarray | None
     tip_click: np.ndarray
     timing: dict
-    attempt: Callable[[np.ndarray, Any, Any], PassResult]
+    attempt: Callable[[np.ndarray, np.ndarray | None, Params], PassResult]
     other_channel: bool
     dehazed: tuple | None = None
 
@@ -94,10 +95,10 @@ class Pass:
 
     name: str
     level: Level
-    changes: Mapping[str, Callable[[Any], Any]]
-    when: Callable[[Any], bool]
-    run: Callable[[Any, Any], PassResult]
-    stands: Callable[[Any, PassResult], bool]
+    changes: Mapping[str, Callable[[Params], Any]]
+    when: Callable[[Walk], bool]
+    run: Callable[[Walk, Params], PassResult]
+    stands: Callable[[Walk, PassResult], bool]
 
 
 def _always(*_) -> bool:
@@ -202,7 +203,7 @@ _MAX = {"binarize.channel": lambda p: "max"}
 _HAZE = {"binarize.min_peak": lambda p: p.binarize.haze_min_peak}
 _RESCUE = {**RETRY, "binarize.hysteresis": lambda p: p.binarize.rescue_hysteresis}
 
-PASSES: tuple[Pass, ...] = (
+PASSES: tuple[Pass, ...] = (  # Pass(name, level, changes, when, run, stands), in the order they run
     # a detection on the images (reduced to the working scale): the parameters as given, the channel of
     # ``binarize.channel: auto`` chosen at the tip click (``choose_channel``)
     Pass("detection", Level.DETECTION, {}, _always, _on_images, _always),
