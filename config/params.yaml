@@ -103,6 +103,7 @@
       max_reprojection_error_px: 3.0
       smoothing: depth_spline
       disparity_noise_px: 0.5
+      across_noise_px: 0.3
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005

@@ -238,3 +238,35 @@ def test_quaternions_of_rotation_matrices_in_every_branch():
     q = _quaternions(m)
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-15)
     assert np.allclose(Rotation.from_quat(q).as_matrix(), m, atol=1e-12)
+
+
+def test_mismatch_where_the_thread_crosses_the_epipolar_lines_is_refitted(rig, params):
+    """A thread across the epipolar lines (vertical in the image, the baseline horizontal) with one right key
+    point 1.8 px off along its epipolar line: under ``outlier_sigma`` (4) sigmas of the prediction from its
+    neighbours with a constant 0.5 px error along the line (kept: the curve dips), over them with the 0.3 px
+    error across a thread that crosses the lines at right angles (``across_noise_px``): refitted."""
+    a, b = np.array([0.0, -0.015, 0.20]), np.array([0.003, 0.02, 0.23])
+    X = np.linspace(a, b, 15)
+    L = float(np.linalg.norm(b - a))
+    ul, ur = rig.project(X)
+    ur = ur + np.random.default_rng(3).normal(0.0, 0.1, ur.shape)
+    ur[7, 0] += 1.8
+    constant = reconstruct(rig, ul, ur, _with(params, across_noise_px=0.0))
+    crossing = reconstruct(rig, ul, ur, params)
+    assert np.linalg.norm(constant.keypoints_3d[7] - X[7]) > 3e-4
+    assert np.linalg.norm(crossing.keypoints_3d[7] - X[7]) < 1e-4
+    assert abs(crossing.length - L) / L < abs(constant.length - L) / L
+
+
+def test_depth_error_of_a_pair_across_the_epipolar_lines(rig, params):
+    """``depth_sigmas``: a pair of a thread across the epipolar lines has the depth error of ``across_noise_px``;
+    one along them (the baseline's direction) that of ``disparity_noise_px``, as with ``across_noise_px`` 0."""
+    from suture_perception.stereo.reconstruction import depth_sigmas
+
+    z = np.full(5, 0.2)
+    across = rig.project(np.linspace([0.0, -0.01, 0.2], [0.0, 0.01, 0.2], 5))[0]
+    along = rig.project(np.linspace([-0.01, 0.0, 0.2], [0.01, 0.0, 0.2], 5))[0]
+    assert params.across_noise_px < params.disparity_noise_px
+    assert np.allclose(depth_sigmas(rig, across, z, params), rig.depth_error(z, params.across_noise_px), rtol=0.05)
+    for pts, cfg in ((along, params), (across, _with(params, across_noise_px=0.0))):
+        assert np.allclose(depth_sigmas(rig, pts, z, cfg), rig.depth_error(z, params.disparity_noise_px))

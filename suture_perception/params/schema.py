@@ -245,6 +245,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "disparity_noise_px": Spec(
             float, "Expected right key point error along the epipolar line (px): caps the depth smoothing "
             "and scales the outlier test.", 1e-3, 20.0),
+        "across_noise_px": Spec(
+            float, "Expected key point error across the thread (px): where the thread crosses its epipolar line "
+            "at an angle, a pair's error along the line is at most this / sin(angle) (below disparity_noise_px: the "
+            "depth smoothing's weights and outlier test); 0 = disparity_noise_px at every angle.", 0.0, 20.0),
         "outlier_sigma": Spec(float, "Depth residual (in sigmas) beyond which a key point's depth is refitted.", 1.0,
                               100.0),
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",

@@ -24,7 +24,8 @@ triangulated point along the left viewing ray (depth error ~ Z^2 / (f B) per pix
 disparity, often a few tenths of a millimetre, which zig-zags the curve and lengthens it).
 So only the depth is smoothed: each key point keeps its left viewing ray, and its depth
 along that ray is fitted, as a function of the left-image arc length, with a penalised cubic
-smoothing spline (weights 1 / sigma_Z^2, sigma_Z = Z^2 / (f B) * ``disparity_noise_px``;
+smoothing spline (weights 1 / sigma_Z^2, sigma_Z = Z^2 / (f B) * ``disparity_noise_px``, less where the
+thread crosses the epipolar lines steeply: ``across_noise_px / sin(angle)``, ``depth_sigmas``;
 smoothing strength by generalised cross-validation, capped so the fit stays within the
 expected noise; key points beyond ``outlier_sigma`` sigmas are refitted without them). An
 interpolating cubic spline (chord-length parameter) through the corrected points gives the
@@ -42,6 +43,7 @@ from scipy.interpolate import make_interp_spline
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.pose import Pose
+from .depth_fill import crossing_angles
 
 
 _LENGTH_SAMPLES_PER_SEGMENT = 64  # dense sampling of each key point interval for the length
@@ -274,6 +276,21 @@ def _gcv_fit(y: np.ndarray, M: np.ndarray, gamma: float = 1.0) -> np.ndarray:
     return U @ (shrink[best] * c)
 
 
+def depth_sigmas(calib: StereoCalibration, kl: np.ndarray, depth: np.ndarray, cfg) -> np.ndarray:
+    """The depth error of each key point pair (``cfg`` the reconstruction's parameters): ``Z^2 / (f B)`` times
+    the right point's error along its epipolar line, ``disparity_noise_px``. Where the left thread crosses the
+    key point's epipolar line at an angle (``depth_fill.crossing_angles``), the centreline's error across the
+    thread, ``across_noise_px``, is ``1 / sin`` of it along the line: the smaller of the two counts, so a pair
+    where the thread crosses the lines well is held to its measurement and a mismatch there stands out
+    (``across_noise_px`` 0: ``disparity_noise_px`` everywhere)."""
+    along = np.full(len(depth), float(cfg["disparity_noise_px"]))
+    noise = float(cfg["across_noise_px"])
+    if noise > 0.0 and len(kl) >= 2:
+        sine = np.sin(crossing_angles(calib, calib.left.undistort(np.asarray(kl, float))))
+        along = np.minimum(along, noise / np.maximum(sine, 1e-6))
+    return np.maximum(calib.depth_error(depth, along), 1e-9)
+
+
 def _right_refutes(calib: StereoCalibration, rays: np.ndarray, on_right_thread):
     """``refuted(i, z)`` of ``_depth_outliers``: the right image of the left ray ``rays[i]`` (Z = 1)
     at depth ``z`` is off the right thread."""
@@ -309,7 +326,7 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
     if params["smoothing"] == "depth_spline":
         rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
         depth = raw[:, 2]
-        sigma = np.maximum(calib.depth_error(depth, float(params["disparity_noise_px"])), 1e-9)
+        sigma = depth_sigmas(calib, kl, depth, params)
         t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
         refuted = None if on_right_thread is None else _right_refutes(calib, rays, on_right_thread)
         depth = _smooth_depths(t, depth, sigma, float(params["outlier_sigma"]), refuted)
