@@ -270,3 +270,40 @@ def test_depth_error_of_a_pair_across_the_epipolar_lines(rig, params):
     assert np.allclose(depth_sigmas(rig, across, z, params), rig.depth_error(z, params.across_noise_px), rtol=0.05)
     for pts, cfg in ((along, params), (across, _with(params, across_noise_px=0.0))):
         assert np.allclose(depth_sigmas(rig, pts, z, cfg), rig.depth_error(z, params.disparity_noise_px))
+
+
+def _shifted_along_epipolar(calib, kl, kr, i, px):
+    """``kr`` with its point ``i`` moved ``px`` along its epipolar line (away from the camera)."""
+    z = calib.triangulate(kl[i:i + 1], kr[i:i + 1])[0][0, 2]
+    ray = np.append(calib.left.undistort_normalized(kl[i:i + 1])[0], 1.0)
+    q = calib.project(np.vstack([ray * z, ray * z * 1.01]))[1]
+    out = kr.copy()
+    out[i] += px * (q[1] - q[0]) / np.linalg.norm(q[1] - q[0])
+    return out
+
+
+@pytest.mark.parametrize("scenario, seed", [("1x", 2), ("tissue_40", 1)])  # threads crossing the lines at 56-81 deg
+def test_mismatch_on_a_synthetic_thread_is_refitted(scene_cache, scenario, seed):
+    """Generated scenes' own key point pairs (``detect``), one right key point at a time moved 1.8 px along its
+    epipolar line where the thread crosses the lines at over 60 deg (under 4 sigmas of a constant 0.5 px error
+    along the line, over 4 of a 0.3 px error across the thread): with ``across_noise_px`` the length stays
+    closer to the unperturbed one's in most of them (the median change at most a third of the constant model's)."""
+    from suture_perception.pipeline.detect import detect
+    from suture_perception.stereo.depth_fill import crossing_angles
+
+    scene = scene_cache(scenario, seed)
+    p = load_params()
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], p, right=scene.right, calib=scene.calib)
+    ok = np.all(np.isfinite(res.keypoints_right), axis=1)
+    kl, kr = res.left.keypoints[ok], res.keypoints_right[ok]
+    steep = np.flatnonzero(crossing_angles(scene.calib, scene.calib.left.undistort(kl)) > np.radians(60.0))
+    steep = steep[(steep > 1) & (steep < len(kl) - 2)]
+    assert len(steep) >= 5
+    change = {}
+    for noise in (0.0, 0.3):
+        cfg = _with(p.reconstruction, across_noise_px=noise)
+        clean = reconstruct(scene.calib, kl, kr, cfg).length
+        change[noise] = [abs(reconstruct(scene.calib, kl, _shifted_along_epipolar(scene.calib, kl, kr, i, 1.8), cfg)
+                             .length / clean - 1.0) for i in steep]
+    assert np.median(change[0.3]) < np.median(change[0.0]) / 3.0
