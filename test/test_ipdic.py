@@ -442,9 +442,9 @@ def test_far_end_window_equals_whole_outline(params, monkeypatch):
     tip_cap = cap(0, -1.0)[::-1]
     ring = np.vstack([tip_cap[9:], c + r * nrm, cap(-1, 1.0), (c - r * nrm)[::-1], tip_cap[:9]])
     scale = 2
-    windowed = far_end.far_end(ring, scale, params)
+    windowed = far_end.far_end(ring, scale, params.ccic)
     monkeypatch.setattr(far_end, "_END_WINDOW_PX", np.inf)  # whole outline
-    whole = far_end.far_end(ring, scale, params)
+    whole = far_end.far_end(ring, scale, params.ccic)
     assert np.array_equal(windowed, whole)
     assert np.linalg.norm(whole - c[-1]) < r
 
@@ -489,8 +489,8 @@ def test_past_grasp_pairs_keep_the_longest_smooth_run(params):
     uvl, uvr = calib.project(X_bad)
     xl, xr = calib.left.undistort(uvl), calib.right.undistort(uvr)
     arcs = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xl, axis=0), axis=1))])
-    kept, kl, kr = consistent_pairs(calib, (arcs, xl, xr), params)
+    kept, kl, kr = consistent_pairs(calib, (arcs, xl, xr), params.reconstruction)
     assert np.array_equal(kept, arcs[2:])
-    assert len(consistent_pairs(calib, (arcs[:3], xl[:3], xr[:3]), params)[0]) == 0
+    assert len(consistent_pairs(calib, (arcs[:3], xl[:3], xr[:3]), params.reconstruction)[0]) == 0
     smooth_l, smooth_r = (calib.left.undistort(p) for p in calib.project(X))
-    assert len(consistent_pairs(calib, (arcs, smooth_l, smooth_r), params)[0]) == 6
+    assert len(consistent_pairs(calib, (arcs, smooth_l, smooth_r), params.reconstruction)[0]) == 6

@@ -23,6 +23,7 @@ from ..stereo import baseline, depth_fit, ipdic, rig_geometry, right_tip
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
+from ..left.darkness import ImageDarkness
 from ..stereo.reconstruction import reconstruct
 from .results import DetectionResult, LeftDetection
 from .left_pass import _can_retry, _retry_params, _tick
@@ -85,7 +86,8 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
         raise NotFoundError("the grasp point has no match in the right image")
     fit = None
     if params.reconstruction.depth_fit:
-        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, right, params, result.depth_filled)
+        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, ImageDarkness(right, params),
+                                   params.reconstruction, result.depth_filled)
         if fit is not None:
             kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
             result.depth_interpolated = float(np.mean(fit.depth_filled))

@@ -64,6 +64,7 @@ import numpy as np
 
 from ..geometry.calibration import StereoCalibration
 from ..left.darkness import ImageDarkness
+from ..params import ReconstructionConfig
 from .reconstruction import _smooth_depths
 from .thread_trace import _perp, _tangents, across_offsets, dense_samples, trace_beyond
 
@@ -95,7 +96,8 @@ def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) ->
     return q, (q2 - q) / dz[:, None]
 
 
-def _measure(calib, rays, z, thread, dark, params, reach: float, anchors: tuple) -> tuple[np.ndarray, np.ndarray]:
+def _measure(calib, rays, z, thread, dark, rec: ReconstructionConfig, reach: float, anchors: tuple
+             ) -> tuple[np.ndarray, np.ndarray]:
     """Measured depths (NaN: none) and their sigmas at the samples (module docstring); ``anchors``
     (sample indices, depths): IPdIC's matched key points, merged in where the thread crosses the
     epipolar direction well enough."""
@@ -104,9 +106,9 @@ def _measure(calib, rays, z, thread, dark, params, reach: float, anchors: tuple)
     g = np.einsum("ij,ij->i", n, J)
     sine = np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
     off, ok = across_offsets(q, n, dark, float(thread.width), reach, unique=True)
-    well = sine >= float(params["depth_fit_min_sine"])
+    well = sine >= float(rec.depth_fit_min_sine)
     ok &= well
-    noise = np.sqrt(2.0) * float(params["disparity_noise_px"])  # the left sample's own error too
+    noise = np.sqrt(2.0) * float(rec.disparity_noise_px)  # the left sample's own error too
     zm = np.where(ok, z + off / np.where(ok, g, 1.0), np.nan)
     sig = noise / np.maximum(np.abs(g), 1e-12)
     idx, za = anchors
@@ -137,43 +139,40 @@ class _Darkness:
     threshold: float
 
 
-def _right_darkness(right: np.ndarray, q: np.ndarray, margin: float, threshold: float, params) -> _Darkness:
-    """Darkness (``darkness.ImageDarkness``) of the right image around the points ``q``: the match's
-    band may end before the thread does (the grasp side of a thread leaving the band)."""
-    h, w = right.shape[:2]
+def _right_darkness(right: ImageDarkness, q: np.ndarray, margin: float, threshold: float) -> _Darkness:
+    """Darkness of the right image (``right``) around the points ``q``: the match's band may end before
+    the thread does (the grasp side of a thread leaving the band)."""
+    h, w = right.shape
     lo = np.floor(np.nanmin(q, axis=0) - margin).astype(int)
     hi = np.ceil(np.nanmax(q, axis=0) + margin).astype(int) + 1
     x0, y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
     x1, y1 = int(np.clip(hi[0], x0 + 1, w)), int(np.clip(hi[1], y0 + 1, h))
-    return _Darkness(ImageDarkness(right, params).ratio((x0, y0, x1, y1)), x0, y0, threshold)
+    return _Darkness(right.ratio((x0, y0, x1, y1)), x0, y0, threshold)
 
 
-def fits(calib: StereoCalibration, depth: float, params) -> bool:
-    """Whether the fit runs for a thread at ``depth`` (``params`` the full parameters): enabled
-    (``reconstruction.depth_fit``) and at most ``depth_fit_max_disparity_px`` of disparity there."""
-    rec = params.reconstruction
-    return bool(rec["depth_fit"]) and \
-        calib.focal_baseline / depth <= float(rec["depth_fit_max_disparity_px"])
+def fits(calib: StereoCalibration, depth: float, rec: ReconstructionConfig) -> bool:
+    """Whether the fit runs for a thread at ``depth``: enabled (``reconstruction.depth_fit``) and at most
+    ``depth_fit_max_disparity_px`` of disparity there."""
+    return bool(rec.depth_fit) and calib.focal_baseline / depth <= float(rec.depth_fit_max_disparity_px)
 
 
 def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left, thread,
-               right: np.ndarray, params, filled: np.ndarray | None = None) -> DepthFit | None:
-    """Refit the right key points (module docstring). ``params`` the full parameters (the fit's in
-    ``params.reconstruction``); ``left`` a ``detect.LeftDetection``, ``thread`` an ``ipdic.RightThread``,
-    ``right`` the right image; ``filled`` IPdIC's key points without a measured depth (the others are
-    measurements too). None when fewer than three matched key points give a start, their disparity
-    exceeds ``depth_fit_max_disparity_px`` or too few samples are measured."""
+               right: ImageDarkness, rec: ReconstructionConfig, filled: np.ndarray | None = None
+               ) -> DepthFit | None:
+    """Refit the right key points (module docstring). ``left`` a ``detect.LeftDetection``, ``thread`` an
+    ``ipdic.RightThread``, ``right`` the right image's darkness (``darkness.ImageDarkness`` of the whole image);
+    ``filled`` IPdIC's key points without a measured depth (the others are measurements too). None when fewer
+    than three matched key points give a start, their disparity exceeds ``depth_fit_max_disparity_px`` or too
+    few samples are measured."""
     kl = np.asarray(keypoints_left, float)
     kr = np.asarray(keypoints_right, float)
     good = np.all(np.isfinite(kr), axis=1)
     if good.sum() < 3 or thread.band is None:
         return None
-    rp = params
-    params = params.reconstruction
     z0 = calib.triangulate(kl[good], kr[good])[0][:, 2]
-    if not fits(calib, float(np.median(z0)), rp):
+    if not fits(calib, float(np.median(z0)), rec):
         return None  # many pixels of disparity: IPdIC's key points are precise, dense profiles add texture noise
-    samples, kidx, on = _left_samples(kl, left, params)
+    samples, kidx, on = _left_samples(kl, left, rec)
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))])
     xl = calib.left.undistort_normalized(samples)
     rays = np.column_stack([xl, np.ones(len(xl))])
@@ -185,12 +184,12 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     q0 = _project_right(calib, rays, z)[0]
     if not np.all(np.isfinite(q0)):
         return None
-    dark = _right_darkness(right, q0, 4.0 * reach, float(thread.band.threshold), rp)
+    dark = _right_darkness(right, q0, 4.0 * reach, float(thread.band.threshold))
     measured = np.zeros(len(t), bool)
-    for _ in range(int(params["depth_fit_iterations"])):
-        zm, sig = _measure(calib, rays, z, thread, dark, params, reach, anchors)
+    for _ in range(int(rec.depth_fit_iterations)):
+        zm, sig = _measure(calib, rays, z, thread, dark, rec, reach, anchors)
         zm[~on] = np.nan
-        fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]), float(params["depth_fit_gcv_gamma"]))
+        fit = _robust_fit(t, zm, sig, float(rec.outlier_sigma), float(rec.depth_fit_gcv_gamma))
         if fit is None:
             return None
         z_new, measured = fit
@@ -210,18 +209,18 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
                     depth_filled=near < 0.5, measured=float(measured[:g].mean()))
 
 
-def _left_samples(kl: np.ndarray, left, params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _left_samples(kl: np.ndarray, left, rec: ReconstructionConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``dense_samples`` from tip to grasp, then ``trace_beyond`` the grasp; kinks (``_turn_deg``) are
     not measured. Returns (samples, key point indices, measured there)."""
     width = float(left.thread_width)
     chain = float(np.linalg.norm(np.diff(kl, axis=0), axis=1).sum())
-    spacing = max(float(params["depth_fit_spacing_widths"]) * width, 2.0,
-                  chain / float(params["depth_fit_max_samples"]))  # a long thread: fewer, wider-spaced samples
+    spacing = max(float(rec.depth_fit_spacing_widths) * width, 2.0,
+                  chain / float(rec.depth_fit_max_samples))  # a long thread: fewer, wider-spaced samples
     samples, kidx, on = dense_samples(kl, left.band, width, spacing)
     past = trace_beyond(samples[-1], samples[-1] - samples[-2], left.band, width, spacing,
-                        float(params["depth_fit_beyond_widths"]) * width)
+                        float(rec.depth_fit_beyond_widths) * width)
     samples, on = np.vstack([samples, past]), np.concatenate([on, np.ones(len(past), bool)])
-    on &= _turn_deg(samples) <= float(params["depth_fit_max_turn_deg"])  # a kink has no across direction
+    on &= _turn_deg(samples) <= float(rec.depth_fit_max_turn_deg)  # a kink has no across direction
     return samples, kidx, on
 
 

@@ -22,15 +22,17 @@ from ..left import ccic as ccic_mod
 from ..left.ccic_tip import centreline_tip
 from ..geometry import polyline
 from ..geometry.calibration import StereoCalibration
+from ..params import CcicConfig, IpdicConfig
 from .right_tip import RightThread
 
 
 # ``far_end``: outline arc (px) kept on either side of the far end for ``ccic_tip.centreline_tip``, whose
-# width and axis windows reach at most 40 px or 6 widths from the end (a wider thread: whole outline)
+# width and axis windows reach at most 40 px or 6 widths from the end (a wider thread: whole outline). No
+# tuning choice: a bound of centreline_tip's own windows that only saves time (the same end either way)
 _END_WINDOW_PX = 64.0
 
 
-def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
+def far_end(closed: np.ndarray, scale: int, ccic: CcicConfig) -> np.ndarray | None:
     """Centreline end of the thread's other end (where it enters the tissue), original pixels.
 
     ``closed`` starts at the tip; the other end is the sharpest convex turn (Eq. 5, signed) of
@@ -43,29 +45,29 @@ def far_end(closed: np.ndarray, scale: int, params) -> np.ndarray | None:
     pts = np.asarray(closed, dtype=float)
     s = polyline.arc_length(pts)
     # Eq. 5 needs eta_1 of arc on both sides: evaluate it on the middle part plus that margin only
-    reach = 2.0 * params.ccic.eta_1 + 2.0
+    reach = 2.0 * ccic.eta_1 + 2.0
     lo = int(np.searchsorted(s, 0.3 * s[-1] - reach))
     hi = int(np.searchsorted(s, 0.7 * s[-1] + reach, side="right"))
     part, s_part = pts[lo:hi], s[lo:hi]
     if len(part) < 3:
         return None
-    ang = ccic_mod.angle_change(part, params.ccic.eta_1, signed=True)
+    ang = ccic_mod.angle_change(part, ccic.eta_1, signed=True)
     mid = (s_part > 0.3 * s[-1]) & (s_part < 0.7 * s[-1]) & np.isfinite(ang)
     if not mid.any():
         return None
     convex = ang * _convex_sign(pts)  # > 0 at convex turns
     j = int(np.flatnonzero(mid)[np.argmax(convex[mid])])
-    if np.degrees(convex[j]) < params.ccic.min_tip_angle:
+    if np.degrees(convex[j]) < ccic.min_tip_angle:
         return None
     i = lo + j
     w = _END_WINDOW_PX
     if 0.3 * s[-1] > 2.0 * w:  # the window does not wrap round the outline's start
         head = int(np.searchsorted(s, s[i] + w, side="right"))
         tail = int(np.searchsorted(s, s[i] - w, side="left"))
-        end, width, _ = centreline_tip(np.vstack([pts[i:head], pts[tail:i]]), scale, params.ccic.tip_offset)
+        end, width, _ = centreline_tip(np.vstack([pts[i:head], pts[tail:i]]), scale, ccic.tip_offset)
         if 6.0 * width < w - 2.0:
             return end
-    end, _, _ = centreline_tip(np.roll(pts, -int(i), axis=0), scale, params.ccic.tip_offset)
+    end, _, _ = centreline_tip(np.roll(pts, -int(i), axis=0), scale, ccic.tip_offset)
     return end
 
 
@@ -76,20 +78,20 @@ def _convex_sign(pts: np.ndarray) -> float:
     return 1.0 if area > 0 else -1.0
 
 
-def far_end_pair(calib: StereoCalibration, left, thread: "RightThread", params
+def far_end_pair(calib: StereoCalibration, left, thread: "RightThread", ccic: CcicConfig, ipdic: IpdicConfig
                  ) -> tuple[np.ndarray, np.ndarray] | None:
     """Left/right pixels of the thread's far end, ``(2, 2)`` original and ``(2, 2)`` undistorted, if
     both views show it consistently (within ``ipdic.tip_epipolar_px`` of each other's epipolar line),
     else None."""
     if left.band is None:
         return None
-    fl = far_end(left.contour, left.band.scale, params)
-    fr = None if fl is None else far_end(thread.contour, thread.band.scale, params)
+    fl = far_end(left.contour, left.band.scale, ccic)
+    fr = None if fl is None else far_end(thread.contour, thread.band.scale, ccic)
     if fr is None:
         return None
     pair_u = np.vstack([calib.left.undistort(fl.reshape(1, 2)), calib.right.undistort(fr.reshape(1, 2))])
     line = calib.epipolar_lines_undistorted(pair_u[:1])[0]
-    if abs(line[:2] @ pair_u[1] + line[2]) > params.ipdic.tip_epipolar_px:
+    if abs(line[:2] @ pair_u[1] + line[2]) > ipdic.tip_epipolar_px:
         return None
     return np.array([fl, fr]), pair_u
 

@@ -256,7 +256,7 @@ def _fill_depths(ctx: MatchContext, st: _MatchState, left) -> None:
     fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
     far = None
-    ends = far_end_pair(ctx.calib, left, ctx.thread, ctx.params) if left is not None else None
+    ends = far_end_pair(ctx.calib, left, ctx.thread, ctx.params.ccic, ctx.params.ipdic) if left is not None else None
     if ends is not None:
         t = _thread_arc(np.asarray(left.contour, dtype=float), ends[0][0], kl)
         arc = t[:-1]
@@ -277,15 +277,16 @@ def _past_grasp(ctx: MatchContext, st: _MatchState, left, arc: np.ndarray, far) 
     it traces past the grasp itself)."""
     calib = ctx.calib
     z = _depths_of_pairs(calib, ctx.kl_u[-1:], st.out_u[-1:], ctx.k_inv)[0, 2]
-    if ctx.params.ipdic.past_grasp_widths <= 0 or not z > 0 or depth_fit.fits(calib, z, ctx.params):
+    if ctx.params.ipdic.past_grasp_widths <= 0 or not z > 0 or depth_fit.fits(calib, z, ctx.params.reconstruction):
         return None  # off, or the depth fit will measure past the grasp itself (few pixels of disparity)
 
     def predict_right(xl_u: np.ndarray) -> np.ndarray:
         rays = xl_u @ ctx.k_inv[0][:, :2].T + ctx.k_inv[0][:, 2]
         return _pinhole(calib.right.K, calib.to_right(rays * z))
 
-    a, xl, xr = past_grasp_pairs(calib, left, ctx.lazy["outline"], ctx.width, predict_right, ctx.params, ctx.snap)
-    a, xl, xr = consistent_pairs(calib, (arc[-1] + a, xl, xr), ctx.params)
+    ip, rec = ctx.params.ipdic, ctx.params.reconstruction
+    a, xl, xr = past_grasp_pairs(calib, left, ctx.lazy["outline"], ctx.width, predict_right, ip, rec, ctx.snap)
+    a, xl, xr = consistent_pairs(calib, (arc[-1] + a, xl, xr), rec)
     if len(a) == 0:
         return None
     if far is None:

@@ -26,39 +26,39 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..params import IpdicConfig, ReconstructionConfig
 from .depth_fill import _depths_of_pairs, crossing_angles
 from .thread_trace import trace_beyond
 
 
-def past_grasp_pairs(calib, left, outline, right_width: float, predict_right, params, snap: float
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def past_grasp_pairs(calib, left, outline, right_width: float, predict_right, ipdic: IpdicConfig,
+                     rec: ReconstructionConfig, snap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs past the grasp of ``left`` (a ``LeftDetection``): (arc past the grasp (M,), left (M, 2),
     right (M, 2)), undistorted pixels. ``outline`` the right thread's ``ThreadOutline``
     (undistorted) and ``right_width`` its width, ``predict_right(xl_u)`` the right points (M, 2)
     the grasp's current depth gives the left points, ``snap`` the radius around them a crossing
     must lie within (px). Samples meeting their epipolar line at an angle whose sine is below
     ``reconstruction.depth_fit_min_sine`` give none."""
-    ip = params.ipdic
     kl = np.asarray(left.keypoints, float)
     empty = (np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
     width = float(left.thread_width)
     if len(kl) < 2 or left.band is None:
         return empty
-    spacing = max(float(params.reconstruction["depth_fit_spacing_widths"]) * width, 2.0)
+    spacing = max(float(rec.depth_fit_spacing_widths) * width, 2.0)
     # the profile reaches two widths across: a run at half the darkness threshold is wider than the thread
-    past = trace_beyond(kl[-1], kl[-1] - kl[-2], left.band, width, spacing, float(ip.past_grasp_widths) * width,
+    past = trace_beyond(kl[-1], kl[-1] - kl[-2], left.band, width, spacing, float(ipdic.past_grasp_widths) * width,
                         reach=max(2.0 * width, 3.0))
     if len(past) == 0:
         return empty
     chain_u = calib.left.undistort(np.vstack([kl[-2:], past]))
     # a measurement only where the thread crosses the lines well (as the depth fit's, ``depth_fit_min_sine``):
     # next to the stretch along the lines the crossings slide along them (1 / sine times an error across)
-    crossing = np.sin(crossing_angles(calib, chain_u)[2:]) >= float(params.reconstruction["depth_fit_min_sine"])
+    crossing = np.sin(crossing_angles(calib, chain_u)[2:]) >= float(rec.depth_fit_min_sine)
     xl = chain_u[2:]
     arc = np.cumsum(np.linalg.norm(np.diff(chain_u[1:], axis=0), axis=1))
     lines = calib.epipolar_lines_undistorted(xl)
     pred = predict_right(xl)
-    chords = outline.chords_of_lines(lines, ip.max_chord_widths * right_width, calib.epipole_right)
+    chords = outline.chords_of_lines(lines, ipdic.max_chord_widths * right_width, calib.epipole_right)
     out = ([], [], [])
     for k, c in enumerate(chords):
         if not crossing[k] or len(c) == 0:
@@ -73,7 +73,7 @@ def past_grasp_pairs(calib, left, outline, right_width: float, predict_right, pa
         np.asarray(out[2], float).reshape(-1, 2)
 
 
-def consistent_pairs(calib, past: tuple, params) -> tuple:
+def consistent_pairs(calib, past: tuple, rec: ReconstructionConfig) -> tuple:
     """The longest run of consecutive pairs ``past`` (arcs, left, right) whose depths follow each other
     smoothly, if it holds at least three: a step between neighbours may change the depth by
     ``reconstruction.outlier_sigma`` sigmas of the disparity noise plus the arc between them (the
@@ -84,10 +84,9 @@ def consistent_pairs(calib, past: tuple, params) -> tuple:
     if len(arcs) < 3:
         return empty
     z = _depths_of_pairs(calib, xl, xr)[:, 2]
-    rec = params.reconstruction
-    sigma = calib.depth_error(z, float(rec["disparity_noise_px"]))
+    sigma = calib.depth_error(z, float(rec.disparity_noise_px))
     step = np.abs(np.diff(z))
-    allowed = float(rec["outlier_sigma"]) * np.hypot(sigma[1:], sigma[:-1]) + np.diff(arcs) * z[1:] / calib.left.K[0, 0]
+    allowed = float(rec.outlier_sigma) * np.hypot(sigma[1:], sigma[:-1]) + np.diff(arcs) * z[1:] / calib.left.K[0, 0]
     breaks = np.flatnonzero(step > allowed) + 1
     runs = np.split(np.arange(len(arcs)), breaks)
     best = max(runs, key=len)
