@@ -70,6 +70,7 @@
       vp_depth_layers: 4
       vp_grid_step_px: 24.0
       vp_margin_px: 2.0
+      vp_max_grid_points: 100000
       matcher: ipdic
       variant: epipolar
       triangle_k: 12

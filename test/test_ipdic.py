@@ -40,7 +40,7 @@ def test_affine_from_pairs_exact_for_points_on_the_plane():
     st = rng.uniform(-1, 1, size=(10, 2))
     X = o + st[:, :1] * e1 + st[:, 1:] * e2
     xl, xr = X @ al.T + tl, X @ ar.T + tr
-    h = affine_from_pairs(xl[:3], xr[:3])
+    h = affine_from_pairs(xl[:3], xr[:3], 0.05)
     assert h.shape == (2, 3)
     np.testing.assert_allclose(apply_affine(h, xl), xr, atol=1e-6)
 
@@ -59,7 +59,7 @@ def test_affine_from_pairs_perspective_rig_is_close_for_nearby_point():
     tri = np.array([[0.0, 0.0, 0.2], [0.004, 0.0, 0.201], [0.0, 0.004, 0.199]])
     near = np.array([[0.0015, 0.0012, 0.2]])  # near the three, on their plane to ~0.1 mm
     xl, xr = proj(tri, np.eye(3), np.zeros(3)), proj(tri, R, T)
-    h = affine_from_pairs(xl, xr)
+    h = affine_from_pairs(xl, xr, 0.05)
     pred = apply_affine(h, proj(near, np.eye(3), np.zeros(3)))
     assert np.linalg.norm(pred - proj(near, R, T)) < 0.5
 
@@ -75,9 +75,9 @@ def test_affine_from_pairs_perspective_rig_is_close_for_nearby_point():
 def test_affine_from_pairs_rejects_collinear(tri):
     good = np.array([[0.0, 0], [10, 0], [0, 10]])
     with pytest.raises(InputError):
-        affine_from_pairs(np.array(tri, float), good)
+        affine_from_pairs(np.array(tri, float), good, 0.05)
     with pytest.raises(InputError):
-        affine_from_pairs(good, np.array(tri, float))
+        affine_from_pairs(good, np.array(tri, float), 0.05)
 
 
 def test_triangle_shape_range():
@@ -110,9 +110,9 @@ def test_max_virtual_triangle_matches_brute_force():
                 best, pair = raw[a, b], (a, b)
         if pair is None:
             with pytest.raises(InputError):
-                max_virtual_triangle(wl, wr, vl, vr)
+                max_virtual_triangle(wl, wr, vl, vr, 0.05)
             continue
-        i, j, alpha = max_virtual_triangle(wl, wr, vl, vr)
+        i, j, alpha = max_virtual_triangle(wl, wr, vl, vr, 0.05)
         assert (i, j) == pair and alpha == pytest.approx(best)
 
 
@@ -151,7 +151,7 @@ def test_max_virtual_triangle_all_collinear_raises():
     w = np.zeros(2)
     v = np.array([[1.0, 1.0], [2.0, 2.0], [-3.0, -3.0]])
     with pytest.raises(InputError):
-        max_virtual_triangle(w, w, v, v)
+        max_virtual_triangle(w, w, v, v, 0.05)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -190,13 +190,13 @@ def test_the_grid_is_bounded_whatever_the_image_size():
     (13 GB); the step widens instead, so the work per calibration is bounded."""
     import time
 
-    from suture_perception.stereo import virtual_points
     from suture_perception.geometry.calibration import StereoCalibration
 
     n = 100_000
     K = np.array([[60_000.0, 0.0, n / 2], [0.0, 60_000.0, n / 2], [0.0, 0.0, 1.0]])
     calib = StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.03, 0.0, 0.0], (n, n))
     t0 = time.perf_counter()
-    vp = VirtualPoints.from_params(calib, load_params().ipdic)
-    assert 1000 < len(vp) <= virtual_points._MAX_GRID_POINTS
+    ipdic = load_params().ipdic
+    vp = VirtualPoints.from_params(calib, ipdic)
+    assert 1000 < len(vp) <= ipdic.vp_max_grid_points
     assert time.perf_counter() - t0 < 30.0

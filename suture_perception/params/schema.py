@@ -169,6 +169,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                 1024.0),
         "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0,
                              256.0),
+        "vp_max_grid_points": Spec(int, "Virtual points: at most about this many grid points over all layers; a "
+                                   "larger image widens the grid step (bounds V^C's build time and memory).", 1000,
+                                   10_000_000),
         # matcher (ipdic.py, baseline.py): Sections III-B (right tip) and III-C (key points)
         "matcher": Spec(str, "Right key point matcher: ipdic (Sec. III-C) or baseline (epipolar x centreline).",
                         choices=("ipdic", "baseline")),

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -24,12 +25,13 @@ from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
 from ..left.darkness import ImageDarkness
+from ..params import IpdicConfig, coerce
 from ..stereo.reconstruction import reconstruct
 from .results import DetectionResult, LeftDetection
 from .left_pass import _can_retry, _retry_params, _tick
 
 
-def _geometry_at_tip(calib, params, geometry, left: LeftDetection, thread):
+def _geometry_at_tip(calib, ipdic: IpdicConfig, geometry, left: LeftDetection, thread):
     """The virtual points V^C for matching: ``geometry`` when the right tip's depth lies within its
     working volume (``ipdic.vp_depth_min..max``), else a V^C around that depth (a rig of another
     size, or a thread beyond the volume: V^C's affine predictions extrapolated from other depths
@@ -39,13 +41,14 @@ def _geometry_at_tip(calib, params, geometry, left: LeftDetection, thread):
     z = float(calib.triangulate(left.tip[None], np.asarray(thread.tip, float)[None])[0][0, 2])
     if not np.isfinite(z) or z <= 0.0 or lo <= z <= hi:
         return geometry
-    f = params.ipdic.vp_refit_factor
+    f = ipdic.vp_refit_factor
     k = np.floor(np.log(z) / np.log(f))
     try:
-        near = params.replace(ipdic__vp_depth_min=float(f ** (k - 1)), ipdic__vp_depth_max=float(f ** (k + 2)))
+        near = replace(ipdic, vp_depth_min=coerce("ipdic.vp_depth_min", float(f ** (k - 1))),
+                       vp_depth_max=coerce("ipdic.vp_depth_max", float(f ** (k + 2))))
     except InputError:  # beyond the depths a working volume may have (T in the wrong unit)
         return geometry
-    return rig_geometry.stereo_geometry(calib, near.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
+    return rig_geometry.stereo_geometry(calib, near, np.vstack([left.keypoints, left.keypoints_extra]))
 
 
 def check_stereo_inputs(left_shape: tuple[int, ...] | None, right: np.ndarray, calib) -> None:
@@ -75,10 +78,10 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     geometry = rig_geometry.stereo_geometry(calib, params.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
     t = _tick(timing, "setup_s", t)
     thread = _right_thread(right, left, calib, params, geometry)
-    geometry = _geometry_at_tip(calib, params, geometry, left, thread)
+    geometry = _geometry_at_tip(calib, params.ipdic, geometry, left, thread)
     t = _tick(timing, "right_tip_s", t)
     if params.ipdic.matcher == "baseline":
-        kr, extra_r = _match_baseline(calib, left, thread, params)
+        kr, extra_r = _match_baseline(calib, left, thread, params.ipdic)
     else:
         kr, extra_r = _match_ipdic(result, calib, left, thread, params, geometry)
     t = _tick(timing, "ipdic_s", t)
@@ -125,16 +128,15 @@ def _right_thread(right, left, calib, params, geometry):
     return thread
 
 
-def _match_baseline(calib, left, thread, params):
+def _match_baseline(calib, left, thread, ipdic: IpdicConfig):
     """Right key points and second set by the baseline matcher (``ipdic.matcher`` baseline)."""
     rings = [thread.contour] + list(thread.holes)
-    kr = baseline.match_baseline(calib, left.keypoints, rings, thread.tip, thread.width,
-                                 params.ipdic.max_chord_widths)
+    kr = baseline.match_baseline(calib, left.keypoints, rings, thread.tip, thread.width, ipdic.max_chord_widths)
     extra_r = np.full((len(left.keypoints_extra), 2), np.nan)
     if len(extra_r) and np.all(np.isfinite(kr[-1])):
         try:  # the second set continues from the grasp; its own end may stay unmatched
             extra_r = baseline.match_baseline(calib, np.vstack([left.grasp, left.keypoints_extra]), rings,
-                                              kr[-1], thread.width, params.ipdic.max_chord_widths)[1:]
+                                              kr[-1], thread.width, ipdic.max_chord_widths)[1:]
         except NotFoundError:
             pass
     return kr, extra_r

@@ -20,11 +20,6 @@ import numpy as np
 from ..errors import InputError
 
 
-# Shape ratio doubled-area / longest-edge^2 of an equilateral triangle is sqrt(3)/2;
-# below this a triangle is treated as collinear (Update 1: "non-collinear").
-DEFAULT_MIN_SHAPE = 0.05
-
-
 def _as_points(a: np.ndarray, n: int | None, name: str) -> np.ndarray:
     arr = np.asarray(a, dtype=float)
     if arr.ndim != 2 or arr.shape[1] != 2 or (n is not None and arr.shape[0] != n):
@@ -48,12 +43,12 @@ def triangle_shape(p: np.ndarray) -> float:
     return cross / longest
 
 
-def affine_from_pairs(left3: np.ndarray, right3: np.ndarray, min_shape: float = DEFAULT_MIN_SHAPE) -> np.ndarray:
+def affine_from_pairs(left3: np.ndarray, right3: np.ndarray, min_shape: float) -> np.ndarray:
     """2x3 affine ``H`` with ``right = H @ [left, 1]`` from three pairs (Eq. 12, Corollary).
 
     Six unknowns, six equations; solved exactly. Raises ``InputError`` when either
-    triangle is nearly collinear (``triangle_shape < min_shape``): the system is then
-    ill-conditioned and the prediction of the next key point would be unreliable.
+    triangle is nearly collinear (``triangle_shape < min_shape``, ``ipdic.min_triangle_shape``): the
+    system is then ill-conditioned and the prediction of the next key point would be unreliable.
     """
     lp = _as_points(left3, 3, "left3")
     rp = _as_points(right3, 3, "right3")
@@ -93,12 +88,12 @@ def max_virtual_triangle(
     w_right: np.ndarray,
     v_left: np.ndarray,
     v_right: np.ndarray,
-    min_shape: float = DEFAULT_MIN_SHAPE,
+    min_shape: float,
 ) -> tuple[int, int, float]:
     """Update 1: indices (i, j) into the candidate virtual points maximising Eq. 13.
 
     Pairs whose triangle is nearly collinear in either image (shape ratio below
-    ``min_shape``) are excluded, so a long thin sliver never wins by its size.
+    ``min_shape``, ``ipdic.min_triangle_shape``) are excluded, so a long thin sliver never wins by its size.
     Raises ``InputError`` when fewer than two candidates or no admissible pair exist.
     """
     vl = _as_points(v_left, None, "v_left")

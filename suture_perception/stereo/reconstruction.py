@@ -34,7 +34,7 @@ curve. Curvature in the image is untouched, so curved threads are not shortened.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
@@ -42,9 +42,12 @@ from scipy.interpolate import make_interp_spline
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.pose import Pose
+from ..params import ReconstructionConfig
 
 
-_LENGTH_SAMPLES_PER_SEGMENT = 64  # dense sampling of each key point interval for the length
+#: samples of the spline per key point interval for its length and the arc-length resampling: a quadrature
+#: resolution (the length converges far below the thread's own error), no tuning choice
+_LENGTH_SAMPLES_PER_SEGMENT = 64
 
 
 _GCV_LAMBDAS = np.logspace(-14, 4, 91)  # ``_smooth_depths``: the log grid of smoothing weights, ascending
@@ -283,36 +286,36 @@ def _right_refutes(calib: StereoCalibration, rays: np.ndarray, on_right_thread):
 
 
 def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
-                params: Mapping[str, Any], on_right_thread=None) -> Reconstruction:
+                rec: ReconstructionConfig, on_right_thread=None) -> Reconstruction:
     """Key point pairs (original pixels, tip first, grasp last) -> ``Reconstruction``.
 
     ``on_right_thread(uv (N, 2)) -> (N,) bool`` (optional): whether original right pixels lie on
     the right thread; a key point is then not taken for a depth outlier when the depth its
     neighbours give it would put its right image off the thread (``_depth_outliers``).
 
-    ``params`` is ``params.reconstruction``. Raises ``InputError`` for malformed key points
+    ``rec`` the ``reconstruction`` parameters. Raises ``InputError`` for malformed key points
     and ``ReconstructionError`` (a ``NotFoundError``) when the mean reprojection error of the
     triangulated pairs exceeds ``max_reprojection_error_px`` or a point lies behind a camera.
     """
     kl, kr = _check_pairs(kp_left, kp_right)
-    kl, kr = _merge_duplicates(kl, kr, float(params["min_keypoint_spacing_px"]))
+    kl, kr = _merge_duplicates(kl, kr, float(rec.min_keypoint_spacing_px))
     xl = calib.left.undistort_normalized(kl)
     raw, err = calib.triangulate(kl, kr, left_normalized=xl)
     if not np.all(np.isfinite(err)):
         raise ReconstructionError(f"{int((~np.isfinite(err)).sum())} key point pair(s) triangulate behind a camera")
     mean_err = float(err.mean())
-    limit = float(params["max_reprojection_error_px"])
+    limit = float(rec.max_reprojection_error_px)
     if mean_err > limit:
         raise ReconstructionError(f"mean reprojection error {mean_err:.2f} px exceeds {limit:g} px: "
                                   "left and right key points do not match")
 
-    if params["smoothing"] == "depth_spline":
+    if rec.smoothing == "depth_spline":
         rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
         depth = raw[:, 2]
-        sigma = np.maximum(calib.depth_error(depth, float(params["disparity_noise_px"])), 1e-9)
+        sigma = np.maximum(calib.depth_error(depth, float(rec.disparity_noise_px)), 1e-9)
         t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
         refuted = None if on_right_thread is None else _right_refutes(calib, rays, on_right_thread)
-        depth = _smooth_depths(t, depth, sigma, float(params["outlier_sigma"]), refuted)
+        depth = _smooth_depths(t, depth, sigma, float(rec.outlier_sigma), refuted)
         nodes = rays * depth[:, None]
     else:
         nodes = raw.copy()
@@ -329,12 +332,12 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
     cum = np.concatenate([[0.0], np.cumsum(np.sqrt(step[:, 0] ** 2 + step[:, 1] ** 2 + step[:, 2] ** 2))])
     length = float(cum[-1])
 
-    n_out = max(2, int(np.ceil(length / float(params["sample_spacing_m"]))) + 1)
+    n_out = max(2, int(np.ceil(length / float(rec.sample_spacing_m))) + 1)
     u_out = np.interp(np.linspace(0.0, length, n_out), cum, dense_u)  # equal arc length spacing
     points = curve(u_out)
     points[0], points[-1] = nodes[0], nodes[-1]
     tangents = curve.derivative()(u_out)
-    quats = orientations(points, tangents, params["pose_z"])
+    quats = orientations(points, tangents, rec.pose_z)
     return Reconstruction(
         points=points, raw_points=raw, keypoints_3d=nodes, length=length,
         tip_pose=Pose(points[0].copy(), quats[0].copy()),

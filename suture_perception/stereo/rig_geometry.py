@@ -22,6 +22,7 @@ import numpy as np
 
 from ..geometry.calibration import CalibrationCache, StereoCalibration
 from ..errors import InputError
+from ..params import IpdicConfig
 from .virtual_points import VirtualPoints, working_volume
 
 
@@ -48,7 +49,7 @@ class StereoGeometry:
         return _pinhole(self.calib.right.K, self.calib.to_right(self.vp.X))
 
     @classmethod
-    def build(cls, calib: StereoCalibration, ipdic, box: tuple[float, float, float, float] | None = None
+    def build(cls, calib: StereoCalibration, ipdic: IpdicConfig, box: tuple[float, float, float, float] | None = None
               ) -> "StereoGeometry":
         """V^C from the calibration (``virtual_points``; only the part around the left ``box``
         if given); its undistorted pixels are the pinhole projections (Eq. 10 without distortion)
@@ -85,7 +86,7 @@ def _pinhole(K: np.ndarray, X: np.ndarray) -> np.ndarray:
 _GEOMETRY_CACHE = CalibrationCache()
 
 
-def stereo_geometry(calib: StereoCalibration, ipdic, near: np.ndarray | None = None) -> StereoGeometry:
+def stereo_geometry(calib: StereoCalibration, ipdic: IpdicConfig, near: np.ndarray | None = None) -> StereoGeometry:
     """``StereoGeometry`` for ``calib``, built once per calibration object and vp_* values.
 
     ``near`` (M, 2), the left key points of a frame: while no full geometry of the calibration

@@ -47,18 +47,18 @@ from scipy.spatial import cKDTree
 
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError
+from ..params import IpdicConfig
 
 # R2 low-discrepancy sequence (plastic number): well-spread 2D sub-grid offsets of the layers
 _PLASTIC = 1.324717957244746
 _R2 = np.array([1.0 / _PLASTIC, 1.0 / _PLASTIC**2])
-_MAX_GRID_POINTS = 100_000  # V^C grid points before the step is widened (1536x1024, 24 px, 8 layers: 22k)
 
 
-def working_volume(calib: StereoCalibration, ipdic: Mapping[str, Any]) -> tuple[float, float]:
+def working_volume(calib: StereoCalibration, ipdic: IpdicConfig) -> tuple[float, float]:
     """The depths (m, left Z) of V^C and of the right-tip search's first stage: ``vp_depth_min`` ..
     ``vp_depth_max``, a bound of 0 being that of the depths at which the two views overlap
     (``StereoCalibration.depth_range``)."""
-    lo, hi = float(ipdic["vp_depth_min"]), float(ipdic["vp_depth_max"])
+    lo, hi = float(ipdic.vp_depth_min), float(ipdic.vp_depth_max)
     if lo == 0 or hi == 0:
         near, far = calib.depth_range()
         lo, hi = lo or near, hi or far
@@ -115,7 +115,8 @@ class VirtualPoints:
     @classmethod
     def from_calibration(cls, calib: StereoCalibration, depth_min: float, depth_max: float,
                          grid_step_px: float = 24.0, layers: int = 8, margin_px: float = 2.0,
-                         box: tuple[float, float, float, float] | None = None) -> "VirtualPoints":
+                         box: tuple[float, float, float, float] | None = None, max_points: int = 100_000
+                         ) -> "VirtualPoints":
         """V^C from the calibration alone.
 
         A grid of ideal (undistorted) left pixels with spacing ``grid_step_px``, covering the
@@ -128,7 +129,8 @@ class VirtualPoints:
         ``box`` ``(u0, v0, u1, v1)`` (left original pixels) builds only the grid points whose
         ideal pixel lies within one grid step (far more than the sides bulge between their
         samples) of the box's ideal extent: a part of the full set (same order, same values)
-        holding every point whose left pixel is in the box.
+        holding every point whose left pixel is in the box. ``max_points``: a grid of more points (a large
+        image) takes a coarser step instead (``ipdic.vp_max_grid_points``).
         """
         if not (0.0 < depth_min <= depth_max) or not np.isfinite(depth_max):
             raise InputError(f"virtual points: need 0 < depth_min <= depth_max, got {depth_min}, {depth_max}")
@@ -146,8 +148,8 @@ class VirtualPoints:
             inner = (max(box[0], -0.5), max(box[1], -0.5), min(box[2], w - 0.5), min(box[3], h - 0.5))
             part = calib.left.undistort(_rectangle_border(inner, 8))
             lo, hi = part.min(axis=0) - grid_step_px, part.max(axis=0) + grid_step_px
-        # a bounded grid whatever the image size: a coarser step beyond _MAX_GRID_POINTS
-        grid_step_px = max(grid_step_px, math.sqrt((u1 - u0 + 1.0) * (v1 - v0 + 1.0) * layers / _MAX_GRID_POINTS))
+        # a bounded grid whatever the image size: a coarser step beyond max_points
+        grid_step_px = max(grid_step_px, math.sqrt((u1 - u0 + 1.0) * (v1 - v0 + 1.0) * layers / max_points))
         cols, rows = np.arange(u0, u1 + 1.0, grid_step_px), np.arange(v0, v1 + 1.0, grid_step_px)
         depths = np.linspace(depth_min, depth_max, layers) if layers > 1 else np.array([depth_min])
         shifts = ((0.5 + np.arange(len(depths))[:, None] * _R2) % 1.0) * grid_step_px
@@ -173,13 +175,13 @@ class VirtualPoints:
                    box=None if box is None else tuple(float(b) for b in box))
 
     @classmethod
-    def from_params(cls, calib: StereoCalibration, ipdic: Mapping[str, Any],
+    def from_params(cls, calib: StereoCalibration, ipdic: IpdicConfig,
                     box: tuple[float, float, float, float] | None = None) -> "VirtualPoints":
-        """``from_calibration`` with the ``vp_*`` entries of ``params.ipdic`` over ``working_volume``;
+        """``from_calibration`` with the ``vp_*`` entries of ``ipdic`` over ``working_volume``;
         the whole set (no ``box``) over the depths at which the views overlap when no grid point of
         the working volume is seen by both cameras (a rig far larger than the one it was set for)."""
         lo, hi = working_volume(calib, ipdic)
-        args = ipdic["vp_grid_step_px"], ipdic["vp_depth_layers"], ipdic["vp_margin_px"], box
+        args = ipdic.vp_grid_step_px, ipdic.vp_depth_layers, ipdic.vp_margin_px, box, ipdic.vp_max_grid_points
         try:
             return cls.from_calibration(calib, lo, hi, *args)
         except InputError:
