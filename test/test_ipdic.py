@@ -442,9 +442,9 @@ def test_far_end_window_equals_whole_outline(params, monkeypatch):
     tip_cap = cap(0, -1.0)[::-1]
     ring = np.vstack([tip_cap[9:], c + r * nrm, cap(-1, 1.0), (c - r * nrm)[::-1], tip_cap[:9]])
     scale = 2
-    windowed = far_end.far_end(ring, scale, params.ccic)
+    windowed = far_end.far_end(ring, scale, params.ccic, params.ipdic)
     monkeypatch.setattr(far_end, "_END_WINDOW_PX", np.inf)  # whole outline
-    whole = far_end.far_end(ring, scale, params.ccic)
+    whole = far_end.far_end(ring, scale, params.ccic, params.ipdic)
     assert np.array_equal(windowed, whole)
     assert np.linalg.norm(whole - c[-1]) < r
 

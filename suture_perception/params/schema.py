@@ -200,6 +200,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                            "fraction of the left one (the right mask broke).", 0.0, 1.0),
         "past_grasp_widths": Spec(float, "epipolar variant: a grasp without a crossing takes depths measured on the "
                                          "thread traced past it, up to this many widths (0: off).", 0.0, 200.0),
+        "far_end_share": Spec(float, "interpolate_depth: the thread's far end (an anchor beyond the grasp) is the "
+                                     "sharpest convex turn of an outline between this share of its arc from the "
+                                     "tip and 1 - this share (both sides of a thread are about equally long).",
+                              0.05, 0.45),
         "min_crossing_angle": Spec(float, "epipolar variant: no centreline crossing is taken where the left thread "
                                           "meets its key point's epipolar line at less than this angle (deg): an "
                                           "error across the thread moves the crossing 1/sin(angle) times as far "

@@ -46,13 +46,13 @@ def match_baseline(
     right_rings: list[np.ndarray],
     tip_right: np.ndarray,
     thread_width: float,
-    max_chord_widths: float = 4.0,
+    max_chord_widths: float,
 ) -> np.ndarray:
     """Right key points ``(G, 2)`` (original pixels) for ``keypoints_left`` (tip first).
 
     ``right_rings`` are the right thread's closed outline and its holes (original pixels),
-    ``tip_right`` its matched tip. Key points whose epipolar line misses the thread are
-    NaN. Raises ``NotFoundError`` when the last (grasp) key point cannot be matched.
+    ``tip_right`` its matched tip, ``max_chord_widths`` ``ipdic.max_chord_widths``. Key points whose
+    epipolar line misses the thread are NaN. Raises ``NotFoundError`` when the last (grasp) key point cannot be matched.
     """
     kl = np.asarray(keypoints_left, dtype=float)
     lines = np.atleast_2d(calib.epipolar_line(kl))

@@ -32,12 +32,12 @@ from .right_tip import RightThread
 _END_WINDOW_PX = 64.0
 
 
-def far_end(closed: np.ndarray, scale: int, ccic: CcicConfig) -> np.ndarray | None:
+def far_end(closed: np.ndarray, scale: int, ccic: CcicConfig, ipdic: IpdicConfig) -> np.ndarray | None:
     """Centreline end of the thread's other end (where it enters the tissue), original pixels.
 
     ``closed`` starts at the tip; the other end is the sharpest convex turn (Eq. 5, signed) of
-    the outline between 30 % and 70 % of its arc length, moved onto the centreline like the tip
-    (``ccic_tip.centreline_tip``, given only the outline within ``_END_WINDOW_PX`` of arc of the turn:
+    the outline between ``ipdic.far_end_share`` and 1 - that share of its arc length (30 % .. 70 %),
+    moved onto the centreline like the tip (``ccic_tip.centreline_tip``, given only the outline within ``_END_WINDOW_PX`` of arc of the turn:
     it selects the same outline points as on the whole outline - barring an arc length that equals
     one of its window bounds to the last bit - at a fraction of the cost on long threads). None
     when no turn there reaches ``ccic.min_tip_angle``.
@@ -46,13 +46,14 @@ def far_end(closed: np.ndarray, scale: int, ccic: CcicConfig) -> np.ndarray | No
     s = polyline.arc_length(pts)
     # Eq. 5 needs eta_1 of arc on both sides: evaluate it on the middle part plus that margin only
     reach = 2.0 * ccic.eta_1 + 2.0
-    lo = int(np.searchsorted(s, 0.3 * s[-1] - reach))
-    hi = int(np.searchsorted(s, 0.7 * s[-1] + reach, side="right"))
+    first, last = float(ipdic.far_end_share), 1.0 - float(ipdic.far_end_share)
+    lo = int(np.searchsorted(s, first * s[-1] - reach))
+    hi = int(np.searchsorted(s, last * s[-1] + reach, side="right"))
     part, s_part = pts[lo:hi], s[lo:hi]
     if len(part) < 3:
         return None
     ang = ccic_mod.angle_change(part, ccic.eta_1, signed=True)
-    mid = (s_part > 0.3 * s[-1]) & (s_part < 0.7 * s[-1]) & np.isfinite(ang)
+    mid = (s_part > first * s[-1]) & (s_part < last * s[-1]) & np.isfinite(ang)
     if not mid.any():
         return None
     convex = ang * _convex_sign(pts)  # > 0 at convex turns
@@ -61,7 +62,7 @@ def far_end(closed: np.ndarray, scale: int, ccic: CcicConfig) -> np.ndarray | No
         return None
     i = lo + j
     w = _END_WINDOW_PX
-    if 0.3 * s[-1] > 2.0 * w:  # the window does not wrap round the outline's start
+    if first * s[-1] > 2.0 * w:  # the window does not wrap round the outline's start
         head = int(np.searchsorted(s, s[i] + w, side="right"))
         tail = int(np.searchsorted(s, s[i] - w, side="left"))
         end, width, _ = centreline_tip(np.vstack([pts[i:head], pts[tail:i]]), scale, ccic.tip_offset)
@@ -85,8 +86,8 @@ def far_end_pair(calib: StereoCalibration, left, thread: "RightThread", ccic: Cc
     else None."""
     if left.band is None:
         return None
-    fl = far_end(left.contour, left.band.scale, ccic)
-    fr = None if fl is None else far_end(thread.contour, thread.band.scale, ccic)
+    fl = far_end(left.contour, left.band.scale, ccic, ipdic)
+    fr = None if fl is None else far_end(thread.contour, thread.band.scale, ccic, ipdic)
     if fr is None:
         return None
     pair_u = np.vstack([calib.left.undistort(fl.reshape(1, 2)), calib.right.undistort(fr.reshape(1, 2))])
