@@ -81,6 +81,7 @@
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
       max_chord_widths: 6.0
+      subpixel_min_sine: 0.15
       far_end_share: 0.3
       min_crossing_angle: 5.0
       past_grasp_widths: 20.0

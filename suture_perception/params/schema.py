@@ -200,6 +200,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                            "fraction of the left one (the right mask broke).", 0.0, 1.0),
         "past_grasp_widths": Spec(float, "epipolar variant: a grasp without a crossing takes depths measured on the "
                                          "thread traced past it, up to this many widths (0: off).", 0.0, 200.0),
+        "subpixel_min_sine": Spec(float, "epipolar variant: a right key point on a crossing is refined to the local "
+                                         "centreline's intersection with its epipolar line only where the sine of "
+                                         "their angle is at least this (0.15: ~9 deg).", 0.0, 1.0),
         "far_end_share": Spec(float, "interpolate_depth: the thread's far end (an anchor beyond the grasp) is the "
                                      "sharpest convex turn of an outline between this share of its arc from the "
                                      "tip and 1 - this share (both sides of a thread are about equally long).",

@@ -25,15 +25,15 @@ from .rig_geometry import _pinhole
 
 
 def _centreline_on_lines(calib: StereoCalibration, points_u: np.ndarray, lines: np.ndarray, thread: RightThread,
-                         tangents_u: np.ndarray) -> np.ndarray:
+                         tangents_u: np.ndarray, min_sine: float) -> np.ndarray:
     """Subpixel right key points: the local centreline intersected with each epipolar line.
 
     Around each point (undistorted, on its line) three samples one width apart along the thread
     tangent are centred across the thread on the darkness profile (``keypoints.profile_centres``,
     the same refinement as the left key points); the line through them is intersected with the
     epipolar line. This fixes the disparity to subpixel without a long profile along an oblique
-    line. Points whose line meets the local centreline at less than ~9 deg, or whose
-    intersection falls beyond the samples, keep their crossing. Returns original right pixels.
+    line. Points whose line meets the local centreline at an angle whose sine is below ``min_sine``
+    (``ipdic.subpixel_min_sine``), or whose intersection falls beyond the samples, keep their crossing. Returns original right pixels.
     """
     n = len(points_u)
     w = float(thread.width)
@@ -51,7 +51,7 @@ def _centreline_on_lines(calib: StereoCalibration, points_u: np.ndarray, lines: 
     u = c[:, 2] - c[:, 0]
     u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
     den = np.einsum("ij,ij->i", lines[:, :2], u)
-    ok = np.abs(den) >= 0.15
+    ok = np.abs(den) >= min_sine
     step = -(np.einsum("ij,ij->i", lines[:, :2], m) + lines[:, 2]) / np.where(ok, den, 1.0)
     ok &= np.abs(step) <= 1.5 * w
     out_u = np.where(ok[:, None], m + step[:, None] * u, points_u)
