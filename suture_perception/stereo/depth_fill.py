@@ -33,7 +33,8 @@ def _centreline_on_lines(calib: StereoCalibration, points_u: np.ndarray, lines: 
     the same refinement as the left key points); the line through them is intersected with the
     epipolar line. This fixes the disparity to subpixel without a long profile along an oblique
     line. Points whose line meets the local centreline at an angle whose sine is below ``min_sine``
-    (``ipdic.subpixel_min_sine``), or whose intersection falls beyond the samples, keep their crossing. Returns original right pixels.
+    (``ipdic.subpixel_min_sine``), or whose intersection falls beyond the samples, keep their crossing.
+    Returns original right pixels.
     """
     n = len(points_u)
     w = float(thread.width)

@@ -37,10 +37,10 @@ def far_end(closed: np.ndarray, scale: int, ccic: CcicConfig, ipdic: IpdicConfig
 
     ``closed`` starts at the tip; the other end is the sharpest convex turn (Eq. 5, signed) of
     the outline between ``ipdic.far_end_share`` and 1 - that share of its arc length (30 % .. 70 %),
-    moved onto the centreline like the tip (``ccic_tip.centreline_tip``, given only the outline within ``_END_WINDOW_PX`` of arc of the turn:
-    it selects the same outline points as on the whole outline - barring an arc length that equals
-    one of its window bounds to the last bit - at a fraction of the cost on long threads). None
-    when no turn there reaches ``ccic.min_tip_angle``.
+    moved onto the centreline like the tip (``ccic_tip.centreline_tip``, given only the outline within
+    ``_END_WINDOW_PX`` of arc of the turn: it selects the same outline points as on the whole outline -
+    barring an arc length that equals one of its window bounds to the last bit - at a fraction of the
+    cost on long threads). None when no turn there reaches ``ccic.min_tip_angle``.
     """
     pts = np.asarray(closed, dtype=float)
     s = polyline.arc_length(pts)

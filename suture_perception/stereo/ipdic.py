@@ -276,16 +276,15 @@ def _past_grasp(ctx: MatchContext, st: _MatchState, left, arc: np.ndarray, far) 
     depth) at their arcs past the grasp's ``arc[-1]``, with the far end ``far``; None when there are
     none, ``ipdic.past_grasp_widths`` is 0 or the depth fit runs on this thread (``depth_fit.fits``:
     it traces past the grasp itself)."""
-    calib = ctx.calib
+    calib, ip, rec = ctx.calib, ctx.params.ipdic, ctx.params.reconstruction
     z = _depths_of_pairs(calib, ctx.kl_u[-1:], st.out_u[-1:], ctx.k_inv)[0, 2]
-    if ctx.params.ipdic.past_grasp_widths <= 0 or not z > 0 or depth_fit.fits(calib, z, ctx.params.reconstruction):
+    if ip.past_grasp_widths <= 0 or not z > 0 or depth_fit.fits(calib, z, rec):
         return None  # off, or the depth fit will measure past the grasp itself (few pixels of disparity)
 
     def predict_right(xl_u: np.ndarray) -> np.ndarray:
         rays = xl_u @ ctx.k_inv[0][:, :2].T + ctx.k_inv[0][:, 2]
         return _pinhole(calib.right.K, calib.to_right(rays * z))
 
-    ip, rec = ctx.params.ipdic, ctx.params.reconstruction
     a, xl, xr = past_grasp_pairs(calib, left, ctx.lazy["outline"], ctx.width, predict_right, ip, rec, ctx.snap)
     a, xl, xr = consistent_pairs(calib, (arc[-1] + a, xl, xr), rec)
     if len(a) == 0:
