@@ -71,6 +71,7 @@
       vp_depth_layers: 4
       vp_grid_step_px: 24.0
       vp_margin_px: 2.0
+      vp_max_grid_points: 100000
       matcher: ipdic
       variant: epipolar
       triangle_k: 12
@@ -81,6 +82,8 @@
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
       max_chord_widths: 6.0
+      subpixel_min_sine: 0.15
+      far_end_share: 0.3
       min_crossing_angle: 5.0
       past_grasp_widths: 20.0
       search_window_px: 160

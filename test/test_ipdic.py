@@ -40,7 +40,7 @@ def test_affine_from_pairs_exact_for_points_on_the_plane():
     st = rng.uniform(-1, 1, size=(10, 2))
     X = o + st[:, :1] * e1 + st[:, 1:] * e2
     xl, xr = X @ al.T + tl, X @ ar.T + tr
-    h = affine_from_pairs(xl[:3], xr[:3])
+    h = affine_from_pairs(xl[:3], xr[:3], 0.05)
     assert h.shape == (2, 3)
     np.testing.assert_allclose(apply_affine(h, xl), xr, atol=1e-6)
 
@@ -59,7 +59,7 @@ def test_affine_from_pairs_perspective_rig_is_close_for_nearby_point():
     tri = np.array([[0.0, 0.0, 0.2], [0.004, 0.0, 0.201], [0.0, 0.004, 0.199]])
     near = np.array([[0.0015, 0.0012, 0.2]])  # near the three, on their plane to ~0.1 mm
     xl, xr = proj(tri, np.eye(3), np.zeros(3)), proj(tri, R, T)
-    h = affine_from_pairs(xl, xr)
+    h = affine_from_pairs(xl, xr, 0.05)
     pred = apply_affine(h, proj(near, np.eye(3), np.zeros(3)))
     assert np.linalg.norm(pred - proj(near, R, T)) < 0.5
 
@@ -75,9 +75,9 @@ def test_affine_from_pairs_perspective_rig_is_close_for_nearby_point():
 def test_affine_from_pairs_rejects_collinear(tri):
     good = np.array([[0.0, 0], [10, 0], [0, 10]])
     with pytest.raises(InputError):
-        affine_from_pairs(np.array(tri, float), good)
+        affine_from_pairs(np.array(tri, float), good, 0.05)
     with pytest.raises(InputError):
-        affine_from_pairs(good, np.array(tri, float))
+        affine_from_pairs(good, np.array(tri, float), 0.05)
 
 
 def test_triangle_shape_range():
@@ -110,9 +110,9 @@ def test_max_virtual_triangle_matches_brute_force():
                 best, pair = raw[a, b], (a, b)
         if pair is None:
             with pytest.raises(InputError):
-                max_virtual_triangle(wl, wr, vl, vr)
+                max_virtual_triangle(wl, wr, vl, vr, 0.05)
             continue
-        i, j, alpha = max_virtual_triangle(wl, wr, vl, vr)
+        i, j, alpha = max_virtual_triangle(wl, wr, vl, vr, 0.05)
         assert (i, j) == pair and alpha == pytest.approx(best)
 
 
@@ -151,7 +151,7 @@ def test_max_virtual_triangle_all_collinear_raises():
     w = np.zeros(2)
     v = np.array([[1.0, 1.0], [2.0, 2.0], [-3.0, -3.0]])
     with pytest.raises(InputError):
-        max_virtual_triangle(w, w, v, v)
+        max_virtual_triangle(w, w, v, v, 0.05)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -442,9 +442,9 @@ def test_far_end_window_equals_whole_outline(params, monkeypatch):
     tip_cap = cap(0, -1.0)[::-1]
     ring = np.vstack([tip_cap[9:], c + r * nrm, cap(-1, 1.0), (c - r * nrm)[::-1], tip_cap[:9]])
     scale = 2
-    windowed = far_end.far_end(ring, scale, params)
+    windowed = far_end.far_end(ring, scale, params.ccic, params.ipdic)
     monkeypatch.setattr(far_end, "_END_WINDOW_PX", np.inf)  # whole outline
-    whole = far_end.far_end(ring, scale, params)
+    whole = far_end.far_end(ring, scale, params.ccic, params.ipdic)
     assert np.array_equal(windowed, whole)
     assert np.linalg.norm(whole - c[-1]) < r
 
@@ -489,8 +489,8 @@ def test_past_grasp_pairs_keep_the_longest_smooth_run(params):
     uvl, uvr = calib.project(X_bad)
     xl, xr = calib.left.undistort(uvl), calib.right.undistort(uvr)
     arcs = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xl, axis=0), axis=1))])
-    kept, kl, kr = consistent_pairs(calib, (arcs, xl, xr), params)
+    kept, kl, kr = consistent_pairs(calib, (arcs, xl, xr), params.reconstruction)
     assert np.array_equal(kept, arcs[2:])
-    assert len(consistent_pairs(calib, (arcs[:3], xl[:3], xr[:3]), params)[0]) == 0
+    assert len(consistent_pairs(calib, (arcs[:3], xl[:3], xr[:3]), params.reconstruction)[0]) == 0
     smooth_l, smooth_r = (calib.left.undistort(p) for p in calib.project(X))
-    assert len(consistent_pairs(calib, (arcs, smooth_l, smooth_r), params)[0]) == 6
+    assert len(consistent_pairs(calib, (arcs, smooth_l, smooth_r), params.reconstruction)[0]) == 6

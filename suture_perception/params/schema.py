@@ -171,6 +171,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                 1024.0),
         "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0,
                              256.0),
+        "vp_max_grid_points": Spec(int, "Virtual points: at most about this many grid points over all layers; a "
+                                   "larger image widens the grid step (bounds V^C's build time and memory).", 1000,
+                                   10_000_000),
         # matcher (ipdic.py, baseline.py): Sections III-B (right tip) and III-C (key points)
         "matcher": Spec(str, "Right key point matcher: ipdic (Sec. III-C) or baseline (epipolar x centreline).",
                         choices=("ipdic", "baseline")),
@@ -199,6 +202,13 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                            "fraction of the left one (the right mask broke).", 0.0, 1.0),
         "past_grasp_widths": Spec(float, "epipolar variant: a grasp without a crossing takes depths measured on the "
                                          "thread traced past it, up to this many widths (0: off).", 0.0, 200.0),
+        "subpixel_min_sine": Spec(float, "epipolar variant: a right key point on a crossing is refined to the local "
+                                         "centreline's intersection with its epipolar line only where the sine of "
+                                         "their angle is at least this (0.15: ~9 deg).", 0.0, 1.0),
+        "far_end_share": Spec(float, "interpolate_depth: the thread's far end (an anchor beyond the grasp) is the "
+                                     "sharpest convex turn of an outline between this share of its arc from the "
+                                     "tip and 1 - this share (both sides of a thread are about equally long).",
+                              0.05, 0.45),
         "min_crossing_angle": Spec(float, "epipolar variant: no centreline crossing is taken where the left thread "
                                           "meets its key point's epipolar line at less than this angle (deg): an "
                                           "error across the thread moves the crossing 1/sin(angle) times as far "
