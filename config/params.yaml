@@ -79,6 +79,7 @@
       update_distance_px: 1.0
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
+      pale_core_widths: 2.5
       max_chord_widths: 6.0
       min_crossing_angle: 5.0
       past_grasp_widths: 20.0

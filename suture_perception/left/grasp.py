@@ -24,6 +24,7 @@ from scipy.ndimage import minimum_filter1d
 
 from ..geometry.polyline import arc_length
 from .ccic_tip import median
+from .pale_core import bridge_pale_cores
 from ..errors import NotFoundError
 from ..geometry.rings import Crossing, Rings, _other_crossing, _perp, _segment_crossings
 
@@ -198,10 +199,14 @@ def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, params
 
 
 def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarray, origin: np.ndarray,
-                    width: float, threshold: float) -> np.ndarray:
-    """Move points along their normals to the darkness centroid across the thread (vectorised)."""
+                    width: float, threshold: float, pale_core: float = 0.0) -> np.ndarray:
+    """Move points along their normals to the darkness centroid across the thread (vectorised).
+    ``pale_core`` > 0 (``ipdic.pale_core_widths``): a pale-cored thread's two dark edges count as one
+    run (``pale_core.bridge_pale_cores``), searched up to that many widths away."""
     if len(points) == 0:
         return points
+    if pale_core > 0.0:
+        return _pale_profile_centres(points, normals, darkness, origin, width, threshold, pale_core)
     taus = np.linspace(-1.25 * width, 1.25 * width, 21)
     xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - origin
     mx = xy[..., 0].astype(np.float32)
@@ -219,6 +224,28 @@ def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarra
     shift = np.where(tot > 0, (w * taus).sum(axis=1) / np.maximum(tot, 1e-12), 0.0)
     shift = np.clip(shift, -0.5 * width, 0.5 * width)
     return points + shift[:, None] * normals
+
+
+def _pale_profile_centres(points, normals, darkness, origin, width, threshold, pale_core):
+    """``profile_centres`` with pale cores bridged: the same samples (an eighth of a width apart) out to
+    ``pale_core`` widths; beyond 1.25 widths, and past half a width of shift, only for a joined run."""
+    half = int(np.ceil(max(1.25, pale_core) / 0.125))
+    taus = np.arange(-half, half + 1) * (0.125 * width)
+    xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - origin
+    prof = cv2.remap(darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    w = np.maximum(prof - 0.5 * threshold, 0.0).astype(np.float64)
+    pos, joined = bridge_pale_cores(w > 0, 0.125 * width, width, pale_core)
+    pos &= (np.abs(taus) <= 1.25 * width + 1e-9)[None, :] | joined
+    mid = half
+    left = np.cumprod(pos[:, mid::-1], axis=1)[:, ::-1]
+    right = np.cumprod(pos[:, mid:], axis=1)
+    run = np.concatenate([left[:, :-1], right], axis=1).astype(bool)
+    w = np.where(run & (w > 0), w, 0.0)
+    tot = w.sum(axis=1)
+    shift = np.where(tot > 0, (w * taus).sum(axis=1) / np.maximum(tot, 1e-12), 0.0)
+    lim = np.where((run & joined).any(axis=1), 0.5 * pale_core * width, 0.5 * width)
+    return points + np.clip(shift, -lim, lim)[:, None] * normals
 
 
 def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: float, width: float,

@@ -25,7 +25,7 @@ from .rig_geometry import _pinhole
 
 
 def _centreline_on_lines(calib: StereoCalibration, points_u: np.ndarray, lines: np.ndarray, thread: RightThread,
-                         tangents_u: np.ndarray) -> np.ndarray:
+                         tangents_u: np.ndarray, pale_core: float = 0.0) -> np.ndarray:
     """Subpixel right key points: the local centreline intersected with each epipolar line.
 
     Around each point (undistorted, on its line) three samples one width apart along the thread
@@ -33,7 +33,8 @@ def _centreline_on_lines(calib: StereoCalibration, points_u: np.ndarray, lines: 
     the same refinement as the left key points); the line through them is intersected with the
     epipolar line. This fixes the disparity to subpixel without a long profile along an oblique
     line. Points whose line meets the local centreline at less than ~9 deg, or whose
-    intersection falls beyond the samples, keep their crossing. Returns original right pixels.
+    intersection falls beyond the samples, keep their crossing. ``pale_core``: ``ipdic.pale_core_widths``
+    (a pale-cored thread's two dark edges centred as one). Returns original right pixels.
     """
     n = len(points_u)
     w = float(thread.width)
@@ -45,7 +46,8 @@ def _centreline_on_lines(calib: StereoCalibration, points_u: np.ndarray, lines: 
     s_o, d_o = q[:3 * n], q[3 * n:] - q[:3 * n]
     d_o /= np.maximum(np.linalg.norm(d_o, axis=1, keepdims=True), 1e-12)
     band = thread.band
-    centred = profile_centres(s_o, d_o, band.darkness, np.array([band.x0, band.y0], float), w, band.threshold)
+    centred = profile_centres(s_o, d_o, band.darkness, np.array([band.x0, band.y0], float), w, band.threshold,
+                              pale_core)
     c = calib.right.undistort(centred).reshape(n, 3, 2)
     m = c.mean(axis=1)
     u = c[:, 2] - c[:, 0]

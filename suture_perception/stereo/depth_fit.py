@@ -95,7 +95,8 @@ def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) ->
     return q, (q2 - q) / dz[:, None]
 
 
-def _measure(calib, rays, z, thread, dark, params, reach: float, anchors: tuple) -> tuple[np.ndarray, np.ndarray]:
+def _measure(calib, rays, z, thread, dark, params, reach: float, anchors: tuple,
+             pale_core: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Measured depths (NaN: none) and their sigmas at the samples (module docstring); ``anchors``
     (sample indices, depths): IPdIC's matched key points, merged in where the thread crosses the
     epipolar direction well enough."""
@@ -103,7 +104,7 @@ def _measure(calib, rays, z, thread, dark, params, reach: float, anchors: tuple)
     n = _perp(_tangents(q))
     g = np.einsum("ij,ij->i", n, J)
     sine = np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
-    off, ok = across_offsets(q, n, dark, float(thread.width), reach, unique=True)
+    off, ok = across_offsets(q, n, dark, float(thread.width), reach, unique=True, pale_core=pale_core)
     well = sine >= float(params["depth_fit_min_sine"])
     ok &= well
     noise = np.sqrt(2.0) * float(params["disparity_noise_px"])  # the left sample's own error too
@@ -117,6 +118,31 @@ def _measure(calib, rays, z, thread, dark, params, reach: float, anchors: tuple)
         _merge(zm, sig, np.array([0]), np.array([z[0] + float((thread.tip - q[0]) @ J[0]) / jj]),
                np.array([noise / np.sqrt(jj)]))
     return zm, sig
+
+
+def _across_epipolar(projected: tuple[np.ndarray, np.ndarray], thread, dark, rec_cfg, ip_cfg) -> np.ndarray:
+    """Right pixels ``projected`` (the fitted points and their ``J``) where the thread runs along the epipolar
+    lines (``depth_fit_min_sine``) moved across onto the right thread's centre. There the depth comes from
+    3D continuity and any row on the thread's stretch fits it; a calibration a pixel or two off (rectified
+    pairs whose rows disagree, a loop's top) leaves such a point beside the right thread, while the thread's
+    centre lies across the rows. Moved to within ``disparity_noise_px`` (the centre's noise) of the centre,
+    for a centre at most ``ip_cfg.max_epipolar_px`` (the matcher's own tolerance off the epipolar line)
+    away; pale cores bridged (``ip_cfg.pale_core_widths``)."""
+    q, J = projected
+    q = q.copy()
+    n = _perp(_tangents(q))
+    sine = np.abs(np.einsum("ij,ij->i", n, J)) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
+    along = np.flatnonzero(sine < float(rec_cfg["depth_fit_min_sine"]))
+    if len(along) == 0:
+        return q
+    width = float(thread.width)
+    off, ok = across_offsets(q[along], n[along], dark, width, max(1.25 * width, 2.5), unique=True,
+                             pale_core=float(ip_cfg.pale_core_widths))
+    take = ok & (np.abs(off) <= float(ip_cfg.max_epipolar_px))
+    # the point of the centre's measurement (within its noise) nearest the epipolar line: both constraints
+    move = np.sign(off) * np.maximum(np.abs(off) - float(rec_cfg["disparity_noise_px"]), 0.0)
+    q[along[take]] += move[take, None] * n[along[take]]
+    return q
 
 
 def _merge(zm: np.ndarray, sig: np.ndarray, idx: np.ndarray, za: np.ndarray, sa: np.ndarray) -> None:
@@ -188,7 +214,7 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     dark = _right_darkness(right, q0, 4.0 * reach, float(thread.band.threshold), rp)
     measured = np.zeros(len(t), bool)
     for _ in range(int(params["depth_fit_iterations"])):
-        zm, sig = _measure(calib, rays, z, thread, dark, params, reach, anchors)
+        zm, sig = _measure(calib, rays, z, thread, dark, params, reach, anchors, rp.ipdic.pale_core_widths)
         zm[~on] = np.nan
         fit = _robust_fit(t, zm, sig, float(params["outlier_sigma"]), float(params["depth_fit_gcv_gamma"]))
         if fit is None:
@@ -203,7 +229,7 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
         z = z_prior + np.clip(z_new - z_prior, -step, step)
         reach = max(1.25 * float(thread.width), 2.5)
     g = int(kidx[-1]) + 1  # the samples past the grasp only measured
-    q = _project_right(calib, rays[:g], z[:g])[0]
+    q = _across_epipolar(_project_right(calib, rays[:g], z[:g]), thread, dark, params, rp.ipdic)
     near = np.interp(t[kidx], t, measured.astype(float))
     # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot
     return DepthFit(keypoints_right=q[kidx], samples_left=samples[:g], samples_right=q,

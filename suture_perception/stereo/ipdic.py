@@ -240,7 +240,8 @@ def _subpixel(ctx: MatchContext, st: _MatchState) -> np.ndarray:
     nxt = valid[np.clip(pos + 1, 0, len(valid) - 1)]
     tang = out_u[nxt] - out_u[prev]  # central difference over the matched neighbours
     tang = np.where(np.linalg.norm(tang, axis=1, keepdims=True) > 1e-9, tang, st.tangents[snapped])
-    refined = _centreline_on_lines(ctx.calib, out_u[snapped], ctx.lines[snapped], ctx.thread, tang)
+    refined = _centreline_on_lines(ctx.calib, out_u[snapped], ctx.lines[snapped], ctx.thread, tang,
+                                   ctx.params.ipdic.pale_core_widths)
     out_u[snapped] = ctx.calib.right.undistort(refined)
     return refined
 

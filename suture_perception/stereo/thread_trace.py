@@ -25,6 +25,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ..geometry.polyline import arc_length
+from ..left.pale_core import bridge_pale_cores
 
 
 def _perp(v: np.ndarray) -> np.ndarray:
@@ -37,7 +38,7 @@ def _tangents(p: np.ndarray) -> np.ndarray:
 
 
 def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, reach: float,
-                   unique: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                   unique: bool = False, pale_core: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Signed offset (px, along ``normals``) of the thread's centre from each point, and validity.
 
     The darkness of ``band`` (a ``binarize.Band``) is sampled across the thread over
@@ -45,13 +46,14 @@ def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, 
     the centre (its darkness-weighted centroid). A run cut by the profile's end, or none, is
     not valid. ``unique``: valid only when that run is the profile's only one and at most two
     widths wide (a shadow beside the thread, a crossing vessel or strand make it ambiguous).
+    ``pale_core`` (``ipdic.pale_core_widths``): a pale-cored thread's two dark edges are one run.
     """
     taus = np.linspace(-reach, reach, 2 * int(np.ceil(2.0 * reach)) + 1)
     xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - np.array([band.x0, band.y0], float)
     prof = cv2.remap(band.darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32),
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
     w = np.maximum(prof.astype(np.float64) - 0.5 * band.threshold, 0.0)
-    pos = w > 0
+    pos, joined = bridge_pale_cores(w > 0, float(taus[1] - taus[0]), width, pale_core)
     # run labels along each profile: a new run starts where pos switches on
     starts = pos & ~np.concatenate([np.zeros((len(w), 1), bool), pos[:, :-1]], axis=1)
     label = np.where(pos, np.cumsum(starts, axis=1), 0)
@@ -69,7 +71,8 @@ def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, 
     ok &= best <= reach - 0.5 * width
     if unique:
         runs = starts.sum(axis=1)
-        ok &= (runs == 1) & (pos.sum(axis=1) * (taus[1] - taus[0]) <= 2.0 * width)
+        wide = np.where(joined.any(axis=1), pale_core, 2.0) * width  # a joined pale core: up to its span
+        ok &= (runs == 1) & (pos.sum(axis=1) * (taus[1] - taus[0]) <= wide)
     return offs, ok
 
 
