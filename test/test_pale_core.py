@@ -94,7 +94,8 @@ def test_loop_top_moved_across_onto_the_right_thread(row_offset):
     cols = top[0] + np.linspace(-6.0, 6.0, 7)
     q = np.column_stack([cols, np.full(len(cols), top[1])])
     J = np.tile([-30.0, 0.0], (len(q), 1))  # px per depth unit: along the rows (a rectified rig)
-    moved = _across_epipolar((q, J), _Thread(), _darkness(image), PARAMS.reconstruction, PARAMS.ipdic)
+    moved = _across_epipolar((q, J), _Thread(), _darkness(image), PARAMS.reconstruction,
+                             PARAMS.ipdic.max_epipolar_px, PARAMS.ipdic.pale_core_widths)
     noise = PARAMS.reconstruction.disparity_noise_px
     want = np.sign(row_offset) * max(abs(row_offset) - noise, 0.0)
     mid = len(q) // 2  # the top itself (the arc bends away from the row beside it)
@@ -108,5 +109,7 @@ def test_well_crossing_points_not_moved():
     tangent = np.array([normal[1], -normal[0]])
     q = centre + 1.5 * normal + np.linspace(-5, 5, 5)[:, None] * tangent
     J = np.tile([-30.0, 0.0], (len(q), 1))
-    moved = _across_epipolar((q, J), _Thread(), _darkness(image), PARAMS.reconstruction, PARAMS.ipdic)
+    moved = _across_epipolar((q, J), _Thread(), _darkness(image), PARAMS.reconstruction,
+                             PARAMS.ipdic.max_epipolar_px, PARAMS.ipdic.pale_core_widths)
     assert np.array_equal(moved, q)
+

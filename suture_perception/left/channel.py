@@ -51,7 +51,7 @@ def remove_black_level(image: np.ndarray, params) -> np.ndarray | None:
     return op(image, (level,) * 4)
 
 
-def choose_channel(image: np.ndarray, tip_click, params) -> str:
+def choose_channel(image: np.ndarray, tip_click, params, ranked: bool = False) -> str | list[str]:
     """The channel for ``binarize.channel: auto``: of ``AUTO_CHANNELS``, the one in which the thread
     at the tip click stands out most, i.e. with the highest ``contrast_peak`` in the tip click's box
     (``ccic.roi_size``); ``max`` unless another beats it by the factor ``binarize.auto_margin``.
@@ -62,7 +62,8 @@ def choose_channel(image: np.ndarray, tip_click, params) -> str:
     single-channel image has only one choice (``max``). A colour channel clipped at its top level
     on a share of the box more than ``binarize.auto_clip_gap`` below max's is left out: over-exposed
     tissue is flat white in max, the thread dark against it, while a channel that clips less
-    there shows the tissue's texture and highlights with a contrast close to the thread's."""
+    there shows the tissue's texture and highlights with a contrast close to the thread's.
+    ``ranked``: the order to try them in (``_ranked``), the choice first."""
     b = params.binarize
     if image.ndim == 2:
         return "max"
@@ -92,7 +93,18 @@ def choose_channel(image: np.ndarray, tip_click, params) -> str:
     peaks = contrast_peak(r, max(int(b.peak_pixels) // 4, 1))
     peaks[:3][clipped[:3] < clipped[3] - b.auto_clip_gap] = -np.inf  # texture that max clips away
     best = int(np.argmax(peaks))
-    return AUTO_CHANNELS[best] if peaks[best] > b.auto_margin * peaks[-1] else "max"
+    choice = AUTO_CHANNELS[best] if peaks[best] > b.auto_margin * peaks[-1] else "max"
+    return _ranked(peaks, choice, float(b.auto_margin)) if ranked else choice
+
+
+def _ranked(peaks: np.ndarray, choice: str, margin: float) -> list[str]:
+    """The channels to try: ``choice``, then the other colour channels whose contrast at the tip click is
+    within ``margin`` of the best one's (a red thread is about as dark in B as in G: which one shows its
+    pale or glinting stretches whole is not told by the contrast peak, which the darkest stretch in the
+    box sets), best first, then max."""
+    order = [AUTO_CHANNELS[i] for i in np.argsort(-peaks[:3], kind="stable")
+             if np.isfinite(peaks[i]) and peaks[i] * margin >= np.max(peaks[:3])]
+    return list(dict.fromkeys([choice] + (order if choice != "max" else []) + ["max"]))
 
 
 def noise_contrast(image: np.ndarray, tip_click, params) -> float:

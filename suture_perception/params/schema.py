@@ -191,8 +191,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "snap_radius_widths": Spec(float, "epipolar variant: use a centreline crossing of the epipolar line only "
                                           "within this many thread widths of the prediction.", 0.1, 50.0),
         "pale_core_widths": Spec(float, "Right key points and depth fit: two dark edge runs across the thread, "
-                                        "each narrower than its width and together at most this many widths "
-                                        "wide, are one pale-cored thread (0: off).", 0.0, 10.0),
+                                        "alike, each narrower than its width and together at most this many "
+                                        "widths wide, are one pale-cored thread (0: off).", 0.0, 10.0),
         "max_chord_widths": Spec(float, "Epipolar chord through the thread longer than this many widths is not "
                                         "a crossing (line along the thread, loop hole).", 1.0, 100.0),
         "retry_outline_ratio": Spec(float, "Right tip: search again with the retry threshold "

@@ -103,8 +103,9 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     ``prior`` (a previous ``DetectionResult``/``LeftDetection`` or ``{"tip": ..., "grasp": ...}``)
     replaces missing clicks: the previous tip is used as the tip click (paper Fig. 9) when none is given.
     With ``binarize.channel: auto`` a colour channel chosen by ``choose_channel`` that finds no
-    thread gives way to max (the channel's statistic is taken at the tip click only, and compressed
-    images add chroma artefacts to it).
+    thread gives way to another colour channel of about the same contrast, then to max (the
+    channel's statistic is taken at the tip click only, and compressed images add chroma artefacts
+    to it).
     A detection that finds no thread is repeated once with the black level removed from each
     image whose grey range is compressed (``channel.remove_black_level``: haze), when
     ``binarize.haze_percentile`` > 0 and one of them is, and when the thread's contrast at the tip
@@ -119,7 +120,7 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     t0 = time.perf_counter()
     options = [params]
     if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click; max next
-        options = [_with_channel(params, c) for c in dict.fromkeys((choose_channel(left, tip_click, params), "max"))]
+        options = [_with_channel(params, c) for c in choose_channel(left, tip_click, params, ranked=True)]
     params = options[0]
     est = scale_mod.scale_estimate(left, tip_click, params)
     factor = est.factor
@@ -197,13 +198,19 @@ def _scaled_back(result, full, size, factor: int, s, timing: dict) -> None:
 def _detect_channels(left, right, calib, tip_click, grasp_click, options: list, timing: dict,
                      clicked: bool = True) -> DetectionResult:
     """``_detect_pair`` with the first parameter set of ``options`` (they differ in ``binarize.channel``)
-    that finds the thread; the first one's ``NotFoundError`` when none does."""
+    that finds the thread; the first one's ``NotFoundError`` when none does. A runner-up colour channel
+    (neither the first nor max) must find what the clicks designate: its result is passed over when the
+    self-check finds it farther from the clicks than a click error (``click_distance``)."""
     first = None
-    for params in options:
+    for i, params in enumerate(options):
         try:
-            return _detect_pair(left, right, calib, tip_click, grasp_click, params, timing, clicked)
+            result = _detect_pair(left, right, calib, tip_click, grasp_click, params, timing, clicked)
         except NotFoundError as exc:
             first = exc if first is None else first
+            continue
+        verdict = result.verdict
+        if i == 0 or params.binarize.channel == "max" or verdict is None or "click_distance" not in verdict.failed:
+            return result
     raise first
 
 

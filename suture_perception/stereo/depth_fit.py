@@ -120,14 +120,15 @@ def _measure(calib, rays, z, thread, dark, params, reach: float, anchors: tuple,
     return zm, sig
 
 
-def _across_epipolar(projected: tuple[np.ndarray, np.ndarray], thread, dark, rec_cfg, ip_cfg) -> np.ndarray:
+def _across_epipolar(projected: tuple[np.ndarray, np.ndarray], thread, dark, rec_cfg, max_px: float,
+                     pale_core: float) -> np.ndarray:
     """Right pixels ``projected`` (the fitted points and their ``J``) where the thread runs along the epipolar
     lines (``depth_fit_min_sine``) moved across onto the right thread's centre. There the depth comes from
     3D continuity and any row on the thread's stretch fits it; a calibration a pixel or two off (rectified
     pairs whose rows disagree, a loop's top) leaves such a point beside the right thread, while the thread's
     centre lies across the rows. Moved to within ``disparity_noise_px`` (the centre's noise) of the centre,
-    for a centre at most ``ip_cfg.max_epipolar_px`` (the matcher's own tolerance off the epipolar line)
-    away; pale cores bridged (``ip_cfg.pale_core_widths``)."""
+    for a centre at most ``max_px`` (``ipdic.max_epipolar_px``, the matcher's own tolerance off the epipolar
+    line) away; pale cores bridged (``pale_core``: ``ipdic.pale_core_widths``)."""
     q, J = projected
     q = q.copy()
     n = _perp(_tangents(q))
@@ -137,8 +138,8 @@ def _across_epipolar(projected: tuple[np.ndarray, np.ndarray], thread, dark, rec
         return q
     width = float(thread.width)
     off, ok = across_offsets(q[along], n[along], dark, width, max(1.25 * width, 2.5), unique=True,
-                             pale_core=float(ip_cfg.pale_core_widths))
-    take = ok & (np.abs(off) <= float(ip_cfg.max_epipolar_px))
+                             pale_core=float(pale_core))
+    take = ok & (np.abs(off) <= float(max_px))
     # the point of the centre's measurement (within its noise) nearest the epipolar line: both constraints
     move = np.sign(off) * np.maximum(np.abs(off) - float(rec_cfg["disparity_noise_px"]), 0.0)
     q[along[take]] += move[take, None] * n[along[take]]
@@ -229,7 +230,8 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
         z = z_prior + np.clip(z_new - z_prior, -step, step)
         reach = max(1.25 * float(thread.width), 2.5)
     g = int(kidx[-1]) + 1  # the samples past the grasp only measured
-    q = _across_epipolar(_project_right(calib, rays[:g], z[:g]), thread, dark, params, rp.ipdic)
+    q = _across_epipolar(_project_right(calib, rays[:g], z[:g]), thread, dark, params, rp.ipdic.max_epipolar_px,
+                         rp.ipdic.pale_core_widths)
     near = np.interp(t[kidx], t, measured.astype(float))
     # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot
     return DepthFit(keypoints_right=q[kidx], samples_left=samples[:g], samples_right=q,
