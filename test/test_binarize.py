@@ -185,7 +185,8 @@ def test_auto_channel_that_finds_no_thread_gives_way_to_max(params, monkeypatch)
     tip, grasp = curve[0] + (25, 30), curve[1200] + (0, 30)
     with pytest.raises(NotFoundError):
         detect(img, tip, grasp, params.replace(binarize__channel="b"))
-    monkeypatch.setattr(detect_module, "choose_channel", lambda *a: "b")  # as if the statistic chose B
+    # as if the statistic chose B (and no other colour channel came near it)
+    monkeypatch.setattr(detect_module, "choose_channel", lambda *a, ranked=False: ["b", "max"] if ranked else "b")
     res = detect(img, tip, grasp, params.replace(binarize__channel="auto"))
     assert np.linalg.norm(res.left.tip - curve[0]) < 3.0
     assert centreline_distance(res.left.grasp, curve).max() < 1.0

@@ -66,3 +66,11 @@ def test_runner_up_channel_must_match_the_clicks(monkeypatch):
     outcome.update(b="none", g="far", max="none")
     with pytest.raises(NotFoundError, match="^b$"):
         run()
+
+
+def test_single_channel_image_ranks_max_only():
+    from suture_perception.left.channel import choose_channel
+
+    grey = np.full((120, 160), 200, np.uint8)
+    assert choose_channel(grey, (80, 60), PARAMS, ranked=True) == ["max"]
+    assert choose_channel(grey, (80, 60), PARAMS) == "max"

@@ -112,4 +112,3 @@ def test_well_crossing_points_not_moved():
     moved = _across_epipolar((q, J), _Thread(), _darkness(image), PARAMS.reconstruction,
                              PARAMS.ipdic.max_epipolar_px, PARAMS.ipdic.pale_core_widths)
     assert np.array_equal(moved, q)
-

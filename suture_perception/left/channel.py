@@ -66,7 +66,7 @@ def choose_channel(image: np.ndarray, tip_click, params, ranked: bool = False) -
     ``ranked``: the order to try them in (``_ranked``), the choice first."""
     b = params.binarize
     if image.ndim == 2:
-        return "max"
+        return ["max"] if ranked else "max"
     h, w = image.shape[:2]
     x0, y0, x1, y1 = clip_box(tip_click[0], tip_click[1], params.ccic.roi_size / 2.0, w, h)
     m = int(b.kernel_px)
