@@ -36,7 +36,7 @@ from ..errors import NotFoundError
 from ..left.binarize import darkness_image
 from ..left.channel import noise_contrast, remove_black_level
 from ..params import Params
-from .left_pass import RETRY, _broken_at_grasp, _can_retry, _left_pass, _rescue_holds, _tick, changed_values
+from .left_pass import RETRY, _broken_at_grasp, _can_retry, _left_pass, _rescue_holds, _tick
 from .nearest_thread import _carries_on, _faint_nearer
 from .results import LeftDetection, Outcome, PassResult
 
@@ -84,6 +84,7 @@ class DetectionWalk(Walk):
     timing: dict
     attempt: Callable[[np.ndarray, np.ndarray | None, Params], PassResult]
     other_channel: bool
+    runners_up: tuple[str, ...] = ()  # colour channels of about the chosen one's contrast, best first
     dehazed: tuple | None = None
 
 
@@ -115,6 +116,31 @@ def _on_images(w: DetectionWalk, params) -> PassResult:
 
 def _on_dehazed(w: DetectionWalk, params) -> PassResult:
     return w.attempt(*w.dehazed, params)
+
+
+@dataclass(frozen=True)
+class RunnerUp:
+    """A changed ``binarize.channel``: the walk's ``k``-th runner-up colour channel (``choose_channel``'s
+    ranking at the tip click); of the parameters alone (no walk), their own channel."""
+
+    k: int
+
+    def __call__(self, params: Params, walk: DetectionWalk | None = None) -> str:
+        return params.binarize.channel if walk is None else walk.runners_up[self.k]
+
+
+def _runner_up(k: int) -> Callable[[DetectionWalk], bool]:
+    def when(w: DetectionWalk) -> bool:
+        """Nothing found yet, and the chosen channel has a ``k``-th runner-up."""
+        return w.answer.found is None and len(w.runners_up) > k
+    return when
+
+
+def _at_clicks(_walk, result: PassResult) -> bool:
+    """A runner-up channel's result stands when it finds the thread where the clicks designate it: its
+    self-check does not fail ``click_distance`` (another channel may show another structure)."""
+    verdict = None if result.found is None else result.found.verdict
+    return result.outcome is Outcome.FOUND and (verdict is None or "click_distance" not in verdict.failed)
 
 
 def _other_channel(w: DetectionWalk) -> bool:
@@ -207,6 +233,12 @@ PASSES: tuple[Pass, ...] = (  # Pass(name, level, changes, when, run, stands), i
     # a detection on the images (reduced to the working scale): the parameters as given, the channel of
     # ``binarize.channel: auto`` chosen at the tip click (``choose_channel``)
     Pass("detection", Level.DETECTION, {}, _always, _on_images, _always),
+    # a red thread is about as dark in B as in G; which one shows its pale or glinting stretches whole
+    # is not told by the contrast at the tip click
+    Pass("runner-up channel", Level.DETECTION, {"binarize.channel": RunnerUp(0)}, _runner_up(0), _on_images,
+         _at_clicks),
+    Pass("second runner-up channel", Level.DETECTION, {"binarize.channel": RunnerUp(1)}, _runner_up(1),
+         _on_images, _at_clicks),
     Pass("max channel", Level.DETECTION, _MAX, _other_channel, _on_images, _found),
     # haze lifts the grey levels and the thread's relative darkness drops under the thresholds; the
     # removal of the black level lifts the contrast of textures too: a thread must stand out more
@@ -226,7 +258,8 @@ def walk(level: Level, w: Walk, passes: tuple[Pass, ...] = PASSES) -> PassResult
     for p in passes:
         if p.level is not level or not p.when(w):
             continue
-        values = changed_values(w.params, p.changes)
+        values = {key.replace(".", "__"): value(w.params, w) if isinstance(value, RunnerUp) else value(w.params)
+                  for key, value in p.changes.items()}
         key = (p.run, tuple(sorted(values.items())))
         if key not in w.runs:
             w.runs[key] = p.run(w, w.params.replace(**values) if values else w.params)

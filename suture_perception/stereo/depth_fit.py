@@ -64,7 +64,7 @@ import numpy as np
 
 from ..geometry.calibration import StereoCalibration
 from ..left.darkness import ImageDarkness
-from ..params import ReconstructionConfig
+from ..params import IpdicConfig, ReconstructionConfig
 from .reconstruction import _smooth_depths
 from .thread_trace import _perp, _tangents, across_offsets, dense_samples, trace_beyond
 
@@ -96,8 +96,8 @@ def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) ->
     return q, (q2 - q) / dz[:, None]
 
 
-def _measure(calib, rays, z, thread, dark, rec: ReconstructionConfig, reach: float, anchors: tuple
-             ) -> tuple[np.ndarray, np.ndarray]:
+def _measure(calib, rays, z, thread, dark, rec: ReconstructionConfig, reach: float, anchors: tuple,
+             pale_core: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Measured depths (NaN: none) and their sigmas at the samples (module docstring); ``anchors``
     (sample indices, depths): IPdIC's matched key points, merged in where the thread crosses the
     epipolar direction well enough."""
@@ -105,7 +105,7 @@ def _measure(calib, rays, z, thread, dark, rec: ReconstructionConfig, reach: flo
     n = _perp(_tangents(q))
     g = np.einsum("ij,ij->i", n, J)
     sine = np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
-    off, ok = across_offsets(q, n, dark, float(thread.width), reach, unique=True)
+    off, ok = across_offsets(q, n, dark, float(thread.width), reach, unique=True, pale_core=pale_core)
     well = sine >= float(rec.depth_fit_min_sine)
     ok &= well
     noise = np.sqrt(2.0) * float(rec.disparity_noise_px)  # the left sample's own error too
@@ -119,6 +119,32 @@ def _measure(calib, rays, z, thread, dark, rec: ReconstructionConfig, reach: flo
         _merge(zm, sig, np.array([0]), np.array([z[0] + float((thread.tip - q[0]) @ J[0]) / jj]),
                np.array([noise / np.sqrt(jj)]))
     return zm, sig
+
+
+def _across_epipolar(projected: tuple[np.ndarray, np.ndarray], thread, dark, rec: ReconstructionConfig,
+                     max_px: float, pale_core: float) -> np.ndarray:
+    """Right pixels ``projected`` (the fitted points and their ``J``) where the thread runs along the epipolar
+    lines (``depth_fit_min_sine``) moved across onto the right thread's centre. There the depth comes from
+    3D continuity and any row on the thread's stretch fits it; a calibration a pixel or two off (rectified
+    pairs whose rows disagree, a loop's top) leaves such a point beside the right thread, while the thread's
+    centre lies across the rows. Moved to within ``disparity_noise_px`` (the centre's noise) of the centre,
+    for a centre at most ``max_px`` (``ipdic.max_epipolar_px``, the matcher's own tolerance off the epipolar
+    line) away; pale cores bridged (``pale_core``: ``ipdic.pale_core_widths``)."""
+    q, J = projected
+    q = q.copy()
+    n = _perp(_tangents(q))
+    sine = np.abs(np.einsum("ij,ij->i", n, J)) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
+    along = np.flatnonzero(sine < float(rec.depth_fit_min_sine))
+    if len(along) == 0:
+        return q
+    width = float(thread.width)
+    off, ok = across_offsets(q[along], n[along], dark, width, max(1.25 * width, 2.5), unique=True,
+                             pale_core=float(pale_core))
+    take = ok & (np.abs(off) <= float(max_px))
+    # the point of the centre's measurement (within its noise) nearest the epipolar line: both constraints
+    move = np.sign(off) * np.maximum(np.abs(off) - float(rec.disparity_noise_px), 0.0)
+    q[along[take]] += move[take, None] * n[along[take]]
+    return q
 
 
 def _merge(zm: np.ndarray, sig: np.ndarray, idx: np.ndarray, za: np.ndarray, sa: np.ndarray) -> None:
@@ -157,8 +183,8 @@ def fits(calib: StereoCalibration, depth: float, rec: ReconstructionConfig) -> b
 
 
 def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left, thread,
-               right: ImageDarkness, rec: ReconstructionConfig, filled: np.ndarray | None = None
-               ) -> DepthFit | None:
+               right: ImageDarkness, rec: ReconstructionConfig, ipdic: IpdicConfig,
+               filled: np.ndarray | None = None) -> DepthFit | None:
     """Refit the right key points (module docstring). ``left`` a ``detect.LeftDetection``, ``thread`` an
     ``ipdic.RightThread``, ``right`` the right image's darkness (``darkness.ImageDarkness`` of the whole image);
     ``filled`` IPdIC's key points without a measured depth (the others are measurements too). None when fewer
@@ -187,7 +213,7 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     dark = _right_darkness(right, q0, 4.0 * reach, float(thread.band.threshold))
     measured = np.zeros(len(t), bool)
     for _ in range(int(rec.depth_fit_iterations)):
-        zm, sig = _measure(calib, rays, z, thread, dark, rec, reach, anchors)
+        zm, sig = _measure(calib, rays, z, thread, dark, rec, reach, anchors, ipdic.pale_core_widths)
         zm[~on] = np.nan
         fit = _robust_fit(t, zm, sig, float(rec.outlier_sigma), float(rec.depth_fit_gcv_gamma))
         if fit is None:
@@ -202,7 +228,8 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
         z = z_prior + np.clip(z_new - z_prior, -step, step)
         reach = max(1.25 * float(thread.width), 2.5)
     g = int(kidx[-1]) + 1  # the samples past the grasp only measured
-    q = _project_right(calib, rays[:g], z[:g])[0]
+    q = _across_epipolar(_project_right(calib, rays[:g], z[:g]), thread, dark, rec, ipdic.max_epipolar_px,
+                         ipdic.pale_core_widths)
     near = np.interp(t[kidx], t, measured.astype(float))
     # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot
     return DepthFit(keypoints_right=q[kidx], samples_left=samples[:g], samples_right=q,
