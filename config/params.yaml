@@ -175,6 +175,7 @@
       track_hidden_widths: 12.0
       track_prior_tolerance_m: 0.001
       track_grasp_lead_px: 20.0
+      track_arc_smooth_m: 0.004
       mouse_click_topic: ""
       left_camera_info_url: ""
       right_camera_info_url: ""

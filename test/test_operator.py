@@ -233,6 +233,39 @@ def test_the_grasp_stays_the_same_point_by_arc_length():
     np.testing.assert_allclose(grasp_seed(short, 0.02), [300, 100], atol=1e-6)
 
 
+def _noisy_depth(res: DetectionResult, amplitude: float, seed: int = 0) -> DetectionResult:
+    """``res`` with its 3D points moved along their rays by +-``amplitude`` (m, stereo depth noise):
+    the image is the same, the raw 3D arc longer."""
+    pts = np.asarray(res.points, float)
+    rho = np.linalg.norm(pts, axis=1)
+    noisy = pts * ((rho + np.random.default_rng(seed).uniform(-amplitude, amplitude, len(pts))) / rho)[:, None]
+    length = float(np.sum(np.linalg.norm(np.diff(noisy, axis=0), axis=1)))
+    rec = tracking.replace(res.reconstruction, points=noisy, keypoints_3d=noisy, length=length)
+    return tracking.replace(res, points=noisy, length=length, reconstruction=rec)
+
+
+def test_the_arc_is_measured_with_the_depth_noise_smoothed_out():
+    # 25 mm of straight thread 1 mm between samples, its depth +-0.4 mm off (a thread along the epipolar
+    # lines): the raw arc is ~7 % longer, a cut at its 20 mm lands over 1 mm short of the tracked point
+    noisy = _noisy_depth(result((100, 100), (350, 100), length=0.025, n=26), 4e-4)
+    assert noisy.length > 0.0265
+    raw, smooth = keep_arc(noisy, 0.02), keep_arc(noisy, 0.02, smooth_m=0.004)
+    assert raw.points[-1][0] < 0.019
+    assert abs(smooth.points[-1][0] - 0.02) < 5e-4
+    assert abs(smooth.left.grasp[0] - 300) < 5  # the 2D grasp moves with it (10 px per mm)
+    assert smooth.length == pytest.approx(0.02) and len(smooth.reconstruction.path_orientations) == len(smooth.points)
+    # the clicked frame's arc is measured the same way, so its grasp is where it was clicked
+    assert tracking.smooth_length(keep_arc(noisy, 0.02, smooth_m=0.004), 0.004) == pytest.approx(0.02, abs=3e-4)
+    # a smooth depth profile (a thread lifted 3 mm in the middle) keeps its arc within 1.5 %
+    clean = result((100, 100), (350, 100), length=0.025, n=51)
+    x = np.asarray(clean.points, float)[:, 0]
+    lifted = clean.points - np.outer(3e-3 * np.sin(np.pi * x / 0.025), [0.0, 0.0, 1.0])
+    arc = float(np.sum(np.linalg.norm(np.diff(lifted, axis=0), axis=1)))
+    smoothed = tracking.depth_smoothed(lifted, 0.004)
+    assert abs(float(np.sum(np.linalg.norm(np.diff(smoothed, axis=0), axis=1))) - arc) < 0.015 * arc
+    np.testing.assert_allclose(tracking.depth_smoothed(lifted, 0.0), lifted)
+
+
 def test_detect_job_cuts_at_the_tracked_arc_and_refuses_a_failed_self_check():
     op = tracking_operator()
     calls = []

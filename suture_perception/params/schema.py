@@ -377,6 +377,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "track_grasp_lead_px": Spec(float, "Tracking: the grasp seed lies this far (px) along the thread past the "
                                            "tracked grasp; the result is cut back to the clicked arc length.",
                                     0.0, 1000.0),
+        "track_arc_smooth_m": Spec(float, "Tracking: the grasp's 3D arc from the tip is measured along the curve "
+                                          "with its depth smoothed over this lateral arc (m; a local linear fit): "
+                                          "depth noise lengthens the raw arc. 0 = the raw curve.", 0.0, 1.0),
         "track_hidden_widths": Spec(float, "Tracking: a stretch hidden (an instrument over it) up to this many "
                                            "thread widths is bridged and left out of the self-check, when the 3D "
                                            "curve keeps to the previous frame's (node.track_prior_tolerance_m).",

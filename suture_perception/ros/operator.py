@@ -30,7 +30,8 @@ predicted from the last result and the image velocity of each, and searched in a
 grows with the expected motion: the first pass's side is ``ccic.roi_size`` plus twice the
 predicted travel, the retry pass's side twice ``node.track_drop_px`` plus twice the travel, so a
 sudden drop within the paper's range (~100-150 px) is still inside it. The grasp is the same
-point of the thread by 3D arc length from the tip, not the nearest pixel to the old one: its seed
+point of the thread by 3D arc length from the tip, not the nearest pixel to the old one (the arc
+measured with the depth noise smoothed out, ``node.track_arc_smooth_m``, ``depth_smoothed``): its seed
 lies ``node.track_grasp_lead_px`` further along the thread (``grasp_seed``) and the result is cut
 back to the clicked arc (``keep_arc``) and checked again there. A frame whose result jumps
 implausibly (``track_jump``) or fails its self-check is not published and counts as a failure;
@@ -49,7 +50,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import NotFoundError
-from .tracking import _along, grasp_seed, left_arc, track_jump
+from .tracking import _along, grasp_seed, left_arc, smooth_length, track_jump
 
 
 _MAX_ROI = 2048  # the largest ``ccic.roi_size`` the schema allows (px)
@@ -338,7 +339,8 @@ class Operator:
             self.track, self.state = None, State.DETECTED
             return True
         stamp, old = job.frame.stamp_ns, self.track if job.prior is not None else None
-        track = Track(result, stamp, stamp, grasp_arc=result.length if old is None else old.grasp_arc,
+        arc = smooth_length(result, self.params.node.track_arc_smooth_m) if old is None else old.grasp_arc
+        track = Track(result, stamp, stamp, grasp_arc=arc,
                       grasp_arc_px=left_arc(result) if old is None else old.grasp_arc_px)
         if old is not None and stamp > old.success_stamp_ns:
             dt, drop = (stamp - old.success_stamp_ns) / 1e9, self.params.node.track_drop_px

@@ -48,7 +48,7 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
     with lock:
         arc = operator.tracked_arc(job)
     if arc is not None:
-        cut = keep_arc(result, arc)
+        cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m)
         if cut is not result and result.verdict is not None:
             cut.verdict = verify(cut, frame.left, frame.right, frame.calib, params)
         result = cut

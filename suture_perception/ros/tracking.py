@@ -14,7 +14,7 @@
 
 """Tracking from the previous result (``node.tracking``, the ``operator`` module docstring): whether a result is
 a plausible successor (``track_jump``), its left image length (``left_arc``), a result cut back to the clicked arc
-(``keep_arc``), the grasp's seed along the thread (``grasp_seed``) and how far a 3D curve strays from the previous
+(``keep_arc``, the arc measured with the depth noise smoothed out: ``depth_smoothed``), the grasp's seed along the thread (``grasp_seed``) and how far a 3D curve strays from the previous
 frame's (``curve_deviation``). Pure (no rclpy)."""
 from __future__ import annotations
 
@@ -73,17 +73,52 @@ def _at_arc(s: np.ndarray, values: np.ndarray, target: float) -> np.ndarray:
     return np.array([np.interp(target, s, values[:, k]) for k in range(values.shape[1])])
 
 
-def keep_arc(result, arc: float, tolerance: float = 0.005):
+def depth_smoothed(points: np.ndarray, smooth_m: float) -> np.ndarray:
+    """``points`` (a 3D polyline, camera frame) with the inverse depth (disparity's unit) replaced by a local
+    linear fit along the image (Gaussian weights, ``smooth_m`` metres of lateral arc; exact on a straight
+    thread): stereo depth noise, largest where the thread runs along the epipolar lines, lengthens the
+    3D arc (every zig-zag in depth adds to it); each point stays on its ray. ``smooth_m`` 0: unchanged."""
+    pts = np.asarray(points, float)
+    if smooth_m <= 0 or len(pts) < 3 or np.any(pts[:, 2] <= 0):
+        return pts
+    inv = 1.0 / pts[:, 2]
+    q = pts[:, :2] * inv[:, None]  # normalised image coordinates
+    t = _arc(q) * float(np.median(pts[:, 2]))  # lateral arc, metres
+    d = t[None, :] - t[:, None]
+    w = np.exp(-0.5 * (d / smooth_m) ** 2)
+    s0, s1, s2 = w.sum(1), (w * d).sum(1), (w * d * d).sum(1)
+    t0, t1 = w @ inv, (w * d) @ inv
+    det = s0 * s2 - s1 * s1
+    fit = np.where(det > 1e-12 * s0 * s2, (s2 * t0 - s1 * t1) / np.where(det > 0, det, 1.0), t0 / s0)
+    return pts * (inv / np.maximum(fit, 1e-12))[:, None]
+
+
+def smooth_length(result, smooth_m: float = 0.0) -> float | None:
+    """3D arc length (m) of ``result``'s curve with its depth smoothed (``depth_smoothed``); None without one."""
+    if result.points is None or result.length is None:
+        return None
+    if smooth_m <= 0:
+        return float(result.length)
+    return float(_arc(depth_smoothed(result.points, smooth_m))[-1])
+
+
+def keep_arc(result, arc: float, tolerance: float = 0.005, smooth_m: float = 0.0):
     """``result`` ending at the point ``arc`` metres of 3D arc from its tip: the grasp is the same point
-    of the thread as when it was clicked. A result longer than ``arc`` (by more than ``tolerance`` of
-    it) is cut there: Path, grasp pose and the 2D grasp (interpolated between the key points that the
-    3D key points pair with); a shorter one is returned unchanged (``grasp_seed`` carries on from it)."""
+    of the thread as when it was clicked. The arc is measured along the curve with its depth smoothed
+    over ``smooth_m`` (``depth_smoothed``; 0: as reconstructed), so that depth noise does not move the
+    cut towards the tip. A result longer than ``arc`` (by more than ``tolerance`` of it) is cut there:
+    Path, grasp pose and the 2D grasp (interpolated between the key points that the 3D key points pair
+    with); a shorter one is returned unchanged (``grasp_seed`` carries on from it)."""
     if result.points is None or result.length is None or result.length <= arc * (1 + tolerance):
         return result
     pts, rec = np.asarray(result.points, float), result.reconstruction
-    s = _arc(pts)
+    s_raw = _arc(pts)
+    s = s_raw if smooth_m <= 0 else _arc(depth_smoothed(pts, smooth_m))
+    if s[-1] <= arc * (1 + tolerance):
+        return result
     keep = int(np.searchsorted(s, arc))  # points[:keep] are before the cut
     end = _at_arc(s, pts, arc)
+    raw_arc = float(np.interp(arc, s, s_raw))  # the cut's arc along the curve as reconstructed
     quats = np.asarray(rec.path_orientations, float)
     new_quats = np.vstack([quats[:keep], quats[min(keep, len(quats) - 1)]])
     new_pts = np.vstack([pts[:keep], end])
@@ -93,9 +128,10 @@ def keep_arc(result, arc: float, tolerance: float = 0.005):
     grasp_left, grasp_right = left.grasp, result.grasp_right
     if k3 is not None and len(k3) == len(left.keypoints) >= 2:
         ks = _arc(np.asarray(k3, float))
-        grasp_left = _at_arc(ks, np.asarray(left.keypoints, float), arc * ks[-1] / max(s[-1], 1e-12))
+        at = raw_arc * ks[-1] / max(s_raw[-1], 1e-12)
+        grasp_left = _at_arc(ks, np.asarray(left.keypoints, float), at)
         if result.keypoints_right is not None and np.isfinite(result.keypoints_right).all():
-            grasp_right = _at_arc(ks, np.asarray(result.keypoints_right, float), arc * ks[-1] / max(s[-1], 1e-12))
+            grasp_right = _at_arc(ks, np.asarray(result.keypoints_right, float), at)
     rec = replace(rec, points=new_pts, path_orientations=new_quats, grasp_pose=grasp_pose, length=float(arc))
     return replace(result, points=new_pts, length=float(arc), grasp_pose=grasp_pose, reconstruction=rec,
                    left=replace(left, grasp=np.asarray(grasp_left, float)), grasp_right=grasp_right)
