@@ -56,7 +56,8 @@ from suture_perception.errors import InputError, NotFoundError  # noqa: E402
 from suture_perception.ros.operator import Click, Operator  # noqa: E402
 from suture_perception.ros.operator_job import detect_job  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
-from suture_perception.stereo.verify import LowConfidenceError  # noqa: E402
+from suture_perception.stereo.verify import LowConfidenceError, VerifyConfig  # noqa: E402
+from suture_perception.stereo.verify_grasp import grasp_patch_interval, grasp_tolerance  # noqa: E402
 from suture_perception.synth import grasp_truth  # noqa: E402
 from suture_perception.synth.motion import RATE_HZ, generate_motion, grasp_at_arc  # noqa: E402
 
@@ -89,6 +90,9 @@ class Record:
     error: str = ""
     clicked_good: bool | None = None  # reference: a detection from this frame's own clicks is verified and good
     refused_mm: float = float("nan")  # grasp error of a result the self-check refused (``LowConfidenceError``)
+    refused_patch: bool = False       # that refusal failed grasp_patch
+    truth_patch: float = float("nan")  # grasp_patch's value at the true grasp (pixel and depth) of that frame
+    truth_refused: bool = False       # that value fails the check
 
     @property
     def false(self) -> bool:
@@ -170,8 +174,23 @@ def run_sequence(frames: list, params) -> list[Record]:
                 refused = Record(mf.phase, mf.event, rec.tracking)
                 _score(refused, exc.result, sc.truth, grasp_at_arc(sc.truth, arc))
                 rec.refused_mm = refused.grasp_mm
+                rec.refused_patch = "grasp_patch" in exc.result.verdict.failed
+                rec.truth_patch = truth_patch(exc.result, sc, grasp_at_arc(sc.truth, arc), params)
+                rec.truth_refused = rec.truth_patch > patch_limit(params)
         records.append(rec)
     return records
+
+
+def truth_patch(result, scene, grasp: dict, params) -> float:
+    """The self-check's ``grasp_patch`` value (thread widths) at the true grasp of ``scene``: its left pixel and
+    depth, with ``result``'s thread width and darkness bands. Above the check's pass range the verifier
+    would refuse the true grasp too."""
+    cfg = VerifyConfig.from_params(params)
+    value, _ = grasp_patch_interval(scene.left, scene.right, scene.calib, np.asarray(grasp["left"], float),
+                                    float(grasp["point"][2]), result.left.thread_width,
+                                    grasp_tolerance(float(result.length), cfg), params, cfg,
+                                    (result.left.band, result.right_thread.band))
+    return float(value)
 
 
 def why_lines(name: str, records: list[Record]) -> list[str]:
@@ -185,7 +204,9 @@ def why_lines(name: str, records: list[Record]) -> list[str]:
             what = (f"{'good' if rec.good else 'published'}: grasp {rec.grasp_mm:.2f} mm, "
                     f"length {100 * rec.length_err:.1f} %")
         else:
-            refused = f" [refused grasp {rec.refused_mm:.2f} mm]" if np.isfinite(rec.refused_mm) else ""
+            refused = f" [refused grasp {rec.refused_mm:.2f} mm" if np.isfinite(rec.refused_mm) else ""
+            refused += f", grasp_patch at the true grasp {rec.truth_patch:.2f}]" if rec.refused_patch else \
+                "]" if refused else ""
             what = f"{rec.error}{refused}"
         out.append(f"{name} {k:2d} {rec.phase:8s}{' clicked' if rec.clicked else ''} {what}")
     return out
@@ -246,6 +267,13 @@ def _smooth_lines(smooth: list[Record], what: str) -> list[str]:
             f"  of them grasp within 1 mm             {_share(r.grasp_mm <= GOOD_MM for r in pub)}"] + _errors(pub)
 
 
+def patch_limit(params) -> float:
+    """The largest ``grasp_patch`` value that passes (``verify.min_confidence`` between its fail and pass levels)."""
+    cfg = VerifyConfig.from_params(params)
+    fail, ok = cfg.levels["grasp_patch"]
+    return fail + cfg.min_confidence * (ok - fail)
+
+
 def report(all_records: list[list[Record]]) -> str:
     flat = [r for recs in all_records for r in recs]
     smooth = [r for recs in all_records for r in smooth_records(recs)]
@@ -255,6 +283,9 @@ def report(all_records: list[list[Record]]) -> str:
     lines = [f"sequences {len(all_records)}, frames {len(flat)}"]
     lines += _smooth_lines(smooth, "")
     lines += _smooth_lines([r for r in smooth if r.phase != "occluded"], " but occluded")
+    patch = [r for r in smooth if r.refused_patch]
+    lines += [f"smooth frames refused by grasp_patch {len(patch)}: at the true grasp it fails too on "
+              f"{sum(r.truth_refused for r in patch)}"]
     lines += [f"drops of 100-150 px re-acquired within 2 frames {_share(d is not None and d <= 1 for d, _ in drops)}",
               f"  delays (frames; None: not before lost) {[d for d, _ in drops]}",
               f"  of the drops a click would resolve    {_share(d is not None and d <= 1 for d, _ in resolvable)}"
