@@ -33,7 +33,8 @@ drop. A drop is re-acquired within 2 frames when the drop frame or the next one 
 counts only when tracking was on when it happened. ``--reference``: every frame is also detected from its
 own truth clicks (no tracking), the share a fresh click on each frame would give. ``--why``: one line per
 smooth frame without a good Path and per drop (``why_lines``: what was published or why nothing was, and
-for a result its self-check refused, how far off its grasp was). Progress on stderr, the table on stdout.
+for a result its self-check refused, how far off its grasp was and, for a ``grasp_patch`` refusal, that check's
+value at the true grasp: ``truth_patch``). Progress on stderr, the table on stdout.
 """
 from __future__ import annotations
 

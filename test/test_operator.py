@@ -253,17 +253,15 @@ def test_the_arc_is_measured_with_the_depth_noise_smoothed_out():
     assert raw.points[-1][0] < 0.019
     assert abs(smooth.points[-1][0] - 0.02) < 5e-4
     assert abs(smooth.left.grasp[0] - 300) < 5  # the 2D grasp moves with it (10 px per mm)
-    assert smooth.length == pytest.approx(0.02) and len(smooth.reconstruction.path_orientations) == len(smooth.points)
-    assert keep_arc(noisy, 0.02, smooth_m=0.004, length=0.021).length == 0.021  # the clicked frame's length
-    # the clicked frame's arc is measured the same way, so its grasp is where it was clicked; a cut result
-    # publishes the clicked frame's length as reconstructed
+    path_length = float(np.sum(np.linalg.norm(np.diff(smooth.points, axis=0), axis=1)))
+    assert smooth.length == pytest.approx(path_length) and smooth.reconstruction.length == smooth.length
+    assert len(smooth.reconstruction.path_orientations) == len(smooth.points)
+    # the clicked frame's arc is measured the same way, so its grasp is where it was clicked
     op = tracking_operator(track_arc_smooth_m=0.004)
     job = clicked(op, frame(0))
     click = _noisy_depth(result((100, 100), (300, 100), length=0.02, n=21), 4e-4, seed=1)  # 20 mm clicked
     op.succeeded(job, click)
-    job = op.track_job(frame(1))
-    assert click.length > 0.021 and op.tracked_length(job) == click.length
-    assert op.tracked_arc(job) == pytest.approx(0.02, abs=3e-4)
+    assert click.length > 0.021 and op.tracked_arc(op.track_job(frame(1))) == pytest.approx(0.02, abs=3e-4)
     # a smooth depth profile (a thread lifted 3 mm in the middle) keeps its arc within 1.5 %
     clean = result((100, 100), (350, 100), length=0.025, n=51)
     x = np.asarray(clean.points, float)[:, 0]

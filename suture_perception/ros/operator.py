@@ -99,8 +99,6 @@ class Track:
     tip_velocity: np.ndarray | None = None    # px/s in the left image
     grasp_velocity: np.ndarray | None = None  # px/s
     grasp_arc: float | None = None  # m of 3D arc from the tip to the grasp, set by the clicked detection
-    #                                 (depth smoothed: ``node.track_arc_smooth_m``); where a tracked result is cut
-    grasp_length: float | None = None  # the clicked detection's length (m): the length a cut result publishes
     grasp_arc_px: float | None = None  # the same along the left image in the clicked frame (``left_arc``)
 
 
@@ -320,13 +318,6 @@ class Operator:
             return None
         return track.grasp_arc
 
-    def tracked_length(self, job: Job) -> float | None:
-        """The length (m) a tracking ``job``'s result cut at ``tracked_arc`` publishes: the clicked frame's."""
-        track = self.track
-        if job.prior is None or track is None or job.generation != self.generation:
-            return None
-        return track.grasp_length
-
     def accept(self, job: Job, result):
         """``result`` of a tracking ``job`` checked against the previous result (``track_jump``:
         NotFoundError); a clicked job's result as it is."""
@@ -348,9 +339,8 @@ class Operator:
             self.track, self.state = None, State.DETECTED
             return True
         stamp, old = job.frame.stamp_ns, self.track if job.prior is not None else None
-        arc, length = (smooth_length(result, self.params.node.track_arc_smooth_m), result.length) if old is None \
-            else (old.grasp_arc, old.grasp_length)
-        track = Track(result, stamp, stamp, grasp_arc=arc, grasp_length=length,
+        arc = smooth_length(result, self.params.node.track_arc_smooth_m) if old is None else old.grasp_arc
+        track = Track(result, stamp, stamp, grasp_arc=arc,
                       grasp_arc_px=left_arc(result) if old is None else old.grasp_arc_px)
         if old is not None and stamp > old.success_stamp_ns:
             dt, drop = (stamp - old.success_stamp_ns) / 1e9, self.params.node.track_drop_px

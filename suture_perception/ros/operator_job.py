@@ -46,9 +46,9 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
     if result.points is None or result.length is None:
         raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
     with lock:
-        arc, length = operator.tracked_arc(job), operator.tracked_length(job)
+        arc = operator.tracked_arc(job)
     if arc is not None:
-        cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m, length=length)
+        cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m)
         if cut is not result and result.verdict is not None:
             cut.verdict = verify(cut, frame.left, frame.right, frame.calib, params)
         result = cut

@@ -103,14 +103,13 @@ def smooth_length(result, smooth_m: float = 0.0) -> float | None:
     return float(_arc(depth_smoothed(result.points, smooth_m))[-1])
 
 
-def keep_arc(result, arc: float, tolerance: float = 0.005, smooth_m: float = 0.0, length: float | None = None):
+def keep_arc(result, arc: float, tolerance: float = 0.005, smooth_m: float = 0.0):
     """``result`` ending at the point ``arc`` metres of 3D arc from its tip: the grasp is the same point
     of the thread as when it was clicked. The arc is measured along the curve with its depth smoothed
     over ``smooth_m`` (``depth_smoothed``; 0: as reconstructed), so that depth noise does not move the
     cut towards the tip. A result longer than ``arc`` (by more than ``tolerance`` of it) is cut there:
     Path, grasp pose and the 2D grasp (interpolated between the key points that the 3D key points pair
-    with), its length ``length`` (default ``arc``: the clicked frame's); a shorter one is returned
-    unchanged (``grasp_seed`` carries on from it)."""
+    with), its length the cut Path's; a shorter one is returned unchanged (``grasp_seed`` carries on from it)."""
     if result.points is None or result.length is None or result.length <= arc * (1 + tolerance):
         return result
     pts, rec = np.asarray(result.points, float), result.reconstruction
@@ -134,7 +133,7 @@ def keep_arc(result, arc: float, tolerance: float = 0.005, smooth_m: float = 0.0
         grasp_left = _at_arc(ks, np.asarray(left.keypoints, float), at)
         if result.keypoints_right is not None and np.isfinite(result.keypoints_right).all():
             grasp_right = _at_arc(ks, np.asarray(result.keypoints_right, float), at)
-    length = float(arc if length is None else length)
+    length = float(_arc(new_pts)[-1])  # = raw_arc: the published length is the Path's
     rec = replace(rec, points=new_pts, path_orientations=new_quats, grasp_pose=grasp_pose, length=length)
     return replace(result, points=new_pts, length=length, grasp_pose=grasp_pose, reconstruction=rec,
                    left=replace(left, grasp=np.asarray(grasp_left, float)), grasp_right=grasp_right)
