@@ -77,7 +77,8 @@ from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.synth import SCENARIOS, grasp_truth  # noqa: E402
-from suture_perception.stereo.verify import VerifyConfig, judge  # noqa: E402
+from suture_perception.params import VerifyConfig  # noqa: E402
+from suture_perception.stereo.verify import judge  # noqa: E402
 
 WRONG_MM, CORRECT_MM, CORRECT_LENGTH = 2.0, 1.0, 0.03
 WRONG_PCT, CORRECT_PCT = 2.0, 1.0  # the same for data without a metric unit, in % of the thread's length
@@ -367,7 +368,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     params = load_params(args.params)
-    cfg = VerifyConfig.from_params(params)
+    cfg = params.verify
     if args.store:
         args.store.mkdir(parents=True, exist_ok=True)
     refs = ()

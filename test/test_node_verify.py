@@ -90,14 +90,14 @@ class _FailingVerdicts:
         return getattr(self.inner, name)
 
     def __call__(self, *args, **kwargs):
-        from suture_perception.stereo.verify import VerifyConfig, judge
+        from suture_perception.stereo.verify import check_levels, judge
 
         res = self.inner(*args, **kwargs)
         self.calls += 1
-        cfg = VerifyConfig.from_params(args[3])
-        values = {name: level for name, (_, level) in cfg.levels.items()}
+        cfg = args[3].verify
+        values = {name: level for name, (_, level) in check_levels(cfg).items()}
         if self.calls >= self.fail_from:
-            values["right_on_thread"] = cfg.levels["right_on_thread"][0]
+            values["right_on_thread"] = check_levels(cfg)["right_on_thread"][0]
         res.verdict = judge(values, cfg)
         return res
 

@@ -28,7 +28,7 @@ from suture_perception.pipeline.detect import detect
 from suture_perception.tools.overlay import stereo_overlay
 from suture_perception.params import load_params
 from suture_perception.synth import grasp_truth
-from suture_perception.stereo.verify import CHECKS, VerifyConfig, judge
+from suture_perception.stereo.verify import CHECKS, check_levels, judge
 from wrong_match import cut_right, shifted_past_glint
 
 IMAGE_EVIDENCE = {"right_on_thread", "right_distance", "grasp_end", "grasp_patch", "gap_measured"}
@@ -92,14 +92,14 @@ def test_cut_right_thread_never_gives_a_silent_wrong_grasp(scene_cache, params):
 
 
 def test_judge_scores_and_failed_checks(params):
-    cfg = VerifyConfig.from_params(params)
-    sure = {name: cfg.levels[name][1] for name in CHECKS}
+    cfg = params.verify
+    sure = {name: check_levels(cfg)[name][1] for name in CHECKS}
     v = judge(sure, cfg)
     assert v.confidence == 1.0 and v.failed == []
-    one_bad = dict(sure, grasp_patch=cfg.levels["grasp_patch"][0])
+    one_bad = dict(sure, grasp_patch=check_levels(cfg)["grasp_patch"][0])
     v = judge(one_bad, cfg)
     assert v.confidence == 0.0 and v.failed == ["grasp_patch"]
-    fail, ok = cfg.levels["right_on_thread"]
+    fail, ok = check_levels(cfg)["right_on_thread"]
     half = judge(dict(sure, right_on_thread=0.5 * (fail + ok)), replace(cfg, min_confidence=0.6))
     assert half.confidence == pytest.approx(0.5) and half.failed == ["right_on_thread"]
     assert judge(dict(sure, right_on_thread=0.5 * (fail + ok)), replace(cfg, min_confidence=0.4)).ok
@@ -142,7 +142,7 @@ def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_toleranc
     from suture_perception.geometry.calibration import StereoCalibration
     from suture_perception.stereo.verify_grasp import grasp_resolution
 
-    cfg = VerifyConfig.from_params(params)
+    cfg = params.verify
 
     def rig(f, baseline):
         K = np.array([[f, 0.0, 320.0], [0.0, f, 240.0], [0.0, 0.0, 1.0]])
@@ -151,15 +151,16 @@ def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_toleranc
 
     noise = params.reconstruction.disparity_noise_px
     # a 5 mm baseline at 100 mm, f = 1000 px: 2 mm of depth per pixel of disparity
-    near = grasp_resolution(rig(1000.0, 0.005), 0.1, 0.03, params, cfg)
+    near = grasp_resolution(rig(1000.0, 0.005), 0.1, 0.03, params.reconstruction, cfg)
     assert near == pytest.approx(0.1 ** 2 / (1000.0 * 0.005) * noise / cfg.grasp_tolerance_m)
-    assert judge(dict({n: cfg.levels[n][1] for n in CHECKS}, grasp_resolution=near), cfg).ok
+    sure = {n: check_levels(cfg)[n][1] for n in CHECKS}
+    assert judge(dict(sure, grasp_resolution=near), cfg).ok
     # four times as far: 16 times the depth per pixel
-    far = grasp_resolution(rig(1000.0, 0.005), 0.4, 0.03, params, cfg)
+    far = grasp_resolution(rig(1000.0, 0.005), 0.4, 0.03, params.reconstruction, cfg)
     assert far == pytest.approx(16 * near)
-    assert "grasp_resolution" in judge(dict({n: cfg.levels[n][1] for n in CHECKS}, grasp_resolution=far), cfg).failed
+    assert "grasp_resolution" in judge(dict(sure, grasp_resolution=far), cfg).failed
     # a rig in units that are not metric (a thread 4 units long): its tolerance is a share of the length
-    blender = grasp_resolution(rig(889.0, 0.1), 9.0, 4.0, params, cfg)
+    blender = grasp_resolution(rig(889.0, 0.1), 9.0, 4.0, params.reconstruction, cfg)
     assert blender == pytest.approx(81.0 / 88.9 * noise / (cfg.grasp_tolerance_share * 4.0))
 
 
@@ -239,16 +240,15 @@ def test_grasp_patch_judges_the_depth_by_the_breadth_of_the_match(params):
     verify.patch_noise 0.003 (its default is 0: the peak alone)."""
     from suture_perception.stereo.verify_grasp import grasp_patch_interval
 
-    cfg = VerifyConfig.from_params(params)
-    cfg = replace(cfg, patch_noise=0.003, levels=dict(cfg.levels, grasp_patch_span=(4.0, 2.0)))
+    cfg = replace(params.verify, patch_noise=0.003, grasp_patch_span_fail=4.0, grasp_patch_span_pass=2.0)
     fb = 800.0 * 0.02
     grasp, width = np.array([420.0, 240.0]), 6.0
 
     def failed(vertical, disparity):
         rig, left, right = _patch_pair(vertical)
         near, span = grasp_patch_interval(left, right, rig, grasp, fb / disparity, width, cfg.grasp_tolerance_m,
-                                          params, cfg)
-        sure = {n: cfg.levels[n][1] for n in CHECKS}
+                                          params.binarize, cfg)
+        sure = {n: check_levels(cfg)[n][1] for n in CHECKS}
         return judge(dict(sure, grasp_patch=near, grasp_patch_span=span), cfg).failed
 
     assert failed(False, 200.0) == ["grasp_patch_span"]  # right depth, but the images cannot fix it

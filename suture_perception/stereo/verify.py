@@ -77,6 +77,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import NotFoundError
+from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_depth_px, grasp_patch_interval,
                            grasp_resolution, grasp_tolerance, max_bend_deg)
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals
@@ -102,40 +103,10 @@ CHECKS = {
 }
 
 
-@dataclass(frozen=True)
-class VerifyConfig:
-    """The ``verify`` parameter section, typed. ``levels``: check -> (fail level, pass level)."""
-
-    min_confidence: float
-    mask_level: float
-    tolerance_px: float
-    end_widths: float
-    bend_arc_mm: float
-    patch_widths: float
-    patch_search_px: float
-    gap_epipolar_deg: float
-    gap_max_slope: float
-    grasp_tolerance_m: float
-    grasp_tolerance_share: float
-    click_error_px: float
-    levels: dict
-    patch_noise: float = 0.02
-
-    @classmethod
-    def from_params(cls, params) -> "VerifyConfig":
-        return _config(params)
-
-
 @functools.lru_cache(maxsize=16)
-def _config(params) -> VerifyConfig:
-    """``VerifyConfig`` of a (frozen) parameter tree, built once per tree."""
-    v = params.verify
-    levels = {name: (float(v[f"{name}_fail"]), float(v[f"{name}_pass"])) for name in CHECKS}
-    return VerifyConfig(float(v.min_confidence), float(v.mask_level), float(v.tolerance_px), float(v.end_widths),
-                        float(v.bend_arc_mm), float(v.patch_widths), float(v.patch_search_px),
-                        float(v.gap_epipolar_deg), float(v.gap_max_slope), float(v.grasp_tolerance_m),
-                        float(v.grasp_tolerance_share), float(v.click_error_px), levels,
-                        float(v.patch_noise))
+def check_levels(cfg: VerifyConfig) -> dict:
+    """check -> (fail level, pass level): ``cfg``'s ``<check>_fail`` and ``<check>_pass``, for every check."""
+    return {name: (float(cfg[f"{name}_fail"]), float(cfg[f"{name}_pass"])) for name in CHECKS}
 
 
 @dataclass
@@ -181,14 +152,14 @@ def _score(value: float, fail: float, sure: float) -> float:
     return min(max((float(value) - fail) / (sure - fail), 0.0), 1.0)
 
 
-def _image_evidence(image, params, cfg: VerifyConfig, uv: np.ndarray, width: float, level: float, band,
-                    bridge_widths: float | None = None):
+def _image_evidence(image, binarize: BinarizeConfig, cfg: VerifyConfig, uv: np.ndarray, width: float, level: float,
+                    band, bridge_widths: float | None = None):
     """(share on the thread, on-thread flags, distances in widths, mask, tolerance) of the image points
     ``uv`` against an independent thread mask of ``image``; the share leaves out short runs where the
     thread is unseen (``bridged``: up to ``bridge_widths`` widths, default ``verify.end_widths``)."""
     tol = 0.5 * width + cfg.tolerance_px
     margin = (cfg.end_widths + 2.0) * width + tol + 2.0
-    mask = ThreadMask(image, params, uv, level, margin, band)
+    mask = ThreadMask(image, binarize, uv, level, margin, band)
     reach = 2.0 * width + tol
     normal = normals(uv)
     dist = mask.distance(uv, normal, reach)
@@ -211,19 +182,19 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     ``ros.operator_job.detect_job``)."""
     if result.points is None or result.right_thread is None or len(result.points) < 2:
         return None
-    cfg = VerifyConfig.from_params(params)
+    cfg, b = params.verify, params.binarize
     left, thread = result.left, result.right_thread
-    peak = float(left.band.threshold) / params.binarize.threshold_frac if left.band is not None else 1.0
-    level = max(params.binarize.min_contrast, cfg.mask_level * peak)
+    peak = float(left.band.threshold) / b.threshold_frac if left.band is not None else 1.0
+    level = max(b.min_contrast, cfg.mask_level * peak)
     points = np.asarray(result.points, float)
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
-                                 grasp_tolerance(float(result.length), cfg), params, cfg, (left.band, thread.band))
+                                 grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band))
     uv_l, uv_r = calib.project(points)
     _, uv_r = densify(points, uv_r)
-    share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, params, cfg, uv_r, thread.width, level,
+    share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,
                                                            thread.band, bridge_widths)
     _, uv_l = densify(points, uv_l)
-    share_l, _, _, mask_l, tol_l = _image_evidence(left_image, params, cfg, uv_l, left.thread_width, level,
+    share_l, _, _, mask_l, tol_l = _image_evidence(left_image, b, cfg, uv_l, left.thread_width, level,
                                                    left.band, bridge_widths)
     broken = (goes_on(mask_l, uv_l, left.thread_width, tol_l, cfg.end_widths)
               and not goes_on(mask_r, uv_r, thread.width, tol_r, cfg.end_widths))
@@ -235,12 +206,13 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_mm * 1e-3),
-        "grasp_depth": grasp_depth_px(calib, left.keypoints, params),
+        "grasp_depth": grasp_depth_px(calib, left.keypoints, params.reconstruction),
         "grasp_patch": patch[0],
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
-                                                                          float(left.band.threshold), params),
-        "grasp_resolution": grasp_resolution(calib, float(points[-1, 2]), float(result.length), params, cfg),
+                                                                          float(left.band.threshold), b),
+        "grasp_resolution": grasp_resolution(calib, float(points[-1, 2]), float(result.length),
+                                             params.reconstruction, cfg),
         "click_distance": click_distance(left, tip_click, grasp_click, cfg.click_error_px),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,
@@ -253,7 +225,7 @@ def judge(values: dict, cfg: VerifyConfig, uv_right=None, on_thread=None) -> Ver
     """Scores, confidence and failed checks of the check ``values`` under ``cfg``."""
     checks = {}
     for name, value in values.items():
-        score = _score(value, *cfg.levels[name])
+        score = _score(value, *check_levels(cfg)[name])
         checks[name] = Check(value, score, score >= cfg.min_confidence)
     confidence = min(c.score for c in checks.values())
     failed = [n for n, c in checks.items() if not c.passed]

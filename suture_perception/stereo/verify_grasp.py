@@ -25,8 +25,8 @@ import numpy as np
 
 from .verify_image import darkness
 
-if TYPE_CHECKING:  # only named in annotations; verify imports this module
-    from .verify import VerifyConfig
+if TYPE_CHECKING:  # only named in annotations
+    from ..params import BinarizeConfig, ReconstructionConfig, VerifyConfig
 
 
 def _along_epipolar(calib, gap: np.ndarray, max_deg: float) -> bool:
@@ -96,22 +96,22 @@ def max_bend_deg(points: np.ndarray, arc_m: float) -> float:
     return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
 
 
-def grasp_depth_px(calib, keypoints_left: np.ndarray, params) -> float:
+def grasp_depth_px(calib, keypoints_left: np.ndarray, recon: "ReconstructionConfig") -> float:
     """Disparity error (px along the epipolar line) at the grasp, the last of ``keypoints_left``, for
     a right point error of ``reconstruction.disparity_noise_px`` across the thread (module docstring).
     In disparity pixels, so that the check means the same on any rig and in any unit of length."""
     from .depth_fill import crossing_angles
 
     angle = crossing_angles(calib, calib.left.undistort(np.asarray(keypoints_left, float)[-2:]))[-1]
-    return float(params.reconstruction.disparity_noise_px / max(np.sin(angle), 1e-3))
+    return float(recon.disparity_noise_px / max(np.sin(angle), 1e-3))
 
 
-def grasp_resolution(calib, depth: float, length: float, params, cfg: "VerifyConfig") -> float:
+def grasp_resolution(calib, depth: float, length: float, recon: "ReconstructionConfig", cfg: "VerifyConfig") -> float:
     """The grasp's depth error from the rig alone, ``Z^2 / (f B)`` times ``reconstruction.disparity_noise_px``,
     in grasp tolerances (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share``
     of the tip-to-grasp ``length``): a rig whose pixel of disparity spans more depth than the grasp may
     miss by cannot stand behind any grasp, however well the images agree with it."""
-    sigma = calib.depth_error(depth, params.reconstruction.disparity_noise_px)
+    sigma = calib.depth_error(depth, recon.disparity_noise_px)
     return float(sigma / grasp_tolerance(length, cfg))
 
 
@@ -131,7 +131,7 @@ def click_distance(left, tip_click, grasp_click, click_error_px: float) -> float
     return far / max(click_error_px, 1e-9)
 
 
-def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> float:
+def grasp_click_excess(left_image, left, grasp_click, level: float, binarize: "BinarizeConfig") -> float:
     """(|click - grasp| - distance from the click to the left thread - width / 2) / width (module
     docstring); the thread: the left darkness above ``level`` within |click - grasp| of the click,
     without pieces smaller than ``binarize.min_blob_area`` (noise)."""
@@ -141,9 +141,9 @@ def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> f
     h, wd = left_image.shape[:2]
     x0, y0 = int(max(np.floor(click[0] - reach), 0)), int(max(np.floor(click[1] - reach), 0))
     x1, y1 = int(min(np.ceil(click[0] + reach) + 1, wd)), int(min(np.ceil(click[1] + reach) + 1, h))
-    mask = (darkness(left_image, params, (x0, y0, x1, y1), left.band) > level).view(np.uint8)
+    mask = (darkness(left_image, binarize, (x0, y0, x1, y1), left.band) > level).view(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    small = stats[:, cv2.CC_STAT_AREA] < params.binarize.min_blob_area  # specks of noise, as binarize drops
+    small = stats[:, cv2.CC_STAT_AREA] < binarize.min_blob_area  # specks of noise, as binarize drops
     small[0] = True
     ys, xs = np.nonzero(~small[labels])
     near = float(np.min(np.hypot(xs + x0 - click[0], ys + y0 - click[1]))) if len(xs) else reach
@@ -151,19 +151,20 @@ def grasp_click_excess(left_image, left, grasp_click, level: float, params) -> f
 
 
 def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
-                         tolerance: float, params, cfg: "VerifyConfig", bands=(None, None)) -> tuple[float, float]:
+                         tolerance: float, binarize: "BinarizeConfig", cfg: "VerifyConfig",
+                         bands=(None, None)) -> tuple[float, float]:
     """The disparities where the left darkness patch around ``grasp_left`` matches the right image along
     its epipolar curve as well as at the best one within ``verify.patch_noise`` (module docstring):
     (disparity from ``depth``'s to the nearest of them, in thread widths ``width``; largest depth change
     from ``depth`` to one of them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
     fb = calib.focal_baseline
     d0 = fb / depth
-    far = cfg.levels["grasp_patch_span"][0] * tolerance  # out to the fail levels' disparity and depth
-    reach = max(cfg.patch_search_px, cfg.levels["grasp_patch"][0] * width, d0 - fb / (depth + far),
+    far = cfg.grasp_patch_span_fail * tolerance  # out to the fail levels' disparity and depth
+    reach = max(cfg.patch_search_px, cfg.grasp_patch_fail * width, d0 - fb / (depth + far),
                 fb / max(depth - far, 1e-3 * depth) - d0)
     reach = min(reach, 4.0 * cfg.patch_search_px + 2.0 * width, 0.9 * d0)
     shift = np.linspace(-reach, reach, 2 * int(round(10 * reach)) + 1)  # 0.1 px apart
-    score = patch_scores(left_image, right_image, calib, grasp_left, fb / (d0 + shift), width, params, cfg, bands)
+    score = patch_scores(left_image, right_image, calib, grasp_left, fb / (d0 + shift), width, binarize, cfg, bands)
     if score is None:
         return float("inf"), float("inf")
     near = shift[score >= score.max() - cfg.patch_noise]
@@ -172,7 +173,7 @@ def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray,
 
 
 def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.ndarray, width: float,
-                 params, cfg: "VerifyConfig", bands=(None, None)) -> np.ndarray | None:
+                 binarize: "BinarizeConfig", cfg: "VerifyConfig", bands=(None, None)) -> np.ndarray | None:
     """Normalised cross-correlation of the left darkness patch around ``grasp_left`` with the right
     darkness at the grasp's epipolar curve at depths ``z`` (``verify.patch_widths`` widths each side);
     None when the patch or the curve leaves an image."""
@@ -181,7 +182,7 @@ def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.n
     gx, gy = int(round(grasp_left[0])), int(round(grasp_left[1]))
     if not (half <= gx < w - half and half <= gy < h - half):
         return None
-    tpl = darkness(left_image, params, (gx - half, gy - half, gx + half + 1, gy + half + 1), bands[0])
+    tpl = darkness(left_image, binarize, (gx - half, gy - half, gx + half + 1, gy + half + 1), bands[0])
     path = calib.epipolar_curve(np.array([gx, gy], float), z)  # the patch centre's curve
     if not np.all(np.isfinite(path)):
         return None
@@ -189,7 +190,7 @@ def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.n
     hi = np.ceil(path.max(axis=0)).astype(int) + half + 2
     if lo.min() < 0 or hi[0] > right_image.shape[1] or hi[1] > right_image.shape[0]:
         return None
-    r = darkness(right_image, params, (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])), bands[1])
+    r = darkness(right_image, binarize, (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])), bands[1])
     # normalised cross-correlation at the pixels next to the curve only, bilinear in between
     at = path - lo - half  # top-left corner of each patch in ``r`` (subpixel)
     base = np.floor(at).astype(int)

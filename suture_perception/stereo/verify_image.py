@@ -18,10 +18,19 @@ the on-thread shares leave out (``bridged``). What each check measures: the ``ve
 numpy + OpenCV."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import cv2
 import numpy as np
 
 from ..left.darkness import ImageDarkness, gray_channel
+from ..params import BinarizeConfig
+
+
+class _Tree(NamedTuple):
+    """The one section ``ImageDarkness`` reads of a parameter tree (``params.binarize``)."""
+
+    binarize: BinarizeConfig
 
 
 def densify(points: np.ndarray, uv: np.ndarray, step_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
@@ -35,7 +44,7 @@ def densify(points: np.ndarray, uv: np.ndarray, step_px: float = 2.0) -> tuple[n
     return points[i] + f * (points[i + 1] - points[i]), uv[i] + f * (uv[i + 1] - uv[i])
 
 
-def darkness(image: np.ndarray, params, box: tuple[int, int, int, int], band=None) -> np.ndarray:
+def darkness(image: np.ndarray, binarize: BinarizeConfig, box: tuple[int, int, int, int], band=None) -> np.ndarray:
     """The relative darkness ``r`` of ``box`` (x0, y0, x1, y1) of ``image``: sliced from the darkness a
     ``binarize.Band`` already holds when the box lies inside it (the same values), else computed."""
     if band is not None:
@@ -43,7 +52,7 @@ def darkness(image: np.ndarray, params, box: tuple[int, int, int, int], band=Non
         x0, y0, x1, y1 = box
         if bx0 <= x0 and by0 <= y0 and x1 <= bx1 and y1 <= by1:
             return band.darkness[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0]
-    return ImageDarkness(image, params).ratio(box)
+    return ImageDarkness(image, _Tree(binarize)).ratio(box)
 
 
 class ThreadMask:
@@ -52,7 +61,8 @@ class ThreadMask:
     it and its darkness serves (the band holds every dark piece connected to the thread there plus
     a margin: outside it no thread goes on)."""
 
-    def __init__(self, image: np.ndarray, params, uv: np.ndarray, level: float, margin: float, band=None):
+    def __init__(self, image: np.ndarray, binarize: BinarizeConfig, uv: np.ndarray, level: float, margin: float,
+                 band=None):
         h, w = image.shape[:2]
         lo = np.floor(np.nanmin(uv, axis=0) - margin).astype(int)
         hi = np.ceil(np.nanmax(uv, axis=0) + margin).astype(int) + 1
@@ -63,16 +73,16 @@ class ThreadMask:
                 lo, hi = np.maximum(lo, (bx0, by0)), np.minimum(hi, (bx1, by1))
         self.x0, self.y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
         x1, y1 = int(np.clip(hi[0], self.x0 + 1, w)), int(np.clip(hi[1], self.y0 + 1, h))
-        self.r = darkness(image, params, (self.x0, self.y0, x1, y1), band)  # float32
+        self.r = darkness(image, binarize, (self.x0, self.y0, x1, y1), band)  # float32
         self.level = level
-        self._image, self._box, self._params = image, (self.x0, self.y0, x1, y1), params
+        self._image, self._box, self._binarize = image, (self.x0, self.y0, x1, y1), binarize
 
     def highlight(self, uv: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
         """Which points of ``uv`` are lighter, in the channel where the thread is dark, than the image
         ``offset`` px to both sides along their ``normal`` by the mask's level (a share): a glint,
         where the thread cannot be seen, not tissue beside it."""
         x0, y0, x1, y1 = self._box
-        b = self._params.binarize
+        b = self._binarize
         grey = gray_channel(self._image[y0:y1, x0:x1], b.channel, b.polarity).astype(np.float32)
         at = np.stack([uv, uv + offset * normal, uv - offset * normal]) - (x0, y0)
         v = cv2.remap(grey, at[..., 0].astype(np.float32), at[..., 1].astype(np.float32), cv2.INTER_LINEAR,
