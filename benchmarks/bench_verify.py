@@ -348,6 +348,40 @@ def failed_checks_table(records: list[dict], cfg: VerifyConfig) -> str:
     return "\n".join(lines)
 
 
+def data_set(r: dict) -> str:
+    """``synthetic`` or the public set (``ucsd_simulated``, ``ucsd_real``) of a record."""
+    return "synthetic" if r["scenario"] in SCENARIOS else r["scenario"]
+
+
+def set_table(records: list[dict], cfg: VerifyConfig) -> str:
+    """Per data set: passed, silent wrong (per 500 passed), false alarms (% of correct)."""
+    lines = ["| set | detected | wrong | correct | passed | silent wrong | per 500 passed | the same without "
+             "off-thread clicks | false alarms | % of correct |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for k in dict.fromkeys(data_set(r) for r in records):
+        n = score([r for r in records if data_set(r) == k], cfg)
+        stereo = 500.0 * (n["silent_wrong"] - n["silent_off_thread"]) / max(n["passed"] - n["silent_off_thread"], 1)
+        lines.append(f"| {k} | {n['detected']} | {n['wrong']} | {n['correct']} | {n['passed']} | "
+                     f"{n['silent_wrong']} | {500.0 * n['silent_wrong'] / max(n['passed'], 1):.2f} | {stereo:.2f} | "
+                     f"{n['false_alarms']} | {100.0 * n['false_alarms'] / max(n['correct'], 1):.1f} |")
+    return "\n".join(lines)
+
+
+def false_alarm_table(records: list[dict], cfg: VerifyConfig) -> str:
+    """The false alarms by the set of checks that refused them, per data set."""
+    sets = list(dict.fromkeys(data_set(r) for r in records))
+    counts: dict = {}
+    for r in records:
+        if r["detected"] and labels(r)[1]:
+            failed = judge(r["values"], cfg).failed
+            if failed:
+                row = counts.setdefault(", ".join(failed), dict.fromkeys(sets, 0))
+                row[data_set(r)] += 1
+    lines = ["| failed checks | " + " | ".join(sets) + " |", "|---" * (len(sets) + 1) + "|"]
+    for name, row in sorted(counts.items(), key=lambda kv: -sum(kv[1].values())):
+        lines.append(f"| {name} | " + " | ".join(str(row[k]) for k in sets) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
@@ -400,6 +434,8 @@ def main(argv=None) -> int:
     print(f"Wrong: 3D grasp > {WRONG_MM:g} mm from the truth (or off-thread clicks); correct: within "
           f"{CORRECT_MM:g} mm and length within {CORRECT_LENGTH:.0%}.\n")
     print(roc_table(records, cfg) + "\n")
+    print(f"### At min_confidence {cfg.min_confidence:g}, per data set\n")
+    print(set_table(records, cfg) + "\n")
     print(f"### At min_confidence {cfg.min_confidence:g}, per scenario\n")
     print(group_table(records, cfg, "scenario") + "\n")
     print(f"### At min_confidence {cfg.min_confidence:g}, per variant\n")
@@ -412,6 +448,8 @@ def main(argv=None) -> int:
               f"{1e3 * max(r['depth_per_px'] for r in flat) * 2:.0f} mm.\n")
     print(f"### Failed checks at min_confidence {cfg.min_confidence:g}\n")
     print(failed_checks_table(records, cfg) + "\n")
+    print(f"### False alarms by the checks that refused them (min_confidence {cfg.min_confidence:g})\n")
+    print(false_alarm_table(records, cfg) + "\n")
     base = [r for r in records if r["detected"] and r["variant"] == "none" and r.get("verify_s") is not None]
     if base:
         v = 1e3 * np.array([r["verify_s"] for r in base])

@@ -103,6 +103,13 @@ def test_judge_scores_and_failed_checks(params):
     half = judge(dict(sure, right_on_thread=0.5 * (fail + ok)), replace(cfg, min_confidence=0.6))
     assert half.confidence == pytest.approx(0.5) and half.failed == ["right_on_thread"]
     assert judge(dict(sure, right_on_thread=0.5 * (fail + ok)), replace(cfg, min_confidence=0.4)).ok
+    # weak evidence compounds: each of two checks at 0.8 passes alone, both together (0.64) do not
+    cfg7 = replace(cfg, min_confidence=0.7)
+    weak = dict(sure, right_on_thread=fail + 0.8 * (ok - fail))
+    assert judge(weak, cfg7).ok and judge(weak, cfg7).confidence == pytest.approx(0.8)
+    lo, hi = check_levels(cfg)["grasp_patch"]
+    both = judge(dict(weak, grasp_patch=lo + 0.8 * (hi - lo)), cfg7)
+    assert both.confidence == pytest.approx(0.64) and both.failed == ["right_on_thread", "grasp_patch"]
 
 
 def test_cli_low_confidence_exits_1_with_the_detection(scene_cache, tmp_path, capsys):

@@ -297,9 +297,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     "verify": {
         # the self-check of a stereo result (verify.py): every check's value maps to a score, 0 at
         # its *_fail level and 1 at its *_pass level (equal levels: the check is off); confidence =
-        # the least score; levels chosen with benchmarks/bench_verify.py (docs/verification.md)
-        "min_confidence": Spec(float, "A stereo result is published only when every check scores at least this "
-                               "(else: ok false, 'low confidence', no grasp pose); 0 = publish everything.",
+        # the product of the scores; levels chosen with benchmarks/bench_verify.py (docs/verification.md)
+        "min_confidence": Spec(float, "A stereo result is published only when the product of its checks' scores is "
+                               "at least this (else: ok false, 'low confidence', no grasp pose); 0 = publish "
+                               "everything.",
                                0.0, 1.0),
         "mask_level": Spec(float, "Independent thread mask of each image: relative darkness above this fraction "
                            "of the left thread's contrast at the tip click.", 0.01, 1.0),

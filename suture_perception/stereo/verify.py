@@ -65,8 +65,10 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   depth between well-matched neighbours makes a kink no thread makes.
 
 Each value maps to a score in [0, 1], linear between its ``*_fail`` level (0) and its ``*_pass`` level
-(1; both equal: the check is off); ``confidence`` is the least score, and a check fails when its score
-is below ``verify.min_confidence``. The default levels come from ``benchmarks/bench_verify.py``
+(1; both equal: the check is off); ``confidence`` is the product of the scores (weak evidence from
+several checks compounds: two checks at 0.8 stand behind less than one), a result passes when it is at
+least ``verify.min_confidence``, and the failed checks are those scoring below it or, when none does but
+the product is, those scoring below 1. The default levels come from ``benchmarks/bench_verify.py``
 (docs/verification.md). Pure core: numpy + OpenCV.
 """
 from __future__ import annotations
@@ -223,11 +225,11 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
 
 def judge(values: dict, cfg: VerifyConfig, uv_right=None, on_thread=None) -> Verdict:
     """Scores, confidence and failed checks of the check ``values`` under ``cfg``."""
-    checks = {}
-    for name, value in values.items():
-        score = _score(value, *check_levels(cfg)[name])
-        checks[name] = Check(value, score, score >= cfg.min_confidence)
-    confidence = min(c.score for c in checks.values())
+    scores = {name: _score(value, *check_levels(cfg)[name]) for name, value in values.items()}
+    confidence = float(np.prod(list(scores.values())))
+    # below the threshold alone, or (the product below it) below a sure pass
+    bar = cfg.min_confidence if min(scores.values()) < cfg.min_confidence or confidence >= cfg.min_confidence else 1.0
+    checks = {name: Check(values[name], score, score >= bar) for name, score in scores.items()}
     failed = [n for n, c in checks.items() if not c.passed]
     v = Verdict(confidence, checks, failed, cfg.min_confidence)
     if uv_right is not None:
