@@ -57,7 +57,7 @@ from suture_perception.errors import InputError, NotFoundError  # noqa: E402
 from suture_perception.ros.operator import Click, Operator  # noqa: E402
 from suture_perception.ros.operator_job import detect_job  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
-from suture_perception.stereo.verify import LowConfidenceError, VerifyConfig  # noqa: E402
+from suture_perception.stereo.verify import LowConfidenceError, check_levels  # noqa: E402
 from suture_perception.stereo.verify_grasp import grasp_patch_interval, grasp_tolerance  # noqa: E402
 from suture_perception.synth import grasp_truth  # noqa: E402
 from suture_perception.synth.motion import RATE_HZ, generate_motion, grasp_at_arc  # noqa: E402
@@ -186,10 +186,10 @@ def truth_patch(result, scene, grasp: dict, params) -> float:
     """The self-check's ``grasp_patch`` value (thread widths) at the true grasp of ``scene``: its left pixel and
     depth, with ``result``'s thread width and darkness bands. Above the check's pass range the verifier
     would refuse the true grasp too."""
-    cfg = VerifyConfig.from_params(params)
+    cfg = params.verify
     value, _ = grasp_patch_interval(scene.left, scene.right, scene.calib, np.asarray(grasp["left"], float),
                                     float(grasp["point"][2]), result.left.thread_width,
-                                    grasp_tolerance(float(result.length), cfg), params, cfg,
+                                    grasp_tolerance(float(result.length), cfg), params.binarize, cfg,
                                     (result.left.band, result.right_thread.band))
     return float(value)
 
@@ -270,8 +270,8 @@ def _smooth_lines(smooth: list[Record], what: str) -> list[str]:
 
 def patch_limit(params) -> float:
     """The largest ``grasp_patch`` value that passes (``verify.min_confidence`` between its fail and pass levels)."""
-    cfg = VerifyConfig.from_params(params)
-    fail, ok = cfg.levels["grasp_patch"]
+    cfg = params.verify
+    fail, ok = check_levels(cfg)["grasp_patch"]
     return fail + cfg.min_confidence * (ok - fail)
 
 
