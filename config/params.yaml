@@ -19,6 +19,7 @@
       local_px: 31
       min_peak: 0.3
       band_margin: 16
+      outline_density: 0.02
       max_hole_area: 40.0
       max_hole_width: 3.0
       min_blob_area: 12.0

@@ -60,7 +60,7 @@ def test_black_level_removal_restores_the_contrast_haze_takes(params):
 
     hazy = cv2.convertScaleAbs(img, alpha=0.3, beta=120)
     assert ratio(hazy).max() < params.binarize.min_peak < 0.5 * ratio(img).min()
-    assert ratio(remove_black_level(hazy, params)).min() >= ratio(img).min()
+    assert ratio(remove_black_level(hazy, params.binarize)).min() >= ratio(img).min()
 
 
 def test_black_level_is_kept_on_a_clear_scene_with_a_wide_range(params):
@@ -71,8 +71,8 @@ def test_black_level_is_kept_on_a_clear_scene_with_a_wide_range(params):
     bright = cv2.convertScaleAbs(img, alpha=1.2, beta=50)
     floor, white = np.percentile(bright.max(axis=2), [0.1, 99.9])
     assert floor > 90 and white - floor > params.binarize.haze_max_range * white
-    assert remove_black_level(bright, params) is None
-    assert remove_black_level(cv2.convertScaleAbs(img, alpha=0.3, beta=120), params) is not None
+    assert remove_black_level(bright, params.binarize) is None
+    assert remove_black_level(cv2.convertScaleAbs(img, alpha=0.3, beta=120), params.binarize) is not None
 
 
 def test_plain_noise_stands_out_of_itself_alike_at_any_level_and_a_thread_far_more(params):
@@ -81,8 +81,10 @@ def test_plain_noise_stands_out_of_itself_alike_at_any_level_and_a_thread_far_mo
     rng = np.random.default_rng(2)
     for sigma in (3.0, 8.0, 20.0):
         noise = np.clip(128 + rng.normal(0, sigma, (300, 300)), 0, 255).astype(np.uint8)
-        assert 4.0 < noise_contrast(noise, (150, 150), params) < 6.5 < params.binarize.haze_min_snr
-    assert noise_contrast(render(arc(), noise=4.0), arc()[0] + (25, 30), params) > 3 * params.binarize.haze_min_snr
+        level = noise_contrast(noise, (150, 150), params.binarize, params.ccic)
+        assert 4.0 < level < 6.5 < params.binarize.haze_min_snr
+    thread = noise_contrast(render(arc(), noise=4.0), arc()[0] + (25, 30), params.binarize, params.ccic)
+    assert thread > 3 * params.binarize.haze_min_snr
 
 
 def test_max_channel_keeps_a_red_vessel_bright_and_a_black_thread_dark():
@@ -113,7 +115,7 @@ def test_max_channel_is_taken_in_blocks_of_rows_exactly(params):
         np.testing.assert_array_equal(gray_channel(img, "max"), img.max(axis=2))
     np.testing.assert_array_equal(gray_channel(np.dstack([big, big[:, :, :1] // 2 + 128]), "max"), big.max(axis=2))
     # the half-resolution darkness starts from the 2x2 minimum of that channel
-    r = ImageDarkness(big, params, (1, 2, 600, 1031))
+    r = ImageDarkness(big, params.binarize, (1, 2, 600, 1031))
     g = np.pad(big[2:1031, 1:600].max(axis=2), ((0, 1), (0, 1)), mode="edge")
     g2 = g.reshape(515, 2, 300, 2).min(axis=(1, 3))
     np.testing.assert_array_equal(r.coarse().diff, darkness(g2, params.binarize.kernel_px // 2 + 1, 0.0).diff)
@@ -142,7 +144,7 @@ def test_auto_channel_finds_a_dyed_thread_that_max_misses(params, colour, channe
     curve = arc()
     tip, grasp = curve[0] + (25, 30), curve[1200] + (0, 30)
     auto = params.replace(binarize__channel="auto")
-    assert choose_channel(img, tip, auto) == channel
+    assert choose_channel(img, tip, auto.binarize, auto.ccic) == channel
     # too little contrast in max, without the black level repeat (the flat red tissue's range looks hazy)
     plain_max = params.replace(binarize__channel="max", binarize__min_peak=0.4, binarize__haze_percentile=0.0)
     with pytest.raises(NotFoundError):
@@ -156,8 +158,9 @@ def test_auto_channel_keeps_max_for_a_dark_thread_and_a_mono_image(params):
     auto = params.replace(binarize__channel="auto")
     img = render(arc(), width=3.0)
     tip = arc()[0] + (25, 30)
-    assert choose_channel(img, tip, auto) == "max"
-    assert choose_channel(cv2.cvtColor(_dyed_thread((190, 110, 30)), cv2.COLOR_BGR2GRAY), tip, auto) == "max"
+    assert choose_channel(img, tip, auto.binarize, auto.ccic) == "max"
+    grey = cv2.cvtColor(_dyed_thread((190, 110, 30)), cv2.COLOR_BGR2GRAY)
+    assert choose_channel(grey, tip, auto.binarize, auto.ccic) == "max"
 
 
 def test_auto_channel_leaves_out_a_channel_that_clips_far_less_than_max(params):
@@ -169,12 +172,12 @@ def test_auto_channel_leaves_out_a_channel_that_clips_far_less_than_max(params):
     cv2.polylines(img, [np.round(arc()).astype(np.int32)], False, (40, 120, 120), 3, cv2.LINE_AA)
     tip = arc()[0] + (25, 30)
     auto = params.replace(binarize__channel="auto")
-    assert choose_channel(img, tip, auto) == "max"
-    assert choose_channel(img, tip, auto.replace(binarize__auto_clip_gap=1.0)) == "b"
+    assert choose_channel(img, tip, auto.binarize, auto.ccic) == "max"
+    assert choose_channel(img, tip, auto.replace(binarize__auto_clip_gap=1.0).binarize, auto.ccic) == "b"
     # every channel clipped alike (a white background): the colour channel with the contrast wins
     white = np.full((600, 800, 3), 255, np.uint8)
     cv2.polylines(white, [np.round(arc()).astype(np.int32)], False, (190, 110, 30), 3, cv2.LINE_AA)
-    assert choose_channel(white, tip, auto) == "r"
+    assert choose_channel(white, tip, auto.binarize, auto.ccic) == "r"
 
 
 def test_auto_channel_that_finds_no_thread_gives_way_to_max(params, monkeypatch):
@@ -199,27 +202,28 @@ def test_texture_at_the_clicks_is_no_thread(params):
     img[:, ::5] = 60
     with pytest.raises(NotFoundError, match="texture"):
         detect(img, (400, 300), (450, 330), params)
-    r = darkness_image(img, params)
+    r = darkness_image(img, params.binarize)
     with pytest.raises(NotFoundError, match="tip click's box"):  # the coarse stage already
-        binarize_module.band_extent(r, params, (400, 300), (450, 330))
+        binarize_module.band_extent(r, params.binarize, params.ccic, params.keypoints, (400, 300), (450, 330))
     loose = params.replace(binarize__max_mask_share=1.0)
-    t, floor, box = binarize_module.band_extent(r, loose, (400, 300), (450, 330))
+    t, floor, box = binarize_module.band_extent(r, loose.binarize, loose.ccic, loose.keypoints, (400, 300), (450, 330))
     with pytest.raises(NotFoundError, match="of the band"):     # and the fine stage
-        binarize_module.band_mask(r, params, t, floor, box)
-    assert binarize_module.band_mask(r, loose, t, floor, box).mask.mean() > 0.5
+        binarize_module.band_mask(r, params.binarize, params.contour, t, floor, box)
+    assert binarize_module.band_mask(r, loose.binarize, loose.contour, t, floor, box).mask.mean() > 0.5
     # a straight thread as wide as the working scale keeps (12 px) covers little of its band,
     # and under a tenth of the tip click's box in the coarse stage
     line = np.column_stack([np.linspace(100, 700, 1200), np.full(1200, 300.0)])
     thread = render(line, width=12.0)
     clicks = line[0] + (20, 15), line[900] + (0, 15)
-    binarize_module.band_extent(darkness_image(thread, params), params.replace(binarize__max_mask_share=0.1), *clicks)
-    band = binarize(thread, params, *clicks)
+    strict = params.replace(binarize__max_mask_share=0.1).binarize
+    binarize_module.band_extent(darkness_image(thread, params.binarize), strict, params.ccic, params.keypoints, *clicks)
+    band = binarize(thread, params.binarize, params.contour, params.ccic, params.keypoints, *clicks)
     assert 0.02 < band.mask.mean() < 0.1
 
 
 def test_threshold_is_a_fraction_of_the_thread_contrast(params):
     img = render(arc(), width=4.0, noise=2.0)
-    r = darkness_image(img, params)
+    r = darkness_image(img, params.binarize)
     t, floor = threshold_level(r, (50, 200, 250, 400), params.binarize)
     # the thread is 80 % darker than around it; the threshold is threshold_frac of that
     assert t == pytest.approx(params.binarize.threshold_frac * 0.8, abs=0.03)
@@ -234,7 +238,7 @@ def test_local_threshold_follows_a_fading_thread_but_drops_a_faint_shadow(params
     for k, x in enumerate(range(50, 350)):
         img[99:102, x] = int(fade[k])
     img[104:110, 60:120] = 150                              # a soft shadow right beside the dark end
-    band = binarize(img, params, (60, 80), (300, 120))
+    band = binarize(img, params.binarize, params.contour, params.ccic, params.keypoints, (60, 80), (300, 120))
     m = band.mask
     s = band.scale
     cols = (np.arange(55, 345) - band.x0) * s
@@ -245,7 +249,8 @@ def test_local_threshold_follows_a_fading_thread_but_drops_a_faint_shadow(params
 def test_band_mask_width_and_mid_line_match_the_thread(params):
     curve = arc()
     img = render(curve, width=4.0, seed=5)
-    band = binarize(img, params, curve[0] + [25, -20], curve[1200] + [0, 30])
+    band = binarize(img, params.binarize, params.contour, params.ccic, params.keypoints, curve[0] + [25, -20],
+                    curve[1200] + [0, 30])
     assert band.scale == params.contour.upsample
     x0, y0, x1, y1 = band.box
     assert x0 <= 150 and x1 >= 650                      # the band follows the whole thread
@@ -265,11 +270,11 @@ def test_band_of_an_even_cornered_view_is_the_whole_image_band(params):
     curve = arc()
     img = render(curve, width=4.0, seed=5)
     tip, grasp = curve[0] + [25, -20], curve[1200] + [0, 30]
-    whole = binarize(img, params, tip, grasp)
+    whole = binarize(img, params.binarize, params.contour, params.ccic, params.keypoints, tip, grasp)
     corner = np.array([whole.x0 - 40, whole.y0 - 30]) // 2 * 2
-    view = darkness_image(img, params).view((*corner, whole.box[2] + 40, whole.box[3] + 30))
-    t, floor, box = band_extent(view, params, tip - corner, grasp - corner)
-    band = band_mask(view, params, t, floor, box)
+    view = darkness_image(img, params.binarize).view((*corner, whole.box[2] + 40, whole.box[3] + 30))
+    t, floor, box = band_extent(view, params.binarize, params.ccic, params.keypoints, tip - corner, grasp - corner)
+    band = band_mask(view, params.binarize, params.contour, t, floor, box)
     assert (band.x0 + corner[0], band.y0 + corner[1]) == (whole.x0, whole.y0) and band.threshold == whole.threshold
     np.testing.assert_array_equal(band.darkness, whole.darkness)
     np.testing.assert_array_equal(band.mask, whole.mask)
@@ -318,7 +323,7 @@ def test_well_composed_fixes_both_diagonals_anywhere_and_only_adds_pixels():
 def test_blank_image_has_no_thread(params):
     img = np.full((300, 400, 3), 120, np.uint8)
     with pytest.raises(NotFoundError):
-        binarize(img, params, (200, 150), (250, 200))
+        binarize(img, params.binarize, params.contour, params.ccic, params.keypoints, (200, 150), (250, 200))
 
 
 def test_band_of_a_box_inside_a_dark_piece_uses_labels(params):
@@ -326,14 +331,15 @@ def test_band_of_a_box_inside_a_dark_piece_uses_labels(params):
     m = np.zeros((400, 400), np.uint8)                   # sparse (1 %): outlines first
     m[10:50, 10:50] = 1                                  # a box inside the piece, away from its outline
     m[5, 395] = 1                                        # a speck elsewhere
-    assert select_band(m, [(40, 40, 60, 60)], 4, (800, 800)) == (16, 16, 104, 104)
-    assert select_band(m, [(788, 8, 794, 14)], 4, (800, 800)) == (784, 4, 798, 18)
+    sparse = params.binarize.outline_density
+    assert select_band(m, [(40, 40, 60, 60)], 4, (800, 800), sparse) == (16, 16, 104, 104)
+    assert select_band(m, [(788, 8, 794, 14)], 4, (800, 800), sparse) == (784, 4, 798, 18)
     with pytest.raises(NotFoundError):
-        select_band(m, [(0, 790, 10, 800)], 4, (800, 800))
+        select_band(m, [(0, 790, 10, 800)], 4, (800, 800), sparse)
 
 
-def test_band_of_a_dense_mask_is_labelled_with_the_same_result(monkeypatch):
-    """Clutter (a mask denser than ``_OUTLINE_DENSITY``) is labelled instead of outlined: same boxes."""
+def test_band_of_a_dense_mask_is_labelled_with_the_same_result():
+    """Clutter (a mask denser than ``binarize.outline_density``) is labelled instead of outlined: same boxes."""
     from suture_perception.left.binarize import select_band
     rng = np.random.default_rng(3)
     m = (rng.random((300, 400)) < 0.04).astype(np.uint8)   # specks, 4 % of the mask
@@ -342,11 +348,10 @@ def test_band_of_a_dense_mask_is_labelled_with_the_same_result(monkeypatch):
     boxes = [[(100, 280, 140, 320)], [(620, 100, 660, 140)], [(5, 5, 9, 9)],
              [(100, 280, 140, 320), (640, 500, 700, 560)]]
     for dense in (False, True):
-        monkeypatch.setattr(binarize_module, "_OUTLINE_DENSITY", 0.0 if dense else 1.0)
         got = []
         for b in boxes:
             try:
-                got.append(select_band(m, b, 4, (600, 800)))
+                got.append(select_band(m, b, 4, (600, 800), 0.0 if dense else 1.0))
             except NotFoundError:
                 got.append(None)
         if not dense:
@@ -379,9 +384,11 @@ def test_retry_hysteresis_joins_a_thread_cut_by_a_low_contrast_stretch(params):
     def row(band):
         return band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
     textured = params.replace(binarize__plain_hysteresis=1.0)  # as on texture: no plain-background hysteresis
-    assert not row(binarize(img, textured, tip, grasp)).all()     # the first pass: cut
+    first = binarize(img, textured.binarize, textured.contour, textured.ccic, textured.keypoints, tip, grasp)
+    assert not row(first).all()                                                 # the first pass: cut
     retry = textured.replace(binarize__hysteresis=params.binarize.retry_hysteresis)
-    assert row(binarize(img, retry, tip, grasp)).all()          # with hysteresis: continuous
+    again = binarize(img, retry.binarize, retry.contour, retry.ccic, retry.keypoints, tip, grasp)
+    assert row(again).all()                                                     # with hysteresis: continuous
 
 
 def test_plain_background_hysteresis_follows_texture(params):
@@ -396,12 +403,12 @@ def test_plain_background_hysteresis_follows_texture(params):
 
     def row(band):
         return band.mask[(100 - band.y0) * s, (np.arange(55, 345) - band.x0) * s]
-    assert row(binarize(img, params, tip, grasp)).all()
+    assert row(binarize(img, params.binarize, params.contour, params.ccic, params.keypoints, tip, grasp)).all()
     rng = np.random.default_rng(0)
     spots = cv2.GaussianBlur(rng.normal(0.0, 60.0, (200, 400)).astype(np.float32), (0, 0), 1.5)
     tex = np.clip(img.astype(np.float32) + spots[..., None], 0, 255).astype(np.uint8)
     tex[99:102, 50:350] = img[99:102, 50:350]
-    band = binarize(tex, params, tip, grasp)
+    band = binarize(tex, params.binarize, params.contour, params.ccic, params.keypoints, tip, grasp)
     assert band_hysteresis(band.darkness, band.threshold, params.binarize) == params.binarize.hysteresis
 
 
@@ -430,10 +437,11 @@ def test_exposure_clipped_tissue_is_not_a_plain_background(params):
     s = params.contour.upsample
     for background, joined in ((white, True), (tissue, False)):
         img = _thread_with_shadow(background)
-        band = binarize(img, params, tip, grasp)
+        band = binarize(img, params.binarize, params.contour, params.ccic, params.keypoints, tip, grasp)
         level = band_hysteresis(band.darkness, band.threshold, params.binarize,
-                                lambda: exposure_clipped(img, band.box, params))
+                                lambda: exposure_clipped(img, band.box, params.binarize))
         assert level == (params.binarize.plain_hysteresis if joined else params.binarize.hysteresis)
         shadow = band.mask[(106 - band.y0) * s, (np.arange(140, 260) - band.x0) * s]
         assert shadow.all() == joined
-    assert exposure_clipped(np.full((50, 50), 255, np.uint8), (0, 0, 50, 50), params) is None  # no colour: no hint
+    grey = np.full((50, 50), 255, np.uint8)
+    assert exposure_clipped(grey, (0, 0, 50, 50), params.binarize) is None  # no colour: no hint

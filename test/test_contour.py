@@ -126,7 +126,8 @@ def test_binarised_noisy_thread_outline_meets_criteria(width):
 
     curve = arc()
     img = render(curve, width=width, seed=int(width * 10))
-    band = binarize(img, load_params(), curve[0] + [20, 20], curve[1000] + [0, 30])
+    p = load_params()
+    band = binarize(img, p.binarize, p.contour, p.ccic, p.keypoints, curve[0] + [20, 20], curve[1000] + [0, 30])
     c = three_layer_contour(band.mask)
     _check_criteria(c)
     assert len(trace_contours(c)) == 1     # the thread: one closed outline

@@ -120,7 +120,8 @@ def test_texture_at_the_clicks_does_not_give_way_to_the_larger_roi(params):
     img[410:414, 100:1150] = 60
     img[50:780, 500:504] = 60
     tip, grasp = np.array([510.0, 410.0]), np.array([560.0, 450.0])
-    band_extent(darkness_image(img, params), params, tip, grasp, roi_size=params.ccic.retry_roi_size)  # diluted
+    band_extent(darkness_image(img, params.binarize), params.binarize, params.ccic, params.keypoints, tip, grasp,
+                roi_size=params.ccic.retry_roi_size)  # diluted
     with pytest.raises(TextureError):
         detect(img, tip, grasp, params)
 

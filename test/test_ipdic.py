@@ -299,7 +299,7 @@ def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
     path = tip_windows.epipolar_path(calib, det.tip, (0.1, 0.4))
     far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
     img = _draw(right_img, far + np.linspace(0.0, 1.0, 600)[:, None] * np.array([-260.0, -330.0]))
-    source = ImageDarkness(img, params)
+    source = ImageDarkness(img, params.binarize)
     window = int(params.ipdic.search_window_px)
     centres = tip_windows._window_centres(path, source, float(det.band.threshold), params.ipdic.tip_epipolar_px,
                                           params.ipdic.search_step_px)
@@ -309,7 +309,7 @@ def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
     crop = source.view(box)
     for c in centres:
         band = tip_windows._window_band(source, crop, params, c, window)
-        whole = binarize(img, params, c, None, roi_size=window)
+        whole = binarize(img, params.binarize, params.contour, params.ccic, params.keypoints, c, None, roi_size=window)
         assert band.box == whole.box and band.threshold == whole.threshold
         np.testing.assert_array_equal(band.mask, whole.mask)
         np.testing.assert_array_equal(band.darkness, whole.darkness)

@@ -92,6 +92,7 @@ import cv2
 import numpy as np
 
 from ..errors import NotFoundError
+from ..params import BinarizeConfig, CcicConfig, ContourConfig, KeypointsConfig
 from .darkness import ImageDarkness, clip_box
 from .threshold import band_hysteresis, exposure_clipped, hysteresis, local_threshold, threshold_level
 
@@ -139,32 +140,29 @@ class TextureError(NotFoundError):
     (``binarize.max_mask_share``); a larger RoI around the same clicks holds the same texture."""
 
 
-def _refuse_texture(mask: np.ndarray, size: int, params, covers: str) -> None:
+def _refuse_texture(mask: np.ndarray, size: int, cfg: BinarizeConfig, covers: str) -> None:
     """``TextureError`` when ``mask`` covers more than ``binarize.max_mask_share`` of ``size`` pixels;
     ``covers`` (with ``{:.0%}`` for the share) completes the message."""
     share = cv2.countNonZero(mask) / max(size, 1)
-    if share > params.binarize.max_mask_share:
+    if share > cfg.max_mask_share:
         raise TextureError("the clicks are on texture, not on a thread: " + covers.format(share))
 
 
-_OUTLINE_DENSITY = 0.02  # ``select_band``: a half-resolution mask denser than this is labelled, not outlined
-
-
 def select_band(mask_half: np.ndarray, boxes: list[tuple[int, int, int, int]], margin: int,
-                shape: tuple[int, int]) -> tuple[int, int, int, int]:
+                shape: tuple[int, int], outline_density: float) -> tuple[int, int, int, int]:
     """Bounding box (original pixels) of the connected pieces of the half-resolution mask
     ``mask_half`` touching any of ``boxes``, plus margin; ``shape`` = (h, w) of the original.
 
     Labelling at half resolution (4x fewer pixels) gives the box to within one pixel, which the
-    margin covers. In a sparse mask (at most ``_OUTLINE_DENSITY`` of it set: a thin structure) the
-    pieces are found by their outer outlines, far cheaper than labelling every pixel; a piece
+    margin covers. In a sparse mask (at most ``outline_density`` of it set, ``binarize.outline_density``:
+    a thin structure) the pieces are found by their outer outlines, far cheaper than labelling every pixel; a piece
     touches a box when its outline does, or - only if some box holds mask pixels but no outline
     point - by connected-component labels. A denser mask (clutter: thousands of pieces, whose
     outlines cost up to a hundred times the labelling) is labelled at once; both give the same box.
     """
     h, w = shape
     cboxes = [(x0 // 2, y0 // 2, (x1 + 1) // 2, (y1 + 1) // 2) for x0, y0, x1, y1 in boxes]
-    exact = cv2.countNonZero(mask_half) <= _OUTLINE_DENSITY * mask_half.size
+    exact = cv2.countNonZero(mask_half) <= outline_density * mask_half.size
     if exact:
         outlines, _ = cv2.findContours(mask_half, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         if outlines:
@@ -249,53 +247,54 @@ def clean_mask(mask: np.ndarray, max_hole_area: float, min_blob_area: float, max
     return mask
 
 
-def darkness_image(image: np.ndarray, params) -> ImageDarkness:
+def darkness_image(image: np.ndarray, cfg: BinarizeConfig) -> ImageDarkness:
     """``r`` (module docstring) of the whole image, computed lazily per box (``ImageDarkness``)."""
-    return ImageDarkness(image, params)
+    return ImageDarkness(image, cfg)
 
 
-def band_extent(r: ImageDarkness, params, tip_click, grasp_click=None, roi_size: int | None = None
-                ) -> tuple[float, float, tuple[int, int, int, int]]:
+def band_extent(r: ImageDarkness, cfg: BinarizeConfig, ccic: CcicConfig, kp: KeypointsConfig, tip_click,
+                grasp_click=None, roi_size: int | None = None) -> tuple[float, float, tuple[int, int, int, int]]:
     """The coarse stage of ``binarize``: ``(t, floor, (x0, y0, x1, y1))``, the threshold, its floor and
     the band (module docstring, "Band") for the clicks, in the coordinates of ``r``. Raises
     ``NotFoundError`` when nothing dark and thin is near the clicks, ``TextureError`` when the coarse mask covers
     more than ``binarize.max_mask_share`` of the tip click's box: texture (cloth weave, dark
     clutter), whose thousands of pieces would cost seconds in the later stages (a thread covers a
-    tenth of its box at most: the true clicks of the benchmark scenes)."""
-    b = params.binarize
+    tenth of its box at most: the true clicks of the benchmark scenes). The tip click's box has the side
+    ``roi_size`` (default ``ccic.roi_size``), the grasp click's ``keypoints.roi_size``."""
     h, w = r.shape
-    roi = params.ccic.roi_size if roi_size is None else roi_size
+    roi = ccic.roi_size if roi_size is None else roi_size
     tip_box = clip_box(tip_click[0], tip_click[1], roi / 2.0, w, h)
-    t, floor = threshold_level(r, tip_box, b)
+    t, floor = threshold_level(r, tip_box, cfg)
     boxes = [tip_box]
     if grasp_click is not None:
-        boxes.append(clip_box(grasp_click[0], grasp_click[1], params.keypoints.roi_size / 2.0, w, h))
+        boxes.append(clip_box(grasp_click[0], grasp_click[1], kp.roi_size / 2.0, w, h))
     mask = r.coarse().mask(floor)
     x0, y0, x1, y1 = tip_box
     in_box = mask[y0 // 2:(y1 + 1) // 2, x0 // 2:(x1 + 1) // 2]
-    _refuse_texture(in_box, in_box.size, params, "dark structure covers {:.0%} of the tip click's box")
-    return t, floor, select_band(mask, boxes, b.band_margin, (h, w))
+    _refuse_texture(in_box, in_box.size, cfg, "dark structure covers {:.0%} of the tip click's box")
+    return t, floor, select_band(mask, boxes, cfg.band_margin, (h, w), cfg.outline_density)
 
 
 def _offset(box: tuple[int, int, int, int], region: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
     return box[0] + region[0], box[1] + region[1], box[2] + region[0], box[3] + region[1]
 
 
-def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, int, int, int]) -> Band:
+def band_mask(r: ImageDarkness, cfg: BinarizeConfig, contour: ContourConfig, t: float, floor: float,
+              box: tuple[int, int, int, int]) -> Band:
     """The fine stage of ``binarize``: the thresholded, upsampled and cleaned mask of the band ``box``
     of ``r`` for the threshold ``t`` and floor ``floor`` of ``band_extent``. Raises ``TextureError``
     when the mask covers more than ``binarize.max_mask_share`` of the band: a thread is thin, and its
     band holds at least the click boxes (a straight thread of 12 px, the widest the working scale
     keeps, covers under a tenth of it: test_binarize); texture at the clicks (cloth, tissue at a
-    low threshold) covers more, and its thousands of pieces would cost seconds in every later stage."""
-    b = params.binarize
-    s = int(params.contour.upsample)
+    low threshold) covers more, and its thousands of pieces would cost seconds in every later stage.
+    The mask is upsampled ``contour.upsample`` times."""
+    s = int(contour.upsample)
     band_r = r.ratio(box)
-    local = local_threshold(band_r, b.threshold_frac, floor, b.local_px, t / b.threshold_frac)
+    local = local_threshold(band_r, cfg.threshold_frac, floor, cfg.local_px, t / cfg.threshold_frac)
 
     def hidden():
-        return exposure_clipped(r.image, _offset(box, r.region), params)
-    q = hysteresis(np.divide(band_r, local, out=local), band_hysteresis(band_r, t, b, hidden))
+        return exposure_clipped(r.image, _offset(box, r.region), cfg)
+    q = hysteresis(np.divide(band_r, local, out=local), band_hysteresis(band_r, t, cfg, hidden))
     # upsampled pixels between band pixels that are all below the threshold stay background:
     # upsample and clean only the bounding box of the pixels above it (plus two pixels)
     bh, bw = q.shape
@@ -308,13 +307,13 @@ def band_mask(r: ImageDarkness, params, t: float, floor: float, box: tuple[int, 
         crop = mask[cy0 * s:cy1 * s, cx0 * s:cx1 * s]  # a view: dilated into and cleaned in place
         cv2.dilate((up > 1.0).view(np.uint8), np.ones((3, 3), np.uint8), dst=crop)
         # before the cleaning, whose cost grows with the pieces of texture
-        _refuse_texture(crop, mask.size, params, "the mask covers {:.0%} of the band around them")
-        well_composed(clean_mask(crop, b.max_hole_area * s * s, b.min_blob_area * s * s, b.max_hole_width * s))
+        _refuse_texture(crop, mask.size, cfg, "the mask covers {:.0%} of the band around them")
+        well_composed(clean_mask(crop, cfg.max_hole_area * s * s, cfg.min_blob_area * s * s, cfg.max_hole_width * s))
     return Band(mask=mask, darkness=band_r, x0=box[0], y0=box[1], scale=s, threshold=t)
 
 
-def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: int | None = None,
-             r: ImageDarkness | None = None) -> Band:
+def binarize(image: np.ndarray, cfg: BinarizeConfig, contour: ContourConfig, ccic: CcicConfig, kp: KeypointsConfig,
+             tip_click, grasp_click=None, roi_size: int | None = None, r: ImageDarkness | None = None) -> Band:
     """Thread mask of the band around the clicks (module docstring), upsampled ``contour.upsample``x:
     ``band_mask`` of ``band_extent``.
 
@@ -324,6 +323,6 @@ def binarize(image: np.ndarray, params, tip_click, grasp_click=None, roi_size: i
     nothing dark and thin is near the clicks.
     """
     if r is None:
-        r = darkness_image(image, params)
-    t, floor, box = band_extent(r, params, tip_click, grasp_click, roi_size)
-    return band_mask(r, params, t, floor, box)
+        r = darkness_image(image, cfg)
+    t, floor, box = band_extent(r, cfg, ccic, kp, tip_click, grasp_click, roi_size)
+    return band_mask(r, cfg, contour, t, floor, box)

@@ -21,12 +21,13 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..params import BinarizeConfig, CcicConfig
 from .darkness import ImageDarkness, clip_box, contrast_peak, darkness, gray_channel
 
 AUTO_CHANNELS = ("b", "g", "r", "max")  # the choices of ``binarize.channel: auto``
 
 
-def remove_black_level(image: np.ndarray, params) -> np.ndarray | None:
+def remove_black_level(image: np.ndarray, cfg: BinarizeConfig) -> np.ndarray | None:
     """The image with its black level taken off every channel (saturating), or ``None`` when it
     does not look hazy or ``binarize.haze_percentile`` is 0. The black level ``L`` and the white
     level ``W`` are that percentile of the grey channel (``gray_channel``, every second row and
@@ -37,21 +38,20 @@ def remove_black_level(image: np.ndarray, params) -> np.ndarray | None:
     (a W0 + b)``: 0.53 for ``0.4 I + 90`` on a full range, less on a scene with no black or no
     white). A clear scene with a high black level keeps its image: the removal would lift the
     contrast of every texture near a stray click over the thresholds, not only the thread's."""
-    b = params.binarize
-    if b.haze_percentile <= 0:
+    if cfg.haze_percentile <= 0:
         return None
-    g = gray_channel(image[::2, ::2], b.channel, b.polarity).ravel()
-    k = min(int(b.haze_percentile / 100.0 * g.size), g.size - 1)
+    g = gray_channel(image[::2, ::2], cfg.channel, cfg.polarity).ravel()
+    k = min(int(cfg.haze_percentile / 100.0 * g.size), g.size - 1)
     part = np.partition(g, (k, g.size - 1 - k))
     level, white = float(part[k]), float(part[g.size - 1 - k])
-    if level == 0 or white - level > b.haze_max_range * white:
+    if level == 0 or white - level > cfg.haze_max_range * white:
         return None
     # the grey channel of a bright thread is mirrored: its black level is the image's white level
-    op = cv2.add if b.polarity == "bright" else cv2.subtract
+    op = cv2.add if cfg.polarity == "bright" else cv2.subtract
     return op(image, (level,) * 4)
 
 
-def choose_channel(image: np.ndarray, tip_click, params) -> str:
+def choose_channel(image: np.ndarray, tip_click, cfg: BinarizeConfig, ccic: CcicConfig) -> str:
     """The channel for ``binarize.channel: auto``: of ``AUTO_CHANNELS``, the one in which the thread
     at the tip click stands out most, i.e. with the highest ``contrast_peak`` in the tip click's box
     (``ccic.roi_size``); ``max`` unless another beats it by the factor ``binarize.auto_margin``.
@@ -63,17 +63,16 @@ def choose_channel(image: np.ndarray, tip_click, params) -> str:
     on a share of the box more than ``binarize.auto_clip_gap`` below max's is left out: over-exposed
     tissue is flat white in max, the thread dark against it, while a channel that clips less
     there shows the tissue's texture and highlights with a contrast close to the thread's."""
-    b = params.binarize
     if image.ndim == 2:
         return "max"
     h, w = image.shape[:2]
-    x0, y0, x1, y1 = clip_box(tip_click[0], tip_click[1], params.ccic.roi_size / 2.0, w, h)
-    m = int(b.kernel_px)
+    x0, y0, x1, y1 = clip_box(tip_click[0], tip_click[1], ccic.roi_size / 2.0, w, h)
+    m = int(cfg.kernel_px)
     cx0, cy0 = max(x0 - m, 0), max(y0 - m, 0)
     cx1, cy1 = min(x1 + m, w), min(y1 + m, h)
     cx1, cy1 = cx1 - (cx1 - cx0) % 2, cy1 - (cy1 - cy0) % 2  # even sides: exact halving below
     crop = image[cy0:cy1, cx0:cx1]
-    if b.polarity == "bright":  # the thread dark in the mirror image (``gray_channel``)
+    if cfg.polarity == "bright":  # the thread dark in the mirror image (``gray_channel``)
         crop = cv2.bitwise_not(crop)
     grey = gray_channel(crop, "max")
     planes = cv2.cvtColor(crop, cv2.COLOR_BGR2BGRA)  # B, G, R and their max: ``AUTO_CHANNELS``
@@ -81,21 +80,21 @@ def choose_channel(image: np.ndarray, tip_click, params) -> str:
     # share of each channel clipped at its top level (none in a colour channel where max has none)
     top = float(np.iinfo(grey.dtype).max)
     clipped = np.zeros(4)
-    if cv2.countNonZero(cv2.compare(grey, top, cv2.CMP_GE)) > b.auto_clip_gap * grey.size:
+    if cv2.countNonZero(cv2.compare(grey, top, cv2.CMP_GE)) > cfg.auto_clip_gap * grey.size:
         clipped = np.array(cv2.mean(cv2.compare(planes, np.full(4, top), cv2.CMP_GE))) / 255.0
     # 2x2 minimum (as ``ImageDarkness.coarse``; OpenCV is faster on four channels): the minimum of
     # the block from each pixel, taken at the even pixels
     planes = cv2.erode(planes, np.ones((2, 2), np.uint8), anchor=(0, 0))
     planes = cv2.resize(planes, ((cx1 - cx0) // 2, (cy1 - cy0) // 2), interpolation=cv2.INTER_NEAREST)
     box = ((x0 - cx0) // 2, (y0 - cy0) // 2, (min(x1, cx1) - cx0 + 1) // 2, (min(y1, cy1) - cy0 + 1) // 2)
-    r = darkness(planes, m // 2 + 1, float(b.eps)).ratio(box)
-    peaks = contrast_peak(r, max(int(b.peak_pixels) // 4, 1))
-    peaks[:3][clipped[:3] < clipped[3] - b.auto_clip_gap] = -np.inf  # texture that max clips away
+    r = darkness(planes, m // 2 + 1, float(cfg.eps)).ratio(box)
+    peaks = contrast_peak(r, max(int(cfg.peak_pixels) // 4, 1))
+    peaks[:3][clipped[:3] < clipped[3] - cfg.auto_clip_gap] = -np.inf  # texture that max clips away
     best = int(np.argmax(peaks))
-    return AUTO_CHANNELS[best] if peaks[best] > b.auto_margin * peaks[-1] else "max"
+    return AUTO_CHANNELS[best] if peaks[best] > cfg.auto_margin * peaks[-1] else "max"
 
 
-def noise_contrast(image: np.ndarray, tip_click, params) -> float:
+def noise_contrast(image: np.ndarray, tip_click, cfg: BinarizeConfig, ccic: CcicConfig) -> float:
     """The thread's black-hat contrast in grey levels at the tip click (the ``peak_pixels``-th
     largest ``closing(g) - g`` in its box, ``ccic.roi_size``) over the noise of the grey channel
     ``g`` there (robust: ``1.4826 median |g(x + 1) - g(x)| / sqrt(2)``, at least one grey level).
@@ -103,9 +102,9 @@ def noise_contrast(image: np.ndarray, tip_click, params) -> float:
     level, clipped at 0), while it lifts the relative darkness ``r`` of plain sensor noise as
     much as a thread's: noise peaks at about 5 times its own level in a box of 200 x 200 pixels."""
     h, w = image.shape[:2]
-    box = clip_box(tip_click[0], tip_click[1], params.ccic.roi_size / 2.0, w, h)
-    d = ImageDarkness(image, params).box(box)
+    box = clip_box(tip_click[0], tip_click[1], ccic.roi_size / 2.0, w, h)
+    d = ImageDarkness(image, cfg).box(box)
     g = d.closed.astype(np.int32) - d.diff               # the grey channel of the box
     step = 257.0 if image.dtype == np.uint16 else 1.0
     noise = max(1.4826 / np.sqrt(2.0) * float(np.median(np.abs(np.diff(g, axis=1)))), step)
-    return contrast_peak(d.diff.astype(np.float32), params.binarize.peak_pixels) / noise
+    return contrast_peak(d.diff.astype(np.float32), cfg.peak_pixels) / noise

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..params import BinarizeConfig
 
 _CHUNK_BYTES = 1 << 19  # image rows taken at a time by ``gray_channel``: they stay in the cache
 _COLOUR_INDEX = {"b": 0, "g": 1, "r": 2}
@@ -101,13 +102,13 @@ class ImageDarkness:
     whole image are computed at most once, when a box covers more than half of it. ``coarse`` is
     a half-resolution copy (2x2 minimum of the grey channel, so a thin dark line stays at full
     contrast; closing kernel halved) used only to find the band's extent.
-    Box coordinates are relative to ``region``.
+    Box coordinates are relative to ``region``. ``cfg`` gives the grey channel (``channel``, ``polarity``)
+    and the black-hat's ``kernel_px`` and ``eps``.
     """
 
-    def __init__(self, image: np.ndarray, params, region: tuple[int, int, int, int] | None = None):
-        b = params.binarize
-        self.image, self.channel, self.polarity = image, b.channel, b.polarity
-        self.kernel_px, self.eps = int(b.kernel_px), float(b.eps)
+    def __init__(self, image: np.ndarray, cfg: BinarizeConfig, region: tuple[int, int, int, int] | None = None):
+        self.image, self.channel, self.polarity = image, cfg.channel, cfg.polarity
+        self.kernel_px, self.eps = int(cfg.kernel_px), float(cfg.eps)
         full_h, full_w = image.shape[:2]
         self.region = (0, 0, full_w, full_h) if region is None else tuple(int(v) for v in region)
         self._shared: dict = {}  # whole-image grey channel / darkness, shared with the views

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from ..errors import NotFoundError
+from ..params import BinarizeConfig
 from .darkness import ImageDarkness, contrast_peak, gray_channel
 
 
@@ -33,29 +34,29 @@ def _quantile(values: np.ndarray, q: float) -> float:
     return float(np.partition(values, k)[k])
 
 
-def plain_min_peak(box_r: np.ndarray, params) -> float:
+def plain_min_peak(box_r: np.ndarray, cfg: BinarizeConfig) -> float:
     """The contrast a thread needs near the tip click: ``min_peak``, or on a plain background
     less, down to ``min_contrast``: ``plain_margin`` times the ``plain_quantile`` of the box's
     darkness ``box_r`` (thread included: a thread covers about a hundredth of its box), when
     ``plain_hysteresis`` < 1 (the plain-background rules are on). A faint thin thread on flat
     grey (0.14 of relative darkness, the background's 99th percentile 0.01) is found; on tissue
     or cloth that level is above ``min_peak``, which stays."""
-    if params.plain_hysteresis >= 1.0:
-        return float(params.min_peak)
-    level = params.plain_margin * _quantile(box_r[::2, ::2].ravel(), params.plain_quantile)
-    return float(max(params.min_contrast, min(params.min_peak, level)))
+    if cfg.plain_hysteresis >= 1.0:
+        return float(cfg.min_peak)
+    level = cfg.plain_margin * _quantile(box_r[::2, ::2].ravel(), cfg.plain_quantile)
+    return float(max(cfg.min_contrast, min(cfg.min_peak, level)))
 
 
-def threshold_level(r: ImageDarkness, box: tuple[int, int, int, int], params) -> tuple[float, float]:
+def threshold_level(r: ImageDarkness, box: tuple[int, int, int, int], cfg: BinarizeConfig) -> tuple[float, float]:
     """(``t`` = ``max(min_contrast, threshold_frac * peak)``, floor ``max(min_contrast, floor_frac * peak)``),
     ``peak`` the ``contrast_peak`` of ``r`` in the box."""
     box_r = r.ratio(box)
-    peak = contrast_peak(box_r, params.peak_pixels)
-    least = plain_min_peak(box_r, params)
+    peak = contrast_peak(box_r, cfg.peak_pixels)
+    least = plain_min_peak(box_r, cfg)
     if peak < least:
         raise NotFoundError(f"nothing near the tip click is darker than its surroundings by {least:.0%}")
-    return (max(params.min_contrast, params.threshold_frac * peak),
-            max(params.min_contrast, params.floor_frac * peak))
+    return (max(cfg.min_contrast, cfg.threshold_frac * peak),
+            max(cfg.min_contrast, cfg.floor_frac * peak))
 
 
 def local_threshold(band_r: np.ndarray, frac: float, floor: float, size: int, peak: float) -> np.ndarray:
@@ -91,8 +92,8 @@ def hysteresis(q: np.ndarray, low: float) -> np.ndarray:
     return out
 
 
-def band_hysteresis(band_r: np.ndarray, t: float, b, hidden=None) -> float:
-    """The hysteresis of a band: ``b.hysteresis``, or ``b.plain_hysteresis`` where the background
+def band_hysteresis(band_r: np.ndarray, t: float, cfg: BinarizeConfig, hidden=None) -> float:
+    """The hysteresis of a band: ``cfg.hysteresis``, or ``cfg.plain_hysteresis`` where the background
     is plain: the ``plain_quantile`` of the darkness of the band's pixels under the threshold ``t``
     (every fourth pixel of each axis) is under ``plain_level`` times ``t``. Texture and noise put
     that quantile near the threshold (tissue, cloth: 0.26-0.66 t), and the hysteresis stays (it
@@ -102,13 +103,13 @@ def band_hysteresis(band_r: np.ndarray, t: float, b, hidden=None) -> float:
     the exposure clipped away (``exposure_clipped``), asked for only when the band looks plain, and
     left out of the sample (``plain_sample``; their darkness is 0, so leaving them out can only
     show texture)."""
-    if b.plain_hysteresis >= b.hysteresis:
-        return float(b.hysteresis)
+    if cfg.plain_hysteresis >= cfg.hysteresis:
+        return float(cfg.hysteresis)
     for mask in (None, hidden):
         below = plain_sample(band_r, t, mask() if callable(mask) else mask)
-        if below.size == 0 or _quantile(below, b.plain_quantile) >= b.plain_level * t:
-            return float(b.hysteresis)
-    return float(b.plain_hysteresis)
+        if below.size == 0 or _quantile(below, cfg.plain_quantile) >= cfg.plain_level * t:
+            return float(cfg.hysteresis)
+    return float(cfg.plain_hysteresis)
 
 
 def plain_sample(band_r: np.ndarray, t: float, hidden: np.ndarray | None) -> np.ndarray:
@@ -122,7 +123,7 @@ def plain_sample(band_r: np.ndarray, t: float, hidden: np.ndarray | None) -> np.
     return band_r[(band_r < t) & (hidden == 0)]
 
 
-def exposure_clipped(image: np.ndarray, box: tuple[int, int, int, int], params) -> np.ndarray | None:
+def exposure_clipped(image: np.ndarray, box: tuple[int, int, int, int], cfg: BinarizeConfig) -> np.ndarray | None:
     """uint8 mask of the pixels of ``image[box]`` (x0, y0, x1, y1) whose grey channel
     (``gray_channel``) is clipped at its top level while another colour channel is not: an
     over-exposed coloured surface (tissue), whose texture the clipping hid, not a white (or, for
@@ -130,15 +131,14 @@ def exposure_clipped(image: np.ndarray, box: tuple[int, int, int, int], params) 
     single-channel image or when nothing is clipped."""
     if image.ndim == 2:
         return None
-    b = params.binarize
     x0, y0, x1, y1 = box
     crop = image[y0:y1, x0:x1]
-    grey = gray_channel(crop, b.channel, b.polarity)
+    grey = gray_channel(crop, cfg.channel, cfg.polarity)
     top = np.iinfo(grey.dtype).max
     if cv2.minMaxLoc(grey)[1] < top:
         return None
     clipped = cv2.compare(grey, top, cv2.CMP_GE)
     # the other extreme of the channels, mirrored when the grey channel is not: flat where it is 0
     # (a dark thread: not(min(B, G, R)), the min at the top level; a bright one: max(B, G, R) at 0)
-    flat = cv2.compare(gray_channel(crop, "max", "bright" if b.polarity == "dark" else "dark"), 0, cv2.CMP_LE)
+    flat = cv2.compare(gray_channel(crop, "max", "bright" if cfg.polarity == "dark" else "dark"), 0, cv2.CMP_LE)
     return cv2.bitwise_and(clipped, cv2.bitwise_not(flat))

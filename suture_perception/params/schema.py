@@ -65,6 +65,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_peak": Spec(float, "Thread contrast (black-hat ratio) below this near the tip click: no thread.", 0.0,
                          1.0),
         "band_margin": Spec(int, "Margin around the thread pieces of the processed band (px).", 0, 500),
+        "outline_density": Spec(float, "Band selection: a coarse (half-resolution) mask denser than this share is "
+                                       "labelled, a sparser one outlined (speed only: the same band).", 0.0, 1.0),
         "max_hole_area": Spec(float, "Holes in the mask smaller than this are filled (px^2).", 0.0, 1e6),
         "max_hole_width": Spec(float, "Holes thinner on average (2 area / perimeter) are filled too (px).", 0.0, 100.0),
         "min_blob_area": Spec(float, "Mask pieces smaller than this are removed (px^2).", 0.0, 1e6),

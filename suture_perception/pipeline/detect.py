@@ -119,7 +119,8 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     t0 = time.perf_counter()
     options = [params]
     if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click; max next
-        options = [_with_channel(params, c) for c in dict.fromkeys((choose_channel(left, tip_click, params), "max"))]
+        options = [_with_channel(params, c)
+                   for c in dict.fromkeys((choose_channel(left, tip_click, params.binarize, params.ccic), "max"))]
     params = options[0]
     est = scale_mod.scale_estimate(left, tip_click, params)
     factor = est.factor
@@ -175,11 +176,11 @@ def _dehazed(left, right, tip_click, params, timing: dict):
     """The images with the black level removed (``remove_black_level``), or None when neither is hazy
     or the contrast at the tip click is sensor noise (below ``binarize.haze_min_snr``)."""
     t = time.perf_counter()
-    clear = [None if im is None else remove_black_level(im, params) for im in (left, right)]
+    clear = [None if im is None else remove_black_level(im, params.binarize) for im in (left, right)]
     if all(im is None for im in clear):
         return None
     left, right = (im if c is None else c for im, c in zip((left, right), clear))
-    if noise_contrast(left, tip_click, params) < params.binarize.haze_min_snr:  # sensor noise, no thread
+    if noise_contrast(left, tip_click, params.binarize, params.ccic) < params.binarize.haze_min_snr:  # sensor noise
         return None
     _tick(timing, "binarize_s", t)
     return left, right

@@ -96,7 +96,8 @@ def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timin
     traced and bridged across gaps: (band, outlines, time after the contour step)."""
     t = time.perf_counter()
     try:
-        band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+        band = binarize(left, params.binarize, params.contour, params.ccic, params.keypoints, tip_click, grasp_click,
+                        roi_size=roi_size, r=r)
     except TextureError:  # a larger RoI holds the same texture at the clicks (and dilutes its share)
         _tick(timing, "binarize_s", t)
         raise
@@ -314,7 +315,7 @@ def detect_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict |
     """
     timing = {} if timing is None else timing
     t = time.perf_counter()
-    r = darkness_image(left, params)
+    r = darkness_image(left, params.binarize)
     _tick(timing, "binarize_s", t)
     can_retry = _can_retry(params)
     fallback = None

@@ -145,7 +145,7 @@ def _right_darkness(right: np.ndarray, q: np.ndarray, margin: float, threshold: 
     hi = np.ceil(np.nanmax(q, axis=0) + margin).astype(int) + 1
     x0, y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
     x1, y1 = int(np.clip(hi[0], x0 + 1, w)), int(np.clip(hi[1], y0 + 1, h))
-    return _Darkness(ImageDarkness(right, params).ratio((x0, y0, x1, y1)), x0, y0, threshold)
+    return _Darkness(ImageDarkness(right, params.binarize).ratio((x0, y0, x1, y1)), x0, y0, threshold)
 
 
 def fits(calib: StereoCalibration, depth: float, params) -> bool:

@@ -172,7 +172,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     ``ipdic.min_correlation_beyond`` in the later stages.
     """
     geometry = geometry or stereo_geometry(calib, params.ipdic)
-    source = ImageDarkness(right, params)
+    source = ImageDarkness(right, params.binarize)
     outside, failure = None, None  # the curve outside the right image; the first search that failed
     # windows where the curve passes the left threshold's darkness first; a fainter crossing
     # (``ipdic.window_level_frac``) only when none of those matches (texture would take the windows)

@@ -111,9 +111,8 @@ def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.
     for r in (crop, source) if crop is not source else (source,):
         bx0, by0, bx1, by1 = r.region
         try:
-            t, floor, extent = band_extent(r, params, centre - (bx0, by0), None if reach is None else reach - (bx0,
-                                                                                                               by0),
-                                           roi_size=window)
+            t, floor, extent = band_extent(r, params.binarize, params.ccic, params.keypoints, centre - (bx0, by0),
+                                           None if reach is None else reach - (bx0, by0), roi_size=window)
         except NotFoundError:
             return None
         ex0, ey0, ex1, ey1 = extent
@@ -121,7 +120,7 @@ def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.
                or (ey1 >= by1 - by0 and by1 < h))
         if not cut or r is source:
             try:
-                band = band_mask(r, params, t, floor, extent)
+                band = band_mask(r, params.binarize, params.contour, t, floor, extent)
             except NotFoundError:  # texture in this window
                 return None
             return replace(band, x0=band.x0 + bx0, y0=band.y0 + by0)

@@ -43,7 +43,7 @@ def darkness(image: np.ndarray, params, box: tuple[int, int, int, int], band=Non
         x0, y0, x1, y1 = box
         if bx0 <= x0 and by0 <= y0 and x1 <= bx1 and y1 <= by1:
             return band.darkness[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0]
-    return ImageDarkness(image, params).ratio(box)
+    return ImageDarkness(image, params.binarize).ratio(box)
 
 
 class ThreadMask:
