@@ -49,6 +49,7 @@
       retry_roi_size: 400
       max_d1: 30.0
       min_tip_angle: 60.0
+      tip_hypotheses: 4
       tip_offset: 0.5
       fibre_ratio: 0.5
       body_width_px: 0.0

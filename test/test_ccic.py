@@ -83,7 +83,7 @@ def test_sharpest_corner_is_the_candidate_tip(params):
     m = np.zeros((200, 200), np.uint8)
     tri = np.array([[20, 60], [20, 140], [150, 100]], np.int32)   # acute corner at (150, 100)
     cv2.fillPoly(m, [tri], 1)
-    cands = ccic.roi_candidates(_contours(m), (0, 0, 200, 200), np.array([140.0, 100.0]), params, 1)
+    cands = ccic.roi_candidates(_contours(m), (0, 0, 200, 200), np.array([140.0, 100.0]), params.ccic, 1)
     cs = _contours(m)
     corners = sorted(cands, key=lambda c: -c.angle)
     assert len(corners) == 3                                          # one hypothesis per corner
@@ -102,7 +102,7 @@ def test_wide_shadow_loses_by_d1(params):
     m = _thread_mask((300, 300), (150, 150), (150, 299), 4)           # thread ending at (150, 150)
     cv2.rectangle(m, (20, 60), (110, 299), 1, -1)                     # 90 px wide shadow, corner near click
     click = np.array([120.0, 120.0])
-    cands = ccic.roi_candidates(_contours(m), (20, 20, 220, 220), click, params, 1)
+    cands = ccic.roi_candidates(_contours(m), (20, 20, 220, 220), click, params.ccic, 1)
     best = ccic.select_candidate(cands)
     assert best is not None and best.d1 < 8.0
     cs = _contours(m)
@@ -122,7 +122,7 @@ def test_contour_boxes_skip_only_contours_outside_the_roi(params):
     np.testing.assert_array_equal(boxes, [[*c.min(axis=0), *c.max(axis=0)] for c in cs])
     for roi in ((0, 0, 400, 300), (60, 80, 260, 280), (240, 30, 300, 90), (0, 0, 5, 5)):
         click = np.array([(roi[0] + roi[2]) / 2.0, (roi[1] + roi[3]) / 2.0])
-        got, all_ = (ccic.roi_candidates(cs, roi, click, params, 1, b) for b in (boxes, None))
+        got, all_ = (ccic.roi_candidates(cs, roi, click, params.ccic, 1, b) for b in (boxes, None))
         key = [(c.contour, c.tip_index, c.penalty, c.valid, c.indices.tolist()) for c in all_]
         assert [(c.contour, c.tip_index, c.penalty, c.valid, c.indices.tolist()) for c in got] == key
         assert roi[2] < 10 or key  # the RoIs other than the empty corner hold candidates
@@ -134,7 +134,7 @@ def test_near_tip_beats_far_tip(params):
     m |= _thread_mask((300, 300), (200, 200), (200, 299), 4)
     click = np.array([110.0, 130.0])
     cs = _contours(m)
-    best = ccic.select_candidate(ccic.roi_candidates(cs, (10, 30, 290, 299), click, params, 1))
+    best = ccic.select_candidate(ccic.roi_candidates(cs, (10, 30, 290, 299), click, params.ccic, 1))
     assert np.linalg.norm(cs[best.contour][best.tip_index] - [100, 120]) < 3.0
 
 
@@ -143,14 +143,14 @@ def test_lint_speck_loses_to_the_thread_end(params):
     m |= _thread_mask((300, 300), (120, 120), (128, 124), 2)        # a short fibre right at the click
     click = np.array([122.0, 120.0])
     cs = _contours(m)
-    best = ccic.select_candidate(ccic.roi_candidates(cs, (22, 20, 222, 220), click, params, 1))
+    best = ccic.select_candidate(ccic.roi_candidates(cs, (22, 20, 222, 220), click, params.ccic, 1))
     assert np.linalg.norm(cs[best.contour][best.tip_index] - [150, 150]) < 3.0
 
 
 def test_nothing_tip_like_gives_no_candidate(params):
     m = _thread_mask((300, 300), (0, 150), (299, 150), 4)           # thread crossing the RoI, no end
     best = ccic.select_candidate(ccic.roi_candidates(_contours(m), (50, 50, 250, 250), np.array([150.0, 130.0]),
-                                                     params, 1))
+                                                     params.ccic, 1))
     assert best is None
 
 
@@ -184,7 +184,7 @@ def test_blob_inside_the_roi_is_scored_by_its_width(params):
     cv2.line(m, (95, 95), (135, 125), 1, 13)                          # 13 px wide blob, all inside
     click = np.array([128.0, 125.0])
     cs = _contours(m)
-    cands = ccic.roi_candidates(cs, (28, 25, 228, 225), click, params, 1)
+    cands = ccic.roi_candidates(cs, (28, 25, 228, 225), click, params.ccic, 1)
     blob = [c for c in cands if np.all(cs[c.contour][:, 0] < 145)]
     assert blob and min(c.d1 for c in blob) > 8.0
     best = ccic.select_candidate(cands)
@@ -198,7 +198,7 @@ def test_frayed_fibre_is_not_the_tip(params, ratio, near):
     m = _thread_mask((300, 300), (150, 150), (150, 299), 7)           # round end, centreline end (150, 150)
     cv2.line(m, (151, 149), (157, 132), 1, 2)                         # the fibre
     cs = _contours(m)
-    best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([140.0, 130.0]), params, 1))
+    best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([140.0, 130.0]), params.ccic, 1))
     closed = ccic.close_from_tip(cs[best.contour], best.tip_index)
     assert np.linalg.norm(closed[0] - [157, 132]) < 3.0               # Eq. 5: the fibre's point is sharpest
     tip, width, _ = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, ratio)
@@ -216,7 +216,7 @@ def test_fibre_bundle_longer_than_four_widths_is_not_the_tip(params, body, near)
     cv2.line(m, (149, 152), (147, 105), 1, 2)
     cv2.line(m, (151, 152), (151, 105), 1, 2)                         # a 4-5 px bundle up to y = 105
     cs = _contours(m)
-    best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([150.0, 110.0]), params, 1))
+    best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([150.0, 110.0]), params.ccic, 1))
     closed = ccic.close_from_tip(cs[best.contour], best.tip_index)
     assert closed[0][1] < 110.0                                       # the outline's apex is the bundle's end
     tip, width, _ = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio, body=body)
@@ -234,8 +234,8 @@ def test_pale_candidate_loses_by_contrast(params, p_4, dark_wins):
     cs = _contours(pale | dark)
     click = np.array([122.0, 118.0])
     p = params if p_4 is None else params.replace(ccic__p_4=p_4)
-    cands = [c for c in ccic.roi_candidates(cs, (22, 18, 222, 218), click, p, 1) if c.valid]
-    cands = ccic.with_contrast(cands, cs, darkness, (0.0, 0.0), 0.8, p)
+    cands = [c for c in ccic.roi_candidates(cs, (22, 18, 222, 218), click, p.ccic, 1) if c.valid]
+    cands = ccic.with_contrast(cands, cs, darkness, (0.0, 0.0), 0.8, p.ccic)
     best = ccic.select_candidate(cands)
     assert best.contrast == pytest.approx(1.0 if dark_wins else 0.5, abs=0.05)
     assert (np.linalg.norm(cs[best.contour][best.tip_index] - [170, 100]) < 3.0) == dark_wins

@@ -24,8 +24,8 @@ tip click. Steps:
    of arc length before and after. The paper samples every ``eta_1``-th element; here the angle is
    evaluated at *every* element with the same chord length, and the tip is the centre of the run of
    elements within 90 % of the largest angle - the same quantity without the ``eta_1`` quantisation.
-   Besides the largest angle, up to three further local maxima of a piece are tip hypotheses too
-   (``_tips_of``), each scored by Eq. 6 on its own.
+   Besides the largest angle, further local maxima of a piece are tip hypotheses too (up to
+   ``ccic.tip_hypotheses`` in all, ``_tips_of``), each scored by Eq. 6 on its own.
    Only convex turns count: the concave corner between two strands of a crossing is no tip.
 3. Penalty (Eq. 6) ``nu = exp(d_1/p_1 - 1) + p_2 d_2 + p_3/n``: ``d_1`` distance between the two
    border ends - measured at equal arc length from the tip, as far as the shorter side reaches
@@ -62,6 +62,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 from ..geometry.polyline import arc_length, closed_length
+from ..params import CcicConfig
 from .ccic_tip import median
 
 
@@ -123,12 +124,12 @@ def _runs_inside(inside: np.ndarray) -> list[np.ndarray]:
 
 
 def _tips_of(points: np.ndarray, s: np.ndarray, step: float, sense: float, min_angle: float,
-             max_tips: int = 4) -> list[tuple[int, float]]:
+             max_tips: int) -> list[tuple[int, float]]:
     """Tip hypotheses of a piece (``s`` its ``arc_length``): (index into ``points``, angle in rad), largest first.
 
     Eq. 5 gives the angle change at every point; only convex turns count (``sense`` = orientation
     of the outline, +1 or -1): the concave corner where two strands of a crossing meet is not an
-    end of the thread. The largest angle is the paper's tip; further local maxima at least
+    end of the thread. The largest angle is the paper's tip; further local maxima (``max_tips`` in all) at least
     ``2 step`` of arc away and above ``min_angle`` are kept as well (a shadow's end or a clutter
     corner on the same outline must not hide the thread's own end), each refined to the centre of
     its run of angles within 90 % of its peak.
@@ -187,7 +188,7 @@ def contour_boxes(contours: list[np.ndarray]) -> np.ndarray:
 
 
 def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, float],
-                   click: np.ndarray, params, scale: int, boxes: np.ndarray | None = None) -> list[Candidate]:
+                   click: np.ndarray, cfg: CcicConfig, scale: int, boxes: np.ndarray | None = None) -> list[Candidate]:
     """Algorithm 2 step 4-5: every candidate piece in the RoI with its tip and penalty.
 
     Which of two ends of one thread is the tip is decided with the grasp click as well, by
@@ -195,8 +196,7 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
     ``contours``, to skip the contours outside the RoI at once (many RoIs on one band of texture).
     """
     x0, y0, x1, y1 = roi
-    cp = params.ccic
-    min_angle = np.radians(cp.min_tip_angle)
+    min_angle = np.radians(cfg.min_tip_angle)
     out: list[Candidate] = []
     near = range(len(contours)) if boxes is None else np.flatnonzero(
         (boxes[:, 2] >= x0) & (boxes[:, 0] < x1) & (boxes[:, 3] >= y0) & (boxes[:, 1] < y1))
@@ -213,16 +213,17 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
             piece = pts[idx]
             m = 0
             if closed:  # a closed outline: angle and width must be evaluable all round -> pad cyclically
-                m = min(len(idx) // 2, int(np.ceil(3 * cp.eta_1 * scale)) + 2)
+                m = min(len(idx) // 2, int(np.ceil(3 * cfg.eta_1 * scale)) + 2)
                 piece = np.concatenate([piece[-m:], piece, piece[:m]])
             s = arc_length(piece)
-            tips = [(k, a) for k, a in _tips_of(piece, s, cp.eta_1, sense, min_angle) if m <= k < m + len(idx)]
+            tips = [(k, a) for k, a in _tips_of(piece, s, cfg.eta_1, sense, min_angle, cfg.tip_hypotheses)
+                    if m <= k < m + len(idx)]
             n = len(idx) / scale
             for k, ang in tips:
-                d1 = equal_arc_width(piece, k, 3.0 * cp.eta_1, s)
+                d1 = equal_arc_width(piece, k, 3.0 * cfg.eta_1, s)
                 d2 = float(np.linalg.norm(piece[k] - click))
-                nu = penalty(d1, d2, n, cp.p_1, cp.p_2, cp.p_3)
-                valid = d1 <= cp.max_d1 and np.degrees(ang) >= cp.min_tip_angle and n >= 4 * cp.eta_1
+                nu = penalty(d1, d2, n, cfg.p_1, cfg.p_2, cfg.p_3)
+                valid = d1 <= cfg.max_d1 and np.degrees(ang) >= cfg.min_tip_angle and n >= 4 * cfg.eta_1
                 out.append(Candidate(ci, idx, int(idx[k - m]), float(np.degrees(ang)), d1, d2, n, nu, bool(valid)))
     return out
 
@@ -250,17 +251,16 @@ def tip_contrast(contour: np.ndarray, tip_index: int, darkness: np.ndarray, orig
 
 
 def with_contrast(candidates: list[Candidate], contours: list[np.ndarray], darkness: np.ndarray,
-                  origin: tuple[float, float], peak: float, params) -> list[Candidate]:
+                  origin: tuple[float, float], peak: float, cfg: CcicConfig) -> list[Candidate]:
     """Eq. 6 plus a contrast term (addition to the paper): ``p_4 max(0, 1 - c / peak)``, ``c`` the
     candidate's ``tip_contrast`` and ``peak`` the thread contrast found near the tip click
     (``binarize``). A fainter dark structure that passed the threshold - a vessel, a soft shadow,
     a stain - is penalised for being paler than the thread; the thread itself (c/peak ~ 0.9-1)
     is hardly affected."""
-    cp = params.ccic
     out = []
     for c in candidates:
-        ratio = tip_contrast(contours[c.contour], c.tip_index, darkness, origin, cp.eta_1) / max(peak, 1e-9)
-        out.append(replace(c, contrast=ratio, penalty=c.penalty + cp.p_4 * max(0.0, 1.0 - ratio)))
+        ratio = tip_contrast(contours[c.contour], c.tip_index, darkness, origin, cfg.eta_1) / max(peak, 1e-9)
+        out.append(replace(c, contrast=ratio, penalty=c.penalty + cfg.p_4 * max(0.0, 1.0 - ratio)))
     return out
 
 

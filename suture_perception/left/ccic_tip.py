@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from ..geometry.polyline import arc_length, closed_length
+from ..params import CcicConfig
 
 
 def median(values: np.ndarray) -> float:
@@ -164,9 +165,9 @@ def _tip_axis(side: _TipSides, a_w, b_w, apex, width: float, shift: float, scale
     return centre + along * axis, width, axis
 
 
-def body_of(ccic_params) -> tuple[float, float]:
+def body_of(cfg: CcicConfig) -> tuple[float, float]:
     """``centreline_tip``'s ``body``: (``ccic.body_width_px``, ``ccic.fibre_reach``)."""
-    return float(ccic_params.body_width_px), float(ccic_params.fibre_reach)
+    return float(cfg.body_width_px), float(cfg.fibre_reach)
 
 
 def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, width: float,

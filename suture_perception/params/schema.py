@@ -121,6 +121,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                        1e4),
         "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).",
                               0.0, 180.0),
+        "tip_hypotheses": Spec(int, "Eq. 5 tips per candidate piece: its largest angle change and further local "
+                                    "maxima above min_tip_angle, up to this many in all.", 1, 64),
         "tip_offset": Spec(float, "Centreline end = contour tip moved back by this many thread widths.", 0.0, 2.0),
         "fibre_ratio": Spec(float, "A tip protrusion narrower than this many thread widths for more than one width "
                                    "of arc is a frayed fibre: the tip is taken where the full-width thread ends "

@@ -137,10 +137,10 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, params) 
 
 def _candidates(contours, roi, tip_click, params, band) -> list:
     """The valid CCIC candidates in ``roi``, least penalty first, at most ``_MAX_HYPOTHESES``."""
-    cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
+    cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params.ccic, band.scale) if c.valid]
     if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
         cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
-                                       band.threshold / params.binarize.threshold_frac, params)
+                                       band.threshold / params.binarize.threshold_frac, params.ccic)
     cands = sorted(cands, key=lambda c: c.penalty)[:_MAX_HYPOTHESES]
     return cands
 

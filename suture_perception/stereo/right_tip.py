@@ -235,7 +235,7 @@ class _Scorer:
         ip = params.ipdic
         band, contours, boxes, gaps = band_contours
         cut_off = False
-        for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
+        for cand in ccic_mod.roi_candidates(contours, roi, c, params.ccic, band.scale, boxes):
             if not cand.valid:
                 continue
             if _touches_border(boxes[cand.contour], band.box, self.shape, ip.image_edge_px):
