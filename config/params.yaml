@@ -65,6 +65,7 @@
       bridge_widths: 4.0
       bridge_angle: 30.0
       bridge_end_angle: 120.0
+      trace_bridge_widths: 14.0
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4

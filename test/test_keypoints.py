@@ -58,7 +58,7 @@ def test_out_of_edge_refinement_lands_on_the_centreline(params, shape, side):
     i = len(curve) // 2
     n, tan = _normal_at(curve, i)
     click = curve[i] + side * 35.0 * n + 4.0 * tan
-    g = grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, params)
+    g = grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, params.keypoints, params.ipdic)
     assert centreline_distance(g.point, curve)[0] < 0.5
     assert abs(np.dot(g.normal, tan)) < 0.1        # the refinement line crosses the thread
     assert g.i2 is not None and abs(g.i1 - g.i2) > 100  # I_1 and I_2 on the two sides
@@ -72,12 +72,12 @@ def test_grasp_click_on_the_edge_takes_the_outline_normal(params):
     top = np.column_stack([np.arange(0.0, 201.0), np.zeros(201)])
     ring = np.vstack([top, top[::-1] + (0.0, 4.0)])          # a straight thread 4 px wide, 1 px vertices
     click = np.array([100.5, -0.15])
-    g = grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, params)
+    g = grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, params.keypoints, params.ipdic)
     assert g.point[1] == pytest.approx(2.0, abs=1e-6) and 99.5 <= g.point[0] <= 101.0
     assert abs(g.normal[0]) < 1e-6                             # across the thread
     far = params.replace(ipdic__update_distance_px=0.1)        # Algorithm 3's own line: no opposite edge
     with pytest.raises(NotFoundError, match="opposite"):
-        grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, far)
+        grasp_mod.out_of_edge_refinement(click, rings_mod.Rings([ring]), 4.0, far.keypoints, far.ipdic)
 
 
 @pytest.mark.parametrize("mode", ["paper", "tangent"])
@@ -89,7 +89,7 @@ def test_on_edge_refinement_lands_on_the_centreline(params, mode):
     dists = []
     for i in range(60, len(ring) // 2 - 60, 50):
         last = curve[np.argmin(np.linalg.norm(curve - ring[i], axis=1)) - 50]   # a key point 25 px before
-        res = grasp_mod.on_edge_refinement(rings, i, last, 5.0, p)
+        res = grasp_mod.on_edge_refinement(rings, i, last, 5.0, p.keypoints)
         assert res is not None
         assert np.linalg.norm(res[2].point - ring[i]) < 6.0                   # the opposite edge
         dists.append(centreline_distance(res[0], curve)[0])
@@ -102,7 +102,7 @@ def test_stop_criteria_and_order(params):
     i = 500
     n, tan = _normal_at(curve, i)
     click = curve[i] + 30.0 * n
-    kp = K.plan_keypoints(ring, [], curve[0], click, 4.0, params)
+    kp = K.plan_keypoints(ring, [], curve[0], click, 4.0, params.keypoints, params.ipdic)
     pts = kp.keypoints
     assert np.allclose(pts[0], curve[0])
     assert centreline_distance(pts, curve).max() < 0.5
@@ -181,10 +181,11 @@ def test_grasp_click_aimed_at_the_tip_has_no_foot(params):
     ring = outline(curve, 4.0)
     n, tan = _normal_at(curve, 400)
     beside_tip = curve[0] + 10.0 * tan + 30.0 * n   # nearest to the thread 10 px from its tip
-    g = grasp_mod.out_of_edge_refinement(beside_tip, rings_mod.Rings([ring]), 4.0, params)
+    g = grasp_mod.out_of_edge_refinement(beside_tip, rings_mod.Rings([ring]), 4.0, params.keypoints, params.ipdic)
     assert not g.foot
     beside_middle = curve[400] + 30.0 * n
-    assert grasp_mod.out_of_edge_refinement(beside_middle, rings_mod.Rings([ring]), 4.0, params).foot
+    assert grasp_mod.out_of_edge_refinement(beside_middle, rings_mod.Rings([ring]), 4.0, params.keypoints,
+                                            params.ipdic).foot
 
 
 def _nearest_foot(click, ring, params):
@@ -218,7 +219,7 @@ def test_out_of_edge_foot_is_the_nearest_local_minimum_of_the_roi(params):
     cases = set()
     for click in np.array([330.0, 320.0]) + rng.uniform(-90.0, 90.0, (300, 2)):
         try:
-            g = grasp_mod.out_of_edge_refinement(click, rings, 4.0, params)
+            g = grasp_mod.out_of_edge_refinement(click, rings, 4.0, params.keypoints, params.ipdic)
         except Exception:
             continue
         j, is_foot, nearest = _nearest_foot(click, ring, params)
@@ -237,10 +238,11 @@ def test_plan_keypoints_reuses_the_grasp_outlines_with_the_same_result(params):
     left = D.detect(img, curve[0] + [20.0, -25.0], curve[g] + 30.0 * n, params).left
     closed, holes, click = left.contour, left.holes, curve[g] + 30.0 * n
     rings = rings_mod.Rings([closed] + holes)
-    grasp = grasp_mod.refine_grasp(rings, click, left.thread_width, params)
+    grasp = grasp_mod.refine_grasp(rings, click, left.thread_width, params.keypoints, params.ipdic)
     assert grasp.rings is rings
-    shared = K.plan_keypoints(closed, holes, left.tip, click, left.thread_width, params, grasp=grasp)
-    own = K.plan_keypoints(closed, holes, left.tip, click, left.thread_width, params)
+    shared = K.plan_keypoints(closed, holes, left.tip, click, left.thread_width, params.keypoints, params.ipdic,
+                              grasp=grasp)
+    own = K.plan_keypoints(closed, holes, left.tip, click, left.thread_width, params.keypoints, params.ipdic)
     assert len(shared.keypoints) >= 5 and len(shared.extra) >= 3       # the traced (loop) path
     np.testing.assert_array_equal(shared.keypoints, own.keypoints)
     np.testing.assert_array_equal(shared.extra, own.extra)
@@ -457,7 +459,7 @@ def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis):
     closed = ccic.close_from_tip(ring, int(np.argmin(ring[:, 1])))
     tip, width, axis = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio,
                                                body=(9.0, 8.0))
-    kp = K.plan_keypoints(closed, [], tip, np.array([165.0, 260.0]), width, params,
+    kp = K.plan_keypoints(closed, [], tip, np.array([165.0, 260.0]), width, params.keypoints, params.ipdic,
                           tip_axis=axis if given_axis else None)
     ahead = kp.keypoints[1:-1, 1] < tip[1]
     assert (not ahead.any()) == given_axis

@@ -248,10 +248,11 @@ def test_grasp_edge_pair_on_a_thread_a_pixel_wider_than_its_tip_width(params):
     the outline's 1 px offset) while its mask is 3 px across at the grasp: the opposite edge there
     is found (the pair bound adds the outline's offset back) and the grasp lies between the edges."""
     outline = _strip_outline(200.0, 3.0)
-    grasp = grasp_mod.out_of_edge_refinement(np.array([120.0, 113.0]), [outline], 1.0, params)
+    grasp = grasp_mod.out_of_edge_refinement(np.array([120.0, 113.0]), [outline], 1.0, params.keypoints, params.ipdic)
     assert grasp.point == pytest.approx([120.0, 101.5], abs=0.3)
     with pytest.raises(NotFoundError):  # a pair farther apart than the bound is no thread
-        grasp_mod.out_of_edge_refinement(np.array([120.0, 113.0]), [_strip_outline(200.0, 4.5)], 1.0, params)
+        grasp_mod.out_of_edge_refinement(np.array([120.0, 113.0]), [_strip_outline(200.0, 4.5)], 1.0, params.keypoints,
+                                         params.ipdic)
 
 
 def test_rescue_extends_the_retry_piece_to_the_tip_its_mask_lost():

@@ -25,9 +25,6 @@ from ..geometry.polyline import arc_length
 from ..geometry.rings import Rings, _perp
 
 
-BRIDGE_WIDTHS = 14.0  # longest stretch (thread widths) the tracer crosses without a single-thread section
-
-
 class _Sections:
     """Cross-sections for the tracer: the outline segments near the trace head (those starting in
     a disc round it), fetched again only when the head has moved so far that a segment crossing a
@@ -142,7 +139,7 @@ class _PastCentres:
         return True
 
 
-def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, width: float,
+def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, width: float, bridge_widths: float,
                      stop: np.ndarray | None = None, max_length: float = 1e5, one_sided: bool = True,
                      curved: bool = True, step_widths: float = 1.0, bridge_turn: float = 0.5
                      ) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -157,16 +154,17 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     heading and shifts by at most 0.2 width. A centre on a stretch traced before (the loop's
     first pass) does not count (``_probe``). Otherwise the prediction is retried straight, then
     the step is bridged (turning by ``bridge_turn`` times the recent turn per step; where it
-    starts: ``_rewind``) for at most ``BRIDGE_WIDTHS`` widths (a shallow crossing with a wider,
-    lifted strand is that long), so the trace goes straight on through a crossing; beyond that
-    the thread has ended and the bridged tail is dropped. The first single-thread section after
-    a bridge moves the centre onto the thread but keeps the bridge's heading and turn (``_take``);
+    starts: ``_rewind``) for at most ``bridge_widths`` widths (``keypoints.trace_bridge_widths``: a
+    shallow crossing with a wider, lifted strand is that long), so the trace goes straight on
+    through a crossing; beyond that the thread has ended and the bridged tail is dropped. The first
+    single-thread section after a bridge moves the centre onto the thread but keeps the bridge's
+    heading and turn (``_take``);
     unless the next step finds the thread too, it was the other strand's rims and the bridge goes
     on from before it. With ``stop`` the trace ends where it passes within 1.5 widths of it.
     Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
     """
     step = max(step_widths * float(width), 2.5 * step_widths)
-    blind_max = max(int(np.ceil(BRIDGE_WIDTHS * width / step)), 3)
+    blind_max = max(int(np.ceil(bridge_widths * width / step)), 3)
     recent = blind_max + 4  # steps behind the head that may lie within a width of it
     px, py = (float(v) for v in start)
     gx, gy = (float(v) for v in stop) if stop is not None else (0.0, 0.0)  # Python floats: cheaper per step
@@ -345,7 +343,7 @@ def _within(tree: cKDTree, pts: np.ndarray, r: float, stride: int = 4) -> np.nda
 
 
 def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndarray, width: float, eta: float,
-                 max_length: float, min_length: float):
+                 max_length: float, min_length: float, bridge_widths: float):
     """(points, normals) tip->grasp and grasp->end along the traced centreline, or None.
 
     The trace is run in five variants (``trace_centreline``: with one-edge sections and the
@@ -358,17 +356,17 @@ def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndar
     90 % of the points of the loops' inner outlines (the holes; a trace that turned onto the
     other strand at a crossing leaves the loop uncovered), the one passing near the most outline
     points of all wins (the first passing near 98 % of them ends the search). None when no trace
-    qualifies (the caller walks the outline instead).
+    qualifies (the caller walks the outline instead). ``bridge_widths``: ``trace_centreline``'s.
     """
     best, best_cover = None, 0.0
     for one_sided, curved, sw, bt in ((True, True, 1.0, 0.5), (False, True, 1.0, 0.5), (True, False, 1.0, 0.5),
                                       (True, True, 0.5, 0.5), (True, True, 1.0, 1.0)):
-        tr, hd, reached = trace_centreline(rings, tip, into, width, stop=grasp, max_length=max_length,
+        tr, hd, reached = trace_centreline(rings, tip, into, width, bridge_widths, stop=grasp, max_length=max_length,
                                            one_sided=one_sided, curved=curved, step_widths=sw, bridge_turn=bt)
         if not reached or arc_length(tr)[-1] < min_length:
             continue
-        tail, thd, _ = trace_centreline(rings, grasp, hd[-1], width, max_length=max_length, one_sided=one_sided,
-                                        curved=curved, step_widths=sw, bridge_turn=bt)
+        tail, thd, _ = trace_centreline(rings, grasp, hd[-1], width, bridge_widths, max_length=max_length,
+                                        one_sided=one_sided, curved=curved, step_widths=sw, bridge_turn=bt)
         near = _within(cKDTree(np.vstack([tr, tail])), rings.points, width + 1.0)
         cover = float(np.mean(near))
         if np.mean(near[len(rings[0]):]) >= 0.9 and cover > best_cover:

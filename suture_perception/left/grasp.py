@@ -25,6 +25,7 @@ from scipy.ndimage import minimum_filter1d
 from ..geometry.polyline import arc_length
 from .ccic_tip import median
 from ..errors import NotFoundError
+from ..params import IpdicConfig, KeypointsConfig
 from ..geometry.rings import Crossing, Rings, _other_crossing, _perp, _segment_crossings
 
 
@@ -41,7 +42,8 @@ class GraspRefinement:
     rings: "Rings | None" = field(default=None, repr=False, compare=False)
 
 
-def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, params) -> GraspRefinement:
+def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: float, kp: KeypointsConfig,
+                           ip: IpdicConfig) -> GraspRefinement:
     """Algorithm 3 for a point off the contour (the grasp click); ``rings[0]`` is the thread's outline.
     A click within ``ipdic.update_distance_px`` of ``P_j`` (on the edge) takes the outline normal
     at ``P_j`` as its line instead (Algorithm 4's).
@@ -51,7 +53,6 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     within reach of both the RoI and the crossings of the line through the click and ``P_j`` (which
     lies in the RoI).
     """
-    kp = params.keypoints
     if not isinstance(rings, Rings):
         rings = Rings(rings)
     main = rings[0]
@@ -70,7 +71,7 @@ def out_of_edge_refinement(click: np.ndarray, rings: list[np.ndarray], width: fl
     j, is_foot = _foot(main, rings.closed_length, click, near, dist_near, in_roi, dist)
     pj = main[j]
     v = pj - click
-    if np.linalg.norm(v) <= params.ipdic.update_distance_px:
+    if np.linalg.norm(v) <= ip.update_distance_px:
         # a click on the edge (the paper's 1 px, as in Update 2): the direction to P_j is noise
         # there, so the line is Algorithm 4's, along the outline normal at P_j
         v = _perp(main[(j + rings.tangent_step) % n] - main[j - rings.tangent_step])
@@ -126,12 +127,11 @@ def _foot(main: np.ndarray, total: float, click: np.ndarray, near, dist_near, in
 
 
 def on_edge_refinement(rings: list[np.ndarray], index: int, last_keypoint: np.ndarray, width: float,
-                       params, tangent: bool = False) -> tuple[np.ndarray, np.ndarray, Crossing] | None:
+                       kp: KeypointsConfig, tangent: bool = False) -> tuple[np.ndarray, np.ndarray, Crossing] | None:
     """Algorithm 4 at outline point ``rings[0][index]``; returns (point, unit normal, opposite crossing).
 
     ``tangent`` forces the local-tangent line whatever ``keypoints.on_edge_direction`` says.
     """
-    kp = params.keypoints
     main = rings[0]
     pi = main[index]
     if kp.on_edge_direction == "paper" and not tangent:
@@ -148,14 +148,13 @@ def on_edge_refinement(rings: list[np.ndarray], index: int, last_keypoint: np.nd
     return 0.5 * (pi + pj.point), n, pj
 
 
-def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, params
+def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, kp: KeypointsConfig
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Algorithm 4 ("tangent" line) at many outline points at once.
 
     Returns mid-points (M, 2), unit normals (M, 2), pair distances (M,) and a validity mask (M,)
     (False where no opposite crossing lies within ``max_width_ratio`` widths).
     """
-    kp = params.keypoints
     main = rings[0]
     n = len(main)
     idx = np.asarray(indices, dtype=np.int64) % n
@@ -222,7 +221,7 @@ def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarra
 
 
 def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: float, width: float,
-                          params) -> tuple[np.ndarray, np.ndarray] | None:
+                          kp: KeypointsConfig) -> tuple[np.ndarray, np.ndarray] | None:
     """Foot of ``click`` on the thread's centreline near outline index ``index`` (robust Alg. 3).
 
     Alg. 4 mid-points every 2 px of arc within ``eta_2`` of ``index`` whose pair distance is
@@ -234,10 +233,10 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
     s = rings.arc if isinstance(rings, Rings) else arc_length(main)
     total = s[-1]
     i0 = int(round(index)) % len(main)
-    offsets = np.arange(-params.keypoints.eta_2, params.keypoints.eta_2 + 1, 2.0)
+    offsets = np.arange(-kp.eta_2, kp.eta_2 + 1, 2.0)
     targets = (s[i0] + offsets) % max(total, 1e-9)
     idx = np.minimum(np.searchsorted(s, targets), len(main) - 1)
-    mids, _, gaps, ok = on_edge_batch(rings, idx, width, params)
+    mids, _, gaps, ok = on_edge_batch(rings, idx, width, kp)
     mids = mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)]
     if len(mids) < 5:
         return None
@@ -262,12 +261,13 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
     return curve[j], _perp(tangent)
 
 
-def refine_grasp(rings: Rings, grasp_click: np.ndarray, width: float, params) -> GraspRefinement:
+def refine_grasp(rings: Rings, grasp_click: np.ndarray, width: float, kp: KeypointsConfig,
+                 ip: IpdicConfig) -> GraspRefinement:
     """The grasp on the thread whose outline ``rings[0]`` starts at its tip: Algorithm 3, then the
     foot of the click on the local centreline fit (``local_centreline_foot``) when there is one."""
     click = np.asarray(grasp_click, float)
-    grasp = out_of_edge_refinement(click, rings, width, params)
-    foot = local_centreline_foot(click, rings, grasp.i1, width, params)
+    grasp = out_of_edge_refinement(click, rings, width, kp, ip)
+    foot = local_centreline_foot(click, rings, grasp.i1, width, kp)
     if foot is not None:
         grasp.point, grasp.normal = foot
     return grasp

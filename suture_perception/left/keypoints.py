@@ -60,18 +60,19 @@ import numpy as np
 from scipy.spatial import cKDTree
 from .grasp import GraspRefinement, on_edge_batch, on_edge_refinement, profile_centres, refine_grasp
 from ..geometry.rings import Rings
+from ..params import IpdicConfig, KeypointsConfig
 from .centreline import _traced_sets, _within
 
 
-def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, params
+def _walk(rings: Rings, indices: np.ndarray, last: np.ndarray, width: float, kp: KeypointsConfig
           ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Algorithm 4 at successive outline indices: (points, normals) of the valid refinements."""
-    if params.keypoints.on_edge_direction == "tangent":
-        mids, nrm, _, ok = on_edge_batch(rings, indices, width, params)
+    if kp.on_edge_direction == "tangent":
+        mids, nrm, _, ok = on_edge_batch(rings, indices, width, kp)
         return list(mids[ok]), list(nrm[ok])
     pts, normals = [], []
     for i in indices:  # the paper's line depends on the previous key point: sequential
-        res = on_edge_refinement(rings, int(i), last, width, params)
+        res = on_edge_refinement(rings, int(i), last, width, kp)
         if res is not None:
             last = res[0]
             pts.append(res[0])
@@ -126,13 +127,14 @@ def _loop_side(closed: np.ndarray, s: np.ndarray, first_stop: float, last_stop: 
 
 
 def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray, grasp_click: np.ndarray,
-                   width: float, params, darkness: np.ndarray | None = None, origin=(0.0, 0.0),
+                   width: float, kp: KeypointsConfig, ip: IpdicConfig, darkness: np.ndarray | None = None,
+                   origin=(0.0, 0.0),
                    threshold: float = 0.0, grasp: GraspRefinement | None = None,
                    tip_axis: np.ndarray | None = None) -> KeyPoints:
     """Key points from the tip to the grasp (stop criteria), plus the Fig. 14 second set.
 
     ``grasp``: a ``refine_grasp`` result for this outline, computed here when not given (its
-    ``Rings`` are reused when they hold these outlines).
+    ``Rings`` are reused when they hold these outlines; ``ip`` is read only then, for ``refine_grasp``).
     ``tip_axis``: unit thread axis at the tip pointing out of it (``ccic_tip.centreline_tip``).
 
     When the outline encloses a loop (a hole larger than ``(2 w)^2``), the key points are not
@@ -143,9 +145,8 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     walk is used, on the side that runs round a loop lying between the tip and the grasp
     (``_loop_side``).
     """
-    kp = params.keypoints
     eta = float(kp.eta_2)
-    rings, grasp = _rings_for(closed, holes, grasp, grasp_click, width, params)
+    rings, grasp = _rings_for(closed, holes, grasp, grasp_click, width, kp, ip)
     rings, closed, s, total, stops, rev, big_holes = _walk_side(rings, holes, grasp, width)
     arcs, n_walk, walk_idx = _stop_arcs(s, total, stops, eta, len(closed))
     tip = np.asarray(tip, float)
@@ -156,21 +157,21 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         if tip_axis is not None:
             into = -np.asarray(tip_axis, float)
         else:
-            walked = _walk(rings, walk_idx[:n_walk], tip, width, params)
+            walked = _walk(rings, walk_idx[:n_walk], tip, width, kp)
             into = walked[0][0] - tip if walked[0] else None
         if into is not None and np.linalg.norm(into) > 1e-9:
             # the centreline is about half as long as the outline round it, and about as long as
             # the side of the outline walked up to the grasp (its inner edge is shorter on bends)
             traced = _traced_sets(rings, tip, into, grasp.point, width, eta, 0.5 * total + 4.0 * eta,
-                                  0.75 * min(stops))
+                                  0.75 * min(stops), kp.trace_bridge_widths)
     if traced is not None:
         pts, normals, extra_pts, extra_n = traced
     else:
-        pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, params)
+        pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, kp)
         pts, normals = _behind_tip(pts, normals, tip, tip_axis, closed[0], width)
     if traced is None and big_holes:  # Fig. 14: go on round the rest of the outline
         _rest_of_outline(rings, walk_idx[(arcs > max(stops) + 0.5 * eta)], tip, grasp, pts, extra_pts, extra_n,
-                         eta, width, params)
+                         eta, width, kp)
     g_point = grasp.point
     if kp.profile_refine and darkness is not None:
         pts, extra_pts, g_point = _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin,
@@ -180,7 +181,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     return KeyPoints(key, extra, np.asarray(g_point, float), grasp.i1, grasp.i2, rev)
 
 
-def _rings_for(closed, holes, grasp, grasp_click, width, params):
+def _rings_for(closed, holes, grasp, grasp_click, width, kp: KeypointsConfig, ip: IpdicConfig):
     """The outline and holes' ``Rings`` (the grasp's when it was refined on these outlines) and the
     grasp refinement (computed when not given)."""
     given = [closed] + list(holes)
@@ -188,7 +189,7 @@ def _rings_for(closed, holes, grasp, grasp_click, width, params):
     if rings is None or len(rings) != len(given) or not all(np.array_equal(a, b) for a, b in zip(given, rings)):
         rings = Rings(given)  # the grasp was refined on other outlines (or not at all)
     if grasp is None:
-        grasp = refine_grasp(rings, grasp_click, width, params)
+        grasp = refine_grasp(rings, grasp_click, width, kp, ip)
     return rings, grasp
 
 
@@ -230,11 +231,11 @@ def _stop_arcs(s, total, stops, eta, n_closed):
     return arcs, n_walk, walk_idx
 
 
-def _rest_of_outline(rings, rest, tip, grasp, pts, extra_pts, extra_n, eta, width, params):
+def _rest_of_outline(rings, rest, tip, grasp, pts, extra_pts, extra_n, eta, width, kp: KeypointsConfig):
     """Fig. 14's second set: the outline walked on past the grasp (indices ``rest``), appended to
     ``extra_pts``/``extra_n`` where farther than 0.6 eta from every key point."""
     known = [tip, grasp.point] + pts
-    for q, nq in zip(*_walk(rings, rest, pts[-1] if pts else tip, width, params)):
+    for q, nq in zip(*_walk(rings, rest, pts[-1] if pts else tip, width, kp)):
         if min(np.linalg.norm(np.array(known) - q, axis=1)) > 0.6 * eta:
             extra_pts.append(q)
             extra_n.append(nq)

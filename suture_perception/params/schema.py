@@ -158,6 +158,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "bridge_end_angle": Spec(float, "Gap bridging: a piece ends where its outline turns by at least this over "
                                         "two ccic.eta_1 chords (deg; an end cap turns ~180, a bend far less).",
                                  60.0, 180.0),
+        "trace_bridge_widths": Spec(float, "Loop tracing (Fig. 14): the centreline tracer crosses at most this many "
+                                           "thread widths without a single-thread section (a shallow crossing with a "
+                                           "wider, lifted strand); farther on, the thread has ended.", 0.0, 100.0),
     },
     "ipdic": {
         # vp_*: the virtual point set V^C of Section III-C (virtual_points.py)

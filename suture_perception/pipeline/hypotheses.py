@@ -54,7 +54,7 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis:
     tip, width, axis = centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
                                       rings.arc, body_of(params.ccic))
     try:
-        grasp = refine_grasp(rings, grasp_click, width, params)
+        grasp = refine_grasp(rings, grasp_click, width, params.keypoints, params.ipdic)
     except NotFoundError as exc:
         raise _MissedGrasp(str(exc), [(tip, width)]) from None
     return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)

@@ -81,8 +81,9 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
                             band.scale, params, tip_click)
     no_foot = not h.grasp.foot
     try:
-        kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params, darkness=band.darkness,
-                             origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp, tip_axis=h.axis)
+        kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params.keypoints, params.ipdic,
+                             darkness=band.darkness, origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp,
+                             tip_axis=h.axis)
     finally:
         _tick(timing, "keypoints_s", t)
     result = _detection(left, roi, h, kps, band)

@@ -60,7 +60,7 @@ def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, para
         if closed_length(ring, arc_length(ring)) < 4.0 * kp.eta_2:
             continue
         try:
-            g = refine_grasp(Rings([ring]), grasp_click, h.width, params)
+            g = refine_grasp(Rings([ring]), grasp_click, h.width, params.keypoints, params.ipdic)
         except NotFoundError:
             continue
         dist = float(np.linalg.norm(grasp_click - g.point))

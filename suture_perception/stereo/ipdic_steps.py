@@ -251,12 +251,12 @@ def update2(ctx: MatchContext, k: int, pred: np.ndarray, last_r: np.ndarray) -> 
         a = tip.arc[int(near)]
         use = update2_rings(ctx, "far") if min(a, tip.arc[-1] - a) < 3.0 * params.keypoints.eta_2 else tip
         try:
-            point = out_of_edge_refinement(pred, use, width, params).point
+            point = out_of_edge_refinement(pred, use, width, params.keypoints, ip).point
         except NotFoundError:
             point = None
     else:
         kind = StepKind.ALG4
-        res = on_edge_refinement(tip, int(near), last_r, width, params)
+        res = on_edge_refinement(tip, int(near), last_r, width, params.keypoints)
         point = None if res is None else res[0]
     failed, snapped = point is None, False
     if failed:
