@@ -65,6 +65,8 @@
       bridge_widths: 4.0
       bridge_angle: 30.0
       bridge_end_angle: 120.0
+      bridge_max_ends: 4
+      bridge_tip_pieces: 3
       trace_bridge_widths: 14.0
     ipdic:
       vp_depth_min: 0.1

@@ -406,7 +406,7 @@ def test_bridge_gaps_joins_a_thread_broken_by_a_short_gap(params, gap):
     band = _band_of(mask)
     contours = _outlines(band.mask)
     assert len(contours) == 2
-    bridged, out = gaps.bridge_gaps(band, contours, params)
+    bridged, out = gaps.bridge_gaps(band, contours, params.keypoints, params.ccic, params.contour)
     assert len(out) == 1 and bridged.mask[61, 120 + gap // 2] == 1
     xs = out[0][:, 0]
     assert xs.min() < 20 and xs.max() > 229
@@ -425,7 +425,7 @@ def test_bridge_gaps_leaves_pieces_that_do_not_continue_each_other(params, case)
     p = params.replace(keypoints__bridge_widths=0.0) if case == "off" else params
     band = _band_of(_pieces(segments))
     contours = _outlines(band.mask)
-    bridged, out = gaps.bridge_gaps(band, contours, p)
+    bridged, out = gaps.bridge_gaps(band, contours, p.keypoints, p.ccic, p.contour)
     assert bridged is band and out is contours
 
 
@@ -433,7 +433,8 @@ def test_thread_ends_of_a_straight_piece(params):
     """Both ends of a straight piece: apex at the cap, axis out of it, width the piece's."""
     band = _band_of(_pieces([((40, 60), (200, 60))], width=5))
     (outline,) = _outlines(band.mask)
-    ends = sorted(gaps.thread_ends(outline, 0, 8.0, np.radians(120.0)), key=lambda e: e.apex[0])
+    ends = gaps.thread_ends(outline, 0, 8.0, np.radians(120.0), params.keypoints.bridge_max_ends)
+    ends = sorted(ends, key=lambda e: e.apex[0])
     assert len(ends) == 2
     assert ends[0].apex[0] < 40 and ends[1].apex[0] > 200
     assert ends[0].axis[0] < -0.95 and ends[1].axis[0] > 0.95

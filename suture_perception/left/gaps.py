@@ -28,6 +28,7 @@ from .binarize import well_composed
 from .ccic import angle_change, contour_boxes, orientation
 from .ccic_tip import _nearest_distance
 from ..geometry.polyline import arc_length, closed_length
+from ..params import CcicConfig, ContourConfig, KeypointsConfig
 from .contour import three_layer_contour, trace_contours
 
 
@@ -42,10 +43,11 @@ class ThreadEnd:
     sides: np.ndarray   # (2, 2) those two side points
 
 
-def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) -> list[ThreadEnd]:
+def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float, max_ends: int) -> list[ThreadEnd]:
     """End caps of a closed outline: convex turns (Eq. 5 over chords of ``step`` px of arc) of at
     least ``min_angle`` rad, each at the middle of its run of angles within 90 % of its peak, peaks
-    more than ``step`` of arc apart."""
+    more than ``step`` of arc apart; at most ``max_ends`` (``keypoints.bridge_max_ends``: a thread
+    piece has two, a clutter outline is no piece to follow)."""
     pts = np.asarray(contour, float)
     n = len(pts)
     m = min(n // 2, int(np.ceil(2.0 * step)) + 2)
@@ -57,7 +59,7 @@ def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) 
     out: list[ThreadEnd] = []
     free = np.zeros(len(ring), bool)
     free[m:m + n] = True
-    while free.any() and len(out) < _MAX_ENDS:
+    while free.any() and len(out) < max_ends:
         best = int(np.argmax(np.where(free, ang, -1.0)))
         if ang[best] < min_angle:
             break
@@ -76,9 +78,6 @@ def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float) 
             width = math.hypot(*(sides[0] - sides[1]))
             out.append(ThreadEnd(index, ring[i].copy(), axis / norm, width, sides))
     return out
-
-
-_MAX_ENDS = 4  # ends looked for per outline (a thread piece has two; a clutter outline is no piece to follow)
 
 
 def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6,
@@ -127,23 +126,24 @@ def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_
     return pairs
 
 
-def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = None,
-                short: tuple[np.ndarray, float] | None = None) -> tuple[object, list[np.ndarray]]:
+def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: CcicConfig, contour: ContourConfig,
+                gaps: list | None = None, short: tuple[np.ndarray, float] | None = None
+                ) -> tuple[object, list[np.ndarray]]:
     """Follow the thread across short gaps of its mask (a specular glint, a light fibre across it,
     a short occlusion): end caps of different outlines of the band (spanning at least ``2 ccic.eta_1``) that
     face each other within
     ``keypoints.bridge_widths`` of their width (``facing_ends``) are joined in the mask by the convex
-    hull of their apexes and side points, and the outlines traced again. Returns ``(band, contours)``,
-    the same objects when there is nothing to bridge. ``gaps``: a list that receives each bridged
-    gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement inside). ``short``: see
-    ``facing_ends`` (the left image's mask; on the right it broke the match of a real pair)."""
-    kp = params.keypoints
+    hull of their apexes and side points, and the outlines traced again (``contour.max_iterations``).
+    Returns ``(band, contours)``, the same objects when there is nothing to bridge. ``gaps``: a list
+    that receives each bridged gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement
+    inside). ``short``: see ``facing_ends`` (the left image's mask; on the right it broke the match of a real pair)."""
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return band, contours
-    step = float(params.ccic.eta_1)
+    step = float(ccic.eta_1)
     box = contour_boxes(contours)
     long = np.flatnonzero(np.max(box[:, 2:] - box[:, :2], axis=1) >= 2.0 * step)  # clutter specks: no piece to follow
-    ends = [e for i in long for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle))]
+    ends = [e for i in long
+            for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle), kp.bridge_max_ends)]
     pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle), short=short)
     if not pairs:
         return band, contours
@@ -157,11 +157,8 @@ def bridge_gaps(band, contours: list[np.ndarray], params, gaps: list | None = No
             gaps.append(np.vstack([a.apex, b.apex]))
     well_composed(mask)
     band = replace(band, mask=mask)
-    thin = three_layer_contour(mask, params.contour.max_iterations)
+    thin = three_layer_contour(mask, contour.max_iterations)
     return band, [band.to_original(c) for c in trace_contours(thin)]
-
-
-_MAX_TIP_PIECES = 3  # ``tip_across_gaps``: pieces followed beyond the tip (a run of glints at a thread's end)
 
 
 def _blob_width(outline: np.ndarray) -> float:
@@ -172,7 +169,8 @@ def _blob_width(outline: np.ndarray) -> float:
 
 
 def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours: list[np.ndarray], boxes: np.ndarray,
-                    index: int, scale: int, params, click: np.ndarray | None = None) -> np.ndarray:
+                    index: int, scale: int, kp: KeypointsConfig, ccic: CcicConfig, click: np.ndarray | None = None
+                    ) -> np.ndarray:
     """The centreline tip ``tip`` of the outline ``closed`` (from its contour tip; ``contours[index]``)
     moved to the end of the band's other outlines (``boxes``: their ``ccic.contour_boxes``) that
     continue the thread beyond it across short gaps (glints of a pixel or two cut off the last pixels
@@ -184,20 +182,19 @@ def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours:
     there (from the outline two to five widths in; a fibre fanning out of a frayed end does not). The
     new tip lies on the piece's mid-line, as far in from its end as the centreline tip is from the
     outline's (``ccic.tip_offset``); pieces beyond it are followed the same way, up to
-    ``_MAX_TIP_PIECES``. ``click``: the tip click (left image), evidence for where the tip is: a piece
-    that would take the tip farther from it is not followed (a vessel or a strand beyond the end
-    while the click points at the end itself)."""
-    kp = params.keypoints
+    ``keypoints.bridge_tip_pieces`` (a run of glints at a thread's end). ``click``: the tip click
+    (left image), evidence for where the tip is: a piece that would take the tip farther from it is
+    not followed (a vessel or a strand beyond the end while the click points at the end itself)."""
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return tip
     w = max(float(width), 1.0)
-    inset = 0.5 / scale + params.ccic.tip_offset * w
-    reach, span = kp.bridge_widths * w + inset, 2.0 * float(params.ccic.eta_1)
-    window = _MAX_TIP_PIECES * (reach + span)  # how far the pieces followed can reach
+    inset = 0.5 / scale + ccic.tip_offset * w
+    reach, span = kp.bridge_widths * w + inset, 2.0 * float(ccic.eta_1)
+    window = kp.bridge_tip_pieces * (reach + span)  # how far the pieces followed can reach
     short = np.max(boxes[:, 2:] - boxes[:, :2], axis=1) < span
     short &= np.all((boxes[:, :2] - window <= tip) & (tip <= boxes[:, 2:] + window), axis=1)
     short[index] = False
-    pieces = [contours[i] for i in np.flatnonzero(short) if _blob_width(contours[i]) >= params.ccic.fibre_ratio * w]
+    pieces = [contours[i] for i in np.flatnonzero(short) if _blob_width(contours[i]) >= ccic.fibre_ratio * w]
     s = arc_length(closed)
     from_tip = np.minimum(s, closed_length(closed, s) - s)
     at_end = from_tip <= 3.0 * w
@@ -205,7 +202,7 @@ def tip_across_gaps(tip: np.ndarray, closed: np.ndarray, width: float, contours:
     inner = closed[(from_tip >= 2.0 * w) & (from_tip <= 5.0 * w)]
     axis = tip - (inner.mean(axis=0) if len(inner) else closed.mean(axis=0))  # out of the end
     cos = np.cos(np.radians(kp.bridge_angle))
-    for _ in range(min(len(pieces), _MAX_TIP_PIECES)):
+    for _ in range(min(len(pieces), kp.bridge_tip_pieces)):
         gaps = []
         for i, piece in enumerate(pieces):
             gap, way = float(_nearest_distance(piece, end).min()), piece.mean(axis=0) - tip

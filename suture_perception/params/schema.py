@@ -158,6 +158,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "bridge_end_angle": Spec(float, "Gap bridging: a piece ends where its outline turns by at least this over "
                                         "two ccic.eta_1 chords (deg; an end cap turns ~180, a bend far less).",
                                  60.0, 180.0),
+        "bridge_max_ends": Spec(int, "Gap bridging: ends looked for per outline (a thread piece has two; more is "
+                                     "clutter, no piece to follow).", 1, 64),
+        "bridge_tip_pieces": Spec(int, "Short pieces (a run of glints at the thread's end) the tip is followed across "
+                                       "beyond its outline, at most.", 0, 64),
         "trace_bridge_widths": Spec(float, "Loop tracing (Fig. 14): the centreline tracer crosses at most this many "
                                            "thread widths without a single-thread section (a shallow crossing with a "
                                            "wider, lifted strand); farther on, the thread has ended.", 0.0, 100.0),

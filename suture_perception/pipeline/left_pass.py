@@ -78,7 +78,7 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> LeftDet
         _check_nearest_thread(h, contours, grasp_click, params, band)
     # glints that cut the last pixels off the thread leave pieces too short to bridge beyond its end
     h.tip = tip_across_gaps(h.tip, h.closed, h.width, contours, ccic_mod.contour_boxes(contours), h.cand.contour,
-                            band.scale, params, tip_click)
+                            band.scale, params.keypoints, params.ccic, tip_click)
     no_foot = not h.grasp.foot
     try:
         kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params.keypoints, params.ipdic,
@@ -109,7 +109,8 @@ def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timin
     thin = three_layer_contour(band.mask, params.contour.max_iterations)
     contours = [band.to_original(c) for c in trace_contours(thin)]
     # a glint or lint across the thread; one that tapers both sides near the tip click too
-    band, contours = bridge_gaps(band, contours, params, short=(tip_click, roi_size / 2.0))
+    band, contours = bridge_gaps(band, contours, params.keypoints, params.ccic, params.contour,
+                                 short=(tip_click, roi_size / 2.0))
     t = _tick(timing, "contour_s", t)
     return band, contours, t
 

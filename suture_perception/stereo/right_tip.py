@@ -207,7 +207,8 @@ def _band_for(band_contours, source, crop, params, c, bands_done):
             return None
         thin = three_layer_contour(band.mask, params.contour.max_iterations)
         gaps: list = []
-        band, traced = bridge_gaps(band, [band.to_original(q) for q in trace_contours(thin)], params, gaps)
+        band, traced = bridge_gaps(band, [band.to_original(q) for q in trace_contours(thin)], params.keypoints,
+                                   params.ccic, params.contour, gaps)
         band_contours = (band, traced, ccic_mod.contour_boxes(traced), gaps)
         bands_done.append(band_contours)
     return band_contours
@@ -248,7 +249,8 @@ class _Scorer:
             closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
             tip, width, axis = centreline_tip(closed, band.scale, params.ccic.tip_offset,
                                               params.ccic.fibre_ratio, body=body_of(params.ccic))
-            tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params)
+            tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params.keypoints,
+                                  params.ccic)
             tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
             if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                 continue
