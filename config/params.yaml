@@ -39,6 +39,7 @@
     contour:
       max_iterations: 50
       upsample: 2
+      min_outline: 8
     ccic:
       eta_1: 8
       p_1: 10.0
@@ -65,6 +66,7 @@
       bridge_widths: 4.0
       bridge_angle: 30.0
       bridge_end_angle: 120.0
+      bridge_width_ratio: 1.6
       bridge_max_ends: 4
       bridge_tip_pieces: 3
       trace_bridge_widths: 14.0

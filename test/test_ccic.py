@@ -32,7 +32,7 @@ def params():
 
 
 def _contours(mask: np.ndarray) -> list[np.ndarray]:
-    return [c.astype(float) for c in trace_contours(three_layer_contour(mask))]
+    return [c.astype(float) for c in trace_contours(three_layer_contour(mask), 8)]
 
 
 def test_angle_change_eq5_at_a_right_angle():

@@ -105,7 +105,7 @@ def test_shapes_meet_both_criteria(shape):
     c = three_layer_contour(m)
     _check_criteria(c)
     if shape == "ring":
-        assert len(trace_contours(c)) == 2   # outer and inner outline
+        assert len(trace_contours(c, 8)) == 2   # outer and inner outline
 
 
 def test_zigzag_is_straightened_and_spur_removed():
@@ -130,7 +130,7 @@ def test_binarised_noisy_thread_outline_meets_criteria(width):
     band = binarize(img, p.binarize, p.contour, p.ccic, p.keypoints, curve[0] + [20, 20], curve[1000] + [0, 30])
     c = three_layer_contour(band.mask)
     _check_criteria(c)
-    assert len(trace_contours(c)) == 1     # the thread: one closed outline
+    assert len(trace_contours(c, 8)) == 1     # the thread: one closed outline
 
 
 def test_word_layer1_equals_the_dense_eq_1_2():
@@ -169,6 +169,6 @@ def test_outlines_on_the_image_edge_are_traced_whole():
     m = np.zeros((12, 15), np.uint8)
     m[0:6, 0:7] = 1                 # a block in the corner: two of its sides on the image edge
     c = three_layer_contour(m)
-    (outline,) = trace_contours(c)
+    (outline,) = trace_contours(c, 8)
     assert len(outline) == int(c.sum())
     assert outline[:, 0].min() == 0 and outline[:, 1].min() == 0

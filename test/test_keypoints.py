@@ -385,7 +385,7 @@ def _band_of(mask):
 def _outlines(mask):
     from suture_perception.left.contour import three_layer_contour, trace_contours
 
-    return [c.astype(float) for c in trace_contours(three_layer_contour(mask, 50))]
+    return [c.astype(float) for c in trace_contours(three_layer_contour(mask, 50), 8)]
 
 
 def _pieces(segments, width=4, shape=(120, 260)):

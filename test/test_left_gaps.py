@@ -110,13 +110,13 @@ def test_left_tip_follows_the_thread_across_an_oblique_glint(params, width):
     assert np.linalg.norm(res.tip - curve[0]) < 1.5
 
 
-def test_facing_ends_pairs_tapered_ends_side_by_side_only_near_the_click():
+def test_facing_ends_pairs_tapered_ends_side_by_side_only_near_the_click(params):
     """Two tapering ends 2 px apart, side by side (the direction between the apexes across the
     thread) and of widths 2.4 and 0.4 px (a sliver along a glint's edge): paired with ``short`` when
     both lie within its box round the tip click, not otherwise (nor by the plain facing test)."""
     a = ThreadEnd(0, np.array([100.0, 100.0]), np.array([1.0, 0.0]), 2.4, np.zeros((2, 2)))
     b = ThreadEnd(1, np.array([101.0, 98.3]), np.array([-0.94, 0.34]), 0.4, np.zeros((2, 2)))
-    angle = np.radians(30.0)
-    assert facing_ends([a, b], 4.0, angle) == []
-    assert facing_ends([a, b], 4.0, angle, short=(np.array([150.0, 120.0]), 100.0)) == [(a, b)]
-    assert facing_ends([a, b], 4.0, angle, short=(np.array([250.0, 120.0]), 100.0)) == []
+    angle, ratio = np.radians(30.0), params.keypoints.bridge_width_ratio
+    assert facing_ends([a, b], 4.0, angle, ratio) == []
+    assert facing_ends([a, b], 4.0, angle, ratio, short=(np.array([150.0, 120.0]), 100.0)) == [(a, b)]
+    assert facing_ends([a, b], 4.0, angle, ratio, short=(np.array([250.0, 120.0]), 100.0)) == []

@@ -174,11 +174,12 @@ def three_layer_contour(mask: np.ndarray, max_iterations: int = 50) -> np.ndarra
     return padded[1:h + 1, 1:w + 1]
 
 
-def trace_contours(contour_img: np.ndarray, min_length: int = 8) -> list[np.ndarray]:
+def trace_contours(contour_img: np.ndarray, min_length: int) -> list[np.ndarray]:
     """Ordered closed outlines (each (N, 2) int (x, y)) of a one-pixel contour image.
 
     Border following (cv2.findContours, outer borders only, no approximation) visits each pixel
-    of a one-pixel closed curve once, in order; outlines shorter than ``min_length`` are dropped.
+    of a one-pixel closed curve once, in order; outlines shorter than ``min_length`` pixels
+    (``contour.min_outline``: specks) are dropped.
     cv2.findContours pads its own copy of the image with zeros, so outlines on the image edge are whole.
     """
     contours, hierarchy = cv2.findContours(contour_img, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)

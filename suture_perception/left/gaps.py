@@ -80,12 +80,12 @@ def thread_ends(contour: np.ndarray, index: int, step: float, min_angle: float, 
     return out
 
 
-def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float = 1.6,
+def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_ratio: float,
                 short: tuple[np.ndarray, float] | None = None) -> list[tuple[ThreadEnd, ThreadEnd]]:
     """Pairs of ends of different outlines that continue each other across a gap: at most
     ``max_widths`` of their mean width apart, each one's axis within ``max_angle`` (rad) of the
-    direction to the other, widths within ``max_ratio`` of each other. Nearest pairs first, each
-    end in one pair at most.
+    direction to the other, widths within ``max_ratio`` (``keypoints.bridge_width_ratio``) of each
+    other. Nearest pairs first, each end in one pair at most.
 
     ``short`` ``(centre, half)`` (the left image: the tip click and half the CCIC RoI): ends within
     ``half`` (either coordinate) of ``centre`` and closer than the wider one's width (a glint lying
@@ -133,7 +133,7 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     a short occlusion): end caps of different outlines of the band (spanning at least ``2 ccic.eta_1``) that
     face each other within
     ``keypoints.bridge_widths`` of their width (``facing_ends``) are joined in the mask by the convex
-    hull of their apexes and side points, and the outlines traced again (``contour.max_iterations``).
+    hull of their apexes and side points, and the outlines traced again (``contour.max_iterations``, ``min_outline``).
     Returns ``(band, contours)``, the same objects when there is nothing to bridge. ``gaps``: a list
     that receives each bridged gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement
     inside). ``short``: see ``facing_ends`` (the left image's mask; on the right it broke the match of a real pair)."""
@@ -144,7 +144,7 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     long = np.flatnonzero(np.max(box[:, 2:] - box[:, :2], axis=1) >= 2.0 * step)  # clutter specks: no piece to follow
     ends = [e for i in long
             for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle), kp.bridge_max_ends)]
-    pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle), short=short)
+    pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle), kp.bridge_width_ratio, short=short)
     if not pairs:
         return band, contours
     mask = band.mask.copy()
@@ -158,7 +158,7 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     well_composed(mask)
     band = replace(band, mask=mask)
     thin = three_layer_contour(mask, contour.max_iterations)
-    return band, [band.to_original(c) for c in trace_contours(thin)]
+    return band, [band.to_original(c) for c in trace_contours(thin, contour.min_outline)]
 
 
 def _blob_width(outline: np.ndarray) -> float:

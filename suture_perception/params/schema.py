@@ -106,6 +106,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     "contour": {
         "max_iterations": Spec(int, "Layer 3: cap on layer-2 repetitions (Alg. 2 step 3).", 1, 1000),
         "upsample": Spec(int, "Band upsampling before thresholding (1 = none); contours map back subpixel.", 1, 4),
+        "min_outline": Spec(int, "Traced outlines of fewer contour pixels (of the upsampled band) are dropped "
+                                 "(specks).", 1, 10000),
     },
     "ccic": {
         "eta_1": Spec(int, "Eq. 5: arc length between the three points of the angle change (px, paper: 8).", 2, 64),
@@ -158,6 +160,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "bridge_end_angle": Spec(float, "Gap bridging: a piece ends where its outline turns by at least this over "
                                         "two ccic.eta_1 chords (deg; an end cap turns ~180, a bend far less).",
                                  60.0, 180.0),
+        "bridge_width_ratio": Spec(float, "Gap bridging: the two ends' widths within this factor of each other "
+                                          "(ends side by side near the tip click excepted).", 1.0, 100.0),
         "bridge_max_ends": Spec(int, "Gap bridging: ends looked for per outline (a thread piece has two; more is "
                                      "clutter, no piece to follow).", 1, 64),
         "bridge_tip_pieces": Spec(int, "Short pieces (a run of glints at the thread's end) the tip is followed across "

@@ -107,7 +107,7 @@ def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timin
         raise
     t = _tick(timing, "binarize_s", t)
     thin = three_layer_contour(band.mask, params.contour.max_iterations)
-    contours = [band.to_original(c) for c in trace_contours(thin)]
+    contours = [band.to_original(c) for c in trace_contours(thin, params.contour.min_outline)]
     # a glint or lint across the thread; one that tapers both sides near the tip click too
     band, contours = bridge_gaps(band, contours, params.keypoints, params.ccic, params.contour,
                                  short=(tip_click, roi_size / 2.0))

@@ -207,8 +207,9 @@ def _band_for(band_contours, source, crop, params, c, bands_done):
             return None
         thin = three_layer_contour(band.mask, params.contour.max_iterations)
         gaps: list = []
-        band, traced = bridge_gaps(band, [band.to_original(q) for q in trace_contours(thin)], params.keypoints,
-                                   params.ccic, params.contour, gaps)
+        band, traced = bridge_gaps(
+            band, [band.to_original(q) for q in trace_contours(thin, params.contour.min_outline)], params.keypoints,
+            params.ccic, params.contour, gaps)
         band_contours = (band, traced, ccic_mod.contour_boxes(traced), gaps)
         bands_done.append(band_contours)
     return band_contours
