@@ -158,10 +158,9 @@ def trace_centreline(rings: Rings, start: np.ndarray, direction: np.ndarray, wid
     shallow crossing with a wider, lifted strand is that long), so the trace goes straight on
     through a crossing; beyond that the thread has ended and the bridged tail is dropped. The first
     single-thread section after a bridge moves the centre onto the thread but keeps the bridge's
-    heading and turn (``_take``);
-    unless the next step finds the thread too, it was the other strand's rims and the bridge goes
-    on from before it. With ``stop`` the trace ends where it passes within 1.5 widths of it.
-    Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
+    heading and turn (``_take``); unless the next step finds the thread too, it was the other
+    strand's rims and the bridge goes on from before it. With ``stop`` the trace ends where it
+    passes within 1.5 widths of it. Returns (points (N, 2), unit headings (N, 2), reached ``stop``).
     """
     step = max(step_widths * float(width), 2.5 * step_widths)
     blind_max = max(int(np.ceil(bridge_widths * width / step)), 3)
