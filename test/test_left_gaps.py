@@ -82,6 +82,21 @@ def test_left_tip_does_not_follow_a_piece_away_from_the_click(params):
     assert 17.0 <= s[near] <= 17.0 + 4.0 + 2.0  # the glint's end (painted 3 px past it) and the round cap's inset
 
 
+def test_left_tip_follows_at_most_bridge_tip_pieces(params):
+    """``keypoints.bridge_tip_pieces`` counts the pieces the tip is followed across: with none, the
+    tip stays at the end before a glint near the thread's end (with the default, the free end
+    beyond it: ``test_left_tip_follows_the_thread_across_a_glint_near_its_end``)."""
+    curve = arc()
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    img = _with_glint(curve, 4.0, 12.0, 5.0)
+    clicks = curve[0] + [12.0, -10.0], curve[1000] + [0.0, 8.0]
+    res = detect(img, *clicks, params.replace(keypoints__bridge_tip_pieces=0)).left
+    near = int(np.argmin(np.linalg.norm(curve - res.tip, axis=1)))
+    assert np.linalg.norm(curve[near] - res.tip) < 1.0
+    assert 17.0 <= s[near] <= 17.0 + 4.0 + 2.0  # the glint's end (painted 3 px past it) and the round cap's inset
+    assert np.linalg.norm(detect(img, *clicks, params).left.tip - curve[0]) < 1.5
+
+
 def _with_oblique_glint(curve: np.ndarray, width: float, start: float, seed: int = 3) -> np.ndarray:
     """The thread along ``curve`` with a glint crossing it obliquely ``start`` px of arc from its tip:
     a 2 px wide band of light at 30 deg to the thread, so each piece ends in a taper and the two
