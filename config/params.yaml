@@ -48,9 +48,10 @@
       p_4: 5.0
       roi_size: 200
       retry_roi_size: 400
+      max_hypotheses: 4
       max_d1: 30.0
       min_tip_angle: 60.0
-      tip_hypotheses: 4
+      piece_tips: 4
       tip_offset: 0.5
       fibre_ratio: 0.5
       body_width_px: 0.0
@@ -106,10 +107,12 @@
     scale:
       max_width_px: 12.0
       target_width_px: 6.0
+      wide_kernels: 4
     reconstruction:
       max_reprojection_error_px: 3.0
       smoothing: depth_spline
       disparity_noise_px: 0.5
+      across_noise_px: 0.3
       outlier_sigma: 4.0
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005

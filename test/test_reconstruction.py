@@ -238,3 +238,72 @@ def test_quaternions_of_rotation_matrices_in_every_branch():
     q = _quaternions(m)
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-15)
     assert np.allclose(Rotation.from_quat(q).as_matrix(), m, atol=1e-12)
+
+
+def test_mismatch_where_the_thread_crosses_the_epipolar_lines_is_refitted(rig, params):
+    """A thread across the epipolar lines (vertical in the image, the baseline horizontal) with one right key
+    point 1.8 px off along its epipolar line: under ``outlier_sigma`` (4) sigmas of the prediction from its
+    neighbours with a constant 0.5 px error along the line (kept: the curve dips), over them with the 0.3 px
+    error across a thread that crosses the lines at right angles (``across_noise_px``): refitted."""
+    a, b = np.array([0.0, -0.015, 0.20]), np.array([0.003, 0.02, 0.23])
+    X = np.linspace(a, b, 15)
+    L = float(np.linalg.norm(b - a))
+    ul, ur = rig.project(X)
+    ur = ur + np.random.default_rng(3).normal(0.0, 0.1, ur.shape)
+    ur[7, 0] += 1.8
+    constant = reconstruct(rig, ul, ur, _with(params, across_noise_px=0.0))
+    crossing = reconstruct(rig, ul, ur, params)
+    assert np.linalg.norm(constant.keypoints_3d[7] - X[7]) > 3e-4
+    assert np.linalg.norm(crossing.keypoints_3d[7] - X[7]) < 1e-4
+    assert abs(crossing.length - L) / L < abs(constant.length - L) / L
+
+
+def test_depth_error_of_a_pair_across_the_epipolar_lines(rig, params):
+    """``depth_sigmas``: a pair of a thread across the epipolar lines has the depth error of ``across_noise_px``;
+    one along them (the baseline's direction) that of ``disparity_noise_px``, as with ``across_noise_px`` 0."""
+    from suture_perception.stereo.reconstruction import depth_sigmas
+
+    z = np.full(5, 0.2)
+    across = rig.project(np.linspace([0.0, -0.01, 0.2], [0.0, 0.01, 0.2], 5))[0]
+    along = rig.project(np.linspace([-0.01, 0.0, 0.2], [0.01, 0.0, 0.2], 5))[0]
+    assert params.across_noise_px < params.disparity_noise_px
+    assert np.allclose(depth_sigmas(rig, across, z, params), rig.depth_error(z, params.across_noise_px), rtol=0.05)
+    for pts, cfg in ((along, params), (across, _with(params, across_noise_px=0.0))):
+        assert np.allclose(depth_sigmas(rig, pts, z, cfg), rig.depth_error(z, params.disparity_noise_px))
+
+
+def _shifted_along_epipolar(calib, kl, kr, i, px):
+    """``kr`` with its point ``i`` moved ``px`` along its epipolar line (away from the camera)."""
+    z = calib.triangulate(kl[i:i + 1], kr[i:i + 1])[0][0, 2]
+    ray = np.append(calib.left.undistort_normalized(kl[i:i + 1])[0], 1.0)
+    q = calib.project(np.vstack([ray * z, ray * z * 1.01]))[1]
+    out = kr.copy()
+    out[i] += px * (q[1] - q[0]) / np.linalg.norm(q[1] - q[0])
+    return out
+
+
+@pytest.mark.parametrize("scenario, seed", [("1x", 2), ("tissue_40", 1)])  # threads crossing the lines at 56-81 deg
+def test_mismatch_on_a_synthetic_thread_is_refitted(scene_cache, scenario, seed):
+    """Generated scenes' own key point pairs (``detect``), one right key point at a time moved 1.8 px along its
+    epipolar line where the thread crosses the lines at over 60 deg (under 4 sigmas of a constant 0.5 px error
+    along the line, over 4 of a 0.3 px error across the thread): with ``across_noise_px`` the length stays
+    closer to the unperturbed one's in most of them (the median change at most a third of the constant model's)."""
+    from suture_perception.pipeline.detect import detect
+    from suture_perception.stereo.depth_fill import crossing_angles
+
+    scene = scene_cache(scenario, seed)
+    p = load_params()
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], p, right=scene.right, calib=scene.calib)
+    ok = np.all(np.isfinite(res.keypoints_right), axis=1)
+    kl, kr = res.left.keypoints[ok], res.keypoints_right[ok]
+    steep = np.flatnonzero(crossing_angles(scene.calib, scene.calib.left.undistort(kl)) > np.radians(60.0))
+    steep = steep[(steep > 1) & (steep < len(kl) - 2)]
+    assert len(steep) >= 5
+    change = {}
+    for noise in (0.0, 0.3):
+        cfg = _with(p.reconstruction, across_noise_px=noise)
+        clean = reconstruct(scene.calib, kl, kr, cfg).length
+        change[noise] = [abs(reconstruct(scene.calib, kl, _shifted_along_epipolar(scene.calib, kl, kr, i, 1.8), cfg)
+                             .length / clean - 1.0) for i in steep]
+    assert np.median(change[0.3]) < np.median(change[0.0]) / 3.0

@@ -25,7 +25,7 @@ tip click. Steps:
    evaluated at *every* element with the same chord length, and the tip is the centre of the run of
    elements within 90 % of the largest angle - the same quantity without the ``eta_1`` quantisation.
    Besides the largest angle, further local maxima of a piece are tip hypotheses too (up to
-   ``ccic.tip_hypotheses`` in all, ``_tips_of``), each scored by Eq. 6 on its own.
+   ``ccic.piece_tips`` in all, ``_tips_of``), each scored by Eq. 6 on its own.
    Only convex turns count: the concave corner between two strands of a crossing is no tip.
 3. Penalty (Eq. 6) ``nu = exp(d_1/p_1 - 1) + p_2 d_2 + p_3/n``: ``d_1`` distance between the two
    border ends - measured at equal arc length from the tip, as far as the shorter side reaches
@@ -216,7 +216,7 @@ def roi_candidates(contours: list[np.ndarray], roi: tuple[float, float, float, f
                 m = min(len(idx) // 2, int(np.ceil(3 * cfg.eta_1 * scale)) + 2)
                 piece = np.concatenate([piece[-m:], piece, piece[:m]])
             s = arc_length(piece)
-            tips = [(k, a) for k, a in _tips_of(piece, s, cfg.eta_1, sense, min_angle, cfg.tip_hypotheses)
+            tips = [(k, a) for k, a in _tips_of(piece, s, cfg.eta_1, sense, min_angle, cfg.piece_tips)
                     if m <= k < m + len(idx)]
             n = len(idx) / scale
             for k, ang in tips:

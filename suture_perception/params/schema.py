@@ -119,11 +119,13 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "roi_size": Spec(int, "Side of the square RoI around the tip click (px).", 16, 2048),
         "retry_roi_size": Spec(int, "Side of the larger RoI of a second pass when the first finds no tip (px).", 16,
                                4096),
+        "max_hypotheses": Spec(int, "Tip hypotheses per RoI: this many valid candidates (least Eq. 6 penalty first) "
+                                    "are closed and given a grasp, for both clicks to choose from.", 1, 64),
         "max_d1": Spec(float, "Property 2: candidates with end-to-end distance d_1 above this are rejected (px).", 1.0,
                        1e4),
         "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).",
                               0.0, 180.0),
-        "tip_hypotheses": Spec(int, "Eq. 5 tips per candidate piece: its largest angle change and further local "
+        "piece_tips": Spec(int, "Eq. 5 tips per candidate piece: its largest angle change and further local "
                                     "maxima above min_tip_angle, up to this many in all.", 1, 64),
         "tip_offset": Spec(float, "Centreline end = contour tip moved back by this many thread widths.", 0.0, 2.0),
         "fibre_ratio": Spec(float, "A tip protrusion narrower than this many thread widths for more than one width "
@@ -251,6 +253,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
             "images reduced by an integer factor (the paper's pixel sizes assume 2-9 px threads).", 1.0, 1e4),
         "target_width_px": Spec(float, "Working scale: the reduction brings the thread's width to about this (px).",
                                 1.0, 1e4),
+        "wide_kernels": Spec(int, "Working scale: the width estimate's closing is this many times binarize.kernel_px "
+                                  "(plus one), so it also fills a thread too wide for that kernel.", 1, 32),
     },
     "reconstruction": {
         "max_reprojection_error_px": Spec(
@@ -260,6 +264,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "disparity_noise_px": Spec(
             float, "Expected right key point error along the epipolar line (px): caps the depth smoothing "
             "and scales the outlier test.", 1e-3, 20.0),
+        "across_noise_px": Spec(
+            float, "Expected key point error across the thread (px): where the thread crosses its epipolar line "
+            "at an angle, a pair's error along the line is at most this / sin(angle) (below disparity_noise_px: the "
+            "depth smoothing's weights and outlier test); 0 = disparity_noise_px at every angle.", 0.0, 20.0),
         "outlier_sigma": Spec(float, "Depth residual (in sigmas) beyond which a key point's depth is refitted.", 1.0,
                               100.0),
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
