@@ -126,7 +126,7 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).",
                               0.0, 180.0),
         "piece_tips": Spec(int, "Eq. 5 tips per candidate piece: its largest angle change and further local "
-                                    "maxima above min_tip_angle, up to this many in all.", 1, 64),
+                                "maxima above min_tip_angle, up to this many in all.", 1, 64),
         "tip_offset": Spec(float, "Centreline end = contour tip moved back by this many thread widths.", 0.0, 2.0),
         "fibre_ratio": Spec(float, "A tip protrusion narrower than this many thread widths for more than one width "
                                    "of arc is a frayed fibre: the tip is taken where the full-width thread ends "
@@ -186,6 +186,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                 1024.0),
         "vp_margin_px": Spec(float, "Virtual points: keep points at least this far inside both images (px).", 0.0,
                              256.0),
+        "vp_max_grid_points": Spec(int, "Virtual points: at most about this many grid points over all layers; a "
+                                   "larger image widens the grid step (bounds V^C's build time and memory).", 1000,
+                                   10_000_000),
         # matcher (ipdic.py, baseline.py): Sections III-B (right tip) and III-C (key points)
         "matcher": Spec(str, "Right key point matcher: ipdic (Sec. III-C) or baseline (epipolar x centreline).",
                         choices=("ipdic", "baseline")),
@@ -214,6 +217,13 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                            "fraction of the left one (the right mask broke).", 0.0, 1.0),
         "past_grasp_widths": Spec(float, "epipolar variant: a grasp without a crossing takes depths measured on the "
                                          "thread traced past it, up to this many widths (0: off).", 0.0, 200.0),
+        "subpixel_min_sine": Spec(float, "epipolar variant: a right key point on a crossing is refined to the local "
+                                         "centreline's intersection with its epipolar line only where the sine of "
+                                         "their angle is at least this (0.15: ~9 deg).", 0.0, 1.0),
+        "far_end_share": Spec(float, "interpolate_depth: the thread's far end (an anchor beyond the grasp) is the "
+                                     "sharpest convex turn of an outline between this share of its arc from the "
+                                     "tip and 1 - this share (both sides of a thread are about equally long).",
+                              0.05, 0.45),
         "min_crossing_angle": Spec(float, "epipolar variant: no centreline crossing is taken where the left thread "
                                           "meets its key point's epipolar line at less than this angle (deg): an "
                                           "error across the thread moves the crossing 1/sin(angle) times as far "
