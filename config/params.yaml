@@ -88,6 +88,7 @@
       update_distance_px: 1.0
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
+      pale_core_widths: 2.5
       max_chord_widths: 6.0
       subpixel_min_sine: 0.15
       far_end_share: 0.3
@@ -188,6 +189,7 @@
       track_hidden_widths: 12.0
       track_prior_tolerance_m: 0.001
       track_grasp_lead_px: 20.0
+      track_arc_smooth_m: 0.004
       mouse_click_topic: ""
       left_camera_info_url: ""
       right_camera_info_url: ""

@@ -210,6 +210,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                        "epipolar line (px).", 0.1, 100.0),
         "snap_radius_widths": Spec(float, "epipolar variant: use a centreline crossing of the epipolar line only "
                                           "within this many thread widths of the prediction.", 0.1, 50.0),
+        "pale_core_widths": Spec(float, "Right key points and depth fit: two dark edge runs across the thread, "
+                                        "alike, each narrower than its width and together at most this many "
+                                        "widths wide, are one pale-cored thread (0: off).", 0.0, 10.0),
         "max_chord_widths": Spec(float, "Epipolar chord through the thread longer than this many widths is not "
                                         "a crossing (line along the thread, loop hole).", 1.0, 100.0),
         "retry_outline_ratio": Spec(float, "Right tip: search again with the retry threshold "
@@ -312,9 +315,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     "verify": {
         # the self-check of a stereo result (verify.py): every check's value maps to a score, 0 at
         # its *_fail level and 1 at its *_pass level (equal levels: the check is off); confidence =
-        # the least score; levels chosen with benchmarks/bench_verify.py (docs/verification.md)
-        "min_confidence": Spec(float, "A stereo result is published only when every check scores at least this "
-                               "(else: ok false, 'low confidence', no grasp pose); 0 = publish everything.",
+        # the product of the scores; levels chosen with benchmarks/bench_verify.py (docs/verification.md)
+        "min_confidence": Spec(float, "A stereo result is published only when the product of its checks' scores is "
+                               "at least this (else: ok false, 'low confidence', no grasp pose); 0 = publish "
+                               "everything.",
                                0.0, 1.0),
         "mask_level": Spec(float, "Independent thread mask of each image: relative darkness above this fraction "
                            "of the left thread's contrast at the tip click.", 0.01, 1.0),
@@ -410,6 +414,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "track_grasp_lead_px": Spec(float, "Tracking: the grasp seed lies this far (px) along the thread past the "
                                            "tracked grasp; the result is cut back to the clicked arc length.",
                                     0.0, 1000.0),
+        "track_arc_smooth_m": Spec(float, "Tracking: the grasp's 3D arc from the tip is measured along the curve "
+                                          "with its depth smoothed over this lateral arc (m; a local linear fit): "
+                                          "depth noise lengthens the raw arc. 0 = the raw curve.", 0.0, 1.0),
         "track_hidden_widths": Spec(float, "Tracking: a stretch hidden (an instrument over it) up to this many "
                                            "thread widths is bridged and left out of the self-check, when the 3D "
                                            "curve keeps to the previous frame's (node.track_prior_tolerance_m).",

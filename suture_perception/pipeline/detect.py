@@ -97,7 +97,8 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     ``prior`` (a previous ``DetectionResult``/``LeftDetection`` or ``{"tip": ..., "grasp": ...}``)
     replaces missing clicks: the previous tip is used as the tip click (paper Fig. 9) when none is given.
     The detection passes (``passes.PASSES``, level DETECTION): with ``binarize.channel: auto`` a colour
-    channel chosen by ``choose_channel`` that finds no thread gives way to max (the channel's statistic
+    channel chosen by ``choose_channel`` that finds no thread gives way to another colour channel of about
+    the same contrast (whose result must lie where the clicks are), then to max (the channel's statistic
     is taken at the tip click only, and compressed images add chroma artefacts to it).
     A detection that finds no thread is repeated once with the black level removed from each
     image whose grey range is compressed (``channel.remove_black_level``: haze), when
@@ -111,10 +112,11 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     left, tip_click, grasp_click, right = _checked_inputs(left, tip_click, grasp_click, right, calib, prior)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
-    other_channel = False
+    other_channel, runners_up = False, ()
     if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click; max next
-        chosen = choose_channel(left, tip_click, params.binarize, params.ccic)
-        params, other_channel = params.replace(binarize__channel=chosen), chosen != "max"
+        ranked = choose_channel(left, tip_click, params.binarize, params.ccic, ranked=True)
+        params, other_channel = params.replace(binarize__channel=ranked[0]), ranked[0] != "max"
+        runners_up = tuple(c for c in ranked[1:] if c != "max")
     est = scale_mod.scale_estimate(left, tip_click, params.binarize, params.ccic, params.scale)
     factor = est.factor
     params = _with_body_width(params, est)
@@ -131,7 +133,8 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
         return _detect_pair(left_image, right_image, calib, tip_click, grasp_click, p, timing, prior is None)
 
     answer = walk(Level.DETECTION, DetectionWalk(params=params, left=left, right=right, tip_click=tip_click,
-                                                 timing=timing, attempt=attempt, other_channel=other_channel))
+                                                 timing=timing, attempt=attempt, other_channel=other_channel,
+                                                 runners_up=runners_up))
     if answer.found is None:
         raise answer.error
     result = answer.found

@@ -90,7 +90,7 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     fit = None
     if params.reconstruction.depth_fit:
         fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, ImageDarkness(right, params.binarize),
-                                   params.reconstruction, result.depth_filled)
+                                   params.reconstruction, params.ipdic, result.depth_filled)
         if fit is not None:
             kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
             result.depth_interpolated = float(np.mean(fit.depth_filled))

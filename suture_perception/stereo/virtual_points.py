@@ -65,6 +65,15 @@ def working_volume(calib: StereoCalibration, ipdic: IpdicConfig) -> tuple[float,
     return lo, hi
 
 
+def _back_projected(calib: StereoCalibration, uv: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Left-frame points of the ideal (undistorted) left pixels ``uv`` at depths ``z``."""
+    k_inv = np.linalg.inv(calib.left.K)
+    xy = uv @ k_inv[:2, :2].T + k_inv[:2, 2]
+    X = np.empty((len(uv), 3))
+    X[:, 0], X[:, 1], X[:, 2] = xy[:, 0] * z, xy[:, 1] * z, z
+    return X
+
+
 @dataclass
 class VirtualPoints:
     """``X`` (N, 3) metres in the left optical frame; ``left``, ``right`` (N, 2) original pixels.
@@ -160,10 +169,7 @@ class VirtualPoints:
             uv.append(np.column_stack([gu.ravel(), gv.ravel()]))
             z.append(np.full(gu.size, depth))
         uv, z = np.vstack(uv), np.concatenate(z)
-        k_inv = np.linalg.inv(calib.left.K)
-        xy = uv @ k_inv[:2, :2].T + k_inv[:2, 2]
-        X = np.empty((len(uv), 3))
-        X[:, 0], X[:, 1], X[:, 2] = xy[:, 0] * z, xy[:, 1] * z, z
+        X = _back_projected(calib, uv, z)
         X_right = calib.to_right(X)
         ul, ur = calib.left.project(X), calib.right.project(X_right)  # ``calib.project``
         # ``inside`` is False for NaN and infinite pixels: no separate finiteness test
