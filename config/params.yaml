@@ -19,6 +19,7 @@
       local_px: 31
       min_peak: 0.3
       band_margin: 16
+      outline_density: 0.02
       max_hole_area: 40.0
       max_hole_width: 3.0
       min_blob_area: 12.0
@@ -38,6 +39,7 @@
     contour:
       max_iterations: 50
       upsample: 2
+      min_outline: 8
     ccic:
       eta_1: 8
       p_1: 10.0
@@ -49,6 +51,7 @@
       max_hypotheses: 4
       max_d1: 30.0
       min_tip_angle: 60.0
+      piece_tips: 4
       tip_offset: 0.5
       fibre_ratio: 0.5
       body_width_px: 0.0
@@ -64,6 +67,10 @@
       bridge_widths: 4.0
       bridge_angle: 30.0
       bridge_end_angle: 120.0
+      bridge_width_ratio: 1.6
+      bridge_max_ends: 4
+      bridge_tip_pieces: 3
+      trace_bridge_widths: 14.0
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4

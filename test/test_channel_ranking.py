@@ -75,5 +75,5 @@ def test_single_channel_image_ranks_max_only():
     from suture_perception.left.channel import choose_channel
 
     grey = np.full((120, 160), 200, np.uint8)
-    assert choose_channel(grey, (80, 60), PARAMS, ranked=True) == ["max"]
-    assert choose_channel(grey, (80, 60), PARAMS) == "max"
+    assert choose_channel(grey, (80, 60), PARAMS.binarize, PARAMS.ccic, ranked=True) == ["max"]
+    assert choose_channel(grey, (80, 60), PARAMS.binarize, PARAMS.ccic) == "max"

@@ -82,6 +82,21 @@ def test_left_tip_does_not_follow_a_piece_away_from_the_click(params):
     assert 17.0 <= s[near] <= 17.0 + 4.0 + 2.0  # the glint's end (painted 3 px past it) and the round cap's inset
 
 
+def test_left_tip_follows_at_most_bridge_tip_pieces(params):
+    """``keypoints.bridge_tip_pieces`` counts the pieces the tip is followed across: with none, the
+    tip stays at the end before a glint near the thread's end (with the default, the free end
+    beyond it: ``test_left_tip_follows_the_thread_across_a_glint_near_its_end``)."""
+    curve = arc()
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    img = _with_glint(curve, 4.0, 12.0, 5.0)
+    clicks = curve[0] + [12.0, -10.0], curve[1000] + [0.0, 8.0]
+    res = detect(img, *clicks, params.replace(keypoints__bridge_tip_pieces=0)).left
+    near = int(np.argmin(np.linalg.norm(curve - res.tip, axis=1)))
+    assert np.linalg.norm(curve[near] - res.tip) < 1.0
+    assert 17.0 <= s[near] <= 17.0 + 4.0 + 2.0  # the glint's end (painted 3 px past it) and the round cap's inset
+    assert np.linalg.norm(detect(img, *clicks, params).left.tip - curve[0]) < 1.5
+
+
 def _with_oblique_glint(curve: np.ndarray, width: float, start: float, seed: int = 3) -> np.ndarray:
     """The thread along ``curve`` with a glint crossing it obliquely ``start`` px of arc from its tip:
     a 2 px wide band of light at 30 deg to the thread, so each piece ends in a taper and the two
@@ -110,13 +125,13 @@ def test_left_tip_follows_the_thread_across_an_oblique_glint(params, width):
     assert np.linalg.norm(res.tip - curve[0]) < 1.5
 
 
-def test_facing_ends_pairs_tapered_ends_side_by_side_only_near_the_click():
+def test_facing_ends_pairs_tapered_ends_side_by_side_only_near_the_click(params):
     """Two tapering ends 2 px apart, side by side (the direction between the apexes across the
     thread) and of widths 2.4 and 0.4 px (a sliver along a glint's edge): paired with ``short`` when
     both lie within its box round the tip click, not otherwise (nor by the plain facing test)."""
     a = ThreadEnd(0, np.array([100.0, 100.0]), np.array([1.0, 0.0]), 2.4, np.zeros((2, 2)))
     b = ThreadEnd(1, np.array([101.0, 98.3]), np.array([-0.94, 0.34]), 0.4, np.zeros((2, 2)))
-    angle = np.radians(30.0)
-    assert facing_ends([a, b], 4.0, angle) == []
-    assert facing_ends([a, b], 4.0, angle, short=(np.array([150.0, 120.0]), 100.0)) == [(a, b)]
-    assert facing_ends([a, b], 4.0, angle, short=(np.array([250.0, 120.0]), 100.0)) == []
+    angle, ratio = np.radians(30.0), params.keypoints.bridge_width_ratio
+    assert facing_ends([a, b], 4.0, angle, ratio) == []
+    assert facing_ends([a, b], 4.0, angle, ratio, short=(np.array([150.0, 120.0]), 100.0)) == [(a, b)]
+    assert facing_ends([a, b], 4.0, angle, ratio, short=(np.array([250.0, 120.0]), 100.0)) == []

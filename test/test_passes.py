@@ -67,8 +67,8 @@ def test_walk_runs_in_order_keeps_what_stands_and_reuses_a_repeated_run():
 
 
 def _left_walk(img, clicks, params):
-    w = P.LeftWalk(params=params, left=img, r=P.darkness_image(img, params), tip_click=np.asarray(clicks[0], float),
-                   grasp_click=np.asarray(clicks[1], float), timing={})
+    w = P.LeftWalk(params=params, left=img, r=P.darkness_image(img, params.binarize),
+                   tip_click=np.asarray(clicks[0], float), grasp_click=np.asarray(clicks[1], float), timing={})
     return P.walk(P.Level.LEFT, w), w
 
 

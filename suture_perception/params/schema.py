@@ -65,6 +65,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "min_peak": Spec(float, "Thread contrast (black-hat ratio) below this near the tip click: no thread.", 0.0,
                          1.0),
         "band_margin": Spec(int, "Margin around the thread pieces of the processed band (px).", 0, 500),
+        "outline_density": Spec(float, "Band selection: a coarse (half-resolution) mask denser than this share is "
+                                       "labelled, a sparser one outlined (speed only: the same band).", 0.0, 1.0),
         "max_hole_area": Spec(float, "Holes in the mask smaller than this are filled (px^2).", 0.0, 1e6),
         "max_hole_width": Spec(float, "Holes thinner on average (2 area / perimeter) are filled too (px).", 0.0, 100.0),
         "min_blob_area": Spec(float, "Mask pieces smaller than this are removed (px^2).", 0.0, 1e6),
@@ -104,6 +106,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
     "contour": {
         "max_iterations": Spec(int, "Layer 3: cap on layer-2 repetitions (Alg. 2 step 3).", 1, 1000),
         "upsample": Spec(int, "Band upsampling before thresholding (1 = none); contours map back subpixel.", 1, 4),
+        "min_outline": Spec(int, "Traced outlines of fewer contour pixels (of the upsampled band) are dropped "
+                                 "(specks).", 1, 10000),
     },
     "ccic": {
         "eta_1": Spec(int, "Eq. 5: arc length between the three points of the angle change (px, paper: 8).", 2, 64),
@@ -121,6 +125,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                        1e4),
         "min_tip_angle": Spec(float, "Candidates whose largest angle change (Eq. 5) is below this are rejected (deg).",
                               0.0, 180.0),
+        "piece_tips": Spec(int, "Eq. 5 tips per candidate piece: its largest angle change and further local "
+                                "maxima above min_tip_angle, up to this many in all.", 1, 64),
         "tip_offset": Spec(float, "Centreline end = contour tip moved back by this many thread widths.", 0.0, 2.0),
         "fibre_ratio": Spec(float, "A tip protrusion narrower than this many thread widths for more than one width "
                                    "of arc is a frayed fibre: the tip is taken where the full-width thread ends "
@@ -156,6 +162,15 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "bridge_end_angle": Spec(float, "Gap bridging: a piece ends where its outline turns by at least this over "
                                         "two ccic.eta_1 chords (deg; an end cap turns ~180, a bend far less).",
                                  60.0, 180.0),
+        "bridge_width_ratio": Spec(float, "Gap bridging: the two ends' widths within this factor of each other "
+                                          "(ends side by side near the tip click excepted).", 1.0, 100.0),
+        "bridge_max_ends": Spec(int, "Gap bridging: ends looked for per outline (a thread piece has two; more is "
+                                     "clutter, no piece to follow).", 1, 64),
+        "bridge_tip_pieces": Spec(int, "Short pieces (a run of glints at the thread's end) the tip is followed across "
+                                       "beyond its outline, at most.", 0, 64),
+        "trace_bridge_widths": Spec(float, "Loop tracing (Fig. 14): the centreline tracer crosses at most this many "
+                                           "thread widths without a single-thread section (a shallow crossing with a "
+                                           "wider, lifted strand); farther on, the thread has ended.", 0.0, 100.0),
     },
     "ipdic": {
         # vp_*: the virtual point set V^C of Section III-C (virtual_points.py)

@@ -114,7 +114,7 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     t0 = time.perf_counter()
     other_channel, runners_up = False, ()
     if params.binarize.channel == "auto":  # one channel for both images, chosen at the tip click; max next
-        ranked = choose_channel(left, tip_click, params, ranked=True)
+        ranked = choose_channel(left, tip_click, params.binarize, params.ccic, ranked=True)
         params, other_channel = params.replace(binarize__channel=ranked[0]), ranked[0] != "max"
         runners_up = tuple(c for c in ranked[1:] if c != "max")
     est = scale_mod.scale_estimate(left, tip_click, params.binarize, params.ccic, params.scale)

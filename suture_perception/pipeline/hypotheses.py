@@ -62,7 +62,7 @@ def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis | _Mi
     tip, width, axis = centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
                                       rings.arc, body_of(params.ccic))
     try:
-        grasp = refine_grasp(rings, grasp_click, width, params)
+        grasp = refine_grasp(rings, grasp_click, width, params.keypoints, params.ipdic)
     except NotFoundError as exc:  # no grasp on this outline
         return _Missed(exc, (tip, width))
     return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)
@@ -131,10 +131,10 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, cp: Ccic
 
 def _candidates(contours, roi, tip_click, params, band) -> list:
     """The valid CCIC candidates in ``roi``, least penalty first, at most ``ccic.max_hypotheses``."""
-    cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params, band.scale) if c.valid]
+    cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params.ccic, band.scale) if c.valid]
     if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
         cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
-                                       band.threshold / params.binarize.threshold_frac, params)
+                                       band.threshold / params.binarize.threshold_frac, params.ccic)
     cands = sorted(cands, key=lambda c: c.penalty)[:params.ccic.max_hypotheses]
     return cands
 

@@ -85,11 +85,12 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> PassRes
             return nearer
     # glints that cut the last pixels off the thread leave pieces too short to bridge beyond its end
     h.tip = tip_across_gaps(h.tip, h.closed, h.width, contours, ccic_mod.contour_boxes(contours), h.cand.contour,
-                            band.scale, params, tip_click)
+                            band.scale, params.keypoints, params.ccic, tip_click)
     outcome = Outcome.FOUND if h.grasp.foot else Outcome.NO_FOOT
     try:
-        kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params, darkness=band.darkness,
-                             origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp, tip_axis=h.axis)
+        kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params.keypoints, params.ipdic,
+                             darkness=band.darkness, origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp,
+                             tip_axis=h.axis)
     finally:
         _tick(timing, "keypoints_s", t)
     return PassResult(outcome, found=_detection(left, roi, h, kps, band))
@@ -100,13 +101,15 @@ def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timin
     traced and bridged across gaps: (band, outlines, time after the contour step)."""
     t = time.perf_counter()
     try:
-        band = binarize(left, params, tip_click, grasp_click, roi_size=roi_size, r=r)
+        band = binarize(left, params.binarize, params.contour, params.ccic, params.keypoints, tip_click, grasp_click,
+                        roi_size=roi_size, r=r)
     finally:
         t = _tick(timing, "binarize_s", t)
     thin = three_layer_contour(band.mask, params.contour.max_iterations)
-    contours = [band.to_original(c) for c in trace_contours(thin)]
+    contours = [band.to_original(c) for c in trace_contours(thin, params.contour.min_outline)]
     # a glint or lint across the thread; one that tapers both sides near the tip click too
-    band, contours = bridge_gaps(band, contours, params, short=(tip_click, roi_size / 2.0))
+    band, contours = bridge_gaps(band, contours, params.keypoints, params.ccic, params.contour,
+                                 short=(tip_click, roi_size / 2.0))
     t = _tick(timing, "contour_s", t)
     return band, contours, t
 

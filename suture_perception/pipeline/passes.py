@@ -164,11 +164,11 @@ def _dehazed(left, right, tip_click, params, timing: dict):
     """The images with the black level removed (``remove_black_level``), or None when neither is hazy
     or the contrast at the tip click is sensor noise (below ``binarize.haze_min_snr``)."""
     t = time.perf_counter()
-    clear = [None if im is None else remove_black_level(im, params) for im in (left, right)]
+    clear = [None if im is None else remove_black_level(im, params.binarize) for im in (left, right)]
     if all(im is None for im in clear):
         return None
     left, right = (im if c is None else c for im, c in zip((left, right), clear))
-    if noise_contrast(left, tip_click, params) < params.binarize.haze_min_snr:  # sensor noise, no thread
+    if noise_contrast(left, tip_click, params.binarize, params.ccic) < params.binarize.haze_min_snr:  # sensor noise
         return None
     _tick(timing, "binarize_s", t)
     return left, right
@@ -272,7 +272,7 @@ def walk(level: Level, w: Walk, passes: tuple[Pass, ...] = PASSES) -> PassResult
 def walk_left(left: np.ndarray, tip_click, grasp_click, params, timing: dict) -> PassResult:
     """The left passes on validated inputs (``detect_left``)."""
     t = time.perf_counter()
-    r = darkness_image(left, params)
+    r = darkness_image(left, params.binarize)
     _tick(timing, "binarize_s", t)
     return walk(Level.LEFT, LeftWalk(params=params, left=left, r=r, tip_click=tip_click, grasp_click=grasp_click,
                                      timing=timing))

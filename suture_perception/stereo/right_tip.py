@@ -172,7 +172,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     ``ipdic.min_correlation_beyond`` in the later stages.
     """
     geometry = geometry or stereo_geometry(calib, params.ipdic)
-    source = ImageDarkness(right, params)
+    source = ImageDarkness(right, params.binarize)
     outside, failure = None, None  # the curve outside the right image; the first search that failed
     # windows where the curve passes the left threshold's darkness first; a fainter crossing
     # (``ipdic.window_level_frac``) only when none of those matches (texture would take the windows)
@@ -207,7 +207,9 @@ def _band_for(band_contours, source, crop, params, c, bands_done):
             return None
         thin = three_layer_contour(band.mask, params.contour.max_iterations)
         gaps: list = []
-        band, traced = bridge_gaps(band, [band.to_original(q) for q in trace_contours(thin)], params, gaps)
+        band, traced = bridge_gaps(
+            band, [band.to_original(q) for q in trace_contours(thin, params.contour.min_outline)], params.keypoints,
+            params.ccic, params.contour, gaps)
         band_contours = (band, traced, ccic_mod.contour_boxes(traced), gaps)
         bands_done.append(band_contours)
     return band_contours
@@ -235,7 +237,7 @@ class _Scorer:
         ip = params.ipdic
         band, contours, boxes, gaps = band_contours
         cut_off = False
-        for cand in ccic_mod.roi_candidates(contours, roi, c, params, band.scale, boxes):
+        for cand in ccic_mod.roi_candidates(contours, roi, c, params.ccic, band.scale, boxes):
             if not cand.valid:
                 continue
             if _touches_border(boxes[cand.contour], band.box, self.shape, ip.image_edge_px):
@@ -248,7 +250,8 @@ class _Scorer:
             closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
             tip, width, axis = centreline_tip(closed, band.scale, params.ccic.tip_offset,
                                               params.ccic.fibre_ratio, body=body_of(params.ccic))
-            tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params)
+            tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params.keypoints,
+                                  params.ccic)
             tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
             if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                 continue

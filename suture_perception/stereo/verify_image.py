@@ -18,19 +18,11 @@ the on-thread shares leave out (``bridged``). What each check measures: the ``ve
 numpy + OpenCV."""
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import cv2
 import numpy as np
 
 from ..left.darkness import ImageDarkness, gray_channel
 from ..params import BinarizeConfig
-
-
-class _Tree(NamedTuple):
-    """The one section ``ImageDarkness`` reads of a parameter tree (``params.binarize``)."""
-
-    binarize: BinarizeConfig
 
 
 def densify(points: np.ndarray, uv: np.ndarray, step_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +44,7 @@ def darkness(image: np.ndarray, binarize: BinarizeConfig, box: tuple[int, int, i
         x0, y0, x1, y1 = box
         if bx0 <= x0 and by0 <= y0 and x1 <= bx1 and y1 <= by1:
             return band.darkness[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0]
-    return ImageDarkness(image, _Tree(binarize)).ratio(box)
+    return ImageDarkness(image, binarize).ratio(box)
 
 
 class ThreadMask:
