@@ -160,9 +160,10 @@ def test_max_virtual_triangle_all_collinear_raises():
 from scipy.spatial import cKDTree  # noqa: E402
 
 from suture_perception.stereo import far_end, ipdic, rig_geometry, right_tip, tip_windows  # noqa: E402
+from suture_perception.stereo.ipdic import MatchConfigs  # noqa: E402
 from suture_perception.geometry.calibration import StereoCalibration  # noqa: E402
 from suture_perception.pipeline.passes import detect_left  # noqa: E402
-from suture_perception.params import load_params  # noqa: E402
+from suture_perception.params import ThreadConfigs, load_params  # noqa: E402
 
 
 def _rig(z: float = 0.2, baseline: float = 0.03, f: float = 2300.0) -> StereoCalibration:
@@ -227,12 +228,12 @@ def params():
 def test_iteration_matches_key_points(kind, params):
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene(kind)
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    thread = right_tip.find_right_tip(right_img, det, calib, params)
+    thread = right_tip.find_right_tip(right_img, det, calib, ThreadConfigs.of(params))
     assert np.linalg.norm(thread.tip - uvr[0]) < 2.0
     errors = {}
     for variant, plane in (("paper", "virtual"), ("epipolar", "anchor")):
         p = params.replace(ipdic__variant=variant, ipdic__triangle_plane=plane)
-        m = ipdic.match_ipdic(calib, det.keypoints, thread, p)
+        m = ipdic.match_ipdic(calib, det.keypoints, thread, MatchConfigs.of(p))
         ok = np.all(np.isfinite(m.keypoints), axis=1)
         assert ok.all()
         # every right key point lies on the right thread's centreline...
@@ -256,7 +257,7 @@ def test_right_tip_ignores_distractor_on_epipolar_line(params):
     s = np.linspace(0.0, 1.0, 600)[:, None]
     distractor = far + s * np.array([-260.0, -330.0])
     img = _draw(right_img, distractor)
-    thread = right_tip.find_right_tip(img, det, calib, params)
+    thread = right_tip.find_right_tip(img, det, calib, ThreadConfigs.of(params))
     assert np.linalg.norm(thread.tip - uvr[0]) < 2.0
     # the distractor was a valid candidate (tip on the epipolar line) and lost on Eq. 9
     cors = {("true" if np.linalg.norm(t - uvr[0]) < 5 else "distractor" if np.linalg.norm(t - far) < 8 else "other"): c
@@ -265,10 +266,10 @@ def test_right_tip_ignores_distractor_on_epipolar_line(params):
     assert cors["true"] > 0.99 and cors["distractor"] < cors["true"] - 0.05
     # with the true thread erased the distractor is found but correlates badly: rejected at 0.9
     only = _draw(_background(1), distractor)
-    alone = right_tip.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=-1.0))
+    alone = right_tip.find_right_tip(only, det, calib, ThreadConfigs.of(params.replace(ipdic__min_correlation=-1.0)))
     assert np.linalg.norm(alone.tip - far) < 8 and alone.correlation < 0.9
     with pytest.raises(NotFoundError):
-        right_tip.find_right_tip(only, det, calib, params.replace(ipdic__min_correlation=0.9))
+        right_tip.find_right_tip(only, det, calib, ThreadConfigs.of(params.replace(ipdic__min_correlation=0.9)))
 
 
 def test_right_tip_searches_at_most_max_windows(params):
@@ -279,12 +280,13 @@ def test_right_tip_searches_at_most_max_windows(params):
     path = tip_windows.epipolar_path(calib, det.tip, (0.1, 0.4))
     far = path[np.argmin(np.abs(np.linalg.norm(path - uvr[0], axis=1) - 200.0))]
     img = _draw(right_img, far + np.linspace(0.0, 1.0, 600)[:, None] * np.array([-260.0, -330.0]))
-    full = right_tip.find_right_tip(img, det, calib, params)
+    full = right_tip.find_right_tip(img, det, calib, ThreadConfigs.of(params))
     assert np.linalg.norm(full.tip - uvr[0]) < 2.0
     # the windows in order along the curve: the distractor's tip comes before the true tip
     k = int(np.argmin([np.linalg.norm(np.asarray(c) - uvr[0]) for c in full.windows]))
     assert k >= 1 and np.linalg.norm(np.asarray(full.windows[k - 1]) - far) < 10
-    cut = right_tip.find_right_tip(img, det, calib, params.replace(ipdic__max_windows=k, ipdic__min_correlation=-1.0))
+    few = params.replace(ipdic__max_windows=k, ipdic__min_correlation=-1.0)
+    cut = right_tip.find_right_tip(img, det, calib, ThreadConfigs.of(few))
     assert cut.windows == full.windows[:k]
     assert np.linalg.norm(cut.tip - far) < 8 and len(cut.scores) < len(full.scores)
 
@@ -308,7 +310,7 @@ def test_window_bands_from_the_search_crop_are_the_whole_image_bands(params):
     assert (box[2] - box[0]) * (box[3] - box[1]) < 0.5 * img.shape[0] * img.shape[1]
     crop = source.view(box)
     for c in centres:
-        band = tip_windows._window_band(source, crop, params, c, window)
+        band = tip_windows._window_band(source, crop, ThreadConfigs.of(params), c, window)
         whole = binarize(img, params.binarize, params.contour, params.ccic, params.keypoints, c, None, roi_size=window)
         assert band.box == whole.box and band.threshold == whole.threshold
         np.testing.assert_array_equal(band.mask, whole.mask)
@@ -351,14 +353,14 @@ def test_stereo_geometry_around_the_key_points_matches_like_the_full_one(params)
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
     full = rig_geometry.StereoGeometry.build(calib, params.ipdic)
-    thread = right_tip.find_right_tip(right_img, det, calib, params, full)
-    want = ipdic.match_ipdic(calib, det.keypoints, thread, params, full)
+    thread = right_tip.find_right_tip(right_img, det, calib, ThreadConfigs.of(params), full)
+    want = ipdic.match_ipdic(calib, det.keypoints, thread, MatchConfigs.of(params), full)
 
     fresh = _rig  # the same calibration as a new object: nothing cached for it yet
     new = fresh()
     part = rig_geometry.stereo_geometry(new, params.ipdic, det.keypoints)
     assert part.vp.box is not None and len(part.vp) < len(full.vp) / 4
-    got = ipdic.match_ipdic(new, det.keypoints, thread, params, part)
+    got = ipdic.match_ipdic(new, det.keypoints, thread, MatchConfigs.of(params), part)
     np.testing.assert_array_equal(got.keypoints, want.keypoints)
     np.testing.assert_array_equal(got.predicted, want.predicted)
     assert got.steps == want.steps
@@ -379,7 +381,7 @@ def test_stereo_geometry_around_the_key_points_matches_like_the_full_one(params)
     new = fresh()
     fallback = rig_geometry.stereo_geometry(new, params.ipdic, near_border)
     assert fallback.vp.box is None and rig_geometry.stereo_geometry(new, params.ipdic) is fallback
-    got = ipdic.match_ipdic(new, det.keypoints, thread, params, fallback)
+    got = ipdic.match_ipdic(new, det.keypoints, thread, MatchConfigs.of(params), fallback)
     np.testing.assert_array_equal(got.keypoints, want.keypoints)
     # ``triangle_plane: virtual`` (3D neighbours) always takes the full set
     virtual = params.replace(ipdic__triangle_plane="virtual").ipdic
@@ -400,12 +402,12 @@ def test_batched_iteration_equals_step_by_step(params):
     # though the epipolar variant evaluates later steps in batches from guessed anchors.
     calib, X, uvl, uvr, left_img, right_img = _stereo_scene("curved")
     det = detect_left(left_img, uvl[0] + [25.0, -20.0], uvl[int(0.7 * len(X))] + [10.0, 12.0], params)
-    thread = right_tip.find_right_tip(right_img, det, calib, params)
+    thread = right_tip.find_right_tip(right_img, det, calib, ThreadConfigs.of(params))
     p = params.replace(ipdic__interpolate_depth=False)
-    full = ipdic.match_ipdic(calib, det.keypoints, thread, p)
+    full = ipdic.match_ipdic(calib, det.keypoints, thread, MatchConfigs.of(p))
     assert len(det.keypoints) >= 12 and full.steps.count(ipdic.MatchStep(ipdic.StepKind.EPIPOLAR)) >= 8
     for m in (2, 5, len(det.keypoints) // 2):
-        part = ipdic.match_ipdic(calib, det.keypoints[:m], thread, p)
+        part = ipdic.match_ipdic(calib, det.keypoints[:m], thread, MatchConfigs.of(p))
         assert part.steps == full.steps[:m]
         np.testing.assert_allclose(part.predicted, full.predicted[:m], atol=1e-9)
 

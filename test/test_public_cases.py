@@ -35,7 +35,7 @@ from suture_perception.pipeline import left_pass
 from suture_perception.pipeline.passes import detect_left
 from suture_perception.left import grasp as grasp_mod
 from suture_perception.errors import InputError, NotFoundError
-from suture_perception.params import load_params
+from suture_perception.params import ThreadConfigs, load_params
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +108,7 @@ def test_right_tip_when_the_right_thread_is_shorter(scene_cache, params):
     tr = scene.truth
     left = detect_left(scene.left, np.asarray(tr["clicks"]["tip"]), np.asarray(tr["clicks"]["grasp"]), params)
     right = _cut_right_thread(scene, 0.15)
-    thread = right_tip.find_right_tip(right, left, scene.calib, params)
+    thread = right_tip.find_right_tip(right, left, scene.calib, ThreadConfigs.of(params))
     assert np.linalg.norm(thread.tip - np.asarray(tr["tip_right"])) < 4.0
     assert thread.correlation >= params.ipdic.min_correlation
 

@@ -31,11 +31,11 @@ The modules: ``schema`` (``SCHEMA``, ``CONSOLE_SCHEMA``, ``Spec``), ``values`` (
 from .files import config_path, load_console_params, load_params, read_yaml_overrides
 from .schema import CONSOLE_NODE_NAME, CONSOLE_SCHEMA, NODE_NAME, SCHEMA, Spec
 from .configs import (BinarizeConfig, CalibrationConfig, CcicConfig, ConsoleConfig, ContourConfig, IpdicConfig,
-                      KeypointsConfig, NodeConfig, ReconstructionConfig, ScaleConfig, VerifyConfig)
+                      KeypointsConfig, NodeConfig, ReconstructionConfig, ScaleConfig, ThreadConfigs, VerifyConfig)
 from .values import Params, Section, coerce, config_class, make_section, validate_flat
 
 __all__ = ["BinarizeConfig", "CalibrationConfig", "CcicConfig", "ConsoleConfig", "ContourConfig", "IpdicConfig",
-           "KeypointsConfig", "NodeConfig", "ReconstructionConfig", "ScaleConfig", "VerifyConfig", "config_class",
+           "KeypointsConfig", "NodeConfig", "ReconstructionConfig", "ScaleConfig", "ThreadConfigs", "VerifyConfig", "config_class",
            "make_section", "CONSOLE_NODE_NAME", "CONSOLE_SCHEMA", "NODE_NAME", "Params", "SCHEMA", "Section", "Spec",
            "coerce",
            "config_path", "load_console_params", "load_params", "read_yaml_overrides", "validate_flat"]

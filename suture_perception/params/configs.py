@@ -18,6 +18,8 @@ parameters (types and meanings from the schema, values from ``config/params.yaml
 A stage takes the configs it reads, so its inputs show in its signature: ``band_mask(r, cfg: BinarizeConfig,
 ...)``. ``params.binarize`` of a loaded ``Params`` tree is a ``BinarizeConfig``, built once with the tree.
 """
+from dataclasses import dataclass
+
 from .schema import CONSOLE_SCHEMA
 from .values import config_class
 
@@ -33,5 +35,23 @@ CalibrationConfig = config_class("calibration")
 NodeConfig = config_class("node")
 ConsoleConfig = config_class("console", CONSOLE_SCHEMA)
 
+
+@dataclass(frozen=True)
+class ThreadConfigs:
+    """The sections that find and trace a thread in one image (a left pass, the right-tip search):
+    binarisation, contour tracing, CCIC, key points and the IPdIC search settings. ``of(params)`` takes them
+    from a ``Params`` tree."""
+
+    binarize: BinarizeConfig
+    contour: ContourConfig
+    ccic: CcicConfig
+    keypoints: KeypointsConfig
+    ipdic: IpdicConfig
+
+    @classmethod
+    def of(cls, params) -> "ThreadConfigs":
+        """The sections of the tree ``params``."""
+        return cls(params.binarize, params.contour, params.ccic, params.keypoints, params.ipdic)
+
 __all__ = ["BinarizeConfig", "CalibrationConfig", "CcicConfig", "ConsoleConfig", "ContourConfig", "IpdicConfig",
-           "KeypointsConfig", "NodeConfig", "ReconstructionConfig", "ScaleConfig", "VerifyConfig"]
+           "KeypointsConfig", "NodeConfig", "ReconstructionConfig", "ScaleConfig", "ThreadConfigs", "VerifyConfig"]

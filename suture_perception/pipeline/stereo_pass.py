@@ -25,7 +25,7 @@ from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
 from ..left.darkness import ImageDarkness
-from ..params import IpdicConfig, coerce
+from ..params import BinarizeConfig, IpdicConfig, ThreadConfigs, coerce
 from ..stereo.reconstruction import reconstruct
 from .results import DetectionResult, LeftDetection
 from .left_pass import _can_retry, _retry_params, _tick
@@ -77,13 +77,14 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     # virtual points: built once per calibration (a new one: only around the key points)
     geometry = rig_geometry.stereo_geometry(calib, params.ipdic, np.vstack([left.keypoints, left.keypoints_extra]))
     t = _tick(timing, "setup_s", t)
-    thread = _right_thread(right, left, calib, params, geometry)
+    retry = _retry_params(params).binarize if _can_retry(params.binarize) else None
+    thread = _right_thread(right, left, calib, ThreadConfigs.of(params), retry, geometry)
     geometry = _geometry_at_tip(calib, params.ipdic, geometry, left, thread)
     t = _tick(timing, "right_tip_s", t)
     if params.ipdic.matcher == "baseline":
         kr, extra_r = _match_baseline(calib, left, thread, params.ipdic)
     else:
-        kr, extra_r = _match_ipdic(result, calib, left, thread, params, geometry)
+        kr, extra_r = _match_ipdic(result, calib, left, thread, ipdic.MatchConfigs.of(params), geometry)
     t = _tick(timing, "ipdic_s", t)
     if not np.all(np.isfinite(kr[-1])):
         raise NotFoundError("the grasp point has no match in the right image")
@@ -104,23 +105,24 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     _fill(result, calib, left, kr, extra_r, thread, rec)
 
 
-def _right_thread(right, left, calib, params, geometry):
+def _right_thread(right, left, calib, cfg: ThreadConfigs, retry: BinarizeConfig | None, geometry):
     """The right thread (``right_tip.find_right_tip``), searched again when its outline is much shorter
-    than the left one: with the left retry pass's threshold, then with bands reaching the grasp's side."""
-    thread = right_tip.find_right_tip(right, left, calib, params, geometry)
+    than the left one: with the left retry pass's threshold (``retry``, the retry pass's binarisation; None:
+    it is no lower), then with bands reaching the grasp's side."""
+    thread = right_tip.find_right_tip(right, left, calib, cfg, geometry)
     right_length = closed_length(thread.contour)
-    if _can_retry(params.binarize) and right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
+    if retry is not None and right_length < cfg.ipdic.retry_outline_ratio * closed_length(left.contour):
         # the right mask broke (a highlight, a fade): search again with the left retry pass's threshold
         try:
-            second = right_tip.find_right_tip(right, left, calib, _retry_params(params), geometry)
+            second = right_tip.find_right_tip(right, left, calib, replace(cfg, binarize=retry), geometry)
             if closed_length(second.contour) > right_length:
                 thread, right_length = second, closed_length(second.contour)
         except NotFoundError:
             pass
-    if right_length < params.ipdic.retry_outline_ratio * closed_length(left.contour):
+    if right_length < cfg.ipdic.retry_outline_ratio * closed_length(left.contour):
         # still short: a gap (a glint) the windows' bands cut off; bands reaching the grasp's side
         try:
-            third = right_tip.find_right_tip(right, left, calib, params, geometry, reach=True)
+            third = right_tip.find_right_tip(right, left, calib, cfg, geometry, reach=True)
             if closed_length(third.contour) > right_length:
                 thread = third
         except NotFoundError:
@@ -142,13 +144,13 @@ def _match_baseline(calib, left, thread, ipdic: IpdicConfig):
     return kr, extra_r
 
 
-def _match_ipdic(result, calib, left, thread, params, geometry):
+def _match_ipdic(result, calib, left, thread, cfg: ipdic.MatchConfigs, geometry):
     """Right key points and second set by IPdIC; fills ``result``'s depth_filled and depth_interpolated."""
-    match = ipdic.match_ipdic(calib, left.keypoints, thread, params, geometry, left=left)
+    match = ipdic.match_ipdic(calib, left.keypoints, thread, cfg, geometry, left=left)
     kr = match.keypoints
     result.depth_filled = np.array([step.depth for step in match.steps], bool)
     result.depth_interpolated = float(np.mean(result.depth_filled))
-    extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, params,
+    extra_r = (ipdic.match_ipdic(calib, np.vstack([left.grasp, left.keypoints_extra]), thread, cfg,
                                  geometry, start_right=kr[-1]).keypoints[1:]
                if len(left.keypoints_extra) and np.all(np.isfinite(kr[-1])) else np.zeros((0, 2)))
     return kr, extra_r

@@ -105,9 +105,10 @@ from .depth_fill import _centreline_on_lines, _depths_of_pairs, _interpolated_ri
 from .far_end import _thread_arc, far_end_pair
 from . import depth_fit
 from .past_grasp import consistent_pairs, past_grasp_pairs
-from .ipdic_steps import MatchContext, MatchStep, StepKind, match_context, nearest_crossings, predict, update2
+from .ipdic_steps import (MatchConfigs, MatchContext, MatchStep, StepKind, match_context, nearest_crossings, predict,
+                          update2)
 
-__all__ = ["KeypointMatch", "MatchStep", "StepKind", "match_ipdic"]
+__all__ = ["KeypointMatch", "MatchConfigs", "MatchStep", "StepKind", "match_ipdic"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -171,7 +172,7 @@ def _epipolar_pass(ctx: MatchContext, st: _MatchState, k: int) -> tuple[int, tup
     point, ok = nearest_crossings(ctx, k, pred)
     on_line = np.abs(np.einsum("ij,ij->i", point, lines[ks, :2]) + lines[ks, 2])  # NaN: no crossing
     right_input = np.concatenate([[True], np.all(point[:-1] == used[1:], axis=1)])
-    chain = ok & (on_line <= ctx.params.ipdic.max_epipolar_px) & right_input
+    chain = ok & (on_line <= ctx.cfg.ipdic.max_epipolar_px) & right_input
     n_final = len(chain) if chain.all() else int(np.argmin(chain))
     if n_final:
         fin = ks[:n_final]
@@ -198,7 +199,7 @@ def _place(ctx: MatchContext, st: _MatchState, k: int, pred_k: np.ndarray, point
     st.pred_u[k] = pred_k
     if ctx.epi:
         st.snapped[k] = step.on_crossing
-        if abs(point @ ctx.lines[k][:2] + ctx.lines[k][2]) > ctx.params.ipdic.max_epipolar_px:
+        if abs(point @ ctx.lines[k][:2] + ctx.lines[k][2]) > ctx.cfg.ipdic.max_epipolar_px:
             st.steps.append(replace(step, dropped=True))
             st.anchor[k] = pred_k  # go on from the epipolar prediction
             return
@@ -241,7 +242,7 @@ def _subpixel(ctx: MatchContext, st: _MatchState) -> np.ndarray:
     tang = out_u[nxt] - out_u[prev]  # central difference over the matched neighbours
     tang = np.where(np.linalg.norm(tang, axis=1, keepdims=True) > 1e-9, tang, st.tangents[snapped])
     refined = _centreline_on_lines(ctx.calib, out_u[snapped], ctx.lines[snapped], ctx.thread, tang,
-                                   ctx.params.ipdic.subpixel_min_sine, ctx.params.ipdic.pale_core_widths)
+                                   ctx.cfg.ipdic.subpixel_min_sine, ctx.cfg.ipdic.pale_core_widths)
     out_u[snapped] = ctx.calib.right.undistort(refined)
     return refined
 
@@ -257,7 +258,7 @@ def _fill_depths(ctx: MatchContext, st: _MatchState, left) -> None:
     fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
     far = None
-    ends = far_end_pair(ctx.calib, left, ctx.thread, ctx.params.ccic, ctx.params.ipdic) if left is not None else None
+    ends = far_end_pair(ctx.calib, left, ctx.thread, ctx.cfg.ccic, ctx.cfg.ipdic) if left is not None else None
     if ends is not None:
         t = _thread_arc(np.asarray(left.contour, dtype=float), ends[0][0], kl)
         arc = t[:-1]
@@ -276,7 +277,7 @@ def _past_grasp(ctx: MatchContext, st: _MatchState, left, arc: np.ndarray, far) 
     depth) at their arcs past the grasp's ``arc[-1]``, with the far end ``far``; None when there are
     none, ``ipdic.past_grasp_widths`` is 0 or the depth fit runs on this thread (``depth_fit.fits``:
     it traces past the grasp itself)."""
-    calib, ip, rec = ctx.calib, ctx.params.ipdic, ctx.params.reconstruction
+    calib, ip, rec = ctx.calib, ctx.cfg.ipdic, ctx.cfg.reconstruction
     z = _depths_of_pairs(calib, ctx.kl_u[-1:], st.out_u[-1:], ctx.k_inv)[0, 2]
     if ip.past_grasp_widths <= 0 or not z > 0 or depth_fit.fits(calib, z, rec):
         return None  # off, or the depth fit will measure past the grasp itself (few pixels of disparity)
@@ -294,10 +295,11 @@ def _past_grasp(ctx: MatchContext, st: _MatchState, left, arc: np.ndarray, far) 
     return np.append(a, far[0]), np.vstack([xl, far[1]]), np.vstack([xr, far[2]])
 
 
-def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, params,
+def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, cfg: MatchConfigs,
                 geometry: StereoGeometry | None = None, start_right: np.ndarray | None = None,
                 left=None) -> KeypointMatch:
-    """III-C: right key points for the left ones (tip first), Updates 1-2 (see module docstring).
+    """III-C: right key points for the left ones (tip first), Updates 1-2 (see module docstring), with the
+    sections ``cfg`` (``MatchConfigs.of(params)``).
 
     The loop runs on undistorted pixels (the right outlines are undistorted once); Algorithms 3
     and 4 of ``keypoints.py`` are applied to the undistorted outlines. In the epipolar variant a
@@ -308,8 +310,8 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     of a self-crossing thread). ``left`` (the ``LeftDetection``) lets the depth interpolation
     use the thread's far end as a second anchor beyond the grasp (``far_end_pair``).
     """
-    ip = params.ipdic
-    ctx = match_context(calib, keypoints_left, thread, params, geometry or stereo_geometry(calib, ip))
+    ip = cfg.ipdic
+    ctx = match_context(calib, keypoints_left, thread, cfg, geometry or stereo_geometry(calib, ip))
     start = thread.tip if start_right is None else np.asarray(start_right, dtype=float).reshape(2)
     st = _start_state(ctx, start)
     _iterate(ctx, st)

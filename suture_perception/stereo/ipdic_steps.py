@@ -34,6 +34,7 @@ from ..geometry.calibration import StereoCalibration
 from ..geometry.outline import ThreadOutline
 from ..geometry.rings import Rings
 from ..left.grasp import on_edge_refinement, out_of_edge_refinement
+from ..params import CcicConfig, IpdicConfig, KeypointsConfig, ReconstructionConfig
 from .affine import _affine_points, _foot_on_line, _triangle_terms
 from .depth_fill import _depths_of_pairs, _ray_scales, _undistort_rings, crossing_angles
 from .right_tip import RightThread
@@ -94,11 +95,27 @@ class Crossings:
 
 
 @dataclass(frozen=True)
+class MatchConfigs:
+    """The sections key point matching reads: IPdIC, key points (Algorithms 3-4), CCIC (the far end's tip)
+    and reconstruction (the depth fit). ``of(params)`` takes them from a ``Params`` tree."""
+
+    ipdic: IpdicConfig
+    keypoints: KeypointsConfig
+    ccic: CcicConfig
+    reconstruction: ReconstructionConfig
+
+    @classmethod
+    def of(cls, params) -> "MatchConfigs":
+        """The sections of the tree ``params``."""
+        return cls(params.ipdic, params.keypoints, params.ccic, params.reconstruction)
+
+
+@dataclass(frozen=True)
 class MatchContext:
     """What one ``match_ipdic`` call computes once, shared by its steps."""
 
     calib: StereoCalibration
-    params: object
+    cfg: MatchConfigs
     geometry: StereoGeometry
     thread: RightThread
     kl: np.ndarray          # (G, 2) left key points, original pixels
@@ -115,14 +132,14 @@ class MatchContext:
     @property
     def epi(self) -> bool:
         """``variant = "epipolar"``."""
-        return self.params.ipdic.variant == "epipolar"
+        return self.cfg.ipdic.variant == "epipolar"
 
 
-def match_context(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, params,
+def match_context(calib: StereoCalibration, keypoints_left: np.ndarray, thread: RightThread, cfg: MatchConfigs,
                   geometry: StereoGeometry) -> MatchContext:
     """The context of one call; the per-thread data are shared by the calls for both key point sets
     of a self-crossing thread."""
-    ip = params.ipdic
+    ip = cfg.ipdic
     kl = np.asarray(keypoints_left, dtype=float)
     kl_u = calib.left.undistort(kl)
     lines = calib.epipolar_lines_undistorted(kl_u)
@@ -139,7 +156,7 @@ def match_context(calib: StereoCalibration, keypoints_left: np.ndarray, thread: 
     crossings = None
     if ip.variant == "epipolar":
         crossings = _crossings(calib, lazy["outline"], kl_u, lines, ip, ip.max_chord_widths * width)
-    return MatchContext(calib, params, geometry, thread, kl, kl_u, lines, lazy, width, ip.snap_radius_widths * width,
+    return MatchContext(calib, cfg, geometry, thread, kl, kl_u, lines, lazy, width, ip.snap_radius_widths * width,
                         n_tri, k_inv, anchors, crossings)
 
 
@@ -171,7 +188,7 @@ def predict(ctx: MatchContext, ks: np.ndarray, anchor_r: np.ndarray) -> np.ndarr
     """Update 1 and Eq. 12 for the steps ``ks`` from the right points ``anchor_r`` (n, 2) of
     their anchors (left key points ``ks - 1``), batched: the right key point predictions (on
     the epipolar line in the epipolar variant)."""
-    ip, geometry, kl_u, n_tri = ctx.params.ipdic, ctx.geometry, ctx.kl_u, ctx.n_tri
+    ip, geometry, kl_u, n_tri = ctx.cfg.ipdic, ctx.geometry, ctx.kl_u, ctx.n_tri
     a = ks - 1
     anchor_l = kl_u[a]
     if ctx.anchors is not None:  # nearest in the left image, slid along their rays to the anchor depth
@@ -234,7 +251,7 @@ def update2_rings(ctx: MatchContext, which: str) -> Rings:
 def update2(ctx: MatchContext, k: int, pred: np.ndarray, last_r: np.ndarray) -> tuple[np.ndarray, MatchStep]:
     """Update 2 for step ``k``: Algorithm 3 off the contour, Algorithm 4 on it (the prediction
     when both fail); in the epipolar variant slid onto the nearest crossing where there is one."""
-    params, ip, width = ctx.params, ctx.params.ipdic, ctx.width
+    kp, ip, width = ctx.cfg.keypoints, ctx.cfg.ipdic, ctx.width
     tip = update2_rings(ctx, "tip")
     n = len(tip[0])
     # nearest main outline point: a tree when every step runs Update 2
@@ -249,14 +266,14 @@ def update2(ctx: MatchContext, k: int, pred: np.ndarray, last_r: np.ndarray) -> 
     if dist > ip.update_distance_px:
         kind = StepKind.ALG3
         a = tip.arc[int(near)]
-        use = update2_rings(ctx, "far") if min(a, tip.arc[-1] - a) < 3.0 * params.keypoints.eta_2 else tip
+        use = update2_rings(ctx, "far") if min(a, tip.arc[-1] - a) < 3.0 * kp.eta_2 else tip
         try:
-            point = out_of_edge_refinement(pred, use, width, params.keypoints, ip).point
+            point = out_of_edge_refinement(pred, use, width, kp, ip).point
         except NotFoundError:
             point = None
     else:
         kind = StepKind.ALG4
-        res = on_edge_refinement(tip, int(near), last_r, width, params.keypoints)
+        res = on_edge_refinement(tip, int(near), last_r, width, kp)
         point = None if res is None else res[0]
     failed, snapped = point is None, False
     if failed:

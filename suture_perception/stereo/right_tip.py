@@ -29,6 +29,7 @@ from ..geometry.camera import distort
 from ..geometry.calibration import StereoCalibration
 from ..left.contour import three_layer_contour, trace_contours
 from ..errors import NotFoundError
+from ..params import ThreadConfigs
 from ..left.gaps import bridge_gaps, tip_across_gaps
 from ..left.grasp import profile_centres
 from .rig_geometry import StereoGeometry, stereo_geometry
@@ -156,9 +157,10 @@ class _PointSet:
         self._n += 1
 
 
-def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
+def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, cfg: ThreadConfigs,
                    geometry: StereoGeometry | None = None, reach: bool = False) -> RightThread:
-    """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9).
+    """III-B: the right thread and its tip for a ``LeftDetection`` ``left`` (Eq. 8-9), with the sections
+    ``cfg`` (``ThreadConfigs.of(params)``).
 
     ``reach``: every window's band also holds the pieces near the left grasp shifted by the window's
     disparity (a right thread broken by a gap, whose pieces beyond it the window's band cut off).
@@ -171,12 +173,12 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
     correlates with the left thread by at least ``ipdic.min_correlation`` in the working volume,
     ``ipdic.min_correlation_beyond`` in the later stages.
     """
-    geometry = geometry or stereo_geometry(calib, params.ipdic)
-    source = ImageDarkness(right, params.binarize)
+    geometry = geometry or stereo_geometry(calib, cfg.ipdic)
+    source = ImageDarkness(right, cfg.binarize)
     outside, failure = None, None  # the curve outside the right image; the first search that failed
     # windows where the curve passes the left threshold's darkness first; a fainter crossing
     # (``ipdic.window_level_frac``) only when none of those matches (texture would take the windows)
-    for frac in dict.fromkeys((1.0, min(1.0, params.ipdic.window_level_frac))):
+    for frac in dict.fromkeys((1.0, min(1.0, cfg.ipdic.window_level_frac))):
         for stage, ranges in enumerate(geometry.search_stages()):
             paths = []
             for depths in ranges:
@@ -185,31 +187,31 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, params,
                 except NotFoundError as exc:  # this stretch of the curve lies outside the right image
                     outside = outside or exc
             # beyond the working volume a match must be surer: it is where a thread is not expected
-            least = params.ipdic.min_correlation if stage == 0 else params.ipdic.min_correlation_beyond
+            least = cfg.ipdic.min_correlation if stage == 0 else cfg.ipdic.min_correlation_beyond
             try:
                 if paths:
-                    return _right_tip_along(paths, source, left, calib, params, least, frac, reach)
+                    return _right_tip_along(paths, source, left, calib, cfg, least, frac, reach)
             except NotFoundError as exc:
                 failure = failure or exc
     raise failure or outside
 
 
-def _band_for(band_contours, source, crop, params, c, bands_done):
+def _band_for(band_contours, source, crop, cfg: ThreadConfigs, c, bands_done):
     """One attempt's band for the window at ``c``: a band already traced (a tuple), else the window's
     own band grown from ``c`` (None: within ``crop``) or towards a point, traced, its gaps bridged and
     added to ``bands_done``; None where no band grows."""
-    ip = params.ipdic
+    ip = cfg.ipdic
     if band_contours is None or isinstance(band_contours, np.ndarray):
         towards = band_contours
-        band = _window_band(source, crop if towards is None else source, params, c,
+        band = _window_band(source, crop if towards is None else source, cfg, c,
                             int(ip.search_window_px), towards)
         if band is None:
             return None
-        thin = three_layer_contour(band.mask, params.contour.max_iterations)
+        thin = three_layer_contour(band.mask, cfg.contour.max_iterations)
         gaps: list = []
         band, traced = bridge_gaps(
-            band, [band.to_original(q) for q in trace_contours(thin, params.contour.min_outline)], params.keypoints,
-            params.ccic, params.contour, gaps)
+            band, [band.to_original(q) for q in trace_contours(thin, cfg.contour.min_outline)], cfg.keypoints,
+            cfg.ccic, cfg.contour, gaps)
         band_contours = (band, traced, ccic_mod.contour_boxes(traced), gaps)
         bands_done.append(band_contours)
     return band_contours
@@ -219,7 +221,7 @@ def _band_for(band_contours, source, crop, params, c, bands_done):
 class _Scorer:
     """The running search of ``_right_tip_along``: the best match of Eq. 9 so far, every score, tips seen."""
 
-    params: object
+    cfg: ThreadConfigs
     calib: StereoCalibration
     line: np.ndarray
     left_arc: float
@@ -233,11 +235,11 @@ class _Scorer:
     def window(self, band_contours, roi, c) -> bool:
         """Score the valid candidates of one band in the window ``roi`` around ``c``; whether one was cut
         off by the band's border."""
-        params, calib, line = self.params, self.calib, self.line
-        ip = params.ipdic
+        cfg, calib, line = self.cfg, self.calib, self.line
+        ip = cfg.ipdic
         band, contours, boxes, gaps = band_contours
         cut_off = False
-        for cand in ccic_mod.roi_candidates(contours, roi, c, params.ccic, band.scale, boxes):
+        for cand in ccic_mod.roi_candidates(contours, roi, c, cfg.ccic, band.scale, boxes):
             if not cand.valid:
                 continue
             if _touches_border(boxes[cand.contour], band.box, self.shape, ip.image_edge_px):
@@ -248,10 +250,10 @@ class _Scorer:
                 continue
             self.seen_tips.add(tip_c)
             closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-            tip, width, axis = centreline_tip(closed, band.scale, params.ccic.tip_offset,
-                                              params.ccic.fibre_ratio, body=body_of(params.ccic))
-            tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, params.keypoints,
-                                  params.ccic)
+            tip, width, axis = centreline_tip(closed, band.scale, cfg.ccic.tip_offset,
+                                              cfg.ccic.fibre_ratio, body=body_of(cfg.ccic))
+            tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, cfg.keypoints,
+                                  cfg.ccic)
             tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
             if abs(tip_u @ line[:2] + line[2]) > ip.tip_epipolar_px:
                 continue
@@ -271,7 +273,7 @@ class _Scorer:
         return cut_off
 
 
-def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib: StereoCalibration, params,
+def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib: StereoCalibration, cfg: ThreadConfigs,
                      min_correlation: float, level_frac: float = 1.0, reach: bool = False) -> RightThread:
     """``find_right_tip`` along the stretches ``paths`` of the epipolar curve (original right pixels),
     the best candidate of Eq. 9 at least ``min_correlation``; windows where the curve passes
@@ -281,9 +283,9 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
     (a thread gives one to six; texture crossing the curve gives dozens, each costing a pass over
     the image); a window inside a band already traced reuses it.
     """
-    ip = params.ipdic
+    ip = cfg.ipdic
     level = (level_frac * float(left.band.threshold) if left.band is not None
-             else float(params.binarize.min_contrast))
+             else float(cfg.binarize.min_contrast))
     # at most max_windows: more means texture along the curve, and each window costs a pass
     centres = np.vstack([_window_centres(p, source, level, ip.tip_epipolar_px, ip.search_step_px)
                          for p in paths])[:ip.max_windows]
@@ -295,7 +297,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
     half = ip.search_window_px / 2.0
     bands_done: list[tuple[Band, list[np.ndarray], np.ndarray, list]] = []
     shape = source.shape
-    scorer = _Scorer(params, calib, calib.epipolar_line(left.tip), left_arc, sig_left, path, shape)
+    scorer = _Scorer(cfg, calib, calib.epipolar_line(left.tip), left_arc, sig_left, path, shape)
     box = _search_crop(centres, left, int(ip.search_window_px), shape)
     crop = source if box == (0, 0, shape[1], shape[0]) else source.view(box)
     for c in centres:
@@ -309,7 +311,7 @@ def _right_tip_along(paths: list[np.ndarray], source: ImageDarkness, left, calib
         for attempt in ((reuse[:1], [shifted]) if reach else (reuse[:1], [None], [shifted])):
             if not attempt:
                 continue
-            band_contours = _band_for(attempt[0], source, crop, params, c, bands_done)
+            band_contours = _band_for(attempt[0], source, crop, cfg, c, bands_done)
             if band_contours is None:
                 break
             if not scorer.window(band_contours, roi, c):

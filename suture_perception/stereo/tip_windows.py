@@ -26,6 +26,7 @@ from ..errors import NotFoundError
 from ..geometry.calibration import StereoCalibration
 from ..left.binarize import Band, band_extent, band_mask
 from ..left.darkness import ImageDarkness
+from ..params import ThreadConfigs
 
 
 def epipolar_path(calib: StereoCalibration, uv_left: np.ndarray, depth_range: tuple[float, float],
@@ -97,7 +98,7 @@ def _search_crop(centres: np.ndarray, left, window: int, shape: tuple[int, int])
     return int(max(lo[0], 0)) & ~1, int(max(lo[1], 0)) & ~1, int(min(hi[0], w)), int(min(hi[1], h))
 
 
-def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.ndarray,
+def _window_band(source: ImageDarkness, crop: ImageDarkness, cfg: ThreadConfigs, centre: np.ndarray,
                  window: int, reach: np.ndarray | None = None) -> Band | None:
     """``binarize`` for one sliding window, on the crop ``crop`` (a view of ``source``) where possible;
     ``reach``: a second point whose box's pieces join the band (as the grasp click's in ``binarize``).
@@ -111,7 +112,7 @@ def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.
     for r in (crop, source) if crop is not source else (source,):
         bx0, by0, bx1, by1 = r.region
         try:
-            t, floor, extent = band_extent(r, params.binarize, params.ccic, params.keypoints, centre - (bx0, by0),
+            t, floor, extent = band_extent(r, cfg.binarize, cfg.ccic, cfg.keypoints, centre - (bx0, by0),
                                            None if reach is None else reach - (bx0, by0), roi_size=window)
         except NotFoundError:
             return None
@@ -120,7 +121,7 @@ def _window_band(source: ImageDarkness, crop: ImageDarkness, params, centre: np.
                or (ey1 >= by1 - by0 and by1 < h))
         if not cut or r is source:
             try:
-                band = band_mask(r, params.binarize, params.contour, t, floor, extent)
+                band = band_mask(r, cfg.binarize, cfg.contour, t, floor, extent)
             except NotFoundError:  # texture in this window
                 return None
             return replace(band, x0=band.x0 + bx0, y0=band.y0 + by0)
