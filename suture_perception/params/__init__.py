@@ -35,7 +35,7 @@ from .configs import (BinarizeConfig, CalibrationConfig, CcicConfig, ConsoleConf
 from .values import Params, Section, coerce, config_class, make_section, validate_flat
 
 __all__ = ["BinarizeConfig", "CalibrationConfig", "CcicConfig", "ConsoleConfig", "ContourConfig", "IpdicConfig",
-           "KeypointsConfig", "NodeConfig", "ReconstructionConfig", "ScaleConfig", "ThreadConfigs", "VerifyConfig", "config_class",
-           "make_section", "CONSOLE_NODE_NAME", "CONSOLE_SCHEMA", "NODE_NAME", "Params", "SCHEMA", "Section", "Spec",
-           "coerce",
+           "KeypointsConfig", "NodeConfig", "ReconstructionConfig", "ScaleConfig", "ThreadConfigs", "VerifyConfig",
+           "config_class", "make_section", "CONSOLE_NODE_NAME", "CONSOLE_SCHEMA", "NODE_NAME", "Params", "SCHEMA",
+           "Section", "Spec", "coerce",
            "config_path", "load_console_params", "load_params", "read_yaml_overrides", "validate_flat"]

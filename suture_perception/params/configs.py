@@ -53,5 +53,6 @@ class ThreadConfigs:
         """The sections of the tree ``params``."""
         return cls(params.binarize, params.contour, params.ccic, params.keypoints, params.ipdic)
 
+
 __all__ = ["BinarizeConfig", "CalibrationConfig", "CcicConfig", "ConsoleConfig", "ContourConfig", "IpdicConfig",
            "KeypointsConfig", "NodeConfig", "ReconstructionConfig", "ScaleConfig", "ThreadConfigs", "VerifyConfig"]
