@@ -26,7 +26,7 @@ from ..geometry.rings import Rings
 from ..left import ccic as ccic_mod
 from ..left.ccic_tip import body_of, centreline_tip
 from ..left.grasp import refine_grasp
-from ..params import CcicConfig, KeypointsConfig
+from ..params import BinarizeConfig, CcicConfig, IpdicConfig, KeypointsConfig
 
 
 @dataclass
@@ -53,16 +53,16 @@ class _Missed:
     piece: tuple
 
 
-def _hypothesis(contours, cand, grasp_click, params, scale) -> _Hypothesis | _Missed:
+def _hypothesis(contours, cand, grasp_click, cp: CcicConfig, kp: KeypointsConfig, ip: IpdicConfig,
+                scale) -> _Hypothesis | _Missed:
     """Close the candidate's outline from its tip and refine the grasp on it (``_Missed`` when the
     outline does not pass the grasp click's RoI)."""
     closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
     holes = ccic_mod.holes_of(contours, cand.contour, closed)
     rings = Rings([closed] + holes)
-    tip, width, axis = centreline_tip(closed, scale, params.ccic.tip_offset, params.ccic.fibre_ratio,
-                                      rings.arc, body_of(params.ccic))
+    tip, width, axis = centreline_tip(closed, scale, cp.tip_offset, cp.fibre_ratio, rings.arc, body_of(cp))
     try:
-        grasp = refine_grasp(rings, grasp_click, width, params.keypoints, params.ipdic)
+        grasp = refine_grasp(rings, grasp_click, width, kp, ip)
     except NotFoundError as exc:  # no grasp on this outline
         return _Missed(exc, (tip, width))
     return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)
@@ -129,17 +129,18 @@ def _choose_hypothesis(hyps: list[_Hypothesis], tip_click, grasp_click, cp: Ccic
     return ends[int(np.argmin(cost))]
 
 
-def _candidates(contours, roi, tip_click, params, band) -> list:
+def _candidates(contours, roi, tip_click, cp: CcicConfig, b: BinarizeConfig, band) -> list:
     """The valid CCIC candidates in ``roi``, least penalty first, at most ``ccic.max_hypotheses``."""
-    cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, params.ccic, band.scale) if c.valid]
-    if params.ccic.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
+    cands = [c for c in ccic_mod.roi_candidates(contours, roi, tip_click, cp, band.scale) if c.valid]
+    if cp.p_4 > 0:  # the thread contrast near the tip click, as binarize measured it
         cands = ccic_mod.with_contrast(cands, contours, band.darkness, (band.x0, band.y0),
-                                       band.threshold / params.binarize.threshold_frac, params.ccic)
-    cands = sorted(cands, key=lambda c: c.penalty)[:params.ccic.max_hypotheses]
+                                       band.threshold / b.threshold_frac, cp)
+    cands = sorted(cands, key=lambda c: c.penalty)[:cp.max_hypotheses]
     return cands
 
 
-def _add_hypotheses(cands, contours, grasp_click, params, band, hyps: list, missed: list):
+def _add_hypotheses(cands, contours, grasp_click, cp: CcicConfig, kp: KeypointsConfig, ip: IpdicConfig, band,
+                    hyps: list, missed: list):
     """Append to ``hyps`` a hypothesis per candidate that can still win and to ``missed`` the piece of
     each candidate without a grasp (``_Missed``); returns the last such candidate's ``NotFoundError``, else None."""
     failure = None
@@ -149,15 +150,15 @@ def _add_hypotheses(cands, contours, grasp_click, params, band, hyps: list, miss
         # needed only as the possible other end of an outline already holding a hypothesis
         if cand.penalty >= bound and not any(
                 h.cand.contour == cand.contour and _far_apart(contours[cand.contour], h.cand.tip_index,
-                                                              cand.tip_index, 4.0 * params.keypoints.eta_2)
+                                                              cand.tip_index, 4.0 * kp.eta_2)
                 for h in hyps):
             continue
-        h = _hypothesis(contours, cand, grasp_click, params, band.scale)
+        h = _hypothesis(contours, cand, grasp_click, cp, kp, ip, band.scale)
         if isinstance(h, _Missed):
             failure = h.error
             missed.append(h.piece)
             continue
         hyps.append(h)
         if h.grasp.foot:
-            bound = min(bound, cand.penalty + params.ccic.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)))
+            bound = min(bound, cand.penalty + cp.p_2 * float(np.linalg.norm(grasp_click - h.grasp.point)))
     return failure

@@ -28,7 +28,7 @@ from ..errors import NotFoundError
 from ..geometry.polyline import arc_length
 from ..left.gaps import bridge_gaps, tip_across_gaps
 from ..left.keypoints import plan_keypoints
-from ..params import BinarizeConfig, KeypointsConfig
+from ..params import BinarizeConfig, KeypointsConfig, ThreadConfigs
 from .hypotheses import _add_hypotheses, _candidates, _choose_hypothesis
 from .nearest_thread import _check_nearest_thread
 from .results import LeftDetection, Outcome, PassResult
@@ -45,8 +45,8 @@ def _tick(timing: dict, key: str, t0: float) -> float:
     return now
 
 
-def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> PassResult:
-    """One attempt of the left half with the given parameters (see ``passes.detect_left``).
+def _left_pass(left, r, tip_click, grasp_click, cfg: ThreadConfigs, timing: dict) -> PassResult:
+    """One attempt of the left half with the sections ``cfg`` of its parameters (see ``passes.detect_left``).
 
     Every valid CCIC candidate (at most ``ccic.max_hypotheses``, least penalty - Eq. 6 plus the
     contrast term ``ccic.with_contrast`` - first) is closed and gets its grasp;
@@ -58,17 +58,18 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> PassRes
     texture, no key points) is not caught.
     """
     hyps, failure, band, roi, missed = [], None, None, None, []
-    for roi_size in dict.fromkeys((params.ccic.roi_size, params.ccic.retry_roi_size)):
+    for roi_size in dict.fromkeys((cfg.ccic.roi_size, cfg.ccic.retry_roi_size)):
         try:
-            band, contours, t = _traced_band(left, r, tip_click, grasp_click, params, roi_size, timing)
+            band, contours, t = _traced_band(left, r, tip_click, grasp_click, cfg, roi_size, timing)
         except TextureError:  # a larger RoI holds the same texture at the clicks (and dilutes its share)
             raise
         except NotFoundError as exc:  # nothing dark in this RoI: try the larger one
             failure = exc
             continue
         roi = _roi_box(tip_click, roi_size)
-        cands = _candidates(contours, roi, tip_click, params, band)
-        failure = (_add_hypotheses(cands, contours, grasp_click, params, band, hyps, missed) if cands
+        cands = _candidates(contours, roi, tip_click, cfg.ccic, cfg.binarize, band)
+        failure = (_add_hypotheses(cands, contours, grasp_click, cfg.ccic, cfg.keypoints, cfg.ipdic, band, hyps, missed)
+                   if cands
                    else NotFoundError("no thread tip in the RoI of the tip click"))
         t = _tick(timing, "ccic_s", t)
         if cands:  # the larger RoI is for a tip that left the first one (Fig. 9), not for a broken thread
@@ -78,17 +79,17 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> PassRes
             return PassResult(Outcome.MISSED_GRASP, error=failure, pieces=tuple(missed))
         return PassResult(Outcome.NOT_FOUND, error=failure if failure is not None
                           else NotFoundError("no thread tip in the RoI of the tip click"))
-    h = _choose_hypothesis(hyps, tip_click, grasp_click, params.ccic, params.keypoints)
-    if params.keypoints.nearer_ratio > 0.0:
-        nearer = _check_nearest_thread(h, contours, grasp_click, params, band)
+    h = _choose_hypothesis(hyps, tip_click, grasp_click, cfg.ccic, cfg.keypoints)
+    if cfg.keypoints.nearer_ratio > 0.0:
+        nearer = _check_nearest_thread(h, contours, grasp_click, cfg.binarize, cfg.keypoints, cfg.ipdic, band)
         if nearer is not None:
             return nearer
     # glints that cut the last pixels off the thread leave pieces too short to bridge beyond its end
     h.tip = tip_across_gaps(h.tip, h.closed, h.width, contours, ccic_mod.contour_boxes(contours), h.cand.contour,
-                            band.scale, params.keypoints, params.ccic, tip_click)
+                            band.scale, cfg.keypoints, cfg.ccic, tip_click)
     outcome = Outcome.FOUND if h.grasp.foot else Outcome.NO_FOOT
     try:
-        kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, params.keypoints, params.ipdic,
+        kps = plan_keypoints(h.closed, h.holes, h.tip, grasp_click, h.width, cfg.keypoints, cfg.ipdic,
                              darkness=band.darkness, origin=(band.x0, band.y0), threshold=band.threshold, grasp=h.grasp,
                              tip_axis=h.axis)
     finally:
@@ -96,19 +97,19 @@ def _left_pass(left, r, tip_click, grasp_click, params, timing: dict) -> PassRes
     return PassResult(outcome, found=_detection(left, roi, h, kps, band))
 
 
-def _traced_band(left, r, tip_click, grasp_click, params, roi_size: float, timing: dict):
+def _traced_band(left, r, tip_click, grasp_click, cfg: ThreadConfigs, roi_size: float, timing: dict):
     """The band binarized in the RoI of ``roi_size`` (``NotFoundError`` when nothing dark), its outlines
     traced and bridged across gaps: (band, outlines, time after the contour step)."""
     t = time.perf_counter()
     try:
-        band = binarize(left, params.binarize, params.contour, params.ccic, params.keypoints, tip_click, grasp_click,
+        band = binarize(left, cfg.binarize, cfg.contour, cfg.ccic, cfg.keypoints, tip_click, grasp_click,
                         roi_size=roi_size, r=r)
     finally:
         t = _tick(timing, "binarize_s", t)
-    thin = three_layer_contour(band.mask, params.contour.max_iterations)
-    contours = [band.to_original(c) for c in trace_contours(thin, params.contour.min_outline)]
+    thin = three_layer_contour(band.mask, cfg.contour.max_iterations)
+    contours = [band.to_original(c) for c in trace_contours(thin, cfg.contour.min_outline)]
     # a glint or lint across the thread; one that tapers both sides near the tip click too
-    band, contours = bridge_gaps(band, contours, params.keypoints, params.ccic, params.contour,
+    band, contours = bridge_gaps(band, contours, cfg.keypoints, cfg.ccic, cfg.contour,
                                  short=(tip_click, roi_size / 2.0))
     t = _tick(timing, "contour_s", t)
     return band, contours, t

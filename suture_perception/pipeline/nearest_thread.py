@@ -23,12 +23,13 @@ from ..geometry.polyline import arc_length, closed_length
 from ..geometry.rings import Rings
 from ..left.darkness import clip_box
 from ..left.grasp import refine_grasp
-from ..params import BinarizeConfig, KeypointsConfig
+from ..params import BinarizeConfig, IpdicConfig, KeypointsConfig
 from .hypotheses import _Hypothesis
 from .results import LeftDetection, Outcome, PassResult
 
 
-def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, params, band) -> float | None:
+def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, b: BinarizeConfig, kp: KeypointsConfig,
+                   ip: IpdicConfig, band) -> float | None:
     """Distance from the grasp click to a thread nearer it than ``h``'s grasp on another outline
     of the band, None if there is none.
 
@@ -45,7 +46,6 @@ def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, para
     mask's own relative cut; fainter thin lines near a click are vessels and tissue folds as often
     as a faded turn of the thread, which the retry pass may join to the tip: the nearer pass, ``_carries_on``).
     """
-    kp = params.keypoints
     reach = _nearer_reach(float(np.linalg.norm(grasp_click - h.grasp.point)), h.width, kp)
     if reach <= 0.0:
         return None
@@ -61,11 +61,11 @@ def _nearer_thread(contours: list, h: _Hypothesis, grasp_click: np.ndarray, para
         if closed_length(ring, arc_length(ring)) < 4.0 * kp.eta_2:
             continue
         try:
-            g = refine_grasp(Rings([ring]), grasp_click, h.width, params.keypoints, params.ipdic)
+            g = refine_grasp(Rings([ring]), grasp_click, h.width, kp, ip)
         except NotFoundError:
             continue
         dist = float(np.linalg.norm(grasp_click - g.point))
-        if g.foot and dist < reach and _peak_near(band, g.point, h.width) >= params.binarize.threshold_frac * dark:
+        if g.foot and dist < reach and _peak_near(band, g.point, h.width) >= b.threshold_frac * dark:
             return dist
     return None
 
@@ -109,11 +109,12 @@ def _faint_nearer(res: LeftDetection, r, grasp_click: np.ndarray, b: BinarizeCon
     return bool(n > 1 and stats[1:, cv2.CC_STAT_AREA].max() >= kp.eta_2)
 
 
-def _check_nearest_thread(h: _Hypothesis, contours: list, grasp_click, params, band) -> PassResult | None:
+def _check_nearest_thread(h: _Hypothesis, contours: list, grasp_click, b: BinarizeConfig, kp: KeypointsConfig,
+                          ip: IpdicConfig, band) -> PassResult | None:
     """A NEARER_THREAD result when the thread nearest the grasp click (``_nearer_thread``) is not on
     ``h``'s outline: the tip is not connected to the thread the click designates along the mask.
     (Another tip candidate on that thread is no way out: the tip click chose ``h``'s end.) None otherwise."""
-    nearer = _nearer_thread(contours, h, grasp_click, params, band)
+    nearer = _nearer_thread(contours, h, grasp_click, b, kp, ip, band)
     if nearer is None:
         return None
     d_h = float(np.linalg.norm(grasp_click - h.grasp.point))

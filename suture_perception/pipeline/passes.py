@@ -35,7 +35,7 @@ import numpy as np
 from ..errors import NotFoundError
 from ..left.binarize import darkness_image
 from ..left.channel import noise_contrast, remove_black_level
-from ..params import Params
+from ..params import Params, ThreadConfigs
 from .left_pass import RETRY, _broken_at_grasp, _can_retry, _left_pass, _rescue_holds, _tick
 from .nearest_thread import _carries_on, _faint_nearer
 from .results import LeftDetection, Outcome, PassResult
@@ -176,7 +176,7 @@ def _dehazed(left, right, tip_click, params, timing: dict):
 
 def _left(w: LeftWalk, params) -> PassResult:
     try:
-        return _left_pass(w.left, w.r, w.tip_click, w.grasp_click, params, w.timing)
+        return _left_pass(w.left, w.r, w.tip_click, w.grasp_click, ThreadConfigs.of(params), w.timing)
     except NotFoundError as exc:  # from left/: nothing dark (or texture) at the clicks, no key points
         return PassResult(Outcome.NOT_FOUND, error=exc)
 
