@@ -29,7 +29,7 @@ PACKAGE = REPO / "suture_perception"
 MAX_MODULE_LINES = 420
 MAX_FUNCTION_LINES = 60
 # module -> why it may be longer for now
-ALLOWED = {"suture_perception/params/schema.py": "the parameter table; to be split by section"}
+ALLOWED: dict[str, str] = {}
 
 
 def _code_size():

@@ -14,13 +14,14 @@
 
 """All algorithm parameters in one place.
 
-``params/schema.py`` holds the *schema* (name, type, valid range, description); the default
+``params/schema.py`` holds the *schema* (name, type, valid range, description; its sections by layer in
+``schema_left.py`` and ``schema_stereo.py``); the default
 *values* live only in ``config/params.yaml`` (ROS 2 ``/**: ros__parameters:``
 format, one nested mapping per section). ``load_params()`` reads that file, checks
 every value against the schema and returns a frozen ``Params`` tree. The node declares
 every entry of ``SCHEMA`` as a ROS parameter (dotted names, e.g. ``ccic.eta_1``).
 
-To add a parameter: add a ``Spec`` to the right section of ``SCHEMA`` (``params/schema.py``) and its value
+To add a parameter: add a ``Spec`` to the right section of ``SCHEMA`` (``params/schema*.py``) and its value
 to ``config/params.yaml``. Nothing else.
 
 The modules: ``schema`` (``SCHEMA``, ``CONSOLE_SCHEMA``, ``Spec``), ``values`` (``coerce``, ``Params``,
