@@ -63,6 +63,8 @@
       max_width_ratio: 2.5
       on_edge_direction: tangent
       profile_refine: true
+      lit_side_level: 0.15
+      lit_side_min_offset: 0.2
       nearer_ratio: 0.5
       bridge_widths: 4.0
       bridge_angle: 30.0

@@ -24,7 +24,9 @@ from scipy.ndimage import minimum_filter1d
 
 from ..geometry.polyline import arc_length
 from .ccic_tip import median
+from .lit_side import extent_centres
 from .pale_core import bridge_pale_cores
+from ..params import KeypointsConfig
 from ..errors import NotFoundError
 from ..params import IpdicConfig, KeypointsConfig
 from ..geometry.rings import Crossing, Rings, _other_crossing, _perp, _segment_crossings
@@ -198,10 +200,12 @@ def on_edge_batch(rings: Rings, indices: np.ndarray, width: float, kp: Keypoints
 
 
 def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarray, origin: np.ndarray,
-                    width: float, threshold: float, pale_core: float = 0.0) -> np.ndarray:
+                    width: float, threshold: float, pale_core: float = 0.0,
+                    lit: KeypointsConfig | None = None) -> np.ndarray:
     """Move points along their normals to the darkness centroid across the thread (vectorised).
     ``pale_core`` > 0 (``ipdic.pale_core_widths``): a pale-cored thread's two dark edges count as one
-    run (``pale_core.bridge_pale_cores``), searched up to that many widths away."""
+    run (``pale_core.bridge_pale_cores``), searched up to that many widths away. ``lit``: a thread
+    lit on one side centred between its edges (``lit_side.extent_centres``)."""
     if len(points) == 0:
         return points
     if pale_core > 0.0:
@@ -221,6 +225,8 @@ def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarra
     w = np.where(run, w, 0.0)
     tot = w.sum(axis=1)
     shift = np.where(tot > 0, (w * taus).sum(axis=1) / np.maximum(tot, 1e-12), 0.0)
+    if lit is not None:
+        shift = extent_centres(prof.astype(np.float64), taus, shift, width, threshold, lit)
     shift = np.clip(shift, -0.5 * width, 0.5 * width)
     return points + shift[:, None] * normals
 

@@ -175,7 +175,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     g_point = grasp.point
     if kp.profile_refine and darkness is not None:
         pts, extra_pts, g_point = _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin,
-                                                   width, threshold)
+                                                   width, threshold, kp)
     key = np.array([np.asarray(tip, float)] + list(pts) + [g_point]).reshape(-1, 2)
     extra = np.array(extra_pts).reshape(-1, 2)
     return KeyPoints(key, extra, np.asarray(g_point, float), grasp.i1, grasp.i2, rev)
@@ -242,13 +242,14 @@ def _rest_of_outline(rings, rest, tip, grasp, pts, extra_pts, extra_n, eta, widt
             known.append(q)
 
 
-def _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin, width, threshold):
-    """Key points, second set and grasp moved onto the darkness profile's centres."""
+def _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin, width, threshold, kp=None):
+    """Key points, second set and grasp moved onto the darkness profile's centres (``kp``: a thread lit
+    on one side centred between its edges, ``lit_side``)."""
     n_main = len(pts)
     g_point = grasp.point
     all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)
     all_n = np.array(normals + extra_n + [grasp.normal]).reshape(-1, 2)
-    ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold)
+    ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold, lit=kp)
     pts = list(ref[:n_main])
     extra_pts = list(ref[n_main:-1])
     g_point = ref[-1]

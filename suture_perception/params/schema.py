@@ -150,6 +150,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "on_edge_direction": Spec(str, "Alg. 4 line: from the last key point (paper) or the local contour tangent.",
                                   choices=("paper", "tangent")),
         "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
+        "lit_side_level": Spec(float, "Centring across a thread lit on one side: its edges are where the darkness "
+                                      "crosses this share of the binarisation threshold (0 = off).", 0.0, 0.5),
+        "lit_side_min_offset": Spec(float, "The edges' mid-point replaces the darkness centroid when more than this "
+                                           "many thread widths from it.", 0.0, 0.5),
         "nearer_ratio": Spec(float, "A thread piece not connected to the tip's outline and nearer the grasp click "
                                     "than this share of the grasp's distance (and by over two widths) is the "
                                     "thread the click designates: retry, else refuse (0 = off).", 0.0, 1.0),
