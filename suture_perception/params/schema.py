@@ -214,6 +214,10 @@ SCHEMA: dict[str, dict[str, Spec]] = {
                                        "epipolar line (px).", 0.1, 100.0),
         "snap_radius_widths": Spec(float, "epipolar variant: use a centreline crossing of the epipolar line only "
                                           "within this many thread widths of the prediction.", 0.1, 50.0),
+        "tip_views_widths": Spec(float, "A right tip match farther than this many right thread widths from the right "
+                                        "thread's centre: the tip moved back along the left thread to where its "
+                                        "match at the first key point's depth lies on the right thread (0 = off).",
+                                 0.0, 5.0),
         "pale_core_widths": Spec(float, "Right key points and depth fit: two dark edge runs across the thread, "
                                         "alike, each narrower than its width and together at most this many "
                                         "widths wide, are one pale-cored thread (0: off).", 0.0, 10.0),

@@ -20,7 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..stereo import baseline, depth_fit, ipdic, rig_geometry, right_tip
+from ..stereo import baseline, depth_fit, ipdic, rig_geometry, right_tip, tip_views
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
@@ -87,9 +87,11 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     t = _tick(timing, "ipdic_s", t)
     if not np.all(np.isfinite(kr[-1])):
         raise NotFoundError("the grasp point has no match in the right image")
+    dark_right = ImageDarkness(right, params.binarize)
+    _tip_in_both_views(calib, left, kr, thread, dark_right, params.ipdic)
     fit = None
     if params.reconstruction.depth_fit:
-        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, ImageDarkness(right, params.binarize),
+        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, dark_right,
                                    params.reconstruction, params.ipdic, result.depth_filled)
         if fit is not None:
             kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
@@ -102,6 +104,21 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
         rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
     _tick(timing, "reconstruction_s", t)
     _fill(result, calib, left, kr, extra_r, thread, rec)
+
+
+def _tip_in_both_views(calib, left: LeftDetection, kr: np.ndarray, thread, dark: ImageDarkness,
+                       ipdic: IpdicConfig) -> None:
+    """The left tip (``left.tip``, ``keypoints[0]``) and its match ``kr[0]`` moved back, in place, to the
+    end of the stretch both views show (``tip_views.tip_seen_in_both``)."""
+    if ipdic.tip_views_widths <= 0.0 or thread.band is None:
+        return
+    w = float(thread.width)
+    band = depth_fit._right_darkness(dark, kr[:2], 3.0 * w + 2.0 * float(np.linalg.norm(left.keypoints[1] - left.tip)),
+                                     float(thread.band.threshold))
+    moved = tip_views.tip_seen_in_both(calib, left.keypoints, kr, band, w, ipdic)
+    if moved is not None:
+        left.tip = moved[0].copy()
+        left.keypoints[0], kr[0] = moved
 
 
 def _right_thread(right, left, calib, params, geometry):
