@@ -18,7 +18,8 @@ Light falling on one side of a round thread makes that side pale: across the thr
 profile is high on the shaded side and low (yet above the background) on the lit one, and its
 centroid lies on the shaded side, up to half a width off the thread's centre. The thread's two
 edges are still where the profile rises out of the background: the run of samples above a low
-level (``keypoints.lit_side_level`` times the binarisation threshold) round the centroid. When that
+level (``keypoints.lit_side_level`` times the binarisation threshold) round the centroid, each edge
+where the profile crosses half its height just inside (a sharp dark edge and a faint lit one alike). When that
 run ends inside the profile on both sides, is at most ``keypoints.max_width_ratio`` widths wide (the
 thread, not a shadow or a neighbour joined to it) and its mid-point lies more than
 ``keypoints.lit_side_min_offset`` widths from the centroid (a one-sided profile: a symmetric one has
@@ -31,12 +32,19 @@ import numpy as np
 from ..params import KeypointsConfig
 
 
-def _edge(prof: np.ndarray, taus: np.ndarray, inside: np.ndarray, outside: np.ndarray, level: float) -> np.ndarray:
-    """Subpixel position where each profile crosses ``level`` between samples ``inside`` and ``outside``."""
-    rows = np.arange(len(prof))
-    a, b = prof[rows, inside], prof[rows, outside]
-    f = np.clip((a - level) / np.maximum(a - b, 1e-12), 0.0, 1.0)
-    return taus[inside] + f * (taus[outside] - taus[inside])
+def _edge(prof: np.ndarray, taus: np.ndarray, outside: np.ndarray, step: int, low: float) -> np.ndarray:
+    """Subpixel edge of each profile on one side: from its last sample ``outside`` the run (below
+    ``low``), ``step`` (+1 / -1) samples inwards, where the profile crosses half its height two samples
+    in (at least ``low``: a sharp dark edge and a faint lit one located alike)."""
+    rows, m = np.arange(len(prof)), len(taus)
+    i1, i2 = np.clip(outside + step, 0, m - 1), np.clip(outside + 2 * step, 0, m - 1)
+    level = np.maximum(low, 0.5 * prof[rows, i2])
+    first = prof[rows, i1] >= level  # crossed between the outside sample and the next one in
+    a = np.where(first, outside, i1)
+    b = np.where(first, i1, i2)
+    pa, pb = prof[rows, a], prof[rows, b]
+    f = np.clip((level - pa) / np.maximum(pb - pa, 1e-12), 0.0, 1.0)
+    return taus[a] + f * (taus[b] - taus[a])
 
 
 def extent_centres(prof: np.ndarray, taus: np.ndarray, shift: np.ndarray, width: float, threshold: float,
@@ -59,9 +67,8 @@ def extent_centres(prof: np.ndarray, taus: np.ndarray, shift: np.ndarray, width:
     hi = np.where(below & (idx > c[:, None]), idx, m).min(axis=1)
     rows = np.arange(len(prof))
     ok = above[rows, c] & (lo >= 0) & (hi < m)
-    lo_c, hi_c = np.clip(lo, 0, m - 2), np.clip(hi, 1, m - 1)
-    a = _edge(prof, taus, lo_c + 1, lo_c, low)
-    b = _edge(prof, taus, hi_c - 1, hi_c, low)
+    a = _edge(prof, taus, np.clip(lo, 0, m - 1), 1, low)
+    b = _edge(prof, taus, np.clip(hi, 0, m - 1), -1, low)
     mid = 0.5 * (a + b)
     ok &= (b - a <= max_widths * width) & (np.abs(mid - shift) > min_offset * width)
     return np.where(ok, mid, shift)

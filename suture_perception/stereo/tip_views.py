@@ -22,7 +22,7 @@ point is both on the line and on the thread. That part of the tip has no match; 
 back along the left centreline (from the tip towards the first key point) to the first point whose
 epipolar line, at the depth of the first key point's match (3D continuity: the stretch between two
 key points is short), meets the right thread within ``ipdic.tip_views_widths`` right thread widths of
-its centre. The right tip is that point's right pixel. Nothing changes when the right tip lies within
+its centre (the centre measured across the chord of the first two right key points, up to its end). The right tip is that point's right pixel. Nothing changes when the right tip lies within
 that and a pixel (the quantisation of the masks) of the centre, when no centre is measured there, or
 when no point up to the first key point meets the thread.
 """
@@ -41,14 +41,25 @@ def _right_at_depth(calib: StereoCalibration, q: np.ndarray, depth: float) -> np
     return calib.project(np.column_stack([x, np.ones(len(x))]) * depth)[1]
 
 
-def _off_centre(q: np.ndarray, towards: np.ndarray, dark, width: float) -> np.ndarray:
-    """Distance (px) of the right pixels ``q`` from the right thread's centre across the direction to
-    ``towards`` (the next key point's right pixel); inf where no centre is measured."""
-    along = towards - q
-    along /= np.maximum(np.linalg.norm(along, axis=1, keepdims=True), 1e-12)
-    normals = np.column_stack([-along[:, 1], along[:, 0]])
-    off, ok = across_offsets(q, normals, dark, width, max(2.5 * width, 5.0))
-    return np.where(ok, np.abs(off), np.inf)
+def _right_centre(kr: np.ndarray, dark, width: float) -> np.ndarray:
+    """The right thread's centre between the first two right key points: points about a pixel apart on
+    their chord, each moved across it onto the centre of the darkness profile (``across_offsets``); only
+    those measured."""
+    chord = kr[1] - kr[0]
+    length = float(np.linalg.norm(chord))
+    along = chord / max(length, 1e-12)
+    p = kr[0] + np.linspace(0.0, 1.0, max(int(np.ceil(length)), 2) + 1)[:, None] * chord
+    normals = np.tile([-along[1], along[0]], (len(p), 1))
+    off, ok = across_offsets(p, normals, dark, width, max(2.5 * width, 5.0))
+    return (p + off[:, None] * normals)[ok]
+
+
+def _distance(q: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of the points ``q`` (N, 2) to the polyline ``line`` (M >= 2, 2)."""
+    a, d = line[:-1], np.diff(line, axis=0)
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    t = np.clip(np.einsum("kij,ij->ki", q[:, None, :] - a[None], d) / dd, 0.0, 1.0)
+    return np.linalg.norm(q[:, None, :] - (a[None] + t[..., None] * d[None]), axis=2).min(axis=1)
 
 
 def tip_seen_in_both(calib: StereoCalibration, kl: np.ndarray, kr: np.ndarray, dark, width: float,
@@ -59,8 +70,9 @@ def tip_seen_in_both(calib: StereoCalibration, kl: np.ndarray, kr: np.ndarray, d
     tol = float(cfg.tip_views_widths) * width
     if tol <= 0.0 or len(kl) < 3 or not np.all(np.isfinite(kr[:2])):
         return None
+    centre = _right_centre(kr, dark, width)
     # beside the thread: more than the tolerance and a pixel (quantisation) off its centre; not measured: stands
-    if not tol + 1.0 < _off_centre(kr[:1], kr[1:2], dark, width)[0] < np.inf:
+    if len(centre) < 2 or _distance(kr[:1], centre)[0] <= tol + 1.0:
         return None
     depth = float(calib.triangulate(kl[1:2], kr[1:2])[0][0, 2])
     if not np.isfinite(depth) or depth <= 0.0:
@@ -68,7 +80,8 @@ def tip_seen_in_both(calib: StereoCalibration, kl: np.ndarray, kr: np.ndarray, d
     n = max(int(np.ceil(np.linalg.norm(kl[1] - kl[0]))), 2)
     q = kl[0] + np.linspace(0.0, 1.0, n + 1)[1:-1, None] * (kl[1] - kl[0])
     qr = _right_at_depth(calib, q, depth)
-    good = np.flatnonzero(_off_centre(qr, np.broadcast_to(kr[1], qr.shape), dark, width) <= tol)
+    inside = (qr - centre[0]) @ (kr[1] - kr[0]) >= 0.0  # not beyond the right thread's end
+    good = np.flatnonzero((_distance(qr, centre) <= tol) & inside)
     if not len(good):
         return None
     return q[good[0]], qr[good[0]]

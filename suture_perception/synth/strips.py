@@ -17,7 +17,11 @@
 - ``pale_cored_strip``: a dyed (red) thread whose core is pale (flattened or lit along its top),
   so across it two dark edges with a nearly white core between them;
 - ``loop_top``: a thread arching over a loop's top, where it runs along the image rows, in two
-  views whose rows disagree by ``row_offset`` px (a rectification a pixel or two off).
+  views whose rows disagree by ``row_offset`` px (a rectification a pixel or two off);
+- ``lit_side_strip``: a dyed thread lit along one side, pale there and fully dyed on the shaded side
+  (the darkness centroid lies on the shaded side);
+- ``tip_rows_apart``: the right view of a thread's free end, shallow to the rows, whose rows lie
+  ``row_offset`` px above the left view's (the left tip's row passes beside the right thread's end).
 
 The centreline is analytic; the images are anti-aliased by supersampling.
 """
@@ -69,3 +73,42 @@ def loop_top(width: float = 4.0, radius: float = 30.0, row_offset: float = 2.0,
         return ((d <= width / 2.0) & (y <= centre[1])).astype(float)
 
     return _paint(size, across), top_left, radius
+
+
+def lit_side_strip(width: float = 6.0, lit: float = 0.8, lit_share: float = 0.5, angle_deg: float = 30.0,
+                   size: tuple[int, int] = (64, 64)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A straight thread ``width`` px wide through the image centre at ``angle_deg`` to the rows: fully
+    dyed on its shaded side (along ``+normal``), its lit ``lit_share`` of the width (along ``-normal``)
+    paled to ``1 - lit`` of the dye. Returns (image, a centreline point, unit normal)."""
+    h, w = size
+    c = np.array([w / 2.0, h / 2.0])
+    t = np.radians(angle_deg)
+    n = np.array([-np.sin(t), np.cos(t)])
+
+    def across(x, y):
+        d = (x - c[0]) * n[0] + (y - c[1]) * n[1]
+        share = np.where(d < (lit_share - 0.5) * width, 1.0 - lit, 1.0)
+        return np.where(np.abs(d) <= width / 2.0, share, 0.0)
+
+    return _paint(size, across), c, n
+
+
+def tip_rows_apart(width: float = 4.0, angle_deg: float = 15.0, row_offset: float = 3.0, disparity: float = 30.0,
+                   size: tuple[int, int] = (60, 120)) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The right view of a straight thread's free end: the left view's end at ``tip`` runs from it
+    along ``direction`` (``angle_deg`` up from the rows); the right view's is the same thread moved
+    ``disparity`` px left and ``row_offset`` px up (rows that disagree). Returns (right image, left tip,
+    unit direction, right tip)."""
+    h, w = size
+    t = np.radians(angle_deg)
+    direction = np.array([np.cos(t), -np.sin(t)])
+    tip = np.array([disparity + 15.0, 0.6 * h])
+    tip_r = tip - [disparity, row_offset]
+    n = np.array([-direction[1], direction[0]])
+
+    def across(x, y):
+        along = (x - tip_r[0]) * direction[0] + (y - tip_r[1]) * direction[1]
+        d = (x - tip_r[0]) * n[0] + (y - tip_r[1]) * n[1]
+        return ((np.abs(d) <= width / 2.0) & (along >= 0.0)).astype(float)
+
+    return _paint(size, across), tip, direction, tip_r
