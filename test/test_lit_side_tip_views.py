@@ -70,7 +70,7 @@ def _pairs(row_offset: float, angle: float = 15.0, width: float = 4.0, disparity
     """Left key points along the left thread from its tip, their row-consistent right pixels on the right
     thread (the tip's: its row at the thread's disparity, beside the right end when the rows disagree)."""
     image, tip, direction, tip_r = tip_rows_apart(width=width, angle_deg=angle, row_offset=row_offset,
-                                                    disparity=disparity)
+                                                  disparity=disparity)
     kl = tip + np.array([[0.0], [20.0], [40.0]]) * direction
     # the right centreline point in each left key point's row (none beyond the right end: the tip's is beside)
     s = np.maximum(np.array([0.0, 20.0, 40.0]) - row_offset / -direction[1], 0.0)
@@ -90,7 +90,8 @@ def test_tip_moved_back_to_the_stretch_both_views_show(angle, row_offset):
     assert moved is not None
     q, qr = moved
     t = (q - kl[0]) @ direction
-    assert row_offset / np.tan(np.radians(angle)) - 4.0 < t < 20.0 and abs(direction[0] * (q - kl[0])[1] - direction[1] * (q - kl[0])[0]) < 1e-6  # back along the left thread
+    side = direction[0] * (q - kl[0])[1] - direction[1] * (q - kl[0])[0]
+    assert row_offset / np.tan(np.radians(angle)) - 4.0 < t < 20.0 and abs(side) < 1e-6  # back along the left thread
     assert abs(qr[1] - q[1]) < 1e-6  # the same row: rectified
     n = np.array([-direction[1], direction[0]])
     assert abs((qr - tip_r) @ n) <= PARAMS.ipdic.tip_views_widths * width + 0.3  # on the right thread

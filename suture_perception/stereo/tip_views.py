@@ -22,9 +22,10 @@ point is both on the line and on the thread. That part of the tip has no match; 
 back along the left centreline (from the tip towards the first key point) to the first point whose
 epipolar line, at the depth of the first key point's match (3D continuity: the stretch between two
 key points is short), meets the right thread within ``ipdic.tip_views_widths`` right thread widths of
-its centre (the centre measured across the chord of the first two right key points, up to its end). The right tip is that point's right pixel. Nothing changes when the right tip lies within
-that and a pixel (the quantisation of the masks) of the centre, when no centre is measured there, or
-when no point up to the first key point meets the thread.
+its centre (measured across the chord of the first two right key points, up to the thread's end). The
+right tip is that point's right pixel. Nothing changes when the right tip lies within that and a pixel
+(the quantisation of the masks) of the centre, when no centre is measured there, or when no point up
+to the first key point meets the thread.
 """
 from __future__ import annotations
 
