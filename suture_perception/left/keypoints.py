@@ -243,13 +243,16 @@ def _rest_of_outline(rings, rest, tip, grasp, pts, extra_pts, extra_n, eta, widt
 
 
 def _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin, width, threshold, kp=None):
-    """Key points, second set and grasp moved onto the darkness profile's centres (``kp``: a thread lit
-    on one side centred between its edges, ``lit_side``)."""
+    """Key points, second set and grasp moved onto the darkness profile's centres (``kp``: the key points
+    of a thread lit on one side centred between its edges, ``lit_side``; not the grasp)."""
     n_main = len(pts)
     g_point = grasp.point
     all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)
     all_n = np.array(normals + extra_n + [grasp.normal]).reshape(-1, 2)
-    ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold, lit=kp)
+    ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold)
+    if kp is not None:  # the key points between tip and grasp (the grasp: its click's foot stays on the centroid)
+        ref[:-1] = profile_centres(all_pts[:-1], all_n[:-1], darkness, np.asarray(origin, float), width,
+                                   threshold, lit=kp)
     pts = list(ref[:n_main])
     extra_pts = list(ref[n_main:-1])
     g_point = ref[-1]
