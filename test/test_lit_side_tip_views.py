@@ -31,7 +31,7 @@ THRESHOLD = 0.5
 
 def _darkness(image: np.ndarray) -> _Darkness:
     h, w = image.shape[:2]
-    return _Darkness(ImageDarkness(image, PARAMS).ratio((0, 0, w, h)), 0, 0, THRESHOLD)
+    return _Darkness(ImageDarkness(image, PARAMS.binarize).ratio((0, 0, w, h)), 0, 0, THRESHOLD)
 
 
 @pytest.mark.parametrize("angle", [0.0, 30.0, 70.0])
