@@ -26,7 +26,6 @@ from ..geometry.polyline import arc_length
 from .ccic_tip import median
 from .lit_side import extent_centres
 from .pale_core import bridge_pale_cores
-from ..params import KeypointsConfig
 from ..errors import NotFoundError
 from ..params import IpdicConfig, KeypointsConfig
 from ..geometry.rings import Crossing, Rings, _other_crossing, _perp, _segment_crossings
