@@ -63,6 +63,8 @@
       max_width_ratio: 2.5
       on_edge_direction: tangent
       profile_refine: true
+      lit_side_level: 0.15
+      lit_side_min_offset: 0.2
       nearer_ratio: 0.5
       bridge_widths: 4.0
       bridge_angle: 30.0
@@ -88,6 +90,7 @@
       update_distance_px: 1.0
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
+      tip_views_widths: 0.5
       pale_core_widths: 2.5
       max_chord_widths: 6.0
       subpixel_min_sine: 0.15
