@@ -141,6 +141,7 @@
       bend_arc_mm: 1.5
       patch_widths: 4.0
       patch_search_px: 4.0
+      patch_margin_widths: 0.5
       patch_noise: 0.0
       gap_epipolar_deg: 15.0
       gap_max_slope: 1.0

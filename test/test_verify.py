@@ -262,3 +262,45 @@ def test_grasp_patch_judges_the_depth_by_the_breadth_of_the_match(params):
     assert failed(True, 201.0) == []  # the discrete peak a pixel from the result's disparity
     assert failed(True, 200.0) == []
     assert "grasp_patch" in failed(True, fb / (0.08 + 0.003))  # 3 mm deeper than the thread
+
+
+def _shadow_pair(seed: int = 5):
+    """The rig of ``_patch_pair`` and a pair of one vertical thread at 200 px of disparity (left x 420) lifted
+    above textured tissue at 196 px (random vertical stripes) on which it casts a shadow darker than itself
+    12 px beside it: around the grasp the patch holds more of the tissue's disparity than of the thread's."""
+    rig, _, _ = _patch_pair(True)
+    yy, xx = np.mgrid[0:480, 0:640].astype(float)
+    rng = np.random.default_rng(seed)
+    stripes = [(rng.uniform(300, 560), rng.uniform(2, 5), rng.uniform(10, 40)) for _ in range(40)]
+
+    def image(thread_x, tissue_shift):
+        grey = 180.0 - 150.0 * np.exp(-0.5 * ((xx - 432.0 + tissue_shift) / 3.0) ** 2)  # the shadow
+        for x, sigma, depth in stripes:
+            grey -= depth * np.exp(-0.5 * ((xx - x + tissue_shift) / sigma) ** 2)
+        grey -= 100.0 * np.exp(-0.5 * ((xx - thread_x) / 2.5) ** 2) - rng.normal(0.0, 2.0, xx.shape)
+        return np.repeat(np.clip(grey, 0, 255).astype(np.uint8)[:, :, None], 3, axis=2)
+
+    return rig, image(420.0, 0.0), image(220.0, 196.0)
+
+
+def test_grasp_patch_follows_the_thread_not_its_shadow(params):
+    """A lifted thread over textured tissue at 4 px less disparity, with its shadow there: correlated over the
+    whole patch (verify.patch_margin_widths 50: every pixel) the match follows the tissue and refuses the
+    thread's true depth; over the thread's own pixels (the default) it passes the true depth and refuses
+    the tissue's."""
+    from suture_perception.stereo.verify_grasp import grasp_patch_interval
+
+    rig, left, right = _shadow_pair()
+    fb, grasp, width = 800.0 * 0.02, np.array([420.0, 240.0]), 6.0
+    fail, ok = check_levels(params.verify)["grasp_patch"]
+    refused = fail + params.verify.min_confidence * (ok - fail)  # above it the check alone refuses
+
+    def near(cfg, disparity):
+        return grasp_patch_interval(left, right, rig, grasp, fb / disparity, width, cfg.grasp_tolerance_m,
+                                    params.binarize, cfg)[0]
+
+    whole = replace(params.verify, patch_margin_widths=50.0)
+    assert near(whole, 196.0) < near(whole, 200.0)
+    assert near(whole, 200.0) > refused
+    assert near(params.verify, 200.0) <= ok
+    assert near(params.verify, 196.0) > refused

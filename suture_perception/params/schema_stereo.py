@@ -177,6 +177,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                 "grasp_patch_fail widths and grasp_patch_span_fail tolerances of depth (at most 4 "
                                 "times this plus 2 widths).",
                                 0.5, 100.0),
+        "patch_margin_widths": Spec(float, "Grasp patch check: the correlation weighs the left thread's piece at "
+                                    "the grasp and this many thread widths around it only (not the tissue or a "
+                                    "shadow at another disparity).", 0.0, 50.0),
         "patch_noise": Spec(float, "Grasp patch check: correlation below the best that still matches as well "
                             "within the image noise (the disparities that score so are the grasp's possible depths).",
                             0.0, 1.0),

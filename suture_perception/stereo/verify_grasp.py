@@ -175,8 +175,8 @@ def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray,
 def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.ndarray, width: float,
                  binarize: "BinarizeConfig", cfg: "VerifyConfig", bands=(None, None)) -> np.ndarray | None:
     """Normalised cross-correlation of the left darkness patch around ``grasp_left`` with the right
-    darkness at the grasp's epipolar curve at depths ``z`` (``verify.patch_widths`` widths each side);
-    None when the patch or the curve leaves an image."""
+    darkness at the grasp's epipolar curve at depths ``z`` (``verify.patch_widths`` widths each side),
+    over the left thread's pixels only (``thread_weights``); None when the patch or the curve leaves an image."""
     half = int(np.ceil(max(cfg.patch_widths * width, 8.0)))
     h, w = left_image.shape[:2]
     gx, gy = int(round(grasp_left[0])), int(round(grasp_left[1]))
@@ -199,12 +199,44 @@ def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.n
                                      ((0, 0), (1, 0), (0, 1), (1, 1))]))
     corners = np.column_stack([keys % cols, keys // cols])
     windows = np.lib.stride_tricks.sliding_window_view(r, tpl.shape)[corners[:, 1], corners[:, 0]]
-    a = windows.reshape(len(corners), -1)
-    a = a - a.mean(axis=1, keepdims=True)
-    t = (tpl - tpl.mean()).ravel()
     ncc = np.full((corners[:, 1].max() + 1, corners[:, 0].max() + 1), -1.0, np.float32)
-    ncc[corners[:, 1], corners[:, 0]] = a @ t / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(t), 1e-12)
+    ncc[corners[:, 1], corners[:, 0]] = _weighted_ncc(windows.reshape(len(corners), -1), tpl,
+                                                      thread_weights(tpl, width, binarize, cfg))
     f = at - base
     x, y = base[:, 0], base[:, 1]
     return ((1 - f[:, 0]) * (1 - f[:, 1]) * ncc[y, x] + f[:, 0] * (1 - f[:, 1]) * ncc[y, x + 1]
             + (1 - f[:, 0]) * f[:, 1] * ncc[y + 1, x] + f[:, 0] * f[:, 1] * ncc[y + 1, x + 1])
+
+
+def thread_weights(tpl: np.ndarray, width: float, binarize: "BinarizeConfig", cfg: "VerifyConfig") -> np.ndarray:
+    """The pixels of the left darkness patch ``tpl`` the grasp patch check correlates: the thread's piece at
+    the patch centre (darkness above ``verify.mask_level`` of its peak within half a ``width`` of the centre,
+    at least ``binarize.min_contrast``) and ``verify.patch_margin_widths`` widths around it, so that the
+    match follows the thread's disparity, not that of the tissue or a shadow around it (another depth
+    under a lifted thread). The whole patch when no thread is at its centre."""
+    c, r0 = tpl.shape[0] // 2, max(int(round(0.5 * width)), 1)
+    centre = tpl[c - r0:c + r0 + 1, c - r0:c + r0 + 1]
+    peak = float(centre.max())
+    if peak <= binarize.min_contrast:
+        return np.ones(tpl.shape, np.float32)
+    mask = (tpl > max(binarize.min_contrast, cfg.mask_level * peak)).view(np.uint8)
+    _, labels = cv2.connectedComponents(mask, connectivity=8)
+    iy, ix = np.unravel_index(int(np.argmax(centre)), centre.shape)
+    piece = (labels == labels[c - r0 + iy, c - r0 + ix]).view(np.uint8)
+    m = int(round(cfg.patch_margin_widths * width))
+    if m > 0:
+        piece = cv2.dilate(piece, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * m + 1, 2 * m + 1)))
+    return piece.astype(np.float32)
+
+
+def _weighted_ncc(a: np.ndarray, tpl: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Zero-mean normalised cross-correlation of each row of ``a`` (windows, flattened) with the patch
+    ``tpl``, means and norms over the pixels ``weight`` holds (weighted); with equal weights the plain one."""
+    w = (weight / max(float(weight.sum()), 1e-12)).ravel().astype(np.float64)
+    t = tpl.ravel().astype(np.float64)
+    t = t - t @ w
+    a = a.astype(np.float64)
+    mean = a @ w
+    var_a = np.maximum((a * a) @ w - mean * mean, 0.0)
+    var_t = float((t * t) @ w)
+    return (a @ (w * t) / np.maximum(np.sqrt(var_a * var_t), 1e-12)).astype(np.float32)
