@@ -39,12 +39,13 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 * ``grasp_patch``: a patch of the left darkness ``r`` around the grasp (``verify.patch_widths``
   widths each side; ``r`` is the thread, not the tissue under it at another depth) is correlated with
   the right ``r`` along the grasp's epipolar curve, over the left thread's piece at the grasp and
-  ``verify.patch_margin_widths`` widths around it only (zero-mean and normalised over those pixels: the
-  tissue's texture or the thread's shadow under a lifted thread lies at another disparity), at least ``verify.patch_search_px`` of disparity
-  either side of its depth and out to both fail levels. Every disparity scoring within
-  ``verify.patch_noise`` of the best matches as well within the image noise: the value is the
-  disparity change from the grasp's to the nearest of them, in thread widths (0 inside that set,
-  however the discrete peak moved within it; the peak is as broad as the thread is wide). A match
+  ``verify.patch_margin_widths`` widths around it only (zero-mean and normalised over those pixels:
+  the tissue's texture or the thread's shadow under a lifted thread lies at another disparity), at
+  least ``verify.patch_search_px`` of disparity either side of its depth and out to both fail levels.
+  Every disparity scoring within ``verify.patch_noise`` of the best matches as well within the image
+  noise: the value is the disparity change from the grasp's to the nearest of them, in thread widths
+  (0 inside that set, however the discrete peak moved within it; the peak is as broad as the thread is
+  wide). A match
   elsewhere on the thread moves it away.
 * ``grasp_patch_span``: how well that set fixes the depth: the largest depth change from the grasp
   to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
