@@ -112,3 +112,31 @@ def test_well_crossing_points_not_moved():
     moved = _across_epipolar((q, J), _Thread(), _darkness(image), PARAMS.reconstruction,
                              PARAMS.ipdic.max_epipolar_px, PARAMS.ipdic.pale_core_widths)
     assert np.array_equal(moved, q)
+
+
+def test_bridge_needs_edges_of_like_darkness():
+    """A thread's dark run beside a faint fibre or shadow (peak under half the thread's) is no pale core."""
+    pos = _rows("..##...##..", "..##...##..")
+    weight = np.where(pos, 1.0, 0.0)
+    weight[1, 7:9] = 0.3                      # row 1: the second run only a faint fibre
+    out, joined = bridge_pale_cores(pos, 1.0, 4.0, 2.5, weight)
+    assert out[0, 2:9].all() and joined[0, 2:9].all()
+    assert (out[1] == pos[1]).all() and not joined[1].any()
+
+
+def test_profile_centre_not_pulled_to_a_faint_fibre():
+    """A full-contrast thread with a faint fibre 6.5 px beside it (``frayed_1x`` seed 11, a right key point's
+    sample): its centre stays on the thread with the pale-core rule on; two alike edges are still joined."""
+    x = np.arange(60, dtype=float)
+
+    def edge(centre, peak, sigma):
+        return peak * THRESHOLD * np.exp(-0.5 * ((x - centre) / sigma) ** 2)
+
+    dark = np.tile((edge(30.0, 1.3, 1.2) + edge(36.5, 0.65, 1.4)).astype(np.float32), (40, 1))
+    start, nrm = np.array([[30.0, 20.0]]), np.array([[1.0, 0.0]])
+    on = profile_centres(start, nrm, dark, np.zeros(2), 4.5, THRESHOLD, pale_core=2.5)[0]
+    off = profile_centres(start, nrm, dark, np.zeros(2), 4.5, THRESHOLD)[0]
+    assert abs(on[0] - off[0]) < 0.1 and abs(on[0] - 30.0) < 0.3
+    twin = np.tile((edge(30.0, 1.3, 1.2) + edge(37.0, 1.3, 1.2)).astype(np.float32), (40, 1))  # edges alike
+    moved = profile_centres(start, nrm, twin, np.zeros(2), 4.5, THRESHOLD, pale_core=2.5)[0]
+    assert moved[0] > on[0] + 1.0

@@ -239,7 +239,7 @@ def _pale_profile_centres(points, normals, darkness, origin, width, threshold, p
     prof = cv2.remap(darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
     w = np.maximum(prof - 0.5 * threshold, 0.0).astype(np.float64)
-    pos, joined = bridge_pale_cores(w > 0, 0.125 * width, width, pale_core)
+    pos, joined = bridge_pale_cores(w > 0, 0.125 * width, width, pale_core, w)
     pos &= (np.abs(taus) <= 1.25 * width + 1e-9)[None, :] | joined
     mid = half
     left = np.cumprod(pos[:, mid::-1], axis=1)[:, ::-1]

@@ -20,9 +20,10 @@ a gap between them. Taken run by run, a profile centre lands on one edge, up to 
 apparent width off its centre (and a right key point on its epipolar line ``1 / sin`` times that).
 The two runs are one thread when neither is as wide as the thread (an edge strip, not a strand of
 its own: two strands side by side each show a full width), they are alike (the narrower at least half
-the wider: the two sides of one core), the core is at least as wide as the narrower edge (a pixel of
-noise inside a thread is no core) and their outer extent is at most ``span_widths`` thread widths
-(``ipdic.pale_core_widths``). Scaled with the thread width only.
+the wider, and the fainter's peak darkness above the run threshold at least half the darker's: the
+two sides of one core, not a thread beside a faint fibre or shadow), the core is at least as wide as
+the narrower edge (a pixel of noise inside a thread is no core) and their outer extent is at most
+``span_widths`` thread widths (``ipdic.pale_core_widths``). Scaled with the thread width only.
 """
 from __future__ import annotations
 
@@ -41,9 +42,20 @@ def _run_bounds(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return start, end
 
 
-def bridge_pale_cores(pos: np.ndarray, step: float, width: float,
-                      span_widths: float) -> tuple[np.ndarray, np.ndarray]:
-    """``pos`` (N, M): samples across the thread (``step`` px apart) dark enough to be thread.
+def _run_peaks(pos: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Per sample of ``pos`` (N, M) bool: the largest ``weight`` of the True run it is in (0 off runs)."""
+    starts = pos & ~np.concatenate([np.zeros((len(pos), 1), bool), pos[:, :-1]], axis=1)
+    label = np.where(pos, np.cumsum(starts.ravel()).reshape(pos.shape), 0)
+    peaks = np.zeros(int(label.max()) + 1 if label.size else 1)
+    np.maximum.at(peaks, label.ravel(), np.where(pos, weight, 0.0).ravel())
+    peaks[0] = 0.0
+    return peaks[label]
+
+
+def bridge_pale_cores(pos: np.ndarray, step: float, width: float, span_widths: float,
+                      weight: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``pos`` (N, M): samples across the thread (``step`` px apart) dark enough to be thread;
+    ``weight`` (N, M), optional: their darkness above that level (the two edges' peaks must be alike).
     Returns (pos with each pale core between two edge runs filled, mask of the samples of the
     runs so joined). Off when ``span_widths`` <= 0."""
     bridged = np.zeros_like(pos, dtype=bool)
@@ -63,6 +75,10 @@ def bridge_pale_cores(pos: np.ndarray, step: float, width: float,
     edges = (np.maximum(before, after) * step < width) & (2 * np.minimum(before, after) >= np.maximum(before, after))
     span = (last - first + 1) * step <= span_widths * width
     fill = gap & edges & (core >= np.minimum(before, after)) & span
+    if weight is not None and fill.any():
+        peaks = _run_peaks(pos, weight)
+        pb, pa = np.take_along_axis(peaks, pe, axis=1), np.take_along_axis(peaks, ns, axis=1)
+        fill &= 2.0 * np.minimum(pb, pa) >= np.maximum(pb, pa)
     if not fill.any():
         return pos, bridged
     out = pos | fill

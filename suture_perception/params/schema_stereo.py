@@ -62,8 +62,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                         "match at the first key point's depth lies on the right thread (0 = off).",
                                  0.0, 5.0),
         "pale_core_widths": Spec(float, "Right key points and depth fit: two dark edge runs across the thread, "
-                                        "alike, each narrower than its width and together at most this many "
-                                        "widths wide, are one pale-cored thread (0: off).", 0.0, 10.0),
+                                        "alike (width, peak darkness), each narrower than its width and together "
+                                        "at most this many widths wide, are one pale-cored thread (0: off).",
+                                 0.0, 10.0),
         "max_chord_widths": Spec(float, "Epipolar chord through the thread longer than this many widths is not "
                                         "a crossing (line along the thread, loop hole).", 1.0, 100.0),
         "retry_outline_ratio": Spec(float, "Right tip: search again with the retry threshold "

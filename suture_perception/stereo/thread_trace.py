@@ -53,7 +53,7 @@ def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, 
     prof = cv2.remap(band.darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32),
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
     w = np.maximum(prof.astype(np.float64) - 0.5 * band.threshold, 0.0)
-    pos, joined = bridge_pale_cores(w > 0, float(taus[1] - taus[0]), width, pale_core)
+    pos, joined = bridge_pale_cores(w > 0, float(taus[1] - taus[0]), width, pale_core, w)
     # run labels along each profile: a new run starts where pos switches on
     starts = pos & ~np.concatenate([np.zeros((len(w), 1), bool), pos[:, :-1]], axis=1)
     label = np.where(pos, np.cumsum(starts, axis=1), 0)
