@@ -249,10 +249,11 @@ def _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin, 
     g_point = grasp.point
     all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)
     all_n = np.array(normals + extra_n + [grasp.normal]).reshape(-1, 2)
-    ref = profile_centres(all_pts, all_n, darkness, np.asarray(origin, float), width, threshold)
-    if kp is not None:  # the key points between tip and grasp (the grasp: its click's foot stays on the centroid)
-        ref[:-1] = profile_centres(all_pts[:-1], all_n[:-1], darkness, np.asarray(origin, float), width,
-                                   threshold, lit=kp)
+    origin = np.asarray(origin, float)
+    # each point's profile on its own: the key points between tip and grasp with ``kp``, the grasp (its
+    # click's foot stays on the centroid) without
+    ref = np.vstack([profile_centres(all_pts[:-1], all_n[:-1], darkness, origin, width, threshold, lit=kp),
+                     profile_centres(all_pts[-1:], all_n[-1:], darkness, origin, width, threshold)])
     pts = list(ref[:n_main])
     extra_pts = list(ref[n_main:-1])
     g_point = ref[-1]
