@@ -204,3 +204,12 @@ def contrast_peak(r: np.ndarray, peak_pixels: int) -> float | np.ndarray:
     k = max(flat.shape[1] - int(peak_pixels), 0)
     peak = np.partition(flat, k, axis=1)[:, k]
     return float(peak[0]) if r.ndim == 2 else peak
+
+
+def sample_across(image: np.ndarray, origin, points: np.ndarray, normals: np.ndarray,
+                  taus: np.ndarray) -> np.ndarray:
+    """``image`` (its pixel (0, 0) at ``origin``) sampled across a curve: at ``points + tau * normals``
+    for each offset of ``taus``, bilinear, (N, len(taus)); 0 outside the image."""
+    xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - origin
+    return cv2.remap(image, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from scipy.ndimage import minimum_filter1d
 
 from ..geometry.polyline import arc_length
 from .ccic_tip import median
+from .darkness import sample_across
 from .lit_side import extent_centres
 from .pale_core import bridge_pale_cores
 from ..errors import NotFoundError
@@ -210,20 +210,10 @@ def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarra
     if pale_core > 0.0:
         return _pale_profile_centres(points, normals, darkness, origin, width, threshold, pale_core)
     taus = np.linspace(-1.25 * width, 1.25 * width, 21)
-    xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - origin
-    mx = xy[..., 0].astype(np.float32)
-    my = xy[..., 1].astype(np.float32)
-    prof = cv2.remap(darkness, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    prof = sample_across(darkness, origin, points, normals, taus)
     w = np.maximum(prof - 0.5 * threshold, 0.0).astype(np.float64)
-    # keep only the run of positive weight containing the current centre
-    pos = w > 0
-    mid = len(taus) // 2
-    left = np.cumprod(pos[:, mid::-1], axis=1)[:, ::-1]
-    right = np.cumprod(pos[:, mid:], axis=1)
-    run = np.concatenate([left[:, :-1], right], axis=1).astype(bool)
-    w = np.where(run, w, 0.0)
-    tot = w.sum(axis=1)
-    shift = np.where(tot > 0, (w * taus).sum(axis=1) / np.maximum(tot, 1e-12), 0.0)
+    run = _central_run(w > 0)  # only the run of positive weight containing the current centre
+    shift = _centroid(np.where(run, w, 0.0), taus)
     if lit is not None:
         shift = extent_centres(prof.astype(np.float64), taus, shift, width, threshold, lit)
     shift = np.clip(shift, -0.5 * width, 0.5 * width)
@@ -235,21 +225,27 @@ def _pale_profile_centres(points, normals, darkness, origin, width, threshold, p
     ``pale_core`` widths; beyond 1.25 widths, and past half a width of shift, only for a joined run."""
     half = int(np.ceil(max(1.25, pale_core) / 0.125))
     taus = np.arange(-half, half + 1) * (0.125 * width)
-    xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - origin
-    prof = cv2.remap(darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-    w = np.maximum(prof - 0.5 * threshold, 0.0).astype(np.float64)
+    w = np.maximum(sample_across(darkness, origin, points, normals, taus) - 0.5 * threshold, 0.0).astype(np.float64)
     pos, joined = bridge_pale_cores(w > 0, 0.125 * width, width, pale_core, w)
     pos &= (np.abs(taus) <= 1.25 * width + 1e-9)[None, :] | joined
-    mid = half
-    left = np.cumprod(pos[:, mid::-1], axis=1)[:, ::-1]
-    right = np.cumprod(pos[:, mid:], axis=1)
-    run = np.concatenate([left[:, :-1], right], axis=1).astype(bool)
-    w = np.where(run & (w > 0), w, 0.0)
-    tot = w.sum(axis=1)
-    shift = np.where(tot > 0, (w * taus).sum(axis=1) / np.maximum(tot, 1e-12), 0.0)
+    run = _central_run(pos)
+    shift = _centroid(np.where(run & (w > 0), w, 0.0), taus)
     lim = np.where((run & joined).any(axis=1), 0.5 * pale_core * width, 0.5 * width)
     return points + np.clip(shift, -lim, lim)[:, None] * normals
+
+
+def _central_run(pos: np.ndarray) -> np.ndarray:
+    """Per row of ``pos`` (N, M bool, M odd): the run of True samples through the middle sample."""
+    mid = pos.shape[1] // 2
+    left = np.cumprod(pos[:, mid::-1], axis=1)[:, ::-1]
+    right = np.cumprod(pos[:, mid:], axis=1)
+    return np.concatenate([left[:, :-1], right], axis=1).astype(bool)
+
+
+def _centroid(w: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """Per row of the weights ``w``: the weighted mean of ``taus``; 0 where a row has no weight."""
+    tot = w.sum(axis=1)
+    return np.where(tot > 0, (w * taus).sum(axis=1) / np.maximum(tot, 1e-12), 0.0)
 
 
 def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: float, width: float,

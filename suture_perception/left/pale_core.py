@@ -42,14 +42,14 @@ def _run_bounds(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return start, end
 
 
-def _run_peaks(pos: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """Per sample of ``pos`` (N, M) bool: the largest ``weight`` of the True run it is in (0 off runs)."""
-    starts = pos & ~np.concatenate([np.zeros((len(pos), 1), bool), pos[:, :-1]], axis=1)
-    label = np.where(pos, np.cumsum(starts.ravel()).reshape(pos.shape), 0)
-    peaks = np.zeros(int(label.max()) + 1 if label.size else 1)
-    np.maximum.at(peaks, label.ravel(), np.where(pos, weight, 0.0).ravel())
-    peaks[0] = 0.0
-    return peaks[label]
+def _run_peaks(pos: np.ndarray, start: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Per sample of ``pos`` (N, M) bool: the largest ``weight`` of the True run it is in (0 off runs);
+    ``start``: the first index of each sample's run (``_run_bounds``), with the row a run's label."""
+    n, m = pos.shape
+    label = np.where(pos, np.arange(n)[:, None] * m + start, -1)
+    peaks = np.zeros(n * m)
+    np.maximum.at(peaks, label[pos], weight[pos])
+    return np.where(pos, peaks[np.maximum(label, 0)], 0.0)
 
 
 def bridge_pale_cores(pos: np.ndarray, step: float, width: float, span_widths: float,
@@ -76,7 +76,7 @@ def bridge_pale_cores(pos: np.ndarray, step: float, width: float, span_widths: f
     span = (last - first + 1) * step <= span_widths * width
     fill = gap & edges & (core >= np.minimum(before, after)) & span
     if weight is not None and fill.any():
-        peaks = _run_peaks(pos, weight)
+        peaks = _run_peaks(pos, start, weight)
         pb, pa = np.take_along_axis(peaks, pe, axis=1), np.take_along_axis(peaks, ns, axis=1)
         fill &= 2.0 * np.minimum(pb, pa) >= np.maximum(pb, pa)
     if not fill.any():

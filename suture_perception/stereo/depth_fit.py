@@ -96,15 +96,22 @@ def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) ->
     return q, (q2 - q) / dz[:, None]
 
 
+def _across(q: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At right pixels ``q`` with depth derivatives ``J`` (``_project_right``): the thread's unit normals,
+    the component of ``J`` across the thread and the sine of the angle between the thread and ``J``
+    (its epipolar direction)."""
+    n = _perp(_tangents(q))
+    g = np.einsum("ij,ij->i", n, J)
+    return n, g, np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
+
+
 def _measure(calib, rays, z, thread, dark, rec: ReconstructionConfig, reach: float, anchors: tuple,
              pale_core: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Measured depths (NaN: none) and their sigmas at the samples (module docstring); ``anchors``
     (sample indices, depths): IPdIC's matched key points, merged in where the thread crosses the
     epipolar direction well enough."""
     q, J = _project_right(calib, rays, z)
-    n = _perp(_tangents(q))
-    g = np.einsum("ij,ij->i", n, J)
-    sine = np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
+    n, g, sine = _across(q, J)
     off, ok = across_offsets(q, n, dark, float(thread.width), reach, unique=True, pale_core=pale_core)
     well = sine >= float(rec.depth_fit_min_sine)
     ok &= well
@@ -132,8 +139,7 @@ def _across_epipolar(projected: tuple[np.ndarray, np.ndarray], thread, dark, rec
     line) away; pale cores bridged (``pale_core``: ``ipdic.pale_core_widths``)."""
     q, J = projected
     q = q.copy()
-    n = _perp(_tangents(q))
-    sine = np.abs(np.einsum("ij,ij->i", n, J)) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
+    n, _, sine = _across(q, J)
     along = np.flatnonzero(sine < float(rec.depth_fit_min_sine))
     if len(along) == 0:
         return q

@@ -18,13 +18,13 @@ the thread, else along the darkest path (``dense_samples``), and on past the gra
 numpy + OpenCV + scipy."""
 from __future__ import annotations
 
-import cv2
 import numpy as np
 from scipy.interpolate import make_interp_spline
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ..geometry.polyline import arc_length
+from ..left.darkness import sample_across
 from ..left.pale_core import bridge_pale_cores
 
 
@@ -49,9 +49,7 @@ def across_offsets(points: np.ndarray, normals: np.ndarray, band, width: float, 
     ``pale_core`` (``ipdic.pale_core_widths``): a pale-cored thread's two dark edges are one run.
     """
     taus = np.linspace(-reach, reach, 2 * int(np.ceil(2.0 * reach)) + 1)
-    xy = points[:, None, :] + taus[None, :, None] * normals[:, None, :] - np.array([band.x0, band.y0], float)
-    prof = cv2.remap(band.darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32),
-                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    prof = sample_across(band.darkness, np.array([band.x0, band.y0], float), points, normals, taus)
     w = np.maximum(prof.astype(np.float64) - 0.5 * band.threshold, 0.0)
     pos, joined = bridge_pale_cores(w > 0, float(taus[1] - taus[0]), width, pale_core, w)
     # run labels along each profile: a new run starts where pos switches on

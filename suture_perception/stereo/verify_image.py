@@ -21,7 +21,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..left.darkness import ImageDarkness, gray_channel
+from ..left.darkness import ImageDarkness, gray_channel, sample_across
 from ..params import BinarizeConfig
 
 
@@ -85,9 +85,7 @@ class ThreadMask:
         """Distance (px) from each point of ``uv`` along its unit ``normal`` to the mask, searched
         out to ``reach`` px on both sides (pixel steps); inf where none is that near."""
         t = np.arange(-np.ceil(reach), np.ceil(reach) + 1.0)
-        xy = uv[:, None, :] + t[None, :, None] * normal[:, None, :] - (self.x0, self.y0)
-        vals = cv2.remap(self.r, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        vals = sample_across(self.r, (self.x0, self.y0), uv, normal, t)
         return np.where(vals > self.level, np.abs(t)[None, :], np.inf).min(axis=1)
 
 
