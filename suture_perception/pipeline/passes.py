@@ -18,7 +18,7 @@ Two levels: a detection (``Level.DETECTION``) runs the left half, the stereo hal
 pair of images with one parameter set (``detect._detect_pair``); its left half (``Level.LEFT``) is a walk of
 left passes (binarize -> three-layer contour -> CCIC -> key points, ``left_pass._left_pass``). A level's passes
 run in their order: a pass runs when its ``when`` holds of the walk so far, with the walk's parameters changed
-as its ``changes`` say; the first pass's result is the walk's answer, and a later one's replaces it when its
+as its ``values`` say; the first pass's result is the walk's answer, and a later one's replaces it when its
 ``stands`` holds. Passes end in a ``PassResult`` (``Outcome``), never in an exception: ``NotFoundError`` from
 ``left/`` and ``stereo/`` ends the pass it was raised in (``_left``, ``detect._detect_pair``); ``detect`` and
 ``detect_left`` raise the error of an answer that found nothing.
@@ -36,7 +36,7 @@ from ..errors import NotFoundError
 from ..left.binarize import darkness_image
 from ..left.channel import noise_contrast, remove_black_level
 from ..params import Params, ThreadConfigs
-from .left_pass import RETRY, _broken_at_grasp, _can_retry, _left_pass, _rescue_holds, _tick
+from .left_pass import RETRY, _broken_at_grasp, _can_retry, _left_pass, _rescue_holds, _tick, changed_values
 from .nearest_thread import _carries_on, _faint_nearer
 from .results import LeftDetection, Outcome, PassResult
 
@@ -92,7 +92,8 @@ class DetectionWalk(Walk):
 class Pass:
     """One pass: its ``name``, ``level``, the parameters it changes (``"section.name"`` -> its value from
     the walk's parameters), when it runs (of the walk so far), what it runs (with the changed parameters)
-    and when its result replaces the walk's answer."""
+    and when its result replaces the walk's answer. ``values``: the changed values on a walk (of ``changes``,
+    or of the walk: ``RunnerUpPass``)."""
 
     name: str
     level: Level
@@ -100,6 +101,10 @@ class Pass:
     when: Callable[[Walk], bool]
     run: Callable[[Walk, Params], PassResult]
     stands: Callable[[Walk, PassResult], bool]
+
+    def values(self, w: Walk) -> dict:
+        """The ``params.replace`` keywords of the changed values on the walk ``w``."""
+        return changed_values(w.params, self.changes)
 
 
 def _always(*_) -> bool:
@@ -118,15 +123,18 @@ def _on_dehazed(w: DetectionWalk, params) -> PassResult:
     return w.attempt(*w.dehazed, params)
 
 
+_OWN_CHANNEL = {"binarize.channel": lambda p: p.binarize.channel}
+
+
 @dataclass(frozen=True)
-class RunnerUp:
-    """A changed ``binarize.channel``: the walk's ``k``-th runner-up colour channel (``choose_channel``'s
-    ranking at the tip click); of the parameters alone (no walk), their own channel."""
+class RunnerUpPass(Pass):
+    """A pass on the walk's ``k``-th runner-up colour channel (``choose_channel``'s ranking at the tip
+    click): it changes ``binarize.channel`` (of the parameters alone, their own) to that of the walk."""
 
-    k: int
+    k: int = 0
 
-    def __call__(self, params: Params, walk: DetectionWalk | None = None) -> str:
-        return params.binarize.channel if walk is None else walk.runners_up[self.k]
+    def values(self, w: DetectionWalk) -> dict:
+        return {"binarize__channel": w.runners_up[self.k]}
 
 
 def _runner_up(k: int) -> Callable[[DetectionWalk], bool]:
@@ -235,10 +243,9 @@ PASSES: tuple[Pass, ...] = (  # Pass(name, level, changes, when, run, stands), i
     Pass("detection", Level.DETECTION, {}, _always, _on_images, _always),
     # a red thread is about as dark in B as in G; which one shows its pale or glinting stretches whole
     # is not told by the contrast at the tip click
-    Pass("runner-up channel", Level.DETECTION, {"binarize.channel": RunnerUp(0)}, _runner_up(0), _on_images,
-         _at_clicks),
-    Pass("second runner-up channel", Level.DETECTION, {"binarize.channel": RunnerUp(1)}, _runner_up(1),
-         _on_images, _at_clicks),
+    RunnerUpPass("runner-up channel", Level.DETECTION, _OWN_CHANNEL, _runner_up(0), _on_images, _at_clicks, 0),
+    RunnerUpPass("second runner-up channel", Level.DETECTION, _OWN_CHANNEL, _runner_up(1), _on_images,
+                 _at_clicks, 1),
     Pass("max channel", Level.DETECTION, _MAX, _other_channel, _on_images, _found),
     # haze lifts the grey levels and the thread's relative darkness drops under the thresholds; the
     # removal of the black level lifts the contrast of textures too: a thread must stand out more
@@ -258,8 +265,7 @@ def walk(level: Level, w: Walk, passes: tuple[Pass, ...] = PASSES) -> PassResult
     for p in passes:
         if p.level is not level or not p.when(w):
             continue
-        values = {key.replace(".", "__"): value(w.params, w) if isinstance(value, RunnerUp) else value(w.params)
-                  for key, value in p.changes.items()}
+        values = p.values(w)
         key = (p.run, tuple(sorted(values.items())))
         if key not in w.runs:
             w.runs[key] = p.run(w, w.params.replace(**values) if values else w.params)
