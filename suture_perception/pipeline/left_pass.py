@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import time
 
-import cv2
 import numpy as np
 
 from ..left import ccic as ccic_mod
 from ..left.binarize import TextureError, binarize
 from ..left.contour import three_layer_contour, trace_contours
+from ..left.darkness import sample_across
 from ..errors import NotFoundError
 from ..geometry.polyline import arc_length
 from ..left.gaps import bridge_gaps, tip_across_gaps
@@ -181,10 +181,7 @@ def _ridge_share(keypoints: np.ndarray, darkness: np.ndarray, origin, width: flo
     tan = seg[i] / np.maximum(length[i], 1e-9)[:, None]
     normal = np.stack([-tan[:, 1], tan[:, 0]], axis=1)
     taus = np.linspace(-2.0 * width, 2.0 * width, 17)
-    centre = kp[i] + (at - s[i])[:, None] * tan - np.asarray(origin, float)
-    xy = centre[:, None, :] + taus[None, :, None] * normal[:, None, :]
-    prof = cv2.remap(darkness, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    prof = sample_across(darkness, np.asarray(origin, float), kp[i] + (at - s[i])[:, None] * tan, normal, taus)
     centred = np.abs(taus[np.argmax(prof, axis=1)]) <= width
     sides = np.maximum(prof[:, taus <= -width].min(axis=1), prof[:, taus >= width].min(axis=1))
     return float(np.mean(centred & (prof.max(axis=1) - sides >= level)))
