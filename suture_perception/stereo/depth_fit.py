@@ -88,11 +88,16 @@ def _turn_deg(p: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.degrees(np.arccos(cos)), [0.0]]) if len(p) > 2 else np.zeros(len(p))
 
 
+def right_pixels(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Right pixels of the points at depth ``z`` (N, left frame) on the left ``rays`` (N, 3: x, y, 1)."""
+    return calib.right.project(calib.to_right(rays * z[:, None]))
+
+
 def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Right pixels of the points at depth ``z`` on the left ``rays`` and ``J``, their px per depth unit."""
-    q = calib.right.project(calib.to_right(rays * z[:, None]))
+    q = right_pixels(calib, rays, z)
     dz = 1e-4 * z
-    q2 = calib.right.project(calib.to_right(rays * (z + dz)[:, None]))
+    q2 = right_pixels(calib, rays, z + dz)
     return q, (q2 - q) / dz[:, None]
 
 

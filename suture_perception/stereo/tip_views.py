@@ -33,13 +33,14 @@ import numpy as np
 
 from ..geometry.calibration import StereoCalibration
 from ..params import IpdicConfig
+from .depth_fit import right_pixels
 from .thread_trace import across_offsets
 
 
 def _right_at_depth(calib: StereoCalibration, q: np.ndarray, depth: float) -> np.ndarray:
     """Right pixels of the left pixels ``q`` (N, 2) placed at ``depth`` (left frame z)."""
     x = calib.left.undistort_normalized(q)
-    return calib.project(np.column_stack([x, np.ones(len(x))]) * depth)[1]
+    return right_pixels(calib, np.column_stack([x, np.ones(len(x))]), np.full(len(x), depth))
 
 
 def _right_centre(kr: np.ndarray, dark, width: float) -> np.ndarray:
