@@ -90,6 +90,7 @@
       update_distance_px: 1.0
       max_epipolar_px: 3.0
       snap_radius_widths: 2.0
+      second_look: true
       tip_views_widths: 0.5
       pale_core_widths: 2.5
       max_chord_widths: 6.0

@@ -57,6 +57,10 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                        "epipolar line (px).", 0.1, 100.0),
         "snap_radius_widths": Spec(float, "epipolar variant: use a centreline crossing of the epipolar line only "
                                           "within this many thread widths of the prediction.", 0.1, 50.0),
+        "second_look": Spec(bool, "interpolate_depth: a key point at its interpolated depth (from the measured key "
+                                  "points, the far end and the thread past the grasp) takes a centreline crossing "
+                                  "of its epipolar line within snap_radius_widths of its right point (the chained "
+                                  "prediction drifted over an unmeasured stretch)."),
         "tip_views_widths": Spec(float, "A right tip match farther than this many right thread widths from the right "
                                         "thread's centre: the tip moved back along the left thread to where its "
                                         "match at the first key point's depth lies on the right thread (0 = off).",

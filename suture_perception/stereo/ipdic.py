@@ -247,13 +247,15 @@ def _subpixel(ctx: MatchContext, st: _MatchState) -> np.ndarray:
     return refined
 
 
-def _fill_depths(ctx: MatchContext, st: _MatchState, left) -> None:
+def _fill_depths(ctx: MatchContext, st: _MatchState, left) -> dict:
     """``interpolate_depth``: key points not on a crossing get their depth from the crossing-matched
-    ones (and the thread's far end, given ``left``), their right point re-projected from it."""
+    ones (and the thread's far end, given ``left``), their right point re-projected from it; then the
+    second look (``_second_look``). Returns the right points (original pixels) of the key points the
+    second look matched, by index."""
     good = st.snapped.copy()
     good[0] = True  # the tip: an end point, matched in both directions
     if not (~good).any():
-        return
+        return {}
     kl, kl_u = ctx.kl, ctx.kl_u
     fill = np.flatnonzero(~good & np.all(np.isfinite(kl_u), axis=1))
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl_u, axis=0), axis=1))])
@@ -267,8 +269,54 @@ def _fill_depths(ctx: MatchContext, st: _MatchState, left) -> None:
     anchors = _past_grasp(ctx, st, left, arc, far) if left is not None and not good[-1] else None
     if anchors is not None:  # the thread past the grasp measured: the grasp's depth from both sides
         st.out_u[fill] = _interpolated_right(ctx.calib, kl_u, st.out_u, good, fill, arc, anchors, ctx.k_inv)
+    seen = _second_look(ctx, st, fill)
+    if seen:
+        good[list(seen)] = True
+        fill = np.array([k for k in fill if k not in seen], int)
+        if len(fill):
+            st.out_u[fill] = _interpolated_right(ctx.calib, kl_u, st.out_u, good, fill, arc,
+                                                 far if anchors is None else anchors, ctx.k_inv)
     for k in fill:
         st.steps[k] = replace(st.steps[k], dropped=False, depth=True)
+    return seen
+
+
+def nearest_crossings_of(ctx: MatchContext, ks: np.ndarray, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``nearest_crossings`` for the steps ``ks`` (any indices; ``pred`` (n, 2) their right points): the
+    crossing of each one's epipolar line nearest to it (NaN if none) and whether it lies within the snap radius."""
+    cx = ctx.crossings
+    point = np.full((len(ks), 2), np.nan)
+    ok = np.zeros(len(ks), bool)
+    for i, k in enumerate(ks):
+        c = cx.pts[cx.bounds[k]:cx.bounds[k + 1]]
+        if len(c):
+            d = np.hypot(c[:, 0] - pred[i, 0], c[:, 1] - pred[i, 1])
+            j = int(np.argmin(d))
+            point[i], ok[i] = c[j], d[j] <= ctx.snap
+    return point, ok
+
+
+def _second_look(ctx: MatchContext, st: _MatchState, fill: np.ndarray) -> dict:
+    """Key points ``fill`` at their interpolated depths (``st.out_u``) matched again (``ipdic.second_look``):
+    the chained prediction drifts over a stretch the matching could not measure (a lift along the epipolar
+    lines), the depth interpolated from the measured key points on both sides of it, the far end and the
+    thread past the grasp does not; a centreline crossing of a key point's epipolar line within the snap
+    radius of its interpolated right point is its match, refined to subpixel like the others. Returns
+    those right points (original pixels) by index; ``st`` updated (undistorted, snapped)."""
+    if not ctx.cfg.ipdic.second_look or not len(fill):
+        return {}
+    point, ok = nearest_crossings_of(ctx, fill, st.out_u[fill])
+    if not ok.any():
+        return {}
+    ks = fill[ok]
+    tang = np.gradient(st.out_u, axis=0)[ks] if len(st.out_u) > 1 else np.array([[1.0, 0.0]])
+    refined = _centreline_on_lines(ctx.calib, point[ok], ctx.lines[ks], ctx.thread, tang,
+                                   ctx.cfg.ipdic.subpixel_min_sine, ctx.cfg.ipdic.pale_core_widths)
+    st.out_u[ks] = ctx.calib.right.undistort(refined)
+    st.snapped[ks] = True
+    for k in ks:
+        st.steps[k] = MatchStep(StepKind.EPIPOLAR)
+    return dict(zip(ks.tolist(), refined))
 
 
 def _past_grasp(ctx: MatchContext, st: _MatchState, left, arc: np.ndarray, far) -> tuple | None:
@@ -317,12 +365,13 @@ def match_ipdic(calib: StereoCalibration, keypoints_left: np.ndarray, thread: Ri
     _iterate(ctx, st)
     snapped = st.snapped
     refined = _subpixel(ctx, st) if snapped.any() else None
-    if ctx.epi and ip.interpolate_depth:
-        _fill_depths(ctx, st, left)
+    seen = _fill_depths(ctx, st, left) if ctx.epi and ip.interpolate_depth else {}
     ok = np.all(np.isfinite(st.out_u), axis=1)
     out = np.full((len(ctx.kl), 2), np.nan)
     out[ok] = distort(calib.right, st.out_u[ok])
-    if snapped.any():
-        out[snapped] = refined
+    if refined is not None:
+        out[np.flatnonzero(snapped)[~np.isin(np.flatnonzero(snapped), list(seen))]] = refined
+    for k, p in seen.items():
+        out[k] = p
     out[0] = start
     return KeypointMatch(out, distort(calib.right, st.pred_u), st.steps)
