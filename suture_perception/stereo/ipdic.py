@@ -77,7 +77,10 @@ constant beyond the outermost ones) and their right point is re-projected from t
 instead of keeping the drifting prediction. A crossing is not used where the left thread meets
 the key point's epipolar line at less than ``min_crossing_angle`` (``crossing_angles``): there an
 error across the thread (outline jaggedness, a line grazing one side) moves the crossing
-``1 / sin(angle)`` times as far along the line, e.g. a thread lying along the baseline.
+``1 / sin(angle)`` times as far along the line, e.g. a thread lying along the baseline. With
+``second_look`` the interpolated key points are matched again: the chained prediction drifts over a stretch
+no crossing measures (a lift along the epipolar lines), the depth interpolated from both sides of it does
+not, and a crossing within the snap radius of a key point's interpolated right point is its match.
 
 Speed: the right image's darkness (``darkness.ImageDarkness``) is computed only on the epipolar curve's
 bounding box and on one crop, the union of the left band shifted to each sliding window
@@ -230,16 +233,19 @@ def _iterate(ctx: MatchContext, st: _MatchState) -> None:
         k += 1
 
 
+def _neighbour_tangents(out_u: np.ndarray, ks: np.ndarray) -> np.ndarray:
+    """Central differences of the right points ``out_u`` at the rows ``ks`` over their matched (finite)
+    neighbours."""
+    valid = np.flatnonzero(np.all(np.isfinite(out_u), axis=1))
+    pos = np.searchsorted(valid, ks)
+    return out_u[valid[np.clip(pos + 1, 0, len(valid) - 1)]] - out_u[valid[np.clip(pos - 1, 0, len(valid) - 1)]]
+
+
 def _subpixel(ctx: MatchContext, st: _MatchState) -> np.ndarray:
     """The local centreline on each snapped key point's epipolar line (original right pixels); the
     undistorted ones replace ``st.out_u`` (the depths interpolated after start from these)."""
     out_u, snapped = st.out_u, st.snapped
-    valid = np.flatnonzero(np.all(np.isfinite(out_u), axis=1))
-    k = np.flatnonzero(snapped)
-    pos = np.searchsorted(valid, k)
-    prev = valid[np.clip(pos - 1, 0, len(valid) - 1)]
-    nxt = valid[np.clip(pos + 1, 0, len(valid) - 1)]
-    tang = out_u[nxt] - out_u[prev]  # central difference over the matched neighbours
+    tang = _neighbour_tangents(out_u, np.flatnonzero(snapped))
     tang = np.where(np.linalg.norm(tang, axis=1, keepdims=True) > 1e-9, tang, st.tangents[snapped])
     refined = _centreline_on_lines(ctx.calib, out_u[snapped], ctx.lines[snapped], ctx.thread, tang,
                                    ctx.cfg.ipdic.subpixel_min_sine, ctx.cfg.ipdic.pale_core_widths)
@@ -309,7 +315,7 @@ def _second_look(ctx: MatchContext, st: _MatchState, fill: np.ndarray) -> dict:
     if not ok.any():
         return {}
     ks = fill[ok]
-    tang = np.gradient(st.out_u, axis=0)[ks] if len(st.out_u) > 1 else np.array([[1.0, 0.0]])
+    tang = _neighbour_tangents(st.out_u, ks)
     refined = _centreline_on_lines(ctx.calib, point[ok], ctx.lines[ks], ctx.thread, tang,
                                    ctx.cfg.ipdic.subpixel_min_sine, ctx.cfg.ipdic.pale_core_widths)
     st.out_u[ks] = ctx.calib.right.undistort(refined)
