@@ -143,6 +143,7 @@
       patch_search_px: 4.0
       patch_margin_widths: 0.5
       patch_noise: 0.0
+      patch_depth_tolerances: 1.25
       gap_epipolar_deg: 15.0
       gap_max_slope: 1.0
       grasp_tolerance_m: 0.002

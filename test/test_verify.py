@@ -304,3 +304,35 @@ def test_grasp_patch_follows_the_thread_not_its_shadow(params):
     assert near(whole, 200.0) > refused
     assert near(params.verify, 200.0) <= ok
     assert near(params.verify, 196.0) > refused
+
+
+def test_grasp_patch_counts_in_a_width_or_in_the_disparity_of_the_tolerance(params):
+    """``patch_unit``: a thread width of disparity where a width spans more depth than
+    ``verify.patch_depth_tolerances`` grasp tolerances, else the disparity of those tolerances (f B dZ / Z^2)."""
+    from suture_perception.stereo.verify_grasp import patch_unit
+
+    cfg = replace(params.verify, patch_depth_tolerances=1.25)
+    fb, width = 16.0, 6.0  # 800 px, 2 cm baseline
+    assert patch_unit(fb, 0.3, width, 0.002, cfg) == width  # 0.56 px of disparity per tolerance: far below a width
+    assert patch_unit(fb, 0.05, width, 0.002, cfg) == pytest.approx(fb * 1.25 * 0.002 / 0.05 ** 2)  # 16 px
+    assert patch_unit(fb, 0.05, width, 0.002, replace(cfg, patch_depth_tolerances=0.0)) == width
+
+
+def test_grasp_patch_refuses_a_disparity_offset_by_the_depth_it_makes(params):
+    """The same grasp 4 px of disparity off a sharp match (a thread across the epipolar lines): refused where
+    a tolerance of depth spans fewer pixels than a thread width (1 mm: 2.5 px on this rig at 8 cm), passed where
+    that offset is a small share of the tolerance (8 mm: 20 px); at the match's own disparity both pass."""
+    from suture_perception.stereo.verify_grasp import grasp_patch_interval
+
+    rig, left, right = _patch_pair(True)
+    fb, grasp, width = 800.0 * 0.02, np.array([420.0, 240.0]), 6.0
+    fail, ok = check_levels(params.verify)["grasp_patch"]
+    refused = fail + params.verify.min_confidence * (ok - fail)
+
+    def near(disparity, tolerance):
+        return grasp_patch_interval(left, right, rig, grasp, fb / disparity, width, tolerance, params.binarize,
+                                    params.verify)[0]
+
+    assert near(204.0, 0.001) > refused
+    assert near(204.0, 0.008) <= ok
+    assert near(200.0, 0.001) <= ok and near(200.0, 0.008) <= ok

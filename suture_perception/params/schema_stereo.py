@@ -175,8 +175,8 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                              "thread widths (at least 8 px).", 1.0, 50.0),
         "patch_search_px": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
                                 "at least this far (px of disparity) on either side of the grasp's depth, and out to "
-                                "grasp_patch_fail widths and grasp_patch_span_fail tolerances of depth (at most 4 "
-                                "times this plus 2 widths).",
+                                "grasp_patch_fail units (patch_depth_tolerances) and grasp_patch_span_fail "
+                                "tolerances of depth (at most 4 times this plus 2 widths).",
                                 0.5, 100.0),
         "patch_margin_widths": Spec(float, "Grasp patch check: the correlation weighs the left thread's piece at "
                                     "the grasp and this many thread widths around it only (not the tissue or a "
@@ -184,6 +184,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "patch_noise": Spec(float, "Grasp patch check: correlation below the best that still matches as well "
                             "within the image noise (the disparities that score so are the grasp's possible depths).",
                             0.0, 1.0),
+        "patch_depth_tolerances": Spec(float, "Grasp patch check: its disparity change counts in the larger of a "
+                                       "thread width and the disparity of this many grasp tolerances of depth at "
+                                       "the grasp (0: widths only).", 0.0, 100.0),
         "gap_epipolar_deg": Spec(float, "Gap check: a gap bridged in the right thread whose direction is within "
                                  "this angle of the epipolar line hides a possible shift along it.", 0.0, 90.0),
         "gap_max_slope": Spec(float, "Gap check: such a gap fails when the interpolated run around it rises more "
@@ -221,7 +224,8 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                  "scoring 0.", 0.0, 1000.0),
         "grasp_depth_pass": Spec(float, "The same uncertainty scoring 1 (a sure pass).", 0.0, 1000.0),
         "grasp_patch_fail": Spec(float, "Disparity change to the nearest disparity where the grasp patch matches "
-                                 "as well as the best within patch_noise (thread widths) scoring 0.", 0.0, 1000.0),
+                                 "as well as the best within patch_noise (in the larger of a width and "
+                                 "patch_depth_tolerances of depth) scoring 0.", 0.0, 1000.0),
         "grasp_patch_pass": Spec(float, "The same disparity change scoring 1 (a sure pass).", 0.0, 1000.0),
         "grasp_patch_span_fail": Spec(float, "Largest depth change to such a disparity (grasp tolerances) scoring 0.",
                                       0.0, 1000.0),

@@ -155,12 +155,13 @@ def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray,
                          bands=(None, None)) -> tuple[float, float]:
     """The disparities where the left darkness patch around ``grasp_left`` matches the right image along
     its epipolar curve as well as at the best one within ``verify.patch_noise`` (module docstring):
-    (disparity from ``depth``'s to the nearest of them, in thread widths ``width``; largest depth change
-    from ``depth`` to one of them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
+    (disparity from ``depth``'s to the nearest of them, in ``patch_unit``s; largest depth change from
+    ``depth`` to one of them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
     fb = calib.focal_baseline
     d0 = fb / depth
+    unit = patch_unit(fb, depth, width, tolerance, cfg)
     far = cfg.grasp_patch_span_fail * tolerance  # out to the fail levels' disparity and depth
-    reach = max(cfg.patch_search_px, cfg.grasp_patch_fail * width, d0 - fb / (depth + far),
+    reach = max(cfg.patch_search_px, cfg.grasp_patch_fail * unit, d0 - fb / (depth + far),
                 fb / max(depth - far, 1e-3 * depth) - d0)
     reach = min(reach, 4.0 * cfg.patch_search_px + 2.0 * width, 0.9 * d0)
     shift = np.linspace(-reach, reach, 2 * int(round(10 * reach)) + 1)  # 0.1 px apart
@@ -168,8 +169,17 @@ def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray,
     if score is None:
         return float("inf"), float("inf")
     near = shift[score >= score.max() - cfg.patch_noise]
-    return (float(np.min(np.abs(near))) / width,
+    return (float(np.min(np.abs(near))) / unit,
             float(np.max(np.abs(fb / (d0 + near) - depth))) / max(tolerance, 1e-12))
+
+
+def patch_unit(focal_baseline: float, depth: float, width: float, tolerance: float, cfg: "VerifyConfig") -> float:
+    """The disparity (px) ``grasp_patch`` counts in: the larger of a thread ``width`` (the match's peak is as
+    broad as the thread is wide, and where the thread runs near the epipolar line its flat top wanders by
+    pixels with the image noise) and the disparity of ``verify.patch_depth_tolerances`` grasp ``tolerance``s of
+    depth at ``depth`` (``f B dZ / Z^2``): on a rig whose pixel of disparity is little depth, a peak some
+    pixels off still puts the grasp within what a controller tolerates."""
+    return max(width, focal_baseline * cfg.patch_depth_tolerances * tolerance / depth ** 2, 1e-9)
 
 
 def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.ndarray, width: float,
