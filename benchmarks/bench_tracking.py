@@ -33,8 +33,9 @@ drop. A drop is re-acquired within 2 frames when the drop frame or the next one 
 counts only when tracking was on when it happened. ``--reference``: every frame is also detected from its
 own truth clicks (no tracking), the share a fresh click on each frame would give. ``--why``: one line per
 smooth frame without a good Path and per drop (``why_lines``: what was published or why nothing was, and
-for a result its self-check refused, how far off its grasp was and, for a ``grasp_patch`` refusal, that check's
-value at the true grasp: ``truth_patch``). Progress on stderr, the table on stdout.
+for a result its self-check or a tracking gate (``ImplausibleStepError``) refused, how far off its grasp and
+length were and, for a ``grasp_patch`` refusal, that check's value at the true grasp: ``truth_patch``).
+Progress on stderr, the table on stdout.
 """
 from __future__ import annotations
 
@@ -54,7 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import InputError, NotFoundError  # noqa: E402
-from suture_perception.ros.operator import Click, Operator  # noqa: E402
+from suture_perception.ros.operator import Click, ImplausibleStepError, Operator  # noqa: E402
 from suture_perception.ros.operator_job import detect_job  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.stereo.verify import LowConfidenceError, check_levels  # noqa: E402
@@ -90,7 +91,8 @@ class Record:
     tip_mm: float = float("nan")
     error: str = ""
     clicked_good: bool | None = None  # reference: a detection from this frame's own clicks is verified and good
-    refused_mm: float = float("nan")  # grasp error of a result the self-check refused (``LowConfidenceError``)
+    refused_mm: float = float("nan")  # grasp error of a result the self-check or a tracking gate refused
+    refused_length: float = float("nan")  # its length error (relative)
     refused_patch: bool = False       # that refusal failed grasp_patch
     truth_patch: float = float("nan")  # grasp_patch's value at the true grasp (pixel and depth) of that frame
     truth_refused: bool = False       # that value fails the check
@@ -171,10 +173,11 @@ def run_sequence(frames: list, params) -> list[Record]:
         except (InputError, NotFoundError) as exc:
             kind = "not found" if isinstance(exc, NotFoundError) else "bad input"
             rec.error = op.failed(job, frame.stamp_ns, kind, exc) or str(exc)
-            if isinstance(exc, LowConfidenceError):
+            if isinstance(exc, (LowConfidenceError, ImplausibleStepError)):
                 refused = Record(mf.phase, mf.event, rec.tracking)
                 _score(refused, exc.result, sc.truth, grasp_at_arc(sc.truth, arc))
-                rec.refused_mm = refused.grasp_mm
+                rec.refused_mm, rec.refused_length = refused.grasp_mm, refused.length_err
+            if isinstance(exc, LowConfidenceError):
                 rec.refused_patch = "grasp_patch" in exc.result.verdict.failed
                 rec.truth_patch = truth_patch(exc.result, sc, grasp_at_arc(sc.truth, arc), params)
                 rec.truth_refused = rec.truth_patch > patch_limit(params)
@@ -183,7 +186,7 @@ def run_sequence(frames: list, params) -> list[Record]:
 
 
 def truth_patch(result, scene, grasp: dict, params) -> float:
-    """The self-check's ``grasp_patch`` value (thread widths) at the true grasp of ``scene``: its left pixel and
+    """The self-check's ``grasp_patch`` value (``verify_grasp.patch_unit``s) at the true grasp of ``scene``: its left pixel and
     depth, with ``result``'s thread width and darkness bands. Above the check's pass range the verifier
     would refuse the true grasp too."""
     cfg = params.verify
@@ -205,7 +208,8 @@ def why_lines(name: str, records: list[Record]) -> list[str]:
             what = (f"{'good' if rec.good else 'published'}: grasp {rec.grasp_mm:.2f} mm, "
                     f"length {100 * rec.length_err:.1f} %")
         else:
-            refused = f" [refused grasp {rec.refused_mm:.2f} mm" if np.isfinite(rec.refused_mm) else ""
+            refused = f" [refused grasp {rec.refused_mm:.2f} mm, length {100 * rec.refused_length:.1f} %" \
+                if np.isfinite(rec.refused_mm) else ""
             refused += f", grasp_patch at the true grasp {rec.truth_patch:.2f}]" if rec.refused_patch else \
                 "]" if refused else ""
             what = f"{rec.error}{refused}"

@@ -26,7 +26,7 @@ from suture_perception.ros import operator as op_mod
 from suture_perception.ros import operator_job, tracking
 from suture_perception.pipeline.results import DetectionResult, LeftDetection
 from suture_perception.errors import NotFoundError
-from suture_perception.ros.operator import Click, ClickPairer, Operator, State, choose_frame
+from suture_perception.ros.operator import Click, ClickPairer, ImplausibleStepError, Operator, State, choose_frame
 from suture_perception.ros.operator_job import detect_job, job_params
 from suture_perception.ros.tracking import grasp_seed, keep_arc, track_jump
 from suture_perception.params import load_params
@@ -196,8 +196,10 @@ def test_a_drop_is_not_a_velocity_and_failures_end_in_lost():
     np.testing.assert_allclose(op.track.tip_velocity, [0, 0])
     job = op.track_job(frame(2))
     np.testing.assert_allclose(job.tip, dropped)
-    with pytest.raises(NotFoundError, match="grasp point jumped"):
-        op.accept(job, result(dropped, (500, 100)))
+    jumped = result(dropped, (500, 100))
+    with pytest.raises(ImplausibleStepError, match="grasp point jumped") as refused:
+        op.accept(job, jumped)
+    assert isinstance(refused.value, NotFoundError) and refused.value.result is jumped  # kept for inspection
     assert "tracking frame failed (1/2" in op.failed(job, job.frame.stamp_ns, "not found", NotFoundError("x"))
     assert op.state is State.TRACKING
     job = op.track_job(frame(3))

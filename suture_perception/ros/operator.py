@@ -53,6 +53,15 @@ from ..errors import NotFoundError
 from .tracking import _along, grasp_seed, left_arc, smooth_length, track_jump
 
 
+class ImplausibleStepError(NotFoundError):
+    """A tracking result that is no plausible successor of the previous one (``track_jump``); ``result`` keeps
+    it for inspection (as ``LowConfidenceError`` does a refused self-check's)."""
+
+    def __init__(self, result, reason: str):
+        super().__init__(f"implausible tracking step: {reason}")
+        self.result = result
+
+
 _MAX_ROI = 2048  # the largest ``ccic.roi_size`` the schema allows (px)
 
 
@@ -320,14 +329,14 @@ class Operator:
 
     def accept(self, job: Job, result):
         """``result`` of a tracking ``job`` checked against the previous result (``track_jump``:
-        NotFoundError); a clicked job's result as it is."""
+        ``ImplausibleStepError``); a clicked job's result as it is."""
         if job.prior is None or self.track is None or job.generation != self.generation:
             return result
         p = self.params.node
         reason = track_jump(job.prior, result, p.track_max_jump_px + job.grasp_travel, p.track_max_length_change,
                             job.expected_grasp, self.track.grasp_arc_px)
         if reason:
-            raise NotFoundError(f"implausible tracking step: {reason}")
+            raise ImplausibleStepError(result, reason)
         return result
 
     def succeeded(self, job: Job, result) -> bool:
