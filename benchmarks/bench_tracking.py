@@ -59,7 +59,7 @@ from suture_perception.ros.operator import Click, ImplausibleStepError, Operator
 from suture_perception.ros.operator_job import detect_job  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.stereo.verify import LowConfidenceError, check_levels  # noqa: E402
-from suture_perception.stereo.verify_grasp import grasp_patch_interval, grasp_tolerance  # noqa: E402
+from suture_perception.stereo.verify_grasp import grasp_patch_interval, grasp_sine, grasp_tolerance  # noqa: E402
 from suture_perception.synth import grasp_truth  # noqa: E402
 from suture_perception.synth.motion import RATE_HZ, generate_motion, grasp_at_arc  # noqa: E402
 
@@ -193,7 +193,8 @@ def truth_patch(result, scene, grasp: dict, params) -> float:
     value, _ = grasp_patch_interval(scene.left, scene.right, scene.calib, np.asarray(grasp["left"], float),
                                     float(grasp["point"][2]), result.left.thread_width,
                                     grasp_tolerance(float(result.length), cfg), params.binarize, cfg,
-                                    (result.left.band, result.right_thread.band))
+                                    (result.left.band, result.right_thread.band),
+                                    grasp_sine(scene.calib, result.left.keypoints, params.reconstruction))
     return float(value)
 
 

@@ -144,6 +144,7 @@
       patch_margin_widths: 0.5
       patch_noise: 0.0
       patch_depth_tolerances: 1.25
+      patch_across_px: 0.2
       gap_epipolar_deg: 15.0
       gap_max_slope: 1.0
       grasp_tolerance_m: 0.002

@@ -306,16 +306,21 @@ def test_grasp_patch_follows_the_thread_not_its_shadow(params):
     assert near(params.verify, 196.0) > refused
 
 
-def test_grasp_patch_counts_in_a_width_or_in_the_disparity_of_the_tolerance(params):
+def test_grasp_patch_counts_in_a_width_the_epipolar_slip_or_the_disparity_of_the_tolerance(params):
     """``patch_unit``: a thread width of disparity where a width spans more depth than
-    ``verify.patch_depth_tolerances`` grasp tolerances, else the disparity of those tolerances (f B dZ / Z^2)."""
+    ``verify.patch_depth_tolerances`` grasp tolerances, else the disparity of those tolerances (f B dZ / Z^2);
+    where the thread runs so near its epipolar line that ``verify.patch_across_px`` across it slides the match
+    along the line by more than both, that slide."""
     from suture_perception.stereo.verify_grasp import patch_unit
 
-    cfg = replace(params.verify, patch_depth_tolerances=1.25)
+    cfg = replace(params.verify, patch_depth_tolerances=1.25, patch_across_px=0.2)
     fb, width = 16.0, 6.0  # 800 px, 2 cm baseline
     assert patch_unit(fb, 0.3, width, 0.002, cfg) == width  # 0.56 px of disparity per tolerance: far below a width
     assert patch_unit(fb, 0.05, width, 0.002, cfg) == pytest.approx(fb * 1.25 * 0.002 / 0.05 ** 2)  # 16 px
     assert patch_unit(fb, 0.05, width, 0.002, replace(cfg, patch_depth_tolerances=0.0)) == width
+    assert patch_unit(fb, 0.3, width, 0.002, cfg, sine=0.1) == width  # 6 deg: a 2 px slide, within a width
+    assert patch_unit(fb, 0.3, width, 0.002, cfg, sine=0.02) == pytest.approx(10.0)  # 1 deg: a 10 px slide
+    assert patch_unit(fb, 0.3, width, 0.002, replace(cfg, patch_across_px=0.0), sine=0.02) == width
 
 
 def test_grasp_patch_refuses_a_disparity_offset_by_the_depth_it_makes(params):

@@ -184,9 +184,12 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "patch_noise": Spec(float, "Grasp patch check: correlation below the best that still matches as well "
                             "within the image noise (the disparities that score so are the grasp's possible depths).",
                             0.0, 1.0),
-        "patch_depth_tolerances": Spec(float, "Grasp patch check: its disparity change counts in the larger of a "
-                                       "thread width and the disparity of this many grasp tolerances of depth at "
-                                       "the grasp (0: widths only).", 0.0, 100.0),
+        "patch_depth_tolerances": Spec(float, "Grasp patch check: its disparity change counts in no less than a "
+                                       "thread width nor the disparity of this many grasp tolerances of depth at "
+                                       "the grasp (0: off).", 0.0, 100.0),
+        "patch_across_px": Spec(float, "Grasp patch check: its disparity change counts in no less than this "
+                                "offset across the thread between the views' darkness centres (px) divided by the "
+                                "sine of the thread's angle to the epipolar line at the grasp (0: off).", 0.0, 10.0),
         "gap_epipolar_deg": Spec(float, "Gap check: a gap bridged in the right thread whose direction is within "
                                  "this angle of the epipolar line hides a possible shift along it.", 0.0, 90.0),
         "gap_max_slope": Spec(float, "Gap check: such a gap fails when the interpolated run around it rises more "

@@ -43,10 +43,14 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   the tissue's texture or the thread's shadow under a lifted thread lies at another disparity), at
   least ``verify.patch_search_px`` of disparity either side of its depth and out to both fail levels.
   Every disparity scoring within ``verify.patch_noise`` of the best matches as well within the image
-  noise: the value is the disparity change from the grasp's to the nearest of them, in thread widths
-  (0 inside that set, however the discrete peak moved within it; the peak is as broad as the thread is
-  wide). A match
-  elsewhere on the thread moves it away.
+  noise: the value is the disparity change from the grasp's to the nearest of them (0 inside that set),
+  in the largest of a thread width (the peak is as broad as the thread is wide), the slide along the
+  epipolar line that ``verify.patch_across_px`` across the thread makes (1 / sine of the thread's angle to
+  the line: the views' darkness centres differ across the thread by a fraction of a pixel, and near the
+  line that moves the peak by pixels at the true grasp too) and the disparity of
+  ``verify.patch_depth_tolerances`` grasp tolerances of depth (``patch_unit``: where a pixel of disparity
+  is little depth, a peak some pixels off still keeps the grasp within the tolerance). A match elsewhere
+  on the thread moves it away.
 * ``grasp_patch_span``: how well that set fixes the depth: the largest depth change from the grasp
   to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
   set reaches the end of the search). A thread running along the epipolar line at the grasp matches
@@ -84,7 +88,7 @@ import numpy as np
 from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_depth_px, grasp_patch_interval,
-                           grasp_resolution, grasp_tolerance, max_bend_deg)
+                           grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg)
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals
 
 # check name -> (value key of the verify section's pass/fail levels, one-line meaning)
@@ -98,7 +102,7 @@ CHECKS = {
     "bend": "sharpest turn of the 3D curve (deg over verify.bend_arc_mm)",
     "grasp_depth": "disparity uncertainty of the grasp from the angle between thread and epipolar line (px)",
     "grasp_patch": "disparity change to the nearest disparity where the left grasp's darkness patch matches the "
-                   "right image as well as the best within verify.patch_noise (widths)",
+                   "right image as well as the best within verify.patch_noise (patch_unit: widths or more)",
     "grasp_patch_span": "largest depth change to such a disparity, in grasp tolerances",
     "grasp_click": "how much farther the grasp is from the grasp click than the left thread's outline (widths)",
     "gap_measured": "every gap bridged in the right thread lies between key points of measured depth (1) or not (0)",
@@ -192,8 +196,9 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     peak = float(left.band.threshold) / b.threshold_frac if left.band is not None else 1.0
     level = max(b.min_contrast, cfg.mask_level * peak)
     points = np.asarray(result.points, float)
+    sine = grasp_sine(calib, left.keypoints, params.reconstruction)
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
-                                 grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band))
+                                 grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band), sine)
     uv_l, uv_r = calib.project(points)
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,

@@ -150,16 +150,23 @@ def grasp_click_excess(left_image, left, grasp_click, level: float, binarize: "B
     return (reach - min(near + 0.5 * w, reach)) / w
 
 
+def grasp_sine(calib, keypoints_left: np.ndarray, recon: "ReconstructionConfig") -> float:
+    """Sine of the angle between the left thread at the grasp and its epipolar line (at least 1e-3; from
+    ``grasp_depth_px``): an offset across the thread moves a match along the line 1 / sine as far."""
+    return recon.disparity_noise_px / grasp_depth_px(calib, keypoints_left, recon)
+
+
 def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
                          tolerance: float, binarize: "BinarizeConfig", cfg: "VerifyConfig",
-                         bands=(None, None)) -> tuple[float, float]:
+                         bands=(None, None), sine: float = 1.0) -> tuple[float, float]:
     """The disparities where the left darkness patch around ``grasp_left`` matches the right image along
     its epipolar curve as well as at the best one within ``verify.patch_noise`` (module docstring):
-    (disparity from ``depth``'s to the nearest of them, in ``patch_unit``s; largest depth change from
-    ``depth`` to one of them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
+    (disparity from ``depth``'s to the nearest of them, in ``patch_unit``s, ``sine`` that of the thread's
+    angle to the epipolar line at the grasp, ``grasp_sine``; largest depth change from ``depth`` to one of
+    them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
     fb = calib.focal_baseline
     d0 = fb / depth
-    unit = patch_unit(fb, depth, width, tolerance, cfg)
+    unit = patch_unit(fb, depth, width, tolerance, cfg, sine)
     far = cfg.grasp_patch_span_fail * tolerance  # out to the fail levels' disparity and depth
     reach = max(cfg.patch_search_px, cfg.grasp_patch_fail * unit, d0 - fb / (depth + far),
                 fb / max(depth - far, 1e-3 * depth) - d0)
@@ -173,13 +180,17 @@ def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray,
             float(np.max(np.abs(fb / (d0 + near) - depth))) / max(tolerance, 1e-12))
 
 
-def patch_unit(focal_baseline: float, depth: float, width: float, tolerance: float, cfg: "VerifyConfig") -> float:
-    """The disparity (px) ``grasp_patch`` counts in: the larger of a thread ``width`` (the match's peak is as
-    broad as the thread is wide, and where the thread runs near the epipolar line its flat top wanders by
-    pixels with the image noise) and the disparity of ``verify.patch_depth_tolerances`` grasp ``tolerance``s of
-    depth at ``depth`` (``f B dZ / Z^2``): on a rig whose pixel of disparity is little depth, a peak some
-    pixels off still puts the grasp within what a controller tolerates."""
-    return max(width, focal_baseline * cfg.patch_depth_tolerances * tolerance / depth ** 2, 1e-9)
+def patch_unit(focal_baseline: float, depth: float, width: float, tolerance: float, cfg: "VerifyConfig",
+               sine: float = 1.0) -> float:
+    """The disparity (px) ``grasp_patch`` counts in, the largest of: a thread ``width`` (the match's peak is as
+    broad as the thread is wide); ``verify.patch_across_px`` / ``sine`` (``grasp_sine``: the two views'
+    darkness centres differ across the thread by a fraction of a pixel - shading, the thread's width seen
+    from two sides - and near the epipolar line that moves the peak along it by pixels, at the true grasp
+    too); the disparity of ``verify.patch_depth_tolerances`` grasp ``tolerance``s of depth at ``depth``
+    (``f B dZ / Z^2``: on a rig whose pixel of disparity is little depth, a peak some pixels off still
+    puts the grasp within what a controller tolerates)."""
+    return max(width, cfg.patch_across_px / max(sine, 1e-3),
+               focal_baseline * cfg.patch_depth_tolerances * tolerance / depth ** 2, 1e-9)
 
 
 def patch_scores(left_image, right_image, calib, grasp_left: np.ndarray, z: np.ndarray, width: float,
