@@ -186,9 +186,9 @@ def run_sequence(frames: list, params) -> list[Record]:
 
 
 def truth_patch(result, scene, grasp: dict, params) -> float:
-    """The self-check's ``grasp_patch`` value (``verify_grasp.patch_unit``s) at the true grasp of ``scene``: its left pixel and
-    depth, with ``result``'s thread width and darkness bands. Above the check's pass range the verifier
-    would refuse the true grasp too."""
+    """The self-check's ``grasp_patch`` value (``verify_grasp.patch_unit``s) at the true grasp of ``scene``: its
+    left pixel and depth, with ``result``'s thread width, darkness bands and angle to the epipolar line. Above the
+    check's pass range the verifier would refuse the true grasp too."""
     cfg = params.verify
     value, _ = grasp_patch_interval(scene.left, scene.right, scene.calib, np.asarray(grasp["left"], float),
                                     float(grasp["point"][2]), result.left.thread_width,
