@@ -147,6 +147,7 @@
       gap_max_slope: 1.0
       grasp_tolerance_m: 0.002
       grasp_tolerance_share: 0.02
+      grasp_evidence_widths: 8.0
       click_error_px: 75.0
       right_on_thread_fail: 0.8
       right_on_thread_pass: 1.0
@@ -172,8 +173,8 @@
       grasp_patch_span_pass: 0.0
       grasp_click_fail: 6.0
       grasp_click_pass: 2.0
-      grasp_resolution_fail: 1.5
-      grasp_resolution_pass: 0.75
+      grasp_resolution_fail: 0.8
+      grasp_resolution_pass: 0.4
       click_distance_fail: 1.2
       click_distance_pass: 1.0
     calibration:

@@ -145,32 +145,6 @@ def test_status_document_of_a_published_and_of_a_failed_result(scene_cache, para
     json.dumps(doc), json.dumps(failed)
 
 
-def test_grasp_resolution_rejects_a_rig_whose_disparity_pixel_spans_the_tolerance(params):
-    from suture_perception.geometry.calibration import StereoCalibration
-    from suture_perception.stereo.verify_grasp import grasp_resolution
-
-    cfg = params.verify
-
-    def rig(f, baseline):
-        K = np.array([[f, 0.0, 320.0], [0.0, f, 240.0], [0.0, 0.0, 1.0]])
-        return StereoCalibration.from_extrinsics(K, np.zeros(5), K, np.zeros(5), np.eye(3),
-                                                 np.array([-baseline, 0.0, 0.0]), (640, 480))
-
-    noise = params.reconstruction.disparity_noise_px
-    # a 5 mm baseline at 100 mm, f = 1000 px: 2 mm of depth per pixel of disparity
-    near = grasp_resolution(rig(1000.0, 0.005), 0.1, 0.03, params.reconstruction, cfg)
-    assert near == pytest.approx(0.1 ** 2 / (1000.0 * 0.005) * noise / cfg.grasp_tolerance_m)
-    sure = {n: check_levels(cfg)[n][1] for n in CHECKS}
-    assert judge(dict(sure, grasp_resolution=near), cfg).ok
-    # four times as far: 16 times the depth per pixel
-    far = grasp_resolution(rig(1000.0, 0.005), 0.4, 0.03, params.reconstruction, cfg)
-    assert far == pytest.approx(16 * near)
-    assert "grasp_resolution" in judge(dict(sure, grasp_resolution=far), cfg).failed
-    # a rig in units that are not metric (a thread 4 units long): its tolerance is a share of the length
-    blender = grasp_resolution(rig(889.0, 0.1), 9.0, 4.0, params.reconstruction, cfg)
-    assert blender == pytest.approx(81.0 / 88.9 * noise / (cfg.grasp_tolerance_share * 4.0))
-
-
 def test_left_samples_in_a_short_gap_of_the_thread_are_not_counted_off_it():
     from suture_perception.stereo.verify_image import bridged
 

@@ -192,6 +192,10 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                   "the larger of this and grasp_tolerance_share of the length counts.", 0.0, 1.0),
         "grasp_tolerance_share": Spec(float, "Grasp resolution check: the same tolerance as a share of the "
                                       "tip-to-grasp length (for a rig in units that are not metric).", 0.0, 1.0),
+        "grasp_evidence_widths": Spec(float, "Grasp resolution check: the right thread's centre is measured "
+                                      "a thread width apart over this many widths of the left thread on either "
+                                      "side of the grasp (a disparity error linear along them is fitted).",
+                                      2.0, 100.0),
         "click_error_px": Spec(float, "Click distance check: the largest error of an operator's click (px of the "
                                "image the detection ran on; the paper's manual clicks were at most 73 px off).",
                                1.0, 10000.0),
@@ -229,8 +233,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "grasp_click_fail": Spec(float, "How much farther the left grasp is from the grasp click than the left "
                                  "outline is, less half a width (widths), scoring 0.", 0.0, 1000.0),
         "grasp_click_pass": Spec(float, "The same excess scoring 1 (a sure pass).", 0.0, 1000.0),
-        "grasp_resolution_fail": Spec(float, "Depth error of the grasp from reconstruction.disparity_noise_px "
-                                      "(Z^2 / (f B) times it), in grasp tolerances, scoring 0.", 0.0, 1000.0),
+        "grasp_resolution_fail": Spec(float, "Depth error of the grasp measured in the right image around it "
+                                      "(RMS of the fitted disparity offset at the grasp and its standard error, "
+                                      "Z^2 / (f B) times it), in grasp tolerances, scoring 0.", 0.0, 1000.0),
         "grasp_resolution_pass": Spec(float, "The same error scoring 1 (a sure pass).", 0.0, 1000.0),
         "click_distance_fail": Spec(float, "Larger distance of a click from the point it designates (tip, grasp), "
                                     "in click_error_px, scoring 0.", 0.0, 1000.0),

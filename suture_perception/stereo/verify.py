@@ -51,10 +51,20 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
   set reaches the end of the search). A thread running along the epipolar line at the grasp matches
   about equally far along it: an honest "the images cannot fix this grasp's depth".
-* ``grasp_resolution``: the grasp's depth error from the rig alone, ``Z^2 / (f B)`` times
-  ``reconstruction.disparity_noise_px``, in grasp tolerances (the larger of ``verify.grasp_tolerance_m``
-  and ``verify.grasp_tolerance_share`` of the tip-to-grasp length): where a pixel of disparity spans
-  more depth than the grasp may miss by, image evidence that agrees to a pixel proves nothing.
+* ``grasp_resolution``: the grasp's depth error from the right image's evidence around it, in grasp
+  tolerances (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share`` of the
+  tip-to-grasp length). The left thread is sampled a width apart over ``verify.grasp_evidence_widths``
+  widths on either side of the grasp (the 3D curve towards the tip; past the grasp the left thread traced
+  on, at the curve's depth continued on its slope); each sample projects into the right image, where the
+  right thread's centre across the projected curve is measured (one dark run only). An offset ``y`` where
+  the thread crosses the epipolar direction at sine ``s`` is ``y / s`` px of disparity; a disparity error
+  ``a + b t`` along the arc ``t`` is fitted to them (weighted by ``s^2``), and the value is
+  ``sqrt(a^2 + var a)`` at the grasp times ``Z^2 / (f B)``: the measured offset there and its standard
+  error, the noise taken from the offsets' own scatter (more for few of them and for neighbours' correlated
+  errors; ``reconstruction.disparity_noise_px`` with fewer than 5). Where a pixel of disparity spans more
+  depth than the grasp may miss by, only a precise measurement at the grasp stands behind it; a thread
+  along the epipolar lines there (small sines) leaves ``a`` unfixed: an honest refusal. In grasp
+  tolerances and disparity pixels, the check means the same on any rig and in any unit.
 * ``grasp_click``: the left grasp should be the click's foot on the thread: its distance from the grasp
   click less the distance from the click to the left outline and half a width, in widths (a grasp
   that went on along the thread, or to another piece, is farther from the click than the thread is).
@@ -102,7 +112,8 @@ CHECKS = {
     "grasp_patch_span": "largest depth change to such a disparity, in grasp tolerances",
     "grasp_click": "how much farther the grasp is from the grasp click than the left thread's outline (widths)",
     "gap_measured": "every gap bridged in the right thread lies between key points of measured depth (1) or not (0)",
-    "grasp_resolution": "depth error of the grasp from the rig's disparity noise, in grasp tolerances",
+    "grasp_resolution": "depth error of the grasp measured in the right image on either side of it (RMS of the "
+                        "disparity offset fitted at the grasp and its standard error), in grasp tolerances",
     "click_distance": "larger distance of the tip click from the left tip and of the grasp click from the left grasp, "
                       "in verify.click_error_px",
 }
@@ -216,8 +227,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), b),
-        "grasp_resolution": grasp_resolution(calib, float(points[-1, 2]), float(result.length),
-                                             params.reconstruction, cfg),
+        "grasp_resolution": grasp_resolution(calib, result, (left_image, right_image), b, params.reconstruction, cfg,
+                                             params.ipdic.pale_core_widths),
         "click_distance": click_distance(left, tip_click, grasp_click, cfg.click_error_px),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,

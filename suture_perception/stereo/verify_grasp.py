@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from .depth_fit import _Darkness, _across, _project_right
+from .thread_trace import _perp, _tangents, across_offsets, trace_beyond
 from .verify_image import darkness
 
 if TYPE_CHECKING:  # only named in annotations
@@ -106,13 +108,106 @@ def grasp_depth_px(calib, keypoints_left: np.ndarray, recon: "ReconstructionConf
     return float(recon.disparity_noise_px / max(np.sin(angle), 1e-3))
 
 
-def grasp_resolution(calib, depth: float, length: float, recon: "ReconstructionConfig", cfg: "VerifyConfig") -> float:
-    """The grasp's depth error from the rig alone, ``Z^2 / (f B)`` times ``reconstruction.disparity_noise_px``,
-    in grasp tolerances (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share``
-    of the tip-to-grasp ``length``): a rig whose pixel of disparity spans more depth than the grasp may
-    miss by cannot stand behind any grasp, however well the images agree with it."""
-    sigma = calib.depth_error(depth, recon.disparity_noise_px)
-    return float(sigma / grasp_tolerance(length, cfg))
+def grasp_resolution(calib, result, images, binarize: "BinarizeConfig", recon: "ReconstructionConfig",
+                     cfg: "VerifyConfig", pale_core: float = 0.0) -> float:
+    """The grasp's depth error from the images' evidence around it (module docstring), in grasp tolerances
+    (``grasp_tolerance``): the root mean square of the disparity error that the thread's centres, measured
+    across the thread in both images on either side of the grasp (``thread_offsets``), leave at the grasp
+    (``offset_at_grasp``), times ``Z^2 / (f B)``; inf without such evidence. ``images``: (left, right)."""
+    left, points = result.left, np.asarray(result.points, float)
+    width = float(left.thread_width)
+    samples, t = grasp_samples(calib, points, left, float(cfg.grasp_evidence_widths) * width, max(width, 2.0))
+    rays = samples / samples[:, 2:3]
+    q, J = _project_right(calib, rays, samples[:, 2])
+    if not np.all(np.isfinite(q)):
+        return float(calib.depth_error(float(points[-1, 2]), float(recon.disparity_noise_px))
+                     / grasp_tolerance(float(result.length), cfg))
+    n_r, g, sine = _across(q, J)
+    y_r, ok_r = thread_offsets(images[1], q, n_r, result.right_thread.band, float(result.right_thread.width),
+                               binarize, pale_core)
+    uv = calib.left.project(samples)
+    y_l, ok_l = thread_offsets(images[0], uv, _perp(_tangents(uv)), left.band, width, binarize, pale_core)
+    a, sd = offset_at_grasp(t / width, sine, (y_r - y_l) * np.sign(g), ok_r & ok_l, float(recon.disparity_noise_px))
+    err = posterior_rms(a, sd, float(recon.disparity_noise_px))
+    return float(calib.depth_error(float(points[-1, 2]), err) / grasp_tolerance(float(result.length), cfg))
+
+
+def posterior_rms(a: float, sd: float, prior_px: float) -> float:
+    """Root mean square of the grasp's disparity error (px) given the reconstruction's own noise model (an
+    error of mean 0 and sigma ``prior_px``, ``reconstruction.disparity_noise_px``) and the images' measurement
+    of it (``a`` with standard error ``sd``, ``offset_at_grasp``): sqrt(mean^2 + variance) of their product.
+    Without a measurement (``sd`` inf) the prior alone: the rig's resolution."""
+    if not np.isfinite(sd):
+        return prior_px
+    gain = prior_px ** 2 / max(prior_px ** 2 + sd ** 2, 1e-300)
+    return float(np.hypot(gain * a, np.sqrt(gain) * sd))
+
+
+def grasp_samples(calib, points: np.ndarray, left, reach: float, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """3D samples ``spacing`` px of left arc apart around the grasp, the last of ``points`` (the 3D curve), out
+    to ``reach`` px on either side, and their signed left arc from it (px, > 0 towards the tip): the curve's own
+    towards the tip; past the grasp the left thread traced on (``trace_beyond``, the grasp is no end of the
+    thread) on the left viewing rays at the curve's depth continued on its slope there (3D continuity)."""
+    uv = calib.left.project(points)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
+    at = np.arange(0.0, min(reach, s[-1]) + 1e-9, spacing)
+    back = np.column_stack([np.interp(s[-1] - at, s, points[:, k]) for k in range(3)])
+    if len(at) < 2 or left.band is None:
+        return back, at
+    ends = calib.left.project(back[:2])
+    past = trace_beyond(ends[0], ends[0] - ends[1], left.band, float(left.thread_width), spacing, reach)
+    if not len(past):
+        return back, at
+    arc = np.cumsum(np.linalg.norm(np.diff(np.vstack([ends[0], past]), axis=0), axis=1))
+    slope = np.polyfit(at, back[:, 2], 1)[0]  # depth per px of arc towards the tip
+    rays = np.column_stack([calib.left.undistort_normalized(past), np.ones(len(past))])
+    ahead = rays * (back[0, 2] - slope * arc)[:, None]
+    return np.vstack([ahead[::-1], back]), np.concatenate([-arc[::-1], at])
+
+
+def thread_offsets(image, uv: np.ndarray, normal: np.ndarray, band, width: float, binarize: "BinarizeConfig",
+                   pale_core: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The thread's centre across the image points ``uv`` (px along ``normal``; ``across_offsets`` on the
+    image's darkness, one dark run only, within two ``width`` s) and whether it was found; none without the
+    thread's ``band`` (its darkness threshold)."""
+    none = (np.zeros(len(uv)), np.zeros(len(uv), bool))
+    reach = max(2.0 * width, 3.0)
+    h, w = image.shape[:2]
+    x0, y0 = np.maximum(np.floor(uv.min(axis=0) - reach - 2.0).astype(int), 0)
+    x1, y1 = np.minimum(np.ceil(uv.max(axis=0) + reach + 3.0).astype(int), (w, h))
+    if band is None or x1 <= x0 + 1 or y1 <= y0 + 1:
+        return none
+    dark = _Darkness(darkness(image, binarize, (int(x0), int(y0), int(x1), int(y1)), band), int(x0), int(y0),
+                     float(band.threshold))
+    return across_offsets(uv, normal, dark, width, reach, unique=True, pale_core=pale_core)
+
+
+def offset_at_grasp(t: np.ndarray, sine: np.ndarray, y: np.ndarray, ok: np.ndarray,
+                    prior_px: float) -> tuple[float, float]:
+    """The disparity error (px) at the grasp (``t`` = 0) that the offsets ``y`` (px, right less
+    left centre across the thread, at signed arcs ``t`` and sines ``sine`` of the angle to the epipolar
+    direction; ``ok`` the found ones) leave: a disparity error ``a + b t`` fitted by least squares
+    (``y = sine (a + b t)``): (a, its standard error). The offsets' noise is their scatter about the fit, for the few
+    degrees of freedom (Student's t) and the neighbours' correlated errors (lag-1 autocorrelation, as an AR(1)
+    process) made larger; ``prior_px`` (``reconstruction.disparity_noise_px``) with fewer than 5 offsets; (0, inf)
+    with fewer than 2, or when the sines leave ``a`` unfixed."""
+    t, s, y = t[ok], sine[ok], y[ok]
+    if len(y) < 2:
+        return 0.0, float("inf")
+    X = np.column_stack([s, s * t])
+    A = X.T @ X
+    if np.linalg.det(A) <= 1e-12 * max(float(np.trace(A)) ** 2, 1e-300):
+        return 0.0, float("inf")
+    cov = np.linalg.inv(A)
+    beta = cov @ (X.T @ y)
+    r = y - X @ beta
+    nu = len(y) - 2
+    if nu >= 3:
+        rho = min(max(float(r[:-1] @ r[1:]) / max(float(r @ r), 1e-300), 0.0), 0.9)
+        var = float(r @ r) / (nu - 2) * (1.0 + rho) / (1.0 - rho)
+    else:
+        var = prior_px ** 2
+    return float(beta[0]), float(np.sqrt(max(cov[0, 0], 0.0) * var))
 
 
 def grasp_tolerance(length: float, cfg: "VerifyConfig") -> float:

@@ -1,0 +1,98 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The grasp resolution check (``verify_grasp.grasp_resolution``): the grasp's depth error from the images'
+evidence around it, so that a coarse rig (a pixel of disparity spans more than the grasp tolerance) passes a
+grasp the images measure precisely and refuses one they put off, and a rig without evidence falls back to its
+resolution alone."""
+from __future__ import annotations
+
+from copy import deepcopy
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from suture_perception.params import load_params
+from suture_perception.pipeline.detect import detect
+from suture_perception.stereo.verify import CHECKS, check_levels, judge
+from suture_perception.stereo.verify_grasp import (grasp_resolution, grasp_tolerance, offset_at_grasp,
+                                                   posterior_rms)
+from suture_perception.synth import grasp_truth
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+def test_offset_at_grasp_recovers_a_disparity_error_and_shrinks_with_evidence():
+    rng = np.random.default_rng(0)
+
+    def measured(n, sine, noise):
+        t = np.linspace(-8.0, 8.0, n)
+        s = np.full(n, sine)
+        y = s * (0.3 + 0.02 * t) + rng.normal(0.0, noise, n)  # 0.3 px of disparity at the grasp, a slope
+        return offset_at_grasp(t, s, y, np.ones(n, bool), 0.5)
+
+    a, sd = measured(17, 0.8, 0.05)
+    assert abs(a - 0.3) < 3 * sd and sd < 0.05
+    assert measured(17, 0.8, 0.2)[1] > 2 * sd               # noisier centres: a larger standard error
+    assert measured(17, 0.2, 0.05)[1] > 2 * sd              # a thread nearer the epipolar lines: the same
+    # too few centres for their own scatter: the prior noise; none, or sines that fix nothing: no measurement
+    assert offset_at_grasp(np.array([-1.0, 0.0, 1.0]), np.full(3, 0.5), np.zeros(3), np.ones(3, bool),
+                           0.5)[1] > 0.5
+    assert offset_at_grasp(np.zeros(1), np.ones(1), np.zeros(1), np.ones(1, bool), 0.5)[1] == np.inf
+    assert offset_at_grasp(np.linspace(-4, 4, 9), np.zeros(9), np.zeros(9), np.ones(9, bool), 0.5)[1] == np.inf
+
+
+def test_posterior_rms_follows_a_precise_measurement_and_falls_back_to_the_prior():
+    assert posterior_rms(0.0, np.inf, 0.5) == 0.5                       # no evidence: the rig's resolution
+    assert posterior_rms(0.02, 0.03, 0.5) == pytest.approx(np.hypot(0.02, 0.03), rel=0.01)
+    assert posterior_rms(1.5, 0.05, 0.5) == pytest.approx(1.5, rel=0.02)  # a measured offset is not shrunk
+    assert posterior_rms(2.0, 5.0, 0.5) < 0.55                           # noisy evidence cannot add much
+
+
+def _far_result(scene_cache, params, seed):
+    scene = scene_cache.get("far", seed)  # a rig 20-25 baselines away, as the UCSD simulated ones
+    tr = scene.truth
+    res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right, calib=scene.calib)
+    err = float(np.linalg.norm(res.grasp_pose.position - np.asarray(grasp_truth(tr)["point"])))
+    return scene, res, err
+
+
+def _value(scene, res, params, cfg):
+    return grasp_resolution(scene.calib, res, (scene.left, scene.right), params.binarize, params.reconstruction,
+                            cfg, params.ipdic.pale_core_widths)
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_a_coarse_rig_passes_a_measured_grasp_and_refuses_one_moved_in_depth(scene_cache, params, seed):
+    """Far rig, tolerance 0.5 mm: a pixel of disparity spans 4 tolerances, so the rig's resolution alone (the
+    prior disparity noise) refuses every grasp. The images measure this one to a fraction of a tolerance; the
+    same curve moved along the viewing rays by a pixel of disparity at the grasp is refused."""
+    cfg = replace(params.verify, grasp_tolerance_m=0.0005)
+    scene, res, err = _far_result(scene_cache, params, seed)
+    assert err < 0.5 * cfg.grasp_tolerance_m  # a right result (the premise)
+    z, fb = float(res.points[-1, 2]), scene.calib.focal_baseline
+    prior = scene.calib.depth_error(z, params.reconstruction.disparity_noise_px) / grasp_tolerance(res.length, cfg)
+    sure = {n: check_levels(cfg)[n][1] for n in CHECKS}
+    assert "grasp_resolution" in judge(dict(sure, grasp_resolution=prior), cfg).failed
+    value = _value(scene, res, params, cfg)
+    assert judge(dict(sure, grasp_resolution=value), cfg).ok, value
+    moved = deepcopy(res)
+    moved.points = res.points * (fb / (fb / z - 1.0) / z)  # 1 px less disparity at the grasp, on the left rays
+    off = _value(scene, moved, params, cfg)
+    assert "grasp_resolution" in judge(dict(sure, grasp_resolution=off), cfg).failed, off
+    assert off > 2.0 * value
