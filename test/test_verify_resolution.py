@@ -73,8 +73,8 @@ def _far_result(scene_cache, params, seed):
 
 
 def _value(scene, res, params, cfg):
-    return grasp_resolution(scene.calib, res, (scene.left, scene.right), params.binarize, params.reconstruction,
-                            cfg, params.ipdic.pale_core_widths)
+    return grasp_resolution(scene.calib, res, (scene.left, scene.right), scene.calib.left.project(res.points),
+                            params.binarize, params.reconstruction, cfg, params.ipdic.pale_core_widths)
 
 
 @pytest.mark.parametrize("seed", [0, 4])

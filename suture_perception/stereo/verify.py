@@ -206,6 +206,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
                                  grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band))
     uv_l, uv_r = calib.project(points)
+    uv_curve = uv_l
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,
                                                            thread.band, bridge_widths)
@@ -227,8 +228,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), b),
-        "grasp_resolution": grasp_resolution(calib, result, (left_image, right_image), b, params.reconstruction, cfg,
-                                             params.ipdic.pale_core_widths),
+        "grasp_resolution": grasp_resolution(calib, result, (left_image, right_image), uv_curve, b,
+                                             params.reconstruction, cfg, params.ipdic.pale_core_widths),
         "click_distance": click_distance(left, tip_click, grasp_click, cfg.click_error_px),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from .depth_fit import _Darkness, _across, _project_right
-from .thread_trace import _perp, _tangents, across_offsets, trace_beyond
+from .thread_trace import _perp, _tangents, across_offsets
 from .verify_image import darkness
 
 if TYPE_CHECKING:  # only named in annotations
@@ -108,15 +108,17 @@ def grasp_depth_px(calib, keypoints_left: np.ndarray, recon: "ReconstructionConf
     return float(recon.disparity_noise_px / max(np.sin(angle), 1e-3))
 
 
-def grasp_resolution(calib, result, images, binarize: "BinarizeConfig", recon: "ReconstructionConfig",
-                     cfg: "VerifyConfig", pale_core: float = 0.0) -> float:
+def grasp_resolution(calib, result, images, uv_left: np.ndarray, binarize: "BinarizeConfig",
+                     recon: "ReconstructionConfig", cfg: "VerifyConfig", pale_core: float = 0.0) -> float:
     """The grasp's depth error from the images' evidence around it (module docstring), in grasp tolerances
     (``grasp_tolerance``): the root mean square of the disparity error that the thread's centres, measured
     across the thread in both images on either side of the grasp (``thread_offsets``), leave at the grasp
-    (``offset_at_grasp``), times ``Z^2 / (f B)``; inf without such evidence. ``images``: (left, right)."""
+    (``offset_at_grasp``), with the reconstruction's own noise model (``posterior_rms``), times ``Z^2 / (f B)``.
+    ``images``: (left, right); ``uv_left``: the 3D curve's left image."""
     left, points = result.left, np.asarray(result.points, float)
     width = float(left.thread_width)
-    samples, t = grasp_samples(calib, points, left, float(cfg.grasp_evidence_widths) * width, max(width, 2.0))
+    samples, t = grasp_samples(calib, points, uv_left, left, float(cfg.grasp_evidence_widths) * width,
+                               max(width, 2.0))
     rays = samples / samples[:, 2:3]
     q, J = _project_right(calib, rays, samples[:, 2])
     if not np.all(np.isfinite(q)):
@@ -143,19 +145,20 @@ def posterior_rms(a: float, sd: float, prior_px: float) -> float:
     return float(np.hypot(gain * a, np.sqrt(gain) * sd))
 
 
-def grasp_samples(calib, points: np.ndarray, left, reach: float, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """3D samples ``spacing`` px of left arc apart around the grasp, the last of ``points`` (the 3D curve), out
-    to ``reach`` px on either side, and their signed left arc from it (px, > 0 towards the tip): the curve's own
-    towards the tip; past the grasp the left thread traced on (``trace_beyond``, the grasp is no end of the
-    thread) on the left viewing rays at the curve's depth continued on its slope there (3D continuity)."""
-    uv = calib.left.project(points)
+def grasp_samples(calib, points: np.ndarray, uv: np.ndarray, left, reach: float, spacing: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """3D samples ``spacing`` px of left arc apart around the grasp, the last of ``points`` (the 3D curve; ``uv``
+    its left image), out to ``reach`` px on either side, and their signed left arc from it (px, > 0 towards the
+    tip): the curve's own towards the tip; past the grasp the left thread traced on (``trace_beyond`` on
+    ``left.band``: the grasp is no end of the thread) on the left viewing rays at the curve's depth continued on
+    its slope there (3D continuity)."""
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
     at = np.arange(0.0, min(reach, s[-1]) + 1e-9, spacing)
     back = np.column_stack([np.interp(s[-1] - at, s, points[:, k]) for k in range(3)])
     if len(at) < 2 or left.band is None:
         return back, at
-    ends = calib.left.project(back[:2])
-    past = trace_beyond(ends[0], ends[0] - ends[1], left.band, float(left.thread_width), spacing, reach)
+    ends = np.column_stack([np.interp(s[-1] - at[:2], s, uv[:, k]) for k in range(2)])
+    past = _beyond(ends[0], ends[0] - ends[1], left.band, float(left.thread_width), spacing, reach)
     if not len(past):
         return back, at
     arc = np.cumsum(np.linalg.norm(np.diff(np.vstack([ends[0], past]), axis=0), axis=1))
@@ -163,6 +166,18 @@ def grasp_samples(calib, points: np.ndarray, left, reach: float, spacing: float)
     rays = np.column_stack([calib.left.undistort_normalized(past), np.ones(len(past))])
     ahead = rays * (back[0, 2] - slope * arc)[:, None]
     return np.vstack([ahead[::-1], back]), np.concatenate([-arc[::-1], at])
+
+
+def _beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spacing: float, reach: float) -> np.ndarray:
+    """The left thread past the grasp ``end``: points ``spacing`` apart on the straight line along ``heading``
+    out to ``reach``, each moved across onto the thread's centre (within three widths), up to the first where
+    no centre is found (the thread lost or ended)."""
+    head = heading / max(float(np.linalg.norm(heading)), 1e-12)
+    line = end + np.arange(1, int(reach / spacing) + 1)[:, None] * spacing * head
+    normal = np.repeat(_perp(head[None]), len(line), axis=0)
+    off, ok = across_offsets(line, normal, band, width, max(3.0 * width, 3.0))
+    n = int(np.argmin(ok)) if not ok.all() else len(ok)
+    return line[:n] + off[:n, None] * normal[:n]
 
 
 def thread_offsets(image, uv: np.ndarray, normal: np.ndarray, band, width: float, binarize: "BinarizeConfig",
