@@ -51,20 +51,20 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
   set reaches the end of the search). A thread running along the epipolar line at the grasp matches
   about equally far along it: an honest "the images cannot fix this grasp's depth".
-* ``grasp_resolution``: the grasp's depth error from the right image's evidence around it, in grasp
-  tolerances (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share`` of the
-  tip-to-grasp length). The left thread is sampled a width apart over ``verify.grasp_evidence_widths``
-  widths on either side of the grasp (the 3D curve towards the tip; past the grasp the left thread traced
-  on, at the curve's depth continued on its slope); each sample projects into the right image, where the
-  right thread's centre across the projected curve is measured (one dark run only). An offset ``y`` where
-  the thread crosses the epipolar direction at sine ``s`` is ``y / s`` px of disparity; a disparity error
-  ``a + b t`` along the arc ``t`` is fitted to them (weighted by ``s^2``), and the value is
-  ``sqrt(a^2 + var a)`` at the grasp times ``Z^2 / (f B)``: the measured offset there and its standard
-  error, the noise taken from the offsets' own scatter (more for few of them and for neighbours' correlated
-  errors; ``reconstruction.disparity_noise_px`` with fewer than 5). Where a pixel of disparity spans more
-  depth than the grasp may miss by, only a precise measurement at the grasp stands behind it; a thread
-  along the epipolar lines there (small sines) leaves ``a`` unfixed: an honest refusal. In grasp
-  tolerances and disparity pixels, the check means the same on any rig and in any unit.
+* ``grasp_resolution``: the grasp's depth error from the images' evidence around it, in grasp tolerances
+  (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share`` of the tip-to-grasp
+  length). Samples a width apart over ``verify.grasp_evidence_widths`` widths on either side of the grasp
+  (the 3D curve towards the tip; past the grasp the left thread's centre across the curve's straight
+  continuation, at the curve's depth continued on its slope) project into both images, where the thread's
+  centre across the projected curve is measured (one dark run only). The right offset less the left one,
+  where the thread crosses the epipolar direction at sine ``s``, is that over ``s`` px of disparity; a
+  disparity error ``a + b t`` along the arc ``t`` is fitted to them, ``a`` and its standard error (the noise
+  from the offsets' own scatter, more for few of them and for neighbours' correlated errors) at the grasp,
+  combined with the reconstruction's own noise model (0 +- ``reconstruction.disparity_noise_px``): the root
+  mean square of that error times ``Z^2 / (f B)``. Where a pixel of disparity spans more depth than the
+  grasp may miss by, only a precise measurement at the grasp stands behind it; a thread along the epipolar
+  lines there (small sines) leaves ``a`` unfixed and the rig's resolution alone counts. In grasp tolerances
+  and disparity pixels, the check means the same on any rig and in any unit.
 * ``grasp_click``: the left grasp should be the click's foot on the thread: its distance from the grasp
   click less the distance from the click to the left outline and half a width, in widths (a grasp
   that went on along the thread, or to another piece, is farther from the click than the thread is).

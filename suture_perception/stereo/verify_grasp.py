@@ -149,9 +149,9 @@ def grasp_samples(calib, points: np.ndarray, uv: np.ndarray, left, reach: float,
                   ) -> tuple[np.ndarray, np.ndarray]:
     """3D samples ``spacing`` px of left arc apart around the grasp, the last of ``points`` (the 3D curve; ``uv``
     its left image), out to ``reach`` px on either side, and their signed left arc from it (px, > 0 towards the
-    tip): the curve's own towards the tip; past the grasp the left thread traced on (``trace_beyond`` on
-    ``left.band``: the grasp is no end of the thread) on the left viewing rays at the curve's depth continued on
-    its slope there (3D continuity)."""
+    tip): the curve's own towards the tip; past the grasp the left thread found on (``_beyond`` on ``left.band``:
+    the grasp is no end of the thread) on the left viewing rays at the curve's depth continued on its slope there
+    (3D continuity)."""
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
     at = np.arange(0.0, min(reach, s[-1]) + 1e-9, spacing)
     back = np.column_stack([np.interp(s[-1] - at, s, points[:, k]) for k in range(3)])
