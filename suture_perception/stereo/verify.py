@@ -55,10 +55,20 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
   set reaches the end of the search). A thread running along the epipolar line at the grasp matches
   about equally far along it: an honest "the images cannot fix this grasp's depth".
-* ``grasp_resolution``: the grasp's depth error from the rig alone, ``Z^2 / (f B)`` times
-  ``reconstruction.disparity_noise_px``, in grasp tolerances (the larger of ``verify.grasp_tolerance_m``
-  and ``verify.grasp_tolerance_share`` of the tip-to-grasp length): where a pixel of disparity spans
-  more depth than the grasp may miss by, image evidence that agrees to a pixel proves nothing.
+* ``grasp_resolution``: the grasp's depth error from the images' evidence around it, in grasp tolerances
+  (the larger of ``verify.grasp_tolerance_m`` and ``verify.grasp_tolerance_share`` of the tip-to-grasp
+  length). Samples a width apart over ``verify.grasp_evidence_widths`` widths on either side of the grasp
+  (the 3D curve towards the tip; past the grasp the left thread's centre across the curve's straight
+  continuation, at the curve's depth continued on its slope) project into both images, where the thread's
+  centre across the projected curve is measured (one dark run only). The right offset less the left one,
+  where the thread crosses the epipolar direction at sine ``s``, is that over ``s`` px of disparity; a
+  disparity error ``a + b t`` along the arc ``t`` is fitted to them, ``a`` and its standard error (the noise
+  from the offsets' own scatter, more for few of them and for neighbours' correlated errors) at the grasp,
+  combined with the reconstruction's own noise model (0 +- ``reconstruction.disparity_noise_px``): the root
+  mean square of that error times ``Z^2 / (f B)``. Where a pixel of disparity spans more depth than the
+  grasp may miss by, only a precise measurement at the grasp stands behind it; a thread along the epipolar
+  lines there (small sines) leaves ``a`` unfixed and the rig's resolution alone counts. In grasp tolerances
+  and disparity pixels, the check means the same on any rig and in any unit.
 * ``grasp_click``: the left grasp should be the click's foot on the thread: its distance from the grasp
   click less the distance from the click to the left outline and half a width, in widths (a grasp
   that went on along the thread, or to another piece, is farther from the click than the thread is).
@@ -106,7 +116,8 @@ CHECKS = {
     "grasp_patch_span": "largest depth change to such a disparity, in grasp tolerances",
     "grasp_click": "how much farther the grasp is from the grasp click than the left thread's outline (widths)",
     "gap_measured": "every gap bridged in the right thread lies between key points of measured depth (1) or not (0)",
-    "grasp_resolution": "depth error of the grasp from the rig's disparity noise, in grasp tolerances",
+    "grasp_resolution": "depth error of the grasp measured in the right image on either side of it (RMS of the "
+                        "disparity offset fitted at the grasp and its standard error), in grasp tolerances",
     "click_distance": "larger distance of the tip click from the left tip and of the grasp click from the left grasp, "
                       "in verify.click_error_px",
 }
@@ -200,6 +211,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
                                  grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band), sine)
     uv_l, uv_r = calib.project(points)
+    uv_curve = uv_l
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,
                                                            thread.band, bridge_widths)
@@ -221,8 +233,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), b),
-        "grasp_resolution": grasp_resolution(calib, float(points[-1, 2]), float(result.length),
-                                             params.reconstruction, cfg),
+        "grasp_resolution": grasp_resolution(calib, result, (left_image, right_image), uv_curve, b,
+                                             params.reconstruction, cfg, params.ipdic.pale_core_widths),
         "click_distance": click_distance(left, tip_click, grasp_click, cfg.click_error_px),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,
