@@ -122,6 +122,7 @@
       disparity_noise_px: 0.5
       across_noise_px: 0.3
       outlier_sigma: 4.0
+      refute_min_sine: 0.3
       min_keypoint_spacing_px: 1.0
       sample_spacing_m: 0.0005
       depth_fit: true

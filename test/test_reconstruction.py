@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 from suture_perception.errors import InputError, NotFoundError
 from suture_perception.params import load_params
 from suture_perception.stereo.reconstruction import ReconstructionError, reconstruct
+from suture_perception.stereo.depth_fill import crossing_angles
 
 from test_calibration import make_rig
 
@@ -111,8 +112,10 @@ def test_outlier_depth_is_refitted(rig, params):
 def test_lifted_key_point_the_right_image_confirms_is_kept(rig, params):
     """A stretch lifted 2 mm towards the camera and sampled once at its top looks like a depth
     outlier to its neighbours; when the depth they give it would put its right image off the
-    right thread (``on_right_thread``), it is kept, and a mismatch the right image cannot refute is still refitted."""
+    right thread (``on_right_thread``), it is kept, and a mismatch the right image cannot refute is still refitted.
+    The thread crosses the epipolar lines steeply (a depth change moves its right image across the thread)."""
     X, _ = line(15)
+    X = X[:, [1, 0, 2]]  # the same line turned across the epipolar lines
     X[7, 2] -= 0.002
     ul, ur = rig.project(X)
     true_length = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum())
@@ -126,6 +129,7 @@ def test_lifted_key_point_the_right_image_confirms_is_kept(rig, params):
     assert np.linalg.norm(kept.keypoints_3d[7] - X[7]) < 0.5 * flat_error
     assert flattened.length < kept.length < true_length * 1.01  # the lift lengthens the thread
     X, L = line(15)
+    X = X[:, [1, 0, 2]]
     ul, ur = rig.project(X)
     bad = ur.copy()
     bad[7, 0] += 2.5  # a mismatch: the neighbours' depth puts it back on the thread
@@ -307,3 +311,33 @@ def test_mismatch_on_a_synthetic_thread_is_refitted(scene_cache, scenario, seed)
         change[noise] = [abs(reconstruct(scene.calib, kl, _shifted_along_epipolar(scene.calib, kl, kr, i, 1.8), cfg)
                              .length / clean - 1.0) for i in steep]
     assert np.median(change[0.3]) < np.median(change[0.0]) / 3.0
+
+
+def test_lone_spike_near_the_epipolar_lines_is_refitted(rig, params):
+    """A left key point centred 2.5 px beside the centreline of a frayed thread that runs near the epipolar
+    lines: its epipolar line meets the right thread far along it, a lone depth spike. At its neighbours'
+    depth its right image falls beside the (thin) right thread too, as the left point is beside the left
+    one: that test cannot tell the depth there (``refute_min_sine``), and the spike is refitted."""
+    X, _ = line(13)
+    ul, ur = rig.project(X)
+    dense = np.column_stack([np.interp(np.linspace(0, len(ur) - 1, 2000), np.arange(len(ur)), ur[:, k])
+                             for k in range(2)])
+    off = ul.copy()
+    off[6, 1] += 2.5  # beside the left centreline, across the thread (which runs within 20 deg of the rows)
+    kr = ur.copy()
+    row = np.argsort(dense[:, 1])
+    y = off[6, 1] - ul[6, 1] + ur[6, 1]
+    kr[6] = np.interp(y, dense[row, 1], dense[row, 0]), y  # where its epipolar line (a row) meets the thread
+    true = reconstruct(rig, ul, ur, params)
+
+    def on_thread(uv):  # the right thread, 3 px wide
+        return np.min(np.linalg.norm(np.asarray(uv)[:, None] - dense[None], axis=2), axis=1) <= 1.5
+    sine = np.sin(crossing_angles(rig, rig.left.undistort(off)))
+    assert sine[6] < params.refute_min_sine
+    assert on_thread(kr[6:7])[0] and not on_thread(rig.project(np.array([[*rig.left.undistort_normalized(
+        off[6:7])[0], 1.0]]) * X[6, 2])[1])[0]  # the spike on the right thread; the true depth beside it
+    spike = reconstruct(rig, off, kr, _with(params, refute_min_sine=0.0), on_thread)
+    fixed = reconstruct(rig, off, kr, params, on_thread)
+    assert abs(spike.keypoints_3d[6, 2] - X[6, 2]) > 1e-3  # kept when every angle refutes
+    assert abs(fixed.keypoints_3d[6, 2] - X[6, 2]) < 2e-4
+    assert abs(fixed.length - true.length) < 0.25 * abs(spike.length - true.length)

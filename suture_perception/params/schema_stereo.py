@@ -128,6 +128,10 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
             float, "Expected key point error across the thread (px): where the thread crosses its epipolar line "
             "at an angle, a pair's error along the line is at most this / sin(angle) (below disparity_noise_px: the "
             "depth smoothing's weights and outlier test); 0 = disparity_noise_px at every angle.", 0.0, 20.0),
+        "refute_min_sine": Spec(
+            float, "A depth outlier whose neighbours' depth puts its right image off the right thread is kept, "
+            "only where the thread crosses the key point's epipolar line with at least this sine (nearer the lines "
+            "the left centring error, not the depth, decides that test); 0 = at every angle.", 0.0, 1.0),
         "outlier_sigma": Spec(float, "Depth residual (in sigmas) beyond which a key point's depth is refitted.", 1.0,
                               100.0),
         "min_keypoint_spacing_px": Spec(float, "Merge consecutive key points closer than this in the left image (px).",
