@@ -295,14 +295,15 @@ def depth_sigmas(calib: StereoCalibration, kl: np.ndarray, depth: np.ndarray, re
     return np.maximum(calib.depth_error(depth, along), 1e-9)
 
 
-def _right_refutes(calib: StereoCalibration, rays: np.ndarray, on_right_thread, sine: np.ndarray,
-                   min_sine: float):
+def _right_refutes(calib: StereoCalibration, kl: np.ndarray, rays: np.ndarray, on_right_thread, min_sine: float):
     """``refuted(i, z)`` of ``_depth_outliers``: the right image of the left ray ``rays[i]`` (Z = 1)
-    at depth ``z`` is off the right thread. Only where the thread crosses the key point's epipolar line
-    with a sine (``sine[i]``) of at least ``min_sine``: nearer the lines a depth change moves the right
-    image along the thread, hardly across it, and the left key point's own centring error (a share of
-    a thick, braided or frayed thread's width) decides whether it lands on the right thread, not the
-    depth."""
+    at depth ``z`` is off the right thread. Only where the thread, through the left key points ``kl``,
+    crosses the key point's epipolar line with a sine of at least ``min_sine``: nearer the lines a depth
+    change moves the right image along the thread, hardly across it, and the left key point's own
+    centring error (a share of a thick, braided or frayed thread's width) decides whether it lands on
+    the right thread, not the depth."""
+    sine = np.sin(crossing_angles(calib, calib.left.undistort(kl)))
+
     def refuted(i: int, z: float) -> bool:
         if sine[i] < min_sine:
             return False
@@ -316,8 +317,7 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
 
     ``on_right_thread(uv (N, 2)) -> (N,) bool`` (optional): whether original right pixels lie on
     the right thread; a key point is then not taken for a depth outlier when the depth its
-    neighbours give it would put its right image off the thread (``_depth_outliers``), where the thread
-    crosses its epipolar lines with a sine of at least ``refute_min_sine``.
+    neighbours give it would put its right image off the thread (``_depth_outliers``, ``refute_min_sine``).
 
     ``rec`` the ``reconstruction`` parameters. Raises ``InputError`` for malformed key points
     and ``ReconstructionError`` (a ``NotFoundError``) when the mean reprojection error of the
@@ -340,10 +340,8 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
         depth = raw[:, 2]
         sigma = depth_sigmas(calib, kl, depth, rec)
         t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
-        refuted = None
-        if on_right_thread is not None:
-            sine = np.sin(crossing_angles(calib, calib.left.undistort(kl)))
-            refuted = _right_refutes(calib, rays, on_right_thread, sine, float(rec.refute_min_sine))
+        refuted = None if on_right_thread is None else _right_refutes(calib, kl, rays, on_right_thread,
+                                                                      float(rec.refute_min_sine))
         depth = _smooth_depths(t, depth, sigma, float(rec.outlier_sigma), refuted)
         nodes = rays * depth[:, None]
     else:
