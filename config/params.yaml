@@ -139,6 +139,7 @@
       mask_level: 0.4
       tolerance_px: 1.5
       end_widths: 4.0
+      tip_gap_widths: 12.0
       bend_arc_mm: 1.5
       patch_widths: 4.0
       patch_search_px: 4.0
@@ -161,6 +162,8 @@
       grasp_end_pass: 1.0
       gap_measured_fail: 0.0
       gap_measured_pass: 1.0
+      tip_free_fail: 0.0
+      tip_free_pass: 1.0
       depth_interpolated_fail: 1.0
       depth_interpolated_pass: 1.0
       tip_correlation_fail: 0.8

@@ -171,6 +171,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                            "of the left thread's contrast at the tip click.", 0.01, 1.0),
         "tolerance_px": Spec(float, "A projected curve sample is on the thread when the mask is within half a "
                              "thread width plus this (px).", 0.0, 20.0),
+        "tip_gap_widths": Spec(float, "Tip free check: the longest gap (an instrument across the thread) past the left "
+                               "tip, in thread widths, across which the thread found again makes the tip no free "
+                               "end when the tip click points past it; 0 = off.", 0.0, 50.0),
         "end_widths": Spec(float, "Grasp end check: the thread goes on when the mask is found between one and "
                            "this many widths beyond the grasp.", 1.5, 20.0),
         "bend_arc_mm": Spec(float, "Bend check: the turn of the 3D curve is measured between chords of this "
@@ -220,6 +223,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "gap_measured_fail": Spec(float, "A gap bridged in the right thread next to a key point of interpolated "
                                   "depth (value 0) or none (1): the value scoring 0.", 0.0, 1.0),
         "gap_measured_pass": Spec(float, "The value scoring 1 (a sure pass).", 0.0, 1.0),
+        "tip_free_fail": Spec(float, "Left tip at the edge of a gap the thread goes on across towards the tip click "
+                              "(value 0) or a free end (1): the value scoring 0.", 0.0, 1.0),
+        "tip_free_pass": Spec(float, "The value scoring 1 (a sure pass).", 0.0, 1.0),
         "depth_interpolated_fail": Spec(float, "Share of key points with an interpolated depth scoring 0.",
                                         0.0, 1.0),
         "depth_interpolated_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),

@@ -68,6 +68,11 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   RoI wider than that, so a click on no thread finds the nearest dark curve (a vessel, a piece of the
   thread far off); a found point farther from its click than any click error is not what was clicked.
   Without the operator's tip click (tracking: the clicks are predictions) it passes.
+* ``tip_free``: 0 when the left tip is no free end but the edge of something hiding the thread (an instrument
+  across it) while the tip click points past it: the left thread is found again along the tip's direction
+  within ``verify.tip_gap_widths`` widths (and no farther than the click along it), on another piece of the
+  independent mask, and the click is nearer that piece than the tip (``verify_image.tip_hidden``); else 1.
+  Without the operator's tip click it passes.
 * ``bend``: the sharpest turn of the 3D curve (degrees over ``verify.bend_arc_mm`` of arc), a wrong
   depth between well-matched neighbours makes a kink no thread makes.
 
@@ -89,7 +94,7 @@ from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_depth_px, grasp_patch_interval,
                            grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg)
-from .verify_image import ThreadMask, bridged, densify, goes_on, normals
+from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
 
 # check name -> (value key of the verify section's pass/fail levels, one-line meaning)
 CHECKS = {
@@ -109,6 +114,8 @@ CHECKS = {
     "grasp_resolution": "depth error of the grasp from the rig's disparity noise, in grasp tolerances",
     "click_distance": "larger distance of the tip click from the left tip and of the grasp click from the left grasp, "
                       "in verify.click_error_px",
+    "tip_free": "the left tip is the thread's free end (1), or the thread goes on past it across a gap towards the "
+                "tip click (0)",
 }
 
 
@@ -227,6 +234,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,
                                              cfg.gap_max_slope) else 0.0,
+        "tip_free": 0.0 if tip_hidden(left_image, b, uv_l, left.thread_width, tol_l, level, left.band, tip_click,
+                                      cfg.tip_gap_widths) else 1.0,
     }
     return judge(values, cfg, uv_r, on_r)
 

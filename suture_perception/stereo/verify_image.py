@@ -127,3 +127,43 @@ def bridged(unseen: np.ndarray, uv: np.ndarray, max_px: float) -> np.ndarray:
         if s[b - 1] - s[a] <= max_px:
             out[a:b] = True
     return out
+
+
+def _component_at(labels: np.ndarray, origin, point: np.ndarray, radius: float) -> int:
+    """The label of ``labels`` (0: none) nearest ``point`` within ``radius`` px (pixel (0, 0) at ``origin``)."""
+    ys, xs = np.nonzero(labels)
+    if not len(xs):
+        return 0
+    d = np.hypot(xs + origin[0] - point[0], ys + origin[1] - point[1])
+    k = int(np.argmin(d))
+    return int(labels[ys[k], xs[k]]) if d[k] <= radius else 0
+
+
+def tip_hidden(image: np.ndarray, binarize: BinarizeConfig, uv: np.ndarray, width: float, tol: float, level: float,
+               band, click, reach_widths: float) -> bool:
+    """The curve ``uv`` (tip first) stops at something hiding the thread, not at its free end, while the tip
+    ``click`` points past it: along the tip's direction, between one width plus ``tol`` and ``reach_widths``
+    widths (or the click's own distance along it, the nearer) past the tip, the independent mask finds thread
+    again on another piece than the tip's (a gap: an instrument, a glint), and the click is nearer that piece
+    than the tip. Clicks are tens of pixels off, so no distance from the tip alone tells this: the piece
+    beyond the gap, on the thread's continuation, is what the click designates."""
+    if click is None or reach_widths <= 0.0 or len(uv) < 2:
+        return False
+    click, tip = np.asarray(click, float), uv[0]
+    d = _end_direction(uv[::-1], 2.0 * width)
+    start, stop = width + tol, min(reach_widths * width, float((click - tip) @ d) + tol)
+    if stop <= start:
+        return False
+    mask = ThreadMask(image, binarize, np.vstack([tip, tip + stop * d, click]), level, 2.0 * width + tol + 2.0, band)
+    t = np.arange(start, stop + 1.0, 1.0)
+    probe = tip + t[:, None] * d
+    hit = np.flatnonzero(mask.distance(probe, np.tile([-d[1], d[0]], (len(probe), 1)), tol) <= tol)
+    if not len(hit):
+        return False
+    _, labels = cv2.connectedComponents((mask.r > mask.level).astype(np.uint8), connectivity=8)
+    origin = (mask.x0, mask.y0)
+    beyond = _component_at(labels, origin, probe[hit[0]], tol + 1.0)
+    if beyond == 0 or beyond == _component_at(labels, origin, tip, 0.5 * width + tol + 1.0):
+        return False  # the same piece: the thread curls back, no gap
+    ys, xs = np.nonzero(labels == beyond)
+    return float(np.min(np.hypot(xs + mask.x0 - click[0], ys + mask.y0 - click[1]))) < float(np.linalg.norm(click - tip))
