@@ -166,4 +166,5 @@ def tip_hidden(image: np.ndarray, binarize: BinarizeConfig, uv: np.ndarray, widt
     if beyond == 0 or beyond == _component_at(labels, origin, tip, 0.5 * width + tol + 1.0):
         return False  # the same piece: the thread curls back, no gap
     ys, xs = np.nonzero(labels == beyond)
-    return float(np.min(np.hypot(xs + mask.x0 - click[0], ys + mask.y0 - click[1]))) < float(np.linalg.norm(click - tip))
+    to_piece = float(np.min(np.hypot(xs + mask.x0 - click[0], ys + mask.y0 - click[1])))
+    return to_piece < float(np.linalg.norm(click - tip))
