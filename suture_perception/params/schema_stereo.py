@@ -174,6 +174,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "tip_gap_widths": Spec(float, "Tip free check: the longest gap (an instrument across the thread) past the left "
                                "tip, in thread widths, across which the thread found again makes the tip no free "
                                "end when the tip click points past it; 0 = off.", 0.0, 50.0),
+        "tip_gap_contrast": Spec(float, "Tip free check: the thread found again past that gap is at least this share "
+                                 "of the thread's darkness at the tip (90th percentiles; a fainter vessel beyond a "
+                                 "free end is not the thread going on).", 0.0, 1.0),
         "end_widths": Spec(float, "Grasp end check: the thread goes on when the mask is found between one and "
                            "this many widths beyond the grasp.", 1.5, 20.0),
         "bend_arc_mm": Spec(float, "Bend check: the turn of the 3D curve is measured between chords of this "

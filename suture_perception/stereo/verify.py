@@ -71,7 +71,8 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 * ``tip_free``: 0 when the left tip is no free end but the edge of something hiding the thread (an instrument
   across it) while the tip click points past it: the left thread is found again along the tip's direction
   within ``verify.tip_gap_widths`` widths (and no farther than the click along it), on another piece of the
-  independent mask, and the click is nearer that piece than the tip (``verify_image.tip_hidden``); else 1.
+  independent mask as thick as the thread (within ``keypoints.bridge_width_ratio``), two widths long and
+  ``verify.tip_gap_contrast`` times as dark as the thread at the tip, and the click is nearer that piece than the tip (``verify_image.tip_hidden``); else 1.
   Without the operator's tip click it passes.
 * ``bend``: the sharpest turn of the 3D curve (degrees over ``verify.bend_arc_mm`` of arc), a wrong
   depth between well-matched neighbours makes a kink no thread makes.
@@ -235,7 +236,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,
                                              cfg.gap_max_slope) else 0.0,
         "tip_free": 0.0 if tip_hidden(left_image, b, uv_l, left.thread_width, tol_l, level, left.band, tip_click,
-                                      cfg.tip_gap_widths) else 1.0,
+                                      cfg.tip_gap_widths, params.keypoints.bridge_width_ratio,
+                                      cfg.tip_gap_contrast) else 1.0,
     }
     return judge(values, cfg, uv_r, on_r)
 

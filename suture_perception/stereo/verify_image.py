@@ -140,12 +140,15 @@ def _component_at(labels: np.ndarray, origin, point: np.ndarray, radius: float) 
 
 
 def tip_hidden(image: np.ndarray, binarize: BinarizeConfig, uv: np.ndarray, width: float, tol: float, level: float,
-               band, click, reach_widths: float) -> bool:
+               band, click, reach_widths: float, width_ratio: float, contrast: float) -> bool:
     """The curve ``uv`` (tip first) stops at something hiding the thread, not at its free end, while the tip
     ``click`` points past it: along the tip's direction, between one width plus ``tol`` and ``reach_widths``
     widths (or the click's own distance along it, the nearer) past the tip, the independent mask finds thread
-    again on another piece than the tip's (a gap: an instrument, a glint), and the click is nearer that piece
-    than the tip. Clicks are tens of pixels off, so no distance from the tip alone tells this: the piece
+    again on another piece than the tip's (a gap: an instrument, a glint), a piece as thick as the thread
+    within ``width_ratio`` (``keypoints.bridge_width_ratio``; twice its largest inscribed radius) and at least
+    two widths long (no loose fibre, lint or speck), as dark as ``contrast`` times the tip's piece within four
+    widths of the tip (90th percentiles of the darkness: a fainter vessel beyond a free end is not the thread
+    going on), and the click is nearer that piece than the tip. Clicks are tens of pixels off, so no distance from the tip alone tells this: the piece
     beyond the gap, on the thread's continuation, is what the click designates."""
     if click is None or reach_widths <= 0.0 or len(uv) < 2:
         return False
@@ -165,6 +168,16 @@ def tip_hidden(image: np.ndarray, binarize: BinarizeConfig, uv: np.ndarray, widt
     beyond = _component_at(labels, origin, probe[hit[0]], tol + 1.0)
     if beyond == 0 or beyond == _component_at(labels, origin, tip, 0.5 * width + tol + 1.0):
         return False  # the same piece: the thread curls back, no gap
-    ys, xs = np.nonzero(labels == beyond)
+    piece = (labels == beyond).astype(np.uint8)
+    ys, xs = np.nonzero(piece)
+    thick = 2.0 * float(cv2.distanceTransform(piece, cv2.DIST_L2, 3).max())
+    if thick * width_ratio < width or max(np.ptp(xs), np.ptp(ys)) + 1 < 2.0 * width:
+        return False  # a loose fibre, lint or a speck: no stretch of this thread
+    tip_piece = labels == _component_at(labels, origin, tip, 0.5 * width + tol + 1.0)
+    near = np.hypot(*np.meshgrid(np.arange(labels.shape[1]) + mask.x0 - tip[0],
+                                 np.arange(labels.shape[0]) + mask.y0 - tip[1])) <= 4.0 * width
+    if (tip_piece & near).any() and np.percentile(mask.r[ys, xs], 90) < contrast * np.percentile(
+            mask.r[tip_piece & near], 90):
+        return False  # fainter than the thread at its tip: a vessel beyond a free end, not the thread going on
     to_piece = float(np.min(np.hypot(xs + mask.x0 - click[0], ys + mask.y0 - click[1])))
     return to_piece < float(np.linalg.norm(click - tip))
