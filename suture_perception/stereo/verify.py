@@ -72,7 +72,8 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   across it) while the tip click points past it: the left thread is found again along the tip's direction
   within ``verify.tip_gap_widths`` widths (and no farther than the click along it), on another piece of the
   independent mask as thick as the thread (within ``keypoints.bridge_width_ratio``), two widths long and
-  ``verify.tip_gap_contrast`` times as dark as the thread at the tip, and the click is nearer that piece than the tip (``verify_image.tip_hidden``); else 1.
+  ``verify.tip_gap_contrast`` times as dark as the thread at the tip, and the click is nearer that piece
+  than the tip (``verify_image.tip_hidden``); else 1.
   Without the operator's tip click it passes.
 * ``bend``: the sharpest turn of the 3D curve (degrees over ``verify.bend_arc_mm`` of arc), a wrong
   depth between well-matched neighbours makes a kink no thread makes.

@@ -148,8 +148,9 @@ def tip_hidden(image: np.ndarray, binarize: BinarizeConfig, uv: np.ndarray, widt
     within ``width_ratio`` (``keypoints.bridge_width_ratio``; twice its largest inscribed radius) and at least
     two widths long (no loose fibre, lint or speck), as dark as ``contrast`` times the tip's piece within four
     widths of the tip (90th percentiles of the darkness: a fainter vessel beyond a free end is not the thread
-    going on), and the click is nearer that piece than the tip. Clicks are tens of pixels off, so no distance from the tip alone tells this: the piece
-    beyond the gap, on the thread's continuation, is what the click designates."""
+    going on), and the click is nearer that piece than the tip. Clicks are tens of pixels off, so no distance
+    from the tip alone tells this: the piece beyond the gap, on the thread's continuation, is what the click
+    designates."""
     if click is None or reach_widths <= 0.0 or len(uv) < 2:
         return False
     click, tip = np.asarray(click, float), uv[0]
@@ -166,18 +167,26 @@ def tip_hidden(image: np.ndarray, binarize: BinarizeConfig, uv: np.ndarray, widt
     _, labels = cv2.connectedComponents((mask.r > mask.level).astype(np.uint8), connectivity=8)
     origin = (mask.x0, mask.y0)
     beyond = _component_at(labels, origin, probe[hit[0]], tol + 1.0)
-    if beyond == 0 or beyond == _component_at(labels, origin, tip, 0.5 * width + tol + 1.0):
-        return False  # the same piece: the thread curls back, no gap
-    piece = (labels == beyond).astype(np.uint8)
-    ys, xs = np.nonzero(piece)
-    thick = 2.0 * float(cv2.distanceTransform(piece, cv2.DIST_L2, 3).max())
-    if thick * width_ratio < width or max(np.ptp(xs), np.ptp(ys)) + 1 < 2.0 * width:
-        return False  # a loose fibre, lint or a speck: no stretch of this thread
-    tip_piece = labels == _component_at(labels, origin, tip, 0.5 * width + tol + 1.0)
-    near = np.hypot(*np.meshgrid(np.arange(labels.shape[1]) + mask.x0 - tip[0],
-                                 np.arange(labels.shape[0]) + mask.y0 - tip[1])) <= 4.0 * width
-    if (tip_piece & near).any() and np.percentile(mask.r[ys, xs], 90) < contrast * np.percentile(
-            mask.r[tip_piece & near], 90):
-        return False  # fainter than the thread at its tip: a vessel beyond a free end, not the thread going on
+    own = _component_at(labels, origin, tip, 0.5 * width + tol + 1.0)
+    if beyond == 0 or beyond == own or not _like_thread(mask, labels, beyond, own, tip, width, width_ratio, contrast):
+        return False  # the same piece (the thread curls back, no gap), or no stretch of this thread
+    ys, xs = np.nonzero(labels == beyond)
     to_piece = float(np.min(np.hypot(xs + mask.x0 - click[0], ys + mask.y0 - click[1])))
     return to_piece < float(np.linalg.norm(click - tip))
+
+
+def _like_thread(mask: ThreadMask, labels: np.ndarray, piece: int, own: int, tip: np.ndarray, width: float,
+                 width_ratio: float, contrast: float) -> bool:
+    """Whether the component ``piece`` of ``labels`` (over ``mask``) can be the thread of the tip's component
+    ``own`` going on: as thick within ``width_ratio``, two widths long, ``contrast`` times as dark as ``own``
+    within four widths of ``tip`` (``tip_hidden``)."""
+    inside = (labels == piece).astype(np.uint8)
+    ys, xs = np.nonzero(inside)
+    thick = 2.0 * float(cv2.distanceTransform(inside, cv2.DIST_L2, 3).max())
+    if thick * width_ratio < width or max(np.ptp(xs), np.ptp(ys)) + 1 < 2.0 * width:
+        return False  # a loose fibre, lint or a speck
+    gx, gy = np.meshgrid(np.arange(labels.shape[1]) + mask.x0 - tip[0], np.arange(labels.shape[0]) + mask.y0 - tip[1])
+    at_tip = (labels == own) & (np.hypot(gx, gy) <= 4.0 * width) if own else np.zeros(labels.shape, bool)
+    if not at_tip.any():
+        return True
+    return bool(np.percentile(mask.r[ys, xs], 90) >= contrast * np.percentile(mask.r[at_tip], 90))
