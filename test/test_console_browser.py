@@ -76,7 +76,9 @@ def test_clicks_in_the_browser_give_the_path(tmp_path):
         shown_mm = float(rig.text("length").split()[0])
         assert abs(shown_mm / 1e3 - designated["length"]) / designated["length"] < 0.02
         # the node's ~/result (transient local): its verdict and confidence on the page
-        rig.wait_page("document.getElementById('verdict').textContent.startsWith('ok')", "the verdict")
+        # (the verdict reads 'ok' from the node's state alone until ~/result arrives: wait for the result's)
+        rig.wait_page("document.getElementById('verdict').textContent.startsWith('ok: grasp published')",
+                      "the verdict of ~/result")
         assert 0.0 <= float(rig.text("confidence")) <= 1.0
         shot = tmp_path / "console.png"
         rig.driver.save_screenshot(str(shot))
