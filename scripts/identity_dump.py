@@ -26,10 +26,22 @@ it, goes to ``OUT_DIR/<scenario>_<seed>.json`` with sorted keys. A scene that fa
 their keys are kept. With ``--compare REF_DIR`` every written file is compared with the file of the same
 name in REF_DIR; each difference is printed (first differing JSON path) and the exit code is 1 if any.
 Use it before and after a change meant to keep the output identical.
+
+The 48 default scenes (seeds 0 and 1) reach only the first and nearer passes; ``EXTRA`` adds scenes that
+reach the rarer paths (found by instrumenting ``detect`` on the 480 scenes of ``bench_stereo --count 20``
+and on variants): ``strong_8`` the retry pass, then the rescue pass and its ridge check
+(``left_pass._ridge_share``); ``frayed_1x_18`` the tip moved back to the stretch both views show
+(``tip_views._right_at_depth``); ``cloth_25_0_haze`` (``0.4 I + 90`` on both images, as in
+test_detect_stereo's haze test) the runner-up channel, max channel, haze and retry passes;
+``dyed_0_heavy_haze`` (``0.2 I + 150``) the haze pass failing on its colour channel, then "haze, max
+channel" (it fails too). No scene found reaches "second runner-up channel" (three colour channels of
+about equal contrast, the first two failing). ``--no-extra`` leaves ``EXTRA`` out (for a reference
+dump made without them); it is left out too when ``--seeds`` or ``--scenarios`` is given.
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import sys
@@ -42,6 +54,21 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import cv2  # noqa: E402
+
+
+EXTRA = (("strong", 8, None), ("frayed_1x", 18, None), ("cloth_25", 0, "haze"),  # (scenario, seed, variant)
+         ("dyed", 0, "heavy_haze"))
+
+
+def _hazy(scene, alpha: float, beta: float):
+    """``scene`` with both images hazed: ``alpha I + beta``."""
+    scene = copy.copy(scene)
+    scene.left, scene.right = (cv2.convertScaleAbs(im, alpha=alpha, beta=beta) for im in (scene.left, scene.right))
+    return scene
+
+
+VARIANTS = {None: lambda scene: scene, "haze": lambda scene: _hazy(scene, 0.4, 90),
+            "heavy_haze": lambda scene: _hazy(scene, 0.2, 150)}
 
 
 def _detect():
@@ -117,31 +144,33 @@ def main(argv=None) -> int:
                                         "identity_dump.py /tmp/new --cache /tmp/scenes --compare /tmp/ref")
     ap.add_argument("out", type=Path, help="folder for the JSON files (created)")
     ap.add_argument("--compare", type=Path, metavar="REF_DIR", help="report every difference from this earlier dump")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="seeds per scenario (default 0 1)")
-    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS), metavar="SCENARIO",
+    ap.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds per scenario (default 0 1)")
+    ap.add_argument("--scenarios", nargs="+", default=None, choices=list(SCENARIOS), metavar="SCENARIO",
                     help="default: every synthetic scenario")
+    ap.add_argument("--no-extra", action="store_true", help="without the scenes of EXTRA (docstring)")
     ap.add_argument("--cache", type=Path, default=None, help="folder keeping the generated scenes between runs")
     ap.add_argument("--params", type=Path, default=None, help="parameter overrides (YAML)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     cv2.setNumThreads(1)
     params = load_params(args.params)
+    extra = () if args.no_extra or args.seeds or args.scenarios else EXTRA
+    cases = [(sc, seed, None) for sc in args.scenarios or SCENARIOS for seed in args.seeds or (0, 1)] + list(extra)
     n_diff = n = 0
-    for scenario in args.scenarios:
-        for seed in args.seeds:
-            name = f"{scenario}_{seed}.json"
-            doc = scene_json(get_scene(scenario, seed, args.cache), params)
-            text = json.dumps(doc, sort_keys=True, indent=1) + "\n"
-            (args.out / name).write_text(text, encoding="utf-8")
-            n += 1
-            if args.compare is None:
-                continue
-            ref = args.compare / name
-            diff = ("missing in the reference" if not ref.is_file()
-                    else first_difference(doc, json.loads(ref.read_text(encoding="utf-8"))))
-            if diff:
-                n_diff += 1
-                print(f"DIFF {name}: {diff}")
+    for scenario, seed, variant in cases:
+        name = f"{scenario}_{seed}{'_' + variant if variant else ''}.json"
+        doc = scene_json(VARIANTS[variant](get_scene(scenario, seed, args.cache)), params)
+        text = json.dumps(doc, sort_keys=True, indent=1) + "\n"
+        (args.out / name).write_text(text, encoding="utf-8")
+        n += 1
+        if args.compare is None:
+            continue
+        ref = args.compare / name
+        diff = ("missing in the reference" if not ref.is_file()
+                else first_difference(doc, json.loads(ref.read_text(encoding="utf-8"))))
+        if diff:
+            n_diff += 1
+            print(f"DIFF {name}: {diff}")
     if args.compare is not None:
         print(f"{n} scenes compared with {args.compare}: {n_diff} differ")
     else:
