@@ -290,15 +290,10 @@ def _fill_depths(ctx: MatchContext, st: _MatchState, left) -> dict:
 def nearest_crossings_of(ctx: MatchContext, ks: np.ndarray, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``nearest_crossings`` for the steps ``ks`` (any indices; ``pred`` (n, 2) their right points): the
     crossing of each one's epipolar line nearest to it (NaN if none) and whether it lies within the snap radius."""
-    cx = ctx.crossings
     point = np.full((len(ks), 2), np.nan)
     ok = np.zeros(len(ks), bool)
     for i, k in enumerate(ks):
-        c = cx.pts[cx.bounds[k]:cx.bounds[k + 1]]
-        if len(c):
-            d = np.hypot(c[:, 0] - pred[i, 0], c[:, 1] - pred[i, 1])
-            j = int(np.argmin(d))
-            point[i], ok[i] = c[j], d[j] <= ctx.snap
+        (point[i],), (ok[i],) = nearest_crossings(ctx, int(k), pred[i:i + 1])
     return point, ok
 
 
