@@ -219,12 +219,11 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     sine = grasp_sine(calib, left.keypoints, params.reconstruction)
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
                                  grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band), sine)
-    uv_l, uv_r = calib.project(points)
-    uv_curve = uv_l
+    uv_curve, uv_r = calib.project(points)
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,
                                                            thread.band, bridge_widths)
-    _, uv_l = densify(points, uv_l)
+    _, uv_l = densify(points, uv_curve)
     share_l, _, _, mask_l, tol_l = _image_evidence(left_image, b, cfg, uv_l, left.thread_width, level,
                                                    left.band, bridge_widths)
     broken = (goes_on(mask_l, uv_l, left.thread_width, tol_l, cfg.end_widths)

@@ -121,16 +121,16 @@ def grasp_resolution(calib, result, images, uv_left: np.ndarray, binarize: "Bina
                                max(width, 2.0))
     rays = samples / samples[:, 2:3]
     q, J = _project_right(calib, rays, samples[:, 2])
-    if not np.all(np.isfinite(q)):
-        return float(calib.depth_error(float(points[-1, 2]), float(recon.disparity_noise_px))
-                     / grasp_tolerance(float(result.length), cfg))
-    n_r, g, sine = _across(q, J)
-    y_r, ok_r = thread_offsets(images[1], q, n_r, result.right_thread.band, float(result.right_thread.width),
-                               binarize, pale_core)
-    uv = calib.left.project(samples)
-    y_l, ok_l = thread_offsets(images[0], uv, _perp(_tangents(uv)), left.band, width, binarize, pale_core)
-    a, sd = offset_at_grasp(t / width, sine, (y_r - y_l) * np.sign(g), ok_r & ok_l, float(recon.disparity_noise_px))
-    err = posterior_rms(a, sd, float(recon.disparity_noise_px))
+    prior = float(recon.disparity_noise_px)
+    err = prior  # the rig's resolution alone, without a measurement
+    if np.all(np.isfinite(q)):
+        n_r, g, sine = _across(q, J)
+        y_r, ok_r = thread_offsets(images[1], q, n_r, result.right_thread.band, float(result.right_thread.width),
+                                   binarize, pale_core)
+        uv = calib.left.project(samples)
+        y_l, ok_l = thread_offsets(images[0], uv, _perp(_tangents(uv)), left.band, width, binarize, pale_core)
+        a, sd = offset_at_grasp(t / width, sine, (y_r - y_l) * np.sign(g), ok_r & ok_l, prior)
+        err = posterior_rms(a, sd, prior)
     return float(calib.depth_error(float(points[-1, 2]), err) / grasp_tolerance(float(result.length), cfg))
 
 
