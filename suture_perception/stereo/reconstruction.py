@@ -279,36 +279,54 @@ def _gcv_fit(y: np.ndarray, M: np.ndarray, gamma: float = 1.0) -> np.ndarray:
     return U @ (shrink[best] * c)
 
 
-def depth_sigmas(calib: StereoCalibration, kl: np.ndarray, depth: np.ndarray, rec: ReconstructionConfig
-                 ) -> np.ndarray:
+def key_sines(calib: StereoCalibration, kl: np.ndarray) -> np.ndarray:
+    """Sine of the angle at which the left thread through the key points ``kl`` (original pixels) crosses
+    each key point's epipolar line (``depth_fill.crossing_angles``)."""
+    return np.sin(crossing_angles(calib, calib.left.undistort(np.asarray(kl, float))))
+
+
+def depth_sigmas(calib: StereoCalibration, kl: np.ndarray, depth: np.ndarray, rec: ReconstructionConfig,
+                 sine: np.ndarray | None = None) -> np.ndarray:
     """The depth error of each key point pair: ``Z^2 / (f B)`` times
     the right point's error along its epipolar line, ``disparity_noise_px``. Where the left thread crosses the
     key point's epipolar line at an angle (``depth_fill.crossing_angles``), the centreline's error across the
     thread, ``across_noise_px``, is ``1 / sin`` of it along the line: the smaller of the two counts, so a pair
     where the thread crosses the lines well is held to its measurement and a mismatch there stands out
-    (``across_noise_px`` 0: ``disparity_noise_px`` everywhere)."""
+    (``across_noise_px`` 0: ``disparity_noise_px`` everywhere). ``sine``: ``key_sines`` when already known."""
     along = np.full(len(depth), float(rec.disparity_noise_px))
     noise = float(rec.across_noise_px)
     if noise > 0.0 and len(kl) >= 2:
-        sine = np.sin(crossing_angles(calib, calib.left.undistort(np.asarray(kl, float))))
+        sine = key_sines(calib, kl) if sine is None else sine
         along = np.minimum(along, noise / np.maximum(sine, 1e-6))
     return np.maximum(calib.depth_error(depth, along), 1e-9)
 
 
-def _right_refutes(calib: StereoCalibration, kl: np.ndarray, rays: np.ndarray, on_right_thread, min_sine: float):
+def _right_refutes(calib: StereoCalibration, sine: np.ndarray, rays: np.ndarray, on_right_thread, min_sine: float):
     """``refuted(i, z)`` of ``_depth_outliers``: the right image of the left ray ``rays[i]`` (Z = 1)
-    at depth ``z`` is off the right thread. Only where the thread, through the left key points ``kl``,
-    crosses the key point's epipolar line with a sine of at least ``min_sine``: nearer the lines a depth
+    at depth ``z`` is off the right thread. Only where the left thread crosses the key point's epipolar
+    line with a sine (``key_sines``) of at least ``min_sine``: nearer the lines a depth
     change moves the right image along the thread, hardly across it, and the left key point's own
     centring error (a share of a thick, braided or frayed thread's width) decides whether it lands on
     the right thread, not the depth."""
-    sine = np.sin(crossing_angles(calib, calib.left.undistort(kl)))
-
     def refuted(i: int, z: float) -> bool:
         if sine[i] < min_sine:
             return False
         return not bool(on_right_thread(calib.project(rays[i:i + 1] * z)[1])[0])
     return refuted
+
+
+def _depth_spline_nodes(calib: StereoCalibration, kl: np.ndarray, xl: np.ndarray, depth: np.ndarray,
+                        rec: ReconstructionConfig, on_right_thread) -> np.ndarray:
+    """``reconstruction.smoothing: depth_spline``: the triangulated ``depth`` of each key point ``kl``
+    (``xl`` its normalised left ray) smoothed along the left arc, outliers refitted (``_smooth_depths``;
+    ``on_right_thread`` as in ``reconstruct``); the 3D nodes on the left viewing rays."""
+    rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
+    sine = key_sines(calib, kl) if on_right_thread is not None or float(rec.across_noise_px) > 0.0 else None
+    sigma = depth_sigmas(calib, kl, depth, rec, sine)
+    t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
+    refuted = None if on_right_thread is None else _right_refutes(calib, sine, rays, on_right_thread,
+                                                                  float(rec.refute_min_sine))
+    return rays * _smooth_depths(t, depth, sigma, float(rec.outlier_sigma), refuted)[:, None]
 
 
 def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
@@ -335,17 +353,8 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
         raise ReconstructionError(f"mean reprojection error {mean_err:.2f} px exceeds {limit:g} px: "
                                   "left and right key points do not match")
 
-    if rec.smoothing == "depth_spline":
-        rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
-        depth = raw[:, 2]
-        sigma = depth_sigmas(calib, kl, depth, rec)
-        t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
-        refuted = None if on_right_thread is None else _right_refutes(calib, kl, rays, on_right_thread,
-                                                                      float(rec.refute_min_sine))
-        depth = _smooth_depths(t, depth, sigma, float(rec.outlier_sigma), refuted)
-        nodes = rays * depth[:, None]
-    else:
-        nodes = raw.copy()
+    nodes = _depth_spline_nodes(calib, kl, xl, raw[:, 2], rec, on_right_thread) \
+        if rec.smoothing == "depth_spline" else raw.copy()
 
     seg = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
     if np.any(seg < 1e-12):
