@@ -21,7 +21,7 @@ from suture_perception.geometry.calibration import StereoCalibration
 from suture_perception.left.darkness import ImageDarkness
 from suture_perception.left.grasp import profile_centres
 from suture_perception.params import load_params
-from suture_perception.stereo.depth_fit import _Darkness
+from suture_perception.stereo.depth_fit import DarknessBox
 from suture_perception.stereo.tip_views import tip_seen_in_both
 from suture_perception.synth.strips import lit_side_strip, tip_rows_apart
 
@@ -29,9 +29,9 @@ PARAMS = load_params().replace(binarize__channel="g")
 THRESHOLD = 0.5
 
 
-def _darkness(image: np.ndarray) -> _Darkness:
+def _darkness(image: np.ndarray) -> DarknessBox:
     h, w = image.shape[:2]
-    return _Darkness(ImageDarkness(image, PARAMS.binarize).ratio((0, 0, w, h)), 0, 0, THRESHOLD)
+    return DarknessBox(ImageDarkness(image, PARAMS.binarize).ratio((0, 0, w, h)), 0, 0, THRESHOLD)
 
 
 @pytest.mark.parametrize("angle", [0.0, 30.0, 70.0])

@@ -21,7 +21,7 @@ from suture_perception.left.darkness import ImageDarkness
 from suture_perception.left.grasp import profile_centres
 from suture_perception.left.pale_core import bridge_pale_cores
 from suture_perception.params import load_params
-from suture_perception.stereo.depth_fit import _across_epipolar, _Darkness
+from suture_perception.stereo.depth_fit import _across_epipolar, DarknessBox
 from suture_perception.stereo.thread_trace import across_offsets
 from suture_perception.synth.strips import loop_top, pale_cored_strip
 
@@ -29,9 +29,9 @@ PARAMS = load_params().replace(binarize__channel="g")
 THRESHOLD = 0.5
 
 
-def _darkness(image: np.ndarray) -> _Darkness:
+def _darkness(image: np.ndarray) -> DarknessBox:
     h, w = image.shape[:2]
-    return _Darkness(ImageDarkness(image, PARAMS.binarize).ratio((0, 0, w, h)), 0, 0, THRESHOLD)
+    return DarknessBox(ImageDarkness(image, PARAMS.binarize).ratio((0, 0, w, h)), 0, 0, THRESHOLD)
 
 
 def _rows(*rows: str) -> np.ndarray:

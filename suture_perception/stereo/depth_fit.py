@@ -66,7 +66,7 @@ from ..geometry.calibration import StereoCalibration
 from ..left.darkness import ImageDarkness
 from ..params import IpdicConfig, ReconstructionConfig
 from .reconstruction import _smooth_depths
-from .thread_trace import _perp, _tangents, across_offsets, dense_samples, trace_beyond
+from .thread_trace import across_offsets, curve_tangents, dense_samples, trace_beyond, unit_normals
 
 
 @dataclass
@@ -93,7 +93,7 @@ def right_pixels(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) -> n
     return calib.right.project(calib.to_right(rays * z[:, None]))
 
 
-def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Right pixels of the points at depth ``z`` on the left ``rays`` and ``J``, their px per depth unit."""
     q = right_pixels(calib, rays, z)
     dz = 1e-4 * z
@@ -101,11 +101,11 @@ def _project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) ->
     return q, (q2 - q) / dz[:, None]
 
 
-def _across(q: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """At right pixels ``q`` with depth derivatives ``J`` (``_project_right``): the thread's unit normals,
+def across_thread(q: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At right pixels ``q`` with depth derivatives ``J`` (``project_right``): the thread's unit normals,
     the component of ``J`` across the thread and the sine of the angle between the thread and ``J``
     (its epipolar direction)."""
-    n = _perp(_tangents(q))
+    n = unit_normals(curve_tangents(q))
     g = np.einsum("ij,ij->i", n, J)
     return n, g, np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
 
@@ -115,8 +115,8 @@ def _measure(calib, rays, z, thread, dark, rec: ReconstructionConfig, reach: flo
     """Measured depths (NaN: none) and their sigmas at the samples (module docstring); ``anchors``
     (sample indices, depths): IPdIC's matched key points, merged in where the thread crosses the
     epipolar direction well enough."""
-    q, J = _project_right(calib, rays, z)
-    n, g, sine = _across(q, J)
+    q, J = project_right(calib, rays, z)
+    n, g, sine = across_thread(q, J)
     off, ok = across_offsets(q, n, dark, float(thread.width), reach, unique=True, pale_core=pale_core)
     well = sine >= float(rec.depth_fit_min_sine)
     ok &= well
@@ -144,7 +144,7 @@ def _across_epipolar(projected: tuple[np.ndarray, np.ndarray], thread, dark, rec
     line) away; pale cores bridged (``pale_core``: ``ipdic.pale_core_widths``)."""
     q, J = projected
     q = q.copy()
-    n, _, sine = _across(q, J)
+    n, _, sine = across_thread(q, J)
     along = np.flatnonzero(sine < float(rec.depth_fit_min_sine))
     if len(along) == 0:
         return q
@@ -167,7 +167,7 @@ def _merge(zm: np.ndarray, sig: np.ndarray, idx: np.ndarray, za: np.ndarray, sa:
 
 
 @dataclass
-class _Darkness:
+class DarknessBox:
     """The right image's darkness over a box, shaped like a ``binarize.Band`` for ``across_offsets``."""
 
     darkness: np.ndarray
@@ -176,7 +176,7 @@ class _Darkness:
     threshold: float
 
 
-def _right_darkness(right: ImageDarkness, q: np.ndarray, margin: float, threshold: float) -> _Darkness:
+def _right_darkness(right: ImageDarkness, q: np.ndarray, margin: float, threshold: float) -> DarknessBox:
     """Darkness of the right image (``right``) around the points ``q``: the match's band may end before
     the thread does (the grasp side of a thread leaving the band)."""
     h, w = right.shape
@@ -184,7 +184,7 @@ def _right_darkness(right: ImageDarkness, q: np.ndarray, margin: float, threshol
     hi = np.ceil(np.nanmax(q, axis=0) + margin).astype(int) + 1
     x0, y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
     x1, y1 = int(np.clip(hi[0], x0 + 1, w)), int(np.clip(hi[1], y0 + 1, h))
-    return _Darkness(right.ratio((x0, y0, x1, y1)), x0, y0, threshold)
+    return DarknessBox(right.ratio((x0, y0, x1, y1)), x0, y0, threshold)
 
 
 def fits(calib: StereoCalibration, depth: float, rec: ReconstructionConfig) -> bool:
@@ -218,7 +218,7 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     anchors = (kidx[measured_kp], np.interp(t[kidx[measured_kp]], t[kidx[good]], z0))
     z_prior = z.copy()
     reach = trust = max(2.0 * float(thread.width), 3.0)
-    q0 = _project_right(calib, rays, z)[0]
+    q0 = project_right(calib, rays, z)[0]
     if not np.all(np.isfinite(q0)):
         return None
     dark = _right_darkness(right, q0, 4.0 * reach, float(thread.band.threshold))
@@ -232,14 +232,14 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
         z_new, measured = fit
         # trust region: no sample moves farther than ``trust`` from the IPdIC start in the right image (a
         # continuous clamp of the depth change: an extrapolated stretch bends no kink into the curve)
-        q_new, J = _project_right(calib, rays, z_new)
+        q_new, J = project_right(calib, rays, z_new)
         if not np.all(np.isfinite(q_new)):
             return None
         step = trust / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
         z = z_prior + np.clip(z_new - z_prior, -step, step)
         reach = max(1.25 * float(thread.width), 2.5)
     g = int(kidx[-1]) + 1  # the samples past the grasp only measured
-    q = _across_epipolar(_project_right(calib, rays[:g], z[:g]), thread, dark, rec, ipdic.max_epipolar_px,
+    q = _across_epipolar(project_right(calib, rays[:g], z[:g]), thread, dark, rec, ipdic.max_epipolar_px,
                          ipdic.pale_core_widths)
     near = np.interp(t[kidx], t, measured.astype(float))
     # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot

@@ -28,12 +28,14 @@ from ..left.darkness import sample_across
 from ..left.pale_core import bridge_pale_cores
 
 
-def _perp(v: np.ndarray) -> np.ndarray:
+def unit_normals(v: np.ndarray) -> np.ndarray:
+    """Unit normals (N, 2) of the direction rows ``v`` (N, 2), turned a quarter to the left."""
     n = np.column_stack([-v[:, 1], v[:, 0]])
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
 
-def _tangents(p: np.ndarray) -> np.ndarray:
+def curve_tangents(p: np.ndarray) -> np.ndarray:
+    """Unnormalised tangents (central differences) of the polyline ``p`` (N, 2); one sample: along x."""
     return np.gradient(p, axis=0) if len(p) > 1 else np.array([[1.0, 0.0]])
 
 
@@ -116,7 +118,7 @@ def _trace_segment(a: np.ndarray, b: np.ndarray, band, width: float, spacing: fl
 def _centred(points: np.ndarray, tangents: np.ndarray, band, width: float) -> tuple[np.ndarray, np.ndarray]:
     """``points`` moved across ``tangents`` onto the left thread's centre (``across_offsets``) and whether
     each found it within ``max(0.75 width, 1.5 px)`` (the others are returned unmoved)."""
-    nrm = _perp(tangents)
+    nrm = unit_normals(tangents)
     off, ok = across_offsets(points, nrm, band, width, max(1.25 * width, 3.0))
     ok &= np.abs(off) <= max(0.75 * width, 1.5)
     return points + np.where(ok, off, 0.0)[:, None] * nrm, ok
@@ -215,7 +217,7 @@ def trace_beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spaci
         return np.zeros((0, 2))
     for _ in range(int(length / spacing)):
         p = cur + spacing * head
-        nrm = _perp(head[None])
+        nrm = unit_normals(head[None])
         off, ok = across_offsets(p[None], nrm, band, width, reach)
         if not ok[0] or abs(off[0]) > 0.75 * width:
             break

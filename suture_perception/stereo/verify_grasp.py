@@ -23,8 +23,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from .depth_fit import _Darkness, _across, _project_right
-from .thread_trace import _perp, _tangents, across_offsets
+from .depth_fit import DarknessBox, across_thread, project_right
+from .thread_trace import across_offsets, curve_tangents, unit_normals
 from .verify_image import darkness
 
 if TYPE_CHECKING:  # only named in annotations
@@ -120,15 +120,16 @@ def grasp_resolution(calib, result, images, uv_left: np.ndarray, binarize: "Bina
     samples, t = grasp_samples(calib, points, uv_left, left, float(cfg.grasp_evidence_widths) * width,
                                max(width, 2.0))
     rays = samples / samples[:, 2:3]
-    q, J = _project_right(calib, rays, samples[:, 2])
+    q, J = project_right(calib, rays, samples[:, 2])
     prior = float(recon.disparity_noise_px)
     err = prior  # the rig's resolution alone, without a measurement
     if np.all(np.isfinite(q)):
-        n_r, g, sine = _across(q, J)
+        n_r, g, sine = across_thread(q, J)
         y_r, ok_r = thread_offsets(images[1], q, n_r, result.right_thread.band, float(result.right_thread.width),
                                    binarize, pale_core)
         uv = calib.left.project(samples)
-        y_l, ok_l = thread_offsets(images[0], uv, _perp(_tangents(uv)), left.band, width, binarize, pale_core)
+        normals = unit_normals(curve_tangents(uv))
+        y_l, ok_l = thread_offsets(images[0], uv, normals, left.band, width, binarize, pale_core)
         a, sd = offset_at_grasp(t / width, sine, (y_r - y_l) * np.sign(g), ok_r & ok_l, prior)
         err = posterior_rms(a, sd, prior)
     return float(calib.depth_error(float(points[-1, 2]), err) / grasp_tolerance(float(result.length), cfg))
@@ -174,7 +175,7 @@ def _beyond(end: np.ndarray, heading: np.ndarray, band, width: float, spacing: f
     no centre is found (the thread lost or ended)."""
     head = heading / max(float(np.linalg.norm(heading)), 1e-12)
     line = end + np.arange(1, int(reach / spacing) + 1)[:, None] * spacing * head
-    normal = np.repeat(_perp(head[None]), len(line), axis=0)
+    normal = np.repeat(unit_normals(head[None]), len(line), axis=0)
     off, ok = across_offsets(line, normal, band, width, max(3.0 * width, 3.0))
     n = int(np.argmin(ok)) if not ok.all() else len(ok)
     return line[:n] + off[:n, None] * normal[:n]
@@ -192,8 +193,8 @@ def thread_offsets(image, uv: np.ndarray, normal: np.ndarray, band, width: float
     x1, y1 = np.minimum(np.ceil(uv.max(axis=0) + reach + 3.0).astype(int), (w, h))
     if band is None or x1 <= x0 + 1 or y1 <= y0 + 1:
         return none
-    dark = _Darkness(darkness(image, binarize, (int(x0), int(y0), int(x1), int(y1)), band), int(x0), int(y0),
-                     float(band.threshold))
+    dark = DarknessBox(darkness(image, binarize, (int(x0), int(y0), int(x1), int(y1)), band), int(x0), int(y0),
+                       float(band.threshold))
     return across_offsets(uv, normal, dark, width, reach, unique=True, pale_core=pale_core)
 
 
