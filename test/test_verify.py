@@ -315,3 +315,32 @@ def test_grasp_patch_refuses_a_disparity_offset_by_the_depth_it_makes(params):
     assert near(204.0, 0.001) > refused
     assert near(204.0, 0.008) <= ok
     assert near(200.0, 0.001) <= ok and near(200.0, 0.008) <= ok
+
+
+def _hairpin(scale: float) -> np.ndarray:
+    """A 3D thread 20 mm long at 100 mm depth (times ``scale``: the unit), folded back at 12 mm tighter than
+    a 0.3 mm thread can fold (a wrong depth, not a bend)."""
+    s = np.linspace(0.0, 20e-3, 401)
+    x = np.where(s < 12e-3, s, 24e-3 - s)
+    y = np.where(s < 12e-3, 0.0, 0.1e-3)  # back along itself, 0.1 mm aside
+    return scale * np.column_stack([x, y, np.full_like(s, 0.1)])
+
+
+def test_bend_check_finds_a_fold_in_any_unit_of_length(params):
+    from types import SimpleNamespace
+
+    from suture_perception.stereo.verify_grasp import max_bend_deg, thread_diameter
+
+    calib = SimpleNamespace(left=SimpleNamespace(K=np.array([[1000.0, 0, 320], [0, 1000.0, 240], [0, 0, 1]])))
+    widths = params.verify.bend_arc_widths
+    bends = []
+    for scale in (1.0, 1000.0):  # metres, millimetres
+        points = _hairpin(scale)
+        arc = widths * thread_diameter(calib, points, 3.0)  # 3 px at 100 mm: a 0.3 mm thread
+        assert arc == pytest.approx(widths * 0.3e-3 * scale)
+        bends.append(max_bend_deg(points, arc))
+        straight = points.copy()
+        straight[:, :2] = scale * np.column_stack([np.linspace(0, 20e-3, 401), np.zeros(401)])
+        assert max_bend_deg(straight, arc) < 1.0
+    assert bends[0] == pytest.approx(bends[1], abs=1e-6)
+    assert bends[0] > params.verify.bend_fail

@@ -183,8 +183,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                  "free end is not the thread going on).", 0.0, 1.0),
         "end_widths": Spec(float, "Grasp end check: the thread goes on when the mask is found between one and "
                            "this many widths beyond the grasp.", 1.5, 20.0),
-        "bend_arc_mm": Spec(float, "Bend check: the turn of the 3D curve is measured between chords of this "
-                            "arc length (mm).", 0.1, 50.0),
+        "bend_arc_widths": Spec(float, "Bend check: the turn of the 3D curve is measured between chords of this "
+                                "many thread diameters of arc (the left width at the curve's median depth; "
+                                "any unit of length).", 0.5, 100.0),
         "patch_widths": Spec(float, "Grasp patch check: half side of the left darkness patch around the grasp, in "
                              "thread widths (at least 8 px).", 1.0, 50.0),
         "patch_search_px": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "
@@ -242,7 +243,7 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "depth_interpolated_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
         "tip_correlation_fail": Spec(float, "Eq. 9 correlation of the right tip scoring 0.", -1.0, 1.0),
         "tip_correlation_pass": Spec(float, "The same correlation scoring 1 (a sure pass).", -1.0, 1.0),
-        "bend_fail": Spec(float, "Sharpest turn of the 3D curve (deg over bend_arc_mm) scoring 0.", 0.0, 180.0),
+        "bend_fail": Spec(float, "Sharpest turn of the 3D curve (deg over bend_arc_widths) scoring 0.", 0.0, 180.0),
         "bend_pass": Spec(float, "The same turn scoring 1 (a sure pass).", 0.0, 180.0),
         "grasp_depth_fail": Spec(float, "Disparity uncertainty of the grasp (px; thread along the epipolar line) "
                                  "scoring 0.", 0.0, 1000.0),

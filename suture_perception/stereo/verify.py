@@ -85,7 +85,8 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   ``verify.tip_gap_contrast`` times as dark as the thread at the tip, and the click is nearer that piece
   than the tip (``verify_image.tip_hidden``); else 1.
   Without the operator's tip click it passes.
-* ``bend``: the sharpest turn of the 3D curve (degrees over ``verify.bend_arc_mm`` of arc), a wrong
+* ``bend``: the sharpest turn of the 3D curve (degrees over ``verify.bend_arc_widths`` thread
+  diameters of arc, ``verify_grasp.thread_diameter``), a wrong
   depth between well-matched neighbours makes a kink no thread makes.
 
 Each value maps to a score in [0, 1], linear between its ``*_fail`` level (0) and its ``*_pass`` level
@@ -105,7 +106,7 @@ import numpy as np
 from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_depth_px, grasp_patch_interval,
-                           grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg)
+                           grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg, thread_diameter)
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
 
 # check name -> (value key of the verify section's pass/fail levels, one-line meaning)
@@ -116,7 +117,7 @@ CHECKS = {
     "grasp_end": "the right grasp is not at a broken end of the right thread (1) or is (0)",
     "depth_interpolated": "share of the key points whose depth was interpolated",
     "tip_correlation": "Eq. 9 correlation of the right tip",
-    "bend": "sharpest turn of the 3D curve (deg over verify.bend_arc_mm)",
+    "bend": "sharpest turn of the 3D curve (deg over verify.bend_arc_widths diameters)",
     "grasp_depth": "disparity uncertainty of the grasp from the angle between thread and epipolar line (px)",
     "grasp_patch": "disparity change to the nearest disparity where the left grasp's darkness patch matches the "
                    "right image as well as the best within verify.patch_noise (patch_unit: widths or more)",
@@ -235,7 +236,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "grasp_end": 0.0 if broken else 1.0,
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
-        "bend": max_bend_deg(points, cfg.bend_arc_mm * 1e-3),
+        "bend": max_bend_deg(points, cfg.bend_arc_widths * thread_diameter(calib, points, left.thread_width)),
         "grasp_depth": grasp_depth_px(calib, left.keypoints, params.reconstruction),
         "grasp_patch": patch[0],
         "grasp_patch_span": patch[1],

@@ -85,6 +85,12 @@ def gaps_measured(gaps: list, keypoints_left: np.ndarray, keypoints_right: np.nd
     return True
 
 
+def thread_diameter(calib, points: np.ndarray, width_px: float) -> float:
+    """The thread's diameter in the calibration's unit of length: the left image's ``width_px`` at the
+    median depth of the 3D curve ``points`` (left frame)."""
+    return float(width_px) * float(np.median(points[:, 2])) / float(calib.left.K[0, 0])
+
+
 def max_bend_deg(points: np.ndarray, arc_m: float) -> float:
     """Sharpest turn of a 3D polyline of about equally spaced samples (the published curve): the
     largest angle between the chords over ``arc_m`` of arc before and after a sample (degrees); 0 for
