@@ -62,6 +62,20 @@ _RUN: dict[str, dict[str, Spec]] = {  # the calibration input and the node
         "track_arc_smooth_m": Spec(float, "Tracking: the grasp's 3D arc from the tip is measured along the curve "
                                           "with its depth smoothed over this lateral arc (m; a local linear fit): "
                                           "depth noise lengthens the raw arc. 0 = the raw curve.", 0.0, 1.0),
+        "track_depth_noise_m": Spec(float, "Tracking: the scatter (m, 1 sigma) of a tracked grasp's reconstructed "
+                                           "depth between frames; the grasp's depth is filtered over frames with it "
+                                           "and the grasp takes the depth nearest the filtered one where the grasp "
+                                           "patch matches (ros.track_depth). 0 = off.", 0.0, 1.0),
+        "track_depth_motion_m": Spec(float, "Tracking: how fast (m per frame, 1 sigma) the grasp's depth may "
+                                            "move, and how much that speed may change per frame (the filter's "
+                                            "process noise; constant velocity).", 0.0, 1.0),
+        "track_depth_gate": Spec(float, "Tracking: a grasp depth more than this many sigmas from the filtered "
+                                        "one restarts the filter (a drop); so does a filtered depth as far from "
+                                        "every depth the grasp patch supports.", 0.0, 100.0),
+        "track_depth_margin": Spec(float, "Tracking: the grasp patch's correlation within this of its best along "
+                                          "the epipolar line marks the depths the images support.", 0.0, 2.0),
+        "track_depth_ramp_m": Spec(float, "Tracking: a depth change at the grasp fades out over this arc (m) "
+                                          "towards the tip; each point moves along its ray.", 0.0, 1.0),
         "track_hidden_widths": Spec(float, "Tracking: a stretch hidden (an instrument over it) up to this many "
                                            "thread widths is bridged and left out of the self-check, when the 3D "
                                            "curve keeps to the previous frame's (node.track_prior_tolerance_m).",

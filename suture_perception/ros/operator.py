@@ -33,7 +33,9 @@ sudden drop within the paper's range (~100-150 px) is still inside it. The grasp
 point of the thread by 3D arc length from the tip, not the nearest pixel to the old one (the arc
 measured with the depth noise smoothed out, ``node.track_arc_smooth_m``, ``depth_smoothed``): its seed
 lies ``node.track_grasp_lead_px`` further along the thread (``grasp_seed``) and the result is cut
-back to the clicked arc (``keep_arc``) and checked again there. A frame whose result jumps
+back to the clicked arc (``keep_arc``) and checked again there. Its depth is filtered over the frames
+(``node.track_depth_noise_m``, ``ros.track_depth``: the depth nearest the filtered one among those the grasp
+patch supports; ``depth_prior``, the filter's state kept by ``accept`` and ``succeeded``). A frame whose result jumps
 implausibly (``track_jump``) or fails its self-check is not published and counts as a failure;
 ``node.lost_after`` failures in a row end in ``State.LOST``. A frame that fails runs once more across a
 stretch an instrument may hide (``node.track_hidden_widths``): published only if its 3D curve keeps to
@@ -50,6 +52,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import NotFoundError
+from .track_depth import DepthTrack, predict
 from .tracking import _along, grasp_seed, left_arc, smooth_length, track_jump
 
 
@@ -109,6 +112,7 @@ class Track:
     grasp_velocity: np.ndarray | None = None  # px/s
     grasp_arc: float | None = None  # m of 3D arc from the tip to the grasp, set by the clicked detection
     grasp_arc_px: float | None = None  # the same along the left image in the clicked frame (``left_arc``)
+    depth: DepthTrack | None = None  # the grasp's filtered depth (``track_depth``), None before the first tracked frame
 
 
 @dataclass(frozen=True)
@@ -223,6 +227,7 @@ class Operator:
         self.track: Track | None = None
         self.generation = 0
         self.state = State.WAITING_FOR_TIP
+        self._depth: tuple[Job, DepthTrack] | None = None  # the last accepted job's filtered grasp depth
 
     def configure(self, params) -> None:
         self.params = params
@@ -327,9 +332,18 @@ class Operator:
             return None
         return track.grasp_arc
 
-    def accept(self, job: Job, result):
+    def depth_prior(self, job: Job) -> DepthTrack | None:
+        """The tracked grasp's filtered depth predicted to ``job``'s frame (``track_depth.predict``); None for a
+        clicked or stale job and before the first tracked frame."""
+        track = self.track
+        if job.prior is None or track is None or track.depth is None or job.generation != self.generation:
+            return None
+        return predict(track.depth, track.failures + 1, self.params.node.track_depth_motion_m)
+
+    def accept(self, job: Job, result, depth: DepthTrack | None = None):
         """``result`` of a tracking ``job`` checked against the previous result (``track_jump``:
-        ``ImplausibleStepError``); a clicked job's result as it is."""
+        ``ImplausibleStepError``); a clicked job's result as it is. ``depth``: the filter's state after this
+        frame (``track_depth.filtered_grasp``), kept when the job succeeds."""
         if job.prior is None or self.track is None or job.generation != self.generation:
             return result
         p = self.params.node
@@ -337,6 +351,7 @@ class Operator:
                             job.expected_grasp, self.track.grasp_arc_px)
         if reason:
             raise ImplausibleStepError(result, reason)
+        self._depth = (job, depth) if depth is not None else None
         return result
 
     def succeeded(self, job: Job, result) -> bool:
@@ -350,7 +365,9 @@ class Operator:
         stamp, old = job.frame.stamp_ns, self.track if job.prior is not None else None
         arc = smooth_length(result, self.params.node.track_arc_smooth_m) if old is None else old.grasp_arc
         track = Track(result, stamp, stamp, grasp_arc=arc,
-                      grasp_arc_px=left_arc(result) if old is None else old.grasp_arc_px)
+                      grasp_arc_px=left_arc(result) if old is None else old.grasp_arc_px,
+                      depth=self._depth[1] if self._depth is not None and self._depth[0] is job else None)
+        self._depth = None
         if old is not None and stamp > old.success_stamp_ns:
             dt, drop = (stamp - old.success_stamp_ns) / 1e9, self.params.node.track_drop_px
             track.tip_velocity = _velocity(old.result.left.tip, result.left.tip, dt, drop, old.tip_velocity)

@@ -21,6 +21,7 @@ import contextlib
 
 from ..errors import NotFoundError
 from .operator import Job, Operator
+from .track_depth import filtered_grasp
 from .tracking import curve_deviation, keep_arc
 
 
@@ -46,9 +47,12 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
     if result.points is None or result.length is None:
         raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
     with lock:
-        arc = operator.tracked_arc(job)
+        arc, depth_prior = operator.tracked_arc(job), operator.depth_prior(job)
+    depth = None
     if arc is not None:
         cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m)
+        if params.node.track_depth_noise_m > 0:
+            cut, depth = filtered_grasp(cut, (frame.left, frame.right), frame.calib, params, depth_prior)
         if cut is not result and result.verdict is not None:
             cut.verdict = verify(cut, frame.left, frame.right, frame.calib, params)
         result = cut
@@ -60,7 +64,7 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
         hidden = verify(raw, frame.left, frame.right, frame.calib, params, bridge_widths=bridge_widths)
         result.verdict = hidden if hidden is not None else result.verdict
     with lock:
-        result = operator.accept(job, result)
+        result = operator.accept(job, result, depth)
     verdict = getattr(result, "verdict", None)
     if verdict is not None and verdict.failed:
         raise LowConfidenceError(result)
@@ -69,7 +73,8 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
 
 def detect_job(operator: Operator, job: Job, detector, params, to_optical=None, lock=None):
     """Run ``job``: ``detector`` (``detect.detect``'s signature) on its frame with its seeds and search
-    regions; a tracking result cut at the tracked grasp (``keep_arc``) and checked again there
+    regions; a tracking result cut at the tracked grasp (``keep_arc``), its grasp's depth filtered over the frames
+    (``track_depth.filtered_grasp``, with ``node.track_depth_noise_m`` > 0) and checked again there
     (``verify.verify``: the self-check is of what is published); the 3D result turned into the left
     optical frame (``to_optical``: rectified input); checked against the last one (``Operator.accept``).
     A tracking frame that fails so runs once more across a stretch hidden by an instrument (gap bridging

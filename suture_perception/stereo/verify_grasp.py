@@ -274,6 +274,34 @@ def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray,
     (disparity from ``depth``'s to the nearest of them, in ``patch_unit``s, ``sine`` that of the thread's
     angle to the epipolar line at the grasp, ``grasp_sine``; largest depth change from ``depth`` to one of
     them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
+    found = _patch_matches(left_image, right_image, calib, grasp_left, depth, width, tolerance, binarize, cfg,
+                           bands, sine)
+    if found is None:
+        return float("inf"), float("inf")
+    near, unit = found
+    fb = calib.focal_baseline
+    return (float(np.min(np.abs(near))) / unit,
+            float(np.max(np.abs(fb / (fb / depth + near) - depth))) / max(tolerance, 1e-12))
+
+
+def grasp_patch_depths(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
+                       tolerance: float, binarize: "BinarizeConfig", cfg: "VerifyConfig",
+                       bands=(None, None), sine: float = 1.0) -> np.ndarray:
+    """The depths (m, ascending disparity offsets from ``depth``'s) at which the grasp patch matches as well as
+    at its best (``grasp_patch_interval``'s set, searched around ``depth``); empty when the patch or the
+    curve leaves an image."""
+    found = _patch_matches(left_image, right_image, calib, grasp_left, depth, width, tolerance, binarize, cfg,
+                           bands, sine)
+    if found is None:
+        return np.zeros(0)
+    fb = calib.focal_baseline
+    return fb / (fb / depth + found[0])
+
+
+def _patch_matches(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
+                   tolerance: float, binarize: "BinarizeConfig", cfg: "VerifyConfig", bands, sine: float):
+    """(disparity offsets from ``depth``'s, 0.1 px apart, where the grasp patch scores within
+    ``verify.patch_noise`` of its best; ``patch_unit``), or None when the patch or the curve leaves an image."""
     fb = calib.focal_baseline
     d0 = fb / depth
     unit = patch_unit(fb, depth, width, tolerance, cfg, sine)
@@ -284,10 +312,8 @@ def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray,
     shift = np.linspace(-reach, reach, 2 * int(round(10 * reach)) + 1)  # 0.1 px apart
     score = patch_scores(left_image, right_image, calib, grasp_left, fb / (d0 + shift), width, binarize, cfg, bands)
     if score is None:
-        return float("inf"), float("inf")
-    near = shift[score >= score.max() - cfg.patch_noise]
-    return (float(np.min(np.abs(near))) / unit,
-            float(np.max(np.abs(fb / (d0 + near) - depth))) / max(tolerance, 1e-12))
+        return None
+    return shift[score >= score.max() - cfg.patch_noise], unit
 
 
 def patch_unit(focal_baseline: float, depth: float, width: float, tolerance: float, cfg: "VerifyConfig",
