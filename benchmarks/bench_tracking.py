@@ -34,7 +34,8 @@ counts only when tracking was on when it happened. ``--reference``: every frame 
 own truth clicks (no tracking), the share a fresh click on each frame would give. ``--why``: one line per
 smooth frame without a good Path and per drop (``why_lines``: what was published or why nothing was, and
 for a result its self-check or a tracking gate (``ImplausibleStepError``) refused, how far off its grasp and
-length were and, for a ``grasp_patch`` refusal, that check's value at the true grasp: ``truth_patch``).
+length were and, for a ``grasp_patch`` refusal, that check's value at the true grasp: ``truth_patch``, with a
+tracked frame's check, ``operator_job.tracked_check``).
 Progress on stderr, the table on stdout.
 """
 from __future__ import annotations
@@ -56,7 +57,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import InputError, NotFoundError  # noqa: E402
 from suture_perception.ros.operator import Click, ImplausibleStepError, Operator  # noqa: E402
-from suture_perception.ros.operator_job import detect_job  # noqa: E402
+from suture_perception.ros.operator_job import detect_job, tracked_check  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.stereo.verify import LowConfidenceError, check_levels  # noqa: E402
 from suture_perception.stereo.verify_grasp import grasp_patch_interval, grasp_sine, grasp_tolerance  # noqa: E402
@@ -178,9 +179,10 @@ def run_sequence(frames: list, params) -> list[Record]:
                 _score(refused, exc.result, sc.truth, grasp_at_arc(sc.truth, arc))
                 rec.refused_mm, rec.refused_length = refused.grasp_mm, refused.length_err
             if isinstance(exc, LowConfidenceError):
+                check = tracked_check(params) if rec.tracking and params.node.track_depth_noise_m > 0 else params
                 rec.refused_patch = "grasp_patch" in exc.result.verdict.failed
-                rec.truth_patch = truth_patch(exc.result, sc, grasp_at_arc(sc.truth, arc), params)
-                rec.truth_refused = rec.truth_patch > patch_limit(params)
+                rec.truth_patch = truth_patch(exc.result, sc, grasp_at_arc(sc.truth, arc), check)
+                rec.truth_refused = rec.truth_patch > patch_limit(check)
         records.append(rec)
     return records
 

@@ -206,7 +206,7 @@
       track_depth_noise_m: 0.001
       track_depth_motion_m: 0.0003
       track_depth_gate: 3.0
-      track_depth_margin: 0.01
+      track_depth_margin: 0.005
       track_depth_ramp_m: 0.005
       mouse_click_topic: ""
       left_camera_info_url: ""

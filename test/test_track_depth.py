@@ -17,7 +17,7 @@ rays, the prior choosing only between depths the grasp patch supports, and the o
 each frame's measured depth, not the published one."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
@@ -175,3 +175,42 @@ class Frame:
     left: np.ndarray = field(default_factory=lambda: np.zeros((480, 640)))
     right: object = None
     calib: object = field(default_factory=Calib)
+
+
+def test_a_filtered_result_is_checked_with_the_patch_matches_it_was_chosen_in(supported, monkeypatch):
+    from suture_perception.stereo import verify as verify_mod
+
+    seen = []
+
+    class Verdict:
+        def __init__(self, failed):
+            self.failed = failed
+
+        def reason(self):
+            return "low confidence: " + ", ".join(self.failed)
+
+    def fake_verify(result, left, right, calib, params, *a, **k):
+        seen.append(params.verify.patch_noise)
+        return Verdict([] if params.verify.patch_noise >= 0.01 else ["grasp_patch"])
+
+    monkeypatch.setattr(verify_mod, "verify", fake_verify)
+    supported["z"] = np.arange(0.195, 0.205, 1e-4)
+    for noise, published in ((1e-3, True), (0.0, False)):  # the filter on / off
+        params = load_params().replace(node__tracking=True, node__track_depth_noise_m=noise,
+                                       node__track_depth_margin=0.01, node__track_grasp_lead_px=0.0)
+        op, seen[:] = Operator(params), []
+        op.add_click(Click(330.0, 320.0, 1, 0.0))
+        op.add_click(Click(400.0, 320.0, 1, 0.0))
+        job, _ = op.target_job(0.0, [Frame(1, 0.0)], 1)
+
+        def detector(left, tip, grasp, p, right=None, calib=None, prior=None):
+            return replace(thread(), verdict=Verdict(["grasp_patch"] if prior is not None else []))
+
+        op.succeeded(job, detect_job(op, job, detector, params))
+        job = op.track_job(Frame(66_666_668, 1 / 15))
+        if published:
+            assert detect_job(op, job, detector, params).verdict.failed == [] and seen == [0.01]
+        else:  # without the filter the grasp patch's best alone is a match (the hidden-stretch retry's check too)
+            with pytest.raises(verify_mod.LowConfidenceError):
+                detect_job(op, job, detector, params)
+            assert 0.01 not in seen

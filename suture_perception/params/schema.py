@@ -73,7 +73,9 @@ _RUN: dict[str, dict[str, Spec]] = {  # the calibration input and the node
                                         "one restarts the filter (a drop); so does a filtered depth as far from "
                                         "every depth the grasp patch supports.", 0.0, 100.0),
         "track_depth_margin": Spec(float, "Tracking: the grasp patch's correlation within this of its best along "
-                                          "the epipolar line marks the depths the images support.", 0.0, 2.0),
+                                          "the epipolar line marks the depths the images support: the filtered "
+                                          "depth is chosen among them and the self-check's grasp_patch counts them "
+                                          "all as matches (verify.patch_noise).", 0.0, 2.0),
         "track_depth_ramp_m": Spec(float, "Tracking: a depth change at the grasp fades out over this arc (m) "
                                           "towards the tip; each point moves along its ray.", 0.0, 1.0),
         "track_hidden_widths": Spec(float, "Tracking: a stretch hidden (an instrument over it) up to this many "

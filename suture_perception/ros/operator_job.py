@@ -35,6 +35,20 @@ def job_params(job: Job, params):
     return params.replace(ccic__roi_size=first, ccic__retry_roi_size=max(retry, first))
 
 
+def tracked_check(params):
+    """``params`` for the self-check of a tracked result whose depth is filtered (``track_depth``): the grasp patch
+    counts every disparity it matches within ``node.track_depth_margin`` of its best as a match
+    (``verify.patch_noise``), the set ``filtered_grasp`` chose the depth in: where the images cannot tell those
+    depths apart, the check does not pick one of them (its best, biased by the patch's slide along the thread)."""
+    return params.replace(verify__patch_noise=max(params.verify.patch_noise, params.node.track_depth_margin))
+
+
+def _patch_refused(result) -> bool:
+    """``result``'s self-check failed its grasp patch (among others)."""
+    failed = getattr(result.verdict, "failed", None)
+    return isinstance(failed, list) and "grasp_patch" in failed
+
+
 def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, bridge_widths=None):
     """One detection of ``job`` with ``params`` (``detect_job``); ``bridge_widths``: a tracking result that
     keeps to the previous frame's curve (``curve_deviation`` within ``node.track_prior_tolerance_m``) is
@@ -48,20 +62,21 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
         raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
     with lock:
         arc, depth_prior = operator.tracked_arc(job), operator.depth_prior(job)
-    depth = None
+    depth, check = None, params
     if arc is not None:
         cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m)
         if params.node.track_depth_noise_m > 0:
             cut, depth = filtered_grasp(cut, (frame.left, frame.right), frame.calib, params, depth_prior)
-        if cut is not result and result.verdict is not None:
-            cut.verdict = verify(cut, frame.left, frame.right, frame.calib, params)
+            check = tracked_check(params)
+        if result.verdict is not None and (cut is not result or check is not params and _patch_refused(result)):
+            cut.verdict = verify(cut, frame.left, frame.right, frame.calib, check)
         result = cut
     raw = result
     if to_optical is not None:  # rectified input: 3D back into the left optical frame
         result = to_optical_frame(result, to_optical)
     if bridge_widths is not None and result.verdict is not None and result.verdict.failed \
             and curve_deviation(result, job.prior) <= params.node.track_prior_tolerance_m:
-        hidden = verify(raw, frame.left, frame.right, frame.calib, params, bridge_widths=bridge_widths)
+        hidden = verify(raw, frame.left, frame.right, frame.calib, check, bridge_widths=bridge_widths)
         result.verdict = hidden if hidden is not None else result.verdict
     with lock:
         result = operator.accept(job, result, depth)

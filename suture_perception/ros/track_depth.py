@@ -22,10 +22,11 @@ moves steadily in depth between frames. A constant-velocity Kalman filter (``Dep
 filter does not feed on its own output) with the previous frames'; the published grasp takes the depth nearest the
 filtered one among those where the grasp patch matches within ``node.track_depth_margin`` of its best
 (``filtered_grasp``): the prior only chooses between depths the images support, and the self-check still measures
-the published curve against the images. A measurement beyond ``node.track_depth_gate`` sigmas of the prediction, or
-a filtered depth no supported depth is near, restarts the filter from the measurement and leaves the result as
-reconstructed. The depth change fades out along ``node.track_depth_ramp_m`` of arc before the grasp
-(``redepth_end``: every point moves along its own ray, the left image of the curve stays)."""
+the published curve against the images (its grasp patch counting every depth of that set as a match, where the
+images cannot tell them apart: ``operator_job.tracked_check``). A measurement beyond ``node.track_depth_gate``
+sigmas of the prediction, or a filtered depth no supported depth is near, restarts the filter from the measurement
+and leaves the result as reconstructed. The depth change fades out along ``node.track_depth_ramp_m`` of arc before
+the grasp (``redepth_end``: every point moves along its own ray, the left image of the curve stays)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
