@@ -21,6 +21,7 @@ import contextlib
 
 from ..errors import NotFoundError
 from .operator import Job, Operator
+from .track_depth import filtered_grasp
 from .tracking import curve_deviation, keep_arc
 
 
@@ -32,6 +33,20 @@ def job_params(job: Job, params):
     if (first, retry) == (params.ccic.roi_size, params.ccic.retry_roi_size):
         return params
     return params.replace(ccic__roi_size=first, ccic__retry_roi_size=max(retry, first))
+
+
+def tracked_check(params):
+    """``params`` for the self-check of a tracked result whose depth is filtered (``track_depth``): the grasp patch
+    counts every disparity it matches within ``node.track_depth_margin`` of its best as a match
+    (``verify.patch_noise``), the set ``filtered_grasp`` chose the depth in: where the images cannot tell those
+    depths apart, the check does not pick one of them (its best, biased by the patch's slide along the thread)."""
+    return params.replace(verify__patch_noise=max(params.verify.patch_noise, params.node.track_depth_margin))
+
+
+def _patch_refused(result) -> bool:
+    """``result``'s self-check failed its grasp patch (among others)."""
+    failed = getattr(result.verdict, "failed", None)
+    return isinstance(failed, list) and "grasp_patch" in failed
 
 
 def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, bridge_widths=None):
@@ -46,21 +61,25 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
     if result.points is None or result.length is None:
         raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
     with lock:
-        arc = operator.tracked_arc(job)
+        arc, depth_prior = operator.tracked_arc(job), operator.depth_prior(job)
+    depth, check = None, params
     if arc is not None:
         cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m)
-        if cut is not result and result.verdict is not None:
-            cut.verdict = verify(cut, frame.left, frame.right, frame.calib, params)
+        if params.node.track_depth_noise_m > 0:
+            cut, depth = filtered_grasp(cut, (frame.left, frame.right), frame.calib, params, depth_prior)
+            check = tracked_check(params)
+        if result.verdict is not None and (cut is not result or check is not params and _patch_refused(result)):
+            cut.verdict = verify(cut, frame.left, frame.right, frame.calib, check)
         result = cut
     raw = result
     if to_optical is not None:  # rectified input: 3D back into the left optical frame
         result = to_optical_frame(result, to_optical)
     if bridge_widths is not None and result.verdict is not None and result.verdict.failed \
             and curve_deviation(result, job.prior) <= params.node.track_prior_tolerance_m:
-        hidden = verify(raw, frame.left, frame.right, frame.calib, params, bridge_widths=bridge_widths)
+        hidden = verify(raw, frame.left, frame.right, frame.calib, check, bridge_widths=bridge_widths)
         result.verdict = hidden if hidden is not None else result.verdict
     with lock:
-        result = operator.accept(job, result)
+        result = operator.accept(job, result, depth)
     verdict = getattr(result, "verdict", None)
     if verdict is not None and verdict.failed:
         raise LowConfidenceError(result)
@@ -69,7 +88,8 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
 
 def detect_job(operator: Operator, job: Job, detector, params, to_optical=None, lock=None):
     """Run ``job``: ``detector`` (``detect.detect``'s signature) on its frame with its seeds and search
-    regions; a tracking result cut at the tracked grasp (``keep_arc``) and checked again there
+    regions; a tracking result cut at the tracked grasp (``keep_arc``), its grasp's depth filtered over the frames
+    (``track_depth.filtered_grasp``, with ``node.track_depth_noise_m`` > 0) and checked again there
     (``verify.verify``: the self-check is of what is published); the 3D result turned into the left
     optical frame (``to_optical``: rectified input); checked against the last one (``Operator.accept``).
     A tracking frame that fails so runs once more across a stretch hidden by an instrument (gap bridging
