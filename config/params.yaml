@@ -63,6 +63,8 @@
       max_width_ratio: 2.5
       on_edge_direction: tangent
       profile_refine: true
+      body_width_walk: false
+      profile_peak_share: 0.0
       lit_side_level: 0.15
       lit_side_min_offset: 0.2
       nearer_ratio: 0.5
@@ -116,6 +118,7 @@
       max_width_px: 12.0
       target_width_px: 6.0
       wide_kernels: 4
+      body_min_widths: 2.0
     reconstruction:
       max_reprojection_error_px: 3.0
       smoothing: depth_spline

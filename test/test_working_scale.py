@@ -132,3 +132,36 @@ def test_body_width_reaches_the_tip_finder_in_working_pixels():
     given = params.replace(ccic__body_width_px=20.0)
     assert _with_body_width(given, ScaleEstimate(2, 16.0)).ccic.body_width_px == 10.0
     assert _with_body_width(params, ScaleEstimate(1, 0.0)) is params
+
+
+def _lint_box(thread_width: float, blob: float = 0.0):
+    """A thread of ``thread_width`` px ending at (300, 330), 60 px below the click at (300, 270), under long
+    thin lint (3 px) crossing the click's box, whose dark area exceeds the thread's inside the box; with
+    ``blob`` a round dark speck of that diameter beside the click instead of the thread."""
+    rng = np.random.default_rng(3)
+    img = np.clip(rng.normal(170, 6, (600, 600)), 0, 255).astype(np.uint8)
+    for x0, x1 in ((150, 420), (230, 520), (120, 330)):  # lint across the box
+        cv2.line(img, (x0, 120), (x1, 560), 60, thickness=3, lineType=cv2.LINE_AA)
+    if blob > 0.0:
+        cv2.circle(img, (330, 300), int(blob / 2), 40, thickness=-1, lineType=cv2.LINE_AA)
+    else:
+        cv2.line(img, (300, 330), (300, 590), 40, thickness=int(thread_width), lineType=cv2.LINE_AA)
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), np.array([300.0, 270.0])
+
+
+def test_thick_thread_beside_lint_is_reduced():
+    """Lint holding most of the dark area near the tip click does not hide a thick thread's body: a piece
+    several of its widths long speaks for it (``scale.body_min_widths``), the images are reduced."""
+    params = load_params()
+    bgr, click = _lint_box(16.0)
+    configs = params.binarize, params.ccic, params.scale
+    assert working_scale(bgr, click, *configs) > 1
+    off = params.replace(scale__body_min_widths=0.0)
+    assert working_scale(bgr, click, off.binarize, off.ccic, off.scale) == 1  # the area share alone misses it
+
+
+def test_round_speck_beside_lint_does_not_speak_for_a_thread():
+    """A round dark speck wider than the limit is about one of its widths long: no reduction."""
+    params = load_params()
+    bgr, click = _lint_box(0.0, blob=22.0)
+    assert working_scale(bgr, click, params.binarize, params.ccic, params.scale) == 1

@@ -58,6 +58,7 @@ import cv2
 import numpy as np
 
 from scipy.spatial import cKDTree
+from .ccic_tip import median
 from .grasp import GraspRefinement, on_edge_batch, on_edge_refinement, profile_centres, refine_grasp
 from ..geometry.rings import Rings
 from ..params import IpdicConfig, KeypointsConfig
@@ -174,8 +175,9 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
                          eta, width, kp)
     g_point = grasp.point
     if kp.profile_refine and darkness is not None:
+        body = body_width(rings, walk_idx[:n_walk], width, kp)
         pts, extra_pts, g_point = _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin,
-                                                   width, threshold, kp)
+                                                   width, threshold, kp, body)
     key = np.array([np.asarray(tip, float)] + list(pts) + [g_point]).reshape(-1, 2)
     extra = np.array(extra_pts).reshape(-1, 2)
     return KeyPoints(key, extra, np.asarray(g_point, float), grasp.i1, grasp.i2, rev)
@@ -242,9 +244,24 @@ def _rest_of_outline(rings, rest, tip, grasp, pts, extra_pts, extra_n, eta, widt
             known.append(q)
 
 
-def _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin, width, threshold, kp=None):
+def body_width(rings: Rings, indices: np.ndarray, width: float, kp: KeypointsConfig) -> float:
+    """The thread body's width for centring the key points: the median Alg. 4 pair distance at the outline
+    ``indices`` walked from the tip to the grasp, when ``keypoints.body_width_walk`` and at least five pairs are
+    valid, and when narrower than ``width`` (the width at the tip, which fibres splaying from a frayed tip
+    widen: profiles that wide take in a neighbouring fibre or lint); else ``width``."""
+    if not kp.body_width_walk or len(indices) < 5:
+        return width
+    _, _, gaps, ok = on_edge_batch(rings, indices, width, kp)
+    gaps = gaps[ok & (gaps > 0.0)]
+    return min(width, median(gaps)) if len(gaps) >= 5 else width
+
+
+def _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin, width, threshold, kp=None,
+                     body=None):
     """Key points, second set and grasp moved onto the darkness profile's centres (``kp``: the key points
-    of a thread lit on one side centred between its edges, ``lit_side``; not the grasp)."""
+    of a thread lit on one side centred between its edges, ``lit_side``; not the grasp). ``body``: the width
+    the key points' profiles scale with (``body_width``; default ``width``, the grasp's)."""
+    body = width if body is None else body
     n_main = len(pts)
     g_point = grasp.point
     all_pts = np.array(pts + extra_pts + [g_point]).reshape(-1, 2)
@@ -252,7 +269,7 @@ def _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin, 
     origin = np.asarray(origin, float)
     # each point's profile on its own: the key points between tip and grasp with ``kp``, the grasp (its
     # click's foot stays on the centroid) without
-    ref = np.vstack([profile_centres(all_pts[:-1], all_n[:-1], darkness, origin, width, threshold, lit=kp),
+    ref = np.vstack([profile_centres(all_pts[:-1], all_n[:-1], darkness, origin, body, threshold, lit=kp),
                      profile_centres(all_pts[-1:], all_n[-1:], darkness, origin, width, threshold)])
     pts = list(ref[:n_main])
     extra_pts = list(ref[n_main:-1])

@@ -76,7 +76,7 @@ def thread_widths(image: np.ndarray, tip_click: np.ndarray, b: BinarizeConfig, c
     if peak <= 0.0:
         return 0.0, 0.0
     mask = (r > 0.5 * peak).view(np.uint8)
-    return _mean_width(mask), _body_width(mask, sc.max_width_px / 2.0)
+    return _mean_width(mask), _body_width(mask, sc.max_width_px / 2.0, sc.body_min_widths)
 
 
 def _mean_width(mask: np.ndarray) -> float:
@@ -86,21 +86,36 @@ def _mean_width(mask: np.ndarray) -> float:
     return 4.0 * float(cv2.countNonZero(mask)) / perimeter if perimeter > 0 else 0.0
 
 
-def _body_width(mask: np.ndarray, diameter: float) -> float:
+def _body_width(mask: np.ndarray, diameter: float, min_widths: float = 0.0) -> float:
     """The mean width (``_mean_width``) of what an opening with a disc of ``diameter`` (half-resolution
     px) keeps of ``mask``, when that holds at least half of its area, else 0. Loose fibres and
     frayed strands splaying from a thick thread's tip (1-4 px) add perimeter but little area and
     pull ``4 area / perimeter`` far under the thread's width (8-12 px for a 16 px thread); the
     opening removes everything thinner than the working scale's limit (``scale.max_width_px``) and
     keeps the thread's body. A thread thinner than that limit loses most of its area, so a dark
-    speck beside it cannot speak for it."""
+    speck beside it cannot speak for it. Thin lint or a vessel crossing the box can hold most of the
+    dark area beside a thick thread too: the body's largest piece still speaks for it when its least
+    bounding rectangle is at least ``min_widths`` times as long as wide (``scale.body_min_widths``; a
+    round speck, or the knot where fibres meet, is about as long as wide) and wider than the limit
+    (it is there to recognise a thread the working scale must reduce, nothing narrower)."""
     k = int(diameter) - 1 + int(diameter) % 2  # the odd side below the diameter
     if k < 3:
         return 0.0
     body = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-    if 2 * cv2.countNonZero(body) < cv2.countNonZero(mask):
+    kept = cv2.countNonZero(body)
+    if 2 * kept >= cv2.countNonZero(mask):
+        return _mean_width(body)
+    if min_widths <= 0.0 or kept == 0:
         return 0.0
-    return _mean_width(body)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(body, connectivity=8)
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    piece = (labels == largest).view(np.uint8)
+    ys, xs = np.nonzero(piece)
+    (_, _), (a, b), _ = cv2.minAreaRect(np.stack([xs, ys], 1).astype(np.float32))
+    long_side, short_side = max(a, b) + 1.0, min(a, b) + 1.0  # pixel extents (centres + one pixel)
+    width = _mean_width(piece)
+    # only a body too wide for the paper's pixel sizes (2 diameter: the limit in original px) overrules the share
+    return width if long_side >= min_widths * short_side and width > 2.0 * diameter else 0.0
 
 
 def working_scale(image: np.ndarray, tip_click: np.ndarray, b: BinarizeConfig, cc: CcicConfig,
