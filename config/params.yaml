@@ -64,7 +64,6 @@
       on_edge_direction: tangent
       profile_refine: true
       body_width_walk: false
-      profile_peak_share: 0.0
       lit_side_level: 0.15
       lit_side_min_offset: 0.2
       nearer_ratio: 0.5

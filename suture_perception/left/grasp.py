@@ -213,8 +213,6 @@ def profile_centres(points: np.ndarray, normals: np.ndarray, darkness: np.ndarra
     prof = sample_across(darkness, origin, points, normals, taus)
     w = np.maximum(prof - 0.5 * threshold, 0.0).astype(np.float64)
     run = _central_run(w > 0)  # only the run of positive weight containing the current centre
-    if lit is not None and lit.profile_peak_share > 0.0:
-        w = _above_peak_share(prof, run, lit.profile_peak_share)
     shift = _centroid(np.where(run, w, 0.0), taus)
     if lit is not None:
         shift = extent_centres(prof.astype(np.float64), taus, shift, width, threshold, lit)
@@ -234,15 +232,6 @@ def _pale_profile_centres(points, normals, darkness, origin, width, threshold, p
     shift = _centroid(np.where(run & (w > 0), w, 0.0), taus)
     lim = np.where((run & joined).any(axis=1), 0.5 * pale_core * width, 0.5 * width)
     return points + np.clip(shift, -lim, lim)[:, None] * normals
-
-
-def _above_peak_share(prof: np.ndarray, run: np.ndarray, share: float) -> np.ndarray:
-    """Weights (N, M): the darkness ``prof`` above ``share`` of its peak over the central ``run``. Across a
-    thick thread the darkest part is the thread: the shadow a lifted thread casts beside it, or fibres lying
-    along it, are darker than the background yet paler than the thread, and pull a centroid of everything
-    above the binarisation level towards them."""
-    peak = np.where(run, prof, 0.0).max(axis=1, keepdims=True)
-    return np.maximum(prof - share * peak, 0.0).astype(np.float64)
 
 
 def _central_run(pos: np.ndarray) -> np.ndarray:

@@ -132,10 +132,6 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
         "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
         "body_width_walk": Spec(bool, "The key points' profiles scale with the median Alg. 4 pair distance along the "
                                       "walk when narrower than the width at the tip (fibres widen a frayed tip)."),
-        "profile_peak_share": Spec(float, "A thread detected at a reduced working scale (thick): the darkness "
-                                          "centroid across it at the key points between tip and grasp weighs only "
-                                          "the darkness above this share of its peak (a shadow or fibres beside it "
-                                          "are paler; 0 = all above half the binarisation threshold).", 0.0, 0.95),
         "lit_side_level": Spec(float, "Centring across a thread lit on one side: its edges are where the darkness "
                                       "crosses this share of the binarisation threshold (0 = off).", 0.0, 0.5),
         "lit_side_min_offset": Spec(float, "The edges' mid-point replaces the darkness centroid when more than this "

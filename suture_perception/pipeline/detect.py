@@ -120,8 +120,6 @@ def detect(left, tip_click, grasp_click, params, right=None, calib=None, prior=N
     est = scale_mod.scale_estimate(left, tip_click, params.binarize, params.ccic, params.scale)
     factor = est.factor
     params = _with_body_width(params, est)
-    if factor == 1 and params.keypoints.profile_peak_share > 0.0:  # a thread the paper's pixel sizes fit
-        params = params.replace(keypoints__profile_peak_share=0.0)
     if factor > 1:  # a thread too wide for the paper's pixel sizes: run on reduced copies
         full, size = (left.shape[1], left.shape[0]), scale_mod.reduced_size(left.shape, factor)
         s = scale_mod.pixel_factors(full, size)
