@@ -73,6 +73,8 @@
       bridge_max_ends: 4
       bridge_tip_pieces: 3
       trace_bridge_widths: 14.0
+      spur_turn_deg: 135.0
+      spur_retrace_widths: 0.5
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Polyline arc length and closed length (shared by the left and stereo stages)."""
+"""Polyline arc length, closed length and point distance (shared by the left and stereo stages)."""
 from __future__ import annotations
 
 import numpy as np
@@ -32,3 +32,14 @@ def closed_length(points: np.ndarray, s: np.ndarray | None = None) -> float:
     segment from its last point back to its first."""
     s = arc_length(points) if s is None else s
     return float(s[-1] + np.linalg.norm(points[-1] - points[0]))
+
+
+def distance_to_polyline(point: np.ndarray, points: np.ndarray) -> float:
+    """Distance (px) from ``point`` to the open polyline ``points`` (N, 2): to its nearest segment."""
+    q = np.asarray(point, float)
+    a, b = points[:-1], points[1:]
+    if len(a) == 0:
+        return float(np.linalg.norm(points[0] - q)) if len(points) else float("inf")
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + t[:, None] * ab - q, axis=1)))

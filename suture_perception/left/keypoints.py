@@ -59,6 +59,7 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 from .grasp import GraspRefinement, on_edge_batch, on_edge_refinement, profile_centres, refine_grasp
+from ..geometry.polyline import distance_to_polyline
 from ..geometry.rings import Rings
 from ..params import IpdicConfig, KeypointsConfig
 from .centreline import _traced_sets, _within
@@ -93,6 +94,48 @@ def _behind_tip(pts: list, normals: list, tip: np.ndarray, tip_axis: np.ndarray 
     while k < len(pts) and float(np.dot(np.asarray(pts[k]) - tip, tip_axis)) > 0.0:
         k += 1
     return pts[k:], normals[k:]
+
+
+def _without_spurs(pts: list, normals: list, tip: np.ndarray, grasp: np.ndarray, width: float,
+                   kp: KeypointsConfig) -> tuple[list, list]:
+    """The outline walk's points without its spurs: where a vessel or fibre joins the thread's outline,
+    the walk goes out along that side branch and back, its key points turning back by more than
+    ``spur_turn_deg`` at the branch's end and retracing their own path (within ``spur_retrace_widths``
+    widths, 1 px at least). The turning point and the run on either side of it that retraces the other
+    side's path are dropped, and so is a point next to that run lying more than a width off the chord of
+    its neighbours (the walk's point in the junction, beside the thread); a sharp bend of the thread itself
+    retraces nothing and stays."""
+    if kp.spur_turn_deg >= 180.0 or len(pts) < 2:
+        return pts, normals
+    path = np.vstack([np.asarray(tip, float)] + [np.asarray(p, float) for p in pts] + [np.asarray(grasp, float)])
+    d = np.diff(path, axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", d[:-1], d[1:]), -1.0, 1.0)))
+    tol = max(float(kp.spur_retrace_widths) * width, 1.0)
+    keep = np.ones(len(path), bool)
+    for m in np.flatnonzero(turn > float(kp.spur_turn_deg)) + 1:  # the path's vertex turning back
+        lo = hi = int(m)
+        while lo - 1 > 0 and distance_to_polyline(path[lo - 1], path[m:]) < tol:
+            lo -= 1
+        while hi + 1 < len(path) - 1 and distance_to_polyline(path[hi + 1], path[:m + 1]) < tol:
+            hi += 1
+        if lo < m or hi > m:  # retraced: a side branch walked out and back
+            keep[lo:hi + 1] = False
+            for k in (lo - 1, hi + 1):
+                _drop_off_chord(path, keep, k, width)
+    kept = np.flatnonzero(keep[1:-1])
+    return [pts[k] for k in kept], [normals[k] for k in kept]
+
+
+def _drop_off_chord(path: np.ndarray, keep: np.ndarray, k: int, width: float) -> None:
+    """Unmark ``path[k]`` (an inner vertex) when it lies more than ``width`` off the segment joining
+    the nearest kept vertices on either side of it."""
+    if not 0 < k < len(path) - 1 or not keep[k]:
+        return
+    before = np.flatnonzero(keep[:k])
+    after = k + 1 + np.flatnonzero(keep[k + 1:])
+    if len(before) and len(after) and distance_to_polyline(path[k], path[[before[-1], after[0]]]) > width:
+        keep[k] = False
 
 
 @dataclass
@@ -169,6 +212,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     else:
         pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, kp)
         pts, normals = _behind_tip(pts, normals, tip, tip_axis, closed[0], width)
+        pts, normals = _without_spurs(pts, normals, tip, grasp.point, width, kp)
     if traced is None and big_holes:  # Fig. 14: go on round the rest of the outline
         _rest_of_outline(rings, walk_idx[(arcs > max(stops) + 0.5 * eta)], tip, grasp, pts, extra_pts, extra_n,
                          eta, width, kp)

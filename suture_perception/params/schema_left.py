@@ -155,6 +155,12 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
         "trace_bridge_widths": Spec(float, "Loop tracing (Fig. 14): the centreline tracer crosses at most this many "
                                            "thread widths without a single-thread section (a shallow crossing with a "
                                            "wider, lifted strand); farther on, the thread has ended.", 0.0, 100.0),
+        "spur_turn_deg": Spec(float, "Outline walk: key points turning back by more than this (deg) and retracing "
+                                     "their own path went out along a side branch (a vessel or fibre joined to "
+                                     "the thread's outline) and back; they are dropped (180 = off).", 90.0, 180.0),
+        "spur_retrace_widths": Spec(float, "Outline walk: a key point within this many thread widths of the path "
+                                           "walked out (or back) retraces it (the side branch's ends of a spur).",
+                                    0.0, 2.0),
     },
     "scale": {
         "max_width_px": Spec(
