@@ -72,8 +72,9 @@ def row(scenario: str, seed: int, cache: Path | None, params) -> tuple[str, bool
     ok = res.verdict is None or not res.verdict.failed
     failed = ", ".join(res.verdict.failed) if res.verdict is not None and res.verdict.failed else "-"
     text = (f"| {scenario} | {seed} | {'yes' if m['ok'] else 'no'} | {m['len_signed_pct']:+.2f} | "
-            f"{m['grasp3d_mm']:.2f} | {'yes' if ok else 'no'} | {failed} | {e['left_max']:.2f} / {e['left_mean']:.2f} | "
-            f"{e['right_max']:.2f} / {e['right_mean']:.2f} | {e['mm_max']:.2f} |")
+            f"{m['grasp3d_mm']:.2f} | {'yes' if ok else 'no'} | {failed} | "
+            f"{e['left_max']:.2f} / {e['left_mean']:.2f} | {e['right_max']:.2f} / {e['right_mean']:.2f} | "
+            f"{e['mm_max']:.2f} |")
     return text, (not m["ok"]) or m["grasp3d_mm"] > WRONG_GRASP_MM
 
 

@@ -441,11 +441,12 @@ def test_thread_ends_of_a_straight_piece(params):
     assert 4.0 <= ends[0].width <= 6.5
 
 
-@pytest.mark.parametrize("given_axis", [True, False])
-def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis):
+@pytest.mark.parametrize("given_axis,spurs", [(True, True), (False, True), (True, False), (False, False)])
+def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis, spurs):
     """A 9 px thread whose outline's apex is a 45 px bundle of loose fibres: the walk starts at that
     apex; with the thread's axis at the tip given, the key points on the fibres ahead of the
-    centreline's end are dropped (``_behind_tip``); without it, the first one lies on them."""
+    centreline's end are dropped (``_behind_tip``); without it, the walk out along the fibres and back
+    past the tip is a spur (``_without_spurs``); with neither, the first key point lies on them."""
     import cv2
 
     from suture_perception.left import ccic, ccic_tip
@@ -460,10 +461,11 @@ def test_no_key_point_on_the_fibres_ahead_of_the_tip(given_axis):
     closed = ccic.close_from_tip(ring, int(np.argmin(ring[:, 1])))
     tip, width, axis = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio,
                                                body=(9.0, 8.0))
-    kp = K.plan_keypoints(closed, [], tip, np.array([165.0, 260.0]), width, params.keypoints, params.ipdic,
+    cfg = params.keypoints if spurs else params.replace(keypoints__spur_turn_deg=180.0).keypoints
+    kp = K.plan_keypoints(closed, [], tip, np.array([165.0, 260.0]), width, cfg, params.ipdic,
                           tip_axis=axis if given_axis else None)
     ahead = kp.keypoints[1:-1, 1] < tip[1]
-    assert (not ahead.any()) == given_axis
+    assert (not ahead.any()) == (given_axis or spurs)
     assert len(kp.keypoints) >= 4
 
 
