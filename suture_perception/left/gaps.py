@@ -127,7 +127,7 @@ def facing_ends(ends: list[ThreadEnd], max_widths: float, max_angle: float, max_
 
 
 def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: CcicConfig, contour: ContourConfig,
-                gaps: list | None = None, short: tuple[np.ndarray, float] | None = None
+                gaps: list | None = None, short: tuple[np.ndarray, float] | None = None, ragged: bool = False
                 ) -> tuple[object, list[np.ndarray]]:
     """Follow the thread across short gaps of its mask (a specular glint, a light fibre across it,
     a short occlusion): end caps of different outlines of the band (spanning at least ``2 ccic.eta_1``) that
@@ -136,7 +136,9 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     hull of their apexes and side points, and the outlines traced again (``contour.max_iterations``, ``min_outline``).
     Returns ``(band, contours)``, the same objects when there is nothing to bridge. ``gaps``: a list
     that receives each bridged gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement
-    inside). ``short``: see ``facing_ends`` (the left image's mask; on the right it broke the match of a real pair)."""
+    inside). ``short``: see ``facing_ends`` (the left image's mask; on the right it broke the match of a real pair).
+    ``ragged``: also an end cap facing another outline whose own end a glint cut too raggedly for a cap
+    (``_ends_facing_pieces``; the left image: on the right it joined real pairs' threads to clutter)."""
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return band, contours
     step = float(ccic.eta_1)
@@ -145,20 +147,64 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     ends = [e for i in long
             for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle), kp.bridge_max_ends)]
     pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle), kp.bridge_width_ratio, short=short)
-    if not pairs:
+    used = {id(e) for pair in pairs for e in pair}
+    pieces = _ends_facing_pieces([e for e in ends if id(e) not in used], [contours[i] for i in long], long,
+                                 kp) if ragged else []
+    if not pairs and not pieces:
         return band, contours
     mask = band.mask.copy()
     origin = np.array([band.x0, band.y0], float)
-    for a, b in pairs:
-        pts = np.vstack([a.sides, a.apex, b.sides, b.apex])
+    hulls = [(np.vstack([a.sides, a.apex, b.sides, b.apex]), a.apex, b.apex) for a, b in pairs] + pieces
+    for pts, apex_a, apex_b in hulls:
         px = np.round(((pts - origin + 0.5) * band.scale - 0.5) * 16).astype(np.int32)
         cv2.fillConvexPoly(mask, cv2.convexHull(px), 1, cv2.LINE_8, 4)
         if gaps is not None:
-            gaps.append(np.vstack([a.apex, b.apex]))
+            gaps.append(np.vstack([apex_a, apex_b]))
     well_composed(mask)
     band = replace(band, mask=mask)
     thin = three_layer_contour(mask, contour.max_iterations)
     return band, [band.to_original(c) for c in trace_contours(thin, contour.min_outline)]
+
+
+def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index: np.ndarray, kp: KeypointsConfig
+                        ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """End caps (``ends``, unpaired) facing the body of another outline across a gap, where that outline's
+    own end is too ragged for a cap (a glint cut it obliquely: ``thread_ends`` sees two shallow corners):
+    the other outline (``outlines``, their indices ``index`` among the band's) comes within
+    ``keypoints.bridge_widths`` of the end's width of its apex, the direction to its nearest point lies
+    within ``keypoints.bridge_angle`` of the end's axis, at least 80 % of its points within three widths
+    of that point lie in that cone too and farther on, and their principal direction lies within that
+    angle of the axis (``_runs_along``: the piece continues the thread, not a vessel or the thread's own
+    body running across in front of a clutter blob's end). Returns each bridge's points to join (the cap's sides and
+    apex, the outline's points within a width of its nearest point) and the two ends, as ``bridge_gaps``."""
+    out = []
+    cos = np.cos(np.radians(kp.bridge_angle))
+    for e in ends:
+        w = max(e.width, 1.0)
+        for k, c in zip(index, outlines):
+            if k == e.contour:
+                continue
+            v = c - e.apex
+            d = np.hypot(v[:, 0], v[:, 1])
+            j = int(np.argmin(d))
+            if d[j] > kp.bridge_widths * w or v[j] @ e.axis < cos * d[j]:
+                continue
+            local = np.hypot(*(c - c[j]).T) <= 3.0 * w
+            ahead = (v[local] @ e.axis >= cos * d[local]) & (d[local] >= d[j])
+            if np.mean(ahead) >= 0.8 and _runs_along(c[local], e.axis, cos):
+                near = c[np.hypot(*(c - c[j]).T) <= w]
+                out.append((np.vstack([e.sides, e.apex, near]), e.apex, c[j]))
+                break
+    return out
+
+
+def _runs_along(points: np.ndarray, axis: np.ndarray, cos: float) -> bool:
+    """Whether the principal direction of ``points`` (an outline's stretch) lies within ``arccos(cos)`` of
+    ``axis``: a piece continuing the thread, not one running across in front of its end."""
+    if len(points) < 3:
+        return False
+    _, sv, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
+    return bool(sv[0] > sv[1] and abs(float(vt[0] @ axis)) >= cos)
 
 
 def _blob_width(outline: np.ndarray) -> float:

@@ -110,7 +110,7 @@ def _traced_band(left, r, tip_click, grasp_click, cfg: ThreadConfigs, roi_size: 
     contours = [band.to_original(c) for c in trace_contours(thin, cfg.contour.min_outline)]
     # a glint or lint across the thread; one that tapers both sides near the tip click too
     band, contours = bridge_gaps(band, contours, cfg.keypoints, cfg.ccic, cfg.contour,
-                                 short=(tip_click, roi_size / 2.0))
+                                 short=(tip_click, roi_size / 2.0), ragged=True)
     t = _tick(timing, "contour_s", t)
     return band, contours, t
 
