@@ -138,7 +138,8 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     that receives each bridged gap as ``(apex, apex)`` (2, 2) in original pixels (no image measurement
     inside). ``short``: see ``facing_ends`` (the left image's mask; on the right it broke the match of a real pair).
     ``ragged``: also an end cap facing another outline whose own end a glint cut too raggedly for a cap
-    (``_ends_facing_pieces``; the left image: on the right it joined real pairs' threads to clutter)."""
+    (``_ends_facing_pieces``; the left image: on the right it joined real pairs' threads to clutter), none
+    within ``short``'s box (the tip's end: ``tip_across_gaps`` follows it on the tip click's evidence)."""
     if kp.bridge_widths <= 0 or len(contours) < 2:
         return band, contours
     step = float(ccic.eta_1)
@@ -148,8 +149,10 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
             for e in thread_ends(contours[i], int(i), step, np.radians(kp.bridge_end_angle), kp.bridge_max_ends)]
     pairs = facing_ends(ends, kp.bridge_widths, np.radians(kp.bridge_angle), kp.bridge_width_ratio, short=short)
     used = {id(e) for pair in pairs for e in pair}
+    if short is not None:  # the tip's own end: its pieces beyond are followed on the tip click's evidence only
+        used |= {id(e) for e in ends if np.all(np.abs(e.apex - np.asarray(short[0], float)) <= short[1])}
     pieces = _ends_facing_pieces([e for e in ends if id(e) not in used], [contours[i] for i in long], long,
-                                 kp) if ragged else []
+                                 kp, step, band) if ragged else []
     if not pairs and not pieces:
         return band, contours
     mask = band.mask.copy()
@@ -166,8 +169,8 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     return band, [band.to_original(c) for c in trace_contours(thin, contour.min_outline)]
 
 
-def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index: np.ndarray, kp: KeypointsConfig
-                        ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index: np.ndarray, kp: KeypointsConfig,
+                        step: float, band) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """End caps (``ends``, unpaired) facing the body of another outline across a gap, where that outline's
     own end is too ragged for a cap (a glint cut it obliquely: ``thread_ends`` sees two shallow corners):
     the other outline (``outlines``, their indices ``index`` among the band's) comes within
@@ -175,8 +178,12 @@ def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index
     within ``keypoints.bridge_angle`` of the end's axis, at least 80 % of its points within three widths
     of that point lie in that cone too and farther on, and their principal direction lies within that
     angle of the axis (``_runs_along``: the piece continues the thread, not a vessel or the thread's own
-    body running across in front of a clutter blob's end). Returns each bridge's points to join (the cap's sides and
-    apex, the outline's points within a width of its nearest point) and the two ends, as ``bridge_gaps``."""
+    body running across in front of a clutter blob's end), and that point lies within two widths of a
+    ragged end of the outline (a convex turn of half ``keypoints.bridge_end_angle`` over chords of ``step``:
+    end to end, never end to body), and the gap between them is light (``_light_gap``: a glint or a light
+    fibre over the thread; between touching outlines of clutter the darkness stays near the threshold).
+    Returns each bridge's points to join (the cap's sides and apex, the outline's points within a width of
+    its nearest point) and the two ends, as ``bridge_gaps``."""
     out = []
     cos = np.cos(np.radians(kp.bridge_angle))
     for e in ends:
@@ -191,11 +198,30 @@ def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index
                 continue
             local = np.hypot(*(c - c[j]).T) <= 3.0 * w
             ahead = (v[local] @ e.axis >= cos * d[local]) & (d[local] >= d[j])
-            if np.mean(ahead) >= 0.8 and _runs_along(c[local], e.axis, cos):
+            if (np.mean(ahead) >= 0.8 and _runs_along(c[local], e.axis, cos) and _near_ragged_end(c, j, w, kp, step)
+                    and _light_gap(band, e.apex, c[j])):
                 near = c[np.hypot(*(c - c[j]).T) <= w]
                 out.append((np.vstack([e.sides, e.apex, near]), e.apex, c[j]))
                 break
     return out
+
+
+def _light_gap(band, a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether the darkness ``r`` of ``band`` stays below half its threshold on the inner three fifths of
+    the segment ``a``-``b`` (original pixels; nearest pixel)."""
+    t = np.linspace(0.2, 0.8, 7)[:, None]
+    q = np.round(a + t * (b - a) - [band.x0, band.y0]).astype(int)
+    h, w = band.darkness.shape
+    if not np.all((q >= 0) & (q < [w, h])):
+        return False
+    return bool(np.max(band.darkness[q[:, 1], q[:, 0]]) < 0.5 * band.threshold)
+
+
+def _near_ragged_end(outline: np.ndarray, j: int, width: float, kp: KeypointsConfig, step: float) -> bool:
+    """Whether ``outline[j]`` lies within two ``width`` of an end of ``outline`` that turns by at least half
+    ``keypoints.bridge_end_angle`` over chords of ``step`` (``thread_ends``)."""
+    ends = thread_ends(outline, 0, step, np.radians(0.5 * kp.bridge_end_angle), kp.bridge_max_ends)
+    return any(float(np.hypot(*(e.apex - outline[j]))) <= 2.0 * width for e in ends)
 
 
 def _runs_along(points: np.ndarray, axis: np.ndarray, cos: float) -> bool:
