@@ -157,6 +157,11 @@
       grasp_tolerance_share: 0.02
       grasp_evidence_widths: 8.0
       click_error_px: 75.0
+      tip_run_share: 0.6
+      hue_margin_px: 6.0
+      hue_span_widths: 20.0
+      hue_min_saturation: 0.05
+      hue_min_channel: 0.3
       right_on_thread_fail: 0.8
       right_on_thread_pass: 1.0
       right_distance_fail: 0.8
@@ -187,6 +192,10 @@
       grasp_resolution_pass: 0.4
       click_distance_fail: 1.2
       click_distance_pass: 1.0
+      tip_run_fail: 8.0
+      tip_run_pass: 5.0
+      tissue_hue_fail: 0.68
+      tissue_hue_pass: 0.78
     calibration:
       translation_unit: auto
     node:

@@ -220,6 +220,19 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "click_error_px": Spec(float, "Click distance check: the largest error of an operator's click (px of the "
                                "image the detection ran on; the paper's manual clicks were at most 73 px off).",
                                1.0, 10000.0),
+        "tip_run_share": Spec(float, "Tip run check: the dark ridge past the left tip is followed while it is at "
+                              "least this share of the thread's own darkness near the tip.", 0.05, 1.0),
+        "hue_margin_px": Spec(float, "Tissue hue check: the colour deficit is summed over a band this much wider "
+                              "than the thread on either side (px; blur and subsampled colour spread it).",
+                              0.0, 100.0),
+        "hue_span_widths": Spec(float, "Tissue hue check: over the thread's first this many widths from its tip.",
+                                1.0, 1000.0),
+        "hue_min_saturation": Spec(float, "Tissue hue check: no evidence (passes) when the tissue's brightest "
+                                   "channel exceeds a third of the channels' sum by less than this (white or grey "
+                                   "ground).", 0.0, 1.0),
+        "hue_min_channel": Spec(float, "Tissue hue check: no evidence (passes) when the tissue's darkest channel "
+                                "is below this share of its brightest (too little light, or a black level taken "
+                                "off).", 0.0, 1.0),
         "right_on_thread_fail": Spec(float, "Share of the curve projected into the right image on the right "
                                      "thread scoring 0.", 0.0, 1.0),
         "right_on_thread_pass": Spec(float, "The same share scoring 1 (a sure pass).", 0.0, 1.0),
@@ -265,5 +278,12 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "click_distance_fail": Spec(float, "Larger distance of a click from the point it designates (tip, grasp), "
                                     "in click_error_px, scoring 0.", 0.0, 1000.0),
         "click_distance_pass": Spec(float, "The same distance scoring 1 (a sure pass).", 0.0, 1000.0),
+        "tip_run_fail": Spec(float, "How far the clicked structure's dark ridge goes on past the left tip "
+                             "(widths; a vessel found part-way) scoring 0; the ridge is followed no farther "
+                             "than the larger level.", 0.0, 100.0),
+        "tip_run_pass": Spec(float, "The same run scoring 1 (a sure pass).", 0.0, 100.0),
+        "tissue_hue_fail": Spec(float, "The structure's darkening of the tissue's brightest channel over its largest "
+                                "in another (below 1: the tissue's own pigment, a vessel) scoring 0.", 0.0, 10.0),
+        "tissue_hue_pass": Spec(float, "The same ratio scoring 1 (a sure pass).", 0.0, 10.0),
     },
 }

@@ -108,6 +108,7 @@ from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_depth_px, grasp_patch_interval,
                            grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg, thread_diameter)
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
+from .verify_look import tip_run_widths, tissue_hue
 
 # check name -> (value key of the verify section's pass/fail levels, one-line meaning)
 CHECKS = {
@@ -130,6 +131,9 @@ CHECKS = {
                       "in verify.click_error_px",
     "tip_free": "the left tip is the thread's free end (1), or the thread goes on past it across a gap towards the "
                 "tip click (0)",
+    "tip_run": "how far the clicked structure's dark ridge goes on past the left tip (widths)",
+    "tissue_hue": "the structure's darkening of the tissue's brightest channel over its largest in another "
+                  "(below 1: more of the tissue's own pigment, a vessel)",
 }
 
 
@@ -251,8 +255,18 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "tip_free": 0.0 if tip_hidden(left_image, b, uv_l, left.thread_width, tol_l, level, left.band, tip_click,
                                       cfg.tip_gap_widths, params.keypoints.bridge_width_ratio,
                                       cfg.tip_gap_contrast) else 1.0,
+        **_look(left_image, b, cfg, uv_l, left, level, tip_click),
     }
     return judge(values, cfg, uv_r, on_r)
+
+
+def _look(image, binarize: BinarizeConfig, cfg: VerifyConfig, uv: np.ndarray, left, level: float, tip_click) -> dict:
+    """``tip_run`` and ``tissue_hue`` of the left structure ``uv`` (tip first) that the operator's clicks found;
+    a sure pass without the operator's tip click (tracking: the previous frame's result vouches for it)."""
+    if tip_click is None:
+        return {"tip_run": min(cfg.tip_run_fail, cfg.tip_run_pass), "tissue_hue": 1.0}
+    return {"tip_run": tip_run_widths(image, binarize, uv, left.thread_width, level, left.band, cfg),
+            "tissue_hue": tissue_hue(image, uv, left.thread_width, cfg)}
 
 
 def judge(values: dict, cfg: VerifyConfig, uv_right=None, on_thread=None) -> Verdict:
