@@ -85,6 +85,12 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   ``verify.tip_gap_contrast`` times as dark as the thread at the tip, and the click is nearer that piece
   than the tip (``verify_image.tip_hidden``); else 1.
   Without the operator's tip click it passes.
+* ``tip_run`` and ``tissue_hue`` (``verify_look``): what the operator's clicks found looks like a suture: its dark
+  ridge stops at the left tip (a vessel found part-way goes on; widths it goes on at ``verify.tip_run_share`` of
+  its darkness), and it does not darken the tissue as more of the tissue's own pigment (a vessel darkens the
+  tissue's brightest channel least: that channel's share of the colour deficit summed across a band around the
+  thread over the largest other's; 1, no evidence, on a grey image or a white or grey ground). Without the
+  operator's tip click they pass.
 * ``bend``: the sharpest turn of the 3D curve (degrees over ``verify.bend_arc_widths`` thread
   diameters of arc, ``verify_grasp.thread_diameter``), a wrong
   depth between well-matched neighbours makes a kink no thread makes.
@@ -266,7 +272,7 @@ def _look(image, binarize: BinarizeConfig, cfg: VerifyConfig, uv: np.ndarray, le
     if tip_click is None:
         return {"tip_run": min(cfg.tip_run_fail, cfg.tip_run_pass), "tissue_hue": 1.0}
     return {"tip_run": tip_run_widths(image, binarize, uv, left.thread_width, level, left.band, cfg),
-            "tissue_hue": tissue_hue(image, uv, left.thread_width, cfg)}
+            "tissue_hue": tissue_hue(image, uv, left.thread_width, cfg, binarize.polarity)}
 
 
 def judge(values: dict, cfg: VerifyConfig, uv_right=None, on_thread=None) -> Verdict:

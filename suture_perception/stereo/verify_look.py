@@ -20,9 +20,10 @@ in the tissue's brightest channel) or as a dyed or black thread does. What each 
 module docstring. Pure core: numpy + OpenCV."""
 from __future__ import annotations
 
-import numpy as np
-
 from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
 
 from ..left.darkness import sample_across
 from .verify_image import ThreadMask, _end_direction, normals
@@ -73,7 +74,7 @@ def tip_run_widths(image: np.ndarray, binarize: "BinarizeConfig", uv: np.ndarray
     return steps / max(width, 1e-9)
 
 
-def tissue_hue(image: np.ndarray, uv: np.ndarray, width: float, cfg: "VerifyConfig") -> float:
+def tissue_hue(image: np.ndarray, uv: np.ndarray, width: float, cfg: "VerifyConfig", polarity: str = "dark") -> float:
     """The structure's darkening of the tissue in the tissue's brightest channel over its largest in another
     (1: alike), from the colour deficit summed over a band ``verify.hue_margin_px`` wider than the thread on
     either side along its first ``verify.hue_span_widths`` widths (one width past the tip on), each sample
@@ -84,7 +85,8 @@ def tissue_hue(image: np.ndarray, uv: np.ndarray, width: float, cfg: "VerifyConf
     1 (no evidence) for a grey image; a tissue whose brightest channel exceeds a third of the sum by less
     than ``verify.hue_min_saturation`` (white, grey: no pigment to tell) or whose darkest channel is below
     ``verify.hue_min_channel`` of its brightest (too little light in it, or a black level taken off: the
-    ratio is noise); a structure that darkens no other channel."""
+    ratio is noise); a structure that darkens no other channel. A ``bright`` thread (``binarize.polarity``) is
+    judged on the image's negative, where it is dark."""
     if image.ndim != 3 or image.shape[2] < 3 or len(uv) < 2:
         return 1.0
     s = _arc(uv)
@@ -97,7 +99,8 @@ def tissue_hue(image: np.ndarray, uv: np.ndarray, width: float, cfg: "VerifyConf
     h, w = image.shape[:2]
     lo = np.maximum(np.floor(pts.min(axis=0) - half - 6.0), 0).astype(int)
     hi = np.minimum(np.ceil(pts.max(axis=0) + half + 7.0), (w, h)).astype(int)
-    crop = np.ascontiguousarray(image[lo[1]:hi[1], lo[0]:hi[0], :3], dtype=np.float32)
+    crop = image[lo[1]:hi[1], lo[0]:hi[0], :3]
+    crop = (cv2.bitwise_not(crop) if polarity == "bright" else crop).astype(np.float32)
     v = sample_across(crop, lo, pts, nrm, np.concatenate([ring, band]))  # (samples, offsets, channels)
     around = np.median(v[:, :len(ring)], axis=1)
     deficit = np.sum(around[:, None, :] - v[:, len(ring):], axis=(0, 1))
