@@ -36,6 +36,12 @@ def _arc(uv: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
 
 
+def _head(uv: np.ndarray, arc: float) -> int:
+    """How many points of ``uv`` from its start span ``arc`` (px) and one more (at least two)."""
+    step = np.linalg.norm(np.diff(uv, axis=0), axis=1)
+    return max(int(np.searchsorted(np.cumsum(step), arc)) + 2, 2)
+
+
 def _own_darkness(mask: ThreadMask, uv: np.ndarray, width: float, half: np.ndarray) -> float:
     """The thread's darkness near its tip: the median, over one to five widths of ``uv`` from the tip, of the
     darkest value of ``mask.r`` within ``half`` across the curve."""
@@ -54,10 +60,10 @@ def tip_run_widths(image: np.ndarray, binarize: "BinarizeConfig", uv: np.ndarray
     check's levels. A cut thread stops within about a width (a frayed end's fibres: a few); a vessel or a
     texture line found part-way goes on."""
     stop = max(cfg.tip_run_fail, cfg.tip_run_pass)
+    uv = uv[:_head(uv, 5.0 * width + 2.0)]  # the stretch near the tip is all that counts
     d = _end_direction(uv[::-1], 2.0 * width)
     reach = stop * width + 2.0
-    near = uv[_arc(uv) <= 5.0 * width + 2.0]
-    mask = ThreadMask(image, binarize, np.vstack([near, uv[0] + reach * d]), level, reach + width + 2.0, band)
+    mask = ThreadMask(image, binarize, np.vstack([uv, uv[0] + reach * d]), level, reach + width + 2.0, band)
     half = np.arange(-np.ceil(0.5 * width + 1.0), np.ceil(0.5 * width + 1.0) + 1.0)
     floor = cfg.tip_run_share * _own_darkness(mask, uv, width, half)
     p, steps = uv[0].astype(float), 0
@@ -89,6 +95,7 @@ def tissue_hue(image: np.ndarray, uv: np.ndarray, width: float, cfg: "VerifyConf
     judged on the image's negative, where it is dark."""
     if image.ndim != 3 or image.shape[2] < 3 or len(uv) < 2:
         return 1.0
+    uv = uv[:_head(uv, max(cfg.hue_span_widths * width, 2.0 * width + 8.0))]
     s = _arc(uv)
     keep = (s >= width) & (s <= max(cfg.hue_span_widths * width, 2.0 * width + 8.0))
     keep = keep if keep.sum() >= 3 else np.ones(len(uv), bool)
