@@ -152,7 +152,7 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     if short is not None:  # the tip's own end: its pieces beyond are followed on the tip click's evidence only
         used |= {id(e) for e in ends if np.all(np.abs(e.apex - np.asarray(short[0], float)) <= short[1])}
     pieces = _ends_facing_pieces([e for e in ends if id(e) not in used], [contours[i] for i in long], long,
-                                 kp, step, band) if ragged else []
+                                 box[long], kp, step, band) if ragged else []
     if not pairs and not pieces:
         return band, contours
     mask = band.mask.copy()
@@ -169,11 +169,12 @@ def bridge_gaps(band, contours: list[np.ndarray], kp: KeypointsConfig, ccic: Cci
     return band, [band.to_original(c) for c in trace_contours(thin, contour.min_outline)]
 
 
-def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index: np.ndarray, kp: KeypointsConfig,
-                        step: float, band) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index: np.ndarray, boxes: np.ndarray,
+                        kp: KeypointsConfig, step: float, band) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """End caps (``ends``, unpaired) facing the body of another outline across a gap, where that outline's
     own end is too ragged for a cap (a glint cut it obliquely: ``thread_ends`` sees two shallow corners):
-    the other outline (``outlines``, their indices ``index`` among the band's) comes within
+    the other outline (``outlines``, their indices ``index`` among the band's, ``boxes`` their bounding boxes:
+    only those within reach are searched) comes within
     ``keypoints.bridge_widths`` of the end's width of its apex, the direction to its nearest point lies
     within ``keypoints.bridge_angle`` of the end's axis, at least 80 % of its points within three widths
     of that point lie in that cone too and farther on, and their principal direction lies within that
@@ -188,7 +189,9 @@ def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index
     cos = np.cos(np.radians(kp.bridge_angle))
     for e in ends:
         w = max(e.width, 1.0)
-        for k, c in zip(index, outlines):
+        off = np.maximum(np.maximum(boxes[:, :2] - e.apex, e.apex - boxes[:, 2:]), 0.0)
+        for n in np.flatnonzero(np.hypot(off[:, 0], off[:, 1]) <= kp.bridge_widths * w):
+            k, c = index[n], outlines[n]
             if k == e.contour:
                 continue
             v = c - e.apex
