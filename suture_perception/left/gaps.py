@@ -201,8 +201,8 @@ def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index
                 continue
             local = np.hypot(*(c - c[j]).T) <= 3.0 * w
             ahead = (v[local] @ e.axis >= cos * d[local]) & (d[local] >= d[j])
-            if (np.mean(ahead) >= 0.8 and _runs_along(c[local], e.axis, cos) and _near_ragged_end(c, j, w, kp, step)
-                    and _light_gap(band, e.apex, c[j])):
+            if (np.mean(ahead) >= 0.8 and _light_gap(band, e.apex, c[j]) and _runs_along(c[local], e.axis, cos)
+                    and _near_ragged_end(c, j, w, kp, step)):
                 near = c[np.hypot(*(c - c[j]).T) <= w]
                 out.append((np.vstack([e.sides, e.apex, near]), e.apex, c[j]))
                 break
