@@ -35,7 +35,7 @@ own truth clicks (no tracking), the share a fresh click on each frame would give
 smooth frame without a good Path and per drop (``why_lines``: what was published or why nothing was, and
 for a result its self-check or a tracking gate (``ImplausibleStepError``) refused, how far off its grasp and
 length were and, for a ``grasp_patch`` refusal, that check's value at the true grasp: ``truth_patch``, with a
-tracked frame's check, ``operator_job.tracked_check``).
+tracked frame's check, ``track_depth.tracked_check``).
 Progress on stderr, the table on stdout.
 """
 from __future__ import annotations
@@ -57,7 +57,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from suture_perception.pipeline.detect import detect  # noqa: E402
 from suture_perception.errors import InputError, NotFoundError  # noqa: E402
 from suture_perception.ros.operator import Click, ImplausibleStepError, Operator  # noqa: E402
-from suture_perception.ros.operator_job import detect_job, tracked_check  # noqa: E402
+from suture_perception.ros.operator_job import detect_job  # noqa: E402
+from suture_perception.ros.track_depth import tracked_check  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.stereo.verify import LowConfidenceError, check_levels  # noqa: E402
 from suture_perception.stereo.verify_grasp import grasp_patch_interval, grasp_sine, grasp_tolerance  # noqa: E402

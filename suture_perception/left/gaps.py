@@ -199,11 +199,12 @@ def _ends_facing_pieces(ends: list[ThreadEnd], outlines: list[np.ndarray], index
             j = int(np.argmin(d))
             if d[j] > kp.bridge_widths * w or v[j] @ e.axis < cos * d[j]:
                 continue
-            local = np.hypot(*(c - c[j]).T) <= 3.0 * w
+            from_j = np.hypot(*(c - c[j]).T)
+            local = from_j <= 3.0 * w
             ahead = (v[local] @ e.axis >= cos * d[local]) & (d[local] >= d[j])
             if (np.mean(ahead) >= 0.8 and _light_gap(band, e.apex, c[j]) and _runs_along(c[local], e.axis, cos)
                     and _near_ragged_end(c, j, w, kp, step)):
-                near = c[np.hypot(*(c - c[j]).T) <= w]
+                near = c[from_j <= w]
                 out.append((np.vstack([e.sides, e.apex, near]), e.apex, c[j]))
                 break
     return out

@@ -21,7 +21,7 @@ import contextlib
 
 from ..errors import NotFoundError
 from .operator import Job, Operator
-from .track_depth import filtered_grasp
+from .track_depth import filtered_grasp, tracked_check
 from .tracking import curve_deviation, keep_arc
 
 
@@ -33,14 +33,6 @@ def job_params(job: Job, params):
     if (first, retry) == (params.ccic.roi_size, params.ccic.retry_roi_size):
         return params
     return params.replace(ccic__roi_size=first, ccic__retry_roi_size=max(retry, first))
-
-
-def tracked_check(params):
-    """``params`` for the self-check of a tracked result whose depth is filtered (``track_depth``): the grasp patch
-    counts every disparity it matches within ``node.track_depth_margin`` of its best as a match
-    (``verify.patch_noise``), the set ``filtered_grasp`` chose the depth in: where the images cannot tell those
-    depths apart, the check does not pick one of them (its best, biased by the patch's slide along the thread)."""
-    return params.replace(verify__patch_noise=max(params.verify.patch_noise, params.node.track_depth_margin))
 
 
 def _patch_refused(result) -> bool:

@@ -23,7 +23,7 @@ filter does not feed on its own output) with the previous frames'; the published
 filtered one among those where the grasp patch matches within ``node.track_depth_margin`` of its best
 (``filtered_grasp``): the prior only chooses between depths the images support, and the self-check still measures
 the published curve against the images (its grasp patch counting every depth of that set as a match, where the
-images cannot tell them apart: ``operator_job.tracked_check``). A measurement beyond ``node.track_depth_gate``
+images cannot tell them apart: ``tracked_check``). A measurement beyond ``node.track_depth_gate``
 sigmas of the prediction, or a filtered depth no supported depth is near, restarts the filter from the measurement
 and leaves the result as reconstructed. The depth change fades out along ``node.track_depth_ramp_m`` of arc before
 the grasp (``redepth_end``: every point moves along its own ray, the left image of the curve stays)."""
@@ -76,6 +76,14 @@ def fuse(pred: DepthTrack, z: float, noise_m: float, gate: float, motion_m: floa
     return DepthTrack(float(pred.z + k[0] * y), float(pred.v + k[1] * y), tuple(map(tuple, post))), True
 
 
+def tracked_check(params):
+    """``params`` for the self-check of a tracked result whose depth is filtered: the grasp patch counts every
+    disparity it matches within ``node.track_depth_margin`` of its best as a match (``verify.patch_noise``), the
+    set ``filtered_grasp`` chooses the depth in: where the images cannot tell those depths apart, the check does
+    not pick one of them (its best, biased by the patch's slide along the thread)."""
+    return params.replace(verify__patch_noise=max(params.verify.patch_noise, params.node.track_depth_margin))
+
+
 def filtered_grasp(result, images, calib, params, pred: DepthTrack | None):
     """(``result`` with its grasp at the supported depth nearest the filtered one, the filter's new state);
     ``result`` unchanged with a restarted state when the filter and the images disagree (module docstring);
@@ -90,7 +98,7 @@ def filtered_grasp(result, images, calib, params, pred: DepthTrack | None):
     state, agreed = fuse(pred, z, node.track_depth_noise_m, node.track_depth_gate, node.track_depth_motion_m)
     if not agreed:
         return result, state
-    cfg = replace(params.verify, patch_noise=max(params.verify.patch_noise, node.track_depth_margin))
+    cfg = tracked_check(params).verify
     left = result.left
     depths = grasp_patch_depths(images[0], images[1], calib, left.grasp, z, left.thread_width,
                                 grasp_tolerance(float(result.length), cfg), params.binarize, cfg,

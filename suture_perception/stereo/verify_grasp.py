@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from ..geometry.polyline import arc_length
 from .depth_fit import DarknessBox, across_thread, project_right
 from .thread_trace import across_offsets, curve_tangents, unit_normals
 from .verify_image import darkness
@@ -159,7 +160,7 @@ def grasp_samples(calib, points: np.ndarray, uv: np.ndarray, left, reach: float,
     tip): the curve's own towards the tip; past the grasp the left thread found on (``_beyond`` on ``left.band``:
     the grasp is no end of the thread) on the left viewing rays at the curve's depth continued on its slope there
     (3D continuity)."""
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
+    s = arc_length(uv)
     at = np.arange(0.0, min(reach, s[-1]) + 1e-9, spacing)
     back = np.column_stack([np.interp(s[-1] - at, s, points[:, k]) for k in range(3)])
     if len(at) < 2 or left.band is None:

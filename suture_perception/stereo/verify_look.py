@@ -25,15 +25,12 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from ..geometry.polyline import arc_length
 from ..left.darkness import sample_across
 from .verify_image import ThreadMask, _end_direction, normals
 
 if TYPE_CHECKING:  # only named in annotations
     from ..params import BinarizeConfig, VerifyConfig
-
-
-def _arc(uv: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
 
 
 def _head(uv: np.ndarray, arc: float) -> int:
@@ -45,7 +42,7 @@ def _head(uv: np.ndarray, arc: float) -> int:
 def _own_darkness(mask: ThreadMask, uv: np.ndarray, width: float, half: np.ndarray) -> float:
     """The thread's darkness near its tip: the median, over one to five widths of ``uv`` from the tip, of the
     darkest value of ``mask.r`` within ``half`` across the curve."""
-    s = _arc(uv)
+    s = arc_length(uv)
     near = (s >= width) & (s <= 5.0 * width + 2.0)
     near = near if near.sum() >= 2 else np.ones(len(uv), bool)
     return float(np.median(sample_across(mask.r, (mask.x0, mask.y0), uv[near], normals(uv)[near], half).max(axis=1)))
@@ -96,7 +93,7 @@ def tissue_hue(image: np.ndarray, uv: np.ndarray, width: float, cfg: "VerifyConf
     if image.ndim != 3 or image.shape[2] < 3 or len(uv) < 2:
         return 1.0
     uv = uv[:_head(uv, max(cfg.hue_span_widths * width, 2.0 * width + 8.0))]
-    s = _arc(uv)
+    s = arc_length(uv)
     keep = (s >= width) & (s <= max(cfg.hue_span_widths * width, 2.0 * width + 8.0))
     keep = keep if keep.sum() >= 3 else np.ones(len(uv), bool)
     pts, nrm = uv[keep], normals(uv)[keep]
