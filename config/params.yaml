@@ -147,6 +147,7 @@
       tip_gap_widths: 12.0
       tip_gap_contrast: 0.8
       bend_arc_widths: 5.0
+      grasp_tangent_widths: 2.0
       patch_widths: 4.0
       patch_search_px: 4.0
       patch_margin_widths: 0.5

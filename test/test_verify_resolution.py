@@ -96,3 +96,55 @@ def test_a_coarse_rig_passes_a_measured_grasp_and_refuses_one_moved_in_depth(sce
     off = _value(scene, moved, params, cfg)
     assert "grasp_resolution" in judge(dict(sure, grasp_resolution=off), cfg).failed, off
     assert off > 2.0 * value
+
+
+def _bent_left_thread(calib, grasp: np.ndarray, run_px: float) -> np.ndarray:
+    """A dense left centreline (1 px steps, original pixels) that meets the epipolar lines at right angles, bends
+    and runs ``run_px`` along the epipolar line through ``grasp`` (undistorted pixels) to it (tip first)."""
+    e = calib.epipole_left
+    along = e[2] * grasp - e[:2]
+    along /= np.linalg.norm(along)
+    across = np.array([-along[1], along[0]])
+    bend = grasp - run_px * along
+    s = np.arange(0.0, run_px + 1e-9)
+    return calib.left.distort(np.vstack([bend - across * np.arange(60.0, 0.0, -1.0)[:, None],
+                                         bend + s[:, None] * along]))
+
+
+def test_grasp_depth_takes_the_local_direction_at_the_grasp_not_a_chord_across_a_bend(scene_cache, params):
+    """The grasp 40 px past a bend on a stretch along the epipolar line: the key points' last chord (42 px,
+    across the bend) meets the line at a steep angle, the dense centreline's local tangent along it; only the
+    local tangent tells that a right point's error across the thread moves the grasp far along the line."""
+    from suture_perception.stereo.verify_grasp import grasp_chord, grasp_depth_px
+
+    calib = scene_cache.get("1x", 0).calib
+    grasp = np.array([calib.left.width / 2.0, calib.left.height / 2.0])
+    dense = _bent_left_thread(calib, grasp, 40.0)
+    keypoints = dense[[0, 40, len(dense) - 1]]  # key points 42 px apart across the bend
+    width = 4.0
+    chord = grasp_chord(dense, 2.0 * width)
+    assert np.linalg.norm(chord[1] - chord[0]) == pytest.approx(2.0 * width, abs=0.05)
+    np.testing.assert_allclose(grasp_chord(keypoints, 2.0 * width), keypoints[-2:])  # a longer last chord: it
+    local = grasp_depth_px(calib, dense, params.reconstruction, 2.0 * width)
+    chord_px = grasp_depth_px(calib, keypoints, params.reconstruction, 2.0 * width)
+    assert chord_px < 4.0 * params.reconstruction.disparity_noise_px  # the chord sees a steep crossing
+    assert local > 10.0 * chord_px
+    # the stretch along the line shorter than the reach: the chord reaches back across the bend again
+    assert grasp_depth_px(calib, _bent_left_thread(calib, grasp, 4.0), params.reconstruction, 2.0 * width) < local
+
+
+def test_posterior_rms_believes_an_offset_beyond_the_rigs_resolution_where_the_crossing_is_shallow():
+    """At a shallow crossing a right point's error across the thread moves the grasp's own match far along its
+    epipolar line (``shallow_px``): a measured offset the rig's resolution and the measurement's noise do not
+    explain is believed there (empirical Bayes prior), while at a steep crossing, or for an offset within the noise,
+    the rig's resolution holds as before."""
+    steep = posterior_rms(4.5, 1.6, 0.5)
+    assert steep < 1.0                                                   # shrunk onto the rig's resolution
+    shallow = posterior_rms(4.5, 1.6, 0.5, 17.0)
+    assert shallow > 3.5                                                 # believed
+    assert posterior_rms(4.5, 1.6, 0.5, 0.5) == pytest.approx(steep)     # a steep crossing: no wider prior
+    assert posterior_rms(0.3, 1.6, 0.5, 17.0) == pytest.approx(posterior_rms(0.3, 1.6, 0.5))  # within the noise
+    assert posterior_rms(40.0, 1.0, 0.5, 17.0) < posterior_rms(40.0, 1.0, 0.5, 60.0)  # capped by the crossing
+    assert posterior_rms(0.0, np.inf, 0.5, 17.0) == 0.5                  # no evidence: the rig's resolution
+    # the same offset, which an across-thread bias of the rig's noise at such sines would give: not believed
+    assert posterior_rms(4.5, 1.6, 0.5, 17.0, bias_sd=15.0) == pytest.approx(steep)

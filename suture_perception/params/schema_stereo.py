@@ -186,6 +186,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "bend_arc_widths": Spec(float, "Bend check: the turn of the 3D curve is measured between chords of this "
                                 "many thread diameters of arc (the left width at the curve's median depth; "
                                 "any unit of length).", 0.5, 100.0),
+        "grasp_tangent_widths": Spec(float, "Grasp depth and patch checks: the left thread's direction at the grasp "
+                                     "is the chord of the 3D curve's left image over this many thread widths of arc "
+                                     "before it (its local tangent).", 0.5, 20.0),
         "patch_widths": Spec(float, "Grasp patch check: half side of the left darkness patch around the grasp, in "
                              "thread widths (at least 8 px).", 1.0, 50.0),
         "patch_search_px": Spec(float, "Grasp patch check: the patch is searched along the grasp's epipolar curve "

@@ -111,7 +111,7 @@ import numpy as np
 
 from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
-from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_depth_px, grasp_patch_interval,
+from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_patch_interval,
                            grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg, thread_diameter)
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
 from .verify_look import tip_run_widths, tissue_hue
@@ -227,10 +227,12 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     peak = float(left.band.threshold) / b.threshold_frac if left.band is not None else 1.0
     level = max(b.min_contrast, cfg.mask_level * peak)
     points = np.asarray(result.points, float)
-    sine = grasp_sine(calib, left.keypoints, params.reconstruction)
+    uv_curve, uv_r = calib.project(points)
+    reach = cfg.grasp_tangent_widths * left.thread_width  # the thread's local direction at the grasp
+    sine = grasp_sine(calib, uv_curve, params.reconstruction, reach)
+    depth_px = params.reconstruction.disparity_noise_px / sine  # ``grasp_depth_px``
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
                                  grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band), sine)
-    uv_curve, uv_r = calib.project(points)
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,
                                                            thread.band, bridge_widths)
@@ -247,13 +249,13 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_widths * thread_diameter(calib, points, left.thread_width)),
-        "grasp_depth": grasp_depth_px(calib, left.keypoints, params.reconstruction),
+        "grasp_depth": depth_px,
         "grasp_patch": patch[0],
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), b),
         "grasp_resolution": grasp_resolution(calib, result, (left_image, right_image), uv_curve, b,
-                                             params.reconstruction, cfg, params.ipdic.pale_core_widths),
+                                             params.reconstruction, cfg, params.ipdic.pale_core_widths, depth_px),
         "click_distance": click_distance(left, tip_click, grasp_click, cfg.click_error_px),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,

@@ -105,18 +105,33 @@ def max_bend_deg(points: np.ndarray, arc_m: float) -> float:
     return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
 
 
-def grasp_depth_px(calib, keypoints_left: np.ndarray, recon: "ReconstructionConfig") -> float:
-    """Disparity error (px along the epipolar line) at the grasp, the last of ``keypoints_left``, for
-    a right point error of ``reconstruction.disparity_noise_px`` across the thread (module docstring).
-    In disparity pixels, so that the check means the same on any rig and in any unit of length."""
+def grasp_depth_px(calib, centreline_left: np.ndarray, recon: "ReconstructionConfig", reach: float = 0.0) -> float:
+    """Disparity error (px along the epipolar line) at the grasp, the last point of ``centreline_left`` (the left
+    thread, tip first), for a right point error of ``reconstruction.disparity_noise_px`` across the thread (module
+    docstring). In disparity pixels, so that the check means the same on any rig and in any unit of length."""
     from .depth_fill import crossing_angles
 
-    angle = crossing_angles(calib, calib.left.undistort(np.asarray(keypoints_left, float)[-2:]))[-1]
+    angle = crossing_angles(calib, calib.left.undistort(grasp_chord(centreline_left, reach)))[-1]
     return float(recon.disparity_noise_px / max(np.sin(angle), 1e-3))
 
 
+def grasp_chord(centreline_left: np.ndarray, reach: float) -> np.ndarray:
+    """The left thread's direction at the grasp as a chord ((2, 2), grasp last): from the point ``reach`` px of arc
+    before the grasp along ``centreline_left`` (the local tangent on a dense centreline, not a chord across a bend
+    between key points); the last segment when ``reach`` ends within it (the same direction)."""
+    uv = np.asarray(centreline_left, float)
+    if len(uv) < 3:
+        return uv[-2:]
+    s = arc_length(uv)
+    at = s[-1] - min(max(reach, 0.0), s[-1])
+    if at >= s[-2]:
+        return uv[-2:]
+    return np.vstack([[np.interp(at, s, uv[:, k]) for k in range(2)], uv[-1]])
+
+
 def grasp_resolution(calib, result, images, uv_left: np.ndarray, binarize: "BinarizeConfig",
-                     recon: "ReconstructionConfig", cfg: "VerifyConfig", pale_core: float = 0.0) -> float:
+                     recon: "ReconstructionConfig", cfg: "VerifyConfig", pale_core: float = 0.0,
+                     shallow_px: float = 0.0) -> float:
     """The grasp's depth error from the images' evidence around it (module docstring), in grasp tolerances
     (``grasp_tolerance``): the root mean square of the disparity error that the thread's centres, measured
     across the thread in both images on either side of the grasp (``thread_offsets``), leave at the grasp
@@ -137,19 +152,30 @@ def grasp_resolution(calib, result, images, uv_left: np.ndarray, binarize: "Bina
         uv = calib.left.project(samples)
         normals = unit_normals(curve_tangents(uv))
         y_l, ok_l = thread_offsets(images[0], uv, normals, left.band, width, binarize, pale_core)
-        a, sd = offset_at_grasp(t / width, sine, (y_r - y_l) * np.sign(g), ok_r & ok_l, prior)
-        err = posterior_rms(a, sd, prior)
+        ok = ok_r & ok_l
+        a, sd = offset_at_grasp(t / width, sine, (y_r - y_l) * np.sign(g), ok, prior)
+        # a shallow crossing (``grasp_depth_px``); the offset of an across-thread bias of the rig's noise
+        bias = prior / max(float(np.sqrt(np.mean(sine[ok] ** 2))), 1e-3) if ok.any() else float("inf")
+        err = posterior_rms(a, sd, prior, float(shallow_px), bias)
     return float(calib.depth_error(float(points[-1, 2]), err) / grasp_tolerance(float(result.length), cfg))
 
 
-def posterior_rms(a: float, sd: float, prior_px: float) -> float:
+def posterior_rms(a: float, sd: float, prior_px: float, shallow_px: float = 0.0, bias_sd: float = 0.0) -> float:
     """Root mean square of the grasp's disparity error (px) given the reconstruction's own noise model (an
     error of mean 0 and sigma ``prior_px``, ``reconstruction.disparity_noise_px``) and the images' measurement
     of it (``a`` with standard error ``sd``, ``offset_at_grasp``): sqrt(mean^2 + variance) of their product.
-    Without a measurement (``sd`` inf) the prior alone: the rig's resolution."""
+    Without a measurement (``sd`` inf) the prior alone: the rig's resolution. Where the thread meets the grasp's
+    epipolar line at a shallow angle, a right point's error across the thread moves the grasp's own match up to
+    ``shallow_px`` along it (``grasp_depth_px``): the prior's sigma is the one between ``prior_px`` and
+    ``shallow_px`` that makes the measurement most likely (empirical Bayes: ``a^2`` less its noise), so that an
+    offset measured beyond the rig's resolution is believed there, not shrunk away. Its noise for that choice is
+    at least ``bias_sd``: the offset an across-thread error of the rig's noise shared by every centre (a bias,
+    which their scatter does not show) would give."""
     if not np.isfinite(sd):
         return prior_px
-    gain = prior_px ** 2 / max(prior_px ** 2 + sd ** 2, 1e-300)
+    noise = max(sd, bias_sd)
+    var_prior = float(np.clip(a * a - noise * noise, prior_px ** 2, max(shallow_px, prior_px) ** 2))
+    gain = var_prior / max(var_prior + sd ** 2, 1e-300)
     return float(np.hypot(gain * a, np.sqrt(gain) * sd))
 
 
@@ -268,10 +294,10 @@ def grasp_click_excess(left_image, left, grasp_click, level: float, binarize: "B
     return (reach - min(near + 0.5 * w, reach)) / w
 
 
-def grasp_sine(calib, keypoints_left: np.ndarray, recon: "ReconstructionConfig") -> float:
+def grasp_sine(calib, centreline_left: np.ndarray, recon: "ReconstructionConfig", reach: float = 0.0) -> float:
     """Sine of the angle between the left thread at the grasp and its epipolar line (at least 1e-3; from
     ``grasp_depth_px``): an offset across the thread moves a match along the line 1 / sine as far."""
-    return recon.disparity_noise_px / grasp_depth_px(calib, keypoints_left, recon)
+    return recon.disparity_noise_px / grasp_depth_px(calib, centreline_left, recon, reach)
 
 
 def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
