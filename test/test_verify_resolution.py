@@ -115,16 +115,17 @@ def test_grasp_depth_takes_the_local_direction_at_the_grasp_not_a_chord_across_a
     """The grasp 40 px past a bend on a stretch along the epipolar line: the key points' last chord (42 px,
     across the bend) meets the line at a steep angle, the dense centreline's local tangent along it; only the
     local tangent tells that a right point's error across the thread moves the grasp far along the line."""
-    from suture_perception.stereo.verify_grasp import grasp_chord, grasp_depth_px
+    from suture_perception.geometry.polyline import end_chord
+    from suture_perception.stereo.verify_grasp import grasp_depth_px
 
     calib = scene_cache.get("1x", 0).calib
     grasp = np.array([calib.left.width / 2.0, calib.left.height / 2.0])
     dense = _bent_left_thread(calib, grasp, 40.0)
     keypoints = dense[[0, 40, len(dense) - 1]]  # key points 42 px apart across the bend
     width = 4.0
-    chord = grasp_chord(dense, 2.0 * width)
+    chord = end_chord(dense, 2.0 * width)
     assert np.linalg.norm(chord[1] - chord[0]) == pytest.approx(2.0 * width, abs=0.05)
-    np.testing.assert_allclose(grasp_chord(keypoints, 2.0 * width), keypoints[-2:])  # a longer last chord: it
+    np.testing.assert_allclose(end_chord(keypoints, 2.0 * width), keypoints[-2:])  # a longer last chord: it
     local = grasp_depth_px(calib, dense, params.reconstruction, 2.0 * width)
     chord_px = grasp_depth_px(calib, keypoints, params.reconstruction, 2.0 * width)
     assert chord_px < 4.0 * params.reconstruction.disparity_noise_px  # the chord sees a steep crossing

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Polyline arc length, closed length and point distance (shared by the left and stereo stages)."""
+"""Polyline arc length, closed length, point distance and end chord (shared by the left and stereo stages)."""
 from __future__ import annotations
 
 import numpy as np
@@ -43,3 +43,16 @@ def distance_to_polyline(point: np.ndarray, points: np.ndarray) -> float:
     ab = b - a
     t = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
     return float(np.min(np.linalg.norm(a + t[:, None] * ab - q, axis=1)))
+
+
+def end_chord(points: np.ndarray, reach: float) -> np.ndarray:
+    """The polyline's direction at its last point as a chord ((2, 2), the last point last): from its point
+    ``reach`` px of arc before it; its last segment when ``reach`` ends within it (the same direction)."""
+    uv = np.asarray(points, float)
+    if len(uv) < 3:
+        return uv[-2:]
+    s = arc_length(uv)
+    at = s[-1] - min(max(reach, 0.0), s[-1])
+    if at >= s[-2]:
+        return uv[-2:]
+    return np.vstack([[np.interp(at, s, uv[:, k]) for k in range(2)], uv[-1]])

@@ -34,8 +34,10 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 * ``grasp_depth``: how well the grasp's depth is measured: a right point's error across the thread
   (``reconstruction.disparity_noise_px``) moves it ``1 / sin(angle)`` times as far along the epipolar
   line, ``angle`` between the left thread at the grasp and its epipolar line: that disparity error (px).
-  A thread running along the epipolar lines at the grasp leaves its depth to the interpolation, which
-  a lifted stretch defeats.
+  The thread's direction at the grasp is the local tangent of the 3D curve's left image (its chord over
+  ``verify.grasp_tangent_widths`` widths, ``polyline.end_chord``), not the chord from the last key point, which
+  reaches back across a bend. A thread running along the epipolar lines at the grasp leaves its depth to
+  the interpolation, which a lifted stretch defeats.
 * ``grasp_patch``: a patch of the left darkness ``r`` around the grasp (``verify.patch_widths``
   widths each side; ``r`` is the thread, not the tissue under it at another depth) is correlated with
   the right ``r`` along the grasp's epipolar curve, over the left thread's piece at the grasp and
@@ -67,8 +69,12 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   combined with the reconstruction's own noise model (0 +- ``reconstruction.disparity_noise_px``): the root
   mean square of that error times ``Z^2 / (f B)``. Where a pixel of disparity spans more depth than the
   grasp may miss by, only a precise measurement at the grasp stands behind it; a thread along the epipolar
-  lines there (small sines) leaves ``a`` unfixed and the rig's resolution alone counts. In grasp tolerances
-  and disparity pixels, the check means the same on any rig and in any unit.
+  lines there (small sines) leaves ``a`` unfixed and the rig's resolution alone counts. There, though, the
+  grasp's own match may be off by up to ``grasp_depth`` px: the noise model's sigma is the one between the
+  rig's and ``grasp_depth`` that makes the measured ``a`` most likely (empirical Bayes, ``posterior_rms``;
+  ``a`` less its noise, at least the offset that an across-thread bias of the rig's noise on every centre
+  would give), so a depth error the images do measure beyond the rig's resolution is not shrunk away by
+  it. In grasp tolerances and disparity pixels, the check means the same on any rig and in any unit.
 * ``grasp_click``: the left grasp should be the click's foot on the thread: its distance from the grasp
   click less the distance from the click to the left outline and half a width, in widths (a grasp
   that went on along the thread, or to another piece, is farther from the click than the thread is).

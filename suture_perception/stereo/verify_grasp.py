@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from ..geometry.polyline import arc_length
+from ..geometry.polyline import arc_length, end_chord
 from .depth_fit import DarknessBox, across_thread, project_right
 from .thread_trace import across_offsets, curve_tangents, unit_normals
 from .verify_image import darkness
@@ -108,25 +108,13 @@ def max_bend_deg(points: np.ndarray, arc_m: float) -> float:
 def grasp_depth_px(calib, centreline_left: np.ndarray, recon: "ReconstructionConfig", reach: float = 0.0) -> float:
     """Disparity error (px along the epipolar line) at the grasp, the last point of ``centreline_left`` (the left
     thread, tip first), for a right point error of ``reconstruction.disparity_noise_px`` across the thread (module
-    docstring). In disparity pixels, so that the check means the same on any rig and in any unit of length."""
+    docstring). In disparity pixels, so that the check means the same on any rig and in any unit of length. The
+    thread's direction at the grasp: the chord over ``reach`` px of arc before it (``end_chord``: the local
+    tangent on a dense centreline, not a chord across a bend between key points)."""
     from .depth_fill import crossing_angles
 
-    angle = crossing_angles(calib, calib.left.undistort(grasp_chord(centreline_left, reach)))[-1]
+    angle = crossing_angles(calib, calib.left.undistort(end_chord(centreline_left, reach)))[-1]
     return float(recon.disparity_noise_px / max(np.sin(angle), 1e-3))
-
-
-def grasp_chord(centreline_left: np.ndarray, reach: float) -> np.ndarray:
-    """The left thread's direction at the grasp as a chord ((2, 2), grasp last): from the point ``reach`` px of arc
-    before the grasp along ``centreline_left`` (the local tangent on a dense centreline, not a chord across a bend
-    between key points); the last segment when ``reach`` ends within it (the same direction)."""
-    uv = np.asarray(centreline_left, float)
-    if len(uv) < 3:
-        return uv[-2:]
-    s = arc_length(uv)
-    at = s[-1] - min(max(reach, 0.0), s[-1])
-    if at >= s[-2]:
-        return uv[-2:]
-    return np.vstack([[np.interp(at, s, uv[:, k]) for k in range(2)], uv[-1]])
 
 
 def grasp_resolution(calib, result, images, uv_left: np.ndarray, binarize: "BinarizeConfig",
@@ -168,9 +156,8 @@ def posterior_rms(a: float, sd: float, prior_px: float, shallow_px: float = 0.0,
     epipolar line at a shallow angle, a right point's error across the thread moves the grasp's own match up to
     ``shallow_px`` along it (``grasp_depth_px``): the prior's sigma is the one between ``prior_px`` and
     ``shallow_px`` that makes the measurement most likely (empirical Bayes: ``a^2`` less its noise), so that an
-    offset measured beyond the rig's resolution is believed there, not shrunk away. Its noise for that choice is
-    at least ``bias_sd``: the offset an across-thread error of the rig's noise shared by every centre (a bias,
-    which their scatter does not show) would give."""
+    offset measured beyond the rig's resolution is believed there. Its noise for that choice is at least
+    ``bias_sd``: the offset an across-thread bias of the rig's noise on every centre (unseen in their scatter) gives."""
     if not np.isfinite(sd):
         return prior_px
     noise = max(sd, bias_sd)
