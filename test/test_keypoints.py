@@ -248,11 +248,13 @@ def test_plan_keypoints_reuses_the_grasp_outlines_with_the_same_result(params):
     np.testing.assert_array_equal(shared.extra, own.extra)
 
 
-@pytest.mark.parametrize("seed", [8, 15])
+@pytest.mark.parametrize("seed", [8, 15, 25])
 def test_trace_recaptures_the_thread_after_a_curving_crossing(params, scene_cache, seed):
     """Synthetic crossings whose strand leaves the crossing curving (the bridge drifts off beside
-    it, the recapture section is off-centre): the tip -> grasp key points still follow the thread
-    round its loop and through both passes of the crossing, in order, without a stretch skipped."""
+    it, the recapture section is off-centre; seed 25: a shallow crossing within which the strand
+    bends, which only straight predictions in half-width steps get through on the second pass):
+    the tip -> grasp key points still follow the thread round its loop and through both passes of
+    the crossing, in order, without a stretch skipped."""
     from suture_perception.pipeline.detect import detect
 
     tr = scene_cache.get("crossing", seed).truth

@@ -345,10 +345,12 @@ def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndar
                  max_length: float, min_length: float, bridge_widths: float):
     """(points, normals) tip->grasp and grasp->end along the traced centreline, or None.
 
-    The trace is run in five variants (``trace_centreline``: with one-edge sections and the
+    The trace is run in six variants (``trace_centreline``: with one-edge sections and the
     curvature prediction; without one-edge sections; with straight predictions; with half-width
     steps; bridging a crossing along the full recent turn, for a small loop whose strand leaves
-    the crossing still curving), since which one gets through a given crossing differs;
+    the crossing still curving; straight predictions in half-width steps, for a strand that bends
+    within a shallow crossing: the finer steps recapture it before a straight bridge leaves it),
+    since which one gets through a given crossing differs;
     of the traces that reach the grasp at least ``min_length`` px of arc from the tip (a grasp
     at the crossing is also passed at its other strand, before the loop) and whose centreline
     (tip -> grasp -> end) passes within ``w + 1`` px (half a width + tolerance) of at least
@@ -359,7 +361,7 @@ def _traced_sets(rings: Rings, tip: np.ndarray, into: np.ndarray, grasp: np.ndar
     """
     best, best_cover = None, 0.0
     for one_sided, curved, sw, bt in ((True, True, 1.0, 0.5), (False, True, 1.0, 0.5), (True, False, 1.0, 0.5),
-                                      (True, True, 0.5, 0.5), (True, True, 1.0, 1.0)):
+                                      (True, True, 0.5, 0.5), (True, True, 1.0, 1.0), (True, False, 0.5, 0.5)):
         tr, hd, reached = trace_centreline(rings, tip, into, width, bridge_widths, stop=grasp, max_length=max_length,
                                            one_sided=one_sided, curved=curved, step_widths=sw, bridge_turn=bt)
         if not reached or arc_length(tr)[-1] < min_length:
