@@ -76,6 +76,7 @@
       trace_bridge_widths: 14.0
       spur_turn_deg: 135.0
       spur_retrace_widths: 0.5
+      bend_widths: 1.75
     ipdic:
       vp_depth_min: 0.1
       vp_depth_max: 0.4

@@ -163,6 +163,10 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
         "spur_retrace_widths": Spec(float, "Outline walk: a key point within this many thread widths of the path "
                                            "walked out (or back) retraces it (the side branch's ends of a spur).",
                                     0.0, 2.0),
+        "bend_widths": Spec(float, "Outline walk: where the chord between two consecutive key points strays more "
+                                   "than this many thread widths from the thread's centreline (a tight bend cut "
+                                   "across), the centreline point farthest from the chord becomes a key point, "
+                                   "recursively (0 = off).", 0.0, 10.0),
     },
     "scale": {
         "max_width_px": Spec(
