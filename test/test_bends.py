@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from left_scene import centreline_distance, outline
-from suture_perception.left import keypoints as K
+from suture_perception.left import bends, keypoints as K
 from suture_perception.params import load_params
 
 WIDTH = 3.3
@@ -76,3 +76,14 @@ def test_straight_or_gently_curved_thread_gets_no_extra_key_points(params):
         off = _plan(curve, click, params, 0.0)
         on = _plan(curve, click, params, 0.5)
         np.testing.assert_array_equal(on.keypoints, off.keypoints)
+    cfg = params.replace(keypoints__bend_widths=0.5).keypoints  # a straight thread is not even sampled
+    off = _plan(straight, np.array([400.0, 250.0]), params, 0.0)
+    assert not bends.may_cut_bends(list(off.keypoints[1:-1]), straight[0], off.grasp, WIDTH, cfg)
+
+
+def test_the_turn_prefilter_sees_the_hairpin(params):
+    """``may_cut_bends`` (which spares the centreline sampling) does not miss the hairpin's cut."""
+    curve = hairpin(7.5)
+    off = _plan(curve, np.array([200.0, 227.0]), params, 0.0)
+    cfg = params.replace(keypoints__bend_widths=0.5).keypoints
+    assert bends.may_cut_bends(list(off.keypoints[1:-1]), curve[0], off.grasp, WIDTH, cfg)

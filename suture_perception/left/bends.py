@@ -26,6 +26,7 @@ either end (the tip's cap), samples of an implausible pair width (more than ``PA
 junction with clutter), a lone sample off the chord (a glitch of the outline: the distance is the median of
 three neighbours), and anything between key points that are not consecutive one-``eta_2`` steps of the walk
 (an invalid walk point between: a crossing, a junction) or on the last step to the grasp (Alg. 3's crossings).
+The centreline is sampled only when consecutive chords turn enough for such a cut (``may_cut_bends``).
 """
 from __future__ import annotations
 
@@ -38,6 +39,22 @@ from ..params import KeypointsConfig
 MAX_DEPTH = 3       # recursion levels of the insertion (up to 7 points per key point gap)
 PAIR_WIDTHS = 1.5   # a sample's Alg. 4 pair at most this many widths apart (a single thread section)
 MAX_INVALID = 0.25  # share of invalid samples between two key points above which nothing is inserted there
+
+
+def may_cut_bends(pts: list, tip: np.ndarray, grasp: np.ndarray, width: float, kp: KeypointsConfig) -> bool:
+    """Whether a step of the walk may cut across a bend (cheap, before sampling the centreline). A chord of
+    length ``c`` cutting a circular bend by ``h`` spans a turn of ``4 atan(2 h / c)``; straight chords on either
+    side meet it at half that. So a bend cut by more than ``bend_widths`` widths shows as a turn between
+    consecutive chords (tip and grasp included) of about ``2 atan(2 h / c)``; half of that is asked."""
+    if kp.bend_widths <= 0.0 or not pts:
+        return False
+    path = np.vstack([np.asarray(tip, float)] + [np.asarray(p, float) for p in pts] + [np.asarray(grasp, float)])
+    d = np.diff(path, axis=0)
+    c = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+    u = d / c[:, None]
+    turn = np.arccos(np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0))
+    need = np.arctan(2.0 * float(kp.bend_widths) * width / np.maximum(c[:-1], c[1:]))
+    return bool(np.any(turn > need))
 
 
 def centreline_samples(rings: Rings, s: np.ndarray, end_arc: float, width: float, eta: float,

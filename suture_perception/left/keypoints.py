@@ -58,7 +58,7 @@ import cv2
 import numpy as np
 
 from scipy.spatial import cKDTree
-from .bends import centreline_samples, follow_bends
+from .bends import centreline_samples, follow_bends, may_cut_bends
 from .ccic_tip import median
 from .grasp import GraspRefinement, on_edge_batch, on_edge_refinement, profile_centres, refine_grasp
 from ..geometry.polyline import distance_to_polyline
@@ -213,7 +213,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         pts, normals, extra_pts, extra_n = traced
     else:
         pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, kp)
-        if kp.bend_widths > 0.0:  # key points at tight bends the walk's spacing cuts across
+        if may_cut_bends(pts, tip, grasp.point, width, kp):  # tight bends the walk's key points may cut across
             samples = centreline_samples(rings, s, min(stops), width, eta, kp)
             pts, normals = follow_bends(pts, normals, samples, tip, width, kp)
         pts, normals = _behind_tip(pts, normals, tip, tip_axis, closed[0], width)
