@@ -221,6 +221,7 @@
       track_depth_gate: 3.0
       track_depth_margin: 0.005
       track_depth_ramp_m: 0.005
+      track_length_frames: 15
       mouse_click_topic: ""
       left_camera_info_url: ""
       right_camera_info_url: ""

@@ -274,6 +274,58 @@ def test_the_arc_is_measured_with_the_depth_noise_smoothed_out():
     np.testing.assert_allclose(tracking.depth_smoothed(lifted, 0.0), lifted)
 
 
+class Pinhole:
+    """``project`` of a rectified pair 800 px focal, 5 mm baseline: all ``tracking.along_rays`` asks."""
+
+    def project(self, X):
+        X = np.atleast_2d(np.asarray(X, float))
+        uv = 800.0 * X[:, :2] / X[:, 2:3] + 320.0
+        return uv, uv - [4.0 / X[0, 2] * 1e-3, 0.0]
+
+
+def test_the_path_length_is_filtered_over_frames_its_ends_and_image_kept():
+    # 25 mm of thread lifted 3 mm in the middle (a relief every frame sees) with +-0.4 mm of depth noise
+    clean = result((100, 100), (350, 100), length=0.025, n=51)
+    x = np.asarray(clean.points, float)[:, 0]
+    pts = clean.points - np.outer(3e-3 * np.sin(np.pi * x / 0.025), [0.0, 0.0, 1.0])
+    true_arc = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    lifted = tracking.replace(clean, points=pts, length=true_arc,
+                              reconstruction=tracking.replace(clean.reconstruction, points=pts, length=true_arc))
+    noisy = _noisy_depth(lifted, 4e-4)
+    assert noisy.length > 1.05 * true_arc
+    got = tracking.length_filtered(noisy, true_arc, 0.004, Pinhole(), "towards_camera")
+    assert got.length == pytest.approx(true_arc, rel=1e-3)
+    path_length = float(np.sum(np.linalg.norm(np.diff(got.points, axis=0), axis=1)))
+    assert got.reconstruction.length == got.length == pytest.approx(path_length)
+    np.testing.assert_allclose(got.points[[0, -1]], noisy.points[[0, -1]], atol=1e-12)  # tip and grasp stay
+    np.testing.assert_allclose(got.grasp_pose.position, noisy.points[-1], atol=1e-12)
+    uv = lambda r: Pinhole().project(r.points)[0]  # noqa: E731
+    np.testing.assert_allclose(uv(got), uv(noisy), atol=1e-6)  # every point stays on its ray
+    # the relief stays: a target below the smoothed curve's arc stops there, one above the Path's changes nothing
+    floor = tracking.length_filtered(noisy, 0.5 * true_arc, 0.004, Pinhole(), "towards_camera")
+    assert floor.length > 0.98 * true_arc
+    assert tracking.length_filtered(noisy, 1.2 * true_arc, 0.004, Pinhole(), "towards_camera") is noisy
+    assert tracking.length_filtered(noisy, true_arc, 0.0, Pinhole(), "towards_camera") is noisy
+
+
+def test_the_tracked_length_is_the_median_of_the_measured_arcs():
+    op = tracking_operator(track_length_frames=3)
+    job = clicked(op, frame(0))
+    op.succeeded(job, result((100, 100), (300, 100), length=0.020))
+    assert op.tracked_length(job, 0.03) is None  # a clicked job: its own arc
+    for k, (measured, published) in enumerate(((0.0212, 0.0205), (0.0201, 0.0201)), start=1):
+        job = op.track_job(frame(k))
+        op.accept(job, result((100, 100), (300, 100), length=published), measured=measured)
+        op.succeeded(job, result((100, 100), (300, 100), length=published))
+    assert op.track.lengths == (0.020, 0.0212, 0.0201)  # what was measured, not what was published
+    job = op.track_job(frame(3))
+    assert op.tracked_length(job, 0.026) == pytest.approx(0.0212)  # the last 2 and this frame's
+    # the length gate compares this frame's measured arc with the median of the recent ones (20.1 mm)
+    with pytest.raises(ImplausibleStepError, match="length changed 10%"):
+        op.accept(job, result((100, 100), (300, 100), length=0.0201), measured=0.0222)
+    assert op.accept(job, same := result((100, 100), (300, 100), length=0.0235), measured=0.0215) is same
+
+
 def test_detect_job_cuts_at_the_tracked_arc_and_refuses_a_failed_self_check():
     op = tracking_operator()
     calls = []

@@ -78,6 +78,10 @@ _RUN: dict[str, dict[str, Spec]] = {  # the calibration input and the node
                                           "all as matches (verify.patch_noise).", 0.0, 2.0),
         "track_depth_ramp_m": Spec(float, "Tracking: a depth change at the grasp fades out over this arc (m) "
                                           "towards the tip; each point moves along its ray.", 0.0, 1.0),
+        "track_length_frames": Spec(int, "Tracking: the thread's arc from the tip to the grasp is the median of "
+                                         "this many frames' measured arcs; a frame's Path longer than it has its "
+                                         "depth detail reduced to it, no further than the smoothed depth "
+                                         "(node.track_arc_smooth_m). 1 = each frame's own arc.", 1, 1000),
         "track_hidden_widths": Spec(float, "Tracking: a stretch hidden (an instrument over it) up to this many "
                                            "thread widths is bridged and left out of the self-check, when the 3D "
                                            "curve keeps to the previous frame's (node.track_prior_tolerance_m).",

@@ -35,11 +35,13 @@ measured with the depth noise smoothed out, ``node.track_arc_smooth_m``, ``depth
 lies ``node.track_grasp_lead_px`` further along the thread (``grasp_seed``) and the result is cut
 back to the clicked arc (``keep_arc``) and checked again there. Its depth is filtered over the frames
 (``node.track_depth_noise_m``, ``ros.track_depth``: the depth nearest the filtered one among those the grasp
-patch supports; ``depth_prior``, the filter's state kept by ``accept`` and ``succeeded``). A frame whose result jumps
-implausibly (``track_jump``) or fails its self-check is not published and counts as a failure;
-``node.lost_after`` failures in a row end in ``State.LOST``. A frame that fails runs once more across a
-stretch an instrument may hide (``node.track_hidden_widths``): published only if its 3D curve keeps to
-the previous frame's (``curve_deviation``), which saw that stretch, and the rest passes the self-check.
+patch supports; ``depth_prior``, the filter's state kept by ``accept`` and ``succeeded``), and so is its length
+(``tracked_length``: the median of ``node.track_length_frames`` frames' arcs; ``tracking.length_filtered`` reduces a
+longer Path's depth detail to it). A frame whose result jumps implausibly (``track_jump``) or fails its
+self-check is not published and counts as a failure; ``node.lost_after`` failures in a row end in ``State.LOST``.
+A frame that fails runs once more across a stretch an instrument may hide (``node.track_hidden_widths``):
+published only if its 3D curve keeps to the previous frame's (``curve_deviation``), which saw that stretch, and
+the rest passes the self-check.
 The tracking geometry (``track_jump``, ``keep_arc``, ``grasp_seed``, ``curve_deviation``) is ``ros.tracking``; a
 job is run by ``ros.operator_job.detect_job``.
 """
@@ -113,6 +115,7 @@ class Track:
     grasp_arc: float | None = None  # m of 3D arc from the tip to the grasp, set by the clicked detection
     grasp_arc_px: float | None = None  # the same along the left image in the clicked frame (``left_arc``)
     depth: DepthTrack | None = None  # the grasp's filtered depth (``track_depth``), None before the first tracked frame
+    lengths: tuple = ()  # m, each published frame's arc from the tip to the grasp before ``length_filtered``
 
 
 @dataclass(frozen=True)
@@ -227,7 +230,7 @@ class Operator:
         self.track: Track | None = None
         self.generation = 0
         self.state = State.WAITING_FOR_TIP
-        self._depth: tuple[Job, DepthTrack] | None = None  # the last accepted job's filtered grasp depth
+        self._depth: tuple | None = None  # the last accepted job, its filtered grasp depth and measured arc
 
     def configure(self, params) -> None:
         self.params = params
@@ -312,7 +315,7 @@ class Operator:
         dt = (frame.stamp_ns - track.success_stamp_ns) / 1e9
         prior = track.result
         p, travel, grasp_travel = self.params, 0.0, 0.0
-        tip, grasp = np.asarray(prior.left.tip, float), grasp_seed(prior, track.grasp_arc)
+        tip, grasp = np.asarray(prior.left.tip, float), grasp_seed(prior, track.grasp_arc, track.lengths[-1])
         if track.tip_velocity is not None:
             tip, grasp = tip + track.tip_velocity * dt, grasp + track.grasp_velocity * dt
             travel = float(np.linalg.norm(track.tip_velocity)) * dt
@@ -340,18 +343,27 @@ class Operator:
             return None
         return predict(track.depth, track.failures + 1, self.params.node.track_depth_motion_m)
 
-    def accept(self, job: Job, result, depth: DepthTrack | None = None):
+    def tracked_length(self, job: Job, measured: float) -> float | None:
+        """The thread's arc from the tip to the grasp (m) for ``job``'s result: the median of the last
+        ``node.track_length_frames`` frames' measured arcs with ``measured`` (this frame's); None for a clicked job."""
+        n = self.params.node.track_length_frames
+        return None if self.tracked_arc(job) is None else \
+            float(np.median(list(self.track.lengths[-(n - 1):] if n > 1 else []) + [measured]))
+
+    def accept(self, job: Job, result, depth: DepthTrack | None = None, measured: float | None = None):
         """``result`` of a tracking ``job`` checked against the previous result (``track_jump``:
         ``ImplausibleStepError``); a clicked job's result as it is. ``depth``: the filter's state after this
-        frame (``track_depth.filtered_grasp``), kept when the job succeeds."""
+        frame (``track_depth.filtered_grasp``), ``measured`` its arc before ``length_filtered``, kept when the job
+        succeeds."""
         if job.prior is None or self.track is None or job.generation != self.generation:
             return result
-        p = self.params.node
+        p, recent = self.params.node, self.track.lengths[-self.params.node.track_length_frames:]
+        lengths = None if measured is None or not recent else (float(np.median(recent)), measured)  # measured arcs
         reason = track_jump(job.prior, result, p.track_max_jump_px + job.grasp_travel, p.track_max_length_change,
-                            job.expected_grasp, self.track.grasp_arc_px)
+                            job.expected_grasp, self.track.grasp_arc_px, lengths)
         if reason:
             raise ImplausibleStepError(result, reason)
-        self._depth = (job, depth) if depth is not None else None
+        self._depth = (job, depth, measured)
         return result
 
     def succeeded(self, job: Job, result) -> bool:
@@ -364,9 +376,11 @@ class Operator:
             return True
         stamp, old = job.frame.stamp_ns, self.track if job.prior is not None else None
         arc = smooth_length(result, self.params.node.track_arc_smooth_m) if old is None else old.grasp_arc
+        mine = self._depth if self._depth is not None and self._depth[0] is job else (job, None, None)
+        measured = float(result.length) if mine[2] is None else mine[2]
         track = Track(result, stamp, stamp, grasp_arc=arc,
-                      grasp_arc_px=left_arc(result) if old is None else old.grasp_arc_px,
-                      depth=self._depth[1] if self._depth is not None and self._depth[0] is job else None)
+                      grasp_arc_px=left_arc(result) if old is None else old.grasp_arc_px, depth=mine[1],
+                      lengths=(() if old is None else old.lengths) + (measured,))
         self._depth = None
         if old is not None and stamp > old.success_stamp_ns:
             dt, drop = (stamp - old.success_stamp_ns) / 1e9, self.params.node.track_drop_px

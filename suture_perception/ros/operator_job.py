@@ -22,7 +22,7 @@ import contextlib
 from ..errors import NotFoundError
 from .operator import Job, Operator
 from .track_depth import filtered_grasp, tracked_check
-from .tracking import curve_deviation, keep_arc
+from .tracking import curve_deviation, keep_arc, length_filtered
 
 
 def job_params(job: Job, params):
@@ -54,12 +54,16 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
         raise NotFoundError("no 3D reconstruction (stereo stage returned nothing)")
     with lock:
         arc, depth_prior = operator.tracked_arc(job), operator.depth_prior(job)
-    depth, check = None, params
+    depth, check, measured = None, params, None
     if arc is not None:
         cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m)
         if params.node.track_depth_noise_m > 0:
             cut, depth = filtered_grasp(cut, (frame.left, frame.right), frame.calib, params, depth_prior)
             check = tracked_check(params)
+        measured = float(cut.length)
+        with lock:
+            length = operator.tracked_length(job, measured)
+        cut = length_filtered(cut, length, params.node.track_arc_smooth_m, frame.calib, params.reconstruction.pose_z)
         if result.verdict is not None and (cut is not result or check is not params and _patch_refused(result)):
             cut.verdict = verify(cut, frame.left, frame.right, frame.calib, check)
         result = cut
@@ -71,7 +75,7 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
         hidden = verify(raw, frame.left, frame.right, frame.calib, check, bridge_widths=bridge_widths)
         result.verdict = hidden if hidden is not None else result.verdict
     with lock:
-        result = operator.accept(job, result, depth)
+        result = operator.accept(job, result, depth, measured)
     verdict = getattr(result, "verdict", None)
     if verdict is not None and verdict.failed:
         raise LowConfidenceError(result)

@@ -29,7 +29,7 @@ and leaves the result as reconstructed. The depth change fades out along ``node.
 the grasp (``redepth_end``: every point moves along its own ray, the left image of the curve stays)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -116,33 +116,12 @@ def redepth_end(result, z_grasp: float, ramp_m: float, calib, pose_z: str):
     """``result`` with its grasp at depth ``z_grasp``: each point of the curve (and of its 3D key points) moved
     along its ray by the grasp's depth ratio, faded out smoothly over ``ramp_m`` of arc before the grasp; the
     path orientations of the moved points, the grasp pose, the right grasp and the length follow."""
-    from ..stereo.reconstruction import orientations
+    from .tracking import along_rays
 
     pts = np.asarray(result.points, float)
     ratio = z_grasp / float(pts[-1, 2])
     if ratio == 1.0:
         return result
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-
-    def scale(arc: np.ndarray) -> np.ndarray:
-        u = np.clip(1.0 - (s[-1] - arc) / max(ramp_m, 1e-12), 0.0, 1.0)
-        return 1.0 + (ratio - 1.0) * u * u * (3.0 - 2.0 * u)  # smoothstep: no kink where it starts
-
-    new = pts * scale(s)[:, None]
-    rec = result.reconstruction
-    quats = np.array(rec.path_orientations, float)
-    moved = scale(s) != 1.0
-    quats[moved] = orientations(new, np.gradient(new, axis=0), pose_z)[moved]
-    k3 = getattr(rec, "keypoints_3d", None)
-    if k3 is not None and len(k3):
-        k3 = np.asarray(k3, float)
-        near = np.argmin(np.linalg.norm(k3[:, None, :] - pts[None, :, :], axis=2), axis=1)
-        k3 = k3 * scale(s[near])[:, None]
-    length = float(np.sum(np.linalg.norm(np.diff(new, axis=0), axis=1)))
-    grasp_pose = replace(result.grasp_pose, position=new[-1].copy(), orientation=quats[-1].copy())
-    tip_pose = replace(result.tip_pose, position=new[0].copy(), orientation=quats[0].copy())
-    rec = replace(rec, points=new, keypoints_3d=k3, length=length, grasp_pose=grasp_pose, tip_pose=tip_pose,
-                  path_orientations=quats)
-    grasp_right = calib.project(new[-1:])[1][0]
-    return replace(result, points=new, length=length, grasp_pose=grasp_pose, tip_pose=tip_pose,
-                   reconstruction=rec, grasp_right=grasp_right)
+    u = np.clip(1.0 - (s[-1] - s) / max(ramp_m, 1e-12), 0.0, 1.0)
+    return along_rays(result, 1.0 + (ratio - 1.0) * u * u * (3.0 - 2.0 * u), calib, pose_z)  # smoothstep: no kink

@@ -25,7 +25,8 @@ import numpy as np
 
 
 def track_jump(previous, current, max_jump_px: float, max_length_change: float,
-               expected_grasp: np.ndarray | None = None, image_length: float | None = None) -> str | None:
+               expected_grasp: np.ndarray | None = None, image_length: float | None = None,
+               lengths: tuple[float, float] | None = None) -> str | None:
     """Reason why ``current`` is not a plausible successor of ``previous``, or None.
 
     The detector is seeded with the predicted tip and searches a region as large as a sudden
@@ -34,16 +35,19 @@ def track_jump(previous, current, max_jump_px: float, max_length_change: float,
     length, in 3D and along the left image (``left_arc``, against ``image_length`` when given: the
     clicked frame's, so that no drift adds up; the thread is inextensible, its image length changes
     little), change little, and a large change means a wrong thread or a wrong stretch was found.
+    ``lengths``: the 3D arcs (before, now) to compare instead of the two results' (the tracked arc, a median
+    over frames, and this frame's measured one: no single frame's depth noise sets the reference).
     """
     ref = np.asarray(previous.left.grasp if expected_grasp is None else expected_grasp, float)
     jump = float(np.hypot(*(np.asarray(current.left.grasp, float) - ref)))
     if jump > max_jump_px:
         return f"grasp point jumped {jump:.0f} px (> {max_jump_px:g})"
-    if previous.length and current.length is not None:
-        change = abs(current.length - previous.length) / previous.length
+    before, now = (previous.length, current.length) if lengths is None else lengths
+    if before and now is not None:
+        change = abs(now - before) / before
         if change > max_length_change:
-            return (f"length changed {100 * change:.0f}% ({previous.length * 1e3:.1f} -> "
-                    f"{current.length * 1e3:.1f} mm, > {100 * max_length_change:g}%)")
+            return (f"length changed {100 * change:.0f}% ({before * 1e3:.1f} -> "
+                    f"{now * 1e3:.1f} mm, > {100 * max_length_change:g}%)")
     before, after = left_arc(previous) if image_length is None else image_length, left_arc(current)
     if before > 0 and abs(after - before) / before > max_length_change:
         return (f"image length changed {100 * abs(after - before) / before:.0f}% ({before:.0f} -> {after:.0f} px, "
@@ -154,18 +158,19 @@ def _along(result, px: float) -> np.ndarray:
     return _tangent(result) * px
 
 
-def grasp_seed(result, arc: float | None) -> np.ndarray:
+def grasp_seed(result, arc: float | None, length: float | None = None) -> np.ndarray:
     """Where the tracked grasp point is expected before the motion: ``result``'s grasp, moved on along the
-    thread's image tangent by what ``result`` fell short of ``arc`` (pixels per metre from its own left
-    key points). The grasp click goes ``node.track_grasp_lead_px`` further, the detection reaches past the
-    tracked point and ``keep_arc`` cuts it back there: the grasp is found by arc length, not by where the
-    click landed."""
+    thread's image tangent by what ``result`` (its arc ``length``, by default its Path's) fell short of ``arc``
+    (pixels per metre from its own left key points). The grasp click goes ``node.track_grasp_lead_px``
+    further, the detection reaches past the tracked point and ``keep_arc`` cuts it back there: the grasp is
+    found by arc length, not by where the click landed."""
     grasp = np.asarray(result.left.grasp, float)
     kp = np.asarray(result.left.keypoints, float)
-    if arc is None or result.length is None or result.length >= arc or len(kp) < 2:
+    length = result.length if length is None else length
+    if arc is None or length is None or length >= arc or len(kp) < 2:
         return grasp
-    px_per_m = _arc(kp)[-1] / max(result.length, 1e-9)
-    return grasp + _along(result, (arc - result.length) * px_per_m)
+    px_per_m = _arc(kp)[-1] / max(length, 1e-9)
+    return grasp + _along(result, (arc - length) * px_per_m)
 
 
 def curve_deviation(result, prior) -> float:
@@ -182,3 +187,58 @@ def _at_shares(points: np.ndarray, u: np.ndarray) -> np.ndarray:
     """``points`` (a polyline) at the shares ``u`` of its arc length."""
     s = _arc(points)
     return np.column_stack([np.interp(u * s[-1], s, points[:, k]) for k in range(points.shape[1])])
+
+
+def along_rays(result, scale: np.ndarray, calib, pose_z: str):
+    """``result`` with each point of its curve moved along its ray by the factor ``scale`` (one per point; its 3D
+    key points by their nearest point's): the left image of the curve stays; the path orientations of the moved
+    points, the tip and grasp poses, the right grasp and the length follow."""
+    from ..stereo.reconstruction import orientations
+
+    pts, scale = np.asarray(result.points, float), np.asarray(scale, float)
+    new = pts * scale[:, None]
+    rec = result.reconstruction
+    quats = np.array(rec.path_orientations, float)
+    moved = scale != 1.0
+    quats[moved] = orientations(new, np.gradient(new, axis=0), pose_z)[moved]
+    k3 = getattr(rec, "keypoints_3d", None)
+    if k3 is not None and len(k3):
+        k3 = np.asarray(k3, float)
+        k3 = k3 * scale[np.argmin(np.linalg.norm(k3[:, None, :] - pts[None, :, :], axis=2), axis=1)][:, None]
+    length = float(_arc(new)[-1])
+    grasp_pose = replace(result.grasp_pose, position=new[-1].copy(), orientation=quats[-1].copy())
+    tip_pose = replace(result.tip_pose, position=new[0].copy(), orientation=quats[0].copy())
+    rec = replace(rec, points=new, keypoints_3d=k3, length=length, grasp_pose=grasp_pose, tip_pose=tip_pose,
+                  path_orientations=quats)
+    grasp_right = calib.project(new[-1:])[1][0]
+    return replace(result, points=new, length=length, grasp_pose=grasp_pose, tip_pose=tip_pose,
+                   reconstruction=rec, grasp_right=grasp_right)
+
+
+def detail_scaled(points: np.ndarray, smooth_m: float, share: float) -> np.ndarray:
+    """The factors along their rays that give ``points`` (a 3D polyline) the inverse depth of ``depth_smoothed``
+    plus ``share`` of its detail (the difference from it), less a linear blend along the image arc that keeps
+    both ends where they are: ``share`` 1 the curve as it is, 0 its depth smoothed but for its ends."""
+    pts = np.asarray(points, float)
+    inv, smooth = 1.0 / pts[:, 2], 1.0 / depth_smoothed(pts, smooth_m)[:, 2]
+    detail = inv - smooth
+    t = _arc(pts[:, :2] / pts[:, 2:3])
+    t = t / max(float(t[-1]), 1e-12)
+    ends = (1.0 - t) * detail[0] + t * detail[-1]
+    return inv / (smooth + share * detail + (1.0 - share) * ends)
+
+
+def length_filtered(result, length: float | None, smooth_m: float, calib, pose_z: str, steps: int = 20):
+    """``result`` with the detail of its Path's depth (``detail_scaled``) reduced until its 3D arc is ``length``
+    (the thread's filtered arc from the tip to the grasp), no further than to the depth smoothed: depth noise,
+    which differs from frame to frame, lengthens each frame's arc, a relief the frames agree on stays. The tip, the
+    grasp and the left image of the curve stay. Unchanged when not longer than ``length``."""
+    if length is None or smooth_m <= 0 or result.points is None or len(result.points) < 3 \
+            or result.length is None or result.length <= length:
+        return result
+    pts = np.asarray(result.points, float)
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):  # the arc grows with the share of detail kept: bisection
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _arc(pts * detail_scaled(pts, smooth_m, mid)[:, None])[-1] < length else (lo, mid)
+    return along_rays(result, detail_scaled(pts, smooth_m, lo), calib, pose_z)
