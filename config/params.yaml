@@ -56,6 +56,7 @@
       fibre_ratio: 0.5
       body_width_px: 0.0
       fibre_reach: 8.0
+      fibre_body_share: 0.85
       exit_widths: 2.0
     keypoints:
       eta_2: 25

@@ -61,7 +61,7 @@ def _nearest_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_ratio: float | None = None,
                    s: np.ndarray | None = None,
-                   body: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, float, np.ndarray]:
+                   body: tuple[float, ...] = (0.0, 0.0)) -> tuple[np.ndarray, float, np.ndarray]:
     """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
 
     ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
@@ -77,7 +77,10 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     ``body``: (width, reach) - the thread body's width (px, from the working scale's estimate;
     0: unknown) and how many such widths a fibre may stick out: fibres laid side by side can be
     wider than a fibre and longer than the four local widths looked at otherwise, so the test
-    compares with the body's width and follows the outline that far (``fibre_end``).
+    compares with the body's width and follows the outline that far (``fibre_end``). A third item, the
+    share ``ccic.fibre_body_share``: past a fibre, the full-width thread starts where the outline is that
+    share of the body's width wide (fibres fanning out of the end widen it gradually; 0: where the fibre
+    ends).
     """
     s = arc_length(closed) if s is None else s
     total = closed_length(closed, s)
@@ -95,7 +98,7 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     width = _median_width(a_w, b_w, scale)
     shift = 0.0  # arc from the contour tip to where the full-width thread starts
     if fibre_ratio:
-        shift, apex, width = _fibre_shift(side, width, scale, fibre_ratio, body, apex)
+        shift, apex, width = _fibre_shift(side, width, scale, (fibre_ratio, (body + (0.0,))[2]), body, apex)
     return _tip_axis(side, a_w, b_w, apex, width, shift, scale, tip_offset)
 
 
@@ -125,9 +128,10 @@ def _median_width(a_pts: np.ndarray, b_pts: np.ndarray, scale: int) -> float:
     return max(median(_nearest_distance(a_pts, b_pts)) - 1.0 / scale, 0.5)
 
 
-def _fibre_shift(side: _TipSides, width: float, scale: int, fibre_ratio: float, body, apex: np.ndarray):
+def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float, float], body,
+                 apex: np.ndarray):
     """``centreline_tip``'s frayed tip: (arc from the contour tip to the full-width thread, the tip
-    measured from there, the width there)."""
+    measured from there, the width there). ``ratios``: (``fibre_ratio``, ``body_share``)."""
     s, back = side.s, side.back
     # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
     a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
@@ -135,7 +139,7 @@ def _fibre_shift(side: _TipSides, width: float, scale: int, fibre_ratio: float, 
     reach = 4.0 * ref
     if body[0] > 0.0:
         ref, reach = body[0], max(body[1], 4.0) * body[0]
-    shift, body_end = fibre_end(side.closed, s, back, side.half, ref, fibre_ratio, reach)
+    shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios, reach)
     if shift > 0.0:
         apex = body_end
         a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + reach + 40.0, back)
@@ -165,13 +169,13 @@ def _tip_axis(side: _TipSides, a_w, b_w, apex, width: float, shift: float, scale
     return centre + along * axis, width, axis
 
 
-def body_of(cfg: CcicConfig) -> tuple[float, float]:
-    """``centreline_tip``'s ``body``: (``ccic.body_width_px``, ``ccic.fibre_reach``)."""
-    return float(cfg.body_width_px), float(cfg.fibre_reach)
+def body_of(cfg: CcicConfig) -> tuple[float, float, float]:
+    """``centreline_tip``'s ``body``: (``ccic.body_width_px``, ``ccic.fibre_reach``, ``ccic.fibre_body_share``)."""
+    return float(cfg.body_width_px), float(cfg.fibre_reach), float(cfg.fibre_body_share)
 
 
 def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, width: float,
-              ratio: float, reach: float | None = None) -> tuple[float, np.ndarray]:
+              ratio: float | tuple[float, float], reach: float | None = None) -> tuple[float, np.ndarray]:
     """(arc, point) where a fibre sticking out of the tip joins the full-width thread; (0, tip) if none.
 
     Along side A within ``reach`` px of arc (default four widths) of the contour tip, the distance to
@@ -179,8 +183,10 @@ def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, 
     30 deg) - is at least ``ratio`` widths wide less than one width of arc from its tip; a frayed
     fibre stays narrower for longer. The join is the first side-A point after the last narrow one,
     and the reported point the mid-point between it and its nearest side-B point (the middle of
-    the thread's end).
+    the thread's end). ``ratio`` may be (ratio, share): past a fibre, the join is then the first point
+    at least ``share`` widths wide (fibres fanning out of the end widen it gradually), within ``reach``.
     """
+    ratio, share = ratio if isinstance(ratio, tuple) else (ratio, 0.0)
     # s ascends and back descends: both stretches are slices
     reach = 4.0 * width if reach is None else reach
     n_a = int(np.searchsorted(s, min(reach, half), "right"))
@@ -188,9 +194,12 @@ def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, 
     a_pts, a_arc, b_pts = closed[:n_a], s[:n_a], closed[b0:]
     if len(a_pts) < 2 or len(b_pts) < 2:
         return 0.0, closed[0]
-    narrow = np.flatnonzero(_nearest_distance(a_pts, b_pts) < ratio * width)
+    wide = _nearest_distance(a_pts, b_pts)
+    narrow = np.flatnonzero(wide < ratio * width)
     if len(narrow) == 0 or narrow[-1] + 1 >= len(a_pts) or a_arc[narrow[-1] + 1] <= width:
         return 0.0, closed[0]
     k = narrow[-1] + 1
+    full = k + np.flatnonzero(wide[k:] >= share * width)
+    k = int(full[0]) if len(full) else k
     j = _nearest(a_pts[k:k + 1], b_pts)[1][0]
     return float(a_arc[k]), 0.5 * (a_pts[k] + b_pts[j])

@@ -117,6 +117,9 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
                                      "scale.max_width_px), else the width at the tip.", 0.0, 1e4),
         "fibre_reach": Spec(float, "With the body's width known, the fibre test follows the tip's outline this many "
                                    "body widths: fibres laid side by side can stick out that far.", 0.0, 100.0),
+        "fibre_body_share": Spec(float, "Past a frayed fibre, the full-width thread (the tip's reference) starts "
+                                        "where the outline is this share of the body's width wide: fibres fanning "
+                                        "out of the end widen it gradually (0 = where the fibre ends).", 0.0, 1.0),
         "exit_widths": Spec(float, "Two ends of one thread in the tip RoI: a grasp within this many widths of the "
                                    "other end is at the exit point; one short of an end by more (within 2 eta_2) "
                                    "marks that end as the cut tip (0 = off).", 0.0, 20.0),
