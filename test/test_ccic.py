@@ -224,6 +224,51 @@ def test_fibre_bundle_longer_than_four_widths_is_not_the_tip(params, body, near)
     assert (abs(width - 9.0) < 1.5) == near
 
 
+def _fanned_end(width: int, fan: float, fibre: float) -> np.ndarray:
+    """A ``width`` px thread ending (round) at (150, 150), going down; out of its end a wedge of fibres
+    fanning in (0.9 of its width at the end, to a point ``fan`` widths beyond it) and a 2 px fibre on
+    from the wedge's point, ``fibre`` widths long."""
+    m = _thread_mask((300, 300), (150, 150), (150, 299), width)
+    half, apex = 0.45 * width, 150.0 - fan * width
+    cv2.fillPoly(m, [np.round([[150 - half, 151], [150 + half, 151], [150, apex]]).astype(np.int32)], 1)
+    cv2.line(m, (150, int(apex) + 1), (151, int(apex - fibre * width)), 1, 2)
+    return m
+
+
+@pytest.mark.parametrize("width, share, near", [(5, None, True), (9, None, True), (16, None, True),
+                                                (9, 0.0, False), (16, 0.0, False)])
+def test_fibres_fanning_out_of_the_end_are_not_the_thread(params, width, share, near):
+    """A frayed end whose fibres fan in a wedge out of the thread's end (the outline widening gradually from
+    the fibre to the thread): the tip is where the outline reaches ``ccic.fibre_body_share`` of the body's
+    width (the full-width thread), at any width; with the share off, where the fibre ends - out on the wedge,
+    over half a width beyond the thread's end (at 9 and 16 px; a 5 px thread's wedge is too short to tell)."""
+    cs = _contours(_fanned_end(width, 3.5, 1.0))
+    best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 20, 250, 220), np.array([145.0, 110.0]), params.ccic, 1))
+    closed = ccic.close_from_tip(cs[best.contour], best.tip_index)
+    assert closed[0][1] < 150.0 - 4.0 * width                        # the outline's apex is the fibre's point
+    # the body's width as the working scale estimates it (``ccic.body_width_px``)
+    cfg = params.replace(ccic__body_width_px=float(width),
+                         **({} if share is None else {"ccic__fibre_body_share": share})).ccic
+    tip, found_width, _ = ccic_tip.centreline_tip(closed, 1, cfg.tip_offset, cfg.fibre_ratio,
+                                                  body=ccic_tip.body_of(cfg))
+    off = float(np.linalg.norm(tip - [150, 150]))
+    assert (off < 0.35 * width + 1.0) == near, off
+    assert near or off > 0.6 * width
+    assert not near or abs(found_width - width) < 0.25 * width + 1.0
+
+
+def test_body_share_leaves_a_plain_end_alone(params):
+    """Without a fibre the share changes nothing: a plain round end's tip is the same with and without it."""
+    cs = _contours(_thread_mask((300, 300), (150, 150), (150, 299), 7))
+    best = ccic.select_candidate(ccic.roi_candidates(cs, (50, 50, 250, 250), np.array([150.0, 130.0]), params.ccic, 1))
+    closed = ccic.close_from_tip(cs[best.contour], best.tip_index)
+    on = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio, body=(0.0, 8.0, 0.85))
+    off = ccic_tip.centreline_tip(closed, 1, params.ccic.tip_offset, params.ccic.fibre_ratio, body=(0.0, 8.0, 0.0))
+    for a, b in zip(on, off):
+        np.testing.assert_array_equal(a, b)
+    assert np.linalg.norm(on[0] - [150, 150]) < 2.0
+
+
 @pytest.mark.parametrize("p_4, dark_wins", [(None, True), (0.0, False)])
 def test_pale_candidate_loses_by_contrast(params, p_4, dark_wins):
     """``with_contrast``: a pale end (a vessel, r = 0.4) right at the click against the thread's
