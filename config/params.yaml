@@ -65,6 +65,7 @@
       on_edge_direction: tangent
       profile_refine: true
       body_width_walk: false
+      frayed_body_width: true
       lit_side_level: 0.15
       lit_side_min_offset: 0.2
       nearer_ratio: 0.5

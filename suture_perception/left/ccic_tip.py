@@ -139,12 +139,24 @@ def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float,
     reach = 4.0 * ref
     if body[0] > 0.0:
         ref, reach = body[0], max(body[1], 4.0) * body[0]
-    shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios, reach)
+    shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios[0], reach)
+    if shift > 0.0 and ratios[1] > 0.0:  # the full-width thread: a share of the body's width past the fibre
+        shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios[0], reach,
+                                    ratios[1] * _width_past(side, shift, ref, scale))
     if shift > 0.0:
         apex = body_end
         a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + reach + 40.0, back)
         width = _median_width(a_f, b_f, scale) if len(a_f) >= 3 and len(b_f) >= 3 else ref
     return shift, apex, width
+
+
+def _width_past(side: _TipSides, shift: float, ref: float, scale: int) -> float:
+    """The body's width as the outline shows it past a fibre ending ``shift`` px of arc from the contour tip:
+    the median over six widths (48 px at least) of arc, no more than ``ref`` (an estimate of the body may come
+    out wide)."""
+    span = max(6.0 * ref, 48.0)
+    a_b, b_b = side(shift, shift + span, side.s), side(0.0, shift + span + 16.0, side.back)
+    return min(ref, _median_width(a_b, b_b, scale)) if len(a_b) >= 3 and len(b_b) >= 3 else ref
 
 
 def _tip_axis(side: _TipSides, a_w, b_w, apex, width: float, shift: float, scale: int, tip_offset: float):
@@ -175,7 +187,7 @@ def body_of(cfg: CcicConfig) -> tuple[float, float, float]:
 
 
 def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, width: float,
-              ratio: float | tuple[float, float], reach: float | None = None) -> tuple[float, np.ndarray]:
+              ratio: float, reach: float | None = None, full: float = 0.0) -> tuple[float, np.ndarray]:
     """(arc, point) where a fibre sticking out of the tip joins the full-width thread; (0, tip) if none.
 
     Along side A within ``reach`` px of arc (default four widths) of the contour tip, the distance to
@@ -183,10 +195,9 @@ def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, 
     30 deg) - is at least ``ratio`` widths wide less than one width of arc from its tip; a frayed
     fibre stays narrower for longer. The join is the first side-A point after the last narrow one,
     and the reported point the mid-point between it and its nearest side-B point (the middle of
-    the thread's end). ``ratio`` may be (ratio, share): past a fibre, the join is then the first point
-    at least ``share`` widths wide (fibres fanning out of the end widen it gradually), within ``reach``.
+    the thread's end). ``full``: past a fibre, the join is the first point at least that wide (px; fibres
+    fanning out of the end widen it gradually), within ``reach``.
     """
-    ratio, share = ratio if isinstance(ratio, tuple) else (ratio, 0.0)
     # s ascends and back descends: both stretches are slices
     reach = 4.0 * width if reach is None else reach
     n_a = int(np.searchsorted(s, min(reach, half), "right"))
@@ -199,7 +210,7 @@ def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, 
     if len(narrow) == 0 or narrow[-1] + 1 >= len(a_pts) or a_arc[narrow[-1] + 1] <= width:
         return 0.0, closed[0]
     k = narrow[-1] + 1
-    full = k + np.flatnonzero(wide[k:] >= share * width)
-    k = int(full[0]) if len(full) else k
+    wider = k + np.flatnonzero(wide[k:] >= full)
+    k = int(wider[0]) if len(wider) else k
     j = _nearest(a_pts[k:k + 1], b_pts)[1][0]
     return float(a_arc[k]), 0.5 * (a_pts[k] + b_pts[j])

@@ -89,12 +89,18 @@ def _behind_tip(pts: list, normals: list, tip: np.ndarray, tip_axis: np.ndarray 
     the walk starts, is more than 1.5 widths from that end (``ccic_tip.centreline_tip`` puts it half a
     width behind the apex): a frayed tip's loose fibre ends there (``ccic_tip.fibre_end``), and the
     fibres are not the thread. Otherwise (a thread that curls back right after its tip) they stay."""
-    if tip_axis is None or float(np.linalg.norm(np.asarray(apex, float) - tip)) <= 1.5 * width:
+    if not _off_fibre(tip, tip_axis, apex, width):
         return pts, normals
     k = 0
     while k < len(pts) and float(np.dot(np.asarray(pts[k]) - tip, tip_axis)) > 0.0:
         k += 1
     return pts[k:], normals[k:]
+
+
+def _off_fibre(tip: np.ndarray, tip_axis: np.ndarray | None, apex: np.ndarray, width: float) -> bool:
+    """The centreline's end was taken off a frayed tip's loose fibre (``ccic_tip.fibre_end``): the outline's
+    ``apex`` lies more than 1.5 widths from it (a plain end's is half a width beyond it)."""
+    return tip_axis is not None and float(np.linalg.norm(np.asarray(apex, float) - tip)) > 1.5 * width
 
 
 def _without_spurs(pts: list, normals: list, tip: np.ndarray, grasp: np.ndarray, width: float,
@@ -219,7 +225,8 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
                          eta, width, kp)
     g_point = grasp.point
     if kp.profile_refine and darkness is not None:
-        body = body_width(rings, walk_idx[:n_walk], width, kp)
+        frayed = kp.frayed_body_width and _off_fibre(tip, tip_axis, closed[0], width)
+        body = body_width(rings, walk_idx[:n_walk], width, kp, frayed)
         pts, extra_pts, g_point = _profile_refined(pts, normals, extra_pts, extra_n, grasp, darkness, origin,
                                                    width, threshold, kp, body)
     key = np.array([np.asarray(tip, float)] + list(pts) + [g_point]).reshape(-1, 2)
@@ -288,12 +295,13 @@ def _rest_of_outline(rings, rest, tip, grasp, pts, extra_pts, extra_n, eta, widt
             known.append(q)
 
 
-def body_width(rings: Rings, indices: np.ndarray, width: float, kp: KeypointsConfig) -> float:
+def body_width(rings: Rings, indices: np.ndarray, width: float, kp: KeypointsConfig, frayed: bool = False) -> float:
     """The thread body's width for centring the key points: the median Alg. 4 pair distance at the outline
-    ``indices`` walked from the tip to the grasp, when ``keypoints.body_width_walk`` and at least five pairs are
-    valid, and when narrower than ``width`` (the width at the tip, which fibres splaying from a frayed tip
-    widen: profiles that wide take in a neighbouring fibre or lint); else ``width``."""
-    if not kp.body_width_walk or len(indices) < 5:
+    ``indices`` walked from the tip to the grasp, when ``keypoints.body_width_walk`` or ``frayed`` (the tip was
+    taken off a loose fibre: ``keypoints.frayed_body_width``) and at least five pairs are valid, and when
+    narrower than ``width`` (the width at the tip, which fibres splaying from a frayed tip widen: profiles that
+    wide take in a neighbouring fibre or lint); else ``width``."""
+    if not (kp.body_width_walk or frayed) or len(indices) < 5:
         return width
     _, _, gaps, ok = on_edge_batch(rings, indices, width, kp)
     gaps = gaps[ok & (gaps > 0.0)]

@@ -135,6 +135,8 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
         "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
         "body_width_walk": Spec(bool, "The key points' profiles scale with the median Alg. 4 pair distance along the "
                                       "walk when narrower than the width at the tip (fibres widen a frayed tip)."),
+        "frayed_body_width": Spec(bool, "As body_width_walk, only when the tip was taken off a frayed fibre (the "
+                                        "outline's apex over 1.5 widths from the centreline's end)."),
         "lit_side_level": Spec(float, "Centring across a thread lit on one side: its edges are where the darkness "
                                       "crosses this share of the binarisation threshold (0 = off).", 0.0, 0.5),
         "lit_side_min_offset": Spec(float, "The edges' mid-point replaces the darkness centroid when more than this "
