@@ -98,7 +98,8 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     width = _median_width(a_w, b_w, scale)
     shift = 0.0  # arc from the contour tip to where the full-width thread starts
     if fibre_ratio:
-        shift, apex, width = _fibre_shift(side, width, scale, (fibre_ratio, (body + (0.0,))[2]), body, apex)
+        shift, apex, width, cap = _fibre_shift(side, width, scale, (fibre_ratio, (body + (0.0,))[2]), body, apex)
+        tip_offset -= cap
     return _tip_axis(side, a_w, b_w, apex, width, shift, scale, tip_offset)
 
 
@@ -131,7 +132,8 @@ def _median_width(a_pts: np.ndarray, b_pts: np.ndarray, scale: int) -> float:
 def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float, float], body,
                  apex: np.ndarray):
     """``centreline_tip``'s frayed tip: (arc from the contour tip to the full-width thread, the tip
-    measured from there, the width there). ``ratios``: (``fibre_ratio``, ``body_share``)."""
+    measured from there, the width there, how many widths that lies behind a round end's apex).
+    ``ratios``: (``fibre_ratio``, ``body_share``)."""
     s, back = side.s, side.back
     # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
     a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
@@ -140,14 +142,18 @@ def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float,
     if body[0] > 0.0:
         ref, reach = body[0], max(body[1], 4.0) * body[0]
     shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios[0], reach)
+    cap = 0.0
     if shift > 0.0 and ratios[1] > 0.0:  # the full-width thread: a share of the body's width past the fibre
+        fibre = shift
         shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios[0], reach,
                                     ratios[1] * _width_past(side, shift, ref, scale))
+        # a round end is that share of its width wide this many widths behind its apex
+        cap = 0.5 * (1.0 - np.sqrt(1.0 - ratios[1] ** 2)) if shift > fibre else 0.0
     if shift > 0.0:
         apex = body_end
         a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + reach + 40.0, back)
         width = _median_width(a_f, b_f, scale) if len(a_f) >= 3 and len(b_f) >= 3 else ref
-    return shift, apex, width
+    return shift, apex, width, cap
 
 
 def _width_past(side: _TipSides, shift: float, ref: float, scale: int) -> float:
