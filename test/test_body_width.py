@@ -47,3 +47,28 @@ def test_key_points_centred_with_the_body_width():
     assert len(body) >= 8 and body.max() < 0.5
     off = detect(img, tip_click, grasp_click, params.replace(keypoints__body_width_walk=False))  # the default
     assert centreline_distance(off.left.keypoints[2:-1], curve).max() > 1.0  # the tip's width: pulled to the lint
+
+
+def test_walk_width_when_the_tip_was_taken_off_a_fibre():
+    """``keypoints.frayed_body_width``: with ``body_width_walk`` off, the key points' profiles scale with the walk's
+    width only when the centreline's end was taken off a loose fibre (the outline's apex over 1.5 widths from it,
+    ``keypoints._off_fibre``); at a plain end they keep the tip's width. A 3 px thread whose tip's width came out
+    7 px (fibres splaying there widen it), at 3 and 6 px."""
+    from left_scene import arc, outline
+    from suture_perception.geometry.rings import Rings
+    from suture_perception.left.keypoints import _off_fibre, body_width
+
+    kp = load_params().keypoints
+    assert not kp.body_width_walk and kp.frayed_body_width
+    for width in (3.0, 6.0):
+        curve = arc()
+        rings = Rings([outline(curve, width)])
+        walked = np.searchsorted(rings.arc, np.arange(1, 12) * 25.0)
+        tip, axis = curve[0], (curve[0] - curve[20]) / np.linalg.norm(curve[0] - curve[20])
+        wide = 7.0 / 3.0 * width  # the width measured at a frayed tip
+        assert _off_fibre(tip, axis, tip + 5.0 * width * axis, wide / 2.5)      # the apex out on a fibre
+        assert not _off_fibre(tip, axis, tip + 0.5 * wide * axis, wide)         # a plain end's apex
+        assert not _off_fibre(tip, None, tip + 5.0 * width * axis, width)       # no axis: no test
+        assert abs(body_width(rings, walked, wide, kp, True) - width) < 0.15 * width
+        assert body_width(rings, walked, wide, kp, False) == wide
+        assert body_width(rings, walked, 0.5 * width, kp, True) == 0.5 * width  # never wider than the tip's
