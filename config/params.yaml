@@ -56,6 +56,7 @@
       fibre_ratio: 0.5
       body_width_px: 0.0
       fibre_reach: 8.0
+      fibre_body_share: 0.85
       exit_widths: 2.0
     keypoints:
       eta_2: 25
@@ -64,6 +65,7 @@
       on_edge_direction: tangent
       profile_refine: true
       body_width_walk: false
+      frayed_body_width: true
       lit_side_level: 0.15
       lit_side_min_offset: 0.2
       nearer_ratio: 0.5
