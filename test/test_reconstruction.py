@@ -101,7 +101,7 @@ def test_depth_smoothing_reduces_noise_lengthening(rig, params):
 def test_outlier_depth_is_refitted(rig, params):
     X, L = line(15)
     ul, ur = rig.project(X)
-    ur[7, 0] += 2.5  # one mismatched right key point along the epipolar direction
+    ur[7, 0] += 4.5  # one mismatched right key point along the epipolar direction (over 6 sigmas)
     rec = reconstruct(rig, ul, ur, params)
     assert abs(rec.length - L) / L < 0.003
     assert np.linalg.norm(rec.keypoints_3d[7] - X[7]) < 1e-4
@@ -135,6 +135,27 @@ def test_lifted_key_point_the_right_image_confirms_is_kept(rig, params):
     bad[7, 0] += 2.5  # a mismatch: the neighbours' depth puts it back on the thread
     rec = reconstruct(rig, ul, bad, params, on_thread)
     assert np.linalg.norm(rec.keypoints_3d[7] - X[7]) < 1e-4
+
+
+def test_doubtful_depth_fades_continuously():
+    """One depth of a smooth profile moved in small steps from a clear measurement to a clear mismatch (2 to 8
+    sigmas of its neighbours' prediction): its weight falls from 1 to 0 with no step over a tenth (a hard outlier
+    test drops it at once), and the smoothed depth there moves from the measurement to the neighbours' curve."""
+    from suture_perception.stereo.reconstruction import _depth_weights, _smooth_depths
+
+    t = np.linspace(0.0, 1.0, 15)
+    base = 0.2 + 0.01 * t ** 2
+    sigma = np.full(15, 1e-4)
+    weights, fitted = [], []
+    for k in np.linspace(2.0, 8.0, 121):
+        depth = base.copy()
+        depth[7] += k * 1.2 * sigma[7]  # the prediction's sigma: its own and half of each neighbour's
+        weights.append(_depth_weights(t, depth, sigma, 4.0)[7])
+        fitted.append(_smooth_depths(t, depth, sigma, 4.0)[7] - base[7])
+    weights, fitted = np.array(weights), np.array(fitted)
+    assert weights[0] == 1.0 and weights[-1] == 0.0
+    assert np.abs(np.diff(weights)).max() < 0.1
+    assert abs(fitted[-1]) < 0.2 * sigma[7] < fitted[0]
 
 
 def test_poses(rig, params):
@@ -291,7 +312,7 @@ def test_mismatch_on_a_synthetic_thread_is_refitted(scene_cache, scenario, seed)
     """Generated scenes' own key point pairs (``detect``), one right key point at a time moved 1.8 px along its
     epipolar line where the thread crosses the lines at over 60 deg (under 4 sigmas of a constant 0.5 px error
     along the line, over 4 of a 0.3 px error across the thread): with ``across_noise_px`` the length stays
-    closer to the unperturbed one's in most of them (the median change at most a third of the constant model's)."""
+    closer to the unperturbed one's in most of them (the median change at most half the constant model's)."""
     from suture_perception.pipeline.detect import detect
     from suture_perception.stereo.depth_fill import crossing_angles
 
@@ -310,7 +331,7 @@ def test_mismatch_on_a_synthetic_thread_is_refitted(scene_cache, scenario, seed)
         clean = reconstruct(scene.calib, kl, kr, cfg).length
         change[noise] = [abs(reconstruct(scene.calib, kl, _shifted_along_epipolar(scene.calib, kl, kr, i, 1.8), cfg)
                              .length / clean - 1.0) for i in steep]
-    assert np.median(change[0.3]) < np.median(change[0.0]) / 3.0
+    assert np.median(change[0.3]) < np.median(change[0.0]) / 2.0
 
 
 def test_lone_spike_near_the_epipolar_lines_is_refitted(rig, params):

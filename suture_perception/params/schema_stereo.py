@@ -159,6 +159,11 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "depth_fit_gcv_gamma": Spec(float, "depth_fit: cost of each degree of freedom of the depth curve in its "
                                     "cross-validation (1: plain GCV; more: smoother, for the neighbouring samples' "
                                     "correlated errors).", 1.0, 10.0),
+        "interval_depth_samples": Spec(int, "Where depth_fit does not run (many pixels of disparity): at most "
+                                       "this many samples measured on the right thread inside a key point "
+                                       "interval longer than the median one (the last before the grasp), "
+                                       "splitting it to about the median (interval_depth.py), so a lift "
+                                       "there is not cut off by a chord (0: none).", 0, 8),
         "pose_z": Spec(str, "z axis of the tip, grasp and path poses (x is along the thread, tip to grasp): "
                        "towards_camera (the reversed viewing ray) or into_scene (along the viewing ray, a "
                        "gripper's approach axis; y reversed too).", choices=("towards_camera", "into_scene")),

@@ -20,7 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..stereo import baseline, depth_fit, ipdic, rig_geometry, right_tip, tip_views
+from ..stereo import baseline, depth_fit, interval_depth, ipdic, rig_geometry, right_tip, tip_views
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
@@ -101,8 +101,10 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     ok = np.all(np.isfinite(kr), axis=1)
     if fit is not None:  # the curve through the dense samples: the bends between key points too
         rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction, thread.band.may_hold)
-    else:
+    else:  # many pixels of disparity: the key points, measured samples between them where they disagree
         rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
+        rec = interval_depth.refine_between(calib, rec, left.keypoints[ok], kr[ok], left, thread,
+                                            params.reconstruction, params.ipdic)
     _tick(timing, "reconstruction_s", t)
     _fill(result, calib, left, kr, extra_r, thread, rec)
 

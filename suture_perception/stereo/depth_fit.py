@@ -65,7 +65,7 @@ import numpy as np
 from ..geometry.calibration import StereoCalibration
 from ..left.darkness import ImageDarkness
 from ..params import IpdicConfig, ReconstructionConfig
-from .reconstruction import _smooth_depths
+from .reconstruction import _SOFT_BAND, _smooth_depths, _taper
 from .thread_trace import across_offsets, curve_tangents, dense_samples, trace_beyond, unit_normals
 
 
@@ -264,18 +264,22 @@ def _left_samples(kl: np.ndarray, left, rec: ReconstructionConfig) -> tuple[np.n
 
 def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float, gamma: float
                 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """``_smooth_depths`` (modified GCV ``gamma``) of the measured samples over every ``t``, refitted once
-    without those (the ends too) beyond ``outlier_sigma`` of the fit; an unmeasured stretch takes the
-    least bent curve through the fit (3D continuity from its measured neighbours, on past the last
-    ones). Returns (depths at every ``t``, measured mask) or None (fewer than 2 measured)."""
+    """``_smooth_depths`` (modified GCV ``gamma``) of the measured samples over every ``t``, refitted once with
+    those (the ends too) off the fit by more than ``0.75 outlier_sigma`` weighed softly (``reconstruction._taper``
+    from 3/4 to 5/4 of it: each measurement moved towards the fit by 1 - weight, left out at 0); an unmeasured
+    stretch takes the least bent curve through the fit (3D continuity from its measured neighbours, on past the
+    last ones). Returns (depths at every ``t``, measured mask) or None (fewer than 2 measured)."""
     keep = np.isfinite(zm)
+    data = zm
     z = zm
+    lo, hi = (b * outlier_sigma for b in _SOFT_BAND)
     for _ in range(2):
         if keep.sum() < 2:
             return None
-        z = _smooth_depths(t, np.where(keep, zm, 0.0), sig, outlier_sigma, measured=keep, gamma=gamma)
-        bad = keep & (np.abs(np.nan_to_num(zm) - z) > outlier_sigma * sig)
-        if not bad.any():
+        z = _smooth_depths(t, np.where(keep, data, 0.0), sig, outlier_sigma, measured=keep, gamma=gamma)
+        w = np.where(keep, _taper(np.abs(np.nan_to_num(zm) - z) / sig, lo, hi), 0.0)
+        if np.all(w[keep] >= 1.0):
             break
-        keep &= ~bad
+        keep &= w > 0.0
+        data = np.where(keep, w * np.nan_to_num(zm) + (1.0 - w) * z, np.nan)
     return z, keep

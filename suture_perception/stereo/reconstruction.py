@@ -27,7 +27,8 @@ along that ray is fitted, as a function of the left-image arc length, with a pen
 smoothing spline (weights 1 / sigma_Z^2, sigma_Z = Z^2 / (f B) * ``disparity_noise_px``, less where the
 thread crosses the epipolar lines steeply: ``across_noise_px / sin(angle)``, ``depth_sigmas``;
 smoothing strength by generalised cross-validation, capped so the fit stays within the
-expected noise; key points beyond ``outlier_sigma`` sigmas are refitted without them). An
+expected noise; key points beyond ``outlier_sigma`` sigmas of their neighbours' prediction are refitted
+without them, softly: a weight falling from 1 to 0 over 3/4 to 5/4 of it, so results vary continuously). An
 interpolating cubic spline (chord-length parameter) through the corrected points gives the
 curve. Curvature in the image is untouched, so curved threads are not shortened.
 ``smoothing: none`` interpolates the raw triangulated points (the paper's plain version).
@@ -173,16 +174,28 @@ def _second_difference(t: np.ndarray) -> np.ndarray:
     return D
 
 
-def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
-                    refuted=None) -> np.ndarray:
-    """Boolean mask of depth outliers (mismatched right key points).
+#: ``_depth_weights``: a depth's weight falls from 1 to 0 between these shares of ``outlier_sigma``
+_SOFT_BAND = (0.75, 1.25)
+
+
+def _taper(score: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """A weight from an error ``score`` (sigmas): 1 up to ``lo``, 0 from ``hi`` on, a smooth step between."""
+    x = np.clip((np.asarray(score, float) - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
+    return 1.0 - x * x * (3.0 - 2.0 * x)
+
+
+def _depth_weights(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
+                   refuted=None) -> np.ndarray:
+    """Soft weights of the depths (1: a measurement, 0: an outlier, a mismatched right key point).
 
     Each kept inner point is predicted from its two nearest kept neighbours (linear
     interpolation, or extrapolation next to the ends); the worst prediction error, in units of
-    its propagated sigma, is dropped while it exceeds ``outlier_sigma``, at most a quarter of the
-    points. The two end points (the tip and the grasp, matched where the thread ends or was
-    clicked) are never dropped: a linear extrapolation to them from two neighbours is no test of
-    a bend in depth there (it dropped well-matched grasps 2-3 mm off).
+    its propagated sigma, is set aside while it exceeds ``0.75 outlier_sigma``, at most a quarter of the
+    points, and weighed by ``_taper`` of that error from 3/4 to 5/4 of ``outlier_sigma``: a point's
+    influence fades continuously (a hard threshold let a key point moved 0.02 px change a length by 3 %).
+    A point set aside predicts none of the others. The two end points (the tip and the grasp, matched where
+    the thread ends or was clicked) are never set aside: a linear extrapolation to them from two neighbours
+    is no test of a bend in depth there (it dropped well-matched grasps 2-3 mm off).
     ``refuted(i, z)`` (optional) tells whether the right image rules out depth ``z`` for point
     ``i``; a point whose predicted depth it rules out is kept (a lifted stretch sampled once at
     its top looks like a mismatch to its neighbours, but the depth they give it puts its right
@@ -190,6 +203,7 @@ def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier
     """
     n = len(t)
     out = np.zeros(n, dtype=bool)
+    weight = np.ones(n)
     kept = np.zeros(n, dtype=bool)  # confirmed by the right image
     for _ in range(n):
         idx = np.flatnonzero(~out)
@@ -210,13 +224,14 @@ def _depth_outliers(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier
         score[[0, -1]] = 0.0  # the tip and the grasp: the ends' matches, their neighbours only extrapolate to them
         score[kept[idx]] = 0.0
         worst = int(np.argmax(score))
-        if score[worst] <= outlier_sigma or out.sum() >= n // 4:
+        if score[worst] <= _SOFT_BAND[0] * outlier_sigma or out.sum() >= n // 4:
             break
         if refuted is not None and refuted(int(idx[worst]), float(pred[worst])):
             kept[idx[worst]] = True
             continue
         out[idx[worst]] = True
-    return out
+        weight[idx[worst]] = _taper(score[worst], *(np.asarray(_SOFT_BAND) * outlier_sigma))
+    return weight
 
 
 def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
@@ -228,11 +243,11 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     smoothing, noisy data -> smoother) and capped by the discrepancy principle
     (``sum(((f - z)/sigma)^2) <= N``), so a coarsely sampled depth profile is not flattened as if
     it were noise. All ``lam`` at once through one eigendecomposition. Depth outliers
-    (``_depth_outliers``, with ``refuted``) are left out. ``measured`` (optional): only those
-    samples are data. The samples without data (and the outliers) take the curve that bends least
-    through the fit (3D continuity): a cubic across a gap, a straight line past the data's ends.
-    ``gamma``: the GCV's cost per degree of freedom (``_gcv_fit``; > 1 where neighbouring samples'
-    errors are correlated: plain GCV takes that for signal and follows it).
+    (``_depth_weights``, with ``refuted``) are left out, doubtful ones weighed softly. ``measured`` (optional): only
+    those samples are data. The samples without data (and the outliers) take the curve that bends least through the
+    fit (3D continuity): a cubic across a gap, a straight line past the data's ends. ``gamma``: the GCV's cost per
+    degree of freedom (``_gcv_fit``; > 1 where neighbouring samples' errors are correlated: plain GCV takes that for
+    signal and follows it).
     """
     data = np.ones(len(t), bool) if measured is None else np.asarray(measured, bool).copy()
     if data.sum() < 2 or (measured is None and len(t) < 4):  # a penalty needs a few points: keep the measurements
@@ -240,18 +255,35 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     span = max(t[data][-1] - t[data][0], 1e-12)
     tn = (t - t[data][0]) / span
     idx = np.flatnonzero(data)
+    w = np.ones(len(t))
     if len(idx) >= 4:
-        data[idx[_depth_outliers(tn[idx], depth[idx], sigma[idx], outlier_sigma,
-                                 None if refuted is None else lambda i, z: refuted(int(idx[i]), z))]] = False
+        w[idx] = _depth_weights(tn[idx], depth[idx], sigma[idx], outlier_sigma,
+                                None if refuted is None else lambda i, z: refuted(int(idx[i]), z))
     D = _second_difference(tn)
     P = D.T @ D
+    fit = _penalised_fit(P, depth, sigma, data & (w >= 1.0), gamma)
+    part = data & (w > 0.0) & (w < 1.0)
+    if not part.any():
+        return fit
+    # a point of weight w: its depth moved towards the others' curve by 1 - w (at w = 1 the fit of all the
+    # data, as if it were not set aside; towards w = 0 it lies on the others' curve, which it hardly changes)
+    blended = depth.copy()
+    blended[part] = w[part] * depth[part] + (1.0 - w[part]) * fit[part]
+    return _penalised_fit(P, blended, sigma, data & (w > 0.0), gamma)
+
+
+def _penalised_fit(P: np.ndarray, depth: np.ndarray, sigma: np.ndarray, data: np.ndarray, gamma: float
+                   ) -> np.ndarray:
+    """The smoothing of ``_smooth_depths`` for the penalty ``P = D'D``: the samples ``data`` are the data
+    (sigmas ``sigma``), the others free (the least bent curve through the fit); returns the fit at every
+    sample."""
     free = ~data
     S = P[np.ix_(data, data)]
     if free.any():  # the samples without data minimise the penalty given the others: its Schur complement
         solve = np.linalg.solve(P[np.ix_(free, free)], P[np.ix_(free, data)])
         S = S - P[np.ix_(data, free)] @ solve
     s_k = sigma[data]
-    fit = np.empty(len(t))
+    fit = np.empty(len(depth))
     fit[data] = _gcv_fit(depth[data] / s_k, S * s_k[:, None] * s_k[None, :], gamma) * s_k
     if free.any():
         fit[free] = -solve @ fit[data]
@@ -302,7 +334,7 @@ def depth_sigmas(calib: StereoCalibration, kl: np.ndarray, depth: np.ndarray, re
 
 
 def _right_refutes(calib: StereoCalibration, sine: np.ndarray, rays: np.ndarray, on_right_thread, min_sine: float):
-    """``refuted(i, z)`` of ``_depth_outliers``: the right image of the left ray ``rays[i]`` (Z = 1)
+    """``refuted(i, z)`` of ``_depth_weights``: the right image of the left ray ``rays[i]`` (Z = 1)
     at depth ``z`` is off the right thread. Only where the left thread crosses the key point's epipolar
     line with a sine (``key_sines``) of at least ``min_sine``: nearer the lines a depth
     change moves the right image along the thread, hardly across it, and the left key point's own
@@ -335,7 +367,7 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
 
     ``on_right_thread(uv (N, 2)) -> (N,) bool`` (optional): whether original right pixels lie on
     the right thread; a key point is then not taken for a depth outlier when the depth its
-    neighbours give it would put its right image off the thread (``_depth_outliers``, ``refute_min_sine``).
+    neighbours give it would put its right image off the thread (``_depth_weights``, ``refute_min_sine``).
 
     ``rec`` the ``reconstruction`` parameters. Raises ``InputError`` for malformed key points
     and ``ReconstructionError`` (a ``NotFoundError``) when the mean reprojection error of the
@@ -355,7 +387,13 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
 
     nodes = _depth_spline_nodes(calib, kl, xl, raw[:, 2], rec, on_right_thread) \
         if rec.smoothing == "depth_spline" else raw.copy()
+    return curve_through(nodes, rec, raw, err)
 
+
+def curve_through(nodes: np.ndarray, rec: ReconstructionConfig, raw: np.ndarray, err: np.ndarray) -> Reconstruction:
+    """The ``Reconstruction`` whose curve interpolates the 3D ``nodes`` (tip first, grasp last; a cubic spline,
+    chord-length parameter): its length, equally spaced samples and poses. ``raw`` the triangulated pairs and
+    ``err`` their reprojection errors (px), kept in the result."""
     seg = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
     if np.any(seg < 1e-12):
         raise InputError("consecutive key points triangulate to the same 3D point")
@@ -378,5 +416,5 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
         points=points, raw_points=raw, keypoints_3d=nodes, length=length,
         tip_pose=Pose(points[0].copy(), quats[0].copy()),
         grasp_pose=Pose(points[-1].copy(), quats[-1].copy()),
-        path_orientations=quats, reprojection_error=mean_err, point_errors=err,
+        path_orientations=quats, reprojection_error=float(err.mean()), point_errors=err,
     )
