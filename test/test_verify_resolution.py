@@ -149,3 +149,31 @@ def test_posterior_rms_believes_an_offset_beyond_the_rigs_resolution_where_the_c
     assert posterior_rms(0.0, np.inf, 0.5, 17.0) == 0.5                  # no evidence: the rig's resolution
     # the same offset, which an across-thread bias of the rig's noise at such sines would give: not believed
     assert posterior_rms(4.5, 1.6, 0.5, 17.0, bias_sd=15.0) == pytest.approx(steep)
+
+
+def test_grasp_depth_value_is_the_worse_of_the_local_direction_and_the_last_key_points_chord(scene_cache, params):
+    """A thread along the epipolar line that turns across it for the last 10 px before the grasp: the local
+    direction crosses steeply, but the chord from the last key point (30 px back on the stretch along the line,
+    whose depth the grasp's is smoothed with) runs near the line, and the check takes that; on the bent thread
+    of the test above, where the local direction runs along the line, it takes the local one."""
+    from suture_perception.stereo.verify import grasp_depth_value
+    from suture_perception.stereo.verify_grasp import grasp_depth_px
+
+    calib = scene_cache.get("1x", 0).calib
+    rec, width = params.reconstruction, 4.0
+    grasp = np.array([calib.left.width / 2.0, calib.left.height / 2.0])
+    e = calib.epipole_left
+    along = e[2] * grasp - e[:2]
+    along /= np.linalg.norm(along)
+    across = np.array([-along[1], along[0]])
+    bend = grasp - 10.0 * across
+    dense = calib.left.distort(np.vstack([bend - along * np.arange(60.0, 0.0, -1.0)[:, None],
+                                          bend + np.arange(0.0, 10.0 + 1e-9)[:, None] * across]))
+    keypoints = dense[[0, 30, len(dense) - 1]]
+    local = grasp_depth_px(calib, dense, rec, 2.0 * width)
+    chord = grasp_depth_px(calib, keypoints, rec)
+    assert local < 1.5 * rec.disparity_noise_px < chord  # steep at the grasp, shallow from the last key point
+    assert grasp_depth_value(calib, dense, keypoints, rec, 2.0 * width) == chord
+    bent = _bent_left_thread(calib, grasp, 40.0)
+    bent_local = grasp_depth_px(calib, bent, rec, 2.0 * width)
+    assert grasp_depth_value(calib, bent, bent[[0, 40, len(bent) - 1]], rec, 2.0 * width) == bent_local

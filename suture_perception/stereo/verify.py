@@ -118,7 +118,8 @@ import numpy as np
 from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_patch_interval,
-                           grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg, thread_diameter)
+                           grasp_depth_px, grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg,
+                           thread_diameter)
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
 from .verify_look import tip_run_widths, tissue_hue
 
@@ -218,6 +219,15 @@ def _image_evidence(image, binarize: BinarizeConfig, cfg: VerifyConfig, uv: np.n
     return float(on.sum() / max(int((~gap).sum()), 1)), on, np.minimum(dist, reach) / width, mask, tol
 
 
+def grasp_depth_value(calib, centreline_left: np.ndarray, keypoints_left: np.ndarray, recon, reach: float) -> float:
+    """The ``grasp_depth`` check's value (px of disparity): the worse of ``grasp_depth_px`` from the thread's local
+    direction at the grasp (``reach`` px of ``centreline_left`` before it) and from the chord from the last key
+    point. The reconstruction smooths the grasp's depth with that key point's, so where the stretch between them
+    runs along the epipolar lines the grasp's depth is carried from it even if the thread crosses its own
+    epipolar line steeply at the grasp (a grasp 2.4 mm off passed on the local direction alone)."""
+    return max(grasp_depth_px(calib, centreline_left, recon, reach), grasp_depth_px(calib, keypoints_left, recon))
+
+
 def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, params,
            grasp_click=None, tip_click=None, bridge_widths: float | None = None) -> Verdict | None:
     """The ``Verdict`` of a stereo ``DetectionResult`` (module docstring), ``None`` without a 3D curve.
@@ -255,7 +265,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_widths * thread_diameter(calib, points, left.thread_width)),
-        "grasp_depth": depth_px,
+        "grasp_depth": grasp_depth_value(calib, uv_curve, left.keypoints, params.reconstruction, reach),
         "grasp_patch": patch[0],
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
