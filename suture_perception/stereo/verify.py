@@ -34,10 +34,12 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 * ``grasp_depth``: how well the grasp's depth is measured: a right point's error across the thread
   (``reconstruction.disparity_noise_px``) moves it ``1 / sin(angle)`` times as far along the epipolar
   line, ``angle`` between the left thread at the grasp and its epipolar line: that disparity error (px).
-  The thread's direction at the grasp is the local tangent of the 3D curve's left image (its chord over
-  ``verify.grasp_tangent_widths`` widths, ``polyline.end_chord``), not the chord from the last key point, which
-  reaches back across a bend. A thread running along the epipolar lines at the grasp leaves its depth to
-  the interpolation, which a lifted stretch defeats.
+  The worse of two directions of the thread at the grasp (``grasp_depth_value``): the local tangent of the 3D
+  curve's left image (its chord over ``verify.grasp_tangent_widths`` widths, ``polyline.end_chord``; the chord
+  from the last key point alone reaches back across a bend) and the chord from the last key point (the grasp's
+  depth is smoothed with that key point's, so a stretch along the lines before a steep grasp carries its depth).
+  A thread running along the epipolar lines at the grasp leaves its depth to the interpolation, which a lifted
+  stretch defeats.
 * ``grasp_patch``: a patch of the left darkness ``r`` around the grasp (``verify.patch_widths``
   widths each side; ``r`` is the thread, not the tissue under it at another depth) is correlated with
   the right ``r`` along the grasp's epipolar curve, over the left thread's piece at the grasp and
