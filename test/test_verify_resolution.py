@@ -173,7 +173,7 @@ def test_grasp_depth_value_is_the_worse_of_the_local_direction_and_the_last_key_
     local = grasp_depth_px(calib, dense, rec, 2.0 * width)
     chord = grasp_depth_px(calib, keypoints, rec)
     assert local < 1.5 * rec.disparity_noise_px < chord  # steep at the grasp, shallow from the last key point
-    assert grasp_depth_value(calib, dense, keypoints, rec, 2.0 * width) == chord
+    assert grasp_depth_value(local, calib, keypoints, rec) == chord
     bent = _bent_left_thread(calib, grasp, 40.0)
     bent_local = grasp_depth_px(calib, bent, rec, 2.0 * width)
-    assert grasp_depth_value(calib, bent, bent[[0, 40, len(bent) - 1]], rec, 2.0 * width) == bent_local
+    assert grasp_depth_value(bent_local, calib, bent[[0, 40, len(bent) - 1]], rec) == bent_local

@@ -215,17 +215,18 @@ def along_rays(result, scale: np.ndarray, calib, pose_z: str):
                    reconstruction=rec, grasp_right=grasp_right)
 
 
-def detail_scaled(points: np.ndarray, smooth_m: float, share: float) -> np.ndarray:
-    """The factors along their rays that give ``points`` (a 3D polyline) the inverse depth of ``depth_smoothed``
-    plus ``share`` of its detail (the difference from it), less a linear blend along the image arc that keeps
-    both ends where they are: ``share`` 1 the curve as it is, 0 its depth smoothed but for its ends."""
+def detail_scaled(points: np.ndarray, smooth_m: float):
+    """The factors along their rays, as a function of ``share``, that give ``points`` (a 3D polyline) the inverse
+    depth of ``depth_smoothed`` plus ``share`` of its detail (the difference from it), less a linear blend along
+    the image arc that keeps both ends where they are: ``share`` 1 the curve as it is, 0 its depth smoothed but for
+    its ends. The smoothing is done once, here."""
     pts = np.asarray(points, float)
     inv, smooth = 1.0 / pts[:, 2], 1.0 / depth_smoothed(pts, smooth_m)[:, 2]
     detail = inv - smooth
     t = _arc(pts[:, :2] / pts[:, 2:3])
     t = t / max(float(t[-1]), 1e-12)
     ends = (1.0 - t) * detail[0] + t * detail[-1]
-    return inv / (smooth + share * detail + (1.0 - share) * ends)
+    return lambda share: inv / (smooth + share * detail + (1.0 - share) * ends)
 
 
 def length_filtered(result, length: float | None, smooth_m: float, calib, pose_z: str, steps: int = 20):
@@ -237,8 +238,9 @@ def length_filtered(result, length: float | None, smooth_m: float, calib, pose_z
             or result.length is None or result.length <= length:
         return result
     pts = np.asarray(result.points, float)
+    scale = detail_scaled(pts, smooth_m)
     lo, hi = 0.0, 1.0
     for _ in range(steps):  # the arc grows with the share of detail kept: bisection
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if _arc(pts * detail_scaled(pts, smooth_m, mid)[:, None])[-1] < length else (lo, mid)
-    return along_rays(result, detail_scaled(pts, smooth_m, lo), calib, pose_z)
+        lo, hi = (mid, hi) if _arc(pts * scale(mid)[:, None])[-1] < length else (lo, mid)
+    return along_rays(result, scale(lo), calib, pose_z)

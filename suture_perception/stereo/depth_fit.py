@@ -101,11 +101,12 @@ def project_right(calib: StereoCalibration, rays: np.ndarray, z: np.ndarray) -> 
     return q, (q2 - q) / dz[:, None]
 
 
-def across_thread(q: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def across_thread(q: np.ndarray, J: np.ndarray, tangents: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """At right pixels ``q`` with depth derivatives ``J`` (``project_right``): the thread's unit normals,
     the component of ``J`` across the thread and the sine of the angle between the thread and ``J``
-    (its epipolar direction)."""
-    n = unit_normals(curve_tangents(q))
+    (its epipolar direction). ``tangents``: the thread's directions there (default: those of ``q`` as a curve)."""
+    n = unit_normals(curve_tangents(q) if tangents is None else tangents)
     g = np.einsum("ij,ij->i", n, J)
     return n, g, np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)
 

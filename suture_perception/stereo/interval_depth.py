@@ -49,9 +49,9 @@ from scipy.interpolate import make_interp_spline
 
 from ..geometry.calibration import StereoCalibration
 from ..params import IpdicConfig, ReconstructionConfig
-from .depth_fit import fits, project_right
+from .depth_fit import across_thread, fits, project_right
 from .reconstruction import Reconstruction, _taper, curve_through
-from .thread_trace import _centred, across_offsets, curve_tangents, unit_normals
+from .thread_trace import _centred, across_offsets, curve_tangents
 
 
 def _left_between(kl: np.ndarray, band, width: float, most: int) -> tuple[np.ndarray, np.ndarray]:
@@ -128,16 +128,8 @@ def _measure_between(calib: StereoCalibration, kl: np.ndarray, kr: np.ndarray, p
             return np.full(len(pts), np.nan), np.ones(len(pts))
         chain = np.vstack([kr, q])[order]
         tangents = curve_tangents(chain)[is_sample][np.argsort(order[is_sample])]
-        n, g, sine = _across(J, tangents)
+        n, g, sine = across_thread(q, J, tangents)
         off, ok = across_offsets(q, n, dark, width, reach, unique=True, pale_core=float(ipdic.pale_core_widths))
         valid &= ok & (sine >= min_sine)
         z = np.where(valid, z + off / np.where(valid, g, 1.0), z)
     return np.where(valid, z, np.nan), np.maximum(sine, 1e-6)
-
-
-def _across(J: np.ndarray, tangents: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``depth_fit.across_thread`` with the right thread's ``tangents`` given: unit normals, ``J`` across the
-    thread and the sine of the angle between the thread and ``J``."""
-    n = unit_normals(tangents)
-    g = np.einsum("ij,ij->i", n, J)
-    return n, g, np.abs(g) / np.maximum(np.linalg.norm(J, axis=1), 1e-12)

@@ -221,13 +221,13 @@ def _image_evidence(image, binarize: BinarizeConfig, cfg: VerifyConfig, uv: np.n
     return float(on.sum() / max(int((~gap).sum()), 1)), on, np.minimum(dist, reach) / width, mask, tol
 
 
-def grasp_depth_value(calib, centreline_left: np.ndarray, keypoints_left: np.ndarray, recon, reach: float) -> float:
-    """The ``grasp_depth`` check's value (px of disparity): the worse of ``grasp_depth_px`` from the thread's local
-    direction at the grasp (``reach`` px of ``centreline_left`` before it) and from the chord from the last key
-    point. The reconstruction smooths the grasp's depth with that key point's, so where the stretch between them
-    runs along the epipolar lines the grasp's depth is carried from it even if the thread crosses its own
-    epipolar line steeply at the grasp (a grasp 2.4 mm off passed on the local direction alone)."""
-    return max(grasp_depth_px(calib, centreline_left, recon, reach), grasp_depth_px(calib, keypoints_left, recon))
+def grasp_depth_value(local_px: float, calib, keypoints_left: np.ndarray, recon) -> float:
+    """The ``grasp_depth`` check's value (px of disparity): the worse of ``local_px``, ``grasp_depth_px`` from the
+    thread's local direction at the grasp (as ``verify`` has it), and ``grasp_depth_px`` from the chord from the
+    last key point. The reconstruction smooths the grasp's depth with that key point's, so where the stretch
+    between them runs along the epipolar lines the grasp's depth is carried from it even if the thread crosses
+    its own epipolar line steeply at the grasp (a grasp 2.4 mm off passed on the local direction alone)."""
+    return max(float(local_px), grasp_depth_px(calib, keypoints_left, recon))
 
 
 def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, params,
@@ -267,7 +267,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_widths * thread_diameter(calib, points, left.thread_width)),
-        "grasp_depth": grasp_depth_value(calib, uv_curve, left.keypoints, params.reconstruction, reach),
+        "grasp_depth": grasp_depth_value(depth_px, calib, left.keypoints, params.reconstruction),
         "grasp_patch": patch[0],
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
