@@ -56,6 +56,7 @@
       fibre_ratio: 0.5
       body_width_px: 0.0
       fibre_reach: 8.0
+      fibre_body_share: 0.85
       exit_widths: 2.0
     keypoints:
       eta_2: 25
@@ -64,6 +65,7 @@
       on_edge_direction: tangent
       profile_refine: true
       body_width_walk: false
+      frayed_body_width: true
       lit_side_level: 0.15
       lit_side_min_offset: 0.2
       nearer_ratio: 0.5
@@ -139,6 +141,7 @@
       depth_fit_max_turn_deg: 60.0
       depth_fit_min_sine: 0.3
       depth_fit_gcv_gamma: 1.4
+      interval_depth_samples: 2
       pose_z: towards_camera
     verify:
       min_confidence: 0.7
@@ -223,6 +226,7 @@
       track_depth_gate: 3.0
       track_depth_margin: 0.005
       track_depth_ramp_m: 0.005
+      track_length_frames: 15
       mouse_click_topic: ""
       left_camera_info_url: ""
       right_camera_info_url: ""

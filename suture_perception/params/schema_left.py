@@ -117,6 +117,9 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
                                      "scale.max_width_px), else the width at the tip.", 0.0, 1e4),
         "fibre_reach": Spec(float, "With the body's width known, the fibre test follows the tip's outline this many "
                                    "body widths: fibres laid side by side can stick out that far.", 0.0, 100.0),
+        "fibre_body_share": Spec(float, "Past a frayed fibre, the full-width thread (the tip's reference) starts "
+                                        "where the outline is this share of the body's width wide: fibres fanning "
+                                        "out of the end widen it gradually (0 = where the fibre ends).", 0.0, 1.0),
         "exit_widths": Spec(float, "Two ends of one thread in the tip RoI: a grasp within this many widths of the "
                                    "other end is at the exit point; one short of an end by more (within 2 eta_2) "
                                    "marks that end as the cut tip (0 = off).", 0.0, 20.0),
@@ -132,6 +135,8 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
         "profile_refine": Spec(bool, "Move each key point to the darkness centroid across the thread (subpixel)."),
         "body_width_walk": Spec(bool, "The key points' profiles scale with the median Alg. 4 pair distance along the "
                                       "walk when narrower than the width at the tip (fibres widen a frayed tip)."),
+        "frayed_body_width": Spec(bool, "As body_width_walk, only when the tip was taken off a frayed fibre (the "
+                                        "outline's apex over 1.5 widths from the centreline's end)."),
         "lit_side_level": Spec(float, "Centring across a thread lit on one side: its edges are where the darkness "
                                       "crosses this share of the binarisation threshold (0 = off).", 0.0, 0.5),
         "lit_side_min_offset": Spec(float, "The edges' mid-point replaces the darkness centroid when more than this "

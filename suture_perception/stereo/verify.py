@@ -34,10 +34,12 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
 * ``grasp_depth``: how well the grasp's depth is measured: a right point's error across the thread
   (``reconstruction.disparity_noise_px``) moves it ``1 / sin(angle)`` times as far along the epipolar
   line, ``angle`` between the left thread at the grasp and its epipolar line: that disparity error (px).
-  The thread's direction at the grasp is the local tangent of the 3D curve's left image (its chord over
-  ``verify.grasp_tangent_widths`` widths, ``polyline.end_chord``), not the chord from the last key point, which
-  reaches back across a bend. A thread running along the epipolar lines at the grasp leaves its depth to
-  the interpolation, which a lifted stretch defeats.
+  The worse of two directions of the thread at the grasp (``grasp_depth_value``): the local tangent of the 3D
+  curve's left image (its chord over ``verify.grasp_tangent_widths`` widths, ``polyline.end_chord``; the chord
+  from the last key point alone reaches back across a bend) and the chord from the last key point (the grasp's
+  depth is smoothed with that key point's, so a stretch along the lines before a steep grasp carries its depth).
+  A thread running along the epipolar lines at the grasp leaves its depth to the interpolation, which a lifted
+  stretch defeats.
 * ``grasp_patch``: a patch of the left darkness ``r`` around the grasp (``verify.patch_widths``
   widths each side; ``r`` is the thread, not the tissue under it at another depth) is correlated with
   the right ``r`` along the grasp's epipolar curve, over the left thread's piece at the grasp and
@@ -118,7 +120,8 @@ import numpy as np
 from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_patch_interval,
-                           grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg, thread_diameter)
+                           grasp_depth_px, grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg,
+                           thread_diameter)
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
 from .verify_look import tip_run_widths, tissue_hue
 
@@ -218,6 +221,15 @@ def _image_evidence(image, binarize: BinarizeConfig, cfg: VerifyConfig, uv: np.n
     return float(on.sum() / max(int((~gap).sum()), 1)), on, np.minimum(dist, reach) / width, mask, tol
 
 
+def grasp_depth_value(local_px: float, calib, keypoints_left: np.ndarray, recon) -> float:
+    """The ``grasp_depth`` check's value (px of disparity): the worse of ``local_px``, ``grasp_depth_px`` from the
+    thread's local direction at the grasp (as ``verify`` has it), and ``grasp_depth_px`` from the chord from the
+    last key point. The reconstruction smooths the grasp's depth with that key point's, so where the stretch
+    between them runs along the epipolar lines the grasp's depth is carried from it even if the thread crosses
+    its own epipolar line steeply at the grasp (a grasp 2.4 mm off passed on the local direction alone)."""
+    return max(float(local_px), grasp_depth_px(calib, keypoints_left, recon))
+
+
 def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, params,
            grasp_click=None, tip_click=None, bridge_widths: float | None = None) -> Verdict | None:
     """The ``Verdict`` of a stereo ``DetectionResult`` (module docstring), ``None`` without a 3D curve.
@@ -255,7 +267,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_widths * thread_diameter(calib, points, left.thread_width)),
-        "grasp_depth": depth_px,
+        "grasp_depth": grasp_depth_value(depth_px, calib, left.keypoints, params.reconstruction),
         "grasp_patch": patch[0],
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
