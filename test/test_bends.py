@@ -87,3 +87,16 @@ def test_the_turn_prefilter_sees_the_hairpin(params):
     off = _plan(curve, np.array([200.0, 227.0]), params, 0.0)
     cfg = params.replace(keypoints__bend_widths=0.5).keypoints
     assert bends.may_cut_bends(list(off.keypoints[1:-1]), curve[0], off.grasp, WIDTH, cfg)
+
+
+def test_inserted_key_points_are_marked(params):
+    """``KeyPoints.inserted`` marks exactly the key points the bends added (the right matching treats them as
+    optional, ``stereo.bend_match``): the others are the walk's own, as without ``bend_widths``."""
+    curve = hairpin(7.5)
+    click = np.array([200.0, 227.0])
+    off = _plan(curve, click, params, 0.0)
+    on = _plan(curve, click, params, 0.5)
+    assert not off.inserted.any() and len(off.inserted) == len(off.keypoints)
+    assert on.inserted.sum() == len(on.keypoints) - len(off.keypoints) > 0
+    assert not on.inserted[0] and not on.inserted[-1]
+    np.testing.assert_array_equal(on.keypoints[~on.inserted], off.keypoints)

@@ -154,6 +154,7 @@ class KeyPoints:
     i1: float
     i2: float | None
     reversed: bool               # True if the walk went backwards along the outline
+    inserted: np.ndarray | None = None  # (G,) bool: a key point inserted at a tight bend (``bends``), optional
 
 
 def _loop_side(closed: np.ndarray, s: np.ndarray, first_stop: float, last_stop: float, loops: list[np.ndarray],
@@ -204,6 +205,7 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
     walked = None  # the outline walk (Alg. 4 up to the stop criteria): only when no trace replaces it
     extra_pts, extra_n = [], []
     traced = None
+    bend_pts = []  # key points inserted at tight bends (``_with_bends``)
     if big_holes:  # a loop: the outline walk would skip it, follow the thread itself instead
         if tip_axis is not None:
             into = -np.asarray(tip_axis, float)
@@ -219,11 +221,10 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
         pts, normals, extra_pts, extra_n = traced
     else:
         pts, normals = walked if walked is not None else _walk(rings, walk_idx[:n_walk], tip, width, kp)
-        if may_cut_bends(pts, tip, grasp.point, width, kp):  # tight bends the walk's key points may cut across
-            samples = centreline_samples(rings, s, min(stops), width, eta, kp)
-            pts, normals = follow_bends(pts, normals, samples, tip, width, kp)
+        pts, normals, bend_pts = _with_bends(pts, normals, rings, s, min(stops), tip, grasp.point, width, kp)
         pts, normals = _behind_tip(pts, normals, tip, tip_axis, closed[0], width)
         pts, normals = _without_spurs(pts, normals, tip, grasp.point, width, kp)
+    inserted = np.array([False] + [any(p is q for q in bend_pts) for p in pts] + [False])
     if traced is None and big_holes:  # Fig. 14: go on round the rest of the outline
         _rest_of_outline(rings, walk_idx[(arcs > max(stops) + 0.5 * eta)], tip, grasp, pts, extra_pts, extra_n,
                          eta, width, kp)
@@ -235,7 +236,18 @@ def plan_keypoints(closed: np.ndarray, holes: list[np.ndarray], tip: np.ndarray,
                                                    width, threshold, kp, body)
     key = np.array([np.asarray(tip, float)] + list(pts) + [g_point]).reshape(-1, 2)
     extra = np.array(extra_pts).reshape(-1, 2)
-    return KeyPoints(key, extra, np.asarray(g_point, float), grasp.i1, grasp.i2, rev)
+    return KeyPoints(key, extra, np.asarray(g_point, float), grasp.i1, grasp.i2, rev, inserted)
+
+
+def _with_bends(pts: list, normals: list, rings, s, end_arc: float, tip, grasp_point, width: float,
+                kp: KeypointsConfig) -> tuple[list, list, list]:
+    """The walk's points with those ``bends.follow_bends`` inserts at tight bends, and the inserted ones."""
+    if not may_cut_bends(pts, tip, grasp_point, width, kp):  # no turn tight enough for a cut across a bend
+        return pts, normals, []
+    samples = centreline_samples(rings, s, end_arc, width, float(kp.eta_2), kp)
+    walk_pts = {id(p) for p in pts}
+    pts, normals = follow_bends(pts, normals, samples, tip, width, kp)
+    return pts, normals, [p for p in pts if id(p) not in walk_pts]
 
 
 def _rings_for(closed, holes, grasp, grasp_click, width, kp: KeypointsConfig, ip: IpdicConfig):

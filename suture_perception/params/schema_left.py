@@ -171,7 +171,10 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
         "bend_widths": Spec(float, "Outline walk: where the chord between two consecutive key points strays more "
                                    "than this many thread widths from the thread's centreline (a tight bend cut "
                                    "across), the centreline point farthest from the chord becomes a key point, "
-                                   "recursively (0 = off).", 0.0, 10.0),
+                                   "recursively; its right match is optional (stereo.bend_match). 1.75: the chord "
+                                   "leaves what verify's left_on_thread counts as on the thread, w + "
+                                   "verify.tolerance_px from the centreline, for a 2 px thread (0 = off).",
+                            0.0, 10.0),
     },
     "scale": {
         "max_width_px": Spec(

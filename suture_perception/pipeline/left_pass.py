@@ -121,6 +121,7 @@ def _detection(left, roi, h, kps, band) -> LeftDetection:
     hh, w = left.shape[:2]
     roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), hh))
     return LeftDetection(tip=h.tip, grasp=kps.grasp, keypoints=kps.keypoints, keypoints_extra=kps.extra,
+                         keypoints_inserted=kps.inserted,
                          contour=h.closed, tip_index=0, roi=roi_int, thread_width=h.width,
                          tip_contour=h.closed[0].copy(), holes=h.holes, band=band,
                          self_crossing=len(kps.extra) > 0, grasp_edges=(h.grasp.i1, h.grasp.i2))

@@ -44,6 +44,7 @@ class LeftDetection:
     band: Band | None = None        # the binarised band the contour was found in
     self_crossing: bool = False     # the thread outline encloses a loop (Fig. 14)
     grasp_edges: tuple | None = None  # outline indices of the grasp's Alg. 3 edge points (P_j, P_k or None)
+    keypoints_inserted: np.ndarray | None = None  # (G,) bool: inserted at a tight bend (optional in the matching)
 
 
 @dataclass

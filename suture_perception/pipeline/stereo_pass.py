@@ -26,6 +26,7 @@ from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
 from ..left.darkness import ImageDarkness
 from ..params import BinarizeConfig, IpdicConfig, ThreadConfigs, coerce
+from ..stereo.bend_match import match_with_optional
 from ..stereo.reconstruction import reconstruct
 from .results import DetectionResult, LeftDetection
 from .left_pass import _can_retry, _retry_params, _tick
@@ -165,7 +166,7 @@ def _match_baseline(calib, left, thread, ipdic: IpdicConfig):
 
 def _match_ipdic(result, calib, left, thread, cfg: ipdic.MatchConfigs, geometry):
     """Right key points and second set by IPdIC; fills ``result``'s depth_filled and depth_interpolated."""
-    match = ipdic.match_ipdic(calib, left.keypoints, thread, cfg, geometry, left=left)
+    match = match_with_optional(calib, left.keypoints, left.keypoints_inserted, thread, cfg, geometry, left=left)
     kr = match.keypoints
     result.depth_filled = np.array([step.depth for step in match.steps], bool)
     result.depth_interpolated = float(np.mean(result.depth_filled))
