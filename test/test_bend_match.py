@@ -55,7 +55,7 @@ def _detect_marking(scene, params, monkeypatch, row: int):
         return results[-1]
 
     monkeypatch.setattr(left_pass, "plan_keypoints", plan)
-    monkeypatch.setattr(bend_match, "match_ipdic", match)
+    monkeypatch.setattr(ipdic, "match_ipdic", match)
     monkeypatch.setattr(stereo_pass, "match_with_optional", optional)
     tr = scene.truth
     res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right, calib=scene.calib)

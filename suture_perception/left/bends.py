@@ -27,6 +27,12 @@ junction with clutter), a lone sample off the chord (a glitch of the outline: th
 three neighbours), and anything between key points that are not consecutive one-``eta_2`` steps of the walk
 (an invalid walk point between: a crossing, a junction) or on the last step to the grasp (Alg. 3's crossings).
 The centreline is sampled only when consecutive chords turn enough for such a cut (``may_cut_bends``).
+
+The default, 1.75 widths, is where the chord leaves what the self-check's ``left_on_thread`` counts as on the
+thread (a curve sample within half a width plus ``verify.tolerance_px`` of the mask: ``w + 1.5`` px from the
+centreline, 1.75 widths for a 2 px thread); closer to the centreline the curve through the key points stays
+on the thread. The inserted key points are marked (``KeyPoints.inserted``): their right match is optional
+(``stereo.bend_match``), and the walk's own key points are matched as without them.
 """
 from __future__ import annotations
 

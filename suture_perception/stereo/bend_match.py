@@ -15,17 +15,18 @@
 """Optional key points: those inserted at tight bends of the left thread (``keypoints.bend_widths``,
 ``left.bends``), matched without letting a doubtful match move the 3D curve.
 
-All key points are first matched in one chain, as usual (``ipdic.match_ipdic``). An inserted point's match
-is kept when it is *consistent*: on a centreline crossing of its epipolar line; the line meets the left
-thread there (the chord between its walk neighbours: the bend's direction) at no less than
-``min_crossing_angle``; no other crossing of that line lies within the snap radius (``snap_radius_widths``
-widths) of the point the depth interpolated between its walk neighbours gives (at a bend's apex the line
-may cross both strands of the bend); and the match itself lies within the snap radius of that point (not a
-depth outlier against its neighbours). When one inserted point is not consistent, the chain's later points
-may have gone on from its match: the walk's own key points are matched again on their own, exactly as
-without the inserted ones, and each inserted point takes the consistent crossing of its line near its
-neighbours' interpolated point, or that interpolated point itself (``MatchStep.depth``): it still shapes
-the curve in the image, not its depth. Without inserted points this is ``match_ipdic``.
+The walk's own key points are matched by one chain without the inserted ones (``ipdic.match_ipdic`` of them
+alone: exactly as with ``bend_widths`` 0, so a bad match at a bend's apex cannot lead the chain onto the
+bend's other strand). Each inserted point then gets the depth interpolated in left arc length between its
+matched walk neighbours and the right point that depth gives; it takes the centreline crossing of its
+epipolar line nearest to that point, refined to subpixel like the others, only when that match is
+*consistent*: the line meets the left thread steeply on both sides of the point (the chords to its
+neighbouring key points, sine at least ``reconstruction.depth_fit_min_sine``, as the depth fit's and the
+past-grasp measurements: at a bend's apex the line often runs along one strand); no other crossing of the
+line lies within the snap radius (``snap_radius_widths`` widths) of the interpolated point (at an apex the
+line may cross both strands); and the match lies within that radius (not a depth outlier against its
+neighbours). Otherwise the point keeps the interpolated depth (``MatchStep.depth``): it still shapes the
+curve in the image, not its depth. Without inserted points this is ``match_ipdic``.
 """
 from __future__ import annotations
 
@@ -34,7 +35,8 @@ import numpy as np
 from ..geometry.camera import distort
 from ..geometry.calibration import StereoCalibration
 from .depth_fill import _centreline_on_lines, _interpolated_right
-from .ipdic import KeypointMatch, match_ipdic
+from . import ipdic
+from .ipdic import KeypointMatch
 from .ipdic_steps import MatchConfigs, MatchStep, StepKind
 from .right_tip import RightThread
 
@@ -49,7 +51,7 @@ def match_with_optional(calib: StereoCalibration, keypoints_left: np.ndarray, op
     opt = np.zeros(len(kl), bool) if optional is None else np.array(optional, bool)
     opt[[0, -1]] = False  # the tip and the grasp are never optional
     if not opt.any():
-        return match_ipdic(calib, kl, thread, cfg, geometry, left=left)
+        return ipdic.match_ipdic(calib, kl, thread, cfg, geometry, left=left)
     m = _walk_only(calib, kl, opt, thread, cfg, geometry, left)
     ks = np.flatnonzero(opt)
     interp, crossings, steep = _around(calib, kl, m.keypoints, opt, thread, cfg)
@@ -67,7 +69,7 @@ def _walk_only(calib, kl, opt, thread, cfg, geometry, left) -> KeypointMatch:
     """The walk's key points matched on their own, spread over all G rows (NaN and a START step on the
     optional ones until they are matched)."""
     walk = np.flatnonzero(~opt)
-    m = match_ipdic(calib, kl[walk], thread, cfg, geometry, left=left)
+    m = ipdic.match_ipdic(calib, kl[walk], thread, cfg, geometry, left=left)
     out = np.full((len(kl), 2), np.nan)
     pred = np.full((len(kl), 2), np.nan)
     out[walk], pred[walk] = m.keypoints, m.predicted
