@@ -482,3 +482,19 @@ def test_points_ahead_of_the_tip_are_dropped_only_after_a_fibre(apex_x, dropped)
     kept, kept_n = K._behind_tip(pts, normals, tip, axis, np.array([apex_x, 50.0]), width)
     assert len(kept) == len(pts) - dropped and len(kept_n) == len(kept)
     np.testing.assert_array_equal(kept[0], pts[dropped])
+
+
+def test_grasp_foot_where_the_thread_is_wider_than_at_its_tip(params):
+    """A shadow beside the thread widens its outline from x = 150 on to almost twice the tip's width: the
+    band of 0.6-1.4 tip widths keeps only the mid-points before that, and their fit would end short of
+    the click's foot; the band scaled with the median pair distance there reaches it."""
+    x = np.arange(0.0, 300.0, 0.5)
+    top = np.stack([x, np.full_like(x, -2.0)], 1)
+    bottom = np.stack([x[::-1], np.where(x[::-1] >= 150.0, 5.5, 2.0)], 1)
+    ring = np.vstack([top, bottom])
+    rings = rings_mod.Rings([ring])
+    click = np.array([165.0, -40.0])
+    index = int(np.argmin(np.linalg.norm(top - [165.0, -2.0], axis=1)))
+    foot, normal = grasp_mod.local_centreline_foot(click, rings, index, 4.0, params.keypoints)
+    assert abs(foot[0] - 165.0) < 2.0
+    assert -2.0 < foot[1] < 5.5 and abs(normal[1]) > 0.95

@@ -254,8 +254,12 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
 
     Alg. 4 mid-points every 2 px of arc within ``eta_2`` of ``index`` whose pair distance is
     0.6-1.4 widths (so a bump of clutter or shadow on the outline does not count) are fitted by a
-    quadratic along their principal axis, refitted twice without points off the fit; returns (foot
-    point, unit normal there), or None when fewer than 5 mid-points are valid.
+    quadratic along their principal axis, refitted twice without points off the fit (``_foot_on_fit``);
+    returns (foot point, unit normal there), or None when fewer than 5 mid-points are valid. Where the
+    thread is wider than at its tip (a shadow beside it, perspective) the band may keep the mid-points of
+    only part of the window: when the foot then lies at an end of the fitted stretch (the click's foot
+    beyond the mid-points kept) or none is found, a fit of the band scaled with the median pair distance
+    there replaces it if its foot lies inside its own stretch (or there was none).
     """
     main = rings[0]
     s = rings.arc if isinstance(rings, Rings) else arc_length(main)
@@ -265,7 +269,17 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
     targets = (s[i0] + offsets) % max(total, 1e-9)
     idx = np.minimum(np.searchsorted(s, targets), len(main) - 1)
     mids, _, gaps, ok = on_edge_batch(rings, idx, width, kp)
-    mids = mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)]
+    foot = _foot_on_fit(mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)], click, width)
+    local = median(gaps[ok]) if ok.any() else width
+    if (foot is None or foot[2]) and local > width:
+        wider = _foot_on_fit(mids[ok & (gaps >= 0.6 * local) & (gaps <= 1.4 * local)], click, width)
+        foot = wider if wider is not None and (foot is None or not wider[2]) else foot
+    return None if foot is None else foot[:2]
+
+
+def _foot_on_fit(mids: np.ndarray, click: np.ndarray, width: float):
+    """``local_centreline_foot``'s fit of the mid-points ``mids``: (foot point, unit normal, whether the foot
+    is an end of the fitted stretch), or None for fewer than 5 mid-points."""
     if len(mids) < 5:
         return None
     for _ in range(3):  # refit without outliers (mid-points of a side branch, a clutter bump)
@@ -286,7 +300,7 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
     slope = np.polyval(np.polyder(coef), tt[j])
     tangent = ax + slope * nx
     tangent /= np.linalg.norm(tangent)
-    return curve[j], _perp(tangent)
+    return curve[j], _perp(tangent), j in (0, len(tt) - 1)
 
 
 def refine_grasp(rings: Rings, grasp_click: np.ndarray, width: float, kp: KeypointsConfig,
