@@ -89,7 +89,7 @@ def test_dip_inside_the_last_key_point_interval_is_measured():
     after = abs(rec.length - true_length) / true_length
     assert rec0.length < true_length and before > 0.03
     assert after < 0.5 * before
-    assert len(rec.keypoints_3d) > len(rec0.keypoints_3d)
+    assert len(rec.keypoints_3d) == len(rec0.keypoints_3d)  # the key points' 3D points (paired with the left ones)
 
 
 @pytest.mark.parametrize("direction, dip_m", [((0.0, 1.0), 0.0), ((1.0, 0.02), 0.003)])

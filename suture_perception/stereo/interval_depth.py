@@ -44,6 +44,8 @@ curve's (half ``outlier_sigma``) to the measured one (``outlier_sigma`` and beyo
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
@@ -101,7 +103,9 @@ def refine_between(calib: StereoCalibration, rec0: Reconstruction, kl: np.ndarra
     z = z0[take] + trust[take] * (zm[take] - z0[take])  # continuous: on the depth curve at 0, measured at 1
     order = np.argsort(np.concatenate([np.arange(len(kl), dtype=float), pos[take]]), kind="stable")
     inserted = np.vstack([nodes, np.column_stack([xl, np.ones(len(xl))]) * z[:, None]])[order]
-    return curve_through(inserted, rec, rec0.raw_points, rec0.point_errors)
+    # the curve through all of them; ``keypoints_3d`` stays the key points' (paired with the left key points:
+    # ``tracking.keep_arc`` interpolates the 2D grasp along them)
+    return replace(curve_through(inserted, rec, rec0.raw_points, rec0.point_errors), keypoints_3d=nodes)
 
 
 def _measure_between(calib: StereoCalibration, kl: np.ndarray, kr: np.ndarray, pts: np.ndarray, pos: np.ndarray,
