@@ -156,6 +156,10 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                        1.0, 180.0),
         "depth_fit_min_sine": Spec(float, "depth_fit: a sample measures depth only where the right thread crosses "
                                    "the epipolar direction at more than this sine of the angle.", 0.0, 1.0),
+        "depth_fit_grasp_min_sine": Spec(
+            float, "depth_fit at any disparity for a grasp IPdIC left unmeasured (its depth interpolated): the "
+            "dense samples measure the key points from the last measured one to the grasp where the right thread "
+            "crosses the epipolar direction at more than this sine, each weighted by it (0: off).", 0.0, 1.0),
         "depth_fit_gcv_gamma": Spec(float, "depth_fit: cost of each degree of freedom of the depth curve in its "
                                     "cross-validation (1: plain GCV; more: smoother, for the neighbouring samples' "
                                     "correlated errors).", 1.0, 10.0),

@@ -56,7 +56,7 @@ def _attempt(operator: Operator, job: Job, detector, params, to_optical, lock, b
         arc, depth_prior = operator.tracked_arc(job), operator.depth_prior(job)
     depth, check, measured = None, params, None
     if arc is not None:
-        cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m)
+        cut = keep_arc(result, arc, smooth_m=params.node.track_arc_smooth_m, calib=frame.calib)
         if params.node.track_depth_noise_m > 0:
             cut, depth = filtered_grasp(cut, (frame.left, frame.right), frame.calib, params, depth_prior)
             check = tracked_check(params)

@@ -87,7 +87,8 @@ def tracked_check(params):
 def filtered_grasp(result, images, calib, params, pred: DepthTrack | None):
     """(``result`` with its grasp at the supported depth nearest the filtered one, the filter's new state);
     ``result`` unchanged with a restarted state when the filter and the images disagree (module docstring);
-    ``pred`` None (the first tracked frame): a start at the measured depth."""
+    ``pred`` None (the first tracked frame): a start at the measured depth. A grasp without a depth
+    measurement (``unmeasured_grasp``) is not fused: the prediction, at rest from here on, is the filtered depth."""
     from ..stereo.verify_grasp import grasp_patch_depths, grasp_sine, grasp_tolerance
 
     node = params.node
@@ -95,9 +96,12 @@ def filtered_grasp(result, images, calib, params, pred: DepthTrack | None):
     fresh = start(z, node.track_depth_noise_m, node.track_depth_motion_m)
     if pred is None or result.right_thread is None:
         return result, fresh
-    state, agreed = fuse(pred, z, node.track_depth_noise_m, node.track_depth_gate, node.track_depth_motion_m)
-    if not agreed:
-        return result, state
+    if unmeasured_grasp(result):  # no measurement of this frame's grasp depth: the previous frames' holds it
+        state = DepthTrack(pred.z, 0.0, pred.cov)
+    else:
+        state, agreed = fuse(pred, z, node.track_depth_noise_m, node.track_depth_gate, node.track_depth_motion_m)
+        if not agreed:
+            return result, state
     cfg = tracked_check(params).verify
     left = result.left
     depths = grasp_patch_depths(images[0], images[1], calib, left.grasp, z, left.thread_width,
@@ -110,6 +114,16 @@ def filtered_grasp(result, images, calib, params, pred: DepthTrack | None):
     if (best - state.z) ** 2 > node.track_depth_gate ** 2 * (state.var + node.track_depth_noise_m ** 2):
         return result, fresh  # no depth the images support is near the filtered one: trust neither
     return redepth_end(result, best, node.track_depth_ramp_m, calib, params.reconstruction.pose_z), state
+
+
+def unmeasured_grasp(result) -> bool:
+    """Whether ``result``'s grasp has no depth measurement of its own: both key points of its last interval
+    (``depth_filled``, a tracked grasp lies within it: ``node.track_grasp_lead_px`` before the detection's end)
+    had their depth interpolated, neither IPdIC nor the depth fit measured it. Such a depth is carried from
+    farther measurements across a stretch along the epipolar lines (it drifted 3 mm off over 5 frames of a
+    lift, bench_tracking seq 5), no evidence to fuse: the filter keeps its prediction, at rest."""
+    filled = getattr(result, "depth_filled", None)
+    return filled is not None and len(filled) >= 2 and bool(np.all(np.asarray(filled, bool)[-2:]))
 
 
 def redepth_end(result, z_grasp: float, ramp_m: float, calib, pose_z: str):

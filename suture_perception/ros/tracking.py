@@ -107,13 +107,14 @@ def smooth_length(result, smooth_m: float = 0.0) -> float | None:
     return float(_arc(depth_smoothed(result.points, smooth_m))[-1])
 
 
-def keep_arc(result, arc: float, tolerance: float = 0.005, smooth_m: float = 0.0):
+def keep_arc(result, arc: float, tolerance: float = 0.005, smooth_m: float = 0.0, calib=None):
     """``result`` ending at the point ``arc`` metres of 3D arc from its tip: the grasp is the same point
     of the thread as when it was clicked. The arc is measured along the curve with its depth smoothed
     over ``smooth_m`` (``depth_smoothed``; 0: as reconstructed), so that depth noise does not move the
     cut towards the tip. A result longer than ``arc`` (by more than ``tolerance`` of it) is cut there:
     Path, grasp pose and the 2D grasp (interpolated between the key points that the 3D key points pair
-    with), its length the cut Path's; a shorter one is returned unchanged (``grasp_seed`` carries on from it)."""
+    with; a curve reconstructed through other samples, the depth fit's, pairs with none: the cut point's image in
+    ``calib``), its length the cut Path's; a shorter one is returned unchanged (``grasp_seed`` carries on from it)."""
     if result.points is None or result.length is None or result.length <= arc * (1 + tolerance):
         return result
     pts, rec = np.asarray(result.points, float), result.reconstruction
@@ -137,6 +138,8 @@ def keep_arc(result, arc: float, tolerance: float = 0.005, smooth_m: float = 0.0
         grasp_left = _at_arc(ks, np.asarray(left.keypoints, float), at)
         if result.keypoints_right is not None and np.isfinite(result.keypoints_right).all():
             grasp_right = _at_arc(ks, np.asarray(result.keypoints_right, float), at)
+    elif calib is not None:
+        (grasp_left,), (grasp_right,) = calib.project(end[None])
     length = float(_arc(new_pts)[-1])  # = raw_arc: the published length is the Path's
     rec = replace(rec, points=new_pts, path_orientations=new_quats, grasp_pose=grasp_pose, length=length)
     return replace(result, points=new_pts, length=length, grasp_pose=grasp_pose, reconstruction=rec,

@@ -58,7 +58,7 @@ points had no right-image measurement nearby.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -78,6 +78,7 @@ class DepthFit:
     samples_right: np.ndarray     # (S, 2) their right pixels at the fitted depths
     depth_filled: np.ndarray      # (G,) bool: no right-image measurement within a key point spacing
     measured: float               # share of the dense samples with a right-image measurement
+    past_measured: bool = False   # a sample past the grasp was measured (the grasp's depth between measurements)
 
 
 def _turn_deg(p: np.ndarray) -> np.ndarray:
@@ -196,19 +197,19 @@ def fits(calib: StereoCalibration, depth: float, rec: ReconstructionConfig) -> b
 
 def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left, thread,
                right: ImageDarkness, rec: ReconstructionConfig, ipdic: IpdicConfig,
-               filled: np.ndarray | None = None) -> DepthFit | None:
+               filled: np.ndarray | None = None, any_disparity: bool = False) -> DepthFit | None:
     """Refit the right key points (module docstring). ``left`` a ``detect.LeftDetection``, ``thread`` an
     ``ipdic.RightThread``, ``right`` the right image's darkness (``darkness.ImageDarkness`` of the whole image);
     ``filled`` IPdIC's key points without a measured depth (the others are measurements too). None when fewer
-    than three matched key points give a start, their disparity exceeds ``depth_fit_max_disparity_px`` or too
-    few samples are measured."""
+    than three matched key points give a start, their disparity exceeds ``depth_fit_max_disparity_px`` (unless
+    ``any_disparity``) or too few samples are measured."""
     kl = np.asarray(keypoints_left, float)
     kr = np.asarray(keypoints_right, float)
     good = np.all(np.isfinite(kr), axis=1)
     if good.sum() < 3 or thread.band is None:
         return None
     z0 = calib.triangulate(kl[good], kr[good])[0][:, 2]
-    if not fits(calib, float(np.median(z0)), rec):
+    if not any_disparity and not fits(calib, float(np.median(z0)), rec):
         return None  # many pixels of disparity: IPdIC's key points are precise, dense profiles add texture noise
     samples, kidx, on = _left_samples(kl, left, rec)
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))])
@@ -245,7 +246,27 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     near = np.interp(t[kidx], t, measured.astype(float))
     # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot
     return DepthFit(keypoints_right=q[kidx], samples_left=samples[:g], samples_right=q,
-                    depth_filled=near < 0.5, measured=float(measured[:g].mean()))
+                    depth_filled=near < 0.5, measured=float(measured[:g].mean()),
+                    past_measured=bool(measured[g:].any()))
+
+
+def fit_unmeasured_grasp(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left,
+                         thread, right: ImageDarkness, rec: ReconstructionConfig, ipdic: IpdicConfig,
+                         filled: np.ndarray | None) -> DepthFit | None:
+    """The depth fit at any disparity for a grasp IPdIC left unmeasured (``filled`` at the grasp or the key point
+    before it, a tracked grasp's stretch: the thread runs along the epipolar lines there, its depth interpolated
+    between the last measured key point and the thread past the grasp or its far end, which cuts across a lifted
+    stretch's top). Every dense sample measures where the
+    right thread crosses the epipolar direction at a sine above ``depth_fit_grasp_min_sine``, weighted by its
+    square (``_measure``'s sigma), the thread past the grasp included. None when off, the grasp was measured,
+    there is no fit, or the fit measured nothing near the grasp and nothing past it (a straight extrapolation
+    from before the grasp is no better than IPdIC's interpolation)."""
+    lo = float(rec.depth_fit_grasp_min_sine)
+    if lo <= 0.0 or filled is None or not np.any(np.asarray(filled, bool)[-2:]):
+        return None
+    fit = fit_depths(calib, keypoints_left, keypoints_right, left, thread, right,
+                     replace(rec, depth_fit_min_sine=lo), ipdic, filled, any_disparity=True)
+    return fit if fit is not None and (not fit.depth_filled[-1] or fit.past_measured) else None
 
 
 def _left_samples(kl: np.ndarray, left, rec: ReconstructionConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
