@@ -235,6 +235,23 @@ def test_the_grasp_stays_the_same_point_by_arc_length():
     np.testing.assert_allclose(grasp_seed(short, 0.02), [300, 100], atol=1e-6)
 
 
+def test_a_curve_through_other_samples_than_the_key_points_is_cut_at_its_image():
+    """A curve reconstructed through the depth fit's dense samples (its 3D nodes pair with no key point): the cut
+    2D grasp is the cut point's image in the calibration, not the uncut grasp 50 px further on."""
+    class Calib:  # 10 px per mm along x at 0.2 m, the thread's pixels of ``result``
+        def project(self, X):
+            X = np.atleast_2d(np.asarray(X, float))
+            uv = np.column_stack([100.0 + 1e4 * X[:, 0], np.full(len(X), 100.0)])
+            return uv, uv - [20.0, 0.0]
+
+    res = result((100, 100), (350, 100), length=0.025, n=26)
+    res.reconstruction = tracking.replace(res.reconstruction, keypoints_3d=res.points[::2])
+    assert keep_arc(res, 0.02).left.grasp[0] == pytest.approx(350)  # without a calibration: as detected
+    got = keep_arc(res, 0.02, calib=Calib())
+    np.testing.assert_allclose(got.left.grasp, [300, 100], atol=1e-6)
+    np.testing.assert_allclose(got.grasp_right, [280, 100], atol=1e-6)
+
+
 def _noisy_depth(res: DetectionResult, amplitude: float, seed: int = 0) -> DetectionResult:
     """``res`` with its 3D points moved along their rays by +-``amplitude`` (m, stereo depth noise):
     the image is the same, the raw 3D arc longer."""

@@ -214,3 +214,25 @@ def test_a_filtered_result_is_checked_with_the_patch_matches_it_was_chosen_in(su
             with pytest.raises(verify_mod.LowConfidenceError):
                 detect_job(op, job, detector, params)
             assert 0.01 not in seen
+
+
+def test_an_unmeasured_grasp_is_not_fused_the_prediction_holds_at_rest(supported):
+    """A grasp whose last key point interval IPdIC and the depth fit left unmeasured (``depth_filled``) has an
+    interpolated depth, no evidence: the filter keeps its prediction (its velocity set to rest) and the grasp takes
+    the supported depth nearest it; a measured grasp is fused as before."""
+    from suture_perception.ros.track_depth import unmeasured_grasp
+
+    params = load_params().replace(node__track_depth_noise_m=1e-3, node__track_depth_gate=3.0,
+                                   node__track_depth_motion_m=5e-4)
+    pred = DepthTrack(0.2, -3e-4, ((0.25e-6, 0.0), (0.0, 0.25e-6)))
+    supported["z"] = np.arange(0.199, 0.2031, 1e-4)
+    res = thread(z_grasp=0.2015)
+    res.depth_filled = np.array([False] * (len(res.left.keypoints) - 2) + [True, True])
+    assert unmeasured_grasp(res)
+    got, state = filtered_grasp(res, (None, None), Calib(), params, pred)
+    assert state.z == pred.z and state.v == 0.0 and state.cov == pred.cov
+    assert got.points[-1][2] == pytest.approx(0.2, abs=1e-4)
+    res.depth_filled[-2] = False  # the grasp's interval has a measured end: fused
+    assert not unmeasured_grasp(res)
+    got, state = filtered_grasp(res, (None, None), Calib(), params, pred)
+    assert state == fuse(pred, 0.2015, 1e-3, 3.0)[0]

@@ -94,12 +94,15 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     if params.reconstruction.depth_fit:
         fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, dark_right,
                                    params.reconstruction, params.ipdic, result.depth_filled)
-        if fit is None:  # many pixels of disparity: only for a grasp IPdIC could not measure
-            fit = depth_fit.fit_unmeasured_grasp(calib, left.keypoints, kr, left, thread, dark_right,
-                                                 params.reconstruction, params.ipdic, result.depth_filled)
         if fit is not None:
             kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
             result.depth_interpolated = float(np.mean(fit.depth_filled))
+        else:  # many pixels of disparity: the depth fit only for a grasp IPdIC could not measure
+            grasp = depth_fit.fit_unmeasured_grasp(calib, left.keypoints, kr, left, thread, dark_right,
+                                                   params.reconstruction, params.ipdic, result.depth_filled)
+            if grasp is not None:
+                kr, result.depth_filled = grasp
+                result.depth_interpolated = float(np.mean(result.depth_filled))
         t = _tick(timing, "depth_fit_s", t)
     ok = np.all(np.isfinite(kr), axis=1)
     if fit is not None:  # the curve through the dense samples: the bends between key points too

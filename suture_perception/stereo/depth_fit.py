@@ -252,21 +252,29 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
 
 def fit_unmeasured_grasp(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left,
                          thread, right: ImageDarkness, rec: ReconstructionConfig, ipdic: IpdicConfig,
-                         filled: np.ndarray | None) -> DepthFit | None:
-    """The depth fit at any disparity for a grasp IPdIC left unmeasured (``filled`` at the grasp or the key point
-    before it, a tracked grasp's stretch: the thread runs along the epipolar lines there, its depth interpolated
-    between the last measured key point and the thread past the grasp or its far end, which cuts across a lifted
-    stretch's top). Every dense sample measures where the
-    right thread crosses the epipolar direction at a sine above ``depth_fit_grasp_min_sine``, weighted by its
-    square (``_measure``'s sigma), the thread past the grasp included. None when off, the grasp was measured,
-    there is no fit, or the fit measured nothing near the grasp and nothing past it (a straight extrapolation
-    from before the grasp is no better than IPdIC's interpolation)."""
+                         filled: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """Where the depth fit does not run (many pixels of disparity), for a grasp IPdIC left unmeasured (``filled``
+    at the grasp or the key point before it, a tracked grasp's stretch: the thread runs along the epipolar lines
+    there, its depth interpolated between the last measured key point and the thread past the grasp or its far
+    end, which cuts across a lifted stretch's top): the depth fit over the whole thread, every dense sample
+    measuring where the right thread crosses the epipolar direction at a sine above ``depth_fit_grasp_min_sine``,
+    weighted by its square (``_measure``'s sigma), the thread past the grasp included. Only the key points from
+    the last measured one on take its depths; the others keep IPdIC's (and the curve through the key points, so
+    the dense samples' texture noise does not reach the rest of the curve). Returns (right key points, filled) or
+    None when off, the grasp was measured, there is no fit, or the fit measured nothing near the grasp and nothing
+    past it (a straight extrapolation from before the grasp is no better than IPdIC's interpolation)."""
     lo = float(rec.depth_fit_grasp_min_sine)
     if lo <= 0.0 or filled is None or not np.any(np.asarray(filled, bool)[-2:]):
         return None
     fit = fit_depths(calib, keypoints_left, keypoints_right, left, thread, right,
                      replace(rec, depth_fit_min_sine=lo), ipdic, filled, any_disparity=True)
-    return fit if fit is not None and (not fit.depth_filled[-1] or fit.past_measured) else None
+    if fit is None or (fit.depth_filled[-1] and not fit.past_measured):
+        return None
+    measured = np.flatnonzero(~np.asarray(filled, bool))
+    run = int(measured[-1]) + 1 if len(measured) else 1  # the tip (an end) is kept
+    kr, out = np.array(keypoints_right, float), np.array(filled, bool)
+    kr[run:], out[run:] = fit.keypoints_right[run:], fit.depth_filled[run:]
+    return kr, out
 
 
 def _left_samples(kl: np.ndarray, left, rec: ReconstructionConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
