@@ -212,14 +212,22 @@ def test_depth_fit_reprojects_onto_both_threads(scene_cache, params, scenario):
 
 
 def test_depth_fit_skipped_at_large_disparity(scene_cache, params):
-    """Our scenes' hundreds of pixels of disparity: the default leaves IPdIC's key points as they are."""
+    """Our scenes' hundreds of pixels of disparity: the default leaves IPdIC's key points as they are, but for an
+    unmeasured grasp (1x seed 0: the last key points' depths interpolated), whose run from the last measured key
+    point on takes the depth fit's depths (``reconstruction.depth_fit_grasp_min_sine``; 0: as IPdIC left it)."""
     scene = scene_cache.get("1x", 0)
     tr = scene.truth
     off = params.replace(reconstruction__depth_fit=False)
-    a = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=scene.right, calib=scene.calib)
-    b = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], off, right=scene.right, calib=scene.calib)
+    args = (scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"])
+    a = detect(*args, params.replace(reconstruction__depth_fit_grasp_min_sine=0.0), right=scene.right,
+               calib=scene.calib)
+    b = detect(*args, off, right=scene.right, calib=scene.calib)
     np.testing.assert_array_equal(a.keypoints_right, b.keypoints_right)
     assert a.length == b.length
+    grasp = detect(*args, params, right=scene.right, calib=scene.calib)
+    run = int(np.flatnonzero(~b.depth_filled)[-1]) + 1
+    assert run < len(b.depth_filled)
+    np.testing.assert_array_equal(grasp.keypoints_right[:run], b.keypoints_right[:run])
 
 
 def test_thread_leaving_the_image_is_not_cut_off_by_the_band(params):

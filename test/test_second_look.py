@@ -60,6 +60,7 @@ def test_lift_near_the_grasp_matched_at_the_interpolated_depth(scene_cache, para
     then its match."""
     scene = scene_cache.get("drape", 18)
     tr = scene.truth
+    params = params.replace(reconstruction__depth_fit_grasp_min_sine=0.0)  # IPdIC's own depths, no depth fit
     calls = _steps(monkeypatch)
     off = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params.replace(ipdic__second_look=False),
                  right=scene.right, calib=scene.calib)

@@ -77,17 +77,20 @@ def test_thread_shifted_along_the_epipolar_line_past_a_glint_is_rejected(scene_c
 
 
 def test_cut_right_thread_never_gives_a_silent_wrong_grasp(scene_cache, params):
+    """Also without the depth fit of an unmeasured grasp (``reconstruction.depth_fit_grasp_min_sine`` 0), which
+    measures the grasp the cut leaves unmatched: there the match goes wrong, and the self-check refuses it."""
     wrong = 0
     for scenario, seed in (("cloth_25", 3), ("tissue_40", 1), ("1x", 0)):
         scene = scene_cache.get(scenario, seed)
-        try:
-            res = _detect(scene, params, cut_right(scene))
-        except Exception as exc:  # noqa: BLE001 - no result is no silent wrong grasp either
-            assert "not" in str(exc) or "behind" in str(exc)
-            continue
-        if _grasp_error_mm(res, scene) > 2.0:
-            wrong += 1
-            assert res.verdict.failed, (scenario, seed, res.verdict.to_json())
+        for cfg in (params, params.replace(reconstruction__depth_fit_grasp_min_sine=0.0)):
+            try:
+                res = _detect(scene, cfg, cut_right(scene))
+            except Exception as exc:  # noqa: BLE001 - no result is no silent wrong grasp either
+                assert "not" in str(exc) or "behind" in str(exc)
+                continue
+            if _grasp_error_mm(res, scene) > 2.0:
+                wrong += 1
+                assert res.verdict.failed, (scenario, seed, res.verdict.to_json())
     assert wrong >= 1  # the cut does make the match go wrong somewhere (else the test tests nothing)
 
 
