@@ -409,16 +409,16 @@ def test_grasp_along_the_epipolar_lines_takes_depths_past_it(scene_cache, params
 
 
 def test_an_unmeasured_grasp_takes_the_depth_fit_at_any_disparity(scene_cache, params):
-    """drape seed 19: the thread runs along the epipolar lines up to the grasp, IPdIC interpolates the last key
-    points' depths (hundreds of pixels of disparity: the depth fit does not run) and the 3D grasp came out 2 mm
+    """vga_thin seed 15: the thread runs along the epipolar lines up to the grasp, IPdIC interpolates the last key
+    points' depths (hundreds of pixels of disparity: the depth fit does not run) and the 3D grasp came out 1.5 mm
     off. The depth fit for an unmeasured grasp (``reconstruction.depth_fit_grasp_min_sine``: the dense samples
     weighted by their crossing sine) measures it: within 0.5 mm."""
-    scene = scene_cache.get("drape", 19)
+    scene = scene_cache.get("vga_thin", 15)
     tr = scene.truth
     args = (scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"])
     off = detect(*args, params.replace(reconstruction__depth_fit_grasp_min_sine=0.0), right=scene.right,
                  calib=scene.calib)
-    assert off.depth_filled[-1] and _grasp_3d_error(scene, off) > 1.5e-3
+    assert off.depth_filled[-1] and _grasp_3d_error(scene, off) > 1.2e-3
     res = detect(*args, params, right=scene.right, calib=scene.calib)
     assert not res.depth_filled[-1]
     assert _grasp_3d_error(scene, res) < 0.5e-3
