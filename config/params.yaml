@@ -139,7 +139,7 @@
       depth_fit_beyond_widths: 20.0
       depth_fit_max_turn_deg: 60.0
       depth_fit_min_sine: 0.3
-      depth_fit_grasp_min_sine: 0.15
+      depth_fit_grasp_min_sine: 0.0
       depth_fit_gcv_gamma: 1.4
       interval_depth_samples: 2
       pose_z: towards_camera

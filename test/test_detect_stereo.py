@@ -412,7 +412,9 @@ def test_an_unmeasured_grasp_takes_the_depth_fit_at_any_disparity(scene_cache, p
     """vga_thin seed 15: the thread runs along the epipolar lines up to the grasp, IPdIC interpolates the last key
     points' depths (hundreds of pixels of disparity: the depth fit does not run) and the 3D grasp came out 1.5 mm
     off. The depth fit for an unmeasured grasp (``reconstruction.depth_fit_grasp_min_sine``: the dense samples
-    weighted by their crossing sine) measures it: within 0.5 mm."""
+    weighted by their crossing sine; off by default until bench_verify's new silent wrong grasp at 0.05, glints 9
+    haze0.4, is refused) measures it: within 0.5 mm."""
+    params = params.replace(reconstruction__depth_fit_grasp_min_sine=0.05)
     scene = scene_cache.get("vga_thin", 15)
     tr = scene.truth
     args = (scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"])
