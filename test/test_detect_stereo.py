@@ -395,12 +395,32 @@ def test_grasp_along_the_epipolar_lines_takes_depths_past_it(scene_cache, params
     lines, so their depths are interpolated, between the last measured key point and the thread's far
     end 170 px beyond the grasp: the grasp came out 2.6 mm off in 3D. The thread traced on past the
     grasp crosses the epipolar lines again within 20 widths, and those crossings
-    (``ipdic.past_grasp_widths``) give the grasp's depth from both sides of it: within 1 mm."""
+    (``ipdic.past_grasp_widths``) give the grasp's depth from both sides of it: within 1 mm (the depth fit for
+    an unmeasured grasp, ``reconstruction.depth_fit_grasp_min_sine``, off: this is IPdIC's own interpolation)."""
     scene = scene_cache.get("1x", 10)
     tr = scene.truth
     args = (scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"])
+    params = params.replace(reconstruction__depth_fit_grasp_min_sine=0.0)
     res = detect(*args, params.replace(ipdic__past_grasp_widths=20.0), right=scene.right, calib=scene.calib)
     assert res.depth_filled[-1]
     assert _grasp_3d_error(scene, res) < 1e-3
     off = detect(*args, params.replace(ipdic__past_grasp_widths=0.0), right=scene.right, calib=scene.calib)
     assert _grasp_3d_error(scene, off) > 2e-3
+
+
+def test_an_unmeasured_grasp_takes_the_depth_fit_at_any_disparity(scene_cache, params):
+    """vga_thin seed 15: the thread runs along the epipolar lines up to the grasp, IPdIC interpolates the last key
+    points' depths (hundreds of pixels of disparity: the depth fit does not run) and the 3D grasp came out 1.5 mm
+    off. The depth fit for an unmeasured grasp (``reconstruction.depth_fit_grasp_min_sine``: the dense samples
+    weighted by their crossing sine; off by default until bench_verify's new silent wrong grasp at 0.05, glints 9
+    haze0.4, is refused) measures it: within 0.5 mm."""
+    params = params.replace(reconstruction__depth_fit_grasp_min_sine=0.05)
+    scene = scene_cache.get("vga_thin", 15)
+    tr = scene.truth
+    args = (scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"])
+    off = detect(*args, params.replace(reconstruction__depth_fit_grasp_min_sine=0.0), right=scene.right,
+                 calib=scene.calib)
+    assert off.depth_filled[-1] and _grasp_3d_error(scene, off) > 1.2e-3
+    res = detect(*args, params, right=scene.right, calib=scene.calib)
+    assert not res.depth_filled[-1]
+    assert _grasp_3d_error(scene, res) < 0.5e-3
