@@ -141,6 +141,7 @@
       depth_fit_max_turn_deg: 60.0
       depth_fit_min_sine: 0.3
       depth_fit_grasp_min_sine: 0.0
+      depth_fit_grasp_max_influence_px: 3.0
       depth_fit_gcv_gamma: 1.4
       interval_depth_samples: 2
       pose_z: towards_camera
@@ -157,6 +158,7 @@
       patch_search_px: 4.0
       patch_margin_widths: 0.5
       patch_noise: 0.0
+      patch_wide_margin: 0.03
       patch_depth_tolerances: 1.25
       patch_across_px: 0.2
       gap_epipolar_deg: 15.0

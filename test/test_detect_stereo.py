@@ -408,6 +408,27 @@ def test_grasp_along_the_epipolar_lines_takes_depths_past_it(scene_cache, params
     assert _grasp_3d_error(scene, off) > 2e-3
 
 
+def test_a_grasp_depth_one_measurement_decides_is_not_trusted(params):
+    """``depth_fit._grasp_influence`` (``reconstruction.depth_fit_grasp_max_influence_px``): a depth measured at
+    every sample moves the grasp by a fraction of its noise when one is left out; the pattern of bench_verify's
+    glints 9 haze0.4 (a few measurements far before the grasp, then one at the grasp 6 mm off the others' line,
+    nothing past it) moves it by that whole 6 mm, and the same pattern on the line by nothing."""
+    from suture_perception.stereo.depth_fit import _grasp_influence
+
+    rec = params.reconstruction
+    t = np.arange(0.0, 210.0, 10.0)
+    truth = 0.191 - 8e-6 * t
+    sig = np.full(len(t), 3e-3)
+    every = truth + np.random.default_rng(0).normal(0.0, 1e-4, len(t))
+    assert _grasp_influence(t, every, sig, rec, 20) < 2e-4
+    few = np.full(len(t), np.nan)
+    few[[0, 1, 8, 12, 13, 14, 15, 20]] = truth[[0, 1, 8, 12, 13, 14, 15, 20]]
+    sig[[0, 20]] = 0.4e-3, 1.4e-3
+    assert _grasp_influence(t, few, sig, rec, 20) < 1e-6
+    few[20] -= 6e-3
+    assert _grasp_influence(t, few, sig, rec, 20) > 5e-3
+
+
 def test_an_unmeasured_grasp_takes_the_depth_fit_at_any_disparity(scene_cache, params):
     """vga_thin seed 15: the thread runs along the epipolar lines up to the grasp, IPdIC interpolates the last key
     points' depths (hundreds of pixels of disparity: the depth fit does not run) and the 3D grasp came out 1.5 mm

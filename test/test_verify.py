@@ -320,6 +320,31 @@ def test_grasp_patch_refuses_a_disparity_offset_by_the_depth_it_makes(params):
     assert near(200.0, 0.001) <= ok and near(200.0, 0.008) <= ok
 
 
+def test_grasp_patch_searched_wide_where_the_centres_leave_the_grasp_unmeasured(params):
+    """The thread of ``_patch_pair`` (across the lines) and, 10 px of disparity nearer the camera, a paler and
+    wider dark stripe beside it in the right image: a grasp put on the stripe's disparity finds its own local
+    peak within the search around it and passes; searched out to the cap (``wide``: ``verify`` does so where
+    the thread's centres gave ``grasp_resolution`` no measurement, glints 9 haze0.4 5.4 mm off) the thread's
+    better match 10 px away refuses it. At the thread's own disparity both pass."""
+    from suture_perception.stereo.verify_grasp import grasp_patch_interval
+
+    rig, left, _ = _patch_pair(True)
+    yy, xx = np.mgrid[0:480, 0:640].astype(float)
+    grey = (180.0 - 100.0 * np.exp(-0.5 * ((xx - 220.0) / 2.5) ** 2) - 60.0 * np.exp(-0.5 * ((xx - 230.0) / 4.0) ** 2)
+            + np.random.default_rng(3).normal(0.0, 2.0, xx.shape))
+    right = np.repeat(np.clip(grey, 0, 255).astype(np.uint8)[:, :, None], 3, axis=2)
+    fb, grasp = 800.0 * 0.02, np.array([420.0, 240.0])
+    fail, ok = check_levels(params.verify)["grasp_patch"]
+
+    def near(disparity, wide):
+        return grasp_patch_interval(left, right, rig, grasp, fb / disparity, 6.0, 0.001, params.binarize,
+                                    params.verify, wide=wide)[0]
+
+    assert near(190.0, False) <= ok
+    assert near(190.0, True) > fail
+    assert near(200.0, False) <= ok and near(200.0, True) <= ok
+
+
 def _hairpin(scale: float) -> np.ndarray:
     """A 3D thread 20 mm long at 100 mm depth (times ``scale``: the unit), folded back at 12 mm tighter than
     a 0.3 mm thread can fold (a wrong depth, not a bend)."""

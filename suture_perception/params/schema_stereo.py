@@ -160,6 +160,10 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
             float, "depth_fit at any disparity for a grasp IPdIC left unmeasured (its depth interpolated): the "
             "dense samples measure the key points from the last measured one to the grasp where the right thread "
             "crosses the epipolar direction at more than this sine, each weighted by it (0: off).", 0.0, 1.0),
+        "depth_fit_grasp_max_influence_px": Spec(
+            float, "depth_fit_grasp_min_sine: the fit is refused (IPdIC's interpolation kept) when leaving out any "
+            "one of its measurements moves the grasp by more than this disparity (px): a single profile, not the "
+            "thread's samples together, would decide the grasp's depth.", 0.0, 1000.0),
         "depth_fit_gcv_gamma": Spec(float, "depth_fit: cost of each degree of freedom of the depth curve in its "
                                     "cross-validation (1: plain GCV; more: smoother, for the neighbouring samples' "
                                     "correlated errors).", 1.0, 10.0),
@@ -211,6 +215,10 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
         "patch_noise": Spec(float, "Grasp patch check: correlation below the best that still matches as well "
                             "within the image noise (the disparities that score so are the grasp's possible depths).",
                             0.0, 1.0),
+        "patch_wide_margin": Spec(float, "Grasp patch check where the thread's centres leave the grasp's depth "
+                                  "unmeasured (grasp_resolution without offsets): searched on to its cap, a match "
+                                  "better by this correlation than the best near the grasp's depth replaces it.",
+                                  0.0, 1.0),
         "patch_depth_tolerances": Spec(float, "Grasp patch check: its disparity change counts in no less than a "
                                        "thread width nor the disparity of this many grasp tolerances of depth at "
                                        "the grasp (0: off).", 0.0, 100.0),

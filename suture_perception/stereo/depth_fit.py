@@ -79,6 +79,7 @@ class DepthFit:
     depth_filled: np.ndarray      # (G,) bool: no right-image measurement within a key point spacing
     measured: float               # share of the dense samples with a right-image measurement
     past_measured: bool = False   # a sample past the grasp was measured (the grasp's depth between measurements)
+    grasp_influence: float = 0.0  # largest change of the grasp's depth (m) when one measurement is left out
 
 
 def _turn_deg(p: np.ndarray) -> np.ndarray:
@@ -197,12 +198,13 @@ def fits(calib: StereoCalibration, depth: float, rec: ReconstructionConfig) -> b
 
 def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left, thread,
                right: ImageDarkness, rec: ReconstructionConfig, ipdic: IpdicConfig,
-               filled: np.ndarray | None = None, any_disparity: bool = False) -> DepthFit | None:
+               filled: np.ndarray | None = None, any_disparity: bool = False, influence: bool = False
+               ) -> DepthFit | None:
     """Refit the right key points (module docstring). ``left`` a ``detect.LeftDetection``, ``thread`` an
     ``ipdic.RightThread``, ``right`` the right image's darkness (``darkness.ImageDarkness`` of the whole image);
     ``filled`` IPdIC's key points without a measured depth (the others are measurements too). None when fewer
     than three matched key points give a start, their disparity exceeds ``depth_fit_max_disparity_px`` (unless
-    ``any_disparity``) or too few samples are measured."""
+    ``any_disparity``) or too few samples are measured. ``influence``: also the grasp's ``_grasp_influence``."""
     kl = np.asarray(keypoints_left, float)
     kr = np.asarray(keypoints_right, float)
     good = np.all(np.isfinite(kr), axis=1)
@@ -225,6 +227,7 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
         return None
     dark = _right_darkness(right, q0, 4.0 * reach, float(thread.band.threshold))
     measured = np.zeros(len(t), bool)
+    zm = sig = None
     for _ in range(int(rec.depth_fit_iterations)):
         zm, sig = _measure(calib, rays, z, thread, dark, rec, reach, anchors, ipdic.pale_core_widths)
         zm[~on] = np.nan
@@ -244,10 +247,30 @@ def fit_depths(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_r
     q = _across_epipolar(project_right(calib, rays[:g], z[:g]), thread, dark, rec, ipdic.max_epipolar_px,
                          ipdic.pale_core_widths)
     near = np.interp(t[kidx], t, measured.astype(float))
+    spread = _grasp_influence(t, np.where(measured, zm, np.nan), sig, rec, int(kidx[-1])) if influence else 0.0
     # every sample, on the thread or on a chord: an uneven spacing would make the interpolating curve overshoot
     return DepthFit(keypoints_right=q[kidx], samples_left=samples[:g], samples_right=q,
                     depth_filled=near < 0.5, measured=float(measured[:g].mean()),
-                    past_measured=bool(measured[g:].any()))
+                    past_measured=bool(measured[g:].any()), grasp_influence=spread)
+
+
+def _grasp_influence(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, rec: ReconstructionConfig, grasp: int) -> float:
+    """The largest change of the fitted depth at sample ``grasp`` when one of the measurements ``zm`` (NaN: none;
+    sigmas ``sig``) is left out (a jackknife of ``_robust_fit``): large where a single measurement decides the
+    grasp's depth (a lone sample at a bend, nothing past the grasp to confirm it), so that one wrong profile
+    there puts the grasp where no other measurement does; inf when fewer than three are measured."""
+    have = np.flatnonzero(np.isfinite(zm))
+    if len(have) < 3:
+        return float("inf")
+    args = (float(rec.outlier_sigma), float(rec.depth_fit_gcv_gamma))
+    full = _robust_fit(t, zm, sig, *args)
+    out = 0.0
+    for i in have:
+        one = zm.copy()
+        one[i] = np.nan
+        fit = _robust_fit(t, one, sig, *args)
+        out = max(out, float("inf") if fit is None or full is None else abs(fit[0][grasp] - full[0][grasp]))
+    return out
 
 
 def fit_unmeasured_grasp(calib: StereoCalibration, keypoints_left: np.ndarray, keypoints_right: np.ndarray, left,
@@ -261,15 +284,21 @@ def fit_unmeasured_grasp(calib: StereoCalibration, keypoints_left: np.ndarray, k
     weighted by its square (``_measure``'s sigma), the thread past the grasp included. Only the key points from
     the last measured one on take its depths; the others keep IPdIC's (and the curve through the key points, so
     the dense samples' texture noise does not reach the rest of the curve). Returns (right key points, filled) or
-    None when off, the grasp was measured, there is no fit, or the fit measured nothing near the grasp and nothing
-    past it (a straight extrapolation from before the grasp is no better than IPdIC's interpolation)."""
+    None when off, the grasp was measured, there is no fit, the fit measured nothing near the grasp and nothing
+    past it (a straight extrapolation from before the grasp is no better than IPdIC's interpolation), or leaving
+    out one of its measurements moves the grasp by more than ``depth_fit_grasp_max_influence_px`` of disparity
+    (``_grasp_influence``: a lone sample at a bend by the grasp, matched on the stretch along the epipolar lines
+    beside it, put the grasp 5 mm off with nothing to confirm it)."""
     lo = float(rec.depth_fit_grasp_min_sine)
     if lo <= 0.0 or filled is None or not np.any(np.asarray(filled, bool)[-2:]):
         return None
     fit = fit_depths(calib, keypoints_left, keypoints_right, left, thread, right,
-                     replace(rec, depth_fit_min_sine=lo), ipdic, filled, any_disparity=True)
+                     replace(rec, depth_fit_min_sine=lo), ipdic, filled, any_disparity=True, influence=True)
     if fit is None or (fit.depth_filled[-1] and not fit.past_measured):
         return None
+    z = float(calib.triangulate(np.asarray(keypoints_left, float)[-1:], fit.keypoints_right[-1:])[0][0, 2])
+    if calib.focal_baseline * fit.grasp_influence / z ** 2 > float(rec.depth_fit_grasp_max_influence_px):
+        return None  # one measurement decides the grasp: nothing confirms it
     measured = np.flatnonzero(~np.asarray(filled, bool))
     run = int(measured[-1]) + 1 if len(measured) else 1  # the tip (an end) is kept
     kr, out = np.array(keypoints_right, float), np.array(filled, bool)

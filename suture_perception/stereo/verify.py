@@ -54,7 +54,11 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   line that moves the peak by pixels at the true grasp too) and the disparity of
   ``verify.patch_depth_tolerances`` grasp tolerances of depth (``patch_unit``: where a pixel of disparity
   is little depth, a peak some pixels off still keeps the grasp within the tolerance). A match elsewhere
-  on the thread moves it away.
+  on the thread moves it away. Where the thread's centres leave the grasp unmeasured (``grasp_resolution``
+  found no offsets: glints, haze) the patch is the images' only measurement of the grasp's depth and a
+  local peak is none: it is searched on to the search's cap (``4 verify.patch_search_px`` and two widths),
+  and a match there better by ``verify.patch_wide_margin`` than the best near the grasp's depth counts instead
+  (a grasp 5.4 mm off on a lone fitted sample, 10 px of disparity from the thread's clearly better match).
 * ``grasp_patch_span``: how well that set fixes the depth: the largest depth change from the grasp
   to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
   set reaches the end of the search). A thread running along the epipolar line at the grasp matches
@@ -120,8 +124,8 @@ import numpy as np
 from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_patch_interval,
-                           grasp_depth_px, grasp_resolution, grasp_sine, grasp_tolerance, max_bend_deg,
-                           thread_diameter)
+                           grasp_depth_px, grasp_sine, grasp_tolerance, max_bend_deg, thread_diameter)
+from .verify_evidence import grasp_evidence
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
 from .verify_look import tip_run_widths, tissue_hue
 
@@ -249,8 +253,12 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     reach = cfg.grasp_tangent_widths * left.thread_width  # the thread's local direction at the grasp
     sine = grasp_sine(calib, uv_curve, params.reconstruction, reach)
     depth_px = params.reconstruction.disparity_noise_px / sine  # ``grasp_depth_px``
+    resolution, centred = grasp_evidence(calib, result, (left_image, right_image), uv_curve, b, params.reconstruction,
+                                         cfg, params.ipdic.pale_core_widths, depth_px)
+    # the thread's centres leave the grasp unmeasured: the patch alone measures it, over the whole search
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
-                                 grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band), sine)
+                                 grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band), sine,
+                                 wide=not centred)
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,
                                                            thread.band, bridge_widths)
@@ -272,8 +280,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), b),
-        "grasp_resolution": grasp_resolution(calib, result, (left_image, right_image), uv_curve, b,
-                                             params.reconstruction, cfg, params.ipdic.pale_core_widths, depth_px),
+        "grasp_resolution": resolution,
         "click_distance": click_distance(left, tip_click, grasp_click, cfg.click_error_px),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,

@@ -24,8 +24,8 @@ import cv2
 import numpy as np
 
 from ..geometry.polyline import arc_length, end_chord
-from .depth_fit import DarknessBox, across_thread, project_right
-from .thread_trace import across_offsets, curve_tangents, unit_normals
+from .depth_fit import DarknessBox
+from .thread_trace import across_offsets, unit_normals
 from .verify_image import darkness
 
 if TYPE_CHECKING:  # only named in annotations
@@ -120,32 +120,10 @@ def grasp_depth_px(calib, centreline_left: np.ndarray, recon: "ReconstructionCon
 def grasp_resolution(calib, result, images, uv_left: np.ndarray, binarize: "BinarizeConfig",
                      recon: "ReconstructionConfig", cfg: "VerifyConfig", pale_core: float = 0.0,
                      shallow_px: float = 0.0) -> float:
-    """The grasp's depth error from the images' evidence around it (module docstring), in grasp tolerances
-    (``grasp_tolerance``): the root mean square of the disparity error that the thread's centres, measured
-    across the thread in both images on either side of the grasp (``thread_offsets``), leave at the grasp
-    (``offset_at_grasp``), with the reconstruction's own noise model (``posterior_rms``), times ``Z^2 / (f B)``.
-    ``images``: (left, right); ``uv_left``: the 3D curve's left image."""
-    left, points = result.left, np.asarray(result.points, float)
-    width = float(left.thread_width)
-    samples, t = grasp_samples(calib, points, uv_left, left, float(cfg.grasp_evidence_widths) * width,
-                               max(width, 2.0))
-    rays = samples / samples[:, 2:3]
-    q, J = project_right(calib, rays, samples[:, 2])
-    prior = float(recon.disparity_noise_px)
-    err = prior  # the rig's resolution alone, without a measurement
-    if np.all(np.isfinite(q)):
-        n_r, g, sine = across_thread(q, J)
-        y_r, ok_r = thread_offsets(images[1], q, n_r, result.right_thread.band, float(result.right_thread.width),
-                                   binarize, pale_core)
-        uv = calib.left.project(samples)
-        normals = unit_normals(curve_tangents(uv))
-        y_l, ok_l = thread_offsets(images[0], uv, normals, left.band, width, binarize, pale_core)
-        ok = ok_r & ok_l
-        a, sd = offset_at_grasp(t / width, sine, (y_r - y_l) * np.sign(g), ok, prior)
-        # a shallow crossing (``grasp_depth_px``); the offset of an across-thread bias of the rig's noise
-        bias = prior / max(float(np.sqrt(np.mean(sine[ok] ** 2))), 1e-3) if ok.any() else float("inf")
-        err = posterior_rms(a, sd, prior, float(shallow_px), bias)
-    return float(calib.depth_error(float(points[-1, 2]), err) / grasp_tolerance(float(result.length), cfg))
+    """``verify_evidence.grasp_evidence``'s grasp depth error (in grasp tolerances)."""
+    from .verify_evidence import grasp_evidence
+
+    return grasp_evidence(calib, result, images, uv_left, binarize, recon, cfg, pale_core, shallow_px)[0]
 
 
 def posterior_rms(a: float, sd: float, prior_px: float, shallow_px: float = 0.0, bias_sd: float = 0.0) -> float:
@@ -289,14 +267,15 @@ def grasp_sine(calib, centreline_left: np.ndarray, recon: "ReconstructionConfig"
 
 def grasp_patch_interval(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
                          tolerance: float, binarize: "BinarizeConfig", cfg: "VerifyConfig",
-                         bands=(None, None), sine: float = 1.0) -> tuple[float, float]:
+                         bands=(None, None), sine: float = 1.0, wide: bool = False) -> tuple[float, float]:
     """The disparities where the left darkness patch around ``grasp_left`` matches the right image along
-    its epipolar curve as well as at the best one within ``verify.patch_noise`` (module docstring):
+    its epipolar curve as well as at the best one within ``verify.patch_noise`` (module docstring; ``wide``:
+    searched out to the search's cap, ``_patch_matches``):
     (disparity from ``depth``'s to the nearest of them, in ``patch_unit``s, ``sine`` that of the thread's
     angle to the epipolar line at the grasp, ``grasp_sine``; largest depth change from ``depth`` to one of
     them, in grasp ``tolerance``); inf when the patch or the curve leaves an image."""
     found = _patch_matches(left_image, right_image, calib, grasp_left, depth, width, tolerance, binarize, cfg,
-                           bands, sine)
+                           bands, sine, wide)
     if found is None:
         return float("inf"), float("inf")
     near, unit = found
@@ -320,21 +299,33 @@ def grasp_patch_depths(left_image, right_image, calib, grasp_left: np.ndarray, d
 
 
 def _patch_matches(left_image, right_image, calib, grasp_left: np.ndarray, depth: float, width: float,
-                   tolerance: float, binarize: "BinarizeConfig", cfg: "VerifyConfig", bands, sine: float):
+                   tolerance: float, binarize: "BinarizeConfig", cfg: "VerifyConfig", bands, sine: float,
+                   wide: bool = False):
     """(disparity offsets from ``depth``'s, 0.1 px apart, where the grasp patch scores within
-    ``verify.patch_noise`` of its best; ``patch_unit``), or None when the patch or the curve leaves an image."""
+    ``verify.patch_noise`` of its best; ``patch_unit``), or None when the patch or the curve leaves an image.
+    ``wide``: also searched on out to the cap (``4 verify.patch_search_px`` and two widths), where a match better
+    by ``verify.patch_wide_margin`` than the best within the search around ``depth`` takes its place."""
     fb = calib.focal_baseline
     d0 = fb / depth
     unit = patch_unit(fb, depth, width, tolerance, cfg, sine)
     far = cfg.grasp_patch_span_fail * tolerance  # out to the fail levels' disparity and depth
     reach = max(cfg.patch_search_px, cfg.grasp_patch_fail * unit, d0 - fb / (depth + far),
                 fb / max(depth - far, 1e-3 * depth) - d0)
-    reach = min(reach, 4.0 * cfg.patch_search_px + 2.0 * width, 0.9 * d0)
+    cap = min(4.0 * cfg.patch_search_px + 2.0 * width, 0.9 * d0)
+    reach = min(reach, cap)
     shift = np.linspace(-reach, reach, 2 * int(round(10 * reach)) + 1)  # 0.1 px apart
     score = patch_scores(left_image, right_image, calib, grasp_left, fb / (d0 + shift), width, binarize, cfg, bands)
     if score is None:
         return None
-    return shift[score >= score.max() - cfg.patch_noise], unit
+    found = shift[score >= score.max() - cfg.patch_noise]
+    if wide and cap > reach + 0.1:
+        out = np.arange(reach + 0.1, cap + 1e-9, 0.1)
+        out = np.concatenate([-out[::-1], out])
+        beyond = patch_scores(left_image, right_image, calib, grasp_left, fb / (d0 + out), width, binarize, cfg,
+                              bands)
+        if beyond is not None and beyond.max() > score.max() + cfg.patch_wide_margin:
+            found = out[beyond >= beyond.max() - cfg.patch_noise]
+    return found, unit
 
 
 def patch_unit(focal_baseline: float, depth: float, width: float, tolerance: float, cfg: "VerifyConfig",
