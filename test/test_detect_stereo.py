@@ -433,8 +433,9 @@ def test_an_unmeasured_grasp_takes_the_depth_fit_at_any_disparity(scene_cache, p
     """vga_thin seed 15: the thread runs along the epipolar lines up to the grasp, IPdIC interpolates the last key
     points' depths (hundreds of pixels of disparity: the depth fit does not run) and the 3D grasp came out 1.5 mm
     off. The depth fit for an unmeasured grasp (``reconstruction.depth_fit_grasp_min_sine``: the dense samples
-    weighted by their crossing sine; off by default until bench_verify's new silent wrong grasp at 0.05, glints 9
-    haze0.4, is refused) measures it: within 0.5 mm."""
+    weighted by their crossing sine; off by default: bench_verify's silent wrong grasp at 0.05, glints 9 haze0.4, is
+    now refused by ``depth_fit_grasp_max_influence_px``, a full re-measurement is pending) measures it: within
+    0.5 mm, the fit not refused (no one measurement decides its grasp)."""
     params = params.replace(reconstruction__depth_fit_grasp_min_sine=0.05)
     scene = scene_cache.get("vga_thin", 15)
     tr = scene.truth
