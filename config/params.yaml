@@ -140,7 +140,7 @@
       depth_fit_beyond_widths: 20.0
       depth_fit_max_turn_deg: 60.0
       depth_fit_min_sine: 0.3
-      depth_fit_grasp_min_sine: 0.0
+      depth_fit_grasp_min_sine: 0.05
       depth_fit_grasp_max_influence_px: 3.0
       depth_fit_gcv_gamma: 1.4
       interval_depth_samples: 2
