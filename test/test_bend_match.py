@@ -24,6 +24,7 @@ from suture_perception.params import load_params
 from suture_perception.pipeline import left_pass, stereo_pass
 from suture_perception.pipeline.detect import detect
 from suture_perception.stereo import bend_match, ipdic
+from suture_perception.stereo.depth_fill import crossing_sine
 from suture_perception.stereo.ipdic_steps import MatchConfigs
 
 
@@ -72,7 +73,7 @@ def test_walk_key_points_are_matched_as_without_the_inserted_one(scene_cache, pa
     kl_plain, plain = plain_calls[0]
     kl_u = scene.calib.left.undistort(kl_plain)
     row = 6
-    sides = [bend_match._crossing_sine(scene.calib, kl_u[row:row + 1], d[None]) for d in
+    sides = [crossing_sine(scene.calib, kl_u[row:row + 1], d[None]) for d in
              (kl_u[row] - kl_u[row - 1], kl_u[row + 1] - kl_u[row])]
     assert min(sides) > 0.9
     monkeypatch.undo()
@@ -113,5 +114,5 @@ def test_a_grazing_line_at_a_bend_is_not_steep(scene_cache, params):
     along /= np.linalg.norm(along)
     across = np.array([-along[1], along[0]])
     side_a, side_b = along + 0.05 * across, across  # nearly along the line, and across it
-    sines = [bend_match._crossing_sine(calib, x, d[None])[0] for d in (side_a, side_b, side_a + side_b)]
+    sines = [crossing_sine(calib, x, d[None])[0] for d in (side_a, side_b, side_a + side_b)]
     assert sines[0] < params.reconstruction.depth_fit_min_sine < min(sines[1], sines[2])

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The grasp resolution check (``verify_grasp.grasp_resolution``): the grasp's depth error from the images'
+"""The grasp resolution check (``verify_evidence.grasp_evidence``): the grasp's depth error from the images'
 evidence around it, so that a coarse rig (a pixel of disparity spans more than the grasp tolerance) passes a
 grasp the images measure precisely and refuses one they put off, and a rig without evidence falls back to its
 resolution alone."""
@@ -27,8 +27,8 @@ import pytest
 from suture_perception.params import load_params
 from suture_perception.pipeline.detect import detect
 from suture_perception.stereo.verify import CHECKS, check_levels, judge
-from suture_perception.stereo.verify_grasp import (grasp_resolution, grasp_tolerance, offset_at_grasp,
-                                                   posterior_rms)
+from suture_perception.stereo.verify_evidence import grasp_evidence
+from suture_perception.stereo.verify_grasp import grasp_tolerance, offset_at_grasp, posterior_rms
 from suture_perception.synth import grasp_truth
 
 
@@ -73,8 +73,8 @@ def _far_result(scene_cache, params, seed):
 
 
 def _value(scene, res, params, cfg):
-    return grasp_resolution(scene.calib, res, (scene.left, scene.right), scene.calib.left.project(res.points),
-                            params.binarize, params.reconstruction, cfg, params.ipdic.pale_core_widths)
+    return grasp_evidence(scene.calib, res, (scene.left, scene.right), scene.calib.left.project(res.points),
+                          params.binarize, params.reconstruction, cfg, params.ipdic.pale_core_widths)[0]
 
 
 @pytest.mark.parametrize("seed", [0, 4])

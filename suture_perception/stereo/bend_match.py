@@ -34,7 +34,7 @@ import numpy as np
 
 from ..geometry.camera import distort
 from ..geometry.calibration import StereoCalibration
-from .depth_fill import _centreline_on_lines, _interpolated_right
+from .depth_fill import _centreline_on_lines, _interpolated_right, crossing_sine
 from . import ipdic
 from .ipdic import KeypointMatch
 from .ipdic_steps import MatchConfigs, MatchStep, StepKind
@@ -96,7 +96,7 @@ def _around(calib: StereoCalibration, kl: np.ndarray, kr: np.ndarray, opt: np.nd
     crossings = ([np.zeros((0, 2))] * len(ks) if outline is None else
                  outline.chords_of_lines(lines, cfg.ipdic.max_chord_widths * float(thread.width), calib.epipole_right))
     before, after = kl_u[ks] - kl_u[np.maximum(ks - 1, 0)], kl_u[np.minimum(ks + 1, len(kl) - 1)] - kl_u[ks]
-    sine = np.minimum(_crossing_sine(calib, kl_u[ks], before), _crossing_sine(calib, kl_u[ks], after))
+    sine = np.minimum(crossing_sine(calib, kl_u[ks], before), crossing_sine(calib, kl_u[ks], after))
     return interp, crossings, sine >= float(cfg.reconstruction.depth_fit_min_sine)
 
 
@@ -129,12 +129,3 @@ def _neighbours(good: np.ndarray, ks: np.ndarray) -> tuple[np.ndarray, np.ndarra
     valid = np.flatnonzero(good)
     pos = np.searchsorted(valid, ks)
     return valid[np.clip(pos - 1, 0, len(valid) - 1)], valid[np.clip(pos, 0, len(valid) - 1)]
-
-
-def _crossing_sine(calib: StereoCalibration, x_u: np.ndarray, tangent: np.ndarray) -> np.ndarray:
-    """Sine of the angle between the left thread's direction ``tangent`` at ``x_u`` (undistorted) and the
-    epipolar line through it (``depth_fill.crossing_angles`` at a given direction)."""
-    e = calib.epipole_left
-    along = e[2] * x_u - e[:2]
-    cross = np.abs(tangent[:, 0] * along[:, 1] - tangent[:, 1] * along[:, 0])
-    return cross / np.maximum(np.linalg.norm(tangent, axis=1) * np.linalg.norm(along, axis=1), 1e-12)

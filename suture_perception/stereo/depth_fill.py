@@ -126,8 +126,14 @@ def crossing_angles(calib: StereoCalibration, kl_u: np.ndarray) -> np.ndarray:
         return np.full(len(kl_u), np.pi / 2)
     tangent = np.diff(kl_u, axis=0)
     tangent = np.vstack([tangent[:1], tangent])  # from the key point before (the first: to the next)
+    return np.arcsin(np.clip(crossing_sine(calib, kl_u, tangent), 0.0, 1.0))
+
+
+def crossing_sine(calib: StereoCalibration, x_u: np.ndarray, tangent: np.ndarray) -> np.ndarray:
+    """Sine of the angle between the left thread's direction ``tangent`` at ``x_u`` (undistorted, (N, 2) each)
+    and the epipolar line through it (through the left epipole)."""
     e = calib.epipole_left
-    along = e[2] * kl_u - e[:2]  # direction of each key point's epipolar line
+    along = e[2] * x_u - e[:2]  # direction of each point's epipolar line
     cross = np.abs(tangent[:, 0] * along[:, 1] - tangent[:, 1] * along[:, 0])
     norm = np.linalg.norm(tangent, axis=1) * np.linalg.norm(along, axis=1)
-    return np.arcsin(np.clip(cross / np.maximum(norm, 1e-12), 0.0, 1.0))
+    return cross / np.maximum(norm, 1e-12)

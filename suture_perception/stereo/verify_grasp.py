@@ -13,9 +13,10 @@
 # limitations under the License.
 
 """The depth and grasp checks of ``verify``: gaps bridged across interpolated depth (``gaps_measured``), the
-3D curve's bend, the grasp's depth error (``grasp_depth_px``, ``grasp_resolution``), the clicks (``click_distance``,
-``grasp_click_excess``) and the grasp patch along its epipolar curve (``grasp_patch_interval``). What each check
-measures: the ``verify`` module docstring (the "module docstring" below). Pure core: numpy + OpenCV."""
+3D curve's bend, the grasp's depth error (``grasp_depth_px``; ``grasp_resolution`` is ``verify_evidence``'s), the
+clicks (``click_distance``, ``grasp_click_excess``) and the grasp patch along its epipolar curve
+(``grasp_patch_interval``). What each check measures: the ``verify`` module docstring (the "module docstring"
+below). Pure core: numpy + OpenCV."""
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -115,15 +116,6 @@ def grasp_depth_px(calib, centreline_left: np.ndarray, recon: "ReconstructionCon
 
     angle = crossing_angles(calib, calib.left.undistort(end_chord(centreline_left, reach)))[-1]
     return float(recon.disparity_noise_px / max(np.sin(angle), 1e-3))
-
-
-def grasp_resolution(calib, result, images, uv_left: np.ndarray, binarize: "BinarizeConfig",
-                     recon: "ReconstructionConfig", cfg: "VerifyConfig", pale_core: float = 0.0,
-                     shallow_px: float = 0.0) -> float:
-    """``verify_evidence.grasp_evidence``'s grasp depth error (in grasp tolerances)."""
-    from .verify_evidence import grasp_evidence
-
-    return grasp_evidence(calib, result, images, uv_left, binarize, recon, cfg, pale_core, shallow_px)[0]
 
 
 def posterior_rms(a: float, sd: float, prior_px: float, shallow_px: float = 0.0, bias_sd: float = 0.0) -> float:
