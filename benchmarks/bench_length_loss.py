@@ -28,7 +28,15 @@ curve is compared with the truth:
   over the interval and the range of the estimate's depth error (mm) inside it;
 - per key point: the true depth at its foot, the triangulated and the published (smoothed) depth, whether
   IPdIC interpolated it (``filled``) and the sine at which the left thread crosses its epipolar line (below
-  ``reconstruction.depth_fit_min_sine`` a depth change hardly moves the right image across the thread).
+  ``reconstruction.depth_fit_min_sine`` a depth change hardly moves the right image across the thread) and
+  ``across``, how far the published depth's error moves the right image across the right thread (px: its
+  disparity error times the sine; the thread's centre is found to about ``across_noise_px``, so an error
+  whose ``across`` is within that is not measurable from the images);
+- the result's ``length_range`` (``stereo/length_range.py``): how much longer the thread may be where the
+  depth is unmeasured, and over how much of it;
+- ``centres``: how far the thread's centre, found as the pipeline finds it (``across_offsets`` on each image's
+  darkness), lies across the thread from the true centreline's image (px, every 2 px of the left arc; the
+  scatter and the largest): a depth error is measurable where its ``across`` clearly exceeds both images'.
 
 The interval values are read off the published curve's samples (``reconstruction.sample_spacing_m`` apart):
 a single interval is that coarse, their sum is not.
@@ -47,9 +55,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import bench_stereo as bs  # noqa: E402
 from suture_perception.errors import SuturePerceptionError  # noqa: E402
+from suture_perception.left.darkness import ImageDarkness  # noqa: E402
 from suture_perception.params import load_params  # noqa: E402
 from suture_perception.pipeline.detect import detect  # noqa: E402
+from suture_perception.stereo.depth_fit import _right_darkness  # noqa: E402
 from suture_perception.stereo.reconstruction import key_sines  # noqa: E402
+from suture_perception.stereo.thread_trace import across_offsets, curve_tangents, unit_normals  # noqa: E402
 from suture_perception.synth import grasp_truth  # noqa: E402
 
 
@@ -86,6 +97,12 @@ def compare(scene, res, piece_mm: float) -> list[str]:
     out = [f"{res.length * 1e3:.2f} mm, truth {true_len * 1e3:.2f} ({error:+.1f} %), at true depth "
            f"{sTD[-1] * 1e3:.2f}; left arc {sPL[-1]:.1f} px, truth {sL[-1]:.1f}; tip end lost "
            f"{sX[iT[0]] * 1e3:.2f} mm, grasp end lost {(sX[-1] - sX[iT[-1]]) * 1e3:.2f} mm"]
+    lr = res.length_range
+    if lr is not None:
+        share = lr.uncertainty_m / res.length * 100
+        out.append(f"  length range: up to +{lr.uncertainty_m * 1e3:.2f} mm ({share:.1f} %; "
+                   f"truth {(true_len - res.length) * 1e3:+.2f}), depth unmeasured over {lr.unmeasured_m * 1e3:.2f} mm "
+                   f"in {lr.stretches} stretches")
     for a in range(len(nodes) - 1):
         t3, e3 = (sX[iT[a + 1]] - sX[iT[a]]) * 1e3, (sP[iP[a + 1]] - sP[iP[a]]) * 1e3
         if abs(e3 - t3) <= piece_mm:
@@ -100,6 +117,28 @@ def compare(scene, res, piece_mm: float) -> list[str]:
     return out + _key_lines(calib, res, X, UL, nodes)
 
 
+def centre_errors(scene, res, params) -> str:
+    """The ``centres`` line (module docstring): the measured centres' offsets from the true ones in both images."""
+    X, UL = _truth(scene)
+    s = _arc(UL)
+    at = np.linspace(0.0, s[-1], max(int(s[-1] / 2.0), 3))
+    X = np.column_stack([np.interp(at, s, X[:, k]) for k in range(3)])
+    out, offs = [], []
+    for side, image, band in (("left", scene.left, res.left.band), ("right", scene.right, res.right_thread.band)):
+        uv = scene.calib.left.project(X) if side == "left" else scene.calib.right.project(scene.calib.to_right(X))
+        box = _right_darkness(ImageDarkness(image, params.binarize), uv, 20.0, float(band.threshold))
+        width = float(res.right_thread.width)
+        off, ok = across_offsets(uv, unit_normals(curve_tangents(uv)), box, width, max(2.0 * width, 3.0), unique=True)
+        offs.append(np.where(ok, off, np.nan))
+    for side, off in zip(("left", "right", "right - left"), offs + [offs[1] - offs[0]]):
+        ok = np.isfinite(off)
+        out.append(f"{side} std {np.std(off[ok]):.2f}, max {np.max(np.abs(off[ok])):.2f} px" if ok.any() else
+                   f"{side} none found")
+    # both views see the same thread: a shared offset (its shading) cancels in the disparity, ``right - left``
+    # is what a depth measurement sees (the two normals agree where the views do)
+    return "  centres across the thread from the truth: " + "; ".join(out)
+
+
 def _key_lines(calib, res, X: np.ndarray, UL: np.ndarray, nodes: np.ndarray) -> list[str]:
     """One line per published key point (nodes inserted between key points included)."""
     raw = np.asarray(res.reconstruction.raw_points, float)
@@ -112,8 +151,10 @@ def _key_lines(calib, res, X: np.ndarray, UL: np.ndarray, nodes: np.ndarray) -> 
         j = np.flatnonzero(keys == i)
         tag = (f"key {int(j[0]):2d} raw {raw[j[0], 2] * 1e3:7.2f}" + (" filled" if len(filled) == len(raw) and
                                                                       filled[j[0]] else "")) if len(j) else "inserted"
+        err = nodes[i, 2] - X[foot[i], 2]
+        across = sine[i] * err / calib.depth_error(X[foot[i], 2], 1.0)  # px across the right thread
         out.append(f"    node {i:2d}: true {X[foot[i], 2] * 1e3:7.2f} mm, published {nodes[i, 2] * 1e3:7.2f} "
-                   f"({(nodes[i, 2] - X[foot[i], 2]) * 1e3:+.2f}), sine {sine[i]:.2f}, {tag}")
+                   f"({err * 1e3:+.2f}, across {across:+.2f} px), sine {sine[i]:.2f}, {tag}")
     return out
 
 
@@ -136,6 +177,7 @@ def main(argv=None) -> int:
             print(f"{item}: {exc}")
             continue
         lines = compare(scene, res, args.piece_mm)
+        lines.insert(2 if res.length_range is not None else 1, centre_errors(scene, res, params))
         print(f"{item}: " + lines[0])
         print("\n".join(lines[1:]), flush=True)
     return 0

@@ -144,6 +144,7 @@
       depth_fit_grasp_max_influence_px: 3.0
       depth_fit_gcv_gamma: 1.4
       interval_depth_samples: 2
+      unmeasured_max_slope: 1.0
       pose_z: towards_camera
     verify:
       min_confidence: 0.7

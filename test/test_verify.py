@@ -143,6 +143,9 @@ def test_status_document_of_a_published_and_of_a_failed_result(scene_cache, para
     doc = status_document(1_500_000_000_250, "left", res)
     assert doc["stamp"] == {"sec": 1500, "nanosec": 250} and doc["ok"] is True and doc["failed_checks"] == []
     assert doc["grasp"]["position"] == res.grasp_pose.position.tolist() and doc["length"] == res.length
+    # how much longer it may be where the depth is unmeasured (``length_range``), also in the CLI's JSON
+    assert doc["length_uncertainty"] == round(res.length_range.uncertainty_m, 6) >= 0.0
+    assert res.to_json()["length_uncertainty_m"] == doc["length_uncertainty"]
     failed = status_document(1, "left", None, "no thread tip in the RoI of the tip click")
     assert failed["ok"] is False and failed["grasp"] is None and failed["confidence"] is None
     json.dumps(doc), json.dumps(failed)

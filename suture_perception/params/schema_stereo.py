@@ -172,6 +172,10 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                        "interval longer than the median one (the last before the grasp), "
                                        "splitting it to about the median (interval_depth.py), so a lift "
                                        "there is not cut off by a chord (0: none).", 0, 8),
+        "unmeasured_max_slope": Spec(float, "Steepest depth slope (depth change per arc length) of a dip or lift "
+                                     "assumed where the thread runs along the epipolar lines and its depth is "
+                                     "unmeasured; bounds the result's length_uncertainty there (length_range.py; "
+                                     "0: no length uncertainty).", 0.0, 10.0),
         "pose_z": Spec(str, "z axis of the tip, grasp and path poses (x is along the thread, tip to grasp): "
                        "towards_camera (the reversed viewing ray) or into_scene (along the viewing ray, a "
                        "gripper's approach axis; y reversed too).", choices=("towards_camera", "into_scene")),

@@ -70,6 +70,8 @@ class DetectionResult:
     # it runs along the epipolar lines: no stereo measurement there, the length tends to come out short
     depth_interpolated: float | None = None
     depth_filled: np.ndarray | None = None     # (G,) bool: that key point's depth was interpolated
+    # where the depth is unmeasured the length may be longer (a dip smoothed over): length_range.LengthRange
+    length_range: Any = None
     verdict: Any = None  # verify.Verdict: the self-check of a stereo result (confidence, checks), else None
 
     def to_json(self) -> dict:
@@ -97,6 +99,8 @@ class DetectionResult:
                 points_extra=np.asarray(self.points_extra, dtype=float).reshape(-1, 3).tolist(),
                 depth_interpolated=None if self.depth_interpolated is None else float(self.depth_interpolated),
             )
+            if self.length_range is not None:
+                out.update(self.length_range.to_json())
         if self.verdict is not None:
             out.update(confidence=round(float(self.verdict.confidence), 4), checks=self.verdict.to_json())
             if self.verdict.failed:

@@ -21,6 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..stereo import baseline, depth_fit, interval_depth, ipdic, rig_geometry, right_tip, tip_views
+from ..stereo.length_range import length_range
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
@@ -112,6 +113,8 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
         rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
         rec = interval_depth.refine_between(calib, rec, left.keypoints[ok], kr[ok], left, thread,
                                             params.reconstruction, params.ipdic)
+    filled = None if result.depth_filled is None else np.asarray(result.depth_filled, bool)[ok]
+    result.length_range = length_range(calib, rec.points, left.keypoints[ok], filled, params.reconstruction)
     _tick(timing, "reconstruction_s", t)
     _fill(result, calib, left, kr, extra_r, thread, rec)
 

@@ -169,6 +169,7 @@ class SuturePerceptionNode(NodeInputs, NodeWorker, NodeParameters, NodeReporting
         self._detect_times: collections.deque[float] = collections.deque(maxlen=200)
         self._in_rate, self._out_rate = RateMeter(), RateMeter()
         self._last_length: float | None = None
+        self._last_length_range = None  # length_range.LengthRange of the last published result
         self._last_diag_pub = 0.0
         self._last_log: tuple[str, float] = ("", 0.0)
         self._report_lock = threading.RLock()

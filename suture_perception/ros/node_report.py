@@ -144,6 +144,9 @@ class NodeReporting:
             "pair_buffer": str(buffered),
             "sync_queues": ",".join(map(str, self._sync.queue_lengths())),
             "thread_length_m": f"{self._last_length:.5f}" if self._last_length is not None else "",
+            # the length may be this much longer: its depth is unmeasured over depth_unmeasured_m of the thread
+            "thread_length_uncertainty_m": "" if (r := self._last_length_range) is None else f"{r.uncertainty_m:.5f}",
+            "depth_unmeasured_m": "" if r is None else f"{r.unmeasured_m:.5f}",
             "left_image_age_s": f"{ages[LEFT]:.2f}",
             "right_image_age_s": f"{ages[RIGHT]:.2f}",
         }

@@ -170,6 +170,7 @@ class NodeWorker:
         self._out_rate.tick(now)
         self._counts["detections"] += 1
         self._last_length = float(result.length)
+        self._last_length_range = result.length_range
         if self._debug_pub.get_subscription_count() > 0:  # the overlay costs: only on demand
             self._publish_debug(frame, result, header, tip_click, grasp_click)
         self._publish_status(frame, result, None)

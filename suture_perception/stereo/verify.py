@@ -326,9 +326,11 @@ class LowConfidenceError(NotFoundError):
 
 def status_document(stamp_ns: int, frame_id: str, result=None, error: str | None = None) -> dict:
     """The node's ``~/result`` status: the image stamp, whether a grasp was published (``ok``), the
-    confidence and failed checks, the length (m) and the grasp pose, or the error."""
+    confidence and failed checks, the length (m), how much longer it may be where the depth is unmeasured
+    (``length_uncertainty``, m: ``length_range.py``) and the grasp pose, or the error."""
     verdict = getattr(result, "verdict", None)
     has_3d = result is not None and result.grasp_pose is not None
+    spread = getattr(result, "length_range", None) if has_3d else None
     return {
         "stamp": {"sec": int(stamp_ns // 1_000_000_000), "nanosec": int(stamp_ns % 1_000_000_000)},
         "frame_id": frame_id,
@@ -336,6 +338,7 @@ def status_document(stamp_ns: int, frame_id: str, result=None, error: str | None
         "confidence": None if verdict is None else round(float(verdict.confidence), 4),
         "failed_checks": [] if verdict is None else list(verdict.failed),
         "length": float(result.length) if has_3d else None,
+        "length_uncertainty": None if spread is None else round(float(spread.uncertainty_m), 6),
         "grasp": result.grasp_pose.to_json() if has_3d else None,
         "error": error,
     }

@@ -1,0 +1,96 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""How much longer the thread may be than its published length where the images do not measure its depth.
+
+Where the left thread runs within a small angle of its epipolar lines, a depth change moves the right
+image along the right thread, hardly across it: an error ``e`` of the thread's centre across the thread
+(``reconstruction.across_noise_px``) is ``e / sine`` px along the line, ``Z^2 / (f B)`` times that in depth
+(``StereoCalibration.depth_error``). The published curve takes such a stretch's depth from 3D continuity
+(interpolated key points, the depth smoothing), so a real dip or lift there (a thread sagging 1-2.5 mm
+between two stitches) is smoothed over and the length comes out short (bench_length_loss: vga_thin 11 -11.6 %,
+far 38 -9.1 %: the dip moves the right thread 0.03-0.5 px across itself at sines 0.01-0.2, about the
+centres' own error).
+
+A stretch is a run of key points where IPdIC interpolated the depth (``depth_filled``) or the thread crosses
+the epipolar lines at a sine below ``depth_fit_min_sine`` (where ``depth_fit`` measures nothing either). Its
+ends are the measured key points around it (the thread's end where there is none). A deviation of the depth
+there by up to ``outlier_sigma / 2`` of the depth resolution at the worst key point (the deviation
+``interval_depth`` would not insert as disagreeing) is not ruled out by the images, capped at
+``unmeasured_max_slope`` times half the stretch's arc (nearer the lines stereo bounds no dip at all: the prior
+is a limp thread's steepest slope). One dip of amplitude ``A`` with its sides at that slope ``m`` (between
+two measured ends; a lift at an open end has one side) adds ``2 A (sqrt(1 + 1/m^2) - 1/m)`` to the length
+(0.83 A at 45 deg); the stretches' sum is ``uncertainty_m``: the length may be that much longer (a dip or a
+lift only lengthens the published curve, which takes the chord in depth). More than one dip per stretch, or
+steeper ones, would add more: it is the uncertainty of one unresolved dip, not a bound. Off (zeros) with
+``unmeasured_max_slope`` 0.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..geometry.calibration import StereoCalibration
+from ..params import ReconstructionConfig
+from .reconstruction import key_sines
+
+
+@dataclass(frozen=True)
+class LengthRange:
+    """The published length's one-sided uncertainty from stretches with an unmeasured depth."""
+
+    unmeasured_m: float = 0.0    # 3D arc of the curve inside stretches whose depth is not measured
+    uncertainty_m: float = 0.0   # the length may be this much longer (module docstring)
+    stretches: int = 0           # how many such stretches
+
+    def to_json(self) -> dict:
+        return {"depth_unmeasured_m": round(self.unmeasured_m, 6), "length_uncertainty_m": round(self.uncertainty_m, 6),
+                "unmeasured_stretches": int(self.stretches)}
+
+
+def _runs(weak: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of each run of True in ``weak``."""
+    edges = np.diff(np.concatenate([[0], weak.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
+
+
+def length_range(calib: StereoCalibration, points: np.ndarray, keypoints_left: np.ndarray,
+                 filled: np.ndarray | None, rec: ReconstructionConfig) -> LengthRange:
+    """The ``LengthRange`` (module docstring) of the published curve ``points`` (N, 3, tip first) through the
+    left key points ``keypoints_left`` (G, 2, original pixels); ``filled`` IPdIC's interpolated key points
+    (G,) or None."""
+    slope, kl, P = float(rec.unmeasured_max_slope), np.asarray(keypoints_left, float), np.asarray(points, float)
+    if slope <= 0.0 or len(kl) < 3 or len(P) < 2:
+        return LengthRange()
+    sine = key_sines(calib, kl)
+    weak = sine < float(rec.depth_fit_min_sine)
+    if filled is not None and len(filled) == len(kl):
+        weak |= np.asarray(filled, bool)
+    weak[0] = False  # the tip: an end, matched along the epipolar line itself (``right_tip``)
+    at = cKDTree(calib.left.project(P)).query(kl)[1]  # each key point's sample on the curve
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])[at]
+    noise = float(rec.across_noise_px) or float(rec.disparity_noise_px)
+    unmeasured = extra = 0.0
+    runs = _runs(weak)
+    for a, b in runs:
+        hi = min(b + 1, len(kl) - 1)
+        span = float(arc[hi] - arc[a - 1])
+        worst = float(np.max(calib.depth_error(P[at[a:b + 1], 2], noise / np.maximum(sine[a:b + 1], 1e-6))))
+        amp = min(0.5 * float(rec.outlier_sigma) * worst, 0.5 * slope * span)
+        sides = 2.0 if b + 1 < len(kl) else 1.0  # a dip between measured ends, a lift at the grasp
+        extra += sides * float(np.hypot(amp / slope, amp) - amp / slope)  # its sides at the steepest slope
+        unmeasured += span
+    return LengthRange(unmeasured, extra, len(runs))
