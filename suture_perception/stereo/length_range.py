@@ -23,25 +23,24 @@ between two stitches) is smoothed over and the length comes out short (bench_len
 far 38 -9.1 %: the dip moves the right thread 0.03-0.5 px across itself at sines 0.01-0.2, about the
 centres' own error).
 
-A stretch is a run of key points where IPdIC interpolated the depth (``depth_filled``) or the thread crosses
-the epipolar lines at a sine below ``depth_fit_min_sine`` (where ``depth_fit`` measures nothing either). Its
-ends are the measured key points around it (the thread's end where there is none). A deviation of the depth
-there by up to ``outlier_sigma / 2`` of the depth resolution at the worst key point (the deviation
-``interval_depth`` would not insert as disagreeing) is not ruled out by the images, capped at
-``unmeasured_max_slope`` times half the stretch's arc (nearer the lines stereo bounds no dip at all: the prior
-is a limp thread's steepest slope). One dip of amplitude ``A`` with its sides at that slope ``m`` (between
-two measured ends; a lift at an open end has one side) adds ``2 A (sqrt(1 + 1/m^2) - 1/m)`` to the length
-(0.83 A at 45 deg); the stretches' sum is ``uncertainty_m``: the length may be that much longer (a dip or a
-lift only lengthens the published curve, which takes the chord in depth). More than one dip per stretch, or
-steeper ones, would add more: it is the uncertainty of one unresolved dip, not a bound. Off (zeros) with
-``unmeasured_max_slope`` 0.
+A stretch is a run of key points whose depth was not measured (``depth_filled``: IPdIC interpolated it, or
+``depth_fit`` had no measurement within a key point spacing; without it, those crossing the epipolar lines at a
+sine below ``depth_fit_min_sine``). Its ends are the measured key points around it (the thread's end where
+there is none). A deviation of the depth there by up to ``outlier_sigma / 2`` of the depth resolution at the
+worst key point (the deviation ``interval_depth`` would not insert as disagreeing) is not ruled out by the
+images, capped at ``unmeasured_max_slope`` times half the stretch's arc (nearer the lines stereo bounds no dip
+at all: the prior is a limp thread's steepest slope). One dip of amplitude ``A`` with its sides at that
+slope ``m`` (between two measured ends; a lift at an open end has one side) adds ``2 A (sqrt(1 + 1/m^2) - 1/m)``
+to the length (0.83 A at 45 deg); the stretches' sum is ``uncertainty_m``: the length may be that much longer
+(a dip or a lift only lengthens the published curve, which takes the chord in depth). More than one dip per
+stretch, or steeper ones, would add more: it is the uncertainty of one unresolved dip, not a bound. Off
+(zeros) with ``unmeasured_max_slope`` 0.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..geometry.calibration import StereoCalibration
 from ..params import ReconstructionConfig
@@ -67,6 +66,20 @@ def _runs(weak: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
+def _arc(p: np.ndarray) -> np.ndarray:
+    """Cumulative arc length of the polyline ``p`` from its first point."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+
+
+def _along(uv: np.ndarray, kl: np.ndarray) -> np.ndarray:
+    """Index of each key point's sample on the curve whose left image is ``uv`` (tip to grasp, as ``kl``): at
+    the same share of the left arc (a nearest point would jump to the other strand where the thread crosses
+    itself)."""
+    share, key_share = _arc(uv), _arc(kl)
+    at = np.searchsorted(share / max(share[-1], 1e-12), key_share / max(key_share[-1], 1e-12))
+    return np.clip(at, 0, len(uv) - 1)
+
+
 def length_range(calib: StereoCalibration, points: np.ndarray, keypoints_left: np.ndarray,
                  filled: np.ndarray | None, rec: ReconstructionConfig) -> LengthRange:
     """The ``LengthRange`` (module docstring) of the published curve ``points`` (N, 3, tip first) through the
@@ -76,12 +89,13 @@ def length_range(calib: StereoCalibration, points: np.ndarray, keypoints_left: n
     if slope <= 0.0 or len(kl) < 3 or len(P) < 2:
         return LengthRange()
     sine = key_sines(calib, kl)
-    weak = sine < float(rec.depth_fit_min_sine)
     if filled is not None and len(filled) == len(kl):
-        weak |= np.asarray(filled, bool)
+        weak = np.asarray(filled, bool).copy()
+    else:
+        weak = sine < float(rec.depth_fit_min_sine)
     weak[0] = False  # the tip: an end, matched along the epipolar line itself (``right_tip``)
-    at = cKDTree(calib.left.project(P)).query(kl)[1]  # each key point's sample on the curve
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])[at]
+    at = _along(calib.left.project(P), kl)
+    arc = _arc(P)[at]
     noise = float(rec.across_noise_px) or float(rec.disparity_noise_px)
     unmeasured = extra = 0.0
     runs = _runs(weak)
