@@ -109,7 +109,8 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     if fit is not None:  # the curve through the dense samples: the bends between key points too
         rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction, thread.band.may_hold)
     else:  # many pixels of disparity: the key points, measured samples between them where they disagree
-        rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold)
+        filled = None if result.depth_filled is None else result.depth_filled[ok]
+        rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold, filled)
         rec = interval_depth.refine_between(calib, rec, left.keypoints[ok], kr[ok], left, thread,
                                             params.reconstruction, params.ipdic)
     _tick(timing, "reconstruction_s", t)

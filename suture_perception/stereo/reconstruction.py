@@ -235,7 +235,8 @@ def _depth_weights(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
 
 
 def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
-                   refuted=None, measured: np.ndarray | None = None, gamma: float = 1.0) -> np.ndarray:
+                   refuted=None, measured: np.ndarray | None = None, gamma: float = 1.0,
+                   weights: np.ndarray | None = None) -> np.ndarray:
     """Penalised smoothing of ``depth(t)``: minimise ``sum(((f - z)/sigma)^2) + lam ||D f||^2``
     (``D`` the second derivative, the discrete form of a cubic smoothing spline).
 
@@ -247,7 +248,8 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     those samples are data. The samples without data (and the outliers) take the curve that bends least through the
     fit (3D continuity): a cubic across a gap, a straight line past the data's ends. ``gamma``: the GCV's cost per
     degree of freedom (``_gcv_fit``; > 1 where neighbouring samples' errors are correlated: plain GCV takes that for
-    signal and follows it).
+    signal and follows it). ``weights`` (optional, one per sample): the data's weights already known (``_refill``),
+    no outlier test here.
     """
     data = np.ones(len(t), bool) if measured is None else np.asarray(measured, bool).copy()
     if data.sum() < 2 or (measured is None and len(t) < 4):  # a penalty needs a few points: keep the measurements
@@ -256,7 +258,9 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     tn = (t - t[data][0]) / span
     idx = np.flatnonzero(data)
     w = np.ones(len(t))
-    if len(idx) >= 4:
+    if weights is not None:
+        w = np.asarray(weights, float)
+    elif len(idx) >= 4:
         w[idx] = _depth_weights(tn[idx], depth[idx], sigma[idx], outlier_sigma,
                                 None if refuted is None else lambda i, z: refuted(int(idx[i]), z))
     D = _second_difference(tn)
@@ -348,26 +352,60 @@ def _right_refutes(calib: StereoCalibration, sine: np.ndarray, rays: np.ndarray,
 
 
 def _depth_spline_nodes(calib: StereoCalibration, kl: np.ndarray, xl: np.ndarray, depth: np.ndarray,
-                        rec: ReconstructionConfig, on_right_thread) -> np.ndarray:
+                        rec: ReconstructionConfig, on_right_thread, filled: np.ndarray | None = None) -> np.ndarray:
     """``reconstruction.smoothing: depth_spline``: the triangulated ``depth`` of each key point ``kl``
     (``xl`` its normalised left ray) smoothed along the left arc, outliers refitted (``_smooth_depths``;
-    ``on_right_thread`` as in ``reconstruct``); the 3D nodes on the left viewing rays."""
+    ``on_right_thread`` and ``filled`` as in ``reconstruct``); the 3D nodes on the left viewing rays."""
     rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
     sine = key_sines(calib, kl) if on_right_thread is not None or float(rec.across_noise_px) > 0.0 else None
     sigma = depth_sigmas(calib, kl, depth, rec, sine)
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
     refuted = None if on_right_thread is None else _right_refutes(calib, sine, rays, on_right_thread,
                                                                   float(rec.refute_min_sine))
-    return rays * _smooth_depths(t, depth, sigma, float(rec.outlier_sigma), refuted)[:, None]
+    weights = None
+    if filled is not None:
+        depth, weights = _refill(t, depth, sigma, float(rec.outlier_sigma), refuted, filled)
+    return rays * _smooth_depths(t, depth, sigma, float(rec.outlier_sigma), refuted, weights=weights)[:, None]
+
+
+def _refill(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float, refuted,
+            filled: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """IPdIC's interpolated depths (``filled``: ``depth_filled``) following the measured depths' outliers, and the
+    weights of all the depths (None: too few measured ones, ``_smooth_depths`` tests them all as before).
+
+    An inner filled depth is IPdIC's interpolation between its measured neighbours, no measurement: next to a
+    mismatched key point it follows the mismatch, which then looks confirmed by its neighbours (a stretch along
+    the epipolar lines and one wrong crossing after it: a detour in depth, the length 7-9 % too long). So the
+    outlier test (``_depth_weights``) runs on the measured depths alone (the tip and the grasp among them), and
+    each filled depth moves by the change the test makes to the measured ones around it (``1 - w`` of the way
+    from a set-aside depth to its kept neighbours' interpolation), interpolated along the left arc and held
+    beyond the outermost: IPdIC's interpolation from the corrected depths. The filled depths weigh 1."""
+    measured = ~np.asarray(filled, bool)
+    measured[[0, -1]] = True
+    idx = np.flatnonzero(measured)
+    if measured.all() or len(idx) < 5:
+        return depth, None
+    tm = t[idx]
+    w = np.ones(len(t))
+    w[idx] = _depth_weights(tm, depth[idx], sigma[idx], outlier_sigma,
+                            None if refuted is None else lambda i, z: refuted(int(idx[i]), z))
+    out = w[idx] < 1.0
+    if not out.any():
+        return depth, w
+    delta = np.zeros(len(idx))
+    delta[out] = (1.0 - w[idx][out]) * (np.interp(tm[out], tm[~out], depth[idx][~out]) - depth[idx][out])
+    return np.where(measured, depth, depth + np.interp(t, tm, delta)), w
 
 
 def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
-                rec: ReconstructionConfig, on_right_thread=None) -> Reconstruction:
+                rec: ReconstructionConfig, on_right_thread=None, filled=None) -> Reconstruction:
     """Key point pairs (original pixels, tip first, grasp last) -> ``Reconstruction``.
 
     ``on_right_thread(uv (N, 2)) -> (N,) bool`` (optional): whether original right pixels lie on
     the right thread; a key point is then not taken for a depth outlier when the depth its
     neighbours give it would put its right image off the thread (``_depth_weights``, ``refute_min_sine``).
+    ``filled`` (optional, ``(G,)`` bool): the key points whose depth IPdIC interpolated (``depth_filled``);
+    they follow the measured depths' outliers (``_refill``).
 
     ``rec`` the ``reconstruction`` parameters. Raises ``InputError`` for malformed key points
     and ``ReconstructionError`` (a ``NotFoundError``) when the mean reprojection error of the
@@ -385,7 +423,9 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
         raise ReconstructionError(f"mean reprojection error {mean_err:.2f} px exceeds {limit:g} px: "
                                   "left and right key points do not match")
 
-    nodes = _depth_spline_nodes(calib, kl, xl, raw[:, 2], rec, on_right_thread) \
+    if filled is not None and len(filled) != len(kl):  # merged duplicates: no interpolated depths told apart
+        filled = None
+    nodes = _depth_spline_nodes(calib, kl, xl, raw[:, 2], rec, on_right_thread, filled) \
         if rec.smoothing == "depth_spline" else raw.copy()
     return curve_through(nodes, rec, raw, err)
 
