@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""IPdIC's interpolated depths in the reconstruction (``reconstruction._refill``, issue #15): a mismatched key
+"""IPdIC's interpolated depths in the reconstruction (``depth_weights._refill``, issue #15): a mismatched key
 point after a stretch whose depths IPdIC interpolated is no longer confirmed by those interpolations."""
 from __future__ import annotations
 
