@@ -46,6 +46,7 @@ from ..errors import InputError, NotFoundError
 from ..geometry.pose import Pose
 from ..params import ReconstructionConfig
 from .depth_fill import crossing_angles
+from .depth_weights import _SOFT_BAND, _depth_weights, _refill, _taper  # noqa: F401 (depth_fit, interval_depth)
 
 
 #: samples of the spline per key point interval for its length and the arc-length resampling: a quadrature
@@ -174,68 +175,9 @@ def _second_difference(t: np.ndarray) -> np.ndarray:
     return D
 
 
-#: ``_depth_weights``: a depth's weight falls from 1 to 0 between these shares of ``outlier_sigma``
-_SOFT_BAND = (0.75, 1.25)
-
-
-def _taper(score: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """A weight from an error ``score`` (sigmas): 1 up to ``lo``, 0 from ``hi`` on, a smooth step between."""
-    x = np.clip((np.asarray(score, float) - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
-    return 1.0 - x * x * (3.0 - 2.0 * x)
-
-
-def _depth_weights(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
-                   refuted=None) -> np.ndarray:
-    """Soft weights of the depths (1: a measurement, 0: an outlier, a mismatched right key point).
-
-    Each kept inner point is predicted from its two nearest kept neighbours (linear
-    interpolation, or extrapolation next to the ends); the worst prediction error, in units of
-    its propagated sigma, is set aside while it exceeds ``0.75 outlier_sigma``, at most a quarter of the
-    points, and weighed by ``_taper`` of that error from 3/4 to 5/4 of ``outlier_sigma``: a point's
-    influence fades continuously (a hard threshold let a key point moved 0.02 px change a length by 3 %).
-    A point set aside predicts none of the others. The two end points (the tip and the grasp, matched where
-    the thread ends or was clicked) are never set aside: a linear extrapolation to them from two neighbours
-    is no test of a bend in depth there (it dropped well-matched grasps 2-3 mm off).
-    ``refuted(i, z)`` (optional) tells whether the right image rules out depth ``z`` for point
-    ``i``; a point whose predicted depth it rules out is kept (a lifted stretch sampled once at
-    its top looks like a mismatch to its neighbours, but the depth they give it puts its right
-    image off the thread) and the next worst is tried.
-    """
-    n = len(t)
-    out = np.zeros(n, dtype=bool)
-    weight = np.ones(n)
-    kept = np.zeros(n, dtype=bool)  # confirmed by the right image
-    for _ in range(n):
-        idx = np.flatnonzero(~out)
-        if len(idx) < 5:
-            break
-        i = np.arange(len(idx))
-        a = np.clip(i - 1, 0, len(idx) - 3)       # neighbours: (i-1, i+1) inside, (i+1, i+2) / (i-2, i-1) at the ends
-        a[0], a[-1] = 1, len(idx) - 3
-        b = a + 1
-        b[1:-1] = i[1:-1] + 1
-        b[-1] = len(idx) - 2
-        ta, tb, tt = t[idx[a]], t[idx[b]], t[idx]
-        wb = (tt - ta) / (tb - ta)
-        wa = 1.0 - wb
-        pred = wa * depth[idx[a]] + wb * depth[idx[b]]
-        s = np.sqrt(sigma[idx] ** 2 + (wa * sigma[idx[a]]) ** 2 + (wb * sigma[idx[b]]) ** 2)
-        score = np.abs(depth[idx] - pred) / s
-        score[[0, -1]] = 0.0  # the tip and the grasp: the ends' matches, their neighbours only extrapolate to them
-        score[kept[idx]] = 0.0
-        worst = int(np.argmax(score))
-        if score[worst] <= _SOFT_BAND[0] * outlier_sigma or out.sum() >= n // 4:
-            break
-        if refuted is not None and refuted(int(idx[worst]), float(pred[worst])):
-            kept[idx[worst]] = True
-            continue
-        out[idx[worst]] = True
-        weight[idx[worst]] = _taper(score[worst], *(np.asarray(_SOFT_BAND) * outlier_sigma))
-    return weight
-
-
 def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float,
-                   refuted=None, measured: np.ndarray | None = None, gamma: float = 1.0) -> np.ndarray:
+                   refuted=None, measured: np.ndarray | None = None, gamma: float = 1.0,
+                   weights: np.ndarray | None = None) -> np.ndarray:
     """Penalised smoothing of ``depth(t)``: minimise ``sum(((f - z)/sigma)^2) + lam ||D f||^2``
     (``D`` the second derivative, the discrete form of a cubic smoothing spline).
 
@@ -247,7 +189,8 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     those samples are data. The samples without data (and the outliers) take the curve that bends least through the
     fit (3D continuity): a cubic across a gap, a straight line past the data's ends. ``gamma``: the GCV's cost per
     degree of freedom (``_gcv_fit``; > 1 where neighbouring samples' errors are correlated: plain GCV takes that for
-    signal and follows it).
+    signal and follows it). ``weights`` (optional, one per sample): the data's weights already known (``_refill``),
+    no outlier test here.
     """
     data = np.ones(len(t), bool) if measured is None else np.asarray(measured, bool).copy()
     if data.sum() < 2 or (measured is None and len(t) < 4):  # a penalty needs a few points: keep the measurements
@@ -256,7 +199,9 @@ def _smooth_depths(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     tn = (t - t[data][0]) / span
     idx = np.flatnonzero(data)
     w = np.ones(len(t))
-    if len(idx) >= 4:
+    if weights is not None:
+        w = np.asarray(weights, float)
+    elif len(idx) >= 4:
         w[idx] = _depth_weights(tn[idx], depth[idx], sigma[idx], outlier_sigma,
                                 None if refuted is None else lambda i, z: refuted(int(idx[i]), z))
     D = _second_difference(tn)
@@ -348,26 +293,31 @@ def _right_refutes(calib: StereoCalibration, sine: np.ndarray, rays: np.ndarray,
 
 
 def _depth_spline_nodes(calib: StereoCalibration, kl: np.ndarray, xl: np.ndarray, depth: np.ndarray,
-                        rec: ReconstructionConfig, on_right_thread) -> np.ndarray:
+                        rec: ReconstructionConfig, on_right_thread, filled: np.ndarray | None = None) -> np.ndarray:
     """``reconstruction.smoothing: depth_spline``: the triangulated ``depth`` of each key point ``kl``
     (``xl`` its normalised left ray) smoothed along the left arc, outliers refitted (``_smooth_depths``;
-    ``on_right_thread`` as in ``reconstruct``); the 3D nodes on the left viewing rays."""
+    ``on_right_thread`` and ``filled`` as in ``reconstruct``); the 3D nodes on the left viewing rays."""
     rays = np.column_stack([xl, np.ones(len(xl))])  # left viewing rays, Z = 1 (``point_at_depth``)
     sine = key_sines(calib, kl) if on_right_thread is not None or float(rec.across_noise_px) > 0.0 else None
     sigma = depth_sigmas(calib, kl, depth, rec, sine)
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kl, axis=0), axis=1))])  # left arc length
     refuted = None if on_right_thread is None else _right_refutes(calib, sine, rays, on_right_thread,
                                                                   float(rec.refute_min_sine))
-    return rays * _smooth_depths(t, depth, sigma, float(rec.outlier_sigma), refuted)[:, None]
+    weights = None
+    if filled is not None:
+        depth, weights = _refill(t, depth, sigma, float(rec.outlier_sigma), refuted, filled)
+    return rays * _smooth_depths(t, depth, sigma, float(rec.outlier_sigma), refuted, weights=weights)[:, None]
 
 
 def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
-                rec: ReconstructionConfig, on_right_thread=None) -> Reconstruction:
+                rec: ReconstructionConfig, on_right_thread=None, filled=None) -> Reconstruction:
     """Key point pairs (original pixels, tip first, grasp last) -> ``Reconstruction``.
 
     ``on_right_thread(uv (N, 2)) -> (N,) bool`` (optional): whether original right pixels lie on
     the right thread; a key point is then not taken for a depth outlier when the depth its
     neighbours give it would put its right image off the thread (``_depth_weights``, ``refute_min_sine``).
+    ``filled`` (optional, ``(G,)`` bool): the key points whose depth IPdIC interpolated (``depth_filled``);
+    they follow the measured depths' outliers (``_refill``).
 
     ``rec`` the ``reconstruction`` parameters. Raises ``InputError`` for malformed key points
     and ``ReconstructionError`` (a ``NotFoundError``) when the mean reprojection error of the
@@ -385,7 +335,9 @@ def reconstruct(calib: StereoCalibration, kp_left: Any, kp_right: Any,
         raise ReconstructionError(f"mean reprojection error {mean_err:.2f} px exceeds {limit:g} px: "
                                   "left and right key points do not match")
 
-    nodes = _depth_spline_nodes(calib, kl, xl, raw[:, 2], rec, on_right_thread) \
+    if filled is not None and len(filled) != len(kl):  # merged duplicates: no interpolated depths told apart
+        filled = None
+    nodes = _depth_spline_nodes(calib, kl, xl, raw[:, 2], rec, on_right_thread, filled) \
         if rec.smoothing == "depth_spline" else raw.copy()
     return curve_through(nodes, rec, raw, err)
 
