@@ -177,3 +177,64 @@ def test_grasp_depth_value_is_the_worse_of_the_local_direction_and_the_last_key_
     bent = _bent_left_thread(calib, grasp, 40.0)
     bent_local = grasp_depth_px(calib, bent, rec, 2.0 * width)
     assert grasp_depth_value(bent_local, calib, bent[[0, 40, len(bent) - 1]], rec) == bent_local
+
+
+def test_measured_uncertainty_is_the_centres_crossing_their_scatter_and_their_leverage():
+    """The disparity uncertainty the centres around the grasp leave: the rig's noise over their RMS sine where they
+    cross the epipolar lines well on either side; larger when they lie on one side only (an extrapolation to the
+    grasp), never below their own standard error, none without a measurement."""
+    from suture_perception.stereo.verify_evidence import measured_uncertainty
+
+    t = np.linspace(-8.0, 8.0, 17)
+    sine = np.full(17, 0.5)
+    both = measured_uncertainty(t, sine, np.ones(17, bool), 0.05, 0.5 / 0.5, 0.5)
+    assert both == pytest.approx(1.0)                             # prior over the RMS sine
+    one_side = measured_uncertainty(t, sine, t <= -4.0, 0.05, 1.0, 0.5)
+    assert one_side > 1.5 * both                                  # the fit's lever to the grasp
+    assert measured_uncertainty(t, sine, np.ones(17, bool), 3.0, 1.0, 0.5) == 3.0  # their own scatter
+    assert measured_uncertainty(t, sine, np.ones(17, bool), np.inf, 1.0, 0.5) == np.inf
+
+
+def test_a_grasp_along_the_epipolar_line_whose_depth_the_centres_fix_passes_grasp_depth(scene_cache, params):
+    """2x seed 4 after JPEG compression at quality 20: the thread runs along the epipolar line at the grasp (its own
+    crossing leaves 200 px of disparity unfixed: grasp_depth refused this right grasp), but crosses the lines on
+    either side, where the thread's centres fix the grasp's depth within the grasp tolerance: grasp_depth takes
+    their uncertainty and the result passes. Moved along the viewing rays by 3 px of disparity at the grasp away
+    from the truth (1.1 mm more, 2 mm off) it is refused: the centres measure that."""
+    import cv2
+
+    from suture_perception.stereo.verify import grasp_depth_value, verify
+    from suture_perception.stereo.verify_grasp import grasp_sine
+
+    def jpeg(img):
+        return cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 20])[1], cv2.IMREAD_COLOR)
+
+    scene = scene_cache.get("2x", 4)
+    left, right, tr = jpeg(scene.left), jpeg(scene.right), scene.truth
+    res = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=right, calib=scene.calib)
+    assert np.linalg.norm(res.grasp_pose.position - np.asarray(grasp_truth(tr)["point"])) < 1e-3  # the premise
+    cfg, rec = params.verify, params.reconstruction
+    uv = scene.calib.left.project(res.points)
+    local = rec.disparity_noise_px / grasp_sine(scene.calib, uv, rec, cfg.grasp_tangent_widths * res.left.thread_width)
+    assert grasp_depth_value(local, scene.calib, res.left.keypoints, rec) > cfg.grasp_depth_fail  # the old refusal
+    verdict = verify(res, left, right, scene.calib, params, tr["clicks"]["grasp"], tr["clicks"]["tip"])
+    assert verdict.ok, verdict.reason()
+    assert verdict.checks["grasp_depth"].value < cfg.grasp_depth_pass
+    z, fb = float(res.points[-1, 2]), scene.calib.focal_baseline
+    moved = deepcopy(res)
+    moved.points = res.points * (fb / (fb / z - 3.0) / z)
+    assert not verify(moved, left, right, scene.calib, params, tr["clicks"]["grasp"], tr["clicks"]["tip"]).ok
+
+
+def test_the_grasp_patch_counts_with_the_centres_only_where_they_fix_the_grasp_and_see_it_right():
+    """Without centres that fix the grasp's depth, or with centres that see the grasp off (their offset beyond its
+    standard error), the patch's offset stands; with centres that fix it and see it right the patch is one of two
+    measurements of the same disparity and counts in their combination: little where theirs is precise, about as
+    before where it is much coarser than the patch's unit."""
+    from suture_perception.stereo.verify import combined_patch
+
+    assert combined_patch(-0.6, 4.0, np.inf, (0.0, 1.0)) == 0.6
+    assert combined_patch(-0.6, 4.0, 1.0, (0.3, 0.5)) == pytest.approx(0.6 / np.hypot(1.0, 4.0))
+    assert combined_patch(0.6, 4.0, 1.0, (-2.2, 1.0)) == 0.6       # the centres see the grasp off too
+    assert combined_patch(0.6, 4.0, 40.0, (0.0, 1.0)) > 0.59
+    assert combined_patch(np.inf, 4.0, 1.0, (0.0, 1.0)) == np.inf  # the patch left the image

@@ -39,7 +39,10 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   from the last key point alone reaches back across a bend) and the chord from the last key point (the grasp's
   depth is smoothed with that key point's, so a stretch along the lines before a steep grasp carries its depth).
   A thread running along the epipolar lines at the grasp leaves its depth to the interpolation, which a lifted
-  stretch defeats.
+  stretch defeats. Unless the thread's centres on either side of the grasp (``grasp_resolution``'s) fix its depth
+  within the grasp tolerance: then it is their disparity uncertainty at the grasp (``fixed_uncertainty``: the
+  rig's noise over their RMS crossing sine, at least their standard error and their fit's lever to the grasp),
+  where the grasp's own crossing is worse.
 * ``grasp_patch``: a patch of the left darkness ``r`` around the grasp (``verify.patch_widths``
   widths each side; ``r`` is the thread, not the tissue under it at another depth) is correlated with
   the right ``r`` along the grasp's epipolar curve, over the left thread's piece at the grasp and
@@ -59,6 +62,9 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   local peak is none: it is searched on to the search's cap (``4 verify.patch_search_px`` and two widths),
   and a match there better by ``verify.patch_wide_margin`` than the best near the grasp's depth counts instead
   (a grasp 5.4 mm off on a lone fitted sample, 10 px of disparity from the thread's clearly better match).
+  Where the centres fix the grasp's depth within the grasp tolerance (``fixed_uncertainty``) and see the grasp
+  right (their offset within its standard error) the patch's peak is a second, coarser
+  measurement of the same disparity, and the value is its offset in the two combined (``combined_patch``).
 * ``grasp_patch_span``: how well that set fixes the depth: the largest depth change from the grasp
   to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
   set reaches the end of the search). A thread running along the epipolar line at the grasp matches
@@ -124,7 +130,7 @@ import numpy as np
 from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_patch_interval,
-                           grasp_depth_px, grasp_sine, grasp_tolerance, max_bend_deg, thread_diameter)
+                           grasp_depth_px, grasp_sine, grasp_tolerance, max_bend_deg, patch_unit, thread_diameter)
 from .verify_evidence import grasp_evidence
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
 from .verify_look import tip_run_widths, tissue_hue
@@ -138,7 +144,8 @@ CHECKS = {
     "depth_interpolated": "share of the key points whose depth was interpolated",
     "tip_correlation": "Eq. 9 correlation of the right tip",
     "bend": "sharpest turn of the 3D curve (deg over verify.bend_arc_widths diameters)",
-    "grasp_depth": "disparity uncertainty of the grasp from the angle between thread and epipolar line (px)",
+    "grasp_depth": "disparity uncertainty of the grasp from the angle between thread and epipolar line, or from the "
+                   "thread's centres around it where they fix its depth within the grasp tolerance (px)",
     "grasp_patch": "disparity change to the nearest disparity where the left grasp's darkness patch matches the "
                    "right image as well as the best within verify.patch_noise (patch_unit: widths or more)",
     "grasp_patch_span": "largest depth change to such a disparity, in grasp tolerances",
@@ -225,13 +232,36 @@ def _image_evidence(image, binarize: BinarizeConfig, cfg: VerifyConfig, uv: np.n
     return float(on.sum() / max(int((~gap).sum()), 1)), on, np.minimum(dist, reach) / width, mask, tol
 
 
-def grasp_depth_value(local_px: float, calib, keypoints_left: np.ndarray, recon) -> float:
+def grasp_depth_value(local_px: float, calib, keypoints_left: np.ndarray, recon, fixed_px: float = np.inf) -> float:
     """The ``grasp_depth`` check's value (px of disparity): the worse of ``local_px``, ``grasp_depth_px`` from the
     thread's local direction at the grasp (as ``verify`` has it), and ``grasp_depth_px`` from the chord from the
     last key point. The reconstruction smooths the grasp's depth with that key point's, so where the stretch
     between them runs along the epipolar lines the grasp's depth is carried from it even if the thread crosses
-    its own epipolar line steeply at the grasp (a grasp 2.4 mm off passed on the local direction alone)."""
-    return max(float(local_px), grasp_depth_px(calib, keypoints_left, recon))
+    its own epipolar line steeply at the grasp (a grasp 2.4 mm off passed on the local direction alone). At most
+    ``fixed_px`` (``fixed_uncertainty``): where the thread's centres on either side of the grasp fix its depth,
+    the crossing there does not decide how well it is measured."""
+    return min(max(float(local_px), grasp_depth_px(calib, keypoints_left, recon)), float(fixed_px))
+
+
+def fixed_uncertainty(measured_px: float, calib, depth: float, tolerance: float) -> float:
+    """``measured_px`` (``verify_evidence.measured_uncertainty``: the grasp's disparity uncertainty that the
+    thread's centres around it leave) where it fixes the grasp's ``depth`` within the grasp ``tolerance``, else
+    inf: the images leave the grasp's depth unfixed, and its own crossing with the epipolar line says how far."""
+    return float(measured_px) if calib.depth_error(float(depth), float(measured_px)) <= tolerance else float("inf")
+
+
+def combined_patch(value: float, unit_px: float, fixed_px: float, centres: tuple[float, float]) -> float:
+    """The ``grasp_patch`` value from the patch's offset ``value`` (``patch_unit`` s of ``unit_px``): as it is;
+    where the thread's centres fix the grasp's depth (``fixed_px`` finite, ``fixed_uncertainty``) and see the
+    grasp right (their offset ``centres`` [0] within its standard error [1]) the patch's peak is a second, coarser
+    measurement of the same disparity (its peak as broad as the thread is wide): its offset combined with theirs
+    by inverse variance (sigmas ``unit_px`` and ``fixed_px``; theirs taken as 0, ``grasp_resolution`` judges it)
+    in the combination's sigma, ``|value| fixed / hypot(fixed, unit)``. Centres that see the grasp off leave the
+    patch's offset as it is."""
+    offset, sd = centres
+    if not (np.isfinite(fixed_px) and abs(offset) <= sd):
+        return abs(float(value))
+    return abs(float(value)) * float(fixed_px) / float(np.hypot(fixed_px, unit_px))
 
 
 def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, params,
@@ -253,12 +283,14 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     reach = cfg.grasp_tangent_widths * left.thread_width  # the thread's local direction at the grasp
     sine = grasp_sine(calib, uv_curve, params.reconstruction, reach)
     depth_px = params.reconstruction.disparity_noise_px / sine  # ``grasp_depth_px``
-    resolution, centred = grasp_evidence(calib, result, (left_image, right_image), uv_curve, b, params.reconstruction,
-                                         cfg, params.ipdic.pale_core_widths, depth_px)
+    evidence = grasp_evidence(calib, result, (left_image, right_image), uv_curve, b, params.reconstruction, cfg,
+                              params.ipdic.pale_core_widths, depth_px)
     # the thread's centres leave the grasp unmeasured: the patch alone measures it, over the whole search
+    tolerance = grasp_tolerance(float(result.length), cfg)
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
-                                 grasp_tolerance(float(result.length), cfg), b, cfg, (left.band, thread.band), sine,
-                                 wide=not centred)
+                                 tolerance, b, cfg, (left.band, thread.band), sine, wide=not evidence.centred)
+    fixed_px = fixed_uncertainty(evidence.uncertainty_px, calib, float(points[-1, 2]), tolerance)
+    unit_px = patch_unit(calib.focal_baseline, float(points[-1, 2]), left.thread_width, tolerance, cfg, sine)
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,
                                                            thread.band, bridge_widths)
@@ -275,12 +307,12 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "depth_interpolated": 0.0 if result.depth_interpolated is None else float(result.depth_interpolated),
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_widths * thread_diameter(calib, points, left.thread_width)),
-        "grasp_depth": grasp_depth_value(depth_px, calib, left.keypoints, params.reconstruction),
-        "grasp_patch": patch[0],
+        "grasp_depth": grasp_depth_value(depth_px, calib, left.keypoints, params.reconstruction, fixed_px),
+        "grasp_patch": combined_patch(patch[0], unit_px, fixed_px, (evidence.offset_px, evidence.offset_sd_px)),
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), b),
-        "grasp_resolution": resolution,
+        "grasp_resolution": evidence.resolution,
         "click_distance": click_distance(left, tip_click, grasp_click, cfg.click_error_px),
         "gap_measured": 1.0 if gaps_measured(thread.gaps, left.keypoints, result.keypoints_right,
                                              result.depth_filled, calib, cfg.gap_epipolar_deg,

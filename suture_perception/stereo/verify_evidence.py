@@ -16,7 +16,7 @@
 ``verify``): the thread's centres across the projected curve in both images on either side of the grasp."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -28,14 +28,28 @@ if TYPE_CHECKING:
     from ..params import BinarizeConfig, ReconstructionConfig, VerifyConfig
 
 
+class GraspEvidence(NamedTuple):
+    """``grasp_evidence``'s answer."""
+
+    resolution: float       # the grasp_resolution check's value (grasp tolerances)
+    centred: bool           # the thread's centres measured the grasp's disparity error
+    uncertainty_px: float   # the disparity uncertainty that measurement leaves (``measured_uncertainty``; inf: none)
+    offset_px: float        # the disparity change to the true grasp it measures (px, > 0: more disparity; 0: none)
+    offset_sd_px: float     # its standard error (px; ``offset_at_grasp``; inf: none)
+
+
 def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "BinarizeConfig",
                    recon: "ReconstructionConfig", cfg: "VerifyConfig", pale_core: float = 0.0,
-                   shallow_px: float = 0.0) -> tuple[float, bool]:
+                   shallow_px: float = 0.0) -> GraspEvidence:
     """The grasp's depth error from the images' evidence around it (module docstring), in grasp tolerances: the
     root mean square of the disparity error that the thread's centres, measured across the thread in both images
     on either side of the grasp (``thread_offsets``), leave at the grasp (``offset_at_grasp``), with the noise
-    model (``posterior_rms``), times ``Z^2 / (f B)``; and whether the centres measured it (else the rig's
-    resolution alone). ``images``: (left, right); ``uv_left``: the 3D curve's left image."""
+    model (``posterior_rms``), times ``Z^2 / (f B)``; whether the centres measured it (else the rig's
+    resolution alone); the disparity uncertainty (px) that measurement leaves at the grasp
+    (``measured_uncertainty``; inf without one), the disparity change it measures (the fitted offset ``a``: a
+    right centre beyond the projection along the direction of more depth asks for less disparity) and its standard
+    error.
+    ``images``: (left, right); ``uv_left``: the 3D curve's left image."""
     left, points = result.left, np.asarray(result.points, float)
     width = float(left.thread_width)
     samples, t = grasp_samples(calib, points, uv_left, left, float(cfg.grasp_evidence_widths) * width,
@@ -43,7 +57,7 @@ def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "Binari
     rays = samples / samples[:, 2:3]
     q, J = project_right(calib, rays, samples[:, 2])
     prior = float(recon.disparity_noise_px)
-    err, sd = prior, float("inf")  # the rig's resolution alone, without a measurement
+    err, sd, spread, a = prior, float("inf"), float("inf"), 0.0  # the rig's resolution alone, no measurement
     if np.all(np.isfinite(q)):
         n_r, g, sine = across_thread(q, J)
         y_r, ok_r = thread_offsets(images[1], q, n_r, result.right_thread.band, float(result.right_thread.width),
@@ -56,5 +70,23 @@ def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "Binari
         # a shallow crossing (``grasp_depth_px``); the offset of an across-thread bias of the rig's noise
         bias = prior / max(float(np.sqrt(np.mean(sine[ok] ** 2))), 1e-3) if ok.any() else float("inf")
         err = posterior_rms(a, sd, prior, float(shallow_px), bias)
-    return (float(calib.depth_error(float(points[-1, 2]), err) / grasp_tolerance(float(result.length), cfg)),
-            bool(np.isfinite(sd)))
+        spread = measured_uncertainty(t / width, sine, ok, sd, bias, prior)
+    resolution = float(calib.depth_error(float(points[-1, 2]), err) / grasp_tolerance(float(result.length), cfg))
+    return GraspEvidence(resolution, bool(np.isfinite(sd)), spread, -float(a), float(sd))
+
+
+def measured_uncertainty(t: np.ndarray, sine: np.ndarray, ok: np.ndarray, sd: float, bias_sd: float,
+                         prior_px: float) -> float:
+    """The disparity uncertainty (px) at the grasp that the thread's centres measured around it leave (at the signed
+    arcs ``t``, in widths, and sines ``sine`` of the thread's angle to the epipolar direction; ``ok`` the found
+    ones): the largest of the fit's standard error ``sd`` (``offset_at_grasp``: their own scatter), the offset an
+    across-thread bias of the rig's noise ``prior_px`` on every centre gives (``bias_sd``: prior over their RMS
+    sine) and the standard error of the offset at the grasp were each centre's noise the rig's (the fit's leverage
+    on ``t``: ``a + b t`` from centres on one side only is an extrapolation); inf without a measurement. Where the
+    thread runs along the epipolar lines at the grasp but crosses them on either side, the grasp's depth is the
+    one these centres fix, not the one its own crossing leaves unfixed (``grasp_depth``)."""
+    if not np.isfinite(sd):
+        return float("inf")
+    X = np.column_stack([sine, sine * t])[ok]
+    cov = np.linalg.inv(X.T @ X)  # regular: offset_at_grasp fixed the offset (sd finite)
+    return float(max(sd, bias_sd, prior_px * np.sqrt(max(float(cov[0, 0]), 0.0))))
