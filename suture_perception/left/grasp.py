@@ -269,12 +269,32 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
     targets = (s[i0] + offsets) % max(total, 1e-9)
     idx = np.minimum(np.searchsorted(s, targets), len(main) - 1)
     mids, _, gaps, ok = on_edge_batch(rings, idx, width, kp)
-    foot = _foot_on_fit(mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)], click, width)
+    foot = _foot_on_fit(_drop_detours(mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)], width), click, width)
     local = median(gaps[ok]) if ok.any() else width
     if (foot is None or foot[2]) and local > width:
-        wider = _foot_on_fit(mids[ok & (gaps >= 0.6 * local) & (gaps <= 1.4 * local)], click, width)
+        wider = _foot_on_fit(_drop_detours(mids[ok & (gaps >= 0.6 * local) & (gaps <= 1.4 * local)], width),
+                             click, width)
         foot = wider if wider is not None and (foot is None or not wider[2]) else foot
     return None if foot is None else foot[:2]
+
+
+def _drop_detours(mids: np.ndarray, width: float) -> np.ndarray:
+    """The mid-points ``mids`` (in outline order, one side of the band) without the detours into a side
+    branch: where the outline runs out along a branch joined to the thread (a vessel, a fibre) and back,
+    the mid-points of its two edges coincide; all from the first to the last of the outermost such pair
+    are dropped (a thread's own mid-points advance along it). Unchanged when fewer than 5 would remain."""
+    m = len(mids)
+    if m < 7:
+        return mids
+    tol = 0.5 * min(width, 2.0)
+    d = np.linalg.norm(mids[:, None, :] - mids[None, :, :], axis=2)
+    i, j = np.nonzero(np.triu(d <= tol, k=3))   # coincident, with at least two mid-points between
+    if not len(i):
+        return mids
+    a, b = int(i.min()), int(j[i == i.min()].max())
+    keep = np.ones(m, bool)
+    keep[a:b + 1] = False
+    return mids[keep] if keep.sum() >= 5 else mids
 
 
 def _foot_on_fit(mids: np.ndarray, click: np.ndarray, width: float):
