@@ -498,3 +498,36 @@ def test_grasp_foot_where_the_thread_is_wider_than_at_its_tip(params):
     foot, normal = grasp_mod.local_centreline_foot(click, rings, index, 4.0, params.keypoints)
     assert abs(foot[0] - 165.0) < 2.0
     assert -2.0 < foot[1] < 5.5 and abs(normal[1]) > 0.95
+
+
+def _with_stub(img, root, direction, length, width, depth=0.8):
+    """``img`` with a dark straight side branch of ``width`` from ``root`` along ``direction`` (a vessel stub
+    joined to the thread)."""
+    seg = root + np.linspace(0.0, length, int(4 * length))[:, None] * direction
+    h, w = img.shape[:2]
+    yy, xx = np.mgrid[0:h, 0:w]
+    near = (np.abs(xx - root[0]) < length + width + 4) & (np.abs(yy - root[1]) < length + width + 4)
+    d = np.full((h, w), np.inf)
+    pts = np.stack([xx[near], yy[near]], 1).astype(float)
+    d[near] = centreline_distance(pts, seg)
+    alpha = np.clip(width / 2 + 0.5 - d, 0, 1)
+    return np.clip(img * (1 - depth * alpha[..., None]), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("seed, along", [(5, 8.0), (6, 10.0), (7, -9.0)])
+def test_grasp_foot_ignores_a_side_branch_nearer_the_click(params, seed, along):
+    """A short side branch (a vessel stub as wide as the thread) joins the thread a few pixels from the grasp
+    click's foot and points at the click: the outline's nearest point to the click is the branch's end, and a
+    fit of all the local mid-points (the branch's included) put the grasp on the branch; without the
+    mid-points of the outline's detour round the branch the grasp is the foot on the thread."""
+    from suture_perception.pipeline import detect as D
+
+    curve = arc()
+    g = int(0.7 * len(curve))
+    n, tan = _normal_at(curve, g)
+    img = render(curve, width=3.5, seed=seed)
+    root = curve[g] + along * tan
+    img = _with_stub(img, root, n, 11.0, 3.5)
+    left = D.detect(img, curve[0] + [20.0, -25.0], curve[g] + 40.0 * n, params).left
+    assert np.linalg.norm(left.grasp - curve[g]) < 2.5
+    assert centreline_distance(left.keypoints, curve).max() < 1.5   # no key point on the branch
