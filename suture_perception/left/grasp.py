@@ -279,22 +279,24 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
 
 
 def _drop_detours(mids: np.ndarray, width: float) -> np.ndarray:
-    """The mid-points ``mids`` (in outline order, one side of the band) without the detours into a side
-    branch: where the outline runs out along a branch joined to the thread (a vessel, a fibre) and back,
-    the mid-points of its two edges coincide; all from the first to the last of the outermost such pair
-    are dropped (a thread's own mid-points advance along it). Unchanged when fewer than 5 would remain."""
+    """The mid-points ``mids`` (in outline order, one side of the band) without a detour into a side branch:
+    where the outline runs out along a branch joined to the thread (a vessel, a fibre) and back, the
+    mid-points of its two edges coincide (within a sample spacing). All from the first to the last of the
+    outermost such pair are dropped when the thread goes on at both sides of it, apart (a thread's end, where
+    the outline turns round, retraces its mid-points up to the window's end instead). Unchanged when fewer
+    than 5 would remain."""
     m = len(mids)
-    if m < 7:
+    if m < 9:
         return mids
-    tol = 0.5 * min(width, 2.0)
+    tol = min(0.5 * width, 1.5)
     d = np.linalg.norm(mids[:, None, :] - mids[None, :, :], axis=2)
     i, j = np.nonzero(np.triu(d <= tol, k=3))   # coincident, with at least two mid-points between
     if not len(i):
         return mids
     a, b = int(i.min()), int(j[i == i.min()].max())
-    keep = np.ones(m, bool)
-    keep[a:b + 1] = False
-    return mids[keep] if keep.sum() >= 5 else mids
+    if a < 2 or b > m - 3 or m - (b - a + 1) < 5 or d[:a, b + 1:].min() <= 2.0 * tol:
+        return mids
+    return np.concatenate([mids[:a], mids[b + 1:]])
 
 
 def _foot_on_fit(mids: np.ndarray, click: np.ndarray, width: float):
