@@ -531,3 +531,17 @@ def test_grasp_foot_ignores_a_side_branch_nearer_the_click(params, seed, along):
     left = D.detect(img, curve[0] + [20.0, -25.0], curve[g] + 40.0 * n, params).left
     assert np.linalg.norm(left.grasp - curve[g]) < 2.5
     assert centreline_distance(left.keypoints, curve).max() < 1.5   # no key point on the branch
+
+
+def test_grasp_foot_at_the_thread_end_keeps_the_end(params):
+    """A grasp click beside the thread's far end: the outline turns round the end cap within the fit's window and
+    its mid-points on the way back retrace those on the way out; that is no side branch, the foot stays at the
+    click (a side branch's detour dropped there ended the fit several pixels short of it)."""
+    x = np.arange(0.0, 300.0, 0.5)
+    curve = np.stack([x, np.zeros_like(x)], 1)
+    ring = outline(curve, 4.0)
+    rings = rings_mod.Rings([ring])
+    click = np.array([296.0, -40.0])
+    g = grasp_mod.out_of_edge_refinement(click, rings, 4.0, params.keypoints, params.ipdic)
+    foot, _ = grasp_mod.local_centreline_foot(click, rings, g.i1, 4.0, params.keypoints)
+    assert abs(foot[0] - 296.0) < 1.5 and abs(foot[1]) < 1.0
