@@ -133,9 +133,12 @@ def test_noise_is_no_hazy_thread_but_a_hazy_mono_thread_is_found(params):
     ``haze_min_snr``. A mono thread in haze (``0.3 I + 120``) stands out far more: found."""
     noise = np.clip(140 + np.random.default_rng(0).normal(0, 8, (400, 500)), 0, 255).astype(np.uint8)
     clicks = (250, 200), (300, 250)
-    # a "thread" in plain noise without either guard; the mask of that noise also covers more of
-    # its band than a thread's (``binarize.max_mask_share``)
-    detect(noise, *clicks, params.replace(binarize__haze_min_snr=0.0, binarize__max_mask_share=1.0))
+    # a "thread" in plain noise without either guard (nor the check that the thread nearest the grasp
+    # click is the tip's: the grasp foot fit without side branches sees the noise blob's outline as
+    # another thread); the mask of that noise also covers more of its band than a thread's
+    # (``binarize.max_mask_share``)
+    detect(noise, *clicks, params.replace(binarize__haze_min_snr=0.0, binarize__max_mask_share=1.0,
+                                          keypoints__nearer_ratio=0.0))
     with pytest.raises(NotFoundError):
         detect(noise, *clicks, params.replace(binarize__max_mask_share=1.0))
     with pytest.raises(NotFoundError, match="texture"):
