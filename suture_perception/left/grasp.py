@@ -269,12 +269,34 @@ def local_centreline_foot(click: np.ndarray, rings: list[np.ndarray], index: flo
     targets = (s[i0] + offsets) % max(total, 1e-9)
     idx = np.minimum(np.searchsorted(s, targets), len(main) - 1)
     mids, _, gaps, ok = on_edge_batch(rings, idx, width, kp)
-    foot = _foot_on_fit(mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)], click, width)
+    foot = _foot_on_fit(_drop_detours(mids[ok & (gaps >= 0.6 * width) & (gaps <= 1.4 * width)], width), click, width)
     local = median(gaps[ok]) if ok.any() else width
     if (foot is None or foot[2]) and local > width:
-        wider = _foot_on_fit(mids[ok & (gaps >= 0.6 * local) & (gaps <= 1.4 * local)], click, width)
+        wider = _foot_on_fit(_drop_detours(mids[ok & (gaps >= 0.6 * local) & (gaps <= 1.4 * local)], width),
+                             click, width)
         foot = wider if wider is not None and (foot is None or not wider[2]) else foot
     return None if foot is None else foot[:2]
+
+
+def _drop_detours(mids: np.ndarray, width: float) -> np.ndarray:
+    """The mid-points ``mids`` (in outline order, one side of the band) without a detour into a side branch:
+    where the outline runs out along a branch joined to the thread (a vessel, a fibre) and back, the
+    mid-points of its two edges coincide (within a sample spacing). All from the first to the last of the
+    outermost such pair are dropped when the thread goes on at both sides of it, apart (a thread's end, where
+    the outline turns round, retraces its mid-points up to the window's end instead). Unchanged when fewer
+    than 5 would remain."""
+    m = len(mids)
+    if m < 9:
+        return mids
+    tol = min(0.5 * width, 1.5)
+    d = np.linalg.norm(mids[:, None, :] - mids[None, :, :], axis=2)
+    i, j = np.nonzero(np.triu(d <= tol, k=3))   # coincident, with at least two mid-points between
+    if not len(i):
+        return mids
+    a, b = int(i.min()), int(j[i == i.min()].max())
+    if a < 2 or b > m - 3 or m - (b - a + 1) < 5 or d[:a, b + 1:].min() <= 2.0 * tol:
+        return mids
+    return np.concatenate([mids[:a], mids[b + 1:]])
 
 
 def _foot_on_fit(mids: np.ndarray, click: np.ndarray, width: float):
