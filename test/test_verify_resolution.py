@@ -226,15 +226,18 @@ def test_a_grasp_along_the_epipolar_line_whose_depth_the_centres_fix_passes_gras
     assert not verify(moved, left, right, scene.calib, params, tr["clicks"]["grasp"], tr["clicks"]["tip"]).ok
 
 
-def test_the_grasp_patch_counts_with_the_centres_only_where_they_fix_the_grasp_and_see_it_right():
-    """Without centres that fix the grasp's depth, or with centres that see the grasp off (their offset beyond its
-    standard error), the patch's offset stands; with centres that fix it and see it right the patch is one of two
-    measurements of the same disparity and counts in their combination: little where theirs is precise, about as
-    before where it is much coarser than the patch's unit."""
-    from suture_perception.stereo.verify import combined_patch
+def test_a_curve_matched_along_the_wrong_place_all_the_way_is_refused_by_the_patch(scene_cache, params):
+    """dark seed 8 after haze (0.4 I + 90 in both images): the result is 5.6 mm off at the grasp with its
+    length doubled, and the thread's centres on either side of the grasp agree with that curve
+    (``grasp_resolution`` passes), so only the grasp's darkness patch refuses it. Combining the patch's offset
+    with the centres' where they fix the grasp's depth passed it at 0.74."""
+    import cv2
 
-    assert combined_patch(-0.6, 4.0, np.inf, (0.0, 1.0)) == 0.6
-    assert combined_patch(-0.6, 4.0, 1.0, (0.3, 0.5)) == pytest.approx(0.6 / np.hypot(1.0, 4.0))
-    assert combined_patch(0.6, 4.0, 1.0, (-2.2, 1.0)) == 0.6       # the centres see the grasp off too
-    assert combined_patch(0.6, 4.0, 40.0, (0.0, 1.0)) > 0.59
-    assert combined_patch(np.inf, 4.0, 1.0, (0.0, 1.0)) == np.inf  # the patch left the image
+    scene = scene_cache.get("dark", 8)
+    left, right = (cv2.convertScaleAbs(x, alpha=0.4, beta=90) for x in (scene.left, scene.right))
+    tr = scene.truth
+    res = detect(left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=right, calib=scene.calib)
+    assert np.linalg.norm(res.grasp_pose.position - np.asarray(grasp_truth(tr)["point"])) > 2e-3  # the premise
+    verdict = res.verdict
+    assert not verdict.ok
+    assert "grasp_patch" in verdict.failed

@@ -62,9 +62,9 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   local peak is none: it is searched on to the search's cap (``4 verify.patch_search_px`` and two widths),
   and a match there better by ``verify.patch_wide_margin`` than the best near the grasp's depth counts instead
   (a grasp 5.4 mm off on a lone fitted sample, 10 px of disparity from the thread's clearly better match).
-  Where the centres fix the grasp's depth within the grasp tolerance (``fixed_uncertainty``) and see the grasp
-  right (their offset within its standard error) the patch's peak is a second, coarser
-  measurement of the same disparity, and the value is its offset in the two combined (``combined_patch``).
+  The patch stands on its own even where the thread's centres fix the grasp's depth: a curve matched to the
+  wrong place along the right thread all the way (dark 8 after haze 0.4, 5.6 mm off) has centres that agree
+  with it, and only the patch refuses it.
 * ``grasp_patch_span``: how well that set fixes the depth: the largest depth change from the grasp
   to one of its disparities, in grasp tolerances (as ``grasp_resolution``; a lower bound where the
   set reaches the end of the search). A thread running along the epipolar line at the grasp matches
@@ -130,7 +130,7 @@ import numpy as np
 from ..errors import NotFoundError
 from ..params import BinarizeConfig, VerifyConfig
 from .verify_grasp import (click_distance, gaps_measured, grasp_click_excess, grasp_patch_interval,
-                           grasp_depth_px, grasp_sine, grasp_tolerance, max_bend_deg, patch_unit, thread_diameter)
+                           grasp_depth_px, grasp_sine, grasp_tolerance, max_bend_deg, thread_diameter)
 from .verify_evidence import grasp_evidence
 from .verify_image import ThreadMask, bridged, densify, goes_on, normals, tip_hidden
 from .verify_look import tip_run_widths, tissue_hue
@@ -250,20 +250,6 @@ def fixed_uncertainty(measured_px: float, calib, depth: float, tolerance: float)
     return float(measured_px) if calib.depth_error(float(depth), float(measured_px)) <= tolerance else float("inf")
 
 
-def combined_patch(value: float, unit_px: float, fixed_px: float, centres: tuple[float, float]) -> float:
-    """The ``grasp_patch`` value from the patch's offset ``value`` (``patch_unit`` s of ``unit_px``): as it is;
-    where the thread's centres fix the grasp's depth (``fixed_px`` finite, ``fixed_uncertainty``) and see the
-    grasp right (their offset ``centres`` [0] within its standard error [1]) the patch's peak is a second, coarser
-    measurement of the same disparity (its peak as broad as the thread is wide): its offset combined with theirs
-    by inverse variance (sigmas ``unit_px`` and ``fixed_px``; theirs taken as 0, ``grasp_resolution`` judges it)
-    in the combination's sigma, ``|value| fixed / hypot(fixed, unit)``. Centres that see the grasp off leave the
-    patch's offset as it is."""
-    offset, sd = centres
-    if not (np.isfinite(fixed_px) and abs(offset) <= sd):
-        return abs(float(value))
-    return abs(float(value)) * float(fixed_px) / float(np.hypot(fixed_px, unit_px))
-
-
 def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, params,
            grasp_click=None, tip_click=None, bridge_widths: float | None = None) -> Verdict | None:
     """The ``Verdict`` of a stereo ``DetectionResult`` (module docstring), ``None`` without a 3D curve.
@@ -290,7 +276,6 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
                                  tolerance, b, cfg, (left.band, thread.band), sine, wide=not evidence.centred)
     fixed_px = fixed_uncertainty(evidence.uncertainty_px, calib, float(points[-1, 2]), tolerance)
-    unit_px = patch_unit(calib.focal_baseline, float(points[-1, 2]), left.thread_width, tolerance, cfg, sine)
     _, uv_r = densify(points, uv_r)
     share_r, on_r, dist_r, mask_r, tol_r = _image_evidence(right_image, b, cfg, uv_r, thread.width, level,
                                                            thread.band, bridge_widths)
@@ -308,7 +293,7 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
         "tip_correlation": float(thread.correlation),
         "bend": max_bend_deg(points, cfg.bend_arc_widths * thread_diameter(calib, points, left.thread_width)),
         "grasp_depth": grasp_depth_value(depth_px, calib, left.keypoints, params.reconstruction, fixed_px),
-        "grasp_patch": combined_patch(patch[0], unit_px, fixed_px, (evidence.offset_px, evidence.offset_sd_px)),
+        "grasp_patch": patch[0],
         "grasp_patch_span": patch[1],
         "grasp_click": 0.0 if grasp_click is None else grasp_click_excess(left_image, left, grasp_click,
                                                                           float(left.band.threshold), b),

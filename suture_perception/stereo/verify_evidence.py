@@ -34,8 +34,6 @@ class GraspEvidence(NamedTuple):
     resolution: float       # the grasp_resolution check's value (grasp tolerances)
     centred: bool           # the thread's centres measured the grasp's disparity error
     uncertainty_px: float   # the disparity uncertainty that measurement leaves (``measured_uncertainty``; inf: none)
-    offset_px: float        # the disparity change to the true grasp it measures (px, > 0: more disparity; 0: none)
-    offset_sd_px: float     # its standard error (px; ``offset_at_grasp``; inf: none)
 
 
 def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "BinarizeConfig",
@@ -46,9 +44,7 @@ def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "Binari
     on either side of the grasp (``thread_offsets``), leave at the grasp (``offset_at_grasp``), with the noise
     model (``posterior_rms``), times ``Z^2 / (f B)``; whether the centres measured it (else the rig's
     resolution alone); the disparity uncertainty (px) that measurement leaves at the grasp
-    (``measured_uncertainty``; inf without one), the disparity change it measures (the fitted offset ``a``: a
-    right centre beyond the projection along the direction of more depth asks for less disparity) and its standard
-    error.
+    (``measured_uncertainty``; inf without one).
     ``images``: (left, right); ``uv_left``: the 3D curve's left image."""
     left, points = result.left, np.asarray(result.points, float)
     width = float(left.thread_width)
@@ -57,7 +53,7 @@ def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "Binari
     rays = samples / samples[:, 2:3]
     q, J = project_right(calib, rays, samples[:, 2])
     prior = float(recon.disparity_noise_px)
-    err, sd, spread, a = prior, float("inf"), float("inf"), 0.0  # the rig's resolution alone, no measurement
+    err, sd, spread = prior, float("inf"), float("inf")  # the rig's resolution alone, no measurement
     if np.all(np.isfinite(q)):
         n_r, g, sine = across_thread(q, J)
         y_r, ok_r = thread_offsets(images[1], q, n_r, result.right_thread.band, float(result.right_thread.width),
@@ -72,7 +68,7 @@ def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "Binari
         err = posterior_rms(a, sd, prior, float(shallow_px), bias)
         spread = measured_uncertainty(t / width, sine, ok, sd, bias, prior)
     resolution = float(calib.depth_error(float(points[-1, 2]), err) / grasp_tolerance(float(result.length), cfg))
-    return GraspEvidence(resolution, bool(np.isfinite(sd)), spread, -float(a), float(sd))
+    return GraspEvidence(resolution, bool(np.isfinite(sd)), spread)
 
 
 def measured_uncertainty(t: np.ndarray, sine: np.ndarray, ok: np.ndarray, sd: float, bias_sd: float,
