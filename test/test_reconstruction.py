@@ -141,7 +141,8 @@ def test_doubtful_depth_fades_continuously():
     """One depth of a smooth profile moved in small steps from a clear measurement to a clear mismatch (2 to 8
     sigmas of its neighbours' prediction): its weight falls from 1 to 0 with no step over a tenth (a hard outlier
     test drops it at once), and the smoothed depth there moves from the measurement to the neighbours' curve."""
-    from suture_perception.stereo.reconstruction import _depth_weights, _smooth_depths
+    from suture_perception.stereo.depth_weights import _depth_weights
+    from suture_perception.stereo.reconstruction import _smooth_depths
 
     t = np.linspace(0.0, 1.0, 15)
     base = 0.2 + 0.01 * t ** 2

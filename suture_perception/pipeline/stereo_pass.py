@@ -107,14 +107,13 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
                 result.depth_interpolated = float(np.mean(result.depth_filled))
         t = _tick(timing, "depth_fit_s", t)
     ok = np.all(np.isfinite(kr), axis=1)
+    filled = None if result.depth_filled is None else np.asarray(result.depth_filled, bool)[ok]
     if fit is not None:  # the curve through the dense samples: the bends between key points too
         rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction, thread.band.may_hold)
     else:  # many pixels of disparity: the key points, measured samples between them where they disagree
-        filled = None if result.depth_filled is None else result.depth_filled[ok]
         rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold, filled)
         rec = interval_depth.refine_between(calib, rec, left.keypoints[ok], kr[ok], left, thread,
                                             params.reconstruction, params.ipdic)
-    filled = None if result.depth_filled is None else np.asarray(result.depth_filled, bool)[ok]
     result.length_range = length_range(calib, rec.points, left.keypoints[ok], filled, params.reconstruction)
     _tick(timing, "reconstruction_s", t)
     _fill(result, calib, left, kr, extra_r, thread, rec)

@@ -65,7 +65,8 @@ import numpy as np
 from ..geometry.calibration import StereoCalibration
 from ..left.darkness import ImageDarkness
 from ..params import IpdicConfig, ReconstructionConfig
-from .reconstruction import _SOFT_BAND, _smooth_depths, _taper
+from .depth_weights import _SOFT_BAND, _taper
+from .reconstruction import _smooth_depths
 from .thread_trace import across_offsets, curve_tangents, dense_samples, trace_beyond, unit_normals
 
 
@@ -324,7 +325,7 @@ def _left_samples(kl: np.ndarray, left, rec: ReconstructionConfig) -> tuple[np.n
 def _robust_fit(t: np.ndarray, zm: np.ndarray, sig: np.ndarray, outlier_sigma: float, gamma: float
                 ) -> tuple[np.ndarray, np.ndarray] | None:
     """``_smooth_depths`` (modified GCV ``gamma``) of the measured samples over every ``t``, refitted once with
-    those (the ends too) off the fit by more than ``0.75 outlier_sigma`` weighed softly (``reconstruction._taper``
+    those (the ends too) off the fit by more than ``0.75 outlier_sigma`` weighed softly (``depth_weights._taper``
     from 3/4 to 5/4 of it: each measurement moved towards the fit by 1 - weight, left out at 0); an unmeasured
     stretch takes the least bent curve through the fit (3D continuity from its measured neighbours, on past the
     last ones). Returns (depths at every ``t``, measured mask) or None (fewer than 2 measured)."""

@@ -40,7 +40,7 @@ adding the samples to the smoothing as data would sample the key points' depth n
 zig-zag lengthens the thread. A sample whose measured depth differs from the curve's by more than half of
 ``outlier_sigma`` of its error (the right centre's and the left sample's, ``sqrt 2 disparity_noise_px``
 along the epipolar line over the sine) is inserted as a node, at a depth moving continuously from the
-curve's (half ``outlier_sigma``) to the measured one (``outlier_sigma`` and beyond; ``reconstruction._taper``).
+curve's (half ``outlier_sigma``) to the measured one (``outlier_sigma`` and beyond; ``depth_weights._taper``).
 """
 from __future__ import annotations
 
@@ -52,7 +52,8 @@ from scipy.interpolate import make_interp_spline
 from ..geometry.calibration import StereoCalibration
 from ..params import IpdicConfig, ReconstructionConfig
 from .depth_fit import across_thread, fits, project_right
-from .reconstruction import Reconstruction, _taper, curve_through
+from .depth_weights import _taper
+from .reconstruction import Reconstruction, curve_through
 from .thread_trace import _centred, across_offsets, curve_tangents
 
 

@@ -46,7 +46,7 @@ from ..errors import InputError, NotFoundError
 from ..geometry.pose import Pose
 from ..params import ReconstructionConfig
 from .depth_fill import crossing_angles
-from .depth_weights import _SOFT_BAND, _depth_weights, _refill, _taper  # noqa: F401 (depth_fit, interval_depth)
+from .depth_weights import _depth_weights, _refill
 
 
 #: samples of the spline per key point interval for its length and the arc-length resampling: a quadrature

@@ -271,8 +271,8 @@ def verify(result, left_image: np.ndarray, right_image: np.ndarray, calib, param
     depth_px = params.reconstruction.disparity_noise_px / sine  # ``grasp_depth_px``
     evidence = grasp_evidence(calib, result, (left_image, right_image), uv_curve, b, params.reconstruction, cfg,
                               params.ipdic.pale_core_widths, depth_px)
-    # the thread's centres leave the grasp unmeasured: the patch alone measures it, over the whole search
     tolerance = grasp_tolerance(float(result.length), cfg)
+    # the thread's centres leave the grasp unmeasured: the patch alone measures it, over the whole search
     patch = grasp_patch_interval(left_image, right_image, calib, left.grasp, float(points[-1, 2]), left.thread_width,
                                  tolerance, b, cfg, (left.band, thread.band), sine, wide=not evidence.centred)
     fixed_px = fixed_uncertainty(evidence.uncertainty_px, calib, float(points[-1, 2]), tolerance)
