@@ -27,13 +27,15 @@ curve is compared with the truth:
   estimated 3D length, the estimate at true depth, the left-image arc (px) of both, the true depth change
   over the interval and the range of the estimate's depth error (mm) inside it;
 - per key point: the true depth at its foot, the triangulated and the published (smoothed) depth, whether
-  IPdIC interpolated it (``filled``) and the sine at which the left thread crosses its epipolar line (below
-  ``reconstruction.depth_fit_min_sine`` a depth change hardly moves the right image across the thread) and
+  IPdIC interpolated it (``filled``), how far the left and right key points lie across the true centreline's
+  images (``centred``, px: a noise outlier of either decides a single key point's depth), the sine at which the
+  left thread crosses its epipolar line (below ``reconstruction.depth_fit_min_sine`` a depth change hardly moves
+  the right image across the thread) and
   ``across``, how far the published depth's error moves the right image across the right thread (px: its
   disparity error times the sine; the thread's centre is found to about ``across_noise_px``, so an error
   whose ``across`` is within that is not measurable from the images);
 - the result's ``length_range`` (``stereo/length_range.py``): how much longer the thread may be where the
-  depth is unmeasured, and over how much of it;
+  depth is unmeasured, and over how much of it, and how many runs of measured depths the smoothing overrode;
 - ``centres``: how far the thread's centre, found as the pipeline finds it (``across_offsets`` on each image's
   darkness), lies across the thread from the true centreline's image (px, every 2 px of the left arc; the
   scatter and the largest): a depth error is measurable where its ``across`` clearly exceeds both images'.
@@ -102,7 +104,7 @@ def compare(scene, res, piece_mm: float) -> list[str]:
         share = lr.uncertainty_m / res.length * 100
         out.append(f"  length range: up to +{lr.uncertainty_m * 1e3:.2f} mm ({share:.1f} %; "
                    f"truth {(true_len - res.length) * 1e3:+.2f}), depth unmeasured over {lr.unmeasured_m * 1e3:.2f} mm "
-                   f"in {lr.stretches} stretches")
+                   f"in {lr.stretches} stretches, {lr.overridden} runs of measured depths overridden")
     for a in range(len(nodes) - 1):
         t3, e3 = (sX[iT[a + 1]] - sX[iT[a]]) * 1e3, (sP[iP[a + 1]] - sP[iP[a]]) * 1e3
         if abs(e3 - t3) <= piece_mm:
@@ -139,10 +141,30 @@ def centre_errors(scene, res, params) -> str:
     return "  centres across the thread from the truth: " + "; ".join(out)
 
 
+def _key_offsets(calib, res, X: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """How far each matched key point lies across the true centreline's image, in the left and the right image
+    (px, signed along the true curve's normal; their difference along the epipolar line is the disparity
+    error); None when the reconstruction merged key points (not one row per matched pair)."""
+    kr = np.asarray(res.keypoints_right, float)
+    ok = np.all(np.isfinite(kr), axis=1)
+    if int(ok.sum()) != count:
+        return None
+    s = _arc(X)
+    at = np.linspace(0.0, s[-1], max(int(s[-1] / 2e-5), 3))  # the truth every 0.02 mm
+    dense = np.column_stack([np.interp(at, s, X[:, k]) for k in range(3)])
+    out = []
+    for uv, key in ((calib.left.project(dense), np.asarray(res.left.keypoints, float)[ok]),
+                    (calib.right.project(calib.to_right(dense)), kr[ok])):
+        i = cKDTree(uv).query(key)[1]
+        out.append(np.einsum("ij,ij->i", key - uv[i], unit_normals(curve_tangents(uv))[i]))
+    return out[0], out[1]
+
+
 def _key_lines(calib, res, X: np.ndarray, UL: np.ndarray, nodes: np.ndarray) -> list[str]:
     """One line per published key point (nodes inserted between key points included)."""
     raw = np.asarray(res.reconstruction.raw_points, float)
     filled = np.asarray(res.depth_filled, bool) if res.depth_filled is not None else np.zeros(len(raw), bool)
+    offs = _key_offsets(calib, res, X, len(raw))
     foot = cKDTree(UL).query(calib.left.project(nodes))[1]
     sine = key_sines(calib, calib.left.project(nodes))
     keys = cKDTree(nodes).query(raw)[1] if len(raw) else np.zeros(0, int)
@@ -150,7 +172,9 @@ def _key_lines(calib, res, X: np.ndarray, UL: np.ndarray, nodes: np.ndarray) -> 
     for i in range(len(nodes)):
         j = np.flatnonzero(keys == i)
         tag = (f"key {int(j[0]):2d} raw {raw[j[0], 2] * 1e3:7.2f}" + (" filled" if len(filled) == len(raw) and
-                                                                      filled[j[0]] else "")) if len(j) else "inserted"
+                                                                      filled[j[0]] else "")
+               + ("" if offs is None else f", centred left {offs[0][j[0]]:+.2f} right {offs[1][j[0]]:+.2f} px")
+               ) if len(j) else "inserted"
         err = nodes[i, 2] - X[foot[i], 2]
         across = sine[i] * err / calib.depth_error(X[foot[i], 2], 1.0)  # px across the right thread
         out.append(f"    node {i:2d}: true {X[foot[i], 2] * 1e3:7.2f} mm, published {nodes[i, 2] * 1e3:7.2f} "

@@ -14,7 +14,8 @@
 
 """The length uncertainty where the depth is unmeasured (``stereo.length_range``): a dip of the thread where it
 runs near the epipolar lines, its depth interpolated as IPdIC does there, comes out short and the uncertainty
-covers the loss; the same thread crossing the lines has every depth measured and no uncertainty."""
+covers the loss; the same thread crossing the lines has every depth measured and no uncertainty, unless the
+smoothing overrode a measured dip one key point sees (counted as long as the outlier test only doubts it)."""
 import numpy as np
 import pytest
 
@@ -92,3 +93,54 @@ def test_a_thread_crossing_the_lines_is_measured():
     assert got == LengthRange() and abs(length - true_length) < 0.05 * true_length
     off = PARAMS.replace(reconstruction__unmeasured_max_slope=0.0).reconstruction
     assert _published(ALONG, 0.0025, off)[2] == LengthRange()
+
+
+def _one_key_point_dip(dip_m: float, noise_px: float = 0.0, seed: int = 0, mismatch_px: float = 0.0):
+    """(true length, ``Reconstruction``, ``LengthRange``) of a 24 mm thread at 0.2 m crossing the epipolar lines
+    (every key point measured, 24 px apart: 2 mm) with a dip ``dip_m`` 1 mm wide (sigma) at its middle key point:
+    only that key point sees it. The right key points exact, or with ``noise_px`` (per coordinate) added; the
+    middle one moved ``mismatch_px`` of disparity along its epipolar line (a mismatch)."""
+    rig = make_rig()
+    flat = _thread((0.3, 1.0), 0.0)
+    ul, _ = rig.project(flat)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ul, axis=0), axis=1))])
+    k = np.append(np.searchsorted(arc, np.arange(0.0, arc[-1] - 12.0, 24.0)), len(ul) - 1)
+    mid = k[len(k) // 2]
+    s = np.linspace(0.0, 0.024, len(flat))
+    X = flat * (1.0 + dip_m / 0.2 * np.exp(-0.5 * ((s - s[mid]) / 0.001) ** 2))[:, None]  # on the same left rays
+    ul, ur = rig.project(X)
+    kr = ur[k] + np.random.default_rng(seed).normal(0.0, noise_px, (len(k), 2))
+    kr[len(k) // 2] = rig.project(X[mid:mid + 1] * (1.0 + mismatch_px * rig.depth_error(0.2, 1.0) / 0.2))[1][0]
+    rec = PARAMS.reconstruction
+    rec0 = reconstruct(rig, ul[k], kr, rec)
+    got = length_range(rig, rec0.points, ul[k], None, rec, (rec0.raw_points, rec0.keypoints_3d))
+    return float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum()), rec0, got
+
+
+def test_a_doubtful_dip_one_key_point_measures_is_covered():
+    """A 1 mm dip narrower than the key point spacing, measured exactly by one key point: the outlier test
+    cannot tell it from a mismatch and weighs it softly, the curve comes out short with every depth measured
+    (no unmeasured stretch); the uncertainty counts the overridden measurement and covers the loss, within a
+    tenth of the length."""
+    true_length, rec0, got = _one_key_point_dip(0.001)
+    assert rec0.length < 0.99 * true_length
+    assert got.stretches == 0 and got.overridden == 1
+    assert true_length <= rec0.length + got.uncertainty_m < 1.1 * true_length
+
+
+def test_a_mismatch_set_aside_adds_no_uncertainty():
+    """A flat thread whose middle right key point sits 3 px of disparity off along its epipolar line: the outlier
+    test sets it aside entirely (a mismatch), the length is right and no dip is counted there."""
+    true_length, rec0, got = _one_key_point_dip(0.0, mismatch_px=3.0)
+    assert abs(rec0.length - true_length) < 0.01 * true_length
+    assert abs(rec0.raw_points[len(rec0.raw_points) // 2, 2] - 0.2) > 0.001
+    assert got == LengthRange()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_flat_thread_with_the_centres_noise_overrides_nothing(seed):
+    """The same thread flat, its right key points off by the centres' noise (``across_noise_px`` over both
+    coordinates): the smoothing stays within half ``outlier_sigma`` of every measurement, no uncertainty."""
+    true_length, rec0, got = _one_key_point_dip(0.0, PARAMS.reconstruction.across_noise_px / np.sqrt(2.0), seed)
+    assert abs(rec0.length - true_length) < 0.01 * true_length
+    assert got == LengthRange()

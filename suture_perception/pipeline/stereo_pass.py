@@ -114,7 +114,8 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
         rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold, filled)
         rec = interval_depth.refine_between(calib, rec, left.keypoints[ok], kr[ok], left, thread,
                                             params.reconstruction, params.ipdic)
-    result.length_range = length_range(calib, rec.points, left.keypoints[ok], filled, params.reconstruction)
+    result.length_range = length_range(calib, rec.points, left.keypoints[ok], filled, params.reconstruction,
+                                       (rec.raw_points, rec.keypoints_3d))
     _tick(timing, "reconstruction_s", t)
     _fill(result, calib, left, kr, extra_r, thread, rec)
 

@@ -35,6 +35,18 @@ to the length (0.83 A at 45 deg); the stretches' sum is ``uncertainty_m``: the l
 (a dip or a lift only lengthens the published curve, which takes the chord in depth). More than one dip per
 stretch, or steeper ones, would add more: it is the uncertainty of one unresolved dip, not a bound. Off
 (zeros) with ``unmeasured_max_slope`` 0.
+
+A measured depth the smoothing overrode counts too (``overridden``): a dip narrower than the key point spacing
+is seen by one key point only, and the outlier test (``depth_weights._depth_weights``) cannot tell it from a
+mismatch (bench_length_loss noisy_1x 29: -8.7 % with every depth measured, the dip's key points 2.9 and 2.2
+sigmas off the published curve). Where the published depth departs from a measured key point's triangulated one
+by more than ``outlier_sigma / 2`` of its ``depth_sigmas`` (a disagreement: ``interval_depth`` inserts a sample
+that far off the curve), the thread may dip as deep as that measurement allows (the departure plus
+``outlier_sigma / 2`` of its sigma), one dip per run of such key points with the same sides and cap. Only up to
+where the outlier test's soft band ends (``_SOFT_BAND[1] outlier_sigma``): a depth farther off is set aside
+entirely as a mismatch, and mismatches are far more common than single-key-point dips (counting them too,
+bench_length_range flagged 47 more of 959 right lengths above 5 %, thick_frayed's rejected mismatches at 13-33
+sigmas by 9-30 %; a 2 mm dip 1 mm wide, exactly measured, stays 5.6 % short and uncounted).
 """
 from __future__ import annotations
 
@@ -44,7 +56,8 @@ import numpy as np
 
 from ..geometry.calibration import StereoCalibration
 from ..params import ReconstructionConfig
-from .reconstruction import key_sines
+from .depth_weights import _SOFT_BAND
+from .reconstruction import depth_sigmas, key_sines
 
 
 @dataclass(frozen=True)
@@ -54,10 +67,11 @@ class LengthRange:
     unmeasured_m: float = 0.0    # 3D arc of the curve inside stretches whose depth is not measured
     uncertainty_m: float = 0.0   # the length may be this much longer (module docstring)
     stretches: int = 0           # how many such stretches
+    overridden: int = 0          # runs of measured key points whose depth the smoothing set aside (module docstring)
 
     def to_json(self) -> dict:
         return {"depth_unmeasured_m": round(self.unmeasured_m, 6), "length_uncertainty_m": round(self.uncertainty_m, 6),
-                "unmeasured_stretches": int(self.stretches)}
+                "unmeasured_stretches": int(self.stretches), "overridden_stretches": int(self.overridden)}
 
 
 def _runs(weak: np.ndarray) -> list[tuple[int, int]]:
@@ -80,11 +94,45 @@ def _along(uv: np.ndarray, kl: np.ndarray) -> np.ndarray:
     return np.clip(at, 0, len(uv) - 1)
 
 
+def _dip_extra(amp: float, span: float, slope: float, sides: float) -> float:
+    """The length one dip of amplitude ``amp`` adds over ``span`` of arc, its ``sides`` (1 or 2) at ``slope``
+    and its amplitude capped at half the span's rise at that slope (module docstring)."""
+    amp = min(amp, 0.5 * slope * span)
+    return sides * float(np.hypot(amp / slope, amp) - amp / slope)
+
+
+def _overridden(calib: StereoCalibration, P: np.ndarray, smoothed: tuple[np.ndarray, np.ndarray],
+                filled: np.ndarray | None, rec: ReconstructionConfig) -> tuple[float, int]:
+    """(extra length, runs) of the measured key points whose triangulated depth the smoothing overrode
+    (module docstring); ``smoothed`` (triangulated points, published nodes), (G', 3) each."""
+    raw, nodes = (np.asarray(a, float) for a in smoothed)
+    if len(raw) != len(nodes) or len(raw) < 3:
+        return 0.0, 0
+    uv = calib.left.project(raw)
+    sigma = depth_sigmas(calib, uv, raw[:, 2], rec)
+    off = np.abs(nodes[:, 2] - raw[:, 2])
+    half = 0.5 * float(rec.outlier_sigma) * sigma
+    over = (off > half) & (off <= _SOFT_BAND[1] * float(rec.outlier_sigma) * sigma)  # beyond: a mismatch
+    if filled is not None and len(filled) == len(raw):
+        over &= ~np.asarray(filled, bool)  # an interpolated depth is no measurement (the stretches above)
+    if not over.any():
+        return 0.0, 0
+    arc = _arc(P)[_along(calib.left.project(P), uv)]
+    slope, last, runs, extra = float(rec.unmeasured_max_slope), len(raw) - 1, _runs(over), 0.0
+    for a, b in runs:
+        amp = float(np.max(off[a:b + 1] + half[a:b + 1]))
+        sides = 2.0 if 0 < a and b < last else 1.0
+        extra += _dip_extra(amp, float(arc[min(b + 1, last)] - arc[max(a - 1, 0)]), slope, sides)
+    return extra, len(runs)
+
+
 def length_range(calib: StereoCalibration, points: np.ndarray, keypoints_left: np.ndarray,
-                 filled: np.ndarray | None, rec: ReconstructionConfig) -> LengthRange:
+                 filled: np.ndarray | None, rec: ReconstructionConfig,
+                 smoothed: tuple[np.ndarray, np.ndarray] | None = None) -> LengthRange:
     """The ``LengthRange`` (module docstring) of the published curve ``points`` (N, 3, tip first) through the
     left key points ``keypoints_left`` (G, 2, original pixels); ``filled`` IPdIC's interpolated key points
-    (G,) or None."""
+    (G,) or None; ``smoothed`` (optional): the reconstruction's (``raw_points``, ``keypoints_3d``), for the
+    measured depths it overrode."""
     slope, kl, P = float(rec.unmeasured_max_slope), np.asarray(keypoints_left, float), np.asarray(points, float)
     if slope <= 0.0 or len(kl) < 3 or len(P) < 2:
         return LengthRange()
@@ -103,8 +151,8 @@ def length_range(calib: StereoCalibration, points: np.ndarray, keypoints_left: n
         hi = min(b + 1, len(kl) - 1)
         span = float(arc[hi] - arc[a - 1])
         worst = float(np.max(calib.depth_error(P[at[a:b + 1], 2], noise / np.maximum(sine[a:b + 1], 1e-6))))
-        amp = min(0.5 * float(rec.outlier_sigma) * worst, 0.5 * slope * span)
         sides = 2.0 if b + 1 < len(kl) else 1.0  # a dip between measured ends, a lift at the grasp
-        extra += sides * float(np.hypot(amp / slope, amp) - amp / slope)  # its sides at the steepest slope
+        extra += _dip_extra(0.5 * float(rec.outlier_sigma) * worst, span, slope, sides)
         unmeasured += span
-    return LengthRange(unmeasured, extra, len(runs))
+    more, over = (0.0, 0) if smoothed is None else _overridden(calib, P, smoothed, filled, rec)
+    return LengthRange(unmeasured, extra + more, len(runs), over)
