@@ -102,14 +102,17 @@ def _dip_extra(amp: float, span: float, slope: float, sides: float) -> float:
 
 
 def _overridden(calib: StereoCalibration, P: np.ndarray, smoothed: tuple[np.ndarray, np.ndarray],
-                filled: np.ndarray | None, rec: ReconstructionConfig) -> tuple[float, int]:
+                keys: tuple[np.ndarray, np.ndarray, np.ndarray | None], rec: ReconstructionConfig
+                ) -> tuple[float, int]:
     """(extra length, runs) of the measured key points whose triangulated depth the smoothing overrode
-    (module docstring); ``smoothed`` (triangulated points, published nodes), (G', 3) each."""
+    (module docstring); ``smoothed`` (triangulated points, published nodes), (G', 3) each; ``keys`` the left
+    key points, their ``key_sines`` and ``filled`` (used when G' = G: one node per key point)."""
     raw, nodes = (np.asarray(a, float) for a in smoothed)
     if len(raw) != len(nodes) or len(raw) < 3:
         return 0.0, 0
-    uv = calib.left.project(raw)
-    sigma = depth_sigmas(calib, uv, raw[:, 2], rec)
+    kl, sine, filled = keys
+    uv, sine = (kl, sine) if len(kl) == len(raw) else (calib.left.project(raw), None)
+    sigma = depth_sigmas(calib, uv, raw[:, 2], rec, sine)
     off = np.abs(nodes[:, 2] - raw[:, 2])
     half = 0.5 * float(rec.outlier_sigma) * sigma
     over = (off > half) & (off <= _SOFT_BAND[1] * float(rec.outlier_sigma) * sigma)  # beyond: a mismatch
@@ -117,7 +120,7 @@ def _overridden(calib: StereoCalibration, P: np.ndarray, smoothed: tuple[np.ndar
         over &= ~np.asarray(filled, bool)  # an interpolated depth is no measurement (the stretches above)
     if not over.any():
         return 0.0, 0
-    arc = _arc(P)[_along(calib.left.project(P), uv)]
+    arc = _arc(P)[_along(calib.left.project(P), uv)]  # only here: most results override nothing
     slope, last, runs, extra = float(rec.unmeasured_max_slope), len(raw) - 1, _runs(over), 0.0
     for a, b in runs:
         amp = float(np.max(off[a:b + 1] + half[a:b + 1]))
@@ -154,5 +157,5 @@ def length_range(calib: StereoCalibration, points: np.ndarray, keypoints_left: n
         sides = 2.0 if b + 1 < len(kl) else 1.0  # a dip between measured ends, a lift at the grasp
         extra += _dip_extra(0.5 * float(rec.outlier_sigma) * worst, span, slope, sides)
         unmeasured += span
-    more, over = (0.0, 0) if smoothed is None else _overridden(calib, P, smoothed, filled, rec)
+    more, over = (0.0, 0) if smoothed is None else _overridden(calib, P, smoothed, (kl, sine, filled), rec)
     return LengthRange(unmeasured, extra + more, len(runs), over)
