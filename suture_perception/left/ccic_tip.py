@@ -98,8 +98,9 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     width = _median_width(a_w, b_w, scale)
     shift = 0.0  # arc from the contour tip to where the full-width thread starts
     if fibre_ratio:
-        shift, apex, width, cap = _fibre_shift(side, width, scale, (fibre_ratio, (body + (0.0,))[2]), body, apex)
-        tip_offset -= cap
+        shift, apex, width, cap = _fibre_shift(side, width, scale, (fibre_ratio, (body + (0.0,))[2]), body, apex,
+                                               (body + (0.0, 0.0))[3])
+        tip_offset = 0.0 if cap is None else tip_offset - cap
     return _tip_axis(side, a_w, b_w, apex, width, shift, scale, tip_offset)
 
 
@@ -130,10 +131,11 @@ def _median_width(a_pts: np.ndarray, b_pts: np.ndarray, scale: int) -> float:
 
 
 def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float, float], body,
-                 apex: np.ndarray):
+                 apex: np.ndarray, turn_deg: float = 0.0):
     """``centreline_tip``'s frayed tip: (arc from the contour tip to the full-width thread, the tip
-    measured from there, the width there, how many widths that lies behind a round end's apex).
-    ``ratios``: (``fibre_ratio``, ``body_share``)."""
+    measured from there, the width there, how many widths that lies behind a round end's apex; None: the
+    tip measured from there is the centreline's end). ``ratios``: (``fibre_ratio``, ``body_share``). ``turn_deg``: a wider fibre turning off the thread's
+    axis by more than this (``turned_fibre``; 0: off)."""
     s, back = side.s, side.back
     # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
     a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
@@ -143,7 +145,10 @@ def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float,
         ref, reach = body[0], max(body[1], 4.0) * body[0]
     shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios[0], reach)
     cap = 0.0
-    if shift > 0.0 and ratios[1] > 0.0:  # the full-width thread: a share of the body's width past the fibre
+    if shift == 0.0 and turn_deg > 0.0 and ratios[1] > 0.0:
+        shift, body_end = turned_fibre(side, ref, max(reach, body[1] * ref), ratios[1], turn_deg)
+        cap = None if shift > 0.0 else 0.0  # the body's end on its centreline, no cap behind it
+    elif shift > 0.0 and ratios[1] > 0.0:  # the full-width thread: a share of the body's width past the fibre
         fibre = shift
         shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios[0], reach,
                                     ratios[1] * _width_past(side, shift, ref, scale))
@@ -187,9 +192,55 @@ def _tip_axis(side: _TipSides, a_w, b_w, apex, width: float, shift: float, scale
     return centre + along * axis, width, axis
 
 
-def body_of(cfg: CcicConfig) -> tuple[float, float, float]:
-    """``centreline_tip``'s ``body``: (``ccic.body_width_px``, ``ccic.fibre_reach``, ``ccic.fibre_body_share``)."""
-    return float(cfg.body_width_px), float(cfg.fibre_reach), float(cfg.fibre_body_share)
+def body_of(cfg: CcicConfig) -> tuple[float, float, float, float]:
+    """``centreline_tip``'s ``body``: (``ccic.body_width_px``, ``ccic.fibre_reach``, ``ccic.fibre_body_share``,
+    ``ccic.fibre_turn_deg``)."""
+    return float(cfg.body_width_px), float(cfg.fibre_reach), float(cfg.fibre_body_share), float(cfg.fibre_turn_deg)
+
+
+def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn_deg: float
+                 ) -> tuple[float, np.ndarray]:
+    """(arc, point) where a loose fibre that turns off the thread's axis joins the body; (0, tip) if none.
+
+    A fibre nearly as wide as the thread (``fibre_end`` misses it) still leaves the body at an angle: the
+    body is straight over a few widths, the fibre a narrower ridge running off along another line. The
+    outline's mid-points (side A's points paired with their nearest side-B points) are tried as the join
+    every half width of arc, from 2.5 widths to ``reach`` px from the contour tip: the join is the first
+    whose body (the mid-points over the next three widths) points, along its principal direction, more
+    than ``turn_deg`` away from the chord from the join to the mid-point one width from the contour tip
+    (a round end's own mid-points swing aside), while the outline between
+    is narrower than ``share`` of the body's ``width`` (a thread's own end, round, flat or an oblique cut,
+    keeps within that angle or that width). A body stretch that is itself wider than ``width / share`` or
+    not straight (its mid-points' spread across their line above a quarter width: fibres joining it) gives
+    no axis to leave.
+    """
+    span = 3.0 * width
+    a_pts = side(0.0, reach + span, side.s)
+    b_pts = side(0.0, reach + span + 2.0, side.back)
+    if len(a_pts) < 4 or len(b_pts) < 2:
+        return 0.0, side.closed[0]
+    arc = side.s[:len(a_pts)]
+    wide, j = _nearest(a_pts, b_pts)
+    mids = 0.5 * (a_pts + b_pts[j])
+    cos_turn = np.cos(np.radians(turn_deg))
+    cap = int(np.searchsorted(arc, width))  # the protrusion's own end (a round cap's mid-points) left out
+    for start in np.arange(2.5 * width, min(reach, arc[-1] - span) + 1e-9, 0.5 * width):
+        k = int(np.searchsorted(arc, start))
+        body = slice(k, int(np.searchsorted(arc, arc[k] + span, "right")))
+        if body.stop - k < 3 or median(wide[:k]) >= share * width or median(wide[body]) * share > width:
+            continue
+        centre = mids[body].mean(axis=0)
+        _, sv, vt = np.linalg.svd(mids[body] - centre, full_matrices=False)
+        if sv[1] > 0.25 * width * np.sqrt(body.stop - k):  # the body bends or swells here: no line to leave
+            continue
+        axis, chord = vt[0], mids[cap] - mids[k]
+        if abs(float(chord @ axis)) < cos_turn * max(float(np.linalg.norm(chord)), 1e-12):
+            # the body ends where the mid-points leave its line by more than half a width
+            rel = mids[:k] - centre
+            off = np.flatnonzero(np.abs(rel[:, 0] * axis[1] - rel[:, 1] * axis[0]) > 0.5 * width)
+            j = int(off[-1]) + 1 if len(off) else k
+            return (float(arc[j]), mids[j]) if arc[j] > width else (0.0, side.closed[0])
+    return 0.0, side.closed[0]
 
 
 def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, width: float,

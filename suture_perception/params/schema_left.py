@@ -120,6 +120,9 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
         "fibre_body_share": Spec(float, "Past a frayed fibre, the full-width thread (the tip's reference) starts "
                                         "where the outline is this share of the body's width wide: fibres fanning "
                                         "out of the end widen it gradually (0 = where the fibre ends).", 0.0, 1.0),
+        "fibre_turn_deg": Spec(float, "A tip protrusion narrower than fibre_body_share of the body that runs off the "
+                                      "body's axis by more than this angle is a loose fibre too: the tip is taken "
+                                      "where it leaves the body (0 = off).", 0.0, 90.0),
         "exit_widths": Spec(float, "Two ends of one thread in the tip RoI: a grasp within this many widths of the "
                                    "other end is at the exit point; one short of an end by more (within 2 eta_2) "
                                    "marks that end as the cut tip (0 = off).", 0.0, 20.0),
