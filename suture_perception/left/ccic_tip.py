@@ -146,7 +146,7 @@ def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float,
     shift, body_end = fibre_end(side.closed, s, back, side.half, ref, ratios[0], reach)
     cap = 0.0
     if shift == 0.0 and turn_deg > 0.0 and ratios[1] > 0.0:
-        shift, body_end = turned_fibre(side, ref, max(reach, body[1] * ref), ratios[1], turn_deg)
+        shift, body_end = turned_fibre(side, ref, max(reach, body[1] * ref), ratios[1], turn_deg, scale)
         cap = None if shift > 0.0 else 0.0  # the body's end on its centreline, no cap behind it
     elif shift > 0.0 and ratios[1] > 0.0:  # the full-width thread: a share of the body's width past the fibre
         fibre = shift
@@ -198,7 +198,7 @@ def body_of(cfg: CcicConfig) -> tuple[float, float, float, float]:
     return float(cfg.body_width_px), float(cfg.fibre_reach), float(cfg.fibre_body_share), float(cfg.fibre_turn_deg)
 
 
-def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn_deg: float
+def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn_deg: float, scale: int = 1
                  ) -> tuple[float, np.ndarray]:
     """(arc, point) where a loose fibre that turns off the thread's axis joins the body; (0, tip) if none.
 
@@ -221,6 +221,7 @@ def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn
         return 0.0, side.closed[0]
     arc = side.s[:len(a_pts)]
     wide, j = _nearest(a_pts, b_pts)
+    wide -= 1.0 / scale  # as ``_median_width``
     mids = 0.5 * (a_pts + b_pts[j])
     cos_turn = np.cos(np.radians(turn_deg))
     cap = int(np.searchsorted(arc, width))  # the protrusion's own end (a round cap's mid-points) left out
@@ -239,7 +240,7 @@ def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn
             rel = mids[:k] - centre
             off = np.flatnonzero(np.abs(rel[:, 0] * axis[1] - rel[:, 1] * axis[0]) > 0.5 * width)
             j = int(off[-1]) + 1 if len(off) else k
-            return (float(arc[j]), mids[j]) if arc[j] > width else (0.0, side.closed[0])
+            return (float(arc[j]), mids[j]) if arc[j] >= 2.0 * width else (0.0, side.closed[0])
     return 0.0, side.closed[0]
 
 
