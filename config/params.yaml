@@ -57,7 +57,7 @@
       body_width_px: 0.0
       fibre_reach: 8.0
       fibre_body_share: 0.85
-      fibre_turn_deg: 30.0
+      fibre_turn_deg: 40.0
       exit_widths: 2.0
     keypoints:
       eta_2: 25

@@ -15,7 +15,7 @@
 """The tip in the right image: search along the tip's epipolar line by contour correlation."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -174,6 +174,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, cfg: Threa
     ``ipdic.min_correlation_beyond`` in the later stages.
     """
     geometry = geometry or stereo_geometry(calib, cfg.ipdic)
+    cfg = _turned_fibres_as_left(left, cfg)
     source = ImageDarkness(right, cfg.binarize)
     outside, failure = None, None  # the curve outside the right image; the first search that failed
     # windows where the curve passes the left threshold's darkness first; a fainter crossing
@@ -194,6 +195,19 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, cfg: Threa
             except NotFoundError as exc:
                 failure = failure or exc
     raise failure or outside
+
+
+def _turned_fibres_as_left(left, cfg: ThreadConfigs) -> ThreadConfigs:
+    """``cfg`` for the right tip's outline: a fibre turning off the thread (``ccic.fibre_turn_deg``) is the
+    same fibre in both views, so the right tip is taken off one only when the left tip was taken off a fibre
+    (its outline's apex more than 1.5 widths from it, as ``keypoints._off_fibre``); otherwise the test is off
+    there (a fibre seen turned in one view only, or the test firing on one view's noise, would put the two tips
+    on different points of the thread)."""
+    if cfg.ccic.fibre_turn_deg <= 0.0 or left.tip_contour is None:
+        return cfg
+    if float(np.linalg.norm(np.asarray(left.tip_contour, float) - left.tip)) > 1.5 * left.thread_width:
+        return cfg
+    return replace(cfg, ccic=replace(cfg.ccic, fibre_turn_deg=0.0))
 
 
 def _band_for(band_contours, source, crop, cfg: ThreadConfigs, c, bands_done):
