@@ -215,26 +215,31 @@ def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn
     no axis to leave.
     """
     span = 3.0 * width
-    a_pts = side(0.0, reach + span, side.s)
+    near = side(0.0, 2.5 * width, side.s)  # the first join tried: as wide as the body out to it, no fibre
+    if len(near) < 3 or median(_nearest_distance(near, side(0.0, 3.5 * width, side.back))) - 1.0 / scale >= \
+            share * width:
+        return 0.0, side.closed[0]
+    n_a = len(side(0.0, reach + span, side.s))
+    step = max(int(scale), 1)  # side A about a pixel apart (its points are 1 / scale apart)
+    a_pts, arc = side.closed[:n_a:step], side.s[:n_a:step]
     b_pts = side(0.0, reach + span + 2.0, side.back)
     if len(a_pts) < 4 or len(b_pts) < 2:
         return 0.0, side.closed[0]
-    arc = side.s[:len(a_pts)]
     wide, j = _nearest(a_pts, b_pts)
     wide -= 1.0 / scale  # as ``_median_width``
     mids = 0.5 * (a_pts + b_pts[j])
     cos_turn = np.cos(np.radians(turn_deg))
     cap = int(np.searchsorted(arc, width))  # the protrusion's own end (a round cap's mid-points) left out
-    for start in np.arange(2.5 * width, min(reach, arc[-1] - span) + 1e-9, 0.5 * width):
-        k = int(np.searchsorted(arc, start))
-        body = slice(k, int(np.searchsorted(arc, arc[k] + span, "right")))
-        if body.stop - k < 3 or median(wide[:k]) >= share * width or median(wide[body]) * share > width:
+    for k in np.searchsorted(arc, np.arange(2.5 * width, min(reach, arc[-1] - span) + 1e-9, 0.5 * width)):
+        if median(wide[:k]) >= share * width:  # the outline out to here is as wide as the body: no fibre
+            break
+        stop = int(np.searchsorted(arc, arc[k] + span, "right"))
+        if stop - k < 3 or median(wide[k:stop]) * share > width:
             continue
-        centre = mids[body].mean(axis=0)
-        _, sv, vt = np.linalg.svd(mids[body] - centre, full_matrices=False)
-        if sv[1] > 0.25 * width * np.sqrt(body.stop - k):  # the body bends or swells here: no line to leave
+        centre, axis, spread = _principal_line(mids[k:stop])
+        if spread > 0.25 * width:  # the body bends or swells here: no line to leave
             continue
-        axis, chord = vt[0], mids[cap] - mids[k]
+        chord = mids[cap] - mids[k]
         if abs(float(chord @ axis)) < cos_turn * max(float(np.linalg.norm(chord)), 1e-12):
             # the body ends where the mid-points leave its line by more than half a width
             rel = mids[:k] - centre
@@ -242,6 +247,16 @@ def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn
             j = int(off[-1]) + 1 if len(off) else k
             return (float(arc[j]), mids[j]) if arc[j] >= 2.0 * width else (0.0, side.closed[0])
     return 0.0, side.closed[0]
+
+
+def _principal_line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """(centre, unit direction, rms distance from the line) of the points' principal line (closed form)."""
+    centre = pts.mean(axis=0)
+    d = pts - centre
+    sxx, syy, sxy = float((d[:, 0] ** 2).mean()), float((d[:, 1] ** 2).mean()), float((d[:, 0] * d[:, 1]).mean())
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    minor = 0.5 * (sxx + syy) - np.hypot(0.5 * (sxx - syy), sxy)
+    return centre, np.array([np.cos(theta), np.sin(theta)]), float(np.sqrt(max(minor, 0.0)))
 
 
 def fibre_end(closed: np.ndarray, s: np.ndarray, back: np.ndarray, half: float, width: float,
