@@ -101,3 +101,20 @@ def test_the_generated_frayed_scene_34_tip_is_off_its_fibre(scene_cache):
         right = float(np.linalg.norm(res.tip_right - tr["tip_right"]))
         err = abs(res.length / grasp_truth(tr)["length"] - 1.0)
         assert (left < 3.0 and right < 3.0 and err < 0.03) == near, (left, right, err)
+
+
+def test_the_right_tip_leaves_a_turned_fibre_only_when_the_left_did(params):
+    """``right_tip._turned_fibres_as_left``: the right outline's tip test for a turned fibre stays on when the left
+    tip was taken off a fibre (its outline's apex over 1.5 widths from it) and is off otherwise."""
+    from types import SimpleNamespace
+
+    from suture_perception.params import ThreadConfigs
+    from suture_perception.stereo.right_tip import _turned_fibres_as_left
+
+    cfg = ThreadConfigs.of(params)
+    tip = np.array([100.0, 100.0])
+    off_fibre = SimpleNamespace(tip=tip, tip_contour=tip + [0.0, 8.0], thread_width=4.0)
+    plain = SimpleNamespace(tip=tip, tip_contour=tip + [0.0, 2.0], thread_width=4.0)
+    assert _turned_fibres_as_left(off_fibre, cfg).ccic.fibre_turn_deg == params.ccic.fibre_turn_deg > 0.0
+    assert _turned_fibres_as_left(plain, cfg).ccic.fibre_turn_deg == 0.0
+    assert _turned_fibres_as_left(plain, cfg).ipdic == cfg.ipdic
