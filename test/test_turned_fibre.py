@@ -55,7 +55,8 @@ def _fibred_end(width: int, turn_deg: float, share: float = 0.65, length: float 
 @pytest.mark.parametrize("turn", [50.0, 70.0])
 def test_a_wide_fibre_turning_off_the_axis_is_not_the_thread(params, width, turn):
     """The fibre (0.65 widths: wider than ``ccic.fibre_ratio``) runs off at 50 or 70 deg for four widths: the
-    tip stays within 0.8 widths of the thread's end (where the mid-points leave the body's line); with ``fibre_turn_deg`` off it is out on the fibre, over two widths away."""
+    tip stays within 0.8 widths of the thread's end (where the mid-points leave the body's line); with
+    ``fibre_turn_deg`` off it is out on the fibre, over two widths away."""
     m = _fibred_end(width, turn)
     known = params.replace(ccic__body_width_px=float(width))  # the body's width as the working scale estimates it
     on = _tip(m, (150.0, 140.0), known.ccic)

@@ -134,8 +134,8 @@ def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float,
                  apex: np.ndarray, turn_deg: float = 0.0):
     """``centreline_tip``'s frayed tip: (arc from the contour tip to the full-width thread, the tip
     measured from there, the width there, how many widths that lies behind a round end's apex; None: the
-    tip measured from there is the centreline's end). ``ratios``: (``fibre_ratio``, ``body_share``). ``turn_deg``: a wider fibre turning off the thread's
-    axis by more than this (``turned_fibre``; 0: off)."""
+    tip measured from there is the centreline's end). ``ratios``: (``fibre_ratio``, ``body_share``).
+    ``turn_deg``: a wider fibre turning off the thread's axis by more than this (``turned_fibre``; 0: off)."""
     s, back = side.s, side.back
     # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
     a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
@@ -205,14 +205,15 @@ def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn
     A fibre nearly as wide as the thread (``fibre_end`` misses it) still leaves the body at an angle: the
     body is straight over a few widths, the fibre a narrower ridge running off along another line. The
     outline's mid-points (side A's points paired with their nearest side-B points) are tried as the join
-    every half width of arc, from 2.5 widths to ``reach`` px from the contour tip: the join is the first
-    whose body (the mid-points over the next three widths) points, along its principal direction, more
-    than ``turn_deg`` away from the chord from the join to the mid-point one width from the contour tip
-    (a round end's own mid-points swing aside), while the outline between
-    is narrower than ``share`` of the body's ``width`` (a thread's own end, round, flat or an oblique cut,
-    keeps within that angle or that width). A body stretch that is itself wider than ``width / share`` or
-    not straight (its mid-points' spread across their line above a quarter width: fibres joining it) gives
-    no axis to leave.
+    every half width of arc, from 2.5 widths to ``reach`` px from the contour tip, while the outline out to
+    the join is narrower than ``share`` of the body's ``width``: the join is the first whose body (the
+    mid-points over the next three widths, no wider than ``width / share`` and straight: their rms distance
+    from their principal line within a quarter width, no fibres joining there) points more than ``turn_deg``
+    away from the chord from the join to the mid-point one width from the contour tip (a round end's own
+    mid-points swing aside). A thread's own end, round, flat or an oblique cut, keeps within that angle or
+    that width. The body ends at the last mid-point before the join within half a width of the body's line
+    (the centreline's end itself: no ``tip_offset`` behind it), two widths of arc or more from the contour
+    tip (a fibre's root at a corner of the end is no fibre sticking out).
     """
     span = 3.0 * width
     near = side(0.0, 2.5 * width, side.s)  # the first join tried: as wide as the body out to it, no fibre
