@@ -167,6 +167,8 @@
       grasp_tolerance_m: 0.002
       grasp_tolerance_share: 0.02
       grasp_evidence_widths: 8.0
+      grasp_outlier_sigmas: 4.0
+      grasp_outlier_share: 0.2
       click_error_px: 75.0
       tip_run_share: 0.6
       hue_margin_px: 6.0

@@ -241,6 +241,11 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                       "a thread width apart over this many widths of the left thread on either "
                                       "side of the grasp (a disparity error linear along them is fitted).",
                                       2.0, 100.0),
+        "grasp_outlier_sigmas": Spec(float, "Grasp resolution check: an offset whose distance from the others' fit "
+                                     "is more than this many robust standard deviations is left out, the worst "
+                                     "first (a glint on one centre; 0: none).", 0.0, 100.0),
+        "grasp_outlier_share": Spec(float, "Grasp resolution check: at most this share of the offsets is left out "
+                                    "that way.", 0.0, 0.5),
         "click_error_px": Spec(float, "Click distance check: the largest error of an operator's click (px of the "
                                "image the detection ran on; the paper's manual clicks were at most 73 px off).",
                                1.0, 10000.0),

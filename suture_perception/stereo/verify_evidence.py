@@ -41,7 +41,8 @@ def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "Binari
                    shallow_px: float = 0.0) -> GraspEvidence:
     """The grasp's depth error from the images' evidence around it (module docstring), in grasp tolerances: the
     root mean square of the disparity error that the thread's centres, measured across the thread in both images
-    on either side of the grasp (``thread_offsets``), leave at the grasp (``offset_at_grasp``), with the noise
+    on either side of the grasp (``thread_offsets``; without those that disagree with the rest,
+    ``consistent_offsets``), leave at the grasp (``offset_at_grasp``), with the noise
     model (``posterior_rms``), times ``Z^2 / (f B)``; whether the centres measured it (else the rig's
     resolution alone); the disparity uncertainty (px) that measurement leaves at the grasp
     (``measured_uncertainty``; inf without one).
@@ -61,8 +62,10 @@ def grasp_evidence(calib, result, images, uv_left: np.ndarray, binarize: "Binari
         uv = calib.left.project(samples)
         normals = unit_normals(curve_tangents(uv))
         y_l, ok_l = thread_offsets(images[0], uv, normals, left.band, width, binarize, pale_core)
-        ok = ok_r & ok_l
-        a, sd = offset_at_grasp(t / width, sine, (y_r - y_l) * np.sign(g), ok, prior)
+        y = (y_r - y_l) * np.sign(g)
+        ok = consistent_offsets(t / width, sine, y, ok_r & ok_l, float(cfg.grasp_outlier_sigmas),
+                                float(cfg.grasp_outlier_share))
+        a, sd = offset_at_grasp(t / width, sine, y, ok, prior)
         # a shallow crossing (``grasp_depth_px``); the offset of an across-thread bias of the rig's noise
         bias = prior / max(float(np.sqrt(np.mean(sine[ok] ** 2))), 1e-3) if ok.any() else float("inf")
         err = posterior_rms(a, sd, prior, float(shallow_px), bias)
@@ -86,3 +89,31 @@ def measured_uncertainty(t: np.ndarray, sine: np.ndarray, ok: np.ndarray, sd: fl
     X = np.column_stack([sine, sine * t])[ok]
     cov = np.linalg.inv(X.T @ X)  # regular: offset_at_grasp fixed the offset (sd finite)
     return float(max(sd, bias_sd, prior_px * np.sqrt(max(float(cov[0, 0]), 0.0))))
+
+
+def consistent_offsets(t: np.ndarray, sine: np.ndarray, y: np.ndarray, ok: np.ndarray, sigmas: float,
+                       share: float) -> np.ndarray:
+    """``ok`` (the found offsets ``y`` at signed arcs ``t`` and sines ``sine``, as ``offset_at_grasp`` takes them)
+    without those the others contradict: one at a time, the offset whose deleted residual (its distance from the
+    fit ``y = sine (a + b t)`` of the others, ``r / (1 - h)``) is largest, while that is more than ``sigmas``
+    robust standard deviations of all deleted residuals (1.4826 times their median absolute deviation), at most
+    ``share`` of the offsets and while 5 are left (0 ``sigmas``: none left out). One bad centre (a glint, a
+    speck of noise on the thread) would otherwise set the fit's scatter, so its standard error, and with the
+    leverage of a high sine pull ``a`` itself: the measurement's resolution is the evidence's, not that sample's."""
+    keep = np.asarray(ok, bool).copy()
+    if sigmas <= 0:
+        return keep
+    for _ in range(int(share * keep.sum())):
+        idx = np.flatnonzero(keep)
+        X = np.column_stack([sine[idx], sine[idx] * t[idx]])
+        A = X.T @ X
+        if len(idx) < 5 or np.linalg.det(A) <= 1e-12 * max(float(np.trace(A)) ** 2, 1e-300):
+            break
+        cov = np.linalg.inv(A)
+        h = np.einsum("ij,jk,ik->i", X, cov, X)  # leverage
+        d = (y[idx] - X @ (cov @ (X.T @ y[idx]))) / np.maximum(1.0 - h, 1e-6)
+        worst = int(np.argmax(np.abs(d)))
+        if abs(d[worst]) <= sigmas * 1.4826 * float(np.median(np.abs(d - np.median(d)))):
+            break
+        keep[idx[worst]] = False
+    return keep
