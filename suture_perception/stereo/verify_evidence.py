@@ -96,10 +96,12 @@ def consistent_offsets(t: np.ndarray, sine: np.ndarray, y: np.ndarray, ok: np.nd
     """``ok`` (the found offsets ``y`` at signed arcs ``t`` and sines ``sine``, as ``offset_at_grasp`` takes them)
     without those the others contradict: one at a time, the offset whose deleted residual (its distance from the
     fit ``y = sine (a + b t)`` of the others, ``r / (1 - h)``) is largest, while that is more than ``sigmas``
-    robust standard deviations of all deleted residuals (1.4826 times their median absolute deviation), at most
-    ``share`` of the offsets and while 5 are left (0 ``sigmas``: none left out). One bad centre (a glint, a
-    speck of noise on the thread) would otherwise set the fit's scatter, so its standard error, and with the
-    leverage of a high sine pull ``a`` itself: the measurement's resolution is the evidence's, not that sample's."""
+    robust standard deviations of all deleted residuals (1.4826 times their median absolute deviation) and no
+    neighbour of it (the next sample either side) is left out already, at most ``share`` of the offsets and while
+    5 are left (0 ``sigmas``: none left out). One bad centre (a glint, a speck on the thread) would otherwise set
+    the fit's scatter, so its standard error, and with the leverage of a high sine pull ``a`` itself: the
+    measurement's resolution is the evidence's, not that sample's. A run of neighbours off the rest is no such
+    sample but what the images say of the depth there (a grasp off over a stretch): it stays."""
     keep = np.asarray(ok, bool).copy()
     if sigmas <= 0:
         return keep
@@ -112,8 +114,9 @@ def consistent_offsets(t: np.ndarray, sine: np.ndarray, y: np.ndarray, ok: np.nd
         cov = np.linalg.inv(A)
         h = np.einsum("ij,jk,ik->i", X, cov, X)  # leverage
         d = (y[idx] - X @ (cov @ (X.T @ y[idx]))) / np.maximum(1.0 - h, 1e-6)
-        worst = int(np.argmax(np.abs(d)))
-        if abs(d[worst]) <= sigmas * 1.4826 * float(np.median(np.abs(d - np.median(d)))):
+        worst = idx[int(np.argmax(np.abs(d)))]
+        near = (ok & ~keep)[max(worst - 1, 0):worst + 2]  # a neighbour left out: a run, the thread's own shape
+        if near.any() or np.abs(d).max() <= sigmas * 1.4826 * float(np.median(np.abs(d - np.median(d)))):
             break
-        keep[idx[worst]] = False
+        keep[worst] = False
     return keep
