@@ -27,7 +27,7 @@ import pytest
 from suture_perception.params import load_params
 from suture_perception.pipeline.detect import detect
 from suture_perception.stereo.verify import CHECKS, check_levels, judge
-from suture_perception.stereo.verify_evidence import grasp_evidence
+from suture_perception.stereo.verify_evidence import consistent_offsets, grasp_evidence
 from suture_perception.stereo.verify_grasp import grasp_tolerance, offset_at_grasp, posterior_rms
 from suture_perception.synth import grasp_truth
 
@@ -55,6 +55,37 @@ def test_offset_at_grasp_recovers_a_disparity_error_and_shrinks_with_evidence():
                            0.5)[1] > 0.5
     assert offset_at_grasp(np.zeros(1), np.ones(1), np.zeros(1), np.ones(1, bool), 0.5)[1] == np.inf
     assert offset_at_grasp(np.linspace(-4, 4, 9), np.zeros(9), np.zeros(9), np.ones(9, bool), 0.5)[1] == np.inf
+
+
+def _offsets(rng, disparity):
+    """17 offsets a width apart across the grasp, a thread at sine 0.2-0.6 to the epipolar lines (steeper past
+    the grasp) with centres 0.05 px noisy, of the disparity error ``disparity`` (px, per sample)."""
+    t = np.arange(-8.0, 9.0)
+    s = np.linspace(0.6, 0.2, len(t))
+    return t, s, s * disparity + rng.normal(0.0, 0.05, len(t)), np.ones(len(t), bool)
+
+
+def test_one_glint_centre_is_left_out_of_the_grasp_fit_a_run_or_a_shift_is_not():
+    """2x 4 with near clicks: one centre, where the thread crosses the epipolar lines most steeply, 2 px off (a
+    glint on one side of the right thread) set the plain fit's scatter: a right grasp refused. Left out, the others measure the grasp; a grasp off over a stretch (a run of neighbours) or
+    everywhere (a shifted curve) keeps its evidence."""
+    rng = np.random.default_rng(0)
+    t, s, y, ok = _offsets(rng, np.zeros(17))
+    clean = offset_at_grasp(t, s, y, ok, 0.5)
+    y[0] += 2.0
+    kept = consistent_offsets(t, s, y, ok, 4.0, 0.2)
+    assert np.flatnonzero(~kept).tolist() == [0]
+    plain, robust = offset_at_grasp(t, s, y, ok, 0.5), offset_at_grasp(t, s, y, kept, 0.5)
+    assert plain[1] > 4 * clean[1]                                   # the premise: the glint sets the scatter
+    assert robust[1] < 1.5 * clean[1] and abs(robust[0] - clean[0]) < 2 * clean[1]
+    assert consistent_offsets(t, s, y, ok, 0.0, 0.2).all()           # 0 sigmas: the plain fit
+    # the grasp 1 px of disparity off over three widths around it: a run, kept, and measured
+    t, s, y, ok = _offsets(rng, np.where(np.abs(np.arange(-8.0, 9.0)) <= 1, 1.0, 0.0))
+    assert consistent_offsets(t, s, y, ok, 4.0, 0.2).all()
+    # the whole curve 1 px off: nothing to leave out, the offset stays measured
+    t, s, y, ok = _offsets(rng, np.ones(17))
+    kept = consistent_offsets(t, s, y, ok, 4.0, 0.2)
+    assert kept.sum() >= 16 and offset_at_grasp(t, s, y, kept, 0.5)[0] > 0.8
 
 
 def test_posterior_rms_follows_a_precise_measurement_and_falls_back_to_the_prior():

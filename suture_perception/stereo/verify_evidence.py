@@ -94,29 +94,42 @@ def measured_uncertainty(t: np.ndarray, sine: np.ndarray, ok: np.ndarray, sd: fl
 def consistent_offsets(t: np.ndarray, sine: np.ndarray, y: np.ndarray, ok: np.ndarray, sigmas: float,
                        share: float) -> np.ndarray:
     """``ok`` (the found offsets ``y`` at signed arcs ``t`` and sines ``sine``, as ``offset_at_grasp`` takes them)
-    without those the others contradict: one at a time, the offset whose deleted residual (its distance from the
-    fit ``y = sine (a + b t)`` of the others, ``r / (1 - h)``) is largest, while that is more than ``sigmas``
-    robust standard deviations of all deleted residuals (1.4826 times their median absolute deviation) and no
-    neighbour of it (the next sample either side) is left out already, at most ``share`` of the offsets and while
-    5 are left (0 ``sigmas``: none left out). One bad centre (a glint, a speck on the thread) would otherwise set
-    the fit's scatter, so its standard error, and with the leverage of a high sine pull ``a`` itself: the
-    measurement's resolution is the evidence's, not that sample's. A run of neighbours off the rest is no such
-    sample but what the images say of the depth there (a grasp off over a stretch): it stays."""
+    without those the others contradict: one at a time, the offset farthest from the fit ``y = sine (a + b t)``
+    (``_studentized`` residuals), while that is more than ``sigmas`` robust standard deviations of them
+    all (1.4826 times their median absolute deviation), at most ``share`` of the offsets and while 5 are left (0
+    ``sigmas``: none left out); not when a neighbour of it (the next sample either side) is off the fit without
+    it too or left out already. One bad centre (a glint, a speck on the thread) would otherwise set the fit's
+    scatter, so its standard error, and with the leverage of a high sine pull ``a`` itself: the measurement's
+    resolution is the evidence's, not that sample's. A run of neighbours off the rest is no such sample but what
+    the images say of the depth there (a grasp off over a stretch): it stays."""
     keep = np.asarray(ok, bool).copy()
-    if sigmas <= 0:
-        return keep
-    for _ in range(int(share * keep.sum())):
-        idx = np.flatnonzero(keep)
-        X = np.column_stack([sine[idx], sine[idx] * t[idx]])
-        A = X.T @ X
-        if len(idx) < 5 or np.linalg.det(A) <= 1e-12 * max(float(np.trace(A)) ** 2, 1e-300):
+    for _ in range(int(share * keep.sum()) if sigmas > 0 else 0):
+        d = _studentized(t, sine, y, keep)
+        if d is None:
             break
-        cov = np.linalg.inv(A)
-        h = np.einsum("ij,jk,ik->i", X, cov, X)  # leverage
-        d = (y[idx] - X @ (cov @ (X.T @ y[idx]))) / np.maximum(1.0 - h, 1e-6)
+        idx = np.flatnonzero(keep)
         worst = idx[int(np.argmax(np.abs(d)))]
-        near = (ok & ~keep)[max(worst - 1, 0):worst + 2]  # a neighbour left out: a run, the thread's own shape
-        if near.any() or np.abs(d).max() <= sigmas * 1.4826 * float(np.median(np.abs(d - np.median(d)))):
+        if np.abs(d).max() <= sigmas * 1.4826 * float(np.median(np.abs(d - np.median(d)))):
             break
         keep[worst] = False
+        after = _studentized(t, sine, y, keep)
+        off = ok & ~keep  # left out already (``worst`` too), or off the fit without ``worst``
+        if after is not None:
+            off[keep] = np.abs(after) > sigmas * 1.4826 * float(np.median(np.abs(after - np.median(after))))
+        if after is None or off[max(worst - 1, 0):worst + 2].sum() > 1:  # a run: the depth there
+            keep[worst] = True
+            break
     return keep
+
+
+def _studentized(t: np.ndarray, sine: np.ndarray, y: np.ndarray, keep: np.ndarray) -> np.ndarray | None:
+    """Each kept offset's residual from the fit ``y = sine (a + b t)`` (``offset_at_grasp``'s) of the kept ones
+    over the square root of one less its leverage (studentized: of equal spread for every sample, one of high
+    leverage that pulls the fit to itself included); None with fewer than 5 or sines that leave ``a`` unfixed."""
+    X = np.column_stack([sine, sine * t])[keep]
+    A = X.T @ X
+    if len(X) < 5 or np.linalg.det(A) <= 1e-12 * max(float(np.trace(A)) ** 2, 1e-300):
+        return None
+    cov = np.linalg.inv(A)
+    h = np.einsum("ij,jk,ik->i", X, cov, X)
+    return (y[keep] - X @ (cov @ (X.T @ y[keep]))) / np.sqrt(np.maximum(1.0 - h, 1e-12))
