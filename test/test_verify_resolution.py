@@ -67,8 +67,9 @@ def _offsets(rng, disparity):
 
 def test_one_glint_centre_is_left_out_of_the_grasp_fit_a_run_or_a_shift_is_not():
     """2x 4 with near clicks: one centre, where the thread crosses the epipolar lines most steeply, 2 px off (a
-    glint on one side of the right thread) set the plain fit's scatter: a right grasp refused. Left out, the others measure the grasp; a grasp off over a stretch (a run of neighbours) or
-    everywhere (a shifted curve) keeps its evidence."""
+    glint on one side of the right thread) set the plain fit's scatter: a right grasp refused. Left out, the
+    others measure the grasp; a grasp off over a stretch (a run of neighbours) or everywhere (a shifted curve)
+    keeps its evidence."""
     rng = np.random.default_rng(0)
     t, s, y, ok = _offsets(rng, np.zeros(17))
     clean = offset_at_grasp(t, s, y, ok, 0.5)
@@ -127,6 +128,38 @@ def test_a_coarse_rig_passes_a_measured_grasp_and_refuses_one_moved_in_depth(sce
     off = _value(scene, moved, params, cfg)
     assert "grasp_resolution" in judge(dict(sure, grasp_resolution=off), cfg).failed, off
     assert off > 2.0 * value
+
+
+def test_a_speck_beside_one_right_centre_leaves_the_grasp_measurement_as_it_was(scene_cache, params):
+    """The far rig at a 0.5 mm tolerance (as above): a dark speck (lint) beside the right thread at the sample
+    farthest past the grasp moves that one centre across by about a pixel. The plain fit took it as the
+    offsets' scatter and more than doubled the check's value; left out, the value stays the clean image's."""
+    from suture_perception.stereo.depth_fit import across_thread, project_right
+    from suture_perception.stereo.verify_grasp import grasp_samples
+
+    cfg = replace(params.verify, grasp_tolerance_m=0.0005)
+    scene, res, _ = _far_result(scene_cache, params, 0)
+    w = float(res.left.thread_width)
+    uv = scene.calib.left.project(res.points)
+    samples, _ = grasp_samples(scene.calib, np.asarray(res.points, float), uv, res.left, cfg.grasp_evidence_widths * w,
+                               max(w, 2.0))
+    q, J = project_right(scene.calib, samples / samples[:, 2:3], samples[:, 2])
+    centre = q[0] + across_thread(q, J)[0][0] * 0.7 * res.right_thread.width
+    yy, xx = np.mgrid[:scene.right.shape[0], :scene.right.shape[1]]
+    speck = np.hypot(xx - centre[0], yy - centre[1]) <= 0.35 * res.right_thread.width
+    right = scene.right.copy()
+    right[speck] = (right[speck] * 0.3).astype(right.dtype)
+    tr = scene.truth
+    specked = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], params, right=right, calib=scene.calib)
+    assert np.allclose(specked.points, res.points)  # the premise: past the grasp, the detection is the same
+
+    def value(c):
+        return grasp_evidence(scene.calib, specked, (scene.left, right), uv, params.binarize, params.reconstruction,
+                              c, params.ipdic.pale_core_widths).resolution
+
+    clean = _value(scene, res, params, cfg)
+    assert value(replace(cfg, grasp_outlier_sigmas=0.0)) > 2.0 * clean
+    assert value(cfg) == pytest.approx(clean, rel=0.1)
 
 
 def _bent_left_thread(calib, grasp: np.ndarray, run_px: float) -> np.ndarray:

@@ -76,8 +76,11 @@ right match from a wrong one. ``verify`` measures instead (``Verdict.checks``, n
   continuation, at the curve's depth continued on its slope) project into both images, where the thread's
   centre across the projected curve is measured (one dark run only). The right offset less the left one,
   where the thread crosses the epipolar direction at sine ``s``, is that over ``s`` px of disparity; a
-  disparity error ``a + b t`` along the arc ``t`` is fitted to them, ``a`` and its standard error (the noise
-  from the offsets' own scatter, more for few of them and for neighbours' correlated errors) at the grasp,
+  disparity error ``a + b t`` along the arc ``t`` is fitted to them (without an offset the others contradict
+  alone, its neighbours on the fit: a glint on one centre, ``verify.grasp_outlier_sigmas`` robust standard
+  deviations off, at most ``verify.grasp_outlier_share`` of them; ``consistent_offsets``), ``a`` and its
+  standard error (the noise from the offsets' own scatter, more for few of them and for neighbours' correlated
+  errors) at the grasp,
   combined with the reconstruction's own noise model (0 +- ``reconstruction.disparity_noise_px``): the root
   mean square of that error times ``Z^2 / (f B)``. Where a pixel of disparity spans more depth than the
   grasp may miss by, only a precise measurement at the grasp stands behind it; a thread along the epipolar
