@@ -91,14 +91,19 @@ def measured_uncertainty(t: np.ndarray, sine: np.ndarray, ok: np.ndarray, sd: fl
     return float(max(sd, bias_sd, prior_px * np.sqrt(max(float(cov[0, 0]), 0.0))))
 
 
+# offsets kept at least: the median absolute deviation of fewer is too rough a scale to call one off by
+_MIN_KEPT = 8
+
+
 def consistent_offsets(t: np.ndarray, sine: np.ndarray, y: np.ndarray, ok: np.ndarray, sigmas: float,
                        share: float) -> np.ndarray:
     """``ok`` (the found offsets ``y`` at signed arcs ``t`` and sines ``sine``, as ``offset_at_grasp`` takes them)
     without those the others contradict: one at a time, the offset farthest from the fit ``y = sine (a + b t)``
     (``_studentized`` residuals), while that is more than ``sigmas`` robust standard deviations of them
-    all (1.4826 times their median absolute deviation), at most ``share`` of the offsets and while 5 are left (0
-    ``sigmas``: none left out); not when a neighbour of it (the next sample either side) is off the fit without
-    it too or left out already. One bad centre (a glint, a speck on the thread) would otherwise set the fit's
+    all (1.4826 times their median absolute deviation), at most ``share`` of the offsets and while ``_MIN_KEPT``
+    are left (0 ``sigmas``: none left out); not the grasp's own offset (``t`` within half a width: it measures
+    the grasp itself), nor one whose neighbour (the next sample either side) is off the fit without it too or
+    left out already. One bad centre (a glint, a speck on the thread) would otherwise set the fit's
     scatter, so its standard error, and with the leverage of a high sine pull ``a`` itself: the measurement's
     resolution is the evidence's, not that sample's. A run of neighbours off the rest is no such sample but what
     the images say of the depth there (a grasp off over a stretch): it stays."""
@@ -109,7 +114,8 @@ def consistent_offsets(t: np.ndarray, sine: np.ndarray, y: np.ndarray, ok: np.nd
             break
         idx = np.flatnonzero(keep)
         worst = idx[int(np.argmax(np.abs(d)))]
-        if np.abs(d).max() <= sigmas * 1.4826 * float(np.median(np.abs(d - np.median(d)))):
+        if len(idx) <= _MIN_KEPT or abs(t[worst]) < 0.5 or \
+                np.abs(d).max() <= sigmas * 1.4826 * float(np.median(np.abs(d - np.median(d)))):
             break
         keep[worst] = False
         after = _studentized(t, sine, y, keep)
