@@ -164,6 +164,11 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
             float, "depth_fit_grasp_min_sine: the fit is refused (IPdIC's interpolation kept) when leaving out any "
             "one of its measurements moves the grasp by more than this disparity (px): a single profile, not the "
             "thread's samples together, would decide the grasp's depth.", 0.0, 1000.0),
+        "depth_fit_grasp_shallow_sine": Spec(
+            float, "depth_fit_grasp_min_sine also for the key points at the grasp end that IPdIC measured where the "
+            "thread meets their epipolar lines at less than this sine (an across error e moves such a crossing e / "
+            "sine along the line); a measured grasp takes the fit only when no one measurement moves it by more "
+            "than across_noise_px / sine of disparity (0: off).", 0.0, 1.0),
         "depth_fit_gcv_gamma": Spec(float, "depth_fit: cost of each degree of freedom of the depth curve in its "
                                     "cross-validation (1: plain GCV; more: smoother, for the neighbouring samples' "
                                     "correlated errors).", 1.0, 10.0),

@@ -33,7 +33,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..errors import NotFoundError
-from ..left.binarize import darkness_image
+from ..left.binarize import TextureError, darkness_image
 from ..left.channel import noise_contrast, remove_black_level
 from ..params import Params, ThreadConfigs
 from .left_pass import RETRY, _broken_at_grasp, _can_retry, _left_pass, _rescue_holds, _tick, changed_values
@@ -217,7 +217,10 @@ def _retry_needed(w: LeftWalk) -> bool:
 
 
 def _retry_stands(w: LeftWalk, result: PassResult) -> bool:
-    """No earlier result, or the retry finds the thread with its outline not broken at the grasp."""
+    """No earlier result, or the retry finds the thread with its outline not broken at the grasp. A retry
+    refused as texture (its lower floor lets the texture in) does not replace the first pass's reason."""
+    if w.answer.found is None and result.found is None and isinstance(result.error, TextureError):
+        return w.answer.error is None
     return w.answer.found is None or (result.outcome is Outcome.FOUND
                                       and not _broken_at_grasp(result.found, w.grasp_click))
 

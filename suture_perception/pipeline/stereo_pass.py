@@ -26,8 +26,9 @@ from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
 from ..geometry.polyline import closed_length
 from ..left.darkness import ImageDarkness
-from ..params import BinarizeConfig, IpdicConfig, ThreadConfigs, coerce
+from ..params import BinarizeConfig, IpdicConfig, ReconstructionConfig, ThreadConfigs, coerce
 from ..stereo.bend_match import match_with_optional
+from ..stereo.depth_fill import crossing_angles
 from ..stereo.reconstruction import reconstruct
 from .results import DetectionResult, LeftDetection
 from .left_pass import _can_retry, _retry_params, _tick
@@ -100,8 +101,7 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
             kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
             result.depth_interpolated = float(np.mean(fit.depth_filled))
         else:  # many pixels of disparity: the depth fit only for a grasp IPdIC could not measure
-            grasp = depth_fit.fit_unmeasured_grasp(calib, left.keypoints, kr, left, thread, dark_right,
-                                                   params.reconstruction, params.ipdic, result.depth_filled)
+            grasp = _fit_grasp(calib, left, kr, thread, dark_right, params, result.depth_filled)
             if grasp is not None:
                 kr, result.depth_filled = grasp
                 result.depth_interpolated = float(np.mean(result.depth_filled))
@@ -117,6 +117,45 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     result.length_range = length_range(calib, rec.points, left.keypoints[ok], filled, params.reconstruction)
     _tick(timing, "reconstruction_s", t)
     _fill(result, calib, left, kr, extra_r, thread, rec)
+
+
+def _shallow_grasp(calib, keypoints_left: np.ndarray, filled: np.ndarray | None, rec: ReconstructionConfig
+                   ) -> tuple[np.ndarray, float] | None:
+    """The key points at the grasp end measured on an epipolar crossing shallower than
+    ``reconstruction.depth_fit_grasp_shallow_sine`` counted as unmeasured: (``filled`` with them set, the
+    grasp's crossing sine), or None when the grasp's crossing is steeper (or the rule is off). There an
+    across error ``e`` of a centre in either image moves the crossing ``e / sine`` along the line (a vessel
+    or a shadow beside a dark thread, a glint), and the grasp's depth is better told by the whole thread."""
+    lim = float(rec.depth_fit_grasp_shallow_sine)
+    if lim <= 0.0 or filled is None or len(keypoints_left) < 3:
+        return None
+    sine = np.sin(crossing_angles(calib, calib.left.undistort(np.asarray(keypoints_left, float))))
+    if not sine[-1] < lim:
+        return None
+    start = len(sine) - 1
+    while start > 1 and sine[start - 1] < lim:
+        start -= 1
+    out = np.array(filled, bool)
+    out[start:] = True
+    return out, float(sine[-1])
+
+
+def _fit_grasp(calib, left: LeftDetection, kr: np.ndarray, thread, dark: ImageDarkness, params,
+               filled: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """``depth_fit.fit_unmeasured_grasp`` (many pixels of disparity) for a grasp IPdIC left unmeasured, or
+    measured on a shallow crossing (``_shallow_grasp``): there the fit stands only when no single one of its
+    measurements moves the grasp by more than that crossing's own uncertainty, ``across_noise_px / sine``
+    of disparity (else the measured crossing is as good as the fit, which one profile decides)."""
+    rec = params.reconstruction
+    shallow = _shallow_grasp(calib, left.keypoints, filled, rec)
+    if shallow is not None and not np.any(np.asarray(filled, bool)[-2:]):
+        filled, sine = shallow
+        noise = float(rec.across_noise_px) or float(rec.disparity_noise_px)
+        rec = replace(rec, depth_fit_grasp_max_influence_px=min(float(rec.depth_fit_grasp_max_influence_px),
+                                                                 noise / max(sine, 1e-6)))
+    elif shallow is not None:
+        filled = shallow[0]
+    return depth_fit.fit_unmeasured_grasp(calib, left.keypoints, kr, left, thread, dark, rec, params.ipdic, filled)
 
 
 def _tip_in_both_views(calib, left: LeftDetection, kr: np.ndarray, thread, dark: ImageDarkness,
