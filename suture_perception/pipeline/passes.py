@@ -218,9 +218,10 @@ def _retry_needed(w: LeftWalk) -> bool:
 
 def _retry_stands(w: LeftWalk, result: PassResult) -> bool:
     """No earlier result, or the retry finds the thread with its outline not broken at the grasp. A retry
-    refused as texture (its lower floor lets the texture in) does not replace the first pass's reason."""
-    if w.answer.found is None and result.found is None and isinstance(result.error, TextureError):
-        return w.answer.error is None
+    refused as texture (its lower floor lets the texture in) does not replace a first pass whose thread
+    missed the grasp click (a faded stretch: that is the reason)."""
+    if w.answer.outcome is Outcome.MISSED_GRASP and isinstance(result.error, TextureError):
+        return False
     return w.answer.found is None or (result.outcome is Outcome.FOUND
                                       and not _broken_at_grasp(result.found, w.grasp_click))
 
