@@ -143,6 +143,7 @@
       depth_fit_grasp_min_sine: 0.05
       depth_fit_grasp_max_influence_px: 3.0
       depth_fit_grasp_shallow_sine: 0.3
+      depth_fit_shallow_samples: 40
       depth_fit_gcv_gamma: 1.4
       interval_depth_samples: 2
       unmeasured_max_slope: 1.0

@@ -145,7 +145,8 @@ def _fit_grasp(calib, left: LeftDetection, kr: np.ndarray, thread, dark: ImageDa
     """``depth_fit.fit_unmeasured_grasp`` (many pixels of disparity) for a grasp IPdIC left unmeasured, or
     measured on a shallow crossing (``_shallow_grasp``): there the fit stands only when no single one of its
     measurements moves the grasp by more than that crossing's own uncertainty, ``across_noise_px / sine``
-    of disparity (else the measured crossing is as good as the fit, which one profile decides)."""
+    of disparity (else the measured crossing is as good as the fit, which one profile decides), with at most
+    ``reconstruction.depth_fit_shallow_samples`` dense samples."""
     rec = params.reconstruction
     shallow = _shallow_grasp(calib, left.keypoints, filled, rec)
     if shallow is not None and not np.any(np.asarray(filled, bool)[-2:]):
@@ -155,6 +156,9 @@ def _fit_grasp(calib, left: LeftDetection, kr: np.ndarray, thread, dark: ImageDa
                                                                  noise / max(sine, 1e-6)))
     elif shallow is not None:
         filled = shallow[0]
+    if shallow is not None:  # its jackknife refits once per sample: a long thread's fit, fewer of them
+        rec = replace(rec, depth_fit_max_samples=min(int(rec.depth_fit_max_samples),
+                                                      int(rec.depth_fit_shallow_samples)))
     return depth_fit.fit_unmeasured_grasp(calib, left.keypoints, kr, left, thread, dark, rec, params.ipdic, filled)
 
 
