@@ -170,8 +170,9 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
             "sine along the line); a measured grasp takes the fit only when no one measurement moves it by more "
             "than across_noise_px / sine of disparity (0: off).", 0.0, 1.0),
         "depth_fit_shallow_samples": Spec(
-            int, "depth_fit_grasp_shallow_sine: the fit's dense samples at most this many (a long thread's wider "
-            "apart; its influence test refits the depths once per sample, a cost growing with their cube).", 4, 1000),
+            int, "depth_fit_grasp_shallow_sine, a measured grasp: the fit's dense samples at most this many (wider "
+            "apart on a long thread; its influence test refits the depths once per sample, a cost growing with their "
+            "cube).", 4, 1000),
         "depth_fit_gcv_gamma": Spec(float, "depth_fit: cost of each degree of freedom of the depth curve in its "
                                     "cross-validation (1: plain GCV; more: smoother, for the neighbouring samples' "
                                     "correlated errors).", 1.0, 10.0),

@@ -146,19 +146,18 @@ def _fit_grasp(calib, left: LeftDetection, kr: np.ndarray, thread, dark: ImageDa
     measured on a shallow crossing (``_shallow_grasp``): there the fit stands only when no single one of its
     measurements moves the grasp by more than that crossing's own uncertainty, ``across_noise_px / sine``
     of disparity (else the measured crossing is as good as the fit, which one profile decides), with at most
-    ``reconstruction.depth_fit_shallow_samples`` dense samples."""
+    ``reconstruction.depth_fit_shallow_samples`` dense samples (a grasp already unmeasured: as before)."""
     rec = params.reconstruction
     shallow = _shallow_grasp(calib, left.keypoints, filled, rec)
     if shallow is not None and not np.any(np.asarray(filled, bool)[-2:]):
         filled, sine = shallow
         noise = float(rec.across_noise_px) or float(rec.disparity_noise_px)
+        # its jackknife refits once per sample, a long thread's fit with fewer of them
         rec = replace(rec, depth_fit_grasp_max_influence_px=min(float(rec.depth_fit_grasp_max_influence_px),
-                                                                 noise / max(sine, 1e-6)))
+                                                                 noise / max(sine, 1e-6)),
+                      depth_fit_max_samples=min(int(rec.depth_fit_max_samples), int(rec.depth_fit_shallow_samples)))
     elif shallow is not None:
         filled = shallow[0]
-    if shallow is not None:  # its jackknife refits once per sample: a long thread's fit, fewer of them
-        rec = replace(rec, depth_fit_max_samples=min(int(rec.depth_fit_max_samples),
-                                                      int(rec.depth_fit_shallow_samples)))
     return depth_fit.fit_unmeasured_grasp(calib, left.keypoints, kr, left, thread, dark, rec, params.ipdic, filled)
 
 
