@@ -224,10 +224,21 @@ def test_depth_fit_skipped_at_large_disparity(scene_cache, params):
     b = detect(*args, off, right=scene.right, calib=scene.calib)
     np.testing.assert_array_equal(a.keypoints_right, b.keypoints_right)
     assert a.length == b.length
-    grasp = detect(*args, params, right=scene.right, calib=scene.calib)
+    grasp = detect(*args, params.replace(reconstruction__depth_fit_grasp_shallow_sine=0.0), right=scene.right,
+                   calib=scene.calib)
     run = int(np.flatnonzero(~b.depth_filled)[-1]) + 1
     assert run < len(b.depth_filled)
     np.testing.assert_array_equal(grasp.keypoints_right[:run], b.keypoints_right[:run])
+    # with depth_fit_grasp_shallow_sine the run reaches back over the key points measured on shallow crossings too
+    from suture_perception.stereo.depth_fill import crossing_angles
+
+    sine = np.sin(crossing_angles(scene.calib, scene.calib.left.undistort(np.asarray(b.left.keypoints, float))))
+    start = len(sine) - 1
+    while start > 1 and sine[start - 1] < params.reconstruction.depth_fit_grasp_shallow_sine:
+        start -= 1
+    start = min(run, start) if sine[-1] < params.reconstruction.depth_fit_grasp_shallow_sine else run
+    shallow = detect(*args, params, right=scene.right, calib=scene.calib)
+    np.testing.assert_array_equal(shallow.keypoints_right[:start], b.keypoints_right[:start])
 
 
 def test_thread_leaving_the_image_is_not_cut_off_by_the_band(params):

@@ -12,10 +12,10 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""A grasp where the thread meets its epipolar lines at a shallow angle (``reconstruction.depth_fit_grasp_shallow_sine``):
-its crossing, and the key points' before it, moved along the line by a centre a fraction of a pixel (or, beside a
-shadow, a width) across the thread, give the grasp's depth from the whole thread's sine-weighted fit instead; a
-retry refused as texture keeps the first pass's reason."""
+"""A grasp where the thread meets its epipolar lines at a shallow angle
+(``reconstruction.depth_fit_grasp_shallow_sine``): its crossing, and the key points' before it, moved along the
+line by a centre a fraction of a pixel (or, beside a shadow, a width) across the thread, give the grasp's depth
+from the whole thread's sine-weighted fit instead; a retry refused as texture keeps the first pass's reason."""
 from __future__ import annotations
 
 import numpy as np

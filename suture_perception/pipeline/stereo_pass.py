@@ -153,8 +153,8 @@ def _fit_grasp(calib, left: LeftDetection, kr: np.ndarray, thread, dark: ImageDa
         filled, sine = shallow
         noise = float(rec.across_noise_px) or float(rec.disparity_noise_px)
         # its jackknife refits once per sample, a long thread's fit with fewer of them
-        rec = replace(rec, depth_fit_grasp_max_influence_px=min(float(rec.depth_fit_grasp_max_influence_px),
-                                                                 noise / max(sine, 1e-6)),
+        bar = min(float(rec.depth_fit_grasp_max_influence_px), noise / max(sine, 1e-6))
+        rec = replace(rec, depth_fit_grasp_max_influence_px=bar,
                       depth_fit_max_samples=min(int(rec.depth_fit_max_samples), int(rec.depth_fit_shallow_samples)))
     elif shallow is not None:
         filled = shallow[0]
