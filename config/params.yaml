@@ -58,6 +58,9 @@
       fibre_reach: 8.0
       fibre_body_share: 0.85
       fibre_turn_deg: 40.0
+      fibre_fade_share: 0.9
+      fibre_fade_peak: 0.8
+      fibre_fade_widths: 3.0
       exit_widths: 2.0
     keypoints:
       eta_2: 25

@@ -105,17 +105,17 @@ def test_the_generated_frayed_scene_34_tip_is_off_its_fibre(scene_cache):
 
 
 def test_the_right_tip_leaves_a_turned_fibre_only_when_the_left_did(params):
-    """``right_tip._turned_fibres_as_left``: the right outline's tip test for a turned fibre stays on when the left
+    """``right_tip._fibres_as_left``: the right outline's tip test for a turned fibre stays on when the left
     tip was taken off a fibre (its outline's apex over 1.5 widths from it) and is off otherwise."""
     from types import SimpleNamespace
 
     from suture_perception.params import ThreadConfigs
-    from suture_perception.stereo.right_tip import _turned_fibres_as_left
+    from suture_perception.stereo.right_tip import _fibres_as_left
 
     cfg = ThreadConfigs.of(params)
     tip = np.array([100.0, 100.0])
     off_fibre = SimpleNamespace(tip=tip, tip_contour=tip + [0.0, 8.0], thread_width=4.0)
     plain = SimpleNamespace(tip=tip, tip_contour=tip + [0.0, 2.0], thread_width=4.0)
-    assert _turned_fibres_as_left(off_fibre, cfg).ccic.fibre_turn_deg == params.ccic.fibre_turn_deg > 0.0
-    assert _turned_fibres_as_left(plain, cfg).ccic.fibre_turn_deg == 0.0
-    assert _turned_fibres_as_left(plain, cfg).ipdic == cfg.ipdic
+    assert _fibres_as_left(off_fibre, cfg).ccic.fibre_turn_deg == params.ccic.fibre_turn_deg > 0.0
+    assert _fibres_as_left(plain, cfg).ccic.fibre_turn_deg == 0.0
+    assert _fibres_as_left(plain, cfg).ipdic == cfg.ipdic

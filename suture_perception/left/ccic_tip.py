@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from ..geometry.polyline import arc_length, closed_length
 from ..params import CcicConfig
+from .faint_end import faint_end
 
 
 def median(values: np.ndarray) -> float:
@@ -61,7 +62,8 @@ def _nearest_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_ratio: float | None = None,
                    s: np.ndarray | None = None,
-                   body: tuple[float, ...] = (0.0, 0.0)) -> tuple[np.ndarray, float, np.ndarray]:
+                   body: tuple[float, ...] = (0.0, 0.0), fade: tuple | None = None
+                   ) -> tuple[np.ndarray, float, np.ndarray]:
     """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
 
     ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
@@ -81,6 +83,9 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     share ``ccic.fibre_body_share``: past a fibre, the full-width thread starts where the outline is that
     share of the body's width wide (fibres fanning out of the end widen it gradually; 0: where the fibre
     ends).
+    ``fade``: (darkness, its origin, ``ccic.fibre_fade_share``, ``ccic.fibre_fade_peak``,
+    ``ccic.fibre_fade_widths``) - fibres as wide as the thread and in line with it, but fainter, end at the
+    body's end too (``faint_end.faint_end``; None: not looked for).
     """
     s = arc_length(closed) if s is None else s
     total = closed_length(closed, s)
@@ -101,7 +106,23 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
         shift, apex, width, cap = _fibre_shift(side, width, scale, (fibre_ratio, (body + (0.0,))[2]), body, apex,
                                                (body + (0.0, 0.0))[3])
         tip_offset = 0.0 if cap is None else tip_offset - cap
-    return _tip_axis(side, a_w, b_w, apex, width, shift, scale, tip_offset)
+    found = _tip_axis(side, a_w, b_w, apex, width, shift, scale, tip_offset)
+    return found if fade is None else _behind_faint_fibres(side, found, shift, fade, body, (a_w, b_w), scale)
+
+
+def _behind_faint_fibres(side: _TipSides, found: tuple, shift: float, fade: tuple, body, near: tuple, scale: int):
+    """``found`` (``centreline_tip``'s result, its full-width thread ``shift`` px of arc from the contour tip),
+    or the centreline's end where a faint protrusion ends (``faint_end``; no cap behind it) when that lies
+    farther in, along the thread's axis, than ``found``'s tip. ``near``: the sides' points of the width at
+    the tip (``_tip_axis``'s fallback); the thread's width the body's (``body``) or ``found``'s."""
+    ref = body[0] if body[0] > 0.0 else found[1]
+    faint = faint_end(side.closed, side.s, fade[0], fade[1], ref, fade[2:5], max(body[1], 4.0) * ref)
+    if faint is None or faint[0] <= shift:
+        return found
+    a_f, b_f = side(faint[0] + 8.0, faint[0] + 24.0, side.s), side(0.0, faint[0] + 4.0 * ref + 40.0, side.back)
+    width = _median_width(a_f, b_f, scale) if len(a_f) >= 3 and len(b_f) >= 3 else ref
+    tip = _tip_axis(side, near[0], near[1], faint[1], width, faint[0], scale, 0.0)
+    return tip if float((found[0] - tip[0]) @ found[2]) > 0.0 else found
 
 
 @dataclass
@@ -196,6 +217,15 @@ def body_of(cfg: CcicConfig) -> tuple[float, float, float, float]:
     """``centreline_tip``'s ``body``: (``ccic.body_width_px``, ``ccic.fibre_reach``, ``ccic.fibre_body_share``,
     ``ccic.fibre_turn_deg``)."""
     return float(cfg.body_width_px), float(cfg.fibre_reach), float(cfg.fibre_body_share), float(cfg.fibre_turn_deg)
+
+
+def fade_of(cfg: CcicConfig, band) -> tuple | None:
+    """``centreline_tip``'s ``fade`` for the band ``band`` (its darkness and corner; None: ``ccic.fibre_fade_share``
+    is 0 or the band has no darkness)."""
+    if not cfg.fibre_fade_share > 0.0 or getattr(band, "darkness", None) is None:
+        return None
+    return (band.darkness, (band.x0, band.y0), float(cfg.fibre_fade_share), float(cfg.fibre_fade_peak),
+            float(cfg.fibre_fade_widths))
 
 
 def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn_deg: float, scale: int = 1

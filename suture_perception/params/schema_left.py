@@ -123,6 +123,15 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
         "fibre_turn_deg": Spec(float, "A tip protrusion narrower than fibre_body_share of the body that runs off the "
                                       "body's axis by more than this angle is a loose fibre too: the tip is taken "
                                       "where it leaves the body (0 = off).", 0.0, 90.0),
+        "fibre_fade_share": Spec(float, "Fainter fibres as wide as the thread and in line with it: along the tip's "
+                                        "outline, the body starts where the darkness across it first peaks at this "
+                                        "share of the body's peak (the median over fibre_reach / 2 to 3 fibre_reach "
+                                        "/ 2 widths of arc; 0 = off).", 0.0, 1.0),
+        "fibre_fade_peak": Spec(float, "The faint protrusion before the body's start is loose fibres only when its "
+                                       "median peak darkness is below this share of the body's (a thread paling "
+                                       "towards its end rises to the body's darkness gradually).", 0.0, 1.0),
+        "fibre_fade_widths": Spec(float, "... and when it is longer than this many body widths of arc (a thread's "
+                                         "own blurred end fades over less than a width).", 0.0, 100.0),
         "exit_widths": Spec(float, "Two ends of one thread in the tip RoI: a grasp within this many widths of the "
                                    "other end is at the exit point; one short of an end by more (within 2 eta_2) "
                                    "marks that end as the cut tip (0 = off).", 0.0, 20.0),

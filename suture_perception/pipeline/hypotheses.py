@@ -24,7 +24,7 @@ from ..errors import NotFoundError
 from ..geometry.polyline import arc_length, closed_length
 from ..geometry.rings import Rings
 from ..left import ccic as ccic_mod
-from ..left.ccic_tip import body_of, centreline_tip
+from ..left.ccic_tip import body_of, centreline_tip, fade_of
 from ..left.grasp import refine_grasp
 from ..params import BinarizeConfig, CcicConfig, IpdicConfig, KeypointsConfig
 
@@ -54,13 +54,14 @@ class _Missed:
 
 
 def _hypothesis(contours, cand, grasp_click, cp: CcicConfig, kp: KeypointsConfig, ip: IpdicConfig,
-                scale) -> _Hypothesis | _Missed:
+                band) -> _Hypothesis | _Missed:
     """Close the candidate's outline from its tip and refine the grasp on it (``_Missed`` when the
     outline does not pass the grasp click's RoI)."""
     closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
     holes = ccic_mod.holes_of(contours, cand.contour, closed)
     rings = Rings([closed] + holes)
-    tip, width, axis = centreline_tip(closed, scale, cp.tip_offset, cp.fibre_ratio, rings.arc, body_of(cp))
+    tip, width, axis = centreline_tip(closed, band.scale, cp.tip_offset, cp.fibre_ratio, rings.arc, body_of(cp),
+                                      fade_of(cp, band))
     try:
         grasp = refine_grasp(rings, grasp_click, width, kp, ip)
     except NotFoundError as exc:  # no grasp on this outline
@@ -153,7 +154,7 @@ def _add_hypotheses(cands, contours, grasp_click, cp: CcicConfig, kp: KeypointsC
                                                               cand.tip_index, 4.0 * kp.eta_2)
                 for h in hyps):
             continue
-        h = _hypothesis(contours, cand, grasp_click, cp, kp, ip, band.scale)
+        h = _hypothesis(contours, cand, grasp_click, cp, kp, ip, band)
         if isinstance(h, _Missed):
             failure = h.error
             missed.append(h.piece)

@@ -21,7 +21,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..left import ccic as ccic_mod
-from ..left.ccic_tip import body_of, centreline_tip
+from ..left.ccic_tip import body_of, centreline_tip, fade_of
 from ..geometry import polyline
 from ..left.binarize import Band
 from ..left.darkness import ImageDarkness
@@ -174,7 +174,7 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, cfg: Threa
     ``ipdic.min_correlation_beyond`` in the later stages.
     """
     geometry = geometry or stereo_geometry(calib, cfg.ipdic)
-    cfg = _turned_fibres_as_left(left, cfg)
+    cfg = _fibres_as_left(left, cfg)
     source = ImageDarkness(right, cfg.binarize)
     outside, failure = None, None  # the curve outside the right image; the first search that failed
     # windows where the curve passes the left threshold's darkness first; a fainter crossing
@@ -197,17 +197,20 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, cfg: Threa
     raise failure or outside
 
 
-def _turned_fibres_as_left(left, cfg: ThreadConfigs) -> ThreadConfigs:
-    """``cfg`` for the right tip's outline: a fibre turning off the thread (``ccic.fibre_turn_deg``) is the
-    same fibre in both views, so the right tip is taken off one only when the left tip was taken off a fibre
-    (its outline's apex more than 1.5 widths from it, as ``keypoints._off_fibre``); otherwise the test is off
-    there (a fibre seen turned in one view only, or the test firing on one view's noise, would put the two tips
-    on different points of the thread)."""
-    if cfg.ccic.fibre_turn_deg <= 0.0 or left.tip_contour is None:
+def _fibres_as_left(left, cfg: ThreadConfigs) -> ThreadConfigs:
+    """``cfg`` for the right tip's outline: a fibre turning off the thread (``ccic.fibre_turn_deg``), or faint
+    fibres running on from it (``ccic.fibre_fade_share``), are the same fibres in both views, so the right tip
+    is taken off them only when the left tip was taken off a fibre (its outline's apex more than 1.5 widths
+    from it, as ``keypoints._off_fibre``), and then whatever the faint protrusion's median darkness and once
+    it is a width long (``ccic.fibre_fade_peak`` and ``fibre_fade_widths`` 1: the fibres' darkness relative to
+    the thread's, and how far they stick out, differ between the views);
+    otherwise both tests are off there (a fibre seen in one view only, or a test firing on one view's noise,
+    would put the two tips on different points of the thread)."""
+    if left.tip_contour is None:
         return cfg
     if float(np.linalg.norm(np.asarray(left.tip_contour, float) - left.tip)) > 1.5 * left.thread_width:
-        return cfg
-    return replace(cfg, ccic=replace(cfg.ccic, fibre_turn_deg=0.0))
+        return replace(cfg, ccic=replace(cfg.ccic, fibre_fade_peak=1.0, fibre_fade_widths=1.0))
+    return replace(cfg, ccic=replace(cfg.ccic, fibre_turn_deg=0.0, fibre_fade_share=0.0))
 
 
 def _band_for(band_contours, source, crop, cfg: ThreadConfigs, c, bands_done):
@@ -265,7 +268,7 @@ class _Scorer:
             self.seen_tips.add(tip_c)
             closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
             tip, width, axis = centreline_tip(closed, band.scale, cfg.ccic.tip_offset,
-                                              cfg.ccic.fibre_ratio, body=body_of(cfg.ccic))
+                                              cfg.ccic.fibre_ratio, body=body_of(cfg.ccic), fade=fade_of(cfg.ccic, band))
             tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, cfg.keypoints,
                                   cfg.ccic)
             tip_u = calib.right.undistort(tip.reshape(1, 2))[0]

@@ -1,0 +1,90 @@
+# Copyright 2026 suture_perception maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Where the thread's body ends under loose fibres that are as wide as it: the darkness along the outline.
+
+Loose fibres laid side by side, or one running straight on from the thread, can leave an outline as wide
+as the thread and in line with it, so neither the width test (``ccic_tip.fibre_end``) nor the turn test
+(``ccic_tip.turned_fibre``) tells them from the thread. They are fainter, though: each fibre is a fraction
+of the thread's diameter, so its darkness across the outline peaks below the body's. Along the tip's
+outline every side-A point is paired with its nearest side-B point, and the darkness ``r`` is sampled on
+the segment between them; its largest value is the outline's peak darkness there. The body's peak is the
+median from ``reach / 2`` to ``3 reach / 2`` px of arc from the contour tip. The body ends at the first
+pair, from the contour tip inwards, where most pairs over the next width of arc peak at ``share`` of the
+body's or more: the first such pair of that width (within ``reach``). The
+protrusion before it is fibres, not thread, when it sticks out more than ``gate`` thread widths (from that
+pair's mid-point to the contour tip) and its
+median peak is below ``fade`` of the body's: a thread's own round or flat end, blurred, fades over less
+than a width, and a thread that merely pales towards its end (a lighter dye, a shadow's edge) rises to the
+body's darkness gradually, not in a step. A dark pair anywhere on the protrusion keeps the tip where it is.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..geometry.polyline import closed_length
+
+_SAMPLES = 9  # darkness samples on each side-A to side-B segment
+
+
+def peak_darkness(a_pts: np.ndarray, b_pts: np.ndarray, darkness: np.ndarray, origin: tuple[float, float]
+                  ) -> np.ndarray:
+    """The largest darkness on the segment from each ``a_pts`` point to its paired ``b_pts`` point
+    (``darkness`` covers the band whose corner is ``origin``; bilinear, 0 outside)."""
+    t = np.linspace(0.0, 1.0, _SAMPLES)
+    pts = a_pts[:, None, :] + t[None, :, None] * (b_pts - a_pts)[:, None, :]
+    xs = (pts[..., 0] - origin[0]).astype(np.float32)
+    ys = (pts[..., 1] - origin[1]).astype(np.float32)
+    vals = cv2.remap(np.asarray(darkness, np.float32), xs, ys, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return vals.max(axis=1)
+
+
+def faint_end(closed: np.ndarray, s: np.ndarray, darkness: np.ndarray, origin: tuple[float, float],
+              width: float, shares: tuple[float, float, float], reach: float) -> tuple[float, np.ndarray] | None:
+    """(arc from the contour tip, mid-point) where the thread's body starts behind a faint protrusion at
+    the tip of ``closed`` (which starts at its contour tip; ``s`` its ``arc_length``), or None when there
+    is none (or the outline is too short to tell).
+
+    ``width``: the thread's width (px); ``shares``: (``share``, ``fade``, ``gate``) of the module's
+    docstring; ``reach``: px of arc (the body's peak is the median from ``reach / 2`` to ``3 reach / 2``)."""
+    share, fade, gate = shares
+    total = closed_length(closed, s)
+    half = 0.5 * total
+    far = min(1.5 * reach, half)
+    n_a = int(np.searchsorted(s, far, "right"))
+    b0 = int(np.searchsorted(s - total, -min(far + 2.0 * width, half), "left"))  # back = total - s descends
+    a_pts, arc, b_pts = closed[:n_a], s[:n_a], closed[b0:]
+    if len(a_pts) < 8 or len(b_pts) < 2 or far < 0.5 * reach + width:
+        return None
+    d2 = ((a_pts[:, None, :] - b_pts[None, :, :]) ** 2).sum(axis=2)
+    paired = b_pts[np.argmin(d2, axis=1)]
+    peak = peak_darkness(a_pts, paired, darkness, origin)
+    body = float(np.median(peak[arc >= 0.5 * reach]))
+    if not body > 0.0:
+        return None
+    # dark over the next width of arc (most of its pairs): a lone dark pixel on a fibre is no body
+    flags = np.concatenate([[0], np.cumsum(peak >= share * body)])
+    end = np.searchsorted(arc, arc + width, "right")
+    dark = np.flatnonzero(2 * (flags[end] - flags[:-1]) > end - np.arange(len(arc)))
+    if len(dark) == 0:
+        return None
+    k = int(dark[0]) + int(np.argmax(peak[dark[0]:] >= share * body))  # that width's first dark pair
+    mid = 0.5 * (a_pts[k] + paired[k])
+    if arc[k] > reach or float(np.linalg.norm(mid - closed[0])) < gate * width:
+        return None
+    if float(np.median(peak[:k])) >= fade * body:  # a thread paling towards its end, not fibres
+        return None
+    return float(arc[k]), mid
