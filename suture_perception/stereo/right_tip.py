@@ -267,8 +267,8 @@ class _Scorer:
                 continue
             self.seen_tips.add(tip_c)
             closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
-            tip, width, axis = centreline_tip(closed, band.scale, cfg.ccic.tip_offset,
-                                              cfg.ccic.fibre_ratio, body=body_of(cfg.ccic), fade=fade_of(cfg.ccic, band))
+            tip, width, axis = centreline_tip(closed, band.scale, cfg.ccic.tip_offset, cfg.ccic.fibre_ratio,
+                                              body=body_of(cfg.ccic), fade=fade_of(cfg.ccic, band))
             tip = tip_across_gaps(tip, closed, width, contours, boxes, cand.contour, band.scale, cfg.keypoints,
                                   cfg.ccic)
             tip_u = calib.right.undistort(tip.reshape(1, 2))[0]
