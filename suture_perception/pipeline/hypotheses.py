@@ -69,6 +69,15 @@ def _hypothesis(contours, cand, grasp_click, cp: CcicConfig, kp: KeypointsConfig
     return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)
 
 
+def off_faint_fibres(h: _Hypothesis, cp: CcicConfig, band) -> bool:
+    """Whether hypothesis ``h``'s tip was taken off faint fibres (``faint_end``): without that test its
+    centreline tip comes out elsewhere."""
+    if fade_of(cp, band) is None:
+        return False
+    plain = centreline_tip(h.closed, band.scale, cp.tip_offset, cp.fibre_ratio, h.rings.arc, body_of(cp))[0]
+    return not np.array_equal(plain, h.tip)
+
+
 def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:
     """Outline elements ``i`` and ``j`` of a closed contour are more than ``sep`` px of arc apart both ways."""
     s = arc_length(contour)

@@ -45,6 +45,7 @@ class LeftDetection:
     self_crossing: bool = False     # the thread outline encloses a loop (Fig. 14)
     grasp_edges: tuple | None = None  # outline indices of the grasp's Alg. 3 edge points (P_j, P_k or None)
     keypoints_inserted: np.ndarray | None = None  # (G,) bool: inserted at a tight bend (optional in the matching)
+    tip_faint: bool = False  # the tip was taken off faint fibres running on from it (``faint_end``)
 
 
 @dataclass

@@ -200,17 +200,21 @@ def find_right_tip(right: np.ndarray, left, calib: StereoCalibration, cfg: Threa
 def _fibres_as_left(left, cfg: ThreadConfigs) -> ThreadConfigs:
     """``cfg`` for the right tip's outline: a fibre turning off the thread (``ccic.fibre_turn_deg``), or faint
     fibres running on from it (``ccic.fibre_fade_share``), are the same fibres in both views, so the right tip
-    is taken off them only when the left tip was taken off a fibre (its outline's apex more than 1.5 widths
-    from it, as ``keypoints._off_fibre``), and then whatever the faint protrusion's median darkness and once
-    it is a width long (``ccic.fibre_fade_peak`` and ``fibre_fade_widths`` 1: the fibres' darkness relative to
-    the thread's, and how far they stick out, differ between the views);
-    otherwise both tests are off there (a fibre seen in one view only, or a test firing on one view's noise,
-    would put the two tips on different points of the thread)."""
-    if left.tip_contour is None:
-        return cfg
-    if float(np.linalg.norm(np.asarray(left.tip_contour, float) - left.tip)) > 1.5 * left.thread_width:
-        return replace(cfg, ccic=replace(cfg.ccic, fibre_fade_peak=1.0, fibre_fade_widths=1.0))
-    return replace(cfg, ccic=replace(cfg.ccic, fibre_turn_deg=0.0, fibre_fade_share=0.0))
+    is taken off a turned fibre only when the left tip was taken off a fibre (its outline's apex more than 1.5
+    widths from it, as ``keypoints._off_fibre``), and off faint fibres only when the left tip was taken off
+    faint fibres (``LeftDetection.tip_faint``) - then whatever the faint protrusion's median darkness and once
+    it sticks out a width (``ccic.fibre_fade_peak`` and ``fibre_fade_widths`` 1: the fibres' darkness relative
+    to the thread's, and how far they stick out, differ between the views). Otherwise the tests are off there
+    (a fibre seen in one view only, or a test firing on one view's noise, would put the two tips on different
+    points of the thread)."""
+    cc = cfg.ccic
+    if cc.fibre_fade_share > 0.0:
+        cc = replace(cc, fibre_fade_peak=1.0, fibre_fade_widths=1.0) if getattr(left, "tip_faint", False) \
+            else replace(cc, fibre_fade_share=0.0)
+    if cc.fibre_turn_deg > 0.0 and left.tip_contour is not None and \
+            float(np.linalg.norm(np.asarray(left.tip_contour, float) - left.tip)) <= 1.5 * left.thread_width:
+        cc = replace(cc, fibre_turn_deg=0.0)
+    return replace(cfg, ccic=cc)
 
 
 def _band_for(band_contours, source, crop, cfg: ThreadConfigs, c, bands_done):
