@@ -99,3 +99,21 @@ def test_the_generated_frayed_scene_21_tip_is_off_its_fibres(scene_cache):
         left = float(np.linalg.norm(res.left.tip - tr["tip_left"]))
         err = abs(res.length / grasp_truth(tr)["length"] - 1.0)
         assert (left < 4.0 and err < 0.05) == near, (left, err)
+
+
+def test_the_right_tip_leaves_faint_fibres_only_when_the_left_did(params):
+    """``right_tip._fibres_as_left``: the right outline's faint-fibre test is on (any fainter protrusion over a
+    width) only when the left tip was taken off faint fibres (``LeftDetection.tip_faint``), off otherwise."""
+    from types import SimpleNamespace
+
+    from suture_perception.params import ThreadConfigs
+    from suture_perception.stereo.right_tip import _fibres_as_left
+
+    cfg = ThreadConfigs.of(params)
+    tip = np.array([100.0, 100.0])
+    faint = SimpleNamespace(tip=tip, tip_contour=tip + [0.0, 16.0], thread_width=4.0, tip_faint=True)
+    plain = SimpleNamespace(tip=tip, tip_contour=tip + [0.0, 2.0], thread_width=4.0, tip_faint=False)
+    on = _fibres_as_left(faint, cfg).ccic
+    assert on.fibre_fade_share == params.ccic.fibre_fade_share > 0.0
+    assert (on.fibre_fade_peak, on.fibre_fade_widths) == (1.0, 1.0)
+    assert _fibres_as_left(plain, cfg).ccic.fibre_fade_share == 0.0
