@@ -61,6 +61,7 @@
       fibre_fade_share: 0.9
       fibre_fade_peak: 0.8
       fibre_fade_widths: 3.0
+      fibre_fade_width: 0.75
       exit_widths: 2.0
     keypoints:
       eta_2: 25

@@ -12,8 +12,9 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Loose fibres as wide as the thread and running straight on from it, but fainter (``faint_end``,
-``ccic.fibre_fade_share``): the tip is where the thread's body ends, not where the fibres do."""
+"""Loose fibres too wide for the width test and running straight on from the thread, but thinner and fainter
+than it (``faint_end``, ``ccic.fibre_fade_share``): the tip is where the thread's body ends, not where the fibres
+do."""
 from __future__ import annotations
 
 import cv2
@@ -45,14 +46,17 @@ def _tip(mask: np.ndarray, darkness: np.ndarray, cfg) -> np.ndarray:
                                    fade=ccic_tip.fade_of(cfg, band))[0]
 
 
-def _scene(width: int, fibre_dark: float, length: float = 5.0, ramp: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def _scene(width: int, fibre_dark: float, length: float = 5.0, ramp: bool = False, share: float = 0.65
+           ) -> tuple[np.ndarray, np.ndarray]:
     """(mask, darkness): a ``width`` px thread of darkness 0.8 coming up from the bottom and ending at ``END``,
-    continued straight on for ``length`` widths by fibres of its width and darkness ``fibre_dark`` (``ramp``:
-    that darkness rising linearly to the body's over the stretch instead, a thread paling towards its end);
-    the darkness blurred by a one-pixel Gaussian."""
+    continued straight on for ``length`` widths by fibres ``share`` of its width wide and of darkness
+    ``fibre_dark`` (``ramp``: that darkness rising linearly to the body's over the stretch instead, a thread
+    paling towards its end); the darkness blurred by a one-pixel Gaussian."""
     mask = np.zeros((300, 300), np.uint8)
     top = int(round(END[1] - length * width))
-    cv2.line(mask, (END[0], top), (END[0], 299), 1, width)
+    cv2.line(mask, (END[0], END[1]), (END[0], 299), 1, width)
+    if length > 0.0:
+        cv2.line(mask, (END[0], top), (END[0], END[1]), 1, max(int(round(share * width)), 1))
     rows = np.arange(300, dtype=float)[:, None]
     level = np.where(rows >= END[1], 0.8, fibre_dark)
     if ramp:
@@ -62,30 +66,34 @@ def _scene(width: int, fibre_dark: float, length: float = 5.0, ramp: bool = Fals
     return mask, dark
 
 
-@pytest.mark.parametrize("width", [4, 6, 10])
-def test_faint_fibres_straight_on_are_not_the_thread(params, width):
-    """Fibres half as dark as the thread (0.45 of 0.8) and as wide, running on for five widths: the tip lies
-    within a width of the body's end; with ``fibre_fade_share`` 0 it is out near the fibres' point."""
-    mask, dark = _scene(width, 0.45)
+@pytest.mark.parametrize("width, length", [(6, 3.5), (10, 3.0), (14, 3.5)])
+def test_thin_faint_fibres_straight_on_are_not_the_thread(params, width, length):
+    """Fibres 0.65 of the thread's width wide (too wide for ``ccic.fibre_ratio``) and half as dark (0.45 of 0.8),
+    running straight on for three to three and a half widths (beyond ``fibre_fade_widths``, within the reach of
+    the fibre test): the tip lies within a width of the body's end; with ``fibre_fade_share`` 0 it is out near
+    the fibres' point."""
+    mask, dark = _scene(width, 0.45, length)
     on = _tip(mask, dark, params.ccic)
     off = _tip(mask, dark, params.replace(ccic__fibre_fade_share=0.0).ccic)
     assert np.linalg.norm(on - END) < width + 1.0, on
-    assert END[1] - off[1] > 3.0 * width, off
+    assert END[1] - off[1] > 2.5 * width, off
 
 
 @pytest.mark.parametrize("width", [4, 6, 10])
 def test_dark_ends_and_paling_ends_stay(params, width):
     """A plain end (nothing beyond the body), a short faint cap of one width (within ``fibre_fade_widths``),
-    and a thread whose darkness rises gradually from 0.6 to the body's over five widths towards its body
-    (its median above ``fibre_fade_peak``): the same tip with and without the test."""
-    for mask, dark in (_scene(width, 0.8, 0.0), _scene(width, 0.45, 1.0), _scene(width, 0.6, 5.0, ramp=True)):
+    a faint end as wide as the thread (above ``fibre_fade_width``: a thin thread's pale or blurred end) and
+    a thread whose darkness rises gradually from 0.6 to the body's over five widths (its median above
+    ``fibre_fade_peak``): the same tip with and without the test."""
+    for mask, dark in (_scene(width, 0.8, 0.0), _scene(width, 0.45, 1.0), _scene(width, 0.45, 5.0, share=1.0),
+                       _scene(width, 0.6, 5.0, ramp=True)):
         on = _tip(mask, dark, params.ccic)
         off = _tip(mask, dark, params.replace(ccic__fibre_fade_share=0.0).ccic)
         np.testing.assert_array_equal(on, off)
 
 
 def test_the_generated_frayed_scene_21_tip_is_off_its_fibres(scene_cache):
-    """Generated scene ``frayed_1x`` seed 21: fibres as wide as the thread run on from its tip, fainter than it;
+    """Generated scene ``frayed_1x`` seed 21: fibres over half the thread's width run on from its tip, fainter;
     the published left tip lies within 4 px of the true one and the length within 5 % (with the test off:
     10 px along the fibres, +6 %)."""
     from suture_perception.pipeline.detect import detect

@@ -84,8 +84,9 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     share of the body's width wide (fibres fanning out of the end widen it gradually; 0: where the fibre
     ends).
     ``fade``: (darkness, its origin, ``ccic.fibre_fade_share``, ``ccic.fibre_fade_peak``,
-    ``ccic.fibre_fade_widths``) - fibres as wide as the thread and in line with it, but fainter, end at the
-    body's end too (``faint_end.faint_end``; None: not looked for).
+    ``ccic.fibre_fade_widths``, ``ccic.fibre_fade_width``) - fibres too wide for ``fibre_end`` and in line
+    with the thread, but thinner and fainter than it, end at the body's end too (``faint_end.faint_end``;
+    None: not looked for).
     """
     s = arc_length(closed) if s is None else s
     total = closed_length(closed, s)
@@ -112,11 +113,11 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
 
 def _behind_faint_fibres(side: _TipSides, found: tuple, shift: float, fade: tuple, body, near: tuple, scale: int):
     """``found`` (``centreline_tip``'s result, its full-width thread ``shift`` px of arc from the contour tip),
-    or the centreline's end where a faint protrusion ends (``faint_end``; no cap behind it) when that lies
-    farther in, along the thread's axis, than ``found``'s tip. ``near``: the sides' points of the width at
-    the tip (``_tip_axis``'s fallback); the thread's width the body's (``body``) or ``found``'s."""
-    ref = body[0] if body[0] > 0.0 else found[1]
-    faint = faint_end(side.closed, side.s, fade[0], fade[1], ref, fade[2:5], max(body[1], 4.0) * ref)
+    or the centreline's end where a thin faint protrusion ends (``faint_end``; no cap behind it) when that
+    lies farther in, along the thread's axis, than ``found``'s tip. ``near``: the sides' points of the width at
+    the tip (``_tip_axis``'s fallback); the thread's width the body's (``body``) or ``_longer_width``."""
+    ref = body[0] if body[0] > 0.0 else _longer_width(side, found[1], scale)
+    faint = faint_end(side.closed, side.s, fade[0], fade[1], ref, tuple(fade[2:6]), max(body[1], 4.0) * ref)
     if faint is None or faint[0] <= shift:
         return found
     a_f, b_f = side(faint[0] + 8.0, faint[0] + 24.0, side.s), side(0.0, faint[0] + 4.0 * ref + 40.0, side.back)
@@ -158,9 +159,7 @@ def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float,
     tip measured from there is the centreline's end). ``ratios``: (``fibre_ratio``, ``body_share``).
     ``turn_deg``: a wider fibre turning off the thread's axis by more than this (``turned_fibre``; 0: off)."""
     s, back = side.s, side.back
-    # a fibre may fill the 8-24 px window: judge it against the width over a longer stretch
-    a_r, b_r = side(8.0, 48.0, s), side(0.0, 64.0, back)
-    ref = max(width, _median_width(a_r, b_r, scale)) if len(a_r) >= 3 and len(b_r) >= 3 else width
+    ref = _longer_width(side, width, scale)
     reach = 4.0 * ref
     if body[0] > 0.0:
         ref, reach = body[0], max(body[1], 4.0) * body[0]
@@ -180,6 +179,13 @@ def _fibre_shift(side: _TipSides, width: float, scale: int, ratios: tuple[float,
         a_f, b_f = side(shift + 8.0, shift + 24.0, s), side(0.0, shift + reach + 40.0, back)
         width = _median_width(a_f, b_f, scale) if len(a_f) >= 3 and len(b_f) >= 3 else ref
     return shift, apex, width, cap
+
+
+def _longer_width(side: _TipSides, width: float, scale: int) -> float:
+    """The thread's width to judge a fibre against: a fibre may fill the 8-24 px window ``width`` is the median
+    over, so the larger of it and the median over 8-48 px of arc."""
+    a_r, b_r = side(8.0, 48.0, side.s), side(0.0, 64.0, side.back)
+    return max(width, _median_width(a_r, b_r, scale)) if len(a_r) >= 3 and len(b_r) >= 3 else width
 
 
 def _width_past(side: _TipSides, shift: float, ref: float, scale: int) -> float:
@@ -225,7 +231,7 @@ def fade_of(cfg: CcicConfig, band) -> tuple | None:
     if not cfg.fibre_fade_share > 0.0 or getattr(band, "darkness", None) is None:
         return None
     return (band.darkness, (band.x0, band.y0), float(cfg.fibre_fade_share), float(cfg.fibre_fade_peak),
-            float(cfg.fibre_fade_widths))
+            float(cfg.fibre_fade_widths), float(cfg.fibre_fade_width))
 
 
 def turned_fibre(side: _TipSides, width: float, reach: float, share: float, turn_deg: float, scale: int = 1

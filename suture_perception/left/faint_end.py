@@ -20,14 +20,16 @@ as the thread and in line with it, so neither the width test (``ccic_tip.fibre_e
 of the thread's diameter, so its darkness across the outline peaks below the body's. Along the tip's
 outline every side-A point is paired with its nearest side-B point, and the darkness ``r`` is sampled on
 the segment between them; its largest value is the outline's peak darkness there. The body's peak is the
-median from ``reach / 2`` to ``3 reach / 2`` px of arc from the contour tip. The body ends at the first
+median from ``reach`` to ``2 reach`` px of arc from the contour tip (past the fibres), its width the
+median distance of the pairs there. The body ends at the first
 pair, from the contour tip inwards, where most pairs over the next width of arc peak at ``share`` of the
 body's or more: the first such pair of that width (within ``reach``). The
 protrusion before it is fibres, not thread, when it sticks out more than ``gate`` thread widths (from that
-pair's mid-point to the contour tip) and its
-median peak is below ``fade`` of the body's: a thread's own round or flat end, blurred, fades over less
-than a width, and a thread that merely pales towards its end (a lighter dye, a shadow's edge) rises to the
-body's darkness gradually, not in a step. A dark pair anywhere on the protrusion keeps the tip where it is.
+pair's mid-point to the contour tip), its median peak is below ``fade`` of the body's and its median width
+(the pairs' distance) below ``thin`` of the thread's: fibres are thinner and fainter than the thread. A
+thread's own round or flat end, blurred, fades over less than a width, and a thread that merely pales
+towards its end (a lighter dye, a shadow's edge, a thin thread's blurred end) stays about as wide as the
+thread and rises to the body's darkness gradually. A dark pair anywhere on the protrusion keeps the tip where it is.
 """
 from __future__ import annotations
 
@@ -53,28 +55,32 @@ def peak_darkness(a_pts: np.ndarray, b_pts: np.ndarray, darkness: np.ndarray, or
 
 
 def faint_end(closed: np.ndarray, s: np.ndarray, darkness: np.ndarray, origin: tuple[float, float],
-              width: float, shares: tuple[float, float, float], reach: float) -> tuple[float, np.ndarray] | None:
+              width: float, shares: tuple[float, float, float, float], reach: float
+              ) -> tuple[float, np.ndarray] | None:
     """(arc from the contour tip, mid-point) where the thread's body starts behind a faint protrusion at
     the tip of ``closed`` (which starts at its contour tip; ``s`` its ``arc_length``), or None when there
     is none (or the outline is too short to tell).
 
-    ``width``: the thread's width (px); ``shares``: (``share``, ``fade``, ``gate``) of the module's
-    docstring; ``reach``: px of arc (the body's peak is the median from ``reach / 2`` to ``3 reach / 2``)."""
-    share, fade, gate = shares
+    ``width``: the thread's width (px; the body's pairs' median distance where that is wider); ``shares``: (``share``, ``fade``, ``gate``, ``thin``) of the module's
+    docstring; ``reach``: px of arc (the body's peak is the median from ``reach`` to ``2 reach``)."""
+    share, fade, gate, thin = shares
     total = closed_length(closed, s)
     half = 0.5 * total
-    far = min(1.5 * reach, half)
+    far = min(2.0 * reach, half)
     n_a = int(np.searchsorted(s, far, "right"))
     b0 = int(np.searchsorted(s - total, -min(far + 2.0 * width, half), "left"))  # back = total - s descends
     a_pts, arc, b_pts = closed[:n_a], s[:n_a], closed[b0:]
-    if len(a_pts) < 8 or len(b_pts) < 2 or far < 0.5 * reach + width:
+    if len(a_pts) < 8 or len(b_pts) < 2 or far < reach + width:
         return None
     d2 = ((a_pts[:, None, :] - b_pts[None, :, :]) ** 2).sum(axis=2)
     paired = b_pts[np.argmin(d2, axis=1)]
     peak = peak_darkness(a_pts, paired, darkness, origin)
-    body = float(np.median(peak[arc >= 0.5 * reach]))
+    inner = arc >= reach  # the body, past where fibres may reach
+    body = float(np.median(peak[inner]))
     if not body > 0.0:
         return None
+    wide = np.linalg.norm(paired - a_pts, axis=1)
+    width = max(width, float(np.median(wide[inner])))  # the body's, when fibres filled the stretch it came from
     # dark over the next width of arc (most of its pairs): a lone dark pixel on a fibre is no body
     flags = np.concatenate([[0], np.cumsum(peak >= share * body)])
     end = np.searchsorted(arc, arc + width, "right")
@@ -86,5 +92,7 @@ def faint_end(closed: np.ndarray, s: np.ndarray, darkness: np.ndarray, origin: t
     if arc[k] > reach or float(np.linalg.norm(mid - closed[0])) < gate * width:
         return None
     if float(np.median(peak[:k])) >= fade * body:  # a thread paling towards its end, not fibres
+        return None
+    if float(np.median(wide[:k])) >= thin * width:  # the thread's own end
         return None
     return float(arc[k]), mid

@@ -132,6 +132,9 @@ LEFT_SECTIONS: dict[str, dict[str, Spec]] = {
                                        "towards its end rises to the body's darkness gradually).", 0.0, 1.0),
         "fibre_fade_widths": Spec(float, "... and when it is longer than this many body widths of arc (a thread's "
                                          "own blurred end fades over less than a width).", 0.0, 100.0),
+        "fibre_fade_width": Spec(float, "... and when its median width is below this share of the thread's (fibres "
+                                        "are thinner than the thread; its own pale or blurred end is not).", 0.0,
+                                 1.0),
         "exit_widths": Spec(float, "Two ends of one thread in the tip RoI: a grasp within this many widths of the "
                                    "other end is at the exit point; one short of an end by more (within 2 eta_2) "
                                    "marks that end as the cut tip (0 = off).", 0.0, 20.0),
