@@ -12,24 +12,23 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Where the thread's body ends under loose fibres that are as wide as it: the darkness along the outline.
+"""Where the thread's body ends under loose fibres too wide for the width test: the darkness along the outline.
 
-Loose fibres laid side by side, or one running straight on from the thread, can leave an outline as wide
-as the thread and in line with it, so neither the width test (``ccic_tip.fibre_end``) nor the turn test
-(``ccic_tip.turned_fibre``) tells them from the thread. They are fainter, though: each fibre is a fraction
-of the thread's diameter, so its darkness across the outline peaks below the body's. Along the tip's
-outline every side-A point is paired with its nearest side-B point, and the darkness ``r`` is sampled on
-the segment between them; its largest value is the outline's peak darkness there. The body's peak is the
-median from ``reach`` to ``2 reach`` px of arc from the contour tip (past the fibres), its width the
-median distance of the pairs there. The body ends at the first
-pair, from the contour tip inwards, where most pairs over the next width of arc peak at ``share`` of the
-body's or more: the first such pair of that width (within ``reach``). The
-protrusion before it is fibres, not thread, when it sticks out more than ``gate`` thread widths (from that
-pair's mid-point to the contour tip), its median peak is below ``fade`` of the body's and its median width
-(the pairs' distance) below ``thin`` of the thread's: fibres are thinner and fainter than the thread. A
-thread's own round or flat end, blurred, fades over less than a width, and a thread that merely pales
-towards its end (a lighter dye, a shadow's edge, a thin thread's blurred end) stays about as wide as the
-thread and rises to the body's darkness gradually. A dark pair anywhere on the protrusion keeps the tip where it is.
+Loose fibres laid side by side, or one running straight on from the thread, can leave an outline wider than
+``ccic.fibre_ratio`` of the thread and in line with it, so neither the width test (``ccic_tip.fibre_end``)
+nor the turn test (``ccic_tip.turned_fibre``) tells them from the thread. They are thinner and fainter,
+though: each fibre is a fraction of the thread's diameter, so its darkness across the outline peaks below
+the body's. Along the tip's outline every side-A point is paired with its nearest side-B point, and the
+darkness ``r`` is sampled on the segment between them; its largest value is the outline's peak darkness
+there, the segment's length its width. The body's peak and width are the medians from ``reach`` to
+``2 reach`` px of arc from the contour tip (past where fibres may reach). The body starts at the first pair,
+from the contour tip inwards, where most pairs over the next width of arc peak at ``share`` of the body's or
+more (the first such pair of that width, within ``reach``). The protrusion before it is fibres, not thread,
+when it sticks out more than ``gate`` widths (from that pair's mid-point to the contour tip), its median
+peak is below ``fade`` of the body's and its median width below ``thin`` of the body's. A thread's own round
+or flat end, blurred, fades over less than a width; a thread that pales towards its end (a lighter dye, a
+shadow's edge, a thin thread's blurred end) stays about as wide as the body and rises to its darkness
+gradually.
 """
 from __future__ import annotations
 
@@ -54,16 +53,9 @@ def peak_darkness(a_pts: np.ndarray, b_pts: np.ndarray, darkness: np.ndarray, or
     return vals.max(axis=1)
 
 
-def faint_end(closed: np.ndarray, s: np.ndarray, darkness: np.ndarray, origin: tuple[float, float],
-              width: float, shares: tuple[float, float, float, float], reach: float
-              ) -> tuple[float, np.ndarray] | None:
-    """(arc from the contour tip, mid-point) where the thread's body starts behind a faint protrusion at
-    the tip of ``closed`` (which starts at its contour tip; ``s`` its ``arc_length``), or None when there
-    is none (or the outline is too short to tell).
-
-    ``width``: the thread's width (px; the body's pairs' median distance where that is wider); ``shares``: (``share``, ``fade``, ``gate``, ``thin``) of the module's
-    docstring; ``reach``: px of arc (the body's peak is the median from ``reach`` to ``2 reach``)."""
-    share, fade, gate, thin = shares
+def _pairs(closed: np.ndarray, s: np.ndarray, reach: float, width: float):
+    """(side-A points within ``2 reach`` px of arc of the contour tip, their arcs, their nearest side-B points),
+    or None when the outline is too short for a body past ``reach``."""
     total = closed_length(closed, s)
     half = 0.5 * total
     far = min(2.0 * reach, half)
@@ -73,7 +65,24 @@ def faint_end(closed: np.ndarray, s: np.ndarray, darkness: np.ndarray, origin: t
     if len(a_pts) < 8 or len(b_pts) < 2 or far < reach + width:
         return None
     d2 = ((a_pts[:, None, :] - b_pts[None, :, :]) ** 2).sum(axis=2)
-    paired = b_pts[np.argmin(d2, axis=1)]
+    return a_pts, arc, b_pts[np.argmin(d2, axis=1)]
+
+
+def faint_end(closed: np.ndarray, s: np.ndarray, darkness: np.ndarray, origin: tuple[float, float],
+              width: float, shares: tuple[float, float, float, float], reach: float
+              ) -> tuple[float, np.ndarray] | None:
+    """(arc from the contour tip, mid-point) where the thread's body starts behind a faint protrusion at
+    the tip of ``closed`` (which starts at its contour tip; ``s`` its ``arc_length``), or None when there
+    is none (or the outline is too short to tell).
+
+    ``width``: the thread's width (px; the body's pairs' median distance where that is wider); ``shares``:
+    (``share``, ``fade``, ``gate``, ``thin``) of the module's docstring; ``reach``: px of arc (the body's peak
+    is the median from ``reach`` to ``2 reach``)."""
+    share, fade, gate, thin = shares
+    pairs = _pairs(closed, s, reach, width)
+    if pairs is None:
+        return None
+    a_pts, arc, paired = pairs
     peak = peak_darkness(a_pts, paired, darkness, origin)
     inner = arc >= reach  # the body, past where fibres may reach
     body = float(np.median(peak[inner]))
