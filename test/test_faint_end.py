@@ -96,16 +96,12 @@ def test_the_generated_frayed_scene_21_tip_is_off_its_fibres(scene_cache):
     """Generated scene ``frayed_1x`` seed 21: fibres over half the thread's width run on from its tip, fainter;
     the published left tip lies within 4 px of the true one and the length within 5 % (with the test off:
     10 px along the fibres, +6 %)."""
-    from suture_perception.pipeline.detect import detect
-    from suture_perception.synth import grasp_truth
+    from tip_errors import tip_errors
 
     scene = scene_cache("frayed_1x", 21)
-    tr = scene.truth
     for share, near in ((None, True), (0.0, False)):
         p = load_params(None) if share is None else load_params(None).replace(ccic__fibre_fade_share=share)
-        res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], p, right=scene.right, calib=scene.calib)
-        left = float(np.linalg.norm(res.left.tip - tr["tip_left"]))
-        err = abs(res.length / grasp_truth(tr)["length"] - 1.0)
+        left, _, err = tip_errors(scene, p)
         assert (left < 4.0 and err < 0.05) == near, (left, err)
 
 

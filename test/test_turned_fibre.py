@@ -90,17 +90,12 @@ def test_the_generated_frayed_scene_34_tip_is_off_its_fibre(scene_cache):
     """Generated scene ``frayed_1x`` seed 34: a fibre bundle nearly as wide as the thread runs on from its
     tip at about 45 deg; the published left and right tips lie within 3 px of the true ones and the length
     within 3 % (with the test off: 14 and 12 px off, +5 %)."""
-    from suture_perception.pipeline.detect import detect
-    from suture_perception.synth import grasp_truth
+    from tip_errors import tip_errors
 
     scene = scene_cache("frayed_1x", 34)
-    tr = scene.truth
     for turn, near in ((None, True), (0.0, False)):
         p = load_params(None) if turn is None else load_params(None).replace(ccic__fibre_turn_deg=turn)
-        res = detect(scene.left, tr["clicks"]["tip"], tr["clicks"]["grasp"], p, right=scene.right, calib=scene.calib)
-        left = float(np.linalg.norm(res.left.tip - tr["tip_left"]))
-        right = float(np.linalg.norm(res.tip_right - tr["tip_right"]))
-        err = abs(res.length / grasp_truth(tr)["length"] - 1.0)
+        left, right, err = tip_errors(scene, p)
         assert (left < 3.0 and right < 3.0 and err < 0.03) == near, (left, right, err)
 
 
