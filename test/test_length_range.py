@@ -15,7 +15,8 @@
 """The length uncertainty where the depth is unmeasured (``stereo.length_range``): a dip of the thread where it
 runs near the epipolar lines, its depth interpolated as IPdIC does there, comes out short and the uncertainty
 covers the loss; the same thread crossing the lines has every depth measured and no uncertainty, unless the
-smoothing overrode a measured dip one key point sees (counted as long as the outlier test only doubts it)."""
+smoothing overrode a measured dip one key point sees (counted as long as the outlier test only doubts it) or two
+neighbouring key points see alike (counted however far the outlier test set them aside)."""
 import numpy as np
 import pytest
 
@@ -142,5 +143,46 @@ def test_a_flat_thread_with_the_centres_noise_overrides_nothing(seed):
     """The same thread flat, its right key points off by the centres' noise (``across_noise_px`` over both
     coordinates): the smoothing stays within half ``outlier_sigma`` of every measurement, no uncertainty."""
     true_length, rec0, got = _one_key_point_dip(0.0, PARAMS.reconstruction.across_noise_px / np.sqrt(2.0), seed)
+    assert abs(rec0.length - true_length) < 0.01 * true_length
+    assert got == LengthRange()
+
+
+def _two_key_point_dip(dip_m: float, mismatch_px: tuple[float, float] | None = None):
+    """(true length, ``Reconstruction``, ``LengthRange``) of the thread of ``_one_key_point_dip`` with a
+    flat-bottomed dip ``dip_m`` over its two middle key points (0.8 mm sides, sigma), the right key points exact;
+    or flat, those two right key points moved ``mismatch_px`` of disparity along their epipolar lines."""
+    rig = make_rig()
+    flat = _thread((0.3, 1.0), 0.0)
+    ul, _ = rig.project(flat)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ul, axis=0), axis=1))])
+    k = np.append(np.searchsorted(arc, np.arange(0.0, arc[-1] - 12.0, 24.0)), len(ul) - 1)
+    m = len(k) // 2
+    s = np.linspace(0.0, 0.024, len(flat))
+    gap = np.maximum(np.abs(s - 0.5 * (s[k[m - 1]] + s[k[m]])) - 0.5 * (s[k[m]] - s[k[m - 1]]), 0.0)
+    X = flat * (1.0 + dip_m / 0.2 * np.exp(-0.5 * (gap / 0.0008) ** 2))[:, None]  # on the same left rays
+    ul, ur = rig.project(X)
+    kr = ur[k].copy()
+    for j, px in zip((m - 1, m), mismatch_px or ()):
+        kr[j] = rig.project(X[k[j]:k[j] + 1] * (1.0 + px * rig.depth_error(0.2, 1.0) / 0.2))[1][0]
+    rec = PARAMS.reconstruction
+    rec0 = reconstruct(rig, ul[k], kr, rec)
+    got = length_range(rig, rec0.points, ul[k], None, rec, (rec0.raw_points, rec0.keypoints_3d))
+    return float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum()), rec0, got
+
+
+def test_a_dip_two_key_points_measure_alike_is_covered():
+    """A 2 mm dip both middle key points measure exactly: each is predicted from the other and looks a mismatch,
+    the outlier test sets both aside beyond its soft band and the curve takes the chord (6 % short, every depth
+    measured). The two agree with each other: the uncertainty counts them and covers the loss."""
+    true_length, rec0, got = _two_key_point_dip(0.002)
+    assert rec0.length < 0.95 * true_length
+    assert got.stretches == 0 and got.overridden == 1
+    assert true_length <= rec0.length + got.uncertainty_m < 1.1 * true_length
+
+
+def test_two_mismatches_that_disagree_add_no_uncertainty():
+    """The two middle right key points of a flat thread 3 px of disparity off, one each way: set aside, the length
+    right, no dip counted (they do not measure the same one)."""
+    true_length, rec0, got = _two_key_point_dip(0.0, (3.0, -3.0))
     assert abs(rec0.length - true_length) < 0.01 * true_length
     assert got == LengthRange()

@@ -80,6 +80,13 @@ def _depth_weights(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_
     return weight
 
 
+def _agree(r: np.ndarray, s: np.ndarray, outlier_sigma: float) -> bool:
+    """Whether departures ``r`` (sigmas ``s``) of neighbouring key points from a curve say the same: one
+    direction, and each next one within ``outlier_sigma`` of its combined sigma of the one before."""
+    same = bool(np.all(r > 0.0) or np.all(r < 0.0))
+    return same and bool(np.all(np.abs(np.diff(r)) <= outlier_sigma * np.hypot(s[1:], s[:-1])))
+
+
 def _refill(t: np.ndarray, depth: np.ndarray, sigma: np.ndarray, outlier_sigma: float, refuted,
             filled: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """IPdIC's interpolated depths (``filled``: ``depth_filled``) following the measured depths' outliers, and the

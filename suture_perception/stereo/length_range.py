@@ -46,7 +46,11 @@ that far off the curve), the thread may dip as deep as that measurement allows (
 where the outlier test's soft band ends (``_SOFT_BAND[1] outlier_sigma``): a depth farther off is set aside
 entirely as a mismatch, and mismatches are far more common than single-key-point dips (counting them too,
 bench_length_range flagged 47 more of 959 right lengths above 5 %, thick_frayed's rejected mismatches at 13-33
-sigmas by 9-30 %; a 2 mm dip 1 mm wide, exactly measured, stays 5.6 % short and uncounted).
+sigmas by 9-30 %; a 2 mm dip 1 mm wide, exactly measured, stays 5.6 % short and uncounted). Except a run of two
+or more neighbouring key points set aside alike (``depth_weights._agree``: departing the same way, each within
+``outlier_sigma`` of the next): a dip as wide as the key point spacing is measured by each of them, each predicted
+from the other looks a mismatch, and the curve takes the chord (a 2 mm dip over two key points: 6 % short with every
+depth measured and set aside); such a run counts however far off.
 """
 from __future__ import annotations
 
@@ -56,7 +60,7 @@ import numpy as np
 
 from ..geometry.calibration import StereoCalibration
 from ..params import ReconstructionConfig
-from .depth_weights import _SOFT_BAND
+from .depth_weights import _SOFT_BAND, _agree
 from .reconstruction import depth_sigmas, key_sines
 
 
@@ -101,6 +105,17 @@ def _dip_extra(amp: float, span: float, slope: float, sides: float) -> float:
     return sides * float(np.hypot(amp / slope, amp) - amp / slope)
 
 
+def _agreeing_runs(beyond: np.ndarray, dev: np.ndarray, sigma: np.ndarray, outlier_sigma: float) -> np.ndarray:
+    """The runs of two or more neighbouring key points in ``beyond`` whose departures ``dev`` from the
+    published depth (sigmas ``sigma``) agree (``depth_weights._agree``: one direction, each within
+    ``outlier_sigma`` of the next): a dip measured by each of them (module docstring)."""
+    out = np.zeros(len(beyond), bool)
+    for a, b in _runs(beyond):
+        if b > a and _agree(dev[a:b + 1], sigma[a:b + 1], outlier_sigma):
+            out[a:b + 1] = True
+    return out
+
+
 def _overridden(calib: StereoCalibration, P: np.ndarray, smoothed: tuple[np.ndarray, np.ndarray],
                 keys: tuple[np.ndarray, np.ndarray, np.ndarray | None], rec: ReconstructionConfig
                 ) -> tuple[float, int]:
@@ -113,11 +128,15 @@ def _overridden(calib: StereoCalibration, P: np.ndarray, smoothed: tuple[np.ndar
     kl, sine, filled = keys
     uv, sine = (kl, sine) if len(kl) == len(raw) else (calib.left.project(raw), None)
     sigma = depth_sigmas(calib, uv, raw[:, 2], rec, sine)
-    off = np.abs(nodes[:, 2] - raw[:, 2])
+    dev = raw[:, 2] - nodes[:, 2]
+    off = np.abs(dev)
     half = 0.5 * float(rec.outlier_sigma) * sigma
-    over = (off > half) & (off <= _SOFT_BAND[1] * float(rec.outlier_sigma) * sigma)  # beyond: a mismatch
+    beyond = off > _SOFT_BAND[1] * float(rec.outlier_sigma) * sigma  # alone: a mismatch
+    over = (off > half) & ~beyond
     if filled is not None and len(filled) == len(raw):
-        over &= ~np.asarray(filled, bool)  # an interpolated depth is no measurement (the stretches above)
+        measured = ~np.asarray(filled, bool)  # an interpolated depth is no measurement (the stretches above)
+        over, beyond = over & measured, beyond & measured
+    over |= _agreeing_runs(beyond, dev, sigma, float(rec.outlier_sigma))
     if not over.any():
         return 0.0, 0
     arc = _arc(P)[_along(calib.left.project(P), uv)]  # only here: most results override nothing
