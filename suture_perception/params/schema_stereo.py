@@ -69,6 +69,19 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                         "alike (width, peak darkness), each narrower than its width and together "
                                         "at most this many widths wide, are one pale-cored thread (0: off).",
                                  0.0, 10.0),
+        "hue_min_separation": Spec(float, "Right key points and depth fit: where the thread's colour (at the left key "
+                                          "points) departs from the surface's beside it (the part no multiple of "
+                                          "the surface's colour explains, as a shadow's) by at least this many "
+                                          "times its spread there, the right image's darkness is scaled by each "
+                                          "pixel's share of the thread's colour, so a shadow, a fold or a vessel "
+                                          "of the surface's hue is no thread (0: off, grey darkness).", 0.0, 100.0),
+        "hue_grey_share": Spec(float, "hue_min_separation: only for a thread whose brightest channel is at least "
+                                      "this share of the surface's beside it (a shadow darkening the surface "
+                                      "that much is as dark as the thread in grey; a darker thread is told from "
+                                      "shadows by the grey darkness itself).", 0.0, 1.0),
+        "hue_full_share": Spec(float, "hue_min_separation: a pixel holding at least this share of the thread's "
+                                      "colour keeps its whole darkness, one with less proportionally less (1: "
+                                      "the darkness times the share).", 0.05, 1.0),
         "max_chord_widths": Spec(float, "Epipolar chord through the thread longer than this many widths is not "
                                         "a crossing (line along the thread, loop hole).", 1.0, 100.0),
         "retry_outline_ratio": Spec(float, "Right tip: search again with the retry threshold "

@@ -186,7 +186,7 @@ def _detect_pair(left, right, calib, tip_click, grasp_click, params, timing: dic
             return found
         result = DetectionResult(left=found.found, timing=timing)
         if right is not None:
-            detect_stereo(result, right, calib, params, timing, left.shape)
+            detect_stereo(result, right, calib, params, timing, left.shape, left)
             t = time.perf_counter()
             result.verdict = verify(result, left, right, calib, params, grasp_click, tip_click if clicked else None)
             _tick(timing, "verify_s", t)

@@ -21,6 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..stereo import baseline, depth_fit, interval_depth, ipdic, rig_geometry, right_tip, tip_views
+from ..stereo.thread_hue import hued_thread, right_darkness, thread_hue
 from ..stereo.length_range import length_range
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
@@ -65,14 +66,15 @@ def check_stereo_inputs(left_shape: tuple[int, ...] | None, right: np.ndarray, c
 
 
 def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, timing: dict,
-                  left_shape: tuple[int, ...] | None = None) -> None:
+                  left_shape: tuple[int, ...] | None = None, left_image: np.ndarray | None = None) -> None:
     """Stereo half, filling ``result`` in place: right tip (III-B), key point matching (III-C,
     ``ipdic.matcher``), reconstruction. Stage times ``right_tip_s``, ``ipdic_s``, ``reconstruction_s``;
     ``setup_s`` is the one-off build of the virtual points for a new calibration, only around the key
     points if that gives the same match (``rig_geometry.stereo_geometry``; ~0 once the full set exists).
 
     Unmatched inner key points are left out of the reconstruction (NaN in ``keypoints_right``);
-    an unmatched grasp raises ``NotFoundError``.
+    an unmatched grasp raises ``NotFoundError``. With ``left_image``, a thread whose colour differs from the
+    surface's has the right darkness of the matching and the depth fit gated by it (``_colour_evidence``).
     """
     check_stereo_inputs(left_shape, right, calib)
     left = result.left
@@ -84,24 +86,25 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     thread = _right_thread(right, left, calib, ThreadConfigs.of(params), retry, geometry)
     geometry = _geometry_at_tip(calib, params.ipdic, geometry, left, thread)
     t = _tick(timing, "right_tip_s", t)
+    hue, hued = _colour_evidence(left, thread, left_image, right, params.ipdic)
     if params.ipdic.matcher == "baseline":
         kr, extra_r = _match_baseline(calib, left, thread, params.ipdic)
     else:
-        kr, extra_r = _match_ipdic(result, calib, left, thread, ipdic.MatchConfigs.of(params), geometry)
+        kr, extra_r = _match_ipdic(result, calib, left, hued, ipdic.MatchConfigs.of(params), geometry)
     t = _tick(timing, "ipdic_s", t)
     if not np.all(np.isfinite(kr[-1])):
         raise NotFoundError("the grasp point has no match in the right image")
-    dark_right = ImageDarkness(right, params.binarize)
-    _tip_in_both_views(calib, left, kr, thread, dark_right, params.ipdic)
+    dark_right = right_darkness(right, params.binarize, hue)
+    _tip_in_both_views(calib, left, kr, hued, dark_right, params.ipdic)
     fit = None
     if params.reconstruction.depth_fit:
-        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, thread, dark_right,
+        fit = depth_fit.fit_depths(calib, left.keypoints, kr, left, hued, dark_right,
                                    params.reconstruction, params.ipdic, result.depth_filled)
         if fit is not None:
             kr, result.depth_filled = fit.keypoints_right, fit.depth_filled
             result.depth_interpolated = float(np.mean(fit.depth_filled))
         else:  # many pixels of disparity: the depth fit only for a grasp IPdIC could not measure
-            grasp = _fit_grasp(calib, left, kr, thread, dark_right, params, result.depth_filled)
+            grasp = _fit_grasp(calib, left, kr, hued, dark_right, params, result.depth_filled)
             if grasp is not None:
                 kr, result.depth_filled = grasp
                 result.depth_interpolated = float(np.mean(result.depth_filled))
@@ -112,12 +115,20 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
         rec = reconstruct(calib, fit.samples_left, fit.samples_right, params.reconstruction, thread.band.may_hold)
     else:  # many pixels of disparity: the key points, measured samples between them where they disagree
         rec = reconstruct(calib, left.keypoints[ok], kr[ok], params.reconstruction, thread.band.may_hold, filled)
-        rec = interval_depth.refine_between(calib, rec, left.keypoints[ok], kr[ok], left, thread,
+        rec = interval_depth.refine_between(calib, rec, left.keypoints[ok], kr[ok], left, hued,
                                             params.reconstruction, params.ipdic)
     result.length_range = length_range(calib, rec.points, left.keypoints[ok], filled, params.reconstruction,
                                        (rec.raw_points, rec.keypoints_3d))
     _tick(timing, "reconstruction_s", t)
     _fill(result, calib, left, kr, extra_r, thread, rec)
+
+
+def _colour_evidence(left: LeftDetection, thread, left_image: np.ndarray | None, right: np.ndarray,
+                     ip: IpdicConfig):
+    """The thread's colour against the surface's at the left key points (``thread_hue.thread_hue``, None: not
+    distinct) and the right thread with its band's darkness gated by it (the same thread when None)."""
+    hue = thread_hue(left_image, left.keypoints, left.thread_width, ip)
+    return hue, hued_thread(thread, right, hue)
 
 
 def _shallow_grasp(calib, keypoints_left: np.ndarray, filled: np.ndarray | None, rec: ReconstructionConfig
