@@ -86,7 +86,7 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     thread = _right_thread(right, left, calib, ThreadConfigs.of(params), retry, geometry)
     geometry = _geometry_at_tip(calib, params.ipdic, geometry, left, thread)
     t = _tick(timing, "right_tip_s", t)
-    hue, hued = _colour_evidence(left, thread, left_image, right, params.ipdic)
+    hue, hued = _colour_evidence(left, thread, left_image, right, params)
     if params.ipdic.matcher == "baseline":
         kr, extra_r = _match_baseline(calib, left, thread, params.ipdic)
     else:
@@ -123,11 +123,12 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
     _fill(result, calib, left, kr, extra_r, thread, rec)
 
 
-def _colour_evidence(left: LeftDetection, thread, left_image: np.ndarray | None, right: np.ndarray,
-                     ip: IpdicConfig):
+def _colour_evidence(left: LeftDetection, thread, left_image: np.ndarray | None, right: np.ndarray, params):
     """The thread's colour against the surface's at the left key points (``thread_hue.thread_hue``, None: not
-    distinct) and the right thread with its band's darkness gated by it (the same thread when None)."""
-    hue = thread_hue(left_image, left.keypoints, left.thread_width, ip)
+    distinct, or a bright thread, ``binarize.polarity``, whose surface no shadow darkens into it) and the right
+    thread with its band's darkness gated by it (the same thread when None)."""
+    dark = params.binarize.polarity == "dark"
+    hue = thread_hue(left_image, left.keypoints, left.thread_width, params.ipdic) if dark else None
     return hue, hued_thread(thread, right, hue)
 
 
