@@ -14,8 +14,8 @@
 
 """A green thread with a shadow of the surface's hue beside it, darker in the grey channel than the thread
 (``stereo.thread_hue``): on the grey darkness the profile centre follows the shadow, on the hue-gated one it
-stays on the thread; a thread of the surface's hue (nothing tells it from a shadow) and a grey image keep
-the grey darkness."""
+stays on the thread, and the left grasp moves by what the gate changes; a thread of the surface's hue
+(nothing tells it from a shadow) and a grey image keep the grey darkness."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -28,7 +28,7 @@ from suture_perception.left.darkness import ImageDarkness
 from suture_perception.left.grasp import profile_centres
 from suture_perception.params import load_params
 from suture_perception.left.binarize import Band
-from suture_perception.stereo.thread_hue import HueDarkness, hued_thread, thread_hue
+from suture_perception.stereo.thread_hue import HueDarkness, hued_thread, recentred_grasp, thread_hue
 
 _ROW, _WIDTH = 60.0, 4.0  # the thread runs along x at y = 60, 4 px wide; the shadow below it
 
@@ -65,6 +65,13 @@ def _keypoints() -> np.ndarray:
     return np.column_stack([np.linspace(20.0, 140.0, 9), np.full(9, _ROW)])
 
 
+def _band(img: np.ndarray, params) -> Band:
+    """The whole image as a ``binarize.Band`` (its darkness, threshold 0.3)."""
+    h, w = img.shape[:2]
+    return Band(np.ones((2 * h, 2 * w), np.uint8), ImageDarkness(img, params.binarize).ratio((0, 0, w, h)), 0, 0, 2,
+                0.3)
+
+
 def _centre_rows(dark: ImageDarkness, threshold: float) -> np.ndarray:
     """The profile centres' rows at the key points (the normal pointing along +y)."""
     box = (0, 0, dark.image.shape[1], dark.image.shape[0])
@@ -93,15 +100,27 @@ def test_no_gate_for_a_thread_much_darker_than_the_surface(params):
 
 def test_hued_thread_gates_the_band_only(params):
     img = _scene([40, 95, 35])
-    hue = thread_hue(img, _keypoints(), _WIDTH, params.ipdic)
-    h, w = img.shape[:2]
-    band = Band(np.ones((2 * h, 2 * w), np.uint8), ImageDarkness(img, params.binarize).ratio((0, 0, w, h)), 0, 0, 2,
-                0.3)
+    hue, band = thread_hue(img, _keypoints(), _WIDTH, params.ipdic), _band(img, params)
     thread = _Thread(band)
     gated = hued_thread(thread, img, hue).band
     assert gated.darkness[int(_ROW) + 4, 80] < 0.2 * band.darkness[int(_ROW) + 4, 80]  # the shadow's
     assert gated.darkness[int(_ROW), 80] > 0.8 * band.darkness[int(_ROW), 80]          # the thread's
     assert hued_thread(thread, img, None) is thread
+
+
+def test_left_grasp_moves_by_what_the_gate_changes(params):
+    img = _scene([40, 95, 35])
+    hue, band = thread_hue(img, _keypoints(), _WIDTH, params.ipdic), _band(img, params)
+    kp = _keypoints()
+    for _ in range(3):  # a grey centring: beside the thread, towards the shadow
+        kp[-1:] = profile_centres(kp[-1:], np.array([[0.0, 1.0]]), band.darkness, np.zeros(2), _WIDTH, 0.3)
+    assert kp[-1, 1] > _ROW + 0.8
+    moved = recentred_grasp(kp, band, img, hue, _WIDTH)
+    assert moved[1] < kp[-1, 1] - 0.4 and abs(moved[1] - _ROW) < 0.6  # back towards the thread
+    plain = _scene([40, 95, 35], shadow_factor=1.0)  # no shadow: the gate changes nothing
+    hue_plain = thread_hue(plain, _keypoints(), _WIDTH, params.ipdic)
+    assert np.linalg.norm(recentred_grasp(_keypoints(), _band(plain, params), plain, hue_plain, _WIDTH)
+                          - _keypoints()[-1]) < 0.2
 
 
 def test_no_gate_without_a_colour(params):

@@ -21,7 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..stereo import baseline, depth_fit, interval_depth, ipdic, rig_geometry, right_tip, tip_views
-from ..stereo.thread_hue import hued_thread, right_darkness, thread_hue
+from ..stereo.thread_hue import hued_thread, recentred_grasp, right_darkness, thread_hue
 from ..stereo.length_range import length_range
 from ..geometry.calibration import StereoCalibration
 from ..errors import InputError, NotFoundError
@@ -126,9 +126,13 @@ def detect_stereo(result: DetectionResult, right: np.ndarray, calib, params, tim
 def _colour_evidence(left: LeftDetection, thread, left_image: np.ndarray | None, right: np.ndarray, params):
     """The thread's colour against the surface's at the left key points (``thread_hue.thread_hue``, None: not
     distinct, or a bright thread, ``binarize.polarity``, whose surface no shadow darkens into it) and the right
-    thread with its band's darkness gated by it (the same thread when None)."""
+    thread with its band's darkness gated by it (the same thread when None); the left grasp (``left``, in place)
+    moved across by what the gate changes in its profile (``thread_hue.recentred_grasp``)."""
     dark = params.binarize.polarity == "dark"
     hue = thread_hue(left_image, left.keypoints, left.thread_width, params.ipdic) if dark else None
+    if hue is not None and left.band is not None:  # the left grasp centred on the same evidence as the right one
+        left.keypoints[-1] = recentred_grasp(left.keypoints, left.band, left_image, hue, left.thread_width)
+        left.grasp = left.keypoints[-1].copy()
     return hue, hued_thread(thread, right, hue)
 
 

@@ -35,10 +35,11 @@ darkens the surface to half is then as dark as the thread; a darker thread is th
 gating it only adds the colour's noise to its profiles). A grey image, or a thread whose colour differs from
 the surface's by little more than that, keeps the grey darkness.
 
-Only the right image's darkness is gated: IPdIC's right key points (the crossings refined on the right band's
-darkness) and the depth fit's right profiles. The left key points keep their grey centring (Algorithm 3's
-foot on the outline, the lit side's correction): moving them by what the gate changes in their profiles put
-a thread under strong light 8 % short.
+The right image's darkness is gated: IPdIC's right key points (the crossings refined on the right band's
+darkness) and the depth fit's right profiles. Of the left key points only the grasp moves, across the thread
+by what the gate changes in its own profile's centre (``recentred_grasp``), so that both views' grasps follow
+the same evidence (a shadow's pull left in one view only is a depth error). The other left key points keep
+their grey centring (the lit side's correction): moving them all put a thread under strong light 8 % short.
 """
 from __future__ import annotations
 
@@ -48,6 +49,7 @@ import cv2
 import numpy as np
 
 from ..left.darkness import ImageDarkness, sample_across
+from ..left.grasp import profile_centres
 from ..params import IpdicConfig
 from .thread_trace import curve_tangents, unit_normals
 
@@ -130,10 +132,28 @@ def right_darkness(image: np.ndarray, cfg, hue: ThreadHue | None) -> ImageDarkne
     return ImageDarkness(image, cfg) if hue is None else HueDarkness(image, cfg, hue)
 
 
+def _gated(band, image: np.ndarray, hue: ThreadHue) -> np.ndarray:
+    """The darkness of the ``binarize.Band`` ``band`` of ``image`` scaled by ``hue``'s gate."""
+    x0, y0, x1, y1 = band.box
+    return band.darkness * hue.gate(image[y0:y1, x0:x1])
+
+
 def hued_thread(thread, image: np.ndarray, hue: ThreadHue | None):
     """``thread`` (a ``RightThread``) with its band's darkness hue-gated (the same thread when ``hue`` is None)."""
     band = getattr(thread, "band", None)
     if hue is None or band is None:
         return thread
-    x0, y0, x1, y1 = band.box
-    return replace(thread, band=replace(band, darkness=band.darkness * hue.gate(image[y0:y1, x0:x1])))
+    return replace(thread, band=replace(band, darkness=_gated(band, image, hue)))
+
+
+def recentred_grasp(keypoints: np.ndarray, band, image: np.ndarray, hue: ThreadHue, width: float) -> np.ndarray:
+    """The left grasp (the last of ``keypoints``, on the left ``band`` of ``image``) moved across the thread by
+    what ``hue``'s gate changes in its darkness profile's centre (``grasp.profile_centres`` on the gated
+    darkness minus on the grey one): the right grasp is centred on the gated darkness, and a shadow's pull
+    left in one view only is a depth error. A profile the gate leaves alone keeps the grasp where it was."""
+    pts = np.asarray(keypoints, float)
+    normal = unit_normals(curve_tangents(pts))[-1:]
+    origin = np.array([band.x0, band.y0], float)
+    grey, hued = (profile_centres(pts[-1:], normal, d, origin, float(width), float(band.threshold))
+                  for d in (band.darkness, _gated(band, image, hue)))
+    return pts[-1] + (hued - grey)[0]
