@@ -106,6 +106,7 @@
       pale_core_widths: 2.5
       hue_min_separation: 6.0
       hue_grey_share: 0.45
+      hue_thread_saturation: 0.3
       hue_full_share: 1.0
       max_chord_widths: 6.0
       subpixel_min_sine: 0.15

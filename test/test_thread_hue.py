@@ -130,3 +130,14 @@ def test_no_gate_without_a_colour(params):
     assert thread_hue(grey, _keypoints(), _WIDTH, params.ipdic) is None
     off = params.replace(ipdic__hue_min_separation=0.0)
     assert thread_hue(_scene([40, 95, 35]), _keypoints(), _WIDTH, off.ipdic) is None
+
+
+def test_no_gate_for_a_grey_thread_under_a_veil(params):
+    """Haze adds a light veil: a dark grey thread comes out light and tinted by it, distinct from the surface's
+    colour though its own is grey; the thread's saturation keeps the gate off."""
+    veil = np.array([120.0, 120.0, 135.0])
+    img = np.clip(0.5 * _scene([20, 20, 20]).astype(float) + veil * 0.6, 0, 255).astype(np.uint8)
+    low = params.replace(ipdic__hue_thread_saturation=0.0)
+    assert thread_hue(img, _keypoints(), _WIDTH, low.ipdic) is not None  # the veil's colour alone passes
+    assert thread_hue(img, _keypoints(), _WIDTH, params.ipdic) is None
+    assert thread_hue(_scene([40, 95, 35]), _keypoints(), _WIDTH, params.ipdic) is not None  # a dyed thread

@@ -79,6 +79,10 @@ STEREO_SECTIONS: dict[str, dict[str, Spec]] = {
                                       "this share of the surface's beside it (a shadow darkening the surface "
                                       "that much is as dark as the thread in grey; a darker thread is told from "
                                       "shadows by the grey darkness itself).", 0.0, 1.0),
+        "hue_thread_saturation": Spec(float, "hue_min_separation: only for a thread whose own colour is at least "
+                                             "this saturated ((max - min) / max of its channels): a grey thread "
+                                             "under haze, smoke or a tinted light takes its colour from that veil, "
+                                             "which no shading of the surface explains either.", 0.0, 1.0),
         "hue_full_share": Spec(float, "hue_min_separation: a pixel holding at least this share of the thread's "
                                       "colour keeps its whole darkness, one with less proportionally less (1: "
                                       "the darkness times the share).", 0.05, 1.0),

@@ -32,8 +32,12 @@ thread's colour is distinct: ``e_thread`` at least ``ipdic.hue_min_separation`` 
 of ``e`` over the thread's samples and over the surface's (its texture, the image noise); and only where the
 grey fails: the thread's brightest channel at least ``ipdic.hue_grey_share`` of the surface's (a shadow that
 darkens the surface to half is then as dark as the thread; a darker thread is the darkest thing there, and
-gating it only adds the colour's noise to its profiles). A grey image, or a thread whose colour differs from
-the surface's by little more than that, keeps the grey darkness.
+gating it only adds the colour's noise to its profiles); and only for a thread coloured in its own right, its
+channels' (max - min) / max at least ``ipdic.hue_thread_saturation``. An additive veil (haze, smoke, a tinted
+light) breaks the model: it lightens a grey thread to the surface's brightness and gives it the veil's colour,
+which no multiple of the surface's explains either, so the gate would follow the veil (bench_verify's haze 0.4
+variant: grey threads at saturation 0.03-0.14 gated, two grasps 4-7 mm off; dyed threads 0.46-0.57). A grey
+image, or a thread whose colour differs from the surface's by little more than that, keeps the grey darkness.
 
 The right image's darkness is gated: IPdIC's right key points (the crossings refined on the right band's
 darkness) and the depth fit's right profiles. Of the left key points only the grasp moves, across the thread
@@ -102,6 +106,8 @@ def thread_hue(left_image: np.ndarray | None, keypoints: np.ndarray, width: floa
     t = np.median(thread, axis=0)
     if not float(level @ level) > 0.0 or float(t.max()) < float(ip.hue_grey_share) * float(level.max()):
         return None  # a thread much darker than the surface: the grey darkness tells it from a shadow
+    if float(t.max() - t.min()) < float(ip.hue_thread_saturation) * float(t.max()):
+        return None  # a grey thread: its colour is a veil's (haze, a tinted light), not its own
     b = level / np.linalg.norm(level)
     r = t - (t @ b) * b
     e_thread = float(np.linalg.norm(r))
