@@ -64,8 +64,9 @@ def _pairs(closed: np.ndarray, s: np.ndarray, reach: float, width: float):
     a_pts, arc, b_pts = closed[:n_a], s[:n_a], closed[b0:]
     if len(a_pts) < 8 or len(b_pts) < 2 or far < reach + width:
         return None
-    d2 = ((a_pts[:, None, :] - b_pts[None, :, :]) ** 2).sum(axis=2)
-    return a_pts, arc, b_pts[np.argmin(d2, axis=1)]
+    dx = a_pts[:, None, 0] - b_pts[None, :, 0]  # per axis: no (A, B, 2) array to sum
+    dy = a_pts[:, None, 1] - b_pts[None, :, 1]
+    return a_pts, arc, b_pts[np.argmin(dx * dx + dy * dy, axis=1)]
 
 
 def faint_end(closed: np.ndarray, s: np.ndarray, darkness: np.ndarray, origin: tuple[float, float],
