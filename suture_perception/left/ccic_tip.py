@@ -64,7 +64,17 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
                    s: np.ndarray | None = None,
                    body: tuple[float, ...] = (0.0, 0.0), fade: tuple | None = None
                    ) -> tuple[np.ndarray, float, np.ndarray]:
-    """Centreline end, thread width (px) and unit axis direction (pointing out of the tip).
+    """Centreline end, thread width (px) and unit axis direction (pointing out of the tip): ``tip_of_outline``
+    without its last value."""
+    return tip_of_outline(closed, scale, tip_offset, fibre_ratio, s, body, fade)[:3]
+
+
+def tip_of_outline(closed: np.ndarray, scale: int, tip_offset: float, fibre_ratio: float | None = None,
+                   s: np.ndarray | None = None,
+                   body: tuple[float, ...] = (0.0, 0.0), fade: tuple | None = None
+                   ) -> tuple[np.ndarray, float, np.ndarray, bool]:
+    """Centreline end, thread width (px), unit axis direction (pointing out of the tip) and whether the end
+    was taken off faint fibres (``fade``).
 
     ``closed`` starts at the contour tip. Side A is the outline after the tip, side B the outline
     before it (walked backwards); each A point paired with its nearest B point gives a width and a
@@ -99,7 +109,7 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
     if len(a_w) < 3 or len(b_w) < 3:
         a_w, b_w = side(1.0, half, s), side(0.0, half, back)
     if len(a_w) == 0 or len(b_w) == 0:
-        return apex.copy(), 1.0, np.array([1.0, 0.0])
+        return apex.copy(), 1.0, np.array([1.0, 0.0]), False
 
     width = _median_width(a_w, b_w, scale)
     shift = 0.0  # arc from the contour tip to where the full-width thread starts
@@ -108,7 +118,8 @@ def centreline_tip(closed: np.ndarray, scale: int, tip_offset: float, fibre_rati
                                                (body + (0.0, 0.0))[3])
         tip_offset = 0.0 if cap is None else tip_offset - cap
     found = _tip_axis(side, a_w, b_w, apex, width, shift, scale, tip_offset)
-    return found if fade is None else _behind_faint_fibres(side, found, shift, fade, body, (a_w, b_w), scale)
+    tip = found if fade is None else _behind_faint_fibres(side, found, shift, fade, body, (a_w, b_w), scale)
+    return (*tip, tip is not found)
 
 
 def _behind_faint_fibres(side: _TipSides, found: tuple, shift: float, fade: tuple, body, near: tuple, scale: int):

@@ -24,7 +24,7 @@ from ..errors import NotFoundError
 from ..geometry.polyline import arc_length, closed_length
 from ..geometry.rings import Rings
 from ..left import ccic as ccic_mod
-from ..left.ccic_tip import body_of, centreline_tip, fade_of
+from ..left.ccic_tip import body_of, fade_of, tip_of_outline
 from ..left.grasp import refine_grasp
 from ..params import BinarizeConfig, CcicConfig, IpdicConfig, KeypointsConfig
 
@@ -41,6 +41,7 @@ class _Hypothesis:
     grasp: Any  # keypoints.GraspRefinement
     axis: np.ndarray  # thread axis at the tip, pointing out of it
     rings: Rings  # ``closed`` and ``holes``, with the arc length of ``closed``
+    faint: bool = False  # the tip was taken off faint fibres (``faint_end``)
 
 
 @dataclass(frozen=True)
@@ -60,22 +61,13 @@ def _hypothesis(contours, cand, grasp_click, cp: CcicConfig, kp: KeypointsConfig
     closed = ccic_mod.close_from_tip(contours[cand.contour], cand.tip_index)
     holes = ccic_mod.holes_of(contours, cand.contour, closed)
     rings = Rings([closed] + holes)
-    tip, width, axis = centreline_tip(closed, band.scale, cp.tip_offset, cp.fibre_ratio, rings.arc, body_of(cp),
-                                      fade_of(cp, band))
+    tip, width, axis, faint = tip_of_outline(closed, band.scale, cp.tip_offset, cp.fibre_ratio, rings.arc,
+                                             body_of(cp), fade_of(cp, band))
     try:
         grasp = refine_grasp(rings, grasp_click, width, kp, ip)
     except NotFoundError as exc:  # no grasp on this outline
         return _Missed(exc, (tip, width))
-    return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings)
-
-
-def off_faint_fibres(h: _Hypothesis, cp: CcicConfig, band) -> bool:
-    """Whether hypothesis ``h``'s tip was taken off faint fibres (``faint_end``): without that test its
-    centreline tip comes out elsewhere."""
-    if fade_of(cp, band) is None:
-        return False
-    plain = centreline_tip(h.closed, band.scale, cp.tip_offset, cp.fibre_ratio, h.rings.arc, body_of(cp))[0]
-    return not np.array_equal(plain, h.tip)
+    return _Hypothesis(cand, closed, tip, width, holes, grasp, axis, rings, faint)
 
 
 def _far_apart(contour: np.ndarray, i: int, j: int, sep: float) -> bool:

@@ -29,7 +29,7 @@ from ..geometry.polyline import arc_length
 from ..left.gaps import bridge_gaps, tip_across_gaps
 from ..left.keypoints import plan_keypoints
 from ..params import BinarizeConfig, KeypointsConfig, ThreadConfigs
-from .hypotheses import _add_hypotheses, _candidates, _choose_hypothesis, off_faint_fibres
+from .hypotheses import _add_hypotheses, _candidates, _choose_hypothesis
 from .nearest_thread import _check_nearest_thread
 from .results import LeftDetection, Outcome, PassResult
 
@@ -84,7 +84,6 @@ def _left_pass(left, r, tip_click, grasp_click, cfg: ThreadConfigs, timing: dict
         nearer = _check_nearest_thread(h, contours, grasp_click, cfg.binarize, cfg.keypoints, cfg.ipdic, band)
         if nearer is not None:
             return nearer
-    faint = off_faint_fibres(h, cfg.ccic, band)
     # glints that cut the last pixels off the thread leave pieces too short to bridge beyond its end
     h.tip = tip_across_gaps(h.tip, h.closed, h.width, contours, ccic_mod.contour_boxes(contours), h.cand.contour,
                             band.scale, cfg.keypoints, cfg.ccic, tip_click)
@@ -95,7 +94,7 @@ def _left_pass(left, r, tip_click, grasp_click, cfg: ThreadConfigs, timing: dict
                              tip_axis=h.axis)
     finally:
         _tick(timing, "keypoints_s", t)
-    return PassResult(outcome, found=_detection(left, roi, h, kps, band, faint))
+    return PassResult(outcome, found=_detection(left, roi, h, kps, band))
 
 
 def _traced_band(left, r, tip_click, grasp_click, cfg: ThreadConfigs, roi_size: float, timing: dict):
@@ -116,9 +115,8 @@ def _traced_band(left, r, tip_click, grasp_click, cfg: ThreadConfigs, roi_size: 
     return band, contours, t
 
 
-def _detection(left, roi, h, kps, band, faint: bool = False) -> LeftDetection:
-    """The ``LeftDetection`` of hypothesis ``h`` with its key points ``kps`` (the RoI clipped to the image;
-    ``faint``: its tip was taken off faint fibres)."""
+def _detection(left, roi, h, kps, band) -> LeftDetection:
+    """The ``LeftDetection`` of hypothesis ``h`` with its key points ``kps`` (the RoI clipped to the image)."""
     x0, y0, x1, y1 = roi
     hh, w = left.shape[:2]
     roi_int = (max(int(round(x0)), 0), max(int(round(y0)), 0), min(int(round(x1)), w), min(int(round(y1)), hh))
@@ -126,7 +124,7 @@ def _detection(left, roi, h, kps, band, faint: bool = False) -> LeftDetection:
                          keypoints_inserted=kps.inserted,
                          contour=h.closed, tip_index=0, roi=roi_int, thread_width=h.width,
                          tip_contour=h.closed[0].copy(), holes=h.holes, band=band,
-                         self_crossing=len(kps.extra) > 0, grasp_edges=(h.grasp.i1, h.grasp.i2), tip_faint=faint)
+                         self_crossing=len(kps.extra) > 0, grasp_edges=(h.grasp.i1, h.grasp.i2), tip_faint=h.faint)
 
 
 def _broken_at_grasp(res: LeftDetection, grasp_click: np.ndarray) -> bool:
