@@ -29,8 +29,7 @@ from ..geometry.polyline import closed_length
 from ..left.darkness import ImageDarkness
 from ..params import BinarizeConfig, IpdicConfig, ReconstructionConfig, ThreadConfigs, coerce
 from ..stereo.bend_match import match_with_optional
-from ..stereo.depth_fill import crossing_angles
-from ..stereo.reconstruction import reconstruct
+from ..stereo.reconstruction import key_sines, reconstruct
 from .results import DetectionResult, LeftDetection
 from .left_pass import _can_retry, _retry_params, _tick
 
@@ -146,7 +145,7 @@ def _shallow_grasp(calib, keypoints_left: np.ndarray, filled: np.ndarray | None,
     lim = float(rec.depth_fit_grasp_shallow_sine)
     if lim <= 0.0 or filled is None or len(keypoints_left) < 3:
         return None
-    sine = np.sin(crossing_angles(calib, calib.left.undistort(np.asarray(keypoints_left, float))))
+    sine = key_sines(calib, np.asarray(keypoints_left, float))
     if not sine[-1] < lim:
         return None
     start = len(sine) - 1

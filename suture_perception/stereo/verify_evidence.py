@@ -115,17 +115,22 @@ def consistent_offsets(t: np.ndarray, sine: np.ndarray, y: np.ndarray, ok: np.nd
         idx = np.flatnonzero(keep)
         worst = idx[int(np.argmax(np.abs(d)))]
         if len(idx) <= _MIN_KEPT or abs(t[worst]) < 0.5 or \
-                np.abs(d).max() <= sigmas * 1.4826 * float(np.median(np.abs(d - np.median(d)))):
+                np.abs(d).max() <= sigmas * _robust_sd(d):
             break
         keep[worst] = False
         after = _studentized(t, sine, y, keep)
         off = ok & ~keep  # left out already (``worst`` too), or off the fit without ``worst``
         if after is not None:
-            off[keep] = np.abs(after) > sigmas * 1.4826 * float(np.median(np.abs(after - np.median(after))))
+            off[keep] = np.abs(after) > sigmas * _robust_sd(after)
         if after is None or off[max(worst - 1, 0):worst + 2].sum() > 1:  # a run: the depth there
             keep[worst] = True
             break
     return keep
+
+
+def _robust_sd(v: np.ndarray) -> float:
+    """1.4826 times the median absolute deviation of ``v``: its standard deviation, were it normal."""
+    return 1.4826 * float(np.median(np.abs(v - np.median(v))))
 
 
 def _studentized(t: np.ndarray, sine: np.ndarray, y: np.ndarray, keep: np.ndarray) -> np.ndarray | None:
